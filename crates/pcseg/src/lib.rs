@@ -1,5 +1,20 @@
-//! Point-cloud processing: I/O, filters, normals, segmentation, features, segment-based registration, model detection, object inventory, surface reconstruction
+//! Point-cloud processing for robotic handling of irregular objects: I/O, filters,
+//! normals, segmentation, features, segment-based registration, model detection,
+//! object inventory and surface reconstruction.
 //!
 //! Dissertation reference: §2.3.4, §4.3.3-4.3.5, §6.2, §7.2.2.
-//!
-//! **Status: stub.** This crate is filled by its own issue; see `README.md`.
+#![warn(missing_docs)]
+
+pub mod cluster;
+pub mod error;
+pub mod filters;
+pub mod io;
+pub mod kdtree;
+pub mod normals;
+pub mod ransac;
+pub mod segment;
+pub mod types;
+
+pub use error::{PcError, Result};
+pub use kdtree::KdTree;
+pub use types::{Mesh, PointCloud, bounding_box, centroid};

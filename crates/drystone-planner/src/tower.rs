@@ -1,0 +1,840 @@
+//! Tower pose search (§6.3): valid pose search under an attraction force (Algorithm 1),
+//! support-polygon cost (eq. 6.3, Algorithm 2, Table 6.1), gradient descent on the pose
+//! (eqs. 6.4–6.8) with `n_local` random restarts, best stone and pose over the available
+//! set. Physics is rapier; candidates and restarts run in parallel with rayon.
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use rapier3d_f64::prelude::{ColliderHandle, PhysicsWorld, RigidBodyHandle, RigidBodyType};
+
+use crate::convert::{iso_from_glam, vec_to_glam};
+use crate::error::{PlannerError, Result};
+use crate::mesh::{MassProperties, StoneMesh};
+use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
+use crate::support::SupportPolygon;
+
+/// Parameters of the tower pose search. `Default` = Table 6.1 where the dissertation
+/// gives a value; the others are documented choices.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TowerConfig {
+    /// Weight of the inverse support area (Table 6.1: 0.179).
+    pub w1: f64,
+    /// Weight of the kinetic energy (0.472).
+    pub w2: f64,
+    /// Weight of the CoM distance to the previous stone's CoM (0.094).
+    pub w3: f64,
+    /// Weight of the normal misalignment with the thrust line (0.255).
+    pub w4: f64,
+    /// Minimal support area A_min (m², 1e-5).
+    pub a_min: f64,
+    /// Attraction force |f| (N, 100).
+    pub attraction_force: f64,
+    /// Kinetic energy threshold E_kin,stable (J, 20).
+    pub e_kin_stable: f64,
+    /// Half range of the random initial rotation θ_init (rad, π/4).
+    pub theta_init: f64,
+    /// Number of local optima (restarts) per stone n_local (5).
+    pub n_local: usize,
+    /// Simulation steps over which contacts are collected for the cost (10).
+    pub cost_steps: usize,
+    /// The area is divided by this reference (m²) in the w1 term; Table 6.1 does not
+    /// state the unit of A; 0.01 m² (1 dm²) puts costs in the dissertation's range.
+    pub area_scale: f64,
+    /// Clearance between the stone and the stack at the initial pose (m).
+    pub initial_offset: f64,
+    /// Step cap of the valid pose search.
+    pub max_search_steps: usize,
+    /// Physics time step (s).
+    pub dt: f64,
+    /// Friction coefficient of stone contacts (the dissertation estimated 0.1 for
+    /// limestone; we default to 0.5, see README).
+    pub friction: f64,
+    /// Contacts with a gap up to this value count as touching (m).
+    pub contact_gap: f64,
+    /// Contacts needed to stop the valid pose search (3).
+    pub min_contacts: usize,
+    /// Contact points closer than this are merged before the PCA (m).
+    pub merge_tol: f64,
+    /// Translation step ε_r of the gradient descent (m).
+    pub eps_r: f64,
+    /// Rotation step ε_q (rad).
+    pub eps_q: f64,
+    /// Lift z_const along the thrust-frame normal added to every new initial pose (m).
+    pub z_const: f64,
+    /// Finite-difference step for translations (m).
+    pub fd_r: f64,
+    /// Finite-difference step for rotations (rad).
+    pub fd_q: f64,
+    /// Stop when the cost decreases by less than γ (eq. 6.7).
+    pub gamma: f64,
+    /// Iteration cap of the gradient descent.
+    pub max_descent_iters: usize,
+    /// Require the CoM projection to lie inside the stone's own support polygon shrunk
+    /// by this margin (m) (§6.3.2); negative disables.
+    pub com_margin: f64,
+}
+
+impl Default for TowerConfig {
+    fn default() -> Self {
+        Self {
+            w1: 0.179,
+            w2: 0.472,
+            w3: 0.094,
+            w4: 0.255,
+            a_min: 1e-5,
+            attraction_force: 100.0,
+            e_kin_stable: 20.0,
+            theta_init: std::f64::consts::FRAC_PI_4,
+            n_local: 5,
+            cost_steps: 10,
+            area_scale: 1e-2,
+            initial_offset: 0.005,
+            max_search_steps: 300,
+            dt: 1.0 / 240.0,
+            friction: 0.5,
+            contact_gap: 1e-3,
+            min_contacts: 3,
+            merge_tol: 2e-3,
+            eps_r: 3e-3,
+            eps_q: 0.04,
+            z_const: 2e-3,
+            fd_r: 2e-3,
+            fd_q: 0.03,
+            gamma: 1e-3,
+            max_descent_iters: 6,
+            com_margin: 0.0,
+        }
+    }
+}
+
+impl TowerConfig {
+    /// Checks every field's range.
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidConfig`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
+        let pos = [
+            ("a_min", self.a_min),
+            ("attraction_force", self.attraction_force),
+            ("e_kin_stable", self.e_kin_stable),
+            ("theta_init", self.theta_init),
+            ("area_scale", self.area_scale),
+            ("dt", self.dt),
+            ("friction", self.friction),
+            ("merge_tol", self.merge_tol),
+            ("eps_r", self.eps_r),
+            ("eps_q", self.eps_q),
+            ("fd_r", self.fd_r),
+            ("fd_q", self.fd_q),
+        ];
+        for (field, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        let nonneg = [
+            ("w1", self.w1),
+            ("w2", self.w2),
+            ("w3", self.w3),
+            ("w4", self.w4),
+            ("initial_offset", self.initial_offset),
+            ("contact_gap", self.contact_gap),
+            ("z_const", self.z_const),
+            ("gamma", self.gamma),
+        ];
+        for (field, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and >= 0",
+                });
+            }
+        }
+        if self.n_local == 0 || self.cost_steps == 0 || self.max_search_steps == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "n_local/cost_steps/max_search_steps",
+                value: format!(
+                    "{}/{}/{}",
+                    self.n_local, self.cost_steps, self.max_search_steps
+                ),
+                reason: "must be >= 1",
+            });
+        }
+        if self.min_contacts == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "min_contacts",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// A stone of the inventory: mesh re-centred at its centre of mass, mass properties.
+#[derive(Clone)]
+pub struct TowerStone {
+    /// Identifier (e.g. fixture id).
+    pub id: String,
+    /// Cleaned mesh in the centre-of-mass frame.
+    pub mesh: StoneMesh,
+    /// Mass properties (com = origin).
+    pub mass: MassProperties,
+    phys: PhysStone,
+}
+
+impl std::fmt::Debug for TowerStone {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TowerStone")
+            .field("id", &self.id)
+            .field("mass", &self.mass)
+            .finish()
+    }
+}
+
+impl TowerStone {
+    /// Cleans the mesh, computes its mass properties at `density` and re-centres it at the
+    /// centre of mass.
+    ///
+    /// # Errors
+    /// Degenerate or open meshes, bad density.
+    pub fn new(id: impl Into<String>, mesh: &StoneMesh, density: f64) -> Result<Self> {
+        let id = id.into();
+        let tag = |e: PlannerError| match e {
+            PlannerError::InvalidMesh { reason, .. } => PlannerError::InvalidMesh {
+                what: format!("stone {id}"),
+                reason,
+            },
+            PlannerError::NotWatertight { open_edges, .. } => PlannerError::NotWatertight {
+                what: format!("stone {id}"),
+                open_edges,
+            },
+            other => other,
+        };
+        let clean = mesh.cleaned(1e-7).map_err(tag)?;
+        let mp = clean.mass_properties(density).map_err(tag)?;
+        let shift = Isometry3::translation(-mp.com.x, -mp.com.y, -mp.com.z);
+        let centred = clean.transformed(&shift);
+        let mass = MassProperties {
+            com: Point3::origin(),
+            ..mp
+        };
+        let phys = PhysStone::new(&centred, mass).map_err(tag)?;
+        Ok(Self {
+            id,
+            mesh: centred,
+            mass,
+            phys,
+        })
+    }
+}
+
+/// A stone of the as-built tower.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlacedStone {
+    /// Index into the inventory.
+    pub stone: usize,
+    /// Pose of the stone's centre-of-mass frame in the world.
+    pub pose: Isometry3<f64>,
+}
+
+/// The as-built tower: ground plane height and placed stones (bottom first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct TowerState {
+    /// Height of the flat ground (m).
+    pub ground_z: f64,
+    /// Where the tower should stand on the ground (used for the first stone).
+    pub base_point: Point3<f64>,
+    /// Placed stones, bottom first.
+    pub placed: Vec<PlacedStone>,
+    /// Support polygon of the last placed stone S_j (None on the bare ground).
+    pub last_support: Option<SupportPolygon>,
+}
+
+impl TowerState {
+    /// An empty tower on flat ground at `ground_z`, based at `(x, y)`.
+    pub fn new(ground_z: f64, x: f64, y: f64) -> Self {
+        Self {
+            ground_z,
+            base_point: Point3::new(x, y, ground_z),
+            placed: Vec::new(),
+            last_support: None,
+        }
+    }
+}
+
+/// The terms of eq. 6.3 for one pose.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct CostTerms {
+    /// Support polygon area A_i (m²).
+    pub area: f64,
+    /// Kinetic energy after the cost steps (J), all mobile bodies.
+    pub e_kin: f64,
+    /// ‖r_c,ij‖ (m).
+    pub com_distance: f64,
+    /// |n_i · ν_i|.
+    pub normal_alignment: f64,
+    /// Total cost f.
+    pub cost: f64,
+}
+
+/// One evaluated pose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TowerCandidate {
+    /// Inventory index.
+    pub stone: usize,
+    /// Pose of the stone (CoM frame) in the world: the contact pose.
+    pub pose: Isometry3<f64>,
+    /// Cost terms.
+    pub terms: CostTerms,
+    /// The stone's support polygon S_i.
+    pub support: SupportPolygon,
+}
+
+/// Result of one search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TowerPlan {
+    /// The best stone and pose, if any valid pose was found.
+    pub best: Option<TowerCandidate>,
+    /// The best candidate of every stone that had one, by increasing cost.
+    pub per_stone: Vec<TowerCandidate>,
+    /// Number of (valid pose search + cost) evaluations run.
+    pub evaluations: usize,
+}
+
+struct Scene<'a> {
+    inv: &'a [TowerStone],
+    state: &'a TowerState,
+    cfg: &'a TowerConfig,
+    thrust: Vector3<f64>,
+}
+
+struct Sim {
+    world: PhysicsWorld,
+    stone_body: RigidBodyHandle,
+    stone_coll: ColliderHandle,
+    stack: Vec<(RigidBodyHandle, ColliderHandle)>,
+    ground: ColliderHandle,
+}
+
+impl Scene<'_> {
+    fn build(&self, stone: usize, pose: &Isometry3<f64>) -> Sim {
+        let mut world = new_world(self.cfg.dt);
+        let ground = add_ground(&mut world, self.state.ground_z, self.cfg.friction);
+        let stack = self
+            .state
+            .placed
+            .iter()
+            .map(|p| {
+                add_stone(
+                    &mut world,
+                    &self.inv[p.stone].phys,
+                    &p.pose,
+                    RigidBodyType::Fixed,
+                    self.cfg.friction,
+                )
+            })
+            .collect();
+        let (stone_body, stone_coll) = add_stone(
+            &mut world,
+            &self.inv[stone].phys,
+            pose,
+            RigidBodyType::Dynamic,
+            self.cfg.friction,
+        );
+        if let Some(b) = world.bodies.get_mut(stone_body) {
+            b.set_gravity_scale(0.0, true);
+        }
+        Sim {
+            world,
+            stone_body,
+            stone_coll,
+            stack,
+            ground,
+        }
+    }
+
+    /// The collider the new stone should rest on: the top stone, or the ground.
+    fn support_collider(&self, sim: &Sim) -> ColliderHandle {
+        sim.stack.last().map(|s| s.1).unwrap_or(sim.ground)
+    }
+
+    fn contacts(&self, sim: &Sim) -> Vec<crate::physics::WorldContact> {
+        let mut all = contacts_between(&sim.world, sim.ground, sim.stone_coll, self.cfg.contact_gap);
+        for (_, c) in &sim.stack {
+            all.extend(contacts_between(&sim.world, *c, sim.stone_coll, self.cfg.contact_gap));
+        }
+        all
+    }
+
+    fn com(&self, sim: &Sim) -> Point3<f64> {
+        sim.world
+            .bodies
+            .get(sim.stone_body)
+            .map(|b| Point3::from(crate::convert::vec_from_glam(b.translation())))
+            .unwrap_or_else(Point3::origin)
+    }
+
+    /// Algorithm 1. Returns the simulation paused at the contact pose.
+    fn valid_pose(&self, stone: usize, p_init: &Isometry3<f64>) -> Option<Sim> {
+        let mut sim = self.build(stone, p_init);
+        let f = vec_to_glam(&(self.thrust * self.cfg.attraction_force));
+        let mut touching = false;
+        for _ in 0..self.cfg.max_search_steps {
+            if let Some(b) = sim.world.bodies.get_mut(sim.stone_body) {
+                b.reset_forces(true);
+                b.add_force(f, true);
+            }
+            sim.world.step();
+            if let Some(sj) = &self.state.last_support {
+                if !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0) {
+                    return None;
+                }
+            }
+            let n = self.contacts(&sim).len();
+            if n >= self.cfg.min_contacts {
+                touching = true;
+                break;
+            }
+        }
+        if !touching {
+            return None;
+        }
+        let e = sim.world.bodies.get(sim.stone_body)?.kinetic_energy();
+        (e < self.cfg.e_kin_stable).then_some(sim)
+    }
+
+    /// Algorithm 2 on a simulation paused at a contact pose.
+    fn cost(&self, stone: usize, mut sim: Sim) -> Option<TowerCandidate> {
+        let contact_pose = iso_from_glam(sim.world.bodies.get(sim.stone_body)?.position());
+        for (b, _) in &sim.stack {
+            if let Some(body) = sim.world.bodies.get_mut(*b) {
+                body.set_body_type(RigidBodyType::Dynamic, true);
+            }
+        }
+        if let Some(b) = sim.world.bodies.get_mut(sim.stone_body) {
+            b.reset_forces(true);
+            b.set_gravity_scale(1.0, true);
+        }
+        let support_coll = self.support_collider(&sim);
+        let mut pts = Vec::new();
+        for _ in 0..self.cfg.cost_steps {
+            sim.world.step();
+            pts.extend(
+                contacts_between(&sim.world, support_coll, sim.stone_coll, self.cfg.contact_gap)
+                    .iter()
+                    .map(|c| c.point),
+            );
+        }
+        let up = -self.thrust;
+        let s = SupportPolygon::from_points(&pts, self.cfg.merge_tol, &up)?;
+        if s.area < self.cfg.a_min {
+            return None;
+        }
+        let e_kin: f64 = std::iter::once(sim.stone_body)
+            .chain(sim.stack.iter().map(|s| s.0))
+            .filter_map(|h| sim.world.bodies.get(h))
+            .map(|b| b.kinetic_energy())
+            .sum();
+        let com = contact_pose.translation.vector;
+        if self.cfg.com_margin >= 0.0
+            && !s.contains_projection(&Point3::from(com), &self.thrust, self.cfg.com_margin)
+        {
+            return None;
+        }
+        let prev = self
+            .state
+            .placed
+            .last()
+            .map(|p| p.pose.translation.vector)
+            .unwrap_or(self.state.base_point.coords);
+        let com_distance = (com - prev).norm();
+        let normal_alignment = s.normal.dot(&self.thrust).abs();
+        let c = self.cfg;
+        let cost = c.w1 * c.area_scale / s.area
+            + c.w2 * e_kin
+            + c.w3 * com_distance
+            + c.w4 * (1.0 - normal_alignment);
+        Some(TowerCandidate {
+            stone,
+            pose: contact_pose,
+            terms: CostTerms {
+                area: s.area,
+                e_kin,
+                com_distance,
+                normal_alignment,
+                cost,
+            },
+            support: s,
+        })
+    }
+
+    fn evaluate(&self, stone: usize, p_init: &Isometry3<f64>) -> Option<TowerCandidate> {
+        let sim = self.valid_pose(stone, p_init)?;
+        self.cost(stone, sim)
+    }
+
+    /// Frame T_i: origin at r_s,j, z along −thrust.
+    fn thrust_frame(&self) -> UnitQuaternion<f64> {
+        UnitQuaternion::rotation_between(&Vector3::z(), &(-self.thrust))
+            .unwrap_or_else(UnitQuaternion::identity)
+    }
+
+    /// Initial pose: orientation `q`, CoM on the line r_s,j + t n_j, lifted so that the
+    /// stone clears the stack top by `initial_offset`.
+    fn initial_pose(&self, stone: usize, q: UnitQuaternion<f64>) -> Isometry3<f64> {
+        let (rs, n) = match &self.state.last_support {
+            Some(s) => (s.centroid, s.normal),
+            None => (self.state.base_point, Vector3::z()),
+        };
+        let up = -self.thrust;
+        // highest point of the stack along `up`
+        let mut top = self.state.base_point.coords.dot(&up);
+        for p in &self.state.placed {
+            for v in &self.inv[p.stone].mesh.vertices {
+                top = top.max((p.pose * v).coords.dot(&up));
+            }
+        }
+        // lowest point of the rotated stone along `up`, relative to its CoM
+        let low = self.inv[stone]
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| (q * v).coords.dot(&up))
+            .fold(f64::INFINITY, f64::min);
+        let t = (top + self.cfg.initial_offset - low - rs.coords.dot(&up)) / n.dot(&up).max(0.2);
+        Isometry3::from_parts(Translation3::from(rs.coords + n * t.max(0.0)), q)
+    }
+
+    /// One local optimisation from a random initial orientation.
+    fn local_search(
+        &self,
+        stone: usize,
+        q0: UnitQuaternion<f64>,
+        evals: &mut usize,
+    ) -> Option<TowerCandidate> {
+        let p_init = self.initial_pose(stone, q0);
+        *evals += 1;
+        let mut cur = self.evaluate(stone, &p_init)?;
+        let ti = self.thrust_frame();
+        let up = -self.thrust;
+        for _ in 0..self.cfg.max_descent_iters {
+            let base = cur.pose;
+            let lift = Translation3::from(up * self.cfg.z_const);
+            let f0 = cur.terms.cost;
+            let probe = |d: Isometry3<f64>, evals: &mut usize| -> f64 {
+                *evals += 1;
+                let p = Isometry3::from_parts(lift, UnitQuaternion::identity()) * d * base;
+                self.evaluate(stone, &p)
+                    .map(|c| c.terms.cost)
+                    .unwrap_or(f0 + 1.0)
+            };
+            // finite differences in the thrust frame
+            let dx = ti * Vector3::x();
+            let dy = ti * Vector3::y();
+            let gx = (probe(Isometry3::translation(dx.x, dx.y, dx.z).scaled(self.cfg.fd_r), evals) - f0)
+                / self.cfg.fd_r;
+            let gy = (probe(Isometry3::translation(dy.x, dy.y, dy.z).scaled(self.cfg.fd_r), evals) - f0)
+                / self.cfg.fd_r;
+            let com = Point3::from(base.translation.vector);
+            let rot_about_com = |axis: Vector3<f64>, ang: f64| {
+                let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), ang);
+                Isometry3::from_parts(Translation3::from(com.coords), r)
+                    * Isometry3::translation(-com.x, -com.y, -com.z)
+            };
+            let mut gq = Vector3::zeros();
+            for k in 0..3 {
+                let axis = ti * Vector3::ith(k, 1.0);
+                gq[k] = (probe(rot_about_com(axis, self.cfg.fd_q), evals) - f0) / self.cfg.fd_q;
+            }
+            let dr_xy = ti * Vector3::new(-gx, -gy, 0.0);
+            let dr = match dr_xy.try_normalize(1e-12) {
+                Some(u) => u * self.cfg.eps_r,
+                None => Vector3::zeros(),
+            };
+            let axis = ti * (-gq);
+            let step_rot = if axis.norm() > 1e-12 {
+                rot_about_com(axis, self.cfg.eps_q)
+            } else {
+                Isometry3::identity()
+            };
+            let p_next = Isometry3::from_parts(lift, UnitQuaternion::identity())
+                * Isometry3::translation(dr.x, dr.y, dr.z)
+                * step_rot
+                * base;
+            *evals += 1;
+            match self.evaluate(stone, &p_next) {
+                Some(next) if f0 - next.terms.cost >= self.cfg.gamma => cur = next,
+                Some(next) => {
+                    if next.terms.cost < f0 {
+                        cur = next;
+                    }
+                    break;
+                }
+                None => break,
+            }
+        }
+        Some(cur)
+    }
+}
+
+trait Scaled {
+    fn scaled(self, s: f64) -> Self;
+}
+impl Scaled for Isometry3<f64> {
+    fn scaled(self, s: f64) -> Self {
+        Isometry3::from_parts(
+            Translation3::from(self.translation.vector * s),
+            self.rotation,
+        )
+    }
+}
+
+/// Random rotation about a uniformly random axis by an angle uniform in [−θ, θ].
+pub fn random_rotation(rng: &mut ChaCha8Rng, theta: f64) -> UnitQuaternion<f64> {
+    let v = loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+            rng.random_range(-1.0..=1.0),
+        );
+        let n = v.norm();
+        if n > 1e-3 && n <= 1.0 {
+            break v / n;
+        }
+    };
+    UnitQuaternion::from_axis_angle(&Unit::new_unchecked(v), rng.random_range(-theta..=theta))
+}
+
+/// Searches the best next stone and pose on top of `state` (§6.3).
+///
+/// `available` lists inventory indices that may be used; `current` gives each inventory
+/// stone's detected orientation (world frame), around which the initial orientations are
+/// randomised. Deterministic for a given `seed`, independent of the thread count.
+///
+/// # Errors
+/// Invalid config, empty `available`, out-of-range indices, `current` of the wrong length.
+pub fn search_tower_pose(
+    inventory: &[TowerStone],
+    available: &[usize],
+    current: &[UnitQuaternion<f64>],
+    state: &TowerState,
+    cfg: &TowerConfig,
+    seed: u64,
+) -> Result<TowerPlan> {
+    cfg.validate()?;
+    if available.is_empty() {
+        return Err(PlannerError::EmptyInventory);
+    }
+    if current.len() != inventory.len() {
+        return Err(PlannerError::InvalidInput {
+            what: "current orientations".into(),
+            reason: format!("{} given for {} stones", current.len(), inventory.len()),
+        });
+    }
+    if let Some(&i) = available
+        .iter()
+        .chain(state.placed.iter().map(|p| &p.stone))
+        .find(|&&i| i >= inventory.len())
+    {
+        return Err(PlannerError::InvalidInput {
+            what: "stone index".into(),
+            reason: format!("{i} >= inventory size {}", inventory.len()),
+        });
+    }
+    let scene = Scene {
+        inv: inventory,
+        state,
+        cfg,
+        thrust: -Vector3::z(),
+    };
+    let tasks: Vec<(usize, usize)> = available
+        .iter()
+        .flat_map(|&s| (0..cfg.n_local).map(move |r| (s, r)))
+        .collect();
+    let results: Vec<(Option<TowerCandidate>, usize)> = tasks
+        .par_iter()
+        .map(|&(s, r)| {
+            let mut rng = ChaCha8Rng::seed_from_u64(
+                seed ^ (s as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((r as u64) << 48),
+            );
+            let q0 = random_rotation(&mut rng, cfg.theta_init) * current[s];
+            let mut evals = 0;
+            let c = scene.local_search(s, q0, &mut evals);
+            (c, evals)
+        })
+        .collect();
+    let evaluations = results.iter().map(|r| r.1).sum();
+    let mut per_stone: Vec<TowerCandidate> = Vec::new();
+    for c in results.into_iter().filter_map(|r| r.0) {
+        match per_stone.iter_mut().find(|p| p.stone == c.stone) {
+            Some(p) if c.terms.cost < p.terms.cost => *p = c,
+            Some(_) => {}
+            None => per_stone.push(c),
+        }
+    }
+    per_stone.sort_by(|a, b| a.terms.cost.total_cmp(&b.terms.cost).then(a.stone.cmp(&b.stone)));
+    Ok(TowerPlan {
+        best: per_stone.first().cloned(),
+        per_stone,
+        evaluations,
+    })
+}
+
+/// Simulates the tower with every stone dynamic under gravity for `seconds` and returns
+/// the final poses (same order as `placed`). Used to settle a placement and to test
+/// whether the tower stands.
+pub fn simulate_tower(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    seconds: f64,
+    cfg: &TowerConfig,
+) -> Vec<Isometry3<f64>> {
+    let mut world = new_world(cfg.dt);
+    add_ground(&mut world, ground_z, cfg.friction);
+    let handles: Vec<RigidBodyHandle> = placed
+        .iter()
+        .map(|p| {
+            add_stone(
+                &mut world,
+                &inventory[p.stone].phys,
+                &p.pose,
+                RigidBodyType::Dynamic,
+                cfg.friction,
+            )
+            .0
+        })
+        .collect();
+    let steps = (seconds / cfg.dt).ceil() as usize;
+    for _ in 0..steps {
+        world.step();
+    }
+    handles
+        .iter()
+        .zip(placed)
+        .map(|(h, p)| {
+            world
+                .bodies
+                .get(*h)
+                .map(|b| iso_from_glam(b.position()))
+                .unwrap_or(p.pose)
+        })
+        .collect()
+}
+
+/// The support polygon of the top stone of `placed` on the stone below (or the ground),
+/// from the contacts of the resting configuration.
+pub fn top_support(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    cfg: &TowerConfig,
+) -> Option<SupportPolygon> {
+    let (top, rest) = placed.split_last()?;
+    let mut world = new_world(cfg.dt);
+    let ground = add_ground(&mut world, ground_z, cfg.friction);
+    let below = rest
+        .last()
+        .map(|p| {
+            add_stone(
+                &mut world,
+                &inventory[p.stone].phys,
+                &p.pose,
+                RigidBodyType::Dynamic,
+                cfg.friction,
+            )
+            .1
+        })
+        .unwrap_or(ground);
+    let (_, c) = add_stone(
+        &mut world,
+        &inventory[top.stone].phys,
+        &top.pose,
+        RigidBodyType::Dynamic,
+        cfg.friction,
+    );
+    world.detect_collisions(&(), &());
+    let pts: Vec<Point3<f64>> = contacts_between(&world, below, c, 2.0 * cfg.contact_gap)
+        .iter()
+        .map(|c| c.point)
+        .collect();
+    SupportPolygon::from_points(&pts, cfg.merge_tol, &Vector3::z())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn boxes() -> Vec<TowerStone> {
+        [
+            Vector3::new(0.12, 0.10, 0.05),
+            Vector3::new(0.10, 0.08, 0.06),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, e)| TowerStone::new(format!("box{i}"), &StoneMesh::cuboid(*e), 2700.0).unwrap())
+        .collect()
+    }
+
+    #[test]
+    fn box_on_ground_then_box_on_box() {
+        let inv = boxes();
+        let cfg = TowerConfig {
+            n_local: 2,
+            max_descent_iters: 2,
+            ..TowerConfig::default()
+        };
+        let cur = vec![UnitQuaternion::identity(); inv.len()];
+        let mut state = TowerState::new(0.0, 0.0, 0.0);
+        let plan = search_tower_pose(&inv, &[0], &cur, &state, &cfg, 7).unwrap();
+        let best = plan.best.expect("a pose on flat ground");
+        // a box lands on a face: support area is one of its face areas (≥ smallest face)
+        let faces = [0.12 * 0.10, 0.12 * 0.05, 0.10 * 0.05];
+        assert!(
+            faces.iter().any(|a| (best.terms.area - a).abs() / a < 0.1),
+            "area {}",
+            best.terms.area
+        );
+        assert!(best.terms.normal_alignment > 0.99);
+        state.placed.push(PlacedStone {
+            stone: 0,
+            pose: best.pose,
+        });
+        let settled = simulate_tower(&inv, 0.0, &state.placed, 0.5, &cfg);
+        assert!((settled[0].translation.vector - best.pose.translation.vector).norm() < 5e-3);
+        state.placed[0].pose = settled[0];
+        state.last_support = top_support(&inv, 0.0, &state.placed, &cfg);
+        assert!(state.last_support.as_ref().is_some_and(|s| s.area > 1e-3));
+        let plan2 = search_tower_pose(&inv, &[1], &cur, &state, &cfg, 8).unwrap();
+        let b2 = plan2.best.expect("a pose on the first box");
+        assert!(b2.pose.translation.z > best.pose.translation.z);
+        assert!(b2.terms.area > 1e-3);
+    }
+
+    #[test]
+    fn bad_inputs() {
+        let inv = boxes();
+        let cur = vec![UnitQuaternion::identity(); inv.len()];
+        let st = TowerState::new(0.0, 0.0, 0.0);
+        let cfg = TowerConfig::default();
+        assert!(matches!(
+            search_tower_pose(&inv, &[], &cur, &st, &cfg, 0),
+            Err(PlannerError::EmptyInventory)
+        ));
+        assert!(search_tower_pose(&inv, &[5], &cur, &st, &cfg, 0).is_err());
+        assert!(search_tower_pose(&inv, &[0], &cur[..1], &st, &cfg, 0).is_err());
+        let bad = TowerConfig {
+            dt: 0.0,
+            ..cfg
+        };
+        assert!(search_tower_pose(&inv, &[0], &cur, &st, &bad, 0).is_err());
+    }
+}

@@ -1,0 +1,325 @@
+//! Grasp detection (§4.4.2, §5.2.2): local frames from eq. (4.4), discrete
+//! rotations, the gripper pushed along its approach direction until the palm
+//! or a jaw meets the cloud, and the closing of the jaws onto the target.
+
+use crate::force_closure::Contact;
+use crate::grid::PointGrid;
+use crate::gripper::{Gripper, Jaw, Prism};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Settings of the sweep and the closing (a subset of
+/// [`crate::PlannerParams`], copied out for the hot loop).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct SweepSettings {
+    pub margin: f64,
+    pub clearance: f64,
+    pub min_depth: f64,
+    pub patch_tolerance: f64,
+}
+
+/// A grasp hypothesis at the site where it was detected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Hypothesis {
+    /// Pose of the TCP in the map frame, jaws open at `opening_angle`.
+    pub t_map_tcp: Isometry3<f64>,
+    /// Opening angle of the jaws while approaching.
+    pub opening_angle: f64,
+    /// Distance travelled along the approach direction from the start pose
+    /// (tips `margin` outside the sample point) to the final pose.
+    pub travel: f64,
+    /// Contacts of the left and right jaw after closing (map frame).
+    pub contacts: [Contact; 2],
+    /// Jaw angles at contact (left, right).
+    pub contact_angles: [f64; 2],
+    /// Index of the surface sample that generated it.
+    pub sample: usize,
+}
+
+/// Why a (sample, orientation) pair produced no hypothesis.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Reject {
+    /// The environment blocks the gripper before it encloses the target, or a
+    /// jaw would first touch a non-target point.
+    Environment,
+    /// The jaws cannot enclose target points (too shallow / empty closing region).
+    NoEnclosure,
+}
+
+/// Local frame of eq. (4.4) at `p` from the normals of the points in `ball`:
+/// columns x (out of the surface), y, z (minimal curvature axis).
+pub(crate) fn local_frame(normal_at_p: &Vector3<f64>, ball: &[Vector3<f64>]) -> Rotation3<f64> {
+    let mut m = Matrix3::zeros();
+    for n in ball {
+        m += n * n.transpose();
+    }
+    let eig = m.symmetric_eigen();
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let mut x: Vector3<f64> = eig.eigenvectors.column(idx[0]).into();
+    if x.dot(normal_at_p) < 0.0 {
+        x = -x;
+    }
+    let z0: Vector3<f64> = eig.eigenvectors.column(idx[2]).into();
+    let y = match z0.cross(&x).try_normalize(1e-9) {
+        Some(y) => y,
+        None => {
+            let a = if x.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            x.cross(&a).normalize()
+        }
+    };
+    let z = x.cross(&y);
+    Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]))
+}
+
+/// World-frame AABB of a hand-frame box `[lo, hi]` placed at (`r`, `o`).
+fn world_aabb(
+    r: &Matrix3<f64>,
+    o: &Point3<f64>,
+    lo: &Vector3<f64>,
+    hi: &Vector3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
+    let c = (lo + hi) * 0.5;
+    let h = (hi - lo) * 0.5;
+    let wc = o + r * c;
+    let wh = r.abs() * h;
+    (wc - wh, wc + wh)
+}
+
+/// Local-frame bounds (relative to the TCP at travel 0) of the gripper swept
+/// by `travel` along the approach direction.
+fn swept_bounds(bodies: &[Prism; 3], travel: f64) -> (Vector3<f64>, Vector3<f64>) {
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for b in bodies {
+        let (l, h) = b.aabb();
+        for k in 0..3 {
+            lo[k] = lo[k].min(l[k]);
+            hi[k] = hi[k].max(h[k]);
+        }
+    }
+    lo.x -= travel;
+    (lo, hi)
+}
+
+/// Smallest travel at which any body meets any of `pts` (TCP frame at the
+/// start pose), or infinity.
+#[inline]
+fn first_entry(bodies: &[Prism; 3], pts: &[(Point3<f64>, bool)]) -> (f64, bool) {
+    let mut best = f64::INFINITY;
+    let mut target = false;
+    for (q, is_t) in pts {
+        for b in bodies {
+            if let Some(t) = b.entry_along_x(q)
+                && t < best
+            {
+                best = t;
+                target = *is_t;
+            }
+        }
+    }
+    (best, target)
+}
+
+/// Closing of one jaw about its pivot from `theta` towards the closed angle:
+/// the first hit point patch, in TCP coordinates of the final pose.
+fn close_jaw(
+    g: &Gripper,
+    jaw: Jaw,
+    theta: f64,
+    pts: &[(Point3<f64>, bool)],
+    shift: f64,
+    tol: f64,
+) -> Option<(Point3<f64>, f64, bool)> {
+    let p = g.params();
+    let pv = g.pivot(jaw);
+    let s = jaw.sign();
+    let hw = p.jaw_width / 2.0;
+    let lmin = g.min_opening_angle();
+    let mut best = f64::NEG_INFINITY;
+    let polar = |q: &Point3<f64>| -> Option<(f64, f64)> {
+        let qx = q.x - shift;
+        if q.z.abs() > hw {
+            return None;
+        }
+        let dx = qx - pv.x;
+        let dy = s * (q.y - pv.y);
+        let r = (dx * dx + dy * dy).sqrt();
+        if r > p.jaw_length || r < 1e-9 {
+            return None;
+        }
+        let phi = dy.atan2(-dx);
+        (phi <= theta + 1e-9 && phi >= lmin).then_some((phi, r))
+    };
+    for (q, _) in pts {
+        if let Some((phi, _)) = polar(q)
+            && phi > best
+        {
+            best = phi;
+        }
+    }
+    if !best.is_finite() {
+        return None;
+    }
+    let mut sum = Vector3::zeros();
+    let mut n = 0usize;
+    let mut clean = true;
+    for (q, is_t) in pts {
+        if let Some((phi, r)) = polar(q)
+            && (best - phi) * r <= tol
+        {
+            sum += Vector3::new(q.x - shift, q.y, q.z);
+            n += 1;
+            clean &= *is_t;
+        }
+    }
+    Some((Point3::from(sum / n as f64), best, clean))
+}
+
+/// Tries one hand orientation `rot` at sample point `p` with every opening
+/// angle; returns the deepest valid hypothesis.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn try_orientation(
+    g: &Gripper,
+    grid: &PointGrid,
+    n_target: u32,
+    p: &Point3<f64>,
+    rot: &Rotation3<f64>,
+    openings: &[f64],
+    set: &SweepSettings,
+    buf: &mut Vec<(Point3<f64>, bool)>,
+    sample: usize,
+) -> Result<Hypothesis, Reject> {
+    let gp = g.params();
+    let r = rot.matrix();
+    // Gather once for the widest opening and the longest stroke.
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for &th in openings {
+        let s0 = set.margin - g.tip_x(th);
+        let tmax = set.margin + gp.jaw_length * th.cos();
+        let (l, h) = swept_bounds(&g.bodies(th), tmax);
+        for k in 0..3 {
+            lo[k] = lo[k].min(l[k] + if k == 0 { s0 } else { 0.0 });
+            hi[k] = hi[k].max(h[k] + if k == 0 { s0 } else { 0.0 });
+        }
+    }
+    let (wlo, whi) = world_aabb(r, p, &lo, &hi);
+    buf.clear();
+    let rt = r.transpose();
+    grid.for_each_in_box(&wlo, &whi, |id, w| {
+        let q = rt * (w - p);
+        if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
+            buf.push((Point3::from(q), id < n_target));
+        }
+    });
+
+    let mut best: Option<Hypothesis> = None;
+    let mut env_blocked = false;
+    let mut shifted: Vec<(Point3<f64>, bool)> = Vec::with_capacity(buf.len());
+    for &th in openings {
+        let s0 = set.margin - g.tip_x(th);
+        let tmax = set.margin + gp.jaw_length * th.cos();
+        shifted.clear();
+        shifted.extend(buf.iter().map(|(q, t)| (Point3::new(q.x - s0, q.y, q.z), *t)));
+        let bodies = g.bodies(th);
+        let (entry, hit_target) = first_entry(&bodies, &shifted);
+        let travel = (entry - set.clearance).min(tmax);
+        if travel < set.margin + set.min_depth {
+            if entry.is_finite() && !hit_target {
+                env_blocked = true;
+            }
+            continue;
+        }
+        if best.as_ref().is_some_and(|b| b.travel >= travel) {
+            continue;
+        }
+        // Close both jaws at the final pose (TCP moved by -travel along x,
+        // i.e. points shifted by +travel).
+        let left = close_jaw(g, Jaw::Left, th, &shifted, -travel, set.patch_tolerance);
+        let right = close_jaw(g, Jaw::Right, th, &shifted, -travel, set.patch_tolerance);
+        let (Some(l), Some(rr)) = (left, right) else {
+            continue;
+        };
+        if !(l.2 && rr.2) {
+            env_blocked = true;
+            continue;
+        }
+        let tcp_local = Vector3::new(s0 - travel, 0.0, 0.0);
+        let tcp_world = p + r * tcp_local;
+        let iso = Isometry3::from_parts(
+            Translation3::from(tcp_world.coords),
+            UnitQuaternion::from_rotation_matrix(rot),
+        );
+        let mk = |c: (Point3<f64>, f64, bool), jaw: Jaw| Contact {
+            point: iso * c.0,
+            normal: iso.rotation * g.jaw_push_direction(jaw, c.1),
+        };
+        best = Some(Hypothesis {
+            t_map_tcp: iso,
+            opening_angle: th,
+            travel,
+            contacts: [mk(l, Jaw::Left), mk(rr, Jaw::Right)],
+            contact_angles: [l.1, rr.1],
+            sample,
+        });
+    }
+    match best {
+        Some(h) => Ok(h),
+        None if env_blocked => Err(Reject::Environment),
+        None => Err(Reject::NoEnclosure),
+    }
+}
+
+/// Whether the gripper, open at `theta`, can move from `travel` behind
+/// `t_map_tcp` (along `+x` of the TCP) to `t_map_tcp` without any point of
+/// `grid` entering palm or jaws. The stroke is `travel` long.
+pub fn stroke_is_free(
+    g: &Gripper,
+    grid: &PointGrid,
+    t_map_tcp: &Isometry3<f64>,
+    theta: f64,
+    travel: f64,
+) -> bool {
+    let bodies = g.bodies(theta);
+    let (lo, hi) = swept_bounds(&bodies, travel);
+    // Start pose: TCP at +travel along x of the final pose.
+    let lo_s = Vector3::new(lo.x + travel, lo.y, lo.z);
+    let hi_s = Vector3::new(hi.x + travel, hi.y, hi.z);
+    let r = t_map_tcp.rotation.to_rotation_matrix();
+    let o = Point3::from(t_map_tcp.translation.vector);
+    let (wlo, whi) = world_aabb(r.matrix(), &o, &lo_s, &hi_s);
+    let rt = r.matrix().transpose();
+    let mut free = true;
+    grid.for_each_in_box(&wlo, &whi, |_, w| {
+        if !free {
+            return;
+        }
+        let q = rt * (w - o);
+        let qs = Point3::new(q.x - travel, q.y, q.z);
+        for b in &bodies {
+            if let Some(t) = b.entry_along_x(&qs)
+                && t <= travel
+            {
+                free = false;
+                return;
+            }
+        }
+    });
+    free
+}
+
+/// Whether any point of `pts` lies inside palm or jaws at `t_map_tcp`.
+pub fn pose_collides(
+    g: &Gripper,
+    pts: &[Point3<f64>],
+    t_map_tcp: &Isometry3<f64>,
+    theta: f64,
+) -> bool {
+    let inv = t_map_tcp.inverse();
+    let bodies = g.bodies(theta);
+    pts.iter().any(|w| {
+        let q = inv * w;
+        bodies.iter().any(|b| b.contains(&q))
+    })
+}

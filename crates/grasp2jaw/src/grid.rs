@@ -1,0 +1,165 @@
+//! A uniform-grid point index (compressed row storage) for box queries.
+
+use nalgebra::Point3;
+
+/// Points bucketed into cubic cells; the points of one cell are contiguous.
+#[derive(Debug, Clone)]
+pub struct PointGrid {
+    origin: Point3<f64>,
+    cell: f64,
+    dims: [usize; 3],
+    starts: Vec<u32>,
+    points: Vec<Point3<f64>>,
+    ids: Vec<u32>,
+}
+
+impl PointGrid {
+    /// Builds the grid; `cell` must be > 0 (callers validate).
+    pub fn new(points: &[Point3<f64>], cell: f64) -> Self {
+        let mut lo = Point3::new(f64::INFINITY, f64::INFINITY, f64::INFINITY);
+        let mut hi = Point3::new(f64::NEG_INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for p in points {
+            for k in 0..3 {
+                lo[k] = lo[k].min(p[k]);
+                hi[k] = hi[k].max(p[k]);
+            }
+        }
+        if points.is_empty() {
+            lo = Point3::origin();
+            hi = Point3::origin();
+        }
+        let mut dims = [1usize; 3];
+        for k in 0..3 {
+            dims[k] = (((hi[k] - lo[k]) / cell).floor() as usize + 1).clamp(1, 1 << 10);
+        }
+        let cell_eff = (0..3)
+            .map(|k| (hi[k] - lo[k]) / dims[k] as f64)
+            .fold(cell, f64::max)
+            * (1.0 + 1e-12)
+            + 1e-12;
+        let n_cells = dims[0] * dims[1] * dims[2];
+        let mut g = Self {
+            origin: lo,
+            cell: cell_eff,
+            dims,
+            starts: vec![0; n_cells + 1],
+            points: Vec::with_capacity(points.len()),
+            ids: Vec::with_capacity(points.len()),
+        };
+        let keys: Vec<usize> = points.iter().map(|p| g.key(p)).collect();
+        for &k in &keys {
+            g.starts[k + 1] += 1;
+        }
+        for i in 0..n_cells {
+            g.starts[i + 1] += g.starts[i];
+        }
+        let mut fill = g.starts.clone();
+        g.points = vec![Point3::origin(); points.len()];
+        g.ids = vec![0; points.len()];
+        for (i, &k) in keys.iter().enumerate() {
+            let slot = fill[k] as usize;
+            g.points[slot] = points[i];
+            g.ids[slot] = i as u32;
+            fill[k] += 1;
+        }
+        g
+    }
+
+    fn coord(&self, p: f64, k: usize) -> usize {
+        (((p - self.origin[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
+    }
+
+    fn key(&self, p: &Point3<f64>) -> usize {
+        let i = self.coord(p.x, 0);
+        let j = self.coord(p.y, 1);
+        let k = self.coord(p.z, 2);
+        (k * self.dims[1] + j) * self.dims[0] + i
+    }
+
+    /// Number of indexed points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// Whether the grid is empty.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// Calls `f(original_index, point)` for every point in cells overlapping
+    /// the box `[lo, hi]` (a superset of the points inside it).
+    pub fn for_each_in_box(
+        &self,
+        lo: &Point3<f64>,
+        hi: &Point3<f64>,
+        mut f: impl FnMut(u32, &Point3<f64>),
+    ) {
+        if self.points.is_empty() {
+            return;
+        }
+        for k in 0..3 {
+            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
+                return;
+            }
+        }
+        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
+        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
+        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
+        for k in k0..=k1 {
+            for j in j0..=j1 {
+                let row = (k * self.dims[1] + j) * self.dims[0];
+                let a = self.starts[row + i0] as usize;
+                let b = self.starts[row + i1 + 1] as usize;
+                for s in a..b {
+                    f(self.ids[s], &self.points[s]);
+                }
+            }
+        }
+    }
+
+    /// Whether any point lies within `r` of `p`.
+    pub fn any_within(&self, p: &Point3<f64>, r: f64) -> bool {
+        let d = nalgebra::Vector3::repeat(r);
+        let mut found = false;
+        let r2 = r * r;
+        self.for_each_in_box(&(p - d), &(p + d), |_, q| {
+            if !found && (q - p).norm_squared() <= r2 {
+                found = true;
+            }
+        });
+        found
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_query_is_a_superset_and_complete() {
+        let pts: Vec<_> = (0..1000)
+            .map(|i| {
+                let f = i as f64;
+                Point3::new((f * 0.37).sin() * 2.0, (f * 0.11).cos() * 2.0, (f * 0.05).sin())
+            })
+            .collect();
+        let g = PointGrid::new(&pts, 0.3);
+        let lo = Point3::new(-0.5, -0.2, -0.3);
+        let hi = Point3::new(0.7, 1.1, 0.4);
+        let mut got = Vec::new();
+        g.for_each_in_box(&lo, &hi, |i, p| {
+            if (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]) {
+                got.push(i)
+            }
+        });
+        got.sort();
+        let want: Vec<u32> = (0..1000u32)
+            .filter(|&i| {
+                let p = pts[i as usize];
+                (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k])
+            })
+            .collect();
+        assert_eq!(got, want);
+        assert!(g.any_within(&pts[5], 1e-9));
+    }
+}

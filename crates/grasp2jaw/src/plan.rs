@@ -1,0 +1,614 @@
+//! The full planner: planning cloud at the place, detection, force closure,
+//! collision at the pick, and the ranking cascade (§4.4.3, §5.2.3).
+
+use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
+use crate::detect::{Hypothesis, Reject, SweepSettings, local_frame, stroke_is_free, try_orientation};
+use crate::error::{GraspError, Result, non_negative, positive};
+use crate::force_closure::{
+    Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, primitive_wrenches,
+};
+use crate::grid::PointGrid;
+use crate::gripper::Gripper;
+use crate::object::ObjectModel;
+use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
+use rand::SeedableRng;
+use rand::seq::index::sample as sample_indices;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::time::Instant;
+
+/// Planner parameters (one flat struct; `Default` = dissertation values where
+/// it gives them, HEAP-scale choices otherwise — see the field docs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannerParams {
+    /// Surface samples on the target (dissertation: 2000).
+    pub num_samples: usize,
+    /// Rotations about the local `y` axis, rad (with `rot_z_angles`:
+    /// 2 × 5 = 10 orientations per sample, as in the dissertation).
+    pub rot_y_angles: Vec<f64>,
+    /// Rotations about the local `z` axis, rad.
+    pub rot_z_angles: Vec<f64>,
+    /// Opening angles tried, as fractions of the maximum aperture.
+    pub opening_fractions: Vec<f64>,
+    /// Radius of the r-ball of eq. (4.4), m.
+    pub normal_radius: f64,
+    /// The stroke starts with the jaw tips this far outside the sample, m.
+    pub approach_margin: f64,
+    /// The gripper stops this far before the first contact, m.
+    pub clearance: f64,
+    /// Jaw tips must pass the sample point by at least this much, m.
+    pub min_depth: f64,
+    /// Points within this arc distance of the first contact form the patch, m.
+    pub patch_tolerance: f64,
+    /// Friction pyramid edges.
+    pub cone_edges: usize,
+    /// Alignment stage keeps this fraction ... (0.5)
+    pub align_keep_fraction: f64,
+    /// ... but at least this many (40).
+    pub align_keep_min: usize,
+    /// Enclosing stage keeps this fraction ... (0.5)
+    pub enc_keep_fraction: f64,
+    /// ... but at least this many (20).
+    pub enc_keep_min: usize,
+    /// Cell edge of the point index used for collision queries, m.
+    pub grid_cell: f64,
+    /// Evaluate hypotheses in parallel with rayon.
+    pub parallel: bool,
+    /// Compute the Ferrari–Canny ε for every feasible grasp.
+    pub compute_epsilon: bool,
+    /// Seed of the sample selection.
+    pub seed: u64,
+    /// Planning-cloud parameters.
+    pub cloud: CloudParams,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        let d = std::f64::consts::PI / 180.0;
+        Self {
+            num_samples: 2000,
+            rot_y_angles: vec![0.0, 45.0 * d],
+            rot_z_angles: vec![-60.0 * d, -30.0 * d, 0.0, 30.0 * d, 60.0 * d],
+            opening_fractions: vec![1.0, 0.8, 0.6],
+            normal_radius: 0.1,
+            approach_margin: 0.05,
+            clearance: 0.01,
+            min_depth: 0.05,
+            patch_tolerance: 0.02,
+            cone_edges: 4,
+            align_keep_fraction: 0.5,
+            align_keep_min: 40,
+            enc_keep_fraction: 0.5,
+            enc_keep_min: 20,
+            grid_cell: 0.15,
+            parallel: true,
+            compute_epsilon: true,
+            seed: 0,
+            cloud: CloudParams::default(),
+        }
+    }
+}
+
+impl PlannerParams {
+    /// Defaults scaled for the 10 cm small-arm gripper (hand-sized stones).
+    pub fn small_arm() -> Self {
+        Self {
+            normal_radius: 0.01,
+            approach_margin: 0.005,
+            clearance: 0.001,
+            min_depth: 0.005,
+            patch_tolerance: 0.002,
+            grid_cell: 0.015,
+            cloud: CloudParams {
+                voxel_size: 0.003,
+                ray_radius: 0.005,
+                ..CloudParams::default()
+            },
+            ..Self::default()
+        }
+    }
+
+    /// Checks every field.
+    ///
+    /// # Errors
+    /// Zero samples, empty angle lists, non-finite angles, fractions outside
+    /// `(0, 1]`, non-positive lengths, keep fractions outside `(0, 1]`.
+    pub fn validate(&self) -> Result<()> {
+        if self.num_samples == 0 {
+            return Err(GraspError::InvalidParameter {
+                name: "num_samples",
+                value: 0.0,
+                reason: "must be > 0",
+            });
+        }
+        for (name, v) in [
+            ("rot_y_angles", &self.rot_y_angles),
+            ("rot_z_angles", &self.rot_z_angles),
+        ] {
+            if v.is_empty() || v.iter().any(|a| !a.is_finite()) {
+                return Err(GraspError::InvalidParameter {
+                    name,
+                    value: v.len() as f64,
+                    reason: "must be a non-empty list of finite angles",
+                });
+            }
+        }
+        if self.opening_fractions.is_empty()
+            || self
+                .opening_fractions
+                .iter()
+                .any(|f| !(f.is_finite() && *f > 0.0 && *f <= 1.0))
+        {
+            return Err(GraspError::InvalidParameter {
+                name: "opening_fractions",
+                value: self.opening_fractions.len() as f64,
+                reason: "must be a non-empty list of values in (0, 1]",
+            });
+        }
+        positive("normal_radius", self.normal_radius)?;
+        non_negative("approach_margin", self.approach_margin)?;
+        non_negative("clearance", self.clearance)?;
+        non_negative("min_depth", self.min_depth)?;
+        non_negative("patch_tolerance", self.patch_tolerance)?;
+        positive("grid_cell", self.grid_cell)?;
+        for (name, f) in [
+            ("align_keep_fraction", self.align_keep_fraction),
+            ("enc_keep_fraction", self.enc_keep_fraction),
+        ] {
+            if !(f.is_finite() && f > 0.0 && f <= 1.0) {
+                return Err(GraspError::InvalidParameter {
+                    name,
+                    value: f,
+                    reason: "must be in (0, 1]",
+                });
+            }
+        }
+        if self.cone_edges < 3 {
+            return Err(GraspError::InvalidParameter {
+                name: "cone_edges",
+                value: self.cone_edges as f64,
+                reason: "need at least 3",
+            });
+        }
+        self.cloud.validate()
+    }
+}
+
+/// Why no feasible grasp was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
+pub enum NoGraspReason {
+    /// No sample produced a gripper pose whose jaws enclose the target (e.g.
+    /// the object is larger than the aperture everywhere).
+    NoHypotheses,
+    /// Poses enclosing the target exist, but every one collides with the
+    /// environment at the place (or would touch a non-target point).
+    AllCollideAtPlace,
+    /// Hypotheses exist but none is force closure.
+    NoneForceClosure,
+    /// Force-closure grasps exist but all collide at the pick site: the
+    /// caller should reorient the object (§5.3).
+    AllCollideAtPick,
+}
+
+/// The three costs of the ranking cascade.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GraspCosts {
+    /// Eq. (5.1): angle between `n_place,des` and the approach direction, rad.
+    pub align: f64,
+    /// Eq. (4.6): `r_CoMᵀ n_app`, m.
+    pub enclosing: f64,
+    /// Eq. (4.7): distance of the centroid from the approach line, m.
+    pub distance: f64,
+}
+
+/// One feasible grasp with its rank data.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RankedGrasp {
+    /// 0 = best.
+    pub rank: usize,
+    /// Last cascade stage the grasp survived (1 = alignment only, 3 = all).
+    pub stage: u8,
+    /// TCP pose at the place, jaws open.
+    pub t_map_tcp_place: Isometry3<f64>,
+    /// TCP pose at the pick, jaws open.
+    pub t_map_tcp_pick: Isometry3<f64>,
+    /// Opening angle while approaching, rad.
+    pub opening_angle: f64,
+    /// Aperture while approaching, m.
+    pub aperture: f64,
+    /// Length of the approach stroke, m.
+    pub travel: f64,
+    /// Contacts at the place (map frame).
+    pub contacts_place: [Contact; 2],
+    /// Approach direction at the place (unit).
+    pub approach_place: Vector3<f64>,
+    /// Ranking costs.
+    pub costs: GraspCosts,
+    /// Ferrari–Canny ε (0 if not computed).
+    pub epsilon: f64,
+    /// Force-closure LP margin.
+    pub lp_margin: f64,
+}
+
+/// Counts per stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PlanStats {
+    /// Surface samples used.
+    pub samples: usize,
+    /// (sample, orientation) pairs evaluated.
+    pub orientations: usize,
+    /// Hypotheses detected.
+    pub hypotheses: usize,
+    /// Pairs rejected by the environment at the place.
+    pub blocked_at_place: usize,
+    /// Hypotheses passing the antipodal pre-filter.
+    pub antipodal: usize,
+    /// Hypotheses passing the LP force-closure test.
+    pub force_closure: usize,
+    /// Force-closure hypotheses collision-free at the pick.
+    pub free_at_pick: usize,
+    /// Planning-cloud environment points at the place.
+    pub place_env_points: usize,
+    /// Target points at the place.
+    pub target_points: usize,
+    /// Environment points at the pick.
+    pub pick_env_points: usize,
+}
+
+/// Wall-clock time per stage, s.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimings {
+    /// Planning clouds (place and pick).
+    pub cloud: f64,
+    /// Sampling and detection of hypotheses.
+    pub sampling: f64,
+    /// Antipodal filter and LP.
+    pub force_closure: f64,
+    /// Collision at the pick.
+    pub collision: f64,
+    /// Costs, cascade, ε.
+    pub ranking: f64,
+    /// Everything.
+    pub total: f64,
+}
+
+/// Result of [`plan_grasps`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GraspPlan {
+    /// Feasible grasps, best first (full list for fall-back after a slip).
+    pub grasps: Vec<RankedGrasp>,
+    /// Set iff `grasps` is empty.
+    pub no_grasp: Option<NoGraspReason>,
+    /// Desired placement direction used for the alignment cost.
+    pub placement_direction: Vector3<f64>,
+    /// Counts.
+    pub stats: PlanStats,
+    /// Timing breakdown.
+    pub timings: StageTimings,
+}
+
+/// What to plan for: the object, and the pick and place sites.
+#[derive(Debug, Clone, Copy)]
+pub struct PlanRequest<'a> {
+    /// The object model (mesh, closed).
+    pub object: &'a ObjectModel,
+    /// Pick site (object at its current pose).
+    pub pick: SiteInputs<'a>,
+    /// Place site (object at its desired pose).
+    pub place: SiteInputs<'a>,
+}
+
+/// Hypotheses detected on a planning cloud, with reject counts.
+#[derive(Debug, Clone)]
+pub struct Detection {
+    /// Detected hypotheses.
+    pub hypotheses: Vec<Hypothesis>,
+    /// (sample, orientation) pairs tried.
+    pub tried: usize,
+    /// Pairs rejected because of the environment.
+    pub blocked: usize,
+    /// Samples used.
+    pub samples: usize,
+}
+
+/// Runs grasp detection on a planning cloud (§4.4.2): samples only on the
+/// target, frames from eq. (4.4), all rotations and opening angles.
+///
+/// # Errors
+/// Invalid parameters; a cloud with fewer than 3 target points.
+pub fn detect_hypotheses(
+    gripper: &Gripper,
+    params: &PlannerParams,
+    cloud: &PlanningCloud,
+) -> Result<Detection> {
+    params.validate()?;
+    let nt = cloud.target_points.len();
+    if nt < 3 {
+        return Err(GraspError::InvalidCloud {
+            name: "target_points",
+            reason: format!("need at least 3 target points, got {nt}"),
+        });
+    }
+    let mut all = cloud.target_points.clone();
+    all.extend_from_slice(&cloud.env_points);
+    let grid = PointGrid::new(&all, params.grid_cell);
+    let tgrid = PointGrid::new(&cloud.target_points, params.normal_radius.max(1e-6));
+    let mut rng = ChaCha8Rng::seed_from_u64(params.seed);
+    let mut samples: Vec<usize> = if params.num_samples >= nt {
+        (0..nt).collect()
+    } else {
+        sample_indices(&mut rng, nt, params.num_samples).into_vec()
+    };
+    samples.sort_unstable();
+    let openings: Vec<f64> = params
+        .opening_fractions
+        .iter()
+        .map(|f| gripper.opening_angle_for_aperture(f * gripper.max_aperture()))
+        .collect();
+    let rots: Vec<Rotation3<f64>> = params
+        .rot_y_angles
+        .iter()
+        .flat_map(|&ay| {
+            params.rot_z_angles.iter().map(move |&az| {
+                Rotation3::from_axis_angle(&Vector3::y_axis(), ay)
+                    * Rotation3::from_axis_angle(&Vector3::z_axis(), az)
+            })
+        })
+        .collect();
+    let set = SweepSettings {
+        margin: params.approach_margin,
+        clearance: params.clearance,
+        min_depth: params.min_depth,
+        patch_tolerance: params.patch_tolerance,
+    };
+    let r2 = params.normal_radius * params.normal_radius;
+    let per_sample = |buf: &mut Vec<(Point3<f64>, bool)>, &si: &usize| {
+        let p = cloud.target_points[si];
+        let mut ball = Vec::new();
+        let d = Vector3::repeat(params.normal_radius);
+        tgrid.for_each_in_box(&(p - d), &(p + d), |id, q| {
+            if (q - p).norm_squared() <= r2 {
+                ball.push(cloud.target_normals[id as usize]);
+            }
+        });
+        let frame = local_frame(&cloud.target_normals[si], &ball);
+        let mut out = Vec::new();
+        let mut blocked = 0usize;
+        for r in &rots {
+            let rot = frame * r;
+            match try_orientation(gripper, &grid, nt as u32, &p, &rot, &openings, &set, buf, si) {
+                Ok(h) => out.push(h),
+                Err(Reject::Environment) => blocked += 1,
+                Err(Reject::NoEnclosure) => {}
+            }
+        }
+        (out, blocked)
+    };
+    let results: Vec<(Vec<Hypothesis>, usize)> = if params.parallel {
+        samples
+            .par_iter()
+            .map_init(Vec::new, per_sample)
+            .collect()
+    } else {
+        let mut buf = Vec::new();
+        samples.iter().map(|s| per_sample(&mut buf, s)).collect()
+    };
+    let blocked = results.iter().map(|r| r.1).sum();
+    let hypotheses = results.into_iter().flat_map(|r| r.0).collect();
+    Ok(Detection {
+        hypotheses,
+        tried: samples.len() * rots.len(),
+        blocked,
+        samples: samples.len(),
+    })
+}
+
+fn keep_best<T>(v: &mut Vec<T>, fraction: f64, min: usize, key: impl Fn(&T) -> f64) -> Vec<T> {
+    v.sort_by(|a, b| key(a).total_cmp(&key(b)));
+    let keep = ((v.len() as f64 * fraction).ceil() as usize).max(min).min(v.len());
+    v.split_off(keep)
+}
+
+fn map_par<T: Sync, U: Send>(parallel: bool, v: &[T], f: impl Fn(&T) -> U + Sync + Send) -> Vec<U> {
+    if parallel {
+        v.par_iter().map(f).collect()
+    } else {
+        v.iter().map(f).collect()
+    }
+}
+
+/// Plans grasps that are collision-free at the place and at the pick and force
+/// closure, ranked by the cost cascade.
+///
+/// # Errors
+/// Invalid parameters, clouds or poses (see [`GraspError`]).
+pub fn plan_grasps(
+    gripper: &Gripper,
+    params: &PlannerParams,
+    req: &PlanRequest<'_>,
+) -> Result<GraspPlan> {
+    params.validate()?;
+    let t0 = Instant::now();
+    let mut timings = StageTimings::default();
+    let mut stats = PlanStats::default();
+    let obj = req.object;
+
+    let place = build_cloud_inner(obj, &req.place, gripper.max_aperture(), &params.cloud, true)?;
+    let pick_params = CloudParams {
+        constraint_plane: false,
+        ..params.cloud.clone()
+    };
+    let pick = build_cloud_inner(obj, &req.pick, gripper.max_aperture(), &pick_params, false)?;
+    stats.place_env_points = place.env_points.len();
+    stats.target_points = place.target_points.len();
+    stats.pick_env_points = pick.env_points.len();
+    timings.cloud = t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let det = detect_hypotheses(gripper, params, &place)?;
+    stats.samples = det.samples;
+    stats.orientations = det.tried;
+    stats.hypotheses = det.hypotheses.len();
+    stats.blocked_at_place = det.blocked;
+    timings.sampling = t1.elapsed().as_secs_f64();
+
+    let finish = |grasps: Vec<RankedGrasp>,
+                  reason: Option<NoGraspReason>,
+                  stats: PlanStats,
+                  mut timings: StageTimings| {
+        timings.total = t0.elapsed().as_secs_f64();
+        GraspPlan {
+            grasps,
+            no_grasp: reason,
+            placement_direction: place.placement_direction,
+            stats,
+            timings,
+        }
+    };
+    if det.hypotheses.is_empty() {
+        let reason = if det.blocked > 0 {
+            NoGraspReason::AllCollideAtPlace
+        } else {
+            NoGraspReason::NoHypotheses
+        };
+        return Ok(finish(Vec::new(), Some(reason), stats, timings));
+    }
+
+    // Force closure: antipodal pre-filter, then the LP.
+    let t2 = Instant::now();
+    let gp = gripper.params();
+    let model = FrictionModel {
+        mu: gp.friction,
+        torsional_length: gp.torsional_friction_length,
+        cone_edges: params.cone_edges,
+    };
+    let centroid = place.centroid;
+    let lc = obj.char_length();
+    let anti: Vec<&Hypothesis> = det
+        .hypotheses
+        .iter()
+        .filter(|h| is_antipodal(&h.contacts[0], &h.contacts[1], gp.friction))
+        .collect();
+    stats.antipodal = anti.len();
+    let fc: Vec<Result<Option<(&Hypothesis, f64)>>> = map_par(params.parallel, &anti, |h| {
+        let w = primitive_wrenches(&h.contacts, &centroid, lc, &model)?;
+        let t = force_closure_lp(&w)?;
+        Ok(t.force_closure.then_some((*h, t.margin)))
+    });
+    let mut fc_ok = Vec::new();
+    for r in fc {
+        if let Some(x) = r? {
+            fc_ok.push(x);
+        }
+    }
+    stats.force_closure = fc_ok.len();
+    timings.force_closure = t2.elapsed().as_secs_f64();
+    if fc_ok.is_empty() {
+        return Ok(finish(
+            Vec::new(),
+            Some(NoGraspReason::NoneForceClosure),
+            stats,
+            timings,
+        ));
+    }
+
+    // Collision at the pick site.
+    let t3 = Instant::now();
+    let t_pick_place: Isometry3<f64> = req.pick.t_map_object * req.place.t_map_object.inverse();
+    let pick_grid = PointGrid::new(&pick.env_points, params.grid_cell);
+    let free: Vec<Option<(&Hypothesis, f64, Isometry3<f64>)>> =
+        map_par(params.parallel, &fc_ok, |(h, m)| {
+            let pose = t_pick_place * h.t_map_tcp;
+            stroke_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.travel)
+                .then_some((*h, *m, pose))
+        });
+    let free: Vec<_> = free.into_iter().flatten().collect();
+    stats.free_at_pick = free.len();
+    timings.collision = t3.elapsed().as_secs_f64();
+    if free.is_empty() {
+        return Ok(finish(
+            Vec::new(),
+            Some(NoGraspReason::AllCollideAtPick),
+            stats,
+            timings,
+        ));
+    }
+
+    // Ranking cascade.
+    let t4 = Instant::now();
+    let n_place = place.placement_direction;
+    let palm = gripper.palm_center();
+    let mut cands: Vec<RankedGrasp> = free
+        .into_iter()
+        .map(|(h, m, pick_pose)| {
+            let n_app: Vector3<f64> = -(h.t_map_tcp.rotation * Vector3::x());
+            let r = centroid - h.t_map_tcp * palm;
+            RankedGrasp {
+                rank: 0,
+                stage: 1,
+                t_map_tcp_place: h.t_map_tcp,
+                t_map_tcp_pick: pick_pose,
+                opening_angle: h.opening_angle,
+                aperture: gripper.aperture(h.opening_angle),
+                travel: h.travel,
+                contacts_place: h.contacts,
+                approach_place: n_app,
+                costs: GraspCosts {
+                    align: n_place.dot(&n_app).clamp(-1.0, 1.0).acos(),
+                    enclosing: r.dot(&n_app),
+                    distance: r.cross(&n_app).norm(),
+                },
+                epsilon: 0.0,
+                lp_margin: m,
+            }
+        })
+        .collect();
+    let out1 = keep_best(
+        &mut cands,
+        params.align_keep_fraction,
+        params.align_keep_min,
+        |g| g.costs.align,
+    );
+    let out2 = keep_best(&mut cands, params.enc_keep_fraction, params.enc_keep_min, |g| {
+        g.costs.enclosing
+    });
+    cands.sort_by(|a, b| a.costs.distance.total_cmp(&b.costs.distance));
+    for g in cands.iter_mut() {
+        g.stage = 3;
+    }
+    let mut ranked = cands;
+    ranked.extend(out2.into_iter().map(|mut g| {
+        g.stage = 2;
+        g
+    }));
+    ranked.extend(out1);
+    for (i, g) in ranked.iter_mut().enumerate() {
+        g.rank = i;
+    }
+    if params.compute_epsilon {
+        let eps: Vec<Result<f64>> = map_par(params.parallel, &ranked, |g| {
+            epsilon_quality(&primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?)
+        });
+        for (g, e) in ranked.iter_mut().zip(eps) {
+            g.epsilon = e?;
+        }
+    }
+    timings.ranking = t4.elapsed().as_secs_f64();
+    Ok(finish(ranked, None, stats, timings))
+}
+
+/// Re-exported for callers that want the pick cloud themselves.
+pub fn pick_site_points(
+    object: &ObjectModel,
+    site: &SiteInputs<'_>,
+    max_aperture: f64,
+    params: &CloudParams,
+) -> Result<Vec<Point3<f64>>> {
+    let p = CloudParams {
+        constraint_plane: false,
+        ..params.clone()
+    };
+    Ok(build_cloud_inner(object, site, max_aperture, &p, false)?.env_points)
+}

@@ -1,0 +1,156 @@
+//! Self-filter: remove scan points that lie on the machine (dissertation §4.3.2, step 1).
+//!
+//! The links are approximated by the boxes, cylinders and spheres of the URDF collision
+//! tags. For a joint state the primitives are placed in the world once; each point is then
+//! rejected against a world AABB of the whole machine, then against per-primitive bounding
+//! spheres, and only then tested exactly (primitive inflated by the margin).
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+use crate::error::{HeapError, Result};
+use crate::kinematics::Data;
+use crate::model::{Model, Shape};
+
+#[derive(Debug, Clone, Copy)]
+struct Placed {
+    center: Vector3<f64>,
+    r2: f64,
+    rot_t: Matrix3<f64>,
+    half: Vector3<f64>,
+    kind: u8, // 0 box, 1 cylinder, 2 sphere
+}
+
+/// Primitives of the machine placed for one joint state, with a margin.
+#[derive(Debug, Clone)]
+pub struct SelfFilter {
+    placed: Vec<Placed>,
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+    margin: f64,
+}
+
+impl SelfFilter {
+    /// Place every collision primitive of `model` with the link poses of `data` (run
+    /// [`crate::forward_kinematics`] first), inflated by `margin` (m).
+    ///
+    /// # Errors
+    /// [`HeapError::InvalidParameter`] for a negative or non-finite margin;
+    /// [`HeapError::DataMismatch`] for a `data` of another model.
+    pub fn new(model: &Model, data: &Data, margin: f64) -> Result<SelfFilter> {
+        if !(margin.is_finite() && margin >= 0.0) {
+            return Err(HeapError::InvalidParameter {
+                name: "margin",
+                reason: format!("{margin} must be finite and >= 0"),
+            });
+        }
+        if data.link_poses.len() != model.links.len() {
+            return Err(HeapError::DataMismatch {
+                model_links: model.links.len(),
+                data_links: data.link_poses.len(),
+            });
+        }
+        let mut placed = Vec::new();
+        let mut lo = Vector3::repeat(f64::INFINITY);
+        let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+        for (li, link) in model.links.iter().enumerate() {
+            for s in &link.shapes {
+                let pose = data.link_poses[li] * s.origin;
+                let rot = pose.rotation.to_rotation_matrix().into_inner();
+                let m = Vector3::repeat(margin);
+                let (half, kind, extent) = match s.shape {
+                    Shape::Box { half_extents } => {
+                        let h = half_extents + m;
+                        // world AABB half-size of a rotated box
+                        let e = rot.abs() * h;
+                        (h, 0u8, e)
+                    }
+                    Shape::Cylinder {
+                        radius,
+                        half_length,
+                    } => {
+                        let h = Vector3::new(radius + margin, radius + margin, half_length + margin);
+                        (h, 1, rot.abs() * h)
+                    }
+                    Shape::Sphere { radius } => {
+                        let r = radius + margin;
+                        (Vector3::repeat(r), 2, Vector3::repeat(r))
+                    }
+                };
+                let r = match kind {
+                    0 => half.norm(),
+                    1 => half.x.hypot(half.z),
+                    _ => half.x,
+                };
+                let c = pose.translation.vector;
+                lo = lo.inf(&(c - extent));
+                hi = hi.sup(&(c + extent));
+                placed.push(Placed {
+                    center: c,
+                    r2: r * r,
+                    rot_t: rot.transpose(),
+                    half,
+                    kind,
+                });
+            }
+        }
+        Ok(SelfFilter {
+            placed,
+            lo,
+            hi,
+            margin,
+        })
+    }
+
+    /// The margin (m).
+    pub fn margin(&self) -> f64 {
+        self.margin
+    }
+
+    /// Number of placed primitives.
+    pub fn num_primitives(&self) -> usize {
+        self.placed.len()
+    }
+
+    /// True if `p` (root frame) lies inside a primitive inflated by the margin.
+    /// Non-finite points are never "on the machine".
+    #[inline]
+    pub fn is_on_machine(&self, p: &Point3<f64>) -> bool {
+        let v = p.coords;
+        if !(v.x >= self.lo.x && v.x <= self.hi.x && v.y >= self.lo.y && v.y <= self.hi.y && v.z >= self.lo.z && v.z <= self.hi.z) {
+            return false;
+        }
+        for s in &self.placed {
+            let d = v - s.center;
+            if d.norm_squared() > s.r2 {
+                continue;
+            }
+            let l = s.rot_t * d;
+            let inside = match s.kind {
+                0 => l.x.abs() <= s.half.x && l.y.abs() <= s.half.y && l.z.abs() <= s.half.z,
+                1 => l.z.abs() <= s.half.z && l.x * l.x + l.y * l.y <= s.half.x * s.half.x,
+                _ => true, // inside the bounding sphere == inside the sphere
+            };
+            if inside {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The points that are not on the machine (and finite), in input order.
+    pub fn filter(&self, points: &[Point3<f64>]) -> Vec<Point3<f64>> {
+        points
+            .iter()
+            .filter(|p| p.coords.iter().all(|x| x.is_finite()) && !self.is_on_machine(p))
+            .copied()
+            .collect()
+    }
+
+    /// Per point: `true` if it is kept by [`SelfFilter::filter`].
+    pub fn keep_mask(&self, points: &[Point3<f64>]) -> Vec<bool> {
+        points
+            .iter()
+            .map(|p| p.coords.iter().all(|x| x.is_finite()) && !self.is_on_machine(p))
+            .collect()
+    }
+}

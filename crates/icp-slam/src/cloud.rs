@@ -1,0 +1,284 @@
+//! Point-cloud basics: voxel grid, random and density-capped down-sampling, crops,
+//! k-d tree and PCA normals.
+
+use std::collections::HashMap;
+use std::num::NonZero;
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::{Matrix3, Point3, Vector3};
+use rand::{Rng, SeedableRng, seq::SliceRandom};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{IcpError, Result, check_cloud, check_positive};
+
+fn voxel_key(p: &Point3<f64>, inv: f64) -> (i64, i64, i64) {
+    (
+        (p.x * inv).floor() as i64,
+        (p.y * inv).floor() as i64,
+        (p.z * inv).floor() as i64,
+    )
+}
+
+/// Voxel-grid filter: one point (the centroid) per occupied voxel of edge `voxel` (m);
+/// voxels with fewer than `n_min` points are dropped. Non-finite points are skipped.
+/// Output order follows the first point that fell into each voxel (deterministic).
+///
+/// The dissertation's map filter uses `voxel = 0.03`, `n_min = 1` (§4.3.2).
+pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64, n_min: usize) -> Result<Vec<Point3<f64>>> {
+    check_positive("voxel", voxel)?;
+    let inv = 1.0 / voxel;
+    let mut index: HashMap<(i64, i64, i64), usize> = HashMap::with_capacity(points.len() / 2);
+    let mut acc: Vec<(Vector3<f64>, usize)> = Vec::new();
+    for p in points.iter().filter(|p| p.coords.iter().all(|c| c.is_finite())) {
+        let k = voxel_key(p, inv);
+        let slot = *index.entry(k).or_insert_with(|| {
+            acc.push((Vector3::zeros(), 0));
+            acc.len() - 1
+        });
+        acc[slot].0 += p.coords;
+        acc[slot].1 += 1;
+    }
+    Ok(acc
+        .into_iter()
+        .filter(|(_, n)| *n >= n_min.max(1))
+        .map(|(s, n)| Point3::from(s / n as f64))
+        .collect())
+}
+
+/// Keep every finite point independently with probability `keep` (§2.3.1 uses 0.1), seeded.
+pub fn random_downsample(points: &[Point3<f64>], keep: f64, seed: u64) -> Result<Vec<Point3<f64>>> {
+    if !(keep.is_finite() && keep > 0.0 && keep <= 1.0) {
+        return Err(IcpError::InvalidConfig {
+            field: "keep",
+            value: keep,
+            reason: "must be in (0, 1]",
+        });
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    Ok(points
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .filter(|_| rng.random::<f64>() < keep)
+        .copied()
+        .collect())
+}
+
+/// Cap the point density at `max_per_m3` points per cubic metre: points are binned into
+/// 1 m³ cells and at most `floor(max_per_m3)` (at least 1) random points (seeded) are kept
+/// per cell. §2.3.1: 30 points/m³ for the scan, 5 points/m³ for the map.
+pub fn density_cap(points: &[Point3<f64>], max_per_m3: f64, seed: u64) -> Result<Vec<Point3<f64>>> {
+    check_positive("max_per_m3", max_per_m3)?;
+    let cap = (max_per_m3.floor() as usize).max(1);
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&i| points[i].coords.iter().all(|c| c.is_finite()))
+        .collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(seed));
+    let mut count: HashMap<(i64, i64, i64), usize> = HashMap::new();
+    let mut keep = vec![false; points.len()];
+    for i in order {
+        let c = count.entry(voxel_key(&points[i], 1.0)).or_insert(0);
+        if *c < cap {
+            *c += 1;
+            keep[i] = true;
+        }
+    }
+    Ok(points
+        .iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect())
+}
+
+/// Keep the points whose horizontal (x, y) distance to `center` is at most `radius`
+/// (a vertical cylinder of unbounded height, §4.3.2 `r_map`).
+pub fn crop_cylinder(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) -> Vec<Point3<f64>> {
+    let r2 = radius * radius;
+    points
+        .iter()
+        .filter(|p| (p.x - center.x).powi(2) + (p.y - center.y).powi(2) <= r2)
+        .copied()
+        .collect()
+}
+
+/// Remove the points within `radius` of `center` (the grasped-object sphere, §4.3.5).
+pub fn remove_sphere(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) -> Vec<Point3<f64>> {
+    let r2 = radius * radius;
+    points
+        .iter()
+        .filter(|p| (*p - center).norm_squared() > r2)
+        .copied()
+        .collect()
+}
+
+/// A static k-d tree over a point cloud (kiddo `ImmutableKdTree`), indices into the cloud.
+pub struct PointTree {
+    tree: ImmutableKdTree<f64, 3>,
+    len: usize,
+}
+
+impl std::fmt::Debug for PointTree {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PointTree").field("len", &self.len).finish()
+    }
+}
+
+impl PointTree {
+    /// Build the tree. Errors on an empty cloud or non-finite points.
+    pub fn new(points: &[Point3<f64>]) -> Result<Self> {
+        check_cloud("k-d tree points", points)?;
+        let raw: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        Ok(Self {
+            tree: ImmutableKdTree::new_from_slice(&raw),
+            len: points.len(),
+        })
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Always false (construction rejects empty clouds).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Nearest point: `(index, squared distance)`.
+    pub fn nearest(&self, q: &Point3<f64>) -> (usize, f64) {
+        let n = self.tree.nearest_one::<SquaredEuclidean>(&[q.x, q.y, q.z]);
+        (n.item as usize, n.distance)
+    }
+
+    /// The `k` nearest points, closest first: `(index, squared distance)`.
+    pub fn knn(&self, q: &Point3<f64>, k: usize) -> Vec<(usize, f64)> {
+        let k = NonZero::new(k.clamp(1, self.len)).unwrap_or(NonZero::<usize>::MIN);
+        self.tree
+            .nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], k)
+            .into_iter()
+            .map(|n| (n.item as usize, n.distance))
+            .collect()
+    }
+}
+
+/// Unit normal of a neighbourhood by PCA (eigenvector of the smallest covariance
+/// eigenvalue) and its "surface variation" `λ0 / (λ0+λ1+λ2)`. `None` if fewer than 3 points.
+pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(Vector3<f64>, f64)> {
+    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
+    for p in neigh.clone() {
+        sum += p.coords;
+        n += 1;
+    }
+    if n < 3 {
+        return None;
+    }
+    let mean = sum / n as f64;
+    let mut cov = Matrix3::zeros();
+    for p in neigh {
+        let d = p.coords - mean;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let (imin, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    let total: f64 = eig.eigenvalues.iter().map(|e| e.max(0.0)).sum();
+    let normal = eig.eigenvectors.column(imin).into_owned();
+    let var = if total > 0.0 { eig.eigenvalues[imin].max(0.0) / total } else { 0.0 };
+    normal.iter().all(|c| c.is_finite()).then_some((normal.normalize(), var))
+}
+
+/// PCA normals from the `k` nearest neighbours of every point, oriented towards
+/// `viewpoint` when given. Points whose neighbourhood is degenerate get a zero normal.
+pub fn estimate_normals(
+    points: &[Point3<f64>],
+    tree: &PointTree,
+    k: usize,
+    viewpoint: Option<Point3<f64>>,
+) -> Vec<Vector3<f64>> {
+    points
+        .iter()
+        .map(|p| {
+            let nn = tree.knn(p, k);
+            let it = nn.iter().map(|(i, _)| points[*i]);
+            match pca_normal(it) {
+                Some((mut nrm, _)) => {
+                    if let Some(v) = viewpoint
+                        && nrm.dot(&(v - p)) < 0.0
+                    {
+                        nrm = -nrm;
+                    }
+                    nrm
+                }
+                None => Vector3::zeros(),
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(n: usize, step: f64) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                v.push(Point3::new(i as f64 * step, j as f64 * step, 0.0));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn voxel_centroids_and_nmin() {
+        let pts = vec![
+            Point3::new(0.01, 0.01, 0.01),
+            Point3::new(0.02, 0.02, 0.02),
+            Point3::new(0.5, 0.5, 0.5),
+            Point3::new(f64::NAN, 0.0, 0.0),
+        ];
+        let v = voxel_downsample(&pts, 0.03, 1).unwrap();
+        assert_eq!(v.len(), 2);
+        assert!((v[0] - Point3::new(0.015, 0.015, 0.015)).norm() < 1e-12);
+        assert_eq!(voxel_downsample(&pts, 0.03, 2).unwrap().len(), 1);
+        assert!(voxel_downsample(&pts, 0.0, 1).is_err());
+    }
+
+    #[test]
+    fn random_and_density() {
+        let pts = grid(100, 0.01); // 1 m x 1 m plane, 10 000 points, in 1 cell
+        let r = random_downsample(&pts, 0.1, 7).unwrap();
+        assert!((800..1200).contains(&r.len()), "{}", r.len());
+        assert_eq!(r, random_downsample(&pts, 0.1, 7).unwrap());
+        let d = density_cap(&pts, 30.0, 1).unwrap();
+        assert_eq!(d.len(), 30);
+        let big = grid(100, 0.05); // 5 m x 5 m -> 25 cells
+        assert_eq!(density_cap(&big, 5.0, 1).unwrap().len(), 125);
+        assert!(random_downsample(&pts, 1.5, 0).is_err());
+    }
+
+    #[test]
+    fn crops() {
+        let pts = grid(30, 1.0);
+        let c = crop_cylinder(&pts, &Point3::new(0.0, 0.0, 5.0), 10.0);
+        assert!(c.iter().all(|p| p.x * p.x + p.y * p.y <= 100.0));
+        assert_eq!(c.len(), pts.iter().filter(|p| p.coords.norm() <= 10.0).count());
+        let s = remove_sphere(&pts, &Point3::new(5.0, 5.0, 0.0), 1.0);
+        assert_eq!(s.len(), pts.len() - 5);
+    }
+
+    #[test]
+    fn tree_and_normals() {
+        let pts = grid(20, 0.1);
+        let t = PointTree::new(&pts).unwrap();
+        let (i, d) = t.nearest(&Point3::new(0.31, 0.52, 0.01));
+        assert_eq!(pts[i], Point3::new(0.3, 0.5, 0.0));
+        assert!((d - 0.0002).abs() < 1e-12);
+        assert_eq!(t.knn(&pts[0], 4).len(), 4);
+        let n = estimate_normals(&pts, &t, 8, Some(Point3::new(0.0, 0.0, 10.0)));
+        assert!(n.iter().all(|n| (n.z - 1.0).abs() < 1e-9));
+        assert!(PointTree::new(&[]).is_err());
+    }
+}

@@ -1,0 +1,289 @@
+//! LiDAR mapping (§4.3.2): scan-pair-to-submap ICP against the last `m` scan pairs, a
+//! new node only after `d_poses` of sensor motion, an SE(3) pose graph with odometry and
+//! scan-matching constraints, and a voxel map accumulated from optimised nodes, cropped
+//! to a robot-centred cylinder, with a grasped-object sphere removal (§4.3.5).
+
+use std::collections::{HashMap, VecDeque};
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix6, Point3, Vector3};
+
+use crate::cloud::{PointTree, estimate_normals, voxel_downsample};
+use crate::error::{Result, check_cloud, check_pose, check_positive};
+use crate::icp::{IcpConfig, IcpResult, IcpStatus, Target, register};
+use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
+
+/// Mapper parameters; `Default` = §4.3.2 / §4.3.5 values where the dissertation gives them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapperConfig {
+    /// Scan pairs in the submap, `m` (10).
+    pub submap_size: usize,
+    /// Minimum sensor translation between nodes, `d_poses`, m (0.01).
+    pub d_poses: f64,
+    /// Map crop radius around the sensor, `r_map`, m (10).
+    pub r_map: f64,
+    /// Map voxel size, `r_voxel`, m (0.03).
+    pub r_voxel: f64,
+    /// Minimum points per map voxel, `n_min` (1).
+    pub n_min: usize,
+    /// Sphere radius removed around a grasped object, `r_obj`, m (1).
+    pub r_obj: f64,
+    /// Voxel size of the ICP source (current scan pair), m (0.15; not in the dissertation).
+    pub scan_voxel: f64,
+    /// Voxel size of each pair kept for the submap, m (0.1; not in the dissertation).
+    pub submap_voxel: f64,
+    /// Neighbours for submap normals (10).
+    pub normal_k: usize,
+    /// Odometry standard deviation per node, translation m (0.01).
+    pub odom_sigma_translation: f64,
+    /// Odometry standard deviation per node, rotation rad (0.005).
+    pub odom_sigma_rotation: f64,
+    /// Scan-matching constraints with an RMSE above this are not added, m (0.05).
+    pub max_icp_rmse: f64,
+    /// ICP settings.
+    pub icp: IcpConfig,
+    /// Pose-graph settings.
+    pub graph: GraphConfig,
+}
+
+impl Default for MapperConfig {
+    fn default() -> Self {
+        Self {
+            submap_size: 10,
+            d_poses: 0.01,
+            r_map: 10.0,
+            r_voxel: 0.03,
+            n_min: 1,
+            r_obj: 1.0,
+            scan_voxel: 0.15,
+            submap_voxel: 0.1,
+            normal_k: 10,
+            odom_sigma_translation: 0.01,
+            odom_sigma_rotation: 0.005,
+            max_icp_rmse: 0.05,
+            icp: IcpConfig { max_correspondence_distance: 0.5, ..IcpConfig::default() },
+            graph: GraphConfig { max_iterations: 3, ..GraphConfig::default() },
+        }
+    }
+}
+
+impl MapperConfig {
+    /// Validate all fields.
+    pub fn validate(&self) -> Result<()> {
+        for (f, v) in [
+            ("d_poses", self.d_poses),
+            ("r_map", self.r_map),
+            ("r_voxel", self.r_voxel),
+            ("r_obj", self.r_obj),
+            ("scan_voxel", self.scan_voxel),
+            ("submap_voxel", self.submap_voxel),
+            ("odom_sigma_translation", self.odom_sigma_translation),
+            ("odom_sigma_rotation", self.odom_sigma_rotation),
+            ("max_icp_rmse", self.max_icp_rmse),
+            ("submap_size", self.submap_size as f64),
+        ] {
+            check_positive(f, v)?;
+        }
+        self.icp.validate()
+    }
+}
+
+/// What one [`Mapper::process`] call did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MapperUpdate {
+    /// Id of the node added, if the sensor moved at least `d_poses`.
+    pub node: Option<usize>,
+    /// The scan-to-submap ICP result (when a node was added after the first).
+    pub icp: Option<IcpResult>,
+    /// Whether the ICP constraint went into the graph.
+    pub icp_accepted: bool,
+    /// Graph optimisation report.
+    pub optimize: Option<OptimizeReport>,
+    /// Wall time of down-sampling + submap + ICP, s.
+    pub register_seconds: f64,
+    /// Wall time of the graph optimisation, s.
+    pub optimize_seconds: f64,
+    /// Points of the (down-sampled) ICP source.
+    pub source_points: usize,
+}
+
+/// The mapper: pose graph + submap + voxel map (Data; its [`MapperConfig`] is the Model).
+#[derive(Debug)]
+pub struct Mapper {
+    cfg: MapperConfig,
+    graph: PoseGraph,
+    stamps: Vec<f64>,
+    odom_at_node: Vec<Isometry3<f64>>,
+    submap: VecDeque<(usize, Vec<Point3<f64>>, Vec<Vector3<f64>>)>,
+    voxels: HashMap<(i64, i64, i64), (Vector3<f64>, u32)>,
+    last_sensor: Point3<f64>,
+}
+
+impl Mapper {
+    /// New empty mapper (validates the config).
+    pub fn new(cfg: MapperConfig) -> Result<Self> {
+        cfg.validate()?;
+        Ok(Self {
+            cfg,
+            graph: PoseGraph::new(),
+            stamps: Vec::new(),
+            odom_at_node: Vec::new(),
+            submap: VecDeque::new(),
+            voxels: HashMap::new(),
+            last_sensor: Point3::origin(),
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &MapperConfig {
+        &self.cfg
+    }
+
+    /// The pose graph (node poses = sensor poses in the map frame).
+    pub fn graph(&self) -> &PoseGraph {
+        &self.graph
+    }
+
+    /// Node timestamps.
+    pub fn stamps(&self) -> &[f64] {
+        &self.stamps
+    }
+
+    /// Latest sensor pose in the map frame: last node composed with odometry since.
+    pub fn pose(&self, t_odom_sensor: &Isometry3<f64>) -> Option<Isometry3<f64>> {
+        let k = self.graph.nodes().len().checked_sub(1)?;
+        Some(self.graph.nodes()[k] * self.odom_at_node[k].inverse() * t_odom_sensor)
+    }
+
+    /// Process one assembled scan pair (points in the sensor frame) with the state
+    /// estimate's sensor pose `t_odom_sensor` at its stamp.
+    pub fn process(&mut self, stamp: f64, points: &[Point3<f64>], t_odom_sensor: &Isometry3<f64>) -> Result<MapperUpdate> {
+        check_pose("t_odom_sensor", t_odom_sensor)?;
+        check_cloud("scan pair", points)?;
+        let mut up = MapperUpdate {
+            node: None,
+            icp: None,
+            icp_accepted: false,
+            optimize: None,
+            register_seconds: 0.0,
+            optimize_seconds: 0.0,
+            source_points: 0,
+        };
+        let n = self.graph.nodes().len();
+        if n == 0 {
+            let id = self.graph.add_node(*t_odom_sensor)?;
+            self.finish_node(id, stamp, points, *t_odom_sensor)?;
+            up.node = Some(id);
+            return Ok(up);
+        }
+        let last = n - 1;
+        let d_odom = self.odom_at_node[last].inverse() * t_odom_sensor;
+        if d_odom.translation.vector.norm() < self.cfg.d_poses {
+            return Ok(up);
+        }
+        let t0 = Instant::now();
+        let source = voxel_downsample(points, self.cfg.scan_voxel, 1)?;
+        up.source_points = source.len();
+        let t_map_last = self.graph.nodes()[last];
+        let inv_last = t_map_last.inverse();
+        let (mut sp, mut sn) = (Vec::new(), Vec::new());
+        for (id, p, nrm) in &self.submap {
+            let t = inv_last * self.graph.nodes()[*id];
+            sp.extend(p.iter().map(|q| t * q));
+            sn.extend(nrm.iter().map(|v| t.rotation * v));
+        }
+        let icp = match Target::with_normals(sp, sn) {
+            Ok(target) if source.len() >= self.cfg.icp.min_points => Some(register(&source, &target, &d_odom, &self.cfg.icp)?),
+            _ => None,
+        };
+        up.register_seconds = t0.elapsed().as_secs_f64();
+        let accepted = icp
+            .as_ref()
+            .is_some_and(|r| r.status == IcpStatus::Converged && r.rmse <= self.cfg.max_icp_rmse);
+        let rel = match (&icp, accepted) {
+            (Some(r), true) => r.transform,
+            _ => d_odom,
+        };
+        let id = self.graph.add_node(t_map_last * rel)?;
+        let (st, sr) = (self.cfg.odom_sigma_translation, self.cfg.odom_sigma_rotation);
+        let mut om = Matrix6::zeros();
+        for k in 0..3 {
+            om[(k, k)] = 1.0 / (st * st);
+            om[(k + 3, k + 3)] = 1.0 / (sr * sr);
+        }
+        self.graph.add_edge(Edge { from: last, to: id, measurement: d_odom, information: om })?;
+        if let (Some(r), true) = (&icp, accepted) {
+            let info = 0.5 * (r.information + r.information.transpose());
+            self.graph.add_edge(Edge { from: last, to: id, measurement: r.transform, information: info })?;
+        }
+        let t1 = Instant::now();
+        up.optimize = Some(self.graph.optimize(&self.cfg.graph)?);
+        up.optimize_seconds = t1.elapsed().as_secs_f64();
+        self.finish_node(id, stamp, points, *t_odom_sensor)?;
+        up.node = Some(id);
+        up.icp = icp;
+        up.icp_accepted = accepted;
+        Ok(up)
+    }
+
+    fn finish_node(&mut self, id: usize, stamp: f64, points: &[Point3<f64>], odom: Isometry3<f64>) -> Result<()> {
+        self.stamps.push(stamp);
+        self.odom_at_node.push(odom);
+        let pose = self.graph.nodes()[id];
+        self.last_sensor = Point3::from(pose.translation.vector);
+        // submap entry: down-sampled pair with normals, in its own sensor frame
+        let sub = voxel_downsample(points, self.cfg.submap_voxel, 1)?;
+        if sub.len() >= 3 {
+            let tree = PointTree::new(&sub)?;
+            let normals = estimate_normals(&sub, &tree, self.cfg.normal_k, Some(Point3::origin()));
+            self.submap.push_back((id, sub, normals));
+            while self.submap.len() > self.cfg.submap_size {
+                self.submap.pop_front();
+            }
+        }
+        // accumulate into the voxel map with the optimised pose, prune outside r_map
+        let inv = 1.0 / self.cfg.r_voxel;
+        for p in points {
+            let q = pose * p;
+            if (q.x - self.last_sensor.x).hypot(q.y - self.last_sensor.y) > self.cfg.r_map {
+                continue;
+            }
+            let key = ((q.x * inv).floor() as i64, (q.y * inv).floor() as i64, (q.z * inv).floor() as i64);
+            let e = self.voxels.entry(key).or_insert((Vector3::zeros(), 0));
+            e.0 += q.coords;
+            e.1 += 1;
+        }
+        if id % 50 == 0 {
+            let (c, r) = (self.last_sensor, self.cfg.r_map + 1.0);
+            self.voxels.retain(|_, (s, k)| {
+                let p = *s / *k as f64;
+                (p.x - c.x).hypot(p.y - c.y) <= r
+            });
+        }
+        Ok(())
+    }
+
+    /// The map: voxel centroids with at least `n_min` points, cropped to `r_map` around
+    /// the latest node's sensor position, in the map frame. Order is deterministic.
+    pub fn map(&self) -> Vec<Point3<f64>> {
+        let c = self.last_sensor;
+        let mut v: Vec<_> = self
+            .voxels
+            .iter()
+            .filter(|(_, (_, k))| *k as usize >= self.cfg.n_min)
+            .map(|(key, (s, k))| (*key, Point3::from(*s / *k as f64)))
+            .filter(|(_, p)| (p.x - c.x).hypot(p.y - c.y) <= self.cfg.r_map)
+            .collect();
+        v.sort_by_key(|(key, _)| *key);
+        v.into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// Remove map points within `r_obj` of a grasped object's centroid (map frame),
+    /// returning how many voxels were removed (§4.3.5).
+    pub fn remove_object(&mut self, centroid: &Point3<f64>) -> usize {
+        let before = self.voxels.len();
+        let r2 = self.cfg.r_obj * self.cfg.r_obj;
+        self.voxels.retain(|_, (s, k)| (Point3::from(*s / *k as f64) - centroid).norm_squared() > r2);
+        before - self.voxels.len()
+    }
+}

@@ -1,0 +1,444 @@
+//! Measures the reorientation planner on seeded stones and executes every planned flip in
+//! rapier.
+//!
+//! `cargo run --release -p reorient --example plan_flips -- --stones 50 --seed 1`
+//!
+//! Stones come from `fixtures/stones/boulders/manifest.json` (binary PLY meshes) if it
+//! exists, otherwise from `reorient::synthetic::stone` (convex, labelled "synthetic").
+//! The two port adapters below are EXAMPLE ADAPTERS, not the mission's: a polyhedral
+//! gripper-vs-ground/object check and an annulus/tilt reach model.
+
+use std::collections::BTreeMap;
+use std::f64::consts::{FRAC_PI_2, PI};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use reorient::*;
+
+// ---------------------------------------------------------------- stone loading
+
+fn read_ply(path: &Path) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+    let data = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let end = data
+        .windows(11)
+        .position(|w| w == b"end_header\n")
+        .ok_or("no end_header")?;
+    let header = std::str::from_utf8(&data[..end]).map_err(|e| e.to_string())?;
+    let (mut nv, mut nf) = (0usize, 0usize);
+    for l in header.lines() {
+        let w: Vec<_> = l.split_whitespace().collect();
+        if w.len() == 3 && w[0] == "element" {
+            let n = w[2].parse().map_err(|_| "bad count")?;
+            match w[1] {
+                "vertex" => nv = n,
+                "face" => nf = n,
+                _ => {}
+            }
+        }
+    }
+    if !header.contains("binary_little_endian") {
+        return Err("only binary_little_endian PLY is supported".into());
+    }
+    let mut p = end + 11;
+    let f32_at = |p: usize| -> Result<f32, String> {
+        data.get(p..p + 4)
+            .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+            .ok_or_else(|| "truncated".to_string())
+    };
+    let mut v = Vec::with_capacity(nv);
+    for _ in 0..nv {
+        v.push(Point3::new(
+            f32_at(p)? as f64,
+            f32_at(p + 4)? as f64,
+            f32_at(p + 8)? as f64,
+        ));
+        p += 12;
+    }
+    let mut t = Vec::with_capacity(nf);
+    for _ in 0..nf {
+        let k = *data.get(p).ok_or("truncated")? as usize;
+        p += 1;
+        let mut idx = Vec::with_capacity(k);
+        for _ in 0..k {
+            let b = data.get(p..p + 4).ok_or("truncated")?;
+            idx.push(i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u32);
+            p += 4;
+        }
+        for j in 1..k.saturating_sub(1) {
+            t.push([idx[0], idx[j], idx[j + 1]]);
+        }
+    }
+    Ok((v, t))
+}
+
+struct Stone {
+    id: String,
+    vertices: Vec<Point3<f64>>,
+    triangles: Vec<[u32; 3]>,
+    density: f64,
+}
+
+fn load_boulders() -> Option<Vec<Stone>> {
+    let dir: PathBuf = [env!("CARGO_MANIFEST_DIR"), "..", "..", "fixtures", "stones", "boulders"]
+        .iter()
+        .collect();
+    let text = std::fs::read_to_string(dir.join("manifest.json")).ok()?;
+    let list: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let mut out = Vec::new();
+    for e in list.as_array()? {
+        let file = e.get("file")?.as_str()?;
+        let density = e.get("density_kg_m3").and_then(|d| d.as_f64()).unwrap_or(2700.0);
+        match read_ply(&dir.join(file)) {
+            Ok((vertices, triangles)) => out.push(Stone {
+                id: e.get("id").and_then(|i| i.as_str()).unwrap_or(file).to_string(),
+                vertices,
+                triangles,
+                density,
+            }),
+            Err(err) => eprintln!("skipping {file}: {err}"),
+        }
+    }
+    (!out.is_empty()).then_some(out)
+}
+
+fn synthetic_stones(seed: u64, n: usize) -> Vec<Stone> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    (0..n)
+        .map(|i| {
+            let a = Vector3::new(
+                rng.random_range(0.45..0.75),
+                rng.random_range(0.35..0.55),
+                rng.random_range(0.25..0.4),
+            );
+            let (vertices, triangles) = synthetic::stone(rng.random(), a, 0.12, 160);
+            Stone {
+                id: format!("syn{i:03}"),
+                vertices,
+                triangles,
+                density: 2700.0,
+            }
+        })
+        .collect()
+}
+
+// ---------------------------------------------------------------- EXAMPLE ADAPTERS
+
+/// EXAMPLE ADAPTER for the reach port: annulus around the chassis whose outer radius
+/// grows with the approach tilt (low, near-horizontal approaches only close to the
+/// chassis), TCP height limits, and low tilts must face away from the chassis.
+struct AnnulusReach {
+    t_world_base: Isometry3<f64>,
+}
+
+impl Reach for AnnulusReach {
+    fn reachable(&self, t_world_tcp: &Isometry3<f64>, _opening: f64) -> bool {
+        let t = self.t_world_base.inverse() * t_world_tcp;
+        let p = t.translation.vector;
+        let a = t.rotation * Vector3::z();
+        let tilt = (-a.z).clamp(-1.0, 1.0).asin(); // below horizontal
+        let r = p.x.hypot(p.y);
+        if tilt < -0.17 || p.z < -0.5 || p.z > 5.0 {
+            return false;
+        }
+        let r_max = 4.0 + 5.0 * tilt.max(0.0).sin();
+        if r < 1.8 || r > r_max {
+            return false;
+        }
+        // near-horizontal approaches must point away from the chassis
+        let h = Vector3::new(a.x, a.y, 0.0);
+        if tilt < std::f64::consts::FRAC_PI_4 && h.norm() > 1e-6 {
+            let radial = Vector3::new(p.x, p.y, 0.0).normalize();
+            if h.normalize().dot(&radial) < 0.3 {
+                return false;
+            }
+        }
+        true
+    }
+}
+
+/// EXAMPLE ADAPTER for the grasp port: the crate's own polyhedral gripper must clear the
+/// flat ground (at the grasp and 0.5 m back along the approach, slightly more open) and not
+/// penetrate the object; the TCP must satisfy the reach model.
+struct PolyhedralGraspCheck<'a> {
+    gripper: &'a GripperGeometry,
+    ground_height: f64,
+    reach: &'a AnnulusReach,
+    /// Move the object by this before checking reach (the drop world is at the origin; the
+    /// real intermediate pose is in the flipping zone).
+    reach_offset: Option<Isometry3<f64>>,
+}
+
+impl GraspCheck for PolyhedralGraspCheck<'_> {
+    fn check(&self, object: &ObjectModel, t_world_object: &Isometry3<f64>, grasp: &Grasp) -> Verdict {
+        let ground = Plane::horizontal(self.ground_height).transformed(&t_world_object.inverse());
+        let (clear, obj) =
+            gripper_clearance(self.gripper, grasp.opening, &grasp.t_object_tcp, object, &[ground]);
+        if clear < 0.01 || obj.is_none() {
+            return Verdict::Collides;
+        }
+        let back = grasp.t_object_tcp * Translation3::new(0.0, 0.0, -0.5);
+        let (clear, obj) = gripper_clearance(
+            self.gripper,
+            (grasp.opening + 0.1).min(self.gripper.max_opening),
+            &back,
+            object,
+            &[ground],
+        );
+        if clear < 0.01 || obj.is_none() {
+            return Verdict::Collides;
+        }
+        let t = match self.reach_offset {
+            Some(o) => o * t_world_object,
+            None => *t_world_object,
+        };
+        if !self.reach.reachable(&(t * grasp.t_object_tcp), grasp.opening) {
+            return Verdict::Unreachable;
+        }
+        Verdict::Feasible
+    }
+}
+
+// ---------------------------------------------------------------- scenario
+
+fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    // uniform (Shoemake)
+    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+    let q = nalgebra::Quaternion::new(
+        (1.0 - u1).sqrt() * (2.0 * PI * u2).sin(),
+        (1.0 - u1).sqrt() * (2.0 * PI * u2).cos(),
+        u1.sqrt() * (2.0 * PI * u3).sin(),
+        u1.sqrt() * (2.0 * PI * u3).cos(),
+    );
+    UnitQuaternion::from_quaternion(q)
+}
+
+/// A top grasp at the placement orientation: vertical approach, jaws closing horizontally,
+/// a support plane under the stone (it sits on the wall below); best of 6 closing yaws.
+fn desired_top_grasp(
+    m: &ObjectModel,
+    r_place: UnitQuaternion<f64>,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+) -> Option<Grasp> {
+    let t_place = Isometry3::from_parts(Translation3::identity(), r_place);
+    let inv = t_place.inverse();
+    let support = Plane::horizontal(m.lowest_height(&t_place) - 0.005).transformed(&inv);
+    let approach = inv.rotation * -Vector3::z();
+    let com = m.com();
+    let mut best: Option<(f64, Grasp)> = None;
+    for k in 0..6 {
+        let yaw = k as f64 * PI / 6.0;
+        let y_world = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+        let y = inv.rotation * y_world;
+        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com) {
+            if best.as_ref().is_none_or(|b| g.com_axis_distance < b.0) {
+                best = Some((g.com_axis_distance, g.grasp));
+            }
+        }
+    }
+    best.map(|b| b.1)
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let get = |k: &str, d: u64| -> u64 {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(d)
+    };
+    let n_stones = get("--stones", 50) as usize;
+    let seed = get("--seed", 1);
+    let compare = get("--compare", 1) as usize;
+    let decomp = args.iter().any(|a| a == "--decomp");
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let (pool, source) = match load_boulders() {
+        Some(p) => (p, "fixtures/stones/boulders"),
+        None => (synthetic_stones(seed, 64), "synthetic"),
+    };
+    let approx = if decomp {
+        CollisionApprox::ConvexDecomposition { resolution: 32 }
+    } else {
+        CollisionApprox::ConvexHull
+    };
+    let gripper = GripperGeometry::heap_like();
+    let mut cfg = ReorientConfig::default();
+    cfg.flip.zone_in_base = [0.0, 3.6];
+    cfg.intermediate.feasible_to_compare = compare;
+    let reach = AnnulusReach {
+        t_world_base: cfg.flip.t_world_base,
+    };
+    let zone_shift = Isometry3::translation(cfg.flip.zone_in_base[0], cfg.flip.zone_in_base[1], 0.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut feasible = 0usize;
+    let mut within = 0usize;
+    let mut grasp_free_after = 0usize;
+    let mut executed = 0usize;
+    let mut times = Vec::new();
+    let mut flip_angles = Vec::new();
+    let mut exec_err = Vec::new();
+    let mut failures: BTreeMap<String, usize> = BTreeMap::new();
+    let mut not_needed_repicks = 0usize;
+    let mut model_seconds = Vec::new();
+    for i in 0..n_stones {
+        let st = &pool[rng.random_range(0..pool.len())];
+        let t_model = Instant::now();
+        let m = match ObjectModel::new(st.vertices.clone(), st.triangles.clone(), st.density, approx) {
+            Ok(m) => m,
+            Err(e) => {
+                *failures.entry(format!("bad_mesh:{e}")).or_default() += 1;
+                continue;
+            }
+        };
+        model_seconds.push(t_model.elapsed().as_secs_f64());
+        // random desired placement orientation and its top grasp
+        let mut desired = None;
+        for _ in 0..10 {
+            let r_place = random_rotation(&mut rng);
+            if let Some(g) = desired_top_grasp(&m, r_place, &gripper, &cfg.regrasp) {
+                desired = Some(g);
+                break;
+            }
+        }
+        let Some(desired) = desired else {
+            *failures.entry("no_desired_grasp".into()).or_default() += 1;
+            continue;
+        };
+        // initial pose: dropped in a random orientation 5-7 m from the chassis; re-picked
+        // while the desired grasp is already feasible there (no reorientation needed)
+        let pick_check = PolyhedralGraspCheck {
+            gripper: &gripper,
+            ground_height: 0.0,
+            reach: &reach,
+            reach_offset: None,
+        };
+        let mut t0 = Isometry3::identity();
+        for attempt in 0..10 {
+            let r = random_rotation(&mut rng);
+            let ang: f64 = rng.random_range(-FRAC_PI_2..FRAC_PI_2);
+            let dist: f64 = rng.random_range(5.0..7.0);
+            let r_iso = Isometry3::from_parts(Translation3::identity(), r);
+            let c = r_iso * m.com();
+            let start = Isometry3::from_parts(
+                Translation3::new(
+                    dist * ang.cos() - c.x,
+                    dist * ang.sin() - c.y,
+                    0.05 - m.lowest_height(&r_iso),
+                ),
+                r,
+            );
+            let s = settle(&m, &Ground::default(), &start, &cfg.intermediate.settle).expect("settle");
+            t0 = s.t_world_object;
+            if pick_check.check(&m, &t0, &desired) != Verdict::Feasible {
+                break;
+            }
+            if attempt < 9 {
+                not_needed_repicks += 1;
+            }
+        }
+        let check = PolyhedralGraspCheck {
+            gripper: &gripper,
+            ground_height: 0.0,
+            reach: &reach,
+            reach_offset: Some(zone_shift),
+        };
+        // the check used after the flip: the object is already in the zone
+        let check_final = PolyhedralGraspCheck {
+            reach_offset: None,
+            ..check
+        };
+        let final_or_drop = |o: &ObjectModel, t: &Isometry3<f64>, g: &Grasp| {
+            // poses near the chassis are in the zone already; drop-world poses are at the origin
+            if t.translation.vector.xy().norm() > 1.5 {
+                check_final.check(o, t, g)
+            } else {
+                check.check(o, t, g)
+            }
+        };
+        cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
+        let plan = plan_reorientation(&m, &t0, 0.0, &desired, &gripper, &final_or_drop, &reach, &cfg)
+            .expect("valid input");
+        times.push(plan.seconds);
+        if verbose {
+            eprintln!(
+                "{i} {} attempts {} failure {:?} t {:.3}s",
+                st.id,
+                plan.intermediate.attempts.len(),
+                plan.failure,
+                plan.seconds
+            );
+        }
+        if !plan.is_feasible() {
+            *failures
+                .entry(plan.failure.map(|f| f.name()).unwrap_or_default())
+                .or_default() += 1;
+            continue;
+        }
+        feasible += 1;
+        let (rg, seq) = (plan.regrasp.expect("feasible"), plan.sequence.expect("feasible"));
+        flip_angles.push(rg.flip_angle.to_degrees());
+        let ex = simulate_flip(
+            &m,
+            &seq,
+            &rg.grasp.t_object_tcp,
+            rg.grasp.opening,
+            &gripper,
+            0.0,
+            &ExecuteConfig::default(),
+        )
+        .expect("valid input");
+        executed += 1;
+        exec_err.push(ex.orientation_error.to_degrees());
+        if ex.orientation_error <= 10f64.to_radians() {
+            within += 1;
+            if check_final.check(&m, &ex.t_world_object, &desired) == Verdict::Feasible {
+                grasp_free_after += 1;
+            }
+        }
+        if verbose {
+            eprintln!(
+                "   flip {:.1} deg, exec err {:.2} deg, pos err {:.3} m, first {:?}, drop {:.2}",
+                rg.flip_angle.to_degrees(),
+                ex.orientation_error.to_degrees(),
+                ex.position_error,
+                rg.first_contact,
+                rg.drop_offset
+            );
+        }
+    }
+    let n = n_stones.max(1) as f64;
+    let fails: serde_json::Map<String, serde_json::Value> = failures
+        .into_iter()
+        .map(|(k, v)| (k, serde_json::Value::from(v)))
+        .collect();
+    let out = serde_json::json!({
+        "stones": n_stones,
+        "source": source,
+        "collision_approx": if decomp { "convex_decomposition" } else { "convex_hull" },
+        "seed": seed,
+        "feasible_fraction": feasible as f64 / n,
+        "plan_seconds_median": median(&mut times),
+        "model_build_seconds_median": median(&mut model_seconds),
+        "executed_within_10deg_fraction": if executed > 0 { within as f64 / executed as f64 } else { 0.0 },
+        "executed_within_10deg_and_desired_grasp_free_fraction": if executed > 0 { grasp_free_after as f64 / executed as f64 } else { 0.0 },
+        "executed_orientation_error_deg_median": median(&mut exec_err),
+        "flip_angle_deg_median": median(&mut flip_angles),
+        "initial_pose_repicks_because_no_flip_needed": not_needed_repicks,
+        "failures": fails,
+    });
+    println!("{out}");
+    let _ = Unit::new_normalize(Vector3::z());
+}

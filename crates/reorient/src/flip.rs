@@ -1,0 +1,293 @@
+//! Flipping zone (§5.3.3): the object/gripper pose sequence of the reorientation manoeuvre.
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use crate::error::ReorientError;
+use crate::model::{GripperGeometry, ObjectModel};
+use crate::ports::Reach;
+use crate::regrasp::ReorientationGrasp;
+use crate::settle::all_finite;
+
+/// Where and how the flip is executed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlipZoneConfig {
+    /// Pose of the machine's chassis (base frame: z up) in the world.
+    pub t_world_base: Isometry3<f64>,
+    /// Flipping zone centre in the base frame, (x, y) on the ground (m).
+    pub zone_in_base: [f64; 2],
+    /// Ground height of the flipping zone (world z, m).
+    pub ground_height: f64,
+    /// Lift height above the ground before rotating (m; dissertation: 1.5 m).
+    pub lift_height: f64,
+    /// Retreat distance along the approach before grasping and after releasing (m).
+    pub retreat: f64,
+    /// Extra release height above the grasp's drop offset (m).
+    pub release_gap: f64,
+    /// Number of intermediate poses of the rotation that are checked for reach.
+    pub rotation_waypoints: usize,
+}
+
+impl Default for FlipZoneConfig {
+    fn default() -> Self {
+        Self {
+            t_world_base: Isometry3::identity(),
+            zone_in_base: [0.0, 4.5],
+            ground_height: 0.0,
+            lift_height: 1.5,
+            retreat: 0.5,
+            release_gap: 0.02,
+            rotation_waypoints: 6,
+        }
+    }
+}
+
+impl FlipZoneConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        if !all_finite(&self.t_world_base)
+            || !self.zone_in_base.iter().all(|c| c.is_finite())
+            || !self.ground_height.is_finite()
+        {
+            return Err(ReorientError::NonFinite("flip zone pose"));
+        }
+        for (field, value) in [
+            ("lift_height", self.lift_height),
+            ("retreat", self.retreat),
+            ("release_gap", self.release_gap),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(ReorientError::BadConfig {
+                    field,
+                    value,
+                    why: "must be finite and >= 0",
+                });
+            }
+        }
+        if self.zone_in_base[0].hypot(self.zone_in_base[1]) < 1e-6 {
+            return Err(ReorientError::BadConfig {
+                field: "zone_in_base",
+                value: 0.0,
+                why: "flipping zone must not be at the chassis origin",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Kind of one step of the manoeuvre.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StepKind {
+    /// The object resting in the flipping zone (target of the transfer with a normal grasp).
+    InZone,
+    /// Open gripper retreated along the approach.
+    PreGrasp,
+    /// Gripper closed on the object with the reorientation grasp.
+    Grasp,
+    /// Object lifted.
+    Lift,
+    /// Intermediate poses of the rotation (index 1..=n).
+    Rotate(usize),
+    /// Object lowered to its release height with the intermediate orientation.
+    Place,
+    /// Jaws opened.
+    Release,
+    /// Gripper retreated; the object rests in the intermediate pose.
+    Retreat,
+}
+
+/// One pose of the sequence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlipStep {
+    /// What happens.
+    pub kind: StepKind,
+    /// Object pose (world).
+    pub t_world_object: Isometry3<f64>,
+    /// Gripper TCP pose (world); for `InZone` the TCP of the reorientation grasp.
+    pub t_world_tcp: Isometry3<f64>,
+    /// Jaw opening (rad).
+    pub opening: f64,
+    /// Reach port verdict for the gripper pose (always true for `InZone`).
+    pub reachable: bool,
+}
+
+/// The planned manoeuvre.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlipSequence {
+    /// Steps in execution order.
+    pub steps: Vec<FlipStep>,
+    /// Object pose in the flipping zone before the flip.
+    pub t_world_zone: Isometry3<f64>,
+    /// Planned resting intermediate pose after the flip.
+    pub t_world_final: Isometry3<f64>,
+    /// Rotation about world z applied when moving to the zone (rad).
+    pub zone_yaw: f64,
+    /// Approach tilt below the horizontal at the grasp (rad).
+    pub approach_tilt: f64,
+    /// First step whose gripper pose is unreachable.
+    pub first_unreachable: Option<StepKind>,
+}
+
+/// Plans the flipping-zone sequence for a reorientation grasp.
+///
+/// `t_world_initial` is the object's current resting pose, `t_world_intermediate` the
+/// settled intermediate pose (only its orientation relative to the ground is used).
+pub fn plan_flip_sequence(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    regrasp: &ReorientationGrasp,
+    gripper: &GripperGeometry,
+    reach: &dyn Reach,
+    cfg: &FlipZoneConfig,
+) -> Result<FlipSequence, ReorientError> {
+    cfg.validate()?;
+    if !all_finite(t_world_initial) || !all_finite(t_world_intermediate) {
+        return Err(ReorientError::NonFinite("initial or intermediate pose"));
+    }
+    let t_o_tcp = regrasp.grasp.t_object_tcp;
+    let base = cfg.t_world_base;
+    let zone = base * Point3::new(cfg.zone_in_base[0], cfg.zone_in_base[1], 0.0);
+    let origin = base.translation.vector;
+    let outward = Vector3::new(zone.x - origin.x, zone.y - origin.y, 0.0);
+    let outward = if outward.norm() > 1e-9 {
+        outward.normalize()
+    } else {
+        Vector3::x()
+    };
+    // yaw so the horizontal part of the approach points away from the chassis (the gripper
+    // sits between chassis and object, facing outwards)
+    let a0 = t_world_initial.rotation * (t_o_tcp.rotation * Vector3::z());
+    let h = Vector3::new(a0.x, a0.y, 0.0);
+    let yaw = if h.norm() > 1e-6 {
+        outward.y.atan2(outward.x) - h.y.atan2(h.x)
+    } else {
+        0.0
+    };
+    let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let r_zone = rz * t_world_initial.rotation;
+    let rest = model.lowest_height(t_world_initial) - initial_ground_height;
+    let t_zone = place_com(model, r_zone, zone.x, zone.y, cfg.ground_height + rest);
+    let a_zone = t_zone.rotation * (t_o_tcp.rotation * Vector3::z());
+    let approach_tilt = (-a_zone.z).clamp(-1.0, 1.0).asin();
+    // the intermediate ground's up direction in the object frame, seen at the zone pose
+    let up_obj = t_world_intermediate.rotation.inverse() * Vector3::z();
+    let m = t_zone.rotation * up_obj;
+    let q = UnitQuaternion::rotation_between(&m, &Vector3::z()).unwrap_or_else(|| {
+        let ax = Vector3::new(a_zone.x, a_zone.y, 0.0);
+        let ax = if ax.norm() > 1e-6 { ax } else { Vector3::x() };
+        UnitQuaternion::from_axis_angle(&Unit::new_normalize(ax), std::f64::consts::PI)
+    });
+    let t_lift = Translation3::new(0.0, 0.0, cfg.lift_height) * t_zone;
+    let com_lift = t_lift * model.com();
+    let rotate_about_com = |frac: f64| -> Isometry3<f64> {
+        let qs = UnitQuaternion::identity().slerp(&q, frac);
+        let r = qs * t_lift.rotation;
+        let t = com_lift.coords - r * model.com().coords;
+        Isometry3::from_parts(Translation3::from(t), r)
+    };
+    let t_rot_end = rotate_about_com(1.0);
+    let r_final = t_rot_end.rotation;
+    let t_final = place_com(model, r_final, zone.x, zone.y, cfg.ground_height);
+    let t_place = Translation3::new(0.0, 0.0, regrasp.drop_offset + cfg.release_gap) * t_final;
+    let back = Translation3::new(0.0, 0.0, -cfg.retreat);
+    let q_open = gripper.max_opening;
+    let q_grasp = regrasp.grasp.opening;
+    let mut steps = Vec::new();
+    let mut push = |kind, t_o: Isometry3<f64>, t_tcp: Isometry3<f64>, opening: f64| {
+        let reachable = kind == StepKind::InZone || reach.reachable(&t_tcp, opening);
+        steps.push(FlipStep {
+            kind,
+            t_world_object: t_o,
+            t_world_tcp: t_tcp,
+            opening,
+            reachable,
+        });
+    };
+    let tcp_zone = t_zone * t_o_tcp;
+    push(StepKind::InZone, t_zone, tcp_zone, q_open);
+    push(StepKind::PreGrasp, t_zone, tcp_zone * back, q_open);
+    push(StepKind::Grasp, t_zone, tcp_zone, q_grasp);
+    push(StepKind::Lift, t_lift, t_lift * t_o_tcp, q_grasp);
+    let n = cfg.rotation_waypoints.max(1);
+    for i in 1..=n {
+        let t = rotate_about_com(i as f64 / n as f64);
+        push(StepKind::Rotate(i), t, t * t_o_tcp, q_grasp);
+    }
+    push(StepKind::Place, t_place, t_place * t_o_tcp, q_grasp);
+    push(StepKind::Release, t_place, t_place * t_o_tcp, q_open);
+    push(StepKind::Retreat, t_final, t_place * t_o_tcp * back, q_open);
+    let first_unreachable = steps.iter().find(|s| !s.reachable).map(|s| s.kind);
+    Ok(FlipSequence {
+        steps,
+        t_world_zone: t_zone,
+        t_world_final: t_final,
+        zone_yaw: yaw,
+        approach_tilt,
+        first_unreachable,
+    })
+}
+
+/// Pose with rotation `r`, centre of mass above (x, y) and lowest vertex at height `z_low`.
+fn place_com(
+    model: &ObjectModel,
+    r: UnitQuaternion<f64>,
+    x: f64,
+    y: f64,
+    z_low: f64,
+) -> Isometry3<f64> {
+    let t0 = Isometry3::from_parts(Translation3::identity(), r);
+    let c = t0 * model.com();
+    let low = model.lowest_height(&t0);
+    Isometry3::from_parts(Translation3::new(x - c.x, y - c.y, z_low - low), r)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::CollisionApprox;
+    use crate::regrasp::{RegraspConfig, reorientation_grasp};
+    use crate::synthetic;
+    use std::f64::consts::FRAC_PI_2;
+
+    #[test]
+    fn box_flip_sequence_lands_in_intermediate_orientation() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let t0 = Isometry3::new(Vector3::new(3.0, -2.0, 0.3), Vector3::z() * 0.4);
+        let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * FRAC_PI_2);
+        let g = GripperGeometry::heap_like();
+        let rg = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default())
+            .unwrap()
+            .candidates[0];
+        let always = |_: &Isometry3<f64>, _: f64| true;
+        let cfg = FlipZoneConfig::default();
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &always, &cfg).unwrap();
+        assert!(seq.first_unreachable.is_none());
+        // final orientation has the same "up" in the object frame as the intermediate pose
+        let up_final = seq.t_world_final.rotation.inverse() * Vector3::z();
+        let up_int = t1.rotation.inverse() * Vector3::z();
+        assert!(up_final.dot(&up_int) > 1.0 - 1e-9);
+        // resting on the ground at the zone
+        assert!(m.lowest_height(&seq.t_world_final).abs() < 1e-9);
+        let c = seq.t_world_final * m.com();
+        assert!((c.x - 0.0).abs() < 1e-9 && (c.y - 4.5).abs() < 1e-9);
+        // approach points away from the chassis (+y) horizontally
+        let a = seq.t_world_zone.rotation * rg.grasp.approach().into_inner();
+        assert!(a.y > 0.0 && a.x.abs() < 1e-9, "{a:?}");
+        // lift is 1.5 m
+        let lift = seq.steps.iter().find(|s| s.kind == StepKind::Lift).unwrap();
+        assert!((lift.t_world_object.translation.z - seq.t_world_zone.translation.z - 1.5).abs() < 1e-9);
+        // the gripper keeps its pose relative to the object while holding it
+        for s in &seq.steps {
+            if matches!(s.kind, StepKind::Grasp | StepKind::Lift | StepKind::Rotate(_) | StepKind::Place) {
+                let rel = s.t_world_object.inverse() * s.t_world_tcp;
+                assert!((rel.translation.vector - rg.grasp.t_object_tcp.translation.vector).norm() < 1e-9);
+            }
+        }
+        // a reach model that refuses low tilts makes the grasp unreachable
+        let steep_only = |t: &Isometry3<f64>, _: f64| (t.rotation * Vector3::z()).z < -0.95;
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &steep_only, &cfg).unwrap();
+        assert!(seq.first_unreachable.is_some());
+    }
+}

@@ -1,0 +1,397 @@
+//! Intermediate pose generation (§5.3.1): drop the object with the desired grasp's
+//! approach pointing straight down, let it settle, check the grasp, perturb and retry.
+
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::ReorientError;
+use crate::model::{Grasp, Ground, ObjectModel};
+use crate::ports::{GraspCheck, Verdict};
+use crate::settle::{SettleConfig, SimWorld, all_finite, support_on_flat};
+
+/// Parameters of the intermediate pose search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntermediateConfig {
+    /// Height of the lowest vertex above the ground when released (m).
+    pub drop_height: f64,
+    /// Number of drops (the first unperturbed).
+    pub max_attempts: usize,
+    /// Largest perturbation of the initial orientation (rad); attempt k uses up to
+    /// `max_perturbation · k / (max_attempts − 1)`.
+    pub max_perturbation: f64,
+    /// Horizontal position (x, y) of the drop in the simulation world (m).
+    pub drop_xy: [f64; 2],
+    /// Seed of the perturbations.
+    pub seed: u64,
+    /// If > 1: keep dropping until this many feasible poses are found and return the one
+    /// needing the smallest rotation from `reference_up` (see [`find_intermediate_pose`]).
+    pub feasible_to_compare: usize,
+    /// Settling simulation parameters.
+    pub settle: SettleConfig,
+}
+
+impl Default for IntermediateConfig {
+    fn default() -> Self {
+        Self {
+            drop_height: 0.05,
+            max_attempts: 20,
+            max_perturbation: 0.6,
+            drop_xy: [0.0, 0.0],
+            seed: 0,
+            feasible_to_compare: 1,
+            settle: SettleConfig::default(),
+        }
+    }
+}
+
+impl IntermediateConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        self.settle.validate()?;
+        if !(self.drop_height.is_finite() && self.drop_height >= 0.0 && self.drop_height < 2.0) {
+            return Err(ReorientError::BadConfig {
+                field: "drop_height",
+                value: self.drop_height,
+                why: "must be in [0, 2) m",
+            });
+        }
+        if self.max_attempts == 0 {
+            return Err(ReorientError::BadConfig {
+                field: "max_attempts",
+                value: 0.0,
+                why: "must be >= 1",
+            });
+        }
+        if !(self.max_perturbation.is_finite() && self.max_perturbation >= 0.0) {
+            return Err(ReorientError::BadConfig {
+                field: "max_perturbation",
+                value: self.max_perturbation,
+                why: "must be finite and >= 0",
+            });
+        }
+        if !self.drop_xy.iter().all(|c| c.is_finite()) {
+            return Err(ReorientError::NonFinite("drop_xy"));
+        }
+        Ok(())
+    }
+}
+
+/// One drop of the search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Attempt {
+    /// Perturbation angle applied to the initial orientation (rad).
+    pub perturbation: f64,
+    /// Settled pose (or last pose if not settled).
+    pub t_world_object: Isometry3<f64>,
+    /// Thresholds held before the time limit.
+    pub settled: bool,
+    /// Centre of mass inside the support polygon and touching the ground.
+    pub supported: bool,
+    /// Port verdict (only evaluated for settled, supported poses).
+    pub verdict: Option<Verdict>,
+    /// Simulated seconds.
+    pub sim_time: f64,
+    /// Final kinetic energy per kg.
+    pub energy_per_kg: f64,
+}
+
+/// Why no intermediate pose was found (most common reason over the attempts).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum IntermediateFailure {
+    /// The object never came to rest within the time limit.
+    NeverSettled,
+    /// It came to rest but is not supported by the ground (e.g. fell off a mesh edge).
+    Unsupported,
+    /// The desired grasp collides on every settled pose.
+    GraspCollides,
+    /// The desired grasp is unreachable on every settled pose.
+    GraspUnreachable,
+}
+
+/// Result of the intermediate pose search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IntermediateOutcome {
+    /// The chosen settled pose where the desired grasp is feasible.
+    pub t_world_object: Option<Isometry3<f64>>,
+    /// Index into `attempts` of the chosen pose.
+    pub chosen: Option<usize>,
+    /// Every drop, in order.
+    pub attempts: Vec<Attempt>,
+    /// Set when no pose was found.
+    pub failure: Option<IntermediateFailure>,
+}
+
+/// Rotation that makes the grasp's approach point straight down (world −z).
+pub fn approach_down_rotation(grasp: &Grasp) -> UnitQuaternion<f64> {
+    let a = grasp.approach().into_inner();
+    let down = -Vector3::z();
+    UnitQuaternion::rotation_between(&a, &down).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    })
+}
+
+/// Checks that `grasp` is a grasp of this object: finite, and its approach line passes
+/// within the object's radius of the centre of mass with the TCP outside-ish of the object.
+pub fn validate_grasp(model: &ObjectModel, grasp: &Grasp) -> Result<(), ReorientError> {
+    if !all_finite(&grasp.t_object_tcp) || !grasp.opening.is_finite() {
+        return Err(ReorientError::NonFinite("desired grasp"));
+    }
+    let p = grasp.t_object_tcp.translation.vector;
+    let a = grasp.approach().into_inner();
+    let c = model.com().coords;
+    let along = (c - p).dot(&a);
+    let off = ((c - p) - a * along).norm();
+    if off > model.radius() {
+        return Err(ReorientError::GraspNotOnObject(format!(
+            "approach line passes {off:.3} m from the centre of mass, object radius {:.3} m",
+            model.radius()
+        )));
+    }
+    if along < -0.5 * model.radius() || (p - c).norm() > 4.0 * model.radius() + 3.0 {
+        return Err(ReorientError::GraspNotOnObject(format!(
+            "TCP is {:.3} m from the centre of mass and {along:.3} m ahead of it along the approach",
+            (p - c).norm()
+        )));
+    }
+    Ok(())
+}
+
+/// Finds a settled pose of `model` on `ground` at which `desired` (a grasp in the object
+/// frame) is feasible according to `check`.
+///
+/// The first drop is oriented so that the grasp approaches vertically from the top;
+/// later drops perturb that orientation by seeded random rotations of growing size.
+/// With `cfg.feasible_to_compare > 1` and `reference_up` (the initial ground's up
+/// direction in the object frame) the feasible pose needing the smallest flip is chosen.
+pub fn find_intermediate_pose(
+    model: &ObjectModel,
+    ground: &Ground,
+    desired: &Grasp,
+    check: &dyn GraspCheck,
+    reference_up: Option<Unit<Vector3<f64>>>,
+    cfg: &IntermediateConfig,
+) -> Result<IntermediateOutcome, ReorientError> {
+    cfg.validate()?;
+    ground.validate()?;
+    validate_grasp(model, desired)?;
+    let base = approach_down_rotation(desired);
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut out = IntermediateOutcome {
+        t_world_object: None,
+        chosen: None,
+        attempts: Vec::new(),
+        failure: None,
+    };
+    let mut best: Option<(f64, usize)> = None;
+    let mut feasible = 0usize;
+    for k in 0..cfg.max_attempts {
+        let bound = if cfg.max_attempts > 1 {
+            cfg.max_perturbation * k as f64 / (cfg.max_attempts - 1) as f64
+        } else {
+            0.0
+        };
+        let (rot, angle) = if k == 0 {
+            (base, 0.0)
+        } else {
+            let axis = random_unit(&mut rng);
+            let angle = rng.random_range(0.0..=1.0) * bound;
+            (UnitQuaternion::from_axis_angle(&axis, angle) * base, angle)
+        };
+        let start = drop_pose(model, ground, rot, cfg);
+        let mut sim = SimWorld::new(model, ground, &start, &cfg.settle)?;
+        let s = sim.run_until_settled(model.mass(), &cfg.settle);
+        let supported = match ground {
+            Ground::Flat { height } => {
+                support_on_flat(model, &s.t_world_object, *height, cfg.settle.support_tolerance)
+                    .is_supported(cfg.settle.support_tolerance)
+            }
+            // on terrain: resting above the lowest terrain point and not falling
+            Ground::Mesh { vertices, .. } => {
+                let floor = vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+                model.lowest_height(&s.t_world_object) > floor - 1.0
+            }
+        };
+        let verdict = (s.settled && supported).then(|| check.check(model, &s.t_world_object, desired));
+        out.attempts.push(Attempt {
+            perturbation: angle,
+            t_world_object: s.t_world_object,
+            settled: s.settled,
+            supported,
+            verdict,
+            sim_time: s.sim_time,
+            energy_per_kg: s.energy_per_kg,
+        });
+        if verdict == Some(Verdict::Feasible) {
+            feasible += 1;
+            let cost = match reference_up {
+                Some(up) => {
+                    let down_obj = s.t_world_object.rotation.inverse() * Vector3::z();
+                    up.dot(&down_obj).clamp(-1.0, 1.0).acos()
+                }
+                None => k as f64,
+            };
+            if best.is_none_or(|(c, _)| cost < c) {
+                best = Some((cost, k));
+            }
+            if feasible >= cfg.feasible_to_compare.max(1) {
+                break;
+            }
+        }
+    }
+    if let Some((_, k)) = best {
+        out.chosen = Some(k);
+        out.t_world_object = Some(out.attempts[k].t_world_object);
+    } else {
+        let count = |f: &dyn Fn(&Attempt) -> bool| out.attempts.iter().filter(|a| f(a)).count();
+        let reasons = [
+            (IntermediateFailure::NeverSettled, count(&|a| !a.settled)),
+            (IntermediateFailure::Unsupported, count(&|a| a.settled && !a.supported)),
+            (
+                IntermediateFailure::GraspCollides,
+                count(&|a| a.verdict == Some(Verdict::Collides)),
+            ),
+            (
+                IntermediateFailure::GraspUnreachable,
+                count(&|a| a.verdict == Some(Verdict::Unreachable)),
+            ),
+        ];
+        out.failure = reasons.iter().max_by_key(|r| r.1).map(|r| r.0);
+    }
+    Ok(out)
+}
+
+fn random_unit(rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        let n = v.norm();
+        if n > 1e-3 && n <= 1.0 {
+            return Unit::new_unchecked(v / n);
+        }
+    }
+}
+
+/// Pose with rotation `rot`, centre of mass above `drop_xy`, lowest vertex `drop_height`
+/// above the ground below it.
+fn drop_pose(
+    model: &ObjectModel,
+    ground: &Ground,
+    rot: UnitQuaternion<f64>,
+    cfg: &IntermediateConfig,
+) -> Isometry3<f64> {
+    let r = Isometry3::from_parts(Translation3::identity(), rot);
+    let com = r * model.com();
+    let low = model.lowest_height(&r);
+    let floor = match ground {
+        Ground::Flat { height } => *height,
+        Ground::Mesh { vertices, .. } => {
+            let rad = model.radius();
+            vertices
+                .iter()
+                .filter(|p| {
+                    (p.x - cfg.drop_xy[0]).hypot(p.y - cfg.drop_xy[1]) <= rad
+                })
+                .map(|p| p.z)
+                .fold(f64::NEG_INFINITY, f64::max)
+                .max(vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min))
+        }
+    };
+    let t = Vector3::new(
+        cfg.drop_xy[0] - com.x,
+        cfg.drop_xy[1] - com.y,
+        floor + cfg.drop_height - low,
+    );
+    Isometry3::from_parts(Translation3::from(t), rot)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::CollisionApprox;
+    use crate::synthetic;
+    use nalgebra::Point3;
+
+    fn top_grasp_on_box() -> (ObjectModel, Grasp) {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.25));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        // approach along object -x (from +x side): the box must rest on its -x face
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &-Vector3::x()).unwrap();
+        let g = Grasp {
+            t_object_tcp: Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), rot),
+            opening: 0.3,
+        };
+        (m, g)
+    }
+
+    #[test]
+    fn first_drop_rests_on_the_face_opposite_the_approach() {
+        let (m, g) = top_grasp_on_box();
+        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
+        let out = find_intermediate_pose(
+            &m,
+            &Ground::default(),
+            &g,
+            &always,
+            None,
+            &IntermediateConfig::default(),
+        )
+        .unwrap();
+        let t = out.t_world_object.unwrap();
+        assert_eq!(out.chosen, Some(0));
+        // the approach (object -x) points down in the world
+        let a = t.rotation * g.approach().into_inner();
+        assert!(a.z < -0.99, "{a:?}");
+        assert!(m.lowest_height(&t).abs() < 0.01);
+    }
+
+    #[test]
+    fn perturbs_until_port_accepts() {
+        let (m, g) = top_grasp_on_box();
+        // accept only poses where the object's +z axis points up: needs a different face
+        let want_z_up = |_: &ObjectModel, t: &Isometry3<f64>, _: &Grasp| {
+            if (t.rotation * Vector3::z()).z > 0.9 {
+                Verdict::Feasible
+            } else {
+                Verdict::Collides
+            }
+        };
+        let cfg = IntermediateConfig {
+            max_attempts: 40,
+            max_perturbation: 2.5,
+            ..Default::default()
+        };
+        let out =
+            find_intermediate_pose(&m, &Ground::default(), &g, &want_z_up, None, &cfg).unwrap();
+        assert!(out.t_world_object.is_some(), "{:?}", out.failure);
+        assert!(out.chosen.unwrap() > 0);
+        let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Unreachable;
+        let cfg = IntermediateConfig {
+            max_attempts: 3,
+            ..Default::default()
+        };
+        let out = find_intermediate_pose(&m, &Ground::default(), &g, &never, None, &cfg).unwrap();
+        assert_eq!(out.failure, Some(IntermediateFailure::GraspUnreachable));
+        assert_eq!(out.attempts.len(), 3);
+    }
+
+    #[test]
+    fn grasp_far_from_object_is_rejected() {
+        let (m, mut g) = top_grasp_on_box();
+        g.t_object_tcp.translation.vector.y = 5.0;
+        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
+        let r = find_intermediate_pose(
+            &m,
+            &Ground::default(),
+            &g,
+            &always,
+            None,
+            &IntermediateConfig::default(),
+        );
+        assert!(matches!(r, Err(ReorientError::GraspNotOnObject(_))));
+        let _ = Point3::<f64>::origin();
+    }
+}

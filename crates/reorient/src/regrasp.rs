@@ -1,0 +1,562 @@
+//! Reorientation grasp (§5.3.2): a grasp aligned with the middle plane between the initial
+//! ground plane and the intermediate ground plane, both expressed in the object frame.
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+
+use crate::error::ReorientError;
+use crate::geometry::{
+    CloseStop, FirstContact, GripperShapes, advance, close_until_contact, object_distance, plane_clearance,
+    slide_until_contact,
+};
+use crate::model::{Grasp, GripperGeometry, ObjectModel, Plane};
+use crate::settle::all_finite;
+
+/// Parameters of the reorientation grasp search.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegraspConfig {
+    /// Largest offset of the intermediate ground plane (object dropped from this height, m).
+    pub max_drop_offset: f64,
+    /// Number of non-zero offsets tried (evenly spaced up to `max_drop_offset`).
+    pub drop_offset_steps: usize,
+    /// Largest rotation of the approach within the middle plane away from the direction
+    /// towards the planes' intersection line (rad).
+    pub max_in_plane_angle: f64,
+    /// Number of in-plane rotations tried on each side.
+    pub in_plane_steps: usize,
+    /// Clearance kept from planes and object while approaching (m).
+    pub clearance: f64,
+    /// Jaw–object distance that counts as contact while closing (m).
+    pub contact_tolerance: f64,
+    /// Smallest opening per jaw (rad); closing beyond it without contact fails.
+    pub min_opening: f64,
+    /// Largest gap of the second jaw after the first touches (m).
+    pub max_jaw_gap: f64,
+    /// Largest distance from the centre of mass to the contact axis, relative to the
+    /// object's radius.
+    pub max_com_axis_ratio: f64,
+    /// Flip angles below this need no reorientation (rad).
+    pub min_flip_angle: f64,
+}
+
+impl Default for RegraspConfig {
+    fn default() -> Self {
+        Self {
+            max_drop_offset: 0.12,
+            drop_offset_steps: 3,
+            max_in_plane_angle: 0.9,
+            in_plane_steps: 3,
+            clearance: 0.02,
+            contact_tolerance: 0.008,
+            min_opening: 0.0,
+            max_jaw_gap: 0.06,
+            max_com_axis_ratio: 0.4,
+            min_flip_angle: 0.05,
+        }
+    }
+}
+
+impl RegraspConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        let nonneg = |field: &'static str, value: f64| {
+            if value.is_finite() && value >= 0.0 {
+                Ok(())
+            } else {
+                Err(ReorientError::BadConfig {
+                    field,
+                    value,
+                    why: "must be finite and >= 0",
+                })
+            }
+        };
+        nonneg("max_drop_offset", self.max_drop_offset)?;
+        nonneg("max_in_plane_angle", self.max_in_plane_angle)?;
+        nonneg("clearance", self.clearance)?;
+        nonneg("min_opening", self.min_opening)?;
+        nonneg("max_jaw_gap", self.max_jaw_gap)?;
+        nonneg("max_com_axis_ratio", self.max_com_axis_ratio)?;
+        nonneg("min_flip_angle", self.min_flip_angle)?;
+        if !(self.contact_tolerance.is_finite()
+            && self.contact_tolerance > 0.0
+            && self.contact_tolerance < self.clearance.max(1e-9))
+        {
+            return Err(ReorientError::BadConfig {
+                field: "contact_tolerance",
+                value: self.contact_tolerance,
+                why: "must be > 0 and < clearance",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The middle plane between two ground planes in the object frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MiddlePlane {
+    /// The bisecting plane (normal from the intermediate towards the initial ground side).
+    pub plane: Plane,
+    /// In-plane direction perpendicular to the planes' intersection line, pointing towards
+    /// it (`None` when the planes are parallel, i.e. a 180° flip).
+    pub towards_corner: Option<Unit<Vector3<f64>>>,
+    /// Angle between the two ground normals = the rotation the flip needs (rad).
+    pub flip_angle: f64,
+}
+
+/// Bisector of the wedge `{initial ≥ 0} ∩ {intermediate ≥ 0}` in which the object lies.
+/// `None` if the planes coincide in orientation (no flip needed).
+pub fn middle_plane(initial: &Plane, intermediate: &Plane) -> Option<MiddlePlane> {
+    let (na, nb) = (initial.normal.into_inner(), intermediate.normal.into_inner());
+    let d = na - nb;
+    let dn = d.norm();
+    if dn < 1e-9 {
+        return None;
+    }
+    let s = na + nb;
+    let sn = s.norm();
+    Some(MiddlePlane {
+        plane: Plane {
+            normal: Unit::new_unchecked(d / dn),
+            offset: (initial.offset - intermediate.offset) / dn,
+        },
+        towards_corner: (sn > 1e-6).then(|| Unit::new_unchecked(-s / sn)),
+        flip_angle: na.dot(&nb).clamp(-1.0, 1.0).acos(),
+    })
+}
+
+/// A reorientation grasp and how it was obtained.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReorientationGrasp {
+    /// The grasp in the object frame.
+    pub grasp: Grasp,
+    /// Offset of the intermediate ground plane: the object is released this high (m).
+    pub drop_offset: f64,
+    /// What the approaching open gripper touched first.
+    pub first_contact: FirstContact,
+    /// Rotation needed by the flip (rad).
+    pub flip_angle: f64,
+    /// Rotation of the approach within the middle plane (rad).
+    pub in_plane_angle: f64,
+    /// The middle plane used (object frame, for offset `drop_offset`).
+    pub middle_plane: Plane,
+    /// Gap of each jaw to the object at the grasp (m).
+    pub jaw_gaps: [f64; 2],
+    /// Distance of the centre of mass to the contact axis (m).
+    pub com_axis_distance: f64,
+}
+
+/// Why no reorientation grasp was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum RegraspFailure {
+    /// The two ground planes have the same orientation; nothing to flip.
+    NoFlipNeeded,
+    /// The gripper could not be placed clear of the planes or object at the start.
+    StartBlocked,
+    /// The jaws never closed on the object.
+    NoJawContact,
+    /// Jaws closed but the second jaw stayed too far from the object.
+    OneSidedContact,
+    /// The contact axis passes too far from the centre of mass.
+    ComOffAxis,
+}
+
+/// All valid candidates, best first, or the most common failure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RegraspOutcome {
+    /// Valid grasps, best first (object touched first, small offset, small in-plane angle).
+    pub candidates: Vec<ReorientationGrasp>,
+    /// Set when `candidates` is empty.
+    pub failure: Option<RegraspFailure>,
+    /// Candidate approaches evaluated.
+    pub evaluated: usize,
+}
+
+/// Computes reorientation grasps for moving the object from `t_world_initial` (resting on
+/// the plane `z = initial_ground_height`) to the orientation of `t_world_intermediate`
+/// (resting on `z = intermediate_ground_height`).
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use reorient::{regrasp, synthetic, CollisionApprox, GripperGeometry, ObjectModel};
+/// let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+/// let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+/// let t0 = Isometry3::translation(0.0, 0.0, 0.3);
+/// // the intermediate pose rests on the box's +x face (a 90° flip about y)
+/// let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * std::f64::consts::FRAC_PI_2);
+/// let out = regrasp::reorientation_grasp(&m, &t0, 0.0, &t1, 0.0,
+///     &GripperGeometry::heap_like(), &regrasp::RegraspConfig::default()).unwrap();
+/// assert!(!out.candidates.is_empty());
+/// ```
+pub fn reorientation_grasp(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    intermediate_ground_height: f64,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+) -> Result<RegraspOutcome, ReorientError> {
+    cfg.validate()?;
+    gripper.validate()?;
+    if !all_finite(t_world_initial) || !all_finite(t_world_intermediate) {
+        return Err(ReorientError::NonFinite("initial or intermediate pose"));
+    }
+    if !initial_ground_height.is_finite() || !intermediate_ground_height.is_finite() {
+        return Err(ReorientError::NonFinite("ground height"));
+    }
+    let plane_a = Plane::horizontal(initial_ground_height).transformed(&t_world_initial.inverse());
+    let plane_b0 =
+        Plane::horizontal(intermediate_ground_height).transformed(&t_world_intermediate.inverse());
+    let mut out = RegraspOutcome {
+        candidates: Vec::new(),
+        failure: None,
+        evaluated: 0,
+    };
+    let mut fails: Vec<RegraspFailure> = Vec::new();
+    let n_off = cfg.drop_offset_steps;
+    for k in 0..=n_off {
+        let delta = if n_off == 0 {
+            0.0
+        } else {
+            cfg.max_drop_offset * k as f64 / n_off as f64
+        };
+        let plane_b = Plane {
+            normal: plane_b0.normal,
+            offset: plane_b0.offset - delta,
+        };
+        let Some(mid) = middle_plane(&plane_a, &plane_b) else {
+            out.failure = Some(RegraspFailure::NoFlipNeeded);
+            return Ok(out);
+        };
+        if mid.flip_angle < cfg.min_flip_angle {
+            out.failure = Some(RegraspFailure::NoFlipNeeded);
+            return Ok(out);
+        }
+        for psi in in_plane_angles(cfg, mid.towards_corner.is_some()) {
+            out.evaluated += 1;
+            match try_candidate(model, gripper, cfg, &plane_a, &plane_b, &mid, psi, delta) {
+                Ok(c) => out.candidates.push(c),
+                Err(f) => fails.push(f),
+            }
+        }
+        if out
+            .candidates
+            .iter()
+            .any(|c| c.first_contact == FirstContact::Object)
+        {
+            break;
+        }
+    }
+    let rank = |c: &ReorientationGrasp| {
+        (
+            (c.first_contact != FirstContact::Object) as u8,
+            (c.drop_offset * 1e3).round() as i64,
+            (c.in_plane_angle.abs() * 1e3).round() as i64,
+        )
+    };
+    out.candidates.sort_by(|a, b| {
+        rank(a)
+            .cmp(&rank(b))
+            .then(a.com_axis_distance.total_cmp(&b.com_axis_distance))
+    });
+    if out.candidates.is_empty() {
+        out.failure = most_common(&fails);
+    }
+    Ok(out)
+}
+
+fn in_plane_angles(cfg: &RegraspConfig, has_corner: bool) -> Vec<f64> {
+    if has_corner {
+        let mut v = vec![0.0];
+        for i in 1..=cfg.in_plane_steps {
+            let a = cfg.max_in_plane_angle * i as f64 / cfg.in_plane_steps as f64;
+            v.push(a);
+            v.push(-a);
+        }
+        v
+    } else {
+        (0..8).map(|i| i as f64 * std::f64::consts::TAU / 8.0).collect()
+    }
+}
+
+fn most_common(f: &[RegraspFailure]) -> Option<RegraspFailure> {
+    let mut best: Option<(RegraspFailure, usize)> = None;
+    for &x in f {
+        let n = f.iter().filter(|&&y| y == x).count();
+        if best.is_none_or(|(_, m)| n > m) {
+            best = Some((x, n));
+        }
+    }
+    best.map(|b| b.0)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn try_candidate(
+    model: &ObjectModel,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+    plane_a: &Plane,
+    plane_b: &Plane,
+    mid: &MiddlePlane,
+    psi: f64,
+    delta: f64,
+) -> Result<ReorientationGrasp, RegraspFailure> {
+    let y = mid.plane.normal.into_inner();
+    let u = match mid.towards_corner {
+        Some(u) => u.into_inner(),
+        None => {
+            let t = if y.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            (t - y * y.dot(&t)).normalize()
+        }
+    };
+    let z = (u * psi.cos() + y.cross(&u) * psi.sin()).normalize();
+    let com = model.com();
+    let on_plane = com - y * mid.plane.signed_distance(&com);
+    let r = grasp_along(model, gripper, cfg, &[*plane_a, *plane_b], &z, &y, &on_plane)?;
+    Ok(ReorientationGrasp {
+        grasp: r.grasp,
+        drop_offset: delta,
+        first_contact: r.first_contact,
+        flip_angle: mid.flip_angle,
+        in_plane_angle: psi,
+        middle_plane: mid.plane,
+        jaw_gaps: r.jaw_gaps,
+        com_axis_distance: r.com_axis_distance,
+    })
+}
+
+/// A grasp found by moving the open gripper along a fixed approach and closing it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApproachGrasp {
+    /// The grasp (object frame).
+    pub grasp: Grasp,
+    /// What the open gripper touched first.
+    pub first_contact: FirstContact,
+    /// Gap of each jaw to the object (m).
+    pub jaw_gaps: [f64; 2],
+    /// Distance of the centre of mass to the line through the two contact-patch centroids.
+    pub com_axis_distance: f64,
+}
+
+/// Moves the open gripper along `approach` (object frame) with its jaws moving in the plane
+/// through `plane_point` with normal `jaw_plane_normal`, until it touches the object or a
+/// plane (keeping `cfg.clearance`), then closes the jaws until they touch the object.
+///
+/// The approach line is centred on the object's extent along the closing axis inside the
+/// jaws' slab. If the jaw tips would swing through a plane while closing, the gripper backs
+/// off along the approach in 5 cm steps. The result is accepted if both jaws touch, the
+/// contact patches lie on opposite sides of the centre of mass, and the contact axis passes
+/// within `cfg.max_com_axis_ratio` × radius of the centre of mass.
+pub fn grasp_along(
+    model: &ObjectModel,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+    planes: &[Plane],
+    approach: &Vector3<f64>,
+    jaw_plane_normal: &Vector3<f64>,
+    plane_point: &Point3<f64>,
+) -> Result<ApproachGrasp, RegraspFailure> {
+    let y = jaw_plane_normal.normalize();
+    let z = (approach - y * y.dot(approach)).normalize();
+    let x = y.cross(&z);
+    let rot = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(
+        Matrix3::from_columns(&[x, y, z]),
+    ));
+    let com = model.com();
+    let half_w = gripper.jaws[0]
+        .vertices
+        .iter()
+        .chain(gripper.jaws[1].vertices.iter())
+        .map(|p| p.y.abs())
+        .fold(0.0, f64::max)
+        .max(0.05);
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in model.vertices() {
+        if (p - plane_point).dot(&y).abs() <= half_w {
+            let s = (p - plane_point).dot(&x);
+            lo = lo.min(s);
+            hi = hi.max(s);
+        }
+    }
+    let lateral = if lo <= hi { 0.5 * (lo + hi) } else { 0.0 };
+    let along = (com - plane_point).dot(&z);
+    let reach = gripper
+        .polyhedra(gripper.max_opening)
+        .iter()
+        .flatten()
+        .map(|p| p.coords.norm())
+        .fold(0.0, f64::max);
+    let back = model.radius() + reach + 0.5;
+    let start_pt: Point3<f64> = plane_point + x * lateral + z * (along - back);
+    let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
+    let open =
+        GripperShapes::new(gripper, gripper.max_opening).ok_or(RegraspFailure::StartBlocked)?;
+    if plane_clearance(&open, &start, planes) < cfg.clearance
+        || object_distance(&open, &start, model).is_none_or(|d| d < cfg.clearance)
+    {
+        return Err(RegraspFailure::StartBlocked);
+    }
+    let (s0, first) =
+        slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
+    // closing swings the jaw tips forward: back off along the approach if they would
+    // cross a plane
+    let mut s = s0;
+    let mut tcp;
+    let mut backed_off = 0;
+    let closure = loop {
+        tcp = advance(&start, s);
+        match close_until_contact(
+            gripper,
+            &tcp,
+            model,
+            planes,
+            gripper.max_opening,
+            cfg.min_opening,
+            cfg.contact_tolerance,
+        ) {
+            Ok(c) => break c,
+            Err(CloseStop::Plane) if backed_off < 10 && s > 0.05 => {
+                s -= 0.05;
+                backed_off += 1;
+            }
+            Err(_) => return Err(RegraspFailure::NoJawContact),
+        }
+    };
+    let [Some(c0), Some(c1)] = closure.contacts else {
+        return Err(RegraspFailure::NoJawContact);
+    };
+    if closure.jaw_gaps.iter().any(|&g| g > cfg.max_jaw_gap) {
+        return Err(RegraspFailure::OneSidedContact);
+    }
+    let xa = tcp.rotation * Vector3::x();
+    if (c0 - com).dot(&xa) * (c1 - com).dot(&xa) >= 0.0 {
+        return Err(RegraspFailure::OneSidedContact);
+    }
+    let axis = c1 - c0;
+    let com_d = if axis.norm() > 1e-9 {
+        (com - c0).cross(&axis).norm() / axis.norm()
+    } else {
+        f64::INFINITY
+    };
+    if com_d > cfg.max_com_axis_ratio * model.radius() {
+        return Err(RegraspFailure::ComOffAxis);
+    }
+    Ok(ApproachGrasp {
+        grasp: Grasp {
+            t_object_tcp: tcp,
+            opening: closure.opening,
+        },
+        first_contact: first,
+        jaw_gaps: closure.jaw_gaps,
+        com_axis_distance: com_d,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::CollisionApprox;
+    use crate::synthetic;
+    use std::f64::consts::{FRAC_PI_2, PI};
+
+    fn unit_box() -> ObjectModel {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+        ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap()
+    }
+
+    #[test]
+    fn middle_plane_of_90_degree_flip_is_diagonal() {
+        // box [-0.5,0.5]x[-0.35,0.35]x[-0.3,0.3]: initial ground z = -0.3, next ground x = 0.5
+        let a = Plane {
+            normal: Vector3::z_axis(),
+            offset: -0.3,
+        };
+        let b = Plane {
+            normal: -Vector3::x_axis(),
+            offset: -0.5,
+        };
+        let m = middle_plane(&a, &b).unwrap();
+        assert!((m.flip_angle - FRAC_PI_2).abs() < 1e-12);
+        let n = m.plane.normal;
+        let e = Vector3::new(1.0, 0.0, 1.0).normalize();
+        assert!((n.into_inner() - e).norm() < 1e-12, "{n:?}");
+        // the corner edge (x = 0.5, z = -0.3) lies on the middle plane
+        assert!(m.plane.signed_distance(&Point3::new(0.5, 0.2, -0.3)).abs() < 1e-12);
+        // points equidistant to both planes lie on it
+        let p = Point3::new(0.1, 0.0, 0.1); // 0.4 from both
+        assert!(m.plane.signed_distance(&p).abs() < 1e-12);
+        let u = m.towards_corner.unwrap();
+        assert!((u.into_inner() - Vector3::new(1.0, 0.0, -1.0).normalize()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn middle_plane_of_180_degree_flip_is_halfway() {
+        let a = Plane::horizontal(-0.3);
+        let b = Plane {
+            normal: -Vector3::z_axis(),
+            offset: -0.3,
+        };
+        let m = middle_plane(&a, &b).unwrap();
+        assert!((m.flip_angle - PI).abs() < 1e-12);
+        assert!(m.towards_corner.is_none());
+        assert!(m.plane.signed_distance(&Point3::new(0.2, -0.1, 0.0)).abs() < 1e-12);
+        assert!(middle_plane(&a, &a).is_none());
+    }
+
+    #[test]
+    fn box_90_degree_grasp_is_in_middle_plane_and_symmetric() {
+        let m = unit_box();
+        let t0 = Isometry3::translation(0.0, 0.0, 0.3);
+        let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * FRAC_PI_2);
+        let out = reorientation_grasp(
+            &m,
+            &t0,
+            0.0,
+            &t1,
+            0.0,
+            &crate::model::GripperGeometry::heap_like(),
+            &RegraspConfig::default(),
+        )
+        .unwrap();
+        let c = out.candidates.first().unwrap_or_else(|| panic!("no grasp: {out:?}"));
+        assert!((c.flip_angle - FRAC_PI_2).abs() < 1e-9);
+        // jaw plane normal (tcp y) is the middle-plane normal (1,0,1)/√2 of the object frame
+        let y = c.grasp.t_object_tcp.rotation * Vector3::y();
+        let n = Vector3::new(1.0, 0.0, 1.0).normalize();
+        assert!(y.dot(&n).abs() > 1.0 - 1e-9, "{y:?}");
+        // approach lies in the middle plane
+        let z = c.grasp.approach();
+        assert!(z.dot(&n).abs() < 1e-9);
+        // the tcp is on the middle plane (offset plane if dropped)
+        let p = Point3::from(c.grasp.t_object_tcp.translation.vector);
+        assert!(c.middle_plane.signed_distance(&p).abs() < 1e-9);
+        // contacts straddle the centre of mass along the closing axis, jaws close on the box
+        assert!(c.com_axis_distance < 0.2, "{c:?}");
+        assert!(c.grasp.opening > 0.0 && c.grasp.opening < 0.8);
+        // the jaws close on the y faces (|y| = 0.35) -> symmetric gaps
+        assert!((c.jaw_gaps[0] - c.jaw_gaps[1]).abs() < 0.03, "{:?}", c.jaw_gaps);
+        if c.in_plane_angle == 0.0 {
+            let xa = c.grasp.t_object_tcp.rotation * Vector3::x();
+            assert!(xa.y.abs() > 0.99, "closing along y, got {xa:?}");
+        }
+    }
+
+    #[test]
+    fn identical_planes_need_no_flip() {
+        let m = unit_box();
+        let t0 = Isometry3::translation(0.0, 0.0, 0.3);
+        let t1 = Isometry3::new(Vector3::new(2.0, 1.0, 0.3), Vector3::z() * 0.7);
+        let out = reorientation_grasp(
+            &m,
+            &t0,
+            0.0,
+            &t1,
+            0.0,
+            &crate::model::GripperGeometry::heap_like(),
+            &RegraspConfig::default(),
+        )
+        .unwrap();
+        assert!(out.candidates.is_empty());
+        assert_eq!(out.failure, Some(RegraspFailure::NoFlipNeeded));
+    }
+}

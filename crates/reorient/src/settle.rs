@@ -1,0 +1,348 @@
+//! Dropping an object onto the ground in rapier and stepping until it has settled.
+
+use nalgebra::{Isometry3, Point2, Point3, Vector3};
+use rapier3d_f64::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle};
+
+use crate::convert::{g2iso, g2v, iso2g, p2g};
+use crate::error::ReorientError;
+use crate::model::{Ground, ObjectModel};
+
+/// Parameters of one settling simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SettleConfig {
+    /// Integration time step (s).
+    pub dt: f64,
+    /// Simulated time limit (s).
+    pub max_time: f64,
+    /// Time the object must stay below all thresholds to count as settled (s).
+    pub hold_time: f64,
+    /// Linear speed threshold of the centre of mass (m/s).
+    pub lin_vel_threshold: f64,
+    /// Angular speed threshold (rad/s).
+    pub ang_vel_threshold: f64,
+    /// Kinetic energy threshold per kg of object mass (J/kg).
+    pub energy_threshold_per_kg: f64,
+    /// Coulomb friction coefficient used for object and ground.
+    pub friction: f64,
+    /// Distance from the ground within which a vertex counts as touching (m).
+    pub support_tolerance: f64,
+}
+
+impl Default for SettleConfig {
+    fn default() -> Self {
+        Self {
+            dt: 1.0 / 60.0,
+            max_time: 6.0,
+            hold_time: 0.4,
+            lin_vel_threshold: 5e-3,
+            ang_vel_threshold: 1e-2,
+            energy_threshold_per_kg: 2e-5,
+            friction: 0.8,
+            support_tolerance: 0.01,
+        }
+    }
+}
+
+impl SettleConfig {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        let pos = |field: &'static str, value: f64| {
+            if value.is_finite() && value > 0.0 {
+                Ok(())
+            } else {
+                Err(ReorientError::BadConfig {
+                    field,
+                    value,
+                    why: "must be finite and > 0",
+                })
+            }
+        };
+        pos("dt", self.dt)?;
+        pos("max_time", self.max_time)?;
+        pos("hold_time", self.hold_time)?;
+        pos("lin_vel_threshold", self.lin_vel_threshold)?;
+        pos("ang_vel_threshold", self.ang_vel_threshold)?;
+        pos("energy_threshold_per_kg", self.energy_threshold_per_kg)?;
+        pos("friction", self.friction)?;
+        pos("support_tolerance", self.support_tolerance)?;
+        if self.dt > 0.1 || self.hold_time >= self.max_time {
+            return Err(ReorientError::BadConfig {
+                field: "dt/hold_time",
+                value: self.dt,
+                why: "dt must be <= 0.1 s and hold_time < max_time",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Result of one settling simulation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Settled {
+    /// Final pose of the object.
+    pub t_world_object: Isometry3<f64>,
+    /// True if all thresholds held for `hold_time` before `max_time`.
+    pub settled: bool,
+    /// Simulated time (s).
+    pub sim_time: f64,
+    /// Final kinetic energy per kg (J/kg).
+    pub energy_per_kg: f64,
+}
+
+/// A rapier world with the ground and one dynamic object (z up, gravity −9.81 m/s²).
+pub(crate) struct SimWorld {
+    pub world: PhysicsWorld,
+    pub body: RigidBodyHandle,
+}
+
+impl SimWorld {
+    pub fn new(
+        model: &ObjectModel,
+        ground: &Ground,
+        t_world_object: &Isometry3<f64>,
+        cfg: &SettleConfig,
+    ) -> Result<Self, ReorientError> {
+        ground.validate()?;
+        let mut world = PhysicsWorld::default();
+        world.gravity = rapier3d_f64::math::Vector::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = cfg.dt;
+        match ground {
+            Ground::Flat { height } => {
+                world.insert_collider(
+                    ColliderBuilder::cuboid(200.0, 200.0, 1.0)
+                        .translation(rapier3d_f64::math::Vector::new(0.0, 0.0, height - 1.0))
+                        .friction(cfg.friction)
+                        .restitution(0.0),
+                    None,
+                );
+            }
+            Ground::Mesh {
+                vertices,
+                triangles,
+            } => {
+                let c = ColliderBuilder::trimesh(vertices.iter().map(p2g).collect(), triangles.clone())
+                    .map_err(|e| ReorientError::BadGround(format!("{e:?}")))?
+                    .friction(cfg.friction)
+                    .restitution(0.0);
+                world.insert_collider(c, None);
+            }
+        }
+        let (body, _) = world.insert(
+            RigidBodyBuilder::dynamic().pose(iso2g(t_world_object)),
+            ColliderBuilder::new(model.physics_shape().clone())
+                .mass_properties(model.mass_properties())
+                .friction(cfg.friction)
+                .restitution(0.0),
+        );
+        Ok(Self { world, body })
+    }
+
+    pub fn pose(&self) -> Isometry3<f64> {
+        g2iso(self.world.bodies[self.body].position())
+    }
+
+    /// (linear speed, angular speed, kinetic energy per kg)
+    pub fn motion(&self, mass: f64) -> (f64, f64, f64) {
+        let b = &self.world.bodies[self.body];
+        (
+            g2v(b.linvel()).norm(),
+            g2v(b.angvel()).norm(),
+            b.kinetic_energy() / mass,
+        )
+    }
+
+    /// Steps until settled or `max_time` elapsed.
+    pub fn run_until_settled(&mut self, mass: f64, cfg: &SettleConfig) -> Settled {
+        let steps = (cfg.max_time / cfg.dt).ceil() as usize;
+        let mut calm = 0.0;
+        let mut t = 0.0;
+        let mut e = 0.0;
+        for _ in 0..steps {
+            self.world.step();
+            t += cfg.dt;
+            let (v, w, ke) = self.motion(mass);
+            e = ke;
+            if v < cfg.lin_vel_threshold
+                && w < cfg.ang_vel_threshold
+                && ke < cfg.energy_threshold_per_kg
+            {
+                calm += cfg.dt;
+                if calm >= cfg.hold_time {
+                    return Settled {
+                        t_world_object: self.pose(),
+                        settled: true,
+                        sim_time: t,
+                        energy_per_kg: ke,
+                    };
+                }
+            } else {
+                calm = 0.0;
+            }
+        }
+        Settled {
+            t_world_object: self.pose(),
+            settled: false,
+            sim_time: t,
+            energy_per_kg: e,
+        }
+    }
+}
+
+/// Simulates the object released at `t_world_object_start` until it settles on `ground`.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use reorient::{settle, synthetic, CollisionApprox, Ground, ObjectModel, SettleConfig};
+/// let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.3, 0.2));
+/// let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+/// let start = Isometry3::translation(0.0, 0.0, 0.25);
+/// let s = settle(&m, &Ground::default(), &start, &SettleConfig::default()).unwrap();
+/// assert!(s.settled);
+/// assert!(m.lowest_height(&s.t_world_object).abs() < 0.01);
+/// ```
+pub fn settle(
+    model: &ObjectModel,
+    ground: &Ground,
+    t_world_object_start: &Isometry3<f64>,
+    cfg: &SettleConfig,
+) -> Result<Settled, ReorientError> {
+    cfg.validate()?;
+    if !all_finite(t_world_object_start) {
+        return Err(ReorientError::NonFinite("t_world_object_start"));
+    }
+    let mut sim = SimWorld::new(model, ground, t_world_object_start, cfg)?;
+    Ok(sim.run_until_settled(model.mass(), cfg))
+}
+
+pub(crate) fn all_finite(t: &Isometry3<f64>) -> bool {
+    t.translation.vector.iter().all(|c| c.is_finite())
+        && t.rotation.coords.iter().all(|c| c.is_finite())
+}
+
+/// Static support of an object resting on flat ground at height `ground_height`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Support {
+    /// Lowest vertex height minus the ground height (m); ≈ 0 when resting.
+    pub gap: f64,
+    /// Number of vertices within the tolerance band above the lowest vertex.
+    pub contact_vertices: usize,
+    /// Signed distance of the centre of mass's ground projection to the boundary of the
+    /// support polygon (positive inside, m). `-inf` with fewer than 3 contacts.
+    pub margin: f64,
+}
+
+impl Support {
+    /// True if the object touches the ground (|gap| ≤ tol) and its centre of mass projects
+    /// inside the support polygon.
+    pub fn is_supported(&self, tol: f64) -> bool {
+        self.gap.abs() <= tol && self.margin > 0.0
+    }
+}
+
+/// Computes [`Support`] from the mesh vertices (flat ground).
+pub fn support_on_flat(
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    ground_height: f64,
+    tol: f64,
+) -> Support {
+    let pts: Vec<Point3<f64>> = model.vertices().iter().map(|p| t_world_object * p).collect();
+    let low = pts.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let contact: Vec<Point2<f64>> = pts
+        .iter()
+        .filter(|p| p.z <= low + tol)
+        .map(|p| Point2::new(p.x, p.y))
+        .collect();
+    let com = t_world_object * model.com();
+    let margin = polygon_margin(&convex_hull_2d(contact.clone()), &Point2::new(com.x, com.y));
+    Support {
+        gap: low - ground_height,
+        contact_vertices: contact.len(),
+        margin,
+    }
+}
+
+fn convex_hull_2d(mut p: Vec<Point2<f64>>) -> Vec<Point2<f64>> {
+    p.sort_by(|a, b| a.x.total_cmp(&b.x).then(a.y.total_cmp(&b.y)));
+    p.dedup_by(|a, b| (a.x - b.x).abs() < 1e-12 && (a.y - b.y).abs() < 1e-12);
+    if p.len() < 3 {
+        return p;
+    }
+    let cross = |o: &Point2<f64>, a: &Point2<f64>, b: &Point2<f64>| {
+        (a.x - o.x) * (b.y - o.y) - (a.y - o.y) * (b.x - o.x)
+    };
+    let mut h: Vec<Point2<f64>> = Vec::with_capacity(2 * p.len());
+    for q in p.iter() {
+        while h.len() >= 2 && cross(&h[h.len() - 2], &h[h.len() - 1], q) <= 0.0 {
+            h.pop();
+        }
+        h.push(*q);
+    }
+    let lower = h.len() + 1;
+    for q in p.iter().rev().skip(1) {
+        while h.len() >= lower && cross(&h[h.len() - 2], &h[h.len() - 1], q) <= 0.0 {
+            h.pop();
+        }
+        h.push(*q);
+    }
+    h.pop();
+    h
+}
+
+/// Signed distance of `c` to the boundary of counter-clockwise convex polygon `h`.
+fn polygon_margin(h: &[Point2<f64>], c: &Point2<f64>) -> f64 {
+    if h.len() < 3 {
+        return f64::NEG_INFINITY;
+    }
+    let mut m = f64::INFINITY;
+    for i in 0..h.len() {
+        let a = h[i];
+        let b = h[(i + 1) % h.len()];
+        let e = b - a;
+        let len = e.norm();
+        if len < 1e-12 {
+            continue;
+        }
+        let n = Vector3::new(-e.y, e.x, 0.0) / len; // inward for ccw
+        m = m.min(n.x * (c.x - a.x) + n.y * (c.y - a.y));
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::CollisionApprox;
+    use crate::synthetic;
+
+    #[test]
+    fn box_settles_flat_on_largest_face() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.6, 0.4, 0.15));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        // slightly tilted drop onto the largest face
+        let start = Isometry3::new(Vector3::new(0.0, 0.0, 0.3), Vector3::new(0.15, 0.0, 0.0));
+        let s = settle(&m, &Ground::default(), &start, &SettleConfig::default()).unwrap();
+        assert!(s.settled, "{s:?}");
+        let up = s.t_world_object.rotation * Vector3::z();
+        assert!(up.z > 0.99, "box z axis should be vertical, got {up:?}");
+        let sup = support_on_flat(&m, &s.t_world_object, 0.0, 0.01);
+        assert!(sup.is_supported(0.01), "{sup:?}");
+        assert_eq!(sup.contact_vertices, 4);
+        assert!((sup.margin - 0.4).abs() < 0.02, "{sup:?}");
+    }
+
+    #[test]
+    fn hull_margin() {
+        let h = convex_hull_2d(vec![
+            Point2::new(0.0, 0.0),
+            Point2::new(2.0, 0.0),
+            Point2::new(2.0, 1.0),
+            Point2::new(0.0, 1.0),
+            Point2::new(1.0, 0.5),
+        ]);
+        assert_eq!(h.len(), 4);
+        assert!((polygon_margin(&h, &Point2::new(1.0, 0.5)) - 0.5).abs() < 1e-12);
+        assert!(polygon_margin(&h, &Point2::new(3.0, 0.5)) < 0.0);
+    }
+}

@@ -1,0 +1,487 @@
+//! Task-space MPC for SEA arms (§3.3.2): MPC-τ (state `(q, q̇)`, input `τ`, input reference
+//! `g(q)`) and MPC-v_m (state `(q, q̇, q_g)`, input `v_m`, input reference 0).
+//!
+//! Multiple shooting over `nodes` intervals of the horizon; each interval is integrated by
+//! `substeps` semi-implicit Euler steps of the rigid-body + spring dynamics with exact
+//! sensitivities (from [`crate::dynamics::aba_derivatives`]). The cost of eqs. 3.7/3.8 is
+//! approximated by Gauss–Newton; the LQ subproblem is solved by the Riccati recursion of
+//! [`crate::lq`]. The controller runs as a real-time iteration: one Gauss–Newton step per
+//! update, warm-started from the previous solution shifted by the elapsed time (linear
+//! interpolation between nodes). Input limits (|v_m| or |τ|) are enforced by clamping
+//! the inputs in the Riccati forward pass. The end-effector wrench input of the
+//! dissertation is not included (free-space tasks with `λ_des = 0`).
+
+use crate::dynamics::{self, Data};
+use crate::error::{Result, SeaMpcError};
+use crate::lq::{self, LqProblem, LqStage};
+use crate::model::Model;
+use crate::sea::SeaParams;
+use crate::task::{TaskRef, TaskReference, ee_terms, orientation_error, orientation_error_jacobian};
+use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+
+/// Which input the MPC designs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MpcKind {
+    /// Joint torques (`NX = 12`).
+    Torque,
+    /// SEA motor velocities (`NX = 18`).
+    MotorVelocity,
+}
+
+/// Cost weights of eqs. 3.7–3.8 (scalars times identity, input weights per joint).
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcWeights {
+    /// `Q_pos`.
+    pub q_pos: f64,
+    /// `Q_o`.
+    pub q_o: f64,
+    /// `Q_w`.
+    pub q_w: f64,
+    /// `Q_pos^f`.
+    pub qf_pos: f64,
+    /// `Q_o^f`.
+    pub qf_o: f64,
+    /// `Q_w^f`.
+    pub qf_w: f64,
+    /// Diagonal of `R_ν`.
+    pub r_nu: [f64; 6],
+}
+
+impl MpcWeights {
+    /// Table A.2, MPC τ column.
+    pub fn mpc_tau() -> Self {
+        MpcWeights { q_pos: 300.0, q_o: 50.0, q_w: 0.01, qf_pos: 20.0, qf_o: 1.0, qf_w: 0.01, r_nu: [5e-3; 6] }
+    }
+    /// Table A.2, MPC v_m column.
+    pub fn mpc_vm() -> Self {
+        MpcWeights {
+            q_pos: 1600.0,
+            q_o: 9600.0,
+            q_w: 1.5,
+            qf_pos: 25.0,
+            qf_o: 0.5,
+            qf_w: 1.7,
+            r_nu: [1.25e-3, 1.25e-3, 1.25e-3, 2.5e-3, 2.5e-3, 2.5e-3],
+        }
+    }
+    fn validate(&self) -> Result<()> {
+        let s = [self.q_pos, self.q_o, self.q_w, self.qf_pos, self.qf_o, self.qf_w];
+        if s.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
+            return Err(SeaMpcError::NotPositiveDefinite("task weights must be finite and >= 0 (PSD)".into()));
+        }
+        if self.r_nu.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+            return Err(SeaMpcError::NotPositiveDefinite("R_nu must be positive definite".into()));
+        }
+        Ok(())
+    }
+}
+
+/// MPC configuration.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MpcConfig {
+    /// Number of shooting intervals.
+    pub nodes: usize,
+    /// Horizon length [s].
+    pub horizon: f64,
+    /// Semi-implicit Euler steps per interval.
+    pub substeps: usize,
+    /// Cost weights.
+    pub weights: MpcWeights,
+    /// End-effector frame name.
+    pub ee_frame: String,
+    /// Clamp inputs to the actuator limits.
+    pub input_limits: bool,
+}
+
+impl MpcConfig {
+    /// Defaults for `kind`: 50 nodes over 0.5 s, 2 substeps, Table A.2 weights, frame `ee`.
+    pub fn new(kind: MpcKind) -> Self {
+        MpcConfig {
+            nodes: 50,
+            horizon: 0.5,
+            substeps: 2,
+            weights: match kind {
+                MpcKind::Torque => MpcWeights::mpc_tau(),
+                MpcKind::MotorVelocity => MpcWeights::mpc_vm(),
+            },
+            ee_frame: "ee".into(),
+            input_limits: true,
+        }
+    }
+    fn validate(&self) -> Result<()> {
+        if self.nodes == 0 {
+            return Err(SeaMpcError::InvalidParameter { name: "nodes".into(), reason: "horizon of zero nodes".into() });
+        }
+        if !(self.horizon.is_finite() && self.horizon > 0.0) {
+            return Err(SeaMpcError::InvalidParameter { name: "horizon".into(), reason: format!("{} must be > 0", self.horizon) });
+        }
+        if self.substeps == 0 {
+            return Err(SeaMpcError::InvalidParameter { name: "substeps".into(), reason: "must be >= 1".into() });
+        }
+        self.weights.validate()
+    }
+}
+
+/// Solver status of one real-time iteration.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MpcStatus {
+    /// The Gauss–Newton step was computed and applied.
+    Ok,
+    /// The step failed (non-finite numbers, indefinite Hessian, runaway prediction); the
+    /// warm start was reset and the caller should hold a safe command.
+    Diverged,
+}
+
+/// Result of one update.
+#[derive(Clone, Debug)]
+pub struct MpcOutput<const NX: usize> {
+    /// Input for the first interval.
+    pub u0: SVector<f64, 6>,
+    /// LQR feedback gain `K_0 = ∂u_0/∂x_0`.
+    pub gain: SMatrix<f64, 6, NX>,
+    /// Predicted state after one control period (reference for joint-level PD).
+    pub x_next: SVector<f64, NX>,
+    /// Status.
+    pub status: MpcStatus,
+    /// Stages where an input bound was active.
+    pub clamped_stages: usize,
+}
+
+/// Real-time-iteration MPC with `NX` states (12 for MPC-τ, 18 for MPC-v_m) on a 6-DoF arm.
+#[derive(Clone, Debug)]
+pub struct Mpc<const NX: usize> {
+    model: Model,
+    data: Data,
+    sea: SeaParams,
+    kind: MpcKind,
+    config: MpcConfig,
+    frame: usize,
+    dt: f64,
+    xs: Vec<SVector<f64, NX>>,
+    us: Vec<SVector<f64, 6>>,
+    last_t: Option<f64>,
+    problem: LqProblem<NX, 6>,
+    jac: DMatrix<f64>,
+    refs: Vec<TaskRef>,
+}
+
+/// MPC with torque input.
+pub type MpcTau = Mpc<12>;
+/// MPC with motor-velocity input.
+pub type MpcVm = Mpc<18>;
+
+fn dv6(x: &[f64]) -> DVector<f64> {
+    DVector::from_column_slice(x)
+}
+
+impl<const NX: usize> Mpc<NX> {
+    /// Build the controller; `NX` must be 12 for [`MpcKind::Torque`] and 18 for
+    /// [`MpcKind::MotorVelocity`], and the model must have 6 joints.
+    pub fn new(model: Model, sea: SeaParams, kind: MpcKind, config: MpcConfig) -> Result<Self> {
+        config.validate()?;
+        if model.nv() != 6 {
+            return Err(SeaMpcError::Dimension { what: "model joints (MPC needs 6)", expected: 6, got: model.nv() });
+        }
+        let want = match kind {
+            MpcKind::Torque => 12,
+            MpcKind::MotorVelocity => 18,
+        };
+        if NX != want {
+            return Err(SeaMpcError::Dimension { what: "MPC state dimension", expected: want, got: NX });
+        }
+        sea.validate(6)?;
+        let frame = model.frame_id(&config.ee_frame)?;
+        let n = config.nodes;
+        let data = Data::new(&model);
+        Ok(Mpc {
+            dt: config.horizon / n as f64,
+            problem: LqProblem {
+                stages: vec![LqStage::default(); n],
+                qf: SMatrix::zeros(),
+                qf_v: SVector::zeros(),
+                dx0: SVector::zeros(),
+            },
+            xs: vec![SVector::zeros(); n + 1],
+            us: vec![SVector::zeros(); n],
+            model,
+            data,
+            sea,
+            kind,
+            config,
+            frame,
+            last_t: None,
+            jac: DMatrix::zeros(6, 6),
+            refs: Vec::with_capacity(n + 1),
+        })
+    }
+
+    /// Interval length δt of the shooting grid [s].
+    pub fn node_dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Number of shooting intervals.
+    pub fn nodes(&self) -> usize {
+        self.config.nodes
+    }
+
+    /// Kind of input.
+    pub fn kind(&self) -> MpcKind {
+        self.kind
+    }
+
+    /// Predicted state trajectory of the current plan.
+    pub fn predicted_states(&self) -> &[SVector<f64, NX>] {
+        &self.xs
+    }
+
+    /// Forget the warm start (next update re-initialises from the measurement).
+    pub fn reset(&mut self) {
+        self.last_t = None;
+    }
+
+    fn input_ref(&mut self, q: &[f64]) -> Result<(SVector<f64, 6>, SMatrix<f64, 6, 6>)> {
+        match self.kind {
+            MpcKind::MotorVelocity => Ok((SVector::zeros(), SMatrix::zeros())),
+            MpcKind::Torque => {
+                let z = DVector::zeros(6);
+                dynamics::rnea_derivatives(&self.model, &mut self.data, &dv6(q), &z, &z)?;
+                let g = SVector::<f64, 6>::from_fn(|i, _| self.data.tau[i]);
+                let dg = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.data.dtau_dq[(r, c)]);
+                Ok((g, dg))
+            }
+        }
+    }
+
+    /// One semi-implicit Euler step with sensitivities.
+    fn step_lin(&mut self, x: &SVector<f64, NX>, u: &SVector<f64, 6>, h: f64) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+        let q = dv6(&x.as_slice()[0..6]);
+        let v = dv6(&x.as_slice()[6..12]);
+        let tau = match self.kind {
+            MpcKind::Torque => dv6(u.as_slice()),
+            MpcKind::MotorVelocity => DVector::from_fn(6, |i, _| self.sea.spring_stiffness[i] * (x[12 + i] - x[i])),
+        };
+        dynamics::aba_derivatives(&self.model, &mut self.data, &q, &v, &tau)?;
+        let d = &self.data;
+        let mut da_q = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dq[(r, c)]);
+        let da_v = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dv[(r, c)]);
+        let minv = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.minv[(r, c)]);
+        let eye = SMatrix::<f64, 6, 6>::identity();
+        let mut xn = *x;
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        let mut b = SMatrix::<f64, NX, 6>::zeros();
+        for i in 0..6 {
+            let vn = x[6 + i] + h * d.ddq[i];
+            xn[6 + i] = vn;
+            xn[i] = x[i] + h * vn;
+        }
+        // dv+/dq, dv+/dv
+        let mut da_qg = SMatrix::<f64, 6, 6>::zeros();
+        if self.kind == MpcKind::MotorVelocity {
+            let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| self.sea.spring_stiffness[i]));
+            da_q -= minv * ks;
+            da_qg = minv * ks;
+        }
+        let dvq = da_q * h;
+        let dvv = eye + da_v * h;
+        a.fixed_view_mut::<6, 6>(6, 0).copy_from(&dvq);
+        a.fixed_view_mut::<6, 6>(6, 6).copy_from(&dvv);
+        a.fixed_view_mut::<6, 6>(0, 0).copy_from(&(eye + dvq * h));
+        a.fixed_view_mut::<6, 6>(0, 6).copy_from(&(dvv * h));
+        match self.kind {
+            MpcKind::Torque => {
+                b.fixed_view_mut::<6, 6>(6, 0).copy_from(&(minv * h));
+                b.fixed_view_mut::<6, 6>(0, 0).copy_from(&(minv * (h * h)));
+            }
+            MpcKind::MotorVelocity => {
+                let dvg = da_qg * h;
+                a.fixed_view_mut::<6, 6>(6, 12).copy_from(&dvg);
+                a.fixed_view_mut::<6, 6>(0, 12).copy_from(&(dvg * h));
+                for i in 0..6 {
+                    a[(12 + i, 12 + i)] = 1.0;
+                    let r = self.sea.gear_ratio[i];
+                    b[(12 + i, i)] = h / r;
+                    xn[12 + i] = x[12 + i] + h * u[i] / r;
+                }
+            }
+        }
+        Ok((xn, a, b))
+    }
+
+    fn interval(&mut self, x: &SVector<f64, NX>, u: &SVector<f64, 6>) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+        let h = self.dt / self.config.substeps as f64;
+        let (mut xn, mut a, mut b) = self.step_lin(x, u, h)?;
+        for _ in 1..self.config.substeps {
+            let (x2, a2, b2) = self.step_lin(&xn, u, h)?;
+            a = a2 * a;
+            b = a2 * b + b2;
+            xn = x2;
+        }
+        Ok((xn, a, b))
+    }
+
+    /// Gauss–Newton cost terms at `x` (and input `u` for stages).
+    #[allow(clippy::type_complexity)]
+    fn cost_terms(
+        &mut self,
+        x: &SVector<f64, NX>,
+        u: Option<&SVector<f64, 6>>,
+        r: &TaskRef,
+    ) -> Result<(SMatrix<f64, NX, NX>, SVector<f64, NX>, SMatrix<f64, 6, 6>, SVector<f64, 6>, SMatrix<f64, 6, NX>)> {
+        let w = self.config.weights.clone();
+        let (wp, wo, ww) = if u.is_some() { (w.q_pos, w.q_o, w.q_w) } else { (w.qf_pos, w.qf_o, w.qf_w) };
+        let q = dv6(&x.as_slice()[0..6]);
+        let v = dv6(&x.as_slice()[6..12]);
+        let t = ee_terms(&self.model, &mut self.data, self.frame, &q, &v, &mut self.jac)?;
+        let jl = t.jacobian.fixed_view::<3, 6>(0, 0).into_owned();
+        let rp = t.position - r.position;
+        let eo = orientation_error(&r.rotation, &t.rotation);
+        let jo = orientation_error_jacobian(&r.rotation, &t.rotation, &t.jacobian);
+        let rw = t.twist - r.twist;
+        let qqq = jl.transpose() * jl * wp + jo.transpose() * jo * wo + t.dtwist_dq.transpose() * t.dtwist_dq * ww;
+        let qqv = t.dtwist_dq.transpose() * t.jacobian * ww;
+        let qvv = t.jacobian.transpose() * t.jacobian * ww;
+        let gq = jl.transpose() * rp * wp + jo.transpose() * eo * wo + t.dtwist_dq.transpose() * rw * ww;
+        let gv = t.jacobian.transpose() * rw * ww;
+        let mut hq = SMatrix::<f64, NX, NX>::zeros();
+        let mut g = SVector::<f64, NX>::zeros();
+        hq.fixed_view_mut::<6, 6>(0, 0).copy_from(&qqq);
+        hq.fixed_view_mut::<6, 6>(0, 6).copy_from(&qqv);
+        hq.fixed_view_mut::<6, 6>(6, 0).copy_from(&qqv.transpose());
+        hq.fixed_view_mut::<6, 6>(6, 6).copy_from(&qvv);
+        g.fixed_rows_mut::<6>(0).copy_from(&gq);
+        g.fixed_rows_mut::<6>(6).copy_from(&gv);
+        let mut hr = SMatrix::<f64, 6, 6>::zeros();
+        let mut gr = SVector::<f64, 6>::zeros();
+        let mut s = SMatrix::<f64, 6, NX>::zeros();
+        if let Some(u) = u {
+            let (uref, duref) = self.input_ref(&x.as_slice()[0..6])?;
+            let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::from(w.r_nu));
+            let ru = u - uref;
+            hr = rdiag;
+            gr = rdiag * ru;
+            if self.kind == MpcKind::Torque {
+                // residual u - g(q): d/dq = -dg/dq
+                let hq_add = duref.transpose() * rdiag * duref;
+                let mut blk = hq.fixed_view_mut::<6, 6>(0, 0);
+                blk += hq_add;
+                let mut gblk = g.fixed_rows_mut::<6>(0);
+                gblk -= duref.transpose() * rdiag * ru;
+                s.fixed_view_mut::<6, 6>(0, 0).copy_from(&(-(rdiag * duref)));
+            }
+        }
+        Ok((hq, g, hr, gr, s))
+    }
+
+    fn shift(&mut self, elapsed: f64) {
+        let n = self.config.nodes;
+        let s = (elapsed / self.dt).max(0.0);
+        if s == 0.0 {
+            return;
+        }
+        let whole = s.floor() as usize;
+        let frac = s - s.floor();
+        let xs = self.xs.clone();
+        let us = self.us.clone();
+        for k in 0..=n {
+            let i0 = (k + whole).min(n);
+            let i1 = (k + whole + 1).min(n);
+            self.xs[k] = xs[i0] + (xs[i1] - xs[i0]) * frac;
+        }
+        for k in 0..n {
+            let i0 = (k + whole).min(n - 1);
+            let i1 = (k + whole + 1).min(n - 1);
+            self.us[k] = us[i0] + (us[i1] - us[i0]) * frac;
+        }
+    }
+
+    /// One real-time iteration at time `t` from the measured state `x` (`(q, q̇)` or
+    /// `(q, q̇, q_g)`).
+    pub fn update(&mut self, t: f64, x: &SVector<f64, NX>, reference: &dyn TaskReference) -> Result<MpcOutput<NX>> {
+        if let Some(i) = x.iter().position(|v| !v.is_finite()) {
+            return Err(SeaMpcError::NonFinite { what: "MPC state", index: i });
+        }
+        if !t.is_finite() {
+            return Err(SeaMpcError::NonFinite { what: "MPC time", index: 0 });
+        }
+        let n = self.config.nodes;
+        match self.last_t {
+            None => {
+                for xk in self.xs.iter_mut() {
+                    *xk = *x;
+                }
+                let (uref, _) = self.input_ref(&x.as_slice()[0..6])?;
+                for uk in self.us.iter_mut() {
+                    *uk = uref;
+                }
+            }
+            Some(t0) => self.shift(t - t0),
+        }
+        self.last_t = Some(t);
+        match self.rti(t, x, reference, n) {
+            Ok(out) => Ok(out),
+            Err(e @ (SeaMpcError::NonFinite { .. } | SeaMpcError::Dimension { .. })) => Err(e),
+            Err(_) => {
+                self.last_t = None;
+                Ok(MpcOutput { u0: SVector::zeros(), gain: SMatrix::zeros(), x_next: *x, status: MpcStatus::Diverged, clamped_stages: 0 })
+            }
+        }
+    }
+
+    fn rti(&mut self, t: f64, x: &SVector<f64, NX>, reference: &dyn TaskReference, n: usize) -> Result<MpcOutput<NX>> {
+        self.refs.clear();
+        for k in 0..=n {
+            self.refs.push(reference.at(t + k as f64 * self.dt));
+        }
+        let refs = std::mem::take(&mut self.refs);
+        for k in 0..n {
+            let (xk, uk) = (self.xs[k], self.us[k]);
+            let (xn, a, b) = self.interval(&xk, &uk)?;
+            let (hq, g, hr, gr, s) = self.cost_terms(&xk, Some(&uk), &refs[k])?;
+            let st = &mut self.problem.stages[k];
+            st.a = a;
+            st.b = b;
+            st.c = xn - self.xs[k + 1];
+            let w = 2.0 * self.dt;
+            st.q = hq * w;
+            st.qv = g * w;
+            st.r = hr * w;
+            st.rv = gr * w;
+            st.s = s * w;
+        }
+        let xn = self.xs[n];
+        let (hq, g, ..) = self.cost_terms(&xn, None, &refs[n])?;
+        self.refs = refs;
+        self.problem.qf = hq * 2.0;
+        self.problem.qf_v = g * 2.0;
+        self.problem.dx0 = x - self.xs[0];
+        let bounds: Option<Vec<(SVector<f64, 6>, SVector<f64, 6>)>> = if self.config.input_limits {
+            let lim = SVector::<f64, 6>::from_fn(|i, _| match self.kind {
+                MpcKind::Torque => self.sea.max_torque[i],
+                MpcKind::MotorVelocity => self.sea.max_motor_velocity[i],
+            });
+            Some(self.us.iter().map(|u| (-lim - u, lim - u)).collect())
+        } else {
+            None
+        };
+        let sol = lq::solve(&self.problem, bounds.as_deref())?;
+        for k in 0..=n {
+            self.xs[k] += sol.dx[k];
+        }
+        for k in 0..n {
+            self.us[k] += sol.du[k];
+        }
+        let ok = self.xs.iter().all(|x| x.iter().all(|v| v.is_finite() && v.abs() < 1e4))
+            && self.us.iter().all(|u| u.iter().all(|v| v.is_finite()));
+        if !ok {
+            return Err(SeaMpcError::Diverged("prediction left the finite range".into()));
+        }
+        Ok(MpcOutput {
+            u0: self.us[0],
+            gain: sol.gain[0],
+            x_next: self.xs[1],
+            status: MpcStatus::Ok,
+            clamped_stages: sol.clamped_stages,
+        })
+    }
+}
