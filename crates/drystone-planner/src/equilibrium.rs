@@ -14,7 +14,11 @@ use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
     DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
 };
-use nalgebra::{Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rapier3d_f64::prelude::RigidBodyType;
+
+use crate::mesh::{MassProperties, StoneMesh};
+use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
 
 use crate::error::{PlannerError, Result};
 
@@ -245,7 +249,11 @@ fn max_load_factor(
 /// # Example
 /// ```
 /// use drystone_planner::equilibrium::*;
-/// use nalgebra::{Point3, Vector3};
+/// use nalgebra::{Isometry3, Point3, Vector3};
+use rapier3d_f64::prelude::RigidBodyType;
+
+use crate::mesh::{MassProperties, StoneMesh};
+use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
 /// // A 1 m cube resting on the ground on its four bottom corners.
 /// let blocks = [Block { mass: 100.0, com: Point3::new(0.0, 0.0, 0.5) }];
 /// let contacts: Vec<Contact> = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]
@@ -324,6 +332,90 @@ pub fn check_equilibrium(
         per_direction,
         solver_failures: failures,
     })
+}
+
+/// A stone of an assembly for [`assembly_equilibrium`]: mesh in its centre-of-mass frame,
+/// mass, and world pose.
+#[derive(Debug, Clone, Copy)]
+pub struct AssemblyStone<'a> {
+    /// Mesh with the origin at the centre of mass.
+    pub mesh: &'a StoneMesh,
+    /// Mass (kg).
+    pub mass: f64,
+    /// Pose of the centre-of-mass frame in the world.
+    pub pose: Isometry3<f64>,
+}
+
+/// Contact points of an assembly (stones and an optional ground plane z = `ground_z`),
+/// from rapier's narrow phase on the stones' convex hulls, keeping points with a gap up
+/// to `max_gap` (m). Non-convex stones are approximated by their hulls.
+///
+/// # Errors
+/// A mesh whose hull is degenerate.
+pub fn assembly_contacts(
+    stones: &[AssemblyStone<'_>],
+    ground_z: Option<f64>,
+    max_gap: f64,
+) -> Result<Vec<Contact>> {
+    let mut world = new_world(1.0 / 240.0);
+    let ground = ground_z.map(|z| add_ground(&mut world, z, 0.5));
+    let mut colls = Vec::with_capacity(stones.len());
+    for s in stones {
+        let mp = MassProperties {
+            volume: 1.0,
+            mass: s.mass.max(1e-9),
+            com: Point3::origin(),
+            inertia_com: nalgebra::Matrix3::identity(),
+        };
+        let phys = PhysStone::new(s.mesh, mp)?;
+        colls.push(add_stone(&mut world, &phys, &s.pose, RigidBodyType::Dynamic, 0.5).1);
+    }
+    world.detect_collisions(&(), &());
+    let mut out = Vec::new();
+    for (j, &cj) in colls.iter().enumerate() {
+        if let Some(g) = ground {
+            for c in contacts_between(&world, g, cj, max_gap) {
+                out.push(Contact {
+                    point: c.point,
+                    normal: c.normal,
+                    a: ContactBody::Ground,
+                    b: ContactBody::Block(j),
+                });
+            }
+        }
+        for (i, &ci) in colls.iter().enumerate().take(j) {
+            for c in contacts_between(&world, ci, cj, max_gap) {
+                out.push(Contact {
+                    point: c.point,
+                    normal: c.normal,
+                    a: ContactBody::Block(i),
+                    b: ContactBody::Block(j),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// [`assembly_contacts`] followed by [`check_equilibrium`].
+///
+/// # Errors
+/// As the two functions.
+pub fn assembly_equilibrium(
+    stones: &[AssemblyStone<'_>],
+    ground_z: Option<f64>,
+    max_gap: f64,
+    cfg: &EquilibriumConfig,
+) -> Result<EquilibriumReport> {
+    let contacts = assembly_contacts(stones, ground_z, max_gap)?;
+    let blocks: Vec<Block> = stones
+        .iter()
+        .map(|s| Block {
+            mass: s.mass,
+            com: Point3::from(s.pose.translation.vector),
+        })
+        .collect();
+    check_equilibrium(&blocks, &contacts, cfg)
 }
 
 #[cfg(test)]

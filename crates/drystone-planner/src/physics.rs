@@ -86,6 +86,7 @@ pub(crate) fn add_stone(
 pub(crate) struct WorldContact {
     pub point: Point3<f64>,
     pub normal: Vector3<f64>,
+    #[allow(dead_code)]
     pub dist: f64,
 }
 

@@ -279,18 +279,19 @@ pub(crate) fn build_cloud_inner(
     // Merge map and models inside the crop box.
     let mut env: Vec<Point3<f64>> = Vec::new();
     let mut src: Vec<PointSource> = Vec::new();
-    let mut push = |p: &Point3<f64>, s: PointSource| {
-        if inside(p) && !target_grid.any_within(p, v) {
-            env.push(*p);
-            src.push(s);
-        }
-    };
+    let accept = |p: &Point3<f64>| inside(p) && !target_grid.any_within(p, v);
     for p in site.map {
-        push(p, PointSource::Map);
+        if accept(p) {
+            env.push(*p);
+            src.push(PointSource::Map);
+        }
     }
     for m in site.models {
         for p in m {
-            push(p, PointSource::Model);
+            if accept(p) {
+                env.push(*p);
+                src.push(PointSource::Model);
+            }
         }
     }
     // Ground fill where no environment point lies near the plane.
@@ -319,7 +320,10 @@ pub(crate) fn build_cloud_inner(
             for j in -n / 2..=n / 2 {
                 if !occupied.contains(&(i, j)) {
                     let p = c0 + u * ((i as f64 + 0.5) * v) + w * ((j as f64 + 0.5) * v);
-                    push(&p, PointSource::Ground);
+                    if accept(&p) {
+                        env.push(p);
+                        src.push(PointSource::Ground);
+                    }
                 }
             }
         }

@@ -16,6 +16,7 @@ pub(crate) struct SweepSettings {
     pub clearance: f64,
     pub min_depth: f64,
     pub patch_tolerance: f64,
+    pub edge_tolerance: f64,
 }
 
 /// A grasp hypothesis at the site where it was detected.
@@ -102,23 +103,19 @@ fn swept_bounds(bodies: &[Prism; 3], travel: f64) -> (Vector3<f64>, Vector3<f64>
     (lo, hi)
 }
 
-/// Smallest travel at which any body meets any of `pts` (TCP frame at the
-/// start pose), or infinity.
-#[inline]
-fn first_entry(bodies: &[Prism; 3], pts: &[(Point3<f64>, bool)]) -> (f64, bool) {
-    let mut best = f64::INFINITY;
-    let mut target = false;
-    for (q, is_t) in pts {
-        for b in bodies {
-            if let Some(t) = b.entry_along_x(q)
-                && t < best
-            {
-                best = t;
-                target = *is_t;
-            }
-        }
-    }
-    (best, target)
+/// A jaw's contact patch after closing.
+struct JawContact {
+    /// Patch centroid, TCP frame of the final pose.
+    point: Point3<f64>,
+    /// Jaw angle at contact.
+    phi: f64,
+    /// All patch points belong to the target.
+    clean: bool,
+    /// The patch touches a boundary edge of the jaw plate (tip, sides or
+    /// hinge end): an edge contact.
+    at_tip: bool,
+    /// Sum of the target's outward normals over the patch (map frame).
+    normal_sum: Vector3<f64>,
 }
 
 /// Closing of one jaw about its pivot from `theta` towards the closed angle:
@@ -127,10 +124,13 @@ fn close_jaw(
     g: &Gripper,
     jaw: Jaw,
     theta: f64,
-    pts: &[(Point3<f64>, bool)],
+    pts: &[(Point3<f64>, u32)],
     shift: f64,
     tol: f64,
-) -> Option<(Point3<f64>, f64, bool)> {
+    edge_tol: f64,
+    normals: &[Vector3<f64>],
+) -> Option<JawContact> {
+    let n_target = normals.len() as u32;
     let p = g.params();
     let pv = g.pivot(jaw);
     let s = jaw.sign();
@@ -164,16 +164,29 @@ fn close_jaw(
     let mut sum = Vector3::zeros();
     let mut n = 0usize;
     let mut clean = true;
-    for (q, is_t) in pts {
+    let mut at_tip = false;
+    let mut normal_sum = Vector3::zeros();
+    for (q, id) in pts {
         if let Some((phi, r)) = polar(q)
             && (best - phi) * r <= tol
         {
             sum += Vector3::new(q.x - shift, q.y, q.z);
             n += 1;
-            clean &= *is_t;
+            if *id < n_target {
+                normal_sum += normals[*id as usize];
+            } else {
+                clean = false;
+            }
+            at_tip |= r > p.jaw_length - edge_tol || r < edge_tol || q.z.abs() > hw - edge_tol;
         }
     }
-    Some((Point3::from(sum / n as f64), best, clean))
+    Some(JawContact {
+        point: Point3::from(sum / n as f64),
+        phi: best,
+        clean,
+        at_tip,
+        normal_sum,
+    })
 }
 
 /// Tries one hand orientation `rot` at sample point `p` with every opening
@@ -182,15 +195,16 @@ fn close_jaw(
 pub(crate) fn try_orientation(
     g: &Gripper,
     grid: &PointGrid,
-    n_target: u32,
+    normals: &[Vector3<f64>],
     p: &Point3<f64>,
     rot: &Rotation3<f64>,
     openings: &[f64],
     set: &SweepSettings,
-    buf: &mut Vec<(Point3<f64>, bool)>,
+    buf: &mut Vec<(Point3<f64>, u32)>,
     sample: usize,
 ) -> Result<Hypothesis, Reject> {
     let gp = g.params();
+    let n_target = normals.len() as u32;
     let r = rot.matrix();
     // Gather once for the widest opening and the longest stroke.
     let mut lo = Vector3::repeat(f64::INFINITY);
@@ -207,26 +221,73 @@ pub(crate) fn try_orientation(
     let (wlo, whi) = world_aabb(r, p, &lo, &hi);
     buf.clear();
     let rt = r.transpose();
-    grid.for_each_in_box(&wlo, &whi, |id, w| {
-        let q = rt * (w - p);
-        if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
-            buf.push((Point3::from(q), id < n_target));
+    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
+        let qc = rt * (c - p);
+        if (0..3).any(|k| qc[k] < lo[k] - hd || qc[k] > hi[k] + hd) {
+            return;
+        }
+        for (w, &id) in pts.iter().zip(ids) {
+            let q = rt * (w - p);
+            if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
+                buf.push((Point3::from(q), id));
+            }
         }
     });
 
-    let mut best: Option<Hypothesis> = None;
+    // One pass over the points for all openings; an opening dies as soon as
+    // some point stops the stroke before the required depth.
+    const MAXO: usize = 8;
+    let no = openings.len().min(MAXO);
+    let mut s0 = [0.0; MAXO];
+    let mut tmax = [0.0; MAXO];
+    let mut bodies = [g.bodies(openings[0]); MAXO];
+    let mut entry = [f64::INFINITY; MAXO];
+    let mut entry_target = [false; MAXO];
+    let mut alive = [false; MAXO];
+    let need = set.margin + set.min_depth + set.clearance;
+    for k in 0..no {
+        s0[k] = set.margin - g.tip_x(openings[k]);
+        tmax[k] = set.margin + gp.jaw_length * openings[k].cos();
+        bodies[k] = g.bodies(openings[k]);
+        alive[k] = true;
+    }
+    let mut n_alive = no;
     let mut env_blocked = false;
-    let mut shifted: Vec<(Point3<f64>, bool)> = Vec::with_capacity(buf.len());
-    for &th in openings {
-        let s0 = set.margin - g.tip_x(th);
-        let tmax = set.margin + gp.jaw_length * th.cos();
-        shifted.clear();
-        shifted.extend(buf.iter().map(|(q, t)| (Point3::new(q.x - s0, q.y, q.z), *t)));
-        let bodies = g.bodies(th);
-        let (entry, hit_target) = first_entry(&bodies, &shifted);
-        let travel = (entry - set.clearance).min(tmax);
+    for (q, id) in buf.iter() {
+        for k in 0..no {
+            if !alive[k] {
+                continue;
+            }
+            let qs = Point3::new(q.x - s0[k], q.y, q.z);
+            for b in &bodies[k] {
+                if let Some(t) = b.entry_along_x(&qs)
+                    && t < entry[k]
+                {
+                    entry[k] = t;
+                    entry_target[k] = *id < n_target;
+                    if t < need {
+                        alive[k] = false;
+                        n_alive -= 1;
+                        env_blocked |= *id >= n_target;
+                        break;
+                    }
+                }
+            }
+        }
+        if n_alive == 0 {
+            break;
+        }
+    }
+
+    let mut best: Option<Hypothesis> = None;
+    for k in 0..no {
+        if !alive[k] {
+            continue;
+        }
+        let th = openings[k];
+        let travel = (entry[k] - set.clearance).min(tmax[k]);
         if travel < set.margin + set.min_depth {
-            if entry.is_finite() && !hit_target {
+            if entry[k].is_finite() && !entry_target[k] {
                 env_blocked = true;
             }
             continue;
@@ -234,14 +295,17 @@ pub(crate) fn try_orientation(
         if best.as_ref().is_some_and(|b| b.travel >= travel) {
             continue;
         }
+        let s0 = s0[k];
+        let shifted = &*buf;
+        let shift_total = s0 - travel;
         // Close both jaws at the final pose (TCP moved by -travel along x,
         // i.e. points shifted by +travel).
-        let left = close_jaw(g, Jaw::Left, th, &shifted, -travel, set.patch_tolerance);
-        let right = close_jaw(g, Jaw::Right, th, &shifted, -travel, set.patch_tolerance);
+        let left = close_jaw(g, Jaw::Left, th, shifted, shift_total, set.patch_tolerance, set.edge_tolerance, normals);
+        let right = close_jaw(g, Jaw::Right, th, shifted, shift_total, set.patch_tolerance, set.edge_tolerance, normals);
         let (Some(l), Some(rr)) = (left, right) else {
             continue;
         };
-        if !(l.2 && rr.2) {
+        if !(l.clean && rr.clean) {
             env_blocked = true;
             continue;
         }
@@ -251,16 +315,22 @@ pub(crate) fn try_orientation(
             Translation3::from(tcp_world.coords),
             UnitQuaternion::from_rotation_matrix(rot),
         );
-        let mk = |c: (Point3<f64>, f64, bool), jaw: Jaw| Contact {
-            point: iso * c.0,
-            normal: iso.rotation * g.jaw_push_direction(jaw, c.1),
+        // Face contact: the force acts along the jaw's face normal. Edge
+        // contact (tip, side or hinge edge of the plate): along the object's
+        // inward surface normal.
+        let mk = |c: &JawContact, jaw: Jaw| Contact {
+            point: iso * c.point,
+            normal: match (c.at_tip, (-c.normal_sum).try_normalize(1e-9)) {
+                (true, Some(n)) => n,
+                _ => iso.rotation * g.jaw_push_direction(jaw, c.phi),
+            },
         };
         best = Some(Hypothesis {
             t_map_tcp: iso,
             opening_angle: th,
             travel,
-            contacts: [mk(l, Jaw::Left), mk(rr, Jaw::Right)],
-            contact_angles: [l.1, rr.1],
+            contacts: [mk(&l, Jaw::Left), mk(&rr, Jaw::Right)],
+            contact_angles: [l.phi, rr.phi],
             sample,
         });
     }

@@ -200,7 +200,11 @@ pub fn force_closure_lp(w: &[Wrench]) -> Result<ClosureTest> {
     let cones = [ZeroConeT(7), NonnegativeConeT(m)];
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
-        .max_iter(100)
+        .max_iter(60)
+        .presolve_enable(false)
+        .tol_gap_abs(1e-7)
+        .tol_gap_rel(1e-7)
+        .tol_feas(1e-7)
         .build()
         .map_err(|e| GraspError::Solver(format!("{e:?}")))?;
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)

@@ -117,6 +117,46 @@ impl PointGrid {
         }
     }
 
+    /// Calls `f(cell_center, cell_half_diagonal, points, ids)` for every
+    /// non-empty cell overlapping the box `[lo, hi]`.
+    pub fn for_each_cell_in_box(
+        &self,
+        lo: &Point3<f64>,
+        hi: &Point3<f64>,
+        mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]),
+    ) {
+        if self.points.is_empty() {
+            return;
+        }
+        for k in 0..3 {
+            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
+                return;
+            }
+        }
+        let half_diag = 0.5 * self.cell * 3f64.sqrt();
+        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
+        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
+        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
+        for k in k0..=k1 {
+            for j in j0..=j1 {
+                let row = (k * self.dims[1] + j) * self.dims[0];
+                for i in i0..=i1 {
+                    let a = self.starts[row + i] as usize;
+                    let b = self.starts[row + i + 1] as usize;
+                    if a == b {
+                        continue;
+                    }
+                    let c = Point3::new(
+                        self.origin.x + (i as f64 + 0.5) * self.cell,
+                        self.origin.y + (j as f64 + 0.5) * self.cell,
+                        self.origin.z + (k as f64 + 0.5) * self.cell,
+                    );
+                    f(&c, half_diag, &self.points[a..b], &self.ids[a..b]);
+                }
+            }
+        }
+    }
+
     /// Whether any point lies within `r` of `p`.
     pub fn any_within(&self, p: &Point3<f64>, r: f64) -> bool {
         let d = nalgebra::Vector3::repeat(r);

@@ -52,6 +52,7 @@ pub mod grid;
 pub mod gripper;
 pub mod object;
 pub mod plan;
+pub mod synthetic;
 
 pub use cloud::{CloudParams, Plane, PlanningCloud, PointSource, SiteInputs, build_planning_cloud};
 pub use detect::{Hypothesis, pose_collides, stroke_is_free};

@@ -57,6 +57,8 @@ pub struct PlannerParams {
     pub parallel: bool,
     /// Compute the Ferrari–Canny ε for every feasible grasp.
     pub compute_epsilon: bool,
+    /// ... but only for the best this many ranks (ε costs ~1 ms per grasp).
+    pub epsilon_top: usize,
     /// Seed of the sample selection.
     pub seed: u64,
     /// Planning-cloud parameters.
@@ -84,6 +86,7 @@ impl Default for PlannerParams {
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
+            epsilon_top: 20,
             seed: 0,
             cloud: CloudParams::default(),
         }
@@ -362,9 +365,10 @@ pub fn detect_hypotheses(
         clearance: params.clearance,
         min_depth: params.min_depth,
         patch_tolerance: params.patch_tolerance,
+        edge_tolerance: params.patch_tolerance.max(params.cloud.voxel_size),
     };
     let r2 = params.normal_radius * params.normal_radius;
-    let per_sample = |buf: &mut Vec<(Point3<f64>, bool)>, &si: &usize| {
+    let per_sample = |buf: &mut Vec<(Point3<f64>, u32)>, &si: &usize| {
         let p = cloud.target_points[si];
         let mut ball = Vec::new();
         let d = Vector3::repeat(params.normal_radius);
@@ -378,7 +382,17 @@ pub fn detect_hypotheses(
         let mut blocked = 0usize;
         for r in &rots {
             let rot = frame * r;
-            match try_orientation(gripper, &grid, nt as u32, &p, &rot, &openings, &set, buf, si) {
+            match try_orientation(
+                gripper,
+                &grid,
+                &cloud.target_normals,
+                &p,
+                &rot,
+                &openings,
+                &set,
+                buf,
+                si,
+            ) {
                 Ok(h) => out.push(h),
                 Err(Reject::Environment) => blocked += 1,
                 Err(Reject::NoEnclosure) => {}
@@ -588,7 +602,8 @@ pub fn plan_grasps(
         g.rank = i;
     }
     if params.compute_epsilon {
-        let eps: Vec<Result<f64>> = map_par(params.parallel, &ranked, |g| {
+        let top = params.epsilon_top.min(ranked.len());
+        let eps: Vec<Result<f64>> = map_par(params.parallel, &ranked[..top], |g| {
             epsilon_quality(&primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?)
         });
         for (g, e) in ranked.iter_mut().zip(eps) {

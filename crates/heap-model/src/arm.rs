@@ -101,7 +101,6 @@ pub(crate) fn rot_neg_y(phi: f64) -> Rotation3<f64> {
     Rotation3::from_axis_angle(&Vector3::y_axis(), -phi)
 }
 
-
 impl HeapArm {
     /// Extract the arm structure from `model`.
     ///
@@ -136,7 +135,10 @@ impl HeapArm {
         ];
         for (k, kind) in kinds.iter().enumerate() {
             if joint(k).kind != *kind {
-                return Err(unsupported(format!("joint `{}` must be {kind:?}", joint(k).name)));
+                return Err(unsupported(format!(
+                    "joint `{}` must be {kind:?}",
+                    joint(k).name
+                )));
             }
         }
         // chain order: each joint's parent link is the previous joint's child link
@@ -152,7 +154,9 @@ impl HeapArm {
         let tcp_chain_ok = model.support[tcp_frame].last().copied()
             == Some(model.coordinate_joints[arm_coords[6]]);
         if !tcp_chain_ok {
-            return Err(unsupported("TCP must be rigidly attached after the rotate joint".into()));
+            return Err(unsupported(
+                "TCP must be rigidly attached after the rotate joint".into(),
+            ));
         }
         let ident = |k: usize| joint(k).origin.rotation.angle() < 1e-12;
         for k in 0..7 {
@@ -187,7 +191,9 @@ impl HeapArm {
         forward_kinematics(model, &mut data, &q0)?;
         let cabin0 = data.link_poses[joint(0).child_link];
         if cabin0.rotation.angle() > 1e-12 {
-            return Err(unsupported("cabin frame must be aligned with the root at yaw 0".into()));
+            return Err(unsupported(
+                "cabin frame must be aligned with the root at yaw 0".into(),
+            ));
         }
         let yaw_origin = cabin0.translation.vector;
         let b = joint(1).origin.translation.vector;
@@ -195,11 +201,15 @@ impl HeapArm {
         let tele = joint(3);
         let td = tele.axis.into_inner();
         if td.y.abs() > 1e-12 {
-            return Err(unsupported("telescope axis must lie in the arm plane".into()));
+            return Err(unsupported(
+                "telescope axis must lie in the arm plane".into(),
+            ));
         }
         let c0 = tele.origin.translation.vector + joint(4).origin.translation.vector;
         if joint(5).origin.translation.vector.norm() > 1e-12 {
-            return Err(unsupported("tilt axis must pass through the pitch joint origin".into()));
+            return Err(unsupported(
+                "tilt axis must pass through the pitch joint origin".into(),
+            ));
         }
         let lateral = b.y + l1.y + c0.y;
         let wrist_frame = joint(4).child_link;
@@ -284,7 +294,8 @@ impl HeapArm {
 
     /// The wrist point (pitch/tilt intersection) required for a TCP pose.
     pub fn wrist_point(&self, t_world_tcp: &Isometry3<f64>) -> Vector3<f64> {
-        t_world_tcp.translation.vector - (t_world_tcp.rotation * self.tool_axis_in_tcp) * self.tool_length
+        t_world_tcp.translation.vector
+            - (t_world_tcp.rotation * self.tool_axis_in_tcp) * self.tool_length
     }
 
     /// Length of the stick-side link (stick pivot → wrist) for telescope extension `t`.

@@ -64,7 +64,8 @@ impl Cylinder {
         let g_lo = gamma0 + j.lower;
         let g_hi = gamma0 + j.upper;
         let k = (g_lo / std::f64::consts::PI).floor();
-        let ok = g_lo > k * std::f64::consts::PI + 1e-6 && g_hi < (k + 1.0) * std::f64::consts::PI - 1e-6;
+        let ok = g_lo > k * std::f64::consts::PI + 1e-6
+            && g_hi < (k + 1.0) * std::f64::consts::PI - 1e-6;
         if !ok {
             return Err(bad(format!(
                 "joint range [{}, {}] passes a dead point of the linkage",
@@ -92,7 +93,9 @@ impl Cylinder {
 
     fn len_unchecked(&self, theta: f64) -> f64 {
         let g = self.gamma0 + theta;
-        (self.axial * self.axial + self.a * self.a + self.b * self.b - 2.0 * self.a * self.b * g.cos()).sqrt()
+        (self.axial * self.axial + self.a * self.a + self.b * self.b
+            - 2.0 * self.a * self.b * g.cos())
+        .sqrt()
     }
 
     /// Pin-to-pin length (m) at joint angle `theta`.
@@ -106,7 +109,10 @@ impl Cylinder {
 
     /// Shortest and longest pin-to-pin length over the joint range.
     pub fn length_range(&self) -> (f64, f64) {
-        let (l0, l1) = (self.len_unchecked(self.lower), self.len_unchecked(self.upper));
+        let (l0, l1) = (
+            self.len_unchecked(self.lower),
+            self.len_unchecked(self.upper),
+        );
         (l0.min(l1), l0.max(l1))
     }
 

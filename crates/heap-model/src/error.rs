@@ -140,7 +140,9 @@ pub enum HeapError {
         reason: String,
     },
     /// IK: the wrist point is farther than (or closer than) the arm can reach.
-    #[error("target out of reach: wrist point {distance:.4} m from the boom pivot, reachable {min_reach:.4}..{max_reach:.4} m")]
+    #[error(
+        "target out of reach: wrist point {distance:.4} m from the boom pivot, reachable {min_reach:.4}..{max_reach:.4} m"
+    )]
     OutOfReach {
         /// Distance from the boom pivot to the required wrist point.
         distance: f64,
@@ -165,7 +167,9 @@ pub enum HeapError {
         sigma_min: f64,
     },
     /// IK: the refinement ran out of iterations; the residual is reported.
-    #[error("IK did not converge: position error {pos_err:.3e} m, rotation error {rot_err:.3e} rad")]
+    #[error(
+        "IK did not converge: position error {pos_err:.3e} m, rotation error {rot_err:.3e} rad"
+    )]
     NotConverged {
         /// Remaining position error (m).
         pos_err: f64,

@@ -64,7 +64,11 @@ pub struct Gripper {
     upper: f64,
 }
 
-fn box_vertices(model: &Model, link: usize, t_tcp_link: &Isometry3<f64>) -> Result<Vec<Point3<f64>>> {
+fn box_vertices(
+    model: &Model,
+    link: usize,
+    t_tcp_link: &Isometry3<f64>,
+) -> Result<Vec<Point3<f64>>> {
     let l = &model.links[link];
     let mut out = Vec::new();
     for s in &l.shapes {
@@ -103,8 +107,14 @@ impl Gripper {
         Ok(Gripper {
             coord,
             palm: model.frame_id(&names.palm)?,
-            jaws: [model.frame_id(&names.jaws[0])?, model.frame_id(&names.jaws[1])?],
-            tips: [model.frame_id(&names.tips[0])?, model.frame_id(&names.tips[1])?],
+            jaws: [
+                model.frame_id(&names.jaws[0])?,
+                model.frame_id(&names.jaws[1])?,
+            ],
+            tips: [
+                model.frame_id(&names.tips[0])?,
+                model.frame_id(&names.tips[1])?,
+            ],
             tcp: model.frame_id(&names.tcp)?,
             lower: j.lower,
             upper: j.upper,
@@ -122,7 +132,8 @@ impl Gripper {
     /// [`HeapError::InvalidParameter`] for an angle outside the jaw limits or non-finite;
     /// non-box gripper collision shapes.
     pub fn geometry(&self, model: &Model, opening: f64) -> Result<GripperGeometry> {
-        if !(opening.is_finite() && opening >= self.lower - 1e-12 && opening <= self.upper + 1e-12) {
+        if !(opening.is_finite() && opening >= self.lower - 1e-12 && opening <= self.upper + 1e-12)
+        {
             return Err(HeapError::InvalidParameter {
                 name: "opening",
                 reason: format!("{opening} outside [{}, {}]", self.lower, self.upper),
@@ -169,7 +180,10 @@ impl Gripper {
     /// # Errors
     /// [`HeapError::InvalidParameter`] if the aperture is not reachable.
     pub fn opening_for_aperture(&self, model: &Model, aperture: f64) -> Result<f64> {
-        let (a_lo, a_hi) = (self.aperture(model, self.lower)?, self.aperture(model, self.upper)?);
+        let (a_lo, a_hi) = (
+            self.aperture(model, self.lower)?,
+            self.aperture(model, self.upper)?,
+        );
         if !(aperture.is_finite() && aperture >= a_lo - 1e-12 && aperture <= a_hi + 1e-12) {
             return Err(HeapError::InvalidParameter {
                 name: "aperture",

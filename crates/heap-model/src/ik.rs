@@ -103,7 +103,9 @@ pub struct IkSolution {
 /// [`HeapError::NonFinitePose`], [`HeapError::NonUnitQuaternion`].
 pub fn validate_pose(t: &Isometry3<f64>) -> Result<()> {
     if !t.translation.vector.iter().all(|x| x.is_finite()) {
-        return Err(HeapError::NonFinitePose { what: "translation" });
+        return Err(HeapError::NonFinitePose {
+            what: "translation",
+        });
     }
     let q = t.rotation.quaternion();
     if !q.coords.iter().all(|x| x.is_finite()) {
@@ -170,7 +172,12 @@ enum Geometric {
 
 /// Geometric candidate solutions for the 7 arm joints; returns the feasible candidate closest
 /// to `q_ref`, or why there is none.
-fn geometric(arm: &HeapArm, target: &Isometry3<f64>, q_ref: &[f64; 7], samples: usize) -> Geometric {
+fn geometric(
+    arm: &HeapArm,
+    target: &Isometry3<f64>,
+    q_ref: &[f64; 7],
+    samples: usize,
+) -> Geometric {
     let w = arm.wrist_point(target) - arm.yaw_origin;
     let rho = w.x.hypot(w.y);
     let phi = w.y.atan2(w.x);
@@ -269,7 +276,10 @@ fn geometric(arm: &HeapArm, target: &Isometry3<f64>, q_ref: &[f64; 7], samples: 
         return Geometric::Reach { distance: min_dist };
     }
     match best_bad {
-        Some((v, j)) => Geometric::Limits { joint: j, violation: v },
+        Some((v, j)) => Geometric::Limits {
+            joint: j,
+            violation: v,
+        },
         None => Geometric::Reach { distance: min_dist },
     }
 }
@@ -409,7 +419,12 @@ fn refine(
 }
 
 /// Convenience: is the TCP pose reachable (IK succeeds with default settings)?
-pub fn can_reach(model: &Model, arm: &HeapArm, data: &mut Data, t_world_tcp: &Isometry3<f64>) -> bool {
+pub fn can_reach(
+    model: &Model,
+    arm: &HeapArm,
+    data: &mut Data,
+    t_world_tcp: &Isometry3<f64>,
+) -> bool {
     solve_ik(model, arm, data, t_world_tcp, None, &IkConfig::default()).is_ok()
 }
 
@@ -427,14 +442,24 @@ pub fn pose_from_approach(
         name: "approach",
         reason: reason.into(),
     };
-    if !(position.iter().chain(approach.iter()).chain(closing_hint.iter())).all(|v| v.is_finite()) {
+    if !(position
+        .iter()
+        .chain(approach.iter())
+        .chain(closing_hint.iter()))
+    .all(|v| v.is_finite())
+    {
         return Err(bad("non-finite input"));
     }
-    let x = -approach.try_normalize(1e-12).ok_or_else(|| bad("zero approach direction"))?;
+    let x = -approach
+        .try_normalize(1e-12)
+        .ok_or_else(|| bad("zero approach direction"))?;
     let y = (closing_hint - x * x.dot(&closing_hint))
         .try_normalize(1e-9)
         .ok_or_else(|| bad("closing hint parallel to approach"))?;
     let z = x.cross(&y);
     let r = nalgebra::Rotation3::from_basis_unchecked(&[x, y, z]);
-    Ok(Isometry3::from_parts(position.into(), UnitQuaternion::from_rotation_matrix(&r)))
+    Ok(Isometry3::from_parts(
+        position.into(),
+        UnitQuaternion::from_rotation_matrix(&r),
+    ))
 }

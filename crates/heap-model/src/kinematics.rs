@@ -96,7 +96,11 @@ pub fn frame_pose(model: &Model, data: &Data, frame: usize) -> Result<Isometry3<
 ///
 /// # Errors
 /// [`HeapError::UnknownFrame`] for an index out of range; `data` made for another model.
-pub fn frame_jacobian<'a>(model: &Model, data: &'a mut Data, frame: usize) -> Result<&'a Matrix6xX<f64>> {
+pub fn frame_jacobian<'a>(
+    model: &Model,
+    data: &'a mut Data,
+    frame: usize,
+) -> Result<&'a Matrix6xX<f64>> {
     data.check(model)?;
     if frame >= model.links.len() {
         return Err(HeapError::UnknownFrame(format!("#{frame}")));

@@ -38,9 +38,13 @@ pub use arm::{ArmNames, HeapArm};
 pub use cylinder::{Cylinder, heap_cylinders};
 pub use error::{HeapError, Result};
 pub use gripper::{Gripper, GripperGeometry, GripperNames};
-pub use ik::{IkConfig, IkSolution, can_reach, pose_error, pose_from_approach, solve_ik, validate_pose};
+pub use ik::{
+    IkConfig, IkSolution, can_reach, pose_error, pose_from_approach, solve_ik, validate_pose,
+};
 pub use kinematics::{Data, forward_kinematics, frame_jacobian, frame_pose};
-pub use model::{CollisionShape, HEAP_URDF, Joint, JointDrive, JointKind, Link, Mimic, Model, Shape};
+pub use model::{
+    CollisionShape, HEAP_URDF, Joint, JointDrive, JointKind, Link, Mimic, Model, Shape,
+};
 pub use reach::{TiltQuery, approach_tilt_range};
 pub use self_filter::SelfFilter;
 pub use sensors::LidarMounts;

@@ -167,14 +167,19 @@ fn pose_of(p: &urdf_rs::Pose) -> Option<Isometry3<f64>> {
     ))
 }
 
-fn check_inertia(link: &urdf_rs::Link, must_have_mass: bool) -> Result<(f64, Point3<f64>, Matrix3<f64>)> {
+fn check_inertia(
+    link: &urdf_rs::Link,
+    must_have_mass: bool,
+) -> Result<(f64, Point3<f64>, Matrix3<f64>)> {
     let bad = |reason: String| HeapError::InvalidInertia {
         link: link.name.clone(),
         reason,
     };
     let m = link.inertial.mass.value;
     let i = &link.inertial.inertia;
-    let mat = Matrix3::new(i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz);
+    let mat = Matrix3::new(
+        i.ixx, i.ixy, i.ixz, i.ixy, i.iyy, i.iyz, i.ixz, i.iyz, i.izz,
+    );
     if !m.is_finite() || m < 0.0 {
         return Err(bad(format!("mass {m} is not a finite non-negative number")));
     }
@@ -223,7 +228,9 @@ fn shapes_of(link: &urdf_rs::Link) -> Result<Vec<CollisionShape>> {
             }
             urdf_rs::Geometry::Cylinder { radius, length } => {
                 if !(positive(*radius) && positive(*length)) {
-                    return Err(bad(format!("cylinder r={radius} l={length} must be positive")));
+                    return Err(bad(format!(
+                        "cylinder r={radius} l={length} must be positive"
+                    )));
                 }
                 Shape::Cylinder {
                     radius: *radius,
@@ -251,7 +258,10 @@ fn shapes_of(link: &urdf_rs::Link) -> Result<Vec<CollisionShape>> {
         };
         let origin = pose_of(&c.origin).ok_or_else(|| bad("origin is not finite".into()))?;
         out.push(CollisionShape {
-            name: c.name.clone().unwrap_or_else(|| format!("{}/{k}", link.name)),
+            name: c
+                .name
+                .clone()
+                .unwrap_or_else(|| format!("{}/{k}", link.name)),
             origin,
             shape,
         });
@@ -267,7 +277,8 @@ impl Model {
     /// planar or spherical joints, bad axes or limits, bad mimic tags, moving links without
     /// positive mass and positive-definite inertia, mesh/capsule collision geometry.
     pub fn from_urdf_str(urdf: &str) -> Result<Model> {
-        let robot = urdf_rs::read_from_string(urdf).map_err(|e| HeapError::UrdfParse(e.to_string()))?;
+        let robot =
+            urdf_rs::read_from_string(urdf).map_err(|e| HeapError::UrdfParse(e.to_string()))?;
         Self::from_urdf_robot(&robot)
     }
 
@@ -318,10 +329,13 @@ impl Model {
                 });
             }
             let find = |n: &str| {
-                by_name.get(n).copied().ok_or_else(|| HeapError::UnknownLink {
-                    joint: j.name.clone(),
-                    link: n.to_string(),
-                })
+                by_name
+                    .get(n)
+                    .copied()
+                    .ok_or_else(|| HeapError::UnknownLink {
+                        joint: j.name.clone(),
+                        link: n.to_string(),
+                    })
             };
             let p = find(&j.parent.link)?;
             let c = find(&j.child.link)?;
@@ -340,9 +354,14 @@ impl Model {
             parent_of[c] = Some(ji);
             children[p].push(ji);
         }
-        let roots: Vec<usize> = (0..robot.links.len()).filter(|&i| parent_of[i].is_none()).collect();
+        let roots: Vec<usize> = (0..robot.links.len())
+            .filter(|&i| parent_of[i].is_none())
+            .collect();
         if roots.len() != 1 {
-            let names: Vec<&str> = roots.iter().map(|&i| robot.links[i].name.as_str()).collect();
+            let names: Vec<&str> = roots
+                .iter()
+                .map(|&i| robot.links[i].name.as_str())
+                .collect();
             return Err(HeapError::NotATree(format!(
                 "expected exactly one root link, found {} ({})",
                 roots.len(),
@@ -392,7 +411,9 @@ impl Model {
                 reason,
             };
             let kind = match j.joint_type {
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                    JointKind::Revolute
+                }
                 urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                 urdf_rs::JointType::Fixed => JointKind::Fixed,
                 ref other => {
@@ -517,7 +538,11 @@ impl Model {
             }
             support[k] = s;
         }
-        let link_index = links.iter().enumerate().map(|(i, l)| (l.name.clone(), i)).collect();
+        let link_index = links
+            .iter()
+            .enumerate()
+            .map(|(i, l)| (l.name.clone(), i))
+            .collect();
         Ok(Model {
             name: robot.name.clone(),
             links,
@@ -557,17 +582,26 @@ impl Model {
 
     /// Names of the coordinates, in `q` order.
     pub fn coordinate_names(&self) -> Vec<&str> {
-        self.coordinate_joints.iter().map(|&j| self.joints[j].name.as_str()).collect()
+        self.coordinate_joints
+            .iter()
+            .map(|&j| self.joints[j].name.as_str())
+            .collect()
     }
 
     /// Lower limits of the coordinates.
     pub fn lower_limits(&self) -> Vec<f64> {
-        self.coordinate_joints.iter().map(|&j| self.joints[j].lower).collect()
+        self.coordinate_joints
+            .iter()
+            .map(|&j| self.joints[j].lower)
+            .collect()
     }
 
     /// Upper limits of the coordinates.
     pub fn upper_limits(&self) -> Vec<f64> {
-        self.coordinate_joints.iter().map(|&j| self.joints[j].upper).collect()
+        self.coordinate_joints
+            .iter()
+            .map(|&j| self.joints[j].upper)
+            .collect()
     }
 
     /// Mid-range configuration.
@@ -619,9 +653,11 @@ impl Model {
     /// True if every coordinate lies within its limits (inclusive, with tolerance `tol`).
     pub fn within_limits(&self, q: &[f64], tol: f64) -> bool {
         q.len() == self.nq()
-            && self.coordinate_joints.iter().zip(q).all(|(&j, &v)| {
-                v >= self.joints[j].lower - tol && v <= self.joints[j].upper + tol
-            })
+            && self
+                .coordinate_joints
+                .iter()
+                .zip(q)
+                .all(|(&j, &v)| v >= self.joints[j].lower - tol && v <= self.joints[j].upper + tol)
     }
 }
 

@@ -68,7 +68,8 @@ impl SelfFilter {
                         radius,
                         half_length,
                     } => {
-                        let h = Vector3::new(radius + margin, radius + margin, half_length + margin);
+                        let h =
+                            Vector3::new(radius + margin, radius + margin, half_length + margin);
                         (h, 1, rot.abs() * h)
                     }
                     Shape::Sphere { radius } => {
@@ -116,7 +117,13 @@ impl SelfFilter {
     #[inline]
     pub fn is_on_machine(&self, p: &Point3<f64>) -> bool {
         let v = p.coords;
-        if !(v.x >= self.lo.x && v.x <= self.hi.x && v.y >= self.lo.y && v.y <= self.hi.y && v.z >= self.lo.z && v.z <= self.hi.z) {
+        if !(v.x >= self.lo.x
+            && v.x <= self.hi.x
+            && v.y >= self.lo.y
+            && v.y <= self.hi.y
+            && v.z >= self.lo.z
+            && v.z <= self.hi.z)
+        {
             return false;
         }
         for s in &self.placed {

@@ -42,6 +42,10 @@ impl LidarMounts {
                 .copied()
                 .ok_or_else(|| crate::HeapError::UnknownFrame(format!("#{i}")))
         };
-        Ok([get(self.cabin_horizontal)?, get(self.cabin_vertical)?, get(self.stick)?])
+        Ok([
+            get(self.cabin_horizontal)?,
+            get(self.cabin_vertical)?,
+            get(self.stick)?,
+        ])
     }
 }

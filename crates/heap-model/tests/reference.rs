@@ -6,7 +6,10 @@ use nalgebra::{Isometry3, Matrix3, UnitQuaternion, Vector3};
 use serde_json::Value;
 
 fn reference() -> Value {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/reference/heap_kinematics.json");
+    let path = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../fixtures/reference/heap_kinematics.json"
+    );
     let text = std::fs::read_to_string(path).expect("reference fixture present");
     serde_json::from_str(&text).expect("valid json")
 }
@@ -19,9 +22,19 @@ fn f(v: &Value) -> f64 {
 fn coordinates_match_pinocchio_order_and_limits() {
     let r = reference();
     let model = Model::heap().unwrap();
-    let names: Vec<&str> = r["joint_names"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
+    let names: Vec<&str> = r["joint_names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
     assert_eq!(model.coordinate_names(), names);
-    for (i, (lo, hi)) in model.lower_limits().iter().zip(model.upper_limits()).enumerate() {
+    for (i, (lo, hi)) in model
+        .lower_limits()
+        .iter()
+        .zip(model.upper_limits())
+        .enumerate()
+    {
         assert_eq!(*lo, f(&r["lower"][i]));
         assert_eq!(hi, f(&r["upper"][i]));
     }
@@ -32,7 +45,11 @@ fn fk_and_jacobian_match_pinocchio_to_1e9() {
     let r = reference();
     let model = Model::heap().unwrap();
     let mut data = Data::new(&model);
-    let names = model.coordinate_names().iter().map(|s| s.to_string()).collect::<Vec<_>>();
+    let names = model
+        .coordinate_names()
+        .iter()
+        .map(|s| s.to_string())
+        .collect::<Vec<_>>();
     let configs = r["configs"].as_array().unwrap();
     assert_eq!(configs.len(), 50);
     let mut worst_pose: f64 = 0.0;
@@ -42,17 +59,23 @@ fn fk_and_jacobian_match_pinocchio_to_1e9() {
         let q: Vec<f64> = names.iter().map(|n| f(&c["q"][n.as_str()])).collect();
         forward_kinematics(&model, &mut data, &q).unwrap();
         let placements = c["placements"].as_object().unwrap();
-        assert_eq!(placements.len(), model.links.len(), "every link is a reference frame");
+        assert_eq!(
+            placements.len(),
+            model.links.len(),
+            "every link is a reference frame"
+        );
         for (name, p) in placements {
             let id = model.frame_id(name).unwrap();
             let t = data.link_poses[id];
             let rt = t.rotation.to_rotation_matrix().into_inner();
             for k in 0..3 {
-                worst_pose = worst_pose.max((t.translation.vector[k] - f(&p["translation"][k])).abs());
+                worst_pose =
+                    worst_pose.max((t.translation.vector[k] - f(&p["translation"][k])).abs());
             }
             for row in 0..3 {
                 for col in 0..3 {
-                    worst_pose = worst_pose.max((rt[(row, col)] - f(&p["rotation"][row * 3 + col])).abs());
+                    worst_pose =
+                        worst_pose.max((rt[(row, col)] - f(&p["rotation"][row * 3 + col])).abs());
                 }
             }
             frames_checked += 1;
@@ -69,7 +92,10 @@ fn fk_and_jacobian_match_pinocchio_to_1e9() {
         }
     }
     assert_eq!(frames_checked, 50 * model.links.len());
-    assert!(worst_pose <= 1e-9, "worst placement deviation {worst_pose:e}");
+    assert!(
+        worst_pose <= 1e-9,
+        "worst placement deviation {worst_pose:e}"
+    );
     assert!(worst_jac <= 1e-9, "worst Jacobian deviation {worst_jac:e}");
 }
 
@@ -139,5 +165,8 @@ fn mimic_jaw_follows_driver() {
     let yaw_r = r.rotation.euler_angles().2;
     assert!((yaw_l + yaw_r).abs() < 1e-12, "{yaw_l} {yaw_r}");
     assert!((yaw_l - (0.4 - 0.25_f64.asin())).abs() < 1e-12);
-    let _ = (Matrix3::<f64>::identity(), UnitQuaternion::<f64>::identity());
+    let _ = (
+        Matrix3::<f64>::identity(),
+        UnitQuaternion::<f64>::identity(),
+    );
 }

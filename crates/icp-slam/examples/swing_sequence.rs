@@ -1,1 +1,178 @@
-fn main() {}
+//! Simulated excavator: two orthogonal VLP-16s on a cabin that swings back and forth for
+//! 60 s while the base stays put, then the base drives 20 m. Runs the mapper and prints
+//! one JSON object with accuracy and timing.
+//!
+//! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --export DIR]`
+
+use std::io::Write;
+use std::time::Instant;
+
+use icp_slam::sim::{LidarModel, Scene};
+use icp_slam::{Mapper, MapperConfig, Scan, StampedPose, assemble_pair, ate_rmse, interpolate, rpe_trans_pct, write_tum};
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::math::Vector;
+use parry3d_f64::shape::SharedShape;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn terrain_height(x: f64, y: f64) -> f64 {
+    0.25 * (x / 5.0).sin() * (y / 7.0).cos() + 0.1 * (x / 2.3 + y / 3.1).sin()
+}
+
+fn build_scene(seed: u64) -> Scene {
+    let mut scene = Scene::new();
+    let (x0, y0, step, nx, ny) = (-15.0, -15.0, 0.5, 100usize, 60usize);
+    let mut verts = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let (x, y) = (x0 + i as f64 * step, y0 + j as f64 * step);
+            verts.push(Vector::new(x, y, terrain_height(x, y)));
+        }
+    }
+    let mut idx = Vec::new();
+    for j in 0..ny as u32 {
+        for i in 0..nx as u32 {
+            let a = j * (nx as u32 + 1) + i;
+            let (b, c, d) = (a + 1, a + nx as u32 + 1, a + nx as u32 + 2);
+            idx.push([a, b, d]);
+            idx.push([a, d, c]);
+        }
+    }
+    let terrain = SharedShape::trimesh(verts, idx).unwrap_or_else(|e| panic!("terrain mesh: {e:?}"));
+    scene.add(&Isometry3::identity(), terrain).unwrap();
+    // a wall behind the work area
+    scene.add(&Isometry3::translation(2.0, 9.0, 1.0), SharedShape::cuboid(6.0, 0.3, 1.2)).unwrap();
+    // stones: balls and tilted boxes scattered around
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for k in 0..40 {
+        let (x, y) = (rng.random_range(-10.0..30.0), rng.random_range(-10.0..10.0));
+        if (y.abs() < 2.0 && x > -2.0) || (x.abs() < 2.0 && y.abs() < 2.0) {
+            continue; // keep the driving lane and the cabin area free
+        }
+        let z = terrain_height(x, y);
+        if k % 2 == 0 {
+            let r = rng.random_range(0.25..0.6);
+            scene.add(&Isometry3::translation(x, y, z + 0.6 * r), SharedShape::ball(r)).unwrap();
+        } else {
+            let h = Vector3::new(rng.random_range(0.2..0.5), rng.random_range(0.2..0.5), rng.random_range(0.15..0.4));
+            let rot = Vector3::new(rng.random_range(-0.4..0.4), rng.random_range(-0.4..0.4), rng.random_range(-3.0..3.0));
+            scene.add(&Isometry3::new(Vector3::new(x, y, z + 0.5 * h.z), rot), SharedShape::cuboid(h.x, h.y, h.z)).unwrap();
+        }
+    }
+    scene
+}
+
+/// True base pose and cabin yaw at time t: swing for 60 s, then drive 20 m in 20 s.
+fn truth_base(t: f64) -> (Isometry3<f64>, f64) {
+    let swing = if t < 60.0 { 1.2 * (std::f64::consts::TAU * t / 15.0).sin() } else { 0.0 };
+    let x = if t < 60.0 { 0.0 } else { (t - 60.0).min(20.0) };
+    (Isometry3::translation(x, 0.0, terrain_height(x, 0.0) + 0.0), swing)
+}
+
+fn t_base_h(yaw: f64) -> Isometry3<f64> {
+    Isometry3::rotation(Vector3::z() * yaw) * Isometry3::translation(0.8, 0.0, 3.0)
+}
+
+fn write_ply(path: &std::path::Path, pts: &[Point3<f64>]) -> std::io::Result<()> {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
+    write!(f, "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", pts.len())?;
+    for p in pts {
+        for c in [p.x, p.y, p.z] {
+            f.write_all(&(c as f32).to_le_bytes())?;
+        }
+    }
+    Ok(())
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let export = args.iter().position(|a| a == "--export").and_then(|i| args.get(i + 1)).map(std::path::PathBuf::from);
+    if let Some(d) = &export {
+        std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("create {}: {e}", d.display()));
+    }
+    let scene = build_scene(7);
+    let lidar = LidarModel::vlp16();
+    // vertical LiDAR: 0.4 m to the side, spinning about the horizontal x axis
+    let t_h_v = Isometry3::new(Vector3::new(0.0, 0.4, 0.1), Vector3::x() * std::f64::consts::FRAC_PI_2);
+    // state estimate: truth with a slowly growing drift (0.5 % of distance, 0.001 rad/s yaw bias)
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let dt_est = 0.01;
+    let mut est: Vec<StampedPose> = Vec::new();
+    let (mut est_base, mut prev_truth) = (truth_base(0.0).0, truth_base(0.0).0);
+    for k in 0..=8200 {
+        let t = k as f64 * dt_est;
+        let (b, yaw) = truth_base(t);
+        let d = prev_truth.inverse() * b;
+        let noisy = Isometry3::new(d.translation.vector * 1.005 + Vector3::new(rng.random_range(-1e-4..1e-4), 0.0, 0.0), Vector3::z() * 0.001 * dt_est);
+        est_base *= noisy * Isometry3::from_parts(nalgebra::Translation3::identity(), d.rotation);
+        prev_truth = b;
+        est.push((t, est_base * t_base_h(yaw)));
+    }
+    let mut mapper = Mapper::new(MapperConfig::default()).unwrap();
+    let (mut reg_s, mut opt_s, mut npts) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut truth_nodes, mut est_nodes) = (Vec::new(), Vec::new());
+    let t_start = Instant::now();
+    for k in 0..800 {
+        let th = 0.1 * k as f64 + 0.05;
+        let tv = th - 0.03;
+        let (bh, yh) = truth_base(th);
+        let (bv, yv) = truth_base(tv);
+        let h_pose = bh * t_base_h(yh);
+        let v_pose = bv * t_base_h(yv) * t_h_v;
+        let h = Scan { stamp: th, points: lidar.scan(&scene, &h_pose, 2 * k).unwrap() };
+        let v = Scan { stamp: tv, points: lidar.scan(&scene, &v_pose, 2 * k + 1).unwrap() };
+        let raw = h.points.len() + v.points.len();
+        // self-filter port: drop returns within 1.5 m of the horizontal LiDAR (cabin roof)
+        let filt = |_: icp_slam::Lidar, p: &Point3<f64>| p.coords.norm() > 1.5;
+        let pair = assemble_pair(&v, &h, &t_h_v, |t| interpolate(&est, t), &filt).unwrap();
+        if let Some(d) = &export {
+            write_ply(&d.join(format!("scan_{k:04}.ply")), &pair.points).unwrap();
+        }
+        let odom = interpolate(&est, th).unwrap();
+        let up = mapper.process(th, &pair.points, &odom).unwrap();
+        if up.node.is_some() && up.icp.is_some() {
+            reg_s.push(up.register_seconds);
+            opt_s.push(up.optimize_seconds * 1e3);
+            npts.push(raw as f64);
+        }
+        if let Some(id) = up.node {
+            truth_nodes.push((th, h_pose));
+            est_nodes.push((th, mapper.graph().nodes()[id]));
+        }
+    }
+    // final (optimised) node poses
+    let est_final: Vec<StampedPose> = mapper.stamps().iter().copied().zip(mapper.graph().nodes().iter().copied()).collect();
+    let ate = ate_rmse(&truth_nodes, &est_final).unwrap();
+    let rpe = rpe_trans_pct(&truth_nodes, &est_final).unwrap();
+    let map = mapper.map();
+    let map_rmse = (map.iter().map(|p| scene.distance(p).powi(2)).sum::<f64>() / map.len().max(1) as f64).sqrt();
+    let odom_nodes: Vec<StampedPose> = truth_nodes.iter().map(|(t, _)| (*t, interpolate(&est, *t).unwrap())).collect();
+    let odom_ate = ate_rmse(&truth_nodes, &odom_nodes).unwrap();
+    if let Some(d) = &export {
+        write_tum(std::fs::File::create(d.join("groundtruth.tum")).unwrap(), &truth_nodes).unwrap();
+        write_tum(std::fs::File::create(d.join("estimate.tum")).unwrap(), &est_final).unwrap();
+        write_ply(&d.join("map.ply"), &map).unwrap();
+    }
+    let out = serde_json::json!({
+        "ate_rmse_m": ate,
+        "rpe_trans_pct": rpe,
+        "map_rmse_m": map_rmse,
+        "registration_hz_median": 1.0 / median(&mut reg_s),
+        "scan_points_median": median(&mut npts),
+        "nodes": mapper.graph().nodes().len(),
+        "graph_optimize_ms_median": median(&mut opt_s),
+        "odometry_only_ate_m": odom_ate,
+        "map_points": map.len(),
+        "wall_time_s": t_start.elapsed().as_secs_f64(),
+    });
+    println!("{out}");
+    let _ = est_nodes;
+}

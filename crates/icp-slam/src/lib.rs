@@ -25,12 +25,16 @@
 
 pub mod assembly;
 pub mod cloud;
+#[cfg(feature = "sim")]
+mod convert;
 pub mod error;
 pub mod icp;
 pub mod localization;
 pub mod mapper;
 pub mod pose_graph;
 pub mod se3;
+#[cfg(feature = "sim")]
+pub mod sim;
 pub mod synthetic;
 pub mod trajectory;
 

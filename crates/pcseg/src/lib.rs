@@ -6,12 +6,17 @@
 #![warn(missing_docs)]
 
 pub mod cluster;
+pub mod detection;
 pub mod error;
+pub mod features;
 pub mod filters;
+pub mod inventory;
 pub mod io;
 pub mod kdtree;
 pub mod normals;
 pub mod ransac;
+pub mod recon;
+pub mod registration;
 pub mod segment;
 pub mod types;
 

@@ -13,7 +13,7 @@ use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use reorient::*;
@@ -82,18 +82,32 @@ struct Stone {
 }
 
 fn load_boulders() -> Option<Vec<Stone>> {
-    let dir: PathBuf = [env!("CARGO_MANIFEST_DIR"), "..", "..", "fixtures", "stones", "boulders"]
-        .iter()
-        .collect();
+    let dir: PathBuf = [
+        env!("CARGO_MANIFEST_DIR"),
+        "..",
+        "..",
+        "fixtures",
+        "stones",
+        "boulders",
+    ]
+    .iter()
+    .collect();
     let text = std::fs::read_to_string(dir.join("manifest.json")).ok()?;
     let list: serde_json::Value = serde_json::from_str(&text).ok()?;
     let mut out = Vec::new();
     for e in list.as_array()? {
         let file = e.get("file")?.as_str()?;
-        let density = e.get("density_kg_m3").and_then(|d| d.as_f64()).unwrap_or(2700.0);
+        let density = e
+            .get("density_kg_m3")
+            .and_then(|d| d.as_f64())
+            .unwrap_or(2700.0);
         match read_ply(&dir.join(file)) {
             Ok((vertices, triangles)) => out.push(Stone {
-                id: e.get("id").and_then(|i| i.as_str()).unwrap_or(file).to_string(),
+                id: e
+                    .get("id")
+                    .and_then(|i| i.as_str())
+                    .unwrap_or(file)
+                    .to_string(),
                 vertices,
                 triangles,
                 density,
@@ -166,16 +180,23 @@ struct PolyhedralGraspCheck<'a> {
     gripper: &'a GripperGeometry,
     ground_height: f64,
     reach: &'a AnnulusReach,
-    /// Move the object by this before checking reach (the drop world is at the origin; the
-    /// real intermediate pose is in the flipping zone).
-    reach_offset: Option<Isometry3<f64>>,
 }
 
 impl GraspCheck for PolyhedralGraspCheck<'_> {
-    fn check(&self, object: &ObjectModel, t_world_object: &Isometry3<f64>, grasp: &Grasp) -> Verdict {
+    fn check(
+        &self,
+        object: &ObjectModel,
+        t_world_object: &Isometry3<f64>,
+        grasp: &Grasp,
+    ) -> Verdict {
         let ground = Plane::horizontal(self.ground_height).transformed(&t_world_object.inverse());
-        let (clear, obj) =
-            gripper_clearance(self.gripper, grasp.opening, &grasp.t_object_tcp, object, &[ground]);
+        let (clear, obj) = gripper_clearance(
+            self.gripper,
+            grasp.opening,
+            &grasp.t_object_tcp,
+            object,
+            &[ground],
+        );
         if clear < 0.01 || obj.is_none() {
             return Verdict::Collides;
         }
@@ -190,11 +211,10 @@ impl GraspCheck for PolyhedralGraspCheck<'_> {
         if clear < 0.01 || obj.is_none() {
             return Verdict::Collides;
         }
-        let t = match self.reach_offset {
-            Some(o) => o * t_world_object,
-            None => *t_world_object,
-        };
-        if !self.reach.reachable(&(t * grasp.t_object_tcp), grasp.opening) {
+        if !self
+            .reach
+            .reachable(&(t_world_object * grasp.t_object_tcp), grasp.opening)
+        {
             return Verdict::Unreachable;
         }
         Verdict::Feasible
@@ -215,8 +235,10 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(q)
 }
 
-/// A top grasp at the placement orientation: vertical approach, jaws closing horizontally,
-/// a support plane under the stone (it sits on the wall below); best of 6 closing yaws.
+/// A top grasp at the placement orientation: vertical approach, jaws closing horizontally;
+/// the jaw tips must stay above a plane halfway between the stone's lowest point and its
+/// centre of mass (in the wall the lower part is embedded among neighbours); best of 6
+/// closing yaws by distance of the contact axis to the centre of mass.
 fn desired_top_grasp(
     m: &ObjectModel,
     r_place: UnitQuaternion<f64>,
@@ -225,7 +247,9 @@ fn desired_top_grasp(
 ) -> Option<Grasp> {
     let t_place = Isometry3::from_parts(Translation3::identity(), r_place);
     let inv = t_place.inverse();
-    let support = Plane::horizontal(m.lowest_height(&t_place) - 0.005).transformed(&inv);
+    let low = m.lowest_height(&t_place);
+    let com_z = (t_place * m.com()).z;
+    let support = Plane::horizontal(low + 0.5 * (com_z - low)).transformed(&inv);
     let approach = inv.rotation * -Vector3::z();
     let com = m.com();
     let mut best: Option<(f64, Grasp)> = None;
@@ -248,7 +272,11 @@ fn median(v: &mut [f64]) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 fn main() {
@@ -265,6 +293,7 @@ fn main() {
     let compare = get("--compare", 1) as usize;
     let decomp = args.iter().any(|a| a == "--decomp");
     let verbose = args.iter().any(|a| a == "--verbose");
+    let uniform_placement = args.iter().any(|a| a == "--uniform-placement");
     let (pool, source) = match load_boulders() {
         Some(p) => (p, "fixtures/stones/boulders"),
         None => (synthetic_stones(seed, 64), "synthetic"),
@@ -276,12 +305,20 @@ fn main() {
     };
     let gripper = GripperGeometry::heap_like();
     let mut cfg = ReorientConfig::default();
-    cfg.flip.zone_in_base = [0.0, 3.6];
+    cfg.flip.zone_in_base = [0.0, 4.0];
+    if let Some(d) = args
+        .iter()
+        .position(|a| a == "--max-drop")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse::<f64>().ok())
+    {
+        cfg.regrasp.max_drop_offset = d;
+        cfg.regrasp.drop_offset_steps = (d / 0.04).ceil() as usize;
+    }
     cfg.intermediate.feasible_to_compare = compare;
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };
-    let zone_shift = Isometry3::translation(cfg.flip.zone_in_base[0], cfg.flip.zone_in_base[1], 0.0);
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut feasible = 0usize;
     let mut within = 0usize;
@@ -296,7 +333,12 @@ fn main() {
     for i in 0..n_stones {
         let st = &pool[rng.random_range(0..pool.len())];
         let t_model = Instant::now();
-        let m = match ObjectModel::new(st.vertices.clone(), st.triangles.clone(), st.density, approx) {
+        let m = match ObjectModel::new(
+            st.vertices.clone(),
+            st.triangles.clone(),
+            st.density,
+            approx,
+        ) {
             Ok(m) => m,
             Err(e) => {
                 *failures.entry(format!("bad_mesh:{e}")).or_default() += 1;
@@ -304,10 +346,36 @@ fn main() {
             }
         };
         model_seconds.push(t_model.elapsed().as_secs_f64());
-        // random desired placement orientation and its top grasp
+        // random desired placement orientation and its top grasp. Default: a physically
+        // stable orientation (random drop, settled) tilted by up to 15 deg and yawed at
+        // random, since wall placements are statically stable poses; `--uniform-placement`
+        // draws it uniformly from SO(3) instead.
         let mut desired = None;
         for _ in 0..10 {
-            let r_place = random_rotation(&mut rng);
+            let r_place = if uniform_placement {
+                random_rotation(&mut rng)
+            } else {
+                let r = random_rotation(&mut rng);
+                let s = settle(
+                    &m,
+                    &Ground::default(),
+                    &Isometry3::from_parts(Translation3::new(0.0, 0.0, 2.0), r),
+                    &cfg.intermediate.settle,
+                )
+                .expect("settle");
+                let tilt_axis = Vector3::new(
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-1.0..1.0),
+                    0.0,
+                );
+                let tilt = UnitQuaternion::from_scaled_axis(
+                    tilt_axis.try_normalize(1e-9).unwrap_or(Vector3::x())
+                        * rng.random_range(0.0..15f64.to_radians()),
+                );
+                let yaw =
+                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-PI..PI));
+                tilt * yaw * s.t_world_object.rotation
+            };
             if let Some(g) = desired_top_grasp(&m, r_place, &gripper, &cfg.regrasp) {
                 desired = Some(g);
                 break;
@@ -323,7 +391,6 @@ fn main() {
             gripper: &gripper,
             ground_height: 0.0,
             reach: &reach,
-            reach_offset: None,
         };
         let mut t0 = Isometry3::identity();
         for attempt in 0..10 {
@@ -340,7 +407,8 @@ fn main() {
                 ),
                 r,
             );
-            let s = settle(&m, &Ground::default(), &start, &cfg.intermediate.settle).expect("settle");
+            let s =
+                settle(&m, &Ground::default(), &start, &cfg.intermediate.settle).expect("settle");
             t0 = s.t_world_object;
             if pick_check.check(&m, &t0, &desired) != Verdict::Feasible {
                 break;
@@ -349,27 +417,13 @@ fn main() {
                 not_needed_repicks += 1;
             }
         }
-        let check = PolyhedralGraspCheck {
+        let check_final = PolyhedralGraspCheck {
             gripper: &gripper,
             ground_height: 0.0,
             reach: &reach,
-            reach_offset: Some(zone_shift),
-        };
-        // the check used after the flip: the object is already in the zone
-        let check_final = PolyhedralGraspCheck {
-            reach_offset: None,
-            ..check
-        };
-        let final_or_drop = |o: &ObjectModel, t: &Isometry3<f64>, g: &Grasp| {
-            // poses near the chassis are in the zone already; drop-world poses are at the origin
-            if t.translation.vector.xy().norm() > 1.5 {
-                check_final.check(o, t, g)
-            } else {
-                check.check(o, t, g)
-            }
         };
         cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
-        let plan = plan_reorientation(&m, &t0, 0.0, &desired, &gripper, &final_or_drop, &reach, &cfg)
+        let plan = plan_reorientation(&m, &t0, 0.0, &desired, &gripper, &check_final, &reach, &cfg)
             .expect("valid input");
         times.push(plan.seconds);
         if verbose {
@@ -381,6 +435,79 @@ fn main() {
                 plan.seconds
             );
         }
+        if verbose {
+            if let Some(PlanFailure::FlipUnreachable(_)) = plan.failure {
+                if let Some(rg) = plan.intermediate.t_world_object.and_then(|t1| {
+                    reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &gripper, &cfg.regrasp).ok()
+                }) {
+                    let c = rg.candidates[0];
+                    let seq = plan_flip_sequence(
+                        &m,
+                        &t0,
+                        0.0,
+                        &plan.intermediate.t_world_object.unwrap(),
+                        &c,
+                        &gripper,
+                        &reach,
+                        &cfg.flip,
+                    )
+                    .unwrap();
+                    for st in &seq.steps {
+                        let t = st.t_world_tcp;
+                        let a = t.rotation * Vector3::z();
+                        eprintln!(
+                            "     {:?} reach {} r {:.2} z {:.2} tilt {:.1}deg",
+                            st.kind,
+                            st.reachable,
+                            t.translation.vector.xy().norm(),
+                            t.translation.z,
+                            (-a.z).asin().to_degrees()
+                        );
+                    }
+                }
+            }
+        }
+        if verbose {
+            if let Some(PlanFailure::NoReorientationGrasp(_)) = plan.failure {
+                let t1 = plan.intermediate.t_world_object.unwrap();
+                let rg =
+                    reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &gripper, &cfg.regrasp).unwrap();
+                let up0 = t0.rotation.inverse() * Vector3::z();
+                let up1 = t1.rotation.inverse() * Vector3::z();
+                eprintln!(
+                    "   regrasp fails {:?} flip {:.1} deg, height0 {:.2}",
+                    rg.failure_counts,
+                    up0.dot(&up1).acos().to_degrees(),
+                    (t0 * m.com()).z
+                );
+            }
+        }
+        if verbose && !plan.is_feasible() {
+            if let Some(a) = plan.intermediate.attempts.first() {
+                let tw = a.t_world_object;
+                let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
+                let (c1, o1) = gripper_clearance(
+                    &gripper,
+                    desired.opening,
+                    &desired.t_object_tcp,
+                    &m,
+                    &[ground],
+                );
+                let back = desired.t_object_tcp * Translation3::new(0.0, 0.0, -0.5);
+                let (c2, o2) = gripper_clearance(
+                    &gripper,
+                    (desired.opening + 0.1).min(0.8),
+                    &back,
+                    &m,
+                    &[ground],
+                );
+                let ap = tw.rotation * desired.approach().into_inner();
+                eprintln!(
+                    "   first attempt: clear {c1:.3} obj {o1:?} back clear {c2:.3} obj {o2:?} approach {ap:?} opening {:.3}",
+                    desired.opening
+                );
+            }
+        }
         if !plan.is_feasible() {
             *failures
                 .entry(plan.failure.map(|f| f.name()).unwrap_or_default())
@@ -388,7 +515,10 @@ fn main() {
             continue;
         }
         feasible += 1;
-        let (rg, seq) = (plan.regrasp.expect("feasible"), plan.sequence.expect("feasible"));
+        let (rg, seq) = (
+            plan.regrasp.expect("feasible"),
+            plan.sequence.expect("feasible"),
+        );
         flip_angles.push(rg.flip_angle.to_degrees());
         let ex = simulate_flip(
             &m,
@@ -429,6 +559,7 @@ fn main() {
         "source": source,
         "collision_approx": if decomp { "convex_decomposition" } else { "convex_hull" },
         "seed": seed,
+        "placement_orientations": if uniform_placement { "uniform_so3" } else { "stable_tilted_15deg" },
         "feasible_fraction": feasible as f64 / n,
         "plan_seconds_median": median(&mut times),
         "model_build_seconds_median": median(&mut model_seconds),
@@ -440,5 +571,4 @@ fn main() {
         "failures": fails,
     });
     println!("{out}");
-    let _ = Unit::new_normalize(Vector3::z());
 }

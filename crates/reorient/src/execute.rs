@@ -62,7 +62,7 @@ fn gripper_colliders(
     gripper
         .polyhedra(opening)
         .iter()
-        .filter_map(|v| {
+        .filter_map(|(_, v)| {
             let pts: Vec<_> = v.iter().map(p2g).collect();
             ColliderBuilder::convex_hull(&pts)
         })
@@ -107,9 +107,9 @@ pub fn simulate_flip(
     let tcp_start = seq.t_world_zone * t_object_tcp;
     let actual = sim.pose();
     let local_on_object = actual.inverse() * tcp_start;
-    let g = sim.world.insert_body(
-        RigidBodyBuilder::kinematic_position_based().pose(iso2g(&tcp_start)),
-    );
+    let g = sim
+        .world
+        .insert_body(RigidBodyBuilder::kinematic_position_based().pose(iso2g(&tcp_start)));
     let mut cols = gripper_colliders(
         &mut sim,
         g,

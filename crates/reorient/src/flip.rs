@@ -129,8 +129,14 @@ pub struct FlipSequence {
 
 /// Plans the flipping-zone sequence for a reorientation grasp.
 ///
+/// The rotation maps the intermediate ground's up direction onto world z; among the
+/// rotations that do (differing by a final yaw) the first whose gripper poses are all
+/// reachable is used, trying the minimal rotation first. If none is, the sequence that
+/// stays reachable longest is returned with `first_unreachable` set.
+///
 /// `t_world_initial` is the object's current resting pose, `t_world_intermediate` the
 /// settled intermediate pose (only its orientation relative to the ground is used).
+#[allow(clippy::too_many_arguments)]
 pub fn plan_flip_sequence(
     model: &ObjectModel,
     t_world_initial: &Isometry3<f64>,
@@ -173,11 +179,60 @@ pub fn plan_flip_sequence(
     // the intermediate ground's up direction in the object frame, seen at the zone pose
     let up_obj = t_world_intermediate.rotation.inverse() * Vector3::z();
     let m = t_zone.rotation * up_obj;
-    let q = UnitQuaternion::rotation_between(&m, &Vector3::z()).unwrap_or_else(|| {
+    let q_min = UnitQuaternion::rotation_between(&m, &Vector3::z()).unwrap_or_else(|| {
         let ax = Vector3::new(a_zone.x, a_zone.y, 0.0);
         let ax = if ax.norm() > 1e-6 { ax } else { Vector3::x() };
         UnitQuaternion::from_axis_angle(&Unit::new_normalize(ax), std::f64::consts::PI)
     });
+    // The final yaw is free on flat ground: try the minimal rotation first, then the same
+    // composed with yaws (π brings the gripper back to the chassis side after the swing).
+    let mut best: Option<FlipSequence> = None;
+    for gamma in FINAL_YAWS {
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma) * q_min;
+        let seq = sequence_for(
+            model, &t_zone, &q, t_o_tcp, regrasp, gripper, reach, cfg, zone,
+        );
+        let seq = FlipSequence {
+            zone_yaw: yaw,
+            approach_tilt,
+            ..seq
+        };
+        if seq.first_unreachable.is_none() {
+            return Ok(seq);
+        }
+        let reached = |s: &FlipSequence| s.steps.iter().take_while(|x| x.reachable).count();
+        if best.as_ref().is_none_or(|b| reached(&seq) > reached(b)) {
+            best = Some(seq);
+        }
+    }
+    best.ok_or(ReorientError::NonFinite("flip sequence"))
+}
+
+const FINAL_YAWS: [f64; 8] = [
+    0.0,
+    std::f64::consts::PI,
+    std::f64::consts::FRAC_PI_2,
+    -std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_4,
+    -std::f64::consts::FRAC_PI_4,
+    3.0 * std::f64::consts::FRAC_PI_4,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+];
+
+#[allow(clippy::too_many_arguments)]
+fn sequence_for(
+    model: &ObjectModel,
+    t_zone: &Isometry3<f64>,
+    q: &UnitQuaternion<f64>,
+    t_o_tcp: Isometry3<f64>,
+    regrasp: &ReorientationGrasp,
+    gripper: &GripperGeometry,
+    reach: &dyn Reach,
+    cfg: &FlipZoneConfig,
+    zone: Point3<f64>,
+) -> FlipSequence {
+    let t_zone = *t_zone;
+    let q = *q;
     let t_lift = Translation3::new(0.0, 0.0, cfg.lift_height) * t_zone;
     let com_lift = t_lift * model.com();
     let rotate_about_com = |frac: f64| -> Isometry3<f64> {
@@ -218,14 +273,14 @@ pub fn plan_flip_sequence(
     push(StepKind::Release, t_place, t_place * t_o_tcp, q_open);
     push(StepKind::Retreat, t_final, t_place * t_o_tcp * back, q_open);
     let first_unreachable = steps.iter().find(|s| !s.reachable).map(|s| s.kind);
-    Ok(FlipSequence {
+    FlipSequence {
         steps,
         t_world_zone: t_zone,
         t_world_final: t_final,
-        zone_yaw: yaw,
-        approach_tilt,
+        zone_yaw: 0.0,
+        approach_tilt: 0.0,
         first_unreachable,
-    })
+    }
 }
 
 /// Pose with rotation `r`, centre of mass above (x, y) and lowest vertex at height `z_low`.
@@ -277,12 +332,20 @@ mod tests {
         assert!(a.y > 0.0 && a.x.abs() < 1e-9, "{a:?}");
         // lift is 1.5 m
         let lift = seq.steps.iter().find(|s| s.kind == StepKind::Lift).unwrap();
-        assert!((lift.t_world_object.translation.z - seq.t_world_zone.translation.z - 1.5).abs() < 1e-9);
+        assert!(
+            (lift.t_world_object.translation.z - seq.t_world_zone.translation.z - 1.5).abs() < 1e-9
+        );
         // the gripper keeps its pose relative to the object while holding it
         for s in &seq.steps {
-            if matches!(s.kind, StepKind::Grasp | StepKind::Lift | StepKind::Rotate(_) | StepKind::Place) {
+            if matches!(
+                s.kind,
+                StepKind::Grasp | StepKind::Lift | StepKind::Rotate(_) | StepKind::Place
+            ) {
                 let rel = s.t_world_object.inverse() * s.t_world_tcp;
-                assert!((rel.translation.vector - rg.grasp.t_object_tcp.translation.vector).norm() < 1e-9);
+                assert!(
+                    (rel.translation.vector - rg.grasp.t_object_tcp.translation.vector).norm()
+                        < 1e-9
+                );
             }
         }
         // a reach model that refuses low tilts makes the grasp unreachable

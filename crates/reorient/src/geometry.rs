@@ -19,24 +19,33 @@ pub enum FirstContact {
     Nothing,
 }
 
-/// Convex polyhedra of the gripper at one opening, in the TCP frame.
+/// Convex polyhedra of the gripper at one opening, in the TCP frame, with their owner
+/// (`None` = palm, `Some(i)` = jaw i).
 pub(crate) struct GripperShapes {
     pub parts: Vec<(ConvexPolyhedron, Vec<Point3<f64>>)>,
+    pub owner: Vec<Option<usize>>,
 }
 
 impl GripperShapes {
     pub fn new(g: &GripperGeometry, opening: f64) -> Option<Self> {
-        let mut parts = Vec::with_capacity(3);
-        for v in g.polyhedra(opening) {
+        let mut parts = Vec::new();
+        let mut owner = Vec::new();
+        for (o, v) in g.polyhedra(opening) {
             let gv: Vec<_> = v.iter().map(p2g).collect();
             parts.push((ConvexPolyhedron::from_convex_hull(&gv)?, v));
+            owner.push(o);
         }
-        Some(Self { parts })
+        Some(Self { parts, owner })
     }
     pub fn jaws_only(g: &GripperGeometry, opening: f64) -> Option<Self> {
-        let mut s = Self::new(g, opening)?;
-        s.parts.remove(0);
-        Some(s)
+        let s = Self::new(g, opening)?;
+        let (parts, owner) = s
+            .parts
+            .into_iter()
+            .zip(s.owner)
+            .filter(|(_, o)| o.is_some())
+            .unzip();
+        Some(Self { parts, owner })
     }
 }
 
@@ -69,7 +78,9 @@ pub(crate) fn object_distance(
     let mesh = object.query_mesh();
     let mut m = f64::INFINITY;
     for (poly, verts) in &shapes.parts {
-        let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh).ok()?.distance;
+        let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh)
+            .ok()?
+            .distance;
         if d <= 0.0 {
             return None;
         }
@@ -84,7 +95,7 @@ pub(crate) fn object_distance(
     Some(m)
 }
 
-/// Per-part distance (palm, jaw 0, jaw 1 order of `shapes`) to the object with witness
+/// Per-part distance (in the order of `shapes`) to the object with witness
 /// points on the object (object frame). Overlapping parts give distance 0.
 pub(crate) fn part_distances(
     shapes: &GripperShapes,
@@ -96,8 +107,8 @@ pub(crate) fn part_distances(
     shapes
         .parts
         .iter()
-        .map(|(poly, _)| {
-            match query::closest_points(&pose, poly, &Pose::IDENTITY, mesh, 1e3) {
+        .map(
+            |(poly, _)| match query::closest_points(&pose, poly, &Pose::IDENTITY, mesh, 1e3) {
                 Ok(query::ClosestPoints::WithinMargin(_, b)) => {
                     let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh)
                         .map(|d| d.distance)
@@ -106,8 +117,8 @@ pub(crate) fn part_distances(
                 }
                 Ok(query::ClosestPoints::Intersecting) => (0.0, None),
                 _ => (f64::INFINITY, None),
-            }
-        })
+            },
+        )
         .collect()
 }
 
@@ -246,19 +257,31 @@ pub(crate) fn close_until_contact(
     let s = GripperShapes::jaws_only(g, q).ok_or(CloseStop::NoContact)?;
     let d = part_distances(&s, t_object_tcp, object);
     let band = tol + 0.02;
+    let mut gaps = [f64::INFINITY; 2];
+    let mut closest: [Option<Point3<f64>>; 2] = [None, None];
+    let mut polys: [Vec<&ConvexPolyhedron>; 2] = [Vec::new(), Vec::new()];
+    for (k, o) in s.owner.iter().enumerate() {
+        let Some(j) = *o else { continue };
+        if d[k].0 < gaps[j] {
+            gaps[j] = d[k].0;
+            closest[j] = d[k].1;
+        }
+        polys[j].push(&s.parts[k].0);
+    }
+    // patch centroid, or the closest point for edge/vertex contacts between samples
     Ok(Closure {
         opening: q,
-        jaw_gaps: [d[0].0, d[1].0],
+        jaw_gaps: gaps,
         contacts: [
-            contact_patch(&s.parts[0].0, t_object_tcp, object, band),
-            contact_patch(&s.parts[1].0, t_object_tcp, object, band),
+            contact_patch(&polys[0], t_object_tcp, object, band).or(closest[0]),
+            contact_patch(&polys[1], t_object_tcp, object, band).or(closest[1]),
         ],
     })
 }
 
-/// Centroid of the object's surface samples within `band` of a gripper part.
+/// Centroid of the object's surface samples within `band` of any of the given parts.
 pub(crate) fn contact_patch(
-    poly: &ConvexPolyhedron,
+    polys: &[&ConvexPolyhedron],
     t_object_tcp: &Isometry3<f64>,
     object: &ObjectModel,
     band: f64,
@@ -268,7 +291,10 @@ pub(crate) fn contact_patch(
     let mut n = 0usize;
     for p in object.surface_samples() {
         let q = inv * p;
-        if poly.distance_to_local_point(p2g(&q), true) <= band {
+        if polys
+            .iter()
+            .any(|poly| poly.distance_to_local_point(p2g(&q), true) <= band)
+        {
             sum += p.coords;
             n += 1;
         }

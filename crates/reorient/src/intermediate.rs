@@ -202,17 +202,21 @@ pub fn find_intermediate_pose(
         let mut sim = SimWorld::new(model, ground, &start, &cfg.settle)?;
         let s = sim.run_until_settled(model.mass(), &cfg.settle);
         let supported = match ground {
-            Ground::Flat { height } => {
-                support_on_flat(model, &s.t_world_object, *height, cfg.settle.support_tolerance)
-                    .is_supported(cfg.settle.support_tolerance)
-            }
+            Ground::Flat { height } => support_on_flat(
+                model,
+                &s.t_world_object,
+                *height,
+                cfg.settle.support_tolerance,
+            )
+            .is_supported(cfg.settle.support_tolerance),
             // on terrain: resting above the lowest terrain point and not falling
             Ground::Mesh { vertices, .. } => {
                 let floor = vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
                 model.lowest_height(&s.t_world_object) > floor - 1.0
             }
         };
-        let verdict = (s.settled && supported).then(|| check.check(model, &s.t_world_object, desired));
+        let verdict =
+            (s.settled && supported).then(|| check.check(model, &s.t_world_object, desired));
         out.attempts.push(Attempt {
             perturbation: angle,
             t_world_object: s.t_world_object,
@@ -246,7 +250,10 @@ pub fn find_intermediate_pose(
         let count = |f: &dyn Fn(&Attempt) -> bool| out.attempts.iter().filter(|a| f(a)).count();
         let reasons = [
             (IntermediateFailure::NeverSettled, count(&|a| !a.settled)),
-            (IntermediateFailure::Unsupported, count(&|a| a.settled && !a.supported)),
+            (
+                IntermediateFailure::Unsupported,
+                count(&|a| a.settled && !a.supported),
+            ),
             (
                 IntermediateFailure::GraspCollides,
                 count(&|a| a.verdict == Some(Verdict::Collides)),
@@ -292,9 +299,7 @@ fn drop_pose(
             let rad = model.radius();
             vertices
                 .iter()
-                .filter(|p| {
-                    (p.x - cfg.drop_xy[0]).hypot(p.y - cfg.drop_xy[1]) <= rad
-                })
+                .filter(|p| (p.x - cfg.drop_xy[0]).hypot(p.y - cfg.drop_xy[1]) <= rad)
                 .map(|p| p.z)
                 .fold(f64::NEG_INFINITY, f64::max)
                 .max(vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min))

@@ -21,8 +21,8 @@ pub use intermediate::{
     Attempt, IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose,
 };
 pub use regrasp::{
-    ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp, grasp_along, middle_plane,
-    reorientation_grasp,
+    ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp,
+    grasp_along, middle_plane, reorientation_grasp,
 };
 pub mod execute;
 pub mod flip;

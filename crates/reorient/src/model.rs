@@ -74,7 +74,10 @@ impl ObjectModel {
                 triangles.len()
             )));
         }
-        if let Some(i) = vertices.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        if let Some(i) = vertices
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(ReorientError::BadMesh(format!("vertex {i} is not finite")));
         }
         let n = vertices.len() as u32;
@@ -123,7 +126,7 @@ impl ObjectModel {
             .map_err(|e| ReorientError::BadMesh(format!("parry TriMesh: {e:?}")))?;
         let com = g2p(mass_props.local_com);
         let radius = bounding_radius(&vertices, &com);
-        let samples = surface_samples(&vertices, &triangles, 1500);
+        let samples = surface_samples(&vertices, &triangles, 2500);
         Ok(Self {
             vertices,
             triangles,
@@ -264,18 +267,32 @@ impl Default for Ground {
 impl Ground {
     pub(crate) fn validate(&self) -> Result<(), ReorientError> {
         match self {
-            Ground::Flat { height } if !height.is_finite() => {
-                Err(ReorientError::BadGround("flat ground height is not finite".into()))
-            }
-            Ground::Mesh { vertices, triangles } => {
+            Ground::Flat { height } if !height.is_finite() => Err(ReorientError::BadGround(
+                "flat ground height is not finite".into(),
+            )),
+            Ground::Mesh {
+                vertices,
+                triangles,
+            } => {
                 if vertices.len() < 3 || triangles.is_empty() {
                     return Err(ReorientError::BadGround("mesh ground is empty".into()));
                 }
-                if vertices.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
-                    return Err(ReorientError::BadGround("mesh ground has a non-finite vertex".into()));
+                if vertices
+                    .iter()
+                    .any(|p| !p.coords.iter().all(|c| c.is_finite()))
+                {
+                    return Err(ReorientError::BadGround(
+                        "mesh ground has a non-finite vertex".into(),
+                    ));
                 }
-                if triangles.iter().flatten().any(|&i| i as usize >= vertices.len()) {
-                    return Err(ReorientError::BadGround("mesh ground index out of range".into()));
+                if triangles
+                    .iter()
+                    .flatten()
+                    .any(|&i| i as usize >= vertices.len())
+                {
+                    return Err(ReorientError::BadGround(
+                        "mesh ground index out of range".into(),
+                    ));
                 }
                 Ok(())
             }
@@ -316,11 +333,12 @@ impl Plane {
     }
 }
 
-/// One gripper jaw as a convex polyhedron rotating about a hinge.
+/// One gripper jaw: a few convex polyhedra (e.g. a straight root and an inward-bent tip)
+/// rotating together about a hinge.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Jaw {
-    /// Vertices of the jaw's convex hull in the TCP frame, with the gripper fully closed.
-    pub vertices: Vec<Point3<f64>>,
+    /// Each part's convex-hull vertices in the TCP frame, with the gripper fully closed.
+    pub parts: Vec<Vec<Point3<f64>>>,
     /// A point on the hinge axis (TCP frame).
     pub hinge: Point3<f64>,
     /// Hinge axis (TCP frame); a positive rotation about it opens the jaw.
@@ -345,7 +363,8 @@ pub struct GripperGeometry {
 
 impl GripperGeometry {
     /// An approximation of a large excavator stone gripper (HEAP-sized): 0.8 × 0.5 × 0.4 m
-    /// palm, two 1.3 m jaws 0.45 m wide, up to 0.8 rad per jaw (≈ 2.4 m tip span).
+    /// palm, two 1.3 m jaws 0.45 m wide (straight root, inward-bent tip), up to 0.8 rad per
+    /// jaw (≈ 2.4 m tip span).
     /// Dimensions are illustrative, not measured from the real tool.
     pub fn heap_like() -> Self {
         let bx = |x0: f64, x1: f64, y: f64, z0: f64, z1: f64| -> Vec<Point3<f64>> {
@@ -360,20 +379,26 @@ impl GripperGeometry {
             v
         };
         let jaw = |s: f64| -> Jaw {
-            // closed jaw: from the hinge at x = ±0.35 to a tip at x = ±0.03, 1.3 m ahead
+            // closed jaw: a straight 0.85 m root from the hinge at x = ±0.4, then a tip bent
+            // inwards to x = ±0.03 at 1.3 m ahead (like the tines of a stone grab)
             let w = 0.225;
-            let v = vec![
-                Point3::new(s * 0.35, -w, 0.0),
-                Point3::new(s * 0.35, w, 0.0),
-                Point3::new(s * 0.45, -w, 0.0),
-                Point3::new(s * 0.45, w, 0.0),
-                Point3::new(s * 0.03, -w, 1.3),
-                Point3::new(s * 0.03, w, 1.3),
-                Point3::new(s * 0.11, -w, 1.3),
-                Point3::new(s * 0.11, w, 1.3),
-            ];
+            let quad = |x0: f64, x1: f64, z0: f64, x2: f64, x3: f64, z1: f64| {
+                vec![
+                    Point3::new(s * x0, -w, z0),
+                    Point3::new(s * x0, w, z0),
+                    Point3::new(s * x1, -w, z0),
+                    Point3::new(s * x1, w, z0),
+                    Point3::new(s * x2, -w, z1),
+                    Point3::new(s * x2, w, z1),
+                    Point3::new(s * x3, -w, z1),
+                    Point3::new(s * x3, w, z1),
+                ]
+            };
             Jaw {
-                vertices: v,
+                parts: vec![
+                    quad(0.35, 0.45, 0.0, 0.33, 0.43, 0.85),
+                    quad(0.33, 0.43, 0.85, 0.03, 0.11, 1.3),
+                ],
                 hinge: Point3::new(s * 0.4, 0.0, 0.0),
                 axis: Unit::new_normalize(Vector3::new(0.0, s, 0.0)),
             }
@@ -393,11 +418,16 @@ impl GripperGeometry {
                 self.max_opening
             )));
         }
-        for (name, v) in [
-            ("palm", &self.palm),
-            ("jaw 0", &self.jaws[0].vertices),
-            ("jaw 1", &self.jaws[1].vertices),
-        ] {
+        if self.jaws.iter().any(|j| j.parts.is_empty()) {
+            return Err(ReorientError::BadGripper("a jaw has no parts".into()));
+        }
+        let mut all: Vec<(String, &Vec<Point3<f64>>)> = vec![("palm".into(), &self.palm)];
+        for (i, j) in self.jaws.iter().enumerate() {
+            for (k, p) in j.parts.iter().enumerate() {
+                all.push((format!("jaw {i} part {k}"), p));
+            }
+        }
+        for (name, v) in all {
             if v.len() < 4 || v.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
                 return Err(ReorientError::BadGripper(format!(
                     "{name} needs >= 4 finite vertices"
@@ -411,23 +441,33 @@ impl GripperGeometry {
         Ok(())
     }
 
-    /// Vertices of jaw `i` at `opening` (TCP frame).
-    pub fn jaw_vertices(&self, i: usize, opening: f64) -> Vec<Point3<f64>> {
+    /// Parts of jaw `i` at `opening` (TCP frame vertex lists).
+    pub fn jaw_parts(&self, i: usize, opening: f64) -> Vec<Vec<Point3<f64>>> {
         let j = &self.jaws[i];
         let r = UnitQuaternion::from_axis_angle(&j.axis, opening);
-        j.vertices
+        j.parts
             .iter()
-            .map(|p| j.hinge + r * (p - j.hinge))
+            .map(|part| part.iter().map(|p| j.hinge + r * (p - j.hinge)).collect())
             .collect()
     }
 
-    /// The three polyhedra (palm, jaw 0, jaw 1) at `opening`, as vertex lists in the TCP frame.
-    pub fn polyhedra(&self, opening: f64) -> [Vec<Point3<f64>>; 3] {
-        [
-            self.palm.clone(),
-            self.jaw_vertices(0, opening),
-            self.jaw_vertices(1, opening),
-        ]
+    /// All polyhedra at `opening` with their owner (`None` = palm, `Some(i)` = jaw i), as
+    /// vertex lists in the TCP frame.
+    pub fn polyhedra(&self, opening: f64) -> Vec<(Option<usize>, Vec<Point3<f64>>)> {
+        let mut v = vec![(None, self.palm.clone())];
+        for i in 0..2 {
+            v.extend(self.jaw_parts(i, opening).into_iter().map(|p| (Some(i), p)));
+        }
+        v
+    }
+
+    /// Largest |y| (half thickness across the jaw plane) of any jaw vertex.
+    pub fn jaw_half_width(&self) -> f64 {
+        self.jaws
+            .iter()
+            .flat_map(|j| j.parts.iter().flatten())
+            .map(|p| p.y.abs())
+            .fold(0.0, f64::max)
     }
 }
 
@@ -487,8 +527,8 @@ mod tests {
     fn jaws_open_outwards() {
         let g = GripperGeometry::heap_like();
         g.validate().unwrap();
-        let tip0 = |q: f64| g.jaw_vertices(0, q)[4].x;
-        let tip1 = |q: f64| g.jaw_vertices(1, q)[4].x;
+        let tip0 = |q: f64| g.jaw_parts(0, q)[1][4].x;
+        let tip1 = |q: f64| g.jaw_parts(1, q)[1][4].x;
         assert!(tip0(0.5) > tip0(0.0) + 0.3);
         assert!(tip1(0.5) < tip1(0.0) - 0.3);
     }

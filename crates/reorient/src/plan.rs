@@ -78,6 +78,10 @@ impl ReorientPlan {
 /// Plans a reorientation of `model` resting at `t_world_initial` on flat ground so that
 /// `desired` (object frame) becomes feasible.
 ///
+/// The intermediate pose is simulated at the flipping-zone centre (overriding
+/// `cfg.intermediate.drop_xy`); `check` is asked about poses there and about the final
+/// planned pose; `reach` about every gripper pose of the flip sequence.
+///
 /// # Examples
 /// ```
 /// use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -116,7 +120,14 @@ pub fn plan_reorientation(
         height: cfg.flip.ground_height,
     };
     let up0 = Unit::new_normalize(t_world_initial.rotation.inverse() * Vector3::z());
-    let inter = find_intermediate_pose(model, &ground, desired, check, Some(up0), &cfg.intermediate)?;
+    // the drop is simulated at the flipping-zone centre, so the port sees zone poses
+    let zone = cfg.flip.t_world_base
+        * nalgebra::Point3::new(cfg.flip.zone_in_base[0], cfg.flip.zone_in_base[1], 0.0);
+    let icfg = IntermediateConfig {
+        drop_xy: [zone.x, zone.y],
+        ..cfg.intermediate
+    };
+    let inter = find_intermediate_pose(model, &ground, desired, check, Some(up0), &icfg)?;
     let mut plan = ReorientPlan {
         intermediate: inter.clone(),
         regrasp: None,

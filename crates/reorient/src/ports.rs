@@ -19,8 +19,12 @@ pub enum Verdict {
 /// "Is this desired grasp collision-free and reachable on the object at this pose?"
 pub trait GraspCheck {
     /// Checks `grasp` (object frame) with the object at `t_world_object`.
-    fn check(&self, object: &ObjectModel, t_world_object: &Isometry3<f64>, grasp: &Grasp)
-    -> Verdict;
+    fn check(
+        &self,
+        object: &ObjectModel,
+        t_world_object: &Isometry3<f64>,
+        grasp: &Grasp,
+    ) -> Verdict;
 }
 
 impl<F> GraspCheck for F

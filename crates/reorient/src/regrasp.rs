@@ -1,12 +1,14 @@
 //! Reorientation grasp (§5.3.2): a grasp aligned with the middle plane between the initial
 //! ground plane and the intermediate ground plane, both expressed in the object frame.
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
+};
 
 use crate::error::ReorientError;
 use crate::geometry::{
-    CloseStop, FirstContact, GripperShapes, advance, close_until_contact, object_distance, plane_clearance,
-    slide_until_contact,
+    CloseStop, FirstContact, GripperShapes, advance, close_until_contact, object_distance,
+    plane_clearance, slide_until_contact,
 };
 use crate::model::{Grasp, GripperGeometry, ObjectModel, Plane};
 use crate::settle::all_finite;
@@ -43,7 +45,7 @@ impl Default for RegraspConfig {
         Self {
             max_drop_offset: 0.12,
             drop_offset_steps: 3,
-            max_in_plane_angle: 0.9,
+            max_in_plane_angle: std::f64::consts::FRAC_PI_2,
             in_plane_steps: 3,
             clearance: 0.02,
             contact_tolerance: 0.008,
@@ -105,7 +107,10 @@ pub struct MiddlePlane {
 /// Bisector of the wedge `{initial ≥ 0} ∩ {intermediate ≥ 0}` in which the object lies.
 /// `None` if the planes coincide in orientation (no flip needed).
 pub fn middle_plane(initial: &Plane, intermediate: &Plane) -> Option<MiddlePlane> {
-    let (na, nb) = (initial.normal.into_inner(), intermediate.normal.into_inner());
+    let (na, nb) = (
+        initial.normal.into_inner(),
+        intermediate.normal.into_inner(),
+    );
     let d = na - nb;
     let dn = d.norm();
     if dn < 1e-9 {
@@ -151,8 +156,10 @@ pub enum RegraspFailure {
     NoFlipNeeded,
     /// The gripper could not be placed clear of the planes or object at the start.
     StartBlocked,
-    /// The jaws never closed on the object.
+    /// The jaws closed to the minimum opening without touching the object.
     NoJawContact,
+    /// Closing the jaws swept them through a ground plane (even after backing off).
+    JawsHitGround,
     /// Jaws closed but the second jaw stayed too far from the object.
     OneSidedContact,
     /// The contact axis passes too far from the centre of mass.
@@ -168,6 +175,8 @@ pub struct RegraspOutcome {
     pub failure: Option<RegraspFailure>,
     /// Candidate approaches evaluated.
     pub evaluated: usize,
+    /// How often each failure occurred over the evaluated candidates.
+    pub failure_counts: Vec<(RegraspFailure, usize)>,
 }
 
 /// Computes reorientation grasps for moving the object from `t_world_initial` (resting on
@@ -211,6 +220,7 @@ pub fn reorientation_grasp(
         candidates: Vec::new(),
         failure: None,
         evaluated: 0,
+        failure_counts: Vec::new(),
     };
     let mut fails: Vec<RegraspFailure> = Vec::new();
     let n_off = cfg.drop_offset_steps;
@@ -262,6 +272,12 @@ pub fn reorientation_grasp(
     if out.candidates.is_empty() {
         out.failure = most_common(&fails);
     }
+    for f in &fails {
+        match out.failure_counts.iter_mut().find(|(g, _)| g == f) {
+            Some((_, n)) => *n += 1,
+            None => out.failure_counts.push((*f, 1)),
+        }
+    }
     Ok(out)
 }
 
@@ -275,7 +291,9 @@ fn in_plane_angles(cfg: &RegraspConfig, has_corner: bool) -> Vec<f64> {
         }
         v
     } else {
-        (0..8).map(|i| i as f64 * std::f64::consts::TAU / 8.0).collect()
+        (0..8)
+            .map(|i| i as f64 * std::f64::consts::TAU / 8.0)
+            .collect()
     }
 }
 
@@ -305,14 +323,26 @@ fn try_candidate(
     let u = match mid.towards_corner {
         Some(u) => u.into_inner(),
         None => {
-            let t = if y.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let t = if y.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
             (t - y * y.dot(&t)).normalize()
         }
     };
     let z = (u * psi.cos() + y.cross(&u) * psi.sin()).normalize();
     let com = model.com();
     let on_plane = com - y * mid.plane.signed_distance(&com);
-    let r = grasp_along(model, gripper, cfg, &[*plane_a, *plane_b], &z, &y, &on_plane)?;
+    let r = grasp_along(
+        model,
+        gripper,
+        cfg,
+        &[*plane_a, *plane_b],
+        &z,
+        &y,
+        &on_plane,
+    )?;
     Ok(ReorientationGrasp {
         grasp: r.grasp,
         drop_offset: delta,
@@ -363,13 +393,7 @@ pub fn grasp_along(
         Matrix3::from_columns(&[x, y, z]),
     ));
     let com = model.com();
-    let half_w = gripper.jaws[0]
-        .vertices
-        .iter()
-        .chain(gripper.jaws[1].vertices.iter())
-        .map(|p| p.y.abs())
-        .fold(0.0, f64::max)
-        .max(0.05);
+    let half_w = gripper.jaw_half_width().max(0.05);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for p in model.vertices() {
         if (p - plane_point).dot(&y).abs() <= half_w {
@@ -383,7 +407,7 @@ pub fn grasp_along(
     let reach = gripper
         .polyhedra(gripper.max_opening)
         .iter()
-        .flatten()
+        .flat_map(|(_, v)| v.iter())
         .map(|p| p.coords.norm())
         .fold(0.0, f64::max);
     let back = model.radius() + reach + 0.5;
@@ -396,8 +420,7 @@ pub fn grasp_along(
     {
         return Err(RegraspFailure::StartBlocked);
     }
-    let (s0, first) =
-        slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
+    let (s0, first) = slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
     // closing swings the jaw tips forward: back off along the approach if they would
     // cross a plane
     let mut s = s0;
@@ -419,16 +442,19 @@ pub fn grasp_along(
                 s -= 0.05;
                 backed_off += 1;
             }
-            Err(_) => return Err(RegraspFailure::NoJawContact),
+            Err(CloseStop::Plane) => return Err(RegraspFailure::JawsHitGround),
+            Err(CloseStop::NoContact) => {
+                return Err(RegraspFailure::NoJawContact);
+            }
         }
     };
     let [Some(c0), Some(c1)] = closure.contacts else {
         return Err(RegraspFailure::NoJawContact);
     };
+    let xa = tcp.rotation * Vector3::x();
     if closure.jaw_gaps.iter().any(|&g| g > cfg.max_jaw_gap) {
         return Err(RegraspFailure::OneSidedContact);
     }
-    let xa = tcp.rotation * Vector3::x();
     if (c0 - com).dot(&xa) * (c1 - com).dot(&xa) >= 0.0 {
         return Err(RegraspFailure::OneSidedContact);
     }
@@ -518,7 +544,10 @@ mod tests {
             &RegraspConfig::default(),
         )
         .unwrap();
-        let c = out.candidates.first().unwrap_or_else(|| panic!("no grasp: {out:?}"));
+        let c = out
+            .candidates
+            .first()
+            .unwrap_or_else(|| panic!("no grasp: {out:?}"));
         assert!((c.flip_angle - FRAC_PI_2).abs() < 1e-9);
         // jaw plane normal (tcp y) is the middle-plane normal (1,0,1)/√2 of the object frame
         let y = c.grasp.t_object_tcp.rotation * Vector3::y();
@@ -534,7 +563,11 @@ mod tests {
         assert!(c.com_axis_distance < 0.2, "{c:?}");
         assert!(c.grasp.opening > 0.0 && c.grasp.opening < 0.8);
         // the jaws close on the y faces (|y| = 0.35) -> symmetric gaps
-        assert!((c.jaw_gaps[0] - c.jaw_gaps[1]).abs() < 0.03, "{:?}", c.jaw_gaps);
+        assert!(
+            (c.jaw_gaps[0] - c.jaw_gaps[1]).abs() < 0.03,
+            "{:?}",
+            c.jaw_gaps
+        );
         if c.in_plane_angle == 0.0 {
             let xa = c.grasp.t_object_tcp.rotation * Vector3::x();
             assert!(xa.y.abs() > 0.99, "closing along y, got {xa:?}");

@@ -120,10 +120,11 @@ impl SimWorld {
                 vertices,
                 triangles,
             } => {
-                let c = ColliderBuilder::trimesh(vertices.iter().map(p2g).collect(), triangles.clone())
-                    .map_err(|e| ReorientError::BadGround(format!("{e:?}")))?
-                    .friction(cfg.friction)
-                    .restitution(0.0);
+                let c =
+                    ColliderBuilder::trimesh(vertices.iter().map(p2g).collect(), triangles.clone())
+                        .map_err(|e| ReorientError::BadGround(format!("{e:?}")))?
+                        .friction(cfg.friction)
+                        .restitution(0.0);
                 world.insert_collider(c, None);
             }
         }
@@ -247,7 +248,11 @@ pub fn support_on_flat(
     ground_height: f64,
     tol: f64,
 ) -> Support {
-    let pts: Vec<Point3<f64>> = model.vertices().iter().map(|p| t_world_object * p).collect();
+    let pts: Vec<Point3<f64>> = model
+        .vertices()
+        .iter()
+        .map(|p| t_world_object * p)
+        .collect();
     let low = pts.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
     let contact: Vec<Point2<f64>> = pts
         .iter()

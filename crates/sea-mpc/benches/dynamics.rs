@@ -1,4 +1,5 @@
 //! Criterion benches of the rigid-body algorithms on sea_arm.urdf and ur5.urdf.
+#![allow(clippy::needless_range_loop)]
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
@@ -7,7 +8,9 @@ use sea_mpc::{Data, Model, dynamics};
 use std::hint::black_box;
 
 fn load(name: &str) -> Model {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf").join(name);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/urdf")
+        .join(name);
     Model::from_urdf_file(p).expect("fixture URDF")
 }
 
@@ -21,20 +24,52 @@ fn bench(c: &mut Criterion) {
         let (q, v, a) = (r(3.0), r(2.0), r(5.0));
         c.bench_function(&format!("{robot}/rnea"), |b| {
             b.iter(|| {
-                dynamics::rnea(&model, &mut data, black_box(&q), black_box(&v), black_box(&a)).map(|t| t[0])
+                dynamics::rnea(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&a),
+                )
+                .map(|t| t[0])
             })
         });
         c.bench_function(&format!("{robot}/crba"), |b| {
             b.iter(|| dynamics::crba(&model, &mut data, black_box(&q)).map(|m| m[(0, 0)]))
         });
         c.bench_function(&format!("{robot}/aba"), |b| {
-            b.iter(|| dynamics::aba(&model, &mut data, black_box(&q), black_box(&v), black_box(&a)).map(|t| t[0]))
+            b.iter(|| {
+                dynamics::aba(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&a),
+                )
+                .map(|t| t[0])
+            })
         });
         c.bench_function(&format!("{robot}/rnea_derivatives"), |b| {
-            b.iter(|| dynamics::rnea_derivatives(&model, &mut data, black_box(&q), black_box(&v), black_box(&a)))
+            b.iter(|| {
+                dynamics::rnea_derivatives(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&a),
+                )
+            })
         });
         c.bench_function(&format!("{robot}/aba_derivatives"), |b| {
-            b.iter(|| dynamics::aba_derivatives(&model, &mut data, black_box(&q), black_box(&v), black_box(&a)))
+            b.iter(|| {
+                dynamics::aba_derivatives(
+                    &model,
+                    &mut data,
+                    black_box(&q),
+                    black_box(&v),
+                    black_box(&a),
+                )
+            })
         });
     }
 }

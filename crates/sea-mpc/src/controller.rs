@@ -35,11 +35,21 @@ pub trait Controller {
     /// Short name ("inverse dynamics", "MPC tau", "MPC v_m").
     fn name(&self) -> &'static str;
     /// Compute the command at time `t`.
-    fn update(&mut self, t: f64, state: &PlantState, reference: &dyn TaskReference) -> Result<ControlOutput>;
+    fn update(
+        &mut self,
+        t: f64,
+        state: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<ControlOutput>;
     /// Joint-space stiffness added by the controller at its last update (Nm/rad), i.e.
     /// `K_q − k_s` for motor-velocity control (eq. 3.12) and `K_q` of eq. 3.11 for torque
     /// control (added to the stiffness of the torque loop).
-    fn added_stiffness(&mut self, t: f64, state: &PlantState, reference: &dyn TaskReference) -> Result<SMatrix<f64, 6, 6>>;
+    fn added_stiffness(
+        &mut self,
+        t: f64,
+        state: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<SMatrix<f64, 6, 6>>;
 }
 
 /// Joint-level PD on the wrist joints (eq. 3.10).
@@ -55,7 +65,10 @@ impl Default for JointPd {
     /// PD on the three wrist joints only: `k_P = 20 Nm/rad`, `k_D = 0.5 Nm s/rad` (the
     /// dissertation does not list its wrist gains; these are this crate's choice).
     fn default() -> Self {
-        JointPd { kp: [0.0, 0.0, 0.0, 20.0, 20.0, 20.0], kd: [0.0, 0.0, 0.0, 0.5, 0.5, 0.5] }
+        JointPd {
+            kp: [0.0, 0.0, 0.0, 20.0, 20.0, 20.0],
+            kd: [0.0, 0.0, 0.0, 0.5, 0.5, 0.5],
+        }
     }
 }
 
@@ -108,7 +121,11 @@ impl InverseDynamics {
     /// New baseline controller starting at posture `q0`.
     pub fn new(model: Model, config: IdConfig, q0: &DVector<f64>) -> Result<Self> {
         if model.nv() != 6 {
-            return Err(SeaMpcError::Dimension { what: "model joints", expected: 6, got: model.nv() });
+            return Err(SeaMpcError::Dimension {
+                what: "model joints",
+                expected: 6,
+                got: model.nv(),
+            });
         }
         let frame = model.frame_id(&config.ik.ee_frame)?;
         let ik = Ik::new(model.clone(), config.ik.clone(), q0)?;
@@ -128,10 +145,21 @@ impl InverseDynamics {
 
     /// Feed-forward torque `τ_ff` of eq. 3.3 (task PID + feedback linearisation) for a given
     /// state, reference and integral state (no joint PD).
-    pub fn feedforward(&mut self, q: &DVector<f64>, v: &DVector<f64>, r: &TaskRef, integral: &Vector6<f64>) -> Result<DVector<f64>> {
+    pub fn feedforward(
+        &mut self,
+        q: &DVector<f64>,
+        v: &DVector<f64>,
+        r: &TaskRef,
+        integral: &Vector6<f64>,
+    ) -> Result<DVector<f64>> {
         dynamics::forward_kinematics_vel(&self.model, &mut self.data, q, v)?;
         dynamics::frame_jacobian(&self.model, &self.data, self.frame, &mut self.jac)?;
-        dynamics::frame_jacobian_time_variation(&self.model, &self.data, self.frame, &mut self.djac)?;
+        dynamics::frame_jacobian_time_variation(
+            &self.model,
+            &self.data,
+            self.frame,
+            &mut self.djac,
+        )?;
         let pl = dynamics::frame_placement(&self.model, &self.data, self.frame);
         let ep = r.position - pl.trans;
         let eo = orientation_error(&r.rotation, &pl.rot);
@@ -139,7 +167,9 @@ impl InverseDynamics {
         let w = &self.jac * v;
         let ew = r.twist - Vector6::from_iterator(w.iter().copied());
         let c = &self.config;
-        let acc = Vector6::from_fn(|i, _| r.accel[i] + c.kd[i] * ew[i] + c.kp[i] * e[i] + c.ki[i] * integral[i]);
+        let acc = Vector6::from_fn(|i, _| {
+            r.accel[i] + c.kd[i] * ew[i] + c.kp[i] * e[i] + c.ki[i] * integral[i]
+        });
         let rhs = DVector::from_iterator(6, acc.iter().copied()) - &self.djac * v;
         let (jp, _) = pinv_thresholded(&self.jac, c.sigma_min);
         let qdd = jp * rhs;
@@ -160,7 +190,12 @@ impl Controller for InverseDynamics {
         "inverse dynamics"
     }
 
-    fn update(&mut self, t: f64, s: &PlantState, reference: &dyn TaskReference) -> Result<ControlOutput> {
+    fn update(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<ControlOutput> {
         check_vec("q", s.q.as_slice(), 6)?;
         check_vec("v", s.v.as_slice(), 6)?;
         let r = reference.at(t);
@@ -185,13 +220,24 @@ impl Controller for InverseDynamics {
         self.last_ik = (qd, vd);
         if tau.iter().any(|x| !x.is_finite()) {
             let g = dynamics::gravity(&self.model, &mut self.data, &s.q)?;
-            return Ok(ControlOutput { command: ActuatorCommand::Torque(g), status: ControlStatus::Diverged });
+            return Ok(ControlOutput {
+                command: ActuatorCommand::Torque(g),
+                status: ControlStatus::Diverged,
+            });
         }
-        Ok(ControlOutput { command: ActuatorCommand::Torque(tau), status: ControlStatus::Ok })
+        Ok(ControlOutput {
+            command: ActuatorCommand::Torque(tau),
+            status: ControlStatus::Ok,
+        })
     }
 
     /// Eq. 3.11: `−∂τ_ff/∂q` by central differences (step 1e-6) plus the wrist `k_P`.
-    fn added_stiffness(&mut self, t: f64, s: &PlantState, reference: &dyn TaskReference) -> Result<SMatrix<f64, 6, 6>> {
+    fn added_stiffness(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<SMatrix<f64, 6, 6>> {
         let r = reference.at(t);
         let integral = self.integral;
         let h = 1e-6;
@@ -230,9 +276,22 @@ pub struct MpcTauController {
 
 impl MpcTauController {
     /// New MPC-τ controller for control period `period`.
-    pub fn new(model: Model, sea: SeaParams, config: MpcConfig, joint_pd: JointPd, period: f64) -> Result<Self> {
+    pub fn new(
+        model: Model,
+        sea: SeaParams,
+        config: MpcConfig,
+        joint_pd: JointPd,
+        period: f64,
+    ) -> Result<Self> {
         let mpc = MpcTau::new(model.clone(), sea, MpcKind::Torque, config)?;
-        Ok(MpcTauController { mpc, joint_pd, period, data: Data::new(&model), model, last_gain: SMatrix::zeros() })
+        Ok(MpcTauController {
+            mpc,
+            joint_pd,
+            period,
+            data: Data::new(&model),
+            model,
+            last_gain: SMatrix::zeros(),
+        })
     }
 }
 
@@ -241,7 +300,12 @@ impl Controller for MpcTauController {
         "MPC tau"
     }
 
-    fn update(&mut self, t: f64, s: &PlantState, reference: &dyn TaskReference) -> Result<ControlOutput> {
+    fn update(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<ControlOutput> {
         let x = SVector::<f64, 12>::from_fn(|i, _| if i < 6 { s.q[i] } else { s.v[i - 6] });
         let out = self.mpc.update(t, &x, reference)?;
         if out.status == MpcStatus::Diverged {
@@ -249,20 +313,33 @@ impl Controller for MpcTauController {
             for i in 0..6 {
                 g[i] -= 2.0 * s.v[i];
             }
-            return Ok(ControlOutput { command: ActuatorCommand::Torque(g), status: ControlStatus::Diverged });
+            return Ok(ControlOutput {
+                command: ActuatorCommand::Torque(g),
+                status: ControlStatus::Diverged,
+            });
         }
         self.last_gain = out.gain;
         let xs = self.mpc.predicted_states();
         let f = (self.period / self.mpc.node_dt()).min(1.0);
         let xr = xs[0] + (xs[1] - xs[0]) * f;
         let tau = DVector::from_fn(6, |i, _| {
-            out.u0[i] + self.joint_pd.kp[i] * (xr[i] - s.q[i]) + self.joint_pd.kd[i] * (xr[6 + i] - s.v[i])
+            out.u0[i]
+                + self.joint_pd.kp[i] * (xr[i] - s.q[i])
+                + self.joint_pd.kd[i] * (xr[6 + i] - s.v[i])
         });
-        Ok(ControlOutput { command: ActuatorCommand::Torque(tau), status: ControlStatus::Ok })
+        Ok(ControlOutput {
+            command: ActuatorCommand::Torque(tau),
+            status: ControlStatus::Ok,
+        })
     }
 
     /// `−∂τ/∂q = −L_q + k_P` with `L_q` the position block of the LQR gain (§3.4).
-    fn added_stiffness(&mut self, _t: f64, _s: &PlantState, _r: &dyn TaskReference) -> Result<SMatrix<f64, 6, 6>> {
+    fn added_stiffness(
+        &mut self,
+        _t: f64,
+        _s: &PlantState,
+        _r: &dyn TaskReference,
+    ) -> Result<SMatrix<f64, 6, 6>> {
         let mut k = -self.last_gain.fixed_view::<6, 6>(0, 0).into_owned();
         for i in 0..6 {
             k[(i, i)] += self.joint_pd.kp[i];
@@ -286,7 +363,12 @@ impl MpcVmController {
     /// New MPC-v_m controller for control period `period`.
     pub fn new(model: Model, sea: SeaParams, config: MpcConfig, period: f64) -> Result<Self> {
         let mpc = MpcVm::new(model, sea.clone(), MpcKind::MotorVelocity, config)?;
-        Ok(MpcVmController { mpc, period, sea, last_gain: SMatrix::zeros() })
+        Ok(MpcVmController {
+            mpc,
+            period,
+            sea,
+            last_gain: SMatrix::zeros(),
+        })
     }
 }
 
@@ -295,7 +377,12 @@ impl Controller for MpcVmController {
         "MPC v_m"
     }
 
-    fn update(&mut self, t: f64, s: &PlantState, reference: &dyn TaskReference) -> Result<ControlOutput> {
+    fn update(
+        &mut self,
+        t: f64,
+        s: &PlantState,
+        reference: &dyn TaskReference,
+    ) -> Result<ControlOutput> {
         let x = SVector::<f64, 18>::from_fn(|i, _| match i {
             0..6 => s.q[i],
             6..12 => s.v[i - 6],
@@ -303,15 +390,28 @@ impl Controller for MpcVmController {
         });
         let out = self.mpc.update(t, &x, reference)?;
         if out.status == MpcStatus::Diverged {
-            return Ok(ControlOutput { command: ActuatorCommand::MotorVelocity(DVector::zeros(6)), status: ControlStatus::Diverged });
+            return Ok(ControlOutput {
+                command: ActuatorCommand::MotorVelocity(DVector::zeros(6)),
+                status: ControlStatus::Diverged,
+            });
         }
         self.last_gain = out.gain;
-        Ok(ControlOutput { command: ActuatorCommand::MotorVelocity(DVector::from_column_slice(out.u0.as_slice())), status: ControlStatus::Ok })
+        Ok(ControlOutput {
+            command: ActuatorCommand::MotorVelocity(DVector::from_column_slice(out.u0.as_slice())),
+            status: ControlStatus::Ok,
+        })
     }
 
     /// Eq. 3.12: added stiffness `K_q − k_s = −k_s [I 0 0] L δt / r`.
-    fn added_stiffness(&mut self, _t: f64, _s: &PlantState, _r: &dyn TaskReference) -> Result<SMatrix<f64, 6, 6>> {
+    fn added_stiffness(
+        &mut self,
+        _t: f64,
+        _s: &PlantState,
+        _r: &dyn TaskReference,
+    ) -> Result<SMatrix<f64, 6, 6>> {
         let lq = self.last_gain.fixed_view::<6, 6>(0, 0).into_owned();
-        Ok(SMatrix::<f64, 6, 6>::from_fn(|i, j| -self.sea.spring_stiffness[i] * lq[(i, j)] * self.period / self.sea.gear_ratio[i]))
+        Ok(SMatrix::<f64, 6, 6>::from_fn(|i, j| {
+            -self.sea.spring_stiffness[i] * lq[(i, j)] * self.period / self.sea.gear_ratio[i]
+        }))
     }
 }

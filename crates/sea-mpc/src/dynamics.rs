@@ -56,6 +56,9 @@ pub struct Data {
     c: Vec<Motion>,
     dv: Vec<Motion>,
     da: Vec<Motion>,
+    vx: Vec<Motion>,
+    ax: Vec<Motion>,
+    hv: Vec<Force>,
     df: Vec<Force>,
     chol: DMatrix<f64>,
     tmp: DVector<f64>,
@@ -69,8 +72,14 @@ impl Data {
             .bodies
             .iter()
             .map(|b| match b.kind {
-                JointKind::Revolute => Motion { lin: Vector3::zeros(), ang: b.axis },
-                JointKind::Prismatic => Motion { lin: b.axis, ang: Vector3::zeros() },
+                JointKind::Revolute => Motion {
+                    lin: Vector3::zeros(),
+                    ang: b.axis,
+                },
+                JointKind::Prismatic => Motion {
+                    lin: b.axis,
+                    ang: Vector3::zeros(),
+                },
             })
             .collect();
         Data {
@@ -97,6 +106,9 @@ impl Data {
             c: vec![Motion::zero(); n],
             dv: vec![Motion::zero(); n],
             da: vec![Motion::zero(); n],
+            vx: vec![Motion::zero(); n],
+            ax: vec![Motion::zero(); n],
+            hv: vec![Force::default(); n],
             df: vec![Force::default(); n],
             chol: DMatrix::zeros(n, n),
             tmp: DVector::zeros(n),
@@ -122,9 +134,15 @@ fn joint_transform(kind: JointKind, axis: &Vector3<f64>, q: f64) -> Se3 {
                 t * a.y * a.z + s * a.x,
                 c + t * a.z * a.z,
             );
-            Se3 { rot, trans: Vector3::zeros() }
+            Se3 {
+                rot,
+                trans: Vector3::zeros(),
+            }
         }
-        JointKind::Prismatic => Se3 { rot: Matrix3::identity(), trans: axis * q },
+        JointKind::Prismatic => Se3 {
+            rot: Matrix3::identity(),
+            trans: axis * q,
+        },
     }
 }
 
@@ -135,9 +153,41 @@ pub fn forward_kinematics(model: &Model, data: &mut Data, q: &DVector<f64>) -> R
     Ok(())
 }
 
+/// `placement * joint(q)`, with cheap column updates for axis-aligned revolute joints.
+#[inline]
+fn body_in_parent(b: &crate::model::Body, q: f64) -> Se3 {
+    if b.kind == JointKind::Revolute {
+        let a = &b.axis;
+        let axis = if a.x.abs() == 1.0 {
+            Some((1usize, 2usize, a.x))
+        } else if a.y.abs() == 1.0 {
+            Some((2, 0, a.y))
+        } else if a.z.abs() == 1.0 {
+            Some((0, 1, a.z))
+        } else {
+            None
+        };
+        if let Some((i, j, sign)) = axis {
+            // rotation about e_k mixes columns i and j of the placement rotation
+            let (s, c) = (q * sign).sin_cos();
+            let p = &b.placement.rot;
+            let ci = p.column(i) * c + p.column(j) * s;
+            let cj = p.column(j) * c - p.column(i) * s;
+            let mut rot = *p;
+            rot.set_column(i, &ci);
+            rot.set_column(j, &cj);
+            return Se3 {
+                rot,
+                trans: b.placement.trans,
+            };
+        }
+    }
+    b.placement.mul(&joint_transform(b.kind, &b.axis, q))
+}
+
 fn fk_unchecked(model: &Model, data: &mut Data, q: &[f64]) {
     for (i, b) in model.bodies.iter().enumerate() {
-        let li = b.placement.mul(&joint_transform(b.kind, &b.axis, q[i]));
+        let li = body_in_parent(b, q[i]);
         data.li_m_i[i] = li;
         data.o_m_i[i] = match b.parent {
             Some(p) => data.o_m_i[p].mul(&li),
@@ -147,7 +197,12 @@ fn fk_unchecked(model: &Model, data: &mut Data, q: &[f64]) {
 }
 
 /// Forward kinematics with velocities: also fills the body velocities `data.v`.
-pub fn forward_kinematics_vel(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f64>) -> Result<()> {
+pub fn forward_kinematics_vel(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+) -> Result<()> {
     check_vec("q", q.as_slice(), model.nv())?;
     check_vec("v", v.as_slice(), model.nv())?;
     fk_unchecked(model, data, q.as_slice());
@@ -173,10 +228,19 @@ pub fn frame_placement(model: &Model, data: &Data, frame: usize) -> Se3 {
 /// `LOCAL_WORLD_ALIGNED` Jacobian (6 × nv, rows: linear, angular) of frame `frame`, written
 /// into `jac` (call [`forward_kinematics`] first). Columns of joints not supporting the
 /// frame are zero.
-pub fn frame_jacobian(model: &Model, data: &Data, frame: usize, jac: &mut DMatrix<f64>) -> Result<()> {
+pub fn frame_jacobian(
+    model: &Model,
+    data: &Data,
+    frame: usize,
+    jac: &mut DMatrix<f64>,
+) -> Result<()> {
     let n = model.nv();
     if jac.nrows() != 6 || jac.ncols() != n {
-        return Err(SeaMpcError::Dimension { what: "jacobian columns", expected: n, got: jac.ncols() });
+        return Err(SeaMpcError::Dimension {
+            what: "jacobian columns",
+            expected: n,
+            got: jac.ncols(),
+        });
     }
     jac.fill(0.0);
     let p = frame_placement(model, data, frame).trans;
@@ -198,10 +262,19 @@ pub fn frame_jacobian(model: &Model, data: &Data, frame: usize, jac: &mut DMatri
 
 /// Time derivative of the `LOCAL_WORLD_ALIGNED` frame Jacobian (call
 /// [`forward_kinematics_vel`] first).
-pub fn frame_jacobian_time_variation(model: &Model, data: &Data, frame: usize, djac: &mut DMatrix<f64>) -> Result<()> {
+pub fn frame_jacobian_time_variation(
+    model: &Model,
+    data: &Data,
+    frame: usize,
+    djac: &mut DMatrix<f64>,
+) -> Result<()> {
     let n = model.nv();
     if djac.nrows() != 6 || djac.ncols() != n {
-        return Err(SeaMpcError::Dimension { what: "jacobian columns", expected: n, got: djac.ncols() });
+        return Err(SeaMpcError::Dimension {
+            what: "jacobian columns",
+            expected: n,
+            got: djac.ncols(),
+        });
     }
     djac.fill(0.0);
     let fr = &model.frames[frame];
@@ -234,16 +307,33 @@ pub fn frame_jacobian_time_variation(model: &Model, data: &Data, frame: usize, d
 /// frame `frame` (call [`forward_kinematics_vel`] first).
 pub fn frame_velocity(model: &Model, data: &Data, frame: usize) -> Motion {
     let fr = &model.frames[frame];
-    let Some(b) = fr.body else { return Motion::zero() };
+    let Some(b) = fr.body else {
+        return Motion::zero();
+    };
     let ob = &data.o_m_i[b];
     let p = frame_placement(model, data, frame).trans;
     let w = ob.rot * data.v[b].ang;
-    Motion { lin: ob.rot * data.v[b].lin + w.cross(&(p - ob.trans)), ang: w }
+    Motion {
+        lin: ob.rot * data.v[b].lin + w.cross(&(p - ob.trans)),
+        ang: w,
+    }
 }
 
 fn rnea_unchecked(model: &Model, data: &mut Data, q: &[f64], v: &[f64], a: &[f64], gravity: bool) {
     fk_unchecked(model, data, q);
-    let a0 = Motion { lin: if gravity { -model.gravity } else { Vector3::zeros() }, ang: Vector3::zeros() };
+    rnea_no_fk(model, data, v, a, gravity);
+}
+
+/// RNEA passes assuming `data.li_m_i` is current.
+fn rnea_no_fk(model: &Model, data: &mut Data, v: &[f64], a: &[f64], gravity: bool) {
+    let a0 = Motion {
+        lin: if gravity {
+            -model.gravity
+        } else {
+            Vector3::zeros()
+        },
+        ang: Vector3::zeros(),
+    };
     for (i, b) in model.bodies.iter().enumerate() {
         let x = &data.li_m_i[i];
         let (vp, ap) = match b.parent {
@@ -254,8 +344,12 @@ fn rnea_unchecked(model: &Model, data: &mut Data, q: &[f64], v: &[f64], a: &[f64
         let vj = s * v[i];
         let vi = vp + vj;
         let ai = ap + s * a[i] + vi.cross(&vj);
+        data.vx[i] = vp;
+        data.ax[i] = ap;
         let iner = &b.inertia;
-        data.f[i] = iner.mul_motion(&ai) + vi.cross_force(&iner.mul_motion(&vi));
+        let hi = iner.mul_motion(&vi);
+        data.hv[i] = hi;
+        data.f[i] = iner.mul_motion(&ai) + vi.cross_force(&hi);
         data.v[i] = vi;
         data.a[i] = ai;
     }
@@ -295,7 +389,12 @@ pub fn gravity(model: &Model, data: &mut Data, q: &DVector<f64>) -> Result<DVect
 }
 
 /// Centrifugal and Coriolis torques `b(q, v)` (gravity excluded).
-pub fn coriolis(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f64>) -> Result<DVector<f64>> {
+pub fn coriolis(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+) -> Result<DVector<f64>> {
     let n = model.nv();
     check_vec("q", q.as_slice(), n)?;
     check_vec("v", v.as_slice(), n)?;
@@ -307,6 +406,7 @@ pub fn coriolis(model: &Model, data: &mut Data, q: &DVector<f64>, v: &DVector<f6
 fn crba_unchecked(model: &Model, data: &mut Data, q: &[f64]) {
     fk_unchecked(model, data, q);
     let n = model.nv();
+    data.mass_matrix.fill(0.0);
     for i in 0..n {
         data.ic[i] = model.bodies[i].inertia;
     }
@@ -326,25 +426,6 @@ fn crba_unchecked(model: &Model, data: &mut Data, q: &[f64]) {
             data.ic[p] = data.ic[p] + t;
         }
     }
-    // zero entries of joints on different branches
-    for i in 0..n {
-        for j in 0..i {
-            if !is_ancestor(model, j, i) {
-                data.mass_matrix[(i, j)] = 0.0;
-                data.mass_matrix[(j, i)] = 0.0;
-            }
-        }
-    }
-}
-
-fn is_ancestor(model: &Model, anc: usize, mut i: usize) -> bool {
-    while let Some(p) = model.bodies[i].parent {
-        if p == anc {
-            return true;
-        }
-        i = p;
-    }
-    false
 }
 
 /// Joint-space mass matrix (composite rigid-body algorithm), full and symmetric, in
@@ -404,7 +485,10 @@ fn aba_unchecked(model: &Model, data: &mut Data, q: &[f64], v: &[f64], tau: &[f6
             data.pa[p] += xt * pa;
         }
     }
-    let a0 = Motion { lin: -model.gravity, ang: Vector3::zeros() };
+    let a0 = Motion {
+        lin: -model.gravity,
+        ang: Vector3::zeros(),
+    };
     for (i, b) in model.bodies.iter().enumerate() {
         let ap = match b.parent {
             Some(p) => data.li_m_i[i].act_inv_motion(&data.a[p]),
@@ -438,27 +522,19 @@ pub fn rnea_derivatives(
 /// Tangent sweeps around the RNEA point stored in `data` (v, a, total f).
 fn rnea_tangents(model: &Model, data: &mut Data, v: &[f64]) {
     let n = model.nv();
-    let a0 = Motion { lin: -model.gravity, ang: Vector3::zeros() };
     for dir in 0..2 {
         for k in 0..n {
-            for i in 0..k {
-                data.dv[i] = Motion::zero();
-                data.da[i] = Motion::zero();
-                data.df[i] = Force::default();
-            }
             for i in k..n {
                 let b = &model.bodies[i];
                 let x = &data.li_m_i[i];
                 let s = data.s[i];
-                let (dvp, dap, vx, ax) = match b.parent {
-                    Some(p) => (
-                        x.act_inv_motion(&data.dv[p]),
-                        x.act_inv_motion(&data.da[p]),
-                        x.act_inv_motion(&data.v[p]),
-                        x.act_inv_motion(&data.a[p]),
-                    ),
-                    None => (Motion::zero(), Motion::zero(), Motion::zero(), x.act_inv_motion(&a0)),
+                let (dvp, dap) = match b.parent {
+                    Some(p) if p >= k => {
+                        (x.act_inv_motion(&data.dv[p]), x.act_inv_motion(&data.da[p]))
+                    }
+                    _ => (Motion::zero(), Motion::zero()),
                 };
+                let (vx, ax) = (data.vx[i], data.ax[i]);
                 let mut dvi = dvp;
                 let mut dai = dap;
                 let vj = s * v[i];
@@ -476,10 +552,13 @@ fn rnea_tangents(model: &Model, data: &mut Data, v: &[f64]) {
                 let iner = &b.inertia;
                 let vi = data.v[i];
                 data.df[i] = iner.mul_motion(&dai)
-                    + dvi.cross_force(&iner.mul_motion(&vi))
+                    + dvi.cross_force(&data.hv[i])
                     + vi.cross_force(&iner.mul_motion(&dvi));
                 data.dv[i] = dvi;
                 data.da[i] = dai;
+            }
+            for i in (0..k).rev() {
+                data.df[i] = Force::default();
             }
             for i in (0..n).rev() {
                 let dt = data.s[i].dot(&data.df[i]);
@@ -508,7 +587,7 @@ pub(crate) fn cholesky_in_place(m: &mut DMatrix<f64>) -> bool {
         for k in 0..j {
             d -= m[(j, k)] * m[(j, k)];
         }
-        if !(d > 0.0) || !d.is_finite() {
+        if d <= 0.0 || !d.is_finite() {
             return false;
         }
         let d = d.sqrt();
@@ -544,8 +623,8 @@ pub(crate) fn cholesky_solve(l: &DMatrix<f64>, b: &mut [f64]) {
 }
 
 /// Exact partial derivatives of forward dynamics: fills `data.ddq`, `data.dddq_dq`,
-/// `data.dddq_dv` and `data.minv` (= `∂q̈/∂τ`). Cost: one ABA, one CRBA with Cholesky,
-/// one RNEA-derivative evaluation and `2n + n` triangular solves.
+/// `data.dddq_dv` and `data.minv` (= `∂q̈/∂τ`). Cost: one CRBA with Cholesky, two RNEA
+/// passes (`q̈ = M⁻¹(τ − b − g)`), the RNEA tangent sweeps and `3n + 1` triangular solves.
 pub fn aba_derivatives(
     model: &Model,
     data: &mut Data,
@@ -553,35 +632,63 @@ pub fn aba_derivatives(
     v: &DVector<f64>,
     tau: &DVector<f64>,
 ) -> Result<()> {
+    let z = vec![0.0; model.nv()];
+    forward_dynamics_derivatives_regularized(model, data, q, v, tau, &z, 0.0)
+}
+
+/// Like [`aba_derivatives`] but for the shifted mass matrix `M + h2·diag(k)`: solves
+/// `(M + h2 K) ã = τ − b − g` and fills `data.ddq = ã`, `data.dddq_dq = −Ã⁻¹ ∂RNEA/∂q`,
+/// `data.dddq_dv = −Ã⁻¹ ∂RNEA/∂v` (RNEA evaluated at `a = ã`) and `data.minv = Ã⁻¹`.
+/// This is what a step that is implicit in a joint spring of stiffness `k` needs
+/// (`h2 = h²`); with `h2 = 0` it is exactly the forward-dynamics derivative.
+pub fn forward_dynamics_derivatives_regularized(
+    model: &Model,
+    data: &mut Data,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    tau: &DVector<f64>,
+    k: &[f64],
+    h2: f64,
+) -> Result<()> {
     let n = model.nv();
     check_vec("q", q.as_slice(), n)?;
     check_vec("v", v.as_slice(), n)?;
     check_vec("tau", tau.as_slice(), n)?;
-    aba_unchecked(model, data, q.as_slice(), v.as_slice(), tau.as_slice());
-    let ddq = data.ddq.clone();
+    check_vec("k", k, n)?;
     crba_unchecked(model, data, q.as_slice());
     data.chol.copy_from(&data.mass_matrix);
+    for i in 0..n {
+        data.chol[(i, i)] += h2 * k[i];
+    }
     if !cholesky_in_place(&mut data.chol) {
         return Err(SeaMpcError::NotPositiveDefinite("mass matrix".into()));
     }
-    rnea_unchecked(model, data, q.as_slice(), v.as_slice(), ddq.as_slice(), true);
+    let zero = vec![0.0; n];
+    rnea_no_fk(model, data, v.as_slice(), &zero, true);
+    let mut ddq = tau - &data.tau;
+    cholesky_solve(&data.chol, ddq.as_mut_slice());
+    rnea_no_fk(model, data, v.as_slice(), ddq.as_slice(), true);
     rnea_tangents(model, data, v.as_slice());
-    for k in 0..n {
+    for kk in 0..n {
         for (which, src) in [(0, &data.dtau_dq), (1, &data.dtau_dv)] {
             for i in 0..n {
-                data.tmp[i] = -src[(i, k)];
+                data.tmp[i] = -src[(i, kk)];
             }
             cholesky_solve(&data.chol, data.tmp.as_mut_slice());
-            let dst = if which == 0 { &mut data.dddq_dq } else { &mut data.dddq_dv };
+            let dst = if which == 0 {
+                &mut data.dddq_dq
+            } else {
+                &mut data.dddq_dv
+            };
             for i in 0..n {
-                dst[(i, k)] = data.tmp[i];
+                dst[(i, kk)] = data.tmp[i];
             }
         }
         data.tmp.fill(0.0);
-        data.tmp[k] = 1.0;
+        data.tmp[kk] = 1.0;
         cholesky_solve(&data.chol, data.tmp.as_mut_slice());
         for i in 0..n {
-            data.minv[(i, k)] = data.tmp[i];
+            data.minv[(i, kk)] = data.tmp[i];
         }
     }
     data.ddq.copy_from(&ddq);

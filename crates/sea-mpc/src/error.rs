@@ -87,7 +87,11 @@ pub type Result<T> = std::result::Result<T, SeaMpcError>;
 /// Check that a slice has length `n` and only finite entries.
 pub(crate) fn check_vec(what: &'static str, x: &[f64], n: usize) -> Result<()> {
     if x.len() != n {
-        return Err(SeaMpcError::Dimension { what, expected: n, got: x.len() });
+        return Err(SeaMpcError::Dimension {
+            what,
+            expected: n,
+            got: x.len(),
+        });
     }
     if let Some(index) = x.iter().position(|v| !v.is_finite()) {
         return Err(SeaMpcError::NonFinite { what, index });

@@ -28,7 +28,12 @@ pub struct IkConfig {
 impl Default for IkConfig {
     /// `σ_min = 0.02`, `k_P = 50 /s` (1 kHz loop of §2.5.3), frame `ee`.
     fn default() -> Self {
-        IkConfig { sigma_min: 0.02, k_p: 50.0, ee_frame: "ee".into(), preferred: None }
+        IkConfig {
+            sigma_min: 0.02,
+            k_p: 50.0,
+            ee_frame: "ee".into(),
+            preferred: None,
+        }
     }
 }
 
@@ -50,7 +55,10 @@ pub fn pinv_thresholded(j: &DMatrix<f64>, sigma_min: f64) -> (DMatrix<f64>, usiz
             }
         }),
     );
-    (vt.transpose() * DMatrix::from_diagonal(&s_inv) * u.transpose(), rank)
+    (
+        vt.transpose() * DMatrix::from_diagonal(&s_inv) * u.transpose(),
+        rank,
+    )
 }
 
 /// Result of one IK iteration.
@@ -82,8 +90,15 @@ impl Ik {
     /// Start from configuration `q0`.
     pub fn new(model: Model, config: IkConfig, q0: &DVector<f64>) -> Result<Ik> {
         check_vec("q0", q0.as_slice(), model.nv())?;
-        if !(config.sigma_min.is_finite() && config.sigma_min >= 0.0) || !(config.k_p.is_finite() && config.k_p > 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "IkConfig".into(), reason: "sigma_min >= 0 and k_p > 0 required".into() });
+        if !(config.sigma_min.is_finite()
+            && config.sigma_min >= 0.0
+            && config.k_p.is_finite()
+            && config.k_p > 0.0)
+        {
+            return Err(SeaMpcError::InvalidParameter {
+                name: "IkConfig".into(),
+                reason: "sigma_min >= 0 and k_p > 0 required".into(),
+            });
         }
         let frame = model.frame_id(&config.ee_frame)?;
         let preferred = match &config.preferred {
@@ -94,7 +109,15 @@ impl Ik {
             None => q0.clone(),
         };
         let n = model.nv();
-        Ok(Ik { data: Data::new(&model), model, config, frame, q: q0.clone(), preferred, jac: DMatrix::zeros(6, n) })
+        Ok(Ik {
+            data: Data::new(&model),
+            model,
+            config,
+            frame,
+            q: q0.clone(),
+            preferred,
+            jac: DMatrix::zeros(6, n),
+        })
     }
 
     /// Current joint reference.
@@ -114,7 +137,10 @@ impl Ik {
     /// to the proportional law of eq. 2.12 so moving references are tracked without lag).
     pub fn step(&mut self, r: &TaskRef, dt: f64) -> Result<IkStep> {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "dt".into(), reason: format!("{dt}") });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "dt".into(),
+                reason: format!("{dt}"),
+            });
         }
         dynamics::forward_kinematics(&self.model, &mut self.data, &self.q)?;
         dynamics::frame_jacobian(&self.model, &self.data, self.frame, &mut self.jac)?;
@@ -128,13 +154,22 @@ impl Ik {
         let task = DVector::from_iterator(6, (r.twist + e * self.config.k_p).iter().copied());
         let v = &jp * task + null * (&self.preferred - &self.q) * self.config.k_p;
         self.q += &v * dt;
-        Ok(IkStep { q_des: self.q.clone(), v_des: v, rank, error: e.norm() })
+        Ok(IkStep {
+            q_des: self.q.clone(),
+            v_des: v,
+            rank,
+            error: e.norm(),
+        })
     }
 
     /// Iterate [`Ik::step`] toward a fixed pose until the error is below `tol` or
     /// `max_iter` is reached (then `Err(Unreachable)`).
     pub fn solve(&mut self, r: &TaskRef, tol: f64, max_iter: usize) -> Result<DVector<f64>> {
-        let fixed = TaskRef { twist: Vector6::zeros(), accel: Vector6::zeros(), ..r.clone() };
+        let fixed = TaskRef {
+            twist: Vector6::zeros(),
+            accel: Vector6::zeros(),
+            ..r.clone()
+        };
         let dt = 1.0 / self.config.k_p;
         let mut last = f64::INFINITY;
         for _ in 0..max_iter {
@@ -144,6 +179,8 @@ impl Ik {
                 return Ok(self.q.clone());
             }
         }
-        Err(SeaMpcError::Unreachable(format!("IK did not converge: pose error {last:.3e} after {max_iter} iterations")))
+        Err(SeaMpcError::Unreachable(format!(
+            "IK did not converge: pose error {last:.3e} after {max_iter} iterations"
+        )))
     }
 }

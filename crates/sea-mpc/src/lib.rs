@@ -22,6 +22,8 @@
 //! # Ok::<(), sea_mpc::SeaMpcError>(())
 //! ```
 #![warn(missing_docs)]
+// index loops mirror the recursions of the algorithms (bodies, joints, nodes)
+#![allow(clippy::needless_range_loop)]
 
 pub mod controller;
 pub mod dynamics;

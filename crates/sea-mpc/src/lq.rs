@@ -88,7 +88,11 @@ pub fn solve<const NX: usize, const NU: usize>(
     if let Some(b) = bounds
         && b.len() != n
     {
-        return Err(SeaMpcError::Dimension { what: "bounds", expected: n, got: b.len() });
+        return Err(SeaMpcError::Dimension {
+            what: "bounds",
+            expected: n,
+            got: b.len(),
+        });
     }
     let mut gain = vec![SMatrix::<f64, NU, NX>::zeros(); n];
     let mut ff = vec![SVector::<f64, NU>::zeros(); n];
@@ -102,7 +106,9 @@ pub fn solve<const NX: usize, const NU: usize>(
         let g = st.s + pb.transpose() * st.a;
         let pc = pv + pm * st.c;
         let hv = st.rv + st.b.transpose() * pc;
-        let chol = h.cholesky().ok_or_else(|| SeaMpcError::NotPositiveDefinite(format!("Riccati input Hessian at stage {k}")))?;
+        let chol = h.cholesky().ok_or_else(|| {
+            SeaMpcError::NotPositiveDefinite(format!("Riccati input Hessian at stage {k}"))
+        })?;
         let kk = -chol.solve(&g);
         let kf = -chol.solve(&hv);
         pm = st.q + st.a.transpose() * pa + g.transpose() * kk;
@@ -133,5 +139,11 @@ pub fn solve<const NX: usize, const NU: usize>(
         du.push(u);
         dx.push(x);
     }
-    Ok(LqSolution { dx, du, gain, ff, clamped_stages })
+    Ok(LqSolution {
+        dx,
+        du,
+        gain,
+        ff,
+        clamped_stages,
+    })
 }

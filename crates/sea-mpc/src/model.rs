@@ -85,24 +85,34 @@ impl Model {
     /// Parse URDF text. Fixed joints are merged into their parent body; revolute,
     /// continuous and prismatic joints become bodies; other joint types are rejected.
     pub fn from_urdf_str(text: &str) -> Result<Model> {
-        let robot = urdf_rs::read_from_string(text).map_err(|e| SeaMpcError::UrdfParse(e.to_string()))?;
+        let robot =
+            urdf_rs::read_from_string(text).map_err(|e| SeaMpcError::UrdfParse(e.to_string()))?;
         if robot.links.is_empty() {
             return Err(SeaMpcError::UrdfStructure("no links".into()));
         }
         let mut link_idx = HashMap::new();
         for (i, l) in robot.links.iter().enumerate() {
             if link_idx.insert(l.name.clone(), i).is_some() {
-                return Err(SeaMpcError::UrdfStructure(format!("duplicate link `{}`", l.name)));
+                return Err(SeaMpcError::UrdfStructure(format!(
+                    "duplicate link `{}`",
+                    l.name
+                )));
             }
         }
         let mut children: Vec<Vec<usize>> = vec![Vec::new(); robot.links.len()];
         let mut has_parent = vec![false; robot.links.len()];
         for (ji, j) in robot.joints.iter().enumerate() {
             let p = *link_idx.get(&j.parent.link).ok_or_else(|| {
-                SeaMpcError::UrdfStructure(format!("joint `{}`: unknown parent link `{}`", j.name, j.parent.link))
+                SeaMpcError::UrdfStructure(format!(
+                    "joint `{}`: unknown parent link `{}`",
+                    j.name, j.parent.link
+                ))
             })?;
             let c = *link_idx.get(&j.child.link).ok_or_else(|| {
-                SeaMpcError::UrdfStructure(format!("joint `{}`: unknown child link `{}`", j.name, j.child.link))
+                SeaMpcError::UrdfStructure(format!(
+                    "joint `{}`: unknown child link `{}`",
+                    j.name, j.child.link
+                ))
             })?;
             if has_parent[c] {
                 return Err(SeaMpcError::UrdfStructure(format!(
@@ -132,7 +142,11 @@ impl Model {
         while let Some((li, body, pl)) = stack.pop() {
             visited += 1;
             let link = &robot.links[li];
-            model.frames.push(Frame { name: link.name.clone(), body, placement: pl });
+            model.frames.push(Frame {
+                name: link.name.clone(),
+                body,
+                placement: pl,
+            });
             let inertia = link_inertia(link)?;
             if let Some(b) = body {
                 let add = inertia.transformed(&pl);
@@ -148,7 +162,9 @@ impl Model {
                         stack.push((c, body, pl.mul(&origin)));
                         continue;
                     }
-                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+                    urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
+                        JointKind::Revolute
+                    }
                     urdf_rs::JointType::Prismatic => JointKind::Prismatic,
                     ref other => {
                         return Err(SeaMpcError::UnsupportedJoint {
@@ -160,7 +176,10 @@ impl Model {
                 let a = Vector3::from(j.axis.xyz.0);
                 let n = a.norm();
                 if !(n.is_finite() && n > 1e-12) {
-                    return Err(SeaMpcError::UrdfStructure(format!("joint `{}` has a zero axis", j.name)));
+                    return Err(SeaMpcError::UrdfStructure(format!(
+                        "joint `{}` has a zero axis",
+                        j.name
+                    )));
                 }
                 let continuous = matches!(j.joint_type, urdf_rs::JointType::Continuous);
                 let (lower, upper) = if continuous || j.limit.lower >= j.limit.upper {
@@ -185,7 +204,9 @@ impl Model {
             }
         }
         if visited != robot.links.len() {
-            return Err(SeaMpcError::UrdfStructure("links not reachable from the root".into()));
+            return Err(SeaMpcError::UrdfStructure(
+                "links not reachable from the root".into(),
+            ));
         }
         // topological order holds because bodies are pushed when their joint is expanded,
         // after the parent body; still verify.
@@ -193,10 +214,15 @@ impl Model {
             if let Some(p) = b.parent
                 && p >= i
             {
-                return Err(SeaMpcError::UrdfStructure("internal: bodies not topologically ordered".into()));
+                return Err(SeaMpcError::UrdfStructure(
+                    "internal: bodies not topologically ordered".into(),
+                ));
             }
             if b.inertia.mass <= 0.0 {
-                return Err(SeaMpcError::MissingInertia { joint: b.joint_name.clone(), link: b.link_name.clone() });
+                return Err(SeaMpcError::MissingInertia {
+                    joint: b.joint_name.clone(),
+                    link: b.link_name.clone(),
+                });
             }
         }
         Ok(model)
@@ -207,7 +233,10 @@ impl Model {
         self.frames
             .iter()
             .position(|f| f.name == name)
-            .ok_or_else(|| SeaMpcError::UnknownName { kind: "frame", name: name.to_string() })
+            .ok_or_else(|| SeaMpcError::UnknownName {
+                kind: "frame",
+                name: name.to_string(),
+            })
     }
 
     /// Joint names in body order.
@@ -218,9 +247,18 @@ impl Model {
     /// A copy of the model with a point-like extra mass (with optional rotational inertia
     /// about its own centre) rigidly attached at `offset` in frame `frame` — used to build
     /// the plant with an unmodelled payload.
-    pub fn with_extra_mass(&self, frame: &str, mass: f64, offset: Vector3<f64>, i_com: Matrix3<f64>) -> Result<Model> {
+    pub fn with_extra_mass(
+        &self,
+        frame: &str,
+        mass: f64,
+        offset: Vector3<f64>,
+        i_com: Matrix3<f64>,
+    ) -> Result<Model> {
         if !(mass.is_finite() && mass >= 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "mass".into(), reason: format!("{mass} is not >= 0") });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "mass".into(),
+                reason: format!("{mass} is not >= 0"),
+            });
         }
         let fid = self.frame_id(frame)?;
         let f = &self.frames[fid];
@@ -241,8 +279,13 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia> {
     let i = &link.inertial;
     let m = i.mass.value;
     let t = &i.inertia;
-    let ic = Matrix3::new(t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz);
-    let bad = |reason: String| SeaMpcError::InvalidInertia { link: link.name.clone(), reason };
+    let ic = Matrix3::new(
+        t.ixx, t.ixy, t.ixz, t.ixy, t.iyy, t.iyz, t.ixz, t.iyz, t.izz,
+    );
+    let bad = |reason: String| SeaMpcError::InvalidInertia {
+        link: link.name.clone(),
+        reason,
+    };
     if !m.is_finite() || m < 0.0 {
         return Err(bad(format!("mass {m} is negative or non-finite")));
     }
@@ -251,7 +294,9 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<Inertia> {
     }
     let eig = ic.symmetric_eigenvalues();
     if eig.iter().any(|&e| e < -1e-12 * (1.0 + ic.norm())) {
-        return Err(bad(format!("inertia tensor not positive semi-definite (eigenvalues {eig:?})")));
+        return Err(bad(format!(
+            "inertia tensor not positive semi-definite (eigenvalues {eig:?})"
+        )));
     }
     let origin = Se3::from_xyz_rpy(i.origin.xyz.0, i.origin.rpy.0);
     let i_link = origin.rot * ic * origin.rot.transpose();

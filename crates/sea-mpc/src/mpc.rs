@@ -2,8 +2,10 @@
 //! `g(q)`) and MPC-v_m (state `(q, q̇, q_g)`, input `v_m`, input reference 0).
 //!
 //! Multiple shooting over `nodes` intervals of the horizon; each interval is integrated by
-//! `substeps` semi-implicit Euler steps of the rigid-body + spring dynamics with exact
-//! sensitivities (from [`crate::dynamics::aba_derivatives`]). The cost of eqs. 3.7/3.8 is
+//! `substeps` semi-implicit Euler steps of the rigid-body dynamics with exact sensitivities
+//! (from [`crate::dynamics::forward_dynamics_derivatives_regularized`]); for MPC-v_m the
+//! spring torque is taken implicitly at `q + h q̇`, which keeps the stiff SEA springs stable
+//! at the 10 ms interval. The cost of eqs. 3.7/3.8 is
 //! approximated by Gauss–Newton; the LQ subproblem is solved by the Riccati recursion of
 //! [`crate::lq`]. The controller runs as a real-time iteration: one Gauss–Newton step per
 //! update, warm-started from the previous solution shifted by the elapsed time (linear
@@ -16,7 +18,9 @@ use crate::error::{Result, SeaMpcError};
 use crate::lq::{self, LqProblem, LqStage};
 use crate::model::Model;
 use crate::sea::SeaParams;
-use crate::task::{TaskRef, TaskReference, ee_terms, orientation_error, orientation_error_jacobian};
+use crate::task::{
+    TaskRef, TaskReference, ee_terms, orientation_error, orientation_error_jacobian,
+};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
 /// Which input the MPC designs.
@@ -45,12 +49,26 @@ pub struct MpcWeights {
     pub qf_w: f64,
     /// Diagonal of `R_ν`.
     pub r_nu: [f64; 6],
+    /// MPC-v_m only: apply `R_ν` to the joint-side gear velocity `v_m / r` instead of the
+    /// motor-side `v_m` (effective weight `R_ν / r²`). Default `true`: with the literal
+    /// motor-side reading and `r = 50` the input cost dominates the Table A.2 task weights
+    /// and the arm lags its reference by centimetres (see the crate README).
+    pub r_nu_joint_side: bool,
 }
 
 impl MpcWeights {
     /// Table A.2, MPC τ column.
     pub fn mpc_tau() -> Self {
-        MpcWeights { q_pos: 300.0, q_o: 50.0, q_w: 0.01, qf_pos: 20.0, qf_o: 1.0, qf_w: 0.01, r_nu: [5e-3; 6] }
+        MpcWeights {
+            q_pos: 300.0,
+            q_o: 50.0,
+            q_w: 0.01,
+            qf_pos: 20.0,
+            qf_o: 1.0,
+            qf_w: 0.01,
+            r_nu: [5e-3; 6],
+            r_nu_joint_side: false,
+        }
     }
     /// Table A.2, MPC v_m column.
     pub fn mpc_vm() -> Self {
@@ -62,15 +80,27 @@ impl MpcWeights {
             qf_o: 0.5,
             qf_w: 1.7,
             r_nu: [1.25e-3, 1.25e-3, 1.25e-3, 2.5e-3, 2.5e-3, 2.5e-3],
+            r_nu_joint_side: true,
         }
     }
     fn validate(&self) -> Result<()> {
-        let s = [self.q_pos, self.q_o, self.q_w, self.qf_pos, self.qf_o, self.qf_w];
+        let s = [
+            self.q_pos,
+            self.q_o,
+            self.q_w,
+            self.qf_pos,
+            self.qf_o,
+            self.qf_w,
+        ];
         if s.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
-            return Err(SeaMpcError::NotPositiveDefinite("task weights must be finite and >= 0 (PSD)".into()));
+            return Err(SeaMpcError::NotPositiveDefinite(
+                "task weights must be finite and >= 0 (PSD)".into(),
+            ));
         }
         if self.r_nu.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
-            return Err(SeaMpcError::NotPositiveDefinite("R_nu must be positive definite".into()));
+            return Err(SeaMpcError::NotPositiveDefinite(
+                "R_nu must be positive definite".into(),
+            ));
         }
         Ok(())
     }
@@ -94,12 +124,13 @@ pub struct MpcConfig {
 }
 
 impl MpcConfig {
-    /// Defaults for `kind`: 50 nodes over 0.5 s, 2 substeps, Table A.2 weights, frame `ee`.
+    /// Defaults for `kind`: 50 nodes over 0.5 s, 1 step per interval, Table A.2 weights,
+    /// frame `ee`.
     pub fn new(kind: MpcKind) -> Self {
         MpcConfig {
             nodes: 50,
             horizon: 0.5,
-            substeps: 2,
+            substeps: 1,
             weights: match kind {
                 MpcKind::Torque => MpcWeights::mpc_tau(),
                 MpcKind::MotorVelocity => MpcWeights::mpc_vm(),
@@ -110,13 +141,22 @@ impl MpcConfig {
     }
     fn validate(&self) -> Result<()> {
         if self.nodes == 0 {
-            return Err(SeaMpcError::InvalidParameter { name: "nodes".into(), reason: "horizon of zero nodes".into() });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "nodes".into(),
+                reason: "horizon of zero nodes".into(),
+            });
         }
         if !(self.horizon.is_finite() && self.horizon > 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "horizon".into(), reason: format!("{} must be > 0", self.horizon) });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "horizon".into(),
+                reason: format!("{} must be > 0", self.horizon),
+            });
         }
         if self.substeps == 0 {
-            return Err(SeaMpcError::InvalidParameter { name: "substeps".into(), reason: "must be >= 1".into() });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "substeps".into(),
+                reason: "must be >= 1".into(),
+            });
         }
         self.weights.validate()
     }
@@ -180,14 +220,22 @@ impl<const NX: usize> Mpc<NX> {
     pub fn new(model: Model, sea: SeaParams, kind: MpcKind, config: MpcConfig) -> Result<Self> {
         config.validate()?;
         if model.nv() != 6 {
-            return Err(SeaMpcError::Dimension { what: "model joints (MPC needs 6)", expected: 6, got: model.nv() });
+            return Err(SeaMpcError::Dimension {
+                what: "model joints (MPC needs 6)",
+                expected: 6,
+                got: model.nv(),
+            });
         }
         let want = match kind {
             MpcKind::Torque => 12,
             MpcKind::MotorVelocity => 18,
         };
         if NX != want {
-            return Err(SeaMpcError::Dimension { what: "MPC state dimension", expected: want, got: NX });
+            return Err(SeaMpcError::Dimension {
+                what: "MPC state dimension",
+                expected: want,
+                got: NX,
+            });
         }
         sea.validate(6)?;
         let frame = model.frame_id(&config.ee_frame)?;
@@ -254,17 +302,36 @@ impl<const NX: usize> Mpc<NX> {
     }
 
     /// One semi-implicit Euler step with sensitivities.
-    fn step_lin(&mut self, x: &SVector<f64, NX>, u: &SVector<f64, 6>, h: f64) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+    fn step_lin(
+        &mut self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, 6>,
+        h: f64,
+    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
         let q = dv6(&x.as_slice()[0..6]);
         let v = dv6(&x.as_slice()[6..12]);
-        let tau = match self.kind {
-            MpcKind::Torque => dv6(u.as_slice()),
-            MpcKind::MotorVelocity => DVector::from_fn(6, |i, _| self.sea.spring_stiffness[i] * (x[12 + i] - x[i])),
+        // MPC-v_m: the spring is integrated implicitly (its torque at q + h v), so the stiff
+        // wrist springs stay stable at a 10 ms interval: (M + h²K) ã = K(q_g − q − h v) − b − g.
+        let ks: [f64; 6] = std::array::from_fn(|i| self.sea.spring_stiffness[i]);
+        let (tau, h2) = match self.kind {
+            MpcKind::Torque => (dv6(u.as_slice()), 0.0),
+            MpcKind::MotorVelocity => (
+                DVector::from_fn(6, |i, _| ks[i] * (x[12 + i] - x[i] - h * x[6 + i])),
+                h * h,
+            ),
         };
-        dynamics::aba_derivatives(&self.model, &mut self.data, &q, &v, &tau)?;
+        dynamics::forward_dynamics_derivatives_regularized(
+            &self.model,
+            &mut self.data,
+            &q,
+            &v,
+            &tau,
+            &ks,
+            h2,
+        )?;
         let d = &self.data;
         let mut da_q = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dq[(r, c)]);
-        let da_v = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dv[(r, c)]);
+        let mut da_v = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dv[(r, c)]);
         let minv = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.minv[(r, c)]);
         let eye = SMatrix::<f64, 6, 6>::identity();
         let mut xn = *x;
@@ -278,8 +345,9 @@ impl<const NX: usize> Mpc<NX> {
         // dv+/dq, dv+/dv
         let mut da_qg = SMatrix::<f64, 6, 6>::zeros();
         if self.kind == MpcKind::MotorVelocity {
-            let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| self.sea.spring_stiffness[i]));
+            let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from(ks));
             da_q -= minv * ks;
+            da_v -= minv * ks * h;
             da_qg = minv * ks;
         }
         let dvq = da_q * h;
@@ -308,7 +376,11 @@ impl<const NX: usize> Mpc<NX> {
         Ok((xn, a, b))
     }
 
-    fn interval(&mut self, x: &SVector<f64, NX>, u: &SVector<f64, 6>) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+    fn interval(
+        &mut self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, 6>,
+    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
         let h = self.dt / self.config.substeps as f64;
         let (mut xn, mut a, mut b) = self.step_lin(x, u, h)?;
         for _ in 1..self.config.substeps {
@@ -327,21 +399,41 @@ impl<const NX: usize> Mpc<NX> {
         x: &SVector<f64, NX>,
         u: Option<&SVector<f64, 6>>,
         r: &TaskRef,
-    ) -> Result<(SMatrix<f64, NX, NX>, SVector<f64, NX>, SMatrix<f64, 6, 6>, SVector<f64, 6>, SMatrix<f64, 6, NX>)> {
+    ) -> Result<(
+        SMatrix<f64, NX, NX>,
+        SVector<f64, NX>,
+        SMatrix<f64, 6, 6>,
+        SVector<f64, 6>,
+        SMatrix<f64, 6, NX>,
+    )> {
         let w = self.config.weights.clone();
-        let (wp, wo, ww) = if u.is_some() { (w.q_pos, w.q_o, w.q_w) } else { (w.qf_pos, w.qf_o, w.qf_w) };
+        let (wp, wo, ww) = if u.is_some() {
+            (w.q_pos, w.q_o, w.q_w)
+        } else {
+            (w.qf_pos, w.qf_o, w.qf_w)
+        };
         let q = dv6(&x.as_slice()[0..6]);
         let v = dv6(&x.as_slice()[6..12]);
-        let t = ee_terms(&self.model, &mut self.data, self.frame, &q, &v, &mut self.jac)?;
+        let t = ee_terms(
+            &self.model,
+            &mut self.data,
+            self.frame,
+            &q,
+            &v,
+            &mut self.jac,
+        )?;
         let jl = t.jacobian.fixed_view::<3, 6>(0, 0).into_owned();
         let rp = t.position - r.position;
         let eo = orientation_error(&r.rotation, &t.rotation);
         let jo = orientation_error_jacobian(&r.rotation, &t.rotation, &t.jacobian);
         let rw = t.twist - r.twist;
-        let qqq = jl.transpose() * jl * wp + jo.transpose() * jo * wo + t.dtwist_dq.transpose() * t.dtwist_dq * ww;
+        let qqq = jl.transpose() * jl * wp
+            + jo.transpose() * jo * wo
+            + t.dtwist_dq.transpose() * t.dtwist_dq * ww;
         let qqv = t.dtwist_dq.transpose() * t.jacobian * ww;
         let qvv = t.jacobian.transpose() * t.jacobian * ww;
-        let gq = jl.transpose() * rp * wp + jo.transpose() * eo * wo + t.dtwist_dq.transpose() * rw * ww;
+        let gq =
+            jl.transpose() * rp * wp + jo.transpose() * eo * wo + t.dtwist_dq.transpose() * rw * ww;
         let gv = t.jacobian.transpose() * rw * ww;
         let mut hq = SMatrix::<f64, NX, NX>::zeros();
         let mut g = SVector::<f64, NX>::zeros();
@@ -356,7 +448,16 @@ impl<const NX: usize> Mpc<NX> {
         let mut s = SMatrix::<f64, 6, NX>::zeros();
         if let Some(u) = u {
             let (uref, duref) = self.input_ref(&x.as_slice()[0..6])?;
-            let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::from(w.r_nu));
+            let scale = |i: usize| {
+                if self.kind == MpcKind::MotorVelocity && w.r_nu_joint_side {
+                    1.0 / self.sea.gear_ratio[i].powi(2)
+                } else {
+                    1.0
+                }
+            };
+            let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
+                w.r_nu[i] * scale(i)
+            }));
             let ru = u - uref;
             hr = rdiag;
             gr = rdiag * ru;
@@ -367,7 +468,8 @@ impl<const NX: usize> Mpc<NX> {
                 blk += hq_add;
                 let mut gblk = g.fixed_rows_mut::<6>(0);
                 gblk -= duref.transpose() * rdiag * ru;
-                s.fixed_view_mut::<6, 6>(0, 0).copy_from(&(-(rdiag * duref)));
+                s.fixed_view_mut::<6, 6>(0, 0)
+                    .copy_from(&(-(rdiag * duref)));
             }
         }
         Ok((hq, g, hr, gr, s))
@@ -397,12 +499,23 @@ impl<const NX: usize> Mpc<NX> {
 
     /// One real-time iteration at time `t` from the measured state `x` (`(q, q̇)` or
     /// `(q, q̇, q_g)`).
-    pub fn update(&mut self, t: f64, x: &SVector<f64, NX>, reference: &dyn TaskReference) -> Result<MpcOutput<NX>> {
+    pub fn update(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        reference: &dyn TaskReference,
+    ) -> Result<MpcOutput<NX>> {
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-            return Err(SeaMpcError::NonFinite { what: "MPC state", index: i });
+            return Err(SeaMpcError::NonFinite {
+                what: "MPC state",
+                index: i,
+            });
         }
         if !t.is_finite() {
-            return Err(SeaMpcError::NonFinite { what: "MPC time", index: 0 });
+            return Err(SeaMpcError::NonFinite {
+                what: "MPC time",
+                index: 0,
+            });
         }
         let n = self.config.nodes;
         match self.last_t {
@@ -423,12 +536,24 @@ impl<const NX: usize> Mpc<NX> {
             Err(e @ (SeaMpcError::NonFinite { .. } | SeaMpcError::Dimension { .. })) => Err(e),
             Err(_) => {
                 self.last_t = None;
-                Ok(MpcOutput { u0: SVector::zeros(), gain: SMatrix::zeros(), x_next: *x, status: MpcStatus::Diverged, clamped_stages: 0 })
+                Ok(MpcOutput {
+                    u0: SVector::zeros(),
+                    gain: SMatrix::zeros(),
+                    x_next: *x,
+                    status: MpcStatus::Diverged,
+                    clamped_stages: 0,
+                })
             }
         }
     }
 
-    fn rti(&mut self, t: f64, x: &SVector<f64, NX>, reference: &dyn TaskReference, n: usize) -> Result<MpcOutput<NX>> {
+    fn rti(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        reference: &dyn TaskReference,
+        n: usize,
+    ) -> Result<MpcOutput<NX>> {
         self.refs.clear();
         for k in 0..=n {
             self.refs.push(reference.at(t + k as f64 * self.dt));
@@ -471,10 +596,15 @@ impl<const NX: usize> Mpc<NX> {
         for k in 0..n {
             self.us[k] += sol.du[k];
         }
-        let ok = self.xs.iter().all(|x| x.iter().all(|v| v.is_finite() && v.abs() < 1e4))
+        let ok = self
+            .xs
+            .iter()
+            .all(|x| x.iter().all(|v| v.is_finite() && v.abs() < 1e4))
             && self.us.iter().all(|u| u.iter().all(|v| v.is_finite()));
         if !ok {
-            return Err(SeaMpcError::Diverged("prediction left the finite range".into()));
+            return Err(SeaMpcError::Diverged(
+                "prediction left the finite range".into(),
+            ));
         }
         Ok(MpcOutput {
             u0: self.us[0],
@@ -483,5 +613,78 @@ impl<const NX: usize> Mpc<NX> {
             status: MpcStatus::Ok,
             clamped_stages: sol.clamped_stages,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn model() -> Model {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../../fixtures/urdf/sea_arm.urdf");
+        Model::from_urdf_file(p).unwrap()
+    }
+
+    fn check_sensitivities<const NX: usize>(kind: MpcKind) {
+        let mut mpc =
+            Mpc::<NX>::new(model(), SeaParams::default(), kind, MpcConfig::new(kind)).unwrap();
+        let x = SVector::<f64, NX>::from_fn(|i, _| {
+            0.3 * ((i as f64) * 0.7).sin() + if i >= 12 { 0.05 } else { 0.0 }
+        });
+        let u = SVector::<f64, 6>::from_fn(|i, _| 2.0 * ((i as f64) * 1.3).cos());
+        let (_, a, b) = mpc.interval(&x, &u).unwrap();
+        let h = 1e-6;
+        let mut worst = 0.0f64;
+        for k in 0..NX {
+            let mut xp = x;
+            let mut xm = x;
+            xp[k] += h;
+            xm[k] -= h;
+            let d =
+                (mpc.interval(&xp, &u).unwrap().0 - mpc.interval(&xm, &u).unwrap().0) / (2.0 * h);
+            worst = worst.max((d - a.column(k)).amax() / a.amax().max(1.0));
+        }
+        for k in 0..6 {
+            let mut up = u;
+            let mut um = u;
+            up[k] += h;
+            um[k] -= h;
+            let d =
+                (mpc.interval(&x, &up).unwrap().0 - mpc.interval(&x, &um).unwrap().0) / (2.0 * h);
+            worst = worst.max((d - b.column(k)).amax() / b.amax().max(1.0));
+        }
+        assert!(
+            worst < 1e-7,
+            "{kind:?}: shooting sensitivities off by {worst:.3e}"
+        );
+    }
+
+    #[test]
+    fn shooting_sensitivities_match_finite_differences() {
+        check_sensitivities::<12>(MpcKind::Torque);
+        check_sensitivities::<18>(MpcKind::MotorVelocity);
+    }
+
+    #[test]
+    fn bad_config_is_error() {
+        let mut c = MpcConfig::new(MpcKind::MotorVelocity);
+        c.nodes = 0;
+        assert!(MpcVm::new(model(), SeaParams::default(), MpcKind::MotorVelocity, c).is_err());
+        let mut c = MpcConfig::new(MpcKind::MotorVelocity);
+        c.weights.q_pos = -1.0;
+        assert!(matches!(
+            MpcVm::new(model(), SeaParams::default(), MpcKind::MotorVelocity, c),
+            Err(SeaMpcError::NotPositiveDefinite(_))
+        ));
+        assert!(
+            MpcTau::new(
+                model(),
+                SeaParams::default(),
+                MpcKind::MotorVelocity,
+                MpcConfig::new(MpcKind::Torque)
+            )
+            .is_err()
+        );
     }
 }

@@ -49,7 +49,9 @@ impl Default for SeaParams {
     /// The values of `fixtures/urdf/sea_arm.sea.toml` (k_s of eq. 3.13).
     fn default() -> Self {
         SeaParams {
-            joints: ["sh_rot", "sh_fle", "el_fle", "wr_fle", "wr_rot", "wr_pro"].map(String::from).to_vec(),
+            joints: ["sh_rot", "sh_fle", "el_fle", "wr_fle", "wr_rot", "wr_pro"]
+                .map(String::from)
+                .to_vec(),
             spring_stiffness: vec![433.0, 433.0, 433.0, 166.0, 166.0, 166.0],
             gear_ratio: vec![50.0; 6],
             max_motor_velocity: vec![600.0; 6],
@@ -84,7 +86,11 @@ impl SeaParams {
             ("gear_ratio", &self.gear_ratio, true),
             ("max_motor_velocity", &self.max_motor_velocity, true),
             ("max_torque", &self.max_torque, true),
-            ("motor_velocity_bandwidth_hz", &self.motor_velocity_bandwidth_hz, true),
+            (
+                "motor_velocity_bandwidth_hz",
+                &self.motor_velocity_bandwidth_hz,
+                true,
+            ),
             ("joint_damping", &self.joint_damping, false),
             ("joint_friction", &self.joint_friction, false),
         ];
@@ -95,7 +101,11 @@ impl SeaParams {
                     reason: format!("has {} entries, the model has {n} joints", a.len()),
                 });
             }
-            if let Some((i, v)) = a.iter().enumerate().find(|(_, v)| !(v.is_finite() && (**v > 0.0 || (!strict && **v >= 0.0)))) {
+            if let Some((i, v)) = a
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && (**v > 0.0 || (!strict && **v >= 0.0))))
+            {
                 return Err(SeaMpcError::InvalidParameter {
                     name: format!("{name}[{i}]"),
                     reason: format!("{v} must be {}", if strict { "> 0" } else { ">= 0" }),
@@ -103,7 +113,10 @@ impl SeaParams {
             }
         }
         if !(self.torque_bandwidth_hz.is_finite() && self.torque_bandwidth_hz > 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "torque_bandwidth_hz".into(), reason: "must be > 0".into() });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "torque_bandwidth_hz".into(),
+                reason: "must be > 0".into(),
+            });
         }
         Ok(())
     }
@@ -139,12 +152,19 @@ impl PlantState {
         let g = dynamics::gravity(model, &mut d, q)?;
         let n = model.nv();
         let q_g = DVector::from_fn(n, |i, _| q[i] + g[i] / params.spring_stiffness[i]);
-        Ok(PlantState { q: q.clone(), v: DVector::zeros(n), q_g, v_m: DVector::zeros(n) })
+        Ok(PlantState {
+            q: q.clone(),
+            v: DVector::zeros(n),
+            q_g,
+            v_m: DVector::zeros(n),
+        })
     }
 
     /// Spring torques `k_s (q_g − q)`.
     pub fn spring_torque(&self, params: &SeaParams) -> DVector<f64> {
-        DVector::from_fn(self.q.len(), |i, _| params.spring_stiffness[i] * (self.q_g[i] - self.q[i]))
+        DVector::from_fn(self.q.len(), |i, _| {
+            params.spring_stiffness[i] * (self.q_g[i] - self.q[i])
+        })
     }
 }
 
@@ -171,13 +191,29 @@ impl SeaPlant {
         let n = model.nv();
         params.validate(n)?;
         if !(dt > 0.0 && dt <= 1e-3) {
-            return Err(SeaMpcError::InvalidParameter { name: "dt".into(), reason: format!("{dt} not in (0, 1e-3]") });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "dt".into(),
+                reason: format!("{dt} not in (0, 1e-3]"),
+            });
         }
-        for (what, x) in [("q", &state.q), ("v", &state.v), ("q_g", &state.q_g), ("v_m", &state.v_m)] {
+        for (what, x) in [
+            ("q", &state.q),
+            ("v", &state.v),
+            ("q_g", &state.q_g),
+            ("v_m", &state.v_m),
+        ] {
             check_vec(what, x.as_slice(), n)?;
         }
         let data = Data::new(&model);
-        Ok(SeaPlant { model, data, params, state, time: 0.0, dt, friction_eps: 0.05 })
+        Ok(SeaPlant {
+            model,
+            data,
+            params,
+            state,
+            time: 0.0,
+            dt,
+            friction_eps: 0.05,
+        })
     }
 
     /// The plant's (true) model.
@@ -202,7 +238,9 @@ impl SeaPlant {
             let qg = x[2 * n + i];
             let vm = x[3 * n + i];
             let ts = p.spring_stiffness[i] * (qg - q[i]);
-            tau[i] = ts - p.joint_damping[i] * v[i] - p.joint_friction[i] * (v[i] / self.friction_eps).tanh();
+            tau[i] = ts
+                - p.joint_damping[i] * v[i]
+                - p.joint_friction[i] * (v[i] / self.friction_eps).tanh();
             let mut vcmd = match cmd {
                 ActuatorCommand::MotorVelocity(u) => u[i],
                 ActuatorCommand::Torque(t) => {
@@ -235,20 +273,36 @@ impl SeaPlant {
     pub fn step(&mut self, cmd: &ActuatorCommand, duration: f64) -> Result<()> {
         let n = self.model.nv();
         match cmd {
-            ActuatorCommand::MotorVelocity(u) => check_vec("motor velocity command", u.as_slice(), n)?,
+            ActuatorCommand::MotorVelocity(u) => {
+                check_vec("motor velocity command", u.as_slice(), n)?
+            }
             ActuatorCommand::Torque(t) => check_vec("torque command", t.as_slice(), n)?,
         }
         if !(duration.is_finite() && duration >= 0.0) {
-            return Err(SeaMpcError::InvalidParameter { name: "duration".into(), reason: format!("{duration}") });
+            return Err(SeaMpcError::InvalidParameter {
+                name: "duration".into(),
+                reason: format!("{duration}"),
+            });
         }
         let steps = (duration / self.dt).ceil().max(1.0) as usize;
         let h = duration / steps as f64;
-        let mut x: Vec<f64> = [&self.state.q, &self.state.v, &self.state.q_g, &self.state.v_m]
-            .iter()
-            .flat_map(|v| v.iter().copied())
-            .collect();
+        let mut x: Vec<f64> = [
+            &self.state.q,
+            &self.state.v,
+            &self.state.q_g,
+            &self.state.v_m,
+        ]
+        .iter()
+        .flat_map(|v| v.iter().copied())
+        .collect();
         let m = x.len();
-        let (mut k1, mut k2, mut k3, mut k4, mut xt) = (vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m], vec![0.0; m]);
+        let (mut k1, mut k2, mut k3, mut k4, mut xt) = (
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0.0; m],
+            vec![0.0; m],
+        );
         for _ in 0..steps {
             self.deriv(&x, cmd, &mut k1)?;
             for j in 0..m {
@@ -267,7 +321,10 @@ impl SeaPlant {
                 x[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j]);
             }
             if let Some(i) = x.iter().position(|v| !v.is_finite()) {
-                return Err(SeaMpcError::Diverged(format!("plant state entry {i} became non-finite at t = {:.4} s", self.time)));
+                return Err(SeaMpcError::Diverged(format!(
+                    "plant state entry {i} became non-finite at t = {:.4} s",
+                    self.time
+                )));
             }
         }
         self.state.q.copy_from_slice(&x[0..n]);

@@ -67,28 +67,40 @@ impl std::ops::Add for Motion {
     type Output = Motion;
     #[inline]
     fn add(self, o: Motion) -> Motion {
-        Motion { lin: self.lin + o.lin, ang: self.ang + o.ang }
+        Motion {
+            lin: self.lin + o.lin,
+            ang: self.ang + o.ang,
+        }
     }
 }
 impl std::ops::Sub for Motion {
     type Output = Motion;
     #[inline]
     fn sub(self, o: Motion) -> Motion {
-        Motion { lin: self.lin - o.lin, ang: self.ang - o.ang }
+        Motion {
+            lin: self.lin - o.lin,
+            ang: self.ang - o.ang,
+        }
     }
 }
 impl std::ops::Mul<f64> for Motion {
     type Output = Motion;
     #[inline]
     fn mul(self, s: f64) -> Motion {
-        Motion { lin: self.lin * s, ang: self.ang * s }
+        Motion {
+            lin: self.lin * s,
+            ang: self.ang * s,
+        }
     }
 }
 impl std::ops::Add for Force {
     type Output = Force;
     #[inline]
     fn add(self, o: Force) -> Force {
-        Force { lin: self.lin + o.lin, ang: self.ang + o.ang }
+        Force {
+            lin: self.lin + o.lin,
+            ang: self.ang + o.ang,
+        }
     }
 }
 impl std::ops::AddAssign for Force {
@@ -102,7 +114,10 @@ impl std::ops::Sub for Force {
     type Output = Force;
     #[inline]
     fn sub(self, o: Force) -> Force {
-        Force { lin: self.lin - o.lin, ang: self.ang - o.ang }
+        Force {
+            lin: self.lin - o.lin,
+            ang: self.ang - o.ang,
+        }
     }
 }
 
@@ -124,22 +139,34 @@ impl Default for Se3 {
 impl Se3 {
     /// Identity transform.
     pub fn identity() -> Self {
-        Se3 { rot: Matrix3::identity(), trans: Vector3::zeros() }
+        Se3 {
+            rot: Matrix3::identity(),
+            trans: Vector3::zeros(),
+        }
     }
     /// From URDF `xyz` / `rpy` (fixed-axis roll-pitch-yaw, `R = Rz(y) Ry(p) Rx(r)`).
     pub fn from_xyz_rpy(xyz: [f64; 3], rpy: [f64; 3]) -> Self {
         let r = Rotation3::from_euler_angles(rpy[0], rpy[1], rpy[2]);
-        Se3 { rot: *r.matrix(), trans: Vector3::new(xyz[0], xyz[1], xyz[2]) }
+        Se3 {
+            rot: *r.matrix(),
+            trans: Vector3::new(xyz[0], xyz[1], xyz[2]),
+        }
     }
     /// Composition `a_M_c = a_M_b * b_M_c`.
     #[inline]
     pub fn mul(&self, o: &Se3) -> Se3 {
-        Se3 { rot: self.rot * o.rot, trans: self.rot * o.trans + self.trans }
+        Se3 {
+            rot: self.rot * o.rot,
+            trans: self.rot * o.trans + self.trans,
+        }
     }
     /// Inverse transform.
     pub fn inverse(&self) -> Se3 {
         let rt = self.rot.transpose();
-        Se3 { rot: rt, trans: -(rt * self.trans) }
+        Se3 {
+            rot: rt,
+            trans: -(rt * self.trans),
+        }
     }
     /// Transform a point of b into a.
     #[inline]
@@ -150,32 +177,43 @@ impl Se3 {
     #[inline]
     pub fn act_motion(&self, m: &Motion) -> Motion {
         let ang = self.rot * m.ang;
-        Motion { lin: self.rot * m.lin + self.trans.cross(&ang), ang }
+        Motion {
+            lin: self.rot * m.lin + self.trans.cross(&ang),
+            ang,
+        }
     }
     /// Motion expressed in a -> expressed in b.
     #[inline]
     pub fn act_inv_motion(&self, m: &Motion) -> Motion {
-        let rt = self.rot.transpose();
-        Motion { lin: rt * (m.lin - self.trans.cross(&m.ang)), ang: rt * m.ang }
+        Motion {
+            lin: self.rot.tr_mul(&(m.lin - self.trans.cross(&m.ang))),
+            ang: self.rot.tr_mul(&m.ang),
+        }
     }
     /// Force expressed in b -> expressed in a.
     #[inline]
     pub fn act_force(&self, f: &Force) -> Force {
         let lin = self.rot * f.lin;
-        Force { lin, ang: self.rot * f.ang + self.trans.cross(&lin) }
+        Force {
+            lin,
+            ang: self.rot * f.ang + self.trans.cross(&lin),
+        }
     }
     /// Force expressed in a -> expressed in b.
     #[inline]
     pub fn act_inv_force(&self, f: &Force) -> Force {
-        let rt = self.rot.transpose();
-        Force { lin: rt * f.lin, ang: rt * (f.ang - self.trans.cross(&f.lin)) }
+        Force {
+            lin: self.rot.tr_mul(&f.lin),
+            ang: self.rot.tr_mul(&(f.ang - self.trans.cross(&f.lin))),
+        }
     }
     /// 6x6 matrix `X` mapping motions in a to motions in b (`act_inv_motion`).
     pub fn inv_motion_matrix(&self) -> Matrix6<f64> {
         let rt = self.rot.transpose();
         let mut x = Matrix6::zeros();
         x.fixed_view_mut::<3, 3>(0, 0).copy_from(&rt);
-        x.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-rt * skew(&self.trans)));
+        x.fixed_view_mut::<3, 3>(0, 3)
+            .copy_from(&(-rt * skew(&self.trans)));
         x.fixed_view_mut::<3, 3>(3, 3).copy_from(&rt);
         x
     }
@@ -200,7 +238,11 @@ pub struct Inertia {
 
 impl Default for Inertia {
     fn default() -> Self {
-        Inertia { mass: 0.0, h: Vector3::zeros(), i_o: Matrix3::zeros() }
+        Inertia {
+            mass: 0.0,
+            h: Vector3::zeros(),
+            i_o: Matrix3::zeros(),
+        }
     }
 }
 
@@ -208,11 +250,19 @@ impl Inertia {
     /// From mass, centre of mass and rotational inertia about the centre of mass.
     pub fn from_com(mass: f64, com: Vector3<f64>, i_com: Matrix3<f64>) -> Self {
         let i_o = i_com + (Matrix3::identity() * com.norm_squared() - com * com.transpose()) * mass;
-        Inertia { mass, h: com * mass, i_o }
+        Inertia {
+            mass,
+            h: com * mass,
+            i_o,
+        }
     }
     /// Centre of mass (zero if massless).
     pub fn com(&self) -> Vector3<f64> {
-        if self.mass > 0.0 { self.h / self.mass } else { Vector3::zeros() }
+        if self.mass > 0.0 {
+            self.h / self.mass
+        } else {
+            Vector3::zeros()
+        }
     }
     /// Rotational inertia about the centre of mass.
     pub fn i_com(&self) -> Matrix3<f64> {
@@ -237,13 +287,18 @@ impl Inertia {
             + eye * (2.0 * p.dot(&g))
             - g * p.transpose()
             - p * g.transpose();
-        Inertia { mass: self.mass, h: g + p * self.mass, i_o }
+        Inertia {
+            mass: self.mass,
+            h: g + p * self.mass,
+            i_o,
+        }
     }
     /// 6x6 matrix form (lin, ang ordering).
     pub fn matrix(&self) -> Matrix6<f64> {
         let mut x = Matrix6::zeros();
         let hx = skew(&self.h);
-        x.fixed_view_mut::<3, 3>(0, 0).copy_from(&(Matrix3::identity() * self.mass));
+        x.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(Matrix3::identity() * self.mass));
         x.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-hx));
         x.fixed_view_mut::<3, 3>(3, 0).copy_from(&hx);
         x.fixed_view_mut::<3, 3>(3, 3).copy_from(&self.i_o);
@@ -254,7 +309,11 @@ impl Inertia {
 impl std::ops::Add for Inertia {
     type Output = Inertia;
     fn add(self, o: Inertia) -> Inertia {
-        Inertia { mass: self.mass + o.mass, h: self.h + o.h, i_o: self.i_o + o.i_o }
+        Inertia {
+            mass: self.mass + o.mass,
+            h: self.h + o.h,
+            i_o: self.i_o + o.i_o,
+        }
     }
 }
 
@@ -265,11 +324,17 @@ mod tests {
     #[test]
     fn transform_roundtrip_and_inertia_transport() {
         let m = Se3::from_xyz_rpy([0.1, -0.2, 0.3], [0.3, -0.5, 1.1]);
-        let v = Motion { lin: Vector3::new(1.0, 2.0, 3.0), ang: Vector3::new(-0.5, 0.2, 0.9) };
+        let v = Motion {
+            lin: Vector3::new(1.0, 2.0, 3.0),
+            ang: Vector3::new(-0.5, 0.2, 0.9),
+        };
         let back = m.act_inv_motion(&m.act_motion(&v));
         assert!((back.lin - v.lin).norm() < 1e-14 && (back.ang - v.ang).norm() < 1e-14);
         // power is frame invariant
-        let f = Force { lin: Vector3::new(0.3, -1.0, 2.0), ang: Vector3::new(1.0, 0.5, -0.1) };
+        let f = Force {
+            lin: Vector3::new(0.3, -1.0, 2.0),
+            ang: Vector3::new(1.0, 0.5, -0.1),
+        };
         let p1 = v.dot(&f);
         let p2 = m.act_motion(&v).dot(&m.act_force(&f));
         assert!((p1 - p2).abs() < 1e-13);

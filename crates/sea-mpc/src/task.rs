@@ -28,7 +28,11 @@ pub trait TaskReference {
 /// Orientation error `e_o` of eq. 3.6 from `R_diff = R_des R_eeᵀ` (eq. 3.5).
 pub fn orientation_error(r_des: &Matrix3<f64>, r_ee: &Matrix3<f64>) -> Vector3<f64> {
     let d = r_des * r_ee.transpose();
-    0.5 * Vector3::new(d[(2, 1)] - d[(1, 2)], d[(0, 2)] - d[(2, 0)], d[(1, 0)] - d[(0, 1)])
+    0.5 * Vector3::new(
+        d[(2, 1)] - d[(1, 2)],
+        d[(0, 2)] - d[(2, 0)],
+        d[(1, 0)] - d[(0, 1)],
+    )
 }
 
 /// End-effector quantities at one state, with derivatives with respect to `q` and `v`.
@@ -47,7 +51,14 @@ pub struct EeTerms {
 }
 
 /// Evaluate [`EeTerms`] for a 6-DoF model at `(q, v)` for frame `frame`.
-pub fn ee_terms(model: &Model, data: &mut Data, frame: usize, q: &DVector<f64>, v: &DVector<f64>, jac: &mut DMatrix<f64>) -> Result<EeTerms> {
+pub fn ee_terms(
+    model: &Model,
+    data: &mut Data,
+    frame: usize,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    jac: &mut DMatrix<f64>,
+) -> Result<EeTerms> {
     dynamics::forward_kinematics(model, data, q)?;
     dynamics::frame_jacobian(model, data, frame, jac)?;
     let pl = dynamics::frame_placement(model, data, frame);
@@ -58,7 +69,9 @@ pub fn ee_terms(model: &Model, data: &mut Data, frame: usize, q: &DVector<f64>, 
     let n = model.nv();
     let p = pl.trans;
     let mut dtw = SMatrix::<f64, 6, 6>::zeros();
-    let supports: Vec<bool> = (0..n).map(|c| jac.column(c).iter().any(|x| *x != 0.0) || is_support(model, frame, c)).collect();
+    let supports: Vec<bool> = (0..n)
+        .map(|c| jac.column(c).iter().any(|x| *x != 0.0) || is_support(model, frame, c))
+        .collect();
     for k in 0..n {
         if !supports[k] || model.bodies[k].kind != JointKind::Revolute {
             // prismatic joint k: translations do not change axes nor lever arms
@@ -99,7 +112,13 @@ pub fn ee_terms(model: &Model, data: &mut Data, frame: usize, q: &DVector<f64>, 
             dtw[(r + 3, k)] = dang[r];
         }
     }
-    Ok(EeTerms { position: p, rotation: pl.rot, jacobian: j, twist, dtwist_dq: dtw })
+    Ok(EeTerms {
+        position: p,
+        rotation: pl.rot,
+        jacobian: j,
+        twist,
+        dtwist_dq: dtw,
+    })
 }
 
 fn is_ancestor(model: &Model, anc: usize, mut i: usize) -> bool {
@@ -120,7 +139,11 @@ fn is_support(model: &Model, frame: usize, joint: usize) -> bool {
 }
 
 /// `∂e_o/∂q = −½ (tr(R_diff) I − R_diffᵀ) J_ω`.
-pub fn orientation_error_jacobian(r_des: &Matrix3<f64>, r_ee: &Matrix3<f64>, j: &SMatrix<f64, 6, 6>) -> SMatrix<f64, 3, 6> {
+pub fn orientation_error_jacobian(
+    r_des: &Matrix3<f64>,
+    r_ee: &Matrix3<f64>,
+    j: &SMatrix<f64, 6, 6>,
+) -> SMatrix<f64, 3, 6> {
     let d = r_des * r_ee.transpose();
     let m = (Matrix3::identity() * d.trace() - d.transpose()) * -0.5;
     m * j.fixed_view::<3, 6>(3, 0)

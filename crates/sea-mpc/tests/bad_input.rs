@@ -1,4 +1,5 @@
 //! Bad input is a typed error, never a panic.
+#![allow(clippy::needless_range_loop)]
 use nalgebra::DVector;
 use proptest::prelude::*;
 use sea_mpc::{Data, Model, SeaMpcError, dynamics};
@@ -32,8 +33,14 @@ fn negative_mass_and_loops_and_garbage() {
     let looped = r#"<robot name="l"><link name="a"/><link name="b"/>
 <joint name="j1" type="fixed"><parent link="a"/><child link="b"/></joint>
 <joint name="j2" type="fixed"><parent link="b"/><child link="a"/></joint></robot>"#;
-    assert!(matches!(Model::from_urdf_str(looped), Err(SeaMpcError::UrdfStructure(_))));
-    assert!(matches!(Model::from_urdf_str("<robot"), Err(SeaMpcError::UrdfParse(_))));
+    assert!(matches!(
+        Model::from_urdf_str(looped),
+        Err(SeaMpcError::UrdfStructure(_))
+    ));
+    assert!(matches!(
+        Model::from_urdf_str("<robot"),
+        Err(SeaMpcError::UrdfParse(_))
+    ));
 }
 
 #[test]
@@ -42,9 +49,18 @@ fn nan_state_is_error() {
     let mut d = Data::new(&m);
     let q = DVector::from_vec(vec![f64::NAN]);
     let z = DVector::zeros(1);
-    assert!(matches!(dynamics::rnea(&m, &mut d, &q, &z, &z), Err(SeaMpcError::NonFinite { what: "q", index: 0 })));
+    assert!(matches!(
+        dynamics::rnea(&m, &mut d, &q, &z, &z),
+        Err(SeaMpcError::NonFinite {
+            what: "q",
+            index: 0
+        })
+    ));
     let q2 = DVector::zeros(2);
-    assert!(matches!(dynamics::crba(&m, &mut d, &q2), Err(SeaMpcError::Dimension { .. })));
+    assert!(matches!(
+        dynamics::crba(&m, &mut d, &q2),
+        Err(SeaMpcError::Dimension { .. })
+    ));
 }
 
 proptest! {

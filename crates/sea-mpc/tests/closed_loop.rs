@@ -1,6 +1,9 @@
 //! Closed-loop smoke tests: each controller tracks a 4 cm move on the simulated SEA arm.
-use nalgebra::{DMatrix, DVector, Matrix3, Vector3, Vector6};
-use sea_mpc::controller::{Controller, IdConfig, InverseDynamics, JointPd, MpcTauController, MpcVmController};
+#![allow(clippy::needless_range_loop)]
+use nalgebra::{DVector, Matrix3, Vector3, Vector6};
+use sea_mpc::controller::{
+    Controller, IdConfig, InverseDynamics, JointPd, MpcTauController, MpcVmController,
+};
 use sea_mpc::mpc::{MpcConfig, MpcKind};
 use sea_mpc::sea::{PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference};
@@ -17,24 +20,47 @@ impl TaskReference for Move {
     fn at(&self, t: f64) -> TaskRef {
         let s = (t / self.t_move).clamp(0.0, 1.0);
         let sh = s * s * (3.0 - 2.0 * s);
-        let dsh = if (0.0..1.0).contains(&s) { 6.0 * s * (1.0 - s) / self.t_move } else { 0.0 };
+        let dsh = if (0.0..1.0).contains(&s) {
+            6.0 * s * (1.0 - s) / self.t_move
+        } else {
+            0.0
+        };
         let v = self.d * dsh;
-        TaskRef { position: self.p0 + self.d * sh, rotation: self.r0, twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0), accel: Vector6::zeros() }
+        TaskRef {
+            position: self.p0 + self.d * sh,
+            rotation: self.r0,
+            twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
+            accel: Vector6::zeros(),
+        }
     }
 }
 
 fn setup() -> (Model, SeaParams, DVector<f64>, Move) {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
     let model = Model::from_urdf_file(p).unwrap();
     let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
     let mut d = Data::new(&model);
     dynamics::forward_kinematics(&model, &mut d, &q0).unwrap();
     let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").unwrap());
-    let mv = Move { p0: pl.trans, r0: pl.rot, d: Vector3::new(0.04, 0.0, -0.03), t_move: 0.5 };
+    let mv = Move {
+        p0: pl.trans,
+        r0: pl.rot,
+        d: Vector3::new(0.04, 0.0, -0.03),
+        t_move: 0.5,
+    };
     (model, SeaParams::default(), q0, mv)
 }
 
-fn run(ctrl: &mut dyn Controller, model: &Model, sea: &SeaParams, q0: &DVector<f64>, r: &Move, rate: f64, t_end: f64) -> f64 {
+fn run(
+    ctrl: &mut dyn Controller,
+    model: &Model,
+    sea: &SeaParams,
+    q0: &DVector<f64>,
+    r: &Move,
+    rate: f64,
+    t_end: f64,
+) -> f64 {
     let st = PlantState::at_rest(model, sea, q0).unwrap();
     let mut plant = SeaPlant::new(model.clone(), sea.clone(), st, 1e-3).unwrap();
     let mut d = Data::new(model);
@@ -51,14 +77,19 @@ fn run(ctrl: &mut dyn Controller, model: &Model, sea: &SeaParams, q0: &DVector<f
             worst_late = worst_late.max((p - r.at(t).position).norm());
         }
     }
-    let _ = DMatrix::<f64>::zeros(1, 1);
     worst_late
 }
 
 #[test]
 fn mpc_vm_tracks_a_move() {
     let (model, sea, q0, mv) = setup();
-    let mut c = MpcVmController::new(model.clone(), sea.clone(), MpcConfig::new(MpcKind::MotorVelocity), 1.0 / 250.0).unwrap();
+    let mut c = MpcVmController::new(
+        model.clone(),
+        sea.clone(),
+        MpcConfig::new(MpcKind::MotorVelocity),
+        1.0 / 250.0,
+    )
+    .unwrap();
     let e = run(&mut c, &model, &sea, &q0, &mv, 250.0, 1.2);
     eprintln!("MPC v_m late error {e:.4} m");
     assert!(e < 0.01, "MPC v_m final error {e} m");
@@ -67,7 +98,14 @@ fn mpc_vm_tracks_a_move() {
 #[test]
 fn mpc_tau_tracks_a_move() {
     let (model, sea, q0, mv) = setup();
-    let mut c = MpcTauController::new(model.clone(), sea.clone(), MpcConfig::new(MpcKind::Torque), JointPd::default(), 1.0 / 250.0).unwrap();
+    let mut c = MpcTauController::new(
+        model.clone(),
+        sea.clone(),
+        MpcConfig::new(MpcKind::Torque),
+        JointPd::default(),
+        1.0 / 250.0,
+    )
+    .unwrap();
     let e = run(&mut c, &model, &sea, &q0, &mv, 250.0, 1.2);
     eprintln!("MPC tau late error {e:.4} m");
     assert!(e < 0.01, "MPC tau final error {e} m");

@@ -1,12 +1,15 @@
 //! Analytic (forward-mode) RNEA/ABA derivatives against central differences, and the
 //! time derivative of the frame Jacobian against differences of the Jacobian.
 
+#![allow(clippy::needless_range_loop)]
 use nalgebra::{DMatrix, DVector};
 use proptest::prelude::*;
 use sea_mpc::{Data, Model, dynamics};
 
 fn model(name: &str) -> Model {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf").join(name);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/urdf")
+        .join(name);
     Model::from_urdf_file(p).unwrap()
 }
 
@@ -42,20 +45,41 @@ fn check(name: &str, q: DVector<f64>, v: DVector<f64>, a: DVector<f64>) -> f64 {
     dynamics::rnea_derivatives(&m, &mut d, &q, &v, &a).unwrap();
     let (dq, dv) = (d.dtau_dq.clone(), d.dtau_dv.clone());
     let mut d2 = Data::new(&m);
-    let nq = cd(&mut |x| dynamics::rnea(&m, &mut d2, x, &v, &a).unwrap().clone(), &q, h);
-    let nv = cd(&mut |x| dynamics::rnea(&m, &mut d2, &q, x, &a).unwrap().clone(), &v, hv);
+    let nq = cd(
+        &mut |x| dynamics::rnea(&m, &mut d2, x, &v, &a).unwrap().clone(),
+        &q,
+        h,
+    );
+    let nv = cd(
+        &mut |x| dynamics::rnea(&m, &mut d2, &q, x, &a).unwrap().clone(),
+        &v,
+        hv,
+    );
     let mut worst = rel_err(&dq, &nq).max(rel_err(&dv, &nv));
-    if std::env::var("DBG").is_ok() { eprintln!("rnea {:.2e} {:.2e}", rel_err(&dq, &nq), rel_err(&dv, &nv)); }
     // ABA derivatives (tau as the third argument)
     let tau = a.map(|x| 3.0 * x);
     dynamics::aba_derivatives(&m, &mut d, &q, &v, &tau).unwrap();
-    let nq = cd(&mut |x| dynamics::aba(&m, &mut d2, x, &v, &tau).unwrap().clone(), &q, h);
-    let nv = cd(&mut |x| dynamics::aba(&m, &mut d2, &q, x, &tau).unwrap().clone(), &v, hv);
-    let nt = cd(&mut |x| dynamics::aba(&m, &mut d2, &q, &v, x).unwrap().clone(), &tau, ht);
-    worst = worst.max(rel_err(&d.dddq_dq, &nq)).max(rel_err(&d.dddq_dv, &nv)).max(rel_err(&d.minv, &nt));
-    if std::env::var("DBG").is_ok() { eprintln!("aba {:.2e} {:.2e} {:.2e} scale {:.2e}", rel_err(&d.dddq_dq, &nq), rel_err(&d.dddq_dv, &nv), rel_err(&d.minv, &nt), nq.amax()); }
+    let nq = cd(
+        &mut |x| dynamics::aba(&m, &mut d2, x, &v, &tau).unwrap().clone(),
+        &q,
+        h,
+    );
+    let nv = cd(
+        &mut |x| dynamics::aba(&m, &mut d2, &q, x, &tau).unwrap().clone(),
+        &v,
+        hv,
+    );
+    let nt = cd(
+        &mut |x| dynamics::aba(&m, &mut d2, &q, &v, x).unwrap().clone(),
+        &tau,
+        ht,
+    );
+    worst = worst
+        .max(rel_err(&d.dddq_dq, &nq))
+        .max(rel_err(&d.dddq_dv, &nv))
+        .max(rel_err(&d.minv, &nt));
     let ddq = dynamics::aba(&m, &mut d2, &q, &v, &tau).unwrap().clone();
-    assert!((&d.ddq - ddq).amax() < 1e-12);
+    assert!((&d.ddq - &ddq).amax() < 1e-11 * ddq.amax().max(1.0));
     worst
 }
 

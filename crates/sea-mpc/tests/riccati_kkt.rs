@@ -1,4 +1,5 @@
 //! The Riccati solve equals a dense KKT solve of the same LQ problem.
+#![allow(clippy::needless_range_loop)]
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -54,19 +55,22 @@ fn dense_solve(p: &LqProblem<NX, NU>) -> (Vec<DVector<f64>>, Vec<DVector<f64>>) 
         h.view_mut((xi(k), xi(k)), (NX, NX)).copy_from(&st.q);
         h.view_mut((ui(k), ui(k)), (NU, NU)).copy_from(&st.r);
         h.view_mut((ui(k), xi(k)), (NU, NX)).copy_from(&st.s);
-        h.view_mut((xi(k), ui(k)), (NX, NU)).copy_from(&st.s.transpose());
+        h.view_mut((xi(k), ui(k)), (NX, NU))
+            .copy_from(&st.s.transpose());
         g.rows_mut(xi(k), NX).copy_from(&st.qv);
         g.rows_mut(ui(k), NU).copy_from(&st.rv);
         // x_{k+1} - A x_k - B u_k = c_k
         let row = (k + 1) * NX;
-        c.view_mut((row, xi(k + 1)), (NX, NX)).copy_from(&SMatrix::<f64, NX, NX>::identity());
+        c.view_mut((row, xi(k + 1)), (NX, NX))
+            .copy_from(&SMatrix::<f64, NX, NX>::identity());
         c.view_mut((row, xi(k)), (NX, NX)).copy_from(&(-st.a));
         c.view_mut((row, ui(k)), (NX, NU)).copy_from(&(-st.b));
         d.rows_mut(row, NX).copy_from(&st.c);
     }
     h.view_mut((xi(n), xi(n)), (NX, NX)).copy_from(&p.qf);
     g.rows_mut(xi(n), NX).copy_from(&p.qf_v);
-    c.view_mut((0, 0), (NX, NX)).copy_from(&SMatrix::<f64, NX, NX>::identity());
+    c.view_mut((0, 0), (NX, NX))
+        .copy_from(&SMatrix::<f64, NX, NX>::identity());
     d.rows_mut(0, NX).copy_from(&p.dx0);
     let mut kkt = DMatrix::zeros(nz + nc, nz + nc);
     kkt.view_mut((0, 0), (nz, nz)).copy_from(&h);

@@ -1,4 +1,5 @@
 //! SEA plant: side-car TOML, energy conservation without damping/friction, holding torque.
+#![allow(clippy::needless_range_loop)]
 use nalgebra::DVector;
 use proptest::prelude::*;
 use sea_mpc::Model;
@@ -28,16 +29,24 @@ fn gravity_preloaded_rest_state_stays_at_rest() {
     let q = DVector::from_vec(vec![0.2, 0.6, 0.9, -0.4, 0.3, 0.1]);
     let s = PlantState::at_rest(&model, &p, &q).unwrap();
     let mut plant = SeaPlant::new(model, p, s, 1e-3).unwrap();
-    plant.step(&ActuatorCommand::MotorVelocity(DVector::zeros(6)), 0.5).unwrap();
-    assert!((&plant.state.q - &q).amax() < 1e-9, "{}", (&plant.state.q - &q).amax());
+    plant
+        .step(&ActuatorCommand::MotorVelocity(DVector::zeros(6)), 0.5)
+        .unwrap();
+    assert!(
+        (&plant.state.q - &q).amax() < 1e-9,
+        "{}",
+        (&plant.state.q - &q).amax()
+    );
 }
 
 fn conservative_plant(q: Vec<f64>, defl: Vec<f64>, v: Vec<f64>) -> SeaPlant {
     let model = Model::from_urdf_file(fixtures().join("sea_arm.urdf")).unwrap();
-    let mut p = SeaParams::default();
-    p.joint_damping = vec![0.0; 6];
-    p.joint_friction = vec![0.0; 6];
-    p.max_torque = vec![1e9; 6];
+    let p = SeaParams {
+        joint_damping: vec![0.0; 6],
+        joint_friction: vec![0.0; 6],
+        max_torque: vec![1e9; 6],
+        ..Default::default()
+    };
     let q = DVector::from_vec(q);
     let s = PlantState {
         q_g: &q + DVector::from_vec(defl),
@@ -77,7 +86,9 @@ fn damping_dissipates_and_nan_command_is_error() {
     s.v = DVector::from_element(6, 0.5);
     let mut plant = SeaPlant::new(model, p, s, 1e-3).unwrap();
     let e0 = plant.energy().unwrap();
-    plant.step(&ActuatorCommand::MotorVelocity(DVector::zeros(6)), 0.3).unwrap();
+    plant
+        .step(&ActuatorCommand::MotorVelocity(DVector::zeros(6)), 0.3)
+        .unwrap();
     assert!(plant.energy().unwrap() < e0);
     let bad = DVector::from_element(6, f64::NAN);
     assert!(plant.step(&ActuatorCommand::Torque(bad), 0.01).is_err());

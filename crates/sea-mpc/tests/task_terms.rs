@@ -1,11 +1,13 @@
 //! Cost-term derivatives (eqs. 3.5–3.8) against central differences.
+#![allow(clippy::needless_range_loop)]
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 use sea_mpc::task::{ee_terms, orientation_error, orientation_error_jacobian};
 use sea_mpc::{Data, Model};
 
 #[test]
 fn twist_and_orientation_derivatives() {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
     let m = Model::from_urdf_file(p).unwrap();
     let mut d = Data::new(&m);
     let fid = m.frame_id("ee").unwrap();
@@ -27,9 +29,14 @@ fn twist_and_orientation_derivatives() {
         let tm = ee_terms(&m, &mut d, fid, &qm, &v, &mut jac).unwrap();
         let num = (tp.twist - tm.twist) / (2.0 * h);
         worst_tw = worst_tw.max((num - t0.dtwist_dq.column(k)).amax());
-        let ne: Vector3<f64> = (orientation_error(&r_des, &tp.rotation) - orientation_error(&r_des, &tm.rotation)) / (2.0 * h);
+        let ne: Vector3<f64> = (orientation_error(&r_des, &tp.rotation)
+            - orientation_error(&r_des, &tm.rotation))
+            / (2.0 * h);
         worst_eo = worst_eo.max((ne - deo.column(k)).amax());
     }
     assert!(worst_tw < 1e-8, "twist derivative error {worst_tw:.3e}");
-    assert!(worst_eo < 1e-8, "orientation error derivative error {worst_eo:.3e}");
+    assert!(
+        worst_eo < 1e-8,
+        "orientation error derivative error {worst_eo:.3e}"
+    );
 }

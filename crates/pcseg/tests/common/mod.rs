@@ -192,7 +192,8 @@ impl Scene {
         let mut tries = 0;
         while stones.len() < n_stones && tries < 10_000 {
             tries += 1;
-            let mut s = Stone::random(&mut rng, rng.random_range(0.5..1.0));
+            let vol = rng.random_range(0.5..1.0);
+            let mut s = Stone::random(&mut rng, vol);
             let (r, a) = (rng.random_range(4.0..9.0), rng.random_range(-0.9..0.9f64));
             let (x, y) = (r * a.cos(), r * a.sin());
             let rad = s.r0 * s.scale.max() * 1.1;
@@ -339,4 +340,52 @@ pub fn random_offset(rng: &mut ChaCha8Rng, max_t: f64, max_yaw: f64) -> Isometry
         Translation3::new(r * a.cos(), r * a.sin(), rng.random_range(-0.5..0.5)),
         UnitQuaternion::from_euler_angles(0.0, 0.0, rng.random_range(-max_yaw..max_yaw)),
     )
+}
+
+/// Simple point-to-point ICP used as the `Align` adapter in tests/examples
+/// (icp-slam owns the real ICP; pcseg only declares the port).
+pub struct TestIcp {
+    pub iterations: usize,
+    pub max_distance: f64,
+    pub min_distance: f64,
+}
+
+impl Default for TestIcp {
+    fn default() -> Self {
+        TestIcp { iterations: 30, max_distance: 0.3, min_distance: 0.05 }
+    }
+}
+
+impl pcseg::registration::Align for TestIcp {
+    fn align(&self, source: &[Point3<f64>], target: &[Point3<f64>], initial: &Isometry3<f64>) -> pcseg::registration::AlignResult {
+        let tree = pcseg::KdTree::new(target);
+        let mut t = *initial;
+        let mut converged = false;
+        for it in 0..self.iterations {
+            // shrink the correspondence gate from max to min distance
+            let f = it as f64 / (self.iterations.max(2) - 1) as f64;
+            let gate = self.max_distance * (1.0 - f) + self.min_distance * f;
+            let mut a = Vec::new();
+            let mut b = Vec::new();
+            for p in source {
+                let q = t * p;
+                if let Some((j, d2)) = tree.nearest(&q) {
+                    if d2 <= gate * gate {
+                        a.push(q);
+                        b.push(target[j]);
+                    }
+                }
+            }
+            let Some(dt) = pcseg::features::kabsch(&a, &b) else { break };
+            t = dt * t;
+            if dt.translation.vector.norm() < 1e-6 && dt.rotation.angle() < 1e-7 && f >= 1.0 - 1e-9 {
+                converged = true;
+                break;
+            }
+            if it + 1 == self.iterations {
+                converged = dt.translation.vector.norm() < 1e-3;
+            }
+        }
+        pcseg::registration::AlignResult { transform: t, converged }
+    }
 }

@@ -1,0 +1,248 @@
+//! End-to-end planner tests on synthetic scenes.
+
+use grasp2jaw::object::{box_mesh, sphere_mesh};
+use grasp2jaw::synthetic::{cluttered_site, min_z, stone_mesh};
+use grasp2jaw::*;
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+fn ground() -> Plane {
+    Plane::new(Vector3::z(), Point3::origin()).unwrap()
+}
+
+fn params(n: usize) -> PlannerParams {
+    PlannerParams {
+        num_samples: n,
+        cloud: CloudParams {
+            voxel_size: 0.05,
+            ..CloudParams::default()
+        },
+        ..PlannerParams::default()
+    }
+}
+
+fn site<'a>(
+    map: &'a [Point3<f64>],
+    models: &'a [Vec<Point3<f64>>],
+    pose: Isometry3<f64>,
+) -> SiteInputs<'a> {
+    SiteInputs {
+        map,
+        models,
+        ground: Some(ground()),
+        t_map_object: pose,
+    }
+}
+
+fn check_feasible(g: &Gripper, obj: &ObjectModel, req: &PlanRequest<'_>, plan: &GraspPlan, p: &PlannerParams) {
+    let place = build_planning_cloud(obj, &req.place, g.max_aperture(), &p.cloud).unwrap();
+    let pick_pts = grasp2jaw::plan::pick_site_points(obj, &req.pick, g.max_aperture(), &p.cloud).unwrap();
+    let pick_grid = PointGrid::new(&pick_pts, 0.2);
+    let target_grid = PointGrid::new(&place.target_points, 0.2);
+    for gr in &plan.grasps {
+        assert!(!pose_collides(g, &place.env_points, &gr.t_map_tcp_place, gr.opening_angle));
+        assert!(!pose_collides(g, &place.target_points, &gr.t_map_tcp_place, gr.opening_angle));
+        assert!(!pose_collides(g, &pick_pts, &gr.t_map_tcp_pick, gr.opening_angle));
+        assert!(stroke_is_free(g, &pick_grid, &gr.t_map_tcp_pick, gr.opening_angle, gr.travel));
+        for c in &gr.contacts_place {
+            assert!(target_grid.any_within(&c.point, 2.0 * p.cloud.voxel_size), "contact off target");
+        }
+        let w = grasp2jaw::force_closure::primitive_wrenches(
+            &gr.contacts_place,
+            &place.centroid,
+            obj.char_length(),
+            &FrictionModel {
+                mu: g.params().friction,
+                torsional_length: g.params().torsional_friction_length,
+                cone_edges: p.cone_edges,
+            },
+        )
+        .unwrap();
+        assert!(grasp2jaw::force_closure::force_closure_lp(&w).unwrap().force_closure);
+    }
+}
+
+#[test]
+fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
+    let g = Gripper::heap();
+    let (v, f) = sphere_mesh(0.5, 16);
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let pick = Isometry3::translation(0.0, 0.0, 0.5);
+    let place = Isometry3::translation(5.0, 0.0, 0.5);
+    let map: Vec<Point3<f64>> = Vec::new();
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&map, &[], pick),
+        place: site(&map, &[], place),
+    };
+    let p = params(300);
+    let plan = plan_grasps(&g, &p, &req).unwrap();
+    assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
+    assert!(plan.grasps.len() >= 5);
+    // Open ground: the placement direction points down.
+    assert!(plan.placement_direction.z < -0.9, "{:?}", plan.placement_direction);
+    // Best grasp: approach roughly from above, jaws near the equator.
+    let b = &plan.grasps[0];
+    assert!(b.costs.align < 0.8, "{:?}", b.costs);
+    assert!(b.epsilon > 0.0);
+    // Ranks and stages are consistent.
+    for w in plan.grasps.windows(2) {
+        assert!(w[0].stage >= w[1].stage);
+        assert_eq!(w[0].rank + 1, w[1].rank);
+    }
+    check_feasible(&g, &obj, &req, &plan, &p);
+}
+
+#[test]
+fn box_in_clutter_is_feasible_at_pick_and_place() {
+    let g = Gripper::heap();
+    let (v, f) = box_mesh(Vector3::new(0.45, 0.3, 0.25));
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let pick = Isometry3::translation(0.0, 0.0, 0.25);
+    let place = Isometry3::from_parts(
+        nalgebra::Translation3::new(6.0, 1.0, 0.25),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.7),
+    );
+    let s_pick = cluttered_site(Point3::new(0.0, 0.0, 0.0), 1.8, 0.55, 4, 0.8, 0.5, 0.05, 1);
+    let s_place = cluttered_site(Point3::new(6.0, 1.0, 0.0), 1.8, 0.55, 4, 0.8, 0.5, 0.05, 2);
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&s_pick.map, &s_pick.models, pick),
+        place: site(&s_place.map, &s_place.models, place),
+    };
+    let p = params(300);
+    let plan = plan_grasps(&g, &p, &req).unwrap();
+    assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
+    check_feasible(&g, &obj, &req, &plan, &p);
+}
+
+#[test]
+fn object_larger_than_aperture_has_no_grasp() {
+    let g = Gripper::small_arm(); // 10 cm aperture
+    let (v, f) = sphere_mesh(0.2, 10); // 40 cm ball
+    let obj = ObjectModel::new(v, f, 0.03, 3).unwrap();
+    let map: Vec<Point3<f64>> = Vec::new();
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&map, &[], Isometry3::translation(0.0, 0.0, 0.2)),
+        place: site(&map, &[], Isometry3::translation(1.0, 0.0, 0.2)),
+    };
+    let mut p = PlannerParams::small_arm();
+    p.num_samples = 100;
+    p.cloud.voxel_size = 0.02;
+    let plan = plan_grasps(&g, &p, &req).unwrap();
+    assert!(plan.grasps.is_empty());
+    // The jaws can close on shallow caps of the ball, but no such pinch is
+    // force closure (edge contacts use the ball's own normals).
+    assert!(
+        matches!(
+            plan.no_grasp,
+            Some(NoGraspReason::NoneForceClosure | NoGraspReason::NoHypotheses)
+        ),
+        "{:?}",
+        plan.stats
+    );
+}
+
+/// A dense fence of points around the object at distance `gap` (m).
+fn fence(center: Point3<f64>, gap: f64, height: f64, step: f64) -> Vec<Point3<f64>> {
+    let mut out = Vec::new();
+    let n = (2.0 * gap / step).ceil() as i64;
+    let nz = (height / step).ceil() as i64;
+    for k in 0..=nz {
+        let z = k as f64 * step;
+        for i in 0..=n {
+            let a = -gap + i as f64 * step;
+            for (x, y) in [(a, -gap), (a, gap), (-gap, a), (gap, a)] {
+                out.push(Point3::new(center.x + x, center.y + y, z));
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn tight_place_gives_all_collide_at_place_and_tight_pick_all_collide_at_pick() {
+    let g = Gripper::heap();
+    let (v, f) = stone_mesh(0.8, 7);
+    let dz = -min_z(&v);
+    let obj = ObjectModel::new(v.clone(), f.clone(), 0.05, 3).unwrap();
+    let pose = |x: f64| Isometry3::translation(x, 0.0, dz);
+    let open: Vec<Point3<f64>> = Vec::new();
+    let tight_pts = |x: f64| fence(Point3::new(x, 0.0, 0.0), 0.5, 1.6, 0.05);
+    let p = params(200);
+
+    // Tight at the place, open at the pick.
+    let fence_place = vec![tight_pts(5.0)];
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&open, &[], pose(0.0)),
+        place: site(&open, &fence_place, pose(5.0)),
+    };
+    let plan = plan_grasps(&g, &p, &req).unwrap();
+    assert_eq!(plan.no_grasp, Some(NoGraspReason::AllCollideAtPlace), "{:?}", plan.stats);
+
+    // Open at the place, tight at the pick.
+    let fence_pick = vec![tight_pts(0.0)];
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&open, &fence_pick, pose(0.0)),
+        place: site(&open, &[], pose(5.0)),
+    };
+    let plan = plan_grasps(&g, &p, &req).unwrap();
+    assert_eq!(plan.no_grasp, Some(NoGraspReason::AllCollideAtPick), "{:?}", plan.stats);
+    assert!(plan.stats.force_closure > 0);
+}
+
+#[test]
+fn bad_inputs_are_errors() {
+    let g = Gripper::heap();
+    let (v, f) = sphere_mesh(0.5, 12);
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let map: Vec<Point3<f64>> = Vec::new();
+    let mut bad = Isometry3::translation(0.0, 0.0, 0.5);
+    bad.rotation = UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(2.0, 0.0, 0.0, 0.0));
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&map, &[], bad),
+        place: site(&map, &[], Isometry3::identity()),
+    };
+    let e = plan_grasps(&g, &params(10), &req).unwrap_err();
+    assert!(matches!(e, GraspError::InvalidPose { .. }), "{e}");
+    let nan_map = vec![Point3::new(f64::NAN, 0.0, 0.0)];
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&map, &[], Isometry3::identity()),
+        place: site(&nan_map, &[], Isometry3::identity()),
+    };
+    assert!(plan_grasps(&g, &params(10), &req).is_err());
+    let mut p = params(10);
+    p.opening_fractions = vec![1.5];
+    assert!(p.validate().is_err());
+    let mut gp = Gripper::heap().params().clone();
+    gp.jaw_length = f64::NAN;
+    assert!(Gripper::new(gp).is_err());
+    let mut gp = Gripper::heap().params().clone();
+    gp.max_opening_angle = 2.0;
+    assert!(Gripper::new(gp).is_err());
+}
+
+#[test]
+fn gripper_geometry_is_consistent() {
+    for g in [Gripper::heap(), Gripper::small_arm()] {
+        let th = g.params().max_opening_angle;
+        let a = g.max_aperture();
+        assert!((g.opening_angle_for_aperture(a) - th).abs() < 1e-12);
+        assert!(g.aperture(g.min_opening_angle()).abs() < 1e-12);
+        // Jaw tips: inner-face tip point lies on the jaw boundary, just
+        // inside the closing region's edge.
+        let left = g.jaw(Jaw::Left, th);
+        let tip = Point3::new(g.tip_x(th), a / 2.0, 0.0);
+        let inside_tip = tip + Vector3::new(0.0, 1e-6, 0.0) + Vector3::new(1e-6, 0.0, 0.0);
+        assert!(left.contains(&inside_tip));
+        assert!(!left.contains(&Point3::new(g.tip_x(th), 0.0, 0.0)));
+        // The TCP itself is free.
+        assert!(g.bodies(th).iter().all(|b| !b.contains(&Point3::origin())));
+    }
+    assert!((Gripper::heap().max_aperture() - 1.8).abs() < 1e-12);
+    assert!((Gripper::small_arm().max_aperture() - 0.10).abs() < 1e-12);
+}

@@ -1,0 +1,314 @@
+//! Segment-based global registration of an external (source) map into the LiDAR
+//! (target) map (§4.3.4), with refinement through an ICP port ([`Align`]).
+
+use crate::error::{PcError, Result, check_cloud};
+use crate::features::{GcParams, IssParams, geometric_consistency, iss_keypoints, match_descriptors, shot};
+use crate::filters::voxel_grid;
+use crate::kdtree::KdTree;
+use crate::normals::{NormalParams, Neighbourhood, Orientation, estimate_normals_with_tree};
+use crate::segment::{SegmentParams, Segmentation, segment};
+use nalgebra::{Isometry3, Point3};
+
+/// Result of an [`Align`] refinement.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AlignResult {
+    /// Refined pose of the source in the target frame (replaces the initial guess).
+    pub transform: Isometry3<f64>,
+    /// Whether the aligner reports convergence.
+    pub converged: bool,
+}
+
+/// The ICP port: whoever owns ICP (icp-slam) supplies an adapter.
+pub trait Align {
+    /// Refines `initial` (maps `source` into the frame of `target`).
+    fn align(&self, source: &[Point3<f64>], target: &[Point3<f64>], initial: &Isometry3<f64>) -> AlignResult;
+}
+
+/// Parameters of [`register`]; defaults from Table 4.3.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RegistrationParams {
+    /// Voxel resolution r_voxel applied to the source (m): 0.03.
+    pub voxel: f64,
+    /// Segmentation of both maps.
+    pub segment: SegmentParams,
+    /// ISS keypoints (salient radius 0.06 m).
+    pub iss: IssParams,
+    /// SHOT support radius r_SHOT (m): 0.10.
+    pub shot_radius: f64,
+    /// Neighbours for normal estimation.
+    pub normal_k: usize,
+    /// Max squared SHOT distance for a match.
+    pub max_descriptor_distance2: f32,
+    /// Geometric consistency grouping (b = 10).
+    pub gc: GcParams,
+    /// Max distance between matched centroids d_match (m): 1.0.
+    pub d_match: f64,
+    /// Minimum matched centroids for a hypothesis.
+    pub min_centroid_matches: usize,
+    /// ICP RMSE gate d*_ICP (m): 0.03.
+    pub d_icp: f64,
+    /// Correspondence distance used for the RMSE on matched segments (m).
+    pub rmse_max_distance: f64,
+    /// Minimum fraction of matched-segment source points with a target point within
+    /// `rmse_max_distance` after refinement.
+    pub min_overlap: f64,
+}
+
+impl Default for RegistrationParams {
+    fn default() -> Self {
+        Self {
+            voxel: 0.03,
+            segment: SegmentParams::default(),
+            iss: IssParams::default(),
+            shot_radius: 0.10,
+            normal_k: 10,
+            max_descriptor_distance2: 0.25,
+            gc: GcParams::default(),
+            d_match: 1.0,
+            min_centroid_matches: 3,
+            d_icp: 0.03,
+            rmse_max_distance: 0.10,
+            min_overlap: 0.3,
+        }
+    }
+}
+
+/// Why a registration was not accepted.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RegistrationStatus {
+    /// Accepted: RMSE below d*_ICP.
+    Success,
+    /// Too few segments or keypoints in one of the maps.
+    NotEnoughFeatures,
+    /// No transform hypothesis matched enough centroids.
+    NoConsistentHypothesis,
+    /// The refined alignment failed the RMSE/overlap gate.
+    RmseGateFailed,
+}
+
+/// Timings of the stages (ms).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct RegistrationTimings {
+    /// Voxel filter + segmentation of both maps.
+    pub segmentation: f64,
+    /// Normals and ISS keypoints.
+    pub keypoints: f64,
+    /// SHOT descriptors.
+    pub description: f64,
+    /// Descriptor matching.
+    pub matching: f64,
+    /// Grouping + centroid verification.
+    pub verification: f64,
+    /// ICP refinement and RMSE.
+    pub refinement: f64,
+}
+
+/// Output of [`register`].
+#[derive(Debug, Clone)]
+pub struct Registration {
+    /// Outcome; the transform is only meaningful on `Success`.
+    pub status: RegistrationStatus,
+    /// T_MS: maps source points into the target (map) frame.
+    pub transform: Isometry3<f64>,
+    /// The coarse transform from geometric verification.
+    pub coarse: Isometry3<f64>,
+    /// RMSE on matched segments after refinement (m).
+    pub rmse: f64,
+    /// Fraction of matched-segment source points with a correspondence.
+    pub overlap: f64,
+    /// Matched (source segment, target segment) ids.
+    pub matched_segments: Vec<(usize, usize)>,
+    /// Segmentation of the (voxelised) source map.
+    pub source_segments: Segmentation,
+    /// The voxelised source points the segmentation refers to.
+    pub source_points: Vec<Point3<f64>>,
+    /// Segmentation of the target map.
+    pub target_segments: Segmentation,
+    /// Keypoint counts (source, target) and correspondences.
+    pub counts: (usize, usize, usize),
+    /// Stage timings.
+    pub timings: RegistrationTimings,
+}
+
+struct Side {
+    pts: Vec<Point3<f64>>,
+    seg_of: Vec<usize>,
+    kp: Vec<usize>,
+    desc: Vec<Option<Vec<f32>>>,
+}
+
+fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> Result<Side> {
+    let mut pts = Vec::new();
+    let mut seg_of = Vec::new();
+    for (s, sg) in seg.segments.iter().enumerate() {
+        for &i in &sg.indices {
+            pts.push(all[i]);
+            seg_of.push(s);
+        }
+    }
+    if pts.len() < 10 {
+        return Ok(Side { pts, seg_of, kp: vec![], desc: vec![] });
+    }
+    let tree = KdTree::new(&pts);
+    let kp = iss_keypoints(&pts, &tree, &p.iss)?;
+    let _ = Neighbourhood::Knn(p.normal_k);
+    Ok(Side { pts, seg_of, kp, desc: vec![] }).map(|mut s| {
+        let n = estimate_normals_with_tree(
+            &s.pts,
+            &tree,
+            &NormalParams { neighbourhood: Neighbourhood::Knn(p.normal_k), orientation: Orientation::None },
+        );
+        // orient each normal away from its segment centroid (segments are object-like)
+        let mut normals = n.normals;
+        for (i, v) in normals.iter_mut().enumerate() {
+            let c = seg.segments[s.seg_of[i]].centroid;
+            if v.dot(&(s.pts[i] - c)) < 0.0 {
+                *v = -*v;
+            }
+        }
+        s.desc = shot(&s.pts, &normals, &tree, &s.kp, p.shot_radius);
+        s
+    })
+}
+
+/// Registers `source` (external map) into `target` (LiDAR map). Never returns a
+/// transform as successful unless it passed centroid verification and the RMSE gate.
+pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &RegistrationParams, icp: &dyn Align) -> Result<Registration> {
+    check_cloud(source, "registration source")?;
+    check_cloud(target, "registration target")?;
+    let t0 = std::time::Instant::now();
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let (src, _) = voxel_grid(source, p.voxel, 1)?;
+    let sseg = segment(&src, &p.segment)?;
+    let tseg = segment(target, &p.segment)?;
+    let mut tm = RegistrationTimings { segmentation: ms(t0), ..Default::default() };
+    let t1 = std::time::Instant::now();
+    let ss = features(&src, &sseg, p)?;
+    let ts = features(target, &tseg, p)?;
+    tm.keypoints = ms(t1);
+    let mut out = Registration {
+        status: RegistrationStatus::NotEnoughFeatures,
+        transform: Isometry3::identity(),
+        coarse: Isometry3::identity(),
+        rmse: f64::INFINITY,
+        overlap: 0.0,
+        matched_segments: vec![],
+        counts: (ss.kp.len(), ts.kp.len(), 0),
+        source_points: vec![],
+        source_segments: sseg.clone(),
+        target_segments: tseg.clone(),
+        timings: tm,
+    };
+    if sseg.segments.len() < p.min_centroid_matches
+        || tseg.segments.len() < p.min_centroid_matches
+        || ss.kp.len() < p.gc.min_group
+        || ts.kp.len() < p.gc.min_group
+    {
+        out.source_points = src;
+        return Ok(out);
+    }
+    let t2 = std::time::Instant::now();
+    let corr = match_descriptors(&ss.desc, &ts.desc, p.max_descriptor_distance2)?;
+    out.counts.2 = corr.len();
+    out.timings.matching = ms(t2);
+    let t3 = std::time::Instant::now();
+    let skp: Vec<Point3<f64>> = ss.kp.iter().map(|&i| ss.pts[i]).collect();
+    let tkp: Vec<Point3<f64>> = ts.kp.iter().map(|&i| ts.pts[i]).collect();
+    let hyps = geometric_consistency(&skp, &tkp, &corr, &p.gc);
+    let tc: Vec<Point3<f64>> = tseg.segments.iter().map(|s| s.centroid).collect();
+    let ctree = KdTree::new(&tc);
+    let mut best: Option<(usize, f64, Isometry3<f64>, Vec<(usize, usize)>)> = None;
+    for h in &hyps {
+        let mut m = Vec::new();
+        let mut worst: f64 = 0.0;
+        for (si, s) in sseg.segments.iter().enumerate() {
+            if let Some((ti, d2)) = ctree.nearest(&(h.transform * s.centroid))
+                && d2.sqrt() <= p.d_match
+            {
+                m.push((si, ti));
+                worst = worst.max(d2.sqrt());
+            }
+        }
+        let better = match &best {
+            None => true,
+            Some((n, w, _, _)) => m.len() > *n || (m.len() == *n && worst < *w),
+        };
+        if better {
+            best = Some((m.len(), worst, h.transform, m));
+        }
+    }
+    out.timings.verification = ms(t3);
+    let Some((n, _, coarse, matched)) = best.filter(|b| b.0 >= p.min_centroid_matches) else {
+        out.status = RegistrationStatus::NoConsistentHypothesis;
+        out.source_points = src;
+        return Ok(out);
+    };
+    let _ = n;
+    let t4 = std::time::Instant::now();
+    let sm: Vec<Point3<f64>> = matched.iter().flat_map(|&(s, _)| sseg.segments[s].indices.iter().map(|&i| src[i])).collect();
+    let mut tsel: Vec<usize> = matched.iter().map(|m| m.1).collect();
+    tsel.sort_unstable();
+    tsel.dedup();
+    let tmp: Vec<Point3<f64>> = tsel.iter().flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i])).collect();
+    let ar = icp.align(&sm, &tmp, &coarse);
+    let (rmse, overlap) = rmse_overlap(&sm, &tmp, &ar.transform, p.rmse_max_distance);
+    out.timings.refinement = ms(t4);
+    out.coarse = coarse;
+    out.transform = ar.transform;
+    out.rmse = rmse;
+    out.overlap = overlap;
+    out.matched_segments = matched;
+    out.status = if rmse <= p.d_icp && overlap >= p.min_overlap && ar.converged {
+        RegistrationStatus::Success
+    } else {
+        RegistrationStatus::RmseGateFailed
+    };
+    out.source_points = src;
+    Ok(out)
+}
+
+/// RMSE of nearest-neighbour distances (≤ `max_d`) from transformed `source` to
+/// `target`, and the fraction of source points that have such a neighbour.
+pub fn rmse_overlap(source: &[Point3<f64>], target: &[Point3<f64>], t: &Isometry3<f64>, max_d: f64) -> (f64, f64) {
+    if source.is_empty() || target.is_empty() {
+        return (f64::INFINITY, 0.0);
+    }
+    let tree = KdTree::new(target);
+    let (mut s, mut n) = (0.0, 0usize);
+    for p in source {
+        if let Some((_, d2)) = tree.nearest(&(t * p))
+            && d2 <= max_d * max_d
+        {
+            s += d2;
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return (f64::INFINITY, 0.0);
+    }
+    ((s / n as f64).sqrt(), n as f64 / source.len() as f64)
+}
+
+/// Merges matched segments after a successful registration (§4.3.4 step 6): each
+/// target segment's points plus the transformed points of its matched source
+/// segments, downsampled with a voxel grid of `voxel`.
+pub fn merge_matched_segments(reg: &Registration, target: &[Point3<f64>], voxel: f64) -> Result<Vec<(usize, Vec<Point3<f64>>)>> {
+    if reg.status != RegistrationStatus::Success {
+        return Err(PcError::InvalidParam("cannot merge segments of an unsuccessful registration".into()));
+    }
+    let mut tsel: Vec<usize> = reg.matched_segments.iter().map(|m| m.1).collect();
+    tsel.sort_unstable();
+    tsel.dedup();
+    let mut out = Vec::new();
+    for t in tsel {
+        let mut pts: Vec<Point3<f64>> = reg.target_segments.segments[t].indices.iter().map(|&i| target[i]).collect();
+        for &(s, tt) in &reg.matched_segments {
+            if tt == t {
+                pts.extend(reg.source_segments.segments[s].indices.iter().map(|&i| reg.transform * reg.source_points[i]));
+            }
+        }
+        let (v, _) = voxel_grid(&pts, voxel, 1)?;
+        out.push((t, v));
+    }
+    Ok(out)
+}

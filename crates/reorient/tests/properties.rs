@@ -1,0 +1,119 @@
+//! Property tests: settled + supported intermediate poses, middle-plane geometry and the
+//! mirror symmetry of reorientation grasps.
+
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+use proptest::prelude::*;
+use reorient::*;
+
+fn unit(v: [f64; 3]) -> Option<Unit<Vector3<f64>>> {
+    let v = Vector3::from(v);
+    (v.norm() > 0.2).then(|| Unit::new_normalize(v))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
+
+    /// Any returned intermediate pose settled (energy and speeds below the thresholds),
+    /// touches the flat ground, has its centre of mass over the support polygon and stays
+    /// put when simulated again.
+    #[test]
+    fn intermediate_pose_is_settled_and_supported(
+        seed in 0u64..1000,
+        dir in prop::array::uniform3(-1.0f64..1.0),
+        sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
+        accept in 0u8..3,
+    ) {
+        let Some(a) = unit(dir) else { return Ok(()); };
+        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a)
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+        let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
+        let g = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 };
+        // a port that accepts only some resting faces, so perturbations are exercised
+        let port = move |_: &ObjectModel, t: &Isometry3<f64>, _: &Grasp| {
+            let up = t.rotation.inverse() * Vector3::z();
+            if accept == 0 || (up.x + up.y * 0.5 > 0.0) == (accept == 1) {
+                Verdict::Feasible
+            } else {
+                Verdict::Collides
+            }
+        };
+        let cfg = IntermediateConfig { seed, max_attempts: 8, max_perturbation: 2.0, ..Default::default() };
+        let out = find_intermediate_pose(&m, &Ground::default(), &g, &port, None, &cfg).unwrap();
+        if let Some(pose) = out.t_world_object {
+            let at = out.attempts[out.chosen.unwrap()];
+            prop_assert!(at.settled);
+            prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
+            let sup = support_on_flat(&m, &pose, 0.0, cfg.settle.support_tolerance);
+            prop_assert!(sup.is_supported(cfg.settle.support_tolerance), "{:?}", sup);
+            prop_assert_eq!(port(&m, &pose, &g), Verdict::Feasible);
+            // stays put
+            let again = settle(&m, &Ground::default(), &pose, &cfg.settle).unwrap();
+            prop_assert!(again.settled);
+            prop_assert!(again.t_world_object.rotation.angle_to(&pose.rotation) < 0.02);
+            prop_assert!((again.t_world_object.translation.vector - pose.translation.vector).norm() < 0.02);
+        } else {
+            prop_assert!(out.failure.is_some());
+            prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
+        }
+    }
+
+    /// Points on the middle plane are equidistant from both ground planes, and the plane's
+    /// reflection maps one ground normal onto the other.
+    #[test]
+    fn middle_plane_bisects(
+        na in prop::array::uniform3(-1.0f64..1.0),
+        nb in prop::array::uniform3(-1.0f64..1.0),
+        ca in -1.0f64..1.0, cb in -1.0f64..1.0,
+        p in prop::array::uniform3(-3.0f64..3.0),
+    ) {
+        let (Some(na), Some(nb)) = (unit(na), unit(nb)) else { return Ok(()); };
+        prop_assume!(na.dot(&nb) < 0.999);
+        let a = Plane { normal: na, offset: ca };
+        let b = Plane { normal: nb, offset: cb };
+        let m = middle_plane(&a, &b).unwrap();
+        let p = Point3::from(p);
+        let q = p - m.plane.normal.into_inner() * m.plane.signed_distance(&p);
+        prop_assert!((a.signed_distance(&q) - b.signed_distance(&q)).abs() < 1e-9);
+        let n = m.plane.normal.into_inner();
+        let refl = na.into_inner() - n * 2.0 * n.dot(&na);
+        prop_assert!((refl - nb.into_inner()).norm() < 1e-9);
+        prop_assert!((m.flip_angle - na.dot(&nb).clamp(-1.0, 1.0).acos()).abs() < 1e-12);
+        if let Some(u) = m.towards_corner {
+            prop_assert!(u.dot(&n).abs() < 1e-9);
+            prop_assert!(u.dot(&na) < 0.0 && u.dot(&nb) < 0.0);
+        }
+    }
+
+    /// A reorientation grasp on a box keeps the same clearance to the initial ground as to
+    /// the (offset) intermediate ground: the gripper is mirror-symmetric about its jaw plane.
+    #[test]
+    fn reorientation_grasp_is_mirror_symmetric(
+        hx in 0.3f64..0.6, hy in 0.25f64..0.45, hz in 0.2f64..0.4,
+        face in 0usize..5, yaw in -3.0f64..3.0,
+    ) {
+        let (v, t) = synthetic::cuboid(Vector3::new(hx, hy, hz));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let t0 = Isometry3::new(Vector3::new(0.0, 0.0, hz), Vector3::z() * yaw);
+        // intermediate: resting on another face
+        let axes = [Vector3::x() * std::f64::consts::FRAC_PI_2, -Vector3::x() * std::f64::consts::FRAC_PI_2,
+                    Vector3::y() * std::f64::consts::FRAC_PI_2, -Vector3::y() * std::f64::consts::FRAC_PI_2,
+                    Vector3::x() * std::f64::consts::PI];
+        let r1 = Isometry3::new(Vector3::zeros(), axes[face]);
+        let t1 = Translation3::new(0.0, 0.0, -m.lowest_height(&r1)) * r1;
+        let g = GripperGeometry::heap_like();
+        let out = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default()).unwrap();
+        prop_assert!(out.failure.is_none() == !out.candidates.is_empty());
+        for c in &out.candidates {
+            let pa = Plane::horizontal(0.0).transformed(&t0.inverse());
+            let mut pb = Plane::horizontal(0.0).transformed(&t1.inverse());
+            pb.offset -= c.drop_offset;
+            let (ca, oa) = gripper_clearance(&g, c.grasp.opening, &c.grasp.t_object_tcp, &m, &[pa]);
+            let (cb, _) = gripper_clearance(&g, c.grasp.opening, &c.grasp.t_object_tcp, &m, &[pb]);
+            prop_assert!((ca - cb).abs() < 1e-6, "{} vs {}", ca, cb);
+            prop_assert!(ca >= 0.0);
+            prop_assert!(oa.is_some(), "jaws must not penetrate the object");
+        }
+    }
+}

@@ -1,0 +1,120 @@
+//! One MPC-v_m real-time iteration (18 states, 50 nodes over 0.5 s) and one MPC-τ iteration
+//! on sea_arm.urdf, plus one LQ Riccati solve of the same size.
+#![allow(clippy::needless_range_loop)]
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::{DVector, Matrix3, SVector, Vector3, Vector6};
+use sea_mpc::lq;
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcTau, MpcVm};
+use sea_mpc::sea::{PlantState, SeaParams};
+use sea_mpc::task::{TaskRef, TaskReference};
+use sea_mpc::{Data, Model, dynamics};
+use std::hint::black_box;
+
+struct Circle {
+    c: Vector3<f64>,
+    r: Matrix3<f64>,
+}
+
+impl TaskReference for Circle {
+    fn at(&self, t: f64) -> TaskRef {
+        let w = 2.0;
+        let (s, c) = (w * t).sin_cos();
+        let p = self.c + Vector3::new(0.05 * s, 0.05 * (1.0 - c), 0.0);
+        let v = Vector3::new(0.05 * w * c, 0.05 * w * s, 0.0);
+        TaskRef {
+            position: p,
+            rotation: self.r,
+            twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
+            accel: Vector6::zeros(),
+        }
+    }
+}
+
+fn bench(c: &mut Criterion) {
+    let p =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
+    let model = Model::from_urdf_file(p).expect("fixture");
+    let sea = SeaParams::default();
+    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
+    let mut d = Data::new(&model);
+    dynamics::forward_kinematics(&model, &mut d, &q0).expect("fk");
+    let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").expect("ee"));
+    let reference = Circle {
+        c: pl.trans,
+        r: pl.rot,
+    };
+    let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
+
+    let mut vm = MpcVm::new(
+        model.clone(),
+        sea.clone(),
+        MpcKind::MotorVelocity,
+        MpcConfig::new(MpcKind::MotorVelocity),
+    )
+    .expect("mpc");
+    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
+        0..6 => st.q[i],
+        6..12 => 0.0,
+        _ => st.q_g[i - 12],
+    });
+    let mut t = 0.0;
+    for _ in 0..20 {
+        vm.update(t, &x, &reference).expect("warm-up");
+        t += 0.004;
+    }
+    println!(
+        "MPC v_m: {} nodes, node dt {} s, horizon {} s",
+        vm.nodes(),
+        vm.node_dt(),
+        vm.nodes() as f64 * vm.node_dt()
+    );
+    c.bench_function("mpc_vm/rti_18x6_50nodes_0.5s", |b| {
+        b.iter(|| {
+            t += 0.004;
+            black_box(vm.update(t, black_box(&x), &reference).expect("rti").u0[0])
+        })
+    });
+
+    let mut tau = MpcTau::new(
+        model.clone(),
+        sea.clone(),
+        MpcKind::Torque,
+        MpcConfig::new(MpcKind::Torque),
+    )
+    .expect("mpc");
+    let x12 = SVector::<f64, 12>::from_fn(|i, _| if i < 6 { st.q[i] } else { 0.0 });
+    let mut t2 = 0.0;
+    for _ in 0..20 {
+        tau.update(t2, &x12, &reference).expect("warm-up");
+        t2 += 0.004;
+    }
+    c.bench_function("mpc_tau/rti_12x6_50nodes_0.5s", |b| {
+        b.iter(|| {
+            t2 += 0.004;
+            black_box(tau.update(t2, black_box(&x12), &reference).expect("rti").u0[0])
+        })
+    });
+
+    // the LQ solve alone, 18 x 6, 50 stages
+    let prob = lq::LqProblem::<18, 6> {
+        stages: (0..50)
+            .map(|k| lq::LqStage {
+                a: nalgebra::SMatrix::identity() * 0.99
+                    + nalgebra::SMatrix::from_fn(|i, j| 1e-3 * ((i * 7 + j * 3 + k) % 11) as f64),
+                b: nalgebra::SMatrix::from_fn(|i, j| 1e-2 * ((i + 2 * j) % 5) as f64),
+                q: nalgebra::SMatrix::identity(),
+                r: nalgebra::SMatrix::identity() * 1e-3,
+                ..Default::default()
+            })
+            .collect(),
+        qf: nalgebra::SMatrix::identity(),
+        qf_v: SVector::zeros(),
+        dx0: SVector::from_element(0.1),
+    };
+    c.bench_function("lq/riccati_18x6_50", |b| {
+        b.iter(|| black_box(lq::solve(black_box(&prob), None).expect("lq").du[0][0]))
+    });
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
