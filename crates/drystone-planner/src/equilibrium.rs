@@ -249,11 +249,7 @@ fn max_load_factor(
 /// # Example
 /// ```
 /// use drystone_planner::equilibrium::*;
-/// use nalgebra::{Isometry3, Point3, Vector3};
-use rapier3d_f64::prelude::RigidBodyType;
-
-use crate::mesh::{MassProperties, StoneMesh};
-use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
+/// use nalgebra::{Point3, Vector3};
 /// // A 1 m cube resting on the ground on its four bottom corners.
 /// let blocks = [Block { mass: 100.0, com: Point3::new(0.0, 0.0, 0.5) }];
 /// let contacts: Vec<Contact> = [(-0.5, -0.5), (0.5, -0.5), (0.5, 0.5), (-0.5, 0.5)]

@@ -60,8 +60,13 @@ impl Plane {
 /// [`CloudParams::validate`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CloudParams {
-    /// Voxel edge of the down-sampling grid, m (dissertation map: 3 cm).
+    /// Voxel edge of the down-sampling grid, m (the dissertation's map uses
+    /// 3 cm; 5 cm here is this crate's choice for the 1.8 m HEAP gripper,
+    /// whose 8 cm jaw plates cannot pass between points that far apart).
     pub voxel_size: f64,
+    /// Voxel edge for the target object's own points (finer, so that 2000
+    /// samples fit on a 1 m stone), m.
+    pub target_voxel_size: f64,
     /// Crop box edge as a multiple of the gripper's maximum aperture (2).
     pub crop_factor: f64,
     /// Fill map holes with points on the ground plane, if one is given.
@@ -77,7 +82,8 @@ pub struct CloudParams {
 impl Default for CloudParams {
     fn default() -> Self {
         Self {
-            voxel_size: 0.03,
+            voxel_size: 0.05,
+            target_voxel_size: 0.025,
             crop_factor: 2.0,
             ground_fill: true,
             placement_rays: 500,
@@ -94,6 +100,7 @@ impl CloudParams {
     /// A non-positive size, fewer than 8 rays.
     pub fn validate(&self) -> Result<()> {
         positive("voxel_size", self.voxel_size)?;
+        positive("target_voxel_size", self.target_voxel_size)?;
         positive("crop_factor", self.crop_factor)?;
         positive("ray_radius", self.ray_radius)?;
         if self.placement_rays < 8 {
@@ -267,7 +274,7 @@ pub(crate) fn build_cloud_inner(
     let tp: Vec<Point3<f64>> = object.points().iter().map(|p| t * p).collect();
     let tn: Vec<Vector3<f64>> = object.normals().iter().map(|n| t.rotation * n).collect();
     let (target_points, target_normals) = {
-        let (p, n) = voxelize(&tp, &tn, v, |a, b| a + b);
+        let (p, n) = voxelize(&tp, &tn, params.target_voxel_size, |a, b| a + b);
         let n: Vec<_> = n
             .into_iter()
             .map(|x| x.try_normalize(1e-12).unwrap_or(Vector3::z()))

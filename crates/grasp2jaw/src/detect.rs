@@ -135,41 +135,46 @@ fn close_jaw(
     let pv = g.pivot(jaw);
     let s = jaw.sign();
     let hw = p.jaw_width / 2.0;
-    let lmin = g.min_opening_angle();
-    let mut best = f64::NEG_INFINITY;
-    let polar = |q: &Point3<f64>| -> Option<(f64, f64)> {
-        let qx = q.x - shift;
+    // For points in front of the pivot (a = -dx > 0) the jaw angle that
+    // reaches them is φ = atan(b / a) with b = ±dy: compare tan φ instead.
+    let tan_hi = (theta + 1e-9).tan();
+    let tan_lo = g.min_opening_angle().tan();
+    let l2 = p.jaw_length * p.jaw_length;
+    let ab = |q: &Point3<f64>| -> Option<(f64, f64)> {
         if q.z.abs() > hw {
             return None;
         }
-        let dx = qx - pv.x;
-        let dy = s * (q.y - pv.y);
-        let r = (dx * dx + dy * dy).sqrt();
-        if r > p.jaw_length || r < 1e-9 {
-            return None;
-        }
-        let phi = dy.atan2(-dx);
-        (phi <= theta + 1e-9 && phi >= lmin).then_some((phi, r))
+        let a = pv.x - (q.x - shift);
+        let b = s * (q.y - pv.y);
+        (a > 1e-12 && a * a + b * b <= l2).then_some((a, b))
     };
+    let mut best_tan = f64::NEG_INFINITY;
     for (q, _) in pts {
-        if let Some((phi, _)) = polar(q)
-            && phi > best
-        {
-            best = phi;
+        if let Some((a, b)) = ab(q) {
+            let t = b / a;
+            if t <= tan_hi && t >= tan_lo && t > best_tan {
+                best_tan = t;
+            }
         }
     }
-    if !best.is_finite() {
+    if !best_tan.is_finite() {
         return None;
     }
+    let best = best_tan.atan();
+    let (sb, cb) = best.sin_cos();
     let mut sum = Vector3::zeros();
     let mut n = 0usize;
     let mut clean = true;
     let mut at_tip = false;
     let mut normal_sum = Vector3::zeros();
     for (q, id) in pts {
-        if let Some((phi, r)) = polar(q)
-            && (best - phi) * r <= tol
-        {
+        if let Some((a, b)) = ab(q) {
+            // Distance behind the jaw face at its contact angle.
+            let d = a * sb - b * cb;
+            if d < -1e-12 || d > tol || b / a < tan_lo {
+                continue;
+            }
+            let r = (a * a + b * b).sqrt();
             sum += Vector3::new(q.x - shift, q.y, q.z);
             n += 1;
             if *id < n_target {
@@ -179,6 +184,9 @@ fn close_jaw(
             }
             at_tip |= r > p.jaw_length - edge_tol || r < edge_tol || q.z.abs() > hw - edge_tol;
         }
+    }
+    if n == 0 {
+        return None;
     }
     Some(JawContact {
         point: Point3::from(sum / n as f64),
@@ -221,21 +229,10 @@ pub(crate) fn try_orientation(
     let (wlo, whi) = world_aabb(r, p, &lo, &hi);
     buf.clear();
     let rt = r.transpose();
-    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
-        let qc = rt * (c - p);
-        if (0..3).any(|k| qc[k] < lo[k] - hd || qc[k] > hi[k] + hd) {
-            return;
-        }
-        for (w, &id) in pts.iter().zip(ids) {
-            let q = rt * (w - p);
-            if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
-                buf.push((Point3::from(q), id));
-            }
-        }
-    });
 
-    // One pass over the points for all openings; an opening dies as soon as
-    // some point stops the stroke before the required depth.
+    // Gather and sweep in one pass over the points for all openings; an
+    // opening dies as soon as some point stops the stroke before the
+    // required depth, and the pass stops when all are dead.
     const MAXO: usize = 8;
     let no = openings.len().min(MAXO);
     let mut s0 = [0.0; MAXO];
@@ -253,30 +250,49 @@ pub(crate) fn try_orientation(
     }
     let mut n_alive = no;
     let mut env_blocked = false;
-    for (q, id) in buf.iter() {
-        for k in 0..no {
-            if !alive[k] {
+    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
+        let qc = rt * (c - p);
+        if (0..3).any(|k| qc[k] < lo[k] - hd || qc[k] > hi[k] + hd) {
+            return true;
+        }
+        for (w, &id) in pts.iter().zip(ids) {
+            let q = rt * (w - p);
+            if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
-            let qs = Point3::new(q.x - s0[k], q.y, q.z);
-            for b in &bodies[k] {
-                if let Some(t) = b.entry_along_x(&qs)
-                    && t < entry[k]
-                {
-                    entry[k] = t;
-                    entry_target[k] = *id < n_target;
-                    if t < need {
-                        alive[k] = false;
-                        n_alive -= 1;
-                        env_blocked |= *id >= n_target;
-                        break;
+            buf.push((Point3::from(q), id));
+            for k in 0..no {
+                if !alive[k] {
+                    continue;
+                }
+                let qs = Point3::new(q.x - s0[k], q.y, q.z);
+                for b in &bodies[k] {
+                    if let Some(t) = b.entry_along_x(&qs)
+                        && t < entry[k]
+                    {
+                        entry[k] = t;
+                        entry_target[k] = id < n_target;
+                        if t < need {
+                            alive[k] = false;
+                            n_alive -= 1;
+                            env_blocked |= id >= n_target;
+                            break;
+                        }
                     }
                 }
             }
+            if n_alive == 0 {
+                return false;
+            }
         }
-        if n_alive == 0 {
-            break;
-        }
+        true
+    });
+    if n_alive == 0 {
+        return Err(if env_blocked {
+            Reject::Environment
+        } else {
+            Reject::NoEnclosure
+        });
     }
 
     let mut best: Option<Hypothesis> = None;

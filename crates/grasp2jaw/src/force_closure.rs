@@ -299,6 +299,34 @@ pub fn is_antipodal(c1: &Contact, c2: &Contact, mu: f64) -> bool {
     c1.normal.dot(&u) > cos_cone && c2.normal.dot(&(-u)) > cos_cone
 }
 
+/// Whether direction `u` lies strictly inside the friction pyramid of a
+/// contact with normal `n` (the same pyramid [`primitive_wrenches`] builds).
+pub fn inside_pyramid(n: &Vector3<f64>, u: &Vector3<f64>, mu: f64, edges: usize) -> bool {
+    let (t1, t2) = orthonormal_pair(n);
+    let e = |k: usize| {
+        let a = std::f64::consts::TAU * (k % edges) as f64 / edges as f64;
+        n + mu * (a.cos() * t1 + a.sin() * t2)
+    };
+    (0..edges).all(|k| e(k).cross(&e(k + 1)).dot(u) > 1e-12)
+}
+
+/// Exact force-closure test for **two** soft-finger contacts with the
+/// linearized pyramids of [`primitive_wrenches`]: force closure iff
+/// `ℓ_t > 0` and the segment between the contacts lies strictly inside both
+/// pyramids (Nguyen's two-finger condition; the squeeze along the segment is
+/// then an interior point of both contact cones). Agrees with
+/// [`force_closure_lp`] (property-tested); used as the fast path.
+pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) -> bool {
+    if !(model.torsional_length > 0.0) || model.cone_edges < 3 {
+        return false;
+    }
+    let Some(u) = (c[1].point - c[0].point).try_normalize(1e-12) else {
+        return false;
+    };
+    inside_pyramid(&c[0].normal, &u, model.mu, model.cone_edges)
+        && inside_pyramid(&c[1].normal, &(-u), model.mu, model.cone_edges)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -425,6 +453,38 @@ mod tests {
         assert!(!is_antipodal(&c[0], &c[1], 0.5));
         let w = primitive_wrenches(&c, &Point3::origin(), 0.3, &model(0.5, 0.05)).unwrap();
         assert!(!force_closure_lp(&w).unwrap().force_closure);
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 300, ..Default::default() })]
+        #[test]
+        fn analytic_two_contact_test_agrees_with_lp(
+            p in proptest::array::uniform6(-1.0f64..1.0),
+            n in proptest::array::uniform6(-1.0f64..1.0),
+            mu in 0.1f64..1.0,
+            lt in 0.0f64..0.1,
+        ) {
+            let a = Vector3::new(n[0], n[1], n[2]);
+            let b = Vector3::new(n[3], n[4], n[5]);
+            proptest::prop_assume!(a.norm() > 0.1 && b.norm() > 0.1);
+            let c0 = Point3::new(p[0], p[1], p[2]);
+            let c1 = Point3::new(p[3], p[4], p[5]);
+            proptest::prop_assume!((c1 - c0).norm() > 0.1);
+            // Bias half of the cases towards near-antipodal configurations.
+            let u = (c1 - c0).normalize();
+            let (na, nb) = if p[0] > 0.0 {
+                ((u + a * 0.4).normalize(), (-u + b * 0.4).normalize())
+            } else {
+                (a.normalize(), b.normalize())
+            };
+            let c = [Contact { point: c0, normal: na }, Contact { point: c1, normal: nb }];
+            let m = model(mu, lt);
+            let w = primitive_wrenches(&c, &Point3::origin(), 1.0, &m).unwrap();
+            let lp = force_closure_lp(&w).unwrap();
+            // Skip numerically borderline cases (tiny LP margin).
+            proptest::prop_assume!(lp.margin.abs() > 1e-6 || !lp.solved);
+            proptest::prop_assert_eq!(two_soft_contacts_force_closure(&c, &m), lp.force_closure, "{:?}", lp);
+        }
     }
 
     #[test]

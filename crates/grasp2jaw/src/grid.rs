@@ -118,12 +118,12 @@ impl PointGrid {
     }
 
     /// Calls `f(cell_center, cell_half_diagonal, points, ids)` for every
-    /// non-empty cell overlapping the box `[lo, hi]`.
+    /// non-empty cell overlapping the box `[lo, hi]`, until `f` returns false.
     pub fn for_each_cell_in_box(
         &self,
         lo: &Point3<f64>,
         hi: &Point3<f64>,
-        mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]),
+        mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]) -> bool,
     ) {
         if self.points.is_empty() {
             return;
@@ -151,7 +151,9 @@ impl PointGrid {
                         self.origin.y + (j as f64 + 0.5) * self.cell,
                         self.origin.z + (k as f64 + 0.5) * self.cell,
                     );
-                    f(&c, half_diag, &self.points[a..b], &self.ids[a..b]);
+                    if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
+                        return;
+                    }
                 }
             }
         }

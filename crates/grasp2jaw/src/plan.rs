@@ -6,6 +6,7 @@ use crate::detect::{Hypothesis, Reject, SweepSettings, local_frame, stroke_is_fr
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
     Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, primitive_wrenches,
+    two_soft_contacts_force_closure,
 };
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
@@ -55,9 +56,11 @@ pub struct PlannerParams {
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
     pub parallel: bool,
-    /// Compute the Ferrari–Canny ε for every feasible grasp.
+    /// Compute the Ferrari–Canny ε (on the `epsilon_top` best ranks).
     pub compute_epsilon: bool,
-    /// ... but only for the best this many ranks (ε costs ~1 ms per grasp).
+    /// The Clarabel LP and ε run on the best this many ranks (the LP costs
+    /// ~0.2 ms, ε ~1 ms per grasp); the others carry the analytic test only
+    /// (`lp_margin` NaN, `epsilon` 0).
     pub epsilon_top: usize,
     /// Seed of the sample selection.
     pub seed: u64,
@@ -102,9 +105,10 @@ impl PlannerParams {
             clearance: 0.001,
             min_depth: 0.005,
             patch_tolerance: 0.002,
-            grid_cell: 0.015,
+            grid_cell: 0.15,
             cloud: CloudParams {
                 voxel_size: 0.003,
+                target_voxel_size: 0.002,
                 ray_radius: 0.005,
                 ..CloudParams::default()
             },
@@ -231,7 +235,7 @@ pub struct RankedGrasp {
     pub costs: GraspCosts,
     /// Ferrari–Canny ε (0 if not computed).
     pub epsilon: f64,
-    /// Force-closure LP margin.
+    /// Force-closure LP margin (NaN if the LP was not run on this rank).
     pub lp_margin: f64,
 }
 
@@ -248,7 +252,7 @@ pub struct PlanStats {
     pub blocked_at_place: usize,
     /// Hypotheses passing the antipodal pre-filter.
     pub antipodal: usize,
-    /// Hypotheses passing the LP force-closure test.
+    /// Hypotheses passing the force-closure test.
     pub force_closure: usize,
     /// Force-closure hypotheses collision-free at the pick.
     pub free_at_pick: usize,
@@ -267,11 +271,11 @@ pub struct StageTimings {
     pub cloud: f64,
     /// Sampling and detection of hypotheses.
     pub sampling: f64,
-    /// Antipodal filter and LP.
+    /// Antipodal pre-filter and the exact two-contact test.
     pub force_closure: f64,
     /// Collision at the pick.
     pub collision: f64,
-    /// Costs, cascade, ε.
+    /// Costs, cascade, LP and ε on the top ranks.
     pub ranking: f64,
     /// Everything.
     pub total: f64,
@@ -506,17 +510,11 @@ pub fn plan_grasps(
         .filter(|h| is_antipodal(&h.contacts[0], &h.contacts[1], gp.friction))
         .collect();
     stats.antipodal = anti.len();
-    let fc: Vec<Result<Option<(&Hypothesis, f64)>>> = map_par(params.parallel, &anti, |h| {
-        let w = primitive_wrenches(&h.contacts, &centroid, lc, &model)?;
-        let t = force_closure_lp(&w)?;
-        Ok(t.force_closure.then_some((*h, t.margin)))
-    });
-    let mut fc_ok = Vec::new();
-    for r in fc {
-        if let Some(x) = r? {
-            fc_ok.push(x);
-        }
-    }
+    let fc_ok: Vec<(&Hypothesis, f64)> = anti
+        .iter()
+        .filter(|h| two_soft_contacts_force_closure(&h.contacts, &model))
+        .map(|h| (*h, f64::NAN))
+        .collect();
     stats.force_closure = fc_ok.len();
     timings.force_closure = t2.elapsed().as_secs_f64();
     if fc_ok.is_empty() {
@@ -601,14 +599,33 @@ pub fn plan_grasps(
     for (i, g) in ranked.iter_mut().enumerate() {
         g.rank = i;
     }
-    if params.compute_epsilon {
-        let top = params.epsilon_top.min(ranked.len());
-        let eps: Vec<Result<f64>> = map_par(params.parallel, &ranked[..top], |g| {
-            epsilon_quality(&primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?)
-        });
-        for (g, e) in ranked.iter_mut().zip(eps) {
-            g.epsilon = e?;
-        }
+    // Clarabel LP (and ε) on the best ranks: confirms the analytic test and
+    // gives the margin; a disagreement drops the grasp.
+    let top = params.epsilon_top.min(ranked.len());
+    let checks: Vec<Result<(bool, f64, f64)>> = map_par(params.parallel, &ranked[..top], |g| {
+        let w = primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?;
+        let t = force_closure_lp(&w)?;
+        let eps = if params.compute_epsilon && t.force_closure {
+            epsilon_quality(&w)?
+        } else {
+            0.0
+        };
+        Ok((t.force_closure, t.margin, eps))
+    });
+    let mut drop = vec![false; ranked.len()];
+    for (i, c) in checks.into_iter().enumerate() {
+        let (ok, margin, eps) = c?;
+        ranked[i].lp_margin = margin;
+        ranked[i].epsilon = eps;
+        drop[i] = !ok;
+    }
+    let mut i = 0;
+    ranked.retain(|_| {
+        i += 1;
+        !drop[i - 1]
+    });
+    for (i, g) in ranked.iter_mut().enumerate() {
+        g.rank = i;
     }
     timings.ranking = t4.elapsed().as_secs_f64();
     Ok(finish(ranked, None, stats, timings))

@@ -22,6 +22,8 @@
 //! # Ok::<(), heap_model::HeapError>(())
 //! ```
 #![warn(missing_docs)]
+// The 7 arm joints are indexed in parallel arrays (limits, signs, coordinates, names).
+#![allow(clippy::needless_range_loop)]
 
 pub mod arm;
 pub mod cylinder;

@@ -9,9 +9,11 @@
 //!    (elongated, flat) and exponent `p` (2 = ellipsoid, larger = blockier);
 //! 2. low-frequency 3-D noise: a seeded sum of random plane waves in two octaves, evaluated
 //!    on the base surface;
-//! 3. Gaussian dents (concavities) and Gaussian tips (bumps) in angle around random axes;
+//! 3. Gaussian tips (bumps) in angle around random axes;
 //! 4. fracture planes: the ray is clipped at a random plane, which leaves an exactly flat
-//!    face.
+//!    face;
+//! 5. Gaussian dents (concavities) in angle around random axes, which may also hollow a
+//!    fracture face.
 //!
 //! The mesh is then rounded to `f32` (what the PLY stores), translated so that the origin is
 //! the centre of mass and scaled to the target mass at the given density; the mass
@@ -78,10 +80,10 @@ impl Default for StoneParams {
             elongation: [0.5, 1.0],
             flatness: [0.45, 1.0],
             squareness: [2.0, 3.5],
-            noise_amplitude: 0.06,
-            dents: [1, 3],
-            dent_depth: [0.12, 0.28],
-            dent_width_rad: [0.25, 0.45],
+            noise_amplitude: 0.08,
+            dents: [2, 5],
+            dent_depth: [0.22, 0.42],
+            dent_width_rad: [0.22, 0.4],
             tips: [0, 2],
             tip_height: [0.12, 0.3],
             tip_width_rad: [0.18, 0.3],
@@ -283,9 +285,6 @@ impl Shape {
             .map(|(k, a, ph)| a * (k.dot(&x) + ph).sin())
             .sum();
         let mut f = 1.0 + noise;
-        for d in &self.dents {
-            f *= 1.0 - d.amount * d.weight(u);
-        }
         for t in &self.tips {
             f *= 1.0 + t.amount * t.weight(u);
         }
@@ -300,7 +299,12 @@ impl Shape {
                 r = r.min(d / c);
             }
         }
-        r
+        // Dents come last so that they can also hollow a fracture face.
+        let mut f = 1.0;
+        for d in &self.dents {
+            f *= 1.0 - d.amount * d.weight(u);
+        }
+        r * f.max(0.3)
     }
 }
 

@@ -20,7 +20,11 @@ pub struct ClusterParams {
 
 impl Default for ClusterParams {
     fn default() -> Self {
-        Self { tolerance: 0.10, min_points: 50, max_points: usize::MAX }
+        Self {
+            tolerance: 0.10,
+            min_points: 50,
+            max_points: usize::MAX,
+        }
     }
 }
 
@@ -68,11 +72,19 @@ pub fn conditional_euclidean_clustering(
     }
     check_cloud(points, "clustering input")?;
     if !(p.tolerance > 0.0 && p.tolerance.is_finite()) || p.min_points > p.max_points {
-        return Err(PcError::InvalidParam(format!("cluster parameters invalid: {p:?}")));
+        return Err(PcError::InvalidParam(format!(
+            "cluster parameters invalid: {p:?}"
+        )));
     }
     let tol = p.tolerance;
     let t2 = tol * tol;
-    let key = |q: &Point3<f64>| ((q.x / tol).floor() as i64, (q.y / tol).floor() as i64, (q.z / tol).floor() as i64);
+    let key = |q: &Point3<f64>| {
+        (
+            (q.x / tol).floor() as i64,
+            (q.y / tol).floor() as i64,
+            (q.z / tol).floor() as i64,
+        )
+    };
     let mut order: Vec<u32> = (0..points.len() as u32).collect();
     let keys: Vec<(i64, i64, i64)> = points.iter().map(key).collect();
     order.sort_unstable_by_key(|&i| keys[i as usize]);
@@ -129,20 +141,34 @@ pub fn conditional_euclidean_clustering(
             out.rejected.extend(g);
         }
     }
-    out.clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    out.clusters
+        .sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
     out.rejected.sort_unstable();
     Ok(out)
 }
 
 #[inline]
-fn link(points: &[Point3<f64>], dsu: &mut Dsu, i: u32, j: u32, t2: f64, cond: &mut impl FnMut(usize, usize) -> bool) {
-    if (points[i as usize] - points[j as usize]).norm_squared() <= t2 && dsu.find(i) != dsu.find(j) && cond(i as usize, j as usize) {
+fn link(
+    points: &[Point3<f64>],
+    dsu: &mut Dsu,
+    i: u32,
+    j: u32,
+    t2: f64,
+    cond: &mut impl FnMut(usize, usize) -> bool,
+) {
+    if (points[i as usize] - points[j as usize]).norm_squared() <= t2
+        && dsu.find(i) != dsu.find(j)
+        && cond(i as usize, j as usize)
+    {
         dsu.union(i, j);
     }
 }
 
 /// The normal-alignment condition of §2.3.4: |n_i · n_j| ≥ cos(max_angle).
-pub fn normals_aligned(normals: &[Vector3<f64>], max_angle: f64) -> impl FnMut(usize, usize) -> bool + '_ {
+pub fn normals_aligned(
+    normals: &[Vector3<f64>],
+    max_angle: f64,
+) -> impl FnMut(usize, usize) -> bool + '_ {
     let c = max_angle.cos();
     move |i, j| normals[i].dot(&normals[j]).abs() >= c
 }
@@ -155,11 +181,27 @@ mod tests {
     fn two_blobs_two_clusters() {
         let mut pts = Vec::new();
         for i in 0..100 {
-            pts.push(Point3::new((i % 10) as f64 * 0.02, (i / 10) as f64 * 0.02, 0.0));
-            pts.push(Point3::new(1.0 + (i % 10) as f64 * 0.02, (i / 10) as f64 * 0.02, 0.0));
+            pts.push(Point3::new(
+                (i % 10) as f64 * 0.02,
+                (i / 10) as f64 * 0.02,
+                0.0,
+            ));
+            pts.push(Point3::new(
+                1.0 + (i % 10) as f64 * 0.02,
+                (i / 10) as f64 * 0.02,
+                0.0,
+            ));
         }
         pts.push(Point3::new(5.0, 5.0, 5.0));
-        let c = euclidean_clustering(&pts, &ClusterParams { tolerance: 0.05, min_points: 10, max_points: 1000 }).unwrap();
+        let c = euclidean_clustering(
+            &pts,
+            &ClusterParams {
+                tolerance: 0.05,
+                min_points: 10,
+                max_points: 1000,
+            },
+        )
+        .unwrap();
         assert_eq!(c.clusters.len(), 2);
         assert_eq!(c.clusters[0].len(), 100);
         assert_eq!(c.rejected, vec![200]);
@@ -178,7 +220,11 @@ mod tests {
                 nrm.push(Vector3::x());
             }
         }
-        let p = ClusterParams { tolerance: 0.05, min_points: 10, max_points: 10_000 };
+        let p = ClusterParams {
+            tolerance: 0.05,
+            min_points: 10,
+            max_points: 10_000,
+        };
         assert_eq!(euclidean_clustering(&pts, &p).unwrap().clusters.len(), 1);
         let c = conditional_euclidean_clustering(&pts, &p, normals_aligned(&nrm, 0.3)).unwrap();
         assert_eq!(c.clusters.len(), 2);

@@ -3,11 +3,14 @@
 //! transforms, refinement through the ICP port, acceptance by model inlier ratio.
 
 use crate::error::{PcError, Result, check_cloud};
-use crate::features::{GcParams, IssParams, Correspondence, geometric_consistency, iss_keypoints, match_descriptors, shot};
+use crate::features::{
+    Correspondence, GcParams, IssParams, geometric_consistency, iss_keypoints, match_descriptors,
+    shot,
+};
 use crate::kdtree::KdTree;
-use crate::normals::{NormalParams, Neighbourhood, Orientation, estimate_normals_with_tree};
+use crate::normals::{Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree};
 use crate::registration::Align;
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3};
 
 /// Parameters of [`detect`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,11 +34,19 @@ pub struct DetectionParams {
 impl Default for DetectionParams {
     fn default() -> Self {
         Self {
-            iss: IssParams { salient_radius: 0.012, non_max_radius: 0.008, ..Default::default() },
+            iss: IssParams {
+                salient_radius: 0.012,
+                non_max_radius: 0.008,
+                ..Default::default()
+            },
             descriptor_radius: 0.03,
             normal_k: 10,
             max_descriptor_distance2: 0.25,
-            gc: GcParams { consensus_size: 0.006, min_group: 4, max_transforms: 10 },
+            gc: GcParams {
+                consensus_size: 0.006,
+                min_group: 4,
+                max_transforms: 10,
+            },
             inlier_distance: 0.004,
             min_inlier_ratio: 0.2,
         }
@@ -51,10 +62,21 @@ pub struct ModelFeatures {
     desc: Vec<Option<Vec<f32>>>,
 }
 
-fn describe(points: &[Point3<f64>], p: &DetectionParams, orient: Orientation) -> Result<(Vec<Point3<f64>>, Vec<Option<Vec<f32>>>)> {
+fn describe(
+    points: &[Point3<f64>],
+    p: &DetectionParams,
+    orient: Orientation,
+) -> Result<(Vec<Point3<f64>>, crate::features::Descriptors)> {
     let tree = KdTree::new(points);
     let kp = iss_keypoints(points, &tree, &p.iss)?;
-    let n = estimate_normals_with_tree(points, &tree, &NormalParams { neighbourhood: Neighbourhood::Knn(p.normal_k), orientation: orient });
+    let n = estimate_normals_with_tree(
+        points,
+        &tree,
+        &NormalParams {
+            neighbourhood: Neighbourhood::Knn(p.normal_k),
+            orientation: orient,
+        },
+    );
     let d = shot(points, &n.normals, &tree, &kp, p.descriptor_radius);
     Ok((kp.iter().map(|&i| points[i]).collect(), d))
 }
@@ -64,7 +86,11 @@ impl ModelFeatures {
     pub fn new(points: &[Point3<f64>], p: &DetectionParams) -> Result<Self> {
         check_cloud(points, "detection model")?;
         let (keypoints, desc) = describe(points, p, Orientation::Outward)?;
-        Ok(Self { points: points.to_vec(), keypoints, desc })
+        Ok(Self {
+            points: points.to_vec(),
+            keypoints,
+            desc,
+        })
     }
 }
 
@@ -83,13 +109,22 @@ pub struct Detection {
 
 /// Detects `model` in `scene` whose normals are oriented towards `viewpoint`.
 /// Returns the best refined hypothesis with inlier ratio ≥ the threshold, or `None`.
-pub fn detect(model: &ModelFeatures, scene: &[Point3<f64>], viewpoint: &Point3<f64>, p: &DetectionParams, icp: &dyn Align) -> Result<Option<Detection>> {
+pub fn detect(
+    model: &ModelFeatures,
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    p: &DetectionParams,
+    icp: &dyn Align,
+) -> Result<Option<Detection>> {
     check_cloud(scene, "detection scene")?;
     if !(0.0..=1.0).contains(&p.min_inlier_ratio) || p.inlier_distance <= 0.0 {
-        return Err(PcError::InvalidParam(format!("detection parameters invalid: {p:?}")));
+        return Err(PcError::InvalidParam(format!(
+            "detection parameters invalid: {p:?}"
+        )));
     }
     let (skp, sdesc) = describe(scene, p, Orientation::Viewpoint(*viewpoint))?;
-    let corr: Vec<Correspondence> = match_descriptors(&model.desc, &sdesc, p.max_descriptor_distance2)?;
+    let corr: Vec<Correspondence> =
+        match_descriptors(&model.desc, &sdesc, p.max_descriptor_distance2)?;
     let hyps = geometric_consistency(&model.keypoints, &skp, &corr, &p.gc);
     let tree = KdTree::new(scene);
     let mut best: Option<Detection> = None;
@@ -105,11 +140,19 @@ pub fn detect(model: &ModelFeatures, scene: &[Point3<f64>], viewpoint: &Point3<f
             }
         }
         let ratio = n as f64 / model.points.len() as f64;
-        let rmse = if n > 0 { (s / n as f64).sqrt() } else { f64::INFINITY };
+        let rmse = if n > 0 {
+            (s / n as f64).sqrt()
+        } else {
+            f64::INFINITY
+        };
         if ratio >= p.min_inlier_ratio && best.as_ref().is_none_or(|b| ratio > b.inlier_ratio) {
-            best = Some(Detection { transform: r.transform, inlier_ratio: ratio, rmse, votes: h.group.len() });
+            best = Some(Detection {
+                transform: r.transform,
+                inlier_ratio: ratio,
+                rmse,
+                votes: h.group.len(),
+            });
         }
     }
-    let _ = Vector3::<f64>::zeros();
     Ok(best)
 }

@@ -37,8 +37,14 @@ pub(crate) fn check_cloud(points: &[nalgebra::Point3<f64>], what: &str) -> Resul
     if points.is_empty() {
         return Err(PcError::Empty(format!("{what} has no points")));
     }
-    if let Some(i) = points.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
-        return Err(PcError::NonFinite(format!("{what}: point {i} is {:?}", points[i])));
+    if let Some(i) = points
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(PcError::NonFinite(format!(
+            "{what}: point {i} is {:?}",
+            points[i]
+        )));
     }
     Ok(())
 }

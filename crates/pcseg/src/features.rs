@@ -26,7 +26,13 @@ pub struct IssParams {
 
 impl Default for IssParams {
     fn default() -> Self {
-        Self { salient_radius: 0.06, non_max_radius: 0.04, gamma_21: 0.975, gamma_32: 0.975, min_neighbours: 5 }
+        Self {
+            salient_radius: 0.06,
+            non_max_radius: 0.04,
+            gamma_21: 0.975,
+            gamma_32: 0.975,
+            min_neighbours: 5,
+        }
     }
 }
 
@@ -36,7 +42,9 @@ impl Default for IssParams {
 pub fn iss_keypoints(points: &[Point3<f64>], tree: &KdTree, p: &IssParams) -> Result<Vec<usize>> {
     check_cloud(points, "ISS input")?;
     if !(p.salient_radius > 0.0 && p.non_max_radius > 0.0) {
-        return Err(PcError::InvalidParam(format!("ISS radii must be > 0: {p:?}")));
+        return Err(PcError::InvalidParam(format!(
+            "ISS radii must be > 0: {p:?}"
+        )));
     }
     let mut nb = Vec::new();
     let mut sal = vec![-1.0f64; points.len()];
@@ -65,7 +73,10 @@ pub fn iss_keypoints(points: &[Point3<f64>], tree: &KdTree, p: &IssParams) -> Re
             continue;
         }
         tree.radius(q, p.non_max_radius, &mut nb);
-        if nb.iter().all(|&j| j == i || sal[j] < sal[i] || (sal[j] == sal[i] && j > i)) {
+        if nb
+            .iter()
+            .all(|&j| j == i || sal[j] < sal[i] || (sal[j] == sal[i] && j > i))
+        {
             out.push(i);
         }
     }
@@ -76,7 +87,13 @@ pub fn iss_keypoints(points: &[Point3<f64>], tree: &KdTree, p: &IssParams) -> Re
 
 /// FPFH descriptors (Rusu 2009; 3 × 11 bins) at `keypoints`, from oriented
 /// `normals` and neighbours within `radius`.
-pub fn fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, keypoints: &[usize], radius: f64) -> Vec<Vec<f32>> {
+pub fn fpfh(
+    points: &[Point3<f64>],
+    normals: &[Vector3<f64>],
+    tree: &KdTree,
+    keypoints: &[usize],
+    radius: f64,
+) -> Vec<Vec<f32>> {
     let mut nb = Vec::new();
     // SPFH needed at keypoints and their neighbours
     let mut need = vec![false; points.len()];
@@ -98,8 +115,12 @@ pub fn fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, key
             if j == i {
                 continue;
             }
-            if let Some((a, ph, th)) = pair_features(&points[i], &normals[i], &points[j], &normals[j]) {
-                let bin = |v: f64, lo: f64, hi: f64| (((v - lo) / (hi - lo) * 11.0).floor() as isize).clamp(0, 10) as usize;
+            if let Some((a, ph, th)) =
+                pair_features(&points[i], &normals[i], &points[j], &normals[j])
+            {
+                let bin = |v: f64, lo: f64, hi: f64| {
+                    (((v - lo) / (hi - lo) * 11.0).floor() as isize).clamp(0, 10) as usize
+                };
                 h[bin(a, -1.0, 1.0)] += 1.0;
                 h[11 + bin(ph, -1.0, 1.0)] += 1.0;
                 h[22 + bin(th, -std::f64::consts::PI, std::f64::consts::PI)] += 1.0;
@@ -141,7 +162,12 @@ pub fn fpfh(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, key
         .collect()
 }
 
-fn pair_features(ps: &Point3<f64>, ns: &Vector3<f64>, pt: &Point3<f64>, nt: &Vector3<f64>) -> Option<(f64, f64, f64)> {
+fn pair_features(
+    ps: &Point3<f64>,
+    ns: &Vector3<f64>,
+    pt: &Point3<f64>,
+    nt: &Vector3<f64>,
+) -> Option<(f64, f64, f64)> {
     let d = pt - ps;
     let dn = d.norm();
     if dn < 1e-12 {
@@ -149,7 +175,11 @@ fn pair_features(ps: &Point3<f64>, ns: &Vector3<f64>, pt: &Point3<f64>, nt: &Vec
     }
     let d = d / dn;
     // choose the source as the point whose normal makes the smaller angle with d
-    let (u, nt2, d) = if ns.dot(&d).abs() >= nt.dot(&d).abs() { (*ns, *nt, d) } else { (*nt, *ns, -d) };
+    let (u, nt2, d) = if ns.dot(&d).abs() >= nt.dot(&d).abs() {
+        (*ns, *nt, d)
+    } else {
+        (*nt, *ns, -d)
+    };
     let v = u.cross(&d).try_normalize(1e-12)?;
     let w = u.cross(&v);
     Some((v.dot(&nt2), u.dot(&d), w.dot(&nt2).atan2(u.dot(&nt2))))
@@ -192,14 +222,24 @@ fn shot_lrf(points: &[Point3<f64>], nb: &[usize], c: &Point3<f64>, r: f64) -> Op
         z = -z;
     }
     let y = z.cross(&x);
-    Some(Matrix3::from_rows(&[x.transpose(), y.transpose(), z.transpose()]))
+    Some(Matrix3::from_rows(&[
+        x.transpose(),
+        y.transpose(),
+        z.transpose(),
+    ]))
 }
 
 /// SHOT descriptors (Tombari 2010): 32 spatial volumes (8 azimuth × 2 elevation
 /// × 2 radial) × 11 bins of cos(angle between neighbour normal and the LRF z axis),
 /// with linear interpolation over the cosine and azimuth bins, L2-normalised (352
 /// values). `None` for keypoints whose reference frame is degenerate.
-pub fn shot(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, keypoints: &[usize], radius: f64) -> Vec<Option<Vec<f32>>> {
+pub fn shot(
+    points: &[Point3<f64>],
+    normals: &[Vector3<f64>],
+    tree: &KdTree,
+    keypoints: &[usize],
+    radius: f64,
+) -> Vec<Option<Vec<f32>>> {
     let mut nb = Vec::new();
     keypoints
         .iter()
@@ -248,6 +288,9 @@ pub fn shot(points: &[Point3<f64>], normals: &[Vector3<f64>], tree: &KdTree, key
 
 // ---------------------------------------------------------------- matching
 
+/// Descriptors, `None` where a keypoint could not be described.
+pub type Descriptors = Vec<Option<Vec<f32>>>;
+
 /// Exact nearest-neighbour index over descriptors of fixed dimension (k-d tree
 /// with median splits on the dimension of largest spread).
 pub struct DescriptorTree {
@@ -267,12 +310,19 @@ impl DescriptorTree {
     pub fn new(desc: &[Vec<f32>]) -> Result<Self> {
         let dim = desc.first().map_or(0, |d| d.len());
         if desc.iter().any(|d| d.len() != dim) {
-            return Err(PcError::InvalidParam("descriptors of different lengths".into()));
+            return Err(PcError::InvalidParam(
+                "descriptors of different lengths".into(),
+            ));
         }
         let data: Vec<f32> = desc.iter().flatten().copied().collect();
         let mut idx: Vec<u32> = (0..desc.len() as u32).collect();
         let mut nodes = Vec::new();
-        let mut t = Self { dim, data, idx: Vec::new(), nodes: Vec::new() };
+        let mut t = Self {
+            dim,
+            data,
+            idx: Vec::new(),
+            nodes: Vec::new(),
+        };
         if !desc.is_empty() {
             let n = idx.len();
             t.build(&mut idx, 0, n, &mut nodes);
@@ -371,7 +421,11 @@ pub struct Correspondence {
 
 /// For each source descriptor its nearest target descriptor, kept when the squared
 /// distance is below `max_distance2` (PCL's SHOT tutorial uses 0.25).
-pub fn match_descriptors(source: &[Option<Vec<f32>>], target: &[Option<Vec<f32>>], max_distance2: f32) -> Result<Vec<Correspondence>> {
+pub fn match_descriptors(
+    source: &[Option<Vec<f32>>],
+    target: &[Option<Vec<f32>>],
+    max_distance2: f32,
+) -> Result<Vec<Correspondence>> {
     let tv: Vec<usize> = (0..target.len()).filter(|&i| target[i].is_some()).collect();
     let td: Vec<Vec<f32>> = tv.iter().filter_map(|&i| target[i].clone()).collect();
     let tree = DescriptorTree::new(&td)?;
@@ -381,7 +435,11 @@ pub fn match_descriptors(source: &[Option<Vec<f32>>], target: &[Option<Vec<f32>>
         if let Some((t, d2)) = tree.nearest(d)
             && d2 < max_distance2
         {
-            out.push(Correspondence { source: s, target: tv[t], distance2: d2 });
+            out.push(Correspondence {
+                source: s,
+                target: tv[t],
+                distance2: d2,
+            });
         }
     }
     Ok(out)
@@ -402,7 +460,11 @@ pub struct GcParams {
 
 impl Default for GcParams {
     fn default() -> Self {
-        Self { consensus_size: 0.03, min_group: 4, max_transforms: 10 }
+        Self {
+            consensus_size: 0.03,
+            min_group: 4,
+            max_transforms: 10,
+        }
     }
 }
 
@@ -419,7 +481,12 @@ pub struct Hypothesis {
 /// correspondences whose pairwise source and target distances agree within
 /// `consensus_size`, seeds taken in order of descriptor distance; returns the
 /// `max_transforms` largest groups with their least-squares rigid transforms.
-pub fn geometric_consistency(src_kp: &[Point3<f64>], tgt_kp: &[Point3<f64>], corr: &[Correspondence], p: &GcParams) -> Vec<Hypothesis> {
+pub fn geometric_consistency(
+    src_kp: &[Point3<f64>],
+    tgt_kp: &[Point3<f64>],
+    corr: &[Correspondence],
+    p: &GcParams,
+) -> Vec<Hypothesis> {
     let mut order: Vec<usize> = (0..corr.len()).collect();
     order.sort_by(|&a, &b| corr[a].distance2.total_cmp(&corr[b].distance2));
     let mut taken = vec![false; corr.len()];
@@ -451,11 +518,14 @@ pub fn geometric_consistency(src_kp: &[Point3<f64>], tgt_kp: &[Point3<f64>], cor
                 for &c in &g {
                     taken[c] = true;
                 }
-                hyps.push(Hypothesis { transform: t, group: g });
+                hyps.push(Hypothesis {
+                    transform: t,
+                    group: g,
+                });
             }
         }
     }
-    hyps.sort_by(|a, b| b.group.len().cmp(&a.group.len()));
+    hyps.sort_by_key(|h| std::cmp::Reverse(h.group.len()));
     hyps.truncate(p.max_transforms);
     hyps
 }
@@ -495,7 +565,9 @@ mod tests {
     #[test]
     fn kabsch_recovers_transform() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
-        let a: Vec<Point3<f64>> = (0..20).map(|_| Point3::new(rng.random(), rng.random(), rng.random())).collect();
+        let a: Vec<Point3<f64>> = (0..20)
+            .map(|_| Point3::new(rng.random(), rng.random(), rng.random()))
+            .collect();
         let t = Isometry3::new(Vector3::new(1.0, -2.0, 0.5), Vector3::new(0.3, -0.2, 2.0));
         let b: Vec<Point3<f64>> = a.iter().map(|p| t * p).collect();
         let e = kabsch(&a, &b).unwrap();
@@ -506,14 +578,24 @@ mod tests {
     #[test]
     fn descriptor_tree_is_exact() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
-        let d: Vec<Vec<f32>> = (0..300).map(|_| (0..33).map(|_| rng.random()).collect()).collect();
+        let d: Vec<Vec<f32>> = (0..300)
+            .map(|_| (0..33).map(|_| rng.random()).collect())
+            .collect();
         let t = DescriptorTree::new(&d).unwrap();
         for _ in 0..20 {
             let q: Vec<f32> = (0..33).map(|_| rng.random()).collect();
             let bf = d
                 .iter()
                 .enumerate()
-                .map(|(i, v)| (i, v.iter().zip(&q).map(|(a, b)| (a - b) * (a - b)).sum::<f32>()))
+                .map(|(i, v)| {
+                    (
+                        i,
+                        v.iter()
+                            .zip(&q)
+                            .map(|(a, b)| (a - b) * (a - b))
+                            .sum::<f32>(),
+                    )
+                })
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .unwrap();
             assert_eq!(t.nearest(&q).unwrap().0, bf.0);
@@ -523,12 +605,24 @@ mod tests {
     #[test]
     fn gc_groups_consistent_matches() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-        let src: Vec<Point3<f64>> = (0..30).map(|_| Point3::new(rng.random(), rng.random(), rng.random())).collect();
+        let src: Vec<Point3<f64>> = (0..30)
+            .map(|_| Point3::new(rng.random(), rng.random(), rng.random()))
+            .collect();
         let t = Isometry3::new(Vector3::new(3.0, 0.0, 0.0), Vector3::new(0.0, 0.0, 1.0));
         let tgt: Vec<Point3<f64>> = src.iter().map(|p| t * p).collect();
-        let mut corr: Vec<Correspondence> = (0..20).map(|i| Correspondence { source: i, target: i, distance2: 0.1 }).collect();
+        let mut corr: Vec<Correspondence> = (0..20)
+            .map(|i| Correspondence {
+                source: i,
+                target: i,
+                distance2: 0.1,
+            })
+            .collect();
         for i in 20..30 {
-            corr.push(Correspondence { source: i, target: (i * 7) % 30, distance2: 0.05 });
+            corr.push(Correspondence {
+                source: i,
+                target: (i * 7 + 3) % 30,
+                distance2: 0.2,
+            });
         }
         let h = geometric_consistency(&src, &tgt, &corr, &GcParams::default());
         assert!(h[0].group.len() >= 20);

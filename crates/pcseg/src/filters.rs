@@ -9,19 +9,32 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use std::collections::HashMap;
 
 /// Integer voxel key of a point for a grid of cell size `res`.
+type VoxelAcc = HashMap<(i64, i64, i64), (Vector3<f64>, usize, usize)>;
+
+/// Integer voxel key helper.
 pub(crate) fn voxel_key(p: &Point3<f64>, res: f64) -> (i64, i64, i64) {
-    ((p.x / res).floor() as i64, (p.y / res).floor() as i64, (p.z / res).floor() as i64)
+    (
+        (p.x / res).floor() as i64,
+        (p.y / res).floor() as i64,
+        (p.z / res).floor() as i64,
+    )
 }
 
 /// Voxel-grid downsampling: one output point (the centroid of its members) per
 /// occupied voxel of edge `resolution` holding at least `min_points` points.
 /// Returns the centroids and, for each, the index of the member closest to it.
-pub fn voxel_grid(points: &[Point3<f64>], resolution: f64, min_points: usize) -> Result<(Vec<Point3<f64>>, Vec<usize>)> {
+pub fn voxel_grid(
+    points: &[Point3<f64>],
+    resolution: f64,
+    min_points: usize,
+) -> Result<(Vec<Point3<f64>>, Vec<usize>)> {
     check_cloud(points, "voxel_grid input")?;
     if !(resolution > 0.0 && resolution.is_finite()) {
-        return Err(PcError::InvalidParam(format!("voxel resolution must be > 0, got {resolution}")));
+        return Err(PcError::InvalidParam(format!(
+            "voxel resolution must be > 0, got {resolution}"
+        )));
     }
-    let mut map: HashMap<(i64, i64, i64), (Vector3<f64>, usize, usize)> = HashMap::with_capacity(points.len() / 2);
+    let mut map: VoxelAcc = HashMap::with_capacity(points.len() / 2);
     let mut order = Vec::new();
     for (i, p) in points.iter().enumerate() {
         let k = voxel_key(p, resolution);
@@ -51,14 +64,20 @@ pub fn voxel_grid_indices(points: &[Point3<f64>], resolution: f64) -> Result<Vec
 }
 
 /// Indices of points inside the oriented box `half_extents` around `t_world_box`.
-pub fn crop_box(points: &[Point3<f64>], t_world_box: &Isometry3<f64>, half_extents: Vector3<f64>) -> Vec<usize> {
+pub fn crop_box(
+    points: &[Point3<f64>],
+    t_world_box: &Isometry3<f64>,
+    half_extents: Vector3<f64>,
+) -> Vec<usize> {
     let inv = t_world_box.inverse();
     points
         .iter()
         .enumerate()
         .filter(|(_, p)| {
             let q = inv * **p;
-            q.x.abs() <= half_extents.x && q.y.abs() <= half_extents.y && q.z.abs() <= half_extents.z
+            q.x.abs() <= half_extents.x
+                && q.y.abs() <= half_extents.y
+                && q.z.abs() <= half_extents.z
         })
         .map(|(i, _)| i)
         .collect()
@@ -67,12 +86,22 @@ pub fn crop_box(points: &[Point3<f64>], t_world_box: &Isometry3<f64>, half_exten
 /// Indices of points within `radius` of `center`.
 pub fn crop_sphere(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) -> Vec<usize> {
     let r2 = radius * radius;
-    points.iter().enumerate().filter(|(_, p)| (*p - center).norm_squared() <= r2).map(|(i, _)| i).collect()
+    points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (*p - center).norm_squared() <= r2)
+        .map(|(i, _)| i)
+        .collect()
 }
 
 /// Indices of points inside the cylinder with axis along local z of `t_world_cyl`,
 /// radius `radius` and height `2 * half_height` centred at its origin.
-pub fn crop_cylinder(points: &[Point3<f64>], t_world_cyl: &Isometry3<f64>, radius: f64, half_height: f64) -> Vec<usize> {
+pub fn crop_cylinder(
+    points: &[Point3<f64>],
+    t_world_cyl: &Isometry3<f64>,
+    radius: f64,
+    half_height: f64,
+) -> Vec<usize> {
     let inv = t_world_cyl.inverse();
     let r2 = radius * radius;
     points
@@ -88,7 +117,12 @@ pub fn crop_cylinder(points: &[Point3<f64>], t_world_cyl: &Isometry3<f64>, radiu
 
 /// Indices of finite points.
 pub fn finite_indices(points: &[Point3<f64>]) -> Vec<usize> {
-    points.iter().enumerate().filter(|(_, p)| p.coords.iter().all(|c| c.is_finite())).map(|(i, _)| i).collect()
+    points
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| p.coords.iter().all(|c| c.is_finite()))
+        .map(|(i, _)| i)
+        .collect()
 }
 
 /// Parameters of [`statistical_outlier_removal`].
@@ -102,7 +136,10 @@ pub struct SorParams {
 
 impl Default for SorParams {
     fn default() -> Self {
-        Self { k: 20, std_mul: 1.0 }
+        Self {
+            k: 20,
+            std_mul: 1.0,
+        }
     }
 }
 
@@ -110,7 +147,9 @@ impl Default for SorParams {
 pub fn statistical_outlier_removal(points: &[Point3<f64>], p: &SorParams) -> Result<Vec<usize>> {
     check_cloud(points, "SOR input")?;
     if p.k == 0 || !p.std_mul.is_finite() {
-        return Err(PcError::InvalidParam(format!("SOR needs k > 0 and finite std_mul, got {p:?}")));
+        return Err(PcError::InvalidParam(format!(
+            "SOR needs k > 0 and finite std_mul, got {p:?}"
+        )));
     }
     if points.len() <= p.k {
         return Ok((0..points.len()).collect());
@@ -137,7 +176,15 @@ mod tests {
 
     #[test]
     fn voxel_grid_one_point_per_cell() {
-        let pts: Vec<Point3<f64>> = (0..1000).map(|i| Point3::new((i % 10) as f64 * 0.01, (i / 10 % 10) as f64 * 0.01, (i / 100) as f64 * 0.01)).collect();
+        let pts: Vec<Point3<f64>> = (0..1000)
+            .map(|i| {
+                Point3::new(
+                    (i % 10) as f64 * 0.01,
+                    (i / 10 % 10) as f64 * 0.01,
+                    (i / 100) as f64 * 0.01,
+                )
+            })
+            .collect();
         let (c, r) = voxel_grid(&pts, 0.05, 1).unwrap();
         assert_eq!(c.len(), 8);
         assert_eq!(r.len(), 8);
@@ -147,15 +194,27 @@ mod tests {
 
     #[test]
     fn crops() {
-        let pts = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(2.0, 0.0, 0.0), Point3::new(0.5, 0.5, 3.0)];
+        let pts = vec![
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(2.0, 0.0, 0.0),
+            Point3::new(0.5, 0.5, 3.0),
+        ];
         assert_eq!(crop_sphere(&pts, &Point3::origin(), 1.0), vec![0]);
-        assert_eq!(crop_box(&pts, &Isometry3::identity(), Vector3::new(1.0, 1.0, 4.0)), vec![0, 2]);
-        assert_eq!(crop_cylinder(&pts, &Isometry3::identity(), 1.0, 1.0), vec![0]);
+        assert_eq!(
+            crop_box(&pts, &Isometry3::identity(), Vector3::new(1.0, 1.0, 4.0)),
+            vec![0, 2]
+        );
+        assert_eq!(
+            crop_cylinder(&pts, &Isometry3::identity(), 1.0, 1.0),
+            vec![0]
+        );
     }
 
     #[test]
     fn sor_removes_far_outlier() {
-        let mut pts: Vec<Point3<f64>> = (0..400).map(|i| Point3::new((i % 20) as f64 * 0.01, (i / 20) as f64 * 0.01, 0.0)).collect();
+        let mut pts: Vec<Point3<f64>> = (0..400)
+            .map(|i| Point3::new((i % 20) as f64 * 0.01, (i / 20) as f64 * 0.01, 0.0))
+            .collect();
         pts.push(Point3::new(5.0, 5.0, 5.0));
         let keep = statistical_outlier_removal(&pts, &SorParams::default()).unwrap();
         assert!(!keep.contains(&400));

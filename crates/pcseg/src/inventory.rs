@@ -52,7 +52,13 @@ impl Inventory {
         check_cloud(&cloud, "inventory object")?;
         let id = self.next_id;
         self.next_id += 1;
-        self.objects.push(Object { id, centroid: centroid(&cloud), cloud, mesh, state: ObjectState::InMap });
+        self.objects.push(Object {
+            id,
+            centroid: centroid(&cloud),
+            cloud,
+            mesh,
+            state: ObjectState::InMap,
+        });
         Ok(id)
     }
 
@@ -67,21 +73,30 @@ impl Inventory {
     }
 
     fn get_mut(&mut self, id: u64) -> Result<&mut Object> {
-        self.objects.iter_mut().find(|o| o.id == id).ok_or_else(|| PcError::InvalidParam(format!("no object with id {id}")))
+        self.objects
+            .iter_mut()
+            .find(|o| o.id == id)
+            .ok_or_else(|| PcError::InvalidParam(format!("no object with id {id}")))
     }
 
     /// The object whose centroid is closest to `p`, if any.
     pub fn nearest(&self, p: &Point3<f64>) -> Option<&Object> {
-        self.objects.iter().min_by(|a, b| (a.centroid - p).norm().total_cmp(&(b.centroid - p).norm()))
+        self.objects
+            .iter()
+            .min_by(|a, b| (a.centroid - p).norm().total_cmp(&(b.centroid - p).norm()))
     }
 
     /// Records a grasp with the gripper pose T_MG^grasp.
     pub fn grasp(&mut self, id: u64, t_map_gripper: Isometry3<f64>) -> Result<()> {
         let o = self.get_mut(id)?;
         if let ObjectState::Grasped { .. } = o.state {
-            return Err(PcError::InvalidParam(format!("object {id} is already grasped")));
+            return Err(PcError::InvalidParam(format!(
+                "object {id} is already grasped"
+            )));
         }
-        o.state = ObjectState::Grasped { t_map_gripper_grasp: t_map_gripper };
+        o.state = ObjectState::Grasped {
+            t_map_gripper_grasp: t_map_gripper,
+        };
         Ok(())
     }
 
@@ -89,7 +104,10 @@ impl Inventory {
     /// to the cloud, centroid and mesh; returns T.
     pub fn release(&mut self, id: u64, t_map_gripper: Isometry3<f64>) -> Result<Isometry3<f64>> {
         let o = self.get_mut(id)?;
-        let ObjectState::Grasped { t_map_gripper_grasp } = o.state else {
+        let ObjectState::Grasped {
+            t_map_gripper_grasp,
+        } = o.state
+        else {
             return Err(PcError::InvalidParam(format!("object {id} is not grasped")));
         };
         let t = t_map_gripper * t_map_gripper_grasp.inverse();
@@ -100,7 +118,12 @@ impl Inventory {
 
     /// Realigns an object to the current map through the ICP port (after a rescan);
     /// returns the correction applied.
-    pub fn realign(&mut self, id: u64, map: &[Point3<f64>], icp: &dyn Align) -> Result<Isometry3<f64>> {
+    pub fn realign(
+        &mut self,
+        id: u64,
+        map: &[Point3<f64>],
+        icp: &dyn Align,
+    ) -> Result<Isometry3<f64>> {
         check_cloud(map, "realignment map")?;
         let o = self.get_mut(id)?;
         let r = icp.align(&o.cloud, map, &Isometry3::identity());
@@ -110,7 +133,9 @@ impl Inventory {
 
     /// Map points to remove when `id` is grasped: indices within `r_obj` (1 m) of its centroid.
     pub fn removal_indices(&self, id: u64, map: &[Point3<f64>], r_obj: f64) -> Result<Vec<usize>> {
-        let o = self.get(id).ok_or_else(|| PcError::InvalidParam(format!("no object with id {id}")))?;
+        let o = self
+            .get(id)
+            .ok_or_else(|| PcError::InvalidParam(format!("no object with id {id}")))?;
         Ok(crate::filters::crop_sphere(map, &o.centroid, r_obj))
     }
 }
@@ -135,7 +160,11 @@ mod tests {
     #[test]
     fn grasp_release_moves_object_rigidly() {
         let mut inv = Inventory::new();
-        let cloud = vec![Point3::new(1.0, 0.0, 0.0), Point3::new(1.2, 0.1, 0.3), Point3::new(0.9, -0.1, 0.2)];
+        let cloud = vec![
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(1.2, 0.1, 0.3),
+            Point3::new(0.9, -0.1, 0.2),
+        ];
         let id = inv.add(cloud.clone(), None).unwrap();
         let g = Isometry3::new(Vector3::new(1.0, 0.0, 1.0), Vector3::new(0.0, 0.0, 0.3));
         let r = Isometry3::new(Vector3::new(4.0, 2.0, 1.2), Vector3::new(0.0, 0.0, -1.0));

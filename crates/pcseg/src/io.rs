@@ -62,7 +62,11 @@ impl Scalar {
             ($t:ty, $n:expr) => {{
                 let mut a = [0u8; $n];
                 a.copy_from_slice(&b[..$n]);
-                if big { <$t>::from_be_bytes(a) as f64 } else { <$t>::from_le_bytes(a) as f64 }
+                if big {
+                    <$t>::from_be_bytes(a) as f64
+                } else {
+                    <$t>::from_le_bytes(a) as f64
+                }
             }};
         }
         match self {
@@ -147,7 +151,9 @@ impl<R: BufRead> PlyReader<R> {
             line_no += 1;
             byte += n as u64;
             if n == 0 {
-                return Err(PcError::Parse(format!("PLY header: unexpected end of file at line {line_no}")));
+                return Err(PcError::Parse(format!(
+                    "PLY header: unexpected end of file at line {line_no}"
+                )));
             }
             Ok(buf.trim_end_matches(['\n', '\r']).to_string())
         };
@@ -171,23 +177,33 @@ impl<R: BufRead> PlyReader<R> {
                         Some("ascii") => PlyFmt::Ascii,
                         Some("binary_little_endian") => PlyFmt::Le,
                         Some("binary_big_endian") => PlyFmt::Be,
-                        other => return Err(PcError::Parse(format!("PLY line {ln}: unknown format {other:?}"))),
+                        other => {
+                            return Err(PcError::Parse(format!(
+                                "PLY line {ln}: unknown format {other:?}"
+                            )));
+                        }
                     })
                 }
                 "comment" | "obj_info" => {}
                 "element" => {
                     if t.len() != 3 {
-                        return Err(PcError::Parse(format!("PLY line {ln}: malformed element line '{l}'")));
+                        return Err(PcError::Parse(format!(
+                            "PLY line {ln}: malformed element line '{l}'"
+                        )));
                     }
-                    let count = t[2]
-                        .parse()
-                        .map_err(|_| PcError::Parse(format!("PLY line {ln}: bad element count '{}'", t[2])))?;
-                    elements.push(Element { name: t[1].to_string(), count, props: vec![] });
+                    let count = t[2].parse().map_err(|_| {
+                        PcError::Parse(format!("PLY line {ln}: bad element count '{}'", t[2]))
+                    })?;
+                    elements.push(Element {
+                        name: t[1].to_string(),
+                        count,
+                        props: vec![],
+                    });
                 }
                 "property" => {
-                    let el = elements
-                        .last_mut()
-                        .ok_or_else(|| PcError::Parse(format!("PLY line {ln}: property before any element")))?;
+                    let el = elements.last_mut().ok_or_else(|| {
+                        PcError::Parse(format!("PLY line {ln}: property before any element"))
+                    })?;
                     let bad = || PcError::Parse(format!("PLY line {ln}: malformed property '{l}'"));
                     if t.get(1) == Some(&"list") {
                         if t.len() != 5 {
@@ -205,7 +221,11 @@ impl<R: BufRead> PlyReader<R> {
                     }
                 }
                 "end_header" => break,
-                other => return Err(PcError::Parse(format!("PLY line {ln}: unknown header keyword '{other}'"))),
+                other => {
+                    return Err(PcError::Parse(format!(
+                        "PLY line {ln}: unknown header keyword '{other}'"
+                    )));
+                }
             }
         }
         let fmt = fmt.ok_or_else(|| PcError::Parse("PLY header: missing 'format' line".into()))?;
@@ -226,10 +246,15 @@ impl<R: BufRead> PlyReader<R> {
         if let Some(vi) = me.elements.iter().position(|e| e.name == "vertex") {
             let names = ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue"];
             for (k, n) in names.iter().enumerate() {
-                me.vmap[k] = me.elements[vi].props.iter().position(|p| matches!(p, Prop::Scalar(s, _) if s == n));
+                me.vmap[k] = me.elements[vi]
+                    .props
+                    .iter()
+                    .position(|p| matches!(p, Prop::Scalar(s, _) if s == n));
             }
             if me.vmap[..3].iter().any(|m| m.is_none()) {
-                return Err(PcError::Parse("PLY header: vertex element lacks x, y or z".into()));
+                return Err(PcError::Parse(
+                    "PLY header: vertex element lacks x, y or z".into(),
+                ));
             }
         }
         Ok(me)
@@ -237,7 +262,10 @@ impl<R: BufRead> PlyReader<R> {
 
     /// Number of vertices announced by the header (0 if there is no vertex element).
     pub fn vertex_count(&self) -> usize {
-        self.elements.iter().find(|e| e.name == "vertex").map_or(0, |e| e.count)
+        self.elements
+            .iter()
+            .find(|e| e.name == "vertex")
+            .map_or(0, |e| e.count)
     }
 
     /// True when the file's vertices carry normals.
@@ -281,8 +309,9 @@ impl<R: BufRead> PlyReader<R> {
                     let t = tok.next().ok_or_else(|| {
                         PcError::Parse(format!("PLY line {line}: missing value for '{what}'"))
                     })?;
-                    t.parse::<f64>()
-                        .map_err(|_| PcError::Parse(format!("PLY line {line}: cannot parse '{t}' for '{what}'")))
+                    t.parse::<f64>().map_err(|_| {
+                        PcError::Parse(format!("PLY line {line}: cannot parse '{t}' for '{what}'"))
+                    })
                 };
                 for (pi, p) in self.elements[ei].props.iter().enumerate() {
                     match p {
@@ -290,7 +319,9 @@ impl<R: BufRead> PlyReader<R> {
                         Prop::List(name, _, _) => {
                             let c = next(name)?;
                             if !(0.0..=1e6).contains(&c) || c.fract() != 0.0 {
-                                return Err(PcError::Parse(format!("PLY line {line}: bad list count {c}")));
+                                return Err(PcError::Parse(format!(
+                                    "PLY line {line}: bad list count {c}"
+                                )));
                             }
                             let l = &mut self.lists[pi];
                             l.clear();
@@ -316,7 +347,10 @@ impl<R: BufRead> PlyReader<R> {
                             self.read_exact(&mut b[..c.size()], ei)?;
                             let n = c.decode(&b, big);
                             if !(0.0..=1e6).contains(&n) {
-                                return Err(PcError::Parse(format!("PLY byte {}: bad list count {n}", self.byte)));
+                                return Err(PcError::Parse(format!(
+                                    "PLY byte {}: bad list count {n}",
+                                    self.byte
+                                )));
                             }
                             let mut l = std::mem::take(&mut self.lists[pi]);
                             l.clear();
@@ -374,9 +408,16 @@ impl<R: BufRead> PlyReader<R> {
         self.read_record(self.cur)?;
         self.done += 1;
         let v = |k: usize| self.vmap[k].map(|i| self.vals[i]);
-        let point = Point3::new(v(0).unwrap_or(0.0), v(1).unwrap_or(0.0), v(2).unwrap_or(0.0));
+        let point = Point3::new(
+            v(0).unwrap_or(0.0),
+            v(1).unwrap_or(0.0),
+            v(2).unwrap_or(0.0),
+        );
         if !point.coords.iter().all(|c| c.is_finite()) {
-            return Err(PcError::NonFinite(format!("PLY {at}: vertex {} is {point:?}", self.done - 1)));
+            return Err(PcError::NonFinite(format!(
+                "PLY {at}: vertex {} is {point:?}",
+                self.done - 1
+            )));
         }
         let normal = match (v(3), v(4), v(5)) {
             (Some(a), Some(b), Some(c)) => Some(Vector3::new(a, b, c)),
@@ -386,7 +427,11 @@ impl<R: BufRead> PlyReader<R> {
             (Some(a), Some(b), Some(c)) => Some([a as u8, b as u8, c as u8]),
             _ => None,
         };
-        Ok(Some(PlyVertex { point, normal, color }))
+        Ok(Some(PlyVertex {
+            point,
+            normal,
+            color,
+        }))
     }
 
     /// After all vertices were consumed, reads the `face` element as triangles
@@ -414,11 +459,16 @@ impl<R: BufRead> PlyReader<R> {
             self.read_record(self.cur)?;
             let l = &self.lists[li];
             if l.len() < 3 {
-                return Err(PcError::Parse(format!("PLY {at}: face {f} has {} vertices", l.len())));
+                return Err(PcError::Parse(format!(
+                    "PLY {at}: face {f} has {} vertices",
+                    l.len()
+                )));
             }
             for &v in l.iter() {
                 if v < 0.0 || v as usize >= n_vertices {
-                    return Err(PcError::Parse(format!("PLY {at}: face {f} index {v} out of range")));
+                    return Err(PcError::Parse(format!(
+                        "PLY {at}: face {f} index {v} out of range"
+                    )));
                 }
             }
             for k in 1..l.len() - 1 {
@@ -452,8 +502,16 @@ fn collect_vertices<R: BufRead>(rd: &mut PlyReader<R>) -> Result<PointCloud> {
     let n = rd.vertex_count();
     let (hn, hc) = (rd.has_normals(), rd.has_colors());
     let mut pts = Vec::with_capacity(n);
-    let mut nor = if hn { Some(Vec::with_capacity(n)) } else { None };
-    let mut col = if hc { Some(Vec::with_capacity(n)) } else { None };
+    let mut nor = if hn {
+        Some(Vec::with_capacity(n))
+    } else {
+        None
+    };
+    let mut col = if hc {
+        Some(Vec::with_capacity(n))
+    } else {
+        None
+    };
     for v in rd.by_ref() {
         let v = v?;
         pts.push(v.point);
@@ -464,7 +522,11 @@ fn collect_vertices<R: BufRead>(rd: &mut PlyReader<R>) -> Result<PointCloud> {
             cv.push(x);
         }
     }
-    Ok(PointCloud { points: pts, normals: nor, colors: col })
+    Ok(PointCloud {
+        points: pts,
+        normals: nor,
+        colors: col,
+    })
 }
 
 /// Reads a PLY point cloud from any buffered reader.
@@ -478,12 +540,30 @@ pub fn read_ply_mesh_from<R: BufRead>(r: R) -> Result<Mesh> {
     let mut rd = PlyReader::new(r)?;
     let c = collect_vertices(&mut rd)?;
     let tris = rd.read_faces(c.points.len())?;
-    Ok(Mesh { vertices: c.points, triangles: tris })
+    Ok(Mesh {
+        vertices: c.points,
+        triangles: tris,
+    })
 }
 
-fn ply_header(w: &mut impl Write, enc: Encoding, n: usize, normals: bool, colors: bool, faces: Option<usize>) -> Result<()> {
+fn ply_header(
+    w: &mut impl Write,
+    enc: Encoding,
+    n: usize,
+    normals: bool,
+    colors: bool,
+    faces: Option<usize>,
+) -> Result<()> {
     writeln!(w, "ply")?;
-    writeln!(w, "format {} 1.0", if enc == Encoding::Ascii { "ascii" } else { "binary_little_endian" })?;
+    writeln!(
+        w,
+        "format {} 1.0",
+        if enc == Encoding::Ascii {
+            "ascii"
+        } else {
+            "binary_little_endian"
+        }
+    )?;
     writeln!(w, "comment written by pcseg")?;
     writeln!(w, "element vertex {n}")?;
     let t = if faces.is_some() { "float" } else { "double" };
@@ -511,7 +591,14 @@ fn ply_header(w: &mut impl Write, enc: Encoding, n: usize, normals: bool, colors
 /// Writes a point cloud (with its normals/colours if present) as PLY.
 /// Positions and normals are written as `double`, so binary round trips are exact.
 pub fn write_ply_to(w: &mut impl Write, c: &PointCloud, enc: Encoding) -> Result<()> {
-    ply_header(w, enc, c.points.len(), c.normals.is_some(), c.colors.is_some(), None)?;
+    ply_header(
+        w,
+        enc,
+        c.points.len(),
+        c.normals.is_some(),
+        c.colors.is_some(),
+        None,
+    )?;
     for i in 0..c.points.len() {
         let p = c.points[i];
         match enc {
@@ -547,7 +634,14 @@ pub fn write_ply_to(w: &mut impl Write, c: &PointCloud, enc: Encoding) -> Result
 /// Writes a mesh as PLY (float vertices, `list uchar int vertex_indices` faces — the
 /// workspace's fixture format when `enc` is binary).
 pub fn write_ply_mesh_to(w: &mut impl Write, m: &Mesh, enc: Encoding) -> Result<()> {
-    ply_header(w, enc, m.vertices.len(), false, false, Some(m.triangles.len()))?;
+    ply_header(
+        w,
+        enc,
+        m.vertices.len(),
+        false,
+        false,
+        Some(m.triangles.len()),
+    )?;
     for p in &m.vertices {
         match enc {
             Encoding::Ascii => writeln!(w, "{} {} {}", p.x as f32, p.y as f32, p.z as f32)?,
@@ -593,7 +687,9 @@ pub fn read_pcd_from<R: BufRead>(mut r: R) -> Result<PointCloud> {
         ln += 1;
         byte += n as u64;
         if n == 0 {
-            return Err(PcError::Parse(format!("PCD line {ln}: end of file before DATA")));
+            return Err(PcError::Parse(format!(
+                "PCD line {ln}: end of file before DATA"
+            )));
         }
         let l = buf.trim();
         if l.is_empty() || l.starts_with('#') {
@@ -604,27 +700,56 @@ pub fn read_pcd_from<R: BufRead>(mut r: R) -> Result<PointCloud> {
         match t[0] {
             "VERSION" | "WIDTH" | "HEIGHT" | "VIEWPOINT" => {}
             "FIELDS" => fields = t[1..].iter().map(|s| s.to_string()).collect(),
-            "SIZE" => sizes = t[1..].iter().map(|s| s.parse().map_err(|_| bad("SIZE"))).collect::<Result<_>>()?,
-            "TYPE" => types = t[1..].iter().map(|s| s.chars().next().unwrap_or('?')).collect(),
-            "COUNT" => counts = t[1..].iter().map(|s| s.parse().map_err(|_| bad("COUNT"))).collect::<Result<_>>()?,
-            "POINTS" => npoints = Some(t.get(1).and_then(|s| s.parse().ok()).ok_or_else(|| bad("POINTS"))?),
+            "SIZE" => {
+                sizes = t[1..]
+                    .iter()
+                    .map(|s| s.parse().map_err(|_| bad("SIZE")))
+                    .collect::<Result<_>>()?
+            }
+            "TYPE" => {
+                types = t[1..]
+                    .iter()
+                    .map(|s| s.chars().next().unwrap_or('?'))
+                    .collect()
+            }
+            "COUNT" => {
+                counts = t[1..]
+                    .iter()
+                    .map(|s| s.parse().map_err(|_| bad("COUNT")))
+                    .collect::<Result<_>>()?
+            }
+            "POINTS" => {
+                npoints = Some(
+                    t.get(1)
+                        .and_then(|s| s.parse().ok())
+                        .ok_or_else(|| bad("POINTS"))?,
+                )
+            }
             "DATA" => {
                 data = Some(match t.get(1).copied() {
                     Some("ascii") => Encoding::Ascii,
                     Some("binary") => Encoding::Binary,
                     other => {
-                        return Err(PcError::Parse(format!("PCD line {ln}: unsupported DATA {other:?}")));
+                        return Err(PcError::Parse(format!(
+                            "PCD line {ln}: unsupported DATA {other:?}"
+                        )));
                     }
                 })
             }
-            other => return Err(PcError::Parse(format!("PCD line {ln}: unknown header keyword '{other}'"))),
+            other => {
+                return Err(PcError::Parse(format!(
+                    "PCD line {ln}: unknown header keyword '{other}'"
+                )));
+            }
         }
     }
     if counts.is_empty() {
         counts = vec![1; fields.len()];
     }
     if sizes.len() != fields.len() || types.len() != fields.len() || counts.len() != fields.len() {
-        return Err(PcError::Parse("PCD header: FIELDS/SIZE/TYPE/COUNT lengths differ".into()));
+        return Err(PcError::Parse(
+            "PCD header: FIELDS/SIZE/TYPE/COUNT lengths differ".into(),
+        ));
     }
     let n = npoints.ok_or_else(|| PcError::Parse("PCD header: missing POINTS".into()))?;
     // column offsets of each field (in values)
@@ -658,27 +783,39 @@ pub fn read_pcd_from<R: BufRead>(mut r: R) -> Result<PointCloud> {
                 let m = r.read_line(&mut buf)?;
                 ln += 1;
                 if m == 0 {
-                    return Err(PcError::Parse(format!("PCD line {ln}: file ends after {i} of {n} points")));
+                    return Err(PcError::Parse(format!(
+                        "PCD line {ln}: file ends after {i} of {n} points"
+                    )));
                 }
                 let toks: Vec<&str> = buf.split_whitespace().collect();
                 if toks.len() < ncols {
-                    return Err(PcError::Parse(format!("PCD line {ln}: {} values, expected {ncols}", toks.len())));
+                    return Err(PcError::Parse(format!(
+                        "PCD line {ln}: {} values, expected {ncols}",
+                        toks.len()
+                    )));
                 }
                 for (k, t) in toks.iter().take(ncols).enumerate() {
-                    vals[k] = t
-                        .parse::<f64>()
-                        .map_err(|_| PcError::Parse(format!("PCD line {ln}: cannot parse '{t}'")))?;
+                    vals[k] = t.parse::<f64>().map_err(|_| {
+                        PcError::Parse(format!("PCD line {ln}: cannot parse '{t}'"))
+                    })?;
                 }
                 if let Some(f) = frgb {
                     let t = toks[col[f]];
-                    raw_rgb = t.parse::<f32>().map(|v| v.to_bits()).or_else(|_| t.parse::<u32>()).unwrap_or(0);
+                    raw_rgb = t
+                        .parse::<f32>()
+                        .map(|v| v.to_bits())
+                        .or_else(|_| t.parse::<u32>())
+                        .unwrap_or(0);
                 }
             }
             _ => {
                 let recsize: usize = sizes.iter().zip(&counts).map(|(s, c)| s * c).sum();
                 rec.resize(recsize, 0u8);
-                r.read_exact(&mut rec)
-                    .map_err(|_| PcError::Parse(format!("PCD byte {byte}: truncated after {i} of {n} points")))?;
+                r.read_exact(&mut rec).map_err(|_| {
+                    PcError::Parse(format!(
+                        "PCD byte {byte}: truncated after {i} of {n} points"
+                    ))
+                })?;
                 byte += recsize as u64;
                 let mut off = 0;
                 for f in 0..fields.len() {
@@ -694,7 +831,9 @@ pub fn read_pcd_from<R: BufRead>(mut r: R) -> Result<PointCloud> {
                             ('I', 2) => Scalar::I16,
                             ('I', 4) => Scalar::I32,
                             (t, s) => {
-                                return Err(PcError::Parse(format!("PCD header: unsupported TYPE {t} SIZE {s}")));
+                                return Err(PcError::Parse(format!(
+                                    "PCD header: unsupported TYPE {t} SIZE {s}"
+                                )));
                             }
                         };
                         vals[col[f] + k] = s.decode(b, false);
@@ -718,7 +857,11 @@ pub fn read_pcd_from<R: BufRead>(mut r: R) -> Result<PointCloud> {
             cv.push([(raw_rgb >> 16) as u8, (raw_rgb >> 8) as u8, raw_rgb as u8]);
         }
     }
-    Ok(PointCloud { points: pts, normals: nor, colors: cols })
+    Ok(PointCloud {
+        points: pts,
+        normals: nor,
+        colors: cols,
+    })
 }
 
 /// Writes a PCD file (x y z as F8, normals as F8, colours as packed F4 `rgb`).
@@ -736,9 +879,27 @@ pub fn write_pcd_to(w: &mut impl Write, c: &PointCloud, enc: Encoding) -> Result
     }
     let n = c.points.len();
     writeln!(w, "# .PCD v0.7 - written by pcseg")?;
-    writeln!(w, "VERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}", f.join(" "), s.join(" "), t.join(" "))?;
-    writeln!(w, "COUNT {}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}", vec!["1"; f.len()].join(" "))?;
-    writeln!(w, "DATA {}", if enc == Encoding::Ascii { "ascii" } else { "binary" })?;
+    writeln!(
+        w,
+        "VERSION 0.7\nFIELDS {}\nSIZE {}\nTYPE {}",
+        f.join(" "),
+        s.join(" "),
+        t.join(" ")
+    )?;
+    writeln!(
+        w,
+        "COUNT {}\nWIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}",
+        vec!["1"; f.len()].join(" ")
+    )?;
+    writeln!(
+        w,
+        "DATA {}",
+        if enc == Encoding::Ascii {
+            "ascii"
+        } else {
+            "binary"
+        }
+    )?;
     for i in 0..n {
         let p = c.points[i];
         let mut v = vec![p.x, p.y, p.z];
@@ -787,13 +948,23 @@ pub fn read_xyz_from<R: BufRead>(r: R) -> Result<PointCloud> {
         let v: Vec<f64> = l
             .split(|c: char| c.is_whitespace() || c == ',')
             .filter(|s| !s.is_empty())
-            .map(|s| s.parse::<f64>().map_err(|_| PcError::Parse(format!("XYZ line {}: cannot parse '{s}'", li + 1))))
+            .map(|s| {
+                s.parse::<f64>()
+                    .map_err(|_| PcError::Parse(format!("XYZ line {}: cannot parse '{s}'", li + 1)))
+            })
             .collect::<Result<_>>()?;
         if v.len() < 3 {
-            return Err(PcError::Parse(format!("XYZ line {}: {} values, expected at least 3", li + 1, v.len())));
+            return Err(PcError::Parse(format!(
+                "XYZ line {}: {} values, expected at least 3",
+                li + 1,
+                v.len()
+            )));
         }
         if !v.iter().all(|x| x.is_finite()) {
-            return Err(PcError::NonFinite(format!("XYZ line {}: non-finite value", li + 1)));
+            return Err(PcError::NonFinite(format!(
+                "XYZ line {}: non-finite value",
+                li + 1
+            )));
         }
         pts.push(Point3::new(v[0], v[1], v[2]));
         if v.len() >= 6 {
@@ -803,7 +974,11 @@ pub fn read_xyz_from<R: BufRead>(r: R) -> Result<PointCloud> {
         }
     }
     let normals = (all_normals && !pts.is_empty()).then_some(nor);
-    Ok(PointCloud { points: pts, normals, colors: None })
+    Ok(PointCloud {
+        points: pts,
+        normals,
+        colors: None,
+    })
 }
 
 /// Writes `x y z [nx ny nz]` lines.
@@ -831,7 +1006,10 @@ pub fn read_obj_from<R: BufRead>(r: R) -> Result<Mesh> {
         let bad = |s: &str| PcError::Parse(format!("OBJ line {}: {s}", li + 1));
         match t.next() {
             Some("v") => {
-                let v: Vec<f64> = t.take(3).map(|s| s.parse::<f64>().map_err(|_| bad("bad vertex"))).collect::<Result<_>>()?;
+                let v: Vec<f64> = t
+                    .take(3)
+                    .map(|s| s.parse::<f64>().map_err(|_| bad("bad vertex")))
+                    .collect::<Result<_>>()?;
                 if v.len() != 3 || !v.iter().all(|x| x.is_finite()) {
                     return Err(bad("vertex needs 3 finite coordinates"));
                 }
@@ -841,7 +1019,12 @@ pub fn read_obj_from<R: BufRead>(r: R) -> Result<Mesh> {
                 let nv = m.vertices.len() as i64;
                 let idx: Vec<u32> = t
                     .map(|s| {
-                        let i: i64 = s.split('/').next().unwrap_or("").parse().map_err(|_| bad("bad face index"))?;
+                        let i: i64 = s
+                            .split('/')
+                            .next()
+                            .unwrap_or("")
+                            .parse()
+                            .map_err(|_| bad("bad face index"))?;
                         let j = if i < 0 { nv + i } else { i - 1 };
                         if j < 0 || j >= nv {
                             return Err(bad("face index out of range"));
@@ -888,7 +1071,14 @@ pub fn read_stl_from<R: Read>(mut r: R) -> Result<Mesh> {
         let n = (data.len() - 84) / 50;
         for i in 0..n {
             let o = 84 + 50 * i + 12;
-            let f = |k: usize| f32::from_le_bytes([data[o + 4 * k], data[o + 4 * k + 1], data[o + 4 * k + 2], data[o + 4 * k + 3]]) as f64;
+            let f = |k: usize| {
+                f32::from_le_bytes([
+                    data[o + 4 * k],
+                    data[o + 4 * k + 1],
+                    data[o + 4 * k + 2],
+                    data[o + 4 * k + 3],
+                ]) as f64
+            };
             tris.push([
                 Point3::new(f(0), f(1), f(2)),
                 Point3::new(f(3), f(4), f(5)),
@@ -896,19 +1086,32 @@ pub fn read_stl_from<R: Read>(mut r: R) -> Result<Mesh> {
             ]);
         }
     } else {
-        let text = std::str::from_utf8(&data).map_err(|e| PcError::Parse(format!("STL byte {}: not binary STL and not UTF-8 text", e.valid_up_to())))?;
+        let text = std::str::from_utf8(&data).map_err(|e| {
+            PcError::Parse(format!(
+                "STL byte {}: not binary STL and not UTF-8 text",
+                e.valid_up_to()
+            ))
+        })?;
         if !text.trim_start().starts_with("solid") {
-            return Err(PcError::Parse("STL byte 0: neither a binary STL of consistent size nor ASCII 'solid'".into()));
+            return Err(PcError::Parse(
+                "STL byte 0: neither a binary STL of consistent size nor ASCII 'solid'".into(),
+            ));
         }
         let mut cur = Vec::new();
         for (li, line) in text.lines().enumerate() {
             let mut t = line.split_whitespace();
             if t.next() == Some("vertex") {
                 let v: Vec<f64> = t
-                    .map(|s| s.parse::<f64>().map_err(|_| PcError::Parse(format!("STL line {}: bad vertex", li + 1))))
+                    .map(|s| {
+                        s.parse::<f64>()
+                            .map_err(|_| PcError::Parse(format!("STL line {}: bad vertex", li + 1)))
+                    })
                     .collect::<Result<_>>()?;
                 if v.len() != 3 {
-                    return Err(PcError::Parse(format!("STL line {}: vertex needs 3 values", li + 1)));
+                    return Err(PcError::Parse(format!(
+                        "STL line {}: vertex needs 3 values",
+                        li + 1
+                    )));
                 }
                 cur.push(Point3::new(v[0], v[1], v[2]));
                 if cur.len() == 3 {
@@ -924,7 +1127,10 @@ pub fn read_stl_from<R: Read>(mut r: R) -> Result<Mesh> {
         let mut idx = [0u32; 3];
         for (k, p) in t.iter().enumerate() {
             if !p.coords.iter().all(|v| v.is_finite()) {
-                return Err(PcError::NonFinite(format!("STL triangle {} has vertex {p:?}", m.triangles.len())));
+                return Err(PcError::NonFinite(format!(
+                    "STL triangle {} has vertex {p:?}",
+                    m.triangles.len()
+                )));
             }
             let key = [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()];
             idx[k] = *map.entry(key).or_insert_with(|| {
@@ -945,7 +1151,10 @@ pub fn write_stl_to(w: &mut impl Write, m: &Mesh) -> Result<()> {
     w.write_all(&(m.triangles.len() as u32).to_le_bytes())?;
     for t in &m.triangles {
         let [a, b, c] = t.map(|i| m.vertices[i as usize]);
-        let n = (b - a).cross(&(c - a)).try_normalize(0.0).unwrap_or_else(Vector3::zeros);
+        let n = (b - a)
+            .cross(&(c - a))
+            .try_normalize(0.0)
+            .unwrap_or_else(Vector3::zeros);
         for v in [n.x, n.y, n.z, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z] {
             w.write_all(&(v as f32).to_le_bytes())?;
         }
@@ -958,7 +1167,10 @@ pub fn write_stl_to(w: &mut impl Write, m: &Mesh) -> Result<()> {
 // ---------------------------------------------------------------- by extension
 
 fn ext(path: &Path) -> String {
-    path.extension().and_then(|e| e.to_str()).unwrap_or("").to_ascii_lowercase()
+    path.extension()
+        .and_then(|e| e.to_str())
+        .unwrap_or("")
+        .to_ascii_lowercase()
 }
 
 /// Reads a point cloud, choosing the format by extension (`ply`, `pcd`, `xyz`/`txt`/`csv`).
@@ -972,7 +1184,10 @@ pub fn read_cloud(path: impl AsRef<Path>) -> Result<PointCloud> {
         "xyz" | "txt" | "csv" | "pts" => read_xyz_from(r),
         "obj" => Ok(PointCloud::from_points(read_obj_from(r)?.vertices)),
         "stl" => Ok(PointCloud::from_points(read_stl_from(r)?.vertices)),
-        e => Err(PcError::InvalidParam(format!("unknown point-cloud extension '{e}' of {}", p.display()))),
+        e => Err(PcError::InvalidParam(format!(
+            "unknown point-cloud extension '{e}' of {}",
+            p.display()
+        ))),
     }
 }
 
@@ -984,7 +1199,10 @@ pub fn write_cloud(path: impl AsRef<Path>, c: &PointCloud) -> Result<()> {
         "ply" => write_ply_to(&mut w, c, Encoding::Binary),
         "pcd" => write_pcd_to(&mut w, c, Encoding::Binary),
         "xyz" | "txt" => write_xyz_to(&mut w, c),
-        e => Err(PcError::InvalidParam(format!("unknown point-cloud extension '{e}' of {}", p.display()))),
+        e => Err(PcError::InvalidParam(format!(
+            "unknown point-cloud extension '{e}' of {}",
+            p.display()
+        ))),
     }
 }
 
@@ -996,7 +1214,10 @@ pub fn read_mesh(path: impl AsRef<Path>) -> Result<Mesh> {
         "ply" => read_ply_mesh_from(BufReader::new(f)),
         "obj" => read_obj_from(BufReader::new(f)),
         "stl" => read_stl_from(BufReader::new(f)),
-        e => Err(PcError::InvalidParam(format!("unknown mesh extension '{e}' of {}", p.display()))),
+        e => Err(PcError::InvalidParam(format!(
+            "unknown mesh extension '{e}' of {}",
+            p.display()
+        ))),
     }
 }
 
@@ -1008,7 +1229,10 @@ pub fn write_mesh(path: impl AsRef<Path>, m: &Mesh) -> Result<()> {
         "ply" => write_ply_mesh_to(&mut w, m, Encoding::Binary),
         "obj" => write_obj_to(&mut w, m),
         "stl" => write_stl_to(&mut w, m),
-        e => Err(PcError::InvalidParam(format!("unknown mesh extension '{e}' of {}", p.display()))),
+        e => Err(PcError::InvalidParam(format!(
+            "unknown mesh extension '{e}' of {}",
+            p.display()
+        ))),
     }
 }
 
@@ -1036,7 +1260,12 @@ mod tests {
     #[test]
     fn mesh_ply_obj_stl_roundtrip() {
         let m = Mesh {
-            vertices: vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 0.0), Point3::new(0.0, 0.0, 1.0)],
+            vertices: vec![
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(0.0, 1.0, 0.0),
+                Point3::new(0.0, 0.0, 1.0),
+            ],
             triangles: vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]],
         };
         let mut v = Vec::new();
@@ -1068,6 +1297,9 @@ mod tests {
 
     #[test]
     fn nan_in_xyz_is_error() {
-        assert!(matches!(read_xyz_from("1 2 NaN\n".as_bytes()), Err(PcError::NonFinite(_))));
+        assert!(matches!(
+            read_xyz_from("1 2 NaN\n".as_bytes()),
+            Err(PcError::NonFinite(_))
+        ));
     }
 }

@@ -9,8 +9,16 @@ const LEAF: usize = 16;
 
 #[derive(Debug, Clone)]
 enum Node {
-    Leaf { start: u32, end: u32 },
-    Split { axis: u8, value: f64, left: u32, right: u32 },
+    Leaf {
+        start: u32,
+        end: u32,
+    },
+    Split {
+        axis: u8,
+        value: f64,
+        left: u32,
+        right: u32,
+    },
 }
 
 /// A k-d tree referencing points by index.
@@ -64,7 +72,12 @@ impl KdTree {
                         }
                     }
                 }
-                Node::Split { axis, value, left, right } => {
+                Node::Split {
+                    axis,
+                    value,
+                    left,
+                    right,
+                } => {
                     let d = q[axis as usize] - value;
                     if d <= radius {
                         stack.push(left);
@@ -102,9 +115,18 @@ impl KdTree {
                     }
                 }
             }
-            Node::Split { axis, value, left, right } => {
+            Node::Split {
+                axis,
+                value,
+                left,
+                right,
+            } => {
                 let d = q[axis as usize] - value;
-                let (near, far) = if d <= 0.0 { (left, right) } else { (right, left) };
+                let (near, far) = if d <= 0.0 {
+                    (left, right)
+                } else {
+                    (right, left)
+                };
                 self.knn_rec(near, q, k, out);
                 if out.len() < k || d * d < out[out.len() - 1].1 {
                     self.knn_rec(far, q, k, out);
@@ -128,11 +150,20 @@ fn d2(a: &[f64; 3], b: &[f64; 3]) -> f64 {
     dx * dx + dy * dy + dz * dz
 }
 
-fn build(pts: &[[f64; 3]], idx: &mut [u32], start: usize, end: usize, nodes: &mut Vec<Node>) -> u32 {
+fn build(
+    pts: &[[f64; 3]],
+    idx: &mut [u32],
+    start: usize,
+    end: usize,
+    nodes: &mut Vec<Node>,
+) -> u32 {
     let me = nodes.len() as u32;
     let slice = &mut idx[start..end];
     if slice.len() <= LEAF {
-        nodes.push(Node::Leaf { start: start as u32, end: end as u32 });
+        nodes.push(Node::Leaf {
+            start: start as u32,
+            end: end as u32,
+        });
         return me;
     }
     let mut lo = [f64::INFINITY; 3];
@@ -148,16 +179,26 @@ fn build(pts: &[[f64; 3]], idx: &mut [u32], start: usize, end: usize, nodes: &mu
         .unwrap_or(0);
     if hi[axis] - lo[axis] <= 0.0 {
         // all points identical: one (possibly big) leaf
-        nodes.push(Node::Leaf { start: start as u32, end: end as u32 });
+        nodes.push(Node::Leaf {
+            start: start as u32,
+            end: end as u32,
+        });
         return me;
     }
     let mid = slice.len() / 2;
-    slice.select_nth_unstable_by(mid, |&a, &b| pts[a as usize][axis].total_cmp(&pts[b as usize][axis]));
+    slice.select_nth_unstable_by(mid, |&a, &b| {
+        pts[a as usize][axis].total_cmp(&pts[b as usize][axis])
+    });
     let value = pts[slice[mid] as usize][axis];
     nodes.push(Node::Leaf { start: 0, end: 0 });
     let left = build(pts, idx, start, start + mid, nodes);
     let right = build(pts, idx, start + mid, end, nodes);
-    nodes[me as usize] = Node::Split { axis: axis as u8, value, left, right };
+    nodes[me as usize] = Node::Split {
+        axis: axis as u8,
+        value,
+        left,
+        right,
+    };
     me
 }
 
@@ -178,8 +219,11 @@ mod tests {
         for _ in 0..50 {
             let q = Point3::new(rng.random(), rng.random(), rng.random::<f64>() * 0.1);
             t.knn(&q, 7, &mut out);
-            let mut bf: Vec<(usize, f64)> =
-                pts.iter().enumerate().map(|(i, p)| (i, (p - q).norm_squared())).collect();
+            let mut bf: Vec<(usize, f64)> = pts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| (i, (p - q).norm_squared()))
+                .collect();
             bf.sort_by(|a, b| a.1.total_cmp(&b.1));
             for j in 0..7 {
                 assert!((out[j].1 - bf[j].1).abs() < 1e-15);

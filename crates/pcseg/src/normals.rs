@@ -36,7 +36,10 @@ pub struct NormalParams {
 
 impl Default for NormalParams {
     fn default() -> Self {
-        Self { neighbourhood: Neighbourhood::Knn(16), orientation: Orientation::Outward }
+        Self {
+            neighbourhood: Neighbourhood::Knn(16),
+            orientation: Orientation::Outward,
+        }
     }
 }
 
@@ -51,7 +54,10 @@ pub struct Normals {
 
 /// PCA normal and curvature of a neighbourhood given by indices; `None` when fewer
 /// than 3 points or the neighbourhood is degenerate (all points equal).
-pub fn pca_normal(points: &[Point3<f64>], idx: impl IntoIterator<Item = usize> + Clone) -> Option<(Vector3<f64>, f64)> {
+pub fn pca_normal(
+    points: &[Point3<f64>],
+    idx: impl IntoIterator<Item = usize> + Clone,
+) -> Option<(Vector3<f64>, f64)> {
     let mut n = 0usize;
     let mut mean = Vector3::zeros();
     for i in idx.clone() {
@@ -79,7 +85,11 @@ pub fn pca_normal(points: &[Point3<f64>], idx: impl IntoIterator<Item = usize> +
         }
     }
     let tr = e.eigenvalues.iter().map(|v| v.max(0.0)).sum::<f64>();
-    let curv = if tr > 0.0 { e.eigenvalues[k].max(0.0) / tr } else { 0.0 };
+    let curv = if tr > 0.0 {
+        e.eigenvalues[k].max(0.0) / tr
+    } else {
+        0.0
+    };
     Some((e.eigenvectors.column(k).into_owned(), curv))
 }
 
@@ -89,9 +99,15 @@ pub fn pca_normal(points: &[Point3<f64>], idx: impl IntoIterator<Item = usize> +
 pub fn estimate_normals(points: &[Point3<f64>], p: &NormalParams) -> Result<Normals> {
     check_cloud(points, "normal estimation input")?;
     match p.neighbourhood {
-        Neighbourhood::Knn(k) if k < 3 => return Err(PcError::InvalidParam(format!("normals need k >= 3, got {k}"))),
+        Neighbourhood::Knn(k) if k < 3 => {
+            return Err(PcError::InvalidParam(format!(
+                "normals need k >= 3, got {k}"
+            )));
+        }
         Neighbourhood::Radius(r) if !(r > 0.0 && r.is_finite()) => {
-            return Err(PcError::InvalidParam(format!("normal radius must be > 0, got {r}")));
+            return Err(PcError::InvalidParam(format!(
+                "normal radius must be > 0, got {r}"
+            )));
         }
         _ => {}
     }
@@ -100,7 +116,11 @@ pub fn estimate_normals(points: &[Point3<f64>], p: &NormalParams) -> Result<Norm
 }
 
 /// As [`estimate_normals`] with a prebuilt tree over `points` (no validation).
-pub fn estimate_normals_with_tree(points: &[Point3<f64>], tree: &KdTree, p: &NormalParams) -> Normals {
+pub fn estimate_normals_with_tree(
+    points: &[Point3<f64>],
+    tree: &KdTree,
+    p: &NormalParams,
+) -> Normals {
     let mut normals = Vec::with_capacity(points.len());
     let mut curvature = Vec::with_capacity(points.len());
     let mut nn = Vec::new();
@@ -143,21 +163,46 @@ mod tests {
             for j in 0..80 {
                 let th = std::f64::consts::PI * (i as f64 + 0.5) / 40.0;
                 let ph = 2.0 * std::f64::consts::PI * j as f64 / 80.0;
-                pts.push(Point3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()));
+                pts.push(Point3::new(
+                    th.sin() * ph.cos(),
+                    th.sin() * ph.sin(),
+                    th.cos(),
+                ));
             }
         }
         let n = estimate_normals(&pts, &NormalParams::default()).unwrap();
         for (p, v) in pts.iter().zip(&n.normals) {
             assert!(p.coords.dot(v) > 0.99, "{p:?} {v:?}");
         }
-        let nv = estimate_normals(&pts, &NormalParams { orientation: Orientation::Viewpoint(Point3::origin()), ..Default::default() }).unwrap();
-        assert!(nv.normals.iter().zip(&pts).all(|(v, p)| p.coords.dot(v) < -0.99));
+        let nv = estimate_normals(
+            &pts,
+            &NormalParams {
+                orientation: Orientation::Viewpoint(Point3::origin()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        assert!(
+            nv.normals
+                .iter()
+                .zip(&pts)
+                .all(|(v, p)| p.coords.dot(v) < -0.99)
+        );
     }
 
     #[test]
     fn plane_has_zero_curvature() {
-        let pts: Vec<Point3<f64>> = (0..400).map(|i| Point3::new((i % 20) as f64 * 0.01, (i / 20) as f64 * 0.01, 0.0)).collect();
-        let n = estimate_normals(&pts, &NormalParams { neighbourhood: Neighbourhood::Radius(0.03), orientation: Orientation::Viewpoint(Point3::new(0.0, 0.0, 1.0)) }).unwrap();
+        let pts: Vec<Point3<f64>> = (0..400)
+            .map(|i| Point3::new((i % 20) as f64 * 0.01, (i / 20) as f64 * 0.01, 0.0))
+            .collect();
+        let n = estimate_normals(
+            &pts,
+            &NormalParams {
+                neighbourhood: Neighbourhood::Radius(0.03),
+                orientation: Orientation::Viewpoint(Point3::new(0.0, 0.0, 1.0)),
+            },
+        )
+        .unwrap();
         assert!(n.curvature.iter().all(|c| *c < 1e-9));
         assert!(n.normals.iter().all(|v| v.z > 0.999));
     }

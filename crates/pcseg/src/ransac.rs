@@ -22,7 +22,10 @@ impl Plane {
 
     fn through(a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> Option<Self> {
         let n = (b - a).cross(&(c - a)).try_normalize(1e-12)?;
-        Some(Self { normal: n, d: -n.dot(&a.coords) })
+        Some(Self {
+            normal: n,
+            d: -n.dot(&a.coords),
+        })
     }
 }
 
@@ -45,15 +48,26 @@ pub struct RansacParams {
 
 impl Default for RansacParams {
     fn default() -> Self {
-        Self { distance: 0.10, iterations: 200, score_samples: 4000, axis: None, seed: 0 }
+        Self {
+            distance: 0.10,
+            iterations: 200,
+            score_samples: 4000,
+            axis: None,
+            seed: 0,
+        }
     }
 }
 
 impl RansacParams {
     /// Checks the parameters.
     pub fn validate(&self) -> Result<()> {
-        if !(self.distance > 0.0 && self.distance.is_finite()) || self.iterations == 0 || self.score_samples < 3 {
-            return Err(PcError::InvalidParam(format!("RANSAC parameters invalid: {self:?}")));
+        if !(self.distance > 0.0 && self.distance.is_finite())
+            || self.iterations == 0
+            || self.score_samples < 3
+        {
+            return Err(PcError::InvalidParam(format!(
+                "RANSAC parameters invalid: {self:?}"
+            )));
         }
         Ok(())
     }
@@ -81,7 +95,9 @@ pub fn ransac_plane(points: &[Point3<f64>], p: &RansacParams) -> Result<Option<P
     let sample: Vec<usize> = if n <= p.score_samples {
         (0..n).collect()
     } else {
-        (0..p.score_samples).map(|_| rng.random_range(0..n)).collect()
+        (0..p.score_samples)
+            .map(|_| rng.random_range(0..n))
+            .collect()
     };
     let ok_axis = |pl: &Plane| match p.axis {
         Some((a, ang)) => pl.normal.dot(&a).abs() >= ang.cos(),
@@ -92,23 +108,33 @@ pub fn ransac_plane(points: &[Point3<f64>], p: &RansacParams) -> Result<Option<P
         let a = &points[rng.random_range(0..n)];
         let b = &points[rng.random_range(0..n)];
         let c = &points[rng.random_range(0..n)];
-        let Some(pl) = Plane::through(a, b, c) else { continue };
+        let Some(pl) = Plane::through(a, b, c) else {
+            continue;
+        };
         if !ok_axis(&pl) {
             continue;
         }
-        let score = sample.iter().filter(|&&i| pl.signed_distance(&points[i]).abs() <= p.distance).count();
+        let score = sample
+            .iter()
+            .filter(|&&i| pl.signed_distance(&points[i]).abs() <= p.distance)
+            .count();
         if best.is_none_or(|b| score > b.0) {
             best = Some((score, pl));
         }
     }
-    let Some((_, mut pl)) = best else { return Ok(None) };
+    let Some((_, mut pl)) = best else {
+        return Ok(None);
+    };
     let mut inliers = inliers_of(points, &pl, p.distance);
     // least-squares refinement on the inliers (two rounds)
     for _ in 0..2 {
         if let Some((nrm, _)) = crate::normals::pca_normal(points, inliers.iter().copied()) {
             let c = crate::types::centroid(&inliers.iter().map(|&i| points[i]).collect::<Vec<_>>());
             let nrm = if nrm.dot(&pl.normal) < 0.0 { -nrm } else { nrm };
-            let cand = Plane { normal: nrm, d: -nrm.dot(&c.coords) };
+            let cand = Plane {
+                normal: nrm,
+                d: -nrm.dot(&c.coords),
+            };
             if ok_axis(&cand) {
                 let ci = inliers_of(points, &cand, p.distance);
                 if ci.len() >= inliers.len() {
@@ -122,7 +148,12 @@ pub fn ransac_plane(points: &[Point3<f64>], p: &RansacParams) -> Result<Option<P
 }
 
 fn inliers_of(points: &[Point3<f64>], pl: &Plane, d: f64) -> Vec<usize> {
-    points.iter().enumerate().filter(|(_, q)| pl.signed_distance(q).abs() <= d).map(|(i, _)| i).collect()
+    points
+        .iter()
+        .enumerate()
+        .filter(|(_, q)| pl.signed_distance(q).abs() <= d)
+        .map(|(i, _)| i)
+        .collect()
 }
 
 #[cfg(test)]
@@ -135,12 +166,28 @@ mod tests {
         let mut pts = Vec::new();
         for _ in 0..2000 {
             let (x, y): (f64, f64) = (rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0));
-            pts.push(Point3::new(x, y, 0.1 * x + 0.5 + rng.random_range(-0.01..0.01)));
+            pts.push(Point3::new(
+                x,
+                y,
+                0.1 * x + 0.5 + rng.random_range(-0.01..0.01),
+            ));
         }
         for _ in 0..500 {
-            pts.push(Point3::new(rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0), rng.random_range(1.0..3.0)));
+            pts.push(Point3::new(
+                rng.random_range(-5.0..5.0),
+                rng.random_range(-5.0..5.0),
+                rng.random_range(1.0..3.0),
+            ));
         }
-        let f = ransac_plane(&pts, &RansacParams { distance: 0.03, ..Default::default() }).unwrap().unwrap();
+        let f = ransac_plane(
+            &pts,
+            &RansacParams {
+                distance: 0.03,
+                ..Default::default()
+            },
+        )
+        .unwrap()
+        .unwrap();
         assert!(f.inliers.len() >= 1990 && f.inliers.len() < 2050);
         let expect = Vector3::new(-0.1, 0.0, 1.0).normalize();
         assert!(f.plane.normal.dot(&expect).abs() > 0.9999);
@@ -149,6 +196,10 @@ mod tests {
     #[test]
     fn one_repeated_point_gives_none() {
         let pts = vec![Point3::new(1.0, 1.0, 1.0); 50];
-        assert!(ransac_plane(&pts, &RansacParams::default()).unwrap().is_none());
+        assert!(
+            ransac_plane(&pts, &RansacParams::default())
+                .unwrap()
+                .is_none()
+        );
     }
 }

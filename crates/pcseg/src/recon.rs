@@ -30,7 +30,11 @@ pub struct ReconParams {
 
 impl Default for ReconParams {
     fn default() -> Self {
-        Self { cell: 0.015, k: 12, bandwidth: 0.02 }
+        Self {
+            cell: 0.015,
+            k: 12,
+            bandwidth: 0.02,
+        }
     }
 }
 
@@ -46,29 +50,50 @@ pub struct Reconstruction {
 }
 
 /// Reconstructs a closed mesh from points with outward normals.
-pub fn reconstruct(points: &[Point3<f64>], normals: &[Vector3<f64>], p: &ReconParams) -> Result<Reconstruction> {
+pub fn reconstruct(
+    points: &[Point3<f64>],
+    normals: &[Vector3<f64>],
+    p: &ReconParams,
+) -> Result<Reconstruction> {
     check_cloud(points, "reconstruction input")?;
     if normals.len() != points.len() {
-        return Err(PcError::InvalidParam(format!("{} normals for {} points", normals.len(), points.len())));
+        return Err(PcError::InvalidParam(format!(
+            "{} normals for {} points",
+            normals.len(),
+            points.len()
+        )));
     }
     if !(p.cell > 0.0 && p.bandwidth > 0.0 && p.k >= 1) {
-        return Err(PcError::InvalidParam(format!("reconstruction parameters invalid: {p:?}")));
+        return Err(PcError::InvalidParam(format!(
+            "reconstruction parameters invalid: {p:?}"
+        )));
     }
     if points.len() < 10 {
-        return Err(PcError::Degenerate(format!("only {} points for reconstruction", points.len())));
+        return Err(PcError::Degenerate(format!(
+            "only {} points for reconstruction",
+            points.len()
+        )));
     }
     let (lo, hi) = bounding_box(points);
     let ext = hi - lo;
     if ext.min() < 2.0 * p.cell {
-        return Err(PcError::Degenerate(format!("cloud extent {ext:?} is too thin for cell {}", p.cell)));
+        return Err(PcError::Degenerate(format!(
+            "cloud extent {ext:?} is too thin for cell {}",
+            p.cell
+        )));
     }
     let pad = 3.0 * p.cell;
     let origin = lo - Vector3::repeat(pad);
     let dims = ((ext + Vector3::repeat(2.0 * pad)) / p.cell).map(|v| v.ceil() as usize + 1);
     if dims.x * dims.y * dims.z > 60_000_000 {
-        return Err(PcError::InvalidParam(format!("grid {dims:?} too large; increase the cell size")));
+        return Err(PcError::InvalidParam(format!(
+            "grid {dims:?} too large; increase the cell size"
+        )));
     }
-    let nrm: Vec<Vector3<f64>> = normals.iter().map(|n| n.try_normalize(1e-12).unwrap_or_else(Vector3::z)).collect();
+    let nrm: Vec<Vector3<f64>> = normals
+        .iter()
+        .map(|n| n.try_normalize(1e-12).unwrap_or_else(Vector3::z))
+        .collect();
     let tree = KdTree::new(points);
     let inv2h = 1.0 / (2.0 * p.bandwidth * p.bandwidth);
     let mut nn = Vec::new();
@@ -95,19 +120,37 @@ pub fn reconstruct(points: &[Point3<f64>], normals: &[Vector3<f64>], p: &ReconPa
     let mesh = clean_mesh(&mesh);
     let removed = before - mesh.triangles.len();
     let watertight = is_watertight(&mesh);
-    Ok(Reconstruction { mesh, watertight, removed_triangles: removed })
+    Ok(Reconstruction {
+        mesh,
+        watertight,
+        removed_triangles: removed,
+    })
 }
 
 /// Polygonises the zero level of a grid function (negative inside) by marching
 /// tetrahedra; triangles are oriented with normals pointing to positive values.
-pub fn marching_tets(f: &[f64], nx: usize, ny: usize, nz: usize, origin: &Point3<f64>, cell: f64) -> Mesh {
+pub fn marching_tets(
+    f: &[f64],
+    nx: usize,
+    ny: usize,
+    nz: usize,
+    origin: &Point3<f64>,
+    cell: f64,
+) -> Mesh {
     let id = |i: usize, j: usize, k: usize| (k * ny + j) * nx + i;
     let pos = |g: usize| {
         let (i, j, k) = (g % nx, (g / nx) % ny, g / (nx * ny));
         origin + Vector3::new(i as f64, j as f64, k as f64) * cell
     };
     // Freudenthal: 6 tets along the 0->7 diagonal, one per axis permutation
-    const PERMS: [[usize; 3]; 6] = [[0, 1, 2], [0, 2, 1], [1, 0, 2], [1, 2, 0], [2, 0, 1], [2, 1, 0]];
+    const PERMS: [[usize; 3]; 6] = [
+        [0, 1, 2],
+        [0, 2, 1],
+        [1, 0, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [2, 1, 0],
+    ];
     let mut mesh = Mesh::default();
     let mut edge_v: HashMap<(usize, usize), u32> = HashMap::new();
     let mut vert = |a: usize, b: usize, mesh: &mut Mesh| -> u32 {
@@ -130,7 +173,11 @@ pub fn marching_tets(f: &[f64], nx: usize, ny: usize, nz: usize, origin: &Point3
                 for dk in 0..2 {
                     for dj in 0..2 {
                         for di in 0..2 {
-                            if f[id(i + di, j + dj, k + dk)] < 0.0 { any_in = true } else { any_out = true }
+                            if f[id(i + di, j + dj, k + dk)] < 0.0 {
+                                any_in = true
+                            } else {
+                                any_out = true
+                            }
                         }
                     }
                 }
@@ -149,21 +196,33 @@ pub fn marching_tets(f: &[f64], nx: usize, ny: usize, nz: usize, origin: &Point3
                     let mut tris: Vec<[u32; 3]> = Vec::new();
                     match inside.len() {
                         1 | 3 => {
-                            let (lone, others) = if inside.len() == 1 { (inside[0], &outside) } else { (outside[0], &inside) };
-                            let v: Vec<u32> = others.iter().map(|&o| vert(lone, o, &mut mesh)).collect();
+                            let (lone, others) = if inside.len() == 1 {
+                                (inside[0], &outside)
+                            } else {
+                                (outside[0], &inside)
+                            };
+                            let v: Vec<u32> =
+                                others.iter().map(|&o| vert(lone, o, &mut mesh)).collect();
                             tris.push([v[0], v[1], v[2]]);
                         }
                         2 => {
                             let (a, b, c2, d) = (inside[0], inside[1], outside[0], outside[1]);
-                            let (ac, ad, bc, bd) = (vert(a, c2, &mut mesh), vert(a, d, &mut mesh), vert(b, c2, &mut mesh), vert(b, d, &mut mesh));
+                            let (ac, ad, bc, bd) = (
+                                vert(a, c2, &mut mesh),
+                                vert(a, d, &mut mesh),
+                                vert(b, c2, &mut mesh),
+                                vert(b, d, &mut mesh),
+                            );
                             tris.push([ac, ad, bd]);
                             tris.push([ac, bd, bc]);
                         }
                         _ => {}
                     }
                     // orient: normal towards the outside (positive f)
-                    let cin = inside.iter().map(|&g| pos(g).coords).sum::<Vector3<f64>>() / inside.len().max(1) as f64;
-                    let cout = outside.iter().map(|&g| pos(g).coords).sum::<Vector3<f64>>() / outside.len().max(1) as f64;
+                    let cin = inside.iter().map(|&g| pos(g).coords).sum::<Vector3<f64>>()
+                        / inside.len().max(1) as f64;
+                    let cout = outside.iter().map(|&g| pos(g).coords).sum::<Vector3<f64>>()
+                        / outside.len().max(1) as f64;
                     let dir = cout - cin;
                     for mut t in tris {
                         let [a, b, c3] = t.map(|v| mesh.vertices[v as usize]);
@@ -217,7 +276,11 @@ pub fn clean_mesh(m: &Mesh) -> Mesh {
     for t in &tris {
         *count.entry(find(&mut parent, t[0])).or_default() += 1;
     }
-    let best = count.iter().max_by_key(|e| (*e.1, std::cmp::Reverse(*e.0))).map(|e| *e.0).unwrap_or(0);
+    let best = count
+        .iter()
+        .max_by_key(|e| (*e.1, std::cmp::Reverse(*e.0)))
+        .map(|e| *e.0)
+        .unwrap_or(0);
     let mut remap = vec![u32::MAX; m.vertices.len()];
     let mut out = Mesh::default();
     for t in &tris {
@@ -248,7 +311,8 @@ pub fn is_watertight(m: &Mesh) -> bool {
             *e.entry((a, b)).or_default() += 1;
         }
     }
-    e.iter().all(|(&(a, b), &c)| c == 1 && e.get(&(b, a)) == Some(&1))
+    e.iter()
+        .all(|(&(a, b), &c)| c == 1 && e.get(&(b, a)) == Some(&1))
 }
 
 /// Mass properties of a homogeneous solid bounded by a closed mesh.
@@ -272,13 +336,24 @@ pub fn mass_properties(m: &Mesh, density: f64) -> Result<MassProperties> {
         return Err(PcError::Empty("mesh has no triangles".into()));
     }
     if !(density > 0.0 && density.is_finite()) {
-        return Err(PcError::InvalidParam(format!("density must be > 0, got {density}")));
+        return Err(PcError::InvalidParam(format!(
+            "density must be > 0, got {density}"
+        )));
     }
-    if let Some(i) = m.vertices.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
-        return Err(PcError::NonFinite(format!("mesh vertex {i} is {:?}", m.vertices[i])));
+    if let Some(i) = m
+        .vertices
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
+        return Err(PcError::NonFinite(format!(
+            "mesh vertex {i} is {:?}",
+            m.vertices[i]
+        )));
     }
     if !is_watertight(m) {
-        return Err(PcError::NotWatertight("some edge is not shared by exactly two opposite triangles".into()));
+        return Err(PcError::NotWatertight(
+            "some edge is not shared by exactly two opposite triangles".into(),
+        ));
     }
     // shift to a reference point near the mesh for numerical accuracy
     let r = crate::types::centroid(&m.vertices);
@@ -295,12 +370,19 @@ pub fn mass_properties(m: &Mesh, density: f64) -> Result<MassProperties> {
         cov += det * am * canon * am.transpose();
     }
     if vol <= 0.0 {
-        return Err(PcError::Degenerate(format!("mesh encloses volume {vol} <= 0 (inward-oriented?)")));
+        return Err(PcError::Degenerate(format!(
+            "mesh encloses volume {vol} <= 0 (inward-oriented?)"
+        )));
     }
     let c = first / vol;
     let cov_c = cov - vol * c * c.transpose();
     let inertia = density * (Matrix3::identity() * cov_c.trace() - cov_c);
-    Ok(MassProperties { volume: vol, mass: density * vol, com: Point3::from(r.coords + c), inertia_com: inertia })
+    Ok(MassProperties {
+        volume: vol,
+        mass: density * vol,
+        com: Point3::from(r.coords + c),
+        inertia_com: inertia,
+    })
 }
 
 #[cfg(test)]
@@ -308,12 +390,33 @@ mod tests {
     use super::*;
 
     fn cube() -> Mesh {
-        let v: Vec<Point3<f64>> = (0..8).map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64 * 2.0)).collect();
+        let v: Vec<Point3<f64>> = (0..8)
+            .map(|i| {
+                Point3::new(
+                    (i & 1) as f64,
+                    ((i >> 1) & 1) as f64,
+                    ((i >> 2) & 1) as f64 * 2.0,
+                )
+            })
+            .collect();
         let t = vec![
-            [0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-            [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5],
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
         ];
-        Mesh { vertices: v, triangles: t }
+        Mesh {
+            vertices: v,
+            triangles: t,
+        }
     }
 
     #[test]
@@ -332,10 +435,16 @@ mod tests {
     fn open_mesh_is_rejected() {
         let mut m = cube();
         m.triangles.pop();
-        assert!(matches!(mass_properties(&m, 1000.0), Err(PcError::NotWatertight(_))));
+        assert!(matches!(
+            mass_properties(&m, 1000.0),
+            Err(PcError::NotWatertight(_))
+        ));
         let mut inv = cube();
         inv.triangles.iter_mut().for_each(|t| t.swap(1, 2));
-        assert!(matches!(mass_properties(&inv, 1000.0), Err(PcError::Degenerate(_))));
+        assert!(matches!(
+            mass_properties(&inv, 1000.0),
+            Err(PcError::Degenerate(_))
+        ));
     }
 
     #[test]
@@ -347,15 +456,32 @@ mod tests {
         for i in 0..n {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
             let r = (1.0 - z * z).sqrt();
-            let u = Vector3::new(r * (golden * i as f64).cos(), r * (golden * i as f64).sin(), z);
+            let u = Vector3::new(
+                r * (golden * i as f64).cos(),
+                r * (golden * i as f64).sin(),
+                z,
+            );
             pts.push(Point3::from(u * 0.3));
             nrm.push(u);
         }
-        let rec = reconstruct(&pts, &nrm, &ReconParams { cell: 0.02, ..Default::default() }).unwrap();
+        let rec = reconstruct(
+            &pts,
+            &nrm,
+            &ReconParams {
+                cell: 0.02,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         assert!(rec.watertight);
         let mp = mass_properties(&rec.mesh, 1.0).unwrap();
         let v = 4.0 / 3.0 * std::f64::consts::PI * 0.027;
         assert!((mp.volume - v).abs() / v < 0.02, "{} vs {v}", mp.volume);
-        assert!(rec.mesh.vertices.iter().all(|p| (p.coords.norm() - 0.3).abs() < 0.01));
+        assert!(
+            rec.mesh
+                .vertices
+                .iter()
+                .all(|p| (p.coords.norm() - 0.3).abs() < 0.01)
+        );
     }
 }

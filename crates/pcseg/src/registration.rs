@@ -2,10 +2,12 @@
 //! (target) map (§4.3.4), with refinement through an ICP port ([`Align`]).
 
 use crate::error::{PcError, Result, check_cloud};
-use crate::features::{GcParams, IssParams, geometric_consistency, iss_keypoints, match_descriptors, shot};
+use crate::features::{
+    GcParams, IssParams, geometric_consistency, iss_keypoints, match_descriptors, shot,
+};
 use crate::filters::voxel_grid;
 use crate::kdtree::KdTree;
-use crate::normals::{NormalParams, Neighbourhood, Orientation, estimate_normals_with_tree};
+use crate::normals::{Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree};
 use crate::segment::{SegmentParams, Segmentation, segment};
 use nalgebra::{Isometry3, Point3};
 
@@ -21,7 +23,12 @@ pub struct AlignResult {
 /// The ICP port: whoever owns ICP (icp-slam) supplies an adapter.
 pub trait Align {
     /// Refines `initial` (maps `source` into the frame of `target`).
-    fn align(&self, source: &[Point3<f64>], target: &[Point3<f64>], initial: &Isometry3<f64>) -> AlignResult;
+    fn align(
+        &self,
+        source: &[Point3<f64>],
+        target: &[Point3<f64>],
+        initial: &Isometry3<f64>,
+    ) -> AlignResult;
 }
 
 /// Parameters of [`register`]; defaults from Table 4.3.
@@ -147,16 +154,46 @@ fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> 
         }
     }
     if pts.len() < 10 {
-        return Ok(Side { pts, seg_of, kp: vec![], desc: vec![] });
+        return Ok(Side {
+            pts,
+            seg_of,
+            kp: vec![],
+            desc: vec![],
+        });
     }
     let tree = KdTree::new(&pts);
     let kp = iss_keypoints(&pts, &tree, &p.iss)?;
-    let _ = Neighbourhood::Knn(p.normal_k);
-    Ok(Side { pts, seg_of, kp, desc: vec![] }).map(|mut s| {
+    let n = estimate_normals_with_tree(
+        &pts,
+        &tree,
+        &NormalParams {
+            neighbourhood: Neighbourhood::Knn(p.normal_k),
+            orientation: Orientation::None,
+        },
+    );
+    // orient each normal away from its segment centroid (segments are object-like)
+    let mut normals = n.normals;
+    for (i, v) in normals.iter_mut().enumerate() {
+        let c = seg.segments[seg_of[i]].centroid;
+        if v.dot(&(pts[i] - c)) < 0.0 {
+            *v = -*v;
+        }
+    }
+    let desc = shot(&pts, &normals, &tree, &kp, p.shot_radius);
+    Ok(Side {
+        pts,
+        seg_of,
+        kp,
+        desc,
+    })
+    .map(|mut s| {
         let n = estimate_normals_with_tree(
             &s.pts,
             &tree,
-            &NormalParams { neighbourhood: Neighbourhood::Knn(p.normal_k), orientation: Orientation::None },
+            &NormalParams {
+                neighbourhood: Neighbourhood::Knn(p.normal_k),
+                orientation: Orientation::None,
+            },
         );
         // orient each normal away from its segment centroid (segments are object-like)
         let mut normals = n.normals;
@@ -173,7 +210,12 @@ fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> 
 
 /// Registers `source` (external map) into `target` (LiDAR map). Never returns a
 /// transform as successful unless it passed centroid verification and the RMSE gate.
-pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &RegistrationParams, icp: &dyn Align) -> Result<Registration> {
+pub fn register(
+    source: &[Point3<f64>],
+    target: &[Point3<f64>],
+    p: &RegistrationParams,
+    icp: &dyn Align,
+) -> Result<Registration> {
     check_cloud(source, "registration source")?;
     check_cloud(target, "registration target")?;
     let t0 = std::time::Instant::now();
@@ -181,7 +223,10 @@ pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &Registration
     let (src, _) = voxel_grid(source, p.voxel, 1)?;
     let sseg = segment(&src, &p.segment)?;
     let tseg = segment(target, &p.segment)?;
-    let mut tm = RegistrationTimings { segmentation: ms(t0), ..Default::default() };
+    let mut tm = RegistrationTimings {
+        segmentation: ms(t0),
+        ..Default::default()
+    };
     let t1 = std::time::Instant::now();
     let ss = features(&src, &sseg, p)?;
     let ts = features(target, &tseg, p)?;
@@ -217,7 +262,8 @@ pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &Registration
     let hyps = geometric_consistency(&skp, &tkp, &corr, &p.gc);
     let tc: Vec<Point3<f64>> = tseg.segments.iter().map(|s| s.centroid).collect();
     let ctree = KdTree::new(&tc);
-    let mut best: Option<(usize, f64, Isometry3<f64>, Vec<(usize, usize)>)> = None;
+    type Best = (usize, f64, Isometry3<f64>, Vec<(usize, usize)>);
+    let mut best: Option<Best> = None;
     for h in &hyps {
         let mut m = Vec::new();
         let mut worst: f64 = 0.0;
@@ -245,11 +291,17 @@ pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &Registration
     };
     let _ = n;
     let t4 = std::time::Instant::now();
-    let sm: Vec<Point3<f64>> = matched.iter().flat_map(|&(s, _)| sseg.segments[s].indices.iter().map(|&i| src[i])).collect();
+    let sm: Vec<Point3<f64>> = matched
+        .iter()
+        .flat_map(|&(s, _)| sseg.segments[s].indices.iter().map(|&i| src[i]))
+        .collect();
     let mut tsel: Vec<usize> = matched.iter().map(|m| m.1).collect();
     tsel.sort_unstable();
     tsel.dedup();
-    let tmp: Vec<Point3<f64>> = tsel.iter().flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i])).collect();
+    let tmp: Vec<Point3<f64>> = tsel
+        .iter()
+        .flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i]))
+        .collect();
     let ar = icp.align(&sm, &tmp, &coarse);
     let (rmse, overlap) = rmse_overlap(&sm, &tmp, &ar.transform, p.rmse_max_distance);
     out.timings.refinement = ms(t4);
@@ -269,7 +321,12 @@ pub fn register(source: &[Point3<f64>], target: &[Point3<f64>], p: &Registration
 
 /// RMSE of nearest-neighbour distances (≤ `max_d`) from transformed `source` to
 /// `target`, and the fraction of source points that have such a neighbour.
-pub fn rmse_overlap(source: &[Point3<f64>], target: &[Point3<f64>], t: &Isometry3<f64>, max_d: f64) -> (f64, f64) {
+pub fn rmse_overlap(
+    source: &[Point3<f64>],
+    target: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    max_d: f64,
+) -> (f64, f64) {
     if source.is_empty() || target.is_empty() {
         return (f64::INFINITY, 0.0);
     }
@@ -292,19 +349,34 @@ pub fn rmse_overlap(source: &[Point3<f64>], target: &[Point3<f64>], t: &Isometry
 /// Merges matched segments after a successful registration (§4.3.4 step 6): each
 /// target segment's points plus the transformed points of its matched source
 /// segments, downsampled with a voxel grid of `voxel`.
-pub fn merge_matched_segments(reg: &Registration, target: &[Point3<f64>], voxel: f64) -> Result<Vec<(usize, Vec<Point3<f64>>)>> {
+pub fn merge_matched_segments(
+    reg: &Registration,
+    target: &[Point3<f64>],
+    voxel: f64,
+) -> Result<Vec<(usize, Vec<Point3<f64>>)>> {
     if reg.status != RegistrationStatus::Success {
-        return Err(PcError::InvalidParam("cannot merge segments of an unsuccessful registration".into()));
+        return Err(PcError::InvalidParam(
+            "cannot merge segments of an unsuccessful registration".into(),
+        ));
     }
     let mut tsel: Vec<usize> = reg.matched_segments.iter().map(|m| m.1).collect();
     tsel.sort_unstable();
     tsel.dedup();
     let mut out = Vec::new();
     for t in tsel {
-        let mut pts: Vec<Point3<f64>> = reg.target_segments.segments[t].indices.iter().map(|&i| target[i]).collect();
+        let mut pts: Vec<Point3<f64>> = reg.target_segments.segments[t]
+            .indices
+            .iter()
+            .map(|&i| target[i])
+            .collect();
         for &(s, tt) in &reg.matched_segments {
             if tt == t {
-                pts.extend(reg.source_segments.segments[s].indices.iter().map(|&i| reg.transform * reg.source_points[i]));
+                pts.extend(
+                    reg.source_segments.segments[s]
+                        .indices
+                        .iter()
+                        .map(|&i| reg.transform * reg.source_points[i]),
+                );
             }
         }
         let (v, _) = voxel_grid(&pts, voxel, 1)?;

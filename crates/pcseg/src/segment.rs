@@ -60,7 +60,9 @@ impl SegmentParams {
             || self.ground_iterations == 0
             || self.min_points > self.max_points
         {
-            return Err(PcError::InvalidParam(format!("segmentation parameters invalid: {self:?}")));
+            return Err(PcError::InvalidParam(format!(
+                "segmentation parameters invalid: {self:?}"
+            )));
         }
         Ok(())
     }
@@ -118,7 +120,11 @@ pub fn segment(points: &[Point3<f64>], p: &SegmentParams) -> Result<Segmentation
     let rest_pts: Vec<Point3<f64>> = rest.iter().map(|&i| points[i]).collect();
     let cl = euclidean_clustering(
         &rest_pts,
-        &ClusterParams { tolerance: p.cluster_tolerance, min_points: p.min_points, max_points: p.max_points },
+        &ClusterParams {
+            tolerance: p.cluster_tolerance,
+            min_points: p.min_points,
+            max_points: p.max_points,
+        },
     )?;
     let mut segments = Vec::new();
     let mut planar = Vec::new();
@@ -140,10 +146,21 @@ pub fn segment(points: &[Point3<f64>], p: &SegmentParams) -> Result<Segmentation
             planar.push(idx);
             continue;
         }
-        segments.push(Segment { id: segments.len(), centroid: centroid(&cp), bbox: bounding_box(&cp), indices: idx });
+        segments.push(Segment {
+            id: segments.len(),
+            centroid: centroid(&cp),
+            bbox: bounding_box(&cp),
+            indices: idx,
+        });
     }
     let rejected = cl.rejected.iter().map(|&k| rest[k]).collect();
-    Ok(Segmentation { segments, ground_plane, ground, planar, rejected })
+    Ok(Segmentation {
+        segments,
+        ground_plane,
+        ground,
+        planar,
+        rejected,
+    })
 }
 
 #[cfg(test)]
@@ -152,7 +169,9 @@ mod tests {
 
     #[test]
     fn plane_only_gives_no_segment() {
-        let pts: Vec<Point3<f64>> = (0..2500).map(|i| Point3::new((i % 50) as f64 * 0.05, (i / 50) as f64 * 0.05, 0.0)).collect();
+        let pts: Vec<Point3<f64>> = (0..2500)
+            .map(|i| Point3::new((i % 50) as f64 * 0.05, (i / 50) as f64 * 0.05, 0.0))
+            .collect();
         let s = segment(&pts, &SegmentParams::default()).unwrap();
         assert!(s.segments.is_empty());
         assert_eq!(s.ground.len(), 2500);
@@ -160,11 +179,20 @@ mod tests {
 
     #[test]
     fn bad_inputs_are_errors() {
-        assert!(matches!(segment(&[], &SegmentParams::default()), Err(PcError::Empty(_))));
+        assert!(matches!(
+            segment(&[], &SegmentParams::default()),
+            Err(PcError::Empty(_))
+        ));
         let nan = vec![Point3::new(f64::NAN, 0.0, 0.0)];
-        assert!(matches!(segment(&nan, &SegmentParams::default()), Err(PcError::NonFinite(_))));
+        assert!(matches!(
+            segment(&nan, &SegmentParams::default()),
+            Err(PcError::NonFinite(_))
+        ));
         let one = vec![Point3::new(1.0, 2.0, 3.0); 100];
         let s = segment(&one, &SegmentParams::default()).unwrap();
-        assert!(s.segments.is_empty(), "a repeated point is planar/degenerate, not an object");
+        assert!(
+            s.segments.is_empty(),
+            "a repeated point is planar/degenerate, not an object"
+        );
     }
 }

@@ -16,7 +16,11 @@ pub struct PointCloud {
 impl PointCloud {
     /// A cloud of bare points.
     pub fn from_points(points: Vec<Point3<f64>>) -> Self {
-        Self { points, normals: None, colors: None }
+        Self {
+            points,
+            normals: None,
+            colors: None,
+        }
     }
 
     /// Number of points.
@@ -33,8 +37,14 @@ impl PointCloud {
     pub fn select(&self, idx: &[usize]) -> Self {
         Self {
             points: idx.iter().map(|&i| self.points[i]).collect(),
-            normals: self.normals.as_ref().map(|n| idx.iter().map(|&i| n[i]).collect()),
-            colors: self.colors.as_ref().map(|c| idx.iter().map(|&i| c[i]).collect()),
+            normals: self
+                .normals
+                .as_ref()
+                .map(|n| idx.iter().map(|&i| n[i]).collect()),
+            colors: self
+                .colors
+                .as_ref()
+                .map(|c| idx.iter().map(|&i| c[i]).collect()),
         }
     }
 

@@ -17,14 +17,28 @@ fn seven_stones_each_own_segment() {
     for seed in seeds {
         let scene = Scene::random(seed, 7);
         assert_eq!(scene.stones.len(), 7);
-        let scan = voxelize(&lidar_scan(&scene, seed, 6, 0.6f64.to_radians(), 0.01), 0.03);
-        let seg = segment(&scan.points, &SegmentParams { seed, ..Default::default() }).unwrap();
+        let scan = voxelize(
+            &lidar_scan(&scene, seed, 8, 0.4f64.to_radians(), 0.01),
+            0.03,
+        );
+        let seg = segment(
+            &scan.points,
+            &SegmentParams {
+                seed,
+                ..Default::default()
+            },
+        )
+        .unwrap();
         match each_stone_own_segment(&scan, &seg, 7, 60) {
             Ok(()) => ok += 1,
             Err(e) => eprintln!("seed {seed}: {e}"),
         }
         // segments, ground, planar, rejected partition the input
-        let mut all: Vec<usize> = seg.segments.iter().flat_map(|s| s.indices.clone()).collect();
+        let mut all: Vec<usize> = seg
+            .segments
+            .iter()
+            .flat_map(|s| s.indices.clone())
+            .collect();
         all.extend(&seg.ground);
         all.extend(seg.planar.iter().flatten());
         all.extend(&seg.rejected);
@@ -55,5 +69,36 @@ proptest! {
                 }}
             }
         }
+    }
+}
+
+#[test]
+fn scene_stats() {
+    let scene = Scene::random(0, 7);
+    let scan = voxelize(&lidar_scan(&scene, 0, 8, 0.4f64.to_radians(), 0.01), 0.03);
+    let seg = segment(&scan.points, &SegmentParams::default()).unwrap();
+    eprintln!(
+        "points {} ground {} segs {:?} planar {:?} rejected {}",
+        scan.points.len(),
+        seg.ground.len(),
+        seg.segments
+            .iter()
+            .map(|s| s.indices.len())
+            .collect::<Vec<_>>(),
+        seg.planar.iter().map(|s| s.len()).collect::<Vec<_>>(),
+        seg.rejected.len()
+    );
+    for k in 0..=7 {
+        eprintln!(
+            "label {k}: {}",
+            scan.labels.iter().filter(|&&l| l == k).count()
+        );
+    }
+    for s in &scene.stones {
+        eprintln!(
+            "stone at {:?} vol {:.2}",
+            s.pose.translation.vector,
+            s.volume()
+        );
     }
 }

@@ -20,7 +20,9 @@ use reorient::*;
 
 // ---------------------------------------------------------------- stone loading
 
-fn read_ply(path: &Path) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+type Mesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+
+fn read_ply(path: &Path) -> Result<Mesh, String> {
     let data = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
     let end = data
         .windows(11)
@@ -257,10 +259,10 @@ fn desired_top_grasp(
         let yaw = k as f64 * PI / 6.0;
         let y_world = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
         let y = inv.rotation * y_world;
-        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com) {
-            if best.as_ref().is_none_or(|b| g.com_axis_distance < b.0) {
-                best = Some((g.com_axis_distance, g.grasp));
-            }
+        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com)
+            && best.as_ref().is_none_or(|b| g.com_axis_distance < b.0)
+        {
+            best = Some((g.com_axis_distance, g.grasp));
         }
     }
     best.map(|b| b.1)
@@ -434,79 +436,6 @@ fn main() {
                 plan.failure,
                 plan.seconds
             );
-        }
-        if verbose {
-            if let Some(PlanFailure::FlipUnreachable(_)) = plan.failure {
-                if let Some(rg) = plan.intermediate.t_world_object.and_then(|t1| {
-                    reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &gripper, &cfg.regrasp).ok()
-                }) {
-                    let c = rg.candidates[0];
-                    let seq = plan_flip_sequence(
-                        &m,
-                        &t0,
-                        0.0,
-                        &plan.intermediate.t_world_object.unwrap(),
-                        &c,
-                        &gripper,
-                        &reach,
-                        &cfg.flip,
-                    )
-                    .unwrap();
-                    for st in &seq.steps {
-                        let t = st.t_world_tcp;
-                        let a = t.rotation * Vector3::z();
-                        eprintln!(
-                            "     {:?} reach {} r {:.2} z {:.2} tilt {:.1}deg",
-                            st.kind,
-                            st.reachable,
-                            t.translation.vector.xy().norm(),
-                            t.translation.z,
-                            (-a.z).asin().to_degrees()
-                        );
-                    }
-                }
-            }
-        }
-        if verbose {
-            if let Some(PlanFailure::NoReorientationGrasp(_)) = plan.failure {
-                let t1 = plan.intermediate.t_world_object.unwrap();
-                let rg =
-                    reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &gripper, &cfg.regrasp).unwrap();
-                let up0 = t0.rotation.inverse() * Vector3::z();
-                let up1 = t1.rotation.inverse() * Vector3::z();
-                eprintln!(
-                    "   regrasp fails {:?} flip {:.1} deg, height0 {:.2}",
-                    rg.failure_counts,
-                    up0.dot(&up1).acos().to_degrees(),
-                    (t0 * m.com()).z
-                );
-            }
-        }
-        if verbose && !plan.is_feasible() {
-            if let Some(a) = plan.intermediate.attempts.first() {
-                let tw = a.t_world_object;
-                let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
-                let (c1, o1) = gripper_clearance(
-                    &gripper,
-                    desired.opening,
-                    &desired.t_object_tcp,
-                    &m,
-                    &[ground],
-                );
-                let back = desired.t_object_tcp * Translation3::new(0.0, 0.0, -0.5);
-                let (c2, o2) = gripper_clearance(
-                    &gripper,
-                    (desired.opening + 0.1).min(0.8),
-                    &back,
-                    &m,
-                    &[ground],
-                );
-                let ap = tw.rotation * desired.approach().into_inner();
-                eprintln!(
-                    "   first attempt: clear {c1:.3} obj {o1:?} back clear {c2:.3} obj {o2:?} approach {ap:?} opening {:.3}",
-                    desired.opening
-                );
-            }
         }
         if !plan.is_feasible() {
             *failures

@@ -85,10 +85,10 @@ pub(crate) fn object_distance(
             return None;
         }
         // a part entirely inside the mesh has positive surface distance: catch it
-        if let Some(p) = verts.first() {
-            if mesh.contains_local_point(p2g(&(t_object_tcp * p))) {
-                return None;
-            }
+        if let Some(p) = verts.first()
+            && mesh.contains_local_point(p2g(&(t_object_tcp * p)))
+        {
+            return None;
         }
         m = m.min(d);
     }
@@ -165,10 +165,9 @@ pub(crate) fn slide_until_contact(
             v2g(&Vector3::zeros()),
             object.query_mesh(),
             opts,
-        ) {
-            if hit.time_of_impact < best.0 {
-                best = (hit.time_of_impact, FirstContact::Object);
-            }
+        ) && hit.time_of_impact < best.0
+        {
+            best = (hit.time_of_impact, FirstContact::Object);
         }
     }
     best

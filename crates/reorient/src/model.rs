@@ -108,7 +108,7 @@ impl ObjectModel {
         let mass_props = MassProperties::from_trimesh(density, &gv, &triangles);
         let volume = signed_volume(&vertices, &triangles);
         let scale = bounding_radius(&vertices, &vertices[0]).max(1e-9);
-        if !(volume > 1e-9 * scale.powi(3)) {
+        if volume.is_nan() || volume <= 1e-9 * scale.powi(3) {
             return Err(ReorientError::ZeroVolume { volume });
         }
         let physics_shape = match approx {

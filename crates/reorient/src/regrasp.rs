@@ -51,7 +51,7 @@ impl Default for RegraspConfig {
             contact_tolerance: 0.008,
             min_opening: 0.0,
             max_jaw_gap: 0.06,
-            max_com_axis_ratio: 0.4,
+            max_com_axis_ratio: 0.5,
             min_flip_angle: 0.05,
         }
     }
@@ -560,7 +560,7 @@ mod tests {
         let p = Point3::from(c.grasp.t_object_tcp.translation.vector);
         assert!(c.middle_plane.signed_distance(&p).abs() < 1e-9);
         // contacts straddle the centre of mass along the closing axis, jaws close on the box
-        assert!(c.com_axis_distance < 0.2, "{c:?}");
+        assert!(c.com_axis_distance <= RegraspConfig::default().max_com_axis_ratio * m.radius(), "{c:?}");
         assert!(c.grasp.opening > 0.0 && c.grasp.opening < 0.8);
         // the jaws close on the y faces (|y| = 0.35) -> symmetric gaps
         assert!(

@@ -103,8 +103,10 @@ impl SimWorld {
         cfg: &SettleConfig,
     ) -> Result<Self, ReorientError> {
         ground.validate()?;
-        let mut world = PhysicsWorld::default();
-        world.gravity = rapier3d_f64::math::Vector::new(0.0, 0.0, -9.81);
+        let mut world = PhysicsWorld {
+            gravity: rapier3d_f64::math::Vector::new(0.0, 0.0, -9.81),
+            ..Default::default()
+        };
         world.integration_parameters.dt = cfg.dt;
         match ground {
             Ground::Flat { height } => {

@@ -104,7 +104,7 @@ proptest! {
         let t1 = Translation3::new(0.0, 0.0, -m.lowest_height(&r1)) * r1;
         let g = GripperGeometry::heap_like();
         let out = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default()).unwrap();
-        prop_assert!(out.failure.is_none() == !out.candidates.is_empty());
+        prop_assert!(out.failure.is_none() != out.candidates.is_empty());
         for c in &out.candidates {
             let pa = Plane::horizontal(0.0).transformed(&t0.inverse());
             let mut pb = Plane::horizontal(0.0).transformed(&t1.inverse());

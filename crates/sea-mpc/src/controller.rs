@@ -55,9 +55,9 @@ pub trait Controller {
 /// Joint-level PD on the wrist joints (eq. 3.10).
 #[derive(Clone, Debug, PartialEq)]
 pub struct JointPd {
-    /// `k_P` per joint [Nm/rad] (zero = no feedback on that joint).
+    /// `k_P` per joint (Nm/rad) (zero = no feedback on that joint).
     pub kp: [f64; 6],
-    /// `k_D` per joint [Nm s/rad].
+    /// `k_D` per joint (Nm s/rad).
     pub kd: [f64; 6],
 }
 
@@ -267,7 +267,7 @@ pub struct MpcTauController {
     pub mpc: MpcTau,
     /// Wrist PD (eq. 3.10).
     pub joint_pd: JointPd,
-    /// Control period δt [s] (for the PD reference).
+    /// Control period δt (s) (for the PD reference).
     pub period: f64,
     model: Model,
     data: Data,
@@ -353,7 +353,7 @@ impl Controller for MpcTauController {
 pub struct MpcVmController {
     /// The MPC.
     pub mpc: MpcVm,
-    /// Control period δt [s] used in eq. 3.12.
+    /// Control period δt (s) used in eq. 3.12.
     pub period: f64,
     sea: SeaParams,
     last_gain: SMatrix<f64, 6, 18>,

@@ -17,7 +17,7 @@ use nalgebra::{DMatrix, DVector, Vector6};
 pub struct IkConfig {
     /// Singular-value threshold `σ_min` (eq. 2.9).
     pub sigma_min: f64,
-    /// Proportional gain `k_P` of eq. 2.12 [1/s].
+    /// Proportional gain `k_P` of eq. 2.12 (1/s).
     pub k_p: f64,
     /// End-effector frame.
     pub ee_frame: String,
@@ -70,7 +70,7 @@ pub struct IkStep {
     pub v_des: DVector<f64>,
     /// Rank of the thresholded Jacobian.
     pub rank: usize,
-    /// Remaining pose error norm (position [m] and orientation, stacked).
+    /// Remaining pose error norm (position (m) and orientation, stacked).
     pub error: f64,
 }
 

@@ -111,7 +111,7 @@ impl MpcWeights {
 pub struct MpcConfig {
     /// Number of shooting intervals.
     pub nodes: usize,
-    /// Horizon length [s].
+    /// Horizon length (s).
     pub horizon: f64,
     /// Semi-implicit Euler steps per interval.
     pub substeps: usize,
@@ -263,7 +263,7 @@ impl<const NX: usize> Mpc<NX> {
         })
     }
 
-    /// Interval length δt of the shooting grid [s].
+    /// Interval length δt of the shooting grid (s).
     pub fn node_dt(&self) -> f64 {
         self.dt
     }

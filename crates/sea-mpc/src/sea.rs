@@ -22,21 +22,21 @@ pub struct SeaParams {
     /// Joint names the arrays refer to (URDF order).
     #[serde(default)]
     pub joints: Vec<String>,
-    /// Spring stiffness `k_s` [Nm/rad].
+    /// Spring stiffness `k_s` (Nm/rad).
     pub spring_stiffness: Vec<f64>,
     /// Gear ratio `r`.
     pub gear_ratio: Vec<f64>,
-    /// Motor velocity limit [rad/s] (motor side).
+    /// Motor velocity limit (rad/s) (motor side).
     pub max_motor_velocity: Vec<f64>,
-    /// Joint torque limit [Nm]; the drive stops winding the spring further beyond it.
+    /// Joint torque limit (Nm); the drive stops winding the spring further beyond it.
     pub max_torque: Vec<f64>,
-    /// Bandwidth of the inner motor-velocity loop [Hz].
+    /// Bandwidth of the inner motor-velocity loop (Hz).
     pub motor_velocity_bandwidth_hz: Vec<f64>,
-    /// Viscous link damping [Nm s/rad].
+    /// Viscous link damping (Nm s/rad).
     pub joint_damping: Vec<f64>,
-    /// Coulomb friction [Nm].
+    /// Coulomb friction (Nm).
     pub joint_friction: Vec<f64>,
-    /// Bandwidth of the torque loop used in torque mode [Hz].
+    /// Bandwidth of the torque loop used in torque mode (Hz).
     #[serde(default = "default_torque_bw")]
     pub torque_bandwidth_hz: f64,
 }
@@ -125,9 +125,9 @@ impl SeaParams {
 /// Command sent to the actuators (held constant between control updates).
 #[derive(Clone, Debug, PartialEq)]
 pub enum ActuatorCommand {
-    /// Motor velocities `v_m` [rad/s] (MPC-v_m).
+    /// Motor velocities `v_m` (rad/s) (MPC-v_m).
     MotorVelocity(DVector<f64>),
-    /// Desired joint torques [Nm], tracked by the actuator torque loop (ID, MPC-τ).
+    /// Desired joint torques (Nm), tracked by the actuator torque loop (ID, MPC-τ).
     Torque(DVector<f64>),
 }
 
@@ -176,11 +176,11 @@ pub struct SeaPlant {
     params: SeaParams,
     /// Current state.
     pub state: PlantState,
-    /// Simulated time [s].
+    /// Simulated time (s).
     pub time: f64,
-    /// Integrator step [s] (≤ 1 ms).
+    /// Integrator step (s) (≤ 1 ms).
     pub dt: f64,
-    /// Smoothing velocity of the Coulomb friction `μ tanh(v / v_eps)` [rad/s] (default 0.05;
+    /// Smoothing velocity of the Coulomb friction `μ tanh(v / v_eps)` (rad/s) (default 0.05;
     /// much smaller values make the friction term too stiff for RK4 at 1 kHz).
     pub friction_eps: f64,
 }

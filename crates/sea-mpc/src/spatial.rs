@@ -228,11 +228,11 @@ impl Se3 {
 /// mass `m`, first moment `h = m c`, rotational inertia `i_o` about the origin.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Inertia {
-    /// Mass [kg].
+    /// Mass (kg).
     pub mass: f64,
-    /// First mass moment `m * com` [kg m].
+    /// First mass moment `m * com` (kg m).
     pub h: Vector3<f64>,
-    /// Rotational inertia about the frame origin [kg m^2].
+    /// Rotational inertia about the frame origin (kg m^2).
     pub i_o: Matrix3<f64>,
 }
 

@@ -21,7 +21,7 @@ pub struct TaskRef {
 
 /// A time-parameterised reference.
 pub trait TaskReference {
-    /// Reference at time `t` [s].
+    /// Reference at time `t` (s).
     fn at(&self, t: f64) -> TaskRef;
 }
 

@@ -18,15 +18,33 @@ pub struct Stone {
 
 impl Stone {
     pub fn random(rng: &mut ChaCha8Rng, volume: f64) -> Self {
-        let scale = Vector3::new(rng.random_range(1.0..1.3), rng.random_range(0.85..1.1), rng.random_range(0.6..0.8));
+        let scale = Vector3::new(
+            rng.random_range(1.0..1.3),
+            rng.random_range(0.85..1.1),
+            rng.random_range(0.6..0.8),
+        );
         let mut waves = Vec::new();
         for _ in 0..7 {
-            let d = Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0))
-                .try_normalize(1e-6)
-                .unwrap_or(Vector3::x());
-            waves.push((d, rng.random_range(1.5..4.0), rng.random_range(0.03..0.08), rng.random_range(0.0..2.0 * PI)));
+            let d = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+            .try_normalize(1e-6)
+            .unwrap_or(Vector3::x());
+            waves.push((
+                d,
+                rng.random_range(1.5..4.0),
+                rng.random_range(0.03..0.08),
+                rng.random_range(0.0..2.0 * PI),
+            ));
         }
-        let mut s = Stone { pose: Isometry3::identity(), scale, r0: 1.0, waves };
+        let mut s = Stone {
+            pose: Isometry3::identity(),
+            scale,
+            r0: 1.0,
+            waves,
+        };
         let v1 = s.volume();
         s.r0 = (volume / v1).cbrt();
         s
@@ -43,7 +61,11 @@ impl Stone {
 
     /// Implicit value (< 0 inside) of a world point.
     pub fn f(&self, p: &Point3<f64>) -> f64 {
-        let q = self.pose.inverse_transform_point(p).coords.component_div(&self.scale);
+        let q = self
+            .pose
+            .inverse_transform_point(p)
+            .coords
+            .component_div(&self.scale);
         let n = q.norm();
         if n < 1e-12 {
             return -1.0;
@@ -64,7 +86,10 @@ impl Stone {
             for j in 0..np {
                 let ph = 2.0 * PI * (j as f64 + 0.5) / np as f64;
                 let u = Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
-                v += self.radius(&u).powi(3) / 3.0 * th.sin() * (PI / nt as f64) * (2.0 * PI / np as f64);
+                v += self.radius(&u).powi(3) / 3.0
+                    * th.sin()
+                    * (PI / nt as f64)
+                    * (2.0 * PI / np as f64);
             }
         }
         v * self.scale.x * self.scale.y * self.scale.z
@@ -73,13 +98,19 @@ impl Stone {
     /// Surface mesh (UV sphere mapped by R), in world coordinates, outward CCW.
     pub fn mesh(&self, nt: usize, np: usize) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
         let mut v = Vec::new();
-        let pt = |u: Vector3<f64>| self.pose * Point3::from((u * self.radius(&u)).component_mul(&self.scale));
+        let pt = |u: Vector3<f64>| {
+            self.pose * Point3::from((u * self.radius(&u)).component_mul(&self.scale))
+        };
         v.push(pt(Vector3::z()));
         for i in 1..nt {
             let th = PI * i as f64 / nt as f64;
             for j in 0..np {
                 let ph = 2.0 * PI * j as f64 / np as f64;
-                v.push(pt(Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos())));
+                v.push(pt(Vector3::new(
+                    th.sin() * ph.cos(),
+                    th.sin() * ph.sin(),
+                    th.cos(),
+                )));
             }
         }
         v.push(pt(-Vector3::z()));
@@ -159,9 +190,17 @@ impl Terrain {
     pub fn random(rng: &mut ChaCha8Rng) -> Self {
         let mut waves = Vec::new();
         for _ in 0..6 {
-            waves.push((rng.random_range(-2.5..2.5), rng.random_range(-2.5..2.5), rng.random_range(0.004..0.012), rng.random_range(0.0..2.0 * PI)));
+            waves.push((
+                rng.random_range(-2.5..2.5),
+                rng.random_range(-2.5..2.5),
+                rng.random_range(0.004..0.012),
+                rng.random_range(0.0..2.0 * PI),
+            ));
         }
-        Terrain { waves, slope: (rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02)) }
+        Terrain {
+            waves,
+            slope: (rng.random_range(-0.02..0.02), rng.random_range(-0.02..0.02)),
+        }
     }
     pub fn h(&self, x: f64, y: f64) -> f64 {
         let mut z = self.slope.0 * x + self.slope.1 * y;
@@ -171,10 +210,15 @@ impl Terrain {
         z
     }
     pub fn raycast(&self, o: &Point3<f64>, d: &Vector3<f64>, tmax: f64) -> Option<f64> {
-        march(|t| {
-            let p = o + d * t;
-            p.z - self.h(p.x, p.y)
-        }, 0.0, tmax, 0.05)
+        march(
+            |t| {
+                let p = o + d * t;
+                p.z - self.h(p.x, p.y)
+            },
+            0.0,
+            tmax,
+            0.05,
+        )
     }
 }
 
@@ -199,11 +243,16 @@ impl Scene {
             let rad = s.r0 * s.scale.max() * 1.1;
             if stones.iter().any(|o| {
                 let oc = o.pose.translation.vector;
-                ((oc.x - x).powi(2) + (oc.y - y).powi(2)).sqrt() < rad + o.r0 * o.scale.max() * 1.1 + 0.5
+                ((oc.x - x).powi(2) + (oc.y - y).powi(2)).sqrt()
+                    < rad + o.r0 * o.scale.max() * 1.1 + 0.5
             }) {
                 continue;
             }
-            let rot = UnitQuaternion::from_euler_angles(rng.random_range(-0.2..0.2), rng.random_range(-0.2..0.2), rng.random_range(0.0..2.0 * PI));
+            let rot = UnitQuaternion::from_euler_angles(
+                rng.random_range(-0.2..0.2),
+                rng.random_range(-0.2..0.2),
+                rng.random_range(0.0..2.0 * PI),
+            );
             s.pose = Isometry3::from_parts(Translation3::new(x, y, 0.0), rot);
             let mz = s.min_z();
             s.pose.translation.vector.z = terrain.h(x, y) - mz - 0.03;
@@ -233,7 +282,12 @@ pub struct Scan {
     pub labels: Vec<usize>,
 }
 
-fn cast_all(scene: &Scene, rays: &[(Point3<f64>, Vector3<f64>)], sigma: f64, rng: &mut ChaCha8Rng) -> Scan {
+fn cast_all(
+    scene: &Scene,
+    rays: &[(Point3<f64>, Vector3<f64>)],
+    sigma: f64,
+    rng: &mut ChaCha8Rng,
+) -> Scan {
     let mut points = Vec::new();
     let mut labels = Vec::new();
     for (o, d) in rays {
@@ -247,20 +301,27 @@ fn cast_all(scene: &Scene, rays: &[(Point3<f64>, Vector3<f64>)], sigma: f64, rng
     Scan { points, labels }
 }
 
-/// Cabin-mounted LiDAR at 3 m height, swinging ±`swing` rad in yaw over `n_scans`
+/// Cabin-mounted LiDAR at 3 m height, swinging ±0.6 rad in yaw over `n_scans`
 /// scans; 16 beams between −45° and −8°, azimuth ±70° in steps of `az_step`.
 pub fn lidar_scan(scene: &Scene, seed: u64, n_scans: usize, az_step: f64, sigma: f64) -> Scan {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
     let o = Point3::new(0.0, 0.0, 3.0);
     let mut rays = Vec::new();
     for s in 0..n_scans {
-        let yaw = -0.6 + 1.2 * s as f64 / (n_scans.max(2) - 1) as f64 + rng.random_range(-0.01..0.01);
+        let yaw =
+            -0.6 + 1.2 * s as f64 / (n_scans.max(2) - 1) as f64 + rng.random_range(-0.01..0.01);
         for b in 0..16 {
-            let el = (-45.0 + 37.0 * b as f64 / 15.0 + rng.random_range(-0.3..0.3)).to_radians();
+            // the tilted, swinging sensor sweeps its 16 rings across the scene:
+            // each scan shifts all rings by a fraction of the ring spacing
+            let frac = (s as f64 * 0.618_034).fract();
+            let el = (-45.0 + 37.0 * (b as f64 + frac) / 16.0).to_radians();
             let mut az = -70f64.to_radians();
             while az < 70f64.to_radians() {
                 let a = yaw + az;
-                rays.push((o, Vector3::new(el.cos() * a.cos(), el.cos() * a.sin(), el.sin())));
+                rays.push((
+                    o,
+                    Vector3::new(el.cos() * a.cos(), el.cos() * a.sin(), el.sin()),
+                ));
                 az += az_step;
             }
         }
@@ -289,13 +350,21 @@ pub fn drone_scan(scene: &Scene, seed: u64, h: f64, n_side: usize, sigma: f64) -
 /// Voxel-downsample a labelled scan (label of the first point in each voxel).
 pub fn voxelize(scan: &Scan, res: f64) -> Scan {
     let (pts, reps) = pcseg::filters::voxel_grid(&scan.points, res, 1).unwrap();
-    Scan { labels: reps.iter().map(|&i| scan.labels[i]).collect(), points: pts }
+    Scan {
+        labels: reps.iter().map(|&i| scan.labels[i]).collect(),
+        points: pts,
+    }
 }
 
 /// Checks that each stone with at least `min_pts` non-ground points is its own
 /// segment: the segment holding most of stone k's points contains ≥ 90 % of them
 /// and is ≥ 90 % pure, and no two stones share a segment.
-pub fn each_stone_own_segment(scan: &Scan, seg: &pcseg::segment::Segmentation, n_stones: usize, min_pts: usize) -> Result<(), String> {
+pub fn each_stone_own_segment(
+    scan: &Scan,
+    seg: &pcseg::segment::Segmentation,
+    n_stones: usize,
+    min_pts: usize,
+) -> Result<(), String> {
     let mut seg_of = vec![usize::MAX; scan.points.len()];
     for (s, sg) in seg.segments.iter().enumerate() {
         for &i in &sg.indices {
@@ -304,9 +373,15 @@ pub fn each_stone_own_segment(scan: &Scan, seg: &pcseg::segment::Segmentation, n
     }
     let mut used = std::collections::HashSet::new();
     for k in 1..=n_stones {
-        let mine: Vec<usize> = (0..scan.points.len()).filter(|&i| scan.labels[i] == k).collect();
+        let mine: Vec<usize> = (0..scan.points.len())
+            .filter(|&i| scan.labels[i] == k)
+            .collect();
         let ground: std::collections::HashSet<usize> = seg.ground.iter().copied().collect();
-        let mine_ng: Vec<usize> = mine.iter().copied().filter(|i| !ground.contains(i)).collect();
+        let mine_ng: Vec<usize> = mine
+            .iter()
+            .copied()
+            .filter(|i| !ground.contains(i))
+            .collect();
         if mine_ng.len() < min_pts {
             continue;
         }
@@ -316,10 +391,16 @@ pub fn each_stone_own_segment(scan: &Scan, seg: &pcseg::segment::Segmentation, n
         }
         let (&best, &cnt) = counts.iter().max_by_key(|e| *e.1).unwrap();
         if best == usize::MAX {
-            return Err(format!("stone {k}: most of its {} points are in no segment", mine_ng.len()));
+            return Err(format!(
+                "stone {k}: most of its {} points are in no segment",
+                mine_ng.len()
+            ));
         }
         if (cnt as f64) < 0.9 * mine_ng.len() as f64 {
-            return Err(format!("stone {k}: split, best segment holds {cnt}/{}", mine_ng.len()));
+            return Err(format!(
+                "stone {k}: split, best segment holds {cnt}/{}",
+                mine_ng.len()
+            ));
         }
         let size = seg.segments[best].indices.len();
         if (cnt as f64) < 0.9 * size as f64 {
@@ -352,12 +433,21 @@ pub struct TestIcp {
 
 impl Default for TestIcp {
     fn default() -> Self {
-        TestIcp { iterations: 30, max_distance: 0.3, min_distance: 0.05 }
+        TestIcp {
+            iterations: 30,
+            max_distance: 0.3,
+            min_distance: 0.05,
+        }
     }
 }
 
 impl pcseg::registration::Align for TestIcp {
-    fn align(&self, source: &[Point3<f64>], target: &[Point3<f64>], initial: &Isometry3<f64>) -> pcseg::registration::AlignResult {
+    fn align(
+        &self,
+        source: &[Point3<f64>],
+        target: &[Point3<f64>],
+        initial: &Isometry3<f64>,
+    ) -> pcseg::registration::AlignResult {
         let tree = pcseg::KdTree::new(target);
         let mut t = *initial;
         let mut converged = false;
@@ -376,9 +466,12 @@ impl pcseg::registration::Align for TestIcp {
                     }
                 }
             }
-            let Some(dt) = pcseg::features::kabsch(&a, &b) else { break };
+            let Some(dt) = pcseg::features::kabsch(&a, &b) else {
+                break;
+            };
             t = dt * t;
-            if dt.translation.vector.norm() < 1e-6 && dt.rotation.angle() < 1e-7 && f >= 1.0 - 1e-9 {
+            if dt.translation.vector.norm() < 1e-6 && dt.rotation.angle() < 1e-7 && f >= 1.0 - 1e-9
+            {
                 converged = true;
                 break;
             }
@@ -386,6 +479,9 @@ impl pcseg::registration::Align for TestIcp {
                 converged = dt.translation.vector.norm() < 1e-3;
             }
         }
-        pcseg::registration::AlignResult { transform: t, converged }
+        pcseg::registration::AlignResult {
+            transform: t,
+            converged,
+        }
     }
 }
