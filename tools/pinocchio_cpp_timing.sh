@@ -22,7 +22,8 @@ cat > "$ROOT/fixtures/reference/pinocchio_cpp_timing.json" <<JSON
   "compiler": "$(g++ --version | head -1)",
   "flags": "$FLAGS",
   "cpu": "$CPU",
-  "method": "median over 201 batches of the mean time per call; inputs seeded (mt19937 seed 7)",
+  "method": "median over 201 batches of the mean thread-CPU time (CLOCK_THREAD_CPUTIME_ID) per call; inputs seeded (mt19937 seed 7); Rust counterpart: cargo run --release -p sea-mpc --example timing",
+  "load_average": "$(cut -d" " -f1-3 /proc/loadavg)",
   "results": $RAW
 }
 JSON

@@ -13,6 +13,8 @@
 #include <pinocchio/parsers/urdf.hpp>
 #include <pinocchio/multibody/sample-models.hpp>
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -21,18 +23,24 @@
 #include <string>
 #include <vector>
 
-using Clock = std::chrono::steady_clock;
 
-// median over `batches` of the mean time per call (ns) of `per_batch` calls
+// thread CPU time in ns (not advanced while the thread is preempted: the machine is shared)
+static double cpu_ns() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e9 + ts.tv_nsec;
+}
+
+// median over `batches` of the mean thread-CPU time per call (ns) of `per_batch` calls
 static double median_ns(const std::function<void()>& f, int batches, int per_batch) {
   for (int i = 0; i < per_batch; ++i) f();  // warm-up
   std::vector<double> t;
   t.reserve(batches);
   for (int b = 0; b < batches; ++b) {
-    auto t0 = Clock::now();
+    double t0 = cpu_ns();
     for (int i = 0; i < per_batch; ++i) f();
-    auto t1 = Clock::now();
-    t.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / per_batch);
+    double t1 = cpu_ns();
+    t.push_back((t1 - t0) / per_batch);
   }
   std::sort(t.begin(), t.end());
   return t[t.size() / 2];

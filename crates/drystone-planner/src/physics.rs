@@ -38,6 +38,8 @@ pub(crate) fn new_world(dt: f64) -> PhysicsWorld {
     let mut w = PhysicsWorld::new();
     w.gravity = Vector::new(0.0, 0.0, -9.81);
     w.integration_parameters.dt = dt;
+    // Manifold points (and their gaps) must be fresh every step: contacts are read back.
+    w.integration_parameters.contact_recycling = false;
     w
 }
 

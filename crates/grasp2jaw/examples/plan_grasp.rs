@@ -17,7 +17,7 @@
 //! `list uchar int|uint vertex_indices`.
 
 use grasp2jaw::synthetic::benchmark_scene;
-use grasp2jaw::{Gripper, ObjectModel, Plane, PlanRequest, PlannerParams, SiteInputs, plan_grasps};
+use grasp2jaw::{Gripper, ObjectModel, PlanRequest, Plane, PlannerParams, SiteInputs, plan_grasps};
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde_json::{Value, json};
 use std::io::Write;
@@ -203,7 +203,12 @@ fn run() -> Result<(), String> {
             "ground": {"normal": [0.0, 0.0, 1.0], "point": [0.0, 0.0, 0.0]}});
         std::fs::write(d.join("poses.json"), poses.to_string()).map_err(|e| e.to_string())?;
         let s = |n: &str| d.join(n).to_string_lossy().to_string();
-        (s("stone.ply"), s("pick.ply"), s("place.ply"), s("poses.json"))
+        (
+            s("stone.ply"),
+            s("pick.ply"),
+            s("place.ply"),
+            s("poses.json"),
+        )
     } else {
         let need = |k: &str| get(k).ok_or(format!("missing {k} (see --help in the source)"));
         (
@@ -232,8 +237,11 @@ fn run() -> Result<(), String> {
             return Err("ground.normal and ground.point need 3 numbers".into());
         }
         Some(
-            Plane::new(Vector3::new(n[0], n[1], n[2]), Point3::new(p[0], p[1], p[2]))
-                .map_err(|e| e.to_string())?,
+            Plane::new(
+                Vector3::new(n[0], n[1], n[2]),
+                Point3::new(p[0], p[1], p[2]),
+            )
+            .map_err(|e| e.to_string())?,
         )
     } else {
         None

@@ -148,7 +148,7 @@ fn check_pose(name: &'static str, t: &Isometry3<f64>) -> Result<()> {
         });
     }
     let n = t.rotation.quaternion().norm();
-    if !((n - 1.0).abs() < 1e-6) {
+    if (n - 1.0).abs().is_nan() || (n - 1.0).abs() >= 1e-6 {
         return Err(GraspError::InvalidPose {
             name,
             reason: format!("rotation quaternion has norm {n}, expected 1"),
@@ -156,7 +156,6 @@ fn check_pose(name: &'static str, t: &Isometry3<f64>) -> Result<()> {
     }
     Ok(())
 }
-
 
 fn check_cloud(name: &'static str, pts: &[Point3<f64>]) -> Result<()> {
     if let Some(i) = pts.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
@@ -320,7 +319,10 @@ pub(crate) fn build_cloud_inner(
         for p in &env {
             if g.distance(p).abs() < 2.0 * v {
                 let d = p - c0;
-                occupied.insert(((d.dot(&u) / v).floor() as i64, (d.dot(&w) / v).floor() as i64));
+                occupied.insert((
+                    (d.dot(&u) / v).floor() as i64,
+                    (d.dot(&w) / v).floor() as i64,
+                ));
             }
         }
         for i in -n / 2..=n / 2 {

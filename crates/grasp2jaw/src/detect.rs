@@ -65,7 +65,11 @@ pub(crate) fn local_frame(normal_at_p: &Vector3<f64>, ball: &[Vector3<f64>]) -> 
     let y = match z0.cross(&x).try_normalize(1e-9) {
         Some(y) => y,
         None => {
-            let a = if x.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+            let a = if x.x.abs() < 0.9 {
+                Vector3::x()
+            } else {
+                Vector3::y()
+            };
             x.cross(&a).normalize()
         }
     };
@@ -120,6 +124,7 @@ struct JawContact {
 
 /// Closing of one jaw about its pivot from `theta` towards the closed angle:
 /// the first hit point patch, in TCP coordinates of the final pose.
+#[allow(clippy::too_many_arguments)]
 fn close_jaw(
     g: &Gripper,
     jaw: Jaw,
@@ -316,8 +321,26 @@ pub(crate) fn try_orientation(
         let shift_total = s0 - travel;
         // Close both jaws at the final pose (TCP moved by -travel along x,
         // i.e. points shifted by +travel).
-        let left = close_jaw(g, Jaw::Left, th, shifted, shift_total, set.patch_tolerance, set.edge_tolerance, normals);
-        let right = close_jaw(g, Jaw::Right, th, shifted, shift_total, set.patch_tolerance, set.edge_tolerance, normals);
+        let left = close_jaw(
+            g,
+            Jaw::Left,
+            th,
+            shifted,
+            shift_total,
+            set.patch_tolerance,
+            set.edge_tolerance,
+            normals,
+        );
+        let right = close_jaw(
+            g,
+            Jaw::Right,
+            th,
+            shifted,
+            shift_total,
+            set.patch_tolerance,
+            set.edge_tolerance,
+            normals,
+        );
         let (Some(l), Some(rr)) = (left, right) else {
             continue;
         };

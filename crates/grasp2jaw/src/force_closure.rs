@@ -162,8 +162,18 @@ pub fn force_closure_lp(w: &[Wrench]) -> Result<ClosureTest> {
         gram += x * x.transpose();
     }
     let eig = gram.symmetric_eigenvalues();
-    let min_sv = eig.iter().cloned().fold(f64::INFINITY, f64::min).max(0.0).sqrt();
-    let scale = eig.iter().cloned().fold(0.0_f64, f64::max).sqrt().max(1e-300);
+    let min_sv = eig
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min)
+        .max(0.0)
+        .sqrt();
+    let scale = eig
+        .iter()
+        .cloned()
+        .fold(0.0_f64, f64::max)
+        .sqrt()
+        .max(1e-300);
     let full_rank = min_sv > 1e-7 * scale;
 
     // Variables x = [λ_1..λ_m, t]; minimize -t.
@@ -211,7 +221,10 @@ pub fn force_closure_lp(w: &[Wrench]) -> Result<ClosureTest> {
         .map_err(|e| GraspError::Solver(format!("{e}")))?;
     solver.solve();
     let sol = &solver.solution;
-    let solved = matches!(sol.status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+    let solved = matches!(
+        sol.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    );
     let margin = if solved { sol.x[m] } else { f64::NEG_INFINITY };
     Ok(ClosureTest {
         force_closure: solved && full_rank && margin > 1e-9,
@@ -291,7 +304,7 @@ pub fn epsilon_quality(w: &[Wrench]) -> Result<f64> {
 pub fn is_antipodal(c1: &Contact, c2: &Contact, mu: f64) -> bool {
     let d = c2.point - c1.point;
     let len = d.norm();
-    if !(len > 1e-12) {
+    if len.is_nan() || len <= 1e-12 {
         return false;
     }
     let u = d / len;
@@ -317,7 +330,7 @@ pub fn inside_pyramid(n: &Vector3<f64>, u: &Vector3<f64>, mu: f64, edges: usize)
 /// then an interior point of both contact cones). Agrees with
 /// [`force_closure_lp`] (property-tested); used as the fast path.
 pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) -> bool {
-    if !(model.torsional_length > 0.0) || model.cone_edges < 3 {
+    if model.torsional_length.is_nan() || model.torsional_length <= 0.0 || model.cone_edges < 3 {
         return false;
     }
     let Some(u) = (c[1].point - c[0].point).try_normalize(1e-12) else {

@@ -182,7 +182,11 @@ mod tests {
         let pts: Vec<_> = (0..1000)
             .map(|i| {
                 let f = i as f64;
-                Point3::new((f * 0.37).sin() * 2.0, (f * 0.11).cos() * 2.0, (f * 0.05).sin())
+                Point3::new(
+                    (f * 0.37).sin() * 2.0,
+                    (f * 0.11).cos() * 2.0,
+                    (f * 0.05).sin(),
+                )
             })
             .collect();
         let g = PointGrid::new(&pts, 0.3);

@@ -91,9 +91,7 @@ impl Prism {
         if q.z.abs() > self.half_height {
             return false;
         }
-        self.edges
-            .iter()
-            .all(|(n, d)| n.x * q.x + n.y * q.y <= *d)
+        self.edges.iter().all(|(n, d)| n.x * q.x + n.y * q.y <= *d)
     }
 
     /// First `t >= 0` at which the point `q + t·e_x` enters the prism (the

@@ -47,7 +47,10 @@ impl ObjectModel {
                 triangles.len()
             )));
         }
-        if let Some(i) = vertices.iter().position(|v| !v.iter().all(|c| c.is_finite())) {
+        if let Some(i) = vertices
+            .iter()
+            .position(|v| !v.iter().all(|c| c.is_finite()))
+        {
             return Err(GraspError::InvalidMesh(format!("vertex {i} is not finite")));
         }
         let mut edges: HashMap<(u32, u32), (u32, i32)> = HashMap::new();
@@ -69,8 +72,10 @@ impl ObjectModel {
             let [a, b, c] = tri.map(|i| vertices[i as usize]);
             let cr = (b - a).cross(&(c - a));
             let area = 0.5 * cr.norm();
-            if !(area > 1e-14 * scale * scale) {
-                return Err(GraspError::InvalidMesh(format!("triangle {t} has zero area")));
+            if area.is_nan() || area <= 1e-14 * scale * scale {
+                return Err(GraspError::InvalidMesh(format!(
+                    "triangle {t} has zero area"
+                )));
             }
             areas.push(area);
             let v6 = a.coords.dot(&b.coords.cross(&c.coords));
@@ -96,7 +101,7 @@ impl ObjectModel {
             }
         }
         let volume = vol6 / 6.0;
-        if !(volume > 0.0) {
+        if volume.is_nan() || volume <= 0.0 {
             return Err(GraspError::InvalidMesh(format!(
                 "enclosed volume {volume} is not positive (faces must point outwards)"
             )));

@@ -2,7 +2,9 @@
 //! collision at the pick, and the ranking cascade (§4.4.3, §5.2.3).
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
-use crate::detect::{Hypothesis, Reject, SweepSettings, local_frame, stroke_is_free, try_orientation};
+use crate::detect::{
+    Hypothesis, Reject, SweepSettings, local_frame, stroke_is_free, try_orientation,
+};
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
     Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, primitive_wrenches,
@@ -105,7 +107,7 @@ impl PlannerParams {
             clearance: 0.001,
             min_depth: 0.005,
             patch_tolerance: 0.002,
-            grid_cell: 0.15,
+            grid_cell: 0.015,
             cloud: CloudParams {
                 voxel_size: 0.003,
                 target_voxel_size: 0.002,
@@ -405,10 +407,7 @@ pub fn detect_hypotheses(
         (out, blocked)
     };
     let results: Vec<(Vec<Hypothesis>, usize)> = if params.parallel {
-        samples
-            .par_iter()
-            .map_init(Vec::new, per_sample)
-            .collect()
+        samples.par_iter().map_init(Vec::new, per_sample).collect()
     } else {
         let mut buf = Vec::new();
         samples.iter().map(|s| per_sample(&mut buf, s)).collect()
@@ -425,7 +424,9 @@ pub fn detect_hypotheses(
 
 fn keep_best<T>(v: &mut Vec<T>, fraction: f64, min: usize, key: impl Fn(&T) -> f64) -> Vec<T> {
     v.sort_by(|a, b| key(a).total_cmp(&key(b)));
-    let keep = ((v.len() as f64 * fraction).ceil() as usize).max(min).min(v.len());
+    let keep = ((v.len() as f64 * fraction).ceil() as usize)
+        .max(min)
+        .min(v.len());
     v.split_off(keep)
 }
 
@@ -583,9 +584,12 @@ pub fn plan_grasps(
         params.align_keep_min,
         |g| g.costs.align,
     );
-    let out2 = keep_best(&mut cands, params.enc_keep_fraction, params.enc_keep_min, |g| {
-        g.costs.enclosing
-    });
+    let out2 = keep_best(
+        &mut cands,
+        params.enc_keep_fraction,
+        params.enc_keep_min,
+        |g| g.costs.enclosing,
+    );
     cands.sort_by(|a, b| a.costs.distance.total_cmp(&b.costs.distance));
     for g in cands.iter_mut() {
         g.stage = 3;

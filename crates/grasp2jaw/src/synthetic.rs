@@ -227,8 +227,12 @@ pub fn cluttered_site(
     let map = ground_points(Point3::new(center.x, center.y, 0.0), half, spacing, 4, seed);
     let mut models = Vec::new();
     for k in 0..neighbors {
-        let (v, f) = stone_mesh(neighbor_size, seed.wrapping_mul(31).wrapping_add(k as u64 + 1));
-        let bearing = std::f64::consts::TAU * (k as f64 + rng.random::<f64>() * 0.6) / neighbors as f64;
+        let (v, f) = stone_mesh(
+            neighbor_size,
+            seed.wrapping_mul(31).wrapping_add(k as u64 + 1),
+        );
+        let bearing =
+            std::f64::consts::TAU * (k as f64 + rng.random::<f64>() * 0.6) / neighbors as f64;
         let dist = object_radius + 0.5 * neighbor_size + gap_min + 0.8 * rng.random::<f64>();
         let yaw = std::f64::consts::TAU * rng.random::<f64>();
         let rot = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
@@ -271,6 +275,15 @@ pub fn benchmark_scene(
         nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.1),
     );
     let s_pick = cluttered_site(Point3::origin(), 1.8, 0.5, 6, 0.9, 0.35, spacing, seed + 1);
-    let s_place = cluttered_site(Point3::new(8.0, 2.0, 0.0), 1.8, 0.5, 6, 0.9, 0.35, spacing, seed + 2);
+    let s_place = cluttered_site(
+        Point3::new(8.0, 2.0, 0.0),
+        1.8,
+        0.5,
+        6,
+        0.9,
+        0.35,
+        spacing,
+        seed + 2,
+    );
     ((v, f), s_pick, s_place, pick, place)
 }

@@ -33,18 +33,49 @@ fn site<'a>(
     }
 }
 
-fn check_feasible(g: &Gripper, obj: &ObjectModel, req: &PlanRequest<'_>, plan: &GraspPlan, p: &PlannerParams) {
+fn check_feasible(
+    g: &Gripper,
+    obj: &ObjectModel,
+    req: &PlanRequest<'_>,
+    plan: &GraspPlan,
+    p: &PlannerParams,
+) {
     let place = build_planning_cloud(obj, &req.place, g.max_aperture(), &p.cloud).unwrap();
-    let pick_pts = grasp2jaw::plan::pick_site_points(obj, &req.pick, g.max_aperture(), &p.cloud).unwrap();
+    let pick_pts =
+        grasp2jaw::plan::pick_site_points(obj, &req.pick, g.max_aperture(), &p.cloud).unwrap();
     let pick_grid = PointGrid::new(&pick_pts, 0.2);
     let target_grid = PointGrid::new(&place.target_points, 0.2);
     for gr in &plan.grasps {
-        assert!(!pose_collides(g, &place.env_points, &gr.t_map_tcp_place, gr.opening_angle));
-        assert!(!pose_collides(g, &place.target_points, &gr.t_map_tcp_place, gr.opening_angle));
-        assert!(!pose_collides(g, &pick_pts, &gr.t_map_tcp_pick, gr.opening_angle));
-        assert!(stroke_is_free(g, &pick_grid, &gr.t_map_tcp_pick, gr.opening_angle, gr.travel));
+        assert!(!pose_collides(
+            g,
+            &place.env_points,
+            &gr.t_map_tcp_place,
+            gr.opening_angle
+        ));
+        assert!(!pose_collides(
+            g,
+            &place.target_points,
+            &gr.t_map_tcp_place,
+            gr.opening_angle
+        ));
+        assert!(!pose_collides(
+            g,
+            &pick_pts,
+            &gr.t_map_tcp_pick,
+            gr.opening_angle
+        ));
+        assert!(stroke_is_free(
+            g,
+            &pick_grid,
+            &gr.t_map_tcp_pick,
+            gr.opening_angle,
+            gr.travel
+        ));
         for c in &gr.contacts_place {
-            assert!(target_grid.any_within(&c.point, 2.0 * p.cloud.voxel_size), "contact off target");
+            assert!(
+                target_grid.any_within(&c.point, 2.0 * p.cloud.voxel_size),
+                "contact off target"
+            );
         }
         let w = grasp2jaw::force_closure::primitive_wrenches(
             &gr.contacts_place,
@@ -57,7 +88,11 @@ fn check_feasible(g: &Gripper, obj: &ObjectModel, req: &PlanRequest<'_>, plan: &
             },
         )
         .unwrap();
-        assert!(grasp2jaw::force_closure::force_closure_lp(&w).unwrap().force_closure);
+        assert!(
+            grasp2jaw::force_closure::force_closure_lp(&w)
+                .unwrap()
+                .force_closure
+        );
     }
 }
 
@@ -79,7 +114,11 @@ fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
     assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
     assert!(plan.grasps.len() >= 5);
     // Open ground: the placement direction points down.
-    assert!(plan.placement_direction.z < -0.9, "{:?}", plan.placement_direction);
+    assert!(
+        plan.placement_direction.z < -0.9,
+        "{:?}",
+        plan.placement_direction
+    );
     // Best grasp: approach roughly from above, jaws near the equator.
     let b = &plan.grasps[0];
     assert!(b.costs.align < 0.8, "{:?}", b.costs);
@@ -179,7 +218,12 @@ fn tight_place_gives_all_collide_at_place_and_tight_pick_all_collide_at_pick() {
         place: site(&open, &fence_place, pose(5.0)),
     };
     let plan = plan_grasps(&g, &p, &req).unwrap();
-    assert_eq!(plan.no_grasp, Some(NoGraspReason::AllCollideAtPlace), "{:?}", plan.stats);
+    assert_eq!(
+        plan.no_grasp,
+        Some(NoGraspReason::AllCollideAtPlace),
+        "{:?}",
+        plan.stats
+    );
 
     // Open at the place, tight at the pick.
     let fence_pick = vec![tight_pts(0.0)];
@@ -189,7 +233,12 @@ fn tight_place_gives_all_collide_at_place_and_tight_pick_all_collide_at_pick() {
         place: site(&open, &[], pose(5.0)),
     };
     let plan = plan_grasps(&g, &p, &req).unwrap();
-    assert_eq!(plan.no_grasp, Some(NoGraspReason::AllCollideAtPick), "{:?}", plan.stats);
+    assert_eq!(
+        plan.no_grasp,
+        Some(NoGraspReason::AllCollideAtPick),
+        "{:?}",
+        plan.stats
+    );
     assert!(plan.stats.force_closure > 0);
 }
 

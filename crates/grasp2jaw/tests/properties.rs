@@ -45,6 +45,8 @@ proptest! {
         };
         let plan = plan_grasps(&g, &p, &req).unwrap();
         prop_assert_eq!(plan.grasps.is_empty(), plan.no_grasp.is_some());
+        // Only cases with grasps exercise the property (rejects are retried).
+        prop_assume!(!plan.grasps.is_empty());
         let place_cloud = build_planning_cloud(&obj, &req.place, g.max_aperture(), &p.cloud).unwrap();
         let pick_env = grasp2jaw::plan::pick_site_points(&obj, &req.pick, g.max_aperture(), &p.cloud).unwrap();
         let pick_grid = PointGrid::new(&pick_env, 0.2);

@@ -318,7 +318,8 @@ impl HeapArm {
         (min, max)
     }
 
-    /// Boom pivot position in the world for cabin yaw `yaw` (coordinate value).
+    /// Boom pivot position in the world for cabin yaw `yaw` (coordinate value); its lateral
+    /// coordinate is the arm plane offset (0 for HEAP).
     pub fn boom_pivot_world(&self, yaw: f64) -> Vector3<f64> {
         let psi = self.s_yaw * yaw;
         let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi);

@@ -1,8 +1,10 @@
 //! Self-filter: remove scan points that lie on the machine (dissertation §4.3.2, step 1).
 //!
 //! The links are approximated by the boxes, cylinders and spheres of the URDF collision
-//! tags. For a joint state the primitives are placed in the world once; each point is then
-//! rejected against a world AABB of the whole machine, then against per-primitive bounding
+//! tags. For a joint state the primitives are placed in the world once, together with a
+//! coarse voxel grid over the machine's AABB whose cells hold a bit mask of the primitives
+//! whose (inflated) AABB overlaps them. Each point is rejected against the machine AABB,
+//! then by its cell's mask (usually empty), then against the per-primitive bounding
 //! spheres, and only then tested exactly (primitive inflated by the margin).
 
 use nalgebra::{Matrix3, Point3, Vector3};
@@ -27,7 +29,15 @@ pub struct SelfFilter {
     lo: Vector3<f64>,
     hi: Vector3<f64>,
     margin: f64,
+    cell_inv: f64,
+    dims: [usize; 3],
+    masks: Vec<u64>,
 }
+
+/// Upper bound on the number of grid cells.
+const MAX_CELLS: f64 = 60_000.0;
+/// Smallest cell edge (m).
+const MIN_CELL: f64 = 0.2;
 
 impl SelfFilter {
     /// Place every collision primitive of `model` with the link poses of `data` (run
@@ -50,6 +60,7 @@ impl SelfFilter {
             });
         }
         let mut placed = Vec::new();
+        let mut boxes: Vec<(Vector3<f64>, Vector3<f64>)> = Vec::new();
         let mut lo = Vector3::repeat(f64::INFINITY);
         let mut hi = Vector3::repeat(f64::NEG_INFINITY);
         for (li, link) in model.links.iter().enumerate() {
@@ -85,6 +96,7 @@ impl SelfFilter {
                 let c = pose.translation.vector;
                 lo = lo.inf(&(c - extent));
                 hi = hi.sup(&(c + extent));
+                boxes.push((c - extent, c + extent));
                 placed.push(Placed {
                     center: c,
                     r2: r * r,
@@ -94,11 +106,44 @@ impl SelfFilter {
                 });
             }
         }
+        if placed.is_empty() {
+            lo = Vector3::repeat(1.0);
+            hi = Vector3::repeat(-1.0);
+        }
+        let (mut cell_inv, mut dims, mut masks) = (0.0, [0usize; 3], Vec::new());
+        if !placed.is_empty() && placed.len() <= 64 {
+            let size = hi - lo;
+            let vol = size.x.max(MIN_CELL) * size.y.max(MIN_CELL) * size.z.max(MIN_CELL);
+            let cell = (vol / MAX_CELLS).cbrt().max(MIN_CELL);
+            cell_inv = 1.0 / cell;
+            for k in 0..3 {
+                dims[k] = ((size[k] * cell_inv).floor() as usize + 1).max(1);
+            }
+            masks = vec![0u64; dims[0] * dims[1] * dims[2]];
+            for (si, (a, b)) in boxes.iter().enumerate() {
+                let ia = [0, 1, 2].map(|k| {
+                    (((a[k] - lo[k]) * cell_inv).floor().max(0.0) as usize).min(dims[k] - 1)
+                });
+                let ib = [0, 1, 2].map(|k| {
+                    (((b[k] - lo[k]) * cell_inv).floor().max(0.0) as usize).min(dims[k] - 1)
+                });
+                for x in ia[0]..=ib[0] {
+                    for y in ia[1]..=ib[1] {
+                        for z in ia[2]..=ib[2] {
+                            masks[(x * dims[1] + y) * dims[2] + z] |= 1u64 << si;
+                        }
+                    }
+                }
+            }
+        }
         Ok(SelfFilter {
             placed,
             lo,
             hi,
             margin,
+            cell_inv,
+            dims,
+            masks,
         })
     }
 
@@ -126,22 +171,33 @@ impl SelfFilter {
         {
             return false;
         }
-        for s in &self.placed {
-            let d = v - s.center;
-            if d.norm_squared() > s.r2 {
-                continue;
-            }
-            let l = s.rot_t * d;
-            let inside = match s.kind {
-                0 => l.x.abs() <= s.half.x && l.y.abs() <= s.half.y && l.z.abs() <= s.half.z,
-                1 => l.z.abs() <= s.half.z && l.x * l.x + l.y * l.y <= s.half.x * s.half.x,
-                _ => true, // inside the bounding sphere == inside the sphere
-            };
-            if inside {
+        if self.masks.is_empty() {
+            return self.placed.iter().any(|s| Self::inside(s, &v));
+        }
+        let idx = |k: usize| (((v[k] - self.lo[k]) * self.cell_inv) as usize).min(self.dims[k] - 1);
+        let mut mask = self.masks[(idx(0) * self.dims[1] + idx(1)) * self.dims[2] + idx(2)];
+        while mask != 0 {
+            let si = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            if Self::inside(&self.placed[si], &v) {
                 return true;
             }
         }
         false
+    }
+
+    #[inline]
+    fn inside(s: &Placed, v: &Vector3<f64>) -> bool {
+        let d = v - s.center;
+        if d.norm_squared() > s.r2 {
+            return false;
+        }
+        let l = s.rot_t * d;
+        match s.kind {
+            0 => l.x.abs() <= s.half.x && l.y.abs() <= s.half.y && l.z.abs() <= s.half.z,
+            1 => l.z.abs() <= s.half.z && l.x * l.x + l.y * l.y <= s.half.x * s.half.x,
+            _ => true, // inside the bounding sphere == inside the sphere
+        }
     }
 
     /// The points that are not on the machine (and finite), in input order.

@@ -192,6 +192,25 @@ fn self_filter_removes_machine_points_and_keeps_the_rest() {
     assert_eq!(f.filter(&with_nan).len(), 1);
 }
 
+/// Reference implementation without any acceleration structure.
+fn brute_force(model: &Model, data: &Data, p: &Point3<f64>, m: f64) -> bool {
+    model.links.iter().enumerate().any(|(i, l)| {
+        l.shapes.iter().any(|s| {
+            let q = (data.link_poses[i] * s.origin).inverse_transform_point(p);
+            match s.shape {
+                heap_model::Shape::Box { half_extents: h } => {
+                    q.x.abs() <= h.x + m && q.y.abs() <= h.y + m && q.z.abs() <= h.z + m
+                }
+                heap_model::Shape::Cylinder {
+                    radius,
+                    half_length,
+                } => q.z.abs() <= half_length + m && q.x.hypot(q.y) <= radius + m,
+                heap_model::Shape::Sphere { radius } => q.coords.norm() <= radius + m,
+            }
+        })
+    })
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 64, .. ProptestConfig::default() })]
 
@@ -208,6 +227,7 @@ proptest! {
         for _ in 0..500 {
             let p = Point3::new(rng.random_range(-8.0..8.0), rng.random_range(-8.0..8.0), rng.random_range(-1.0..8.0));
             prop_assert!(!small.is_on_machine(&p) || big.is_on_machine(&p));
+            prop_assert_eq!(big.is_on_machine(&p), brute_force(&model, &data, &p, 0.2));
         }
     }
 }

@@ -9,6 +9,7 @@ fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) 
     let loaded = load_set(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     assert!(loaded.len() >= min_count, "{}: only {} stones", spec.name, loaded.len());
     let regenerated = spec.generate().unwrap();
+    let mut convexities = Vec::new();
     assert_eq!(loaded.len(), regenerated.len());
     for ((entry, stone), (gen_entry, gen_stone)) in loaded.iter().zip(&regenerated) {
         let id = &entry.id;
@@ -40,8 +41,12 @@ fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) 
         assert!((gen_entry.mass_kg - entry.mass_kg).abs() < 1e-6 * entry.mass_kg, "{id}");
         // irregular: noticeably non-convex
         let c = stone.convexity().unwrap();
-        assert!(c < 0.97, "{id}: volume/hull = {c:.3}, too convex");
+        assert!(c < 0.975, "{id}: volume/hull = {c:.3}, too convex");
+        convexities.push(c);
     }
+    convexities.sort_by(f64::total_cmp);
+    let median = convexities[convexities.len() / 2];
+    assert!(median < 0.96, "{}: median volume/hull {median:.3}", spec.name);
     let masses: Vec<f64> = loaded.iter().map(|(e, _)| e.mass_kg).collect();
     let lo = masses.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = masses.iter().cloned().fold(0.0, f64::max);

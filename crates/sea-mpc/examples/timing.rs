@@ -1,11 +1,36 @@
 //! Same timing method as tools/pinocchio_timing.cpp (median over 201 batches of the mean
-//! time per call), so the Rust and C++ numbers can be taken back to back under the same
+//! thread-CPU time per call), so the Rust and C++ numbers can be taken back to back under the same
 //! machine load: `cargo run --release -p sea-mpc --example timing`.
 use nalgebra::DVector;
+use nalgebra::SVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm};
+use sea_mpc::sea::{PlantState, SeaParams};
+use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
-use std::time::Instant;
+
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+unsafe extern "C" {
+    fn clock_gettime(clk: i32, ts: *mut Timespec) -> i32;
+}
+
+/// Thread CPU time in ns (Linux `CLOCK_THREAD_CPUTIME_ID` = 3): not advanced while the
+/// thread is preempted, so the comparison survives a shared, loaded machine.
+fn cpu_ns() -> f64 {
+    let mut ts = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into the valid pointer we pass.
+    unsafe { clock_gettime(3, &mut ts) };
+    ts.tv_sec as f64 * 1e9 + ts.tv_nsec as f64
+}
 
 fn median_ns(mut f: impl FnMut(), batches: usize, per_batch: usize) -> f64 {
     for _ in 0..per_batch {
@@ -13,11 +38,11 @@ fn median_ns(mut f: impl FnMut(), batches: usize, per_batch: usize) -> f64 {
     }
     let mut t: Vec<f64> = (0..batches)
         .map(|_| {
-            let t0 = Instant::now();
+            let t0 = cpu_ns();
             for _ in 0..per_batch {
                 f();
             }
-            t0.elapsed().as_secs_f64() * 1e9 / per_batch as f64
+            (cpu_ns() - t0) / per_batch as f64
         })
         .collect();
     t.sort_by(|a, b| a.total_cmp(b));
@@ -35,15 +60,114 @@ fn main() {
         let mut r = |s: f64| DVector::from_fn(n, |_, _| rng.random_range(-s..s));
         let (q, v, a) = (r(3.0), r(2.0), r(5.0));
         let (b, nb) = (201, 2000);
-        let rnea = median_ns(|| drop(std::hint::black_box(dynamics::rnea(&model, &mut d, &q, &v, &a).map(|t| t[0]))), b, nb);
-        let crba = median_ns(|| drop(std::hint::black_box(dynamics::crba(&model, &mut d, &q).map(|m| m[(0, 0)]))), b, nb);
-        let aba = median_ns(|| drop(std::hint::black_box(dynamics::aba(&model, &mut d, &q, &v, &a).map(|t| t[0]))), b, nb);
-        let drnea = median_ns(|| drop(std::hint::black_box(dynamics::rnea_derivatives(&model, &mut d, &q, &v, &a))), b, nb / 4);
-        let daba = median_ns(|| drop(std::hint::black_box(dynamics::aba_derivatives(&model, &mut d, &q, &v, &a))), b, nb / 4);
+        let rnea = median_ns(
+            || {
+                drop(std::hint::black_box(
+                    dynamics::rnea(&model, &mut d, &q, &v, &a).map(|t| t[0]),
+                ))
+            },
+            b,
+            nb,
+        );
+        let crba = median_ns(
+            || {
+                drop(std::hint::black_box(
+                    dynamics::crba(&model, &mut d, &q).map(|m| m[(0, 0)]),
+                ))
+            },
+            b,
+            nb,
+        );
+        let aba = median_ns(
+            || {
+                drop(std::hint::black_box(
+                    dynamics::aba(&model, &mut d, &q, &v, &a).map(|t| t[0]),
+                ))
+            },
+            b,
+            nb,
+        );
+        let drnea = median_ns(
+            || {
+                drop(std::hint::black_box(dynamics::rnea_derivatives(
+                    &model, &mut d, &q, &v, &a,
+                )))
+            },
+            b,
+            nb / 4,
+        );
+        let daba = median_ns(
+            || {
+                drop(std::hint::black_box(dynamics::aba_derivatives(
+                    &model, &mut d, &q, &v, &a,
+                )))
+            },
+            b,
+            nb / 4,
+        );
         println!(
             "  \"{robot}\": {{\"rnea_ns\": {rnea:.1}, \"crba_ns\": {crba:.1}, \"aba_ns\": {aba:.1}, \"rnea_derivatives_ns\": {drnea:.1}, \"aba_derivatives_ns\": {daba:.1}}}{}",
             if k == 0 { "," } else { "" }
         );
     }
+    // one MPC-v_m real-time iteration (18 states, 50 nodes over 0.5 s) on sea_arm
+    let model = Model::from_urdf_file(root.join("sea_arm.urdf")).expect("fixture");
+    let sea = SeaParams::default();
+    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
+    let mut d = Data::new(&model);
+    dynamics::forward_kinematics(&model, &mut d, &q0).expect("fk");
+    let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").expect("ee"));
+    let reference = Circle {
+        c: pl.trans,
+        r: pl.rot,
+    };
+    let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
+    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
+        0..6 => st.q[i],
+        6..12 => 0.0,
+        _ => st.q_g[i - 12],
+    });
+    let mut vm = MpcVm::new(
+        model,
+        sea,
+        MpcKind::MotorVelocity,
+        MpcConfig::new(MpcKind::MotorVelocity),
+    )
+    .expect("mpc");
+    let mut t = 0.0;
+    let rti = median_ns(
+        || {
+            t += 0.004;
+            std::hint::black_box(vm.update(t, &x, &reference).expect("rti").u0[0]);
+        },
+        101,
+        20,
+    );
+    println!(
+        ",  \"mpc_vm_rti\": {{\"states\": 18, \"nodes\": {}, \"node_dt_s\": {}, \"median_cpu_us\": {:.1}}}",
+        vm.nodes(),
+        vm.node_dt(),
+        rti / 1e3
+    );
     println!("}}");
+}
+
+struct Circle {
+    c: nalgebra::Vector3<f64>,
+    r: nalgebra::Matrix3<f64>,
+}
+
+impl TaskReference for Circle {
+    fn at(&self, t: f64) -> TaskRef {
+        let w = 2.0;
+        let (s, c) = (w * t).sin_cos();
+        let p = self.c + nalgebra::Vector3::new(0.05 * s, 0.05 * (1.0 - c), 0.0);
+        let v = nalgebra::Vector3::new(0.05 * w * c, 0.05 * w * s, 0.0);
+        TaskRef {
+            position: p,
+            rotation: self.r,
+            twist: nalgebra::Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
+            accel: nalgebra::Vector6::zeros(),
+        }
+    }
 }

@@ -266,10 +266,10 @@ impl Scene {
         let mut best: Option<(f64, usize)> = self.terrain.raycast(o, d, tmax).map(|t| (t, 0));
         for (k, s) in self.stones.iter().enumerate() {
             let lim = best.map_or(tmax, |b| b.0);
-            if let Some(t) = s.raycast(o, d, lim) {
-                if best.is_none_or(|b| t < b.0) {
-                    best = Some((t, k + 1));
-                }
+            if let Some(t) = s.raycast(o, d, lim)
+                && best.is_none_or(|b| t < b.0)
+            {
+                best = Some((t, k + 1));
             }
         }
         best
@@ -459,11 +459,11 @@ impl pcseg::registration::Align for TestIcp {
             let mut b = Vec::new();
             for p in source {
                 let q = t * p;
-                if let Some((j, d2)) = tree.nearest(&q) {
-                    if d2 <= gate * gate {
-                        a.push(q);
-                        b.push(target[j]);
-                    }
+                if let Some((j, d2)) = tree.nearest(&q)
+                    && d2 <= gate * gate
+                {
+                    a.push(q);
+                    b.push(target[j]);
                 }
             }
             let Some(dt) = pcseg::features::kabsch(&a, &b) else {
