@@ -10,7 +10,7 @@ use std::time::Instant;
 
 use drystone_planner::mesh::principal_frame;
 use drystone_planner::tower::{
-    PlacedStone, TowerConfig, TowerStone, TowerState, random_rotation, search_tower_pose,
+    PlacedStone, TowerConfig, TowerState, TowerStone, random_rotation, search_tower_pose,
     simulate_tower, top_support,
 };
 use nalgebra::{Translation3, UnitQuaternion, Vector3};
@@ -36,6 +36,9 @@ fn main() {
     let mut cfg = TowerConfig::default();
     cfg.friction = arg(&args, "--friction", cfg.friction);
     cfg.n_local = arg(&args, "--n-local", cfg.n_local as f64) as usize;
+    cfg.verify_seconds = arg(&args, "--verify-seconds", cfg.verify_seconds);
+    cfg.com_margin = arg(&args, "--com-margin", cfg.com_margin);
+    cfg.check_last_support = arg(&args, "--check-last-support", 1.0) > 0.5;
 
     let (source, set) = match common::load_fixture_set("limestones") {
         Some(Ok(s)) => ("fixtures/stones/limestones", s),
@@ -66,7 +69,10 @@ fn main() {
             .iter()
             .map(|s| {
                 let pf = principal_frame(&s.mass).rotation;
-                let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(0.0..6.283));
+                let yaw = UnitQuaternion::from_axis_angle(
+                    &Vector3::z_axis(),
+                    rng.random_range(0.0..6.283),
+                );
                 yaw * pf.inverse()
             })
             .collect();
@@ -103,7 +109,8 @@ fn main() {
                 .zip(&settled)
                 .map(|(a, b)| (a.translation.vector - b.translation.vector).norm())
                 .fold(0.0, f64::max);
-            let moved_new = (settled[settled.len() - 1].translation.vector - noisy.translation.vector).norm();
+            let moved_new =
+                (settled[settled.len() - 1].translation.vector - noisy.translation.vector).norm();
             levels.push(serde_json::json!({
                 "stone_id": inventory[best.stone].id,
                 "cost": best.terms.cost,
@@ -115,7 +122,11 @@ fn main() {
                 "settle_move_below_m": moved_old,
             }));
             if moved_new > 0.02 || moved_old > 0.01 {
-                failure = Some(format!("stone {} fell at level {}", inventory[best.stone].id, state.placed.len() - 1));
+                failure = Some(format!(
+                    "stone {} fell at level {}",
+                    inventory[best.stone].id,
+                    state.placed.len() - 1
+                ));
                 break;
             }
             for (p, s) in state.placed.iter_mut().zip(&settled) {
@@ -142,7 +153,11 @@ fn main() {
         if stands {
             all_four += 1;
         }
-        eprintln!("run {run}: stands {stands} levels {} {:?}", levels.len(), failure);
+        eprintln!(
+            "run {run}: stands {stands} levels {} {:?}",
+            levels.len(),
+            failure
+        );
         per_run.push(serde_json::json!({
             "run": run,
             "stones": ids.iter().map(|&i| inventory[i].id.clone()).collect::<Vec<_>>(),
@@ -154,10 +169,17 @@ fn main() {
         }));
     }
     secs.sort_by(f64::total_cmp);
-    let median = if secs.is_empty() { 0.0 } else { secs[secs.len() / 2] };
+    let median = if secs.is_empty() {
+        0.0
+    } else {
+        secs[secs.len() / 2]
+    };
     let out = serde_json::json!({
         "stone_source": source,
         "friction": cfg.friction,
+        "verify_seconds": cfg.verify_seconds,
+        "com_margin": cfg.com_margin,
+        "check_last_support": cfg.check_last_support,
         "threads": rayon::current_num_threads(),
         "runs": runs,
         "all_four_fraction": all_four as f64 / runs.max(1) as f64,

@@ -279,8 +279,7 @@ pub fn check_equilibrium(
         });
     }
     for (i, bl) in blocks.iter().enumerate() {
-        if !(bl.mass.is_finite() && bl.mass > 0.0) || !bl.com.coords.iter().all(|c| c.is_finite())
-        {
+        if !(bl.mass.is_finite() && bl.mass > 0.0) || !bl.com.coords.iter().all(|c| c.is_finite()) {
             return Err(PlannerError::InvalidInput {
                 what: format!("block {i}"),
                 reason: "mass must be positive and the centre of mass finite".into(),
@@ -297,8 +296,7 @@ pub fn check_equilibrium(
         {
             return Err(PlannerError::InvalidInput {
                 what: format!("contact {k}"),
-                reason: "needs a finite point, a non-zero finite normal and existing blocks"
-                    .into(),
+                reason: "needs a finite point, a non-zero finite normal and existing blocks".into(),
             });
         }
         unit.push(Contact {
@@ -445,7 +443,15 @@ mod tests {
             mass: 10.0,
             com: Point3::new(0.0, 0.0, 0.5),
         }];
-        let c = square_contacts(0.0, 0.0, 0.1, 0.1, 0.0, ContactBody::Ground, ContactBody::Block(0));
+        let c = square_contacts(
+            0.0,
+            0.0,
+            0.1,
+            0.1,
+            0.0,
+            ContactBody::Ground,
+            ContactBody::Block(0),
+        );
         let r = check_equilibrium(&blocks, &c, &EquilibriumConfig::default()).unwrap();
         assert!(r.stable);
         assert!((r.margin - 0.2).abs() < 2e-3, "margin {}", r.margin);
@@ -465,16 +471,35 @@ mod tests {
                 com: Point3::new(0.7, 0.0, 1.25),
             },
         ];
-        let mut c = square_contacts(0.0, 0.0, 0.5, 0.5, 0.0, ContactBody::Ground, ContactBody::Block(0));
+        let mut c = square_contacts(
+            0.0,
+            0.0,
+            0.5,
+            0.5,
+            0.0,
+            ContactBody::Ground,
+            ContactBody::Block(0),
+        );
         // overlap region x ∈ [0.2, 0.5]
-        c.extend(square_contacts(0.35, 0.0, 0.15, 0.5, 1.0, ContactBody::Block(0), ContactBody::Block(1)));
+        c.extend(square_contacts(
+            0.35,
+            0.0,
+            0.15,
+            0.5,
+            1.0,
+            ContactBody::Block(0),
+            ContactBody::Block(1),
+        ));
         let r = check_equilibrium(&blocks, &c, &EquilibriumConfig::default()).unwrap();
         assert!(!r.stable, "margin {}", r.margin);
         // shift the upper CoM back over the support: stable again
-        let blocks2 = [blocks[0], Block {
-            com: Point3::new(0.4, 0.0, 1.25),
-            ..blocks[1]
-        }];
+        let blocks2 = [
+            blocks[0],
+            Block {
+                com: Point3::new(0.4, 0.0, 1.25),
+                ..blocks[1]
+            },
+        ];
         let r2 = check_equilibrium(&blocks2, &c, &EquilibriumConfig::default()).unwrap();
         assert!(r2.stable, "margin {}", r2.margin);
     }

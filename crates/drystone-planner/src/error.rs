@@ -13,7 +13,9 @@ pub enum PlannerError {
         reason: String,
     },
     /// A mesh is not closed (watertight), so it encloses no volume.
-    #[error("mesh {what} is not watertight: {open_edges} edges are not shared by exactly two triangles")]
+    #[error(
+        "mesh {what} is not watertight: {open_edges} edges are not shared by exactly two triangles"
+    )]
     NotWatertight {
         /// Which mesh.
         what: String,

@@ -136,7 +136,11 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
         let an = mesh.area_normal(t);
         let a = an.norm() / 2.0;
         areas.push(a);
-        normals.push(if a > 0.0 { an / (2.0 * a) } else { Vector3::z() });
+        normals.push(if a > 0.0 {
+            an / (2.0 * a)
+        } else {
+            Vector3::z()
+        });
     }
     if areas.iter().all(|&a| a <= 0.0) {
         return Err(PlannerError::InvalidMesh {
@@ -275,10 +279,9 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
         }
         adjacency[(fa, fb)] = 1;
         adjacency[(fb, fa)] = 1;
-        segs.entry((fa.min(fb), fa.max(fb))).or_default().push((
-            mesh.vertices[*a as usize],
-            mesh.vertices[*b as usize],
-        ));
+        segs.entry((fa.min(fb), fa.max(fb)))
+            .or_default()
+            .push((mesh.vertices[*a as usize], mesh.vertices[*b as usize]));
     }
     let mut edges: Vec<Edge> = segs
         .into_iter()
@@ -360,7 +363,14 @@ mod tests {
         }
         // every face of a box touches exactly four others
         for i in 0..6 {
-            assert_eq!(p.adjacency.row(i).iter().map(|&x| x as usize).sum::<usize>(), 4);
+            assert_eq!(
+                p.adjacency
+                    .row(i)
+                    .iter()
+                    .map(|&x| x as usize)
+                    .sum::<usize>(),
+                4
+            );
         }
         let total: f64 = p.edges.iter().map(|e| e.length).sum();
         assert!((total - 4.0 * (0.4 + 0.3 + 0.2)).abs() < 1e-9);

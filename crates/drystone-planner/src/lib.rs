@@ -22,8 +22,8 @@
 
 mod convert;
 pub mod equilibrium;
-pub mod faces;
 pub mod error;
+pub mod faces;
 pub mod mesh;
 pub(crate) mod physics;
 pub mod support;

@@ -46,7 +46,10 @@ impl StoneMesh {
                 triangles.len()
             )));
         }
-        if let Some(i) = vertices.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+        if let Some(i) = vertices
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
             return Err(bad(format!("vertex {i} is not finite")));
         }
         let n = vertices.len() as u32;
@@ -485,7 +488,11 @@ mod tests {
             open.mass_properties(1.0),
             Err(PlannerError::NotWatertight { .. })
         ));
-        assert!(StoneMesh::cuboid(Vector3::new(1.0, 1.0, 1.0)).mass_properties(f64::NAN).is_err());
+        assert!(
+            StoneMesh::cuboid(Vector3::new(1.0, 1.0, 1.0))
+                .mass_properties(f64::NAN)
+                .is_err()
+        );
     }
 }
 

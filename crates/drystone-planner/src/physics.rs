@@ -103,8 +103,10 @@ pub(crate) fn contacts_between(
     let Some(pair) = w.contact_pair(c1, c2) else {
         return out;
     };
-    let (Some(col1), Some(col2)) = (w.colliders.get(pair.collider1), w.colliders.get(pair.collider2))
-    else {
+    let (Some(col1), Some(col2)) = (
+        w.colliders.get(pair.collider1),
+        w.colliders.get(pair.collider2),
+    ) else {
         return out;
     };
     let flip = pair.collider1 != c1;

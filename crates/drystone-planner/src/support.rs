@@ -70,11 +70,7 @@ fn hull_2d(pts: &mut [Point2<f64>]) -> Vec<Point2<f64>> {
 impl SupportPolygon {
     /// Builds the support polygon of `points` (merged within `merge_tol`), with the plane
     /// normal oriented towards `up`. Returns `None` for no finite point.
-    pub fn from_points(
-        points: &[Point3<f64>],
-        merge_tol: f64,
-        up: &Vector3<f64>,
-    ) -> Option<Self> {
+    pub fn from_points(points: &[Point3<f64>], merge_tol: f64, up: &Vector3<f64>) -> Option<Self> {
         let finite: Vec<Point3<f64>> = points
             .iter()
             .filter(|p| p.coords.iter().all(|c| c.is_finite()))
@@ -155,7 +151,12 @@ impl SupportPolygon {
 
     /// Whether the projection of `p` along `direction` onto the polygon's plane lies inside
     /// the polygon, shrunk by `margin` (m; negative values grow it).
-    pub fn contains_projection(&self, p: &Point3<f64>, direction: &Vector3<f64>, margin: f64) -> bool {
+    pub fn contains_projection(
+        &self,
+        p: &Point3<f64>,
+        direction: &Vector3<f64>,
+        margin: f64,
+    ) -> bool {
         if self.hull.len() < 3 || self.area <= 0.0 {
             return false;
         }

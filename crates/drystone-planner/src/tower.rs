@@ -6,8 +6,8 @@
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 use rapier3d_f64::prelude::{ColliderHandle, PhysicsWorld, RigidBodyHandle, RigidBodyType};
+use rayon::prelude::*;
 
 use crate::convert::{iso_from_glam, vec_to_glam};
 use crate::error::{PlannerError, Result};
@@ -74,6 +74,15 @@ pub struct TowerConfig {
     /// Require the CoM projection to lie inside the stone's own support polygon shrunk
     /// by this margin (m) (§6.3.2); negative disables.
     pub com_margin: f64,
+    /// Beyond the dissertation: every local optimum is settled for this long with all
+    /// stones mobile under gravity (s); 0 disables.
+    pub verify_seconds: f64,
+    /// Rejection threshold of the settling check (m): stack stones may move this much,
+    /// the new stone 5×, and nothing more than a third of it after a restart at rest.
+    pub verify_tol: f64,
+    /// Abort the valid pose search when the CoM projection leaves the last stone's
+    /// support polygon S_j (Algorithm 1, line 6).
+    pub check_last_support: bool,
 }
 
 impl Default for TowerConfig {
@@ -105,6 +114,9 @@ impl Default for TowerConfig {
             gamma: 1e-3,
             max_descent_iters: 6,
             com_margin: 0.0,
+            verify_seconds: 1.0,
+            verify_tol: 3e-3,
+            check_last_support: true,
         }
     }
 }
@@ -147,6 +159,8 @@ impl TowerConfig {
             ("contact_gap", self.contact_gap),
             ("z_const", self.z_const),
             ("gamma", self.gamma),
+            ("verify_seconds", self.verify_seconds),
+            ("verify_tol", self.verify_tol),
         ];
         for (field, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
@@ -367,9 +381,15 @@ impl Scene<'_> {
     }
 
     fn contacts(&self, sim: &Sim) -> Vec<crate::physics::WorldContact> {
-        let mut all = contacts_between(&sim.world, sim.ground, sim.stone_coll, self.cfg.contact_gap);
+        let mut all =
+            contacts_between(&sim.world, sim.ground, sim.stone_coll, self.cfg.contact_gap);
         for (_, c) in &sim.stack {
-            all.extend(contacts_between(&sim.world, *c, sim.stone_coll, self.cfg.contact_gap));
+            all.extend(contacts_between(
+                &sim.world,
+                *c,
+                sim.stone_coll,
+                self.cfg.contact_gap,
+            ));
         }
         all
     }
@@ -393,7 +413,7 @@ impl Scene<'_> {
                 b.add_force(f, true);
             }
             sim.world.step();
-            if let Some(sj) = &self.state.last_support {
+            if let Some(sj) = self.state.last_support.as_ref().filter(|_| self.cfg.check_last_support) {
                 if !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0) {
                     return None;
                 }
@@ -428,9 +448,14 @@ impl Scene<'_> {
         for _ in 0..self.cfg.cost_steps {
             sim.world.step();
             pts.extend(
-                contacts_between(&sim.world, support_coll, sim.stone_coll, self.cfg.contact_gap)
-                    .iter()
-                    .map(|c| c.point),
+                contacts_between(
+                    &sim.world,
+                    support_coll,
+                    sim.stone_coll,
+                    self.cfg.contact_gap,
+                )
+                .iter()
+                .map(|c| c.point),
             );
         }
         let up = -self.thrust;
@@ -539,9 +564,15 @@ impl Scene<'_> {
             // finite differences in the thrust frame
             let dx = ti * Vector3::x();
             let dy = ti * Vector3::y();
-            let gx = (probe(Isometry3::translation(dx.x, dx.y, dx.z).scaled(self.cfg.fd_r), evals) - f0)
+            let gx = (probe(
+                Isometry3::translation(dx.x, dx.y, dx.z).scaled(self.cfg.fd_r),
+                evals,
+            ) - f0)
                 / self.cfg.fd_r;
-            let gy = (probe(Isometry3::translation(dy.x, dy.y, dy.z).scaled(self.cfg.fd_r), evals) - f0)
+            let gy = (probe(
+                Isometry3::translation(dy.x, dy.y, dy.z).scaled(self.cfg.fd_r),
+                evals,
+            ) - f0)
                 / self.cfg.fd_r;
             let com = Point3::from(base.translation.vector);
             let rot_about_com = |axis: Vector3<f64>, ang: f64| {
@@ -581,7 +612,61 @@ impl Scene<'_> {
                 None => break,
             }
         }
-        Some(cur)
+        self.verify(cur)
+    }
+
+    /// Settles the candidate with every stone mobile; rejects it if the new stone moves
+    /// more than `verify_tol` or a stack stone more than `verify_tol`; returns it with the
+    /// settled pose.
+    fn verify(&self, mut cand: TowerCandidate) -> Option<TowerCandidate> {
+        if self.cfg.verify_seconds <= 0.0 {
+            return Some(cand);
+        }
+        let mut placed = self.state.placed.clone();
+        placed.push(PlacedStone {
+            stone: cand.stone,
+            pose: cand.pose,
+        });
+        let mid = simulate_tower(
+            self.inv,
+            self.state.ground_z,
+            &placed,
+            self.cfg.verify_seconds / 2.0,
+            self.cfg,
+        );
+        // restart at rest from the settled poses: a pose at rest must stay at rest
+        let rest: Vec<PlacedStone> = placed
+            .iter()
+            .zip(&mid)
+            .map(|(p, m)| PlacedStone {
+                stone: p.stone,
+                pose: *m,
+            })
+            .collect();
+        let end = simulate_tower(
+            self.inv,
+            self.state.ground_z,
+            &rest,
+            self.cfg.verify_seconds / 2.0,
+            self.cfg,
+        );
+        let drift = |a: &[PlacedStone], b: &[Isometry3<f64>], n: usize| {
+            a.iter()
+                .zip(b)
+                .take(n)
+                .map(|(p, e)| (p.pose.translation.vector - e.translation.vector).norm())
+                .fold(0.0, f64::max)
+        };
+        let n = placed.len();
+        // stack stones barely move; the new stone settles by at most 5 tol and then rests
+        if drift(&placed, &end, n - 1) > self.cfg.verify_tol
+            || drift(&placed[n - 1..], &end[n - 1..], 1) > 5.0 * self.cfg.verify_tol
+            || drift(&rest, &end, n) > self.cfg.verify_tol / 3.0
+        {
+            return None;
+        }
+        cand.pose = *end.last()?;
+        Some(cand)
     }
 }
 
@@ -680,7 +765,12 @@ pub fn search_tower_pose(
             None => per_stone.push(c),
         }
     }
-    per_stone.sort_by(|a, b| a.terms.cost.total_cmp(&b.terms.cost).then(a.stone.cmp(&b.stone)));
+    per_stone.sort_by(|a, b| {
+        a.terms
+            .cost
+            .total_cmp(&b.terms.cost)
+            .then(a.stone.cmp(&b.stone))
+    });
     Ok(TowerPlan {
         best: per_stone.first().cloned(),
         per_stone,
@@ -831,10 +921,7 @@ mod tests {
         ));
         assert!(search_tower_pose(&inv, &[5], &cur, &st, &cfg, 0).is_err());
         assert!(search_tower_pose(&inv, &[0], &cur[..1], &st, &cfg, 0).is_err());
-        let bad = TowerConfig {
-            dt: 0.0,
-            ..cfg
-        };
+        let bad = TowerConfig { dt: 0.0, ..cfg };
         assert!(search_tower_pose(&inv, &[0], &cur, &st, &bad, 0).is_err());
     }
 }

@@ -58,7 +58,11 @@ fn equilibrium_agrees_with_rapier_on_offset_stacks() {
     for dx in [0.0, 0.04, 0.08, 0.12, 0.14] {
         let m = margin(dx);
         let stands = rapier_stands(dx);
-        assert_eq!(m >= 0.0, stands, "dx {dx}: margin {m}, rapier stands {stands}");
+        assert_eq!(
+            m >= 0.0,
+            stands,
+            "dx {dx}: margin {m}, rapier stands {stands}"
+        );
     }
 }
 

@@ -253,6 +253,16 @@ pub(crate) fn try_orientation(
         bodies[k] = g.bodies(openings[k]);
         alive[k] = true;
     }
+    // Swept bounds of each body (start-pose TCP frame) for a cheap pre-test.
+    let mut sb = [[(0.0f64, 0.0f64, 0.0f64, 0.0f64); 3]; MAXO];
+    for k in 0..no {
+        for (j, b) in bodies[k].iter().enumerate() {
+            let (l, h) = b.aabb();
+            // Loose by the clearance so points hit just beyond `tmax` still
+            // shorten the stroke (the sample point itself meets the palm there).
+            sb[k][j] = (l.x - tmax[k] - set.clearance - 1e-6, h.x, l.y, h.y);
+        }
+    }
     let mut n_alive = no;
     let mut env_blocked = false;
     grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
@@ -271,7 +281,11 @@ pub(crate) fn try_orientation(
                     continue;
                 }
                 let qs = Point3::new(q.x - s0[k], q.y, q.z);
-                for b in &bodies[k] {
+                for (j, b) in bodies[k].iter().enumerate() {
+                    let (x0, x1, y0, y1) = sb[k][j];
+                    if qs.x < x0 || qs.x > x1 || qs.y < y0 || qs.y > y1 {
+                        continue;
+                    }
                     if let Some(t) = b.entry_along_x(&qs)
                         && t < entry[k]
                     {

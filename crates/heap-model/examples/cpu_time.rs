@@ -87,6 +87,17 @@ fn main() {
         };
         pts.push(p);
     }
+    let prepared = SelfFilter::new(&model, &data, 0.1).expect("filter");
+    per_call("self_filter_build_only", 2000, |_| {
+        black_box(
+            SelfFilter::new(&model, &data, 0.1)
+                .expect("filter")
+                .num_primitives(),
+        );
+    });
+    per_call("self_filter_30k_query_only", 200, |_| {
+        black_box(prepared.filter(black_box(&pts)).len());
+    });
     per_call("self_filter_30k", 200, |_| {
         let f = SelfFilter::new(&model, &data, 0.1).expect("filter");
         black_box(f.filter(black_box(&pts)).len());

@@ -30,7 +30,8 @@ pub struct IkConfig {
     /// Gain of the null-space reconfiguration towards the reference configuration.
     pub null_gain: f64,
     /// Telescope extensions sampled by the geometric solver when the reference extension
-    /// gives no solution inside the limits.
+    /// gives no solution inside the limits (tried nearest-to-reference first; the first
+    /// extension with a solution inside the limits is used).
     pub telescope_samples: usize,
 }
 
@@ -262,11 +263,19 @@ fn geometric(
             }
         }
     };
-    try_t(q_ref[3].clamp(tlo, thi), &mut best);
+    let t_ref = q_ref[3].clamp(tlo, thi);
+    try_t(t_ref, &mut best);
     if best.is_none() {
-        for i in 0..samples {
-            let t = tlo + (thi - tlo) * i as f64 / (samples - 1) as f64;
+        // sampled extensions, nearest to the reference first; stop at the first that works
+        let mut ts: Vec<f64> = (0..samples)
+            .map(|i| tlo + (thi - tlo) * i as f64 / (samples - 1) as f64)
+            .collect();
+        ts.sort_by(|a, b| (a - t_ref).abs().total_cmp(&(b - t_ref).abs()));
+        for t in ts {
             try_t(t, &mut best);
+            if best.is_some() {
+                break;
+            }
         }
     }
     if let Some((q, _)) = best {

@@ -174,8 +174,14 @@ impl SelfFilter {
         if self.masks.is_empty() {
             return self.placed.iter().any(|s| Self::inside(s, &v));
         }
-        let idx = |k: usize| (((v[k] - self.lo[k]) * self.cell_inv) as usize).min(self.dims[k] - 1);
-        let mut mask = self.masks[(idx(0) * self.dims[1] + idx(1)) * self.dims[2] + idx(2)];
+        let ix = (((v.x - self.lo.x) * self.cell_inv) as usize).min(self.dims[0] - 1);
+        let iy = (((v.y - self.lo.y) * self.cell_inv) as usize).min(self.dims[1] - 1);
+        let iz = (((v.z - self.lo.z) * self.cell_inv) as usize).min(self.dims[2] - 1);
+        let mut mask = self
+            .masks
+            .get((ix * self.dims[1] + iy) * self.dims[2] + iz)
+            .copied()
+            .unwrap_or(0);
         while mask != 0 {
             let si = mask.trailing_zeros() as usize;
             mask &= mask - 1;
@@ -202,11 +208,13 @@ impl SelfFilter {
 
     /// The points that are not on the machine (and finite), in input order.
     pub fn filter(&self, points: &[Point3<f64>]) -> Vec<Point3<f64>> {
-        points
-            .iter()
-            .filter(|p| p.coords.iter().all(|x| x.is_finite()) && !self.is_on_machine(p))
-            .copied()
-            .collect()
+        let mut out = Vec::with_capacity(points.len());
+        for p in points {
+            if p.x.is_finite() && p.y.is_finite() && p.z.is_finite() && !self.is_on_machine(p) {
+                out.push(*p);
+            }
+        }
+        out
     }
 
     /// Per point: `true` if it is kept by [`SelfFilter::filter`].

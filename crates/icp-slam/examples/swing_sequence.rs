@@ -8,7 +8,10 @@ use std::io::Write;
 use std::time::Instant;
 
 use icp_slam::sim::{LidarModel, Scene};
-use icp_slam::{Mapper, MapperConfig, Scan, StampedPose, assemble_pair, ate_rmse, interpolate, rpe_trans_pct, write_tum};
+use icp_slam::{
+    Mapper, MapperConfig, Scan, StampedPose, assemble_pair, ate_rmse, interpolate, rpe_trans_pct,
+    write_tum,
+};
 use nalgebra::{Isometry3, Point3, Vector3};
 use parry3d_f64::math::Vector;
 use parry3d_f64::shape::SharedShape;
@@ -38,10 +41,16 @@ fn build_scene(seed: u64) -> Scene {
             idx.push([a, d, c]);
         }
     }
-    let terrain = SharedShape::trimesh(verts, idx).unwrap_or_else(|e| panic!("terrain mesh: {e:?}"));
+    let terrain =
+        SharedShape::trimesh(verts, idx).unwrap_or_else(|e| panic!("terrain mesh: {e:?}"));
     scene.add(&Isometry3::identity(), terrain).unwrap();
     // a wall behind the work area
-    scene.add(&Isometry3::translation(2.0, 9.0, 1.0), SharedShape::cuboid(6.0, 0.3, 1.2)).unwrap();
+    scene
+        .add(
+            &Isometry3::translation(2.0, 9.0, 1.0),
+            SharedShape::cuboid(6.0, 0.3, 1.2),
+        )
+        .unwrap();
     // stones: balls and tilted boxes scattered around
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for k in 0..40 {
@@ -52,11 +61,29 @@ fn build_scene(seed: u64) -> Scene {
         let z = terrain_height(x, y);
         if k % 2 == 0 {
             let r = rng.random_range(0.25..0.6);
-            scene.add(&Isometry3::translation(x, y, z + 0.6 * r), SharedShape::ball(r)).unwrap();
+            scene
+                .add(
+                    &Isometry3::translation(x, y, z + 0.6 * r),
+                    SharedShape::ball(r),
+                )
+                .unwrap();
         } else {
-            let h = Vector3::new(rng.random_range(0.2..0.5), rng.random_range(0.2..0.5), rng.random_range(0.15..0.4));
-            let rot = Vector3::new(rng.random_range(-0.4..0.4), rng.random_range(-0.4..0.4), rng.random_range(-3.0..3.0));
-            scene.add(&Isometry3::new(Vector3::new(x, y, z + 0.5 * h.z), rot), SharedShape::cuboid(h.x, h.y, h.z)).unwrap();
+            let h = Vector3::new(
+                rng.random_range(0.2..0.5),
+                rng.random_range(0.2..0.5),
+                rng.random_range(0.15..0.4),
+            );
+            let rot = Vector3::new(
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-3.0..3.0),
+            );
+            scene
+                .add(
+                    &Isometry3::new(Vector3::new(x, y, z + 0.5 * h.z), rot),
+                    SharedShape::cuboid(h.x, h.y, h.z),
+                )
+                .unwrap();
         }
     }
     scene
@@ -64,9 +91,16 @@ fn build_scene(seed: u64) -> Scene {
 
 /// True base pose and cabin yaw at time t: swing for 60 s, then drive 20 m in 20 s.
 fn truth_base(t: f64) -> (Isometry3<f64>, f64) {
-    let swing = if t < 60.0 { 1.2 * (std::f64::consts::TAU * t / 15.0).sin() } else { 0.0 };
+    let swing = if t < 60.0 {
+        1.2 * (std::f64::consts::TAU * t / 15.0).sin()
+    } else {
+        0.0
+    };
     let x = if t < 60.0 { 0.0 } else { (t - 60.0).min(20.0) };
-    (Isometry3::translation(x, 0.0, terrain_height(x, 0.0) + 0.0), swing)
+    (
+        Isometry3::translation(x, 0.0, terrain_height(x, 0.0) + 0.0),
+        swing,
+    )
 }
 
 fn t_base_h(yaw: f64) -> Isometry3<f64> {
@@ -75,7 +109,11 @@ fn t_base_h(yaw: f64) -> Isometry3<f64> {
 
 fn write_ply(path: &std::path::Path, pts: &[Point3<f64>]) -> std::io::Result<()> {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path)?);
-    write!(f, "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n", pts.len())?;
+    write!(
+        f,
+        "ply\nformat binary_little_endian 1.0\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nend_header\n",
+        pts.len()
+    )?;
     for p in pts {
         for c in [p.x, p.y, p.z] {
             f.write_all(&(c as f32).to_le_bytes())?;
@@ -94,14 +132,21 @@ fn median(v: &mut [f64]) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let export = args.iter().position(|a| a == "--export").and_then(|i| args.get(i + 1)).map(std::path::PathBuf::from);
+    let export = args
+        .iter()
+        .position(|a| a == "--export")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from);
     if let Some(d) = &export {
         std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("create {}: {e}", d.display()));
     }
     let scene = build_scene(7);
     let lidar = LidarModel::vlp16();
     // vertical LiDAR: 0.4 m to the side, spinning about the horizontal x axis
-    let t_h_v = Isometry3::new(Vector3::new(0.0, 0.4, 0.1), Vector3::x() * std::f64::consts::FRAC_PI_2);
+    let t_h_v = Isometry3::new(
+        Vector3::new(0.0, 0.4, 0.1),
+        Vector3::x() * std::f64::consts::FRAC_PI_2,
+    );
     // state estimate: truth with a slowly growing drift (0.5 % of distance, 0.001 rad/s yaw bias)
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     let dt_est = 0.01;
@@ -111,7 +156,10 @@ fn main() {
         let t = k as f64 * dt_est;
         let (b, yaw) = truth_base(t);
         let d = prev_truth.inverse() * b;
-        let noisy = Isometry3::new(d.translation.vector * 1.005 + Vector3::new(rng.random_range(-1e-4..1e-4), 0.0, 0.0), Vector3::z() * 0.001 * dt_est);
+        let noisy = Isometry3::new(
+            d.translation.vector * 1.005 + Vector3::new(rng.random_range(-1e-4..1e-4), 0.0, 0.0),
+            Vector3::z() * 0.001 * dt_est,
+        );
         est_base *= noisy * Isometry3::from_parts(nalgebra::Translation3::identity(), d.rotation);
         prev_truth = b;
         est.push((t, est_base * t_base_h(yaw)));
@@ -127,8 +175,14 @@ fn main() {
         let (bv, yv) = truth_base(tv);
         let h_pose = bh * t_base_h(yh);
         let v_pose = bv * t_base_h(yv) * t_h_v;
-        let h = Scan { stamp: th, points: lidar.scan(&scene, &h_pose, 2 * k).unwrap() };
-        let v = Scan { stamp: tv, points: lidar.scan(&scene, &v_pose, 2 * k + 1).unwrap() };
+        let h = Scan {
+            stamp: th,
+            points: lidar.scan(&scene, &h_pose, 2 * k).unwrap(),
+        };
+        let v = Scan {
+            stamp: tv,
+            points: lidar.scan(&scene, &v_pose, 2 * k + 1).unwrap(),
+        };
         let raw = h.points.len() + v.points.len();
         // self-filter port: drop returns within 1.5 m of the horizontal LiDAR (cabin roof)
         let filt = |_: icp_slam::Lidar, p: &Point3<f64>| p.coords.norm() > 1.5;
@@ -149,16 +203,34 @@ fn main() {
         }
     }
     // final (optimised) node poses
-    let est_final: Vec<StampedPose> = mapper.stamps().iter().copied().zip(mapper.graph().nodes().iter().copied()).collect();
+    let est_final: Vec<StampedPose> = mapper
+        .stamps()
+        .iter()
+        .copied()
+        .zip(mapper.graph().nodes().iter().copied())
+        .collect();
     let ate = ate_rmse(&truth_nodes, &est_final).unwrap();
     let rpe = rpe_trans_pct(&truth_nodes, &est_final).unwrap();
     let map = mapper.map();
-    let map_rmse = (map.iter().map(|p| scene.distance(p).powi(2)).sum::<f64>() / map.len().max(1) as f64).sqrt();
-    let odom_nodes: Vec<StampedPose> = truth_nodes.iter().map(|(t, _)| (*t, interpolate(&est, *t).unwrap())).collect();
+    let map_rmse = (map.iter().map(|p| scene.distance(p).powi(2)).sum::<f64>()
+        / map.len().max(1) as f64)
+        .sqrt();
+    let odom_nodes: Vec<StampedPose> = truth_nodes
+        .iter()
+        .map(|(t, _)| (*t, interpolate(&est, *t).unwrap()))
+        .collect();
     let odom_ate = ate_rmse(&truth_nodes, &odom_nodes).unwrap();
     if let Some(d) = &export {
-        write_tum(std::fs::File::create(d.join("groundtruth.tum")).unwrap(), &truth_nodes).unwrap();
-        write_tum(std::fs::File::create(d.join("estimate.tum")).unwrap(), &est_final).unwrap();
+        write_tum(
+            std::fs::File::create(d.join("groundtruth.tum")).unwrap(),
+            &truth_nodes,
+        )
+        .unwrap();
+        write_tum(
+            std::fs::File::create(d.join("estimate.tum")).unwrap(),
+            &est_final,
+        )
+        .unwrap();
         write_ply(&d.join("map.ply"), &map).unwrap();
     }
     let out = serde_json::json!({

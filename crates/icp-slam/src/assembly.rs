@@ -87,9 +87,15 @@ pub fn assemble_pair(
             .map(|p| t_hh_v * p),
     );
     if points.is_empty() {
-        return Err(IcpError::EmptyCloud { what: "assembled scan pair" });
+        return Err(IcpError::EmptyCloud {
+            what: "assembled scan pair",
+        });
     }
-    Ok(AssembledScan { stamp: horizontal.stamp, from_vertical: points.len() - nh, points })
+    Ok(AssembledScan {
+        stamp: horizontal.stamp,
+        from_vertical: points.len() - nh,
+        points,
+    })
 }
 
 #[cfg(test)]
@@ -101,12 +107,29 @@ mod tests {
     fn motion_corrected_pair() {
         // world point seen by both; cabin yaws between stamps
         let world = Point3::new(4.0, 1.0, 0.5);
-        let t_h_v = Isometry3::new(Vector3::new(0.2, 0.0, 0.3), Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0));
-        let pose_at = |t: f64| Some(Isometry3::new(Vector3::new(0.0, 0.0, 1.0), Vector3::z() * 0.3 * t));
+        let t_h_v = Isometry3::new(
+            Vector3::new(0.2, 0.0, 0.3),
+            Vector3::new(std::f64::consts::FRAC_PI_2, 0.0, 0.0),
+        );
+        let pose_at = |t: f64| {
+            Some(Isometry3::new(
+                Vector3::new(0.0, 0.0, 1.0),
+                Vector3::z() * 0.3 * t,
+            ))
+        };
         let (th, tv) = (1.0, 0.95);
-        let h = Scan { stamp: th, points: vec![pose_at(th).unwrap().inverse() * world, Point3::new(f64::NAN, 0.0, 0.0)] };
+        let h = Scan {
+            stamp: th,
+            points: vec![
+                pose_at(th).unwrap().inverse() * world,
+                Point3::new(f64::NAN, 0.0, 0.0),
+            ],
+        };
         let v_pose = pose_at(tv).unwrap() * t_h_v;
-        let v = Scan { stamp: tv, points: vec![v_pose.inverse() * world, Point3::new(0.1, 0.0, 0.0)] };
+        let v = Scan {
+            stamp: tv,
+            points: vec![v_pose.inverse() * world, Point3::new(0.1, 0.0, 0.0)],
+        };
         // self filter drops points within 0.5 m of the sensor
         let filt = |_: Lidar, p: &Point3<f64>| p.coords.norm() > 0.5;
         let a = assemble_pair(&v, &h, &t_h_v, pose_at, &filt).unwrap();
@@ -114,7 +137,10 @@ mod tests {
         assert_eq!(a.from_vertical, 1);
         assert!((a.points[0] - a.points[1]).norm() < 1e-12);
         assert!(assemble_pair(&v, &h, &t_h_v, |_| None, &filt).is_err());
-        let empty = Scan { stamp: 1.0, points: vec![] };
+        let empty = Scan {
+            stamp: 1.0,
+            points: vec![],
+        };
         assert!(assemble_pair(&empty, &empty, &t_h_v, pose_at, &filt).is_err());
     }
 }

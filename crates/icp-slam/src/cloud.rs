@@ -24,12 +24,19 @@ fn voxel_key(p: &Point3<f64>, inv: f64) -> (i64, i64, i64) {
 /// Output order follows the first point that fell into each voxel (deterministic).
 ///
 /// The dissertation's map filter uses `voxel = 0.03`, `n_min = 1` (§4.3.2).
-pub fn voxel_downsample(points: &[Point3<f64>], voxel: f64, n_min: usize) -> Result<Vec<Point3<f64>>> {
+pub fn voxel_downsample(
+    points: &[Point3<f64>],
+    voxel: f64,
+    n_min: usize,
+) -> Result<Vec<Point3<f64>>> {
     check_positive("voxel", voxel)?;
     let inv = 1.0 / voxel;
     let mut index: HashMap<(i64, i64, i64), usize> = HashMap::with_capacity(points.len() / 2);
     let mut acc: Vec<(Vector3<f64>, usize)> = Vec::new();
-    for p in points.iter().filter(|p| p.coords.iter().all(|c| c.is_finite())) {
+    for p in points
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+    {
         let k = voxel_key(p, inv);
         let slot = *index.entry(k).or_insert_with(|| {
             acc.push((Vector3::zeros(), 0));
@@ -91,7 +98,11 @@ pub fn density_cap(points: &[Point3<f64>], max_per_m3: f64, seed: u64) -> Result
 
 /// Keep the points whose horizontal (x, y) distance to `center` is at most `radius`
 /// (a vertical cylinder of unbounded height, §4.3.2 `r_map`).
-pub fn crop_cylinder(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) -> Vec<Point3<f64>> {
+pub fn crop_cylinder(
+    points: &[Point3<f64>],
+    center: &Point3<f64>,
+    radius: f64,
+) -> Vec<Point3<f64>> {
     let r2 = radius * radius;
     points
         .iter()
@@ -101,7 +112,11 @@ pub fn crop_cylinder(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) 
 }
 
 /// Remove the points within `radius` of `center` (the grasped-object sphere, §4.3.5).
-pub fn remove_sphere(points: &[Point3<f64>], center: &Point3<f64>, radius: f64) -> Vec<Point3<f64>> {
+pub fn remove_sphere(
+    points: &[Point3<f64>],
+    center: &Point3<f64>,
+    radius: f64,
+) -> Vec<Point3<f64>> {
     let r2 = radius * radius;
     points
         .iter()
@@ -185,8 +200,15 @@ pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(V
         .min_by(|a, b| a.1.total_cmp(b.1))?;
     let total: f64 = eig.eigenvalues.iter().map(|e| e.max(0.0)).sum();
     let normal = eig.eigenvectors.column(imin).into_owned();
-    let var = if total > 0.0 { eig.eigenvalues[imin].max(0.0) / total } else { 0.0 };
-    normal.iter().all(|c| c.is_finite()).then_some((normal.normalize(), var))
+    let var = if total > 0.0 {
+        eig.eigenvalues[imin].max(0.0) / total
+    } else {
+        0.0
+    };
+    normal
+        .iter()
+        .all(|c| c.is_finite())
+        .then_some((normal.normalize(), var))
 }
 
 /// PCA normals from the `k` nearest neighbours of every point, oriented towards
@@ -264,7 +286,10 @@ mod tests {
         let pts = grid(30, 1.0);
         let c = crop_cylinder(&pts, &Point3::new(0.0, 0.0, 5.0), 10.0);
         assert!(c.iter().all(|p| p.x * p.x + p.y * p.y <= 100.0));
-        assert_eq!(c.len(), pts.iter().filter(|p| p.coords.norm() <= 10.0).count());
+        assert_eq!(
+            c.len(),
+            pts.iter().filter(|p| p.coords.norm() <= 10.0).count()
+        );
         let s = remove_sphere(&pts, &Point3::new(5.0, 5.0, 0.0), 1.0);
         assert_eq!(s.len(), pts.len() - 5);
     }
@@ -274,7 +299,7 @@ mod tests {
         let pts = grid(20, 0.1);
         let t = PointTree::new(&pts).unwrap();
         let (i, d) = t.nearest(&Point3::new(0.31, 0.52, 0.01));
-        assert_eq!(pts[i], Point3::new(0.3, 0.5, 0.0));
+        assert!((pts[i] - Point3::new(0.3, 0.5, 0.0)).norm() < 1e-12);
         assert!((d - 0.0002).abs() < 1e-12);
         assert_eq!(t.knn(&pts[0], 4).len(), 4);
         let n = estimate_normals(&pts, &t, 8, Some(Point3::new(0.0, 0.0, 10.0)));

@@ -7,7 +7,10 @@ use parry3d_f64::math::{Pose, Rotation, Vector};
 pub fn to_pose(t: &Isometry3<f64>) -> Pose {
     let q = t.rotation.quaternion();
     let v = t.translation.vector;
-    Pose::from_parts(Vector::new(v.x, v.y, v.z), Rotation::from_xyzw(q.i, q.j, q.k, q.w))
+    Pose::from_parts(
+        Vector::new(v.x, v.y, v.z),
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
 }
 
 /// nalgebra vector to glam.

@@ -107,7 +107,10 @@ pub(crate) fn check_cloud(what: &'static str, pts: &[nalgebra::Point3<f64>]) -> 
     if pts.is_empty() {
         return Err(IcpError::EmptyCloud { what });
     }
-    if let Some(index) = pts.iter().position(|p| !p.coords.iter().all(|c| c.is_finite())) {
+    if let Some(index) = pts
+        .iter()
+        .position(|p| !p.coords.iter().all(|c| c.is_finite()))
+    {
         return Err(IcpError::NonFinitePoint { what, index });
     }
     Ok(())

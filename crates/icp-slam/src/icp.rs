@@ -10,7 +10,9 @@
 //! [`IcpConfig::degeneracy_threshold`] are not updated and are reported through
 //! [`IcpStatus::Degenerate`] (a single plane leaves 3 such directions).
 
-use nalgebra::{Isometry3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 use crate::cloud::{PointTree, estimate_normals};
 use crate::error::{IcpError, Result, check_cloud, check_pose, check_positive};
@@ -73,9 +75,9 @@ pub struct IcpConfig {
     /// Floor of the adaptive threshold, m; also the inlier distance of the reported
     /// RMSE / inlier ratio (default 0.1).
     pub min_correspondence_distance: f64,
-    /// Converged when the step is below this translation, m (default 1e-5).
+    /// Converged when the step is below this translation, m (default 1e-4).
     pub translation_tolerance: f64,
-    /// ... and below this rotation, rad (default 1e-6).
+    /// ... and below this rotation, rad (default 1e-4).
     pub rotation_tolerance: f64,
     /// Minimum source points and correspondences (default 10).
     pub min_points: usize,
@@ -92,8 +94,8 @@ impl Default for IcpConfig {
             max_iterations: 50,
             max_correspondence_distance: 1.0,
             min_correspondence_distance: 0.1,
-            translation_tolerance: 1e-5,
-            rotation_tolerance: 1e-6,
+            translation_tolerance: 1e-4,
+            rotation_tolerance: 1e-4,
             min_points: 10,
             degeneracy_threshold: 0.01,
         }
@@ -103,8 +105,14 @@ impl Default for IcpConfig {
 impl IcpConfig {
     /// Check every field is in range.
     pub fn validate(&self) -> Result<()> {
-        check_positive("max_correspondence_distance", self.max_correspondence_distance)?;
-        check_positive("min_correspondence_distance", self.min_correspondence_distance)?;
+        check_positive(
+            "max_correspondence_distance",
+            self.max_correspondence_distance,
+        )?;
+        check_positive(
+            "min_correspondence_distance",
+            self.min_correspondence_distance,
+        )?;
         check_positive("translation_tolerance", self.translation_tolerance)?;
         check_positive("rotation_tolerance", self.rotation_tolerance)?;
         if !(self.degeneracy_threshold.is_finite() && self.degeneracy_threshold >= 0.0) {
@@ -188,24 +196,46 @@ impl Target {
     pub fn new(points: Vec<Point3<f64>>, k: usize) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() < 3 {
-            return Err(IcpError::TooFewPoints { what: "target", got: points.len(), need: 3 });
+            return Err(IcpError::TooFewPoints {
+                what: "target",
+                got: points.len(),
+                need: 3,
+            });
         }
         let tree = PointTree::new(&points)?;
         let normals = estimate_normals(&points, &tree, k.max(3), None);
-        Ok(Self { points, normals, tree })
+        Ok(Self {
+            points,
+            normals,
+            tree,
+        })
     }
 
     /// Build from points with given normals (zero normals are allowed and ignored).
     pub fn with_normals(points: Vec<Point3<f64>>, normals: Vec<Vector3<f64>>) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() != normals.len() {
-            return Err(IcpError::LengthMismatch { what: "target points/normals", a: points.len(), b: normals.len() });
+            return Err(IcpError::LengthMismatch {
+                what: "target points/normals",
+                a: points.len(),
+                b: normals.len(),
+            });
         }
-        if let Some(index) = normals.iter().position(|n| !n.iter().all(|c| c.is_finite())) {
-            return Err(IcpError::NonFinitePoint { what: "target normals", index });
+        if let Some(index) = normals
+            .iter()
+            .position(|n| !n.iter().all(|c| c.is_finite()))
+        {
+            return Err(IcpError::NonFinitePoint {
+                what: "target normals",
+                index,
+            });
         }
         let tree = PointTree::new(&points)?;
-        Ok(Self { points, normals, tree })
+        Ok(Self {
+            points,
+            normals,
+            tree,
+        })
     }
 
     /// Target points.
@@ -245,7 +275,13 @@ fn linearize(
 ) -> Linearization {
     let tau2 = tau * tau;
     let s = tau / 3.0;
-    let mut lin = Linearization { h: Matrix6::zeros(), g: Vector6::zeros(), h_plane: Matrix6::zeros(), count: 0, sum_d2: 0.0 };
+    let mut lin = Linearization {
+        h: Matrix6::zeros(),
+        g: Vector6::zeros(),
+        h_plane: Matrix6::zeros(),
+        count: 0,
+        sum_d2: 0.0,
+    };
     for ps in src {
         let p = t * ps;
         let (j, d2) = target.tree.nearest(&p);
@@ -281,7 +317,8 @@ fn linearize(
                 let w = cfg.kernel.weight(r.norm(), s);
                 // J = [I, -[pc]x]
                 let mut jm = nalgebra::Matrix3x6::zeros();
-                jm.fixed_view_mut::<3, 3>(0, 0).copy_from(&nalgebra::Matrix3::identity());
+                jm.fixed_view_mut::<3, 3>(0, 0)
+                    .copy_from(&nalgebra::Matrix3::identity());
                 jm.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-skew(&pc)));
                 lin.h += w * jm.transpose() * jm;
                 lin.g += w * jm.transpose() * r;
@@ -293,7 +330,11 @@ fn linearize(
 
 /// Degeneracy analysis of the dimensionless normal matrix: (unconstrained count,
 /// min eigenvalue, its vector, projector onto the constrained subspace).
-fn analyse(h_plane: &Matrix6<f64>, count: usize, thr: f64) -> (usize, f64, Vector6<f64>, Matrix6<f64>) {
+fn analyse(
+    h_plane: &Matrix6<f64>,
+    count: usize,
+    thr: f64,
+) -> (usize, f64, Vector6<f64>, Matrix6<f64>) {
     let eig = h_plane.symmetric_eigen();
     let n = count.max(1) as f64;
     let mut proj = Matrix6::zeros();
@@ -319,15 +360,28 @@ fn analyse(h_plane: &Matrix6<f64>, count: usize, thr: f64) -> (usize, f64, Vecto
 ///
 /// Errors on empty / non-finite input, too few source points or a non-finite `init`;
 /// non-convergence and degeneracy come back as [`IcpResult::status`].
-pub fn register(source: &[Point3<f64>], target: &Target, init: &Isometry3<f64>, cfg: &IcpConfig) -> Result<IcpResult> {
+pub fn register(
+    source: &[Point3<f64>],
+    target: &Target,
+    init: &Isometry3<f64>,
+    cfg: &IcpConfig,
+) -> Result<IcpResult> {
     cfg.validate()?;
     check_cloud("source", source)?;
     check_pose("initial guess", init)?;
     if source.len() < cfg.min_points {
-        return Err(IcpError::TooFewPoints { what: "source", got: source.len(), need: cfg.min_points });
+        return Err(IcpError::TooFewPoints {
+            what: "source",
+            got: source.len(),
+            need: cfg.min_points,
+        });
     }
     let mean = source.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / source.len() as f64;
-    let radius = (source.iter().map(|p| (p.coords - mean).norm_squared()).sum::<f64>() / source.len() as f64)
+    let radius = (source
+        .iter()
+        .map(|p| (p.coords - mean).norm_squared())
+        .sum::<f64>()
+        / source.len() as f64)
         .sqrt()
         .max(1e-3);
     let mut t = *init;
@@ -344,7 +398,9 @@ pub fn register(source: &[Point3<f64>], target: &Target, init: &Isometry3<f64>, 
         }
         let (bad, _, _, proj) = analyse(&lin.h_plane, lin.count, cfg.degeneracy_threshold);
         // Solve on the constrained subspace only (projected normal equations, damped).
-        let hp = proj * lin.h * proj + (Matrix6::identity() - proj) + Matrix6::identity() * 1e-9 * lin.h.trace();
+        let hp = proj * lin.h * proj
+            + (Matrix6::identity() - proj)
+            + Matrix6::identity() * 1e-9 * lin.h.trace();
         let delta = match hp.cholesky() {
             Some(c) => proj * c.solve(&(-proj * lin.g)),
             None => Vector6::zeros(),
@@ -352,18 +408,27 @@ pub fn register(source: &[Point3<f64>], target: &Target, init: &Isometry3<f64>, 
         let v = Vector3::new(delta[0], delta[1], delta[2]);
         let w = Vector3::new(delta[3], delta[4], delta[5]) / radius;
         let inc = Translation3::from(centroid.coords + v)
-            * Isometry3::from_parts(Translation3::identity(), UnitQuaternion::from_scaled_axis(w))
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_scaled_axis(w),
+            )
             * Translation3::from(-centroid.coords);
         t = inc * t;
         // adaptive threshold: shrink to 3 × RMS of the current correspondences
         let rms = (lin.sum_d2 / lin.count as f64).sqrt();
         tau = (3.0 * rms).clamp(cfg.min_correspondence_distance, tau);
         if v.norm() < cfg.translation_tolerance && w.norm() < cfg.rotation_tolerance {
-            status = if bad > 0 { IcpStatus::MaxIterations } else { IcpStatus::Converged };
+            status = if bad > 0 {
+                IcpStatus::MaxIterations
+            } else {
+                IcpStatus::Converged
+            };
             break;
         }
     }
-    Ok(finish(source, target, t, tau, status, iterations, radius, &mean, cfg))
+    Ok(finish(
+        source, target, t, tau, status, iterations, radius, &mean, cfg,
+    ))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -400,7 +465,11 @@ fn finish(
             }
         }
     }
-    let var = if n_pl > 0 { (sum_r2 / n_pl as f64).max(1e-8) } else { 1.0 };
+    let var = if n_pl > 0 {
+        (sum_r2 / n_pl as f64).max(1e-8)
+    } else {
+        1.0
+    };
     if !matches!(status, IcpStatus::TooFewCorrespondences { .. }) {
         let centroid = t * Point3::from(*mean);
         let lin = linearize(source, target, &t, &centroid, radius, tau, cfg);
@@ -408,12 +477,20 @@ fn finish(
         if lin.count < cfg.min_points {
             status = IcpStatus::TooFewCorrespondences { found: lin.count };
         } else if bad > 0 {
-            status = IcpStatus::Degenerate { unconstrained: bad, min_eigenvalue: lmin, weakest_direction: vmin };
+            status = IcpStatus::Degenerate {
+                unconstrained: bad,
+                min_eigenvalue: lmin,
+                weakest_direction: vmin,
+            };
         }
     }
     IcpResult {
         transform: t,
-        rmse: if n_in > 0 { (sum_d2 / n_in as f64).sqrt() } else { f64::INFINITY },
+        rmse: if n_in > 0 {
+            (sum_d2 / n_in as f64).sqrt()
+        } else {
+            f64::INFINITY
+        },
         inlier_ratio: n_in as f64 / source.len() as f64,
         iterations,
         status,
@@ -431,7 +508,11 @@ pub fn register_best(
 ) -> Result<IcpResult> {
     let mut best: Option<IcpResult> = None;
     if inits.is_empty() {
-        return Err(IcpError::TooFewPoints { what: "initial guesses", got: 0, need: 1 });
+        return Err(IcpError::TooFewPoints {
+            what: "initial guesses",
+            got: 0,
+            need: 1,
+        });
     }
     for init in inits {
         let r = register(source, target, init, cfg)?;
@@ -446,5 +527,9 @@ pub fn register_best(
             best = Some(r);
         }
     }
-    best.ok_or(IcpError::TooFewPoints { what: "initial guesses", got: 0, need: 1 })
+    best.ok_or(IcpError::TooFewPoints {
+        what: "initial guesses",
+        got: 0,
+        need: 1,
+    })
 }

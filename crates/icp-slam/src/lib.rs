@@ -38,11 +38,16 @@ pub mod sim;
 pub mod synthetic;
 pub mod trajectory;
 
-pub use cloud::{PointTree, crop_cylinder, density_cap, estimate_normals, random_downsample, remove_sphere, voxel_downsample};
 pub use assembly::{AssembledScan, Lidar, Scan, SelfFilter, assemble_pair};
+pub use cloud::{
+    PointTree, crop_cylinder, density_cap, estimate_normals, random_downsample, remove_sphere,
+    voxel_downsample,
+};
 pub use error::{IcpError, Result};
+pub use icp::{
+    IcpConfig, IcpMethod, IcpResult, IcpStatus, RobustKernel, Target, register, register_best,
+};
 pub use localization::{Correction, EkfConfig, Localizer, LocalizerConfig, OdometryEkf};
 pub use mapper::{Mapper, MapperConfig, MapperUpdate};
 pub use pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
 pub use trajectory::{StampedPose, ate_rmse, interpolate, read_tum, rpe_trans_pct, write_tum};
-pub use icp::{IcpConfig, IcpMethod, IcpResult, IcpStatus, RobustKernel, Target, register, register_best};

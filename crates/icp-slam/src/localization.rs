@@ -29,7 +29,13 @@ pub struct EkfConfig {
 
 impl Default for EkfConfig {
     fn default() -> Self {
-        Self { accel_noise: 1.0, yaw_accel_noise: 1.0, wheel_speed_sigma: 0.05, wheel_yaw_rate_sigma: 0.2, gyro_sigma: 0.005 }
+        Self {
+            accel_noise: 1.0,
+            yaw_accel_noise: 1.0,
+            wheel_speed_sigma: 0.05,
+            wheel_yaw_rate_sigma: 0.2,
+            gyro_sigma: 0.005,
+        }
     }
 }
 
@@ -53,13 +59,21 @@ impl OdometryEkf {
         ] {
             check_positive(f, v)?;
         }
-        Ok(Self { cfg, x: Vector5::zeros(), p: Matrix5::identity() * 1e-6 })
+        Ok(Self {
+            cfg,
+            x: Vector5::zeros(),
+            p: Matrix5::identity() * 1e-6,
+        })
     }
 
     /// Propagate by `dt` seconds (constant speed and yaw rate).
     pub fn predict(&mut self, dt: f64) -> Result<()> {
         if !(dt.is_finite() && dt >= 0.0) {
-            return Err(IcpError::InvalidConfig { field: "dt", value: dt, reason: "must be finite and >= 0" });
+            return Err(IcpError::InvalidConfig {
+                field: "dt",
+                value: dt,
+                reason: "must be finite and >= 0",
+            });
         }
         let (th, v, w) = (self.x[2], self.x[3], self.x[4]);
         self.x[0] += v * th.cos() * dt;
@@ -78,12 +92,23 @@ impl OdometryEkf {
         Ok(())
     }
 
-    fn update(&mut self, h: &nalgebra::SMatrix<f64, 2, 5>, z: Vector2<f64>, r: Matrix2<f64>) -> Result<()> {
+    fn update(
+        &mut self,
+        h: &nalgebra::SMatrix<f64, 2, 5>,
+        z: Vector2<f64>,
+        r: Matrix2<f64>,
+    ) -> Result<()> {
         if !z.iter().all(|v| v.is_finite()) {
-            return Err(IcpError::InvalidConfig { field: "measurement", value: f64::NAN, reason: "must be finite" });
+            return Err(IcpError::InvalidConfig {
+                field: "measurement",
+                value: f64::NAN,
+                reason: "must be finite",
+            });
         }
         let s = h * self.p * h.transpose() + r;
-        let s_inv = s.try_inverse().ok_or(IcpError::Solver("EKF innovation covariance singular".into()))?;
+        let s_inv = s.try_inverse().ok_or(IcpError::Solver(
+            "EKF innovation covariance singular".into(),
+        ))?;
         let k = self.p * h.transpose() * s_inv;
         self.x += k * (z - h * self.x);
         self.p = (Matrix5::identity() - k * h) * self.p;
@@ -95,7 +120,12 @@ impl OdometryEkf {
         let mut h = nalgebra::SMatrix::<f64, 2, 5>::zeros();
         h[(0, 3)] = 1.0;
         h[(1, 4)] = 1.0;
-        let r = Matrix2::new(self.cfg.wheel_speed_sigma.powi(2), 0.0, 0.0, self.cfg.wheel_yaw_rate_sigma.powi(2));
+        let r = Matrix2::new(
+            self.cfg.wheel_speed_sigma.powi(2),
+            0.0,
+            0.0,
+            self.cfg.wheel_yaw_rate_sigma.powi(2),
+        );
         self.update(&h, Vector2::new(speed, yaw_rate), r)
     }
 
@@ -111,7 +141,10 @@ impl OdometryEkf {
 
     /// Current `t_odom_base` (planar: z = roll = pitch = 0).
     pub fn pose(&self) -> Isometry3<f64> {
-        Isometry3::new(Vector3::new(self.x[0], self.x[1], 0.0), Vector3::z() * self.x[2])
+        Isometry3::new(
+            Vector3::new(self.x[0], self.x[1], 0.0),
+            Vector3::z() * self.x[2],
+        )
     }
 
     /// State `[x, y, yaw, v, ω]`.
@@ -162,7 +195,11 @@ impl Default for LocalizerConfig {
             max_threshold: 5.0,
             max_rmse: 0.3,
             normal_k: 8,
-            icp: IcpConfig { max_correspondence_distance: 2.0, min_correspondence_distance: 0.3, ..IcpConfig::default() },
+            icp: IcpConfig {
+                max_correspondence_distance: 2.0,
+                min_correspondence_distance: 0.3,
+                ..IcpConfig::default()
+            },
             seed: 0,
         }
     }
@@ -191,7 +228,11 @@ pub struct Localizer {
 
 impl Localizer {
     /// Down-sample the prior map (world frame) to `map_density` and build its target.
-    pub fn new(prior_map: &[Point3<f64>], t_world_odom: Isometry3<f64>, cfg: LocalizerConfig) -> Result<Self> {
+    pub fn new(
+        prior_map: &[Point3<f64>],
+        t_world_odom: Isometry3<f64>,
+        cfg: LocalizerConfig,
+    ) -> Result<Self> {
         for (f, v) in [
             ("scan_density", cfg.scan_density),
             ("map_density", cfg.map_density),
@@ -206,7 +247,13 @@ impl Localizer {
         cfg.icp.validate()?;
         let map = density_cap(prior_map, cfg.map_density, cfg.seed)?;
         let map = Target::new(map, cfg.normal_k)?;
-        Ok(Self { threshold: cfg.initial_threshold, cfg, map, t_world_odom, updates: 0 })
+        Ok(Self {
+            threshold: cfg.initial_threshold,
+            cfg,
+            map,
+            t_world_odom,
+            updates: 0,
+        })
     }
 
     /// Current world–odom transform.
@@ -231,14 +278,19 @@ impl Localizer {
 
     /// Register a scan (base frame) taken at `t_odom_base` against the map and gate the
     /// correction. Returns the decision and the ICP result.
-    pub fn correct(&mut self, scan_base: &[Point3<f64>], t_odom_base: &Isometry3<f64>) -> Result<(Correction, IcpResult)> {
+    pub fn correct(
+        &mut self,
+        scan_base: &[Point3<f64>],
+        t_odom_base: &Isometry3<f64>,
+    ) -> Result<(Correction, IcpResult)> {
         self.updates += 1;
         let seed = self.cfg.seed.wrapping_add(self.updates);
         let s = random_downsample(scan_base, self.cfg.keep_probability, seed)?;
         let s = density_cap(&s, self.cfg.scan_density, seed)?;
         let init = self.t_world_base(t_odom_base);
         let r = register(&s, &self.map, &init, &self.cfg.icp)?;
-        let usable = matches!(r.status, IcpStatus::Converged | IcpStatus::MaxIterations) && r.rmse <= self.cfg.max_rmse;
+        let usable = matches!(r.status, IcpStatus::Converged | IcpStatus::MaxIterations)
+            && r.rmse <= self.cfg.max_rmse;
         if !usable {
             return Ok((Correction::NoMatch(r.status.clone()), r));
         }
@@ -248,7 +300,11 @@ impl Localizer {
 
     /// Gate a proposed base pose in the world (from ICP or elsewhere) with the dynamic
     /// threshold; on acceptance `t_world_odom` is updated.
-    pub fn propose(&mut self, t_world_base: &Isometry3<f64>, t_odom_base: &Isometry3<f64>) -> Correction {
+    pub fn propose(
+        &mut self,
+        t_world_base: &Isometry3<f64>,
+        t_odom_base: &Isometry3<f64>,
+    ) -> Correction {
         let pred = self.t_world_base(t_odom_base);
         let mag = (t_world_base.translation.vector - pred.translation.vector).norm();
         if !mag.is_finite() || mag > self.threshold {
@@ -282,12 +338,21 @@ mod tests {
 
     #[test]
     fn dynamic_threshold_grows_and_shrinks() {
-        let map: Vec<_> = (0..400).map(|k| Point3::new((k % 20) as f64, (k / 20) as f64, 0.0)).collect();
-        let mut loc = Localizer::new(&map, Isometry3::identity(), LocalizerConfig::default()).unwrap();
+        let map: Vec<_> = (0..400)
+            .map(|k| Point3::new((k % 20) as f64, (k / 20) as f64, 0.0))
+            .collect();
+        let mut loc =
+            Localizer::new(&map, Isometry3::identity(), LocalizerConfig::default()).unwrap();
         let base = Isometry3::identity();
-        assert_eq!(loc.propose(&Isometry3::translation(3.0, 0.0, 0.0), &base), Correction::Rejected(3.0));
+        assert_eq!(
+            loc.propose(&Isometry3::translation(3.0, 0.0, 0.0), &base),
+            Correction::Rejected(3.0)
+        );
         assert!((loc.threshold() - 1.0).abs() < 1e-12);
-        assert!(matches!(loc.propose(&Isometry3::translation(0.2, 0.0, 0.0), &base), Correction::Accepted(_)));
+        assert!(matches!(
+            loc.propose(&Isometry3::translation(0.2, 0.0, 0.0), &base),
+            Correction::Accepted(_)
+        ));
         assert!((loc.threshold() - 0.7).abs() < 1e-12);
         assert!((loc.t_world_odom().translation.x - 0.2).abs() < 1e-12);
     }

@@ -61,8 +61,14 @@ impl Default for MapperConfig {
             odom_sigma_translation: 0.01,
             odom_sigma_rotation: 0.005,
             max_icp_rmse: 0.05,
-            icp: IcpConfig { max_correspondence_distance: 0.5, ..IcpConfig::default() },
-            graph: GraphConfig { max_iterations: 3, ..GraphConfig::default() },
+            icp: IcpConfig {
+                max_correspondence_distance: 0.5,
+                ..IcpConfig::default()
+            },
+            graph: GraphConfig {
+                max_iterations: 3,
+                ..GraphConfig::default()
+            },
         }
     }
 }
@@ -157,7 +163,12 @@ impl Mapper {
 
     /// Process one assembled scan pair (points in the sensor frame) with the state
     /// estimate's sensor pose `t_odom_sensor` at its stamp.
-    pub fn process(&mut self, stamp: f64, points: &[Point3<f64>], t_odom_sensor: &Isometry3<f64>) -> Result<MapperUpdate> {
+    pub fn process(
+        &mut self,
+        stamp: f64,
+        points: &[Point3<f64>],
+        t_odom_sensor: &Isometry3<f64>,
+    ) -> Result<MapperUpdate> {
         check_pose("t_odom_sensor", t_odom_sensor)?;
         check_cloud("scan pair", points)?;
         let mut up = MapperUpdate {
@@ -193,7 +204,9 @@ impl Mapper {
             sn.extend(nrm.iter().map(|v| t.rotation * v));
         }
         let icp = match Target::with_normals(sp, sn) {
-            Ok(target) if source.len() >= self.cfg.icp.min_points => Some(register(&source, &target, &d_odom, &self.cfg.icp)?),
+            Ok(target) if source.len() >= self.cfg.icp.min_points => {
+                Some(register(&source, &target, &d_odom, &self.cfg.icp)?)
+            }
             _ => None,
         };
         up.register_seconds = t0.elapsed().as_secs_f64();
@@ -205,16 +218,29 @@ impl Mapper {
             _ => d_odom,
         };
         let id = self.graph.add_node(t_map_last * rel)?;
-        let (st, sr) = (self.cfg.odom_sigma_translation, self.cfg.odom_sigma_rotation);
+        let (st, sr) = (
+            self.cfg.odom_sigma_translation,
+            self.cfg.odom_sigma_rotation,
+        );
         let mut om = Matrix6::zeros();
         for k in 0..3 {
             om[(k, k)] = 1.0 / (st * st);
             om[(k + 3, k + 3)] = 1.0 / (sr * sr);
         }
-        self.graph.add_edge(Edge { from: last, to: id, measurement: d_odom, information: om })?;
+        self.graph.add_edge(Edge {
+            from: last,
+            to: id,
+            measurement: d_odom,
+            information: om,
+        })?;
         if let (Some(r), true) = (&icp, accepted) {
             let info = 0.5 * (r.information + r.information.transpose());
-            self.graph.add_edge(Edge { from: last, to: id, measurement: r.transform, information: info })?;
+            self.graph.add_edge(Edge {
+                from: last,
+                to: id,
+                measurement: r.transform,
+                information: info,
+            })?;
         }
         let t1 = Instant::now();
         up.optimize = Some(self.graph.optimize(&self.cfg.graph)?);
@@ -226,7 +252,13 @@ impl Mapper {
         Ok(up)
     }
 
-    fn finish_node(&mut self, id: usize, stamp: f64, points: &[Point3<f64>], odom: Isometry3<f64>) -> Result<()> {
+    fn finish_node(
+        &mut self,
+        id: usize,
+        stamp: f64,
+        points: &[Point3<f64>],
+        odom: Isometry3<f64>,
+    ) -> Result<()> {
         self.stamps.push(stamp);
         self.odom_at_node.push(odom);
         let pose = self.graph.nodes()[id];
@@ -248,7 +280,11 @@ impl Mapper {
             if (q.x - self.last_sensor.x).hypot(q.y - self.last_sensor.y) > self.cfg.r_map {
                 continue;
             }
-            let key = ((q.x * inv).floor() as i64, (q.y * inv).floor() as i64, (q.z * inv).floor() as i64);
+            let key = (
+                (q.x * inv).floor() as i64,
+                (q.y * inv).floor() as i64,
+                (q.z * inv).floor() as i64,
+            );
             let e = self.voxels.entry(key).or_insert((Vector3::zeros(), 0));
             e.0 += q.coords;
             e.1 += 1;
@@ -283,7 +319,8 @@ impl Mapper {
     pub fn remove_object(&mut self, centroid: &Point3<f64>) -> usize {
         let before = self.voxels.len();
         let r2 = self.cfg.r_obj * self.cfg.r_obj;
-        self.voxels.retain(|_, (s, k)| (Point3::from(*s / *k as f64) - centroid).norm_squared() > r2);
+        self.voxels
+            .retain(|_, (s, k)| (Point3::from(*s / *k as f64) - centroid).norm_squared() > r2);
         before - self.voxels.len()
     }
 }

@@ -42,7 +42,11 @@ pub struct GraphConfig {
 
 impl Default for GraphConfig {
     fn default() -> Self {
-        Self { max_iterations: 10, step_tolerance: 1e-7, initial_lambda: 1e-6 }
+        Self {
+            max_iterations: 10,
+            step_tolerance: 1e-7,
+            initial_lambda: 1e-6,
+        }
     }
 }
 
@@ -95,7 +99,9 @@ impl PoseGraph {
         check_pose("pose-graph edge measurement", &edge.measurement)?;
         let om = &edge.information;
         let sym = (om - om.transpose()).norm() <= 1e-9 * (1.0 + om.norm());
-        let psd = om.iter().all(|v| v.is_finite()) && sym && om.symmetric_eigenvalues().min() >= -1e-9 * (1.0 + om.norm());
+        let psd = om.iter().all(|v| v.is_finite())
+            && sym
+            && om.symmetric_eigenvalues().min() >= -1e-9 * (1.0 + om.norm());
         if !psd || edge.from == edge.to {
             return Err(IcpError::InvalidInformation { edge: id });
         }
@@ -121,7 +127,10 @@ impl PoseGraph {
                 *n = pose;
                 Ok(())
             }
-            None => Err(IcpError::UnknownNode { edge: usize::MAX, node: id }),
+            None => Err(IcpError::UnknownNode {
+                edge: usize::MAX,
+                node: id,
+            }),
         }
     }
 
@@ -171,7 +180,12 @@ impl PoseGraph {
     pub fn optimize(&mut self, cfg: &GraphConfig) -> Result<OptimizeReport> {
         self.check_connected()?;
         let initial_cost = self.cost();
-        let mut report = OptimizeReport { iterations: 0, initial_cost, final_cost: initial_cost, converged: false };
+        let mut report = OptimizeReport {
+            iterations: 0,
+            initial_cost,
+            final_cost: initial_cost,
+            converged: false,
+        };
         let n = self.nodes.len();
         if n < 2 || self.edges.is_empty() {
             report.converged = true;
@@ -269,9 +283,9 @@ fn solve_sparse(
     }
     let h = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &trips)
         .map_err(|e| IcpError::Solver(format!("{e:?}")))?;
-    let llt = h
-        .sp_cholesky(faer::Side::Lower)
-        .map_err(|e| IcpError::Solver(format!("sparse Cholesky: {e} (under-constrained graph?)")))?;
+    let llt = h.sp_cholesky(faer::Side::Lower).map_err(|e| {
+        IcpError::Solver(format!("sparse Cholesky: {e} (under-constrained graph?)"))
+    })?;
     let mut rhs = Mat::<f64>::from_fn(dim, 1, |i, _| -g[i]);
     llt.solve_in_place(rhs.as_mut());
     let out = DVector::from_fn(dim, |i, _| rhs[(i, 0)]);
@@ -311,11 +325,23 @@ mod tests {
             let z = r * bias;
             let guess = g.nodes()[k] * z;
             g.add_node(guess).unwrap();
-            g.add_edge(Edge { from: k, to: k + 1, measurement: z, information: info() }).unwrap();
+            g.add_edge(Edge {
+                from: k,
+                to: k + 1,
+                measurement: z,
+                information: info(),
+            })
+            .unwrap();
         }
         let drift = (g.nodes()[20].translation.vector - truth[20].translation.vector).norm();
         assert!(drift > 0.5, "{drift}");
-        g.add_edge(Edge { from: 20, to: 0, measurement: truth[20].inverse(), information: info() * 100.0 }).unwrap();
+        g.add_edge(Edge {
+            from: 20,
+            to: 0,
+            measurement: truth[20].inverse(),
+            information: info() * 100.0,
+        })
+        .unwrap();
         let rep = g.optimize(&GraphConfig::default()).unwrap();
         assert!(rep.final_cost < rep.initial_cost * 0.01, "{rep:?}");
         let after = (g.nodes()[20].translation.vector - truth[20].translation.vector).norm();
@@ -328,16 +354,42 @@ mod tests {
         g.add_node(Isometry3::identity()).unwrap();
         g.add_node(Isometry3::identity()).unwrap();
         g.add_node(Isometry3::identity()).unwrap();
-        let e = Edge { from: 0, to: 1, measurement: Isometry3::identity(), information: info() };
+        let e = Edge {
+            from: 0,
+            to: 1,
+            measurement: Isometry3::identity(),
+            information: info(),
+        };
         g.add_edge(e.clone()).unwrap();
-        assert!(matches!(g.optimize(&GraphConfig::default()), Err(IcpError::DisconnectedGraph { node: 2 })));
+        assert!(matches!(
+            g.optimize(&GraphConfig::default()),
+            Err(IcpError::DisconnectedGraph { node: 2 })
+        ));
         assert!(g.add_edge(Edge { to: 7, ..e.clone() }).is_err());
-        assert!(g.add_edge(Edge { information: -info(), ..e.clone() }).is_err());
+        assert!(
+            g.add_edge(Edge {
+                information: -info(),
+                ..e.clone()
+            })
+            .is_err()
+        );
         let mut nan = Isometry3::identity();
         nan.translation.y = f64::NAN;
         assert!(g.add_node(nan).is_err());
         // rank-deficient information: the solver reports, does not panic
-        g.add_edge(Edge { from: 1, to: 2, measurement: Isometry3::identity(), information: Matrix6::zeros() }).unwrap();
-        assert!(g.optimize(&GraphConfig { initial_lambda: 0.0, ..GraphConfig::default() }).is_err());
+        g.add_edge(Edge {
+            from: 1,
+            to: 2,
+            measurement: Isometry3::identity(),
+            information: Matrix6::zeros(),
+        })
+        .unwrap();
+        assert!(
+            g.optimize(&GraphConfig {
+                initial_lambda: 0.0,
+                ..GraphConfig::default()
+            })
+            .is_err()
+        );
     }
 }

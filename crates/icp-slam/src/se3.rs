@@ -35,8 +35,7 @@ pub fn log(t: &Isometry3<f64>) -> Vector6<f64> {
         Matrix3::identity() - 0.5 * k + k * k / 12.0
     } else {
         let half = 0.5 * th;
-        Matrix3::identity() - 0.5 * k
-            + (1.0 - half * half.cos() / half.sin()) / (th * th) * k * k
+        Matrix3::identity() - 0.5 * k + (1.0 - half * half.cos() / half.sin()) / (th * th) * k * k
     };
     let rho = v_inv * t.translation.vector;
     let mut out = Vector6::zeros();

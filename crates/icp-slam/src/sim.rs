@@ -37,7 +37,9 @@ impl LidarModel {
     /// σ = 1.5 cm range noise, 2 % dropout.
     pub fn vlp16() -> Self {
         Self {
-            elevations: (0..16).map(|k| (-15.0 + 2.0 * k as f64).to_radians()).collect(),
+            elevations: (0..16)
+                .map(|k| (-15.0 + 2.0 * k as f64).to_radians())
+                .collect(),
             azimuth_step: 0.2f64.to_radians(),
             rate_hz: 10.0,
             min_range: 0.5,
@@ -51,7 +53,9 @@ impl LidarModel {
     /// σ = 2 cm, 2 % dropout.
     pub fn hdl32e() -> Self {
         Self {
-            elevations: (0..32).map(|k| (-30.67 + k as f64 * (41.34 / 31.0)).to_radians()).collect(),
+            elevations: (0..32)
+                .map(|k| (-30.67 + k as f64 * (41.34 / 31.0)).to_radians())
+                .collect(),
             azimuth_step: 0.16f64.to_radians(),
             rate_hz: 10.0,
             min_range: 1.0,
@@ -73,7 +77,11 @@ impl LidarModel {
         for a in 0..n_az {
             let az = a as f64 * self.azimuth_step;
             for el in &self.elevations {
-                out.push(Vector3::new(el.cos() * az.cos(), el.cos() * az.sin(), el.sin()));
+                out.push(Vector3::new(
+                    el.cos() * az.cos(),
+                    el.cos() * az.sin(),
+                    el.sin(),
+                ));
             }
         }
         out
@@ -81,12 +89,21 @@ impl LidarModel {
 
     /// Cast one sweep from `t_world_sensor` into `scene`; returns hit points in the
     /// sensor frame (noisy range, dropouts removed).
-    pub fn scan(&self, scene: &Scene, t_world_sensor: &Isometry3<f64>, seed: u64) -> Result<Vec<Point3<f64>>> {
+    pub fn scan(
+        &self,
+        scene: &Scene,
+        t_world_sensor: &Isometry3<f64>,
+        seed: u64,
+    ) -> Result<Vec<Point3<f64>>> {
         check_pose("t_world_sensor", t_world_sensor)?;
         check_positive("azimuth_step", self.azimuth_step)?;
         check_positive("max_range", self.max_range)?;
         if !(0.0..1.0).contains(&self.dropout) || !(self.range_sigma >= 0.0) {
-            return Err(IcpError::InvalidConfig { field: "dropout/range_sigma", value: self.dropout, reason: "dropout in [0,1), sigma >= 0" });
+            return Err(IcpError::InvalidConfig {
+                field: "dropout/range_sigma",
+                value: self.dropout,
+                reason: "dropout in [0,1), sigma >= 0",
+            });
         }
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let origin = to_vec(&t_world_sensor.translation.vector);
@@ -116,7 +133,9 @@ pub struct Scene {
 
 impl std::fmt::Debug for Scene {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Scene").field("shapes", &self.shapes.len()).finish()
+        f.debug_struct("Scene")
+            .field("shapes", &self.shapes.len())
+            .finish()
     }
 }
 
@@ -182,8 +201,18 @@ mod tests {
     fn vlp16_sees_a_box_room() {
         let mut scene = Scene::new();
         // floor at z = 0 and a wall at x = 5
-        scene.add(&Isometry3::translation(0.0, 0.0, -0.05), SharedShape::cuboid(20.0, 20.0, 0.05)).unwrap();
-        scene.add(&Isometry3::translation(5.05, 0.0, 2.0), SharedShape::cuboid(0.05, 20.0, 2.0)).unwrap();
+        scene
+            .add(
+                &Isometry3::translation(0.0, 0.0, -0.05),
+                SharedShape::cuboid(20.0, 20.0, 0.05),
+            )
+            .unwrap();
+        scene
+            .add(
+                &Isometry3::translation(5.05, 0.0, 2.0),
+                SharedShape::cuboid(0.05, 20.0, 2.0),
+            )
+            .unwrap();
         let lidar = LidarModel::vlp16();
         assert_eq!(lidar.rays_per_scan(), 16 * 1800);
         let pose = Isometry3::translation(0.0, 0.0, 1.5);

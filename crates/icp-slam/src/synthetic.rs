@@ -8,7 +8,11 @@ use rand_distr::StandardNormal;
 
 /// Standard-normal 3-vector.
 pub(crate) fn gauss3(rng: &mut ChaCha8Rng) -> Vector3<f64> {
-    Vector3::new(rng.sample(StandardNormal), rng.sample(StandardNormal), rng.sample(StandardNormal))
+    Vector3::new(
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+        rng.sample(StandardNormal),
+    )
 }
 
 /// A surface patch that can be sampled uniformly.
@@ -43,7 +47,9 @@ impl Surface {
 
     fn sample(&self, rng: &mut ChaCha8Rng) -> Point3<f64> {
         match self {
-            Surface::Rect { origin, u, v } => origin + u * rng.random::<f64>() + v * rng.random::<f64>(),
+            Surface::Rect { origin, u, v } => {
+                origin + u * rng.random::<f64>() + v * rng.random::<f64>()
+            }
             Surface::Sphere { center, radius } => {
                 let d = gauss3(rng);
                 center + d.normalize() * *radius
@@ -70,13 +76,37 @@ impl Surface {
 
 /// Axis-aligned box surfaces (5 faces, no bottom) with min corner `lo` and size `size`.
 pub fn open_box(lo: Point3<f64>, size: Vector3<f64>) -> Vec<Surface> {
-    let (x, y, z) = (Vector3::x() * size.x, Vector3::y() * size.y, Vector3::z() * size.z);
+    let (x, y, z) = (
+        Vector3::x() * size.x,
+        Vector3::y() * size.y,
+        Vector3::z() * size.z,
+    );
     vec![
-        Surface::Rect { origin: lo + z, u: x, v: y },
-        Surface::Rect { origin: lo, u: x, v: z },
-        Surface::Rect { origin: lo + y, u: x, v: z },
-        Surface::Rect { origin: lo, u: y, v: z },
-        Surface::Rect { origin: lo + x, u: y, v: z },
+        Surface::Rect {
+            origin: lo + z,
+            u: x,
+            v: y,
+        },
+        Surface::Rect {
+            origin: lo,
+            u: x,
+            v: z,
+        },
+        Surface::Rect {
+            origin: lo + y,
+            u: x,
+            v: z,
+        },
+        Surface::Rect {
+            origin: lo,
+            u: y,
+            v: z,
+        },
+        Surface::Rect {
+            origin: lo + x,
+            u: y,
+            v: z,
+        },
     ]
 }
 
@@ -84,18 +114,45 @@ pub fn open_box(lo: Point3<f64>, size: Vector3<f64>) -> Vec<Surface> {
 /// and two spheres, around the origin.
 pub fn structured_scene() -> Vec<Surface> {
     let mut s = vec![
-        Surface::Rect { origin: Point3::new(-3.0, -3.0, 0.0), u: Vector3::x() * 6.0, v: Vector3::y() * 6.0 },
-        Surface::Rect { origin: Point3::new(-3.0, 3.0, 0.0), u: Vector3::x() * 6.0, v: Vector3::z() * 2.0 },
-        Surface::Rect { origin: Point3::new(3.0, -3.0, 0.0), u: Vector3::y() * 6.0, v: Vector3::z() * 1.5 },
-        Surface::Sphere { center: Point3::new(1.0, 1.2, 0.5), radius: 0.5 },
-        Surface::Sphere { center: Point3::new(-1.5, 0.8, 0.3), radius: 0.3 },
+        Surface::Rect {
+            origin: Point3::new(-3.0, -3.0, 0.0),
+            u: Vector3::x() * 6.0,
+            v: Vector3::y() * 6.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(-3.0, 3.0, 0.0),
+            u: Vector3::x() * 6.0,
+            v: Vector3::z() * 2.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(3.0, -3.0, 0.0),
+            u: Vector3::y() * 6.0,
+            v: Vector3::z() * 1.5,
+        },
+        Surface::Sphere {
+            center: Point3::new(1.0, 1.2, 0.5),
+            radius: 0.5,
+        },
+        Surface::Sphere {
+            center: Point3::new(-1.5, 0.8, 0.3),
+            radius: 0.3,
+        },
     ];
     for k in 0..3 {
         let h = 0.2 * (k + 1) as f64;
-        s.extend(open_box(Point3::new(-2.5 + 0.4 * k as f64, -2.5, 0.0), Vector3::new(0.4, 1.2, h)));
+        s.extend(open_box(
+            Point3::new(-2.5 + 0.4 * k as f64, -2.5, 0.0),
+            Vector3::new(0.4, 1.2, h),
+        ));
     }
-    s.extend(open_box(Point3::new(0.5, -1.0, 0.0), Vector3::new(0.8, 0.6, 0.7)));
-    s.extend(open_box(Point3::new(-0.8, 1.5, 0.0), Vector3::new(0.5, 0.9, 0.4)));
+    s.extend(open_box(
+        Point3::new(0.5, -1.0, 0.0),
+        Vector3::new(0.8, 0.6, 0.7),
+    ));
+    s.extend(open_box(
+        Point3::new(-0.8, 1.5, 0.0),
+        Vector3::new(0.5, 0.9, 0.4),
+    ));
     s
 }
 
@@ -117,5 +174,8 @@ pub fn sample(surfaces: &[Surface], density: f64, sigma: f64, seed: u64) -> Vec<
 
 /// Distance from `p` to the nearest of `surfaces`.
 pub fn distance_to(surfaces: &[Surface], p: &Point3<f64>) -> f64 {
-    surfaces.iter().map(|s| s.distance(p)).fold(f64::INFINITY, f64::min)
+    surfaces
+        .iter()
+        .map(|s| s.distance(p))
+        .fold(f64::INFINITY, f64::min)
 }

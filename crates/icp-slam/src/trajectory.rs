@@ -14,7 +14,11 @@ pub type StampedPose = (f64, Isometry3<f64>);
 pub fn write_tum<W: Write>(mut w: W, poses: &[StampedPose]) -> Result<()> {
     for (t, p) in poses {
         let (v, q) = (p.translation.vector, p.rotation.quaternion());
-        writeln!(w, "{t:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}", v.x, v.y, v.z, q.i, q.j, q.k, q.w)?;
+        writeln!(
+            w,
+            "{t:.6} {:.6} {:.6} {:.6} {:.9} {:.9} {:.9} {:.9}",
+            v.x, v.y, v.z, q.i, q.j, q.k, q.w
+        )?;
     }
     Ok(())
 }
@@ -32,15 +36,27 @@ pub fn read_tum<R: BufRead>(r: R) -> Result<Vec<StampedPose>> {
             .split_whitespace()
             .map(|x| x.parse::<f64>())
             .collect::<std::result::Result<_, _>>()
-            .map_err(|e| IcpError::Parse { line: k + 1, reason: e.to_string() })?;
+            .map_err(|e| IcpError::Parse {
+                line: k + 1,
+                reason: e.to_string(),
+            })?;
         if v.len() != 8 {
-            return Err(IcpError::Parse { line: k + 1, reason: format!("expected 8 numbers, got {}", v.len()) });
+            return Err(IcpError::Parse {
+                line: k + 1,
+                reason: format!("expected 8 numbers, got {}", v.len()),
+            });
         }
         let q = Quaternion::new(v[7], v[4], v[5], v[6]);
         if !(q.norm() > 1e-9) || v.iter().any(|x| !x.is_finite()) {
-            return Err(IcpError::Parse { line: k + 1, reason: "non-finite value or zero quaternion".into() });
+            return Err(IcpError::Parse {
+                line: k + 1,
+                reason: "non-finite value or zero quaternion".into(),
+            });
         }
-        let pose = Isometry3::from_parts(Translation3::new(v[1], v[2], v[3]), UnitQuaternion::from_quaternion(q));
+        let pose = Isometry3::from_parts(
+            Translation3::new(v[1], v[2], v[3]),
+            UnitQuaternion::from_quaternion(q),
+        );
         out.push((v[0], pose));
     }
     Ok(out)
@@ -51,7 +67,10 @@ pub fn read_tum<R: BufRead>(r: R) -> Result<Vec<StampedPose>> {
 pub fn interpolate(traj: &[StampedPose], t: f64) -> Option<Isometry3<f64>> {
     let k = traj.partition_point(|(s, _)| *s < t);
     if k == 0 {
-        return traj.first().filter(|(s, _)| (*s - t).abs() < 1e-12).map(|(_, p)| *p);
+        return traj
+            .first()
+            .filter(|(s, _)| (*s - t).abs() < 1e-12)
+            .map(|(_, p)| *p);
     }
     let (t1, p1) = traj.get(k)?;
     let (t0, p0) = traj[k - 1];
@@ -63,7 +82,11 @@ pub fn interpolate(traj: &[StampedPose], t: f64) -> Option<Isometry3<f64>> {
 /// index), without alignment (both trajectories share their first pose by construction).
 pub fn ate_rmse(truth: &[StampedPose], est: &[StampedPose]) -> Result<f64> {
     if truth.len() != est.len() || truth.is_empty() {
-        return Err(IcpError::LengthMismatch { what: "ATE trajectories", a: truth.len(), b: est.len() });
+        return Err(IcpError::LengthMismatch {
+            what: "ATE trajectories",
+            a: truth.len(),
+            b: est.len(),
+        });
     }
     for (_, p) in truth.iter().chain(est) {
         check_pose("trajectory pose", p)?;
@@ -80,7 +103,11 @@ pub fn ate_rmse(truth: &[StampedPose], est: &[StampedPose]) -> Result<f64> {
 /// pairs, `Σ |trans(Δtruth⁻¹·Δest)| / Σ |trans(Δtruth)| · 100`.
 pub fn rpe_trans_pct(truth: &[StampedPose], est: &[StampedPose]) -> Result<f64> {
     if truth.len() != est.len() || truth.len() < 2 {
-        return Err(IcpError::LengthMismatch { what: "RPE trajectories", a: truth.len(), b: est.len() });
+        return Err(IcpError::LengthMismatch {
+            what: "RPE trajectories",
+            a: truth.len(),
+            b: est.len(),
+        });
     }
     let (mut err, mut dist) = (0.0, 0.0);
     for k in 1..truth.len() {
@@ -100,7 +127,15 @@ mod tests {
     #[test]
     fn tum_roundtrip_and_errors() {
         let poses: Vec<StampedPose> = (0..5)
-            .map(|k| (k as f64 * 0.1, Isometry3::new(Vector3::new(k as f64, 0.5, -1.0), Vector3::new(0.0, 0.1 * k as f64, 0.2))))
+            .map(|k| {
+                (
+                    k as f64 * 0.1,
+                    Isometry3::new(
+                        Vector3::new(k as f64, 0.5, -1.0),
+                        Vector3::new(0.0, 0.1 * k as f64, 0.2),
+                    ),
+                )
+            })
             .collect();
         let mut buf = Vec::new();
         write_tum(&mut buf, &poses).unwrap();
@@ -111,7 +146,9 @@ mod tests {
             assert!((a.1.translation.vector - b.1.translation.vector).norm() < 1e-5);
             assert!(a.1.rotation.angle_to(&b.1.rotation) < 1e-7);
         }
-        let bad = read_tum(std::io::Cursor::new("# c\n0 1 2 3 0 0 0 1\n1 2 x 4 0 0 0 1\n"));
+        let bad = read_tum(std::io::Cursor::new(
+            "# c\n0 1 2 3 0 0 0 1\n1 2 x 4 0 0 0 1\n",
+        ));
         assert!(matches!(bad, Err(IcpError::Parse { line: 3, .. })));
         assert!(read_tum(std::io::Cursor::new("0 1 2 3 0 0 0\n")).is_err());
         let mid = interpolate(&poses, 0.15).unwrap();
@@ -119,7 +156,10 @@ mod tests {
         assert!(interpolate(&poses, 1.0).is_none());
         assert!(ate_rmse(&poses, &poses).unwrap() < 1e-12);
         assert!(rpe_trans_pct(&poses, &poses).unwrap() < 1e-9);
-        let shifted: Vec<_> = poses.iter().map(|(t, p)| (*t, Isometry3::translation(0.0, 0.0, 0.1) * p)).collect();
+        let shifted: Vec<_> = poses
+            .iter()
+            .map(|(t, p)| (*t, Isometry3::translation(0.0, 0.0, 0.1) * p))
+            .collect();
         assert!((ate_rmse(&poses, &shifted).unwrap() - 0.1).abs() < 1e-9);
     }
 }

@@ -11,17 +11,43 @@ use rand_distr::StandardNormal;
 
 fn yard() -> Vec<Surface> {
     let mut s = vec![
-        Surface::Rect { origin: Point3::new(-8.0, -8.0, 0.0), u: Vector3::x() * 46.0, v: Vector3::y() * 31.0 },
-        Surface::Rect { origin: Point3::new(-8.0, -8.0, 0.0), u: Vector3::x() * 46.0, v: Vector3::z() * 3.0 },
-        Surface::Rect { origin: Point3::new(-8.0, 23.0, 0.0), u: Vector3::x() * 46.0, v: Vector3::z() * 3.0 },
-        Surface::Rect { origin: Point3::new(-8.0, -8.0, 0.0), u: Vector3::y() * 31.0, v: Vector3::z() * 3.0 },
-        Surface::Rect { origin: Point3::new(38.0, -8.0, 0.0), u: Vector3::y() * 31.0, v: Vector3::z() * 3.0 },
+        Surface::Rect {
+            origin: Point3::new(-8.0, -8.0, 0.0),
+            u: Vector3::x() * 46.0,
+            v: Vector3::y() * 31.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(-8.0, -8.0, 0.0),
+            u: Vector3::x() * 46.0,
+            v: Vector3::z() * 3.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(-8.0, 23.0, 0.0),
+            u: Vector3::x() * 46.0,
+            v: Vector3::z() * 3.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(-8.0, -8.0, 0.0),
+            u: Vector3::y() * 31.0,
+            v: Vector3::z() * 3.0,
+        },
+        Surface::Rect {
+            origin: Point3::new(38.0, -8.0, 0.0),
+            u: Vector3::y() * 31.0,
+            v: Vector3::z() * 3.0,
+        },
     ];
     // pillars and crates along the route give along-track structure
     for k in 0..8 {
         let x = -2.0 + 5.0 * k as f64;
-        s.extend(open_box(Point3::new(x, 4.0 + (k % 3) as f64, 0.0), Vector3::new(1.0, 1.0, 1.0 + 0.3 * (k % 2) as f64)));
-        s.extend(open_box(Point3::new(x + 2.0, -4.0 - (k % 2) as f64, 0.0), Vector3::new(0.6, 1.2, 2.0)));
+        s.extend(open_box(
+            Point3::new(x, 4.0 + (k % 3) as f64, 0.0),
+            Vector3::new(1.0, 1.0, 1.0 + 0.3 * (k % 2) as f64),
+        ));
+        s.extend(open_box(
+            Point3::new(x + 2.0, -4.0 - (k % 2) as f64, 0.0),
+            Vector3::new(0.6, 1.2, 2.0),
+        ));
     }
     s
 }
@@ -33,7 +59,9 @@ fn scan(surfaces: &[Surface], t_world_base: &Isometry3<f64>, seed: u64) -> Vec<P
     let near: Vec<Surface> = surfaces
         .iter()
         .copied()
-        .filter(|s| icp_slam::synthetic::distance_to(std::slice::from_ref(s), &Point3::from(c)) < 15.0)
+        .filter(|s| {
+            icp_slam::synthetic::distance_to(std::slice::from_ref(s), &Point3::from(c)) < 15.0
+        })
         .collect();
     sample(&near, 20.0, 0.02, seed)
         .into_iter()
@@ -46,7 +74,12 @@ fn scan(surfaces: &[Surface], t_world_base: &Isometry3<f64>, seed: u64) -> Vec<P
 fn box_path_with_slip() {
     let world = yard();
     let prior_map = sample(&world, 20.0, 0.01, 1);
-    let mut loc = Localizer::new(&prior_map, Isometry3::identity(), LocalizerConfig::default()).unwrap();
+    let mut loc = Localizer::new(
+        &prior_map,
+        Isometry3::identity(),
+        LocalizerConfig::default(),
+    )
+    .unwrap();
     let mut ekf = OdometryEkf::new(EkfConfig::default()).unwrap();
     let mut odom_only = OdometryEkf::new(EkfConfig::default()).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(42);
@@ -88,7 +121,8 @@ fn box_path_with_slip() {
                 if step % 200 == 0 {
                     // an injected wrong match 3 m off must be rejected
                     injected += 1;
-                    let wrong = Isometry3::translation(3.0, -1.0, 0.0) * loc.t_world_base(&t_odom_base);
+                    let wrong =
+                        Isometry3::translation(3.0, -1.0, 0.0) * loc.t_world_base(&t_odom_base);
                     if matches!(loc.propose(&wrong, &t_odom_base), Correction::Rejected(_)) {
                         rejected_injected += 1;
                     }
@@ -105,7 +139,10 @@ fn box_path_with_slip() {
          accepted {accepted}, injected {injected}, rejected {rejected_injected}"
     );
     assert!((89.0..91.0).contains(&travelled));
-    assert!(e_odo > 2.0, "odometry alone should drift by metres, got {e_odo}");
+    assert!(
+        e_odo > 2.0,
+        "odometry alone should drift by metres, got {e_odo}"
+    );
     assert!(e_loc <= 0.10, "final error {e_loc}");
     assert_eq!(rejected_injected, injected);
     assert!(injected >= 5 && accepted > 50);

@@ -101,14 +101,24 @@ impl Mesh {
 
     fn validate_basic(&self, context: &str) -> Result<()> {
         if self.vertices.is_empty() || self.triangles.is_empty() {
-            return Err(SimError::mesh(context, "mesh has no vertices or no triangles"));
+            return Err(SimError::mesh(
+                context,
+                "mesh has no vertices or no triangles",
+            ));
         }
-        if let Some(i) = self.vertices.iter().position(|p| !p.coords.iter().all(|c| c.is_finite()))
+        if let Some(i) = self
+            .vertices
+            .iter()
+            .position(|p| !p.coords.iter().all(|c| c.is_finite()))
         {
             return Err(SimError::mesh(context, format!("vertex {i} is not finite")));
         }
         let n = self.vertices.len() as u32;
-        if let Some(t) = self.triangles.iter().position(|t| t.iter().any(|&i| i >= n)) {
+        if let Some(t) = self
+            .triangles
+            .iter()
+            .position(|t| t.iter().any(|&i| i >= n))
+        {
             return Err(SimError::mesh(
                 context,
                 format!("triangle {t} indexes a vertex >= {n}"),
@@ -140,8 +150,11 @@ impl Mesh {
         }
         let boundary = undirected.values().filter(|&&c| c == 1).count();
         let non_manifold = undirected.values().filter(|&&c| c > 2).count();
-        let used: std::collections::HashSet<u32> =
-            self.triangles.iter().flat_map(|t| t.iter().copied()).collect();
+        let used: std::collections::HashSet<u32> = self
+            .triangles
+            .iter()
+            .flat_map(|t| t.iter().copied())
+            .collect();
         Topology {
             edges: undirected.len(),
             boundary_edges: boundary,
@@ -178,7 +191,10 @@ impl Mesh {
     pub fn mass_properties(&self, density: f64) -> Result<MassProperties> {
         let ctx = "Mesh::mass_properties";
         if !(density.is_finite() && density > 0.0) {
-            return Err(SimError::param("density", format!("must be > 0, got {density}")));
+            return Err(SimError::param(
+                "density",
+                format!("must be > 0, got {density}"),
+            ));
         }
         self.validate_basic(ctx)?;
         let topo = self.topology();
@@ -189,7 +205,10 @@ impl Mesh {
             ));
         }
         // Shift to the vertex mean first for numerical accuracy.
-        let shift = self.vertices.iter().fold(Vector3::zeros(), |s, p| s + p.coords)
+        let shift = self
+            .vertices
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + p.coords)
             / self.vertices.len() as f64;
         let mut vol = 0.0;
         let mut first = Vector3::zeros();
@@ -200,9 +219,9 @@ impl Mesh {
             let s = a + b + c;
             vol += v;
             first += s * (v / 4.0);
-            second += (a * a.transpose() + b * b.transpose() + c * c.transpose()
-                + s * s.transpose())
-                * (v / 20.0);
+            second +=
+                (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose())
+                    * (v / 20.0);
         }
         let scale = self
             .vertices
@@ -265,7 +284,8 @@ impl Mesh {
 
     /// Encodes the mesh as binary little-endian PLY (vertex: float x,y,z; face: list uchar int).
     pub fn to_ply_bytes(&self, comment: &str) -> Vec<u8> {
-        let mut out = Vec::with_capacity(200 + self.vertices.len() * 12 + self.triangles.len() * 13);
+        let mut out =
+            Vec::with_capacity(200 + self.vertices.len() * 12 + self.triangles.len() * 13);
         let comment = comment.replace(['\n', '\r'], " ");
         let header = format!(
             "ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {}\n\
@@ -307,7 +327,8 @@ impl Mesh {
             .position(|w| w == end)
             .ok_or_else(|| bad("no `end_header` line".into()))?
             + end.len();
-        let header = std::str::from_utf8(&bytes[..hend]).map_err(|_| bad("header not UTF-8".into()))?;
+        let header =
+            std::str::from_utf8(&bytes[..hend]).map_err(|_| bad("header not UTF-8".into()))?;
         let mut lines = header.lines();
         if lines.next() != Some("ply") {
             return Err(bad("missing `ply` magic".into()));
@@ -325,11 +346,17 @@ impl Mesh {
                 }
                 ["element", "vertex", n] => {
                     cur = "vertex";
-                    nv = Some(n.parse::<usize>().map_err(|_| bad(format!("bad count `{n}`")))?);
+                    nv = Some(
+                        n.parse::<usize>()
+                            .map_err(|_| bad(format!("bad count `{n}`")))?,
+                    );
                 }
                 ["element", "face", n] => {
                     cur = "face";
-                    nf = Some(n.parse::<usize>().map_err(|_| bad(format!("bad count `{n}`")))?);
+                    nf = Some(
+                        n.parse::<usize>()
+                            .map_err(|_| bad(format!("bad count `{n}`")))?,
+                    );
                 }
                 ["element", e, _] => return Err(bad(format!("unsupported element `{e}`"))),
                 ["property", "list", cnt, idx, _] if cur == "face" => {
@@ -352,7 +379,9 @@ impl Mesh {
                     if matches!(*name, "x" | "y" | "z") && !matches!(size, 4 | 8) {
                         return Err(bad(format!("coordinate `{name}` must be float or double")));
                     }
-                    if matches!(*name, "x" | "y" | "z") && matches!(*ty, "int" | "uint" | "int32" | "uint32") {
+                    if matches!(*name, "x" | "y" | "z")
+                        && matches!(*ty, "int" | "uint" | "int32" | "uint32")
+                    {
                         return Err(bad(format!("coordinate `{name}` must be float or double")));
                     }
                     vprops.push((name.to_string(), size));
@@ -405,7 +434,8 @@ impl Mesh {
         for f in 0..nf {
             let n = *body
                 .get(at)
-                .ok_or_else(|| bad(format!("file ends at face {f} of {nf}")))? as usize;
+                .ok_or_else(|| bad(format!("file ends at face {f} of {nf}")))?
+                as usize;
             if n < 3 {
                 return Err(bad(format!("face {f} has {n} < 3 vertices")));
             }
@@ -470,8 +500,11 @@ impl Mesh {
         for m in parts {
             let base = out.vertices.len() as u32;
             out.vertices.extend_from_slice(&m.vertices);
-            out.triangles
-                .extend(m.triangles.iter().map(|t| [t[0] + base, t[1] + base, t[2] + base]));
+            out.triangles.extend(
+                m.triangles
+                    .iter()
+                    .map(|t| [t[0] + base, t[1] + base, t[2] + base]),
+            );
         }
         out
     }
@@ -513,7 +546,10 @@ impl Mesh {
     /// projected onto the sphere (`10·freq² + 2` vertices, `20·freq²` triangles).
     pub fn geodesic_sphere(freq: u32) -> Result<Mesh> {
         if freq == 0 || freq > 64 {
-            return Err(SimError::param("freq", format!("must be in 1..=64, got {freq}")));
+            return Err(SimError::param(
+                "freq",
+                format!("must be in 1..=64, got {freq}"),
+            ));
         }
         let t = (1.0 + 5f64.sqrt()) / 2.0;
         let ico: [Vector3<f64>; 12] = [
@@ -565,7 +601,11 @@ impl Mesh {
                 for j in 0..=(n - i) {
                     let p = (a + (b - a) * (i as f64 / n as f64) + (c - a) * (j as f64 / n as f64))
                         .normalize();
-                    let key = [(p.x * q).round() as i64, (p.y * q).round() as i64, (p.z * q).round() as i64];
+                    let key = [
+                        (p.x * q).round() as i64,
+                        (p.y * q).round() as i64,
+                        (p.z * q).round() as i64,
+                    ];
                     let id = *index.entry(key).or_insert_with(|| {
                         vertices.push(Point3::from(p));
                         (vertices.len() - 1) as u32
@@ -674,7 +714,11 @@ mod tests {
         half_flipped.triangles[0].swap(1, 2);
         assert!(half_flipped.topology().flipped_edges > 0);
         assert!(half_flipped.mass_properties(1.0).is_err());
-        assert!(Mesh::cuboid(Vector3::new(1.0, 1.0, 1.0)).mass_properties(f64::NAN).is_err());
+        assert!(
+            Mesh::cuboid(Vector3::new(1.0, 1.0, 1.0))
+                .mass_properties(f64::NAN)
+                .is_err()
+        );
         let mut nan = Mesh::cuboid(Vector3::new(1.0, 1.0, 1.0));
         nan.vertices[3].x = f64::NAN;
         assert!(nan.mass_properties(1.0).is_err());

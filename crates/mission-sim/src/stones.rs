@@ -100,7 +100,10 @@ impl StoneParams {
             if v.is_finite() && v > 0.0 {
                 Ok(())
             } else {
-                Err(SimError::param(name, format!("must be finite and > 0, got {v}")))
+                Err(SimError::param(
+                    name,
+                    format!("must be finite and > 0, got {v}"),
+                ))
             }
         };
         pos("mass_kg", self.mass_kg)?;
@@ -136,7 +139,10 @@ impl StoneParams {
             ("fracture_planes", self.fracture_planes),
         ] {
             if r[0] > r[1] || r[1] > 32 {
-                return Err(SimError::param(name, format!("need min <= max <= 32, got {r:?}")));
+                return Err(SimError::param(
+                    name,
+                    format!("need min <= max <= 32, got {r:?}"),
+                ));
             }
         }
         Ok(())
@@ -272,7 +278,9 @@ impl Shape {
     }
 
     fn base_radius(&self, u: &Vector3<f64>) -> f64 {
-        let s: f64 = (0..3).map(|i| (u[i] / self.axes[i]).abs().powf(self.p)).sum();
+        let s: f64 = (0..3)
+            .map(|i| (u[i] / self.axes[i]).abs().powf(self.p))
+            .sum();
         s.powf(-1.0 / self.p)
     }
 
@@ -566,14 +574,32 @@ mod tests {
     #[test]
     fn bad_params_are_errors() {
         let bad = [
-            StoneParams { mass_kg: -1.0, ..Default::default() },
-            StoneParams { density_kg_m3: f64::NAN, ..Default::default() },
-            StoneParams { subdivision: 0, ..Default::default() },
-            StoneParams { elongation: [0.9, 0.2], ..Default::default() },
-            StoneParams { dents: [3, 1], ..Default::default() },
+            StoneParams {
+                mass_kg: -1.0,
+                ..Default::default()
+            },
+            StoneParams {
+                density_kg_m3: f64::NAN,
+                ..Default::default()
+            },
+            StoneParams {
+                subdivision: 0,
+                ..Default::default()
+            },
+            StoneParams {
+                elongation: [0.9, 0.2],
+                ..Default::default()
+            },
+            StoneParams {
+                dents: [3, 1],
+                ..Default::default()
+            },
         ];
         for p in bad {
-            assert!(matches!(generate(&p, 0), Err(SimError::InvalidParam { .. })), "{p:?}");
+            assert!(
+                matches!(generate(&p, 0), Err(SimError::InvalidParam { .. })),
+                "{p:?}"
+            );
         }
     }
 

@@ -7,7 +7,12 @@ use mission_sim::stones::{StoneSetSpec, fixtures_dir, load_set, read_manifest};
 fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) {
     let dir = fixtures_dir().join(spec.name);
     let loaded = load_set(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    assert!(loaded.len() >= min_count, "{}: only {} stones", spec.name, loaded.len());
+    assert!(
+        loaded.len() >= min_count,
+        "{}: only {} stones",
+        spec.name,
+        loaded.len()
+    );
     let regenerated = spec.generate().unwrap();
     let mut convexities = Vec::new();
     assert_eq!(loaded.len(), regenerated.len());
@@ -20,15 +25,29 @@ fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) 
         let nt = stone.mesh.triangles.len();
         assert!((1000..=3000).contains(&nt), "{id}: {nt} triangles");
         // manifest vs mesh recomputation
-        assert!(entry.mass_kg >= mass_lo * 0.999 && entry.mass_kg <= mass_hi * 1.001, "{id}");
+        assert!(
+            entry.mass_kg >= mass_lo * 0.999 && entry.mass_kg <= mass_hi * 1.001,
+            "{id}"
+        );
         let rel = (stone.mass.mass - entry.mass_kg).abs() / entry.mass_kg;
-        assert!(rel < 1e-9, "{id}: manifest mass {} vs mesh {}", entry.mass_kg, stone.mass.mass);
-        assert!(stone.mass.com.coords.norm() < 1e-5, "{id}: CoM not at origin");
+        assert!(
+            rel < 1e-9,
+            "{id}: manifest mass {} vs mesh {}",
+            entry.mass_kg,
+            stone.mass.mass
+        );
+        assert!(
+            stone.mass.com.coords.norm() < 1e-5,
+            "{id}: CoM not at origin"
+        );
         let di = (stone.mass.inertia_com - entry.inertia()).norm() / entry.inertia().norm();
         assert!(di < 1e-9, "{id}: inertia mismatch {di:e}");
         // regeneration gives the same stone (up to f32 storage)
         assert_eq!(entry.id, gen_entry.id);
-        assert_eq!(stone.mesh.triangles, gen_stone.mesh.triangles, "{id}: topology differs");
+        assert_eq!(
+            stone.mesh.triangles, gen_stone.mesh.triangles,
+            "{id}: topology differs"
+        );
         let dv = stone
             .mesh
             .vertices
@@ -37,8 +56,14 @@ fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) 
             .map(|(a, b)| (a - b).norm())
             .fold(0.0, f64::max);
         let scale = entry.principal_extents_m[0];
-        assert!(dv < 1e-6 * scale, "{id}: regenerated vertices differ by {dv:e} m");
-        assert!((gen_entry.mass_kg - entry.mass_kg).abs() < 1e-6 * entry.mass_kg, "{id}");
+        assert!(
+            dv < 1e-6 * scale,
+            "{id}: regenerated vertices differ by {dv:e} m"
+        );
+        assert!(
+            (gen_entry.mass_kg - entry.mass_kg).abs() < 1e-6 * entry.mass_kg,
+            "{id}"
+        );
         // irregular: noticeably non-convex
         let c = stone.convexity().unwrap();
         assert!(c < 0.975, "{id}: volume/hull = {c:.3}, too convex");
@@ -46,7 +71,11 @@ fn check_set(spec: &StoneSetSpec, mass_lo: f64, mass_hi: f64, min_count: usize) 
     }
     convexities.sort_by(f64::total_cmp);
     let median = convexities[convexities.len() / 2];
-    assert!(median < 0.96, "{}: median volume/hull {median:.3}", spec.name);
+    assert!(
+        median < 0.96,
+        "{}: median volume/hull {median:.3}",
+        spec.name
+    );
     let masses: Vec<f64> = loaded.iter().map(|(e, _)| e.mass_kg).collect();
     let lo = masses.iter().cloned().fold(f64::INFINITY, f64::min);
     let hi = masses.iter().cloned().fold(0.0, f64::max);
@@ -75,7 +104,10 @@ fn shapes_are_varied() {
         .iter()
         .filter(|e| e.principal_extents_m[2] / e.principal_extents_m[1] < 0.7)
         .count();
-    assert!(elongated >= 5 && flat >= 5, "elongated {elongated}, flat {flat}");
+    assert!(
+        elongated >= 5 && flat >= 5,
+        "elongated {elongated}, flat {flat}"
+    );
 }
 
 #[test]

@@ -1,19 +1,44 @@
-//! Criterion benches per stage (filled in as stages land).
-use criterion::{Criterion, criterion_group, criterion_main};
+//! Criterion benches per stage: I/O, voxel grid, normals, segmentation of a
+//! ~100k-point synthetic stone scene, ISS + SHOT, reconstruction.
+#[path = "../tests/common/mod.rs"]
+mod common;
 
-fn io(c: &mut Criterion) {
-    let pts: Vec<nalgebra::Point3<f64>> = (0..10_000)
-        .map(|i| nalgebra::Point3::new(i as f64 * 0.001, (i % 97) as f64 * 0.01, 0.0))
-        .collect();
-    let cloud = pcseg::PointCloud::from_points(pts);
-    c.bench_function("io/ply_binary_roundtrip_10k", |b| {
+use common::*;
+use criterion::{Criterion, criterion_group, criterion_main};
+use nalgebra::Point3;
+
+fn stages(c: &mut Criterion) {
+    let scene = Scene::random(0, 7);
+    let scan = voxelize(&lidar_scan(&scene, 0, 20, 0.2f64.to_radians(), 0.01), 0.03);
+    let pts = scan.points.clone();
+    let cloud = pcseg::PointCloud::from_points(pts.clone());
+    let mut g = c.benchmark_group("pcseg");
+    g.sample_size(20);
+    g.bench_function(format!("io/ply_binary_roundtrip_{}", pts.len()), |b| {
         b.iter(|| {
             let mut v = Vec::new();
             pcseg::io::write_ply_to(&mut v, &cloud, pcseg::io::Encoding::Binary).unwrap();
             pcseg::io::read_ply_from(&v[..]).unwrap()
         })
     });
+    g.bench_function("filters/voxel_grid_3cm", |b| b.iter(|| pcseg::filters::voxel_grid(&pts, 0.03, 1).unwrap()));
+    g.bench_function("normals/knn16", |b| {
+        b.iter(|| pcseg::normals::estimate_normals(&pts, &pcseg::normals::NormalParams::default()).unwrap())
+    });
+    g.bench_function(format!("segment/scene_{}_points", pts.len()), |b| {
+        b.iter(|| pcseg::segment::segment(&pts, &pcseg::segment::SegmentParams::default()).unwrap())
+    });
+    let seg = pcseg::segment::segment(&pts, &pcseg::segment::SegmentParams::default()).unwrap();
+    let sp: Vec<Point3<f64>> = seg.segments.iter().flat_map(|s| s.indices.iter().map(|&i| pts[i])).collect();
+    let tree = pcseg::KdTree::new(&sp);
+    let n = pcseg::normals::estimate_normals(&sp, &pcseg::normals::NormalParams::default()).unwrap();
+    g.bench_function("features/iss_segments", |b| {
+        b.iter(|| pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default()).unwrap())
+    });
+    let kp = pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default()).unwrap();
+    g.bench_function("features/shot_keypoints", |b| b.iter(|| pcseg::features::shot(&sp, &n.normals, &tree, &kp, 0.10)));
+    g.finish();
 }
 
-criterion_group!(benches, io);
+criterion_group!(benches, stages);
 criterion_main!(benches);

@@ -296,7 +296,11 @@ fn main() {
     let decomp = args.iter().any(|a| a == "--decomp");
     let verbose = args.iter().any(|a| a == "--verbose");
     let uniform_placement = args.iter().any(|a| a == "--uniform-placement");
-    let (pool, source) = match load_boulders() {
+    let fixtures = args
+        .iter()
+        .position(|a| a == "--fixtures")
+        .and_then(|i| args.get(i + 1));
+    let (pool, source) = match load_boulders(fixtures) {
         Some(p) => (p, "fixtures/stones/boulders"),
         None => (synthetic_stones(seed, 64), "synthetic"),
     };

@@ -560,7 +560,10 @@ mod tests {
         let p = Point3::from(c.grasp.t_object_tcp.translation.vector);
         assert!(c.middle_plane.signed_distance(&p).abs() < 1e-9);
         // contacts straddle the centre of mass along the closing axis, jaws close on the box
-        assert!(c.com_axis_distance <= RegraspConfig::default().max_com_axis_ratio * m.radius(), "{c:?}");
+        assert!(
+            c.com_axis_distance <= RegraspConfig::default().max_com_axis_ratio * m.radius(),
+            "{c:?}"
+        );
         assert!(c.grasp.opening > 0.0 && c.grasp.opening < 0.8);
         // the jaws close on the y faces (|y| = 0.35) -> symmetric gaps
         assert!(

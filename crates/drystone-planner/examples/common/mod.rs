@@ -47,7 +47,10 @@ pub fn read_ply(path: &Path) -> Result<StoneMesh, String> {
             }
             ["property", "float", _] if in_vertex => vprops += 1,
             ["property", t, _] if in_vertex => {
-                return Err(format!("{}: vertex property type {t} unsupported", path.display()));
+                return Err(format!(
+                    "{}: vertex property type {t} unsupported",
+                    path.display()
+                ));
             }
             _ => {}
         }
@@ -73,7 +76,9 @@ pub fn read_ply(path: &Path) -> Result<StoneMesh, String> {
         off += 1;
         let mut idx = Vec::with_capacity(n);
         for k in 0..n {
-            let b = data.get(off + 4 * k..off + 4 * k + 4).ok_or("truncated faces")?;
+            let b = data
+                .get(off + 4 * k..off + 4 * k + 4)
+                .ok_or("truncated faces")?;
             idx.push(i32::from_le_bytes([b[0], b[1], b[2], b[3]]) as u32);
         }
         off += 4 * n;
@@ -132,11 +137,8 @@ pub fn synthetic_stone(rng: &mut ChaCha8Rng, extents: Vector3<f64>, clip: f64) -
         pts.push(Vector::new(p.x, p.y, p.z));
     }
     let (v, t) = rapier3d_f64::parry::transformation::convex_hull(&pts);
-    StoneMesh::new(
-        v.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect(),
-        t,
-    )
-    .expect("hull is a valid mesh")
+    StoneMesh::new(v.iter().map(|p| Point3::new(p.x, p.y, p.z)).collect(), t)
+        .expect("hull is a valid mesh")
 }
 
 /// Six hand-sized synthetic limestones (fallback when the fixture set is missing).
