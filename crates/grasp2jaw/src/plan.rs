@@ -635,7 +635,12 @@ pub fn plan_grasps(
     Ok(finish(ranked, None, stats, timings))
 }
 
-/// Re-exported for callers that want the pick cloud themselves.
+/// Environment points of the pick-site cloud exactly as [`plan_grasps`] uses
+/// them for the collision check (no constraint plane, object's own points
+/// removed).
+///
+/// # Errors
+/// As [`crate::build_planning_cloud`].
 pub fn pick_site_points(
     object: &ObjectModel,
     site: &SiteInputs<'_>,

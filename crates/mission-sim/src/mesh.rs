@@ -228,7 +228,7 @@ impl Mesh {
             .iter()
             .map(|p| (p.coords - shift).norm())
             .fold(0.0, f64::max);
-        if !(vol > 1e-12 * scale.powi(3)) {
+        if vol.is_nan() || vol <= 1e-12 * scale.powi(3) {
             return Err(SimError::mesh(
                 ctx,
                 format!("enclosed volume {vol:e} is not positive (inverted or flat mesh)"),
@@ -544,6 +544,7 @@ impl Mesh {
 
     /// Geodesic unit sphere: an icosahedron whose faces are split into `freq²` triangles and
     /// projected onto the sphere (`10·freq² + 2` vertices, `20·freq²` triangles).
+    #[allow(clippy::needless_range_loop)] // (i, j) are lattice coordinates, not just indices
     pub fn geodesic_sphere(freq: u32) -> Result<Mesh> {
         if freq == 0 || freq > 64 {
             return Err(SimError::param(

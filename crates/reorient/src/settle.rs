@@ -26,19 +26,23 @@ pub struct SettleConfig {
     pub friction: f64,
     /// Distance from the ground within which a vertex counts as touching (m).
     pub support_tolerance: f64,
+    /// Angular velocity damping of the object (1/s); a stand-in for the rolling resistance
+    /// of real ground, which rapier does not model (rounded stones would rock for long).
+    pub angular_damping: f64,
 }
 
 impl Default for SettleConfig {
     fn default() -> Self {
         Self {
             dt: 1.0 / 60.0,
-            max_time: 6.0,
+            max_time: 8.0,
             hold_time: 0.4,
-            lin_vel_threshold: 5e-3,
-            ang_vel_threshold: 1e-2,
-            energy_threshold_per_kg: 2e-5,
+            lin_vel_threshold: 1e-2,
+            ang_vel_threshold: 2e-2,
+            energy_threshold_per_kg: 1e-4,
             friction: 0.8,
             support_tolerance: 0.01,
+            angular_damping: 1.0,
         }
     }
 }
@@ -65,6 +69,13 @@ impl SettleConfig {
         pos("energy_threshold_per_kg", self.energy_threshold_per_kg)?;
         pos("friction", self.friction)?;
         pos("support_tolerance", self.support_tolerance)?;
+        if !(self.angular_damping.is_finite() && self.angular_damping >= 0.0) {
+            return Err(ReorientError::BadConfig {
+                field: "angular_damping",
+                value: self.angular_damping,
+                why: "must be finite and >= 0",
+            });
+        }
         if self.dt > 0.1 || self.hold_time >= self.max_time {
             return Err(ReorientError::BadConfig {
                 field: "dt/hold_time",
@@ -131,7 +142,9 @@ impl SimWorld {
             }
         }
         let (body, _) = world.insert(
-            RigidBodyBuilder::dynamic().pose(iso2g(t_world_object)),
+            RigidBodyBuilder::dynamic()
+                .pose(iso2g(t_world_object))
+                .angular_damping(cfg.angular_damping),
             ColliderBuilder::new(model.physics_shape().clone())
                 .mass_properties(model.mass_properties())
                 .friction(cfg.friction)
