@@ -279,7 +279,7 @@ pub fn check_equilibrium(
         });
     }
     for (i, bl) in blocks.iter().enumerate() {
-        if !(bl.mass.is_finite() && bl.mass > 0.0) || !bl.com.coords.iter().all(|c| c.is_finite()) {
+        if !(bl.mass.is_finite() && bl.mass > 0.0 && bl.com.coords.iter().all(|c| c.is_finite())) {
             return Err(PlannerError::InvalidInput {
                 what: format!("block {i}"),
                 reason: "mass must be positive and the centre of mass finite".into(),

@@ -75,6 +75,9 @@ pub struct FacePartition {
     pub max_deviation: f64,
 }
 
+/// A mesh edge as its two end points.
+type Segment = (Point3<f64>, Point3<f64>);
+
 fn flood(
     normals: &[Vector3<f64>],
     areas: &[f64],
@@ -214,7 +217,7 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
             }
             labels = flood(&normals, &areas, &nbr, &seeds, &proxies);
         }
-        if labels.iter().any(|&l| l == usize::MAX) {
+        if labels.contains(&usize::MAX) {
             continue;
         }
         let worst = (0..nt)
@@ -266,7 +269,7 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
         .fold(0.0, f64::max);
     // adjacency and edges
     let mut adjacency = DMatrix::<u8>::zeros(nf, nf);
-    let mut segs: HashMap<(usize, usize), Vec<(Point3<f64>, Point3<f64>)>> = HashMap::new();
+    let mut segs: HashMap<(usize, usize), Vec<Segment>> = HashMap::new();
     let mut keys: Vec<_> = edge_tris.iter().collect();
     keys.sort_by_key(|(k, _)| **k);
     for ((a, b), ts) in keys {

@@ -83,6 +83,10 @@ pub struct TowerConfig {
     /// Abort the valid pose search when the CoM projection leaves the last stone's
     /// support polygon S_j (Algorithm 1, line 6).
     pub check_last_support: bool,
+    /// Speed cap of the stone during the valid pose search (m/s). With |f| = 100 N on a
+    /// 0.2 kg stone the impact speed would be metres per second and the "contact pose"
+    /// a deep, transient penetration; the cap keeps the approach quasi-static.
+    pub max_search_speed: f64,
 }
 
 impl Default for TowerConfig {
@@ -117,6 +121,7 @@ impl Default for TowerConfig {
             verify_seconds: 1.0,
             verify_tol: 3e-3,
             check_last_support: true,
+            max_search_speed: 0.05,
         }
     }
 }
@@ -140,6 +145,7 @@ impl TowerConfig {
             ("eps_q", self.eps_q),
             ("fd_r", self.fd_r),
             ("fd_q", self.fd_q),
+            ("max_search_speed", self.max_search_speed),
         ];
         for (field, v) in pos {
             if !(v.is_finite() && v > 0.0) {
@@ -413,10 +419,21 @@ impl Scene<'_> {
                 b.add_force(f, true);
             }
             sim.world.step();
-            if let Some(sj) = self.state.last_support.as_ref().filter(|_| self.cfg.check_last_support) {
-                if !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0) {
-                    return None;
+            if let Some(b) = sim.world.bodies.get_mut(sim.stone_body) {
+                let v = b.linvel();
+                let speed = v.length();
+                if speed > self.cfg.max_search_speed {
+                    b.set_linvel(v * (self.cfg.max_search_speed / speed), true);
                 }
+            }
+            if let Some(sj) = self
+                .state
+                .last_support
+                .as_ref()
+                .filter(|_| self.cfg.check_last_support)
+                && !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0)
+            {
+                return None;
             }
             let n = self.contacts(&sim).len();
             if n >= self.cfg.min_contacts {

@@ -23,7 +23,12 @@ fn fixture_mass_properties_match_manifest() {
             let rho = e["density_kg_m3"].as_f64().unwrap();
             let p = clean.mass_properties(rho).unwrap();
             let v = e["volume_m3"].as_f64().unwrap();
-            assert!((p.volume - v).abs() / v < 1e-3, "{}: {} vs {v}", e["id"], p.volume);
+            assert!(
+                (p.volume - v).abs() / v < 1e-3,
+                "{}: {} vs {v}",
+                e["id"],
+                p.volume
+            );
             let com = &e["com"];
             let scale = v.cbrt();
             for k in 0..3 {
@@ -44,7 +49,12 @@ fn fixture_mass_properties_match_manifest() {
                 assert!((mine[k] - theirs[k]).abs() < 0.1 * theirs[2], "{}", e["id"]);
             }
             let faces = partition_faces(&clean, &FaceConfig::default()).unwrap();
-            assert!(faces.faces.len() >= 4, "{}: {} faces", e["id"], faces.faces.len());
+            assert!(
+                faces.faces.len() >= 4,
+                "{}: {} faces",
+                e["id"],
+                faces.faces.len()
+            );
             assert!(!faces.edges.is_empty());
         }
     }

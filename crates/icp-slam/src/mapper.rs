@@ -113,6 +113,9 @@ pub struct MapperUpdate {
     pub source_points: usize,
 }
 
+/// One submap scan pair: node id, down-sampled points and normals in its sensor frame.
+type SubmapEntry = (usize, Vec<Point3<f64>>, Vec<Vector3<f64>>);
+
 /// The mapper: pose graph + submap + voxel map (Data; its [`MapperConfig`] is the Model).
 #[derive(Debug)]
 pub struct Mapper {
@@ -120,7 +123,7 @@ pub struct Mapper {
     graph: PoseGraph,
     stamps: Vec<f64>,
     odom_at_node: Vec<Isometry3<f64>>,
-    submap: VecDeque<(usize, Vec<Point3<f64>>, Vec<Vector3<f64>>)>,
+    submap: VecDeque<SubmapEntry>,
     voxels: HashMap<(i64, i64, i64), (Vector3<f64>, u32)>,
     last_sensor: Point3<f64>,
 }
@@ -289,7 +292,7 @@ impl Mapper {
             e.0 += q.coords;
             e.1 += 1;
         }
-        if id % 50 == 0 {
+        if id.is_multiple_of(50) {
             let (c, r) = (self.last_sensor, self.cfg.r_map + 1.0);
             self.voxels.retain(|_, (s, k)| {
                 let p = *s / *k as f64;

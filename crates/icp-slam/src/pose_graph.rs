@@ -70,6 +70,9 @@ pub struct PoseGraph {
     edges: Vec<Edge>,
 }
 
+/// Lower Hessian blocks keyed by (row, col) variable index.
+type Blocks = BTreeMap<(usize, usize), Matrix6<f64>>;
+
 fn edge_error(ti: &Isometry3<f64>, tj: &Isometry3<f64>, z: &Isometry3<f64>) -> Vector6<f64> {
     se3::log(&(z.inverse() * ti.inverse() * tj))
 }
@@ -227,7 +230,7 @@ impl PoseGraph {
 
     /// Block Hessian (lower blocks, keys (row, col) with row ≥ col, node indices minus 1)
     /// and gradient.
-    fn linearize(&self) -> (BTreeMap<(usize, usize), Matrix6<f64>>, DVector<f64>) {
+    fn linearize(&self) -> (Blocks, DVector<f64>) {
         let n = self.nodes.len();
         let mut blocks: BTreeMap<(usize, usize), Matrix6<f64>> = BTreeMap::new();
         let mut g = DVector::zeros(6 * (n - 1));
@@ -260,7 +263,7 @@ impl PoseGraph {
 }
 
 fn solve_sparse(
-    blocks: &BTreeMap<(usize, usize), Matrix6<f64>>,
+    blocks: &Blocks,
     g: &DVector<f64>,
     dim: usize,
     lambda: f64,

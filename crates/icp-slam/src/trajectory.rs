@@ -47,7 +47,7 @@ pub fn read_tum<R: BufRead>(r: R) -> Result<Vec<StampedPose>> {
             });
         }
         let q = Quaternion::new(v[7], v[4], v[5], v[6]);
-        if !(q.norm() > 1e-9) || v.iter().any(|x| !x.is_finite()) {
+        if q.norm().is_nan() || q.norm() <= 1e-9 || v.iter().any(|x| !x.is_finite()) {
             return Err(IcpError::Parse {
                 line: k + 1,
                 reason: "non-finite value or zero quaternion".into(),

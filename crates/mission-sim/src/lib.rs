@@ -17,6 +17,7 @@
 pub mod convert;
 pub mod error;
 pub mod mesh;
+pub mod site;
 pub mod stones;
 
 pub use error::{Result, SimError};

@@ -21,22 +21,38 @@ fn stages(c: &mut Criterion) {
             pcseg::io::read_ply_from(&v[..]).unwrap()
         })
     });
-    g.bench_function("filters/voxel_grid_3cm", |b| b.iter(|| pcseg::filters::voxel_grid(&pts, 0.03, 1).unwrap()));
+    g.bench_function("filters/voxel_grid_3cm", |b| {
+        b.iter(|| pcseg::filters::voxel_grid(&pts, 0.03, 1).unwrap())
+    });
     g.bench_function("normals/knn16", |b| {
-        b.iter(|| pcseg::normals::estimate_normals(&pts, &pcseg::normals::NormalParams::default()).unwrap())
+        b.iter(|| {
+            pcseg::normals::estimate_normals(&pts, &pcseg::normals::NormalParams::default())
+                .unwrap()
+        })
     });
     g.bench_function(format!("segment/scene_{}_points", pts.len()), |b| {
         b.iter(|| pcseg::segment::segment(&pts, &pcseg::segment::SegmentParams::default()).unwrap())
     });
     let seg = pcseg::segment::segment(&pts, &pcseg::segment::SegmentParams::default()).unwrap();
-    let sp: Vec<Point3<f64>> = seg.segments.iter().flat_map(|s| s.indices.iter().map(|&i| pts[i])).collect();
+    let sp: Vec<Point3<f64>> = seg
+        .segments
+        .iter()
+        .flat_map(|s| s.indices.iter().map(|&i| pts[i]))
+        .collect();
     let tree = pcseg::KdTree::new(&sp);
-    let n = pcseg::normals::estimate_normals(&sp, &pcseg::normals::NormalParams::default()).unwrap();
+    let n =
+        pcseg::normals::estimate_normals(&sp, &pcseg::normals::NormalParams::default()).unwrap();
     g.bench_function("features/iss_segments", |b| {
-        b.iter(|| pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default()).unwrap())
+        b.iter(|| {
+            pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default())
+                .unwrap()
+        })
     });
-    let kp = pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default()).unwrap();
-    g.bench_function("features/shot_keypoints", |b| b.iter(|| pcseg::features::shot(&sp, &n.normals, &tree, &kp, 0.10)));
+    let kp =
+        pcseg::features::iss_keypoints(&sp, &tree, &pcseg::features::IssParams::default()).unwrap();
+    g.bench_function("features/shot_keypoints", |b| {
+        b.iter(|| pcseg::features::shot(&sp, &n.normals, &tree, &kp, 0.10))
+    });
     g.finish();
 }
 

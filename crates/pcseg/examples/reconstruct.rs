@@ -5,7 +5,10 @@ use pcseg::recon::{ReconParams, mass_properties, reconstruct};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut a = std::env::args().skip(1);
-    let (i, o) = (a.next().ok_or("usage: reconstruct IN OUT")?, a.next().ok_or("usage: reconstruct IN OUT")?);
+    let (i, o) = (
+        a.next().ok_or("usage: reconstruct IN OUT")?,
+        a.next().ok_or("usage: reconstruct IN OUT")?,
+    );
     let c = pcseg::io::read_cloud(&i)?;
     let t = std::time::Instant::now();
     let normals = match c.normals {

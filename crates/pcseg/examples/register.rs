@@ -6,14 +6,24 @@ use pcseg::registration::{RegistrationParams, RegistrationStatus, register};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut a = std::env::args().skip(1);
-    let (s, t) = (a.next().ok_or("usage: register SOURCE TARGET")?, a.next().ok_or("usage: register SOURCE TARGET")?);
+    let (s, t) = (
+        a.next().ok_or("usage: register SOURCE TARGET")?,
+        a.next().ok_or("usage: register SOURCE TARGET")?,
+    );
     let src = pcseg::io::read_cloud(&s)?;
     let tgt = pcseg::io::read_cloud(&t)?;
     let tm = std::time::Instant::now();
-    let r = register(&src.points, &tgt.points, &RegistrationParams::default(), &common::TestIcp::default())?;
+    let r = register(
+        &src.points,
+        &tgt.points,
+        &RegistrationParams::default(),
+        &common::TestIcp::default(),
+    )?;
     let ms = tm.elapsed().as_secs_f64() * 1e3;
     let m = r.transform.to_homogeneous();
-    let rows: Vec<Vec<f64>> = (0..4).map(|i| (0..4).map(|j| m[(i, j)]).collect()).collect();
+    let rows: Vec<Vec<f64>> = (0..4)
+        .map(|i| (0..4).map(|j| m[(i, j)]).collect())
+        .collect();
     let ok = r.status == RegistrationStatus::Success;
     println!(
         "{}",

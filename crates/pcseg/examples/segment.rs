@@ -3,7 +3,9 @@
 use pcseg::segment::{SegmentParams, segment};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let path = std::env::args().nth(1).ok_or("usage: segment SCENE.(ply|pcd|xyz)")?;
+    let path = std::env::args()
+        .nth(1)
+        .ok_or("usage: segment SCENE.(ply|pcd|xyz)")?;
     let cloud = pcseg::io::read_cloud(&path)?;
     let t = std::time::Instant::now();
     let s = segment(&cloud.points, &SegmentParams::default())?;
@@ -20,6 +22,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
         })
         .collect();
-    println!("{}", serde_json::json!({"segments": segs, "ground_points": s.ground.len(), "ms": ms}));
+    println!(
+        "{}",
+        serde_json::json!({"segments": segs, "ground_points": s.ground.len(), "ms": ms})
+    );
     Ok(())
 }

@@ -31,8 +31,8 @@ pub struct ReconParams {
 impl Default for ReconParams {
     fn default() -> Self {
         Self {
-            cell: 0.015,
-            k: 12,
+            cell: 0.02,
+            k: 10,
             bandwidth: 0.02,
         }
     }

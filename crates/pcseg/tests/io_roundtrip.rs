@@ -5,13 +5,20 @@ use pcseg::io::*;
 use proptest::prelude::*;
 
 fn cloud_strategy() -> impl Strategy<Value = PointCloud> {
-    (prop::collection::vec((-1e3f64..1e3, -1e3f64..1e3, -1e3f64..1e3, 0u8..=255), 0..60), any::<bool>(), any::<bool>()).prop_map(
-        |(v, with_n, with_c)| PointCloud {
-            points: v.iter().map(|e| Point3::new(e.0, e.1, e.2)).collect(),
-            normals: with_n.then(|| v.iter().map(|e| Vector3::new(e.1, e.2, e.0).normalize()).collect()),
-            colors: with_c.then(|| v.iter().map(|e| [e.3, e.3 / 2, 255 - e.3]).collect()),
-        },
+    (
+        prop::collection::vec((-1e3f64..1e3, -1e3f64..1e3, -1e3f64..1e3, 0u8..=255), 0..60),
+        any::<bool>(),
+        any::<bool>(),
     )
+        .prop_map(|(v, with_n, with_c)| PointCloud {
+            points: v.iter().map(|e| Point3::new(e.0, e.1, e.2)).collect(),
+            normals: with_n.then(|| {
+                v.iter()
+                    .map(|e| Vector3::new(e.1, e.2, e.0).normalize())
+                    .collect()
+            }),
+            colors: with_c.then(|| v.iter().map(|e| [e.3, e.3 / 2, 255 - e.3]).collect()),
+        })
 }
 
 proptest! {

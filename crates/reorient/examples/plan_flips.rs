@@ -430,9 +430,12 @@ fn main() {
         times.push(plan.seconds);
         if verbose {
             eprintln!(
-                "{i} {} attempts {} failure {:?} t {:.3}s",
+                "{i} {} attempts {} (first: settled {} e {:.2e} J/kg after {:.1} s) failure {:?} t {:.3}s",
                 st.id,
                 plan.intermediate.attempts.len(),
+                plan.intermediate.attempts[0].settled,
+                plan.intermediate.attempts[0].energy_per_kg,
+                plan.intermediate.attempts[0].sim_time,
                 plan.failure,
                 plan.seconds
             );

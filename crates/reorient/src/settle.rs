@@ -42,7 +42,7 @@ impl Default for SettleConfig {
             energy_threshold_per_kg: 1e-4,
             friction: 0.8,
             support_tolerance: 0.01,
-            angular_damping: 1.0,
+            angular_damping: 5.0,
         }
     }
 }

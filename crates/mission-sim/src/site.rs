@@ -1,0 +1,724 @@
+//! The simulated site: seeded rough terrain (a height grid) and stones as rapier rigid bodies.
+//!
+//! Physics uses a convex decomposition of each stone ([`Decomposition`]); sensing
+//! ([`Site::raycast`]) and export use the same colliders, and the exact meshes are kept per
+//! stone for the as-built scene ([`Site::as_built`]). z is up, gravity −z, SI units.
+
+use std::path::Path;
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rapier3d_f64::parry::math::{Matrix, Pose, Vector};
+use rapier3d_f64::parry::shape::{SharedShape, TriMeshFlags};
+use rapier3d_f64::parry::transformation::vhacd::{VHACD, VHACDParameters};
+use rapier3d_f64::prelude::{
+    ColliderBuilder, ColliderHandle, MassProperties as RapierMass, PhysicsWorld, QueryFilter, Ray,
+    RigidBodyBuilder, RigidBodyHandle,
+};
+
+use crate::convert::{g2iso, g2v, iso2g, p2g, v2g};
+use crate::error::{Result, SimError};
+use crate::mesh::{MassProperties, Mesh};
+use crate::stones::Stone;
+
+/// Parameters of the seeded rough terrain.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TerrainParams {
+    /// Extent along x, m (the grid is centred on the origin).
+    pub size_x: f64,
+    /// Extent along y, m.
+    pub size_y: f64,
+    /// Grid spacing, m.
+    pub cell: f64,
+    /// Amplitude of the undulation (standard deviation of height), m.
+    pub amplitude: f64,
+    /// Shortest wavelength of the undulation, m.
+    pub wavelength: f64,
+    /// Per-node random roughness (uniform ±), m.
+    pub roughness: f64,
+    /// Seed of every random choice.
+    pub seed: u64,
+}
+
+impl Default for TerrainParams {
+    fn default() -> Self {
+        TerrainParams {
+            size_x: 12.0,
+            size_y: 12.0,
+            cell: 0.25,
+            amplitude: 0.12,
+            wavelength: 3.0,
+            roughness: 0.02,
+            seed: 0,
+        }
+    }
+}
+
+impl TerrainParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        for (n, v) in [
+            ("size_x", self.size_x),
+            ("size_y", self.size_y),
+            ("cell", self.cell),
+            ("wavelength", self.wavelength),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(SimError::param(n, format!("must be finite and > 0, got {v}")));
+            }
+        }
+        for (n, v) in [("amplitude", self.amplitude), ("roughness", self.roughness)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::param(n, format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        let nodes = (self.size_x / self.cell + 1.0) * (self.size_y / self.cell + 1.0);
+        if !(4.0..=4.0e6).contains(&nodes) {
+            return Err(SimError::param("cell", format!("grid would have {nodes} nodes")));
+        }
+        Ok(())
+    }
+}
+
+/// Terrain as a regular height grid (nodes `nx × ny`, row-major in y), triangulated with the
+/// diagonal from node (i, j) to (i+1, j+1) in every cell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Terrain {
+    /// Nodes along x.
+    pub nx: usize,
+    /// Nodes along y.
+    pub ny: usize,
+    /// Grid spacing, m.
+    pub cell: f64,
+    /// World (x, y) of node (0, 0), m.
+    pub origin: [f64; 2],
+    /// Heights z of the nodes, `heights[j * nx + i]`, m.
+    pub heights: Vec<f64>,
+}
+
+impl Terrain {
+    /// Seeded terrain: a sum of random plane waves plus per-node roughness.
+    pub fn generate(p: &TerrainParams) -> Result<Self> {
+        p.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
+        let nx = (p.size_x / p.cell).round() as usize + 1;
+        let ny = (p.size_y / p.cell).round() as usize + 1;
+        let n_waves = 10;
+        let waves: Vec<(f64, f64, f64, f64)> = (0..n_waves)
+            .map(|_| {
+                let ang: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+                let lambda = p.wavelength * rng.random_range(1.0..3.0);
+                let k = std::f64::consts::TAU / lambda;
+                (k * ang.cos(), k * ang.sin(), rng.random_range(0.0..std::f64::consts::TAU), lambda)
+            })
+            .collect();
+        // amplitude ∝ wavelength (smoother at large scale), normalised to `amplitude` std.
+        let norm: f64 = waves.iter().map(|w| w.3 * w.3 / 2.0).sum::<f64>().sqrt();
+        let origin = [-(nx - 1) as f64 * p.cell / 2.0, -(ny - 1) as f64 * p.cell / 2.0];
+        let mut heights = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = origin[0] + i as f64 * p.cell;
+                let y = origin[1] + j as f64 * p.cell;
+                let h: f64 = waves
+                    .iter()
+                    .map(|(kx, ky, ph, l)| l * (kx * x + ky * y + ph).sin())
+                    .sum::<f64>()
+                    * (p.amplitude / norm.max(1e-12));
+                let r = if p.roughness > 0.0 {
+                    rng.random_range(-p.roughness..p.roughness)
+                } else {
+                    0.0
+                };
+                heights.push(h + r);
+            }
+        }
+        Ok(Terrain {
+            nx,
+            ny,
+            cell: p.cell,
+            origin,
+            heights,
+        })
+    }
+
+    /// Height of the triangulated surface at (x, y), or `None` outside the grid.
+    pub fn height_at(&self, x: f64, y: f64) -> Option<f64> {
+        let fx = (x - self.origin[0]) / self.cell;
+        let fy = (y - self.origin[1]) / self.cell;
+        if !(fx >= 0.0 && fy >= 0.0 && fx <= (self.nx - 1) as f64 && fy <= (self.ny - 1) as f64) {
+            return None;
+        }
+        let i = (fx.floor() as usize).min(self.nx - 2);
+        let j = (fy.floor() as usize).min(self.ny - 2);
+        let (u, v) = (fx - i as f64, fy - j as f64);
+        let h = |a: usize, b: usize| self.heights[(j + b) * self.nx + i + a];
+        let (h00, h10, h01, h11) = (h(0, 0), h(1, 0), h(0, 1), h(1, 1));
+        Some(if u >= v {
+            h00 + u * (h10 - h00) + v * (h11 - h10)
+        } else {
+            h00 + v * (h01 - h00) + u * (h11 - h01)
+        })
+    }
+
+    /// The triangulated surface (normals up).
+    pub fn mesh(&self) -> Mesh {
+        let mut vertices = Vec::with_capacity(self.nx * self.ny);
+        for j in 0..self.ny {
+            for i in 0..self.nx {
+                vertices.push(Point3::new(
+                    self.origin[0] + i as f64 * self.cell,
+                    self.origin[1] + j as f64 * self.cell,
+                    self.heights[j * self.nx + i],
+                ));
+            }
+        }
+        let mut triangles = Vec::with_capacity(2 * (self.nx - 1) * (self.ny - 1));
+        let id = |i: usize, j: usize| (j * self.nx + i) as u32;
+        for j in 0..self.ny - 1 {
+            for i in 0..self.nx - 1 {
+                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        Mesh {
+            vertices,
+            triangles,
+        }
+    }
+}
+
+/// How a stone's collider is built from its mesh.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Decomposition {
+    /// One convex hull (cheapest; fills every concavity).
+    ConvexHull,
+    /// parry's V-HACD: voxelise at `resolution`, split until `concavity` or `max_hulls`.
+    Vhacd {
+        /// Voxel grid resolution along the longest axis.
+        resolution: u32,
+        /// Maximum concavity of a part (relative).
+        concavity: f64,
+        /// Upper bound on the number of parts.
+        max_hulls: u32,
+    },
+}
+
+impl Default for Decomposition {
+    fn default() -> Self {
+        Decomposition::Vhacd {
+            resolution: 32,
+            concavity: 0.01,
+            max_hulls: 12,
+        }
+    }
+}
+
+/// Parameters of the site's physics.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SiteParams {
+    /// The terrain.
+    pub terrain: TerrainParams,
+    /// Physics time step, s.
+    pub dt: f64,
+    /// Coulomb friction coefficient of stones (rock on rock ≈ 0.6–0.8).
+    pub stone_friction: f64,
+    /// Friction coefficient of the terrain.
+    pub terrain_friction: f64,
+    /// Restitution of all contacts.
+    pub restitution: f64,
+    /// Collider construction for stones.
+    pub decomposition: Decomposition,
+}
+
+impl Default for SiteParams {
+    fn default() -> Self {
+        SiteParams {
+            terrain: TerrainParams::default(),
+            dt: 1.0 / 60.0,
+            stone_friction: 0.7,
+            terrain_friction: 0.8,
+            restitution: 0.05,
+            decomposition: Decomposition::default(),
+        }
+    }
+}
+
+impl SiteParams {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<()> {
+        self.terrain.validate()?;
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
+            return Err(SimError::param("dt", format!("must be in (0, 0.1] s, got {}", self.dt)));
+        }
+        for (n, v) in [
+            ("stone_friction", self.stone_friction),
+            ("terrain_friction", self.terrain_friction),
+            ("restitution", self.restitution),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SimError::param(n, format!("must be finite and >= 0, got {v}")));
+            }
+        }
+        if let Decomposition::Vhacd {
+            resolution,
+            concavity,
+            max_hulls,
+        } = self.decomposition
+            && (!(4..=256).contains(&resolution)
+                || !(concavity.is_finite() && concavity > 0.0)
+                || max_hulls == 0)
+        {
+            return Err(SimError::param(
+                "decomposition",
+                format!("V-HACD needs resolution 4..=256, concavity > 0, max_hulls >= 1, got {:?}", self.decomposition),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Thresholds of the settled check.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SettleParams {
+    /// Every stone's linear speed must be below this, m/s.
+    pub max_linear_speed: f64,
+    /// Every stone's angular speed must be below this, rad/s.
+    pub max_angular_speed: f64,
+    /// ... for this many consecutive steps.
+    pub consecutive_steps: usize,
+    /// Give up after this many steps (the report then says `settled: false`).
+    pub max_steps: usize,
+}
+
+impl Default for SettleParams {
+    fn default() -> Self {
+        SettleParams {
+            max_linear_speed: 0.01,
+            max_angular_speed: 0.02,
+            consecutive_steps: 10,
+            max_steps: 1200,
+        }
+    }
+}
+
+/// Outcome of [`Site::settle`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SettleReport {
+    /// The thresholds were met within the step budget.
+    pub settled: bool,
+    /// Steps taken.
+    pub steps: usize,
+    /// Simulated time, s.
+    pub sim_time_s: f64,
+    /// Largest linear speed at the end, m/s.
+    pub max_linear_speed: f64,
+    /// Largest angular speed at the end, rad/s.
+    pub max_angular_speed: f64,
+    /// Total kinetic energy at the end, J.
+    pub kinetic_energy: f64,
+}
+
+/// Handle of a stone in a [`Site`] (its index in insertion order).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct StoneId(pub usize);
+
+/// What a ray hit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum HitTarget {
+    /// The terrain.
+    Terrain,
+    /// A stone.
+    Stone(StoneId),
+    /// A body added by other modules (e.g. a gripper), with its tag.
+    Other(u64),
+}
+
+/// A ray hit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayHit {
+    /// Distance along the (unit) ray direction, m.
+    pub distance: f64,
+    /// Hit point in the world frame.
+    pub point: Point3<f64>,
+    /// Surface normal at the hit, world frame.
+    pub normal: Vector3<f64>,
+    /// What was hit.
+    pub target: HitTarget,
+}
+
+/// A stone in the site.
+#[derive(Debug, Clone)]
+pub struct SiteStone {
+    /// Caller's name for it (e.g. the fixture id).
+    pub name: String,
+    /// Exact mesh in the stone frame (origin at the CoM).
+    pub mesh: Mesh,
+    /// Exact mass properties (used for the rigid body).
+    pub mass: MassProperties,
+    /// Number of convex parts of its collider.
+    pub convex_parts: usize,
+    /// Wall time spent building the collider, s.
+    pub decomposition_seconds: f64,
+    body: RigidBodyHandle,
+    collider: ColliderHandle,
+}
+
+const TAG_TERRAIN: u128 = 1;
+const TAG_STONE: u128 = 2 << 64;
+const TAG_OTHER: u128 = 3 << 64;
+
+/// The simulated site: terrain + stones in a rapier world.
+pub struct Site {
+    params: SiteParams,
+    world: PhysicsWorld,
+    terrain: Terrain,
+    terrain_mesh: Mesh,
+    stones: Vec<SiteStone>,
+    steps: u64,
+}
+
+/// Builds the compound collider shape of a stone mesh.
+pub fn stone_shape(mesh: &Mesh, decomposition: Decomposition) -> Result<(SharedShape, usize)> {
+    let pts: Vec<Vector> = mesh.vertices.iter().map(p2g).collect();
+    let hull = || {
+        SharedShape::convex_hull(&pts)
+            .ok_or_else(|| SimError::mesh("stone_shape", "convex hull failed (flat or degenerate)"))
+    };
+    match decomposition {
+        Decomposition::ConvexHull => Ok((hull()?, 1)),
+        Decomposition::Vhacd {
+            resolution,
+            concavity,
+            max_hulls,
+        } => {
+            let params = VHACDParameters {
+                resolution,
+                concavity,
+                max_convex_hulls: max_hulls,
+                ..VHACDParameters::default()
+            };
+            let decomp = VHACD::decompose(&params, &pts, &mesh.triangles, true);
+            let parts: Vec<(Pose, SharedShape)> = decomp
+                .compute_exact_convex_hulls(&pts, &mesh.triangles)
+                .into_iter()
+                .filter_map(|(v, i)| SharedShape::convex_mesh(v, &i))
+                .map(|s| (Pose::IDENTITY, s))
+                .collect();
+            if parts.is_empty() {
+                Ok((hull()?, 1))
+            } else {
+                let n = parts.len();
+                Ok((SharedShape::compound(parts), n))
+            }
+        }
+    }
+}
+
+fn check_iso(iso: &Isometry3<f64>, what: &str) -> Result<()> {
+    let ok = iso.translation.vector.iter().all(|c| c.is_finite())
+        && iso.rotation.coords.iter().all(|c| c.is_finite())
+        && (iso.rotation.coords.norm() - 1.0).abs() < 1e-6;
+    if ok {
+        Ok(())
+    } else {
+        Err(SimError::InvalidPose {
+            context: what.into(),
+            reason: format!("non-finite or non-unit pose {iso:?}"),
+        })
+    }
+}
+
+impl Site {
+    /// Creates the world with gravity −z and the seeded terrain as a fixed trimesh collider.
+    pub fn new(params: SiteParams) -> Result<Self> {
+        params.validate()?;
+        let terrain = Terrain::generate(&params.terrain)?;
+        let terrain_mesh = terrain.mesh();
+        let mut world = PhysicsWorld::default();
+        world.gravity = Vector::new(0.0, 0.0, -9.81);
+        world.integration_parameters.dt = params.dt;
+        let shape = SharedShape::trimesh_with_flags(
+            terrain_mesh.vertices.iter().map(p2g).collect(),
+            terrain_mesh.triangles.clone(),
+            TriMeshFlags::FIX_INTERNAL_EDGES,
+        )
+        .map_err(|e| SimError::mesh("terrain", format!("{e:?}")))?;
+        world.insert(
+            RigidBodyBuilder::fixed(),
+            ColliderBuilder::new(shape)
+                .friction(params.terrain_friction)
+                .restitution(params.restitution)
+                .user_data(TAG_TERRAIN),
+        );
+        Ok(Site {
+            params,
+            world,
+            terrain,
+            terrain_mesh,
+            stones: Vec::new(),
+            steps: 0,
+        })
+    }
+
+    /// The parameters the site was built with.
+    pub fn params(&self) -> &SiteParams {
+        &self.params
+    }
+
+    /// The terrain height grid.
+    pub fn terrain(&self) -> &Terrain {
+        &self.terrain
+    }
+
+    /// The stones, indexed by [`StoneId`].
+    pub fn stones(&self) -> &[SiteStone] {
+        &self.stones
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.steps as f64 * self.params.dt
+    }
+
+    /// Direct access to the rapier world (for bodies other modules add, e.g. a gripper).
+    pub fn world_mut(&mut self) -> &mut PhysicsWorld {
+        &mut self.world
+    }
+
+    /// Read access to the rapier world.
+    pub fn world(&self) -> &PhysicsWorld {
+        &self.world
+    }
+
+    /// User-data tag for colliders added by other modules; rays report it as
+    /// [`HitTarget::Other`].
+    pub fn other_tag(tag: u64) -> u128 {
+        TAG_OTHER | tag as u128
+    }
+
+    /// Adds a dynamic stone with pose `t_world_stone` (stone frame = CoM frame), with its
+    /// exact mass and inertia and a collider per [`SiteParams::decomposition`].
+    pub fn add_stone(
+        &mut self,
+        name: &str,
+        stone: &Stone,
+        t_world_stone: &Isometry3<f64>,
+    ) -> Result<StoneId> {
+        check_iso(t_world_stone, "add_stone t_world_stone")?;
+        let t0 = Instant::now();
+        let (shape, parts) = stone_shape(&stone.mesh, self.params.decomposition)?;
+        let secs = t0.elapsed().as_secs_f64();
+        let k = self.stones.len();
+        let com = v2g(&stone.mass.com.coords);
+        let i: Matrix3<f64> = stone.mass.inertia_com;
+        let inertia = Matrix::from_cols_array(&[
+            i[(0, 0)],
+            i[(1, 0)],
+            i[(2, 0)],
+            i[(0, 1)],
+            i[(1, 1)],
+            i[(2, 1)],
+            i[(0, 2)],
+            i[(1, 2)],
+            i[(2, 2)],
+        ]);
+        let body = RigidBodyBuilder::dynamic()
+            .pose(iso2g(t_world_stone))
+            .additional_mass_properties(RapierMass::with_inertia_matrix(
+                com,
+                stone.mass.mass,
+                inertia,
+            ))
+            .user_data(k as u128);
+        let collider = ColliderBuilder::new(shape)
+            .density(0.0)
+            .friction(self.params.stone_friction)
+            .restitution(self.params.restitution)
+            .user_data(TAG_STONE | k as u128);
+        let (body, collider) = self.world.insert(body, collider);
+        self.stones.push(SiteStone {
+            name: name.to_string(),
+            mesh: stone.mesh.clone(),
+            mass: stone.mass,
+            convex_parts: parts,
+            decomposition_seconds: secs,
+            body,
+            collider,
+        });
+        Ok(StoneId(k))
+    }
+
+    fn stone(&self, id: StoneId) -> Result<&SiteStone> {
+        self.stones.get(id.0).ok_or_else(|| SimError::UnknownId {
+            kind: "stone",
+            id: id.0.to_string(),
+        })
+    }
+
+    /// Rapier body handle of a stone.
+    pub fn stone_body(&self, id: StoneId) -> Result<RigidBodyHandle> {
+        Ok(self.stone(id)?.body)
+    }
+
+    /// Rapier collider handle of a stone.
+    pub fn stone_collider(&self, id: StoneId) -> Result<ColliderHandle> {
+        Ok(self.stone(id)?.collider)
+    }
+
+    /// Pose of the stone frame in the world.
+    pub fn stone_pose(&self, id: StoneId) -> Result<Isometry3<f64>> {
+        let h = self.stone(id)?.body;
+        let b = self.world.bodies.get(h).ok_or_else(|| SimError::UnknownId {
+            kind: "rigid body",
+            id: format!("{h:?}"),
+        })?;
+        Ok(g2iso(b.position()))
+    }
+
+    /// Sets a stone's pose and zeroes its velocity (e.g. for resets in tests).
+    pub fn set_stone_pose(&mut self, id: StoneId, t_world_stone: &Isometry3<f64>) -> Result<()> {
+        check_iso(t_world_stone, "set_stone_pose")?;
+        let h = self.stone(id)?.body;
+        if let Some(b) = self.world.bodies.get_mut(h) {
+            b.set_position(iso2g(t_world_stone), true);
+            b.set_linvel(Vector::ZERO, true);
+            b.set_angvel(Vector::ZERO, true);
+        }
+        Ok(())
+    }
+
+    /// Linear (of the CoM) and angular velocity of a stone, world frame.
+    pub fn stone_velocity(&self, id: StoneId) -> Result<(Vector3<f64>, Vector3<f64>)> {
+        let h = self.stone(id)?.body;
+        let b = self.world.bodies.get(h).ok_or_else(|| SimError::UnknownId {
+            kind: "rigid body",
+            id: format!("{h:?}"),
+        })?;
+        Ok((g2v(b.linvel()), g2v(b.angvel())))
+    }
+
+    /// Advances the simulation by one step.
+    pub fn step(&mut self) {
+        self.world.step();
+        self.steps += 1;
+    }
+
+    /// Total kinetic energy of the stones, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.stones
+            .iter()
+            .filter_map(|s| self.world.bodies.get(s.body))
+            .map(|b| b.kinetic_energy())
+            .sum()
+    }
+
+    fn max_speeds(&self) -> (f64, f64) {
+        self.stones
+            .iter()
+            .filter_map(|s| self.world.bodies.get(s.body))
+            .fold((0.0, 0.0), |(l, a), b| {
+                (l.max(b.linvel().length()), a.max(b.angvel().length()))
+            })
+    }
+
+    /// Whether every stone moves slower than the thresholds right now.
+    pub fn is_settled(&self, p: &SettleParams) -> bool {
+        let (l, a) = self.max_speeds();
+        l < p.max_linear_speed && a < p.max_angular_speed
+    }
+
+    /// Steps until [`Site::is_settled`] holds for `consecutive_steps` steps or the budget ends.
+    pub fn settle(&mut self, p: &SettleParams) -> SettleReport {
+        let mut calm = 0;
+        let mut steps = 0;
+        let start = self.time();
+        while steps < p.max_steps {
+            self.step();
+            steps += 1;
+            if self.is_settled(p) {
+                calm += 1;
+                if calm >= p.consecutive_steps {
+                    break;
+                }
+            } else {
+                calm = 0;
+            }
+        }
+        let (l, a) = self.max_speeds();
+        SettleReport {
+            settled: calm >= p.consecutive_steps,
+            steps,
+            sim_time_s: self.time() - start,
+            max_linear_speed: l,
+            max_angular_speed: a,
+            kinetic_energy: self.kinetic_energy(),
+        }
+    }
+
+    /// First hit of the ray `origin + t·dir` (`dir` is normalised), `0 ≤ t ≤ max_range`,
+    /// against terrain, stones and other bodies.
+    pub fn raycast(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+    ) -> Result<Option<RayHit>> {
+        let n = dir.norm();
+        if !(origin.coords.iter().all(|c| c.is_finite()) && n.is_finite() && n > 1e-12)
+            || max_range.is_nan()
+            || max_range < 0.0
+        {
+            return Err(SimError::InvalidPose {
+                context: "raycast".into(),
+                reason: format!("origin {origin:?}, dir {dir:?}, max_range {max_range}"),
+            });
+        }
+        let d = dir / n;
+        let ray = Ray::new(p2g(origin), v2g(&d));
+        let hit = self.world.cast_ray_and_get_normal(&ray, max_range, true, QueryFilter::default());
+        Ok(hit.map(|(h, inter)| {
+            let tag = self.world.colliders.get(h).map(|c| c.user_data).unwrap_or(0);
+            let target = match tag >> 64 {
+                2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
+                3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
+                _ => HitTarget::Terrain,
+            };
+            RayHit {
+                distance: inter.time_of_impact,
+                point: origin + d * inter.time_of_impact,
+                normal: g2v(inter.normal),
+                target,
+            }
+        }))
+    }
+
+    /// The as-built scene: terrain mesh and every stone's exact mesh in the world frame.
+    pub fn as_built(&self) -> Result<Vec<(String, Mesh)>> {
+        let mut out = vec![("terrain".to_string(), self.terrain_mesh.clone())];
+        for (k, s) in self.stones.iter().enumerate() {
+            let t = self.stone_pose(StoneId(k))?;
+            let mut m = s.mesh.clone();
+            m.map_vertices(|p| t * p);
+            out.push((s.name.clone(), m));
+        }
+        Ok(out)
+    }
+
+    /// Writes the as-built scene as Wavefront OBJ (one object per part) or, for a `.ply`
+    /// path, as one merged binary PLY.
+    pub fn export(&self, path: &Path) -> Result<()> {
+        let parts = self.as_built()?;
+        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply")) {
+            let merged = Mesh::merged(&parts.into_iter().map(|p| p.1).collect::<Vec<_>>());
+            merged.write_ply(path, "drystone mission-sim as-built scene")
+        } else {
+            let mut buf = Vec::new();
+            let refs: Vec<(&str, &Mesh)> = parts.iter().map(|(n, m)| (n.as_str(), m)).collect();
+            Mesh::write_obj(&mut buf, &refs).map_err(|e| SimError::io(path, e))?;
+            std::fs::write(path, buf).map_err(|e| SimError::io(path, e))
+        }
+    }
+}
