@@ -71,7 +71,7 @@ fn main() {
                 let pf = principal_frame(&s.mass).rotation;
                 let yaw = UnitQuaternion::from_axis_angle(
                     &Vector3::z_axis(),
-                    rng.random_range(0.0..6.283),
+                    rng.random_range(0.0..std::f64::consts::TAU),
                 );
                 yaw * pf.inverse()
             })

@@ -116,7 +116,7 @@ impl Terrain {
             .collect();
         // amplitude ∝ wavelength (smoother at large scale), normalised to `amplitude` std.
         let norm: f64 = waves.iter().map(|w| w.3 * w.3 / 2.0).sum::<f64>().sqrt();
-        let origin = [-(nx - 1) as f64 * p.cell / 2.0, -(ny - 1) as f64 * p.cell / 2.0];
+        let origin = [-((nx - 1) as f64) * p.cell / 2.0, -((ny - 1) as f64) * p.cell / 2.0];
         let mut heights = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {

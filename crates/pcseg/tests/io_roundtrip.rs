@@ -30,8 +30,8 @@ proptest! {
         // Rust's float Display is shortest-round-trip, so ASCII is exact too
         prop_assert_eq!(r, c.clone());
         // streaming reader yields the same vertices
-        let n = PlyReader::new(&v[..]).unwrap().map(|x| x.unwrap()).count();
-        prop_assert_eq!(n, c.len());
+        let streamed: Vec<Point3<f64>> = PlyReader::new(&v[..]).unwrap().map(|x| x.unwrap().point).collect();
+        prop_assert_eq!(streamed, c.points);
     }
 
     #[test]

@@ -71,34 +71,3 @@ proptest! {
         }
     }
 }
-
-#[test]
-fn scene_stats() {
-    let scene = Scene::random(0, 7);
-    let scan = voxelize(&lidar_scan(&scene, 0, 8, 0.4f64.to_radians(), 0.01), 0.03);
-    let seg = segment(&scan.points, &SegmentParams::default()).unwrap();
-    eprintln!(
-        "points {} ground {} segs {:?} planar {:?} rejected {}",
-        scan.points.len(),
-        seg.ground.len(),
-        seg.segments
-            .iter()
-            .map(|s| s.indices.len())
-            .collect::<Vec<_>>(),
-        seg.planar.iter().map(|s| s.len()).collect::<Vec<_>>(),
-        seg.rejected.len()
-    );
-    for k in 0..=7 {
-        eprintln!(
-            "label {k}: {}",
-            scan.labels.iter().filter(|&&l| l == k).count()
-        );
-    }
-    for s in &scene.stones {
-        eprintln!(
-            "stone at {:?} vol {:.2}",
-            s.pose.translation.vector,
-            s.volume()
-        );
-    }
-}

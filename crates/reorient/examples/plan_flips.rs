@@ -86,9 +86,16 @@ struct Stone {
 fn load_boulders(over: Option<&String>) -> Option<Vec<Stone>> {
     let dir: PathBuf = match over {
         Some(d) => PathBuf::from(d),
-        None => [env!("CARGO_MANIFEST_DIR"), "..", "..", "fixtures", "stones", "boulders"]
-            .iter()
-            .collect(),
+        None => [
+            env!("CARGO_MANIFEST_DIR"),
+            "..",
+            "..",
+            "fixtures",
+            "stones",
+            "boulders",
+        ]
+        .iter()
+        .collect(),
     };
     let text = std::fs::read_to_string(dir.join("manifest.json")).ok()?;
     let list: serde_json::Value = serde_json::from_str(&text).ok()?;
