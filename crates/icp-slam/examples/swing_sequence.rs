@@ -54,7 +54,7 @@ fn build_scene(seed: u64) -> Scene {
     // stones: balls and tilted boxes scattered around
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     for k in 0..40 {
-        let (x, y) = (rng.random_range(-10.0..30.0), rng.random_range(-10.0..10.0));
+        let (x, y): (f64, f64) = (rng.random_range(-10.0..30.0), rng.random_range(-10.0..10.0));
         if (y.abs() < 2.0 && x > -2.0) || (x.abs() < 2.0 && y.abs() < 2.0) {
             continue; // keep the driving lane and the cabin area free
         }

@@ -98,7 +98,10 @@ impl LidarModel {
         check_pose("t_world_sensor", t_world_sensor)?;
         check_positive("azimuth_step", self.azimuth_step)?;
         check_positive("max_range", self.max_range)?;
-        if !(0.0..1.0).contains(&self.dropout) || !(self.range_sigma >= 0.0) {
+        if !(0.0..1.0).contains(&self.dropout)
+            || self.range_sigma.is_nan()
+            || self.range_sigma < 0.0
+        {
             return Err(IcpError::InvalidConfig {
                 field: "dropout/range_sigma",
                 value: self.dropout,

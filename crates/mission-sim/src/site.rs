@@ -66,17 +66,26 @@ impl TerrainParams {
             ("wavelength", self.wavelength),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(SimError::param(n, format!("must be finite and > 0, got {v}")));
+                return Err(SimError::param(
+                    n,
+                    format!("must be finite and > 0, got {v}"),
+                ));
             }
         }
         for (n, v) in [("amplitude", self.amplitude), ("roughness", self.roughness)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::param(n, format!("must be finite and >= 0, got {v}")));
+                return Err(SimError::param(
+                    n,
+                    format!("must be finite and >= 0, got {v}"),
+                ));
             }
         }
         let nodes = (self.size_x / self.cell + 1.0) * (self.size_y / self.cell + 1.0);
         if !(4.0..=4.0e6).contains(&nodes) {
-            return Err(SimError::param("cell", format!("grid would have {nodes} nodes")));
+            return Err(SimError::param(
+                "cell",
+                format!("grid would have {nodes} nodes"),
+            ));
         }
         Ok(())
     }
@@ -111,12 +120,20 @@ impl Terrain {
                 let ang: f64 = rng.random_range(0.0..std::f64::consts::TAU);
                 let lambda = p.wavelength * rng.random_range(1.0..3.0);
                 let k = std::f64::consts::TAU / lambda;
-                (k * ang.cos(), k * ang.sin(), rng.random_range(0.0..std::f64::consts::TAU), lambda)
+                (
+                    k * ang.cos(),
+                    k * ang.sin(),
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                    lambda,
+                )
             })
             .collect();
         // amplitude ∝ wavelength (smoother at large scale), normalised to `amplitude` std.
         let norm: f64 = waves.iter().map(|w| w.3 * w.3 / 2.0).sum::<f64>().sqrt();
-        let origin = [-((nx - 1) as f64) * p.cell / 2.0, -((ny - 1) as f64) * p.cell / 2.0];
+        let origin = [
+            -((nx - 1) as f64) * p.cell / 2.0,
+            -((ny - 1) as f64) * p.cell / 2.0,
+        ];
         let mut heights = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {
@@ -251,7 +268,10 @@ impl SiteParams {
     pub fn validate(&self) -> Result<()> {
         self.terrain.validate()?;
         if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 0.1) {
-            return Err(SimError::param("dt", format!("must be in (0, 0.1] s, got {}", self.dt)));
+            return Err(SimError::param(
+                "dt",
+                format!("must be in (0, 0.1] s, got {}", self.dt),
+            ));
         }
         for (n, v) in [
             ("stone_friction", self.stone_friction),
@@ -259,7 +279,10 @@ impl SiteParams {
             ("restitution", self.restitution),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(SimError::param(n, format!("must be finite and >= 0, got {v}")));
+                return Err(SimError::param(
+                    n,
+                    format!("must be finite and >= 0, got {v}"),
+                ));
             }
         }
         if let Decomposition::Vhacd {
@@ -273,7 +296,10 @@ impl SiteParams {
         {
             return Err(SimError::param(
                 "decomposition",
-                format!("V-HACD needs resolution 4..=256, concavity > 0, max_hulls >= 1, got {:?}", self.decomposition),
+                format!(
+                    "V-HACD needs resolution 4..=256, concavity > 0, max_hulls >= 1, got {:?}",
+                    self.decomposition
+                ),
             ));
         }
         Ok(())
@@ -453,6 +479,7 @@ impl Site {
                 .restitution(params.restitution)
                 .user_data(TAG_TERRAIN),
         );
+        world.detect_collisions(&(), &());
         Ok(Site {
             params,
             world,
@@ -461,6 +488,12 @@ impl Site {
             stones: Vec::new(),
             steps: 0,
         })
+    }
+
+    /// Updates the scene-query structures after bodies were added or moved by hand (rapier
+    /// otherwise refreshes them only during a step). Called by this module's own mutators.
+    pub fn refresh_queries(&mut self) {
+        self.world.detect_collisions(&(), &());
     }
 
     /// The parameters the site was built with.
@@ -548,6 +581,7 @@ impl Site {
             body,
             collider,
         });
+        self.refresh_queries();
         Ok(StoneId(k))
     }
 
@@ -571,10 +605,14 @@ impl Site {
     /// Pose of the stone frame in the world.
     pub fn stone_pose(&self, id: StoneId) -> Result<Isometry3<f64>> {
         let h = self.stone(id)?.body;
-        let b = self.world.bodies.get(h).ok_or_else(|| SimError::UnknownId {
-            kind: "rigid body",
-            id: format!("{h:?}"),
-        })?;
+        let b = self
+            .world
+            .bodies
+            .get(h)
+            .ok_or_else(|| SimError::UnknownId {
+                kind: "rigid body",
+                id: format!("{h:?}"),
+            })?;
         Ok(g2iso(b.position()))
     }
 
@@ -587,16 +625,21 @@ impl Site {
             b.set_linvel(Vector::ZERO, true);
             b.set_angvel(Vector::ZERO, true);
         }
+        self.refresh_queries();
         Ok(())
     }
 
     /// Linear (of the CoM) and angular velocity of a stone, world frame.
     pub fn stone_velocity(&self, id: StoneId) -> Result<(Vector3<f64>, Vector3<f64>)> {
         let h = self.stone(id)?.body;
-        let b = self.world.bodies.get(h).ok_or_else(|| SimError::UnknownId {
-            kind: "rigid body",
-            id: format!("{h:?}"),
-        })?;
+        let b = self
+            .world
+            .bodies
+            .get(h)
+            .ok_or_else(|| SimError::UnknownId {
+                kind: "rigid body",
+                id: format!("{h:?}"),
+            })?;
         Ok((g2v(b.linvel()), g2v(b.angvel())))
     }
 
@@ -678,9 +721,16 @@ impl Site {
         }
         let d = dir / n;
         let ray = Ray::new(p2g(origin), v2g(&d));
-        let hit = self.world.cast_ray_and_get_normal(&ray, max_range, true, QueryFilter::default());
+        let hit = self
+            .world
+            .cast_ray_and_get_normal(&ray, max_range, true, QueryFilter::default());
         Ok(hit.map(|(h, inter)| {
-            let tag = self.world.colliders.get(h).map(|c| c.user_data).unwrap_or(0);
+            let tag = self
+                .world
+                .colliders
+                .get(h)
+                .map(|c| c.user_data)
+                .unwrap_or(0);
             let target = match tag >> 64 {
                 2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
                 3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
@@ -711,7 +761,10 @@ impl Site {
     /// path, as one merged binary PLY.
     pub fn export(&self, path: &Path) -> Result<()> {
         let parts = self.as_built()?;
-        if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("ply")) {
+        if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("ply"))
+        {
             let merged = Mesh::merged(&parts.into_iter().map(|p| p.1).collect::<Vec<_>>());
             merged.write_ply(path, "drystone mission-sim as-built scene")
         } else {
