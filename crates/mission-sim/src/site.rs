@@ -290,9 +290,10 @@ impl SiteParams {
             concavity,
             max_hulls,
         } = self.decomposition
-            && (!(4..=256).contains(&resolution)
-                || !(concavity.is_finite() && concavity > 0.0)
-                || max_hulls == 0)
+            && !((4..=256).contains(&resolution)
+                && concavity.is_finite()
+                && concavity > 0.0
+                && max_hulls > 0)
         {
             return Err(SimError::param(
                 "decomposition",
@@ -463,8 +464,10 @@ impl Site {
         params.validate()?;
         let terrain = Terrain::generate(&params.terrain)?;
         let terrain_mesh = terrain.mesh();
-        let mut world = PhysicsWorld::default();
-        world.gravity = Vector::new(0.0, 0.0, -9.81);
+        let mut world = PhysicsWorld {
+            gravity: Vector::new(0.0, 0.0, -9.81),
+            ..Default::default()
+        };
         world.integration_parameters.dt = params.dt;
         let shape = SharedShape::trimesh_with_flags(
             terrain_mesh.vertices.iter().map(p2g).collect(),
