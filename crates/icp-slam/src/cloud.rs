@@ -300,7 +300,7 @@ mod tests {
         let t = PointTree::new(&pts).unwrap();
         let (i, d) = t.nearest(&Point3::new(0.31, 0.52, 0.01));
         assert!((pts[i] - Point3::new(0.3, 0.5, 0.0)).norm() < 1e-12);
-        assert!((d - 0.0002).abs() < 1e-12);
+        assert!((d - 0.0006).abs() < 1e-9, "{d}");
         assert_eq!(t.knn(&pts[0], 4).len(), 4);
         let n = estimate_normals(&pts, &t, 8, Some(Point3::new(0.0, 0.0, 10.0)));
         assert!(n.iter().all(|n| (n.z - 1.0).abs() < 1e-9));
