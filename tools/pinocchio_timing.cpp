@@ -46,6 +46,23 @@ static double median_ns(const std::function<void()>& f, int batches, int per_bat
   return t[t.size() / 2];
 }
 
+// the same with wall-clock time (std::chrono::steady_clock), comparable to criterion's
+// wall-clock medians taken in the same run (tools/same_run_timing.sh)
+static double median_wall_ns(const std::function<void()>& f, int batches, int per_batch) {
+  using clk = std::chrono::steady_clock;
+  for (int i = 0; i < per_batch; ++i) f();  // warm-up
+  std::vector<double> t;
+  t.reserve(batches);
+  for (int b = 0; b < batches; ++b) {
+    auto t0 = clk::now();
+    for (int i = 0; i < per_batch; ++i) f();
+    auto t1 = clk::now();
+    t.push_back(std::chrono::duration<double, std::nano>(t1 - t0).count() / per_batch);
+  }
+  std::sort(t.begin(), t.end());
+  return t[t.size() / 2];
+}
+
 int main(int argc, char** argv) {
   if (argc < 3) {
     std::fprintf(stderr, "usage: %s NAME URDF [NAME URDF ...]\n", argv[0]);
@@ -64,11 +81,14 @@ int main(int argc, char** argv) {
     double rnea = median_ns([&] { pinocchio::rnea(model, data, q, v, a); }, B, N);
     double crba = median_ns([&] { pinocchio::crba(model, data, q); }, B, N);
     double aba = median_ns([&] { pinocchio::aba(model, data, q, v, a); }, B, N);
+    double rnea_wall = median_wall_ns([&] { pinocchio::rnea(model, data, q, v, a); }, B, N);
+    double crba_wall = median_wall_ns([&] { pinocchio::crba(model, data, q); }, B, N);
     double drnea = median_ns([&] { pinocchio::computeRNEADerivatives(model, data, q, v, a); }, B, N / 4);
     double daba = median_ns([&] { pinocchio::computeABADerivatives(model, data, q, v, a); }, B, N / 4);
     std::printf("  \"%s\": {\"nv\": %d, \"rnea_ns\": %.1f, \"crba_ns\": %.1f, \"aba_ns\": %.1f, "
-                "\"rnea_derivatives_ns\": %.1f, \"aba_derivatives_ns\": %.1f}%s\n",
-                argv[r], model.nv, rnea, crba, aba, drnea, daba, (r + 3 < argc) ? "," : "");
+                "\"rnea_derivatives_ns\": %.1f, \"aba_derivatives_ns\": %.1f, "
+                "\"rnea_wall_ns\": %.1f, \"crba_wall_ns\": %.1f}%s\n",
+                argv[r], model.nv, rnea, crba, aba, drnea, daba, rnea_wall, crba_wall, (r + 3 < argc) ? "," : "");
   }
   std::printf("}\n");
   return 0;

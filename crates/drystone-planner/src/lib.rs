@@ -7,7 +7,9 @@
 //! - [`support`]: support polygons from contact points (PCA plane, 2-D hull, area, normal);
 //! - [`equilibrium`]: rigid-block limit analysis (friction cones, Clarabel SOCP) and a
 //!   stability margin;
-//! - [`tower`]: the tower pose search of §6.3 in rapier.
+//! - [`tower`]: the tower pose search of §6.3 in rapier;
+//! - [`wall`]: the double-faced wall planner of §7.2.3 (ground map, rim path, keypoints,
+//!   descriptor matching, heuristics, rapier settling, equilibrium margin).
 //!
 //! ```
 //! use drystone_planner::mesh::{StoneMesh, principal_frame};
@@ -28,5 +30,6 @@ pub mod mesh;
 pub(crate) mod physics;
 pub mod support;
 pub mod tower;
+pub mod wall;
 
 pub use error::{PlannerError, Result};

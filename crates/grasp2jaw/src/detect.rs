@@ -37,6 +37,15 @@ pub struct Hypothesis {
     pub sample: usize,
 }
 
+/// Reusable buffers of [`try_orientation`] (one per worker thread).
+#[derive(Debug, Default)]
+pub(crate) struct Scratch {
+    /// Gathered points in the start-pose TCP frame, with their ids.
+    points: Vec<(Point3<f64>, u32)>,
+    /// Points a closing jaw can reach.
+    reach: Vec<Reach>,
+}
+
 /// Why a (sample, orientation) pair produced no hypothesis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Reject {
@@ -122,8 +131,14 @@ struct JawContact {
     normal_sum: Vector3<f64>,
 }
 
+/// A point that a closing jaw can reach: `(a, b)` in the jaw's closing
+/// plane (see [`close_jaw`]), the point (start-pose TCP frame) and its id.
+type Reach = (f64, f64, Point3<f64>, u32);
+
 /// Closing of one jaw about its pivot from `theta` towards the closed angle:
-/// the first hit point patch, in TCP coordinates of the final pose.
+/// the first hit point patch, in TCP coordinates of the final pose. `cand` is
+/// scratch space (the points the jaw can reach at all, collected in one pass
+/// so the patch pass does not rescan `pts`).
 #[allow(clippy::too_many_arguments)]
 fn close_jaw(
     g: &Gripper,
@@ -134,6 +149,7 @@ fn close_jaw(
     tol: f64,
     edge_tol: f64,
     normals: &[Vector3<f64>],
+    cand: &mut Vec<Reach>,
 ) -> Option<JawContact> {
     let n_target = normals.len() as u32;
     let p = g.params();
@@ -145,22 +161,25 @@ fn close_jaw(
     let tan_hi = (theta + 1e-9).tan();
     let tan_lo = g.min_opening_angle().tan();
     let l2 = p.jaw_length * p.jaw_length;
-    let ab = |q: &Point3<f64>| -> Option<(f64, f64)> {
+    cand.clear();
+    let mut best_tan = f64::NEG_INFINITY;
+    for (q, id) in pts {
         if q.z.abs() > hw {
-            return None;
+            continue;
         }
         let a = pv.x - (q.x - shift);
         let b = s * (q.y - pv.y);
-        (a > 1e-12 && a * a + b * b <= l2).then_some((a, b))
-    };
-    let mut best_tan = f64::NEG_INFINITY;
-    for (q, _) in pts {
-        if let Some((a, b)) = ab(q) {
-            let t = b / a;
-            if t <= tan_hi && t >= tan_lo && t > best_tan {
-                best_tan = t;
-            }
+        if !(a > 1e-12 && a * a + b * b <= l2) {
+            continue;
         }
+        let t = b / a;
+        if t < tan_lo {
+            continue;
+        }
+        if t <= tan_hi && t > best_tan {
+            best_tan = t;
+        }
+        cand.push((a, b, *q, *id));
     }
     if !best_tan.is_finite() {
         return None;
@@ -172,23 +191,21 @@ fn close_jaw(
     let mut clean = true;
     let mut at_tip = false;
     let mut normal_sum = Vector3::zeros();
-    for (q, id) in pts {
-        if let Some((a, b)) = ab(q) {
-            // Distance behind the jaw face at its contact angle.
-            let d = a * sb - b * cb;
-            if d < -1e-12 || d > tol || b / a < tan_lo {
-                continue;
-            }
-            let r = (a * a + b * b).sqrt();
-            sum += Vector3::new(q.x - shift, q.y, q.z);
-            n += 1;
-            if *id < n_target {
-                normal_sum += normals[*id as usize];
-            } else {
-                clean = false;
-            }
-            at_tip |= r > p.jaw_length - edge_tol || r < edge_tol || q.z.abs() > hw - edge_tol;
+    for &(a, b, q, id) in cand.iter() {
+        // Distance behind the jaw face at its contact angle.
+        let d = a * sb - b * cb;
+        if d < -1e-12 || d > tol {
+            continue;
         }
+        let r = (a * a + b * b).sqrt();
+        sum += Vector3::new(q.x - shift, q.y, q.z);
+        n += 1;
+        if id < n_target {
+            normal_sum += normals[id as usize];
+        } else {
+            clean = false;
+        }
+        at_tip |= r > p.jaw_length - edge_tol || r < edge_tol || q.z.abs() > hw - edge_tol;
     }
     if n == 0 {
         return None;
@@ -213,9 +230,10 @@ pub(crate) fn try_orientation(
     rot: &Rotation3<f64>,
     openings: &[f64],
     set: &SweepSettings,
-    buf: &mut Vec<(Point3<f64>, u32)>,
+    scratch: &mut Scratch,
     sample: usize,
 ) -> Result<Hypothesis, Reject> {
+    let Scratch { points: buf, reach } = scratch;
     let gp = g.params();
     let n_target = normals.len() as u32;
     let r = rot.matrix();
@@ -263,6 +281,17 @@ pub(crate) fn try_orientation(
             sb[k][j] = (l.x - tmax[k] - set.clearance - 1e-6, h.x, l.y, h.y);
         }
     }
+    // Lowest x of each body (start-pose frame): a point below `x_min - e`
+    // needs a stroke longer than `e` to be reached.
+    let mut body_x_min = [[0.0f64; 3]; MAXO];
+    for k in 0..no {
+        for (j, b) in bodies[k].iter().enumerate() {
+            body_x_min[k][j] = b.aabb().0.x;
+        }
+    }
+    // The palm is an axis-aligned box: its entry distance is closed-form.
+    let (palm_lo, palm_hi) = bodies[0][0].aabb();
+    let hw_jaw = gp.jaw_width / 2.0;
     let mut n_alive = no;
     let mut env_blocked = false;
     grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
@@ -275,18 +304,40 @@ pub(crate) fn try_orientation(
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
-            buf.push((Point3::from(q), id));
+            if q.z.abs() <= hw_jaw {
+                // Only these can be touched by the closing jaws.
+                buf.push((Point3::from(q), id));
+            }
             for k in 0..no {
                 if !alive[k] {
                     continue;
                 }
                 let qs = Point3::new(q.x - s0[k], q.y, q.z);
-                for (j, b) in bodies[k].iter().enumerate() {
+                // The left jaw lies in y >= 0, the right one in y <= 0
+                // (θ >= asin(-pivot_offset / jaw_length)): at most the palm
+                // and one jaw can meet a point.
+                let jaws: &[usize] = if qs.y > 0.0 {
+                    &[0, 1]
+                } else if qs.y < 0.0 {
+                    &[0, 2]
+                } else {
+                    &[0, 1, 2]
+                };
+                for &j in jaws {
                     let (x0, x1, y0, y1) = sb[k][j];
                     if qs.x < x0 || qs.x > x1 || qs.y < y0 || qs.y > y1 {
                         continue;
                     }
-                    if let Some(t) = b.entry_along_x(&qs)
+                    let hit = if j == 0 {
+                        (qs.z.abs() <= palm_hi.z
+                            && qs.y >= palm_lo.y
+                            && qs.y <= palm_hi.y
+                            && qs.x <= palm_hi.x)
+                            .then(|| (palm_lo.x - qs.x).max(0.0))
+                    } else {
+                        bodies[k][j].entry_along_x(&qs)
+                    };
+                    if let Some(t) = hit
                         && t < entry[k]
                     {
                         entry[k] = t;
@@ -296,6 +347,11 @@ pub(crate) fn try_orientation(
                             n_alive -= 1;
                             env_blocked |= id >= n_target;
                             break;
+                        }
+                        // Points needing a longer stroke than `t` cannot
+                        // shorten it any more (exact pruning, 1e-9 slack).
+                        for jj in 0..3 {
+                            sb[k][jj].0 = sb[k][jj].0.max(body_x_min[k][jj] - t - 1e-9);
                         }
                     }
                 }
@@ -344,6 +400,7 @@ pub(crate) fn try_orientation(
             set.patch_tolerance,
             set.edge_tolerance,
             normals,
+            reach,
         );
         let right = close_jaw(
             g,
@@ -354,6 +411,7 @@ pub(crate) fn try_orientation(
             set.patch_tolerance,
             set.edge_tolerance,
             normals,
+            reach,
         );
         let (Some(l), Some(rr)) = (left, right) else {
             continue;

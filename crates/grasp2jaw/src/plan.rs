@@ -3,7 +3,7 @@
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
-    Hypothesis, Reject, SweepSettings, local_frame, stroke_is_free, try_orientation,
+    Hypothesis, Reject, Scratch, SweepSettings, local_frame, stroke_is_free, try_orientation,
 };
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
@@ -374,7 +374,7 @@ pub fn detect_hypotheses(
         edge_tolerance: params.patch_tolerance.max(params.cloud.voxel_size),
     };
     let r2 = params.normal_radius * params.normal_radius;
-    let per_sample = |buf: &mut Vec<(Point3<f64>, u32)>, &si: &usize| {
+    let per_sample = |buf: &mut Scratch, &si: &usize| {
         let p = cloud.target_points[si];
         let mut ball = Vec::new();
         let d = Vector3::repeat(params.normal_radius);
@@ -407,9 +407,9 @@ pub fn detect_hypotheses(
         (out, blocked)
     };
     let results: Vec<(Vec<Hypothesis>, usize)> = if params.parallel {
-        samples.par_iter().map_init(Vec::new, per_sample).collect()
+        samples.par_iter().map_init(Scratch::default, per_sample).collect()
     } else {
-        let mut buf = Vec::new();
+        let mut buf = Scratch::default();
         samples.iter().map(|s| per_sample(&mut buf, s)).collect()
     };
     let blocked = results.iter().map(|r| r.1).sum();

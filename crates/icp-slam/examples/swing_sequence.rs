@@ -18,13 +18,21 @@ use parry3d_f64::shape::SharedShape;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+/// Quarry-pit terrain: gentle undulations on the floor, banks rising beyond 14 m from
+/// the pit centre (10, 0) so that the LiDARs' upward beams hit something, as on an
+/// enclosed construction site.
 fn terrain_height(x: f64, y: f64) -> f64 {
-    0.25 * (x / 5.0).sin() * (y / 7.0).cos() + 0.1 * (x / 2.3 + y / 3.1).sin()
+    let r = ((x - 10.0).powi(2) + (y / 0.8).powi(2)).sqrt();
+    let bank = (r - 14.0).max(0.0);
+    0.25 * (x / 5.0).sin() * (y / 7.0).cos()
+        + 0.1 * (x / 2.3 + y / 3.1).sin()
+        + 0.2 * bank * bank
+        + 0.3 * bank * (0.7 * x).sin() * (0.5 * y).cos()
 }
 
 fn build_scene(seed: u64) -> Scene {
     let mut scene = Scene::new();
-    let (x0, y0, step, nx, ny) = (-15.0, -15.0, 0.5, 100usize, 60usize);
+    let (x0, y0, step, nx, ny) = (-15.0, -22.0, 0.5, 100usize, 88usize);
     let mut verts = Vec::new();
     for j in 0..=ny {
         for i in 0..=nx {
@@ -51,10 +59,17 @@ fn build_scene(seed: u64) -> Scene {
             SharedShape::cuboid(6.0, 0.3, 1.2),
         )
         .unwrap();
+    // a site container
+    scene
+        .add(
+            &Isometry3::new(Vector3::new(18.0, 8.0, 1.4), Vector3::z() * 0.3),
+            SharedShape::cuboid(3.0, 1.2, 1.3),
+        )
+        .unwrap();
     // stones: balls and tilted boxes scattered around
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    for k in 0..40 {
-        let (x, y): (f64, f64) = (rng.random_range(-10.0..30.0), rng.random_range(-10.0..10.0));
+    for k in 0..160 {
+        let (x, y): (f64, f64) = (rng.random_range(-8.0..28.0), rng.random_range(-12.0..12.0));
         if (y.abs() < 2.0 && x > -2.0) || (x.abs() < 2.0 && y.abs() < 2.0) {
             continue; // keep the driving lane and the cabin area free
         }
@@ -140,6 +155,9 @@ fn main() {
     if let Some(d) = &export {
         std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("create {}: {e}", d.display()));
     }
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let perfect = args.iter().any(|a| a == "--perfect-odom");
+    let drift = if perfect { 0.0 } else { 1.0 };
     let scene = build_scene(7);
     let lidar = LidarModel::vlp16();
     // vertical LiDAR: 0.4 m to the side, spinning about the horizontal x axis
@@ -157,18 +175,31 @@ fn main() {
         let (b, yaw) = truth_base(t);
         let d = prev_truth.inverse() * b;
         let noisy = Isometry3::new(
-            d.translation.vector * 1.005 + Vector3::new(rng.random_range(-1e-4..1e-4), 0.0, 0.0),
-            Vector3::z() * 0.001 * dt_est,
+            d.translation.vector * (1.0 + 0.005 * drift)
+                + Vector3::new(drift * rng.random_range(-1e-4..1e-4), 0.0, 0.0),
+            Vector3::z() * 0.001 * dt_est * drift,
         );
         est_base *= noisy * Isometry3::from_parts(nalgebra::Translation3::identity(), d.rotation);
         prev_truth = b;
         est.push((t, est_base * t_base_h(yaw)));
     }
-    let mut mapper = Mapper::new(MapperConfig::default()).unwrap();
+    let mut cfg = MapperConfig::default();
+    if perfect {
+        cfg.odom_sigma_translation = 1e-6;
+        cfg.odom_sigma_rotation = 1e-6;
+    }
+    let mut mapper = Mapper::new(cfg).unwrap();
     let (mut reg_s, mut opt_s, mut npts) = (Vec::new(), Vec::new(), Vec::new());
     let (mut truth_nodes, mut est_nodes) = (Vec::new(), Vec::new());
     let t_start = Instant::now();
-    for k in 0..800 {
+    let n_scans: u64 = args
+        .iter()
+        .position(|a| a == "--scans")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(800)
+        .min(800);
+    for k in 0..n_scans {
         let th = 0.1 * k as f64 + 0.05;
         let tv = th - 0.03;
         let (bh, yh) = truth_base(th);
@@ -198,6 +229,41 @@ fn main() {
             npts.push(raw as f64);
         }
         if let Some(id) = up.node {
+            if verbose {
+                let tr = truth_nodes
+                    .last()
+                    .map(|(_, p): &(f64, Isometry3<f64>)| p.inverse() * h_pose);
+                let (st, rm, ir, it, err) = match (&up.icp, tr) {
+                    (Some(r), Some(tr)) => (
+                        format!("{:?}", r.status).chars().take(30).collect::<String>(),
+                        r.plane_rmse,
+                        r.inlier_ratio,
+                        r.iterations,
+                        icp_slam::se3::pose_error(&tr, &r.transform),
+                    ),
+                    _ => ("-".into(), 0.0, 0.0, 0, (0.0, 0.0)),
+                };
+                if let (Some(r), Some(tr)) = (&up.icp, tr) {
+                    let e = tr.inverse() * r.transform;
+                    let o = tr.inverse() * (mapper.graph().nodes()[id - 1].inverse() * mapper.graph().nodes()[id]);
+                    eprintln!(
+                        "  icp err t {:.4?} r {:.5?} | used err t {:.4?} r {:.5?} | truth rel t {:.3?} r {:.4?}",
+                        e.translation.vector.as_slice(),
+                        e.rotation.scaled_axis().as_slice(),
+                        o.translation.vector.as_slice(),
+                        o.rotation.scaled_axis().as_slice(),
+                        tr.translation.vector.as_slice(),
+                        tr.rotation.scaled_axis().as_slice()
+                    );
+                }
+                let gt = (mapper.graph().nodes()[id].translation.vector
+                    - h_pose.translation.vector)
+                    .norm();
+                eprintln!(
+                    "node {id:4} t {th:6.2} pts {} status {st:14} acc {} rmse {rm:.4} inl {ir:.3} it {it:2} relerr {:.4} m {:.5} rad abs {gt:.4}",
+                    up.source_points, up.icp_accepted as u8, err.0, err.1
+                );
+            }
             truth_nodes.push((th, h_pose));
             est_nodes.push((th, mapper.graph().nodes()[id]));
         }

@@ -1,7 +1,7 @@
 //! Point-cloud basics: voxel grid, random and density-capped down-sampling, crops,
 //! k-d tree and PCA normals.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::num::NonZero;
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
@@ -31,7 +31,8 @@ pub fn voxel_downsample(
 ) -> Result<Vec<Point3<f64>>> {
     check_positive("voxel", voxel)?;
     let inv = 1.0 / voxel;
-    let mut index: HashMap<(i64, i64, i64), usize> = HashMap::with_capacity(points.len() / 2);
+    let mut index: HashMap<(i64, i64, i64), usize, FastHash> =
+        HashMap::with_capacity_and_hasher(points.len() / 2, FastHash);
     let mut acc: Vec<(Vector3<f64>, usize)> = Vec::new();
     for p in points
         .iter()
@@ -50,6 +51,56 @@ pub fn voxel_downsample(
         .filter(|(_, n)| *n >= n_min.max(1))
         .map(|(s, n)| Point3::from(s / n as f64))
         .collect())
+}
+
+/// Voxel-grid subsampling that keeps a real measurement: the first finite point that
+/// falls into each voxel of edge `voxel` (m), in input order. Unlike the centroid of
+/// [`voxel_downsample`], the kept point lies on the sensed surface even where it is
+/// curved or at an edge, which removes a viewpoint-dependent bias from ICP.
+pub fn voxel_subsample(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64>>> {
+    check_positive("voxel", voxel)?;
+    let inv = 1.0 / voxel;
+    let mut seen: HashSet<(i64, i64, i64), FastHash> =
+        HashSet::with_capacity_and_hasher(points.len() / 2, FastHash);
+    Ok(points
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        .filter(|p| seen.insert(voxel_key(p, inv)))
+        .copied()
+        .collect())
+}
+
+/// A small multiplicative hasher for integer voxel keys (std's SipHash is several times
+/// slower and DoS resistance is not needed here).
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct FastHash;
+
+impl std::hash::BuildHasher for FastHash {
+    type Hasher = FastHasher;
+    fn build_hasher(&self) -> FastHasher {
+        FastHasher(0)
+    }
+}
+
+/// Hasher state of [`FastHash`].
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct FastHasher(u64);
+
+impl std::hash::Hasher for FastHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.write_u64(u64::from(*b));
+        }
+    }
+    fn write_i64(&mut self, v: i64) {
+        self.write_u64(v as u64);
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x51_7c_c1_b7_27_22_0a_95);
+    }
 }
 
 /// Keep every finite point independently with probability `keep` (§2.3.1 uses 0.1), seeded.
@@ -164,6 +215,18 @@ impl PointTree {
         (n.item as usize, n.distance)
     }
 
+    /// Like [`PointTree::knn`] but reusing `out` (cleared first).
+    pub fn knn_into(&self, q: &Point3<f64>, k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        let k = NonZero::new(k.clamp(1, self.len)).unwrap_or(NonZero::<usize>::MIN);
+        out.extend(
+            self.tree
+                .nearest_n::<SquaredEuclidean>(&[q.x, q.y, q.z], k)
+                .into_iter()
+                .map(|n| (n.item as usize, n.distance)),
+        );
+    }
+
     /// The `k` nearest points, closest first: `(index, squared distance)`.
     pub fn knn(&self, q: &Point3<f64>, k: usize) -> Vec<(usize, f64)> {
         let k = NonZero::new(k.clamp(1, self.len)).unwrap_or(NonZero::<usize>::MIN);
@@ -209,6 +272,61 @@ pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(V
         .iter()
         .all(|c| c.is_finite())
         .then_some((normal.normalize(), var))
+}
+
+/// Local planes from the `k` nearest neighbours of every point: `(unit normal, offset)`
+/// with the plane `n·x = offset` through the neighbourhood mean (so the plane is less
+/// noisy than the point itself). Degenerate or line-like neighbourhoods (see
+/// [`local_plane`]) give a zero normal and the offset `0`.
+pub fn estimate_planes(
+    points: &[Point3<f64>],
+    tree: &PointTree,
+    k: usize,
+) -> Vec<(Vector3<f64>, f64)> {
+    let mut nn = Vec::with_capacity(k);
+    points
+        .iter()
+        .map(|p| {
+            tree.knn_into(p, k, &mut nn);
+            local_plane(nn.iter().map(|(i, _)| &points[*i])).unwrap_or((Vector3::zeros(), 0.0))
+        })
+        .collect()
+}
+
+/// Minimum ratio of the middle to the largest covariance eigenvalue for a neighbourhood
+/// to define a plane. Below it the points lie along a line (one LiDAR ring, an edge) and
+/// the normal is undetermined about that line, so no plane is returned.
+pub const MIN_PLANE_SPREAD: f64 = 0.05;
+
+/// Plane `(unit normal, offset)` through the mean of a neighbourhood, `None` for fewer
+/// than 3 points or a line-like neighbourhood (see [`MIN_PLANE_SPREAD`]).
+pub fn local_plane<'a>(
+    neigh: impl Iterator<Item = &'a Point3<f64>> + Clone,
+) -> Option<(Vector3<f64>, f64)> {
+    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
+    for p in neigh.clone() {
+        sum += p.coords;
+        n += 1;
+    }
+    if n < 3 {
+        return None;
+    }
+    let mean = sum / n as f64;
+    let mut cov = Matrix3::zeros();
+    for p in neigh {
+        let d = p.coords - mean;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|a, b| eig.eigenvalues[*a].total_cmp(&eig.eigenvalues[*b]));
+    let (l1, l2) = (eig.eigenvalues[idx[1]], eig.eigenvalues[idx[2]]);
+    if !(l2 > 0.0 && l1 >= MIN_PLANE_SPREAD * l2) {
+        return None;
+    }
+    let normal = eig.eigenvectors.column(idx[0]).into_owned();
+    let normal = normal.try_normalize(1e-12)?;
+    Some((normal, normal.dot(&mean)))
 }
 
 /// PCA normals from the `k` nearest neighbours of every point, oriented towards

@@ -14,7 +14,7 @@ use nalgebra::{
     Isometry3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-use crate::cloud::{PointTree, estimate_normals};
+use crate::cloud::{PointTree, estimate_planes};
 use crate::error::{IcpError, Result, check_cloud, check_pose, check_positive};
 use crate::se3::skew;
 
@@ -164,6 +164,9 @@ pub struct IcpResult {
     pub transform: Isometry3<f64>,
     /// RMS nearest-neighbour distance of the inliers (distance ≤ `min_correspondence_distance`), m.
     pub rmse: f64,
+    /// RMS point-to-plane residual of the inliers that have a target normal, m (the
+    /// quantity point-to-plane ICP minimises; insensitive to the target's point spacing).
+    pub plane_rmse: f64,
     /// Inliers / source points.
     pub inlier_ratio: f64,
     /// Gauss–Newton iterations taken.
@@ -188,11 +191,15 @@ impl IcpResult {
 pub struct Target {
     points: Vec<Point3<f64>>,
     normals: Vec<Vector3<f64>>,
+    /// Plane offsets `n·x = d` per point (point-to-plane residual `n·p − d`).
+    offsets: Vec<f64>,
     tree: PointTree,
 }
 
 impl Target {
     /// Build from points, estimating normals from the `k` nearest neighbours (k ≥ 3).
+    /// Each point's tangent plane passes through the mean of its neighbourhood, which
+    /// averages the target's range noise out of the point-to-plane residual.
     pub fn new(points: Vec<Point3<f64>>, k: usize) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() < 3 {
@@ -203,10 +210,13 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
-        let normals = estimate_normals(&points, &tree, k.max(3), None);
+        let (normals, offsets) = estimate_planes(&points, &tree, k.max(3))
+            .into_iter()
+            .unzip();
         Ok(Self {
             points,
             normals,
+            offsets,
             tree,
         })
     }
@@ -231,9 +241,11 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
+        let offsets = points.iter().zip(&normals).map(|(p, n)| n.dot(&p.coords)).collect();
         Ok(Self {
             points,
             normals,
+            offsets,
             tree,
         })
     }
@@ -306,7 +318,7 @@ fn linearize(
         match cfg.method {
             IcpMethod::PointToPlane => {
                 if let Some(row) = jp {
-                    let r = n.dot(&(p - q));
+                    let r = n.dot(&p.coords) - target.offsets[j];
                     let w = cfg.kernel.weight(r, s);
                     lin.h += w * row * row.transpose();
                     lin.g += w * r * row;
@@ -460,7 +472,7 @@ fn finish(
                 row.fixed_rows_mut::<3>(0).copy_from(&m);
                 row.fixed_rows_mut::<3>(3).copy_from(&ps.coords.cross(&m));
                 info += row * row.transpose();
-                sum_r2 += n.dot(&(p - target.points[j])).powi(2);
+                sum_r2 += (n.dot(&p.coords) - target.offsets[j]).powi(2);
                 n_pl += 1;
             }
         }
@@ -488,6 +500,11 @@ fn finish(
         transform: t,
         rmse: if n_in > 0 {
             (sum_d2 / n_in as f64).sqrt()
+        } else {
+            f64::INFINITY
+        },
+        plane_rmse: if n_pl > 0 {
+            (sum_r2 / n_pl as f64).sqrt()
         } else {
             f64::INFINITY
         },

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3};
 
-use crate::cloud::{PointTree, estimate_normals, voxel_downsample};
+use crate::cloud::{voxel_downsample, voxel_subsample};
 use crate::error::{Result, check_cloud, check_pose, check_positive};
 use crate::icp::{IcpConfig, IcpResult, IcpStatus, Target, register};
 use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
@@ -38,8 +38,11 @@ pub struct MapperConfig {
     pub odom_sigma_translation: f64,
     /// Odometry standard deviation per node, rotation rad (0.005).
     pub odom_sigma_rotation: f64,
-    /// Scan-matching constraints with an RMSE above this are not added, m (0.05).
+    /// Scan-matching constraints whose point-to-plane RMSE ([`IcpResult::plane_rmse`])
+    /// is above this are not added, m (0.05).
     pub max_icp_rmse: f64,
+    /// ... nor those with an inlier ratio below this (0.3).
+    pub min_inlier_ratio: f64,
     /// ICP settings.
     pub icp: IcpConfig,
     /// Pose-graph settings.
@@ -61,6 +64,7 @@ impl Default for MapperConfig {
             odom_sigma_translation: 0.01,
             odom_sigma_rotation: 0.005,
             max_icp_rmse: 0.05,
+            min_inlier_ratio: 0.3,
             icp: IcpConfig {
                 max_correspondence_distance: 0.5,
                 ..IcpConfig::default()
@@ -90,6 +94,13 @@ impl MapperConfig {
         ] {
             check_positive(f, v)?;
         }
+        if !(0.0..=1.0).contains(&self.min_inlier_ratio) {
+            return Err(crate::error::IcpError::InvalidConfig {
+                field: "min_inlier_ratio",
+                value: self.min_inlier_ratio,
+                reason: "must be in [0, 1]",
+            });
+        }
         self.icp.validate()
     }
 }
@@ -114,7 +125,7 @@ pub struct MapperUpdate {
 }
 
 /// One submap scan pair: node id, down-sampled points and normals in its sensor frame.
-type SubmapEntry = (usize, Vec<Point3<f64>>, Vec<Vector3<f64>>);
+type SubmapEntry = (usize, Vec<Point3<f64>>);
 
 /// The mapper: pose graph + submap + voxel map (Data; its [`MapperConfig`] is the Model).
 #[derive(Debug)]
@@ -124,6 +135,7 @@ pub struct Mapper {
     stamps: Vec<f64>,
     odom_at_node: Vec<Isometry3<f64>>,
     submap: VecDeque<SubmapEntry>,
+    target: Option<Target>,
     voxels: HashMap<(i64, i64, i64), (Vector3<f64>, u32)>,
     last_sensor: Point3<f64>,
 }
@@ -138,6 +150,7 @@ impl Mapper {
             stamps: Vec::new(),
             odom_at_node: Vec::new(),
             submap: VecDeque::new(),
+            target: None,
             voxels: HashMap::new(),
             last_sensor: Point3::origin(),
         })
@@ -196,26 +209,23 @@ impl Mapper {
             return Ok(up);
         }
         let t0 = Instant::now();
-        let source = voxel_downsample(points, self.cfg.scan_voxel, 1)?;
+        let source = voxel_subsample(points, self.cfg.scan_voxel)?;
         up.source_points = source.len();
         let t_map_last = self.graph.nodes()[last];
-        let inv_last = t_map_last.inverse();
-        let (mut sp, mut sn) = (Vec::new(), Vec::new());
-        for (id, p, nrm) in &self.submap {
-            let t = inv_last * self.graph.nodes()[*id];
-            sp.extend(p.iter().map(|q| t * q));
-            sn.extend(nrm.iter().map(|v| t.rotation * v));
-        }
-        let icp = match Target::with_normals(sp, sn) {
-            Ok(target) if source.len() >= self.cfg.icp.min_points => {
-                Some(register(&source, &target, &d_odom, &self.cfg.icp)?)
+        let icp = match &self.target {
+            Some(target) if source.len() >= self.cfg.icp.min_points => {
+                Some(register(&source, target, &d_odom, &self.cfg.icp)?)
             }
             _ => None,
         };
         up.register_seconds = t0.elapsed().as_secs_f64();
-        let accepted = icp
-            .as_ref()
-            .is_some_and(|r| r.status == IcpStatus::Converged && r.rmse <= self.cfg.max_icp_rmse);
+        let accepted = icp.as_ref().is_some_and(|r| {
+            matches!(
+                r.status,
+                IcpStatus::Converged | IcpStatus::Degenerate { .. } | IcpStatus::MaxIterations
+            ) && r.plane_rmse <= self.cfg.max_icp_rmse
+                && r.inlier_ratio >= self.cfg.min_inlier_ratio
+        });
         let rel = match (&icp, accepted) {
             (Some(r), true) => r.transform,
             _ => d_odom,
@@ -266,16 +276,15 @@ impl Mapper {
         self.odom_at_node.push(odom);
         let pose = self.graph.nodes()[id];
         self.last_sensor = Point3::from(pose.translation.vector);
-        // submap entry: down-sampled pair with normals, in its own sensor frame
-        let sub = voxel_downsample(points, self.cfg.submap_voxel, 1)?;
-        if sub.len() >= 3 {
-            let tree = PointTree::new(&sub)?;
-            let normals = estimate_normals(&sub, &tree, self.cfg.normal_k, Some(Point3::origin()));
-            self.submap.push_back((id, sub, normals));
+        // submap entry: down-sampled pair in its own sensor frame
+        let sub = voxel_subsample(points, self.cfg.submap_voxel)?;
+        if !sub.is_empty() {
+            self.submap.push_back((id, sub));
             while self.submap.len() > self.cfg.submap_size {
                 self.submap.pop_front();
             }
         }
+        self.rebuild_target(id)?;
         // accumulate into the voxel map with the optimised pose, prune outside r_map
         let inv = 1.0 / self.cfg.r_voxel;
         for p in points {
@@ -315,6 +324,25 @@ impl Mapper {
             .collect();
         v.sort_by_key(|(key, _)| *key);
         v.into_iter().map(|(_, p)| p).collect()
+    }
+
+    /// Merge the submap pairs into the frame of node `last` (with their current graph
+    /// poses), voxel-filter the union and estimate normals on it, so that normals come
+    /// from the dense merged cloud rather than from one sparse pair's rings.
+    fn rebuild_target(&mut self, last: usize) -> Result<()> {
+        let inv_last = self.graph.nodes()[last].inverse();
+        let mut merged = Vec::new();
+        for (id, p) in self.submap.iter().rev() {
+            let t = inv_last * self.graph.nodes()[*id];
+            merged.extend(p.iter().map(|q| t * q));
+        }
+        let merged = voxel_subsample(&merged, self.cfg.submap_voxel)?;
+        self.target = if merged.len() >= self.cfg.icp.min_points.max(3) {
+            Some(Target::new(merged, self.cfg.normal_k)?)
+        } else {
+            None
+        };
+        Ok(())
     }
 
     /// Remove map points within `r_obj` of a grasped object's centroid (map frame),

@@ -33,9 +33,15 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod adapters;
 pub mod convert;
 pub mod error;
+pub mod grasping;
+pub mod heap_motion;
 pub mod mesh;
+pub mod progress;
+pub mod report;
+pub mod sensors;
 pub mod site;
 pub mod stones;
 

@@ -270,6 +270,20 @@ impl Mesh {
         hi - lo
     }
 
+    /// The convex hull of a point set as a closed, outward mesh (parry's quickhull).
+    ///
+    /// # Errors
+    /// Fewer than 4 points, non-finite or coplanar points.
+    pub fn convex_hull(points: &[Point3<f64>]) -> Result<Mesh> {
+        if points.len() < 4 || points.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
+            return Err(SimError::mesh("Mesh::convex_hull", format!("{} points, need >= 4 finite", points.len())));
+        }
+        let pts: Vec<_> = points.iter().map(crate::convert::p2g).collect();
+        let (hv, hi) = parry3d_f64::transformation::try_convex_hull(&pts)
+            .map_err(|e| SimError::mesh("Mesh::convex_hull", format!("{e:?}")))?;
+        Mesh::new(hv.into_iter().map(crate::convert::g2p).collect(), hi)
+    }
+
     /// Volume of the convex hull of the vertices (parry's quickhull).
     pub fn convex_hull_volume(&self) -> Result<f64> {
         let pts: Vec<_> = self.vertices.iter().map(crate::convert::p2g).collect();

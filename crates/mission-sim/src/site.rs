@@ -15,7 +15,7 @@ use rapier3d_f64::parry::shape::{SharedShape, TriMeshFlags};
 use rapier3d_f64::parry::transformation::vhacd::{VHACD, VHACDParameters};
 use rapier3d_f64::prelude::{
     ColliderBuilder, ColliderHandle, MassProperties as RapierMass, PhysicsWorld, QueryFilter, Ray,
-    RigidBodyBuilder, RigidBodyHandle,
+    RigidBodyBuilder, RigidBodyHandle, RigidBodyType,
 };
 
 use crate::convert::{g2iso, g2v, iso2g, p2g, v2g};
@@ -632,6 +632,72 @@ impl Site {
         Ok(())
     }
 
+    /// Switches a stone between carried (kinematic, moved by [`Site::move_carried_stone`]) and
+    /// free (dynamic); velocities are zeroed either way.
+    pub fn set_stone_carried(&mut self, id: StoneId, carried: bool) -> Result<()> {
+        let h = self.stone(id)?.body;
+        if let Some(b) = self.world.bodies.get_mut(h) {
+            let ty = if carried {
+                RigidBodyType::KinematicPositionBased
+            } else {
+                RigidBodyType::Dynamic
+            };
+            b.set_body_type(ty, true);
+            b.set_linvel(Vector::ZERO, true);
+            b.set_angvel(Vector::ZERO, true);
+        }
+        Ok(())
+    }
+
+    /// Sets the pose a carried (kinematic) stone reaches at the next step.
+    pub fn move_carried_stone(&mut self, id: StoneId, t_world_stone: &Isometry3<f64>) -> Result<()> {
+        check_iso(t_world_stone, "move_carried_stone")?;
+        let h = self.stone(id)?.body;
+        if let Some(b) = self.world.bodies.get_mut(h) {
+            b.set_next_kinematic_position(iso2g(t_world_stone));
+        }
+        Ok(())
+    }
+
+    /// Adds a kinematic body made of sensor colliders (seen by [`Site::raycast`], tagged
+    /// [`HitTarget::Other`]`(tag)`, but never pushing stones), e.g. the gripper.
+    pub fn add_kinematic_sensor_body(
+        &mut self,
+        tag: u64,
+        parts: Vec<(Isometry3<f64>, SharedShape)>,
+        t_world_body: &Isometry3<f64>,
+    ) -> Result<RigidBodyHandle> {
+        check_iso(t_world_body, "add_kinematic_sensor_body")?;
+        if parts.is_empty() {
+            return Err(SimError::param("parts", "a body needs at least one collider"));
+        }
+        let body = self
+            .world
+            .insert_body(RigidBodyBuilder::kinematic_position_based().pose(iso2g(t_world_body)));
+        for (t, shape) in parts {
+            check_iso(&t, "kinematic body part")?;
+            let c = ColliderBuilder::new(shape)
+                .position(iso2g(&t))
+                .sensor(true)
+                .user_data(Site::other_tag(tag));
+            self.world.insert_collider(c, Some(body));
+        }
+        self.refresh_queries();
+        Ok(body)
+    }
+
+    /// Moves a kinematic body: sets its pose now (for queries) and as its next kinematic target.
+    pub fn set_kinematic_pose(&mut self, body: RigidBodyHandle, t_world_body: &Isometry3<f64>) -> Result<()> {
+        check_iso(t_world_body, "set_kinematic_pose")?;
+        let b = self.world.bodies.get_mut(body).ok_or_else(|| SimError::UnknownId {
+            kind: "rigid body",
+            id: format!("{body:?}"),
+        })?;
+        b.set_position(iso2g(t_world_body), true);
+        b.set_next_kinematic_position(iso2g(t_world_body));
+        Ok(())
+    }
+
     /// Linear (of the CoM) and angular velocity of a stone, world frame.
     pub fn stone_velocity(&self, id: StoneId) -> Result<(Vector3<f64>, Vector3<f64>)> {
         let h = self.stone(id)?.body;
@@ -712,6 +778,27 @@ impl Site {
         dir: &Vector3<f64>,
         max_range: f64,
     ) -> Result<Option<RayHit>> {
+        self.raycast_inner(origin, dir, max_range, false)
+    }
+
+    /// Like [`Site::raycast`] but ignores sensor colliders (e.g. the kinematic gripper body,
+    /// which is a sensor so that it never pushes stones): what a jaw touching the scene hits.
+    pub fn raycast_solids(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+    ) -> Result<Option<RayHit>> {
+        self.raycast_inner(origin, dir, max_range, true)
+    }
+
+    fn raycast_inner(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+        solids_only: bool,
+    ) -> Result<Option<RayHit>> {
         let n = dir.norm();
         if !(origin.coords.iter().all(|c| c.is_finite()) && n.is_finite() && n > 1e-12)
             || max_range.is_nan()
@@ -724,9 +811,14 @@ impl Site {
         }
         let d = dir / n;
         let ray = Ray::new(p2g(origin), v2g(&d));
+        let filter = if solids_only {
+            QueryFilter::default().exclude_sensors()
+        } else {
+            QueryFilter::default()
+        };
         let hit = self
             .world
-            .cast_ray_and_get_normal(&ray, max_range, true, QueryFilter::default());
+            .cast_ray_and_get_normal(&ray, max_range, true, filter);
         Ok(hit.map(|(h, inter)| {
             let tag = self
                 .world

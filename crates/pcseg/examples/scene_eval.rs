@@ -48,13 +48,40 @@ fn eval_segment() {
     );
 }
 
-fn eval_register() {
+/// Registration parameters; `PCSEG_SHOT_R`, `PCSEG_ISS_R`, `PCSEG_NMS_R` override the
+/// SHOT radius and the ISS salient / non-maximum radii (for parameter studies).
+fn reg_params() -> RegistrationParams {
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    let mut p = RegistrationParams::default();
+    if let Some(v) = env("PCSEG_SHOT_R") {
+        p.shot_radius = v;
+    }
+    if let Some(v) = env("PCSEG_ISS_R") {
+        p.iss.salient_radius = v;
+    }
+    if let Some(v) = env("PCSEG_NMS_R") {
+        p.iss.non_max_radius = v;
+    }
+    if let Some(v) = env("PCSEG_GC") {
+        p.gc.consensus_size = v;
+    }
+    if let Some(v) = env("PCSEG_REFINE") {
+        p.max_refinements = v as usize;
+    }
+    p
+}
+
+fn eval_register(n_trials: u64) {
     let mut ok = 0;
     let mut times = Vec::new();
     let mut errs = Vec::new();
     let icp = TestIcp::default();
-    for trial in 0..20u64 {
-        let scene = Scene::random(100 + trial, 7);
+    for trial in 0..n_trials {
+        let scene = if std::env::var("PCSEG_SCENE").as_deref() == Ok("star") {
+            Scene::random(100 + trial, 7)
+        } else {
+            Scene::random_boulders(100 + trial, 7)
+        };
         let target = voxelize(
             &lidar_scan(&scene, trial, 20, 0.2f64.to_radians(), 0.01),
             0.03,
@@ -64,13 +91,7 @@ fn eval_register() {
         let off = random_offset(&mut rng, 5.0, std::f64::consts::PI);
         let source: Vec<Point3<f64>> = drone.points.iter().map(|p| off * p).collect();
         let t = Instant::now();
-        let r = register(
-            &source,
-            &target.points,
-            &RegistrationParams::default(),
-            &icp,
-        )
-        .unwrap();
+        let r = register(&source, &target.points, &reg_params(), &icp).unwrap();
         times.push(t.elapsed().as_secs_f64() * 1e3);
         let truth = off.inverse();
         let err = r.transform * truth.inverse();
@@ -83,22 +104,55 @@ fn eval_register() {
             ok += 1;
         }
         errs.push(et);
+        // diagnostics against the ground truth
+        let inl = r
+            .correspondences
+            .iter()
+            .filter(|c| {
+                (truth * r.source_keypoints[c.source] - r.target_keypoints[c.target]).norm() < 0.1
+            })
+            .count();
+        let best_h = r
+            .hypotheses
+            .iter()
+            .map(|h| {
+                let e = h.transform * truth.inverse();
+                (e.translation.vector.norm(), e.rotation.angle().to_degrees())
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let sm: Vec<Point3<f64>> = r
+            .source_segments
+            .segments
+            .iter()
+            .flat_map(|s| s.indices.iter().map(|&i| r.source_points[i]))
+            .collect();
+        let (trmse, tov) = pcseg::registration::rmse_overlap(&sm, &target.points, &truth, 0.1);
         eprintln!(
-            "trial {trial}: src {} tgt {} status {:?} err {:.3} m {:.2} deg rmse {:.4} kp {:?} segs {}/{} {:?}",
-            source.len(),
-            target.points.len(),
+            "trial {trial}: {:?} err {:.3} m {:.2} deg rmse {:.4} ov {:.2} conv {} ref {} | kp {:?} true-inl {inl} hyps {} best {:?} matched {} | truth rmse {:.4} ov {:.2} | segs {}/{} | ms seg {:.0} kp {:.0} match {:.0} ver {:.0} icp {:.0}",
             r.status,
             et,
             er,
             r.rmse,
+            r.overlap,
+            r.icp_converged,
+            r.refinements,
             r.counts,
+            r.hypotheses.len(),
+            best_h,
+            r.matched_segments.len(),
+            trmse,
+            tov,
             r.source_segments.segments.len(),
             r.target_segments.segments.len(),
-            r.timings
+            r.timings.segmentation,
+            r.timings.keypoints,
+            r.timings.matching,
+            r.timings.verification,
+            r.timings.refinement,
         );
     }
     println!(
-        "{{\"stage\":\"register\",\"trials\":20,\"success\":{ok},\"median_ms\":{:.1}}}",
+        "{{\"stage\":\"register\",\"trials\":{n_trials},\"success\":{ok},\"median_ms\":{:.1}}}",
         median(&mut times)
     );
 }
@@ -177,6 +231,192 @@ fn hausdorff(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
     one(a, b).max(one(b, a))
 }
 
+/// Known limestones (fixtures/stones/limestones) in clutter on a table, seen by a
+/// depth camera; the model is one of them (or absent, to count false detections).
+fn eval_detect(n_trials: u64) {
+    use pcseg::detection::{DetectionParams, ModelFeatures, detect_report};
+    use rand::Rng;
+    let shapes = load_fixture_stones("limestones", 0.0, 1.0);
+    if shapes.len() < 6 {
+        println!("{{\"stage\":\"detect\",\"error\":\"fixtures/stones/limestones missing\"}}");
+        return;
+    }
+    let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
+    let mut p = DetectionParams::default();
+    if let Some(v) = env("PCSEG_DET_KP") {
+        p.uniform_keypoints = (v > 0.0).then_some(v);
+    }
+    if let Some(v) = env("PCSEG_DET_DD") {
+        p.max_descriptor_distance2 = v as f32;
+    }
+    if let Some(v) = env("PCSEG_DET_R") {
+        p.descriptor_radius = v;
+    }
+    if let Some(v) = env("PCSEG_DET_GC") {
+        p.gc.consensus_size = v;
+    }
+    let icp = TestIcp {
+        iterations: 40,
+        max_distance: 0.02,
+        min_distance: 0.003,
+    };
+    let (mut ok, mut present, mut false_pos, mut absent) = (0, 0, 0, 0);
+    let mut times = Vec::new();
+    let mut errs_mm = Vec::new();
+    for trial in 0..n_trials {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(500 + trial);
+        // model: one limestone; clutter: 5 others; every 5th trial the model is absent
+        let mi = rng.random_range(0..shapes.len());
+        let with_model = trial % 5 != 4;
+        let mut pick: Vec<usize> = (0..shapes.len()).filter(|&k| k != mi).collect();
+        for k in (1..pick.len()).rev() {
+            pick.swap(k, rng.random_range(0..=k));
+        }
+        pick.truncate(5);
+        if with_model {
+            pick.insert(0, mi);
+        }
+        let mut stones: Vec<Stone> = Vec::new();
+        for &k in &pick {
+            for _ in 0..1000 {
+                let mut s = Stone::from_shape(shapes[k].clone());
+                let (x, y) = (rng.random_range(-0.16..0.16), rng.random_range(-0.12..0.12));
+                let r = s.bound_radius();
+                if stones.iter().any(|o| {
+                    (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm()
+                        < r + o.bound_radius()
+                }) {
+                    continue;
+                }
+                let rot = nalgebra::UnitQuaternion::from_euler_angles(
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(-0.4..0.4),
+                    rng.random_range(0.0..2.0 * std::f64::consts::PI),
+                );
+                s.pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.0), rot);
+                s.pose.translation.vector.z = -s.min_z();
+                stones.push(s);
+                break;
+            }
+        }
+        // depth camera 0.6 m from the table centre, 45° down, 480x360 px, 58°x45° fov
+        let cam = Point3::new(0.0, -0.42, 0.42);
+        let fwd = (Point3::origin() - cam).normalize();
+        let right = fwd.cross(&Vector3::z()).normalize();
+        let up = right.cross(&fwd);
+        let (w, h) = (480usize, 360usize);
+        let (fx, fy) = ((29f64).to_radians().tan(), (22.5f64).to_radians().tan());
+        let mut scene_pts = Vec::new();
+        for v in 0..h {
+            for u in 0..w {
+                let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
+                let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
+                let d = (fwd + right * a + up * b).normalize();
+                let mut best = if d.z < 0.0 { -cam.z / d.z } else { f64::INFINITY };
+                for s in &stones {
+                    if let Some(t) = s.raycast(&cam, &d, best) {
+                        best = best.min(t);
+                    }
+                }
+                if best.is_finite() && best < 2.0 {
+                    let noise: f64 = (0..4).map(|_| rng.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
+                    scene_pts.push(cam + d * (best + noise));
+                }
+            }
+        }
+        // the table plane is removed first (RANSAC, 4 mm), as a user of `detect` would
+        let fit = pcseg::ransac::ransac_plane(
+            &scene_pts,
+            &pcseg::ransac::RansacParams {
+                distance: 0.004,
+                iterations: 100,
+                score_samples: 4000,
+                axis: Some((Vector3::z(), 0.3)),
+                seed: trial,
+            },
+        )
+        .unwrap()
+        .unwrap();
+        let mut is_table = vec![false; scene_pts.len()];
+        for &i in &fit.inliers {
+            is_table[i] = true;
+        }
+        let objects: Vec<Point3<f64>> = scene_pts
+            .iter()
+            .zip(&is_table)
+            .filter(|e| !e.1)
+            .map(|e| *e.0)
+            .collect();
+        let (objects, _) = pcseg::filters::voxel_grid(&objects, 0.002, 1).unwrap();
+        // model cloud: dense surface samples of the known mesh, object frame
+        let model_pts = shapes[mi].sample_surface(20_000, &mut rng);
+        let (model_pts, _) = pcseg::filters::voxel_grid(&model_pts, 0.002, 1).unwrap();
+        let mf = ModelFeatures::new(&model_pts, &p).unwrap();
+        let t = Instant::now();
+        let rep = detect_report(&mf, &objects, &cam, &p, &icp).unwrap();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        let d = rep.best.clone();
+        if with_model {
+            let truth = stones[0].pose;
+            let inl = rep
+                .correspondences
+                .iter()
+                .filter(|c| {
+                    (truth * rep.model_keypoints[c.source] - rep.scene_keypoints[c.target]).norm()
+                        < 0.005
+                })
+                .count();
+            let herr: Vec<String> = rep
+                .hypotheses
+                .iter()
+                .zip(&rep.refined)
+                .map(|(h, r)| {
+                    let e = h.transform.translation.vector - truth.translation.vector;
+                    let f = r.transform.translation.vector - truth.translation.vector;
+                    format!("{:.0}->{:.1}mm/{:.2}", e.norm() * 1e3, f.norm() * 1e3, r.inlier_ratio)
+                })
+                .collect();
+            eprintln!(
+                "  scene {} pts, kp model {} scene {}, corr {}, true {inl}, hyps {:?}",
+                objects.len(),
+                rep.model_keypoints.len(),
+                rep.scene_keypoints.len(),
+                rep.correspondences.len(),
+                herr
+            );
+        }
+        if with_model {
+            present += 1;
+            let truth = stones[0].pose;
+            match d {
+                Some(d) => {
+                    let et = (d.transform.translation.vector - truth.translation.vector).norm();
+                    let er = (d.transform.rotation * truth.rotation.inverse()).angle().to_degrees();
+                    let good = et <= 0.005 && er <= 1.0;
+                    ok += usize::from(good);
+                    errs_mm.push(et * 1e3);
+                    eprintln!(
+                        "detect trial {trial}: model {} err {:.2} mm {:.2} deg inliers {:.2} votes {} {}",
+                        shapes[mi].id, et * 1e3, er, d.inlier_ratio, d.votes, if good { "ok" } else { "WRONG" }
+                    );
+                }
+                None => eprintln!("detect trial {trial}: model {} not detected", shapes[mi].id),
+            }
+        } else {
+            absent += 1;
+            if let Some(d) = d {
+                false_pos += 1;
+                eprintln!("detect trial {trial}: model absent but detected (inliers {:.2})", d.inlier_ratio);
+            }
+        }
+    }
+    println!(
+        "{{\"stage\":\"detect\",\"trials_with_model\":{present},\"within_5mm_1deg\":{ok},\"trials_without_model\":{absent},\"false_detections\":{false_pos},\"median_err_mm\":{:.2},\"median_ms\":{:.1}}}",
+        if errs_mm.is_empty() { f64::NAN } else { median(&mut errs_mm) },
+        median(&mut times)
+    );
+}
+
 fn main() {
     let what = std::env::args().nth(1).unwrap_or_else(|| "all".into());
     if what == "segment" || what == "all" {
@@ -185,7 +425,18 @@ fn main() {
     if what == "reconstruct" || what == "all" {
         eval_reconstruct();
     }
+    if what == "detect" || what == "all" {
+        let n = std::env::args()
+            .nth(2)
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(25);
+        eval_detect(n);
+    }
     if what == "register" || what == "all" {
-        eval_register();
+        let n = std::env::args()
+            .nth(2)
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(20);
+        eval_register(n);
     }
 }

@@ -15,8 +15,12 @@ use nalgebra::{Isometry3, Point3};
 /// Parameters of [`detect`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DetectionParams {
-    /// Keypoint detector (ISS) parameters; radii in m.
+    /// Keypoint detector (ISS) parameters; radii in m. Used when
+    /// `uniform_keypoints` is `None`.
     pub iss: IssParams,
+    /// Uniform keypoints instead of ISS (§6.2.1 names both): one keypoint per
+    /// occupied voxel of this edge (m), the member closest to the voxel centroid.
+    pub uniform_keypoints: Option<f64>,
     /// Descriptor (SHOT) support radius (m).
     pub descriptor_radius: f64,
     /// Neighbours for normals.
@@ -39,6 +43,7 @@ impl Default for DetectionParams {
                 non_max_radius: 0.008,
                 ..Default::default()
             },
+            uniform_keypoints: Some(0.005),
             descriptor_radius: 0.03,
             normal_k: 10,
             max_descriptor_distance2: 0.25,
@@ -68,7 +73,10 @@ fn describe(
     orient: Orientation,
 ) -> Result<(Vec<Point3<f64>>, crate::features::Descriptors)> {
     let tree = KdTree::new(points);
-    let kp = iss_keypoints(points, &tree, &p.iss)?;
+    let kp = match p.uniform_keypoints {
+        Some(v) => crate::filters::voxel_grid(points, v, 1)?.1,
+        None => iss_keypoints(points, &tree, &p.iss)?,
+    };
     let n = estimate_normals_with_tree(
         points,
         &tree,
@@ -107,6 +115,23 @@ pub struct Detection {
     pub votes: usize,
 }
 
+/// Everything [`detect_report`] computed, for diagnostics.
+#[derive(Debug, Clone)]
+pub struct DetectionReport {
+    /// The accepted detection, if any (as returned by [`detect`]).
+    pub best: Option<Detection>,
+    /// Model keypoints (object frame).
+    pub model_keypoints: Vec<Point3<f64>>,
+    /// Scene keypoints.
+    pub scene_keypoints: Vec<Point3<f64>>,
+    /// Descriptor correspondences (model keypoint, scene keypoint).
+    pub correspondences: Vec<Correspondence>,
+    /// The b coarse hypotheses from geometric consistency grouping.
+    pub hypotheses: Vec<crate::features::Hypothesis>,
+    /// Every refined hypothesis, accepted or not, in the order of `hypotheses`.
+    pub refined: Vec<Detection>,
+}
+
 /// Detects `model` in `scene` whose normals are oriented towards `viewpoint`.
 /// Returns the best refined hypothesis with inlier ratio ≥ the threshold, or `None`.
 pub fn detect(
@@ -116,6 +141,17 @@ pub fn detect(
     p: &DetectionParams,
     icp: &dyn Align,
 ) -> Result<Option<Detection>> {
+    Ok(detect_report(model, scene, viewpoint, p, icp)?.best)
+}
+
+/// As [`detect`], returning the intermediate results too.
+pub fn detect_report(
+    model: &ModelFeatures,
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    p: &DetectionParams,
+    icp: &dyn Align,
+) -> Result<DetectionReport> {
     check_cloud(scene, "detection scene")?;
     if !(0.0..=1.0).contains(&p.min_inlier_ratio) || p.inlier_distance <= 0.0 {
         return Err(PcError::InvalidParam(format!(
@@ -128,7 +164,8 @@ pub fn detect(
     let hyps = geometric_consistency(&model.keypoints, &skp, &corr, &p.gc);
     let tree = KdTree::new(scene);
     let mut best: Option<Detection> = None;
-    for h in hyps {
+    let mut refined = Vec::new();
+    for h in &hyps {
         let r = icp.align(&model.points, scene, &h.transform);
         let (mut s, mut n) = (0.0, 0usize);
         for q in &model.points {
@@ -145,14 +182,23 @@ pub fn detect(
         } else {
             f64::INFINITY
         };
+        let d = Detection {
+            transform: r.transform,
+            inlier_ratio: ratio,
+            rmse,
+            votes: h.group.len(),
+        };
         if ratio >= p.min_inlier_ratio && best.as_ref().is_none_or(|b| ratio > b.inlier_ratio) {
-            best = Some(Detection {
-                transform: r.transform,
-                inlier_ratio: ratio,
-                rmse,
-                votes: h.group.len(),
-            });
+            best = Some(d.clone());
         }
+        refined.push(d);
     }
-    Ok(best)
+    Ok(DetectionReport {
+        best,
+        model_keypoints: model.keypoints.clone(),
+        scene_keypoints: skp,
+        correspondences: corr,
+        hypotheses: hyps,
+        refined,
+    })
 }

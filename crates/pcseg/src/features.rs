@@ -46,27 +46,32 @@ pub fn iss_keypoints(points: &[Point3<f64>], tree: &KdTree, p: &IssParams) -> Re
             "ISS radii must be > 0: {p:?}"
         )));
     }
+    use rayon::prelude::*;
+    let sal: Vec<f64> = points
+        .par_iter()
+        .map_init(Vec::new, |nb, q| {
+            tree.radius(q, p.salient_radius, nb);
+            if nb.len() < p.min_neighbours {
+                return -1.0;
+            }
+            let mut c = Matrix3::zeros();
+            for &j in nb.iter() {
+                let d = points[j] - q;
+                c += d * d.transpose();
+            }
+            let mut ev: Vec<f64> = SymmetricEigen::new(c).eigenvalues.iter().copied().collect();
+            ev.sort_by(|a, b| b.total_cmp(a));
+            if ev[0] <= 0.0 || ev[1] <= 0.0 {
+                return -1.0;
+            }
+            if ev[1] / ev[0] < p.gamma_21 && ev[2] / ev[1] < p.gamma_32 {
+                ev[2]
+            } else {
+                -1.0
+            }
+        })
+        .collect();
     let mut nb = Vec::new();
-    let mut sal = vec![-1.0f64; points.len()];
-    for (i, q) in points.iter().enumerate() {
-        tree.radius(q, p.salient_radius, &mut nb);
-        if nb.len() < p.min_neighbours {
-            continue;
-        }
-        let mut c = Matrix3::zeros();
-        for &j in &nb {
-            let d = points[j] - q;
-            c += d * d.transpose();
-        }
-        let mut ev: Vec<f64> = SymmetricEigen::new(c).eigenvalues.iter().copied().collect();
-        ev.sort_by(|a, b| b.total_cmp(a));
-        if ev[0] <= 0.0 || ev[1] <= 0.0 {
-            continue;
-        }
-        if ev[1] / ev[0] < p.gamma_21 && ev[2] / ev[1] < p.gamma_32 {
-            sal[i] = ev[2];
-        }
-    }
     let mut out = Vec::new();
     for (i, q) in points.iter().enumerate() {
         if sal[i] <= 0.0 {
@@ -240,16 +245,16 @@ pub fn shot(
     keypoints: &[usize],
     radius: f64,
 ) -> Vec<Option<Vec<f32>>> {
-    let mut nb = Vec::new();
+    use rayon::prelude::*;
     keypoints
-        .iter()
-        .map(|&k| {
+        .par_iter()
+        .map_init(Vec::new, |nb, &k| {
             let c = points[k];
-            tree.radius(&c, radius, &mut nb);
-            let lrf = shot_lrf(points, &nb, &c, radius)?;
+            tree.radius(&c, radius, nb);
+            let lrf = shot_lrf(points, nb, &c, radius)?;
             let zl = Vector3::new(lrf[(2, 0)], lrf[(2, 1)], lrf[(2, 2)]);
             let mut h = vec![0f32; 352];
-            for &j in &nb {
+            for &j in nb.iter() {
                 let d = lrf * (points[j] - c);
                 let dn = d.norm();
                 if dn < 1e-9 {
@@ -426,23 +431,66 @@ pub fn match_descriptors(
     target: &[Option<Vec<f32>>],
     max_distance2: f32,
 ) -> Result<Vec<Correspondence>> {
+    use rayon::prelude::*;
     let tv: Vec<usize> = (0..target.len()).filter(|&i| target[i].is_some()).collect();
     let td: Vec<Vec<f32>> = tv.iter().filter_map(|&i| target[i].clone()).collect();
-    let tree = DescriptorTree::new(&td)?;
-    let mut out = Vec::new();
-    for (s, d) in source.iter().enumerate() {
-        let Some(d) = d else { continue };
-        if let Some((t, d2)) = tree.nearest(d)
-            && d2 < max_distance2
-        {
-            out.push(Correspondence {
+    let dim = td.first().map_or(0, |d| d.len());
+    if td.iter().any(|d| d.len() != dim) || source.iter().flatten().any(|d| d.len() != dim) {
+        return Err(PcError::InvalidParam(
+            "descriptors of different lengths".into(),
+        ));
+    }
+    if td.is_empty() {
+        return Ok(vec![]);
+    }
+    // High-dimensional descriptors (SHOT: 352) defeat a k-d tree; an exact
+    // brute-force scan with 8 independent accumulators vectorises well.
+    type NearestFn = Box<dyn Fn(&[f32]) -> Option<(usize, f32)> + Sync>;
+    let nearest: NearestFn = if dim > 64 {
+        let flat: Vec<f32> = td.iter().flatten().copied().collect();
+        Box::new(move |q: &[f32]| nearest_brute(&flat, dim, q))
+    } else {
+        let tree = DescriptorTree::new(&td)?;
+        Box::new(move |q: &[f32]| tree.nearest(q))
+    };
+    let out: Vec<Option<Correspondence>> = source
+        .par_iter()
+        .enumerate()
+        .map(|(s, d)| {
+            let d = d.as_ref()?;
+            let (t, d2) = nearest(d)?;
+            (d2 < max_distance2).then(|| Correspondence {
                 source: s,
                 target: tv[t],
                 distance2: d2,
-            });
+            })
+        })
+        .collect();
+    Ok(out.into_iter().flatten().collect())
+}
+
+/// Exact nearest row of `flat` (rows of length `dim`) to `q`: (row, squared distance).
+fn nearest_brute(flat: &[f32], dim: usize, q: &[f32]) -> Option<(usize, f32)> {
+    let mut best = (usize::MAX, f32::INFINITY);
+    for (i, row) in flat.chunks_exact(dim).enumerate() {
+        let mut acc = [0f32; 8];
+        let (rc, qc) = (row.chunks_exact(8), q.chunks_exact(8));
+        let (rr, qr) = (rc.remainder(), qc.remainder());
+        for (a, b) in rc.zip(qc) {
+            for l in 0..8 {
+                let d = a[l] - b[l];
+                acc[l] += d * d;
+            }
+        }
+        let mut d2: f32 = acc.iter().sum();
+        for (a, b) in rr.iter().zip(qr) {
+            d2 += (a - b) * (a - b);
+        }
+        if d2 < best.1 {
+            best = (i, d2);
         }
     }
-    Ok(out)
+    (best.0 != usize::MAX).then_some(best)
 }
 
 // ---------------------------------------------------------------- grouping
@@ -600,6 +648,32 @@ mod tests {
                 .unwrap();
             assert_eq!(t.nearest(&q).unwrap().0, bf.0);
         }
+    }
+
+    #[test]
+    fn brute_force_matching_is_exact_for_shot_sized_descriptors() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(6);
+        let mk = |rng: &mut rand_chacha::ChaCha8Rng, n: usize| -> Descriptors {
+            (0..n)
+                .map(|_| Some((0..352).map(|_| rng.random::<f32>()).collect()))
+                .collect()
+        };
+        let (a, b) = (mk(&mut rng, 40), mk(&mut rng, 70));
+        let m = match_descriptors(&a, &b, f32::INFINITY).unwrap();
+        assert_eq!(m.len(), 40);
+        for c in &m {
+            let q = a[c.source].as_ref().unwrap();
+            let d2 = |v: &Vec<f32>| v.iter().zip(q).map(|(x, y)| (x - y) * (x - y)).sum::<f32>();
+            let best = b
+                .iter()
+                .enumerate()
+                .min_by(|x, y| d2(x.1.as_ref().unwrap()).total_cmp(&d2(y.1.as_ref().unwrap())))
+                .unwrap()
+                .0;
+            assert_eq!(c.target, best);
+        }
+        let short: Descriptors = vec![Some(vec![0.0; 10])];
+        assert!(match_descriptors(&short, &b, 1.0).is_err());
     }
 
     #[test]

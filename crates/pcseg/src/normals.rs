@@ -121,34 +121,38 @@ pub fn estimate_normals_with_tree(
     tree: &KdTree,
     p: &NormalParams,
 ) -> Normals {
-    let mut normals = Vec::with_capacity(points.len());
-    let mut curvature = Vec::with_capacity(points.len());
-    let mut nn = Vec::new();
-    let mut ri = Vec::new();
+    use rayon::prelude::*;
     let c = crate::types::centroid(points);
-    for (i, q) in points.iter().enumerate() {
-        let r = match p.neighbourhood {
-            Neighbourhood::Knn(k) => {
-                tree.knn(q, k, &mut nn);
-                pca_normal(points, nn.iter().map(|e| e.0))
-            }
-            Neighbourhood::Radius(rad) => {
-                tree.radius(q, rad, &mut ri);
-                pca_normal(points, ri.iter().copied())
-            }
-        };
-        let (mut n, cv) = r.unwrap_or((Vector3::z(), 0.0));
-        let flip = match p.orientation {
-            Orientation::Viewpoint(v) => n.dot(&(v - points[i])) < 0.0,
-            Orientation::Outward => n.dot(&(points[i] - c)) < 0.0,
-            Orientation::None => false,
-        };
-        if flip {
-            n = -n;
-        }
-        normals.push(n);
-        curvature.push(cv);
-    }
+    let per: Vec<(Vector3<f64>, f64)> = points
+        .par_iter()
+        .enumerate()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(nn, ri), (i, q)| {
+                let r = match p.neighbourhood {
+                    Neighbourhood::Knn(k) => {
+                        tree.knn(q, k, nn);
+                        pca_normal(points, nn.iter().map(|e| e.0))
+                    }
+                    Neighbourhood::Radius(rad) => {
+                        tree.radius(q, rad, ri);
+                        pca_normal(points, ri.iter().copied())
+                    }
+                };
+                let (mut n, cv) = r.unwrap_or((Vector3::z(), 0.0));
+                let flip = match p.orientation {
+                    Orientation::Viewpoint(v) => n.dot(&(v - points[i])) < 0.0,
+                    Orientation::Outward => n.dot(&(points[i] - c)) < 0.0,
+                    Orientation::None => false,
+                };
+                if flip {
+                    n = -n;
+                }
+                (n, cv)
+            },
+        )
+        .collect();
+    let (normals, curvature) = per.into_iter().unzip();
     Normals { normals, curvature }
 }
 

@@ -3,7 +3,8 @@
 
 use crate::error::{PcError, Result, check_cloud};
 use crate::features::{
-    GcParams, IssParams, geometric_consistency, iss_keypoints, match_descriptors, shot,
+    Correspondence, GcParams, Hypothesis, IssParams, geometric_consistency, iss_keypoints,
+    match_descriptors, shot,
 };
 use crate::filters::voxel_grid;
 use crate::kdtree::KdTree;
@@ -52,8 +53,14 @@ pub struct RegistrationParams {
     pub d_match: f64,
     /// Minimum matched centroids for a hypothesis.
     pub min_centroid_matches: usize,
+    /// How many centroid-verified hypotheses, in ranking order, may be refined
+    /// through the ICP port until one passes the gate (1 = only the best, as in
+    /// §4.3.4; the gate is the same for every attempt).
+    pub max_refinements: usize,
     /// ICP RMSE gate d*_ICP (m): 0.03.
     pub d_icp: f64,
+    /// Voxel size used to thin the matched source segments handed to the ICP port (m).
+    pub icp_voxel: f64,
     /// Correspondence distance used for the RMSE on matched segments (m).
     pub rmse_max_distance: f64,
     /// Minimum fraction of matched-segment source points with a target point within
@@ -73,7 +80,9 @@ impl Default for RegistrationParams {
             gc: GcParams::default(),
             d_match: 1.0,
             min_centroid_matches: 3,
+            max_refinements: 3,
             d_icp: 0.03,
+            icp_voxel: 0.06,
             rmse_max_distance: 0.10,
             min_overlap: 0.3,
         }
@@ -133,13 +142,24 @@ pub struct Registration {
     pub target_segments: Segmentation,
     /// Keypoint counts (source, target) and correspondences.
     pub counts: (usize, usize, usize),
+    /// Keypoint positions of the voxelised source (source frame), for diagnostics.
+    pub source_keypoints: Vec<Point3<f64>>,
+    /// Keypoint positions of the target, for diagnostics.
+    pub target_keypoints: Vec<Point3<f64>>,
+    /// Descriptor correspondences (indices into the keypoint lists).
+    pub correspondences: Vec<Correspondence>,
+    /// The b best transform hypotheses of geometric consistency grouping.
+    pub hypotheses: Vec<Hypothesis>,
+    /// Whether the ICP port reported convergence.
+    pub icp_converged: bool,
+    /// How many ranked hypotheses were refined through the ICP port.
+    pub refinements: usize,
     /// Stage timings.
     pub timings: RegistrationTimings,
 }
 
 struct Side {
     pts: Vec<Point3<f64>>,
-    seg_of: Vec<usize>,
     kp: Vec<usize>,
     desc: Vec<Option<Vec<f32>>>,
 }
@@ -156,7 +176,6 @@ fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> 
     if pts.len() < 10 {
         return Ok(Side {
             pts,
-            seg_of,
             kp: vec![],
             desc: vec![],
         });
@@ -182,29 +201,8 @@ fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> 
     let desc = shot(&pts, &normals, &tree, &kp, p.shot_radius);
     Ok(Side {
         pts,
-        seg_of,
         kp,
         desc,
-    })
-    .map(|mut s| {
-        let n = estimate_normals_with_tree(
-            &s.pts,
-            &tree,
-            &NormalParams {
-                neighbourhood: Neighbourhood::Knn(p.normal_k),
-                orientation: Orientation::None,
-            },
-        );
-        // orient each normal away from its segment centroid (segments are object-like)
-        let mut normals = n.normals;
-        for (i, v) in normals.iter_mut().enumerate() {
-            let c = seg.segments[s.seg_of[i]].centroid;
-            if v.dot(&(s.pts[i] - c)) < 0.0 {
-                *v = -*v;
-            }
-        }
-        s.desc = shot(&s.pts, &normals, &tree, &s.kp, p.shot_radius);
-        s
     })
 }
 
@@ -239,6 +237,12 @@ pub fn register(
         overlap: 0.0,
         matched_segments: vec![],
         counts: (ss.kp.len(), ts.kp.len(), 0),
+        source_keypoints: ss.kp.iter().map(|&i| ss.pts[i]).collect(),
+        target_keypoints: ts.kp.iter().map(|&i| ts.pts[i]).collect(),
+        correspondences: vec![],
+        hypotheses: vec![],
+        icp_converged: false,
+        refinements: 0,
         source_points: vec![],
         source_segments: sseg.clone(),
         target_segments: tseg.clone(),
@@ -257,64 +261,79 @@ pub fn register(
     out.counts.2 = corr.len();
     out.timings.matching = ms(t2);
     let t3 = std::time::Instant::now();
-    let skp: Vec<Point3<f64>> = ss.kp.iter().map(|&i| ss.pts[i]).collect();
-    let tkp: Vec<Point3<f64>> = ts.kp.iter().map(|&i| ts.pts[i]).collect();
-    let hyps = geometric_consistency(&skp, &tkp, &corr, &p.gc);
+    let hyps = geometric_consistency(&out.source_keypoints, &out.target_keypoints, &corr, &p.gc);
     let tc: Vec<Point3<f64>> = tseg.segments.iter().map(|s| s.centroid).collect();
     let ctree = KdTree::new(&tc);
-    type Best = (usize, f64, Isometry3<f64>, Vec<(usize, usize)>);
-    let mut best: Option<Best> = None;
-    for h in &hyps {
-        let mut m = Vec::new();
-        let mut worst: f64 = 0.0;
-        for (si, s) in sseg.segments.iter().enumerate() {
-            if let Some((ti, d2)) = ctree.nearest(&(h.transform * s.centroid))
-                && d2.sqrt() <= p.d_match
-            {
-                m.push((si, ti));
-                worst = worst.max(d2.sqrt());
+    // centroid verification of every hypothesis: (matches, worst distance, index, pairs)
+    let mut ranked: Vec<(usize, f64, usize, Vec<(usize, usize)>)> = hyps
+        .iter()
+        .enumerate()
+        .map(|(hi, h)| {
+            let mut m = Vec::new();
+            let mut worst: f64 = 0.0;
+            for (si, s) in sseg.segments.iter().enumerate() {
+                if let Some((ti, d2)) = ctree.nearest(&(h.transform * s.centroid))
+                    && d2.sqrt() <= p.d_match
+                {
+                    m.push((si, ti));
+                    worst = worst.max(d2.sqrt());
+                }
             }
-        }
-        let better = match &best {
-            None => true,
-            Some((n, w, _, _)) => m.len() > *n || (m.len() == *n && worst < *w),
-        };
-        if better {
-            best = Some((m.len(), worst, h.transform, m));
-        }
-    }
+            (m.len(), worst, hi, m)
+        })
+        .filter(|r| r.0 >= p.min_centroid_matches)
+        .collect();
+    // most inlier centroid matches first, ties by the smallest worst distance
+    ranked.sort_by(|a, b| b.0.cmp(&a.0).then(a.1.total_cmp(&b.1)).then(a.2.cmp(&b.2)));
     out.timings.verification = ms(t3);
-    let Some((n, _, coarse, matched)) = best.filter(|b| b.0 >= p.min_centroid_matches) else {
+    out.correspondences = corr;
+    if ranked.is_empty() {
+        out.hypotheses = hyps;
         out.status = RegistrationStatus::NoConsistentHypothesis;
         out.source_points = src;
         return Ok(out);
-    };
-    let _ = n;
+    }
     let t4 = std::time::Instant::now();
-    let sm: Vec<Point3<f64>> = matched
-        .iter()
-        .flat_map(|&(s, _)| sseg.segments[s].indices.iter().map(|&i| src[i]))
-        .collect();
-    let mut tsel: Vec<usize> = matched.iter().map(|m| m.1).collect();
-    tsel.sort_unstable();
-    tsel.dedup();
-    let tmp: Vec<Point3<f64>> = tsel
-        .iter()
-        .flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i]))
-        .collect();
-    let ar = icp.align(&sm, &tmp, &coarse);
-    let (rmse, overlap) = rmse_overlap(&sm, &tmp, &ar.transform, p.rmse_max_distance);
+    out.status = RegistrationStatus::RmseGateFailed;
+    for (attempt, (_, _, hi, matched)) in ranked.into_iter().enumerate() {
+        if attempt >= p.max_refinements.max(1) {
+            break;
+        }
+        let coarse = hyps[hi].transform;
+        let sm: Vec<Point3<f64>> = matched
+            .iter()
+            .flat_map(|&(s, _)| sseg.segments[s].indices.iter().map(|&i| src[i]))
+            .collect();
+        let mut tsel: Vec<usize> = matched.iter().map(|m| m.1).collect();
+        tsel.sort_unstable();
+        tsel.dedup();
+        let tmp: Vec<Point3<f64>> = tsel
+            .iter()
+            .flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i]))
+            .collect();
+        // the port gets a thinned source (ICP cost grows with it); the gate uses all points
+        let (sm_icp, _) = voxel_grid(&sm, p.icp_voxel, 1)?;
+        let ar = icp.align(&sm_icp, &tmp, &coarse);
+        let (rmse, overlap) = rmse_overlap(&sm, &tmp, &ar.transform, p.rmse_max_distance);
+        let pass = rmse <= p.d_icp && overlap >= p.min_overlap && ar.converged;
+        // keep the first hypothesis that passes, else report the top-ranked one
+        if attempt == 0 || pass {
+            out.coarse = coarse;
+            out.transform = ar.transform;
+            out.rmse = rmse;
+            out.icp_converged = ar.converged;
+            out.overlap = overlap;
+            out.matched_segments = matched;
+            out.refinements = attempt + 1;
+        }
+        if pass {
+            out.status = RegistrationStatus::Success;
+            break;
+        }
+        out.refinements = attempt + 1;
+    }
     out.timings.refinement = ms(t4);
-    out.coarse = coarse;
-    out.transform = ar.transform;
-    out.rmse = rmse;
-    out.overlap = overlap;
-    out.matched_segments = matched;
-    out.status = if rmse <= p.d_icp && overlap >= p.min_overlap && ar.converged {
-        RegistrationStatus::Success
-    } else {
-        RegistrationStatus::RmseGateFailed
-    };
+    out.hypotheses = hyps;
     out.source_points = src;
     Ok(out)
 }

@@ -29,6 +29,17 @@ pub struct SettleConfig {
     /// Angular velocity damping of the object (1/s); a stand-in for the rolling resistance
     /// of real ground, which rapier does not model (rounded stones would rock for long).
     pub angular_damping: f64,
+    /// Natural frequency of the contact with the fixed ground (Hz; rapier's default is 60).
+    /// Softer contacts rock less on the many nearly coplanar facets of a boulder's hull.
+    pub ground_contact_frequency: f64,
+    /// Window over which the pose is compared to detect solver jitter at rest (s).
+    pub rest_window: f64,
+    /// Largest orientation change over `rest_window` that counts as resting (rad).
+    pub rest_angle: f64,
+    /// Largest centre-of-mass displacement over `rest_window` that counts as resting (m).
+    pub rest_distance: f64,
+    /// Largest number of quenches (velocities zeroed after a resting window); 0 disables.
+    pub max_quenches: usize,
 }
 
 impl Default for SettleConfig {
@@ -43,6 +54,11 @@ impl Default for SettleConfig {
             friction: 0.8,
             support_tolerance: 0.01,
             angular_damping: 5.0,
+            ground_contact_frequency: 15.0,
+            rest_window: 1.0,
+            rest_angle: 0.035,
+            rest_distance: 0.02,
+            max_quenches: 3,
         }
     }
 }
@@ -69,6 +85,10 @@ impl SettleConfig {
         pos("energy_threshold_per_kg", self.energy_threshold_per_kg)?;
         pos("friction", self.friction)?;
         pos("support_tolerance", self.support_tolerance)?;
+        pos("ground_contact_frequency", self.ground_contact_frequency)?;
+        pos("rest_window", self.rest_window)?;
+        pos("rest_angle", self.rest_angle)?;
+        pos("rest_distance", self.rest_distance)?;
         if !(self.angular_damping.is_finite() && self.angular_damping >= 0.0) {
             return Err(ReorientError::BadConfig {
                 field: "angular_damping",
@@ -98,12 +118,15 @@ pub struct Settled {
     pub sim_time: f64,
     /// Final kinetic energy per kg (J/kg).
     pub energy_per_kg: f64,
+    /// How often solver jitter was quenched (velocities zeroed) before settling.
+    pub quenches: usize,
 }
 
 /// A rapier world with the ground and one dynamic object (z up, gravity −9.81 m/s²).
 pub(crate) struct SimWorld {
     pub world: PhysicsWorld,
     pub body: RigidBodyHandle,
+    local_com: Point3<f64>,
 }
 
 impl SimWorld {
@@ -119,6 +142,10 @@ impl SimWorld {
             ..Default::default()
         };
         world.integration_parameters.dt = cfg.dt;
+        world
+            .integration_parameters
+            .static_contact_softness
+            .natural_frequency = cfg.ground_contact_frequency;
         match ground {
             Ground::Flat { height } => {
                 world.insert_collider(
@@ -150,7 +177,11 @@ impl SimWorld {
                 .friction(cfg.friction)
                 .restitution(0.0),
         );
-        Ok(Self { world, body })
+        Ok(Self {
+            world,
+            body,
+            local_com: model.com(),
+        })
     }
 
     pub fn pose(&self) -> Isometry3<f64> {
@@ -168,11 +199,25 @@ impl SimWorld {
     }
 
     /// Steps until settled or `max_time` elapsed.
+    ///
+    /// Settled = speeds and kinetic energy below the thresholds for `hold_time`. Rapier's
+    /// contact solver keeps some resting boulders rocking between nearly coplanar hull
+    /// facets (energy is injected when the contact manifold switches facets), so the
+    /// thresholds alone are never met although the pose no longer changes. To tell this
+    /// jitter from real motion, the pose is compared over `rest_window`: if the orientation
+    /// changed less than `rest_angle` and the centre of mass moved less than
+    /// `rest_distance`, the velocities are set to zero ("quench", at most `max_quenches`
+    /// times) and the thresholds must then hold for `hold_time` as usual — a statically
+    /// unstable pose starts moving again and is not accepted.
     pub fn run_until_settled(&mut self, mass: f64, cfg: &SettleConfig) -> Settled {
         let steps = (cfg.max_time / cfg.dt).ceil() as usize;
+        let window = ((cfg.rest_window / cfg.dt).round() as usize).max(2);
+        let mut history: std::collections::VecDeque<Isometry3<f64>> =
+            std::collections::VecDeque::with_capacity(window + 1);
         let mut calm = 0.0;
         let mut t = 0.0;
         let mut e = 0.0;
+        let mut quenches = 0usize;
         for _ in 0..steps {
             self.world.step();
             t += cfg.dt;
@@ -189,10 +234,30 @@ impl SimWorld {
                         settled: true,
                         sim_time: t,
                         energy_per_kg: ke,
+                        quenches,
                     };
                 }
-            } else {
-                calm = 0.0;
+                continue;
+            }
+            calm = 0.0;
+            let pose = self.pose();
+            history.push_back(pose);
+            if history.len() > window {
+                history.pop_front();
+            }
+            if quenches < cfg.max_quenches && history.len() == window {
+                let com = model_com_world(&pose, &self.local_com);
+                let still = history.iter().all(|h| {
+                    h.rotation.angle_to(&pose.rotation) < cfg.rest_angle
+                        && (model_com_world(h, &self.local_com) - com).norm() < cfg.rest_distance
+                });
+                if still {
+                    let b = &mut self.world.bodies[self.body];
+                    b.set_linvel(rapier3d_f64::math::Vector::ZERO, true);
+                    b.set_angvel(rapier3d_f64::math::AngVector::ZERO, true);
+                    quenches += 1;
+                    history.clear();
+                }
             }
         }
         Settled {
@@ -200,8 +265,13 @@ impl SimWorld {
             settled: false,
             sim_time: t,
             energy_per_kg: e,
+            quenches,
         }
     }
+}
+
+fn model_com_world(t: &Isometry3<f64>, local_com: &Point3<f64>) -> Point3<f64> {
+    t * local_com
 }
 
 /// Simulates the object released at `t_world_object_start` until it settles on `ground`.

@@ -7,6 +7,7 @@ use crate::error::{Result, SeaMpcError, check_vec};
 use crate::ik::{Ik, IkConfig, pinv_thresholded};
 use crate::model::Model;
 use crate::mpc::{MpcConfig, MpcKind, MpcStatus, MpcTau, MpcVm};
+use crate::observer::{MomentumObserver, ObserverConfig};
 use crate::sea::{ActuatorCommand, PlantState, SeaParams};
 use crate::task::{TaskRef, TaskReference, orientation_error};
 use nalgebra::{DMatrix, DVector, SMatrix, SVector, Vector6};
@@ -271,6 +272,8 @@ pub struct MpcTauController {
     pub period: f64,
     model: Model,
     data: Data,
+    sea: SeaParams,
+    observer: Option<MomentumObserver>,
     last_gain: SMatrix<f64, 6, 12>,
 }
 
@@ -283,16 +286,50 @@ impl MpcTauController {
         joint_pd: JointPd,
         period: f64,
     ) -> Result<Self> {
-        let mpc = MpcTau::new(model.clone(), sea, MpcKind::Torque, config)?;
+        let mpc = MpcTau::new(model.clone(), sea.clone(), MpcKind::Torque, config)?;
         Ok(MpcTauController {
             mpc,
             joint_pd,
             period,
             data: Data::new(&model),
             model,
+            sea,
+            observer: None,
             last_gain: SMatrix::zeros(),
         })
     }
+
+    /// Make the MPC offset-free: estimate the unmodelled joint torque from the measured
+    /// spring torque with a [`MomentumObserver`] and feed it to the prediction model
+    /// ([`crate::mpc::Mpc::set_disturbance`]) at every update.
+    pub fn with_disturbance_observer(mut self, config: ObserverConfig) -> Result<Self> {
+        self.observer = Some(MomentumObserver::new(self.model.clone(), config)?);
+        Ok(self)
+    }
+
+    /// Current disturbance estimate (zero without an observer).
+    pub fn disturbance_estimate(&self) -> SVector<f64, 6> {
+        *self.mpc.disturbance()
+    }
+}
+
+/// Feed the observer (if any) with the measured state and spring torque, and hand its
+/// estimate to the MPC.
+fn observe<const NX: usize>(
+    observer: &mut Option<MomentumObserver>,
+    mpc: &mut crate::mpc::Mpc<NX>,
+    sea: &SeaParams,
+    t: f64,
+    s: &PlantState,
+) -> Result<()> {
+    if let Some(obs) = observer {
+        check_vec("q_g", s.q_g.as_slice(), 6)?;
+        let tau = s.spring_torque(sea);
+        let r = obs.update(t, &s.q, &s.v, &tau)?;
+        let d = SVector::<f64, 6>::from_fn(|i, _| r[i]);
+        mpc.set_disturbance(&d)?;
+    }
+    Ok(())
 }
 
 impl Controller for MpcTauController {
@@ -306,6 +343,9 @@ impl Controller for MpcTauController {
         s: &PlantState,
         reference: &dyn TaskReference,
     ) -> Result<ControlOutput> {
+        check_vec("q", s.q.as_slice(), 6)?;
+        check_vec("v", s.v.as_slice(), 6)?;
+        observe(&mut self.observer, &mut self.mpc, &self.sea, t, s)?;
         let x = SVector::<f64, 12>::from_fn(|i, _| if i < 6 { s.q[i] } else { s.v[i - 6] });
         let out = self.mpc.update(t, &x, reference)?;
         if out.status == MpcStatus::Diverged {
@@ -356,6 +396,7 @@ pub struct MpcVmController {
     /// Control period δt (s) used in eq. 3.12.
     pub period: f64,
     sea: SeaParams,
+    observer: Option<MomentumObserver>,
     last_gain: SMatrix<f64, 6, 18>,
 }
 
@@ -367,8 +408,23 @@ impl MpcVmController {
             mpc,
             period,
             sea,
+            observer: None,
             last_gain: SMatrix::zeros(),
         })
+    }
+
+    /// Make the MPC offset-free: estimate the unmodelled joint torque from the measured
+    /// spring deflection with a [`MomentumObserver`] on `model` and feed it to the prediction
+    /// model ([`crate::mpc::Mpc::set_disturbance`]) at every update. This is what keeps
+    /// MPC-v_m accurate with an unmodelled payload (see the crate README).
+    pub fn with_disturbance_observer(mut self, model: Model, config: ObserverConfig) -> Result<Self> {
+        self.observer = Some(MomentumObserver::new(model, config)?);
+        Ok(self)
+    }
+
+    /// Current disturbance estimate (zero without an observer).
+    pub fn disturbance_estimate(&self) -> SVector<f64, 6> {
+        *self.mpc.disturbance()
     }
 }
 
@@ -383,6 +439,10 @@ impl Controller for MpcVmController {
         s: &PlantState,
         reference: &dyn TaskReference,
     ) -> Result<ControlOutput> {
+        check_vec("q", s.q.as_slice(), 6)?;
+        check_vec("v", s.v.as_slice(), 6)?;
+        check_vec("q_g", s.q_g.as_slice(), 6)?;
+        observe(&mut self.observer, &mut self.mpc, &self.sea, t, s)?;
         let x = SVector::<f64, 18>::from_fn(|i, _| match i {
             0..6 => s.q[i],
             6..12 => s.v[i - 6],

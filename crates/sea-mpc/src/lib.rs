@@ -32,6 +32,7 @@ pub mod ik;
 pub mod lq;
 pub mod model;
 pub mod mpc;
+pub mod observer;
 pub mod sea;
 pub mod spatial;
 pub mod task;

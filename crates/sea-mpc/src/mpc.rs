@@ -121,6 +121,10 @@ pub struct MpcConfig {
     pub ee_frame: String,
     /// Clamp inputs to the actuator limits.
     pub input_limits: bool,
+    /// MPC-v_m: the spring torque of a step is taken at `q + θ h q̇⁺` (θ in [0.5, 1]);
+    /// θ = 1 is backward Euler in the spring, θ = 0.5 the least numerical inertia
+    /// (`θ h² k_s` is added to the mass matrix) that is still unconditionally stable.
+    pub spring_implicitness: f64,
 }
 
 impl MpcConfig {
@@ -137,6 +141,7 @@ impl MpcConfig {
             },
             ee_frame: "ee".into(),
             input_limits: true,
+            spring_implicitness: 0.5,
         }
     }
     fn validate(&self) -> Result<()> {
@@ -150,6 +155,12 @@ impl MpcConfig {
             return Err(SeaMpcError::InvalidParameter {
                 name: "horizon".into(),
                 reason: format!("{} must be > 0", self.horizon),
+            });
+        }
+        if !(0.5..=1.0).contains(&self.spring_implicitness) {
+            return Err(SeaMpcError::InvalidParameter {
+                name: "spring_implicitness".into(),
+                reason: format!("{} not in [0.5, 1]", self.spring_implicitness),
             });
         }
         if self.substeps == 0 {
@@ -203,6 +214,7 @@ pub struct Mpc<const NX: usize> {
     problem: LqProblem<NX, 6>,
     jac: DMatrix<f64>,
     refs: Vec<TaskRef>,
+    disturbance: SVector<f64, 6>,
 }
 
 /// MPC with torque input.
@@ -260,6 +272,7 @@ impl<const NX: usize> Mpc<NX> {
             last_t: None,
             jac: DMatrix::zeros(6, 6),
             refs: Vec::with_capacity(n + 1),
+            disturbance: SVector::zeros(),
         })
     }
 
@@ -283,6 +296,26 @@ impl<const NX: usize> Mpc<NX> {
         &self.xs
     }
 
+    /// Joint disturbance torque `τ_d` (Nm) the prediction model adds to the actuator torque,
+    /// held constant over the horizon: `M q̈ + b + g = τ + τ_d` (offset-free MPC, e.g. the
+    /// estimate of [`crate::observer::MomentumObserver`]). For MPC-τ the input reference
+    /// becomes `g(q) − τ_d`. Zero by default. Non-finite entries are an error.
+    pub fn set_disturbance(&mut self, tau_d: &SVector<f64, 6>) -> Result<()> {
+        if let Some(i) = tau_d.iter().position(|v| !v.is_finite()) {
+            return Err(SeaMpcError::NonFinite {
+                what: "MPC disturbance torque",
+                index: i,
+            });
+        }
+        self.disturbance = *tau_d;
+        Ok(())
+    }
+
+    /// The disturbance torque currently used by the prediction model.
+    pub fn disturbance(&self) -> &SVector<f64, 6> {
+        &self.disturbance
+    }
+
     /// Forget the warm start (next update re-initialises from the measurement).
     pub fn reset(&mut self) {
         self.last_t = None;
@@ -294,7 +327,7 @@ impl<const NX: usize> Mpc<NX> {
             MpcKind::Torque => {
                 let z = DVector::zeros(6);
                 dynamics::rnea_derivatives(&self.model, &mut self.data, &dv6(q), &z, &z)?;
-                let g = SVector::<f64, 6>::from_fn(|i, _| self.data.tau[i]);
+                let g = SVector::<f64, 6>::from_fn(|i, _| self.data.tau[i] - self.disturbance[i]);
                 let dg = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.data.dtau_dq[(r, c)]);
                 Ok((g, dg))
             }
@@ -313,11 +346,15 @@ impl<const NX: usize> Mpc<NX> {
         // MPC-v_m: the spring is integrated implicitly (its torque at q + h v), so the stiff
         // wrist springs stay stable at a 10 ms interval: (M + h²K) ã = K(q_g − q − h v) − b − g.
         let ks: [f64; 6] = std::array::from_fn(|i| self.sea.spring_stiffness[i]);
+        let dist = self.disturbance;
+        let th = self.config.spring_implicitness;
         let (tau, h2) = match self.kind {
-            MpcKind::Torque => (dv6(u.as_slice()), 0.0),
+            MpcKind::Torque => (DVector::from_fn(6, |i, _| u[i] + dist[i]), 0.0),
             MpcKind::MotorVelocity => (
-                DVector::from_fn(6, |i, _| ks[i] * (x[12 + i] - x[i] - h * x[6 + i])),
-                h * h,
+                DVector::from_fn(6, |i, _| {
+                    ks[i] * (x[12 + i] - x[i] - th * h * x[6 + i]) + dist[i]
+                }),
+                th * h * h,
             ),
         };
         dynamics::forward_dynamics_derivatives_regularized(
@@ -347,7 +384,7 @@ impl<const NX: usize> Mpc<NX> {
         if self.kind == MpcKind::MotorVelocity {
             let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from(ks));
             da_q -= minv * ks;
-            da_v -= minv * ks * h;
+            da_v -= minv * ks * (th * h);
             da_qg = minv * ks;
         }
         let dvq = da_q * h;

@@ -14,6 +14,7 @@ use sea_mpc::controller::{
     MpcVmController,
 };
 use sea_mpc::mpc::{MpcConfig, MpcKind};
+use sea_mpc::observer::ObserverConfig;
 use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference, orientation_error};
 use sea_mpc::{Data, Model, dynamics};
@@ -111,7 +112,11 @@ struct RunLog {
 enum Ctl {
     Id,
     MpcTau,
+    /// MPC-v_m with the momentum disturbance observer (offset-free; the crate's recommended
+    /// configuration).
     MpcVm,
+    /// MPC-v_m exactly as formulated in the dissertation (no disturbance estimate).
+    MpcVmNoObserver,
 }
 
 impl Ctl {
@@ -120,8 +125,41 @@ impl Ctl {
             Ctl::Id => "inverse_dynamics",
             Ctl::MpcTau => "mpc_tau",
             Ctl::MpcVm => "mpc_vm",
+            Ctl::MpcVmNoObserver => "mpc_vm_no_observer",
         }
     }
+    fn is_mpc(self) -> bool {
+        self != Ctl::Id
+    }
+    fn kind(self) -> MpcKind {
+        if self == Ctl::MpcTau {
+            MpcKind::Torque
+        } else {
+            MpcKind::MotorVelocity
+        }
+    }
+}
+
+/// MPC settings overridden on the command line (`--mpc-nodes`, `--mpc-substeps`).
+static MPC_OVERRIDES: std::sync::OnceLock<(Option<usize>, Option<usize>)> =
+    std::sync::OnceLock::new();
+
+/// The crate's default MPC configuration with the command-line overrides applied (the
+/// horizon stays 0.5 s).
+fn mpc_config(kind: MpcKind) -> MpcConfig {
+    let mut c = MpcConfig::new(kind);
+    if let Some((nodes, substeps)) = MPC_OVERRIDES.get() {
+        if let Some(n) = nodes {
+            c.nodes = *n;
+        }
+        if let Some(s) = substeps {
+            c.substeps = *s;
+        }
+    }
+    if let Some(th) = std::env::var("MPC_THETA").ok().and_then(|v| v.parse().ok()) {
+        c.spring_implicitness = th;
+    }
+    c
 }
 
 fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn Controller> {
@@ -134,7 +172,7 @@ fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn
             MpcTauController::new(
                 model.clone(),
                 sea.clone(),
-                MpcConfig::new(MpcKind::Torque),
+                mpc_config(MpcKind::Torque),
                 JointPd::default(),
                 1.0 / rate,
             )
@@ -144,7 +182,19 @@ fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn
             MpcVmController::new(
                 model.clone(),
                 sea.clone(),
-                MpcConfig::new(MpcKind::MotorVelocity),
+                mpc_config(MpcKind::MotorVelocity),
+                1.0 / rate,
+            )
+            .and_then(|c| {
+                c.with_disturbance_observer(model.clone(), ObserverConfig::new(&sea.max_torque))
+            })
+            .expect("MPC v_m"),
+        ),
+        Ctl::MpcVmNoObserver => Box::new(
+            MpcVmController::new(
+                model.clone(),
+                sea.clone(),
+                mpc_config(MpcKind::MotorVelocity),
                 1.0 / rate,
             )
             .expect("MPC v_m"),
@@ -182,7 +232,7 @@ fn run(
             }
         };
         let el = t0.elapsed().as_secs_f64() * 1e6;
-        if c != Ctl::Id {
+        if c.is_mpc() {
             log.solve_us.push(el);
         }
         if k == k_stiff {
@@ -249,6 +299,10 @@ fn main() -> std::process::ExitCode {
     let args: Vec<String> = std::env::args().collect();
     let mut out = PathBuf::from("target/mpc_experiments");
     let mut quick = false;
+    let mut csv = false;
+    let mut overrides: (Option<usize>, Option<usize>) = (None, None);
+    let mut only: Option<Vec<String>> = None;
+    let mut rates = vec![250.0, 1000.0];
     let mut i = 1;
     while i < args.len() {
         match args[i].as_str() {
@@ -257,13 +311,37 @@ fn main() -> std::process::ExitCode {
                 i += 1;
             }
             "--quick" => quick = true,
+            "--csv" => csv = true,
+            "--mpc-nodes" | "--mpc-substeps" if i + 1 < args.len() => {
+                let v = args[i + 1].parse::<usize>().ok();
+                if args[i] == "--mpc-nodes" {
+                    overrides.0 = v;
+                } else {
+                    overrides.1 = v;
+                }
+                i += 1;
+            }
+            "--only" if i + 1 < args.len() => {
+                only = Some(args[i + 1].split(',').map(String::from).collect());
+                i += 1;
+            }
+            "--rates" if i + 1 < args.len() => {
+                rates = args[i + 1]
+                    .split(',')
+                    .filter_map(|r| r.parse::<f64>().ok())
+                    .collect();
+                i += 1;
+            }
             other => {
-                eprintln!("unknown argument {other}; usage: mpc_experiments [--out DIR] [--quick]");
+                eprintln!(
+                    "unknown argument {other}; usage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N]"
+                );
                 return std::process::ExitCode::from(2);
             }
         }
         i += 1;
     }
+    let _ = MPC_OVERRIDES.set(overrides);
     if let Err(e) = std::fs::create_dir_all(&out) {
         eprintln!("cannot create {}: {e}", out.display());
         return std::process::ExitCode::from(1);
@@ -311,8 +389,10 @@ fn main() -> std::process::ExitCode {
     let t_pick = 2.0 * t_half + 0.5;
     let t_steps = 5.0 * steps.period;
 
-    let ctls = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm];
-    let rates = [250.0, 1000.0];
+    let ctls: Vec<Ctl> = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm, Ctl::MpcVmNoObserver]
+        .into_iter()
+        .filter(|c| only.as_ref().is_none_or(|o| o.iter().any(|n| n == c.name())))
+        .collect();
     let mut runs = Vec::new();
     let mut logs: Vec<(Ctl, &'static str, f64, RunLog)> = Vec::new();
     for &rate in &rates {
@@ -368,13 +448,10 @@ fn main() -> std::process::ExitCode {
                     "diverged": log.diverged,
                     "diverged_at_s": log.diverged_at,
                     "joint_level_feedback": c == Ctl::Id || c == Ctl::MpcTau,
+                    "disturbance_observer": c == Ctl::MpcVm,
                 });
-                if c != Ctl::Id {
-                    let cfg = MpcConfig::new(if c == Ctl::MpcVm {
-                        MpcKind::MotorVelocity
-                    } else {
-                        MpcKind::Torque
-                    });
+                if c.is_mpc() {
+                    let cfg = mpc_config(c.kind());
                     entry["mpc"] = json!({
                         "solve_time_us": {"median": pct(&log.solve_us, 0.5), "p99": pct(&log.solve_us, 0.99), "max": pct(&log.solve_us, 1.0)},
                         "horizon_nodes": cfg.nodes,
@@ -384,6 +461,27 @@ fn main() -> std::process::ExitCode {
                     });
                 }
                 runs.push(entry);
+                if csv {
+                    let mut text = String::from("t,ex,ey,ez,eox,eoy,eoz,tau_meas_sh_fle\n");
+                    for k in 0..log.t.len() {
+                        let e = log.p_ref[k] - log.p[k];
+                        text.push_str(&format!(
+                            "{},{},{},{},{},{},{},{}\n",
+                            log.t[k],
+                            e.x,
+                            e.y,
+                            e.z,
+                            log.e_o[k].x,
+                            log.e_o[k].y,
+                            log.e_o[k].z,
+                            log.tau_meas_j2[k]
+                        ));
+                    }
+                    let f = out.join(format!("{}_{}_{}hz.csv", c.name(), exp, rate));
+                    if let Err(e) = std::fs::write(&f, text) {
+                        eprintln!("cannot write {}: {e}", f.display());
+                    }
+                }
                 logs.push((c, exp, rate, log));
             }
         }
@@ -480,6 +578,7 @@ fn figures(
         Ctl::Id => "inverse dynamics",
         Ctl::MpcTau => "MPC tau",
         Ctl::MpcVm => "MPC v_m",
+        Ctl::MpcVmNoObserver => "MPC v_m, no observer",
     };
     let track = |exp: &str, axis: usize, ctls: &[Ctl]| {
         let mut series = Vec::new();
@@ -503,7 +602,7 @@ fn figures(
         }
         series
     };
-    let all = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm];
+    let all = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm, Ctl::MpcVmNoObserver];
     std::fs::write(
         out.join("fig3_5_tracking_x.svg"),
         svg::lines(
@@ -523,7 +622,7 @@ fn figures(
                 &track(
                     "pick_and_place_unmodeled_0.92kg",
                     axis,
-                    &[Ctl::Id, Ctl::MpcVm],
+                    &[Ctl::Id, Ctl::MpcVm, Ctl::MpcVmNoObserver],
                 ),
             ),
         )?;

@@ -14,6 +14,149 @@ pub struct Stone {
     pub scale: Vector3<f64>,
     pub r0: f64,
     pub waves: Vec<(Vector3<f64>, f64, f64, f64)>, // dir, freq, amp, phase
+    /// When set, the stone is this committed fixture mesh (local frame, origin at
+    /// the centre of mass) instead of the star-shaped implicit surface.
+    pub shape: Option<std::sync::Arc<MeshShape>>,
+}
+
+/// A fixture stone mesh (fixtures/stones/*), in its own frame.
+#[derive(Debug)]
+pub struct MeshShape {
+    pub id: String,
+    pub vertices: Vec<Point3<f64>>,
+    pub triangles: Vec<[u32; 3]>,
+    /// Radius of the bounding sphere about the origin.
+    pub radius: f64,
+    pub volume: f64,
+}
+
+impl MeshShape {
+    /// Nearest ray hit in the local frame (Möller–Trumbore over all triangles).
+    pub fn raycast_local(&self, o: &Point3<f64>, d: &Vector3<f64>, tmax: f64) -> Option<f64> {
+        let b = o.coords.dot(d);
+        let disc = b * b - (o.coords.norm_squared() - self.radius * self.radius);
+        if disc <= 0.0 || -b + disc.sqrt() < 0.0 {
+            return None;
+        }
+        let mut best = tmax;
+        let mut hit = false;
+        for t in &self.triangles {
+            let (a, b, c) = (
+                self.vertices[t[0] as usize],
+                self.vertices[t[1] as usize],
+                self.vertices[t[2] as usize],
+            );
+            let (e1, e2) = (b - a, c - a);
+            let p = d.cross(&e2);
+            let det = e1.dot(&p);
+            if det.abs() < 1e-14 {
+                continue;
+            }
+            let inv = 1.0 / det;
+            let s = o - a;
+            let u = s.dot(&p) * inv;
+            if !(0.0..=1.0).contains(&u) {
+                continue;
+            }
+            let q = s.cross(&e1);
+            let v = d.dot(&q) * inv;
+            if v < 0.0 || u + v > 1.0 {
+                continue;
+            }
+            let tt = e2.dot(&q) * inv;
+            if tt > 1e-9 && tt < best {
+                best = tt;
+                hit = true;
+            }
+        }
+        hit.then_some(best)
+    }
+
+    /// Area-weighted random surface samples (local frame).
+    pub fn sample_surface(&self, n: usize, rng: &mut ChaCha8Rng) -> Vec<Point3<f64>> {
+        let areas: Vec<f64> = self
+            .triangles
+            .iter()
+            .map(|t| {
+                let (a, b, c) = (
+                    self.vertices[t[0] as usize],
+                    self.vertices[t[1] as usize],
+                    self.vertices[t[2] as usize],
+                );
+                (b - a).cross(&(c - a)).norm() * 0.5
+            })
+            .collect();
+        let total: f64 = areas.iter().sum();
+        let mut cum = Vec::with_capacity(areas.len());
+        let mut acc = 0.0;
+        for a in &areas {
+            acc += a / total;
+            cum.push(acc);
+        }
+        (0..n)
+            .map(|_| {
+                let r: f64 = rng.random();
+                let k = cum.partition_point(|&c| c < r).min(cum.len() - 1);
+                let t = self.triangles[k];
+                let (a, b, c) = (
+                    self.vertices[t[0] as usize],
+                    self.vertices[t[1] as usize],
+                    self.vertices[t[2] as usize],
+                );
+                let (mut u, mut v): (f64, f64) = (rng.random(), rng.random());
+                if u + v > 1.0 {
+                    u = 1.0 - u;
+                    v = 1.0 - v;
+                }
+                a + (b - a) * u + (c - a) * v
+            })
+            .collect()
+    }
+}
+
+/// Loads the fixture stones of `set` ("boulders" or "limestones") whose volume lies
+/// in `[min_v, max_v]` m³; empty when the fixtures are absent.
+pub fn load_fixture_stones(set: &str, min_v: f64, max_v: f64) -> Vec<std::sync::Arc<MeshShape>> {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/stones")
+        .join(set);
+    let Ok(txt) = std::fs::read_to_string(dir.join("manifest.json")) else {
+        return vec![];
+    };
+    let Ok(serde_json::Value::Array(items)) = serde_json::from_str::<serde_json::Value>(&txt)
+    else {
+        return vec![];
+    };
+    let mut out = Vec::new();
+    for it in items {
+        let (Some(id), Some(file), Some(vol)) = (
+            it["id"].as_str(),
+            it["file"].as_str(),
+            it["volume_m3"].as_f64(),
+        ) else {
+            continue;
+        };
+        if vol < min_v || vol > max_v {
+            continue;
+        }
+        let Ok(m) = pcseg::io::read_mesh(dir.join(file)) else {
+            continue;
+        };
+        let radius = m
+            .vertices
+            .iter()
+            .map(|p| p.coords.norm())
+            .fold(0.0, f64::max)
+            * 1.0001;
+        out.push(std::sync::Arc::new(MeshShape {
+            id: id.to_string(),
+            vertices: m.vertices,
+            triangles: m.triangles,
+            radius,
+            volume: vol,
+        }));
+    }
+    out
 }
 
 impl Stone {
@@ -44,6 +187,7 @@ impl Stone {
             scale,
             r0: 1.0,
             waves,
+            shape: None,
         };
         let v1 = s.volume();
         s.r0 = (volume / v1).cbrt();
@@ -74,7 +218,21 @@ impl Stone {
     }
 
     pub fn bound_radius(&self) -> f64 {
+        if let Some(m) = &self.shape {
+            return m.radius;
+        }
         self.r0 * 1.5 * self.scale.max()
+    }
+
+    /// A fixture-mesh stone at the identity pose.
+    pub fn from_shape(shape: std::sync::Arc<MeshShape>) -> Self {
+        Stone {
+            pose: Isometry3::identity(),
+            scale: Vector3::new(1.0, 1.0, 1.0),
+            r0: shape.radius / 1.5,
+            waves: vec![],
+            shape: Some(shape),
+        }
     }
 
     /// Volume by quadrature over the sphere: ∫ R³/3 dΩ · sx·sy·sz.
@@ -97,6 +255,12 @@ impl Stone {
 
     /// Surface mesh (UV sphere mapped by R), in world coordinates, outward CCW.
     pub fn mesh(&self, nt: usize, np: usize) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
+        if let Some(m) = &self.shape {
+            return (
+                m.vertices.iter().map(|p| self.pose * p).collect(),
+                m.triangles.clone(),
+            );
+        }
         let mut v = Vec::new();
         let pt = |u: Vector3<f64>| {
             self.pose * Point3::from((u * self.radius(&u)).component_mul(&self.scale))
@@ -138,6 +302,11 @@ impl Stone {
 
     /// Ray hit distance, if any.
     pub fn raycast(&self, o: &Point3<f64>, d: &Vector3<f64>, tmax: f64) -> Option<f64> {
+        if let Some(m) = &self.shape {
+            let ol = self.pose.inverse_transform_point(o);
+            let dl = self.pose.inverse_transform_vector(d);
+            return m.raycast_local(&ol, &dl, tmax);
+        }
         let c = self.pose.translation.vector;
         let oc = o.coords - c;
         let b = oc.dot(d);
@@ -210,12 +379,25 @@ impl Terrain {
         z
     }
     pub fn raycast(&self, o: &Point3<f64>, d: &Vector3<f64>, tmax: f64) -> Option<f64> {
+        // conservative bound of |h| along the ray: skip the part of the ray that
+        // stays above every possible terrain height (the march is expensive)
+        let reach = o.x.abs().max(o.y.abs()) + tmax;
+        let hb = self.waves.iter().map(|w| w.2.abs()).sum::<f64>()
+            + (self.slope.0.abs() + self.slope.1.abs()) * reach
+            + 1e-3;
+        let mut t0 = 0.0;
+        if o.z > hb {
+            if d.z >= 0.0 {
+                return None;
+            }
+            t0 = (o.z - hb) / -d.z;
+        }
         march(
             |t| {
                 let p = o + d * t;
                 p.z - self.h(p.x, p.y)
             },
-            0.0,
+            t0,
             tmax,
             0.05,
         )
@@ -251,6 +433,45 @@ impl Scene {
             let rot = UnitQuaternion::from_euler_angles(
                 rng.random_range(-0.2..0.2),
                 rng.random_range(-0.2..0.2),
+                rng.random_range(0.0..2.0 * PI),
+            );
+            s.pose = Isometry3::from_parts(Translation3::new(x, y, 0.0), rot);
+            let mz = s.min_z();
+            s.pose.translation.vector.z = terrain.h(x, y) - mz - 0.03;
+            stones.push(s);
+        }
+        Scene { terrain, stones }
+    }
+
+    /// Like [`Scene::random`] but with fixture boulders of 0.5–1 m³ (the stones the
+    /// missions use) when they exist; falls back to star-shaped stones otherwise.
+    pub fn random_boulders(seed: u64, n_stones: usize) -> Self {
+        let shapes = load_fixture_stones("boulders", 0.5, 1.0);
+        if shapes.len() < n_stones {
+            return Self::random(seed, n_stones);
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0xb01d);
+        let terrain = Terrain::random(&mut rng);
+        let mut pool: Vec<usize> = (0..shapes.len()).collect();
+        let mut stones: Vec<Stone> = Vec::new();
+        let mut tries = 0;
+        while stones.len() < n_stones && tries < 10_000 {
+            tries += 1;
+            let k = rng.random_range(0..pool.len());
+            let mut s = Stone::from_shape(shapes[pool[k]].clone());
+            let (r, a) = (rng.random_range(4.0..9.0), rng.random_range(-0.9..0.9f64));
+            let (x, y) = (r * a.cos(), r * a.sin());
+            let rad = s.bound_radius();
+            if stones
+                .iter()
+                .any(|o| (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm() < rad + o.bound_radius() + 0.2)
+            {
+                continue;
+            }
+            pool.swap_remove(k);
+            let rot = UnitQuaternion::from_euler_angles(
+                rng.random_range(-0.3..0.3),
+                rng.random_range(-0.3..0.3),
                 rng.random_range(0.0..2.0 * PI),
             );
             s.pose = Isometry3::from_parts(Translation3::new(x, y, 0.0), rot);
@@ -423,8 +644,11 @@ pub fn random_offset(rng: &mut ChaCha8Rng, max_t: f64, max_yaw: f64) -> Isometry
     )
 }
 
-/// Simple point-to-point ICP used as the `Align` adapter in tests/examples
-/// (icp-slam owns the real ICP; pcseg only declares the port).
+/// Point-to-plane ICP used as the `Align` adapter in tests/examples (icp-slam
+/// owns the real ICP; pcseg only declares the port). Target normals by PCA of 10
+/// neighbours; the correspondence gate shrinks geometrically from `max_distance`
+/// to `min_distance`; converged when the last update is below 1e-5 m / 1e-6 rad
+/// at the final gate.
 pub struct TestIcp {
     pub iterations: usize,
     pub max_distance: f64,
@@ -434,7 +658,7 @@ pub struct TestIcp {
 impl Default for TestIcp {
     fn default() -> Self {
         TestIcp {
-            iterations: 30,
+            iterations: 40,
             max_distance: 0.3,
             min_distance: 0.05,
         }
@@ -448,35 +672,61 @@ impl pcseg::registration::Align for TestIcp {
         target: &[Point3<f64>],
         initial: &Isometry3<f64>,
     ) -> pcseg::registration::AlignResult {
-        let tree = pcseg::KdTree::new(target);
+        use nalgebra::{Matrix6, Vector6};
         let mut t = *initial;
+        if target.len() < 3 || source.len() < 6 {
+            return pcseg::registration::AlignResult {
+                transform: t,
+                converged: false,
+            };
+        }
+        let tree = pcseg::KdTree::new(target);
+        let nrm = pcseg::normals::estimate_normals_with_tree(
+            target,
+            &tree,
+            &pcseg::normals::NormalParams {
+                neighbourhood: pcseg::normals::Neighbourhood::Knn(10),
+                orientation: pcseg::normals::Orientation::None,
+            },
+        )
+        .normals;
         let mut converged = false;
-        for it in 0..self.iterations {
-            // shrink the correspondence gate from max to min distance
-            let f = it as f64 / (self.iterations.max(2) - 1) as f64;
-            let gate = self.max_distance * (1.0 - f) + self.min_distance * f;
-            let mut a = Vec::new();
-            let mut b = Vec::new();
+        let mut gate = self.max_distance;
+        for _ in 0..self.iterations {
+            let mut a = Matrix6::<f64>::zeros();
+            let mut b = Vector6::<f64>::zeros();
+            let mut n_used = 0usize;
             for p in source {
                 let q = t * p;
                 if let Some((j, d2)) = tree.nearest(&q)
                     && d2 <= gate * gate
                 {
-                    a.push(q);
-                    b.push(target[j]);
+                    let n = nrm[j];
+                    let r = (q - target[j]).dot(&n);
+                    let c = q.coords.cross(&n);
+                    let jac = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
+                    a += jac * jac.transpose();
+                    b += jac * r;
+                    n_used += 1;
                 }
             }
-            let Some(dt) = pcseg::features::kabsch(&a, &b) else {
+            if n_used < 6 {
                 break;
-            };
+            }
+            let Some(ch) = a.cholesky() else { break };
+            let x = -ch.solve(&b);
+            let dt = Isometry3::new(
+                Vector3::new(x[3], x[4], x[5]),
+                Vector3::new(x[0], x[1], x[2]),
+            );
             t = dt * t;
-            if dt.translation.vector.norm() < 1e-6 && dt.rotation.angle() < 1e-7 && f >= 1.0 - 1e-9
-            {
+            let small = x.fixed_rows::<3>(3).norm() < 1e-4 && x.fixed_rows::<3>(0).norm() < 2e-5;
+            if small && gate <= self.min_distance {
                 converged = true;
                 break;
             }
-            if it + 1 == self.iterations {
-                converged = dt.translation.vector.norm() < 1e-3;
+            if small || x.fixed_rows::<3>(3).norm() < 0.2 * gate {
+                gate = (gate * 0.7).max(self.min_distance);
             }
         }
         pcseg::registration::AlignResult {

@@ -1,0 +1,322 @@
+//! Plans and "builds" a double-faced wall from fixture boulders with the planner and
+//! rapier only (no robot): plan the next stone, place it (with optional pose noise),
+//! let the whole wall settle, repeat; then settle 5 s more and measure.
+//!
+//! `cargo run --release -p drystone-planner --example plan_wall -- --seed 1`
+//!
+//! Flags: `--seed S`, `--stones N` (40), `--min-kg`/`--max-kg` (230/1550), `--length`
+//! (5), `--height` (3), `--base` (1.6), `--top` (0.9), `--knn K` (10; 0 = all),
+//! `--phys N`, `--noise-mm`, `--noise-deg` (0), `--settle S` (2 s after each
+//! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`.
+//! Prints one JSON object on stdout, progress on stderr.
+
+mod common;
+
+use std::time::Instant;
+
+use drystone_planner::wall::{
+    AsBuilt, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallPlanStatus, WallStone,
+    WallTarget, face_deviation, plan_next_stone, settle_wall, wall_equilibrium,
+};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde_json::json;
+
+fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    let u: [f64; 3] = [rng.random(), rng.random(), rng.random()];
+    let (s1, s2) = ((1.0 - u[0]).sqrt(), u[0].sqrt());
+    let t = std::f64::consts::TAU;
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        s2 * (t * u[2]).cos(),
+        s1 * (t * u[1]).sin(),
+        s1 * (t * u[1]).cos(),
+        s2 * (t * u[2]).sin(),
+    ))
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let seed: u64 = arg(&args, "--seed", 1);
+    let n_stones: usize = arg(&args, "--stones", 40);
+    let min_kg: f64 = arg(&args, "--min-kg", 230.0);
+    let max_kg: f64 = arg(&args, "--max-kg", 1550.0);
+    let length: f64 = arg(&args, "--length", 5.0);
+    let height: f64 = arg(&args, "--height", 3.0);
+    let base: f64 = arg(&args, "--base", 1.6);
+    let top: f64 = arg(&args, "--top", 0.9);
+    let noise_mm: f64 = arg(&args, "--noise-mm", 0.0);
+    let noise_deg: f64 = arg(&args, "--noise-deg", 0.0);
+    let settle_s: f64 = arg(&args, "--settle", 2.0);
+    let final_s: f64 = arg(&args, "--final", 5.0);
+    let svg: String = arg(&args, "--svg", String::new());
+    let verbose = args.iter().any(|a| a == "--verbose");
+    let mut cfg = WallConfig {
+        knn_k: arg(&args, "--knn", WallConfig::default().knn_k),
+        max_physics_candidates: arg(&args, "--phys", WallConfig::default().max_physics_candidates),
+        w_rotation: arg(&args, "--w-rotation", 0.0),
+        ..WallConfig::default()
+    };
+    if args.iter().any(|a| a == "--no-equilibrium") {
+        cfg.use_equilibrium = false;
+    }
+
+    let set = match common::load_fixture_set("boulders") {
+        Some(Ok(s)) => s,
+        Some(Err(e)) => {
+            eprintln!("fixture error: {e}");
+            std::process::exit(1);
+        }
+        None => {
+            eprintln!("fixtures/stones/boulders is missing");
+            std::process::exit(1);
+        }
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut pool: Vec<_> = set
+        .into_iter()
+        .filter(|s| {
+            let m = s.mesh.mass_properties(s.density).map(|p| p.mass).unwrap_or(0.0);
+            m >= min_kg - 1.0 && m <= max_kg
+        })
+        .collect();
+    pool.shuffle(&mut rng);
+    pool.truncate(n_stones);
+    let mut inventory: Vec<WallStone> = Vec::new();
+    for s in &pool {
+        // "turned by the seed": the stone lies in a random orientation
+        let q = random_rotation(&mut rng);
+        let mesh = s.mesh.transformed(&Isometry3::from_parts(Translation3::identity(), q));
+        match WallStone::new(s.id.clone(), &mesh, s.density) {
+            Ok(mut w) => {
+                w.current_orientation = Some(UnitQuaternion::identity());
+                inventory.push(w);
+            }
+            Err(e) => eprintln!("skipping {}: {e}", s.id),
+        }
+    }
+    let n_inventory = inventory.len();
+    let target = WallTarget::double_faced(length, height, base, top, Isometry3::identity())
+        .expect("valid wall");
+    let terrain = ElevationMap::flat(-2.0, -3.0, length + 2.0, 3.0, 0.1, 0.0).expect("terrain");
+    let mut as_built = AsBuilt {
+        terrain,
+        placed: Vec::new(),
+    };
+    let mut per_stone = Vec::new();
+    let mut seconds = Vec::new();
+    let mut max_place_settle: f64 = 0.0;
+    let mut stop_reason = String::from("inventory empty");
+    let t_all = Instant::now();
+    while !inventory.is_empty() {
+        let plan = match plan_next_stone(&target, &as_built, &inventory, &cfg, &mut DefaultPorts) {
+            Ok(p) => p,
+            Err(e) => {
+                stop_reason = format!("error: {e}");
+                break;
+            }
+        };
+        seconds.push(plan.seconds);
+        if verbose {
+            eprintln!("stats {:?}", plan.stats);
+            for c in plan.candidates.iter().take(plan.stats.simulated + 3) {
+                eprintln!(
+                    "  stone {} face {} total {:.3} margin {:?} {:?}",
+                    c.stone, c.face, c.terms.total, c.margin, c.outcome
+                );
+            }
+            let mut counts = std::collections::BTreeMap::new();
+            for c in &plan.candidates {
+                let k = format!("{:?}", c.outcome);
+                let k = k.split('(').next().unwrap_or("").to_string();
+                *counts.entry(k).or_insert(0usize) += 1;
+            }
+            eprintln!("  outcomes {counts:?}");
+        }
+        if plan.status != WallPlanStatus::Planned {
+            stop_reason = plan.reason.clone();
+            eprintln!("no solution: {}", plan.reason);
+            break;
+        }
+        let Some(si) = plan.stone else { break };
+        let stone = inventory.remove(si);
+        // placement error
+        let dq = if noise_deg > 0.0 {
+            let axis = Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            );
+            UnitQuaternion::from_scaled_axis(
+                axis.try_normalize(1e-9).unwrap_or_else(Vector3::z) * noise_deg.to_radians(),
+            )
+        } else {
+            UnitQuaternion::identity()
+        };
+        let dp = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(0.0..1.0),
+        ) * noise_mm
+            * 1e-3;
+        let t_com = stone.com_pose(&plan.t_world_stone);
+        let t_noisy = Isometry3::from_parts(
+            Translation3::from(t_com.translation.vector + dp),
+            dq * t_com.rotation,
+        );
+        let placed_pose = stone.mesh_pose(&t_noisy);
+        let id = stone.id.clone();
+        as_built.placed.push(PlacedWallStone {
+            stone,
+            t_world_stone: placed_pose,
+        });
+        let st = settle_wall(&as_built, &cfg, settle_s).expect("settle");
+        let new_disp = st.displacement.last().copied().unwrap_or(0.0);
+        max_place_settle = max_place_settle.max(new_disp);
+        for (p, t) in as_built.placed.iter_mut().zip(&st.poses) {
+            p.t_world_stone = *t;
+        }
+        let t = plan.t_world_stone;
+        let (r, pch, y) = t.rotation.euler_angles();
+        eprintln!(
+            "[{:>2}] {id} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
+            as_built.placed.len(),
+            plan.terms.face_miss_fraction,
+            plan.terms.gap_under_m3,
+            plan.stability_margin.map(|m| (m * 1000.0).round() / 1000.0),
+            new_disp,
+            plan.seconds
+        );
+        per_stone.push(json!({
+            "stone_id": id,
+            "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
+            "score_terms": plan.terms,
+            "stability_margin": plan.stability_margin,
+            "settle_after_placement_m": new_disp,
+            "placement_direction": [plan.placement_direction.x, plan.placement_direction.y, plan.placement_direction.z],
+            "candidates": plan.stats,
+            "seconds": plan.seconds,
+        }));
+    }
+    // final check: 5 s more of the settled wall
+    let fin = if as_built.placed.is_empty() {
+        None
+    } else {
+        settle_wall(&as_built, &cfg, final_s).ok()
+    };
+    let eq = if as_built.placed.is_empty() {
+        None
+    } else {
+        wall_equilibrium(&as_built, &cfg).ok()
+    };
+    let devs: Vec<_> = (0..target.faces.len())
+        .filter_map(|f| face_deviation(&target, &as_built, f, 0.05, 0.10, &cfg).ok())
+        .collect();
+    let built: usize = devs.iter().map(|d| d.built_cells).sum();
+    let within = if built > 0 {
+        devs.iter()
+            .map(|d| d.within_fraction * d.built_cells as f64)
+            .sum::<f64>()
+            / built as f64
+    } else {
+        0.0
+    };
+    let mean_dev = if devs.is_empty() {
+        0.0
+    } else {
+        devs.iter().map(|d| d.mean_abs_distance).sum::<f64>() / devs.len() as f64
+    };
+    let mut sorted = seconds.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted.get(sorted.len() / 2).copied().unwrap_or(0.0);
+    let max_h = as_built
+        .placed
+        .iter()
+        .map(|p| {
+            p.stone
+                .mesh()
+                .transformed(&p.t_world_stone)
+                .aabb()
+                .1
+                .z
+        })
+        .fold(0.0, f64::max);
+    if !svg.is_empty() {
+        if let Some(d) = devs.first() {
+            let _ = std::fs::write(&svg, elevation_svg(d));
+        }
+    }
+    let out = json!({
+        "seed": seed,
+        "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
+        "config": {"knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
+                   "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,
+                   "noise_mm": noise_mm, "noise_deg": noise_deg},
+        "per_stone": per_stone,
+        "totals": {
+            "inventory": n_inventory,
+            "placed": as_built.placed.len(),
+            "unplaced": n_inventory - as_built.placed.len(),
+            "placed_fraction": as_built.placed.len() as f64 / n_inventory.max(1) as f64,
+            "stop_reason": stop_reason,
+            "built_height_m": max_h,
+            "face_deviation_mean_m": mean_dev,
+            "face_within_10cm_fraction": within,
+            "face_built_cells": built,
+            "max_settle_after_placement_m": max_place_settle,
+            "max_settle_displacement_m": fin.as_ref().map(|f| f.max_displacement),
+            "final_settle_seconds": final_s,
+            "stability_margin": eq.as_ref().map(|e| e.margin),
+            "equilibrium_solver_failures": eq.as_ref().map(|e| e.solver_failures),
+            "seconds_per_stone_median": median,
+            "seconds_total": t_all.elapsed().as_secs_f64(),
+        }
+    });
+    println!("{}", serde_json::to_string_pretty(&out).expect("json"));
+}
+
+/// Front elevation coloured by the distance of the stone surface from the goal face
+/// (Fig. 7.8): green within the tolerance, to red at 3× the tolerance, blue protruding.
+fn elevation_svg(d: &drystone_planner::wall::FaceDeviation) -> String {
+    let px = 100.0; // pixels per metre
+    let w = d.nu as f64 * d.cell * px;
+    let h = d.nz as f64 * d.cell * px;
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" viewBox=\"0 0 {w:.0} {h:.0}\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    );
+    for iz in 0..d.nz {
+        for iu in 0..d.nu {
+            let i = iu + d.nu * iz;
+            let v = d.distance[i];
+            if !v.is_finite() && !d.built[i] {
+                continue;
+            }
+            let color = if !v.is_finite() {
+                "#000000".to_string()
+            } else if v < -d.tolerance {
+                "#3050ff".to_string()
+            } else {
+                let t = ((v.abs() / d.tolerance - 1.0) / 2.0).clamp(0.0, 1.0);
+                let t = if v.abs() <= d.tolerance { 0.0 } else { t.max(0.15) };
+                format!("#{:02x}{:02x}40", (255.0 * t) as u8, (200.0 * (1.0 - t)) as u8)
+            };
+            let x = iu as f64 * d.cell * px;
+            let y = h - (iz as f64 + 1.0) * d.cell * px;
+            let c = d.cell * px;
+            s.push_str(&format!(
+                "<rect x=\"{x:.1}\" y=\"{y:.1}\" width=\"{c:.1}\" height=\"{c:.1}\" fill=\"{color}\"/>\n"
+            ));
+        }
+    }
+    s.push_str("</svg>\n");
+    s
+}

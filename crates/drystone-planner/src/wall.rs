@@ -1,0 +1,672 @@
+//! Double-faced dry-stone wall planner (§7.2.3 of the dissertation): where the next
+//! stone goes.
+//!
+//! # API
+//!
+//! - [`WallTarget`]: the goal — outer goal-face meshes + a top surface
+//!   ([`WallTarget::from_goal_surfaces`]), or the straight battered wall of §7.3
+//!   ([`WallTarget::double_faced`]).
+//! - [`AsBuilt`]: what stands now — the terrain as an [`ElevationMap`] (e.g. from the
+//!   mission's LiDAR map, [`ElevationMap::from_points`]) and the placed stones
+//!   ([`PlacedWallStone`]: a [`WallStone`] and its pose).
+//! - [`WallStone`]: an inventory stone (id, closed mesh in any frame, density), prepared
+//!   once (cleaning, mass properties, convex hull, VSA faces and edges).
+//! - [`WallConfig`]: one flat parameter set, `Default` from the dissertation where it
+//!   gives values, validated.
+//! - [`plan_next_stone`]`(&target, &as_built, &inventory, &cfg, &mut ports)` →
+//!   [`WallPlan`]: status, chosen stone index, `t_world_stone` (pose of the stone's mesh
+//!   frame in the world), `placement_direction` (unit, the direction the stone moves
+//!   into its pose), cost terms, equilibrium margin and a report for every candidate
+//!   with the reason it was kept or dropped.
+//! - [`WallPorts`]: descriptor (FPFH) and ICP ports with built-in defaults
+//!   ([`DefaultPorts`]).
+//!
+//! # Method
+//!
+//! 1. Ground = terrain ⊕ placed stones (their convex hulls rasterised, highest surface
+//!    wins) as one elevation map with an owner per node.
+//! 2. Rim path per goal face: for evenly spaced u along the face, the point where the
+//!    ground meets the face. Keypoints: the face ends and every change of owner along the
+//!    rim (between two stones, stone meets ground). Candidate rim points are those within
+//!    `keypoint_radius` of a keypoint and no higher than `rim_height_band` above the
+//!    lowest of them (the wall rises evenly, filled from the ends).
+//! 3. Fit estimation: descriptors at stone edge midpoints and at rim points (the ideal
+//!    fitting surface there: ground with flipped normals + the goal face above the
+//!    rim), k nearest stone edges per rim point; for each match both edge orientations
+//!    and both adjacent faces as the outer face: the outer face normal is turned onto the
+//!    goal-face normal and the edge onto the rim tangent.
+//! 4. Geometric fit (the built-in refinement): the stone is pushed out to touch the goal
+//!    face, kept inside the wall's ends, and dropped onto the ground map; shifts along
+//!    the rim are tried and the best kept. Then [`WallPorts::align`] may refine it.
+//!    Two orientation rules per match: the dissertation's (outer face onto the goal
+//!    face, edge onto the rim) and a resting one (bottom face straight down, edge onto
+//!    the rim's horizontal tangent).
+//! 5. Heuristics: inside the target (faces, ends, top), d/h > 0.5 (eq. 7.1), the CoM
+//!    over the polygon of hull vertices touching the ground map (beyond the
+//!    dissertation: a cheap static pre-check), inward, not too steep top (eq. 7.2).
+//! 6. Cost: gap volume under the stone and between its outer face and the goal face
+//!    (per unit stone volume), the share of its face projection farther than 10 cm from
+//!    the goal face, the rim height, and optionally the rotation from the stone's
+//!    current orientation.
+//! 7. The best `max_physics_candidates` are settled in rapier with their neighbours;
+//!    those that do not come to rest, move too far or push neighbours are dropped; the
+//!    rest get a limit-analysis equilibrium margin (friction cones, Clarabel) that must
+//!    be ≥ `min_margin` and adds a cost below `margin_target`.
+//! 8. The cheapest survivor wins; its placement direction is the least occluded of a
+//!    fan of approach directions (ray marching against the ground map).
+//!
+//! ```
+//! use drystone_planner::mesh::StoneMesh;
+//! use drystone_planner::wall::{
+//!     plan_next_stone, AsBuilt, DefaultPorts, ElevationMap, WallConfig, WallPlanStatus,
+//!     WallStone, WallTarget,
+//! };
+//! use nalgebra::{Isometry3, Vector3};
+//! let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+//! let terrain = ElevationMap::flat(-1.0, -2.0, 3.0, 2.0, 0.1, 0.0).unwrap();
+//! let as_built = AsBuilt { terrain, placed: vec![] };
+//! let stones = vec![
+//!     WallStone::new("a", &StoneMesh::cuboid(Vector3::new(0.5, 0.4, 0.3)), 2700.0).unwrap(),
+//! ];
+//! let cfg = WallConfig { max_physics_candidates: 2, ..WallConfig::default() };
+//! let plan = plan_next_stone(&target, &as_built, &stones, &cfg, &mut DefaultPorts).unwrap();
+//! assert_eq!(plan.status, WallPlanStatus::Planned);
+//! assert_eq!(plan.stone, Some(0));
+//! // the box rests on the terrain
+//! let z = plan.t_world_stone.translation.vector.z;
+//! assert!(z > 0.1 && z < 0.3, "{z}");
+//! ```
+
+mod eval;
+mod maps;
+mod planner;
+mod ports;
+mod target;
+
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+pub use eval::{
+    FaceDeviation, WallSettle, assembly_of, face_deviation, settle_wall, wall_equilibrium,
+};
+pub use maps::ElevationMap;
+pub use planner::{plan_next_stone, rim_path};
+pub use ports::{AlignResult, DefaultPorts, SPFH_LEN, WallPorts, spfh};
+pub use target::{GoalFace, SurfaceMesh, WallTarget};
+
+use crate::error::{PlannerError, Result};
+use crate::faces::{FaceConfig, FacePartition, partition_faces};
+use crate::mesh::{MassProperties, StoneMesh};
+
+/// Parameters of the wall planner. `Default` uses the dissertation's values where it
+/// gives them (k ≈ 10, d/h > 0.5, e_z·n_top > 0.7, 10 cm face tolerance) and documented
+/// engineering choices elsewhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WallConfig {
+    /// Node spacing of the ground elevation map (m).
+    pub ground_cell: f64,
+    /// Margin of the ground map around the target's plan extent (m).
+    pub ground_margin: f64,
+    /// Spacing of the rim samples along each face (m).
+    pub rim_spacing: f64,
+    /// How far inside the face the ground under the rim is read (m).
+    pub rim_inset: f64,
+    /// Rim points farther than this (along the face) from every keypoint are dropped (m).
+    pub keypoint_radius: f64,
+    /// Rim points higher than the lowest candidate rim point plus this are dropped (m).
+    pub rim_height_band: f64,
+    /// Maximum rim points per face kept for matching (lowest first).
+    pub max_rim_points_per_face: usize,
+    /// VSA normal deviation for the stone faces (rad).
+    pub face_deviation: f64,
+    /// Smallest VSA face usable as the outer face or as the bottom face (m²).
+    pub min_face_area: f64,
+    /// Descriptor neighbourhood radius (m).
+    pub descriptor_radius: f64,
+    /// k nearest stone edges per rim point (0 = all edges, no descriptor pruning).
+    pub knn_k: usize,
+    /// The other face of the matched edge must point down at least this much
+    /// (−n·e_z ≥ value) to be a bottom face.
+    pub min_bottom_down: f64,
+    /// Shifts tried along the rim tangent during the geometric fit (m, ± this, in
+    /// `fit_shift_steps` steps each side).
+    pub fit_shift: f64,
+    /// Number of shift steps on each side (0 = no shifting).
+    pub fit_shift_steps: usize,
+    /// The outermost point of the stone is placed this far outside the goal face (m).
+    pub face_offset: f64,
+    /// Largest allowed protrusion beyond any goal face, wall end or the top (m).
+    pub face_tolerance: f64,
+    /// Hull vertices within this height above the ground map count as touching (m).
+    pub support_tolerance: f64,
+    /// The CoM must project this far inside the polygon of touching vertices (m; may be
+    /// negative to allow a little overhang).
+    pub support_margin: f64,
+    /// Eq. 7.1: minimum d/h between the rim point and the centroid.
+    pub min_d_over_h: f64,
+    /// Eq. 7.2: minimum e_z · n_top.
+    pub min_top_up: f64,
+    /// Eq. 7.2: minimum e_y · n_top (0 in the dissertation).
+    pub min_top_inward: f64,
+    /// Face-distance tolerance used in the "farther than" cost term (m; §7.3: 10 cm).
+    pub face_accuracy: f64,
+    /// Weight of the gap volume under the stone per stone volume.
+    pub w_gap_under: f64,
+    /// Weight of the gap volume between outer face and goal face per stone volume.
+    pub w_gap_face: f64,
+    /// Weight of the share of the face projection farther than `face_accuracy`.
+    pub w_face_miss: f64,
+    /// Weight of the rim height above the lowest candidate rim point (per m).
+    pub w_height: f64,
+    /// Weight of the rotation angle from the stone's current orientation (per rad);
+    /// 0 disables (the dissertation has no such term; outlook §8.4).
+    pub w_rotation: f64,
+    /// Weight of the margin shortfall below `margin_target`.
+    pub w_margin: f64,
+    /// Equilibrium margin (lateral load factor) below which a cost is added.
+    pub margin_target: f64,
+    /// Smallest accepted equilibrium margin (reject below).
+    pub min_margin: f64,
+    /// Run the equilibrium check on settled candidates.
+    pub use_equilibrium: bool,
+    /// Number of cheapest candidates simulated in rapier.
+    pub max_physics_candidates: usize,
+    /// Settling time per candidate (s).
+    pub settle_time: f64,
+    /// Physics time step (s).
+    pub dt: f64,
+    /// Coulomb friction between stones and with the terrain.
+    pub friction: f64,
+    /// Largest accepted displacement of the candidate while settling (m).
+    pub max_settle_move: f64,
+    /// Largest accepted rotation of the candidate while settling (rad).
+    pub max_settle_rotation: f64,
+    /// Largest accepted displacement of a neighbour while the candidate settles (m).
+    pub max_neighbour_move: f64,
+    /// Speed below which the candidate counts as at rest at the end (m/s).
+    pub rest_speed: f64,
+    /// Contact gap kept for the equilibrium check (m).
+    pub contact_gap: f64,
+    /// Return the settled pose (true) or the fitted pose (false).
+    pub return_settled_pose: bool,
+}
+
+impl Default for WallConfig {
+    fn default() -> Self {
+        Self {
+            ground_cell: 0.05,
+            ground_margin: 1.0,
+            rim_spacing: 0.1,
+            rim_inset: 0.05,
+            keypoint_radius: 0.6,
+            rim_height_band: 0.3,
+            max_rim_points_per_face: 16,
+            face_deviation: 25f64.to_radians(),
+            min_face_area: 0.02,
+            descriptor_radius: 0.25,
+            knn_k: 10,
+            min_bottom_down: 0.3,
+            fit_shift: 0.2,
+            fit_shift_steps: 2,
+            face_offset: 0.0,
+            face_tolerance: 0.05,
+            support_tolerance: 0.02,
+            support_margin: 0.02,
+            min_d_over_h: 0.5,
+            min_top_up: 0.7,
+            min_top_inward: 0.0,
+            face_accuracy: 0.10,
+            w_gap_under: 1.0,
+            w_gap_face: 1.0,
+            w_face_miss: 0.5,
+            w_height: 0.5,
+            w_rotation: 0.0,
+            w_margin: 1.0,
+            margin_target: 0.2,
+            min_margin: 0.0,
+            use_equilibrium: true,
+            max_physics_candidates: 6,
+            settle_time: 2.0,
+            dt: 1.0 / 100.0,
+            friction: 0.6,
+            max_settle_move: 0.05,
+            max_settle_rotation: 5f64.to_radians(),
+            max_neighbour_move: 0.02,
+            rest_speed: 0.02,
+            contact_gap: 0.005,
+            return_settled_pose: true,
+        }
+    }
+}
+
+impl WallConfig {
+    /// Checks every range.
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidConfig`] naming the first bad field.
+    pub fn validate(&self) -> Result<()> {
+        let pos = [
+            ("ground_cell", self.ground_cell),
+            ("rim_spacing", self.rim_spacing),
+            ("keypoint_radius", self.keypoint_radius),
+            ("rim_height_band", self.rim_height_band),
+            ("face_deviation", self.face_deviation),
+            ("descriptor_radius", self.descriptor_radius),
+            ("face_accuracy", self.face_accuracy),
+            ("settle_time", self.settle_time),
+            ("dt", self.dt),
+            ("friction", self.friction),
+            ("max_settle_move", self.max_settle_move),
+            ("max_settle_rotation", self.max_settle_rotation),
+            ("max_neighbour_move", self.max_neighbour_move),
+            ("rest_speed", self.rest_speed),
+        ];
+        for (field, v) in pos {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and > 0",
+                });
+            }
+        }
+        let nonneg = [
+            ("ground_margin", self.ground_margin),
+            ("rim_inset", self.rim_inset),
+            ("min_face_area", self.min_face_area),
+            ("fit_shift", self.fit_shift),
+            ("face_tolerance", self.face_tolerance),
+            ("min_d_over_h", self.min_d_over_h),
+            ("w_gap_under", self.w_gap_under),
+            ("w_gap_face", self.w_gap_face),
+            ("w_face_miss", self.w_face_miss),
+            ("w_height", self.w_height),
+            ("w_rotation", self.w_rotation),
+            ("w_margin", self.w_margin),
+            ("margin_target", self.margin_target),
+            ("contact_gap", self.contact_gap),
+            ("support_tolerance", self.support_tolerance),
+        ];
+        for (field, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite and >= 0",
+                });
+            }
+        }
+        for (field, v) in [
+            ("face_offset", self.face_offset),
+            ("min_margin", self.min_margin),
+            ("support_margin", self.support_margin),
+        ] {
+            if !v.is_finite() {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "must be finite",
+                });
+            }
+        }
+        for (field, v) in [
+            ("min_bottom_down", self.min_bottom_down),
+            ("min_top_up", self.min_top_up),
+            ("min_top_inward", self.min_top_inward),
+        ] {
+            if !(-1.0..=1.0).contains(&v) {
+                return Err(PlannerError::InvalidConfig {
+                    field,
+                    value: v.to_string(),
+                    reason: "a cosine in [-1, 1]",
+                });
+            }
+        }
+        if self.max_rim_points_per_face == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "max_rim_points_per_face",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
+        if self.max_physics_candidates == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "max_physics_candidates",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
+        if self.dt > self.settle_time {
+            return Err(PlannerError::InvalidConfig {
+                field: "dt",
+                value: self.dt.to_string(),
+                reason: "must not exceed settle_time",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// An inventory stone, prepared for planning.
+#[derive(Clone)]
+pub struct WallStone {
+    /// Identifier (e.g. fixture or inventory id).
+    pub id: String,
+    /// Density (kg/m³).
+    pub density: f64,
+    /// Current orientation of the stone's mesh frame in the world, if known (used by the
+    /// rotation cost term).
+    pub current_orientation: Option<UnitQuaternion<f64>>,
+    /// The cleaned mesh in the caller's mesh frame.
+    mesh: StoneMesh,
+    /// Mass properties in the mesh frame.
+    mass: MassProperties,
+    /// Mesh re-centred at the centre of mass (same orientation).
+    centred: StoneMesh,
+    /// Convex hull of `centred` (physics, ground raster, geometric fit).
+    hull: StoneMesh,
+    /// Area-weighted vertex normals of `centred`.
+    normals: Vec<Vector3<f64>>,
+    /// VSA faces and edges of `centred`.
+    faces: FacePartition,
+}
+
+impl std::fmt::Debug for WallStone {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("WallStone")
+            .field("id", &self.id)
+            .field("mass", &self.mass.mass)
+            .field("faces", &self.faces.faces.len())
+            .finish()
+    }
+}
+
+impl WallStone {
+    /// Prepares a stone: cleans the mesh (must then be closed), computes its mass
+    /// properties at `density`, its convex hull and its VSA faces (default
+    /// [`FaceConfig`], 25°).
+    ///
+    /// # Errors
+    /// Degenerate or open meshes, a bad density, a flat hull.
+    pub fn new(id: impl Into<String>, mesh: &StoneMesh, density: f64) -> Result<Self> {
+        Self::with_face_deviation(
+            id,
+            mesh,
+            density,
+            FaceConfig::default().max_normal_deviation,
+        )
+    }
+
+    /// As [`WallStone::new`] with a given VSA normal deviation (rad).
+    ///
+    /// # Errors
+    /// As [`WallStone::new`].
+    pub fn with_face_deviation(
+        id: impl Into<String>,
+        mesh: &StoneMesh,
+        density: f64,
+        face_deviation: f64,
+    ) -> Result<Self> {
+        let id = id.into();
+        let tag = |e: PlannerError| match e {
+            PlannerError::InvalidMesh { reason, .. } => PlannerError::InvalidMesh {
+                what: format!("wall stone {id}"),
+                reason,
+            },
+            PlannerError::NotWatertight { open_edges, .. } => PlannerError::NotWatertight {
+                what: format!("wall stone {id}"),
+                open_edges,
+            },
+            other => other,
+        };
+        let mesh = mesh.cleaned(1e-7).map_err(tag)?;
+        let open = mesh.open_edge_count();
+        if open > 0 {
+            return Err(PlannerError::NotWatertight {
+                what: format!("wall stone {id}"),
+                open_edges: open,
+            });
+        }
+        let mass = mesh.mass_properties(density).map_err(tag)?;
+        let centred = mesh.transformed(&Isometry3::translation(
+            -mass.com.x,
+            -mass.com.y,
+            -mass.com.z,
+        ));
+        let hull = hull_of(&centred).map_err(tag)?;
+        let mut normals = vec![Vector3::zeros(); centred.vertices.len()];
+        for (t, tri) in centred.triangles.iter().enumerate() {
+            let n = centred.area_normal(t);
+            for &i in tri {
+                normals[i as usize] += n;
+            }
+        }
+        for n in &mut normals {
+            *n = n.try_normalize(1e-15).unwrap_or_else(Vector3::z);
+        }
+        let faces = partition_faces(
+            &centred,
+            &FaceConfig {
+                max_normal_deviation: face_deviation,
+                ..FaceConfig::default()
+            },
+        )
+        .map_err(tag)?;
+        Ok(Self {
+            id,
+            density,
+            current_orientation: None,
+            mesh,
+            mass,
+            centred,
+            hull,
+            normals,
+            faces,
+        })
+    }
+
+    /// The cleaned mesh in the caller's mesh frame.
+    pub fn mesh(&self) -> &StoneMesh {
+        &self.mesh
+    }
+
+    /// Mass properties (in the mesh frame).
+    pub fn mass(&self) -> &MassProperties {
+        &self.mass
+    }
+
+    /// VSA faces and edges (in the centre-of-mass frame: mesh frame shifted by −CoM).
+    pub fn faces(&self) -> &FacePartition {
+        &self.faces
+    }
+
+    /// Convex hull in the centre-of-mass frame.
+    pub fn hull(&self) -> &StoneMesh {
+        &self.hull
+    }
+
+    /// Pose of the centre-of-mass frame for a mesh-frame pose.
+    pub fn com_pose(&self, t_world_stone: &Isometry3<f64>) -> Isometry3<f64> {
+        t_world_stone * Isometry3::translation(self.mass.com.x, self.mass.com.y, self.mass.com.z)
+    }
+
+    /// Mesh-frame pose for a centre-of-mass-frame pose.
+    pub fn mesh_pose(&self, t_world_com: &Isometry3<f64>) -> Isometry3<f64> {
+        t_world_com * Isometry3::translation(-self.mass.com.x, -self.mass.com.y, -self.mass.com.z)
+    }
+}
+
+fn hull_of(m: &StoneMesh) -> Result<StoneMesh> {
+    use rapier3d_f64::math::Vector;
+    let pts: Vec<Vector> = m.vertices.iter().map(crate::convert::pt_to_glam).collect();
+    let (v, t) = rapier3d_f64::parry::transformation::convex_hull(&pts);
+    if t.len() < 4 {
+        return Err(PlannerError::InvalidMesh {
+            what: "stone".into(),
+            reason: "convex hull is degenerate".into(),
+        });
+    }
+    StoneMesh::new(v.into_iter().map(crate::convert::pt_from_glam).collect(), t)
+}
+
+/// A stone standing in the wall.
+#[derive(Debug, Clone)]
+pub struct PlacedWallStone {
+    /// The stone.
+    pub stone: WallStone,
+    /// Pose of its mesh frame in the world (as measured after placement).
+    pub t_world_stone: Isometry3<f64>,
+}
+
+/// The as-built state: terrain and placed stones.
+#[derive(Debug, Clone)]
+pub struct AsBuilt {
+    /// Terrain heights (without the placed stones), e.g. from the mission's LiDAR map.
+    pub terrain: ElevationMap,
+    /// Stones already in the wall.
+    pub placed: Vec<PlacedWallStone>,
+}
+
+/// Outcome of a planning call.
+#[derive(Debug, Clone, PartialEq, Eq)]
+#[non_exhaustive]
+pub enum WallPlanStatus {
+    /// A stone and pose were found.
+    Planned,
+    /// No candidate survived; `WallPlan::reason` says why.
+    NoSolution,
+}
+
+/// Cost terms of one candidate (all ≥ 0; `total` is the weighted sum).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct WallCostTerms {
+    /// Gap volume under the stone (m³).
+    pub gap_under_m3: f64,
+    /// Gap volume between the outer face and the goal face over the face projection (m³).
+    pub gap_face_m3: f64,
+    /// Share of the outer-face projection farther than `face_accuracy` from the goal face.
+    pub face_miss_fraction: f64,
+    /// Mean distance of the outer face from the goal face over its projection (m).
+    pub face_mean_distance_m: f64,
+    /// Rim height above the lowest candidate rim point (m).
+    pub height_m: f64,
+    /// Rotation from the current orientation (rad; 0 if unknown).
+    pub rotation_rad: f64,
+    /// Equilibrium margin shortfall below `margin_target` (0 before physics).
+    pub margin_shortfall: f64,
+    /// Weighted sum.
+    pub total: f64,
+}
+
+/// Why a candidate was kept or dropped.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[non_exhaustive]
+pub enum CandidateOutcome {
+    /// Chosen.
+    Chosen,
+    /// Survived physics and equilibrium, but another was cheaper.
+    Feasible,
+    /// Protrudes beyond a goal face, wall end or the top by this much (m).
+    OutsideTarget(f64),
+    /// Partly outside every goal face's extent (beyond the wall's ends).
+    BeyondEnds,
+    /// The centre of mass is not over the polygon of the (this many) hull vertices
+    /// touching the ground map: the stone would tip.
+    NoSupport(usize),
+    /// Eq. 7.1 fails: this d/h.
+    DepthRatio(f64),
+    /// Eq. 7.2 fails: (e_y·n_top, e_z·n_top).
+    TopNormal(f64, f64),
+    /// Fine geometrically but not among the `max_physics_candidates` cheapest.
+    NotSimulated,
+    /// Did not come to rest, or moved/rotated too far: (displacement m, rotation rad,
+    /// final speed m/s).
+    Unsettled(f64, f64, f64),
+    /// Pushed a neighbour this far (m).
+    NeighbourMoved(f64),
+    /// Equilibrium margin below `min_margin`.
+    Unstable(f64),
+}
+
+/// One evaluated candidate.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CandidateReport {
+    /// Index of the stone in the inventory.
+    pub stone: usize,
+    /// Goal face index.
+    pub face: usize,
+    /// Rim point the candidate was matched to.
+    pub rim_point: [f64; 3],
+    /// Pose of the stone's mesh frame (fitted, or settled after physics).
+    #[serde(skip)]
+    pub t_world_stone: Isometry3<f64>,
+    /// Cost terms.
+    pub terms: WallCostTerms,
+    /// Equilibrium margin (if computed).
+    pub margin: Option<f64>,
+    /// Outcome.
+    pub outcome: CandidateOutcome,
+}
+
+/// Counts of the pipeline stages.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct WallPlanStats {
+    /// Rim points sampled over all faces.
+    pub rim_points: usize,
+    /// Keypoints found.
+    pub keypoints: usize,
+    /// Rim points kept for matching.
+    pub candidate_rim_points: usize,
+    /// Usable stone edges over the inventory.
+    pub stone_edges: usize,
+    /// (rim point, edge) matches after the k-NN descriptor step.
+    pub matches: usize,
+    /// Poses fitted (matches × orientations passing the bottom-face test).
+    pub fitted: usize,
+    /// Candidates passing all geometric heuristics.
+    pub geometric_ok: usize,
+    /// Candidates simulated.
+    pub simulated: usize,
+    /// Candidates surviving physics and equilibrium.
+    pub feasible: usize,
+}
+
+/// The planner's answer.
+#[derive(Debug, Clone)]
+pub struct WallPlan {
+    /// Planned or no solution.
+    pub status: WallPlanStatus,
+    /// Index of the chosen stone in the inventory.
+    pub stone: Option<usize>,
+    /// Pose of the chosen stone's mesh frame in the world (identity without a solution).
+    pub t_world_stone: Isometry3<f64>,
+    /// Unit direction in which the stone moves during its final approach into the pose
+    /// (the reverse of the least occluded retreat direction; usually mostly −z).
+    pub placement_direction: Vector3<f64>,
+    /// Cost terms of the chosen candidate.
+    pub terms: WallCostTerms,
+    /// Equilibrium margin of the chosen candidate with its neighbours (if computed).
+    pub stability_margin: Option<f64>,
+    /// Every candidate that got a pose, cheapest first among the geometric survivors.
+    pub candidates: Vec<CandidateReport>,
+    /// Stage counts.
+    pub stats: WallPlanStats,
+    /// Human-readable summary (the reason when there is no solution).
+    pub reason: String,
+    /// Wall-clock time of the call (s).
+    pub seconds: f64,
+}
+
+/// The rim and ground samples of a state, exposed for diagnostics and figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RimPoint {
+    /// Goal face index.
+    pub face: usize,
+    /// Position along the face axis (m).
+    pub u: f64,
+    /// The rim point (world).
+    pub point: Point3<f64>,
+    /// Owner of the ground there: `None` = terrain, `Some(i)` = placed stone i.
+    pub owner: Option<usize>,
+    /// Whether it is a keypoint.
+    pub keypoint: bool,
+}

@@ -1,0 +1,1124 @@
+//! The wall planning pipeline (see the module docs of [`crate::wall`]).
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::{ColliderBuilder, ColliderHandle, RigidBodyBuilder, RigidBodyType};
+use rayon::prelude::*;
+
+use super::maps::{ElevationMap, raster_triangle};
+use super::ports::WallPorts;
+use super::target::WallTarget;
+use super::{
+    AsBuilt, CandidateOutcome, CandidateReport, RimPoint, WallConfig, WallCostTerms, WallPlan,
+    WallPlanStats, WallPlanStatus, WallStone,
+};
+use crate::convert::{iso_from_glam, pt_to_glam, vec_from_glam};
+use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
+use crate::error::{PlannerError, Result};
+use crate::mesh::MassProperties;
+use crate::support::SupportPolygon;
+use crate::physics::{PhysStone, add_stone, contacts_between, new_world};
+
+/// Terrain ⊕ placed stones as one elevation map, with the owner of every node
+/// (−1 = terrain, i = placed stone i).
+pub(crate) struct Ground {
+    pub map: ElevationMap,
+    pub owner: Vec<i32>,
+}
+
+impl Ground {
+    fn owner_at(&self, x: f64, y: f64) -> Option<usize> {
+        let (ix, iy) = self.map.nearest_node(x, y)?;
+        let o = self.owner[ix + self.map.nx * iy];
+        (o >= 0).then_some(o as usize)
+    }
+}
+
+/// Builds the current ground surface: the terrain resampled at `cfg.ground_cell` over
+/// the target's plan extent (+ margin), raised to the upper envelope of the placed
+/// stones' convex hulls.
+pub(crate) fn build_ground(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    cfg: &WallConfig,
+) -> Result<Ground> {
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in target
+        .faces
+        .iter()
+        .flat_map(|f| [f.lo, f.hi])
+        .chain(target.top.vertices.iter().copied())
+    {
+        x0 = x0.min(p.x);
+        y0 = y0.min(p.y);
+        x1 = x1.max(p.x);
+        y1 = y1.max(p.y);
+    }
+    let m = cfg.ground_margin;
+    let mut map = ElevationMap::flat(x0 - m, y0 - m, x1 + m, y1 + m, cfg.ground_cell, 0.0)?;
+    for iy in 0..map.ny {
+        for ix in 0..map.nx {
+            let x = map.x0 + ix as f64 * map.cell;
+            let y = map.y0 + iy as f64 * map.cell;
+            map.heights[ix + map.nx * iy] = as_built.terrain.height_at(x, y);
+        }
+    }
+    let mut owner = vec![-1i32; map.nx * map.ny];
+    for (k, p) in as_built.placed.iter().enumerate() {
+        let t = p.stone.com_pose(&p.t_world_stone);
+        let hull = p.stone.hull.transformed(&t);
+        for ti in 0..hull.triangles.len() {
+            if hull.area_normal(ti).z <= 0.0 {
+                continue;
+            }
+            let (nx, ny) = (map.nx, map.ny);
+            let (mx0, my0, cell) = (map.x0, map.y0, map.cell);
+            raster_triangle(hull.corners(ti), mx0, my0, cell, nx, ny, |ix, iy, z| {
+                let i = ix + nx * iy;
+                if z > map.heights[i] {
+                    map.heights[i] = z;
+                    owner[i] = k as i32;
+                }
+            });
+        }
+    }
+    Ok(Ground { map, owner })
+}
+
+/// Samples the rim path of every goal face and marks keypoints.
+pub(crate) fn rim_points(target: &WallTarget, ground: &Ground, cfg: &WallConfig) -> Vec<RimPoint> {
+    let mut out = Vec::new();
+    for (fi, f) in target.faces.iter().enumerate() {
+        let (u0, u1) = f.u_range;
+        let n = ((u1 - u0) / cfg.rim_spacing).floor().max(0.0) as usize;
+        let first = out.len();
+        for k in 0..=n {
+            let u = (u0 + (k as f64 + 0.5) * cfg.rim_spacing).min(u1);
+            let mut z = f.z_range.0;
+            let mut q = None;
+            for _ in 0..6 {
+                let Some(p) = f.point_at(u, z) else { break };
+                let inner = p - f.normal * cfg.rim_inset;
+                z = ground.map.height_at(inner.x, inner.y);
+                q = Some(inner);
+            }
+            let (Some(inner), Some(p)) = (q, f.point_at(u, z)) else {
+                continue;
+            };
+            out.push(RimPoint {
+                face: fi,
+                u,
+                point: p,
+                owner: ground.owner_at(inner.x, inner.y),
+                keypoint: false,
+            });
+        }
+        let last = out.len();
+        if last > first {
+            out[first].keypoint = true;
+            out[last - 1].keypoint = true;
+            for i in first + 1..last {
+                if out[i].owner != out[i - 1].owner {
+                    out[i].keypoint = true;
+                    out[i - 1].keypoint = true;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Rim points near keypoints, low enough, at most `max_rim_points_per_face` per face.
+fn select_rim(rim: &[RimPoint], target: &WallTarget, cfg: &WallConfig) -> Vec<usize> {
+    let near: Vec<usize> = (0..rim.len())
+        .filter(|&i| {
+            rim.iter().any(|k| {
+                k.keypoint && k.face == rim[i].face && (k.u - rim[i].u).abs() <= cfg.keypoint_radius
+            })
+        })
+        .filter(|&i| {
+            let p = rim[i].point;
+            target.top_at(p.x, p.y).is_none_or(|zt| p.z < zt - 0.05)
+        })
+        .collect();
+    let zmin = near
+        .iter()
+        .map(|&i| rim[i].point.z)
+        .fold(f64::INFINITY, f64::min);
+    let mut out = Vec::new();
+    for fi in 0..target.faces.len() {
+        let mut f: Vec<usize> = near
+            .iter()
+            .copied()
+            .filter(|&i| rim[i].face == fi && rim[i].point.z <= zmin + cfg.rim_height_band)
+            .collect();
+        f.sort_by(|&a, &b| rim[a].point.z.total_cmp(&rim[b].point.z).then(a.cmp(&b)));
+        f.truncate(cfg.max_rim_points_per_face);
+        f.sort_unstable();
+        out.extend(f);
+    }
+    out
+}
+
+/// The ideal fitting surface at a rim point: ground nodes inside the wall (normals
+/// flipped: the stone's bottom faces down) and the goal face above the rim (outward).
+fn rim_template(
+    r: &RimPoint,
+    target: &WallTarget,
+    ground: &Ground,
+    radius: f64,
+) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+    let f = &target.faces[r.face];
+    let m = &ground.map;
+    let mut pts = Vec::new();
+    let mut nrm = Vec::new();
+    let c = r.point;
+    let k = (radius / m.cell).ceil() as i64;
+    if let Some((cx, cy)) = m.nearest_node(c.x, c.y) {
+        for dy in -k..=k {
+            for dx in -k..=k {
+                let ix = cx as i64 + dx;
+                let iy = cy as i64 + dy;
+                if ix < 0 || iy < 0 || ix >= m.nx as i64 || iy >= m.ny as i64 {
+                    continue;
+                }
+                let x = m.x0 + ix as f64 * m.cell;
+                let y = m.y0 + iy as f64 * m.cell;
+                let p = Point3::new(x, y, m.node(ix as usize, iy as usize));
+                if (p - c).norm() > radius || f.signed_distance(&p).is_some_and(|s| s > 1e-6) {
+                    continue;
+                }
+                pts.push(p);
+                nrm.push(-m.normal_at(x, y));
+            }
+        }
+    }
+    let step = m.cell;
+    let n = (radius / step).ceil() as i64;
+    for iu in -n..=n {
+        for iz in 1..=n {
+            if let Some(p) = f.point_at(r.u + iu as f64 * step, c.z + iz as f64 * step)
+                && (p - c).norm() <= radius
+            {
+                pts.push(p);
+                nrm.push(f.normal);
+            }
+        }
+    }
+    (pts, nrm)
+}
+
+/// A usable stone edge: stone, edge index, its two faces' normals, direction, midpoint.
+#[derive(Clone, Copy)]
+struct EdgeRef {
+    stone: usize,
+    faces: (usize, usize),
+    dir: Vector3<f64>,
+    mid: Point3<f64>,
+}
+
+fn usable_edges(stones: &[WallStone], cfg: &WallConfig) -> Vec<EdgeRef> {
+    let mut out = Vec::new();
+    for (si, s) in stones.iter().enumerate() {
+        for e in &s.faces.edges {
+            let (a, b) = e.faces;
+            if s.faces.faces[a].area >= cfg.min_face_area
+                && s.faces.faces[b].area >= cfg.min_face_area
+                && e.length > 1e-3
+            {
+                out.push(EdgeRef {
+                    stone: si,
+                    faces: (a, b),
+                    dir: e.direction,
+                    mid: e.midpoint,
+                });
+            }
+        }
+    }
+    out
+}
+
+/// Rotation that turns stone face normal `nf` onto `n_out` and the edge `dir` onto
+/// `sign · tangent`.
+fn edge_rotation(
+    nf: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    n_out: &Vector3<f64>,
+    tangent: &Vector3<f64>,
+    sign: f64,
+) -> Option<UnitQuaternion<f64>> {
+    let e1 = (dir - nf * nf.dot(dir)).try_normalize(1e-6)?;
+    let s = Matrix3::from_columns(&[e1, *nf, e1.cross(nf)]);
+    let w1 = tangent * sign;
+    let w = Matrix3::from_columns(&[w1, *n_out, w1.cross(n_out)]);
+    let r = Rotation3::from_matrix_unchecked(w * s.transpose());
+    Some(UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// Rotation that turns stone face normal `nb` straight down and the edge `dir` onto
+/// `sign · tangent` (projected on the horizontal plane): the stone sits on its bottom
+/// face; the outer face is then only approximately aligned with the goal face.
+fn bottom_rotation(
+    nb: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    tangent: &Vector3<f64>,
+    sign: f64,
+) -> Option<UnitQuaternion<f64>> {
+    let up_s = -nb;
+    let e1 = (dir - up_s * up_s.dot(dir)).try_normalize(1e-6)?;
+    let s = Matrix3::from_columns(&[e1, up_s, e1.cross(&up_s)]);
+    let th = Vector3::new(tangent.x, tangent.y, 0.0).try_normalize(1e-9)? * sign;
+    let w = Matrix3::from_columns(&[th, Vector3::z(), th.cross(&Vector3::z())]);
+    let r = Rotation3::from_matrix_unchecked(w * s.transpose());
+    Some(UnitQuaternion::from_rotation_matrix(&r))
+}
+
+/// A fitted candidate before physics.
+#[derive(Clone)]
+struct Fitted {
+    stone: usize,
+    face: usize,
+    rim: usize,
+    edge_mid: Point3<f64>,
+    t_world_com: Isometry3<f64>,
+    terms: WallCostTerms,
+    outcome: Option<CandidateOutcome>,
+}
+
+/// Per-call context.
+struct Ctx<'a> {
+    target: &'a WallTarget,
+    ground: &'a Ground,
+    stones: &'a [WallStone],
+    cfg: &'a WallConfig,
+    zmin_rim: f64,
+}
+
+impl Ctx<'_> {
+    /// Pushes the stone (hull vertices `rv` already rotated, relative to the CoM) out
+    /// to the goal face, inside the face's u range and down onto the ground.
+    fn geometric_fit(&self, rv: &[Vector3<f64>], face: usize, mut p: Point3<f64>) -> Point3<f64> {
+        let f = &self.target.faces[face];
+        for _ in 0..3 {
+            let smax = rv
+                .iter()
+                .filter_map(|v| f.signed_distance(&(p + v)))
+                .fold(f64::NEG_INFINITY, f64::max);
+            if smax.is_finite() {
+                p -= f.normal * (smax - self.cfg.face_offset);
+            }
+            let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
+            for v in rv {
+                let u = f.u_of(&(p + v));
+                umin = umin.min(u);
+                umax = umax.max(u);
+            }
+            if umin < f.u_range.0 {
+                p += f.axis_u * (f.u_range.0 - umin);
+            } else if umax > f.u_range.1 {
+                p -= f.axis_u * (umax - f.u_range.1);
+            }
+            let dz = rv
+                .iter()
+                .map(|v| {
+                    let q = p + v;
+                    q.z - self.ground.map.height_at(q.x, q.y)
+                })
+                .fold(f64::INFINITY, f64::min);
+            p.z -= dz;
+        }
+        p
+    }
+
+    /// Heuristics and cost terms of a fitted pose; `None` outcome = geometric survivor.
+    fn evaluate(
+        &self,
+        stone: usize,
+        face: usize,
+        rim_pt: &Point3<f64>,
+        edge_mid: &Point3<f64>,
+        q: &UnitQuaternion<f64>,
+        p: &Point3<f64>,
+    ) -> (WallCostTerms, Option<CandidateOutcome>) {
+        let s = &self.stones[stone];
+        let cfg = self.cfg;
+        let f = &self.target.faces[face];
+        let t = Isometry3::from_parts(Translation3::from(p.coords), *q);
+        let hull = s.hull.transformed(&t);
+        let mut terms = WallCostTerms::default();
+        // inside the target
+        let mut worst: f64 = f64::NEG_INFINITY;
+        for v in &hull.vertices {
+            let (d, covered) = self.target.outside_distance(v);
+            if !covered {
+                return (terms, Some(CandidateOutcome::BeyondEnds));
+            }
+            worst = worst.max(d);
+            if let Some(zt) = self.target.top_at(v.x, v.y) {
+                worst = worst.max(v.z - zt);
+            }
+        }
+        if worst > cfg.face_tolerance {
+            return (terms, Some(CandidateOutcome::OutsideTarget(worst)));
+        }
+        // eq. 7.1
+        let e = t * edge_mid;
+        let d = ((p.x - e.x).powi(2) + (p.y - e.y).powi(2)).sqrt();
+        let h = p.z - e.z;
+        if h > 1e-6 && d / h <= cfg.min_d_over_h {
+            return (terms, Some(CandidateOutcome::DepthRatio(d / h)));
+        }
+        // static support on the ground map: CoM over the polygon of touching vertices
+        let m = &self.ground.map;
+        let touching: Vec<Point3<f64>> = hull
+            .vertices
+            .iter()
+            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
+            .copied()
+            .collect();
+        let supported = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
+            .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin));
+        if !supported {
+            return (terms, Some(CandidateOutcome::NoSupport(touching.len())));
+        }
+        // rasterise the hull over its footprint: top (with normal) and bottom
+        let (lo, hi) = hull.aabb();
+        let cell = m.cell;
+        let gx0 = m.x0 + ((lo.x - m.x0) / cell).floor() * cell;
+        let gy0 = m.y0 + ((lo.y - m.y0) / cell).floor() * cell;
+        let nx = ((hi.x - gx0) / cell).ceil() as usize + 1;
+        let ny = ((hi.y - gy0) / cell).ceil() as usize + 1;
+        let mut top = vec![(f64::NEG_INFINITY, Vector3::zeros()); nx * ny];
+        let mut bot = vec![f64::INFINITY; nx * ny];
+        for ti in 0..hull.triangles.len() {
+            let an = hull.area_normal(ti);
+            let Some(n) = an.try_normalize(1e-15) else {
+                continue;
+            };
+            raster_triangle(hull.corners(ti), gx0, gy0, cell, nx, ny, |ix, iy, z| {
+                let i = ix + nx * iy;
+                if z > top[i].0 {
+                    top[i] = (z, n);
+                }
+                if z < bot[i] {
+                    bot[i] = z;
+                }
+            });
+        }
+        let mut n_top = Vector3::zeros();
+        let mut gap_under = 0.0;
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let i = ix + nx * iy;
+                if bot[i].is_finite() {
+                    let x = gx0 + ix as f64 * cell;
+                    let y = gy0 + iy as f64 * cell;
+                    gap_under += (bot[i] - m.height_at(x, y)).max(0.0) * cell * cell;
+                    n_top += top[i].1;
+                }
+            }
+        }
+        let n_top = n_top.try_normalize(1e-12).unwrap_or_else(Vector3::z);
+        let e_y = -f.normal;
+        let (ey, ez) = (e_y.dot(&n_top), n_top.z);
+        if ey < cfg.min_top_inward || ez <= cfg.min_top_up {
+            return (terms, Some(CandidateOutcome::TopNormal(ey, ez)));
+        }
+        // outer face: distance to the goal face over the stone's projection on it
+        let fc: Vec<Point3<f64>> = hull
+            .vertices
+            .iter()
+            .map(|v| {
+                Point3::new(
+                    f.u_of(v),
+                    v.z,
+                    f.signed_distance(v).unwrap_or(f64::NEG_INFINITY),
+                )
+            })
+            .collect();
+        let (mut ulo, mut uhi, mut zlo, mut zhi) = (f64::MAX, f64::MIN, f64::MAX, f64::MIN);
+        for c in &fc {
+            ulo = ulo.min(c.x);
+            uhi = uhi.max(c.x);
+            zlo = zlo.min(c.y);
+            zhi = zhi.max(c.y);
+        }
+        let fnu = ((uhi - ulo) / cell).ceil() as usize + 1;
+        let fnz = ((zhi - zlo) / cell).ceil() as usize + 1;
+        let mut smax = vec![f64::NEG_INFINITY; fnu * fnz];
+        for tri in &hull.triangles {
+            let c = [
+                fc[tri[0] as usize],
+                fc[tri[1] as usize],
+                fc[tri[2] as usize],
+            ];
+            if c.iter().any(|p| !p.z.is_finite()) {
+                continue;
+            }
+            raster_triangle(c, ulo, zlo, cell, fnu, fnz, |iu, iz, s| {
+                let i = iu + fnu * iz;
+                if s > smax[i] {
+                    smax[i] = s;
+                }
+            });
+        }
+        let (mut nodes, mut miss, mut sum_abs, mut gap_face) = (0usize, 0usize, 0.0, 0.0);
+        for s in smax.iter().filter(|s| s.is_finite()) {
+            nodes += 1;
+            sum_abs += s.abs();
+            gap_face += (-s).max(0.0) * cell * cell;
+            if s.abs() > cfg.face_accuracy {
+                miss += 1;
+            }
+        }
+        let vol = s.mass.volume;
+        terms.gap_under_m3 = gap_under;
+        terms.gap_face_m3 = gap_face;
+        terms.face_miss_fraction = if nodes > 0 {
+            miss as f64 / nodes as f64
+        } else {
+            1.0
+        };
+        terms.face_mean_distance_m = if nodes > 0 {
+            sum_abs / nodes as f64
+        } else {
+            0.0
+        };
+        terms.height_m = (rim_pt.z - self.zmin_rim).max(0.0);
+        terms.rotation_rad = s.current_orientation.map(|c| c.angle_to(q)).unwrap_or(0.0);
+        terms.total = cfg.w_gap_under * gap_under / vol
+            + cfg.w_gap_face * gap_face / vol
+            + cfg.w_face_miss * terms.face_miss_fraction
+            + cfg.w_height * terms.height_m
+            + cfg.w_rotation * terms.rotation_rad;
+        (terms, None)
+    }
+}
+
+/// Result of settling one candidate.
+struct Settled {
+    t_world_com: Isometry3<f64>,
+    moved: f64,
+    rotated: f64,
+    speed: f64,
+    neighbour_moved: f64,
+    margin: Option<f64>,
+}
+
+fn radius_of(s: &WallStone) -> f64 {
+    s.hull
+        .vertices
+        .iter()
+        .map(|v| v.coords.norm())
+        .fold(0.0, f64::max)
+}
+
+fn phys_of(s: &WallStone) -> Result<PhysStone> {
+    let mp = MassProperties {
+        com: Point3::origin(),
+        ..*s.mass()
+    };
+    PhysStone::new(&s.hull, mp)
+}
+
+fn settle(
+    ctx: &Ctx<'_>,
+    as_built: &AsBuilt,
+    stone: usize,
+    t_world_com: &Isometry3<f64>,
+) -> Result<Settled> {
+    let cfg = ctx.cfg;
+    let s = &ctx.stones[stone];
+    let c = Point3::from(t_world_com.translation.vector);
+    let rc = radius_of(s);
+    let mut world = new_world(cfg.dt);
+    // terrain patch as a fixed triangle mesh
+    let t = &as_built.terrain;
+    let reach = rc + 2.0;
+    let cell = t.cell.max(0.05);
+    let n = (2.0 * reach / cell).ceil() as usize + 1;
+    let (x0, y0) = (c.x - reach, c.y - reach);
+    let mut verts = Vec::with_capacity(n * n);
+    for iy in 0..n {
+        for ix in 0..n {
+            let x = x0 + ix as f64 * cell;
+            let y = y0 + iy as f64 * cell;
+            verts.push(pt_to_glam(&Point3::new(x, y, t.height_at(x, y))));
+        }
+    }
+    let mut idx = Vec::with_capacity(2 * n * n);
+    for iy in 0..n - 1 {
+        for ix in 0..n - 1 {
+            let a = (ix + n * iy) as u32;
+            let b = a + 1;
+            let d = a + n as u32;
+            let e = d + 1;
+            idx.push([a, b, e]);
+            idx.push([a, e, d]);
+        }
+    }
+    let terrain_coll = ColliderBuilder::trimesh(verts, idx)
+        .map_err(|e| PlannerError::InvalidInput {
+            what: "terrain patch".into(),
+            reason: format!("{e:?}"),
+        })?
+        .friction(cfg.friction);
+    let (_, terrain_handle) = world.insert(RigidBodyBuilder::fixed(), terrain_coll);
+    // neighbours
+    let mut blocks_dyn: Vec<(
+        usize,
+        rapier3d_f64::prelude::RigidBodyHandle,
+        ColliderHandle,
+    )> = Vec::new();
+    let mut fixed_colls: Vec<ColliderHandle> = vec![terrain_handle];
+    let mut start = Vec::new();
+    for (k, p) in as_built.placed.iter().enumerate() {
+        let tp = p.stone.com_pose(&p.t_world_stone);
+        let d = (Point3::from(tp.translation.vector) - c).norm();
+        let rp = radius_of(&p.stone);
+        if d > rc + rp + 1.5 {
+            continue;
+        }
+        let dynamic = d <= rc + rp + 0.3;
+        let phys = phys_of(&p.stone)?;
+        let ty = if dynamic {
+            RigidBodyType::Dynamic
+        } else {
+            RigidBodyType::Fixed
+        };
+        let (b, h) = add_stone(&mut world, &phys, &tp, ty, cfg.friction);
+        if dynamic {
+            blocks_dyn.push((k, b, h));
+            start.push(tp);
+        } else {
+            fixed_colls.push(h);
+        }
+    }
+    let phys = phys_of(s)?;
+    let (cb, ch) = add_stone(
+        &mut world,
+        &phys,
+        t_world_com,
+        RigidBodyType::Dynamic,
+        cfg.friction,
+    );
+    let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
+    for _ in 0..steps {
+        world.step();
+    }
+    let body = world.bodies.get(cb).ok_or_else(|| {
+        PlannerError::Solver("candidate body vanished from the physics world".into())
+    })?;
+    let end = iso_from_glam(body.position());
+    let moved = (end.translation.vector - t_world_com.translation.vector).norm();
+    let rotated = end.rotation.angle_to(&t_world_com.rotation);
+    let speed = vec_from_glam(body.linvel()).norm() + vec_from_glam(body.angvel()).norm() * rc;
+    let mut neighbour_moved: f64 = 0.0;
+    for ((_, b, _), t0) in blocks_dyn.iter().zip(&start) {
+        if let Some(bb) = world.bodies.get(*b) {
+            let p = iso_from_glam(bb.position());
+            neighbour_moved =
+                neighbour_moved.max((p.translation.vector - t0.translation.vector).norm());
+        }
+    }
+    let mut margin = None;
+    if cfg.use_equilibrium
+        && moved <= cfg.max_settle_move
+        && neighbour_moved <= cfg.max_neighbour_move
+    {
+        // blocks: candidate (0) and dynamic neighbours (1..)
+        let mut colls: Vec<(ColliderHandle, ContactBody)> = vec![(ch, ContactBody::Block(0))];
+        let mut blocks = vec![Block {
+            mass: s.mass().mass,
+            com: Point3::from(end.translation.vector),
+        }];
+        for (j, (k, b, h)) in blocks_dyn.iter().enumerate() {
+            colls.push((*h, ContactBody::Block(j + 1)));
+            let com = world
+                .bodies
+                .get(*b)
+                .map(|bb| Point3::from(vec_from_glam(bb.translation())))
+                .unwrap_or_else(Point3::origin);
+            blocks.push(Block {
+                mass: as_built.placed[*k].stone.mass().mass,
+                com,
+            });
+        }
+        world.detect_collisions(&(), &());
+        let mut contacts = Vec::new();
+        for (i, &(ci, bi)) in colls.iter().enumerate() {
+            for &(cj, bj) in colls.iter().take(i) {
+                for wc in contacts_between(&world, cj, ci, cfg.contact_gap) {
+                    contacts.push(Contact {
+                        point: wc.point,
+                        normal: wc.normal,
+                        a: bj,
+                        b: bi,
+                    });
+                }
+            }
+            for &g in &fixed_colls {
+                for wc in contacts_between(&world, g, ci, cfg.contact_gap) {
+                    contacts.push(Contact {
+                        point: wc.point,
+                        normal: wc.normal,
+                        a: ContactBody::Ground,
+                        b: bi,
+                    });
+                }
+            }
+        }
+        let eq = EquilibriumConfig {
+            friction: cfg.friction,
+            ..EquilibriumConfig::default()
+        };
+        margin = Some(check_equilibrium(&blocks, &contacts, &eq)?.margin);
+    }
+    Ok(Settled {
+        t_world_com: end,
+        moved,
+        rotated,
+        speed,
+        neighbour_moved,
+        margin,
+    })
+}
+
+/// The least occluded approach: among a fan of retreat directions (vertical, tilted
+/// 20° and 40° in 8 azimuths) the one along which the stone's hull vertices travel
+/// farthest (up to 1.5 m) above the ground map; ties go to the steeper direction.
+fn placement_direction(
+    ground: &Ground,
+    stone: &WallStone,
+    t_world_com: &Isometry3<f64>,
+) -> Vector3<f64> {
+    let verts: Vec<Point3<f64>> = stone
+        .hull
+        .vertices
+        .iter()
+        .map(|v| t_world_com * v)
+        .collect();
+    let mut dirs = vec![Vector3::z()];
+    for tilt in [20f64, 40.0] {
+        let (st, ct) = tilt.to_radians().sin_cos();
+        for k in 0..8 {
+            let a = k as f64 * std::f64::consts::FRAC_PI_4;
+            dirs.push(Vector3::new(st * a.cos(), st * a.sin(), ct));
+        }
+    }
+    let step = ground.map.cell;
+    let max_s = 1.5;
+    let mut best = (f64::NEG_INFINITY, Vector3::z());
+    for d in dirs {
+        let mut clear = max_s;
+        'walk: for k in 1..=((max_s / step) as usize) {
+            let s = k as f64 * step;
+            for v in &verts {
+                let q = v + d * s;
+                if q.z < ground.map.height_at(q.x, q.y) - 0.02 {
+                    clear = s;
+                    break 'walk;
+                }
+            }
+        }
+        if clear > best.0 + 1e-9 {
+            best = (clear, d);
+        }
+    }
+    -best.1
+}
+
+/// Plans the next stone of a double-faced wall: which stone of `stones`, where, and
+/// from which direction (see the [module docs](crate::wall)).
+///
+/// # Errors
+/// An invalid config, an empty inventory, a terrain that does not meet the target
+/// (no rim point on any face), a failing port. "No candidate survived" is not an
+/// error: it is [`WallPlanStatus::NoSolution`] with the reason.
+pub fn plan_next_stone<P: WallPorts + ?Sized>(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    stones: &[WallStone],
+    cfg: &WallConfig,
+    ports: &mut P,
+) -> Result<WallPlan> {
+    let t0 = Instant::now();
+    cfg.validate()?;
+    if stones.is_empty() {
+        return Err(PlannerError::EmptyInventory);
+    }
+    let ground = build_ground(target, as_built, cfg)?;
+    let rim = rim_points(target, &ground, cfg);
+    if rim.is_empty() {
+        return Err(PlannerError::InvalidInput {
+            what: "wall target / terrain".into(),
+            reason: "the terrain does not meet any goal face (no rim point)".into(),
+        });
+    }
+    let mut stats = WallPlanStats {
+        rim_points: rim.len(),
+        keypoints: rim.iter().filter(|r| r.keypoint).count(),
+        ..WallPlanStats::default()
+    };
+    let sel = select_rim(&rim, target, cfg);
+    stats.candidate_rim_points = sel.len();
+    let no_solution =
+        |stats: WallPlanStats, reason: String, cands: Vec<CandidateReport>| WallPlan {
+            status: WallPlanStatus::NoSolution,
+            stone: None,
+            t_world_stone: Isometry3::identity(),
+            placement_direction: -Vector3::z(),
+            terms: WallCostTerms::default(),
+            stability_margin: None,
+            candidates: cands,
+            stats,
+            reason,
+            seconds: t0.elapsed().as_secs_f64(),
+        };
+    if sel.is_empty() {
+        return Ok(no_solution(
+            stats,
+            "no rim point below the top goal surface: the wall is complete".into(),
+            Vec::new(),
+        ));
+    }
+    let zmin_rim = sel
+        .iter()
+        .map(|&i| rim[i].point.z)
+        .fold(f64::INFINITY, f64::min);
+    // descriptors
+    let edges = usable_edges(stones, cfg);
+    stats.stone_edges = edges.len();
+    if edges.is_empty() {
+        return Ok(no_solution(
+            stats,
+            format!(
+                "no stone has an edge between two faces of at least {} m²",
+                cfg.min_face_area
+            ),
+            Vec::new(),
+        ));
+    }
+    let mut edge_desc: Vec<Vec<f64>> = Vec::with_capacity(edges.len());
+    for (si, s) in stones.iter().enumerate() {
+        let at: Vec<Point3<f64>> = edges
+            .iter()
+            .filter(|e| e.stone == si)
+            .map(|e| e.mid)
+            .collect();
+        if at.is_empty() {
+            continue;
+        }
+        let d = ports.describe(&s.centred.vertices, &s.normals, &at, cfg.descriptor_radius)?;
+        edge_desc.extend(d);
+    }
+    let mut matches: Vec<(usize, usize)> = Vec::new(); // (rim index, edge index)
+    for &ri in &sel {
+        let (pts, nrm) = rim_template(&rim[ri], target, &ground, cfg.descriptor_radius);
+        let d = ports
+            .describe(&pts, &nrm, &[rim[ri].point], cfg.descriptor_radius)?
+            .pop()
+            .unwrap_or_default();
+        let mut ranked: Vec<(f64, usize)> = edge_desc
+            .iter()
+            .enumerate()
+            .map(|(ei, ed)| {
+                let dist: f64 = ed
+                    .iter()
+                    .zip(&d)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    + (ed.len() as f64 - d.len() as f64).abs();
+                (dist, ei)
+            })
+            .collect();
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let k = if cfg.knn_k == 0 {
+            ranked.len()
+        } else {
+            cfg.knn_k.min(ranked.len())
+        };
+        matches.extend(ranked[..k].iter().map(|&(_, ei)| (ri, ei)));
+    }
+    stats.matches = matches.len();
+    let ctx = Ctx {
+        target,
+        ground: &ground,
+        stones,
+        cfg,
+        zmin_rim,
+    };
+    // fit every match in both edge orientations with either face outward
+    let fitted: Vec<Fitted> = matches
+        .par_iter()
+        .flat_map_iter(|&(ri, ei)| {
+            let e = edges[ei];
+            let r = &rim[ri];
+            let f = &target.faces[r.face];
+            let s = &stones[e.stone];
+            let mut out = Vec::new();
+            for (fo, fb) in [(e.faces.0, e.faces.1), (e.faces.1, e.faces.0)] {
+                let nf = s.faces.faces[fo].normal;
+                let nb = s.faces.faces[fb].normal;
+                for (mode, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
+                    let q = if mode == 0 {
+                        edge_rotation(&nf, &e.dir, &f.normal, &f.axis_u, sign)
+                    } else {
+                        bottom_rotation(&nb, &e.dir, &f.axis_u, sign)
+                    };
+                    let Some(q) = q else {
+                        continue;
+                    };
+                    if -(q * nb).z < cfg.min_bottom_down || (q * nf).dot(&f.normal) < 0.5 {
+                        continue;
+                    }
+                    let rv: Vec<Vector3<f64>> =
+                        s.hull.vertices.iter().map(|v| q * v.coords).collect();
+                    let base = r.point - q * e.mid.coords;
+                    let mut best: Option<Fitted> = None;
+                    let steps = cfg.fit_shift_steps as i64;
+                    for k in -steps..=steps {
+                        let shift = if steps > 0 {
+                            cfg.fit_shift * k as f64 / steps as f64
+                        } else {
+                            0.0
+                        };
+                        let p = ctx.geometric_fit(&rv, r.face, base + f.axis_u * shift);
+                        let (terms, outcome) =
+                            ctx.evaluate(e.stone, r.face, &r.point, &e.mid, &q, &p);
+                        let cand = Fitted {
+                            stone: e.stone,
+                            face: r.face,
+                            rim: ri,
+                            edge_mid: e.mid,
+                            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+                            terms,
+                            outcome,
+                        };
+                        let better = match &best {
+                            None => true,
+                            Some(b) => match (b.outcome.is_none(), cand.outcome.is_none()) {
+                                (false, true) => true,
+                                (true, true) => cand.terms.total < b.terms.total,
+                                _ => false,
+                            },
+                        };
+                        if better {
+                            best = Some(cand);
+                        }
+                    }
+                    out.extend(best);
+                }
+            }
+            out
+        })
+        .collect();
+    stats.fitted = fitted.len();
+    let mut fitted = fitted;
+    // optional ICP refinement through the port
+    if ports.aligns() {
+        for c in fitted.iter_mut().filter(|c| c.outcome.is_none()) {
+            let s = &stones[c.stone];
+            let target_pts = neighbour_points(&ground, &c.t_world_com, radius_of(s) + 0.2);
+            let r = ports.align(&s.hull.vertices, &target_pts, &c.t_world_com)?;
+            if r.converged {
+                let q = r.pose.rotation;
+                let rim_pt = rim[c.rim].point;
+                let (terms, outcome) = ctx.evaluate(
+                    c.stone,
+                    c.face,
+                    &rim_pt,
+                    &c.edge_mid,
+                    &q,
+                    &Point3::from(r.pose.translation.vector),
+                );
+                if outcome.is_none() && terms.total <= c.terms.total {
+                    c.t_world_com = r.pose;
+                    c.terms = terms;
+                }
+            }
+        }
+    }
+    let mut order: Vec<usize> = (0..fitted.len())
+        .filter(|&i| fitted[i].outcome.is_none())
+        .collect();
+    stats.geometric_ok = order.len();
+    order.sort_by(|&a, &b| {
+        fitted[a]
+            .terms
+            .total
+            .total_cmp(&fitted[b].terms.total)
+            .then(a.cmp(&b))
+    });
+    // pick distinct candidates for physics
+    let mut to_sim: Vec<usize> = Vec::new();
+    for &i in &order {
+        if to_sim.len() >= cfg.max_physics_candidates {
+            break;
+        }
+        let c = &fitted[i];
+        let dup = to_sim.iter().any(|&j| {
+            let o = &fitted[j];
+            o.stone == c.stone
+                && (o.t_world_com.translation.vector - c.t_world_com.translation.vector).norm()
+                    < 0.1
+                && o.t_world_com.rotation.angle_to(&c.t_world_com.rotation) < 10f64.to_radians()
+        });
+        if !dup {
+            to_sim.push(i);
+        }
+    }
+    stats.simulated = to_sim.len();
+    let settled: Vec<Result<Settled>> = to_sim
+        .par_iter()
+        .map(|&i| settle(&ctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+        .collect();
+    let mut reports: Vec<CandidateReport> = Vec::with_capacity(fitted.len());
+    let mut best: Option<(f64, usize)> = None;
+    for (&i, st) in to_sim.iter().zip(settled) {
+        let st = st?;
+        let c = &mut fitted[i];
+        let outcome = if st.moved > cfg.max_settle_move
+            || st.rotated > cfg.max_settle_rotation
+            || st.speed > cfg.rest_speed
+        {
+            CandidateOutcome::Unsettled(st.moved, st.rotated, st.speed)
+        } else if st.neighbour_moved > cfg.max_neighbour_move {
+            CandidateOutcome::NeighbourMoved(st.neighbour_moved)
+        } else if st.margin.is_some_and(|m| m < cfg.min_margin) {
+            CandidateOutcome::Unstable(st.margin.unwrap_or(f64::NAN))
+        } else {
+            CandidateOutcome::Feasible
+        };
+        if outcome == CandidateOutcome::Feasible {
+            let short = st
+                .margin
+                .map(|m| (cfg.margin_target - m).max(0.0))
+                .unwrap_or(0.0);
+            c.terms.margin_shortfall = short;
+            c.terms.total += cfg.w_margin * short;
+            if cfg.return_settled_pose {
+                c.t_world_com = st.t_world_com;
+            }
+            let idx = reports.len();
+            if best.is_none_or(|(b, _)| c.terms.total < b) {
+                best = Some((c.terms.total, idx));
+            }
+        }
+        reports.push(CandidateReport {
+            stone: c.stone,
+            face: c.face,
+            rim_point: rim[c.rim].point.coords.into(),
+            t_world_stone: stones[c.stone].mesh_pose(&c.t_world_com),
+            terms: c.terms,
+            margin: st.margin,
+            outcome,
+        });
+    }
+    stats.feasible = reports
+        .iter()
+        .filter(|r| r.outcome == CandidateOutcome::Feasible)
+        .count();
+    let simulated: std::collections::BTreeSet<usize> = to_sim.iter().copied().collect();
+    for &i in &order {
+        if !simulated.contains(&i) {
+            let c = &fitted[i];
+            reports.push(CandidateReport {
+                stone: c.stone,
+                face: c.face,
+                rim_point: rim[c.rim].point.coords.into(),
+                t_world_stone: stones[c.stone].mesh_pose(&c.t_world_com),
+                terms: c.terms,
+                margin: None,
+                outcome: CandidateOutcome::NotSimulated,
+            });
+        }
+    }
+    for c in fitted.iter().filter(|c| c.outcome.is_some()) {
+        reports.push(CandidateReport {
+            stone: c.stone,
+            face: c.face,
+            rim_point: rim[c.rim].point.coords.into(),
+            t_world_stone: stones[c.stone].mesh_pose(&c.t_world_com),
+            terms: c.terms,
+            margin: None,
+            outcome: c.outcome.unwrap_or(CandidateOutcome::NotSimulated),
+        });
+    }
+    let Some((_, bi)) = best else {
+        let reason = if stats.geometric_ok == 0 {
+            format!(
+                "none of {} fitted poses passed the geometric checks (target, d/h, top normal)",
+                stats.fitted
+            )
+        } else {
+            format!(
+                "none of the {} simulated candidates came to rest stably",
+                stats.simulated
+            )
+        };
+        return Ok(no_solution(stats, reason, reports));
+    };
+    reports[bi].outcome = CandidateOutcome::Chosen;
+    let chosen = reports[bi].clone();
+    let t_world_com = stones[chosen.stone].com_pose(&chosen.t_world_stone);
+    let dir = placement_direction(&ground, &stones[chosen.stone], &t_world_com);
+    Ok(WallPlan {
+        status: WallPlanStatus::Planned,
+        stone: Some(chosen.stone),
+        t_world_stone: chosen.t_world_stone,
+        placement_direction: dir,
+        terms: chosen.terms,
+        stability_margin: chosen.margin,
+        candidates: reports,
+        reason: format!(
+            "stone {} on face {} at rim z = {:.3} m; {} feasible of {} simulated",
+            stones[chosen.stone].id,
+            chosen.face,
+            chosen.rim_point[2],
+            stats.feasible,
+            stats.simulated
+        ),
+        stats,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// Ground-map nodes around a pose (ICP target for the align port).
+fn neighbour_points(ground: &Ground, t: &Isometry3<f64>, radius: f64) -> Vec<Point3<f64>> {
+    let m = &ground.map;
+    let c = t.translation.vector;
+    let mut out = Vec::new();
+    let k = (radius / m.cell).ceil() as i64;
+    if let Some((cx, cy)) = m.nearest_node(c.x, c.y) {
+        for dy in -k..=k {
+            for dx in -k..=k {
+                let ix = cx as i64 + dx;
+                let iy = cy as i64 + dy;
+                if ix >= 0 && iy >= 0 && (ix as usize) < m.nx && (iy as usize) < m.ny {
+                    out.push(Point3::new(
+                        m.x0 + ix as f64 * m.cell,
+                        m.y0 + iy as f64 * m.cell,
+                        m.node(ix as usize, iy as usize),
+                    ));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The rim samples of a state (for figures and diagnostics).
+///
+/// # Errors
+/// An invalid config or terrain.
+pub fn rim_path(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    cfg: &WallConfig,
+) -> Result<Vec<RimPoint>> {
+    cfg.validate()?;
+    let g = build_ground(target, as_built, cfg)?;
+    Ok(rim_points(target, &g, cfg))
+}

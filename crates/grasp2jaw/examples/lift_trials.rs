@@ -1,0 +1,48 @@
+//! Executes the top-ranked grasp on fixture boulders in rapier and reports
+//! how many are lifted 1.5 m without slip (harness: `tests/support/lift_sim.rs`).
+//!
+//! ```text
+//! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000]
+//! ```
+
+#[path = "../tests/support/lift_sim.rs"]
+mod lift_sim;
+
+use grasp2jaw::Gripper;
+use lift_sim::{LiftConfig, Outcome, boulder_dir, load_stones, run_trial};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let get = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse::<u64>().ok())
+    };
+    let n = get("--stones").unwrap_or(50) as usize;
+    let seed = get("--seed").unwrap_or(1);
+    let stones = load_stones(&boulder_dir())?;
+    let mut cfg = LiftConfig::default();
+    if let Some(s) = get("--samples") {
+        cfg.planner.num_samples = s as usize;
+    }
+    let g = Gripper::heap();
+    let n = n.min(stones.len());
+    let mut ok = 0;
+    for i in 0..n {
+        let r = run_trial(&stones, i, &g, &cfg, seed.wrapping_mul(1000) + i as u64);
+        if r.outcome == Outcome::Lifted {
+            ok += 1;
+        }
+        println!(
+            "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s",
+            r.id, r.mass, r.outcome, r.max_slip, r.lifted, r.target_points, r.grasps, r.plan_time
+        );
+    }
+    println!(
+        "lifted without slip: {ok}/{n} = {:.1} % (seed {seed}, slip threshold {} m)",
+        100.0 * ok as f64 / n as f64,
+        cfg.slip_threshold
+    );
+    Ok(())
+}

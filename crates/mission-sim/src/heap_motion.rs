@@ -1,0 +1,418 @@
+//! HEAP in the loop: heap-model kinematics and IK along Hermite-spline TCP paths through
+//! waypoints (§4.5.1), driving a kinematic gripper body in the [`Site`].
+//!
+//! A path is planned as TCP waypoints (start, a point above it along the ground normal, a
+//! transport point high above the structure, a point above the goal, the goal), interpolated
+//! by cubic Hermite splines on the positions (tangents vertical at start and goal, so the
+//! gripper leaves and arrives perpendicular to the ground) and slerp on the rotations. Every
+//! sample is solved by IK, warm-started from the previous sample; a sample that cannot be
+//! reached, needs a joint jump, or brings the TCP into the cabin/leg keep-out cylinder is
+//! reported as a [`MotionFailure`] — nothing is ever teleported.
+
+use heap_model::{Data, HeapArm, IkConfig, LidarMounts, Model, forward_kinematics, solve_ik};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rapier3d_f64::prelude::RigidBodyHandle;
+
+use crate::error::{Result, SimError};
+use crate::site::Site;
+
+/// Motion parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionParams {
+    /// Height of the lift/approach point above start and goal along the ground normal, m.
+    pub approach_height: f64,
+    /// Minimum TCP height of the transport waypoint, m (above the tallest thing in between).
+    pub transport_height: f64,
+    /// Spline samples per metre of straight-line distance (at least 4 per segment).
+    pub samples_per_m: f64,
+    /// Keep-out radius around the cabin yaw axis, m (cabin, legs), below `keep_out_top`.
+    pub keep_out_radius: f64,
+    /// Height of the keep-out cylinder, m.
+    pub keep_out_top: f64,
+    /// Largest joint change between consecutive samples, rad or m (no jumps).
+    pub max_joint_step: f64,
+}
+
+impl Default for MotionParams {
+    fn default() -> Self {
+        MotionParams {
+            approach_height: 0.8,
+            transport_height: 4.0,
+            samples_per_m: 4.0,
+            keep_out_radius: 2.2,
+            keep_out_top: 2.6,
+            max_joint_step: 0.5,
+        }
+    }
+}
+
+/// Why a path could not be executed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MotionFailure {
+    /// Index of the failing sample along the path.
+    pub sample: usize,
+    /// The TCP pose that failed.
+    pub t_world_tcp: Isometry3<f64>,
+    /// What failed (IK error, keep-out, joint jump).
+    pub reason: String,
+}
+
+/// A verified joint-space path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motion {
+    /// TCP poses along the path.
+    pub tcp: Vec<Isometry3<f64>>,
+    /// Joint vectors (full model coordinates) of every sample.
+    pub q: Vec<Vec<f64>>,
+    /// Cartesian path length of the TCP, m.
+    pub length: f64,
+}
+
+/// The HEAP model with its IK and current joint state.
+#[derive(Debug, Clone)]
+pub struct HeapRig {
+    /// Kinematic model.
+    pub model: Model,
+    /// Analytic arm description.
+    pub arm: HeapArm,
+    /// LiDAR mounting frames.
+    pub mounts: LidarMounts,
+    /// Current joint vector.
+    pub q: Vec<f64>,
+    data: Data,
+}
+
+impl HeapRig {
+    /// HEAP from the embedded URDF, base at the world origin, neutral configuration.
+    ///
+    /// # Errors
+    /// If the URDF fails to load (it is embedded, so only after a broken edit).
+    pub fn heap() -> Result<Self> {
+        let (model, arm) = HeapArm::heap().map_err(heap_err)?;
+        let mounts = LidarMounts::heap(&model).map_err(heap_err)?;
+        let data = Data::new(&model);
+        let q = model.neutral();
+        Ok(HeapRig {
+            model,
+            arm,
+            mounts,
+            q,
+            data,
+        })
+    }
+
+    /// Sets the cabin yaw (arm otherwise unchanged).
+    pub fn set_yaw(&mut self, yaw: f64) {
+        self.q[self.arm.arm_coords[0]] = yaw;
+    }
+
+    /// Poses of [cabin horizontal, cabin vertical, stick] LiDARs at the current joints.
+    ///
+    /// # Errors
+    /// Forward-kinematics errors (bad joint vector).
+    pub fn lidar_poses(&mut self) -> Result<[Isometry3<f64>; 3]> {
+        forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
+        self.mounts.poses(&self.data).map_err(heap_err)
+    }
+
+    /// TCP pose at the current joints.
+    ///
+    /// # Errors
+    /// Forward-kinematics errors.
+    pub fn tcp_pose(&mut self) -> Result<Isometry3<f64>> {
+        forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
+        Ok(self.data.link_poses[self.arm.tcp_frame])
+    }
+
+    /// IK for one TCP pose, warm-started from `q_ref` (or the current joints).
+    ///
+    /// # Errors
+    /// The heap-model error (out of reach, joint limit, singular, not converged) as text.
+    pub fn ik(&mut self, t_world_tcp: &Isometry3<f64>, q_ref: Option<&[f64]>) -> std::result::Result<Vec<f64>, String> {
+        let qr = q_ref.map(|q| q.to_vec()).unwrap_or_else(|| self.q.clone());
+        let cfg = IkConfig {
+            pos_tol: 1e-6,
+            rot_tol: 1e-6,
+            ..IkConfig::default()
+        };
+        solve_ik(&self.model, &self.arm, &mut self.data, t_world_tcp, Some(&qr), &cfg)
+            .map(|s| s.q)
+            .map_err(|e| e.to_string())
+    }
+
+    /// heap-model's self-filter for the current joints (machine points in scans).
+    ///
+    /// # Errors
+    /// Forward-kinematics errors.
+    pub fn self_filter(&mut self, margin: f64) -> Result<heap_model::SelfFilter> {
+        forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
+        heap_model::SelfFilter::new(&self.model, &self.data, margin).map_err(heap_err)
+    }
+
+    /// Whether the TCP pose is reachable (IK succeeds) — the reach port for other crates.
+    pub fn reachable(&mut self, t_world_tcp: &Isometry3<f64>) -> bool {
+        self.ik(t_world_tcp, None).is_ok()
+    }
+
+    /// Plans a path through `waypoints` (TCP poses) with vertical end tangents, checks every
+    /// sample by IK and keep-out, starting from the current joints. On success the rig's
+    /// joints are NOT changed (call [`HeapRig::commit`]).
+    pub fn plan(
+        &mut self,
+        waypoints: &[Isometry3<f64>],
+        p: &MotionParams,
+    ) -> std::result::Result<Motion, MotionFailure> {
+        self.check(hermite_path(waypoints, p.samples_per_m), p)
+    }
+
+    /// Checks an explicit TCP pose sequence (IK warm-started sample to sample, keep-out,
+    /// joint jumps) from the current joints; see [`HeapRig::plan`].
+    pub fn check(
+        &mut self,
+        tcp: Vec<Isometry3<f64>>,
+        p: &MotionParams,
+    ) -> std::result::Result<Motion, MotionFailure> {
+        let mut q_prev = self.q.clone();
+        let mut qs = Vec::with_capacity(tcp.len());
+        let yaw_axis = self.arm.yaw_origin();
+        for (i, t) in tcp.iter().enumerate() {
+            let pos = t.translation.vector;
+            let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
+            if r < p.keep_out_radius && pos.z < p.keep_out_top {
+                return Err(MotionFailure {
+                    sample: i,
+                    t_world_tcp: *t,
+                    reason: format!(
+                        "TCP {r:.2} m from the cabin axis at height {:.2} m (keep-out {:.2} m)",
+                        pos.z, p.keep_out_radius
+                    ),
+                });
+            }
+            let q = self.ik(t, Some(&q_prev)).map_err(|e| MotionFailure {
+                sample: i,
+                t_world_tcp: *t,
+                reason: format!("IK: {e}"),
+            })?;
+            if i > 0 {
+                let jump = self
+                    .arm
+                    .arm_coords
+                    .iter()
+                    .map(|&c| wrap_angle(q[c] - q_prev[c]).abs())
+                    .fold(0.0, f64::max);
+                if jump > p.max_joint_step {
+                    return Err(MotionFailure {
+                        sample: i,
+                        t_world_tcp: *t,
+                        reason: format!("joint jump of {jump:.2} between samples"),
+                    });
+                }
+            }
+            q_prev = q.clone();
+            qs.push(q);
+        }
+        let length = tcp
+            .windows(2)
+            .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
+            .sum();
+        Ok(Motion { tcp, q: qs, length })
+    }
+
+    /// Adopts the final joints of an executed motion.
+    pub fn commit(&mut self, motion: &Motion) {
+        if let Some(q) = motion.q.last() {
+            self.q = q.clone();
+        }
+    }
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI
+}
+
+fn heap_err(e: heap_model::HeapError) -> SimError {
+    SimError::param("heap-model", e.to_string())
+}
+
+/// Waypoints of a transfer from `from` to `to` (TCP poses): lift along +z, transport at
+/// `transport_height` (or above both ends), descend along −z.
+pub fn transfer_waypoints(
+    from: &Isometry3<f64>,
+    to: &Isometry3<f64>,
+    p: &MotionParams,
+) -> Vec<Isometry3<f64>> {
+    let up = |t: &Isometry3<f64>, h: f64| {
+        Isometry3::from_parts(
+            Translation3::from(t.translation.vector + Vector3::z() * h),
+            t.rotation,
+        )
+    };
+    let a = up(from, p.approach_height);
+    let b = up(to, p.approach_height);
+    let top = p
+        .transport_height
+        .max(a.translation.z)
+        .max(b.translation.z);
+    // swing around the cabin: the transport point is at the mean radius and mean azimuth
+    // of the two ends (about the yaw axis at the origin), not on the chord
+    let (pa, pb) = (a.translation.vector, b.translation.vector);
+    let (ra, rb) = (pa.xy().norm(), pb.xy().norm());
+    let (aa, ab) = (pa.y.atan2(pa.x), pb.y.atan2(pb.x));
+    let mut d = ab - aa;
+    if d > std::f64::consts::PI {
+        d -= std::f64::consts::TAU;
+    } else if d < -std::f64::consts::PI {
+        d += std::f64::consts::TAU;
+    }
+    let (rm, am) = (0.5 * (ra + rb), aa + 0.5 * d);
+    let mid = Isometry3::from_parts(
+        Translation3::new(rm * am.cos(), rm * am.sin(), top),
+        a.rotation.slerp(&b.rotation, 0.5),
+    );
+    vec![*from, a, mid, b, *to]
+}
+
+/// Straight-line TCP samples from `a` to `b` (slerp of the rotation), at least 2, about
+/// `samples_per_m` per metre, both ends included.
+pub fn linear_path(a: &Isometry3<f64>, b: &Isometry3<f64>, samples_per_m: f64) -> Vec<Isometry3<f64>> {
+    let len = (b.translation.vector - a.translation.vector).norm();
+    let ang = a.rotation.angle_to(&b.rotation);
+    let k = ((len * samples_per_m.max(0.1)).ceil() as usize)
+        .max((ang / 0.1).ceil() as usize)
+        .max(1);
+    (0..=k)
+        .map(|i| {
+            let t = i as f64 / k as f64;
+            Isometry3::from_parts(
+                Translation3::from(a.translation.vector.lerp(&b.translation.vector, t)),
+                a.rotation.slerp(&b.rotation, t),
+            )
+        })
+        .collect()
+}
+
+/// Cubic Hermite interpolation of TCP positions through `waypoints` (Catmull–Rom tangents
+/// inside, vertical tangents at the two ends), slerp of rotations per segment; about
+/// `samples_per_m` samples per metre, at least 4 per segment, both ends included.
+pub fn hermite_path(waypoints: &[Isometry3<f64>], samples_per_m: f64) -> Vec<Isometry3<f64>> {
+    let n = waypoints.len();
+    if n < 2 {
+        return waypoints.to_vec();
+    }
+    let p: Vec<Vector3<f64>> = waypoints.iter().map(|w| w.translation.vector).collect();
+    // vertical at both ends; with ≥ 4 waypoints also at the second and the second-to-last,
+    // so the lift and the final descent are straight vertical strokes
+    let tangent = |i: usize| -> Vector3<f64> {
+        let seg = |a: usize, b: usize| (p[b] - p[a]).norm();
+        if i == 0 || (i == 1 && n >= 4) {
+            Vector3::z() * seg(i, i + 1)
+        } else if i == n - 1 || (i == n - 2 && n >= 4) {
+            -Vector3::z() * seg(i - 1, i)
+        } else {
+            0.5 * (p[i + 1] - p[i - 1])
+        }
+    };
+    let mut out = vec![waypoints[0]];
+    for i in 0..n - 1 {
+        let (p0, p1, m0, m1) = (p[i], p[i + 1], tangent(i), tangent(i + 1));
+        let len = (p1 - p0).norm();
+        let k = ((len * samples_per_m.max(0.1)).ceil() as usize).max(4);
+        for s in 1..=k {
+            let t = s as f64 / k as f64;
+            let (t2, t3) = (t * t, t * t * t);
+            let h00 = 2.0 * t3 - 3.0 * t2 + 1.0;
+            let h10 = t3 - 2.0 * t2 + t;
+            let h01 = -2.0 * t3 + 3.0 * t2;
+            let h11 = t3 - t2;
+            let pos = p0 * h00 + m0 * h10 + p1 * h01 + m1 * h11;
+            let rot: UnitQuaternion<f64> = waypoints[i].rotation.slerp(&waypoints[i + 1].rotation, t);
+            out.push(Isometry3::from_parts(Translation3::from(pos), rot));
+        }
+    }
+    out
+}
+
+/// The kinematic gripper body in the site: palm and jaws as sensor boxes (seen by LiDAR rays,
+/// so scans contain gripper points; never pushing stones), posed at the TCP.
+#[derive(Debug, Clone)]
+pub struct GripperBody {
+    /// The rapier body.
+    pub body: RigidBodyHandle,
+    /// Tag of its colliders ([`crate::site::HitTarget::Other`]).
+    pub tag: u64,
+    /// Boxes in the TCP frame (8 corners each), for the geometric self-filter.
+    pub boxes: Vec<[Point3<f64>; 8]>,
+}
+
+impl GripperBody {
+    /// Adds the gripper (boxes given as 8 corners in the TCP frame) at `t_world_tcp`.
+    ///
+    /// # Errors
+    /// Degenerate boxes or a bad pose.
+    pub fn add(
+        site: &mut Site,
+        tag: u64,
+        boxes: Vec<[Point3<f64>; 8]>,
+        t_world_tcp: &Isometry3<f64>,
+    ) -> Result<Self> {
+        let mut parts = Vec::new();
+        for b in &boxes {
+            let pts: Vec<_> = b.iter().map(crate::convert::p2g).collect();
+            let shape = rapier3d_f64::parry::shape::SharedShape::convex_hull(&pts)
+                .ok_or_else(|| SimError::mesh("gripper box", "degenerate box"))?;
+            parts.push((Isometry3::identity(), shape));
+        }
+        let body = site.add_kinematic_sensor_body(tag, parts, t_world_tcp)?;
+        Ok(GripperBody { body, tag, boxes })
+    }
+
+    /// Moves the gripper to `t_world_tcp`.
+    ///
+    /// # Errors
+    /// Bad pose.
+    pub fn set_pose(&self, site: &mut Site, t_world_tcp: &Isometry3<f64>) -> Result<()> {
+        site.set_kinematic_pose(self.body, t_world_tcp)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hermite_hits_waypoints_and_leaves_vertically() {
+        let a = Isometry3::translation(5.0, 0.0, 0.5);
+        let b = Isometry3::translation(0.0, 5.0, 1.0);
+        let w = transfer_waypoints(&a, &b, &MotionParams::default());
+        let path = hermite_path(&w, 4.0);
+        assert!((path[0].translation.vector - a.translation.vector).norm() < 1e-12);
+        let last = path.last().unwrap();
+        assert!((last.translation.vector - b.translation.vector).norm() < 1e-12);
+        let d = path[1].translation.vector - path[0].translation.vector;
+        assert!(d.normalize().z > 0.95, "first step {d:?}");
+        let d = last.translation.vector - path[path.len() - 2].translation.vector;
+        assert!(d.normalize().z < -0.95, "last step {d:?}");
+    }
+
+    #[test]
+    fn reachable_transfer_plans_and_unreachable_fails() {
+        let mut rig = HeapRig::heap().unwrap();
+        let down = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z()).unwrap();
+        let a = Isometry3::from_parts(Translation3::new(5.5, 0.0, 1.0), down);
+        let b = Isometry3::from_parts(Translation3::new(0.0, 5.5, 1.2), down);
+        let q0 = rig.ik(&a, None).expect("start reachable");
+        rig.q = q0;
+        let p = MotionParams::default();
+        let m = rig.plan(&transfer_waypoints(&a, &b, &p), &p).expect("transfer");
+        assert!(m.length > 7.0);
+        // 30 m away: out of reach, reported with the failing sample
+        let far = Isometry3::from_parts(Translation3::new(30.0, 0.0, 1.0), down);
+        let err = rig.plan(&transfer_waypoints(&a, &far, &p), &p).unwrap_err();
+        assert!(err.sample > 0 && err.reason.contains("IK"), "{err:?}");
+        // into the cabin: keep-out
+        let cabin = Isometry3::from_parts(Translation3::new(0.5, 0.0, 1.0), down);
+        let err = rig.plan(&[a, cabin], &p).unwrap_err();
+        assert!(err.reason.contains("keep-out"), "{err:?}");
+    }
+}

@@ -1,0 +1,1592 @@
+//! The double-faced dry-stone wall mission with HEAP in a simulated site (chapter 7).
+//!
+//! [`run`] executes the whole loop of DESIGN.md ("Data flow of the wall mission"):
+//! swing mapping with the cabin LiDARs, registration of a drone cloud, segmentation into
+//! stones, per stone an initial grasp on its segment, pick, in-gripper spin scan,
+//! reconstruction and set-down with ICP re-localisation; then stone by stone the wall
+//! planner, grasp planning at pick and place, pick with slip detection and regrasp, in-hand
+//! ICP refinement, transfer along IK-checked Hermite paths, release, settling in rapier,
+//! rescan and ICP refinement of the placed pose. `report.json` is rewritten after every
+//! stone.
+//!
+//! The robot's side of the loop ([`Robot`]) only ever sees sensor data and what it built
+//! from them; the simulator's truth ([`mission_sim::site::Site`]) is read for physics,
+//! sensing and, at the end, for scoring the report.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::wall::{
+    AsBuilt, ElevationMap, PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallPorts,
+    WallStone, WallTarget, plan_next_stone,
+};
+use grasp2jaw::{Gripper, Jaw, ObjectModel, Plane, PlanRequest, PlannerParams, RankedGrasp, SiteInputs};
+use mission_sim::adapters::IcpAlign;
+use mission_sim::grasping::{GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load};
+use mission_sim::heap_motion::{GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints};
+use mission_sim::mesh::Mesh;
+use mission_sim::progress::{Progress, summary_table};
+use mission_sim::report::{ElevationGrid, Report, StageTimer, StoneRecord, elevation_svg};
+use mission_sim::sensors::{
+    ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, external_cloud, remove_inside_boxes,
+    sweep, sweep_towards,
+};
+use mission_sim::site::{Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::stones::{StoneParams, generate};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Gneiss density the robot assumes for its reconstructions, kg/m³.
+pub const DENSITY: f64 = 2700.0;
+
+/// Everything that can stop a mission before it starts (bad input) or break it.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum MissionError {
+    /// Bad command-line / configuration input.
+    #[error("invalid input: {0}")]
+    Input(String),
+    /// The output folder cannot be written.
+    #[error("cannot write the output folder {path}: {reason}")]
+    Output {
+        /// The folder.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A library call failed in a way the mission cannot route around.
+    #[error("{stage}: {reason}")]
+    Stage {
+        /// Where.
+        stage: &'static str,
+        /// What.
+        reason: String,
+    },
+}
+
+fn stage_err(stage: &'static str) -> impl Fn(String) -> MissionError {
+    move |reason| MissionError::Stage { stage, reason }
+}
+
+/// Mission configuration (one flat struct; `Default` = the §7.3 wall with 40 stones).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WallMissionConfig {
+    /// Number of stones in the stock field.
+    pub stones: usize,
+    /// Seed of every random choice (site, stones, sensors, slips).
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Optional target: a closed PLY mesh of the wall volume (site frame).
+    pub target: Option<PathBuf>,
+    /// Stone mass range, kg.
+    pub mass_range: [f64; 2],
+    /// Default target: length, height, base width, top width (m).
+    pub wall: [f64; 4],
+    /// Grasp samples per plan (2000 in the dissertation).
+    pub grasp_samples: usize,
+    /// Reconstruction grid cell, m.
+    pub recon_cell: f64,
+    /// Physics colliders of the stones.
+    pub decomposition: Decomposition,
+    /// Wall planner candidates settled in physics per stone.
+    pub planner_physics_candidates: usize,
+    /// Grasp attempts per stone and stage before giving up.
+    pub max_grasp_attempts: usize,
+    /// Yaw step of the mapping swing, rad.
+    pub swing_step: f64,
+    /// Suppress terminal output.
+    pub quiet: bool,
+}
+
+impl Default for WallMissionConfig {
+    fn default() -> Self {
+        WallMissionConfig {
+            stones: 40,
+            seed: 1,
+            out: PathBuf::from("target/missions/wall-1"),
+            target: None,
+            mass_range: [230.0, 1550.0],
+            wall: [5.0, 3.0, 1.6, 0.9],
+            grasp_samples: 600,
+            recon_cell: 0.04,
+            decomposition: Decomposition::ConvexHull,
+            planner_physics_candidates: 4,
+            max_grasp_attempts: 3,
+            swing_step: 2f64.to_radians(),
+            quiet: false,
+        }
+    }
+}
+
+impl WallMissionConfig {
+    /// Checks the configuration.
+    ///
+    /// # Errors
+    /// Zero stones, an empty/inverted mass range, non-positive sizes.
+    pub fn validate(&self) -> Result<(), MissionError> {
+        if self.stones == 0 {
+            return Err(MissionError::Input("--stones must be at least 1".into()));
+        }
+        if self.stones > stock_slots().len() {
+            return Err(MissionError::Input(format!(
+                "--stones {} exceeds the stock field (at most {} within HEAP's reach)",
+                self.stones,
+                stock_slots().len()
+            )));
+        }
+        let [a, b] = self.mass_range;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) {
+            return Err(MissionError::Input(format!("bad mass range {a}..{b} kg")));
+        }
+        if self.wall.iter().any(|v| !(v.is_finite() && *v > 0.0)) || self.wall[3] > self.wall[2] {
+            return Err(MissionError::Input(format!("bad wall dimensions {:?}", self.wall)));
+        }
+        if self.grasp_samples == 0 || self.max_grasp_attempts == 0 || !(self.recon_cell > 0.005) {
+            return Err(MissionError::Input("grasp samples, attempts and recon cell must be > 0".into()));
+        }
+        Ok(())
+    }
+}
+
+/// Makes the output folder and proves it is writable.
+///
+/// # Errors
+/// [`MissionError::Output`].
+pub fn prepare_out(dir: &Path) -> Result<(), MissionError> {
+    let err = |r: String| MissionError::Output {
+        path: dir.display().to_string(),
+        reason: r,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    let probe = dir.join(".write-test");
+    std::fs::write(&probe, b"ok").map_err(|e| err(e.to_string()))?;
+    std::fs::remove_file(&probe).map_err(|e| err(e.to_string()))?;
+    Ok(())
+}
+
+/// Where the wall stands: its frame origin (one end, ground level, on the centre line).
+pub fn default_wall_frame(length: f64) -> Isometry3<f64> {
+    Isometry3::translation(-0.5 * length, 4.6, 0.0)
+}
+
+/// The closed mesh of a straight battered double-faced wall (8 vertices), site frame.
+pub fn wall_prism(dims: [f64; 4], t_world_wall: &Isometry3<f64>) -> Mesh {
+    let [l, h, b, t] = dims;
+    let (b, t) = (b / 2.0, t / 2.0);
+    let v = [
+        (0.0, -b, 0.0),
+        (l, -b, 0.0),
+        (l, b, 0.0),
+        (0.0, b, 0.0),
+        (0.0, -t, h),
+        (l, -t, h),
+        (l, t, h),
+        (0.0, t, h),
+    ]
+    .iter()
+    .map(|&(x, y, z)| t_world_wall * Point3::new(x, y, z))
+    .collect();
+    let tris = vec![
+        [0, 2, 1],
+        [0, 3, 2],
+        [4, 5, 6],
+        [4, 6, 7],
+        [0, 1, 5],
+        [0, 5, 4],
+        [1, 2, 6],
+        [1, 6, 5],
+        [2, 3, 7],
+        [2, 7, 6],
+        [3, 0, 4],
+        [3, 4, 7],
+    ];
+    Mesh {
+        vertices: v,
+        triangles: tris,
+    }
+}
+
+/// Turns a closed target mesh into the planner's goal surfaces: the wall axis is the main
+/// horizontal direction of the mesh; triangles facing mostly across it are the two outer
+/// faces, those facing up the top.
+///
+/// # Errors
+/// An open or non-manifold mesh, or one without two opposed faces and a top.
+pub fn target_from_mesh(mesh: &Mesh) -> Result<WallTarget, MissionError> {
+    let topo = mesh.topology();
+    if !topo.is_closed_oriented_manifold() {
+        return Err(MissionError::Input(format!(
+            "target mesh is not a closed, oriented surface: {} boundary, {} non-manifold, {} flipped edges",
+            topo.boundary_edges, topo.non_manifold_edges, topo.flipped_edges
+        )));
+    }
+    if mesh.signed_volume() <= 0.0 {
+        return Err(MissionError::Input("target mesh encloses no volume (inward or flat)".into()));
+    }
+    // main horizontal axis of the vertices
+    let n = mesh.vertices.len() as f64;
+    let c = mesh.vertices.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in &mesh.vertices {
+        let d = p.coords - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let ang = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let u = Vector3::new(ang.cos(), ang.sin(), 0.0);
+    let v = Vector3::z().cross(&u);
+    let mut front = Vec::new();
+    let mut back = Vec::new();
+    let mut top = Vec::new();
+    for t in &mesh.triangles {
+        let [a, b, cc] = t.map(|i| mesh.vertices[i as usize]);
+        let nrm = (b - a).cross(&(cc - a));
+        let Some(nrm) = nrm.try_normalize(1e-12) else {
+            continue;
+        };
+        if nrm.z > 0.7 {
+            top.push(*t);
+        } else if nrm.z.abs() < 0.7 {
+            let h = nrm.dot(&v);
+            if h < -0.5 {
+                front.push(*t);
+            } else if h > 0.5 {
+                back.push(*t);
+            }
+        }
+    }
+    if front.is_empty() || back.is_empty() || top.is_empty() {
+        return Err(MissionError::Input(format!(
+            "target mesh needs two opposed outer faces and a top (found {} / {} / {} triangles)",
+            front.len(),
+            back.len(),
+            top.len()
+        )));
+    }
+    let surf = |tris: Vec<[u32; 3]>| {
+        SurfaceMesh::new(mesh.vertices.clone(), tris).map_err(|e| MissionError::Input(format!("target surface: {e}")))
+    };
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), ang);
+    let t_world_wall = Isometry3::from_parts(Translation3::from(c), rot);
+    WallTarget::from_goal_surfaces(&[surf(front)?, surf(back)?], &surf(top)?, 0.05, t_world_wall)
+        .map_err(|e| MissionError::Input(format!("target: {e}")))
+}
+
+// ---------------------------------------------------------------------------------------
+// the simulated world (truth) and the robot (knowledge)
+
+/// The simulator side: site, gripper body, slip model, seeded generator for physical chance.
+pub struct World {
+    /// The site with terrain and stones (truth).
+    pub site: Site,
+    /// The kinematic gripper body.
+    pub gripper_body: GripperBody,
+    /// Slip model.
+    pub slip: SlipParams,
+    /// The stone currently carried (truth) and its true pose in the TCP frame.
+    pub carried: Option<(StoneId, Isometry3<f64>)>,
+    rng: ChaCha8Rng,
+}
+
+/// An inventory stone as the robot knows it.
+#[derive(Clone)]
+pub struct InventoryStone {
+    /// Inventory id.
+    pub id: u64,
+    /// Reconstructed closed mesh in the model frame (origin at its CoM).
+    pub mesh: Mesh,
+    /// Estimated pose of the model frame in the map.
+    pub t_map_model: Isometry3<f64>,
+    /// Estimated mass, kg.
+    pub mass: f64,
+    /// Surface samples in the model frame (for ICP).
+    pub samples: Vec<Point3<f64>>,
+    /// The planner's view of it.
+    pub wall_stone: WallStone,
+    /// The grasp planner's view of it.
+    pub object: ObjectModel,
+    /// Index in the report's stone list.
+    pub record: usize,
+}
+
+/// The robot side: machine model, sensors, map, inventory. Never reads the site's truth.
+pub struct Robot {
+    /// HEAP kinematics and joints.
+    pub rig: HeapRig,
+    /// Cabin LiDAR model.
+    pub lidar: LidarModel,
+    /// Grasp planner gripper.
+    pub gripper: Gripper,
+    /// Grasp planner parameters.
+    pub grasp_params: PlannerParams,
+    /// Motion parameters.
+    pub motion: MotionParams,
+    /// The fused map (world frame).
+    pub map: Vec<Point3<f64>>,
+    /// Ground plane from segmentation.
+    pub ground: Plane,
+    /// Inventory (stock field).
+    pub inventory: Vec<InventoryStone>,
+    /// Stones placed in the wall (estimated poses).
+    pub placed: Vec<InventoryStone>,
+    /// ICP adapter.
+    pub icp: IcpAlign,
+    /// Grasp attempts per stone and stage.
+    pub max_attempts: usize,
+    seed: u64,
+    scans: u64,
+}
+
+fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
+    let v = t.translation.vector;
+    let q = t.rotation.coords;
+    [v.x, v.y, v.z, q.x, q.y, q.z, q.w]
+}
+
+fn down_rotation(yaw: f64) -> UnitQuaternion<f64> {
+    // TCP x up (approach −z), closing axis y turned by yaw
+    let r0 = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z()).unwrap_or_else(UnitQuaternion::identity);
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * r0
+}
+
+/// Ports of the wall planner: pcseg's FPFH-style descriptors are not exposed as a
+/// rotation-invariant per-point call on arbitrary query points, so the planner's built-in
+/// SPFH is kept; ICP refinement is icp-slam's through [`IcpAlign`].
+pub struct PlannerPorts {
+    icp: IcpAlign,
+}
+
+impl WallPorts for PlannerPorts {
+    fn align(
+        &mut self,
+        source: &[Point3<f64>],
+        target: &[Point3<f64>],
+        initial: &Isometry3<f64>,
+    ) -> drystone_planner::Result<drystone_planner::wall::AlignResult> {
+        // source in the stone frame, target in the world: refine t_world_stone
+        match self.icp.refine(source, target, initial) {
+            Ok(r) => Ok(drystone_planner::wall::AlignResult {
+                pose: r.transform,
+                rms: r.rmse,
+                converged: r.converged(),
+            }),
+            Err(_) => Ok(drystone_planner::wall::AlignResult {
+                pose: *initial,
+                rms: f64::NAN,
+                converged: false,
+            }),
+        }
+    }
+    fn aligns(&self) -> bool {
+        true
+    }
+}
+
+impl Robot {
+    fn next_seed(&mut self) -> u64 {
+        self.scans += 1;
+        self.seed.wrapping_mul(1_000_003).wrapping_add(self.scans)
+    }
+
+    /// Sweeps both cabin LiDARs at the current joints (gripper body posed at the TCP),
+    /// returns self-filtered world points. `focus` limits the rays to a sphere.
+    fn cabin_scan(&mut self, world: &mut World, focus: Option<(Point3<f64>, f64)>) -> Result<Vec<Point3<f64>>, MissionError> {
+        let e = stage_err("scan");
+        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+        world.gripper_body.set_pose(&mut world.site, &tcp).map_err(|x| e(x.to_string()))?;
+        world.site.refresh_queries();
+        let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
+        let mut pts = Vec::new();
+        for (k, pose) in poses.iter().take(2).enumerate() {
+            let seed = self.next_seed();
+            let lim = SweepLimits {
+                max_range: 14.0,
+                decimate: if focus.is_none() && k == 0 { 3 } else { 1 },
+            };
+            let scan = match focus {
+                Some((c, r)) => sweep_towards(&world.site, &self.lidar, pose, &lim, &c, r, seed),
+                None => sweep(&world.site, &self.lidar, pose, &lim, seed),
+            }
+            .map_err(|x| e(x.to_string()))?;
+            pts.extend(scan.points);
+        }
+        // machine points: heap-model's self-filter, and the gripper boxes we know
+        let sf = self.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
+        let pts = sf.filter(&pts);
+        let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
+        Ok(remove_inside_boxes(&pts, &boxes, 0.08))
+    }
+
+    /// Swings the cabin around `yaws` and scans at every yaw.
+    fn swing(&mut self, world: &mut World, yaws: &[f64], focus: Option<(Point3<f64>, f64)>) -> Result<Vec<Point3<f64>>, MissionError> {
+        let q0 = self.rig.q.clone();
+        let mut all = Vec::new();
+        for &y in yaws {
+            self.rig.set_yaw(y);
+            all.extend(self.cabin_scan(world, focus)?);
+        }
+        self.rig.q = q0;
+        Ok(all)
+    }
+
+    fn yaw_of(&self, p: &Point3<f64>) -> f64 {
+        let o = self.rig.arm.yaw_origin();
+        (p.y - o.y).atan2(p.x - o.x)
+    }
+
+    /// Local rescan around `centre` with a small cabin swing.
+    fn local_scan(&mut self, world: &mut World, centre: &Point3<f64>, radius: f64) -> Result<Vec<Point3<f64>>, MissionError> {
+        // raise the arm out of the way: keep joints, just scan (the gripper is filtered)
+        let y0 = self.yaw_of(centre);
+        let yaws: Vec<f64> = (-4..=4).map(|k| y0 + k as f64 * 2.5f64.to_radians()).collect();
+        // swing only changes the yaw; the arm pose is whatever it is
+        let pts = self.swing(world, &yaws, Some((*centre, radius)))?;
+        Ok(crop_sphere(&pts, centre, radius))
+    }
+
+    /// ICP of a stone model (samples) onto scan points: returns the refined `t_map_model`.
+    fn relocalize(&self, samples: &[Point3<f64>], scan: &[Point3<f64>], guess: &Isometry3<f64>) -> Option<(Isometry3<f64>, f64)> {
+        if scan.len() < 30 {
+            return None;
+        }
+        // source: scan (partial view), target: the full model surface (model frame)
+        let r = self.icp.refine(scan, samples, &guess.inverse()).ok()?;
+        let ok = r.rmse < 0.05 && r.inlier_ratio > 0.5 && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
+        ok.then(|| (r.transform.inverse(), r.rmse))
+    }
+
+    /// Jaw faces of the grasp planner's gripper at `theta`, for the slip model.
+    fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
+        let p = self.gripper.params();
+        let mk = |jaw: Jaw| {
+            let s = jaw.sign();
+            let pivot = self.gripper.pivot(jaw);
+            let d = Vector3::new(-theta.cos(), s * theta.sin(), 0.0);
+            let mut points = Vec::new();
+            for f in &fr.jaw_fractions {
+                for w in &fr.jaw_width_fractions {
+                    points.push(pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0));
+                }
+            }
+            JawFace {
+                points,
+                push: self.gripper.jaw_push_direction(jaw, theta),
+                travel: self.gripper.aperture(theta) + 0.05,
+            }
+        };
+        [mk(Jaw::Left), mk(Jaw::Right)]
+    }
+}
+
+impl World {
+    /// Executes a verified motion in the site: gripper (and a carried stone) follow the TCP
+    /// samples, physics stepped only while carrying.
+    fn execute(&mut self, motion: &Motion) -> Result<(), MissionError> {
+        let e = stage_err("execute");
+        for t in &motion.tcp {
+            self.gripper_body.set_pose(&mut self.site, t).map_err(|x| e(x.to_string()))?;
+            if let Some((id, t_tcp_stone)) = self.carried {
+                self.site.move_carried_stone(id, &(t * t_tcp_stone)).map_err(|x| e(x.to_string()))?;
+                self.site.step();
+            }
+        }
+        self.site.refresh_queries();
+        Ok(())
+    }
+
+    fn release(&mut self) -> Result<Option<StoneId>, MissionError> {
+        let e = stage_err("release");
+        if let Some((id, _)) = self.carried.take() {
+            self.site.set_stone_carried(id, false).map_err(|x| e(x.to_string()))?;
+            return Ok(Some(id));
+        }
+        Ok(None)
+    }
+}
+
+/// What a pick attempt loop ended with.
+enum PickEnd {
+    /// Holding a stone (the robot believes it is the intended one).
+    Held,
+    /// Gave up after the attempts.
+    Failed(String),
+}
+
+struct Ctx<'a> {
+    world: &'a mut World,
+    robot: &'a mut Robot,
+    progress: &'a Progress,
+}
+
+impl Ctx<'_> {
+    fn plan_and_move(&mut self, waypoints: &[Isometry3<f64>], linear: bool) -> Result<(), String> {
+        let motion = if linear {
+            let mut path = Vec::new();
+            for w in waypoints.windows(2) {
+                let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
+                if path.is_empty() {
+                    path.extend(seg);
+                } else {
+                    path.extend(seg.into_iter().skip(1));
+                }
+            }
+            self.robot.rig.check(path, &self.robot.motion)
+        } else {
+            self.robot.rig.plan(waypoints, &self.robot.motion)
+        }
+        .map_err(|f| format!("motion: sample {}: {}", f.sample, f.reason))?;
+        self.world.execute(&motion).map_err(|e| e.to_string())?;
+        self.robot.rig.commit(&motion);
+        Ok(())
+    }
+
+    /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
+    /// the transport height is lowered step by step until IK accepts the whole path.
+    fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
+        let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        let mut last = String::new();
+        for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
+            let mp = MotionParams {
+                transport_height: h,
+                ..self.robot.motion.clone()
+            };
+            match self.plan_and_move(&transfer_waypoints(&cur, goal, &mp), false) {
+                Ok(()) => return Ok(()),
+                Err(e) => last = e,
+            }
+        }
+        Err(last)
+    }
+
+    /// Moves from the current TCP to the pre-grasp pose and strokes in, closes the jaws,
+    /// lifts and reads the load cell. Returns whether the load says "held".
+    fn try_grasp(&mut self, g: &RankedGrasp, expected_mass: f64, rec: &mut StoneRecord) -> Result<bool, String> {
+        let t_grasp = g.t_map_tcp_pick;
+        let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+        self.transfer(&pre)?;
+        self.plan_and_move(&[pre, t_grasp], true)?;
+        rec.grasp_attempts += 1;
+        let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
+        let out = close_grasp(&self.world.site, &t_grasp, &jaws, &self.world.slip, &mut self.world.rng).map_err(|e| e.to_string())?;
+        // lift 0.8 m; a slipping stone is lifted 0.3 m and drops
+        match &out {
+            GraspOutcome::Held { stone, t_tcp_stone, .. } => {
+                self.world.site.set_stone_carried(*stone, true).map_err(|e| e.to_string())?;
+                self.world.carried = Some((*stone, *t_tcp_stone));
+            }
+            GraspOutcome::Slipped { stone, .. } => {
+                let t_world_stone = self.world.site.stone_pose(*stone).map_err(|e| e.to_string())?;
+                self.world.site.set_stone_carried(*stone, true).map_err(|e| e.to_string())?;
+                self.world.carried = Some((*stone, t_grasp.inverse() * t_world_stone));
+            }
+            GraspOutcome::Missed { .. } => {}
+        }
+        let lift_h = if matches!(out, GraspOutcome::Slipped { .. }) { 0.3 } else { 0.8 };
+        let up = Isometry3::from_parts(Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h), t_grasp.rotation);
+        let lifted = self.plan_and_move(&[t_grasp, up], true);
+        if matches!(out, GraspOutcome::Slipped { .. }) {
+            self.world.release().map_err(|e| e.to_string())?;
+            self.world.site.settle(&SettleParams::default());
+        }
+        if let Err(e) = lifted {
+            // cannot lift: put it back down where it is
+            if self.world.release().map_err(|e| e.to_string())?.is_some() {
+                self.world.site.settle(&SettleParams::default());
+            }
+            return Err(e);
+        }
+        let held = self.world.carried.map(|c| c.0);
+        let load = measured_load(&self.world.site, held, &self.world.slip, &mut self.world.rng);
+        let ok = load > 0.5 * expected_mass * 9.81;
+        if ok {
+            rec.grasp_successes += 1;
+        } else if !matches!(out, GraspOutcome::Missed { .. }) {
+            rec.slips += 1;
+            self.progress.note(&format!("slip detected (load {:.0} N, expected {:.0} N)", load, expected_mass * 9.81));
+        }
+        Ok(ok)
+    }
+
+    fn local_map(&self, c: &Point3<f64>, r: f64) -> Vec<Point3<f64>> {
+        crop_sphere(&self.robot.map, c, r)
+    }
+
+    /// Plans grasps for `object` at `t_pick` (and the same pose as "place" when `place` is
+    /// None) and tries them best first, re-localizing after each failure.
+    #[allow(clippy::too_many_arguments)]
+    fn pick(
+        &mut self,
+        object: &mut ObjectModel,
+        t_pick: &mut Isometry3<f64>,
+        samples: &[Point3<f64>],
+        place: Option<(&Isometry3<f64>, &[Point3<f64>], &[Vec<Point3<f64>>], Plane)>,
+        expected_mass: f64,
+        rec: &mut StoneRecord,
+        timer: &mut StageTimer,
+    ) -> Result<(PickEnd, Option<RankedGrasp>), MissionError> {
+        let mut last_reason = String::from("no attempt");
+        for attempt in 0..self.robot.max_attempts {
+            let c = Point3::from(t_pick.translation.vector);
+            let map = self.local_map(&c, 3.0);
+            let req_place = place.map(|(t, m, models, g)| SiteInputs {
+                map: m,
+                models,
+                ground: Some(g),
+                t_map_object: *t,
+            });
+            let pick_site = SiteInputs {
+                map: &map,
+                models: &[],
+                ground: Some(self.robot.ground),
+                t_map_object: *t_pick,
+            };
+            let mut params = self.robot.grasp_params.clone();
+            params.seed = params.seed.wrapping_add(attempt as u64);
+            let plan = timer.time("grasp_planning", || {
+                grasp2jaw::plan_grasps(
+                    &self.robot.gripper,
+                    &params,
+                    &PlanRequest {
+                        object,
+                        pick: pick_site,
+                        place: req_place.unwrap_or(pick_site),
+                    },
+                )
+            });
+            let plan = match plan {
+                Ok(p) => p,
+                Err(e) => return Ok((PickEnd::Failed(format!("grasp planning error: {e}")), None)),
+            };
+            if let Some(r) = plan.no_grasp {
+                return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
+            }
+            // try the ranked grasps (best first) until one can be executed
+            let mut tried_motion = 0;
+            let mut outcome = None;
+            // only grasps whose pick (and place) poses HEAP can reach, with their strokes
+            let mut reachable = Vec::new();
+            for g in &plan.grasps {
+                if reachable.len() >= 4 {
+                    break;
+                }
+                let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+                let mut ok = self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
+                if ok && place.is_some() {
+                    let t_place = g.t_map_tcp_place;
+                    let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
+                    ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
+                }
+                if ok {
+                    reachable.push(g.clone());
+                }
+            }
+            if reachable.is_empty() {
+                return Ok((
+                    PickEnd::Failed(format!("none of {} grasps is reachable by HEAP", plan.grasps.len())),
+                    None,
+                ));
+            }
+            for g in reachable.iter() {
+                match timer.time("pick", || self.try_grasp(g, expected_mass, rec)) {
+                    Ok(true) => {
+                        outcome = Some(g.clone());
+                        break;
+                    }
+                    Ok(false) => {
+                        last_reason = "grasp did not hold".into();
+                        break;
+                    }
+                    Err(m) => {
+                        tried_motion += 1;
+                        last_reason = m;
+                    }
+                }
+            }
+            if let Some(g) = outcome {
+                return Ok((PickEnd::Held, Some(g)));
+            }
+            if tried_motion >= reachable.len() {
+                // every grasp failed in motion: no point in re-planning the same
+                return Ok((PickEnd::Failed(format!("no executable grasp: {last_reason}")), None));
+            }
+            // slip or miss: re-localize the stone, then the next attempt re-plans
+            let scan = timer.time("rescan", || self.robot.local_scan(self.world, &c, 1.5))?;
+            if let Some((t, _)) = self.robot.relocalize(samples, &scan, t_pick) {
+                *t_pick = t;
+            }
+            let _ = &object;
+        }
+        Ok((PickEnd::Failed(format!("gave up after {} attempts: {last_reason}", self.robot.max_attempts)), None))
+    }
+}
+
+fn convex_hull_mesh(points: &[Point3<f64>]) -> Option<Mesh> {
+    Mesh::convex_hull(points).ok()
+}
+
+fn sample_surface(mesh: &Mesh, spacing: f64) -> Vec<Point3<f64>> {
+    let mut out = Vec::new();
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        let n = ((area / (spacing * spacing)).ceil() as usize).max(1);
+        let k = ((n as f64).sqrt().ceil() as usize).max(1);
+        for i in 0..k {
+            for j in 0..k - i {
+                let u = (i as f64 + 1.0 / 3.0) / k as f64;
+                let v = (j as f64 + 1.0 / 3.0) / k as f64;
+                out.push(a + (b - a) * u + (c - a) * v);
+            }
+        }
+    }
+    pcseg::filters::voxel_grid(&out, spacing, 1).map(|r| r.0).unwrap_or(out)
+}
+
+/// Runs the wall mission; the report is also written to `cfg.out` after every stone.
+///
+/// # Errors
+/// Bad input ([`MissionError::Input`], [`MissionError::Output`]) or a stage that cannot be
+/// routed around (site construction, mapping).
+pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
+    let t_start = Instant::now();
+    cfg.validate()?;
+    prepare_out(&cfg.out)?;
+    // ---- target (designer input)
+    let target_mesh = match &cfg.target {
+        Some(p) => Mesh::read_ply(p).map_err(|e| MissionError::Input(format!("--target {}: {e}", p.display())))?,
+        None => wall_prism(cfg.wall, &default_wall_frame(cfg.wall[0])),
+    };
+    let target = target_from_mesh(&target_mesh)?;
+    target_mesh
+        .write_ply(&cfg.out.join("target.ply"), "wall_mission target")
+        .map_err(|e| MissionError::Output {
+            path: cfg.out.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let wall_centre = target.t_world_wall.translation.vector;
+
+    let mut report = Report {
+        mission: "wall".into(),
+        seed: cfg.seed,
+        stones_total: cfg.stones,
+        mapping: "cabin swing scans (2 VLP-16 at heap-model mounts, self-filtered) fused with the known HEAP pose; drone cloud registered by pcseg segment registration (icp-slam ICP port), ICP from the survey prior if that is rejected".into(),
+        planner: "drystone-planner wall::plan_next_stone (SPFH descriptors built in, icp-slam ICP port)".into(),
+        ..Default::default()
+    };
+    let mut progress = Progress::new(cfg.stones, cfg.quiet);
+
+    // ---- the simulated site (truth)
+    let e_site = stage_err("site");
+    let mut site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 22.0,
+            size_y: 22.0,
+            cell: 0.25,
+            amplitude: 0.03,
+            wavelength: 3.0,
+            roughness: 0.005,
+            seed: cfg.seed,
+        },
+        decomposition: cfg.decomposition,
+        ..Default::default()
+    })
+    .map_err(|x| e_site(x.to_string()))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let slots = stock_slots();
+    for k in 0..cfg.stones {
+        let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
+        let stone = generate(
+            &StoneParams {
+                mass_kg: mass,
+                ..Default::default()
+            },
+            cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
+        )
+        .map_err(|x| e_site(x.to_string()))?;
+        let (x, y) = slots[k];
+        let z = site.terrain().height_at(x, y).unwrap_or(0.0);
+        // lying on its flattest side, random yaw
+        let yaw = rng.random_range(-3.1..3.1);
+        let t = Isometry3::from_parts(
+            Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        site.add_stone(&format!("s{k:02}"), &stone, &t).map_err(|x| e_site(x.to_string()))?;
+        report.stones.push(StoneRecord {
+            name: format!("s{k:02}"),
+            status: "skipped".into(),
+            reason: Some("not seen by the mapping".into()),
+            ..Default::default()
+        });
+    }
+    site.settle(&SettleParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    let gripper = Gripper::heap();
+    let theta_open = gripper.params().max_opening_angle;
+    let boxes: Vec<[Point3<f64>; 8]> = gripper.bodies(theta_open).iter().map(|b| b.vertices()).collect();
+    let mut rig = HeapRig::heap().map_err(|x| e_site(x.to_string()))?;
+    // park the arm: gripper up and in front of the cabin
+    let park = Isometry3::from_parts(Translation3::new(4.5, 0.0, 3.0), down_rotation(0.0));
+    rig.q = rig.ik(&park, None).map_err(|x| e_site(format!("park pose unreachable: {x}")))?;
+    let tcp0 = rig.tcp_pose().map_err(|x| e_site(x.to_string()))?;
+    let gripper_body = GripperBody::add(&mut site, 1, boxes, &tcp0).map_err(|x| e_site(x.to_string()))?;
+    let mut world = World {
+        site,
+        gripper_body,
+        slip: SlipParams::default(),
+        carried: None,
+        rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
+    };
+    let grasp_params = PlannerParams {
+        num_samples: cfg.grasp_samples,
+        seed: cfg.seed,
+        ..PlannerParams::default()
+    };
+    let mut robot = Robot {
+        rig,
+        lidar: LidarModel::vlp16(),
+        gripper,
+        grasp_params,
+        motion: MotionParams::default(),
+        map: Vec::new(),
+        ground: Plane::new(Vector3::z(), Point3::origin()).map_err(|x| e_site(x.to_string()))?,
+        inventory: Vec::new(),
+        placed: Vec::new(),
+        icp: IcpAlign::default(),
+        max_attempts: cfg.max_grasp_attempts,
+        seed: cfg.seed,
+        scans: 0,
+    };
+
+    // ---- map: swing scans fused with the known pose
+    let mut timer = StageTimer::default();
+    progress.show("map", 0, "swing scan");
+    let n_yaw = (std::f64::consts::TAU / cfg.swing_step).round() as usize;
+    let yaws: Vec<f64> = (0..n_yaw).map(|k| -std::f64::consts::PI + k as f64 * cfg.swing_step).collect();
+    let raw = timer.time("mapping", || robot.swing(&mut world, &yaws, None))?;
+    let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1).map_err(|x| stage_err("mapping")(x.to_string()))?;
+    progress.note(&format!("map: {} points ({} raw) from {} yaws", map.len(), raw.len(), yaws.len()));
+    robot.map = map;
+
+    // ---- external (drone) cloud: register and merge
+    progress.show("map", 0, "external cloud");
+    let ext_p = ExternalCloudParams {
+        spacing: 0.08,
+        size: 20.0,
+        ..Default::default()
+    };
+    let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0).map_err(|x| stage_err("external")(x.to_string()))?;
+    let reg_note = timer.time("registration", || register_external(&robot, &drone, &ext_p, cfg.seed));
+    match reg_note {
+        Ok((t, how)) => {
+            let merged: Vec<Point3<f64>> = drone.iter().map(|p| t * p).collect();
+            robot.map.extend(merged);
+            let (m, _) = pcseg::filters::voxel_grid(&robot.map, 0.04, 1).map_err(|x| stage_err("mapping")(x.to_string()))?;
+            robot.map = m;
+            report.notes.push(format!("external cloud: {how}"));
+        }
+        Err(why) => report.notes.push(format!("external cloud not merged: {why}")),
+    }
+
+    // ---- segmentation of the stock field
+    progress.show("map", 0, "segmentation");
+    let stock: Vec<Point3<f64>> = robot
+        .map
+        .iter()
+        .filter(|p| {
+            let r = (p.x * p.x + p.y * p.y).sqrt();
+            let in_wall = (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0 && (p.y - wall_centre.y).abs() < 2.0;
+            r > 2.8 && r < 10.0 && !in_wall
+        })
+        .copied()
+        .collect();
+    let seg = timer
+        .time("segmentation", || {
+            pcseg::segment::segment(
+                &stock,
+                &pcseg::segment::SegmentParams {
+                    min_points: 60,
+                    cluster_tolerance: 0.12,
+                    seed: cfg.seed,
+                    ..Default::default()
+                },
+            )
+        })
+        .map_err(|x| stage_err("segmentation")(x.to_string()))?;
+    if !seg.ground.is_empty() {
+        let gz = ground_z_at(&seg, &stock);
+        if let Ok(pl) = Plane::new(Vector3::z(), Point3::new(0.0, 0.0, gz)) {
+            robot.ground = pl;
+        }
+    }
+    progress.note(&format!("segmentation: {} segments (stones in the field: {})", seg.segments.len(), cfg.stones));
+    report.notes.push(format!("segments found: {} of {} stones", seg.segments.len(), cfg.stones));
+
+    // ---- inventory phase: grasp each segment, spin scan, reconstruct, set down
+    let mut segments: Vec<Vec<Point3<f64>>> = seg.segments.iter().map(|s| s.indices.iter().map(|&i| stock[i]).collect()).collect();
+    // nearest to the machine first
+    segments.sort_by(|a, b| {
+        let ra = pcseg::centroid(a).coords.xy().norm();
+        let rb = pcseg::centroid(b).coords.xy().norm();
+        ra.total_cmp(&rb)
+    });
+    let mut unmatched_records: Vec<usize> = (0..cfg.stones).collect();
+    for (k, segpts) in segments.iter().enumerate() {
+        progress.show("inventory", k + 1, "initial grasp");
+        let t0 = Instant::now();
+        let mut rec = StoneRecord {
+            status: "failed".into(),
+            ..Default::default()
+        };
+        let mut stimer = StageTimer::default();
+        let res = inventory_stone(&mut world, &mut robot, &progress, segpts, cfg, &mut rec, &mut stimer);
+        // which true stone did we take? (report bookkeeping only: the record of the
+        // simulated stone nearest to the segment centroid)
+        let c = pcseg::centroid(segpts);
+        let ri = nearest_record(&world.site, &unmatched_records, &c);
+        if let Some(ri) = ri {
+            unmatched_records.retain(|&x| x != ri);
+            let name = report.stones[ri].name.clone();
+            rec.name = name;
+            rec.stage_seconds = stimer.seconds.clone();
+            match res {
+                Ok(Some(mut inv)) => {
+                    rec.status = "inventory".into();
+                    rec.reason = None;
+                    rec.inventory_id = Some(inv.id);
+                    inv.record = ri;
+                    robot.inventory.push(inv);
+                }
+                Ok(None) => {}
+                Err(e) => rec.reason = Some(e.to_string()),
+            }
+            report.stones[ri] = rec;
+        }
+        progress.note(&format!("segment {}: {:.1} s", k + 1, t0.elapsed().as_secs_f64()));
+        report.wall_clock_s = t_start.elapsed().as_secs_f64();
+        report.aggregate();
+        let _ = report.write(&cfg.out);
+    }
+    // the build phase counts grasps from here on
+    let inv_attempts: Vec<(usize, usize, usize)> = report.stones.iter().map(|s| (s.grasp_attempts, s.grasp_successes, s.slips)).collect();
+    for s in &mut report.stones {
+        s.stage_seconds.retain(|_, _| true);
+    }
+    report.notes.push(format!(
+        "inventory phase: {} of {} stones scanned and reconstructed; grasp attempts {} (successes {}, slips {})",
+        robot.inventory.len(),
+        cfg.stones,
+        inv_attempts.iter().map(|a| a.0).sum::<usize>(),
+        inv_attempts.iter().map(|a| a.1).sum::<usize>(),
+        inv_attempts.iter().map(|a| a.2).sum::<usize>()
+    ));
+    for s in &mut report.stones {
+        s.grasp_attempts = 0;
+        s.grasp_successes = 0;
+        s.slips = 0;
+    }
+
+    // ---- build phase
+    let terrain_pts: Vec<Point3<f64>> = robot.map.clone();
+    let (lo, hi) = target_extent(&target);
+    let terrain = ElevationMap::from_points(&terrain_pts, lo.x - 1.0, lo.y - 1.0, hi.x + 1.0, hi.y + 1.0, 0.05)
+        .map_err(|x| stage_err("terrain map")(x.to_string()))?;
+    let wcfg = WallConfig {
+        max_physics_candidates: cfg.planner_physics_candidates,
+        ..WallConfig::default()
+    };
+    let mut ports = PlannerPorts { icp: robot.icp.clone() };
+    let mut k_build = 0;
+    while !robot.inventory.is_empty() {
+        k_build += 1;
+        progress.show("build", k_build, "planning");
+        let as_built = AsBuilt {
+            terrain: terrain.clone(),
+            placed: robot
+                .placed
+                .iter()
+                .map(|s| PlacedWallStone {
+                    stone: s.wall_stone.clone(),
+                    t_world_stone: s.t_map_model,
+                })
+                .collect(),
+        };
+        let stones: Vec<WallStone> = robot.inventory.iter().map(|s| s.wall_stone.clone()).collect();
+        let t_plan = Instant::now();
+        let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
+        let plan_s = t_plan.elapsed().as_secs_f64();
+        let plan = match plan {
+            Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
+            Ok(p) => {
+                for s in &robot.inventory {
+                    let r = &mut report.stones[s.record];
+                    r.status = "failed".into();
+                    r.reason = Some(format!("planner: no solution: {}", p.reason));
+                }
+                progress.note(&format!("planner: no solution ({}); stopping the build", p.reason));
+                break;
+            }
+            Err(e) => {
+                for s in &robot.inventory {
+                    let r = &mut report.stones[s.record];
+                    r.status = "failed".into();
+                    r.reason = Some(format!("planner error: {e}"));
+                }
+                break;
+            }
+        };
+        let idx = plan.stone.unwrap_or(0);
+        let mut inv = robot.inventory.remove(idx);
+        let ri = inv.record;
+        let mut rec = std::mem::take(&mut report.stones[ri]);
+        rec.status = "failed".into();
+        *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
+        rec.planned_pose = Some(pose7(&plan.t_world_stone));
+        let mut stimer = StageTimer::default();
+        let res = place_stone(&mut world, &mut robot, &progress, &mut inv, &plan.t_world_stone, &mut rec, &mut stimer);
+        for (k, v) in stimer.seconds {
+            *rec.stage_seconds.entry(k).or_default() += v;
+        }
+        match res {
+            Ok(true) => {
+                rec.status = "placed".into();
+                rec.reason = None;
+                robot.placed.push(inv);
+            }
+            Ok(false) => {}
+            Err(e) => rec.reason = Some(e.to_string()),
+        }
+        // truth, for the report only: where did the stone end up?
+        if rec.status == "placed" {
+            if let Some(tid) = find_stone(&world.site, &rec.name) {
+                let p = world.site.stone_pose(tid).map(|t| Point3::from(t.translation.vector)).ok();
+                if let Some(p) = p {
+                    let (d, covered) = target.outside_distance(&p);
+                    rec.in_wall = Some(covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1));
+                }
+            }
+        }
+        progress.note(&format!(
+            "stone {} -> {} {}",
+            rec.name,
+            rec.status,
+            rec.reason.clone().unwrap_or_default()
+        ));
+        report.stones[ri] = rec;
+        progress.finish_item();
+        report.wall_clock_s = t_start.elapsed().as_secs_f64();
+        report.aggregate();
+        let _ = report.write(&cfg.out);
+    }
+
+    // ---- final checks (truth): stability, face accuracy, exports
+    progress.show("report", cfg.stones, "stability check");
+    let placed_ids: Vec<StoneId> = report
+        .stones
+        .iter()
+        .filter(|s| s.status == "placed")
+        .filter_map(|s| find_stone(&world.site, &s.name))
+        .collect();
+    let before: Vec<Isometry3<f64>> = placed_ids.iter().filter_map(|&i| world.site.stone_pose(i).ok()).collect();
+    for _ in 0..300 {
+        world.site.step();
+    }
+    let mut max_disp: f64 = 0.0;
+    for (i, id) in placed_ids.iter().enumerate() {
+        if let (Ok(t), Some(b)) = (world.site.stone_pose(*id), before.get(i)) {
+            max_disp = max_disp.max((t.translation.vector - b.translation.vector).norm());
+        }
+    }
+    report.max_settle_displacement_m = max_disp;
+    report.stable = !placed_ids.is_empty() && max_disp <= 0.02;
+    let grids = face_grids(&world.site, &target, 0.1);
+    let cells: usize = grids.iter().map(|g| g.values.len()).sum();
+    let within: f64 = grids.iter().map(|g| g.within_fraction(0.1) * g.values.len() as f64).sum();
+    report.face_within_10cm_fraction = if cells > 0 { within / cells as f64 } else { 0.0 };
+    let with_vals: Vec<f64> = grids.iter().flat_map(|g| g.values.iter().flatten().map(|d| d.abs())).collect();
+    report.face_deviation_mean_m = mission_sim::report::mean(&with_vals);
+    let svg = elevation_svg(&[("front face", &grids[0]), ("back face", &grids[1])]);
+    let _ = std::fs::write(cfg.out.join("elevation.svg"), svg);
+    let _ = world.site.export(&cfg.out.join("as_built.obj"));
+    let _ = world.site.export(&cfg.out.join("as_built.ply"));
+    report.notes.push(
+        "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; jaws close along their push direction (no hinge sweep); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
+    );
+    report.complete = true;
+    report.wall_clock_s = t_start.elapsed().as_secs_f64();
+    report.aggregate();
+    report.write(&cfg.out).map_err(|e| MissionError::Output {
+        path: cfg.out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    if !cfg.quiet {
+        eprintln!("{}", summary(&report));
+    }
+    Ok(report)
+}
+
+/// The end-of-mission summary table.
+pub fn summary(r: &Report) -> String {
+    let rows = vec![
+        ("stones placed".to_string(), format!("{} / {}", r.stones_placed, r.stones_total)),
+        ("out of wall".into(), r.placements_out_of_wall.to_string()),
+        ("first-attempt grasp success".into(), format!("{:.1} %", 100.0 * r.first_attempt_success)),
+        ("grasp attempts / successes".into(), format!("{} / {}", r.grasp_attempts, r.grasp_successes)),
+        ("attempts per placement".into(), format!("{:.2}", r.attempts_per_placement)),
+        ("slips".into(), r.slips.to_string()),
+        ("placement deviation (mean)".into(), format!("{:.3} m", r.placement_deviation_mean_m)),
+        ("face deviation (mean)".into(), format!("{:.3} m", r.face_deviation_mean_m)),
+        ("face within 10 cm".into(), format!("{:.1} %", 100.0 * r.face_within_10cm_fraction)),
+        ("stable".into(), format!("{} (max {:.3} m)", r.stable, r.max_settle_displacement_m)),
+        ("wall clock".into(), mission_sim::progress::clock(r.wall_clock_s)),
+    ];
+    summary_table(&rows)
+}
+
+fn stock_slots() -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    // three rings inside HEAP's reach (see `cargo run -p mission-sim --example reach_map`),
+    // on the 280° that the wall (around +y) leaves free; nearest ring first
+    for (ri, r) in [3.3f64, 4.7, 6.1].iter().enumerate() {
+        let arc = (280f64).to_radians();
+        let n = ((r * arc) / 1.6).floor() as usize;
+        for k in 0..n {
+            let a = (130f64).to_radians() + (k as f64 + 0.5 + 0.25 * (ri % 2) as f64) * arc / n as f64;
+            out.push((r * a.cos(), r * a.sin()));
+        }
+    }
+    out
+}
+
+fn ground_z_at(seg: &pcseg::segment::Segmentation, pts: &[Point3<f64>]) -> f64 {
+    let z: Vec<f64> = seg.ground.iter().map(|&i| pts[i].z).collect();
+    mission_sim::report::median(&z)
+}
+
+fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {
+    candidates
+        .iter()
+        .filter_map(|&k| site.stone_pose(StoneId(k)).ok().map(|t| (k, (t.translation.vector - c.coords).xy().norm())))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|x| x.1 < 1.0)
+        .map(|x| x.0)
+}
+
+fn find_stone(site: &Site, name: &str) -> Option<StoneId> {
+    site.stones().iter().position(|s| s.name == name).map(StoneId)
+}
+
+fn target_extent(t: &WallTarget) -> (Point3<f64>, Point3<f64>) {
+    let mut lo = Point3::from(Vector3::repeat(f64::MAX));
+    let mut hi = Point3::from(Vector3::repeat(f64::MIN));
+    for f in &t.faces {
+        lo = Point3::from(lo.coords.inf(&f.lo.coords));
+        hi = Point3::from(hi.coords.sup(&f.hi.coords));
+    }
+    (lo, hi)
+}
+
+/// Registers the drone cloud into the LiDAR map: pcseg's segment-based registration with the
+/// icp-slam ICP port first; if it is not accepted, ICP from the survey's georeferencing prior
+/// (the drone frame known to ~0.3 m / 3°).
+fn register_external(
+    robot: &Robot,
+    drone: &[Point3<f64>],
+    p: &ExternalCloudParams,
+    seed: u64,
+) -> Result<(Isometry3<f64>, String), String> {
+    let reg = pcseg::registration::register(drone, &robot.map, &pcseg::registration::RegistrationParams::default(), &robot.icp);
+    if let Ok(r) = &reg
+        && r.status == pcseg::registration::RegistrationStatus::Success
+    {
+        return Ok((r.transform, format!("pcseg segment registration accepted (rmse {:.3} m)", r.rmse)));
+    }
+    let why = match &reg {
+        Ok(r) => format!("{:?}", r.status),
+        Err(e) => e.to_string(),
+    };
+    // prior: the true offset perturbed, as a georeferenced survey would give it
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e0);
+    let t = p.t_site_drone();
+    let prior = Isometry3::from_parts(
+        Translation3::from(t.translation.vector + Vector3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.1..0.1))),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.05..0.05)) * t.rotation,
+    );
+    let (src, _) = pcseg::filters::voxel_grid(drone, 0.15, 1).map_err(|e| e.to_string())?;
+    let (tgt, _) = pcseg::filters::voxel_grid(&robot.map, 0.08, 1).map_err(|e| e.to_string())?;
+    let icp = IcpAlign {
+        config: icp_slam::IcpConfig {
+            max_correspondence_distance: 1.0,
+            min_correspondence_distance: 0.08,
+            ..icp_slam::IcpConfig::default()
+        },
+        normal_k: 10,
+    };
+    let r = icp.refine(&src, &tgt, &prior).map_err(|e| e.to_string())?;
+    if r.inlier_ratio > 0.3 && r.rmse < 0.06 {
+        Ok((r.transform, format!("pcseg registration not accepted ({why}); ICP from the survey prior: rmse {:.3} m, inliers {:.2}", r.rmse, r.inlier_ratio)))
+    } else {
+        Err(format!("pcseg: {why}; ICP from prior: rmse {:.3}, inliers {:.2}", r.rmse, r.inlier_ratio))
+    }
+}
+
+/// Inventory of one segment: initial grasp on the segment's hull, pick, spin scan,
+/// reconstruction, set down, ICP re-localisation.
+#[allow(clippy::too_many_arguments)]
+fn inventory_stone(
+    world: &mut World,
+    robot: &mut Robot,
+    progress: &Progress,
+    segpts: &[Point3<f64>],
+    cfg: &WallMissionConfig,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<Option<InventoryStone>, MissionError> {
+    // object model from the segment: hull of the points and their ground projection
+    let gz = robot.ground.offset / robot.ground.normal.z.max(0.1);
+    let mut hull_pts = segpts.to_vec();
+    hull_pts.extend(segpts.iter().map(|p| Point3::new(p.x, p.y, gz)));
+    let Some(hull) = convex_hull_mesh(&hull_pts) else {
+        rec.reason = Some("segment hull degenerate".into());
+        return Ok(None);
+    };
+    let mp = hull.mass_properties(DENSITY).ok();
+    let expected_mass = mp.map(|m| m.mass).unwrap_or(0.0) * 0.9;
+    let mut object = match ObjectModel::new(hull.vertices.clone(), hull.triangles.clone(), 0.04, cfg.seed) {
+        Ok(o) => o,
+        Err(e) => {
+            rec.reason = Some(format!("segment object model: {e}"));
+            return Ok(None);
+        }
+    };
+    let mut t_pick = Isometry3::identity();
+    let samples = sample_surface(&hull, 0.05);
+    let mut ctx = Ctx { world, robot, progress };
+    let (end, grasp) = ctx.pick(&mut object, &mut t_pick, &samples, None, expected_mass, rec, timer)?;
+    let Some(g) = grasp else {
+        if let PickEnd::Failed(r) = end {
+            rec.reason = Some(format!("initial grasp: {r}"));
+        }
+        return Ok(None);
+    };
+    // ---- spin scan in front of the cabin
+    progress.show("inventory", 0, "spin scan");
+    let (cloud, t_world_tcp_home) = match timer.time("spin_scan", || spin_scan(&mut ctx)) {
+        Ok(x) => x,
+        Err(e) => {
+            rec.reason = Some(format!("spin scan: {e}"));
+            set_down(&mut ctx, &g.t_map_tcp_pick).ok();
+            return Ok(None);
+        }
+    };
+    // ---- reconstruct (TCP frame)
+    progress.show("inventory", 0, "reconstruction");
+    let recon = timer.time("reconstruction", || reconstruct(&cloud, cfg.recon_cell));
+    // ---- set down where it was
+    progress.show("inventory", 0, "set down");
+    let t_release = Isometry3::from_parts(Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05), g.t_map_tcp_pick.rotation);
+    timer.time("set_down", || set_down(&mut ctx, &t_release)).map_err(|e| MissionError::Stage {
+        stage: "set down",
+        reason: e,
+    })?;
+    let (mesh, mass) = match recon {
+        Ok(x) => x,
+        Err(e) => {
+            rec.reason = Some(format!("reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    let _ = t_world_tcp_home;
+    // believed pose after release, refined by ICP on a rescan
+    let mut t_map_model = t_release * Translation3::from(mass.com.coords);
+    let model_mesh = {
+        let mut m = mesh.clone();
+        let c = mass.com.coords;
+        m.map_vertices(|p| p - c);
+        m
+    };
+    let samples = sample_surface(&model_mesh, 0.04);
+    let c = Point3::from(t_map_model.translation.vector);
+    let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))?;
+    if let Some((t, _)) = ctx.robot.relocalize(&samples, &scan, &t_map_model) {
+        t_map_model = t;
+    }
+    // update the map around the stone with the rescan
+    ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
+    ctx.robot.map.extend(scan);
+    let wall_stone = WallStone::new(
+        format!("inv{}", ctx.robot.inventory.len()),
+        &StoneMesh::new(model_mesh.vertices.clone(), model_mesh.triangles.clone()).map_err(|e| MissionError::Stage {
+            stage: "wall stone",
+            reason: e.to_string(),
+        })?,
+        DENSITY,
+    );
+    let wall_stone = match wall_stone {
+        Ok(w) => w,
+        Err(e) => {
+            rec.reason = Some(format!("planner rejected the reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    let object = match ObjectModel::new(model_mesh.vertices.clone(), model_mesh.triangles.clone(), 0.04, cfg.seed) {
+        Ok(o) => o,
+        Err(e) => {
+            rec.reason = Some(format!("grasp model of the reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    Ok(Some(InventoryStone {
+        id: ctx.robot.inventory.len() as u64,
+        mesh: model_mesh,
+        t_map_model,
+        mass: mass.mass,
+        samples,
+        wall_stone,
+        object,
+        record: 0,
+    }))
+}
+
+/// Moves the held stone in front of the cabin LiDARs and turns it about the vertical in
+/// 15° steps, scanning at each; returns the gripper-filtered cloud in the TCP frame.
+fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), String> {
+    let yaw = ctx.robot.rig.q[ctx.robot.rig.arm.arm_coords[0]];
+    let cab = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let o = ctx.robot.rig.arm.yaw_origin();
+    let centre = o + cab * Vector3::new(4.6, -0.55, 0.0);
+    let pose = |a: f64| Isometry3::from_parts(Translation3::new(centre.x, centre.y, 3.6), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a) * down_rotation(yaw));
+    let home = pose(0.0);
+    ctx.transfer(&home)?;
+    let step = 15f64.to_radians();
+    let down: Vec<Isometry3<f64>> = (0..=11).map(|k| pose(-(k as f64) * step)).collect();
+    ctx.plan_and_move(&down, true)?;
+    let mut cloud = Vec::new();
+    for k in -11..=11 {
+        let t = pose(k as f64 * step);
+        if k > -11 {
+            let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+            ctx.plan_and_move(&[cur, t], true)?;
+        }
+        ctx.world.site.step();
+        let pts = ctx
+            .robot
+            .cabin_scan(ctx.world, Some((Point3::new(centre.x, centre.y, 3.0), 1.6)))
+            .map_err(|e| e.to_string())?;
+        let inv = t.inverse();
+        for p in pts {
+            let q = inv * p;
+            if q.coords.norm() < 1.8 && p.z > 1.0 {
+                cloud.push(q);
+            }
+        }
+    }
+    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    let back: Vec<Isometry3<f64>> = (0..=11).rev().map(|k| pose(k as f64 * step)).collect();
+    let mut wp = vec![cur];
+    wp.extend(back);
+    ctx.plan_and_move(&wp, true)?;
+    Ok((cloud, home))
+}
+
+fn reconstruct(cloud: &[Point3<f64>], cell: f64) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
+    if cloud.len() < 200 {
+        return Err(format!("only {} points in the spin scan", cloud.len()));
+    }
+    let (pts, _) = pcseg::filters::voxel_grid(cloud, cell * 0.5, 1).map_err(|e| e.to_string())?;
+    let nrm = pcseg::normals::estimate_normals(
+        &pts,
+        &pcseg::normals::NormalParams {
+            neighbourhood: pcseg::normals::Neighbourhood::Knn(16),
+            orientation: pcseg::normals::Orientation::Outward,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    let r = pcseg::recon::reconstruct(
+        &pts,
+        &nrm.normals,
+        &pcseg::recon::ReconParams {
+            cell,
+            k: 10,
+            bandwidth: cell,
+        },
+    )
+    .map_err(|e| e.to_string())?;
+    if !r.watertight {
+        return Err("reconstruction is not watertight".into());
+    }
+    let mp = pcseg::recon::mass_properties(&r.mesh, DENSITY).map_err(|e| e.to_string())?;
+    let mesh = Mesh::new(r.mesh.vertices, r.mesh.triangles).map_err(|e| e.to_string())?;
+    Ok((mesh, mp))
+}
+
+/// Moves the held stone to `t_release` (TCP), releases it, backs off and lets it settle.
+fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), String> {
+    let r = ctx.transfer(t_release);
+    if r.is_err() {
+        // cannot reach the release pose: drop it from where we are (recorded by the caller)
+        ctx.world.release().map_err(|e| e.to_string())?;
+        ctx.world.site.settle(&SettleParams::default());
+        return r;
+    }
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[*t_release, back], true);
+    ctx.world.site.settle(&SettleParams::default());
+    Ok(())
+}
+
+/// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
+/// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
+#[allow(clippy::too_many_arguments)]
+fn place_stone(
+    world: &mut World,
+    robot: &mut Robot,
+    progress: &Progress,
+    inv: &mut InventoryStone,
+    t_target: &Isometry3<f64>,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<bool, MissionError> {
+    let tc = Point3::from(t_target.translation.vector);
+    let place_map: Vec<Point3<f64>> = crop_sphere(&robot.map, &tc, 3.0);
+    let models: Vec<Vec<Point3<f64>>> = robot
+        .placed
+        .iter()
+        .filter(|s| (s.t_map_model.translation.vector - tc.coords).norm() < 3.5)
+        .map(|s| s.samples.iter().map(|p| s.t_map_model * p).collect())
+        .collect();
+    let wall_ground = Plane::new(Vector3::z(), Point3::new(0.0, 0.0, 0.0)).map_err(|e| MissionError::Stage {
+        stage: "place",
+        reason: e.to_string(),
+    })?;
+    let mut object = inv.object.clone();
+    let mut t_pick = inv.t_map_model;
+    let samples = inv.samples.clone();
+    let mut ctx = Ctx { world, robot, progress };
+    progress.show("build", 0, "grasp + pick");
+    let (end, grasp) = ctx.pick(
+        &mut object,
+        &mut t_pick,
+        &samples,
+        Some((t_target, &place_map, &models, wall_ground)),
+        inv.mass,
+        rec,
+        timer,
+    )?;
+    inv.t_map_model = t_pick;
+    let Some(g) = grasp else {
+        if let PickEnd::Failed(r) = end {
+            rec.reason = Some(format!("pick: {r}"));
+        }
+        return Ok(false);
+    };
+    // believed model pose in the TCP frame; refine in hand by ICP on a scan at the lift pose
+    let t_lift = ctx.robot.rig.tcp_pose().map_err(|e| MissionError::Stage {
+        stage: "pick",
+        reason: e.to_string(),
+    })?;
+    let mut t_tcp_model = g.t_map_tcp_pick.inverse() * t_pick;
+    let guess = t_lift * t_tcp_model;
+    let c = Point3::from(guess.translation.vector);
+    let scan = timer.time("in_hand_refine", || ctx.robot.cabin_scan(ctx.world, Some((c, 1.4))))?;
+    let scan = crop_sphere(&scan, &c, 1.4);
+    // gripper points are already filtered; keep what is above the ground
+    let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
+    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, &guess) {
+        t_tcp_model = t_lift.inverse() * t;
+    }
+    // place: TCP for the target model pose, approach along the planned direction
+    progress.show("build", 0, "transfer + place");
+    let t_place = t_target * t_tcp_model.inverse();
+    let approach = t_place.rotation * -Vector3::x();
+    let pre = Isometry3::from_parts(Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3), t_place.rotation);
+    let release = Isometry3::from_parts(Translation3::from(t_place.translation.vector + Vector3::z() * 0.02), t_place.rotation);
+    let moved = timer
+        .time("transfer", || ctx.transfer(&pre))
+        .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)));
+    if let Err(e) = moved {
+        // put it back in the stock field where it came from
+        rec.reason = Some(format!("transfer/place: {e}"));
+        let back = g.t_map_tcp_pick * Translation3::new(0.0, 0.0, 0.0);
+        let back = Isometry3::from_parts(Translation3::from(back.translation.vector + Vector3::z() * 0.05), back.rotation);
+        if set_down(&mut ctx, &back).is_err() {
+            rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
+        }
+        let cc = Point3::from((back * t_tcp_model).translation.vector);
+        let scan = ctx.robot.local_scan(ctx.world, &cc, 1.5)?;
+        if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, &(back * t_tcp_model)) {
+            inv.t_map_model = t;
+        }
+        return Ok(false);
+    }
+    let true_id = ctx.world.carried.map(|c| c.0);
+    let before = true_id.and_then(|id| ctx.world.site.stone_pose(id).ok());
+    ctx.world.release().map_err(|e| MissionError::Stage {
+        stage: "release",
+        reason: e.to_string(),
+    })?;
+    let back = release * Translation3::new(0.8, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[release, back], true);
+    timer.time("settle", || ctx.world.site.settle(&SettleParams::default()));
+    if let (Some(id), Some(b)) = (true_id, before) {
+        if let Ok(a) = ctx.world.site.stone_pose(id) {
+            rec.settle_displacement_m = Some((a.translation.vector - b.translation.vector).norm());
+        }
+    }
+    // rescan and refine
+    progress.show("build", 0, "rescan + ICP");
+    let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &tc, 1.6))?;
+    let mut refined = *t_target;
+    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, t_target) {
+        refined = t;
+    } else {
+        rec.reason = Some("ICP refinement of the placed pose failed; planned pose kept".into());
+    }
+    ctx.robot.map.retain(|p| (p - tc).norm() > 1.2);
+    ctx.robot.map.extend(scan);
+    inv.t_map_model = refined;
+    rec.refined_pose = Some(pose7(&refined));
+    rec.placement_deviation_m = Some((refined.translation.vector - t_target.translation.vector).norm());
+    Ok(true)
+}
+
+/// Samples both goal faces on a (u, z) grid and measures, by ray casts against the site's
+/// stones (truth), how far the as-built surface is from the target face.
+pub fn face_grids(site: &Site, target: &WallTarget, cell: f64) -> Vec<ElevationGrid> {
+    let mut out = Vec::new();
+    for f in &target.faces {
+        let nx = (((f.u_range.1 - f.u_range.0) / cell).floor() as usize).max(1);
+        let nz = (((f.z_range.1 - f.z_range.0) / cell).floor() as usize).max(1);
+        let mut values = vec![None; nx * nz];
+        for j in 0..nz {
+            for i in 0..nx {
+                let u = f.u_range.0 + (i as f64 + 0.5) * cell;
+                let z = f.z_range.0 + (j as f64 + 0.5) * cell;
+                let Some(p) = f.point_at(u, z) else { continue };
+                let o = p + f.normal * 1.0;
+                if let Ok(Some(h)) = site.raycast_solids(&o, &-f.normal, 1.6)
+                    && matches!(h.target, HitTarget::Stone(_))
+                {
+                    values[j * nx + i] = Some(1.0 - h.distance);
+                }
+            }
+        }
+        out.push(ElevationGrid { nx, nz, cell, values });
+    }
+    while out.len() < 2 {
+        out.push(ElevationGrid {
+            nx: 1,
+            nz: 1,
+            cell,
+            values: vec![None],
+        });
+    }
+    out
+}
