@@ -22,6 +22,7 @@ if [ ! -x "$BIN" ] || [ "$ROOT/tools/pinocchio_timing.cpp" -nt "$BIN" ]; then
 fi
 cd "$ROOT"
 cargo bench -p sea-mpc --bench dynamics --no-run >/dev/null 2>&1
+cargo build --release -p sea-mpc --example timing >/dev/null 2>&1
 OUT="$(mktemp -d)"
 load() { cut -d" " -f1-3 /proc/loadavg; }
 for round in 1 2; do
@@ -32,11 +33,14 @@ for round in 1 2; do
   cargo bench -p sea-mpc --bench dynamics -- '^(sea_arm|ur5)/(rnea|crba)$' \
     --warm-up-time 1 --measurement-time 5 > "$OUT/criterion_$round.txt" 2>&1
   L2="$(load)"; T2="$(date -u +%H:%M:%S)"
+  # Rust thread-CPU timing, same method as the C++ (examples/timing.rs)
+  cargo run --release -q -p sea-mpc --example timing > "$OUT/rust_cpu_$round.json" 2>/dev/null
+  L3="$(load)"
   for b in sea_arm_rnea sea_arm_crba ur5_rnea ur5_crba; do
     python3 -c "import json,sys; print(json.load(open('target/criterion/$b/new/estimates.json'))['median']['point_estimate'])" \
       > "$OUT/rust_${round}_$b.txt"
   done
-  printf '%s\n%s\n%s\n%s\n%s\n%s\n' "$T0" "$L0" "$T1" "$L1" "$T2" "$L2" > "$OUT/load_$round.txt"
+  printf '%s\n%s\n%s\n%s\n%s\n%s\n%s\n' "$T0" "$L0" "$T1" "$L1" "$T2" "$L2" "$L3" > "$OUT/load_$round.txt"
 done
 python3 - "$OUT" "$ROOT/fixtures/reference/same_run_timing.json" <<'PY'
 import json, sys, os
@@ -44,7 +48,8 @@ out, dst = sys.argv[1], sys.argv[2]
 rounds = []
 for r in (1, 2):
     cpp = json.load(open(f"{out}/cpp_{r}.json"))
-    t0, l0, t1, l1, t2, l2 = open(f"{out}/load_{r}.txt").read().split("\n")[:6]
+    t0, l0, t1, l1, t2, l2, l3 = open(f"{out}/load_{r}.txt").read().split("\n")[:7]
+    rcpu = json.load(open(f"{out}/rust_cpu_{r}.json"))
     rust = {b: float(open(f"{out}/rust_{r}_{b}.txt").read())
             for b in ("sea_arm_rnea", "sea_arm_crba", "ur5_rnea", "ur5_crba")}
     rows = {}
@@ -57,13 +62,19 @@ for r in (1, 2):
                 "pinocchio_wall_median_ns": pw,
                 "pinocchio_thread_cpu_median_ns": cpp[robot][f"{alg}_ns"],
                 "ratio_rust_over_pinocchio_wall": round(rs / pw, 3),
+                "rust_thread_cpu_median_ns": rcpu[robot][f"{alg}_ns"],
+                "ratio_rust_over_pinocchio_thread_cpu": round(rcpu[robot][f"{alg}_ns"] / cpp[robot][f"{alg}_ns"], 3),
             }
     rounds.append({"pinocchio_start_utc": t0, "load_before_pinocchio": l0,
                    "criterion_start_utc": t1, "load_before_criterion": l1,
-                   "end_utc": t2, "load_after": l2, "results": rows})
+                   "end_utc": t2, "load_after_criterion": l2, "load_after_rust_thread_cpu": l3,
+                   "mpc_vm_rti_thread_cpu_us": rcpu["mpc_vm_rti"]["median_cpu_us"],
+                   "mpc_vm_wrench_rti_contact_thread_cpu_us": rcpu["mpc_vm_wrench_rti_contact"]["median_cpu_us"],
+                   "observer_update_thread_cpu_us": rcpu["observer_update_cpu_us"],
+                   "results": rows})
 rep = {
     "generator": "tools/same_run_timing.sh",
-    "method": "alternating runs in one script: Pinocchio C++ (tools/pinocchio_timing.cpp, wall-clock median of 201 batches x 2000 calls) then criterion (cargo bench -p sea-mpc --bench dynamics, --warm-up-time 1 --measurement-time 5, median), twice; load average = /proc/loadavg (1, 5, 15 min)",
+    "method": "alternating runs in one script: Pinocchio C++ (tools/pinocchio_timing.cpp, wall-clock median of 201 batches x 2000 calls) then criterion (cargo bench -p sea-mpc --bench dynamics, --warm-up-time 1 --measurement-time 5, median), then the Rust thread-CPU timing with the C++ method (cargo run --release -p sea-mpc --example timing), twice; load average = /proc/loadavg (1, 5, 15 min)",
     "cpu": open("/proc/cpuinfo").read().split("model name")[1].split("\n")[0].strip(": "),
     "rounds": rounds,
 }

@@ -62,7 +62,11 @@ fn main() {
     let verbose = args.iter().any(|a| a == "--verbose");
     let mut cfg = WallConfig {
         knn_k: arg(&args, "--knn", WallConfig::default().knn_k),
-        max_physics_candidates: arg(&args, "--phys", WallConfig::default().max_physics_candidates),
+        max_physics_candidates: arg(
+            &args,
+            "--phys",
+            WallConfig::default().max_physics_candidates,
+        ),
         w_rotation: arg(&args, "--w-rotation", 0.0),
         ..WallConfig::default()
     };
@@ -85,7 +89,11 @@ fn main() {
     let mut pool: Vec<_> = set
         .into_iter()
         .filter(|s| {
-            let m = s.mesh.mass_properties(s.density).map(|p| p.mass).unwrap_or(0.0);
+            let m = s
+                .mesh
+                .mass_properties(s.density)
+                .map(|p| p.mass)
+                .unwrap_or(0.0);
             m >= min_kg - 1.0 && m <= max_kg
         })
         .collect();
@@ -95,7 +103,9 @@ fn main() {
     for s in &pool {
         // "turned by the seed": the stone lies in a random orientation
         let q = random_rotation(&mut rng);
-        let mesh = s.mesh.transformed(&Isometry3::from_parts(Translation3::identity(), q));
+        let mesh = s
+            .mesh
+            .transformed(&Isometry3::from_parts(Translation3::identity(), q));
         match WallStone::new(s.id.clone(), &mesh, s.density) {
             Ok(mut w) => {
                 w.current_orientation = Some(UnitQuaternion::identity());
@@ -241,14 +251,7 @@ fn main() {
     let max_h = as_built
         .placed
         .iter()
-        .map(|p| {
-            p.stone
-                .mesh()
-                .transformed(&p.t_world_stone)
-                .aabb()
-                .1
-                .z
-        })
+        .map(|p| p.stone.mesh().transformed(&p.t_world_stone).aabb().1.z)
         .fold(0.0, f64::max);
     if !svg.is_empty() {
         if let Some(d) = devs.first() {
@@ -306,8 +309,16 @@ fn elevation_svg(d: &drystone_planner::wall::FaceDeviation) -> String {
                 "#3050ff".to_string()
             } else {
                 let t = ((v.abs() / d.tolerance - 1.0) / 2.0).clamp(0.0, 1.0);
-                let t = if v.abs() <= d.tolerance { 0.0 } else { t.max(0.15) };
-                format!("#{:02x}{:02x}40", (255.0 * t) as u8, (200.0 * (1.0 - t)) as u8)
+                let t = if v.abs() <= d.tolerance {
+                    0.0
+                } else {
+                    t.max(0.15)
+                };
+                format!(
+                    "#{:02x}{:02x}40",
+                    (255.0 * t) as u8,
+                    (200.0 * (1.0 - t)) as u8
+                )
             };
             let x = iu as f64 * d.cell * px;
             let y = h - (iz as f64 + 1.0) * d.cell * px;

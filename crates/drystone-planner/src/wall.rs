@@ -127,6 +127,12 @@ pub struct WallConfig {
     /// The other face of the matched edge must point down at least this much
     /// (−n·e_z ≥ value) to be a bottom face.
     pub min_bottom_down: f64,
+    /// Add resting candidates: every stone on each of its `max_rest_faces` largest
+    /// statically stable hull facets, each large face turned outward, at every selected
+    /// rim point (beyond the dissertation's descriptor matches).
+    pub rest_candidates: bool,
+    /// Stable hull facets tried per stone for the resting candidates.
+    pub max_rest_faces: usize,
     /// Shifts tried along the rim tangent during the geometric fit (m, ± this, in
     /// `fit_shift_steps` steps each side).
     pub fit_shift: f64,
@@ -170,6 +176,14 @@ pub struct WallConfig {
     pub use_equilibrium: bool,
     /// Number of cheapest candidates simulated in rapier.
     pub max_physics_candidates: usize,
+    /// Cheapest distinct candidates pre-screened by a short simulation (0 = off).
+    pub prescreen_candidates: usize,
+    /// Simulated time of the pre-screen (s): candidates moving or rotating more than
+    /// `max_settle_move` / `max_settle_rotation` within it are dropped.
+    pub prescreen_time: f64,
+    /// Physics rounds: when none of a batch of `max_physics_candidates` is feasible,
+    /// the next batch is simulated, up to this many batches.
+    pub max_physics_rounds: usize,
     /// Settling time per candidate (s).
     pub settle_time: f64,
     /// Physics time step (s).
@@ -199,12 +213,14 @@ impl Default for WallConfig {
             rim_inset: 0.05,
             keypoint_radius: 0.6,
             rim_height_band: 0.3,
-            max_rim_points_per_face: 16,
+            max_rim_points_per_face: 8,
             face_deviation: 25f64.to_radians(),
             min_face_area: 0.02,
             descriptor_radius: 0.25,
             knn_k: 10,
             min_bottom_down: 0.3,
+            rest_candidates: true,
+            max_rest_faces: 4,
             fit_shift: 0.2,
             fit_shift_steps: 2,
             face_offset: 0.0,
@@ -225,6 +241,9 @@ impl Default for WallConfig {
             min_margin: 0.0,
             use_equilibrium: true,
             max_physics_candidates: 6,
+            max_physics_rounds: 3,
+            prescreen_candidates: 24,
+            prescreen_time: 0.4,
             settle_time: 2.0,
             dt: 1.0 / 100.0,
             friction: 0.6,
@@ -285,6 +304,7 @@ impl WallConfig {
             ("margin_target", self.margin_target),
             ("contact_gap", self.contact_gap),
             ("support_tolerance", self.support_tolerance),
+            ("prescreen_time", self.prescreen_time),
         ];
         for (field, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {
@@ -335,6 +355,13 @@ impl WallConfig {
                 reason: "must be >= 1",
             });
         }
+        if self.max_physics_rounds == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "max_physics_rounds",
+                value: "0".into(),
+                reason: "must be >= 1",
+            });
+        }
         if self.dt > self.settle_time {
             return Err(PlannerError::InvalidConfig {
                 field: "dt",
@@ -368,6 +395,9 @@ pub struct WallStone {
     normals: Vec<Vector3<f64>>,
     /// VSA faces and edges of `centred`.
     faces: FacePartition,
+    /// Statically stable resting faces of the hull on a plane: outward unit normals,
+    /// largest first.
+    rest_normals: Vec<Vector3<f64>>,
 }
 
 impl std::fmt::Debug for WallStone {
@@ -451,7 +481,9 @@ impl WallStone {
             },
         )
         .map_err(tag)?;
+        let rest_normals = rest_faces(&hull, 0.02);
         Ok(Self {
+            rest_normals,
             id,
             density,
             current_orientation: None,
@@ -479,6 +511,12 @@ impl WallStone {
         &self.faces
     }
 
+    /// Outward normals of the hull facets the stone rests on stably on a plane
+    /// (centre-of-mass frame), largest facet first.
+    pub fn rest_normals(&self) -> &[Vector3<f64>] {
+        &self.rest_normals
+    }
+
     /// Convex hull in the centre-of-mass frame.
     pub fn hull(&self) -> &StoneMesh {
         &self.hull
@@ -493,6 +531,56 @@ impl WallStone {
     pub fn mesh_pose(&self, t_world_com: &Isometry3<f64>) -> Isometry3<f64> {
         t_world_com * Isometry3::translation(-self.mass.com.x, -self.mass.com.y, -self.mass.com.z)
     }
+}
+
+/// Hull facets (coplanar triangles merged within 5°) on which the convex hull, whose
+/// origin is its centre of mass, rests stably on a plane: the CoM projects inside the
+/// facet polygon by at least `margin`. Outward normals, largest facet first.
+fn rest_faces(hull: &StoneMesh, margin: f64) -> Vec<Vector3<f64>> {
+    use crate::support::SupportPolygon;
+    let n_tri = hull.triangles.len();
+    let mut order: Vec<usize> = (0..n_tri).collect();
+    let area: Vec<f64> = (0..n_tri).map(|t| hull.area_normal(t).norm()).collect();
+    order.sort_by(|&a, &b| area[b].total_cmp(&area[a]).then(a.cmp(&b)));
+    let mut used = vec![false; n_tri];
+    let cos5 = 5f64.to_radians().cos();
+    let mut out: Vec<(f64, Vector3<f64>)> = Vec::new();
+    for &t in &order {
+        if used[t] || area[t] <= 0.0 {
+            continue;
+        }
+        let n0 = hull.area_normal(t) / area[t];
+        let mut sum = Vector3::zeros();
+        let mut a = 0.0;
+        for &u in &order {
+            if !used[u] && area[u] > 0.0 && (hull.area_normal(u) / area[u]).dot(&n0) >= cos5 {
+                used[u] = true;
+                sum += hull.area_normal(u);
+                a += area[u];
+            }
+        }
+        let Some(n) = sum.try_normalize(1e-15) else {
+            continue;
+        };
+        let d = hull
+            .vertices
+            .iter()
+            .map(|v| v.coords.dot(&n))
+            .fold(f64::NEG_INFINITY, f64::max);
+        let pts: Vec<Point3<f64>> = hull
+            .vertices
+            .iter()
+            .filter(|v| v.coords.dot(&n) >= d - 0.003)
+            .copied()
+            .collect();
+        let stable = SupportPolygon::from_points(&pts, 1e-4, &-n)
+            .is_some_and(|sp| sp.contains_projection(&Point3::origin(), &n, margin));
+        if stable {
+            out.push((a, n));
+        }
+    }
+    out.sort_by(|x, y| y.0.total_cmp(&x.0));
+    out.into_iter().map(|(_, n)| n).collect()
 }
 
 fn hull_of(m: &StoneMesh) -> Result<StoneMesh> {

@@ -2,7 +2,7 @@
 //! how many are lifted 1.5 m without slip (harness: `tests/support/lift_sim.rs`).
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000]
+//! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 120]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -25,6 +25,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut cfg = LiftConfig::default();
     if let Some(s) = get("--samples") {
         cfg.planner.num_samples = s as usize;
+    }
+    if let Some(hz) = get("--rate") {
+        cfg.dt = 1.0 / hz as f64;
     }
     let g = Gripper::heap();
     let n = n.min(stones.len());

@@ -190,7 +190,8 @@ fn main() {
     }
     let mut mapper = Mapper::new(cfg).unwrap();
     let (mut reg_s, mut opt_s, mut npts) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut truth_nodes, mut est_nodes) = (Vec::new(), Vec::new());
+    let (mut truth_nodes, mut est_nodes): (Vec<StampedPose>, Vec<StampedPose>) =
+        (Vec::new(), Vec::new());
     let t_start = Instant::now();
     let n_scans: u64 = args
         .iter()
@@ -230,9 +231,9 @@ fn main() {
         }
         if let Some(id) = up.node {
             if verbose {
-                let tr = truth_nodes
-                    .last()
-                    .map(|(_, p): &(f64, Isometry3<f64>)| p.inverse() * h_pose);
+                let tr = up
+                    .submap_reference
+                    .map(|r| truth_nodes[r].1.inverse() * h_pose);
                 let (st, rm, ir, it, err) = match (&up.icp, tr) {
                     (Some(r), Some(tr)) => (
                         format!("{:?}", r.status).chars().take(30).collect::<String>(),
@@ -245,7 +246,9 @@ fn main() {
                 };
                 if let (Some(r), Some(tr)) = (&up.icp, tr) {
                     let e = tr.inverse() * r.transform;
-                    let o = tr.inverse() * (mapper.graph().nodes()[id - 1].inverse() * mapper.graph().nodes()[id]);
+                    let r0 = up.submap_reference.unwrap_or(0);
+                    let o = tr.inverse()
+                        * (mapper.graph().nodes()[r0].inverse() * mapper.graph().nodes()[id]);
                     eprintln!(
                         "  icp err t {:.4?} r {:.5?} | used err t {:.4?} r {:.5?} | truth rel t {:.3?} r {:.4?}",
                         e.translation.vector.as_slice(),
@@ -260,8 +263,12 @@ fn main() {
                     - h_pose.translation.vector)
                     .norm();
                 eprintln!(
-                    "node {id:4} t {th:6.2} pts {} status {st:14} acc {} rmse {rm:.4} inl {ir:.3} it {it:2} relerr {:.4} m {:.5} rad abs {gt:.4}",
-                    up.source_points, up.icp_accepted as u8, err.0, err.1
+                    "node {id:4} ref {:4} t {th:6.2} pts {} status {st:14} acc {} rmse {rm:.4} inl {ir:.3} it {it:2} relerr {:.4} m {:.5} rad abs {gt:.4}",
+                    up.submap_reference.unwrap_or(0),
+                    up.source_points,
+                    up.icp_accepted as u8,
+                    err.0,
+                    err.1
                 );
             }
             truth_nodes.push((th, h_pose));

@@ -3,12 +3,12 @@
 //! scan-matching constraints, and a voxel map accumulated from optimised nodes, cropped
 //! to a robot-centred cylinder, with a grasped-object sphere removal (§4.3.5).
 
-use std::collections::{HashMap, VecDeque};
+use std::collections::HashMap;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3};
 
-use crate::cloud::{voxel_downsample, voxel_subsample};
+use crate::cloud::voxel_subsample;
 use crate::error::{Result, check_cloud, check_pose, check_positive};
 use crate::icp::{IcpConfig, IcpResult, IcpStatus, Target, register};
 use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
@@ -16,8 +16,19 @@ use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
 /// Mapper parameters; `Default` = §4.3.2 / §4.3.5 values where the dissertation gives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapperConfig {
-    /// Scan pairs in the submap, `m` (10).
+    /// Scan pairs in the submap, `m` (10): the `m` keyframes nearest to the predicted
+    /// pose (with `keyframe_distance = keyframe_angle = 0` every node is a keyframe and
+    /// while the sensor moves on, these are the last `m` pairs, as in §4.3.2).
     pub submap_size: usize,
+    /// A node becomes a keyframe when it is at least this far from every keyframe, m
+    /// (0.3; not in the dissertation) ...
+    pub keyframe_distance: f64,
+    /// ... or rotated at least this much from it, rad (0.1; not in the dissertation).
+    pub keyframe_angle: f64,
+    /// Factor on the ICP information matrix in the graph (1; not in the dissertation).
+    /// ICP's Hessian / residual variance treats every point as independent, which
+    /// overstates the certainty; a value < 1 lets odometry count for more.
+    pub icp_information_scale: f64,
     /// Minimum sensor translation between nodes, `d_poses`, m (0.01).
     pub d_poses: f64,
     /// Map crop radius around the sensor, `r_map`, m (10).
@@ -53,6 +64,9 @@ impl Default for MapperConfig {
     fn default() -> Self {
         Self {
             submap_size: 10,
+            keyframe_distance: 0.3,
+            keyframe_angle: 0.1,
+            icp_information_scale: 1.0,
             d_poses: 0.01,
             r_map: 10.0,
             r_voxel: 0.03,
@@ -91,8 +105,21 @@ impl MapperConfig {
             ("odom_sigma_rotation", self.odom_sigma_rotation),
             ("max_icp_rmse", self.max_icp_rmse),
             ("submap_size", self.submap_size as f64),
+            ("icp_information_scale", self.icp_information_scale),
         ] {
             check_positive(f, v)?;
+        }
+        for (field, value) in [
+            ("keyframe_distance", self.keyframe_distance),
+            ("keyframe_angle", self.keyframe_angle),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(crate::error::IcpError::InvalidConfig {
+                    field,
+                    value,
+                    reason: "must be finite and >= 0",
+                });
+            }
         }
         if !(0.0..=1.0).contains(&self.min_inlier_ratio) {
             return Err(crate::error::IcpError::InvalidConfig {
@@ -116,7 +143,12 @@ pub struct MapperUpdate {
     pub icp_accepted: bool,
     /// Graph optimisation report.
     pub optimize: Option<OptimizeReport>,
-    /// Wall time of down-sampling + submap + ICP, s.
+    /// Node the scan was registered against (the submap's reference keyframe).
+    pub submap_reference: Option<usize>,
+    /// Wall time of choosing the submap and, when its keyframe set changed, rebuilding
+    /// the target (merge, subsample, normals, k-d tree), s.
+    pub submap_seconds: f64,
+    /// Wall time of source down-sampling + ICP, s.
     pub register_seconds: f64,
     /// Wall time of the graph optimisation, s.
     pub optimize_seconds: f64,
@@ -124,8 +156,17 @@ pub struct MapperUpdate {
     pub source_points: usize,
 }
 
-/// One submap scan pair: node id, down-sampled points and normals in its sensor frame.
-type SubmapEntry = (usize, Vec<Point3<f64>>);
+/// One keyframe: node id and its down-sampled pair in its own sensor frame.
+type Keyframe = (usize, Vec<Point3<f64>>);
+
+/// The current registration target: merged keyframes in the frame of `reference`.
+#[derive(Debug)]
+struct Submap {
+    reference: usize,
+    /// Slots in `Mapper::keyframes`, sorted (identifies the set).
+    keyframes: Vec<usize>,
+    target: Target,
+}
 
 /// The mapper: pose graph + submap + voxel map (Data; its [`MapperConfig`] is the Model).
 #[derive(Debug)]
@@ -134,8 +175,8 @@ pub struct Mapper {
     graph: PoseGraph,
     stamps: Vec<f64>,
     odom_at_node: Vec<Isometry3<f64>>,
-    submap: VecDeque<SubmapEntry>,
-    target: Option<Target>,
+    keyframes: Vec<Keyframe>,
+    target: Option<Submap>,
     voxels: HashMap<(i64, i64, i64), (Vector3<f64>, u32)>,
     last_sensor: Point3<f64>,
 }
@@ -149,7 +190,7 @@ impl Mapper {
             graph: PoseGraph::new(),
             stamps: Vec::new(),
             odom_at_node: Vec::new(),
-            submap: VecDeque::new(),
+            keyframes: Vec::new(),
             target: None,
             voxels: HashMap::new(),
             last_sensor: Point3::origin(),
@@ -192,6 +233,8 @@ impl Mapper {
             icp: None,
             icp_accepted: false,
             optimize: None,
+            submap_reference: None,
+            submap_seconds: 0.0,
             register_seconds: 0.0,
             optimize_seconds: 0.0,
             source_points: 0,
@@ -208,29 +251,36 @@ impl Mapper {
         if d_odom.translation.vector.norm() < self.cfg.d_poses {
             return Ok(up);
         }
+        let t_map_pred = self.graph.nodes()[last] * d_odom;
+        let t_sub = Instant::now();
+        self.select_submap(&t_map_pred)?;
+        up.submap_seconds = t_sub.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let source = voxel_subsample(points, self.cfg.scan_voxel)?;
         up.source_points = source.len();
-        let t_map_last = self.graph.nodes()[last];
         let icp = match &self.target {
-            Some(target) if source.len() >= self.cfg.icp.min_points => {
-                Some(register(&source, target, &d_odom, &self.cfg.icp)?)
+            Some(sub) if source.len() >= self.cfg.icp.min_points => {
+                let init = self.graph.nodes()[sub.reference].inverse() * t_map_pred;
+                Some((
+                    sub.reference,
+                    register(&source, &sub.target, &init, &self.cfg.icp)?,
+                ))
             }
             _ => None,
         };
         up.register_seconds = t0.elapsed().as_secs_f64();
-        let accepted = icp.as_ref().is_some_and(|r| {
+        let accepted = icp.as_ref().is_some_and(|(_, r)| {
             matches!(
                 r.status,
                 IcpStatus::Converged | IcpStatus::Degenerate { .. } | IcpStatus::MaxIterations
             ) && r.plane_rmse <= self.cfg.max_icp_rmse
                 && r.inlier_ratio >= self.cfg.min_inlier_ratio
         });
-        let rel = match (&icp, accepted) {
-            (Some(r), true) => r.transform,
-            _ => d_odom,
+        let guess = match (&icp, accepted) {
+            (Some((reference, r)), true) => self.graph.nodes()[*reference] * r.transform,
+            _ => t_map_pred,
         };
-        let id = self.graph.add_node(t_map_last * rel)?;
+        let id = self.graph.add_node(guess)?;
         let (st, sr) = (
             self.cfg.odom_sigma_translation,
             self.cfg.odom_sigma_rotation,
@@ -246,13 +296,13 @@ impl Mapper {
             measurement: d_odom,
             information: om,
         })?;
-        if let (Some(r), true) = (&icp, accepted) {
+        if let (Some((reference, r)), true) = (&icp, accepted) {
             let info = 0.5 * (r.information + r.information.transpose());
             self.graph.add_edge(Edge {
-                from: last,
+                from: *reference,
                 to: id,
                 measurement: r.transform,
-                information: info,
+                information: info * self.cfg.icp_information_scale,
             })?;
         }
         let t1 = Instant::now();
@@ -260,7 +310,8 @@ impl Mapper {
         up.optimize_seconds = t1.elapsed().as_secs_f64();
         self.finish_node(id, stamp, points, *t_odom_sensor)?;
         up.node = Some(id);
-        up.icp = icp;
+        up.submap_reference = icp.as_ref().map(|(r, _)| *r);
+        up.icp = icp.map(|(_, r)| r);
         up.icp_accepted = accepted;
         Ok(up)
     }
@@ -276,15 +327,19 @@ impl Mapper {
         self.odom_at_node.push(odom);
         let pose = self.graph.nodes()[id];
         self.last_sensor = Point3::from(pose.translation.vector);
-        // submap entry: down-sampled pair in its own sensor frame
-        let sub = voxel_subsample(points, self.cfg.submap_voxel)?;
-        if !sub.is_empty() {
-            self.submap.push_back((id, sub));
-            while self.submap.len() > self.cfg.submap_size {
-                self.submap.pop_front();
+        // a keyframe when far enough (optimised pose) from every existing keyframe:
+        // its down-sampled pair is kept, in its own sensor frame, for later submaps
+        let far = self.keyframes.iter().all(|(k, _)| {
+            let d = self.graph.nodes()[*k].inverse() * pose;
+            d.translation.vector.norm() >= self.cfg.keyframe_distance
+                || d.rotation.angle() >= self.cfg.keyframe_angle
+        });
+        if far {
+            let sub = voxel_subsample(points, self.cfg.submap_voxel)?;
+            if !sub.is_empty() {
+                self.keyframes.push((id, sub));
             }
         }
-        self.rebuild_target(id)?;
         // accumulate into the voxel map with the optimised pose, prune outside r_map
         let inv = 1.0 / self.cfg.r_voxel;
         for p in points {
@@ -326,19 +381,48 @@ impl Mapper {
         v.into_iter().map(|(_, p)| p).collect()
     }
 
-    /// Merge the submap pairs into the frame of node `last` (with their current graph
-    /// poses), voxel-filter the union and estimate normals on it, so that normals come
-    /// from the dense merged cloud rather than from one sparse pair's rings.
-    fn rebuild_target(&mut self, last: usize) -> Result<()> {
-        let inv_last = self.graph.nodes()[last].inverse();
+    /// Pick the `submap_size` keyframes nearest to the predicted pose (distance
+    /// `|Δt| + 1 m · |Δθ|`) and, if that set changed, merge their pairs into the frame of
+    /// the nearest one (with their current graph poses), subsample the union and estimate
+    /// normals on it — normals from the dense merged cloud, not from one pair's rings.
+    fn select_submap(&mut self, t_map_pred: &Isometry3<f64>) -> Result<()> {
+        let nodes = self.graph.nodes();
+        let mut near: Vec<(f64, usize)> = self
+            .keyframes
+            .iter()
+            .enumerate()
+            .map(|(slot, (k, _))| {
+                let d = nodes[*k].inverse() * t_map_pred;
+                (d.translation.vector.norm() + d.rotation.angle(), slot)
+            })
+            .collect();
+        near.sort_by(|a, b| a.0.total_cmp(&b.0));
+        near.truncate(self.cfg.submap_size);
+        let Some(&(_, nearest)) = near.first() else {
+            self.target = None;
+            return Ok(());
+        };
+        let mut set: Vec<usize> = near.iter().map(|(_, slot)| *slot).collect();
+        set.sort_unstable();
+        if self.target.as_ref().is_some_and(|t| t.keyframes == set) {
+            return Ok(());
+        }
+        let reference = self.keyframes[nearest].0;
+        let inv = nodes[reference].inverse();
         let mut merged = Vec::new();
-        for (id, p) in self.submap.iter().rev() {
-            let t = inv_last * self.graph.nodes()[*id];
+        // nearest first, so the subsample keeps its points where pairs overlap
+        for (_, slot) in &near {
+            let (k, p) = &self.keyframes[*slot];
+            let t = inv * nodes[*k];
             merged.extend(p.iter().map(|q| t * q));
         }
         let merged = voxel_subsample(&merged, self.cfg.submap_voxel)?;
         self.target = if merged.len() >= self.cfg.icp.min_points.max(3) {
-            Some(Target::new(merged, self.cfg.normal_k)?)
+            Some(Submap {
+                reference,
+                keyframes: set,
+                target: Target::new(merged, self.cfg.normal_k)?,
+            })
         } else {
             None
         };

@@ -2,10 +2,10 @@
 //! check of the real contacts and a seeded slip model, then a kinematic carry.
 //!
 //! The planner chose the grasp on its reconstruction; here the simulator decides what really
-//! happens. Each jaw closes along its push direction until its inner face touches something
+//! happens. Each jaw turns about its hinge in small steps until its inner face touches something
 //! (rays from the inner face against the site's solids). If both jaws touch the same stone,
-//! the contacts are judged like a two-finger soft-contact grasp: each jaw force must lie in
-//! the friction cone of its contact normal, the friction force `2 μ F_jaw` must carry the
+//! the contacts are judged like a two-finger soft-contact grasp with flat pads: the line
+//! between the contacts must lie in the friction cone around each pad's normal, the friction force `2 μ F_jaw` must carry the
 //! weight, and the torsional capacity must carry the gravity moment about the jaw axis. The
 //! smaller of the two load margins `s` gives the slip probability `1 / (1 + exp(k (s − 1)))`,
 //! drawn with a seeded generator: a badly held stone slips and drops by itself. The robot
@@ -53,15 +53,14 @@ impl Default for SlipParams {
     }
 }
 
-/// A jaw as the slip model sees it: inner-face sample points and push direction, TCP frame.
+/// A closing jaw as the slip model sees it: its inner face at a sequence of hinge angles
+/// (from the approach opening towards closed), TCP frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct JawFace {
-    /// Points on the inner face (TCP frame).
-    pub points: Vec<Point3<f64>>,
-    /// Direction the jaw pushes the object (TCP frame, unit).
-    pub push: Vector3<f64>,
-    /// How far the jaw can travel before it meets the other one, m.
-    pub travel: f64,
+    /// Per closing step: points on the inner face and the direction the face pushes (unit).
+    pub stages: Vec<(Vec<Point3<f64>>, Vector3<f64>)>,
+    /// Largest distance a face point moves between two stages, m (ray length per stage).
+    pub step: f64,
 }
 
 /// One real jaw contact.
@@ -112,52 +111,60 @@ pub fn close_jaws(
 ) -> Result<[Option<JawContact>; 2]> {
     let mut out = [None, None];
     for (k, jaw) in jaws.iter().enumerate() {
-        let dir = t_world_tcp.rotation * jaw.push;
-        let mut best: Option<(f64, JawContact)> = None;
-        for p in &jaw.points {
-            let o = t_world_tcp * p;
-            if let Some(h) = site.raycast_solids(&o, &dir, jaw.travel)?
-                && best.as_ref().is_none_or(|b| h.distance < b.0)
-            {
-                best = Some((
-                    h.distance,
-                    JawContact {
-                        point: h.point,
-                        normal: h.normal,
-                        target: h.target,
-                    },
-                ));
+        // close stage by stage; the first stage whose face meets a solid within one step
+        // is the contact (the pad's push direction of that stage is returned as normal)
+        'stages: for (points, push) in &jaw.stages {
+            let dir = t_world_tcp.rotation * push;
+            let mut best: Option<(f64, JawContact)> = None;
+            for p in points {
+                let o = t_world_tcp * p;
+                if let Some(h) = site.raycast_solids(&o, &dir, jaw.step)?
+                    && best.as_ref().is_none_or(|b| h.distance < b.0)
+                {
+                    best = Some((
+                        h.distance,
+                        JawContact {
+                            point: h.point,
+                            normal: -dir,
+                            target: h.target,
+                        },
+                    ));
+                }
+            }
+            if let Some(b) = best {
+                out[k] = Some(b.1);
+                break 'stages;
             }
         }
-        out[k] = best.map(|b| b.1);
     }
     Ok(out)
 }
 
-/// Load margin of a two-jaw grasp on a body of `mass` with its CoM at `com` (world), jaw
-/// forces along `push` (world, per jaw): 0 if a jaw force leaves its friction cone, otherwise
+/// Load margin of a two-jaw grasp on a body of `mass` with its CoM at `com` (world), the
+/// contact normals being the pads' normals: 0 if the squeeze line leaves a friction cone, otherwise
 /// min(friction capacity / weight, torsional capacity / gravity moment about the jaw axis).
 pub fn load_margin(
     contacts: &[JawContact; 2],
-    push: &[Vector3<f64>; 2],
     mass: f64,
     com: &Point3<f64>,
     p: &SlipParams,
 ) -> f64 {
+    // A flat jaw pad touching the stone: the contact normal is the pad's normal (its push
+    // direction). Two contacts can only squeeze along the line joining them, so that line
+    // must lie in both friction cones around the pads' normals.
     let cone = p.friction.atan();
-    for k in 0..2 {
-        // the jaw pushes along push[k]; the surface normal points against it
-        let cos = (-contacts[k].normal).dot(&push[k]).clamp(-1.0, 1.0);
+    let axis = contacts[1].point - contacts[0].point;
+    let Some(axis) = axis.try_normalize(1e-6) else {
+        return 0.0;
+    };
+    for (k, dir) in [(0, axis), (1, -axis)] {
+        let cos = dir.dot(&-contacts[k].normal).clamp(-1.0, 1.0);
         if cos.acos() > cone {
             return 0.0;
         }
     }
     let w = mass * 9.81;
     let f_cap = 2.0 * p.friction * p.jaw_force_n;
-    let axis = contacts[1].point - contacts[0].point;
-    let Some(axis) = axis.try_normalize(1e-6) else {
-        return 0.0;
-    };
     // gravity moment about the line through both contacts
     let r = com - contacts[0].point;
     let tau = r.cross(&Vector3::new(0.0, 0.0, -w)).dot(&axis).abs();
@@ -213,11 +220,7 @@ pub fn grasp(
         })?;
     let t_world_stone = site.stone_pose(stone)?;
     let com = t_world_stone * s.mass.com;
-    let push = [
-        t_world_tcp.rotation * jaws[0].push,
-        t_world_tcp.rotation * jaws[1].push,
-    ];
-    let margin = load_margin(&[a, b], &push, s.mass.mass, &com, p);
+    let margin = load_margin(&[a, b], s.mass.mass, &com, p);
     if rng.random::<f64>() < slip_probability(margin, p) {
         Ok(GraspOutcome::Slipped { stone, margin })
     } else {
@@ -255,16 +258,15 @@ mod tests {
     fn antipodal_light_grasp_holds_and_heavy_one_slips() {
         let p = SlipParams::default();
         let c = [contact(-0.5, -1.0), contact(0.5, 1.0)];
-        let push = [Vector3::x(), -Vector3::x()];
         let com = Point3::new(0.0, 0.0, 1.0);
-        let light = load_margin(&c, &push, 500.0, &com, &p);
+        let light = load_margin(&c, 500.0, &com, &p);
         assert!(light > 5.0, "{light}");
         assert!(slip_probability(light, &p) < 1e-6);
-        let heavy = load_margin(&c, &push, 8000.0, &com, &p);
+        let heavy = load_margin(&c, 8000.0, &com, &p);
         assert!(heavy < 1.0 && slip_probability(heavy, &p) > 0.5);
         // CoM far below the jaw axis is fine, far beside it (moment about the axis) is not
         let off = Point3::new(0.0, 1.0, 1.0);
-        let m_off = load_margin(&c, &push, 1500.0, &off, &p);
+        let m_off = load_margin(&c, 1500.0, &off, &p);
         assert!(m_off < light / 2.0, "{m_off} vs {light}");
     }
 
@@ -272,11 +274,10 @@ mod tests {
     fn contacts_outside_the_friction_cone_always_slip() {
         let p = SlipParams::default();
         let mut c = [contact(-0.5, -1.0), contact(0.5, 1.0)];
-        // right normal tilted 60° (μ = 0.5 → cone 26.6°)
-        c[1].normal = Vector3::new(0.5, 0.0, 0.866);
+        // right contact 0.6 m higher: the squeeze line is 31° off the pads (μ = 0.5 → 26.6°)
+        c[1].point.z += 0.6;
         let m = load_margin(
             &c,
-            &[Vector3::x(), -Vector3::x()],
             100.0,
             &Point3::new(0.0, 0.0, 1.0),
             &p,

@@ -65,6 +65,12 @@ fn reg_params() -> RegistrationParams {
     if let Some(v) = env("PCSEG_GC") {
         p.gc.consensus_size = v;
     }
+    if let Some(v) = env("PCSEG_NK") {
+        p.normal_k = v as usize;
+    }
+    if let Some(v) = env("PCSEG_DD") {
+        p.max_descriptor_distance2 = v as f32;
+    }
     if let Some(v) = env("PCSEG_REFINE") {
         p.max_refinements = v as usize;
     }
@@ -75,6 +81,7 @@ fn eval_register(n_trials: u64) {
     let mut ok = 0;
     let mut times = Vec::new();
     let mut errs = Vec::new();
+    let (mut sum_inl, mut sum_corr) = (0usize, 0usize);
     let icp = TestIcp::default();
     for trial in 0..n_trials {
         let scene = if std::env::var("PCSEG_SCENE").as_deref() == Ok("star") {
@@ -112,6 +119,8 @@ fn eval_register(n_trials: u64) {
                 (truth * r.source_keypoints[c.source] - r.target_keypoints[c.target]).norm() < 0.1
             })
             .count();
+        sum_inl += inl;
+        sum_corr += r.correspondences.len();
         let best_h = r
             .hypotheses
             .iter()
@@ -152,7 +161,7 @@ fn eval_register(n_trials: u64) {
         );
     }
     println!(
-        "{{\"stage\":\"register\",\"trials\":{n_trials},\"success\":{ok},\"median_ms\":{:.1}}}",
+        "{{\"stage\":\"register\",\"trials\":{n_trials},\"success\":{ok},\"true_inlier_correspondences\":{sum_inl},\"correspondences\":{sum_corr},\"median_ms\":{:.1}}}",
         median(&mut times)
     );
 }

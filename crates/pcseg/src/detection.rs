@@ -19,7 +19,7 @@ pub struct DetectionParams {
     /// `uniform_keypoints` is `None`.
     pub iss: IssParams,
     /// Uniform keypoints instead of ISS (§6.2.1 names both): one keypoint per
-    /// occupied voxel of this edge (m), the member closest to the voxel centroid.
+    /// occupied voxel of this edge (m), a representative member point of the voxel.
     pub uniform_keypoints: Option<f64>,
     /// Descriptor (SHOT) support radius (m).
     pub descriptor_radius: f64,

@@ -11,7 +11,8 @@
 //! FPFH, SHOT, descriptor matching, geometric consistency grouping),
 //! [`registration`] (§4.3.4 with the [`registration::Align`] ICP port),
 //! [`detection`] (§6.2), [`inventory`] (§4.3.5), [`recon`] (watertight
-//! reconstruction and mass properties).
+//! reconstruction and mass properties), [`rectangle`] (§2.3.4 planar rectangles
+//! of known size and the candidate manager).
 //!
 //! ```
 //! use nalgebra::Point3;
@@ -49,6 +50,7 @@ pub mod kdtree;
 pub mod normals;
 pub mod ransac;
 pub mod recon;
+pub mod rectangle;
 pub mod registration;
 pub mod segment;
 pub mod types;

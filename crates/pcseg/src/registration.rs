@@ -69,7 +69,32 @@ pub struct RegistrationParams {
 }
 
 impl Default for RegistrationParams {
+    /// Table 4.3 values except three measured deviations (see the crate README):
+    /// r_SHOT = 0.30 m instead of 0.10 m, normals from 25 instead of 10
+    /// neighbours, ISS non-maximum radius 0.06 m, and no descriptor-distance cut-off.
+    /// On 20 synthetic boulder scenes (LiDAR vs drone map) these give 20/20
+    /// registrations against 12/20 with [`RegistrationParams::table_4_3`]: with
+    /// 3 cm voxels and 1 cm range noise a 10 cm support holds too few points for a
+    /// SHOT histogram that survives the change of viewpoint and sampling.
     fn default() -> Self {
+        Self {
+            shot_radius: 0.30,
+            normal_k: 25,
+            max_descriptor_distance2: f32::INFINITY,
+            iss: IssParams {
+                non_max_radius: 0.06,
+                ..IssParams::default()
+            },
+            ..Self::table_4_3()
+        }
+    }
+}
+
+impl RegistrationParams {
+    /// The parameters exactly as listed in Table 4.3 of the dissertation
+    /// (r_voxel 3 cm, d_plane 10 cm, r_ISS 6 cm, r_SHOT 10 cm, b = 10,
+    /// d_match 1 m, d*_ICP 3 cm); the rest are this crate's choices.
+    pub fn table_4_3() -> Self {
         Self {
             voxel: 0.03,
             segment: SegmentParams::default(),
@@ -86,6 +111,33 @@ impl Default for RegistrationParams {
             rmse_max_distance: 0.10,
             min_overlap: 0.3,
         }
+    }
+
+    /// Checks that every length is positive and finite and the counts make sense.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v > 0.0 && v.is_finite();
+        self.segment.validate()?;
+        if !pos(self.voxel)
+            || !pos(self.shot_radius)
+            || !pos(self.iss.salient_radius)
+            || !pos(self.iss.non_max_radius)
+            || !pos(self.gc.consensus_size)
+            || !pos(self.d_match)
+            || !pos(self.d_icp)
+            || !pos(self.icp_voxel)
+            || !pos(self.rmse_max_distance)
+            || self.normal_k < 3
+            || self.max_descriptor_distance2.is_nan()
+            || self.max_descriptor_distance2 <= 0.0
+            || self.min_centroid_matches == 0
+            || self.gc.max_transforms == 0
+            || !(0.0..=1.0).contains(&self.min_overlap)
+        {
+            return Err(PcError::InvalidParam(format!(
+                "registration parameters invalid: {self:?}"
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -216,6 +268,7 @@ pub fn register(
 ) -> Result<Registration> {
     check_cloud(source, "registration source")?;
     check_cloud(target, "registration target")?;
+    p.validate()?;
     let t0 = std::time::Instant::now();
     let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
     let (src, _) = voxel_grid(source, p.voxel, 1)?;

@@ -164,30 +164,78 @@ fn main() {
     let mut cfg = SettleConfig::default();
     cfg.angular_damping = damp;
     cfg.max_time = tmax;
-    if let Ok(d) = std::env::var("DT") { cfg.dt = 1.0 / d.parse::<f64>().unwrap(); }
-    if let Ok(d) = std::env::var("FR") { cfg.friction = d.parse::<f64>().unwrap(); }
+    if let Ok(d) = std::env::var("DT") {
+        cfg.dt = 1.0 / d.parse::<f64>().unwrap();
+    }
+    if let Ok(d) = std::env::var("FR") {
+        cfg.friction = d.parse::<f64>().unwrap();
+    }
     let mut n_ok = 0;
     let mut times = vec![];
     let t = Instant::now();
     for i in 0..200 {
         let st = &pool[i % pool.len()];
-        if only.is_some_and(|o| o != i) { let _ = random_rotation(&mut rng); continue; }
-        let m = ObjectModel::new(st.vertices.clone(), st.triangles.clone(), st.density, CollisionApprox::ConvexHull).unwrap();
+        if only.is_some_and(|o| o != i) {
+            let _ = random_rotation(&mut rng);
+            continue;
+        }
+        let m = ObjectModel::new(
+            st.vertices.clone(),
+            st.triangles.clone(),
+            st.density,
+            CollisionApprox::ConvexHull,
+        )
+        .unwrap();
         let r = random_rotation(&mut rng);
         let ri = Isometry3::from_parts(Translation3::identity(), r);
-        let start = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.05 - m.lowest_height(&ri)), r);
+        let start =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.05 - m.lowest_height(&ri)), r);
         let s = settle(&m, &Ground::default(), &start, &cfg).unwrap();
-        if s.settled { n_ok += 1; times.push(s.sim_time); }
-        else if args.iter().any(|a| a == "-v") {
+        if s.settled {
+            n_ok += 1;
+            times.push(s.sim_time);
+        } else if args.iter().any(|a| a == "-v") {
             // continue longer and see
-            let s2 = settle(&m, &Ground::default(), &s.t_world_object, &SettleConfig{max_time: 30.0, max_quenches: 0, ..cfg}).unwrap();
+            let s2 = settle(
+                &m,
+                &Ground::default(),
+                &s.t_world_object,
+                &SettleConfig {
+                    max_time: 30.0,
+                    max_quenches: 0,
+                    ..cfg
+                },
+            )
+            .unwrap();
             let sup = support_on_flat(&m, &s.t_world_object, 0.0, 0.01);
-            eprintln!("{i} {} q {} unsettled e={:.2e} gap {:.3} contacts {} margin {:.3}; +30s: settled {} at {:.1}s, moved {:.1} deg {:.3} m", st.id, s.quenches, s.energy_per_kg, sup.gap, sup.contact_vertices, sup.margin, s2.settled, s2.sim_time, s2.t_world_object.rotation.angle_to(&s.t_world_object.rotation).to_degrees(), (s2.t_world_object.translation.vector - s.t_world_object.translation.vector).norm());
+            eprintln!(
+                "{i} {} q {} unsettled e={:.2e} gap {:.3} contacts {} margin {:.3}; +30s: settled {} at {:.1}s, moved {:.1} deg {:.3} m",
+                st.id,
+                s.quenches,
+                s.energy_per_kg,
+                sup.gap,
+                sup.contact_vertices,
+                sup.margin,
+                s2.settled,
+                s2.sim_time,
+                s2.t_world_object
+                    .rotation
+                    .angle_to(&s.t_world_object.rotation)
+                    .to_degrees(),
+                (s2.t_world_object.translation.vector - s.t_world_object.translation.vector).norm()
+            );
         }
     }
     times.sort_by(f64::total_cmp);
-    if times.is_empty() { times.push(0.0); }
-    println!("damp {damp} tmax {tmax}: settled {n_ok}/200, sim time median {:.2} p90 {:.2}; wall {:.2}s", times[times.len()/2], times[times.len()*9/10], t.elapsed().as_secs_f64());
+    if times.is_empty() {
+        times.push(0.0);
+    }
+    println!(
+        "damp {damp} tmax {tmax}: settled {n_ok}/200, sim time median {:.2} p90 {:.2}; wall {:.2}s",
+        times[times.len() / 2],
+        times[times.len() * 9 / 10],
+        t.elapsed().as_secs_f64()
+    );
 }
 #[allow(dead_code)]
 fn unused() {}

@@ -240,16 +240,18 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(q)
 }
 
-/// A top grasp at the placement orientation: vertical approach, jaws closing horizontally;
+/// Top grasps at the placement orientation: vertical approach, jaws closing horizontally;
 /// the jaw tips must stay above a plane halfway between the stone's lowest point and its
-/// centre of mass (in the wall the lower part is embedded among neighbours); best of 6
-/// closing yaws by distance of the contact axis to the centre of mass.
-fn desired_top_grasp(
+/// centre of mass (in the wall the lower part is embedded among neighbours); one per
+/// closing yaw (`n_yaws` over 180 deg), ranked by the distance of the contact axis to the
+/// centre of mass (best first).
+fn top_grasps(
     m: &ObjectModel,
     r_place: UnitQuaternion<f64>,
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
-) -> Option<Grasp> {
+    n_yaws: usize,
+) -> Vec<Grasp> {
     let t_place = Isometry3::from_parts(Translation3::identity(), r_place);
     let inv = t_place.inverse();
     let low = m.lowest_height(&t_place);
@@ -257,18 +259,17 @@ fn desired_top_grasp(
     let support = Plane::horizontal(low + 0.5 * (com_z - low)).transformed(&inv);
     let approach = inv.rotation * -Vector3::z();
     let com = m.com();
-    let mut best: Option<(f64, Grasp)> = None;
-    for k in 0..6 {
-        let yaw = k as f64 * PI / 6.0;
+    let mut all: Vec<(f64, Grasp)> = Vec::new();
+    for k in 0..n_yaws {
+        let yaw = k as f64 * PI / n_yaws as f64;
         let y_world = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
         let y = inv.rotation * y_world;
-        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com)
-            && best.as_ref().is_none_or(|b| g.com_axis_distance < b.0)
-        {
-            best = Some((g.com_axis_distance, g.grasp));
+        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com) {
+            all.push((g.com_axis_distance, g.grasp));
         }
     }
-    best.map(|b| b.1)
+    all.sort_by(|a, b| a.0.total_cmp(&b.0));
+    all.into_iter().map(|x| x.1).collect()
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -296,9 +297,11 @@ fn main() {
     let n_stones = get("--stones", 50) as usize;
     let seed = get("--seed", 1);
     let compare = get("--compare", 1) as usize;
+    let n_ranked = get("--ranked", 1) as usize;
     let decomp = args.iter().any(|a| a == "--decomp");
     let verbose = args.iter().any(|a| a == "--verbose");
-    let uniform_placement = args.iter().any(|a| a == "--uniform-placement");
+    let uniform_placement = !args.iter().any(|a| a == "--stable-placement");
+    let upper_bound = args.iter().any(|a| a == "--upper-bound");
     let fixtures = args
         .iter()
         .position(|a| a == "--fixtures")
@@ -339,6 +342,11 @@ fn main() {
     let mut failures: BTreeMap<String, usize> = BTreeMap::new();
     let mut not_needed_repicks = 0usize;
     let mut model_seconds = Vec::new();
+    let mut drops = Vec::new();
+    let mut two_flips = 0usize;
+    let mut desired_rank: BTreeMap<usize, usize> = BTreeMap::new();
+    let (mut ub_found, mut ub_tested) = (0usize, 0usize);
+    let mut placement_redraws = 0usize;
     for i in 0..n_stones {
         let st = &pool[rng.random_range(0..pool.len())];
         let t_model = Instant::now();
@@ -355,10 +363,10 @@ fn main() {
             }
         };
         model_seconds.push(t_model.elapsed().as_secs_f64());
-        // random desired placement orientation and its top grasp. Default: a physically
-        // stable orientation (random drop, settled) tilted by up to 15 deg and yawed at
-        // random, since wall placements are statically stable poses; `--uniform-placement`
-        // draws it uniformly from SO(3) instead.
+        // random desired placement orientation and its top grasp. Default: uniform on SO(3)
+        // (the scenario: the planner may ask for any orientation);
+        // `--stable-placement` draws a physically stable orientation (random drop, settled)
+        // tilted by up to 15 deg and yawed at random instead.
         let mut desired = None;
         for _ in 0..10 {
             let r_place = if uniform_placement {
@@ -385,15 +393,21 @@ fn main() {
                     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-PI..PI));
                 tilt * yaw * s.t_world_object.rotation
             };
-            if let Some(g) = desired_top_grasp(&m, r_place, &gripper, &cfg.regrasp) {
-                desired = Some(g);
+            let gs = top_grasps(&m, r_place, &gripper, &cfg.regrasp, 12);
+            if !gs.is_empty() {
+                desired = Some(gs);
                 break;
             }
+            placement_redraws += 1;
         }
-        let Some(desired) = desired else {
+        let Some(mut ranked) = desired else {
             *failures.entry("no_desired_grasp".into()).or_default() += 1;
             continue;
         };
+        // the single desired grasp is the best-ranked top grasp; `--ranked N` hands the
+        // planner the N best
+        ranked.truncate(n_ranked.max(1));
+        let desired = ranked[0];
         // initial pose: dropped in a random orientation 5-7 m from the chassis; re-picked
         // while the desired grasp is already feasible there (no reorientation needed)
         let pick_check = PolyhedralGraspCheck {
@@ -419,7 +433,10 @@ fn main() {
             let s =
                 settle(&m, &Ground::default(), &start, &cfg.intermediate.settle).expect("settle");
             t0 = s.t_world_object;
-            if pick_check.check(&m, &t0, &desired) != Verdict::Feasible {
+            if ranked
+                .iter()
+                .all(|g| pick_check.check(&m, &t0, g) != Verdict::Feasible)
+            {
                 break;
             }
             if attempt < 9 {
@@ -432,8 +449,9 @@ fn main() {
             reach: &reach,
         };
         cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
-        let plan = plan_reorientation(&m, &t0, 0.0, &desired, &gripper, &check_final, &reach, &cfg)
-            .expect("valid input");
+        let plan =
+            plan_reorientation_ranked(&m, &t0, 0.0, &ranked, &gripper, &check_final, &reach, &cfg)
+                .expect("valid input");
         times.push(plan.seconds);
         if verbose {
             eprintln!(
@@ -447,45 +465,79 @@ fn main() {
                 plan.seconds
             );
         }
+        drops.push(plan.intermediate.attempts.len() as f64);
         if !plan.is_feasible() {
+            if upper_bound && let Some(PlanFailure::NoIntermediatePose(_)) = plan.failure {
+                // would many more, uniformly perturbed drops find a settled pose at which the
+                // desired grasp is feasible?
+                let mut ub = cfg.intermediate;
+                ub.max_attempts = 60;
+                ub.max_perturbation = PI;
+                ub.drop_xy = [0.0, 4.0];
+                let out = find_intermediate_pose(
+                    &m,
+                    &Ground::default(),
+                    &desired,
+                    &check_final,
+                    None,
+                    &ub,
+                )
+                .expect("valid input");
+                if out.t_world_object.is_some() {
+                    ub_found += 1;
+                }
+                ub_tested += 1;
+            }
             *failures
                 .entry(plan.failure.map(|f| f.name()).unwrap_or_default())
                 .or_default() += 1;
             continue;
         }
         feasible += 1;
-        let (rg, seq) = (
-            plan.regrasp.expect("feasible"),
-            plan.sequence.expect("feasible"),
-        );
-        flip_angles.push(rg.flip_angle.to_degrees());
-        let ex = simulate_flip(
-            &m,
-            &seq,
-            &rg.grasp.t_object_tcp,
-            rg.grasp.opening,
-            &gripper,
-            0.0,
-            &ExecuteConfig::default(),
-        )
-        .expect("valid input");
+        if plan.flips.len() == 2 {
+            two_flips += 1;
+        }
+        *desired_rank
+            .entry(plan.desired_index.unwrap_or(0))
+            .or_default() += 1;
+        let used = ranked[plan.desired_index.unwrap_or(0)];
+        // execute every flip in rapier from its planned zone pose; the chain counts as
+        // within 10 deg only if every flip lands within 10 deg of its plan
+        let mut ok = true;
+        let mut last = None;
+        for f in &plan.flips {
+            let ex = simulate_flip(
+                &m,
+                &f.sequence,
+                &f.regrasp.grasp.t_object_tcp,
+                f.regrasp.grasp.opening,
+                &gripper,
+                0.0,
+                &ExecuteConfig::default(),
+            )
+            .expect("valid input");
+            flip_angles.push(f.regrasp.flip_angle.to_degrees());
+            exec_err.push(ex.orientation_error.to_degrees());
+            ok &= ex.orientation_error <= 10f64.to_radians();
+            if verbose {
+                eprintln!(
+                    "   flip {:.1} deg, exec err {:.2} deg, pos err {:.3} m, first {:?}, drop {:.2}",
+                    f.regrasp.flip_angle.to_degrees(),
+                    ex.orientation_error.to_degrees(),
+                    ex.position_error,
+                    f.regrasp.first_contact,
+                    f.regrasp.drop_offset
+                );
+            }
+            last = Some(ex);
+        }
         executed += 1;
-        exec_err.push(ex.orientation_error.to_degrees());
-        if ex.orientation_error <= 10f64.to_radians() {
+        let ex = last.expect("a feasible plan has a flip");
+        if ok {
             within += 1;
-            if check_final.check(&m, &ex.t_world_object, &desired) == Verdict::Feasible {
+            if check_final.check(&m, &ex.t_world_object, &used) == Verdict::Feasible {
                 grasp_free_after += 1;
             }
-        }
-        if verbose {
-            eprintln!(
-                "   flip {:.1} deg, exec err {:.2} deg, pos err {:.3} m, first {:?}, drop {:.2}",
-                rg.flip_angle.to_degrees(),
-                ex.orientation_error.to_degrees(),
-                ex.position_error,
-                rg.first_contact,
-                rg.drop_offset
-            );
         }
     }
     let n = n_stones.max(1) as f64;
@@ -507,6 +559,12 @@ fn main() {
         "executed_orientation_error_deg_median": median(&mut exec_err),
         "flip_angle_deg_median": median(&mut flip_angles),
         "initial_pose_repicks_because_no_flip_needed": not_needed_repicks,
+        "placement_redraws_because_no_top_grasp": placement_redraws,
+        "drops_per_plan_median": median(&mut drops),
+        "ranked_desired_grasps": n_ranked.max(1),
+        "desired_rank_used": desired_rank.iter().map(|(k, v)| (k.to_string(), serde_json::Value::from(*v))).collect::<serde_json::Map<_, _>>(),
+        "two_flip_plans": two_flips,
+        "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },
         "failures": fails,
     });
     println!("{out}");

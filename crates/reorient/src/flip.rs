@@ -147,6 +147,35 @@ pub fn plan_flip_sequence(
     reach: &dyn Reach,
     cfg: &FlipZoneConfig,
 ) -> Result<FlipSequence, ReorientError> {
+    plan_flip_sequence_accepting(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        t_world_intermediate,
+        regrasp,
+        gripper,
+        reach,
+        cfg,
+        &|_| true,
+    )
+}
+
+/// [`plan_flip_sequence`] where a fully reachable sequence is only returned if `accept`
+/// approves its final object pose (the final yaw is free: e.g. the desired grasp must be
+/// feasible there). If none is approved, the last fully reachable sequence is returned
+/// (the caller sees the rejection), else the one that stays reachable longest.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn plan_flip_sequence_accepting(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    regrasp: &ReorientationGrasp,
+    gripper: &GripperGeometry,
+    reach: &dyn Reach,
+    cfg: &FlipZoneConfig,
+    accept: &dyn Fn(&Isometry3<f64>) -> bool,
+) -> Result<FlipSequence, ReorientError> {
     cfg.validate()?;
     if !all_finite(t_world_initial) || !all_finite(t_world_intermediate) {
         return Err(ReorientError::NonFinite("initial or intermediate pose"));
@@ -187,6 +216,7 @@ pub fn plan_flip_sequence(
     // The final yaw is free on flat ground: try the minimal rotation first, then the same
     // composed with yaws (π brings the gripper back to the chassis side after the swing).
     let mut best: Option<FlipSequence> = None;
+    let mut rejected: Option<FlipSequence> = None;
     for gamma in FINAL_YAWS {
         let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma) * q_min;
         let seq = sequence_for(
@@ -198,14 +228,20 @@ pub fn plan_flip_sequence(
             ..seq
         };
         if seq.first_unreachable.is_none() {
-            return Ok(seq);
+            if accept(&seq.t_world_final) {
+                return Ok(seq);
+            }
+            rejected = Some(seq);
+            continue;
         }
         let reached = |s: &FlipSequence| s.steps.iter().take_while(|x| x.reachable).count();
         if best.as_ref().is_none_or(|b| reached(&seq) > reached(b)) {
             best = Some(seq);
         }
     }
-    best.ok_or(ReorientError::NonFinite("flip sequence"))
+    rejected
+        .or(best)
+        .ok_or(ReorientError::NonFinite("flip sequence"))
 }
 
 const FINAL_YAWS: [f64; 8] = [

@@ -88,8 +88,11 @@ pub struct Attempt {
     pub settled: bool,
     /// Centre of mass inside the support polygon and touching the ground.
     pub supported: bool,
-    /// Port verdict (only evaluated for settled, supported poses).
+    /// Port verdict (only evaluated for settled, supported poses): `Feasible` if any of the
+    /// desired grasps is, else the verdict of the best-ranked one.
     pub verdict: Option<Verdict>,
+    /// Index (into the ranked desired grasps) of the best-ranked feasible grasp.
+    pub grasp_index: Option<usize>,
     /// Simulated seconds.
     pub sim_time: f64,
     /// Final kinetic energy per kg.
@@ -116,6 +119,8 @@ pub struct IntermediateOutcome {
     pub t_world_object: Option<Isometry3<f64>>,
     /// Index into `attempts` of the chosen pose.
     pub chosen: Option<usize>,
+    /// Index of the desired grasp (into the ranked list given) that is feasible there.
+    pub grasp_index: Option<usize>,
     /// Every drop, in order.
     pub attempts: Vec<Attempt>,
     /// Set when no pose was found.
@@ -172,14 +177,47 @@ pub fn find_intermediate_pose(
     reference_up: Option<Unit<Vector3<f64>>>,
     cfg: &IntermediateConfig,
 ) -> Result<IntermediateOutcome, ReorientError> {
+    find_intermediate_pose_ranked(
+        model,
+        ground,
+        std::slice::from_ref(desired),
+        check,
+        reference_up,
+        cfg,
+    )
+}
+
+/// Like [`find_intermediate_pose`] for a ranked list of desired grasps (best first), e.g.
+/// all top grasps the placement grasp planner accepts at the placement pose.
+///
+/// The drops are oriented by the first (best-ranked) grasp's approach. At each settled,
+/// supported pose the grasps are checked in rank order and the first feasible one is
+/// recorded; the search stops at the first pose with a feasible grasp (or, with
+/// `cfg.feasible_to_compare > 1`, compares that many such poses as described above).
+pub fn find_intermediate_pose_ranked(
+    model: &ObjectModel,
+    ground: &Ground,
+    desired: &[Grasp],
+    check: &dyn GraspCheck,
+    reference_up: Option<Unit<Vector3<f64>>>,
+    cfg: &IntermediateConfig,
+) -> Result<IntermediateOutcome, ReorientError> {
     cfg.validate()?;
     ground.validate()?;
-    validate_grasp(model, desired)?;
-    let base = approach_down_rotation(desired);
+    let Some(first) = desired.first() else {
+        return Err(ReorientError::GraspNotOnObject(
+            "the list of desired grasps is empty".into(),
+        ));
+    };
+    for g in desired {
+        validate_grasp(model, g)?;
+    }
+    let base = approach_down_rotation(first);
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut out = IntermediateOutcome {
         t_world_object: None,
         chosen: None,
+        grasp_index: None,
         attempts: Vec::new(),
         failure: None,
     };
@@ -215,14 +253,35 @@ pub fn find_intermediate_pose(
                 model.lowest_height(&s.t_world_object) > floor - 1.0
             }
         };
-        let verdict =
-            (s.settled && supported).then(|| check.check(model, &s.t_world_object, desired));
+        let (verdict, grasp_index) = if s.settled && supported {
+            let mut first_verdict = None;
+            let mut found = None;
+            for (i, g) in desired.iter().enumerate() {
+                let v = check.check(model, &s.t_world_object, g);
+                first_verdict.get_or_insert(v);
+                if v == Verdict::Feasible {
+                    found = Some(i);
+                    break;
+                }
+            }
+            (
+                if found.is_some() {
+                    Some(Verdict::Feasible)
+                } else {
+                    first_verdict
+                },
+                found,
+            )
+        } else {
+            (None, None)
+        };
         out.attempts.push(Attempt {
             perturbation: angle,
             t_world_object: s.t_world_object,
             settled: s.settled,
             supported,
             verdict,
+            grasp_index,
             sim_time: s.sim_time,
             energy_per_kg: s.energy_per_kg,
         });
@@ -245,6 +304,7 @@ pub fn find_intermediate_pose(
     }
     if let Some((_, k)) = best {
         out.chosen = Some(k);
+        out.grasp_index = out.attempts[k].grasp_index;
         out.t_world_object = Some(out.attempts[k].t_world_object);
     } else {
         let count = |f: &dyn Fn(&Attempt) -> bool| out.attempts.iter().filter(|a| f(a)).count();

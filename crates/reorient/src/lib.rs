@@ -79,6 +79,7 @@ pub mod regrasp;
 
 pub use intermediate::{
     Attempt, IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose,
+    find_intermediate_pose_ranked,
 };
 pub use regrasp::{
     ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp,
@@ -90,4 +91,7 @@ pub mod plan;
 
 pub use execute::{ExecuteConfig, Execution, simulate_flip};
 pub use flip::{FlipSequence, FlipStep, FlipZoneConfig, StepKind, plan_flip_sequence};
-pub use plan::{PlanFailure, ReorientConfig, ReorientPlan, plan_reorientation};
+pub use plan::{
+    PlanFailure, PlannedFlip, ReorientConfig, ReorientPlan, plan_reorientation,
+    plan_reorientation_ranked,
+};

@@ -2,20 +2,22 @@
 
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Unit, Vector3};
+use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 use crate::error::ReorientError;
-use crate::flip::{FlipSequence, FlipZoneConfig, StepKind, plan_flip_sequence};
+use crate::flip::{FlipSequence, FlipZoneConfig, StepKind, plan_flip_sequence_accepting};
 use crate::intermediate::{
-    IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose,
+    IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose_ranked,
 };
 use crate::model::{Grasp, GripperGeometry, Ground, ObjectModel};
 use crate::ports::{GraspCheck, Reach, Verdict};
 use crate::regrasp::{RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp};
-use crate::settle::all_finite;
+use crate::settle::{all_finite, settle, support_on_flat};
 
 /// All parameters of [`plan_reorientation`].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ReorientConfig {
     /// Intermediate pose search.
     pub intermediate: IntermediateConfig,
@@ -23,6 +25,20 @@ pub struct ReorientConfig {
     pub regrasp: RegraspConfig,
     /// Flipping zone.
     pub flip: FlipZoneConfig,
+    /// Two-flip fallback: number of seeded via poses (settled drops in random orientations)
+    /// tried when the intermediate pose was found but no single flip reaches it; 0 disables.
+    pub two_flip_via_poses: usize,
+}
+
+impl Default for ReorientConfig {
+    fn default() -> Self {
+        Self {
+            intermediate: IntermediateConfig::default(),
+            regrasp: RegraspConfig::default(),
+            flip: FlipZoneConfig::default(),
+            two_flip_via_poses: 8,
+        }
+    }
 }
 
 /// Why planning failed.
@@ -53,16 +69,30 @@ impl PlanFailure {
     }
 }
 
+/// One planned flip: its reorientation grasp and flipping-zone sequence.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlannedFlip {
+    /// The reorientation grasp.
+    pub regrasp: ReorientationGrasp,
+    /// The sequence; its `t_world_final` is where the object rests after this flip.
+    pub sequence: FlipSequence,
+}
+
 /// A complete reorientation plan (or the reason there is none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReorientPlan {
     /// The intermediate pose search and its attempts.
     pub intermediate: IntermediateOutcome,
-    /// The chosen reorientation grasp.
+    /// Index of the desired grasp (into the ranked list) that is feasible at the end.
+    pub desired_index: Option<usize>,
+    /// The reorientation grasp of the last flip (the one ending at the intermediate pose).
     pub regrasp: Option<ReorientationGrasp>,
-    /// The flipping-zone sequence; its `t_world_final` is the planned intermediate pose.
+    /// The last flip's sequence; its `t_world_final` is the planned intermediate pose.
     pub sequence: Option<FlipSequence>,
-    /// Set when planning failed.
+    /// All flips in execution order: one, or two with the two-flip fallback (the first
+    /// ends at a settled via pose in the zone, the second starts there).
+    pub flips: Vec<PlannedFlip>,
+    /// Set when planning failed (for a failed fallback: the direct flip's reason).
     pub failure: Option<PlanFailure>,
     /// Wall-clock planning time (s).
     pub seconds: f64,
@@ -109,6 +139,38 @@ pub fn plan_reorientation(
     reach: &dyn Reach,
     cfg: &ReorientConfig,
 ) -> Result<ReorientPlan, ReorientError> {
+    plan_reorientation_ranked(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        std::slice::from_ref(desired),
+        gripper,
+        check,
+        reach,
+        cfg,
+    )
+}
+
+/// [`plan_reorientation`] for a ranked list of desired grasps (best first, e.g. every top
+/// grasp the placement planner accepts at the placement pose): the intermediate pose is
+/// the first settled drop at which one of them is feasible
+/// ([`find_intermediate_pose_ranked`]); `plan.desired_index` tells which.
+///
+/// If the intermediate pose exists but no single flip reaches it (no reorientation grasp,
+/// unreachable gripper poses, or the desired grasp infeasible after the flip), up to
+/// `cfg.two_flip_via_poses` seeded via poses are tried: settled drops in random
+/// orientations in the zone, such that initial → via and via → intermediate both plan.
+#[allow(clippy::too_many_arguments)]
+pub fn plan_reorientation_ranked(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    desired: &[Grasp],
+    gripper: &GripperGeometry,
+    check: &dyn GraspCheck,
+    reach: &dyn Reach,
+    cfg: &ReorientConfig,
+) -> Result<ReorientPlan, ReorientError> {
     let t_start = Instant::now();
     if !all_finite(t_world_initial) || !initial_ground_height.is_finite() {
         return Err(ReorientError::NonFinite("initial pose or ground height"));
@@ -127,66 +189,171 @@ pub fn plan_reorientation(
         drop_xy: [zone.x, zone.y],
         ..cfg.intermediate
     };
-    let inter = find_intermediate_pose(model, &ground, desired, check, Some(up0), &icfg)?;
+    let inter = find_intermediate_pose_ranked(model, &ground, desired, check, Some(up0), &icfg)?;
     let mut plan = ReorientPlan {
         intermediate: inter.clone(),
+        desired_index: None,
         regrasp: None,
         sequence: None,
+        flips: Vec::new(),
         failure: None,
         seconds: 0.0,
     };
-    let Some(t1) = inter.t_world_object else {
+    let (Some(t1), Some(gi)) = (inter.t_world_object, inter.grasp_index) else {
         plan.failure = Some(PlanFailure::NoIntermediatePose(
             inter.failure.unwrap_or(IntermediateFailure::NeverSettled),
         ));
         plan.seconds = t_start.elapsed().as_secs_f64();
         return Ok(plan);
     };
-    let rg = reorientation_grasp(
+    let target = desired[gi];
+    let accept_final = |t: &Isometry3<f64>| check.check(model, t, &target) == Verdict::Feasible;
+    let ctx = FlipCtx {
         model,
-        t_world_initial,
-        initial_ground_height,
-        &t1,
-        cfg.flip.ground_height,
         gripper,
-        &cfg.regrasp,
-    )?;
-    if rg.candidates.is_empty() {
-        plan.failure = Some(match rg.failure {
-            Some(RegraspFailure::NoFlipNeeded) => PlanFailure::NoFlipNeeded,
-            Some(f) => PlanFailure::NoReorientationGrasp(f),
-            None => PlanFailure::NoReorientationGrasp(RegraspFailure::NoJawContact),
-        });
+        reach,
+        cfg,
+    };
+    let direct = ctx.plan_one(t_world_initial, initial_ground_height, &t1, &accept_final)?;
+    let failure = match direct {
+        Ok(f) => {
+            plan.desired_index = Some(gi);
+            plan.regrasp = Some(f.regrasp);
+            plan.sequence = Some(f.sequence.clone());
+            plan.flips.push(f);
+            plan.seconds = t_start.elapsed().as_secs_f64();
+            return Ok(plan);
+        }
+        Err(e) => e,
+    };
+    plan.failure = Some(failure);
+    if failure == PlanFailure::NoFlipNeeded || cfg.two_flip_via_poses == 0 {
         plan.seconds = t_start.elapsed().as_secs_f64();
         return Ok(plan);
     }
-    let mut last = None;
-    for c in &rg.candidates {
-        let seq = plan_flip_sequence(
-            model,
+    // two-flip fallback through a settled via pose
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.intermediate.seed ^ 0x7f1f_0b5e);
+    let h = cfg.flip.ground_height;
+    for _ in 0..cfg.two_flip_via_poses {
+        let r = random_rotation(&mut rng);
+        let r_iso = Isometry3::from_parts(nalgebra::Translation3::identity(), r);
+        let c = r_iso * model.com();
+        let start = Isometry3::from_parts(
+            nalgebra::Translation3::new(
+                zone.x - c.x,
+                zone.y - c.y,
+                h + cfg.intermediate.drop_height - model.lowest_height(&r_iso),
+            ),
+            r,
+        );
+        let s = settle(model, &ground, &start, &cfg.intermediate.settle)?;
+        if !s.settled
+            || !support_on_flat(
+                model,
+                &s.t_world_object,
+                h,
+                cfg.intermediate.settle.support_tolerance,
+            )
+            .is_supported(cfg.intermediate.settle.support_tolerance)
+        {
+            continue;
+        }
+        let Ok(first) = ctx.plan_one(
             t_world_initial,
             initial_ground_height,
-            &t1,
-            c,
-            gripper,
-            reach,
-            &cfg.flip,
-        )?;
-        if let Some(k) = seq.first_unreachable {
-            last = Some(PlanFailure::FlipUnreachable(k));
+            &s.t_world_object,
+            &|_| true,
+        )?
+        else {
             continue;
-        }
-        let v = check.check(model, &seq.t_world_final, desired);
-        if v != Verdict::Feasible {
-            last = Some(PlanFailure::DesiredGraspAfterFlip(v));
+        };
+        let from = first.sequence.t_world_final;
+        let Ok(second) = ctx.plan_one(&from, h, &t1, &accept_final)? else {
             continue;
-        }
-        plan.regrasp = Some(*c);
-        plan.sequence = Some(seq);
-        plan.seconds = t_start.elapsed().as_secs_f64();
-        return Ok(plan);
+        };
+        plan.failure = None;
+        plan.desired_index = Some(gi);
+        plan.regrasp = Some(second.regrasp);
+        plan.sequence = Some(second.sequence.clone());
+        plan.flips = vec![first, second];
+        break;
     }
-    plan.failure = last;
     plan.seconds = t_start.elapsed().as_secs_f64();
     Ok(plan)
+}
+
+struct FlipCtx<'a> {
+    model: &'a ObjectModel,
+    gripper: &'a GripperGeometry,
+    reach: &'a dyn Reach,
+    cfg: &'a ReorientConfig,
+}
+
+impl FlipCtx<'_> {
+    /// One flip from a resting pose to the orientation of `t_to`: the first reorientation
+    /// grasp candidate whose sequence is reachable and whose final pose `accept` approves.
+    fn plan_one(
+        &self,
+        t_from: &Isometry3<f64>,
+        from_ground: f64,
+        t_to: &Isometry3<f64>,
+        accept: &dyn Fn(&Isometry3<f64>) -> bool,
+    ) -> Result<Result<PlannedFlip, PlanFailure>, ReorientError> {
+        let cfg = self.cfg;
+        let rg = reorientation_grasp(
+            self.model,
+            t_from,
+            from_ground,
+            t_to,
+            cfg.flip.ground_height,
+            self.gripper,
+            &cfg.regrasp,
+        )?;
+        if rg.candidates.is_empty() {
+            return Ok(Err(match rg.failure {
+                Some(RegraspFailure::NoFlipNeeded) => PlanFailure::NoFlipNeeded,
+                Some(f) => PlanFailure::NoReorientationGrasp(f),
+                None => PlanFailure::NoReorientationGrasp(RegraspFailure::NoJawContact),
+            }));
+        }
+        let mut last = PlanFailure::NoReorientationGrasp(RegraspFailure::NoJawContact);
+        for c in &rg.candidates {
+            let seq = plan_flip_sequence_accepting(
+                self.model,
+                t_from,
+                from_ground,
+                t_to,
+                c,
+                self.gripper,
+                self.reach,
+                &cfg.flip,
+                accept,
+            )?;
+            if let Some(k) = seq.first_unreachable {
+                last = PlanFailure::FlipUnreachable(k);
+                continue;
+            }
+            if !accept(&seq.t_world_final) {
+                last = PlanFailure::DesiredGraspAfterFlip(Verdict::Collides);
+                continue;
+            }
+            return Ok(Ok(PlannedFlip {
+                regrasp: *c,
+                sequence: seq,
+            }));
+        }
+        Ok(Err(last))
+    }
+}
+
+/// Uniformly distributed rotation (Shoemake).
+fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
+    let tau = std::f64::consts::TAU;
+    UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        (1.0 - u1).sqrt() * (tau * u2).sin(),
+        (1.0 - u1).sqrt() * (tau * u2).cos(),
+        u1.sqrt() * (tau * u3).sin(),
+        u1.sqrt() * (tau * u3).cos(),
+    ))
 }

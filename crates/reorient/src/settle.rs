@@ -1,7 +1,9 @@
 //! Dropping an object onto the ground in rapier and stepping until it has settled.
 
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
-use rapier3d_f64::prelude::{ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle};
+use rapier3d_f64::prelude::{
+    ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
+};
 
 use crate::convert::{g2iso, g2v, iso2g, p2g};
 use crate::error::ReorientError;
@@ -148,9 +150,11 @@ impl SimWorld {
             .natural_frequency = cfg.ground_contact_frequency;
         match ground {
             Ground::Flat { height } => {
+                // a half-space rather than a large box: its contact manifolds with the hull
+                // switch less between nearly coplanar facets (fewer resting boulders rock)
                 world.insert_collider(
-                    ColliderBuilder::cuboid(200.0, 200.0, 1.0)
-                        .translation(rapier3d_f64::math::Vector::new(0.0, 0.0, height - 1.0))
+                    ColliderBuilder::new(SharedShape::halfspace(rapier3d_f64::math::Vector::Z))
+                        .translation(rapier3d_f64::math::Vector::new(0.0, 0.0, *height))
                         .friction(cfg.friction)
                         .restitution(0.0),
                     None,

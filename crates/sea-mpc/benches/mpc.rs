@@ -4,7 +4,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DVector, Matrix3, SVector, Vector3, Vector6};
 use sea_mpc::lq;
-use sea_mpc::mpc::{MpcConfig, MpcKind, MpcTau, MpcVm};
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcTau, MpcVm, MpcVmWrench};
 use sea_mpc::sea::{PlantState, SeaParams};
 use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
@@ -13,6 +13,7 @@ use std::hint::black_box;
 struct Circle {
     c: Vector3<f64>,
     r: Matrix3<f64>,
+    contact: bool,
 }
 
 impl TaskReference for Circle {
@@ -26,6 +27,12 @@ impl TaskReference for Circle {
             rotation: self.r,
             twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
             accel: Vector6::zeros(),
+            wrench: if self.contact {
+                Vector6::new(0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
+            } else {
+                Vector6::zeros()
+            },
+            contact: self.contact,
         }
     }
 }
@@ -42,6 +49,12 @@ fn bench(c: &mut Criterion) {
     let reference = Circle {
         c: pl.trans,
         r: pl.rot,
+        contact: false,
+    };
+    let contact_ref = Circle {
+        c: pl.trans,
+        r: pl.rot,
+        contact: true,
     };
     let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
 
@@ -72,6 +85,26 @@ fn bench(c: &mut Criterion) {
         b.iter(|| {
             t += 0.004;
             black_box(vm.update(t, black_box(&x), &reference).expect("rti").u0[0])
+        })
+    });
+
+    // with the wrench input (u = (v_m, λ_ee), 12 inputs), every node in contact
+    let mut vmw = MpcVmWrench::new(
+        model.clone(),
+        sea.clone(),
+        MpcKind::MotorVelocity,
+        MpcConfig::new(MpcKind::MotorVelocity),
+    )
+    .expect("mpc");
+    let mut tw = 0.0;
+    for _ in 0..20 {
+        vmw.update(tw, &x, &contact_ref).expect("warm-up");
+        tw += 0.004;
+    }
+    c.bench_function("mpc_vm_wrench/rti_18x12_50nodes_0.5s_contact", |b| {
+        b.iter(|| {
+            tw += 0.004;
+            black_box(vmw.update(tw, black_box(&x), &contact_ref).expect("rti").u0[0])
         })
     });
 

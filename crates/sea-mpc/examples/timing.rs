@@ -5,7 +5,8 @@ use nalgebra::DVector;
 use nalgebra::SVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm};
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench};
+use sea_mpc::observer::{MomentumObserver, ObserverConfig};
 use sea_mpc::sea::{PlantState, SeaParams};
 use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
@@ -120,6 +121,12 @@ fn main() {
     let reference = Circle {
         c: pl.trans,
         r: pl.rot,
+        contact: false,
+    };
+    let contact_ref = Circle {
+        c: pl.trans,
+        r: pl.rot,
+        contact: true,
     };
     let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
     let x = SVector::<f64, 18>::from_fn(|i, _| match i {
@@ -128,8 +135,8 @@ fn main() {
         _ => st.q_g[i - 12],
     });
     let mut vm = MpcVm::new(
-        model,
-        sea,
+        model.clone(),
+        sea.clone(),
         MpcKind::MotorVelocity,
         MpcConfig::new(MpcKind::MotorVelocity),
     )
@@ -149,12 +156,49 @@ fn main() {
         vm.node_dt(),
         rti / 1e3
     );
+    // the same with the wrench input (12 inputs), every node in contact
+    let mut vmw = MpcVmWrench::new(
+        model.clone(),
+        sea.clone(),
+        MpcKind::MotorVelocity,
+        MpcConfig::new(MpcKind::MotorVelocity),
+    )
+    .expect("mpc");
+    let mut tw = 0.0;
+    let rti_w = median_ns(
+        || {
+            tw += 0.004;
+            std::hint::black_box(vmw.update(tw, &x, &contact_ref).expect("rti").u0[0]);
+        },
+        101,
+        20,
+    );
+    println!(
+        ",  \"mpc_vm_wrench_rti_contact\": {{\"states\": 18, \"inputs\": 12, \"nodes\": {}, \"median_cpu_us\": {:.1}}}",
+        vmw.nodes(),
+        rti_w / 1e3
+    );
+    // one disturbance-observer update
+    let mut obs = MomentumObserver::new(model, ObserverConfig::new(&sea.max_torque)).expect("obs");
+    let tau = st.spring_torque(&sea);
+    let vq = DVector::from_element(6, 0.3);
+    let mut to = 0.0;
+    let obs_ns = median_ns(
+        || {
+            to += 0.004;
+            std::hint::black_box(obs.update(to, &st.q, &vq, &tau).expect("obs")[0]);
+        },
+        201,
+        200,
+    );
+    println!(",  \"observer_update_cpu_us\": {:.2}", obs_ns / 1e3);
     println!("}}");
 }
 
 struct Circle {
     c: nalgebra::Vector3<f64>,
     r: nalgebra::Matrix3<f64>,
+    contact: bool,
 }
 
 impl TaskReference for Circle {
@@ -168,6 +212,12 @@ impl TaskReference for Circle {
             rotation: self.r,
             twist: nalgebra::Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
             accel: nalgebra::Vector6::zeros(),
+            wrench: if self.contact {
+                nalgebra::Vector6::new(0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
+            } else {
+                nalgebra::Vector6::zeros()
+            },
+            contact: self.contact,
         }
     }
 }

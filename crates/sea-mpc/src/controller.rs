@@ -417,7 +417,11 @@ impl MpcVmController {
     /// spring deflection with a [`MomentumObserver`] on `model` and feed it to the prediction
     /// model ([`crate::mpc::Mpc::set_disturbance`]) at every update. This is what keeps
     /// MPC-v_m accurate with an unmodelled payload (see the crate README).
-    pub fn with_disturbance_observer(mut self, model: Model, config: ObserverConfig) -> Result<Self> {
+    pub fn with_disturbance_observer(
+        mut self,
+        model: Model,
+        config: ObserverConfig,
+    ) -> Result<Self> {
         self.observer = Some(MomentumObserver::new(model, config)?);
         Ok(self)
     }

@@ -168,6 +168,8 @@ impl Ik {
         let fixed = TaskRef {
             twist: Vector6::zeros(),
             accel: Vector6::zeros(),
+            wrench: Vector6::zeros(),
+            contact: false,
             ..r.clone()
         };
         let dt = 1.0 / self.config.k_p;

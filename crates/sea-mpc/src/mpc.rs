@@ -19,7 +19,8 @@ use crate::lq::{self, LqProblem, LqStage};
 use crate::model::Model;
 use crate::sea::SeaParams;
 use crate::task::{
-    TaskRef, TaskReference, ee_terms, orientation_error, orientation_error_jacobian,
+    TaskRef, TaskReference, ee_terms, jacobian_transpose_wrench_dq, orientation_error,
+    orientation_error_jacobian,
 };
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
@@ -54,6 +55,10 @@ pub struct MpcWeights {
     /// motor-side reading and `r = 50` the input cost dominates the Table A.2 task weights
     /// and the arm lags its reference by centimetres (see the crate README).
     pub r_nu_joint_side: bool,
+    /// Diagonal of `R_λ` (wrench tracking weight of eq. 3.7, force entries first, in
+    /// N⁻² / (Nm)⁻²); used only by the wrench-input variants ([`MpcTauWrench`],
+    /// [`MpcVmWrench`]). Table A.2 does not list it; default 1e-2 on every entry.
+    pub r_lambda: [f64; 6],
 }
 
 impl MpcWeights {
@@ -68,6 +73,7 @@ impl MpcWeights {
             qf_w: 0.01,
             r_nu: [5e-3; 6],
             r_nu_joint_side: false,
+            r_lambda: [1e-2; 6],
         }
     }
     /// Table A.2, MPC v_m column.
@@ -81,6 +87,7 @@ impl MpcWeights {
             qf_w: 1.7,
             r_nu: [1.25e-3, 1.25e-3, 1.25e-3, 2.5e-3, 2.5e-3, 2.5e-3],
             r_nu_joint_side: true,
+            r_lambda: [1e-2; 6],
         }
     }
     fn validate(&self) -> Result<()> {
@@ -95,6 +102,11 @@ impl MpcWeights {
         if s.iter().any(|w| !(w.is_finite() && *w >= 0.0)) {
             return Err(SeaMpcError::NotPositiveDefinite(
                 "task weights must be finite and >= 0 (PSD)".into(),
+            ));
+        }
+        if self.r_lambda.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
+            return Err(SeaMpcError::NotPositiveDefinite(
+                "R_lambda must be positive definite".into(),
             ));
         }
         if self.r_nu.iter().any(|w| !(w.is_finite() && *w > 0.0)) {
@@ -185,11 +197,11 @@ pub enum MpcStatus {
 
 /// Result of one update.
 #[derive(Clone, Debug)]
-pub struct MpcOutput<const NX: usize> {
-    /// Input for the first interval.
-    pub u0: SVector<f64, 6>,
+pub struct MpcOutput<const NX: usize, const NU: usize = 6> {
+    /// Input for the first interval (`ν`, then `λ_ee` if `NU = 12`).
+    pub u0: SVector<f64, NU>,
     /// LQR feedback gain `K_0 = ∂u_0/∂x_0`.
-    pub gain: SMatrix<f64, 6, NX>,
+    pub gain: SMatrix<f64, NU, NX>,
     /// Predicted state after one control period (reference for joint-level PD).
     pub x_next: SVector<f64, NX>,
     /// Status.
@@ -200,7 +212,7 @@ pub struct MpcOutput<const NX: usize> {
 
 /// Real-time-iteration MPC with `NX` states (12 for MPC-τ, 18 for MPC-v_m) on a 6-DoF arm.
 #[derive(Clone, Debug)]
-pub struct Mpc<const NX: usize> {
+pub struct Mpc<const NX: usize, const NU: usize = 6> {
     model: Model,
     data: Data,
     sea: SeaParams,
@@ -209,9 +221,9 @@ pub struct Mpc<const NX: usize> {
     frame: usize,
     dt: f64,
     xs: Vec<SVector<f64, NX>>,
-    us: Vec<SVector<f64, 6>>,
+    us: Vec<SVector<f64, NU>>,
     last_t: Option<f64>,
-    problem: LqProblem<NX, 6>,
+    problem: LqProblem<NX, NU>,
     jac: DMatrix<f64>,
     refs: Vec<TaskRef>,
     disturbance: SVector<f64, 6>,
@@ -221,12 +233,16 @@ pub struct Mpc<const NX: usize> {
 pub type MpcTau = Mpc<12>;
 /// MPC with motor-velocity input.
 pub type MpcVm = Mpc<18>;
+/// MPC-τ with the end-effector wrench input: `u = (τ, λ_ee)`.
+pub type MpcTauWrench = Mpc<12, 12>;
+/// MPC-v_m with the end-effector wrench input: `u = (v_m, λ_ee)`.
+pub type MpcVmWrench = Mpc<18, 12>;
 
 fn dv6(x: &[f64]) -> DVector<f64> {
     DVector::from_column_slice(x)
 }
 
-impl<const NX: usize> Mpc<NX> {
+impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
     /// Build the controller; `NX` must be 12 for [`MpcKind::Torque`] and 18 for
     /// [`MpcKind::MotorVelocity`], and the model must have 6 joints.
     pub fn new(model: Model, sea: SeaParams, kind: MpcKind, config: MpcConfig) -> Result<Self> {
@@ -247,6 +263,13 @@ impl<const NX: usize> Mpc<NX> {
                 what: "MPC state dimension",
                 expected: want,
                 got: NX,
+            });
+        }
+        if NU != 6 && NU != 12 {
+            return Err(SeaMpcError::Dimension {
+                what: "MPC input dimension (6, or 12 with the wrench input)",
+                expected: 6,
+                got: NU,
             });
         }
         sea.validate(6)?;
@@ -321,15 +344,26 @@ impl<const NX: usize> Mpc<NX> {
         self.last_t = None;
     }
 
-    fn input_ref(&mut self, q: &[f64]) -> Result<(SVector<f64, 6>, SMatrix<f64, 6, 6>)> {
+    /// Input reference `(ν_ref, λ_des)` and `∂ν_ref/∂q` (6 × 6).
+    fn input_ref(
+        &mut self,
+        q: &[f64],
+        r: &TaskRef,
+    ) -> Result<(SVector<f64, NU>, SMatrix<f64, 6, 6>)> {
+        let mut uref = SVector::<f64, NU>::zeros();
+        for i in 6..NU {
+            uref[i] = r.wrench[i - 6];
+        }
         match self.kind {
-            MpcKind::MotorVelocity => Ok((SVector::zeros(), SMatrix::zeros())),
+            MpcKind::MotorVelocity => Ok((uref, SMatrix::zeros())),
             MpcKind::Torque => {
                 let z = DVector::zeros(6);
                 dynamics::rnea_derivatives(&self.model, &mut self.data, &dv6(q), &z, &z)?;
-                let g = SVector::<f64, 6>::from_fn(|i, _| self.data.tau[i] - self.disturbance[i]);
+                for i in 0..6 {
+                    uref[i] = self.data.tau[i] - self.disturbance[i];
+                }
                 let dg = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.data.dtau_dq[(r, c)]);
-                Ok((g, dg))
+                Ok((uref, dg))
             }
         }
     }
@@ -338,21 +372,37 @@ impl<const NX: usize> Mpc<NX> {
     fn step_lin(
         &mut self,
         x: &SVector<f64, NX>,
-        u: &SVector<f64, 6>,
+        u: &SVector<f64, NU>,
         h: f64,
-    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+        contact: bool,
+    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>)> {
         let q = dv6(&x.as_slice()[0..6]);
         let v = dv6(&x.as_slice()[6..12]);
+        // wrench input (NU = 12, contact stages only): generalized force J(q)ᵀ λ and its
+        // exact q-derivative
+        let wrench = NU == 12 && contact;
+        let mut jt = SMatrix::<f64, 6, 6>::zeros();
+        let mut jtl = SVector::<f64, 6>::zeros();
+        let mut djtl = SMatrix::<f64, 6, 6>::zeros();
+        if wrench {
+            let lam = SVector::<f64, 6>::from_fn(|i, _| u[6 + i]);
+            dynamics::forward_kinematics(&self.model, &mut self.data, &q)?;
+            dynamics::frame_jacobian(&self.model, &self.data, self.frame, &mut self.jac)?;
+            jt = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.jac[(c, r)]);
+            jtl = jt * lam;
+            djtl =
+                jacobian_transpose_wrench_dq(&self.model, &self.data, self.frame, &self.jac, &lam);
+        }
         // MPC-v_m: the spring is integrated implicitly (its torque at q + h v), so the stiff
         // wrist springs stay stable at a 10 ms interval: (M + h²K) ã = K(q_g − q − h v) − b − g.
         let ks: [f64; 6] = std::array::from_fn(|i| self.sea.spring_stiffness[i]);
         let dist = self.disturbance;
         let th = self.config.spring_implicitness;
         let (tau, h2) = match self.kind {
-            MpcKind::Torque => (DVector::from_fn(6, |i, _| u[i] + dist[i]), 0.0),
+            MpcKind::Torque => (DVector::from_fn(6, |i, _| u[i] + dist[i] + jtl[i]), 0.0),
             MpcKind::MotorVelocity => (
                 DVector::from_fn(6, |i, _| {
-                    ks[i] * (x[12 + i] - x[i] - th * h * x[6 + i]) + dist[i]
+                    ks[i] * (x[12 + i] - x[i] - th * h * x[6 + i]) + dist[i] + jtl[i]
                 }),
                 th * h * h,
             ),
@@ -373,13 +423,19 @@ impl<const NX: usize> Mpc<NX> {
         let eye = SMatrix::<f64, 6, 6>::identity();
         let mut xn = *x;
         let mut a = SMatrix::<f64, NX, NX>::zeros();
-        let mut b = SMatrix::<f64, NX, 6>::zeros();
+        let mut b = SMatrix::<f64, NX, NU>::zeros();
         for i in 0..6 {
             let vn = x[6 + i] + h * d.ddq[i];
             xn[6 + i] = vn;
             xn[i] = x[i] + h * vn;
         }
         // dv+/dq, dv+/dv
+        if wrench {
+            da_q += minv * djtl;
+            let bl = minv * jt;
+            b.fixed_view_mut::<6, 6>(6, 6).copy_from(&(bl * h));
+            b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(bl * (h * h)));
+        }
         let mut da_qg = SMatrix::<f64, 6, 6>::zeros();
         if self.kind == MpcKind::MotorVelocity {
             let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from(ks));
@@ -416,12 +472,13 @@ impl<const NX: usize> Mpc<NX> {
     fn interval(
         &mut self,
         x: &SVector<f64, NX>,
-        u: &SVector<f64, 6>,
-    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, 6>)> {
+        u: &SVector<f64, NU>,
+        contact: bool,
+    ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>)> {
         let h = self.dt / self.config.substeps as f64;
-        let (mut xn, mut a, mut b) = self.step_lin(x, u, h)?;
+        let (mut xn, mut a, mut b) = self.step_lin(x, u, h, contact)?;
         for _ in 1..self.config.substeps {
-            let (x2, a2, b2) = self.step_lin(&xn, u, h)?;
+            let (x2, a2, b2) = self.step_lin(&xn, u, h, contact)?;
             a = a2 * a;
             b = a2 * b + b2;
             xn = x2;
@@ -434,14 +491,14 @@ impl<const NX: usize> Mpc<NX> {
     fn cost_terms(
         &mut self,
         x: &SVector<f64, NX>,
-        u: Option<&SVector<f64, 6>>,
+        u: Option<&SVector<f64, NU>>,
         r: &TaskRef,
     ) -> Result<(
         SMatrix<f64, NX, NX>,
         SVector<f64, NX>,
-        SMatrix<f64, 6, 6>,
-        SVector<f64, 6>,
-        SMatrix<f64, 6, NX>,
+        SMatrix<f64, NU, NU>,
+        SVector<f64, NU>,
+        SMatrix<f64, NU, NX>,
     )> {
         let w = self.config.weights.clone();
         let (wp, wo, ww) = if u.is_some() {
@@ -480,11 +537,11 @@ impl<const NX: usize> Mpc<NX> {
         hq.fixed_view_mut::<6, 6>(6, 6).copy_from(&qvv);
         g.fixed_rows_mut::<6>(0).copy_from(&gq);
         g.fixed_rows_mut::<6>(6).copy_from(&gv);
-        let mut hr = SMatrix::<f64, 6, 6>::zeros();
-        let mut gr = SVector::<f64, 6>::zeros();
-        let mut s = SMatrix::<f64, 6, NX>::zeros();
+        let mut hr = SMatrix::<f64, NU, NU>::zeros();
+        let mut gr = SVector::<f64, NU>::zeros();
+        let mut s = SMatrix::<f64, NU, NX>::zeros();
         if let Some(u) = u {
-            let (uref, duref) = self.input_ref(&x.as_slice()[0..6])?;
+            let (uref, duref) = self.input_ref(&x.as_slice()[0..6], r)?;
             let scale = |i: usize| {
                 if self.kind == MpcKind::MotorVelocity && w.r_nu_joint_side {
                     1.0 / self.sea.gear_ratio[i].powi(2)
@@ -495,9 +552,15 @@ impl<const NX: usize> Mpc<NX> {
             let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
                 w.r_nu[i] * scale(i)
             }));
-            let ru = u - uref;
-            hr = rdiag;
-            gr = rdiag * ru;
+            let ru_all = u - uref;
+            let ru = ru_all.fixed_rows::<6>(0).into_owned();
+            hr.fixed_view_mut::<6, 6>(0, 0).copy_from(&rdiag);
+            gr.fixed_rows_mut::<6>(0).copy_from(&(rdiag * ru));
+            // ‖λ_des − λ‖²_{R_λ} (eq. 3.7)
+            for i in 6..NU {
+                hr[(i, i)] = w.r_lambda[i - 6];
+                gr[i] = w.r_lambda[i - 6] * ru_all[i];
+            }
             if self.kind == MpcKind::Torque {
                 // residual u - g(q): d/dq = -dg/dq
                 let hq_add = duref.transpose() * rdiag * duref;
@@ -541,7 +604,7 @@ impl<const NX: usize> Mpc<NX> {
         t: f64,
         x: &SVector<f64, NX>,
         reference: &dyn TaskReference,
-    ) -> Result<MpcOutput<NX>> {
+    ) -> Result<MpcOutput<NX, NU>> {
         if let Some(i) = x.iter().position(|v| !v.is_finite()) {
             return Err(SeaMpcError::NonFinite {
                 what: "MPC state",
@@ -560,7 +623,8 @@ impl<const NX: usize> Mpc<NX> {
                 for xk in self.xs.iter_mut() {
                     *xk = *x;
                 }
-                let (uref, _) = self.input_ref(&x.as_slice()[0..6])?;
+                let r0 = reference.at(t);
+                let (uref, _) = self.input_ref(&x.as_slice()[0..6], &r0)?;
                 for uk in self.us.iter_mut() {
                     *uk = uref;
                 }
@@ -590,7 +654,7 @@ impl<const NX: usize> Mpc<NX> {
         x: &SVector<f64, NX>,
         reference: &dyn TaskReference,
         n: usize,
-    ) -> Result<MpcOutput<NX>> {
+    ) -> Result<MpcOutput<NX, NU>> {
         self.refs.clear();
         for k in 0..=n {
             self.refs.push(reference.at(t + k as f64 * self.dt));
@@ -598,7 +662,7 @@ impl<const NX: usize> Mpc<NX> {
         let refs = std::mem::take(&mut self.refs);
         for k in 0..n {
             let (xk, uk) = (self.xs[k], self.us[k]);
-            let (xn, a, b) = self.interval(&xk, &uk)?;
+            let (xn, a, b) = self.interval(&xk, &uk, refs[k].contact)?;
             let (hq, g, hr, gr, s) = self.cost_terms(&xk, Some(&uk), &refs[k])?;
             let st = &mut self.problem.stages[k];
             st.a = a;
@@ -617,10 +681,13 @@ impl<const NX: usize> Mpc<NX> {
         self.problem.qf = hq * 2.0;
         self.problem.qf_v = g * 2.0;
         self.problem.dx0 = x - self.xs[0];
-        let bounds: Option<Vec<(SVector<f64, 6>, SVector<f64, 6>)>> = if self.config.input_limits {
-            let lim = SVector::<f64, 6>::from_fn(|i, _| match self.kind {
-                MpcKind::Torque => self.sea.max_torque[i],
-                MpcKind::MotorVelocity => self.sea.max_motor_velocity[i],
+        type Bounds<const NU: usize> = Vec<(SVector<f64, NU>, SVector<f64, NU>)>;
+        let bounds: Option<Bounds<NU>> = if self.config.input_limits {
+            // actuator limits on ν; the wrench input is unbounded
+            let lim = SVector::<f64, NU>::from_fn(|i, _| match (i, self.kind) {
+                (6.., _) => f64::INFINITY,
+                (_, MpcKind::Torque) => self.sea.max_torque[i],
+                (_, MpcKind::MotorVelocity) => self.sea.max_motor_velocity[i],
             });
             Some(self.us.iter().map(|u| (-lim - u, lim - u)).collect())
         } else {
@@ -663,14 +730,14 @@ mod tests {
         Model::from_urdf_file(p).unwrap()
     }
 
-    fn check_sensitivities<const NX: usize>(kind: MpcKind) {
+    fn check_sensitivities<const NX: usize, const NU: usize>(kind: MpcKind, contact: bool) {
         let mut mpc =
-            Mpc::<NX>::new(model(), SeaParams::default(), kind, MpcConfig::new(kind)).unwrap();
+            Mpc::<NX, NU>::new(model(), SeaParams::default(), kind, MpcConfig::new(kind)).unwrap();
         let x = SVector::<f64, NX>::from_fn(|i, _| {
             0.3 * ((i as f64) * 0.7).sin() + if i >= 12 { 0.05 } else { 0.0 }
         });
-        let u = SVector::<f64, 6>::from_fn(|i, _| 2.0 * ((i as f64) * 1.3).cos());
-        let (_, a, b) = mpc.interval(&x, &u).unwrap();
+        let u = SVector::<f64, NU>::from_fn(|i, _| 2.0 * ((i as f64) * 1.3).cos());
+        let (_, a, b) = mpc.interval(&x, &u, contact).unwrap();
         let h = 1e-6;
         let mut worst = 0.0f64;
         for k in 0..NX {
@@ -678,17 +745,19 @@ mod tests {
             let mut xm = x;
             xp[k] += h;
             xm[k] -= h;
-            let d =
-                (mpc.interval(&xp, &u).unwrap().0 - mpc.interval(&xm, &u).unwrap().0) / (2.0 * h);
+            let d = (mpc.interval(&xp, &u, contact).unwrap().0
+                - mpc.interval(&xm, &u, contact).unwrap().0)
+                / (2.0 * h);
             worst = worst.max((d - a.column(k)).amax() / a.amax().max(1.0));
         }
-        for k in 0..6 {
+        for k in 0..NU {
             let mut up = u;
             let mut um = u;
             up[k] += h;
             um[k] -= h;
-            let d =
-                (mpc.interval(&x, &up).unwrap().0 - mpc.interval(&x, &um).unwrap().0) / (2.0 * h);
+            let d = (mpc.interval(&x, &up, contact).unwrap().0
+                - mpc.interval(&x, &um, contact).unwrap().0)
+                / (2.0 * h);
             worst = worst.max((d - b.column(k)).amax() / b.amax().max(1.0));
         }
         assert!(
@@ -699,8 +768,64 @@ mod tests {
 
     #[test]
     fn shooting_sensitivities_match_finite_differences() {
-        check_sensitivities::<12>(MpcKind::Torque);
-        check_sensitivities::<18>(MpcKind::MotorVelocity);
+        check_sensitivities::<12, 6>(MpcKind::Torque, false);
+        check_sensitivities::<18, 6>(MpcKind::MotorVelocity, false);
+        // wrench input in contact: J(q)ᵀ λ and its q-derivative enter A and B
+        check_sensitivities::<12, 12>(MpcKind::Torque, true);
+        check_sensitivities::<18, 12>(MpcKind::MotorVelocity, true);
+    }
+
+    struct Hold {
+        r: TaskRef,
+    }
+    impl TaskReference for Hold {
+        fn at(&self, _t: f64) -> TaskRef {
+            self.r.clone()
+        }
+    }
+
+    /// Without contact the wrench input has no effect on the dynamics and is regularised to
+    /// exactly λ_des; the joint inputs equal those of the 6-input MPC.
+    #[test]
+    fn wrench_input_without_contact_matches_six_input_mpc() {
+        let m = model();
+        let sea = SeaParams::default();
+        let kind = MpcKind::MotorVelocity;
+        let q0 = DVector::from_column_slice(&[0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
+        let st = crate::sea::PlantState::at_rest(&m, &sea, &q0).unwrap();
+        let mut d = Data::new(&m);
+        dynamics::forward_kinematics(&m, &mut d, &q0).unwrap();
+        let pl = dynamics::frame_placement(&m, &d, m.frame_id("ee").unwrap());
+        let mut r = TaskRef::free_space(
+            pl.trans + nalgebra::Vector3::new(0.02, 0.0, 0.01),
+            pl.rot,
+            nalgebra::Vector6::zeros(),
+            nalgebra::Vector6::zeros(),
+        );
+        r.wrench = nalgebra::Vector6::new(1.0, -2.0, 3.0, 0.1, 0.2, -0.3);
+        let reference = Hold { r };
+        let x = SVector::<f64, 18>::from_fn(|i, _| match i {
+            0..6 => st.q[i],
+            6..12 => 0.0,
+            _ => st.q_g[i - 12],
+        });
+        let mut six = MpcVm::new(m.clone(), sea.clone(), kind, MpcConfig::new(kind)).unwrap();
+        let mut twelve = MpcVmWrench::new(m, sea, kind, MpcConfig::new(kind)).unwrap();
+        for k in 0..3 {
+            let t = k as f64 * 0.004;
+            let a = six.update(t, &x, &reference).unwrap();
+            let b = twelve.update(t, &x, &reference).unwrap();
+            assert_eq!(b.status, MpcStatus::Ok);
+            for i in 0..6 {
+                assert!(
+                    (a.u0[i] - b.u0[i]).abs() <= 1e-9 * a.u0.amax().max(1.0),
+                    "v_m[{i}] {} vs {}",
+                    a.u0[i],
+                    b.u0[i]
+                );
+                assert!((b.u0[6 + i] - reference.r.wrench[i]).abs() < 1e-12);
+            }
+        }
     }
 
     #[test]

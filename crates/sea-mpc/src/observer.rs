@@ -53,14 +53,20 @@ impl ObserverConfig {
     }
 
     fn validate(&self, n: usize) -> Result<()> {
-        for (name, a) in [("observer gain", &self.gain), ("max_estimate", &self.max_estimate)] {
+        for (name, a) in [
+            ("observer gain", &self.gain),
+            ("max_estimate", &self.max_estimate),
+        ] {
             if a.len() != n {
                 return Err(SeaMpcError::InvalidParameter {
                     name: name.into(),
                     reason: format!("has {} entries, the model has {n} joints", a.len()),
                 });
             }
-            if let Some((i, v)) = a.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v > 0.0))
+            if let Some((i, v)) = a
+                .iter()
+                .enumerate()
+                .find(|(_, v)| !(v.is_finite() && **v > 0.0))
             {
                 return Err(SeaMpcError::InvalidParameter {
                     name: format!("{name}[{i}]"),

@@ -17,6 +17,33 @@ pub struct TaskRef {
     pub twist: Vector6<f64>,
     /// Desired twist derivative.
     pub accel: Vector6<f64>,
+    /// Desired end-effector wrench `λ_ee^des` (force, moment; world-aligned, at the
+    /// end-effector), the reference of the wrench input of eq. 3.7. Zero in free space.
+    pub wrench: Vector6<f64>,
+    /// Whether the end-effector is in contact at this time. Only then can the wrench input
+    /// of [`crate::mpc::MpcVmWrench`] / [`crate::mpc::MpcTauWrench`] act on the arm
+    /// (`J(q)ᵀ λ_ee` in the dynamics); without contact it has no effect and is regularised
+    /// to exactly `λ_ee^des`.
+    pub contact: bool,
+}
+
+impl TaskRef {
+    /// A free-space reference (zero wrench, no contact).
+    pub fn free_space(
+        position: Vector3<f64>,
+        rotation: Matrix3<f64>,
+        twist: Vector6<f64>,
+        accel: Vector6<f64>,
+    ) -> Self {
+        TaskRef {
+            position,
+            rotation,
+            twist,
+            accel,
+            wrench: Vector6::zeros(),
+            contact: false,
+        }
+    }
 }
 
 /// A time-parameterised reference.
@@ -73,39 +100,18 @@ pub fn ee_terms(
         .map(|c| jac.column(c).iter().any(|x| *x != 0.0) || is_support(model, frame, c))
         .collect();
     for k in 0..n {
-        if !supports[k] || model.bodies[k].kind != JointKind::Revolute {
-            // prismatic joint k: translations do not change axes nor lever arms
+        if !supports[k] {
             continue;
         }
-        let zk = Vector3::new(jac[(3, k)], jac[(4, k)], jac[(5, k)]);
-        let ok = data.o_m_i[k].trans;
-        let dp = zk.cross(&(p - ok)); // dp/dq_k
         let mut dlin = Vector3::zeros();
         let mut dang = Vector3::zeros();
         for jj in 0..n {
             if !supports[jj] || vv[jj] == 0.0 {
                 continue;
             }
-            let oj = data.o_m_i[jj].trans;
-            let anc = jj > k && is_ancestor(model, k, jj);
-            match model.bodies[jj].kind {
-                JointKind::Revolute => {
-                    let zj = Vector3::new(jac[(3, jj)], jac[(4, jj)], jac[(5, jj)]);
-                    let (dz, d_lever) = if anc {
-                        (zk.cross(&zj), zk.cross(&(p - oj)))
-                    } else {
-                        (Vector3::zeros(), dp)
-                    };
-                    dlin += (dz.cross(&(p - oj)) + zj.cross(&d_lever)) * vv[jj];
-                    dang += dz * vv[jj];
-                }
-                JointKind::Prismatic => {
-                    if anc {
-                        let zj = Vector3::new(jac[(0, jj)], jac[(1, jj)], jac[(2, jj)]);
-                        dlin += zk.cross(&zj) * vv[jj];
-                    }
-                }
-            }
+            let (l, a) = djac_column(model, data, jac, &p, jj, k);
+            dlin += l * vv[jj];
+            dang += a * vv[jj];
         }
         for r in 0..3 {
             dtw[(r, k)] = dlin[r];
@@ -119,6 +125,92 @@ pub fn ee_terms(
         twist,
         dtwist_dq: dtw,
     })
+}
+
+/// `∂J_{:,j}/∂q_k` (linear, angular) of the `LOCAL_WORLD_ALIGNED` Jacobian `jac` of a frame
+/// at `p`, for joints `j` and `k` that both support the frame.
+fn djac_column(
+    model: &Model,
+    data: &Data,
+    jac: &DMatrix<f64>,
+    p: &Vector3<f64>,
+    j: usize,
+    k: usize,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let oj = data.o_m_i[j].trans;
+    let ok = data.o_m_i[k].trans;
+    // k strictly above j on the chain: q_k moves joint j's axis and origin
+    let k_above_j = j != k && is_ancestor(model, k, j);
+    let zero = Vector3::zeros();
+    match (model.bodies[k].kind, model.bodies[j].kind) {
+        (JointKind::Revolute, JointKind::Revolute) => {
+            let zk = Vector3::new(jac[(3, k)], jac[(4, k)], jac[(5, k)]);
+            let zj = Vector3::new(jac[(3, j)], jac[(4, j)], jac[(5, j)]);
+            if k_above_j {
+                // z_j and the lever p − o_j both rotate about z_k
+                let dz = zk.cross(&zj);
+                (dz.cross(&(p - oj)) + zj.cross(&zk.cross(&(p - oj))), dz)
+            } else {
+                // only p moves: dp/dq_k = z_k × (p − o_k)
+                (zj.cross(&zk.cross(&(p - ok))), zero)
+            }
+        }
+        (JointKind::Revolute, JointKind::Prismatic) => {
+            if k_above_j {
+                let zj = Vector3::new(jac[(0, j)], jac[(1, j)], jac[(2, j)]);
+                (zk_of(jac, k).cross(&zj), zero)
+            } else {
+                (zero, zero)
+            }
+        }
+        (JointKind::Prismatic, JointKind::Revolute) => {
+            if k_above_j || j == k {
+                // the whole subtree (p and o_j) translates: nothing changes
+                (zero, zero)
+            } else {
+                // p translates along z_k, o_j does not
+                let zj = Vector3::new(jac[(3, j)], jac[(4, j)], jac[(5, j)]);
+                let zk = Vector3::new(jac[(0, k)], jac[(1, k)], jac[(2, k)]);
+                (zj.cross(&zk), zero)
+            }
+        }
+        (JointKind::Prismatic, JointKind::Prismatic) => (zero, zero),
+    }
+}
+
+fn zk_of(jac: &DMatrix<f64>, k: usize) -> Vector3<f64> {
+    Vector3::new(jac[(3, k)], jac[(4, k)], jac[(5, k)])
+}
+
+/// `∂(J(q)ᵀ λ)/∂q` for a wrench `λ` (force, moment; world-aligned) applied at frame `frame`,
+/// with `jac` its `LOCAL_WORLD_ALIGNED` Jacobian at the kinematics in `data` (after
+/// [`dynamics::forward_kinematics`] and [`dynamics::frame_jacobian`]). Exact.
+pub fn jacobian_transpose_wrench_dq(
+    model: &Model,
+    data: &Data,
+    frame: usize,
+    jac: &DMatrix<f64>,
+    lambda: &Vector6<f64>,
+) -> SMatrix<f64, 6, 6> {
+    let n = model.nv().min(6);
+    let p = dynamics::frame_placement(model, data, frame).trans;
+    let supports: Vec<bool> = (0..n).map(|c| is_support(model, frame, c)).collect();
+    let f = Vector3::new(lambda[0], lambda[1], lambda[2]);
+    let m = Vector3::new(lambda[3], lambda[4], lambda[5]);
+    let mut d = SMatrix::<f64, 6, 6>::zeros();
+    for j in 0..n {
+        if !supports[j] {
+            continue;
+        }
+        for k in 0..n {
+            if !supports[k] {
+                continue;
+            }
+            let (l, a) = djac_column(model, data, jac, &p, j, k);
+            d[(j, k)] = l.dot(&f) + a.dot(&m);
+        }
+    }
+    d
 }
 
 fn is_ancestor(model: &Model, anc: usize, mut i: usize) -> bool {

@@ -5,6 +5,7 @@ use sea_mpc::controller::{
     Controller, IdConfig, InverseDynamics, JointPd, MpcTauController, MpcVmController,
 };
 use sea_mpc::mpc::{MpcConfig, MpcKind};
+use sea_mpc::observer::ObserverConfig;
 use sea_mpc::sea::{PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
@@ -31,6 +32,8 @@ impl TaskReference for Move {
             rotation: self.r0,
             twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
             accel: Vector6::zeros(),
+            wrench: Vector6::zeros(),
+            contact: false,
         }
     }
 }
@@ -53,6 +56,19 @@ fn setup() -> (Model, SeaParams, DVector<f64>, Move) {
 }
 
 fn run(
+    ctrl: &mut dyn Controller,
+    model: &Model,
+    sea: &SeaParams,
+    q0: &DVector<f64>,
+    r: &Move,
+    rate: f64,
+    t_end: f64,
+) -> f64 {
+    run_plant(ctrl, model, sea, q0, r, rate, t_end)
+}
+
+/// Like `run`, on a plant `model` that may differ from the controller's.
+fn run_plant(
     ctrl: &mut dyn Controller,
     model: &Model,
     sea: &SeaParams,
@@ -118,4 +134,42 @@ fn inverse_dynamics_tracks_a_move() {
     let e = run(&mut c, &model, &sea, &q0, &mv, 1000.0, 1.2);
     eprintln!("ID late error {e:.4} m");
     assert!(e < 0.01, "ID final error {e} m");
+}
+
+/// Unmodelled +0.92 kg payload on the plant: MPC-v_m with the momentum disturbance observer
+/// tracks the move as if the model were right; the dissertation's formulation (no
+/// disturbance estimate) keeps a steady sag.
+#[test]
+fn mpc_vm_observer_rejects_unmodelled_payload() {
+    let (model, sea, q0, mv) = setup();
+    let heavy = model
+        .with_extra_mass(
+            "payload",
+            0.92,
+            Vector3::new(0.0, 0.0, 0.05),
+            Matrix3::identity() * 1e-3,
+        )
+        .unwrap();
+    let make = || {
+        MpcVmController::new(
+            model.clone(),
+            sea.clone(),
+            MpcConfig::new(MpcKind::MotorVelocity),
+            1.0 / 250.0,
+        )
+        .unwrap()
+    };
+    let mut with = make()
+        .with_disturbance_observer(model.clone(), ObserverConfig::new(&sea.max_torque))
+        .unwrap();
+    let mut without = make();
+    let e_with = run_plant(&mut with, &heavy, &sea, &q0, &mv, 250.0, 1.2);
+    let e_without = run_plant(&mut without, &heavy, &sea, &q0, &mv, 250.0, 1.2);
+    let e_nominal = run(&mut make(), &model, &sea, &q0, &mv, 250.0, 1.2);
+    eprintln!(
+        "late error with payload: observer {e_with:.2e} m, none {e_without:.2e} m (nominal model {e_nominal:.2e} m)"
+    );
+    assert!(e_with < 2e-3, "with observer {e_with} m");
+    assert!(e_with < 0.3 * e_without, "{e_with} vs {e_without}");
+    assert!(with.disturbance_estimate().amax() > 0.5);
 }

@@ -64,6 +64,8 @@ impl TaskReference for PickPlace {
             rotation: rot,
             twist: Vector6::new(vel.x, vel.y, vel.z, 0.0, 0.0, yaw * sd),
             accel: Vector6::new(acc.x, acc.y, acc.z, 0.0, 0.0, yaw * sdd),
+            wrench: Vector6::zeros(),
+            contact: false,
         }
     }
 }
@@ -90,6 +92,8 @@ impl TaskReference for Steps {
             rotation: self.r0,
             twist: Vector6::zeros(),
             accel: Vector6::zeros(),
+            wrench: Vector6::zeros(),
+            contact: false,
         }
     }
 }
@@ -140,24 +144,37 @@ impl Ctl {
     }
 }
 
+/// Observer gain `K_O` (1/s) overridden on the command line (`--observer-gain`).
+static OBSERVER_GAIN: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+
+/// The observer configuration used for `mpc_vm` (crate default unless overridden).
+fn observer_config(sea: &SeaParams) -> ObserverConfig {
+    let mut c = ObserverConfig::new(&sea.max_torque);
+    if let Some(k) = OBSERVER_GAIN.get() {
+        c.gain = vec![*k; c.gain.len()];
+    }
+    c
+}
+
 /// MPC settings overridden on the command line (`--mpc-nodes`, `--mpc-substeps`).
-static MPC_OVERRIDES: std::sync::OnceLock<(Option<usize>, Option<usize>)> =
+#[allow(clippy::type_complexity)]
+static MPC_OVERRIDES: std::sync::OnceLock<(Option<usize>, Option<usize>, Option<f64>)> =
     std::sync::OnceLock::new();
 
 /// The crate's default MPC configuration with the command-line overrides applied (the
 /// horizon stays 0.5 s).
 fn mpc_config(kind: MpcKind) -> MpcConfig {
     let mut c = MpcConfig::new(kind);
-    if let Some((nodes, substeps)) = MPC_OVERRIDES.get() {
+    if let Some((nodes, substeps, theta)) = MPC_OVERRIDES.get() {
         if let Some(n) = nodes {
             c.nodes = *n;
         }
         if let Some(s) = substeps {
             c.substeps = *s;
         }
-    }
-    if let Some(th) = std::env::var("MPC_THETA").ok().and_then(|v| v.parse().ok()) {
-        c.spring_implicitness = th;
+        if let Some(th) = theta {
+            c.spring_implicitness = *th;
+        }
     }
     c
 }
@@ -186,7 +203,7 @@ fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn
                 1.0 / rate,
             )
             .and_then(|c| {
-                c.with_disturbance_observer(model.clone(), ObserverConfig::new(&sea.max_torque))
+                c.with_disturbance_observer(model.clone(), observer_config(sea))
             })
             .expect("MPC v_m"),
         ),
@@ -300,7 +317,7 @@ fn main() -> std::process::ExitCode {
     let mut out = PathBuf::from("target/mpc_experiments");
     let mut quick = false;
     let mut csv = false;
-    let mut overrides: (Option<usize>, Option<usize>) = (None, None);
+    let mut overrides: (Option<usize>, Option<usize>, Option<f64>) = (None, None, None);
     let mut only: Option<Vec<String>> = None;
     let mut rates = vec![250.0, 1000.0];
     let mut i = 1;
@@ -312,6 +329,16 @@ fn main() -> std::process::ExitCode {
             }
             "--quick" => quick = true,
             "--csv" => csv = true,
+            "--mpc-theta" if i + 1 < args.len() => {
+                overrides.2 = args[i + 1].parse::<f64>().ok();
+                i += 1;
+            }
+            "--observer-gain" if i + 1 < args.len() => {
+                if let Ok(k) = args[i + 1].parse::<f64>() {
+                    let _ = OBSERVER_GAIN.set(k);
+                }
+                i += 1;
+            }
             "--mpc-nodes" | "--mpc-substeps" if i + 1 < args.len() => {
                 let v = args[i + 1].parse::<usize>().ok();
                 if args[i] == "--mpc-nodes" {
@@ -334,7 +361,7 @@ fn main() -> std::process::ExitCode {
             }
             other => {
                 eprintln!(
-                    "unknown argument {other}; usage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N]"
+                    "unknown argument {other}; usage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N] [--mpc-theta θ] [--observer-gain K_O]"
                 );
                 return std::process::ExitCode::from(2);
             }
@@ -391,7 +418,10 @@ fn main() -> std::process::ExitCode {
 
     let ctls: Vec<Ctl> = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm, Ctl::MpcVmNoObserver]
         .into_iter()
-        .filter(|c| only.as_ref().is_none_or(|o| o.iter().any(|n| n == c.name())))
+        .filter(|c| {
+            only.as_ref()
+                .is_none_or(|o| o.iter().any(|n| n == c.name()))
+        })
         .collect();
     let mut runs = Vec::new();
     let mut logs: Vec<(Ctl, &'static str, f64, RunLog)> = Vec::new();
@@ -457,6 +487,9 @@ fn main() -> std::process::ExitCode {
                         "horizon_nodes": cfg.nodes,
                         "node_dt_s": cfg.horizon / cfg.nodes as f64,
                         "horizon_s": cfg.horizon,
+                        "substeps": cfg.substeps,
+                        "spring_implicitness_theta": cfg.spring_implicitness,
+                        "weights": format!("{:?}", cfg.weights),
                         "updates": log.solve_us.len(),
                     });
                 }
@@ -529,6 +562,13 @@ fn main() -> std::process::ExitCode {
             "id_max_added_stiffness": kid,
             "mpc_vm_stiffness_smaller_than_id": kvm < kid,
             "mpc_tau_diverged_with_unmodeled_mass": tau_m["diverged"],
+            "mass_mpc_vm_no_observer_z_ise_growth": match (
+                find(Ctl::MpcVmNoObserver, "pick_and_place", rate),
+                find(Ctl::MpcVmNoObserver, "pick_and_place_unmodeled_0.92kg", rate),
+            ) {
+                (Some(n), Some(m)) => json!(z(m) / z(n) - 1.0),
+                _ => Value::Null,
+            },
         }));
     }
     let k250 = find(Ctl::MpcVm, "pick_and_place", 250.0)
@@ -544,6 +584,12 @@ fn main() -> std::process::ExitCode {
         "plant_integrator": "RK4, 1 ms",
         "ise_definition": "eq. 3.17: mean over the run of the squared error per axis (position m^2, orientation error e_o of eq. 3.6)",
         "stiffness_time": "half-way through each run (representative time point, section 3.5.1)",
+        "mpc_vm_disturbance_observer": {
+            "kind": "generalized-momentum observer on the controller's model, fed with the measured spring torque k_s (q_g - q); estimate added to the MPC prediction model as a constant joint torque over the horizon (offset-free MPC)",
+            "gain_per_s": observer_config(&sea).gain,
+            "static_init": true,
+            "controllers": ["mpc_vm"],
+        },
         "runs": runs,
         "checks": checks,
         "mpc_vm_stiffness_shrinks_with_dt": json!({"dt_4ms": k250, "dt_1ms": k1000, "shrinks": match (k250, k1000) { (Some(a), Some(b)) => b < a, _ => false }}),

@@ -459,23 +459,29 @@ impl Robot {
         ok.then(|| (r.transform.inverse(), r.rmse))
     }
 
-    /// Jaw faces of the grasp planner's gripper at `theta`, for the slip model.
+    /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model.
     fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
         let p = self.gripper.params();
+        let dphi = 1f64.to_radians();
         let mk = |jaw: Jaw| {
             let s = jaw.sign();
             let pivot = self.gripper.pivot(jaw);
-            let d = Vector3::new(-theta.cos(), s * theta.sin(), 0.0);
-            let mut points = Vec::new();
-            for f in &fr.jaw_fractions {
-                for w in &fr.jaw_width_fractions {
-                    points.push(pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0));
+            let mut stages = Vec::new();
+            let mut phi = theta;
+            while phi > self.gripper.min_opening_angle() {
+                let d = Vector3::new(-phi.cos(), s * phi.sin(), 0.0);
+                let mut points = Vec::new();
+                for f in &fr.jaw_fractions {
+                    for w in &fr.jaw_width_fractions {
+                        points.push(pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0));
+                    }
                 }
+                stages.push((points, self.gripper.jaw_push_direction(jaw, phi)));
+                phi -= dphi;
             }
             JawFace {
-                points,
-                push: self.gripper.jaw_push_direction(jaw, theta),
-                travel: self.gripper.aperture(theta) + 0.05,
+                stages,
+                step: p.jaw_length * dphi * 1.5,
             }
         };
         [mk(Jaw::Left), mk(Jaw::Right)]
@@ -572,6 +578,11 @@ impl Ctx<'_> {
         rec.grasp_attempts += 1;
         let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
         let out = close_grasp(&self.world.site, &t_grasp, &jaws, &self.world.slip, &mut self.world.rng).map_err(|e| e.to_string())?;
+        match &out {
+            GraspOutcome::Held { margin, .. } => self.progress.note(&format!("jaws closed: held (load margin {margin:.2})")),
+            GraspOutcome::Slipped { margin, .. } => self.progress.note(&format!("jaws closed: slipped (load margin {margin:.2})")),
+            GraspOutcome::Missed { reason } => self.progress.note(&format!("jaws closed: missed ({reason})")),
+        }
         // lift 0.8 m; a slipping stone is lifted 0.3 m and drops
         match &out {
             GraspOutcome::Held { stone, t_tcp_stone, .. } => {
@@ -674,6 +685,11 @@ impl Ctx<'_> {
                     break;
                 }
                 let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+                // HEAP's rotator tilts only so far: approach within ~50° of straight down
+                let app_pick = g.t_map_tcp_pick.rotation * -Vector3::x();
+                if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
+                    continue;
+                }
                 let mut ok = self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
                 if ok && place.is_some() {
                     let t_place = g.t_map_tcp_place;
@@ -686,7 +702,7 @@ impl Ctx<'_> {
             }
             if reachable.is_empty() {
                 return Ok((
-                    PickEnd::Failed(format!("none of {} grasps is reachable by HEAP", plan.grasps.len())),
+                    PickEnd::Failed(format!("none of {} grasps is reachable by HEAP from above", plan.grasps.len())),
                     None,
                 ));
             }
@@ -1287,7 +1303,18 @@ fn inventory_stone(
     };
     // ---- reconstruct (TCP frame)
     progress.show("inventory", 0, "reconstruction");
-    let recon = timer.time("reconstruction", || reconstruct(&cloud, cfg.recon_cell));
+    let recon = timer.time("reconstruction", || {
+        reconstruct(&cloud, cfg.recon_cell).or_else(|e1| {
+            reconstruct(&cloud, cfg.recon_cell * 1.5).or_else(|e2| {
+                // last resort: the convex hull of the scan (closed by construction)
+                let hull = Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
+                let mp = pcseg::recon::mass_properties(&mission_sim::adapters::to_pcseg_mesh(&hull), DENSITY)
+                    .map_err(|e| e.to_string())?;
+                progress.note(&format!("reconstruction failed ({e1}); convex hull of the scan used"));
+                Ok::<_, String>((hull, mp))
+            })
+        })
+    });
     // ---- set down where it was
     progress.show("inventory", 0, "set down");
     let t_release = Isometry3::from_parts(Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05), g.t_map_tcp_pick.rotation);
@@ -1360,10 +1387,27 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
     let yaw = ctx.robot.rig.q[ctx.robot.rig.arm.arm_coords[0]];
     let cab = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
     let o = ctx.robot.rig.arm.yaw_origin();
-    let centre = o + cab * Vector3::new(4.6, -0.55, 0.0);
-    let pose = |a: f64| Isometry3::from_parts(Translation3::new(centre.x, centre.y, 3.6), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a) * down_rotation(yaw));
+    // keep the grasp's orientation
+    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    let r0 = cur.rotation;
+    let mut found = None;
+    'search: for r in [4.6, 4.0, 5.2] {
+        for z in [3.4, 3.0, 2.6, 2.2] {
+            let c = o + cab * Vector3::new(r, -0.55, 0.0);
+            let home = Isometry3::from_parts(Translation3::new(c.x, c.y, z), r0);
+            if ctx.robot.rig.reachable(&home) && ctx.transfer(&home).is_ok() {
+                found = Some((c, z));
+                break 'search;
+            }
+        }
+    }
+    let (centre, z_scan) = found.ok_or_else(|| "no reachable spin-scan pose".to_string())?;
+    // the rotator turns the stone about the tool axis (TCP x)
+    let pose = |a: f64| {
+        Isometry3::from_parts(Translation3::new(centre.x, centre.y, z_scan), r0)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a)
+    };
     let home = pose(0.0);
-    ctx.transfer(&home)?;
     let step = 15f64.to_radians();
     let down: Vec<Isometry3<f64>> = (0..=11).map(|k| pose(-(k as f64) * step)).collect();
     ctx.plan_and_move(&down, true)?;
@@ -1377,7 +1421,7 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
         ctx.world.site.step();
         let pts = ctx
             .robot
-            .cabin_scan(ctx.world, Some((Point3::new(centre.x, centre.y, 3.0), 1.6)))
+            .cabin_scan(ctx.world, Some((Point3::new(centre.x, centre.y, z_scan - 0.6), 1.6)))
             .map_err(|e| e.to_string())?;
         let inv = t.inverse();
         for p in pts {
@@ -1419,7 +1463,7 @@ fn reconstruct(cloud: &[Point3<f64>], cell: f64) -> Result<(Mesh, pcseg::recon::
     )
     .map_err(|e| e.to_string())?;
     if !r.watertight {
-        return Err("reconstruction is not watertight".into());
+        return Err(format!("reconstruction of {} points is not watertight", pts.len()));
     }
     let mp = pcseg::recon::mass_properties(&r.mesh, DENSITY).map_err(|e| e.to_string())?;
     let mesh = Mesh::new(r.mesh.vertices, r.mesh.triangles).map_err(|e| e.to_string())?;

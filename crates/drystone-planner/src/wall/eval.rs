@@ -219,10 +219,13 @@ pub fn face_deviation(
     cfg: &WallConfig,
 ) -> Result<FaceDeviation> {
     cfg.validate()?;
-    let f = target.faces.get(face).ok_or_else(|| PlannerError::InvalidInput {
-        what: "face_deviation".into(),
-        reason: format!("face {face} of {}", target.faces.len()),
-    })?;
+    let f = target
+        .faces
+        .get(face)
+        .ok_or_else(|| PlannerError::InvalidInput {
+            what: "face_deviation".into(),
+            reason: format!("face {face} of {}", target.faces.len()),
+        })?;
     if !(cell.is_finite() && cell > 0.0 && tolerance.is_finite() && tolerance >= 0.0) {
         return Err(PlannerError::InvalidInput {
             what: "face_deviation".into(),
@@ -256,7 +259,11 @@ pub fn face_deviation(
             })
             .collect();
         for tri in &m.triangles {
-            let c = [fc[tri[0] as usize], fc[tri[1] as usize], fc[tri[2] as usize]];
+            let c = [
+                fc[tri[0] as usize],
+                fc[tri[1] as usize],
+                fc[tri[2] as usize],
+            ];
             if c.iter().any(|p| !p.z.is_finite()) {
                 continue;
             }

@@ -316,7 +316,9 @@ mod tests {
         assert_eq!(m.nx, 11);
         assert!((m.height_at(0.55, 0.2) - 0.3).abs() < 1e-12);
         // plane z = x + 2y on a 5 x 5 grid
-        let h: Vec<f64> = (0..25).map(|i| (i % 5) as f64 + 2.0 * (i / 5) as f64).collect();
+        let h: Vec<f64> = (0..25)
+            .map(|i| (i % 5) as f64 + 2.0 * (i / 5) as f64)
+            .collect();
         let m = ElevationMap::new(0.0, 0.0, 1.0, 5, 5, h).unwrap();
         assert!((m.height_at(0.25, 0.5) - 1.25).abs() < 1e-12);
         assert!((m.normal_at(2.5, 1.5) - Vector3::new(-1.0, -2.0, 1.0).normalize()).norm() < 1e-9);

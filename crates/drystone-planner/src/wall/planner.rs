@@ -17,8 +17,8 @@ use crate::convert::{iso_from_glam, pt_to_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
 use crate::error::{PlannerError, Result};
 use crate::mesh::MassProperties;
-use crate::support::SupportPolygon;
 use crate::physics::{PhysStone, add_stone, contacts_between, new_world};
+use crate::support::SupportPolygon;
 
 /// Terrain ⊕ placed stones as one elevation map, with the owner of every node
 /// (−1 = terrain, i = placed stone i).
@@ -274,6 +274,32 @@ fn bottom_rotation(
     Some(UnitQuaternion::from_rotation_matrix(&r))
 }
 
+/// Rotation that puts the stone on the stable hull facet closest to the bottom face
+/// `nb` (within 35°) and turns the outer face `nf`'s horizontal part onto `n_out`.
+fn rest_rotation(
+    s: &WallStone,
+    nb: &Vector3<f64>,
+    nf: &Vector3<f64>,
+    n_out: &Vector3<f64>,
+) -> Option<UnitQuaternion<f64>> {
+    let nr = s
+        .rest_normals
+        .iter()
+        .max_by(|a, b| a.dot(nb).total_cmp(&b.dot(nb)))?;
+    // (called with a rest normal itself, this picks it exactly)
+    if nr.dot(nb) < 35f64.to_radians().cos() {
+        return None;
+    }
+    let r1 = UnitQuaternion::rotation_between(nr, &-Vector3::z()).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    let a = r1 * nf;
+    let ah = Vector3::new(a.x, a.y, 0.0).try_normalize(1e-6)?;
+    let yaw = ah.y.atan2(ah.x);
+    let want = n_out.y.atan2(n_out.x);
+    Some(UnitQuaternion::from_axis_angle(&Vector3::z_axis(), want - yaw) * r1)
+}
+
 /// A fitted candidate before physics.
 #[derive(Clone)]
 struct Fitted {
@@ -506,6 +532,23 @@ struct Settled {
     margin: Option<f64>,
 }
 
+impl Settled {
+    fn outcome(&self, cfg: &WallConfig) -> CandidateOutcome {
+        if self.moved > cfg.max_settle_move
+            || self.rotated > cfg.max_settle_rotation
+            || self.speed > cfg.rest_speed
+        {
+            CandidateOutcome::Unsettled(self.moved, self.rotated, self.speed)
+        } else if self.neighbour_moved > cfg.max_neighbour_move {
+            CandidateOutcome::NeighbourMoved(self.neighbour_moved)
+        } else if let Some(m) = self.margin.filter(|&m| m < cfg.min_margin) {
+            CandidateOutcome::Unstable(m)
+        } else {
+            CandidateOutcome::Feasible
+        }
+    }
+}
+
 fn radius_of(s: &WallStone) -> f64 {
     s.hull
         .vertices
@@ -604,7 +647,15 @@ fn settle(
         cfg.friction,
     );
     let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
-    for _ in 0..steps {
+    // speed = mean over the last quarter of the settling time (robust to contact jitter)
+    let window = (steps / 4).max(1);
+    let mut mark = *t_world_com;
+    for k in 0..steps {
+        if k + window == steps
+            && let Some(b) = world.bodies.get(cb)
+        {
+            mark = iso_from_glam(b.position());
+        }
         world.step();
     }
     let body = world.bodies.get(cb).ok_or_else(|| {
@@ -613,7 +664,10 @@ fn settle(
     let end = iso_from_glam(body.position());
     let moved = (end.translation.vector - t_world_com.translation.vector).norm();
     let rotated = end.rotation.angle_to(&t_world_com.rotation);
-    let speed = vec_from_glam(body.linvel()).norm() + vec_from_glam(body.angvel()).norm() * rc;
+    let span = window as f64 * cfg.dt;
+    let speed = ((end.translation.vector - mark.translation.vector).norm()
+        + end.rotation.angle_to(&mark.rotation) * rc)
+        / span;
     let mut neighbour_moved: f64 = 0.0;
     for ((_, b, _), t0) in blocks_dyn.iter().zip(&start) {
         if let Some(bb) = world.bodies.get(*b) {
@@ -861,11 +915,11 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             for (fo, fb) in [(e.faces.0, e.faces.1), (e.faces.1, e.faces.0)] {
                 let nf = s.faces.faces[fo].normal;
                 let nb = s.faces.faces[fb].normal;
-                for (mode, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0)] {
-                    let q = if mode == 0 {
-                        edge_rotation(&nf, &e.dir, &f.normal, &f.axis_u, sign)
-                    } else {
-                        bottom_rotation(&nb, &e.dir, &f.axis_u, sign)
+                for (mode, sign) in [(0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0), (2, 1.0)] {
+                    let q = match mode {
+                        0 => edge_rotation(&nf, &e.dir, &f.normal, &f.axis_u, sign),
+                        1 => bottom_rotation(&nb, &e.dir, &f.axis_u, sign),
+                        _ => rest_rotation(s, &nb, &nf, &f.normal),
                     };
                     let Some(q) = q else {
                         continue;
@@ -914,8 +968,11 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             out
         })
         .collect();
-    stats.fitted = fitted.len();
     let mut fitted = fitted;
+    if cfg.rest_candidates {
+        fitted.extend(rest_candidates(&ctx, &rim, &sel));
+    }
+    stats.fitted = fitted.len();
     // optional ICP refinement through the port
     if ports.aligns() {
         for c in fitted.iter_mut().filter(|c| c.outcome.is_none()) {
@@ -951,46 +1008,69 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             .total_cmp(&fitted[b].terms.total)
             .then(a.cmp(&b))
     });
-    // pick distinct candidates for physics
+    // short physics pre-screen of many cheap candidates: drop those that slide or roll
+    let all_order = order.clone();
+    let mut prescreen_dropped: Vec<(usize, Settled)> = Vec::new();
+    if cfg.prescreen_candidates > 0 {
+        let mut nx = 0usize;
+        let batch = pick_batch(&fitted, &order, &mut nx, &[], cfg.prescreen_candidates);
+        let short = WallConfig {
+            settle_time: cfg.prescreen_time.max(cfg.dt),
+            use_equilibrium: false,
+            ..*cfg
+        };
+        let sctx = Ctx { cfg: &short, ..ctx };
+        let res: Vec<Result<Settled>> = batch
+            .par_iter()
+            .map(|&i| settle(&sctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+            .collect();
+        let mut keep = Vec::new();
+        for (&i, r) in batch.iter().zip(res) {
+            let st = r?;
+            if st.moved <= cfg.max_settle_move && st.rotated <= cfg.max_settle_rotation {
+                keep.push(i);
+            } else {
+                prescreen_dropped.push((i, st));
+            }
+        }
+        order = keep;
+    }
+    // simulate distinct candidates, cheapest first, in rounds until one is feasible
     let mut to_sim: Vec<usize> = Vec::new();
-    for &i in &order {
-        if to_sim.len() >= cfg.max_physics_candidates {
+    let mut settled: Vec<Result<Settled>> = Vec::new();
+    let mut next = 0usize;
+    for _round in 0..cfg.max_physics_rounds {
+        let batch = pick_batch(
+            &fitted,
+            &order,
+            &mut next,
+            &to_sim,
+            cfg.max_physics_candidates,
+        );
+        if batch.is_empty() {
             break;
         }
-        let c = &fitted[i];
-        let dup = to_sim.iter().any(|&j| {
-            let o = &fitted[j];
-            o.stone == c.stone
-                && (o.t_world_com.translation.vector - c.t_world_com.translation.vector).norm()
-                    < 0.1
-                && o.t_world_com.rotation.angle_to(&c.t_world_com.rotation) < 10f64.to_radians()
+        let res: Vec<Result<Settled>> = batch
+            .par_iter()
+            .map(|&i| settle(&ctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+            .collect();
+        let ok = res.iter().any(|r| {
+            r.as_ref()
+                .is_ok_and(|st| st.outcome(cfg) == CandidateOutcome::Feasible)
         });
-        if !dup {
-            to_sim.push(i);
+        to_sim.extend(batch);
+        settled.extend(res);
+        if ok {
+            break;
         }
     }
     stats.simulated = to_sim.len();
-    let settled: Vec<Result<Settled>> = to_sim
-        .par_iter()
-        .map(|&i| settle(&ctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
-        .collect();
     let mut reports: Vec<CandidateReport> = Vec::with_capacity(fitted.len());
     let mut best: Option<(f64, usize)> = None;
     for (&i, st) in to_sim.iter().zip(settled) {
         let st = st?;
         let c = &mut fitted[i];
-        let outcome = if st.moved > cfg.max_settle_move
-            || st.rotated > cfg.max_settle_rotation
-            || st.speed > cfg.rest_speed
-        {
-            CandidateOutcome::Unsettled(st.moved, st.rotated, st.speed)
-        } else if st.neighbour_moved > cfg.max_neighbour_move {
-            CandidateOutcome::NeighbourMoved(st.neighbour_moved)
-        } else if st.margin.is_some_and(|m| m < cfg.min_margin) {
-            CandidateOutcome::Unstable(st.margin.unwrap_or(f64::NAN))
-        } else {
-            CandidateOutcome::Feasible
-        };
+        let outcome = st.outcome(cfg);
         if outcome == CandidateOutcome::Feasible {
             let short = st
                 .margin
@@ -1020,8 +1100,25 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         .iter()
         .filter(|r| r.outcome == CandidateOutcome::Feasible)
         .count();
-    let simulated: std::collections::BTreeSet<usize> = to_sim.iter().copied().collect();
-    for &i in &order {
+    for (i, st) in &prescreen_dropped {
+        let c = &fitted[*i];
+        reports.push(CandidateReport {
+            stone: c.stone,
+            face: c.face,
+            rim_point: rim[c.rim].point.coords.into(),
+            t_world_stone: stones[c.stone].mesh_pose(&st.t_world_com),
+            terms: c.terms,
+            margin: None,
+            outcome: CandidateOutcome::Unsettled(st.moved, st.rotated, st.speed),
+        });
+    }
+    stats.simulated += prescreen_dropped.len();
+    let simulated: std::collections::BTreeSet<usize> = to_sim
+        .iter()
+        .copied()
+        .chain(prescreen_dropped.iter().map(|d| d.0))
+        .collect();
+    for &i in &all_order {
         if !simulated.contains(&i) {
             let c = &fitted[i];
             reports.push(CandidateReport {
@@ -1083,6 +1180,111 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         stats,
         seconds: t0.elapsed().as_secs_f64(),
     })
+}
+
+/// Area-weighted mean normal of the upward-facing hull triangles after rotation `q`:
+/// the mean surface normal seen by an even top-down sampling of the stone.
+fn top_normal(s: &WallStone, q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    let mut sum = Vector3::zeros();
+    for t in 0..s.hull.triangles.len() {
+        let an = q * s.hull.area_normal(t);
+        if an.z > 0.0 {
+            let a = an.norm();
+            if a > 0.0 {
+                sum += an * (an.z / a);
+            }
+        }
+    }
+    sum.try_normalize(1e-15).unwrap_or_else(Vector3::z)
+}
+
+/// Resting candidates (beyond the descriptor matches): every stone on each of its
+/// `max_rest_faces` largest stable hull facets, turned so each large VSA face looks out
+/// of the wall, anchored with its lowest outer point at each selected rim point.
+fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted> {
+    let cfg = ctx.cfg;
+    let mut jobs: Vec<(usize, usize, UnitQuaternion<f64>)> = Vec::new();
+    for (si, s) in ctx.stones.iter().enumerate() {
+        for (fi, f) in ctx.target.faces.iter().enumerate() {
+            let mut seen: Vec<UnitQuaternion<f64>> = Vec::new();
+            for nr in s.rest_normals.iter().take(cfg.max_rest_faces) {
+                for face in s.faces.faces.iter().filter(|x| x.area >= cfg.min_face_area) {
+                    let Some(q) = rest_rotation(s, nr, &face.normal, &f.normal) else {
+                        continue;
+                    };
+                    if (q * face.normal).dot(&f.normal) < 0.7
+                        || seen.iter().any(|o| o.angle_to(&q) < 10f64.to_radians())
+                    {
+                        continue;
+                    }
+                    let nt = top_normal(s, &q);
+                    if (-f.normal).dot(&nt) < cfg.min_top_inward || nt.z <= cfg.min_top_up {
+                        continue;
+                    }
+                    seen.push(q);
+                    jobs.push((si, fi, q));
+                }
+            }
+        }
+    }
+    jobs.par_iter()
+        .flat_map_iter(|&(si, fi, q)| {
+            let s = &ctx.stones[si];
+            let f = &ctx.target.faces[fi];
+            let rv: Vec<Vector3<f64>> = s.hull.vertices.iter().map(|v| q * v.coords).collect();
+            let dir = f.normal - Vector3::z();
+            let k = (0..rv.len())
+                .max_by(|&a, &b| rv[a].dot(&dir).total_cmp(&rv[b].dot(&dir)))
+                .unwrap_or(0);
+            let mid = s.hull.vertices[k];
+            sel.iter()
+                .filter(move |&&ri| rim[ri].face == fi)
+                .map(move |&ri| {
+                    let r = &rim[ri];
+                    let base = r.point - q * mid.coords;
+                    let p = ctx.geometric_fit(&rv, fi, base);
+                    let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
+                    Fitted {
+                        stone: si,
+                        face: fi,
+                        rim: ri,
+                        edge_mid: mid,
+                        t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+                        terms,
+                        outcome,
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// The next up to `n` candidates of `order` (from position `*next`) that are not
+/// near-duplicates (same stone, < 0.1 m, < 10°) of each other or of `done`.
+fn pick_batch(
+    fitted: &[Fitted],
+    order: &[usize],
+    next: &mut usize,
+    done: &[usize],
+    n: usize,
+) -> Vec<usize> {
+    let mut batch: Vec<usize> = Vec::new();
+    while *next < order.len() && batch.len() < n {
+        let i = order[*next];
+        *next += 1;
+        let c = &fitted[i];
+        let dup = done.iter().chain(batch.iter()).any(|&j| {
+            let o = &fitted[j];
+            o.stone == c.stone
+                && (o.t_world_com.translation.vector - c.t_world_com.translation.vector).norm()
+                    < 0.1
+                && o.t_world_com.rotation.angle_to(&c.t_world_com.rotation) < 10f64.to_radians()
+        });
+        if !dup {
+            batch.push(i);
+        }
+    }
+    batch
 }
 
 /// Ground-map nodes around a pose (ICP target for the align port).

@@ -29,7 +29,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d_f64::math::{Pose, Rotation, Vector};
 use rapier3d_f64::prelude::{
-    CoefficientCombineRule, ColliderBuilder, ColliderHandle, ImpulseJointHandle, JointAxis,
+    CoefficientCombineRule, ColliderBuilder, ColliderHandle, ImpulseJointHandle, JointAxis, MotorModel,
     PhysicsWorld, QueryFilter, Ray, RevoluteJointBuilder, RigidBodyBuilder, RigidBodyHandle,
 };
 use std::path::Path;
@@ -104,7 +104,7 @@ pub fn read_ply(bytes: &[u8]) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), Strin
         return Err("PLY: vertices need x, y, z".into());
     }
     let mut at = end + 11;
-    let mut f32_at = |at: &mut usize| -> Result<f32, String> {
+    let f32_at = |at: &mut usize| -> Result<f32, String> {
         let b = bytes.get(*at..*at + 4).ok_or("PLY: truncated")?;
         *at += 4;
         Ok(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
@@ -174,6 +174,10 @@ pub fn boulder_dir() -> std::path::PathBuf {
 pub struct LiftConfig {
     /// Physics step, s.
     pub dt: f64,
+    /// Rapier solver iterations (fewer let the squeezed stone creep
+    /// numerically: 8 iterations at 120 Hz gave 2–5 cm of creep over the
+    /// lift where 16 at 240 Hz give ≈ 1 cm).
+    pub solver_iterations: usize,
     /// Neighbouring stones around the target.
     pub neighbours: usize,
     /// Horizontal gap between bounding circles of target and neighbours, m.
@@ -188,6 +192,11 @@ pub struct LiftConfig {
     pub close_speed: f64,
     /// Hinge torque limit of each jaw motor, N m.
     pub max_jaw_torque: f64,
+    /// Hinge lock: the position target lies this far past the stalled angle
+    /// (stiffness = `max_jaw_torque / lock_preload`), rad.
+    pub lock_preload: f64,
+    /// Hinge lock damping, N m s / rad.
+    pub lock_damping: f64,
     /// Mass of each jaw, kg.
     pub jaw_mass: f64,
     /// Lift height, m.
@@ -207,7 +216,8 @@ pub struct LiftConfig {
 impl Default for LiftConfig {
     fn default() -> Self {
         Self {
-            dt: 1.0 / 120.0,
+            dt: 1.0 / 240.0,
+            solver_iterations: 16,
             neighbours: 3,
             gap: 0.5,
             settle_time: 2.0,
@@ -215,6 +225,8 @@ impl Default for LiftConfig {
             approach_speed: 0.4,
             close_speed: 0.4,
             max_jaw_torque: 60_000.0,
+            lock_preload: 0.02,
+            lock_damping: 5.0e4,
             jaw_mass: 150.0,
             lift_height: 1.5,
             lift_speed: 0.5,
@@ -340,6 +352,34 @@ fn scan(
     out
 }
 
+/// Object model from the target's scan only: the convex hull of the points
+/// thinned to one per voxel (retrying coarser voxels if the hull has
+/// degenerate faces).
+fn hull_model(pts: &[Point3<f64>], seed: u64) -> Result<ObjectModel, String> {
+    let mut last = String::new();
+    for voxel in [0.01, 0.02, 0.04] {
+        let mut seen = std::collections::HashSet::new();
+        let thin: Vec<Vector> = pts
+            .iter()
+            .filter(|p| {
+                seen.insert((
+                    (p.x / voxel).floor() as i64,
+                    (p.y / voxel).floor() as i64,
+                    (p.z / voxel).floor() as i64,
+                ))
+            })
+            .map(p2g)
+            .collect();
+        let (hv, hf) = parry3d_f64::transformation::convex_hull(&thin);
+        let hv: Vec<Point3<f64>> = hv.into_iter().map(g2p).collect();
+        match ObjectModel::new(hv, hf, 0.02, seed) {
+            Ok(m) => return Ok(m),
+            Err(e) => last = format!("hull model ({voxel} m voxels): {e}"),
+        }
+    }
+    Err(last)
+}
+
 fn prism_points(vs: [Point3<f64>; 8], offset: &Vector3<f64>) -> Vec<Vector> {
     vs.iter().map(|p| p2g(&(p - offset))).collect()
 }
@@ -390,7 +430,7 @@ fn trial_inner(
         ..Default::default()
     };
     world.integration_parameters.dt = cfg.dt;
-    world.integration_parameters.num_solver_iterations = 8;
+    world.integration_parameters.num_solver_iterations = cfg.solver_iterations;
     world.insert_collider(
         ColliderBuilder::cuboid(50.0, 50.0, 1.0)
             .translation(Vector::new(0.0, 0.0, -1.0))
@@ -440,10 +480,7 @@ fn trial_inner(
     if tpts.len() < 20 {
         return Err(format!("only {} target scan points", tpts.len()));
     }
-    let gp: Vec<Vector> = tpts.iter().map(p2g).collect();
-    let (hv, hf) = parry3d_f64::transformation::convex_hull(&gp);
-    let hv: Vec<Point3<f64>> = hv.into_iter().map(g2p).collect();
-    let model = ObjectModel::new(hv, hf, 0.02, seed).map_err(|e| format!("hull model: {e}"))?;
+    let model = hull_model(&tpts, seed)?;
     let ground = Plane::new(Vector3::z(), Point3::origin()).map_err(|e| e.to_string())?;
     let site = SiteInputs {
         map: &map,
@@ -483,6 +520,9 @@ fn trial_inner(
     .friction_combine_rule(CoefficientCombineRule::Min);
     world.insert_collider(palm_col, Some(palm));
     let theta = best.opening_angle;
+    // Force-based velocity motor with a gain high enough to saturate at the
+    // torque limit once the jaw stalls on the stone.
+    let motor_gain = 10.0 * cfg.max_jaw_torque / cfg.close_speed;
     let mut jaws: Vec<(RigidBodyHandle, ImpulseJointHandle, f64)> = Vec::new();
     for jaw in [Jaw::Left, Jaw::Right] {
         let pv = gripper.pivot(jaw);
@@ -502,7 +542,8 @@ fn trial_inner(
             .local_anchor1(p2g(&pv))
             .local_anchor2(Vector::ZERO)
             .contacts_enabled(false)
-            .motor_velocity(0.0, 50.0)
+            .motor_model(MotorModel::ForceBased)
+            .motor_velocity(0.0, motor_gain)
             .motor_max_force(cfg.max_jaw_torque);
         let j = world.insert_impulse_joint(palm, b, joint);
         jaws.push((b, j, s));
@@ -520,7 +561,7 @@ fn trial_inner(
     for (_, j, s) in &jaws {
         if let Some(jt) = world.impulse_joints.get_mut(*j, true) {
             jt.data
-                .set_motor_velocity(JointAxis::AngX, *s * cfg.close_speed, 50.0);
+                .set_motor_velocity(JointAxis::AngX, *s * cfg.close_speed, motor_gain);
         }
     }
     let min_angle = gripper.min_opening_angle();
@@ -552,10 +593,44 @@ fn trial_inner(
             break;
         }
     }
+    if std::env::var_os("LIFT_DEBUG").is_some() {
+        let palm_pose = pose_of(&world, palm);
+        let ths: Vec<f64> = jaws
+            .iter()
+            .map(|(b, _, s)| -s * hinge_angle(&palm_pose, &pose_of(&world, *b)))
+            .collect();
+        let c = g2iso(world.bodies[stone].position()).translation.vector;
+        eprintln!(
+            "close: t {t:.2} open {theta:.3} now {ths:?} closed_through {closed_through} stone moved {:.3} tcp-com {:.3}",
+            (c - com0.coords).norm(),
+            (palm_pose.translation.vector - c).norm()
+        );
+    }
     if closed_through {
         return Ok(Outcome::Missed);
     }
-    // Grip established: reference stone position in each jaw frame.
+    // Grip established: the jaws are locked like a synchronised hydraulic
+    // drive with closed valves: a stiff position motor per hinge, preloaded
+    // `lock_preload` rad past the current angle, torque-limited as before.
+    // (Two independent saturated velocity motors would let the jaw pair
+    // drift sideways whenever the lever arms differ.)
+    {
+        let palm_pose = pose_of(&world, palm);
+        let k = cfg.max_jaw_torque / cfg.lock_preload;
+        for (b, j, s) in &jaws {
+            let a = hinge_angle(&palm_pose, &pose_of(&world, *b));
+            if let Some(jt) = world.impulse_joints.get_mut(*j, true) {
+                jt.data.set_motor(
+                    JointAxis::AngX,
+                    a + s * cfg.lock_preload,
+                    0.0,
+                    k,
+                    cfg.lock_damping,
+                );
+            }
+        }
+    }
+    // Reference stone position in each jaw frame.
     let com_in = |w: &PhysicsWorld, b: RigidBodyHandle| {
         let c = Point3::from(g2iso(w.bodies[stone].position()).translation.vector);
         pose_of(w, b).inverse() * c
@@ -575,6 +650,22 @@ fn trial_inner(
         world.step();
         for (k, (b, _, _)) in jaws.iter().enumerate() {
             max_slip = max_slip.max((com_in(&world, *b) - refs[k]).norm());
+        }
+        if std::env::var_os("LIFT_DEBUG").is_some() && i % (n_lift / 6).max(1) == 0 {
+            let palm_pose = pose_of(&world, palm);
+            let d: Vec<String> = jaws
+                .iter()
+                .enumerate()
+                .map(|(k, (b, _, s))| {
+                    format!(
+                        "{:.3}/th {:.3}",
+                        (com_in(&world, *b) - refs[k]).norm(),
+                        -s * hinge_angle(&palm_pose, &pose_of(&world, *b))
+                    )
+                })
+                .collect();
+            let rel = palm_pose.inverse() * g2iso(world.bodies[stone].position());
+            eprintln!("  lift step {i}: slip {d:?} stone in palm {:?}", rel.translation.vector.as_slice());
         }
     }
     res.max_slip = max_slip;

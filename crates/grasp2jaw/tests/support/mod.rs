@@ -1,0 +1,1 @@
+pub mod lift_sim;
