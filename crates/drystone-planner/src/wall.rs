@@ -133,6 +133,12 @@ pub struct WallConfig {
     pub rest_candidates: bool,
     /// Stable hull facets tried per stone for the resting candidates.
     pub max_rest_faces: usize,
+    /// Resting orientations of a stone closer than this are merged (rad).
+    pub rest_dedupe_angle: f64,
+    /// Lowest selected rim points per face used for the resting candidates.
+    pub rest_rim_points: usize,
+    /// Grid spacing of the gap-volume and face-distance rasters (m).
+    pub score_cell: f64,
     /// Shifts tried along the rim tangent during the geometric fit (m, ± this, in
     /// `fit_shift_steps` steps each side).
     pub fit_shift: f64,
@@ -220,7 +226,10 @@ impl Default for WallConfig {
             knn_k: 10,
             min_bottom_down: 0.3,
             rest_candidates: true,
-            max_rest_faces: 4,
+            max_rest_faces: 3,
+            rest_dedupe_angle: 20f64.to_radians(),
+            rest_rim_points: 4,
+            score_cell: 0.1,
             fit_shift: 0.2,
             fit_shift_steps: 2,
             face_offset: 0.0,
@@ -242,9 +251,9 @@ impl Default for WallConfig {
             use_equilibrium: true,
             max_physics_candidates: 6,
             max_physics_rounds: 3,
-            prescreen_candidates: 24,
+            prescreen_candidates: 16,
             prescreen_time: 0.4,
-            settle_time: 2.0,
+            settle_time: 1.5,
             dt: 1.0 / 100.0,
             friction: 0.6,
             max_settle_move: 0.05,
@@ -266,6 +275,7 @@ impl WallConfig {
         let pos = [
             ("ground_cell", self.ground_cell),
             ("rim_spacing", self.rim_spacing),
+            ("score_cell", self.score_cell),
             ("keypoint_radius", self.keypoint_radius),
             ("rim_height_band", self.rim_height_band),
             ("face_deviation", self.face_deviation),
@@ -293,6 +303,7 @@ impl WallConfig {
             ("rim_inset", self.rim_inset),
             ("min_face_area", self.min_face_area),
             ("fit_shift", self.fit_shift),
+            ("rest_dedupe_angle", self.rest_dedupe_angle),
             ("face_tolerance", self.face_tolerance),
             ("min_d_over_h", self.min_d_over_h),
             ("w_gap_under", self.w_gap_under),
@@ -696,7 +707,7 @@ pub struct CandidateReport {
 }
 
 /// Counts of the pipeline stages.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
 pub struct WallPlanStats {
     /// Rim points sampled over all faces.
     pub rim_points: usize,
@@ -716,6 +727,10 @@ pub struct WallPlanStats {
     pub simulated: usize,
     /// Candidates surviving physics and equilibrium.
     pub feasible: usize,
+    /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
+    pub seconds_geometry: f64,
+    /// Wall-clock seconds spent in physics and equilibrium.
+    pub seconds_physics: f64,
 }
 
 /// The planner's answer.

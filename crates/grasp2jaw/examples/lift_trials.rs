@@ -2,7 +2,7 @@
 //! how many are lifted 1.5 m without slip (harness: `tests/support/lift_sim.rs`).
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 120]
+//! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -31,8 +31,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let g = Gripper::heap();
     let n = n.min(stones.len());
+    let first = get("--first").unwrap_or(0) as usize;
     let mut ok = 0;
-    for i in 0..n {
+    for i in first..(first + n).min(stones.len()) {
         let r = run_trial(&stones, i, &g, &cfg, seed.wrapping_mul(1000) + i as u64);
         if r.outcome == Outcome::Lifted {
             ok += 1;

@@ -184,6 +184,10 @@ fn main() {
         est.push((t, est_base * t_base_h(yaw)));
     }
     let mut cfg = MapperConfig::default();
+    if args.iter().any(|a| a == "--p2p") {
+        cfg.icp.method = icp_slam::IcpMethod::PointToPoint;
+    }
+    cfg.submap_from_keyframes = args.iter().any(|a| a == "--keyframes");
     if perfect {
         cfg.odom_sigma_translation = 1e-6;
         cfg.odom_sigma_rotation = 1e-6;
@@ -193,6 +197,7 @@ fn main() {
     let (mut truth_nodes, mut est_nodes): (Vec<StampedPose>, Vec<StampedPose>) =
         (Vec::new(), Vec::new());
     let t_start = Instant::now();
+    let mut diag_ref: Option<(Isometry3<f64>, Vec<Point3<f64>>, Vec<Point3<f64>>)> = None;
     let n_scans: u64 = args
         .iter()
         .position(|a| a == "--scans")
@@ -230,6 +235,22 @@ fn main() {
             npts.push(raw as f64);
         }
         if let Some(id) = up.node {
+            if args.iter().any(|a| a == "--pairdiag") {
+                if id == 29 {
+                    diag_ref = Some((h_pose, pair.points.clone(), h.points.clone()));
+                }
+                if id > 29 && id % 5 == 0 {
+                    let (rp, rpts, rh) = diag_ref.as_ref().unwrap();
+                    let tr = rp.inverse() * h_pose;
+                    for (name, tp, sp) in [("pair", rpts, &pair.points), ("honly", rh, &h.points)] {
+                        let tgt = icp_slam::Target::new(icp_slam::voxel_subsample(tp, 0.1).unwrap(), 10).unwrap();
+                        let src = icp_slam::voxel_subsample(sp, 0.15).unwrap();
+                        let r = icp_slam::register(&src, &tgt, &tr, &mapper.config().icp).unwrap();
+                        let e = icp_slam::se3::pose_error(&tr, &r.transform);
+                        eprintln!("PAIRDIAG {name} node {id} err {:.4} m {:.5} rad inl {:.3} prmse {:.4}", e.0, e.1, r.inlier_ratio, r.plane_rmse);
+                    }
+                }
+            }
             if verbose {
                 let tr = up
                     .submap_reference

@@ -16,12 +16,15 @@ use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
 /// Mapper parameters; `Default` = §4.3.2 / §4.3.5 values where the dissertation gives them.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MapperConfig {
-    /// Scan pairs in the submap, `m` (10): the `m` keyframes nearest to the predicted
-    /// pose (with `keyframe_distance = keyframe_angle = 0` every node is a keyframe and
-    /// while the sensor moves on, these are the last `m` pairs, as in §4.3.2).
+    /// Scan pairs in the submap, `m` (10).
     pub submap_size: usize,
-    /// A node becomes a keyframe when it is at least this far from every keyframe, m
-    /// (0.3; not in the dissertation) ...
+    /// Submap selection. `false` (default, §4.3.2): the last `m` scan pairs, in the frame
+    /// of the last node. `true` (not in the dissertation): the `m` keyframes nearest to
+    /// the predicted pose, in the frame of the nearest, so revisited places are matched
+    /// against the earlier scans instead of accumulating drift.
+    pub submap_from_keyframes: bool,
+    /// With `submap_from_keyframes`, a node becomes a keyframe when it is at least this
+    /// far from every keyframe, m (0.3; not in the dissertation) ...
     pub keyframe_distance: f64,
     /// ... or rotated at least this much from it, rad (0.1; not in the dissertation).
     pub keyframe_angle: f64,
@@ -64,6 +67,7 @@ impl Default for MapperConfig {
     fn default() -> Self {
         Self {
             submap_size: 10,
+            submap_from_keyframes: false,
             keyframe_distance: 0.3,
             keyframe_angle: 0.1,
             icp_information_scale: 1.0,
@@ -329,7 +333,8 @@ impl Mapper {
         self.last_sensor = Point3::from(pose.translation.vector);
         // a keyframe when far enough (optimised pose) from every existing keyframe:
         // its down-sampled pair is kept, in its own sensor frame, for later submaps
-        let far = self.keyframes.iter().all(|(k, _)| {
+        let far = !self.cfg.submap_from_keyframes
+            || self.keyframes.iter().all(|(k, _)| {
             let d = self.graph.nodes()[*k].inverse() * pose;
             d.translation.vector.norm() >= self.cfg.keyframe_distance
                 || d.rotation.angle() >= self.cfg.keyframe_angle
@@ -338,6 +343,10 @@ impl Mapper {
             let sub = voxel_subsample(points, self.cfg.submap_voxel)?;
             if !sub.is_empty() {
                 self.keyframes.push((id, sub));
+            }
+            if !self.cfg.submap_from_keyframes && self.keyframes.len() > self.cfg.submap_size {
+                let excess = self.keyframes.len() - self.cfg.submap_size;
+                self.keyframes.drain(..excess);
             }
         }
         // accumulate into the voxel map with the optimised pose, prune outside r_map
@@ -383,7 +392,9 @@ impl Mapper {
 
     /// Pick the `submap_size` keyframes nearest to the predicted pose (distance
     /// `|Δt| + 1 m · |Δθ|`) and, if that set changed, merge their pairs into the frame of
-    /// the nearest one (with their current graph poses), subsample the union and estimate
+    /// the nearest one (with their current graph poses) — rebuilt when the set or the
+    /// nearest keyframe changes, so the registration is always relative to a keyframe
+    /// close to the scan — subsample the union and estimate
     /// normals on it — normals from the dense merged cloud, not from one pair's rings.
     fn select_submap(&mut self, t_map_pred: &Isometry3<f64>) -> Result<()> {
         let nodes = self.graph.nodes();
@@ -396,18 +407,27 @@ impl Mapper {
                 (d.translation.vector.norm() + d.rotation.angle(), slot)
             })
             .collect();
-        near.sort_by(|a, b| a.0.total_cmp(&b.0));
-        near.truncate(self.cfg.submap_size);
+        if self.cfg.submap_from_keyframes {
+            near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            near.truncate(self.cfg.submap_size);
+        } else {
+            // §4.3.2: the last m pairs, expressed in the frame of the last one
+            near.reverse();
+        }
         let Some(&(_, nearest)) = near.first() else {
             self.target = None;
             return Ok(());
         };
         let mut set: Vec<usize> = near.iter().map(|(_, slot)| *slot).collect();
         set.sort_unstable();
-        if self.target.as_ref().is_some_and(|t| t.keyframes == set) {
+        let reference = self.keyframes[nearest].0;
+        if self
+            .target
+            .as_ref()
+            .is_some_and(|t| t.keyframes == set && t.reference == reference)
+        {
             return Ok(());
         }
-        let reference = self.keyframes[nearest].0;
         let inv = nodes[reference].inverse();
         let mut merged = Vec::new();
         // nearest first, so the subsample keeps its points where pairs overlap

@@ -10,6 +10,7 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use faer::prelude::*;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
 use faer::sparse::{SparseColMat, Triplet};
 use nalgebra::{DVector, Isometry3, Matrix6, Vector6};
 
@@ -197,10 +198,12 @@ impl PoseGraph {
         let dim = 6 * (n - 1);
         let mut lambda = cfg.initial_lambda;
         let mut cost = initial_cost;
+        // the sparsity pattern is fixed within one call: one symbolic factorisation
+        let mut symbolic = None;
         while report.iterations < cfg.max_iterations {
             report.iterations += 1;
             let (blocks, g) = self.linearize();
-            let delta = solve_sparse(&blocks, &g, dim, lambda)?;
+            let delta = solve_sparse(&blocks, &g, dim, lambda, &mut symbolic)?;
             let max_step = delta.amax();
             let mut trial = self.nodes.clone();
             for (k, node) in trial.iter_mut().enumerate().skip(1) {
@@ -267,6 +270,7 @@ fn solve_sparse(
     g: &DVector<f64>,
     dim: usize,
     lambda: f64,
+    symbolic: &mut Option<SymbolicLlt<usize>>,
 ) -> Result<DVector<f64>> {
     let mut trips = Vec::with_capacity(blocks.len() * 36);
     for (&(a, b), h) in blocks {
@@ -286,7 +290,16 @@ fn solve_sparse(
     }
     let h = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &trips)
         .map_err(|e| IcpError::Solver(format!("{e:?}")))?;
-    let llt = h.sp_cholesky(faer::Side::Lower).map_err(|e| {
+    let sym = match symbolic {
+        Some(s) => s.clone(),
+        None => {
+            let s = SymbolicLlt::try_new(h.symbolic(), faer::Side::Lower)
+                .map_err(|e| IcpError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+            *symbolic = Some(s.clone());
+            s
+        }
+    };
+    let llt = Llt::try_new_with_symbolic(sym, h.as_ref(), faer::Side::Lower).map_err(|e| {
         IcpError::Solver(format!("sparse Cholesky: {e} (under-constrained graph?)"))
     })?;
     let mut rhs = Mat::<f64>::from_fn(dim, 1, |i, _| -g[i]);

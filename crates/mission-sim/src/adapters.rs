@@ -197,7 +197,10 @@ mod tests {
                 pts.push(Point3::new(0.0, a, b));
             }
         }
-        let truth = Isometry3::new(Vector3::new(0.04, -0.03, 0.02), Vector3::new(0.0, 0.0, 0.03));
+        let truth = Isometry3::new(
+            Vector3::new(0.04, -0.03, 0.02),
+            Vector3::new(0.0, 0.0, 0.03),
+        );
         let src: Vec<_> = pts.iter().map(|p| truth.inverse() * p).collect();
         let r = IcpAlign::default().align(&src, &pts, &Isometry3::identity());
         assert!(r.converged);

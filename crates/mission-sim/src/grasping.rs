@@ -170,7 +170,11 @@ pub fn load_margin(
     let tau = r.cross(&Vector3::new(0.0, 0.0, -w)).dot(&axis).abs();
     let tau_cap = 2.0 * p.friction * p.jaw_force_n * p.torsional_length;
     let m_force = f_cap / w;
-    let m_torque = if tau > 1e-9 { tau_cap / tau } else { f64::INFINITY };
+    let m_torque = if tau > 1e-9 {
+        tau_cap / tau
+    } else {
+        f64::INFINITY
+    };
     m_force.min(m_torque)
 }
 
@@ -233,7 +237,12 @@ pub fn grasp(
 }
 
 /// The gripper load cell: weight of the held stone (0 if nothing is held) plus noise, N.
-pub fn measured_load(site: &Site, held: Option<StoneId>, p: &SlipParams, rng: &mut ChaCha8Rng) -> f64 {
+pub fn measured_load(
+    site: &Site,
+    held: Option<StoneId>,
+    p: &SlipParams,
+    rng: &mut ChaCha8Rng,
+) -> f64 {
     let m = held
         .and_then(|id| site.stones().get(id.0))
         .map(|s| s.mass.mass)
@@ -276,12 +285,7 @@ mod tests {
         let mut c = [contact(-0.5, -1.0), contact(0.5, 1.0)];
         // right contact 0.6 m higher: the squeeze line is 31° off the pads (μ = 0.5 → 26.6°)
         c[1].point.z += 0.6;
-        let m = load_margin(
-            &c,
-            100.0,
-            &Point3::new(0.0, 0.0, 1.0),
-            &p,
-        );
+        let m = load_margin(&c, 100.0, &Point3::new(0.0, 0.0, 1.0), &p);
         assert_eq!(m, 0.0);
         assert_eq!(slip_probability(m, &p), 1.0);
     }

@@ -25,6 +25,8 @@ pub struct MotionParams {
     pub transport_height: f64,
     /// Spline samples per metre of straight-line distance (at least 4 per segment).
     pub samples_per_m: f64,
+    /// Smallest radius (from the yaw axis) of the transport waypoint, m.
+    pub transport_min_radius: f64,
     /// Keep-out radius around the cabin yaw axis, m (cabin, legs), below `keep_out_top`.
     pub keep_out_radius: f64,
     /// Height of the keep-out cylinder, m.
@@ -38,6 +40,7 @@ impl Default for MotionParams {
         MotionParams {
             approach_height: 0.8,
             transport_height: 4.0,
+            transport_min_radius: 4.6,
             samples_per_m: 4.0,
             keep_out_radius: 2.2,
             keep_out_top: 2.6,
@@ -128,16 +131,27 @@ impl HeapRig {
     ///
     /// # Errors
     /// The heap-model error (out of reach, joint limit, singular, not converged) as text.
-    pub fn ik(&mut self, t_world_tcp: &Isometry3<f64>, q_ref: Option<&[f64]>) -> std::result::Result<Vec<f64>, String> {
+    pub fn ik(
+        &mut self,
+        t_world_tcp: &Isometry3<f64>,
+        q_ref: Option<&[f64]>,
+    ) -> std::result::Result<Vec<f64>, String> {
         let qr = q_ref.map(|q| q.to_vec()).unwrap_or_else(|| self.q.clone());
         let cfg = IkConfig {
             pos_tol: 1e-6,
             rot_tol: 1e-6,
             ..IkConfig::default()
         };
-        solve_ik(&self.model, &self.arm, &mut self.data, t_world_tcp, Some(&qr), &cfg)
-            .map(|s| s.q)
-            .map_err(|e| e.to_string())
+        solve_ik(
+            &self.model,
+            &self.arm,
+            &mut self.data,
+            t_world_tcp,
+            Some(&qr),
+            &cfg,
+        )
+        .map(|s| s.q)
+        .map_err(|e| e.to_string())
     }
 
     /// heap-model's self-filter for the current joints (machine points in scans).
@@ -250,10 +264,7 @@ pub fn transfer_waypoints(
     };
     let a = up(from, p.approach_height);
     let b = up(to, p.approach_height);
-    let top = p
-        .transport_height
-        .max(a.translation.z)
-        .max(b.translation.z);
+    let top = p.transport_height.max(a.translation.z).max(b.translation.z);
     // swing around the cabin: the transport point is at the mean radius and mean azimuth
     // of the two ends (about the yaw axis at the origin), not on the chord
     let (pa, pb) = (a.translation.vector, b.translation.vector);
@@ -265,17 +276,28 @@ pub fn transfer_waypoints(
     } else if d < -std::f64::consts::PI {
         d += std::f64::consts::TAU;
     }
-    let (rm, am) = (0.5 * (ra + rb), aa + 0.5 * d);
+    // ... but not closer to the cabin than `transport_min_radius` (the arm cannot be high
+    // close in)
+    let (rm, am) = ((0.5 * (ra + rb)).max(p.transport_min_radius), aa + 0.5 * d);
+    // the transport point carries the tool straight down (approach −z), where HEAP's arm
+    // reaches farthest; the ends keep their own tilt
+    let r_mid = a.rotation.slerp(&b.rotation, 0.5);
+    let level = UnitQuaternion::rotation_between(&(r_mid * -Vector3::x()), &-Vector3::z())
+        .unwrap_or_else(UnitQuaternion::identity);
     let mid = Isometry3::from_parts(
         Translation3::new(rm * am.cos(), rm * am.sin(), top),
-        a.rotation.slerp(&b.rotation, 0.5),
+        level * r_mid,
     );
     vec![*from, a, mid, b, *to]
 }
 
 /// Straight-line TCP samples from `a` to `b` (slerp of the rotation), at least 2, about
 /// `samples_per_m` per metre, both ends included.
-pub fn linear_path(a: &Isometry3<f64>, b: &Isometry3<f64>, samples_per_m: f64) -> Vec<Isometry3<f64>> {
+pub fn linear_path(
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+    samples_per_m: f64,
+) -> Vec<Isometry3<f64>> {
     let len = (b.translation.vector - a.translation.vector).norm();
     let ang = a.rotation.angle_to(&b.rotation);
     let k = ((len * samples_per_m.max(0.1)).ceil() as usize)
@@ -326,7 +348,8 @@ pub fn hermite_path(waypoints: &[Isometry3<f64>], samples_per_m: f64) -> Vec<Iso
             let h01 = -2.0 * t3 + 3.0 * t2;
             let h11 = t3 - t2;
             let pos = p0 * h00 + m0 * h10 + p1 * h01 + m1 * h11;
-            let rot: UnitQuaternion<f64> = waypoints[i].rotation.slerp(&waypoints[i + 1].rotation, t);
+            let rot: UnitQuaternion<f64> =
+                waypoints[i].rotation.slerp(&waypoints[i + 1].rotation, t);
             out.push(Isometry3::from_parts(Translation3::from(pos), rot));
         }
     }
@@ -404,7 +427,9 @@ mod tests {
         let q0 = rig.ik(&a, None).expect("start reachable");
         rig.q = q0;
         let p = MotionParams::default();
-        let m = rig.plan(&transfer_waypoints(&a, &b, &p), &p).expect("transfer");
+        let m = rig
+            .plan(&transfer_waypoints(&a, &b, &p), &p)
+            .expect("transfer");
         assert!(m.length > 7.0);
         // 30 m away: out of reach, reported with the failing sample
         let far = Isometry3::from_parts(Translation3::new(30.0, 0.0, 1.0), down);

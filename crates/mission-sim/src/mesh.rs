@@ -275,8 +275,15 @@ impl Mesh {
     /// # Errors
     /// Fewer than 4 points, non-finite or coplanar points.
     pub fn convex_hull(points: &[Point3<f64>]) -> Result<Mesh> {
-        if points.len() < 4 || points.iter().any(|p| !p.coords.iter().all(|c| c.is_finite())) {
-            return Err(SimError::mesh("Mesh::convex_hull", format!("{} points, need >= 4 finite", points.len())));
+        if points.len() < 4
+            || points
+                .iter()
+                .any(|p| !p.coords.iter().all(|c| c.is_finite()))
+        {
+            return Err(SimError::mesh(
+                "Mesh::convex_hull",
+                format!("{} points, need >= 4 finite", points.len()),
+            ));
         }
         let pts: Vec<_> = points.iter().map(crate::convert::p2g).collect();
         let (hv, hi) = parry3d_f64::transformation::try_convex_hull(&pts)

@@ -98,14 +98,22 @@ impl Report {
     /// Recomputes the aggregate fields from the per-stone records (leaves face and stability
     /// fields alone).
     pub fn aggregate(&mut self) {
-        let placed: Vec<&StoneRecord> = self.stones.iter().filter(|s| s.status == "placed").collect();
+        let placed: Vec<&StoneRecord> = self
+            .stones
+            .iter()
+            .filter(|s| s.status == "placed")
+            .collect();
         self.stones_placed = placed.len();
         self.placements_out_of_wall = placed.iter().filter(|s| s.in_wall == Some(false)).count();
         self.grasp_attempts = self.stones.iter().map(|s| s.grasp_attempts).sum();
         self.grasp_successes = self.stones.iter().map(|s| s.grasp_successes).sum();
         self.slips = self.stones.iter().map(|s| s.slips).sum();
         self.reorientations = self.stones.iter().map(|s| s.reorientations).sum();
-        let tried: Vec<&StoneRecord> = self.stones.iter().filter(|s| s.grasp_attempts > 0).collect();
+        let tried: Vec<&StoneRecord> = self
+            .stones
+            .iter()
+            .filter(|s| s.grasp_attempts > 0)
+            .collect();
         let first_ok = tried
             .iter()
             .filter(|s| s.grasp_successes > 0 && s.grasp_attempts == s.grasp_successes)
@@ -116,7 +124,10 @@ impl Report {
         } else {
             placed.iter().map(|s| s.grasp_attempts).sum::<usize>() as f64 / placed.len() as f64
         };
-        let dev: Vec<f64> = placed.iter().filter_map(|s| s.placement_deviation_m).collect();
+        let dev: Vec<f64> = placed
+            .iter()
+            .filter_map(|s| s.placement_deviation_m)
+            .collect();
         self.placement_deviation_mean_m = mean(&dev);
         let mut stages: BTreeMap<String, Vec<f64>> = BTreeMap::new();
         for s in &self.stones {
@@ -134,7 +145,8 @@ impl Report {
     pub fn write(&self, dir: &Path) -> Result<PathBuf> {
         let path = dir.join("report.json");
         let tmp = dir.join("report.json.tmp");
-        let text = serde_json::to_string_pretty(self).map_err(|e| SimError::param("report", e.to_string()))?;
+        let text = serde_json::to_string_pretty(self)
+            .map_err(|e| SimError::param("report", e.to_string()))?;
         std::fs::write(&tmp, text).map_err(|e| SimError::io(&tmp, e))?;
         std::fs::rename(&tmp, &path).map_err(|e| SimError::io(&path, e))?;
         Ok(path)
@@ -205,7 +217,13 @@ impl ElevationGrid {
     /// Fraction of cells with a value within `tol` of the target, over all cells.
     pub fn within_fraction(&self, tol: f64) -> f64 {
         let n = self.values.len();
-        ratio(self.values.iter().filter(|v| v.is_some_and(|d| d.abs() <= tol)).count(), n)
+        ratio(
+            self.values
+                .iter()
+                .filter(|v| v.is_some_and(|d| d.abs() <= tol))
+                .count(),
+            n,
+        )
     }
 
     /// Mean |value| over the cells with a value.
@@ -221,7 +239,10 @@ fn colour(d: f64) -> String {
     let (r, g) = if t < 1.0 / 3.0 {
         ((t * 3.0 * 255.0) as u8, 200u8)
     } else {
-        (255u8, (200.0 * (1.0 - (t - 1.0 / 3.0) * 1.5)).max(0.0) as u8)
+        (
+            255u8,
+            (200.0 * (1.0 - (t - 1.0 / 3.0) * 1.5)).max(0.0) as u8,
+        )
     };
     format!("rgb({r},{g},60)")
 }
@@ -303,8 +324,15 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("ms-report-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = r.write(&dir).unwrap();
-        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
-        for k in ["mission", "stones_placed", "stage_seconds", "wall_clock_s", "stable"] {
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        for k in [
+            "mission",
+            "stones_placed",
+            "stage_seconds",
+            "wall_clock_s",
+            "stable",
+        ] {
             assert!(v.get(k).is_some(), "{k}");
         }
         std::fs::remove_dir_all(&dir).unwrap();

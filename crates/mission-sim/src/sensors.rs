@@ -73,7 +73,9 @@ pub fn sweep(
     {
         return Err(SimError::param(
             "lidar model",
-            format!("azimuth step > 0, dropout in [0,1), sigma >= 0, decimate >= 1 required: {model:?} {limits:?}"),
+            format!(
+                "azimuth step > 0, dropout in [0,1), sigma >= 0, decimate >= 1 required: {model:?} {limits:?}"
+            ),
         ));
     }
     sweep_inner(site, model, t_world_sensor, limits, None, seed)
@@ -94,9 +96,19 @@ pub fn sweep_towards(
     seed: u64,
 ) -> Result<Scan> {
     if !(radius.is_finite() && radius > 0.0) || !centre.coords.iter().all(|c| c.is_finite()) {
-        return Err(SimError::param("sweep_towards", format!("bad sphere {centre:?} r {radius}")));
+        return Err(SimError::param(
+            "sweep_towards",
+            format!("bad sphere {centre:?} r {radius}"),
+        ));
     }
-    sweep_inner(site, model, t_world_sensor, limits, Some((*centre, radius)), seed)
+    sweep_inner(
+        site,
+        model,
+        t_world_sensor,
+        limits,
+        Some((*centre, radius)),
+        seed,
+    )
 }
 
 fn sweep_inner(
@@ -129,7 +141,11 @@ fn sweep_inner(
     let cone = sphere.map(|(c, r)| {
         let v = c - origin;
         let d = v.norm();
-        let cos = if d <= r { -1.0 } else { (1.0 - (r / d).powi(2)).sqrt() };
+        let cos = if d <= r {
+            -1.0
+        } else {
+            (1.0 - (r / d).powi(2)).sqrt()
+        };
         (v / d.max(1e-12), cos)
     });
     // one generator per azimuth column: deterministic for any thread count
@@ -137,7 +153,8 @@ fn sweep_inner(
         .into_par_iter()
         .filter(|a| a % limits.decimate == 0)
         .map(|a| {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(seed ^ (a as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
             let mut out = Vec::new();
             for d in &dirs[a * n_el..(a + 1) * n_el] {
                 let dw = t_world_sensor.rotation * d;
@@ -215,11 +232,7 @@ impl ExternalCloudParams {
 ///
 /// # Errors
 /// Non-positive spacing/size/altitude or negative noise.
-pub fn external_cloud(
-    site: &Site,
-    p: &ExternalCloudParams,
-    seed: u64,
-) -> Result<Vec<Point3<f64>>> {
+pub fn external_cloud(site: &Site, p: &ExternalCloudParams, seed: u64) -> Result<Vec<Point3<f64>>> {
     if !(p.spacing > 0.0 && p.size > 0.0 && p.altitude > 0.0 && p.range_sigma >= 0.0)
         || !(0.0..1.5).contains(&p.max_off_nadir)
     {
@@ -238,7 +251,11 @@ pub fn external_cloud(
             let gy = p.centre[1] - 0.5 * p.size + (j as f64 + rng.random::<f64>()) * p.spacing;
             // the drone flies in strips along x; the ray leans sideways with the strip phase
             let lean = p.max_off_nadir * (2.0 * rng.random::<f64>() - 1.0);
-            let az = if j % 2 == 0 { 0.0 } else { std::f64::consts::PI } + 0.5 * lean;
+            let az = if j % 2 == 0 {
+                0.0
+            } else {
+                std::f64::consts::PI
+            } + 0.5 * lean;
             let dir = Vector3::new(lean.sin() * az.cos(), lean.sin() * az.sin(), -lean.cos());
             let origin = Point3::new(gx, gy, 0.0) - dir * (p.altitude / lean.cos().max(0.1));
             if let Some(h) = site.raycast(&origin, &dir, 3.0 * p.altitude)? {
@@ -263,12 +280,16 @@ pub fn remove_inside_boxes(
     let frames: Vec<(Isometry3<f64>, Point3<f64>, Point3<f64>)> = boxes
         .iter()
         .map(|(t, c)| {
-            let lo = c.iter().fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
-                Point3::from(a.coords.inf(&p.coords))
-            });
-            let hi = c.iter().fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
-                Point3::from(a.coords.sup(&p.coords))
-            });
+            let lo = c
+                .iter()
+                .fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
+                    Point3::from(a.coords.inf(&p.coords))
+                });
+            let hi = c
+                .iter()
+                .fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
+                    Point3::from(a.coords.sup(&p.coords))
+                });
             (t.inverse(), lo, hi)
         })
         .collect();
@@ -319,10 +340,8 @@ mod tests {
     fn sweep_sees_flat_ground_at_its_height() {
         let site = small_site();
         let model = LidarModel::vlp16();
-        let pose = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, 2.0),
-            UnitQuaternion::identity(),
-        );
+        let pose =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 2.0), UnitQuaternion::identity());
         let scan = sweep(
             &site,
             &model,

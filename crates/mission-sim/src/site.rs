@@ -650,7 +650,11 @@ impl Site {
     }
 
     /// Sets the pose a carried (kinematic) stone reaches at the next step.
-    pub fn move_carried_stone(&mut self, id: StoneId, t_world_stone: &Isometry3<f64>) -> Result<()> {
+    pub fn move_carried_stone(
+        &mut self,
+        id: StoneId,
+        t_world_stone: &Isometry3<f64>,
+    ) -> Result<()> {
         check_iso(t_world_stone, "move_carried_stone")?;
         let h = self.stone(id)?.body;
         if let Some(b) = self.world.bodies.get_mut(h) {
@@ -669,7 +673,10 @@ impl Site {
     ) -> Result<RigidBodyHandle> {
         check_iso(t_world_body, "add_kinematic_sensor_body")?;
         if parts.is_empty() {
-            return Err(SimError::param("parts", "a body needs at least one collider"));
+            return Err(SimError::param(
+                "parts",
+                "a body needs at least one collider",
+            ));
         }
         let body = self
             .world
@@ -687,12 +694,20 @@ impl Site {
     }
 
     /// Moves a kinematic body: sets its pose now (for queries) and as its next kinematic target.
-    pub fn set_kinematic_pose(&mut self, body: RigidBodyHandle, t_world_body: &Isometry3<f64>) -> Result<()> {
+    pub fn set_kinematic_pose(
+        &mut self,
+        body: RigidBodyHandle,
+        t_world_body: &Isometry3<f64>,
+    ) -> Result<()> {
         check_iso(t_world_body, "set_kinematic_pose")?;
-        let b = self.world.bodies.get_mut(body).ok_or_else(|| SimError::UnknownId {
-            kind: "rigid body",
-            id: format!("{body:?}"),
-        })?;
+        let b = self
+            .world
+            .bodies
+            .get_mut(body)
+            .ok_or_else(|| SimError::UnknownId {
+                kind: "rigid body",
+                id: format!("{body:?}"),
+            })?;
         b.set_position(iso2g(t_world_body), true);
         b.set_next_kinematic_position(iso2g(t_world_body));
         Ok(())

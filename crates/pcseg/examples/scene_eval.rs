@@ -205,6 +205,7 @@ fn eval_reconstruct() {
     let t = Instant::now();
     let n =
         pcseg::normals::estimate_normals(&pts, &pcseg::normals::NormalParams::default()).unwrap();
+    let normals_ms = t.elapsed().as_secs_f64() * 1e3;
     let rec =
         pcseg::recon::reconstruct(&pts, &n.normals, &pcseg::recon::ReconParams::default()).unwrap();
     let ms = t.elapsed().as_secs_f64() * 1e3;
@@ -217,7 +218,7 @@ fn eval_reconstruct() {
     let tmp = pcseg::recon::mass_properties(&truth, 2700.0).unwrap();
     let h = hausdorff(&rec.mesh.vertices, &truth.vertices);
     println!(
-        "{{\"stage\":\"reconstruct\",\"points\":{},\"watertight\":{},\"volume_m3\":{:.4},\"true_volume_m3\":{:.4},\"volume_err\":{:.4},\"hausdorff_m\":{:.4},\"com_err_m\":{:.4},\"ms\":{:.0}}}",
+        "{{\"stage\":\"reconstruct\",\"points\":{},\"watertight\":{},\"volume_m3\":{:.4},\"true_volume_m3\":{:.4},\"volume_err\":{:.4},\"hausdorff_m\":{:.4},\"com_err_m\":{:.4},\"normals_ms\":{:.0},\"ms\":{:.0}}}",
         pts.len(),
         rec.watertight,
         mp.volume,
@@ -225,6 +226,7 @@ fn eval_reconstruct() {
         (mp.volume - tmp.volume).abs() / tmp.volume,
         h,
         (mp.com - tmp.com).norm(),
+        normals_ms,
         ms
     );
 }
@@ -302,7 +304,8 @@ fn eval_detect(n_trials: u64) {
                     rng.random_range(-0.4..0.4),
                     rng.random_range(0.0..2.0 * std::f64::consts::PI),
                 );
-                s.pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.0), rot);
+                s.pose =
+                    nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.0), rot);
                 s.pose.translation.vector.z = -s.min_z();
                 stones.push(s);
                 break;
@@ -321,14 +324,19 @@ fn eval_detect(n_trials: u64) {
                 let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
                 let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
                 let d = (fwd + right * a + up * b).normalize();
-                let mut best = if d.z < 0.0 { -cam.z / d.z } else { f64::INFINITY };
+                let mut best = if d.z < 0.0 {
+                    -cam.z / d.z
+                } else {
+                    f64::INFINITY
+                };
                 for s in &stones {
                     if let Some(t) = s.raycast(&cam, &d, best) {
                         best = best.min(t);
                     }
                 }
                 if best.is_finite() && best < 2.0 {
-                    let noise: f64 = (0..4).map(|_| rng.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
+                    let noise: f64 =
+                        (0..4).map(|_| rng.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
                     scene_pts.push(cam + d * (best + noise));
                 }
             }
@@ -382,7 +390,12 @@ fn eval_detect(n_trials: u64) {
                 .map(|(h, r)| {
                     let e = h.transform.translation.vector - truth.translation.vector;
                     let f = r.transform.translation.vector - truth.translation.vector;
-                    format!("{:.0}->{:.1}mm/{:.2}", e.norm() * 1e3, f.norm() * 1e3, r.inlier_ratio)
+                    format!(
+                        "{:.0}->{:.1}mm/{:.2}",
+                        e.norm() * 1e3,
+                        f.norm() * 1e3,
+                        r.inlier_ratio
+                    )
                 })
                 .collect();
             eprintln!(
@@ -400,13 +413,20 @@ fn eval_detect(n_trials: u64) {
             match d {
                 Some(d) => {
                     let et = (d.transform.translation.vector - truth.translation.vector).norm();
-                    let er = (d.transform.rotation * truth.rotation.inverse()).angle().to_degrees();
+                    let er = (d.transform.rotation * truth.rotation.inverse())
+                        .angle()
+                        .to_degrees();
                     let good = et <= 0.005 && er <= 1.0;
                     ok += usize::from(good);
                     errs_mm.push(et * 1e3);
                     eprintln!(
                         "detect trial {trial}: model {} err {:.2} mm {:.2} deg inliers {:.2} votes {} {}",
-                        shapes[mi].id, et * 1e3, er, d.inlier_ratio, d.votes, if good { "ok" } else { "WRONG" }
+                        shapes[mi].id,
+                        et * 1e3,
+                        er,
+                        d.inlier_ratio,
+                        d.votes,
+                        if good { "ok" } else { "WRONG" }
                     );
                 }
                 None => eprintln!("detect trial {trial}: model {} not detected", shapes[mi].id),
@@ -415,13 +435,20 @@ fn eval_detect(n_trials: u64) {
             absent += 1;
             if let Some(d) = d {
                 false_pos += 1;
-                eprintln!("detect trial {trial}: model absent but detected (inliers {:.2})", d.inlier_ratio);
+                eprintln!(
+                    "detect trial {trial}: model absent but detected (inliers {:.2})",
+                    d.inlier_ratio
+                );
             }
         }
     }
     println!(
         "{{\"stage\":\"detect\",\"trials_with_model\":{present},\"within_5mm_1deg\":{ok},\"trials_without_model\":{absent},\"false_detections\":{false_pos},\"median_err_mm\":{:.2},\"median_ms\":{:.1}}}",
-        if errs_mm.is_empty() { f64::NAN } else { median(&mut errs_mm) },
+        if errs_mm.is_empty() {
+            f64::NAN
+        } else {
+            median(&mut errs_mm)
+        },
         median(&mut times)
     );
 }

@@ -16,6 +16,34 @@ use crate::kdtree::KdTree;
 use crate::types::{Mesh, bounding_box};
 use nalgebra::{Matrix3, Point3, Vector3};
 use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A small multiplicative hasher for integer keys (the default SipHash dominated
+/// marching on large grids).
+#[derive(Default)]
+struct IntHasher(u64);
+
+impl Hasher for IntHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.write_u64(u64::from(b));
+        }
+    }
+    fn write_u64(&mut self, v: u64) {
+        self.0 = (self.0.rotate_left(5) ^ v).wrapping_mul(0x517c_c1b7_2722_0a95);
+    }
+    fn write_usize(&mut self, v: usize) {
+        self.write_u64(v as u64);
+    }
+    fn write_u32(&mut self, v: u32) {
+        self.write_u64(u64::from(v));
+    }
+}
+
+type IntMap<K, V> = HashMap<K, V, BuildHasherDefault<IntHasher>>;
 
 /// Parameters of [`reconstruct`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -96,25 +124,55 @@ pub fn reconstruct(
         .collect();
     let tree = KdTree::new(points);
     let inv2h = 1.0 / (2.0 * p.bandwidth * p.bandwidth);
-    let mut nn = Vec::new();
-    let id = |i: usize, j: usize, k: usize| (k * dims.y + j) * dims.x + i;
-    let mut f = vec![0f64; dims.x * dims.y * dims.z];
-    for k in 0..dims.z {
-        for j in 0..dims.y {
-            for i in 0..dims.x {
-                let x = origin + Vector3::new(i as f64, j as f64, k as f64) * p.cell;
-                tree.knn(&x, p.k, &mut nn);
-                let d0 = nn[0].1;
-                let (mut s, mut ws) = (0.0, 0.0);
-                for &(q, d2) in nn.iter() {
-                    let w = (-(d2 - d0) * inv2h).exp();
-                    s += w * nrm[q].dot(&(x - points[q]));
-                    ws += w;
+    // Narrow band: the full IMLS average only at nodes within 3 cells (per axis) of
+    // a sample; farther nodes only need the sign for marching, taken from the
+    // nearest sample of a coarse subset (no zero crossing can arise there). Far
+    // queries on the full tree are what made the dense evaluation slow.
+    let band = 3i64;
+    let mut in_band = vec![false; dims.x * dims.y * dims.z];
+    for q in points {
+        let g = (q - origin) / p.cell;
+        let (ci, cj, ck) = (g.x.round() as i64, g.y.round() as i64, g.z.round() as i64);
+        for k in (ck - band).max(0)..=(ck + band).min(dims.z as i64 - 1) {
+            for j in (cj - band).max(0)..=(cj + band).min(dims.y as i64 - 1) {
+                let row = (k as usize * dims.y + j as usize) * dims.x;
+                for i in (ci - band).max(0)..=(ci + band).min(dims.x as i64 - 1) {
+                    in_band[row + i as usize] = true;
                 }
-                f[id(i, j, k)] = s / ws;
             }
         }
     }
+    let (_, coarse_idx) = crate::filters::voxel_grid(points, 2.5 * p.cell, 1)?;
+    let coarse_pts: Vec<Point3<f64>> = coarse_idx.iter().map(|&i| points[i]).collect();
+    let coarse_tree = KdTree::new(&coarse_pts);
+    use rayon::prelude::*;
+    let f: Vec<f64> = (0..dims.z)
+        .into_par_iter()
+        .flat_map_iter(|k| {
+            let (tree, coarse_tree, nrm, in_band) = (&tree, &coarse_tree, &nrm, &in_band);
+            let (coarse_idx, coarse_pts) = (&coarse_idx, &coarse_pts);
+            let mut nn = Vec::new();
+            (0..dims.y)
+                .flat_map(move |j| (0..dims.x).map(move |i| (i, j)))
+                .map(move |(i, j)| {
+                    let x = origin + Vector3::new(i as f64, j as f64, k as f64) * p.cell;
+                    if !in_band[(k * dims.y + j) * dims.x + i] {
+                        return coarse_tree
+                            .nearest(&x)
+                            .map_or(1.0, |(c, _)| nrm[coarse_idx[c]].dot(&(x - coarse_pts[c])));
+                    }
+                    tree.knn(&x, p.k, &mut nn);
+                    let d0 = nn[0].1;
+                    let (mut s, mut ws) = (0.0, 0.0);
+                    for &(q, d2) in nn.iter() {
+                        let w = (-(d2 - d0) * inv2h).exp();
+                        s += w * nrm[q].dot(&(x - points[q]));
+                        ws += w;
+                    }
+                    s / ws
+                })
+        })
+        .collect();
     let mesh = marching_tets(&f, dims.x, dims.y, dims.z, &origin, p.cell);
     let before = mesh.triangles.len();
     let mesh = clean_mesh(&mesh);
@@ -152,7 +210,7 @@ pub fn marching_tets(
         [2, 1, 0],
     ];
     let mut mesh = Mesh::default();
-    let mut edge_v: HashMap<(usize, usize), u32> = HashMap::new();
+    let mut edge_v: IntMap<(usize, usize), u32> = IntMap::default();
     let mut vert = |a: usize, b: usize, mesh: &mut Mesh| -> u32 {
         let key = if a < b { (a, b) } else { (b, a) };
         *edge_v.entry(key).or_insert_with(|| {
@@ -305,14 +363,19 @@ pub fn is_watertight(m: &Mesh) -> bool {
     if m.triangles.is_empty() {
         return false;
     }
-    let mut e: HashMap<(u32, u32), u32> = HashMap::with_capacity(m.triangles.len() * 3);
-    for t in &m.triangles {
-        for (a, b) in [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])] {
-            *e.entry((a, b)).or_default() += 1;
-        }
+    // every directed edge exactly once, and its reverse exactly once
+    let mut e: Vec<u64> = m
+        .triangles
+        .iter()
+        .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+        .map(|(a, b)| (u64::from(a) << 32) | u64::from(b))
+        .collect();
+    e.sort_unstable();
+    if e.windows(2).any(|w| w[0] == w[1]) {
+        return false;
     }
     e.iter()
-        .all(|(&(a, b), &c)| c == 1 && e.get(&(b, a)) == Some(&1))
+        .all(|&k| e.binary_search(&((k << 32) | (k >> 32))).is_ok())
 }
 
 /// Mass properties of a homogeneous solid bounded by a closed mesh.

@@ -178,9 +178,9 @@ pub fn detect_rectangles(
         };
         let mut nz = fit.plane.normal;
         if let Some(ax) = p.perpendicular_to {
-            let a = ax.try_normalize(1e-12).ok_or_else(|| {
-                PcError::InvalidParam("perpendicular_to axis is zero".into())
-            })?;
+            let a = ax
+                .try_normalize(1e-12)
+                .ok_or_else(|| PcError::InvalidParam("perpendicular_to axis is zero".into()))?;
             if nz.dot(&a).abs() > p.normal_tolerance.sin() {
                 continue;
             }
@@ -247,8 +247,7 @@ pub fn detect_rectangles(
         if coverage < p.min_coverage {
             continue;
         }
-        let centre_pt =
-            c0 + ux * (0.5 * (lo[0] + hi[0])) + uy * (0.5 * (lo[1] + hi[1]));
+        let centre_pt = c0 + ux * (0.5 * (lo[0] + hi[0])) + uy * (0.5 * (lo[1] + hi[1]));
         let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[ux, uy, nz]));
         out.push(RectangleDetection {
             pose: Isometry3::from_parts(
@@ -492,7 +491,8 @@ impl CandidateManager {
 /// First-order filter of the pose towards `meas` (translation linear, rotation slerp);
 /// the alternatives are relative and follow.
 fn filter(c: &mut Candidate, meas: &Isometry3<f64>, gain: f64) {
-    let t = c.pose.translation.vector + (meas.translation.vector - c.pose.translation.vector) * gain;
+    let t =
+        c.pose.translation.vector + (meas.translation.vector - c.pose.translation.vector) * gain;
     let r = c.pose.rotation.slerp(&meas.rotation, gain);
     c.pose = Isometry3::from_parts(Translation3::from(t), r);
 }
@@ -547,13 +547,20 @@ mod tests {
         };
         let mut m = CandidateManager::new(p).unwrap();
         let a = pose(0.0, 0.0, 0.0);
-        m.update(&[Measurement::conclusive(a), Measurement::conclusive(pose(3.0, 0.0, 0.0))]);
+        m.update(&[
+            Measurement::conclusive(a),
+            Measurement::conclusive(pose(3.0, 0.0, 0.0)),
+        ]);
         assert_eq!(m.candidates().len(), 2);
         for _ in 0..10 {
             m.update(&[Measurement::conclusive(a)]);
         }
         let c = m.candidates();
-        assert!((c[0].probability - 1.0).abs() < 1e-12, "{}", c[0].probability);
+        assert!(
+            (c[0].probability - 1.0).abs() < 1e-12,
+            "{}",
+            c[0].probability
+        );
         // the other candidate decayed by the normalisations and was removed
         assert_eq!(c.len(), 1);
         assert!(m.accepted().is_some());
@@ -580,8 +587,14 @@ mod tests {
         // a lateral side seen: the front is either +90° or −90° from it, placed
         // 0.3 m to either side; the true front is the second option
         let side = pose(4.0, 0.0, 0.0);
-        let left = Isometry3::new(Vector3::new(0.3, 0.0, 0.0), Vector3::new(0.0, 0.0, PI / 2.0));
-        let right = Isometry3::new(Vector3::new(-0.3, 0.0, 0.0), Vector3::new(0.0, 0.0, -PI / 2.0));
+        let left = Isometry3::new(
+            Vector3::new(0.3, 0.0, 0.0),
+            Vector3::new(0.0, 0.0, PI / 2.0),
+        );
+        let right = Isometry3::new(
+            Vector3::new(-0.3, 0.0, 0.0),
+            Vector3::new(0.0, 0.0, -PI / 2.0),
+        );
         let truth = side * right;
         let mut m = CandidateManager::new(CandidateParams::default()).unwrap();
         m.update(&[Measurement::from_side(&side, &[left, right])]);
@@ -595,7 +608,10 @@ mod tests {
         let c = &m.candidates()[0];
         assert!(!c.is_ambiguous());
         let (dt, da) = pose_distance(&c.pose, &truth);
-        assert!(dt < 1e-9 && da < 1e-9, "flipped to the right option: {dt} {da}");
+        assert!(
+            dt < 1e-9 && da < 1e-9,
+            "flipped to the right option: {dt} {da}"
+        );
         assert_eq!(c.measurements, 3);
         assert!(m.accepted().is_some());
     }
@@ -607,7 +623,10 @@ mod tests {
         let (nl, nw) = ((l / step) as usize, (w / step) as usize);
         for i in 0..=nl {
             for j in 0..=nw {
-                v.push(c + ux * (i as f64 * step - l / 2.0) + Vector3::z() * (j as f64 * step - w / 2.0));
+                v.push(
+                    c + ux * (i as f64 * step - l / 2.0)
+                        + Vector3::z() * (j as f64 * step - w / 2.0),
+                );
             }
         }
         v
@@ -620,7 +639,11 @@ mod tests {
         pts.extend(rect_cloud(Point3::new(-3.0, 0.0, 0.6), 0.0, 0.4, 0.3, 0.02));
         for i in 0..50 {
             for j in 0..25 {
-                pts.push(Point3::new(1.0 + i as f64 * 0.02, -2.0 + j as f64 * 0.02, 0.0));
+                pts.push(Point3::new(
+                    1.0 + i as f64 * 0.02,
+                    -2.0 + j as f64 * 0.02,
+                    0.0,
+                ));
             }
         }
         let sizes = [RectangleSize {
@@ -635,15 +658,26 @@ mod tests {
         assert!((r.size.length - 1.0).abs() < 0.05 && (r.size.width - 0.5).abs() < 0.05);
         // normal horizontal, pointing towards the sensor at the origin
         let nz = r.pose.rotation * Vector3::z();
-        assert!(nz.z.abs() < 0.05 && nz.dot(&(Point3::origin() - Point3::new(3.0, 1.0, 0.6))) > 0.0);
+        assert!(
+            nz.z.abs() < 0.05 && nz.dot(&(Point3::origin() - Point3::new(3.0, 1.0, 0.6))) > 0.0
+        );
         assert!(r.coverage > 0.9);
         // a rectangle with a big hole fails the uniformity check
         let holed: Vec<Point3<f64>> = rect_cloud(Point3::new(3.0, 1.0, 0.6), 0.4, 1.0, 0.5, 0.02)
             .into_iter()
-            .filter(|p| (p - Point3::new(3.0, 1.0, 0.6)).norm() > 0.22 || p.z > 0.83)
+            .filter(|p| {
+                let d = p - Point3::new(3.0, 1.0, 0.6);
+                d.dot(&Vector3::new(0.4f64.cos(), 0.4f64.sin(), 0.0)).abs() > 0.3
+                    || d.z.abs() > 0.17
+            })
             .collect();
-        let d = detect_rectangles(&holed, &Point3::origin(), &sizes, &RectangleParams::default())
-            .unwrap();
+        let d = detect_rectangles(
+            &holed,
+            &Point3::origin(),
+            &sizes,
+            &RectangleParams::default(),
+        )
+        .unwrap();
         assert!(d.is_empty(), "{d:?}");
     }
 
@@ -653,12 +687,16 @@ mod tests {
             length: 1.0,
             width: 0.5,
         }];
-        assert!(detect_rectangles(&[], &Point3::origin(), &sizes, &RectangleParams::default()).is_err());
+        assert!(
+            detect_rectangles(&[], &Point3::origin(), &sizes, &RectangleParams::default()).is_err()
+        );
         let bad = [RectangleSize {
             length: 0.5,
             width: 1.0,
         }];
         let pts = vec![Point3::new(0.0, 0.0, 0.0); 10];
-        assert!(detect_rectangles(&pts, &Point3::origin(), &bad, &RectangleParams::default()).is_err());
+        assert!(
+            detect_rectangles(&pts, &Point3::origin(), &bad, &RectangleParams::default()).is_err()
+        );
     }
 }

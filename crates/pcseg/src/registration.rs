@@ -69,9 +69,10 @@ pub struct RegistrationParams {
 }
 
 impl Default for RegistrationParams {
-    /// Table 4.3 values except three measured deviations (see the crate README):
+    /// Table 4.3 values except measured deviations (see the crate README):
     /// r_SHOT = 0.30 m instead of 0.10 m, normals from 25 instead of 10
-    /// neighbours, ISS non-maximum radius 0.06 m, and no descriptor-distance cut-off.
+    /// neighbours, ISS non-maximum radius 0.06 m, geometric-consistency size 5 cm,
+    /// and no descriptor-distance cut-off.
     /// On 20 synthetic boulder scenes (LiDAR vs drone map) these give 20/20
     /// registrations against 12/20 with [`RegistrationParams::table_4_3`]: with
     /// 3 cm voxels and 1 cm range noise a 10 cm support holds too few points for a
@@ -84,6 +85,10 @@ impl Default for RegistrationParams {
             iss: IssParams {
                 non_max_radius: 0.06,
                 ..IssParams::default()
+            },
+            gc: GcParams {
+                consensus_size: 0.05,
+                ..GcParams::default()
             },
             ..Self::table_4_3()
         }
@@ -251,11 +256,7 @@ fn features(all: &[Point3<f64>], seg: &Segmentation, p: &RegistrationParams) -> 
         }
     }
     let desc = shot(&pts, &normals, &tree, &kp, p.shot_radius);
-    Ok(Side {
-        pts,
-        kp,
-        desc,
-    })
+    Ok(Side { pts, kp, desc })
 }
 
 /// Registers `source` (external map) into `target` (LiDAR map). Never returns a

@@ -195,6 +195,12 @@ impl GraspCheck for PolyhedralGraspCheck<'_> {
         grasp: &Grasp,
     ) -> Verdict {
         let ground = Plane::horizontal(self.ground_height).transformed(&t_world_object.inverse());
+        // cheap ground test first (most infeasible grasps hit the ground)
+        if gripper_plane_clearance(self.gripper, grasp.opening, &grasp.t_object_tcp, &[ground])
+            < 0.01
+        {
+            return Verdict::Collides;
+        }
         let (clear, obj) = gripper_clearance(
             self.gripper,
             grasp.opening,
@@ -251,25 +257,41 @@ fn top_grasps(
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
     n_yaws: usize,
+    tilt: f64,
 ) -> Vec<Grasp> {
     let t_place = Isometry3::from_parts(Translation3::identity(), r_place);
     let inv = t_place.inverse();
     let low = m.lowest_height(&t_place);
     let com_z = (t_place * m.com()).z;
     let support = Plane::horizontal(low + 0.5 * (com_z - low)).transformed(&inv);
-    let approach = inv.rotation * -Vector3::z();
     let com = m.com();
-    let mut all: Vec<(f64, Grasp)> = Vec::new();
-    for k in 0..n_yaws {
-        let yaw = k as f64 * PI / n_yaws as f64;
-        let y_world = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
-        let y = inv.rotation * y_world;
-        if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com) {
-            all.push((g.com_axis_distance, g.grasp));
+    // approach directions (world): straight down, and with `tilt` > 0 also tilted by
+    // `tilt` towards 6 azimuths (the end-effector's tilt tolerance at placement)
+    let mut dirs = vec![(0.0, -Vector3::z())];
+    if tilt > 0.0 {
+        for j in 0..6 {
+            let az = j as f64 * PI / 3.0;
+            dirs.push((
+                tilt,
+                Vector3::new(tilt.sin() * az.cos(), tilt.sin() * az.sin(), -tilt.cos()),
+            ));
         }
     }
-    all.sort_by(|a, b| a.0.total_cmp(&b.0));
-    all.into_iter().map(|x| x.1).collect()
+    let mut all: Vec<(f64, f64, Grasp)> = Vec::new();
+    for (t, d) in dirs {
+        let approach = inv.rotation * d;
+        for k in 0..n_yaws {
+            let yaw = k as f64 * PI / n_yaws as f64;
+            let y_world = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+            let y = inv.rotation * y_world;
+            if let Ok(g) = grasp_along(m, gripper, cfg, &[support], &approach, &y, &com) {
+                all.push((t, g.com_axis_distance, g.grasp));
+            }
+        }
+    }
+    // vertical approaches first, then by distance of the contact axis to the COM
+    all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    all.into_iter().map(|x| x.2).collect()
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -298,6 +320,10 @@ fn main() {
     let seed = get("--seed", 1);
     let compare = get("--compare", 1) as usize;
     let n_ranked = get("--ranked", 1) as usize;
+    // end-effector tilt tolerance at placement (deg): top grasps may approach up to this far
+    // from the vertical
+    let tilt = (get("--tilt", 0) as f64).to_radians();
+    let n_yaws = get("--yaws", 12) as usize;
     let decomp = args.iter().any(|a| a == "--decomp");
     let verbose = args.iter().any(|a| a == "--verbose");
     let uniform_placement = !args.iter().any(|a| a == "--stable-placement");
@@ -344,6 +370,7 @@ fn main() {
     let mut model_seconds = Vec::new();
     let mut drops = Vec::new();
     let mut two_flips = 0usize;
+    let mut no_flip = 0usize;
     let mut desired_rank: BTreeMap<usize, usize> = BTreeMap::new();
     let (mut ub_found, mut ub_tested) = (0usize, 0usize);
     let mut placement_redraws = 0usize;
@@ -393,7 +420,7 @@ fn main() {
                     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-PI..PI));
                 tilt * yaw * s.t_world_object.rotation
             };
-            let gs = top_grasps(&m, r_place, &gripper, &cfg.regrasp, 12);
+            let gs = top_grasps(&m, r_place, &gripper, &cfg.regrasp, n_yaws, tilt);
             if !gs.is_empty() {
                 desired = Some(gs);
                 break;
@@ -467,6 +494,9 @@ fn main() {
         }
         drops.push(plan.intermediate.attempts.len() as f64);
         if !plan.is_feasible() {
+            if plan.failure == Some(PlanFailure::NoFlipNeeded) {
+                no_flip += 1;
+            }
             if upper_bound && let Some(PlanFailure::NoIntermediatePose(_)) = plan.failure {
                 // would many more, uniformly perturbed drops find a settled pose at which the
                 // desired grasp is feasible?
@@ -552,6 +582,7 @@ fn main() {
         "seed": seed,
         "placement_orientations": if uniform_placement { "uniform_so3" } else { "stable_tilted_15deg" },
         "feasible_fraction": feasible as f64 / n,
+        "feasible_or_no_flip_needed_fraction": (feasible + no_flip) as f64 / n,
         "plan_seconds_median": median(&mut times),
         "model_build_seconds_median": median(&mut model_seconds),
         "executed_within_10deg_fraction": if executed > 0 { within as f64 / executed as f64 } else { 0.0 },
@@ -562,6 +593,8 @@ fn main() {
         "placement_redraws_because_no_top_grasp": placement_redraws,
         "drops_per_plan_median": median(&mut drops),
         "ranked_desired_grasps": n_ranked.max(1),
+        "placement_tilt_tolerance_deg": tilt.to_degrees(),
+        "closing_yaws": n_yaws,
         "desired_rank_used": desired_rank.iter().map(|(k, v)| (k.to_string(), serde_json::Value::from(*v))).collect::<serde_json::Map<_, _>>(),
         "two_flip_plans": two_flips,
         "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },

@@ -322,3 +322,24 @@ pub fn gripper_clearance(
         None => (f64::NEG_INFINITY, None),
     }
 }
+
+/// Smallest signed distance of the gripper (at `opening`, TCP pose in the object frame) to
+/// the planes: the cheap half of [`gripper_clearance`] (no mesh query), useful as a
+/// prefilter in grasp checks since most infeasible grasps hit the ground.
+pub fn gripper_plane_clearance(
+    gripper: &GripperGeometry,
+    opening: f64,
+    t_object_tcp: &Isometry3<f64>,
+    planes_in_object: &[Plane],
+) -> f64 {
+    let mut m = f64::INFINITY;
+    for (_, v) in gripper.polyhedra(opening) {
+        for p in &v {
+            let q = t_object_tcp * p;
+            for pl in planes_in_object {
+                m = m.min(pl.signed_distance(&q));
+            }
+        }
+    }
+    m
+}

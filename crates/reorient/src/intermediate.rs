@@ -35,8 +35,8 @@ impl Default for IntermediateConfig {
     fn default() -> Self {
         Self {
             drop_height: 0.05,
-            max_attempts: 20,
-            max_perturbation: 0.6,
+            max_attempts: 30,
+            max_perturbation: std::f64::consts::FRAC_PI_2,
             drop_xy: [0.0, 0.0],
             seed: 0,
             feasible_to_compare: 1,
@@ -190,7 +190,8 @@ pub fn find_intermediate_pose(
 /// Like [`find_intermediate_pose`] for a ranked list of desired grasps (best first), e.g.
 /// all top grasps the placement grasp planner accepts at the placement pose.
 ///
-/// The drops are oriented by the first (best-ranked) grasp's approach. At each settled,
+/// The drops are oriented by the distinct approaches of the grasps (rank order, cycled;
+/// approaches within 10° of an earlier one are skipped), unperturbed first. At each settled,
 /// supported pose the grasps are checked in rank order and the first feasible one is
 /// recorded; the search stops at the first pose with a feasible grasp (or, with
 /// `cfg.feasible_to_compare > 1`, compares that many such poses as described above).
@@ -212,7 +213,19 @@ pub fn find_intermediate_pose_ranked(
     for g in desired {
         validate_grasp(model, g)?;
     }
-    let base = approach_down_rotation(first);
+    // drop orientations: each distinct approach (> 10° apart, rank order) pointing down,
+    // cycled over the attempts
+    let mut bases: Vec<(Unit<Vector3<f64>>, UnitQuaternion<f64>)> =
+        vec![(first.approach(), approach_down_rotation(first))];
+    for g in &desired[1..] {
+        let a = g.approach();
+        if bases
+            .iter()
+            .all(|(b, _)| b.dot(&a) < 10f64.to_radians().cos())
+        {
+            bases.push((a, approach_down_rotation(g)));
+        }
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut out = IntermediateOutcome {
         t_world_object: None,
@@ -229,7 +242,8 @@ pub fn find_intermediate_pose_ranked(
         } else {
             0.0
         };
-        let (rot, angle) = if k == 0 {
+        let base = bases[k % bases.len()].1;
+        let (rot, angle) = if k < bases.len() {
             (base, 0.0)
         } else {
             let axis = random_unit(&mut rng);

@@ -17,6 +17,11 @@
 //!    rotate to the intermediate orientation, place, release; every gripper pose goes
 //!    through the [`Reach`] port.
 //!
+//! [`plan_reorientation_ranked`] takes a ranked list of desired grasps (e.g. every top
+//! grasp the placement planner accepts) and uses the first one feasible at a settled pose;
+//! when the intermediate pose exists but no single flip reaches it, a two-flip fallback
+//! chains two flips through a settled via pose ([`ReorientPlan::flips`]).
+//!
 //! [`simulate_flip`] executes a planned flip in rapier (kinematic gripper body, object
 //! held by a fixed joint, released at the place pose) to check where the object lands.
 //!
@@ -70,7 +75,7 @@ pub mod settle;
 pub mod synthetic;
 
 pub use error::ReorientError;
-pub use geometry::{FirstContact, gripper_clearance};
+pub use geometry::{FirstContact, gripper_clearance, gripper_plane_clearance};
 pub use model::{CollisionApprox, Grasp, GripperGeometry, Ground, Jaw, ObjectModel, Plane};
 pub use ports::{GraspCheck, Reach, Verdict};
 pub use settle::{SettleConfig, Settled, Support, settle, support_on_flat};

@@ -66,8 +66,8 @@ fn bad_inputs_are_errors() {
     let g = GripperGeometry::heap_like();
     let nan = Isometry3::translation(f64::NAN, 0.0, 0.0);
     let desired = Grasp {
-        t_object_tcp: Isometry3::translation(0.0, 0.0, -1.0),
-        opening: 0.3,
+        t_object_tcp: Isometry3::translation(0.0, 0.0, -1.1),
+        opening: 0.5,
     };
     let ok = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
     let reach = |_: &Isometry3<f64>, _: f64| true;
@@ -105,4 +105,117 @@ fn bad_inputs_are_errors() {
         settle(&m, &ground, &t0, &SettleConfig::default()),
         Err(ReorientError::BadGround(_))
     ));
+}
+
+/// A polyhedral ground check of the crate's own gripper (test adapter for the port).
+fn ground_check(g: &GripperGeometry) -> impl Fn(&ObjectModel, &Isometry3<f64>, &Grasp) -> Verdict {
+    let g = g.clone();
+    move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
+        let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
+        let (clear, obj) = gripper_clearance(&g, gr.opening, &gr.t_object_tcp, o, &[ground]);
+        if clear > 0.01 && obj.is_some() {
+            Verdict::Feasible
+        } else {
+            Verdict::Collides
+        }
+    }
+}
+
+#[test]
+fn ranked_desired_grasps_use_the_first_feasible_one() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::zeros());
+    let g = GripperGeometry::heap_like();
+    // TCP 0.4 m (x) / 0.8 m (z) outside the face, jaw tips within the object's extent
+    let along = |a: Vector3<f64>, d: f64, opening: f64| Grasp {
+        t_object_tcp: Isometry3::from_parts(
+            Translation3::from(-a * d),
+            UnitQuaternion::rotation_between(&Vector3::z(), &a).unwrap(),
+        ),
+        opening,
+    };
+    // best-ranked: approach along object -x; second: along object +z (box upside down)
+    let ranked = [
+        along(-Vector3::x(), 0.9, 0.3),
+        along(Vector3::z(), 1.1, 0.5),
+    ];
+    // a port that rejects every grasp approaching along object x
+    let inner = ground_check(&g);
+    let check = move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
+        if gr.approach().x.abs() > 0.5 {
+            Verdict::Collides
+        } else {
+            inner(o, tw, gr)
+        }
+    };
+    let reach = |_: &Isometry3<f64>, _: f64| true;
+    let cfg = ReorientConfig::default();
+    let plan = plan_reorientation_ranked(&m, &t0, 0.0, &ranked, &g, &check, &reach, &cfg).unwrap();
+    assert!(plan.is_feasible(), "{:?}", plan.failure);
+    assert_eq!(plan.desired_index, Some(1));
+    // the planned intermediate pose has the second grasp approaching from the top
+    let seq = plan.sequence.unwrap();
+    let a = seq.t_world_final.rotation * ranked[1].approach().into_inner();
+    assert!(a.z < -0.95, "{a:?}");
+    // an empty list is bad input
+    assert!(plan_reorientation_ranked(&m, &t0, 0.0, &[], &g, &check, &reach, &cfg).is_err());
+}
+
+#[test]
+fn two_flip_fallback_when_the_direct_flip_is_unreachable() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::zeros());
+    let g = GripperGeometry::heap_like();
+    // desired grasp approaches along object +z: the box must rest upside down (180° flip)
+    let desired = Grasp {
+        t_object_tcp: Isometry3::translation(0.0, 0.0, -1.1),
+        opening: 0.5,
+    };
+    let check = ground_check(&g);
+    // a reach port that refuses jaw-plane normals (TCP y) pointing more than ~53° below the
+    // horizontal: a direct 180° flip ends with it straight down, a 90° flip at 45°
+    let reach = |t: &Isometry3<f64>, _: f64| (t.rotation * Vector3::y()).z > -0.8;
+    let mut cfg = ReorientConfig {
+        two_flip_via_poses: 0,
+        ..Default::default()
+    };
+    let direct = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    assert!(!direct.is_feasible());
+    assert!(
+        matches!(direct.failure, Some(PlanFailure::FlipUnreachable(_))),
+        "{:?}",
+        direct.failure
+    );
+    cfg.two_flip_via_poses = 12;
+    let plan = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    assert!(plan.is_feasible(), "{:?}", plan.failure);
+    assert_eq!(plan.flips.len(), 2);
+    // each flip is about 90°, the chain ends upside down with the desired grasp on top
+    for f in &plan.flips {
+        assert!((f.regrasp.flip_angle - std::f64::consts::FRAC_PI_2).abs() < 0.1);
+        assert!(f.sequence.first_unreachable.is_none());
+    }
+    let end = plan.flips[1].sequence.t_world_final;
+    assert!((end.rotation * desired.approach().into_inner()).z < -0.99);
+    assert_eq!(check(&m, &end, &desired), Verdict::Feasible);
+    // the second flip starts where the first one ends (same face up)
+    let up1 = plan.flips[0].sequence.t_world_final.rotation.inverse() * Vector3::z();
+    let up2 = plan.flips[1].sequence.t_world_zone.rotation.inverse() * Vector3::z();
+    assert!(up1.dot(&up2) > 0.999);
+    // and executing both flips in rapier lands each within 10°
+    for f in &plan.flips {
+        let ex = simulate_flip(
+            &m,
+            &f.sequence,
+            &f.regrasp.grasp.t_object_tcp,
+            f.regrasp.grasp.opening,
+            &g,
+            0.0,
+            &ExecuteConfig::default(),
+        )
+        .unwrap();
+        assert!(ex.orientation_error < 10f64.to_radians(), "{ex:?}");
+    }
 }

@@ -4,14 +4,20 @@
 //! Multiple shooting over `nodes` intervals of the horizon; each interval is integrated by
 //! `substeps` semi-implicit Euler steps of the rigid-body dynamics with exact sensitivities
 //! (from [`crate::dynamics::forward_dynamics_derivatives_regularized`]); for MPC-v_m the
-//! spring torque is taken implicitly at `q + h q̇`, which keeps the stiff SEA springs stable
-//! at the 10 ms interval. The cost of eqs. 3.7/3.8 is
+//! spring torque is taken implicitly at `q + θ h q̇⁺` (θ = 0.5 by default), which keeps the
+//! stiff SEA springs stable at the 10 ms interval. The cost of eqs. 3.7/3.8 is
 //! approximated by Gauss–Newton; the LQ subproblem is solved by the Riccati recursion of
 //! [`crate::lq`]. The controller runs as a real-time iteration: one Gauss–Newton step per
 //! update, warm-started from the previous solution shifted by the elapsed time (linear
 //! interpolation between nodes). Input limits (|v_m| or |τ|) are enforced by clamping
-//! the inputs in the Riccati forward pass. The end-effector wrench input of the
-//! dissertation is not included (free-space tasks with `λ_des = 0`).
+//! the inputs in the Riccati forward pass.
+//!
+//! `Mpc<NX, 6>` designs the actuator input only; `Mpc<NX, 12>` ([`MpcTauWrench`],
+//! [`MpcVmWrench`]) adds the end-effector wrench input `λ_ee` of eq. 3.7, which acts on the
+//! arm as `J(q)ᵀ λ_ee` on nodes whose reference is in contact and is regularised to exactly
+//! `λ_ee^des` elsewhere. A joint disturbance torque (e.g. from
+//! [`crate::observer::MomentumObserver`]) can be added to the prediction model with
+//! [`Mpc::set_disturbance`] (offset-free MPC).
 
 use crate::dynamics::{self, Data};
 use crate::error::{Result, SeaMpcError};

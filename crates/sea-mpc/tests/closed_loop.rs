@@ -169,7 +169,7 @@ fn mpc_vm_observer_rejects_unmodelled_payload() {
     eprintln!(
         "late error with payload: observer {e_with:.2e} m, none {e_without:.2e} m (nominal model {e_nominal:.2e} m)"
     );
-    assert!(e_with < 2e-3, "with observer {e_with} m");
-    assert!(e_with < 0.3 * e_without, "{e_with} vs {e_without}");
+    assert!(e_with < 5e-4, "with observer {e_with} m");
+    assert!(e_with < 0.1 * e_without, "{e_with} vs {e_without}");
     assert!(with.disturbance_estimate().amax() > 0.5);
 }

@@ -202,9 +202,7 @@ fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn
                 mpc_config(MpcKind::MotorVelocity),
                 1.0 / rate,
             )
-            .and_then(|c| {
-                c.with_disturbance_observer(model.clone(), observer_config(sea))
-            })
+            .and_then(|c| c.with_disturbance_observer(model.clone(), observer_config(sea)))
             .expect("MPC v_m"),
         ),
         Ctl::MpcVmNoObserver => Box::new(

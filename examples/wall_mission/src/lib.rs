@@ -21,10 +21,16 @@ use drystone_planner::wall::{
     AsBuilt, ElevationMap, PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallPorts,
     WallStone, WallTarget, plan_next_stone,
 };
-use grasp2jaw::{Gripper, Jaw, ObjectModel, Plane, PlanRequest, PlannerParams, RankedGrasp, SiteInputs};
+use grasp2jaw::{
+    Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
+};
 use mission_sim::adapters::IcpAlign;
-use mission_sim::grasping::{GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load};
-use mission_sim::heap_motion::{GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints};
+use mission_sim::grasping::{
+    GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load,
+};
+use mission_sim::heap_motion::{
+    GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints,
+};
 use mission_sim::mesh::Mesh;
 use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{ElevationGrid, Report, StageTimer, StoneRecord, elevation_svg};
@@ -32,7 +38,9 @@ use mission_sim::sensors::{
     ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, external_cloud, remove_inside_boxes,
     sweep, sweep_towards,
 };
-use mission_sim::site::{Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::site::{
+    Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams,
+};
 use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -142,10 +150,15 @@ impl WallMissionConfig {
             return Err(MissionError::Input(format!("bad mass range {a}..{b} kg")));
         }
         if self.wall.iter().any(|v| !(v.is_finite() && *v > 0.0)) || self.wall[3] > self.wall[2] {
-            return Err(MissionError::Input(format!("bad wall dimensions {:?}", self.wall)));
+            return Err(MissionError::Input(format!(
+                "bad wall dimensions {:?}",
+                self.wall
+            )));
         }
         if self.grasp_samples == 0 || self.max_grasp_attempts == 0 || !(self.recon_cell > 0.005) {
-            return Err(MissionError::Input("grasp samples, attempts and recon cell must be > 0".into()));
+            return Err(MissionError::Input(
+                "grasp samples, attempts and recon cell must be > 0".into(),
+            ));
         }
         Ok(())
     }
@@ -224,11 +237,17 @@ pub fn target_from_mesh(mesh: &Mesh) -> Result<WallTarget, MissionError> {
         )));
     }
     if mesh.signed_volume() <= 0.0 {
-        return Err(MissionError::Input("target mesh encloses no volume (inward or flat)".into()));
+        return Err(MissionError::Input(
+            "target mesh encloses no volume (inward or flat)".into(),
+        ));
     }
     // main horizontal axis of the vertices
     let n = mesh.vertices.len() as f64;
-    let c = mesh.vertices.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let c = mesh
+        .vertices
+        .iter()
+        .fold(Vector3::zeros(), |a, p| a + p.coords)
+        / n;
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
     for p in &mesh.vertices {
         let d = p.coords - c;
@@ -268,12 +287,18 @@ pub fn target_from_mesh(mesh: &Mesh) -> Result<WallTarget, MissionError> {
         )));
     }
     let surf = |tris: Vec<[u32; 3]>| {
-        SurfaceMesh::new(mesh.vertices.clone(), tris).map_err(|e| MissionError::Input(format!("target surface: {e}")))
+        SurfaceMesh::new(mesh.vertices.clone(), tris)
+            .map_err(|e| MissionError::Input(format!("target surface: {e}")))
     };
     let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), ang);
     let t_world_wall = Isometry3::from_parts(Translation3::from(c), rot);
-    WallTarget::from_goal_surfaces(&[surf(front)?, surf(back)?], &surf(top)?, 0.05, t_world_wall)
-        .map_err(|e| MissionError::Input(format!("target: {e}")))
+    WallTarget::from_goal_surfaces(
+        &[surf(front)?, surf(back)?],
+        &surf(top)?,
+        0.05,
+        t_world_wall,
+    )
+    .map_err(|e| MissionError::Input(format!("target: {e}")))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -349,7 +374,8 @@ fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
 
 fn down_rotation(yaw: f64) -> UnitQuaternion<f64> {
     // TCP x up (approach −z), closing axis y turned by yaw
-    let r0 = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z()).unwrap_or_else(UnitQuaternion::identity);
+    let r0 = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z())
+        .unwrap_or_else(UnitQuaternion::identity);
     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * r0
 }
 
@@ -394,10 +420,17 @@ impl Robot {
 
     /// Sweeps both cabin LiDARs at the current joints (gripper body posed at the TCP),
     /// returns self-filtered world points. `focus` limits the rays to a sphere.
-    fn cabin_scan(&mut self, world: &mut World, focus: Option<(Point3<f64>, f64)>) -> Result<Vec<Point3<f64>>, MissionError> {
+    fn cabin_scan(
+        &mut self,
+        world: &mut World,
+        focus: Option<(Point3<f64>, f64)>,
+    ) -> Result<Vec<Point3<f64>>, MissionError> {
         let e = stage_err("scan");
         let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        world.gripper_body.set_pose(&mut world.site, &tcp).map_err(|x| e(x.to_string()))?;
+        world
+            .gripper_body
+            .set_pose(&mut world.site, &tcp)
+            .map_err(|x| e(x.to_string()))?;
         world.site.refresh_queries();
         let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
         let mut pts = Vec::new();
@@ -422,7 +455,12 @@ impl Robot {
     }
 
     /// Swings the cabin around `yaws` and scans at every yaw.
-    fn swing(&mut self, world: &mut World, yaws: &[f64], focus: Option<(Point3<f64>, f64)>) -> Result<Vec<Point3<f64>>, MissionError> {
+    fn swing(
+        &mut self,
+        world: &mut World,
+        yaws: &[f64],
+        focus: Option<(Point3<f64>, f64)>,
+    ) -> Result<Vec<Point3<f64>>, MissionError> {
         let q0 = self.rig.q.clone();
         let mut all = Vec::new();
         for &y in yaws {
@@ -439,23 +477,48 @@ impl Robot {
     }
 
     /// Local rescan around `centre` with a small cabin swing.
-    fn local_scan(&mut self, world: &mut World, centre: &Point3<f64>, radius: f64) -> Result<Vec<Point3<f64>>, MissionError> {
+    fn local_scan(
+        &mut self,
+        world: &mut World,
+        centre: &Point3<f64>,
+        radius: f64,
+    ) -> Result<Vec<Point3<f64>>, MissionError> {
         // raise the arm out of the way: keep joints, just scan (the gripper is filtered)
         let y0 = self.yaw_of(centre);
-        let yaws: Vec<f64> = (-4..=4).map(|k| y0 + k as f64 * 2.5f64.to_radians()).collect();
+        let yaws: Vec<f64> = (-4..=4)
+            .map(|k| y0 + k as f64 * 2.5f64.to_radians())
+            .collect();
         // swing only changes the yaw; the arm pose is whatever it is
         let pts = self.swing(world, &yaws, Some((*centre, radius)))?;
         Ok(crop_sphere(&pts, centre, radius))
     }
 
     /// ICP of a stone model (samples) onto scan points: returns the refined `t_map_model`.
-    fn relocalize(&self, samples: &[Point3<f64>], scan: &[Point3<f64>], guess: &Isometry3<f64>) -> Option<(Isometry3<f64>, f64)> {
-        if scan.len() < 30 {
+    fn relocalize(
+        &self,
+        samples: &[Point3<f64>],
+        scan: &[Point3<f64>],
+        guess: &Isometry3<f64>,
+    ) -> Option<(Isometry3<f64>, f64)> {
+        if scan.len() < 30 || samples.len() < 10 {
+            return None;
+        }
+        // keep the scan points near the model at the guess (neighbours and ground go)
+        let world_samples: Vec<Point3<f64>> = samples.iter().map(|p| guess * p).collect();
+        let tree = icp_slam::PointTree::new(&world_samples).ok()?;
+        let near: Vec<Point3<f64>> = scan
+            .iter()
+            .filter(|p| tree.nearest(p).1.sqrt() < 0.2)
+            .copied()
+            .collect();
+        if near.len() < 30 {
             return None;
         }
         // source: scan (partial view), target: the full model surface (model frame)
-        let r = self.icp.refine(scan, samples, &guess.inverse()).ok()?;
-        let ok = r.rmse < 0.05 && r.inlier_ratio > 0.5 && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
+        let r = self.icp.refine(&near, samples, &guess.inverse()).ok()?;
+        let ok = r.rmse < 0.05
+            && r.inlier_ratio > 0.5
+            && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
         ok.then(|| (r.transform.inverse(), r.rmse))
     }
 
@@ -473,7 +536,9 @@ impl Robot {
                 let mut points = Vec::new();
                 for f in &fr.jaw_fractions {
                     for w in &fr.jaw_width_fractions {
-                        points.push(pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0));
+                        points.push(
+                            pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0),
+                        );
                     }
                 }
                 stages.push((points, self.gripper.jaw_push_direction(jaw, phi)));
@@ -494,9 +559,13 @@ impl World {
     fn execute(&mut self, motion: &Motion) -> Result<(), MissionError> {
         let e = stage_err("execute");
         for t in &motion.tcp {
-            self.gripper_body.set_pose(&mut self.site, t).map_err(|x| e(x.to_string()))?;
+            self.gripper_body
+                .set_pose(&mut self.site, t)
+                .map_err(|x| e(x.to_string()))?;
             if let Some((id, t_tcp_stone)) = self.carried {
-                self.site.move_carried_stone(id, &(t * t_tcp_stone)).map_err(|x| e(x.to_string()))?;
+                self.site
+                    .move_carried_stone(id, &(t * t_tcp_stone))
+                    .map_err(|x| e(x.to_string()))?;
                 self.site.step();
             }
         }
@@ -507,7 +576,9 @@ impl World {
     fn release(&mut self) -> Result<Option<StoneId>, MissionError> {
         let e = stage_err("release");
         if let Some((id, _)) = self.carried.take() {
-            self.site.set_stone_carried(id, false).map_err(|x| e(x.to_string()))?;
+            self.site
+                .set_stone_carried(id, false)
+                .map_err(|x| e(x.to_string()))?;
             return Ok(Some(id));
         }
         Ok(None)
@@ -544,7 +615,18 @@ impl Ctx<'_> {
         } else {
             self.robot.rig.plan(waypoints, &self.robot.motion)
         }
-        .map_err(|f| format!("motion: sample {}: {}", f.sample, f.reason))?;
+        .map_err(|f| {
+            let p = f.t_world_tcp.translation.vector;
+            let app = f.t_world_tcp.rotation * -Vector3::x();
+            format!(
+                "motion: sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
+                f.sample,
+                p.xy().norm(),
+                p.z,
+                app.z,
+                f.reason
+            )
+        })?;
         self.world.execute(&motion).map_err(|e| e.to_string())?;
         self.robot.rig.commit(&motion);
         Ok(())
@@ -570,34 +652,71 @@ impl Ctx<'_> {
 
     /// Moves from the current TCP to the pre-grasp pose and strokes in, closes the jaws,
     /// lifts and reads the load cell. Returns whether the load says "held".
-    fn try_grasp(&mut self, g: &RankedGrasp, expected_mass: f64, rec: &mut StoneRecord) -> Result<bool, String> {
+    fn try_grasp(
+        &mut self,
+        g: &RankedGrasp,
+        expected_mass: f64,
+        rec: &mut StoneRecord,
+    ) -> Result<bool, String> {
         let t_grasp = g.t_map_tcp_pick;
         let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
         self.transfer(&pre)?;
         self.plan_and_move(&[pre, t_grasp], true)?;
         rec.grasp_attempts += 1;
         let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
-        let out = close_grasp(&self.world.site, &t_grasp, &jaws, &self.world.slip, &mut self.world.rng).map_err(|e| e.to_string())?;
+        let out = close_grasp(
+            &self.world.site,
+            &t_grasp,
+            &jaws,
+            &self.world.slip,
+            &mut self.world.rng,
+        )
+        .map_err(|e| e.to_string())?;
         match &out {
-            GraspOutcome::Held { margin, .. } => self.progress.note(&format!("jaws closed: held (load margin {margin:.2})")),
-            GraspOutcome::Slipped { margin, .. } => self.progress.note(&format!("jaws closed: slipped (load margin {margin:.2})")),
-            GraspOutcome::Missed { reason } => self.progress.note(&format!("jaws closed: missed ({reason})")),
+            GraspOutcome::Held { margin, .. } => self
+                .progress
+                .note(&format!("jaws closed: held (load margin {margin:.2})")),
+            GraspOutcome::Slipped { margin, .. } => self
+                .progress
+                .note(&format!("jaws closed: slipped (load margin {margin:.2})")),
+            GraspOutcome::Missed { reason } => self
+                .progress
+                .note(&format!("jaws closed: missed ({reason})")),
         }
         // lift 0.8 m; a slipping stone is lifted 0.3 m and drops
         match &out {
-            GraspOutcome::Held { stone, t_tcp_stone, .. } => {
-                self.world.site.set_stone_carried(*stone, true).map_err(|e| e.to_string())?;
+            GraspOutcome::Held {
+                stone, t_tcp_stone, ..
+            } => {
+                self.world
+                    .site
+                    .set_stone_carried(*stone, true)
+                    .map_err(|e| e.to_string())?;
                 self.world.carried = Some((*stone, *t_tcp_stone));
             }
             GraspOutcome::Slipped { stone, .. } => {
-                let t_world_stone = self.world.site.stone_pose(*stone).map_err(|e| e.to_string())?;
-                self.world.site.set_stone_carried(*stone, true).map_err(|e| e.to_string())?;
+                let t_world_stone = self
+                    .world
+                    .site
+                    .stone_pose(*stone)
+                    .map_err(|e| e.to_string())?;
+                self.world
+                    .site
+                    .set_stone_carried(*stone, true)
+                    .map_err(|e| e.to_string())?;
                 self.world.carried = Some((*stone, t_grasp.inverse() * t_world_stone));
             }
             GraspOutcome::Missed { .. } => {}
         }
-        let lift_h = if matches!(out, GraspOutcome::Slipped { .. }) { 0.3 } else { 0.8 };
-        let up = Isometry3::from_parts(Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h), t_grasp.rotation);
+        let lift_h = if matches!(out, GraspOutcome::Slipped { .. }) {
+            0.3
+        } else {
+            0.5
+        };
+        let up = Isometry3::from_parts(
+            Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h),
+            t_grasp.rotation,
+        );
         let lifted = self.plan_and_move(&[t_grasp, up], true);
         if matches!(out, GraspOutcome::Slipped { .. }) {
             self.world.release().map_err(|e| e.to_string())?;
@@ -611,13 +730,22 @@ impl Ctx<'_> {
             return Err(e);
         }
         let held = self.world.carried.map(|c| c.0);
-        let load = measured_load(&self.world.site, held, &self.world.slip, &mut self.world.rng);
+        let load = measured_load(
+            &self.world.site,
+            held,
+            &self.world.slip,
+            &mut self.world.rng,
+        );
         let ok = load > 0.5 * expected_mass * 9.81;
         if ok {
             rec.grasp_successes += 1;
         } else if !matches!(out, GraspOutcome::Missed { .. }) {
             rec.slips += 1;
-            self.progress.note(&format!("slip detected (load {:.0} N, expected {:.0} N)", load, expected_mass * 9.81));
+            self.progress.note(&format!(
+                "slip detected (load {:.0} N, expected {:.0} N)",
+                load,
+                expected_mass * 9.81
+            ));
         }
         Ok(ok)
     }
@@ -690,7 +818,8 @@ impl Ctx<'_> {
                 if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
                     continue;
                 }
-                let mut ok = self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
+                let mut ok =
+                    self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
                 if ok && place.is_some() {
                     let t_place = g.t_map_tcp_place;
                     let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
@@ -702,7 +831,10 @@ impl Ctx<'_> {
             }
             if reachable.is_empty() {
                 return Ok((
-                    PickEnd::Failed(format!("none of {} grasps is reachable by HEAP from above", plan.grasps.len())),
+                    PickEnd::Failed(format!(
+                        "none of {} grasps is reachable by HEAP from above",
+                        plan.grasps.len()
+                    )),
                     None,
                 ));
             }
@@ -727,7 +859,10 @@ impl Ctx<'_> {
             }
             if tried_motion >= reachable.len() {
                 // every grasp failed in motion: no point in re-planning the same
-                return Ok((PickEnd::Failed(format!("no executable grasp: {last_reason}")), None));
+                return Ok((
+                    PickEnd::Failed(format!("no executable grasp: {last_reason}")),
+                    None,
+                ));
             }
             // slip or miss: re-localize the stone, then the next attempt re-plans
             let scan = timer.time("rescan", || self.robot.local_scan(self.world, &c, 1.5))?;
@@ -736,7 +871,13 @@ impl Ctx<'_> {
             }
             let _ = &object;
         }
-        Ok((PickEnd::Failed(format!("gave up after {} attempts: {last_reason}", self.robot.max_attempts)), None))
+        Ok((
+            PickEnd::Failed(format!(
+                "gave up after {} attempts: {last_reason}",
+                self.robot.max_attempts
+            )),
+            None,
+        ))
     }
 }
 
@@ -759,7 +900,9 @@ fn sample_surface(mesh: &Mesh, spacing: f64) -> Vec<Point3<f64>> {
             }
         }
     }
-    pcseg::filters::voxel_grid(&out, spacing, 1).map(|r| r.0).unwrap_or(out)
+    pcseg::filters::voxel_grid(&out, spacing, 1)
+        .map(|r| r.0)
+        .unwrap_or(out)
 }
 
 /// Runs the wall mission; the report is also written to `cfg.out` after every stone.
@@ -773,7 +916,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     prepare_out(&cfg.out)?;
     // ---- target (designer input)
     let target_mesh = match &cfg.target {
-        Some(p) => Mesh::read_ply(p).map_err(|e| MissionError::Input(format!("--target {}: {e}", p.display())))?,
+        Some(p) => Mesh::read_ply(p)
+            .map_err(|e| MissionError::Input(format!("--target {}: {e}", p.display())))?,
         None => wall_prism(cfg.wall, &default_wall_frame(cfg.wall[0])),
     };
     let target = target_from_mesh(&target_mesh)?;
@@ -831,7 +975,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
         );
-        site.add_stone(&format!("s{k:02}"), &stone, &t).map_err(|x| e_site(x.to_string()))?;
+        site.add_stone(&format!("s{k:02}"), &stone, &t)
+            .map_err(|x| e_site(x.to_string()))?;
         report.stones.push(StoneRecord {
             name: format!("s{k:02}"),
             status: "skipped".into(),
@@ -845,13 +990,20 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     });
     let gripper = Gripper::heap();
     let theta_open = gripper.params().max_opening_angle;
-    let boxes: Vec<[Point3<f64>; 8]> = gripper.bodies(theta_open).iter().map(|b| b.vertices()).collect();
+    let boxes: Vec<[Point3<f64>; 8]> = gripper
+        .bodies(theta_open)
+        .iter()
+        .map(|b| b.vertices())
+        .collect();
     let mut rig = HeapRig::heap().map_err(|x| e_site(x.to_string()))?;
     // park the arm: gripper up and in front of the cabin
     let park = Isometry3::from_parts(Translation3::new(4.5, 0.0, 3.0), down_rotation(0.0));
-    rig.q = rig.ik(&park, None).map_err(|x| e_site(format!("park pose unreachable: {x}")))?;
+    rig.q = rig
+        .ik(&park, None)
+        .map_err(|x| e_site(format!("park pose unreachable: {x}")))?;
     let tcp0 = rig.tcp_pose().map_err(|x| e_site(x.to_string()))?;
-    let gripper_body = GripperBody::add(&mut site, 1, boxes, &tcp0).map_err(|x| e_site(x.to_string()))?;
+    let gripper_body =
+        GripperBody::add(&mut site, 1, boxes, &tcp0).map_err(|x| e_site(x.to_string()))?;
     let mut world = World {
         site,
         gripper_body,
@@ -869,7 +1021,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         lidar: LidarModel::vlp16(),
         gripper,
         grasp_params,
-        motion: MotionParams::default(),
+        motion: MotionParams {
+            approach_height: 0.5,
+            ..MotionParams::default()
+        },
         map: Vec::new(),
         ground: Plane::new(Vector3::z(), Point3::origin()).map_err(|x| e_site(x.to_string()))?,
         inventory: Vec::new(),
@@ -884,10 +1039,18 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let mut timer = StageTimer::default();
     progress.show("map", 0, "swing scan");
     let n_yaw = (std::f64::consts::TAU / cfg.swing_step).round() as usize;
-    let yaws: Vec<f64> = (0..n_yaw).map(|k| -std::f64::consts::PI + k as f64 * cfg.swing_step).collect();
+    let yaws: Vec<f64> = (0..n_yaw)
+        .map(|k| -std::f64::consts::PI + k as f64 * cfg.swing_step)
+        .collect();
     let raw = timer.time("mapping", || robot.swing(&mut world, &yaws, None))?;
-    let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1).map_err(|x| stage_err("mapping")(x.to_string()))?;
-    progress.note(&format!("map: {} points ({} raw) from {} yaws", map.len(), raw.len(), yaws.len()));
+    let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1)
+        .map_err(|x| stage_err("mapping")(x.to_string()))?;
+    progress.note(&format!(
+        "map: {} points ({} raw) from {} yaws",
+        map.len(),
+        raw.len(),
+        yaws.len()
+    ));
     robot.map = map;
 
     // ---- external (drone) cloud: register and merge
@@ -897,17 +1060,23 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         size: 20.0,
         ..Default::default()
     };
-    let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0).map_err(|x| stage_err("external")(x.to_string()))?;
-    let reg_note = timer.time("registration", || register_external(&robot, &drone, &ext_p, cfg.seed));
+    let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0)
+        .map_err(|x| stage_err("external")(x.to_string()))?;
+    let reg_note = timer.time("registration", || {
+        register_external(&robot, &drone, &ext_p, cfg.seed)
+    });
     match reg_note {
         Ok((t, how)) => {
             let merged: Vec<Point3<f64>> = drone.iter().map(|p| t * p).collect();
             robot.map.extend(merged);
-            let (m, _) = pcseg::filters::voxel_grid(&robot.map, 0.04, 1).map_err(|x| stage_err("mapping")(x.to_string()))?;
+            let (m, _) = pcseg::filters::voxel_grid(&robot.map, 0.04, 1)
+                .map_err(|x| stage_err("mapping")(x.to_string()))?;
             robot.map = m;
             report.notes.push(format!("external cloud: {how}"));
         }
-        Err(why) => report.notes.push(format!("external cloud not merged: {why}")),
+        Err(why) => report
+            .notes
+            .push(format!("external cloud not merged: {why}")),
     }
 
     // ---- segmentation of the stock field
@@ -917,7 +1086,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         .iter()
         .filter(|p| {
             let r = (p.x * p.x + p.y * p.y).sqrt();
-            let in_wall = (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0 && (p.y - wall_centre.y).abs() < 2.0;
+            let in_wall = (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0
+                && (p.y - wall_centre.y).abs() < 2.0;
             r > 2.8 && r < 10.0 && !in_wall
         })
         .copied()
@@ -941,11 +1111,23 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             robot.ground = pl;
         }
     }
-    progress.note(&format!("segmentation: {} segments (stones in the field: {})", seg.segments.len(), cfg.stones));
-    report.notes.push(format!("segments found: {} of {} stones", seg.segments.len(), cfg.stones));
+    progress.note(&format!(
+        "segmentation: {} segments (stones in the field: {})",
+        seg.segments.len(),
+        cfg.stones
+    ));
+    report.notes.push(format!(
+        "segments found: {} of {} stones",
+        seg.segments.len(),
+        cfg.stones
+    ));
 
     // ---- inventory phase: grasp each segment, spin scan, reconstruct, set down
-    let mut segments: Vec<Vec<Point3<f64>>> = seg.segments.iter().map(|s| s.indices.iter().map(|&i| stock[i]).collect()).collect();
+    let mut segments: Vec<Vec<Point3<f64>>> = seg
+        .segments
+        .iter()
+        .map(|s| s.indices.iter().map(|&i| stock[i]).collect())
+        .collect();
     // nearest to the machine first
     segments.sort_by(|a, b| {
         let ra = pcseg::centroid(a).coords.xy().norm();
@@ -961,7 +1143,15 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             ..Default::default()
         };
         let mut stimer = StageTimer::default();
-        let res = inventory_stone(&mut world, &mut robot, &progress, segpts, cfg, &mut rec, &mut stimer);
+        let res = inventory_stone(
+            &mut world,
+            &mut robot,
+            &progress,
+            segpts,
+            cfg,
+            &mut rec,
+            &mut stimer,
+        );
         // which true stone did we take? (report bookkeeping only: the record of the
         // simulated stone nearest to the segment centroid)
         let c = pcseg::centroid(segpts);
@@ -984,13 +1174,21 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             }
             report.stones[ri] = rec;
         }
-        progress.note(&format!("segment {}: {:.1} s", k + 1, t0.elapsed().as_secs_f64()));
+        progress.note(&format!(
+            "segment {}: {:.1} s",
+            k + 1,
+            t0.elapsed().as_secs_f64()
+        ));
         report.wall_clock_s = t_start.elapsed().as_secs_f64();
         report.aggregate();
         let _ = report.write(&cfg.out);
     }
     // the build phase counts grasps from here on
-    let inv_attempts: Vec<(usize, usize, usize)> = report.stones.iter().map(|s| (s.grasp_attempts, s.grasp_successes, s.slips)).collect();
+    let inv_attempts: Vec<(usize, usize, usize)> = report
+        .stones
+        .iter()
+        .map(|s| (s.grasp_attempts, s.grasp_successes, s.slips))
+        .collect();
     for s in &mut report.stones {
         s.stage_seconds.retain(|_, _| true);
     }
@@ -1011,13 +1209,22 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     // ---- build phase
     let terrain_pts: Vec<Point3<f64>> = robot.map.clone();
     let (lo, hi) = target_extent(&target);
-    let terrain = ElevationMap::from_points(&terrain_pts, lo.x - 1.0, lo.y - 1.0, hi.x + 1.0, hi.y + 1.0, 0.05)
-        .map_err(|x| stage_err("terrain map")(x.to_string()))?;
+    let terrain = ElevationMap::from_points(
+        &terrain_pts,
+        lo.x - 1.0,
+        lo.y - 1.0,
+        hi.x + 1.0,
+        hi.y + 1.0,
+        0.05,
+    )
+    .map_err(|x| stage_err("terrain map")(x.to_string()))?;
     let wcfg = WallConfig {
         max_physics_candidates: cfg.planner_physics_candidates,
         ..WallConfig::default()
     };
-    let mut ports = PlannerPorts { icp: robot.icp.clone() };
+    let mut ports = PlannerPorts {
+        icp: robot.icp.clone(),
+    };
     let mut k_build = 0;
     while !robot.inventory.is_empty() {
         k_build += 1;
@@ -1033,7 +1240,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 })
                 .collect(),
         };
-        let stones: Vec<WallStone> = robot.inventory.iter().map(|s| s.wall_stone.clone()).collect();
+        let stones: Vec<WallStone> = robot
+            .inventory
+            .iter()
+            .map(|s| s.wall_stone.clone())
+            .collect();
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
@@ -1045,7 +1256,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     r.status = "failed".into();
                     r.reason = Some(format!("planner: no solution: {}", p.reason));
                 }
-                progress.note(&format!("planner: no solution ({}); stopping the build", p.reason));
+                progress.note(&format!(
+                    "planner: no solution ({}); stopping the build",
+                    p.reason
+                ));
                 break;
             }
             Err(e) => {
@@ -1065,14 +1279,21 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
         rec.planned_pose = Some(pose7(&plan.t_world_stone));
         let mut stimer = StageTimer::default();
-        let res = place_stone(&mut world, &mut robot, &progress, &mut inv, &plan.t_world_stone, &mut rec, &mut stimer);
+        let res = place_stone(
+            &mut world,
+            &mut robot,
+            &progress,
+            &mut inv,
+            &plan.t_world_stone,
+            &mut rec,
+            &mut stimer,
+        );
         for (k, v) in stimer.seconds {
             *rec.stage_seconds.entry(k).or_default() += v;
         }
         match res {
             Ok(true) => {
                 rec.status = "placed".into();
-                rec.reason = None;
                 robot.placed.push(inv);
             }
             Ok(false) => {}
@@ -1081,10 +1302,18 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // truth, for the report only: where did the stone end up?
         if rec.status == "placed" {
             if let Some(tid) = find_stone(&world.site, &rec.name) {
-                let p = world.site.stone_pose(tid).map(|t| Point3::from(t.translation.vector)).ok();
+                let p = world
+                    .site
+                    .stone_pose(tid)
+                    .map(|t| Point3::from(t.translation.vector))
+                    .ok();
                 if let Some(p) = p {
                     let (d, covered) = target.outside_distance(&p);
-                    rec.in_wall = Some(covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1));
+                    rec.in_wall = Some(
+                        covered
+                            && d <= 0.1
+                            && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
+                    );
                 }
             }
         }
@@ -1109,7 +1338,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         .filter(|s| s.status == "placed")
         .filter_map(|s| find_stone(&world.site, &s.name))
         .collect();
-    let before: Vec<Isometry3<f64>> = placed_ids.iter().filter_map(|&i| world.site.stone_pose(i).ok()).collect();
+    let before: Vec<Isometry3<f64>> = placed_ids
+        .iter()
+        .filter_map(|&i| world.site.stone_pose(i).ok())
+        .collect();
     for _ in 0..300 {
         world.site.step();
     }
@@ -1123,9 +1355,19 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     report.stable = !placed_ids.is_empty() && max_disp <= 0.02;
     let grids = face_grids(&world.site, &target, 0.1);
     let cells: usize = grids.iter().map(|g| g.values.len()).sum();
-    let within: f64 = grids.iter().map(|g| g.within_fraction(0.1) * g.values.len() as f64).sum();
-    report.face_within_10cm_fraction = if cells > 0 { within / cells as f64 } else { 0.0 };
-    let with_vals: Vec<f64> = grids.iter().flat_map(|g| g.values.iter().flatten().map(|d| d.abs())).collect();
+    let within: f64 = grids
+        .iter()
+        .map(|g| g.within_fraction(0.1) * g.values.len() as f64)
+        .sum();
+    report.face_within_10cm_fraction = if cells > 0 {
+        within / cells as f64
+    } else {
+        0.0
+    };
+    let with_vals: Vec<f64> = grids
+        .iter()
+        .flat_map(|g| g.values.iter().flatten().map(|d| d.abs()))
+        .collect();
     report.face_deviation_mean_m = mission_sim::report::mean(&with_vals);
     let svg = elevation_svg(&[("front face", &grids[0]), ("back face", &grids[1])]);
     let _ = std::fs::write(cfg.out.join("elevation.svg"), svg);
@@ -1150,17 +1392,44 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
 /// The end-of-mission summary table.
 pub fn summary(r: &Report) -> String {
     let rows = vec![
-        ("stones placed".to_string(), format!("{} / {}", r.stones_placed, r.stones_total)),
+        (
+            "stones placed".to_string(),
+            format!("{} / {}", r.stones_placed, r.stones_total),
+        ),
         ("out of wall".into(), r.placements_out_of_wall.to_string()),
-        ("first-attempt grasp success".into(), format!("{:.1} %", 100.0 * r.first_attempt_success)),
-        ("grasp attempts / successes".into(), format!("{} / {}", r.grasp_attempts, r.grasp_successes)),
-        ("attempts per placement".into(), format!("{:.2}", r.attempts_per_placement)),
+        (
+            "first-attempt grasp success".into(),
+            format!("{:.1} %", 100.0 * r.first_attempt_success),
+        ),
+        (
+            "grasp attempts / successes".into(),
+            format!("{} / {}", r.grasp_attempts, r.grasp_successes),
+        ),
+        (
+            "attempts per placement".into(),
+            format!("{:.2}", r.attempts_per_placement),
+        ),
         ("slips".into(), r.slips.to_string()),
-        ("placement deviation (mean)".into(), format!("{:.3} m", r.placement_deviation_mean_m)),
-        ("face deviation (mean)".into(), format!("{:.3} m", r.face_deviation_mean_m)),
-        ("face within 10 cm".into(), format!("{:.1} %", 100.0 * r.face_within_10cm_fraction)),
-        ("stable".into(), format!("{} (max {:.3} m)", r.stable, r.max_settle_displacement_m)),
-        ("wall clock".into(), mission_sim::progress::clock(r.wall_clock_s)),
+        (
+            "placement deviation (mean)".into(),
+            format!("{:.3} m", r.placement_deviation_mean_m),
+        ),
+        (
+            "face deviation (mean)".into(),
+            format!("{:.3} m", r.face_deviation_mean_m),
+        ),
+        (
+            "face within 10 cm".into(),
+            format!("{:.1} %", 100.0 * r.face_within_10cm_fraction),
+        ),
+        (
+            "stable".into(),
+            format!("{} (max {:.3} m)", r.stable, r.max_settle_displacement_m),
+        ),
+        (
+            "wall clock".into(),
+            mission_sim::progress::clock(r.wall_clock_s),
+        ),
     ];
     summary_table(&rows)
 }
@@ -1169,11 +1438,12 @@ fn stock_slots() -> Vec<(f64, f64)> {
     let mut out = Vec::new();
     // three rings inside HEAP's reach (see `cargo run -p mission-sim --example reach_map`),
     // on the 280° that the wall (around +y) leaves free; nearest ring first
-    for (ri, r) in [3.3f64, 4.7, 6.1].iter().enumerate() {
+    for (ri, r) in [4.4f64, 5.5, 6.6].iter().enumerate() {
         let arc = (280f64).to_radians();
         let n = ((r * arc) / 1.6).floor() as usize;
         for k in 0..n {
-            let a = (130f64).to_radians() + (k as f64 + 0.5 + 0.25 * (ri % 2) as f64) * arc / n as f64;
+            let a =
+                (130f64).to_radians() + (k as f64 + 0.5 + 0.25 * (ri % 2) as f64) * arc / n as f64;
             out.push((r * a.cos(), r * a.sin()));
         }
     }
@@ -1188,14 +1458,21 @@ fn ground_z_at(seg: &pcseg::segment::Segmentation, pts: &[Point3<f64>]) -> f64 {
 fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {
     candidates
         .iter()
-        .filter_map(|&k| site.stone_pose(StoneId(k)).ok().map(|t| (k, (t.translation.vector - c.coords).xy().norm())))
+        .filter_map(|&k| {
+            site.stone_pose(StoneId(k))
+                .ok()
+                .map(|t| (k, (t.translation.vector - c.coords).xy().norm()))
+        })
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .filter(|x| x.1 < 1.0)
         .map(|x| x.0)
 }
 
 fn find_stone(site: &Site, name: &str) -> Option<StoneId> {
-    site.stones().iter().position(|s| s.name == name).map(StoneId)
+    site.stones()
+        .iter()
+        .position(|s| s.name == name)
+        .map(StoneId)
 }
 
 fn target_extent(t: &WallTarget) -> (Point3<f64>, Point3<f64>) {
@@ -1217,11 +1494,19 @@ fn register_external(
     p: &ExternalCloudParams,
     seed: u64,
 ) -> Result<(Isometry3<f64>, String), String> {
-    let reg = pcseg::registration::register(drone, &robot.map, &pcseg::registration::RegistrationParams::default(), &robot.icp);
+    let reg = pcseg::registration::register(
+        drone,
+        &robot.map,
+        &pcseg::registration::RegistrationParams::default(),
+        &robot.icp,
+    );
     if let Ok(r) = &reg
         && r.status == pcseg::registration::RegistrationStatus::Success
     {
-        return Ok((r.transform, format!("pcseg segment registration accepted (rmse {:.3} m)", r.rmse)));
+        return Ok((
+            r.transform,
+            format!("pcseg segment registration accepted (rmse {:.3} m)", r.rmse),
+        ));
     }
     let why = match &reg {
         Ok(r) => format!("{:?}", r.status),
@@ -1231,8 +1516,16 @@ fn register_external(
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e0);
     let t = p.t_site_drone();
     let prior = Isometry3::from_parts(
-        Translation3::from(t.translation.vector + Vector3::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3), rng.random_range(-0.1..0.1))),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.05..0.05)) * t.rotation,
+        Translation3::from(
+            t.translation.vector
+                + Vector3::new(
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.1..0.1),
+                ),
+        ),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.05..0.05))
+            * t.rotation,
     );
     let (src, _) = pcseg::filters::voxel_grid(drone, 0.15, 1).map_err(|e| e.to_string())?;
     let (tgt, _) = pcseg::filters::voxel_grid(&robot.map, 0.08, 1).map_err(|e| e.to_string())?;
@@ -1246,9 +1539,18 @@ fn register_external(
     };
     let r = icp.refine(&src, &tgt, &prior).map_err(|e| e.to_string())?;
     if r.inlier_ratio > 0.3 && r.rmse < 0.06 {
-        Ok((r.transform, format!("pcseg registration not accepted ({why}); ICP from the survey prior: rmse {:.3} m, inliers {:.2}", r.rmse, r.inlier_ratio)))
+        Ok((
+            r.transform,
+            format!(
+                "pcseg registration not accepted ({why}); ICP from the survey prior: rmse {:.3} m, inliers {:.2}",
+                r.rmse, r.inlier_ratio
+            ),
+        ))
     } else {
-        Err(format!("pcseg: {why}; ICP from prior: rmse {:.3}, inliers {:.2}", r.rmse, r.inlier_ratio))
+        Err(format!(
+            "pcseg: {why}; ICP from prior: rmse {:.3}, inliers {:.2}",
+            r.rmse, r.inlier_ratio
+        ))
     }
 }
 
@@ -1274,7 +1576,12 @@ fn inventory_stone(
     };
     let mp = hull.mass_properties(DENSITY).ok();
     let expected_mass = mp.map(|m| m.mass).unwrap_or(0.0) * 0.9;
-    let mut object = match ObjectModel::new(hull.vertices.clone(), hull.triangles.clone(), 0.04, cfg.seed) {
+    let mut object = match ObjectModel::new(
+        hull.vertices.clone(),
+        hull.triangles.clone(),
+        0.04,
+        cfg.seed,
+    ) {
         Ok(o) => o,
         Err(e) => {
             rec.reason = Some(format!("segment object model: {e}"));
@@ -1283,8 +1590,20 @@ fn inventory_stone(
     };
     let mut t_pick = Isometry3::identity();
     let samples = sample_surface(&hull, 0.05);
-    let mut ctx = Ctx { world, robot, progress };
-    let (end, grasp) = ctx.pick(&mut object, &mut t_pick, &samples, None, expected_mass, rec, timer)?;
+    let mut ctx = Ctx {
+        world,
+        robot,
+        progress,
+    };
+    let (end, grasp) = ctx.pick(
+        &mut object,
+        &mut t_pick,
+        &samples,
+        None,
+        expected_mass,
+        rec,
+        timer,
+    )?;
     let Some(g) = grasp else {
         if let PickEnd::Failed(r) = end {
             rec.reason = Some(format!("initial grasp: {r}"));
@@ -1307,21 +1626,32 @@ fn inventory_stone(
         reconstruct(&cloud, cfg.recon_cell).or_else(|e1| {
             reconstruct(&cloud, cfg.recon_cell * 1.5).or_else(|e2| {
                 // last resort: the convex hull of the scan (closed by construction)
-                let hull = Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
-                let mp = pcseg::recon::mass_properties(&mission_sim::adapters::to_pcseg_mesh(&hull), DENSITY)
-                    .map_err(|e| e.to_string())?;
-                progress.note(&format!("reconstruction failed ({e1}); convex hull of the scan used"));
+                let hull =
+                    Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
+                let mp = pcseg::recon::mass_properties(
+                    &mission_sim::adapters::to_pcseg_mesh(&hull),
+                    DENSITY,
+                )
+                .map_err(|e| e.to_string())?;
+                progress.note(&format!(
+                    "reconstruction failed ({e1}); convex hull of the scan used"
+                ));
                 Ok::<_, String>((hull, mp))
             })
         })
     });
     // ---- set down where it was
     progress.show("inventory", 0, "set down");
-    let t_release = Isometry3::from_parts(Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05), g.t_map_tcp_pick.rotation);
-    timer.time("set_down", || set_down(&mut ctx, &t_release)).map_err(|e| MissionError::Stage {
-        stage: "set down",
-        reason: e,
-    })?;
+    let t_release = Isometry3::from_parts(
+        Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05),
+        g.t_map_tcp_pick.rotation,
+    );
+    timer
+        .time("set_down", || set_down(&mut ctx, &t_release))
+        .map_err(|e| MissionError::Stage {
+            stage: "set down",
+            reason: e,
+        })?;
     let (mesh, mass) = match recon {
         Ok(x) => x,
         Err(e) => {
@@ -1349,10 +1679,12 @@ fn inventory_stone(
     ctx.robot.map.extend(scan);
     let wall_stone = WallStone::new(
         format!("inv{}", ctx.robot.inventory.len()),
-        &StoneMesh::new(model_mesh.vertices.clone(), model_mesh.triangles.clone()).map_err(|e| MissionError::Stage {
-            stage: "wall stone",
-            reason: e.to_string(),
-        })?,
+        &StoneMesh::new(model_mesh.vertices.clone(), model_mesh.triangles.clone()).map_err(
+            |e| MissionError::Stage {
+                stage: "wall stone",
+                reason: e.to_string(),
+            },
+        )?,
         DENSITY,
     );
     let wall_stone = match wall_stone {
@@ -1362,7 +1694,12 @@ fn inventory_stone(
             return Ok(None);
         }
     };
-    let object = match ObjectModel::new(model_mesh.vertices.clone(), model_mesh.triangles.clone(), 0.04, cfg.seed) {
+    let object = match ObjectModel::new(
+        model_mesh.vertices.clone(),
+        model_mesh.triangles.clone(),
+        0.04,
+        cfg.seed,
+    ) {
         Ok(o) => o,
         Err(e) => {
             rec.reason = Some(format!("grasp model of the reconstruction: {e}"));
@@ -1421,7 +1758,10 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
         ctx.world.site.step();
         let pts = ctx
             .robot
-            .cabin_scan(ctx.world, Some((Point3::new(centre.x, centre.y, z_scan - 0.6), 1.6)))
+            .cabin_scan(
+                ctx.world,
+                Some((Point3::new(centre.x, centre.y, z_scan - 0.6), 1.6)),
+            )
             .map_err(|e| e.to_string())?;
         let inv = t.inverse();
         for p in pts {
@@ -1439,7 +1779,10 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
     Ok((cloud, home))
 }
 
-fn reconstruct(cloud: &[Point3<f64>], cell: f64) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
+fn reconstruct(
+    cloud: &[Point3<f64>],
+    cell: f64,
+) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
     if cloud.len() < 200 {
         return Err(format!("only {} points in the spin scan", cloud.len()));
     }
@@ -1463,7 +1806,10 @@ fn reconstruct(cloud: &[Point3<f64>], cell: f64) -> Result<(Mesh, pcseg::recon::
     )
     .map_err(|e| e.to_string())?;
     if !r.watertight {
-        return Err(format!("reconstruction of {} points is not watertight", pts.len()));
+        return Err(format!(
+            "reconstruction of {} points is not watertight",
+            pts.len()
+        ));
     }
     let mp = pcseg::recon::mass_properties(&r.mesh, DENSITY).map_err(|e| e.to_string())?;
     let mesh = Mesh::new(r.mesh.vertices, r.mesh.triangles).map_err(|e| e.to_string())?;
@@ -1506,14 +1852,19 @@ fn place_stone(
         .filter(|s| (s.t_map_model.translation.vector - tc.coords).norm() < 3.5)
         .map(|s| s.samples.iter().map(|p| s.t_map_model * p).collect())
         .collect();
-    let wall_ground = Plane::new(Vector3::z(), Point3::new(0.0, 0.0, 0.0)).map_err(|e| MissionError::Stage {
-        stage: "place",
-        reason: e.to_string(),
-    })?;
+    let wall_ground =
+        Plane::new(Vector3::z(), Point3::new(0.0, 0.0, 0.0)).map_err(|e| MissionError::Stage {
+            stage: "place",
+            reason: e.to_string(),
+        })?;
     let mut object = inv.object.clone();
     let mut t_pick = inv.t_map_model;
     let samples = inv.samples.clone();
-    let mut ctx = Ctx { world, robot, progress };
+    let mut ctx = Ctx {
+        world,
+        robot,
+        progress,
+    };
     progress.show("build", 0, "grasp + pick");
     let (end, grasp) = ctx.pick(
         &mut object,
@@ -1539,7 +1890,9 @@ fn place_stone(
     let mut t_tcp_model = g.t_map_tcp_pick.inverse() * t_pick;
     let guess = t_lift * t_tcp_model;
     let c = Point3::from(guess.translation.vector);
-    let scan = timer.time("in_hand_refine", || ctx.robot.cabin_scan(ctx.world, Some((c, 1.4))))?;
+    let scan = timer.time("in_hand_refine", || {
+        ctx.robot.cabin_scan(ctx.world, Some((c, 1.4)))
+    })?;
     let scan = crop_sphere(&scan, &c, 1.4);
     // gripper points are already filtered; keep what is above the ground
     let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
@@ -1550,8 +1903,14 @@ fn place_stone(
     progress.show("build", 0, "transfer + place");
     let t_place = t_target * t_tcp_model.inverse();
     let approach = t_place.rotation * -Vector3::x();
-    let pre = Isometry3::from_parts(Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3), t_place.rotation);
-    let release = Isometry3::from_parts(Translation3::from(t_place.translation.vector + Vector3::z() * 0.02), t_place.rotation);
+    let pre = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3),
+        t_place.rotation,
+    );
+    let release = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector + Vector3::z() * 0.02),
+        t_place.rotation,
+    );
     let moved = timer
         .time("transfer", || ctx.transfer(&pre))
         .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)));
@@ -1559,13 +1918,19 @@ fn place_stone(
         // put it back in the stock field where it came from
         rec.reason = Some(format!("transfer/place: {e}"));
         let back = g.t_map_tcp_pick * Translation3::new(0.0, 0.0, 0.0);
-        let back = Isometry3::from_parts(Translation3::from(back.translation.vector + Vector3::z() * 0.05), back.rotation);
+        let back = Isometry3::from_parts(
+            Translation3::from(back.translation.vector + Vector3::z() * 0.05),
+            back.rotation,
+        );
         if set_down(&mut ctx, &back).is_err() {
             rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
         }
         let cc = Point3::from((back * t_tcp_model).translation.vector);
         let scan = ctx.robot.local_scan(ctx.world, &cc, 1.5)?;
-        if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, &(back * t_tcp_model)) {
+        if let Some((t, _)) = ctx
+            .robot
+            .relocalize(&inv.samples, &scan, &(back * t_tcp_model))
+        {
             inv.t_map_model = t;
         }
         return Ok(false);
@@ -1597,7 +1962,8 @@ fn place_stone(
     ctx.robot.map.extend(scan);
     inv.t_map_model = refined;
     rec.refined_pose = Some(pose7(&refined));
-    rec.placement_deviation_m = Some((refined.translation.vector - t_target.translation.vector).norm());
+    rec.placement_deviation_m =
+        Some((refined.translation.vector - t_target.translation.vector).norm());
     Ok(true)
 }
 
@@ -1622,7 +1988,12 @@ pub fn face_grids(site: &Site, target: &WallTarget, cell: f64) -> Vec<ElevationG
                 }
             }
         }
-        out.push(ElevationGrid { nx, nz, cell, values });
+        out.push(ElevationGrid {
+            nx,
+            nz,
+            cell,
+            values,
+        });
     }
     while out.len() < 2 {
         out.push(ElevationGrid {

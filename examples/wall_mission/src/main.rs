@@ -18,7 +18,8 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut out: Option<PathBuf> = None;
     let mut i = 0;
     let value = |i: usize| -> Result<&String, String> {
-        args.get(i + 1).ok_or_else(|| format!("{} needs a value\n{USAGE}", args[i]))
+        args.get(i + 1)
+            .ok_or_else(|| format!("{} needs a value\n{USAGE}", args[i]))
     };
     while i < args.len() {
         match args[i].as_str() {
@@ -39,7 +40,9 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
                 i += 1;
             }
             "--grasp-samples" => {
-                cfg.grasp_samples = value(i)?.parse().map_err(|e| format!("--grasp-samples: {e}"))?;
+                cfg.grasp_samples = value(i)?
+                    .parse()
+                    .map_err(|e| format!("--grasp-samples: {e}"))?;
                 i += 1;
             }
             "--quick" => {
@@ -80,7 +83,10 @@ fn main() -> ExitCode {
             ExitCode::from(2)
         }
         Err(e) => {
-            eprintln!("wall_mission: mission stopped: {e} (the last report.json in {} holds what was done)", cfg.out.display());
+            eprintln!(
+                "wall_mission: mission stopped: {e} (the last report.json in {} holds what was done)",
+                cfg.out.display()
+            );
             ExitCode::from(1)
         }
     }

@@ -31,9 +31,22 @@ fn small_wall_end_to_end() {
     assert_eq!(r.stones_total, 5);
     assert_eq!(r.stones.len(), 5);
     // honest floor: at least 3 of 5 stones in the wall, the wall standing
-    assert!(r.stones_placed >= 3, "placed {} of 5: {:#?}", r.stones_placed, r.stones);
-    assert!(r.stable, "max settle displacement {}", r.max_settle_displacement_m);
-    assert!(r.placement_deviation_mean_m < 0.15, "{}", r.placement_deviation_mean_m);
+    assert!(
+        r.stones_placed >= 3,
+        "placed {} of 5: {:#?}",
+        r.stones_placed,
+        r.stones
+    );
+    assert!(
+        r.stable,
+        "max settle displacement {}",
+        r.max_settle_displacement_m
+    );
+    assert!(
+        r.placement_deviation_mean_m < 0.15,
+        "{}",
+        r.placement_deviation_mean_m
+    );
     assert!(r.grasp_attempts >= r.stones_placed);
     let text = std::fs::read_to_string(out.join("report.json")).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
@@ -83,8 +96,11 @@ fn bad_input_is_refused() {
     assert!(matches!(run(&bad_out), Err(MissionError::Output { .. })));
     let _ = std::fs::remove_file(&file);
     // an open target mesh (one triangle missing)
-    let mut m = wall_mission::wall_prism([5.0, 3.0, 1.6, 0.9], &wall_mission::default_wall_frame(5.0));
+    let mut m =
+        wall_mission::wall_prism([5.0, 3.0, 1.6, 0.9], &wall_mission::default_wall_frame(5.0));
     m.triangles.pop();
-    let err = wall_mission::target_from_mesh(&m).err().expect("open mesh refused");
+    let err = wall_mission::target_from_mesh(&m)
+        .err()
+        .expect("open mesh refused");
     assert!(err.to_string().contains("not a closed"), "{err}");
 }

@@ -410,7 +410,7 @@ impl Ctx<'_> {
         }
         // rasterise the hull over its footprint: top (with normal) and bottom
         let (lo, hi) = hull.aabb();
-        let cell = m.cell;
+        let cell = cfg.score_cell;
         let gx0 = m.x0 + ((lo.x - m.x0) / cell).floor() * cell;
         let gy0 = m.y0 + ((lo.y - m.y0) / cell).floor() * cell;
         let nx = ((hi.x - gx0) / cell).ceil() as usize + 1;
@@ -1010,6 +1010,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     });
     // short physics pre-screen of many cheap candidates: drop those that slide or roll
     let all_order = order.clone();
+    stats.seconds_geometry = t0.elapsed().as_secs_f64();
     let mut prescreen_dropped: Vec<(usize, Settled)> = Vec::new();
     if cfg.prescreen_candidates > 0 {
         let mut nx = 0usize;
@@ -1065,6 +1066,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         }
     }
     stats.simulated = to_sim.len();
+    stats.seconds_physics = t0.elapsed().as_secs_f64() - stats.seconds_geometry;
     let mut reports: Vec<CandidateReport> = Vec::with_capacity(fitted.len());
     let mut best: Option<(f64, usize)> = None;
     for (&i, st) in to_sim.iter().zip(settled) {
@@ -1213,7 +1215,7 @@ fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted
                         continue;
                     };
                     if (q * face.normal).dot(&f.normal) < 0.7
-                        || seen.iter().any(|o| o.angle_to(&q) < 10f64.to_radians())
+                        || seen.iter().any(|o| o.angle_to(&q) < cfg.rest_dedupe_angle)
                     {
                         continue;
                     }
@@ -1227,6 +1229,15 @@ fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted
             }
         }
     }
+    // the lowest `rest_rim_points` selected rim points of each face
+    let mut low: Vec<usize> = Vec::new();
+    for fi in 0..ctx.target.faces.len() {
+        let mut f: Vec<usize> = sel.iter().copied().filter(|&i| rim[i].face == fi).collect();
+        f.sort_by(|&a, &b| rim[a].point.z.total_cmp(&rim[b].point.z).then(a.cmp(&b)));
+        f.truncate(cfg.rest_rim_points);
+        low.extend(f);
+    }
+    let sel = &low;
     jobs.par_iter()
         .flat_map_iter(|&(si, fi, q)| {
             let s = &ctx.stones[si];

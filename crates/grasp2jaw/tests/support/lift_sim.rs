@@ -354,10 +354,12 @@ fn scan(
 
 /// Object model from the target's scan only: the convex hull of the points
 /// thinned to one per voxel (retrying coarser voxels if the hull has
-/// degenerate faces).
+/// degenerate faces, then with ±0.5 mm seeded jitter, which breaks the exact
+/// collinearities of ray-grid points on flat faces).
 fn hull_model(pts: &[Point3<f64>], seed: u64) -> Result<ObjectModel, String> {
     let mut last = String::new();
-    for voxel in [0.01, 0.02, 0.04] {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+    for (voxel, jitter) in [(0.01, 0.0), (0.02, 0.0), (0.01, 5e-4), (0.02, 5e-4)] {
         let mut seen = std::collections::HashSet::new();
         let thin: Vec<Vector> = pts
             .iter()
@@ -368,7 +370,10 @@ fn hull_model(pts: &[Point3<f64>], seed: u64) -> Result<ObjectModel, String> {
                     (p.z / voxel).floor() as i64,
                 ))
             })
-            .map(p2g)
+            .map(|p| {
+                let mut j = || jitter * (2.0 * rng.random::<f64>() - 1.0);
+                p2g(&Point3::new(p.x + j(), p.y + j(), p.z + j()))
+            })
             .collect();
         let (hv, hf) = parry3d_f64::transformation::convex_hull(&thin);
         let hv: Vec<Point3<f64>> = hv.into_iter().map(g2p).collect();
@@ -558,6 +563,10 @@ fn trial_inner(
         world.step();
     }
     // Close until both jaws stall (hinge angle rate ~ 0) or the time is up.
+    // Each jaw has its own torque-limited velocity motor (not synchronised:
+    // the first jaw to touch pushes the stone until the second one arrives;
+    // a synchronisation that slowed the leading jaw was tried and deadlocked
+    // on off-centre stones, 62 % vs 78 % lifted).
     for (_, j, s) in &jaws {
         if let Some(jt) = world.impulse_joints.get_mut(*j, true) {
             jt.data

@@ -462,10 +462,10 @@ impl Scene {
             let (r, a) = (rng.random_range(4.0..9.0), rng.random_range(-0.9..0.9f64));
             let (x, y) = (r * a.cos(), r * a.sin());
             let rad = s.bound_radius();
-            if stones
-                .iter()
-                .any(|o| (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm() < rad + o.bound_radius() + 0.2)
-            {
+            if stones.iter().any(|o| {
+                (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm()
+                    < rad + o.bound_radius() + 0.2
+            }) {
                 continue;
             }
             pool.swap_remove(k);

@@ -1,0 +1,253 @@
+//! Wall planner: analytic cases, bad input and properties.
+
+use drystone_planner::PlannerError;
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::wall::{
+    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, SurfaceMesh,
+    WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path,
+    settle_wall, spfh, wall_equilibrium,
+};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use proptest::prelude::*;
+
+fn small_cfg() -> WallConfig {
+    WallConfig {
+        max_physics_candidates: 2,
+        prescreen_candidates: 4,
+        ..WallConfig::default()
+    }
+}
+
+fn flat(z: f64) -> ElevationMap {
+    ElevationMap::flat(-1.0, -2.0, 3.0, 2.0, 0.1, z).unwrap()
+}
+
+fn boxes(n: usize) -> Vec<WallStone> {
+    (0..n)
+        .map(|i| {
+            WallStone::new(
+                format!("box{i}"),
+                &StoneMesh::cuboid(Vector3::new(0.5, 0.4, 0.3)),
+                2700.0,
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn config_defaults_are_valid_and_bad_fields_are_named() {
+    WallConfig::default().validate().unwrap();
+    let e = WallConfig {
+        ground_cell: 0.0,
+        ..WallConfig::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("ground_cell"), "{e}");
+    let e = WallConfig {
+        min_top_up: 2.0,
+        ..WallConfig::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("min_top_up"), "{e}");
+}
+
+#[test]
+fn bad_targets_are_errors() {
+    assert!(WallTarget::double_faced(0.0, 1.0, 1.0, 0.5, Isometry3::identity()).is_err());
+    assert!(WallTarget::double_faced(2.0, 1.0, 0.5, 1.0, Isometry3::identity()).is_err());
+    // two faces facing the same way enclose nothing
+    let q = |y: f64| {
+        SurfaceMesh::quad(
+            Point3::new(0.0, y, 0.0),
+            Point3::new(2.0, y, 0.0),
+            Point3::new(2.0, y, 1.0),
+            Point3::new(0.0, y, 1.0),
+        )
+        .unwrap()
+    };
+    let top = SurfaceMesh::quad(
+        Point3::new(0.0, -1.0, 1.0),
+        Point3::new(2.0, -1.0, 1.0),
+        Point3::new(2.0, 0.0, 1.0),
+        Point3::new(0.0, 0.0, 1.0),
+    )
+    .unwrap();
+    let e = WallTarget::from_goal_surfaces(&[q(-1.0), q(0.0)], &top, 0.05, Isometry3::identity())
+        .unwrap_err();
+    assert!(e.to_string().contains("enclose"), "{e}");
+    // a horizontal "face"
+    let e = WallTarget::from_goal_surfaces(&[top.clone()], &top, 0.05, Isometry3::identity())
+        .unwrap_err();
+    assert!(matches!(e, PlannerError::InvalidMesh { .. }), "{e}");
+    assert!(SurfaceMesh::new(vec![], vec![]).is_err());
+    assert!(SurfaceMesh::new(vec![Point3::origin(); 3], vec![[0, 1, 5]]).is_err());
+}
+
+#[test]
+fn open_stone_mesh_is_rejected() {
+    let mut m = StoneMesh::cuboid(Vector3::new(0.3, 0.2, 0.1));
+    m.triangles.pop();
+    let e = WallStone::new("open", &m, 2700.0).unwrap_err();
+    assert!(matches!(e, PlannerError::NotWatertight { .. }), "{e}");
+}
+
+#[test]
+fn box_rests_on_all_six_faces() {
+    let s = &boxes(1)[0];
+    assert_eq!(s.rest_normals().len(), 6);
+    for n in s.rest_normals() {
+        assert!((n.abs().max() - 1.0).abs() < 1e-9, "{n}");
+    }
+}
+
+#[test]
+fn empty_inventory_and_buried_target() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let e = plan_next_stone(&target, &ab, &[], &small_cfg(), &mut DefaultPorts).unwrap_err();
+    assert_eq!(e, PlannerError::EmptyInventory);
+    // terrain above the top of the target: nothing to build
+    let high = AsBuilt {
+        terrain: flat(2.0),
+        placed: vec![],
+    };
+    let p = plan_next_stone(&target, &high, &boxes(1), &small_cfg(), &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::NoSolution);
+    assert!(p.reason.contains("complete"), "{}", p.reason);
+}
+
+#[test]
+fn two_boxes_build_from_the_end_inside_the_target() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let mut ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let mut inv = boxes(2);
+    let cfg = small_cfg();
+    for k in 0..2 {
+        let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+        assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+        assert!(p.stability_margin.is_some_and(|m| m > 0.0));
+        assert!((p.placement_direction.norm() - 1.0).abs() < 1e-9);
+        assert!(p.placement_direction.z < 0.0);
+        assert!(
+            p.candidates
+                .iter()
+                .filter(|c| c.outcome == CandidateOutcome::Chosen)
+                .count()
+                == 1
+        );
+        let s = inv.remove(p.stone.unwrap());
+        // every vertex inside the target within the tolerance, resting on the ground
+        let m = s.mesh().transformed(&p.t_world_stone);
+        for v in &m.vertices {
+            let (d, covered) = target.outside_distance(v);
+            assert!(covered && d <= cfg.face_tolerance + 1e-6, "{v} {d}");
+            assert!(v.z > -0.01);
+        }
+        if k == 0 {
+            // first stone at an end of the wall (keypoint), i.e. within 0.7 m of x = 0 or 2
+            let x = p.t_world_stone.translation.vector.x;
+            assert!(!(0.7..=1.3).contains(&x), "x = {x}");
+        }
+        ab.placed.push(PlacedWallStone {
+            stone: s,
+            t_world_stone: p.t_world_stone,
+        });
+    }
+    // the two boxes do not overlap (their centres are at least a box width apart in the
+    // plane or stacked)
+    let c: Vec<_> = ab
+        .placed
+        .iter()
+        .map(|p| p.stone.com_pose(&p.t_world_stone).translation.vector)
+        .collect();
+    let d = c[0] - c[1];
+    assert!(
+        d.x.abs() > 0.29 || d.y.abs() > 0.29 || d.z.abs() > 0.29,
+        "{d}"
+    );
+    // the wall stands: settles < 2 cm, positive equilibrium margin
+    let st = settle_wall(&ab, &cfg, 1.0).unwrap();
+    assert!(st.max_displacement < 0.02, "{}", st.max_displacement);
+    let eq = wall_equilibrium(&ab, &cfg).unwrap();
+    assert!(eq.margin > 0.0, "{}", eq.margin);
+    // keypoints where a stone meets the ground
+    let rim = rim_path(&target, &ab, &cfg).unwrap();
+    assert!(rim.iter().any(|r| r.keypoint && r.owner.is_some()));
+    assert!(rim.iter().any(|r| r.owner.is_none()));
+}
+
+#[test]
+fn flush_box_face_is_within_tolerance() {
+    // a vertical 2 x 1 wall, 0.5 thick; one box flush with the front face y = -0.25
+    let target = WallTarget::double_faced(2.0, 1.0, 0.5, 0.5, Isometry3::identity()).unwrap();
+    let s = WallStone::new("b", &StoneMesh::cuboid(Vector3::new(0.6, 0.5, 0.4)), 2700.0).unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![PlacedWallStone {
+            stone: s,
+            t_world_stone: Isometry3::translation(0.3, 0.0, 0.2),
+        }],
+    };
+    let d = face_deviation(&target, &ab, 0, 0.05, 0.10, &WallConfig::default()).unwrap();
+    assert!(d.built_cells > 20, "{}", d.built_cells);
+    assert!(d.within_fraction > 0.95, "{}", d.within_fraction);
+    assert!(d.mean_abs_distance < 0.02, "{}", d.mean_abs_distance);
+    // moved 0.15 m back from the face: outside the 10 cm tolerance
+    let mut ab2 = ab.clone();
+    ab2.placed[0].t_world_stone = Isometry3::translation(0.3, 0.15, 0.2);
+    let target2 = WallTarget::double_faced(2.0, 1.0, 0.8, 0.8, Isometry3::identity()).unwrap();
+    let d2 = face_deviation(&target2, &ab2, 0, 0.05, 0.10, &WallConfig::default()).unwrap();
+    assert!(d2.within_fraction < 0.05, "{}", d2.within_fraction);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(24))]
+
+    /// The elevation map from points never leaves the range of the points' heights.
+    #[test]
+    fn elevation_map_stays_in_point_range(zs in proptest::collection::vec(-1.0f64..1.0, 3..30)) {
+        let pts: Vec<Point3<f64>> = zs
+            .iter()
+            .enumerate()
+            .map(|(i, &z)| Point3::new((i % 5) as f64 * 0.2, (i / 5) as f64 * 0.2, z))
+            .collect();
+        let m = ElevationMap::from_points(&pts, 0.0, 0.0, 1.0, 1.2, 0.1).unwrap();
+        let lo = zs.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = zs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        for h in &m.heights {
+            prop_assert!(*h >= lo - 1e-12 && *h <= hi + 1e-12);
+        }
+    }
+
+    /// Descriptors are invariant under rigid motions of cloud and query together.
+    #[test]
+    fn spfh_rigid_invariance(r in -3.0f64..3.0, p in -1.5f64..1.5, y in -3.0f64..3.0,
+                             tx in -2.0f64..2.0) {
+        let mut pts = Vec::new();
+        let mut nrm = Vec::new();
+        for i in 0..40 {
+            let a = i as f64 * 0.7;
+            let q = Point3::new(0.05 * a.cos() * (1.0 + 0.1 * (3.0 * a).sin()), 0.05 * a.sin(), 0.01 * (i % 7) as f64);
+            pts.push(q);
+            nrm.push(Vector3::new(q.x, q.y, 0.3).normalize());
+        }
+        let at = [Point3::new(0.003, -0.002, 0.011)];
+        let t = Isometry3::from_parts(Translation3::new(tx, 0.5, -1.0), UnitQuaternion::from_euler_angles(r, p, y));
+        let a = spfh(&pts, &nrm, &at, 0.06);
+        let pt: Vec<_> = pts.iter().map(|q| t * q).collect();
+        let nt: Vec<_> = nrm.iter().map(|n| t * n).collect();
+        let b = spfh(&pt, &nt, &[t * at[0]], 0.06);
+        let diff: f64 = a[0].iter().zip(&b[0]).map(|(x, y)| (x - y).abs()).sum();
+        // binning may flip a value sitting on a bin border: at most one neighbour moves
+        prop_assert!(diff <= 2.0 / 40.0 * 3.0 + 1e-9, "{}", diff);
+    }
+}

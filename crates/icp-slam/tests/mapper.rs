@@ -1,0 +1,66 @@
+//! Mapper on a short synthetic swing: a sensor on a 0.5 m arm yaws back and forth above
+//! the structured scene while the state estimate drifts in yaw. Scan matching must pull
+//! the trajectory back to the truth (this fails if the scan-matching constraints are
+//! rejected and the graph falls back to odometry).
+
+use icp_slam::synthetic::{distance_to, sample, structured_scene};
+use icp_slam::{Mapper, MapperConfig, StampedPose, ate_rmse};
+use nalgebra::{Isometry3, Vector3};
+
+fn sensor_pose(yaw: f64) -> Isometry3<f64> {
+    Isometry3::rotation(Vector3::z() * yaw) * Isometry3::translation(0.5, 0.0, 1.0)
+}
+
+#[test]
+fn short_swing_beats_drifting_odometry() {
+    let scene = structured_scene();
+    let mut mapper = Mapper::new(MapperConfig::default()).unwrap();
+    let (mut truth, mut odom_traj, mut stamps) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut accepted, mut matched) = (0, 0);
+    let mut odom = sensor_pose(0.0);
+    let mut prev = sensor_pose(0.0);
+    for k in 0..30 {
+        let t = 0.1 * k as f64;
+        let yaw = 0.6 * (std::f64::consts::TAU * t / 3.0).sin();
+        let pose = sensor_pose(yaw);
+        // state estimate: true increment, 3 % too long, plus 5 mrad of yaw per step
+        let d = prev.inverse() * pose;
+        let noisy = Isometry3::new(d.translation.vector * 1.03, Vector3::z() * 0.005);
+        odom = odom * noisy * Isometry3::from_parts(Default::default(), d.rotation);
+        prev = pose;
+        // a scan: fresh samples of every surface (σ = 1 cm), in the sensor frame
+        let scan: Vec<_> = sample(&scene, 150.0, 0.01, 100 + k)
+            .iter()
+            .map(|p| pose.inverse() * p)
+            .collect();
+        let up = mapper.process(t, &scan, &odom).unwrap();
+        if up.node.is_some() {
+            truth.push((t, pose));
+            odom_traj.push((t, odom));
+            stamps.push(t);
+        }
+        if up.icp.is_some() {
+            matched += 1;
+            accepted += usize::from(up.icp_accepted);
+        }
+    }
+    let est: Vec<StampedPose> = stamps
+        .iter()
+        .copied()
+        .zip(mapper.graph().nodes().iter().copied())
+        .collect();
+    let ate = ate_rmse(&truth, &est).unwrap();
+    let odom_ate = ate_rmse(&truth, &odom_traj).unwrap();
+    println!("ATE mapper {ate:.4} m, odometry {odom_ate:.4} m, accepted {accepted}/{matched}");
+    assert!(truth.len() >= 25, "{} nodes", truth.len());
+    assert!(odom_ate > 0.03, "odometry should drift: {odom_ate}");
+    assert!(ate < 0.02, "mapper ATE {ate} (odometry {odom_ate})");
+    assert!(accepted * 10 >= matched * 9, "{accepted}/{matched} ICP edges");
+    // the map lies on the true surfaces
+    let map = mapper.map();
+    assert!(!map.is_empty());
+    let rmse =
+        (map.iter().map(|p| distance_to(&scene, p).powi(2)).sum::<f64>() / map.len() as f64).sqrt();
+    println!("map RMSE {rmse:.4} m over {} points", map.len());
+    assert!(rmse < 0.015, "map RMSE {rmse}");
+}
