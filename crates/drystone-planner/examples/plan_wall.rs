@@ -253,10 +253,10 @@ fn main() {
         .iter()
         .map(|p| p.stone.mesh().transformed(&p.t_world_stone).aabb().1.z)
         .fold(0.0, f64::max);
-    if !svg.is_empty() {
-        if let Some(d) = devs.first() {
-            let _ = std::fs::write(&svg, elevation_svg(d));
-        }
+    if !svg.is_empty()
+        && let Some(d) = devs.first()
+    {
+        let _ = std::fs::write(&svg, elevation_svg(d));
     }
     let out = json!({
         "seed": seed,

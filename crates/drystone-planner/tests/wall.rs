@@ -79,8 +79,13 @@ fn bad_targets_are_errors() {
         .unwrap_err();
     assert!(e.to_string().contains("enclose"), "{e}");
     // a horizontal "face"
-    let e = WallTarget::from_goal_surfaces(&[top.clone()], &top, 0.05, Isometry3::identity())
-        .unwrap_err();
+    let e = WallTarget::from_goal_surfaces(
+        std::slice::from_ref(&top),
+        &top,
+        0.05,
+        Isometry3::identity(),
+    )
+    .unwrap_err();
     assert!(matches!(e, PlannerError::InvalidMesh { .. }), "{e}");
     assert!(SurfaceMesh::new(vec![], vec![]).is_err());
     assert!(SurfaceMesh::new(vec![Point3::origin(); 3], vec![[0, 1, 5]]).is_err());

@@ -93,7 +93,10 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
             }
         }
         totals.sort_by(f64::total_cmp);
-        println!("{name}: median total {:.4} s over {runs} runs", totals[runs / 2]);
+        println!(
+            "{name}: median total {:.4} s over {runs} runs",
+            totals[runs / 2]
+        );
     }
     Ok(())
 }

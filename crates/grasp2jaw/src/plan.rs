@@ -407,7 +407,10 @@ pub fn detect_hypotheses(
         (out, blocked)
     };
     let results: Vec<(Vec<Hypothesis>, usize)> = if params.parallel {
-        samples.par_iter().map_init(Scratch::default, per_sample).collect()
+        samples
+            .par_iter()
+            .map_init(Scratch::default, per_sample)
+            .collect()
     } else {
         let mut buf = Scratch::default();
         samples.iter().map(|s| per_sample(&mut buf, s)).collect()

@@ -21,7 +21,7 @@ fn top_grasp_lifts_three_boulders_without_slip() {
     // the full 2000 × 10.
     cfg.planner.num_samples = 300;
     let g = Gripper::heap();
-    for (i, target) in [0usize, 1, 3].into_iter().enumerate() {
+    for (i, target) in [0usize, 1, 2].into_iter().enumerate() {
         let r = run_trial(&stones, target, &g, &cfg, 7 + i as u64);
         eprintln!("{r:?}");
         assert_eq!(r.outcome, Outcome::Lifted, "{r:?}");

@@ -137,6 +137,9 @@ fn write_ply(path: &std::path::Path, pts: &[Point3<f64>]) -> std::io::Result<()>
     Ok(())
 }
 
+/// `--pairdiag`: truth pose, assembled pair and horizontal scan of the reference node.
+type DiagRef = (Isometry3<f64>, Vec<Point3<f64>>, Vec<Point3<f64>>);
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -197,7 +200,7 @@ fn main() {
     let (mut truth_nodes, mut est_nodes): (Vec<StampedPose>, Vec<StampedPose>) =
         (Vec::new(), Vec::new());
     let t_start = Instant::now();
-    let mut diag_ref: Option<(Isometry3<f64>, Vec<Point3<f64>>, Vec<Point3<f64>>)> = None;
+    let mut diag_ref: Option<DiagRef> = None;
     let n_scans: u64 = args
         .iter()
         .position(|a| a == "--scans")
@@ -243,11 +246,16 @@ fn main() {
                     let (rp, rpts, rh) = diag_ref.as_ref().unwrap();
                     let tr = rp.inverse() * h_pose;
                     for (name, tp, sp) in [("pair", rpts, &pair.points), ("honly", rh, &h.points)] {
-                        let tgt = icp_slam::Target::new(icp_slam::voxel_subsample(tp, 0.1).unwrap(), 10).unwrap();
+                        let tgt =
+                            icp_slam::Target::new(icp_slam::voxel_subsample(tp, 0.1).unwrap(), 10)
+                                .unwrap();
                         let src = icp_slam::voxel_subsample(sp, 0.15).unwrap();
                         let r = icp_slam::register(&src, &tgt, &tr, &mapper.config().icp).unwrap();
                         let e = icp_slam::se3::pose_error(&tr, &r.transform);
-                        eprintln!("PAIRDIAG {name} node {id} err {:.4} m {:.5} rad inl {:.3} prmse {:.4}", e.0, e.1, r.inlier_ratio, r.plane_rmse);
+                        eprintln!(
+                            "PAIRDIAG {name} node {id} err {:.4} m {:.5} rad inl {:.3} prmse {:.4}",
+                            e.0, e.1, r.inlier_ratio, r.plane_rmse
+                        );
                     }
                 }
             }
@@ -257,7 +265,10 @@ fn main() {
                     .map(|r| truth_nodes[r].1.inverse() * h_pose);
                 let (st, rm, ir, it, err) = match (&up.icp, tr) {
                     (Some(r), Some(tr)) => (
-                        format!("{:?}", r.status).chars().take(30).collect::<String>(),
+                        format!("{:?}", r.status)
+                            .chars()
+                            .take(30)
+                            .collect::<String>(),
                         r.plane_rmse,
                         r.inlier_ratio,
                         r.iterations,

@@ -197,9 +197,9 @@ pub struct Target {
 }
 
 impl Target {
-    /// Build from points, estimating normals from the `k` nearest neighbours (k ≥ 3).
-    /// Each point's tangent plane passes through the mean of its neighbourhood, which
-    /// averages the target's range noise out of the point-to-plane residual.
+    /// Build from points, estimating normals from the `k` nearest neighbours (k ≥ 3);
+    /// line-like neighbourhoods (one LiDAR ring) get no normal and are ignored by
+    /// point-to-plane ICP (see [`crate::cloud::local_plane`]).
     pub fn new(points: Vec<Point3<f64>>, k: usize) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() < 3 {
@@ -210,9 +210,17 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
-        let (normals, offsets) = estimate_planes(&points, &tree, k.max(3))
+        // the plane passes through the point itself: a neighbourhood mean would be pulled
+        // off the surface where the neighbourhood straddles an edge or a corner
+        let normals: Vec<Vector3<f64>> = estimate_planes(&points, &tree, k.max(3))
             .into_iter()
-            .unzip();
+            .map(|(n, _)| n)
+            .collect();
+        let offsets = points
+            .iter()
+            .zip(&normals)
+            .map(|(p, n)| n.dot(&p.coords))
+            .collect();
         Ok(Self {
             points,
             normals,
@@ -241,7 +249,11 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
-        let offsets = points.iter().zip(&normals).map(|(p, n)| n.dot(&p.coords)).collect();
+        let offsets = points
+            .iter()
+            .zip(&normals)
+            .map(|(p, n)| n.dot(&p.coords))
+            .collect();
         Ok(Self {
             points,
             normals,

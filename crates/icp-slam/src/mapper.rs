@@ -335,10 +335,10 @@ impl Mapper {
         // its down-sampled pair is kept, in its own sensor frame, for later submaps
         let far = !self.cfg.submap_from_keyframes
             || self.keyframes.iter().all(|(k, _)| {
-            let d = self.graph.nodes()[*k].inverse() * pose;
-            d.translation.vector.norm() >= self.cfg.keyframe_distance
-                || d.rotation.angle() >= self.cfg.keyframe_angle
-        });
+                let d = self.graph.nodes()[*k].inverse() * pose;
+                d.translation.vector.norm() >= self.cfg.keyframe_distance
+                    || d.rotation.angle() >= self.cfg.keyframe_angle
+            });
         if far {
             let sub = voxel_subsample(points, self.cfg.submap_voxel)?;
             if !sub.is_empty() {

@@ -436,8 +436,11 @@ mod tests {
         let err = rig.plan(&transfer_waypoints(&a, &far, &p), &p).unwrap_err();
         assert!(err.sample > 0 && err.reason.contains("IK"), "{err:?}");
         // into the cabin: keep-out
-        let cabin = Isometry3::from_parts(Translation3::new(0.5, 0.0, 1.0), down);
-        let err = rig.plan(&[a, cabin], &p).unwrap_err();
+        let start = Isometry3::from_parts(Translation3::new(3.0, 0.0, 0.5), down);
+        let cabin = Isometry3::from_parts(Translation3::new(2.0, 0.0, 0.5), down);
+        assert!(rig.reachable(&cabin), "IK alone would allow it");
+        rig.q = rig.ik(&start, None).unwrap();
+        let err = rig.check(linear_path(&start, &cabin, 4.0), &p).unwrap_err();
         assert!(err.reason.contains("keep-out"), "{err:?}");
     }
 }

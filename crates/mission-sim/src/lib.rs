@@ -1,6 +1,6 @@
 //! Simulated construction site for the drystone missions (dissertation chapters 4–7).
 //!
-//! So far this crate provides the simulation foundations:
+//! The simulation and the integration of the seven library crates:
 //!
 //! - [`mesh`]: closed triangle meshes with exact mass properties, topology checks, PLY/OBJ I/O;
 //! - [`stones`]: the seeded generator of irregular, non-convex stones and the committed
@@ -8,8 +8,18 @@
 //! - [`site`]: seeded rough terrain and stones as rapier rigid bodies (convex decomposition
 //!   colliders, exact mass properties), stepping, settled check, raycasts, as-built export.
 //!
-//! Not yet here (see `README.md`): the gripper in physics with slip detection, sensors,
-//! HEAP in the loop, port adapters and the missions.
+//! - [`sensors`]: VLP-16 sweeps (icp-slam's beam pattern) raycast in the site, cone-limited
+//!   close-ups, a drone-like external cloud, the gripper box filter;
+//! - [`heap_motion`]: heap-model IK along Hermite-spline TCP paths with keep-out and
+//!   joint-jump checks, the kinematic gripper body;
+//! - [`grasping`]: jaws closing on the true stone, friction-cone and load-margin check,
+//!   seeded slip, load cell;
+//! - [`adapters`]: icp-slam ICP as pcseg's `Align`, reorient's `GraspCheck`/`Reach` from
+//!   grasp2jaw and heap-model;
+//! - [`report`]: `report.json` (schema in README), stage timers, elevation SVG;
+//! - [`progress`]: terminal progress and the summary table.
+//!
+//! The wall mission itself is `examples/wall_mission` (`cargo run --release -p wall_mission`).
 //!
 //! ```
 //! use mission_sim::stones::{generate, StoneParams};

@@ -184,6 +184,10 @@ impl Mesh {
         ]
     }
 
+    // Not yet replaced by drystone-planner's copy (now a dependency): the committed fixtures
+    // were made with this routine and the regeneration test compares against them; switching
+    // needs that test re-run with the other implementation first.
+
     /// Exact mass properties of the homogeneous solid bounded by this mesh.
     ///
     /// Errors if the density is not positive and finite, the mesh is not a closed oriented

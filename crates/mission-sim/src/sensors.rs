@@ -65,12 +65,15 @@ pub fn sweep(
     limits: &SweepLimits,
     seed: u64,
 ) -> Result<Scan> {
-    if !(model.azimuth_step.is_finite() && model.azimuth_step > 0.0)
-        || !(0.0..1.0).contains(&model.dropout)
-        || !(model.range_sigma.is_finite() && model.range_sigma >= 0.0)
-        || limits.decimate == 0
-        || !(limits.max_range.is_finite() && limits.max_range > 0.0)
-    {
+    let ok = model.azimuth_step.is_finite()
+        && model.azimuth_step > 0.0
+        && (0.0..1.0).contains(&model.dropout)
+        && model.range_sigma.is_finite()
+        && model.range_sigma >= 0.0
+        && limits.decimate > 0
+        && limits.max_range.is_finite()
+        && limits.max_range > 0.0;
+    if !ok {
         return Err(SimError::param(
             "lidar model",
             format!(
@@ -95,7 +98,7 @@ pub fn sweep_towards(
     radius: f64,
     seed: u64,
 ) -> Result<Scan> {
-    if !(radius.is_finite() && radius > 0.0) || !centre.coords.iter().all(|c| c.is_finite()) {
+    if !(radius.is_finite() && radius > 0.0 && centre.coords.iter().all(|c| c.is_finite())) {
         return Err(SimError::param(
             "sweep_towards",
             format!("bad sphere {centre:?} r {radius}"),
@@ -233,8 +236,11 @@ impl ExternalCloudParams {
 /// # Errors
 /// Non-positive spacing/size/altitude or negative noise.
 pub fn external_cloud(site: &Site, p: &ExternalCloudParams, seed: u64) -> Result<Vec<Point3<f64>>> {
-    if !(p.spacing > 0.0 && p.size > 0.0 && p.altitude > 0.0 && p.range_sigma >= 0.0)
-        || !(0.0..1.5).contains(&p.max_off_nadir)
+    if !(p.spacing > 0.0
+        && p.size > 0.0
+        && p.altitude > 0.0
+        && p.range_sigma >= 0.0
+        && (0.0..1.5).contains(&p.max_off_nadir))
     {
         return Err(SimError::param(
             "external cloud",

@@ -561,7 +561,10 @@ impl Site {
             i[(1, 2)],
             i[(2, 2)],
         ]);
+        // no sleeping: rapier 0.36's island manager can panic (island.rs:54) when a sleeping
+        // stone is switched to kinematic and back (carried by the gripper)
         let body = RigidBodyBuilder::dynamic()
+            .can_sleep(false)
             .pose(iso2g(t_world_stone))
             .additional_mass_properties(RapierMass::with_inertia_matrix(
                 com,

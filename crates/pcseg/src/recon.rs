@@ -375,7 +375,7 @@ pub fn is_watertight(m: &Mesh) -> bool {
         return false;
     }
     e.iter()
-        .all(|&k| e.binary_search(&((k << 32) | (k >> 32))).is_ok())
+        .all(|&k| e.binary_search(&k.rotate_right(32)).is_ok())
 }
 
 /// Mass properties of a homogeneous solid bounded by a closed mesh.

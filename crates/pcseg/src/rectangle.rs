@@ -315,12 +315,14 @@ impl CandidateParams {
                 "candidate probabilities violate 0 < p_init + p_update < p_threshold < p_init + 2 p_update < 1 (eq. 2.1): {self:?}"
             )));
         }
-        if !(0.0..1.0).contains(&self.p_diff)
-            || !(0.0..i).contains(&self.p_remove)
-            || !(self.match_distance > 0.0 && self.match_distance.is_finite())
-            || !(self.match_angle > 0.0)
-            || !(self.filter_gain > 0.0 && self.filter_gain <= 1.0)
-        {
+        let ok = (0.0..1.0).contains(&self.p_diff)
+            && (0.0..i).contains(&self.p_remove)
+            && self.match_distance > 0.0
+            && self.match_distance.is_finite()
+            && self.match_angle > 0.0
+            && self.filter_gain > 0.0
+            && self.filter_gain <= 1.0;
+        if !ok {
             return Err(PcError::InvalidParam(format!(
                 "candidate parameters out of range: {self:?}"
             )));

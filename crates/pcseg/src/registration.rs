@@ -319,7 +319,8 @@ pub fn register(
     let tc: Vec<Point3<f64>> = tseg.segments.iter().map(|s| s.centroid).collect();
     let ctree = KdTree::new(&tc);
     // centroid verification of every hypothesis: (matches, worst distance, index, pairs)
-    let mut ranked: Vec<(usize, f64, usize, Vec<(usize, usize)>)> = hyps
+    type Ranked = (usize, f64, usize, Vec<(usize, usize)>);
+    let mut ranked: Vec<Ranked> = hyps
         .iter()
         .enumerate()
         .map(|(hi, h)| {
@@ -366,7 +367,9 @@ pub fn register(
             .flat_map(|&t| tseg.segments[t].indices.iter().map(|&i| target[i]))
             .collect();
         // the port gets a thinned source (ICP cost grows with it); the gate uses all points
-        let (sm_icp, _) = voxel_grid(&sm, p.icp_voxel, 1)?;
+        // (one original member point per voxel, not the centroid, so no smoothing bias)
+        let (_, reps) = voxel_grid(&sm, p.icp_voxel, 1)?;
+        let sm_icp: Vec<Point3<f64>> = reps.iter().map(|&i| sm[i]).collect();
         let ar = icp.align(&sm_icp, &tmp, &coarse);
         let (rmse, overlap) = rmse_overlap(&sm, &tmp, &ar.transform, p.rmse_max_distance);
         let pass = rmse <= p.d_icp && overlap >= p.min_overlap && ar.converged;

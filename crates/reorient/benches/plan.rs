@@ -45,7 +45,23 @@ fn bench(c: &mut Criterion) {
         })
     });
     let plan = plan_reorientation(&m, &t0, 0.0, &desired, &gripper, &check, &reach, &cfg).unwrap();
-    if let Some(t1) = plan.intermediate.t_world_object {
+    eprintln!(
+        "plan: feasible {} ({:?}), {} drops",
+        plan.is_feasible(),
+        plan.failure,
+        plan.intermediate.attempts.len()
+    );
+    // the reorientation grasp towards the chosen intermediate pose, or else towards the
+    // last settled drop
+    let t1 = plan.intermediate.t_world_object.or_else(|| {
+        plan.intermediate
+            .attempts
+            .iter()
+            .rev()
+            .find(|a| a.settled)
+            .map(|a| a.t_world_object)
+    });
+    if let Some(t1) = t1 {
         c.bench_function("reorientation_grasp/synthetic_stone", |b| {
             b.iter(|| reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &gripper, &cfg.regrasp).unwrap())
         });

@@ -1,5 +1,6 @@
 //! One MPC-v_m real-time iteration (18 states, 50 nodes over 0.5 s) and one MPC-τ iteration
-//! on sea_arm.urdf, plus one LQ Riccati solve of the same size.
+//! on sea_arm.urdf, the MPC-v_m iteration with the wrench input in contact (12 inputs), plus
+//! one LQ Riccati solve of the same size.
 #![allow(clippy::needless_range_loop)]
 use criterion::{Criterion, criterion_group, criterion_main};
 use nalgebra::{DVector, Matrix3, SVector, Vector3, Vector6};

@@ -155,7 +155,11 @@ impl WallMissionConfig {
                 self.wall
             )));
         }
-        if self.grasp_samples == 0 || self.max_grasp_attempts == 0 || !(self.recon_cell > 0.005) {
+        if self.grasp_samples == 0
+            || self.max_grasp_attempts == 0
+            || self.recon_cell.is_nan()
+            || self.recon_cell <= 0.005
+        {
             return Err(MissionError::Input(
                 "grasp samples, attempts and recon cell must be > 0".into(),
             ));
@@ -593,6 +597,14 @@ enum PickEnd {
     Failed(String),
 }
 
+/// The place site of a grasp plan: target pose, map points, other models, ground.
+type PlaceSite<'a> = (
+    &'a Isometry3<f64>,
+    &'a [Point3<f64>],
+    &'a [Vec<Point3<f64>>],
+    Plane,
+);
+
 struct Ctx<'a> {
     world: &'a mut World,
     robot: &'a mut Robot,
@@ -762,7 +774,7 @@ impl Ctx<'_> {
         object: &mut ObjectModel,
         t_pick: &mut Isometry3<f64>,
         samples: &[Point3<f64>],
-        place: Option<(&Isometry3<f64>, &[Point3<f64>], &[Vec<Point3<f64>>], Plane)>,
+        place: Option<PlaceSite<'_>>,
         expected_mass: f64,
         rec: &mut StoneRecord,
         timer: &mut StageTimer,
@@ -957,7 +969,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     .map_err(|x| e_site(x.to_string()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let slots = stock_slots();
-    for k in 0..cfg.stones {
+    for (k, &(x, y)) in slots.iter().enumerate().take(cfg.stones) {
         let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
         let stone = generate(
             &StoneParams {
@@ -967,7 +979,6 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
         )
         .map_err(|x| e_site(x.to_string()))?;
-        let (x, y) = slots[k];
         let z = site.terrain().height_at(x, y).unwrap_or(0.0);
         // lying on its flattest side, random yaw
         let yaw = rng.random_range(-3.1..3.1);
@@ -1300,22 +1311,15 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             Err(e) => rec.reason = Some(e.to_string()),
         }
         // truth, for the report only: where did the stone end up?
-        if rec.status == "placed" {
-            if let Some(tid) = find_stone(&world.site, &rec.name) {
-                let p = world
-                    .site
-                    .stone_pose(tid)
-                    .map(|t| Point3::from(t.translation.vector))
-                    .ok();
-                if let Some(p) = p {
-                    let (d, covered) = target.outside_distance(&p);
-                    rec.in_wall = Some(
-                        covered
-                            && d <= 0.1
-                            && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
-                    );
-                }
-            }
+        if rec.status == "placed"
+            && let Some(tid) = find_stone(&world.site, &rec.name)
+            && let Ok(t) = world.site.stone_pose(tid)
+        {
+            let p = Point3::from(t.translation.vector);
+            let (d, covered) = target.outside_distance(&p);
+            rec.in_wall = Some(
+                covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
+            );
         }
         progress.note(&format!(
             "stone {} -> {} {}",
@@ -1575,7 +1579,8 @@ fn inventory_stone(
         return Ok(None);
     };
     let mp = hull.mass_properties(DENSITY).ok();
-    let expected_mass = mp.map(|m| m.mass).unwrap_or(0.0) * 0.9;
+    // the hull down to the ground overestimates the volume: expect at least half of it
+    let expected_mass = mp.map(|m| m.mass).unwrap_or(0.0) * 0.5;
     let mut object = match ObjectModel::new(
         hull.vertices.clone(),
         hull.triangles.clone(),
@@ -1944,10 +1949,10 @@ fn place_stone(
     let back = release * Translation3::new(0.8, 0.0, 0.0);
     let _ = ctx.plan_and_move(&[release, back], true);
     timer.time("settle", || ctx.world.site.settle(&SettleParams::default()));
-    if let (Some(id), Some(b)) = (true_id, before) {
-        if let Ok(a) = ctx.world.site.stone_pose(id) {
-            rec.settle_displacement_m = Some((a.translation.vector - b.translation.vector).norm());
-        }
+    if let (Some(id), Some(b)) = (true_id, before)
+        && let Ok(a) = ctx.world.site.stone_pose(id)
+    {
+        rec.settle_displacement_m = Some((a.translation.vector - b.translation.vector).norm());
     }
     // rescan and refine
     progress.show("build", 0, "rescan + ICP");

@@ -21,7 +21,7 @@
 #![allow(dead_code)]
 
 use grasp2jaw::{
-    GraspPlan, Gripper, Jaw, ObjectModel, Plane, PlanRequest, PlannerParams, SiteInputs,
+    GraspPlan, Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, SiteInputs,
     plan_grasps,
 };
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
@@ -29,8 +29,9 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rapier3d_f64::math::{Pose, Rotation, Vector};
 use rapier3d_f64::prelude::{
-    CoefficientCombineRule, ColliderBuilder, ColliderHandle, ImpulseJointHandle, JointAxis, MotorModel,
-    PhysicsWorld, QueryFilter, Ray, RevoluteJointBuilder, RigidBodyBuilder, RigidBodyHandle,
+    CoefficientCombineRule, ColliderBuilder, ColliderHandle, ImpulseJointHandle, JointAxis,
+    MotorModel, PhysicsWorld, QueryFilter, Ray, RevoluteJointBuilder, RigidBodyBuilder,
+    RigidBodyHandle,
 };
 use std::path::Path;
 
@@ -47,7 +48,10 @@ fn g2p(v: Vector) -> Point3<f64> {
 fn iso2g(t: &Isometry3<f64>) -> Pose {
     let q = t.rotation.quaternion();
     let v = t.translation.vector;
-    Pose::from_parts(Vector::new(v.x, v.y, v.z), Rotation::from_xyzw(q.i, q.j, q.k, q.w))
+    Pose::from_parts(
+        Vector::new(v.x, v.y, v.z),
+        Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+    )
 }
 
 fn g2iso(p: &Pose) -> Isometry3<f64> {
@@ -72,9 +76,12 @@ pub struct StoneMesh {
     pub mass: f64,
 }
 
+/// Vertices and triangles.
+pub type Mesh = (Vec<Point3<f64>>, Vec<[u32; 3]>);
+
 /// Reads a binary little-endian PLY (vertex: float x, y, z [+ other float
 /// properties]; face: list uchar int vertex_indices).
-pub fn read_ply(bytes: &[u8]) -> Result<(Vec<Point3<f64>>, Vec<[u32; 3]>), String> {
+pub fn read_ply(bytes: &[u8]) -> Result<Mesh, String> {
     let end = bytes
         .windows(11)
         .position(|w| w == b"end_header\n")
@@ -516,13 +523,11 @@ fn trial_inner(
     let t_pre = t_grasp * Translation3::new(best.travel + 0.05, 0.0, 0.0);
     let mu = gpar.friction;
     let palm = world.insert_body(RigidBodyBuilder::kinematic_position_based().pose(iso2g(&t_pre)));
-    let palm_col = ColliderBuilder::convex_hull(&prism_points(
-        gripper.palm().vertices(),
-        &Vector3::zeros(),
-    ))
-    .ok_or("palm hull")?
-    .friction(mu)
-    .friction_combine_rule(CoefficientCombineRule::Min);
+    let palm_col =
+        ColliderBuilder::convex_hull(&prism_points(gripper.palm().vertices(), &Vector3::zeros()))
+            .ok_or("palm hull")?
+            .friction(mu)
+            .friction_combine_rule(CoefficientCombineRule::Min);
     world.insert_collider(palm_col, Some(palm));
     let theta = best.opening_angle;
     // Force-based velocity motor with a gain high enough to saturate at the
@@ -555,7 +560,9 @@ fn trial_inner(
     }
     let pose_of = |w: &PhysicsWorld, h: RigidBodyHandle| g2iso(w.bodies[h].position());
     // Approach.
-    let n = ((best.travel + 0.05) / cfg.approach_speed / cfg.dt).ceil().max(1.0) as usize;
+    let n = ((best.travel + 0.05) / cfg.approach_speed / cfg.dt)
+        .ceil()
+        .max(1.0) as usize;
     for i in 1..=n {
         let f = i as f64 / n as f64;
         let p = t_grasp * Translation3::new((1.0 - f) * (best.travel + 0.05), 0.0, 0.0);
@@ -674,7 +681,10 @@ fn trial_inner(
                 })
                 .collect();
             let rel = palm_pose.inverse() * g2iso(world.bodies[stone].position());
-            eprintln!("  lift step {i}: slip {d:?} stone in palm {:?}", rel.translation.vector.as_slice());
+            eprintln!(
+                "  lift step {i}: slip {d:?} stone in palm {:?}",
+                rel.translation.vector.as_slice()
+            );
         }
     }
     res.max_slip = max_slip;
