@@ -190,7 +190,7 @@ fn main() {
     if args.iter().any(|a| a == "--p2p") {
         cfg.icp.method = icp_slam::IcpMethod::PointToPoint;
     }
-    cfg.submap_from_keyframes = args.iter().any(|a| a == "--keyframes");
+    cfg.submap_from_keyframes = !args.iter().any(|a| a == "--last-m");
     if perfect {
         cfg.odom_sigma_translation = 1e-6;
         cfg.odom_sigma_rotation = 1e-6;
