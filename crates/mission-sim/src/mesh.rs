@@ -537,7 +537,7 @@ impl Mesh {
     /// An axis-aligned box centred at the origin, outward oriented (12 triangles).
     pub fn cuboid(half: Vector3<f64>) -> Mesh {
         let (x, y, z) = (half.x, half.y, half.z);
-        let vertices = vec![
+        Mesh::hexahedron([
             Point3::new(-x, -y, -z),
             Point3::new(x, -y, -z),
             Point3::new(x, y, -z),
@@ -546,7 +546,13 @@ impl Mesh {
             Point3::new(x, -y, z),
             Point3::new(x, y, z),
             Point3::new(-x, y, z),
-        ];
+        ])
+    }
+
+    /// A hexahedron (12 triangles) from its corners: the bottom quad counter-clockwise seen
+    /// from above (0–3), then the top quad above it in the same order (4–7). Outward oriented
+    /// when the corners are given that way (a box, a battered wall prism).
+    pub fn hexahedron(corners: [Point3<f64>; 8]) -> Mesh {
         let triangles = vec![
             [0, 2, 1],
             [0, 3, 2],
@@ -562,7 +568,7 @@ impl Mesh {
             [3, 4, 7],
         ];
         Mesh {
-            vertices,
+            vertices: corners.to_vec(),
             triangles,
         }
     }

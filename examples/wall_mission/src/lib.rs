@@ -203,27 +203,8 @@ pub fn wall_prism(dims: [f64; 4], t_world_wall: &Isometry3<f64>) -> Mesh {
         (l, t, h),
         (0.0, t, h),
     ]
-    .iter()
-    .map(|&(x, y, z)| t_world_wall * Point3::new(x, y, z))
-    .collect();
-    let tris = vec![
-        [0, 2, 1],
-        [0, 3, 2],
-        [4, 5, 6],
-        [4, 6, 7],
-        [0, 1, 5],
-        [0, 5, 4],
-        [1, 2, 6],
-        [1, 6, 5],
-        [2, 3, 7],
-        [2, 7, 6],
-        [3, 0, 4],
-        [3, 4, 7],
-    ];
-    Mesh {
-        vertices: v,
-        triangles: tris,
-    }
+    .map(|(x, y, z)| t_world_wall * Point3::new(x, y, z));
+    Mesh::hexahedron(v)
 }
 
 /// Turns a closed target mesh into the planner's goal surfaces: the wall axis is the main
