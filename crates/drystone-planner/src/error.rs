@@ -50,3 +50,32 @@ pub enum PlannerError {
 
 /// Result alias of this crate.
 pub type Result<T> = std::result::Result<T, PlannerError>;
+
+/// Checks that every named config value is finite and > 0.
+pub(crate) fn check_positive(fields: &[(&'static str, f64)]) -> Result<()> {
+    check_range(fields, |v| v > 0.0, "must be finite and > 0")
+}
+
+/// Checks that every named config value is finite and >= 0.
+pub(crate) fn check_non_negative(fields: &[(&'static str, f64)]) -> Result<()> {
+    check_range(fields, |v| v >= 0.0, "must be finite and >= 0")
+}
+
+/// Checks that every named config value is finite and satisfies `ok`; the error names the
+/// first one that is not, with `reason`.
+pub(crate) fn check_range(
+    fields: &[(&'static str, f64)],
+    ok: impl Fn(f64) -> bool,
+    reason: &'static str,
+) -> Result<()> {
+    for &(field, v) in fields {
+        if !(v.is_finite() && ok(v)) {
+            return Err(PlannerError::InvalidConfig {
+                field,
+                value: v.to_string(),
+                reason,
+            });
+        }
+    }
+    Ok(())
+}

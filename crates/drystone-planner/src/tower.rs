@@ -147,15 +147,7 @@ impl TowerConfig {
             ("fd_q", self.fd_q),
             ("max_search_speed", self.max_search_speed),
         ];
-        for (field, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
+        crate::error::check_positive(&pos)?;
         let nonneg = [
             ("w1", self.w1),
             ("w2", self.w2),
@@ -168,15 +160,7 @@ impl TowerConfig {
             ("verify_seconds", self.verify_seconds),
             ("verify_tol", self.verify_tol),
         ];
-        for (field, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be finite and >= 0",
-                });
-            }
-        }
+        crate::error::check_non_negative(&nonneg)?;
         if self.n_local == 0 || self.cost_steps == 0 || self.max_search_steps == 0 {
             return Err(PlannerError::InvalidConfig {
                 field: "n_local/cost_steps/max_search_steps",

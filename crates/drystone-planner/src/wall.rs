@@ -289,15 +289,7 @@ impl WallConfig {
             ("max_neighbour_move", self.max_neighbour_move),
             ("rest_speed", self.rest_speed),
         ];
-        for (field, v) in pos {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be finite and > 0",
-                });
-            }
-        }
+        crate::error::check_positive(&pos)?;
         let nonneg = [
             ("ground_margin", self.ground_margin),
             ("rim_inset", self.rim_inset),
@@ -317,41 +309,25 @@ impl WallConfig {
             ("support_tolerance", self.support_tolerance),
             ("prescreen_time", self.prescreen_time),
         ];
-        for (field, v) in nonneg {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be finite and >= 0",
-                });
-            }
-        }
-        for (field, v) in [
-            ("face_offset", self.face_offset),
-            ("min_margin", self.min_margin),
-            ("support_margin", self.support_margin),
-        ] {
-            if !v.is_finite() {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "must be finite",
-                });
-            }
-        }
-        for (field, v) in [
-            ("min_bottom_down", self.min_bottom_down),
-            ("min_top_up", self.min_top_up),
-            ("min_top_inward", self.min_top_inward),
-        ] {
-            if !(-1.0..=1.0).contains(&v) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "a cosine in [-1, 1]",
-                });
-            }
-        }
+        crate::error::check_non_negative(&nonneg)?;
+        crate::error::check_range(
+            &[
+                ("face_offset", self.face_offset),
+                ("min_margin", self.min_margin),
+                ("support_margin", self.support_margin),
+            ],
+            |_| true,
+            "must be finite",
+        )?;
+        crate::error::check_range(
+            &[
+                ("min_bottom_down", self.min_bottom_down),
+                ("min_top_up", self.min_top_up),
+                ("min_top_inward", self.min_top_inward),
+            ],
+            |v| (-1.0..=1.0).contains(&v),
+            "a cosine in [-1, 1]",
+        )?;
         if self.max_rim_points_per_face == 0 {
             return Err(PlannerError::InvalidConfig {
                 field: "max_rim_points_per_face",
