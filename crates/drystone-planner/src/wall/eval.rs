@@ -4,7 +4,7 @@
 use nalgebra::{Isometry3, Point3};
 use rapier3d_f64::prelude::{ColliderBuilder, RigidBodyBuilder, RigidBodyHandle, RigidBodyType};
 
-use super::maps::{ElevationMap, raster_triangle};
+use super::maps::{ElevationMap, raster_max};
 use super::planner::{build_ground, rim_points};
 use super::{AsBuilt, WallConfig, WallTarget};
 use crate::convert::{iso_from_glam, pt_to_glam};
@@ -258,22 +258,7 @@ pub fn face_deviation(
                 )
             })
             .collect();
-        for tri in &m.triangles {
-            let c = [
-                fc[tri[0] as usize],
-                fc[tri[1] as usize],
-                fc[tri[2] as usize],
-            ];
-            if c.iter().any(|p| !p.z.is_finite()) {
-                continue;
-            }
-            raster_triangle(c, u0, z0, cell, nu, nz, |iu, iz, s| {
-                let i = iu + nu * iz;
-                if s > smax[i] {
-                    smax[i] = s;
-                }
-            });
-        }
+        raster_max(&fc, &m.triangles, u0, z0, cell, nu, nz, &mut smax);
     }
     let mut built = vec![false; nu * nz];
     let mut distance = vec![f64::NAN; nu * nz];

@@ -233,6 +233,38 @@ impl ElevationMap {
     }
 }
 
+/// Rasterises every triangle of `triangles` (indices into `corners`) into the grid of
+/// [`raster_triangle`] and keeps the largest height per node in `out` (`nx * ny`, row-major
+/// in x). Triangles with a non-finite corner height are skipped.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn raster_max(
+    corners: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+    x0: f64,
+    y0: f64,
+    cell: f64,
+    nx: usize,
+    ny: usize,
+    out: &mut [f64],
+) {
+    for tri in triangles {
+        let c = [
+            corners[tri[0] as usize],
+            corners[tri[1] as usize],
+            corners[tri[2] as usize],
+        ];
+        if c.iter().any(|p| !p.z.is_finite()) {
+            continue;
+        }
+        raster_triangle(c, x0, y0, cell, nx, ny, |ix, iy, z| {
+            let i = ix + nx * iy;
+            if z > out[i] {
+                out[i] = z;
+            }
+        });
+    }
+}
+
 /// Rasterises a triangle into a grid with node spacing `cell` and origin `(x0, y0)`:
 /// calls `f(ix, iy, z)` for every node inside the triangle's xy projection with the
 /// triangle's height there. Vertical triangles are skipped.

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use rapier3d_f64::prelude::{ColliderBuilder, ColliderHandle, RigidBodyBuilder, RigidBodyType};
 use rayon::prelude::*;
 
-use super::maps::{ElevationMap, raster_triangle};
+use super::maps::{ElevationMap, raster_max, raster_triangle};
 use super::ports::WallPorts;
 use super::target::WallTarget;
 use super::{
@@ -473,22 +473,7 @@ impl Ctx<'_> {
         let fnu = ((uhi - ulo) / cell).ceil() as usize + 1;
         let fnz = ((zhi - zlo) / cell).ceil() as usize + 1;
         let mut smax = vec![f64::NEG_INFINITY; fnu * fnz];
-        for tri in &hull.triangles {
-            let c = [
-                fc[tri[0] as usize],
-                fc[tri[1] as usize],
-                fc[tri[2] as usize],
-            ];
-            if c.iter().any(|p| !p.z.is_finite()) {
-                continue;
-            }
-            raster_triangle(c, ulo, zlo, cell, fnu, fnz, |iu, iz, s| {
-                let i = iu + fnu * iz;
-                if s > smax[i] {
-                    smax[i] = s;
-                }
-            });
-        }
+        raster_max(&fc, &hull.triangles, ulo, zlo, cell, fnu, fnz, &mut smax);
         let (mut nodes, mut miss, mut sum_abs, mut gap_face) = (0usize, 0usize, 0.0, 0.0);
         for s in smax.iter().filter(|s| s.is_finite()) {
             nodes += 1;
