@@ -238,9 +238,11 @@ impl PointTree {
     }
 }
 
-/// Unit normal of a neighbourhood by PCA (eigenvector of the smallest covariance
-/// eigenvalue) and its "surface variation" `λ0 / (λ0+λ1+λ2)`. `None` if fewer than 3 points.
-pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(Vector3<f64>, f64)> {
+/// Mean and (unnormalised) scatter matrix Σ (p − mean)(p − mean)ᵀ of a neighbourhood;
+/// `None` for fewer than 3 points.
+fn mean_covariance(
+    neigh: impl Iterator<Item = Point3<f64>> + Clone,
+) -> Option<(Vector3<f64>, Matrix3<f64>)> {
     let (mut sum, mut n) = (Vector3::zeros(), 0usize);
     for p in neigh.clone() {
         sum += p.coords;
@@ -255,6 +257,13 @@ pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(V
         let d = p.coords - mean;
         cov += d * d.transpose();
     }
+    Some((mean, cov))
+}
+
+/// Unit normal of a neighbourhood by PCA (eigenvector of the smallest covariance
+/// eigenvalue) and its "surface variation" `λ0 / (λ0+λ1+λ2)`. `None` if fewer than 3 points.
+pub fn pca_normal(neigh: impl Iterator<Item = Point3<f64>> + Clone) -> Option<(Vector3<f64>, f64)> {
+    let (_, cov) = mean_covariance(neigh)?;
     let eig = cov.symmetric_eigen();
     let (imin, _) = eig
         .eigenvalues
@@ -303,20 +312,7 @@ pub const MIN_PLANE_SPREAD: f64 = 0.05;
 pub fn local_plane<'a>(
     neigh: impl Iterator<Item = &'a Point3<f64>> + Clone,
 ) -> Option<(Vector3<f64>, f64)> {
-    let (mut sum, mut n) = (Vector3::zeros(), 0usize);
-    for p in neigh.clone() {
-        sum += p.coords;
-        n += 1;
-    }
-    if n < 3 {
-        return None;
-    }
-    let mean = sum / n as f64;
-    let mut cov = Matrix3::zeros();
-    for p in neigh {
-        let d = p.coords - mean;
-        cov += d * d.transpose();
-    }
+    let (mean, cov) = mean_covariance(neigh.cloned())?;
     let eig = cov.symmetric_eigen();
     let mut idx = [0usize, 1, 2];
     idx.sort_by(|a, b| eig.eigenvalues[*a].total_cmp(&eig.eigenvalues[*b]));
