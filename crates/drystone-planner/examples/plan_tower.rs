@@ -2,18 +2,33 @@
 //!
 //! `cargo run --release -p drystone-planner --example plan_tower -- --runs 20 --seed 1`
 //!
+//! Setup (as §6.4): a pool of `--pool` (6) limestones is drawn once from
+//! fixtures/stones/limestones by `--pool-seed` (0); every run draws `--stones` (4) of the
+//! pool, each lying on a random stable face with a random yaw (its "detected"
+//! orientation), and stacks them greedily: at every level the planner chooses the stone
+//! and pose among the remaining ones. Each chosen pose is placed with noise (`--noise-mm`
+//! 2 mm in a random direction, `--noise-deg` 1° about a random axis, released 1 mm high)
+//! and judged by [`tower_stands`] with the default [`StandCriterion`] (3 s, every stone
+//! dynamic: no stone moves > 10 mm or turns > 5°, all at rest at the end). A run counts
+//! as "all four" when every placement stood and a final 5 s settle of the whole tower
+//! moves no stone more than 5 mm / 2°.
+//!
+//! Other flags: `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
+//! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`,
+//! `--check-last-support 0|1`, `--dissertation 1` (Table 6.1 search only: no face seeds,
+//! no look-ahead, no settling or noise checks).
+//!
 //! Prints one JSON object: {runs, all_four_fraction, seconds_per_stone_median, per_run}.
 
 mod common;
 
 use std::time::Instant;
 
-use drystone_planner::mesh::principal_frame;
 use drystone_planner::tower::{
-    PlacedStone, TowerConfig, TowerState, TowerStone, random_rotation, search_tower_pose,
-    simulate_tower, top_support,
+    PlacedStone, StandCriterion, TowerConfig, TowerState, TowerStone, perturb_pose,
+    search_tower_pose, top_support, tower_stands,
 };
-use nalgebra::{Translation3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -26,19 +41,56 @@ fn arg(args: &[String], name: &str, default: f64) -> f64 {
         .unwrap_or(default)
 }
 
+/// A "detected" orientation: the stone lying on one of its stable hull faces, random yaw.
+fn lying_orientation(s: &TowerStone, rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
+    let stable: Vec<_> = s.faces.iter().filter(|f| f.com_margin > 2e-3).collect();
+    let down = stable
+        .get(rng.random_range(0..stable.len().clamp(1, 3)))
+        .and_then(|f| UnitQuaternion::rotation_between(&f.normal, &-Vector3::z()))
+        .unwrap_or_else(UnitQuaternion::identity);
+    let yaw = UnitQuaternion::from_axis_angle(
+        &Vector3::z_axis(),
+        rng.random_range(0.0..std::f64::consts::TAU),
+    );
+    yaw * down
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let runs = arg(&args, "--runs", 20.0) as usize;
     let seed = arg(&args, "--seed", 1.0) as u64;
     let n_stones = arg(&args, "--stones", 4.0) as usize;
+    let pool_size = arg(&args, "--pool", 6.0) as usize;
+    let pool_seed = arg(&args, "--pool-seed", 0.0) as u64;
     let noise_m = arg(&args, "--noise-mm", 2.0) * 1e-3;
     let noise_rad = arg(&args, "--noise-deg", 1.0).to_radians();
+    let threads = arg(&args, "--threads", 0.0) as usize;
+    if threads > 0 {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build_global()
+            .expect("rayon pool");
+    }
     let mut cfg = TowerConfig::default();
+    if arg(&args, "--dissertation", 0.0) > 0.5 {
+        cfg.n_face_seeds = 0;
+        cfg.w_top = 0.0;
+        cfg.verify_seconds = 0.0;
+        cfg.noise_trials = 0;
+        cfg.com_margin = 0.0;
+    }
     cfg.friction = arg(&args, "--friction", cfg.friction);
     cfg.n_local = arg(&args, "--n-local", cfg.n_local as f64) as usize;
+    cfg.n_face_seeds = arg(&args, "--n-face-seeds", cfg.n_face_seeds as f64) as usize;
+    cfg.w_top = arg(&args, "--w-top", cfg.w_top);
+    cfg.noise_trials = arg(&args, "--noise-trials", cfg.noise_trials as f64) as usize;
     cfg.verify_seconds = arg(&args, "--verify-seconds", cfg.verify_seconds);
     cfg.com_margin = arg(&args, "--com-margin", cfg.com_margin);
-    cfg.check_last_support = arg(&args, "--check-last-support", 1.0) > 0.5;
+    cfg.check_last_support = arg(
+        &args,
+        "--check-last-support",
+        cfg.check_last_support as u8 as f64,
+    ) > 0.5;
 
     let (source, set) = match common::load_fixture_set("limestones") {
         Some(Ok(s)) => ("fixtures/stones/limestones", s),
@@ -55,26 +107,43 @@ fn main() {
         .iter()
         .map(|s| TowerStone::new(s.id.clone(), &s.mesh, s.density).expect("valid fixture stone"))
         .collect();
+    if arg(&args, "--faces", 0.0) > 0.5 {
+        for s in &inventory {
+            let f: Vec<String> = s
+                .faces
+                .iter()
+                .take(6)
+                .map(|f| format!("{:.1}cm2/{:.1}mm", f.area * 1e4, f.com_margin * 1e3))
+                .collect();
+            eprintln!("{} {:.3} kg: {}", s.id, s.mass.mass, f.join(" "));
+        }
+        return;
+    }
+    let mut pool: Vec<usize> = (0..inventory.len()).collect();
+    pool.shuffle(&mut ChaCha8Rng::seed_from_u64(pool_seed));
+    pool.truncate(pool_size.clamp(1, inventory.len()));
+    pool.sort_unstable();
 
+    let crit = StandCriterion::default();
+    let final_crit = StandCriterion {
+        seconds: 5.0,
+        max_displacement: 5e-3,
+        max_rotation: 2f64.to_radians(),
+        ..crit
+    };
     let mut per_run = Vec::new();
     let mut secs = Vec::new();
     let mut all_four = 0;
+    let mut stacked_hist = vec![0usize; n_stones + 1];
     for run in 0..runs {
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(run as u64));
-        let mut ids: Vec<usize> = (0..inventory.len()).collect();
+        let mut ids = pool.clone();
         ids.shuffle(&mut rng);
-        ids.truncate(n_stones.min(inventory.len()));
-        // detected orientation: lying on its largest face (principal z up), random yaw
+        ids.truncate(n_stones.min(pool.len()));
+        ids.sort_unstable();
         let current: Vec<UnitQuaternion<f64>> = inventory
             .iter()
-            .map(|s| {
-                let pf = principal_frame(&s.mass).rotation;
-                let yaw = UnitQuaternion::from_axis_angle(
-                    &Vector3::z_axis(),
-                    rng.random_range(0.0..std::f64::consts::TAU),
-                );
-                yaw * pf.inverse()
-            })
+            .map(|s| lying_orientation(s, &mut rng))
             .collect();
         let mut state = TowerState::new(0.0, 0.0, 0.0);
         let mut avail = ids.clone();
@@ -87,83 +156,81 @@ fn main() {
             let dt = t0.elapsed().as_secs_f64();
             secs.push(dt);
             let Some(best) = plan.best else {
-                failure = Some(format!("no valid pose at level {}", state.placed.len()));
+                failure = Some(format!(
+                    "no valid pose at level {}: {:?}",
+                    state.placed.len(),
+                    plan.rejections
+                ));
                 break;
             };
-            // place with noise: 2 mm in a random direction, 1° about a random axis, 1 mm lift
-            let dir = random_rotation(&mut rng, std::f64::consts::PI) * Vector3::x();
-            let axis = nalgebra::Unit::new_normalize(
-                random_rotation(&mut rng, std::f64::consts::PI) * Vector3::y(),
-            );
-            let noisy = Translation3::from(dir * noise_m + Vector3::z() * 1e-3)
-                * best.pose.translation
-                * (UnitQuaternion::from_axis_angle(&axis, noise_rad) * best.pose.rotation);
-            let before: Vec<_> = state.placed.iter().map(|p| p.pose).collect();
-            state.placed.push(PlacedStone {
+            let noisy = perturb_pose(&best.pose, noise_m, noise_rad, 1e-3, &mut rng);
+            let mut trial = state.placed.clone();
+            trial.push(PlacedStone {
                 stone: best.stone,
                 pose: noisy,
             });
-            let settled = simulate_tower(&inventory, 0.0, &state.placed, 2.0, &cfg);
-            let moved_old = before
-                .iter()
-                .zip(&settled)
-                .map(|(a, b)| (a.translation.vector - b.translation.vector).norm())
-                .fold(0.0, f64::max);
-            let moved_new =
-                (settled[settled.len() - 1].translation.vector - noisy.translation.vector).norm();
+            let rep = tower_stands(&inventory, 0.0, &trial, &cfg, &crit);
             levels.push(serde_json::json!({
                 "stone_id": inventory[best.stone].id,
-                "cost": best.terms.cost,
-                "area_m2": best.terms.area,
-                "e_kin_j": best.terms.e_kin,
+                "terms": best.terms,
                 "evaluations": plan.evaluations,
+                "rejections": plan.rejections,
+                "candidates": plan.per_stone.len(),
                 "seconds": dt,
-                "settle_move_new_m": moved_new,
-                "settle_move_below_m": moved_old,
+                "stand": rep,
             }));
-            if moved_new > 0.02 || moved_old > 0.01 {
+            if !rep.stands {
                 failure = Some(format!(
-                    "stone {} fell at level {}",
+                    "stone {} did not stand at level {} (moved {:.1} mm, turned {:.1} deg, speed {:.1} mm/s)",
                     inventory[best.stone].id,
-                    state.placed.len() - 1
+                    state.placed.len(),
+                    rep.max_displacement * 1e3,
+                    rep.max_rotation.to_degrees(),
+                    rep.final_speed * 1e3
                 ));
                 break;
             }
-            for (p, s) in state.placed.iter_mut().zip(&settled) {
+            for (p, s) in trial.iter_mut().zip(&rep.poses) {
                 p.pose = *s;
             }
+            state.placed = trial;
             state.last_support = top_support(&inventory, 0.0, &state.placed, &cfg);
             avail.retain(|&i| i != best.stone);
         }
         let mut stands = failure.is_none() && state.placed.len() == ids.len();
-        let mut final_move = 0.0;
+        let mut final_move = None;
         if stands {
-            let end = simulate_tower(&inventory, 0.0, &state.placed, 5.0, &cfg);
-            final_move = state
-                .placed
-                .iter()
-                .zip(&end)
-                .map(|(p, e)| (p.pose.translation.vector - e.translation.vector).norm())
-                .fold(0.0, f64::max);
-            if final_move > 0.01 {
+            let rep = tower_stands(&inventory, 0.0, &state.placed, &cfg, &final_crit);
+            if !rep.stands {
                 stands = false;
-                failure = Some("tower moved > 1 cm in 5 s".into());
+                failure = Some(format!(
+                    "final settle: moved {:.1} mm / {:.1} deg",
+                    rep.max_displacement * 1e3,
+                    rep.max_rotation.to_degrees()
+                ));
             }
+            final_move = Some(rep);
         }
+        let stood = if stands {
+            state.placed.len()
+        } else {
+            levels.len().saturating_sub(1)
+        };
+        stacked_hist[stood.min(n_stones)] += 1;
         if stands {
             all_four += 1;
         }
         eprintln!(
-            "run {run}: stands {stands} levels {} {:?}",
-            levels.len(),
+            "run {run}: stones {:?} stands {stands} stood {stood} {:?}",
+            ids.iter().map(|&i| &inventory[i].id).collect::<Vec<_>>(),
             failure
         );
         per_run.push(serde_json::json!({
             "run": run,
             "stones": ids.iter().map(|&i| inventory[i].id.clone()).collect::<Vec<_>>(),
-            "stacked": state.placed.len(),
+            "stones_standing": stood,
             "all_stand": stands,
-            "final_max_move_m": final_move,
+            "final_settle": final_move,
             "failure": failure,
             "levels": levels,
         }));
@@ -171,19 +238,23 @@ fn main() {
     secs.sort_by(f64::total_cmp);
     let median = if secs.is_empty() {
         0.0
-    } else {
+    } else if secs.len() % 2 == 1 {
         secs[secs.len() / 2]
+    } else {
+        (secs[secs.len() / 2 - 1] + secs[secs.len() / 2]) / 2.0
     };
     let out = serde_json::json!({
         "stone_source": source,
-        "friction": cfg.friction,
-        "verify_seconds": cfg.verify_seconds,
-        "com_margin": cfg.com_margin,
-        "check_last_support": cfg.check_last_support,
+        "pool": pool.iter().map(|&i| inventory[i].id.clone()).collect::<Vec<_>>(),
+        "noise_mm": noise_m * 1e3,
+        "noise_deg": noise_rad.to_degrees(),
+        "config": format!("{cfg:?}"),
         "threads": rayon::current_num_threads(),
         "runs": runs,
         "all_four_fraction": all_four as f64 / runs.max(1) as f64,
+        "stones_standing_histogram": stacked_hist,
         "seconds_per_stone_median": median,
+        "seconds_per_stone_max": secs.last().copied().unwrap_or(0.0),
         "per_run": per_run,
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));

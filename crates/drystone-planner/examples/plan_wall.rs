@@ -6,7 +6,8 @@
 //!
 //! Flags: `--seed S`, `--stones N` (40), `--min-kg`/`--max-kg` (230/1550), `--length`
 //! (5), `--height` (3), `--base` (1.6), `--top` (0.9), `--knn K` (10; 0 = all),
-//! `--phys N`, `--noise-mm`, `--noise-deg` (0), `--settle S` (2 s after each
+//! `--phys N`, `--max-place N` (stop after N placements), `--no-rest` (no resting of
+//! unsupported fits), `--noise-mm`, `--noise-deg` (0), `--settle S` (2 s after each
 //! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`.
 //! Prints one JSON object on stdout, progress on stderr.
 
@@ -22,6 +23,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use serde_json::json;
 
 fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
@@ -70,6 +72,10 @@ fn main() {
         w_rotation: arg(&args, "--w-rotation", 0.0),
         ..WallConfig::default()
     };
+    let max_place: usize = arg(&args, "--max-place", usize::MAX);
+    if args.iter().any(|a| a == "--no-rest") {
+        cfg.rest_unsupported = false;
+    }
     if args.iter().any(|a| a == "--no-equilibrium") {
         cfg.use_equilibrium = false;
     }
@@ -99,19 +105,26 @@ fn main() {
         .collect();
     pool.shuffle(&mut rng);
     pool.truncate(n_stones);
+    // "turned by the seed": each stone lies in a random orientation
+    let turns: Vec<UnitQuaternion<f64>> = pool.iter().map(|_| random_rotation(&mut rng)).collect();
+    let prepared: Vec<_> = pool
+        .par_iter()
+        .zip(&turns)
+        .map(|(s, q)| {
+            let mesh = s
+                .mesh
+                .transformed(&Isometry3::from_parts(Translation3::identity(), *q));
+            (s.id.clone(), WallStone::new(s.id.clone(), &mesh, s.density))
+        })
+        .collect();
     let mut inventory: Vec<WallStone> = Vec::new();
-    for s in &pool {
-        // "turned by the seed": the stone lies in a random orientation
-        let q = random_rotation(&mut rng);
-        let mesh = s
-            .mesh
-            .transformed(&Isometry3::from_parts(Translation3::identity(), q));
-        match WallStone::new(s.id.clone(), &mesh, s.density) {
+    for (id, w) in prepared {
+        match w {
             Ok(mut w) => {
                 w.current_orientation = Some(UnitQuaternion::identity());
                 inventory.push(w);
             }
-            Err(e) => eprintln!("skipping {}: {e}", s.id),
+            Err(e) => eprintln!("skipping {id}: {e}"),
         }
     }
     let n_inventory = inventory.len();
@@ -127,7 +140,7 @@ fn main() {
     let mut max_place_settle: f64 = 0.0;
     let mut stop_reason = String::from("inventory empty");
     let t_all = Instant::now();
-    while !inventory.is_empty() {
+    while !inventory.is_empty() && as_built.placed.len() < max_place {
         let plan = match plan_next_stone(&target, &as_built, &inventory, &cfg, &mut DefaultPorts) {
             Ok(p) => p,
             Err(e) => {

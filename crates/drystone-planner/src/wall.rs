@@ -82,6 +82,7 @@ mod maps;
 mod planner;
 mod ports;
 mod target;
+mod world;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
@@ -96,6 +97,7 @@ pub use target::{GoalFace, SurfaceMesh, WallTarget};
 use crate::error::{PlannerError, Result};
 use crate::faces::{FaceConfig, FacePartition, partition_faces};
 use crate::mesh::{MassProperties, StoneMesh};
+use crate::physics::PhysStone;
 
 /// Parameters of the wall planner. `Default` uses the dissertation's values where it
 /// gives them (k ≈ 10, d/h > 0.5, e_z·n_top > 0.7, 10 cm face tolerance) and documented
@@ -153,6 +155,11 @@ pub struct WallConfig {
     /// The CoM must project this far inside the polygon of touching vertices (m; may be
     /// negative to allow a little overhang).
     pub support_margin: f64,
+    /// Rest unsupported fits on the ground map (quasi-static tipping, beyond the
+    /// dissertation) instead of only rejecting them.
+    pub rest_unsupported: bool,
+    /// Largest rotation of the resting step (rad); beyond it the fit is dropped.
+    pub max_rest_angle: f64,
     /// Eq. 7.1: minimum d/h between the rim point and the centroid.
     pub min_d_over_h: f64,
     /// Eq. 7.2: minimum e_z · n_top.
@@ -236,6 +243,8 @@ impl Default for WallConfig {
             face_tolerance: 0.05,
             support_tolerance: 0.02,
             support_margin: 0.02,
+            rest_unsupported: true,
+            max_rest_angle: 30f64.to_radians(),
             min_d_over_h: 0.5,
             min_top_up: 0.7,
             min_top_inward: 0.0,
@@ -308,6 +317,7 @@ impl WallConfig {
             ("contact_gap", self.contact_gap),
             ("support_tolerance", self.support_tolerance),
             ("prescreen_time", self.prescreen_time),
+            ("max_rest_angle", self.max_rest_angle),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -376,8 +386,17 @@ pub struct WallStone {
     mass: MassProperties,
     /// Mesh re-centred at the centre of mass (same orientation).
     centred: StoneMesh,
-    /// Convex hull of `centred` (physics, ground raster, geometric fit).
+    /// Convex hull of `centred` (the judging simulation of [`settle_wall`]).
     hull: StoneMesh,
+    /// A lighter convex hull inside `hull` (support vertices of `LITE_DIRECTIONS`
+    /// directions; within a few mm of it): the planner's geometry and physics.
+    lite: StoneMesh,
+    /// Points on `lite` (its vertices and triangle centroids) for the resting step.
+    lite_samples: Vec<Vector3<f64>>,
+    /// Physics shape of `hull` (built once).
+    phys: PhysStone,
+    /// Physics shape of `lite` (built once).
+    phys_lite: PhysStone,
     /// Area-weighted vertex normals of `centred`.
     normals: Vec<Vector3<f64>>,
     /// VSA faces and edges of `centred`.
@@ -469,8 +488,24 @@ impl WallStone {
         )
         .map_err(tag)?;
         let rest_normals = rest_faces(&hull, 0.02);
+        let lite = lite_hull(&hull, LITE_DIRECTIONS).map_err(tag)?;
+        let mut lite_samples: Vec<Vector3<f64>> = lite.vertices.iter().map(|v| v.coords).collect();
+        for t in 0..lite.triangles.len() {
+            let [a, b, c] = lite.corners(t);
+            lite_samples.push((a.coords + b.coords + c.coords) / 3.0);
+        }
+        let mp = MassProperties {
+            com: Point3::origin(),
+            ..mass
+        };
+        let phys = PhysStone::new(&hull, mp).map_err(tag)?;
+        let phys_lite = PhysStone::new(&lite, mp).map_err(tag)?;
         Ok(Self {
             rest_normals,
+            lite,
+            lite_samples,
+            phys,
+            phys_lite,
             id,
             density,
             current_orientation: None,
@@ -568,6 +603,47 @@ fn rest_faces(hull: &StoneMesh, margin: f64) -> Vec<Vector3<f64>> {
     }
     out.sort_by(|x, y| y.0.total_cmp(&x.0));
     out.into_iter().map(|(_, n)| n).collect()
+}
+
+/// Number of directions whose support vertices span the light hull.
+const LITE_DIRECTIONS: usize = 160;
+
+/// The convex hull of the support vertices of `n` evenly spread directions (a Fibonacci
+/// sphere): an inner approximation of `hull` with far fewer vertices (for a rounded
+/// 0.7 m stone and 160 directions within ≈ 5 mm). Hulls with at most `n` vertices are
+/// returned unchanged.
+fn lite_hull(hull: &StoneMesh, n: usize) -> Result<StoneMesh> {
+    if hull.vertices.len() <= n {
+        return Ok(hull.clone());
+    }
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    let mut keep = vec![false; hull.vertices.len()];
+    for k in 0..n {
+        let z = 1.0 - 2.0 * (k as f64 + 0.5) / n as f64;
+        let r = (1.0 - z * z).max(0.0).sqrt();
+        let a = golden * k as f64;
+        let d = Vector3::new(r * a.cos(), r * a.sin(), z);
+        let best = (0..hull.vertices.len())
+            .max_by(|&i, &j| {
+                hull.vertices[i]
+                    .coords
+                    .dot(&d)
+                    .total_cmp(&hull.vertices[j].coords.dot(&d))
+            })
+            .unwrap_or(0);
+        keep[best] = true;
+    }
+    let pts: Vec<Point3<f64>> = hull
+        .vertices
+        .iter()
+        .zip(&keep)
+        .filter(|(_, k)| **k)
+        .map(|(v, _)| *v)
+        .collect();
+    hull_of(&StoneMesh {
+        vertices: pts,
+        triangles: Vec::new(),
+    })
 }
 
 fn hull_of(m: &StoneMesh) -> Result<StoneMesh> {

@@ -29,14 +29,40 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(hz) = get("--rate") {
         cfg.dt = 1.0 / hz as f64;
     }
+    cfg.coulomb_friction = args.iter().any(|a| a == "--coulomb");
     let g = Gripper::heap();
     let n = n.min(stones.len());
     let first = get("--first").unwrap_or(0) as usize;
+    let (first, n) = if args.iter().any(|a| a == "--ids") {
+        (0, stones.len())
+    } else {
+        (first, n)
+    };
     let mut ok = 0;
+    let mut runs = 0usize;
+    // `--ids b008,b011` runs only the listed stones.
+    let ids: Option<Vec<String>> = args
+        .iter()
+        .position(|a| a == "--ids")
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.split(',').map(str::to_string).collect());
     for i in first..(first + n).min(stones.len()) {
+        if ids.as_ref().is_some_and(|l| !l.contains(&stones[i].id)) {
+            continue;
+        }
+        runs += 1;
         let r = run_trial(&stones, i, &g, &cfg, seed.wrapping_mul(1000) + i as u64);
         if r.outcome == Outcome::Lifted {
             ok += 1;
+        }
+        let show = match args.iter().any(|a| a == "--diag") {
+            true => true,
+            false => args.iter().any(|a| a == "--diag-failed") && r.outcome != Outcome::Lifted,
+        };
+        if show {
+            for l in &r.diag {
+                println!("    {l}");
+            }
         }
         println!(
             "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s",
@@ -44,8 +70,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     println!(
-        "lifted without slip: {ok}/{n} = {:.1} % (seed {seed}, slip threshold {} m)",
-        100.0 * ok as f64 / n as f64,
+        "lifted without slip: {ok}/{runs} = {:.1} % (seed {seed}, slip threshold {} m)",
+        100.0 * ok as f64 / runs.max(1) as f64,
         cfg.slip_threshold
     );
     Ok(())

@@ -490,6 +490,98 @@ pub fn stroke_is_free(
     free
 }
 
+/// Whether the jaws can close from the opening angle `theta` to their contact
+/// angles `phi` (left, right) at `t_map_tcp` without any point of `grid`
+/// entering the region their inner faces sweep: for each jaw, the points
+/// within its width (`|z| ≤ jaw_width / 2`), in front of its pivot and
+/// within `jaw_length` of it, whose polar angle about the pivot lies in
+/// `[phi, theta]`. (The plate behind the inner face only re-covers what the
+/// open jaw already occupies, which [`pose_collides`] / [`stroke_is_free`]
+/// check.) With `theta > 0` the tips move deeper while closing, so a stroke
+/// that stops just above the ground can still drive them into it.
+pub fn closing_is_free(
+    g: &Gripper,
+    grid: &PointGrid,
+    t_map_tcp: &Isometry3<f64>,
+    theta: f64,
+    phi: [f64; 2],
+) -> bool {
+    let p = g.params();
+    let hw = p.jaw_width / 2.0;
+    let l2 = p.jaw_length * p.jaw_length;
+    let r = t_map_tcp.rotation.to_rotation_matrix();
+    let o = Point3::from(t_map_tcp.translation.vector);
+    let rt = r.matrix().transpose();
+    let mut free = true;
+    for (jaw, phi) in [(Jaw::Left, phi[0]), (Jaw::Right, phi[1])] {
+        if phi >= theta {
+            continue;
+        }
+        let pv = g.pivot(jaw);
+        let s = jaw.sign();
+        // TCP-frame box holding the swept sector: x from pivot - L to pivot,
+        // y from the pivot towards (and past) the mid-plane.
+        let lo = Vector3::new(pv.x - p.jaw_length, pv.y.min(0.0) - p.jaw_length, -hw);
+        let hi = Vector3::new(pv.x, pv.y.max(0.0) + p.jaw_length, hw);
+        let (wlo, whi) = world_aabb(r.matrix(), &o, &lo, &hi);
+        let (t_lo, t_hi) = ((phi + 1e-9).tan(), theta.tan());
+        grid.for_each_in_box(&wlo, &whi, |_, w| {
+            if !free {
+                return;
+            }
+            let q = rt * (w - o);
+            if q.z.abs() > hw {
+                return;
+            }
+            let a = pv.x - q.x;
+            let b = s * (q.y - pv.y);
+            if a <= 1e-12 || a * a + b * b > l2 {
+                return;
+            }
+            let t = b / a;
+            if t > t_lo && t <= t_hi {
+                free = false;
+            }
+        });
+        if !free {
+            return false;
+        }
+    }
+    free
+}
+
+/// Whether both jaws stay on the positive side of `plane` (e.g. the
+/// ground) while closing from `theta` to their contact angles `phi` at
+/// `t_map_tcp`: every vertex of each jaw prism, at 17 evenly spaced angles in
+/// `[phi, theta]`, lies at a signed distance `>= 0`. This complements
+/// [`closing_is_free`] where the map has no points: near the object the
+/// planning cloud drops environment points (they are taken to be the
+/// object's own), which removes exactly the ground the jaw tips dig into.
+pub fn closing_clears_plane(
+    g: &Gripper,
+    t_map_tcp: &Isometry3<f64>,
+    theta: f64,
+    phi: [f64; 2],
+    plane: &crate::cloud::Plane,
+) -> bool {
+    const STEPS: usize = 16;
+    for (jaw, phi) in [(Jaw::Left, phi[0]), (Jaw::Right, phi[1])] {
+        let lo = phi.min(theta);
+        for k in 0..=STEPS {
+            let a = lo + (theta - lo) * k as f64 / STEPS as f64;
+            if g
+                .jaw(jaw, a)
+                .vertices()
+                .iter()
+                .any(|v| plane.distance(&(t_map_tcp * v)) < 0.0)
+            {
+                return false;
+            }
+        }
+    }
+    true
+}
+
 /// Whether any point of `pts` lies inside palm or jaws at `t_map_tcp`.
 pub fn pose_collides(
     g: &Gripper,

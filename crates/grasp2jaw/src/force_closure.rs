@@ -141,6 +141,11 @@ pub fn primitive_wrenches(
 /// # Errors
 /// Empty input, non-finite wrenches, or a solver setup failure.
 pub fn force_closure_lp(w: &[Wrench]) -> Result<ClosureTest> {
+    force_closure_lp_weights(w).map(|(t, _)| t)
+}
+
+/// [`force_closure_lp`] with the solver's weights `λ` (empty if unsolved).
+pub(crate) fn force_closure_lp_weights(w: &[Wrench]) -> Result<(ClosureTest, Vec<f64>)> {
     if w.is_empty() {
         return Err(GraspError::InvalidParameter {
             name: "wrenches",
@@ -226,12 +231,131 @@ pub fn force_closure_lp(w: &[Wrench]) -> Result<ClosureTest> {
         SolverStatus::Solved | SolverStatus::AlmostSolved
     );
     let margin = if solved { sol.x[m] } else { f64::NEG_INFINITY };
-    Ok(ClosureTest {
-        force_closure: solved && full_rank && margin > 1e-9,
-        margin,
-        min_singular_value: min_sv,
-        solved,
+    let weights = if solved {
+        sol.x[..m].to_vec()
+    } else {
+        Vec::new()
+    };
+    Ok((
+        ClosureTest {
+            force_closure: solved && full_rank && margin > 1e-9,
+            margin,
+            min_singular_value: min_sv,
+            solved,
+        },
+        weights,
+    ))
+}
+
+/// Largest load per unit of total normal force: the largest `k` such that
+/// the contacts, pushing with total normal force 1 (`Σλ = 1`, every
+/// generator of [`primitive_wrenches`] has unit normal component), balance
+/// the external wrench `k · w_ext` (`Σ λ_i w_i + k w_ext = 0`, `λ ≥ 0`).
+///
+/// With `w_ext = [ĝ; (r_com − r_c) × ĝ / L]` (ĝ the unit direction of
+/// gravity in the contacts' frame), the grasp can hold an object of weight
+/// `W` only if the jaws squeeze with a total normal force of at least
+/// `W / k`; a grasp whose jaw faces are tilted so that the squeeze ejects the
+/// object, or whose contacts leave the centre of mass on a long lever about
+/// the contact axis, has a small `k` even if it is force closure. Returns
+/// `0` when no non-negative `k` is feasible (the LP is infeasible).
+///
+/// # Errors
+/// Empty input, a non-finite or zero `w_ext`, or the errors of
+/// [`force_closure_lp`].
+pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
+    if w.is_empty() {
+        return Err(GraspError::InvalidParameter {
+            name: "wrenches",
+            value: 0.0,
+            reason: "need at least one wrench",
+        });
+    }
+    if w.iter().chain([w_ext]).any(|x| x.iter().any(|v| !v.is_finite())) {
+        return Err(GraspError::InvalidParameter {
+            name: "wrenches",
+            value: f64::NAN,
+            reason: "wrenches must be finite",
+        });
+    }
+    if w_ext.norm() <= 1e-12 {
+        return Err(GraspError::InvalidParameter {
+            name: "w_ext",
+            value: w_ext.norm(),
+            reason: "external wrench must be non-zero",
+        });
+    }
+    let m = w.len();
+    // Variables x = [λ_1..λ_m, k]; minimize -k.
+    let n = m + 1;
+    let p = CscMatrix::<f64>::zeros((n, n));
+    let mut q = vec![0.0; n];
+    q[m] = -1.0;
+    // Rows 0..6: Wλ + k w_ext = 0; 6: 1ᵀλ = 1; 7..7+m: -λ_i + s = 0, s ≥ 0.
+    let rows = 7 + m;
+    let (mut ii, mut jj, mut vv) = (Vec::new(), Vec::new(), Vec::new());
+    for (j, x) in w.iter().chain([w_ext]).enumerate() {
+        for r in 0..6 {
+            if x[r] != 0.0 {
+                ii.push(r);
+                jj.push(j);
+                vv.push(x[r]);
+            }
+        }
+        if j < m {
+            ii.push(6);
+            jj.push(j);
+            vv.push(1.0);
+            ii.push(7 + j);
+            jj.push(j);
+            vv.push(-1.0);
+        }
+    }
+    let a = CscMatrix::new_from_triplets(rows, n, ii, jj, vv);
+    let mut b = vec![0.0; rows];
+    b[6] = 1.0;
+    let cones = [ZeroConeT(7), NonnegativeConeT(m)];
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(60)
+        .presolve_enable(false)
+        .tol_gap_abs(1e-7)
+        .tol_gap_rel(1e-7)
+        .tol_feas(1e-7)
+        .build()
+        .map_err(|e| GraspError::Solver(format!("{e:?}")))?;
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+        .map_err(|e| GraspError::Solver(format!("{e}")))?;
+    solver.solve();
+    let sol = &solver.solution;
+    Ok(match sol.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => sol.x[m].max(0.0),
+        _ => 0.0,
     })
+}
+
+/// The wrench of a unit weight for [`load_capacity`]: gravity direction `g`
+/// (unit or not; it is normalized) acting at `com`, expressed about
+/// `centroid` with the torque normalization `char_length`.
+///
+/// # Errors
+/// A zero or non-finite `g`, or a non-positive `char_length`.
+pub fn weight_wrench(
+    g: &Vector3<f64>,
+    com: &Point3<f64>,
+    centroid: &Point3<f64>,
+    char_length: f64,
+) -> Result<Wrench> {
+    crate::error::positive("char_length", char_length)?;
+    let Some(gu) = g.try_normalize(1e-12).filter(|v| v.iter().all(|c| c.is_finite())) else {
+        return Err(GraspError::InvalidParameter {
+            name: "gravity",
+            value: g.norm(),
+            reason: "gravity direction must be finite and non-zero",
+        });
+    };
+    let tau = (com - centroid).cross(&gu) / char_length;
+    Ok(Wrench::new(gu.x, gu.y, gu.z, tau.x, tau.y, tau.z))
 }
 
 /// Ferrari–Canny ε: distance from the origin to the boundary of the convex
@@ -323,12 +447,23 @@ pub fn inside_pyramid(n: &Vector3<f64>, u: &Vector3<f64>, mu: f64, edges: usize)
     (0..edges).all(|k| e(k).cross(&e(k + 1)).dot(u) > 1e-12)
 }
 
-/// Exact force-closure test for **two** soft-finger contacts with the
-/// linearized pyramids of [`primitive_wrenches`]: force closure iff
-/// `ℓ_t > 0` and the segment between the contacts lies strictly inside both
-/// pyramids (Nguyen's two-finger condition; the squeeze along the segment is
-/// then an interior point of both contact cones). Agrees with
-/// [`force_closure_lp`] (property-tested); used as the fast path.
+/// Analytic force-closure test for **two** soft-finger contacts with the
+/// linearized pyramids of [`primitive_wrenches`] (Nguyen's two-finger
+/// condition): `ℓ_t > 0` and the line through the contacts lies strictly
+/// inside both pyramids, either as a squeeze (`û` from contact 0 to 1 in
+/// pyramid 0 and `-û` in pyramid 1) or as an expansion (`-û` in pyramid 0,
+/// `û` in pyramid 1: fingers pushing outwards, e.g. inside a ring). Either
+/// internal force is then an interior point of both contact cones, so this
+/// test never accepts a grasp that [`force_closure_lp`] rejects.
+///
+/// It is *conservative* by a bounded amount: with non-parallel normals, the
+/// torsional moments `τ_i n_i` (`|τ_i| ≤ ℓ_t f_n,i`) can balance the moment
+/// `d × F` of an internal force `F` that is not along the line, so the LP
+/// also accepts some grasps whose line lies just outside a pyramid. Every
+/// such grasp has an internal force `F` in both (closed) pyramids with
+/// `|d × F| ≤ 2 ℓ_t |F|`, i.e. within `asin(2 ℓ_t / D)` of the line
+/// (`D` = contact distance); both facts are property-tested against the
+/// LP. For the HEAP preset (ℓ_t = 2 cm, D ≳ 0.3 m) that is at most ≈ 8°.
 pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) -> bool {
     if model.torsional_length.is_nan() || model.torsional_length <= 0.0 || model.cone_edges < 3 {
         return false;
@@ -336,8 +471,8 @@ pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) 
     let Some(u) = (c[1].point - c[0].point).try_normalize(1e-12) else {
         return false;
     };
-    inside_pyramid(&c[0].normal, &u, model.mu, model.cone_edges)
-        && inside_pyramid(&c[1].normal, &(-u), model.mu, model.cone_edges)
+    let inside = |k: usize, d: &Vector3<f64>| inside_pyramid(&c[k].normal, d, model.mu, model.cone_edges);
+    (inside(0, &u) && inside(1, &-u)) || (inside(0, &-u) && inside(1, &u))
 }
 
 #[cfg(test)]
@@ -468,14 +603,23 @@ mod tests {
         assert!(!force_closure_lp(&w).unwrap().force_closure);
     }
 
+    /// Sum of the forces of contact `k`'s generators weighted by `lam`
+    /// (generator layout of `primitive_wrenches`: edges, then 2 torsion).
+    fn contact_force(w: &[Wrench], lam: &[f64], k: usize, per: usize) -> Vector3<f64> {
+        (k * per..(k + 1) * per)
+            .map(|j| Vector3::new(w[j][0], w[j][1], w[j][2]) * lam[j])
+            .sum()
+    }
+
     proptest::proptest! {
-        #![proptest_config(proptest::prelude::ProptestConfig { cases: 300, ..Default::default() })]
+        #![proptest_config(proptest::prelude::ProptestConfig { cases: 400, ..Default::default() })]
         #[test]
         fn analytic_two_contact_test_agrees_with_lp(
             p in proptest::array::uniform6(-1.0f64..1.0),
             n in proptest::array::uniform6(-1.0f64..1.0),
             mu in 0.1f64..1.0,
             lt in 0.0f64..0.1,
+            mode in 0u8..3,
         ) {
             let a = Vector3::new(n[0], n[1], n[2]);
             let b = Vector3::new(n[3], n[4], n[5]);
@@ -483,28 +627,72 @@ mod tests {
             let c0 = Point3::new(p[0], p[1], p[2]);
             let c1 = Point3::new(p[3], p[4], p[5]);
             proptest::prop_assume!((c1 - c0).norm() > 0.1);
-            // Bias half of the cases towards near-antipodal configurations.
+            // Mode 0: random normals; 1: near-squeeze; 2: near-expansion.
             let u = (c1 - c0).normalize();
-            let (na, nb) = if p[0] > 0.0 {
-                ((u + a * 0.4).normalize(), (-u + b * 0.4).normalize())
-            } else {
-                (a.normalize(), b.normalize())
+            let (na, nb) = match mode {
+                1 => ((u + a * 0.4).normalize(), (-u + b * 0.4).normalize()),
+                2 => ((-u + a * 0.4).normalize(), (u + b * 0.4).normalize()),
+                _ => (a.normalize(), b.normalize()),
             };
             let c = [Contact { point: c0, normal: na }, Contact { point: c1, normal: nb }];
             let m = model(mu, lt);
             let w = primitive_wrenches(&c, &Point3::origin(), 1.0, &m).unwrap();
-            let lp = force_closure_lp(&w).unwrap();
+            let (lp, lam) = force_closure_lp_weights(&w).unwrap();
             // Skip numerically borderline cases (tiny LP margin).
             proptest::prop_assume!(lp.margin.abs() > 1e-6 || !lp.solved);
-            // Soundness (what the planner relies on): the analytic test
-            // never accepts a grasp the LP rejects. The converse does not
-            // always hold: session 2 found p = [0, 0, 0, 0.951, 0, 0.946],
-            // n = [-0.756, 0, -0.783, 0.215, ..] where the LP finds closure
-            // (margin 0.037) and the analytic test does not (known, open:
-            // the analytic test is conservative there; see README).
             let analytic = two_soft_contacts_force_closure(&c, &m);
+            // Soundness: the analytic test never accepts what the LP rejects.
             proptest::prop_assert!(!analytic || lp.force_closure, "{:?}", lp);
+            if lp.force_closure && !analytic {
+                // The only slack: torsion balancing an internal force off the
+                // line. Check the LP's own internal force against the bound.
+                proptest::prop_assert!(lt > 0.0);
+                let per = m.cone_edges + 2;
+                let f0 = contact_force(&w, &lam, 0, per);
+                let f1 = contact_force(&w, &lam, 1, per);
+                let d = c0 - c1;
+                let scale = f0.norm().max(1e-12);
+                proptest::prop_assert!((f0 + f1).norm() < 1e-5 * scale.max(1.0), "{f0} {f1}");
+                proptest::prop_assert!(
+                    d.cross(&f0).norm() <= 2.0 * lt * f0.norm() + 1e-6,
+                    "|d x F| = {} > 2 lt |F| = {}",
+                    d.cross(&f0).norm(),
+                    2.0 * lt * f0.norm()
+                );
+            }
         }
+    }
+
+    #[test]
+    fn expanding_grasp_is_force_closure() {
+        // The case proptest found in session 2: contact 0 pushes away from
+        // contact 1 and contact 1 away from contact 0 (an expansion, as
+        // fingers inside a ring); the LP accepts it and so must the
+        // analytic test.
+        let c = [
+            Contact {
+                point: Point3::origin(),
+                normal: Vector3::new(-0.7560165017476301, 0.0, -0.7825789689312189).normalize(),
+            },
+            Contact {
+                point: Point3::new(0.9507966673345187, 0.0, 0.9460315129105591),
+                normal: Vector3::new(0.2153820582256337, 0.0, 0.5421357428810093).normalize(),
+            },
+        ];
+        let m = model(0.8124135511488035, 0.08633761679501102);
+        let w = primitive_wrenches(&c, &Point3::origin(), 1.0, &m).unwrap();
+        assert!(force_closure_lp(&w).unwrap().force_closure);
+        assert!(two_soft_contacts_force_closure(&c, &m));
+        // Both normals reversed: the same line as a squeeze, also closure.
+        let squeeze = [
+            Contact { point: c[0].point, normal: -c[0].normal },
+            Contact { point: c[1].point, normal: -c[1].normal },
+        ];
+        assert!(two_soft_contacts_force_closure(&squeeze, &m));
+        let pushed_same_way = [c[0], Contact { point: c[1].point, normal: -c[1].normal }];
+        assert!(!two_soft_contacts_force_closure(&pushed_same_way, &m));
+        let w2 = primitive_wrenches(&pushed_same_way, &Point3::origin(), 1.0, &m).unwrap();
+        assert!(!force_closure_lp(&w2).unwrap().force_closure);
     }
 
     #[test]

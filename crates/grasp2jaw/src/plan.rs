@@ -3,12 +3,13 @@
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
-    Hypothesis, Reject, Scratch, SweepSettings, local_frame, stroke_is_free, try_orientation,
+    Hypothesis, Reject, Scratch, SweepSettings, closing_clears_plane, closing_is_free, local_frame,
+    stroke_is_free, try_orientation,
 };
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
-    Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, primitive_wrenches,
-    two_soft_contacts_force_closure,
+    Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, load_capacity,
+    primitive_wrenches, two_soft_contacts_force_closure, weight_wrench,
 };
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
@@ -54,6 +55,11 @@ pub struct PlannerParams {
     pub enc_keep_fraction: f64,
     /// ... but at least this many (20).
     pub enc_keep_min: usize,
+    /// Load stage (not in the dissertation): the best this many grasps of
+    /// the cascade (by `c_dist`) are re-ranked by their load capacity
+    /// against the object's weight (see [`RankedGrasp::load_capacity`]),
+    /// highest first; 0 keeps the dissertation's order. Default 40.
+    pub load_rank_top: usize,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -88,6 +94,7 @@ impl Default for PlannerParams {
             align_keep_min: 40,
             enc_keep_fraction: 0.5,
             enc_keep_min: 20,
+            load_rank_top: 40,
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -231,6 +238,9 @@ pub struct RankedGrasp {
     pub travel: f64,
     /// Contacts at the place (map frame).
     pub contacts_place: [Contact; 2],
+    /// Jaw angles at contact (left, right), rad: the jaws close from
+    /// `opening_angle` to these.
+    pub contact_angles: [f64; 2],
     /// Approach direction at the place (unit).
     pub approach_place: Vector3<f64>,
     /// Ranking costs.
@@ -239,6 +249,13 @@ pub struct RankedGrasp {
     pub epsilon: f64,
     /// Force-closure LP margin (NaN if the LP was not run on this rank).
     pub lp_margin: f64,
+    /// Load capacity (NaN if not computed, i.e. outside the best
+    /// `load_rank_top`): the largest weight the two contacts hold per unit
+    /// of total jaw normal force ([`crate::force_closure::load_capacity`]),
+    /// the smaller of the values with gravity at the pick and at the place
+    /// orientation, acting at the centroid. Holding an object of weight `W`
+    /// needs a squeeze of at least `W / load_capacity`.
+    pub load_capacity: f64,
 }
 
 /// Counts per stage.
@@ -537,8 +554,12 @@ pub fn plan_grasps(
     let free: Vec<Option<(&Hypothesis, f64, Isometry3<f64>)>> =
         map_par(params.parallel, &fc_ok, |(h, m)| {
             let pose = t_pick_place * h.t_map_tcp;
-            stroke_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.travel)
-                .then_some((*h, *m, pose))
+            (stroke_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.travel)
+                && closing_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.contact_angles)
+                && req.pick.ground.is_none_or(|pl| {
+                    closing_clears_plane(gripper, &pose, h.opening_angle, h.contact_angles, &pl)
+                }))
+            .then_some((*h, *m, pose))
         });
     let free: Vec<_> = free.into_iter().flatten().collect();
     stats.free_at_pick = free.len();
@@ -570,6 +591,7 @@ pub fn plan_grasps(
                 aperture: gripper.aperture(h.opening_angle),
                 travel: h.travel,
                 contacts_place: h.contacts,
+                contact_angles: h.contact_angles,
                 approach_place: n_app,
                 costs: GraspCosts {
                     align: n_place.dot(&n_app).clamp(-1.0, 1.0).acos(),
@@ -578,6 +600,7 @@ pub fn plan_grasps(
                 },
                 epsilon: 0.0,
                 lp_margin: m,
+                load_capacity: f64::NAN,
             }
         })
         .collect();
@@ -597,6 +620,25 @@ pub fn plan_grasps(
     for g in cands.iter_mut() {
         g.stage = 3;
     }
+    // Load stage: gravity (-z of the map) as seen by the object at the pick
+    // and at the place, expressed in the place frame of the contacts.
+    let g_place = -Vector3::z();
+    let g_pick = req.place.t_map_object.rotation
+        * (req.pick.t_map_object.rotation.inverse() * -Vector3::z());
+    let n_load = params.load_rank_top.min(cands.len());
+    let caps: Vec<Result<f64>> = map_par(params.parallel, &cands[..n_load], |g| {
+        let w = primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?;
+        let mut k = f64::INFINITY;
+        for gd in [g_pick, g_place] {
+            let we = weight_wrench(&gd, &centroid, &centroid, lc)?;
+            k = k.min(load_capacity(&w, &we)?);
+        }
+        Ok(k)
+    });
+    for (g, k) in cands.iter_mut().zip(caps) {
+        g.load_capacity = k?;
+    }
+    cands[..n_load].sort_by(|a, b| b.load_capacity.total_cmp(&a.load_capacity));
     let mut ranked = cands;
     ranked.extend(out2.into_iter().map(|mut g| {
         g.stage = 2;

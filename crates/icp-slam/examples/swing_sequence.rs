@@ -191,6 +191,21 @@ fn main() {
         cfg.icp.method = icp_slam::IcpMethod::PointToPoint;
     }
     cfg.submap_from_keyframes = !args.iter().any(|a| a == "--last-m");
+    // the simulated state estimate drifts by 0.5 % of distance and 1 mrad/s of yaw, i.e.
+    // ≈ 0.2 mm and 0.1 mrad per 0.1 s node: tell the mapper (conservatively, ~5× that)
+    // unless `--default-sigmas` asks for MapperConfig's generic 1 cm / 5 mrad
+    if !args.iter().any(|a| a == "--default-sigmas") {
+        cfg.odom_sigma_translation = 0.002;
+        cfg.odom_sigma_rotation = 0.0005;
+    }
+    if let Some(v) = args
+        .iter()
+        .position(|a| a == "--icp-info-scale")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.icp_information_scale = v;
+    }
     if perfect {
         cfg.odom_sigma_translation = 1e-6;
         cfg.odom_sigma_rotation = 1e-6;

@@ -58,6 +58,18 @@ pub struct MapperConfig {
     pub max_icp_rmse: f64,
     /// ... nor those with an inlier ratio below this (0.3).
     pub min_inlier_ratio: f64,
+    /// ... nor those that disagree with the state estimate by more than this many
+    /// odometry standard deviations (5; not in the dissertation). The disagreement is
+    /// measured between the ICP result and the odometry-only relative pose from the
+    /// reference node to the scan, and the allowed deviation grows with the square root of
+    /// the number of nodes between them (`odom_sigma_* · √(n + 1)`). This gate does not
+    /// depend on the graph's own estimates, so an ICP error cannot be fed back into the
+    /// next registration's initial guess and grow from node to node.
+    pub odometry_gate_sigmas: f64,
+    /// Cap on the ICP source size after `scan_voxel` subsampling (4000; not in the
+    /// dissertation): larger sources are thinned by a deterministic stride. Registration
+    /// time is proportional to it.
+    pub max_source_points: usize,
     /// ICP settings.
     pub icp: IcpConfig,
     /// Pose-graph settings.
@@ -84,6 +96,8 @@ impl Default for MapperConfig {
             odom_sigma_rotation: 0.005,
             max_icp_rmse: 0.05,
             min_inlier_ratio: 0.3,
+            odometry_gate_sigmas: 5.0,
+            max_source_points: 4000,
             icp: IcpConfig {
                 max_correspondence_distance: 0.5,
                 ..IcpConfig::default()
@@ -111,6 +125,8 @@ impl MapperConfig {
             ("max_icp_rmse", self.max_icp_rmse),
             ("submap_size", self.submap_size as f64),
             ("icp_information_scale", self.icp_information_scale),
+            ("odometry_gate_sigmas", self.odometry_gate_sigmas),
+            ("max_source_points", self.max_source_points as f64),
         ] {
             check_positive(f, v)?;
         }
@@ -261,7 +277,10 @@ impl Mapper {
         self.select_submap(&t_map_pred)?;
         up.submap_seconds = t_sub.elapsed().as_secs_f64();
         let t0 = Instant::now();
-        let source = voxel_subsample(points, self.cfg.scan_voxel)?;
+        let source = cap_points(
+            voxel_subsample(points, self.cfg.scan_voxel)?,
+            self.cfg.max_source_points,
+        );
         up.source_points = source.len();
         let icp = match &self.target {
             Some(sub) if source.len() >= self.cfg.icp.min_points => {
@@ -274,12 +293,13 @@ impl Mapper {
             _ => None,
         };
         up.register_seconds = t0.elapsed().as_secs_f64();
-        let accepted = icp.as_ref().is_some_and(|(_, r)| {
+        let accepted = icp.as_ref().is_some_and(|(reference, r)| {
             matches!(
                 r.status,
                 IcpStatus::Converged | IcpStatus::Degenerate { .. } | IcpStatus::MaxIterations
             ) && r.plane_rmse <= self.cfg.max_icp_rmse
                 && r.inlier_ratio >= self.cfg.min_inlier_ratio
+                && self.agrees_with_odometry(*reference, n, t_odom_sensor, &r.transform)
         });
         let guess = match (&icp, accepted) {
             (Some((reference, r)), true) => self.graph.nodes()[*reference] * r.transform,
@@ -319,6 +339,24 @@ impl Mapper {
         up.icp = icp.map(|(_, r)| r);
         up.icp_accepted = accepted;
         Ok(up)
+    }
+
+    /// The odometry gate (see [`MapperConfig::odometry_gate_sigmas`]): does `t_ref_scan`
+    /// (ICP) agree with the odometry-only relative pose from node `reference` to the scan
+    /// that would become node `id`?
+    fn agrees_with_odometry(
+        &self,
+        reference: usize,
+        id: usize,
+        t_odom_sensor: &Isometry3<f64>,
+        t_ref_scan: &Isometry3<f64>,
+    ) -> bool {
+        let odom_rel = self.odom_at_node[reference].inverse() * t_odom_sensor;
+        let d = odom_rel.inverse() * t_ref_scan;
+        let steps = ((id - reference) as f64).sqrt();
+        let k = self.cfg.odometry_gate_sigmas * steps;
+        d.translation.vector.norm() <= k * self.cfg.odom_sigma_translation
+            && d.rotation.angle() <= k * self.cfg.odom_sigma_rotation
     }
 
     fn finish_node(
@@ -459,4 +497,13 @@ impl Mapper {
             .retain(|_, (s, k)| (Point3::from(*s / *k as f64) - centroid).norm_squared() > r2);
         before - self.voxels.len()
     }
+}
+
+/// Keep at most `max` points by a deterministic stride (all of them if `max` or fewer).
+fn cap_points(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
+    if points.len() <= max || max == 0 {
+        return points;
+    }
+    let n = points.len();
+    (0..max).map(|i| points[i * n / max]).collect()
 }

@@ -7,11 +7,11 @@
 //! appending a node (initialised by composing its odometry) one or two iterations suffice;
 //! the whole system is re-linearised and re-factorised each iteration.
 
-use std::collections::{BTreeMap, VecDeque};
+use std::collections::VecDeque;
 
 use faer::prelude::*;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMat, Triplet};
+use faer::sparse::{SparseColMat, SymbolicSparseColMat};
 use nalgebra::{DVector, Isometry3, Matrix6, Vector6};
 
 use crate::error::{IcpError, Result, check_pose};
@@ -70,9 +70,6 @@ pub struct PoseGraph {
     nodes: Vec<Isometry3<f64>>,
     edges: Vec<Edge>,
 }
-
-/// Lower Hessian blocks keyed by (row, col) variable index.
-type Blocks = BTreeMap<(usize, usize), Matrix6<f64>>;
 
 fn edge_error(ti: &Isometry3<f64>, tj: &Isometry3<f64>, z: &Isometry3<f64>) -> Vector6<f64> {
     se3::log(&(z.inverse() * ti.inverse() * tj))
@@ -181,6 +178,11 @@ impl PoseGraph {
     }
 
     /// Levenberg–Marquardt from the current estimates (warm start), node 0 fixed.
+    ///
+    /// Per call, the block sparsity pattern of the normal equations, its compressed-column
+    /// structure and the symbolic Cholesky factorisation are built once; every iteration
+    /// re-linearises all edges straight into that structure's value array and runs a
+    /// numeric factorisation only.
     pub fn optimize(&mut self, cfg: &GraphConfig) -> Result<OptimizeReport> {
         self.check_connected()?;
         let initial_cost = self.cost();
@@ -196,14 +198,13 @@ impl PoseGraph {
             return Ok(report);
         }
         let dim = 6 * (n - 1);
+        let pattern = Pattern::new(&self.edges, n)?;
         let mut lambda = cfg.initial_lambda;
         let mut cost = initial_cost;
-        // the sparsity pattern is fixed within one call: one symbolic factorisation
-        let mut symbolic = None;
         while report.iterations < cfg.max_iterations {
             report.iterations += 1;
-            let (blocks, g) = self.linearize();
-            let delta = solve_sparse(&blocks, &g, dim, lambda, &mut symbolic)?;
+            let (values, g) = self.linearize(&pattern);
+            let delta = pattern.solve(values, &g, dim, lambda)?;
             let max_step = delta.amax();
             let mut trial = self.nodes.clone();
             for (k, node) in trial.iter_mut().enumerate().skip(1) {
@@ -215,29 +216,26 @@ impl PoseGraph {
                 self.nodes = trial;
                 cost = new_cost;
                 lambda = (lambda * 0.1).max(1e-12);
-                if max_step < cfg.step_tolerance {
-                    report.converged = true;
-                    break;
-                }
             } else {
                 lambda *= 10.0;
-                if max_step < cfg.step_tolerance {
-                    report.converged = true;
-                    break;
-                }
+            }
+            if max_step < cfg.step_tolerance {
+                report.converged = true;
+                break;
             }
         }
         report.final_cost = cost;
         Ok(report)
     }
 
-    /// Block Hessian (lower blocks, keys (row, col) with row ≥ col, node indices minus 1)
-    /// and gradient.
-    fn linearize(&self) -> (Blocks, DVector<f64>) {
+    /// Lower triangle of the Gauss–Newton Hessian as the value array of `pattern`'s
+    /// compressed-column structure, and the gradient (node 0 fixed, so variable `k − 1`
+    /// is node `k`).
+    fn linearize(&self, pattern: &Pattern) -> (Vec<f64>, DVector<f64>) {
         let n = self.nodes.len();
-        let mut blocks: BTreeMap<(usize, usize), Matrix6<f64>> = BTreeMap::new();
+        let mut values = vec![0.0; pattern.nnz];
         let mut g = DVector::zeros(6 * (n - 1));
-        for e in &self.edges {
+        for (e, slots) in self.edges.iter().zip(&pattern.edge_slots) {
             let (ti, tj) = (&self.nodes[e.from], &self.nodes[e.to]);
             let err = edge_error(ti, tj, &e.measurement);
             let jr_inv = Matrix6::identity() + 0.5 * se3::ad(&err);
@@ -252,63 +250,134 @@ impl PoseGraph {
                 let ga = ja.transpose() * om * err;
                 let mut seg = g.rows_mut(6 * (a - 1), 6);
                 seg += ga;
-                for (b, jb) in &vars {
-                    if *b == 0 || b > a {
-                        continue;
+            }
+            for (slot, (a, b)) in slots.iter().zip([(0, 0), (1, 1), (1, 0)]) {
+                let Some(slot) = slot else { continue };
+                let (row, col) = (&vars[a], &vars[b]);
+                // the stored block is (larger variable, smaller variable)
+                let h = if row.0 >= col.0 {
+                    row.1.transpose() * om * col.1
+                } else {
+                    col.1.transpose() * om * row.1
+                };
+                let idx = &pattern.value_index[*slot];
+                for (k, &pos) in idx.iter().enumerate() {
+                    if pos != usize::MAX {
+                        values[pos] += h[(k / 6, k % 6)];
                     }
-                    let hab = ja.transpose() * om * jb;
-                    *blocks.entry((a - 1, b - 1)).or_insert_with(Matrix6::zeros) += hab;
                 }
             }
         }
-        (blocks, g)
+        (values, g)
     }
 }
 
-fn solve_sparse(
-    blocks: &Blocks,
-    g: &DVector<f64>,
-    dim: usize,
-    lambda: f64,
-    symbolic: &mut Option<SymbolicLlt<usize>>,
-) -> Result<DVector<f64>> {
-    let mut trips = Vec::with_capacity(blocks.len() * 36);
-    for (&(a, b), h) in blocks {
-        for r in 0..6 {
-            for c in 0..6 {
-                let (row, col) = (6 * a + r, 6 * b + c);
-                if row < col {
-                    continue;
-                }
-                let mut v = h[(r, c)];
-                if row == col {
-                    v += lambda * v.abs().max(1e-9);
-                }
-                trips.push(Triplet::new(row, col, v));
+/// Block sparsity of the normal equations, built once per [`PoseGraph::optimize`] call:
+/// the compressed-column structure of the lower triangle, where each 6×6 block's entries
+/// go, and the symbolic Cholesky factorisation.
+struct Pattern {
+    /// Per edge: value slots of its (from, from), (to, to) and off-diagonal blocks
+    /// (`None` for blocks of the fixed node 0).
+    edge_slots: Vec<[Option<usize>; 3]>,
+    /// Per block slot: position in the value array of entry `(r, c)` at `6 r + c`
+    /// (`usize::MAX` above the diagonal of a diagonal block).
+    value_index: Vec<[usize; 36]>,
+    /// Positions of the diagonal entries in the value array.
+    diagonal: Vec<usize>,
+    nnz: usize,
+    symbolic: SymbolicSparseColMat<usize>,
+    llt: SymbolicLlt<usize>,
+}
+
+impl Pattern {
+    fn new(edges: &[Edge], n: usize) -> Result<Self> {
+        let dim = 6 * (n - 1);
+        // block keys (column, row) with row >= column, variables = node - 1
+        let key = |a: usize, b: usize| (a.min(b) - 1, a.max(b) - 1);
+        let mut keys: Vec<(usize, usize)> = (1..n).map(|k| (k - 1, k - 1)).collect();
+        for e in edges {
+            if e.from != 0 && e.to != 0 {
+                keys.push(key(e.from, e.to));
             }
         }
-    }
-    let h = SparseColMat::<usize, f64>::try_new_from_triplets(dim, dim, &trips)
-        .map_err(|e| IcpError::Solver(format!("{e:?}")))?;
-    let sym = match symbolic {
-        Some(s) => s.clone(),
-        None => {
-            let s = SymbolicLlt::try_new(h.symbolic(), faer::Side::Lower)
-                .map_err(|e| IcpError::Solver(format!("symbolic Cholesky: {e:?}")))?;
-            *symbolic = Some(s.clone());
-            s
+        keys.sort_unstable();
+        keys.dedup();
+        let slot_of = |k: (usize, usize)| keys.binary_search(&k).ok();
+        let edge_slots = edges
+            .iter()
+            .map(|e| {
+                let diag = |v: usize| if v == 0 { None } else { slot_of((v - 1, v - 1)) };
+                let off = if e.from != 0 && e.to != 0 {
+                    slot_of(key(e.from, e.to))
+                } else {
+                    None
+                };
+                [diag(e.from), diag(e.to), off]
+            })
+            .collect();
+        // compressed columns: block column by block column, its blocks in row order
+        let mut value_index = vec![[usize::MAX; 36]; keys.len()];
+        let mut col_ptr = Vec::with_capacity(dim + 1);
+        let mut row_idx = Vec::new();
+        let mut diagonal = Vec::with_capacity(dim);
+        col_ptr.push(0);
+        let mut start = 0;
+        while start < keys.len() {
+            let bc = keys[start].0;
+            let end = start + keys[start..].iter().take_while(|k| k.0 == bc).count();
+            for c in 0..6 {
+                for (slot, &(_, br)) in keys.iter().enumerate().take(end).skip(start) {
+                    let r0 = if br == bc { c } else { 0 };
+                    for r in r0..6 {
+                        if br == bc && r == c {
+                            diagonal.push(row_idx.len());
+                        }
+                        value_index[slot][6 * r + c] = row_idx.len();
+                        row_idx.push(6 * br + r);
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+            start = end;
         }
-    };
-    let llt = Llt::try_new_with_symbolic(sym, h.as_ref(), faer::Side::Lower).map_err(|e| {
-        IcpError::Solver(format!("sparse Cholesky: {e} (under-constrained graph?)"))
-    })?;
-    let mut rhs = Mat::<f64>::from_fn(dim, 1, |i, _| -g[i]);
-    llt.solve_in_place(rhs.as_mut());
-    let out = DVector::from_fn(dim, |i, _| rhs[(i, 0)]);
-    if out.iter().all(|v| v.is_finite()) {
-        Ok(out)
-    } else {
-        Err(IcpError::Solver("non-finite step".into()))
+        let nnz = row_idx.len();
+        let symbolic = SymbolicSparseColMat::new_checked(dim, dim, col_ptr, None, row_idx);
+        let llt = SymbolicLlt::try_new(symbolic.as_ref(), faer::Side::Lower)
+            .map_err(|e| IcpError::Solver(format!("symbolic Cholesky: {e:?}")))?;
+        Ok(Self {
+            edge_slots,
+            value_index,
+            diagonal,
+            nnz,
+            symbolic,
+            llt,
+        })
+    }
+
+    /// Solve `(H + λ·diag(H)) δ = −g` (damping floored at 1e-9 per diagonal entry).
+    fn solve(
+        &self,
+        mut values: Vec<f64>,
+        g: &DVector<f64>,
+        dim: usize,
+        lambda: f64,
+    ) -> Result<DVector<f64>> {
+        for &d in &self.diagonal {
+            values[d] += lambda * values[d].abs().max(1e-9);
+        }
+        let h = SparseColMat::<usize, f64>::new(self.symbolic.clone(), values);
+        let llt = Llt::try_new_with_symbolic(self.llt.clone(), h.as_ref(), faer::Side::Lower)
+            .map_err(|e| {
+                IcpError::Solver(format!("sparse Cholesky: {e} (under-constrained graph?)"))
+            })?;
+        let mut rhs = Mat::<f64>::from_fn(dim, 1, |i, _| -g[i]);
+        llt.solve_in_place(rhs.as_mut());
+        let out = DVector::from_fn(dim, |i, _| rhs[(i, 0)]);
+        if out.iter().all(|v| v.is_finite()) {
+            Ok(out)
+        } else {
+            Err(IcpError::Solver("non-finite step".into()))
+        }
     }
 }
 

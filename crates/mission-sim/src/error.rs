@@ -42,6 +42,14 @@ pub enum SimError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A mission stage failed in a way the mission cannot route around.
+    #[error("{stage}: {reason}")]
+    Stage {
+        /// Where.
+        stage: &'static str,
+        /// What.
+        reason: String,
+    },
     /// An id (stone, body) that does not exist in the site.
     #[error("unknown {kind} `{id}`")]
     UnknownId {

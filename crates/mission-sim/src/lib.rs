@@ -16,6 +16,8 @@
 //!   seeded slip, load cell;
 //! - [`adapters`]: icp-slam ICP as pcseg's `Align`, reorient's `GraspCheck`/`Reach` from
 //!   grasp2jaw and heap-model;
+//! - [`field`]: the robot in the loop shared by the missions (world, robot, pick-and-place
+//!   skills with slip detection and regrasp, drone-cloud registration);
 //! - [`report`]: `report.json` (schema in README), stage timers, elevation SVG;
 //! - [`progress`]: terminal progress and the summary table.
 //!
@@ -46,6 +48,7 @@
 pub mod adapters;
 pub mod convert;
 pub mod error;
+pub mod field;
 pub mod grasping;
 pub mod heap_motion;
 pub mod mesh;

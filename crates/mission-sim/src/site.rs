@@ -10,12 +10,14 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rapier3d_f64::parry::bounding_volume::Aabb;
 use rapier3d_f64::parry::math::{Matrix, Pose, Vector};
+use rapier3d_f64::parry::query::RayCast;
 use rapier3d_f64::parry::shape::{SharedShape, TriMeshFlags};
 use rapier3d_f64::parry::transformation::vhacd::{VHACD, VHACDParameters};
 use rapier3d_f64::prelude::{
-    ColliderBuilder, ColliderHandle, MassProperties as RapierMass, PhysicsWorld, QueryFilter, Ray,
-    RigidBodyBuilder, RigidBodyHandle, RigidBodyType,
+    ColliderBuilder, ColliderHandle, MassProperties as RapierMass, PhysicsWorld, Ray,
+    RigidBodyBuilder, RigidBodyHandle,
 };
 
 use crate::convert::{g2iso, g2v, iso2g, p2g, v2g};
@@ -248,6 +250,12 @@ pub struct SiteParams {
     pub restitution: f64,
     /// Collider construction for stones.
     pub decomposition: Decomposition,
+    /// Linear velocity damping of stones, 1/s. rapier has no rolling resistance, and a
+    /// stone on the terrain trimesh otherwise keeps rocking for tens of seconds; a small
+    /// damping stands in for the energy real rock contacts dissipate.
+    pub stone_linear_damping: f64,
+    /// Angular velocity damping of stones, 1/s (see `stone_linear_damping`).
+    pub stone_angular_damping: f64,
 }
 
 impl Default for SiteParams {
@@ -259,6 +267,8 @@ impl Default for SiteParams {
             terrain_friction: 0.8,
             restitution: 0.05,
             decomposition: Decomposition::default(),
+            stone_linear_damping: 0.2,
+            stone_angular_damping: 0.5,
         }
     }
 }
@@ -277,6 +287,8 @@ impl SiteParams {
             ("stone_friction", self.stone_friction),
             ("terrain_friction", self.terrain_friction),
             ("restitution", self.restitution),
+            ("stone_linear_damping", self.stone_linear_damping),
+            ("stone_angular_damping", self.stone_angular_damping),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SimError::param(
@@ -405,6 +417,17 @@ pub struct Site {
     terrain_mesh: Mesh,
     stones: Vec<SiteStone>,
     steps: u64,
+    /// Collider poses and bounds for ray queries (see [`Site::refresh_queries`]).
+    queries: Vec<QueryEntry>,
+}
+
+/// One collider as seen by the ray queries: world pose and bounds at the last refresh.
+struct QueryEntry {
+    shape: SharedShape,
+    pose: Pose,
+    aabb: Aabb,
+    tag: u128,
+    sensor: bool,
 }
 
 /// Builds the compound collider shape of a stone mesh.
@@ -483,20 +506,48 @@ impl Site {
                 .user_data(TAG_TERRAIN),
         );
         world.detect_collisions(&(), &());
-        Ok(Site {
+        let mut site = Site {
             params,
             world,
             terrain,
             terrain_mesh,
             stones: Vec::new(),
             steps: 0,
-        })
+            queries: Vec::new(),
+        };
+        site.refresh_queries();
+        Ok(site)
     }
 
-    /// Updates the scene-query structures after bodies were added or moved by hand (rapier
-    /// otherwise refreshes them only during a step). Called by this module's own mutators.
+    /// Updates the ray-query structures from the current body poses. Called by this module's
+    /// own mutators and after every step; call it after changing bodies through
+    /// [`Site::world_mut`].
+    ///
+    /// Ray queries deliberately do not use rapier's query pipeline: keeping that current
+    /// between steps needs rapier's query-only update (`detect_collisions`), which consumes
+    /// the list of modified bodies and creates contact pairs without telling the island
+    /// manager — in rapier 0.36 the next step then runs on stale islands and solver caches
+    /// (debug builds assert: "stale cached body qualification table", "touching pair not
+    /// linked in the persistent islands"; release builds have panicked in `island.rs`).
+    /// The site has a few dozen colliders, so a linear pass over their bounds per ray is cheap.
     pub fn refresh_queries(&mut self) {
-        self.world.detect_collisions(&(), &());
+        self.queries.clear();
+        for (_, co) in self.world.colliders.iter() {
+            if !co.is_enabled() {
+                continue;
+            }
+            let pose = match co.parent().and_then(|h| self.world.bodies.get(h)) {
+                Some(b) => *b.position() * co.position_wrt_parent().copied().unwrap_or_default(),
+                None => *co.position(),
+            };
+            self.queries.push(QueryEntry {
+                shape: co.shared_shape().clone(),
+                aabb: co.shape().compute_aabb(&pose),
+                pose,
+                tag: co.user_data,
+                sensor: co.is_sensor(),
+            });
+        }
     }
 
     /// The parameters the site was built with.
@@ -520,6 +571,7 @@ impl Site {
     }
 
     /// Direct access to the rapier world (for bodies other modules add, e.g. a gripper).
+    /// Call [`Site::refresh_queries`] after changing bodies through it.
     pub fn world_mut(&mut self) -> &mut PhysicsWorld {
         &mut self.world
     }
@@ -548,35 +600,10 @@ impl Site {
         let (shape, parts) = stone_shape(&stone.mesh, self.params.decomposition)?;
         let secs = t0.elapsed().as_secs_f64();
         let k = self.stones.len();
-        let com = v2g(&stone.mass.com.coords);
-        let i: Matrix3<f64> = stone.mass.inertia_com;
-        let inertia = Matrix::from_cols_array(&[
-            i[(0, 0)],
-            i[(1, 0)],
-            i[(2, 0)],
-            i[(0, 1)],
-            i[(1, 1)],
-            i[(2, 1)],
-            i[(0, 2)],
-            i[(1, 2)],
-            i[(2, 2)],
-        ]);
-        // no sleeping: rapier 0.36's island manager can panic (island.rs:54) when a sleeping
-        // stone is switched to kinematic and back (carried by the gripper)
-        let body = RigidBodyBuilder::dynamic()
-            .can_sleep(false)
-            .pose(iso2g(t_world_stone))
-            .additional_mass_properties(RapierMass::with_inertia_matrix(
-                com,
-                stone.mass.mass,
-                inertia,
-            ))
-            .user_data(k as u128);
-        let collider = ColliderBuilder::new(shape)
-            .density(0.0)
-            .friction(self.params.stone_friction)
-            .restitution(self.params.restitution)
-            .user_data(TAG_STONE | k as u128);
+        let body = self
+            .stone_body_builder(k, &stone.mass, false)
+            .pose(iso2g(t_world_stone));
+        let collider = self.stone_collider_builder(k, shape);
         let (body, collider) = self.world.insert(body, collider);
         self.stones.push(SiteStone {
             name: name.to_string(),
@@ -636,20 +663,94 @@ impl Site {
     }
 
     /// Switches a stone between carried (kinematic, moved by [`Site::move_carried_stone`]) and
-    /// free (dynamic); velocities are zeroed either way.
+    /// free (dynamic). Pose, linear and angular velocity, mass properties and the collider
+    /// shape are preserved.
+    ///
+    /// rapier 0.36 keeps per-body caches (solver-graph qualification, island membership)
+    /// that `set_body_type` does not always invalidate — in the debug profile this trips the
+    /// assertion "stale cached body qualification table", and sleeping bodies have crashed
+    /// its island manager — so the switch removes the body (with its collider) and inserts
+    /// a fresh body of the other type. The stone's [`StoneId`] stays the same; its rapier
+    /// handles ([`Site::stone_body`], [`Site::stone_collider`]) change.
     pub fn set_stone_carried(&mut self, id: StoneId, carried: bool) -> Result<()> {
-        let h = self.stone(id)?.body;
-        if let Some(b) = self.world.bodies.get_mut(h) {
-            let ty = if carried {
-                RigidBodyType::KinematicPositionBased
-            } else {
-                RigidBodyType::Dynamic
-            };
-            b.set_body_type(ty, true);
-            b.set_linvel(Vector::ZERO, true);
-            b.set_angvel(Vector::ZERO, true);
+        let (h, ch) = {
+            let s = self.stone(id)?;
+            (s.body, s.collider)
+        };
+        let missing = |what: &'static str, h: String| SimError::UnknownId { kind: what, id: h };
+        let b = self
+            .world
+            .bodies
+            .get(h)
+            .ok_or_else(|| missing("rigid body", format!("{h:?}")))?;
+        let is_carried = !b.is_dynamic();
+        if is_carried == carried {
+            return Ok(());
         }
+        let pose = *b.position();
+        let (linvel, angvel) = (b.linvel(), b.angvel());
+        let shape = self
+            .world
+            .colliders
+            .get(ch)
+            .ok_or_else(|| missing("collider", format!("{ch:?}")))?
+            .shared_shape()
+            .clone();
+        self.world.remove_body(h);
+        let stone = &self.stones[id.0];
+        let (body, collider) = self.world.insert(
+            self.stone_body_builder(id.0, &stone.mass, carried)
+                .pose(pose)
+                .linvel(linvel)
+                .angvel(angvel),
+            self.stone_collider_builder(id.0, shape),
+        );
+        let s = &mut self.stones[id.0];
+        s.body = body;
+        s.collider = collider;
+        self.refresh_queries();
         Ok(())
+    }
+
+    fn stone_body_builder(
+        &self,
+        k: usize,
+        mass: &MassProperties,
+        carried: bool,
+    ) -> RigidBodyBuilder {
+        let com = v2g(&mass.com.coords);
+        let i: Matrix3<f64> = mass.inertia_com;
+        let inertia = Matrix::from_cols_array(&[
+            i[(0, 0)],
+            i[(1, 0)],
+            i[(2, 0)],
+            i[(0, 1)],
+            i[(1, 1)],
+            i[(2, 1)],
+            i[(0, 2)],
+            i[(1, 2)],
+            i[(2, 2)],
+        ]);
+        let b = if carried {
+            RigidBodyBuilder::kinematic_position_based()
+        } else {
+            RigidBodyBuilder::dynamic()
+        };
+        // no sleeping: a settled stone must respond at once to a neighbour being placed
+        // (the settle check looks at speeds, not at sleep states)
+        b.can_sleep(false)
+            .linear_damping(self.params.stone_linear_damping)
+            .angular_damping(self.params.stone_angular_damping)
+            .additional_mass_properties(RapierMass::with_inertia_matrix(com, mass.mass, inertia))
+            .user_data(k as u128)
+    }
+
+    fn stone_collider_builder(&self, k: usize, shape: SharedShape) -> ColliderBuilder {
+        ColliderBuilder::new(shape)
+            .density(0.0)
+            .friction(self.params.stone_friction)
+            .restitution(self.params.restitution)
+            .user_data(TAG_STONE | k as u128)
     }
 
     /// Sets the pose a carried (kinematic) stone reaches at the next step.
@@ -734,6 +835,7 @@ impl Site {
     pub fn step(&mut self) {
         self.world.step();
         self.steps += 1;
+        self.refresh_queries();
     }
 
     /// Total kinetic energy of the stones, J.
@@ -829,30 +931,31 @@ impl Site {
         }
         let d = dir / n;
         let ray = Ray::new(p2g(origin), v2g(&d));
-        let filter = if solids_only {
-            QueryFilter::default().exclude_sensors()
-        } else {
-            QueryFilter::default()
-        };
-        let hit = self
-            .world
-            .cast_ray_and_get_normal(&ray, max_range, true, filter);
-        Ok(hit.map(|(h, inter)| {
-            let tag = self
-                .world
-                .colliders
-                .get(h)
-                .map(|c| c.user_data)
-                .unwrap_or(0);
+        let mut best: Option<(f64, Vector, u128)> = None;
+        for q in &self.queries {
+            if solids_only && q.sensor {
+                continue;
+            }
+            let limit = best.map_or(max_range, |b| b.0);
+            if q.aabb.cast_local_ray(&ray, limit, true).is_none() {
+                continue;
+            }
+            if let Some(hit) = q.shape.cast_ray_and_get_normal(&q.pose, &ray, limit, true)
+                && best.is_none_or(|b| hit.time_of_impact < b.0)
+            {
+                best = Some((hit.time_of_impact, hit.normal, q.tag));
+            }
+        }
+        Ok(best.map(|(toi, normal, tag)| {
             let target = match tag >> 64 {
                 2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
                 3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
                 _ => HitTarget::Terrain,
             };
             RayHit {
-                distance: inter.time_of_impact,
-                point: origin + d * inter.time_of_impact,
-                normal: g2v(inter.normal),
+                distance: toi,
+                point: origin + d * toi,
+                normal: g2v(normal),
                 target,
             }
         }))

@@ -168,3 +168,83 @@ fn bad_input_is_an_error() {
     };
     assert!(Site::new(p).is_err());
 }
+
+/// Picking up, carrying and releasing stones repeatedly (kinematic ↔ dynamic) while two
+/// other stones rest against them: rapier's debug assertions (solver-graph caches) and its
+/// island manager must stay consistent, the pose must survive each switch, and a carried
+/// stone must follow its kinematic target and fall when released.
+#[test]
+fn carrying_and_releasing_stones_keeps_rapier_consistent() {
+    let mut site = small_site(Decomposition::ConvexHull);
+    let mut ids = Vec::new();
+    for (k, x) in [(0usize, -1.0), (1, 0.2), (2, 1.4)] {
+        let z = site.terrain().height_at(x, 0.0).unwrap() + 0.9;
+        let t = Isometry3::translation(x, 0.0, z);
+        ids.push(site.add_stone(&format!("b{k}"), &boulder(k), &t).unwrap());
+    }
+    site.settle(&SettleParams::default());
+    for round in 0..4 {
+        let id = ids[round % ids.len()];
+        let before = site.stone_pose(id).unwrap();
+        let old_body = site.stone_body(id).unwrap();
+        site.set_stone_carried(id, true).unwrap();
+        assert_ne!(
+            site.stone_body(id).unwrap(),
+            old_body,
+            "body was not replaced"
+        );
+        let after = site.stone_pose(id).unwrap();
+        assert!((after.translation.vector - before.translation.vector).norm() < 1e-12);
+        assert!(after.rotation.angle_to(&before.rotation) < 1e-12);
+        // lift 0.6 m in 30 steps, then hold for 10 steps
+        for s in 1..=40 {
+            let dz = 0.6 * (s.min(30) as f64) / 30.0;
+            let t = Translation3::new(0.0, 0.0, dz) * before;
+            site.move_carried_stone(id, &t).unwrap();
+            site.step();
+        }
+        let lifted = site.stone_pose(id).unwrap();
+        assert!(
+            (lifted.translation.z - before.translation.z - 0.6).abs() < 1e-9,
+            "carried stone did not follow: {} vs {}",
+            lifted.translation.z,
+            before.translation.z
+        );
+        // a second request for the same state is a no-op
+        site.set_stone_carried(id, true).unwrap();
+        site.set_stone_carried(id, false).unwrap();
+        let rep = site.settle(&SettleParams::default());
+        let dropped = site.stone_pose(id).unwrap();
+        assert!(
+            dropped.translation.z < lifted.translation.z - 0.3,
+            "released stone did not fall: {} -> {} (round {round})",
+            lifted.translation.z,
+            dropped.translation.z
+        );
+        assert!(rep.kinetic_energy.is_finite());
+    }
+}
+
+/// A stone added (and ray-queried) between steps must be simulated at the next step: it
+/// falls onto the terrain instead of hanging where it was inserted.
+#[test]
+fn a_stone_added_between_steps_falls() {
+    let mut site = small_site(Decomposition::ConvexHull);
+    site.settle(&SettleParams::default());
+    let z0 = site.terrain().height_at(0.0, 0.0).unwrap() + 1.5;
+    let id = site
+        .add_stone("b", &boulder(3), &Isometry3::translation(0.0, 0.0, z0))
+        .unwrap();
+    assert!(
+        site.raycast(&Point3::new(0.0, 0.0, 5.0), &-Vector3::z(), 10.0)
+            .unwrap()
+            .is_some()
+    );
+    for _ in 0..20 {
+        site.step();
+    }
+    let z = site.stone_pose(id).unwrap().translation.z;
+    assert!(z < z0 - 0.1, "stone did not fall: {z0} -> {z}");
+    let rep = site.settle(&SettleParams::default());
+    assert!(rep.settled, "{rep:?}");
+}

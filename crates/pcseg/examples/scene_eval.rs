@@ -242,18 +242,10 @@ fn hausdorff(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
     one(a, b).max(one(b, a))
 }
 
-/// Known limestones (fixtures/stones/limestones) in clutter on a table, seen by a
-/// depth camera; the model is one of them (or absent, to count false detections).
-fn eval_detect(n_trials: u64) {
-    use pcseg::detection::{DetectionParams, ModelFeatures, detect_report};
-    use rand::Rng;
-    let shapes = load_fixture_stones("limestones", 0.0, 1.0);
-    if shapes.len() < 6 {
-        println!("{{\"stage\":\"detect\",\"error\":\"fixtures/stones/limestones missing\"}}");
-        return;
-    }
+/// Detection parameters with `PCSEG_DET_*` overrides (parameter studies).
+fn det_params() -> pcseg::detection::DetectionParams {
     let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
-    let mut p = DetectionParams::default();
+    let mut p = pcseg::detection::DetectionParams::default();
     if let Some(v) = env("PCSEG_DET_KP") {
         p.uniform_keypoints = (v > 0.0).then_some(v);
     }
@@ -266,60 +258,93 @@ fn eval_detect(n_trials: u64) {
     if let Some(v) = env("PCSEG_DET_GC") {
         p.gc.consensus_size = v;
     }
-    let icp = TestIcp {
-        iterations: 40,
-        max_distance: 0.02,
-        min_distance: 0.003,
-    };
-    let (mut ok, mut present, mut false_pos, mut absent) = (0, 0, 0, 0);
-    let mut times = Vec::new();
-    let mut errs_mm = Vec::new();
-    for trial in 0..n_trials {
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(500 + trial);
-        // model: one limestone; clutter: 5 others; every 5th trial the model is absent
-        let mi = rng.random_range(0..shapes.len());
-        let with_model = trial % 5 != 4;
-        let mut pick: Vec<usize> = (0..shapes.len()).filter(|&k| k != mi).collect();
-        for k in (1..pick.len()).rev() {
-            pick.swap(k, rng.random_range(0..=k));
-        }
-        pick.truncate(5);
-        if with_model {
-            pick.insert(0, mi);
-        }
-        let mut stones: Vec<Stone> = Vec::new();
-        for &k in &pick {
-            for _ in 0..1000 {
-                let mut s = Stone::from_shape(shapes[k].clone());
-                let (x, y) = (rng.random_range(-0.16..0.16), rng.random_range(-0.12..0.12));
-                let r = s.bound_radius();
-                if stones.iter().any(|o| {
-                    (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm()
-                        < r + o.bound_radius()
-                }) {
-                    continue;
-                }
-                let rot = nalgebra::UnitQuaternion::from_euler_angles(
-                    rng.random_range(-0.4..0.4),
-                    rng.random_range(-0.4..0.4),
-                    rng.random_range(0.0..2.0 * std::f64::consts::PI),
-                );
-                s.pose =
-                    nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.0), rot);
-                s.pose.translation.vector.z = -s.min_z();
-                stones.push(s);
-                break;
+    if let Some(v) = env("PCSEG_DET_SUPPORT") {
+        p.min_support = v;
+    }
+    if let Some(v) = env("PCSEG_DET_VIOL") {
+        p.max_violation = v;
+    }
+    if let Some(v) = env("PCSEG_DET_CELL") {
+        p.visibility_cell = v;
+    }
+    if let Some(v) = env("PCSEG_DET_TOL") {
+        p.visibility_tolerance = v;
+    }
+    if let Some(v) = env("PCSEG_DET_B") {
+        p.gc.max_transforms = v as usize;
+    }
+    if let Some(v) = env("PCSEG_DET_UNOCC") {
+        p.min_unoccluded = v;
+    }
+    if let Some(v) = env("PCSEG_DET_ROUNDS") {
+        p.icp_rounds = v as usize;
+    }
+    p
+}
+
+/// One detection trial: a fixture limestone (the model) among 5 other limestones
+/// on a table, seen by a depth camera; without the model when `with_model` is false.
+/// Returns (report, true model pose if present, model id, ms of `detect_report`).
+fn detect_trial(
+    shapes: &[std::sync::Arc<MeshShape>],
+    seed: u64,
+    with_model: bool,
+    p: &pcseg::detection::DetectionParams,
+) -> (
+    pcseg::detection::DetectionReport,
+    Option<nalgebra::Isometry3<f64>>,
+    String,
+    f64,
+) {
+    use pcseg::detection::{ModelFeatures, detect_report};
+    use rand::Rng;
+    use rayon::prelude::*;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mi = rng.random_range(0..shapes.len());
+    let mut pick: Vec<usize> = (0..shapes.len()).filter(|&k| k != mi).collect();
+    for k in (1..pick.len()).rev() {
+        pick.swap(k, rng.random_range(0..=k));
+    }
+    pick.truncate(5);
+    if with_model {
+        pick.insert(0, mi);
+    }
+    let mut stones: Vec<Stone> = Vec::new();
+    for &k in &pick {
+        for _ in 0..1000 {
+            let mut s = Stone::from_shape(shapes[k].clone());
+            let (x, y) = (rng.random_range(-0.16..0.16), rng.random_range(-0.12..0.12));
+            let r = s.bound_radius();
+            if stones.iter().any(|o| {
+                (o.pose.translation.vector.xy() - nalgebra::Vector2::new(x, y)).norm()
+                    < r + o.bound_radius()
+            }) {
+                continue;
             }
+            let rot = nalgebra::UnitQuaternion::from_euler_angles(
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(0.0..2.0 * std::f64::consts::PI),
+            );
+            s.pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, 0.0), rot);
+            s.pose.translation.vector.z = -s.min_z();
+            stones.push(s);
+            break;
         }
-        // depth camera 0.6 m from the table centre, 45° down, 480x360 px, 58°x45° fov
-        let cam = Point3::new(0.0, -0.42, 0.42);
-        let fwd = (Point3::origin() - cam).normalize();
-        let right = fwd.cross(&Vector3::z()).normalize();
-        let up = right.cross(&fwd);
-        let (w, h) = (480usize, 360usize);
-        let (fx, fy) = ((29f64).to_radians().tan(), (22.5f64).to_radians().tan());
-        let mut scene_pts = Vec::new();
-        for v in 0..h {
+    }
+    // depth camera 0.6 m from the table centre, 45° down, 480x360 px, 58°x45° fov,
+    // range noise σ = 1 mm (sum of 4 uniforms), rows rendered in parallel
+    let cam = Point3::new(0.0, -0.42, 0.42);
+    let fwd = (Point3::origin() - cam).normalize();
+    let right = fwd.cross(&Vector3::z()).normalize();
+    let up = right.cross(&fwd);
+    let (w, h) = (480usize, 360usize);
+    let (fx, fy) = ((29f64).to_radians().tan(), (22.5f64).to_radians().tan());
+    let scene_pts: Vec<Point3<f64>> = (0..h)
+        .into_par_iter()
+        .flat_map_iter(|v| {
+            let mut rr = rand_chacha::ChaCha8Rng::seed_from_u64(seed * 1000 + v as u64);
+            let mut row = Vec::new();
             for u in 0..w {
                 let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
                 let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
@@ -336,114 +361,179 @@ fn eval_detect(n_trials: u64) {
                 }
                 if best.is_finite() && best < 2.0 {
                     let noise: f64 =
-                        (0..4).map(|_| rng.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
-                    scene_pts.push(cam + d * (best + noise));
+                        (0..4).map(|_| rr.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
+                    row.push(cam + d * (best + noise));
                 }
             }
-        }
-        // the table plane is removed first (RANSAC, 4 mm), as a user of `detect` would
-        let fit = pcseg::ransac::ransac_plane(
-            &scene_pts,
-            &pcseg::ransac::RansacParams {
-                distance: 0.004,
-                iterations: 100,
-                score_samples: 4000,
-                axis: Some((Vector3::z(), 0.3)),
-                seed: trial,
-            },
-        )
-        .unwrap()
-        .unwrap();
-        let mut is_table = vec![false; scene_pts.len()];
-        for &i in &fit.inliers {
-            is_table[i] = true;
-        }
-        let objects: Vec<Point3<f64>> = scene_pts
-            .iter()
-            .zip(&is_table)
-            .filter(|e| !e.1)
-            .map(|e| *e.0)
-            .collect();
-        let (objects, _) = pcseg::filters::voxel_grid(&objects, 0.002, 1).unwrap();
-        // model cloud: dense surface samples of the known mesh, object frame
-        let model_pts = shapes[mi].sample_surface(20_000, &mut rng);
-        let (model_pts, _) = pcseg::filters::voxel_grid(&model_pts, 0.002, 1).unwrap();
-        let mf = ModelFeatures::new(&model_pts, &p).unwrap();
-        let t = Instant::now();
-        let rep = detect_report(&mf, &objects, &cam, &p, &icp).unwrap();
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-        let d = rep.best.clone();
-        if with_model {
-            let truth = stones[0].pose;
-            let inl = rep
-                .correspondences
-                .iter()
-                .filter(|c| {
-                    (truth * rep.model_keypoints[c.source] - rep.scene_keypoints[c.target]).norm()
-                        < 0.005
-                })
-                .count();
-            let herr: Vec<String> = rep
-                .hypotheses
-                .iter()
-                .zip(&rep.refined)
-                .map(|(h, r)| {
-                    let e = h.transform.translation.vector - truth.translation.vector;
-                    let f = r.transform.translation.vector - truth.translation.vector;
-                    format!(
-                        "{:.0}->{:.1}mm/{:.2}",
-                        e.norm() * 1e3,
-                        f.norm() * 1e3,
-                        r.inlier_ratio
-                    )
-                })
-                .collect();
-            eprintln!(
-                "  scene {} pts, kp model {} scene {}, corr {}, true {inl}, hyps {:?}",
-                objects.len(),
-                rep.model_keypoints.len(),
-                rep.scene_keypoints.len(),
-                rep.correspondences.len(),
-                herr
+            row
+        })
+        .collect();
+    // the table plane is removed first (RANSAC, 4 mm), as a user of `detect` would
+    let fit = pcseg::ransac::ransac_plane(
+        &scene_pts,
+        &pcseg::ransac::RansacParams {
+            distance: 0.004,
+            iterations: 100,
+            score_samples: 4000,
+            axis: Some((Vector3::z(), 0.3)),
+            seed,
+        },
+    )
+    .unwrap()
+    .unwrap();
+    let mut is_table = vec![false; scene_pts.len()];
+    for &i in &fit.inliers {
+        is_table[i] = true;
+    }
+    let objects: Vec<Point3<f64>> = scene_pts
+        .iter()
+        .zip(&is_table)
+        .filter(|e| !e.1)
+        .map(|e| *e.0)
+        .collect();
+    let (objects, _) = pcseg::filters::voxel_grid(&objects, 0.002, 1).unwrap();
+    // model cloud: dense surface samples of the known mesh, object frame
+    let model_pts = shapes[mi].sample_surface(20_000, &mut rng);
+    let (model_pts, _) = pcseg::filters::voxel_grid(&model_pts, 0.002, 1).unwrap();
+    let mf = ModelFeatures::new(&model_pts, p).unwrap();
+    let icp = TestIcp {
+        iterations: 40,
+        max_distance: 0.02,
+        min_distance: 0.003,
+    };
+    let t = Instant::now();
+    let rep = detect_report(&mf, &objects, &cam, p, &icp).unwrap();
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    (
+        rep,
+        with_model.then(|| stones[0].pose),
+        shapes[mi].id.clone(),
+        ms,
+    )
+}
+
+fn pose_err(a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>) -> (f64, f64) {
+    (
+        (a.translation.vector - b.translation.vector).norm(),
+        (a.rotation * b.rotation.inverse()).angle().to_degrees(),
+    )
+}
+
+/// Training scenes (seeds 900.., disjoint from the evaluation's 500..): prints one
+/// line per refined hypothesis with its scores and whether it is the true pose, so
+/// that acceptance thresholds can be chosen without looking at the evaluation.
+fn train_detect(n_trials: u64) {
+    let shapes = load_fixture_stones("limestones", 0.0, 1.0);
+    if shapes.len() < 6 {
+        println!("{{\"stage\":\"detect-train\",\"error\":\"fixtures/stones/limestones missing\"}}");
+        return;
+    }
+    let p = det_params();
+    for trial in 0..n_trials {
+        let with_model = trial % 5 != 4;
+        let (rep, truth, id, ms) = detect_trial(&shapes, 900 + trial, with_model, &p);
+        eprintln!(
+            "train trial {trial}: model {id} {ms:.0} ms {:.0?}, kp {} {}, corr {}, hyps {}",
+            rep.timings,
+            rep.model_keypoints.len(),
+            rep.scene_keypoints.len(),
+            rep.correspondences.len(),
+            rep.hypotheses.len()
+        );
+        for (d, hy) in rep.refined.iter().zip(&rep.hypotheses) {
+            let (et, er) = truth.map_or((f64::NAN, f64::NAN), |t| pose_err(&d.transform, &t));
+            let (ct, cr) = truth.map_or((f64::NAN, f64::NAN), |t| pose_err(&hy.transform, &t));
+            let correct = et <= 0.005 && er <= 1.0;
+            println!(
+                "{{\"trial\":{trial},\"model_present\":{with_model},\"correct\":{correct},\"err_mm\":{:.2},\"err_deg\":{er:.2},\"coarse_mm\":{:.1},\"coarse_deg\":{cr:.1},\"votes\":{},\"rmse_mm\":{:.3},\"inlier_ratio\":{:.3},\"support\":{:.3},\"violation\":{:.3},\"unoccluded\":{:.3},\"cells\":{}}}",
+                et * 1e3,
+                ct * 1e3,
+                hy.group.len(),
+                d.rmse * 1e3,
+                d.inlier_ratio,
+                d.visibility.support,
+                d.visibility.violation,
+                d.visibility.unoccluded,
+                d.visibility.cells
             );
         }
-        if with_model {
-            present += 1;
-            let truth = stones[0].pose;
-            match d {
-                Some(d) => {
-                    let et = (d.transform.translation.vector - truth.translation.vector).norm();
-                    let er = (d.transform.rotation * truth.rotation.inverse())
-                        .angle()
-                        .to_degrees();
-                    let good = et <= 0.005 && er <= 1.0;
-                    ok += usize::from(good);
-                    errs_mm.push(et * 1e3);
+    }
+}
+
+/// Known limestones (fixtures/stones/limestones) in clutter on a table, seen by a
+/// depth camera; the model is one of them (or absent, to count false detections).
+/// Evaluation seeds 500.. (thresholds were chosen on `detect-train`, seeds 900..).
+fn eval_detect(n_trials: u64) {
+    let shapes = load_fixture_stones("limestones", 0.0, 1.0);
+    if shapes.len() < 6 {
+        println!("{{\"stage\":\"detect\",\"error\":\"fixtures/stones/limestones missing\"}}");
+        return;
+    }
+    let p = det_params();
+    let (mut ok, mut present, mut false_pos, mut absent, mut wrong) = (0, 0, 0, 0, 0);
+    let mut times = Vec::new();
+    let mut errs_mm = Vec::new();
+    for trial in 0..n_trials {
+        // every 5th trial the model is absent
+        let with_model = trial % 5 != 4;
+        let (rep, truth, id, ms) = detect_trial(&shapes, 500 + trial, with_model, &p);
+        times.push(ms);
+        let d = rep.best.clone();
+        let hyp: Vec<String> = rep
+            .refined
+            .iter()
+            .map(|r| {
+                let e = truth.map_or(f64::NAN, |t| pose_err(&r.transform, &t).0 * 1e3);
+                format!(
+                    "{e:.1}mm i{:.2} s{:.2} v{:.2} u{:.2}{}",
+                    r.inlier_ratio,
+                    r.visibility.support,
+                    r.visibility.violation,
+                    r.visibility.unoccluded,
+                    if r.accepted { " A" } else { "" }
+                )
+            })
+            .collect();
+        eprintln!(
+            "  trial {trial}: kp model {} scene {}, corr {}, {ms:.0} ms, hyps {hyp:?}",
+            rep.model_keypoints.len(),
+            rep.scene_keypoints.len(),
+            rep.correspondences.len(),
+        );
+        match (truth, d) {
+            (Some(truth), Some(d)) => {
+                present += 1;
+                let (et, er) = pose_err(&d.transform, &truth);
+                let good = et <= 0.005 && er <= 1.0;
+                ok += usize::from(good);
+                wrong += usize::from(!good);
+                errs_mm.push(et * 1e3);
+                eprintln!(
+                    "detect trial {trial}: model {id} err {:.2} mm {er:.2} deg inliers {:.2} support {:.2} {}",
+                    et * 1e3,
+                    d.inlier_ratio,
+                    d.visibility.support,
+                    if good { "ok" } else { "WRONG" }
+                );
+            }
+            (Some(_), None) => {
+                present += 1;
+                eprintln!("detect trial {trial}: model {id} not detected");
+            }
+            (None, d) => {
+                absent += 1;
+                if let Some(d) = d {
+                    false_pos += 1;
                     eprintln!(
-                        "detect trial {trial}: model {} err {:.2} mm {:.2} deg inliers {:.2} votes {} {}",
-                        shapes[mi].id,
-                        et * 1e3,
-                        er,
-                        d.inlier_ratio,
-                        d.votes,
-                        if good { "ok" } else { "WRONG" }
+                        "detect trial {trial}: model absent but detected (support {:.2})",
+                        d.visibility.support
                     );
                 }
-                None => eprintln!("detect trial {trial}: model {} not detected", shapes[mi].id),
-            }
-        } else {
-            absent += 1;
-            if let Some(d) = d {
-                false_pos += 1;
-                eprintln!(
-                    "detect trial {trial}: model absent but detected (inliers {:.2})",
-                    d.inlier_ratio
-                );
             }
         }
     }
     println!(
-        "{{\"stage\":\"detect\",\"trials_with_model\":{present},\"within_5mm_1deg\":{ok},\"trials_without_model\":{absent},\"false_detections\":{false_pos},\"median_err_mm\":{:.2},\"median_ms\":{:.1}}}",
+        "{{\"stage\":\"detect\",\"trials_with_model\":{present},\"within_5mm_1deg\":{ok},\"wrong_pose_accepted\":{wrong},\"trials_without_model\":{absent},\"false_detections\":{false_pos},\"median_err_mm\":{:.2},\"median_ms\":{:.1}}}",
         if errs_mm.is_empty() {
             f64::NAN
         } else {
@@ -467,6 +557,13 @@ fn main() {
             .and_then(|a| a.parse().ok())
             .unwrap_or(25);
         eval_detect(n);
+    }
+    if what == "detect-train" {
+        let n = std::env::args()
+            .nth(2)
+            .and_then(|a| a.parse().ok())
+            .unwrap_or(20);
+        train_detect(n);
     }
     if what == "register" || what == "all" {
         let n = std::env::args()

@@ -33,6 +33,28 @@ pub struct DetectionParams {
     pub inlier_distance: f64,
     /// Accept only if at least this fraction of model points are inliers (§6.2.3: 0.2).
     pub min_inlier_ratio: f64,
+    /// Scene points farther than this from the hypothesised model surface (m, beyond
+    /// the model's bounding radius) are not handed to the ICP port.
+    pub icp_crop_margin: f64,
+    /// Voxel edge (m) used to thin the visible model points handed to the ICP port
+    /// (one original point per voxel).
+    pub icp_voxel: f64,
+    /// ICP rounds; each round aligns only the model points visible from the
+    /// viewpoint under the current pose (1 = one round from the coarse pose).
+    pub icp_rounds: usize,
+    /// Visibility check: image cell edge (m) at the model's distance from the viewpoint.
+    pub visibility_cell: f64,
+    /// Visibility check: depth tolerance (m) within which the scene explains a model cell.
+    pub visibility_tolerance: f64,
+    /// Accept only if at least this fraction of the model's unoccluded visible cells
+    /// are explained by a scene point at the model's depth (see [`Visibility`]).
+    pub min_support: f64,
+    /// Accept only if at most this fraction of the model's unoccluded visible cells
+    /// show the scene *behind* the model (free-space violation: seen through it).
+    pub max_violation: f64,
+    /// Accept only if at least this fraction of the model's visible cells are not
+    /// occluded by scene points in front of it.
+    pub min_unoccluded: f64,
 }
 
 impl Default for DetectionParams {
@@ -54,7 +76,52 @@ impl Default for DetectionParams {
             },
             inlier_distance: 0.004,
             min_inlier_ratio: 0.2,
+            icp_crop_margin: 0.01,
+            icp_voxel: 0.005,
+            icp_rounds: 2,
+            visibility_cell: 0.004,
+            visibility_tolerance: 0.0025,
+            min_support: MIN_SUPPORT,
+            max_violation: MAX_VIOLATION,
+            min_unoccluded: 0.8,
         }
+    }
+}
+
+/// Default of [`DetectionParams::min_support`], chosen on training scenes
+/// (seeds separate from the evaluation seeds; see the crate README).
+const MIN_SUPPORT: f64 = 0.975;
+/// Default of [`DetectionParams::max_violation`], chosen like [`MIN_SUPPORT`].
+const MAX_VIOLATION: f64 = 0.03;
+
+impl DetectionParams {
+    /// Checks ratios in \[0, 1\], positive finite lengths and non-zero counts.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v > 0.0 && v.is_finite();
+        let unit = |v: f64| (0.0..=1.0).contains(&v);
+        if !pos(self.descriptor_radius)
+            || !pos(self.inlier_distance)
+            || !pos(self.visibility_cell)
+            || !pos(self.icp_voxel)
+            || !pos(self.visibility_tolerance)
+            || !(self.icp_crop_margin >= 0.0 && self.icp_crop_margin.is_finite())
+            || self.uniform_keypoints.is_some_and(|v| !pos(v))
+            || !pos(self.iss.salient_radius)
+            || !pos(self.iss.non_max_radius)
+            || !pos(self.gc.consensus_size)
+            || self.normal_k < 3
+            || self.icp_rounds == 0
+            || self.max_descriptor_distance2.is_nan()
+            || !unit(self.min_inlier_ratio)
+            || !unit(self.min_support)
+            || !unit(self.max_violation)
+            || !unit(self.min_unoccluded)
+        {
+            return Err(PcError::InvalidParam(format!(
+                "detection parameters invalid: {self:?}"
+            )));
+        }
+        Ok(())
     }
 }
 
@@ -65,6 +132,8 @@ pub struct ModelFeatures {
     pub points: Vec<Point3<f64>>,
     keypoints: Vec<Point3<f64>>,
     desc: Vec<Option<Vec<f32>>>,
+    centroid: Point3<f64>,
+    radius: f64,
 }
 
 fn describe(
@@ -93,11 +162,19 @@ impl ModelFeatures {
     /// Computes keypoints and descriptors of a model cloud (normals outward).
     pub fn new(points: &[Point3<f64>], p: &DetectionParams) -> Result<Self> {
         check_cloud(points, "detection model")?;
+        p.validate()?;
         let (keypoints, desc) = describe(points, p, Orientation::Outward)?;
+        let centroid = crate::types::centroid(points);
+        let radius = points
+            .iter()
+            .map(|q| (q - centroid).norm())
+            .fold(0.0, f64::max);
         Ok(Self {
             points: points.to_vec(),
             keypoints,
             desc,
+            centroid,
+            radius,
         })
     }
 }
@@ -109,10 +186,212 @@ pub struct Detection {
     pub transform: Isometry3<f64>,
     /// Fraction of model points with a scene point within `inlier_distance`.
     pub inlier_ratio: f64,
-    /// RMSE of the inlier distances (m) — the ICP score used for ranking.
+    /// RMSE of the inlier distances (m).
     pub rmse: f64,
     /// Size of the correspondence group that seeded it.
     pub votes: usize,
+    /// The visibility check of the refined pose against the scene.
+    pub visibility: Visibility,
+    /// Whether every acceptance criterion of [`DetectionParams`] holds.
+    pub accepted: bool,
+}
+
+/// The aligned model seen from the viewpoint, cell by cell, against the scene.
+///
+/// The model's points and the scene's points are projected through the viewpoint
+/// onto an image plane at the model's distance, with cells of
+/// `DetectionParams::visibility_cell`; each cell keeps the nearest range. Only
+/// interior model cells (all four neighbours occupied by the model, so silhouette
+/// cells with mixed depths do not count) are classified by comparing the scene's
+/// range `ds` with the model's front range `dm`:
+/// support `|ds − dm| ≤ tol`, violation `ds > dm + tol` (the scene is seen
+/// *through* the model: impossible if the object were there), occluded
+/// `ds < dm − tol` (something in front), missing (no scene point in the cell).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Visibility {
+    /// Interior model cells.
+    pub cells: usize,
+    /// Supported / (supported + violated + missing).
+    pub support: f64,
+    /// Violated / (supported + violated + missing).
+    pub violation: f64,
+    /// (supported + violated + missing) / cells: the unoccluded part of the model.
+    pub unoccluded: f64,
+}
+
+/// Image-plane projection through a viewpoint towards a reference point.
+struct Camera {
+    o: Point3<f64>,
+    a: nalgebra::Vector3<f64>,
+    u: nalgebra::Vector3<f64>,
+    v: nalgebra::Vector3<f64>,
+    /// focal length in cells: cell coordinate = lateral / depth * f
+    f: f64,
+}
+
+impl Camera {
+    fn towards(o: &Point3<f64>, target: &Point3<f64>, cell: f64) -> Option<Self> {
+        let d = target - o;
+        let dist = d.norm();
+        let a = d.try_normalize(1e-12)?;
+        let h = if a.x.abs() < 0.9 {
+            nalgebra::Vector3::x()
+        } else {
+            nalgebra::Vector3::y()
+        };
+        let u = a.cross(&h).normalize();
+        let v = a.cross(&u);
+        Some(Self {
+            o: *o,
+            a,
+            u,
+            v,
+            f: dist / cell,
+        })
+    }
+
+    /// (cell x, cell y, range) of a point in front of the camera.
+    fn project(&self, q: &Point3<f64>) -> Option<(i64, i64, f64)> {
+        let r = q - self.o;
+        let z = r.dot(&self.a);
+        if z <= 1e-9 {
+            return None;
+        }
+        let x = (r.dot(&self.u) / z * self.f).floor();
+        let y = (r.dot(&self.v) / z * self.f).floor();
+        if !(x.abs() < 1e6 && y.abs() < 1e6) {
+            return None;
+        }
+        Some((x as i64, y as i64, r.norm()))
+    }
+}
+
+/// A dense nearest-range image over a window of cells.
+struct DepthImage {
+    x0: i64,
+    y0: i64,
+    w: usize,
+    h: usize,
+    d: Vec<f64>,
+}
+
+impl DepthImage {
+    fn idx(&self, x: i64, y: i64) -> Option<usize> {
+        let (i, j) = (x - self.x0, y - self.y0);
+        (i >= 0 && j >= 0 && (i as usize) < self.w && (j as usize) < self.h)
+            .then(|| j as usize * self.w + i as usize)
+    }
+    fn put(&mut self, x: i64, y: i64, r: f64) {
+        if let Some(k) = self.idx(x, y)
+            && r < self.d[k]
+        {
+            self.d[k] = r;
+        }
+    }
+    fn get(&self, x: i64, y: i64) -> f64 {
+        self.idx(x, y).map_or(f64::INFINITY, |k| self.d[k])
+    }
+}
+
+/// Visibility check of `model` posed by `t` in `scene` seen from `viewpoint`
+/// (see [`Visibility`]); also returns the indices of the model points on the
+/// visible front surface (within `tol` of the model's nearest range in their cell).
+pub fn visibility_check(
+    model: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    cell: f64,
+    tol: f64,
+) -> (Visibility, Vec<usize>) {
+    let none = (Visibility::default(), Vec::new());
+    if model.is_empty() || !(cell > 0.0) || !(tol > 0.0) {
+        return none;
+    }
+    let posed: Vec<Point3<f64>> = model.iter().map(|q| t * q).collect();
+    let Some(cam) = Camera::towards(viewpoint, &crate::types::centroid(&posed), cell) else {
+        return none;
+    };
+    let proj: Vec<Option<(i64, i64, f64)>> = posed.iter().map(|q| cam.project(q)).collect();
+    let (mut x0, mut y0, mut x1, mut y1) = (i64::MAX, i64::MAX, i64::MIN, i64::MIN);
+    for &(x, y, _) in proj.iter().flatten() {
+        (x0, y0, x1, y1) = (x0.min(x), y0.min(y), x1.max(x), y1.max(y));
+    }
+    if x0 > x1 {
+        return none;
+    }
+    let (w, h) = ((x1 - x0 + 1) as usize, (y1 - y0 + 1) as usize);
+    if w.saturating_mul(h) > 4_000_000 {
+        return none;
+    }
+    let blank = DepthImage {
+        x0,
+        y0,
+        w,
+        h,
+        d: vec![f64::INFINITY; w * h],
+    };
+    let mut mimg = DepthImage {
+        d: blank.d.clone(),
+        ..blank
+    };
+    for &(x, y, r) in proj.iter().flatten() {
+        mimg.put(x, y, r);
+    }
+    let mut simg = DepthImage {
+        d: blank.d.clone(),
+        ..blank
+    };
+    for q in scene {
+        if let Some((x, y, r)) = cam.project(q) {
+            simg.put(x, y, r);
+        }
+    }
+    let (mut cells, mut sup, mut vio, mut mis) = (0usize, 0usize, 0usize, 0usize);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            let dm = mimg.get(x, y);
+            if !dm.is_finite()
+                || [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                    .iter()
+                    .any(|(dx, dy)| !mimg.get(x + dx, y + dy).is_finite())
+            {
+                continue;
+            }
+            cells += 1;
+            let ds = simg.get(x, y);
+            if !ds.is_finite() {
+                mis += 1;
+            } else if ds > dm + tol {
+                vio += 1;
+            } else if ds >= dm - tol {
+                sup += 1;
+            }
+        }
+    }
+    let seen = sup + vio + mis;
+    let vis = if seen == 0 {
+        Visibility {
+            cells,
+            ..Default::default()
+        }
+    } else {
+        Visibility {
+            cells,
+            support: sup as f64 / seen as f64,
+            violation: vio as f64 / seen as f64,
+            unoccluded: seen as f64 / cells.max(1) as f64,
+        }
+    };
+    let front = proj
+        .iter()
+        .enumerate()
+        .filter_map(|(i, pr)| {
+            let (x, y, r) = (*pr)?;
+            (r <= mimg.get(x, y) + tol).then_some(i)
+        })
+        .collect();
+    (vis, front)
 }
 
 /// Everything [`detect_report`] computed, for diagnostics.
@@ -130,6 +409,9 @@ pub struct DetectionReport {
     pub hypotheses: Vec<crate::features::Hypothesis>,
     /// Every refined hypothesis, accepted or not, in the order of `hypotheses`.
     pub refined: Vec<Detection>,
+    /// Stage timings (ms): scene description, matching, grouping, refinement and
+    /// verification.
+    pub timings: [f64; 4],
 }
 
 /// Detects `model` in `scene` whose normals are oriented towards `viewpoint`.
@@ -153,23 +435,56 @@ pub fn detect_report(
     icp: &dyn Align,
 ) -> Result<DetectionReport> {
     check_cloud(scene, "detection scene")?;
-    if !(0.0..=1.0).contains(&p.min_inlier_ratio) || p.inlier_distance <= 0.0 {
-        return Err(PcError::InvalidParam(format!(
-            "detection parameters invalid: {p:?}"
-        )));
-    }
+    p.validate()?;
+    let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
+    let mut timings = [0.0; 4];
+    let t0 = std::time::Instant::now();
     let (skp, sdesc) = describe(scene, p, Orientation::Viewpoint(*viewpoint))?;
+    timings[0] = ms(t0);
+    let t0 = std::time::Instant::now();
     let corr: Vec<Correspondence> =
         match_descriptors(&model.desc, &sdesc, p.max_descriptor_distance2)?;
+    timings[1] = ms(t0);
+    let t0 = std::time::Instant::now();
     let hyps = geometric_consistency(&model.keypoints, &skp, &corr, &p.gc);
+    timings[2] = ms(t0);
+    let t0 = std::time::Instant::now();
     let tree = KdTree::new(scene);
     let mut best: Option<Detection> = None;
     let mut refined = Vec::new();
+    let mut near = Vec::new();
     for h in &hyps {
-        let r = icp.align(&model.points, scene, &h.transform);
+        // the ICP port sees only the scene around the hypothesis and only the model
+        // points visible from the viewpoint under the current pose
+        let mut t = h.transform;
+        tree.radius(
+            &(t * model.centroid),
+            model.radius + p.icp_crop_margin,
+            &mut near,
+        );
+        let local: Vec<Point3<f64>> = near.iter().map(|&i| scene[i]).collect();
+        if local.len() >= 3 {
+            for _ in 0..p.icp_rounds {
+                let (_, front) = visibility_check(
+                    &model.points,
+                    &t,
+                    scene,
+                    viewpoint,
+                    p.visibility_cell,
+                    p.visibility_tolerance,
+                );
+                let src: Vec<Point3<f64>> = front.iter().map(|&i| model.points[i]).collect();
+                if src.len() < 3 {
+                    break;
+                }
+                let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
+                let src: Vec<Point3<f64>> = reps.iter().map(|&i| src[i]).collect();
+                t = icp.align(&src, &local, &t).transform;
+            }
+        }
         let (mut s, mut n) = (0.0, 0usize);
         for q in &model.points {
-            if let Some((_, d2)) = tree.nearest(&(r.transform * q))
+            if let Some((_, d2)) = tree.nearest(&(t * q))
                 && d2 <= p.inlier_distance * p.inlier_distance
             {
                 s += d2;
@@ -182,17 +497,34 @@ pub fn detect_report(
         } else {
             f64::INFINITY
         };
+        let (vis, _) = visibility_check(
+            &model.points,
+            &t,
+            scene,
+            viewpoint,
+            p.visibility_cell,
+            p.visibility_tolerance,
+        );
+        let accepted = ratio >= p.min_inlier_ratio
+            && vis.support >= p.min_support
+            && vis.violation <= p.max_violation
+            && vis.unoccluded >= p.min_unoccluded;
         let d = Detection {
-            transform: r.transform,
+            transform: t,
             inlier_ratio: ratio,
             rmse,
             votes: h.group.len(),
+            visibility: vis,
+            accepted,
         };
-        if ratio >= p.min_inlier_ratio && best.as_ref().is_none_or(|b| ratio > b.inlier_ratio) {
+        // among accepted poses the one best explained by the scene
+        let score = |d: &Detection| d.visibility.support - d.visibility.violation;
+        if accepted && best.as_ref().is_none_or(|b| score(&d) > score(b)) {
             best = Some(d.clone());
         }
         refined.push(d);
     }
+    timings[3] = ms(t0);
     Ok(DetectionReport {
         best,
         model_keypoints: model.keypoints.clone(),
@@ -200,5 +532,6 @@ pub fn detect_report(
         correspondences: corr,
         hypotheses: hyps,
         refined,
+        timings,
     })
 }

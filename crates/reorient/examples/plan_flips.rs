@@ -183,7 +183,8 @@ impl Reach for AnnulusReach {
 /// penetrate the object; the TCP must satisfy the reach model.
 struct PolyhedralGraspCheck<'a> {
     gripper: &'a GripperGeometry,
-    ground_height: f64,
+    /// The site's solid ground (world frame): flat, or flat with the flipping bed.
+    ground: SolidGround,
     reach: &'a AnnulusReach,
 }
 
@@ -194,30 +195,34 @@ impl GraspCheck for PolyhedralGraspCheck<'_> {
         t_world_object: &Isometry3<f64>,
         grasp: &Grasp,
     ) -> Verdict {
-        let ground = Plane::horizontal(self.ground_height).transformed(&t_world_object.inverse());
-        // cheap ground test first (most infeasible grasps hit the ground)
-        if gripper_plane_clearance(self.gripper, grasp.opening, &grasp.t_object_tcp, &[ground])
-            < 0.01
+        let ground = self.ground.transformed(&t_world_object.inverse());
+        // cheap half-space test first (on flat ground most infeasible grasps hit it)
+        if gripper_plane_clearance(
+            self.gripper,
+            grasp.opening,
+            &grasp.t_object_tcp,
+            &ground.planes,
+        ) < 0.01
         {
             return Verdict::Collides;
         }
-        let (clear, obj) = gripper_clearance(
+        let (clear, obj) = gripper_ground_clearance(
             self.gripper,
             grasp.opening,
             &grasp.t_object_tcp,
             object,
-            &[ground],
+            &ground,
         );
         if clear < 0.01 || obj.is_none() {
             return Verdict::Collides;
         }
         let back = grasp.t_object_tcp * Translation3::new(0.0, 0.0, -0.5);
-        let (clear, obj) = gripper_clearance(
+        let (clear, obj) = gripper_ground_clearance(
             self.gripper,
             (grasp.opening + 0.1).min(self.gripper.max_opening),
             &back,
             object,
-            &[ground],
+            &ground,
         );
         if clear < 0.01 || obj.is_none() {
             return Verdict::Collides;
@@ -344,6 +349,41 @@ fn main() {
     let gripper = GripperGeometry::heap_like();
     let mut cfg = ReorientConfig::default();
     cfg.flip.zone_in_base = [0.0, 4.0];
+    // the flipping bed (default: `FlipBed::default()`, a 0.4 m deep V-groove with 30°
+    // flanks beside the pad); `--flat` flips onto the flat pad as in the dissertation
+    let flat = args.iter().any(|a| a == "--flat");
+    if !flat {
+        let mut bed = FlipBed::default();
+        let getf = |k: &str| {
+            args.iter()
+                .position(|a| a == k)
+                .and_then(|i| args.get(i + 1))
+                .and_then(|s| s.parse::<f64>().ok())
+        };
+        if let Some(d) = getf("--bed-depth") {
+            bed.depth = d;
+        }
+        if let Some(a) = getf("--bed-flank-deg") {
+            bed.flank_angle = a.to_radians();
+        }
+        if let Some(w) = getf("--bed-bottom") {
+            bed.bottom_width = w;
+        }
+        if let Some(a) = getf("--bed-end-deg") {
+            bed.end_flank_angle = (a > 0.0).then(|| a.to_radians());
+        }
+        if let Some(l) = getf("--bed-bottom-length") {
+            bed.bottom_length = l;
+        }
+        if let Some(w) = getf("--bed-slot") {
+            bed.slot_width = w;
+        }
+        cfg.flip.bed = Some(bed);
+    }
+    let site_ground = match &cfg.flip.bed {
+        Some(b) => b.solid_world(&cfg.flip.t_world_base, cfg.flip.ground_height),
+        None => SolidGround::flat(cfg.flip.ground_height),
+    };
     if let Some(d) = args
         .iter()
         .position(|a| a == "--max-drop")
@@ -439,7 +479,7 @@ fn main() {
         // while the desired grasp is already feasible there (no reorientation needed)
         let pick_check = PolyhedralGraspCheck {
             gripper: &gripper,
-            ground_height: 0.0,
+            ground: SolidGround::flat(0.0),
             reach: &reach,
         };
         let mut t0 = Isometry3::identity();
@@ -472,7 +512,7 @@ fn main() {
         }
         let check_final = PolyhedralGraspCheck {
             gripper: &gripper,
-            ground_height: 0.0,
+            ground: site_ground.clone(),
             reach: &reach,
         };
         cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
@@ -494,6 +534,31 @@ fn main() {
         }
         drops.push(plan.intermediate.attempts.len() as f64);
         if !plan.is_feasible() {
+            if verbose {
+                // diagnostics: per settled drop, the desired approach's angle from the
+                // vertical and the gripper's ground clearance at the grasp
+                for a in plan.intermediate.attempts.iter().filter(|a| a.settled).take(6) {
+                    let t = a.t_world_object;
+                    let ap = t.rotation * desired.approach().into_inner();
+                    let gr = site_ground.transformed(&t.inverse());
+                    let (c, o) = gripper_ground_clearance(
+                        &gripper,
+                        desired.opening,
+                        &desired.t_object_tcp,
+                        &m,
+                        &gr,
+                    );
+                    let xw = t.rotation * (desired.t_object_tcp.rotation * Vector3::x());
+                    eprintln!(
+                        "   drop: approach {:.1} deg off vertical, closing axis z {:.2}, clearance {:.3}, obj {:?}, supported {}",
+                        (-ap.z).clamp(-1.0, 1.0).acos().to_degrees(),
+                        xw.z,
+                        c,
+                        o.map(|d| (d * 1000.0).round() / 1000.0),
+                        a.supported
+                    );
+                }
+            }
             if plan.failure == Some(PlanFailure::NoFlipNeeded) {
                 no_flip += 1;
             }
@@ -536,13 +601,13 @@ fn main() {
         let mut ok = true;
         let mut last = None;
         for f in &plan.flips {
-            let ex = simulate_flip(
+            let ex = simulate_flip_on(
                 &m,
                 &f.sequence,
                 &f.regrasp.grasp.t_object_tcp,
                 f.regrasp.grasp.opening,
                 &gripper,
-                0.0,
+                &Ground::Solid(site_ground.clone()),
                 &ExecuteConfig::default(),
             )
             .expect("valid input");
@@ -579,6 +644,10 @@ fn main() {
         "stones": n_stones,
         "source": source,
         "collision_approx": if decomp { "convex_decomposition" } else { "convex_hull" },
+        "flip_onto": match &cfg.flip.bed {
+            Some(b) => serde_json::json!({"bed": {"depth_m": b.depth, "flank_deg": b.flank_angle.to_degrees(), "bottom_width_m": b.bottom_width, "length_m": b.length, "centre_in_base": b.centre_in_base, "end_flank_deg": b.end_flank_angle.map(|a| a.to_degrees()), "bottom_length_m": b.bottom_length, "slot_width_m": b.slot_width}}),
+            None => serde_json::json!("flat_pad"),
+        },
         "seed": seed,
         "placement_orientations": if uniform_placement { "uniform_so3" } else { "stable_tilted_15deg" },
         "feasible_fraction": feasible as f64 / n,

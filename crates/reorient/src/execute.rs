@@ -83,6 +83,34 @@ pub fn simulate_flip(
     ground_height: f64,
     cfg: &ExecuteConfig,
 ) -> Result<Execution, ReorientError> {
+    if !ground_height.is_finite() {
+        return Err(ReorientError::NonFinite("ground height"));
+    }
+    simulate_flip_on(
+        model,
+        seq,
+        t_object_tcp,
+        grasp_opening,
+        gripper,
+        &Ground::Flat {
+            height: ground_height,
+        },
+        cfg,
+    )
+}
+
+/// [`simulate_flip`] on any ground, e.g. the site with a flipping bed
+/// (`Ground::Solid(bed.solid_world(..))`): the object starts at the sequence's zone pose,
+/// which must rest on that ground.
+pub fn simulate_flip_on(
+    model: &ObjectModel,
+    seq: &FlipSequence,
+    t_object_tcp: &Isometry3<f64>,
+    grasp_opening: f64,
+    gripper: &GripperGeometry,
+    ground: &Ground,
+    cfg: &ExecuteConfig,
+) -> Result<Execution, ReorientError> {
     cfg.settle.validate()?;
     for (field, value) in [
         ("linear_speed", cfg.linear_speed),
@@ -96,10 +124,7 @@ pub fn simulate_flip(
             });
         }
     }
-    let ground = Ground::Flat {
-        height: ground_height,
-    };
-    let mut sim = SimWorld::new(model, &ground, &seq.t_world_zone, &cfg.settle)?;
+    let mut sim = SimWorld::new(model, ground, &seq.t_world_zone, &cfg.settle)?;
     let mass = model.mass();
     let s0 = sim.run_until_settled(mass, &cfg.settle);
     let mut time = s0.sim_time;

@@ -2,6 +2,7 @@
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
+use crate::bed::FlipBed;
 use crate::error::ReorientError;
 use crate::model::{GripperGeometry, ObjectModel};
 use crate::ports::Reach;
@@ -25,6 +26,11 @@ pub struct FlipZoneConfig {
     pub release_gap: f64,
     /// Number of intermediate poses of the rotation that are checked for reach.
     pub rotation_waypoints: usize,
+    /// Flipping bed dug beside the pad (`None` = flip onto the flat pad, as in the
+    /// dissertation). With a bed, the object waits on the flat pad at `zone_in_base`, is
+    /// grasped there, lifted, rotated while it is carried over the bed, and placed in the
+    /// bed in its settled intermediate pose.
+    pub bed: Option<FlipBed>,
 }
 
 impl Default for FlipZoneConfig {
@@ -37,6 +43,7 @@ impl Default for FlipZoneConfig {
             retreat: 0.5,
             release_gap: 0.02,
             rotation_waypoints: 6,
+            bed: None,
         }
     }
 }
@@ -69,6 +76,9 @@ impl FlipZoneConfig {
                 value: 0.0,
                 why: "flipping zone must not be at the chassis origin",
             });
+        }
+        if let Some(b) = &self.bed {
+            b.validate()?;
         }
         Ok(())
     }
@@ -129,7 +139,12 @@ pub struct FlipSequence {
 
 /// Plans the flipping-zone sequence for a reorientation grasp.
 ///
-/// The rotation maps the intermediate ground's up direction onto world z; among the
+/// With a flipping bed (`cfg.bed`) the final pose is the settled pose in the bed
+/// `t_world_intermediate` itself or its twin turned by π about the vertical through the
+/// trench centre line (the trench is symmetric); the rotation is carried out while the
+/// lifted object moves over the bed.
+///
+/// On flat ground the rotation maps the intermediate ground's up direction onto world z; among the
 /// rotations that do (differing by a final yaw) the first whose gripper poses are all
 /// reachable is used, trying the minimal rotation first. If none is, the sequence that
 /// stays reachable longest is returned with `first_unreachable` set.
@@ -156,6 +171,7 @@ pub fn plan_flip_sequence(
         gripper,
         reach,
         cfg,
+        cfg.bed.as_ref(),
         &|_| true,
     )
 }
@@ -174,6 +190,7 @@ pub(crate) fn plan_flip_sequence_accepting(
     gripper: &GripperGeometry,
     reach: &dyn Reach,
     cfg: &FlipZoneConfig,
+    onto_bed: Option<&FlipBed>,
     accept: &dyn Fn(&Isometry3<f64>) -> bool,
 ) -> Result<FlipSequence, ReorientError> {
     cfg.validate()?;
@@ -215,12 +232,39 @@ pub(crate) fn plan_flip_sequence_accepting(
     });
     // The final yaw is free on flat ground: try the minimal rotation first, then the same
     // composed with yaws (π brings the gripper back to the chassis side after the swing).
+    let finals: Vec<Isometry3<f64>> = match onto_bed {
+        Some(bed) => {
+            // the settled pose in the bed, or its twin turned by π about the vertical
+            // through the trench centre line next to the centre of mass
+            let t_bed = bed.t_world_bed(&base, cfg.ground_height);
+            let c = t_world_intermediate * model.com();
+            let u = t_bed.rotation * Vector3::y();
+            let o = t_bed.translation.vector;
+            let foot = o + u * (c.coords - o).dot(&u);
+            let turn = Translation3::new(foot.x, foot.y, 0.0)
+                * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+                * Translation3::new(-foot.x, -foot.y, 0.0);
+            vec![*t_world_intermediate, turn * t_world_intermediate]
+        }
+        None => FINAL_YAWS
+            .iter()
+            .map(|&gamma| {
+                let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma) * q_min;
+                place_com(
+                    model,
+                    q * t_zone.rotation,
+                    zone.x,
+                    zone.y,
+                    cfg.ground_height,
+                )
+            })
+            .collect(),
+    };
     let mut best: Option<FlipSequence> = None;
     let mut rejected: Option<FlipSequence> = None;
-    for gamma in FINAL_YAWS {
-        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), gamma) * q_min;
+    for t_final in finals {
         let seq = sequence_for(
-            model, &t_zone, &q, t_o_tcp, regrasp, gripper, reach, cfg, zone,
+            model, &t_zone, &t_final, t_o_tcp, regrasp, gripper, reach, cfg,
         );
         let seq = FlipSequence {
             zone_yaw: yaw,
@@ -259,27 +303,29 @@ const FINAL_YAWS: [f64; 8] = [
 fn sequence_for(
     model: &ObjectModel,
     t_zone: &Isometry3<f64>,
-    q: &UnitQuaternion<f64>,
+    t_final: &Isometry3<f64>,
     t_o_tcp: Isometry3<f64>,
     regrasp: &ReorientationGrasp,
     gripper: &GripperGeometry,
     reach: &dyn Reach,
     cfg: &FlipZoneConfig,
-    zone: Point3<f64>,
 ) -> FlipSequence {
     let t_zone = *t_zone;
-    let q = *q;
+    let t_final = *t_final;
+    // the flip rotation (world), applied about the centre of mass while the lifted object
+    // is carried horizontally to above its final position (no move on flat ground)
+    let q = t_final.rotation * t_zone.rotation.inverse();
     let t_lift = Translation3::new(0.0, 0.0, cfg.lift_height) * t_zone;
     let com_lift = t_lift * model.com();
+    let com_end = t_final * model.com();
+    let com_over = Vector3::new(com_end.x, com_end.y, com_lift.z);
     let rotate_about_com = |frac: f64| -> Isometry3<f64> {
         let qs = UnitQuaternion::identity().slerp(&q, frac);
         let r = qs * t_lift.rotation;
-        let t = com_lift.coords - r * model.com().coords;
+        let c = com_lift.coords.lerp(&com_over, frac);
+        let t = c - r * model.com().coords;
         Isometry3::from_parts(Translation3::from(t), r)
     };
-    let t_rot_end = rotate_about_com(1.0);
-    let r_final = t_rot_end.rotation;
-    let t_final = place_com(model, r_final, zone.x, zone.y, cfg.ground_height);
     let t_place = Translation3::new(0.0, 0.0, regrasp.drop_offset + cfg.release_gap) * t_final;
     let back = Translation3::new(0.0, 0.0, -cfg.retreat);
     let q_open = gripper.max_opening;

@@ -5,15 +5,85 @@ use parry3d_f64::math::Pose;
 use parry3d_f64::query::{self, PointQuery, ShapeCastOptions};
 use parry3d_f64::shape::ConvexPolyhedron;
 
+use crate::bed::SolidGround;
 use crate::convert::{g2p, iso2g, p2g, v2g};
 use crate::model::{GripperGeometry, ObjectModel, Plane};
+
+/// Farthest distance reported for a block of solid ground (m); clearances beyond it are
+/// clamped (only "enough clearance" matters to the callers).
+const FAR: f64 = 10.0;
+
+/// Solid ground pieces in one frame (usually the object frame): half-spaces and convex
+/// blocks, prebuilt for parry queries.
+pub(crate) struct Obstacles {
+    pub planes: Vec<Plane>,
+    pub blocks: Vec<ConvexPolyhedron>,
+}
+
+impl Obstacles {
+    pub fn from_planes(planes: &[Plane]) -> Self {
+        Self {
+            planes: planes.to_vec(),
+            blocks: Vec::new(),
+        }
+    }
+
+    /// `None` if a block is degenerate (no 3-D hull).
+    pub fn new(ground: &SolidGround) -> Option<Self> {
+        let mut blocks = Vec::with_capacity(ground.blocks.len());
+        for b in &ground.blocks {
+            let gv: Vec<_> = b.iter().map(p2g).collect();
+            blocks.push(ConvexPolyhedron::from_convex_hull(&gv)?);
+        }
+        Some(Self {
+            planes: ground.planes.clone(),
+            blocks,
+        })
+    }
+
+    /// Adds more pieces (e.g. the initial ground plane to a bed).
+    pub fn with_planes(mut self, planes: &[Plane]) -> Self {
+        let mut p = planes.to_vec();
+        p.extend(self.planes);
+        self.planes = p;
+        self
+    }
+
+    /// Signed distance of a point to the solid (positive in free space).
+    pub fn point_distance(&self, p: &Point3<f64>) -> f64 {
+        let mut m = f64::INFINITY;
+        for pl in &self.planes {
+            m = m.min(pl.signed_distance(p));
+        }
+        let q = p2g(p);
+        for b in &self.blocks {
+            let proj = b.project_local_point(q, false);
+            let d = (q - proj.point).length();
+            m = m.min(if proj.is_inside { -d } else { d });
+        }
+        m
+    }
+
+    /// Signed distance between a convex polyhedron at `pose` and the blocks (negative =
+    /// penetration depth), clamped to [`FAR`].
+    fn block_clearance(&self, pose: &Pose, poly: &ConvexPolyhedron) -> f64 {
+        let mut m = FAR;
+        for b in &self.blocks {
+            if let Ok(Some(c)) = query::contact(pose, poly, &Pose::IDENTITY, b, FAR) {
+                m = m.min(c.dist);
+            }
+        }
+        m
+    }
+}
 
 /// What the moving gripper touched first.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum FirstContact {
     /// The object mesh.
     Object,
-    /// The ground plane with this index in the list given.
+    /// The ground piece with this index in the list given (half-spaces first, then the
+    /// convex blocks of a [`SolidGround`]).
     Plane(usize),
     /// Nothing within the travel limit.
     Nothing,
@@ -62,6 +132,23 @@ pub(crate) fn plane_clearance(
             for pl in planes {
                 m = m.min(pl.signed_distance(&q));
             }
+        }
+    }
+    m
+}
+
+/// Smallest signed distance of the gripper to the solid ground (planes by vertices, blocks
+/// by parry contact queries).
+pub(crate) fn obstacle_clearance(
+    shapes: &GripperShapes,
+    t_object_tcp: &Isometry3<f64>,
+    obs: &Obstacles,
+) -> f64 {
+    let mut m = plane_clearance(shapes, t_object_tcp, &obs.planes);
+    if !obs.blocks.is_empty() {
+        let pose = iso2g(t_object_tcp);
+        for (poly, _) in &shapes.parts {
+            m = m.min(obs.block_clearance(&pose, poly));
         }
     }
     m
@@ -128,13 +215,13 @@ pub(crate) fn slide_until_contact(
     shapes: &GripperShapes,
     t_object_tcp: &Isometry3<f64>,
     object: &ObjectModel,
-    planes: &[Plane],
+    obs: &Obstacles,
     clearance: f64,
     max_travel: f64,
 ) -> (f64, FirstContact) {
     let dir: Vector3<f64> = t_object_tcp.rotation * Vector3::z();
     let mut best = (max_travel, FirstContact::Nothing);
-    for (pi, pl) in planes.iter().enumerate() {
+    for (pi, pl) in obs.planes.iter().enumerate() {
         let rate = pl.normal.dot(&dir);
         if rate >= -1e-12 {
             continue;
@@ -157,6 +244,33 @@ pub(crate) fn slide_until_contact(
         compute_impact_geometry_on_penetration: false,
     };
     for (poly, _) in &shapes.parts {
+        for (bi, block) in obs.blocks.iter().enumerate() {
+            let opts = ShapeCastOptions {
+                max_time_of_impact: best.0,
+                ..opts
+            };
+            if let Ok(Some(hit)) = query::cast_shapes(
+                &pose,
+                v2g(&dir),
+                poly,
+                &Pose::IDENTITY,
+                v2g(&Vector3::zeros()),
+                block,
+                opts,
+            ) && hit.time_of_impact < best.0
+            {
+                best = (
+                    hit.time_of_impact,
+                    FirstContact::Plane(obs.planes.len() + bi),
+                );
+            }
+        }
+    }
+    for (poly, _) in &shapes.parts {
+        let opts = ShapeCastOptions {
+            max_time_of_impact: best.0,
+            ..opts
+        };
         if let Ok(Some(hit)) = query::cast_shapes(
             &pose,
             v2g(&dir),
@@ -203,7 +317,7 @@ pub(crate) fn close_until_contact(
     g: &GripperGeometry,
     t_object_tcp: &Isometry3<f64>,
     object: &ObjectModel,
-    planes: &[Plane],
+    obs: &Obstacles,
     open: f64,
     min_opening: f64,
     tol: f64,
@@ -213,7 +327,7 @@ pub(crate) fn close_until_contact(
         let Some(s) = GripperShapes::jaws_only(g, q) else {
             return Some(false);
         };
-        if plane_clearance(&s, t_object_tcp, planes) < 0.0 {
+        if obstacle_clearance(&s, t_object_tcp, obs) < 0.0 {
             return Some(false);
         }
         match object_distance(&s, t_object_tcp, object) {
@@ -342,4 +456,27 @@ pub fn gripper_plane_clearance(
         }
     }
     m
+}
+
+/// [`gripper_clearance`] against a solid ground (half-spaces and convex blocks, e.g. a
+/// flipping bed from [`crate::FlipBed::solid_world`]) expressed in the object frame:
+/// (smallest signed distance to the ground, object distance or `None` if penetrating).
+/// A degenerate block counts as a collision (`-inf`).
+pub fn gripper_ground_clearance(
+    gripper: &GripperGeometry,
+    opening: f64,
+    t_object_tcp: &Isometry3<f64>,
+    object: &ObjectModel,
+    ground_in_object: &SolidGround,
+) -> (f64, Option<f64>) {
+    let (Some(s), Some(obs)) = (
+        GripperShapes::new(gripper, opening),
+        Obstacles::new(ground_in_object),
+    ) else {
+        return (f64::NEG_INFINITY, None);
+    };
+    (
+        obstacle_clearance(&s, t_object_tcp, &obs),
+        object_distance(&s, t_object_tcp, object),
+    )
 }

@@ -8,7 +8,8 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::ReorientError;
 use crate::model::{Grasp, Ground, ObjectModel};
 use crate::ports::{GraspCheck, Verdict};
-use crate::settle::{SettleConfig, SimWorld, all_finite, support_on_flat};
+use crate::geometry::Obstacles;
+use crate::settle::{SettleConfig, SimWorld, all_finite, support_on_flat, support_on_ground};
 
 /// Parameters of the intermediate pose search.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -29,6 +30,10 @@ pub struct IntermediateConfig {
     pub feasible_to_compare: usize,
     /// Settling simulation parameters.
     pub settle: SettleConfig,
+    /// If set (a horizontal world direction, e.g. a flipping bed's axis): each drop
+    /// orientation is first turned about world z so that the desired grasp's closing axis
+    /// (TCP x) points along it; perturbations are applied on top.
+    pub align_closing_axis: Option<Vector3<f64>>,
 }
 
 impl Default for IntermediateConfig {
@@ -41,6 +46,7 @@ impl Default for IntermediateConfig {
             seed: 0,
             feasible_to_compare: 1,
             settle: SettleConfig::default(),
+            align_closing_axis: None,
         }
     }
 }
@@ -72,6 +78,15 @@ impl IntermediateConfig {
         }
         if !self.drop_xy.iter().all(|c| c.is_finite()) {
             return Err(ReorientError::NonFinite("drop_xy"));
+        }
+        if let Some(a) = self.align_closing_axis
+            && !(a.iter().all(|c| c.is_finite()) && a.xy().norm() > 1e-6)
+        {
+            return Err(ReorientError::BadConfig {
+                field: "align_closing_axis",
+                value: a.xy().norm(),
+                why: "must be finite with a non-zero horizontal part",
+            });
         }
         Ok(())
     }
@@ -215,17 +230,31 @@ pub fn find_intermediate_pose_ranked(
     }
     // drop orientations: each distinct approach (> 10° apart, rank order) pointing down,
     // cycled over the attempts
+    let base_rotation = |g: &Grasp| {
+        let r = approach_down_rotation(g);
+        match cfg.align_closing_axis {
+            Some(axis) => r_aligned(r, g, &axis),
+            None => r,
+        }
+    };
     let mut bases: Vec<(Unit<Vector3<f64>>, UnitQuaternion<f64>)> =
-        vec![(first.approach(), approach_down_rotation(first))];
+        vec![(first.approach(), base_rotation(first))];
     for g in &desired[1..] {
         let a = g.approach();
         if bases
             .iter()
             .all(|(b, _)| b.dot(&a) < 10f64.to_radians().cos())
         {
-            bases.push((a, approach_down_rotation(g)));
+            bases.push((a, base_rotation(g)));
         }
     }
+    let obstacles = match ground {
+        Ground::Solid(g) => Some(
+            Obstacles::new(g)
+                .ok_or_else(|| ReorientError::BadGround("a block has no 3-D convex hull".into()))?,
+        ),
+        _ => None,
+    };
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut out = IntermediateOutcome {
         t_world_object: None,
@@ -250,7 +279,10 @@ pub fn find_intermediate_pose_ranked(
             let angle = rng.random_range(0.0..=1.0) * bound;
             (UnitQuaternion::from_axis_angle(&axis, angle) * base, angle)
         };
-        let start = drop_pose(model, ground, rot, cfg);
+        let start = match &obstacles {
+            Some(obs) => drop_pose_solid(model, obs, rot, cfg),
+            None => drop_pose(model, ground, rot, cfg),
+        };
         let mut sim = SimWorld::new(model, ground, &start, &cfg.settle)?;
         let s = sim.run_until_settled(model.mass(), &cfg.settle);
         let supported = match ground {
@@ -266,6 +298,13 @@ pub fn find_intermediate_pose_ranked(
                 let floor = vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
                 model.lowest_height(&s.t_world_object) > floor - 1.0
             }
+            Ground::Solid(g) => support_on_ground(
+                model,
+                &s.t_world_object,
+                g,
+                cfg.settle.support_tolerance,
+            )?
+            .is_supported(cfg.settle.support_tolerance),
         };
         let (verdict, grasp_index) = if s.settled && supported {
             let mut first_verdict = None;
@@ -356,6 +395,67 @@ fn random_unit(rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
     }
 }
 
+/// `r` turned about world z so that the grasp's closing axis (TCP x) points along `axis`
+/// (either sign; the smaller turn).
+fn r_aligned(r: UnitQuaternion<f64>, g: &Grasp, axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    let x = r * (g.t_object_tcp.rotation * Vector3::x());
+    if x.xy().norm() < 1e-6 {
+        return r;
+    }
+    let mut yaw = axis.y.atan2(axis.x) - x.y.atan2(x.x);
+    // the axis has no sign: bring the turn into [-π/2, π/2]
+    yaw = (yaw + std::f64::consts::FRAC_PI_2).rem_euclid(std::f64::consts::PI)
+        - std::f64::consts::FRAC_PI_2;
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * r
+}
+
+/// Pose with rotation `rot`, centre of mass above `drop_xy` and the object `drop_height`
+/// above first contact with a solid ground (found by bisection on the height, the object
+/// as its mesh vertices against the pieces).
+fn drop_pose_solid(
+    model: &ObjectModel,
+    obs: &Obstacles,
+    rot: UnitQuaternion<f64>,
+    cfg: &IntermediateConfig,
+) -> Isometry3<f64> {
+    let r = Isometry3::from_parts(Translation3::identity(), rot);
+    let com = r * model.com();
+    let low = model.lowest_height(&r);
+    let verts: Vec<_> = model.hull_points().iter().map(|p| r * p).collect();
+    let at = |z: f64| Vector3::new(cfg.drop_xy[0] - com.x, cfg.drop_xy[1] - com.y, z - low);
+    let clear = |z: f64| {
+        let t = at(z);
+        verts
+            .iter()
+            .all(|p| obs.point_distance(&(p + t)) >= 0.0)
+    };
+    // bracket: from the highest piece top near the drop down to the lowest half-space
+    let mut hi = obs
+        .blocks
+        .iter()
+        .flat_map(|b| b.points().iter().map(|p| p.z))
+        .chain(obs.planes.iter().map(|p| p.offset.abs() + 1.0))
+        .fold(0.0f64, f64::max)
+        + 1.0;
+    let mut lo = hi - 20.0;
+    if clear(lo) {
+        hi = lo;
+    } else {
+        for _ in 0..40 {
+            let mid = 0.5 * (lo + hi);
+            if clear(mid) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+            if hi - lo < 1e-3 {
+                break;
+            }
+        }
+    }
+    Isometry3::from_parts(Translation3::from(at(hi + cfg.drop_height)), rot)
+}
+
 /// Pose with rotation `rot`, centre of mass above `drop_xy`, lowest vertex `drop_height`
 /// above the ground below it.
 fn drop_pose(
@@ -378,6 +478,8 @@ fn drop_pose(
                 .fold(f64::NEG_INFINITY, f64::max)
                 .max(vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min))
         }
+        // solid grounds use `drop_pose_solid`
+        Ground::Solid(_) => 0.0,
     };
     let t = Vector3::new(
         cfg.drop_xy[0] - com.x,

@@ -66,6 +66,7 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod bed;
 mod convert;
 pub mod error;
 pub mod geometry;
@@ -74,11 +75,14 @@ pub mod ports;
 pub mod settle;
 pub mod synthetic;
 
+pub use bed::{FlipBed, SolidGround};
 pub use error::ReorientError;
-pub use geometry::{FirstContact, gripper_clearance, gripper_plane_clearance};
+pub use geometry::{
+    FirstContact, gripper_clearance, gripper_ground_clearance, gripper_plane_clearance,
+};
 pub use model::{CollisionApprox, Grasp, GripperGeometry, Ground, Jaw, ObjectModel, Plane};
 pub use ports::{GraspCheck, Reach, Verdict};
-pub use settle::{SettleConfig, Settled, Support, settle, support_on_flat};
+pub use settle::{SettleConfig, Settled, Support, settle, support_on_flat, support_on_ground};
 pub mod intermediate;
 pub mod regrasp;
 
@@ -88,13 +92,13 @@ pub use intermediate::{
 };
 pub use regrasp::{
     ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp,
-    grasp_along, middle_plane, reorientation_grasp,
+    grasp_along, grasp_along_ground, middle_plane, reorientation_grasp, reorientation_grasp_onto,
 };
 pub mod execute;
 pub mod flip;
 pub mod plan;
 
-pub use execute::{ExecuteConfig, Execution, simulate_flip};
+pub use execute::{ExecuteConfig, Execution, simulate_flip, simulate_flip_on};
 pub use flip::{FlipSequence, FlipStep, FlipZoneConfig, StepKind, plan_flip_sequence};
 pub use plan::{
     PlanFailure, PlannedFlip, ReorientConfig, ReorientPlan, plan_reorientation,

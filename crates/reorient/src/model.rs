@@ -37,6 +37,7 @@ pub struct ObjectModel {
     query_mesh: TriMesh,
     radius: f64,
     samples: Vec<Point3<f64>>,
+    hull_points: Vec<Point3<f64>>,
 }
 
 impl std::fmt::Debug for ObjectModel {
@@ -127,6 +128,10 @@ impl ObjectModel {
         let com = g2p(mass_props.local_com);
         let radius = bounding_radius(&vertices, &com);
         let samples = surface_samples(&vertices, &triangles, 2500);
+        let hull_points = {
+            let (hv, _) = parry3d_f64::transformation::convex_hull(&gv_hull(&vertices));
+            hv.into_iter().map(g2p).collect()
+        };
         Ok(Self {
             vertices,
             triangles,
@@ -137,6 +142,7 @@ impl ObjectModel {
             query_mesh,
             radius,
             samples,
+            hull_points,
         })
     }
 
@@ -181,6 +187,11 @@ impl ObjectModel {
     /// Deterministic area-weighted points on the surface (object frame).
     pub fn surface_samples(&self) -> &[Point3<f64>] {
         &self.samples
+    }
+    /// Vertices of the mesh's convex hull (object frame): the only points that can touch
+    /// a convex ground piece first.
+    pub(crate) fn hull_points(&self) -> &[Point3<f64>] {
+        &self.hull_points
     }
     pub(crate) fn query_mesh(&self) -> &TriMesh {
         &self.query_mesh
@@ -237,6 +248,10 @@ fn signed_volume(v: &[Point3<f64>], t: &[[u32; 3]]) -> f64 {
         .sum()
 }
 
+fn gv_hull(v: &[Point3<f64>]) -> Vec<parry3d_f64::math::Vector> {
+    v.iter().map(p2g).collect()
+}
+
 fn bounding_radius(v: &[Point3<f64>], c: &Point3<f64>) -> f64 {
     v.iter().map(|p| (p - c).norm()).fold(0.0, f64::max)
 }
@@ -256,6 +271,10 @@ pub enum Ground {
         /// Triangles.
         triangles: Vec<[u32; 3]>,
     },
+    /// Solid ground made of half-spaces and convex blocks (world frame), e.g. a flipping
+    /// bed ([`crate::FlipBed::solid_world`]); the same pieces serve settling and the
+    /// gripper-vs-ground checks.
+    Solid(crate::bed::SolidGround),
 }
 
 impl Default for Ground {
@@ -296,6 +315,7 @@ impl Ground {
                 }
                 Ok(())
             }
+            Ground::Solid(g) => g.validate(),
             _ => Ok(()),
         }
     }

@@ -13,7 +13,10 @@ use crate::intermediate::{
 };
 use crate::model::{Grasp, GripperGeometry, Ground, ObjectModel};
 use crate::ports::{GraspCheck, Reach, Verdict};
-use crate::regrasp::{RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp};
+use crate::bed::SolidGround;
+use crate::regrasp::{
+    RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp, reorientation_grasp_onto,
+};
 use crate::settle::{all_finite, settle, support_on_flat};
 
 /// All parameters of [`plan_reorientation`].
@@ -178,16 +181,37 @@ pub fn plan_reorientation_ranked(
     gripper.validate()?;
     cfg.flip.validate()?;
     cfg.regrasp.validate()?;
-    let ground = Ground::Flat {
+    let flat = Ground::Flat {
         height: cfg.flip.ground_height,
     };
     let up0 = Unit::new_normalize(t_world_initial.rotation.inverse() * Vector3::z());
-    // the drop is simulated at the flipping-zone centre, so the port sees zone poses
+    // the drop is simulated at the flipping-zone centre (or in the bed), so the port sees
+    // zone poses
     let zone = cfg.flip.t_world_base
         * nalgebra::Point3::new(cfg.flip.zone_in_base[0], cfg.flip.zone_in_base[1], 0.0);
-    let icfg = IntermediateConfig {
-        drop_xy: [zone.x, zone.y],
-        ..cfg.intermediate
+    let bed_solid = cfg
+        .flip
+        .bed
+        .map(|b| b.solid_world(&cfg.flip.t_world_base, cfg.flip.ground_height));
+    let (ground, icfg) = match (&cfg.flip.bed, &bed_solid) {
+        (Some(bed), Some(solid)) => {
+            let t_bed = bed.t_world_bed(&cfg.flip.t_world_base, cfg.flip.ground_height);
+            (
+                Ground::Solid(solid.clone()),
+                IntermediateConfig {
+                    drop_xy: [t_bed.translation.x, t_bed.translation.y],
+                    align_closing_axis: Some(bed.axis_world(&cfg.flip.t_world_base)),
+                    ..cfg.intermediate
+                },
+            )
+        }
+        _ => (
+            flat.clone(),
+            IntermediateConfig {
+                drop_xy: [zone.x, zone.y],
+                ..cfg.intermediate
+            },
+        ),
     };
     let inter = find_intermediate_pose_ranked(model, &ground, desired, check, Some(up0), &icfg)?;
     let mut plan = ReorientPlan {
@@ -214,7 +238,13 @@ pub fn plan_reorientation_ranked(
         reach,
         cfg,
     };
-    let direct = ctx.plan_one(t_world_initial, initial_ground_height, &t1, &accept_final)?;
+    let direct = ctx.plan_one(
+        t_world_initial,
+        initial_ground_height,
+        &t1,
+        bed_solid.as_ref(),
+        &accept_final,
+    )?;
     let failure = match direct {
         Ok(f) => {
             plan.desired_index = Some(gi);
@@ -246,7 +276,8 @@ pub fn plan_reorientation_ranked(
             ),
             r,
         );
-        let s = settle(model, &ground, &start, &cfg.intermediate.settle)?;
+        // via poses rest on the flat pad (with a bed, the second flip goes into it)
+        let s = settle(model, &flat, &start, &cfg.intermediate.settle)?;
         if !s.settled
             || !support_on_flat(
                 model,
@@ -262,13 +293,14 @@ pub fn plan_reorientation_ranked(
             t_world_initial,
             initial_ground_height,
             &s.t_world_object,
+            None,
             &|_| true,
         )?
         else {
             continue;
         };
         let from = first.sequence.t_world_final;
-        let Ok(second) = ctx.plan_one(&from, h, &t1, &accept_final)? else {
+        let Ok(second) = ctx.plan_one(&from, h, &t1, bed_solid.as_ref(), &accept_final)? else {
             continue;
         };
         plan.failure = None;
@@ -297,18 +329,35 @@ impl FlipCtx<'_> {
         t_from: &Isometry3<f64>,
         from_ground: f64,
         t_to: &Isometry3<f64>,
+        onto: Option<&SolidGround>,
         accept: &dyn Fn(&Isometry3<f64>) -> bool,
     ) -> Result<Result<PlannedFlip, PlanFailure>, ReorientError> {
         let cfg = self.cfg;
-        let rg = reorientation_grasp(
-            self.model,
-            t_from,
-            from_ground,
-            t_to,
-            cfg.flip.ground_height,
-            self.gripper,
-            &cfg.regrasp,
-        )?;
+        let rg = match onto {
+            Some(solid) => reorientation_grasp_onto(
+                self.model,
+                t_from,
+                from_ground,
+                t_to,
+                solid,
+                self.gripper,
+                &cfg.regrasp,
+            )?,
+            None => reorientation_grasp(
+                self.model,
+                t_from,
+                from_ground,
+                t_to,
+                cfg.flip.ground_height,
+                self.gripper,
+                &cfg.regrasp,
+            )?,
+        };
+        let bed = if onto.is_some() {
+            cfg.flip.bed.as_ref()
+        } else {
+            None
+        };
         if rg.candidates.is_empty() {
             return Ok(Err(match rg.failure {
                 Some(RegraspFailure::NoFlipNeeded) => PlanFailure::NoFlipNeeded,
@@ -327,6 +376,7 @@ impl FlipCtx<'_> {
                 self.gripper,
                 self.reach,
                 &cfg.flip,
+                bed,
                 accept,
             )?;
             if let Some(k) = seq.first_unreachable {

@@ -5,10 +5,11 @@ use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
 
+use crate::bed::SolidGround;
 use crate::error::ReorientError;
 use crate::geometry::{
-    CloseStop, FirstContact, GripperShapes, advance, close_until_contact, object_distance,
-    plane_clearance, slide_until_contact,
+    CloseStop, FirstContact, GripperShapes, Obstacles, advance, close_until_contact,
+    object_distance, obstacle_clearance, slide_until_contact,
 };
 use crate::model::{Grasp, GripperGeometry, ObjectModel, Plane};
 use crate::settle::all_finite;
@@ -205,17 +206,78 @@ pub fn reorientation_grasp(
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
 ) -> Result<RegraspOutcome, ReorientError> {
+    if !intermediate_ground_height.is_finite() {
+        return Err(ReorientError::NonFinite("ground height"));
+    }
+    reorientation_grasp_impl(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        t_world_intermediate,
+        Target::Flat(intermediate_ground_height),
+        gripper,
+        cfg,
+    )
+}
+
+/// [`reorientation_grasp`] onto a solid intermediate ground (world frame), e.g. a flipping
+/// bed ([`crate::FlipBed::solid_world`]); the initial ground is the flat site ground.
+///
+/// The middle-plane geometry (§5.3.2) uses the horizontal plane through the object's
+/// lowest point at `t_world_intermediate` as the intermediate ground plane (on flat ground
+/// that is the ground itself); the gripper is then checked against the real pieces: the
+/// initial ground plane at the pick pose and the solid intermediate ground at the release
+/// pose (both in the object frame), during the approach, at the grasp and while closing.
+/// With a drop offset δ the solid is lowered by δ (the object is released δ higher).
+pub fn reorientation_grasp_onto(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    intermediate_ground: &SolidGround,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+) -> Result<RegraspOutcome, ReorientError> {
+    intermediate_ground.validate()?;
+    reorientation_grasp_impl(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        t_world_intermediate,
+        Target::Solid(intermediate_ground),
+        gripper,
+        cfg,
+    )
+}
+
+enum Target<'a> {
+    Flat(f64),
+    Solid(&'a SolidGround),
+}
+
+fn reorientation_grasp_impl(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    target: Target<'_>,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+) -> Result<RegraspOutcome, ReorientError> {
     cfg.validate()?;
     gripper.validate()?;
     if !all_finite(t_world_initial) || !all_finite(t_world_intermediate) {
         return Err(ReorientError::NonFinite("initial or intermediate pose"));
     }
-    if !initial_ground_height.is_finite() || !intermediate_ground_height.is_finite() {
+    if !initial_ground_height.is_finite() {
         return Err(ReorientError::NonFinite("ground height"));
     }
     let plane_a = Plane::horizontal(initial_ground_height).transformed(&t_world_initial.inverse());
-    let plane_b0 =
-        Plane::horizontal(intermediate_ground_height).transformed(&t_world_intermediate.inverse());
+    let h_b = match target {
+        Target::Flat(h) => h,
+        Target::Solid(_) => model.lowest_height(t_world_intermediate),
+    };
+    let plane_b0 = Plane::horizontal(h_b).transformed(&t_world_intermediate.inverse());
     let mut out = RegraspOutcome {
         candidates: Vec::new(),
         failure: None,
@@ -242,9 +304,21 @@ pub fn reorientation_grasp(
             out.failure = Some(RegraspFailure::NoFlipNeeded);
             return Ok(out);
         }
+        let obs = match target {
+            Target::Flat(_) => Obstacles::from_planes(&[plane_a, plane_b]),
+            Target::Solid(g) => {
+                // the solid at the release pose (object δ higher), in the object frame
+                let t_obj_world = (nalgebra::Translation3::new(0.0, 0.0, delta)
+                    * t_world_intermediate)
+                    .inverse();
+                Obstacles::new(&g.transformed(&t_obj_world))
+                    .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))?
+                    .with_planes(&[plane_a])
+            }
+        };
         for psi in in_plane_angles(cfg, mid.towards_corner.is_some()) {
             out.evaluated += 1;
-            match try_candidate(model, gripper, cfg, &plane_a, &plane_b, &mid, psi, delta) {
+            match try_candidate(model, gripper, cfg, &obs, &mid, psi, delta) {
                 Ok(c) => out.candidates.push(c),
                 Err(f) => fails.push(f),
             }
@@ -313,8 +387,7 @@ fn try_candidate(
     model: &ObjectModel,
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
-    plane_a: &Plane,
-    plane_b: &Plane,
+    obs: &Obstacles,
     mid: &MiddlePlane,
     psi: f64,
     delta: f64,
@@ -334,15 +407,7 @@ fn try_candidate(
     let z = (u * psi.cos() + y.cross(&u) * psi.sin()).normalize();
     let com = model.com();
     let on_plane = com - y * mid.plane.signed_distance(&com);
-    let r = grasp_along(
-        model,
-        gripper,
-        cfg,
-        &[*plane_a, *plane_b],
-        &z,
-        &y,
-        &on_plane,
-    )?;
+    let r = grasp_along_obstacles(model, gripper, cfg, obs, &z, &y, &on_plane)?;
     Ok(ReorientationGrasp {
         grasp: r.grasp,
         drop_offset: delta,
@@ -386,6 +451,48 @@ pub fn grasp_along(
     jaw_plane_normal: &Vector3<f64>,
     plane_point: &Point3<f64>,
 ) -> Result<ApproachGrasp, RegraspFailure> {
+    grasp_along_obstacles(
+        model,
+        gripper,
+        cfg,
+        &Obstacles::from_planes(planes),
+        approach,
+        jaw_plane_normal,
+        plane_point,
+    )
+}
+
+/// [`grasp_along`] with a solid ground (object frame) instead of planes.
+pub fn grasp_along_ground(
+    model: &ObjectModel,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+    ground_in_object: &SolidGround,
+    approach: &Vector3<f64>,
+    jaw_plane_normal: &Vector3<f64>,
+    plane_point: &Point3<f64>,
+) -> Result<ApproachGrasp, RegraspFailure> {
+    let obs = Obstacles::new(ground_in_object).ok_or(RegraspFailure::StartBlocked)?;
+    grasp_along_obstacles(
+        model,
+        gripper,
+        cfg,
+        &obs,
+        approach,
+        jaw_plane_normal,
+        plane_point,
+    )
+}
+
+fn grasp_along_obstacles(
+    model: &ObjectModel,
+    gripper: &GripperGeometry,
+    cfg: &RegraspConfig,
+    planes: &Obstacles,
+    approach: &Vector3<f64>,
+    jaw_plane_normal: &Vector3<f64>,
+    plane_point: &Point3<f64>,
+) -> Result<ApproachGrasp, RegraspFailure> {
     let y = jaw_plane_normal.normalize();
     let z = (approach - y * y.dot(approach)).normalize();
     let x = y.cross(&z);
@@ -415,7 +522,7 @@ pub fn grasp_along(
     let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
     let open =
         GripperShapes::new(gripper, gripper.max_opening).ok_or(RegraspFailure::StartBlocked)?;
-    if plane_clearance(&open, &start, planes) < cfg.clearance
+    if obstacle_clearance(&open, &start, planes) < cfg.clearance
         || object_distance(&open, &start, model).is_none_or(|d| d < cfg.clearance)
     {
         return Err(RegraspFailure::StartBlocked);

@@ -5,7 +5,9 @@ use rapier3d_f64::prelude::{
     ColliderBuilder, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle, SharedShape,
 };
 
-use crate::convert::{g2iso, g2v, iso2g, p2g};
+use crate::bed::SolidGround;
+use crate::convert::{g2iso, g2v, iso2g, p2g, v2g};
+use crate::geometry::Obstacles;
 use crate::error::ReorientError;
 use crate::model::{Ground, ObjectModel};
 
@@ -170,6 +172,25 @@ impl SimWorld {
                         .friction(cfg.friction)
                         .restitution(0.0);
                 world.insert_collider(c, None);
+            }
+            Ground::Solid(g) => {
+                for pl in &g.planes {
+                    let n = pl.normal.into_inner();
+                    world.insert_collider(
+                        ColliderBuilder::new(SharedShape::halfspace(v2g(&n)))
+                            .translation(v2g(&(n * pl.offset)))
+                            .friction(cfg.friction)
+                            .restitution(0.0),
+                        None,
+                    );
+                }
+                for (i, b) in g.blocks.iter().enumerate() {
+                    let pts: Vec<_> = b.iter().map(p2g).collect();
+                    let c = ColliderBuilder::convex_hull(&pts).ok_or_else(|| {
+                        ReorientError::BadGround(format!("block {i} has no 3-D convex hull"))
+                    })?;
+                    world.insert_collider(c.friction(cfg.friction).restitution(0.0), None);
+                }
             }
         }
         let (body, _) = world.insert(
@@ -355,6 +376,43 @@ pub fn support_on_flat(
         contact_vertices: contact.len(),
         margin,
     }
+}
+
+/// [`support_on_flat`] for a solid ground (e.g. a flipping bed, world frame): gap = the
+/// smallest signed distance of a mesh vertex to the solid, contacts = the vertices within
+/// `tol` of that, margin = distance of the centre of mass's vertical projection to the
+/// boundary of the contacts' horizontal convex hull (the stone in a groove rests on both
+/// flanks: their contacts span the support polygon).
+pub fn support_on_ground(
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    ground: &SolidGround,
+    tol: f64,
+) -> Result<Support, ReorientError> {
+    ground.validate()?;
+    let obs = Obstacles::new(ground)
+        .ok_or_else(|| ReorientError::BadGround("a block has no 3-D convex hull".into()))?;
+    let pts: Vec<(Point3<f64>, f64)> = model
+        .vertices()
+        .iter()
+        .map(|p| {
+            let q = t_world_object * p;
+            (q, obs.point_distance(&q))
+        })
+        .collect();
+    let low = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    let contact: Vec<Point2<f64>> = pts
+        .iter()
+        .filter(|p| p.1 <= low + tol)
+        .map(|p| Point2::new(p.0.x, p.0.y))
+        .collect();
+    let com = t_world_object * model.com();
+    let margin = polygon_margin(&convex_hull_2d(contact.clone()), &Point2::new(com.x, com.y));
+    Ok(Support {
+        gap: low,
+        contact_vertices: contact.len(),
+        margin,
+    })
 }
 
 fn convex_hull_2d(mut p: Vec<Point2<f64>>) -> Vec<Point2<f64>> {

@@ -3,61 +3,24 @@
 //! one LQ Riccati solve of the same size.
 #![allow(clippy::needless_range_loop)]
 use criterion::{Criterion, criterion_group, criterion_main};
-use nalgebra::{DVector, Matrix3, SVector, Vector3, Vector6};
+use nalgebra::SVector;
 use sea_mpc::lq;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcTau, MpcVm, MpcVmWrench};
-use sea_mpc::sea::{PlantState, SeaParams};
-use sea_mpc::task::{TaskRef, TaskReference};
-use sea_mpc::{Data, Model, dynamics};
 use std::hint::black_box;
 
-struct Circle {
-    c: Vector3<f64>,
-    r: Matrix3<f64>,
-    contact: bool,
-}
-
-impl TaskReference for Circle {
-    fn at(&self, t: f64) -> TaskRef {
-        let w = 2.0;
-        let (s, c) = (w * t).sin_cos();
-        let p = self.c + Vector3::new(0.05 * s, 0.05 * (1.0 - c), 0.0);
-        let v = Vector3::new(0.05 * w * c, 0.05 * w * s, 0.0);
-        TaskRef {
-            position: p,
-            rotation: self.r,
-            twist: Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
-            accel: Vector6::zeros(),
-            wrench: if self.contact {
-                Vector6::new(0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
-            } else {
-                Vector6::zeros()
-            },
-            contact: self.contact,
-        }
-    }
-}
+#[path = "common/scene.rs"]
+mod scene;
 
 fn bench(c: &mut Criterion) {
-    let p =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
-    let model = Model::from_urdf_file(p).expect("fixture");
-    let sea = SeaParams::default();
-    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
-    let mut d = Data::new(&model);
-    dynamics::forward_kinematics(&model, &mut d, &q0).expect("fk");
-    let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").expect("ee"));
-    let reference = Circle {
-        c: pl.trans,
-        r: pl.rot,
-        contact: false,
-    };
-    let contact_ref = Circle {
-        c: pl.trans,
-        r: pl.rot,
-        contact: true,
-    };
-    let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
+    let scene::Scene {
+        model,
+        sea,
+        x18: x,
+        x12,
+        free: reference,
+        contact: contact_ref,
+        ..
+    } = scene::scene();
 
     let mut vm = MpcVm::new(
         model.clone(),
@@ -66,11 +29,6 @@ fn bench(c: &mut Criterion) {
         MpcConfig::new(MpcKind::MotorVelocity),
     )
     .expect("mpc");
-    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
-        0..6 => st.q[i],
-        6..12 => 0.0,
-        _ => st.q_g[i - 12],
-    });
     let mut t = 0.0;
     for _ in 0..20 {
         vm.update(t, &x, &reference).expect("warm-up");
@@ -116,7 +74,6 @@ fn bench(c: &mut Criterion) {
         MpcConfig::new(MpcKind::Torque),
     )
     .expect("mpc");
-    let x12 = SVector::<f64, 12>::from_fn(|i, _| if i < 6 { st.q[i] } else { 0.0 });
     let mut t2 = 0.0;
     for _ in 0..20 {
         tau.update(t2, &x12, &reference).expect("warm-up");

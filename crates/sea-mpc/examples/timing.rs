@@ -2,14 +2,14 @@
 //! thread-CPU time per call), so the Rust and C++ numbers can be taken back to back under the same
 //! machine load: `cargo run --release -p sea-mpc --example timing`.
 use nalgebra::DVector;
-use nalgebra::SVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench};
 use sea_mpc::observer::{MomentumObserver, ObserverConfig};
-use sea_mpc::sea::{PlantState, SeaParams};
-use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
+
+#[path = "../benches/common/scene.rs"]
+mod scene;
 
 #[repr(C)]
 struct Timespec {
@@ -51,10 +51,10 @@ fn median_ns(mut f: impl FnMut(), batches: usize, per_batch: usize) -> f64 {
 }
 
 fn main() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf");
     println!("{{");
     for (k, robot) in ["sea_arm", "ur5"].iter().enumerate() {
-        let model = Model::from_urdf_file(root.join(format!("{robot}.urdf"))).expect("fixture");
+        let model =
+            Model::from_urdf_file(scene::fixture(&format!("{robot}.urdf"))).expect("fixture");
         let mut d = Data::new(&model);
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let n = model.nv();
@@ -112,28 +112,15 @@ fn main() {
         );
     }
     // one MPC-v_m real-time iteration (18 states, 50 nodes over 0.5 s) on sea_arm
-    let model = Model::from_urdf_file(root.join("sea_arm.urdf")).expect("fixture");
-    let sea = SeaParams::default();
-    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
-    let mut d = Data::new(&model);
-    dynamics::forward_kinematics(&model, &mut d, &q0).expect("fk");
-    let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").expect("ee"));
-    let reference = Circle {
-        c: pl.trans,
-        r: pl.rot,
-        contact: false,
-    };
-    let contact_ref = Circle {
-        c: pl.trans,
-        r: pl.rot,
-        contact: true,
-    };
-    let st = PlantState::at_rest(&model, &sea, &q0).expect("rest");
-    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
-        0..6 => st.q[i],
-        6..12 => 0.0,
-        _ => st.q_g[i - 12],
-    });
+    let scene::Scene {
+        model,
+        sea,
+        state: st,
+        x18: x,
+        free: reference,
+        contact: contact_ref,
+        ..
+    } = scene::scene();
     let mut vm = MpcVm::new(
         model.clone(),
         sea.clone(),
@@ -193,31 +180,4 @@ fn main() {
     );
     println!(",  \"observer_update_cpu_us\": {:.2}", obs_ns / 1e3);
     println!("}}");
-}
-
-struct Circle {
-    c: nalgebra::Vector3<f64>,
-    r: nalgebra::Matrix3<f64>,
-    contact: bool,
-}
-
-impl TaskReference for Circle {
-    fn at(&self, t: f64) -> TaskRef {
-        let w = 2.0;
-        let (s, c) = (w * t).sin_cos();
-        let p = self.c + nalgebra::Vector3::new(0.05 * s, 0.05 * (1.0 - c), 0.0);
-        let v = nalgebra::Vector3::new(0.05 * w * c, 0.05 * w * s, 0.0);
-        TaskRef {
-            position: p,
-            rotation: self.r,
-            twist: nalgebra::Vector6::new(v.x, v.y, v.z, 0.0, 0.0, 0.0),
-            accel: nalgebra::Vector6::zeros(),
-            wrench: if self.contact {
-                nalgebra::Vector6::new(0.0, 0.0, -5.0, 0.0, 0.0, 0.0)
-            } else {
-                nalgebra::Vector6::zeros()
-            },
-            contact: self.contact,
-        }
-    }
 }

@@ -143,6 +143,20 @@ pub struct MpcConfig {
     /// θ = 1 is backward Euler in the spring, θ = 0.5 the least numerical inertia
     /// (`θ h² k_s` is added to the mass matrix) that is still unconditionally stable.
     pub spring_implicitness: f64,
+    /// MPC-v_m only: the input reference `ν_ref` of the `R_ν` term of eq. 3.7.
+    pub vm_input_reference: VmInputReference,
+}
+
+/// Input reference of MPC-v_m's `‖ν − ν_ref‖²_{R_ν}` term.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VmInputReference {
+    /// `v_m,ref = 0` (§3.3.2, the dissertation's choice; default).
+    Zero,
+    /// `v_m,ref = r q̇`: the motor velocity that keeps the spring deflection, i.e. the joint
+    /// torque, constant (`τ̇ = k_s (v_m / r − q̇) = 0`), so `R_ν` penalises the torque rate
+    /// rather than motion itself — the analogue for MPC-v_m of MPC-τ's `τ_ref = g(q)` (the
+    /// input that holds the current state). Not in the dissertation.
+    HoldTorque,
 }
 
 impl MpcConfig {
@@ -160,6 +174,7 @@ impl MpcConfig {
             ee_frame: "ee".into(),
             input_limits: true,
             spring_implicitness: 0.5,
+            vm_input_reference: VmInputReference::Zero,
         }
     }
     fn validate(&self) -> Result<()> {
@@ -350,28 +365,39 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         self.last_t = None;
     }
 
-    /// Input reference `(ν_ref, λ_des)` and `∂ν_ref/∂q` (6 × 6).
+    /// Input reference `(ν_ref, λ_des)` at state `x` and `∂ν_ref/∂x` (6 × NX).
     fn input_ref(
         &mut self,
-        q: &[f64],
+        x: &SVector<f64, NX>,
         r: &TaskRef,
-    ) -> Result<(SVector<f64, NU>, SMatrix<f64, 6, 6>)> {
+    ) -> Result<(SVector<f64, NU>, SMatrix<f64, 6, NX>)> {
         let mut uref = SVector::<f64, NU>::zeros();
         for i in 6..NU {
             uref[i] = r.wrench[i - 6];
         }
-        match self.kind {
-            MpcKind::MotorVelocity => Ok((uref, SMatrix::zeros())),
-            MpcKind::Torque => {
+        let mut d = SMatrix::<f64, 6, NX>::zeros();
+        match (self.kind, self.config.vm_input_reference) {
+            (MpcKind::MotorVelocity, VmInputReference::Zero) => {}
+            (MpcKind::MotorVelocity, VmInputReference::HoldTorque) => {
+                for i in 0..6 {
+                    let g = self.sea.gear_ratio[i];
+                    uref[i] = g * x[6 + i];
+                    d[(i, 6 + i)] = g;
+                }
+            }
+            (MpcKind::Torque, _) => {
                 let z = DVector::zeros(6);
-                dynamics::rnea_derivatives(&self.model, &mut self.data, &dv6(q), &z, &z)?;
+                let q = dv6(&x.as_slice()[0..6]);
+                dynamics::rnea_derivatives(&self.model, &mut self.data, &q, &z, &z)?;
                 for i in 0..6 {
                     uref[i] = self.data.tau[i] - self.disturbance[i];
+                    for c in 0..6 {
+                        d[(i, c)] = self.data.dtau_dq[(i, c)];
+                    }
                 }
-                let dg = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.data.dtau_dq[(r, c)]);
-                Ok((uref, dg))
             }
         }
+        Ok((uref, d))
     }
 
     /// One semi-implicit Euler step with sensitivities.
@@ -547,7 +573,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let mut gr = SVector::<f64, NU>::zeros();
         let mut s = SMatrix::<f64, NU, NX>::zeros();
         if let Some(u) = u {
-            let (uref, duref) = self.input_ref(&x.as_slice()[0..6], r)?;
+            let (uref, duref) = self.input_ref(x, r)?;
             let scale = |i: usize| {
                 if self.kind == MpcKind::MotorVelocity && w.r_nu_joint_side {
                     1.0 / self.sea.gear_ratio[i].powi(2)
@@ -567,14 +593,12 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                 hr[(i, i)] = w.r_lambda[i - 6];
                 gr[i] = w.r_lambda[i - 6] * ru_all[i];
             }
-            if self.kind == MpcKind::Torque {
-                // residual u - g(q): d/dq = -dg/dq
-                let hq_add = duref.transpose() * rdiag * duref;
-                let mut blk = hq.fixed_view_mut::<6, 6>(0, 0);
-                blk += hq_add;
-                let mut gblk = g.fixed_rows_mut::<6>(0);
-                gblk -= duref.transpose() * rdiag * ru;
-                s.fixed_view_mut::<6, 6>(0, 0)
+            if duref.iter().any(|v| *v != 0.0) {
+                // state-dependent reference (g(q) for MPC-τ, r q̇ for the hold-torque
+                // MPC-v_m): residual u − ν_ref(x), d/dx = −∂ν_ref/∂x
+                hq += duref.transpose() * rdiag * duref;
+                g -= duref.transpose() * rdiag * ru;
+                s.fixed_view_mut::<6, NX>(0, 0)
                     .copy_from(&(-(rdiag * duref)));
             }
         }
@@ -630,7 +654,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                     *xk = *x;
                 }
                 let r0 = reference.at(t);
-                let (uref, _) = self.input_ref(&x.as_slice()[0..6], &r0)?;
+                let (uref, _) = self.input_ref(x, &r0)?;
                 for uk in self.us.iter_mut() {
                     *uk = uref;
                 }
@@ -831,6 +855,46 @@ mod tests {
                 );
                 assert!((b.u0[6 + i] - reference.r.wrench[i]).abs() < 1e-12);
             }
+        }
+    }
+
+    /// `v_m,ref = r q̇`: the input residual, its gradients and the Gauss–Newton terms are
+    /// those of `‖u − r q̇‖²_R` added on top of the task terms.
+    #[test]
+    fn hold_torque_reference_cost_terms() {
+        let kind = MpcKind::MotorVelocity;
+        let mut zero_cfg = MpcConfig::new(kind);
+        zero_cfg.weights.r_nu_joint_side = false;
+        let mut ht_cfg = zero_cfg.clone();
+        ht_cfg.vm_input_reference = VmInputReference::HoldTorque;
+        let sea = SeaParams::default();
+        let mut zero = MpcVm::new(model(), sea.clone(), kind, zero_cfg.clone()).unwrap();
+        let mut ht = MpcVm::new(model(), sea.clone(), kind, ht_cfg).unwrap();
+        let x = SVector::<f64, 18>::from_fn(|i, _| 0.3 * ((i as f64) * 0.7).sin());
+        let u = SVector::<f64, 6>::from_fn(|i, _| 20.0 * ((i as f64) * 1.3).cos());
+        let m = model();
+        let mut d = Data::new(&m);
+        let q = DVector::from_column_slice(&x.as_slice()[0..6]);
+        dynamics::forward_kinematics(&m, &mut d, &q).unwrap();
+        let pl = dynamics::frame_placement(&m, &d, m.frame_id("ee").unwrap());
+        let r = TaskRef::free_space(
+            pl.trans,
+            pl.rot,
+            nalgebra::Vector6::zeros(),
+            nalgebra::Vector6::zeros(),
+        );
+        let (hq0, g0, hr0, gr0, s0) = zero.cost_terms(&x, Some(&u), &r).unwrap();
+        let (hq1, g1, hr1, gr1, s1) = ht.cost_terms(&x, Some(&u), &r).unwrap();
+        assert_eq!(hr0, hr1);
+        assert_eq!(s0, SMatrix::<f64, 6, 18>::zeros());
+        for i in 0..6 {
+            let (w, g) = (zero_cfg.weights.r_nu[i], sea.gear_ratio[i]);
+            let res = u[i] - g * x[6 + i];
+            assert!((gr0[i] - w * u[i]).abs() < 1e-12);
+            assert!((gr1[i] - w * res).abs() < 1e-12 * (1.0 + (w * res).abs()));
+            assert!((s1[(i, 6 + i)] + w * g).abs() < 1e-12);
+            assert!((hq1[(6 + i, 6 + i)] - hq0[(6 + i, 6 + i)] - w * g * g).abs() < 1e-9);
+            assert!((g1[6 + i] - g0[6 + i] + w * g * res).abs() < 1e-9);
         }
     }
 

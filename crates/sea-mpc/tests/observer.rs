@@ -1,15 +1,12 @@
 //! Momentum disturbance observer: zero estimate when the model is exact, convergence to the
 //! unmodelled payload's gravity torque, bad input.
-use nalgebra::{DVector, Matrix3, Vector3};
+mod common;
+
+use common::{q0, sea_arm as model, with_payload};
+use nalgebra::DVector;
 use sea_mpc::observer::{MomentumObserver, ObserverConfig};
 use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
-use sea_mpc::{Data, Model, dynamics};
-
-fn model() -> Model {
-    let p =
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf/sea_arm.urdf");
-    Model::from_urdf_file(p).unwrap()
-}
+use sea_mpc::{Data, dynamics};
 
 fn frictionless() -> SeaParams {
     SeaParams {
@@ -26,7 +23,7 @@ fn frictionless() -> SeaParams {
 fn exact_model_gives_near_zero_estimate() {
     let m = model();
     let sea = frictionless();
-    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
+    let q0 = q0();
     let st = PlantState::at_rest(&m, &sea, &q0).unwrap();
     let mut plant = SeaPlant::new(m.clone(), sea.clone(), st, 1e-3).unwrap();
     let mut obs = MomentumObserver::new(m, ObserverConfig::new(&sea.max_torque)).unwrap();
@@ -57,16 +54,9 @@ fn exact_model_gives_near_zero_estimate() {
 #[test]
 fn converges_to_unmodelled_payload_gravity() {
     let m = model();
-    let heavy = m
-        .with_extra_mass(
-            "payload",
-            0.92,
-            Vector3::new(0.0, 0.0, 0.05),
-            Matrix3::identity() * 1e-3,
-        )
-        .unwrap();
+    let heavy = with_payload(&m);
     let sea = SeaParams::default();
-    let q0 = DVector::from_vec(vec![0.0, 0.5, 1.3, -0.3, 0.0, 0.0]);
+    let q0 = q0();
     let st = PlantState::at_rest(&heavy, &sea, &q0).unwrap();
     let mut d = Data::new(&m);
     let truth = dynamics::gravity(&m, &mut d, &q0).unwrap() - st.spring_torque(&sea);

@@ -8,16 +8,17 @@
 
 mod svg;
 
-use nalgebra::{DVector, Matrix3, Rotation3, SMatrix, Vector3, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SMatrix, SVector, Vector3, Vector6};
 use sea_mpc::controller::{
     ControlStatus, Controller, IdConfig, InverseDynamics, JointPd, MpcTauController,
     MpcVmController,
 };
-use sea_mpc::mpc::{MpcConfig, MpcKind};
+use sea_mpc::ik::pinv_thresholded;
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcStatus, MpcVm, VmInputReference};
 use sea_mpc::observer::ObserverConfig;
 use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference, orientation_error};
-use sea_mpc::{Data, Model, dynamics};
+use sea_mpc::{Data, Model, SeaMpcError, dynamics};
 use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::time::Instant;
@@ -98,6 +99,62 @@ impl TaskReference for Steps {
     }
 }
 
+/// Everything that can stop the experiments; each message says what and where.
+#[derive(thiserror::Error)]
+enum ExpError {
+    /// Bad command line.
+    #[error(
+        "{0}\nusage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N] [--mpc-theta θ] [--observer-gain K_O] [--r-nu-motor-side]"
+    )]
+    Usage(String),
+    /// A fixture or output file could not be read or written.
+    #[error("cannot {action} {}: {source}", path.display())]
+    Io {
+        /// "read", "write" or "create".
+        action: &'static str,
+        /// The file or folder.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A sea-mpc call failed while setting up or analysing an experiment.
+    #[error("{what}: {source}")]
+    SeaMpc {
+        /// What was being done.
+        what: String,
+        /// The library error.
+        source: SeaMpcError,
+    },
+    /// The report could not be serialised.
+    #[error("cannot serialise mpc_report.json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+// `main` returns `Result<(), ExpError>`; the runtime prints errors with `Debug`, so `Debug`
+// gives the readable message (and its cause) instead of the derived struct dump.
+impl std::fmt::Debug for ExpError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{self}")
+    }
+}
+
+/// Attach "what was being done" to a sea-mpc error.
+trait Context<T> {
+    fn context(self, what: impl Into<String>) -> Result<T, ExpError>;
+}
+
+impl<T> Context<T> for Result<T, SeaMpcError> {
+    fn context(self, what: impl Into<String>) -> Result<T, ExpError> {
+        self.map_err(|source| ExpError::SeaMpc {
+            what: what.into(),
+            source,
+        })
+    }
+}
+
+/// The added-stiffness matrix of a controller at one update.
+type Stiffness = SMatrix<f64, 6, 6>;
+
 #[derive(Default)]
 struct RunLog {
     t: Vec<f64>,
@@ -109,7 +166,17 @@ struct RunLog {
     solve_us: Vec<f64>,
     diverged: bool,
     diverged_at: Option<f64>,
-    stiffness: Option<SMatrix<f64, 6, 6>>,
+    /// Added stiffness (eq. 3.11 / LQR gain / eq. 3.12) at the representative time point
+    /// (half-way through the run), as the controller reports it.
+    stiffness: Option<Stiffness>,
+    /// The same, by central differences of the whole controller update (observer, PD
+    /// references and integrators included) w.r.t. the measured `q`, taken on clones of
+    /// the controller just before its update at the representative time point.
+    stiffness_fd: Option<Stiffness>,
+    /// Time and plant state of the representative point.
+    stiffness_at: Option<(f64, PlantState)>,
+    /// Added stiffness at every update (for the evolution, Fig. 3.3).
+    stiffness_trace: Vec<(f64, Stiffness)>,
 }
 
 #[derive(Clone, Copy, PartialEq)]
@@ -121,6 +188,10 @@ enum Ctl {
     MpcVm,
     /// MPC-v_m exactly as formulated in the dissertation (no disturbance estimate).
     MpcVmNoObserver,
+    /// Study variant, not the dissertation's formulation: MPC-v_m (with observer) with the
+    /// input reference `v_m,ref = r q̇` and Table A.2's `R_ν` on the motor-side `v_m`
+    /// (`VmInputReference::HoldTorque`, `r_nu_joint_side = false`).
+    MpcVmHoldTorque,
 }
 
 impl Ctl {
@@ -130,6 +201,7 @@ impl Ctl {
             Ctl::MpcTau => "mpc_tau",
             Ctl::MpcVm => "mpc_vm",
             Ctl::MpcVmNoObserver => "mpc_vm_no_observer",
+            Ctl::MpcVmHoldTorque => "mpc_vm_hold_torque_ref",
         }
     }
     fn is_mpc(self) -> bool {
@@ -144,101 +216,186 @@ impl Ctl {
     }
 }
 
-/// Observer gain `K_O` (1/s) overridden on the command line (`--observer-gain`).
-static OBSERVER_GAIN: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
-
-/// The observer configuration used for `mpc_vm` (crate default unless overridden).
-fn observer_config(sea: &SeaParams) -> ObserverConfig {
-    let mut c = ObserverConfig::new(&sea.max_torque);
-    if let Some(k) = OBSERVER_GAIN.get() {
-        c.gain = vec![*k; c.gain.len()];
-    }
-    c
+/// Settings shared by every run: the crate defaults, or the command-line overrides of the
+/// studies (`--mpc-nodes`, `--mpc-substeps`, `--mpc-theta`, `--observer-gain`).
+#[derive(Clone, Default)]
+struct Settings {
+    nodes: Option<usize>,
+    substeps: Option<usize>,
+    theta: Option<f64>,
+    observer_gain: Option<f64>,
+    /// Apply Table A.2's `R_ν` to the motor-side `v_m` (the literal reading).
+    r_nu_motor_side: bool,
 }
 
-/// MPC settings overridden on the command line (`--mpc-nodes`, `--mpc-substeps`).
-#[allow(clippy::type_complexity)]
-static MPC_OVERRIDES: std::sync::OnceLock<(Option<usize>, Option<usize>, Option<f64>)> =
-    std::sync::OnceLock::new();
-
-/// The crate's default MPC configuration with the command-line overrides applied (the
-/// horizon stays 0.5 s).
-fn mpc_config(kind: MpcKind) -> MpcConfig {
-    let mut c = MpcConfig::new(kind);
-    if let Some((nodes, substeps, theta)) = MPC_OVERRIDES.get() {
-        if let Some(n) = nodes {
-            c.nodes = *n;
+impl Settings {
+    /// The observer configuration used for `mpc_vm`.
+    fn observer_config(&self, sea: &SeaParams) -> ObserverConfig {
+        let mut c = ObserverConfig::new(&sea.max_torque);
+        if let Some(k) = self.observer_gain {
+            c.gain = vec![k; c.gain.len()];
         }
-        if let Some(s) = substeps {
-            c.substeps = *s;
-        }
-        if let Some(th) = theta {
-            c.spring_implicitness = *th;
-        }
+        c
     }
-    c
+
+    /// The crate's default MPC configuration with the overrides applied (the horizon
+    /// stays 0.5 s).
+    fn mpc_config(&self, kind: MpcKind) -> MpcConfig {
+        let mut c = MpcConfig::new(kind);
+        if let Some(n) = self.nodes {
+            c.nodes = n;
+        }
+        if let Some(s) = self.substeps {
+            c.substeps = s;
+        }
+        if let Some(th) = self.theta {
+            c.spring_implicitness = th;
+        }
+        if self.r_nu_motor_side {
+            c.weights.r_nu_joint_side = false;
+        }
+        c
+    }
 }
 
-fn make_controller(c: Ctl, model: &Model, sea: &SeaParams, rate: f64) -> Box<dyn Controller> {
+/// The three controllers as concrete types, so a controller can be cloned for the
+/// finite-difference stiffness check (boxed: the MPCs carry their whole horizon).
+#[derive(Clone)]
+enum AnyController {
+    Id(Box<InverseDynamics>),
+    Tau(Box<MpcTauController>),
+    Vm(Box<MpcVmController>),
+}
+
+impl AnyController {
+    fn get(&mut self) -> &mut dyn Controller {
+        match self {
+            AnyController::Id(c) => c.as_mut(),
+            AnyController::Tau(c) => c.as_mut(),
+            AnyController::Vm(c) => c.as_mut(),
+        }
+    }
+}
+
+fn make_controller(
+    c: Ctl,
+    model: &Model,
+    sea: &SeaParams,
+    rate: f64,
+    settings: &Settings,
+) -> Result<AnyController, ExpError> {
     let q0 = DVector::from_column_slice(&Q0);
-    match c {
-        Ctl::Id => Box::new(
-            InverseDynamics::new(model.clone(), IdConfig::default(), &q0).expect("ID controller"),
-        ),
-        Ctl::MpcTau => Box::new(
+    let vm = |cfg: MpcConfig| MpcVmController::new(model.clone(), sea.clone(), cfg, 1.0 / rate);
+    let vm_cfg = settings.mpc_config(MpcKind::MotorVelocity);
+    Ok(match c {
+        Ctl::Id => AnyController::Id(Box::new(
+            InverseDynamics::new(model.clone(), IdConfig::default(), &q0)
+                .context("inverse-dynamics controller")?,
+        )),
+        Ctl::MpcTau => AnyController::Tau(
             MpcTauController::new(
                 model.clone(),
                 sea.clone(),
-                mpc_config(MpcKind::Torque),
+                settings.mpc_config(MpcKind::Torque),
                 JointPd::default(),
                 1.0 / rate,
             )
-            .expect("MPC tau"),
+            .context("MPC-tau controller")?
+            .into(),
         ),
-        Ctl::MpcVm => Box::new(
-            MpcVmController::new(
-                model.clone(),
-                sea.clone(),
-                mpc_config(MpcKind::MotorVelocity),
-                1.0 / rate,
-            )
-            .and_then(|c| c.with_disturbance_observer(model.clone(), observer_config(sea)))
-            .expect("MPC v_m"),
+        Ctl::MpcVm => AnyController::Vm(
+            vm(vm_cfg)
+                .and_then(|c| {
+                    c.with_disturbance_observer(model.clone(), settings.observer_config(sea))
+                })
+                .context("MPC-v_m controller with observer")?
+                .into(),
         ),
-        Ctl::MpcVmNoObserver => Box::new(
-            MpcVmController::new(
-                model.clone(),
-                sea.clone(),
-                mpc_config(MpcKind::MotorVelocity),
-                1.0 / rate,
-            )
-            .expect("MPC v_m"),
+        Ctl::MpcVmNoObserver => AnyController::Vm(vm(vm_cfg).context("MPC-v_m controller")?.into()),
+        Ctl::MpcVmHoldTorque => AnyController::Vm(
+            vm(hold_torque_config(vm_cfg))
+                .and_then(|c| {
+                    c.with_disturbance_observer(model.clone(), settings.observer_config(sea))
+                })
+                .context("MPC-v_m controller (hold-torque reference) with observer")?
+                .into(),
         ),
-    }
+    })
 }
 
-fn run(
-    c: Ctl,
-    ctrl_model: &Model,
-    plant_model: &Model,
-    sea: &SeaParams,
-    rate: f64,
+/// The `mpc_vm_hold_torque_ref` variant of a MPC-v_m configuration.
+fn hold_torque_config(mut c: MpcConfig) -> MpcConfig {
+    c.vm_input_reference = VmInputReference::HoldTorque;
+    c.weights.r_nu_joint_side = false;
+    c
+}
+
+/// `K_q − (natural stiffness)` by central differences of the controller's whole update
+/// w.r.t. the measured joint positions (step 1e-6 rad), on clones of `ctrl` taken before
+/// its update at `t`. Torque commands: `−∂τ_cmd/∂q` (eq. 3.11 incl. everything the
+/// controller does); motor-velocity commands: `−k_s (∂v_m/∂q) δt / r` (eq. 3.12).
+fn fd_stiffness(
+    ctrl: &AnyController,
+    t: f64,
+    state: &PlantState,
     reference: &dyn TaskReference,
+    sea: &SeaParams,
+    period: f64,
+) -> sea_mpc::Result<Stiffness> {
+    let h = 1e-6;
+    let mut k = Stiffness::zeros();
+    for j in 0..6 {
+        let mut cmd = [DVector::zeros(6), DVector::zeros(6)];
+        for (slot, sign) in [(0, 1.0), (1, -1.0)] {
+            let mut c = ctrl.clone();
+            let mut s = state.clone();
+            s.q[j] += sign * h;
+            cmd[slot] = match c.get().update(t, &s, reference)?.command {
+                ActuatorCommand::Torque(tq) => tq,
+                ActuatorCommand::MotorVelocity(vm) => DVector::from_fn(6, |i, _| {
+                    sea.spring_stiffness[i] * vm[i] * period / sea.gear_ratio[i]
+                }),
+            };
+        }
+        for i in 0..6 {
+            k[(i, j)] = -(cmd[0][i] - cmd[1][i]) / (2.0 * h);
+        }
+    }
+    Ok(k)
+}
+
+struct Experiment<'a> {
+    ctrl_model: &'a Model,
+    plant_model: &'a Model,
+    sea: &'a SeaParams,
+    rate: f64,
+    reference: &'a dyn TaskReference,
     t_end: f64,
-) -> RunLog {
-    let mut ctrl = make_controller(c, ctrl_model, sea, rate);
+}
+
+fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> {
+    let (plant_model, sea, rate, reference) = (e.plant_model, e.sea, e.rate, e.reference);
+    let mut ctrl = make_controller(c, e.ctrl_model, sea, rate, settings)?;
     let q0 = DVector::from_column_slice(&Q0);
-    let st = PlantState::at_rest(plant_model, sea, &q0).expect("rest state");
-    let mut plant = SeaPlant::new(plant_model.clone(), sea.clone(), st, 1e-3).expect("plant");
+    let st = PlantState::at_rest(plant_model, sea, &q0).context("plant rest state at Q0")?;
+    let mut plant =
+        SeaPlant::new(plant_model.clone(), sea.clone(), st, 1e-3).context("SEA plant")?;
     let mut d = Data::new(plant_model);
-    let fid = plant_model.frame_id("ee").expect("ee frame");
-    let steps = (t_end * rate).round() as usize;
+    let fid = plant_model
+        .frame_id("ee")
+        .context("end-effector frame of the plant")?;
+    let steps = (e.t_end * rate).round() as usize;
     let mut log = RunLog::default();
     let k_stiff = steps / 2;
     for k in 0..steps {
         let t = k as f64 / rate;
+        if k == k_stiff {
+            log.stiffness_fd =
+                fd_stiffness(&ctrl, t, &plant.state, reference, sea, 1.0 / rate).ok();
+            log.stiffness_at = Some((t, plant.state.clone()));
+        }
         let t0 = Instant::now();
-        let out = match ctrl.update(t, &plant.state, reference) {
+        let out = match ctrl.get().update(t, &plant.state, reference) {
             Ok(o) => o,
             Err(_) => {
                 log.diverged = true;
@@ -250,8 +407,11 @@ fn run(
         if c.is_mpc() {
             log.solve_us.push(el);
         }
-        if k == k_stiff {
-            log.stiffness = ctrl.added_stiffness(t, &plant.state, reference).ok();
+        if let Ok(ks) = ctrl.get().added_stiffness(t, &plant.state, reference) {
+            log.stiffness_trace.push((t, ks));
+            if k == k_stiff {
+                log.stiffness = Some(ks);
+            }
         }
         let tau_meas = plant.state.spring_torque(plant.params());
         log.tau_cmd_j2.push(match &out.command {
@@ -259,7 +419,8 @@ fn run(
             ActuatorCommand::MotorVelocity(_) => f64::NAN,
         });
         log.tau_meas_j2.push(tau_meas[1]);
-        dynamics::forward_kinematics(plant_model, &mut d, &plant.state.q).expect("fk");
+        dynamics::forward_kinematics(plant_model, &mut d, &plant.state.q)
+            .context("plant forward kinematics")?;
         let pl = dynamics::frame_placement(plant_model, &d, fid);
         let r = reference.at(t);
         log.t.push(t);
@@ -276,7 +437,7 @@ fn run(
             break;
         }
     }
-    log
+    Ok(log)
 }
 
 fn ise(log: &RunLog) -> ([f64; 3], [f64; 3]) {
@@ -310,85 +471,259 @@ fn mat_json(m: &SMatrix<f64, 6, 6>) -> Value {
     )
 }
 
-fn main() -> std::process::ExitCode {
-    let args: Vec<String> = std::env::args().collect();
-    let mut out = PathBuf::from("target/mpc_experiments");
-    let mut quick = false;
-    let mut csv = false;
-    let mut overrides: (Option<usize>, Option<usize>, Option<f64>) = (None, None, None);
-    let mut only: Option<Vec<String>> = None;
-    let mut rates = vec![250.0, 1000.0];
-    let mut i = 1;
-    while i < args.len() {
-        match args[i].as_str() {
-            "--out" if i + 1 < args.len() => {
-                out = PathBuf::from(&args[i + 1]);
-                i += 1;
+/// Command-line options.
+struct Args {
+    out: PathBuf,
+    quick: bool,
+    csv: bool,
+    only: Option<Vec<String>>,
+    rates: Vec<f64>,
+    settings: Settings,
+}
+
+fn parse_args() -> Result<Args, ExpError> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let mut a = Args {
+        out: PathBuf::from("target/mpc_experiments"),
+        quick: false,
+        csv: false,
+        only: None,
+        rates: vec![250.0, 1000.0],
+        settings: Settings::default(),
+    };
+    fn num<T: std::str::FromStr>(flag: &str, v: Option<&String>) -> Result<T, ExpError> {
+        let v = v.ok_or_else(|| ExpError::Usage(format!("{flag} needs a value")))?;
+        v.parse()
+            .map_err(|_| ExpError::Usage(format!("{flag}: cannot parse `{v}`")))
+    }
+    let mut it = args.iter();
+    while let Some(flag) = it.next() {
+        match flag.as_str() {
+            "--out" => {
+                a.out = PathBuf::from(
+                    it.next()
+                        .ok_or_else(|| ExpError::Usage("--out needs a folder".into()))?,
+                )
             }
-            "--quick" => quick = true,
-            "--csv" => csv = true,
-            "--mpc-theta" if i + 1 < args.len() => {
-                overrides.2 = args[i + 1].parse::<f64>().ok();
-                i += 1;
+            "--quick" => a.quick = true,
+            "--csv" => a.csv = true,
+            "--r-nu-motor-side" => a.settings.r_nu_motor_side = true,
+            "--mpc-theta" => a.settings.theta = Some(num(flag, it.next())?),
+            "--observer-gain" => a.settings.observer_gain = Some(num(flag, it.next())?),
+            "--mpc-nodes" => a.settings.nodes = Some(num(flag, it.next())?),
+            "--mpc-substeps" => a.settings.substeps = Some(num(flag, it.next())?),
+            "--only" => {
+                let v = it
+                    .next()
+                    .ok_or_else(|| ExpError::Usage("--only needs a list".into()))?;
+                a.only = Some(v.split(',').map(String::from).collect());
             }
-            "--observer-gain" if i + 1 < args.len() => {
-                if let Ok(k) = args[i + 1].parse::<f64>() {
-                    let _ = OBSERVER_GAIN.set(k);
-                }
-                i += 1;
-            }
-            "--mpc-nodes" | "--mpc-substeps" if i + 1 < args.len() => {
-                let v = args[i + 1].parse::<usize>().ok();
-                if args[i] == "--mpc-nodes" {
-                    overrides.0 = v;
-                } else {
-                    overrides.1 = v;
-                }
-                i += 1;
-            }
-            "--only" if i + 1 < args.len() => {
-                only = Some(args[i + 1].split(',').map(String::from).collect());
-                i += 1;
-            }
-            "--rates" if i + 1 < args.len() => {
-                rates = args[i + 1]
+            "--rates" => {
+                let v = it
+                    .next()
+                    .ok_or_else(|| ExpError::Usage("--rates needs a list".into()))?;
+                a.rates = v
                     .split(',')
-                    .filter_map(|r| r.parse::<f64>().ok())
-                    .collect();
-                i += 1;
+                    .map(|r| {
+                        r.parse::<f64>()
+                            .ok()
+                            .filter(|x| x.is_finite() && *x > 0.0)
+                            .ok_or_else(|| ExpError::Usage(format!("--rates: bad rate `{r}`")))
+                    })
+                    .collect::<Result<_, _>>()?;
             }
-            other => {
-                eprintln!(
-                    "unknown argument {other}; usage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N] [--mpc-theta θ] [--observer-gain K_O]"
-                );
-                return std::process::ExitCode::from(2);
+            other => return Err(ExpError::Usage(format!("unknown argument `{other}`"))),
+        }
+    }
+    Ok(a)
+}
+
+/// Summary of a run's added-stiffness evolution (largest entry at every update), plus a
+/// copy decimated to one sample per `every` seconds.
+fn stiffness_evolution(log: &RunLog, every: f64) -> Value {
+    let amax: Vec<f64> = log.stiffness_trace.iter().map(|(_, k)| k.amax()).collect();
+    let mut t = Vec::new();
+    let mut m = Vec::new();
+    let mut next = 0.0;
+    for (i, (ti, _)) in log.stiffness_trace.iter().enumerate() {
+        if *ti + 1e-9 >= next {
+            t.push(*ti);
+            m.push(amax[i]);
+            next += every;
+        }
+    }
+    json!({
+        "max_abs_entry": {"median": pct(&amax, 0.5), "p10": pct(&amax, 0.1), "p90": pct(&amax, 0.9), "max": pct(&amax, 1.0), "min": pct(&amax, 0.0)},
+        "sample_every_s": every,
+        "t_s": t,
+        "max_abs_entry_nm_per_rad": m,
+    })
+}
+
+/// Parts of the inverse-dynamics stiffness (eq. 3.11) at the representative point:
+/// gravity compensation `−∂g/∂q`, the linearised task-space PD `M J⁺ K_P J`, the wrist
+/// `k_P`, and the rest (Coriolis, `∂M/∂q`, integral, …).
+fn id_stiffness_parts(model: &Model, q: &DVector<f64>, k: &Stiffness) -> Result<Value, ExpError> {
+    let mut d = Data::new(model);
+    let z = DVector::zeros(6);
+    dynamics::rnea_derivatives(model, &mut d, q, &z, &z).context("dg/dq for the analysis")?;
+    let grav = Stiffness::from_fn(|i, j| -d.dtau_dq[(i, j)]);
+    let m = dynamics::crba(model, &mut d, q)
+        .context("mass matrix for the analysis")?
+        .clone();
+    dynamics::forward_kinematics(model, &mut d, q).context("FK for the analysis")?;
+    let mut jac = DMatrix::zeros(6, 6);
+    let fid = model.frame_id("ee").context("ee frame")?;
+    dynamics::frame_jacobian(model, &d, fid, &mut jac).context("Jacobian for the analysis")?;
+    let cfg = IdConfig::default();
+    let (jp, _) = pinv_thresholded(&jac, cfg.sigma_min);
+    let kp = DMatrix::from_diagonal(&DVector::from_column_slice(&cfg.kp));
+    let task_dm = &m * jp * kp * &jac;
+    let task = Stiffness::from_fn(|i, j| task_dm[(i, j)]);
+    let wrist = Stiffness::from_diagonal(&Vector6::from_column_slice(&cfg.joint_pd.kp));
+    let rest = k - grav - task - wrist;
+    Ok(json!({
+        "total": mat_json(k), "total_max_abs": k.amax(),
+        "gravity_minus_dg_dq": mat_json(&grav), "gravity_max_abs": grav.amax(),
+        "task_pd_m_jpinv_kp_j": mat_json(&task), "task_pd_max_abs": task.amax(),
+        "wrist_kp": mat_json(&wrist), "wrist_kp_max_abs": wrist.amax(),
+        "rest": mat_json(&rest), "rest_max_abs": rest.amax(),
+        "mass_matrix_kg_m2": mat_json(&Stiffness::from_fn(|i, j| m[(i, j)])),
+    }))
+}
+
+/// MPC-v_m's eq.-3.12 stiffness read as a gear-velocity feedback rate:
+/// `−(∂v_m/∂q)/r = ΔK / (k_s δt)` (1/s), and `ΔK` relative to the natural `k_s`.
+fn vm_stiffness_parts(k: &Stiffness, sea: &SeaParams, period: f64) -> Value {
+    let rate = Stiffness::from_fn(|i, j| k[(i, j)] / (sea.spring_stiffness[i] * period));
+    let rel = Stiffness::from_fn(|i, j| k[(i, j)] / sea.spring_stiffness[i]);
+    json!({
+        "total": mat_json(k), "total_max_abs": k.amax(),
+        "gear_velocity_feedback_per_s": mat_json(&rate), "gear_velocity_feedback_max_abs": rate.amax(),
+        "relative_to_k_s": mat_json(&rel), "relative_to_k_s_max_abs": rel.amax(),
+        "control_period_s": period,
+    })
+}
+
+/// Diagnostic for the analysis (not used to pick any default): MPC-v_m's eq.-3.12
+/// stiffness at the representative state of the nominal run, with the Gauss–Newton
+/// iterations run to convergence at that state (30 iterations at a frozen time), for the
+/// default weights and for variants that remove one cost term or change the input weight
+/// or the shooting grid. It shows which term of eq. 3.7 the stiffness comes from.
+fn vm_weight_study(
+    model: &Model,
+    sea: &SeaParams,
+    reference: &dyn TaskReference,
+    t: f64,
+    s: &PlantState,
+    period: f64,
+) -> Result<Value, ExpError> {
+    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
+        0..6 => s.q[i],
+        6..12 => s.v[i - 6],
+        _ => s.q_g[i - 12],
+    });
+    let base = MpcConfig::new(MpcKind::MotorVelocity);
+    let variant = |f: &dyn Fn(&mut MpcConfig)| {
+        let mut c = base.clone();
+        f(&mut c);
+        c
+    };
+    let variants: Vec<(&str, MpcConfig)> = vec![
+        ("default (Table A.2, R_nu on v_m / r)", base.clone()),
+        ("Q_pos = 0", variant(&|c| c.weights.q_pos = 0.0)),
+        ("Q_o = 0", variant(&|c| c.weights.q_o = 0.0)),
+        ("Q_w = 0", variant(&|c| c.weights.q_w = 0.0)),
+        (
+            "terminal weights = 0",
+            variant(&|c| {
+                c.weights.qf_pos = 0.0;
+                c.weights.qf_o = 0.0;
+                c.weights.qf_w = 0.0;
+            }),
+        ),
+        (
+            "R_nu x 10",
+            variant(&|c| c.weights.r_nu.iter_mut().for_each(|r| *r *= 10.0)),
+        ),
+        (
+            "R_nu x 100",
+            variant(&|c| c.weights.r_nu.iter_mut().for_each(|r| *r *= 100.0)),
+        ),
+        (
+            "R_nu on motor-side v_m (literal Table A.2, = x r^2)",
+            variant(&|c| c.weights.r_nu_joint_side = false),
+        ),
+        (
+            "125 nodes (4 ms grid, same 0.5 s horizon)",
+            variant(&|c| c.nodes = 125),
+        ),
+        (
+            "25 nodes (20 ms grid, same 0.5 s horizon)",
+            variant(&|c| c.nodes = 25),
+        ),
+    ];
+    let mut rows = Vec::new();
+    for (name, cfg) in variants {
+        let mut mpc = MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, cfg)
+            .context(format!("study MPC `{name}`"))?;
+        let mut out = None;
+        for _ in 0..30 {
+            out = Some(mpc.update(t, &x, reference).context("study RTI")?);
+        }
+        let Some(o) = out else { continue };
+        let k = Stiffness::from_fn(|i, j| {
+            -sea.spring_stiffness[i] * o.gain[(i, j)] * period / sea.gear_ratio[i]
+        });
+        let (mut bi, mut bj) = (0, 0);
+        for i in 0..6 {
+            for j in 0..6 {
+                if k[(i, j)].abs() > k[(bi, bj)].abs() {
+                    (bi, bj) = (i, j);
+                }
             }
         }
-        i += 1;
+        rows.push(json!({
+            "variant": name,
+            "status_ok": o.status == MpcStatus::Ok,
+            "max_abs_added_stiffness_nm_per_rad": k.amax(),
+            "argmax_row_col": [bi, bj],
+            "diagonal": (0..6).map(|i| k[(i, i)]).collect::<Vec<_>>(),
+        }));
     }
-    let _ = MPC_OVERRIDES.set(overrides);
-    if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("cannot create {}: {e}", out.display());
-        return std::process::ExitCode::from(1);
-    }
+    Ok(json!({
+        "note": "diagnostic only: converged GN at the representative state of the nominal MPC-v_m run; no default was changed from it",
+        "t_s": t,
+        "control_period_s": period,
+        "variants": rows,
+    }))
+}
+
+fn main() -> Result<(), ExpError> {
+    let Args {
+        out,
+        quick,
+        csv,
+        only,
+        rates,
+        settings,
+    } = parse_args()?;
+    std::fs::create_dir_all(&out).map_err(|source| ExpError::Io {
+        action: "create",
+        path: out.clone(),
+        source,
+    })?;
     let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
-    let model = match Model::from_urdf_file(root.join("fixtures/urdf/sea_arm.urdf")) {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("{e}");
-            return std::process::ExitCode::from(1);
-        }
-    };
-    let sea = match std::fs::read_to_string(root.join("fixtures/urdf/sea_arm.sea.toml"))
-        .map_err(|e| e.to_string())
-        .and_then(|t| SeaParams::from_toml_str(&t).map_err(|e| e.to_string()))
-    {
-        Ok(p) => p,
-        Err(e) => {
-            eprintln!("sea toml: {e}");
-            return std::process::ExitCode::from(1);
-        }
-    };
+    let urdf = root.join("fixtures/urdf/sea_arm.urdf");
+    let model = Model::from_urdf_file(&urdf).context(format!("loading {}", urdf.display()))?;
+    let toml_path = root.join("fixtures/urdf/sea_arm.sea.toml");
+    let toml = std::fs::read_to_string(&toml_path).map_err(|source| ExpError::Io {
+        action: "read",
+        path: toml_path.clone(),
+        source,
+    })?;
+    let sea =
+        SeaParams::from_toml_str(&toml).context(format!("parsing {}", toml_path.display()))?;
     let heavy = model
         .with_extra_mass(
             "payload",
@@ -396,10 +731,12 @@ fn main() -> std::process::ExitCode {
             Vector3::new(0.0, 0.0, 0.05),
             Matrix3::identity() * 1e-3,
         )
-        .expect("payload frame");
+        .context("adding the unmodelled 0.92 kg to frame `payload`")?;
     let mut d = Data::new(&model);
-    dynamics::forward_kinematics(&model, &mut d, &DVector::from_column_slice(&Q0)).expect("fk");
-    let pl = dynamics::frame_placement(&model, &d, model.frame_id("ee").expect("ee"));
+    dynamics::forward_kinematics(&model, &mut d, &DVector::from_column_slice(&Q0))
+        .context("forward kinematics at Q0")?;
+    let ee = model.frame_id("ee").context("end-effector frame")?;
+    let pl = dynamics::frame_placement(&model, &d, ee);
     let t_half = if quick { 1.0 } else { 2.0 };
     let pick = PickPlace {
         p0: pl.trans,
@@ -414,13 +751,19 @@ fn main() -> std::process::ExitCode {
     let t_pick = 2.0 * t_half + 0.5;
     let t_steps = 5.0 * steps.period;
 
-    let ctls: Vec<Ctl> = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm, Ctl::MpcVmNoObserver]
-        .into_iter()
-        .filter(|c| {
-            only.as_ref()
-                .is_none_or(|o| o.iter().any(|n| n == c.name()))
-        })
-        .collect();
+    let ctls: Vec<Ctl> = [
+        Ctl::Id,
+        Ctl::MpcTau,
+        Ctl::MpcVm,
+        Ctl::MpcVmNoObserver,
+        Ctl::MpcVmHoldTorque,
+    ]
+    .into_iter()
+    .filter(|c| {
+        only.as_ref()
+            .is_none_or(|o| o.iter().any(|n| n == c.name()))
+    })
+    .collect();
     let mut runs = Vec::new();
     let mut logs: Vec<(Ctl, &'static str, f64, RunLog)> = Vec::new();
     for &rate in &rates {
@@ -446,11 +789,19 @@ fn main() -> std::process::ExitCode {
                 ),
             ] {
                 let wall = Instant::now();
-                let log = run(c, &model, plant_model, &sea, rate, reference, t_end);
+                let e = Experiment {
+                    ctrl_model: &model,
+                    plant_model,
+                    sea: &sea,
+                    rate,
+                    reference,
+                    t_end,
+                };
+                let log = run(c, &e, &settings)?;
                 let (pi, ri) = ise(&log);
                 let kmax = log.stiffness.map(|k| k.amax());
                 eprintln!(
-                    "{:>16} {:>32} {:>5} Hz: pos ISE [{:.2e} {:.2e} {:.2e}] rot ISE [{:.2e} {:.2e} {:.2e}] max|dK| {:>8.2} diverged {} ({:.1} s)",
+                    "{:>18} {:>32} {:>5} Hz: pos ISE [{:.2e} {:.2e} {:.2e}] rot ISE [{:.2e} {:.2e} {:.2e}] max|dK| {:>8.2} (fd {:>8.2}) diverged {} ({:.1} s)",
                     c.name(),
                     exp,
                     rate,
@@ -461,6 +812,7 @@ fn main() -> std::process::ExitCode {
                     ri[1],
                     ri[2],
                     kmax.unwrap_or(f64::NAN),
+                    log.stiffness_fd.map(|k| k.amax()).unwrap_or(f64::NAN),
                     log.diverged,
                     wall.elapsed().as_secs_f64()
                 );
@@ -473,13 +825,20 @@ fn main() -> std::process::ExitCode {
                     "rotation_ise_rad2": {"x": ri[0], "y": ri[1], "z": ri[2]},
                     "max_abs_added_stiffness_nm_per_rad": kmax,
                     "added_stiffness_nm_per_rad": log.stiffness.as_ref().map(mat_json),
+                    "added_stiffness_time_s": log.stiffness_at.as_ref().map(|s| s.0),
+                    "added_stiffness_finite_difference_nm_per_rad": log.stiffness_fd.as_ref().map(mat_json),
+                    "max_abs_added_stiffness_finite_difference": log.stiffness_fd.map(|k| k.amax()),
+                    "added_stiffness_evolution": stiffness_evolution(&log, 0.02),
                     "diverged": log.diverged,
                     "diverged_at_s": log.diverged_at,
                     "joint_level_feedback": c == Ctl::Id || c == Ctl::MpcTau,
-                    "disturbance_observer": c == Ctl::MpcVm,
+                    "disturbance_observer": c == Ctl::MpcVm || c == Ctl::MpcVmHoldTorque,
                 });
                 if c.is_mpc() {
-                    let cfg = mpc_config(c.kind());
+                    let mut cfg = settings.mpc_config(c.kind());
+                    if c == Ctl::MpcVmHoldTorque {
+                        cfg = hold_torque_config(cfg);
+                    }
                     entry["mpc"] = json!({
                         "solve_time_us": {"median": pct(&log.solve_us, 0.5), "p99": pct(&log.solve_us, 0.99), "max": pct(&log.solve_us, 1.0)},
                         "horizon_nodes": cfg.nodes,
@@ -488,30 +847,13 @@ fn main() -> std::process::ExitCode {
                         "substeps": cfg.substeps,
                         "spring_implicitness_theta": cfg.spring_implicitness,
                         "weights": format!("{:?}", cfg.weights),
+                        "vm_input_reference": format!("{:?}", cfg.vm_input_reference),
                         "updates": log.solve_us.len(),
                     });
                 }
                 runs.push(entry);
                 if csv {
-                    let mut text = String::from("t,ex,ey,ez,eox,eoy,eoz,tau_meas_sh_fle\n");
-                    for k in 0..log.t.len() {
-                        let e = log.p_ref[k] - log.p[k];
-                        text.push_str(&format!(
-                            "{},{},{},{},{},{},{},{}\n",
-                            log.t[k],
-                            e.x,
-                            e.y,
-                            e.z,
-                            log.e_o[k].x,
-                            log.e_o[k].y,
-                            log.e_o[k].z,
-                            log.tau_meas_j2[k]
-                        ));
-                    }
-                    let f = out.join(format!("{}_{}_{}hz.csv", c.name(), exp, rate));
-                    if let Err(e) = std::fs::write(&f, text) {
-                        eprintln!("cannot write {}: {e}", f.display());
-                    }
+                    write_csv(&out, c, exp, rate, &log)?;
                 }
                 logs.push((c, exp, rate, log));
             }
@@ -523,6 +865,11 @@ fn main() -> std::process::ExitCode {
         runs.iter()
             .find(|r| r["controller"] == c.name() && r["experiment"] == exp && r["rate_hz"] == rate)
     };
+    let find_log = |c: Ctl, exp: &str, rate: f64| {
+        logs.iter()
+            .find(|l| l.0 == c && l.1 == exp && l.2 == rate)
+            .map(|l| &l.3)
+    };
     let sum = |r: &Value, key: &str| -> f64 {
         ["x", "y", "z"]
             .iter()
@@ -530,6 +877,7 @@ fn main() -> std::process::ExitCode {
             .sum()
     };
     let mut checks = Vec::new();
+    let mut analysis = Vec::new();
     for &rate in &rates {
         let (Some(id_n), Some(vm_n), Some(id_m), Some(vm_m), Some(tau_m)) = (
             find(Ctl::Id, "pick_and_place", rate),
@@ -549,6 +897,30 @@ fn main() -> std::process::ExitCode {
         let kid = id_n["max_abs_added_stiffness_nm_per_rad"]
             .as_f64()
             .unwrap_or(f64::NAN);
+        // the same comparison at every update of the two runs (same time grid)
+        let over_run = match (
+            find_log(Ctl::MpcVm, "pick_and_place", rate),
+            find_log(Ctl::Id, "pick_and_place", rate),
+        ) {
+            (Some(lv), Some(li)) => {
+                let pairs: Vec<(f64, f64)> = lv
+                    .stiffness_trace
+                    .iter()
+                    .zip(&li.stiffness_trace)
+                    .map(|(a, b)| (a.1.amax(), b.1.amax()))
+                    .collect();
+                let n = pairs.len().max(1) as f64;
+                let below = pairs.iter().filter(|(v, i)| v < i).count() as f64 / n;
+                let vmax: Vec<f64> = pairs.iter().map(|p| p.0).collect();
+                let imax: Vec<f64> = pairs.iter().map(|p| p.1).collect();
+                json!({
+                    "fraction_of_updates_mpc_vm_below_id": below,
+                    "median_mpc_vm": pct(&vmax, 0.5),
+                    "median_id": pct(&imax, 0.5),
+                })
+            }
+            _ => Value::Null,
+        };
         checks.push(json!({
             "rate_hz": rate,
             "nominal_mpc_vm_position_ise_le_id": sum(vm_n, "position_ise_m2") <= sum(id_n, "position_ise_m2"),
@@ -559,6 +931,7 @@ fn main() -> std::process::ExitCode {
             "mpc_vm_max_added_stiffness": kvm,
             "id_max_added_stiffness": kid,
             "mpc_vm_stiffness_smaller_than_id": kvm < kid,
+            "stiffness_over_the_whole_run": over_run,
             "mpc_tau_diverged_with_unmodeled_mass": tau_m["diverged"],
             "mass_mpc_vm_no_observer_z_ise_growth": match (
                 find(Ctl::MpcVmNoObserver, "pick_and_place", rate),
@@ -567,6 +940,35 @@ fn main() -> std::process::ExitCode {
                 (Some(n), Some(m)) => json!(z(m) / z(n) - 1.0),
                 _ => Value::Null,
             },
+        }));
+        // what the two stiffness matrices are made of, at the representative point
+        let id_parts = match find_log(Ctl::Id, "pick_and_place", rate) {
+            Some(RunLog {
+                stiffness: Some(k),
+                stiffness_at: Some((_, s)),
+                ..
+            }) => id_stiffness_parts(&model, &s.q, k)?,
+            _ => Value::Null,
+        };
+        let vm_parts = |c: Ctl| match find_log(c, "pick_and_place", rate) {
+            Some(RunLog {
+                stiffness: Some(k), ..
+            }) => vm_stiffness_parts(k, &sea, 1.0 / rate),
+            _ => Value::Null,
+        };
+        let study = match find_log(Ctl::MpcVmNoObserver, "pick_and_place", rate) {
+            Some(RunLog {
+                stiffness_at: Some((t, s)),
+                ..
+            }) => vm_weight_study(&model, &sea, &pick, *t, s, 1.0 / rate)?,
+            _ => Value::Null,
+        };
+        analysis.push(json!({
+            "rate_hz": rate,
+            "mpc_vm_weight_study": study,
+            "inverse_dynamics": id_parts,
+            "mpc_vm": vm_parts(Ctl::MpcVm),
+            "mpc_vm_no_observer": vm_parts(Ctl::MpcVmNoObserver),
         }));
     }
     let k250 = find(Ctl::MpcVm, "pick_and_place", 250.0)
@@ -581,31 +983,70 @@ fn main() -> std::process::ExitCode {
         "unmodeled_extra_mass_kg": 0.92,
         "plant_integrator": "RK4, 1 ms",
         "ise_definition": "eq. 3.17: mean over the run of the squared error per axis (position m^2, orientation error e_o of eq. 3.6)",
-        "stiffness_time": "half-way through each run (representative time point, section 3.5.1)",
+        "stiffness_time": "half-way through each run (representative time point, section 3.5.1); the evolution over the run is in added_stiffness_evolution",
+        "stiffness_definition": "added stiffness in Nm/rad: inverse dynamics -d(tau_ff)/dq (central differences) + wrist k_P (eq. 3.11); MPC tau -L_q + wrist k_P; MPC v_m -k_s L_q dt / r (eq. 3.12, L_q = position block of the first-stage Riccati gain dv_m/dq, dt = control period). *_finite_difference: central differences of the whole controller update w.r.t. the measured q (observer, PD references, integrators included)",
         "mpc_vm_disturbance_observer": {
             "kind": "generalized-momentum observer on the controller's model, fed with the measured spring torque k_s (q_g - q); estimate added to the MPC prediction model as a constant joint torque over the horizon (offset-free MPC)",
-            "gain_per_s": observer_config(&sea).gain,
+            "gain_per_s": settings.observer_config(&sea).gain,
             "static_init": true,
             "controllers": ["mpc_vm"],
         },
         "runs": runs,
         "checks": checks,
+        "stiffness_analysis": analysis,
         "mpc_vm_stiffness_shrinks_with_dt": json!({"dt_4ms": k250, "dt_1ms": k1000, "shrinks": match (k250, k1000) { (Some(a), Some(b)) => b < a, _ => false }}),
     });
     let path = out.join("mpc_report.json");
-    if let Err(e) = std::fs::write(
-        &path,
-        serde_json::to_string_pretty(&report).unwrap_or_default(),
-    ) {
-        eprintln!("cannot write {}: {e}", path.display());
-        return std::process::ExitCode::from(1);
-    }
-    if let Err(e) = figures(&out, &logs, &runs) {
-        eprintln!("figures: {e}");
-        return std::process::ExitCode::from(1);
-    }
+    std::fs::write(&path, serde_json::to_string_pretty(&report)?).map_err(|source| {
+        ExpError::Io {
+            action: "write",
+            path: path.clone(),
+            source,
+        }
+    })?;
+    figures(&out, &logs, &runs).map_err(|source| ExpError::Io {
+        action: "write figures to",
+        path: out.clone(),
+        source,
+    })?;
     eprintln!("wrote {}", path.display());
-    std::process::ExitCode::SUCCESS
+    Ok(())
+}
+
+fn write_csv(
+    out: &std::path::Path,
+    c: Ctl,
+    exp: &str,
+    rate: f64,
+    log: &RunLog,
+) -> Result<(), ExpError> {
+    let mut text = String::from("t,ex,ey,ez,eox,eoy,eoz,tau_meas_sh_fle,max_abs_added_stiffness\n");
+    for k in 0..log.t.len() {
+        let e = log.p_ref[k] - log.p[k];
+        let ks = log
+            .stiffness_trace
+            .get(k)
+            .map(|s| s.1.amax())
+            .unwrap_or(f64::NAN);
+        text.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            log.t[k],
+            e.x,
+            e.y,
+            e.z,
+            log.e_o[k].x,
+            log.e_o[k].y,
+            log.e_o[k].z,
+            log.tau_meas_j2[k],
+            ks
+        ));
+    }
+    let f = out.join(format!("{}_{}_{}hz.csv", c.name(), exp, rate));
+    std::fs::write(&f, text).map_err(|source| ExpError::Io {
+        action: "write",
+        path: f,
+        source,
+    })
 }
 
 fn figures(
@@ -623,6 +1064,7 @@ fn figures(
         Ctl::MpcTau => "MPC tau",
         Ctl::MpcVm => "MPC v_m",
         Ctl::MpcVmNoObserver => "MPC v_m, no observer",
+        Ctl::MpcVmHoldTorque => "MPC v_m, v_m,ref = r dq (study)",
     };
     let track = |exp: &str, axis: usize, ctls: &[Ctl]| {
         let mut series = Vec::new();
@@ -646,7 +1088,13 @@ fn figures(
         }
         series
     };
-    let all = [Ctl::Id, Ctl::MpcTau, Ctl::MpcVm, Ctl::MpcVmNoObserver];
+    let all = [
+        Ctl::Id,
+        Ctl::MpcTau,
+        Ctl::MpcVm,
+        Ctl::MpcVmNoObserver,
+        Ctl::MpcVmHoldTorque,
+    ];
     std::fs::write(
         out.join("fig3_5_tracking_x.svg"),
         svg::lines(
@@ -724,15 +1172,65 @@ fn figures(
             ),
         )?;
     }
+    // one colour scale for all heat maps: the largest entry of any of them
+    let vmax = all
+        .iter()
+        .filter_map(|&c| get(c, "pick_and_place", 250.0).and_then(|l| l.stiffness))
+        .map(|k| k.amax())
+        .fold(1.0, f64::max);
     for c in all {
         if let Some(k) = get(c, "pick_and_place", 250.0).and_then(|l| l.stiffness) {
             let m: [[f64; 6]; 6] = std::array::from_fn(|i| std::array::from_fn(|j| k[(i, j)]));
             std::fs::write(
                 out.join(format!("fig3_4_stiffness_{}.svg", c.name())),
-                svg::heatmap(
-                    &format!("Fig. 3.4: |ΔK_q| {} [Nm/rad]", label(c)),
-                    &m,
-                    170.0,
+                svg::heatmap(&format!("Fig. 3.4: |ΔK_q| {} [Nm/rad]", label(c)), &m, vmax),
+            )?;
+        }
+    }
+    // Fig. 3.3: evolution of the added stiffness over the pick-and-place run
+    let mut series = Vec::new();
+    for c in all {
+        if let Some(l) = get(c, "pick_and_place", 250.0) {
+            series.push((
+                label(c).to_string(),
+                l.stiffness_trace.iter().map(|s| s.0).collect(),
+                l.stiffness_trace.iter().map(|s| s.1.amax()).collect(),
+                false,
+            ));
+        }
+    }
+    std::fs::write(
+        out.join("fig3_3_stiffness_evolution_max_entry.svg"),
+        svg::lines(
+            "Fig. 3.3 (variant): largest |ΔK_q| entry over the run (250 Hz)",
+            "t [s]",
+            "max |ΔK_q| [Nm/rad]",
+            &series,
+        ),
+    )?;
+    for c in [Ctl::MpcTau, Ctl::MpcVm] {
+        if let Some(l) = get(c, "pick_and_place", 250.0) {
+            let t: Vec<f64> = l.stiffness_trace.iter().map(|s| s.0).collect();
+            let rows: Vec<_> = (0..6)
+                .map(|j| {
+                    (
+                        format!("dK(q1, q{})", j + 1),
+                        t.clone(),
+                        l.stiffness_trace.iter().map(|s| s.1[(0, j)]).collect(),
+                        false,
+                    )
+                })
+                .collect();
+            std::fs::write(
+                out.join(format!("fig3_3_stiffness_row_q1_{}.svg", c.name())),
+                svg::lines(
+                    &format!(
+                        "Fig. 3.3: added stiffness of joint 1, {} (250 Hz)",
+                        label(c)
+                    ),
+                    "t [s]",
+                    "ΔK_q(1, j) [Nm/rad]",
+                    &rows,
                 ),
             )?;
         }

@@ -21,23 +21,14 @@ use drystone_planner::wall::{
     AsBuilt, ElevationMap, PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallPorts,
     WallStone, WallTarget, plan_next_stone,
 };
-use grasp2jaw::{
-    Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
-};
+use grasp2jaw::{Gripper, ObjectModel, Plane, PlannerParams};
 use mission_sim::adapters::IcpAlign;
-use mission_sim::grasping::{
-    GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load,
-};
-use mission_sim::heap_motion::{
-    GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints,
-};
+use mission_sim::grasping::SlipParams;
+use mission_sim::heap_motion::{GripperBody, HeapRig, MotionParams};
 use mission_sim::mesh::Mesh;
 use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{ElevationGrid, Report, StageTimer, StoneRecord, elevation_svg};
-use mission_sim::sensors::{
-    ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, external_cloud, remove_inside_boxes,
-    sweep, sweep_towards,
-};
+use mission_sim::sensors::{ExternalCloudParams, LidarModel, crop_sphere, external_cloud};
 use mission_sim::site::{
     Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams,
 };
@@ -46,8 +37,11 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-/// Gneiss density the robot assumes for its reconstructions, kg/m³.
-pub const DENSITY: f64 = 2700.0;
+use mission_sim::field::{
+    Ctx, PickEnd, convex_hull_mesh, down_rotation, ground_z_at, pose7, register_external,
+    sample_surface, set_down,
+};
+pub use mission_sim::field::{DENSITY, Robot, World};
 
 /// Everything that can stop a mission before it starts (bad input) or break it.
 #[derive(Debug, thiserror::Error)]
@@ -72,6 +66,18 @@ pub enum MissionError {
         /// What.
         reason: String,
     },
+}
+
+impl From<mission_sim::SimError> for MissionError {
+    fn from(e: mission_sim::SimError) -> Self {
+        match e {
+            mission_sim::SimError::Stage { stage, reason } => MissionError::Stage { stage, reason },
+            other => MissionError::Stage {
+                stage: "simulation",
+                reason: other.to_string(),
+            },
+        }
+    }
 }
 
 fn stage_err(stage: &'static str) -> impl Fn(String) -> MissionError {
@@ -289,19 +295,6 @@ pub fn target_from_mesh(mesh: &Mesh) -> Result<WallTarget, MissionError> {
 // ---------------------------------------------------------------------------------------
 // the simulated world (truth) and the robot (knowledge)
 
-/// The simulator side: site, gripper body, slip model, seeded generator for physical chance.
-pub struct World {
-    /// The site with terrain and stones (truth).
-    pub site: Site,
-    /// The kinematic gripper body.
-    pub gripper_body: GripperBody,
-    /// Slip model.
-    pub slip: SlipParams,
-    /// The stone currently carried (truth) and its true pose in the TCP frame.
-    pub carried: Option<(StoneId, Isometry3<f64>)>,
-    rng: ChaCha8Rng,
-}
-
 /// An inventory stone as the robot knows it.
 #[derive(Clone)]
 pub struct InventoryStone {
@@ -321,47 +314,6 @@ pub struct InventoryStone {
     pub object: ObjectModel,
     /// Index in the report's stone list.
     pub record: usize,
-}
-
-/// The robot side: machine model, sensors, map, inventory. Never reads the site's truth.
-pub struct Robot {
-    /// HEAP kinematics and joints.
-    pub rig: HeapRig,
-    /// Cabin LiDAR model.
-    pub lidar: LidarModel,
-    /// Grasp planner gripper.
-    pub gripper: Gripper,
-    /// Grasp planner parameters.
-    pub grasp_params: PlannerParams,
-    /// Motion parameters.
-    pub motion: MotionParams,
-    /// The fused map (world frame).
-    pub map: Vec<Point3<f64>>,
-    /// Ground plane from segmentation.
-    pub ground: Plane,
-    /// Inventory (stock field).
-    pub inventory: Vec<InventoryStone>,
-    /// Stones placed in the wall (estimated poses).
-    pub placed: Vec<InventoryStone>,
-    /// ICP adapter.
-    pub icp: IcpAlign,
-    /// Grasp attempts per stone and stage.
-    pub max_attempts: usize,
-    seed: u64,
-    scans: u64,
-}
-
-fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
-    let v = t.translation.vector;
-    let q = t.rotation.coords;
-    [v.x, v.y, v.z, q.x, q.y, q.z, q.w]
-}
-
-fn down_rotation(yaw: f64) -> UnitQuaternion<f64> {
-    // TCP x up (approach −z), closing axis y turned by yaw
-    let r0 = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z())
-        .unwrap_or_else(UnitQuaternion::identity);
-    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * r0
 }
 
 /// Ports of the wall planner: pcseg's FPFH-style descriptors are not exposed as a
@@ -395,507 +347,6 @@ impl WallPorts for PlannerPorts {
     fn aligns(&self) -> bool {
         true
     }
-}
-
-impl Robot {
-    fn next_seed(&mut self) -> u64 {
-        self.scans += 1;
-        self.seed.wrapping_mul(1_000_003).wrapping_add(self.scans)
-    }
-
-    /// Sweeps both cabin LiDARs at the current joints (gripper body posed at the TCP),
-    /// returns self-filtered world points. `focus` limits the rays to a sphere.
-    fn cabin_scan(
-        &mut self,
-        world: &mut World,
-        focus: Option<(Point3<f64>, f64)>,
-    ) -> Result<Vec<Point3<f64>>, MissionError> {
-        let e = stage_err("scan");
-        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        world
-            .gripper_body
-            .set_pose(&mut world.site, &tcp)
-            .map_err(|x| e(x.to_string()))?;
-        world.site.refresh_queries();
-        let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
-        let mut pts = Vec::new();
-        for (k, pose) in poses.iter().take(2).enumerate() {
-            let seed = self.next_seed();
-            let lim = SweepLimits {
-                max_range: 14.0,
-                decimate: if focus.is_none() && k == 0 { 3 } else { 1 },
-            };
-            let scan = match focus {
-                Some((c, r)) => sweep_towards(&world.site, &self.lidar, pose, &lim, &c, r, seed),
-                None => sweep(&world.site, &self.lidar, pose, &lim, seed),
-            }
-            .map_err(|x| e(x.to_string()))?;
-            pts.extend(scan.points);
-        }
-        // machine points: heap-model's self-filter, and the gripper boxes we know
-        let sf = self.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
-        let pts = sf.filter(&pts);
-        let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
-        Ok(remove_inside_boxes(&pts, &boxes, 0.08))
-    }
-
-    /// Swings the cabin around `yaws` and scans at every yaw.
-    fn swing(
-        &mut self,
-        world: &mut World,
-        yaws: &[f64],
-        focus: Option<(Point3<f64>, f64)>,
-    ) -> Result<Vec<Point3<f64>>, MissionError> {
-        let q0 = self.rig.q.clone();
-        let mut all = Vec::new();
-        for &y in yaws {
-            self.rig.set_yaw(y);
-            all.extend(self.cabin_scan(world, focus)?);
-        }
-        self.rig.q = q0;
-        Ok(all)
-    }
-
-    fn yaw_of(&self, p: &Point3<f64>) -> f64 {
-        let o = self.rig.arm.yaw_origin();
-        (p.y - o.y).atan2(p.x - o.x)
-    }
-
-    /// Local rescan around `centre` with a small cabin swing.
-    fn local_scan(
-        &mut self,
-        world: &mut World,
-        centre: &Point3<f64>,
-        radius: f64,
-    ) -> Result<Vec<Point3<f64>>, MissionError> {
-        // raise the arm out of the way: keep joints, just scan (the gripper is filtered)
-        let y0 = self.yaw_of(centre);
-        let yaws: Vec<f64> = (-4..=4)
-            .map(|k| y0 + k as f64 * 2.5f64.to_radians())
-            .collect();
-        // swing only changes the yaw; the arm pose is whatever it is
-        let pts = self.swing(world, &yaws, Some((*centre, radius)))?;
-        Ok(crop_sphere(&pts, centre, radius))
-    }
-
-    /// ICP of a stone model (samples) onto scan points: returns the refined `t_map_model`.
-    fn relocalize(
-        &self,
-        samples: &[Point3<f64>],
-        scan: &[Point3<f64>],
-        guess: &Isometry3<f64>,
-    ) -> Option<(Isometry3<f64>, f64)> {
-        if scan.len() < 30 || samples.len() < 10 {
-            return None;
-        }
-        // keep the scan points near the model at the guess (neighbours and ground go)
-        let world_samples: Vec<Point3<f64>> = samples.iter().map(|p| guess * p).collect();
-        let tree = icp_slam::PointTree::new(&world_samples).ok()?;
-        let near: Vec<Point3<f64>> = scan
-            .iter()
-            .filter(|p| tree.nearest(p).1.sqrt() < 0.2)
-            .copied()
-            .collect();
-        if near.len() < 30 {
-            return None;
-        }
-        // source: scan (partial view), target: the full model surface (model frame)
-        let r = self.icp.refine(&near, samples, &guess.inverse()).ok()?;
-        let ok = r.rmse < 0.05
-            && r.inlier_ratio > 0.5
-            && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
-        ok.then(|| (r.transform.inverse(), r.rmse))
-    }
-
-    /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model.
-    fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
-        let p = self.gripper.params();
-        let dphi = 1f64.to_radians();
-        let mk = |jaw: Jaw| {
-            let s = jaw.sign();
-            let pivot = self.gripper.pivot(jaw);
-            let mut stages = Vec::new();
-            let mut phi = theta;
-            while phi > self.gripper.min_opening_angle() {
-                let d = Vector3::new(-phi.cos(), s * phi.sin(), 0.0);
-                let mut points = Vec::new();
-                for f in &fr.jaw_fractions {
-                    for w in &fr.jaw_width_fractions {
-                        points.push(
-                            pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0),
-                        );
-                    }
-                }
-                stages.push((points, self.gripper.jaw_push_direction(jaw, phi)));
-                phi -= dphi;
-            }
-            JawFace {
-                stages,
-                step: p.jaw_length * dphi * 1.5,
-            }
-        };
-        [mk(Jaw::Left), mk(Jaw::Right)]
-    }
-}
-
-impl World {
-    /// Executes a verified motion in the site: gripper (and a carried stone) follow the TCP
-    /// samples, physics stepped only while carrying.
-    fn execute(&mut self, motion: &Motion) -> Result<(), MissionError> {
-        let e = stage_err("execute");
-        for t in &motion.tcp {
-            self.gripper_body
-                .set_pose(&mut self.site, t)
-                .map_err(|x| e(x.to_string()))?;
-            if let Some((id, t_tcp_stone)) = self.carried {
-                self.site
-                    .move_carried_stone(id, &(t * t_tcp_stone))
-                    .map_err(|x| e(x.to_string()))?;
-                self.site.step();
-            }
-        }
-        self.site.refresh_queries();
-        Ok(())
-    }
-
-    fn release(&mut self) -> Result<Option<StoneId>, MissionError> {
-        let e = stage_err("release");
-        if let Some((id, _)) = self.carried.take() {
-            self.site
-                .set_stone_carried(id, false)
-                .map_err(|x| e(x.to_string()))?;
-            return Ok(Some(id));
-        }
-        Ok(None)
-    }
-}
-
-/// What a pick attempt loop ended with.
-enum PickEnd {
-    /// Holding a stone (the robot believes it is the intended one).
-    Held,
-    /// Gave up after the attempts.
-    Failed(String),
-}
-
-/// The place site of a grasp plan: target pose, map points, other models, ground.
-type PlaceSite<'a> = (
-    &'a Isometry3<f64>,
-    &'a [Point3<f64>],
-    &'a [Vec<Point3<f64>>],
-    Plane,
-);
-
-struct Ctx<'a> {
-    world: &'a mut World,
-    robot: &'a mut Robot,
-    progress: &'a Progress,
-}
-
-impl Ctx<'_> {
-    fn plan_and_move(&mut self, waypoints: &[Isometry3<f64>], linear: bool) -> Result<(), String> {
-        let motion = if linear {
-            let mut path = Vec::new();
-            for w in waypoints.windows(2) {
-                let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
-                if path.is_empty() {
-                    path.extend(seg);
-                } else {
-                    path.extend(seg.into_iter().skip(1));
-                }
-            }
-            self.robot.rig.check(path, &self.robot.motion)
-        } else {
-            self.robot.rig.plan(waypoints, &self.robot.motion)
-        }
-        .map_err(|f| {
-            let p = f.t_world_tcp.translation.vector;
-            let app = f.t_world_tcp.rotation * -Vector3::x();
-            format!(
-                "motion: sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
-                f.sample,
-                p.xy().norm(),
-                p.z,
-                app.z,
-                f.reason
-            )
-        })?;
-        self.world.execute(&motion).map_err(|e| e.to_string())?;
-        self.robot.rig.commit(&motion);
-        Ok(())
-    }
-
-    /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
-    /// the transport height is lowered step by step until IK accepts the whole path.
-    fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
-        let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let mut last = String::new();
-        for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
-            let mp = MotionParams {
-                transport_height: h,
-                ..self.robot.motion.clone()
-            };
-            match self.plan_and_move(&transfer_waypoints(&cur, goal, &mp), false) {
-                Ok(()) => return Ok(()),
-                Err(e) => last = e,
-            }
-        }
-        Err(last)
-    }
-
-    /// Moves from the current TCP to the pre-grasp pose and strokes in, closes the jaws,
-    /// lifts and reads the load cell. Returns whether the load says "held".
-    fn try_grasp(
-        &mut self,
-        g: &RankedGrasp,
-        expected_mass: f64,
-        rec: &mut StoneRecord,
-    ) -> Result<bool, String> {
-        let t_grasp = g.t_map_tcp_pick;
-        let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
-        self.transfer(&pre)?;
-        self.plan_and_move(&[pre, t_grasp], true)?;
-        rec.grasp_attempts += 1;
-        let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
-        let out = close_grasp(
-            &self.world.site,
-            &t_grasp,
-            &jaws,
-            &self.world.slip,
-            &mut self.world.rng,
-        )
-        .map_err(|e| e.to_string())?;
-        match &out {
-            GraspOutcome::Held { margin, .. } => self
-                .progress
-                .note(&format!("jaws closed: held (load margin {margin:.2})")),
-            GraspOutcome::Slipped { margin, .. } => self
-                .progress
-                .note(&format!("jaws closed: slipped (load margin {margin:.2})")),
-            GraspOutcome::Missed { reason } => self
-                .progress
-                .note(&format!("jaws closed: missed ({reason})")),
-        }
-        // lift 0.8 m; a slipping stone is lifted 0.3 m and drops
-        match &out {
-            GraspOutcome::Held {
-                stone, t_tcp_stone, ..
-            } => {
-                self.world
-                    .site
-                    .set_stone_carried(*stone, true)
-                    .map_err(|e| e.to_string())?;
-                self.world.carried = Some((*stone, *t_tcp_stone));
-            }
-            GraspOutcome::Slipped { stone, .. } => {
-                let t_world_stone = self
-                    .world
-                    .site
-                    .stone_pose(*stone)
-                    .map_err(|e| e.to_string())?;
-                self.world
-                    .site
-                    .set_stone_carried(*stone, true)
-                    .map_err(|e| e.to_string())?;
-                self.world.carried = Some((*stone, t_grasp.inverse() * t_world_stone));
-            }
-            GraspOutcome::Missed { .. } => {}
-        }
-        let lift_h = if matches!(out, GraspOutcome::Slipped { .. }) {
-            0.3
-        } else {
-            0.5
-        };
-        let up = Isometry3::from_parts(
-            Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h),
-            t_grasp.rotation,
-        );
-        let lifted = self.plan_and_move(&[t_grasp, up], true);
-        if matches!(out, GraspOutcome::Slipped { .. }) {
-            self.world.release().map_err(|e| e.to_string())?;
-            self.world.site.settle(&SettleParams::default());
-        }
-        if let Err(e) = lifted {
-            // cannot lift: put it back down where it is
-            if self.world.release().map_err(|e| e.to_string())?.is_some() {
-                self.world.site.settle(&SettleParams::default());
-            }
-            return Err(e);
-        }
-        let held = self.world.carried.map(|c| c.0);
-        let load = measured_load(
-            &self.world.site,
-            held,
-            &self.world.slip,
-            &mut self.world.rng,
-        );
-        let ok = load > 0.5 * expected_mass * 9.81;
-        if ok {
-            rec.grasp_successes += 1;
-        } else if !matches!(out, GraspOutcome::Missed { .. }) {
-            rec.slips += 1;
-            self.progress.note(&format!(
-                "slip detected (load {:.0} N, expected {:.0} N)",
-                load,
-                expected_mass * 9.81
-            ));
-        }
-        Ok(ok)
-    }
-
-    fn local_map(&self, c: &Point3<f64>, r: f64) -> Vec<Point3<f64>> {
-        crop_sphere(&self.robot.map, c, r)
-    }
-
-    /// Plans grasps for `object` at `t_pick` (and the same pose as "place" when `place` is
-    /// None) and tries them best first, re-localizing after each failure.
-    #[allow(clippy::too_many_arguments)]
-    fn pick(
-        &mut self,
-        object: &mut ObjectModel,
-        t_pick: &mut Isometry3<f64>,
-        samples: &[Point3<f64>],
-        place: Option<PlaceSite<'_>>,
-        expected_mass: f64,
-        rec: &mut StoneRecord,
-        timer: &mut StageTimer,
-    ) -> Result<(PickEnd, Option<RankedGrasp>), MissionError> {
-        let mut last_reason = String::from("no attempt");
-        for attempt in 0..self.robot.max_attempts {
-            let c = Point3::from(t_pick.translation.vector);
-            let map = self.local_map(&c, 3.0);
-            let req_place = place.map(|(t, m, models, g)| SiteInputs {
-                map: m,
-                models,
-                ground: Some(g),
-                t_map_object: *t,
-            });
-            let pick_site = SiteInputs {
-                map: &map,
-                models: &[],
-                ground: Some(self.robot.ground),
-                t_map_object: *t_pick,
-            };
-            let mut params = self.robot.grasp_params.clone();
-            params.seed = params.seed.wrapping_add(attempt as u64);
-            let plan = timer.time("grasp_planning", || {
-                grasp2jaw::plan_grasps(
-                    &self.robot.gripper,
-                    &params,
-                    &PlanRequest {
-                        object,
-                        pick: pick_site,
-                        place: req_place.unwrap_or(pick_site),
-                    },
-                )
-            });
-            let plan = match plan {
-                Ok(p) => p,
-                Err(e) => return Ok((PickEnd::Failed(format!("grasp planning error: {e}")), None)),
-            };
-            if let Some(r) = plan.no_grasp {
-                return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
-            }
-            // try the ranked grasps (best first) until one can be executed
-            let mut tried_motion = 0;
-            let mut outcome = None;
-            // only grasps whose pick (and place) poses HEAP can reach, with their strokes
-            let mut reachable = Vec::new();
-            for g in &plan.grasps {
-                if reachable.len() >= 4 {
-                    break;
-                }
-                let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
-                // HEAP's rotator tilts only so far: approach within ~50° of straight down
-                let app_pick = g.t_map_tcp_pick.rotation * -Vector3::x();
-                if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
-                    continue;
-                }
-                let mut ok =
-                    self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
-                if ok && place.is_some() {
-                    let t_place = g.t_map_tcp_place;
-                    let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
-                    ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
-                }
-                if ok {
-                    reachable.push(g.clone());
-                }
-            }
-            if reachable.is_empty() {
-                return Ok((
-                    PickEnd::Failed(format!(
-                        "none of {} grasps is reachable by HEAP from above",
-                        plan.grasps.len()
-                    )),
-                    None,
-                ));
-            }
-            for g in reachable.iter() {
-                match timer.time("pick", || self.try_grasp(g, expected_mass, rec)) {
-                    Ok(true) => {
-                        outcome = Some(g.clone());
-                        break;
-                    }
-                    Ok(false) => {
-                        last_reason = "grasp did not hold".into();
-                        break;
-                    }
-                    Err(m) => {
-                        tried_motion += 1;
-                        last_reason = m;
-                    }
-                }
-            }
-            if let Some(g) = outcome {
-                return Ok((PickEnd::Held, Some(g)));
-            }
-            if tried_motion >= reachable.len() {
-                // every grasp failed in motion: no point in re-planning the same
-                return Ok((
-                    PickEnd::Failed(format!("no executable grasp: {last_reason}")),
-                    None,
-                ));
-            }
-            // slip or miss: re-localize the stone, then the next attempt re-plans
-            let scan = timer.time("rescan", || self.robot.local_scan(self.world, &c, 1.5))?;
-            if let Some((t, _)) = self.robot.relocalize(samples, &scan, t_pick) {
-                *t_pick = t;
-            }
-            let _ = &object;
-        }
-        Ok((
-            PickEnd::Failed(format!(
-                "gave up after {} attempts: {last_reason}",
-                self.robot.max_attempts
-            )),
-            None,
-        ))
-    }
-}
-
-fn convex_hull_mesh(points: &[Point3<f64>]) -> Option<Mesh> {
-    Mesh::convex_hull(points).ok()
-}
-
-fn sample_surface(mesh: &Mesh, spacing: f64) -> Vec<Point3<f64>> {
-    let mut out = Vec::new();
-    for t in &mesh.triangles {
-        let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
-        let area = 0.5 * (b - a).cross(&(c - a)).norm();
-        let n = ((area / (spacing * spacing)).ceil() as usize).max(1);
-        let k = ((n as f64).sqrt().ceil() as usize).max(1);
-        for i in 0..k {
-            for j in 0..k - i {
-                let u = (i as f64 + 1.0 / 3.0) / k as f64;
-                let v = (j as f64 + 1.0 / 3.0) / k as f64;
-                out.push(a + (b - a) * u + (c - a) * v);
-            }
-        }
-    }
-    pcseg::filters::voxel_grid(&out, spacing, 1)
-        .map(|r| r.0)
-        .unwrap_or(out)
 }
 
 /// Runs the wall mission; the report is also written to `cfg.out` after every stone.
@@ -1019,13 +470,14 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         },
         map: Vec::new(),
         ground: Plane::new(Vector3::z(), Point3::origin()).map_err(|x| e_site(x.to_string()))?,
-        inventory: Vec::new(),
-        placed: Vec::new(),
         icp: IcpAlign::default(),
         max_attempts: cfg.max_grasp_attempts,
         seed: cfg.seed,
         scans: 0,
     };
+
+    let mut inventory: Vec<InventoryStone> = Vec::new();
+    let mut placed: Vec<InventoryStone> = Vec::new();
 
     // ---- map: swing scans fused with the known pose
     let mut timer = StageTimer::default();
@@ -1138,6 +590,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let res = inventory_stone(
             &mut world,
             &mut robot,
+            inventory.len(),
             &progress,
             segpts,
             cfg,
@@ -1159,7 +612,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     rec.reason = None;
                     rec.inventory_id = Some(inv.id);
                     inv.record = ri;
-                    robot.inventory.push(inv);
+                    inventory.push(inv);
                 }
                 Ok(None) => {}
                 Err(e) => rec.reason = Some(e.to_string()),
@@ -1186,7 +639,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     }
     report.notes.push(format!(
         "inventory phase: {} of {} stones scanned and reconstructed; grasp attempts {} (successes {}, slips {})",
-        robot.inventory.len(),
+        inventory.len(),
         cfg.stones,
         inv_attempts.iter().map(|a| a.0).sum::<usize>(),
         inv_attempts.iter().map(|a| a.1).sum::<usize>(),
@@ -1218,13 +671,12 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         icp: robot.icp.clone(),
     };
     let mut k_build = 0;
-    while !robot.inventory.is_empty() {
+    while !inventory.is_empty() {
         k_build += 1;
         progress.show("build", k_build, "planning");
         let as_built = AsBuilt {
             terrain: terrain.clone(),
-            placed: robot
-                .placed
+            placed: placed
                 .iter()
                 .map(|s| PlacedWallStone {
                     stone: s.wall_stone.clone(),
@@ -1232,18 +684,14 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 })
                 .collect(),
         };
-        let stones: Vec<WallStone> = robot
-            .inventory
-            .iter()
-            .map(|s| s.wall_stone.clone())
-            .collect();
+        let stones: Vec<WallStone> = inventory.iter().map(|s| s.wall_stone.clone()).collect();
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
         let plan = match plan {
             Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
             Ok(p) => {
-                for s in &robot.inventory {
+                for s in &inventory {
                     let r = &mut report.stones[s.record];
                     r.status = "failed".into();
                     r.reason = Some(format!("planner: no solution: {}", p.reason));
@@ -1255,7 +703,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 break;
             }
             Err(e) => {
-                for s in &robot.inventory {
+                for s in &inventory {
                     let r = &mut report.stones[s.record];
                     r.status = "failed".into();
                     r.reason = Some(format!("planner error: {e}"));
@@ -1264,7 +712,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             }
         };
         let idx = plan.stone.unwrap_or(0);
-        let mut inv = robot.inventory.remove(idx);
+        let mut inv = inventory.remove(idx);
         let ri = inv.record;
         let mut rec = std::mem::take(&mut report.stones[ri]);
         rec.status = "failed".into();
@@ -1274,6 +722,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let res = place_stone(
             &mut world,
             &mut robot,
+            &placed,
             &progress,
             &mut inv,
             &plan.t_world_stone,
@@ -1286,7 +735,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         match res {
             Ok(true) => {
                 rec.status = "placed".into();
-                robot.placed.push(inv);
+                placed.push(inv);
             }
             Ok(false) => {}
             Err(e) => rec.reason = Some(e.to_string()),
@@ -1435,11 +884,6 @@ fn stock_slots() -> Vec<(f64, f64)> {
     out
 }
 
-fn ground_z_at(seg: &pcseg::segment::Segmentation, pts: &[Point3<f64>]) -> f64 {
-    let z: Vec<f64> = seg.ground.iter().map(|&i| pts[i].z).collect();
-    mission_sim::report::median(&z)
-}
-
 fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {
     candidates
         .iter()
@@ -1470,81 +914,13 @@ fn target_extent(t: &WallTarget) -> (Point3<f64>, Point3<f64>) {
     (lo, hi)
 }
 
-/// Registers the drone cloud into the LiDAR map: pcseg's segment-based registration with the
-/// icp-slam ICP port first; if it is not accepted, ICP from the survey's georeferencing prior
-/// (the drone frame known to ~0.3 m / 3°).
-fn register_external(
-    robot: &Robot,
-    drone: &[Point3<f64>],
-    p: &ExternalCloudParams,
-    seed: u64,
-) -> Result<(Isometry3<f64>, String), String> {
-    let reg = pcseg::registration::register(
-        drone,
-        &robot.map,
-        &pcseg::registration::RegistrationParams::default(),
-        &robot.icp,
-    );
-    if let Ok(r) = &reg
-        && r.status == pcseg::registration::RegistrationStatus::Success
-    {
-        return Ok((
-            r.transform,
-            format!("pcseg segment registration accepted (rmse {:.3} m)", r.rmse),
-        ));
-    }
-    let why = match &reg {
-        Ok(r) => format!("{:?}", r.status),
-        Err(e) => e.to_string(),
-    };
-    // prior: the true offset perturbed, as a georeferenced survey would give it
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e0);
-    let t = p.t_site_drone();
-    let prior = Isometry3::from_parts(
-        Translation3::from(
-            t.translation.vector
-                + Vector3::new(
-                    rng.random_range(-0.3..0.3),
-                    rng.random_range(-0.3..0.3),
-                    rng.random_range(-0.1..0.1),
-                ),
-        ),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.05..0.05))
-            * t.rotation,
-    );
-    let (src, _) = pcseg::filters::voxel_grid(drone, 0.15, 1).map_err(|e| e.to_string())?;
-    let (tgt, _) = pcseg::filters::voxel_grid(&robot.map, 0.08, 1).map_err(|e| e.to_string())?;
-    let icp = IcpAlign {
-        config: icp_slam::IcpConfig {
-            max_correspondence_distance: 1.0,
-            min_correspondence_distance: 0.08,
-            ..icp_slam::IcpConfig::default()
-        },
-        normal_k: 10,
-    };
-    let r = icp.refine(&src, &tgt, &prior).map_err(|e| e.to_string())?;
-    if r.inlier_ratio > 0.3 && r.rmse < 0.06 {
-        Ok((
-            r.transform,
-            format!(
-                "pcseg registration not accepted ({why}); ICP from the survey prior: rmse {:.3} m, inliers {:.2}",
-                r.rmse, r.inlier_ratio
-            ),
-        ))
-    } else {
-        Err(format!(
-            "pcseg: {why}; ICP from prior: rmse {:.3}, inliers {:.2}",
-            r.rmse, r.inlier_ratio
-        ))
-    }
-}
-
 /// Inventory of one segment: initial grasp on the segment's hull, pick, spin scan,
 /// reconstruction, set down, ICP re-localisation.
 #[allow(clippy::too_many_arguments)]
 fn inventory_stone(
     world: &mut World,
     robot: &mut Robot,
+    next_id: usize,
     progress: &Progress,
     segpts: &[Point3<f64>],
     cfg: &WallMissionConfig,
@@ -1664,7 +1040,7 @@ fn inventory_stone(
     ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
     ctx.robot.map.extend(scan);
     let wall_stone = WallStone::new(
-        format!("inv{}", ctx.robot.inventory.len()),
+        format!("inv{next_id}"),
         &StoneMesh::new(model_mesh.vertices.clone(), model_mesh.triangles.clone()).map_err(
             |e| MissionError::Stage {
                 stage: "wall stone",
@@ -1693,7 +1069,7 @@ fn inventory_stone(
         }
     };
     Ok(Some(InventoryStone {
-        id: ctx.robot.inventory.len() as u64,
+        id: next_id as u64,
         mesh: model_mesh,
         t_map_model,
         mass: mass.mass,
@@ -1802,28 +1178,13 @@ fn reconstruct(
     Ok((mesh, mp))
 }
 
-/// Moves the held stone to `t_release` (TCP), releases it, backs off and lets it settle.
-fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), String> {
-    let r = ctx.transfer(t_release);
-    if r.is_err() {
-        // cannot reach the release pose: drop it from where we are (recorded by the caller)
-        ctx.world.release().map_err(|e| e.to_string())?;
-        ctx.world.site.settle(&SettleParams::default());
-        return r;
-    }
-    ctx.world.release().map_err(|e| e.to_string())?;
-    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
-    let _ = ctx.plan_and_move(&[*t_release, back], true);
-    ctx.world.site.settle(&SettleParams::default());
-    Ok(())
-}
-
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
 /// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
 #[allow(clippy::too_many_arguments)]
 fn place_stone(
     world: &mut World,
     robot: &mut Robot,
+    placed: &[InventoryStone],
     progress: &Progress,
     inv: &mut InventoryStone,
     t_target: &Isometry3<f64>,
@@ -1832,8 +1193,7 @@ fn place_stone(
 ) -> Result<bool, MissionError> {
     let tc = Point3::from(t_target.translation.vector);
     let place_map: Vec<Point3<f64>> = crop_sphere(&robot.map, &tc, 3.0);
-    let models: Vec<Vec<Point3<f64>>> = robot
-        .placed
+    let models: Vec<Vec<Point3<f64>>> = placed
         .iter()
         .filter(|s| (s.t_map_model.translation.vector - tc.coords).norm() < 3.5)
         .map(|s| s.samples.iter().map(|p| s.t_map_model * p).collect())

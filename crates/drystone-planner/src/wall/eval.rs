@@ -2,19 +2,19 @@
 //! target (Fig. 7.8), whole-wall equilibrium margin.
 
 use nalgebra::{Isometry3, Point3};
-use rapier3d_f64::prelude::{ColliderBuilder, RigidBodyBuilder, RigidBodyHandle, RigidBodyType};
+use rapier3d_f64::prelude::{RigidBodyBuilder, RigidBodyHandle, RigidBodyType};
 
-use super::maps::{ElevationMap, raster_max};
+use super::maps::raster_max;
 use super::planner::{build_ground, rim_points};
+use super::world::terrain_collider;
 use super::{AsBuilt, WallConfig, WallTarget};
-use crate::convert::{iso_from_glam, pt_to_glam};
+use crate::convert::iso_from_glam;
 use crate::equilibrium::{
     AssemblyStone, Block, Contact, ContactBody, EquilibriumConfig, EquilibriumReport,
     check_equilibrium,
 };
 use crate::error::{PlannerError, Result};
-use crate::mesh::MassProperties;
-use crate::physics::{PhysStone, add_stone, contacts_between, new_world};
+use crate::physics::{add_stone, contacts_between, new_world};
 
 /// Result of [`settle_wall`].
 #[derive(Debug, Clone, PartialEq)]
@@ -27,35 +27,6 @@ pub struct WallSettle {
     pub max_displacement: f64,
 }
 
-fn terrain_collider(t: &ElevationMap, friction: f64) -> Result<ColliderBuilder> {
-    let mut verts = Vec::with_capacity(t.nx * t.ny);
-    for iy in 0..t.ny {
-        for ix in 0..t.nx {
-            verts.push(pt_to_glam(&Point3::new(
-                t.x0 + ix as f64 * t.cell,
-                t.y0 + iy as f64 * t.cell,
-                t.node(ix, iy),
-            )));
-        }
-    }
-    let mut idx = Vec::new();
-    for iy in 0..t.ny - 1 {
-        for ix in 0..t.nx - 1 {
-            let a = (ix + t.nx * iy) as u32;
-            let b = a + 1;
-            let d = a + t.nx as u32;
-            idx.push([a, b, d + 1]);
-            idx.push([a, d + 1, d]);
-        }
-    }
-    Ok(ColliderBuilder::trimesh(verts, idx)
-        .map_err(|e| PlannerError::InvalidInput {
-            what: "terrain".into(),
-            reason: format!("{e:?}"),
-        })?
-        .friction(friction))
-}
-
 /// Simulates all placed stones (dynamic, convex hulls) on the terrain (fixed triangle
 /// mesh) for `seconds` with `cfg.dt` and `cfg.friction`, and reports where they end up.
 ///
@@ -66,18 +37,22 @@ pub fn settle_wall(as_built: &AsBuilt, cfg: &WallConfig, seconds: f64) -> Result
     let mut world = new_world(cfg.dt);
     world.insert(
         RigidBodyBuilder::fixed(),
-        terrain_collider(&as_built.terrain, cfg.friction)?,
+        terrain_collider(&as_built.terrain, None, cfg.friction)?,
     );
     let mut bodies: Vec<RigidBodyHandle> = Vec::new();
     let mut start = Vec::new();
     for p in &as_built.placed {
         let t = p.stone.com_pose(&p.t_world_stone);
-        let mp = MassProperties {
-            com: Point3::origin(),
-            ..*p.stone.mass()
-        };
-        let phys = PhysStone::new(&p.stone.hull, mp)?;
-        bodies.push(add_stone(&mut world, &phys, &t, RigidBodyType::Dynamic, cfg.friction).0);
+        bodies.push(
+            add_stone(
+                &mut world,
+                &p.stone.phys,
+                &t,
+                RigidBodyType::Dynamic,
+                cfg.friction,
+            )
+            .0,
+        );
         start.push(t);
     }
     let steps = (seconds.max(0.0) / cfg.dt).ceil() as usize;
@@ -113,20 +88,24 @@ pub fn wall_equilibrium(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Equilibr
     let mut world = new_world(cfg.dt);
     let (_, terrain) = world.insert(
         RigidBodyBuilder::fixed(),
-        terrain_collider(&as_built.terrain, cfg.friction)?,
+        terrain_collider(&as_built.terrain, None, cfg.friction)?,
     );
     let mut colls = Vec::new();
     let mut blocks = Vec::new();
     for p in &as_built.placed {
         let t = p.stone.com_pose(&p.t_world_stone);
-        let mp = MassProperties {
-            com: Point3::origin(),
-            ..*p.stone.mass()
-        };
-        let phys = PhysStone::new(&p.stone.hull, mp)?;
-        colls.push(add_stone(&mut world, &phys, &t, RigidBodyType::Dynamic, cfg.friction).1);
+        colls.push(
+            add_stone(
+                &mut world,
+                &p.stone.phys,
+                &t,
+                RigidBodyType::Dynamic,
+                cfg.friction,
+            )
+            .1,
+        );
         blocks.push(Block {
-            mass: mp.mass,
+            mass: p.stone.mass().mass,
             com: Point3::from(t.translation.vector),
         });
     }

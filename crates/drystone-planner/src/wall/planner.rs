@@ -3,21 +3,21 @@
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
-use rapier3d_f64::prelude::{ColliderBuilder, ColliderHandle, RigidBodyBuilder, RigidBodyType};
+use rapier3d_f64::prelude::{ColliderHandle, RigidBodyBuilder, RigidBodyType};
 use rayon::prelude::*;
 
 use super::maps::{ElevationMap, raster_max, raster_triangle};
 use super::ports::WallPorts;
 use super::target::WallTarget;
+use super::world::terrain_collider;
 use super::{
     AsBuilt, CandidateOutcome, CandidateReport, RimPoint, WallConfig, WallCostTerms, WallPlan,
     WallPlanStats, WallPlanStatus, WallStone,
 };
-use crate::convert::{iso_from_glam, pt_to_glam, vec_from_glam};
+use crate::convert::{iso_from_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
 use crate::error::{PlannerError, Result};
-use crate::mesh::MassProperties;
-use crate::physics::{PhysStone, add_stone, contacts_between, new_world};
+use crate::physics::{add_stone, contacts_between, new_world};
 use crate::support::SupportPolygon;
 
 /// Terrain ⊕ placed stones as one elevation map, with the owner of every node
@@ -67,7 +67,7 @@ pub(crate) fn build_ground(
     let mut owner = vec![-1i32; map.nx * map.ny];
     for (k, p) in as_built.placed.iter().enumerate() {
         let t = p.stone.com_pose(&p.t_world_stone);
-        let hull = p.stone.hull.transformed(&t);
+        let hull = p.stone.lite.transformed(&t);
         for ti in 0..hull.triangles.len() {
             if hull.area_normal(ti).z <= 0.0 {
                 continue;
@@ -357,6 +357,122 @@ impl Ctx<'_> {
         p
     }
 
+    /// Quasi-static resting on the ground map (beyond the dissertation, which only
+    /// rejects unsupported fits): starting from a pose touching the ground, the stone is
+    /// tipped in small steps about its support (one point: about the horizontal axis
+    /// normal to the CoM offset; two or more: about the support-polygon edge nearest the
+    /// CoM), each step halved until no sample penetrates more than `REST_TOL`, and
+    /// dropped again, until the CoM projects into the support polygon. `None` if that
+    /// needs more than `cfg.max_rest_angle` of rotation.
+    fn rest(
+        &self,
+        stone: usize,
+        mut q: UnitQuaternion<f64>,
+        mut p: Point3<f64>,
+    ) -> Option<(UnitQuaternion<f64>, Point3<f64>)> {
+        const REST_TOL: f64 = 0.002;
+        let pts = &self.stones[stone].lite_samples;
+        let m = &self.ground.map;
+        let clearance =
+            |q: &UnitQuaternion<f64>, p: &Point3<f64>, out: &mut Vec<(Point3<f64>, f64)>| {
+                out.clear();
+                let mut lo = f64::INFINITY;
+                for v in pts {
+                    let w = p + q * v;
+                    let c = w.z - m.height_at(w.x, w.y);
+                    lo = lo.min(c);
+                    out.push((w, c));
+                }
+                lo
+            };
+        let mut buf = Vec::with_capacity(pts.len());
+        let lo = clearance(&q, &p, &mut buf);
+        p.z -= lo;
+        let mut turned = 0.0;
+        let mut step = 2f64.to_radians();
+        for _ in 0..200 {
+            let lo = clearance(&q, &p, &mut buf);
+            let support: Vec<Point3<f64>> = buf
+                .iter()
+                .filter(|(_, c)| *c - lo <= 2.0 * REST_TOL)
+                .map(|(w, _)| *w)
+                .collect();
+            let c2 = [p.x, p.y];
+            let (pivot, axis) = match tip_axis(&support, c2) {
+                None => return Some((q, p)),
+                Some(x) => x,
+            };
+            // the CoM must go down
+            let axis = if axis.cross(&(p - pivot)).z > 0.0 {
+                -axis
+            } else {
+                axis
+            };
+            let Some(axis) = nalgebra::Unit::try_new(axis, 1e-12) else {
+                return Some((q, p));
+            };
+            loop {
+                let r = UnitQuaternion::from_axis_angle(&axis, step);
+                let q2 = r * q;
+                let p2 = pivot + r * (p - pivot);
+                let lo2 = clearance(&q2, &p2, &mut buf);
+                if lo2 - lo >= -REST_TOL || step < 0.02f64.to_radians() {
+                    q = q2;
+                    p = p2;
+                    p.z -= lo2;
+                    turned += step;
+                    break;
+                }
+                step *= 0.5;
+            }
+            step = (step * 2.0).min(2f64.to_radians());
+            if turned > self.cfg.max_rest_angle {
+                return None;
+            }
+        }
+        None
+    }
+
+    /// `c` itself unless it failed only the support check and resting is on: then the
+    /// rested pose, evaluated again.
+    fn rest_if_unsupported(&self, c: Fitted, rim_pt: &Point3<f64>) -> Fitted {
+        if !(self.cfg.rest_unsupported && matches!(c.outcome, Some(CandidateOutcome::NoSupport(_))))
+        {
+            return c;
+        }
+        let p0 = Point3::from(c.t_world_com.translation.vector);
+        let Some((q, p)) = self.rest_fit(c.stone, c.face, c.t_world_com.rotation, p0) else {
+            return c;
+        };
+        let (terms, outcome) = self.evaluate(c.stone, c.face, rim_pt, &c.edge_mid, &q, &p);
+        Fitted {
+            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+            terms,
+            outcome,
+            ..c
+        }
+    }
+
+    /// A fitted pose that is not supported, rested on the ground (see [`Ctx::rest`]),
+    /// pushed back to the goal face and rested again.
+    fn rest_fit(
+        &self,
+        stone: usize,
+        face: usize,
+        q: UnitQuaternion<f64>,
+        p: Point3<f64>,
+    ) -> Option<(UnitQuaternion<f64>, Point3<f64>)> {
+        let (q, p) = self.rest(stone, q, p)?;
+        let rv: Vec<Vector3<f64>> = self.stones[stone]
+            .lite
+            .vertices
+            .iter()
+            .map(|v| q * v.coords)
+            .collect();
+        let p = self.geometric_fit(&rv, face, p);
+        self.rest(stone, q, p)
+    }
+
     /// Heuristics and cost terms of a fitted pose; `None` outcome = geometric survivor.
     fn evaluate(
         &self,
@@ -371,7 +487,7 @@ impl Ctx<'_> {
         let cfg = self.cfg;
         let f = &self.target.faces[face];
         let t = Isometry3::from_parts(Translation3::from(p.coords), *q);
-        let hull = s.hull.transformed(&t);
+        let hull = s.lite.transformed(&t);
         let mut terms = WallCostTerms::default();
         // inside the target
         let mut worst: f64 = f64::NEG_INFINITY;
@@ -507,6 +623,85 @@ impl Ctx<'_> {
     }
 }
 
+/// Where a body supported at `support` (world points) with its CoM over `c` (x, y)
+/// tips: `None` when `c` lies inside the support polygon; else the pivot point and the
+/// rotation axis (unsigned): the polygon edge nearest to `c`, or the horizontal axis
+/// normal to the offset from the nearest support point.
+fn tip_axis(support: &[Point3<f64>], c: [f64; 2]) -> Option<(Point3<f64>, Vector3<f64>)> {
+    let hull = hull_2d(support);
+    let n = hull.len();
+    if n >= 3 {
+        let inside = (0..n).all(|i| {
+            let (a, b) = (support[hull[i]], support[hull[(i + 1) % n]]);
+            (b.x - a.x) * (c[1] - a.y) - (b.y - a.y) * (c[0] - a.x) >= 0.0
+        });
+        if inside {
+            return None;
+        }
+    }
+    let mut best: Option<(f64, Point3<f64>, Vector3<f64>)> = None;
+    let mut consider = |d: f64, pivot: Point3<f64>, axis: Vector3<f64>| {
+        if best.as_ref().is_none_or(|b| d < b.0) {
+            best = Some((d, pivot, axis));
+        }
+    };
+    for i in 0..n {
+        let a = support[hull[i]];
+        let off = Vector3::new(c[0] - a.x, c[1] - a.y, 0.0);
+        consider(off.norm(), a, Vector3::z().cross(&off));
+        if n >= 2 {
+            let b = support[hull[(i + 1) % n]];
+            let e = Vector3::new(b.x - a.x, b.y - a.y, 0.0);
+            let l2 = e.norm_squared();
+            if l2 > 1e-12 {
+                let t = off.dot(&e) / l2;
+                if t > 1e-6 && t < 1.0 - 1e-6 {
+                    consider((off - e * t).norm(), a, b - a);
+                }
+            }
+        }
+    }
+    best.map(|(_, p, a)| (p, a))
+}
+
+/// Indices of the 2-D (x, y) convex hull of `pts`, counter-clockwise (monotone chain);
+/// fewer than 3 indices for degenerate sets.
+fn hull_2d(pts: &[Point3<f64>]) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..pts.len()).collect();
+    idx.sort_by(|&a, &b| {
+        pts[a]
+            .x
+            .total_cmp(&pts[b].x)
+            .then(pts[a].y.total_cmp(&pts[b].y))
+    });
+    idx.dedup_by(|a, b| {
+        (pts[*a].x - pts[*b].x).abs() < 1e-9 && (pts[*a].y - pts[*b].y).abs() < 1e-9
+    });
+    if idx.len() < 3 {
+        return idx;
+    }
+    let cross = |o: usize, a: usize, b: usize| {
+        (pts[a].x - pts[o].x) * (pts[b].y - pts[o].y)
+            - (pts[a].y - pts[o].y) * (pts[b].x - pts[o].x)
+    };
+    let mut h: Vec<usize> = Vec::with_capacity(2 * idx.len());
+    for &i in &idx {
+        while h.len() >= 2 && cross(h[h.len() - 2], h[h.len() - 1], i) <= 1e-12 {
+            h.pop();
+        }
+        h.push(i);
+    }
+    let lower = h.len() + 1;
+    for &i in idx.iter().rev().skip(1) {
+        while h.len() >= lower && cross(h[h.len() - 2], h[h.len() - 1], i) <= 1e-12 {
+            h.pop();
+        }
+        h.push(i);
+    }
+    h.pop();
+    h
+}
+
 /// Result of settling one candidate.
 struct Settled {
     t_world_com: Isometry3<f64>,
@@ -535,19 +730,11 @@ impl Settled {
 }
 
 fn radius_of(s: &WallStone) -> f64 {
-    s.hull
+    s.lite
         .vertices
         .iter()
         .map(|v| v.coords.norm())
         .fold(0.0, f64::max)
-}
-
-fn phys_of(s: &WallStone) -> Result<PhysStone> {
-    let mp = MassProperties {
-        com: Point3::origin(),
-        ..*s.mass()
-    };
-    PhysStone::new(&s.hull, mp)
 }
 
 fn settle(
@@ -561,37 +748,8 @@ fn settle(
     let c = Point3::from(t_world_com.translation.vector);
     let rc = radius_of(s);
     let mut world = new_world(cfg.dt);
-    // terrain patch as a fixed triangle mesh
-    let t = &as_built.terrain;
-    let reach = rc + 2.0;
-    let cell = t.cell.max(0.05);
-    let n = (2.0 * reach / cell).ceil() as usize + 1;
-    let (x0, y0) = (c.x - reach, c.y - reach);
-    let mut verts = Vec::with_capacity(n * n);
-    for iy in 0..n {
-        for ix in 0..n {
-            let x = x0 + ix as f64 * cell;
-            let y = y0 + iy as f64 * cell;
-            verts.push(pt_to_glam(&Point3::new(x, y, t.height_at(x, y))));
-        }
-    }
-    let mut idx = Vec::with_capacity(2 * n * n);
-    for iy in 0..n - 1 {
-        for ix in 0..n - 1 {
-            let a = (ix + n * iy) as u32;
-            let b = a + 1;
-            let d = a + n as u32;
-            let e = d + 1;
-            idx.push([a, b, e]);
-            idx.push([a, e, d]);
-        }
-    }
-    let terrain_coll = ColliderBuilder::trimesh(verts, idx)
-        .map_err(|e| PlannerError::InvalidInput {
-            what: "terrain patch".into(),
-            reason: format!("{e:?}"),
-        })?
-        .friction(cfg.friction);
+    let terrain_coll =
+        terrain_collider(&as_built.terrain, Some((c.x, c.y, rc + 2.0)), cfg.friction)?;
     let (_, terrain_handle) = world.insert(RigidBodyBuilder::fixed(), terrain_coll);
     // neighbours
     let mut blocks_dyn: Vec<(
@@ -609,13 +767,12 @@ fn settle(
             continue;
         }
         let dynamic = d <= rc + rp + 0.3;
-        let phys = phys_of(&p.stone)?;
         let ty = if dynamic {
             RigidBodyType::Dynamic
         } else {
             RigidBodyType::Fixed
         };
-        let (b, h) = add_stone(&mut world, &phys, &tp, ty, cfg.friction);
+        let (b, h) = add_stone(&mut world, &p.stone.phys_lite, &tp, ty, cfg.friction);
         if dynamic {
             blocks_dyn.push((k, b, h));
             start.push(tp);
@@ -623,10 +780,9 @@ fn settle(
             fixed_colls.push(h);
         }
     }
-    let phys = phys_of(s)?;
     let (cb, ch) = add_stone(
         &mut world,
-        &phys,
+        &s.phys_lite,
         t_world_com,
         RigidBodyType::Dynamic,
         cfg.friction,
@@ -733,7 +889,7 @@ fn placement_direction(
     t_world_com: &Isometry3<f64>,
 ) -> Vector3<f64> {
     let verts: Vec<Point3<f64>> = stone
-        .hull
+        .lite
         .vertices
         .iter()
         .map(|v| t_world_com * v)
@@ -913,11 +1069,13 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
                         continue;
                     }
                     let rv: Vec<Vector3<f64>> =
-                        s.hull.vertices.iter().map(|v| q * v.coords).collect();
+                        s.lite.vertices.iter().map(|v| q * v.coords).collect();
                     let base = r.point - q * e.mid.coords;
                     let mut best: Option<Fitted> = None;
                     let steps = cfg.fit_shift_steps as i64;
-                    for k in -steps..=steps {
+                    // central shift first: the fallback for resting when none is supported
+                    for k in (0..=2 * steps).map(|j| if j % 2 == 1 { (j + 1) / 2 } else { -j / 2 })
+                    {
                         let shift = if steps > 0 {
                             cfg.fit_shift * k as f64 / steps as f64
                         } else {
@@ -947,7 +1105,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
                             best = Some(cand);
                         }
                     }
-                    out.extend(best);
+                    out.extend(best.map(|b| ctx.rest_if_unsupported(b, &r.point)));
                 }
             }
             out
@@ -963,7 +1121,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         for c in fitted.iter_mut().filter(|c| c.outcome.is_none()) {
             let s = &stones[c.stone];
             let target_pts = neighbour_points(&ground, &c.t_world_com, radius_of(s) + 0.2);
-            let r = ports.align(&s.hull.vertices, &target_pts, &c.t_world_com)?;
+            let r = ports.align(&s.lite.vertices, &target_pts, &c.t_world_com)?;
             if r.converged {
                 let q = r.pose.rotation;
                 let rim_pt = rim[c.rim].point;
@@ -1173,8 +1331,8 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
 /// the mean surface normal seen by an even top-down sampling of the stone.
 fn top_normal(s: &WallStone, q: &UnitQuaternion<f64>) -> Vector3<f64> {
     let mut sum = Vector3::zeros();
-    for t in 0..s.hull.triangles.len() {
-        let an = q * s.hull.area_normal(t);
+    for t in 0..s.lite.triangles.len() {
+        let an = q * s.lite.area_normal(t);
         if an.z > 0.0 {
             let a = an.norm();
             if a > 0.0 {
@@ -1227,12 +1385,12 @@ fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted
         .flat_map_iter(|&(si, fi, q)| {
             let s = &ctx.stones[si];
             let f = &ctx.target.faces[fi];
-            let rv: Vec<Vector3<f64>> = s.hull.vertices.iter().map(|v| q * v.coords).collect();
+            let rv: Vec<Vector3<f64>> = s.lite.vertices.iter().map(|v| q * v.coords).collect();
             let dir = f.normal - Vector3::z();
             let k = (0..rv.len())
                 .max_by(|&a, &b| rv[a].dot(&dir).total_cmp(&rv[b].dot(&dir)))
                 .unwrap_or(0);
-            let mid = s.hull.vertices[k];
+            let mid = s.lite.vertices[k];
             sel.iter()
                 .filter(move |&&ri| rim[ri].face == fi)
                 .map(move |&ri| {
@@ -1240,15 +1398,18 @@ fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted
                     let base = r.point - q * mid.coords;
                     let p = ctx.geometric_fit(&rv, fi, base);
                     let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
-                    Fitted {
-                        stone: si,
-                        face: fi,
-                        rim: ri,
-                        edge_mid: mid,
-                        t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
-                        terms,
-                        outcome,
-                    }
+                    ctx.rest_if_unsupported(
+                        Fitted {
+                            stone: si,
+                            face: fi,
+                            rim: ri,
+                            edge_mid: mid,
+                            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+                            terms,
+                            outcome,
+                        },
+                        &r.point,
+                    )
                 })
                 .collect::<Vec<_>>()
         })

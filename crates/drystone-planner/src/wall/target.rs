@@ -327,20 +327,16 @@ impl WallTarget {
         top_width: f64,
         t_world_wall: Isometry3<f64>,
     ) -> Result<Self> {
-        for (field, v) in [
-            ("length", length),
-            ("height", height),
-            ("base_width", base_width),
-            ("top_width", top_width),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(PlannerError::InvalidConfig {
-                    field,
-                    value: v.to_string(),
-                    reason: "wall dimensions must be > 0",
-                });
-            }
-        }
+        crate::error::check_range(
+            &[
+                ("length", length),
+                ("height", height),
+                ("base_width", base_width),
+                ("top_width", top_width),
+            ],
+            |v| v > 0.0,
+            "wall dimensions must be finite and > 0",
+        )?;
         if top_width > base_width {
             return Err(PlannerError::InvalidConfig {
                 field: "top_width",

@@ -20,9 +20,10 @@
 
 #![allow(dead_code)]
 
+use grasp2jaw::force_closure::{load_capacity, primitive_wrenches, weight_wrench};
 use grasp2jaw::{
-    GraspPlan, Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, SiteInputs,
-    plan_grasps,
+    Contact, FrictionModel, GraspPlan, Gripper, Jaw, ObjectModel, PlanRequest, Plane,
+    PlannerParams, SiteInputs, plan_grasps,
 };
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -174,6 +175,188 @@ pub fn boulder_dir() -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/stones/boulders")
 }
 
+// ---- diagnostics ----
+
+fn v3(v: &Vector3<f64>) -> String {
+    format!("({:+.3}, {:+.3}, {:+.3})", v.x, v.y, v.z)
+}
+
+/// Planned contacts relative to the true centre of mass, and the load
+/// capacity of the top grasp and of the other ranks.
+fn plan_diag(
+    out: &mut Vec<String>,
+    g: &Gripper,
+    p: &PlannerParams,
+    model: &ObjectModel,
+    plan: &GraspPlan,
+    com: &Point3<f64>,
+) {
+    let fm = FrictionModel {
+        mu: g.params().friction,
+        torsional_length: g.params().torsional_friction_length,
+        cone_edges: p.cone_edges,
+    };
+    let lc = model.char_length();
+    let cen = model.centroid();
+    let cap = |c: &[Contact; 2], at: &Point3<f64>| -> f64 {
+        let w = primitive_wrenches(c, &cen, lc, &fm).ok();
+        let we = weight_wrench(&-Vector3::z(), at, &cen, lc).ok();
+        match (w, we) {
+            (Some(w), Some(we)) => load_capacity(&w, &we).unwrap_or(f64::NAN),
+            _ => f64::NAN,
+        }
+    };
+    let b = &plan.grasps[0];
+    let c = &b.contacts_place;
+    let u = (c[1].point - c[0].point).normalize();
+    let ang = |n: &Vector3<f64>, d: &Vector3<f64>| n.dot(d).clamp(-1.0, 1.0).acos().to_degrees();
+    // Distance of the CoM from the contact line, and its height below the
+    // contact midpoint.
+    let rel = com - c[0].point;
+    let off = rel - u * rel.dot(&u);
+    let mid = Point3::from((c[0].point.coords + c[1].point.coords) * 0.5);
+    out.push(format!(
+        "plan: stage {} costs align {:.1} deg enc {:.3} dist {:.3}; open {:.1} deg aperture {:.2} m; approach {}; scan-hull centroid - true CoM {}",
+        b.stage,
+        b.costs.align.to_degrees(),
+        b.costs.enclosing,
+        b.costs.distance,
+        b.opening_angle.to_degrees(),
+        b.aperture,
+        v3(&b.approach_place),
+        v3(&(cen - com))
+    ));
+    for (k, ci) in c.iter().enumerate() {
+        let d = if k == 0 { u } else { -u };
+        out.push(format!(
+            "plan contact {k}: at CoM + {}, normal {} (tilt below horizontal {:.1} deg), normal-to-segment {:.1} deg",
+            v3(&(ci.point - com)),
+            v3(&ci.normal),
+            (-ci.normal.z).asin().to_degrees(),
+            ang(&ci.normal, &d)
+        ));
+    }
+    let ks: Vec<f64> = plan.grasps.iter().take(20).map(|g| cap(&g.contacts_place, com)).collect();
+    out.push(format!(
+        "plan: CoM off contact line {:.3} m, contact midpoint {:.3} m above CoM; load capacity (weight per unit squeeze) top {:.3} (at planned centroid {:.3}); ranks 1-20: {:.2?}",
+        off.norm(),
+        mid.z - com.z,
+        ks[0],
+        cap(c, &cen),
+        ks
+    ));
+}
+
+/// Rapier contacts between each jaw and the stone: points, normal, total
+/// normal force, and the distance to the planned contact.
+fn contact_diag(
+    out: &mut Vec<String>,
+    world: &PhysicsWorld,
+    jaw_cols: &[ColliderHandle],
+    stone: ColliderHandle,
+    planned: &[Contact; 2],
+    tag: &str,
+    com: &Point3<f64>,
+    fm: &FrictionModel,
+    lc: f64,
+) {
+    let dt = world.integration_parameters.dt;
+    let mut realized: Vec<Contact> = Vec::new();
+    for (k, jc) in jaw_cols.iter().enumerate() {
+        let Some(pair) = world.contact_pair(*jc, stone) else {
+            out.push(format!("{tag} jaw {k}: no contact pair"));
+            continue;
+        };
+        let (mut n_pts, mut fnorm, mut ftan) = (0usize, 0.0, 0.0);
+        let mut centroid = Vector3::zeros();
+        let mut normal = Vector3::zeros();
+        for m in pair.solver_manifolds() {
+            let c1 = &world.colliders[pair.collider1];
+            let pose1 = g2iso(c1.position());
+            // Manifold normal points from collider 1 to collider 2; report it
+            // as the push of the jaw on the stone.
+            let n = Vector3::new(m.data.normal.x, m.data.normal.y, m.data.normal.z);
+            let sgn = if pair.collider1 == *jc { 1.0 } else { -1.0 };
+            for pt in &m.points {
+                if pt.data.impulse <= 0.0 {
+                    continue;
+                }
+                n_pts += 1;
+                fnorm += pt.data.impulse / dt;
+                let t = pt.data.tangent_impulse;
+                ftan += (t[0] * t[0] + t[1] * t[1]).sqrt() / dt;
+                centroid += (pose1 * g2p(pt.local_p1)).coords * pt.data.impulse;
+                normal += sgn * n * pt.data.impulse;
+            }
+        }
+        if n_pts == 0 {
+            out.push(format!("{tag} jaw {k}: pair but no loaded contact"));
+            continue;
+        }
+        let w: f64 = fnorm * dt;
+        let cpt = Point3::from(centroid / w);
+        let nrm = normal.normalize();
+        realized.push(Contact {
+            point: cpt,
+            normal: nrm,
+        });
+        out.push(format!(
+            "{tag} jaw {k}: {n_pts} pts, normal force {:.1} kN, friction {:.1} kN (ratio {:.2}), at CoM + {} ({:.3} m from plan), push {} ({:.1} deg from plan)",
+            fnorm / 1e3,
+            ftan / 1e3,
+            ftan / fnorm,
+            v3(&(cpt - com)),
+            (cpt - planned[k].point).norm(),
+            v3(&nrm),
+            nrm.dot(&planned[k].normal).clamp(-1.0, 1.0).acos().to_degrees()
+        ));
+    }
+    // Anything else the jaws press on (ground, neighbours, each other).
+    for (k, jc) in jaw_cols.iter().enumerate() {
+        for pair in world.contact_pairs_with(*jc) {
+            let other = if pair.collider1 == *jc { pair.collider2 } else { pair.collider1 };
+            if other == stone {
+                continue;
+            }
+            let f: f64 = pair
+                .solver_manifolds()
+                .iter()
+                .flat_map(|m| m.points.iter())
+                .map(|p| p.data.impulse.max(0.0))
+                .sum::<f64>()
+                / dt;
+            if f > 1.0 {
+                let what = match world.colliders[other].parent() {
+                    None => "ground".to_string(),
+                    Some(b) if world.bodies[b].is_dynamic() && jaw_cols.contains(&other) => "other jaw".into(),
+                    Some(_) => "a neighbouring stone".into(),
+                };
+                out.push(format!("{tag} jaw {k} also presses on {what}: {:.1} kN", f / 1e3));
+            }
+        }
+    }
+    if let [a, b] = realized[..] {
+        let u = (b.point - a.point).normalize();
+        let ang = |n: &Vector3<f64>, d: &Vector3<f64>| n.dot(d).clamp(-1.0, 1.0).acos().to_degrees();
+        let w = primitive_wrenches(&[a, b], com, lc, fm).ok();
+        let we = weight_wrench(&-Vector3::z(), com, com, lc).ok();
+        let k = match (w, we) {
+            (Some(w), Some(we)) => load_capacity(&w, &we).unwrap_or(f64::NAN),
+            _ => f64::NAN,
+        };
+        let rel = com - a.point;
+        let off = rel - u * rel.dot(&u);
+        out.push(format!(
+            "{tag} realized: normal-to-segment {:.1}/{:.1} deg (friction angle {:.1}), CoM off contact line {:.3} m, load capacity {:.3}",
+            ang(&a.normal, &u),
+            ang(&b.normal, &-u),
+            fm.mu.atan().to_degrees(),
+            off.norm(),
+            k
+        ));
+    }
+}
+
 // ---- trial ----
 
 /// Harness parameters (invented, HEAP scale).
@@ -216,6 +399,9 @@ pub struct LiftConfig {
     pub slip_threshold: f64,
     /// Stone–ground and stone–stone friction.
     pub stone_friction: f64,
+    /// Rapier's per-point Coulomb friction instead of its default
+    /// "simplified" model (one friction constraint per manifold + twist).
+    pub coulomb_friction: bool,
     /// Planner parameters.
     pub planner: PlannerParams,
 }
@@ -240,6 +426,7 @@ impl Default for LiftConfig {
             hold_time: 1.0,
             slip_threshold: 0.05,
             stone_friction: 0.7,
+            coulomb_friction: false,
             planner: PlannerParams::default(),
         }
     }
@@ -279,6 +466,9 @@ pub struct TrialResult {
     pub grasps: usize,
     /// Planner wall time, s.
     pub plan_time: f64,
+    /// Failure-analysis lines (planned contacts relative to the true centre
+    /// of mass, load capacity, simulated jaw contacts and squeeze forces).
+    pub diag: Vec<String>,
 }
 
 fn horizontal_radius(v: &[Point3<f64>]) -> f64 {
@@ -420,6 +610,7 @@ pub fn run_trial(
         target_points: 0,
         grasps: 0,
         plan_time: 0.0,
+        diag: Vec::new(),
     };
     match trial_inner(stones, target, gripper, cfg, seed, &mut res) {
         Ok(o) => res.outcome = o,
@@ -516,8 +707,20 @@ fn trial_inner(
     let Some(best) = plan.grasps.first() else {
         return Ok(Outcome::NoGrasp(format!("{:?}", plan.no_grasp)));
     };
+    let com_true = g2p(world.bodies[stone].center_of_mass());
+    let fmodel = FrictionModel {
+        mu: gripper.params().friction,
+        torsional_length: gripper.params().torsional_friction_length,
+        cone_edges: cfg.planner.cone_edges,
+    };
+    plan_diag(&mut res.diag, gripper, &cfg.planner, &model, &plan, &com_true);
 
-    // Gripper: kinematic palm, dynamic jaws on motorised hinges.
+    // Gripper: kinematic palm, dynamic jaws on motorised hinges. (The
+    // friction model is switched only now so that the settled scene and the
+    // scan do not depend on it.)
+    if cfg.coulomb_friction {
+        world.integration_parameters.friction_model = rapier3d_f64::dynamics::FrictionModel::Coulomb;
+    }
     let gpar = gripper.params();
     let t_grasp = best.t_map_tcp_pick;
     let t_pre = t_grasp * Translation3::new(best.travel + 0.05, 0.0, 0.0);
@@ -534,6 +737,7 @@ fn trial_inner(
     // torque limit once the jaw stalls on the stone.
     let motor_gain = 10.0 * cfg.max_jaw_torque / cfg.close_speed;
     let mut jaws: Vec<(RigidBodyHandle, ImpulseJointHandle, f64)> = Vec::new();
+    let mut jaw_cols: Vec<ColliderHandle> = Vec::new();
     for jaw in [Jaw::Left, Jaw::Right] {
         let pv = gripper.pivot(jaw);
         let s = jaw.sign();
@@ -547,7 +751,8 @@ fn trial_inner(
             .friction_combine_rule(CoefficientCombineRule::Min);
         let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -s * theta);
         let pose = t_pre * Isometry3::from_parts(Translation3::from(pv.coords), rot);
-        let (b, _) = world.insert(RigidBodyBuilder::dynamic().pose(iso2g(&pose)), col);
+        let (b, jc) = world.insert(RigidBodyBuilder::dynamic().pose(iso2g(&pose)), col);
+        jaw_cols.push(jc);
         let joint = RevoluteJointBuilder::new(Vector::Z)
             .local_anchor1(p2g(&pv))
             .local_anchor2(Vector::ZERO)
@@ -622,6 +827,22 @@ fn trial_inner(
             (palm_pose.translation.vector - c).norm()
         );
     }
+    {
+        let palm_pose = pose_of(&world, palm);
+        let ths: Vec<f64> = jaws
+            .iter()
+            .map(|(b, _, s)| -s * hinge_angle(&palm_pose, &pose_of(&world, *b)))
+            .collect();
+        let c = g2p(world.bodies[stone].center_of_mass());
+        res.diag.push(format!(
+            "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}), stone CoM moved {:.3} m while closing",
+            ths[0].to_degrees(),
+            ths[1].to_degrees(),
+            theta.to_degrees(),
+            (c - com_true).norm()
+        ));
+        contact_diag(&mut res.diag, &world, &jaw_cols, target_col, &best.contacts_place, "closed", &c, &fmodel, model.char_length());
+    }
     if closed_through {
         return Ok(Outcome::Missed);
     }
@@ -658,6 +879,7 @@ fn trial_inner(
     let n_lift = (dur / cfg.dt).ceil() as usize;
     let n_hold = (cfg.hold_time / cfg.dt).ceil() as usize;
     let mut max_slip: f64 = 0.0;
+    let mut reported = false;
     for i in 1..=(n_lift + n_hold) {
         let f = (i.min(n_lift) as f64 / n_lift as f64).min(1.0);
         let h = cfg.lift_height * 0.5 * (1.0 - (std::f64::consts::PI * f).cos());
@@ -666,6 +888,17 @@ fn trial_inner(
         world.step();
         for (k, (b, _, _)) in jaws.iter().enumerate() {
             max_slip = max_slip.max((com_in(&world, *b) - refs[k]).norm());
+        }
+        if !reported && (max_slip > 0.5 * cfg.slip_threshold || i == n_lift / 4) {
+            reported = true;
+            let c = g2p(world.bodies[stone].center_of_mass());
+            let rel = pose_of(&world, palm).inverse() * c;
+            res.diag.push(format!(
+                "lift step {i}/{n_lift}: slip {max_slip:.3} m, palm height {:.3} m, CoM in palm {:.3?}",
+                pose_of(&world, palm).translation.vector.z - t_grasp.translation.vector.z,
+                rel.coords.as_slice()
+            ));
+            contact_diag(&mut res.diag, &world, &jaw_cols, target_col, &best.contacts_place, "lift", &c, &fmodel, model.char_length());
         }
         if std::env::var_os("LIFT_DEBUG").is_some() && i % (n_lift / 6).max(1) == 0 {
             let palm_pose = pose_of(&world, palm);

@@ -6,14 +6,20 @@
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rapier3d_f64::prelude::{ColliderHandle, PhysicsWorld, RigidBodyHandle, RigidBodyType};
+use rapier3d_f64::prelude::{
+    ColliderHandle, PhysicsWorld, RigidBodyActivation, RigidBodyHandle, RigidBodyType,
+};
 use rayon::prelude::*;
+use std::f64::consts::PI;
 
 use crate::convert::{iso_from_glam, vec_to_glam};
 use crate::error::{PlannerError, Result};
 use crate::mesh::{MassProperties, StoneMesh};
 use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
 use crate::support::SupportPolygon;
+
+pub mod facets;
+use facets::{HullFace, hull_faces, signed_margin, top_face};
 
 /// Parameters of the tower pose search. `Default` = Table 6.1 where the dissertation
 /// gives a value; the others are documented choices.
@@ -87,6 +93,36 @@ pub struct TowerConfig {
     /// 0.2 kg stone the impact speed would be metres per second and the "contact pose"
     /// a deep, transient penetration; the cap keeps the approach quasi-static.
     pub max_search_speed: f64,
+    /// Beyond Algorithm 1: after `min_contacts` contacts the search keeps stepping until
+    /// the stone's fastest point moves slower than this (m/s) for `rest_steps` steps, so the
+    /// contact pose is a resting pose under the attraction force, not the first touch.
+    pub rest_speed: f64,
+    /// Consecutive slow steps required (0 = stop at the first touch, as Algorithm 1).
+    pub rest_steps: usize,
+    /// rapier `length_unit` (m): scales its slop (5 mm × unit), prediction distance and
+    /// sleep thresholds; 0.1 suits stones of 5–20 cm.
+    pub length_unit: f64,
+    /// rapier solver iterations (its default 4 is meant for games; stacks need more).
+    pub solver_iterations: usize,
+    /// Beyond the dissertation: restarts whose initial orientation puts one of the stone's
+    /// `n_face_seeds` largest stable hull faces onto the stack's top face (random yaw), in
+    /// addition to the `n_local` random ones.
+    pub n_face_seeds: usize,
+    /// Beyond the dissertation: weight of the look-ahead term `area_scale / A_top`, where
+    /// A_top is the area of the new stone's most upward hull face (tilt ≤ `top_max_tilt`);
+    /// used only while more stones remain to be stacked. 0 disables.
+    pub w_top: f64,
+    /// Largest tilt of a face from the vertical counted as a top face (rad).
+    pub top_max_tilt: f64,
+    /// Beyond the dissertation: perturbed re-placements of every verified local optimum
+    /// (random translation `noise_translation`, rotation `noise_rotation` about a random
+    /// axis, released 1 mm high) that must also stand — planning against the robot's
+    /// placement error. 0 disables.
+    pub noise_trials: usize,
+    /// Translation of the perturbed re-placements (m).
+    pub noise_translation: f64,
+    /// Rotation of the perturbed re-placements (rad).
+    pub noise_rotation: f64,
 }
 
 impl Default for TowerConfig {
@@ -104,7 +140,7 @@ impl Default for TowerConfig {
             cost_steps: 10,
             area_scale: 1e-2,
             initial_offset: 0.005,
-            max_search_steps: 300,
+            max_search_steps: 600,
             dt: 1.0 / 240.0,
             friction: 0.5,
             contact_gap: 1e-3,
@@ -122,6 +158,16 @@ impl Default for TowerConfig {
             verify_tol: 3e-3,
             check_last_support: true,
             max_search_speed: 0.05,
+            rest_speed: 5e-3,
+            rest_steps: 8,
+            length_unit: 0.1,
+            solver_iterations: 8,
+            n_face_seeds: 3,
+            w_top: 0.1,
+            top_max_tilt: 20f64.to_radians(),
+            noise_trials: 2,
+            noise_translation: 2e-3,
+            noise_rotation: 1f64.to_radians(),
         }
     }
 }
@@ -146,6 +192,8 @@ impl TowerConfig {
             ("fd_r", self.fd_r),
             ("fd_q", self.fd_q),
             ("max_search_speed", self.max_search_speed),
+            ("rest_speed", self.rest_speed),
+            ("length_unit", self.length_unit),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -159,6 +207,10 @@ impl TowerConfig {
             ("gamma", self.gamma),
             ("verify_seconds", self.verify_seconds),
             ("verify_tol", self.verify_tol),
+            ("w_top", self.w_top),
+            ("top_max_tilt", self.top_max_tilt),
+            ("noise_translation", self.noise_translation),
+            ("noise_rotation", self.noise_rotation),
         ];
         crate::error::check_non_negative(&nonneg)?;
         if self.n_local == 0 || self.cost_steps == 0 || self.max_search_steps == 0 {
@@ -168,6 +220,13 @@ impl TowerConfig {
                     "{}/{}/{}",
                     self.n_local, self.cost_steps, self.max_search_steps
                 ),
+                reason: "must be >= 1",
+            });
+        }
+        if self.solver_iterations == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "solver_iterations",
+                value: "0".into(),
                 reason: "must be >= 1",
             });
         }
@@ -191,6 +250,10 @@ pub struct TowerStone {
     pub mesh: StoneMesh,
     /// Mass properties (com = origin).
     pub mass: MassProperties,
+    /// Planar faces of the convex hull (largest first), in the CoM frame.
+    pub faces: Vec<HullFace>,
+    /// Largest distance of a vertex from the CoM (m).
+    pub reach: f64,
     phys: PhysStone,
 }
 
@@ -231,10 +294,18 @@ impl TowerStone {
             ..mp
         };
         let phys = PhysStone::new(&centred, mass).map_err(tag)?;
+        let faces = hull_faces(&centred, 3f64.to_radians(), 5e-4);
+        let reach = centred
+            .vertices
+            .iter()
+            .map(|v| v.coords.norm())
+            .fold(0.0, f64::max);
         Ok(Self {
             id,
             mesh: centred,
             mass,
+            faces,
+            reach,
             phys,
         })
     }
@@ -285,6 +356,10 @@ pub struct CostTerms {
     pub com_distance: f64,
     /// |n_i · ν_i|.
     pub normal_alignment: f64,
+    /// Distance of the CoM projection from the boundary of S_i (m, positive inside).
+    pub com_margin: f64,
+    /// Area of the new stone's top face A_top (m²; 0 if none within `top_max_tilt`).
+    pub top_area: f64,
     /// Total cost f.
     pub cost: f64,
 }
@@ -311,6 +386,39 @@ pub struct TowerPlan {
     pub per_stone: Vec<TowerCandidate>,
     /// Number of (valid pose search + cost) evaluations run.
     pub evaluations: usize,
+    /// Why evaluations were rejected, counted over the whole search.
+    pub rejections: RejectCounts,
+}
+
+/// Why evaluated poses were rejected (counts over one search).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct RejectCounts {
+    /// Valid pose search: fewer than `min_contacts` contacts within `max_search_steps`.
+    pub no_contact: usize,
+    /// Valid pose search: the CoM projection left S_j (Algorithm 1, line 6).
+    pub left_support: usize,
+    /// Valid pose search: kinetic energy above E_kin,stable at the contact pose.
+    pub kinetic_energy: usize,
+    /// Cost: support area below A_min (or no contacts during the cost steps).
+    pub small_area: usize,
+    /// Cost: the CoM projection is outside the stone's own support polygon S_i.
+    pub com_outside: usize,
+    /// Settling verification: the local optimum did not stay at rest.
+    pub unsettled: usize,
+    /// A perturbed re-placement of a verified optimum did not stand.
+    pub noise_failed: usize,
+}
+
+impl RejectCounts {
+    fn add(&mut self, o: &RejectCounts) {
+        self.no_contact += o.no_contact;
+        self.left_support += o.left_support;
+        self.kinetic_energy += o.kinetic_energy;
+        self.small_area += o.small_area;
+        self.com_outside += o.com_outside;
+        self.unsettled += o.unsettled;
+        self.noise_failed += o.noise_failed;
+    }
 }
 
 struct Scene<'a> {
@@ -318,6 +426,10 @@ struct Scene<'a> {
     state: &'a TowerState,
     cfg: &'a TowerConfig,
     thrust: Vector3<f64>,
+    /// (area, normal, centroid) of the top stone's top face in the world, if any.
+    top: Option<(f64, Vector3<f64>, Point3<f64>)>,
+    /// More stones remain after this one: the look-ahead term applies.
+    more_after: bool,
 }
 
 struct Sim {
@@ -330,7 +442,7 @@ struct Sim {
 
 impl Scene<'_> {
     fn build(&self, stone: usize, pose: &Isometry3<f64>) -> Sim {
-        let mut world = new_world(self.cfg.dt);
+        let mut world = tower_world(self.cfg);
         let ground = add_ground(&mut world, self.state.ground_z, self.cfg.friction);
         let stack = self
             .state
@@ -393,14 +505,31 @@ impl Scene<'_> {
     }
 
     /// Algorithm 1. Returns the simulation paused at the contact pose.
-    fn valid_pose(&self, stone: usize, p_init: &Isometry3<f64>) -> Option<Sim> {
+    fn valid_pose(
+        &self,
+        stone: usize,
+        p_init: &Isometry3<f64>,
+        rj: &mut RejectCounts,
+    ) -> Option<Sim> {
         let mut sim = self.build(stone, p_init);
         let f = vec_to_glam(&(self.thrust * self.cfg.attraction_force));
         let mut touching = false;
+        let mut at_rest = 0usize;
+        let reach = self.inv[stone]
+            .mesh
+            .vertices
+            .iter()
+            .map(|v| v.coords.norm())
+            .fold(0.0, f64::max);
+        let mut contact_seen = false;
         for _ in 0..self.cfg.max_search_steps {
             if let Some(b) = sim.world.bodies.get_mut(sim.stone_body) {
                 b.reset_forces(true);
-                b.add_force(f, true);
+                if contact_seen {
+                    b.set_gravity_scale(1.0, true);
+                } else {
+                    b.add_force(f, true);
+                }
             }
             sim.world.step();
             if let Some(b) = sim.world.bodies.get_mut(sim.stone_body) {
@@ -417,23 +546,45 @@ impl Scene<'_> {
                 .filter(|_| self.cfg.check_last_support)
                 && !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0)
             {
+                rj.left_support += 1;
                 return None;
             }
             let n = self.contacts(&sim).len();
+            contact_seen |= n > 0;
             if n >= self.cfg.min_contacts {
                 touching = true;
-                break;
+                let speed = sim
+                    .world
+                    .bodies
+                    .get(sim.stone_body)
+                    .map(|b| b.linvel().length() + b.angvel().length() * reach)
+                    .unwrap_or(0.0);
+                if speed < self.cfg.rest_speed {
+                    at_rest += 1;
+                } else {
+                    at_rest = 0;
+                }
+                if at_rest >= self.cfg.rest_steps {
+                    break;
+                }
+            } else {
+                touching = false;
+                at_rest = 0;
             }
         }
         if !touching {
+            rj.no_contact += 1;
             return None;
         }
         let e = sim.world.bodies.get(sim.stone_body)?.kinetic_energy();
+        if e >= self.cfg.e_kin_stable {
+            rj.kinetic_energy += 1;
+        }
         (e < self.cfg.e_kin_stable).then_some(sim)
     }
 
     /// Algorithm 2 on a simulation paused at a contact pose.
-    fn cost(&self, stone: usize, mut sim: Sim) -> Option<TowerCandidate> {
+    fn cost(&self, stone: usize, mut sim: Sim, rj: &mut RejectCounts) -> Option<TowerCandidate> {
         let contact_pose = iso_from_glam(sim.world.bodies.get(sim.stone_body)?.position());
         for (b, _) in &sim.stack {
             if let Some(body) = sim.world.bodies.get_mut(*b) {
@@ -460,8 +611,12 @@ impl Scene<'_> {
             );
         }
         let up = -self.thrust;
-        let s = SupportPolygon::from_points(&pts, self.cfg.merge_tol, &up)?;
+        let Some(s) = SupportPolygon::from_points(&pts, self.cfg.merge_tol, &up) else {
+            rj.small_area += 1;
+            return None;
+        };
         if s.area < self.cfg.a_min {
+            rj.small_area += 1;
             return None;
         }
         let e_kin: f64 = std::iter::once(sim.stone_body)
@@ -470,9 +625,9 @@ impl Scene<'_> {
             .map(|b| b.kinetic_energy())
             .sum();
         let com = contact_pose.translation.vector;
-        if self.cfg.com_margin >= 0.0
-            && !s.contains_projection(&Point3::from(com), &self.thrust, self.cfg.com_margin)
-        {
+        let com_margin = signed_margin(&s, &Point3::from(com), &self.thrust);
+        if self.cfg.com_margin >= 0.0 && com_margin < self.cfg.com_margin {
+            rj.com_outside += 1;
             return None;
         }
         let prev = self
@@ -483,11 +638,22 @@ impl Scene<'_> {
             .unwrap_or(self.state.base_point.coords);
         let com_distance = (com - prev).norm();
         let normal_alignment = s.normal.dot(&self.thrust).abs();
+        let top_area = top_face(
+            &self.inv[stone].faces,
+            &contact_pose,
+            &up,
+            self.cfg.top_max_tilt,
+        )
+        .map(|t| t.0)
+        .unwrap_or(0.0);
         let c = self.cfg;
-        let cost = c.w1 * c.area_scale / s.area
+        let mut cost = c.w1 * c.area_scale / s.area
             + c.w2 * e_kin
             + c.w3 * com_distance
             + c.w4 * (1.0 - normal_alignment);
+        if self.more_after {
+            cost += c.w_top * c.area_scale / top_area.max(c.area_scale * 1e-2);
+        }
         Some(TowerCandidate {
             stone,
             pose: contact_pose,
@@ -496,21 +662,62 @@ impl Scene<'_> {
                 e_kin,
                 com_distance,
                 normal_alignment,
+                com_margin,
+                top_area,
                 cost,
             },
             support: s,
         })
     }
 
-    fn evaluate(&self, stone: usize, p_init: &Isometry3<f64>) -> Option<TowerCandidate> {
-        let sim = self.valid_pose(stone, p_init)?;
-        self.cost(stone, sim)
+    fn evaluate(
+        &self,
+        stone: usize,
+        p_init: &Isometry3<f64>,
+        rj: &mut RejectCounts,
+    ) -> Option<TowerCandidate> {
+        let sim = self.valid_pose(stone, p_init, rj)?;
+        self.cost(stone, sim, rj)
     }
 
     /// Frame T_i: origin at r_s,j, z along −thrust.
     fn thrust_frame(&self) -> UnitQuaternion<f64> {
         UnitQuaternion::rotation_between(&Vector3::z(), &(-self.thrust))
             .unwrap_or_else(UnitQuaternion::identity)
+    }
+
+    /// The upward normal of the surface the next stone goes on: the top face of the top
+    /// stone if it has one, else −thrust.
+    fn seat_normal(&self) -> Vector3<f64> {
+        self.top.map(|t| t.1).unwrap_or(-self.thrust)
+    }
+
+    /// Initial orientation of restart `r`: the first `n_local` are random rotations
+    /// within θ_init of the detected orientation (§6.3.1); the next `n_face_seeds` put the
+    /// r-th largest stable hull face onto the seat with a random yaw. `None` if the stone
+    /// has fewer stable faces.
+    fn initial_orientation(
+        &self,
+        stone: usize,
+        r: usize,
+        current: &UnitQuaternion<f64>,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<UnitQuaternion<f64>> {
+        if r < self.cfg.n_local {
+            return Some(random_rotation(rng, self.cfg.theta_init) * current);
+        }
+        let k = r - self.cfg.n_local;
+        let face = self.inv[stone]
+            .faces
+            .iter()
+            .filter(|f| f.com_margin > self.cfg.com_margin.max(0.0))
+            .nth(k)?;
+        let seat = self.seat_normal();
+        let down = UnitQuaternion::rotation_between(&face.normal, &(-seat))
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI));
+        let yaw =
+            UnitQuaternion::from_axis_angle(&Unit::new_normalize(seat), rng.random_range(-PI..PI));
+        Some(yaw * down)
     }
 
     /// Initial pose: orientation `q`, CoM on the line r_s,j + t n_j, lifted so that the
@@ -539,42 +746,37 @@ impl Scene<'_> {
         Isometry3::from_parts(Translation3::from(rs.coords + n * t.max(0.0)), q)
     }
 
-    /// One local optimisation from a random initial orientation.
+    /// One local optimisation (gradient descent, eqs. 6.4–6.8) from initial orientation
+    /// `q0`, then the settling and perturbation checks.
     fn local_search(
         &self,
         stone: usize,
         q0: UnitQuaternion<f64>,
         evals: &mut usize,
+        rj: &mut RejectCounts,
+        rng: &mut ChaCha8Rng,
     ) -> Option<TowerCandidate> {
         let p_init = self.initial_pose(stone, q0);
         *evals += 1;
-        let mut cur = self.evaluate(stone, &p_init)?;
+        let mut cur = self.evaluate(stone, &p_init, rj)?;
         let ti = self.thrust_frame();
         let up = -self.thrust;
         for _ in 0..self.cfg.max_descent_iters {
             let base = cur.pose;
             let lift = Translation3::from(up * self.cfg.z_const);
             let f0 = cur.terms.cost;
-            let probe = |d: Isometry3<f64>, evals: &mut usize| -> f64 {
+            let mut probe = |d: Isometry3<f64>| -> f64 {
                 *evals += 1;
                 let p = Isometry3::from_parts(lift, UnitQuaternion::identity()) * d * base;
-                self.evaluate(stone, &p)
+                self.evaluate(stone, &p, rj)
                     .map(|c| c.terms.cost)
                     .unwrap_or(f0 + 1.0)
             };
             // finite differences in the thrust frame
-            let dx = ti * Vector3::x();
-            let dy = ti * Vector3::y();
-            let gx = (probe(
-                Isometry3::translation(dx.x, dx.y, dx.z).scaled(self.cfg.fd_r),
-                evals,
-            ) - f0)
-                / self.cfg.fd_r;
-            let gy = (probe(
-                Isometry3::translation(dy.x, dy.y, dy.z).scaled(self.cfg.fd_r),
-                evals,
-            ) - f0)
-                / self.cfg.fd_r;
+            let dx = ti * Vector3::x() * self.cfg.fd_r;
+            let dy = ti * Vector3::y() * self.cfg.fd_r;
+            let gx = (probe(Isometry3::translation(dx.x, dx.y, dx.z)) - f0) / self.cfg.fd_r;
+            let gy = (probe(Isometry3::translation(dy.x, dy.y, dy.z)) - f0) / self.cfg.fd_r;
             let com = Point3::from(base.translation.vector);
             let rot_about_com = |axis: Vector3<f64>, ang: f64| {
                 let r = UnitQuaternion::from_axis_angle(&Unit::new_normalize(axis), ang);
@@ -584,7 +786,7 @@ impl Scene<'_> {
             let mut gq = Vector3::zeros();
             for k in 0..3 {
                 let axis = ti * Vector3::ith(k, 1.0);
-                gq[k] = (probe(rot_about_com(axis, self.cfg.fd_q), evals) - f0) / self.cfg.fd_q;
+                gq[k] = (probe(rot_about_com(axis, self.cfg.fd_q)) - f0) / self.cfg.fd_q;
             }
             let dr_xy = ti * Vector3::new(-gx, -gy, 0.0);
             let dr = match dr_xy.try_normalize(1e-12) {
@@ -602,7 +804,7 @@ impl Scene<'_> {
                 * step_rot
                 * base;
             *evals += 1;
-            match self.evaluate(stone, &p_next) {
+            match self.evaluate(stone, &p_next, rj) {
                 Some(next) if f0 - next.terms.cost >= self.cfg.gamma => cur = next,
                 Some(next) => {
                     if next.terms.cost < f0 {
@@ -613,13 +815,20 @@ impl Scene<'_> {
                 None => break,
             }
         }
-        self.verify(cur)
+        self.verify(cur, rj, rng)
     }
 
-    /// Settles the candidate with every stone mobile; rejects it if the new stone moves
-    /// more than `verify_tol` or a stack stone more than `verify_tol`; returns it with the
-    /// settled pose.
-    fn verify(&self, mut cand: TowerCandidate) -> Option<TowerCandidate> {
+    /// Beyond the dissertation: settles the candidate with every stone dynamic; rejects it
+    /// if a stack stone moves more than `verify_tol`, the new stone more than 5 ×
+    /// `verify_tol`, or anything still moves faster than `rest_speed` at the end; then
+    /// re-places it `noise_trials` times with placement noise, each of which must pass the
+    /// same test. Returns the candidate at its settled pose.
+    fn verify(
+        &self,
+        mut cand: TowerCandidate,
+        rj: &mut RejectCounts,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<TowerCandidate> {
         if self.cfg.verify_seconds <= 0.0 {
             return Some(cand);
         }
@@ -628,64 +837,63 @@ impl Scene<'_> {
             stone: cand.stone,
             pose: cand.pose,
         });
-        let mid = simulate_tower(
-            self.inv,
-            self.state.ground_z,
-            &placed,
-            self.cfg.verify_seconds / 2.0,
-            self.cfg,
-        );
-        // restart at rest from the settled poses: a pose at rest must stay at rest
+        let ground = self.state.ground_z;
+        let secs = self.cfg.verify_seconds;
+        let tol = self.cfg.verify_tol;
+        let ok = |from: &[PlacedStone], to: &[Isometry3<f64>], speed: f64| {
+            let n = from.len();
+            let d = |i: usize| (from[i].pose.translation.vector - to[i].translation.vector).norm();
+            (0..n - 1).all(|i| d(i) <= tol) && d(n - 1) <= 5.0 * tol && speed <= self.cfg.rest_speed
+        };
+        let (end, speed) = settle(self.inv, ground, &placed, secs, self.cfg);
+        if !ok(&placed, &end, speed) {
+            rj.unsettled += 1;
+            return None;
+        }
         let rest: Vec<PlacedStone> = placed
             .iter()
-            .zip(&mid)
-            .map(|(p, m)| PlacedStone {
+            .zip(&end)
+            .map(|(p, e)| PlacedStone {
                 stone: p.stone,
-                pose: *m,
+                pose: *e,
             })
             .collect();
-        let end = simulate_tower(
-            self.inv,
-            self.state.ground_z,
-            &rest,
-            self.cfg.verify_seconds / 2.0,
-            self.cfg,
-        );
-        let drift = |a: &[PlacedStone], b: &[Isometry3<f64>], n: usize| {
-            a.iter()
-                .zip(b)
-                .take(n)
-                .map(|(p, e)| (p.pose.translation.vector - e.translation.vector).norm())
-                .fold(0.0, f64::max)
-        };
-        let n = placed.len();
-        // stack stones barely move; the new stone settles by at most 5 tol and then rests
-        if drift(&placed, &end, n - 1) > self.cfg.verify_tol
-            || drift(&placed[n - 1..], &end[n - 1..], 1) > 5.0 * self.cfg.verify_tol
-            || drift(&rest, &end, n) > self.cfg.verify_tol / 3.0
-        {
-            return None;
+        for _ in 0..self.cfg.noise_trials {
+            let mut trial = rest.clone();
+            let last = trial.len() - 1;
+            trial[last].pose = perturb_pose(
+                &trial[last].pose,
+                self.cfg.noise_translation,
+                self.cfg.noise_rotation,
+                1e-3,
+                rng,
+            );
+            let (e2, v2) = settle(self.inv, ground, &trial, secs, self.cfg);
+            if !ok(&trial, &e2, v2) {
+                rj.noise_failed += 1;
+                return None;
+            }
         }
         cand.pose = *end.last()?;
         Some(cand)
     }
 }
 
-trait Scaled {
-    fn scaled(self, s: f64) -> Self;
-}
-impl Scaled for Isometry3<f64> {
-    fn scaled(self, s: f64) -> Self {
-        Isometry3::from_parts(
-            Translation3::from(self.translation.vector * s),
-            self.rotation,
-        )
-    }
+/// A rapier world with the tower's integration parameters.
+fn tower_world(cfg: &TowerConfig) -> PhysicsWorld {
+    let mut w = new_world(cfg.dt);
+    w.integration_parameters.length_unit = cfg.length_unit;
+    w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+    w
 }
 
 /// Random rotation about a uniformly random axis by an angle uniform in [−θ, θ].
 pub fn random_rotation(rng: &mut ChaCha8Rng, theta: f64) -> UnitQuaternion<f64> {
-    let v = loop {
+    UnitQuaternion::from_axis_angle(&random_axis(rng), rng.random_range(-theta..=theta))
+}
+
+fn random_axis(rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
+    loop {
         let v = Vector3::new(
             rng.random_range(-1.0..=1.0),
             rng.random_range(-1.0..=1.0),
@@ -693,17 +901,36 @@ pub fn random_rotation(rng: &mut ChaCha8Rng, theta: f64) -> UnitQuaternion<f64> 
         );
         let n = v.norm();
         if n > 1e-3 && n <= 1.0 {
-            break v / n;
+            return Unit::new_unchecked(v / n);
         }
-    };
-    UnitQuaternion::from_axis_angle(&Unit::new_unchecked(v), rng.random_range(-theta..=theta))
+    }
+}
+
+/// The placement-noise model: `pose` shifted by `translation` (m) in a uniformly random
+/// direction, rotated by `rotation` (rad) about a uniformly random axis through the CoM,
+/// and lifted by `lift` (m) along +z (a release just above the target).
+pub fn perturb_pose(
+    pose: &Isometry3<f64>,
+    translation: f64,
+    rotation: f64,
+    lift: f64,
+    rng: &mut ChaCha8Rng,
+) -> Isometry3<f64> {
+    let dir = random_axis(rng).into_inner();
+    let axis = random_axis(rng);
+    Isometry3::from_parts(
+        Translation3::from(pose.translation.vector + dir * translation + Vector3::z() * lift),
+        UnitQuaternion::from_axis_angle(&axis, rotation) * pose.rotation,
+    )
 }
 
 /// Searches the best next stone and pose on top of `state` (§6.3).
 ///
 /// `available` lists inventory indices that may be used; `current` gives each inventory
 /// stone's detected orientation (world frame), around which the initial orientations are
-/// randomised. Deterministic for a given `seed`, independent of the thread count.
+/// randomised. Every stone gets `n_local` random restarts plus `n_face_seeds` face-down
+/// restarts, run in parallel (rayon). Deterministic for a given `seed`, independent of
+/// the thread count.
 ///
 /// # Errors
 /// Invalid config, empty `available`, out-of-range indices, `current` of the wrong length.
@@ -735,29 +962,53 @@ pub fn search_tower_pose(
             reason: format!("{i} >= inventory size {}", inventory.len()),
         });
     }
+    if let Some(p) = state
+        .placed
+        .iter()
+        .find(|p| !p.pose.to_homogeneous().iter().all(|x| x.is_finite()))
+    {
+        return Err(PlannerError::InvalidInput {
+            what: format!("pose of placed stone {}", p.stone),
+            reason: "non-finite".into(),
+        });
+    }
+    let up = Vector3::z();
+    let top = state
+        .placed
+        .last()
+        .and_then(|p| top_face(&inventory[p.stone].faces, &p.pose, &up, cfg.top_max_tilt));
     let scene = Scene {
         inv: inventory,
         state,
         cfg,
-        thrust: -Vector3::z(),
+        thrust: -up,
+        top,
+        more_after: available.len() > 1,
     };
+    let per = cfg.n_local + cfg.n_face_seeds;
     let tasks: Vec<(usize, usize)> = available
         .iter()
-        .flat_map(|&s| (0..cfg.n_local).map(move |r| (s, r)))
+        .flat_map(|&s| (0..per).map(move |r| (s, r)))
         .collect();
-    let results: Vec<(Option<TowerCandidate>, usize)> = tasks
+    let results: Vec<(Option<TowerCandidate>, usize, RejectCounts)> = tasks
         .par_iter()
         .map(|&(s, r)| {
             let mut rng = ChaCha8Rng::seed_from_u64(
                 seed ^ (s as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((r as u64) << 48),
             );
-            let q0 = random_rotation(&mut rng, cfg.theta_init) * current[s];
             let mut evals = 0;
-            let c = scene.local_search(s, q0, &mut evals);
-            (c, evals)
+            let mut rj = RejectCounts::default();
+            let c = scene
+                .initial_orientation(s, r, &current[s], &mut rng)
+                .and_then(|q0| scene.local_search(s, q0, &mut evals, &mut rj, &mut rng));
+            (c, evals, rj)
         })
         .collect();
     let evaluations = results.iter().map(|r| r.1).sum();
+    let mut rejections = RejectCounts::default();
+    for r in &results {
+        rejections.add(&r.2);
+    }
     let mut per_stone: Vec<TowerCandidate> = Vec::new();
     for c in results.into_iter().filter_map(|r| r.0) {
         match per_stone.iter_mut().find(|p| p.stone == c.stone) {
@@ -776,12 +1027,62 @@ pub fn search_tower_pose(
         best: per_stone.first().cloned(),
         per_stone,
         evaluations,
+        rejections,
     })
+}
+
+/// Simulates `placed` with every stone dynamic under gravity (sleeping disabled) for
+/// `seconds`; returns the final poses and the largest speed of any stone's fastest point
+/// (|v| + |ω|·r_max, m/s) at the end.
+fn settle(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    seconds: f64,
+    cfg: &TowerConfig,
+) -> (Vec<Isometry3<f64>>, f64) {
+    let mut world = tower_world(cfg);
+    add_ground(&mut world, ground_z, cfg.friction);
+    let handles: Vec<RigidBodyHandle> = placed
+        .iter()
+        .map(|p| {
+            let h = add_stone(
+                &mut world,
+                &inventory[p.stone].phys,
+                &p.pose,
+                RigidBodyType::Dynamic,
+                cfg.friction,
+            )
+            .0;
+            if let Some(b) = world.bodies.get_mut(h) {
+                *b.activation_mut() = RigidBodyActivation::cannot_sleep();
+            }
+            h
+        })
+        .collect();
+    let steps = (seconds / cfg.dt).ceil() as usize;
+    for _ in 0..steps {
+        world.step();
+    }
+    let mut vmax: f64 = 0.0;
+    let poses = handles
+        .iter()
+        .zip(placed)
+        .map(|(h, p)| match world.bodies.get(*h) {
+            Some(b) => {
+                let reach = inventory[p.stone].reach;
+                vmax = vmax.max(b.linvel().length() + b.angvel().length() * reach);
+                iso_from_glam(b.position())
+            }
+            None => p.pose,
+        })
+        .collect();
+    (poses, vmax)
 }
 
 /// Simulates the tower with every stone dynamic under gravity for `seconds` and returns
 /// the final poses (same order as `placed`). Used to settle a placement and to test
-/// whether the tower stands.
+/// whether the tower stands. Sleeping is disabled, so slow creep is not frozen.
 pub fn simulate_tower(
     inventory: &[TowerStone],
     ground_z: f64,
@@ -789,36 +1090,78 @@ pub fn simulate_tower(
     seconds: f64,
     cfg: &TowerConfig,
 ) -> Vec<Isometry3<f64>> {
-    let mut world = new_world(cfg.dt);
-    add_ground(&mut world, ground_z, cfg.friction);
-    let handles: Vec<RigidBodyHandle> = placed
-        .iter()
-        .map(|p| {
-            add_stone(
-                &mut world,
-                &inventory[p.stone].phys,
-                &p.pose,
-                RigidBodyType::Dynamic,
-                cfg.friction,
-            )
-            .0
-        })
-        .collect();
-    let steps = (seconds / cfg.dt).ceil() as usize;
-    for _ in 0..steps {
-        world.step();
+    settle(inventory, ground_z, placed, seconds, cfg).0
+}
+
+/// When a (partial) tower "stands": the thresholds of [`tower_stands`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StandCriterion {
+    /// Simulated time (s), every stone dynamic, no sleeping.
+    pub seconds: f64,
+    /// Largest CoM displacement of any stone from its start pose (m).
+    pub max_displacement: f64,
+    /// Largest rotation of any stone from its start pose (rad).
+    pub max_rotation: f64,
+    /// Largest speed of any stone's fastest point at the end (m/s): it must be at rest.
+    pub max_final_speed: f64,
+}
+
+impl Default for StandCriterion {
+    /// 3 s; 10 mm, 5°, 5 mm/s: a hand-sized stone that slid or rocked further than this,
+    /// or still moves, did not stand.
+    fn default() -> Self {
+        Self {
+            seconds: 3.0,
+            max_displacement: 0.01,
+            max_rotation: 5f64.to_radians(),
+            max_final_speed: 5e-3,
+        }
     }
-    handles
-        .iter()
-        .zip(placed)
-        .map(|(h, p)| {
-            world
-                .bodies
-                .get(*h)
-                .map(|b| iso_from_glam(b.position()))
-                .unwrap_or(p.pose)
-        })
-        .collect()
+}
+
+/// Outcome of [`tower_stands`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct StandReport {
+    /// All thresholds met.
+    pub stands: bool,
+    /// Largest CoM displacement (m).
+    pub max_displacement: f64,
+    /// Largest rotation (rad).
+    pub max_rotation: f64,
+    /// Largest final speed (m/s).
+    pub final_speed: f64,
+    /// Settled poses, same order as the input.
+    #[serde(skip)]
+    pub poses: Vec<Isometry3<f64>>,
+}
+
+/// Whether the stones `placed` stand: simulated with every stone dynamic for
+/// `crit.seconds`, no stone may move or turn more than the thresholds from its start pose
+/// and all must be at rest at the end.
+pub fn tower_stands(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    cfg: &TowerConfig,
+    crit: &StandCriterion,
+) -> StandReport {
+    let (poses, final_speed) = settle(inventory, ground_z, placed, crit.seconds, cfg);
+    let mut max_displacement: f64 = 0.0;
+    let mut max_rotation: f64 = 0.0;
+    for (p, e) in placed.iter().zip(&poses) {
+        max_displacement =
+            max_displacement.max((p.pose.translation.vector - e.translation.vector).norm());
+        max_rotation = max_rotation.max(p.pose.rotation.angle_to(&e.rotation));
+    }
+    StandReport {
+        stands: max_displacement <= crit.max_displacement
+            && max_rotation <= crit.max_rotation
+            && final_speed <= crit.max_final_speed,
+        max_displacement,
+        max_rotation,
+        final_speed,
+        poses,
+    }
 }
 
 /// The support polygon of the top stone of `placed` on the stone below (or the ground),
@@ -830,7 +1173,7 @@ pub fn top_support(
     cfg: &TowerConfig,
 ) -> Option<SupportPolygon> {
     let (top, rest) = placed.split_last()?;
-    let mut world = new_world(cfg.dt);
+    let mut world = tower_world(cfg);
     let ground = add_ground(&mut world, ground_z, cfg.friction);
     let below = rest
         .last()

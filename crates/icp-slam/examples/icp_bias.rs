@@ -1,0 +1,266 @@
+//! Diagnostic: ICP bias of one assembled pair against a submap built from earlier pairs
+//! placed at their TRUE poses (so every error is the registration's own).
+//!
+//! `cargo run --release -p icp-slam --features sim --example icp_bias [-- --pairs N]`
+
+use icp_slam::sim::{LidarModel, Scene};
+use icp_slam::{IcpConfig, IcpMethod, Scan, Target, assemble_pair, register, voxel_subsample};
+use nalgebra::{Isometry3, Point3, Vector3};
+use parry3d_f64::math::Vector;
+use parry3d_f64::shape::SharedShape;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Quarry-pit terrain: gentle undulations on the floor, banks rising beyond 14 m from
+/// the pit centre (10, 0) so that the LiDARs' upward beams hit something, as on an
+/// enclosed construction site.
+fn terrain_height(x: f64, y: f64) -> f64 {
+    let r = ((x - 10.0).powi(2) + (y / 0.8).powi(2)).sqrt();
+    let bank = (r - 14.0).max(0.0);
+    0.25 * (x / 5.0).sin() * (y / 7.0).cos()
+        + 0.1 * (x / 2.3 + y / 3.1).sin()
+        + 0.2 * bank * bank
+        + 0.3 * bank * (0.7 * x).sin() * (0.5 * y).cos()
+}
+
+fn build_scene(seed: u64) -> Scene {
+    let mut scene = Scene::new();
+    let (x0, y0, step, nx, ny) = (-15.0, -22.0, 0.5, 100usize, 88usize);
+    let mut verts = Vec::new();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let (x, y) = (x0 + i as f64 * step, y0 + j as f64 * step);
+            verts.push(Vector::new(x, y, terrain_height(x, y)));
+        }
+    }
+    let mut idx = Vec::new();
+    for j in 0..ny as u32 {
+        for i in 0..nx as u32 {
+            let a = j * (nx as u32 + 1) + i;
+            let (b, c, d) = (a + 1, a + nx as u32 + 1, a + nx as u32 + 2);
+            idx.push([a, b, d]);
+            idx.push([a, d, c]);
+        }
+    }
+    let terrain =
+        SharedShape::trimesh(verts, idx).unwrap_or_else(|e| panic!("terrain mesh: {e:?}"));
+    scene.add(&Isometry3::identity(), terrain).unwrap();
+    // a wall behind the work area
+    scene
+        .add(
+            &Isometry3::translation(2.0, 9.0, 1.0),
+            SharedShape::cuboid(6.0, 0.3, 1.2),
+        )
+        .unwrap();
+    // a site container
+    scene
+        .add(
+            &Isometry3::new(Vector3::new(18.0, 8.0, 1.4), Vector3::z() * 0.3),
+            SharedShape::cuboid(3.0, 1.2, 1.3),
+        )
+        .unwrap();
+    // stones: balls and tilted boxes scattered around
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    for k in 0..160 {
+        let (x, y): (f64, f64) = (rng.random_range(-8.0..28.0), rng.random_range(-12.0..12.0));
+        if (y.abs() < 2.0 && x > -2.0) || (x.abs() < 2.0 && y.abs() < 2.0) {
+            continue; // keep the driving lane and the cabin area free
+        }
+        let z = terrain_height(x, y);
+        if k % 2 == 0 {
+            let r = rng.random_range(0.25..0.6);
+            scene
+                .add(
+                    &Isometry3::translation(x, y, z + 0.6 * r),
+                    SharedShape::ball(r),
+                )
+                .unwrap();
+        } else {
+            let h = Vector3::new(
+                rng.random_range(0.2..0.5),
+                rng.random_range(0.2..0.5),
+                rng.random_range(0.15..0.4),
+            );
+            let rot = Vector3::new(
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-0.4..0.4),
+                rng.random_range(-3.0..3.0),
+            );
+            scene
+                .add(
+                    &Isometry3::new(Vector3::new(x, y, z + 0.5 * h.z), rot),
+                    SharedShape::cuboid(h.x, h.y, h.z),
+                )
+                .unwrap();
+        }
+    }
+    scene
+}
+
+/// True base pose and cabin yaw at time t: swing for 60 s, then drive 20 m in 20 s.
+fn truth_base(t: f64) -> (Isometry3<f64>, f64) {
+    let swing = if t < 60.0 {
+        1.2 * (std::f64::consts::TAU * t / 15.0).sin()
+    } else {
+        0.0
+    };
+    let x = if t < 60.0 { 0.0 } else { (t - 60.0).min(20.0) };
+    (
+        Isometry3::translation(x, 0.0, terrain_height(x, 0.0) + 0.0),
+        swing,
+    )
+}
+
+fn t_base_h(yaw: f64) -> Isometry3<f64> {
+    Isometry3::rotation(Vector3::z() * yaw) * Isometry3::translation(0.8, 0.0, 3.0)
+}
+
+struct Variant {
+    name: &'static str,
+    m: usize,
+    submap_voxel: f64,
+    source_voxel: f64,
+    method: IcpMethod,
+    k: usize,
+    /// Surface-variation gate on target normals (None: the library's `Target::new`).
+    gate: Option<f64>,
+}
+
+/// Normals with a planarity gate: zero where the k-neighbourhood's surface variation
+/// λ0 / (λ0 + λ1 + λ2) exceeds `gate` or it is line-like.
+fn gated_target(points: Vec<Point3<f64>>, k: usize, gate: f64) -> Target {
+    let tree = icp_slam::PointTree::new(&points).unwrap();
+    let normals: Vec<Vector3<f64>> = points
+        .iter()
+        .map(|p| {
+            let nn = tree.knn(p, k);
+            let it = nn.iter().map(|(i, _)| &points[*i]);
+            let var = icp_slam::cloud::pca_normal(it.clone().copied()).map(|(_, v)| v);
+            match (icp_slam::cloud::local_plane(it), var) {
+                (Some((n, _)), Some(v)) if v <= gate => n,
+                _ => Vector3::zeros(),
+            }
+        })
+        .collect();
+    Target::with_normals(points, normals).unwrap()
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let n: usize = args
+        .iter()
+        .position(|a| a == "--pairs")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(24);
+    let first: u64 = args
+        .iter()
+        .position(|a| a == "--start")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let scene = build_scene(7);
+    let lidar = LidarModel::vlp16();
+    let t_h_v = Isometry3::new(
+        Vector3::new(0.0, 0.4, 0.1),
+        Vector3::x() * std::f64::consts::FRAC_PI_2,
+    );
+    let h_pose_at = |t: f64| {
+        let (b, y) = truth_base(t);
+        b * t_base_h(y)
+    };
+    let mut pairs = Vec::new();
+    let mut poses = Vec::new();
+    for k in first..first + n as u64 {
+        let th = 0.1 * k as f64 + 0.05;
+        let tv = th - 0.03;
+        let h = Scan {
+            stamp: th,
+            points: lidar.scan(&scene, &h_pose_at(th), 2 * k).unwrap(),
+        };
+        let v = Scan {
+            stamp: tv,
+            points: lidar.scan(&scene, &(h_pose_at(tv) * t_h_v), 2 * k + 1).unwrap(),
+        };
+        let filt = |_: icp_slam::Lidar, p: &Point3<f64>| p.coords.norm() > 1.5;
+        let pair = assemble_pair(&v, &h, &t_h_v, |t| Some(h_pose_at(t)), &filt).unwrap();
+        pairs.push(pair.points);
+        poses.push(h_pose_at(th));
+    }
+    let base = IcpConfig {
+        max_correspondence_distance: 0.5,
+        ..IcpConfig::default()
+    };
+    let p2l = IcpMethod::PointToPlane;
+    let variants = [
+        Variant { name: "current m10 sv0.10 src0.15", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
+        Variant { name: "m1", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
+        Variant { name: "m2", m: 2, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
+        Variant { name: "m10 sv0.05", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: p2l, k: 10, gate: None },
+        Variant { name: "m10 sv0.05 k20", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: p2l, k: 20, gate: None },
+        Variant { name: "m10 p2p", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: IcpMethod::PointToPoint, k: 10, gate: None },
+        Variant { name: "m10 p2p sv0.05", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: IcpMethod::PointToPoint, k: 10, gate: None },
+        Variant { name: "m1 gate0.02", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.02) },
+        Variant { name: "m1 gate0.005", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.005) },
+        Variant { name: "m10 gate0.005", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.005) },
+        Variant { name: "m10 gate0.002", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.002) },
+    ];
+    let only: Option<usize> = args
+        .iter()
+        .position(|a| a == "--variant")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
+    let only_list: Vec<usize> = args
+        .iter()
+        .position(|a| a == "--variants")
+        .and_then(|i| args.get(i + 1))
+        .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
+        .unwrap_or_default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    for (vi, var) in variants.iter().enumerate() {
+        if only.is_some_and(|o| o != vi) || (!only_list.is_empty() && !only_list.contains(&vi)) {
+            continue;
+        }
+        let cfg = IcpConfig { method: var.method, ..base.clone() };
+        let (mut sum_t, mut sum_r, mut sq_t, mut sq_r, mut cnt) =
+            (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0, 0usize);
+        let t0 = std::time::Instant::now();
+        for k in 2.max(var.m + 1).min(n - 1)..n {
+            let reference = k - 1;
+            let inv = poses[reference].inverse();
+            let mut merged = Vec::new();
+            for j in (k - var.m.min(k)..k).rev() {
+                let t = inv * poses[j];
+                let sub = voxel_subsample(&pairs[j], var.submap_voxel).unwrap();
+                merged.extend(sub.iter().map(|q| t * q));
+            }
+            let merged = voxel_subsample(&merged, var.submap_voxel).unwrap();
+            let target = match var.gate {
+                None => Target::new(merged, var.k).unwrap(),
+                Some(g) => gated_target(merged, var.k, g),
+            };
+            let src = voxel_subsample(&pairs[k], var.source_voxel).unwrap();
+            let truth = inv * poses[k];
+            let pert = Isometry3::new(
+                Vector3::new(rng.random_range(-0.01..0.01), rng.random_range(-0.01..0.01), 0.0),
+                Vector3::z() * rng.random_range(-0.005..0.005),
+            );
+            let r = register(&src, &target, &(truth * pert), &cfg).unwrap();
+            let e = truth.inverse() * r.transform;
+            sum_t += e.translation.vector;
+            sum_r += e.rotation.scaled_axis();
+            sq_t += e.translation.vector.norm_squared();
+            sq_r += e.rotation.scaled_axis().norm_squared();
+            cnt += 1;
+        }
+        let c = cnt as f64;
+        println!(
+            "{:32} mean t [{:+.4} {:+.4} {:+.4}] r [{:+.5} {:+.5} {:+.5}] rms t {:.4} r {:.5}  ({:.2} s)",
+            var.name,
+            sum_t.x / c, sum_t.y / c, sum_t.z / c,
+            sum_r.x / c, sum_r.y / c, sum_r.z / c,
+            (sq_t / c).sqrt(), (sq_r / c).sqrt(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}

@@ -1,0 +1,700 @@
+//! The robot in the loop, shared by the missions: the simulator side ([`World`]: site,
+//! kinematic gripper body, slip model), the robot side ([`Robot`]: HEAP rig, LiDARs, map,
+//! ICP — it never reads the site's truth) and the pick-and-place skills over both ([`Ctx`]:
+//! IK-checked motions, transfers, grasp attempts with slip detection, re-localisation and
+//! regrasp), plus the drone-cloud registration and small geometry helpers.
+//!
+//! Moved here from `examples/wall_mission` so that the wall and relocate missions run the
+//! same machine code.
+
+use grasp2jaw::{
+    Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
+};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::adapters::IcpAlign;
+use crate::error::SimError;
+use crate::grasping::{GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load};
+use crate::heap_motion::{
+    GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints,
+};
+use crate::mesh::Mesh;
+use crate::progress::Progress;
+use crate::report::{StageTimer, StoneRecord};
+use crate::sensors::{
+    ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, remove_inside_boxes, sweep,
+    sweep_towards,
+};
+use crate::site::{SettleParams, Site, StoneId};
+
+/// Gneiss density the robot assumes for its models, kg/m³.
+pub const DENSITY: f64 = 2700.0;
+
+fn stage_err(stage: &'static str) -> impl Fn(String) -> SimError {
+    move |reason| SimError::Stage { stage, reason }
+}
+
+/// The simulator side: site, gripper body, slip model, seeded generator for physical chance.
+pub struct World {
+    /// The site with terrain and stones (truth).
+    pub site: Site,
+    /// The kinematic gripper body.
+    pub gripper_body: GripperBody,
+    /// Slip model.
+    pub slip: SlipParams,
+    /// The stone currently carried (truth) and its true pose in the TCP frame.
+    pub carried: Option<(StoneId, Isometry3<f64>)>,
+    /// Seeded generator for physical chance (slips).
+    pub rng: ChaCha8Rng,
+}
+
+/// The robot side: machine model, sensors, map. Never reads the site's truth.
+pub struct Robot {
+    /// HEAP kinematics and joints.
+    pub rig: HeapRig,
+    /// Cabin LiDAR model.
+    pub lidar: LidarModel,
+    /// Grasp planner gripper.
+    pub gripper: Gripper,
+    /// Grasp planner parameters.
+    pub grasp_params: PlannerParams,
+    /// Motion parameters.
+    pub motion: MotionParams,
+    /// The fused map (world frame).
+    pub map: Vec<Point3<f64>>,
+    /// Ground plane from segmentation.
+    pub ground: Plane,
+    /// ICP adapter.
+    pub icp: IcpAlign,
+    /// Grasp attempts per stone and stage.
+    pub max_attempts: usize,
+    /// Seed of the sensor noise.
+    pub seed: u64,
+    /// Scans taken so far (each gets its own seed).
+    pub scans: u64,
+}
+
+/// A pose as (x, y, z, qx, qy, qz, qw) for reports.
+pub fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
+    let v = t.translation.vector;
+    let q = t.rotation.coords;
+    [v.x, v.y, v.z, q.x, q.y, q.z, q.w]
+}
+
+/// TCP orientation pointing straight down (TCP x up, approach −z), closing axis turned by `yaw`.
+pub fn down_rotation(yaw: f64) -> UnitQuaternion<f64> {
+    // TCP x up (approach −z), closing axis y turned by yaw
+    let r0 = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z())
+        .unwrap_or_else(UnitQuaternion::identity);
+    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * r0
+}
+
+impl Robot {
+    /// A fresh seed for the next scan.
+    pub fn next_seed(&mut self) -> u64 {
+        self.scans += 1;
+        self.seed.wrapping_mul(1_000_003).wrapping_add(self.scans)
+    }
+
+    /// Sweeps both cabin LiDARs at the current joints (gripper body posed at the TCP),
+    /// returns self-filtered world points. `focus` limits the rays to a sphere.
+    pub fn cabin_scan(
+        &mut self,
+        world: &mut World,
+        focus: Option<(Point3<f64>, f64)>,
+    ) -> Result<Vec<Point3<f64>>, SimError> {
+        let e = stage_err("scan");
+        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+        world
+            .gripper_body
+            .set_pose(&mut world.site, &tcp)
+            .map_err(|x| e(x.to_string()))?;
+        world.site.refresh_queries();
+        let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
+        let mut pts = Vec::new();
+        for (k, pose) in poses.iter().take(2).enumerate() {
+            let seed = self.next_seed();
+            let lim = SweepLimits {
+                max_range: 14.0,
+                decimate: if focus.is_none() && k == 0 { 3 } else { 1 },
+            };
+            let scan = match focus {
+                Some((c, r)) => sweep_towards(&world.site, &self.lidar, pose, &lim, &c, r, seed),
+                None => sweep(&world.site, &self.lidar, pose, &lim, seed),
+            }
+            .map_err(|x| e(x.to_string()))?;
+            pts.extend(scan.points);
+        }
+        // machine points: heap-model's self-filter, and the gripper boxes we know
+        let sf = self.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
+        let pts = sf.filter(&pts);
+        let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
+        Ok(remove_inside_boxes(&pts, &boxes, 0.08))
+    }
+
+    /// Swings the cabin around `yaws` and scans at every yaw.
+    pub fn swing(
+        &mut self,
+        world: &mut World,
+        yaws: &[f64],
+        focus: Option<(Point3<f64>, f64)>,
+    ) -> Result<Vec<Point3<f64>>, SimError> {
+        let q0 = self.rig.q.clone();
+        let mut all = Vec::new();
+        for &y in yaws {
+            self.rig.set_yaw(y);
+            all.extend(self.cabin_scan(world, focus)?);
+        }
+        self.rig.q = q0;
+        Ok(all)
+    }
+
+    /// Cabin yaw that faces `p`.
+    pub fn yaw_of(&self, p: &Point3<f64>) -> f64 {
+        let o = self.rig.arm.yaw_origin();
+        (p.y - o.y).atan2(p.x - o.x)
+    }
+
+    /// Local rescan around `centre` with a small cabin swing.
+    pub fn local_scan(
+        &mut self,
+        world: &mut World,
+        centre: &Point3<f64>,
+        radius: f64,
+    ) -> Result<Vec<Point3<f64>>, SimError> {
+        // raise the arm out of the way: keep joints, just scan (the gripper is filtered)
+        let y0 = self.yaw_of(centre);
+        let yaws: Vec<f64> = (-4..=4)
+            .map(|k| y0 + k as f64 * 2.5f64.to_radians())
+            .collect();
+        // swing only changes the yaw; the arm pose is whatever it is
+        let pts = self.swing(world, &yaws, Some((*centre, radius)))?;
+        Ok(crop_sphere(&pts, centre, radius))
+    }
+
+    /// ICP of a stone model (samples) onto scan points: returns the refined `t_map_model`.
+    pub fn relocalize(
+        &self,
+        samples: &[Point3<f64>],
+        scan: &[Point3<f64>],
+        guess: &Isometry3<f64>,
+    ) -> Option<(Isometry3<f64>, f64)> {
+        if scan.len() < 30 || samples.len() < 10 {
+            return None;
+        }
+        // keep the scan points near the model at the guess (neighbours and ground go)
+        let world_samples: Vec<Point3<f64>> = samples.iter().map(|p| guess * p).collect();
+        let tree = icp_slam::PointTree::new(&world_samples).ok()?;
+        let near: Vec<Point3<f64>> = scan
+            .iter()
+            .filter(|p| tree.nearest(p).1.sqrt() < 0.2)
+            .copied()
+            .collect();
+        if near.len() < 30 {
+            return None;
+        }
+        // source: scan (partial view), target: the full model surface (model frame)
+        let r = self.icp.refine(&near, samples, &guess.inverse()).ok()?;
+        let ok = r.rmse < 0.05
+            && r.inlier_ratio > 0.5
+            && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
+        ok.then(|| (r.transform.inverse(), r.rmse))
+    }
+
+    /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model.
+    pub fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
+        let p = self.gripper.params();
+        let dphi = 1f64.to_radians();
+        let mk = |jaw: Jaw| {
+            let s = jaw.sign();
+            let pivot = self.gripper.pivot(jaw);
+            let mut stages = Vec::new();
+            let mut phi = theta;
+            while phi > self.gripper.min_opening_angle() {
+                let d = Vector3::new(-phi.cos(), s * phi.sin(), 0.0);
+                let mut points = Vec::new();
+                for f in &fr.jaw_fractions {
+                    for w in &fr.jaw_width_fractions {
+                        points.push(
+                            pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0),
+                        );
+                    }
+                }
+                stages.push((points, self.gripper.jaw_push_direction(jaw, phi)));
+                phi -= dphi;
+            }
+            JawFace {
+                stages,
+                step: p.jaw_length * dphi * 1.5,
+            }
+        };
+        [mk(Jaw::Left), mk(Jaw::Right)]
+    }
+}
+
+impl World {
+    /// Executes a verified motion in the site: gripper (and a carried stone) follow the TCP
+    /// samples, physics stepped only while carrying.
+    pub fn execute(&mut self, motion: &Motion) -> Result<(), SimError> {
+        let e = stage_err("execute");
+        for t in &motion.tcp {
+            self.gripper_body
+                .set_pose(&mut self.site, t)
+                .map_err(|x| e(x.to_string()))?;
+            if let Some((id, t_tcp_stone)) = self.carried {
+                self.site
+                    .move_carried_stone(id, &(t * t_tcp_stone))
+                    .map_err(|x| e(x.to_string()))?;
+                self.site.step();
+            }
+        }
+        self.site.refresh_queries();
+        Ok(())
+    }
+
+    /// Releases the carried stone (it becomes dynamic); returns which one it was.
+    pub fn release(&mut self) -> Result<Option<StoneId>, SimError> {
+        let e = stage_err("release");
+        if let Some((id, _)) = self.carried.take() {
+            self.site
+                .set_stone_carried(id, false)
+                .map_err(|x| e(x.to_string()))?;
+            return Ok(Some(id));
+        }
+        Ok(None)
+    }
+}
+
+/// What a pick attempt loop ended with.
+pub enum PickEnd {
+    /// Holding a stone (the robot believes it is the intended one).
+    Held,
+    /// Gave up after the attempts.
+    Failed(String),
+}
+
+/// The place site of a grasp plan: target pose, map points, other models, ground.
+pub type PlaceSite<'a> = (
+    &'a Isometry3<f64>,
+    &'a [Point3<f64>],
+    &'a [Vec<Point3<f64>>],
+    Plane,
+);
+
+/// The world, the robot and the progress display, for the pick-and-place skills.
+pub struct Ctx<'a> {
+    /// The simulator side.
+    pub world: &'a mut World,
+    /// The robot side.
+    pub robot: &'a mut Robot,
+    /// Terminal progress.
+    pub progress: &'a Progress,
+}
+
+impl Ctx<'_> {
+    /// Plans a motion through `waypoints` (Hermite spline, or straight lines if `linear`),
+    /// checks it with IK and executes it; an IK or reach failure is an `Err` naming the sample.
+    pub fn plan_and_move(
+        &mut self,
+        waypoints: &[Isometry3<f64>],
+        linear: bool,
+    ) -> Result<(), String> {
+        let motion = if linear {
+            let mut path = Vec::new();
+            for w in waypoints.windows(2) {
+                let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
+                if path.is_empty() {
+                    path.extend(seg);
+                } else {
+                    path.extend(seg.into_iter().skip(1));
+                }
+            }
+            self.robot.rig.check(path, &self.robot.motion)
+        } else {
+            self.robot.rig.plan(waypoints, &self.robot.motion)
+        }
+        .map_err(|f| {
+            let p = f.t_world_tcp.translation.vector;
+            let app = f.t_world_tcp.rotation * -Vector3::x();
+            format!(
+                "motion: sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
+                f.sample,
+                p.xy().norm(),
+                p.z,
+                app.z,
+                f.reason
+            )
+        })?;
+        self.world.execute(&motion).map_err(|e| e.to_string())?;
+        self.robot.rig.commit(&motion);
+        Ok(())
+    }
+
+    /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
+    /// the transport height is lowered step by step until IK accepts the whole path.
+    pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
+        let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        let mut last = String::new();
+        for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
+            let mp = MotionParams {
+                transport_height: h,
+                ..self.robot.motion.clone()
+            };
+            match self.plan_and_move(&transfer_waypoints(&cur, goal, &mp), false) {
+                Ok(()) => return Ok(()),
+                Err(e) => last = e,
+            }
+        }
+        Err(last)
+    }
+
+    /// Moves from the current TCP to the pre-grasp pose and strokes in, closes the jaws,
+    /// lifts and reads the load cell. Returns whether the load says "held".
+    pub fn try_grasp(
+        &mut self,
+        g: &RankedGrasp,
+        expected_mass: f64,
+        rec: &mut StoneRecord,
+    ) -> Result<bool, String> {
+        let t_grasp = g.t_map_tcp_pick;
+        let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+        self.transfer(&pre)?;
+        self.plan_and_move(&[pre, t_grasp], true)?;
+        rec.grasp_attempts += 1;
+        let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
+        let out = close_grasp(
+            &self.world.site,
+            &t_grasp,
+            &jaws,
+            &self.world.slip,
+            &mut self.world.rng,
+        )
+        .map_err(|e| e.to_string())?;
+        match &out {
+            GraspOutcome::Held { margin, .. } => self
+                .progress
+                .note(&format!("jaws closed: held (load margin {margin:.2})")),
+            GraspOutcome::Slipped { margin, .. } => self
+                .progress
+                .note(&format!("jaws closed: slipped (load margin {margin:.2})")),
+            GraspOutcome::Missed { reason } => self
+                .progress
+                .note(&format!("jaws closed: missed ({reason})")),
+        }
+        // lift 0.8 m; a slipping stone is lifted 0.3 m and drops
+        match &out {
+            GraspOutcome::Held {
+                stone, t_tcp_stone, ..
+            } => {
+                self.world
+                    .site
+                    .set_stone_carried(*stone, true)
+                    .map_err(|e| e.to_string())?;
+                self.world.carried = Some((*stone, *t_tcp_stone));
+            }
+            GraspOutcome::Slipped { stone, .. } => {
+                let t_world_stone = self
+                    .world
+                    .site
+                    .stone_pose(*stone)
+                    .map_err(|e| e.to_string())?;
+                self.world
+                    .site
+                    .set_stone_carried(*stone, true)
+                    .map_err(|e| e.to_string())?;
+                self.world.carried = Some((*stone, t_grasp.inverse() * t_world_stone));
+            }
+            GraspOutcome::Missed { .. } => {}
+        }
+        let lift_h = if matches!(out, GraspOutcome::Slipped { .. }) {
+            0.3
+        } else {
+            0.5
+        };
+        let up = Isometry3::from_parts(
+            Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h),
+            t_grasp.rotation,
+        );
+        let lifted = self.plan_and_move(&[t_grasp, up], true);
+        if matches!(out, GraspOutcome::Slipped { .. }) {
+            self.world.release().map_err(|e| e.to_string())?;
+            self.world.site.settle(&SettleParams::default());
+        }
+        if let Err(e) = lifted {
+            // cannot lift: put it back down where it is
+            if self.world.release().map_err(|e| e.to_string())?.is_some() {
+                self.world.site.settle(&SettleParams::default());
+            }
+            return Err(e);
+        }
+        let held = self.world.carried.map(|c| c.0);
+        let load = measured_load(
+            &self.world.site,
+            held,
+            &self.world.slip,
+            &mut self.world.rng,
+        );
+        let ok = load > 0.5 * expected_mass * 9.81;
+        if ok {
+            rec.grasp_successes += 1;
+        } else if !matches!(out, GraspOutcome::Missed { .. }) {
+            rec.slips += 1;
+            self.progress.note(&format!(
+                "slip detected (load {:.0} N, expected {:.0} N)",
+                load,
+                expected_mass * 9.81
+            ));
+        }
+        Ok(ok)
+    }
+
+    /// Map points within `r` of `c`.
+    pub fn local_map(&self, c: &Point3<f64>, r: f64) -> Vec<Point3<f64>> {
+        crop_sphere(&self.robot.map, c, r)
+    }
+
+    /// Plans grasps for `object` at `t_pick` (and the same pose as "place" when `place` is
+    /// None) and tries them best first, re-localizing after each failure.
+    #[allow(clippy::too_many_arguments)]
+    pub fn pick(
+        &mut self,
+        object: &mut ObjectModel,
+        t_pick: &mut Isometry3<f64>,
+        samples: &[Point3<f64>],
+        place: Option<PlaceSite<'_>>,
+        expected_mass: f64,
+        rec: &mut StoneRecord,
+        timer: &mut StageTimer,
+    ) -> Result<(PickEnd, Option<RankedGrasp>), SimError> {
+        let mut last_reason = String::from("no attempt");
+        for attempt in 0..self.robot.max_attempts {
+            let c = Point3::from(t_pick.translation.vector);
+            let map = self.local_map(&c, 3.0);
+            let req_place = place.map(|(t, m, models, g)| SiteInputs {
+                map: m,
+                models,
+                ground: Some(g),
+                t_map_object: *t,
+            });
+            let pick_site = SiteInputs {
+                map: &map,
+                models: &[],
+                ground: Some(self.robot.ground),
+                t_map_object: *t_pick,
+            };
+            let mut params = self.robot.grasp_params.clone();
+            params.seed = params.seed.wrapping_add(attempt as u64);
+            let plan = timer.time("grasp_planning", || {
+                grasp2jaw::plan_grasps(
+                    &self.robot.gripper,
+                    &params,
+                    &PlanRequest {
+                        object,
+                        pick: pick_site,
+                        place: req_place.unwrap_or(pick_site),
+                    },
+                )
+            });
+            let plan = match plan {
+                Ok(p) => p,
+                Err(e) => return Ok((PickEnd::Failed(format!("grasp planning error: {e}")), None)),
+            };
+            if let Some(r) = plan.no_grasp {
+                return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
+            }
+            // try the ranked grasps (best first) until one can be executed
+            let mut tried_motion = 0;
+            let mut outcome = None;
+            // only grasps whose pick (and place) poses HEAP can reach, with their strokes
+            let mut reachable = Vec::new();
+            for g in &plan.grasps {
+                if reachable.len() >= 4 {
+                    break;
+                }
+                let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+                // HEAP's rotator tilts only so far: approach within ~50° of straight down
+                let app_pick = g.t_map_tcp_pick.rotation * -Vector3::x();
+                if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
+                    continue;
+                }
+                let mut ok =
+                    self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
+                if ok && place.is_some() {
+                    let t_place = g.t_map_tcp_place;
+                    let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
+                    ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
+                }
+                if ok {
+                    reachable.push(g.clone());
+                }
+            }
+            if reachable.is_empty() {
+                return Ok((
+                    PickEnd::Failed(format!(
+                        "none of {} grasps is reachable by HEAP from above",
+                        plan.grasps.len()
+                    )),
+                    None,
+                ));
+            }
+            for g in reachable.iter() {
+                match timer.time("pick", || self.try_grasp(g, expected_mass, rec)) {
+                    Ok(true) => {
+                        outcome = Some(g.clone());
+                        break;
+                    }
+                    Ok(false) => {
+                        last_reason = "grasp did not hold".into();
+                        break;
+                    }
+                    Err(m) => {
+                        tried_motion += 1;
+                        last_reason = m;
+                    }
+                }
+            }
+            if let Some(g) = outcome {
+                return Ok((PickEnd::Held, Some(g)));
+            }
+            if tried_motion >= reachable.len() {
+                // every grasp failed in motion: no point in re-planning the same
+                return Ok((
+                    PickEnd::Failed(format!("no executable grasp: {last_reason}")),
+                    None,
+                ));
+            }
+            // slip or miss: re-localize the stone, then the next attempt re-plans
+            let scan = timer.time("rescan", || self.robot.local_scan(self.world, &c, 1.5))?;
+            if let Some((t, _)) = self.robot.relocalize(samples, &scan, t_pick) {
+                *t_pick = t;
+            }
+            let _ = &object;
+        }
+        Ok((
+            PickEnd::Failed(format!(
+                "gave up after {} attempts: {last_reason}",
+                self.robot.max_attempts
+            )),
+            None,
+        ))
+    }
+}
+
+/// Convex hull of points as a closed mesh, `None` if degenerate.
+pub fn convex_hull_mesh(points: &[Point3<f64>]) -> Option<Mesh> {
+    Mesh::convex_hull(points).ok()
+}
+
+/// Samples a mesh surface at about `spacing` (voxel-thinned), e.g. for ICP.
+pub fn sample_surface(mesh: &Mesh, spacing: f64) -> Vec<Point3<f64>> {
+    let mut out = Vec::new();
+    for t in &mesh.triangles {
+        let [a, b, c] = t.map(|i| mesh.vertices[i as usize]);
+        let area = 0.5 * (b - a).cross(&(c - a)).norm();
+        let n = ((area / (spacing * spacing)).ceil() as usize).max(1);
+        let k = ((n as f64).sqrt().ceil() as usize).max(1);
+        for i in 0..k {
+            for j in 0..k - i {
+                let u = (i as f64 + 1.0 / 3.0) / k as f64;
+                let v = (j as f64 + 1.0 / 3.0) / k as f64;
+                out.push(a + (b - a) * u + (c - a) * v);
+            }
+        }
+    }
+    pcseg::filters::voxel_grid(&out, spacing, 1)
+        .map(|r| r.0)
+        .unwrap_or(out)
+}
+
+/// Median height of the ground points of a segmentation.
+pub fn ground_z_at(seg: &pcseg::segment::Segmentation, pts: &[Point3<f64>]) -> f64 {
+    let z: Vec<f64> = seg.ground.iter().map(|&i| pts[i].z).collect();
+    crate::report::median(&z)
+}
+
+/// Registers the drone cloud into the LiDAR map: pcseg's segment-based registration with the
+/// icp-slam ICP port first; if it is not accepted, ICP from the survey's georeferencing prior
+/// (the drone frame known to ~0.3 m / 3°).
+pub fn register_external(
+    robot: &Robot,
+    drone: &[Point3<f64>],
+    p: &ExternalCloudParams,
+    seed: u64,
+) -> Result<(Isometry3<f64>, String), String> {
+    let reg = pcseg::registration::register(
+        drone,
+        &robot.map,
+        &pcseg::registration::RegistrationParams::default(),
+        &robot.icp,
+    );
+    if let Ok(r) = &reg
+        && r.status == pcseg::registration::RegistrationStatus::Success
+    {
+        return Ok((
+            r.transform,
+            format!("pcseg segment registration accepted (rmse {:.3} m)", r.rmse),
+        ));
+    }
+    let why = match &reg {
+        Ok(r) => format!("{:?}", r.status),
+        Err(e) => e.to_string(),
+    };
+    // prior: the true offset perturbed, as a georeferenced survey would give it
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x9e0);
+    let t = p.t_site_drone();
+    let prior = Isometry3::from_parts(
+        Translation3::from(
+            t.translation.vector
+                + Vector3::new(
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.3..0.3),
+                    rng.random_range(-0.1..0.1),
+                ),
+        ),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-0.05..0.05))
+            * t.rotation,
+    );
+    let (src, _) = pcseg::filters::voxel_grid(drone, 0.15, 1).map_err(|e| e.to_string())?;
+    let (tgt, _) = pcseg::filters::voxel_grid(&robot.map, 0.08, 1).map_err(|e| e.to_string())?;
+    let icp = IcpAlign {
+        config: icp_slam::IcpConfig {
+            max_correspondence_distance: 1.0,
+            min_correspondence_distance: 0.08,
+            ..icp_slam::IcpConfig::default()
+        },
+        normal_k: 10,
+    };
+    let r = icp.refine(&src, &tgt, &prior).map_err(|e| e.to_string())?;
+    if r.inlier_ratio > 0.3 && r.rmse < 0.06 {
+        Ok((
+            r.transform,
+            format!(
+                "pcseg registration not accepted ({why}); ICP from the survey prior: rmse {:.3} m, inliers {:.2}",
+                r.rmse, r.inlier_ratio
+            ),
+        ))
+    } else {
+        Err(format!(
+            "pcseg: {why}; ICP from prior: rmse {:.3}, inliers {:.2}",
+            r.rmse, r.inlier_ratio
+        ))
+    }
+}
+
+/// Moves the held stone to `t_release` (TCP), releases it, backs off and lets it settle.
+pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), String> {
+    let r = ctx.transfer(t_release);
+    if r.is_err() {
+        // cannot reach the release pose: drop it from where we are (recorded by the caller)
+        ctx.world.release().map_err(|e| e.to_string())?;
+        ctx.world.site.settle(&SettleParams::default());
+        return r;
+    }
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[*t_release, back], true);
+    ctx.world.site.settle(&SettleParams::default());
+    Ok(())
+}
