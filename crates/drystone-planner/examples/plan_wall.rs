@@ -290,6 +290,11 @@ fn main() {
             "face_built_cells": built,
             "max_settle_after_placement_m": max_place_settle,
             "max_settle_displacement_m": fin.as_ref().map(|f| f.max_displacement),
+            "final_settle_largest": fin.as_ref().map(|f| {
+                let mut d: Vec<(usize, f64)> = f.displacement.iter().copied().enumerate().collect();
+                d.sort_by(|a, b| b.1.total_cmp(&a.1));
+                d.iter().take(3).map(|&(i, m)| json!({"placed_index": i, "stone_id": as_built.placed[i].stone.id, "displacement_m": m})).collect::<Vec<_>>()
+            }),
             "final_settle_seconds": final_s,
             "stability_margin": eq.as_ref().map(|e| e.margin),
             "equilibrium_solver_failures": eq.as_ref().map(|e| e.solver_failures),

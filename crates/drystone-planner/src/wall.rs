@@ -116,6 +116,9 @@ pub struct WallConfig {
     pub keypoint_radius: f64,
     /// Rim points higher than the lowest candidate rim point plus this are dropped (m).
     pub rim_height_band: f64,
+    /// When no candidate survives, the planner tries the next rim points (not tried
+    /// yet) with the height band doubled, up to this many times.
+    pub band_widenings: usize,
     /// Maximum rim points per face kept for matching (lowest first).
     pub max_rim_points_per_face: usize,
     /// VSA normal deviation for the stone faces (rad).
@@ -226,6 +229,7 @@ impl Default for WallConfig {
             rim_inset: 0.05,
             keypoint_radius: 0.6,
             rim_height_band: 0.3,
+            band_widenings: 3,
             max_rim_points_per_face: 8,
             face_deviation: 25f64.to_radians(),
             min_face_area: 0.02,
@@ -244,7 +248,7 @@ impl Default for WallConfig {
             support_tolerance: 0.02,
             support_margin: 0.02,
             rest_unsupported: true,
-            max_rest_angle: 30f64.to_radians(),
+            max_rest_angle: 25f64.to_radians(),
             min_d_over_h: 0.5,
             min_top_up: 0.7,
             min_top_inward: 0.0,
@@ -258,9 +262,9 @@ impl Default for WallConfig {
             margin_target: 0.2,
             min_margin: 0.0,
             use_equilibrium: true,
-            max_physics_candidates: 6,
-            max_physics_rounds: 3,
-            prescreen_candidates: 16,
+            max_physics_candidates: 12,
+            max_physics_rounds: 4,
+            prescreen_candidates: 64,
             prescreen_time: 0.4,
             settle_time: 1.5,
             dt: 1.0 / 100.0,

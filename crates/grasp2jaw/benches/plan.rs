@@ -4,30 +4,13 @@
 //! and the stage split (printed once).
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use grasp2jaw::synthetic::benchmark_scene;
+use grasp2jaw::synthetic::BenchmarkSetup;
 use grasp2jaw::*;
-use nalgebra::{Point3, Vector3};
 use std::hint::black_box;
 
 fn bench(c: &mut Criterion) {
-    let ((v, f), s_pick, s_place, pick, place) = benchmark_scene(0.03, 11);
-    let obj = ObjectModel::new(v, f, 0.02, 1).expect("stone mesh");
-    let ground = Plane::new(Vector3::z(), Point3::origin()).ok();
-    let req = PlanRequest {
-        object: &obj,
-        pick: SiteInputs {
-            map: &s_pick.map,
-            models: &s_pick.models,
-            ground,
-            t_map_object: pick,
-        },
-        place: SiteInputs {
-            map: &s_place.map,
-            models: &s_place.models,
-            ground,
-            t_map_object: place,
-        },
-    };
+    let setup = BenchmarkSetup::new().expect("benchmark setup");
+    let req = setup.request();
     let g = Gripper::heap();
     let par = PlannerParams::default();
     let seq = PlannerParams {

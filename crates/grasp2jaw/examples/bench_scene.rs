@@ -8,9 +8,8 @@
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
-use grasp2jaw::synthetic::benchmark_scene;
+use grasp2jaw::synthetic::BenchmarkSetup;
 use grasp2jaw::*;
-use nalgebra::{Point3, Vector3};
 
 fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -26,24 +25,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         .iter()
         .position(|a| a == "--dump")
         .and_then(|i| args.get(i + 1).cloned());
-    let ((v, f), s_pick, s_place, pick, place) = benchmark_scene(0.03, 11);
-    let obj = ObjectModel::new(v, f, 0.02, 1)?;
-    let ground = Plane::new(Vector3::z(), Point3::origin()).ok();
-    let req = PlanRequest {
-        object: &obj,
-        pick: SiteInputs {
-            map: &s_pick.map,
-            models: &s_pick.models,
-            ground,
-            t_map_object: pick,
-        },
-        place: SiteInputs {
-            map: &s_place.map,
-            models: &s_place.models,
-            ground,
-            t_map_object: place,
-        },
-    };
+    let setup = BenchmarkSetup::new()?;
+    let req = setup.request();
     let g = Gripper::heap();
     let mut modes = Vec::new();
     if !seq_only {

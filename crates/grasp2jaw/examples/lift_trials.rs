@@ -3,6 +3,7 @@
 //!
 //! ```text
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
+//!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -30,6 +31,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg.dt = 1.0 / hz as f64;
     }
     cfg.coulomb_friction = args.iter().any(|a| a == "--coulomb");
+    // Planner ablations: `--load-top 0` keeps the dissertation's order,
+    // `--max-push-cm N` sets `max_closing_push`.
+    if let Some(k) = get("--load-top") {
+        cfg.planner.load_rank_top = k as usize;
+    }
+    if let Some(cm) = get("--max-push-cm") {
+        cfg.planner.max_closing_push = cm as f64 / 100.0;
+    }
     let g = Gripper::heap();
     let n = n.min(stones.len());
     let first = get("--first").unwrap_or(0) as usize;

@@ -569,8 +569,7 @@ pub fn closing_clears_plane(
         let lo = phi.min(theta);
         for k in 0..=STEPS {
             let a = lo + (theta - lo) * k as f64 / STEPS as f64;
-            if g
-                .jaw(jaw, a)
+            if g.jaw(jaw, a)
                 .vertices()
                 .iter()
                 .any(|v| plane.distance(&(t_map_tcp * v)) < 0.0)

@@ -271,7 +271,10 @@ pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
             reason: "need at least one wrench",
         });
     }
-    if w.iter().chain([w_ext]).any(|x| x.iter().any(|v| !v.is_finite())) {
+    if w.iter()
+        .chain([w_ext])
+        .any(|x| x.iter().any(|v| !v.is_finite()))
+    {
         return Err(GraspError::InvalidParameter {
             name: "wrenches",
             value: f64::NAN,
@@ -347,7 +350,10 @@ pub fn weight_wrench(
     char_length: f64,
 ) -> Result<Wrench> {
     crate::error::positive("char_length", char_length)?;
-    let Some(gu) = g.try_normalize(1e-12).filter(|v| v.iter().all(|c| c.is_finite())) else {
+    let Some(gu) = g
+        .try_normalize(1e-12)
+        .filter(|v| v.iter().all(|c| c.is_finite()))
+    else {
         return Err(GraspError::InvalidParameter {
             name: "gravity",
             value: g.norm(),
@@ -471,7 +477,8 @@ pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) 
     let Some(u) = (c[1].point - c[0].point).try_normalize(1e-12) else {
         return false;
     };
-    let inside = |k: usize, d: &Vector3<f64>| inside_pyramid(&c[k].normal, d, model.mu, model.cone_edges);
+    let inside =
+        |k: usize, d: &Vector3<f64>| inside_pyramid(&c[k].normal, d, model.mu, model.cone_edges);
     (inside(0, &u) && inside(1, &-u)) || (inside(0, &-u) && inside(1, &u))
 }
 
@@ -685,14 +692,121 @@ mod tests {
         assert!(two_soft_contacts_force_closure(&c, &m));
         // Both normals reversed: the same line as a squeeze, also closure.
         let squeeze = [
-            Contact { point: c[0].point, normal: -c[0].normal },
-            Contact { point: c[1].point, normal: -c[1].normal },
+            Contact {
+                point: c[0].point,
+                normal: -c[0].normal,
+            },
+            Contact {
+                point: c[1].point,
+                normal: -c[1].normal,
+            },
         ];
         assert!(two_soft_contacts_force_closure(&squeeze, &m));
-        let pushed_same_way = [c[0], Contact { point: c[1].point, normal: -c[1].normal }];
+        let pushed_same_way = [
+            c[0],
+            Contact {
+                point: c[1].point,
+                normal: -c[1].normal,
+            },
+        ];
         assert!(!two_soft_contacts_force_closure(&pushed_same_way, &m));
         let w2 = primitive_wrenches(&pushed_same_way, &Point3::origin(), 1.0, &m).unwrap();
         assert!(!force_closure_lp(&w2).unwrap().force_closure);
+    }
+
+    #[test]
+    fn torsion_assisted_closure_is_the_conservative_gap() {
+        // Contacts 1.3 cm apart with ℓ_t = 5 cm (2 ℓ_t / D > 1): the line is
+        // outside contact 1's pyramid, so the analytic test rejects, but
+        // the torsional moments balance an internal force off the line and
+        // the LP finds closure; its internal force obeys |d × F| ≤ 2 ℓ_t |F|.
+        let c = [
+            Contact {
+                point: Point3::new(
+                    0.13129811417562923,
+                    0.1317721961350681,
+                    -0.05738044657709773,
+                ),
+                normal: Vector3::new(0.7199017758607007, -0.6741795472356868, 0.16499506417373155)
+                    .normalize(),
+            },
+            Contact {
+                point: Point3::new(
+                    0.1417418077912326,
+                    0.12641182833590184,
+                    -0.05200384184679052,
+                ),
+                normal: Vector3::new(-0.606944813676696, 0.6574109525193211, -0.4465745544235584)
+                    .normalize(),
+            },
+        ];
+        let m = model(0.5, 0.05);
+        let w = primitive_wrenches(&c, &Point3::origin(), 1.0, &m).unwrap();
+        let (lp, lam) = force_closure_lp_weights(&w).unwrap();
+        assert!(lp.force_closure && lp.margin > 1e-3, "{lp:?}");
+        assert!(!two_soft_contacts_force_closure(&c, &m));
+        let f0 = contact_force(&w, &lam, 0, 6);
+        let d = c[0].point - c[1].point;
+        assert!(d.cross(&f0).norm() <= 2.0 * 0.05 * f0.norm() + 1e-9);
+        // Without torsion the same pair is not force closure at all.
+        let w0 = primitive_wrenches(&c, &Point3::origin(), 1.0, &model(0.5, 0.0)).unwrap();
+        assert!(!force_closure_lp(&w0).unwrap().force_closure);
+    }
+
+    #[test]
+    fn load_capacity_of_a_horizontal_pinch_is_mu() {
+        // Two contacts on a vertical axis-aligned pinch, gravity -z through
+        // the centroid: each contact can carry μ f_n vertically, so the
+        // weight per unit total normal force is μ (the pyramid has edges
+        // along ±z for normals along ±y, so it is exact).
+        let r = 0.3;
+        let c = [
+            Contact {
+                point: Point3::new(0.0, r, 0.0),
+                normal: -Vector3::y(),
+            },
+            Contact {
+                point: Point3::new(0.0, -r, 0.0),
+                normal: Vector3::y(),
+            },
+        ];
+        let m = model(0.5, 0.02);
+        let w = primitive_wrenches(&c, &Point3::origin(), r, &m).unwrap();
+        let we = weight_wrench(&-Vector3::z(), &Point3::origin(), &Point3::origin(), r).unwrap();
+        let k = load_capacity(&w, &we).unwrap();
+        assert!((k - 0.5).abs() < 1e-5, "k = {k}");
+        // Jaw faces tilted by 10° so that the squeeze pushes the object
+        // down: μ cos 10° − sin 10° per unit normal force.
+        let a = 10f64.to_radians();
+        let ct = [
+            Contact {
+                point: c[0].point,
+                normal: Vector3::new(0.0, -a.cos(), -a.sin()),
+            },
+            Contact {
+                point: c[1].point,
+                normal: Vector3::new(0.0, a.cos(), -a.sin()),
+            },
+        ];
+        let wt = primitive_wrenches(&ct, &Point3::origin(), r, &m).unwrap();
+        let kt = load_capacity(&wt, &we).unwrap();
+        let hand = 0.5 * a.cos() - a.sin();
+        assert!((kt - hand).abs() < 1e-5, "k = {kt} vs {hand}");
+        // The centre of mass 10 cm beside the contact line (y axis): only
+        // the torsion generators (ℓ_t = 2 cm per unit normal force) resist
+        // the moment 0.1 W about y, and only the edges carry W (μ per unit):
+        // W (1/μ + 0.1/ℓ_t) = 1, so k = 1/7.
+        let off = weight_wrench(
+            &-Vector3::z(),
+            &Point3::new(0.1, 0.0, 0.0),
+            &Point3::origin(),
+            r,
+        )
+        .unwrap();
+        let ko = load_capacity(&w, &off).unwrap();
+        assert!((ko - 1.0 / 7.0).abs() < 1e-5, "k = {ko}");
+        assert!(load_capacity(&w, &Wrench::zeros()).is_err());
+        assert!(weight_wrench(&Vector3::zeros(), &Point3::origin(), &Point3::origin(), r).is_err());
     }
 
     #[test]

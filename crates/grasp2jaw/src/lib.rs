@@ -55,7 +55,9 @@ pub mod plan;
 pub mod synthetic;
 
 pub use cloud::{CloudParams, Plane, PlanningCloud, PointSource, SiteInputs, build_planning_cloud};
-pub use detect::{Hypothesis, closing_clears_plane, closing_is_free, pose_collides, stroke_is_free};
+pub use detect::{
+    Hypothesis, closing_clears_plane, closing_is_free, pose_collides, stroke_is_free,
+};
 pub use error::{GraspError, Result};
 pub use force_closure::{Contact, FrictionModel};
 pub use grid::PointGrid;

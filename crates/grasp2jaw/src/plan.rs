@@ -60,6 +60,14 @@ pub struct PlannerParams {
     /// against the object's weight (see [`RankedGrasp::load_capacity`]),
     /// highest first; 0 keeps the dissertation's order. Default 40.
     pub load_rank_top: usize,
+    /// Load stage: grasps whose estimated closing push
+    /// ([`RankedGrasp::closing_push`]) exceeds this are ranked after the
+    /// others, m. The contacts are computed for a static object; the HEAP
+    /// jaws are coupled (one actuator), so the jaw that touches first pushes
+    /// the object until the other one touches, and the planned contacts are
+    /// only trustworthy when that push is short. Default 0.05 m (a choice
+    /// of this crate).
+    pub max_closing_push: f64,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -95,6 +103,7 @@ impl Default for PlannerParams {
             enc_keep_fraction: 0.5,
             enc_keep_min: 20,
             load_rank_top: 40,
+            max_closing_push: 0.05,
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -167,6 +176,7 @@ impl PlannerParams {
         non_negative("clearance", self.clearance)?;
         non_negative("min_depth", self.min_depth)?;
         non_negative("patch_tolerance", self.patch_tolerance)?;
+        non_negative("max_closing_push", self.max_closing_push)?;
         positive("grid_cell", self.grid_cell)?;
         for (name, f) in [
             ("align_keep_fraction", self.align_keep_fraction),
@@ -256,6 +266,11 @@ pub struct RankedGrasp {
     /// orientation, acting at the centroid. Holding an object of weight `W`
     /// needs a squeeze of at least `W / load_capacity`.
     pub load_capacity: f64,
+    /// Estimated distance the object is pushed while the coupled jaws close
+    /// (m): half the difference of the two contact angles times the mean
+    /// distance of the contacts from their hinges (both jaws turn at the same
+    /// rate; the first to touch pushes until the gap at the other closes).
+    pub closing_push: f64,
 }
 
 /// Counts per stage.
@@ -555,7 +570,13 @@ pub fn plan_grasps(
         map_par(params.parallel, &fc_ok, |(h, m)| {
             let pose = t_pick_place * h.t_map_tcp;
             (stroke_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.travel)
-                && closing_is_free(gripper, &pick_grid, &pose, h.opening_angle, h.contact_angles)
+                && closing_is_free(
+                    gripper,
+                    &pick_grid,
+                    &pose,
+                    h.opening_angle,
+                    h.contact_angles,
+                )
                 && req.pick.ground.is_none_or(|pl| {
                     closing_clears_plane(gripper, &pose, h.opening_angle, h.contact_angles, &pl)
                 }))
@@ -601,6 +622,15 @@ pub fn plan_grasps(
                 epsilon: 0.0,
                 lp_margin: m,
                 load_capacity: f64::NAN,
+                closing_push: {
+                    let inv = h.t_map_tcp.inverse();
+                    let r = |k: usize, jaw: crate::gripper::Jaw| {
+                        (inv * h.contacts[k].point - gripper.pivot(jaw)).xy().norm()
+                    };
+                    let rm =
+                        0.5 * (r(0, crate::gripper::Jaw::Left) + r(1, crate::gripper::Jaw::Right));
+                    0.5 * (h.contact_angles[0] - h.contact_angles[1]).abs() * rm
+                },
             }
         })
         .collect();
@@ -638,7 +668,15 @@ pub fn plan_grasps(
     for (g, k) in cands.iter_mut().zip(caps) {
         g.load_capacity = k?;
     }
-    cands[..n_load].sort_by(|a, b| b.load_capacity.total_cmp(&a.load_capacity));
+    let max_push = params.max_closing_push;
+    cands[..n_load].sort_by(|a, b| {
+        let (fa, fb) = (a.closing_push <= max_push, b.closing_push <= max_push);
+        fb.cmp(&fa).then(if fa && fb {
+            b.load_capacity.total_cmp(&a.load_capacity)
+        } else {
+            a.costs.distance.total_cmp(&b.costs.distance)
+        })
+    });
     let mut ranked = cands;
     ranked.extend(out2.into_iter().map(|mut g| {
         g.stage = 2;

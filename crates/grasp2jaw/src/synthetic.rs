@@ -287,3 +287,62 @@ pub fn benchmark_scene(
     );
     ((v, f), s_pick, s_place, pick, place)
 }
+
+/// The complete planning input of the `full_plan_2000x10` benchmark, shared
+/// by `benches/plan.rs` and `examples/bench_scene.rs`: the stone of
+/// [`benchmark_scene`]`(0.03, 11)` as an [`crate::ObjectModel`] (2 cm
+/// surface sampling, seed 1), both sites, both poses and the ground plane
+/// `z = 0`.
+#[derive(Debug, Clone)]
+pub struct BenchmarkSetup {
+    /// The object model.
+    pub object: crate::ObjectModel,
+    /// Pick site.
+    pub pick: ClutteredSite,
+    /// Place site.
+    pub place: ClutteredSite,
+    /// Object pose at the pick.
+    pub t_map_pick: nalgebra::Isometry3<f64>,
+    /// Object pose at the place.
+    pub t_map_place: nalgebra::Isometry3<f64>,
+    /// Ground plane of both sites.
+    pub ground: Option<crate::Plane>,
+}
+
+impl BenchmarkSetup {
+    /// Builds the benchmark input.
+    ///
+    /// # Errors
+    /// Only if the generated stone mesh were invalid (it is not for this
+    /// seed; the error is passed on rather than hidden).
+    pub fn new() -> crate::Result<Self> {
+        let ((v, f), pick, place, t_map_pick, t_map_place) = benchmark_scene(0.03, 11);
+        Ok(Self {
+            object: crate::ObjectModel::new(v, f, 0.02, 1)?,
+            pick,
+            place,
+            t_map_pick,
+            t_map_place,
+            ground: crate::Plane::new(Vector3::z(), Point3::origin()).ok(),
+        })
+    }
+
+    /// The plan request borrowing this input.
+    pub fn request(&self) -> crate::PlanRequest<'_> {
+        crate::PlanRequest {
+            object: &self.object,
+            pick: crate::SiteInputs {
+                map: &self.pick.map,
+                models: &self.pick.models,
+                ground: self.ground,
+                t_map_object: self.t_map_pick,
+            },
+            place: crate::SiteInputs {
+                map: &self.place.map,
+                models: &self.place.models,
+                ground: self.ground,
+                t_map_object: self.t_map_place,
+            },
+        }
+    }
+}

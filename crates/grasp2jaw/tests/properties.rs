@@ -1,7 +1,8 @@
 //! Property: every grasp returned as feasible is collision-free against the
-//! pick and place clouds (open jaws at the final pose, and along the approach
-//! stroke at the pick), its contacts lie on the target, and it is force
-//! closure.
+//! pick and place clouds (open jaws at the final pose, along the approach
+//! stroke at the pick, and the closing sweep of the jaws at the pick, which
+//! must also stay above the ground plane), its contacts lie on the target,
+//! and it is force closure (Clarabel LP).
 
 use grasp2jaw::synthetic::{cluttered_site, min_z, stone_mesh};
 use grasp2jaw::*;
@@ -62,6 +63,9 @@ proptest! {
             prop_assert!(!pose_collides(&g, &place_cloud.target_points, &gr.t_map_tcp_place, gr.opening_angle));
             prop_assert!(!pose_collides(&g, &pick_env, &gr.t_map_tcp_pick, gr.opening_angle));
             prop_assert!(stroke_is_free(&g, &pick_grid, &gr.t_map_tcp_pick, gr.opening_angle, gr.travel));
+            // The closing jaws sweep neither pick-site points nor the ground.
+            prop_assert!(closing_is_free(&g, &pick_grid, &gr.t_map_tcp_pick, gr.opening_angle, gr.contact_angles));
+            prop_assert!(closing_clears_plane(&g, &gr.t_map_tcp_pick, gr.opening_angle, gr.contact_angles, &ground.unwrap()));
             // Pick pose is the place pose carried along with the object.
             let rel_place = place.inverse() * gr.t_map_tcp_place;
             let rel_pick = pick.inverse() * gr.t_map_tcp_pick;

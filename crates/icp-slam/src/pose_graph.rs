@@ -3,9 +3,11 @@
 //!
 //! Node 0 is fixed (gauge). Errors are `e_ij = log(z_ij⁻¹ · T_i⁻¹ · T_j)` with right
 //! perturbations `T ← T·exp(δ)`, tangents `[translation; rotation]`. "Incremental" here
-//! means warm start: [`PoseGraph::optimize`] starts from the current estimates, so after
-//! appending a node (initialised by composing its odometry) one or two iterations suffice;
-//! the whole system is re-linearised and re-factorised each iteration.
+//! means warm start only: [`PoseGraph::optimize`] starts from the current estimates, so
+//! after appending a node (initialised by composing its odometry) one or two iterations
+//! suffice. Per call the sparsity pattern and the symbolic Cholesky are built once; every
+//! iteration re-linearises ALL edges and re-factorises numerically (no partial
+//! re-linearisation).
 
 use std::collections::VecDeque;
 
@@ -39,6 +41,9 @@ pub struct GraphConfig {
     pub step_tolerance: f64,
     /// Initial LM damping, relative to the Hessian diagonal (default 1e-6).
     pub initial_lambda: f64,
+    /// Also stop when an accepted step lowers the cost by less than this fraction of it
+    /// (default 1e-9; 0 disables).
+    pub cost_tolerance: f64,
 }
 
 impl Default for GraphConfig {
@@ -47,6 +52,7 @@ impl Default for GraphConfig {
             max_iterations: 10,
             step_tolerance: 1e-7,
             initial_lambda: 1e-6,
+            cost_tolerance: 1e-9,
         }
     }
 }
@@ -212,14 +218,16 @@ impl PoseGraph {
                 *node *= se3::exp(&d);
             }
             let new_cost = Self::cost_of(&trial, &self.edges);
+            let mut small_gain = false;
             if new_cost <= cost {
+                small_gain = cost - new_cost <= cfg.cost_tolerance * cost;
                 self.nodes = trial;
                 cost = new_cost;
                 lambda = (lambda * 0.1).max(1e-12);
             } else {
                 lambda *= 10.0;
             }
-            if max_step < cfg.step_tolerance {
+            if max_step < cfg.step_tolerance || small_gain {
                 report.converged = true;
                 break;
             }

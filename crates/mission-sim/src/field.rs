@@ -698,3 +698,105 @@ pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), Str
     ctx.world.site.settle(&SettleParams::default());
     Ok(())
 }
+
+/// HEAP in a site: adds the kinematic gripper body (tag 1) with the arm parked gripper-down
+/// at `park` (site frame), and returns the simulator side and the robot side. `seed` drives
+/// the sensor noise, the slip draws and the grasp planner.
+///
+/// # Errors
+/// The park pose is unreachable or the gripper body cannot be added.
+pub fn setup_heap(
+    mut site: Site,
+    park: &Point3<f64>,
+    grasp_samples: usize,
+    max_attempts: usize,
+    seed: u64,
+) -> Result<(World, Robot), SimError> {
+    let e = stage_err("setup");
+    let gripper = Gripper::heap();
+    let theta_open = gripper.params().max_opening_angle;
+    let boxes: Vec<[Point3<f64>; 8]> = gripper
+        .bodies(theta_open)
+        .iter()
+        .map(|b| b.vertices())
+        .collect();
+    let mut rig = HeapRig::heap()?;
+    let park = Isometry3::from_parts(Translation3::from(park.coords), down_rotation(0.0));
+    rig.q = rig
+        .ik(&park, None)
+        .map_err(|x| e(format!("park pose unreachable: {x}")))?;
+    let tcp0 = rig.tcp_pose()?;
+    let gripper_body = GripperBody::add(&mut site, 1, boxes, &tcp0)?;
+    let world = World {
+        site,
+        gripper_body,
+        slip: SlipParams::default(),
+        carried: None,
+        rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
+    };
+    let robot = Robot {
+        rig,
+        lidar: LidarModel::vlp16(),
+        gripper,
+        grasp_params: PlannerParams {
+            num_samples: grasp_samples,
+            seed,
+            ..PlannerParams::default()
+        },
+        motion: MotionParams {
+            approach_height: 0.5,
+            ..MotionParams::default()
+        },
+        map: Vec::new(),
+        ground: Plane::new(Vector3::z(), Point3::origin()).map_err(|x| e(x.to_string()))?,
+        icp: IcpAlign::default(),
+        max_attempts,
+        seed,
+        scans: 0,
+    };
+    Ok((world, robot))
+}
+
+impl Robot {
+    /// The mapping swing: the cabin turns a full circle in `step` increments, both cabin
+    /// LiDARs sweep at every yaw, the self-filtered points are fused with the known HEAP
+    /// pose and thinned to a 4 cm voxel grid. Returns (map, raw point count, yaw count).
+    ///
+    /// # Errors
+    /// A sensor or filter call failed.
+    pub fn swing_map(
+        &mut self,
+        world: &mut World,
+        step: f64,
+    ) -> Result<(Vec<Point3<f64>>, usize, usize), SimError> {
+        if !(step.is_finite() && step > 1e-3) {
+            return Err(SimError::param(
+                "swing step",
+                format!("must be > 1e-3 rad, got {step}"),
+            ));
+        }
+        let n_yaw = (std::f64::consts::TAU / step).round() as usize;
+        let yaws: Vec<f64> = (0..n_yaw)
+            .map(|k| -std::f64::consts::PI + k as f64 * step)
+            .collect();
+        let raw = self.swing(world, &yaws, None)?;
+        let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1)
+            .map_err(|x| stage_err("mapping")(x.to_string()))?;
+        Ok((map, raw.len(), yaws.len()))
+    }
+
+    /// Registers the drone cloud (see [`register_external`]) and merges it into the map
+    /// (4 cm voxel grid). Returns a note on how it was registered, or why it was not merged.
+    pub fn merge_external(
+        &mut self,
+        drone: &[Point3<f64>],
+        p: &ExternalCloudParams,
+        seed: u64,
+    ) -> Result<String, String> {
+        let (t, how) = register_external(self, drone, p, seed)?;
+        self.map.extend(drone.iter().map(|q| t * q));
+        let (m, _) = pcseg::filters::voxel_grid(&self.map, 0.04, 1).map_err(|x| x.to_string())?;
+        self.map = m;
+        Ok(format!("external cloud: {how}"))
+    }
+}

@@ -90,6 +90,13 @@ pub struct Report {
     pub complete: bool,
     /// Free-form notes (simplifications, warnings).
     pub notes: Vec<String>,
+    /// Relocate mission: relocation rounds run without resetting the map.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rounds: Option<usize>,
+    /// Relocate mission: inventory objects the robot still tracked (realigned by ICP after
+    /// every release) at the end.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub objects_tracked: Option<usize>,
     /// Per-stone records.
     pub stones: Vec<StoneRecord>,
 }

@@ -273,6 +273,9 @@ fn det_params() -> pcseg::detection::DetectionParams {
     if let Some(v) = env("PCSEG_DET_B") {
         p.gc.max_transforms = v as usize;
     }
+    if let Some(v) = env("PCSEG_DET_FIT") {
+        p.min_fit_ratio = v;
+    }
     if let Some(v) = env("PCSEG_DET_UNOCC") {
         p.min_unoccluded = v;
     }
@@ -445,11 +448,12 @@ fn train_detect(n_trials: u64) {
             let (ct, cr) = truth.map_or((f64::NAN, f64::NAN), |t| pose_err(&hy.transform, &t));
             let correct = et <= 0.005 && er <= 1.0;
             println!(
-                "{{\"trial\":{trial},\"model_present\":{with_model},\"correct\":{correct},\"err_mm\":{:.2},\"err_deg\":{er:.2},\"coarse_mm\":{:.1},\"coarse_deg\":{cr:.1},\"votes\":{},\"rmse_mm\":{:.3},\"inlier_ratio\":{:.3},\"support\":{:.3},\"violation\":{:.3},\"unoccluded\":{:.3},\"cells\":{}}}",
+                "{{\"trial\":{trial},\"model_present\":{with_model},\"correct\":{correct},\"err_mm\":{:.2},\"err_deg\":{er:.2},\"coarse_mm\":{:.1},\"coarse_deg\":{cr:.1},\"votes\":{},\"rmse_mm\":{:.3},\"fit\":{:.3},\"inlier_ratio\":{:.3},\"support\":{:.3},\"violation\":{:.3},\"unoccluded\":{:.3},\"cells\":{}}}",
                 et * 1e3,
                 ct * 1e3,
                 hy.group.len(),
                 d.rmse * 1e3,
+                d.fit_ratio,
                 d.inlier_ratio,
                 d.visibility.support,
                 d.visibility.violation,
@@ -485,7 +489,8 @@ fn eval_detect(n_trials: u64) {
             .map(|r| {
                 let e = truth.map_or(f64::NAN, |t| pose_err(&r.transform, &t).0 * 1e3);
                 format!(
-                    "{e:.1}mm i{:.2} s{:.2} v{:.2} u{:.2}{}",
+                    "{e:.1}mm f{:.2} i{:.2} s{:.2} v{:.2} u{:.2}{}",
+                    r.fit_ratio,
                     r.inlier_ratio,
                     r.visibility.support,
                     r.visibility.violation,

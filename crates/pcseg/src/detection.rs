@@ -52,6 +52,11 @@ pub struct DetectionParams {
     /// Accept only if at most this fraction of the model's unoccluded visible cells
     /// show the scene *behind* the model (free-space violation: seen through it).
     pub max_violation: f64,
+    /// A visible model point fits if a scene point lies within this distance (m).
+    pub fit_distance: f64,
+    /// Accept only if at least this fraction of the model points on the visible
+    /// front surface (see [`visibility_check`]) fit the scene.
+    pub min_fit_ratio: f64,
     /// Accept only if at least this fraction of the model's visible cells are not
     /// occluded by scene points in front of it.
     pub min_unoccluded: f64,
@@ -84,6 +89,8 @@ impl Default for DetectionParams {
             min_support: MIN_SUPPORT,
             max_violation: MAX_VIOLATION,
             min_unoccluded: 0.8,
+            fit_distance: 0.002,
+            min_fit_ratio: MIN_FIT,
         }
     }
 }
@@ -91,6 +98,8 @@ impl Default for DetectionParams {
 /// Default of [`DetectionParams::min_support`], chosen on training scenes
 /// (seeds separate from the evaluation seeds; see the crate README).
 const MIN_SUPPORT: f64 = 0.975;
+/// Default of [`DetectionParams::min_fit_ratio`], chosen like [`MIN_SUPPORT`].
+const MIN_FIT: f64 = 0.0;
 /// Default of [`DetectionParams::max_violation`], chosen like [`MIN_SUPPORT`].
 const MAX_VIOLATION: f64 = 0.03;
 
@@ -103,6 +112,8 @@ impl DetectionParams {
             || !pos(self.inlier_distance)
             || !pos(self.visibility_cell)
             || !pos(self.icp_voxel)
+            || !pos(self.fit_distance)
+            || !unit(self.min_fit_ratio)
             || !pos(self.visibility_tolerance)
             || !(self.icp_crop_margin >= 0.0 && self.icp_crop_margin.is_finite())
             || self.uniform_keypoints.is_some_and(|v| !pos(v))
@@ -192,6 +203,9 @@ pub struct Detection {
     pub votes: usize,
     /// The visibility check of the refined pose against the scene.
     pub visibility: Visibility,
+    /// Fraction of the visible model points with a scene point within
+    /// `DetectionParams::fit_distance`.
+    pub fit_ratio: f64,
     /// Whether every acceptance criterion of [`DetectionParams`] holds.
     pub accepted: bool,
 }
@@ -202,7 +216,9 @@ pub struct Detection {
 /// onto an image plane at the model's distance, with cells of
 /// `DetectionParams::visibility_cell`; each cell keeps the nearest range. Only
 /// interior model cells (all four neighbours occupied by the model, so silhouette
-/// cells with mixed depths do not count) are classified by comparing the scene's
+/// cells with mixed depths do not count) whose range differs from each
+/// neighbour's by at most one cell edge (surface seen at less than 45°, no
+/// self-occlusion step) are classified by comparing the scene's
 /// range `ds` with the model's front range `dm`:
 /// support `|ds − dm| ≤ tol`, violation `ds > dm + tol` (the scene is seen
 /// *through* the model: impossible if the object were there), occluded
@@ -347,14 +363,19 @@ pub fn visibility_check(
             simg.put(x, y, r);
         }
     }
+    // cell edge (m) at range r
+    let cell_at = |r: f64| r / cam.f;
     let (mut cells, mut sup, mut vio, mut mis) = (0usize, 0usize, 0usize, 0usize);
     for y in y0..=y1 {
         for x in x0..=x1 {
             let dm = mimg.get(x, y);
+            // interior cells only, and not where the surface is seen at a grazing
+            // angle (depth steps of more than one cell edge to a neighbour), where
+            // the nearest sample in a cell depends on the sampling, not the pose
             if !dm.is_finite()
                 || [(1, 0), (-1, 0), (0, 1), (0, -1)]
                     .iter()
-                    .any(|(dx, dy)| !mimg.get(x + dx, y + dy).is_finite())
+                    .any(|(dx, dy)| !((mimg.get(x + dx, y + dy) - dm).abs() <= cell_at(dm)))
             {
                 continue;
             }
@@ -497,7 +518,7 @@ pub fn detect_report(
         } else {
             f64::INFINITY
         };
-        let (vis, _) = visibility_check(
+        let (vis, front) = visibility_check(
             &model.points,
             &t,
             scene,
@@ -505,7 +526,16 @@ pub fn detect_report(
             p.visibility_cell,
             p.visibility_tolerance,
         );
+        let fit = front
+            .iter()
+            .filter(|&&i| {
+                tree.nearest(&(t * model.points[i]))
+                    .is_some_and(|(_, d2)| d2 <= p.fit_distance * p.fit_distance)
+            })
+            .count();
+        let fit_ratio = fit as f64 / front.len().max(1) as f64;
         let accepted = ratio >= p.min_inlier_ratio
+            && fit_ratio >= p.min_fit_ratio
             && vis.support >= p.min_support
             && vis.violation <= p.max_violation
             && vis.unoccluded >= p.min_unoccluded;
@@ -515,6 +545,7 @@ pub fn detect_report(
             rmse,
             votes: h.group.len(),
             visibility: vis,
+            fit_ratio,
             accepted,
         };
         // among accepted poses the one best explained by the scene

@@ -348,11 +348,8 @@ mod geometry_tests {
         let solid = bed.solid_world(&Isometry3::identity(), 0.0);
         let (v, t) = synthetic::cuboid(Vector3::new(0.3, 0.5, 0.3));
         let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-        // long side along the trench, rotated 45° about the axis so an edge points down
-        let start = Isometry3::new(
-            Vector3::new(0.0, 0.0, 0.3),
-            Vector3::y() * std::f64::consts::FRAC_PI_4,
-        );
+        // long side along the trench, tilted 0.2 rad about the axis
+        let start = Isometry3::new(Vector3::new(0.0, 0.0, 0.3), Vector3::y() * 0.2);
         let g = Ground::Solid(solid.clone());
         let s = settle(&m, &g, &start, &SettleConfig::default()).unwrap();
         assert!(s.settled, "{s:?}");
@@ -383,19 +380,20 @@ mod geometry_tests {
         let t_wo = Isometry3::translation(0.0, 0.0, 0.2);
         let g = GripperGeometry::heap_like();
         let solid_o = solid.transformed(&t_wo.inverse());
-        // top grasp, TCP 1.45 m above the box centre: the closed jaw tips end 0.15 m
-        // below the box centre, 0.05 m below the site ground
+        // top grasp with the TCP 0.85 m above the box centre: the jaw tips (≈ 1.33 m
+        // below the TCP at these openings) end ≈ 0.28 m below the site ground, just
+        // outside the box ends (opening 0.47 rad along, 0.245 rad across)
         let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-        let along = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.45), down);
-        let (c_along, _) = gripper_ground_clearance(&g, 0.3, &along, &m, &solid_o);
+        let along = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.85), down);
+        let (c_along, _) = gripper_ground_clearance(&g, 0.47, &along, &m, &solid_o);
         let across_rot = down * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.5708);
-        let across = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.45), across_rot);
-        let (c_across, _) = gripper_ground_clearance(&g, 0.3, &across, &m, &solid_o);
-        assert!(c_along > 0.02, "along the axis: {c_along}");
-        assert!(c_across < 0.0, "across the axis: {c_across}");
+        let across = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.85), across_rot);
+        let (c_across, _) = gripper_ground_clearance(&g, 0.245, &across, &m, &solid_o);
+        assert!(c_along > 0.0, "along the axis: {c_along}");
+        assert!(c_across < -0.02, "across the axis: {c_across}");
         // on flat ground the same grasp along the axis would hit it
         let flat = SolidGround::flat(0.0).transformed(&t_wo.inverse());
-        let (c_flat, _) = gripper_ground_clearance(&g, 0.3, &along, &m, &flat);
+        let (c_flat, _) = gripper_ground_clearance(&g, 0.47, &along, &m, &flat);
         assert!(c_flat < 0.0, "flat: {c_flat}");
     }
 

@@ -8,6 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::ReorientError;
 use crate::model::{Grasp, Ground, ObjectModel};
 use crate::ports::{GraspCheck, Verdict};
+use parry3d_f64::shape::ConvexPolyhedron;
+
+use crate::convert::{iso2g, p2g};
 use crate::geometry::Obstacles;
 use crate::settle::{SettleConfig, SimWorld, all_finite, support_on_flat, support_on_ground};
 
@@ -237,15 +240,19 @@ pub fn find_intermediate_pose_ranked(
             None => r,
         }
     };
-    let mut bases: Vec<(Unit<Vector3<f64>>, UnitQuaternion<f64>)> =
-        vec![(first.approach(), base_rotation(first))];
+    // with closing-axis alignment, grasps with the same approach but closing axes > 10°
+    // apart need different drop yaws, so they are distinct bases too
+    let closing = |g: &Grasp| g.t_object_tcp.rotation * Vector3::x();
+    let cos10 = 10f64.to_radians().cos();
+    let mut bases: Vec<(Unit<Vector3<f64>>, Vector3<f64>, UnitQuaternion<f64>)> =
+        vec![(first.approach(), closing(first), base_rotation(first))];
     for g in &desired[1..] {
         let a = g.approach();
-        if bases
-            .iter()
-            .all(|(b, _)| b.dot(&a) < 10f64.to_radians().cos())
-        {
-            bases.push((a, base_rotation(g)));
+        let x = closing(g);
+        if bases.iter().all(|(b, bx, _)| {
+            b.dot(&a) < cos10 || (cfg.align_closing_axis.is_some() && bx.dot(&x).abs() < cos10)
+        }) {
+            bases.push((a, x, base_rotation(g)));
         }
     }
     let obstacles = match ground {
@@ -271,7 +278,7 @@ pub fn find_intermediate_pose_ranked(
         } else {
             0.0
         };
-        let base = bases[k % bases.len()].1;
+        let base = bases[k % bases.len()].2;
         let (rot, angle) = if k < bases.len() {
             (base, 0.0)
         } else {
@@ -422,12 +429,36 @@ fn drop_pose_solid(
     let com = r * model.com();
     let low = model.lowest_height(&r);
     let verts: Vec<_> = model.hull_points().iter().map(|p| r * p).collect();
+    let hull = ConvexPolyhedron::from_convex_hull(&verts.iter().map(p2g).collect::<Vec<_>>());
     let at = |z: f64| Vector3::new(cfg.drop_xy[0] - com.x, cfg.drop_xy[1] - com.y, z - low);
     let clear = |z: f64| {
         let t = at(z);
-        verts
+        if !obs
+            .planes
             .iter()
-            .all(|p| obs.point_distance(&(p + t)) >= 0.0)
+            .all(|pl| verts.iter().all(|p| pl.signed_distance(&(p + t)) >= 0.0))
+        {
+            return false;
+        }
+        match &hull {
+            Some(h) => {
+                let pose = iso2g(&Isometry3::from_parts(
+                    Translation3::from(t),
+                    UnitQuaternion::identity(),
+                ));
+                obs.blocks.iter().all(|b| {
+                    !parry3d_f64::query::intersection_test(
+                        &pose,
+                        h,
+                        &parry3d_f64::math::Pose::IDENTITY,
+                        b,
+                    )
+                    .map(|i| i.intersecting)
+                    .unwrap_or(true)
+                })
+            }
+            None => verts.iter().all(|p| obs.point_distance(&(p + t)) >= 0.0),
+        }
     };
     // bracket: from the highest piece top near the drop down to the lowest half-space
     let mut hi = obs

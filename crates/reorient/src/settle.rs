@@ -392,14 +392,25 @@ pub fn support_on_ground(
     ground.validate()?;
     let obs = Obstacles::new(ground)
         .ok_or_else(|| ReorientError::BadGround("a block has no 3-D convex hull".into()))?;
+    // the solid lies below the highest block vertex / horizontal plane: vertices more than
+    // 5 cm above that cannot be within the tolerance band of a resting object (and if the
+    // object is not resting, the gap says so anyway)
+    let z_top = g_top(ground);
     let pts: Vec<(Point3<f64>, f64)> = model
         .vertices()
         .iter()
-        .map(|p| {
-            let q = t_world_object * p;
-            (q, obs.point_distance(&q))
-        })
+        .map(|p| t_world_object * p)
+        .filter(|q| q.z <= z_top + 0.05 + tol)
+        .map(|q| (q, obs.point_distance(&q)))
         .collect();
+    if pts.is_empty() {
+        let low = model.lowest_height(t_world_object) - z_top;
+        return Ok(Support {
+            gap: low,
+            contact_vertices: 0,
+            margin: f64::NEG_INFINITY,
+        });
+    }
     let low = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
     let contact: Vec<Point2<f64>> = pts
         .iter()
@@ -413,6 +424,25 @@ pub fn support_on_ground(
         contact_vertices: contact.len(),
         margin,
     })
+}
+
+/// Highest point of the solid: block vertices and horizontal half-spaces (a tilted
+/// half-space has no top: +inf).
+fn g_top(g: &SolidGround) -> f64 {
+    let mut top = f64::NEG_INFINITY;
+    for pl in &g.planes {
+        top = top.max(if pl.normal.z > 1.0 - 1e-9 {
+            pl.offset
+        } else {
+            f64::INFINITY
+        });
+    }
+    for b in &g.blocks {
+        for p in b {
+            top = top.max(p.z);
+        }
+    }
+    top
 }
 
 fn convex_hull_2d(mut p: Vec<Point2<f64>>) -> Vec<Point2<f64>> {

@@ -219,3 +219,74 @@ fn two_flip_fallback_when_the_direct_flip_is_unreachable() {
         assert!(ex.orientation_error < 10f64.to_radians(), "{ex:?}");
     }
 }
+
+/// The same 90° flip into the default flipping bed (a V-groove beside the pad): the box
+/// settles on both flanks, the desired grasp (checked against the bed) is feasible there,
+/// the reorientation grasp clears the bed at the release, and the executed flip lands
+/// within 10° of the plan.
+#[test]
+fn box_flip_into_the_bed_plans_and_executes() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::z() * 0.3);
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &-Vector3::x()).unwrap();
+    let desired = Grasp {
+        t_object_tcp: Isometry3::from_parts(Translation3::new(0.9, 0.0, 0.0), rot),
+        opening: 0.3,
+    };
+    let g = GripperGeometry::heap_like();
+    let mut cfg = ReorientConfig::default();
+    cfg.flip.bed = Some(FlipBed::default());
+    let site = cfg
+        .flip
+        .bed
+        .unwrap()
+        .solid_world(&cfg.flip.t_world_base, cfg.flip.ground_height);
+    let site2 = site.clone();
+    let check = move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
+        let solid = site2.transformed(&tw.inverse());
+        let (clear, obj) = gripper_ground_clearance(&g, gr.opening, &gr.t_object_tcp, o, &solid);
+        if clear > 0.01 && obj.is_some() {
+            Verdict::Feasible
+        } else {
+            Verdict::Collides
+        }
+    };
+    let reach = |_: &Isometry3<f64>, _: f64| true;
+    let g = GripperGeometry::heap_like();
+    let plan = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    assert!(plan.is_feasible(), "{:?}", plan.failure);
+    let t1 = plan.intermediate.t_world_object.unwrap();
+    // settled in the trench: below the site ground, supported by the bed
+    let sup = support_on_ground(&m, &t1, &site, 0.01).unwrap();
+    assert!(sup.is_supported(0.01), "{sup:?}");
+    assert!(m.lowest_height(&t1) < 0.0);
+    let rg = plan.regrasp.unwrap();
+    let seq = plan.sequence.unwrap();
+    // the reorientation grasp clears the bed at the planned release pose
+    let release = seq
+        .steps
+        .iter()
+        .find(|s| s.kind == StepKind::Place)
+        .unwrap();
+    let solid = site.transformed(&release.t_world_object.inverse());
+    let (c, _) = gripper_ground_clearance(&g, rg.grasp.opening, &rg.grasp.t_object_tcp, &m, &solid);
+    assert!(c > 0.0, "release clearance {c}");
+    let ex = simulate_flip_on(
+        &m,
+        &seq,
+        &rg.grasp.t_object_tcp,
+        rg.grasp.opening,
+        &g,
+        &Ground::Solid(site.clone()),
+        &ExecuteConfig::default(),
+    )
+    .unwrap();
+    assert!(ex.settled);
+    assert!(
+        ex.orientation_error < 10f64.to_radians(),
+        "error {} deg",
+        ex.orientation_error.to_degrees()
+    );
+    assert_eq!(check(&m, &ex.t_world_object, &desired), Verdict::Feasible);
+}

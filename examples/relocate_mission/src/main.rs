@@ -1,11 +1,120 @@
-//! Map, segment, register, grasp and relocate stones repeatedly (chapter 4)
+//! `cargo run --release -p relocate_mission -- [--stones N] [--rounds R] [--seed S] [--out DIR]
+//! [--targets x,y;x,y;...] [--quick] [--quiet]`
 //!
-//! **Status: not yet implemented** — see the mission issue. Exits non-zero so nobody
-//! mistakes this for a result.
+//! Maps a field of large stones with HEAP, segments them into the inventory and relocates
+//! every stone to the target positions and back, round after round, realigning the
+//! inventory after every release. Writes `report.json` and the as-built scene to `--out`
+//! (default `target/missions/relocate-<seed>`), then prints the tracking error of every
+//! inventory object against the simulator's truth (evaluation only). Exit code 0 on a
+//! finished mission, 2 on bad input, 1 if the mission broke.
 
-fn main() -> std::process::ExitCode {
-    eprintln!(
-        "relocate_mission: not yet implemented (the missions issue fills it); no report was written"
-    );
-    std::process::ExitCode::from(2)
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
+
+const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
+[--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet]";
+
+fn parse(args: &[String]) -> Result<RelocateConfig, String> {
+    let mut cfg = RelocateConfig::default();
+    let mut out: Option<PathBuf> = None;
+    let mut i = 0;
+    let value = |i: usize| -> Result<&String, String> {
+        args.get(i + 1)
+            .ok_or_else(|| format!("{} needs a value\n{USAGE}", args[i]))
+    };
+    while i < args.len() {
+        match args[i].as_str() {
+            "--stones" => {
+                cfg.stones = value(i)?.parse().map_err(|e| format!("--stones: {e}"))?;
+                i += 1;
+            }
+            "--rounds" => {
+                cfg.rounds = value(i)?.parse().map_err(|e| format!("--rounds: {e}"))?;
+                i += 1;
+            }
+            "--seed" => {
+                cfg.seed = value(i)?.parse().map_err(|e| format!("--seed: {e}"))?;
+                i += 1;
+            }
+            "--out" => {
+                out = Some(PathBuf::from(value(i)?));
+                i += 1;
+            }
+            "--grasp-samples" => {
+                cfg.grasp_samples = value(i)?
+                    .parse()
+                    .map_err(|e| format!("--grasp-samples: {e}"))?;
+                i += 1;
+            }
+            "--targets" => {
+                let mut t = Vec::new();
+                for pair in value(i)?.split(';').filter(|s| !s.trim().is_empty()) {
+                    let xy: Vec<f64> = pair
+                        .split(',')
+                        .map(|v| v.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .map_err(|e| format!("--targets {pair:?}: {e}"))?;
+                    if xy.len() != 2 {
+                        return Err(format!("--targets: {pair:?} is not x,y"));
+                    }
+                    t.push([xy[0], xy[1]]);
+                }
+                cfg.targets = Some(t);
+                i += 1;
+            }
+            "--quick" => {
+                cfg.grasp_samples = 300;
+                cfg.swing_step = 3f64.to_radians();
+            }
+            "--quiet" => cfg.quiet = true,
+            "-h" | "--help" => return Err(USAGE.to_string()),
+            other => return Err(format!("unknown argument {other}\n{USAGE}")),
+        }
+        i += 1;
+    }
+    cfg.out =
+        out.unwrap_or_else(|| PathBuf::from(format!("target/missions/relocate-{}", cfg.seed)));
+    Ok(cfg)
+}
+
+fn main() -> ExitCode {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let cfg = match parse(&args) {
+        Ok(c) => c,
+        Err(m) => {
+            eprintln!("relocate_mission: {m}");
+            return ExitCode::from(2);
+        }
+    };
+    match run(&cfg) {
+        Ok(o) => {
+            println!("{}", cfg.out.join("report.json").display());
+            println!("tracking error against the simulator's truth (evaluation only):");
+            let errs = centroid_errors(&o);
+            for (name, e) in &errs {
+                println!("  {name}: {:.3} m", e);
+            }
+            if let Some(max) = errs.iter().map(|e| e.1).reduce(f64::max) {
+                let mean = errs.iter().map(|e| e.1).sum::<f64>() / errs.len() as f64;
+                println!(
+                    "  mean {mean:.3} m, max {max:.3} m over {} objects",
+                    errs.len()
+                );
+            }
+            ExitCode::SUCCESS
+        }
+        Err(e @ (RelocateError::Input(_) | RelocateError::Output { .. })) => {
+            eprintln!("relocate_mission: {e}");
+            ExitCode::from(2)
+        }
+        Err(e) => {
+            eprintln!(
+                "relocate_mission: mission stopped: {e} (the last report.json in {} holds what was done)",
+                cfg.out.display()
+            );
+            ExitCode::from(1)
+        }
+    }
 }

@@ -21,14 +21,12 @@ use drystone_planner::wall::{
     AsBuilt, ElevationMap, PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallPorts,
     WallStone, WallTarget, plan_next_stone,
 };
-use grasp2jaw::{Gripper, ObjectModel, Plane, PlannerParams};
+use grasp2jaw::{ObjectModel, Plane};
 use mission_sim::adapters::IcpAlign;
-use mission_sim::grasping::SlipParams;
-use mission_sim::heap_motion::{GripperBody, HeapRig, MotionParams};
 use mission_sim::mesh::Mesh;
 use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{ElevationGrid, Report, StageTimer, StoneRecord, elevation_svg};
-use mission_sim::sensors::{ExternalCloudParams, LidarModel, crop_sphere, external_cloud};
+use mission_sim::sensors::{ExternalCloudParams, crop_sphere, external_cloud};
 use mission_sim::site::{
     Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams,
 };
@@ -38,8 +36,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use mission_sim::field::{
-    Ctx, PickEnd, convex_hull_mesh, down_rotation, ground_z_at, pose7, register_external,
-    sample_surface, set_down,
+    Ctx, PickEnd, convex_hull_mesh, ground_z_at, pose7, sample_surface, set_down, setup_heap,
 };
 pub use mission_sim::field::{DENSITY, Robot, World};
 
@@ -431,50 +428,14 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         max_steps: 900,
         ..Default::default()
     });
-    let gripper = Gripper::heap();
-    let theta_open = gripper.params().max_opening_angle;
-    let boxes: Vec<[Point3<f64>; 8]> = gripper
-        .bodies(theta_open)
-        .iter()
-        .map(|b| b.vertices())
-        .collect();
-    let mut rig = HeapRig::heap().map_err(|x| e_site(x.to_string()))?;
     // park the arm: gripper up and in front of the cabin
-    let park = Isometry3::from_parts(Translation3::new(4.5, 0.0, 3.0), down_rotation(0.0));
-    rig.q = rig
-        .ik(&park, None)
-        .map_err(|x| e_site(format!("park pose unreachable: {x}")))?;
-    let tcp0 = rig.tcp_pose().map_err(|x| e_site(x.to_string()))?;
-    let gripper_body =
-        GripperBody::add(&mut site, 1, boxes, &tcp0).map_err(|x| e_site(x.to_string()))?;
-    let mut world = World {
+    let (mut world, mut robot) = setup_heap(
         site,
-        gripper_body,
-        slip: SlipParams::default(),
-        carried: None,
-        rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed),
-    };
-    let grasp_params = PlannerParams {
-        num_samples: cfg.grasp_samples,
-        seed: cfg.seed,
-        ..PlannerParams::default()
-    };
-    let mut robot = Robot {
-        rig,
-        lidar: LidarModel::vlp16(),
-        gripper,
-        grasp_params,
-        motion: MotionParams {
-            approach_height: 0.5,
-            ..MotionParams::default()
-        },
-        map: Vec::new(),
-        ground: Plane::new(Vector3::z(), Point3::origin()).map_err(|x| e_site(x.to_string()))?,
-        icp: IcpAlign::default(),
-        max_attempts: cfg.max_grasp_attempts,
-        seed: cfg.seed,
-        scans: 0,
-    };
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        cfg.seed,
+    )?;
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
     let mut placed: Vec<InventoryStone> = Vec::new();
@@ -482,18 +443,13 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     // ---- map: swing scans fused with the known pose
     let mut timer = StageTimer::default();
     progress.show("map", 0, "swing scan");
-    let n_yaw = (std::f64::consts::TAU / cfg.swing_step).round() as usize;
-    let yaws: Vec<f64> = (0..n_yaw)
-        .map(|k| -std::f64::consts::PI + k as f64 * cfg.swing_step)
-        .collect();
-    let raw = timer.time("mapping", || robot.swing(&mut world, &yaws, None))?;
-    let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1)
-        .map_err(|x| stage_err("mapping")(x.to_string()))?;
+    let (map, raw_len, n_yaws) =
+        timer.time("mapping", || robot.swing_map(&mut world, cfg.swing_step))?;
     progress.note(&format!(
         "map: {} points ({} raw) from {} yaws",
         map.len(),
-        raw.len(),
-        yaws.len()
+        raw_len,
+        n_yaws
     ));
     robot.map = map;
 
@@ -506,18 +462,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     };
     let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0)
         .map_err(|x| stage_err("external")(x.to_string()))?;
-    let reg_note = timer.time("registration", || {
-        register_external(&robot, &drone, &ext_p, cfg.seed)
-    });
-    match reg_note {
-        Ok((t, how)) => {
-            let merged: Vec<Point3<f64>> = drone.iter().map(|p| t * p).collect();
-            robot.map.extend(merged);
-            let (m, _) = pcseg::filters::voxel_grid(&robot.map, 0.04, 1)
-                .map_err(|x| stage_err("mapping")(x.to_string()))?;
-            robot.map = m;
-            report.notes.push(format!("external cloud: {how}"));
-        }
+    match timer.time("registration", || {
+        robot.merge_external(&drone, &ext_p, cfg.seed)
+    }) {
+        Ok(note) => report.notes.push(note),
         Err(why) => report
             .notes
             .push(format!("external cloud not merged: {why}")),

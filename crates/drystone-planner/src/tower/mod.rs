@@ -213,12 +213,17 @@ impl TowerConfig {
             ("noise_rotation", self.noise_rotation),
         ];
         crate::error::check_non_negative(&nonneg)?;
-        if self.n_local == 0 || self.cost_steps == 0 || self.max_search_steps == 0 {
+        if self.n_local + self.n_face_seeds == 0
+            || self.cost_steps == 0
+            || self.max_search_steps == 0
+        {
             return Err(PlannerError::InvalidConfig {
-                field: "n_local/cost_steps/max_search_steps",
+                field: "n_local+n_face_seeds/cost_steps/max_search_steps",
                 value: format!(
                     "{}/{}/{}",
-                    self.n_local, self.cost_steps, self.max_search_steps
+                    self.n_local + self.n_face_seeds,
+                    self.cost_steps,
+                    self.max_search_steps
                 ),
                 reason: "must be >= 1",
             });
@@ -626,6 +631,25 @@ impl Scene<'_> {
             .sum();
         let com = contact_pose.translation.vector;
         let com_margin = signed_margin(&s, &Point3::from(com), &self.thrust);
+        if std::env::var("TOWER_DEBUG").is_ok() {
+            eprintln!(
+                "cost {} pts {} merged {} area {:.2}cm2 margin {:.2}mm z {:.4} hull {:?}",
+                self.inv[stone].id,
+                pts.len(),
+                s.n_points,
+                s.area * 1e4,
+                com_margin * 1e3,
+                com.z,
+                s.hull
+                    .iter()
+                    .map(|p| [
+                        (p.x * 1e3).round(),
+                        (p.y * 1e3).round(),
+                        (p.z * 1e3).round()
+                    ])
+                    .collect::<Vec<_>>()
+            );
+        }
         if self.cfg.com_margin >= 0.0 && com_margin < self.cfg.com_margin {
             rj.com_outside += 1;
             return None;

@@ -130,8 +130,14 @@ pub(crate) fn rim_points(target: &WallTarget, ground: &Ground, cfg: &WallConfig)
 }
 
 /// Rim points near keypoints, low enough, at most `max_rim_points_per_face` per face.
-fn select_rim(rim: &[RimPoint], target: &WallTarget, cfg: &WallConfig) -> Vec<usize> {
+fn select_rim(
+    rim: &[RimPoint],
+    target: &WallTarget,
+    cfg: &WallConfig,
+    exclude: &[usize],
+) -> Vec<usize> {
     let near: Vec<usize> = (0..rim.len())
+        .filter(|i| !exclude.contains(i))
         .filter(|&i| {
             rim.iter().any(|k| {
                 k.keypoint && k.face == rim[i].face && (k.u - rim[i].u).abs() <= cfg.keypoint_radius
@@ -319,6 +325,9 @@ struct Ctx<'a> {
     stones: &'a [WallStone],
     cfg: &'a WallConfig,
     zmin_rim: f64,
+    /// Displacement of each placed stone when the as-built wall alone settles for
+    /// `cfg.settle_time` (the baseline for the neighbour-movement check).
+    base_move: &'a [f64],
 }
 
 impl Ctx<'_> {
@@ -371,7 +380,9 @@ impl Ctx<'_> {
         mut p: Point3<f64>,
     ) -> Option<(UnitQuaternion<f64>, Point3<f64>)> {
         const REST_TOL: f64 = 0.002;
-        let pts = &self.stones[stone].lite_samples;
+        let s = &self.stones[stone];
+        // tipping on the light hull's vertices; the last drop also on its face centroids
+        let pts = &s.lite_samples[..s.lite.vertices.len()];
         let m = &self.ground.map;
         let clearance =
             |q: &UnitQuaternion<f64>, p: &Point3<f64>, out: &mut Vec<(Point3<f64>, f64)>| {
@@ -399,7 +410,18 @@ impl Ctx<'_> {
                 .collect();
             let c2 = [p.x, p.y];
             let (pivot, axis) = match tip_axis(&support, c2) {
-                None => return Some((q, p)),
+                None => {
+                    let lo = s
+                        .lite_samples
+                        .iter()
+                        .map(|v| {
+                            let w = p + q * v;
+                            w.z - m.height_at(w.x, w.y)
+                        })
+                        .fold(0.0, f64::min);
+                    p.z -= lo;
+                    return Some((q, p));
+                }
                 Some(x) => x,
             };
             // the CoM must go down
@@ -810,11 +832,12 @@ fn settle(
         + end.rotation.angle_to(&mark.rotation) * rc)
         / span;
     let mut neighbour_moved: f64 = 0.0;
-    for ((_, b, _), t0) in blocks_dyn.iter().zip(&start) {
+    for ((k, b, _), t0) in blocks_dyn.iter().zip(&start) {
         if let Some(bb) = world.bodies.get(*b) {
             let p = iso_from_glam(bb.position());
-            neighbour_moved =
-                neighbour_moved.max((p.translation.vector - t0.translation.vector).norm());
+            let d = (p.translation.vector - t0.translation.vector).norm();
+            let base = ctx.base_move.get(*k).copied().unwrap_or(0.0);
+            neighbour_moved = neighbour_moved.max(d - base);
         }
     }
     let mut margin = None;
@@ -943,6 +966,82 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     if stones.is_empty() {
         return Err(PlannerError::EmptyInventory);
     }
+    let mut tried: Vec<usize> = Vec::new();
+    let mut band = cfg.rim_height_band;
+    let base_move = baseline_moves(as_built, cfg)?;
+    let mut plan = plan_band(
+        target, as_built, stones, cfg, ports, t0, &mut tried, &base_move,
+    )?;
+    for _ in 0..cfg.band_widenings {
+        if plan.status == WallPlanStatus::Planned || plan.stats.candidate_rim_points == 0 {
+            break;
+        }
+        band *= 2.0;
+        let wider = WallConfig {
+            rim_height_band: band,
+            ..*cfg
+        };
+        let first = plan.reason.clone();
+        plan = plan_band(
+            target, as_built, stones, &wider, ports, t0, &mut tried, &base_move,
+        )?;
+        plan.reason = format!(
+            "{} (rim band widened to {band:.2} m after: {first})",
+            plan.reason
+        );
+    }
+    Ok(plan)
+}
+
+/// Displacement of every placed stone when the as-built wall (light hulls, as in the
+/// candidate settling) is simulated alone for `cfg.settle_time`.
+fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Vec<f64>> {
+    if as_built.placed.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut world = new_world(cfg.dt);
+    world.insert(
+        RigidBodyBuilder::fixed(),
+        terrain_collider(&as_built.terrain, None, cfg.friction)?,
+    );
+    let mut bodies = Vec::with_capacity(as_built.placed.len());
+    for p in &as_built.placed {
+        let t = p.stone.com_pose(&p.t_world_stone);
+        let (b, _) = add_stone(
+            &mut world,
+            &p.stone.phys_lite,
+            &t,
+            RigidBodyType::Dynamic,
+            cfg.friction,
+        );
+        bodies.push((b, t));
+    }
+    for _ in 0..(cfg.settle_time / cfg.dt).ceil() as usize {
+        world.step();
+    }
+    Ok(bodies
+        .iter()
+        .map(|(b, t)| {
+            world.bodies.get(*b).map_or(0.0, |bb| {
+                (iso_from_glam(bb.position()).translation.vector - t.translation.vector).norm()
+            })
+        })
+        .collect())
+}
+
+/// One planning pass over the rim points not in `tried` within `cfg.rim_height_band`
+/// of the lowest of them; the selected ones are appended to `tried`.
+#[allow(clippy::too_many_arguments)]
+fn plan_band<P: WallPorts + ?Sized>(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    stones: &[WallStone],
+    cfg: &WallConfig,
+    ports: &mut P,
+    t0: Instant,
+    tried: &mut Vec<usize>,
+    base_move: &[f64],
+) -> Result<WallPlan> {
     let ground = build_ground(target, as_built, cfg)?;
     let rim = rim_points(target, &ground, cfg);
     if rim.is_empty() {
@@ -956,7 +1055,9 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         keypoints: rim.iter().filter(|r| r.keypoint).count(),
         ..WallPlanStats::default()
     };
-    let sel = select_rim(&rim, target, cfg);
+    let sel = select_rim(&rim, target, cfg, tried);
+    let first_pass = tried.is_empty();
+    tried.extend(&sel);
     stats.candidate_rim_points = sel.len();
     let no_solution =
         |stats: WallPlanStats, reason: String, cands: Vec<CandidateReport>| WallPlan {
@@ -974,7 +1075,11 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     if sel.is_empty() {
         return Ok(no_solution(
             stats,
-            "no rim point below the top goal surface: the wall is complete".into(),
+            if first_pass {
+                "no rim point below the top goal surface: the wall is complete".into()
+            } else {
+                "no untried rim point near a keypoint is left".into()
+            },
             Vec::new(),
         ));
     }
@@ -1043,6 +1148,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         stones,
         cfg,
         zmin_rim,
+        base_move,
     };
     // fit every match in both edge orientations with either face outward
     let fitted: Vec<Fitted> = matches

@@ -236,7 +236,12 @@ fn plan_diag(
             ang(&ci.normal, &d)
         ));
     }
-    let ks: Vec<f64> = plan.grasps.iter().take(20).map(|g| cap(&g.contacts_place, com)).collect();
+    let ks: Vec<f64> = plan
+        .grasps
+        .iter()
+        .take(20)
+        .map(|g| cap(&g.contacts_place, com))
+        .collect();
     out.push(format!(
         "plan: CoM off contact line {:.3} m, contact midpoint {:.3} m above CoM; load capacity (weight per unit squeeze) top {:.3} (at planned centroid {:.3}); ranks 1-20: {:.2?}",
         off.norm(),
@@ -249,6 +254,7 @@ fn plan_diag(
 
 /// Rapier contacts between each jaw and the stone: points, normal, total
 /// normal force, and the distance to the planned contact.
+#[allow(clippy::too_many_arguments)]
 fn contact_diag(
     out: &mut Vec<String>,
     world: &PhysicsWorld,
@@ -314,7 +320,11 @@ fn contact_diag(
     // Anything else the jaws press on (ground, neighbours, each other).
     for (k, jc) in jaw_cols.iter().enumerate() {
         for pair in world.contact_pairs_with(*jc) {
-            let other = if pair.collider1 == *jc { pair.collider2 } else { pair.collider1 };
+            let other = if pair.collider1 == *jc {
+                pair.collider2
+            } else {
+                pair.collider1
+            };
             if other == stone {
                 continue;
             }
@@ -328,16 +338,22 @@ fn contact_diag(
             if f > 1.0 {
                 let what = match world.colliders[other].parent() {
                     None => "ground".to_string(),
-                    Some(b) if world.bodies[b].is_dynamic() && jaw_cols.contains(&other) => "other jaw".into(),
+                    Some(b) if world.bodies[b].is_dynamic() && jaw_cols.contains(&other) => {
+                        "other jaw".into()
+                    }
                     Some(_) => "a neighbouring stone".into(),
                 };
-                out.push(format!("{tag} jaw {k} also presses on {what}: {:.1} kN", f / 1e3));
+                out.push(format!(
+                    "{tag} jaw {k} also presses on {what}: {:.1} kN",
+                    f / 1e3
+                ));
             }
         }
     }
     if let [a, b] = realized[..] {
         let u = (b.point - a.point).normalize();
-        let ang = |n: &Vector3<f64>, d: &Vector3<f64>| n.dot(d).clamp(-1.0, 1.0).acos().to_degrees();
+        let ang =
+            |n: &Vector3<f64>, d: &Vector3<f64>| n.dot(d).clamp(-1.0, 1.0).acos().to_degrees();
         let w = primitive_wrenches(&[a, b], com, lc, fm).ok();
         let we = weight_wrench(&-Vector3::z(), com, com, lc).ok();
         let k = match (w, we) {
@@ -713,13 +729,21 @@ fn trial_inner(
         torsional_length: gripper.params().torsional_friction_length,
         cone_edges: cfg.planner.cone_edges,
     };
-    plan_diag(&mut res.diag, gripper, &cfg.planner, &model, &plan, &com_true);
+    plan_diag(
+        &mut res.diag,
+        gripper,
+        &cfg.planner,
+        &model,
+        &plan,
+        &com_true,
+    );
 
     // Gripper: kinematic palm, dynamic jaws on motorised hinges. (The
     // friction model is switched only now so that the settled scene and the
     // scan do not depend on it.)
     if cfg.coulomb_friction {
-        world.integration_parameters.friction_model = rapier3d_f64::dynamics::FrictionModel::Coulomb;
+        world.integration_parameters.friction_model =
+            rapier3d_f64::dynamics::FrictionModel::Coulomb;
     }
     let gpar = gripper.params();
     let t_grasp = best.t_map_tcp_pick;
@@ -841,7 +865,17 @@ fn trial_inner(
             theta.to_degrees(),
             (c - com_true).norm()
         ));
-        contact_diag(&mut res.diag, &world, &jaw_cols, target_col, &best.contacts_place, "closed", &c, &fmodel, model.char_length());
+        contact_diag(
+            &mut res.diag,
+            &world,
+            &jaw_cols,
+            target_col,
+            &best.contacts_place,
+            "closed",
+            &c,
+            &fmodel,
+            model.char_length(),
+        );
     }
     if closed_through {
         return Ok(Outcome::Missed);
@@ -898,7 +932,17 @@ fn trial_inner(
                 pose_of(&world, palm).translation.vector.z - t_grasp.translation.vector.z,
                 rel.coords.as_slice()
             ));
-            contact_diag(&mut res.diag, &world, &jaw_cols, target_col, &best.contacts_place, "lift", &c, &fmodel, model.char_length());
+            contact_diag(
+                &mut res.diag,
+                &world,
+                &jaw_cols,
+                target_col,
+                &best.contacts_place,
+                "lift",
+                &c,
+                &fmodel,
+                model.char_length(),
+            );
         }
         if std::env::var_os("LIFT_DEBUG").is_some() && i % (n_lift / 6).max(1) == 0 {
             let palm_pose = pose_of(&world, palm);

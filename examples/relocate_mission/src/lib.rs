@@ -1,0 +1,849 @@
+//! The relocation mission of §4.5: map a field of large stones with HEAP, register a drone
+//! cloud, segment the stones into pcseg's object inventory, then grasp (grasp2jaw) and move
+//! every stone to user-given positions, round after round, without resetting the map; after
+//! every release the stone is rescanned and its inventory entry realigned by ICP.
+//!
+//! [`run`] returns the [`Outcome`]: the report (also written to `report.json`), the final
+//! inventory, and — for evaluation only, never read by the robot — the link between
+//! inventory objects and simulated stones, from which [`centroid_errors`] scores tracking.
+//!
+//! ```no_run
+//! let cfg = relocate_mission::RelocateConfig { stones: 3, rounds: 2, ..Default::default() };
+//! let out = relocate_mission::run(&cfg).unwrap();
+//! for (name, err) in relocate_mission::centroid_errors(&out) {
+//!     println!("{name}: {err:.3} m");
+//! }
+//! ```
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use grasp2jaw::{ObjectModel, Plane};
+use mission_sim::SimError;
+use mission_sim::field::{
+    Ctx, DENSITY, PickEnd, Robot, World, convex_hull_mesh, ground_z_at, set_down, setup_heap,
+};
+use mission_sim::progress::{Progress, summary_table};
+use mission_sim::report::{Report, StageTimer, StoneRecord, mean};
+use mission_sim::sensors::{ExternalCloudParams, crop_sphere, external_cloud};
+use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::stones::{StoneParams, generate};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use pcseg::inventory::Inventory;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+/// Bad input or a stage the mission cannot route around.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum RelocateError {
+    /// Bad configuration.
+    #[error("invalid input: {0}")]
+    Input(String),
+    /// The output folder cannot be written.
+    #[error("cannot write the output folder {path}: {reason}")]
+    Output {
+        /// The folder.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// A simulation or library call failed.
+    #[error("{0}")]
+    Sim(#[from] SimError),
+}
+
+/// Mission configuration; `Default` = §4.5: 7 stones of 0.5–1 m³, 4 rounds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RelocateConfig {
+    /// Stones in the field (at most 8).
+    pub stones: usize,
+    /// Relocation rounds (every stone moves once per round).
+    pub rounds: usize,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Stone volume range, m³.
+    pub volume_range: [f64; 2],
+    /// User-given target positions (x, y) in the site frame, at least `stones` of them,
+    /// ≥ 1.8 m apart; rounds alternate between these and the stones' initial positions.
+    /// `None`: eight positions behind the machine.
+    pub targets: Option<Vec<[f64; 2]>>,
+    /// Grasp samples per plan.
+    pub grasp_samples: usize,
+    /// Grasp attempts per move before giving up.
+    pub max_grasp_attempts: usize,
+    /// Yaw step of the mapping swing, rad.
+    pub swing_step: f64,
+    /// Terrain undulation (standard deviation of height), m.
+    pub terrain_amplitude: f64,
+    /// Suppress terminal output.
+    pub quiet: bool,
+}
+
+impl Default for RelocateConfig {
+    fn default() -> Self {
+        RelocateConfig {
+            stones: 7,
+            rounds: 4,
+            seed: 1,
+            out: PathBuf::from("target/missions/relocate-1"),
+            volume_range: [0.5, 1.0],
+            targets: None,
+            grasp_samples: 600,
+            max_grasp_attempts: 3,
+            swing_step: 2f64.to_radians(),
+            terrain_amplitude: 0.05,
+            quiet: false,
+        }
+    }
+}
+
+/// The initial stone field: two staggered arcs in front of the machine (inside HEAP's
+/// straight-down reach, `cargo run -p mission-sim --example reach_map`).
+pub fn field_slots() -> Vec<[f64; 2]> {
+    let mut out = Vec::new();
+    for (r, angles) in [
+        (4.6f64, [-40.0f64, -13.0, 13.0, 40.0]),
+        (6.2, [-30.0, -10.0, 10.0, 30.0]),
+    ] {
+        for a in angles {
+            let a = a.to_radians();
+            out.push([r * a.cos(), r * a.sin()]);
+        }
+    }
+    out
+}
+
+/// The default targets: [`field_slots`] turned by 180° (behind the machine).
+pub fn default_targets() -> Vec<[f64; 2]> {
+    field_slots().into_iter().map(|[x, y]| [-x, -y]).collect()
+}
+
+impl RelocateConfig {
+    /// Checks the configuration.
+    ///
+    /// # Errors
+    /// [`RelocateError::Input`] naming the field.
+    pub fn validate(&self) -> Result<(), RelocateError> {
+        let bad = |m: String| Err(RelocateError::Input(m));
+        if self.stones == 0 || self.stones > field_slots().len() {
+            return bad(format!(
+                "stones must be 1..={}, got {}",
+                field_slots().len(),
+                self.stones
+            ));
+        }
+        if self.rounds == 0 {
+            return bad("rounds must be >= 1".into());
+        }
+        let [a, b] = self.volume_range;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && a <= b) {
+            return bad(format!("volume_range must be 0 < a <= b, got {a}..{b}"));
+        }
+        if self.grasp_samples == 0 || self.max_grasp_attempts == 0 {
+            return bad("grasp_samples and max_grasp_attempts must be >= 1".into());
+        }
+        if !(self.swing_step.is_finite() && self.swing_step > 1e-3) {
+            return bad(format!(
+                "swing_step must be > 1e-3 rad, got {}",
+                self.swing_step
+            ));
+        }
+        if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
+            return bad("terrain_amplitude must be finite and >= 0".into());
+        }
+        let t = self.target_positions();
+        if t.len() < self.stones {
+            return bad(format!("{} targets for {} stones", t.len(), self.stones));
+        }
+        for (i, p) in t.iter().enumerate() {
+            if !p.iter().all(|c| c.is_finite()) {
+                return bad(format!("target {i} is not finite: {p:?}"));
+            }
+            let r = p[0].hypot(p[1]);
+            if !(3.5..=7.0).contains(&r) {
+                return bad(format!(
+                    "target {i} at {p:?} is {r:.2} m from the machine; HEAP reaches 3.5–7 m"
+                ));
+            }
+            for (j, q) in t.iter().enumerate().skip(i + 1) {
+                if (p[0] - q[0]).hypot(p[1] - q[1]) < 1.8 {
+                    return bad(format!("targets {i} and {j} are closer than 1.8 m"));
+                }
+            }
+            for (j, q) in field_slots().iter().enumerate().take(self.stones) {
+                if (p[0] - q[0]).hypot(p[1] - q[1]) < 1.8 {
+                    return bad(format!(
+                        "target {i} is closer than 1.8 m to the initial stone {j}"
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The target positions in use.
+    pub fn target_positions(&self) -> Vec<[f64; 2]> {
+        self.targets.clone().unwrap_or_else(default_targets)
+    }
+}
+
+/// Evaluation link between an inventory object and the simulated stone it was segmented
+/// from (simulator truth; the robot never reads it).
+#[derive(Debug, Clone)]
+pub struct TruthLink {
+    /// Inventory id.
+    pub inventory_id: u64,
+    /// The simulated stone.
+    pub stone: StoneId,
+    /// Its name.
+    pub name: String,
+    /// The object's centroid in the stone's own frame at the time of segmentation: the
+    /// material point that the inventory centroid tracks.
+    pub centroid_in_stone: Point3<f64>,
+}
+
+/// Everything a run leaves behind.
+pub struct Outcome {
+    /// The report (also in `report.json`).
+    pub report: Report,
+    /// The robot's inventory at the end.
+    pub inventory: Inventory,
+    /// The simulated site at the end (truth).
+    pub site: Site,
+    /// Inventory ↔ simulated stone links (truth, for evaluation).
+    pub truth: Vec<TruthLink>,
+}
+
+/// For every tracked object: the distance between the inventory centroid and the true
+/// position of the same material point of its stone, m (simulator truth).
+pub fn centroid_errors(o: &Outcome) -> Vec<(String, f64)> {
+    o.truth
+        .iter()
+        .filter_map(|l| {
+            let obj = o.inventory.get(l.inventory_id)?;
+            let t = o.site.stone_pose(l.stone).ok()?;
+            Some((
+                l.name.clone(),
+                (obj.centroid - t * l.centroid_in_stone).norm(),
+            ))
+        })
+        .collect()
+}
+
+/// Lowest 30 % of the map heights in an annulus around `c` (the ground next to a stone).
+fn local_ground(map: &[Point3<f64>], c: &Point3<f64>, fallback: f64) -> f64 {
+    let mut z: Vec<f64> = map
+        .iter()
+        .filter(|p| {
+            let d = (p.xy() - c.xy()).norm();
+            (0.9..1.6).contains(&d) && (p.z - c.z).abs() < 1.5
+        })
+        .map(|p| p.z)
+        .collect();
+    if z.len() < 10 {
+        return fallback;
+    }
+    z.sort_by(f64::total_cmp);
+    z[(z.len() as f64 * 0.3) as usize]
+}
+
+/// Whether the object cloud fits the scan after realignment: (inlier fraction at 5 cm, rms).
+fn fit_quality(cloud: &[Point3<f64>], scan: &[Point3<f64>]) -> (f64, f64) {
+    let Ok(tree) = icp_slam::PointTree::new(scan) else {
+        return (0.0, f64::INFINITY);
+    };
+    let d: Vec<f64> = cloud.iter().map(|p| tree.nearest(p).1.sqrt()).collect();
+    let inl: Vec<f64> = d.iter().copied().filter(|x| *x < 0.05).collect();
+    let rms = (inl.iter().map(|x| x * x).sum::<f64>() / inl.len().max(1) as f64).sqrt();
+    (inl.len() as f64 / d.len().max(1) as f64, rms)
+}
+
+/// Scan points that belong to the object near its predicted cloud (neighbours and ground go).
+fn near_cloud(
+    scan: &[Point3<f64>],
+    cloud: &[Point3<f64>],
+    radius: f64,
+    ground: f64,
+) -> Vec<Point3<f64>> {
+    let Ok(tree) = icp_slam::PointTree::new(cloud) else {
+        return Vec::new();
+    };
+    scan.iter()
+        .filter(|p| p.z > ground + 0.08 && tree.nearest(p).1.sqrt() < radius)
+        .copied()
+        .collect()
+}
+
+/// What one move ended with.
+struct MoveEnd {
+    moved: bool,
+    tracked: bool,
+    deviation: Option<f64>,
+}
+
+struct Mission {
+    world: World,
+    robot: Robot,
+    inventory: Inventory,
+    progress: Progress,
+}
+
+impl Mission {
+    /// Grasps inventory object `id`, moves it to `target` (x, y) and realigns it.
+    fn move_object(
+        &mut self,
+        id: u64,
+        target: [f64; 2],
+        rec: &mut StoneRecord,
+        timer: &mut StageTimer,
+    ) -> Result<MoveEnd, SimError> {
+        let fail = MoveEnd {
+            moved: false,
+            tracked: true,
+            deviation: None,
+        };
+        let Some(obj) = self.inventory.get(id) else {
+            rec.reason = Some(format!("object {id} not in the inventory"));
+            return Ok(fail);
+        };
+        let cloud = obj.cloud.clone();
+        let c = obj.centroid;
+        let g_pick = local_ground(&self.robot.map, &c, c.z - 0.4);
+        let tp = Point3::new(target[0], target[1], c.z);
+        let g_place = local_ground(&self.robot.map, &tp, g_pick);
+        // grasp model: hull of the object cloud and its ground projection (map frame)
+        let mut hull_pts = cloud.clone();
+        hull_pts.extend(cloud.iter().map(|p| Point3::new(p.x, p.y, g_pick)));
+        let Some(hull) = convex_hull_mesh(&hull_pts) else {
+            rec.reason = Some("object hull degenerate".into());
+            return Ok(fail);
+        };
+        let expected_mass = hull.mass_properties(DENSITY).map(|m| m.mass).unwrap_or(0.0) * 0.5;
+        let mut object = match ObjectModel::new(
+            hull.vertices.clone(),
+            hull.triangles.clone(),
+            0.04,
+            self.robot.grasp_params.seed,
+        ) {
+            Ok(o) => o,
+            Err(e) => {
+                rec.reason = Some(format!("object model: {e}"));
+                return Ok(fail);
+            }
+        };
+        // place: the same orientation, translated onto the target's ground
+        let t_place = Isometry3::from_parts(
+            Translation3::new(target[0] - c.x, target[1] - c.y, g_place - g_pick),
+            UnitQuaternion::identity(),
+        );
+        let place_c = t_place * c;
+        let place_map = crop_sphere(&self.robot.map, &place_c, 3.0);
+        let models: Vec<Vec<Point3<f64>>> = self
+            .inventory
+            .objects()
+            .iter()
+            .filter(|o| o.id != id && (o.centroid - place_c).norm() < 3.5)
+            .map(|o| o.cloud.clone())
+            .collect();
+        let ground_place =
+            Plane::new(Vector3::z(), Point3::new(0.0, 0.0, g_place)).map_err(|e| {
+                SimError::Stage {
+                    stage: "place",
+                    reason: e.to_string(),
+                }
+            })?;
+        let mut t_pick = Isometry3::identity();
+        let mut ctx = Ctx {
+            world: &mut self.world,
+            robot: &mut self.robot,
+            progress: &self.progress,
+        };
+        let (end, grasp) = ctx.pick(
+            &mut object,
+            &mut t_pick,
+            &cloud,
+            Some((&t_place, &place_map, &models, ground_place)),
+            expected_mass,
+            rec,
+            timer,
+        )?;
+        let Some(g) = grasp else {
+            if let PickEnd::Failed(r) = end {
+                rec.reason = Some(format!("pick: {r}"));
+            }
+            // a failed attempt may have moved the stone: realign it where it is
+            let tracked = self.realign_at(id, &(t_pick * c), g_pick, timer)?.is_some();
+            return Ok(MoveEnd { tracked, ..fail });
+        };
+        // the stone was at t_pick · (inventory cloud) when the jaws closed on it
+        self.inventory
+            .grasp(id, t_pick.inverse() * g.t_map_tcp_pick)
+            .map_err(|e| SimError::Stage {
+                stage: "inventory",
+                reason: e.to_string(),
+            })?;
+        // transfer to the place pose (planned by grasp2jaw for the object at t_place)
+        let release = Isometry3::from_parts(
+            Translation3::from(g.t_map_tcp_place.translation.vector + Vector3::z() * 0.03),
+            g.t_map_tcp_place.rotation,
+        );
+        let approach = release.rotation * -Vector3::x();
+        let pre = Isometry3::from_parts(
+            Translation3::from(release.translation.vector - approach * 0.4 + Vector3::z() * 0.3),
+            release.rotation,
+        );
+        let mut ctx = Ctx {
+            world: &mut self.world,
+            robot: &mut self.robot,
+            progress: &self.progress,
+        };
+        self.progress.show("relocate", 0, "transfer + place");
+        let moved = timer
+            .time("transfer", || ctx.transfer(&pre))
+            .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)));
+        let (released_at, ok) = match moved {
+            Ok(()) => {
+                ctx.world.release()?;
+                let back = release * Translation3::new(0.8, 0.0, 0.0);
+                let _ = ctx.plan_and_move(&[release, back], true);
+                timer.time("settle", || ctx.world.site.settle(&SettleParams::default()));
+                (release, true)
+            }
+            Err(e) => {
+                // put it back where it came from
+                rec.reason = Some(format!("transfer/place: {e}"));
+                let back = Isometry3::from_parts(
+                    Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05),
+                    g.t_map_tcp_pick.rotation,
+                );
+                if set_down(&mut ctx, &back).is_err() {
+                    rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
+                }
+                (back, false)
+            }
+        };
+        // remove the object's old points from the map (it is no longer there)
+        if let Ok(tree) = icp_slam::PointTree::new(&cloud) {
+            self.robot
+                .map
+                .retain(|p| p.z < g_pick + 0.08 || tree.nearest(p).1.sqrt() > 0.12);
+        }
+        let predicted = self
+            .inventory
+            .release(id, released_at)
+            .map_err(|e| SimError::Stage {
+                stage: "inventory",
+                reason: e.to_string(),
+            })?
+            * c;
+        let g_here = if ok { g_place } else { g_pick };
+        let realigned = self.realign_at(id, &predicted, g_here, timer)?;
+        let deviation = realigned.map(|c2| (c2 - predicted).norm());
+        Ok(MoveEnd {
+            moved: ok,
+            tracked: realigned.is_some(),
+            deviation,
+        })
+    }
+
+    /// Rescans around `centre`, updates the map there and realigns object `id` by ICP on the
+    /// scan. Returns the new centroid if the fit is good.
+    fn realign_at(
+        &mut self,
+        id: u64,
+        centre: &Point3<f64>,
+        ground: f64,
+        timer: &mut StageTimer,
+    ) -> Result<Option<Point3<f64>>, SimError> {
+        self.progress.show("relocate", 0, "rescan + realign");
+        let scan = timer.time("rescan", || {
+            self.robot.local_scan(&mut self.world, centre, 1.6)
+        })?;
+        self.robot.map.retain(|p| (p - centre).norm() > 1.2);
+        self.robot.map.extend(scan.iter().copied());
+        let Some(obj) = self.inventory.get(id) else {
+            return Ok(None);
+        };
+        let near = near_cloud(&scan, &obj.cloud, 0.3, ground);
+        if near.len() < 30 {
+            return Ok(None);
+        }
+        let icp = self.robot.icp.clone();
+        timer
+            .time("realign", || self.inventory.realign(id, &near, &icp))
+            .map_err(|e| SimError::Stage {
+                stage: "realign",
+                reason: e.to_string(),
+            })?;
+        let Some(obj) = self.inventory.get(id) else {
+            return Ok(None);
+        };
+        let (inliers, rms) = fit_quality(&obj.cloud, &near);
+        Ok((inliers > 0.5 && rms < 0.04).then_some(obj.centroid))
+    }
+}
+
+/// Runs the mission.
+///
+/// # Errors
+/// Bad input, an unwritable output folder, or a failure in site construction or mapping.
+pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
+    let t_start = Instant::now();
+    cfg.validate()?;
+    std::fs::create_dir_all(&cfg.out).map_err(|e| RelocateError::Output {
+        path: cfg.out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    let out_err = |e: SimError| RelocateError::Output {
+        path: cfg.out.display().to_string(),
+        reason: e.to_string(),
+    };
+    let mut report = Report {
+        mission: "relocate".into(),
+        seed: cfg.seed,
+        stones_total: cfg.stones,
+        rounds: Some(cfg.rounds),
+        mapping: "cabin swing scans (2 VLP-16 at heap-model mounts, self-filtered) fused with the known HEAP pose; drone cloud registered by pcseg segment registration (icp-slam ICP port), ICP from the survey prior if that is rejected".into(),
+        planner: "none (user-given target positions); grasps by grasp2jaw at pick and place".into(),
+        ..Default::default()
+    };
+    report.write(&cfg.out).map_err(out_err)?;
+    let progress = Progress::new(cfg.stones * cfg.rounds, cfg.quiet);
+
+    // ---- the site (truth)
+    let mut site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 18.0,
+            size_y: 18.0,
+            cell: 0.25,
+            amplitude: cfg.terrain_amplitude,
+            wavelength: 3.0,
+            roughness: 0.02,
+            seed: cfg.seed,
+        },
+        ..Default::default()
+    })?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    for (k, [x, y]) in field_slots().into_iter().enumerate().take(cfg.stones) {
+        let v = rng.random_range(cfg.volume_range[0]..=cfg.volume_range[1]);
+        let stone = generate(
+            &StoneParams {
+                mass_kg: v * DENSITY,
+                ..Default::default()
+            },
+            cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
+        )?;
+        let z = site.terrain().height_at(x, y).unwrap_or(0.0);
+        let yaw = rng.random_range(-3.1..3.1);
+        let t = Isometry3::from_parts(
+            Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        site.add_stone(&format!("r{k}"), &stone, &t)?;
+        report.stones.push(StoneRecord {
+            name: format!("r{k}"),
+            status: "skipped".into(),
+            reason: Some("not segmented".into()),
+            ..Default::default()
+        });
+    }
+    site.settle(&SettleParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    let (world, robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        cfg.seed,
+    )?;
+    let mut m = Mission {
+        world,
+        robot,
+        inventory: Inventory::new(),
+        progress,
+    };
+
+    // ---- map, external cloud, segmentation
+    let mut timer = StageTimer::default();
+    m.progress.show("map", 0, "swing scan");
+    let (map, raw, yaws) = timer.time("mapping", || {
+        m.robot.swing_map(&mut m.world, cfg.swing_step)
+    })?;
+    m.progress.note(&format!(
+        "map: {} points ({raw} raw) from {yaws} yaws",
+        map.len()
+    ));
+    m.robot.map = map;
+    m.progress.show("map", 0, "external cloud");
+    let ext_p = ExternalCloudParams {
+        spacing: 0.08,
+        size: 16.0,
+        ..Default::default()
+    };
+    let drone = external_cloud(&m.world.site, &ext_p, cfg.seed ^ 0xd0)?;
+    match timer.time("registration", || {
+        m.robot.merge_external(&drone, &ext_p, cfg.seed)
+    }) {
+        Ok(note) => report.notes.push(note),
+        Err(why) => report
+            .notes
+            .push(format!("external cloud not merged: {why}")),
+    }
+    m.progress.show("map", 0, "segmentation");
+    let field: Vec<Point3<f64>> = m
+        .robot
+        .map
+        .iter()
+        .filter(|p| (3.0..8.0).contains(&p.coords.xy().norm()))
+        .copied()
+        .collect();
+    let seg = timer
+        .time("segmentation", || {
+            pcseg::segment::segment(
+                &field,
+                &pcseg::segment::SegmentParams {
+                    ground_distance: 0.15,
+                    min_points: 80,
+                    cluster_tolerance: 0.12,
+                    seed: cfg.seed,
+                    ..Default::default()
+                },
+            )
+        })
+        .map_err(|e| SimError::Stage {
+            stage: "segmentation",
+            reason: e.to_string(),
+        })?;
+    if !seg.ground.is_empty()
+        && let Ok(p) = Plane::new(
+            Vector3::z(),
+            Point3::new(0.0, 0.0, ground_z_at(&seg, &field)),
+        )
+    {
+        m.robot.ground = p;
+    }
+    let mut truth = Vec::new();
+    let mut order: Vec<(u64, usize)> = Vec::new();
+    for s in &seg.segments {
+        let pts: Vec<Point3<f64>> = s.indices.iter().map(|&i| field[i]).collect();
+        let c = pcseg::centroid(&pts);
+        let (lo, hi) = pts.iter().fold(
+            (Vector3::repeat(f64::MAX), Vector3::repeat(f64::MIN)),
+            |(lo, hi), p| (lo.inf(&p.coords), hi.sup(&p.coords)),
+        );
+        // stone-sized clusters only (terrain remnants are flat and small)
+        if (hi - lo).xy().norm() < 0.4 || hi.z - lo.z < 0.25 {
+            continue;
+        }
+        let id = m.inventory.add(pts, None).map_err(|e| SimError::Stage {
+            stage: "inventory",
+            reason: e.to_string(),
+        })?;
+        // evaluation bookkeeping only: the simulated stone nearest to the segment
+        let nearest = (0..cfg.stones)
+            .filter_map(|k| {
+                m.world
+                    .site
+                    .stone_pose(StoneId(k))
+                    .ok()
+                    .map(|t| (k, t, (t.translation.vector - c.coords).xy().norm()))
+            })
+            .min_by(|a, b| a.2.total_cmp(&b.2));
+        if let Some((k, t, d)) = nearest
+            && d < 1.0
+            && !truth.iter().any(|l: &TruthLink| l.stone == StoneId(k))
+        {
+            truth.push(TruthLink {
+                inventory_id: id,
+                stone: StoneId(k),
+                name: format!("r{k}"),
+                centroid_in_stone: t.inverse() * c,
+            });
+            report.stones[k].inventory_id = Some(id);
+            report.stones[k].status = "inventory".into();
+            report.stones[k].reason = None;
+            order.push((id, k));
+        } else {
+            report.notes.push(format!(
+                "segment {id} (centroid {:.2} {:.2} {:.2}) matches no stone",
+                c.x, c.y, c.z
+            ));
+        }
+    }
+    m.progress.note(&format!(
+        "segmentation: {} segments, {} objects in the inventory",
+        seg.segments.len(),
+        m.inventory.objects().len()
+    ));
+    report.notes.push(format!(
+        "inventory: {} objects from {} segments ({} stones)",
+        m.inventory.objects().len(),
+        seg.segments.len(),
+        cfg.stones
+    ));
+    for s in &mut report.stones {
+        s.stage_seconds = timer.seconds.clone();
+    }
+
+    // ---- rounds
+    let sets = [field_slots(), cfg.target_positions()];
+    let mut tracked: Vec<bool> = vec![true; order.len()];
+    let mut moves_ok: Vec<usize> = vec![0; order.len()];
+    let mut devs: Vec<Vec<f64>> = vec![Vec::new(); order.len()];
+    let mut step = 0;
+    for round in 0..cfg.rounds {
+        let set = &sets[(round + 1) % 2];
+        let mut taken: Vec<usize> = Vec::new();
+        for (j, &(id, k)) in order.iter().enumerate() {
+            step += 1;
+            m.progress.show(
+                "relocate",
+                step,
+                &format!("round {} stone {}", round + 1, k),
+            );
+            // stone j goes to slot (j + round/2) of the set, or the nearest free one
+            let want = (j + round / 2) % set.len();
+            let free = |s: usize, inv: &Inventory| {
+                !taken.contains(&s)
+                    && inv.objects().iter().all(|o| {
+                        o.id == id
+                            || (o.centroid.xy() - Point3::new(set[s][0], set[s][1], 0.0).xy())
+                                .norm()
+                                > 1.5
+                    })
+            };
+            let Some(slot) = (0..set.len())
+                .map(|d| (want + d) % set.len())
+                .find(|&s| free(s, &m.inventory))
+            else {
+                report.stones[k].reason = Some(format!("round {}: no free target", round + 1));
+                continue;
+            };
+            taken.push(slot);
+            let mut rec = std::mem::take(&mut report.stones[k]);
+            let mut st = StageTimer::default();
+            let res = m.move_object(id, set[slot], &mut rec, &mut st);
+            for (key, v) in st.seconds {
+                *rec.stage_seconds.entry(key).or_default() += v;
+            }
+            match res {
+                Ok(e) => {
+                    if e.moved {
+                        moves_ok[j] += 1;
+                    } else {
+                        taken.retain(|&s| s != slot);
+                    }
+                    tracked[j] &= e.tracked;
+                    if let Some(d) = e.deviation {
+                        devs[j].push(d);
+                    }
+                }
+                Err(e) => {
+                    rec.reason = Some(format!("round {}: {e}", round + 1));
+                    tracked[j] = false;
+                }
+            }
+            rec.status = if moves_ok[j] == round + 1 {
+                "placed"
+            } else {
+                "failed"
+            }
+            .into();
+            if rec.status == "placed" {
+                rec.reason = None;
+            } else if rec.reason.is_none() {
+                rec.reason = Some(format!("moved {} of {} times", moves_ok[j], round + 1));
+            }
+            rec.placement_deviation_m = (!devs[j].is_empty()).then(|| mean(&devs[j]));
+            if let Some(o) = m.inventory.get(id) {
+                let c = o.centroid;
+                rec.refined_pose = Some([c.x, c.y, c.z, 0.0, 0.0, 0.0, 1.0]);
+            }
+            m.progress.note(&format!(
+                "round {} {} -> {} {}",
+                round + 1,
+                rec.name,
+                rec.status,
+                rec.reason.clone().unwrap_or_default()
+            ));
+            report.stones[k] = rec;
+            m.progress.finish_item();
+            report.objects_tracked = Some(tracked.iter().filter(|t| **t).count());
+            report.wall_clock_s = t_start.elapsed().as_secs_f64();
+            report.aggregate();
+            let _ = report.write(&cfg.out);
+        }
+    }
+    // ---- final stability check (truth)
+    let ids: Vec<StoneId> = truth.iter().map(|l| l.stone).collect();
+    let before: Vec<_> = ids
+        .iter()
+        .filter_map(|&i| m.world.site.stone_pose(i).ok())
+        .collect();
+    for _ in 0..300 {
+        m.world.site.step();
+    }
+    let max_disp = ids
+        .iter()
+        .zip(&before)
+        .filter_map(|(&i, b)| {
+            let a = m.world.site.stone_pose(i).ok()?;
+            Some((a.translation.vector - b.translation.vector).norm())
+        })
+        .fold(0.0, f64::max);
+    report.max_settle_displacement_m = max_disp;
+    report.stable = !ids.is_empty() && max_disp <= 0.02;
+    let _ = m.world.site.export(&cfg.out.join("as_built.obj"));
+    let _ = m.world.site.export(&cfg.out.join("as_built.ply"));
+    report.notes.push(
+        "simplified: the gripper body is a sensor (never pushes stones); a carried stone is kinematic; HEAP's base and legs are not bodies in the site".into(),
+    );
+    report.objects_tracked = Some(tracked.iter().filter(|t| **t).count());
+    report.complete = true;
+    report.wall_clock_s = t_start.elapsed().as_secs_f64();
+    report.aggregate();
+    report.write(&cfg.out).map_err(out_err)?;
+    let o = Outcome {
+        report,
+        inventory: m.inventory,
+        site: m.world.site,
+        truth,
+    };
+    if !cfg.quiet {
+        eprintln!("{}", summary(&o.report));
+    }
+    Ok(o)
+}
+
+/// The end-of-mission summary table.
+pub fn summary(r: &Report) -> String {
+    let rows = vec![
+        ("stones".to_string(), r.stones_total.to_string()),
+        ("rounds".to_string(), r.rounds.unwrap_or(0).to_string()),
+        (
+            "relocated every round".to_string(),
+            r.stones_placed.to_string(),
+        ),
+        (
+            "objects tracked".to_string(),
+            r.objects_tracked.unwrap_or(0).to_string(),
+        ),
+        (
+            "grasps held / attempts".to_string(),
+            format!("{} / {}", r.grasp_successes, r.grasp_attempts),
+        ),
+        ("slips".to_string(), r.slips.to_string()),
+        (
+            "realignment correction mean".to_string(),
+            format!("{:.3} m", r.placement_deviation_mean_m),
+        ),
+        ("stable".to_string(), r.stable.to_string()),
+        ("wall clock".to_string(), format!("{:.0} s", r.wall_clock_s)),
+    ];
+    summary_table(&rows)
+}
