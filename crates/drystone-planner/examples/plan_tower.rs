@@ -13,7 +13,7 @@
 //! as "all four" when every placement stood and a final 5 s settle of the whole tower
 //! moves no stone more than 5 mm / 2°.
 //!
-//! Other flags: `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
+//! Other flags: `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
 //! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`,
 //! `--check-last-support 0|1`, `--dissertation 1` (Table 6.1 search only: no face seeds,
 //! no look-ahead, no settling or noise checks).
@@ -122,6 +122,16 @@ fn main() {
     let mut pool: Vec<usize> = (0..inventory.len()).collect();
     pool.shuffle(&mut ChaCha8Rng::seed_from_u64(pool_seed));
     pool.truncate(pool_size.clamp(1, inventory.len()));
+    if let Some(list) = args
+        .iter()
+        .position(|a| a == "--ids")
+        .and_then(|i| args.get(i + 1))
+    {
+        pool = list
+            .split(',')
+            .filter_map(|id| inventory.iter().position(|s| s.id == id))
+            .collect();
+    }
     pool.sort_unstable();
 
     let crit = StandCriterion::default();

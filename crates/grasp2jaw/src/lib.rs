@@ -11,9 +11,12 @@
 //!    onto the target;
 //! 3. analytic force closure ([`force_closure`]) instead of the CNN: antipodal
 //!    pre-filter, soft-finger friction pyramids, LP with Clarabel, ε quality;
-//! 4. collision of the approach stroke at the pick site;
+//! 4. collision at the pick site: the approach stroke, and the closing sweep
+//!    of the jaws against the pick cloud and the ground plane;
 //! 5. ranking cascade: alignment (eq. 5.1), enclosing (eq. 4.6), distance to
-//!    the approach line (eq. 4.7).
+//!    the approach line (eq. 4.7), then (optional, not in the dissertation)
+//!    the best `load_rank_top` re-ranked by their load capacity against the
+//!    object's weight ([`force_closure::load_capacity`]).
 //!
 //! ```
 //! use grasp2jaw::{Gripper, PlannerParams, PlanRequest, SiteInputs, Plane, ObjectModel, plan_grasps};

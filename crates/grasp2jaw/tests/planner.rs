@@ -128,6 +128,31 @@ fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
         assert!(w[0].stage >= w[1].stage);
         assert_eq!(w[0].rank + 1, w[1].rank);
     }
+    // Load stage: the leading grasps with a short closing push come in
+    // order of decreasing load capacity, each a valid fraction (≤ 1 since a
+    // unit of normal force carries at most √(1 + μ²) of force).
+    let lead: Vec<&RankedGrasp> = plan
+        .grasps
+        .iter()
+        .take(p.load_rank_top)
+        .take_while(|g| g.closing_push <= p.max_closing_push)
+        .collect();
+    assert!(!lead.is_empty());
+    for w in lead.windows(2) {
+        assert!(
+            w[0].load_capacity >= w[1].load_capacity,
+            "{} {}",
+            w[0].load_capacity,
+            w[1].load_capacity
+        );
+    }
+    // A sphere pinched near its equator by V-shaped jaws at contact angle φ
+    // holds ≈ μ cos φ − sin φ per unit squeeze (0.5 at φ = 0, measured 0.22).
+    assert!(
+        lead[0].load_capacity > 0.1 && lead[0].load_capacity <= 1.2,
+        "{}",
+        lead[0].load_capacity
+    );
     check_feasible(&g, &obj, &req, &plan, &p);
 }
 

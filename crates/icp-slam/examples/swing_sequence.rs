@@ -317,6 +317,12 @@ fn main() {
                     err.0,
                     err.1
                 );
+                if let Some(o) = &up.optimize {
+                    eprintln!(
+                        "  graph it {} cost {:.4e} -> {:.4e}",
+                        o.iterations, o.initial_cost, o.final_cost
+                    );
+                }
             }
             truth_nodes.push((th, h_pose));
             est_nodes.push((th, mapper.graph().nodes()[id]));

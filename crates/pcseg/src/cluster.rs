@@ -5,7 +5,7 @@
 
 use crate::error::{PcError, Result, check_cloud};
 use nalgebra::{Point3, Vector3};
-use std::collections::HashMap;
+use crate::hash::IntMap;
 
 /// Parameters of the clustering.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -88,7 +88,8 @@ pub fn conditional_euclidean_clustering(
     let mut order: Vec<u32> = (0..points.len() as u32).collect();
     let keys: Vec<(i64, i64, i64)> = points.iter().map(key).collect();
     order.sort_unstable_by_key(|&i| keys[i as usize]);
-    let mut cells: HashMap<(i64, i64, i64), (u32, u32)> = HashMap::with_capacity(points.len() / 4);
+    let mut cells: IntMap<(i64, i64, i64), (u32, u32)> =
+        IntMap::with_capacity_and_hasher(points.len() / 4, Default::default());
     let mut s = 0usize;
     while s < order.len() {
         let k = keys[order[s] as usize];
@@ -128,7 +129,7 @@ pub fn conditional_euclidean_clustering(
             }
         }
     }
-    let mut groups: HashMap<u32, Vec<usize>> = HashMap::new();
+    let mut groups: IntMap<u32, Vec<usize>> = IntMap::default();
     for i in 0..points.len() as u32 {
         let r = dsu.find(i);
         groups.entry(r).or_default().push(i as usize);

@@ -88,7 +88,7 @@ impl Default for DetectionParams {
             visibility_tolerance: 0.0025,
             min_support: MIN_SUPPORT,
             max_violation: MAX_VIOLATION,
-            min_unoccluded: 0.8,
+            min_unoccluded: 0.7,
             fit_distance: 0.002,
             min_fit_ratio: MIN_FIT,
         }
@@ -97,9 +97,9 @@ impl Default for DetectionParams {
 
 /// Default of [`DetectionParams::min_support`], chosen on training scenes
 /// (seeds separate from the evaluation seeds; see the crate README).
-const MIN_SUPPORT: f64 = 0.975;
+const MIN_SUPPORT: f64 = 0.95;
 /// Default of [`DetectionParams::min_fit_ratio`], chosen like [`MIN_SUPPORT`].
-const MIN_FIT: f64 = 0.0;
+const MIN_FIT: f64 = 0.92;
 /// Default of [`DetectionParams::max_violation`], chosen like [`MIN_SUPPORT`].
 const MAX_VIOLATION: f64 = 0.03;
 
@@ -548,8 +548,8 @@ pub fn detect_report(
             fit_ratio,
             accepted,
         };
-        // among accepted poses the one best explained by the scene
-        let score = |d: &Detection| d.visibility.support - d.visibility.violation;
+        // among accepted poses the one whose visible surface fits the scene best
+        let score = |d: &Detection| d.fit_ratio;
         if accepted && best.as_ref().is_none_or(|b| score(&d) > score(b)) {
             best = Some(d.clone());
         }

@@ -6,10 +6,10 @@
 use crate::error::{PcError, Result, check_cloud};
 use crate::kdtree::KdTree;
 use nalgebra::{Isometry3, Point3, Vector3};
-use std::collections::HashMap;
+use crate::hash::IntMap;
 
 /// Integer voxel key of a point for a grid of cell size `res`.
-type VoxelAcc = HashMap<(i64, i64, i64), (Vector3<f64>, usize, usize)>;
+type VoxelAcc = IntMap<(i64, i64, i64), (Vector3<f64>, usize, usize)>;
 
 /// Integer voxel key helper.
 pub(crate) fn voxel_key(p: &Point3<f64>, res: f64) -> (i64, i64, i64) {
@@ -34,7 +34,7 @@ pub fn voxel_grid(
             "voxel resolution must be > 0, got {resolution}"
         )));
     }
-    let mut map: VoxelAcc = HashMap::with_capacity(points.len() / 2);
+    let mut map: VoxelAcc = IntMap::with_capacity_and_hasher(points.len() / 2, Default::default());
     let mut order = Vec::new();
     for (i, p) in points.iter().enumerate() {
         let k = voxel_key(p, resolution);

@@ -44,6 +44,7 @@ pub mod detection;
 pub mod error;
 pub mod features;
 pub mod filters;
+mod hash;
 pub mod inventory;
 pub mod io;
 pub mod kdtree;

@@ -272,16 +272,28 @@ pub fn register(
     p.validate()?;
     let t0 = std::time::Instant::now();
     let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
-    let (src, _) = voxel_grid(source, p.voxel, 1)?;
-    let sseg = segment(&src, &p.segment)?;
-    let tseg = segment(target, &p.segment)?;
+    // the two maps are independent until matching: segment and describe them in
+    // parallel (each stage is also parallel inside where it pays)
+    let (s, tseg) = rayon::join(
+        || -> Result<_> {
+            let (src, _) = voxel_grid(source, p.voxel, 1)?;
+            let sseg = segment(&src, &p.segment)?;
+            Ok((src, sseg))
+        },
+        || segment(target, &p.segment),
+    );
+    let (src, sseg) = s?;
+    let tseg = tseg?;
     let mut tm = RegistrationTimings {
         segmentation: ms(t0),
         ..Default::default()
     };
     let t1 = std::time::Instant::now();
-    let ss = features(&src, &sseg, p)?;
-    let ts = features(target, &tseg, p)?;
+    let (ss, ts) = rayon::join(
+        || features(&src, &sseg, p),
+        || features(target, &tseg, p),
+    );
+    let (ss, ts) = (ss?, ts?);
     tm.keypoints = ms(t1);
     let mut out = Registration {
         status: RegistrationStatus::NotEnoughFeatures,
@@ -406,16 +418,16 @@ pub fn rmse_overlap(
     if source.is_empty() || target.is_empty() {
         return (f64::INFINITY, 0.0);
     }
+    use rayon::prelude::*;
     let tree = KdTree::new(target);
-    let (mut s, mut n) = (0.0, 0usize);
-    for p in source {
-        if let Some((_, d2)) = tree.nearest(&(t * p))
-            && d2 <= max_d * max_d
-        {
-            s += d2;
-            n += 1;
-        }
-    }
+    let (s, n) = source
+        .par_iter()
+        .filter_map(|p| {
+            tree.nearest(&(t * p))
+                .and_then(|(_, d2)| (d2 <= max_d * max_d).then_some(d2))
+        })
+        .fold(|| (0.0, 0usize), |(s, n), d2| (s + d2, n + 1))
+        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     if n == 0 {
         return (f64::INFINITY, 0.0);
     }

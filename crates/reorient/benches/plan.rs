@@ -19,13 +19,16 @@ fn setup() -> (ObjectModel, Isometry3<f64>, Vec<Grasp>, GripperGeometry) {
         .t_world_object;
     // placement orientation: the stone settled after a quarter turn about world x
     let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
-    let place_start = Isometry3::from_parts(
-        nalgebra::Translation3::new(0.0, 0.0, 1.0),
-        r * t0.rotation,
-    );
-    let t_place = settle(&m, &Ground::default(), &place_start, &SettleConfig::default())
-        .unwrap()
-        .t_world_object;
+    let place_start =
+        Isometry3::from_parts(nalgebra::Translation3::new(0.0, 0.0, 1.0), r * t0.rotation);
+    let t_place = settle(
+        &m,
+        &Ground::default(),
+        &place_start,
+        &SettleConfig::default(),
+    )
+    .unwrap()
+    .t_world_object;
     let g = GripperGeometry::heap_like();
     // top grasps there (vertical approach, jaw tips above the middle of the lower half)
     let inv = t_place.inverse();
@@ -84,9 +87,8 @@ fn bench(c: &mut Criterion) {
             None => SolidGround::flat(cfg.flip.ground_height),
         };
         let check = make_check(ground);
-        let plan =
-            plan_reorientation_ranked(&m, &t0, 0.0, &grasps, &gripper, &check, &reach, &cfg)
-                .unwrap();
+        let plan = plan_reorientation_ranked(&m, &t0, 0.0, &grasps, &gripper, &check, &reach, &cfg)
+            .unwrap();
         eprintln!(
             "plan ({name}): feasible {} ({:?}), {} drops, {} flips",
             plan.is_feasible(),

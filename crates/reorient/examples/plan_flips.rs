@@ -537,7 +537,13 @@ fn main() {
             if verbose {
                 // diagnostics: per settled drop, the desired approach's angle from the
                 // vertical and the gripper's ground clearance at the grasp
-                for a in plan.intermediate.attempts.iter().filter(|a| a.settled).take(6) {
+                for a in plan
+                    .intermediate
+                    .attempts
+                    .iter()
+                    .filter(|a| a.settled)
+                    .take(6)
+                {
                     let t = a.t_world_object;
                     let ap = t.rotation * desired.approach().into_inner();
                     let gr = site_ground.transformed(&t.inverse());

@@ -227,7 +227,11 @@ impl FlipBed {
     /// Horizontal unit direction of the trench axis in the world.
     pub fn axis_world(&self, t_world_base: &Isometry3<f64>) -> Vector3<f64> {
         let a = t_world_base.rotation
-            * Vector3::new(self.axis_yaw_in_base.cos(), self.axis_yaw_in_base.sin(), 0.0);
+            * Vector3::new(
+                self.axis_yaw_in_base.cos(),
+                self.axis_yaw_in_base.sin(),
+                0.0,
+            );
         let h = Vector3::new(a.x, a.y, 0.0);
         h.try_normalize(1e-9).unwrap_or(Vector3::x())
     }
@@ -330,11 +334,11 @@ mod tests {
 #[cfg(test)]
 mod geometry_tests {
     use super::*;
+    use crate::Ground;
     use crate::geometry::gripper_ground_clearance;
     use crate::model::{CollisionApprox, GripperGeometry, ObjectModel};
     use crate::settle::{SettleConfig, settle, support_on_ground};
     use crate::synthetic;
-    use crate::Ground;
 
     /// A 1.0 × 0.6 × 0.6 m box settles in the default V-groove (axis = world y here) on
     /// both flanks, below the site-ground level, and is supported there.
@@ -359,7 +363,10 @@ mod geometry_tests {
         // the contacts lie on both flanks: on both sides of the axis
         let pts: Vec<_> = m.vertices().iter().map(|p| s.t_world_object * p).collect();
         let low = pts.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-        assert!(low > -bed.depth + 0.01, "rests on the flanks, not the bottom: {low}");
+        assert!(
+            low > -bed.depth + 0.01,
+            "rests on the flanks, not the bottom: {low}"
+        );
         assert!(low < 0.0, "sits inside the trench: {low}");
     }
 
@@ -386,7 +393,8 @@ mod geometry_tests {
         let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
         let along = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.85), down);
         let (c_along, _) = gripper_ground_clearance(&g, 0.47, &along, &m, &solid_o);
-        let across_rot = down * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 1.5708);
+        let across_rot =
+            down * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
         let across = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.85), across_rot);
         let (c_across, _) = gripper_ground_clearance(&g, 0.245, &across, &m, &solid_o);
         assert!(c_along > 0.0, "along the axis: {c_along}");

@@ -244,8 +244,8 @@ pub fn find_intermediate_pose_ranked(
     // apart need different drop yaws, so they are distinct bases too
     let closing = |g: &Grasp| g.t_object_tcp.rotation * Vector3::x();
     let cos10 = 10f64.to_radians().cos();
-    let mut bases: Vec<(Unit<Vector3<f64>>, Vector3<f64>, UnitQuaternion<f64>)> =
-        vec![(first.approach(), closing(first), base_rotation(first))];
+    type Base = (Unit<Vector3<f64>>, Vector3<f64>, UnitQuaternion<f64>);
+    let mut bases: Vec<Base> = vec![(first.approach(), closing(first), base_rotation(first))];
     for g in &desired[1..] {
         let a = g.approach();
         let x = closing(g);
@@ -305,13 +305,10 @@ pub fn find_intermediate_pose_ranked(
                 let floor = vertices.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
                 model.lowest_height(&s.t_world_object) > floor - 1.0
             }
-            Ground::Solid(g) => support_on_ground(
-                model,
-                &s.t_world_object,
-                g,
-                cfg.settle.support_tolerance,
-            )?
-            .is_supported(cfg.settle.support_tolerance),
+            Ground::Solid(g) => {
+                support_on_ground(model, &s.t_world_object, g, cfg.settle.support_tolerance)?
+                    .is_supported(cfg.settle.support_tolerance)
+            }
         };
         let (verdict, grasp_index) = if s.settled && supported {
             let mut first_verdict = None;

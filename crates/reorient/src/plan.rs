@@ -6,6 +6,7 @@ use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::bed::SolidGround;
 use crate::error::ReorientError;
 use crate::flip::{FlipSequence, FlipZoneConfig, StepKind, plan_flip_sequence_accepting};
 use crate::intermediate::{
@@ -13,9 +14,9 @@ use crate::intermediate::{
 };
 use crate::model::{Grasp, GripperGeometry, Ground, ObjectModel};
 use crate::ports::{GraspCheck, Reach, Verdict};
-use crate::bed::SolidGround;
 use crate::regrasp::{
-    RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp, reorientation_grasp_onto,
+    RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp,
+    reorientation_grasp_onto,
 };
 use crate::settle::{all_finite, settle, support_on_flat};
 

@@ -308,9 +308,8 @@ fn reorientation_grasp_impl(
             Target::Flat(_) => Obstacles::from_planes(&[plane_a, plane_b]),
             Target::Solid(g) => {
                 // the solid at the release pose (object δ higher), in the object frame
-                let t_obj_world = (nalgebra::Translation3::new(0.0, 0.0, delta)
-                    * t_world_intermediate)
-                    .inverse();
+                let t_obj_world =
+                    (nalgebra::Translation3::new(0.0, 0.0, delta) * t_world_intermediate).inverse();
                 Obstacles::new(&g.transformed(&t_obj_world))
                     .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))?
                     .with_planes(&[plane_a])
@@ -517,16 +516,27 @@ fn grasp_along_obstacles(
         .flat_map(|(_, v)| v.iter())
         .map(|p| p.coords.norm())
         .fold(0.0, f64::max);
-    let back = model.radius() + reach + 0.5;
-    let start_pt: Point3<f64> = plane_point + x * lateral + z * (along - back);
-    let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
+    let full_back = model.radius() + reach + 0.5;
     let open =
         GripperShapes::new(gripper, gripper.max_opening).ok_or(RegraspFailure::StartBlocked)?;
-    if obstacle_clearance(&open, &start, planes) < cfg.clearance
-        || object_distance(&open, &start, model).is_none_or(|d| d < cfg.clearance)
-    {
-        return Err(RegraspFailure::StartBlocked);
+    // start far back along the approach; if that pose is blocked (e.g. a near-horizontal
+    // approach whose far start lies inside a bank of a flipping bed), start closer, but
+    // always at least 0.5 m of free travel plus the object's radius behind its centre
+    let mut found = None;
+    for frac in [1.0, 0.8, 0.6, 0.45] {
+        let back = (full_back * frac).max(model.radius() + 0.5);
+        let start_pt: Point3<f64> = plane_point + x * lateral + z * (along - back);
+        let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
+        if obstacle_clearance(&open, &start, planes) >= cfg.clearance
+            && object_distance(&open, &start, model).is_some_and(|d| d >= cfg.clearance)
+        {
+            found = Some((back, start));
+            break;
+        }
     }
+    let Some((back, start)) = found else {
+        return Err(RegraspFailure::StartBlocked);
+    };
     let (s0, first) = slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
     // closing swings the jaw tips forward: back off along the approach if they would
     // cross a plane

@@ -7,8 +7,8 @@ use rapier3d_f64::prelude::{
 
 use crate::bed::SolidGround;
 use crate::convert::{g2iso, g2v, iso2g, p2g, v2g};
-use crate::geometry::Obstacles;
 use crate::error::ReorientError;
+use crate::geometry::Obstacles;
 use crate::model::{Ground, ObjectModel};
 
 /// Parameters of one settling simulation.

@@ -106,7 +106,7 @@ pub fn field_slots() -> Vec<[f64; 2]> {
     let mut out = Vec::new();
     for (r, angles) in [
         (4.6f64, [-40.0f64, -13.0, 13.0, 40.0]),
-        (6.2, [-30.0, -10.0, 10.0, 30.0]),
+        (6.5, [-30.0, -10.0, 10.0, 30.0]),
     ] {
         for a in angles {
             let a = a.to_radians();

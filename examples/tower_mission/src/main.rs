@@ -1,11 +1,695 @@
-//! The vertical stone tower mission with the 6-DoF SEA arm (chapter 6)
+//! The vertical stone tower mission with the 6-DoF SEA arm (§6.4), in simulation.
 //!
-//! **Status: not yet implemented** — see the mission issue. Exits non-zero so nobody
-//! mistakes this for a result.
+//! `cargo run --release -p tower_mission -- --runs 20 --seed 1 --out DIR`
+//!
+//! Per run: 6 fixture limestones lie on a table (mission-sim `Site`, rapier); a depth
+//! camera on the arm scans the table (ray casts into the site, σ = 1 mm range noise);
+//! pcseg removes the table (RANSAC) and detects every known stone model; the
+//! drystone-planner tower search picks the next stone and pose among the detected ones;
+//! grasp2jaw plans a small-arm grasp feasible at the pick and at the place; sea-mpc's IK
+//! checks that the arm reaches both TCP poses; the stone is released at the planned pose
+//! with 2 mm / 1° noise (execution model, no arm in the physics) and the site settles; the
+//! camera rescans and pcseg re-detects the tower stones, whose detected poses (not the
+//! truth) are the as-built state for the next search. The simulator's truth is used only to
+//! judge: did the tower stand, how far were the detections off.
+//!
+//! Writes `report.json` after every placement; progress goes to stderr.
 
-fn main() -> std::process::ExitCode {
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::tower::{
+    PlacedStone, TowerConfig, TowerState, TowerStone, perturb_pose, search_tower_pose, top_support,
+};
+use grasp2jaw::{Gripper, ObjectModel, PlanRequest, PlannerParams, SiteInputs, plan_grasps};
+use mission_sim::adapters::IcpAlign;
+use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::stones::{Stone, fixtures_dir, load_set};
+use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use pcseg::detection::{DetectionParams, ModelFeatures, detect};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use rayon::prelude::*;
+use serde_json::{Value, json};
+
+/// Stones on the table, stones in the tower.
+const ON_TABLE: usize = 6;
+const TOWER: usize = 4;
+/// Where the tower stands and where the arm's base is (world = table frame, z up).
+const TOWER_XY: (f64, f64) = (0.16, 0.02);
+const ARM_BASE: [f64; 3] = [0.0, -0.42, 0.0];
+/// Placement noise of the execution model (the planner experiment's 2 mm / 1°).
+const NOISE_M: f64 = 2e-3;
+const NOISE_DEG: f64 = 1.0;
+
+struct Args {
+    runs: usize,
+    seed: u64,
+    out: PathBuf,
+}
+
+fn parse_args(argv: &[String]) -> Result<Args, String> {
+    let mut a = Args {
+        runs: 1,
+        seed: 1,
+        out: PathBuf::new(),
+    };
+    let mut out = None;
+    let mut it = argv.iter();
+    while let Some(k) = it.next() {
+        let mut val = || it.next().ok_or(format!("{k} needs a value"));
+        match k.as_str() {
+            "--runs" => {
+                let v = val()?;
+                a.runs = v.parse().map_err(|_| format!("--runs: '{v}' is not a count"))?;
+                if a.runs == 0 {
+                    return Err("--runs must be at least 1".into());
+                }
+            }
+            "--seed" => {
+                let v = val()?;
+                a.seed = v.parse().map_err(|_| format!("--seed: '{v}' is not a u64"))?;
+            }
+            "--out" => out = Some(PathBuf::from(val()?)),
+            "-h" | "--help" => return Err("usage: tower_mission [--runs N] [--seed S] [--out DIR]".into()),
+            other => return Err(format!("unknown argument '{other}' (try --help)")),
+        }
+    }
+    a.out = out.unwrap_or_else(|| PathBuf::from(format!("target/missions/tower-{}", a.seed)));
+    Ok(a)
+}
+
+/// What the robot knows about a fixture stone before the mission (its pre-scanned model).
+struct Known {
+    id: String,
+    stone: Stone,
+    features: ModelFeatures,
+    object: ObjectModel,
+}
+
+fn load_models() -> Result<(Vec<Known>, Vec<TowerStone>), String> {
+    let dir = fixtures_dir().join("limestones");
+    let set = load_set(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
+    if set.len() < ON_TABLE {
+        return Err(format!("{} holds {} stones, need {ON_TABLE}", dir.display(), set.len()));
+    }
+    let dp = detection_params();
+    let mut known = Vec::new();
+    let mut tower = Vec::new();
+    for (k, (entry, stone)) in set.into_iter().enumerate() {
+        let m = &stone.mesh;
+        let samples = sample_surface(&m.vertices, &m.triangles, 20_000, k as u64);
+        let (pts, _) = pcseg::filters::voxel_grid(&samples, 0.002, 1).map_err(|e| e.to_string())?;
+        let features = ModelFeatures::new(&pts, &dp).map_err(|e| format!("{}: {e}", entry.id))?;
+        let object = ObjectModel::new(m.vertices.clone(), m.triangles.clone(), 0.004, k as u64)
+            .map_err(|e| format!("{}: {e}", entry.id))?;
+        let mesh = StoneMesh::new(m.vertices.clone(), m.triangles.clone())
+            .map_err(|e| format!("{}: {e}", entry.id))?;
+        tower.push(
+            TowerStone::new(entry.id.clone(), &mesh, entry.density_kg_m3)
+                .map_err(|e| format!("{}: {e}", entry.id))?,
+        );
+        known.push(Known {
+            id: entry.id,
+            stone,
+            features,
+            object,
+        });
+    }
+    Ok((known, tower))
+}
+
+/// Area-weighted uniform samples of a triangle mesh surface.
+fn sample_surface(v: &[Point3<f64>], t: &[[u32; 3]], n: usize, seed: u64) -> Vec<Point3<f64>> {
+    let tri = |f: &[u32; 3]| (v[f[0] as usize], v[f[1] as usize], v[f[2] as usize]);
+    let mut cum = Vec::with_capacity(t.len());
+    let mut total = 0.0;
+    for f in t {
+        let (a, b, c) = tri(f);
+        total += (b - a).cross(&(c - a)).norm() * 0.5;
+        cum.push(total);
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    (0..n)
+        .map(|_| {
+            let k = cum.partition_point(|&c| c < rng.random_range(0.0..total)).min(t.len() - 1);
+            let (a, b, c) = tri(&t[k]);
+            let (mut r1, mut r2): (f64, f64) = (rng.random(), rng.random());
+            if r1 + r2 > 1.0 {
+                (r1, r2) = (1.0 - r1, 1.0 - r2);
+            }
+            a + (b - a) * r1 + (c - a) * r2
+        })
+        .collect()
+}
+
+fn detection_params() -> DetectionParams {
+    DetectionParams::default()
+}
+
+/// The depth camera on the arm: 480 × 360 px, 58° × 45°, σ = 1 mm range noise.
+struct Camera {
+    origin: Point3<f64>,
+    target: Point3<f64>,
+}
+
+impl Camera {
+    /// Points of the scene (world frame) hit by the camera's pixels.
+    fn scan(&self, site: &Site, seed: u64) -> Vec<Point3<f64>> {
+        let fwd = (self.target - self.origin).normalize();
+        let right = fwd.cross(&Vector3::z()).normalize();
+        let up = right.cross(&fwd);
+        let (w, h) = (480usize, 360usize);
+        let (fx, fy) = (29f64.to_radians().tan(), 22.5f64.to_radians().tan());
+        let noise = Normal::new(0.0, 1e-3).unwrap_or_else(|_| unreachable!());
+        (0..h)
+            .into_par_iter()
+            .flat_map_iter(|v| {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(7919) ^ v as u64);
+                let mut row = Vec::new();
+                for u in 0..w {
+                    let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
+                    let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
+                    let d = (fwd + right * a + up * b).normalize();
+                    if let Ok(Some(hit)) = site.raycast(&self.origin, &d, 2.0) {
+                        row.push(self.origin + d * (hit.distance + noise.sample(&mut rng)));
+                    }
+                }
+                row
+            })
+            .collect()
+    }
+}
+
+/// The scan without the table (RANSAC plane, 4 mm), thinned to 2 mm.
+fn objects_above_table(scan: &[Point3<f64>], seed: u64) -> Result<Vec<Point3<f64>>, String> {
+    let fit = pcseg::ransac::ransac_plane(
+        scan,
+        &pcseg::ransac::RansacParams {
+            distance: 0.004,
+            iterations: 100,
+            score_samples: 4000,
+            axis: Some((Vector3::z(), 0.3)),
+            seed,
+        },
+    )
+    .map_err(|e| e.to_string())?
+    .ok_or("no table plane in the scan")?;
+    let mut keep = vec![true; scan.len()];
+    for &i in &fit.inliers {
+        keep[i] = false;
+    }
+    let rest: Vec<_> = scan.iter().zip(&keep).filter(|e| *e.1).map(|e| *e.0).collect();
+    Ok(pcseg::filters::voxel_grid(&rest, 0.002, 1).map_err(|e| e.to_string())?.0)
+}
+
+fn icp() -> IcpAlign {
+    IcpAlign {
+        config: icp_slam::icp::IcpConfig {
+            max_iterations: 40,
+            max_correspondence_distance: 0.02,
+            min_correspondence_distance: 0.003,
+            ..Default::default()
+        },
+        normal_k: 10,
+    }
+}
+
+/// The SEA arm's IK (sea-mpc) as a reachability check of TCP poses.
+struct Arm {
+    model: sea_mpc::Model,
+    t_world_base: Isometry3<f64>,
+    t_flange_tcp: Isometry3<f64>,
+}
+
+impl Arm {
+    fn new() -> Result<Self, String> {
+        let urdf = fixtures_dir().join("../urdf/sea_arm.urdf");
+        let model = sea_mpc::Model::from_urdf_file(&urdf)
+            .map_err(|e| format!("cannot load {}: {e}", urdf.display()))?;
+        Ok(Self {
+            model,
+            t_world_base: Isometry3::translation(ARM_BASE[0], ARM_BASE[1], ARM_BASE[2]),
+            t_flange_tcp: Gripper::small_arm().params().t_flange_tcp,
+        })
+    }
+
+    /// Joint angles putting the gripper TCP at `t_world_tcp`, within the joint limits.
+    fn reach(&self, t_world_tcp: &Isometry3<f64>) -> Result<DVector<f64>, String> {
+        let t = self.t_world_base.inverse() * t_world_tcp * self.t_flange_tcp.inverse();
+        let q0 = DVector::from_vec(vec![0.0, 0.6, 1.2, 1.0, 0.0, 0.0]);
+        let mut ik = sea_mpc::ik::Ik::new(self.model.clone(), Default::default(), &q0)
+            .map_err(|e| e.to_string())?;
+        let r = sea_mpc::task::TaskRef::free_space(
+            t.translation.vector,
+            *t.rotation.to_rotation_matrix().matrix(),
+            Default::default(),
+            Default::default(),
+        );
+        let q = ik.solve(&r, 1e-3, 400).map_err(|e| e.to_string())?;
+        for (b, v) in self.model.bodies.iter().zip(q.iter()) {
+            if *v < b.lower || *v > b.upper {
+                return Err(format!("joint {} at {v:.2} rad outside its limits", b.joint_name));
+            }
+        }
+        Ok(q)
+    }
+}
+
+struct World {
+    known: Vec<Known>,
+    inv: Vec<TowerStone>,
+    arm: Arm,
+    cam: Camera,
+}
+
+fn iso_json(t: &Isometry3<f64>) -> Value {
+    let (p, q) = (t.translation.vector, t.rotation.coords);
+    json!([p.x, p.y, p.z, q.x, q.y, q.z, q.w])
+}
+
+fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+    (
+        (a.translation.vector - b.translation.vector).norm(),
+        a.rotation.angle_to(&b.rotation),
+    )
+}
+
+/// One run of the mission; `log` gets every record as it happens.
+fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) -> Value {
+    let t_run = Instant::now();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut stage = serde_json::Map::new();
+    let mut clock = |name: &str, t: Instant| {
+        let e = stage.entry(name).or_insert(json!([]));
+        if let Some(a) = e.as_array_mut() {
+            a.push(json!(t.elapsed().as_secs_f64()));
+        }
+    };
+    let mut rec = json!({"run": run, "seed": seed});
+    let fail = |mut rec: Value, why: String| {
+        rec["failure"] = json!(why);
+        rec
+    };
+    // the table scene: 6 of the fixture limestones dropped onto the table and settled
+    let mut ids: Vec<usize> = (0..w.known.len()).collect();
+    ids.shuffle(&mut rng);
+    ids.truncate(ON_TABLE);
+    ids.sort_unstable();
+    rec["stones"] = json!(ids.iter().map(|&i| &w.known[i].id).collect::<Vec<_>>());
+    let params = SiteParams {
+        terrain: TerrainParams {
+            size_x: 1.2,
+            size_y: 1.2,
+            cell: 0.1,
+            amplitude: 0.0,
+            roughness: 0.0,
+            seed,
+            ..Default::default()
+        },
+        dt: 1.0 / 240.0,
+        ..Default::default()
+    };
+    let mut site = match Site::new(params) {
+        Ok(s) => s,
+        Err(e) => return fail(rec, format!("site: {e}")),
+    };
+    let mut sid: Vec<Option<StoneId>> = vec![None; w.known.len()];
+    for (k, &i) in ids.iter().enumerate() {
+        let (x, y) = (-0.2 + 0.13 * (k % 3) as f64, -0.05 + 0.15 * (k / 3) as f64);
+        let q = UnitQuaternion::from_euler_angles(
+            rng.random_range(-3.1..3.1),
+            rng.random_range(-1.5..1.5),
+            rng.random_range(-3.1..3.1),
+        );
+        let t = Isometry3::from_parts(Translation3::new(x, y, w.inv[i].reach + 0.005), q);
+        match site.add_stone(&w.known[i].id, &w.known[i].stone, &t) {
+            Ok(s) => sid[i] = Some(s),
+            Err(e) => return fail(rec, format!("add stone {}: {e}", w.known[i].id)),
+        }
+    }
+    let settle = SettleParams {
+        max_steps: 2400,
+        ..Default::default()
+    };
+    site.settle(&settle);
+
+    // initial scan and detection of every known model on the table
+    let t0 = Instant::now();
+    let scan = w.cam.scan(&site, rng.random());
+    let objects = match objects_above_table(&scan, rng.random()) {
+        Ok(o) => o,
+        Err(e) => return fail(rec, format!("table removal: {e}")),
+    };
+    clock("scan", t0);
+    let t0 = Instant::now();
+    let dp = detection_params();
+    let icp = icp();
+    let det: Vec<(usize, Option<Isometry3<f64>>)> = ids
+        .iter()
+        .map(|&i| {
+            let d = detect(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp)
+                .ok()
+                .flatten();
+            (i, d.map(|d| d.transform))
+        })
+        .collect();
+    clock("detection", t0);
+    let mut detections = Vec::new();
+    let mut current = vec![UnitQuaternion::identity(); w.known.len()];
+    let mut pose_of = vec![None; w.known.len()];
+    for &(i, d) in &det {
+        let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
+        let err = d.zip(truth).map(|(a, b)| pose_error(&a, &b));
+        detections.push(json!({"stone": w.known[i].id, "detected": d.is_some(),
+            "error_m": err.map(|e| e.0), "error_deg": err.map(|e| e.1.to_degrees())}));
+        if let Some(d) = d {
+            current[i] = d.rotation;
+            pose_of[i] = Some(d);
+        }
+    }
+    rec["detections"] = json!(detections);
+    let mut avail: Vec<usize> = det.iter().filter(|d| d.1.is_some()).map(|d| d.0).collect();
+    eprintln!("  run {run}: detected {} of {ON_TABLE} stones", avail.len());
+
+    // stone by stone
+    let cfg = TowerConfig::default();
+    let gripper = Gripper::small_arm();
+    let gp = PlannerParams {
+        num_samples: 500,
+        seed,
+        ..PlannerParams::small_arm()
+    };
+    let table = grasp2jaw::Plane::new(Vector3::z(), Point3::origin()).ok();
+    let mut state = TowerState::new(0.0, TOWER_XY.0, TOWER_XY.1);
+    let mut levels: Vec<Value> = Vec::new();
+    let mut tower_scene = objects.clone();
+    let mut failure = None;
+    while state.placed.len() < TOWER && !avail.is_empty() {
+        let level = state.placed.len();
+        let t0 = Instant::now();
+        state.last_support = top_support(&w.inv, 0.0, &state.placed, &cfg);
+        let plan = match search_tower_pose(&w.inv, &avail, &current, &state, &cfg, rng.random()) {
+            Ok(p) => p,
+            Err(e) => {
+                failure = Some(format!("level {level}: tower search error: {e}"));
+                break;
+            }
+        };
+        clock("tower_search", t0);
+        // the cheapest stone/pose with a grasp the arm reaches at the pick and the place
+        let t0 = Instant::now();
+        let mut chosen = None;
+        let mut why = Vec::new();
+        let crop = |c: &Point3<f64>, pts: &[Point3<f64>]| -> Vec<Point3<f64>> {
+            pts.iter().filter(|p| (*p - c).norm() < 0.15).copied().collect()
+        };
+        for cand in &plan.per_stone {
+            let Some(pick) = pose_of[cand.stone] else { continue };
+            let pick_map = crop(&Point3::from(pick.translation.vector), &objects);
+            let place_map = crop(&Point3::from(cand.pose.translation.vector), &tower_scene);
+            let site_in = |map, t| SiteInputs {
+                map,
+                models: &[],
+                ground: table,
+                t_map_object: t,
+            };
+            let req = PlanRequest {
+                object: &w.known[cand.stone].object,
+                pick: site_in(&pick_map, pick),
+                place: site_in(&place_map, cand.pose),
+            };
+            let gplan = match plan_grasps(&gripper, &gp, &req) {
+                Ok(g) => g,
+                Err(e) => {
+                    why.push(format!("{}: grasp error {e}", w.inv[cand.stone].id));
+                    continue;
+                }
+            };
+            let reachable = gplan.grasps.iter().take(20).find_map(|g| {
+                let a = w.arm.reach(&g.t_map_tcp_pick).ok()?;
+                let b = w.arm.reach(&g.t_map_tcp_place).ok()?;
+                Some((g.rank, a, b))
+            });
+            match reachable {
+                Some(r) => {
+                    chosen = Some((cand.clone(), r));
+                    break;
+                }
+                None => why.push(format!(
+                    "{}: {} grasps ({:?}), none reachable by the arm",
+                    w.inv[cand.stone].id,
+                    gplan.grasps.len(),
+                    gplan.no_grasp
+                )),
+            }
+        }
+        clock("grasp_and_ik", t0);
+        let Some((cand, (grasp_rank, _q_pick, _q_place))) = chosen else {
+            failure = Some(format!(
+                "level {level}: no executable stone ({} candidates; rejections {:?}; {})",
+                plan.per_stone.len(),
+                plan.rejections,
+                why.join("; ")
+            ));
+            break;
+        };
+        // execution model: release at the planned pose with noise, let the site settle
+        let t0 = Instant::now();
+        let Some(s) = sid[cand.stone] else { break };
+        let release = perturb_pose(&cand.pose, NOISE_M, NOISE_DEG.to_radians(), 1e-3, &mut rng);
+        let before: Vec<Isometry3<f64>> = state
+            .placed
+            .iter()
+            .filter_map(|p| sid[p.stone].and_then(|s| site.stone_pose(s).ok()))
+            .collect();
+        if let Err(e) = site.set_stone_pose(s, &release) {
+            failure = Some(format!("level {level}: release: {e}"));
+            break;
+        }
+        let settled = site.settle(&settle);
+        clock("place_settle", t0);
+        let truth_new = site.stone_pose(s).unwrap_or(release);
+        let mut moved = pose_error(&truth_new, &release);
+        for (p, b) in state.placed.iter().zip(&before) {
+            if let Some(now) = sid[p.stone].and_then(|s| site.stone_pose(s).ok()) {
+                let e = pose_error(&now, b);
+                moved = (moved.0.max(e.0), moved.1.max(e.1));
+            }
+        }
+        let stands = settled.settled && moved.0 <= 0.01 && moved.1 <= 5f64.to_radians();
+        // re-detection of the tower (as-built poses from the camera, not the truth)
+        let t0 = Instant::now();
+        let scan = w.cam.scan(&site, rng.random());
+        let all = objects_above_table(&scan, rng.random()).unwrap_or_default();
+        let base = Point3::new(TOWER_XY.0, TOWER_XY.1, 0.0);
+        tower_scene = all
+            .iter()
+            .filter(|p| (p.xy() - base.xy()).norm() < 0.09)
+            .copied()
+            .collect();
+        let mut placed = state.placed.clone();
+        placed.push(PlacedStone {
+            stone: cand.stone,
+            pose: cand.pose,
+        });
+        let mut redetected = 0;
+        for p in &mut placed {
+            let d = detect(&w.known[p.stone].features, &tower_scene, &w.cam.origin, &dp, &icp)
+                .ok()
+                .flatten();
+            if let Some(d) = d {
+                p.pose = d.transform;
+                redetected += 1;
+            }
+        }
+        clock("redetection", t0);
+        let est = placed[level].pose;
+        let dev = pose_error(&est, &cand.pose);
+        let det_err = pose_error(&est, &truth_new);
+        levels.push(json!({
+            "level": level, "stone": w.inv[cand.stone].id, "cost": cand.terms.cost,
+            "planned_pose": iso_json(&cand.pose), "refined_pose": iso_json(&est),
+            "placement_deviation_m": dev.0, "redetection_error_m": det_err.0,
+            "redetection_error_deg": det_err.1.to_degrees(), "redetected": redetected,
+            "grasp_rank": grasp_rank, "settle_displacement_m": moved.0,
+            "settle_rotation_deg": moved.1.to_degrees(), "stands": stands,
+        }));
+        eprintln!(
+            "  run {run}: level {level} {} placed, stands {stands} (moved {:.1} mm), re-detected {redetected}/{}, elapsed {:.0} s",
+            w.inv[cand.stone].id,
+            moved.0 * 1e3,
+            placed.len(),
+            t_run.elapsed().as_secs_f64()
+        );
+        avail.retain(|&i| i != cand.stone);
+        state.placed = placed;
+        rec["levels"] = json!(levels);
+        log(&rec);
+        if !stands {
+            failure = Some(format!("level {level}: the tower did not stand (moved {:.1} mm / {:.1} deg)", moved.0 * 1e3, moved.1.to_degrees()));
+            break;
+        }
+    }
+    // final check (truth): 5 s more, no tower stone moves > 5 mm / 2°
+    let mut all_four = failure.is_none() && state.placed.len() == TOWER;
+    if all_four {
+        let before: Vec<_> = state.placed.iter().filter_map(|p| sid[p.stone].and_then(|s| site.stone_pose(s).ok())).collect();
+        for _ in 0..(5.0 / site.params().dt) as usize {
+            site.step();
+        }
+        let worst = state.placed.iter().zip(&before).filter_map(|(p, b)| {
+            sid[p.stone].and_then(|s| site.stone_pose(s).ok()).map(|n| pose_error(&n, b))
+        }).fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)));
+        rec["final_settle_displacement_m"] = json!(worst.0);
+        if worst.0 > 5e-3 || worst.1 > 2f64.to_radians() {
+            all_four = false;
+            failure = Some(format!("final 5 s settle: moved {:.1} mm / {:.1} deg", worst.0 * 1e3, worst.1.to_degrees()));
+        }
+    }
+    if state.placed.len() < TOWER && failure.is_none() {
+        failure = Some(format!("only {} stones detected and usable", state.placed.len()));
+    }
+    rec["stones_placed"] = json!(levels.iter().filter(|l| l["stands"] == true).count());
+    rec["all_four"] = json!(all_four);
+    rec["failure"] = json!(failure);
+    rec["levels"] = json!(levels);
+    rec["stage_seconds"] = Value::Object(stage);
+    rec["wall_clock_s"] = json!(t_run.elapsed().as_secs_f64());
+    rec
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    mission_sim::report::median(&v)
+}
+
+fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value {
+    let levels: Vec<&Value> = per_run.iter().flat_map(|r| r["levels"].as_array().into_iter().flatten()).collect();
+    let f = |k: &str| levels.iter().filter_map(|l| l[k].as_f64()).collect::<Vec<_>>();
+    let placed: usize = per_run.iter().filter_map(|r| r["stones_placed"].as_u64()).sum::<u64>() as usize;
+    let four = per_run.iter().filter(|r| r["all_four"] == true).count();
+    let mut stages = serde_json::Map::new();
+    for r in per_run {
+        if let Some(o) = r["stage_seconds"].as_object() {
+            for (k, v) in o {
+                let e = stages.entry(k.clone()).or_insert(json!([]));
+                if let (Some(a), Some(b)) = (e.as_array_mut(), v.as_array()) {
+                    a.extend(b.iter().cloned());
+                }
+            }
+        }
+    }
+    let stage_med: serde_json::Map<String, Value> = stages
+        .into_iter()
+        .map(|(k, v)| (k, json!(median(v.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default()))))
+        .collect();
+    let dev = f("placement_deviation_m");
+    json!({
+        "mission": "tower",
+        "seed": args.seed,
+        "complete": complete,
+        "runs": per_run.len(),
+        "runs_requested": args.runs,
+        "stones_total": per_run.len() * ON_TABLE,
+        "stones_placed": placed,
+        "grasp_attempts": levels.len(),
+        "grasp_successes": levels.len(),
+        "slips": 0,
+        "reorientations": 0,
+        "attempts_per_placement": if placed > 0 { levels.len() as f64 / placed as f64 } else { 0.0 },
+        "placement_deviation_mean_m": if dev.is_empty() { Value::Null } else { json!(mission_sim::report::mean(&dev)) },
+        "redetection_error_mean_m": mission_sim::report::mean(&f("redetection_error_m")),
+        "stable": four == per_run.len(),
+        "max_settle_displacement_m": f("settle_displacement_m").into_iter().fold(0.0, f64::max),
+        "stage_seconds": stage_med,
+        "wall_clock_s": t.elapsed().as_secs_f64(),
+        "all_four_fraction": four as f64 / per_run.len().max(1) as f64,
+        "notes": [
+            "execution model: no arm in the physics; a chosen stone is released at the planned pose with 2 mm / 1 deg noise, 1 mm high",
+            "arm: sea-mpc IK checks the pick and place TCP poses of the grasp (joint limits); MPC-v_m tracking is not run",
+            "grasps are planned by grasp2jaw (small_arm preset) but not simulated: no slips possible, grasp_successes = attempts",
+            "stands / all_four / stable / settle displacement / detection errors are judged with the simulator's truth",
+        ],
+        "per_run": per_run,
+    })
+}
+
+fn write_report(dir: &Path, v: &Value) -> Result<(), String> {
+    let tmp = dir.join("report.json.tmp");
+    let text = serde_json::to_string_pretty(v).map_err(|e| e.to_string())?;
+    std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, dir.join("report.json")).map_err(|e| format!("cannot write report.json: {e}"))
+}
+
+fn main() -> ExitCode {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let args = match parse_args(&argv) {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("tower_mission: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if let Err(e) = std::fs::create_dir_all(&args.out).map_err(|e| e.to_string()).and_then(|_| write_report(&args.out, &json!({"mission": "tower", "complete": false}))) {
+        eprintln!("tower_mission: output folder {} is not writable: {e}", args.out.display());
+        return ExitCode::from(2);
+    }
+    let t = Instant::now();
+    let world = match load_models().and_then(|(known, inv)| {
+        Ok(World {
+            known,
+            inv,
+            arm: Arm::new()?,
+            cam: Camera {
+                origin: Point3::new(0.0, -0.25, 0.55),
+                target: Point3::new(0.0, 0.05, 0.0),
+            },
+        })
+    }) {
+        Ok(w) => w,
+        Err(e) => {
+            eprintln!("tower_mission: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    eprintln!("tower_mission: {} runs, seed {}, models ready in {:.1} s", args.runs, args.seed, t.elapsed().as_secs_f64());
+    let mut per_run: Vec<Value> = Vec::new();
+    for run in 0..args.runs {
+        let seed = args.seed.wrapping_mul(1000).wrapping_add(run as u64);
+        let rec = run_mission(&world, run, seed, |partial| {
+            let mut v = per_run.clone();
+            v.push(partial.clone());
+            if let Err(e) = write_report(&args.out, &summary(&args, &v, &t, false)) {
+                eprintln!("tower_mission: {e}");
+            }
+        });
+        eprintln!(
+            "run {} of {}: all four {} ({} placed) {} — {:.0} s elapsed",
+            run + 1,
+            args.runs,
+            rec["all_four"],
+            rec["stones_placed"],
+            rec["failure"].as_str().unwrap_or(""),
+            t.elapsed().as_secs_f64()
+        );
+        per_run.push(rec);
+        if let Err(e) = write_report(&args.out, &summary(&args, &per_run, &t, run + 1 == args.runs)) {
+            eprintln!("tower_mission: {e}");
+            return ExitCode::from(1);
+        }
+    }
+    let s = summary(&args, &per_run, &t, true);
     eprintln!(
-        "tower_mission: not yet implemented (the missions issue fills it); no report was written"
+        "tower_mission: all_four_fraction {} over {} runs, {:.0} s; report in {}",
+        s["all_four_fraction"],
+        args.runs,
+        t.elapsed().as_secs_f64(),
+        args.out.display()
     );
-    std::process::ExitCode::from(2)
+    ExitCode::SUCCESS
 }

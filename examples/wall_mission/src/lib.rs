@@ -1247,17 +1247,22 @@ fn place_stone(
     progress.show("build", 0, "rescan + ICP");
     let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &tc, 1.6))?;
     let mut refined = *t_target;
+    let mut refined_ok = false;
     if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, t_target) {
         refined = t;
+        refined_ok = true;
     } else {
         rec.reason = Some("ICP refinement of the placed pose failed; planned pose kept".into());
     }
     ctx.robot.map.retain(|p| (p - tc).norm() > 1.2);
     ctx.robot.map.extend(scan);
     inv.t_map_model = refined;
-    rec.refined_pose = Some(pose7(&refined));
-    rec.placement_deviation_m =
-        Some((refined.translation.vector - t_target.translation.vector).norm());
+    // no refinement, no measurement: the deviation stays unknown (not 0)
+    if refined_ok {
+        rec.refined_pose = Some(pose7(&refined));
+        rec.placement_deviation_m =
+            Some((refined.translation.vector - t_target.translation.vector).norm());
+    }
     Ok(true)
 }
 

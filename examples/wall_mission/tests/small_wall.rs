@@ -63,16 +63,27 @@ fn small_wall_end_to_end() {
     assert!(r.wall_clock_s > 0.0);
     let mut devs = Vec::new();
     for s in &placed {
-        let d = s
-            .placement_deviation_m
-            .expect("placed stones carry a deviation");
-        assert!(d.is_finite() && d < 0.5, "{}: deviation {d}", s.name);
         assert!(s.grasp_successes >= 1);
-        assert!(s.planned_pose.is_some() && s.refined_pose.is_some());
+        assert!(s.planned_pose.is_some());
         assert!(s.in_wall.is_some());
-        devs.push(d);
+        // a deviation is a measurement only where the ICP refinement succeeded
+        match s.placement_deviation_m {
+            Some(d) => {
+                assert!(d.is_finite() && d < 0.5, "{}: deviation {d}", s.name);
+                assert!(s.refined_pose.is_some());
+                devs.push(d);
+            }
+            None => {
+                assert!(s.refined_pose.is_none());
+                assert!(s.reason.as_deref().is_some_and(|m| m.contains("ICP")));
+            }
+        }
     }
-    let mean = devs.iter().sum::<f64>() / devs.len() as f64;
+    let mean = if devs.is_empty() {
+        0.0
+    } else {
+        devs.iter().sum::<f64>() / devs.len() as f64
+    };
     assert!((r.placement_deviation_mean_m - mean).abs() < 1e-9);
     // every stone that is not placed says why
     for s in r.stones.iter().filter(|s| s.status != "placed") {

@@ -84,6 +84,63 @@ pub fn hull_faces(mesh: &StoneMesh, angle_tol: f64, offset_tol: f64) -> Vec<Hull
     faces
 }
 
+/// The convex hull of `mesh` with its nearly coplanar facets (normals within `angle_tol`,
+/// offsets within `offset_tol`) snapped to exact planes: the intersection of the
+/// half-spaces `n_k · x ≤ max_v n_k · v` of the merged faces (so it contains the hull and
+/// exceeds it by about `offset_tol` at most). Returns its vertices (with duplicates
+/// possible) or `None` if the origin (CoM) is not strictly inside.
+///
+/// Why: rapier/parry build one contact manifold per convex pair from a single pair of
+/// features, so a stone whose "flat" face is a fan of slightly non-coplanar triangles
+/// touches a plane through one small triangle and rocks; a real rigid stone rests on the
+/// extreme points of the whole face. With exactly planar faces parry merges them into
+/// polygons and the manifold spans the face.
+pub fn planar_hull(mesh: &StoneMesh, angle_tol: f64, offset_tol: f64) -> Option<Vec<Point3<f64>>> {
+    let faces = hull_faces(mesh, angle_tol, offset_tol);
+    let dual: Vec<_> = faces
+        .iter()
+        .map(|f| {
+            let d = mesh
+                .vertices
+                .iter()
+                .map(|v| f.normal.dot(&v.coords))
+                .fold(f64::NEG_INFINITY, f64::max);
+            (f.normal, d)
+        })
+        .collect();
+    if dual.len() < 4 || dual.iter().any(|(_, d)| *d <= 1e-6) {
+        return None;
+    }
+    let pts: Vec<_> = dual
+        .iter()
+        .map(|(n, d)| pt_to_glam(&Point3::from(n / *d)))
+        .collect();
+    let (dv, dt) = rapier3d_f64::parry::transformation::convex_hull(&pts);
+    let find = |q: &rapier3d_f64::math::Vector| {
+        pts.iter()
+            .position(|p| (*p - *q).length() < 1e-12)
+            .unwrap_or(0)
+    };
+    let idx: Vec<usize> = dv.iter().map(find).collect();
+    let mut out = Vec::with_capacity(dt.len());
+    for tri in &dt {
+        let [a, b, c] = tri.map(|i| idx[i as usize]);
+        let m = nalgebra::Matrix3::from_rows(&[
+            dual[a].0.transpose(),
+            dual[b].0.transpose(),
+            dual[c].0.transpose(),
+        ]);
+        let rhs = Vector3::new(dual[a].1, dual[b].1, dual[c].1);
+        if let Some(x) = m.lu().solve(&rhs)
+            && x.iter().all(|c| c.is_finite())
+            && x.norm() < 10.0
+        {
+            out.push(Point3::from(x));
+        }
+    }
+    (out.len() >= 4).then_some(out)
+}
+
 /// Signed distance (m) of the projection of `p` along `dir` onto `poly`'s plane from the
 /// polygon boundary: positive inside. `-inf` for a degenerate polygon.
 pub fn signed_margin(poly: &SupportPolygon, p: &Point3<f64>, dir: &Vector3<f64>) -> f64 {
@@ -157,6 +214,26 @@ mod tests {
         assert!((top.0 - 0.02).abs() < 1e-9);
         assert!((top.1 - Vector3::z()).norm() < 1e-9);
         assert!((top.2.z - 0.025).abs() < 1e-9);
+    }
+
+    #[test]
+    fn planar_hull_of_a_bumpy_box_is_a_box() {
+        // a box whose top face is split into slightly non-coplanar triangles
+        let mut m = StoneMesh::cuboid(Vector3::new(0.2, 0.1, 0.05));
+        for v in &mut m.vertices {
+            if v.z > 0.0 && v.x > 0.0 && v.y > 0.0 {
+                v.z += 2e-4;
+            }
+        }
+        let faces = hull_faces(&m, 3f64.to_radians(), 5e-4);
+        assert_eq!(faces.len(), 6, "{faces:?}");
+        let v = planar_hull(&m, 3f64.to_radians(), 5e-4).unwrap();
+        let top = v.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+        // every top vertex lies on one plane at the raised corner's height (or its hull)
+        let n_top = v.iter().filter(|p| p.z > 0.02).count();
+        assert!(n_top >= 4);
+        assert!(v.iter().filter(|p| p.z > 0.02).all(|p| (p.z - top).abs() < 3e-4));
+        assert!(v.iter().all(|p| p.x.abs() < 0.1 + 1e-6 && p.y.abs() < 0.05 + 1e-6));
     }
 
     #[test]

@@ -19,7 +19,12 @@ use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_wor
 use crate::support::SupportPolygon;
 
 pub mod facets;
-use facets::{HullFace, hull_faces, signed_margin, top_face};
+use facets::{HullFace, hull_faces, planar_hull, signed_margin, top_face};
+
+/// Facets of a stone's hull within this angle (and `PLANAR_OFFSET`) are one plane.
+const PLANAR_ANGLE: f64 = 3.0 * std::f64::consts::PI / 180.0;
+/// Offset tolerance of the planar faces (m).
+const PLANAR_OFFSET: f64 = 5e-4;
 
 /// Parameters of the tower pose search. `Default` = Table 6.1 where the dissertation
 /// gives a value; the others are documented choices.
@@ -255,7 +260,8 @@ pub struct TowerStone {
     pub mesh: StoneMesh,
     /// Mass properties (com = origin).
     pub mass: MassProperties,
-    /// Planar faces of the convex hull (largest first), in the CoM frame.
+    /// Planar faces of the collision shape (largest first), in the CoM frame: the convex
+    /// hull with facets within 3° / 0.5 mm of a common plane snapped onto it.
     pub faces: Vec<HullFace>,
     /// Largest distance of a vertex from the CoM (m).
     pub reach: f64,
@@ -298,8 +304,20 @@ impl TowerStone {
             com: Point3::origin(),
             ..mp
         };
-        let phys = PhysStone::new(&centred, mass).map_err(tag)?;
-        let faces = hull_faces(&centred, 3f64.to_radians(), 5e-4);
+        // physics shape: the convex hull with nearly coplanar facets snapped to planes
+        let hull_pts: Vec<_> = planar_hull(&centred, PLANAR_ANGLE, PLANAR_OFFSET)
+            .unwrap_or_else(|| centred.vertices.clone())
+            .iter()
+            .map(crate::convert::pt_to_glam)
+            .collect();
+        let (hv, ht) = rapier3d_f64::parry::transformation::convex_hull(&hull_pts);
+        let shape_mesh = StoneMesh::new(
+            hv.iter().map(|q| Point3::new(q.x, q.y, q.z)).collect(),
+            ht,
+        )
+        .map_err(tag)?;
+        let phys = PhysStone::new(&shape_mesh, mass).map_err(tag)?;
+        let faces = hull_faces(&shape_mesh, 0.5f64.to_radians(), 1e-5);
         let reach = centred
             .vertices
             .iter()

@@ -794,7 +794,7 @@ fn settle(
         } else {
             RigidBodyType::Fixed
         };
-        let (b, h) = add_stone(&mut world, &p.stone.phys_lite, &tp, ty, cfg.friction);
+        let (b, h) = add_stone(&mut world, &p.stone.phys, &tp, ty, cfg.friction);
         if dynamic {
             blocks_dyn.push((k, b, h));
             start.push(tp);
@@ -804,7 +804,7 @@ fn settle(
     }
     let (cb, ch) = add_stone(
         &mut world,
-        &s.phys_lite,
+        &s.phys,
         t_world_com,
         RigidBodyType::Dynamic,
         cfg.friction,
@@ -1009,7 +1009,7 @@ fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Vec<f64>> {
         let t = p.stone.com_pose(&p.t_world_stone);
         let (b, _) = add_stone(
             &mut world,
-            &p.stone.phys_lite,
+            &p.stone.phys,
             &t,
             RigidBodyType::Dynamic,
             cfg.friction,
