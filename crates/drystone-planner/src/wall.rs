@@ -239,7 +239,7 @@ impl Default for WallConfig {
             rest_candidates: true,
             max_rest_faces: 3,
             rest_dedupe_angle: 20f64.to_radians(),
-            rest_rim_points: 4,
+            rest_rim_points: 8,
             score_cell: 0.1,
             fit_shift: 0.2,
             fit_shift_steps: 2,
@@ -248,7 +248,7 @@ impl Default for WallConfig {
             support_tolerance: 0.02,
             support_margin: 0.02,
             rest_unsupported: true,
-            max_rest_angle: 25f64.to_radians(),
+            max_rest_angle: 40f64.to_radians(),
             min_d_over_h: 0.5,
             min_top_up: 0.7,
             min_top_inward: 0.0,
@@ -260,7 +260,7 @@ impl Default for WallConfig {
             w_rotation: 0.0,
             w_margin: 1.0,
             margin_target: 0.2,
-            min_margin: 0.0,
+            min_margin: 0.03,
             use_equilibrium: true,
             max_physics_candidates: 12,
             max_physics_rounds: 4,
@@ -271,7 +271,7 @@ impl Default for WallConfig {
             friction: 0.6,
             max_settle_move: 0.05,
             max_settle_rotation: 5f64.to_radians(),
-            max_neighbour_move: 0.02,
+            max_neighbour_move: 0.005,
             rest_speed: 0.02,
             contact_gap: 0.005,
             return_settled_pose: true,
@@ -390,17 +390,16 @@ pub struct WallStone {
     mass: MassProperties,
     /// Mesh re-centred at the centre of mass (same orientation).
     centred: StoneMesh,
-    /// Convex hull of `centred` (the judging simulation of [`settle_wall`]).
+    /// Convex hull of `centred` (physics: candidate settling and [`settle_wall`]).
     hull: StoneMesh,
     /// A lighter convex hull inside `hull` (support vertices of `LITE_DIRECTIONS`
-    /// directions; within a few mm of it): the planner's geometry and physics.
+    /// directions; within a few mm of it): the planner's geometry (fit, resting,
+    /// ground raster, scoring).
     lite: StoneMesh,
     /// Points on `lite` (its vertices and triangle centroids) for the resting step.
     lite_samples: Vec<Vector3<f64>>,
     /// Physics shape of `hull` (built once).
     phys: PhysStone,
-    /// Physics shape of `lite` (built once).
-    phys_lite: PhysStone,
     /// Area-weighted vertex normals of `centred`.
     normals: Vec<Vector3<f64>>,
     /// VSA faces and edges of `centred`.
@@ -503,13 +502,11 @@ impl WallStone {
             ..mass
         };
         let phys = PhysStone::new(&hull, mp).map_err(tag)?;
-        let phys_lite = PhysStone::new(&lite, mp).map_err(tag)?;
         Ok(Self {
             rest_normals,
             lite,
             lite_samples,
             phys,
-            phys_lite,
             id,
             density,
             current_orientation: None,
@@ -828,4 +825,39 @@ pub struct RimPoint {
     pub owner: Option<usize>,
     /// Whether it is a keypoint.
     pub keypoint: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lite_hull_is_inside_the_hull_and_close_to_it() {
+        // a finely tessellated sphere (radius 0.4): the light hull keeps few vertices,
+        // all of them hull vertices, and loses little volume
+        let mut v = Vec::new();
+        let (nu, nv) = (40, 20);
+        for i in 1..nv {
+            let th = std::f64::consts::PI * i as f64 / nv as f64;
+            for j in 0..nu {
+                let ph = std::f64::consts::TAU * j as f64 / nu as f64;
+                v.push(Point3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos()) * 0.4);
+            }
+        }
+        v.push(Point3::new(0.0, 0.0, 0.4));
+        v.push(Point3::new(0.0, 0.0, -0.4));
+        let hull = hull_of(&StoneMesh {
+            vertices: v,
+            triangles: Vec::new(),
+        })
+        .unwrap();
+        let lite = lite_hull(&hull, LITE_DIRECTIONS).unwrap();
+        assert!(lite.vertices.len() <= LITE_DIRECTIONS);
+        assert!(hull.vertices.len() > lite.vertices.len());
+        for p in &lite.vertices {
+            assert!(hull.vertices.iter().any(|q| (p - q).norm() < 1e-12));
+        }
+        let (vh, vl) = (hull.signed_volume(), lite.signed_volume());
+        assert!(vl <= vh + 1e-12 && vl > 0.95 * vh, "{vl} vs {vh}");
+    }
 }

@@ -4,7 +4,7 @@
 //! sequential planner from the same run. Used for profiling:
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--dump grasps.json]
+//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--dump grasps.json]
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
@@ -21,6 +21,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         .unwrap_or(3);
     let seq_only = args.iter().any(|a| a == "--seq-only");
     let par_only = args.iter().any(|a| a == "--par-only");
+    // `--static-closing`: the static-object closing model (for comparisons).
+    let coupled = !args.iter().any(|a| a == "--static-closing");
     let dump = args
         .iter()
         .position(|a| a == "--dump")
@@ -39,6 +41,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     for (name, parallel) in modes {
         let p = PlannerParams {
             parallel,
+            coupled_closing: coupled,
             ..PlannerParams::default()
         };
         let mut totals = Vec::new();

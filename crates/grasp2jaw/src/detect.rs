@@ -17,6 +17,9 @@ pub(crate) struct SweepSettings {
     pub min_depth: f64,
     pub patch_tolerance: f64,
     pub edge_tolerance: f64,
+    /// Coupled closing (one actuator): the object is shifted along `y`
+    /// until both jaws touch at the same angle ([`close_coupled`]).
+    pub coupled: bool,
 }
 
 /// A grasp hypothesis at the site where it was detected.
@@ -35,6 +38,13 @@ pub struct Hypothesis {
     pub contact_angles: [f64; 2],
     /// Index of the surface sample that generated it.
     pub sample: usize,
+    /// Displacement of the object along the TCP `y` axis (towards the left
+    /// jaw if positive) while the coupled jaws close, m: the jaw that
+    /// touches first pushes the object until the other one touches. 0 for
+    /// the static-object closing model (`PlannerParams::coupled_closing`
+    /// off). The contacts are the points of the object (in its unshifted
+    /// pose) that the jaws touch after this push.
+    pub closing_shift: f64,
 }
 
 /// Reusable buffers of [`try_orientation`] (one per worker thread).
@@ -44,6 +54,8 @@ pub(crate) struct Scratch {
     points: Vec<(Point3<f64>, u32)>,
     /// Points a closing jaw can reach.
     reach: Vec<Reach>,
+    /// Coupled closing: target and environment points per jaw.
+    coupled: [Vec<Reach>; 4],
 }
 
 /// Why a (sample, orientation) pair produced no hypothesis.
@@ -219,6 +231,174 @@ fn close_jaw(
     })
 }
 
+/// Largest `tan φ` at which the jaw with sign `s` meets a target point of
+/// `cand` when the object is shifted by `delta` along `y` (the point's `b`
+/// becomes `b + s δ`); points leaving the jaw's reach or closer than
+/// `tan_lo` are skipped. `-∞` if none.
+fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> f64 {
+    let mut best = f64::NEG_INFINITY;
+    let db = s * delta;
+    for &(a, b, _, _) in cand {
+        let b = b + db;
+        if a * a + b * b > l2 {
+            continue;
+        }
+        let t = b / a;
+        if t > best && t >= tan_lo {
+            best = t;
+        }
+    }
+    best
+}
+
+/// Coupled closing of both jaws from `theta` (one actuator, both jaws at
+/// the same angle): the jaw that touches first pushes the object along the
+/// TCP `y` axis until the other one touches. Finds the shift `δ` (bisection
+/// to 0.1 mm, `|δ| ≤` the tip distance at `theta`) at which both jaws meet
+/// target points at the same angle, with the environment points held fixed,
+/// and returns the two contact patches on the object in its *unshifted*
+/// pose (TCP coordinates of the final pose) and `δ`. `None` if a jaw finds
+/// no target point within that push or meets an environment point first
+/// (patch not clean is reported through [`JawContact::clean`]).
+#[allow(clippy::too_many_arguments)]
+fn close_coupled(
+    g: &Gripper,
+    theta: f64,
+    pts: &[(Point3<f64>, u32)],
+    shift: f64,
+    tol: f64,
+    edge_tol: f64,
+    normals: &[Vector3<f64>],
+    lists: &mut [Vec<Reach>; 4],
+) -> Option<(JawContact, JawContact, f64)> {
+    let n_target = normals.len() as u32;
+    let p = g.params();
+    let hw = p.jaw_width / 2.0;
+    let tan_hi = (theta + 1e-9).tan();
+    let tan_lo = g.min_opening_angle().tan();
+    let l2 = p.jaw_length * p.jaw_length;
+    let pvx = p.tcp_to_palm;
+    let pvy = p.pivot_offset;
+    for l in lists.iter_mut() {
+        l.clear();
+    }
+    let [tl, tr, el, er] = lists;
+    // Points inside each open jaw (polar tangent ≤ tan θ at δ = 0), within
+    // the jaw's width and in front of its pivot; the reach radius is
+    // re-checked per shift.
+    for (q, id) in pts {
+        if q.z.abs() > hw {
+            continue;
+        }
+        let a = pvx - (q.x - shift);
+        if !(a > 1e-12 && a <= p.jaw_length) {
+            continue;
+        }
+        let is_t = *id < n_target;
+        for (s, t_list, e_list) in [(1.0, &mut *tl, &mut *el), (-1.0, &mut *tr, &mut *er)] {
+            let b = s * q.y - pvy;
+            if b / a > tan_hi {
+                continue;
+            }
+            if is_t {
+                t_list.push((a, b, *q, *id));
+            } else if a * a + b * b <= l2 {
+                e_list.push((a, b, *q, *id));
+            }
+        }
+    }
+    if tl.is_empty() || tr.is_empty() {
+        return None;
+    }
+    // g(δ) = T_L(δ) − T_R(δ) increases with δ (moving the object towards
+    // the left jaw raises the left contact angle and lowers the right one).
+    let gap = |d: f64| -> f64 {
+        let a = shifted_max_tan(tl, 1.0, d, l2, tan_lo);
+        let b = shifted_max_tan(tr, -1.0, d, l2, tan_lo);
+        match (a.is_finite(), b.is_finite()) {
+            (true, true) => a - b,
+            (false, true) => -1.0,
+            (true, false) => 1.0,
+            (false, false) => f64::NAN,
+        }
+    };
+    let g0 = gap(0.0);
+    let delta = if g0 == 0.0 {
+        0.0
+    } else if g0.is_nan() {
+        return None;
+    } else {
+        let reach = g.aperture(theta).abs();
+        let (mut lo, mut hi) = if g0 > 0.0 {
+            (-reach, 0.0)
+        } else {
+            (0.0, reach)
+        };
+        let g_end = gap(if g0 > 0.0 { lo } else { hi });
+        if g_end.is_nan() || (g0 > 0.0) == (g_end > 0.0) {
+            return None;
+        }
+        while hi - lo > 1e-4 {
+            let m = 0.5 * (lo + hi);
+            let gm = gap(m);
+            if gm.is_nan() {
+                return None;
+            }
+            if gm > 0.0 {
+                hi = m;
+            } else {
+                lo = m;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let patch = |s: f64, t_list: &[Reach], e_list: &[Reach]| -> Option<JawContact> {
+        let best_tan = shifted_max_tan(t_list, s, delta, l2, tan_lo);
+        if !best_tan.is_finite() {
+            return None;
+        }
+        let best = best_tan.atan();
+        let (sb, cb) = best.sin_cos();
+        let db = s * delta;
+        let mut sum = Vector3::zeros();
+        let mut n = 0usize;
+        let mut at_tip = false;
+        let mut normal_sum = Vector3::zeros();
+        for &(a, b, q, id) in t_list {
+            let b = b + db;
+            let d = a * sb - b * cb;
+            if d < -1e-9 || d > tol {
+                continue;
+            }
+            let r2 = a * a + b * b;
+            if r2 > l2 {
+                continue;
+            }
+            let r = r2.sqrt();
+            sum += Vector3::new(q.x - shift, q.y, q.z);
+            n += 1;
+            normal_sum += normals[id as usize];
+            at_tip |= r > p.jaw_length - edge_tol || r < edge_tol || q.z.abs() > hw - edge_tol;
+        }
+        if n == 0 {
+            return None;
+        }
+        // The environment does not move: any of its points the jaw meets
+        // at or before this angle makes the patch unclean.
+        let clean = !e_list.iter().any(|&(a, b, _, _)| a * sb - b * cb <= tol);
+        Some(JawContact {
+            point: Point3::from(sum / n as f64),
+            phi: best,
+            clean,
+            at_tip,
+            normal_sum,
+        })
+    };
+    let left = patch(1.0, tl, el)?;
+    let right = patch(-1.0, tr, er)?;
+    Some((left, right, delta))
+}
+
 /// Tries one hand orientation `rot` at sample point `p` with every opening
 /// angle; returns the deepest valid hypothesis.
 #[allow(clippy::too_many_arguments)]
@@ -233,7 +413,11 @@ pub(crate) fn try_orientation(
     scratch: &mut Scratch,
     sample: usize,
 ) -> Result<Hypothesis, Reject> {
-    let Scratch { points: buf, reach } = scratch;
+    let Scratch {
+        points: buf,
+        reach,
+        coupled,
+    } = scratch;
     let gp = g.params();
     let n_target = normals.len() as u32;
     let r = rot.matrix();
@@ -391,30 +575,47 @@ pub(crate) fn try_orientation(
         let shift_total = s0 - travel;
         // Close both jaws at the final pose (TCP moved by -travel along x,
         // i.e. points shifted by +travel).
-        let left = close_jaw(
-            g,
-            Jaw::Left,
-            th,
-            shifted,
-            shift_total,
-            set.patch_tolerance,
-            set.edge_tolerance,
-            normals,
-            reach,
-        );
-        let right = close_jaw(
-            g,
-            Jaw::Right,
-            th,
-            shifted,
-            shift_total,
-            set.patch_tolerance,
-            set.edge_tolerance,
-            normals,
-            reach,
-        );
-        let (Some(l), Some(rr)) = (left, right) else {
-            continue;
+        let (l, rr, closing_shift) = if set.coupled {
+            match close_coupled(
+                g,
+                th,
+                shifted,
+                shift_total,
+                set.patch_tolerance,
+                set.edge_tolerance,
+                normals,
+                coupled,
+            ) {
+                Some(c) => c,
+                None => continue,
+            }
+        } else {
+            let left = close_jaw(
+                g,
+                Jaw::Left,
+                th,
+                shifted,
+                shift_total,
+                set.patch_tolerance,
+                set.edge_tolerance,
+                normals,
+                reach,
+            );
+            let right = close_jaw(
+                g,
+                Jaw::Right,
+                th,
+                shifted,
+                shift_total,
+                set.patch_tolerance,
+                set.edge_tolerance,
+                normals,
+                reach,
+            );
+            let (Some(l), Some(rr)) = (left, right) else {
+                continue;
+            };
+            (l, rr, 0.0)
         };
         if !(l.clean && rr.clean) {
             env_blocked = true;
@@ -443,6 +644,7 @@ pub(crate) fn try_orientation(
             contacts: [mk(&l, Jaw::Left), mk(&rr, Jaw::Right)],
             contact_angles: [l.phi, rr.phi],
             sample,
+            closing_shift,
         });
     }
     match best {

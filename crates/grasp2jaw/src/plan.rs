@@ -58,7 +58,9 @@ pub struct PlannerParams {
     /// Load stage (not in the dissertation): the best this many grasps of
     /// the cascade (by `c_dist`) are re-ranked by their load capacity
     /// against the object's weight (see [`RankedGrasp::load_capacity`]),
-    /// highest first; 0 keeps the dissertation's order. Default 40.
+    /// highest first; 0 (the default) keeps the dissertation's order. Off
+    /// by default because in the rapier lift trials it did not raise the
+    /// success rate (README, Status); 40 is the value tried there.
     pub load_rank_top: usize,
     /// Load stage: grasps whose estimated closing push
     /// ([`RankedGrasp::closing_push`]) exceeds this are ranked after the
@@ -68,6 +70,14 @@ pub struct PlannerParams {
     /// only trustworthy when that push is short. Default 0.05 m (a choice
     /// of this crate).
     pub max_closing_push: f64,
+    /// Coupled closing model (not in the dissertation; default on): the
+    /// HEAP jaws share one actuator, so the jaw that touches first pushes
+    /// the object along the closing axis until the other touches. With this
+    /// on, detection shifts the object until both jaws meet it at the same
+    /// angle and uses *those* contacts (and angles) for force closure, the
+    /// closing checks and the ranking ([`Hypothesis::closing_shift`]); off,
+    /// each jaw closes onto the static object independently.
+    pub coupled_closing: bool,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -102,8 +112,9 @@ impl Default for PlannerParams {
             align_keep_min: 40,
             enc_keep_fraction: 0.5,
             enc_keep_min: 20,
-            load_rank_top: 40,
+            load_rank_top: 0,
             max_closing_push: 0.05,
+            coupled_closing: true,
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -266,10 +277,11 @@ pub struct RankedGrasp {
     /// orientation, acting at the centroid. Holding an object of weight `W`
     /// needs a squeeze of at least `W / load_capacity`.
     pub load_capacity: f64,
-    /// Estimated distance the object is pushed while the coupled jaws close
-    /// (m): half the difference of the two contact angles times the mean
-    /// distance of the contacts from their hinges (both jaws turn at the same
-    /// rate; the first to touch pushes until the gap at the other closes).
+    /// Distance the object is pushed while the coupled jaws close (m). With
+    /// `PlannerParams::coupled_closing` (default) it is the modelled shift
+    /// `|Hypothesis::closing_shift|`; without, a rough estimate: half the
+    /// difference of the two static contact angles times the mean distance
+    /// of the contacts from their hinges.
     pub closing_push: f64,
 }
 
@@ -404,6 +416,7 @@ pub fn detect_hypotheses(
         min_depth: params.min_depth,
         patch_tolerance: params.patch_tolerance,
         edge_tolerance: params.patch_tolerance.max(params.cloud.voxel_size),
+        coupled: params.coupled_closing,
     };
     let r2 = params.normal_radius * params.normal_radius;
     let per_sample = |buf: &mut Scratch, &si: &usize| {
@@ -622,7 +635,9 @@ pub fn plan_grasps(
                 epsilon: 0.0,
                 lp_margin: m,
                 load_capacity: f64::NAN,
-                closing_push: {
+                closing_push: if params.coupled_closing {
+                    h.closing_shift.abs()
+                } else {
                     let inv = h.t_map_tcp.inverse();
                     let r = |k: usize, jaw: crate::gripper::Jaw| {
                         (inv * h.contacts[k].point - gripper.pivot(jaw)).xy().norm()

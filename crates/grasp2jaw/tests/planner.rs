@@ -109,7 +109,10 @@ fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
         pick: site(&map, &[], pick),
         place: site(&map, &[], place),
     };
-    let p = params(300);
+    let p = PlannerParams {
+        load_rank_top: 40,
+        ..params(300)
+    };
     let plan = plan_grasps(&g, &p, &req).unwrap();
     assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
     assert!(plan.grasps.len() >= 5);

@@ -180,7 +180,9 @@ fn main() {
         };
         let v = Scan {
             stamp: tv,
-            points: lidar.scan(&scene, &(h_pose_at(tv) * t_h_v), 2 * k + 1).unwrap(),
+            points: lidar
+                .scan(&scene, &(h_pose_at(tv) * t_h_v), 2 * k + 1)
+                .unwrap(),
         };
         let filt = |_: icp_slam::Lidar, p: &Point3<f64>| p.coords.norm() > 1.5;
         let pair = assemble_pair(&v, &h, &t_h_v, |t| Some(h_pose_at(t)), &filt).unwrap();
@@ -193,17 +195,105 @@ fn main() {
     };
     let p2l = IcpMethod::PointToPlane;
     let variants = [
-        Variant { name: "current m10 sv0.10 src0.15", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
-        Variant { name: "m1", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
-        Variant { name: "m2", m: 2, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: None },
-        Variant { name: "m10 sv0.05", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: p2l, k: 10, gate: None },
-        Variant { name: "m10 sv0.05 k20", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: p2l, k: 20, gate: None },
-        Variant { name: "m10 p2p", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: IcpMethod::PointToPoint, k: 10, gate: None },
-        Variant { name: "m10 p2p sv0.05", m: 10, submap_voxel: 0.05, source_voxel: 0.15, method: IcpMethod::PointToPoint, k: 10, gate: None },
-        Variant { name: "m1 gate0.02", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.02) },
-        Variant { name: "m1 gate0.005", m: 1, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.005) },
-        Variant { name: "m10 gate0.005", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.005) },
-        Variant { name: "m10 gate0.002", m: 10, submap_voxel: 0.1, source_voxel: 0.15, method: p2l, k: 10, gate: Some(0.002) },
+        Variant {
+            name: "current m10 sv0.10 src0.15",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m1",
+            m: 1,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m2",
+            m: 2,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m10 sv0.05",
+            m: 10,
+            submap_voxel: 0.05,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m10 sv0.05 k20",
+            m: 10,
+            submap_voxel: 0.05,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 20,
+            gate: None,
+        },
+        Variant {
+            name: "m10 p2p",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: IcpMethod::PointToPoint,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m10 p2p sv0.05",
+            m: 10,
+            submap_voxel: 0.05,
+            source_voxel: 0.15,
+            method: IcpMethod::PointToPoint,
+            k: 10,
+            gate: None,
+        },
+        Variant {
+            name: "m1 gate0.02",
+            m: 1,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: Some(0.02),
+        },
+        Variant {
+            name: "m1 gate0.005",
+            m: 1,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: Some(0.005),
+        },
+        Variant {
+            name: "m10 gate0.005",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: Some(0.005),
+        },
+        Variant {
+            name: "m10 gate0.002",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: Some(0.002),
+        },
     ];
     let only: Option<usize> = args
         .iter()
@@ -221,7 +311,10 @@ fn main() {
         if only.is_some_and(|o| o != vi) || (!only_list.is_empty() && !only_list.contains(&vi)) {
             continue;
         }
-        let cfg = IcpConfig { method: var.method, ..base.clone() };
+        let cfg = IcpConfig {
+            method: var.method,
+            ..base.clone()
+        };
         let (mut sum_t, mut sum_r, mut sq_t, mut sq_r, mut cnt) =
             (Vector3::zeros(), Vector3::zeros(), 0.0, 0.0, 0usize);
         let t0 = std::time::Instant::now();
@@ -242,7 +335,11 @@ fn main() {
             let src = voxel_subsample(&pairs[k], var.source_voxel).unwrap();
             let truth = inv * poses[k];
             let pert = Isometry3::new(
-                Vector3::new(rng.random_range(-0.01..0.01), rng.random_range(-0.01..0.01), 0.0),
+                Vector3::new(
+                    rng.random_range(-0.01..0.01),
+                    rng.random_range(-0.01..0.01),
+                    0.0,
+                ),
                 Vector3::z() * rng.random_range(-0.005..0.005),
             );
             let r = register(&src, &target, &(truth * pert), &cfg).unwrap();
@@ -257,9 +354,14 @@ fn main() {
         println!(
             "{:32} mean t [{:+.4} {:+.4} {:+.4}] r [{:+.5} {:+.5} {:+.5}] rms t {:.4} r {:.5}  ({:.2} s)",
             var.name,
-            sum_t.x / c, sum_t.y / c, sum_t.z / c,
-            sum_r.x / c, sum_r.y / c, sum_r.z / c,
-            (sq_t / c).sqrt(), (sq_r / c).sqrt(),
+            sum_t.x / c,
+            sum_t.y / c,
+            sum_t.z / c,
+            sum_r.x / c,
+            sum_r.y / c,
+            sum_r.z / c,
+            (sq_t / c).sqrt(),
+            (sq_r / c).sqrt(),
             t0.elapsed().as_secs_f64()
         );
     }

@@ -2,7 +2,8 @@
 //! 60 s while the base stays put, then the base drives 20 m. Runs the mapper and prints
 //! one JSON object with accuracy and timing.
 //!
-//! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --export DIR]`
+//! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --scans N]
+//! [--export DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--verbose]`
 
 use std::io::Write;
 use std::time::Instant;
@@ -190,7 +191,7 @@ fn main() {
     if args.iter().any(|a| a == "--p2p") {
         cfg.icp.method = icp_slam::IcpMethod::PointToPoint;
     }
-    cfg.submap_from_keyframes = !args.iter().any(|a| a == "--last-m");
+    cfg.submap_from_keyframes = args.iter().any(|a| a == "--keyframes");
     // the simulated state estimate drifts by 0.5 % of distance and 1 mrad/s of yaw, i.e.
     // ≈ 0.2 mm and 0.1 mrad per 0.1 s node: tell the mapper (conservatively, ~5× that)
     // unless `--default-sigmas` asks for MapperConfig's generic 1 cm / 5 mrad

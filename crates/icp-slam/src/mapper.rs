@@ -18,11 +18,12 @@ use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
 pub struct MapperConfig {
     /// Scan pairs in the submap, `m` (10).
     pub submap_size: usize,
-    /// Submap selection. `true` (default; not in the dissertation): the `m` keyframes
-    /// nearest to the predicted pose, in the frame of the nearest, so revisited places are
-    /// matched against the earlier scans instead of accumulating drift. `false` (§4.3.2):
-    /// the last `m` scan pairs, in the frame of the last node — this mode currently
-    /// diverges on the swing_sequence example (cause not found, see README).
+    /// Submap selection. `false` (default, §4.3.2): the last `m` scan pairs, in the frame
+    /// of the last node. `true` (not in the dissertation): the `m` keyframes nearest to the
+    /// predicted pose, in the frame of the nearest, so revisited places are matched
+    /// against the earlier scans (on swing_sequence this mode is currently worse: merged
+    /// keyframes from two swing passes are mutually inconsistent by the ICP's
+    /// accumulated bias, see README).
     pub submap_from_keyframes: bool,
     /// With `submap_from_keyframes`, a node becomes a keyframe when it is at least this
     /// far from every keyframe, m (0.3; not in the dissertation) ...
@@ -80,7 +81,7 @@ impl Default for MapperConfig {
     fn default() -> Self {
         Self {
             submap_size: 10,
-            submap_from_keyframes: true,
+            submap_from_keyframes: false,
             keyframe_distance: 0.3,
             keyframe_angle: 0.1,
             icp_information_scale: 1.0,

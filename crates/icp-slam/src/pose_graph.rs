@@ -314,7 +314,13 @@ impl Pattern {
         let edge_slots = edges
             .iter()
             .map(|e| {
-                let diag = |v: usize| if v == 0 { None } else { slot_of((v - 1, v - 1)) };
+                let diag = |v: usize| {
+                    if v == 0 {
+                        None
+                    } else {
+                        slot_of((v - 1, v - 1))
+                    }
+                };
                 let off = if e.from != 0 && e.to != 0 {
                     slot_of(key(e.from, e.to))
                 } else {

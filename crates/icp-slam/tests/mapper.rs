@@ -14,7 +14,14 @@ fn sensor_pose(yaw: f64) -> Isometry3<f64> {
 #[test]
 fn short_swing_beats_drifting_odometry() {
     let scene = structured_scene();
-    let mut mapper = Mapper::new(MapperConfig::default()).unwrap();
+    // the odometry below errs by 10 mrad of yaw and 3 % of distance per step: tell the
+    // mapper (its odometry gate and edge weights depend on it)
+    let cfg = MapperConfig {
+        odom_sigma_rotation: 0.01,
+        odom_sigma_translation: 0.005,
+        ..MapperConfig::default()
+    };
+    let mut mapper = Mapper::new(cfg).unwrap();
     let (mut truth, mut odom_traj, mut stamps) = (Vec::new(), Vec::new(), Vec::new());
     let (mut accepted, mut matched) = (0, 0);
     let mut odom = sensor_pose(0.0);

@@ -277,18 +277,26 @@ pub fn transfer_waypoints(
         d += std::f64::consts::TAU;
     }
     // ... but not closer to the cabin than `transport_min_radius` (the arm cannot be high
-    // close in)
-    let (rm, am) = ((0.5 * (ra + rb)).max(p.transport_min_radius), aa + 0.5 * d);
-    // the transport point carries the tool straight down (approach −z), where HEAP's arm
-    // reaches farthest; the ends keep their own tilt
-    let r_mid = a.rotation.slerp(&b.rotation, 0.5);
-    let level = UnitQuaternion::rotation_between(&(r_mid * -Vector3::x()), &-Vector3::z())
-        .unwrap_or_else(UnitQuaternion::identity);
-    let mid = Isometry3::from_parts(
-        Translation3::new(rm * am.cos(), rm * am.sin(), top),
-        level * r_mid,
-    );
-    vec![*from, a, mid, b, *to]
+    // close in). Long swings get a transport point every ≤ 50° of azimuth, so that the
+    // spline follows the circle instead of cutting in towards the cabin.
+    let n_mid = ((d.abs() / 50f64.to_radians()).ceil() as usize).max(1);
+    let mut out = vec![*from, a];
+    for k in 1..=n_mid {
+        let f = k as f64 / (n_mid + 1) as f64;
+        let rm = (ra + f * (rb - ra)).max(p.transport_min_radius);
+        let am = aa + f * d;
+        // the transport points carry the tool straight down (approach −z), where HEAP's
+        // arm reaches farthest; the ends keep their own tilt
+        let r_mid = a.rotation.slerp(&b.rotation, f);
+        let level = UnitQuaternion::rotation_between(&(r_mid * -Vector3::x()), &-Vector3::z())
+            .unwrap_or_else(UnitQuaternion::identity);
+        out.push(Isometry3::from_parts(
+            Translation3::new(rm * am.cos(), rm * am.sin(), top),
+            level * r_mid,
+        ));
+    }
+    out.extend([b, *to]);
+    out
 }
 
 /// Straight-line TCP samples from `a` to `b` (slerp of the rotation), at least 2, about

@@ -4,8 +4,8 @@
 //! the condition).
 
 use crate::error::{PcError, Result, check_cloud};
-use nalgebra::{Point3, Vector3};
 use crate::hash::IntMap;
+use nalgebra::{Point3, Vector3};
 
 /// Parameters of the clustering.
 #[derive(Debug, Clone, Copy, PartialEq)]

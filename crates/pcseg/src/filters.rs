@@ -4,9 +4,9 @@
 //! follow); [`PointCloud::select`](crate::PointCloud::select) turns them into a cloud.
 
 use crate::error::{PcError, Result, check_cloud};
+use crate::hash::IntMap;
 use crate::kdtree::KdTree;
 use nalgebra::{Isometry3, Point3, Vector3};
-use crate::hash::IntMap;
 
 /// Integer voxel key of a point for a grid of cell size `res`.
 type VoxelAcc = IntMap<(i64, i64, i64), (Vector3<f64>, usize, usize)>;

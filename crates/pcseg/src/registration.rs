@@ -289,10 +289,7 @@ pub fn register(
         ..Default::default()
     };
     let t1 = std::time::Instant::now();
-    let (ss, ts) = rayon::join(
-        || features(&src, &sseg, p),
-        || features(target, &tseg, p),
-    );
+    let (ss, ts) = rayon::join(|| features(&src, &sseg, p), || features(target, &tseg, p));
     let (ss, ts) = (ss?, ts?);
     tm.keypoints = ms(t1);
     let mut out = Registration {
@@ -420,14 +417,18 @@ pub fn rmse_overlap(
     }
     use rayon::prelude::*;
     let tree = KdTree::new(target);
-    let (s, n) = source
+    // queries in parallel, the sum in input order (bit-for-bit deterministic)
+    let d2s: Vec<Option<f64>> = source
         .par_iter()
-        .filter_map(|p| {
+        .map(|p| {
             tree.nearest(&(t * p))
                 .and_then(|(_, d2)| (d2 <= max_d * max_d).then_some(d2))
         })
-        .fold(|| (0.0, 0usize), |(s, n), d2| (s + d2, n + 1))
-        .reduce(|| (0.0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        .collect();
+    let (s, n) = d2s
+        .iter()
+        .flatten()
+        .fold((0.0, 0usize), |(s, n), d2| (s + d2, n + 1));
     if n == 0 {
         return (f64::INFINITY, 0.0);
     }

@@ -3,6 +3,10 @@
 //!
 //! `cargo run --release -p reorient --example plan_flips -- --stones 50 --seed 1`
 //!
+//! By default the flip ends in the default flipping bed (`FlipBed::default()`); `--flat`
+//! flips onto the flat pad; `--bed-depth`, `--bed-flank-deg`, `--bed-bottom`,
+//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed.
+//!
 //! Stones come from `fixtures/stones/boulders/manifest.json` (binary PLY meshes) if it
 //! exists, otherwise from `reorient::synthetic::stone` (convex, labelled "synthetic").
 //! The two port adapters below are EXAMPLE ADAPTERS, not the mission's: a polyhedral

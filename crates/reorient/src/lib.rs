@@ -22,6 +22,11 @@
 //! when the intermediate pose exists but no single flip reaches it, a two-flip fallback
 //! chains two flips through a settled via pose ([`ReorientPlan::flips`]).
 //!
+//! Optionally the flip ends in a flipping bed ([`FlipBed`], `FlipZoneConfig::bed`): a
+//! V-groove dug beside the pad, modelled as a [`SolidGround`] that is used both for
+//! settling and for every gripper-vs-ground check, so stones rest cradled on two flanks and
+//! jaws closing along the trench axis can reach below the stone's contacts.
+//!
 //! [`simulate_flip`] executes a planned flip in rapier (kinematic gripper body, object
 //! held by a fixed joint, released at the place pose) to check where the object lands.
 //!

@@ -112,8 +112,9 @@ impl ReorientPlan {
 /// Plans a reorientation of `model` resting at `t_world_initial` on flat ground so that
 /// `desired` (object frame) becomes feasible.
 ///
-/// The intermediate pose is simulated at the flipping-zone centre (overriding
-/// `cfg.intermediate.drop_xy`); `check` is asked about poses there and about the final
+/// The intermediate pose is simulated at the flipping-zone centre, or in the flipping bed
+/// when `cfg.flip.bed` is set (overriding `cfg.intermediate.drop_xy`, and with a bed also
+/// `align_closing_axis`); `check` is asked about poses there and about the final
 /// planned pose; `reach` about every gripper pose of the flip sequence.
 ///
 /// # Examples

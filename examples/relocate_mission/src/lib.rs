@@ -215,6 +215,9 @@ pub struct Outcome {
     pub site: Site,
     /// Inventory ↔ simulated stone links (truth, for evaluation).
     pub truth: Vec<TruthLink>,
+    /// Inventory ids the robot believes it tracked through every round (every
+    /// realignment fitted the rescan).
+    pub tracked_ids: Vec<u64>,
 }
 
 /// For every tracked object: the distance between the inventory centroid and the true
@@ -374,7 +377,12 @@ impl Mission {
             if let PickEnd::Failed(r) = end {
                 rec.reason = Some(format!("pick: {r}"));
             }
-            // a failed attempt may have moved the stone: realign it where it is
+            // a failed attempt may have moved the stone: take over pick's re-localisation
+            // (grasp at identity + release at t_pick applies t_pick), then realign
+            if t_pick.translation.vector.norm() > 1e-9 || t_pick.rotation.angle() > 1e-9 {
+                let _ = self.inventory.grasp(id, Isometry3::identity());
+                let _ = self.inventory.release(id, t_pick);
+            }
             let tracked = self.realign_at(id, &(t_pick * c), g_pick, timer)?.is_some();
             return Ok(MoveEnd { tracked, ..fail });
         };
@@ -808,11 +816,18 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
     report.wall_clock_s = t_start.elapsed().as_secs_f64();
     report.aggregate();
     report.write(&cfg.out).map_err(out_err)?;
+    let tracked_ids = order
+        .iter()
+        .zip(&tracked)
+        .filter(|(_, t)| **t)
+        .map(|((id, _), _)| *id)
+        .collect();
     let o = Outcome {
         report,
         inventory: m.inventory,
         site: m.world.site,
         truth,
+        tracked_ids,
     };
     if !cfg.quiet {
         eprintln!("{}", summary(&o.report));

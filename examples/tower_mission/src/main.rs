@@ -147,8 +147,13 @@ fn sample_surface(v: &[Point3<f64>], t: &[[u32; 3]], n: usize, seed: u64) -> Vec
         .collect()
 }
 
+/// pcseg's defaults, except the visible-surface fit gate: with this camera the correct
+/// poses fit 0.71–0.73 of their front points within 2 mm (seed 1), below pcseg's 0.92.
 fn detection_params() -> DetectionParams {
-    DetectionParams::default()
+    DetectionParams {
+        min_fit_ratio: 0.6,
+        ..DetectionParams::default()
+    }
 }
 
 /// The depth camera on the arm: 480 × 360 px, 58° × 45°, σ = 1 mm range noise.
@@ -158,8 +163,17 @@ struct Camera {
 }
 
 impl Camera {
-    /// Points of the scene (world frame) hit by the camera's pixels.
+    /// Points (world frame) where the camera's pixels hit the table or a stone's exact
+    /// mesh at its current pose in the site (the collider decomposition is for physics).
     fn scan(&self, site: &Site, seed: u64) -> Vec<Point3<f64>> {
+        let table_z = site.terrain().height_at(0.0, 0.0).unwrap_or(0.0);
+        let stones: Vec<(Isometry3<f64>, &[Point3<f64>], &[[u32; 3]], f64)> = (0..site.stones().len())
+            .filter_map(|k| {
+                let s = &site.stones()[k];
+                let r = s.mesh.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
+                Some((site.stone_pose(StoneId(k)).ok()?, &s.mesh.vertices[..], &s.mesh.triangles[..], r))
+            })
+            .collect();
         let fwd = (self.target - self.origin).normalize();
         let right = fwd.cross(&Vector3::z()).normalize();
         let up = right.cross(&fwd);
@@ -175,14 +189,51 @@ impl Camera {
                     let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
                     let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
                     let d = (fwd + right * a + up * b).normalize();
-                    if let Ok(Some(hit)) = site.raycast(&self.origin, &d, 2.0) {
-                        row.push(self.origin + d * (hit.distance + noise.sample(&mut rng)));
+                    let mut best = if d.z < 0.0 { (table_z - self.origin.z) / d.z } else { f64::INFINITY };
+                    let p = self.origin + d * best;
+                    if p.x.abs() > 0.6 || p.y.abs() > 0.6 {
+                        best = f64::INFINITY;
+                    }
+                    for (t, vs, ts, r) in &stones {
+                        // bounding sphere, then every triangle of the mesh in its own frame
+                        let c = t.translation.vector - self.origin.coords;
+                        let along = c.dot(&d);
+                        if along < 0.0 || (c - d * along).norm() > *r {
+                            continue;
+                        }
+                        let (o, dl) = (t.inverse_transform_point(&self.origin), t.inverse_transform_vector(&d));
+                        for f in *ts {
+                            if let Some(x) = ray_triangle(&o, &dl, &vs[f[0] as usize], &vs[f[1] as usize], &vs[f[2] as usize])
+                                && x < best
+                            {
+                                best = x;
+                            }
+                        }
+                    }
+                    if best.is_finite() && best < 2.0 {
+                        row.push(self.origin + d * (best + noise.sample(&mut rng)));
                     }
                 }
                 row
             })
             .collect()
     }
+}
+
+/// Möller–Trumbore ray/triangle intersection distance (either side).
+fn ray_triangle(o: &Point3<f64>, d: &Vector3<f64>, a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> Option<f64> {
+    let (e1, e2) = (b - a, c - a);
+    let p = d.cross(&e2);
+    let det = e1.dot(&p);
+    if det.abs() < 1e-15 {
+        return None;
+    }
+    let s = o - a;
+    let u = s.dot(&p) / det;
+    let q = s.cross(&e1);
+    let v = d.dot(&q) / det;
+    let t = e2.dot(&q) / det;
+    (u >= 0.0 && v >= 0.0 && u + v <= 1.0 && t > 0.0).then_some(t)
 }
 
 /// The scan without the table (RANSAC plane, 4 mm), thinned to 2 mm.
@@ -352,10 +403,18 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let det: Vec<(usize, Option<Isometry3<f64>>)> = ids
         .iter()
         .map(|&i| {
-            let d = detect(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp)
-                .ok()
-                .flatten();
-            (i, d.map(|d| d.transform))
+            let rep = pcseg::detection::detect_report(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp).ok();
+            if std::env::var("TM_DEBUG").is_ok() {
+                let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
+                if let (Some(r), Some(tr)) = (&rep, truth) {
+                    eprintln!("{} scan {} objects {} hyps {} corr {}", w.known[i].id, scan.len(), objects.len(), r.hypotheses.len(), r.correspondences.len());
+                    for d in &r.refined {
+                        let e = pose_error(&d.transform, &tr);
+                        eprintln!("   err {:.1} mm {:.1} deg inl {:.2} sup {:.3} vio {:.3} unocc {:.2} fit {:.2}", e.0*1e3, e.1.to_degrees(), d.inlier_ratio, d.visibility.support, d.visibility.violation, d.visibility.unoccluded, d.fit_ratio);
+                    }
+                }
+            }
+            (i, rep.and_then(|r| r.best).map(|d| d.transform))
         })
         .collect();
     clock("detection", t0);

@@ -232,8 +232,15 @@ mod tests {
         // every top vertex lies on one plane at the raised corner's height (or its hull)
         let n_top = v.iter().filter(|p| p.z > 0.02).count();
         assert!(n_top >= 4);
-        assert!(v.iter().filter(|p| p.z > 0.02).all(|p| (p.z - top).abs() < 3e-4));
-        assert!(v.iter().all(|p| p.x.abs() < 0.1 + 1e-6 && p.y.abs() < 0.05 + 1e-6));
+        assert!(
+            v.iter()
+                .filter(|p| p.z > 0.02)
+                .all(|p| (p.z - top).abs() < 3e-4)
+        );
+        assert!(
+            v.iter()
+                .all(|p| p.x.abs() < 0.1 + 1e-6 && p.y.abs() < 0.05 + 1e-6)
+        );
     }
 
     #[test]

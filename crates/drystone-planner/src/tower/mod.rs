@@ -311,11 +311,9 @@ impl TowerStone {
             .map(crate::convert::pt_to_glam)
             .collect();
         let (hv, ht) = rapier3d_f64::parry::transformation::convex_hull(&hull_pts);
-        let shape_mesh = StoneMesh::new(
-            hv.iter().map(|q| Point3::new(q.x, q.y, q.z)).collect(),
-            ht,
-        )
-        .map_err(tag)?;
+        let shape_mesh =
+            StoneMesh::new(hv.iter().map(|q| Point3::new(q.x, q.y, q.z)).collect(), ht)
+                .map_err(tag)?;
         let phys = PhysStone::new(&shape_mesh, mass).map_err(tag)?;
         let faces = hull_faces(&shape_mesh, 0.5f64.to_radians(), 1e-5);
         let reach = centred
@@ -649,25 +647,6 @@ impl Scene<'_> {
             .sum();
         let com = contact_pose.translation.vector;
         let com_margin = signed_margin(&s, &Point3::from(com), &self.thrust);
-        if std::env::var("TOWER_DEBUG").is_ok() {
-            eprintln!(
-                "cost {} pts {} merged {} area {:.2}cm2 margin {:.2}mm z {:.4} hull {:?}",
-                self.inv[stone].id,
-                pts.len(),
-                s.n_points,
-                s.area * 1e4,
-                com_margin * 1e3,
-                com.z,
-                s.hull
-                    .iter()
-                    .map(|p| [
-                        (p.x * 1e3).round(),
-                        (p.y * 1e3).round(),
-                        (p.z * 1e3).round()
-                    ])
-                    .collect::<Vec<_>>()
-            );
-        }
         if self.cfg.com_margin >= 0.0 && com_margin < self.cfg.com_margin {
             rj.com_outside += 1;
             return None;
@@ -764,11 +743,20 @@ impl Scene<'_> {
 
     /// Initial pose: orientation `q`, CoM on the line r_s,j + t n_j, lifted so that the
     /// stone clears the stack top by `initial_offset`.
-    fn initial_pose(&self, stone: usize, q: UnitQuaternion<f64>) -> Isometry3<f64> {
-        let (rs, n) = match &self.state.last_support {
+    fn initial_pose(
+        &self,
+        stone: usize,
+        q: UnitQuaternion<f64>,
+        on_top_face: bool,
+    ) -> Isometry3<f64> {
+        let (mut rs, n) = match &self.state.last_support {
             Some(s) => (s.centroid, s.normal),
             None => (self.state.base_point, Vector3::z()),
         };
+        // face seeds aim at the top face's centroid (beyond the dissertation)
+        if let (true, Some((_, _, c))) = (on_top_face, self.top) {
+            rs = c;
+        }
         let up = -self.thrust;
         // highest point of the stack along `up`
         let mut top = self.state.base_point.coords.dot(&up);
@@ -794,11 +782,12 @@ impl Scene<'_> {
         &self,
         stone: usize,
         q0: UnitQuaternion<f64>,
+        on_top_face: bool,
         evals: &mut usize,
         rj: &mut RejectCounts,
         rng: &mut ChaCha8Rng,
     ) -> Option<TowerCandidate> {
-        let p_init = self.initial_pose(stone, q0);
+        let p_init = self.initial_pose(stone, q0, on_top_face);
         *evals += 1;
         let mut cur = self.evaluate(stone, &p_init, rj)?;
         let ti = self.thrust_frame();
@@ -1042,7 +1031,10 @@ pub fn search_tower_pose(
             let mut rj = RejectCounts::default();
             let c = scene
                 .initial_orientation(s, r, &current[s], &mut rng)
-                .and_then(|q0| scene.local_search(s, q0, &mut evals, &mut rj, &mut rng));
+                .and_then(|q0| {
+                    let face_seed = r >= cfg.n_local;
+                    scene.local_search(s, q0, face_seed, &mut evals, &mut rj, &mut rng)
+                });
             (c, evals, rj)
         })
         .collect();

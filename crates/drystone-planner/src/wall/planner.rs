@@ -1587,3 +1587,47 @@ pub fn rim_path(
     let g = build_ground(target, as_built, cfg)?;
     Ok(rim_points(target, &g, cfg))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64, y: f64) -> Point3<f64> {
+        Point3::new(x, y, 0.0)
+    }
+
+    #[test]
+    fn hull_2d_drops_inner_and_collinear_points() {
+        let pts = [
+            p(0.0, 0.0),
+            p(1.0, 0.0),
+            p(0.5, 0.0),
+            p(1.0, 1.0),
+            p(0.0, 1.0),
+            p(0.4, 0.6),
+        ];
+        let mut h = hull_2d(&pts);
+        h.sort_unstable();
+        assert_eq!(h, vec![0, 1, 3, 4]);
+        let line = [p(0.0, 0.0), p(0.5, 0.5), p(1.0, 1.0)];
+        assert_eq!(hull_2d(&line).len(), 2);
+    }
+
+    #[test]
+    fn tip_axis_is_none_inside_and_picks_the_nearest_edge_or_point() {
+        let sq = [p(0.0, 0.0), p(1.0, 0.0), p(1.0, 1.0), p(0.0, 1.0)];
+        assert!(tip_axis(&sq, [0.5, 0.5]).is_none());
+        // beyond the edge x = 1: tips about that edge (axis along y)
+        let (pivot, axis) = tip_axis(&sq, [1.3, 0.5]).unwrap();
+        assert!((pivot.x - 1.0).abs() < 1e-12, "{pivot}");
+        assert!(axis.x.abs() < 1e-12 && axis.y.abs() > 0.5, "{axis}");
+        // beyond a corner: tips about the corner, axis normal to the offset
+        let (pivot, axis) = tip_axis(&sq, [1.5, 1.5]).unwrap();
+        assert!((pivot - p(1.0, 1.0)).norm() < 1e-12);
+        assert!(axis.dot(&Vector3::new(1.0, 1.0, 0.0)).abs() < 1e-12);
+        // a single support point
+        let (pivot, axis) = tip_axis(&[p(0.0, 0.0)], [0.2, 0.0]).unwrap();
+        assert_eq!(pivot, p(0.0, 0.0));
+        assert!(axis.x.abs() < 1e-12 && axis.y.abs() > 0.1);
+    }
+}

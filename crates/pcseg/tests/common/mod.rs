@@ -693,22 +693,30 @@ impl pcseg::registration::Align for TestIcp {
         let mut converged = false;
         let mut gate = self.max_distance;
         for _ in 0..self.iterations {
+            use rayon::prelude::*;
             let mut a = Matrix6::<f64>::zeros();
             let mut b = Vector6::<f64>::zeros();
             let mut n_used = 0usize;
-            for p in source {
-                let q = t * p;
-                if let Some((j, d2)) = tree.nearest(&q)
-                    && d2 <= gate * gate
-                {
-                    let n = nrm[j];
-                    let r = (q - target[j]).dot(&n);
-                    let c = q.coords.cross(&n);
-                    let jac = Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z);
-                    a += jac * jac.transpose();
-                    b += jac * r;
-                    n_used += 1;
-                }
+            // nearest-neighbour queries in parallel, sums in input order (deterministic)
+            let terms: Vec<Option<(Vector6<f64>, f64)>> = source
+                .par_iter()
+                .map(|p| {
+                    let q = t * p;
+                    let (j, d2) = tree.nearest(&q)?;
+                    (d2 <= gate * gate).then(|| {
+                        let n = nrm[j];
+                        let c = q.coords.cross(&n);
+                        (
+                            Vector6::new(c.x, c.y, c.z, n.x, n.y, n.z),
+                            (q - target[j]).dot(&n),
+                        )
+                    })
+                })
+                .collect();
+            for (jac, r) in terms.iter().flatten() {
+                a += jac * jac.transpose();
+                b += jac * *r;
+                n_used += 1;
             }
             if n_used < 6 {
                 break;
