@@ -233,10 +233,11 @@ fn close_jaw(
 
 /// Largest `tan φ` at which the jaw with sign `s` meets a target point of
 /// `cand` when the object is shifted by `delta` along `y` (the point's `b`
-/// becomes `b + s δ`); points leaving the jaw's reach or closer than
-/// `tan_lo` are skipped. `-∞` if none.
-fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> f64 {
+/// becomes `b + s δ`), and its rate `d tan φ / d δ = s / a`; points leaving
+/// the jaw's reach or closer than `tan_lo` are skipped. `(-∞, 0)` if none.
+fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> (f64, f64) {
     let mut best = f64::NEG_INFINITY;
+    let mut best_a = f64::INFINITY;
     let db = s * delta;
     for &(a, b, _, _) in cand {
         let b = b + db;
@@ -246,15 +247,16 @@ fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> 
         let t = b / a;
         if t > best && t >= tan_lo {
             best = t;
+            best_a = a;
         }
     }
-    best
+    (best, s / best_a)
 }
 
 /// Coupled closing of both jaws from `theta` (one actuator, both jaws at
 /// the same angle): the jaw that touches first pushes the object along the
-/// TCP `y` axis until the other one touches. Finds the shift `δ` (bisection
-/// to 0.1 mm, `|δ| ≤` the tip distance at `theta`) at which both jaws meet
+/// TCP `y` axis until the other one touches. Finds the shift `δ` (`|δ| ≤`
+/// half the tip distance at `theta`) at which both jaws meet
 /// target points at the same angle, with the environment points held fixed,
 /// and returns the two contact patches on the object in its *unshifted*
 /// pose (TCP coordinates of the final pose) and `δ`. `None` if a jaw finds
@@ -311,49 +313,73 @@ fn close_coupled(
         return None;
     }
     // g(δ) = T_L(δ) − T_R(δ) increases with δ (moving the object towards
-    // the left jaw raises the left contact angle and lowers the right one).
-    let gap = |d: f64| -> f64 {
-        let a = shifted_max_tan(tl, 1.0, d, l2, tan_lo);
-        let b = shifted_max_tan(tr, -1.0, d, l2, tan_lo);
+    // the left jaw raises the left contact angle and lowers the right one);
+    // both are upper envelopes of lines in δ, so g is piecewise linear. The
+    // root is found by Newton steps on the active lines, safeguarded by
+    // bisection of the bracket (exact on the first linear piece that holds
+    // the root; 0.1 mm bracket otherwise). Returns g and its slope.
+    let gap = |d: f64| -> (f64, f64) {
+        let (a, sa) = shifted_max_tan(tl, 1.0, d, l2, tan_lo);
+        let (b, sb) = shifted_max_tan(tr, -1.0, d, l2, tan_lo);
         match (a.is_finite(), b.is_finite()) {
-            (true, true) => a - b,
-            (false, true) => -1.0,
-            (true, false) => 1.0,
-            (false, false) => f64::NAN,
+            (true, true) => (a - b, sa - sb),
+            (false, true) => (-1.0, 0.0),
+            (true, false) => (1.0, 0.0),
+            (false, false) => (f64::NAN, 0.0),
         }
     };
-    let g0 = gap(0.0);
+    let (g0, s0) = gap(0.0);
+    if g0.is_nan() {
+        return None;
+    }
     let delta = if g0 == 0.0 {
         0.0
-    } else if g0.is_nan() {
-        return None;
     } else {
-        let reach = g.aperture(theta).abs();
+        // Where neither jaw reaches a target point (NaN: the object was
+        // pushed past the other jaw's tip) counts as beyond the root.
+        let past = -g0.signum();
+        let gap_or_past = |d: f64| match gap(d) {
+            (g, _) if g.is_nan() => (past, 0.0),
+            v => v,
+        };
+        let reach = 0.5 * g.aperture(theta).abs();
         let (mut lo, mut hi) = if g0 > 0.0 {
             (-reach, 0.0)
         } else {
             (0.0, reach)
         };
-        let g_end = gap(if g0 > 0.0 { lo } else { hi });
-        if g_end.is_nan() || (g0 > 0.0) == (g_end > 0.0) {
+        let (g_end, _) = gap_or_past(if g0 > 0.0 { lo } else { hi });
+        if (g0 > 0.0) == (g_end > 0.0) {
             return None;
         }
-        while hi - lo > 1e-4 {
-            let m = 0.5 * (lo + hi);
-            let gm = gap(m);
-            if gm.is_nan() {
-                return None;
+        let (mut x, mut gx, mut sx) = (0.0, g0, s0);
+        let mut root = None;
+        for _ in 0..60 {
+            if hi - lo <= 1e-4 {
+                break;
+            }
+            let newton = x - gx / sx;
+            let m = if sx > 0.0 && newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            let (gm, sm) = gap_or_past(m);
+            if gm.abs() <= 1e-12 {
+                root = Some(m);
+                break;
             }
             if gm > 0.0 {
                 hi = m;
             } else {
                 lo = m;
             }
+            (x, gx, sx) = (m, gm, sm);
         }
-        0.5 * (lo + hi)
+        root.unwrap_or(0.5 * (lo + hi))
     };
     let patch = |s: f64, t_list: &[Reach], e_list: &[Reach]| -> Option<JawContact> {
-        let best_tan = shifted_max_tan(t_list, s, delta, l2, tan_lo);
+        let (best_tan, _) = shifted_max_tan(t_list, s, delta, l2, tan_lo);
         if !best_tan.is_finite() {
             return None;
         }
@@ -396,7 +422,9 @@ fn close_coupled(
     };
     let left = patch(1.0, tl, el)?;
     let right = patch(-1.0, tr, er)?;
-    Some((left, right, delta))
+    // Both jaws must really meet at (nearly) one angle; otherwise the search
+    // ended at the edge of a jaw's reach, not at a contact pair.
+    ((left.phi - right.phi).abs() <= 2e-3).then_some((left, right, delta))
 }
 
 /// Tries one hand orientation `rot` at sample point `p` with every opening
@@ -796,4 +824,89 @@ pub fn pose_collides(
         let q = inv * w;
         bodies.iter().any(|b| b.contains(&q))
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Fibonacci sphere of `n` points (radius `r`, centre `c`) with normals.
+    fn sphere(n: usize, r: f64, c: Point3<f64>) -> (Vec<(Point3<f64>, u32)>, Vec<Vector3<f64>>) {
+        let ga = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        let mut pts = Vec::new();
+        let mut normals = Vec::new();
+        for i in 0..n {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let rr = (1.0 - z * z).sqrt();
+            let a = ga * i as f64;
+            let nv = Vector3::new(rr * a.cos(), rr * a.sin(), z);
+            pts.push((c + nv * r, i as u32));
+            normals.push(nv);
+        }
+        (pts, normals)
+    }
+
+    #[test]
+    fn coupled_closing_centres_an_off_axis_sphere() {
+        let g = Gripper::heap();
+        let th = g.params().max_opening_angle;
+        let y0 = 0.15;
+        let (pts, normals) = sphere(6000, 0.3, Point3::new(-0.1, y0, 0.0));
+        let mut lists: [Vec<Reach>; 4] = Default::default();
+        let (l, r, delta) =
+            close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
+        // The left jaw touches first and pushes the sphere until it is centred.
+        assert!((delta + y0).abs() < 0.01, "delta {delta}");
+        assert!((l.phi - r.phi).abs() < 1e-3, "{} {}", l.phi, r.phi);
+        assert!(l.clean && r.clean);
+        // Contacts lie on the sphere in its unshifted pose, mirror images
+        // about its centre plane y = y0.
+        assert!(((l.point.y - y0) + (r.point.y - y0)).abs() < 0.02);
+        assert!(l.point.y > y0 && r.point.y < y0);
+        // The static model closes each jaw separately: unequal angles.
+        let mut cand = Vec::new();
+        let ls = close_jaw(
+            &g,
+            Jaw::Left,
+            th,
+            &pts,
+            0.0,
+            0.02,
+            0.03,
+            &normals,
+            &mut cand,
+        )
+        .unwrap();
+        let rs = close_jaw(
+            &g,
+            Jaw::Right,
+            th,
+            &pts,
+            0.0,
+            0.02,
+            0.03,
+            &normals,
+            &mut cand,
+        )
+        .unwrap();
+        assert!(ls.phi - rs.phi > 0.1, "{} {}", ls.phi, rs.phi);
+        // A centred sphere is not pushed.
+        let (pts0, n0) = sphere(6000, 0.3, Point3::new(-0.1, 0.0, 0.0));
+        let (_, _, d0) = close_coupled(&g, th, &pts0, 0.0, 0.02, 0.03, &n0, &mut lists).unwrap();
+        assert!(d0.abs() < 0.005, "{d0}");
+    }
+
+    #[test]
+    fn coupled_closing_keeps_the_environment_fixed() {
+        let g = Gripper::heap();
+        let th = g.params().max_opening_angle;
+        let (mut pts, normals) = sphere(6000, 0.3, Point3::new(-0.1, 0.15, 0.0));
+        // A fixed obstacle where the pushed sphere's right side will be: free
+        // at the start, but the right jaw meets it before the sphere.
+        pts.push((Point3::new(-0.1, -0.33, 0.0), normals.len() as u32));
+        let mut lists: [Vec<Reach>; 4] = Default::default();
+        let (l, r, _) = close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
+        assert!(l.clean);
+        assert!(!r.clean);
+    }
 }

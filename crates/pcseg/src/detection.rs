@@ -321,7 +321,7 @@ pub fn visibility_check(
     tol: f64,
 ) -> (Visibility, Vec<usize>) {
     let none = (Visibility::default(), Vec::new());
-    if model.is_empty() || !(cell > 0.0) || !(tol > 0.0) {
+    if model.is_empty() || cell.is_nan() || cell <= 0.0 || tol.is_nan() || tol <= 0.0 {
         return none;
     }
     let posed: Vec<Point3<f64>> = model.iter().map(|q| t * q).collect();
@@ -375,7 +375,7 @@ pub fn visibility_check(
             if !dm.is_finite()
                 || [(1, 0), (-1, 0), (0, 1), (0, -1)]
                     .iter()
-                    .any(|(dx, dy)| !((mimg.get(x + dx, y + dy) - dm).abs() <= cell_at(dm)))
+                    .any(|(dx, dy)| (mimg.get(x + dx, y + dy) - dm).abs() > cell_at(dm))
             {
                 continue;
             }
@@ -435,8 +435,13 @@ pub struct DetectionReport {
     pub timings: [f64; 4],
 }
 
-/// Detects `model` in `scene` whose normals are oriented towards `viewpoint`.
-/// Returns the best refined hypothesis with inlier ratio ≥ the threshold, or `None`.
+/// Detects `model` in `scene` (seen from `viewpoint`, which orients the scene
+/// normals and defines visibility). Each of the b coarse hypotheses is refined
+/// through the ICP port (scene cropped around it, visible model points only) and
+/// verified: model inlier ratio ≥ `min_inlier_ratio` (§6.2.3), fit ratio of the
+/// visible model points, and the [`Visibility`] check (support, free-space
+/// violation, occlusion). Returns the accepted pose with the best fit ratio, or
+/// `None` (also when the model is absent).
 pub fn detect(
     model: &ModelFeatures,
     scene: &[Point3<f64>],
@@ -565,4 +570,121 @@ pub fn detect_report(
         refined,
         timings,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Translation3;
+
+    /// A 10 cm square patch facing the viewpoint at the origin, 0.5 m away (z up
+    /// towards the viewer), sampled every 1 mm.
+    fn patch(z: f64) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        for i in 0..100 {
+            for j in 0..100 {
+                v.push(Point3::new(
+                    -0.05 + i as f64 * 0.001,
+                    -0.05 + j as f64 * 0.001,
+                    z,
+                ));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn visibility_separates_support_violation_and_occlusion() {
+        let vp = Point3::new(0.0, 0.0, 0.5);
+        let model = patch(0.0);
+        let id = Isometry3::identity();
+        // scene = the model itself: fully supported, nothing violated
+        let (v, front) = visibility_check(&model, &id, &model, &vp, 0.004, 0.0025);
+        assert!(v.cells > 100, "{v:?}");
+        assert!(
+            v.support > 0.99 && v.violation < 0.01 && v.unoccluded > 0.99,
+            "{v:?}"
+        );
+        assert_eq!(front.len(), model.len());
+        // scene 2 cm behind the posed model: seen through it, a violation everywhere
+        let behind = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.02), Default::default());
+        let (v, _) = visibility_check(&model, &behind, &model, &vp, 0.004, 0.0025);
+        assert!(v.violation > 0.99 && v.support < 0.01, "{v:?}");
+        // scene 2 cm in front of the posed model: occluded, neither support nor violation
+        let front_of =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, -0.02), Default::default());
+        let (v, _) = visibility_check(&model, &front_of, &model, &vp, 0.004, 0.0025);
+        assert!(v.unoccluded < 0.01, "{v:?}");
+        // no scene at all: every cell missing, no support
+        let (v, _) = visibility_check(&model, &id, &[], &vp, 0.004, 0.0025);
+        assert!(v.support == 0.0 && v.unoccluded > 0.99, "{v:?}");
+    }
+
+    #[test]
+    fn front_points_exclude_the_hidden_back_side() {
+        let vp = Point3::new(0.0, 0.0, 0.5);
+        let mut model = patch(0.0);
+        model.extend(patch(-0.03)); // a parallel back face 3 cm behind
+        let (_, front) =
+            visibility_check(&model, &Isometry3::identity(), &model, &vp, 0.004, 0.0025);
+        assert!(front.iter().all(|&i| i < 10_000));
+        assert!(front.len() > 9_000);
+    }
+
+    #[test]
+    fn invalid_parameters_and_inputs_are_errors() {
+        let mut p = DetectionParams::default();
+        assert!(p.validate().is_ok());
+        p.min_fit_ratio = 1.5;
+        assert!(p.validate().is_err());
+        let p = DetectionParams {
+            visibility_cell: f64::NAN,
+            ..Default::default()
+        };
+        assert!(p.validate().is_err());
+        let d = DetectionParams::default();
+        assert!(ModelFeatures::new(&[], &d).is_err());
+        let m = ModelFeatures::new(&patch(0.0), &d).unwrap();
+        let icp = NoIcp;
+        let bad = vec![Point3::new(f64::NAN, 0.0, 0.0)];
+        assert!(detect(&m, &bad, &Point3::origin(), &d, &icp).is_err());
+        assert!(detect(&m, &[], &Point3::origin(), &d, &icp).is_err());
+    }
+
+    #[test]
+    fn absent_model_is_not_detected() {
+        // model: a bumpy cap; scene: a flat patch of the same size — nothing to find
+        let d = DetectionParams::default();
+        let cap: Vec<Point3<f64>> = patch(0.0)
+            .into_iter()
+            .map(|p| {
+                let r2 = p.x * p.x + p.y * p.y;
+                Point3::new(
+                    p.x,
+                    p.y,
+                    0.02 * (-r2 / 0.001).exp() + 0.004 * (p.x * 90.0).sin(),
+                )
+            })
+            .collect();
+        let m = ModelFeatures::new(&cap, &d).unwrap();
+        let scene = patch(0.0);
+        let r = detect(&m, &scene, &Point3::new(0.0, 0.0, 0.5), &d, &NoIcp).unwrap();
+        assert!(r.is_none());
+    }
+
+    /// An aligner that returns the initial guess (the hypotheses are then verified as given).
+    struct NoIcp;
+    impl Align for NoIcp {
+        fn align(
+            &self,
+            _: &[Point3<f64>],
+            _: &[Point3<f64>],
+            initial: &Isometry3<f64>,
+        ) -> crate::registration::AlignResult {
+            crate::registration::AlignResult {
+                transform: *initial,
+                converged: true,
+            }
+        }
+    }
 }

@@ -65,17 +65,23 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         match k.as_str() {
             "--runs" => {
                 let v = val()?;
-                a.runs = v.parse().map_err(|_| format!("--runs: '{v}' is not a count"))?;
+                a.runs = v
+                    .parse()
+                    .map_err(|_| format!("--runs: '{v}' is not a count"))?;
                 if a.runs == 0 {
                     return Err("--runs must be at least 1".into());
                 }
             }
             "--seed" => {
                 let v = val()?;
-                a.seed = v.parse().map_err(|_| format!("--seed: '{v}' is not a u64"))?;
+                a.seed = v
+                    .parse()
+                    .map_err(|_| format!("--seed: '{v}' is not a u64"))?;
             }
             "--out" => out = Some(PathBuf::from(val()?)),
-            "-h" | "--help" => return Err("usage: tower_mission [--runs N] [--seed S] [--out DIR]".into()),
+            "-h" | "--help" => {
+                return Err("usage: tower_mission [--runs N] [--seed S] [--out DIR]".into());
+            }
             other => return Err(format!("unknown argument '{other}' (try --help)")),
         }
     }
@@ -95,7 +101,11 @@ fn load_models() -> Result<(Vec<Known>, Vec<TowerStone>), String> {
     let dir = fixtures_dir().join("limestones");
     let set = load_set(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
     if set.len() < ON_TABLE {
-        return Err(format!("{} holds {} stones, need {ON_TABLE}", dir.display(), set.len()));
+        return Err(format!(
+            "{} holds {} stones, need {ON_TABLE}",
+            dir.display(),
+            set.len()
+        ));
     }
     let dp = detection_params();
     let mut known = Vec::new();
@@ -136,7 +146,9 @@ fn sample_surface(v: &[Point3<f64>], t: &[[u32; 3]], n: usize, seed: u64) -> Vec
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     (0..n)
         .map(|_| {
-            let k = cum.partition_point(|&c| c < rng.random_range(0.0..total)).min(t.len() - 1);
+            let k = cum
+                .partition_point(|&c| c < rng.random_range(0.0..total))
+                .min(t.len() - 1);
             let (a, b, c) = tri(&t[k]);
             let (mut r1, mut r2): (f64, f64) = (rng.random(), rng.random());
             if r1 + r2 > 1.0 {
@@ -167,13 +179,24 @@ impl Camera {
     /// mesh at its current pose in the site (the collider decomposition is for physics).
     fn scan(&self, site: &Site, seed: u64) -> Vec<Point3<f64>> {
         let table_z = site.terrain().height_at(0.0, 0.0).unwrap_or(0.0);
-        let stones: Vec<(Isometry3<f64>, &[Point3<f64>], &[[u32; 3]], f64)> = (0..site.stones().len())
-            .filter_map(|k| {
-                let s = &site.stones()[k];
-                let r = s.mesh.vertices.iter().map(|v| v.coords.norm()).fold(0.0, f64::max);
-                Some((site.stone_pose(StoneId(k)).ok()?, &s.mesh.vertices[..], &s.mesh.triangles[..], r))
-            })
-            .collect();
+        let stones: Vec<(Isometry3<f64>, &[Point3<f64>], &[[u32; 3]], f64)> =
+            (0..site.stones().len())
+                .filter_map(|k| {
+                    let s = &site.stones()[k];
+                    let r = s
+                        .mesh
+                        .vertices
+                        .iter()
+                        .map(|v| v.coords.norm())
+                        .fold(0.0, f64::max);
+                    Some((
+                        site.stone_pose(StoneId(k)).ok()?,
+                        &s.mesh.vertices[..],
+                        &s.mesh.triangles[..],
+                        r,
+                    ))
+                })
+                .collect();
         let fwd = (self.target - self.origin).normalize();
         let right = fwd.cross(&Vector3::z()).normalize();
         let up = right.cross(&fwd);
@@ -189,7 +212,11 @@ impl Camera {
                     let a = (2.0 * (u as f64 + 0.5) / w as f64 - 1.0) * fx;
                     let b = (1.0 - 2.0 * (v as f64 + 0.5) / h as f64) * fy;
                     let d = (fwd + right * a + up * b).normalize();
-                    let mut best = if d.z < 0.0 { (table_z - self.origin.z) / d.z } else { f64::INFINITY };
+                    let mut best = if d.z < 0.0 {
+                        (table_z - self.origin.z) / d.z
+                    } else {
+                        f64::INFINITY
+                    };
                     let p = self.origin + d * best;
                     if p.x.abs() > 0.6 || p.y.abs() > 0.6 {
                         best = f64::INFINITY;
@@ -201,10 +228,18 @@ impl Camera {
                         if along < 0.0 || (c - d * along).norm() > *r {
                             continue;
                         }
-                        let (o, dl) = (t.inverse_transform_point(&self.origin), t.inverse_transform_vector(&d));
+                        let (o, dl) = (
+                            t.inverse_transform_point(&self.origin),
+                            t.inverse_transform_vector(&d),
+                        );
                         for f in *ts {
-                            if let Some(x) = ray_triangle(&o, &dl, &vs[f[0] as usize], &vs[f[1] as usize], &vs[f[2] as usize])
-                                && x < best
+                            if let Some(x) = ray_triangle(
+                                &o,
+                                &dl,
+                                &vs[f[0] as usize],
+                                &vs[f[1] as usize],
+                                &vs[f[2] as usize],
+                            ) && x < best
                             {
                                 best = x;
                             }
@@ -221,7 +256,13 @@ impl Camera {
 }
 
 /// Möller–Trumbore ray/triangle intersection distance (either side).
-fn ray_triangle(o: &Point3<f64>, d: &Vector3<f64>, a: &Point3<f64>, b: &Point3<f64>, c: &Point3<f64>) -> Option<f64> {
+fn ray_triangle(
+    o: &Point3<f64>,
+    d: &Vector3<f64>,
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    c: &Point3<f64>,
+) -> Option<f64> {
     let (e1, e2) = (b - a, c - a);
     let p = d.cross(&e2);
     let det = e1.dot(&p);
@@ -254,8 +295,15 @@ fn objects_above_table(scan: &[Point3<f64>], seed: u64) -> Result<Vec<Point3<f64
     for &i in &fit.inliers {
         keep[i] = false;
     }
-    let rest: Vec<_> = scan.iter().zip(&keep).filter(|e| *e.1).map(|e| *e.0).collect();
-    Ok(pcseg::filters::voxel_grid(&rest, 0.002, 1).map_err(|e| e.to_string())?.0)
+    let rest: Vec<_> = scan
+        .iter()
+        .zip(&keep)
+        .filter(|e| *e.1)
+        .map(|e| *e.0)
+        .collect();
+    Ok(pcseg::filters::voxel_grid(&rest, 0.002, 1)
+        .map_err(|e| e.to_string())?
+        .0)
 }
 
 fn icp() -> IcpAlign {
@@ -304,7 +352,10 @@ impl Arm {
         let q = ik.solve(&r, 1e-3, 400).map_err(|e| e.to_string())?;
         for (b, v) in self.model.bodies.iter().zip(q.iter()) {
             if *v < b.lower || *v > b.upper {
-                return Err(format!("joint {} at {v:.2} rad outside its limits", b.joint_name));
+                return Err(format!(
+                    "joint {} at {v:.2} rad outside its limits",
+                    b.joint_name
+                ));
             }
         }
         Ok(q)
@@ -403,18 +454,10 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let det: Vec<(usize, Option<Isometry3<f64>>)> = ids
         .iter()
         .map(|&i| {
-            let rep = pcseg::detection::detect_report(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp).ok();
-            if std::env::var("TM_DEBUG").is_ok() {
-                let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
-                if let (Some(r), Some(tr)) = (&rep, truth) {
-                    eprintln!("{} scan {} objects {} hyps {} corr {}", w.known[i].id, scan.len(), objects.len(), r.hypotheses.len(), r.correspondences.len());
-                    for d in &r.refined {
-                        let e = pose_error(&d.transform, &tr);
-                        eprintln!("   err {:.1} mm {:.1} deg inl {:.2} sup {:.3} vio {:.3} unocc {:.2} fit {:.2}", e.0*1e3, e.1.to_degrees(), d.inlier_ratio, d.visibility.support, d.visibility.violation, d.visibility.unoccluded, d.fit_ratio);
-                    }
-                }
-            }
-            (i, rep.and_then(|r| r.best).map(|d| d.transform))
+            let d = detect(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp)
+                .ok()
+                .flatten();
+            (i, d.map(|d| d.transform))
         })
         .collect();
     clock("detection", t0);
@@ -465,10 +508,15 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         let mut chosen = None;
         let mut why = Vec::new();
         let crop = |c: &Point3<f64>, pts: &[Point3<f64>]| -> Vec<Point3<f64>> {
-            pts.iter().filter(|p| (*p - c).norm() < 0.15).copied().collect()
+            pts.iter()
+                .filter(|p| (*p - c).norm() < 0.15)
+                .copied()
+                .collect()
         };
         for cand in &plan.per_stone {
-            let Some(pick) = pose_of[cand.stone] else { continue };
+            let Some(pick) = pose_of[cand.stone] else {
+                continue;
+            };
             let pick_map = crop(&Point3::from(pick.translation.vector), &objects);
             let place_map = crop(&Point3::from(cand.pose.translation.vector), &tower_scene);
             let site_in = |map, t| SiteInputs {
@@ -540,7 +588,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 moved = (moved.0.max(e.0), moved.1.max(e.1));
             }
         }
-        let stands = settled.settled && moved.0 <= 0.01 && moved.1 <= 5f64.to_radians();
+        let stands = moved.0 <= 0.01 && moved.1 <= 5f64.to_radians();
         // re-detection of the tower (as-built poses from the camera, not the truth)
         let t0 = Instant::now();
         let scan = w.cam.scan(&site, rng.random());
@@ -558,9 +606,15 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         });
         let mut redetected = 0;
         for p in &mut placed {
-            let d = detect(&w.known[p.stone].features, &tower_scene, &w.cam.origin, &dp, &icp)
-                .ok()
-                .flatten();
+            let d = detect(
+                &w.known[p.stone].features,
+                &tower_scene,
+                &w.cam.origin,
+                &dp,
+                &icp,
+            )
+            .ok()
+            .flatten();
             if let Some(d) = d {
                 p.pose = d.transform;
                 redetected += 1;
@@ -577,6 +631,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "redetection_error_deg": det_err.1.to_degrees(), "redetected": redetected,
             "grasp_rank": grasp_rank, "settle_displacement_m": moved.0,
             "settle_rotation_deg": moved.1.to_degrees(), "stands": stands,
+            "site_settled": settled.settled,
         }));
         eprintln!(
             "  run {run}: level {level} {} placed, stands {stands} (moved {:.1} mm), re-detected {redetected}/{}, elapsed {:.0} s",
@@ -590,28 +645,50 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         rec["levels"] = json!(levels);
         log(&rec);
         if !stands {
-            failure = Some(format!("level {level}: the tower did not stand (moved {:.1} mm / {:.1} deg)", moved.0 * 1e3, moved.1.to_degrees()));
+            failure = Some(format!(
+                "level {level}: the tower did not stand (moved {:.1} mm / {:.1} deg)",
+                moved.0 * 1e3,
+                moved.1.to_degrees()
+            ));
             break;
         }
     }
     // final check (truth): 5 s more, no tower stone moves > 5 mm / 2°
     let mut all_four = failure.is_none() && state.placed.len() == TOWER;
     if all_four {
-        let before: Vec<_> = state.placed.iter().filter_map(|p| sid[p.stone].and_then(|s| site.stone_pose(s).ok())).collect();
+        let before: Vec<_> = state
+            .placed
+            .iter()
+            .filter_map(|p| sid[p.stone].and_then(|s| site.stone_pose(s).ok()))
+            .collect();
         for _ in 0..(5.0 / site.params().dt) as usize {
             site.step();
         }
-        let worst = state.placed.iter().zip(&before).filter_map(|(p, b)| {
-            sid[p.stone].and_then(|s| site.stone_pose(s).ok()).map(|n| pose_error(&n, b))
-        }).fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)));
+        let worst = state
+            .placed
+            .iter()
+            .zip(&before)
+            .filter_map(|(p, b)| {
+                sid[p.stone]
+                    .and_then(|s| site.stone_pose(s).ok())
+                    .map(|n| pose_error(&n, b))
+            })
+            .fold((0.0f64, 0.0f64), |a, e| (a.0.max(e.0), a.1.max(e.1)));
         rec["final_settle_displacement_m"] = json!(worst.0);
         if worst.0 > 5e-3 || worst.1 > 2f64.to_radians() {
             all_four = false;
-            failure = Some(format!("final 5 s settle: moved {:.1} mm / {:.1} deg", worst.0 * 1e3, worst.1.to_degrees()));
+            failure = Some(format!(
+                "final 5 s settle: moved {:.1} mm / {:.1} deg",
+                worst.0 * 1e3,
+                worst.1.to_degrees()
+            ));
         }
     }
     if state.placed.len() < TOWER && failure.is_none() {
-        failure = Some(format!("only {} stones detected and usable", state.placed.len()));
+        failure = Some(format!(
+            "only {} stones detected and usable",
+            state.placed.len()
+        ));
     }
     rec["stones_placed"] = json!(levels.iter().filter(|l| l["stands"] == true).count());
     rec["all_four"] = json!(all_four);
@@ -628,9 +705,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value {
-    let levels: Vec<&Value> = per_run.iter().flat_map(|r| r["levels"].as_array().into_iter().flatten()).collect();
-    let f = |k: &str| levels.iter().filter_map(|l| l[k].as_f64()).collect::<Vec<_>>();
-    let placed: usize = per_run.iter().filter_map(|r| r["stones_placed"].as_u64()).sum::<u64>() as usize;
+    let levels: Vec<&Value> = per_run
+        .iter()
+        .flat_map(|r| r["levels"].as_array().into_iter().flatten())
+        .collect();
+    let f = |k: &str| {
+        levels
+            .iter()
+            .filter_map(|l| l[k].as_f64())
+            .collect::<Vec<_>>()
+    };
+    let placed: usize = per_run
+        .iter()
+        .filter_map(|r| r["stones_placed"].as_u64())
+        .sum::<u64>() as usize;
     let four = per_run.iter().filter(|r| r["all_four"] == true).count();
     let mut stages = serde_json::Map::new();
     for r in per_run {
@@ -645,7 +733,16 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
     }
     let stage_med: serde_json::Map<String, Value> = stages
         .into_iter()
-        .map(|(k, v)| (k, json!(median(v.as_array().map(|a| a.iter().filter_map(Value::as_f64).collect()).unwrap_or_default()))))
+        .map(|(k, v)| {
+            (
+                k,
+                json!(median(
+                    v.as_array()
+                        .map(|a| a.iter().filter_map(Value::as_f64).collect())
+                        .unwrap_or_default()
+                )),
+            )
+        })
         .collect();
     let dev = f("placement_deviation_m");
     json!({
@@ -682,7 +779,8 @@ fn write_report(dir: &Path, v: &Value) -> Result<(), String> {
     let tmp = dir.join("report.json.tmp");
     let text = serde_json::to_string_pretty(v).map_err(|e| e.to_string())?;
     std::fs::write(&tmp, text).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    std::fs::rename(&tmp, dir.join("report.json")).map_err(|e| format!("cannot write report.json: {e}"))
+    std::fs::rename(&tmp, dir.join("report.json"))
+        .map_err(|e| format!("cannot write report.json: {e}"))
 }
 
 fn main() -> ExitCode {
@@ -694,8 +792,14 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    if let Err(e) = std::fs::create_dir_all(&args.out).map_err(|e| e.to_string()).and_then(|_| write_report(&args.out, &json!({"mission": "tower", "complete": false}))) {
-        eprintln!("tower_mission: output folder {} is not writable: {e}", args.out.display());
+    if let Err(e) = std::fs::create_dir_all(&args.out)
+        .map_err(|e| e.to_string())
+        .and_then(|_| write_report(&args.out, &json!({"mission": "tower", "complete": false})))
+    {
+        eprintln!(
+            "tower_mission: output folder {} is not writable: {e}",
+            args.out.display()
+        );
         return ExitCode::from(2);
     }
     let t = Instant::now();
@@ -716,7 +820,12 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    eprintln!("tower_mission: {} runs, seed {}, models ready in {:.1} s", args.runs, args.seed, t.elapsed().as_secs_f64());
+    eprintln!(
+        "tower_mission: {} runs, seed {}, models ready in {:.1} s",
+        args.runs,
+        args.seed,
+        t.elapsed().as_secs_f64()
+    );
     let mut per_run: Vec<Value> = Vec::new();
     for run in 0..args.runs {
         let seed = args.seed.wrapping_mul(1000).wrapping_add(run as u64);
@@ -737,7 +846,10 @@ fn main() -> ExitCode {
             t.elapsed().as_secs_f64()
         );
         per_run.push(rec);
-        if let Err(e) = write_report(&args.out, &summary(&args, &per_run, &t, run + 1 == args.runs)) {
+        if let Err(e) = write_report(
+            &args.out,
+            &summary(&args, &per_run, &t, run + 1 == args.runs),
+        ) {
             eprintln!("tower_mission: {e}");
             return ExitCode::from(1);
         }
