@@ -44,14 +44,22 @@
 //! 5. Heuristics: inside the target (faces, ends, top), d/h > 0.5 (eq. 7.1), the CoM
 //!    over the polygon of hull vertices touching the ground map (beyond the
 //!    dissertation: a cheap static pre-check), inward, not too steep top (eq. 7.2).
+//!    A fit that fails only the support check is rested on the ground map (beyond the
+//!    dissertation: quasi-static tipping about its support until the CoM is over the
+//!    support polygon, at most `max_rest_angle`), pushed back to the goal face and
+//!    checked again. Geometry uses a light hull (support vertices of 160 directions,
+//!    a few mm inside the convex hull); physics uses the full hull.
 //! 6. Cost: gap volume under the stone and between its outer face and the goal face
 //!    (per unit stone volume), the share of its face projection farther than 10 cm from
 //!    the goal face, the rim height, and optionally the rotation from the stone's
 //!    current orientation.
 //! 7. The best `max_physics_candidates` are settled in rapier with their neighbours;
-//!    those that do not come to rest, move too far or push neighbours are dropped; the
+//!    those that do not come to rest, move too far or push neighbours (beyond how far
+//!    they move when the as-built wall settles alone) are dropped; the
 //!    rest get a limit-analysis equilibrium margin (friction cones, Clarabel) that must
 //!    be ≥ `min_margin` and adds a cost below `margin_target`.
+//!    When nothing survives, the next untried rim points are planned with the height
+//!    band doubled (up to `band_widenings` times).
 //! 8. The cheapest survivor wins; its placement direction is the least occluded of a
 //!    fan of approach directions (ray marching against the ground map).
 //!

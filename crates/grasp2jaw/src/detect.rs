@@ -830,8 +830,10 @@ pub fn pose_collides(
 mod tests {
     use super::*;
 
+    type Cloud = (Vec<(Point3<f64>, u32)>, Vec<Vector3<f64>>);
+
     /// Fibonacci sphere of `n` points (radius `r`, centre `c`) with normals.
-    fn sphere(n: usize, r: f64, c: Point3<f64>) -> (Vec<(Point3<f64>, u32)>, Vec<Vector3<f64>>) {
+    fn sphere(n: usize, r: f64, c: Point3<f64>) -> Cloud {
         let ga = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         let mut pts = Vec::new();
         let mut normals = Vec::new();

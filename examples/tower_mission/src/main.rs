@@ -174,29 +174,31 @@ struct Camera {
     target: Point3<f64>,
 }
 
+/// A stone mesh at its pose: pose, vertices, triangles, bounding radius.
+type PosedMesh<'a> = (Isometry3<f64>, &'a [Point3<f64>], &'a [[u32; 3]], f64);
+
 impl Camera {
     /// Points (world frame) where the camera's pixels hit the table or a stone's exact
     /// mesh at its current pose in the site (the collider decomposition is for physics).
     fn scan(&self, site: &Site, seed: u64) -> Vec<Point3<f64>> {
         let table_z = site.terrain().height_at(0.0, 0.0).unwrap_or(0.0);
-        let stones: Vec<(Isometry3<f64>, &[Point3<f64>], &[[u32; 3]], f64)> =
-            (0..site.stones().len())
-                .filter_map(|k| {
-                    let s = &site.stones()[k];
-                    let r = s
-                        .mesh
-                        .vertices
-                        .iter()
-                        .map(|v| v.coords.norm())
-                        .fold(0.0, f64::max);
-                    Some((
-                        site.stone_pose(StoneId(k)).ok()?,
-                        &s.mesh.vertices[..],
-                        &s.mesh.triangles[..],
-                        r,
-                    ))
-                })
-                .collect();
+        let stones: Vec<PosedMesh> = (0..site.stones().len())
+            .filter_map(|k| {
+                let s = &site.stones()[k];
+                let r = s
+                    .mesh
+                    .vertices
+                    .iter()
+                    .map(|v| v.coords.norm())
+                    .fold(0.0, f64::max);
+                Some((
+                    site.stone_pose(StoneId(k)).ok()?,
+                    &s.mesh.vertices[..],
+                    &s.mesh.triangles[..],
+                    r,
+                ))
+            })
+            .collect();
         let fwd = (self.target - self.origin).normalize();
         let right = fwd.cross(&Vector3::z()).normalize();
         let up = right.cross(&fwd);
