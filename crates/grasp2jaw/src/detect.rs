@@ -257,7 +257,10 @@ fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> 
 /// the same angle): the jaw that touches first pushes the object along the
 /// TCP `y` axis until the other one touches. Finds the shift `δ` (`|δ| ≤`
 /// half the tip distance at `theta`) at which both jaws meet
-/// target points at the same angle, with the environment points held fixed,
+/// target points at the same angle, with the environment points held fixed
+/// (a patch is unclean if the jaw meets one before its contact, or one lies
+/// between the jaw and the object before the push, where the object would
+/// be pushed into it),
 /// and returns the two contact patches on the object in its *unshifted*
 /// pose (TCP coordinates of the final pose) and `δ`. `None` if a jaw finds
 /// no target point within that push or meets an environment point first
@@ -385,6 +388,16 @@ fn close_coupled(
         }
         let best = best_tan.atan();
         let (sb, cb) = best.sin_cos();
+        // Angle at which this jaw meets the object before the push: env
+        // points between it and the object there would be hit by the moving
+        // object (receiving jaw) or by the jaw itself (pushing jaw).
+        let (t0, _) = shifted_max_tan(t_list, s, 0.0, l2, tan_lo);
+        let phi_env = if t0.is_finite() {
+            best.min(t0.atan())
+        } else {
+            best
+        };
+        let (se, ce) = phi_env.sin_cos();
         let db = s * delta;
         let mut sum = Vector3::zeros();
         let mut n = 0usize;
@@ -410,8 +423,9 @@ fn close_coupled(
             return None;
         }
         // The environment does not move: any of its points the jaw meets
-        // at or before this angle makes the patch unclean.
-        let clean = !e_list.iter().any(|&(a, b, _, _)| a * sb - b * cb <= tol);
+        // at or before its contact angle, or that lie between the jaw and
+        // the object before the push, makes the patch unclean.
+        let clean = !e_list.iter().any(|&(a, b, _, _)| a * se - b * ce <= tol);
         Some(JawContact {
             point: Point3::from(sum / n as f64),
             phi: best,

@@ -277,9 +277,9 @@ pub fn transfer_waypoints(
         d += std::f64::consts::TAU;
     }
     // ... but not closer to the cabin than `transport_min_radius` (the arm cannot be high
-    // close in). One transport point (more per long swing were tried in session 3 and
-    // not yet measured to help).
-    let n_mid = 1;
+    // close in). Long swings get a transport point every ≤ 50° of azimuth, so that the
+    // spline follows the circle instead of cutting in towards the cabin.
+    let n_mid = ((d.abs() / 50f64.to_radians()).ceil() as usize).max(1);
     let mut out = vec![*from, a];
     for k in 1..=n_mid {
         let f = k as f64 / (n_mid + 1) as f64;

@@ -687,7 +687,7 @@ impl Site {
         if is_carried == carried {
             return Ok(());
         }
-        let pose = *b.position();
+        let mut pose = *b.position();
         let (linvel, angvel) = (b.linvel(), b.angvel());
         let shape = self
             .world
@@ -696,6 +696,33 @@ impl Site {
             .ok_or_else(|| missing("collider", format!("{ch:?}")))?
             .shared_shape()
             .clone();
+        if !carried {
+            // a kinematic stone can be driven into the ground, which a real one cannot: lift
+            // it out of the terrain before it becomes dynamic (a deeply penetrating body can
+            // otherwise be pushed through the one-sided terrain mesh)
+            let terrain = self
+                .world
+                .colliders
+                .iter()
+                .find(|(_, c)| c.user_data == TAG_TERRAIN)
+                .map(|(_, c)| (*c.position(), c.shared_shape().clone()));
+            if let Some((t_pose, t_shape)) = terrain {
+                for _ in 0..20 {
+                    match rapier3d_f64::parry::query::contact(
+                        &pose,
+                        shape.as_ref(),
+                        &t_pose,
+                        t_shape.as_ref(),
+                        0.0,
+                    ) {
+                        Ok(Some(c)) if c.dist < -0.002 => {
+                            pose.translation.z += -c.dist + 0.003;
+                        }
+                        _ => break,
+                    }
+                }
+            }
+        }
         self.world.remove_body(h);
         let stone = &self.stones[id.0];
         let (body, collider) = self.world.insert(
