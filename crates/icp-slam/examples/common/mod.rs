@@ -1,0 +1,3 @@
+//! Set-up shared by the examples.
+
+pub mod quarry;
