@@ -134,17 +134,7 @@ impl Default for FlipBed {
 impl FlipBed {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ReorientError> {
-        let pos = |field: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(ReorientError::BadConfig {
-                    field,
-                    value,
-                    why: "must be finite and > 0",
-                })
-            }
-        };
+        let pos = crate::error::check_positive;
         pos("bed.depth", self.depth)?;
         pos("bed.length", self.length)?;
         if !(self.flank_angle.is_finite()
@@ -157,13 +147,7 @@ impl FlipBed {
                 why: "must be in [5°, 80°]",
             });
         }
-        if !(self.bottom_width.is_finite() && self.bottom_width >= 0.0) {
-            return Err(ReorientError::BadConfig {
-                field: "bed.bottom_width",
-                value: self.bottom_width,
-                why: "must be finite and >= 0",
-            });
-        }
+        crate::error::check_non_negative("bed.bottom_width", self.bottom_width)?;
         if !(self.centre_in_base.iter().all(|c| c.is_finite()) && self.axis_yaw_in_base.is_finite())
         {
             return Err(ReorientError::NonFinite("bed centre or axis"));

@@ -36,3 +36,29 @@ pub enum ReorientError {
     #[error("ground: {0}")]
     BadGround(String),
 }
+
+/// `Ok` when `value` is finite and > 0, else [`ReorientError::BadConfig`] naming `field`.
+pub(crate) fn check_positive(field: &'static str, value: f64) -> Result<(), ReorientError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ReorientError::BadConfig {
+            field,
+            value,
+            why: "must be finite and > 0",
+        })
+    }
+}
+
+/// `Ok` when `value` is finite and >= 0, else [`ReorientError::BadConfig`] naming `field`.
+pub(crate) fn check_non_negative(field: &'static str, value: f64) -> Result<(), ReorientError> {
+    if value.is_finite() && value >= 0.0 {
+        Ok(())
+    } else {
+        Err(ReorientError::BadConfig {
+            field,
+            value,
+            why: "must be finite and >= 0",
+        })
+    }
+}

@@ -112,18 +112,8 @@ pub fn simulate_flip_on(
     cfg: &ExecuteConfig,
 ) -> Result<Execution, ReorientError> {
     cfg.settle.validate()?;
-    for (field, value) in [
-        ("linear_speed", cfg.linear_speed),
-        ("angular_speed", cfg.angular_speed),
-    ] {
-        if !(value.is_finite() && value > 0.0) {
-            return Err(ReorientError::BadConfig {
-                field,
-                value,
-                why: "must be finite and > 0",
-            });
-        }
-    }
+    crate::error::check_positive("linear_speed", cfg.linear_speed)?;
+    crate::error::check_positive("angular_speed", cfg.angular_speed)?;
     let mut sim = SimWorld::new(model, ground, &seq.t_world_zone, &cfg.settle)?;
     let mass = model.mass();
     let s0 = sim.run_until_settled(mass, &cfg.settle);

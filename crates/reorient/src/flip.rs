@@ -62,13 +62,7 @@ impl FlipZoneConfig {
             ("retreat", self.retreat),
             ("release_gap", self.release_gap),
         ] {
-            if !(value.is_finite() && value >= 0.0) {
-                return Err(ReorientError::BadConfig {
-                    field,
-                    value,
-                    why: "must be finite and >= 0",
-                });
-            }
+            crate::error::check_non_negative(field, value)?;
         }
         if self.zone_in_base[0].hypot(self.zone_in_base[1]) < 1e-6 {
             return Err(ReorientError::BadConfig {

@@ -72,13 +72,7 @@ impl IntermediateConfig {
                 why: "must be >= 1",
             });
         }
-        if !(self.max_perturbation.is_finite() && self.max_perturbation >= 0.0) {
-            return Err(ReorientError::BadConfig {
-                field: "max_perturbation",
-                value: self.max_perturbation,
-                why: "must be finite and >= 0",
-            });
-        }
+        crate::error::check_non_negative("max_perturbation", self.max_perturbation)?;
         if !self.drop_xy.iter().all(|c| c.is_finite()) {
             return Err(ReorientError::NonFinite("drop_xy"));
         }

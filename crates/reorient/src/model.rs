@@ -61,13 +61,7 @@ impl ObjectModel {
         density: f64,
         approx: CollisionApprox,
     ) -> Result<Self, ReorientError> {
-        if !(density.is_finite() && density > 0.0) {
-            return Err(ReorientError::BadConfig {
-                field: "density",
-                value: density,
-                why: "must be finite and > 0",
-            });
-        }
+        crate::error::check_positive("density", density)?;
         if vertices.len() < 4 || triangles.len() < 4 {
             return Err(ReorientError::BadMesh(format!(
                 "needs at least 4 vertices and 4 triangles, got {} and {}",

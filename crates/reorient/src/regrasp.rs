@@ -61,17 +61,7 @@ impl Default for RegraspConfig {
 impl RegraspConfig {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ReorientError> {
-        let nonneg = |field: &'static str, value: f64| {
-            if value.is_finite() && value >= 0.0 {
-                Ok(())
-            } else {
-                Err(ReorientError::BadConfig {
-                    field,
-                    value,
-                    why: "must be finite and >= 0",
-                })
-            }
-        };
+        let nonneg = crate::error::check_non_negative;
         nonneg("max_drop_offset", self.max_drop_offset)?;
         nonneg("max_in_plane_angle", self.max_in_plane_angle)?;
         nonneg("clearance", self.clearance)?;

@@ -70,17 +70,7 @@ impl Default for SettleConfig {
 impl SettleConfig {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ReorientError> {
-        let pos = |field: &'static str, value: f64| {
-            if value.is_finite() && value > 0.0 {
-                Ok(())
-            } else {
-                Err(ReorientError::BadConfig {
-                    field,
-                    value,
-                    why: "must be finite and > 0",
-                })
-            }
-        };
+        let pos = crate::error::check_positive;
         pos("dt", self.dt)?;
         pos("max_time", self.max_time)?;
         pos("hold_time", self.hold_time)?;
@@ -93,13 +83,7 @@ impl SettleConfig {
         pos("rest_window", self.rest_window)?;
         pos("rest_angle", self.rest_angle)?;
         pos("rest_distance", self.rest_distance)?;
-        if !(self.angular_damping.is_finite() && self.angular_damping >= 0.0) {
-            return Err(ReorientError::BadConfig {
-                field: "angular_damping",
-                value: self.angular_damping,
-                why: "must be finite and >= 0",
-            });
-        }
+        crate::error::check_non_negative("angular_damping", self.angular_damping)?;
         if self.dt > 0.1 || self.hold_time >= self.max_time {
             return Err(ReorientError::BadConfig {
                 field: "dt/hold_time",
