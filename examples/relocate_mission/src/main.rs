@@ -11,6 +11,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use mission_sim::cli::Cli;
 use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
@@ -19,38 +20,17 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
     let mut out: Option<PathBuf> = None;
-    let mut i = 0;
-    let value = |i: usize| -> Result<&String, String> {
-        args.get(i + 1)
-            .ok_or_else(|| format!("{} needs a value\n{USAGE}", args[i]))
-    };
-    while i < args.len() {
-        match args[i].as_str() {
-            "--stones" => {
-                cfg.stones = value(i)?.parse().map_err(|e| format!("--stones: {e}"))?;
-                i += 1;
-            }
-            "--rounds" => {
-                cfg.rounds = value(i)?.parse().map_err(|e| format!("--rounds: {e}"))?;
-                i += 1;
-            }
-            "--seed" => {
-                cfg.seed = value(i)?.parse().map_err(|e| format!("--seed: {e}"))?;
-                i += 1;
-            }
-            "--out" => {
-                out = Some(PathBuf::from(value(i)?));
-                i += 1;
-            }
-            "--grasp-samples" => {
-                cfg.grasp_samples = value(i)?
-                    .parse()
-                    .map_err(|e| format!("--grasp-samples: {e}"))?;
-                i += 1;
-            }
+    let mut cli = Cli::new(args, USAGE);
+    while let Some(flag) = cli.next_flag() {
+        match flag {
+            "--stones" => cfg.stones = cli.value()?,
+            "--rounds" => cfg.rounds = cli.value()?,
+            "--seed" => cfg.seed = cli.value()?,
+            "--out" => out = Some(cli.value()?),
+            "--grasp-samples" => cfg.grasp_samples = cli.value()?,
             "--targets" => {
                 let mut t = Vec::new();
-                for pair in value(i)?.split(';').filter(|s| !s.trim().is_empty()) {
+                for pair in cli.raw_value()?.split(';').filter(|s| !s.trim().is_empty()) {
                     let xy: Vec<f64> = pair
                         .split(',')
                         .map(|v| v.trim().parse::<f64>())
@@ -62,17 +42,14 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
                     t.push([xy[0], xy[1]]);
                 }
                 cfg.targets = Some(t);
-                i += 1;
             }
             "--quick" => {
                 cfg.grasp_samples = 300;
                 cfg.swing_step = 3f64.to_radians();
             }
             "--quiet" => cfg.quiet = true,
-            "-h" | "--help" => return Err(USAGE.to_string()),
-            other => return Err(format!("unknown argument {other}\n{USAGE}")),
+            other => return Err(cli.unknown(other)),
         }
-        i += 1;
     }
     cfg.out =
         out.unwrap_or_else(|| PathBuf::from(format!("target/missions/relocate-{}", cfg.seed)));

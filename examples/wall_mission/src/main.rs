@@ -8,6 +8,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use mission_sim::cli::Cli;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
@@ -16,35 +17,14 @@ const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
     let mut out: Option<PathBuf> = None;
-    let mut i = 0;
-    let value = |i: usize| -> Result<&String, String> {
-        args.get(i + 1)
-            .ok_or_else(|| format!("{} needs a value\n{USAGE}", args[i]))
-    };
-    while i < args.len() {
-        match args[i].as_str() {
-            "--stones" => {
-                cfg.stones = value(i)?.parse().map_err(|e| format!("--stones: {e}"))?;
-                i += 1;
-            }
-            "--seed" => {
-                cfg.seed = value(i)?.parse().map_err(|e| format!("--seed: {e}"))?;
-                i += 1;
-            }
-            "--out" => {
-                out = Some(PathBuf::from(value(i)?));
-                i += 1;
-            }
-            "--target" => {
-                cfg.target = Some(PathBuf::from(value(i)?));
-                i += 1;
-            }
-            "--grasp-samples" => {
-                cfg.grasp_samples = value(i)?
-                    .parse()
-                    .map_err(|e| format!("--grasp-samples: {e}"))?;
-                i += 1;
-            }
+    let mut cli = Cli::new(args, USAGE);
+    while let Some(flag) = cli.next_flag() {
+        match flag {
+            "--stones" => cfg.stones = cli.value()?,
+            "--seed" => cfg.seed = cli.value()?,
+            "--out" => out = Some(cli.value()?),
+            "--target" => cfg.target = Some(cli.value()?),
+            "--grasp-samples" => cfg.grasp_samples = cli.value()?,
             "--quick" => {
                 cfg.grasp_samples = 300;
                 cfg.recon_cell = 0.06;
@@ -52,10 +32,8 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
                 cfg.swing_step = 3f64.to_radians();
             }
             "--quiet" => cfg.quiet = true,
-            "-h" | "--help" => return Err(USAGE.to_string()),
-            other => return Err(format!("unknown argument {other}\n{USAGE}")),
+            other => return Err(cli.unknown(other)),
         }
-        i += 1;
     }
     cfg.out = out.unwrap_or_else(|| PathBuf::from(format!("target/missions/wall-{}", cfg.seed)));
     Ok(cfg)
