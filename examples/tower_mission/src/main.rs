@@ -25,6 +25,7 @@ use drystone_planner::tower::{
 };
 use grasp2jaw::{Gripper, ObjectModel, PlanRequest, PlannerParams, SiteInputs, plan_grasps};
 use mission_sim::adapters::IcpAlign;
+use mission_sim::cli::Cli;
 use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
 use mission_sim::stones::{Stone, fixtures_dir, load_set};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -52,6 +53,8 @@ struct Args {
     out: PathBuf,
 }
 
+const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR]";
+
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
         runs: 1,
@@ -59,30 +62,18 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         out: PathBuf::new(),
     };
     let mut out = None;
-    let mut it = argv.iter();
-    while let Some(k) = it.next() {
-        let mut val = || it.next().ok_or(format!("{k} needs a value"));
-        match k.as_str() {
+    let mut cli = Cli::new(argv, USAGE);
+    while let Some(flag) = cli.next_flag() {
+        match flag {
             "--runs" => {
-                let v = val()?;
-                a.runs = v
-                    .parse()
-                    .map_err(|_| format!("--runs: '{v}' is not a count"))?;
+                a.runs = cli.value()?;
                 if a.runs == 0 {
-                    return Err("--runs must be at least 1".into());
+                    return Err(format!("--runs must be at least 1\n{USAGE}"));
                 }
             }
-            "--seed" => {
-                let v = val()?;
-                a.seed = v
-                    .parse()
-                    .map_err(|_| format!("--seed: '{v}' is not a u64"))?;
-            }
-            "--out" => out = Some(PathBuf::from(val()?)),
-            "-h" | "--help" => {
-                return Err("usage: tower_mission [--runs N] [--seed S] [--out DIR]".into());
-            }
-            other => return Err(format!("unknown argument '{other}' (try --help)")),
+            "--seed" => a.seed = cli.value()?,
+            "--out" => out = Some(cli.value()?),
+            other => return Err(cli.unknown(other)),
         }
     }
     a.out = out.unwrap_or_else(|| PathBuf::from(format!("target/missions/tower-{}", a.seed)));
