@@ -42,7 +42,7 @@ pub struct Hypothesis {
     /// jaw if positive) while the coupled jaws close, m: the jaw that
     /// touches first pushes the object until the other one touches. 0 for
     /// the static-object closing model (`PlannerParams::coupled_closing`
-    /// off). The contacts are the points of the object (in its unshifted
+    /// off, the default). The contacts are the points of the object (in its unshifted
     /// pose) that the jaws touch after this push.
     pub closing_shift: f64,
 }

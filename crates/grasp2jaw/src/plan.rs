@@ -70,7 +70,9 @@ pub struct PlannerParams {
     /// only trustworthy when that push is short. Default 0.05 m (a choice
     /// of this crate).
     pub max_closing_push: f64,
-    /// Coupled closing model (not in the dissertation; default on): the
+    /// Coupled closing model (not in the dissertation; default off — in the
+    /// session-3 lift trials it changed the lift rate by less than the noise
+    /// of 50 trials and costs ≈ 28 % more instructions per plan): the
     /// HEAP jaws share one actuator, so the jaw that touches first pushes
     /// the object along the closing axis until the other touches. With this
     /// on, detection shifts the object until both jaws meet it at the same
@@ -114,7 +116,7 @@ impl Default for PlannerParams {
             enc_keep_min: 20,
             load_rank_top: 0,
             max_closing_push: 0.05,
-            coupled_closing: true,
+            coupled_closing: false,
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -278,7 +280,7 @@ pub struct RankedGrasp {
     /// needs a squeeze of at least `W / load_capacity`.
     pub load_capacity: f64,
     /// Distance the object is pushed while the coupled jaws close (m). With
-    /// `PlannerParams::coupled_closing` (default) it is the modelled shift
+    /// `PlannerParams::coupled_closing` on it is the modelled shift
     /// `|Hypothesis::closing_shift|`; without, a rough estimate: half the
     /// difference of the two static contact angles times the mean distance
     /// of the contacts from their hinges.
