@@ -22,7 +22,8 @@
 use crate::error::{GraspError, Result};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    SupportedConeT, ZeroConeT,
 };
 use nalgebra::{Matrix6, Point3, SVector, Vector3, Vector6};
 use serde::{Deserialize, Serialize};
@@ -213,17 +214,7 @@ pub(crate) fn force_closure_lp_weights(w: &[Wrench]) -> Result<(ClosureTest, Vec
     let mut b = vec![0.0; rows];
     b[6] = 1.0;
     let cones = [ZeroConeT(7), NonnegativeConeT(m)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(60)
-        .presolve_enable(false)
-        .tol_gap_abs(1e-7)
-        .tol_gap_rel(1e-7)
-        .tol_feas(1e-7)
-        .build()
-        .map_err(|e| GraspError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| GraspError::Solver(format!("{e}")))?;
+    let mut solver = lp_solver(&p, &q, &a, &b, &cones)?;
     solver.solve();
     let sol = &solver.solution;
     let solved = matches!(
@@ -318,17 +309,7 @@ pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
     let mut b = vec![0.0; rows];
     b[6] = 1.0;
     let cones = [ZeroConeT(7), NonnegativeConeT(m)];
-    let settings = DefaultSettingsBuilder::default()
-        .verbose(false)
-        .max_iter(60)
-        .presolve_enable(false)
-        .tol_gap_abs(1e-7)
-        .tol_gap_rel(1e-7)
-        .tol_feas(1e-7)
-        .build()
-        .map_err(|e| GraspError::Solver(format!("{e:?}")))?;
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| GraspError::Solver(format!("{e}")))?;
+    let mut solver = lp_solver(&p, &q, &a, &b, &cones)?;
     solver.solve();
     let sol = &solver.solution;
     Ok(match sol.status {
@@ -480,6 +461,26 @@ pub fn two_soft_contacts_force_closure(c: &[Contact; 2], model: &FrictionModel) 
     let inside =
         |k: usize, d: &Vector3<f64>| inside_pyramid(&c[k].normal, d, model.mu, model.cone_edges);
     (inside(0, &u) && inside(1, &-u)) || (inside(0, &-u) && inside(1, &u))
+}
+
+/// The clarabel solver both LPs of this module use (quiet, 60 iterations, 1e-7 tolerances).
+fn lp_solver(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<DefaultSolver<f64>> {
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .max_iter(60)
+        .presolve_enable(false)
+        .tol_gap_abs(1e-7)
+        .tol_gap_rel(1e-7)
+        .tol_feas(1e-7)
+        .build()
+        .map_err(|e| GraspError::Solver(format!("{e:?}")))?;
+    DefaultSolver::new(p, q, a, b, cones, settings).map_err(|e| GraspError::Solver(format!("{e}")))
 }
 
 #[cfg(test)]
