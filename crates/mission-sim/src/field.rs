@@ -255,9 +255,18 @@ impl World {
     }
 
     /// Releases the carried stone (it becomes dynamic); returns which one it was.
+    ///
+    /// The arm stops before the jaws open: the stone is held still for one step first, so
+    /// it starts at rest instead of keeping the velocity of the last kinematic motion
+    /// sample (≈ 0.25 m per physics step, i.e. > 10 m/s, which flung released stones).
     pub fn release(&mut self) -> Result<Option<StoneId>, SimError> {
         let e = stage_err("release");
         if let Some((id, _)) = self.carried.take() {
+            let t = self.site.stone_pose(id).map_err(|x| e(x.to_string()))?;
+            self.site
+                .move_carried_stone(id, &t)
+                .map_err(|x| e(x.to_string()))?;
+            self.site.step();
             self.site
                 .set_stone_carried(id, false)
                 .map_err(|x| e(x.to_string()))?;

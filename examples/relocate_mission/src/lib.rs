@@ -264,6 +264,31 @@ fn fit_quality(cloud: &[Point3<f64>], scan: &[Point3<f64>]) -> (f64, f64) {
     (inl.len() as f64 / d.len().max(1) as f64, rms)
 }
 
+/// The realignment ICP, run from the partial rescan onto the object cloud (and inverted):
+/// every scan point has a true partner in the cloud, while cloud points on sides the rescan
+/// does not see would pull a cloud-onto-scan ICP sideways.
+struct ScanOntoModel<'a>(&'a mission_sim::adapters::IcpAlign);
+
+impl pcseg::registration::Align for ScanOntoModel<'_> {
+    fn align(
+        &self,
+        source: &[Point3<f64>],
+        target: &[Point3<f64>],
+        initial: &Isometry3<f64>,
+    ) -> pcseg::registration::AlignResult {
+        match self.0.refine(target, source, &initial.inverse()) {
+            Ok(r) => pcseg::registration::AlignResult {
+                converged: r.converged(),
+                transform: r.transform.inverse(),
+            },
+            Err(_) => pcseg::registration::AlignResult {
+                transform: *initial,
+                converged: false,
+            },
+        }
+    }
+}
+
 /// Scan points that belong to the object near its predicted cloud (neighbours and ground go).
 fn near_cloud(
     scan: &[Point3<f64>],
@@ -317,9 +342,14 @@ impl Mission {
         let g_pick = local_ground(&self.robot.map, &c, c.z - 0.4);
         let tp = Point3::new(target[0], target[1], c.z);
         let g_place = local_ground(&self.robot.map, &tp, g_pick);
-        // grasp model: hull of the object cloud and its ground projection (map frame)
-        let mut hull_pts = cloud.clone();
-        hull_pts.extend(cloud.iter().map(|p| Point3::new(p.x, p.y, g_pick)));
+        // grasp model: hull of the object cloud and its ground projection, in an object
+        // frame O at the centroid (pick's local map and re-localisation scan are centred
+        // on the object pose): t_map_o0 = translation to c
+        let t_map_o0 =
+            Isometry3::from_parts(Translation3::from(c.coords), UnitQuaternion::identity());
+        let cloud_o: Vec<Point3<f64>> = cloud.iter().map(|p| Point3::from(p - c)).collect();
+        let mut hull_pts = cloud_o.clone();
+        hull_pts.extend(cloud_o.iter().map(|p| Point3::new(p.x, p.y, g_pick - c.z)));
         let Some(hull) = convex_hull_mesh(&hull_pts) else {
             rec.reason = Some("object hull degenerate".into());
             return Ok(fail);
@@ -339,10 +369,10 @@ impl Mission {
         };
         // place: the same orientation, translated onto the target's ground
         let t_place = Isometry3::from_parts(
-            Translation3::new(target[0] - c.x, target[1] - c.y, g_place - g_pick),
+            Translation3::new(target[0], target[1], c.z + g_place - g_pick),
             UnitQuaternion::identity(),
         );
-        let place_c = t_place * c;
+        let place_c = t_place * Point3::origin();
         let place_map = crop_sphere(&self.robot.map, &place_c, 3.0);
         let models: Vec<Vec<Point3<f64>>> = self
             .inventory
@@ -358,7 +388,14 @@ impl Mission {
                     reason: e.to_string(),
                 }
             })?;
-        let mut t_pick = Isometry3::identity();
+        let mut t_pick = t_map_o0;
+        // the object's own segment is not an obstacle to its grasp: take it out of the map
+        // (the rescan after the move rebuilds the map there)
+        if let Ok(tree) = icp_slam::PointTree::new(&cloud) {
+            self.robot
+                .map
+                .retain(|p| p.z < g_pick + 0.08 || tree.nearest(p).1.sqrt() > 0.1);
+        }
         let mut ctx = Ctx {
             world: &mut self.world,
             robot: &mut self.robot,
@@ -367,28 +404,30 @@ impl Mission {
         let (end, grasp) = ctx.pick(
             &mut object,
             &mut t_pick,
-            &cloud,
+            &cloud_o,
             Some((&t_place, &place_map, &models, ground_place)),
             expected_mass,
             rec,
             timer,
         )?;
+        // the stone was found at d · (inventory cloud) (d = identity unless re-localised)
+        let d = t_pick * t_map_o0.inverse();
         let Some(g) = grasp else {
             if let PickEnd::Failed(r) = end {
                 rec.reason = Some(format!("pick: {r}"));
             }
             // a failed attempt may have moved the stone: take over pick's re-localisation
-            // (grasp at identity + release at t_pick applies t_pick), then realign
-            if t_pick.translation.vector.norm() > 1e-9 || t_pick.rotation.angle() > 1e-9 {
+            // (grasp at identity + release at d applies d), then realign
+            if d.translation.vector.norm() > 1e-9 || d.rotation.angle() > 1e-9 {
                 let _ = self.inventory.grasp(id, Isometry3::identity());
-                let _ = self.inventory.release(id, t_pick);
+                let _ = self.inventory.release(id, d);
             }
-            let tracked = self.realign_at(id, &(t_pick * c), g_pick, timer)?.is_some();
+            let tracked = self.realign_at(id, &(d * c), g_pick, timer)?.is_some();
             return Ok(MoveEnd { tracked, ..fail });
         };
-        // the stone was at t_pick · (inventory cloud) when the jaws closed on it
+        // the stone was at d · (inventory cloud) when the jaws closed on it
         self.inventory
-            .grasp(id, t_pick.inverse() * g.t_map_tcp_pick)
+            .grasp(id, d.inverse() * g.t_map_tcp_pick)
             .map_err(|e| SimError::Stage {
                 stage: "inventory",
                 reason: e.to_string(),
@@ -481,7 +520,9 @@ impl Mission {
         }
         let icp = self.robot.icp.clone();
         timer
-            .time("realign", || self.inventory.realign(id, &near, &icp))
+            .time("realign", || {
+                self.inventory.realign(id, &near, &ScanOntoModel(&icp))
+            })
             .map_err(|e| SimError::Stage {
                 stage: "realign",
                 reason: e.to_string(),
@@ -490,7 +531,9 @@ impl Mission {
             return Ok(None);
         };
         let (inliers, rms) = fit_quality(&obj.cloud, &near);
-        Ok((inliers > 0.5 && rms < 0.04).then_some(obj.centroid))
+        // and the rescan must lie on the realigned cloud (the check from the other side)
+        let (s_inl, s_rms) = fit_quality(&near, &obj.cloud);
+        Ok((inliers > 0.5 && rms < 0.04 && s_inl > 0.7 && s_rms < 0.04).then_some(obj.centroid))
     }
 }
 

@@ -71,7 +71,12 @@ fn main() -> ExitCode {
             println!("tracking error against the simulator's truth (evaluation only):");
             let errs = centroid_errors(&o);
             for (name, e) in &errs {
-                println!("  {name}: {:.3} m", e);
+                let claimed = o
+                    .truth
+                    .iter()
+                    .any(|l| &l.name == name && o.tracked_ids.contains(&l.inventory_id));
+                let mark = if claimed { " (robot: tracked)" } else { "" };
+                println!("  {name}: {e:.3} m{mark}");
             }
             if let Some(max) = errs.iter().map(|e| e.1).reduce(f64::max) {
                 let mean = errs.iter().map(|e| e.1).sum::<f64>() / errs.len() as f64;
