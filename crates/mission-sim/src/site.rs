@@ -587,6 +587,25 @@ impl Site {
         TAG_OTHER | tag as u128
     }
 
+    /// Adds `stone` at `(x, y)` in its own frame's orientation turned by `yaw` about z,
+    /// its centre of mass 0.55 × its smallest principal extent + 5 cm above the terrain,
+    /// so that it drops a little and settles there; see [`Site::add_stone`].
+    pub fn lay_stone(
+        &mut self,
+        name: &str,
+        stone: &Stone,
+        x: f64,
+        y: f64,
+        yaw: f64,
+    ) -> Result<StoneId> {
+        let z = self.terrain().height_at(x, y).unwrap_or(0.0);
+        let t = Isometry3::from_parts(
+            nalgebra::Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
+            nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+        );
+        self.add_stone(name, stone, &t)
+    }
+
     /// Adds a dynamic stone with pose `t_world_stone` (stone frame = CoM frame), with its
     /// exact mass and inertia and a collider per [`SiteParams::decomposition`].
     pub fn add_stone(

@@ -587,13 +587,8 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             },
             cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
         )?;
-        let z = site.terrain().height_at(x, y).unwrap_or(0.0);
         let yaw = rng.random_range(-3.1..3.1);
-        let t = Isometry3::from_parts(
-            Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-        );
-        site.add_stone(&format!("r{k}"), &stone, &t)?;
+        site.lay_stone(&format!("r{k}"), &stone, x, y, yaw)?;
         report.stones.push(StoneRecord {
             name: format!("r{k}"),
             status: "skipped".into(),

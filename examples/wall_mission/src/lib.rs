@@ -408,14 +408,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
         )
         .map_err(|x| e_site(x.to_string()))?;
-        let z = site.terrain().height_at(x, y).unwrap_or(0.0);
-        // lying on its flattest side, random yaw
         let yaw = rng.random_range(-3.1..3.1);
-        let t = Isometry3::from_parts(
-            Translation3::new(x, y, z + 0.55 * stone.principal_extents.min() + 0.05),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-        );
-        site.add_stone(&format!("s{k:02}"), &stone, &t)
+        site.lay_stone(&format!("s{k:02}"), &stone, x, y, yaw)
             .map_err(|x| e_site(x.to_string()))?;
         report.stones.push(StoneRecord {
             name: format!("s{k:02}"),
