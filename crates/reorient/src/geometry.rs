@@ -3,7 +3,7 @@
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use parry3d_f64::math::Pose;
 use parry3d_f64::query::{self, PointQuery, ShapeCastOptions};
-use parry3d_f64::shape::ConvexPolyhedron;
+use parry3d_f64::shape::{ConvexPolyhedron, Shape};
 
 use crate::bed::SolidGround;
 use crate::convert::{g2p, iso2g, p2g, v2g};
@@ -243,45 +243,35 @@ pub(crate) fn slide_until_contact(
         stop_at_penetration: true,
         compute_impact_geometry_on_penetration: false,
     };
-    for (poly, _) in &shapes.parts {
-        for (bi, block) in obs.blocks.iter().enumerate() {
-            let opts = ShapeCastOptions {
-                max_time_of_impact: best.0,
-                ..opts
-            };
-            if let Ok(Some(hit)) = query::cast_shapes(
-                &pose,
-                v2g(&dir),
-                poly,
-                &Pose::IDENTITY,
-                v2g(&Vector3::zeros()),
-                block,
-                opts,
-            ) && hit.time_of_impact < best.0
-            {
-                best = (
-                    hit.time_of_impact,
-                    FirstContact::Plane(obs.planes.len() + bi),
-                );
-            }
-        }
-    }
-    for (poly, _) in &shapes.parts {
+    // time of impact of one gripper part moving along `dir` onto a fixed shape, if < `max`
+    let cast = |poly: &ConvexPolyhedron, target: &dyn Shape, max: f64| {
         let opts = ShapeCastOptions {
-            max_time_of_impact: best.0,
+            max_time_of_impact: max,
             ..opts
         };
-        if let Ok(Some(hit)) = query::cast_shapes(
+        match query::cast_shapes(
             &pose,
             v2g(&dir),
             poly,
             &Pose::IDENTITY,
             v2g(&Vector3::zeros()),
-            object.query_mesh(),
+            target,
             opts,
-        ) && hit.time_of_impact < best.0
-        {
-            best = (hit.time_of_impact, FirstContact::Object);
+        ) {
+            Ok(Some(hit)) if hit.time_of_impact < max => Some(hit.time_of_impact),
+            _ => None,
+        }
+    };
+    for (poly, _) in &shapes.parts {
+        for (bi, block) in obs.blocks.iter().enumerate() {
+            if let Some(t) = cast(poly, block, best.0) {
+                best = (t, FirstContact::Plane(obs.planes.len() + bi));
+            }
+        }
+    }
+    for (poly, _) in &shapes.parts {
+        if let Some(t) = cast(poly, object.query_mesh(), best.0) {
+            best = (t, FirstContact::Object);
         }
     }
     best
