@@ -24,6 +24,7 @@ mod common;
 
 use std::time::Instant;
 
+use drystone_planner::tower::seed::{bottleneck, rest_states};
 use drystone_planner::tower::{
     PlacedStone, StandCriterion, TowerConfig, TowerState, TowerStone, perturb_pose,
     search_tower_pose, top_support, tower_stands,
@@ -53,6 +54,87 @@ fn lying_orientation(s: &TowerStone, rng: &mut ChaCha8Rng) -> UnitQuaternion<f64
         rng.random_range(0.0..std::f64::consts::TAU),
     );
     yaw * down
+}
+
+/// The analytic bound of every tower: the best smallest seat margin over all orders and
+/// rest faces of its stones (convex hulls: a contact polygon lies inside the lower stone's
+/// top face, so its inradius bounds the margin). Prints, for every 4-stone subset of the
+/// inventory and for the runs of pool seeds 0..20 as `main` draws them, how many admit a
+/// margin of at least 1, 2, 3, 5 mm.
+fn analyse(inv: &[TowerStone], cfg: &TowerConfig, k: usize, pool_size: usize, seed: u64, runs: usize) {
+    let states: Vec<_> = inv
+        .iter()
+        .map(|s| rest_states(s, cfg.top_max_tilt))
+        .collect();
+    let bound = |ids: &[usize]| {
+        let refs: Vec<&[_]> = ids.iter().map(|&i| states[i].as_slice()).collect();
+        bottleneck(f64::INFINITY, &refs, ids.len(), cfg.noise_translation)
+    };
+    let thresholds = [1e-3, 2e-3, 3e-3, 5e-3];
+    let mut subsets = Vec::new();
+    let n = inv.len();
+    let mut idx: Vec<usize> = (0..k.min(n)).collect();
+    loop {
+        subsets.push(bound(&idx));
+        // next combination
+        let mut i = idx.len();
+        while i > 0 && idx[i - 1] == n - idx.len() + i - 1 {
+            i -= 1;
+        }
+        if i == 0 {
+            break;
+        }
+        idx[i - 1] += 1;
+        for j in i..idx.len() {
+            idx[j] = idx[j - 1] + 1;
+        }
+    }
+    let count = |v: &[f64], t: f64| v.iter().filter(|&&b| b >= t).count();
+    let mut per_pool = Vec::new();
+    for pool_seed in 0..20u64 {
+        let mut pool: Vec<usize> = (0..n).collect();
+        pool.shuffle(&mut ChaCha8Rng::seed_from_u64(pool_seed));
+        pool.truncate(pool_size.clamp(1, n));
+        pool.sort_unstable();
+        let mut run_bounds = Vec::new();
+        for run in 0..runs {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(run as u64));
+            let mut ids = pool.clone();
+            ids.shuffle(&mut rng);
+            ids.truncate(k.min(pool.len()));
+            run_bounds.push(bound(&ids));
+        }
+        let mut b = run_bounds.clone();
+        b.sort_by(f64::total_cmp);
+        let median = b.get(b.len() / 2).copied().unwrap_or(0.0) * 1e3;
+        let ge: Vec<(f64, usize)> = thresholds
+            .iter()
+            .map(|&t| (t * 1e3, count(&run_bounds, t)))
+            .collect();
+        per_pool.push(serde_json::json!({
+            "pool_seed": pool_seed,
+            "pool": pool.iter().map(|&i| inv[i].id.clone()).collect::<Vec<_>>(),
+            "runs_bound_mm_median": median,
+            "runs_with_bound_ge_mm": ge,
+        }));
+    }
+    let mut sorted = subsets.clone();
+    sorted.sort_by(f64::total_cmp);
+    let ge: Vec<(f64, usize)> = thresholds
+        .iter()
+        .map(|&t| (t * 1e3, count(&subsets, t)))
+        .collect();
+    let out = serde_json::json!({
+        "stones_per_tower": k,
+        "subsets": subsets.len(),
+        "subset_bound_mm_median": sorted[sorted.len() / 2] * 1e3,
+        "subset_bound_mm_max": sorted.last().copied().unwrap_or(0.0) * 1e3,
+        "subsets_with_bound_ge_mm": ge,
+        "runs_per_pool": runs,
+        "run_seed": seed,
+        "pools": per_pool,
+    });
+    println!("{}", serde_json::to_string_pretty(&out).expect("json"));
 }
 
 fn main() {
@@ -116,7 +198,23 @@ fn main() {
                 .map(|f| format!("{:.1}cm2/{:.1}mm", f.area * 1e4, f.com_margin * 1e3))
                 .collect();
             eprintln!("{} {:.3} kg: {}", s.id, s.mass.mass, f.join(" "));
+            let r: Vec<String> = rest_states(s, cfg.top_max_tilt)
+                .iter()
+                .map(|r| {
+                    format!(
+                        "face{} margin {:.1}mm top_r {:.1}mm",
+                        r.face,
+                        r.margin * 1e3,
+                        r.top_radius * 1e3
+                    )
+                })
+                .collect();
+            eprintln!("    rests: {}", r.join(", "));
         }
+        return;
+    }
+    if arg(&args, "--analyse", 0.0) > 0.5 {
+        analyse(&inventory, &cfg, n_stones, pool_size, seed, runs);
         return;
     }
     let mut pool: Vec<usize> = (0..inventory.len()).collect();
@@ -235,8 +333,15 @@ fn main() {
             ids.iter().map(|&i| &inventory[i].id).collect::<Vec<_>>(),
             failure
         );
+        let states: Vec<_> = ids
+            .iter()
+            .map(|&i| rest_states(&inventory[i], cfg.top_max_tilt))
+            .collect();
+        let refs: Vec<&[_]> = states.iter().map(|v| v.as_slice()).collect();
+        let analytic = bottleneck(f64::INFINITY, &refs, ids.len(), cfg.noise_translation);
         per_run.push(serde_json::json!({
             "run": run,
+            "analytic_bottleneck_mm": analytic * 1e3,
             "stones": ids.iter().map(|&i| inventory[i].id.clone()).collect::<Vec<_>>(),
             "stones_standing": stood,
             "all_stand": stands,

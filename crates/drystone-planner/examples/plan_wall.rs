@@ -8,7 +8,12 @@
 //! (5), `--height` (3), `--base` (1.6), `--top` (0.9), `--knn K` (10; 0 = all),
 //! `--phys N`, `--max-place N` (stop after N placements), `--no-rest` (no resting of
 //! unsupported fits), `--noise-mm`, `--noise-deg` (0), `--settle S` (2 s after each
-//! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`.
+//! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`,
+//! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
+//! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
+//! `--valley-inset M` (0.1). Per stone and in the totals, `cpu_seconds` is the process
+//! CPU time of the planning call (both threads; about twice the unloaded wall time on
+//! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -16,7 +21,7 @@ mod common;
 use std::time::Instant;
 
 use drystone_planner::wall::{
-    AsBuilt, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallPlanStatus, WallStone,
+    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallPlanStatus, WallStone,
     WallTarget, face_deviation, plan_next_stone, settle_wall, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -79,6 +84,14 @@ fn main() {
     if args.iter().any(|a| a == "--no-equilibrium") {
         cfg.use_equilibrium = false;
     }
+    if args.iter().any(|a| a == "--no-valley") {
+        cfg.valley_candidates = false;
+    }
+    if args.iter().any(|a| a == "--no-route-rest") {
+        cfg.rest_resting_route = false;
+    }
+    cfg.verify_candidates = arg(&args, "--verify", cfg.verify_candidates);
+    cfg.valley_inset = arg(&args, "--valley-inset", cfg.valley_inset);
 
     let set = match common::load_fixture_set("boulders") {
         Some(Ok(s)) => s,
@@ -137,10 +150,12 @@ fn main() {
     };
     let mut per_stone = Vec::new();
     let mut seconds = Vec::new();
+    let mut cpus: Vec<f64> = Vec::new();
     let mut max_place_settle: f64 = 0.0;
     let mut stop_reason = String::from("inventory empty");
     let t_all = Instant::now();
     while !inventory.is_empty() && as_built.placed.len() < max_place {
+        let cpu0 = cpu_seconds();
         let plan = match plan_next_stone(&target, &as_built, &inventory, &cfg, &mut DefaultPorts) {
             Ok(p) => p,
             Err(e) => {
@@ -149,12 +164,14 @@ fn main() {
             }
         };
         seconds.push(plan.seconds);
+        let cpu = cpu_seconds() - cpu0;
+        cpus.push(cpu);
         if verbose {
             eprintln!("stats {:?}", plan.stats);
             for c in plan.candidates.iter().take(plan.stats.simulated + 3) {
                 eprintln!(
-                    "  stone {} face {} total {:.3} margin {:?} {:?}",
-                    c.stone, c.face, c.terms.total, c.margin, c.outcome
+                    "  stone {} face {} {:?} total {:.3} margin {:?} {:?}",
+                    c.stone, c.face, c.route, c.terms.total, c.margin, c.outcome
                 );
             }
             let mut counts = std::collections::BTreeMap::new();
@@ -171,6 +188,12 @@ fn main() {
             break;
         }
         let Some(si) = plan.stone else { break };
+        let route = plan
+            .candidates
+            .iter()
+            .find(|c| c.outcome == CandidateOutcome::Chosen)
+            .map(|c| format!("{:?}", c.route))
+            .unwrap_or_default();
         let stone = inventory.remove(si);
         // placement error
         let dq = if noise_deg > 0.0 {
@@ -211,7 +234,7 @@ fn main() {
         let t = plan.t_world_stone;
         let (r, pch, y) = t.rotation.euler_angles();
         eprintln!(
-            "[{:>2}] {id} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
+            "[{:>2}] {id} {route} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
             as_built.placed.len(),
             plan.terms.face_miss_fraction,
             plan.terms.gap_under_m3,
@@ -221,6 +244,7 @@ fn main() {
         );
         per_stone.push(json!({
             "stone_id": id,
+            "route": route,
             "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
             "score_terms": plan.terms,
             "stability_margin": plan.stability_margin,
@@ -228,6 +252,7 @@ fn main() {
             "placement_direction": [plan.placement_direction.x, plan.placement_direction.y, plan.placement_direction.z],
             "candidates": plan.stats,
             "seconds": plan.seconds,
+            "cpu_seconds": cpu,
         }));
     }
     // final check: 5 s more of the settled wall
@@ -271,6 +296,8 @@ fn main() {
     {
         let _ = std::fs::write(&svg, elevation_svg(d));
     }
+    cpus.sort_by(f64::total_cmp);
+    let cpu_median = cpus.get(cpus.len() / 2).copied().unwrap_or(0.0);
     let out = json!({
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
@@ -299,10 +326,27 @@ fn main() {
             "stability_margin": eq.as_ref().map(|e| e.margin),
             "equilibrium_solver_failures": eq.as_ref().map(|e| e.solver_failures),
             "seconds_per_stone_median": median,
+            "cpu_seconds_per_stone_median": cpu_median,
             "seconds_total": t_all.elapsed().as_secs_f64(),
         }
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
+}
+
+/// CPU time of this process (user + system, all threads) from /proc/self/stat, in
+/// seconds (0 where unavailable): under machine load it shows the work a planning call
+/// does, independent of how long it waited for a core.
+fn cpu_seconds() -> f64 {
+    let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
+        return 0.0;
+    };
+    // fields after the ")" of the command name: state is field 3, utime 14, stime 15
+    let Some(rest) = s.rsplit(')').next() else {
+        return 0.0;
+    };
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }
 
 /// Front elevation coloured by the distance of the stone surface from the goal face

@@ -150,6 +150,21 @@ pub struct WallConfig {
     pub rest_dedupe_angle: f64,
     /// Lowest selected rim points per face used for the resting candidates.
     pub rest_rim_points: usize,
+    /// Valley candidates (beyond the dissertation; "one over two"): each resting
+    /// orientation is slid along the rim over the ground map and placed at the local
+    /// minima of its resting centre-of-mass height, i.e. in the hollows between the
+    /// stones below, instead of only at rim points.
+    pub valley_candidates: bool,
+    /// Step of the slide along the rim (m); each minimum is refined to a quarter of it.
+    pub valley_step: f64,
+    /// The slide covers this far (along the face) on either side of every selected rim
+    /// point (m).
+    pub valley_reach: f64,
+    /// Lowest local minima kept per (stone, orientation, face, inset).
+    pub valley_minima: usize,
+    /// Insets from the goal face tried besides 0 (m; the stone is moved this far into
+    /// the wall, across the rim, in 1 step); 0 = none.
+    pub valley_inset: f64,
     /// Grid spacing of the gap-volume and face-distance rasters (m).
     pub score_cell: f64,
     /// Shifts tried along the rim tangent during the geometric fit (m, ± this, in
@@ -169,6 +184,10 @@ pub struct WallConfig {
     /// Rest unsupported fits on the ground map (quasi-static tipping, beyond the
     /// dissertation) instead of only rejecting them.
     pub rest_unsupported: bool,
+    /// Also rest the unsupported fits of the resting route (stable facet at a rim
+    /// point); when false, and valley candidates are on, those fits are only kept if
+    /// supported as fitted (the valley route covers their hollows far more cheaply).
+    pub rest_resting_route: bool,
     /// Largest rotation of the resting step (rad); beyond it the fit is dropped.
     pub max_rest_angle: f64,
     /// Eq. 7.1: minimum d/h between the rim point and the centroid.
@@ -224,6 +243,15 @@ pub struct WallConfig {
     pub rest_speed: f64,
     /// Contact gap kept for the equilibrium check (m).
     pub contact_gap: f64,
+    /// Whole-wall check (beyond the dissertation): the cheapest feasible candidates,
+    /// at most this many, are settled for `settle_time` with every placed stone dynamic;
+    /// the first that moves no placed stone more than `max_neighbour_move` beyond the
+    /// wall's own settling, and leaves no stone creeping faster than `max_wall_creep`
+    /// beyond it, wins (0 = off: the cheapest feasible wins).
+    pub verify_candidates: usize,
+    /// Largest accepted extra speed of any stone over the last quarter of the
+    /// whole-wall check (m/s; 0.004 = 2 cm in 5 s).
+    pub max_wall_creep: f64,
     /// Return the settled pose (true) or the fitted pose (false).
     pub return_settled_pose: bool,
 }
@@ -248,6 +276,11 @@ impl Default for WallConfig {
             max_rest_faces: 3,
             rest_dedupe_angle: 20f64.to_radians(),
             rest_rim_points: 8,
+            valley_candidates: true,
+            valley_step: 0.1,
+            valley_reach: 0.5,
+            valley_minima: 3,
+            valley_inset: 0.1,
             score_cell: 0.1,
             fit_shift: 0.2,
             fit_shift_steps: 2,
@@ -256,6 +289,7 @@ impl Default for WallConfig {
             support_tolerance: 0.02,
             support_margin: 0.02,
             rest_unsupported: true,
+            rest_resting_route: true,
             max_rest_angle: 40f64.to_radians(),
             min_d_over_h: 0.5,
             min_top_up: 0.7,
@@ -282,6 +316,8 @@ impl Default for WallConfig {
             max_neighbour_move: 0.005,
             rest_speed: 0.02,
             contact_gap: 0.005,
+            verify_candidates: 3,
+            max_wall_creep: 0.004,
             return_settled_pose: true,
         }
     }
@@ -309,6 +345,8 @@ impl WallConfig {
             ("max_settle_rotation", self.max_settle_rotation),
             ("max_neighbour_move", self.max_neighbour_move),
             ("rest_speed", self.rest_speed),
+            ("valley_step", self.valley_step),
+            ("max_wall_creep", self.max_wall_creep),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -316,6 +354,8 @@ impl WallConfig {
             ("rim_inset", self.rim_inset),
             ("min_face_area", self.min_face_area),
             ("fit_shift", self.fit_shift),
+            ("valley_reach", self.valley_reach),
+            ("valley_inset", self.valley_inset),
             ("rest_dedupe_angle", self.rest_dedupe_angle),
             ("face_tolerance", self.face_tolerance),
             ("min_d_over_h", self.min_d_over_h),
@@ -745,11 +785,30 @@ pub enum CandidateOutcome {
     NeighbourMoved(f64),
     /// Equilibrium margin below `min_margin`.
     Unstable(f64),
+    /// Feasible with its neighbours, but in the whole-wall check (every placed stone
+    /// dynamic) a placed stone moved this much more than when the wall settles alone
+    /// (m), or some stone was still moving this much faster at the end (m/s).
+    WallMoved(f64, f64),
+}
+
+/// Which candidate generator proposed a candidate.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+#[non_exhaustive]
+pub enum CandidateRoute {
+    /// The dissertation's route: descriptor match of a stone edge to a rim point.
+    #[default]
+    Descriptor,
+    /// A stable hull facet down, a large face outward, anchored at a rim point.
+    Resting,
+    /// A resting orientation slid along the rim to a local minimum of its CoM height.
+    Valley,
 }
 
 /// One evaluated candidate.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct CandidateReport {
+    /// Which generator proposed it.
+    pub route: CandidateRoute,
     /// Index of the stone in the inventory.
     pub stone: usize,
     /// Goal face index.
@@ -788,6 +847,8 @@ pub struct WallPlanStats {
     pub simulated: usize,
     /// Candidates surviving physics and equilibrium.
     pub feasible: usize,
+    /// Feasible candidates put through the whole-wall check.
+    pub wall_checks: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

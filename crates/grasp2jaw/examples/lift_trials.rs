@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
-//!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--coupled-closing]
+//!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -36,8 +36,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(k) = get("--load-top") {
         cfg.planner.load_rank_top = k as usize;
     }
-    // `--coupled-closing` switches the coupled-closing contact model on.
-    cfg.planner.coupled_closing = args.iter().any(|a| a == "--coupled-closing");
+    // `--static-closing` switches the coupled-closing contact model off
+    // (each jaw closes onto the static object).
+    cfg.planner.coupled_closing = !args.iter().any(|a| a == "--static-closing");
+    // `--friction-margin-deg N` sets `friction_margin`.
+    if let Some(d) = get("--friction-margin-deg") {
+        cfg.planner.friction_margin = (d as f64).to_radians();
+    }
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;
     }

@@ -441,8 +441,188 @@ fn close_coupled(
     ((left.phi - right.phi).abs() <= 2e-3).then_some((left, right, delta))
 }
 
+/// Most opening angles one sweep handles.
+const MAXO: usize = 8;
+
+/// A jaw prism's edges sorted for the entry test along `+x`
+/// ([`Prism::entry_along_x`] without the per-edge sign branches): lower
+/// edges (outward normal `n_x < 0`) bound the entry from below, upper ones
+/// (`n_x > 0`) the exit from above, edges parallel to `x` bound `y`.
+/// Each edge is `(n_x, n_y, d)`: inside iff `n_x x + n_y y <= d`.
+#[derive(Debug, Clone, Copy, Default)]
+struct EdgeSet {
+    half_height: f64,
+    lower: [(f64, f64, f64); 4],
+    n_lower: usize,
+    upper: [(f64, f64, f64); 4],
+    n_upper: usize,
+    side: [(f64, f64, f64); 4],
+    n_side: usize,
+}
+
+impl EdgeSet {
+    fn new(b: &Prism) -> Self {
+        let mut e = Self {
+            half_height: b.half_height,
+            ..Self::default()
+        };
+        for (n, d) in b.edges() {
+            let v = (n.x, n.y, d);
+            if n.x.abs() < 1e-15 {
+                e.side[e.n_side] = v;
+                e.n_side += 1;
+            } else if n.x > 0.0 {
+                e.upper[e.n_upper] = v;
+                e.n_upper += 1;
+            } else {
+                e.lower[e.n_lower] = v;
+                e.n_lower += 1;
+            }
+        }
+        e
+    }
+
+    /// Same result as [`Prism::entry_along_x`] for `(x, y, z)`.
+    #[inline]
+    fn entry(&self, x: f64, y: f64, z: f64) -> Option<f64> {
+        if z.abs() > self.half_height {
+            return None;
+        }
+        for &(nx, ny, d) in &self.side[..self.n_side] {
+            if d - (nx * x + ny * y) < 0.0 {
+                return None;
+            }
+        }
+        let mut lo = 0.0_f64;
+        for &(nx, ny, d) in &self.lower[..self.n_lower] {
+            lo = lo.max((d - (nx * x + ny * y)) / nx);
+        }
+        for &(nx, ny, d) in &self.upper[..self.n_upper] {
+            if (d - (nx * x + ny * y)) / nx < lo {
+                return None;
+            }
+        }
+        Some(lo)
+    }
+}
+
+/// Everything about the gripper that the sweep needs and that does not
+/// depend on the sample or the orientation, built once per plan: per
+/// opening angle the start offset, stroke, bodies, jaw edge sets and bounds.
+#[derive(Debug, Clone)]
+pub(crate) struct SweepModel {
+    set: SweepSettings,
+    no: usize,
+    openings: [f64; MAXO],
+    /// Start-pose TCP offset along `x` from the sample (tips `margin` out).
+    s0: [f64; MAXO],
+    /// Longest useful stroke.
+    tmax: [f64; MAXO],
+    /// Jaw edge sets (left, right) per opening.
+    jaws: [[EdgeSet; 2]; MAXO],
+    /// Initial `(x0, x1, y0, y1)` bounds of each body's swept region
+    /// (palm, left, right) in the start-pose TCP frame.
+    sb: [[(f64, f64, f64, f64); 3]; MAXO],
+    /// Lowest `x` of each body.
+    body_x_min: [[f64; 3]; MAXO],
+    /// Gather box (start-pose TCP frame relative to the sample point).
+    lo: Vector3<f64>,
+    hi: Vector3<f64>,
+    palm_lo: Point3<f64>,
+    palm_hi: Point3<f64>,
+    hw_jaw: f64,
+    need: f64,
+}
+
+impl SweepModel {
+    /// Precomputes the sweep for `openings` (at most 8 are used).
+    pub(crate) fn new(g: &Gripper, openings: &[f64], set: SweepSettings) -> Self {
+        let gp = g.params();
+        let no = openings.len().clamp(1, MAXO);
+        let mut m = Self {
+            set,
+            no,
+            openings: [0.0; MAXO],
+            s0: [0.0; MAXO],
+            tmax: [0.0; MAXO],
+            jaws: [[EdgeSet::default(); 2]; MAXO],
+            sb: [[(0.0, 0.0, 0.0, 0.0); 3]; MAXO],
+            body_x_min: [[0.0; 3]; MAXO],
+            lo: Vector3::repeat(f64::INFINITY),
+            hi: Vector3::repeat(f64::NEG_INFINITY),
+            palm_lo: Point3::origin(),
+            palm_hi: Point3::origin(),
+            hw_jaw: gp.jaw_width / 2.0,
+            need: set.margin + set.min_depth + set.clearance,
+        };
+        // Gather once for the widest opening and the longest stroke.
+        for (k, &th) in openings.iter().take(no).enumerate() {
+            let s0 = set.margin - g.tip_x(th);
+            let tmax = set.margin + gp.jaw_length * th.cos();
+            let bodies = g.bodies(th);
+            let (l, h) = swept_bounds(&bodies, tmax);
+            for i in 0..3 {
+                let off = if i == 0 { s0 } else { 0.0 };
+                m.lo[i] = m.lo[i].min(l[i] + off);
+                m.hi[i] = m.hi[i].max(h[i] + off);
+            }
+            m.openings[k] = th;
+            m.s0[k] = s0;
+            m.tmax[k] = tmax;
+            for (j, b) in bodies.iter().enumerate() {
+                let (l, h) = b.aabb();
+                // Loose by the clearance so points hit just beyond `tmax` still
+                // shorten the stroke (the sample point itself meets the palm there).
+                m.sb[k][j] = (l.x - tmax - set.clearance - 1e-6, h.x, l.y, h.y);
+                m.body_x_min[k][j] = l.x;
+            }
+            m.jaws[k] = [EdgeSet::new(&bodies[1]), EdgeSet::new(&bodies[2])];
+        }
+        // The palm is an axis-aligned box: its entry distance is closed-form.
+        (m.palm_lo, m.palm_hi) = g.palm().aabb();
+        m
+    }
+}
+
+/// Per-orientation state of the stroke search in [`try_orientation`].
+struct SweepState {
+    /// Shortest stroke at which some point meets the gripper, per opening.
+    entry: [f64; MAXO],
+    /// Whether that point is a target point.
+    entry_target: [bool; MAXO],
+    alive: [bool; MAXO],
+    sb: [[(f64, f64, f64, f64); 3]; MAXO],
+    n_alive: usize,
+    env_blocked: bool,
+}
+
+impl SweepState {
+    /// A point meets the gripper of opening `k` after a stroke `t`: keeps
+    /// the shortest; returns true if that kills the opening (`t < need`).
+    #[inline]
+    fn hit(&mut self, k: usize, t: f64, is_target: bool, model: &SweepModel) -> bool {
+        if t >= self.entry[k] {
+            return false;
+        }
+        self.entry[k] = t;
+        self.entry_target[k] = is_target;
+        if t < model.need {
+            self.alive[k] = false;
+            self.n_alive -= 1;
+            self.env_blocked |= !is_target;
+            return true;
+        }
+        // Points needing a longer stroke than `t` cannot shorten it any
+        // more (exact pruning, 1e-9 slack).
+        for jj in 0..3 {
+            self.sb[k][jj].0 = self.sb[k][jj].0.max(model.body_x_min[k][jj] - t - 1e-9);
+        }
+        false
+    }
+}
+
 /// Tries one hand orientation `rot` at sample point `p` with every opening
-/// angle; returns the deepest valid hypothesis.
+/// angle of `model`; returns the deepest valid hypothesis.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn try_orientation(
     g: &Gripper,
@@ -450,8 +630,7 @@ pub(crate) fn try_orientation(
     normals: &[Vector3<f64>],
     p: &Point3<f64>,
     rot: &Rotation3<f64>,
-    openings: &[f64],
-    set: &SweepSettings,
+    model: &SweepModel,
     scratch: &mut Scratch,
     sample: usize,
 ) -> Result<Hypothesis, Reject> {
@@ -460,66 +639,34 @@ pub(crate) fn try_orientation(
         reach,
         coupled,
     } = scratch;
-    let gp = g.params();
+    let set = &model.set;
     let n_target = normals.len() as u32;
     let r = rot.matrix();
-    // Gather once for the widest opening and the longest stroke.
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for &th in openings {
-        let s0 = set.margin - g.tip_x(th);
-        let tmax = set.margin + gp.jaw_length * th.cos();
-        let (l, h) = swept_bounds(&g.bodies(th), tmax);
-        for k in 0..3 {
-            lo[k] = lo[k].min(l[k] + if k == 0 { s0 } else { 0.0 });
-            hi[k] = hi[k].max(h[k] + if k == 0 { s0 } else { 0.0 });
-        }
-    }
-    let (wlo, whi) = world_aabb(r, p, &lo, &hi);
+    let (lo, hi) = (&model.lo, &model.hi);
+    let (wlo, whi) = world_aabb(r, p, lo, hi);
     buf.clear();
     let rt = r.transpose();
 
     // Gather and sweep in one pass over the points for all openings; an
     // opening dies as soon as some point stops the stroke before the
     // required depth, and the pass stops when all are dead.
-    const MAXO: usize = 8;
-    let no = openings.len().min(MAXO);
-    let mut s0 = [0.0; MAXO];
-    let mut tmax = [0.0; MAXO];
-    let mut bodies = [g.bodies(openings[0]); MAXO];
-    let mut entry = [f64::INFINITY; MAXO];
-    let mut entry_target = [false; MAXO];
-    let mut alive = [false; MAXO];
-    let need = set.margin + set.min_depth + set.clearance;
-    for k in 0..no {
-        s0[k] = set.margin - g.tip_x(openings[k]);
-        tmax[k] = set.margin + gp.jaw_length * openings[k].cos();
-        bodies[k] = g.bodies(openings[k]);
-        alive[k] = true;
-    }
-    // Swept bounds of each body (start-pose TCP frame) for a cheap pre-test.
-    let mut sb = [[(0.0f64, 0.0f64, 0.0f64, 0.0f64); 3]; MAXO];
-    for k in 0..no {
-        for (j, b) in bodies[k].iter().enumerate() {
-            let (l, h) = b.aabb();
-            // Loose by the clearance so points hit just beyond `tmax` still
-            // shorten the stroke (the sample point itself meets the palm there).
-            sb[k][j] = (l.x - tmax[k] - set.clearance - 1e-6, h.x, l.y, h.y);
-        }
-    }
-    // Lowest x of each body (start-pose frame): a point below `x_min - e`
-    // needs a stroke longer than `e` to be reached.
-    let mut body_x_min = [[0.0f64; 3]; MAXO];
-    for k in 0..no {
-        for (j, b) in bodies[k].iter().enumerate() {
-            body_x_min[k][j] = b.aabb().0.x;
-        }
-    }
-    // The palm is an axis-aligned box: its entry distance is closed-form.
-    let (palm_lo, palm_hi) = bodies[0][0].aabb();
-    let hw_jaw = gp.jaw_width / 2.0;
-    let mut n_alive = no;
-    let mut env_blocked = false;
+    let no = model.no;
+    let openings = &model.openings;
+    let s0 = &model.s0;
+    let tmax = &model.tmax;
+    let mut st = SweepState {
+        entry: [f64::INFINITY; MAXO],
+        entry_target: [false; MAXO],
+        alive: [false; MAXO],
+        // Swept bounds of each body (start-pose TCP frame) for a cheap
+        // pre-test, tightened as strokes shorten.
+        sb: model.sb,
+        n_alive: no,
+        env_blocked: false,
+    };
+    st.alive[..no].fill(true);
+    let (palm_lo, palm_hi) = (model.palm_lo, model.palm_hi);
+    let hw_jaw = model.hw_jaw;
     grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
         let qc = rt * (c - p);
         if (0..3).any(|k| qc[k] < lo[k] - hd || qc[k] > hi[k] + hd) {
@@ -530,64 +677,67 @@ pub(crate) fn try_orientation(
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
-            if q.z.abs() <= hw_jaw {
+            let in_jaw_slab = q.z.abs() <= hw_jaw;
+            if in_jaw_slab {
                 // Only these can be touched by the closing jaws.
                 buf.push((Point3::from(q), id));
             }
+            // Per point, not per opening: the palm's y–z test and the one
+            // jaw that can meet it. The left jaw lies in y >= 0, the right
+            // one in y <= 0 (θ >= asin(-pivot_offset / jaw_length)).
+            let in_palm = q.z.abs() <= palm_hi.z && q.y >= palm_lo.y && q.y <= palm_hi.y;
+            let (jaw_lo, jaw_hi) = if q.y > 0.0 {
+                (1, 1)
+            } else if q.y < 0.0 {
+                (2, 2)
+            } else {
+                (1, 2)
+            };
+            let is_target = id < n_target;
             for k in 0..no {
-                if !alive[k] {
+                if !st.alive[k] {
                     continue;
                 }
-                let qs = Point3::new(q.x - s0[k], q.y, q.z);
-                // The left jaw lies in y >= 0, the right one in y <= 0
-                // (θ >= asin(-pivot_offset / jaw_length)): at most the palm
-                // and one jaw can meet a point.
-                let jaws: &[usize] = if qs.y > 0.0 {
-                    &[0, 1]
-                } else if qs.y < 0.0 {
-                    &[0, 2]
-                } else {
-                    &[0, 1, 2]
-                };
-                for &j in jaws {
-                    let (x0, x1, y0, y1) = sb[k][j];
-                    if qs.x < x0 || qs.x > x1 || qs.y < y0 || qs.y > y1 {
+                let qsx = q.x - s0[k];
+                if in_palm {
+                    let (x0, x1, _, _) = st.sb[k][0];
+                    if qsx >= x0
+                        && qsx <= x1
+                        && qsx <= palm_hi.x
+                        && st.hit(k, (palm_lo.x - qsx).max(0.0), is_target, model)
+                    {
                         continue;
                     }
-                    let hit = if j == 0 {
-                        (qs.z.abs() <= palm_hi.z
-                            && qs.y >= palm_lo.y
-                            && qs.y <= palm_hi.y
-                            && qs.x <= palm_hi.x)
-                            .then(|| (palm_lo.x - qs.x).max(0.0))
-                    } else {
-                        bodies[k][j].entry_along_x(&qs)
-                    };
-                    if let Some(t) = hit
-                        && t < entry[k]
+                }
+                if !in_jaw_slab {
+                    continue;
+                }
+                for j in jaw_lo..=jaw_hi {
+                    let (x0, x1, y0, y1) = st.sb[k][j];
+                    if qsx < x0 || qsx > x1 || q.y < y0 || q.y > y1 {
+                        continue;
+                    }
+                    if let Some(t) = model.jaws[k][j - 1].entry(qsx, q.y, q.z)
+                        && st.hit(k, t, is_target, model)
                     {
-                        entry[k] = t;
-                        entry_target[k] = id < n_target;
-                        if t < need {
-                            alive[k] = false;
-                            n_alive -= 1;
-                            env_blocked |= id >= n_target;
-                            break;
-                        }
-                        // Points needing a longer stroke than `t` cannot
-                        // shorten it any more (exact pruning, 1e-9 slack).
-                        for jj in 0..3 {
-                            sb[k][jj].0 = sb[k][jj].0.max(body_x_min[k][jj] - t - 1e-9);
-                        }
+                        break;
                     }
                 }
             }
-            if n_alive == 0 {
+            if st.n_alive == 0 {
                 return false;
             }
         }
         true
     });
+    let SweepState {
+        entry,
+        entry_target,
+        alive,
+        n_alive,
+        mut env_blocked,
+        ..
+    } = st;
     if n_alive == 0 {
         return Err(if env_blocked {
             Reject::Environment
@@ -596,12 +746,15 @@ pub(crate) fn try_orientation(
         });
     }
 
-    let mut best: Option<Hypothesis> = None;
+    // The deepest opening that closes cleanly wins (the first one in `k`
+    // order among equal strokes): try them deepest first and stop at the
+    // first success, so the closing runs as rarely as possible.
+    let mut order = [(0usize, 0.0f64); MAXO];
+    let mut n_order = 0;
     for k in 0..no {
         if !alive[k] {
             continue;
         }
-        let th = openings[k];
         let travel = (entry[k] - set.clearance).min(tmax[k]);
         if travel < set.margin + set.min_depth {
             if entry[k].is_finite() && !entry_target[k] {
@@ -609,9 +762,17 @@ pub(crate) fn try_orientation(
             }
             continue;
         }
-        if best.as_ref().is_some_and(|b| b.travel >= travel) {
-            continue;
+        order[n_order] = (k, travel);
+        n_order += 1;
+    }
+    // Stable: ties keep the `k` order.
+    order[..n_order].sort_by(|a, b| b.1.total_cmp(&a.1));
+    let mut best: Option<Hypothesis> = None;
+    for &(k, travel) in &order[..n_order] {
+        if best.is_some() {
+            break;
         }
+        let th = openings[k];
         let s0 = s0[k];
         let shifted = &*buf;
         let shift_total = s0 - travel;

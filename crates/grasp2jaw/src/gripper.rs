@@ -86,6 +86,11 @@ impl Prism {
         }
     }
 
+    /// Outward edge normals `n` and offsets `d` (inside iff `n·v <= d`).
+    pub(crate) fn edges(&self) -> [(Vector2<f64>, f64); 4] {
+        self.edges
+    }
+
     /// Whether point `q` (TCP frame) lies inside the closed prism.
     pub fn contains(&self, q: &Point3<f64>) -> bool {
         if q.z.abs() > self.half_height {

@@ -3,7 +3,7 @@
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
-    Hypothesis, Reject, Scratch, SweepSettings, closing_clears_plane, closing_is_free, local_frame,
+    Hypothesis, Reject, Scratch, SweepModel, SweepSettings, closing_clears_plane, closing_is_free, local_frame,
     stroke_is_free, try_orientation,
 };
 use crate::error::{GraspError, Result, non_negative, positive};
@@ -80,6 +80,14 @@ pub struct PlannerParams {
     /// closing checks and the ranking ([`Hypothesis::closing_shift`]); off,
     /// each jaw closes onto the static object independently.
     pub coupled_closing: bool,
+    /// Friction-cone safety margin of the force-closure test, rad (not in
+    /// the dissertation): the planner tests the contacts against cones of
+    /// half-angle `atan μ − friction_margin` instead of `atan μ`, so a grasp
+    /// is kept only if it stays force closure when the real contact normals
+    /// differ from the planned ones by up to this angle (the normals come
+    /// from a scanned, hull-closed model). 0 = the plain test. Must be below
+    /// `atan μ` of the gripper.
+    pub friction_margin: f64,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -116,7 +124,8 @@ impl Default for PlannerParams {
             enc_keep_min: 20,
             load_rank_top: 0,
             max_closing_push: 0.05,
-            coupled_closing: false,
+            coupled_closing: true,
+            friction_margin: 0.0,
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -190,6 +199,7 @@ impl PlannerParams {
         non_negative("min_depth", self.min_depth)?;
         non_negative("patch_tolerance", self.patch_tolerance)?;
         non_negative("max_closing_push", self.max_closing_push)?;
+        non_negative("friction_margin", self.friction_margin)?;
         positive("grid_cell", self.grid_cell)?;
         for (name, f) in [
             ("align_keep_fraction", self.align_keep_fraction),
@@ -420,6 +430,7 @@ pub fn detect_hypotheses(
         edge_tolerance: params.patch_tolerance.max(params.cloud.voxel_size),
         coupled: params.coupled_closing,
     };
+    let sweep = SweepModel::new(gripper, &openings, set);
     let r2 = params.normal_radius * params.normal_radius;
     let per_sample = |buf: &mut Scratch, &si: &usize| {
         let p = cloud.target_points[si];
@@ -441,8 +452,7 @@ pub fn detect_hypotheses(
                 &cloud.target_normals,
                 &p,
                 &rot,
-                &openings,
-                &set,
+                &sweep,
                 buf,
                 si,
             ) {
@@ -548,8 +558,21 @@ pub fn plan_grasps(
     // Force closure: antipodal pre-filter, then the LP.
     let t2 = Instant::now();
     let gp = gripper.params();
+    let cone = gp.friction.atan() - params.friction_margin;
+    if cone <= 0.0 {
+        return Err(GraspError::InvalidParameter {
+            name: "friction_margin",
+            value: params.friction_margin,
+            reason: "must be below the friction angle atan(mu) of the gripper",
+        });
+    }
+    let mu_plan = if params.friction_margin > 0.0 {
+        cone.tan()
+    } else {
+        gp.friction
+    };
     let model = FrictionModel {
-        mu: gp.friction,
+        mu: mu_plan,
         torsional_length: gp.torsional_friction_length,
         cone_edges: params.cone_edges,
     };
@@ -558,7 +581,7 @@ pub fn plan_grasps(
     let anti: Vec<&Hypothesis> = det
         .hypotheses
         .iter()
-        .filter(|h| is_antipodal(&h.contacts[0], &h.contacts[1], gp.friction))
+        .filter(|h| is_antipodal(&h.contacts[0], &h.contacts[1], mu_plan))
         .collect();
     stats.antipodal = anti.len();
     let fc_ok: Vec<(&Hypothesis, f64)> = anti

@@ -4,7 +4,11 @@
 use std::collections::{HashMap, HashSet};
 use std::num::NonZero;
 
-use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use kiddo::SquaredEuclidean;
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+
+/// Leaf bucket size of the k-d tree.
+const BUCKET: usize = 32;
 use nalgebra::{Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng, seq::SliceRandom};
 use rand_chacha::ChaCha8Rng;
@@ -178,7 +182,7 @@ pub fn remove_sphere(
 
 /// A static k-d tree over a point cloud (kiddo `ImmutableKdTree`), indices into the cloud.
 pub struct PointTree {
-    tree: ImmutableKdTree<f64, 3>,
+    tree: ImmutableKdTree<f64, u32, 3, BUCKET>,
     len: usize,
 }
 
@@ -235,6 +239,111 @@ impl PointTree {
             .into_iter()
             .map(|n| (n.item as usize, n.distance))
             .collect()
+    }
+}
+
+/// Exact fixed-radius nearest-neighbour search on a hashed voxel grid.
+///
+/// Points are bucketed into cubic cells of edge `cell`; a query with radius `r ≤ cell / 2`
+/// looks only at the cells overlapping the box `q ± r` (at most 2 × 2 × 2), which
+/// contain the whole ball. So [`NnGrid::nearest_within`] is exact (the same
+/// answer as a k-d tree, up to ties) for any radius up to [`NnGrid::reach`], at a few
+/// hash probes and a few dozen distance evaluations per query — several times cheaper
+/// than a k-d tree descent once ICP's correspondence threshold has shrunk.
+#[derive(Debug, Clone)]
+pub struct NnGrid {
+    inv: f64,
+    reach: f64,
+    /// Cell key → range into `order` / `coords`.
+    cells: HashMap<(i64, i64, i64), (u32, u32), FastHash>,
+    /// Original point index, in cell order.
+    order: Vec<u32>,
+    /// Point coordinates, in cell order (contiguous per cell).
+    coords: Vec<[f64; 3]>,
+}
+
+impl NnGrid {
+    /// Bucket `points` into cells of edge `cell` (m). Errors on a non-positive cell, an
+    /// empty cloud, non-finite points or more than `u32::MAX` points.
+    pub fn new(points: &[Point3<f64>], cell: f64) -> Result<Self> {
+        check_positive("grid cell", cell)?;
+        check_cloud("grid points", points)?;
+        if points.len() > u32::MAX as usize {
+            return Err(IcpError::InvalidConfig {
+                field: "grid points",
+                value: points.len() as f64,
+                reason: "at most u32::MAX points",
+            });
+        }
+        let inv = 1.0 / cell;
+        let mut keyed: Vec<((i64, i64, i64), u32)> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (voxel_key(p, inv), i as u32))
+            .collect();
+        keyed.sort_unstable();
+        let mut cells = HashMap::with_capacity_and_hasher(keyed.len() / 2, FastHash);
+        let mut start = 0usize;
+        for i in 1..=keyed.len() {
+            if i == keyed.len() || keyed[i].0 != keyed[start].0 {
+                cells.insert(keyed[start].0, (start as u32, i as u32));
+                start = i;
+            }
+        }
+        let order: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
+        let coords = order
+            .iter()
+            .map(|&i| {
+                let p = points[i as usize];
+                [p.x, p.y, p.z]
+            })
+            .collect();
+        Ok(Self {
+            inv,
+            reach: 0.5 * cell,
+            cells,
+            order,
+            coords,
+        })
+    }
+
+    /// Largest radius for which [`NnGrid::nearest_within`] is exact: half the cell edge.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// Nearest point within `radius` of `q` (`(index, squared distance)`), or `None`.
+    /// A `radius` above [`NnGrid::reach`] is treated as `reach`.
+    pub fn nearest_within(&self, q: &Point3<f64>, radius: f64) -> Option<(usize, f64)> {
+        let r = radius.min(self.reach);
+        let mut best_d2 = r * r;
+        let mut best = None;
+        // cells overlapping [q − r, q + r] per axis: one or two, as 2r ≤ cell
+        let span = |c: f64| {
+            (
+                ((c - r) * self.inv).floor() as i64,
+                ((c + r) * self.inv).floor() as i64,
+            )
+        };
+        let ((x0, x1), (y0, y1), (z0, z1)) = (span(q.x), span(q.y), span(q.z));
+        for x in x0..=x1 {
+            for y in y0..=y1 {
+                for z in z0..=z1 {
+                    let Some(&(a, b)) = self.cells.get(&(x, y, z)) else {
+                        continue;
+                    };
+                    for k in a as usize..b as usize {
+                        let c = self.coords[k];
+                        let d2 = (c[0] - q.x).powi(2) + (c[1] - q.y).powi(2) + (c[2] - q.z).powi(2);
+                        if d2 <= best_d2 {
+                            best_d2 = d2;
+                            best = Some(k);
+                        }
+                    }
+                }
+            }
+        }
+        best.map(|k| (self.order[k] as usize, best_d2))
     }
 }
 

@@ -14,7 +14,7 @@ use nalgebra::{
     Isometry3, Matrix6, Point3, Rotation3, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 
-use crate::cloud::{PointTree, estimate_planes};
+use crate::cloud::{NnGrid, PointTree, local_plane};
 use crate::error::{IcpError, Result, check_cloud, check_pose, check_positive};
 use crate::se3::skew;
 
@@ -194,7 +194,13 @@ pub struct Target {
     /// Plane offsets `n·x = d` per point (point-to-plane residual `n·p − d`).
     offsets: Vec<f64>,
     tree: PointTree,
+    /// Fixed-radius grid for the correspondence search once the threshold is small.
+    grid: Option<NnGrid>,
 }
+
+/// Default grid cell of a target, in multiples of its median nearest-neighbour spacing
+/// (not in the dissertation; 4 keeps ≈ 16 points per cell on a surface).
+const GRID_CELL_SPACINGS: f64 = 4.0;
 
 impl Target {
     /// Build from points, estimating normals from the `k` nearest neighbours (k ≥ 3);
@@ -210,23 +216,70 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
+        let k = k.max(3);
+        let mut nn = Vec::with_capacity(k);
+        let mut spacing = Vec::with_capacity(points.len());
+        let normals: Vec<Vector3<f64>> = points
+            .iter()
+            .map(|p| {
+                tree.knn_into(p, k, &mut nn);
+                if let Some(&(_, d2)) = nn.get(1) {
+                    spacing.push(d2.sqrt());
+                }
+                local_plane(nn.iter().map(|(i, _)| &points[*i]))
+                    .map_or(Vector3::zeros(), |(n, _)| n)
+            })
+            .collect();
         // the plane passes through the point itself: a neighbourhood mean would be pulled
         // off the surface where the neighbourhood straddles an edge or a corner
-        let normals: Vec<Vector3<f64>> = estimate_planes(&points, &tree, k.max(3))
-            .into_iter()
-            .map(|(n, _)| n)
-            .collect();
         let offsets = points
             .iter()
             .zip(&normals)
             .map(|(p, n)| n.dot(&p.coords))
             .collect();
-        Ok(Self {
+        let mut target = Self {
             points,
             normals,
             offsets,
             tree,
-        })
+            grid: None,
+        };
+        target.set_default_grid(spacing)?;
+        Ok(target)
+    }
+
+    /// Grid cell = [`GRID_CELL_SPACINGS`] × median spacing (no grid if the spacing is 0).
+    fn set_default_grid(&mut self, mut spacing: Vec<f64>) -> Result<()> {
+        if spacing.is_empty() {
+            return Ok(());
+        }
+        let mid = spacing.len() / 2;
+        let (_, median, _) = spacing.select_nth_unstable_by(mid, f64::total_cmp);
+        let cell = GRID_CELL_SPACINGS * *median;
+        if cell > 0.0 {
+            self.set_grid_cell(cell)?;
+        }
+        Ok(())
+    }
+
+    /// Rebuild the fixed-radius correspondence grid with cells of edge `cell` (m): ICP
+    /// iterations whose threshold is at most `cell / 2` use it instead of the k-d tree
+    /// (same correspondences, fewer operations). [`Target::new`] picks 4 × the median
+    /// point spacing; a mapper whose threshold floor is `τ_min` wants `cell ≥ 2 τ_min`.
+    pub fn set_grid_cell(&mut self, cell: f64) -> Result<()> {
+        self.grid = Some(NnGrid::new(&self.points, cell)?);
+        Ok(())
+    }
+
+    /// Nearest target point within `radius` of `p`: `(index, squared distance)`.
+    pub fn nearest_within(&self, p: &Point3<f64>, radius: f64) -> Option<(usize, f64)> {
+        match &self.grid {
+            Some(g) if radius <= g.reach() => g.nearest_within(p, radius),
+            _ => {
+                let (j, d2) = self.tree.nearest(p);
+                (d2 <= radius * radius).then_some((j, d2))
+            }
+        }
     }
 
     /// Build from points with given normals (zero normals are allowed and ignored).
@@ -254,12 +307,23 @@ impl Target {
             .zip(&normals)
             .map(|(p, n)| n.dot(&p.coords))
             .collect();
-        Ok(Self {
+        let mut spacing = Vec::with_capacity(points.len());
+        let mut nn = Vec::with_capacity(2);
+        for p in &points {
+            tree.knn_into(p, 2, &mut nn);
+            if let Some(&(_, d2)) = nn.get(1) {
+                spacing.push(d2.sqrt());
+            }
+        }
+        let mut target = Self {
             points,
             normals,
             offsets,
             tree,
-        })
+            grid: None,
+        };
+        target.set_default_grid(spacing)?;
+        Ok(target)
     }
 
     /// Target points.
@@ -297,7 +361,6 @@ fn linearize(
     tau: f64,
     cfg: &IcpConfig,
 ) -> Linearization {
-    let tau2 = tau * tau;
     let s = tau / 3.0;
     let mut lin = Linearization {
         h: Matrix6::zeros(),
@@ -308,10 +371,9 @@ fn linearize(
     };
     for ps in src {
         let p = t * ps;
-        let (j, d2) = target.tree.nearest(&p);
-        if d2 > tau2 {
+        let Some((j, d2)) = target.nearest_within(&p, tau) else {
             continue;
-        }
+        };
         let q = target.points[j];
         let n = target.normals[j];
         let pc = (p - centroid) / radius;
@@ -471,14 +533,32 @@ fn finish(
     let rot: Rotation3<f64> = t.rotation.to_rotation_matrix();
     let (mut n_in, mut sum_d2) = (0usize, 0.0);
     let (mut info, mut sum_r2, mut n_pl) = (Matrix6::zeros(), 0.0, 0usize);
+    // one correspondence pass serves both the statistics (inliers within
+    // `min_correspondence_distance`) and the degeneracy check (pairs within `tau`)
+    let centroid = t * Point3::from(*mean);
+    let (mut h_plane, mut n_tau) = (Matrix6::zeros(), 0usize);
+    let radius_max = inlier.max(tau);
     for ps in source {
         let p = t * ps;
-        let (j, d2) = target.tree.nearest(&p);
+        let Some((j, d2)) = target.nearest_within(&p, radius_max) else {
+            continue;
+        };
+        let n = target.normals[j];
+        let has_normal = n.norm_squared() > 0.5;
+        if d2 <= tau * tau {
+            n_tau += 1;
+            if has_normal {
+                let pc = (p - centroid) / radius;
+                let mut row = Vector6::zeros();
+                row.fixed_rows_mut::<3>(0).copy_from(&n);
+                row.fixed_rows_mut::<3>(3).copy_from(&pc.cross(&n));
+                h_plane += row * row.transpose();
+            }
+        }
         if d2 <= inlier * inlier {
             n_in += 1;
             sum_d2 += d2;
-            let n = target.normals[j];
-            if n.norm_squared() > 0.5 {
+            if has_normal {
                 let m = rot.inverse() * n;
                 let mut row = Vector6::zeros();
                 row.fixed_rows_mut::<3>(0).copy_from(&m);
@@ -495,11 +575,9 @@ fn finish(
         1.0
     };
     if !matches!(status, IcpStatus::TooFewCorrespondences { .. }) {
-        let centroid = t * Point3::from(*mean);
-        let lin = linearize(source, target, &t, &centroid, radius, tau, cfg);
-        let (bad, lmin, vmin, _) = analyse(&lin.h_plane, lin.count, cfg.degeneracy_threshold);
-        if lin.count < cfg.min_points {
-            status = IcpStatus::TooFewCorrespondences { found: lin.count };
+        let (bad, lmin, vmin, _) = analyse(&h_plane, n_tau, cfg.degeneracy_threshold);
+        if n_tau < cfg.min_points {
+            status = IcpStatus::TooFewCorrespondences { found: n_tau };
         } else if bad > 0 {
             status = IcpStatus::Degenerate {
                 unconstrained: bad,

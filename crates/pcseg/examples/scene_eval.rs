@@ -279,6 +279,12 @@ fn det_params() -> pcseg::detection::DetectionParams {
     if let Some(v) = env("PCSEG_DET_UNOCC") {
         p.min_unoccluded = v;
     }
+    if let Some(v) = env("PCSEG_DET_VIEWS") {
+        p.model_views = v as usize;
+    }
+    if let Some(v) = env("PCSEG_DET_FINE") {
+        p.fine_icp = v > 0.0;
+    }
     if let Some(v) = env("PCSEG_DET_ROUNDS") {
         p.icp_rounds = v as usize;
     }
@@ -298,6 +304,8 @@ fn detect_trial(
     Option<nalgebra::Isometry3<f64>>,
     String,
     f64,
+    Vec<Point3<f64>>,
+    Vec<Point3<f64>>,
 ) {
     use pcseg::detection::{ModelFeatures, detect_report};
     use rand::Rng;
@@ -412,6 +420,8 @@ fn detect_trial(
         with_model.then(|| stones[0].pose),
         shapes[mi].id.clone(),
         ms,
+        objects,
+        mf.points.clone(),
     )
 }
 
@@ -434,14 +444,63 @@ fn train_detect(n_trials: u64) {
     let p = det_params();
     for trial in 0..n_trials {
         let with_model = trial % 5 != 4;
-        let (rep, truth, id, ms) = detect_trial(&shapes, 900 + trial, with_model, &p);
+        let (rep, truth, id, ms, scene, model) =
+            detect_trial(&shapes, 900 + trial, with_model, &p);
+        // diagnostic: where does the refinement converge when started at the truth?
+        if let (Some(t), Ok(_)) = (truth, std::env::var("PCSEG_DET_TRUTHICP")) {
+            let icp = TestIcp {
+                iterations: 40,
+                max_distance: 0.02,
+                min_distance: 0.003,
+            };
+            let cam = Point3::new(0.0, -0.42, 0.42);
+            let front = if std::env::var("PCSEG_DET_TRUTHICP").as_deref() == Ok("s") {
+                pcseg::detection::supported_front(&model, &t, &scene, &cam, 0.004, 0.0025)
+            } else {
+                pcseg::detection::visibility_check(&model, &t, &scene, &cam, 0.004, 0.0025).1
+            };
+            let src: Vec<Point3<f64>> = front.iter().map(|&i| model[i]).collect();
+            let c = t * pcseg::types::centroid(&model);
+            let local: Vec<Point3<f64>> = scene
+                .iter()
+                .filter(|q| (*q - c).norm() < 0.1)
+                .copied()
+                .collect();
+            use pcseg::registration::Align;
+            let r = icp.align(&src, &local, &t);
+            let (et, er) = pose_err(&r.transform, &t);
+            eprintln!(
+                "truth-icp trial {trial}: {} front pts -> {:.2} mm {er:.2} deg conv {}",
+                src.len(),
+                et * 1e3,
+                r.converged
+            );
+        }
+        // correspondences consistent with the true pose (model keypoint within 5 mm)
+        let true_corr = truth.map_or(0, |t| {
+            rep.correspondences
+                .iter()
+                .filter(|c| {
+                    (t * rep.model_keypoints[c.source] - rep.scene_keypoints[c.target]).norm()
+                        < 0.005
+                })
+                .count()
+        });
         eprintln!(
-            "train trial {trial}: model {id} {ms:.0} ms {:.0?}, kp {} {}, corr {}, hyps {}",
+            "train trial {trial}: model {id} {ms:.0} ms {:.0?}, kp {} {}, corr {} (true {true_corr}), hyps {}, correct {}",
             rep.timings,
             rep.model_keypoints.len(),
             rep.scene_keypoints.len(),
             rep.correspondences.len(),
-            rep.hypotheses.len()
+            rep.hypotheses.len(),
+            truth.map_or(0, |t| rep
+                .refined
+                .iter()
+                .filter(|d| {
+                    let (et, er) = pose_err(&d.transform, &t);
+                    et <= 0.005 && er <= 1.0
+                })
+                .count())
         );
         for (d, hy) in rep.refined.iter().zip(&rep.hypotheses) {
             let (et, er) = truth.map_or((f64::NAN, f64::NAN), |t| pose_err(&d.transform, &t));
@@ -480,7 +539,7 @@ fn eval_detect(n_trials: u64) {
     for trial in 0..n_trials {
         // every 5th trial the model is absent
         let with_model = trial % 5 != 4;
-        let (rep, truth, id, ms) = detect_trial(&shapes, 500 + trial, with_model, &p);
+        let (rep, truth, id, ms, _, _) = detect_trial(&shapes, 500 + trial, with_model, &p);
         times.push(ms);
         let d = rep.best.clone();
         let hyp: Vec<String> = rep

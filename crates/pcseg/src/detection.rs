@@ -60,6 +60,18 @@ pub struct DetectionParams {
     /// Accept only if at least this fraction of the model's visible cells are not
     /// occluded by scene points in front of it.
     pub min_unoccluded: f64,
+    /// Number of synthetic views the model is described from (0 = describe the
+    /// whole model at once). A scene shows only the side of an object facing the
+    /// camera; on small objects a descriptor of the whole model mixes in the back
+    /// side and matches nothing. With views, each view direction (spread evenly
+    /// over the sphere) keeps only the model points visible from it and gets its
+    /// own keypoints and descriptors, as the scene would.
+    pub model_views: usize,
+    /// Distance (m) of the synthetic viewpoints from the model's centroid.
+    pub view_distance: f64,
+    /// After the `icp_rounds`, one more ICP round on all visible model points
+    /// (not thinned to `icp_voxel`) for the final accuracy.
+    pub fine_icp: bool,
 }
 
 impl Default for DetectionParams {
@@ -91,6 +103,9 @@ impl Default for DetectionParams {
             min_unoccluded: 0.7,
             fit_distance: 0.002,
             min_fit_ratio: MIN_FIT,
+            model_views: 12,
+            view_distance: 0.6,
+            fine_icp: true,
         }
     }
 }
@@ -118,6 +133,7 @@ impl DetectionParams {
             || !(self.icp_crop_margin >= 0.0 && self.icp_crop_margin.is_finite())
             || self.uniform_keypoints.is_some_and(|v| !pos(v))
             || !pos(self.iss.salient_radius)
+            || !pos(self.view_distance)
             || !pos(self.iss.non_max_radius)
             || !pos(self.gc.consensus_size)
             || self.normal_k < 3
@@ -170,12 +186,37 @@ fn describe(
 }
 
 impl ModelFeatures {
-    /// Computes keypoints and descriptors of a model cloud (normals outward).
+    /// Computes keypoints and descriptors of a model cloud: of the whole model
+    /// (normals outward) when `model_views` is 0, else of each synthetic view
+    /// (see [`DetectionParams::model_views`]).
     pub fn new(points: &[Point3<f64>], p: &DetectionParams) -> Result<Self> {
         check_cloud(points, "detection model")?;
         p.validate()?;
-        let (keypoints, desc) = describe(points, p, Orientation::Outward)?;
         let centroid = crate::types::centroid(points);
+        let (keypoints, desc) = if p.model_views == 0 {
+            describe(points, p, Orientation::Outward)?
+        } else {
+            let (mut kp, mut desc) = (Vec::new(), Vec::new());
+            for i in 0..p.model_views {
+                let vp = centroid + sphere_direction(i, p.model_views) * p.view_distance;
+                let (_, front) = visibility_check(
+                    points,
+                    &Isometry3::identity(),
+                    &[],
+                    &vp,
+                    p.visibility_cell,
+                    p.visibility_tolerance,
+                );
+                let view: Vec<Point3<f64>> = front.iter().map(|&j| points[j]).collect();
+                if view.len() < p.normal_k.max(3) {
+                    continue;
+                }
+                let (k, d) = describe(&view, p, Orientation::Viewpoint(vp))?;
+                kp.extend(k);
+                desc.extend(d);
+            }
+            (kp, desc)
+        };
         let radius = points
             .iter()
             .map(|q| (q - centroid).norm())
@@ -187,6 +228,60 @@ impl ModelFeatures {
             centroid,
             radius,
         })
+    }
+}
+
+/// Direction `i` of `n` spread evenly over the unit sphere (Fibonacci lattice).
+fn sphere_direction(i: usize, n: usize) -> nalgebra::Vector3<f64> {
+    let z = 1.0 - (2.0 * i as f64 + 1.0) / n as f64;
+    let r = (1.0 - z * z).max(0.0).sqrt();
+    let a = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    nalgebra::Vector3::new(r * a.cos(), r * a.sin(), z)
+}
+
+/// A scene prepared for detection (keypoints, descriptors, search tree), computed
+/// once and reused for every model searched in it ([`detect_in_scene`],
+/// [`detect_all`]).
+#[derive(Debug, Clone)]
+pub struct SceneDescription {
+    points: Vec<Point3<f64>>,
+    viewpoint: Point3<f64>,
+    keypoints: Vec<Point3<f64>>,
+    desc: crate::features::Descriptors,
+    tree: KdTree,
+    params: DetectionParams,
+    /// Time (ms) the description took.
+    pub describe_ms: f64,
+}
+
+impl SceneDescription {
+    /// Describes `scene` seen from `viewpoint` (normals oriented towards it) with
+    /// the keypoint, normal and descriptor settings of `p`.
+    pub fn new(scene: &[Point3<f64>], viewpoint: &Point3<f64>, p: &DetectionParams) -> Result<Self> {
+        check_cloud(scene, "detection scene")?;
+        check_cloud(std::slice::from_ref(viewpoint), "detection viewpoint")?;
+        p.validate()?;
+        let t0 = std::time::Instant::now();
+        let (keypoints, desc) = describe(scene, p, Orientation::Viewpoint(*viewpoint))?;
+        Ok(Self {
+            points: scene.to_vec(),
+            viewpoint: *viewpoint,
+            keypoints,
+            desc,
+            tree: KdTree::new(scene),
+            params: *p,
+            describe_ms: t0.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// The scene points.
+    pub fn points(&self) -> &[Point3<f64>] {
+        &self.points
+    }
+
+    /// The scene keypoints.
+    pub fn keypoints(&self) -> &[Point3<f64>] {
+        &self.keypoints
     }
 }
 
@@ -320,6 +415,34 @@ pub fn visibility_check(
     cell: f64,
     tol: f64,
 ) -> (Visibility, Vec<usize>) {
+    visibility_impl(model, t, scene, viewpoint, cell, tol, false)
+}
+
+/// The model points on the visible front surface (as in [`visibility_check`])
+/// whose cell the scene supports: a scene point within `tol` of the model's
+/// range. Near the true pose these are the model points with a scene
+/// counterpart (not occluded, not cut away with a support plane, not missing),
+/// which the final ICP round aligns.
+pub fn supported_front(
+    model: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    cell: f64,
+    tol: f64,
+) -> Vec<usize> {
+    visibility_impl(model, t, scene, viewpoint, cell, tol, true).1
+}
+
+fn visibility_impl(
+    model: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    cell: f64,
+    tol: f64,
+    supported_only: bool,
+) -> (Visibility, Vec<usize>) {
     let none = (Visibility::default(), Vec::new());
     if model.is_empty() || cell.is_nan() || cell <= 0.0 || tol.is_nan() || tol <= 0.0 {
         return none;
@@ -409,7 +532,10 @@ pub fn visibility_check(
         .enumerate()
         .filter_map(|(i, pr)| {
             let (x, y, r) = (*pr)?;
-            (r <= mimg.get(x, y) + tol).then_some(i)
+            let dm = mimg.get(x, y);
+            // on the front surface (and, if asked, where the scene supports it)
+            (r <= dm + tol && (!supported_only || (simg.get(x, y) - dm).abs() <= tol))
+                .then_some(i)
         })
         .collect();
     (vis, front)
@@ -441,7 +567,8 @@ pub struct DetectionReport {
 /// verified: model inlier ratio ≥ `min_inlier_ratio` (§6.2.3), fit ratio of the
 /// visible model points, and the [`Visibility`] check (support, free-space
 /// violation, occlusion). Returns the accepted pose with the best fit ratio, or
-/// `None` (also when the model is absent).
+/// `None` (also when the model is absent). To search several models in one
+/// scene, describe it once with [`SceneDescription`] and use [`detect_all`].
 pub fn detect(
     model: &ModelFeatures,
     scene: &[Point3<f64>],
@@ -460,22 +587,48 @@ pub fn detect_report(
     p: &DetectionParams,
     icp: &dyn Align,
 ) -> Result<DetectionReport> {
-    check_cloud(scene, "detection scene")?;
-    p.validate()?;
+    let sd = SceneDescription::new(scene, viewpoint, p)?;
+    detect_in_scene(model, &sd, icp)
+}
+
+/// Detects each of `models` in one scene, described once; element `i` of the
+/// result is the accepted detection of `models[i]` (as [`detect`] would return it).
+pub fn detect_all(
+    models: &[ModelFeatures],
+    scene: &[Point3<f64>],
+    viewpoint: &Point3<f64>,
+    p: &DetectionParams,
+    icp: &dyn Align,
+) -> Result<Vec<Option<Detection>>> {
+    let sd = SceneDescription::new(scene, viewpoint, p)?;
+    models
+        .iter()
+        .map(|m| Ok(detect_in_scene(m, &sd, icp)?.best))
+        .collect()
+}
+
+/// Detects `model` in a prepared scene with the parameters the scene was
+/// described with; the report's first timing is the scene's `describe_ms`.
+pub fn detect_in_scene(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    icp: &dyn Align,
+) -> Result<DetectionReport> {
+    let p = &sd.params;
+    let scene = &sd.points[..];
+    let viewpoint = &sd.viewpoint;
     let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
     let mut timings = [0.0; 4];
-    let t0 = std::time::Instant::now();
-    let (skp, sdesc) = describe(scene, p, Orientation::Viewpoint(*viewpoint))?;
-    timings[0] = ms(t0);
+    timings[0] = sd.describe_ms;
     let t0 = std::time::Instant::now();
     let corr: Vec<Correspondence> =
-        match_descriptors(&model.desc, &sdesc, p.max_descriptor_distance2)?;
+        match_descriptors(&model.desc, &sd.desc, p.max_descriptor_distance2)?;
     timings[1] = ms(t0);
     let t0 = std::time::Instant::now();
-    let hyps = geometric_consistency(&model.keypoints, &skp, &corr, &p.gc);
+    let hyps = geometric_consistency(&model.keypoints, &sd.keypoints, &corr, &p.gc);
     timings[2] = ms(t0);
     let t0 = std::time::Instant::now();
-    let tree = KdTree::new(scene);
+    let tree = &sd.tree;
     let mut best: Option<Detection> = None;
     let mut refined = Vec::new();
     let mut near = Vec::new();
@@ -490,21 +643,28 @@ pub fn detect_report(
         );
         let local: Vec<Point3<f64>> = near.iter().map(|&i| scene[i]).collect();
         if local.len() >= 3 {
-            for _ in 0..p.icp_rounds {
-                let (_, front) = visibility_check(
+            let rounds = p.icp_rounds + usize::from(p.fine_icp);
+            for round in 0..rounds {
+                let fine = round >= p.icp_rounds;
+                let (_, front) = visibility_impl(
                     &model.points,
                     &t,
                     scene,
                     viewpoint,
                     p.visibility_cell,
                     p.visibility_tolerance,
+                    fine,
                 );
                 let src: Vec<Point3<f64>> = front.iter().map(|&i| model.points[i]).collect();
                 if src.len() < 3 {
                     break;
                 }
-                let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
-                let src: Vec<Point3<f64>> = reps.iter().map(|&i| src[i]).collect();
+                let src = if !fine {
+                    let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
+                    reps.iter().map(|&i| src[i]).collect()
+                } else {
+                    src
+                };
                 t = icp.align(&src, &local, &t).transform;
             }
         }
@@ -564,7 +724,7 @@ pub fn detect_report(
     Ok(DetectionReport {
         best,
         model_keypoints: model.keypoints.clone(),
-        scene_keypoints: skp,
+        scene_keypoints: sd.keypoints.clone(),
         correspondences: corr,
         hypotheses: hyps,
         refined,

@@ -104,7 +104,7 @@ impl TaskReference for Steps {
 enum ExpError {
     /// Bad command line.
     #[error(
-        "{0}\nusage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-substeps N] [--mpc-theta θ] [--observer-gain K_O] [--r-nu-motor-side]"
+        "{0}\nusage: mpc_experiments [--out DIR] [--quick] [--only mpc_vm,inverse_dynamics,...] [--rates 250,1000] [--csv] [--mpc-nodes N] [--mpc-horizon T] [--mpc-substeps N] [--mpc-theta θ] [--observer-gain K_O] [--r-nu-motor-side]"
     )]
     Usage(String),
     /// A fixture or output file could not be read or written.
@@ -217,10 +217,12 @@ impl Ctl {
 }
 
 /// Settings shared by every run: the crate defaults, or the command-line overrides of the
-/// studies (`--mpc-nodes`, `--mpc-substeps`, `--mpc-theta`, `--observer-gain`).
+/// studies (`--mpc-nodes`, `--mpc-horizon`, `--mpc-substeps`, `--mpc-theta`,
+/// `--observer-gain`).
 #[derive(Clone, Default)]
 struct Settings {
     nodes: Option<usize>,
+    horizon: Option<f64>,
     substeps: Option<usize>,
     theta: Option<f64>,
     observer_gain: Option<f64>,
@@ -239,11 +241,14 @@ impl Settings {
     }
 
     /// The crate's default MPC configuration with the overrides applied (the horizon
-    /// stays 0.5 s).
+    /// stays 0.5 s unless `--mpc-horizon` is given).
     fn mpc_config(&self, kind: MpcKind) -> MpcConfig {
         let mut c = MpcConfig::new(kind);
         if let Some(n) = self.nodes {
             c.nodes = n;
+        }
+        if let Some(h) = self.horizon {
+            c.horizon = h;
         }
         if let Some(s) = self.substeps {
             c.substeps = s;
@@ -511,6 +516,7 @@ fn parse_args() -> Result<Args, ExpError> {
             "--mpc-theta" => a.settings.theta = Some(num(flag, it.next())?),
             "--observer-gain" => a.settings.observer_gain = Some(num(flag, it.next())?),
             "--mpc-nodes" => a.settings.nodes = Some(num(flag, it.next())?),
+            "--mpc-horizon" => a.settings.horizon = Some(num(flag, it.next())?),
             "--mpc-substeps" => a.settings.substeps = Some(num(flag, it.next())?),
             "--only" => {
                 let v = it
@@ -696,6 +702,126 @@ fn vm_weight_study(
         "t_s": t,
         "control_period_s": period,
         "variants": rows,
+    }))
+}
+
+/// Converged Gauss–Newton first-stage gain of MPC-v_m at state `x` and frozen time `t`:
+/// iterate until the gain changes by less than 1e-9 relative (at most 80 iterations).
+/// Returns the gain, the iterations used, the last relative change and the clamped stages.
+fn converged_vm_gain(
+    mpc: &mut MpcVm,
+    t: f64,
+    x: &SVector<f64, 18>,
+    reference: &dyn TaskReference,
+) -> Result<(SMatrix<f64, 6, 18>, usize, f64, usize, bool), ExpError> {
+    let mut last: Option<SMatrix<f64, 6, 18>> = None;
+    let (mut change, mut iters, mut clamped, mut ok) = (f64::INFINITY, 0, 0, true);
+    for i in 0..80 {
+        let o = mpc.update(t, x, reference).context("grid-study RTI")?;
+        ok &= o.status == MpcStatus::Ok;
+        clamped = o.clamped_stages;
+        iters = i + 1;
+        if let Some(g) = last {
+            change = (o.gain - g).amax() / o.gain.amax().max(1e-12);
+        }
+        last = Some(o.gain);
+        if change < 1e-9 {
+            break;
+        }
+    }
+    let g = last.unwrap_or_else(SMatrix::zeros);
+    Ok((g, iters, change, clamped, ok))
+}
+
+/// Diagnostic for reading (a) of the stiffness question (not used to pick any default):
+/// MPC-v_m's first-stage feedback gain at the representative state of the nominal run,
+/// converged, for shooting grids from 20 ms down to 0.5 ms over the same 0.5 s horizon.
+/// The stage costs are the interval length times eq. 3.7 (a discretised integral), so as
+/// the grid is refined the discrete Riccati gain converges to the continuous-time LQR gain
+/// `L_lqr(t_0)` of the linearised problem, which is what eqs. 3.14–3.16 integrate over δt
+/// (a continuous-time SLQ solver returns it directly). Two more rows keep the 10 ms input
+/// interval (zero-order hold) but integrate it with 10 and 20 steps, separating the
+/// integrator's error from the interval length. Eq. 3.12 is evaluated with the control
+/// period `period` for every row.
+fn vm_grid_study(
+    model: &Model,
+    sea: &SeaParams,
+    reference: &dyn TaskReference,
+    t: f64,
+    s: &PlantState,
+    period: f64,
+) -> Result<Value, ExpError> {
+    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
+        0..6 => s.q[i],
+        6..12 => s.v[i - 6],
+        _ => s.q_g[i - 12],
+    });
+    // (R_nu on the joint-side v_m / r = the crate default, nodes, substeps)
+    let mut grids: Vec<(bool, usize, usize)> = [25, 50, 100, 125, 250, 500, 1000]
+        .into_iter()
+        .map(|n| (true, n, 1))
+        .collect();
+    grids.extend([(true, 50, 10), (true, 50, 20)]);
+    // the literal motor-side R_nu reading, for comparison
+    grids.extend([25, 50, 125, 500, 1000].into_iter().map(|n| (false, n, 1)));
+    let mut rows = Vec::new();
+    let mut fine: Vec<(bool, f64, Stiffness)> = Vec::new();
+    for (joint_side, nodes, substeps) in grids {
+        let mut cfg = MpcConfig::new(MpcKind::MotorVelocity);
+        cfg.nodes = nodes;
+        cfg.substeps = substeps;
+        cfg.weights.r_nu_joint_side = joint_side;
+        let h = cfg.horizon / nodes as f64;
+        let mut mpc = MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, cfg).context(
+            format!("grid-study MPC ({nodes} nodes, {substeps} substeps)"),
+        )?;
+        let (g, iters, change, clamped, ok) = converged_vm_gain(&mut mpc, t, &x, reference)?;
+        let k = Stiffness::from_fn(|i, j| {
+            -sea.spring_stiffness[i] * g[(i, j)] * period / sea.gear_ratio[i]
+        });
+        let rate = Stiffness::from_fn(|i, j| -g[(i, j)] / sea.gear_ratio[i]);
+        if substeps == 1 && nodes >= 500 {
+            fine.push((joint_side, h, k));
+        }
+        rows.push(json!({
+            "r_nu": if joint_side { "joint side v_m / r (default)" } else { "motor side v_m (literal)" },
+            "nodes": nodes,
+            "substeps": substeps,
+            "input_interval_s": h,
+            "integration_step_s": h / substeps as f64,
+            "gn_iterations": iters,
+            "last_relative_gain_change": change,
+            "clamped_stages": clamped,
+            "status_ok": ok,
+            "max_abs_added_stiffness_nm_per_rad": k.amax(),
+            "max_abs_gear_velocity_feedback_per_s": rate.amax(),
+            "max_abs_gear_velocity_feedback_times_period": rate.amax() * period,
+            "sh_fle_diagonal_nm_per_rad": k[(1, 1)],
+            "diagonal": (0..6).map(|i| k[(i, i)]).collect::<Vec<_>>(),
+            "added_stiffness_nm_per_rad": mat_json(&k),
+        }));
+    }
+    // first-order (Richardson) extrapolation h -> 0 from the two finest grids of each reading
+    let mut extrapolated = Vec::new();
+    for side in [true, false] {
+        let f: Vec<&(bool, f64, Stiffness)> = fine.iter().filter(|r| r.0 == side).collect();
+        if let [(_, h1, k1), (_, h2, k2)] = f.as_slice() {
+            let k0 = k2 + (k2 - k1) * (h2 / (h1 - h2));
+            extrapolated.push(json!({
+                "r_nu": if side { "joint side v_m / r (default)" } else { "motor side v_m (literal)" },
+                "from_input_intervals_s": [h1, h2],
+                "max_abs_added_stiffness_nm_per_rad": k0.amax(),
+                "sh_fle_diagonal_nm_per_rad": k0[(1, 1)],
+                "added_stiffness_nm_per_rad": mat_json(&k0),
+            }));
+        }
+    }
+    Ok(json!({
+        "note": "diagnostic only: converged GN first-stage gain at the representative state of the nominal MPC-v_m run (no observer) for shooting grids of the same 0.5 s horizon; stage costs are h * eq. 3.7, so the gain converges to the continuous-time LQR gain as h -> 0; eq. 3.12 evaluated with the control period for every row; no default was changed from it",
+        "t_s": t,
+        "control_period_s": period,
+        "rows": rows,
+        "continuous_time_extrapolation": extrapolated,
     }))
 }
 
@@ -963,9 +1089,17 @@ fn main() -> Result<(), ExpError> {
             }) => vm_weight_study(&model, &sea, &pick, *t, s, 1.0 / rate)?,
             _ => Value::Null,
         };
+        let grid_study = match find_log(Ctl::MpcVmNoObserver, "pick_and_place", rate) {
+            Some(RunLog {
+                stiffness_at: Some((t, s)),
+                ..
+            }) => vm_grid_study(&model, &sea, &pick, *t, s, 1.0 / rate)?,
+            _ => Value::Null,
+        };
         analysis.push(json!({
             "rate_hz": rate,
             "mpc_vm_weight_study": study,
+            "mpc_vm_grid_study": grid_study,
             "inverse_dynamics": id_parts,
             "mpc_vm": vm_parts(Ctl::MpcVm),
             "mpc_vm_no_observer": vm_parts(Ctl::MpcVmNoObserver),
@@ -1003,6 +1137,11 @@ fn main() -> Result<(), ExpError> {
             path: path.clone(),
             source,
         }
+    })?;
+    grid_study_figure(&out, &analysis, &runs).map_err(|source| ExpError::Io {
+        action: "write the grid-study figure to",
+        path: out.clone(),
+        source,
     })?;
     figures(&out, &logs, &runs).map_err(|source| ExpError::Io {
         action: "write figures to",
@@ -1047,6 +1186,72 @@ fn write_csv(
         path: f,
         source,
     })
+}
+
+/// `fig_grid_study_stiffness_vs_interval.svg`: MPC-v_m's eq.-3.12 stiffness at 250 Hz
+/// (largest entry, converged gain at the representative state) against the shooting
+/// interval, for both readings of `R_ν`, with the inverse-dynamics value as a reference line.
+fn grid_study_figure(
+    out: &std::path::Path,
+    analysis: &[Value],
+    runs: &[Value],
+) -> std::io::Result<()> {
+    let Some(a) = analysis.iter().find(|a| a["rate_hz"] == 250.0) else {
+        return Ok(());
+    };
+    let Some(rows) = a["mpc_vm_grid_study"]["rows"].as_array() else {
+        return Ok(());
+    };
+    let mut series = Vec::new();
+    for (side, label) in [
+        ("joint side v_m / r (default)", "R_nu on v_m / r (default)"),
+        (
+            "motor side v_m (literal)",
+            "R_nu on motor-side v_m (literal)",
+        ),
+    ] {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r["r_nu"] == side && r["substeps"] == 1)
+            .filter_map(|r| {
+                Some((
+                    r["input_interval_s"].as_f64()? * 1e3,
+                    r["max_abs_added_stiffness_nm_per_rad"].as_f64()?,
+                ))
+            })
+            .collect();
+        series.push((
+            label.to_string(),
+            pts.iter().map(|p| p.0).collect(),
+            pts.iter().map(|p| p.1).collect(),
+            false,
+        ));
+    }
+    let id = runs
+        .iter()
+        .find(|r| {
+            r["controller"] == "inverse_dynamics"
+                && r["experiment"] == "pick_and_place"
+                && r["rate_hz"] == 250.0
+        })
+        .and_then(|r| r["max_abs_added_stiffness_nm_per_rad"].as_f64());
+    if let Some(k) = id {
+        series.push((
+            "inverse dynamics (eq. 3.11)".to_string(),
+            vec![0.5, 20.0],
+            vec![k, k],
+            true,
+        ));
+    }
+    std::fs::write(
+        out.join("fig_grid_study_stiffness_vs_interval.svg"),
+        svg::lines(
+            "MPC v_m added stiffness (eq. 3.12, dt = 4 ms) vs shooting interval",
+            "shooting interval h (ms); h -> 0 is the continuous-time gain",
+            "max |dK| (Nm/rad)",
+            &series,
+        ),
+    )
 }
 
 fn figures(

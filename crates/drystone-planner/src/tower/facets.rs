@@ -20,6 +20,8 @@ pub struct HullFace {
     /// Signed distance of the CoM's projection onto the face from the face boundary (m):
     /// positive inside (the stone can rest on this face on a level plane), negative outside.
     pub com_margin: f64,
+    /// Corners of the face polygon (on its plane), counter-clockwise about `normal`.
+    pub polygon: Vec<Point3<f64>>,
 }
 
 /// Planar faces of the convex hull of `mesh` (origin = CoM), largest first.
@@ -78,6 +80,7 @@ pub fn hull_faces(mesh: &StoneMesh, angle_tol: f64, offset_tol: f64) -> Vec<Hull
             area,
             centroid: poly.centroid,
             com_margin,
+            polygon: poly.hull,
         });
     }
     faces.sort_by(|a, b| b.area.total_cmp(&a.area));

@@ -19,7 +19,9 @@ use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_wor
 use crate::support::SupportPolygon;
 
 pub mod facets;
+pub mod seed;
 use facets::{HullFace, hull_faces, planar_hull, signed_margin, top_face};
+use seed::{Load, RestState, Seat, WorldFace, bottleneck, rest_states, seat_on_face};
 
 /// Facets of a stone's hull within this angle (and `PLANAR_OFFSET`) are one plane.
 const PLANAR_ANGLE: f64 = 3.0 * std::f64::consts::PI / 180.0;
@@ -91,8 +93,10 @@ pub struct TowerConfig {
     /// Rejection threshold of the settling check (m): stack stones may move this much,
     /// the new stone 5×, and nothing more than a third of it after a restart at rest.
     pub verify_tol: f64,
-    /// Abort the valid pose search when the CoM projection leaves the last stone's
-    /// support polygon S_j (Algorithm 1, line 6).
+    /// Reject a valid pose whose combined CoM (last stone + new stone) projects outside
+    /// the last stone's support polygon S_j (Algorithm 1, line 6, which tests the new
+    /// stone's CoM during the approach; here it is tested at rest, on the load S_j
+    /// actually carries).
     pub check_last_support: bool,
     /// Speed cap of the stone during the valid pose search (m/s). With |f| = 100 N on a
     /// 0.2 kg stone the impact speed would be metres per second and the "contact pose"
@@ -128,6 +132,28 @@ pub struct TowerConfig {
     pub noise_translation: f64,
     /// Rotation of the perturbed re-placements (rad).
     pub noise_rotation: f64,
+    /// Beyond the dissertation: analytic seats per stone (bottom face flat on a top face
+    /// of the stack, CoM slid to the deepest point of the contact polygon, see
+    /// [`seed`]), the best by look-ahead margin, each checked by Algorithm 1 and the
+    /// settling tests without gradient descent. 0 disables.
+    pub n_seat_seeds: usize,
+    /// Height (m) above its exact seat from which a seat seed is released into Algorithm 1.
+    pub seat_lift: f64,
+    /// Yaw angles tried per seat.
+    pub seat_yaws: usize,
+    /// A top face of the stack counts only if no stack vertex rises more than this above
+    /// its plane (m).
+    pub top_clearance: f64,
+    /// Beyond the dissertation: weight of the margin term
+    /// `margin_ref / max(min(com_margin, ahead_margin), 0.1 mm)` of the cost, where
+    /// `ahead_margin` is the best smallest margin of the levels still to come (see
+    /// [`seed::bottleneck`]). 0 disables.
+    pub w_margin: f64,
+    /// Reference margin of the margin term (m).
+    pub margin_ref: f64,
+    /// Stones in the finished tower: the look-ahead covers
+    /// `min(available − 1, tower_stones − placed − 1)` levels (0 = every available stone).
+    pub tower_stones: usize,
 }
 
 impl Default for TowerConfig {
@@ -173,6 +199,13 @@ impl Default for TowerConfig {
             noise_trials: 2,
             noise_translation: 2e-3,
             noise_rotation: 1f64.to_radians(),
+            n_seat_seeds: 3,
+            seat_lift: 1e-3,
+            seat_yaws: 24,
+            top_clearance: 1e-3,
+            w_margin: 0.5,
+            margin_ref: 0.01,
+            tower_stones: 4,
         }
     }
 }
@@ -199,6 +232,7 @@ impl TowerConfig {
             ("max_search_speed", self.max_search_speed),
             ("rest_speed", self.rest_speed),
             ("length_unit", self.length_unit),
+            ("margin_ref", self.margin_ref),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -216,20 +250,30 @@ impl TowerConfig {
             ("top_max_tilt", self.top_max_tilt),
             ("noise_translation", self.noise_translation),
             ("noise_rotation", self.noise_rotation),
+            ("seat_lift", self.seat_lift),
+            ("top_clearance", self.top_clearance),
+            ("w_margin", self.w_margin),
         ];
         crate::error::check_non_negative(&nonneg)?;
-        if self.n_local + self.n_face_seeds == 0
+        if self.n_local + self.n_face_seeds + self.n_seat_seeds == 0
             || self.cost_steps == 0
             || self.max_search_steps == 0
         {
             return Err(PlannerError::InvalidConfig {
-                field: "n_local+n_face_seeds/cost_steps/max_search_steps",
+                field: "n_local+n_face_seeds+n_seat_seeds/cost_steps/max_search_steps",
                 value: format!(
                     "{}/{}/{}",
-                    self.n_local + self.n_face_seeds,
+                    self.n_local + self.n_face_seeds + self.n_seat_seeds,
                     self.cost_steps,
                     self.max_search_steps
                 ),
+                reason: "must be >= 1",
+            });
+        }
+        if self.seat_yaws == 0 {
+            return Err(PlannerError::InvalidConfig {
+                field: "seat_yaws",
+                value: "0".into(),
                 reason: "must be >= 1",
             });
         }
@@ -381,6 +425,12 @@ pub struct CostTerms {
     pub com_margin: f64,
     /// Area of the new stone's top face A_top (m²; 0 if none within `top_max_tilt`).
     pub top_area: f64,
+    /// Look-ahead: best smallest margin of the levels still to come on this pose's top
+    /// face (m; `None` on the last level).
+    pub ahead_margin: Option<f64>,
+    /// Analytic margin of the seat this candidate was seeded from (m; `None` for random
+    /// and face restarts).
+    pub seat_margin: Option<f64>,
     /// Total cost f.
     pub cost: f64,
 }
@@ -451,6 +501,12 @@ struct Scene<'a> {
     top: Option<(f64, Vector3<f64>, Point3<f64>)>,
     /// More stones remain after this one: the look-ahead term applies.
     more_after: bool,
+    /// Stones that may be used in this search.
+    available: &'a [usize],
+    /// Rest states of every inventory stone (empty for stones not available).
+    rests: Vec<Vec<RestState>>,
+    /// Levels the look-ahead covers after this one.
+    depth: usize,
 }
 
 struct Sim {
@@ -560,16 +616,6 @@ impl Scene<'_> {
                     b.set_linvel(v * (self.cfg.max_search_speed / speed), true);
                 }
             }
-            if let Some(sj) = self
-                .state
-                .last_support
-                .as_ref()
-                .filter(|_| self.cfg.check_last_support)
-                && !sj.contains_projection(&self.com(&sim), &self.thrust, 0.0)
-            {
-                rj.left_support += 1;
-                return None;
-            }
             let n = self.contacts(&sim).len();
             contact_seen |= n > 0;
             if n >= self.cfg.min_contacts {
@@ -595,6 +641,19 @@ impl Scene<'_> {
         }
         if !touching {
             rj.no_contact += 1;
+            return None;
+        }
+        // Algorithm 1, line 6, checked at rest (while settling the stone may briefly pass
+        // outside S_j) and on the combined CoM of the last stone and the new one, which
+        // is what S_j has to carry
+        if let Some(sj) = self
+            .state
+            .last_support
+            .as_ref()
+            .filter(|_| self.cfg.check_last_support)
+            && !sj.contains_projection(&self.carried_com(stone, &self.com(&sim)), &self.thrust, 0.0)
+        {
+            rj.left_support += 1;
             return None;
         }
         let e = sim.world.bodies.get(sim.stone_body)?.kinetic_energy();
@@ -675,6 +734,9 @@ impl Scene<'_> {
         if self.more_after {
             cost += c.w_top * c.area_scale / top_area.max(c.area_scale * 1e-2);
         }
+        let ahead_margin = self.ahead(stone, &contact_pose);
+        let m_eff = ahead_margin.map_or(com_margin, |a| a.min(com_margin));
+        cost += c.w_margin * c.margin_ref / m_eff.max(1e-4);
         Some(TowerCandidate {
             stone,
             pose: contact_pose,
@@ -685,6 +747,8 @@ impl Scene<'_> {
                 normal_alignment,
                 com_margin,
                 top_area,
+                ahead_margin,
+                seat_margin: None,
                 cost,
             },
             support: s,
@@ -699,6 +763,102 @@ impl Scene<'_> {
     ) -> Option<TowerCandidate> {
         let sim = self.valid_pose(stone, p_init, rj)?;
         self.cost(stone, sim, rj)
+    }
+
+    /// Combined CoM of the last placed stone and `stone` with its CoM at `com` (just
+    /// `com` on the bare ground).
+    fn carried_com(&self, stone: usize, com: &Point3<f64>) -> Point3<f64> {
+        match self.state.placed.last() {
+            Some(p) => {
+                let (m1, m2) = (self.inv[p.stone].mass.mass, self.inv[stone].mass.mass);
+                Point3::from((p.pose.translation.vector * m1 + com.coords * m2) / (m1 + m2))
+            }
+            None => *com,
+        }
+    }
+
+    /// Look-ahead margin of `stone` at `pose`: the best smallest margin of the next
+    /// `depth` levels built from the other available stones on its top face.
+    fn ahead(&self, stone: usize, pose: &Isometry3<f64>) -> Option<f64> {
+        if self.depth == 0 {
+            return None;
+        }
+        let up_local = pose.rotation.inverse() * (-self.thrust);
+        let r = seed::top_radius(
+            &self.inv[stone].faces,
+            &up_local,
+            self.cfg.top_max_tilt.cos(),
+        );
+        let others: Vec<&[RestState]> = self
+            .available
+            .iter()
+            .filter(|&&i| i != stone)
+            .map(|&i| self.rests[i].as_slice())
+            .collect();
+        Some(bottleneck(r, &others, self.depth, self.cfg.noise_translation))
+    }
+
+    /// The analytic seats of `stone`: every bottom face with a CoM margin above
+    /// `com_margin` on every top face of the stack (or on the ground), best first by
+    /// the smaller of the seat margin and the look-ahead of that rest state.
+    fn seats(&self, stone: usize, tops: &[WorldFace], loads: &[Load]) -> Vec<(f64, Seat)> {
+        let min_margin = self.cfg.com_margin.max(0.0);
+        let mut out = Vec::new();
+        for rs in &self.rests[stone] {
+            if rs.margin <= min_margin {
+                continue;
+            }
+            let ahead = if self.depth == 0 {
+                f64::INFINITY
+            } else {
+                let others: Vec<&[RestState]> = self
+                    .available
+                    .iter()
+                    .filter(|&&i| i != stone)
+                    .map(|&i| self.rests[i].as_slice())
+                    .collect();
+                bottleneck(rs.top_radius, &others, self.depth, self.cfg.noise_translation)
+            };
+            let ground = [None];
+            let top_opts: Vec<Option<&WorldFace>> = if self.state.placed.is_empty() {
+                ground.to_vec()
+            } else {
+                tops.iter().map(Some).collect()
+            };
+            for t in top_opts {
+                if let Some(seat) = seat_on_face(
+                    &self.inv[stone],
+                    rs.face,
+                    t,
+                    &self.state.base_point,
+                    loads,
+                    self.cfg.seat_yaws,
+                ) && seat.margin > min_margin
+                {
+                    out.push((seat.margin.min(ahead), seat));
+                }
+            }
+        }
+        out.sort_by(|a, b| b.0.total_cmp(&a.0));
+        out
+    }
+
+    /// A seat seed: Algorithm 1 from just above the seat, the cost, and the settling
+    /// checks (no gradient descent: the seat is already the geometric optimum).
+    fn seat_search(
+        &self,
+        stone: usize,
+        seat: &Seat,
+        evals: &mut usize,
+        rj: &mut RejectCounts,
+        rng: &mut ChaCha8Rng,
+    ) -> Option<TowerCandidate> {
+        let lift = Translation3::from(-self.thrust * self.cfg.seat_lift);
+        let p = Isometry3::from_parts(lift, UnitQuaternion::identity()) * seat.pose;
+        *evals += 1;
+        let mut c = self.evaluate(stone, &p, rj)?;
+        c.terms.seat_margin = Some(seat.margin);
+        self.verify(c, rj, rng)
     }
 
     /// Frame T_i: origin at r_s,j, z along −thrust.
@@ -1008,6 +1168,15 @@ pub fn search_tower_pose(
         .placed
         .last()
         .and_then(|p| top_face(&inventory[p.stone].faces, &p.pose, &up, cfg.top_max_tilt));
+    let placed_n = state.placed.len();
+    let mut depth = available.len() - 1;
+    if cfg.tower_stones > 0 {
+        depth = depth.min(cfg.tower_stones.saturating_sub(placed_n + 1));
+    }
+    let mut rests = vec![Vec::new(); inventory.len()];
+    for &i in available {
+        rests[i] = rest_states(&inventory[i], cfg.top_max_tilt);
+    }
     let scene = Scene {
         inv: inventory,
         state,
@@ -1015,26 +1184,45 @@ pub fn search_tower_pose(
         thrust: -up,
         top,
         more_after: available.len() > 1,
+        available,
+        rests,
+        depth,
     };
+    let tops = seed::stack_top_faces(inventory, &state.placed, &up, cfg.top_max_tilt, cfg.top_clearance);
+    let loads = stack_loads(inventory, state, cfg);
     let per = cfg.n_local + cfg.n_face_seeds;
-    let tasks: Vec<(usize, usize)> = available
-        .iter()
-        .flat_map(|&s| (0..per).map(move |r| (s, r)))
-        .collect();
+    let mut tasks: Vec<(usize, usize, Option<Seat>)> = Vec::new();
+    for &s in available {
+        tasks.extend((0..per).map(|r| (s, r, None)));
+        if cfg.n_seat_seeds > 0 {
+            let seats = scene.seats(s, &tops, &loads);
+            tasks.extend(
+                seats
+                    .into_iter()
+                    .take(cfg.n_seat_seeds)
+                    .enumerate()
+                    .map(|(k, (_, seat))| (s, per + k, Some(seat))),
+            );
+        }
+    }
     let results: Vec<(Option<TowerCandidate>, usize, RejectCounts)> = tasks
         .par_iter()
-        .map(|&(s, r)| {
+        .map(|(s, r, seat)| {
+            let (s, r) = (*s, *r);
             let mut rng = ChaCha8Rng::seed_from_u64(
                 seed ^ (s as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15) ^ ((r as u64) << 48),
             );
             let mut evals = 0;
             let mut rj = RejectCounts::default();
-            let c = scene
-                .initial_orientation(s, r, &current[s], &mut rng)
-                .and_then(|q0| {
-                    let face_seed = r >= cfg.n_local;
-                    scene.local_search(s, q0, face_seed, &mut evals, &mut rj, &mut rng)
-                });
+            let c = match seat {
+                Some(seat) => scene.seat_search(s, seat, &mut evals, &mut rj, &mut rng),
+                None => scene
+                    .initial_orientation(s, r, &current[s], &mut rng)
+                    .and_then(|q0| {
+                        let face_seed = r >= cfg.n_local;
+                        scene.local_search(s, q0, face_seed, &mut evals, &mut rj, &mut rng)
+                    }),
+            };
             (c, evals, rj)
         })
         .collect();
@@ -1063,6 +1251,31 @@ pub fn search_tower_pose(
         evaluations,
         rejections,
     })
+}
+
+/// The load of every placed level: its support polygon on the stone below (or the
+/// ground) and the mass and first moment of the stones from it up.
+fn stack_loads(inventory: &[TowerStone], state: &TowerState, cfg: &TowerConfig) -> Vec<Load> {
+    let n = state.placed.len();
+    (0..n)
+        .filter_map(|j| {
+            let support = top_support(inventory, state.ground_z, &state.placed[..=j], cfg)?;
+            if support.area <= 0.0 {
+                return None;
+            }
+            let (mass, moment) = state.placed[j..]
+                .iter()
+                .fold((0.0, Vector3::zeros()), |(m, mo), p| {
+                    let w = inventory[p.stone].mass.mass;
+                    (m + w, mo + p.pose.translation.vector * w)
+                });
+            Some(Load {
+                support,
+                mass,
+                moment,
+            })
+        })
+        .collect()
 }
 
 /// Simulates `placed` with every stone dynamic under gravity (sleeping disabled) for

@@ -202,8 +202,9 @@ impl ElevationMap {
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         let fx = ((x - self.x0) / self.cell).clamp(0.0, (self.nx - 1) as f64);
         let fy = ((y - self.y0) / self.cell).clamp(0.0, (self.ny - 1) as f64);
-        let ix = (fx.floor() as usize).min(self.nx - 2);
-        let iy = (fy.floor() as usize).min(self.ny - 2);
+        // fx, fy >= 0 after the clamp: truncation is floor (and avoids a libm call)
+        let ix = (fx as usize).min(self.nx - 2);
+        let iy = (fy as usize).min(self.ny - 2);
         let tx = fx - ix as f64;
         let ty = fy - iy as f64;
         let h00 = self.node(ix, iy);

@@ -11,7 +11,7 @@ use super::ports::WallPorts;
 use super::target::WallTarget;
 use super::world::terrain_collider;
 use super::{
-    AsBuilt, CandidateOutcome, CandidateReport, RimPoint, WallConfig, WallCostTerms, WallPlan,
+    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig, WallCostTerms, WallPlan,
     WallPlanStats, WallPlanStatus, WallStone,
 };
 use crate::convert::{iso_from_glam, vec_from_glam};
@@ -19,6 +19,8 @@ use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_e
 use crate::error::{PlannerError, Result};
 use crate::physics::{add_stone, contacts_between, new_world};
 use crate::support::SupportPolygon;
+
+mod valley;
 
 /// Terrain ⊕ placed stones as one elevation map, with the owner of every node
 /// (−1 = terrain, i = placed stone i).
@@ -309,6 +311,7 @@ fn rest_rotation(
 /// A fitted candidate before physics.
 #[derive(Clone)]
 struct Fitted {
+    route: CandidateRoute,
     stone: usize,
     face: usize,
     rim: usize,
@@ -333,7 +336,19 @@ struct Ctx<'a> {
 impl Ctx<'_> {
     /// Pushes the stone (hull vertices `rv` already rotated, relative to the CoM) out
     /// to the goal face, inside the face's u range and down onto the ground.
-    fn geometric_fit(&self, rv: &[Vector3<f64>], face: usize, mut p: Point3<f64>) -> Point3<f64> {
+    fn geometric_fit(&self, rv: &[Vector3<f64>], face: usize, p: Point3<f64>) -> Point3<f64> {
+        self.fit_with_offset(rv, face, p, self.cfg.face_offset)
+    }
+
+    /// [`Ctx::geometric_fit`] with the outermost point placed `offset` outside the goal
+    /// face (negative: inside the wall).
+    fn fit_with_offset(
+        &self,
+        rv: &[Vector3<f64>],
+        face: usize,
+        mut p: Point3<f64>,
+        offset: f64,
+    ) -> Point3<f64> {
         let f = &self.target.faces[face];
         for _ in 0..3 {
             let smax = rv
@@ -341,7 +356,7 @@ impl Ctx<'_> {
                 .filter_map(|v| f.signed_distance(&(p + v)))
                 .fold(f64::NEG_INFINITY, f64::max);
             if smax.is_finite() {
-                p -= f.normal * (smax - self.cfg.face_offset);
+                p -= f.normal * (smax - offset);
             }
             let (mut umin, mut umax) = (f64::INFINITY, f64::NEG_INFINITY);
             for v in rv {
@@ -968,9 +983,9 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     }
     let mut tried: Vec<usize> = Vec::new();
     let mut band = cfg.rim_height_band;
-    let base_move = baseline_moves(as_built, cfg)?;
+    let base = baseline_moves(as_built, cfg)?;
     let mut plan = plan_band(
-        target, as_built, stones, cfg, ports, t0, &mut tried, &base_move,
+        target, as_built, stones, cfg, ports, t0, &mut tried, &base,
     )?;
     for _ in 0..cfg.band_widenings {
         if plan.status == WallPlanStatus::Planned || plan.stats.candidate_rim_points == 0 {
@@ -983,7 +998,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         };
         let first = plan.reason.clone();
         plan = plan_band(
-            target, as_built, stones, &wider, ports, t0, &mut tried, &base_move,
+            target, as_built, stones, &wider, ports, t0, &mut tried, &base,
         )?;
         plan.reason = format!(
             "{} (rim band widened to {band:.2} m after: {first})",
@@ -993,40 +1008,108 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     Ok(plan)
 }
 
-/// Displacement of every placed stone when the as-built wall (light hulls, as in the
-/// candidate settling) is simulated alone for `cfg.settle_time`.
-fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Vec<f64>> {
-    if as_built.placed.is_empty() {
-        return Ok(Vec::new());
-    }
+/// How the as-built wall moves when it is simulated alone for `settle_time` (full
+/// hulls, as in the candidate settling): the baseline of the neighbour and whole-wall
+/// checks.
+pub(crate) struct Baseline {
+    /// Displacement of each placed stone (m).
+    moves: Vec<f64>,
+    /// Mean speed of each placed stone over the last quarter (m/s).
+    speeds: Vec<f64>,
+}
+
+/// Simulates the placed stones (all dynamic) and, if given, one more stone at its pose
+/// for `cfg.settle_time`: per body (placed stones first, the extra stone last) its
+/// displacement and its mean speed over the last quarter of the time.
+fn whole_wall(
+    as_built: &AsBuilt,
+    extra: Option<(&WallStone, &Isometry3<f64>)>,
+    cfg: &WallConfig,
+) -> Result<(Vec<f64>, Vec<f64>)> {
     let mut world = new_world(cfg.dt);
     world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,
     );
-    let mut bodies = Vec::with_capacity(as_built.placed.len());
-    for p in &as_built.placed {
-        let t = p.stone.com_pose(&p.t_world_stone);
-        let (b, _) = add_stone(
-            &mut world,
-            &p.stone.phys,
-            &t,
-            RigidBodyType::Dynamic,
-            cfg.friction,
-        );
+    let mut bodies = Vec::with_capacity(as_built.placed.len() + 1);
+    let all = as_built
+        .placed
+        .iter()
+        .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
+        .chain(extra.map(|(s, t)| (s, *t)));
+    for (s, t) in all {
+        let (b, _) = add_stone(&mut world, &s.phys, &t, RigidBodyType::Dynamic, cfg.friction);
         bodies.push((b, t));
     }
-    for _ in 0..(cfg.settle_time / cfg.dt).ceil() as usize {
+    let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
+    let window = (steps / 4).max(1);
+    let pos = |w: &rapier3d_f64::prelude::PhysicsWorld| -> Vec<Vector3<f64>> {
+        bodies
+            .iter()
+            .map(|(b, t)| {
+                w.bodies.get(*b).map_or(t.translation.vector, |bb| {
+                    iso_from_glam(bb.position()).translation.vector
+                })
+            })
+            .collect()
+    };
+    let mut mark = pos(&world);
+    for k in 0..steps {
+        if k + window == steps {
+            mark = pos(&world);
+        }
         world.step();
     }
-    Ok(bodies
+    let end = pos(&world);
+    let span = window as f64 * cfg.dt;
+    let moves = bodies
         .iter()
-        .map(|(b, t)| {
-            world.bodies.get(*b).map_or(0.0, |bb| {
-                (iso_from_glam(bb.position()).translation.vector - t.translation.vector).norm()
-            })
-        })
-        .collect())
+        .zip(&end)
+        .map(|((_, t), e)| (e - t.translation.vector).norm())
+        .collect();
+    let speeds = end.iter().zip(&mark).map(|(e, m)| (e - m).norm() / span).collect();
+    Ok((moves, speeds))
+}
+
+fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
+    if as_built.placed.is_empty() {
+        return Ok(Baseline {
+            moves: Vec::new(),
+            speeds: Vec::new(),
+        });
+    }
+    let (moves, speeds) = whole_wall(as_built, None, cfg)?;
+    Ok(Baseline { moves, speeds })
+}
+
+/// The whole-wall check of a settled candidate: (largest extra displacement of a
+/// placed stone over the baseline, largest extra late speed of any stone).
+fn verify_whole_wall(
+    as_built: &AsBuilt,
+    base: &Baseline,
+    stone: &WallStone,
+    t_world_com: &Isometry3<f64>,
+    cfg: &WallConfig,
+) -> Result<(f64, f64)> {
+    let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg)?;
+    let n = as_built.placed.len();
+    let mut worst_move: f64 = 0.0;
+    let mut worst_speed: f64 = 0.0;
+    for k in 0..moves.len() {
+        let (bm, bs) = if k < n {
+            (
+                base.moves.get(k).copied().unwrap_or(0.0),
+                base.speeds.get(k).copied().unwrap_or(0.0),
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        if k < n {
+            worst_move = worst_move.max(moves[k] - bm);
+        }
+        worst_speed = worst_speed.max(speeds[k] - bs);
+    }
+    Ok((worst_move, worst_speed))
 }
 
 /// One planning pass over the rim points not in `tried` within `cfg.rim_height_band`
@@ -1040,7 +1123,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     ports: &mut P,
     t0: Instant,
     tried: &mut Vec<usize>,
-    base_move: &[f64],
+    base: &Baseline,
 ) -> Result<WallPlan> {
     let ground = build_ground(target, as_built, cfg)?;
     let rim = rim_points(target, &ground, cfg);
@@ -1148,7 +1231,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         stones,
         cfg,
         zmin_rim,
-        base_move,
+        base_move: &base.moves,
     };
     // fit every match in both edge orientations with either face outward
     let fitted: Vec<Fitted> = matches
@@ -1191,6 +1274,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                         let (terms, outcome) =
                             ctx.evaluate(e.stone, r.face, &r.point, &e.mid, &q, &p);
                         let cand = Fitted {
+                            route: CandidateRoute::Descriptor,
                             stone: e.stone,
                             face: r.face,
                             rim: ri,
@@ -1218,8 +1302,16 @@ fn plan_band<P: WallPorts + ?Sized>(
         })
         .collect();
     let mut fitted = fitted;
+    let jobs = if cfg.rest_candidates || cfg.valley_candidates {
+        rest_jobs(&ctx)
+    } else {
+        Vec::new()
+    };
     if cfg.rest_candidates {
-        fitted.extend(rest_candidates(&ctx, &rim, &sel));
+        fitted.extend(rest_candidates(&ctx, &rim, &sel, &jobs));
+    }
+    if cfg.valley_candidates {
+        fitted.extend(valley::valley_candidates(&ctx, &rim, &sel, &jobs));
     }
     stats.fitted = fitted.len();
     // optional ICP refinement through the port
@@ -1317,7 +1409,6 @@ fn plan_band<P: WallPorts + ?Sized>(
     stats.simulated = to_sim.len();
     stats.seconds_physics = t0.elapsed().as_secs_f64() - stats.seconds_geometry;
     let mut reports: Vec<CandidateReport> = Vec::with_capacity(fitted.len());
-    let mut best: Option<(f64, usize)> = None;
     for (&i, st) in to_sim.iter().zip(settled) {
         let st = st?;
         let c = &mut fitted[i];
@@ -1332,12 +1423,9 @@ fn plan_band<P: WallPorts + ?Sized>(
             if cfg.return_settled_pose {
                 c.t_world_com = st.t_world_com;
             }
-            let idx = reports.len();
-            if best.is_none_or(|(b, _)| c.terms.total < b) {
-                best = Some((c.terms.total, idx));
-            }
         }
         reports.push(CandidateReport {
+            route: c.route,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1354,6 +1442,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     for (i, st) in &prescreen_dropped {
         let c = &fitted[*i];
         reports.push(CandidateReport {
+            route: c.route,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1373,6 +1462,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         if !simulated.contains(&i) {
             let c = &fitted[i];
             reports.push(CandidateReport {
+                route: c.route,
                 stone: c.stone,
                 face: c.face,
                 rim_point: rim[c.rim].point.coords.into(),
@@ -1385,6 +1475,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     }
     for c in fitted.iter().filter(|c| c.outcome.is_some()) {
         reports.push(CandidateReport {
+            route: c.route,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1394,11 +1485,57 @@ fn plan_band<P: WallPorts + ?Sized>(
             outcome: c.outcome.unwrap_or(CandidateOutcome::NotSimulated),
         });
     }
-    let Some((_, bi)) = best else {
+    let mut feas: Vec<usize> = (0..reports.len())
+        .filter(|&i| reports[i].outcome == CandidateOutcome::Feasible)
+        .collect();
+    feas.sort_by(|&a, &b| {
+        reports[a]
+            .terms
+            .total
+            .total_cmp(&reports[b].terms.total)
+            .then(a.cmp(&b))
+    });
+    let mut pick = None;
+    if cfg.verify_candidates == 0 || as_built.placed.is_empty() {
+        pick = feas.first().copied();
+    } else {
+        let top: Vec<usize> = feas.iter().copied().take(cfg.verify_candidates).collect();
+        let check = |i: usize| {
+            let r = &reports[i];
+            let s = &stones[r.stone];
+            verify_whole_wall(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg)
+        };
+        let passes = |r: &(f64, f64)| r.0 <= cfg.max_neighbour_move && r.1 <= cfg.max_wall_creep;
+        // the cheapest alone first; only if it fails, the next ones in parallel
+        let mut results: Vec<(usize, (f64, f64))> = Vec::new();
+        if let Some(&first) = top.first() {
+            results.push((first, check(first)?));
+            if !passes(&results[0].1) {
+                let more: Vec<Result<(f64, f64)>> = top[1..].par_iter().map(|&i| check(i)).collect();
+                for (&i, r) in top[1..].iter().zip(more) {
+                    results.push((i, r?));
+                }
+            }
+        }
+        stats.wall_checks = results.len();
+        for (i, r) in results {
+            if passes(&r) {
+                pick = pick.or(Some(i));
+            } else {
+                reports[i].outcome = CandidateOutcome::WallMoved(r.0, r.1);
+            }
+        }
+    }
+    let Some(bi) = pick else {
         let reason = if stats.geometric_ok == 0 {
             format!(
                 "none of {} fitted poses passed the geometric checks (target, d/h, top normal)",
                 stats.fitted
+            )
+        } else if stats.feasible > 0 {
+            format!(
+                "all {} checked of {} feasible candidates moved the wall in the whole-wall check",
+                stats.wall_checks, stats.feasible
             )
         } else {
             format!(
@@ -1452,7 +1589,70 @@ fn top_normal(s: &WallStone, q: &UnitQuaternion<f64>) -> Vector3<f64> {
 /// Resting candidates (beyond the descriptor matches): every stone on each of its
 /// `max_rest_faces` largest stable hull facets, turned so each large VSA face looks out
 /// of the wall, anchored with its lowest outer point at each selected rim point.
-fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted> {
+fn rest_candidates(
+    ctx: &Ctx<'_>,
+    rim: &[RimPoint],
+    sel: &[usize],
+    jobs: &[(usize, usize, UnitQuaternion<f64>)],
+) -> Vec<Fitted> {
+    let cfg = ctx.cfg;
+    // the lowest `rest_rim_points` selected rim points of each face
+    let mut low: Vec<usize> = Vec::new();
+    for fi in 0..ctx.target.faces.len() {
+        let mut f: Vec<usize> = sel.iter().copied().filter(|&i| rim[i].face == fi).collect();
+        f.sort_by(|&a, &b| rim[a].point.z.total_cmp(&rim[b].point.z).then(a.cmp(&b)));
+        f.truncate(cfg.rest_rim_points);
+        low.extend(f);
+    }
+    let sel = &low;
+    let rest_these = cfg.rest_resting_route || !cfg.valley_candidates;
+    jobs.par_iter()
+        .flat_map_iter(|&(si, fi, q)| {
+            let s = &ctx.stones[si];
+            let f = &ctx.target.faces[fi];
+            let rv: Vec<Vector3<f64>> = s.lite.vertices.iter().map(|v| q * v.coords).collect();
+            let mid = s.lite.vertices[anchor_vertex(&rv, &f.normal)];
+            sel.iter()
+                .filter(move |&&ri| rim[ri].face == fi)
+                .map(move |&ri| {
+                    let r = &rim[ri];
+                    let base = r.point - q * mid.coords;
+                    let p = ctx.geometric_fit(&rv, fi, base);
+                    let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
+                    let c = Fitted {
+                        route: CandidateRoute::Resting,
+                        stone: si,
+                        face: fi,
+                        rim: ri,
+                        edge_mid: mid,
+                        t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+                        terms,
+                        outcome,
+                    };
+                    if rest_these {
+                        ctx.rest_if_unsupported(c, &r.point)
+                    } else {
+                        c
+                    }
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Index of the stone's lowest outer point (rotated light-hull vertices `rv`, goal-face
+/// normal `n_out`): the vertex that goes onto the rim point.
+fn anchor_vertex(rv: &[Vector3<f64>], n_out: &Vector3<f64>) -> usize {
+    let dir = n_out - Vector3::z();
+    (0..rv.len())
+        .max_by(|&a, &b| rv[a].dot(&dir).total_cmp(&rv[b].dot(&dir)))
+        .unwrap_or(0)
+}
+
+/// The resting orientations: every stone on each of its `max_rest_faces` largest stable
+/// hull facets, turned so each large VSA face looks out of goal face `fi`, with an
+/// acceptable top normal (eq. 7.2); (stone, face, rotation), near-duplicates merged.
+fn rest_jobs(ctx: &Ctx<'_>) -> Vec<(usize, usize, UnitQuaternion<f64>)> {
     let cfg = ctx.cfg;
     let mut jobs: Vec<(usize, usize, UnitQuaternion<f64>)> = Vec::new();
     for (si, s) in ctx.stones.iter().enumerate() {
@@ -1478,48 +1678,7 @@ fn rest_candidates(ctx: &Ctx<'_>, rim: &[RimPoint], sel: &[usize]) -> Vec<Fitted
             }
         }
     }
-    // the lowest `rest_rim_points` selected rim points of each face
-    let mut low: Vec<usize> = Vec::new();
-    for fi in 0..ctx.target.faces.len() {
-        let mut f: Vec<usize> = sel.iter().copied().filter(|&i| rim[i].face == fi).collect();
-        f.sort_by(|&a, &b| rim[a].point.z.total_cmp(&rim[b].point.z).then(a.cmp(&b)));
-        f.truncate(cfg.rest_rim_points);
-        low.extend(f);
-    }
-    let sel = &low;
-    jobs.par_iter()
-        .flat_map_iter(|&(si, fi, q)| {
-            let s = &ctx.stones[si];
-            let f = &ctx.target.faces[fi];
-            let rv: Vec<Vector3<f64>> = s.lite.vertices.iter().map(|v| q * v.coords).collect();
-            let dir = f.normal - Vector3::z();
-            let k = (0..rv.len())
-                .max_by(|&a, &b| rv[a].dot(&dir).total_cmp(&rv[b].dot(&dir)))
-                .unwrap_or(0);
-            let mid = s.lite.vertices[k];
-            sel.iter()
-                .filter(move |&&ri| rim[ri].face == fi)
-                .map(move |&ri| {
-                    let r = &rim[ri];
-                    let base = r.point - q * mid.coords;
-                    let p = ctx.geometric_fit(&rv, fi, base);
-                    let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
-                    ctx.rest_if_unsupported(
-                        Fitted {
-                            stone: si,
-                            face: fi,
-                            rim: ri,
-                            edge_mid: mid,
-                            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
-                            terms,
-                            outcome,
-                        },
-                        &r.point,
-                    )
-                })
-                .collect::<Vec<_>>()
-        })
-        .collect()
+    jobs
 }
 
 /// The next up to `n` candidates of `order` (from position `*next`) that are not

@@ -210,8 +210,9 @@ impl GoalFace {
         }
         let fu = ((u - self.u_range.0) / self.resolution).clamp(0.0, (self.nu - 1) as f64);
         let fz = ((z - self.z_range.0) / self.resolution).clamp(0.0, (self.nz - 1) as f64);
-        let iu = (fu.floor() as usize).min(self.nu.saturating_sub(2));
-        let iz = (fz.floor() as usize).min(self.nz.saturating_sub(2));
+        // fu, fz >= 0 after the clamp: truncation is floor (and avoids a libm call)
+        let iu = (fu as usize).min(self.nu.saturating_sub(2));
+        let iz = (fz as usize).min(self.nz.saturating_sub(2));
         let tu = (fu - iu as f64).clamp(0.0, 1.0);
         let tz = (fz - iz as f64).clamp(0.0, 1.0);
         let g =

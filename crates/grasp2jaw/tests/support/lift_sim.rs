@@ -7,10 +7,13 @@
 //! the scan: the object model is the convex hull of the target's scan points
 //! (the hidden underside is closed by the hull), the map is every other scan
 //! point, the ground is the plane z = 0. The top-ranked grasp is executed with
-//! a kinematic palm and two dynamic jaws on motorised revolute hinges
-//! (velocity-controlled, torque-limited, jaw friction = the gripper's μ
-//! combined with `min`): approach along the planned stroke, close until the
-//! jaws stall, lift 1.5 m, hold. Slip = largest displacement of the stone's
+//! a kinematic palm and two dynamic jaws on revolute hinges driven by ONE
+//! closing DoF (the dissertation's jaws share one hydraulic actuator): both
+//! hinges follow one commanded angle through stiff spring-damper motors, and
+//! the command advances while the total closing torque is below the
+//! actuator's limit, so the pair stalls and keeps squeezing at that limit
+//! (jaw friction = the gripper's μ combined with `min`): approach along the
+//! planned stroke, close until the actuator stalls, lift 1.5 m, hold. Slip = largest displacement of the stone's
 //! centre of mass in either jaw's frame after the grip was established.
 //!
 //! Privileged information used: the per-point segmentation label (which
@@ -396,13 +399,14 @@ pub struct LiftConfig {
     pub approach_speed: f64,
     /// Jaw closing speed, rad/s.
     pub close_speed: f64,
-    /// Hinge torque limit of each jaw motor, N m.
-    pub max_jaw_torque: f64,
-    /// Hinge lock: the position target lies this far past the stalled angle
-    /// (stiffness = `max_jaw_torque / lock_preload`), rad.
-    pub lock_preload: f64,
-    /// Hinge lock damping, N m s / rad.
-    pub lock_damping: f64,
+    /// Torque limit of the one closing actuator: the largest sum of the two
+    /// hinges' closing torques, N m.
+    pub max_closing_torque: f64,
+    /// Stiffness of the jaw linkage: hinge torque per radian of deviation
+    /// from the commanded common angle, N m / rad.
+    pub link_stiffness: f64,
+    /// Damping of the jaw linkage, N m s / rad.
+    pub link_damping: f64,
     /// Mass of each jaw, kg.
     pub jaw_mass: f64,
     /// Lift height, m.
@@ -433,9 +437,9 @@ impl Default for LiftConfig {
             ray_spacing: 0.4f64.to_radians(),
             approach_speed: 0.4,
             close_speed: 0.4,
-            max_jaw_torque: 60_000.0,
-            lock_preload: 0.02,
-            lock_damping: 5.0e4,
+            max_closing_torque: 120_000.0,
+            link_stiffness: 1.0e7,
+            link_damping: 1.0e5,
             jaw_mass: 150.0,
             lift_height: 1.5,
             lift_speed: 0.5,
@@ -757,9 +761,15 @@ fn trial_inner(
             .friction_combine_rule(CoefficientCombineRule::Min);
     world.insert_collider(palm_col, Some(palm));
     let theta = best.opening_angle;
-    // Force-based velocity motor with a gain high enough to saturate at the
-    // torque limit once the jaw stalls on the stone.
-    let motor_gain = 10.0 * cfg.max_jaw_torque / cfg.close_speed;
+    // One closing DoF (§4.4: both jaws are linked and moved by one hydraulic
+    // actuator): each hinge has a stiff spring-damper position motor towards
+    // the same commanded angle `cmd` (so the two angles differ by at most
+    // `τ / link_stiffness`), and `cmd` is the actuator: it advances at
+    // `close_speed` while the total closing torque of both springs is below
+    // `max_closing_torque`, and never leads the mean jaw angle by more than
+    // that torque allows, so once the stone is held the pair stalls and keeps
+    // squeezing with the actuator's limit (through the closing and the lift).
+    let k_link = cfg.link_stiffness;
     let mut jaws: Vec<(RigidBodyHandle, ImpulseJointHandle, f64)> = Vec::new();
     let mut jaw_cols: Vec<ColliderHandle> = Vec::new();
     for jaw in [Jaw::Left, Jaw::Right] {
@@ -782,13 +792,40 @@ fn trial_inner(
             .local_anchor2(Vector::ZERO)
             .contacts_enabled(false)
             .motor_model(MotorModel::ForceBased)
-            .motor_velocity(0.0, motor_gain)
-            .motor_max_force(cfg.max_jaw_torque);
+            .motor_position(-s * theta, k_link, cfg.link_damping)
+            .motor_max_force(2.0 * cfg.max_closing_torque);
         let j = world.insert_impulse_joint(palm, b, joint);
         jaws.push((b, j, s));
     }
     let pose_of = |w: &PhysicsWorld, h: RigidBodyHandle| g2iso(w.bodies[h].position());
-    // Approach.
+    // Jaw opening angles θ (left, right) relative to the palm.
+    let angles = |w: &PhysicsWorld| -> [f64; 2] {
+        let palm_pose = pose_of(w, palm);
+        let mut out = [0.0; 2];
+        for (k, (b, _, s)) in jaws.iter().enumerate() {
+            out[k] = -s * hinge_angle(&palm_pose, &pose_of(w, *b));
+        }
+        out
+    };
+    // The actuator: one commanded angle for both hinges. Returns whether it
+    // is at its torque limit.
+    let drive = |w: &mut PhysicsWorld, cmd: &mut f64| -> bool {
+        let th = angles(w);
+        let mean = 0.5 * (th[0] + th[1]);
+        let floor = mean - cfg.max_closing_torque / (2.0 * k_link);
+        let next = *cmd - cfg.close_speed * cfg.dt;
+        let at_limit = next <= floor;
+        *cmd = next.max(floor);
+        for (_, j, s) in &jaws {
+            if let Some(jt) = w.impulse_joints.get_mut(*j, true) {
+                jt.data
+                    .set_motor_position(JointAxis::AngX, -s * *cmd, k_link, cfg.link_damping);
+            }
+        }
+        at_limit
+    };
+    let mut cmd = theta;
+    // Approach (jaws held open at θ).
     let n = ((best.travel + 0.05) / cfg.approach_speed / cfg.dt)
         .ceil()
         .max(1.0) as usize;
@@ -798,71 +835,55 @@ fn trial_inner(
         world.bodies[palm].set_next_kinematic_position(iso2g(&p));
         world.step();
     }
-    // Close until both jaws stall (hinge angle rate ~ 0) or the time is up.
-    // Each jaw has its own torque-limited velocity motor (not synchronised:
-    // the first jaw to touch pushes the stone until the second one arrives;
-    // a synchronisation that slowed the leading jaw was tried and deadlocked
-    // on off-centre stones, 62 % vs 78 % lifted).
-    for (_, j, s) in &jaws {
-        if let Some(jt) = world.impulse_joints.get_mut(*j, true) {
-            jt.data
-                .set_motor_velocity(JointAxis::AngX, *s * cfg.close_speed, motor_gain);
-        }
-    }
+    // Close until the actuator stalls at its torque limit with the jaws at
+    // rest, or the jaws close through (missed), or the time is up.
     let min_angle = gripper.min_opening_angle();
     let mut last = [f64::NAN; 2];
     let mut calm = 0.0;
     let mut t = 0.0;
     let mut closed_through = false;
     while t < 6.0 {
+        let at_limit = drive(&mut world, &mut cmd);
         world.bodies[palm].set_next_kinematic_position(iso2g(&t_grasp));
         world.step();
         t += cfg.dt;
-        let palm_pose = pose_of(&world, palm);
+        let th = angles(&world);
         let mut moving = false;
-        for (k, (b, _, s)) in jaws.iter().enumerate() {
-            let th = -s * hinge_angle(&palm_pose, &pose_of(&world, *b));
-            if th < min_angle + 0.02 {
+        for k in 0..2 {
+            if th[k] < min_angle + 0.02 {
                 closed_through = true;
             }
-            if !last[k].is_nan() && ((th - last[k]) / cfg.dt).abs() > 0.01 {
+            if !last[k].is_nan() && ((th[k] - last[k]) / cfg.dt).abs() > 0.01 {
                 moving = true;
             }
-            last[k] = th;
+            last[k] = th[k];
         }
         if closed_through {
             break;
         }
-        calm = if moving { 0.0 } else { calm + cfg.dt };
+        calm = if moving || !at_limit { 0.0 } else { calm + cfg.dt };
         if calm > 0.3 && t > 0.5 {
             break;
         }
     }
     if std::env::var_os("LIFT_DEBUG").is_some() {
-        let palm_pose = pose_of(&world, palm);
-        let ths: Vec<f64> = jaws
-            .iter()
-            .map(|(b, _, s)| -s * hinge_angle(&palm_pose, &pose_of(&world, *b)))
-            .collect();
+        let th = angles(&world);
         let c = g2iso(world.bodies[stone].position()).translation.vector;
         eprintln!(
-            "close: t {t:.2} open {theta:.3} now {ths:?} closed_through {closed_through} stone moved {:.3} tcp-com {:.3}",
+            "close: t {t:.2} open {theta:.3} now {th:?} cmd {cmd:.3} closed_through {closed_through} stone moved {:.3} tcp-com {:.3}",
             (c - com0.coords).norm(),
-            (palm_pose.translation.vector - c).norm()
+            (pose_of(&world, palm).translation.vector - c).norm()
         );
     }
     {
-        let palm_pose = pose_of(&world, palm);
-        let ths: Vec<f64> = jaws
-            .iter()
-            .map(|(b, _, s)| -s * hinge_angle(&palm_pose, &pose_of(&world, *b)))
-            .collect();
+        let th = angles(&world);
         let c = g2p(world.bodies[stone].center_of_mass());
         res.diag.push(format!(
-            "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}), stone CoM moved {:.3} m while closing",
-            ths[0].to_degrees(),
-            ths[1].to_degrees(),
+            "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}, command {:.1}), stone CoM moved {:.3} m while closing",
+            th[0].to_degrees(),
+            th[1].to_degrees(),
             theta.to_degrees(),
+            cmd.to_degrees(),
             (c - com_true).norm()
         ));
         contact_diag(
@@ -879,27 +900,6 @@ fn trial_inner(
     }
     if closed_through {
         return Ok(Outcome::Missed);
-    }
-    // Grip established: the jaws are locked like a synchronised hydraulic
-    // drive with closed valves: a stiff position motor per hinge, preloaded
-    // `lock_preload` rad past the current angle, torque-limited as before.
-    // (Two independent saturated velocity motors would let the jaw pair
-    // drift sideways whenever the lever arms differ.)
-    {
-        let palm_pose = pose_of(&world, palm);
-        let k = cfg.max_jaw_torque / cfg.lock_preload;
-        for (b, j, s) in &jaws {
-            let a = hinge_angle(&palm_pose, &pose_of(&world, *b));
-            if let Some(jt) = world.impulse_joints.get_mut(*j, true) {
-                jt.data.set_motor(
-                    JointAxis::AngX,
-                    a + s * cfg.lock_preload,
-                    0.0,
-                    k,
-                    cfg.lock_damping,
-                );
-            }
-        }
     }
     // Reference stone position in each jaw frame.
     let com_in = |w: &PhysicsWorld, b: RigidBodyHandle| {
@@ -918,6 +918,7 @@ fn trial_inner(
         let f = (i.min(n_lift) as f64 / n_lift as f64).min(1.0);
         let h = cfg.lift_height * 0.5 * (1.0 - (std::f64::consts::PI * f).cos());
         let p = Translation3::new(0.0, 0.0, h) * t_grasp;
+        drive(&mut world, &mut cmd);
         world.bodies[palm].set_next_kinematic_position(iso2g(&p));
         world.step();
         for (k, (b, _, _)) in jaws.iter().enumerate() {

@@ -685,7 +685,12 @@ impl pcseg::registration::Align for TestIcp {
             target,
             &tree,
             &pcseg::normals::NormalParams {
-                neighbourhood: pcseg::normals::Neighbourhood::Knn(10),
+                neighbourhood: pcseg::normals::Neighbourhood::Knn(
+                    std::env::var("PCSEG_ICP_NK")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(10),
+                ),
                 orientation: pcseg::normals::Orientation::None,
             },
         )
