@@ -61,7 +61,14 @@ fn lying_orientation(s: &TowerStone, rng: &mut ChaCha8Rng) -> UnitQuaternion<f64
 /// top face, so its inradius bounds the margin). Prints, for every 4-stone subset of the
 /// inventory and for the runs of pool seeds 0..20 as `main` draws them, how many admit a
 /// margin of at least 1, 2, 3, 5 mm.
-fn analyse(inv: &[TowerStone], cfg: &TowerConfig, k: usize, pool_size: usize, seed: u64, runs: usize) {
+fn analyse(
+    inv: &[TowerStone],
+    cfg: &TowerConfig,
+    k: usize,
+    pool_size: usize,
+    seed: u64,
+    runs: usize,
+) {
     let states: Vec<_> = inv
         .iter()
         .map(|s| rest_states(s, cfg.top_max_tilt))
@@ -98,7 +105,8 @@ fn analyse(inv: &[TowerStone], cfg: &TowerConfig, k: usize, pool_size: usize, se
         pool.sort_unstable();
         let mut run_bounds = Vec::new();
         for run in 0..runs {
-            let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(run as u64));
+            let mut rng =
+                ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(run as u64));
             let mut ids = pool.clone();
             ids.shuffle(&mut rng);
             ids.truncate(k.min(pool.len()));

@@ -21,8 +21,9 @@ mod common;
 use std::time::Instant;
 
 use drystone_planner::wall::{
-    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallPlanStatus, WallStone,
-    WallTarget, face_deviation, plan_next_stone, settle_wall, wall_equilibrium,
+    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
+    WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, settle_wall,
+    wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;

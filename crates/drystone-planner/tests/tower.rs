@@ -96,3 +96,94 @@ fn search_on_a_box_keeps_the_com_over_the_support() {
     let rep = tower_stands(&inv, 0.0, &placed, &cfg, &StandCriterion::default());
     assert!(rep.stands, "{rep:?}");
 }
+
+#[test]
+fn a_seat_seed_alone_finds_a_standing_pose_on_a_box() {
+    let inv = two_boxes();
+    // only the analytic seats: no random or face restarts
+    let cfg = TowerConfig {
+        n_local: 0,
+        n_face_seeds: 0,
+        n_seat_seeds: 2,
+        noise_trials: 1,
+        ..TowerConfig::default()
+    };
+    let cur = vec![UnitQuaternion::identity(); inv.len()];
+    let mut state = TowerState::new(0.0, 0.0, 0.0);
+    state.placed = vec![stack(0.0)[0].clone()];
+    state.last_support = top_support(&inv, 0.0, &state.placed, &cfg);
+    let plan = search_tower_pose(&inv, &[1], &cur, &state, &cfg, 11).unwrap();
+    let best = plan.best.expect("a seat of the cube on the slab");
+    // the cube's faces have margin 5 cm, the slab's top inradius is 10 cm: margin 5 cm
+    let seat = best.terms.seat_margin.expect("seeded from a seat");
+    assert!((seat - 0.05).abs() < 1e-3, "{seat}");
+    // face on face: the whole 0.01 m² face touches, the CoM is 5 cm above the slab top
+    assert!((best.terms.area - 0.01).abs() < 1e-3, "{:?}", best.terms);
+    assert!(
+        (best.pose.translation.z - 0.15).abs() < 2e-3,
+        "{:?}",
+        best.pose
+    );
+    assert!(
+        best.terms.ahead_margin.is_none(),
+        "last stone: no look-ahead"
+    );
+    let mut placed = state.placed.clone();
+    placed.push(PlacedStone {
+        stone: 1,
+        pose: best.pose,
+    });
+    let rep = tower_stands(&inv, 0.0, &placed, &cfg, &StandCriterion::default());
+    assert!(rep.stands, "{rep:?}");
+}
+
+#[test]
+fn look_ahead_rates_the_top_face_left_for_the_next_stone() {
+    // two stones left: the slab offers a 10 cm inradius top, the cube 5 cm; the other
+    // stone's face margin (5 cm or 5 cm / 10 cm) bounds the next level
+    let inv = two_boxes();
+    let cfg = TowerConfig {
+        n_local: 0,
+        n_face_seeds: 0,
+        n_seat_seeds: 1,
+        noise_trials: 0,
+        ..TowerConfig::default()
+    };
+    let cur = vec![UnitQuaternion::identity(); inv.len()];
+    let state = TowerState::new(0.0, 0.0, 0.0);
+    let plan = search_tower_pose(&inv, &[0, 1], &cur, &state, &cfg, 3).unwrap();
+    for c in &plan.per_stone {
+        let a = c.terms.ahead_margin.expect("one more level to come");
+        // next level margin = min(top inradius - 2 mm slack, next stone's face margin)
+        assert!(a > 0.04 && a <= 0.05 + 1e-6, "{} {a}", c.stone);
+    }
+    assert_eq!(plan.per_stone.len(), 2);
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(12))]
+    /// On a level rectangular top face and without loads, the seat margin of a box's
+    /// face is the smaller of the top face's inradius and the face's own CoM margin.
+    #[test]
+    fn seat_margin_of_boxes_is_the_smaller_inradius(
+        a in 0.06f64..0.3, b in 0.06f64..0.3, c in 0.03f64..0.1,
+        x in 0.04f64..0.2, y in 0.04f64..0.2, z in 0.03f64..0.1,
+    ) {
+        use drystone_planner::tower::seed::{seat_on_face, stack_top_faces};
+        let inv = vec![
+            TowerStone::new("base", &StoneMesh::cuboid(Vector3::new(a, b, c)), 2700.0).unwrap(),
+            TowerStone::new("top", &StoneMesh::cuboid(Vector3::new(x, y, z)), 2700.0).unwrap(),
+        ];
+        let placed = vec![PlacedStone { stone: 0, pose: Isometry3::translation(0.0, 0.0, c / 2.0) }];
+        let tops = stack_top_faces(&inv, &placed, &Vector3::z(), 0.3, 1e-3);
+        proptest::prop_assert_eq!(tops.len(), 1);
+        let r_top = a.min(b) / 2.0;
+        for (k, f) in inv[1].faces.iter().enumerate() {
+            let s = seat_on_face(&inv[1], k, Some(&tops[0]), &nalgebra::Point3::origin(), &[], 16);
+            let s = s.expect("a box face seats");
+            let want = r_top.min(f.com_margin);
+            proptest::prop_assert!((s.margin - want).abs() < 2e-4, "face {} {} vs {}", k, s.margin, want);
+            proptest::prop_assert!((s.pose.translation.z - (c + f.normal.dot(&f.centroid.coords))).abs() < 1e-9);
+        }
+    }
+}

@@ -3,9 +3,9 @@
 use drystone_planner::PlannerError;
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
-    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, SurfaceMesh,
-    WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path,
-    settle_wall, spfh, wall_equilibrium,
+    AsBuilt, CandidateOutcome, CandidateRoute, DefaultPorts, ElevationMap, PlacedWallStone,
+    SurfaceMesh, WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation,
+    plan_next_stone, rim_path, settle_wall, spfh, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
@@ -255,4 +255,68 @@ proptest! {
         // binning may flip a value sitting on a bin border: at most one neighbour moves
         prop_assert!(diff <= 2.0 / 40.0 * 3.0 + 1e-9, "{}", diff);
     }
+}
+
+#[test]
+fn valley_candidates_sit_in_the_bottom_of_a_groove() {
+    // terrain with a V-shaped groove across the wall at x = 0.6 (slopes of 0.25)
+    let (x0, y0, cell, nx, ny) = (-1.0, -2.0, 0.05, 81, 81);
+    let mut h = Vec::with_capacity(nx * ny);
+    for _iy in 0..ny {
+        for ix in 0..nx {
+            let x = x0 + ix as f64 * cell;
+            h.push(0.25 * (x - 0.6f64).abs());
+        }
+    }
+    let terrain = ElevationMap::new(x0, y0, cell, nx, ny, h).unwrap();
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let ab = AsBuilt {
+        terrain,
+        placed: vec![],
+    };
+    let inv = boxes(1);
+    let cfg = small_cfg();
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    let valley: Vec<_> = p
+        .candidates
+        .iter()
+        .filter(|c| c.route == CandidateRoute::Valley)
+        .collect();
+    assert!(!valley.is_empty());
+    // the lowest valley candidate is centred over the groove (the lowest resting CoM of
+    // a flat-bottomed box in a symmetric V), within the refined slide step
+    let com = |c: &&drystone_planner::wall::CandidateReport| {
+        inv[c.stone].com_pose(&c.t_world_stone).translation.vector
+    };
+    let low = valley
+        .iter()
+        .min_by(|a, b| com(a).z.total_cmp(&com(b).z))
+        .unwrap();
+    let x = com(low).x;
+    assert!((x - 0.6).abs() <= 0.03, "x = {x}");
+    // ... and no candidate of the other routes in the same orientation sits lower
+    let z_other = p
+        .candidates
+        .iter()
+        .filter(|c| {
+            c.route != CandidateRoute::Valley
+                && c.t_world_stone
+                    .rotation
+                    .angle_to(&low.t_world_stone.rotation)
+                    < 1e-3
+        })
+        .map(|c| com(&c).z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(com(low).z <= z_other + 1e-9, "{} vs {z_other}", com(low).z);
+    // without valley candidates there are none
+    let off = WallConfig {
+        valley_candidates: false,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
+    assert!(
+        p.candidates
+            .iter()
+            .all(|c| c.route != CandidateRoute::Valley)
+    );
 }

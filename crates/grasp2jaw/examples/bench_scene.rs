@@ -4,7 +4,7 @@
 //! sequential planner from the same run. Used for profiling:
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--coupled-closing] [--dump grasps.json]
+//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--dump grasps.json]
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
@@ -21,8 +21,9 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         .unwrap_or(3);
     let seq_only = args.iter().any(|a| a == "--seq-only");
     let par_only = args.iter().any(|a| a == "--par-only");
-    // `--coupled-closing`: the coupled-closing contact model (for comparisons).
-    let coupled = args.iter().any(|a| a == "--coupled-closing");
+    // `--static-closing`: the static-object closing model instead of the
+    // default coupled closing (for comparisons).
+    let coupled = !args.iter().any(|a| a == "--static-closing");
     let dump = args
         .iter()
         .position(|a| a == "--dump")

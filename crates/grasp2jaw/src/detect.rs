@@ -55,7 +55,7 @@ pub(crate) struct Scratch {
     /// Points a closing jaw can reach.
     reach: Vec<Reach>,
     /// Coupled closing: target and environment points per jaw.
-    coupled: [Vec<Reach>; 4],
+    coupled: [Vec<Lean>; 4],
 }
 
 /// Why a (sample, orientation) pair produced no hypothesis.
@@ -147,6 +147,10 @@ struct JawContact {
 /// plane (see [`close_jaw`]), the point (start-pose TCP frame) and its id.
 type Reach = (f64, f64, Point3<f64>, u32);
 
+/// Coupled closing: `(a, b)` as in [`Reach`] and the point's index in the
+/// gathered list (half the size of a [`Reach`]).
+type Lean = (f64, f64, u32);
+
 /// Closing of one jaw about its pivot from `theta` towards the closed angle:
 /// the first hit point patch, in TCP coordinates of the final pose. `cand` is
 /// scratch space (the points the jaw can reach at all, collected in one pass
@@ -235,11 +239,11 @@ fn close_jaw(
 /// `cand` when the object is shifted by `delta` along `y` (the point's `b`
 /// becomes `b + s δ`), and its rate `d tan φ / d δ = s / a`; points leaving
 /// the jaw's reach or closer than `tan_lo` are skipped. `(-∞, 0)` if none.
-fn shifted_max_tan(cand: &[Reach], s: f64, delta: f64, l2: f64, tan_lo: f64) -> (f64, f64) {
+fn shifted_max_tan(cand: &[Lean], s: f64, delta: f64, l2: f64, tan_lo: f64) -> (f64, f64) {
     let mut best = f64::NEG_INFINITY;
     let mut best_a = f64::INFINITY;
     let db = s * delta;
-    for &(a, b, _, _) in cand {
+    for &(a, b, _) in cand {
         let b = b + db;
         if a * a + b * b > l2 {
             continue;
@@ -274,7 +278,7 @@ fn close_coupled(
     tol: f64,
     edge_tol: f64,
     normals: &[Vector3<f64>],
-    lists: &mut [Vec<Reach>; 4],
+    lists: &mut [Vec<Lean>; 4],
 ) -> Option<(JawContact, JawContact, f64)> {
     let n_target = normals.len() as u32;
     let p = g.params();
@@ -291,7 +295,7 @@ fn close_coupled(
     // Points inside each open jaw (polar tangent ≤ tan θ at δ = 0), within
     // the jaw's width and in front of its pivot; the reach radius is
     // re-checked per shift.
-    for (q, id) in pts {
+    for (i, (q, id)) in pts.iter().enumerate() {
         if q.z.abs() > hw {
             continue;
         }
@@ -300,15 +304,16 @@ fn close_coupled(
             continue;
         }
         let is_t = *id < n_target;
+        let i = i as u32;
         for (s, t_list, e_list) in [(1.0, &mut *tl, &mut *el), (-1.0, &mut *tr, &mut *er)] {
             let b = s * q.y - pvy;
             if b / a > tan_hi {
                 continue;
             }
             if is_t {
-                t_list.push((a, b, *q, *id));
+                t_list.push((a, b, i));
             } else if a * a + b * b <= l2 {
-                e_list.push((a, b, *q, *id));
+                e_list.push((a, b, i));
             }
         }
     }
@@ -381,7 +386,7 @@ fn close_coupled(
         }
         root.unwrap_or(0.5 * (lo + hi))
     };
-    let patch = |s: f64, t_list: &[Reach], e_list: &[Reach]| -> Option<JawContact> {
+    let patch = |s: f64, t_list: &[Lean], e_list: &[Lean]| -> Option<JawContact> {
         let (best_tan, _) = shifted_max_tan(t_list, s, delta, l2, tan_lo);
         if !best_tan.is_finite() {
             return None;
@@ -403,7 +408,8 @@ fn close_coupled(
         let mut n = 0usize;
         let mut at_tip = false;
         let mut normal_sum = Vector3::zeros();
-        for &(a, b, q, id) in t_list {
+        for &(a, b, i) in t_list {
+            let (q, id) = pts[i as usize];
             let b = b + db;
             let d = a * sb - b * cb;
             if d < -1e-9 || d > tol {
@@ -425,7 +431,7 @@ fn close_coupled(
         // The environment does not move: any of its points the jaw meets
         // at or before its contact angle, or that lie between the jaw and
         // the object before the push, makes the patch unclean.
-        let clean = !e_list.iter().any(|&(a, b, _, _)| a * se - b * ce <= tol);
+        let clean = !e_list.iter().any(|&(a, b, _)| a * se - b * ce <= tol);
         Some(JawContact {
             point: Point3::from(sum / n as f64),
             phi: best,
@@ -1029,7 +1035,7 @@ mod tests {
         let th = g.params().max_opening_angle;
         let y0 = 0.15;
         let (pts, normals) = sphere(6000, 0.3, Point3::new(-0.1, y0, 0.0));
-        let mut lists: [Vec<Reach>; 4] = Default::default();
+        let mut lists: [Vec<Lean>; 4] = Default::default();
         let (l, r, delta) =
             close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
         // The left jaw touches first and pushes the sphere until it is centred.
@@ -1081,7 +1087,7 @@ mod tests {
         // A fixed obstacle where the pushed sphere's right side will be: free
         // at the start, but the right jaw meets it before the sphere.
         pts.push((Point3::new(-0.1, -0.33, 0.0), normals.len() as u32));
-        let mut lists: [Vec<Reach>; 4] = Default::default();
+        let mut lists: [Vec<Lean>; 4] = Default::default();
         let (l, r, _) = close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
         assert!(l.clean);
         assert!(!r.clean);

@@ -3,7 +3,7 @@
 //! one JSON object with accuracy and timing.
 //!
 //! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --scans N]
-//! [--export DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--verbose]`
+//! [--export DIR] [--cache DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--verbose]`
 
 use std::io::Write;
 use std::time::Instant;
@@ -38,6 +38,41 @@ fn write_ply(path: &std::path::Path, pts: &[Point3<f64>]) -> std::io::Result<()>
 /// `--pairdiag`: truth pose, assembled pair and horizontal scan of the reference node.
 type DiagRef = (Isometry3<f64>, Vec<Point3<f64>>, Vec<Point3<f64>>);
 
+/// `--cache DIR`: simulated scans are read from / written to DIR (raw little-endian f64
+/// x, y, z triples), so repeated runs skip the raycasting.
+fn cached_scan(
+    dir: Option<&std::path::Path>,
+    name: &str,
+    simulate: impl FnOnce() -> Vec<Point3<f64>>,
+) -> Vec<Point3<f64>> {
+    let Some(dir) = dir else {
+        return simulate();
+    };
+    let path = dir.join(name);
+    if let Ok(bytes) = std::fs::read(&path) {
+        return bytes
+            .chunks_exact(24)
+            .map(|c| {
+                let f = |i: usize| {
+                    let mut b = [0u8; 8];
+                    b.copy_from_slice(&c[i * 8..i * 8 + 8]);
+                    f64::from_le_bytes(b)
+                };
+                Point3::new(f(0), f(1), f(2))
+            })
+            .collect();
+    }
+    let pts = simulate();
+    let mut bytes = Vec::with_capacity(pts.len() * 24);
+    for p in &pts {
+        for c in [p.x, p.y, p.z] {
+            bytes.extend_from_slice(&c.to_le_bytes());
+        }
+    }
+    std::fs::write(&path, bytes).unwrap_or_else(|e| panic!("write {}: {e}", path.display()));
+    pts
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -54,6 +89,14 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map(std::path::PathBuf::from);
     if let Some(d) = &export {
+        std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("create {}: {e}", d.display()));
+    }
+    let cache = args
+        .iter()
+        .position(|a| a == "--cache")
+        .and_then(|i| args.get(i + 1))
+        .map(std::path::PathBuf::from);
+    if let Some(d) = &cache {
         std::fs::create_dir_all(d).unwrap_or_else(|e| panic!("create {}: {e}", d.display()));
     }
     let verbose = args.iter().any(|a| a == "--verbose");
@@ -130,11 +173,15 @@ fn main() {
         let v_pose = bv * t_base_h(yv) * t_h_v;
         let h = Scan {
             stamp: th,
-            points: lidar.scan(&scene, &h_pose, 2 * k).unwrap(),
+            points: cached_scan(cache.as_deref(), &format!("h{k:04}.bin"), || {
+                lidar.scan(&scene, &h_pose, 2 * k).unwrap()
+            }),
         };
         let v = Scan {
             stamp: tv,
-            points: lidar.scan(&scene, &v_pose, 2 * k + 1).unwrap(),
+            points: cached_scan(cache.as_deref(), &format!("v{k:04}.bin"), || {
+                lidar.scan(&scene, &v_pose, 2 * k + 1).unwrap()
+            }),
         };
         let raw = h.points.len() + v.points.len();
         // self-filter port: drop returns within 1.5 m of the horizontal LiDAR (cabin roof)

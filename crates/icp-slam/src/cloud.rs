@@ -318,28 +318,49 @@ impl NnGrid {
         let r = radius.min(self.reach);
         let mut best_d2 = r * r;
         let mut best = None;
-        // cells overlapping [q − r, q + r] per axis: one or two, as 2r ≤ cell
-        let span = |c: f64| {
-            (
-                ((c - r) * self.inv).floor() as i64,
-                ((c + r) * self.inv).floor() as i64,
-            )
+        let h = 1.0 / self.inv;
+        // own cell, the gaps from q to its lower / upper faces, and the cells overlapping
+        // [q − r, q + r] per axis (own ± 1 at most, as 2r ≤ cell)
+        let axis = |c: f64| {
+            let own = (c * self.inv).floor() as i64;
+            let lo_gap = c - own as f64 * h;
+            let hi_gap = (own + 1) as f64 * h - c;
+            let from = if lo_gap < r { own - 1 } else { own };
+            let to = if hi_gap <= r { own + 1 } else { own };
+            (own, lo_gap, hi_gap, from, to)
         };
-        let ((x0, x1), (y0, y1), (z0, z1)) = (span(q.x), span(q.y), span(q.z));
-        for x in x0..=x1 {
-            for y in y0..=y1 {
-                for z in z0..=z1 {
-                    let Some(&(a, b)) = self.cells.get(&(x, y, z)) else {
-                        continue;
-                    };
-                    for k in a as usize..b as usize {
-                        let c = self.coords[k];
-                        let d2 = (c[0] - q.x).powi(2) + (c[1] - q.y).powi(2) + (c[2] - q.z).powi(2);
-                        if d2 <= best_d2 {
-                            best_d2 = d2;
-                            best = Some(k);
-                        }
+        let ax = [axis(q.x), axis(q.y), axis(q.z)];
+        let gap2 = |i: usize, c: i64| {
+            let (own, lo, hi, _, _) = ax[i];
+            match c.cmp(&own) {
+                std::cmp::Ordering::Less => lo * lo,
+                std::cmp::Ordering::Equal => 0.0,
+                std::cmp::Ordering::Greater => hi * hi,
+            }
+        };
+        let scan = |key: (i64, i64, i64), best_d2: &mut f64, best: &mut Option<usize>| {
+            if let Some(&(a, b)) = self.cells.get(&key) {
+                for k in a as usize..b as usize {
+                    let c = self.coords[k];
+                    let d2 = (c[0] - q.x).powi(2) + (c[1] - q.y).powi(2) + (c[2] - q.z).powi(2);
+                    if d2 <= *best_d2 {
+                        *best_d2 = d2;
+                        *best = Some(k);
                     }
+                }
+            }
+        };
+        // own cell first: its nearest point usually prunes all the others
+        scan((ax[0].0, ax[1].0, ax[2].0), &mut best_d2, &mut best);
+        for x in ax[0].3..=ax[0].4 {
+            for y in ax[1].3..=ax[1].4 {
+                for z in ax[2].3..=ax[2].4 {
+                    if (x, y, z) == (ax[0].0, ax[1].0, ax[2].0)
+                        || gap2(0, x) + gap2(1, y) + gap2(2, z) > best_d2
+                    {
+                        continue;
+                    }
+                    scan((x, y, z), &mut best_d2, &mut best);
                 }
             }
         }

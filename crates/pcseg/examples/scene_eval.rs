@@ -469,11 +469,33 @@ fn train_detect(n_trials: u64) {
             use pcseg::registration::Align;
             let r = icp.align(&src, &local, &t);
             let (et, er) = pose_err(&r.transform, &t);
+            // predicted noise floor of the rotation: point-to-plane information
+            // matrix of the aligned points with σ = 1 mm
+            let nrm = pcseg::normals::estimate_normals(
+                &model,
+                &pcseg::normals::NormalParams {
+                    neighbourhood: pcseg::normals::Neighbourhood::Knn(10),
+                    orientation: pcseg::normals::Orientation::Outward,
+                },
+            )
+            .unwrap()
+            .normals;
+            let mut h = nalgebra::Matrix6::<f64>::zeros();
+            for &i in &front {
+                let q = t * model[i] - c;
+                let n = t * nrm[i];
+                let cr = q.cross(&n);
+                let j = nalgebra::Vector6::new(cr.x, cr.y, cr.z, n.x, n.y, n.z);
+                h += j * j.transpose();
+            }
+            let cov = h.try_inverse().unwrap_or_else(nalgebra::Matrix6::zeros) * 1e-6;
+            let rot = cov.fixed_view::<3, 3>(0, 0).symmetric_eigenvalues().max().sqrt();
             eprintln!(
-                "truth-icp trial {trial}: {} front pts -> {:.2} mm {er:.2} deg conv {}",
+                "truth-icp trial {trial}: {} front pts -> {:.2} mm {er:.2} deg conv {}; predicted rotation sd {:.2} deg",
                 src.len(),
                 et * 1e3,
-                r.converged
+                r.converged,
+                rot.to_degrees()
             );
         }
         // correspondences consistent with the true pose (model keypoint within 5 mm)

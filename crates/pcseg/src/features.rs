@@ -448,7 +448,7 @@ pub fn match_descriptors(
     type NearestFn = Box<dyn Fn(&[f32]) -> Option<(usize, f32)> + Sync>;
     let nearest: NearestFn = if dim > 64 {
         let flat: Vec<f32> = td.iter().flatten().copied().collect();
-        Box::new(move |q: &[f32]| nearest_brute(&flat, dim, q))
+        Box::new(move |q: &[f32]| nearest_brute(&flat, dim, q, max_distance2))
     } else {
         let tree = DescriptorTree::new(&td)?;
         Box::new(move |q: &[f32]| tree.nearest(q))
@@ -469,18 +469,32 @@ pub fn match_descriptors(
     Ok(out.into_iter().flatten().collect())
 }
 
-/// Exact nearest row of `flat` (rows of length `dim`) to `q`: (row, squared distance).
-fn nearest_brute(flat: &[f32], dim: usize, q: &[f32]) -> Option<(usize, f32)> {
+/// Exact nearest row of `flat` (rows of length `dim`) to `q` among the rows
+/// closer than `bound` (squared): (row, squared distance).
+///
+/// A row is abandoned as soon as its partial sum exceeds the best distance so
+/// far (or `bound`): partial sums of non-negative terms never exceed the full
+/// sum, so the result is the same as a full scan.
+fn nearest_brute(flat: &[f32], dim: usize, q: &[f32], bound: f32) -> Option<(usize, f32)> {
     let mut best = (usize::MAX, f32::INFINITY);
     for (i, row) in flat.chunks_exact(dim).enumerate() {
+        let limit = best.1.min(bound);
         let mut acc = [0f32; 8];
         let (rc, qc) = (row.chunks_exact(8), q.chunks_exact(8));
         let (rr, qr) = (rc.remainder(), qc.remainder());
-        for (a, b) in rc.zip(qc) {
+        let mut over = false;
+        for (k, (a, b)) in rc.zip(qc).enumerate() {
             for l in 0..8 {
                 let d = a[l] - b[l];
                 acc[l] += d * d;
             }
+            if k % 4 == 3 && acc.iter().sum::<f32>() > limit {
+                over = true;
+                break;
+            }
+        }
+        if over {
+            continue;
         }
         let mut d2: f32 = acc.iter().sum();
         for (a, b) in rr.iter().zip(qr) {
@@ -672,6 +686,16 @@ mod tests {
                 .0;
             assert_eq!(c.target, best);
         }
+        // with a distance bound: the same nearest rows, those beyond the bound dropped
+        let full: Vec<Correspondence> = m.clone();
+        let mut d: Vec<f32> = full.iter().map(|c| c.distance2).collect();
+        d.sort_by(f32::total_cmp);
+        let bound = d[d.len() / 2];
+        let mb = match_descriptors(&a, &b, bound).unwrap();
+        let expect: Vec<Correspondence> =
+            full.into_iter().filter(|c| c.distance2 < bound).collect();
+        assert!(!expect.is_empty());
+        assert_eq!(mb, expect);
         let short: Descriptors = vec![Some(vec![0.0; 10])];
         assert!(match_descriptors(&short, &b, 1.0).is_err());
     }

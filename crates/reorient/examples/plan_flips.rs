@@ -398,6 +398,19 @@ fn main() {
         cfg.regrasp.drop_offset_steps = (d / 0.04).ceil() as usize;
     }
     cfg.intermediate.feasible_to_compare = compare;
+    // robustness margins of the plan-time grasp check (the after-execution check is nominal)
+    let getf = |k: &str| {
+        args.iter()
+            .position(|a| a == k)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|s| s.parse::<f64>().ok())
+    };
+    if let Some(d) = getf("--robust-tilt-deg") {
+        cfg.intermediate.robust_tilt = d.to_radians();
+    }
+    if let Some(d) = getf("--robust-shift") {
+        cfg.intermediate.robust_shift = d;
+    }
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };
@@ -559,13 +572,15 @@ fn main() {
                         &gr,
                     );
                     let xw = t.rotation * (desired.t_object_tcp.rotation * Vector3::x());
+                    let sup = support_on_ground(&m, &t, &site_ground, 0.01).ok();
                     eprintln!(
-                        "   drop: approach {:.1} deg off vertical, closing axis z {:.2}, clearance {:.3}, obj {:?}, supported {}",
+                        "   drop: approach {:.1} deg off vertical, closing axis z {:.2}, clearance {:.3}, obj {:?}, supported {} {:?}",
                         (-ap.z).clamp(-1.0, 1.0).acos().to_degrees(),
                         xw.z,
                         c,
                         o.map(|d| (d * 1000.0).round() / 1000.0),
-                        a.supported
+                        a.supported,
+                        sup
                     );
                 }
             }

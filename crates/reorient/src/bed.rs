@@ -320,8 +320,8 @@ mod geometry_tests {
     use super::*;
     use crate::Ground;
     use crate::geometry::gripper_ground_clearance;
-    use crate::model::{CollisionApprox, GripperGeometry, ObjectModel};
-    use crate::settle::{SettleConfig, settle, support_on_ground};
+    use crate::model::{CollisionApprox, GripperGeometry, ObjectModel, Plane};
+    use crate::settle::{SettleConfig, is_resting_on_ground, settle, support_on_ground};
     use crate::synthetic;
 
     /// A 1.0 × 0.6 × 0.6 m box settles in the default V-groove (axis = world y here) on
@@ -387,6 +387,90 @@ mod geometry_tests {
         let flat = SolidGround::flat(0.0).transformed(&t_wo.inverse());
         let (c_flat, _) = gripper_ground_clearance(&g, 0.47, &along, &m, &flat);
         assert!(c_flat < 0.0, "flat: {c_flat}");
+    }
+
+    /// A 0.24 × 0.8 × 1.3 m column (wider than the jaw slots) dropped upright falls over
+    /// along a straight trench, but
+    /// stands in a pit with steep (70°) end walls, leaning at most 25°, touching and resting
+    /// there (wedged between a wall and the flanks: it stays put when nudged).
+    #[test]
+    fn steep_end_walls_hold_an_upright_column() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.12, 0.4, 0.65));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let tilt = |bed: &FlipBed| {
+            let solid = bed.solid_world(&Isometry3::identity(), 0.0);
+            // upright, slightly tipped along the axis (world x), bottom 5 cm above the floor
+            let start = Isometry3::new(
+                Vector3::new(0.0, 0.0, 0.65 - bed.depth + 0.05),
+                Vector3::y() * 0.25,
+            );
+            let s = settle(
+                &m,
+                &Ground::Solid(solid.clone()),
+                &start,
+                &SettleConfig::default(),
+            )
+            .unwrap();
+            assert!(s.settled, "{s:?}");
+            let sup = support_on_ground(&m, &s.t_world_object, &solid, 0.01).unwrap();
+            let rest =
+                is_resting_on_ground(&m, &s.t_world_object, &solid, &SettleConfig::default())
+                    .unwrap();
+            let up = s.t_world_object.rotation * Vector3::z();
+            (up.z.clamp(-1.0, 1.0).acos().to_degrees(), sup, rest)
+        };
+        let straight = FlipBed {
+            centre_in_base: [0.0, 0.0],
+            axis_yaw_in_base: 0.0,
+            ..FlipBed::default()
+        };
+        let (a_straight, _, _) = tilt(&straight);
+        assert!(a_straight > 60.0, "straight trench: {a_straight} deg");
+        let pit = FlipBed {
+            end_flank_angle: Some(70f64.to_radians()),
+            ..straight
+        };
+        let (a_pit, sup, rest) = tilt(&pit);
+        assert!(a_pit < 25.0, "pit: {a_pit} deg");
+        assert!(sup.gap < 0.01 && rest, "{sup:?}");
+    }
+
+    /// A box lying edge-down across a ridge block touches it between vertices: the
+    /// support sees the contact (gap ≈ 0) although no vertex is near the block.
+    #[test]
+    fn edge_contact_counts_as_touching() {
+        // ridge: a triangular prism along world y with its top edge at z = 0
+        let mut ridge = Vec::new();
+        for y in [-1.0, 1.0] {
+            ridge.push(Point3::new(-0.5, y, -0.5));
+            ridge.push(Point3::new(0.5, y, -0.5));
+            ridge.push(Point3::new(0.0, y, 0.0));
+        }
+        ridge.push(Point3::new(0.0, 0.0, -0.5));
+        let solid = SolidGround {
+            planes: vec![Plane::horizontal(-2.0)],
+            blocks: vec![ridge],
+        };
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.2, 0.2));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        // lowest edge along world x (box turned 45° about x), resting on the ridge's edge
+        let h = 0.2 * std::f64::consts::SQRT_2;
+        let t_wo = Isometry3::new(
+            Vector3::new(0.0, 0.0, h + 0.002),
+            Vector3::x() * std::f64::consts::FRAC_PI_4,
+        );
+        let obs = crate::geometry::Obstacles::new(&solid).unwrap();
+        let nearest_vertex = m
+            .vertices()
+            .iter()
+            .map(|p| obs.point_distance(&(t_wo * p)))
+            .fold(f64::INFINITY, f64::min);
+        assert!(nearest_vertex > 0.1, "{nearest_vertex}");
+        let sup = support_on_ground(&m, &t_wo, &solid, 0.01).unwrap();
+        assert!((sup.gap - 0.002).abs() < 1e-6, "{sup:?}");
+        assert!(sup.contact_vertices >= 1);
+        // a single contact point cannot support it
+        assert!(!sup.is_supported(0.01));
     }
 
     #[test]

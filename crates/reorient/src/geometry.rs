@@ -163,8 +163,28 @@ pub(crate) fn object_distance(
 ) -> Option<f64> {
     let pose = iso2g(t_object_tcp);
     let mesh = object.query_mesh();
+    // the distance to the convex hull is a lower bound of the distance to the mesh, and a
+    // part outside the hull can neither cross the surface nor lie inside the mesh: visit
+    // the parts by hull distance and stop once it exceeds the smallest mesh distance found
+    let mut order: Vec<(f64, usize)> = shapes
+        .parts
+        .iter()
+        .enumerate()
+        .map(|(i, (poly, _))| {
+            let dh = object
+                .query_hull()
+                .and_then(|h| query::distance(&pose, poly, &Pose::IDENTITY, h).ok())
+                .map_or(0.0, |d| d.distance);
+            (dh, i)
+        })
+        .collect();
+    order.sort_by(|a, b| a.0.total_cmp(&b.0));
     let mut m = f64::INFINITY;
-    for (poly, verts) in &shapes.parts {
+    for (dh, i) in order {
+        if dh > 0.0 && dh >= m {
+            break;
+        }
+        let (poly, verts) = &shapes.parts[i];
         let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh)
             .ok()?
             .distance;
@@ -196,12 +216,8 @@ pub(crate) fn part_distances(
         .iter()
         .map(
             |(poly, _)| match query::closest_points(&pose, poly, &Pose::IDENTITY, mesh, 1e3) {
-                Ok(query::ClosestPoints::WithinMargin(_, b)) => {
-                    let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh)
-                        .map(|d| d.distance)
-                        .unwrap_or(f64::INFINITY);
-                    (d, Some(g2p(b)))
-                }
+                // both witness points are in the object frame (the mesh's pose is identity)
+                Ok(query::ClosestPoints::WithinMargin(a, b)) => ((a - b).length(), Some(g2p(b))),
                 Ok(query::ClosestPoints::Intersecting) => (0.0, None),
                 _ => (f64::INFINITY, None),
             },

@@ -12,7 +12,7 @@ use parry3d_f64::shape::ConvexPolyhedron;
 
 use crate::convert::{iso2g, p2g};
 use crate::geometry::Obstacles;
-use crate::settle::{SettleConfig, SimWorld, all_finite, support_on_flat, support_on_ground};
+use crate::settle::{SettleConfig, SimWorld, all_finite, is_resting_on_ground, support_on_flat};
 
 /// Parameters of the intermediate pose search.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -37,6 +37,13 @@ pub struct IntermediateConfig {
     /// orientation is first turned about world z so that the desired grasp's closing axis
     /// (TCP x) points along it; perturbations are applied on top.
     pub align_closing_axis: Option<Vector3<f64>>,
+    /// Robustness margin against execution error (rad): a settled pose is only accepted if
+    /// the desired grasp is also feasible with the object tilted by ± this angle about the
+    /// two horizontal world axes through its centre of mass (4 more port calls); 0 = off.
+    pub robust_tilt: f64,
+    /// Robustness margin against execution error (m): the object is also shifted by ± this
+    /// distance along the two horizontal world axes (4 more port calls); 0 = off.
+    pub robust_shift: f64,
 }
 
 impl Default for IntermediateConfig {
@@ -50,6 +57,8 @@ impl Default for IntermediateConfig {
             feasible_to_compare: 1,
             settle: SettleConfig::default(),
             align_closing_axis: None,
+            robust_tilt: 0.0,
+            robust_shift: 0.0,
         }
     }
 }
@@ -75,6 +84,20 @@ impl IntermediateConfig {
         crate::error::check_non_negative("max_perturbation", self.max_perturbation)?;
         if !self.drop_xy.iter().all(|c| c.is_finite()) {
             return Err(ReorientError::NonFinite("drop_xy"));
+        }
+        if !(self.robust_tilt.is_finite() && (0.0..=0.35).contains(&self.robust_tilt)) {
+            return Err(ReorientError::BadConfig {
+                field: "robust_tilt",
+                value: self.robust_tilt,
+                why: "must be in [0, 0.35] rad",
+            });
+        }
+        if !(self.robust_shift.is_finite() && (0.0..=0.2).contains(&self.robust_shift)) {
+            return Err(ReorientError::BadConfig {
+                field: "robust_shift",
+                value: self.robust_shift,
+                why: "must be in [0, 0.2] m",
+            });
         }
         if let Some(a) = self.align_closing_axis
             && !(a.iter().all(|c| c.is_finite()) && a.xy().norm() > 1e-6)
@@ -300,15 +323,21 @@ pub fn find_intermediate_pose_ranked(
                 model.lowest_height(&s.t_world_object) > floor - 1.0
             }
             Ground::Solid(g) => {
-                support_on_ground(model, &s.t_world_object, g, cfg.settle.support_tolerance)?
-                    .is_supported(cfg.settle.support_tolerance)
+                s.settled && is_resting_on_ground(model, &s.t_world_object, g, &cfg.settle)?
             }
         };
         let (verdict, grasp_index) = if s.settled && supported {
             let mut first_verdict = None;
             let mut found = None;
             for (i, g) in desired.iter().enumerate() {
-                let v = check.check(model, &s.t_world_object, g);
+                let v = robust_verdict(
+                    check,
+                    model,
+                    &s.t_world_object,
+                    g,
+                    cfg.robust_tilt,
+                    cfg.robust_shift,
+                );
                 first_verdict.get_or_insert(v);
                 if v == Verdict::Feasible {
                     found = Some(i);
@@ -377,6 +406,68 @@ pub fn find_intermediate_pose_ranked(
         out.failure = reasons.iter().max_by_key(|r| r.1).map(|r| r.0);
     }
     Ok(out)
+}
+
+/// The port's verdict on `grasp` at `t_world_object`, and, if that is feasible, also at
+/// the poses an execution error could produce: the object tilted by ±`tilt` about the world
+/// x and y axes through its centre of mass and shifted by ±`shift` along world x and y
+/// (a zero margin skips its checks). The first non-feasible verdict is returned.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use reorient::intermediate::robust_verdict;
+/// use reorient::*;
+/// let (v, t) = synthetic::cuboid(Vector3::new(0.3, 0.3, 0.3));
+/// let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull)?;
+/// let g = Grasp { t_object_tcp: Isometry3::translation(0.0, 0.0, 1.0), opening: 0.3 };
+/// // a port that only accepts exactly level poses
+/// let level = |_: &ObjectModel, t: &Isometry3<f64>, _: &Grasp| {
+///     if t.rotation.angle() < 1e-9 { Verdict::Feasible } else { Verdict::Collides }
+/// };
+/// let t = Isometry3::translation(0.0, 0.0, 0.3);
+/// assert_eq!(robust_verdict(&level, &m, &t, &g, 0.0, 0.0), Verdict::Feasible);
+/// assert_eq!(robust_verdict(&level, &m, &t, &g, 0.05, 0.0), Verdict::Collides);
+/// # Ok::<(), ReorientError>(())
+/// ```
+pub fn robust_verdict(
+    check: &dyn GraspCheck,
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    grasp: &Grasp,
+    tilt: f64,
+    shift: f64,
+) -> Verdict {
+    let v = check.check(model, t_world_object, grasp);
+    if v != Verdict::Feasible {
+        return v;
+    }
+    let com = t_world_object * model.com();
+    let mut poses: Vec<Isometry3<f64>> = Vec::with_capacity(8);
+    if tilt > 0.0 {
+        for axis in [Vector3::x_axis(), Vector3::y_axis()] {
+            for s in [-1.0, 1.0] {
+                let r = UnitQuaternion::from_axis_angle(&axis, s * tilt);
+                // rotate about the world-frame centre of mass
+                let about = Translation3::from(com.coords) * r * Translation3::from(-com.coords);
+                poses.push(about * t_world_object);
+            }
+        }
+    }
+    if shift > 0.0 {
+        for d in [Vector3::x(), Vector3::y()] {
+            for s in [-1.0, 1.0] {
+                poses.push(Translation3::from(d * (s * shift)) * t_world_object);
+            }
+        }
+    }
+    for t in &poses {
+        let v = check.check(model, t, grasp);
+        if v != Verdict::Feasible {
+            return v;
+        }
+    }
+    Verdict::Feasible
 }
 
 fn random_unit(rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {
@@ -579,6 +670,58 @@ mod tests {
         let out = find_intermediate_pose(&m, &Ground::default(), &g, &never, None, &cfg).unwrap();
         assert_eq!(out.failure, Some(IntermediateFailure::GraspUnreachable));
         assert_eq!(out.attempts.len(), 3);
+    }
+
+    /// The robustness margin rejects a pose whose grasp is feasible only within a narrower
+    /// tilt band than the margin, and checks tilts about the centre of mass.
+    #[test]
+    fn robust_margin_rejects_fragile_poses() {
+        let (m, g) = top_grasp_on_box();
+        let t = Isometry3::from_parts(
+            Translation3::new(0.3, -0.2, 0.5),
+            approach_down_rotation(&g),
+        );
+        let com0 = t * m.com();
+        // feasible only while the approach is within 2° of straight down and the COM stays
+        // within 1 cm of where it is (a tilt about the COM does not move it)
+        let port = |o: &ObjectModel, tt: &Isometry3<f64>, gg: &Grasp| {
+            let a = tt.rotation * gg.approach().into_inner();
+            let c = tt * o.com();
+            let off = (-a.z).clamp(-1.0, 1.0).acos();
+            if off < 2f64.to_radians()
+                && (c - com0).xy().norm() < 0.01
+                && (c.z - com0.z).abs() < 1e-9
+            {
+                Verdict::Feasible
+            } else {
+                Verdict::Collides
+            }
+        };
+        assert_eq!(
+            robust_verdict(&port, &m, &t, &g, 0.0, 0.0),
+            Verdict::Feasible
+        );
+        assert_eq!(
+            robust_verdict(&port, &m, &t, &g, 1f64.to_radians(), 0.0),
+            Verdict::Feasible
+        );
+        assert_eq!(
+            robust_verdict(&port, &m, &t, &g, 3f64.to_radians(), 0.0),
+            Verdict::Collides
+        );
+        assert_eq!(
+            robust_verdict(&port, &m, &t, &g, 0.0, 0.005),
+            Verdict::Feasible
+        );
+        assert_eq!(
+            robust_verdict(&port, &m, &t, &g, 0.0, 0.02),
+            Verdict::Collides
+        );
+        let bad = IntermediateConfig {
+            robust_tilt: f64::NAN,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
     }
 
     #[test]

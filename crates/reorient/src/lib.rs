@@ -87,7 +87,10 @@ pub use geometry::{
 };
 pub use model::{CollisionApprox, Grasp, GripperGeometry, Ground, Jaw, ObjectModel, Plane};
 pub use ports::{GraspCheck, Reach, Verdict};
-pub use settle::{SettleConfig, Settled, Support, settle, support_on_flat, support_on_ground};
+pub use settle::{
+    SettleConfig, Settled, Support, is_resting_on_ground, settle, support_on_flat,
+    support_on_ground,
+};
 pub mod intermediate;
 pub mod regrasp;
 

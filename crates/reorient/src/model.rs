@@ -38,6 +38,7 @@ pub struct ObjectModel {
     radius: f64,
     samples: Vec<Point3<f64>>,
     hull_points: Vec<Point3<f64>>,
+    query_hull: Option<ConvexPolyhedron>,
 }
 
 impl std::fmt::Debug for ObjectModel {
@@ -124,8 +125,10 @@ impl ObjectModel {
         let samples = surface_samples(&vertices, &triangles, 2500);
         let hull_points = {
             let (hv, _) = parry3d_f64::transformation::convex_hull(&gv_hull(&vertices));
-            hv.into_iter().map(g2p).collect()
+            hv.into_iter().map(g2p).collect::<Vec<Point3<f64>>>()
         };
+        let query_hull =
+            ConvexPolyhedron::from_convex_hull(&hull_points.iter().map(p2g).collect::<Vec<_>>());
         Ok(Self {
             vertices,
             triangles,
@@ -137,6 +140,7 @@ impl ObjectModel {
             radius,
             samples,
             hull_points,
+            query_hull,
         })
     }
 
@@ -189,6 +193,10 @@ impl ObjectModel {
     }
     pub(crate) fn query_mesh(&self) -> &TriMesh {
         &self.query_mesh
+    }
+    /// The mesh's convex hull as a parry shape (a cheap lower bound for mesh distances).
+    pub(crate) fn query_hull(&self) -> Option<&ConvexPolyhedron> {
+        self.query_hull.as_ref()
     }
     /// Lowest world height of the mesh at pose `t_world_object`.
     pub fn lowest_height(&self, t_world_object: &Isometry3<f64>) -> f64 {

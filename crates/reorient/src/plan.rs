@@ -233,7 +233,16 @@ pub fn plan_reorientation_ranked(
         return Ok(plan);
     };
     let target = desired[gi];
-    let accept_final = |t: &Isometry3<f64>| check.check(model, t, &target) == Verdict::Feasible;
+    let accept_final = |t: &Isometry3<f64>| {
+        crate::intermediate::robust_verdict(
+            check,
+            model,
+            t,
+            &target,
+            cfg.intermediate.robust_tilt,
+            cfg.intermediate.robust_shift,
+        ) == Verdict::Feasible
+    };
     let ctx = FlipCtx {
         model,
         gripper,

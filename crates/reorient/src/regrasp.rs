@@ -1,6 +1,7 @@
 //! Reorientation grasp (§5.3.2): a grasp aligned with the middle plane between the initial
 //! ground plane and the intermediate ground plane, both expressed in the object frame.
 
+use rayon::prelude::*;
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
@@ -305,9 +306,16 @@ fn reorientation_grasp_impl(
                     .with_planes(&[plane_a])
             }
         };
-        for psi in in_plane_angles(cfg, mid.towards_corner.is_some()) {
+        // the in-plane directions are independent: evaluate them in parallel (rayon),
+        // collected in their fixed order so the result does not depend on the threads
+        let angles = in_plane_angles(cfg, mid.towards_corner.is_some());
+        let results: Vec<_> = angles
+            .par_iter()
+            .map(|&psi| try_candidate(model, gripper, cfg, &obs, &mid, psi, delta))
+            .collect();
+        for r in results {
             out.evaluated += 1;
-            match try_candidate(model, gripper, cfg, &obs, &mid, psi, delta) {
+            match r {
                 Ok(c) => out.candidates.push(c),
                 Err(f) => fails.push(f),
             }

@@ -395,10 +395,31 @@ pub fn support_on_ground(
             margin: f64::NEG_INFINITY,
         });
     }
+    let mut pts = pts;
+    // a stone resting on a block's edge (a flank's rim, a slot edge) touches it between
+    // its vertices: add the closest point of the object's hull to each block
+    if !obs.blocks.is_empty() {
+        let hull_w: Vec<_> = model
+            .hull_points()
+            .iter()
+            .map(|p| p2g(&(t_world_object * p)))
+            .collect();
+        if let Some(hull) = parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&hull_w) {
+            let id = parry3d_f64::math::Pose::IDENTITY;
+            for b in &obs.blocks {
+                if let Ok(Some(c)) = parry3d_f64::query::contact(&id, &hull, &id, b, tol + 0.05) {
+                    let q = c.point2;
+                    pts.push((Point3::new(q.x, q.y, q.z), c.dist));
+                }
+            }
+        }
+    }
     let low = pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+    // touching: within `tol` of the deepest contact or of the surface (contacts on
+    // different pieces can penetrate by different amounts)
     let contact: Vec<Point2<f64>> = pts
         .iter()
-        .filter(|p| p.1 <= low + tol)
+        .filter(|p| p.1 <= (low + tol).max(tol))
         .map(|p| Point2::new(p.0.x, p.0.y))
         .collect();
     let com = t_world_object * model.com();
@@ -408,6 +429,60 @@ pub fn support_on_ground(
         contact_vertices: contact.len(),
         margin,
     })
+}
+
+/// True if the object at `t_world_object` (a settled pose) rests on the solid `ground`:
+/// it touches it (lowest contact within `cfg.support_tolerance`; penetration allowed) and
+/// either its centre of mass projects inside the horizontal hull of its contacts, or — for
+/// a stone wedged by friction between sloped walls, whose centre of mass may lie outside
+/// that hull — it stays put when nudged: re-simulated for 1 s from rest with a 0.1 rad/s
+/// angular kick about world x and, separately, about world y, it turns < 3° and its centre
+/// of mass moves < 3 cm both times.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Isometry3, Vector3};
+/// use reorient::*;
+/// let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.3, 0.2));
+/// let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull)?;
+/// let ground = SolidGround::flat(0.0);
+/// let cfg = SettleConfig::default();
+/// assert!(is_resting_on_ground(&m, &Isometry3::translation(0.0, 0.0, 0.2), &ground, &cfg)?);
+/// assert!(!is_resting_on_ground(&m, &Isometry3::translation(0.0, 0.0, 0.5), &ground, &cfg)?);
+/// # Ok::<(), ReorientError>(())
+/// ```
+pub fn is_resting_on_ground(
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    ground: &SolidGround,
+    cfg: &SettleConfig,
+) -> Result<bool, ReorientError> {
+    cfg.validate()?;
+    let tol = cfg.support_tolerance;
+    let sup = support_on_ground(model, t_world_object, ground, tol)?;
+    if sup.gap > tol {
+        return Ok(false);
+    }
+    if sup.margin > 0.0 {
+        return Ok(true);
+    }
+    let solid = Ground::Solid(ground.clone());
+    let com0 = t_world_object * model.com();
+    for axis in [rapier3d_f64::math::Vector::X, rapier3d_f64::math::Vector::Y] {
+        let mut sim = SimWorld::new(model, &solid, t_world_object, cfg)?;
+        sim.world.bodies[sim.body].set_angvel(axis * 0.1, true);
+        let steps = (1.0 / cfg.dt).ceil() as usize;
+        for _ in 0..steps {
+            sim.world.step();
+        }
+        let t = sim.pose();
+        if t.rotation.angle_to(&t_world_object.rotation) >= 3f64.to_radians()
+            || (t * model.com() - com0).norm() >= 0.03
+        {
+            return Ok(false);
+        }
+    }
+    Ok(true)
 }
 
 /// Highest point of the solid: block vertices and horizontal half-spaces (a tilted

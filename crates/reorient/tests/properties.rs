@@ -96,7 +96,8 @@ proptest! {
             prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
             let tol = cfg.settle.support_tolerance;
             let sup = support_on_ground(&m, &pose, &solid, tol).unwrap();
-            prop_assert!(sup.is_supported(tol), "{:?}", sup);
+            prop_assert!(sup.gap <= tol, "{:?}", sup);
+            prop_assert!(is_resting_on_ground(&m, &pose, &solid, &cfg.settle).unwrap(), "{:?}", sup);
             prop_assert!(m.lowest_height(&pose) < 0.0);
             let again = settle(&m, &ground, &pose, &cfg.settle).unwrap();
             prop_assert!(again.settled);

@@ -795,7 +795,12 @@ impl Scene<'_> {
             .filter(|&&i| i != stone)
             .map(|&i| self.rests[i].as_slice())
             .collect();
-        Some(bottleneck(r, &others, self.depth, self.cfg.noise_translation))
+        Some(bottleneck(
+            r,
+            &others,
+            self.depth,
+            self.cfg.noise_translation,
+        ))
     }
 
     /// The analytic seats of `stone`: every bottom face with a CoM margin above
@@ -817,7 +822,12 @@ impl Scene<'_> {
                     .filter(|&&i| i != stone)
                     .map(|&i| self.rests[i].as_slice())
                     .collect();
-                bottleneck(rs.top_radius, &others, self.depth, self.cfg.noise_translation)
+                bottleneck(
+                    rs.top_radius,
+                    &others,
+                    self.depth,
+                    self.cfg.noise_translation,
+                )
             };
             let ground = [None];
             let top_opts: Vec<Option<&WorldFace>> = if self.state.placed.is_empty() {
@@ -1188,7 +1198,13 @@ pub fn search_tower_pose(
         rests,
         depth,
     };
-    let tops = seed::stack_top_faces(inventory, &state.placed, &up, cfg.top_max_tilt, cfg.top_clearance);
+    let tops = seed::stack_top_faces(
+        inventory,
+        &state.placed,
+        &up,
+        cfg.top_max_tilt,
+        cfg.top_clearance,
+    );
     let loads = stack_loads(inventory, state, cfg);
     let per = cfg.n_local + cfg.n_face_seeds;
     let mut tasks: Vec<(usize, usize, Option<Seat>)> = Vec::new();
@@ -1263,12 +1279,13 @@ fn stack_loads(inventory: &[TowerStone], state: &TowerState, cfg: &TowerConfig) 
             if support.area <= 0.0 {
                 return None;
             }
-            let (mass, moment) = state.placed[j..]
-                .iter()
-                .fold((0.0, Vector3::zeros()), |(m, mo), p| {
-                    let w = inventory[p.stone].mass.mass;
-                    (m + w, mo + p.pose.translation.vector * w)
-                });
+            let (mass, moment) =
+                state.placed[j..]
+                    .iter()
+                    .fold((0.0, Vector3::zeros()), |(m, mo), p| {
+                        let w = inventory[p.stone].mass.mass;
+                        (m + w, mo + p.pose.translation.vector * w)
+                    });
             Some(Load {
                 support,
                 mass,

@@ -39,9 +39,12 @@ pub struct WorldFace {
 /// The load a lower level carries: its support polygon and the mass and first moment of
 /// every stone resting on it (itself included).
 #[derive(Debug, Clone)]
-pub(crate) struct Load {
+pub struct Load {
+    /// Support polygon of the level on the stone below (or the ground).
     pub support: SupportPolygon,
+    /// Mass of the level and every stone above it (kg).
     pub mass: f64,
+    /// Σ mass · CoM of the same stones (kg m).
     pub moment: Vector3<f64>,
 }
 
@@ -163,7 +166,11 @@ pub(crate) fn clip_convex(subject: &[Point2<f64>], clip: &[Point2<f64>]) -> Vec<
 }
 
 /// Maximises a concave function over a box by a grid and a shrinking pattern search.
-fn maximise_2d(lo: Point2<f64>, hi: Point2<f64>, f: impl Fn(&Point2<f64>) -> f64) -> (Point2<f64>, f64) {
+fn maximise_2d(
+    lo: Point2<f64>,
+    hi: Point2<f64>,
+    f: impl Fn(&Point2<f64>) -> f64,
+) -> (Point2<f64>, f64) {
     const N: usize = 16;
     let span = hi - lo;
     let mut best = (nalgebra::center(&lo, &hi), f64::NEG_INFINITY);
@@ -238,7 +245,7 @@ fn face_height(face: &HullFace) -> (f64, Point3<f64>) {
 /// and (b) every lower level's load margin (the combined CoM of the stones it carries,
 /// the new one included, inside its support polygon). Among yaws within 0.5 mm of the
 /// best margin the largest contact area wins. `None` if the face is degenerate.
-pub(crate) fn seat_on_face(
+pub fn seat_on_face(
     stone: &TowerStone,
     bottom: usize,
     top: Option<&WorldFace>,
@@ -272,16 +279,27 @@ pub(crate) fn seat_on_face(
     if n.z <= 1e-3 {
         return None;
     }
-    let origin = top.polygon.iter().fold(Vector3::zeros(), |s, p| s + p.coords)
+    let origin = top
+        .polygon
+        .iter()
+        .fold(Vector3::zeros(), |s, p| s + p.coords)
         / top.polygon.len() as f64;
     let (u, w) = plane_axes(&n);
     let to2 = |v: &Vector3<f64>| Point2::new(v.dot(&u), v.dot(&w));
-    let mut t2: Vec<Point2<f64>> = top.polygon.iter().map(|p| to2(&(p.coords - origin))).collect();
+    let mut t2: Vec<Point2<f64>> = top
+        .polygon
+        .iter()
+        .map(|p| to2(&(p.coords - origin)))
+        .collect();
     if signed_area(&t2) < 0.0 {
         t2.reverse();
     }
     let q0 = rotation_onto(&face.normal, &-n);
-    let mut b2: Vec<Point2<f64>> = face.polygon.iter().map(|p| to2(&(q0 * (p - foot)))).collect();
+    let mut b2: Vec<Point2<f64>> = face
+        .polygon
+        .iter()
+        .map(|p| to2(&(q0 * (p - foot))))
+        .collect();
     if signed_area(&b2) < 0.0 {
         b2.reverse();
     }
@@ -303,7 +321,10 @@ pub(crate) fn seat_on_face(
         m
     };
     let (lo, hi) = t2.iter().fold(
-        (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
+        (
+            Point2::new(f64::INFINITY, f64::INFINITY),
+            Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+        ),
         |(lo, hi), p| {
             let p = p - delta;
             (
@@ -357,8 +378,16 @@ pub(crate) fn inradius(face: &HullFace) -> f64 {
         p2.reverse();
     }
     let (lo, hi) = p2.iter().fold(
-        (Point2::new(f64::INFINITY, f64::INFINITY), Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY)),
-        |(lo, hi), p| (Point2::new(lo.x.min(p.x), lo.y.min(p.y)), Point2::new(hi.x.max(p.x), hi.y.max(p.y))),
+        (
+            Point2::new(f64::INFINITY, f64::INFINITY),
+            Point2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+        ),
+        |(lo, hi), p| {
+            (
+                Point2::new(lo.x.min(p.x), lo.y.min(p.y)),
+                Point2::new(hi.x.max(p.x), hi.y.max(p.y)),
+            )
+        },
     );
     maximise_2d(lo, hi, |x| sd_convex(&p2, x)).1.max(0.0)
 }
@@ -456,10 +485,18 @@ mod tests {
 
     #[test]
     fn box_on_box_seat_is_centred_and_flat() {
-        let base = TowerStone::new("a", &StoneMesh::cuboid(Vector3::new(0.2, 0.1, 0.05)), 2700.0)
-            .unwrap();
-        let small = TowerStone::new("b", &StoneMesh::cuboid(Vector3::new(0.06, 0.06, 0.04)), 2700.0)
-            .unwrap();
+        let base = TowerStone::new(
+            "a",
+            &StoneMesh::cuboid(Vector3::new(0.2, 0.1, 0.05)),
+            2700.0,
+        )
+        .unwrap();
+        let small = TowerStone::new(
+            "b",
+            &StoneMesh::cuboid(Vector3::new(0.06, 0.06, 0.04)),
+            2700.0,
+        )
+        .unwrap();
         let inv = vec![base, small];
         let placed = vec![PlacedStone {
             stone: 0,
@@ -481,8 +518,12 @@ mod tests {
 
     #[test]
     fn load_margin_pulls_the_seat_over_the_support() {
-        let base = TowerStone::new("a", &StoneMesh::cuboid(Vector3::new(0.2, 0.1, 0.05)), 2700.0)
-            .unwrap();
+        let base = TowerStone::new(
+            "a",
+            &StoneMesh::cuboid(Vector3::new(0.2, 0.1, 0.05)),
+            2700.0,
+        )
+        .unwrap();
         let inv = vec![base.clone(), base];
         let placed = vec![PlacedStone {
             stone: 0,
@@ -505,7 +546,11 @@ mod tests {
         }];
         let s = seat_on_face(&inv[1], 0, Some(&tops[0]), &Point3::origin(), &loads, 8).unwrap();
         // max over x of min(x/2, 0.1 - x): x = 1/15 m, margin 1/30 m (centred without load)
-        assert!((s.pose.translation.x - 0.2 / 3.0).abs() < 1e-4, "{:?}", s.pose);
+        assert!(
+            (s.pose.translation.x - 0.2 / 3.0).abs() < 1e-4,
+            "{:?}",
+            s.pose
+        );
         assert!((s.margin - 0.1 / 3.0).abs() < 1e-4, "{}", s.margin);
         assert!((s.pose.translation.z - 0.075).abs() < 1e-9);
         let free = seat_on_face(&inv[1], 0, Some(&tops[0]), &Point3::origin(), &[], 8).unwrap();

@@ -11,8 +11,8 @@ use super::ports::WallPorts;
 use super::target::WallTarget;
 use super::world::terrain_collider;
 use super::{
-    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig, WallCostTerms, WallPlan,
-    WallPlanStats, WallPlanStatus, WallStone,
+    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig,
+    WallCostTerms, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
 };
 use crate::convert::{iso_from_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
@@ -984,9 +984,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     let mut tried: Vec<usize> = Vec::new();
     let mut band = cfg.rim_height_band;
     let base = baseline_moves(as_built, cfg)?;
-    let mut plan = plan_band(
-        target, as_built, stones, cfg, ports, t0, &mut tried, &base,
-    )?;
+    let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
     for _ in 0..cfg.band_widenings {
         if plan.status == WallPlanStatus::Planned || plan.stats.candidate_rim_points == 0 {
             break;
@@ -1038,7 +1036,13 @@ fn whole_wall(
         .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
         .chain(extra.map(|(s, t)| (s, *t)));
     for (s, t) in all {
-        let (b, _) = add_stone(&mut world, &s.phys, &t, RigidBodyType::Dynamic, cfg.friction);
+        let (b, _) = add_stone(
+            &mut world,
+            &s.phys,
+            &t,
+            RigidBodyType::Dynamic,
+            cfg.friction,
+        );
         bodies.push((b, t));
     }
     let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
@@ -1067,7 +1071,11 @@ fn whole_wall(
         .zip(&end)
         .map(|((_, t), e)| (e - t.translation.vector).norm())
         .collect();
-    let speeds = end.iter().zip(&mark).map(|(e, m)| (e - m).norm() / span).collect();
+    let speeds = end
+        .iter()
+        .zip(&mark)
+        .map(|(e, m)| (e - m).norm() / span)
+        .collect();
     Ok((moves, speeds))
 }
 
@@ -1511,7 +1519,8 @@ fn plan_band<P: WallPorts + ?Sized>(
         if let Some(&first) = top.first() {
             results.push((first, check(first)?));
             if !passes(&results[0].1) {
-                let more: Vec<Result<(f64, f64)>> = top[1..].par_iter().map(|&i| check(i)).collect();
+                let more: Vec<Result<(f64, f64)>> =
+                    top[1..].par_iter().map(|&i| check(i)).collect();
                 for (&i, r) in top[1..].iter().zip(more) {
                     results.push((i, r?));
                 }

@@ -123,14 +123,18 @@ impl<'a> Slider<'a> {
             .iter()
             .map(|v| v.dot(&f.normal))
             .fold(f64::NEG_INFINITY, f64::max);
-        let (zlo, zhi) = rv.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v.z), b.max(v.z))
-        });
+        let (zlo, zhi) = rv
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v.z), b.max(v.z))
+            });
         let zcut = zlo + 0.6 * (zhi - zlo);
-        let du = rv.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            let u = v.dot(&f.axis_u);
-            (a.min(u), b.max(u))
-        });
+        let du = rv
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                let u = v.dot(&f.axis_u);
+                (a.min(u), b.max(u))
+            });
         Self {
             ctx,
             face,
@@ -219,7 +223,10 @@ pub(super) fn valley_candidates(
             for &inset in &insets {
                 let offset = cfg.face_offset - inset;
                 let slider = Slider::new(ctx, fi, &rv, offset);
-                let z: Vec<f64> = smp.iter().map(|sm| slider.fit(start(sm.u, sm.rim)).z).collect();
+                let z: Vec<f64> = smp
+                    .iter()
+                    .map(|sm| slider.fit(start(sm.u, sm.rim)).z)
+                    .collect();
                 let mut kept: Vec<Point3<f64>> = Vec::new();
                 for k in local_minima(smp, &z, g_lo, g_hi) {
                     if kept.len() >= cfg.valley_minima {
