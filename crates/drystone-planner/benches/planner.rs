@@ -28,5 +28,47 @@ fn bench(c: &mut Criterion) {
     });
 }
 
-criterion_group!(benches, bench);
+/// Tower: one pose search (default config: 5 random + 3 face restarts with descent, 3
+/// analytic seats, settling + 2 noise trials) for a cube on a slab.
+fn bench_tower(c: &mut Criterion) {
+    use drystone_planner::tower::{
+        PlacedStone, TowerConfig, TowerState, TowerStone, search_tower_pose, top_support,
+    };
+    use nalgebra::UnitQuaternion;
+    let inv = vec![
+        TowerStone::new(
+            "slab",
+            &StoneMesh::cuboid(Vector3::new(0.2, 0.2, 0.1)),
+            2700.0,
+        )
+        .unwrap(),
+        TowerStone::new(
+            "cube",
+            &StoneMesh::cuboid(Vector3::new(0.1, 0.1, 0.1)),
+            2700.0,
+        )
+        .unwrap(),
+    ];
+    let cfg = TowerConfig::default();
+    let cur = vec![UnitQuaternion::identity(); inv.len()];
+    let mut state = TowerState::new(0.0, 0.0, 0.0);
+    state.placed = vec![PlacedStone {
+        stone: 0,
+        pose: Isometry3::translation(0.0, 0.0, 0.05),
+    }];
+    state.last_support = top_support(&inv, 0.0, &state.placed, &cfg);
+    c.bench_function("tower_pose_search_cube_on_slab", |b| {
+        b.iter(|| search_tower_pose(&inv, &[1], &cur, &state, &cfg, 5).unwrap())
+    });
+    let seats_only = TowerConfig {
+        n_local: 0,
+        n_face_seeds: 0,
+        ..cfg
+    };
+    c.bench_function("tower_pose_search_cube_on_slab_seats_only", |b| {
+        b.iter(|| search_tower_pose(&inv, &[1], &cur, &state, &seats_only, 5).unwrap())
+    });
+}
+
+criterion_group!(benches, bench, bench_tower);
 criterion_main!(benches);

@@ -189,12 +189,12 @@ fn main() {
             break;
         }
         let Some(si) = plan.stone else { break };
-        let route = plan
+        let chosen = plan
             .candidates
             .iter()
-            .find(|c| c.outcome == CandidateOutcome::Chosen)
-            .map(|c| format!("{:?}", c.route))
-            .unwrap_or_default();
+            .find(|c| c.outcome == CandidateOutcome::Chosen);
+        let route = chosen.map(|c| format!("{:?}", c.route)).unwrap_or_default();
+        let physics_support = chosen.is_some_and(|c| c.physics_support);
         let stone = inventory.remove(si);
         // placement error
         let dq = if noise_deg > 0.0 {
@@ -235,8 +235,13 @@ fn main() {
         let t = plan.t_world_stone;
         let (r, pch, y) = t.rotation.euler_angles();
         eprintln!(
-            "[{:>2}] {id} {route} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
+            "[{:>2}] {id} {route}{} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
             as_built.placed.len(),
+            if physics_support {
+                " (physics support)"
+            } else {
+                ""
+            },
             plan.terms.face_miss_fraction,
             plan.terms.gap_under_m3,
             plan.stability_margin.map(|m| (m * 1000.0).round() / 1000.0),
@@ -246,6 +251,7 @@ fn main() {
         per_stone.push(json!({
             "stone_id": id,
             "route": route,
+            "support_judged_by_physics": physics_support,
             "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
             "score_terms": plan.terms,
             "stability_margin": plan.stability_margin,

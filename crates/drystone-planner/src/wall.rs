@@ -243,10 +243,15 @@ pub struct WallConfig {
     pub rest_speed: f64,
     /// Contact gap kept for the equilibrium check (m).
     pub contact_gap: f64,
+    /// When fewer geometric survivors than `prescreen_candidates` exist, fill the
+    /// pre-screen with the lowest fits that failed only the ground-map support check,
+    /// and let physics (the real contact set, side contacts with neighbours included)
+    /// and the equilibrium check judge them (beyond the dissertation).
+    pub physics_support: bool,
     /// Whole-wall check (beyond the dissertation): the cheapest feasible candidates,
     /// at most this many, are settled for `settle_time` with every placed stone dynamic;
-    /// the first that moves no placed stone more than `max_neighbour_move` beyond the
-    /// wall's own settling, and leaves no stone creeping faster than `max_wall_creep`
+    /// the first that moves no stone (itself included) more than `max_neighbour_move`
+    /// beyond the wall's own settling, and leaves no stone creeping faster than `max_wall_creep`
     /// beyond it, wins (0 = off: the cheapest feasible wins).
     pub verify_candidates: usize,
     /// Largest accepted extra speed of any stone over the last quarter of the
@@ -316,6 +321,7 @@ impl Default for WallConfig {
             max_neighbour_move: 0.005,
             rest_speed: 0.02,
             contact_gap: 0.005,
+            physics_support: true,
             verify_candidates: 3,
             max_wall_creep: 0.004,
             return_settled_pose: true,
@@ -786,7 +792,7 @@ pub enum CandidateOutcome {
     /// Equilibrium margin below `min_margin`.
     Unstable(f64),
     /// Feasible with its neighbours, but in the whole-wall check (every placed stone
-    /// dynamic) a placed stone moved this much more than when the wall settles alone
+    /// dynamic) a stone moved this much more than when the wall settles alone
     /// (m), or some stone was still moving this much faster at the end (m/s).
     WallMoved(f64, f64),
 }
@@ -809,6 +815,9 @@ pub enum CandidateRoute {
 pub struct CandidateReport {
     /// Which generator proposed it.
     pub route: CandidateRoute,
+    /// It failed the ground-map support check and physics judged its support
+    /// (`WallConfig::physics_support`).
+    pub physics_support: bool,
     /// Index of the stone in the inventory.
     pub stone: usize,
     /// Goal face index.
@@ -849,6 +858,8 @@ pub struct WallPlanStats {
     pub feasible: usize,
     /// Feasible candidates put through the whole-wall check.
     pub wall_checks: usize,
+    /// Unsupported fits (lowest first) sent to physics to judge their support.
+    pub physics_support: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

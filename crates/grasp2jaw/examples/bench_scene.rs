@@ -4,7 +4,7 @@
 //! sequential planner from the same run. Used for profiling:
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--dump grasps.json]
+//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--grid-cell 0.15] [--dump grasps.json]
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
@@ -24,6 +24,12 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
     // `--static-closing`: the static-object closing model instead of the
     // default coupled closing (for comparisons).
     let coupled = !args.iter().any(|a| a == "--static-closing");
+    // `--grid-cell X`: cell edge of the point index, m.
+    let grid_cell: Option<f64> = args
+        .iter()
+        .position(|a| a == "--grid-cell")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok());
     let dump = args
         .iter()
         .position(|a| a == "--dump")
@@ -43,6 +49,7 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let p = PlannerParams {
             parallel,
             coupled_closing: coupled,
+            grid_cell: grid_cell.unwrap_or(PlannerParams::default().grid_cell),
             ..PlannerParams::default()
         };
         let mut totals = Vec::new();

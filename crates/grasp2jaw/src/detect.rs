@@ -245,11 +245,9 @@ fn shifted_max_tan(cand: &[Lean], s: f64, delta: f64, l2: f64, tan_lo: f64) -> (
     let db = s * delta;
     for &(a, b, _) in cand {
         let b = b + db;
-        if a * a + b * b > l2 {
-            continue;
-        }
         let t = b / a;
-        if t > best && t >= tan_lo {
+        // The reach test only for points that would raise the maximum.
+        if t > best && t >= tan_lo && a * a + b * b <= l2 {
             best = t;
             best_a = a;
         }
@@ -326,9 +324,20 @@ fn close_coupled(
     // root is found by Newton steps on the active lines, safeguarded by
     // bisection of the bracket (exact on the first linear piece that holds
     // the root; 0.1 mm bracket otherwise). Returns g and its slope.
+    // Both envelopes before the push (reused by the patches below).
+    let env0 = [
+        shifted_max_tan(tl, 1.0, 0.0, l2, tan_lo),
+        shifted_max_tan(tr, -1.0, 0.0, l2, tan_lo),
+    ];
     let gap = |d: f64| -> (f64, f64) {
-        let (a, sa) = shifted_max_tan(tl, 1.0, d, l2, tan_lo);
-        let (b, sb) = shifted_max_tan(tr, -1.0, d, l2, tan_lo);
+        let ((a, sa), (b, sb)) = if d == 0.0 {
+            (env0[0], env0[1])
+        } else {
+            (
+                shifted_max_tan(tl, 1.0, d, l2, tan_lo),
+                shifted_max_tan(tr, -1.0, d, l2, tan_lo),
+            )
+        };
         match (a.is_finite(), b.is_finite()) {
             (true, true) => (a - b, sa - sb),
             (false, true) => (-1.0, 0.0),
@@ -386,7 +395,7 @@ fn close_coupled(
         }
         root.unwrap_or(0.5 * (lo + hi))
     };
-    let patch = |s: f64, t_list: &[Lean], e_list: &[Lean]| -> Option<JawContact> {
+    let patch = |s: f64, t_list: &[Lean], e_list: &[Lean], t0: f64| -> Option<JawContact> {
         let (best_tan, _) = shifted_max_tan(t_list, s, delta, l2, tan_lo);
         if !best_tan.is_finite() {
             return None;
@@ -396,7 +405,6 @@ fn close_coupled(
         // Angle at which this jaw meets the object before the push: env
         // points between it and the object there would be hit by the moving
         // object (receiving jaw) or by the jaw itself (pushing jaw).
-        let (t0, _) = shifted_max_tan(t_list, s, 0.0, l2, tan_lo);
         let phi_env = if t0.is_finite() {
             best.min(t0.atan())
         } else {
@@ -440,8 +448,8 @@ fn close_coupled(
             normal_sum,
         })
     };
-    let left = patch(1.0, tl, el)?;
-    let right = patch(-1.0, tr, er)?;
+    let left = patch(1.0, tl, el, env0[0].0)?;
+    let right = patch(-1.0, tr, er, env0[1].0)?;
     // Both jaws must really meet at (nearly) one angle; otherwise the search
     // ended at the edge of a jaw's reach, not at a contact pair.
     ((left.phi - right.phi).abs() <= 2e-3).then_some((left, right, delta))
@@ -700,11 +708,11 @@ pub(crate) fn try_orientation(
                 (1, 2)
             };
             let is_target = id < n_target;
-            for k in 0..no {
+            for (k, &s0k) in s0.iter().enumerate().take(no) {
                 if !st.alive[k] {
                     continue;
                 }
-                let qsx = q.x - s0[k];
+                let qsx = q.x - s0k;
                 if in_palm {
                     let (x0, x1, _, _) = st.sb[k][0];
                     if qsx >= x0
@@ -1091,5 +1099,37 @@ mod tests {
         let (l, r, _) = close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
         assert!(l.clean);
         assert!(!r.clean);
+    }
+
+    #[test]
+    fn edge_sets_give_the_prism_entry_exactly() {
+        // Every body of both presets at several openings, on a lattice of
+        // points around it (inside, outside, on both sides, above, below).
+        for g in [Gripper::heap(), Gripper::small_arm()] {
+            let scale = g.params().jaw_length;
+            let lo = g.min_opening_angle();
+            let hi = g.params().max_opening_angle;
+            let mut hits = 0usize;
+            for th in [lo, 0.5 * lo, 0.0, 0.3 * hi, 0.7 * hi, hi] {
+                for b in g.bodies(th) {
+                    let e = EdgeSet::new(&b);
+                    for i in -30..=30 {
+                        for j in -30..=30 {
+                            for z in [-0.3, -0.19, 0.0, 0.21, 0.4] {
+                                let q = Point3::new(
+                                    0.05 * scale * i as f64,
+                                    0.05 * scale * j as f64,
+                                    z * scale,
+                                );
+                                let want = b.entry_along_x(&q);
+                                assert_eq!(e.entry(q.x, q.y, q.z), want, "{q} at {th}");
+                                hits += usize::from(want.is_some());
+                            }
+                        }
+                    }
+                }
+            }
+            assert!(hits > 1000, "{hits}");
+        }
     }
 }

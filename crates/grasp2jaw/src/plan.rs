@@ -3,8 +3,8 @@
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
-    Hypothesis, Reject, Scratch, SweepModel, SweepSettings, closing_clears_plane, closing_is_free, local_frame,
-    stroke_is_free, try_orientation,
+    Hypothesis, Reject, Scratch, SweepModel, SweepSettings, closing_clears_plane, closing_is_free,
+    local_frame, stroke_is_free, try_orientation,
 };
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{

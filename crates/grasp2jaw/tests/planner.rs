@@ -323,3 +323,57 @@ fn gripper_geometry_is_consistent() {
     assert!((Gripper::heap().max_aperture() - 1.8).abs() < 1e-12);
     assert!((Gripper::small_arm().max_aperture() - 0.10).abs() < 1e-12);
 }
+
+/// The friction-cone margin keeps only grasps whose contact normals lie
+/// within `atan μ − margin` of the line between the contacts: the margin's
+/// grasps are a subset of the plain plan's force-closure hypotheses, each
+/// with both normals inside the narrowed cone, and a margin of at least the
+/// friction angle is an error.
+#[test]
+fn friction_margin_narrows_the_cone() {
+    let g = Gripper::heap();
+    let (v, f) = sphere_mesh(0.5, 16);
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let pick = Isometry3::translation(0.0, 0.0, 0.5);
+    let map: Vec<Point3<f64>> = Vec::new();
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&map, &[], pick),
+        place: site(&map, &[], pick),
+    };
+    let plain = plan_grasps(&g, &params(300), &req).unwrap();
+    let margin = 10f64.to_radians();
+    let p = PlannerParams {
+        friction_margin: margin,
+        ..params(300)
+    };
+    let narrow = plan_grasps(&g, &p, &req).unwrap();
+    assert!(!narrow.grasps.is_empty());
+    assert!(narrow.stats.force_closure <= plain.stats.force_closure);
+    assert!(narrow.stats.antipodal < plain.stats.antipodal);
+    let cone = g.params().friction.atan() - margin;
+    for gr in &narrow.grasps {
+        let [c0, c1] = &gr.contacts_place;
+        let d = (c1.point - c0.point).normalize();
+        // Contact normals point into the object: c0's along d, c1's against.
+        assert!(c0.normal.angle(&d) <= cone + 1e-9, "{gr:?}");
+        assert!(c1.normal.angle(&-d) <= cone + 1e-9, "{gr:?}");
+        assert!(
+            plain
+                .grasps
+                .iter()
+                .any(|o| o.t_map_tcp_place == gr.t_map_tcp_place),
+            "not in the plain plan"
+        );
+    }
+    let bad = PlannerParams {
+        friction_margin: g.params().friction.atan(),
+        ..params(300)
+    };
+    assert!(plan_grasps(&g, &bad, &req).is_err());
+    let nan = PlannerParams {
+        friction_margin: f64::NAN,
+        ..params(300)
+    };
+    assert!(plan_grasps(&g, &nan, &req).is_err());
+}

@@ -19,7 +19,9 @@ fn benches(c: &mut Criterion) {
     c.bench_function(&format!("kdtree_build_{}k", map.len() / 1000), |b| {
         b.iter(|| PointTree::new(black_box(&map)).unwrap())
     });
-    let target = Target::new(map, 10).unwrap();
+    let mut target = Target::new(map, 10).unwrap();
+    // as the mapper does: the grid serves every iteration at the 0.1 m threshold floor
+    target.set_grid_cell(0.2).unwrap();
     let truth = Isometry3::new(
         Vector3::new(0.1, -0.05, 0.02),
         Vector3::new(0.01, 0.0, 0.05),

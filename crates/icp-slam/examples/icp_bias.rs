@@ -21,6 +21,8 @@ struct Variant {
     k: usize,
     /// Surface-variation gate on target normals (None: the library's `Target::new`).
     gate: Option<f64>,
+    /// `IcpConfig::max_tangential_offset`.
+    tangential: f64,
 }
 
 /// Normals with a planarity gate: zero where the k-neighbourhood's surface variation
@@ -100,6 +102,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m1",
@@ -109,6 +112,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m2",
@@ -118,6 +122,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 sv0.05",
@@ -127,6 +132,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 sv0.05 k20",
@@ -136,6 +142,7 @@ fn main() {
             method: p2l,
             k: 20,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 p2p",
@@ -145,6 +152,7 @@ fn main() {
             method: IcpMethod::PointToPoint,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 p2p sv0.05",
@@ -154,6 +162,7 @@ fn main() {
             method: IcpMethod::PointToPoint,
             k: 10,
             gate: None,
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m1 gate0.02",
@@ -163,6 +172,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: Some(0.02),
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m1 gate0.005",
@@ -172,6 +182,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: Some(0.005),
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 gate0.005",
@@ -181,6 +192,7 @@ fn main() {
             method: p2l,
             k: 10,
             gate: Some(0.005),
+            tangential: f64::INFINITY,
         },
         Variant {
             name: "m10 gate0.002",
@@ -190,6 +202,47 @@ fn main() {
             method: p2l,
             k: 10,
             gate: Some(0.002),
+            tangential: f64::INFINITY,
+        },
+        Variant {
+            name: "m10 tan0.05",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+            tangential: 0.05,
+        },
+        Variant {
+            name: "m10 tan0.1",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+            tangential: 0.1,
+        },
+        Variant {
+            name: "m10 k30",
+            m: 10,
+            submap_voxel: 0.1,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 30,
+            gate: None,
+            tangential: f64::INFINITY,
+        },
+        Variant {
+            name: "m10 sv0.05 tan0.05",
+            m: 10,
+            submap_voxel: 0.05,
+            source_voxel: 0.15,
+            method: p2l,
+            k: 10,
+            gate: None,
+            tangential: 0.05,
         },
     ];
     let only: Option<usize> = args
@@ -210,6 +263,7 @@ fn main() {
         }
         let cfg = IcpConfig {
             method: var.method,
+            max_tangential_offset: var.tangential,
             ..base.clone()
         };
         let (mut sum_t, mut sum_r, mut sq_t, mut sq_r, mut cnt) =

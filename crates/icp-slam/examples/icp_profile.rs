@@ -39,5 +39,9 @@ fn main() {
         let r = register(&source, &target, &Isometry3::identity(), &cfg).expect("icp");
         it += r.iterations;
     }
-    println!("source {} target {} iterations {it}", source.len(), target.points().len());
+    println!(
+        "source {} target {} iterations {it}",
+        source.len(),
+        target.points().len()
+    );
 }

@@ -84,6 +84,10 @@ pub struct IcpConfig {
     /// A direction whose normal-matrix eigenvalue per correspondence (dimensionless,
     /// in `[0, 1]`) is below this is unconstrained (default 0.01).
     pub degeneracy_threshold: f64,
+    /// Point-to-plane pairs whose offset along the target's tangent plane exceeds this
+    /// are dropped, m (default `f64::INFINITY`: none; not in the dissertation). Far
+    /// along the plane, the target's local plane no longer describes a curved surface.
+    pub max_tangential_offset: f64,
 }
 
 impl Default for IcpConfig {
@@ -98,6 +102,7 @@ impl Default for IcpConfig {
             rotation_tolerance: 1e-4,
             min_points: 10,
             degeneracy_threshold: 0.01,
+            max_tangential_offset: f64::INFINITY,
         }
     }
 }
@@ -115,6 +120,13 @@ impl IcpConfig {
         )?;
         check_positive("translation_tolerance", self.translation_tolerance)?;
         check_positive("rotation_tolerance", self.rotation_tolerance)?;
+        if self.max_tangential_offset.is_nan() || self.max_tangential_offset <= 0.0 {
+            return Err(IcpError::InvalidConfig {
+                field: "max_tangential_offset",
+                value: self.max_tangential_offset,
+                reason: "must be > 0 (infinity disables it)",
+            });
+        }
         if !(self.degeneracy_threshold.is_finite() && self.degeneracy_threshold >= 0.0) {
             return Err(IcpError::InvalidConfig {
                 field: "degeneracy_threshold",
@@ -376,6 +388,12 @@ fn linearize(
         };
         let q = target.points[j];
         let n = target.normals[j];
+        if cfg.method == IcpMethod::PointToPlane && cfg.max_tangential_offset.is_finite() {
+            let d = p - q;
+            if (d - n * n.dot(&d)).norm_squared() > cfg.max_tangential_offset.powi(2) {
+                continue;
+            }
+        }
         let pc = (p - centroid) / radius;
         lin.count += 1;
         lin.sum_d2 += d2;

@@ -40,8 +40,8 @@ pub mod trajectory;
 
 pub use assembly::{AssembledScan, Lidar, Scan, SelfFilter, assemble_pair};
 pub use cloud::{
-    PointTree, crop_cylinder, density_cap, estimate_normals, estimate_planes, random_downsample,
-    remove_sphere, voxel_downsample, voxel_subsample,
+    NnGrid, PointTree, crop_cylinder, density_cap, estimate_normals, estimate_planes,
+    random_downsample, remove_sphere, voxel_downsample, voxel_subsample,
 };
 pub use error::{IcpError, Result};
 pub use icp::{

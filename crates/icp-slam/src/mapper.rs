@@ -48,7 +48,9 @@ pub struct MapperConfig {
     pub scan_voxel: f64,
     /// Voxel size of each pair kept for the submap, m (0.1; not in the dissertation).
     pub submap_voxel: f64,
-    /// Neighbours for submap normals (10).
+    /// Neighbours for submap normals (10; not in the dissertation. On true-pose submaps 30
+    /// neighbours cut the ICP bias from ≈ 2.1 to ≈ 0.4 mm per 4 cm step, see
+    /// `examples/icp_bias.rs`, but made the swing_sequence mapper worse: README).
     pub normal_k: usize,
     /// Odometry standard deviation per node, translation m (0.01).
     pub odom_sigma_translation: f64,

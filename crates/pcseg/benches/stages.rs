@@ -96,6 +96,51 @@ fn stages(c: &mut Criterion) {
                 .unwrap()
         })
     });
+    // detection: three fixture limestones side by side, the part of each that a
+    // camera 0.6 m away sees (σ = 1 mm noise), 2 mm voxels; the scene is described
+    // once and both a present and an absent model are searched in it
+    let stones = load_fixture_stones("limestones", 0.0, 1.0);
+    if stones.len() >= 4 {
+        use pcseg::detection::{DetectionParams, ModelFeatures, SceneDescription};
+        use rand::Rng;
+        let p = DetectionParams::default();
+        let cam = Point3::new(0.0, -0.42, 0.42);
+        let mut scene = Vec::new();
+        for (k, st) in stones.iter().take(3).enumerate() {
+            let pose = nalgebra::Isometry3::translation(-0.1 + 0.1 * k as f64, 0.0, 0.04);
+            let pts = st.sample_surface(40_000, &mut rng);
+            let (_, front) =
+                pcseg::detection::visibility_check(&pts, &pose, &[], &cam, 0.002, 0.0015);
+            scene.extend(front.iter().map(|&i| {
+                let q = pose * pts[i];
+                q + (q - cam).normalize() * (rng.random_range(-1.0..1.0) * 0.0017)
+            }));
+        }
+        let (scene, _) = pcseg::filters::voxel_grid(&scene, 0.002, 1).unwrap();
+        let model = |st: &MeshShape, rng: &mut rand_chacha::ChaCha8Rng| {
+            let (m, _) =
+                pcseg::filters::voxel_grid(&st.sample_surface(20_000, rng), 0.002, 1).unwrap();
+            ModelFeatures::new(&m, &p).unwrap()
+        };
+        let present = model(&stones[0], &mut rng);
+        let absent = model(&stones[3], &mut rng);
+        let icp = TestIcp {
+            iterations: 40,
+            max_distance: 0.02,
+            min_distance: 0.003,
+        };
+        g.bench_function(
+            format!("detect/describe_scene_{}_points", scene.len()),
+            |b| b.iter(|| SceneDescription::new(&scene, &cam, &p).unwrap()),
+        );
+        let sd = SceneDescription::new(&scene, &cam, &p).unwrap();
+        g.bench_function("detect/present_model_in_described_scene", |b| {
+            b.iter(|| pcseg::detection::detect_in_scene(&present, &sd, &icp).unwrap())
+        });
+        g.bench_function("detect/absent_model_in_described_scene", |b| {
+            b.iter(|| pcseg::detection::detect_in_scene(&absent, &sd, &icp).unwrap())
+        });
+    }
     g.finish();
 }
 

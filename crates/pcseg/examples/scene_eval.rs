@@ -291,6 +291,17 @@ fn det_params() -> pcseg::detection::DetectionParams {
     p
 }
 
+/// What [`detect_trial`] returns: (report, true model pose if present, model id,
+/// ms of `detect_report`, scene points, model points).
+type Trial = (
+    pcseg::detection::DetectionReport,
+    Option<nalgebra::Isometry3<f64>>,
+    String,
+    f64,
+    Vec<Point3<f64>>,
+    Vec<Point3<f64>>,
+);
+
 /// One detection trial: a fixture limestone (the model) among 5 other limestones
 /// on a table, seen by a depth camera; without the model when `with_model` is false.
 /// Returns (report, true model pose if present, model id, ms of `detect_report`).
@@ -299,14 +310,7 @@ fn detect_trial(
     seed: u64,
     with_model: bool,
     p: &pcseg::detection::DetectionParams,
-) -> (
-    pcseg::detection::DetectionReport,
-    Option<nalgebra::Isometry3<f64>>,
-    String,
-    f64,
-    Vec<Point3<f64>>,
-    Vec<Point3<f64>>,
-) {
+) -> Trial {
     use pcseg::detection::{ModelFeatures, detect_report};
     use rand::Rng;
     use rayon::prelude::*;
@@ -444,8 +448,7 @@ fn train_detect(n_trials: u64) {
     let p = det_params();
     for trial in 0..n_trials {
         let with_model = trial % 5 != 4;
-        let (rep, truth, id, ms, scene, model) =
-            detect_trial(&shapes, 900 + trial, with_model, &p);
+        let (rep, truth, id, ms, scene, model) = detect_trial(&shapes, 900 + trial, with_model, &p);
         // diagnostic: where does the refinement converge when started at the truth?
         if let (Some(t), Ok(_)) = (truth, std::env::var("PCSEG_DET_TRUTHICP")) {
             let icp = TestIcp {
@@ -489,7 +492,11 @@ fn train_detect(n_trials: u64) {
                 h += j * j.transpose();
             }
             let cov = h.try_inverse().unwrap_or_else(nalgebra::Matrix6::zeros) * 1e-6;
-            let rot = cov.fixed_view::<3, 3>(0, 0).symmetric_eigenvalues().max().sqrt();
+            let rot = cov
+                .fixed_view::<3, 3>(0, 0)
+                .symmetric_eigenvalues()
+                .max()
+                .sqrt();
             eprintln!(
                 "truth-icp trial {trial}: {} front pts -> {:.2} mm {er:.2} deg conv {}; predicted rotation sd {:.2} deg",
                 src.len(),

@@ -257,7 +257,11 @@ pub struct SceneDescription {
 impl SceneDescription {
     /// Describes `scene` seen from `viewpoint` (normals oriented towards it) with
     /// the keypoint, normal and descriptor settings of `p`.
-    pub fn new(scene: &[Point3<f64>], viewpoint: &Point3<f64>, p: &DetectionParams) -> Result<Self> {
+    pub fn new(
+        scene: &[Point3<f64>],
+        viewpoint: &Point3<f64>,
+        p: &DetectionParams,
+    ) -> Result<Self> {
         check_cloud(scene, "detection scene")?;
         check_cloud(std::slice::from_ref(viewpoint), "detection viewpoint")?;
         p.validate()?;
@@ -534,8 +538,7 @@ fn visibility_impl(
             let (x, y, r) = (*pr)?;
             let dm = mimg.get(x, y);
             // on the front surface (and, if asked, where the scene supports it)
-            (r <= dm + tol && (!supported_only || (simg.get(x, y) - dm).abs() <= tol))
-                .then_some(i)
+            (r <= dm + tol && (!supported_only || (simg.get(x, y) - dm).abs() <= tol)).then_some(i)
         })
         .collect();
     (vis, front)
@@ -830,6 +833,94 @@ mod tests {
         let scene = patch(0.0);
         let r = detect(&m, &scene, &Point3::new(0.0, 0.0, 0.5), &d, &NoIcp).unwrap();
         assert!(r.is_none());
+    }
+
+    /// The bumpy cap of `absent_model_is_not_detected`.
+    fn cap() -> Vec<Point3<f64>> {
+        patch(0.0)
+            .into_iter()
+            .map(|p| {
+                let r2 = p.x * p.x + p.y * p.y;
+                Point3::new(
+                    p.x,
+                    p.y,
+                    0.02 * (-r2 / 0.001).exp() + 0.004 * (p.x * 90.0).sin(),
+                )
+            })
+            .collect()
+    }
+
+    #[test]
+    fn model_views_see_only_their_side() {
+        // a two-sided model: every view sees one face, so the view keypoints are
+        // fewer than the keypoints of both faces times the number of views
+        let mut model = patch(0.0);
+        model.extend(patch(-0.03));
+        let d = DetectionParams::default();
+        let whole = ModelFeatures::new(
+            &model,
+            &DetectionParams {
+                model_views: 0,
+                ..d
+            },
+        )
+        .unwrap();
+        let views = ModelFeatures::new(&model, &d).unwrap();
+        assert!(!views.keypoints.is_empty());
+        assert!(views.keypoints.len() < whole.keypoints.len() * d.model_views * 3 / 4);
+        assert_eq!(views.keypoints.len(), views.desc.len());
+        // directions are unit vectors spread over both hemispheres
+        let dirs: Vec<_> = (0..12).map(|i| sphere_direction(i, 12)).collect();
+        assert!(dirs.iter().all(|v| (v.norm() - 1.0).abs() < 1e-12));
+        assert_eq!(dirs.iter().filter(|v| v.z > 0.0).count(), 6);
+    }
+
+    #[test]
+    fn prepared_scene_finds_the_model_and_matches_detect() {
+        let d = DetectionParams::default();
+        let vp = Point3::new(0.0, 0.0, 0.5);
+        let model = cap();
+        let m = ModelFeatures::new(&model, &d).unwrap();
+        // a second model that is not in the scene: a flat patch
+        let flat = ModelFeatures::new(&patch(0.0), &d).unwrap();
+        let sd = SceneDescription::new(&model, &vp, &d).unwrap();
+        assert_eq!(sd.points().len(), model.len());
+        assert!(!sd.keypoints().is_empty());
+        let r = detect_in_scene(&m, &sd, &NoIcp).unwrap();
+        assert_eq!(r.scene_keypoints, sd.keypoints());
+        let best = r.best.clone().expect("the model itself is in the scene");
+        assert!(best.transform.translation.vector.norm() < 0.002, "{best:?}");
+        assert!(best.transform.rotation.angle() < 0.03, "{best:?}");
+        // detect_all describes the scene once and gives what detect gives per model
+        let all = detect_all(&[m.clone(), flat.clone()], &model, &vp, &d, &NoIcp).unwrap();
+        assert_eq!(all.len(), 2);
+        assert_eq!(all[0], detect(&m, &model, &vp, &d, &NoIcp).unwrap());
+        assert_eq!(all[1], detect(&flat, &model, &vp, &d, &NoIcp).unwrap());
+        assert_eq!(all[0], r.best);
+        // bad scenes are errors
+        assert!(SceneDescription::new(&[], &vp, &d).is_err());
+        let nan = Point3::new(f64::NAN, 0.0, 0.0);
+        assert!(SceneDescription::new(&model, &nan, &d).is_err());
+    }
+
+    #[test]
+    fn supported_front_drops_points_without_scene_counterpart() {
+        let vp = Point3::new(0.0, 0.0, 0.5);
+        let model = patch(0.0);
+        let id = Isometry3::identity();
+        let all = supported_front(&model, &id, &model, &vp, 0.004, 0.0025);
+        assert_eq!(all.len(), model.len());
+        // the scene shows only the half with x < 0
+        let half: Vec<Point3<f64>> = model.iter().filter(|p| p.x < 0.0).copied().collect();
+        let s = supported_front(&model, &id, &half, &vp, 0.004, 0.0025);
+        assert!(
+            s.iter().all(|&i| model[i].x < 0.005),
+            "support only where the scene is"
+        );
+        assert!(s.len() > model.len() * 4 / 10 && s.len() < model.len() * 6 / 10);
+        // the plain front is unaffected by the missing half
+        let (_, front) = visibility_check(&model, &id, &half, &vp, 0.004, 0.0025);
+        assert_eq!(front.len(), model.len());
     }
 
     /// An aligner that returns the initial guess (the hypotheses are then verified as given).

@@ -411,6 +411,16 @@ fn main() {
     if let Some(d) = getf("--robust-shift") {
         cfg.intermediate.robust_shift = d;
     }
+    // intermediate search budget (default: 30 drops, perturbations up to 90 deg)
+    if let Some(n) = getf("--attempts") {
+        cfg.intermediate.max_attempts = n.max(1.0) as usize;
+    }
+    if let Some(d) = getf("--rerelease") {
+        cfg.intermediate.rerelease_height = d;
+    }
+    if let Some(d) = getf("--max-pert-deg") {
+        cfg.intermediate.max_perturbation = d.to_radians();
+    }
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };

@@ -486,3 +486,58 @@ pub fn gripper_ground_clearance(
         object_distance(&s, t_object_tcp, object),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::CollisionApprox;
+    use crate::synthetic;
+    use proptest::prelude::*;
+
+    /// The unpruned reference: every part against the mesh.
+    fn brute_force(
+        shapes: &GripperShapes,
+        t_object_tcp: &Isometry3<f64>,
+        object: &ObjectModel,
+    ) -> Option<f64> {
+        let pose = iso2g(t_object_tcp);
+        let mesh = object.query_mesh();
+        let mut m = f64::INFINITY;
+        for (poly, verts) in &shapes.parts {
+            let d = query::distance(&pose, poly, &Pose::IDENTITY, mesh)
+                .ok()?
+                .distance;
+            if d <= 0.0 || mesh.contains_local_point(p2g(&(t_object_tcp * verts[0]))) {
+                return None;
+            }
+            m = m.min(d);
+        }
+        Some(m)
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Pruning the gripper parts by their distance to the convex hull gives exactly the
+        /// unpruned mesh distance (or the same penetration verdict).
+        #[test]
+        fn hull_pruned_distance_is_exact(
+            seed in 0u64..50,
+            p in prop::array::uniform3(-1.6f64..1.6),
+            r in prop::array::uniform3(-3.2f64..3.2),
+            opening in 0.05f64..0.8,
+        ) {
+            let (v, t) = synthetic::stone(seed, Vector3::new(0.5, 0.4, 0.3), 0.12, 80);
+            let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+            let g = GripperGeometry::heap_like();
+            let s = GripperShapes::new(&g, opening).unwrap();
+            let t = Isometry3::new(Vector3::from(p), Vector3::from(r));
+            let a = object_distance(&s, &t, &m);
+            let b = brute_force(&s, &t, &m);
+            match (a, b) {
+                (Some(x), Some(y)) => prop_assert!((x - y).abs() < 1e-9, "{x} vs {y}"),
+                (None, None) => {}
+                _ => prop_assert!(false, "{a:?} vs {b:?}"),
+            }
+        }
+    }
+}

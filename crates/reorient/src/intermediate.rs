@@ -44,6 +44,10 @@ pub struct IntermediateConfig {
     /// Robustness margin against execution error (m): the object is also shifted by ± this
     /// distance along the two horizontal world axes (4 more port calls); 0 = off.
     pub robust_shift: f64,
+    /// Reproducibility check (m): a pose where a desired grasp is feasible is accepted only
+    /// if the object, released again from this height above it, settles back within 3° and
+    /// 3 cm (one more settling simulation per such pose); 0 = off.
+    pub rerelease_height: f64,
 }
 
 impl Default for IntermediateConfig {
@@ -59,6 +63,7 @@ impl Default for IntermediateConfig {
             align_closing_axis: None,
             robust_tilt: 0.0,
             robust_shift: 0.0,
+            rerelease_height: 0.0,
         }
     }
 }
@@ -99,6 +104,13 @@ impl IntermediateConfig {
                 why: "must be in [0, 0.2] m",
             });
         }
+        if !(self.rerelease_height.is_finite() && (0.0..=0.5).contains(&self.rerelease_height)) {
+            return Err(ReorientError::BadConfig {
+                field: "rerelease_height",
+                value: self.rerelease_height,
+                why: "must be in [0, 0.5] m",
+            });
+        }
         if let Some(a) = self.align_closing_axis
             && !(a.iter().all(|c| c.is_finite()) && a.xy().norm() > 1e-6)
         {
@@ -121,8 +133,13 @@ pub struct Attempt {
     pub t_world_object: Isometry3<f64>,
     /// Thresholds held before the time limit.
     pub settled: bool,
-    /// Centre of mass inside the support polygon and touching the ground.
+    /// Centre of mass inside the support polygon and touching the ground (on a solid
+    /// ground: see [`is_resting_on_ground`]); false also when the re-release check failed.
     pub supported: bool,
+    /// With `rerelease_height > 0`, for a pose where a desired grasp was feasible: whether
+    /// the object, released again from that height above the pose, came back to it
+    /// (< 3°, < 3 cm). A failed check makes the pose unsupported.
+    pub rerelease_ok: Option<bool>,
     /// Port verdict (only evaluated for settled, supported poses): `Feasible` if any of the
     /// desired grasps is, else the verdict of the best-ranked one.
     pub verdict: Option<Verdict>,
@@ -355,6 +372,26 @@ pub fn find_intermediate_pose_ranked(
         } else {
             (None, None)
         };
+        // a feasible pose must also be reproducible: released again from a little above
+        // it (as the flip releases the stone), the object comes back to it
+        let mut rerelease_ok = None;
+        let (mut supported, mut verdict, mut grasp_index) = (supported, verdict, grasp_index);
+        if verdict == Some(Verdict::Feasible) && cfg.rerelease_height > 0.0 {
+            let up = Translation3::new(0.0, 0.0, cfg.rerelease_height) * s.t_world_object;
+            let mut again = SimWorld::new(model, ground, &up, &cfg.settle)?;
+            let a = again.run_until_settled(model.mass(), &cfg.settle);
+            let ok = a.settled
+                && a.t_world_object.rotation.angle_to(&s.t_world_object.rotation)
+                    < 3f64.to_radians()
+                && (a.t_world_object * model.com() - s.t_world_object * model.com()).norm()
+                    < 0.03;
+            rerelease_ok = Some(ok);
+            if !ok {
+                supported = false;
+                verdict = None;
+                grasp_index = None;
+            }
+        }
         out.attempts.push(Attempt {
             perturbation: angle,
             t_world_object: s.t_world_object,
@@ -362,6 +399,7 @@ pub fn find_intermediate_pose_ranked(
             supported,
             verdict,
             grasp_index,
+            rerelease_ok,
             sim_time: s.sim_time,
             energy_per_kg: s.energy_per_kg,
         });

@@ -1,10 +1,10 @@
 //! Reorientation grasp (§5.3.2): a grasp aligned with the middle plane between the initial
 //! ground plane and the intermediate ground plane, both expressed in the object frame.
 
-use rayon::prelude::*;
 use nalgebra::{
     Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3,
 };
+use rayon::prelude::*;
 
 use crate::bed::SolidGround;
 use crate::error::ReorientError;

@@ -435,9 +435,9 @@ pub fn support_on_ground(
 /// it touches it (lowest contact within `cfg.support_tolerance`; penetration allowed) and
 /// either its centre of mass projects inside the horizontal hull of its contacts, or — for
 /// a stone wedged by friction between sloped walls, whose centre of mass may lie outside
-/// that hull — it stays put when nudged: re-simulated for 1 s from rest with a 0.1 rad/s
-/// angular kick about world x and, separately, about world y, it turns < 3° and its centre
-/// of mass moves < 3 cm both times.
+/// that hull — it stays put when nudged: re-simulated for 0.5 s from rest with a 0.1 rad/s
+/// angular kick about the horizontal world axis (1, 1, 0)/√2 (a statically unstable stone
+/// tips away within that time), it turns < 3° and its centre of mass moves < 3 cm.
 ///
 /// # Examples
 /// ```
@@ -468,21 +468,18 @@ pub fn is_resting_on_ground(
     }
     let solid = Ground::Solid(ground.clone());
     let com0 = t_world_object * model.com();
-    for axis in [rapier3d_f64::math::Vector::X, rapier3d_f64::math::Vector::Y] {
-        let mut sim = SimWorld::new(model, &solid, t_world_object, cfg)?;
-        sim.world.bodies[sim.body].set_angvel(axis * 0.1, true);
-        let steps = (1.0 / cfg.dt).ceil() as usize;
-        for _ in 0..steps {
-            sim.world.step();
-        }
-        let t = sim.pose();
-        if t.rotation.angle_to(&t_world_object.rotation) >= 3f64.to_radians()
-            || (t * model.com() - com0).norm() >= 0.03
-        {
-            return Ok(false);
-        }
+    let mut sim = SimWorld::new(model, &solid, t_world_object, cfg)?;
+    let axis = rapier3d_f64::math::Vector::new(1.0, 1.0, 0.0) * std::f64::consts::FRAC_1_SQRT_2;
+    sim.world.bodies[sim.body].set_angvel(axis * 0.1, true);
+    let steps = (0.5 / cfg.dt).ceil() as usize;
+    for _ in 0..steps {
+        sim.world.step();
     }
-    Ok(true)
+    let t = sim.pose();
+    Ok(
+        t.rotation.angle_to(&t_world_object.rotation) < 3f64.to_radians()
+            && (t * model.com() - com0).norm() < 0.03,
+    )
 }
 
 /// Highest point of the solid: block vertices and horizontal half-spaces (a tilted

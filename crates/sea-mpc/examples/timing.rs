@@ -4,9 +4,12 @@
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench};
+use sea_mpc::feedforward::FeedforwardPlan;
+use sea_mpc::ik::IkConfig;
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench, VmInputReference};
 use sea_mpc::observer::{MomentumObserver, ObserverConfig};
 use sea_mpc::{Data, Model, dynamics};
+use std::sync::Arc;
 
 #[path = "../benches/common/scene.rs"]
 mod scene;
@@ -142,6 +145,39 @@ fn main() {
         vm.nodes(),
         vm.node_dt(),
         rti / 1e3
+    );
+    // MPC-v_m-ff: the same with the feedforward input reference (plan: IK + RNEA of the
+    // same reference at 1 ms over the 8.1 s the loop covers) and motor-side R_ν
+    let plan = FeedforwardPlan::from_task_reference(
+        &model,
+        &sea,
+        &IkConfig::default(),
+        &st.q,
+        &reference,
+        0.0,
+        8.2,
+        1e-3,
+    )
+    .expect("plan");
+    let mut ff_cfg = MpcConfig::new(MpcKind::MotorVelocity);
+    ff_cfg.vm_input_reference = VmInputReference::Feedforward;
+    ff_cfg.weights.r_nu_joint_side = false;
+    let mut vmf =
+        MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, ff_cfg).expect("mpc");
+    vmf.set_feedforward(Arc::new(plan));
+    let mut tf = 0.0;
+    let rti_ff = median_ns(
+        || {
+            tf += 0.004;
+            std::hint::black_box(vmf.update(tf, &x, &reference).expect("rti").u0[0]);
+        },
+        101,
+        20,
+    );
+    println!(
+        ",  \"mpc_vm_ff_rti\": {{\"states\": 18, \"nodes\": {}, \"median_cpu_us\": {:.1}}}",
+        vmf.nodes(),
+        rti_ff / 1e3
     );
     // the same with the wrench input (12 inputs), every node in contact
     let mut vmw = MpcVmWrench::new(

@@ -4,6 +4,7 @@
 
 use crate::dynamics::{self, Data};
 use crate::error::{Result, SeaMpcError, check_vec};
+use crate::feedforward::FeedforwardPlan;
 use crate::ik::{Ik, IkConfig, pinv_thresholded};
 use crate::model::Model;
 use crate::mpc::{MpcConfig, MpcKind, MpcStatus, MpcTau, MpcVm};
@@ -429,6 +430,15 @@ impl MpcVmController {
     /// Current disturbance estimate (zero without an observer).
     pub fn disturbance_estimate(&self) -> SVector<f64, 6> {
         *self.mpc.disturbance()
+    }
+
+    /// Give the MPC the feedforward plan used by
+    /// [`crate::mpc::VmInputReference::Feedforward`] ("MPC-v_m-ff"; see
+    /// [`crate::feedforward`]). The configuration must select that input reference for
+    /// the plan to have an effect.
+    pub fn with_feedforward(mut self, plan: std::sync::Arc<FeedforwardPlan>) -> Self {
+        self.mpc.set_feedforward(plan);
+        self
     }
 }
 

@@ -28,6 +28,7 @@
 pub mod controller;
 pub mod dynamics;
 pub mod error;
+pub mod feedforward;
 pub mod ik;
 pub mod lq;
 pub mod model;

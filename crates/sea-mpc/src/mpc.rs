@@ -21,6 +21,7 @@
 
 use crate::dynamics::{self, Data};
 use crate::error::{Result, SeaMpcError};
+use crate::feedforward::FeedforwardPlan;
 use crate::lq::{self, LqProblem, LqStage};
 use crate::model::Model;
 use crate::sea::SeaParams;
@@ -29,6 +30,7 @@ use crate::task::{
     orientation_error_jacobian,
 };
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
+use std::sync::Arc;
 
 /// Which input the MPC designs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -157,6 +159,13 @@ pub enum VmInputReference {
     /// rather than motion itself — the analogue for MPC-v_m of MPC-τ's `τ_ref = g(q)` (the
     /// input that holds the current state). Not in the dissertation.
     HoldTorque,
+    /// `v_m,ref = r q̇_g,ref(t)` from a state-independent [`FeedforwardPlan`]
+    /// (`q_g,ref = q_ref + k_s⁻¹ RNEA(q_ref, q̇_ref, q̈_ref)`), set with
+    /// [`Mpc::set_feedforward`]; on each shooting interval the reference is the plan's held
+    /// input over that interval ([`FeedforwardPlan::motor_velocity_over`]). `R_ν` then
+    /// penalises the deviation from the feedforward plan. Not in the dissertation
+    /// ("MPC-v_m-ff" in the crate README).
+    Feedforward,
 }
 
 impl MpcConfig {
@@ -248,6 +257,7 @@ pub struct Mpc<const NX: usize, const NU: usize = 6> {
     jac: DMatrix<f64>,
     refs: Vec<TaskRef>,
     disturbance: SVector<f64, 6>,
+    feedforward: Option<Arc<FeedforwardPlan>>,
 }
 
 /// MPC with torque input.
@@ -258,6 +268,13 @@ pub type MpcVm = Mpc<18>;
 pub type MpcTauWrench = Mpc<12, 12>;
 /// MPC-v_m with the end-effector wrench input: `u = (v_m, λ_ee)`.
 pub type MpcVmWrench = Mpc<18, 12>;
+
+fn missing_plan() -> SeaMpcError {
+    SeaMpcError::InvalidParameter {
+        name: "vm_input_reference".into(),
+        reason: "Feedforward needs a plan: call Mpc::set_feedforward first".into(),
+    }
+}
 
 fn dv6(x: &[f64]) -> DVector<f64> {
     DVector::from_column_slice(x)
@@ -317,6 +334,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             jac: DMatrix::zeros(6, 6),
             refs: Vec::with_capacity(n + 1),
             disturbance: SVector::zeros(),
+            feedforward: None,
         })
     }
 
@@ -360,16 +378,29 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         &self.disturbance
     }
 
+    /// Feedforward plan for [`VmInputReference::Feedforward`] (ignored by the other input
+    /// references). The plan's time axis is the one of [`Mpc::update`]'s `t`.
+    pub fn set_feedforward(&mut self, plan: Arc<FeedforwardPlan>) {
+        self.feedforward = Some(plan);
+    }
+
+    /// The feedforward plan, if one was set.
+    pub fn feedforward(&self) -> Option<&FeedforwardPlan> {
+        self.feedforward.as_deref()
+    }
+
     /// Forget the warm start (next update re-initialises from the measurement).
     pub fn reset(&mut self) {
         self.last_t = None;
     }
 
-    /// Input reference `(ν_ref, λ_des)` at state `x` and `∂ν_ref/∂x` (6 × NX).
+    /// Input reference `(ν_ref, λ_des)` at state `x` on the interval starting at `t`, and
+    /// `∂ν_ref/∂x` (6 × NX).
     fn input_ref(
         &mut self,
         x: &SVector<f64, NX>,
         r: &TaskRef,
+        t: f64,
     ) -> Result<(SVector<f64, NU>, SMatrix<f64, 6, NX>)> {
         let mut uref = SVector::<f64, NU>::zeros();
         for i in 6..NU {
@@ -378,6 +409,13 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let mut d = SMatrix::<f64, 6, NX>::zeros();
         match (self.kind, self.config.vm_input_reference) {
             (MpcKind::MotorVelocity, VmInputReference::Zero) => {}
+            (MpcKind::MotorVelocity, VmInputReference::Feedforward) => {
+                let plan = self.feedforward.as_ref().ok_or_else(missing_plan)?;
+                let v = plan.motor_velocity_over(t, self.dt);
+                for i in 0..6 {
+                    uref[i] = v[i];
+                }
+            }
             (MpcKind::MotorVelocity, VmInputReference::HoldTorque) => {
                 for i in 0..6 {
                     let g = self.sea.gear_ratio[i];
@@ -525,6 +563,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         x: &SVector<f64, NX>,
         u: Option<&SVector<f64, NU>>,
         r: &TaskRef,
+        t_node: f64,
     ) -> Result<(
         SMatrix<f64, NX, NX>,
         SVector<f64, NX>,
@@ -573,7 +612,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let mut gr = SVector::<f64, NU>::zeros();
         let mut s = SMatrix::<f64, NU, NX>::zeros();
         if let Some(u) = u {
-            let (uref, duref) = self.input_ref(x, r)?;
+            let (uref, duref) = self.input_ref(x, r, t_node)?;
             let scale = |i: usize| {
                 if self.kind == MpcKind::MotorVelocity && w.r_nu_joint_side {
                     1.0 / self.sea.gear_ratio[i].powi(2)
@@ -647,6 +686,12 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                 index: 0,
             });
         }
+        if self.kind == MpcKind::MotorVelocity
+            && self.config.vm_input_reference == VmInputReference::Feedforward
+            && self.feedforward.is_none()
+        {
+            return Err(missing_plan());
+        }
         let n = self.config.nodes;
         match self.last_t {
             None => {
@@ -654,7 +699,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                     *xk = *x;
                 }
                 let r0 = reference.at(t);
-                let (uref, _) = self.input_ref(x, &r0)?;
+                let (uref, _) = self.input_ref(x, &r0, t)?;
                 for uk in self.us.iter_mut() {
                     *uk = uref;
                 }
@@ -693,7 +738,8 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         for k in 0..n {
             let (xk, uk) = (self.xs[k], self.us[k]);
             let (xn, a, b) = self.interval(&xk, &uk, refs[k].contact)?;
-            let (hq, g, hr, gr, s) = self.cost_terms(&xk, Some(&uk), &refs[k])?;
+            let (hq, g, hr, gr, s) =
+                self.cost_terms(&xk, Some(&uk), &refs[k], t + k as f64 * self.dt)?;
             let st = &mut self.problem.stages[k];
             st.a = a;
             st.b = b;
@@ -706,7 +752,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             st.s = s * w;
         }
         let xn = self.xs[n];
-        let (hq, g, ..) = self.cost_terms(&xn, None, &refs[n])?;
+        let (hq, g, ..) = self.cost_terms(&xn, None, &refs[n], t + n as f64 * self.dt)?;
         self.refs = refs;
         self.problem.qf = hq * 2.0;
         self.problem.qf_v = g * 2.0;
@@ -883,8 +929,8 @@ mod tests {
             nalgebra::Vector6::zeros(),
             nalgebra::Vector6::zeros(),
         );
-        let (hq0, g0, hr0, gr0, s0) = zero.cost_terms(&x, Some(&u), &r).unwrap();
-        let (hq1, g1, hr1, gr1, s1) = ht.cost_terms(&x, Some(&u), &r).unwrap();
+        let (hq0, g0, hr0, gr0, s0) = zero.cost_terms(&x, Some(&u), &r, 0.0).unwrap();
+        let (hq1, g1, hr1, gr1, s1) = ht.cost_terms(&x, Some(&u), &r, 0.0).unwrap();
         assert_eq!(hr0, hr1);
         assert_eq!(s0, SMatrix::<f64, 6, 18>::zeros());
         for i in 0..6 {
@@ -895,6 +941,59 @@ mod tests {
             assert!((s1[(i, 6 + i)] + w * g).abs() < 1e-12);
             assert!((hq1[(6 + i, 6 + i)] - hq0[(6 + i, 6 + i)] - w * g * g).abs() < 1e-9);
             assert!((g1[6 + i] - g0[6 + i] + w * g * res).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn feedforward_reference_cost_terms() {
+        let kind = MpcKind::MotorVelocity;
+        let mut zero_cfg = MpcConfig::new(kind);
+        zero_cfg.weights.r_nu_joint_side = false;
+        let mut ff_cfg = zero_cfg.clone();
+        ff_cfg.vm_input_reference = VmInputReference::Feedforward;
+        let sea = SeaParams::default();
+        let m = model();
+        // plan: every joint moves linearly at 0.2 rad/s from 0 (static torque changes too)
+        let samples: Vec<DVector<f64>> = (0..200)
+            .map(|k| DVector::from_element(6, 0.2 * k as f64 * 1e-3))
+            .collect();
+        let plan =
+            Arc::new(FeedforwardPlan::from_joint_samples(&m, &sea, 0.0, 1e-3, &samples).unwrap());
+        let mut zero = MpcVm::new(m.clone(), sea.clone(), kind, zero_cfg.clone()).unwrap();
+        let mut ff = MpcVm::new(m.clone(), sea.clone(), kind, ff_cfg).unwrap();
+        let x = SVector::<f64, 18>::from_fn(|i, _| 0.3 * ((i as f64) * 0.7).sin());
+        let u = SVector::<f64, 6>::from_fn(|i, _| 20.0 * ((i as f64) * 1.3).cos());
+        let r = TaskRef::free_space(
+            nalgebra::Vector3::new(0.3, 0.0, 0.4),
+            nalgebra::Matrix3::identity(),
+            nalgebra::Vector6::zeros(),
+            nalgebra::Vector6::zeros(),
+        );
+        // without a plan the variant is an error, not a silent zero reference
+        let refs = TaskRefConst(r.clone());
+        assert!(ff.update(0.0, &x, &refs).is_err());
+        ff.set_feedforward(plan.clone());
+        let t = 0.05;
+        let (hq0, g0, hr0, gr0, s0) = zero.cost_terms(&x, Some(&u), &r, t).unwrap();
+        let (hq1, g1, hr1, gr1, s1) = ff.cost_terms(&x, Some(&u), &r, t).unwrap();
+        // state-independent reference: same Hessians, no cross term, shifted gradient
+        assert_eq!((hq0, g0, hr0, s0), (hq1, g1, hr1, s1));
+        let vref = plan.motor_velocity_over(t, ff.node_dt());
+        for i in 0..6 {
+            let w = zero_cfg.weights.r_nu[i];
+            assert!((gr0[i] - w * u[i]).abs() < 1e-12 * (1.0 + gr0[i].abs()));
+            assert!((gr1[i] - w * (u[i] - vref[i])).abs() < 1e-12 * (1.0 + gr1[i].abs()));
+            // 0.2 rad/s on the joint side → 10 rad/s on the motor side, plus the (small)
+            // rate of the gravity-torque deflection
+            assert!((vref[i] - 10.0).abs() < 2.0, "joint {i}: {}", vref[i]);
+        }
+        assert!(ff.update(0.0, &x, &refs).is_ok());
+    }
+
+    struct TaskRefConst(TaskRef);
+    impl TaskReference for TaskRefConst {
+        fn at(&self, _t: f64) -> TaskRef {
+            self.0.clone()
         }
     }
 

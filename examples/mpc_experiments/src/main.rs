@@ -13,6 +13,7 @@ use sea_mpc::controller::{
     ControlStatus, Controller, IdConfig, InverseDynamics, JointPd, MpcTauController,
     MpcVmController,
 };
+use sea_mpc::feedforward::FeedforwardPlan;
 use sea_mpc::ik::pinv_thresholded;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcStatus, MpcVm, VmInputReference};
 use sea_mpc::observer::ObserverConfig;
@@ -21,6 +22,7 @@ use sea_mpc::task::{TaskRef, TaskReference, orientation_error};
 use sea_mpc::{Data, Model, SeaMpcError, dynamics};
 use serde_json::{Value, json};
 use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Instant;
 
 const Q0: [f64; 6] = [0.0, 0.5, 1.3, -0.3, 0.0, 0.0];
@@ -166,6 +168,10 @@ struct RunLog {
     solve_us: Vec<f64>,
     diverged: bool,
     diverged_at: Option<f64>,
+    /// Why the run stopped early (controller error or status, distance, plant error).
+    diverged_reason: Option<String>,
+    /// MPC-v_m-ff only: size of its feedforward plan over the run.
+    ff_plan: Option<Value>,
     /// Added stiffness (eq. 3.11 / LQR gain / eq. 3.12) at the representative time point
     /// (half-way through the run), as the controller reports it.
     stiffness: Option<Stiffness>,
@@ -192,6 +198,14 @@ enum Ctl {
     /// input reference `v_m,ref = r q̇` and Table A.2's `R_ν` on the motor-side `v_m`
     /// (`VmInputReference::HoldTorque`, `r_nu_joint_side = false`).
     MpcVmHoldTorque,
+    /// Variant declared before it was measured (session 4), not the dissertation's
+    /// formulation: "MPC-v_m-ff", MPC-v_m with the state-independent feedforward input
+    /// reference `v_m,ref = r q̇_g,ref(t)` (`VmInputReference::Feedforward`, a
+    /// `FeedforwardPlan` from the baseline's IK of the reference) and Table A.2's `R_ν` on
+    /// the motor-side `v_m`; with the momentum observer.
+    MpcVmFf,
+    /// The same without the observer.
+    MpcVmFfNoObserver,
 }
 
 impl Ctl {
@@ -202,10 +216,27 @@ impl Ctl {
             Ctl::MpcVm => "mpc_vm",
             Ctl::MpcVmNoObserver => "mpc_vm_no_observer",
             Ctl::MpcVmHoldTorque => "mpc_vm_hold_torque_ref",
+            Ctl::MpcVmFf => "mpc_vm_ff",
+            Ctl::MpcVmFfNoObserver => "mpc_vm_ff_no_observer",
         }
     }
     fn is_mpc(self) -> bool {
         self != Ctl::Id
+    }
+    fn is_ff(self) -> bool {
+        matches!(self, Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver)
+    }
+    fn has_observer(self) -> bool {
+        matches!(self, Ctl::MpcVm | Ctl::MpcVmHoldTorque | Ctl::MpcVmFf)
+    }
+    /// The MPC configuration this controller runs with.
+    fn mpc_config(self, settings: &Settings) -> MpcConfig {
+        let c = settings.mpc_config(self.kind());
+        match self {
+            Ctl::MpcVmHoldTorque => hold_torque_config(c),
+            Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => ff_config(c),
+            _ => c,
+        }
     }
     fn kind(self) -> MpcKind {
         if self == Ctl::MpcTau {
@@ -288,7 +319,27 @@ fn make_controller(
     sea: &SeaParams,
     rate: f64,
     settings: &Settings,
+    plan: Option<Arc<FeedforwardPlan>>,
 ) -> Result<AnyController, ExpError> {
+    if c.is_ff() {
+        let plan = plan.ok_or_else(|| {
+            ExpError::Usage(format!("{}: no feedforward plan was built", c.name()))
+        })?;
+        let mut ctrl = MpcVmController::new(
+            model.clone(),
+            sea.clone(),
+            c.mpc_config(settings),
+            1.0 / rate,
+        )
+        .context("MPC-v_m-ff controller")?
+        .with_feedforward(plan);
+        if c.has_observer() {
+            ctrl = ctrl
+                .with_disturbance_observer(model.clone(), settings.observer_config(sea))
+                .context("MPC-v_m-ff observer")?;
+        }
+        return Ok(AnyController::Vm(Box::new(ctrl)));
+    }
     let q0 = DVector::from_column_slice(&Q0);
     let vm = |cfg: MpcConfig| MpcVmController::new(model.clone(), sea.clone(), cfg, 1.0 / rate);
     let vm_cfg = settings.mpc_config(MpcKind::MotorVelocity);
@@ -325,7 +376,64 @@ fn make_controller(
                 .context("MPC-v_m controller (hold-torque reference) with observer")?
                 .into(),
         ),
+        Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => unreachable!("handled above"),
     })
+}
+
+/// The `mpc_vm_ff` variant of a MPC-v_m configuration: feedforward input reference,
+/// Table A.2's `R_ν` on the motor-side `v_m` (declared before it was measured).
+fn ff_config(mut c: MpcConfig) -> MpcConfig {
+    c.vm_input_reference = VmInputReference::Feedforward;
+    c.weights.r_nu_joint_side = false;
+    c
+}
+
+/// Largest entries of a feedforward plan over `[0, t_end]` (1 ms samples; the motor
+/// velocity as the MPC uses it, held over 10 ms intervals).
+fn plan_stats(plan: &FeedforwardPlan, t_end: f64) -> Value {
+    let n = (t_end / FF_PLAN_DT).round() as usize;
+    let (mut v, mut vh, mut tau, mut t_v) = (0.0f64, 0.0f64, 0.0f64, 0.0);
+    for k in 0..=n {
+        let t = k as f64 * FF_PLAN_DT;
+        let a = plan.motor_velocity(t).amax();
+        if a > v {
+            v = a;
+            t_v = t;
+        }
+        vh = vh.max(plan.motor_velocity_over(t, 0.01).amax());
+        tau = tau.max(plan.joint_torque(t).amax());
+    }
+    json!({
+        "max_abs_motor_velocity_ref_rad_s": v,
+        "at_s": t_v,
+        "max_abs_motor_velocity_ref_over_10ms_rad_s": vh,
+        "max_abs_torque_ref_nm": tau,
+    })
+}
+
+/// Sample interval of the feedforward plans (s): the 1 kHz IK loop of §2.5.3.
+const FF_PLAN_DT: f64 = 1e-3;
+
+/// Feedforward plan for `reference`: the baseline's IK (`IdConfig::default().ik`) from
+/// [`Q0`], stepped every [`FF_PLAN_DT`] over the run plus one MPC horizon.
+fn ff_plan(
+    model: &Model,
+    sea: &SeaParams,
+    reference: &dyn TaskReference,
+    t_end: f64,
+    horizon: f64,
+) -> Result<FeedforwardPlan, ExpError> {
+    FeedforwardPlan::from_task_reference(
+        model,
+        sea,
+        &IdConfig::default().ik,
+        &DVector::from_column_slice(&Q0),
+        reference,
+        0.0,
+        t_end + horizon + 0.02,
+        FF_PLAN_DT,
+    )
+    .context("feedforward plan (IK + RNEA of the reference)")
 }
 
 /// The `mpc_vm_hold_torque_ref` variant of a MPC-v_m configuration.
@@ -380,7 +488,20 @@ struct Experiment<'a> {
 
 fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> {
     let (plant_model, sea, rate, reference) = (e.plant_model, e.sea, e.rate, e.reference);
-    let mut ctrl = make_controller(c, e.ctrl_model, sea, rate, settings)?;
+    let plan = if c.is_ff() {
+        let horizon = c.mpc_config(settings).horizon;
+        Some(Arc::new(ff_plan(
+            e.ctrl_model,
+            sea,
+            reference,
+            e.t_end,
+            horizon,
+        )?))
+    } else {
+        None
+    };
+    let ff_stats = plan.as_ref().map(|p| plan_stats(p, e.t_end));
+    let mut ctrl = make_controller(c, e.ctrl_model, sea, rate, settings, plan)?;
     let q0 = DVector::from_column_slice(&Q0);
     let st = PlantState::at_rest(plant_model, sea, &q0).context("plant rest state at Q0")?;
     let mut plant =
@@ -390,7 +511,10 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
         .frame_id("ee")
         .context("end-effector frame of the plant")?;
     let steps = (e.t_end * rate).round() as usize;
-    let mut log = RunLog::default();
+    let mut log = RunLog {
+        ff_plan: ff_stats,
+        ..RunLog::default()
+    };
     let k_stiff = steps / 2;
     for k in 0..steps {
         let t = k as f64 / rate;
@@ -402,9 +526,10 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
         let t0 = Instant::now();
         let out = match ctrl.get().update(t, &plant.state, reference) {
             Ok(o) => o,
-            Err(_) => {
+            Err(err) => {
                 log.diverged = true;
                 log.diverged_at = Some(t);
+                log.diverged_reason = Some(format!("controller error: {err}"));
                 break;
             }
         };
@@ -433,12 +558,19 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
         log.p_ref.push(r.position);
         log.e_o.push(orientation_error(&r.rotation, &pl.rot));
         let far = (pl.trans - r.position).norm() > 0.5;
-        if out.status == ControlStatus::Diverged
-            || far
-            || plant.step(&out.command, 1.0 / rate).is_err()
-        {
+        let reason = if out.status == ControlStatus::Diverged {
+            Some("controller status Diverged (safe hold)".to_string())
+        } else if far {
+            Some("end effector more than 0.5 m from the reference".to_string())
+        } else if let Err(err) = plant.step(&out.command, 1.0 / rate) {
+            Some(format!("plant: {err}"))
+        } else {
+            None
+        };
+        if reason.is_some() {
             log.diverged = true;
             log.diverged_at = Some(t);
+            log.diverged_reason = reason;
             break;
         }
     }
@@ -883,6 +1015,8 @@ fn main() -> Result<(), ExpError> {
         Ctl::MpcVm,
         Ctl::MpcVmNoObserver,
         Ctl::MpcVmHoldTorque,
+        Ctl::MpcVmFf,
+        Ctl::MpcVmFfNoObserver,
     ]
     .into_iter()
     .filter(|c| {
@@ -957,14 +1091,13 @@ fn main() -> Result<(), ExpError> {
                     "added_stiffness_evolution": stiffness_evolution(&log, 0.02),
                     "diverged": log.diverged,
                     "diverged_at_s": log.diverged_at,
+                    "diverged_reason": log.diverged_reason,
+                    "feedforward_plan": log.ff_plan,
                     "joint_level_feedback": c == Ctl::Id || c == Ctl::MpcTau,
-                    "disturbance_observer": c == Ctl::MpcVm || c == Ctl::MpcVmHoldTorque,
+                    "disturbance_observer": c.has_observer(),
                 });
                 if c.is_mpc() {
-                    let mut cfg = settings.mpc_config(c.kind());
-                    if c == Ctl::MpcVmHoldTorque {
-                        cfg = hold_torque_config(cfg);
-                    }
+                    let cfg = c.mpc_config(&settings);
                     entry["mpc"] = json!({
                         "solve_time_us": {"median": pct(&log.solve_us, 0.5), "p99": pct(&log.solve_us, 0.99), "max": pct(&log.solve_us, 1.0)},
                         "horizon_nodes": cfg.nodes,
@@ -1047,6 +1180,28 @@ fn main() -> Result<(), ExpError> {
             }
             _ => Value::Null,
         };
+        // the same criteria for the declared MPC-v_m-ff variant (session 4)
+        let ff_checks = |c: Ctl| match (
+            find(c, "pick_and_place", rate),
+            find(c, "pick_and_place_unmodeled_0.92kg", rate),
+        ) {
+            (Some(n), Some(m)) => {
+                let growth = z(m) / z(n) - 1.0;
+                let k = n["max_abs_added_stiffness_nm_per_rad"]
+                    .as_f64()
+                    .unwrap_or(f64::NAN);
+                json!({
+                    "nominal_position_ise_le_id": sum(n, "position_ise_m2") <= sum(id_n, "position_ise_m2"),
+                    "nominal_rotation_ise_le_id": sum(n, "rotation_ise_rad2") <= sum(id_n, "rotation_ise_rad2"),
+                    "mass_z_ise_growth": growth,
+                    "mass_growth_le_25pct_and_id_grows_more": growth <= 0.25 && id_growth > growth,
+                    "max_added_stiffness": k,
+                    "stiffness_smaller_than_id": k < kid,
+                    "diverged_any": n["diverged"].as_bool().unwrap_or(true) || m["diverged"].as_bool().unwrap_or(true),
+                })
+            }
+            _ => Value::Null,
+        };
         checks.push(json!({
             "rate_hz": rate,
             "nominal_mpc_vm_position_ise_le_id": sum(vm_n, "position_ise_m2") <= sum(id_n, "position_ise_m2"),
@@ -1059,6 +1214,8 @@ fn main() -> Result<(), ExpError> {
             "mpc_vm_stiffness_smaller_than_id": kvm < kid,
             "stiffness_over_the_whole_run": over_run,
             "mpc_tau_diverged_with_unmodeled_mass": tau_m["diverged"],
+            "mpc_vm_ff": ff_checks(Ctl::MpcVmFf),
+            "mpc_vm_ff_no_observer": ff_checks(Ctl::MpcVmFfNoObserver),
             "mass_mpc_vm_no_observer_z_ise_growth": match (
                 find(Ctl::MpcVmNoObserver, "pick_and_place", rate),
                 find(Ctl::MpcVmNoObserver, "pick_and_place_unmodeled_0.92kg", rate),
@@ -1103,6 +1260,8 @@ fn main() -> Result<(), ExpError> {
             "inverse_dynamics": id_parts,
             "mpc_vm": vm_parts(Ctl::MpcVm),
             "mpc_vm_no_observer": vm_parts(Ctl::MpcVmNoObserver),
+            "mpc_vm_ff": vm_parts(Ctl::MpcVmFf),
+            "mpc_vm_ff_no_observer": vm_parts(Ctl::MpcVmFfNoObserver),
         }));
     }
     let k250 = find(Ctl::MpcVm, "pick_and_place", 250.0)
@@ -1123,7 +1282,13 @@ fn main() -> Result<(), ExpError> {
             "kind": "generalized-momentum observer on the controller's model, fed with the measured spring torque k_s (q_g - q); estimate added to the MPC prediction model as a constant joint torque over the horizon (offset-free MPC)",
             "gain_per_s": settings.observer_config(&sea).gain,
             "static_init": true,
-            "controllers": ["mpc_vm"],
+            "controllers": ["mpc_vm", "mpc_vm_hold_torque_ref", "mpc_vm_ff"],
+        },
+        "mpc_vm_ff": {
+            "declared": "declared by the lead before any measurement (session 4); not in the dissertation",
+            "input_reference": "v_m,ref = r dq_g,ref/dt with q_g,ref = q_ref + tau_ref / k_s, tau_ref = RNEA(q_ref, dq_ref, ddq_ref); q_ref = the baseline's IK (IdConfig::default().ik) of the reference stepped at 1 ms from Q0; dq_ref, ddq_ref central differences on the 1 ms samples; on each 10 ms shooting interval the reference is r (q_g,ref(t+h) - q_g,ref(t)) / h",
+            "weights": "Table A.2 MPC v_m column, R_nu on the motor-side v_m (r_nu_joint_side = false)",
+            "plan_sample_interval_s": FF_PLAN_DT,
         },
         "runs": runs,
         "checks": checks,
@@ -1270,6 +1435,8 @@ fn figures(
         Ctl::MpcVm => "MPC v_m",
         Ctl::MpcVmNoObserver => "MPC v_m, no observer",
         Ctl::MpcVmHoldTorque => "MPC v_m, v_m,ref = r dq (study)",
+        Ctl::MpcVmFf => "MPC v_m-ff (declared variant)",
+        Ctl::MpcVmFfNoObserver => "MPC v_m-ff, no observer",
     };
     let track = |exp: &str, axis: usize, ctls: &[Ctl]| {
         let mut series = Vec::new();

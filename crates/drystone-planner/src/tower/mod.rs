@@ -459,6 +459,12 @@ pub struct TowerPlan {
     pub evaluations: usize,
     /// Why evaluations were rejected, counted over the whole search.
     pub rejections: RejectCounts,
+    /// Analytic seats tried (see [`TowerConfig::n_seat_seeds`]).
+    pub seats_tried: usize,
+    /// Why seats were rejected (included in `rejections` too).
+    pub seat_rejections: RejectCounts,
+    /// Seats that survived every check.
+    pub seats_accepted: usize,
 }
 
 /// Why evaluated poses were rejected (counts over one search).
@@ -1243,6 +1249,15 @@ pub fn search_tower_pose(
         })
         .collect();
     let evaluations = results.iter().map(|r| r.1).sum();
+    let (mut seats_tried, mut seats_accepted) = (0, 0);
+    let mut seat_rejections = RejectCounts::default();
+    for (r, t) in results.iter().zip(&tasks) {
+        if t.2.is_some() {
+            seats_tried += 1;
+            seats_accepted += usize::from(r.0.is_some());
+            seat_rejections.add(&r.2);
+        }
+    }
     let mut rejections = RejectCounts::default();
     for r in &results {
         rejections.add(&r.2);
@@ -1266,12 +1281,17 @@ pub fn search_tower_pose(
         per_stone,
         evaluations,
         rejections,
+        seats_tried,
+        seat_rejections,
+        seats_accepted,
     })
 }
 
 /// The load of every placed level: its support polygon on the stone below (or the
-/// ground) and the mass and first moment of the stones from it up.
-fn stack_loads(inventory: &[TowerStone], state: &TowerState, cfg: &TowerConfig) -> Vec<Load> {
+/// ground, from the contacts of the resting configuration, see [`top_support`]) and the
+/// mass and first moment of the stones from it up. Levels without a support polygon are
+/// left out.
+pub fn stack_loads(inventory: &[TowerStone], state: &TowerState, cfg: &TowerConfig) -> Vec<Load> {
     let n = state.placed.len();
     (0..n)
         .filter_map(|j| {

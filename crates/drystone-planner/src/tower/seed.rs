@@ -96,7 +96,7 @@ pub fn stack_top_faces(
                     .iter()
                     .any(|v| n.dot(&(p.pose * v).coords) > d + clearance)
             });
-            (!pokes).then(|| WorldFace {
+            (!pokes).then_some(WorldFace {
                 normal: n,
                 polygon: poly,
                 area: f.area,

@@ -312,6 +312,8 @@ fn rest_rotation(
 #[derive(Clone)]
 struct Fitted {
     route: CandidateRoute,
+    /// Failed the ground-map support check; physics judges its support.
+    physics_support: bool,
     stone: usize,
     face: usize,
     rim: usize,
@@ -520,6 +522,22 @@ impl Ctx<'_> {
         q: &UnitQuaternion<f64>,
         p: &Point3<f64>,
     ) -> (WallCostTerms, Option<CandidateOutcome>) {
+        self.evaluate_with(stone, face, rim_pt, edge_mid, q, p, true)
+    }
+
+    /// [`Ctx::evaluate`], optionally without the ground-map support check (for fits
+    /// whose support physics judges with the real contact set).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_with(
+        &self,
+        stone: usize,
+        face: usize,
+        rim_pt: &Point3<f64>,
+        edge_mid: &Point3<f64>,
+        q: &UnitQuaternion<f64>,
+        p: &Point3<f64>,
+        check_support: bool,
+    ) -> (WallCostTerms, Option<CandidateOutcome>) {
         let s = &self.stones[stone];
         let cfg = self.cfg;
         let f = &self.target.faces[face];
@@ -558,7 +576,7 @@ impl Ctx<'_> {
             .collect();
         let supported = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
             .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin));
-        if !supported {
+        if check_support && !supported {
             return (terms, Some(CandidateOutcome::NoSupport(touching.len())));
         }
         // rasterise the hull over its footprint: top (with normal) and bottom
@@ -1090,8 +1108,9 @@ fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
     Ok(Baseline { moves, speeds })
 }
 
-/// The whole-wall check of a settled candidate: (largest extra displacement of a
-/// placed stone over the baseline, largest extra late speed of any stone).
+/// The whole-wall check of a settled candidate: (largest extra displacement of any
+/// stone over the baseline — the candidate's baseline is 0, it starts from its settled
+/// pose —, largest extra late speed of any stone).
 fn verify_whole_wall(
     as_built: &AsBuilt,
     base: &Baseline,
@@ -1112,9 +1131,8 @@ fn verify_whole_wall(
         } else {
             (0.0, 0.0)
         };
-        if k < n {
-            worst_move = worst_move.max(moves[k] - bm);
-        }
+        // the candidate starts from its settled pose: it, too, must stay put
+        worst_move = worst_move.max(moves[k] - bm);
         worst_speed = worst_speed.max(speeds[k] - bs);
     }
     Ok((worst_move, worst_speed))
@@ -1283,6 +1301,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                             ctx.evaluate(e.stone, r.face, &r.point, &e.mid, &q, &p);
                         let cand = Fitted {
                             route: CandidateRoute::Descriptor,
+                            physics_support: false,
                             stone: e.stone,
                             face: r.face,
                             rim: ri,
@@ -1357,6 +1376,43 @@ fn plan_band<P: WallPorts + ?Sized>(
             .total_cmp(&fitted[b].terms.total)
             .then(a.cmp(&b))
     });
+    // physics judges the support of the lowest unsupported fits when the geometric
+    // survivors leave room in the pre-screen: the ground map is an upper envelope and
+    // cannot see a stone leaning into its neighbours' sides; rapier's contacts can
+    if cfg.physics_support && order.len() < cfg.prescreen_candidates {
+        let mut low: Vec<usize> = (0..fitted.len())
+            .filter(|&i| matches!(fitted[i].outcome, Some(CandidateOutcome::NoSupport(_))))
+            .collect();
+        low.sort_by(|&a, &b| {
+            fitted[a]
+                .t_world_com
+                .translation
+                .z
+                .total_cmp(&fitted[b].t_world_com.translation.z)
+                .then(a.cmp(&b))
+        });
+        let room = cfg.prescreen_candidates - order.len();
+        let mut added = 0usize;
+        for i in low {
+            if added >= room {
+                break;
+            }
+            let c = &fitted[i];
+            let q = c.t_world_com.rotation;
+            let p = Point3::from(c.t_world_com.translation.vector);
+            let rim_pt = rim[c.rim].point;
+            let (terms, outcome) =
+                ctx.evaluate_with(c.stone, c.face, &rim_pt, &c.edge_mid, &q, &p, false);
+            if outcome.is_none() {
+                fitted[i].terms = terms;
+                fitted[i].outcome = None;
+                fitted[i].physics_support = true;
+                order.push(i);
+                added += 1;
+            }
+        }
+        stats.physics_support = added;
+    }
     // short physics pre-screen of many cheap candidates: drop those that slide or roll
     let all_order = order.clone();
     stats.seconds_geometry = t0.elapsed().as_secs_f64();
@@ -1434,6 +1490,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         }
         reports.push(CandidateReport {
             route: c.route,
+            physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1451,6 +1508,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let c = &fitted[*i];
         reports.push(CandidateReport {
             route: c.route,
+            physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1471,6 +1529,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             let c = &fitted[i];
             reports.push(CandidateReport {
                 route: c.route,
+                physics_support: c.physics_support,
                 stone: c.stone,
                 face: c.face,
                 rim_point: rim[c.rim].point.coords.into(),
@@ -1484,6 +1543,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     for c in fitted.iter().filter(|c| c.outcome.is_some()) {
         reports.push(CandidateReport {
             route: c.route,
+            physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
             rim_point: rim[c.rim].point.coords.into(),
@@ -1630,6 +1690,7 @@ fn rest_candidates(
                     let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
                     let c = Fitted {
                         route: CandidateRoute::Resting,
+                        physics_support: false,
                         stone: si,
                         face: fi,
                         rim: ri,

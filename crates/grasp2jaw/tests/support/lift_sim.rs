@@ -861,7 +861,11 @@ fn trial_inner(
         if closed_through {
             break;
         }
-        calm = if moving || !at_limit { 0.0 } else { calm + cfg.dt };
+        calm = if moving || !at_limit {
+            0.0
+        } else {
+            calm + cfg.dt
+        };
         if calm > 0.3 && t > 0.5 {
             break;
         }

@@ -254,6 +254,7 @@ pub(super) fn valley_candidates(
                     out.push(ctx.rest_if_unsupported(
                         Fitted {
                             route: CandidateRoute::Valley,
+                            physics_support: false,
                             stone: si,
                             face: fi,
                             rim: ri,

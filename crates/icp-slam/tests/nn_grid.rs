@@ -1,0 +1,39 @@
+//! The fixed-radius grid gives the same nearest neighbour as the k-d tree.
+
+use icp_slam::{NnGrid, PointTree};
+use nalgebra::Point3;
+use proptest::prelude::*;
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    #[test]
+    fn grid_matches_kdtree_within_reach(
+        raw in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0, -0.5f64..0.5), 20..300),
+        queries in prop::collection::vec((-2.2f64..2.2, -2.2f64..2.2, -0.7f64..0.7), 1..40),
+        cell in 0.05f64..1.0,
+        frac in 0.1f64..1.0,
+    ) {
+        let pts: Vec<Point3<f64>> = raw.iter().map(|&(x, y, z)| Point3::new(x, y, z)).collect();
+        let grid = NnGrid::new(&pts, cell).unwrap();
+        let tree = PointTree::new(&pts).unwrap();
+        let radius = frac * grid.reach();
+        for &(x, y, z) in &queries {
+            let q = Point3::new(x, y, z);
+            let (j, d2) = tree.nearest(&q);
+            match grid.nearest_within(&q, radius) {
+                Some((g, gd2)) => {
+                    prop_assert!((gd2 - d2).abs() < 1e-12, "grid {gd2} tree {d2}");
+                    prop_assert!(((pts[g] - q).norm_squared() - gd2).abs() < 1e-12);
+                }
+                None => prop_assert!(d2 > radius * radius, "missed {j} at {}", d2.sqrt()),
+            }
+        }
+    }
+}
+
+#[test]
+fn grid_rejects_bad_input() {
+    assert!(NnGrid::new(&[], 0.1).is_err());
+    assert!(NnGrid::new(&[Point3::origin()], 0.0).is_err());
+    assert!(NnGrid::new(&[Point3::new(f64::NAN, 0.0, 0.0)], 0.1).is_err());
+}
