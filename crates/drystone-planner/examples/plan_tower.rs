@@ -14,8 +14,10 @@
 //! moves no stone more than 5 mm / 2°.
 //!
 //! Other flags: `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
-//! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`,
-//! `--check-last-support 0|1`, `--dissertation 1` (Table 6.1 search only: no face seeds,
+//! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`, `--n-seat-seeds`,
+//! `--w-margin`, `--top-tilt-deg`, `--analyse 1` (analytic bound of every 4-stone tower:
+//! no simulation),
+//! `--check-last-support 0|1`, `--dissertation 1` (Table 6.1 search only: no face or seat seeds, no margin term,
 //! no look-ahead, no settling or noise checks).
 //!
 //! Prints one JSON object: {runs, all_four_fraction, seconds_per_stone_median, per_run}.
@@ -164,6 +166,8 @@ fn main() {
     let mut cfg = TowerConfig::default();
     if arg(&args, "--dissertation", 0.0) > 0.5 {
         cfg.n_face_seeds = 0;
+        cfg.n_seat_seeds = 0;
+        cfg.w_margin = 0.0;
         cfg.w_top = 0.0;
         cfg.verify_seconds = 0.0;
         cfg.noise_trials = 0;
@@ -173,6 +177,9 @@ fn main() {
     cfg.n_local = arg(&args, "--n-local", cfg.n_local as f64) as usize;
     cfg.n_face_seeds = arg(&args, "--n-face-seeds", cfg.n_face_seeds as f64) as usize;
     cfg.w_top = arg(&args, "--w-top", cfg.w_top);
+    cfg.n_seat_seeds = arg(&args, "--n-seat-seeds", cfg.n_seat_seeds as f64) as usize;
+    cfg.w_margin = arg(&args, "--w-margin", cfg.w_margin);
+    cfg.top_max_tilt = arg(&args, "--top-tilt-deg", cfg.top_max_tilt.to_degrees()).to_radians();
     cfg.noise_trials = arg(&args, "--noise-trials", cfg.noise_trials as f64) as usize;
     cfg.verify_seconds = arg(&args, "--verify-seconds", cfg.verify_seconds);
     cfg.com_margin = arg(&args, "--com-margin", cfg.com_margin);

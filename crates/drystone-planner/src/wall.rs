@@ -41,6 +41,11 @@
 //!    Two orientation rules per match: the dissertation's (outer face onto the goal
 //!    face, edge onto the rim) and a resting one (bottom face straight down, edge onto
 //!    the rim's horizontal tangent).
+//!    Beyond the dissertation, two more generators ([`CandidateRoute`]): *resting* (each
+//!    stone on its largest stable hull facets, a large face outward, at the lowest rim
+//!    points) and *valley* ("one over two": each resting orientation slid along the rim,
+//!    at the goal face and `valley_inset` behind it, to the local minima of its resting
+//!    CoM height on the ground map — the hollows between the stones below).
 //! 5. Heuristics: inside the target (faces, ends, top), d/h > 0.5 (eq. 7.1), the CoM
 //!    over the polygon of hull vertices touching the ground map (beyond the
 //!    dissertation: a cheap static pre-check), inward, not too steep top (eq. 7.2).
@@ -59,8 +64,14 @@
 //!    rest get a limit-analysis equilibrium margin (friction cones, Clarabel) that must
 //!    be ≥ `min_margin` and adds a cost below `margin_target`.
 //!    When nothing survives, the next untried rim points are planned with the height
-//!    band doubled (up to `band_widenings` times).
-//! 8. The cheapest survivor wins; its placement direction is the least occluded of a
+//!    band doubled (up to `band_widenings` times). If the geometric survivors leave room
+//!    in the pre-screen, the lowest fits that failed only the ground-map support check
+//!    are simulated too (`physics_support`): rapier's contacts see side contacts with
+//!    neighbours that the elevation map cannot.
+//! 8. Whole-wall check (`verify_candidates`): the cheapest survivors are settled with
+//!    every placed stone dynamic; one that moves any stone more than the wall moves on
+//!    its own, or leaves a stone creeping, is dropped (`CandidateOutcome::WallMoved`).
+//! 9. The cheapest survivor wins; its placement direction is the least occluded of a
 //!    fan of approach directions (ray marching against the ground map).
 //!
 //! ```

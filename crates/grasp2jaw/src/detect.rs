@@ -687,8 +687,14 @@ pub(crate) fn try_orientation(
             return true;
         }
         for (w, &id) in pts.iter().zip(ids) {
-            let q = rt * (w - p);
-            if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
+            let v = w - p;
+            // The box is thinnest along z: test that coordinate first.
+            let qz = rt[(2, 0)] * v.x + rt[(2, 1)] * v.y + rt[(2, 2)] * v.z;
+            if !(qz >= lo.z && qz <= hi.z) {
+                continue;
+            }
+            let q = rt * v;
+            if !(q.x >= lo.x && q.x <= hi.x && q.y >= lo.y && q.y <= hi.y) {
                 continue;
             }
             let in_jaw_slab = q.z.abs() <= hw_jaw;

@@ -5,7 +5,9 @@
 //!
 //! By default the flip ends in the default flipping bed (`FlipBed::default()`); `--flat`
 //! flips onto the flat pad; `--bed-depth`, `--bed-flank-deg`, `--bed-bottom`,
-//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed.
+//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed. The intermediate
+//! search uses the re-release check at 2 cm by default (`--rerelease H`, 0 = off);
+//! `--robust-tilt-deg`, `--robust-shift`, `--attempts`, `--max-pert-deg` are further options.
 //!
 //! Stones come from `fixtures/stones/boulders/manifest.json` (binary PLY meshes) if it
 //! exists, otherwise from `reorient::synthetic::stone` (convex, labelled "synthetic").
@@ -415,9 +417,9 @@ fn main() {
     if let Some(n) = getf("--attempts") {
         cfg.intermediate.max_attempts = n.max(1.0) as usize;
     }
-    if let Some(d) = getf("--rerelease") {
-        cfg.intermediate.rerelease_height = d;
-    }
+    // reproducibility check of a feasible intermediate pose: released again from 2 cm (the
+    // flip's release gap) it must come back (`--rerelease 0` turns it off)
+    cfg.intermediate.rerelease_height = getf("--rerelease").unwrap_or(0.02);
     if let Some(d) = getf("--max-pert-deg") {
         cfg.intermediate.max_perturbation = d.to_radians();
     }
@@ -697,6 +699,9 @@ fn main() {
         "placement_redraws_because_no_top_grasp": placement_redraws,
         "drops_per_plan_median": median(&mut drops),
         "ranked_desired_grasps": n_ranked.max(1),
+        "rerelease_height_m": cfg.intermediate.rerelease_height,
+        "robust_tilt_deg": cfg.intermediate.robust_tilt.to_degrees(),
+        "robust_shift_m": cfg.intermediate.robust_shift,
         "placement_tilt_tolerance_deg": tilt.to_degrees(),
         "closing_yaws": n_yaws,
         "desired_rank_used": desired_rank.iter().map(|(k, v)| (k.to_string(), serde_json::Value::from(*v))).collect::<serde_json::Map<_, _>>(),

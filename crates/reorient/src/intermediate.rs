@@ -381,10 +381,11 @@ pub fn find_intermediate_pose_ranked(
             let mut again = SimWorld::new(model, ground, &up, &cfg.settle)?;
             let a = again.run_until_settled(model.mass(), &cfg.settle);
             let ok = a.settled
-                && a.t_world_object.rotation.angle_to(&s.t_world_object.rotation)
+                && a.t_world_object
+                    .rotation
+                    .angle_to(&s.t_world_object.rotation)
                     < 3f64.to_radians()
-                && (a.t_world_object * model.com() - s.t_world_object * model.com()).norm()
-                    < 0.03;
+                && (a.t_world_object * model.com() - s.t_world_object * model.com()).norm() < 0.03;
             rerelease_ok = Some(ok);
             if !ok {
                 supported = false;
