@@ -42,7 +42,7 @@ pub struct Hypothesis {
     /// jaw if positive) while the coupled jaws close, m: the jaw that
     /// touches first pushes the object until the other one touches. 0 for
     /// the static-object closing model (`PlannerParams::coupled_closing`
-    /// off, the default). The contacts are the points of the object (in its unshifted
+    /// off). The contacts are the points of the object (in its unshifted
     /// pose) that the jaws touch after this push.
     pub closing_shift: f64,
 }
@@ -687,14 +687,8 @@ pub(crate) fn try_orientation(
             return true;
         }
         for (w, &id) in pts.iter().zip(ids) {
-            let v = w - p;
-            // The box is thinnest along z: test that coordinate first.
-            let qz = rt[(2, 0)] * v.x + rt[(2, 1)] * v.y + rt[(2, 2)] * v.z;
-            if !(qz >= lo.z && qz <= hi.z) {
-                continue;
-            }
-            let q = rt * v;
-            if !(q.x >= lo.x && q.x <= hi.x && q.y >= lo.y && q.y <= hi.y) {
+            let q = rt * (w - p);
+            if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
             let in_jaw_slab = q.z.abs() <= hw_jaw;

@@ -70,15 +70,15 @@ pub struct PlannerParams {
     /// only trustworthy when that push is short. Default 0.05 m (a choice
     /// of this crate).
     pub max_closing_push: f64,
-    /// Coupled closing model (not in the dissertation; default off — in the
-    /// session-3 lift trials it changed the lift rate by less than the noise
-    /// of 50 trials and costs ≈ 28 % more instructions per plan): the
-    /// HEAP jaws share one actuator, so the jaw that touches first pushes
-    /// the object along the closing axis until the other touches. With this
-    /// on, detection shifts the object until both jaws meet it at the same
-    /// angle and uses *those* contacts (and angles) for force closure, the
-    /// closing checks and the ranking ([`Hypothesis::closing_shift`]); off,
-    /// each jaw closes onto the static object independently.
+    /// Coupled closing model (not in the dissertation; **on by default**):
+    /// the HEAP jaws share one actuator (§4.4), so the jaw that touches
+    /// first pushes the object along the closing axis until the other
+    /// touches. Detection shifts the object until both jaws meet it at the
+    /// same angle and uses *those* contacts (and angles) for force closure,
+    /// the closing checks and the ranking ([`Hypothesis::closing_shift`]);
+    /// off, each jaw closes onto the static object independently. In the
+    /// rapier lift trials with one closing DoF (README, Status) the coupled
+    /// model lifted 82 of 100 stones, the static one 75.
     pub coupled_closing: bool,
     /// Friction-cone safety margin of the force-closure test, rad (not in
     /// the dissertation): the planner tests the contacts against cones of

@@ -763,6 +763,36 @@ mod tests {
         assert!(bad.validate().is_err());
     }
 
+    /// With the re-release check a box resting on a face is accepted (it comes back), and
+    /// the attempt records the check; a bad height is a config error.
+    #[test]
+    fn rerelease_check_accepts_a_stable_face() {
+        let (m, g) = top_grasp_on_box();
+        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
+        let cfg = IntermediateConfig {
+            rerelease_height: 0.02,
+            ..Default::default()
+        };
+        let out = find_intermediate_pose(&m, &Ground::default(), &g, &always, None, &cfg).unwrap();
+        assert_eq!(out.chosen, Some(0));
+        assert_eq!(out.attempts[0].rerelease_ok, Some(true));
+        let off = find_intermediate_pose(
+            &m,
+            &Ground::default(),
+            &g,
+            &always,
+            None,
+            &IntermediateConfig::default(),
+        )
+        .unwrap();
+        assert_eq!(off.attempts[0].rerelease_ok, None);
+        let bad = IntermediateConfig {
+            rerelease_height: -0.1,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+
     #[test]
     fn grasp_far_from_object_is_rejected() {
         let (m, mut g) = top_grasp_on_box();

@@ -2,6 +2,10 @@
 //! support-polygon cost (eq. 6.3, Algorithm 2, Table 6.1), gradient descent on the pose
 //! (eqs. 6.4–6.8) with `n_local` random restarts, best stone and pose over the available
 //! set. Physics is rapier; candidates and restarts run in parallel with rayon.
+//!
+//! Beyond the dissertation: analytic face-on-face seats on the stack's top face with a
+//! look-ahead over the remaining stones ([`seed`]), checked by Algorithm 1 and settling
+//! with placement noise.
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
