@@ -6,7 +6,15 @@ use nalgebra::Point3;
 use pcseg::detection::{DetectionParams, ModelFeatures, detect};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut a = std::env::args().skip(1);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    println!("{}", run(&args)?);
+    Ok(())
+}
+
+/// The command: parses `args` (without the program name) and returns the JSON object
+/// that `main` prints (also called by `tests/cli.rs`).
+pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+    let mut a = args.iter().cloned();
     let (m, s) = (
         a.next().ok_or("usage: detect MODEL SCENE")?,
         a.next().ok_or("usage: detect MODEL SCENE")?,
@@ -33,6 +41,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         None => serde_json::json!({"detected": false, "ms": ms}),
     };
-    println!("{out}");
-    Ok(())
+    Ok(out)
 }

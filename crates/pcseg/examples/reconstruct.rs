@@ -4,7 +4,15 @@ use pcseg::normals::{NormalParams, estimate_normals};
 use pcseg::recon::{ReconParams, mass_properties, reconstruct};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut a = std::env::args().skip(1);
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    println!("{}", run(&args)?);
+    Ok(())
+}
+
+/// The command: parses `args` (without the program name) and returns the JSON object
+/// that `main` prints (also called by `tests/cli.rs`).
+pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
+    let mut a = args.iter().cloned();
     let (i, o) = (
         a.next().ok_or("usage: reconstruct IN OUT")?,
         a.next().ok_or("usage: reconstruct IN OUT")?,
@@ -19,10 +27,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let ms = t.elapsed().as_secs_f64() * 1e3;
     pcseg::io::write_mesh(&o, &rec.mesh)?;
     let mp = mass_properties(&rec.mesh, 2700.0).ok();
-    println!(
-        "{}",
-        serde_json::json!({"volume_m3": mp.map(|m| m.volume), "watertight": rec.watertight,
-            "triangles": rec.mesh.triangles.len(), "com": mp.map(|m| [m.com.x, m.com.y, m.com.z]), "ms": ms})
-    );
-    Ok(())
+    Ok(serde_json::json!({"volume_m3": mp.map(|m| m.volume), "watertight": rec.watertight,
+            "triangles": rec.mesh.triangles.len(), "com": mp.map(|m| [m.com.x, m.com.y, m.com.z]), "ms": ms}))
 }

@@ -3,6 +3,14 @@
 use pcseg::segment::{SegmentParams, segment};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    println!("{}", run(&args)?);
+    Ok(())
+}
+
+/// The command: parses `args` (without the program name) and returns the JSON object
+/// that `main` prints (also called by `tests/cli.rs`).
+pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
     let path = std::env::args()
         .nth(1)
         .ok_or("usage: segment SCENE.(ply|pcd|xyz)")?;
@@ -22,9 +30,5 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             })
         })
         .collect();
-    println!(
-        "{}",
-        serde_json::json!({"segments": segs, "ground_points": s.ground.len(), "ms": ms})
-    );
-    Ok(())
+    Ok(serde_json::json!({"segments": segs, "ground_points": s.ground.len(), "ms": ms}))
 }
