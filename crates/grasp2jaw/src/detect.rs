@@ -708,11 +708,12 @@ pub(crate) fn try_orientation(
                 (1, 2)
             };
             let is_target = id < n_target;
-            for (k, &s0k) in s0.iter().enumerate().take(no) {
+            #[allow(clippy::needless_range_loop)] // `k` indexes five arrays
+            for k in 0..no {
                 if !st.alive[k] {
                     continue;
                 }
-                let qsx = q.x - s0k;
+                let qsx = q.x - s0[k];
                 if in_palm {
                     let (x0, x1, _, _) = st.sb[k][0];
                     if qsx >= x0
