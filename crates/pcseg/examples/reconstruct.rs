@@ -27,6 +27,8 @@ pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Err
     let ms = t.elapsed().as_secs_f64() * 1e3;
     pcseg::io::write_mesh(&o, &rec.mesh)?;
     let mp = mass_properties(&rec.mesh, 2700.0).ok();
-    Ok(serde_json::json!({"volume_m3": mp.map(|m| m.volume), "watertight": rec.watertight,
-            "triangles": rec.mesh.triangles.len(), "com": mp.map(|m| [m.com.x, m.com.y, m.com.z]), "ms": ms}))
+    Ok(
+        serde_json::json!({"volume_m3": mp.map(|m| m.volume), "watertight": rec.watertight,
+            "triangles": rec.mesh.triangles.len(), "com": mp.map(|m| [m.com.x, m.com.y, m.com.z]), "ms": ms}),
+    )
 }

@@ -40,6 +40,8 @@ pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Err
     } else {
         serde_json::Value::Null
     };
-    Ok(serde_json::json!({"transform": transform, "rmse_m": if r.rmse.is_finite() { r.rmse } else { -1.0 },
-            "inlier_segments": r.matched_segments.len(), "success": ok, "status": format!("{:?}", r.status), "ms": ms}))
+    Ok(
+        serde_json::json!({"transform": transform, "rmse_m": if r.rmse.is_finite() { r.rmse } else { -1.0 },
+            "inlier_segments": r.matched_segments.len(), "success": ok, "status": format!("{:?}", r.status), "ms": ms}),
+    )
 }

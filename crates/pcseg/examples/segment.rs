@@ -11,10 +11,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
 /// The command: parses `args` (without the program name) and returns the JSON object
 /// that `main` prints (also called by `tests/cli.rs`).
 pub fn run(args: &[String]) -> Result<serde_json::Value, Box<dyn std::error::Error>> {
-    let path = args
-        .first()
-        .ok_or("usage: segment SCENE.(ply|pcd|xyz)")?;
-    let cloud = pcseg::io::read_cloud(&path)?;
+    let path = args.first().ok_or("usage: segment SCENE.(ply|pcd|xyz)")?;
+    let cloud = pcseg::io::read_cloud(path)?;
     let t = std::time::Instant::now();
     let s = segment(&cloud.points, &SegmentParams::default())?;
     let ms = t.elapsed().as_secs_f64() * 1e3;

@@ -2,6 +2,9 @@
 //! run on real PLY files written with pcseg's own writer: each returns the one
 //! JSON object its `main` prints, with the fields issue 5 lists, and the numbers
 //! in it are checked against the known ground truth.
+// `register` and `detect` include tests/common themselves (for the test ICP)
+#![allow(clippy::duplicate_mod)]
+
 mod common;
 
 #[allow(dead_code)]
@@ -23,11 +26,23 @@ use pcseg::PointCloud;
 use serde_json::Value;
 use std::path::PathBuf;
 
-/// A fresh directory under the system temp dir for this test.
+/// A fresh directory under the system temp dir for this test; with
+/// `PCSEG_CLI_DIR=DIR` the files go to DIR/NAME and are kept (to run the release
+/// examples on them by hand).
 fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pcseg_cli_{}_{name}", std::process::id()));
+    let d = match std::env::var("PCSEG_CLI_DIR") {
+        Ok(root) => PathBuf::from(root).join(name),
+        Err(_) => std::env::temp_dir().join(format!("pcseg_cli_{}_{name}", std::process::id())),
+    };
     std::fs::create_dir_all(&d).unwrap();
     d
+}
+
+/// Removes a test directory unless the files are to be kept.
+fn cleanup(dir: &std::path::Path) {
+    if std::env::var("PCSEG_CLI_DIR").is_err() {
+        std::fs::remove_dir_all(dir).ok();
+    }
 }
 
 fn write(dir: &std::path::Path, file: &str, points: Vec<Point3<f64>>) -> String {
@@ -64,7 +79,9 @@ fn isometry(v: &Value) -> Isometry3<f64> {
             m[(i, j)] = x.as_f64().unwrap();
         }
     }
-    assert!((m.fixed_view::<1, 4>(3, 0) - Matrix4::identity().fixed_view::<1, 4>(3, 0)).norm() < 1e-12);
+    assert!(
+        (m.fixed_view::<1, 4>(3, 0) - Matrix4::identity().fixed_view::<1, 4>(3, 0)).norm() < 1e-12
+    );
     let r = m.fixed_view::<3, 3>(0, 0).into_owned();
     assert!((r.transpose() * r - nalgebra::Matrix3::identity()).norm() < 1e-9);
     Isometry3::from_parts(
@@ -93,9 +110,16 @@ fn segment_prints_every_scanned_stone_as_a_segment() {
         let n = s["points"].as_u64().expect("points");
         assert!(n > 0);
         total += n as usize;
-        let (c, lo, hi) = (point(&s["centroid"]), point(&s["bbox_min"]), point(&s["bbox_max"]));
+        let (c, lo, hi) = (
+            point(&s["centroid"]),
+            point(&s["bbox_min"]),
+            point(&s["bbox_max"]),
+        );
         for i in 0..3 {
-            assert!(lo[i] <= c[i] && c[i] <= hi[i], "centroid outside its box: {s}");
+            assert!(
+                lo[i] <= c[i] && c[i] <= hi[i],
+                "centroid outside its box: {s}"
+            );
         }
         boxes.push((lo, hi));
     }
@@ -120,7 +144,9 @@ fn segment_prints_every_scanned_stone_as_a_segment() {
         );
     }
     assert!(checked >= 3, "only {checked} stones were scanned");
-    std::fs::remove_dir_all(&dir).ok();
+    assert!(segment_cmd::run(&[]).is_err());
+    assert!(segment_cmd::run(&args(&["/nonexistent/scene.ply"])).is_err());
+    cleanup(&dir);
 }
 
 #[test]
@@ -173,7 +199,7 @@ fn register_maps_source_into_target_and_refuses_no_overlap() {
     // missing file and missing argument are errors, not panics
     assert!(register_cmd::run(&args(&[&f])).is_err());
     assert!(register_cmd::run(&args(&[&f, "/nonexistent/x.ply"])).is_err());
-    std::fs::remove_dir_all(&dir).ok();
+    cleanup(&dir);
 }
 
 #[test]
@@ -200,11 +226,8 @@ fn reconstruct_gives_a_watertight_ellipsoid_of_the_right_volume() {
     let inp = dir.join("cloud.ply");
     pcseg::io::write_cloud(&inp, &cloud).unwrap();
     let outp = dir.join("mesh.ply");
-    let out = reconstruct_cmd::run(&args(&[
-        inp.to_str().unwrap(),
-        outp.to_str().unwrap(),
-    ]))
-    .unwrap();
+    let out =
+        reconstruct_cmd::run(&args(&[inp.to_str().unwrap(), outp.to_str().unwrap()])).unwrap();
     assert_eq!(out["watertight"], Value::Bool(true), "{out}");
     let v_true = 4.0 / 3.0 * std::f64::consts::PI * a * b * c;
     let v = num(&out, "volume_m3");
@@ -213,9 +236,12 @@ fn reconstruct_gives_a_watertight_ellipsoid_of_the_right_volume() {
     assert!((com - Point3::new(1.0, 2.0, 0.5)).norm() < 0.005, "{out}");
     // the written mesh is the one reported
     let mesh = pcseg::io::read_mesh(&outp).unwrap();
-    assert_eq!(mesh.triangles.len() as u64, out["triangles"].as_u64().unwrap());
+    assert_eq!(
+        mesh.triangles.len() as u64,
+        out["triangles"].as_u64().unwrap()
+    );
     assert!(pcseg::recon::is_watertight(&mesh));
-    std::fs::remove_dir_all(&dir).ok();
+    cleanup(&dir);
 }
 
 #[test]
@@ -268,5 +294,5 @@ fn detect_finds_the_model_at_its_known_pose() {
         (t_est.rotation * t_true.rotation.inverse()).angle() < 1f64.to_radians(),
         "{out}"
     );
-    std::fs::remove_dir_all(&dir).ok();
+    cleanup(&dir);
 }
