@@ -23,6 +23,8 @@ mod segment_cmd;
 use common::*;
 use nalgebra::{Isometry3, Matrix4, Point3, Translation3, UnitQuaternion, Vector3};
 use pcseg::PointCloud;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde_json::Value;
 use std::path::PathBuf;
 
@@ -266,7 +268,14 @@ fn detect_finds_the_model_at_its_known_pose() {
         Translation3::new(0.01, -0.02, -0.5),
         UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4),
     );
-    let mut scene: Vec<Point3<f64>> = model.iter().map(|p| t_true * p).collect();
+    // (scene points resampled: every other model point, σ ≈ 1 mm isotropic noise)
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut noise = || (0..4).map(|_| rng.random_range(-1.0..1.0)).sum::<f64>() * 0.001 * 0.866;
+    let mut scene: Vec<Point3<f64>> = model
+        .iter()
+        .step_by(2)
+        .map(|p| t_true * p + Vector3::new(noise(), noise(), noise()))
+        .collect();
     for i in 0..80 {
         for j in 0..80 {
             scene.push(Point3::new(

@@ -93,8 +93,9 @@ fn grasp_release_and_realign_track_every_object() {
     scene.stones[k - 1].pose = t_real * scene.stones[k - 1].pose;
     let rescan = lidar_scan(&scene, 8, 8, 0.3f64.to_radians(), 0.003);
     let moved_before = inv.get(id).unwrap().cloud.clone();
-    // the test ICP with a final correspondence gate of 1.5 cm (terrain points
-    // within the default 5 cm gate of the stone's base bias the fit)
+    // the test ICP with a final correspondence gate of 1.5 cm (with the default
+    // 5 cm gate the rotation residual was 0.54° instead of 0.45°; the map also
+    // holds the terrain around the stone's base)
     let icp = TestIcp {
         iterations: 60,
         max_distance: 0.1,
