@@ -40,6 +40,27 @@ fn stack(dx: f64) -> Vec<PlacedStone> {
     ]
 }
 
+/// A tower state with only the base of [`stack`] placed, its top face the support.
+fn base_placed(inv: &[TowerStone], cfg: &TowerConfig) -> TowerState {
+    let mut state = TowerState::new(0.0, 0.0, 0.0);
+    state.placed = vec![stack(0.0)[0].clone()];
+    state.last_support = top_support(inv, 0.0, &state.placed, cfg);
+    state
+}
+
+/// Asserts that `state`'s tower with the top box (stone 1) added at `pose` stands.
+fn assert_top_stands(
+    inv: &[TowerStone],
+    state: &TowerState,
+    pose: Isometry3<f64>,
+    cfg: &TowerConfig,
+) {
+    let mut placed = state.placed.clone();
+    placed.push(PlacedStone { stone: 1, pose });
+    let rep = tower_stands(inv, 0.0, &placed, cfg, &StandCriterion::default());
+    assert!(rep.stands, "{rep:?}");
+}
+
 #[test]
 fn stand_criterion_accepts_a_centred_stack_and_rejects_a_cantilever() {
     let inv = two_boxes();
@@ -80,21 +101,13 @@ fn search_on_a_box_keeps_the_com_over_the_support() {
         ..TowerConfig::default()
     };
     let cur = vec![UnitQuaternion::identity(); inv.len()];
-    let mut state = TowerState::new(0.0, 0.0, 0.0);
-    state.placed = vec![stack(0.0)[0].clone()];
-    state.last_support = top_support(&inv, 0.0, &state.placed, &cfg);
+    let state = base_placed(&inv, &cfg);
     let plan = search_tower_pose(&inv, &[1], &cur, &state, &cfg, 5).unwrap();
     let best = plan.best.expect("the small box fits on the big one");
     assert!(best.terms.com_margin >= cfg.com_margin);
     assert!(best.pose.translation.z > 0.1);
     // the returned pose stands
-    let mut placed = state.placed.clone();
-    placed.push(PlacedStone {
-        stone: 1,
-        pose: best.pose,
-    });
-    let rep = tower_stands(&inv, 0.0, &placed, &cfg, &StandCriterion::default());
-    assert!(rep.stands, "{rep:?}");
+    assert_top_stands(&inv, &state, best.pose, &cfg);
 }
 
 #[test]
@@ -109,9 +122,7 @@ fn a_seat_seed_alone_finds_a_standing_pose_on_a_box() {
         ..TowerConfig::default()
     };
     let cur = vec![UnitQuaternion::identity(); inv.len()];
-    let mut state = TowerState::new(0.0, 0.0, 0.0);
-    state.placed = vec![stack(0.0)[0].clone()];
-    state.last_support = top_support(&inv, 0.0, &state.placed, &cfg);
+    let state = base_placed(&inv, &cfg);
     let plan = search_tower_pose(&inv, &[1], &cur, &state, &cfg, 11).unwrap();
     let best = plan.best.expect("a seat of the cube on the slab");
     // the cube's faces have margin 5 cm, the slab's top inradius is 10 cm: margin 5 cm
@@ -128,13 +139,7 @@ fn a_seat_seed_alone_finds_a_standing_pose_on_a_box() {
         best.terms.ahead_margin.is_none(),
         "last stone: no look-ahead"
     );
-    let mut placed = state.placed.clone();
-    placed.push(PlacedStone {
-        stone: 1,
-        pose: best.pose,
-    });
-    let rep = tower_stands(&inv, 0.0, &placed, &cfg, &StandCriterion::default());
-    assert!(rep.stands, "{rep:?}");
+    assert_top_stands(&inv, &state, best.pose, &cfg);
 }
 
 #[test]

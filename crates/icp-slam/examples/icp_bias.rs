@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 mod common;
 use common::quarry::{build_scene, t_base_h, truth_base};
 
+#[derive(Clone, Copy)]
 struct Variant {
     name: &'static str,
     m: usize,
@@ -92,157 +93,93 @@ fn main() {
         max_correspondence_distance: 0.5,
         ..IcpConfig::default()
     };
-    let p2l = IcpMethod::PointToPlane;
+    // the current settings; every other variant changes only the fields it names
+    let current = Variant {
+        name: "current m10 sv0.10 src0.15",
+        m: 10,
+        submap_voxel: 0.1,
+        source_voxel: 0.15,
+        method: IcpMethod::PointToPlane,
+        k: 10,
+        gate: None,
+        tangential: f64::INFINITY,
+    };
     let variants = [
-        Variant {
-            name: "current m10 sv0.10 src0.15",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
-        },
+        current,
         Variant {
             name: "m1",
             m: 1,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m2",
             m: 2,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 sv0.05",
-            m: 10,
             submap_voxel: 0.05,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 sv0.05 k20",
-            m: 10,
             submap_voxel: 0.05,
-            source_voxel: 0.15,
-            method: p2l,
             k: 20,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 p2p",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
             method: IcpMethod::PointToPoint,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 p2p sv0.05",
-            m: 10,
             submap_voxel: 0.05,
-            source_voxel: 0.15,
             method: IcpMethod::PointToPoint,
-            k: 10,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m1 gate0.02",
             m: 1,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
             gate: Some(0.02),
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m1 gate0.005",
             m: 1,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
             gate: Some(0.005),
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 gate0.005",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
             gate: Some(0.005),
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 gate0.002",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
             gate: Some(0.002),
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 tan0.05",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
             tangential: 0.05,
+            ..current
         },
         Variant {
             name: "m10 tan0.1",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
             tangential: 0.1,
+            ..current
         },
         Variant {
             name: "m10 k30",
-            m: 10,
-            submap_voxel: 0.1,
-            source_voxel: 0.15,
-            method: p2l,
             k: 30,
-            gate: None,
-            tangential: f64::INFINITY,
+            ..current
         },
         Variant {
             name: "m10 sv0.05 tan0.05",
-            m: 10,
             submap_voxel: 0.05,
-            source_voxel: 0.15,
-            method: p2l,
-            k: 10,
-            gate: None,
             tangential: 0.05,
+            ..current
         },
     ];
     let only: Option<usize> = args

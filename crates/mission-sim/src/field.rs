@@ -750,6 +750,10 @@ pub fn setup_heap(
         grasp_params: PlannerParams {
             num_samples: grasp_samples,
             seed,
+            // `grasping::close_jaws` turns each jaw on its own until it touches, so the
+            // planner uses the matching static closing model (grasp2jaw's default is now the
+            // coupled one-DoF model of HEAP's mechanically linked jaws, §4.4).
+            coupled_closing: false,
             ..PlannerParams::default()
         },
         motion: MotionParams {

@@ -660,19 +660,25 @@ mod tests {
         (m, g)
     }
 
+    /// A grasp check that accepts every pose.
+    fn always(_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp) -> Verdict {
+        Verdict::Feasible
+    }
+
+    /// [`find_intermediate_pose`] on the default ground, with no reference up.
+    fn find_on_ground(
+        m: &ObjectModel,
+        g: &Grasp,
+        check: &dyn GraspCheck,
+        cfg: &IntermediateConfig,
+    ) -> Result<IntermediateOutcome, ReorientError> {
+        find_intermediate_pose(m, &Ground::default(), g, check, None, cfg)
+    }
+
     #[test]
     fn first_drop_rests_on_the_face_opposite_the_approach() {
         let (m, g) = top_grasp_on_box();
-        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
-        let out = find_intermediate_pose(
-            &m,
-            &Ground::default(),
-            &g,
-            &always,
-            None,
-            &IntermediateConfig::default(),
-        )
-        .unwrap();
+        let out = find_on_ground(&m, &g, &always, &IntermediateConfig::default()).unwrap();
         let t = out.t_world_object.unwrap();
         assert_eq!(out.chosen, Some(0));
         // the approach (object -x) points down in the world
@@ -697,8 +703,7 @@ mod tests {
             max_perturbation: 2.5,
             ..Default::default()
         };
-        let out =
-            find_intermediate_pose(&m, &Ground::default(), &g, &want_z_up, None, &cfg).unwrap();
+        let out = find_on_ground(&m, &g, &want_z_up, &cfg).unwrap();
         assert!(out.t_world_object.is_some(), "{:?}", out.failure);
         assert!(out.chosen.unwrap() > 0);
         let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Unreachable;
@@ -706,7 +711,7 @@ mod tests {
             max_attempts: 3,
             ..Default::default()
         };
-        let out = find_intermediate_pose(&m, &Ground::default(), &g, &never, None, &cfg).unwrap();
+        let out = find_on_ground(&m, &g, &never, &cfg).unwrap();
         assert_eq!(out.failure, Some(IntermediateFailure::GraspUnreachable));
         assert_eq!(out.attempts.len(), 3);
     }
@@ -768,23 +773,14 @@ mod tests {
     #[test]
     fn rerelease_check_accepts_a_stable_face() {
         let (m, g) = top_grasp_on_box();
-        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
         let cfg = IntermediateConfig {
             rerelease_height: 0.02,
             ..Default::default()
         };
-        let out = find_intermediate_pose(&m, &Ground::default(), &g, &always, None, &cfg).unwrap();
+        let out = find_on_ground(&m, &g, &always, &cfg).unwrap();
         assert_eq!(out.chosen, Some(0));
         assert_eq!(out.attempts[0].rerelease_ok, Some(true));
-        let off = find_intermediate_pose(
-            &m,
-            &Ground::default(),
-            &g,
-            &always,
-            None,
-            &IntermediateConfig::default(),
-        )
-        .unwrap();
+        let off = find_on_ground(&m, &g, &always, &IntermediateConfig::default()).unwrap();
         assert_eq!(off.attempts[0].rerelease_ok, None);
         let bad = IntermediateConfig {
             rerelease_height: -0.1,
@@ -797,15 +793,7 @@ mod tests {
     fn grasp_far_from_object_is_rejected() {
         let (m, mut g) = top_grasp_on_box();
         g.t_object_tcp.translation.vector.y = 5.0;
-        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
-        let r = find_intermediate_pose(
-            &m,
-            &Ground::default(),
-            &g,
-            &always,
-            None,
-            &IntermediateConfig::default(),
-        );
+        let r = find_on_ground(&m, &g, &always, &IntermediateConfig::default());
         assert!(matches!(r, Err(ReorientError::GraspNotOnObject(_))));
         let _ = Point3::<f64>::origin();
     }

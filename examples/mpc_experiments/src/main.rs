@@ -743,6 +743,16 @@ fn vm_stiffness_parts(k: &Stiffness, sea: &SeaParams, period: f64) -> Value {
     })
 }
 
+/// MPC-v_m's 18-dimensional state of plant state `s`: joint positions, joint
+/// velocities, gear positions.
+fn vm_state(s: &PlantState) -> SVector<f64, 18> {
+    SVector::<f64, 18>::from_fn(|i, _| match i {
+        0..6 => s.q[i],
+        6..12 => s.v[i - 6],
+        _ => s.q_g[i - 12],
+    })
+}
+
 /// Diagnostic for the analysis (not used to pick any default): MPC-v_m's eq.-3.12
 /// stiffness at the representative state of the nominal run, with the Gauss–Newton
 /// iterations run to convergence at that state (30 iterations at a frozen time), for the
@@ -756,11 +766,7 @@ fn vm_weight_study(
     s: &PlantState,
     period: f64,
 ) -> Result<Value, ExpError> {
-    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
-        0..6 => s.q[i],
-        6..12 => s.v[i - 6],
-        _ => s.q_g[i - 12],
-    });
+    let x = vm_state(s);
     let base = MpcConfig::new(MpcKind::MotorVelocity);
     let variant = |f: &dyn Fn(&mut MpcConfig)| {
         let mut c = base.clone();
@@ -883,11 +889,7 @@ fn vm_grid_study(
     s: &PlantState,
     period: f64,
 ) -> Result<Value, ExpError> {
-    let x = SVector::<f64, 18>::from_fn(|i, _| match i {
-        0..6 => s.q[i],
-        6..12 => s.v[i - 6],
-        _ => s.q_g[i - 12],
-    });
+    let x = vm_state(s);
     // (R_nu on the joint-side v_m / r = the crate default, nodes, substeps)
     let mut grids: Vec<(bool, usize, usize)> = [25, 50, 100, 125, 250, 500, 1000]
         .into_iter()

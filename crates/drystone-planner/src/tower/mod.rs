@@ -799,18 +799,19 @@ impl Scene<'_> {
             &up_local,
             self.cfg.top_max_tilt.cos(),
         );
+        Some(self.lookahead(stone, r))
+    }
+
+    /// The bottleneck margin of the next `depth` levels built from the available stones
+    /// other than `stone` on a top face of radius `top_radius`.
+    fn lookahead(&self, stone: usize, top_radius: f64) -> f64 {
         let others: Vec<&[RestState]> = self
             .available
             .iter()
             .filter(|&&i| i != stone)
             .map(|&i| self.rests[i].as_slice())
             .collect();
-        Some(bottleneck(
-            r,
-            &others,
-            self.depth,
-            self.cfg.noise_translation,
-        ))
+        bottleneck(top_radius, &others, self.depth, self.cfg.noise_translation)
     }
 
     /// The analytic seats of `stone`: every bottom face with a CoM margin above
@@ -826,18 +827,7 @@ impl Scene<'_> {
             let ahead = if self.depth == 0 {
                 f64::INFINITY
             } else {
-                let others: Vec<&[RestState]> = self
-                    .available
-                    .iter()
-                    .filter(|&&i| i != stone)
-                    .map(|&i| self.rests[i].as_slice())
-                    .collect();
-                bottleneck(
-                    rs.top_radius,
-                    &others,
-                    self.depth,
-                    self.cfg.noise_translation,
-                )
+                self.lookahead(stone, rs.top_radius)
             };
             let ground = [None];
             let top_opts: Vec<Option<&WorldFace>> = if self.state.placed.is_empty() {

@@ -502,14 +502,60 @@ impl Ctx<'_> {
         p: Point3<f64>,
     ) -> Option<(UnitQuaternion<f64>, Point3<f64>)> {
         let (q, p) = self.rest(stone, q, p)?;
-        let rv: Vec<Vector3<f64>> = self.stones[stone]
+        let rv = self.rotated_hull(stone, &q);
+        let p = self.geometric_fit(&rv, face, p);
+        self.rest(stone, q, p)
+    }
+
+    /// [`Ctx::rotated_hull`] of `stone` and its anchor: the (unrotated) light-hull
+    /// vertex that goes onto the rim point of goal face `face` (see [`anchor_vertex`]).
+    fn rotated_anchor(
+        &self,
+        stone: usize,
+        face: usize,
+        q: &UnitQuaternion<f64>,
+    ) -> (Vec<Vector3<f64>>, Point3<f64>) {
+        let rv = self.rotated_hull(stone, q);
+        let mid =
+            self.stones[stone].lite.vertices[anchor_vertex(&rv, &self.target.faces[face].normal)];
+        (rv, mid)
+    }
+
+    /// The light-hull vertices of `stone` rotated by `q`, relative to its CoM.
+    fn rotated_hull(&self, stone: usize, q: &UnitQuaternion<f64>) -> Vec<Vector3<f64>> {
+        self.stones[stone]
             .lite
             .vertices
             .iter()
             .map(|v| q * v.coords)
-            .collect();
-        let p = self.geometric_fit(&rv, face, p);
-        self.rest(stone, q, p)
+            .collect()
+    }
+
+    /// The candidate of `route` for `stone` fitted at (`q`, `p`) to goal face `face`
+    /// from rim point `rim` (at `rim_pt`), evaluated by [`Ctx::evaluate`].
+    #[allow(clippy::too_many_arguments)]
+    fn fitted(
+        &self,
+        route: CandidateRoute,
+        stone: usize,
+        face: usize,
+        (rim, rim_pt): (usize, &Point3<f64>),
+        edge_mid: Point3<f64>,
+        q: UnitQuaternion<f64>,
+        p: Point3<f64>,
+    ) -> Fitted {
+        let (terms, outcome) = self.evaluate(stone, face, rim_pt, &edge_mid, &q, &p);
+        Fitted {
+            route,
+            physics_support: false,
+            stone,
+            face,
+            rim,
+            edge_mid,
+            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
+            terms,
+            outcome,
+        }
     }
 
     /// Heuristics and cost terms of a fitted pose; `None` outcome = geometric survivor.
@@ -1283,8 +1329,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                     if -(q * nb).z < cfg.min_bottom_down || (q * nf).dot(&f.normal) < 0.5 {
                         continue;
                     }
-                    let rv: Vec<Vector3<f64>> =
-                        s.lite.vertices.iter().map(|v| q * v.coords).collect();
+                    let rv = ctx.rotated_hull(e.stone, &q);
                     let base = r.point - q * e.mid.coords;
                     let mut best: Option<Fitted> = None;
                     let steps = cfg.fit_shift_steps as i64;
@@ -1297,19 +1342,15 @@ fn plan_band<P: WallPorts + ?Sized>(
                             0.0
                         };
                         let p = ctx.geometric_fit(&rv, r.face, base + f.axis_u * shift);
-                        let (terms, outcome) =
-                            ctx.evaluate(e.stone, r.face, &r.point, &e.mid, &q, &p);
-                        let cand = Fitted {
-                            route: CandidateRoute::Descriptor,
-                            physics_support: false,
-                            stone: e.stone,
-                            face: r.face,
-                            rim: ri,
-                            edge_mid: e.mid,
-                            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
-                            terms,
-                            outcome,
-                        };
+                        let cand = ctx.fitted(
+                            CandidateRoute::Descriptor,
+                            e.stone,
+                            r.face,
+                            (ri, &r.point),
+                            e.mid,
+                            q,
+                            p,
+                        );
                         let better = match &best {
                             None => true,
                             Some(b) => match (b.outcome.is_none(), cand.outcome.is_none()) {
@@ -1677,28 +1718,14 @@ fn rest_candidates(
     let rest_these = cfg.rest_resting_route || !cfg.valley_candidates;
     jobs.par_iter()
         .flat_map_iter(|&(si, fi, q)| {
-            let s = &ctx.stones[si];
-            let f = &ctx.target.faces[fi];
-            let rv: Vec<Vector3<f64>> = s.lite.vertices.iter().map(|v| q * v.coords).collect();
-            let mid = s.lite.vertices[anchor_vertex(&rv, &f.normal)];
+            let (rv, mid) = ctx.rotated_anchor(si, fi, &q);
             sel.iter()
                 .filter(move |&&ri| rim[ri].face == fi)
                 .map(move |&ri| {
                     let r = &rim[ri];
                     let base = r.point - q * mid.coords;
                     let p = ctx.geometric_fit(&rv, fi, base);
-                    let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
-                    let c = Fitted {
-                        route: CandidateRoute::Resting,
-                        physics_support: false,
-                        stone: si,
-                        face: fi,
-                        rim: ri,
-                        edge_mid: mid,
-                        t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
-                        terms,
-                        outcome,
-                    };
+                    let c = ctx.fitted(CandidateRoute::Resting, si, fi, (ri, &r.point), mid, q, p);
                     if rest_these {
                         ctx.rest_if_unsupported(c, &r.point)
                     } else {

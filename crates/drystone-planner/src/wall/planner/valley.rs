@@ -8,10 +8,10 @@
 //! spans the centre of mass far more often than a drop at a rim point onto a rounded
 //! top, where it touches at one point.
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::{CandidateRoute, Ctx, Fitted, RimPoint, anchor_vertex};
+use super::{CandidateRoute, Ctx, Fitted, RimPoint};
 use crate::wall::WallConfig;
 
 /// One slide sample: position along the face (m), the selected rim point nearest to
@@ -205,11 +205,9 @@ pub(super) fn valley_candidates(
     }
     jobs.par_iter()
         .flat_map_iter(|&(si, fi, q)| {
-            let s = &ctx.stones[si];
             let f = &faces[fi];
             let smp = &samples[fi];
-            let rv: Vec<Vector3<f64>> = s.lite.vertices.iter().map(|v| q * v.coords).collect();
-            let mid = s.lite.vertices[anchor_vertex(&rv, &f.normal)];
+            let (rv, mid) = ctx.rotated_anchor(si, fi, &q);
             let step = cfg.valley_step;
             let (g_lo, g_hi) = (
                 (f.u_range.0 / step).ceil() as i64,
@@ -250,21 +248,8 @@ pub(super) fn valley_candidates(
                     }
                     kept.push(p);
                     let r = &rim[ri];
-                    let (terms, outcome) = ctx.evaluate(si, fi, &r.point, &mid, &q, &p);
-                    out.push(ctx.rest_if_unsupported(
-                        Fitted {
-                            route: CandidateRoute::Valley,
-                            physics_support: false,
-                            stone: si,
-                            face: fi,
-                            rim: ri,
-                            edge_mid: mid,
-                            t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
-                            terms,
-                            outcome,
-                        },
-                        &r.point,
-                    ));
+                    let c = ctx.fitted(CandidateRoute::Valley, si, fi, (ri, &r.point), mid, q, p);
+                    out.push(ctx.rest_if_unsupported(c, &r.point));
                 }
             }
             out
