@@ -58,6 +58,75 @@ pub(crate) struct Scratch {
     coupled: [Vec<Lean>; 4],
 }
 
+/// The points (map frame, with ids, in the grid's cell order) that can lie in
+/// the gather box of any orientation of a group sharing the hand's `z` axis:
+/// see [`gather_slab`].
+#[derive(Debug, Default)]
+pub(crate) struct Slab {
+    points: Vec<(Point3<f64>, u32)>,
+}
+
+/// Slack of the shared slab test, m: far above the rounding difference
+/// between the `z` coordinates that two rotations of one group compute, so
+/// the slab never drops a point one of them would keep.
+const SLAB_SLACK: f64 = 1e-6;
+
+/// Whether two hand rotations have the same `z` axis (up to rounding), i.e.
+/// differ by a rotation about the hand's `z`: they can share one
+/// [`gather_slab`] list.
+pub(crate) fn same_z_axis(a: &Rotation3<f64>, b: &Rotation3<f64>) -> bool {
+    let (za, zb) = (a.matrix().column(2), b.matrix().column(2));
+    (za - zb).amax() <= 1e-12
+}
+
+/// Gathers, once for a group of orientations `rots` at sample `p` whose
+/// hand `z` axes agree (see [`same_z_axis`]), every point of `grid` inside
+/// the union of their gather boxes' world AABBs whose hand `z` coordinate
+/// lies in the gather box's `z` range (with [`SLAB_SLACK`]). The gripper
+/// bodies are prisms along the hand's `z` and the group differs only by
+/// rotations about that axis, so the `z` range is the same for all of them;
+/// [`try_orientation`] then applies its exact box test to this list, in the
+/// grid's cell order, and sees the same points in the same order as a
+/// gather of its own box.
+pub(crate) fn gather_slab(
+    grid: &PointGrid,
+    p: &Point3<f64>,
+    rots: &[Rotation3<f64>],
+    model: &SweepModel,
+    slab: &mut Slab,
+) {
+    slab.points.clear();
+    let Some(first) = rots.first() else {
+        return;
+    };
+    let (lo, hi) = (&model.lo, &model.hi);
+    let mut wlo = Point3::from(Vector3::repeat(f64::INFINITY));
+    let mut whi = Point3::from(Vector3::repeat(f64::NEG_INFINITY));
+    for rot in rots {
+        let (a, b) = world_aabb(rot.matrix(), p, lo, hi);
+        for k in 0..3 {
+            wlo[k] = wlo[k].min(a[k]);
+            whi[k] = whi[k].max(b[k]);
+        }
+    }
+    let z: Vector3<f64> = first.matrix().column(2).into_owned();
+    let (z0, z1) = (lo.z - SLAB_SLACK, hi.z + SLAB_SLACK);
+    let out = &mut slab.points;
+    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
+        let cz = z.dot(&(c - p));
+        if cz < z0 - hd || cz > z1 + hd {
+            return true;
+        }
+        for (w, &id) in pts.iter().zip(ids) {
+            let qz = z.dot(&(w - p));
+            if qz >= z0 && qz <= z1 {
+                out.push((*w, id));
+            }
+        }
+        true
+    });
+}
+
 /// Why a (sample, orientation) pair produced no hypothesis.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum Reject {
@@ -640,7 +709,7 @@ impl SweepState {
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn try_orientation(
     g: &Gripper,
-    grid: &PointGrid,
+    slab: &Slab,
     normals: &[Vector3<f64>],
     p: &Point3<f64>,
     rot: &Rotation3<f64>,
@@ -657,7 +726,6 @@ pub(crate) fn try_orientation(
     let n_target = normals.len() as u32;
     let r = rot.matrix();
     let (lo, hi) = (&model.lo, &model.hi);
-    let (wlo, whi) = world_aabb(r, p, lo, hi);
     buf.clear();
     let rt = r.transpose();
 
@@ -681,12 +749,9 @@ pub(crate) fn try_orientation(
     st.alive[..no].fill(true);
     let (palm_lo, palm_hi) = (model.palm_lo, model.palm_hi);
     let hw_jaw = model.hw_jaw;
-    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
-        let qc = rt * (c - p);
-        if (0..3).any(|k| qc[k] < lo[k] - hd || qc[k] > hi[k] + hd) {
-            return true;
-        }
-        for (w, &id) in pts.iter().zip(ids) {
+    {
+        for (w, id) in &slab.points {
+            let id = *id;
             let q = rt * (w - p);
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
@@ -740,11 +805,10 @@ pub(crate) fn try_orientation(
                 }
             }
             if st.n_alive == 0 {
-                return false;
+                break;
             }
         }
-        true
-    });
+    }
     let SweepState {
         entry,
         entry_target,
@@ -1036,6 +1100,85 @@ mod tests {
             normals.push(nv);
         }
         (pts, normals)
+    }
+
+    /// The shared slab, filtered by each orientation's exact box test, gives
+    /// the same points in the same order as a gather of that orientation's
+    /// own box (the list `try_orientation` used before the slab).
+    #[test]
+    fn shared_slab_matches_the_own_box_gather() {
+        let g = Gripper::heap();
+        let openings = [g.params().max_opening_angle, 0.5];
+        let set = SweepSettings {
+            margin: 0.05,
+            clearance: 0.01,
+            min_depth: 0.1,
+            patch_tolerance: 0.02,
+            edge_tolerance: 0.03,
+            coupled: true,
+        };
+        let model = SweepModel::new(&g, &openings, set);
+        // A jittered lattice 3 m wide around the sample point.
+        let mut pts = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                for k in 0..40 {
+                    let h = ((i * 7919 + j * 104_729 + k * 1_299_709) % 1000) as f64 * 1e-5;
+                    pts.push(Point3::new(
+                        -1.5 + 0.075 * i as f64 + h,
+                        -1.5 + 0.075 * j as f64 - h,
+                        -1.5 + 0.075 * k as f64 + 0.5 * h,
+                    ));
+                }
+            }
+        }
+        let grid = PointGrid::new(&pts, 0.15);
+        let p = Point3::new(0.013, -0.021, 0.007);
+        let frame = local_frame(&Vector3::new(0.3, -0.5, 0.8).normalize(), &[]);
+        let (lo, hi) = (model.lo, model.hi);
+        let inside = |rt: &Matrix3<f64>, w: &Point3<f64>| {
+            let q = rt * (w - p);
+            (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
+        };
+        let mut slab = Slab::default();
+        let mut total = 0;
+        for ay in [0.0, std::f64::consts::FRAC_PI_4] {
+            let group: Vec<Rotation3<f64>> = [-1.0, -0.5, 0.0, 0.5, 1.0]
+                .iter()
+                .map(|&az| {
+                    frame
+                        * (Rotation3::from_axis_angle(&Vector3::y_axis(), ay)
+                            * Rotation3::from_axis_angle(&Vector3::z_axis(), az))
+                })
+                .collect();
+            assert!(group.iter().all(|r| same_z_axis(&group[0], r)));
+            gather_slab(&grid, &p, &group, &model, &mut slab);
+            for rot in &group {
+                let rt = rot.matrix().transpose();
+                let (wlo, whi) = world_aabb(rot.matrix(), &p, &lo, &hi);
+                let mut own = Vec::new();
+                grid.for_each_in_box(&wlo, &whi, |id, w| {
+                    if inside(&rt, w) {
+                        own.push(id);
+                    }
+                });
+                let from_slab: Vec<u32> = slab
+                    .points
+                    .iter()
+                    .filter(|(w, _)| inside(&rt, w))
+                    .map(|&(_, id)| id)
+                    .collect();
+                assert!(!own.is_empty());
+                assert_eq!(own, from_slab);
+                total += own.len();
+            }
+            // The slab is thinner than the union of the boxes' AABBs.
+            assert!(slab.points.len() < grid.len());
+        }
+        assert!(total > 1000, "{total}");
+        // Different hand z axes are not grouped.
+        let ry = Rotation3::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_4);
+        assert!(!same_z_axis(&frame, &(frame * ry)));
     }
 
     #[test]

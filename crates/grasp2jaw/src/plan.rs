@@ -3,8 +3,8 @@
 
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
-    Hypothesis, Reject, Scratch, SweepModel, SweepSettings, closing_clears_plane, closing_is_free,
-    local_frame, stroke_is_free, try_orientation,
+    Hypothesis, Reject, Scratch, Slab, SweepModel, SweepSettings, closing_clears_plane,
+    closing_is_free, gather_slab, local_frame, same_z_axis, stroke_is_free, try_orientation,
 };
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
@@ -432,7 +432,7 @@ pub fn detect_hypotheses(
     };
     let sweep = SweepModel::new(gripper, &openings, set);
     let r2 = params.normal_radius * params.normal_radius;
-    let per_sample = |buf: &mut Scratch, &si: &usize| {
+    let per_sample = |buf: &mut (Scratch, Slab), &si: &usize| {
         let p = cloud.target_points[si];
         let mut ball = Vec::new();
         let d = Vector3::repeat(params.normal_radius);
@@ -444,32 +444,44 @@ pub fn detect_hypotheses(
         let frame = local_frame(&cloud.target_normals[si], &ball);
         let mut out = Vec::new();
         let mut blocked = 0usize;
-        for r in &rots {
-            let rot = frame * r;
-            match try_orientation(
-                gripper,
-                &grid,
-                &cloud.target_normals,
-                &p,
-                &rot,
-                &sweep,
-                buf,
-                si,
-            ) {
-                Ok(h) => out.push(h),
-                Err(Reject::Environment) => blocked += 1,
-                Err(Reject::NoEnclosure) => {}
+        let hand: Vec<Rotation3<f64>> = rots.iter().map(|r| frame * r).collect();
+        let (buf, slab) = buf;
+        // Consecutive orientations with the same hand `z` axis (the `z`
+        // rotations of one `y` rotation) share one gathered slab.
+        let mut start = 0;
+        while start < hand.len() {
+            let mut end = start + 1;
+            while end < hand.len() && same_z_axis(&hand[start], &hand[end]) {
+                end += 1;
             }
+            gather_slab(&grid, &p, &hand[start..end], &sweep, slab);
+            for rot in &hand[start..end] {
+                match try_orientation(
+                    gripper,
+                    slab,
+                    &cloud.target_normals,
+                    &p,
+                    rot,
+                    &sweep,
+                    buf,
+                    si,
+                ) {
+                    Ok(h) => out.push(h),
+                    Err(Reject::Environment) => blocked += 1,
+                    Err(Reject::NoEnclosure) => {}
+                }
+            }
+            start = end;
         }
         (out, blocked)
     };
     let results: Vec<(Vec<Hypothesis>, usize)> = if params.parallel {
         samples
             .par_iter()
-            .map_init(Scratch::default, per_sample)
+            .map_init(<(Scratch, Slab)>::default, per_sample)
             .collect()
     } else {
-        let mut buf = Scratch::default();
+        let mut buf = <(Scratch, Slab)>::default();
         samples.iter().map(|s| per_sample(&mut buf, s)).collect()
     };
     let blocked = results.iter().map(|r| r.1).sum();

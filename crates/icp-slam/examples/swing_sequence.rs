@@ -153,6 +153,8 @@ fn main() {
     }
     let mut mapper = Mapper::new(cfg).unwrap();
     let (mut reg_s, mut opt_s, mut npts) = (Vec::new(), Vec::new(), Vec::new());
+    // per processed scan: submap build alone, and submap build + registration
+    let (mut sub_s, mut total_s) = (Vec::new(), Vec::new());
     let (mut truth_nodes, mut est_nodes): (Vec<StampedPose>, Vec<StampedPose>) =
         (Vec::new(), Vec::new());
     let t_start = Instant::now();
@@ -194,6 +196,8 @@ fn main() {
         let up = mapper.process(th, &pair.points, &odom).unwrap();
         if up.node.is_some() && up.icp.is_some() {
             reg_s.push(up.register_seconds);
+            sub_s.push(up.submap_seconds * 1e3);
+            total_s.push((up.submap_seconds + up.register_seconds) * 1e3);
             opt_s.push(up.optimize_seconds * 1e3);
             npts.push(raw as f64);
         }
@@ -309,6 +313,8 @@ fn main() {
         "rpe_trans_pct": rpe,
         "map_rmse_m": map_rmse,
         "registration_hz_median": 1.0 / median(&mut reg_s),
+        "submap_ms_median": median(&mut sub_s),
+        "submap_plus_registration_ms_median": median(&mut total_s),
         "scan_points_median": median(&mut npts),
         "nodes": mapper.graph().nodes().len(),
         "graph_optimize_ms_median": median(&mut opt_s),

@@ -219,6 +219,18 @@ impl Target {
     /// line-like neighbourhoods (one LiDAR ring) get no normal and are ignored by
     /// point-to-plane ICP (see [`crate::cloud::local_plane`]).
     pub fn new(points: Vec<Point3<f64>>, k: usize) -> Result<Self> {
+        Self::build(points, k, None)
+    }
+
+    /// Like [`Target::new`] but with the correspondence grid cell given (m) instead of
+    /// derived from the point spacing, so the grid is built once (the same target as
+    /// `new` followed by [`Target::set_grid_cell`]). Errors on a non-positive cell.
+    pub fn with_grid_cell(points: Vec<Point3<f64>>, k: usize, cell: f64) -> Result<Self> {
+        check_positive("grid cell", cell)?;
+        Self::build(points, k, Some(cell))
+    }
+
+    fn build(points: Vec<Point3<f64>>, k: usize, cell: Option<f64>) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() < 3 {
             return Err(IcpError::TooFewPoints {
@@ -230,12 +242,15 @@ impl Target {
         let tree = PointTree::new(&points)?;
         let k = k.max(3);
         let mut nn = Vec::with_capacity(k);
-        let mut spacing = Vec::with_capacity(points.len());
+        // the spacing only serves the default grid cell
+        let mut spacing = Vec::with_capacity(if cell.is_none() { points.len() } else { 0 });
         let normals: Vec<Vector3<f64>> = points
             .iter()
             .map(|p| {
                 tree.knn_into(p, k, &mut nn);
-                if let Some(&(_, d2)) = nn.get(1) {
+                if cell.is_none()
+                    && let Some(&(_, d2)) = nn.get(1)
+                {
                     spacing.push(d2.sqrt());
                 }
                 local_plane(nn.iter().map(|(i, _)| &points[*i]))
@@ -256,7 +271,10 @@ impl Target {
             tree,
             grid: None,
         };
-        target.set_default_grid(spacing)?;
+        match cell {
+            Some(c) => target.set_grid_cell(c)?,
+            None => target.set_default_grid(spacing)?,
+        }
         Ok(target)
     }
 

@@ -480,9 +480,12 @@ impl Mapper {
         }
         let merged = voxel_subsample(&merged, self.cfg.submap_voxel)?;
         self.target = if merged.len() >= self.cfg.icp.min_points.max(3) {
-            let mut target = Target::new(merged, self.cfg.normal_k)?;
             // the fixed-radius grid serves every iteration at the threshold floor
-            target.set_grid_cell(2.0 * self.cfg.icp.min_correspondence_distance)?;
+            let target = Target::with_grid_cell(
+                merged,
+                self.cfg.normal_k,
+                2.0 * self.cfg.icp.min_correspondence_distance,
+            )?;
             Some(Submap {
                 reference,
                 keyframes: set,

@@ -142,3 +142,44 @@ fn bad_input_is_typed_error() {
         IcpStatus::TooFewCorrespondences { found: 0 }
     ));
 }
+
+/// `Target::with_grid_cell` is the same target as `Target::new` + `set_grid_cell`: same
+/// normals, same fixed-radius answers, same registration result to the bit.
+#[test]
+fn with_grid_cell_matches_new_then_set_grid_cell() {
+    let pts = sample(&structured_scene(), 150.0, 0.01, 3);
+    let mut a = Target::new(pts.clone(), 10).unwrap();
+    a.set_grid_cell(0.2).unwrap();
+    let b = Target::with_grid_cell(pts.clone(), 10, 0.2).unwrap();
+    assert_eq!(a.points(), b.points());
+    assert_eq!(a.normals(), b.normals());
+    let mut hits = 0;
+    for (i, p) in pts.iter().enumerate().step_by(7) {
+        let q = p + Vector3::new(0.03, -0.02, 0.01) * ((i % 5) as f64);
+        let (ra, rb) = (a.nearest_within(&q, 0.1), b.nearest_within(&q, 0.1));
+        assert_eq!(ra, rb, "query {i}");
+        hits += usize::from(ra.is_some());
+    }
+    assert!(hits > 10, "only {hits} queries found a neighbour");
+    let src: Vec<_> = pts.iter().step_by(3).copied().collect();
+    let init = Isometry3::new(
+        Vector3::new(0.05, -0.03, 0.02),
+        Vector3::new(0.0, 0.0, 0.02),
+    );
+    let cfg = IcpConfig::default();
+    let (ra, rb) = (
+        register(&src, &a, &init, &cfg).unwrap(),
+        register(&src, &b, &init, &cfg).unwrap(),
+    );
+    assert_eq!(ra.transform, rb.transform);
+    assert_eq!(ra.iterations, rb.iterations);
+    for bad in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+        assert!(matches!(
+            Target::with_grid_cell(pts.clone(), 10, bad),
+            Err(IcpError::InvalidConfig {
+                field: "grid cell",
+                ..
+            })
+        ));
+    }
+}
