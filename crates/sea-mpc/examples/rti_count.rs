@@ -5,7 +5,7 @@
 //! `valgrind --tool=callgrind target/release/examples/rti_count zero|ff N`
 use sea_mpc::feedforward::FeedforwardPlan;
 use sea_mpc::ik::IkConfig;
-use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, VmInputReference};
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm};
 use std::sync::Arc;
 
 #[path = "../benches/common/scene.rs"]
@@ -36,8 +36,7 @@ fn main() {
     .expect("plan");
     let mut cfg = MpcConfig::new(MpcKind::MotorVelocity);
     if ff {
-        cfg.vm_input_reference = VmInputReference::Feedforward;
-        cfg.weights.r_nu_joint_side = false;
+        cfg = cfg.with_feedforward_reference();
     }
     let mut mpc = MpcVm::new(model, sea, MpcKind::MotorVelocity, cfg).expect("mpc");
     mpc.set_feedforward(Arc::new(plan));

@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use sea_mpc::feedforward::FeedforwardPlan;
 use sea_mpc::ik::IkConfig;
-use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench, VmInputReference};
+use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench};
 use sea_mpc::observer::{MomentumObserver, ObserverConfig};
 use sea_mpc::{Data, Model, dynamics};
 use std::sync::Arc;
@@ -159,9 +159,7 @@ fn main() {
         1e-3,
     )
     .expect("plan");
-    let mut ff_cfg = MpcConfig::new(MpcKind::MotorVelocity);
-    ff_cfg.vm_input_reference = VmInputReference::Feedforward;
-    ff_cfg.weights.r_nu_joint_side = false;
+    let ff_cfg = MpcConfig::new(MpcKind::MotorVelocity).with_feedforward_reference();
     let mut vmf =
         MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, ff_cfg).expect("mpc");
     vmf.set_feedforward(Arc::new(plan));

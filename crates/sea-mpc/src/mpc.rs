@@ -186,6 +186,16 @@ impl MpcConfig {
             vm_input_reference: VmInputReference::Zero,
         }
     }
+
+    /// The "MPC-v_m-ff" variant of this configuration: the [`VmInputReference::Feedforward`]
+    /// input reference with Table A.2's `R_ν` on the motor-side `v_m`
+    /// (`MpcWeights::r_nu_joint_side = false`). Needs a plan ([`Mpc::set_feedforward`]).
+    pub fn with_feedforward_reference(mut self) -> Self {
+        self.vm_input_reference = VmInputReference::Feedforward;
+        self.weights.r_nu_joint_side = false;
+        self
+    }
+
     fn validate(&self) -> Result<()> {
         if self.nodes == 0 {
             return Err(SeaMpcError::InvalidParameter {

@@ -234,7 +234,7 @@ impl Ctl {
         let c = settings.mpc_config(self.kind());
         match self {
             Ctl::MpcVmHoldTorque => hold_torque_config(c),
-            Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => ff_config(c),
+            Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => c.with_feedforward_reference(),
             _ => c,
         }
     }
@@ -378,14 +378,6 @@ fn make_controller(
         ),
         Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => unreachable!("handled above"),
     })
-}
-
-/// The `mpc_vm_ff` variant of a MPC-v_m configuration: feedforward input reference,
-/// Table A.2's `R_ν` on the motor-side `v_m` (declared before it was measured).
-fn ff_config(mut c: MpcConfig) -> MpcConfig {
-    c.vm_input_reference = VmInputReference::Feedforward;
-    c.weights.r_nu_joint_side = false;
-    c
 }
 
 /// Largest entries of a feedforward plan over `[0, t_end]` (1 ms samples; the motor

@@ -276,15 +276,12 @@ impl pcseg::registration::Align for ScanOntoModel<'_> {
         target: &[Point3<f64>],
         initial: &Isometry3<f64>,
     ) -> pcseg::registration::AlignResult {
-        match self.0.refine(target, source, &initial.inverse()) {
-            Ok(r) => pcseg::registration::AlignResult {
-                converged: r.converged(),
-                transform: r.transform.inverse(),
-            },
-            Err(_) => pcseg::registration::AlignResult {
-                transform: *initial,
-                converged: false,
-            },
+        // the adapter's own alignment with the roles swapped, its result inverted (on a
+        // refinement error it returns the initial guess, `initial⁻¹` here, so `initial`)
+        let r = pcseg::registration::Align::align(self.0, target, source, &initial.inverse());
+        pcseg::registration::AlignResult {
+            converged: r.converged,
+            transform: r.transform.inverse(),
         }
     }
 }
