@@ -13,7 +13,9 @@
 //! as "all four" when every placement stood and a final 5 s settle of the whole tower
 //! moves no stone more than 5 mm / 2°.
 //!
-//! Other flags: `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
+//! Other flags: `--set limestones_bedded` (fixture set, default `limestones`),
+//! `--rapier-sweep 1 [--sweep-quads 1]` (the rapier-setting sweep on the five fixture seats of
+//! `tests/tower_seats.rs`, session 5), `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
 //! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`, `--n-seat-seeds`,
 //! `--w-margin`, `--top-tilt-deg`, `--analyse 1` (analytic bound of every 4-stone tower:
 //! no simulation),
@@ -189,15 +191,21 @@ fn main() {
         cfg.check_last_support as u8 as f64,
     ) > 0.5;
 
-    let (source, set) = match common::load_fixture_set("limestones") {
-        Some(Ok(s)) => ("fixtures/stones/limestones", s),
+    let set_name = args
+        .iter()
+        .position(|a| a == "--set")
+        .and_then(|i| args.get(i + 1))
+        .cloned()
+        .unwrap_or_else(|| "limestones".to_string());
+    let (source, set) = match common::load_fixture_set(&set_name) {
+        Some(Ok(s)) => (format!("fixtures/stones/{set_name}"), s),
         Some(Err(e)) => {
-            eprintln!("error reading fixtures/stones/limestones: {e}");
+            eprintln!("error reading fixtures/stones/{set_name}: {e}");
             std::process::exit(1);
         }
         None => {
-            eprintln!("fixtures/stones/limestones missing: using synthetic stones");
-            ("synthetic", common::synthetic_limestones(seed))
+            eprintln!("fixtures/stones/{set_name} missing: using synthetic stones");
+            ("synthetic".to_string(), common::synthetic_limestones(seed))
         }
     };
     let inventory: Vec<TowerStone> = set
@@ -226,6 +234,10 @@ fn main() {
                 .collect();
             eprintln!("    rests: {}", r.join(", "));
         }
+        return;
+    }
+    if arg(&args, "--rapier-sweep", 0.0) > 0.5 {
+        rapier_sweep(&inventory, &cfg);
         return;
     }
     if arg(&args, "--analyse", 0.0) > 0.5 {
@@ -391,4 +403,353 @@ fn main() {
         "per_run": per_run,
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
+}
+
+/// One rapier setting of `--rapier-sweep` (each differs from `base` in one field).
+#[derive(Clone, Copy, Debug)]
+struct Variant {
+    name: &'static str,
+    dt: f64,
+    length_unit: f64,
+    iters: usize,
+    pgs: usize,
+    coulomb: bool,
+    raw_hull: bool,
+    restitution: f64,
+    ccd: bool,
+    prediction: f64,
+    skin: f64,
+    soft_hz: f64,
+    soft_zeta: f64,
+    clustering: bool,
+    friction: f64,
+    base_fixed: bool,
+    face_quads: bool,
+}
+
+impl Variant {
+    fn base(cfg: &TowerConfig) -> Self {
+        let ip = rapier3d_f64::prelude::IntegrationParameters::default();
+        Self {
+            name: "base (tower defaults)",
+            dt: cfg.dt,
+            length_unit: cfg.length_unit,
+            iters: cfg.solver_iterations,
+            pgs: ip.num_internal_pgs_iterations,
+            coulomb: false,
+            raw_hull: false,
+            restitution: 0.0,
+            ccd: false,
+            prediction: ip.normalized_prediction_distance,
+            skin: 0.0,
+            soft_hz: ip.contact_softness.natural_frequency,
+            soft_zeta: ip.contact_softness.damping_ratio,
+            clustering: ip.contact_clustering,
+            friction: cfg.friction,
+            base_fixed: false,
+            face_quads: false,
+        }
+    }
+}
+
+/// Simulates `placed` for `seconds` with the setting `v`; returns, per stone, the CoM
+/// displacement (m) and rotation (rad) from the start, and prints the contact manifolds
+/// between the last two stones after `print_after` steps (if given).
+fn run_variant(
+    inv: &[TowerStone],
+    placed: &[PlacedStone],
+    v: &Variant,
+    seconds: f64,
+    print_after: Option<usize>,
+) -> Vec<(f64, f64)> {
+    use rapier3d_f64::math::{Pose, Rotation, Vector};
+    use rapier3d_f64::parry::mass_properties::MassProperties as RM;
+    use rapier3d_f64::prelude::*;
+    let to_pose = |t: &nalgebra::Isometry3<f64>| {
+        let q = t.rotation.quaternion();
+        let p = t.translation.vector;
+        Pose::from_parts(
+            Vector::new(p.x, p.y, p.z),
+            Rotation::from_xyzw(q.i, q.j, q.k, q.w),
+        )
+    };
+    let mut w = PhysicsWorld::new();
+    if v.face_quads {
+        w.narrow_phase = NarrowPhase::with_query_dispatcher(
+            drystone_planner::tower::contact::tower_dispatcher(),
+        );
+    }
+    w.gravity = Vector::new(0.0, 0.0, -9.81);
+    let ip = &mut w.integration_parameters;
+    ip.dt = v.dt;
+    ip.contact_recycling = false;
+    ip.length_unit = v.length_unit;
+    ip.num_solver_iterations = v.iters;
+    ip.num_internal_pgs_iterations = v.pgs;
+    ip.friction_model = if v.coulomb {
+        FrictionModel::Coulomb
+    } else {
+        FrictionModel::Simplified
+    };
+    ip.normalized_prediction_distance = v.prediction;
+    ip.contact_softness.natural_frequency = v.soft_hz;
+    ip.contact_softness.damping_ratio = v.soft_zeta;
+    ip.static_contact_softness.natural_frequency = 2.0 * v.soft_hz;
+    ip.static_contact_softness.damping_ratio = v.soft_zeta;
+    ip.contact_clustering = v.clustering;
+    w.insert(
+        RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.5)),
+        ColliderBuilder::cuboid(50.0, 50.0, 0.5)
+            .friction(v.friction)
+            .restitution(v.restitution)
+            .contact_skin(v.skin),
+    );
+    let mut handles = Vec::new();
+    let mut colls = Vec::new();
+    for (k, p) in placed.iter().enumerate() {
+        let s = &inv[p.stone];
+        let shape = if v.raw_hull {
+            let pts: Vec<Vector> = s
+                .mesh
+                .vertices
+                .iter()
+                .map(|q| Vector::new(q.x, q.y, q.z))
+                .collect();
+            SharedShape::convex_hull(&pts).expect("hull")
+        } else {
+            s.collision_shape().clone()
+        };
+        let i = s.mass.inertia_com;
+        let mp = RM::with_inertia_matrix(
+            Vector::ZERO,
+            s.mass.mass,
+            rapier3d_f64::math::Matrix::from_cols_array(&[
+                i[(0, 0)],
+                i[(1, 0)],
+                i[(2, 0)],
+                i[(0, 1)],
+                i[(1, 1)],
+                i[(2, 1)],
+                i[(0, 2)],
+                i[(1, 2)],
+                i[(2, 2)],
+            ]),
+        );
+        let ty = if v.base_fixed && k + 1 < placed.len() {
+            RigidBodyType::Fixed
+        } else {
+            RigidBodyType::Dynamic
+        };
+        let body = RigidBodyBuilder::new(ty)
+            .pose(to_pose(&p.pose))
+            .ccd_enabled(v.ccd)
+            .can_sleep(false);
+        let coll = ColliderBuilder::new(shape)
+            .friction(v.friction)
+            .restitution(v.restitution)
+            .contact_skin(v.skin)
+            .mass_properties(mp);
+        let (h, c) = w.insert(body, coll);
+        handles.push(h);
+        colls.push(c);
+    }
+    let steps = (seconds / v.dt).ceil() as usize;
+    for step in 0..steps {
+        w.step();
+        if print_after == Some(step + 1) && colls.len() >= 2 {
+            let (c1, c2) = (colls[colls.len() - 2], colls[colls.len() - 1]);
+            if let Some(pair) = w.contact_pair(c1, c2) {
+                let pos1 = *w.colliders.get(pair.collider1).expect("collider").position();
+                let pos2 = *w.colliders.get(pair.collider2).expect("collider").position();
+                eprintln!(
+                    "    manifolds after {} steps: {} (solver {})",
+                    step + 1,
+                    pair.manifolds().len(),
+                    pair.solver_manifolds().len()
+                );
+                for m in pair.manifolds() {
+                    let n = pos1.rotation * m.local_n1;
+                    let imp: f64 = m.points.iter().map(|p| p.data.impulse).sum();
+                    eprintln!(
+                        "      normal ({:.3} {:.3} {:.3}) features {:?}/{:?}, {} points, {} solver contacts, normal impulse {:.2e} N s (m g dt = {:.2e})",
+                        n.x,
+                        n.y,
+                        n.z,
+                        m.points.first().map(|p| p.fid1),
+                        m.points.first().map(|p| p.fid2),
+                        m.points.len(),
+                        m.data.solver_contacts.len(),
+                        imp,
+                        inv[placed[placed.len() - 1].stone].mass.mass * 9.81 * v.dt
+                    );
+                    for p in &m.points {
+                        let a = pos1.transform_point(p.local_p1);
+                        let b = pos2.transform_point(p.local_p2);
+                        eprintln!(
+                            "        p ({:+.4} {:+.4} {:+.4}) dist {:+.2} mm impulse {:.2e}",
+                            (a.x + b.x) / 2.0,
+                            (a.y + b.y) / 2.0,
+                            (a.z + b.z) / 2.0,
+                            p.dist * 1e3,
+                            p.data.impulse
+                        );
+                    }
+                }
+            }
+        }
+    }
+    handles
+        .iter()
+        .zip(placed)
+        .map(|(h, p)| {
+            let b = w.bodies.get(*h).expect("body");
+            let t = b.position().translation;
+            let r = b.position().rotation;
+            let q = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                r.w, r.x, r.y, r.z,
+            ));
+            (
+                (nalgebra::Vector3::new(t.x, t.y, t.z) - p.pose.translation.vector).norm(),
+                q.angle_to(&p.pose.rotation),
+            )
+        })
+        .collect()
+}
+
+/// The five analytic seats of `tests/tower_seats.rs` (base on its best rest face, settled
+/// 1 s; the new stone on the base's top face at the best seat, released 0.5 mm high).
+fn fixture_seats(inv: &[TowerStone], cfg: &TowerConfig) -> Vec<(String, Vec<PlacedStone>)> {
+    use drystone_planner::tower::seed::{seat_on_face, stack_top_faces};
+    use drystone_planner::tower::{simulate_tower, stack_loads};
+    use nalgebra::{Point3, Translation3};
+    let mut out = Vec::new();
+    for (a, b) in [(13, 2), (15, 10), (11, 7), (10, 5), (14, 3)] {
+        if a >= inv.len() || b >= inv.len() {
+            continue;
+        }
+        let ra = rest_states(&inv[a], cfg.top_max_tilt);
+        let Some(best_a) = ra
+            .iter()
+            .max_by(|x, y| {
+                x.top_radius
+                    .total_cmp(&y.top_radius)
+                    .then(x.margin.total_cmp(&y.margin))
+            })
+            .filter(|r| r.margin > 3e-3)
+            .or_else(|| ra.iter().max_by(|x, y| x.margin.total_cmp(&y.margin)))
+        else {
+            continue;
+        };
+        let Some(seat_a) = seat_on_face(&inv[a], best_a.face, None, &Point3::origin(), &[], 1)
+        else {
+            continue;
+        };
+        let mut placed = vec![PlacedStone {
+            stone: a,
+            pose: seat_a.pose,
+        }];
+        placed[0].pose = simulate_tower(inv, 0.0, &placed, 1.0, cfg)[0];
+        let tops = stack_top_faces(inv, &placed, &Vector3::z(), cfg.top_max_tilt, 1e-3);
+        let mut state = TowerState::new(0.0, 0.0, 0.0);
+        state.placed = placed.clone();
+        let loads = stack_loads(inv, &state, cfg);
+        let best = rest_states(&inv[b], cfg.top_max_tilt)
+            .iter()
+            .flat_map(|r| {
+                tops.iter()
+                    .filter_map(|t| seat_on_face(&inv[b], r.face, Some(t), &Point3::origin(), &loads, 24))
+                    .collect::<Vec<_>>()
+            })
+            .max_by(|x, y| x.margin.total_cmp(&y.margin));
+        let Some(seat) = best else { continue };
+        let tilt = tops
+            .iter()
+            .find(|t| Some(t.face) == seat.top_face)
+            .map_or(0.0, |t| t.normal.z.acos().to_degrees());
+        placed.push(PlacedStone {
+            stone: b,
+            pose: Translation3::new(0.0, 0.0, 5e-4) * seat.pose,
+        });
+        out.push((
+            format!(
+                "{} on {} (margin {:.1} mm, area {:.2} cm2, tilt {:.1} deg)",
+                inv[b].id,
+                inv[a].id,
+                seat.margin * 1e3,
+                seat.area * 1e4,
+                tilt
+            ),
+            placed,
+        ));
+    }
+    out
+}
+
+/// `--rapier-sweep 1`: the slide of each fixture seat under one-at-a-time changes of the
+/// rapier setting, and the contact manifold of every seat under the base setting.
+fn rapier_sweep(inv: &[TowerStone], cfg: &TowerConfig) {
+    let seats = fixture_seats(inv, cfg);
+    let mut base = Variant::base(cfg);
+    base.face_quads = arg(&std::env::args().collect::<Vec<_>>(), "--sweep-quads", 0.0) > 0.5;
+    if base.face_quads {
+        base.name = "base + face quads";
+    }
+    for (name, placed) in &seats {
+        eprintln!("{name}");
+        run_variant(inv, placed, &base, 0.2, Some(2));
+        run_variant(inv, placed, &base, 1.5, Some(240));
+    }
+    let v = |f: &dyn Fn(&mut Variant), name: &'static str| {
+        let mut x = base;
+        f(&mut x);
+        x.name = name;
+        x
+    };
+    let variants = [
+        base,
+        v(&|x| x.iters = 32, "solver_iterations 32"),
+        v(&|x| x.pgs = 4, "internal PGS iterations 4"),
+        v(&|x| x.dt = 1.0 / 1000.0, "dt 1 ms"),
+        v(&|x| x.length_unit = 0.01, "length_unit 0.01"),
+        v(&|x| x.length_unit = 1.0, "length_unit 1 (rapier default)"),
+        v(&|x| x.coulomb = true, "friction model Coulomb"),
+        v(&|x| x.friction = 1.0, "friction 1.0 (sanity)"),
+        v(&|x| x.raw_hull = true, "raw convex hull (not planarised)"),
+        v(&|x| x.restitution = 0.3, "restitution 0.3"),
+        v(&|x| x.ccd = true, "CCD on"),
+        v(&|x| x.prediction = 0.002, "prediction distance x0.1"),
+        v(&|x| x.skin = 5e-4, "contact skin 0.5 mm"),
+        v(&|x| x.soft_hz = 120.0, "contact natural frequency 120 Hz"),
+        v(&|x| x.soft_zeta = 1.0, "contact damping ratio 1"),
+        v(&|x| x.clustering = false, "contact clustering off"),
+        v(&|x| x.base_fixed = true, "lower stone fixed"),
+        v(&|x| x.face_quads = !x.face_quads, "face quads toggled"),
+    ];
+    let mut rows = Vec::new();
+    for var in &variants {
+        let mut cells = Vec::new();
+        let mut stood = 0;
+        for (_, placed) in &seats {
+            let r = run_variant(inv, placed, var, 1.5, None);
+            let top = r.last().copied().unwrap_or((0.0, 0.0));
+            let base_move = r.first().copied().unwrap_or((0.0, 0.0));
+            stood += usize::from(top.0 < 0.01 && top.1 < 5f64.to_radians());
+            cells.push(format!(
+                "{:.2} mm/{:.1}° (base {:.2})",
+                top.0 * 1e3,
+                top.1.to_degrees(),
+                base_move.0 * 1e3
+            ));
+        }
+        eprintln!("{:38} | {} | stood {stood}", var.name, cells.join(" | "));
+        rows.push(serde_json::json!({"variant": var.name, "seats": cells, "stood": stood}));
+    }
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&serde_json::json!({
+            "seats": seats.iter().map(|s| s.0.clone()).collect::<Vec<_>>(),
+            "rows": rows
+        }))
+        .expect("json")
+    );
 }

@@ -11,7 +11,8 @@
 //! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`,
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
-//! `--valley-inset M` (0.1). Per stone and in the totals, `cpu_seconds` is the process
+//! `--valley-inset M` (0.1), `--no-planar` (plain convex hulls as physics shapes
+//! instead of planarised ones), `--planar-offset M` (0.003). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -23,8 +24,9 @@ use std::time::Instant;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
     WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, settle_wall,
-    wall_equilibrium,
+    stage_counts, wall_equilibrium,
 };
+use drystone_planner::faces::FaceConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -94,6 +96,11 @@ fn main() {
     cfg.verify_candidates = arg(&args, "--verify", cfg.verify_candidates);
     cfg.valley_inset = arg(&args, "--valley-inset", cfg.valley_inset);
 
+    let planar = if args.iter().any(|a| a == "--no-planar") {
+        None
+    } else {
+        Some(arg(&args, "--planar-offset", WallStone::PLANAR_OFFSET))
+    };
     let set = match common::load_fixture_set("boulders") {
         Some(Ok(s)) => s,
         Some(Err(e)) => {
@@ -128,7 +135,16 @@ fn main() {
             let mesh = s
                 .mesh
                 .transformed(&Isometry3::from_parts(Translation3::identity(), *q));
-            (s.id.clone(), WallStone::new(s.id.clone(), &mesh, s.density))
+            (
+                s.id.clone(),
+                WallStone::with_physics_shape(
+                    s.id.clone(),
+                    &mesh,
+                    s.density,
+                    FaceConfig::default().max_normal_deviation,
+                    planar,
+                ),
+            )
         })
         .collect();
     let mut inventory: Vec<WallStone> = Vec::new();
@@ -154,6 +170,7 @@ fn main() {
     let mut cpus: Vec<f64> = Vec::new();
     let mut max_place_settle: f64 = 0.0;
     let mut stop_reason = String::from("inventory empty");
+    let mut failure = serde_json::Value::Null;
     let t_all = Instant::now();
     while !inventory.is_empty() && as_built.placed.len() < max_place {
         let cpu0 = cpu_seconds();
@@ -185,6 +202,25 @@ fn main() {
         }
         if plan.status != WallPlanStatus::Planned {
             stop_reason = plan.reason.clone();
+            // why each remaining stone failed: the furthest stage it reached
+            let mut outcome_counts = std::collections::BTreeMap::new();
+            for c in &plan.candidates {
+                let k = format!("{:?}", c.outcome);
+                let k = k.split('(').next().unwrap_or("").to_string();
+                *outcome_counts.entry(k).or_insert(0usize) += 1;
+            }
+            failure = json!({
+                "placed_before": as_built.placed.len(),
+                "stones_by_furthest_stage": stage_counts(&plan.stone_stages),
+                "last_band_outcomes": outcome_counts,
+                "per_stone": plan.stone_stages.iter().map(|s| json!({
+                    "stone_id": inventory[s.stone].id,
+                    "mass_kg": inventory[s.stone].mass().mass,
+                    "stage": format!("{:?}", s.stage),
+                    "candidates": s.candidates,
+                    "by_stage": s.by_stage,
+                })).collect::<Vec<_>>(),
+            });
             eprintln!("no solution: {}", plan.reason);
             break;
         }
@@ -303,6 +339,45 @@ fn main() {
     {
         let _ = std::fs::write(&svg, elevation_svg(d));
     }
+    // item 4: how much of the target can these stones fill?
+    let target_volume = length * height * (base + top) / 2.0;
+    let placed_volume: f64 = as_built.placed.iter().map(|p| p.stone.mass().volume).sum();
+    let remaining_volumes: Vec<f64> = inventory.iter().map(|s| s.mass().volume).collect();
+    let inventory_volume = placed_volume + remaining_volumes.iter().sum::<f64>();
+    let filled = filled_target_volume(&as_built, length, height, base, top, 0.05);
+    let solid = if filled > 0.0 {
+        placed_volume / filled
+    } else {
+        0.0
+    };
+    let capacity = solid * target_volume;
+    let fit_count = |mut v: Vec<f64>, smallest_first: bool| {
+        v.sort_by(f64::total_cmp);
+        if !smallest_first {
+            v.reverse();
+        }
+        let mut room = capacity - placed_volume;
+        let mut n = 0usize;
+        for x in v {
+            if x > room {
+                break;
+            }
+            room -= x;
+            n += 1;
+        }
+        as_built.placed.len() + n
+    };
+    let capacity_json = json!({
+        "target_volume_m3": target_volume,
+        "inventory_volume_m3": inventory_volume,
+        "placed_volume_m3": placed_volume,
+        "filled_target_volume_m3": filled,
+        "built_solid_fraction": solid,
+        "solid_fraction_needed_for_all": inventory_volume / target_volume,
+        "stone_volume_that_fits_at_built_packing_m3": capacity,
+        "stones_that_fit_at_built_packing_smallest_first": fit_count(remaining_volumes.clone(), true),
+        "stones_that_fit_at_built_packing_largest_first": fit_count(remaining_volumes.clone(), false),
+    });
     cpus.sort_by(f64::total_cmp);
     let cpu_median = cpus.get(cpus.len() / 2).copied().unwrap_or(0.0);
     let out = json!({
@@ -310,7 +385,7 @@ fn main() {
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
                    "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,
-                   "noise_mm": noise_mm, "noise_deg": noise_deg},
+                   "noise_mm": noise_mm, "noise_deg": noise_deg, "planar_offset": planar},
         "per_stone": per_stone,
         "totals": {
             "inventory": n_inventory,
@@ -318,6 +393,8 @@ fn main() {
             "unplaced": n_inventory - as_built.placed.len(),
             "placed_fraction": as_built.placed.len() as f64 / n_inventory.max(1) as f64,
             "stop_reason": stop_reason,
+            "failure_breakdown": failure,
+            "capacity": capacity_json,
             "built_height_m": max_h,
             "face_deviation_mean_m": mean_dev,
             "face_within_10cm_fraction": within,
@@ -338,6 +415,73 @@ fn main() {
         }
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
+}
+
+/// Volume of the target below the upper envelope of the placed stones: over a grid
+/// (`cell`) on the wall's footprint, the highest stone surface above each node, capped
+/// by the battered target section there (x along the wall in [0, length], y across it,
+/// faces from ±base/2 at z = 0 to ±top/2 at z = height). Columns no stone covers count 0.
+fn filled_target_volume(
+    as_built: &AsBuilt,
+    length: f64,
+    height: f64,
+    base: f64,
+    top: f64,
+    cell: f64,
+) -> f64 {
+    let (b, t) = (base / 2.0, top / 2.0);
+    let nx = (length / cell).ceil() as usize;
+    let ny = (base / cell).ceil() as usize;
+    let mut env = vec![f64::NEG_INFINITY; nx * ny];
+    for p in &as_built.placed {
+        let m = p.stone.mesh().transformed(&p.t_world_stone);
+        for tri in &m.triangles {
+            let [a, bb, c] = tri.map(|i| m.vertices[i as usize]);
+            let (x0, x1) = (a.x.min(bb.x).min(c.x), a.x.max(bb.x).max(c.x));
+            let (y0, y1) = (a.y.min(bb.y).min(c.y), a.y.max(bb.y).max(c.y));
+            let det = (bb.x - a.x) * (c.y - a.y) - (c.x - a.x) * (bb.y - a.y);
+            if det.abs() < 1e-14 {
+                continue;
+            }
+            let i0 = ((x0 / cell - 0.5).ceil().max(0.0)) as usize;
+            let j0 = (((y0 + b) / cell - 0.5).ceil().max(0.0)) as usize;
+            for i in i0..nx {
+                let x = (i as f64 + 0.5) * cell;
+                if x > x1 {
+                    break;
+                }
+                for j in j0..ny {
+                    let y = (j as f64 + 0.5) * cell - b;
+                    if y > y1 {
+                        break;
+                    }
+                    let l1 = ((x - a.x) * (c.y - a.y) - (c.x - a.x) * (y - a.y)) / det;
+                    let l2 = ((bb.x - a.x) * (y - a.y) - (x - a.x) * (bb.y - a.y)) / det;
+                    if l1 >= 0.0 && l2 >= 0.0 && l1 + l2 <= 1.0 {
+                        let z = a.z + l1 * (bb.z - a.z) + l2 * (c.z - a.z);
+                        let e = &mut env[i + nx * j];
+                        *e = e.max(z);
+                    }
+                }
+            }
+        }
+    }
+    let mut vol = 0.0;
+    for j in 0..ny {
+        let y = ((j as f64 + 0.5) * cell - b).abs();
+        let z_face = if y <= t {
+            height
+        } else {
+            height * (b - y) / (b - t)
+        };
+        for i in 0..nx {
+            let h = env[i + nx * j];
+            if h.is_finite() {
+                vol += h.clamp(0.0, z_face) * cell * cell;
+            }
+        }
+    }
+    vol
 }
 
 /// CPU time of this process (user + system, all threads) from /proc/self/stat, in

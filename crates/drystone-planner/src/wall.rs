@@ -96,6 +96,7 @@
 //! assert!(z > 0.1 && z < 0.3, "{z}");
 //! ```
 
+mod diagnose;
 mod eval;
 mod maps;
 mod planner;
@@ -105,6 +106,7 @@ mod world;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
+pub use diagnose::{FailureStage, StoneStage, stage_counts};
 pub use eval::{
     FaceDeviation, WallSettle, assembly_of, face_deviation, settle_wall, wall_equilibrium,
 };
@@ -484,7 +486,15 @@ impl std::fmt::Debug for WallStone {
     }
 }
 
+/// Hull facets within this angle (and the offset) of one plane are snapped to it in the
+/// physics shape.
+const PLANAR_ANGLE: f64 = 3.0 * std::f64::consts::PI / 180.0;
+
 impl WallStone {
+    /// Default planarisation offset of the physics shape (m): facets within 3° and this
+    /// distance of one plane become one exact plane.
+    pub const PLANAR_OFFSET: f64 = 0.003;
+
     /// Prepares a stone: cleans the mesh (must then be closed), computes its mass
     /// properties at `density`, its convex hull and its VSA faces (default
     /// [`FaceConfig`], 25°).
@@ -510,7 +520,34 @@ impl WallStone {
         density: f64,
         face_deviation: f64,
     ) -> Result<Self> {
+        Self::with_physics_shape(id, mesh, density, face_deviation, Some(Self::PLANAR_OFFSET))
+    }
+
+    /// As [`WallStone::with_face_deviation`], choosing the physics shape: `Some(offset)`
+    /// = the convex hull with facets within 3° and `offset` (m) of one plane snapped to
+    /// that plane (the default, [`WallStone::PLANAR_OFFSET`]; the shape then exceeds the
+    /// hull by about `offset` at most), `None` = the plain convex hull (as before
+    /// session 5). Planner geometry always uses the hull.
+    ///
+    /// # Errors
+    /// As [`WallStone::new`]; also a negative or non-finite `offset`.
+    pub fn with_physics_shape(
+        id: impl Into<String>,
+        mesh: &StoneMesh,
+        density: f64,
+        face_deviation: f64,
+        planar_offset: Option<f64>,
+    ) -> Result<Self> {
         let id = id.into();
+        if let Some(o) = planar_offset
+            && !(o.is_finite() && o >= 0.0)
+        {
+            return Err(PlannerError::InvalidConfig {
+                field: "planar_offset",
+                value: o.to_string(),
+                reason: "must be finite and >= 0",
+            });
+        }
         let tag = |e: PlannerError| match e {
             PlannerError::InvalidMesh { reason, .. } => PlannerError::InvalidMesh {
                 what: format!("wall stone {id}"),
@@ -566,7 +603,23 @@ impl WallStone {
             com: Point3::origin(),
             ..mass
         };
-        let phys = PhysStone::new(&hull, mp).map_err(tag)?;
+        let phys = match planar_offset {
+            Some(offset) => {
+                // flat faces snapped to exact planes (see `tower::facets::planar_hull`):
+                // parry's manifold then spans a whole face instead of one facet
+                let shape = crate::tower::facets::planar_hull(&hull, PLANAR_ANGLE, offset)
+                    .and_then(|pts| {
+                        hull_of(&StoneMesh {
+                            vertices: pts,
+                            triangles: Vec::new(),
+                        })
+                        .ok()
+                    })
+                    .unwrap_or_else(|| hull.clone());
+                PhysStone::new(&shape, mp).map_err(tag)?
+            }
+            None => PhysStone::new(&hull, mp).map_err(tag)?,
+        };
         Ok(Self {
             rest_normals,
             lite,
@@ -901,6 +954,9 @@ pub struct WallPlan {
     pub reason: String,
     /// Wall-clock time of the call (s).
     pub seconds: f64,
+    /// For every inventory stone, the furthest pipeline stage its candidates reached
+    /// over all rim bands of the call (why the stones that were not chosen failed).
+    pub stone_stages: Vec<StoneStage>,
 }
 
 /// The rim and ground samples of a state, exposed for diagnostics and figures.

@@ -255,6 +255,33 @@ pub(crate) fn force_closure_lp_weights(w: &[Wrench]) -> Result<(ClosureTest, Vec
 /// Empty input, a non-finite or zero `w_ext`, or the errors of
 /// [`force_closure_lp`].
 pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
+    let ones = vec![1.0; w.len()];
+    weighted_load_capacity(w, &ones, w_ext)
+}
+
+/// Largest weight a grasp holds with a drive of limited torque: the largest
+/// `k` such that `Σ λ_i w_i + k w_ext = 0`, `λ ≥ 0`, with the budget
+/// `Σ c_i λ_i = 1`. [`load_capacity`] is the case `c_i = 1` (total normal
+/// force 1). With `c_i = r_i / T_max`, where `r_i` is the lever arm of the
+/// generator's contact about its jaw hinge and `T_max` the torque limit of
+/// the closing drive (both jaws together), the budget is the drive's torque
+/// (every generator of [`primitive_wrenches`] has unit normal component, and
+/// a normal force `f_n` on a jaw face at distance `r` from the hinge needs
+/// the hinge torque `r f_n`), so `k` is the largest weight in newtons that
+/// the drive can hold against `w_ext` (the unit weight of
+/// [`weight_wrench`]). Returns `0` when no non-negative `k` is feasible.
+///
+/// # Errors
+/// Empty input, `costs` of a different length than `w` or not finite and
+/// positive, a non-finite or zero `w_ext`, or a solver setup failure.
+pub fn weighted_load_capacity(w: &[Wrench], costs: &[f64], w_ext: &Wrench) -> Result<f64> {
+    if costs.len() != w.len() || costs.iter().any(|c| !(c.is_finite() && *c > 0.0)) {
+        return Err(GraspError::InvalidParameter {
+            name: "costs",
+            value: costs.len() as f64,
+            reason: "need one finite, positive cost per wrench",
+        });
+    }
     if w.is_empty() {
         return Err(GraspError::InvalidParameter {
             name: "wrenches",
@@ -285,7 +312,7 @@ pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
     let p = CscMatrix::<f64>::zeros((n, n));
     let mut q = vec![0.0; n];
     q[m] = -1.0;
-    // Rows 0..6: Wλ + k w_ext = 0; 6: 1ᵀλ = 1; 7..7+m: -λ_i + s = 0, s ≥ 0.
+    // Rows 0..6: Wλ + k w_ext = 0; 6: cᵀλ = 1; 7..7+m: -λ_i + s = 0, s ≥ 0.
     let rows = 7 + m;
     let (mut ii, mut jj, mut vv) = (Vec::new(), Vec::new(), Vec::new());
     for (j, x) in w.iter().chain([w_ext]).enumerate() {
@@ -299,7 +326,7 @@ pub fn load_capacity(w: &[Wrench], w_ext: &Wrench) -> Result<f64> {
         if j < m {
             ii.push(6);
             jj.push(j);
-            vv.push(1.0);
+            vv.push(costs[j]);
             ii.push(7 + j);
             jj.push(j);
             vv.push(-1.0);
@@ -807,6 +834,25 @@ mod tests {
         let ko = load_capacity(&w, &off).unwrap();
         assert!((ko - 1.0 / 7.0).abs() < 1e-5, "k = {ko}");
         assert!(load_capacity(&w, &Wrench::zeros()).is_err());
+        // Torque-limited drive, T = 1000 N m, levers 0.5 m and 1.0 m about
+        // the hinges: the y balance forces equal normal forces f, the
+        // budget gives (0.5 + 1.0) f = T, and the two contacts carry
+        // 2 μ f = T / 1.5 N of weight.
+        let t_max = 1000.0;
+        let per = w.len() / 2;
+        let mut costs = vec![0.5 / t_max; per];
+        costs.extend(vec![1.0 / t_max; per]);
+        let kw = weighted_load_capacity(&w, &costs, &we).unwrap();
+        assert!((kw - t_max / 1.5).abs() < 1e-3 * t_max, "k = {kw}");
+        // Unit costs are `load_capacity`.
+        let ones = vec![1.0; w.len()];
+        let k1 = weighted_load_capacity(&w, &ones, &off).unwrap();
+        assert!((k1 - ko).abs() < 1e-9);
+        // Bad costs.
+        assert!(weighted_load_capacity(&w, &costs[1..], &we).is_err());
+        let mut zero = costs.clone();
+        zero[0] = 0.0;
+        assert!(weighted_load_capacity(&w, &zero, &we).is_err());
         assert!(weight_wrench(&Vector3::zeros(), &Point3::origin(), &Point3::origin(), r).is_err());
     }
 

@@ -45,6 +45,13 @@ pub struct GripperParams {
     /// Torsional friction length `ℓ_t`: a jaw can resist a moment about its
     /// contact normal up to `ℓ_t · f_n` (soft-finger contact, patch effect).
     pub torsional_friction_length: f64,
+    /// Torque limit of the closing drive, N·m: the largest sum of the two
+    /// hinges' closing torques (one actuator drives both jaws). The planner
+    /// uses it to predict whether a grasp can hold the object's weight
+    /// ([`crate::PlannerParams::hold_check_top`]); `0` = unknown, which
+    /// switches that check off. Missing in serialized data = 0.
+    #[serde(default)]
+    pub max_closing_torque: f64,
     /// Pose of the TCP in the arm's flange frame (for the consumer's IK).
     pub t_flange_tcp: Isometry3<f64>,
 }
@@ -188,6 +195,7 @@ impl Gripper {
         positive("pivot_offset", p.pivot_offset)?;
         positive("friction", p.friction)?;
         non_negative("torsional_friction_length", p.torsional_friction_length)?;
+        non_negative("max_closing_torque", p.max_closing_torque)?;
         if p.pivot_offset >= p.jaw_length {
             return Err(GraspError::InvalidParameter {
                 name: "pivot_offset",
@@ -233,7 +241,7 @@ impl Gripper {
     /// Only the aperture is from the dissertation; the other dimensions are
     /// plausible values invented for this crate (1.0 m jaws hinged 0.35 m off
     /// the axis, 0.4 m wide plates, 0.9 m × 0.5 m × 0.4 m palm, μ = 0.5 for
-    /// steel on rock).
+    /// steel on rock, 120 kN·m closing torque for both jaws together).
     pub fn heap() -> Self {
         let pivot = 0.35;
         let len = 1.0;
@@ -249,6 +257,7 @@ impl Gripper {
             max_opening_angle: ((0.9 - pivot) / len).asin(),
             friction: 0.5,
             torsional_friction_length: 0.02,
+            max_closing_torque: 120_000.0,
             t_flange_tcp: Isometry3::translation(0.0, 0.0, 0.9),
         };
         // The preset is valid by construction; fall back to the raw struct
@@ -261,7 +270,8 @@ impl Gripper {
     }
 
     /// A small arm gripper for the tower mission, 10 cm maximum aperture
-    /// (invented dimensions: 8 cm jaws, rubber pads with μ = 0.6).
+    /// (invented dimensions: 8 cm jaws, rubber pads with μ = 0.6, 20 N·m
+    /// closing torque for both jaws together).
     pub fn small_arm() -> Self {
         let pivot = 0.02;
         let len = 0.08;
@@ -277,6 +287,7 @@ impl Gripper {
             max_opening_angle: ((0.05 - pivot) / len).asin(),
             friction: 0.6,
             torsional_friction_length: 0.002,
+            max_closing_torque: 20.0,
             t_flange_tcp: Isometry3::translation(0.0, 0.0, 0.08),
         };
         let min_opening_angle = (-pivot / len).asin();

@@ -21,6 +21,7 @@ pub struct ObjectModel {
     char_length: f64,
     points: Vec<Point3<f64>>,
     normals: Vec<Vector3<f64>>,
+    mass: Option<f64>,
 }
 
 impl ObjectModel {
@@ -150,7 +151,27 @@ impl ObjectModel {
             char_length,
             points,
             normals,
+            mass: None,
         })
+    }
+
+    /// The same model with a known mass, kg (e.g. from the reconstruction's
+    /// volume and the material density). The planner uses it for the
+    /// holding check; without it the planner estimates the mass as
+    /// `PlannerParams::object_density` × [`Self::volume`]. The centre of
+    /// mass is taken to be the volume centroid (uniform density).
+    ///
+    /// # Errors
+    /// [`GraspError::InvalidParameter`] for a non-finite or non-positive mass.
+    pub fn with_mass(mut self, mass: f64) -> Result<Self> {
+        positive("mass", mass)?;
+        self.mass = Some(mass);
+        Ok(self)
+    }
+
+    /// The mass given with [`Self::with_mass`], kg (`None` if not given).
+    pub fn mass(&self) -> Option<f64> {
+        self.mass
     }
 
     /// Mesh vertices (object frame).

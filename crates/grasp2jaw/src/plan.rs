@@ -9,7 +9,7 @@ use crate::detect::{
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
     Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, load_capacity,
-    primitive_wrenches, two_soft_contacts_force_closure, weight_wrench,
+    primitive_wrenches, two_soft_contacts_force_closure, weight_wrench, weighted_load_capacity,
 };
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
@@ -88,6 +88,31 @@ pub struct PlannerParams {
     /// from a scanned, hull-closed model). 0 = the plain test. Must be below
     /// `atan μ` of the gripper.
     pub friction_margin: f64,
+    /// Holding check (not in the dissertation; on by default): up to the
+    /// best this many ranks of the cascade (in blocks of 20, stopping after
+    /// the block in which 10 have passed) are checked for whether the closing
+    /// drive can hold the object's weight with the planned contacts
+    /// ([`RankedGrasp::hold_capacity`]: the gripper's
+    /// `GripperParams::max_closing_torque`, μ, the soft-finger contacts and
+    /// the gravity wrench at the centroid, including its moment about the
+    /// contact line, with gravity at the pick and at the place
+    /// orientation); those that cannot (capacity below `hold_safety` ×
+    /// the weight) are ranked after all others, the rest keep their order.
+    /// 0 switches the check off (the dissertation's order). It is skipped
+    /// too when the gripper's torque limit is 0 (unknown).
+    #[serde(default = "default_hold_check_top")]
+    pub hold_check_top: usize,
+    /// Safety factor of the holding check (default 1.5, a choice of this
+    /// crate): the predicted capacity must reach this multiple of the
+    /// weight, to cover the difference between the planned contacts on a
+    /// scanned model and the real ones.
+    #[serde(default = "default_hold_safety")]
+    pub hold_safety: f64,
+    /// Density used to estimate the object's mass from the model volume
+    /// when the model carries no mass ([`ObjectModel::with_mass`]), kg/m³
+    /// (default 2700, gneiss).
+    #[serde(default = "default_density")]
+    pub object_density: f64,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -102,6 +127,24 @@ pub struct PlannerParams {
     pub seed: u64,
     /// Planning-cloud parameters.
     pub cloud: CloudParams,
+}
+
+/// Holding check: ranks per parallel block.
+const HOLD_BLOCK: usize = 20;
+/// Holding check: stop after the block in which this many ranks passed.
+const HOLD_ENOUGH: usize = 10;
+
+fn default_hold_check_top() -> usize {
+    100
+}
+fn default_hold_safety() -> f64 {
+    1.5
+}
+fn default_density() -> f64 {
+    2700.0
+}
+fn nan() -> f64 {
+    f64::NAN
 }
 
 impl Default for PlannerParams {
@@ -126,6 +169,9 @@ impl Default for PlannerParams {
             max_closing_push: 0.05,
             coupled_closing: true,
             friction_margin: 0.0,
+            hold_check_top: default_hold_check_top(),
+            hold_safety: default_hold_safety(),
+            object_density: default_density(),
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -200,6 +246,14 @@ impl PlannerParams {
         non_negative("patch_tolerance", self.patch_tolerance)?;
         non_negative("max_closing_push", self.max_closing_push)?;
         non_negative("friction_margin", self.friction_margin)?;
+        positive("object_density", self.object_density)?;
+        if !(self.hold_safety.is_finite() && self.hold_safety >= 1.0) {
+            return Err(GraspError::InvalidParameter {
+                name: "hold_safety",
+                value: self.hold_safety,
+                reason: "must be finite and >= 1",
+            });
+        }
         positive("grid_cell", self.grid_cell)?;
         for (name, f) in [
             ("align_keep_fraction", self.align_keep_fraction),
@@ -295,6 +349,14 @@ pub struct RankedGrasp {
     /// difference of the two static contact angles times the mean distance
     /// of the contacts from their hinges.
     pub closing_push: f64,
+    /// Holding capacity, N (NaN if not computed, i.e. outside the best
+    /// `PlannerParams::hold_check_top` ranks or with an unknown torque
+    /// limit): the largest weight the closing drive holds with these
+    /// contacts ([`crate::force_closure::weighted_load_capacity`], the
+    /// smaller of pick and place orientation). The grasp is predicted to
+    /// hold if it is at least `hold_safety` × the object's weight.
+    #[serde(default = "nan")]
+    pub hold_capacity: f64,
 }
 
 /// Counts per stage.
@@ -320,6 +382,15 @@ pub struct PlanStats {
     pub target_points: usize,
     /// Environment points at the pick.
     pub pick_env_points: usize,
+    /// Ranks checked by the holding check.
+    #[serde(default)]
+    pub hold_checked: usize,
+    /// Of those, the ones predicted not to hold (ranked last).
+    #[serde(default)]
+    pub hold_failed: usize,
+    /// Object weight used by the holding check, N.
+    #[serde(default)]
+    pub weight: f64,
 }
 
 /// Wall-clock time per stage, s.
@@ -672,6 +743,7 @@ pub fn plan_grasps(
                 epsilon: 0.0,
                 lp_margin: m,
                 load_capacity: f64::NAN,
+                hold_capacity: f64::NAN,
                 closing_push: if params.coupled_closing {
                     h.closing_shift.abs()
                 } else {
@@ -735,6 +807,81 @@ pub fn plan_grasps(
         g
     }));
     ranked.extend(out1);
+    // Holding check: can the closing drive hold the weight (and its moment
+    // about the contact line) with these contacts?
+    let t_max = gp.max_closing_torque;
+    let mass = obj
+        .mass()
+        .unwrap_or(params.object_density * obj.volume());
+    stats.weight = mass * 9.81;
+    let n_hold = if t_max > 0.0 {
+        params.hold_check_top.min(ranked.len())
+    } else {
+        0
+    };
+    let same_gravity = (g_pick - g_place).norm() <= 1e-12;
+    let hold = |g: &RankedGrasp| -> Result<f64> {
+        let w = primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?;
+        let per = w.len() / 2;
+        let inv = g.t_map_tcp_place.inverse();
+        let mut costs = Vec::with_capacity(w.len());
+        for (k, jaw) in [crate::gripper::Jaw::Left, crate::gripper::Jaw::Right]
+            .into_iter()
+            .enumerate()
+        {
+            // Lever of a normal force on the jaw face about its hinge (an
+            // upper bound for edge contacts), at least 1 mm.
+            let r = (inv * g.contacts_place[k].point - gripper.pivot(jaw))
+                .xy()
+                .norm()
+                .max(1e-3);
+            costs.extend(std::iter::repeat_n(r / t_max, per));
+        }
+        let mut k = f64::INFINITY;
+        let dirs: &[Vector3<f64>] = if same_gravity {
+            &[g_place]
+        } else {
+            &[g_pick, g_place]
+        };
+        for gd in dirs {
+            let we = weight_wrench(gd, &centroid, &centroid, lc)?;
+            k = k.min(weighted_load_capacity(&w, &costs, &we)?);
+        }
+        Ok(k)
+    };
+    let need = params.hold_safety * stats.weight;
+    let mut fails = vec![false; ranked.len()];
+    // In blocks of HOLD_BLOCK ranks, until HOLD_ENOUGH have passed (the
+    // LP costs ~0.1 ms; the order of the passing ones does not depend on
+    // the block size, only how far down failing ones are searched).
+    let mut checked = 0;
+    let mut passed = 0;
+    while checked < n_hold && passed < HOLD_ENOUGH {
+        let end = (checked + HOLD_BLOCK).min(n_hold);
+        let caps = map_par(params.parallel, &ranked[checked..end], &hold);
+        for (i, c) in (checked..end).zip(caps) {
+            let k = c?;
+            ranked[i].hold_capacity = k;
+            fails[i] = k < need;
+            passed += usize::from(!fails[i]);
+        }
+        checked = end;
+    }
+    let n_hold = checked;
+    stats.hold_checked = n_hold;
+    stats.hold_failed = fails.iter().filter(|f| **f).count();
+    if stats.hold_failed > 0 {
+        // The predicted failures go last, the most capable first, so the
+        // top rank of an object too heavy for every grasp is the one that
+        // comes closest.
+        let (mut ok, mut bad): (Vec<_>, Vec<_>) = ranked
+            .into_iter()
+            .zip(fails)
+            .partition(|(_, f)| !*f);
+        bad.sort_by(|a, b| b.0.hold_capacity.total_cmp(&a.0.hold_capacity));
+        ok.append(&mut bad);
+        ranked = ok.into_iter().map(|(g, _)| g).collect();
+    }
     for (i, g) in ranked.iter_mut().enumerate() {
         g.rank = i;
     }

@@ -193,6 +193,14 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
         .unwrap_or_default();
+    // `--cap N`: thin the source like the mapper (`MapperConfig::max_source_points`)
+    let cap: usize = args
+        .iter()
+        .position(|a| a == "--cap")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(usize::MAX);
+    let per_pair = args.iter().any(|a| a == "--per-pair");
     let mut rng = ChaCha8Rng::seed_from_u64(3);
     for (vi, var) in variants.iter().enumerate() {
         if only.is_some_and(|o| o != vi) || (!only_list.is_empty() && !only_list.contains(&vi)) {
@@ -220,7 +228,11 @@ fn main() {
                 None => Target::new(merged, var.k).unwrap(),
                 Some(g) => gated_target(merged, var.k, g),
             };
-            let src = voxel_subsample(&pairs[k], var.source_voxel).unwrap();
+            let mut src = voxel_subsample(&pairs[k], var.source_voxel).unwrap();
+            if src.len() > cap {
+                let len = src.len();
+                src = (0..cap).map(|i| src[i * len / cap]).collect();
+            }
             let truth = inv * poses[k];
             let pert = Isometry3::new(
                 Vector3::new(
@@ -232,6 +244,16 @@ fn main() {
             );
             let r = register(&src, &target, &(truth * pert), &cfg).unwrap();
             let e = truth.inverse() * r.transform;
+            if per_pair {
+                println!(
+                    "  pair {:3} src {:5} err t {:+.4?} r {:+.5?} it {}",
+                    first as usize + k,
+                    src.len(),
+                    e.translation.vector.as_slice(),
+                    e.rotation.scaled_axis().as_slice(),
+                    r.iterations
+                );
+            }
             sum_t += e.translation.vector;
             sum_r += e.rotation.scaled_axis();
             sq_t += e.translation.vector.norm_squared();

@@ -159,6 +159,9 @@ fn main() {
         (Vec::new(), Vec::new());
     let t_start = Instant::now();
     let mut diag_ref: Option<DiagRef> = None;
+    // `--diag`: per node, the pair (estimate-assembled), the truth-assembled pair, truth pose
+    let diag = args.iter().any(|a| a == "--diag");
+    let mut diag_pairs: Vec<(Vec<Point3<f64>>, Vec<Point3<f64>>, Isometry3<f64>)> = Vec::new();
     let n_scans: u64 = args
         .iter()
         .position(|a| a == "--scans")
@@ -193,7 +196,112 @@ fn main() {
             write_ply(&d.join(format!("scan_{k:04}.ply")), &pair.points).unwrap();
         }
         let odom = interpolate(&est, th).unwrap();
+        if diag && mapper.graph().nodes().len() >= 11 {
+            // rebuild the mapper's submap (last 10 nodes) from graph / odometry / truth poses
+            let nn = mapper.graph().nodes().len();
+            let tpair = assemble_pair(
+                &v,
+                &h,
+                &t_h_v,
+                |t| {
+                    let (b, y) = truth_base(t);
+                    Some(b * t_base_h(y))
+                },
+                &filt,
+            )
+            .unwrap();
+            let g = mapper.graph().nodes();
+            let odom_at = |i: usize| interpolate(&est, mapper.stamps()[i]).unwrap();
+            let cfg = mapper.config();
+            let mut line = format!("DIAG node {nn}");
+            // graph vs odometry vs truth: relative yaw of each submap node to the newest
+            let mut rel = String::new();
+            for i in nn - 10..nn - 1 {
+                let gr = (g[nn - 1].inverse() * g[i]).rotation.scaled_axis().z;
+                let orl = (odom_at(nn - 1).inverse() * odom_at(i)).rotation.scaled_axis().z;
+                let trl = (diag_pairs[nn - 1].2.inverse() * diag_pairs[i].2)
+                    .rotation
+                    .scaled_axis()
+                    .z;
+                let d = (odom_at(nn - 1).inverse() * odom_at(i)).inverse()
+                    * (g[nn - 1].inverse() * g[i]);
+                rel += &format!(
+                    " {:+.1}/{:+.1}[{:.1}mm {:.1?}mr]",
+                    (gr - trl) * 1e3,
+                    (orl - trl) * 1e3,
+                    d.translation.vector.norm() * 1e3,
+                    (d.rotation.scaled_axis() * 1e3).as_slice()
+                );
+            }
+            eprintln!(
+                "DIAGCOST before {:.6} edges {}",
+                mapper.graph().cost(),
+                mapper.graph().edges().len()
+            );
+            eprintln!("DIAGREL node {nn} graph/odom yaw err mrad:{rel}");
+            for (name, use_truth_pairs, src_pts) in [
+                ("graph", 0u8, &pair.points),
+                ("odom", 1, &pair.points),
+                ("truth", 2, &pair.points),
+                ("truth+tpairs", 3, &tpair.points),
+            ] {
+                let pose = |i: usize| match use_truth_pairs {
+                    0 => g[i],
+                    1 => odom_at(i),
+                    _ => diag_pairs[i].2,
+                };
+                let inv = pose(nn - 1).inverse();
+                let mut merged = Vec::new();
+                for i in (nn - 10..nn).rev() {
+                    let pts = if use_truth_pairs == 3 {
+                        &diag_pairs[i].1
+                    } else {
+                        &diag_pairs[i].0
+                    };
+                    let t = inv * pose(i);
+                    let sub = icp_slam::voxel_subsample(pts, cfg.submap_voxel).unwrap();
+                    merged.extend(sub.iter().map(|q| t * q));
+                }
+                let merged = icp_slam::voxel_subsample(&merged, cfg.submap_voxel).unwrap();
+                let tgt = icp_slam::Target::new(merged, cfg.normal_k).unwrap();
+                let mut src = icp_slam::voxel_subsample(src_pts, cfg.scan_voxel).unwrap();
+                if src.len() > cfg.max_source_points {
+                    let len = src.len();
+                    src = (0..cfg.max_source_points)
+                        .map(|i| src[i * len / cfg.max_source_points])
+                        .collect();
+                }
+                let init = match use_truth_pairs {
+                    0 => inv * (g[nn - 1] * odom_at(nn - 1).inverse() * odom),
+                    1 => odom_at(nn - 1).inverse() * odom,
+                    _ => diag_pairs[nn - 1].2.inverse() * h_pose,
+                };
+                let r = icp_slam::register(&src, &tgt, &init, &cfg.icp).unwrap();
+                let tr = diag_pairs[nn - 1].2.inverse() * h_pose;
+                let e = tr.inverse() * r.transform;
+                line += &format!(
+                    " | {name} yaw {:+.5} t {:+.4?}",
+                    e.rotation.scaled_axis().z,
+                    e.translation.vector.as_slice()
+                );
+            }
+            eprintln!("{line}");
+        }
         let up = mapper.process(th, &pair.points, &odom).unwrap();
+        if diag && up.node.is_some() {
+            let tpair = assemble_pair(
+                &v,
+                &h,
+                &t_h_v,
+                |t| {
+                    let (b, y) = truth_base(t);
+                    Some(b * t_base_h(y))
+                },
+                &filt,
+            )
+            .unwrap();
+            diag_pairs.push((pair.points.clone(), tpair.points, h_pose));
+        }
         if up.node.is_some() && up.icp.is_some() {
             reg_s.push(up.register_seconds);
             sub_s.push(up.submap_seconds * 1e3);

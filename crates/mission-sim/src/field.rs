@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::adapters::IcpAlign;
 use crate::error::SimError;
-use crate::grasping::{GraspOutcome, JawFace, SlipParams, grasp as close_grasp, measured_load};
+use crate::grasping::{GraspOutcome, JawFace, SlipParams, grasp_coupled, measured_load};
 use crate::heap_motion::{
     GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints,
 };
@@ -228,6 +228,8 @@ impl Robot {
             JawFace {
                 stages,
                 step: p.jaw_length * dphi * 1.5,
+                pivot,
+                angle_step: dphi,
             }
         };
         [mk(Jaw::Left), mk(Jaw::Right)]
@@ -373,21 +375,24 @@ impl Ctx<'_> {
         self.plan_and_move(&[pre, t_grasp], true)?;
         rec.grasp_attempts += 1;
         let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
-        let out = close_grasp(
-            &self.world.site,
+        // HEAP's linked jaws: one actuator, both jaws at one angle (§4.4)
+        let (out, closing) = grasp_coupled(
+            &mut self.world.site,
             &t_grasp,
             &jaws,
             &self.world.slip,
             &mut self.world.rng,
         )
         .map_err(|e| e.to_string())?;
+        let push = closing.push.norm();
+        let squeeze = closing.jaw_force_n / 1e3;
         match &out {
-            GraspOutcome::Held { margin, .. } => self
-                .progress
-                .note(&format!("jaws closed: held (load margin {margin:.2})")),
-            GraspOutcome::Slipped { margin, .. } => self
-                .progress
-                .note(&format!("jaws closed: slipped (load margin {margin:.2})")),
+            GraspOutcome::Held { margin, .. } => self.progress.note(&format!(
+                "jaws closed: held (load margin {margin:.2}, {squeeze:.0} kN per jaw, pushed {push:.2} m)"
+            )),
+            GraspOutcome::Slipped { margin, .. } => self.progress.note(&format!(
+                "jaws closed: slipped (load margin {margin:.2}, {squeeze:.0} kN per jaw, pushed {push:.2} m)"
+            )),
             GraspOutcome::Missed { reason } => self
                 .progress
                 .note(&format!("jaws closed: missed ({reason})")),
@@ -511,6 +516,15 @@ impl Ctx<'_> {
                 Err(e) => return Ok((PickEnd::Failed(format!("grasp planning error: {e}")), None)),
             };
             if let Some(r) = plan.no_grasp {
+                if let Ok(dir) = std::env::var("MISSION_SIM_DUMP_GRASP") {
+                    dump_grasp_request(
+                        &dir,
+                        object,
+                        &pick_site,
+                        &req_place.unwrap_or(pick_site),
+                        &format!("{r:?}"),
+                    );
+                }
                 return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
             }
             // try the ranked grasps (best first) until one can be executed
@@ -589,6 +603,39 @@ impl Ctx<'_> {
             None,
         ))
     }
+}
+
+/// Diagnostic: writes a failed grasp-planning request as JSON into `dir` (object mesh,
+/// pick and place sites). Enabled by the environment variable `MISSION_SIM_DUMP_GRASP`;
+/// replay with `cargo run -p mission-sim --example grasp_replay -- FILE`.
+fn dump_grasp_request(
+    dir: &str,
+    object: &ObjectModel,
+    pick: &SiteInputs<'_>,
+    place: &SiteInputs<'_>,
+    reason: &str,
+) {
+    let pts = |v: &[Point3<f64>]| -> Vec<[f64; 3]> { v.iter().map(|p| [p.x, p.y, p.z]).collect() };
+    let site = |s: &SiteInputs<'_>| {
+        serde_json::json!({
+            "map": pts(s.map),
+            "models": s.models.iter().map(|m| pts(m)).collect::<Vec<_>>(),
+            "ground": s.ground.map(|g| [g.normal.x, g.normal.y, g.normal.z, g.offset]),
+            "t_map_object": pose7(&s.t_map_object),
+        })
+    };
+    let v = serde_json::json!({
+        "reason": reason,
+        "vertices": pts(object.vertices()),
+        "triangles": object.triangles(),
+        "mass": object.mass(),
+        "pick": site(pick),
+        "place": site(place),
+    });
+    let _ = std::fs::create_dir_all(dir);
+    let n = std::fs::read_dir(dir).map(|d| d.count()).unwrap_or(0);
+    let path = std::path::Path::new(dir).join(format!("grasp-{n:03}.json"));
+    let _ = std::fs::write(path, v.to_string());
 }
 
 /// Convex hull of points as a closed mesh, `None` if degenerate.
@@ -739,7 +786,15 @@ pub fn setup_heap(
     let world = World {
         site,
         gripper_body,
-        slip: SlipParams::default(),
+        slip: SlipParams {
+            // the grasp planner's gripper knows HEAP's closing-torque limit (0 = unknown)
+            max_closing_torque_nm: if gripper.params().max_closing_torque > 0.0 {
+                gripper.params().max_closing_torque
+            } else {
+                SlipParams::default().max_closing_torque_nm
+            },
+            ..SlipParams::default()
+        },
         carried: None,
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
     };

@@ -2,8 +2,16 @@
 //! check of the real contacts and a seeded slip model, then a kinematic carry.
 //!
 //! The planner chose the grasp on its reconstruction; here the simulator decides what really
-//! happens. Each jaw turns about its hinge in small steps until its inner face touches something
-//! (rays from the inner face against the site's solids). If both jaws touch the same stone,
+//! happens. HEAP's jaws are mechanically linked and driven by one hydraulic actuator (one DoF,
+//! §4.4): [`grasp_coupled`] closes both jaws at one common hinge angle in small steps (rays
+//! from the inner faces against the site's solids, [`close_jaws_coupled`]). The jaw that
+//! touches the stone first pushes it along the ground until the other jaw touches too — if
+//! the actuator's torque limit can overcome the stone's ground friction and the stone does not
+//! run into a neighbour; a jaw that meets the terrain or another body first stalls the
+//! actuator, and the grasp misses. With both jaws on the stone the actuator stalls at its
+//! torque limit and keeps that squeeze: equal jaw forces `τ_max / (r_left + r_right)` from the
+//! contacts' lever arms about the hinges. (The older [`grasp`] closes each jaw on its own onto
+//! the unmoved stone with a fixed jaw force.) If both jaws touch the same stone,
 //! the contacts are judged like a two-finger soft-contact grasp with flat pads: the line
 //! between the contacts must lie in the friction cone around each pad's normal, the friction force `2 μ F_jaw` must carry the
 //! weight, and the torsional capacity must carry the gravity moment about the jaw axis. The
@@ -12,7 +20,7 @@
 //! detects a slip the way HEAP does (§4.5.3): the measured load drops while lifting
 //! ([`measured_load`]).
 
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -23,8 +31,14 @@ use crate::site::{HitTarget, Site, StoneId};
 /// Parameters of the slip model.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SlipParams {
-    /// Clamping force of one jaw, N (HEAP's jaw cylinder: 40 kN effort in the URDF).
+    /// Clamping force of one jaw, N, for [`load_margin`] (the fixed-force model). The
+    /// coupled closing of [`grasp`] derives the squeeze from `max_closing_torque_nm` and the
+    /// contacts' lever arms instead.
     pub jaw_force_n: f64,
+    /// Limit of HEAP's one closing actuator as the largest sum of both hinges' closing
+    /// torques, N m (the jaws are linked, §4.4; 120 kN m as in grasp2jaw's rapier lift
+    /// harness: 60 kN per jaw for contacts 1 m from the hinges).
+    pub max_closing_torque_nm: f64,
     /// Jaw–rock friction coefficient (steel on rock).
     pub friction: f64,
     /// Torsional friction length of a jaw contact patch, m.
@@ -43,6 +57,7 @@ impl Default for SlipParams {
     fn default() -> Self {
         SlipParams {
             jaw_force_n: 40_000.0,
+            max_closing_torque_nm: 120_000.0,
             friction: 0.5,
             torsional_length: 0.15,
             steepness: 4.0,
@@ -61,6 +76,11 @@ pub struct JawFace {
     pub stages: Vec<(Vec<Point3<f64>>, Vector3<f64>)>,
     /// Largest distance a face point moves between two stages, m (ray length per stage).
     pub step: f64,
+    /// The jaw's hinge point, TCP frame (lever arms of the closing torque).
+    pub pivot: Point3<f64>,
+    /// Hinge rotation between two stages, rad (stage `k` is the opening angle minus
+    /// `k · angle_step`; both jaws of a coupled gripper share the stage index).
+    pub angle_step: f64,
 }
 
 /// One real jaw contact.
@@ -140,6 +160,246 @@ pub fn close_jaws(
     Ok(out)
 }
 
+/// What the coupled (one-DoF) closing of [`close_jaws_coupled`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CoupledClosing {
+    /// Each jaw's contact when the closing stopped (world frame; a pushed stone's contacts
+    /// are on its pushed pose).
+    pub contacts: [Option<JawContact>; 2],
+    /// Closing stage (common hinge step) at which the jaws stopped.
+    pub stage: usize,
+    /// The stone the first-touching jaw pushed, if any.
+    pub pushed: Option<StoneId>,
+    /// Horizontal displacement of the pushed stone, world frame, m.
+    pub push: Vector3<f64>,
+    /// Squeeze force per jaw when both jaws touch, N (0 otherwise).
+    pub jaw_force_n: f64,
+    /// Why the actuator stalled before both jaws touched (None: both touched, or the jaws
+    /// closed completely without touching).
+    pub stall: Option<String>,
+}
+
+fn lever_arm(t_world_tcp: &Isometry3<f64>, pivot: &Point3<f64>, c: &JawContact) -> f64 {
+    // the hinge axis is the TCP z axis; the pad pushes along -normal
+    let r = t_world_tcp.inverse_transform_point(&c.point) - pivot;
+    let f = t_world_tcp.inverse_transform_vector(&-c.normal);
+    (r.x * f.y - r.y * f.x).abs()
+}
+
+/// First contact of jaw face `points` (TCP frame) moving along `push` (TCP frame) by one
+/// step, with stone `shifted.0` translated by `shifted.1`.
+fn jaw_hit(
+    site: &Site,
+    t_world_tcp: &Isometry3<f64>,
+    points: &[Point3<f64>],
+    push: &Vector3<f64>,
+    step: f64,
+    shifted: Option<(StoneId, Vector3<f64>)>,
+) -> Result<Option<JawContact>> {
+    let dir = t_world_tcp.rotation * push;
+    let mut best: Option<(f64, JawContact)> = None;
+    for p in points {
+        let o = t_world_tcp * p;
+        let h = match shifted {
+            Some((id, v)) => site.raycast_solids_shifted(&o, &dir, step, id, &v)?,
+            None => site.raycast_solids(&o, &dir, step)?,
+        };
+        if let Some(h) = h
+            && best.as_ref().is_none_or(|b| h.distance < b.0)
+        {
+            best = Some((
+                h.distance,
+                JawContact {
+                    point: h.point,
+                    normal: -dir,
+                    target: h.target,
+                },
+            ));
+        }
+    }
+    Ok(best.map(|b| b.1))
+}
+
+/// Closes both jaws together (one commanded hinge angle, HEAP's single actuator) from
+/// `t_world_tcp`, without changing the site: the first jaw to touch a stone pushes it
+/// horizontally, stage by stage, until the other jaw touches (the result says how far).
+///
+/// The actuator stalls — and the closing stops with fewer than two contacts — when a jaw
+/// touches the terrain or a non-stone body first, when pushing the stone needs more hinge
+/// torque than `max_closing_torque_nm` (ground friction `μ m g` times the pushing jaw's
+/// lever arm; μ is the mean of the site's stone and terrain friction, rapier's combine
+/// rule), or when the pushed stone would penetrate a neighbour by more than 2 cm.
+///
+/// # Errors
+/// Non-finite poses (from the site's ray cast); jaws with different stage counts.
+pub fn close_jaws_coupled(
+    site: &Site,
+    t_world_tcp: &Isometry3<f64>,
+    jaws: &[JawFace; 2],
+    p: &SlipParams,
+) -> Result<CoupledClosing> {
+    if jaws[0].stages.len() != jaws[1].stages.len() {
+        return Err(SimError::param(
+            "jaw faces",
+            format!(
+                "coupled jaws need the same stages, got {} and {}",
+                jaws[0].stages.len(),
+                jaws[1].stages.len()
+            ),
+        ));
+    }
+    let mu = 0.5 * (site.params().stone_friction + site.params().terrain_friction);
+    let mut out = CoupledClosing {
+        contacts: [None, None],
+        stage: 0,
+        pushed: None,
+        push: Vector3::zeros(),
+        jaw_force_n: 0.0,
+        stall: None,
+    };
+    let mut arms = [0.0; 2];
+    // the jaw that pushes and the index of its contact
+    let mut pusher: Option<usize> = None;
+    for s in 0..jaws[0].stages.len() {
+        out.stage = s;
+        if let (Some(k), Some(id)) = (pusher, out.pushed) {
+            // this stage's hinge step carries the contact (and the stone) along the pad's
+            // push direction; the ground takes the vertical part
+            let dir = t_world_tcp.rotation * jaws[k].stages[s].1;
+            let h = Vector3::new(dir.x, dir.y, 0.0);
+            let v = out.push + h * arms[k] * jaws[k].angle_step;
+            let depth = site.stone_penetration_shifted(id, &v)?;
+            if depth > 0.02 {
+                out.stall = Some(format!(
+                    "pushed stone {} ran into a neighbour after {:.2} m",
+                    id.0,
+                    out.push.norm()
+                ));
+                break;
+            }
+            out.push = v;
+        }
+        let shifted = out.pushed.map(|id| (id, out.push));
+        for k in 0..2 {
+            if out.contacts[k].is_none() {
+                let (points, push) = &jaws[k].stages[s];
+                if let Some(c) = jaw_hit(site, t_world_tcp, points, push, jaws[k].step, shifted)? {
+                    arms[k] = lever_arm(t_world_tcp, &jaws[k].pivot, &c);
+                    out.contacts[k] = Some(c);
+                }
+            }
+        }
+        let touching: Vec<usize> = (0..2).filter(|&k| out.contacts[k].is_some()).collect();
+        match touching[..] {
+            [_, _] => break,
+            [k] => {
+                let Some(c) = out.contacts[k] else { break };
+                match c.target {
+                    HitTarget::Stone(id) if out.pushed.is_none() => {
+                        let m = site
+                            .stones()
+                            .get(id.0)
+                            .map(|st| st.mass.mass)
+                            .unwrap_or(0.0);
+                        let need = mu * m * 9.81 * arms[k];
+                        if need > p.max_closing_torque_nm {
+                            out.stall = Some(format!(
+                                "jaw {k} cannot push stone {} ({need:.0} N m needed)",
+                                id.0
+                            ));
+                            break;
+                        }
+                        out.pushed = Some(id);
+                        pusher = Some(k);
+                    }
+                    HitTarget::Stone(_) => {}
+                    other => {
+                        out.stall = Some(format!("jaw {k} stalled on {other:?}"));
+                        break;
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    // the pusher's contact moved with the stone
+    if let Some(k) = pusher
+        && let Some(c) = out.contacts[k].as_mut()
+    {
+        c.point += out.push;
+    }
+    if out.contacts.iter().all(Option::is_some) {
+        let r = (arms[0] + arms[1]).max(1e-3);
+        out.jaw_force_n = p.max_closing_torque_nm / r;
+    }
+    Ok(out)
+}
+
+/// Closes HEAP's coupled jaws at `t_world_tcp` ([`close_jaws_coupled`]), commits the push to
+/// the site (the stone really moved), judges the real contacts with the stalled actuator's
+/// squeeze and draws the slip. Returns the outcome and the closing record.
+///
+/// # Errors
+/// Bad poses; an unknown stone id from the site.
+pub fn grasp_coupled(
+    site: &mut Site,
+    t_world_tcp: &Isometry3<f64>,
+    jaws: &[JawFace; 2],
+    p: &SlipParams,
+    rng: &mut ChaCha8Rng,
+) -> Result<(GraspOutcome, CoupledClosing)> {
+    let c = close_jaws_coupled(site, t_world_tcp, jaws, p)?;
+    if let Some(id) = c.pushed
+        && c.push.norm() > 0.0
+    {
+        let t = site.stone_pose(id)?;
+        site.set_stone_pose(id, &(Translation3::from(c.push) * t))?;
+    }
+    let (Some(a), Some(b)) = (c.contacts[0], c.contacts[1]) else {
+        let reason = format!(
+            "jaw contacts: left {:?}, right {:?}{}",
+            c.contacts[0].map(|x| x.target),
+            c.contacts[1].map(|x| x.target),
+            c.stall
+                .as_ref()
+                .map(|s| format!(" ({s})"))
+                .unwrap_or_default()
+        );
+        return Ok((GraspOutcome::Missed { reason }, c));
+    };
+    let stone = match (a.target, b.target) {
+        (HitTarget::Stone(x), HitTarget::Stone(y)) if x == y => x,
+        (ta, tb) => {
+            return Ok((
+                GraspOutcome::Missed {
+                    reason: format!("jaws touched {ta:?} and {tb:?}"),
+                },
+                c,
+            ));
+        }
+    };
+    let s = site
+        .stones()
+        .get(stone.0)
+        .ok_or_else(|| SimError::UnknownId {
+            kind: "stone",
+            id: stone.0.to_string(),
+        })?;
+    let t_world_stone = site.stone_pose(stone)?;
+    let com = t_world_stone * s.mass.com;
+    let margin = margin_with_force(&[a, b], s.mass.mass, &com, p, c.jaw_force_n);
+    let out = if rng.random::<f64>() < slip_probability(margin, p) {
+        GraspOutcome::Slipped { stone, margin }
+    } else {
+        GraspOutcome::Held {
+            stone,
+            t_tcp_stone: t_world_tcp.inverse() * t_world_stone,
+            margin,
+        }
+    };
+    Ok((out, c))
+}
+
 /// Load margin of a two-jaw grasp on a body of `mass` with its CoM at `com` (world), the
 /// contact normals being the pads' normals: 0 if the squeeze line leaves a friction cone, otherwise
 /// min(friction capacity / weight, torsional capacity / gravity moment about the jaw axis).
@@ -152,6 +412,17 @@ pub fn load_margin(
     // A flat jaw pad touching the stone: the contact normal is the pad's normal (its push
     // direction). Two contacts can only squeeze along the line joining them, so that line
     // must lie in both friction cones around the pads' normals.
+    margin_with_force(contacts, mass, com, p, p.jaw_force_n)
+}
+
+/// [`load_margin`] with a given squeeze force per jaw, N.
+pub fn margin_with_force(
+    contacts: &[JawContact; 2],
+    mass: f64,
+    com: &Point3<f64>,
+    p: &SlipParams,
+    jaw_force: f64,
+) -> f64 {
     let cone = p.friction.atan();
     let axis = contacts[1].point - contacts[0].point;
     let Some(axis) = axis.try_normalize(1e-6) else {
@@ -164,11 +435,11 @@ pub fn load_margin(
         }
     }
     let w = mass * 9.81;
-    let f_cap = 2.0 * p.friction * p.jaw_force_n;
+    let f_cap = 2.0 * p.friction * jaw_force;
     // gravity moment about the line through both contacts
     let r = com - contacts[0].point;
     let tau = r.cross(&Vector3::new(0.0, 0.0, -w)).dot(&axis).abs();
-    let tau_cap = 2.0 * p.friction * p.jaw_force_n * p.torsional_length;
+    let tau_cap = 2.0 * p.friction * jaw_force * p.torsional_length;
     let m_force = f_cap / w;
     let m_torque = if tau > 1e-9 {
         tau_cap / tau
@@ -186,7 +457,9 @@ pub fn slip_probability(margin: f64, p: &SlipParams) -> f64 {
     1.0 / (1.0 + (p.steepness * (margin - 1.0)).exp())
 }
 
-/// Closes the jaws at `t_world_tcp`, judges the real contacts and draws the slip.
+/// Closes each jaw on its own onto the unmoved stone at `t_world_tcp` (the independent-jaw
+/// model, fixed force `jaw_force_n`), judges the real contacts and draws the slip. The
+/// missions use [`grasp_coupled`].
 ///
 /// # Errors
 /// Bad poses; an unknown stone id from the site.

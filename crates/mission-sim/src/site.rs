@@ -10,7 +10,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rapier3d_f64::parry::bounding_volume::Aabb;
+use rapier3d_f64::parry::bounding_volume::{Aabb, BoundingVolume};
 use rapier3d_f64::parry::math::{Matrix, Pose, Vector};
 use rapier3d_f64::parry::query::RayCast;
 use rapier3d_f64::parry::shape::{SharedShape, TriMeshFlags};
@@ -944,7 +944,7 @@ impl Site {
         dir: &Vector3<f64>,
         max_range: f64,
     ) -> Result<Option<RayHit>> {
-        self.raycast_inner(origin, dir, max_range, false)
+        self.raycast_inner(origin, dir, max_range, false, None)
     }
 
     /// Like [`Site::raycast`] but ignores sensor colliders (e.g. the kinematic gripper body,
@@ -955,7 +955,75 @@ impl Site {
         dir: &Vector3<f64>,
         max_range: f64,
     ) -> Result<Option<RayHit>> {
-        self.raycast_inner(origin, dir, max_range, true)
+        self.raycast_inner(origin, dir, max_range, true, None)
+    }
+
+    /// Like [`Site::raycast_solids`], but with stone `id` translated by `shift` (world frame)
+    /// from its current pose — what a jaw sees while it pushes that stone along the ground
+    /// before the pose is committed with [`Site::set_stone_pose`].
+    ///
+    /// # Errors
+    /// Non-finite ray or shift, unknown stone.
+    pub fn raycast_solids_shifted(
+        &self,
+        origin: &Point3<f64>,
+        dir: &Vector3<f64>,
+        max_range: f64,
+        id: StoneId,
+        shift: &Vector3<f64>,
+    ) -> Result<Option<RayHit>> {
+        self.stone(id)?;
+        if !shift.iter().all(|c| c.is_finite()) {
+            return Err(SimError::InvalidPose {
+                context: "raycast_solids_shifted".into(),
+                reason: format!("shift {shift:?}"),
+            });
+        }
+        self.raycast_inner(origin, dir, max_range, true, Some((id, *shift)))
+    }
+
+    /// Deepest penetration (m, ≥ 0) of stone `id`, translated by `shift` from its current
+    /// pose, into any other stone (the terrain is not counted: a stone pushed along the
+    /// ground slides over its bumps). Used to stop a push when the stone runs into a
+    /// neighbour.
+    ///
+    /// # Errors
+    /// Non-finite shift, unknown stone.
+    pub fn stone_penetration_shifted(&self, id: StoneId, shift: &Vector3<f64>) -> Result<f64> {
+        self.stone(id)?;
+        if !shift.iter().all(|c| c.is_finite()) {
+            return Err(SimError::InvalidPose {
+                context: "stone_penetration_shifted".into(),
+                reason: format!("shift {shift:?}"),
+            });
+        }
+        let tag = TAG_STONE | id.0 as u128;
+        let Some(me) = self.queries.iter().find(|q| q.tag == tag) else {
+            return Ok(0.0);
+        };
+        let mut pose = me.pose;
+        pose.translation += v2g(shift);
+        let aabb = me.shape.compute_aabb(&pose);
+        let mut deepest = 0.0f64;
+        for q in &self.queries {
+            if q.sensor || q.tag == tag || q.tag >> 64 != TAG_STONE >> 64 {
+                continue;
+            }
+            if !aabb.intersects(&q.aabb) {
+                continue;
+            }
+            if let Ok(Some(c)) = rapier3d_f64::parry::query::contact(
+                &pose,
+                me.shape.as_ref(),
+                &q.pose,
+                q.shape.as_ref(),
+                0.0,
+            ) && c.dist < 0.0
+            {
+                deepest = deepest.max(-c.dist);
+            }
+        }
+        Ok(deepest)
     }
 
     fn raycast_inner(
@@ -964,6 +1032,7 @@ impl Site {
         dir: &Vector3<f64>,
         max_range: f64,
         solids_only: bool,
+        shifted: Option<(StoneId, Vector3<f64>)>,
     ) -> Result<Option<RayHit>> {
         let n = dir.norm();
         if !(origin.coords.iter().all(|c| c.is_finite()) && n.is_finite() && n > 1e-12)
@@ -976,17 +1045,28 @@ impl Site {
             });
         }
         let d = dir / n;
-        let ray = Ray::new(p2g(origin), v2g(&d));
+        let ray0 = Ray::new(p2g(origin), v2g(&d));
+        // the shifted stone: cast the ray moved by −shift against its unmoved collider
+        let shifted = shifted.map(|(id, v)| {
+            (
+                TAG_STONE | id.0 as u128,
+                Ray::new(p2g(&(origin - v)), v2g(&d)),
+            )
+        });
         let mut best: Option<(f64, Vector, u128)> = None;
         for q in &self.queries {
             if solids_only && q.sensor {
                 continue;
             }
+            let ray = match &shifted {
+                Some((tag, r)) if *tag == q.tag => r,
+                _ => &ray0,
+            };
             let limit = best.map_or(max_range, |b| b.0);
-            if q.aabb.cast_local_ray(&ray, limit, true).is_none() {
+            if q.aabb.cast_local_ray(ray, limit, true).is_none() {
                 continue;
             }
-            if let Some(hit) = q.shape.cast_ray_and_get_normal(&q.pose, &ray, limit, true)
+            if let Some(hit) = q.shape.cast_ray_and_get_normal(&q.pose, ray, limit, true)
                 && best.is_none_or(|b| hit.time_of_impact < b.0)
             {
                 best = Some((hit.time_of_impact, hit.normal, q.tag));

@@ -68,6 +68,30 @@ pub struct StoneParams {
     pub fracture_planes: [u32; 2],
     /// Plane distance from the centre as a fraction of the surface radius along its normal.
     pub fracture_depth: [f64; 2],
+    /// Two bedding planes of a sedimentary stone (clipped last, after the fracture planes
+    /// and dents: a fresh split face); `None` (the default) for the boulders and the first
+    /// limestone set.
+    #[serde(default)]
+    pub bedding: Option<Bedding>,
+}
+
+/// Bedding planes of a sedimentary stone (limestone splits along them): two nearly
+/// parallel, slightly rough planes normal to the base shape's shortest axis (z), a bed
+/// thickness apart. Ranges are `[min, max]`, drawn uniformly.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Bedding {
+    /// Bed thickness as a fraction of the base shape's full height along z (2c).
+    pub thickness: [f64; 2],
+    /// Offset of the bed's mid-plane from the shape centre along z, fraction of c.
+    pub offset: [f64; 2],
+    /// Tilt of each bedding plane from the bed normal (independently, random axis), rad:
+    /// the two faces are non-parallel by up to twice this.
+    pub tilt_rad: [f64; 2],
+    /// Amplitude of the face undulation (three random plane waves along the face), as a
+    /// fraction of the longest semi-axis of the base shape.
+    pub roughness: f64,
+    /// Wavelength range of the undulation, fraction of the longest semi-axis.
+    pub roughness_wavelength: [f64; 2],
 }
 
 impl Default for StoneParams {
@@ -89,6 +113,7 @@ impl Default for StoneParams {
             tip_width_rad: [0.18, 0.3],
             fracture_planes: [2, 5],
             fracture_depth: [0.65, 0.92],
+            bedding: None,
         }
     }
 }
@@ -133,6 +158,24 @@ impl StoneParams {
         range("tip_height", self.tip_height, 0.0, 1.0)?;
         range("tip_width_rad", self.tip_width_rad, 0.01, 1.5)?;
         range("fracture_depth", self.fracture_depth, 0.3, 1.0)?;
+        if let Some(b) = &self.bedding {
+            range("bedding.thickness", b.thickness, 0.2, 1.0)?;
+            range("bedding.offset", b.offset, -0.5, 0.5)?;
+            range("bedding.tilt_rad", b.tilt_rad, 0.0, 0.3)?;
+            range("bedding.roughness", [b.roughness; 2], 0.0, 0.05)?;
+            range(
+                "bedding.roughness_wavelength",
+                b.roughness_wavelength,
+                0.05,
+                4.0,
+            )?;
+            if b.offset[0].abs().max(b.offset[1].abs()) >= 0.5 * b.thickness[0] {
+                return Err(SimError::param(
+                    "bedding.offset",
+                    "the bed must contain the shape centre: |offset| < thickness / 2".to_string(),
+                ));
+            }
+        }
         for (name, r) in [
             ("dents", self.dents),
             ("tips", self.tips),
@@ -230,6 +273,9 @@ struct Shape {
     dents: Vec<Lobe>,
     tips: Vec<Lobe>,
     planes: Vec<(Vector3<f64>, f64)>, // unit normal, distance
+    /// bedding planes: unit normal, distance, undulation waves (wave vector, amplitude, phase)
+    beds: Vec<(Vector3<f64>, f64)>,
+    bed_waves: Vec<(Vector3<f64>, f64, f64)>,
 }
 
 impl Shape {
@@ -267,12 +313,36 @@ impl Shape {
             dents,
             tips,
             planes: Vec::new(),
+            beds: Vec::new(),
+            bed_waves: Vec::new(),
         };
         let n_planes = count(rng, params.fracture_planes);
         for _ in 0..n_planes {
             let n = unit_vector(rng);
             let d = uniform(rng, params.fracture_depth) * shape.radius_unclipped(&n);
             shape.planes.push((n, d));
+        }
+        // Bedding draws come after every other draw, so sets without bedding are unchanged.
+        if let Some(b) = &params.bedding {
+            let h = uniform(rng, b.thickness) * 2.0 * c;
+            let mid = uniform(rng, b.offset) * c;
+            for side in [1.0, -1.0] {
+                let t = uniform(rng, b.tilt_rad);
+                let az = rng.random_range(0.0..2.0 * PI);
+                let axis = Vector3::new(az.cos(), az.sin(), 0.0);
+                let n = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), t)
+                    * Vector3::new(0.0, 0.0, side);
+                shape.beds.push((n, 0.5 * h + side * mid));
+            }
+            for _ in 0..3 {
+                let az = rng.random_range(0.0..2.0 * PI);
+                let k = 2.0 * PI / uniform(rng, b.roughness_wavelength);
+                shape.bed_waves.push((
+                    Vector3::new(az.cos(), az.sin(), 0.0) * k,
+                    b.roughness / 3f64.sqrt(),
+                    rng.random_range(0.0..2.0 * PI),
+                ));
+            }
         }
         shape
     }
@@ -307,12 +377,26 @@ impl Shape {
                 r = r.min(d / c);
             }
         }
-        // Dents come last so that they can also hollow a fracture face.
+        // Dents come after the fracture planes so that they can also hollow a fracture face.
         let mut f = 1.0;
         for d in &self.dents {
             f *= 1.0 - d.amount * d.weight(u);
         }
-        r * f.max(0.3)
+        r *= f.max(0.3);
+        // Bedding planes last: a fresh split face, undulating by the bed waves.
+        for (n, d) in &self.beds {
+            let c = u.dot(n);
+            if c > 1e-9 {
+                let x = u * (d / c);
+                let dz: f64 = self
+                    .bed_waves
+                    .iter()
+                    .map(|(k, a, ph)| a * (k.dot(&x) + ph).sin())
+                    .sum();
+                r = r.min((d + dz) / c);
+            }
+        }
+        r
     }
 }
 
@@ -451,6 +535,40 @@ impl StoneSetSpec {
                 ..StoneParams::default()
             },
         }
+    }
+
+    /// 16 bedded limestones of 0.2–1.5 kg (second tower set, `fixtures/stones/limestones_bedded`).
+    ///
+    /// Limestone is sedimentary: it is deposited in beds and hand-sized pieces split along
+    /// the bedding planes, so most have two large, nearly parallel faces (the tower stones
+    /// of the dissertation, Fig. 6.5, are natural limestones of this kind). The shape is
+    /// that of [`limestones`](Self::limestones) (same axis ratios, squareness, noise, tips,
+    /// dents and random fracture planes, which play the rough joint and fracture sides),
+    /// clipped last by two bedding planes normal to the shortest axis:
+    /// - bed thickness 0.60–0.85 of the rounded body's height, mid-plane within ±0.1 c of
+    ///   the centre: the beds cut off the rounded top and bottom, leaving split faces over a
+    ///   large part of the plan;
+    /// - each plane tilted 0–2° about a random horizontal axis (beds thin out slowly: up to
+    ///   4° between the faces, a few mm over a stone);
+    /// - face undulation 0.4 % of the long semi-axis (≈ 0.2 mm on a 5 cm semi-axis) at
+    ///   wavelengths of 0.4–1.0 of it: split bedding surfaces are smooth at the mm scale but
+    ///   not planes.
+    ///
+    /// Chosen from the geology before any tower was run on the set; not tuned against it.
+    /// Seeds 3000 + k.
+    pub fn limestones_bedded() -> Self {
+        let mut spec = Self::limestones();
+        spec.name = "limestones_bedded";
+        spec.prefix = "lb";
+        spec.base_seed = 3000;
+        spec.params.bedding = Some(Bedding {
+            thickness: [0.6, 0.85],
+            offset: [-0.1, 0.1],
+            tilt_rad: [0.0, 2f64.to_radians()],
+            roughness: 0.004,
+            roughness_wavelength: [0.4, 1.0],
+        });
+        spec
     }
 
     /// Target mass of stone `k`.

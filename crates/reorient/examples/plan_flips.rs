@@ -564,6 +564,48 @@ fn main() {
         drops.push(plan.intermediate.attempts.len() as f64);
         if !plan.is_feasible() {
             if verbose {
+                let rp: Vec<_> = plan
+                    .intermediate
+                    .attempts
+                    .iter()
+                    .filter(|a| a.rest_pose.is_some())
+                    .collect();
+                let poses = rest_poses(&m).expect("valid model");
+                let min_tilt = poses
+                    .iter()
+                    .map(|p| p.tilt_from_down(&desired.approach()))
+                    .fold(f64::INFINITY, f64::min);
+                // diagnostic: the same rest poses on the flat pad at the zone centre
+                let zone = cfg.flip.t_world_base
+                    * Point3::new(cfg.flip.zone_in_base[0], cfg.flip.zone_in_base[1], 0.0);
+                let mut pad_ok = 0usize;
+                let mut pad_best = f64::INFINITY;
+                for p in &poses {
+                    for j in 0..8 {
+                        let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), j as f64 * PI / 4.0)
+                            * p.rotation;
+                        let ri = Isometry3::from_parts(Translation3::identity(), r);
+                        let c = ri * m.com();
+                        let t = Isometry3::from_parts(
+                            Translation3::new(zone.x - c.x, zone.y - c.y, -m.lowest_height(&ri)),
+                            r,
+                        );
+                        if check_final.check(&m, &t, &desired) == Verdict::Feasible {
+                            pad_ok += 1;
+                            pad_best = pad_best.min(p.tilt_from_down(&desired.approach()));
+                        }
+                    }
+                }
+                eprintln!("   flat pad: {pad_ok} (face, yaw) feasible, best tilt {:.1} deg", pad_best.to_degrees());
+                eprintln!(
+                    "   rest poses: {} stable, min approach tilt {:.1} deg; {} candidates dropped: settled {}, supported {}, feasible {}",
+                    poses.len(),
+                    min_tilt.to_degrees(),
+                    rp.len(),
+                    rp.iter().filter(|a| a.settled).count(),
+                    rp.iter().filter(|a| a.supported).count(),
+                    rp.iter().filter(|a| a.verdict == Some(Verdict::Feasible)).count(),
+                );
                 // diagnostics: per settled drop, the desired approach's angle from the
                 // vertical and the gripper's ground clearance at the grasp
                 for a in plan

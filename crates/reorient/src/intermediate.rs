@@ -48,6 +48,27 @@ pub struct IntermediateConfig {
     /// if the object, released again from this height above it, settles back within 3° and
     /// 3 cm (one more settling simulation per such pose); 0 = off.
     pub rerelease_height: f64,
+    /// Rest-pose search (0 = off): before the perturbed drops, up to this many rest poses
+    /// are released and settled — stable faces of the convex hull
+    /// ([`crate::restpose::rest_poses`]) turned about world z, in order of the desired
+    /// grasp's approach tilt from the vertical, each kept only if the port accepts the
+    /// grasp at the predicted resting pose.
+    pub rest_pose_candidates: usize,
+    /// Yaws tried per rest pose when predicting (evenly spaced over a full turn, starting
+    /// at the yaw that aligns the closing axis with `align_closing_axis`, if set).
+    pub rest_pose_yaws: usize,
+    /// At most this many distinct rest poses (faces > 3° apart) are predicted.
+    pub rest_pose_faces: usize,
+    /// Rest poses with a smaller tipping angle (rad) are skipped (fragile).
+    pub rest_pose_min_tipping: f64,
+    /// Release height of a rest-pose candidate above first contact (m).
+    pub rest_pose_drop_height: f64,
+    /// If set (on a solid ground that is a flipping bed), the rest poses are those of the
+    /// object in this groove ([`crate::restpose::groove_rest_poses`], started from the
+    /// approach-down orientations at 12 yaws, the flat rest poses at 4 yaws and 32 seeded
+    /// random orientations), each also turned by 180° about the groove's vertical axis,
+    /// ordered by approach tilt and predicted with the port at the computed resting pose.
+    pub groove: Option<crate::restpose::Groove>,
 }
 
 impl Default for IntermediateConfig {
@@ -64,6 +85,12 @@ impl Default for IntermediateConfig {
             robust_tilt: 0.0,
             robust_shift: 0.0,
             rerelease_height: 0.0,
+            rest_pose_candidates: 12,
+            rest_pose_yaws: 8,
+            rest_pose_faces: 24,
+            rest_pose_min_tipping: 1f64.to_radians(),
+            rest_pose_drop_height: 0.005,
+            groove: None,
         }
     }
 }
@@ -111,6 +138,31 @@ impl IntermediateConfig {
                 why: "must be in [0, 0.5] m",
             });
         }
+        if self.rest_pose_candidates > 0 && (self.rest_pose_yaws == 0 || self.rest_pose_faces == 0)
+        {
+            return Err(ReorientError::BadConfig {
+                field: "rest_pose_yaws",
+                value: self.rest_pose_yaws.min(self.rest_pose_faces) as f64,
+                why: "rest_pose_yaws and rest_pose_faces must be >= 1 when rest poses are on",
+            });
+        }
+        if !(self.rest_pose_min_tipping.is_finite()
+            && (0.0..std::f64::consts::FRAC_PI_2).contains(&self.rest_pose_min_tipping))
+        {
+            return Err(ReorientError::BadConfig {
+                field: "rest_pose_min_tipping",
+                value: self.rest_pose_min_tipping,
+                why: "must be in [0, pi/2) rad",
+            });
+        }
+        if !(self.rest_pose_drop_height.is_finite() && (0.0..0.5).contains(&self.rest_pose_drop_height))
+        {
+            return Err(ReorientError::BadConfig {
+                field: "rest_pose_drop_height",
+                value: self.rest_pose_drop_height,
+                why: "must be in [0, 0.5) m",
+            });
+        }
         if let Some(a) = self.align_closing_axis
             && !(a.iter().all(|c| c.is_finite()) && a.xy().norm() > 1e-6)
         {
@@ -149,6 +201,10 @@ pub struct Attempt {
     pub sim_time: f64,
     /// Final kinetic energy per kg.
     pub energy_per_kg: f64,
+    /// For a drop released in a rest pose: its index into [`crate::restpose::rest_poses`]
+    /// of the object (flat ground), or into the groove rest poses found by the search (with
+    /// `groove` set; twins turned by 180° share the index); `None` for the perturbed drops.
+    pub rest_pose: Option<usize>,
 }
 
 /// Why no intermediate pose was found (most common reason over the attempts).
@@ -304,27 +360,22 @@ pub fn find_intermediate_pose_ranked(
         attempts: Vec::new(),
         failure: None,
     };
-    let mut best: Option<(f64, usize)> = None;
-    let mut feasible = 0usize;
-    for k in 0..cfg.max_attempts {
-        let bound = if cfg.max_attempts > 1 {
-            cfg.max_perturbation * k as f64 / (cfg.max_attempts - 1) as f64
-        } else {
-            0.0
+    let drop_pose_for = |rot: UnitQuaternion<f64>, height: f64| {
+        let c = IntermediateConfig {
+            drop_height: height,
+            ..*cfg
         };
-        let base = bases[k % bases.len()].2;
-        let (rot, angle) = if k < bases.len() {
-            (base, 0.0)
-        } else {
-            let axis = random_unit(&mut rng);
-            let angle = rng.random_range(0.0..=1.0) * bound;
-            (UnitQuaternion::from_axis_angle(&axis, angle) * base, angle)
-        };
-        let start = match &obstacles {
-            Some(obs) => drop_pose_solid(model, obs, rot, cfg),
-            None => drop_pose(model, ground, rot, cfg),
-        };
-        let mut sim = SimWorld::new(model, ground, &start, &cfg.settle)?;
+        match &obstacles {
+            Some(obs) => drop_pose_solid(model, obs, rot, &c),
+            None => drop_pose(model, ground, rot, &c),
+        }
+    };
+    // one drop: settle, support, port, re-release
+    let run_drop = |start: &Isometry3<f64>,
+                    angle: f64,
+                    rest_pose: Option<usize>|
+     -> Result<Attempt, ReorientError> {
+        let mut sim = SimWorld::new(model, ground, start, &cfg.settle)?;
         let s = sim.run_until_settled(model.mass(), &cfg.settle);
         let supported = match ground {
             Ground::Flat { height } => support_on_flat(
@@ -393,7 +444,7 @@ pub fn find_intermediate_pose_ranked(
                 grasp_index = None;
             }
         }
-        out.attempts.push(Attempt {
+        Ok(Attempt {
             perturbation: angle,
             t_world_object: s.t_world_object,
             settled: s.settled,
@@ -403,12 +454,22 @@ pub fn find_intermediate_pose_ranked(
             rerelease_ok,
             sim_time: s.sim_time,
             energy_per_kg: s.energy_per_kg,
-        });
-        if verdict == Some(Verdict::Feasible) {
+            rest_pose,
+        })
+    };
+    let mut best: Option<(f64, usize)> = None;
+    let mut feasible = 0usize;
+    // records an attempt; true when the search may stop
+    let mut record = |out: &mut IntermediateOutcome, a: Attempt| {
+        let k = out.attempts.len();
+        let t = a.t_world_object;
+        let ok = a.verdict == Some(Verdict::Feasible);
+        out.attempts.push(a);
+        if ok {
             feasible += 1;
             let cost = match reference_up {
                 Some(up) => {
-                    let down_obj = s.t_world_object.rotation.inverse() * Vector3::z();
+                    let down_obj = t.rotation.inverse() * Vector3::z();
                     up.dot(&down_obj).clamp(-1.0, 1.0).acos()
                 }
                 None => k as f64,
@@ -416,10 +477,48 @@ pub fn find_intermediate_pose_ranked(
             if best.is_none_or(|(c, _)| cost < c) {
                 best = Some((cost, k));
             }
-            if feasible >= cfg.feasible_to_compare.max(1) {
-                break;
-            }
+            return feasible >= cfg.feasible_to_compare.max(1);
         }
+        false
+    };
+    // 1. quasi-static rest poses, predicted feasible, lowest approach tilt first
+    let candidates = match (cfg.rest_pose_candidates, &cfg.groove, ground) {
+        (0, _, _) => Vec::new(),
+        (_, Some(groove), Ground::Solid(_)) => {
+            let b: Vec<_> = bases.iter().map(|b| b.2).collect();
+            groove_candidates(model, desired, check, cfg, groove, &b)?
+        }
+        _ => rest_pose_candidates(model, desired, check, cfg, &drop_pose_for)?,
+    };
+    let mut done = false;
+    for c in &candidates {
+        let a = run_drop(&c.start, 0.0, Some(c.face))?;
+        if record(&mut out, a) {
+            done = true;
+            break;
+        }
+    }
+    // 2. fallback: drops with the approach pointing down, then seeded perturbations
+    for k in 0..cfg.max_attempts {
+        if done {
+            break;
+        }
+        let bound = if cfg.max_attempts > 1 {
+            cfg.max_perturbation * k as f64 / (cfg.max_attempts - 1) as f64
+        } else {
+            0.0
+        };
+        let base = bases[k % bases.len()].2;
+        let (rot, angle) = if k < bases.len() {
+            (base, 0.0)
+        } else {
+            let axis = random_unit(&mut rng);
+            let angle = rng.random_range(0.0..=1.0) * bound;
+            (UnitQuaternion::from_axis_angle(&axis, angle) * base, angle)
+        };
+        let start = drop_pose_for(rot, cfg.drop_height);
+        let a = run_drop(&start, angle, None)?;
+        done = record(&mut out, a);
     }
     if let Some((_, k)) = best {
         out.chosen = Some(k);
@@ -507,6 +606,146 @@ pub fn robust_verdict(
         }
     }
     Verdict::Feasible
+}
+
+/// A rest pose turned about world z, predicted feasible.
+struct Candidate {
+    start: Isometry3<f64>,
+    face: usize,
+}
+
+/// Rest poses of `model` (stable hull faces, tipping angle ≥ the minimum), ordered by the
+/// smallest approach tilt of the desired grasps from the vertical (then by tipping angle),
+/// each tried at `rest_pose_yaws` yaws; a (face, yaw) is kept if the port accepts one of
+/// the grasps at the predicted resting pose `predict(rotation)`.
+fn rest_pose_candidates(
+    model: &ObjectModel,
+    desired: &[Grasp],
+    check: &dyn GraspCheck,
+    cfg: &IntermediateConfig,
+    predict: impl Fn(UnitQuaternion<f64>, f64) -> Isometry3<f64>,
+) -> Result<Vec<Candidate>, ReorientError> {
+    let poses = crate::restpose::rest_poses(model)?;
+    let mut order: Vec<(f64, f64, usize, usize)> = Vec::new();
+    for (i, p) in poses.iter().enumerate() {
+        if p.tipping_angle < cfg.rest_pose_min_tipping {
+            continue;
+        }
+        let (tilt, gi) = desired
+            .iter()
+            .enumerate()
+            .map(|(j, g)| (p.tilt_from_down(&g.approach()), j))
+            .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a });
+        order.push((tilt, p.tipping_angle, i, gi));
+    }
+    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
+    let cos3 = 3f64.to_radians().cos();
+    let mut kept: Vec<Vector3<f64>> = Vec::new();
+    let mut out = Vec::new();
+    for (_, _, i, gi) in order {
+        if kept.len() >= cfg.rest_pose_faces || out.len() >= cfg.rest_pose_candidates {
+            break;
+        }
+        let p = &poses[i];
+        let n = p.normal.into_inner();
+        if kept.iter().any(|k| k.dot(&n) > cos3) {
+            continue;
+        }
+        kept.push(n);
+        let base = match cfg.align_closing_axis {
+            Some(axis) => r_aligned(p.rotation, &desired[gi], &axis),
+            None => p.rotation,
+        };
+        for j in 0..cfg.rest_pose_yaws {
+            if out.len() >= cfg.rest_pose_candidates {
+                break;
+            }
+            let yaw = std::f64::consts::TAU * j as f64 / cfg.rest_pose_yaws as f64;
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * base;
+            let t = predict(rot, 0.0);
+            if desired
+                .iter()
+                .any(|g| check.check(model, &t, g) == Verdict::Feasible)
+            {
+                out.push(Candidate {
+                    start: predict(rot, cfg.rest_pose_drop_height),
+                    face: i,
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Rest poses of `model` in `groove` (see [`IntermediateConfig::groove`]), ordered by the
+/// smallest approach tilt of the desired grasps (then by well depth); kept if the port
+/// accepts a grasp at the resting pose.
+fn groove_candidates(
+    model: &ObjectModel,
+    desired: &[Grasp],
+    check: &dyn GraspCheck,
+    cfg: &IntermediateConfig,
+    groove: &crate::restpose::Groove,
+    bases: &[UnitQuaternion<f64>],
+) -> Result<Vec<Candidate>, ReorientError> {
+    let mut starts = Vec::new();
+    for b in bases {
+        for k in 0..12 {
+            let yaw = std::f64::consts::PI * k as f64 / 6.0;
+            starts.push(UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * b);
+        }
+    }
+    for p in crate::restpose::rest_poses(model)?.iter().take(12) {
+        for k in 0..4 {
+            let yaw = std::f64::consts::FRAC_PI_4 * k as f64;
+            starts.push(UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * p.rotation);
+        }
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9e57_9e57);
+    for _ in 0..32 {
+        let axis = random_unit(&mut rng);
+        let angle = rng.random_range(0.0..std::f64::consts::PI);
+        starts.push(UnitQuaternion::from_axis_angle(&axis, angle));
+    }
+    let rests = crate::restpose::groove_rest_poses(model, groove, &starts);
+    // the groove is symmetric under a half turn about its vertical axis
+    let t_g = groove.t_world_groove;
+    let twin = t_g
+        * Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
+        )
+        * t_g.inverse();
+    let mut order: Vec<(f64, f64, usize, Isometry3<f64>)> = Vec::new();
+    for (i, r) in rests.iter().enumerate() {
+        for t in [r.t_world_object, twin * r.t_world_object] {
+            let tilt = desired
+                .iter()
+                .map(|g| {
+                    let a = t.rotation * g.approach().into_inner();
+                    (-a.z).clamp(-1.0, 1.0).acos()
+                })
+                .fold(f64::INFINITY, f64::min);
+            order.push((tilt, r.well_depth, i, t));
+        }
+    }
+    order.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
+    let mut out = Vec::new();
+    for (n, (_, _, i, t)) in order.into_iter().enumerate() {
+        if n >= 2 * cfg.rest_pose_faces || out.len() >= cfg.rest_pose_candidates {
+            break;
+        }
+        if desired
+            .iter()
+            .any(|g| check.check(model, &t, g) == Verdict::Feasible)
+        {
+            out.push(Candidate {
+                start: Translation3::new(0.0, 0.0, cfg.rest_pose_drop_height) * t,
+                face: i,
+            });
+        }
+    }
+    Ok(out)
 }
 
 fn random_unit(rng: &mut ChaCha8Rng) -> Unit<Vector3<f64>> {

@@ -77,6 +77,7 @@ pub mod error;
 pub mod geometry;
 pub mod model;
 pub mod ports;
+pub mod restpose;
 pub mod settle;
 pub mod synthetic;
 
@@ -87,6 +88,7 @@ pub use geometry::{
 };
 pub use model::{CollisionApprox, Grasp, GripperGeometry, Ground, Jaw, ObjectModel, Plane};
 pub use ports::{GraspCheck, Reach, Verdict};
+pub use restpose::{Groove, GrooveRest, RestPose, groove_rest_poses, hull_rest_poses, rest_poses};
 pub use settle::{
     SettleConfig, Settled, Support, is_resting_on_ground, settle, support_on_flat,
     support_on_ground,

@@ -203,6 +203,11 @@ pub fn plan_reorientation_ranked(
                 IntermediateConfig {
                     drop_xy: [t_bed.translation.x, t_bed.translation.y],
                     align_closing_axis: Some(bed.axis_world(&cfg.flip.t_world_base)),
+                    groove: cfg.intermediate.groove.or(Some(crate::restpose::Groove::of_bed(
+                        bed,
+                        &cfg.flip.t_world_base,
+                        cfg.flip.ground_height,
+                    ))),
                     ..cfg.intermediate
                 },
             )

@@ -2,8 +2,9 @@
 //! for instruction counts under callgrind (the set-up, including the feedforward plan, is the
 //! same for both variants, so the difference of two runs with different `n` is the RTI cost):
 //!
-//! `valgrind --tool=callgrind target/release/examples/rti_count zero|ff N`
-use sea_mpc::feedforward::FeedforwardPlan;
+//! `valgrind --tool=callgrind target/release/examples/rti_count zero|ff|ff2 N`
+//! (`ff2`: the MPC-v_m-ff configuration with the actuator-consistent plan).
+use sea_mpc::feedforward::{FeedforwardConfig, FeedforwardPlan};
 use sea_mpc::ik::IkConfig;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm};
 use std::sync::Arc;
@@ -13,7 +14,13 @@ mod scene;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let ff = args.get(1).map(|s| s == "ff").unwrap_or(false);
+    let mode = args.get(1).map(String::as_str).unwrap_or("zero");
+    let ff = mode == "ff" || mode == "ff2";
+    let ff_config = if mode == "ff2" {
+        FeedforwardConfig::actuator_consistent()
+    } else {
+        FeedforwardConfig::default()
+    };
     let n: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(100);
     let scene::Scene {
         model,
@@ -23,9 +30,10 @@ fn main() {
         free: reference,
         ..
     } = scene::scene();
-    let plan = FeedforwardPlan::from_task_reference(
+    let plan = FeedforwardPlan::from_task_reference_with(
         &model,
         &sea,
+        &ff_config,
         &IkConfig::default(),
         &state.q,
         &reference,
@@ -49,6 +57,6 @@ fn main() {
     println!(
         "{} RTIs ({}), sum u0[0] = {acc:.6}",
         n,
-        if ff { "ff" } else { "zero" }
+        if ff { mode } else { "zero" }
     );
 }

@@ -4,7 +4,7 @@
 use nalgebra::DVector;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use sea_mpc::feedforward::FeedforwardPlan;
+use sea_mpc::feedforward::{FeedforwardConfig, FeedforwardPlan};
 use sea_mpc::ik::IkConfig;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcVm, MpcVmWrench};
 use sea_mpc::observer::{MomentumObserver, ObserverConfig};
@@ -146,37 +146,44 @@ fn main() {
         vm.node_dt(),
         rti / 1e3
     );
-    // MPC-v_m-ff: the same with the feedforward input reference (plan: IK + RNEA of the
-    // same reference at 1 ms over the 8.1 s the loop covers) and motor-side R_ν
-    let plan = FeedforwardPlan::from_task_reference(
-        &model,
-        &sea,
-        &IkConfig::default(),
-        &st.q,
-        &reference,
-        0.0,
-        8.2,
-        1e-3,
-    )
-    .expect("plan");
-    let ff_cfg = MpcConfig::new(MpcKind::MotorVelocity).with_feedforward_reference();
-    let mut vmf =
-        MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, ff_cfg).expect("mpc");
-    vmf.set_feedforward(Arc::new(plan));
-    let mut tf = 0.0;
-    let rti_ff = median_ns(
-        || {
-            tf += 0.004;
-            std::hint::black_box(vmf.update(tf, &x, &reference).expect("rti").u0[0]);
-        },
-        101,
-        20,
-    );
-    println!(
-        ",  \"mpc_vm_ff_rti\": {{\"states\": 18, \"nodes\": {}, \"median_cpu_us\": {:.1}}}",
-        vmf.nodes(),
-        rti_ff / 1e3
-    );
+    // MPC-v_m-ff / -ff2: the same with the feedforward input reference (plan: IK + RNEA of
+    // the same reference at 1 ms over the 8.1 s the loop covers) and motor-side R_ν; the two
+    // differ only in how the plan is built (not in the per-RTI work)
+    for (name, ff_config) in [
+        ("mpc_vm_ff_rti", FeedforwardConfig::default()),
+        ("mpc_vm_ff2_rti", FeedforwardConfig::actuator_consistent()),
+    ] {
+        let plan = FeedforwardPlan::from_task_reference_with(
+            &model,
+            &sea,
+            &ff_config,
+            &IkConfig::default(),
+            &st.q,
+            &reference,
+            0.0,
+            8.2,
+            1e-3,
+        )
+        .expect("plan");
+        let ff_cfg = MpcConfig::new(MpcKind::MotorVelocity).with_feedforward_reference();
+        let mut vmf =
+            MpcVm::new(model.clone(), sea.clone(), MpcKind::MotorVelocity, ff_cfg).expect("mpc");
+        vmf.set_feedforward(Arc::new(plan));
+        let mut tf = 0.0;
+        let rti_ff = median_ns(
+            || {
+                tf += 0.004;
+                std::hint::black_box(vmf.update(tf, &x, &reference).expect("rti").u0[0]);
+            },
+            101,
+            20,
+        );
+        println!(
+            ",  \"{name}\": {{\"states\": 18, \"nodes\": {}, \"median_cpu_us\": {:.1}}}",
+            vmf.nodes(),
+            rti_ff / 1e3
+        );
+    }
     // the same with the wrench input (12 inputs), every node in contact
     let mut vmw = MpcVmWrench::new(
         model.clone(),

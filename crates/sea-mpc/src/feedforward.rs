@@ -14,6 +14,13 @@
 //! moves the gear from `q_g,ref(t)` to `q_g,ref(t + h)`, `r (q_g,ref(t + h) − q_g,ref(t)) / h`
 //! (the average of `r q̇_g,ref` over the interval). The plan does not depend on the
 //! measured state, so it adds no stiffness (§3.1).
+//!
+//! [`FeedforwardConfig`] selects how the plan is built: the default is the plan above
+//! ("MPC-v_m-ff"); [`FeedforwardConfig::actuator_consistent`] is "MPC-v_m-ff2" (crate
+//! README), whose plan stays within the actuator limits (`τ_ref` and `v_m,ref` clipped, the
+//! gear position integrated from the clipped motor velocity), adds the joint losses the
+//! controller's model knows (none for this crate's MPC) and compensates the first-order
+//! lag of the inner motor-velocity loop, `v_m,ref = r (q̇_g + T q̈_g)`.
 
 use crate::dynamics::{self, Data};
 use crate::error::{Result, SeaMpcError, check_vec};
@@ -22,6 +29,89 @@ use crate::model::Model;
 use crate::sea::SeaParams;
 use crate::task::TaskReference;
 use nalgebra::{DVector, SVector};
+
+/// How a [`FeedforwardPlan`] is built. `Default` = the "MPC-v_m-ff" plan (no limits, no
+/// losses, no lag compensation); [`FeedforwardConfig::actuator_consistent`] = "MPC-v_m-ff2".
+#[derive(Clone, Debug, PartialEq)]
+pub struct FeedforwardConfig {
+    /// Clip `τ_ref` to `±SeaParams::max_torque` and `v_m,ref` to
+    /// `±SeaParams::max_motor_velocity`, and integrate the plan's gear position from the
+    /// clipped motor velocity, `q_g,ref(t + dt) = q_g,ref(t) + dt clip(v_m,ref(t)) / r`.
+    /// Without it and without `motor_lag_compensation`, `q_g,ref = q_ref + τ_ref / k_s`
+    /// sample by sample.
+    pub actuator_limits: bool,
+    /// Viscous joint damping (Nm s/rad) the controller's model knows, added to `τ_ref` as
+    /// `d q̇_ref`; empty = none (6 entries otherwise).
+    pub joint_damping: Vec<f64>,
+    /// Coulomb friction (Nm) the controller's model knows, added to `τ_ref` as
+    /// `μ tanh(q̇_ref / friction_smoothing)`; empty = none (6 entries otherwise).
+    pub joint_friction: Vec<f64>,
+    /// Smoothing velocity of the friction term (rad/s, > 0; the plant's default 0.05).
+    pub friction_smoothing: f64,
+    /// Compensate the first-order motor-velocity loop of `SeaParams` (time constant
+    /// `T = 1 / (2π motor_velocity_bandwidth_hz)`): `v_m,ref = r (q̇_g + T q̈_g)` instead of
+    /// `r q̇_g` (`q̇_g`, `q̈_g` central differences on the samples). With this or
+    /// `actuator_limits` the plan's gear position is the forward sum of the plan's motor
+    /// velocity (so the interval reference the MPC uses contains the compensation).
+    pub motor_lag_compensation: bool,
+}
+
+impl Default for FeedforwardConfig {
+    /// The "MPC-v_m-ff" plan of session 4.
+    fn default() -> Self {
+        FeedforwardConfig {
+            actuator_limits: false,
+            joint_damping: Vec::new(),
+            joint_friction: Vec::new(),
+            friction_smoothing: 0.05,
+            motor_lag_compensation: false,
+        }
+    }
+}
+
+impl FeedforwardConfig {
+    /// The "MPC-v_m-ff2" plan: actuator limits and motor-lag compensation on; no joint
+    /// losses, because the MPC's prediction model has no joint damping or friction.
+    pub fn actuator_consistent() -> Self {
+        FeedforwardConfig {
+            actuator_limits: true,
+            motor_lag_compensation: true,
+            ..Self::default()
+        }
+    }
+
+    /// Check the loss vectors (empty or 6 finite entries ≥ 0) and the smoothing (> 0).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("feedforward joint_damping", &self.joint_damping),
+            ("feedforward joint_friction", &self.joint_friction),
+        ] {
+            if !(v.is_empty() || v.len() == 6) {
+                return Err(SeaMpcError::InvalidParameter {
+                    name: name.into(),
+                    reason: format!("{} entries, need 0 or 6", v.len()),
+                });
+            }
+            if let Some((i, x)) = v
+                .iter()
+                .enumerate()
+                .find(|(_, x)| !(x.is_finite() && **x >= 0.0))
+            {
+                return Err(SeaMpcError::InvalidParameter {
+                    name: format!("{name}[{i}]"),
+                    reason: format!("{x} must be finite and >= 0"),
+                });
+            }
+        }
+        if !(self.friction_smoothing.is_finite() && self.friction_smoothing > 0.0) {
+            return Err(SeaMpcError::InvalidParameter {
+                name: "feedforward friction_smoothing".into(),
+                reason: format!("{} must be > 0", self.friction_smoothing),
+            });
+        }
+        Ok(())
+    }
+}
 
 /// Sampled feedforward plan `q_ref`, `q_g,ref`, `v_m,ref` on a uniform time grid (6 joints).
 #[derive(Clone, Debug, PartialEq)]
@@ -33,6 +123,7 @@ pub struct FeedforwardPlan {
     v_m: Vec<SVector<f64, 6>>,
     tau: Vec<SVector<f64, 6>>,
     gear_ratio: SVector<f64, 6>,
+    config: FeedforwardConfig,
 }
 
 /// Central differences on a uniform grid (second-order one-sided at the ends).
@@ -53,11 +144,24 @@ fn diff(x: &[SVector<f64, 6>], dt: f64) -> Vec<SVector<f64, 6>> {
 
 impl FeedforwardPlan {
     /// Plan from joint samples `q_samples[k] = q_ref(t0 + k dt)` on the nominal `model`
-    /// (6 joints) with the SEA parameters `sea`. Needs at least 3 samples, `dt > 0`, finite
-    /// samples of length 6.
+    /// (6 joints) with the SEA parameters `sea` ([`FeedforwardConfig::default`], the
+    /// "MPC-v_m-ff" plan). Needs at least 3 samples, `dt > 0`, finite samples of length 6.
     pub fn from_joint_samples(
         model: &Model,
         sea: &SeaParams,
+        t0: f64,
+        dt: f64,
+        q_samples: &[DVector<f64>],
+    ) -> Result<Self> {
+        Self::from_joint_samples_with(model, sea, &FeedforwardConfig::default(), t0, dt, q_samples)
+    }
+
+    /// [`FeedforwardPlan::from_joint_samples`] built as `config` says (e.g.
+    /// [`FeedforwardConfig::actuator_consistent`] for "MPC-v_m-ff2").
+    pub fn from_joint_samples_with(
+        model: &Model,
+        sea: &SeaParams,
+        config: &FeedforwardConfig,
         t0: f64,
         dt: f64,
         q_samples: &[DVector<f64>],
@@ -70,6 +174,7 @@ impl FeedforwardPlan {
             });
         }
         sea.validate(6)?;
+        config.validate()?;
         if !(dt.is_finite() && dt > 0.0 && t0.is_finite()) {
             return Err(SeaMpcError::InvalidParameter {
                 name: "feedforward plan grid".into(),
@@ -91,6 +196,11 @@ impl FeedforwardPlan {
             .collect();
         let v = diff(&q, dt);
         let a = diff(&v, dt);
+        let v6 = |x: &[f64]| SVector::<f64, 6>::from_column_slice(&x[0..6]);
+        let tau_max = v6(&sea.max_torque);
+        let vm_max = v6(&sea.max_motor_velocity);
+        let ks = v6(&sea.spring_stiffness);
+        let gear_ratio = v6(&sea.gear_ratio);
         let mut data = Data::new(model);
         let mut tau = Vec::with_capacity(q.len());
         let mut q_g = Vec::with_capacity(q.len());
@@ -102,17 +212,46 @@ impl FeedforwardPlan {
                 &DVector::from_column_slice(v[k].as_slice()),
                 &DVector::from_column_slice(a[k].as_slice()),
             )?;
-            let t = SVector::<f64, 6>::from_column_slice(t.as_slice());
-            q_g.push(SVector::<f64, 6>::from_fn(|i, _| {
-                q[k][i] + t[i] / sea.spring_stiffness[i]
-            }));
+            let mut t = SVector::<f64, 6>::from_column_slice(t.as_slice());
+            for i in 0..6 {
+                if let Some(d) = config.joint_damping.get(i) {
+                    t[i] += d * v[k][i];
+                }
+                if let Some(mu) = config.joint_friction.get(i) {
+                    t[i] += mu * (v[k][i] / config.friction_smoothing).tanh();
+                }
+                if config.actuator_limits {
+                    t[i] = t[i].clamp(-tau_max[i], tau_max[i]);
+                }
+            }
+            q_g.push(q[k] + t.component_div(&ks));
             tau.push(t);
         }
-        let gear_ratio = SVector::<f64, 6>::from_column_slice(&sea.gear_ratio[0..6]);
-        let v_m = diff(&q_g, dt)
-            .into_iter()
-            .map(|d| d.component_mul(&gear_ratio))
-            .collect();
+        let dq_g = diff(&q_g, dt);
+        let mut v_m: Vec<SVector<f64, 6>> = if config.motor_lag_compensation {
+            let lag = SVector::<f64, 6>::from_fn(|i, _| {
+                1.0 / (2.0 * std::f64::consts::PI * sea.motor_velocity_bandwidth_hz[i])
+            });
+            let ddq_g = diff(&dq_g, dt);
+            dq_g.iter()
+                .zip(&ddq_g)
+                .map(|(d, dd)| (d + dd.component_mul(&lag)).component_mul(&gear_ratio))
+                .collect()
+        } else {
+            dq_g.iter().map(|d| d.component_mul(&gear_ratio)).collect()
+        };
+        if config.actuator_limits {
+            for vk in v_m.iter_mut() {
+                *vk = vk.zip_map(&vm_max, |x, m| x.clamp(-m, m));
+            }
+        }
+        if config.actuator_limits || config.motor_lag_compensation {
+            // the gears follow the (clipped, lag-compensated) motor velocity: forward sum
+            // on the samples
+            for k in 1..q_g.len() {
+                q_g[k] = q_g[k - 1] + v_m[k - 1].component_div(&gear_ratio) * dt;
+            }
+        }
         Ok(FeedforwardPlan {
             t0,
             dt,
@@ -121,6 +260,7 @@ impl FeedforwardPlan {
             v_m,
             tau,
             gear_ratio,
+            config: config.clone(),
         })
     }
 
@@ -128,11 +268,38 @@ impl FeedforwardPlan {
     /// ([`Ik`], eqs. 2.12–2.13, the one the inverse-dynamics baseline uses for its joint
     /// references) started at `q0` and stepped every `dt` from `t0` to `t_end`
     /// (sample `k + 1` = IK step toward `reference.at(t0 + (k + 1) dt)`), then
-    /// [`FeedforwardPlan::from_joint_samples`].
+    /// [`FeedforwardPlan::from_joint_samples`] ([`FeedforwardConfig::default`]).
     #[allow(clippy::too_many_arguments)]
     pub fn from_task_reference(
         model: &Model,
         sea: &SeaParams,
+        ik_config: &IkConfig,
+        q0: &DVector<f64>,
+        reference: &dyn TaskReference,
+        t0: f64,
+        t_end: f64,
+        dt: f64,
+    ) -> Result<Self> {
+        Self::from_task_reference_with(
+            model,
+            sea,
+            &FeedforwardConfig::default(),
+            ik_config,
+            q0,
+            reference,
+            t0,
+            t_end,
+            dt,
+        )
+    }
+
+    /// [`FeedforwardPlan::from_task_reference`] built as `config` says (e.g.
+    /// [`FeedforwardConfig::actuator_consistent`] for "MPC-v_m-ff2").
+    #[allow(clippy::too_many_arguments)]
+    pub fn from_task_reference_with(
+        model: &Model,
+        sea: &SeaParams,
+        config: &FeedforwardConfig,
         ik_config: &IkConfig,
         q0: &DVector<f64>,
         reference: &dyn TaskReference,
@@ -154,7 +321,12 @@ impl FeedforwardPlan {
             let r = reference.at(t0 + k as f64 * dt);
             qs.push(ik.step(&r, dt)?.q_des);
         }
-        Self::from_joint_samples(model, sea, t0, dt, &qs)
+        Self::from_joint_samples_with(model, sea, config, t0, dt, &qs)
+    }
+
+    /// How the plan was built.
+    pub fn config(&self) -> &FeedforwardConfig {
+        &self.config
     }
 
     /// Sample interval (s).
@@ -184,18 +356,23 @@ impl FeedforwardPlan {
         self.interp(&self.q, t)
     }
 
-    /// Reference joint torques `τ_ref(t) = RNEA(q_ref, q̇_ref, q̈_ref)`.
+    /// Reference joint torques `τ_ref(t) = RNEA(q_ref, q̇_ref, q̈_ref)` (+ the configured
+    /// joint losses, clipped to the torque limits if configured).
     pub fn joint_torque(&self, t: f64) -> SVector<f64, 6> {
         self.interp(&self.tau, t)
     }
 
-    /// Reference gear positions `q_g,ref(t) = q_ref + k_s⁻¹ τ_ref`.
+    /// Reference gear positions `q_g,ref(t) = q_ref + k_s⁻¹ τ_ref` (with
+    /// [`FeedforwardConfig::actuator_limits`] or
+    /// [`FeedforwardConfig::motor_lag_compensation`]: the forward sum of the plan's motor
+    /// velocities from `q_g,ref(t0) = q_ref(t0) + k_s⁻¹ τ_ref(t0)`).
     pub fn gear_position(&self, t: f64) -> SVector<f64, 6> {
         self.interp(&self.q_g, t)
     }
 
     /// Reference motor velocities `v_m,ref(t) = r q̇_g,ref(t)` (central differences on the
-    /// samples, interpolated; zero outside the plan's time span).
+    /// samples, interpolated; zero outside the plan's time span; `+ r T q̈_g` and clipped
+    /// when so configured).
     pub fn motor_velocity(&self, t: f64) -> SVector<f64, 6> {
         let (a, b) = self.time_span();
         if t < a || t > b {

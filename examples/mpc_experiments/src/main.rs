@@ -13,7 +13,7 @@ use sea_mpc::controller::{
     ControlStatus, Controller, IdConfig, InverseDynamics, JointPd, MpcTauController,
     MpcVmController,
 };
-use sea_mpc::feedforward::FeedforwardPlan;
+use sea_mpc::feedforward::{FeedforwardConfig, FeedforwardPlan};
 use sea_mpc::ik::pinv_thresholded;
 use sea_mpc::mpc::{MpcConfig, MpcKind, MpcStatus, MpcVm, VmInputReference};
 use sea_mpc::observer::ObserverConfig;
@@ -206,6 +206,74 @@ enum Ctl {
     MpcVmFf,
     /// The same without the observer.
     MpcVmFfNoObserver,
+    /// Variant declared before it was measured (session 5), not the dissertation's
+    /// formulation: "MPC-v_m-ff2", MPC-v_m-ff with the actuator-consistent plan
+    /// (`FeedforwardConfig::actuator_consistent`: `τ_ref`, `v_m,ref` clipped to the
+    /// actuator limits and the gear plan integrated from the clipped `v_m,ref`; the joint
+    /// losses the controller's model knows, i.e. none; the 80 Hz motor-loop lag
+    /// compensated); with the momentum observer.
+    MpcVmFf2,
+    /// The same without the observer.
+    MpcVmFf2NoObserver,
+    /// Ablation study of MPC-v_m-ff2 (250 Hz only): without item 1 (no clipping).
+    Ff2StudyNoLimits,
+    /// Ablation study of MPC-v_m-ff2 (250 Hz only): without item 3 (no lag compensation).
+    Ff2StudyNoLagCompensation,
+    /// Study for item 2 of MPC-v_m-ff2 (250 Hz only): the plan also contains the *plant's*
+    /// damping and friction, which the controller's model does not know (not admissible as
+    /// the variant; it shows what that term would be worth).
+    Ff2StudyPlantLosses,
+    /// Diagnostic (250 Hz only): MPC-v_m-ff2 on a plant without joint damping and friction.
+    Ff2DiagPlantNoLosses,
+    /// Diagnostic (250 Hz only): MPC-v_m-ff2 on a plant (and with an actuator model) whose
+    /// motor-velocity loop is 1 kHz instead of 80 Hz (plant RK4 at 0.1 ms).
+    Ff2DiagPlantFastMotor,
+    /// Diagnostic (250 Hz only): both of the above (ideal actuator, no joint losses).
+    Ff2DiagPlantIdeal,
+    /// Diagnostic (250 Hz only): the MPC-v_m-ff2 plan alone, in open loop
+    /// (`v_m = r (q_g,ref(t + δt) − q_g,ref(t)) / δt`, no feedback, no MPC).
+    Ff2DiagOpenLoop,
+    /// Diagnostic (250 Hz only): MPC-v_m-ff2 whose prediction model integrates each 10 ms
+    /// interval with 2 semi-implicit Euler steps instead of 1 (more RTI cost).
+    Ff2DiagMpcSubsteps2,
+    /// Diagnostic (250 Hz only): the same with 4 steps per interval.
+    Ff2DiagMpcSubsteps4,
+    /// Diagnostic (250 Hz only): 4 steps per interval, no observer.
+    Ff2DiagMpcSubsteps4NoObserver,
+}
+
+/// The plan alone as a controller (diagnostic `diag_ff2_plan_open_loop`): holds the plan's
+/// average motor velocity over each control period; adds no stiffness.
+#[derive(Clone)]
+struct OpenLoopPlan {
+    plan: Arc<FeedforwardPlan>,
+    period: f64,
+}
+
+impl Controller for OpenLoopPlan {
+    fn name(&self) -> &'static str {
+        "feedforward plan, open loop"
+    }
+    fn update(
+        &mut self,
+        t: f64,
+        _s: &PlantState,
+        _r: &dyn TaskReference,
+    ) -> sea_mpc::Result<sea_mpc::controller::ControlOutput> {
+        let v = self.plan.motor_velocity_over(t, self.period);
+        Ok(sea_mpc::controller::ControlOutput {
+            command: ActuatorCommand::MotorVelocity(DVector::from_column_slice(v.as_slice())),
+            status: ControlStatus::Ok,
+        })
+    }
+    fn added_stiffness(
+        &mut self,
+        _t: f64,
+        _s: &PlantState,
+        _r: &dyn TaskReference,
+    ) -> sea_mpc::Result<Stiffness> {
+        Ok(Stiffness::zeros())
+    }
 }
 
 impl Ctl {
@@ -218,24 +286,120 @@ impl Ctl {
             Ctl::MpcVmHoldTorque => "mpc_vm_hold_torque_ref",
             Ctl::MpcVmFf => "mpc_vm_ff",
             Ctl::MpcVmFfNoObserver => "mpc_vm_ff_no_observer",
+            Ctl::MpcVmFf2 => "mpc_vm_ff2",
+            Ctl::MpcVmFf2NoObserver => "mpc_vm_ff2_no_observer",
+            Ctl::Ff2StudyNoLimits => "study_ff2_without_limits",
+            Ctl::Ff2StudyNoLagCompensation => "study_ff2_without_lag_compensation",
+            Ctl::Ff2StudyPlantLosses => "study_ff2_with_plant_losses_in_plan",
+            Ctl::Ff2DiagPlantNoLosses => "diag_ff2_plant_without_losses",
+            Ctl::Ff2DiagPlantFastMotor => "diag_ff2_plant_1khz_motor_loop",
+            Ctl::Ff2DiagPlantIdeal => "diag_ff2_plant_ideal_actuator",
+            Ctl::Ff2DiagOpenLoop => "diag_ff2_plan_open_loop",
+            Ctl::Ff2DiagMpcSubsteps2 => "diag_ff2_mpc_2_substeps",
+            Ctl::Ff2DiagMpcSubsteps4 => "diag_ff2_mpc_4_substeps",
+            Ctl::Ff2DiagMpcSubsteps4NoObserver => "diag_ff2_mpc_4_substeps_no_observer",
+        }
+    }
+    /// Study and diagnostic rows run at 250 Hz only.
+    fn study_only(self) -> bool {
+        matches!(
+            self,
+            Ctl::Ff2StudyNoLimits
+                | Ctl::Ff2StudyNoLagCompensation
+                | Ctl::Ff2StudyPlantLosses
+                | Ctl::Ff2DiagPlantNoLosses
+                | Ctl::Ff2DiagPlantFastMotor
+                | Ctl::Ff2DiagPlantIdeal
+                | Ctl::Ff2DiagOpenLoop
+                | Ctl::Ff2DiagMpcSubsteps2
+                | Ctl::Ff2DiagMpcSubsteps4
+                | Ctl::Ff2DiagMpcSubsteps4NoObserver
+        )
+    }
+    /// How the feedforward plan of a `is_ff` controller is built; `sea` = the
+    /// controller's actuator parameters ([`Ctl::ctrl_sea`]), `plant` = the plant's.
+    fn ff_config(self, plant: &SeaParams) -> FeedforwardConfig {
+        match self {
+            Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => FeedforwardConfig::default(),
+            Ctl::Ff2StudyNoLimits => FeedforwardConfig {
+                actuator_limits: false,
+                ..FeedforwardConfig::actuator_consistent()
+            },
+            Ctl::Ff2StudyNoLagCompensation => FeedforwardConfig {
+                motor_lag_compensation: false,
+                ..FeedforwardConfig::actuator_consistent()
+            },
+            Ctl::Ff2StudyPlantLosses => FeedforwardConfig {
+                joint_damping: plant.joint_damping.clone(),
+                joint_friction: plant.joint_friction.clone(),
+                ..FeedforwardConfig::actuator_consistent()
+            },
+            _ => FeedforwardConfig::actuator_consistent(),
+        }
+    }
+    /// The actuator parameters the controller (and its plan) is given.
+    fn ctrl_sea(self, sea: &SeaParams) -> SeaParams {
+        let mut s = sea.clone();
+        if matches!(self, Ctl::Ff2DiagPlantFastMotor | Ctl::Ff2DiagPlantIdeal) {
+            s.motor_velocity_bandwidth_hz = vec![1000.0; s.n()];
+        }
+        s
+    }
+    /// The plant's actuator parameters.
+    fn plant_sea(self, sea: &SeaParams) -> SeaParams {
+        let mut s = self.ctrl_sea(sea);
+        if matches!(self, Ctl::Ff2DiagPlantNoLosses | Ctl::Ff2DiagPlantIdeal) {
+            s.joint_damping = vec![0.0; s.n()];
+            s.joint_friction = vec![0.0; s.n()];
+        }
+        s
+    }
+    /// Plant integrator step (s).
+    fn plant_dt(self) -> f64 {
+        if matches!(self, Ctl::Ff2DiagPlantFastMotor | Ctl::Ff2DiagPlantIdeal) {
+            1e-4
+        } else {
+            1e-3
         }
     }
     fn is_mpc(self) -> bool {
-        self != Ctl::Id
+        !matches!(self, Ctl::Id | Ctl::Ff2DiagOpenLoop)
     }
     fn is_ff(self) -> bool {
-        matches!(self, Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver)
+        !matches!(
+            self,
+            Ctl::Id | Ctl::MpcTau | Ctl::MpcVm | Ctl::MpcVmNoObserver | Ctl::MpcVmHoldTorque
+        )
     }
     fn has_observer(self) -> bool {
-        matches!(self, Ctl::MpcVm | Ctl::MpcVmHoldTorque | Ctl::MpcVmFf)
+        !matches!(
+            self,
+            Ctl::Id
+                | Ctl::MpcTau
+                | Ctl::MpcVmNoObserver
+                | Ctl::MpcVmFfNoObserver
+                | Ctl::MpcVmFf2NoObserver
+                | Ctl::Ff2DiagOpenLoop
+                | Ctl::Ff2DiagMpcSubsteps4NoObserver
+        )
     }
     /// The MPC configuration this controller runs with.
     fn mpc_config(self, settings: &Settings) -> MpcConfig {
         let c = settings.mpc_config(self.kind());
         match self {
             Ctl::MpcVmHoldTorque => hold_torque_config(c),
-            Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => c.with_feedforward_reference(),
-            _ => c,
+            Ctl::Id | Ctl::MpcTau | Ctl::MpcVm | Ctl::MpcVmNoObserver => c,
+            Ctl::Ff2DiagMpcSubsteps2 => MpcConfig {
+                substeps: 2,
+                ..c.with_feedforward_reference()
+            },
+            Ctl::Ff2DiagMpcSubsteps4 | Ctl::Ff2DiagMpcSubsteps4NoObserver => MpcConfig {
+                substeps: 4,
+                ..c.with_feedforward_reference()
+            },
+            // every other MPC-v_m-ff / -ff2 row: the same MPC configuration, only the plan
+            // differs
+            _ => c.with_feedforward_reference(),
         }
     }
     fn kind(self) -> MpcKind {
@@ -301,6 +465,7 @@ enum AnyController {
     Id(Box<InverseDynamics>),
     Tau(Box<MpcTauController>),
     Vm(Box<MpcVmController>),
+    Open(Box<OpenLoopPlan>),
 }
 
 impl AnyController {
@@ -309,6 +474,7 @@ impl AnyController {
             AnyController::Id(c) => c.as_mut(),
             AnyController::Tau(c) => c.as_mut(),
             AnyController::Vm(c) => c.as_mut(),
+            AnyController::Open(c) => c.as_mut(),
         }
     }
 }
@@ -325,18 +491,25 @@ fn make_controller(
         let plan = plan.ok_or_else(|| {
             ExpError::Usage(format!("{}: no feedforward plan was built", c.name()))
         })?;
+        if c == Ctl::Ff2DiagOpenLoop {
+            return Ok(AnyController::Open(Box::new(OpenLoopPlan {
+                plan,
+                period: 1.0 / rate,
+            })));
+        }
+        let label = format!("{} controller", c.name());
         let mut ctrl = MpcVmController::new(
             model.clone(),
             sea.clone(),
             c.mpc_config(settings),
             1.0 / rate,
         )
-        .context("MPC-v_m-ff controller")?
+        .context(label.clone())?
         .with_feedforward(plan);
         if c.has_observer() {
             ctrl = ctrl
                 .with_disturbance_observer(model.clone(), settings.observer_config(sea))
-                .context("MPC-v_m-ff observer")?;
+                .context(format!("{label}: observer"))?;
         }
         return Ok(AnyController::Vm(Box::new(ctrl)));
     }
@@ -376,7 +549,7 @@ fn make_controller(
                 .context("MPC-v_m controller (hold-torque reference) with observer")?
                 .into(),
         ),
-        Ctl::MpcVmFf | Ctl::MpcVmFfNoObserver => unreachable!("handled above"),
+        _ => unreachable!("feedforward controllers are handled above"),
     })
 }
 
@@ -407,17 +580,20 @@ fn plan_stats(plan: &FeedforwardPlan, t_end: f64) -> Value {
 const FF_PLAN_DT: f64 = 1e-3;
 
 /// Feedforward plan for `reference`: the baseline's IK (`IdConfig::default().ik`) from
-/// [`Q0`], stepped every [`FF_PLAN_DT`] over the run plus one MPC horizon.
+/// [`Q0`], stepped every [`FF_PLAN_DT`] over the run plus one MPC horizon, built as
+/// `config` says.
 fn ff_plan(
     model: &Model,
     sea: &SeaParams,
+    config: &FeedforwardConfig,
     reference: &dyn TaskReference,
     t_end: f64,
     horizon: f64,
 ) -> Result<FeedforwardPlan, ExpError> {
-    FeedforwardPlan::from_task_reference(
+    FeedforwardPlan::from_task_reference_with(
         model,
         sea,
+        config,
         &IdConfig::default().ik,
         &DVector::from_column_slice(&Q0),
         reference,
@@ -472,6 +648,8 @@ fn fd_stiffness(
 struct Experiment<'a> {
     ctrl_model: &'a Model,
     plant_model: &'a Model,
+    /// The nominal actuator parameters (`sea_arm.sea.toml`); diagnostic rows derive the
+    /// controller's and the plant's from them ([`Ctl::ctrl_sea`], [`Ctl::plant_sea`]).
     sea: &'a SeaParams,
     rate: f64,
     reference: &'a dyn TaskReference,
@@ -479,12 +657,16 @@ struct Experiment<'a> {
 }
 
 fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> {
-    let (plant_model, sea, rate, reference) = (e.plant_model, e.sea, e.rate, e.reference);
+    let (plant_model, rate, reference) = (e.plant_model, e.rate, e.reference);
+    let ctrl_sea = c.ctrl_sea(e.sea);
+    let plant_sea = c.plant_sea(e.sea);
+    let sea = &ctrl_sea;
     let plan = if c.is_ff() {
         let horizon = c.mpc_config(settings).horizon;
         Some(Arc::new(ff_plan(
             e.ctrl_model,
             sea,
+            &c.ff_config(&plant_sea),
             reference,
             e.t_end,
             horizon,
@@ -495,9 +677,9 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
     let ff_stats = plan.as_ref().map(|p| plan_stats(p, e.t_end));
     let mut ctrl = make_controller(c, e.ctrl_model, sea, rate, settings, plan)?;
     let q0 = DVector::from_column_slice(&Q0);
-    let st = PlantState::at_rest(plant_model, sea, &q0).context("plant rest state at Q0")?;
-    let mut plant =
-        SeaPlant::new(plant_model.clone(), sea.clone(), st, 1e-3).context("SEA plant")?;
+    let st = PlantState::at_rest(plant_model, &plant_sea, &q0).context("plant rest state at Q0")?;
+    let mut plant = SeaPlant::new(plant_model.clone(), plant_sea.clone(), st, c.plant_dt())
+        .context("SEA plant")?;
     let mut d = Data::new(plant_model);
     let fid = plant_model
         .frame_id("ee")
@@ -1011,6 +1193,18 @@ fn main() -> Result<(), ExpError> {
         Ctl::MpcVmHoldTorque,
         Ctl::MpcVmFf,
         Ctl::MpcVmFfNoObserver,
+        Ctl::MpcVmFf2,
+        Ctl::MpcVmFf2NoObserver,
+        Ctl::Ff2StudyNoLimits,
+        Ctl::Ff2StudyNoLagCompensation,
+        Ctl::Ff2StudyPlantLosses,
+        Ctl::Ff2DiagPlantNoLosses,
+        Ctl::Ff2DiagPlantFastMotor,
+        Ctl::Ff2DiagPlantIdeal,
+        Ctl::Ff2DiagOpenLoop,
+        Ctl::Ff2DiagMpcSubsteps2,
+        Ctl::Ff2DiagMpcSubsteps4,
+        Ctl::Ff2DiagMpcSubsteps4NoObserver,
     ]
     .into_iter()
     .filter(|c| {
@@ -1022,6 +1216,9 @@ fn main() -> Result<(), ExpError> {
     let mut logs: Vec<(Ctl, &'static str, f64, RunLog)> = Vec::new();
     for &rate in &rates {
         for &c in &ctls {
+            if c.study_only() && rate != 250.0 {
+                continue;
+            }
             for (exp, plant_model, reference, t_end) in [
                 (
                     "pick_and_place",
@@ -1180,6 +1377,7 @@ fn main() -> Result<(), ExpError> {
             find(c, "pick_and_place_unmodeled_0.92kg", rate),
         ) {
             (Some(n), Some(m)) => {
+                let steps = find(c, "reference_steps_10cm", rate);
                 let growth = z(m) / z(n) - 1.0;
                 let k = n["max_abs_added_stiffness_nm_per_rad"]
                     .as_f64()
@@ -1192,10 +1390,32 @@ fn main() -> Result<(), ExpError> {
                     "max_added_stiffness": k,
                     "stiffness_smaller_than_id": k < kid,
                     "diverged_any": n["diverged"].as_bool().unwrap_or(true) || m["diverged"].as_bool().unwrap_or(true),
+                    "nominal_position_ise": sum(n, "position_ise_m2"),
+                    "nominal_rotation_ise": sum(n, "rotation_ise_rad2"),
+                    "id_nominal_position_ise": sum(id_n, "position_ise_m2"),
+                    "id_nominal_rotation_ise": sum(id_n, "rotation_ise_rad2"),
+                    "steps_diverged": steps.map(|r| r["diverged"].clone()),
+                    "steps_position_ise": steps.map(|r| sum(r, "position_ise_m2")),
+                    "steps_rotation_ise": steps.map(|r| sum(r, "rotation_ise_rad2")),
                 })
             }
             _ => Value::Null,
         };
+        let ff2_studies: Vec<Value> = [
+            Ctl::Ff2StudyNoLimits,
+            Ctl::Ff2StudyNoLagCompensation,
+            Ctl::Ff2StudyPlantLosses,
+            Ctl::Ff2DiagPlantNoLosses,
+            Ctl::Ff2DiagPlantFastMotor,
+            Ctl::Ff2DiagPlantIdeal,
+            Ctl::Ff2DiagOpenLoop,
+            Ctl::Ff2DiagMpcSubsteps2,
+            Ctl::Ff2DiagMpcSubsteps4,
+            Ctl::Ff2DiagMpcSubsteps4NoObserver,
+        ]
+        .iter()
+        .map(|&c| json!({"controller": c.name(), "checks": ff_checks(c)}))
+        .collect();
         checks.push(json!({
             "rate_hz": rate,
             "nominal_mpc_vm_position_ise_le_id": sum(vm_n, "position_ise_m2") <= sum(id_n, "position_ise_m2"),
@@ -1210,6 +1430,9 @@ fn main() -> Result<(), ExpError> {
             "mpc_tau_diverged_with_unmodeled_mass": tau_m["diverged"],
             "mpc_vm_ff": ff_checks(Ctl::MpcVmFf),
             "mpc_vm_ff_no_observer": ff_checks(Ctl::MpcVmFfNoObserver),
+            "mpc_vm_ff2": ff_checks(Ctl::MpcVmFf2),
+            "mpc_vm_ff2_no_observer": ff_checks(Ctl::MpcVmFf2NoObserver),
+            "ff2_studies_and_diagnostics": ff2_studies,
             "mass_mpc_vm_no_observer_z_ise_growth": match (
                 find(Ctl::MpcVmNoObserver, "pick_and_place", rate),
                 find(Ctl::MpcVmNoObserver, "pick_and_place_unmodeled_0.92kg", rate),
@@ -1256,12 +1479,19 @@ fn main() -> Result<(), ExpError> {
             "mpc_vm_no_observer": vm_parts(Ctl::MpcVmNoObserver),
             "mpc_vm_ff": vm_parts(Ctl::MpcVmFf),
             "mpc_vm_ff_no_observer": vm_parts(Ctl::MpcVmFfNoObserver),
+            "mpc_vm_ff2": vm_parts(Ctl::MpcVmFf2),
+            "mpc_vm_ff2_no_observer": vm_parts(Ctl::MpcVmFf2NoObserver),
         }));
     }
     let k250 = find(Ctl::MpcVm, "pick_and_place", 250.0)
         .and_then(|r| r["max_abs_added_stiffness_nm_per_rad"].as_f64());
     let k1000 = find(Ctl::MpcVm, "pick_and_place", 1000.0)
         .and_then(|r| r["max_abs_added_stiffness_nm_per_rad"].as_f64());
+    let kff2 = |rate: f64| {
+        find(Ctl::MpcVmFf2, "pick_and_place", rate)
+            .and_then(|r| r["max_abs_added_stiffness_nm_per_rad"].as_f64())
+    };
+    let (kff2_250, kff2_1000) = (kff2(250.0), kff2(1000.0));
     let report = json!({
         "generator": "cargo run --release -p mpc_experiments",
         "urdf": "fixtures/urdf/sea_arm.urdf",
@@ -1283,6 +1513,16 @@ fn main() -> Result<(), ExpError> {
             "input_reference": "v_m,ref = r dq_g,ref/dt with q_g,ref = q_ref + tau_ref / k_s, tau_ref = RNEA(q_ref, dq_ref, ddq_ref); q_ref = the baseline's IK (IdConfig::default().ik) of the reference stepped at 1 ms from Q0; dq_ref, ddq_ref central differences on the 1 ms samples; on each 10 ms shooting interval the reference is r (q_g,ref(t+h) - q_g,ref(t)) / h",
             "weights": "Table A.2 MPC v_m column, R_nu on the motor-side v_m (r_nu_joint_side = false)",
             "plan_sample_interval_s": FF_PLAN_DT,
+        },
+        "mpc_vm_ff2": {
+            "declared": "declared by the lead before any measurement (session 5); not in the dissertation; definition in crates/sea-mpc/README.md, section 'MPC-v_m-ff2: declared definition'",
+            "plan": "as mpc_vm_ff, plus: (1) tau_ref clipped to +-max_torque, v_m,ref clipped to +-max_motor_velocity, q_g,ref(t+dt) = q_g,ref(t) + dt clip(v_m,ref(t)) / r; (2) + the joint damping/friction of the controller's prediction model: none (the MPC model has none); (3) v_m,ref = r (dq_g + T ddq_g), T = 1 / (2 pi motor_velocity_bandwidth_hz), central differences on the 1 ms samples",
+            "mpc_configuration": "identical to mpc_vm_ff (MpcConfig::with_feedforward_reference, observer as mpc_vm)",
+            "study_rows": "study_ff2_without_limits (no item 1), study_ff2_without_lag_compensation (no item 3), study_ff2_with_plant_losses_in_plan (item 2 with the plant's damping/friction, which the controller does not know); 250 Hz only",
+            "diagnostic_rows": "diag_ff2_plant_without_losses (plant joint damping/friction = 0), diag_ff2_plant_1khz_motor_loop (plant and actuator model with a 1 kHz motor-velocity loop, plant RK4 0.1 ms), diag_ff2_plant_ideal_actuator (both), diag_ff2_plan_open_loop (the plan alone, no feedback), diag_ff2_mpc_{2,4}_substeps(_no_observer) (the MPC's prediction model integrates each 10 ms interval with 2 / 4 steps); 250 Hz only",
+            "stiffness_dt_4ms": kff2_250,
+            "stiffness_dt_1ms": kff2_1000,
+            "stiffness_shrinks_with_dt": match (kff2_250, kff2_1000) { (Some(a), Some(b)) => b < a, _ => false },
         },
         "runs": runs,
         "checks": checks,
@@ -1431,6 +1671,9 @@ fn figures(
         Ctl::MpcVmHoldTorque => "MPC v_m, v_m,ref = r dq (study)",
         Ctl::MpcVmFf => "MPC v_m-ff (declared variant)",
         Ctl::MpcVmFfNoObserver => "MPC v_m-ff, no observer",
+        Ctl::MpcVmFf2 => "MPC v_m-ff2 (declared variant)",
+        Ctl::MpcVmFf2NoObserver => "MPC v_m-ff2, no observer",
+        other => other.name(),
     };
     let track = |exp: &str, axis: usize, ctls: &[Ctl]| {
         let mut series = Vec::new();
@@ -1460,6 +1703,8 @@ fn figures(
         Ctl::MpcVm,
         Ctl::MpcVmNoObserver,
         Ctl::MpcVmHoldTorque,
+        Ctl::MpcVmFf2,
+        Ctl::MpcVmFf2NoObserver,
     ];
     std::fs::write(
         out.join("fig3_5_tracking_x.svg"),
@@ -1480,7 +1725,7 @@ fn figures(
                 &track(
                     "pick_and_place_unmodeled_0.92kg",
                     axis,
-                    &[Ctl::Id, Ctl::MpcVm, Ctl::MpcVmNoObserver],
+                    &[Ctl::Id, Ctl::MpcVm, Ctl::MpcVmNoObserver, Ctl::MpcVmFf2],
                 ),
             ),
         )?;
@@ -1616,13 +1861,13 @@ fn figures(
             false,
         ));
     }
-    if let Some(l) = get(Ctl::MpcVm, "reference_steps_10cm", 250.0) {
-        series.push((
-            "MPC v_m measured".to_string(),
-            l.t.clone(),
-            l.tau_meas_j2.clone(),
-            false,
-        ));
+    for (c, name) in [
+        (Ctl::MpcVm, "MPC v_m measured"),
+        (Ctl::MpcVmFf2, "MPC v_m-ff2 measured"),
+    ] {
+        if let Some(l) = get(c, "reference_steps_10cm", 250.0) {
+            series.push((name.to_string(), l.t.clone(), l.tau_meas_j2.clone(), false));
+        }
     }
     std::fs::write(
         out.join("fig3_12_torque_sh_fle.svg"),

@@ -22,6 +22,7 @@ use crate::mesh::{MassProperties, StoneMesh};
 use crate::physics::{PhysStone, add_ground, add_stone, contacts_between, new_world};
 use crate::support::SupportPolygon;
 
+pub mod contact;
 pub mod facets;
 pub mod seed;
 use facets::{HullFace, hull_faces, planar_hull, signed_margin, top_face};
@@ -158,6 +159,11 @@ pub struct TowerConfig {
     /// Stones in the finished tower: the look-ahead covers
     /// `min(available − 1, tower_stones − placed − 1)` levels (0 = every available stone).
     pub tower_stones: usize,
+    /// Session 5: build stone/stone and stone/ground manifolds from the largest 4-corner
+    /// quad of each support face ([`contact::FaceQuadDispatcher`]) instead of parry's first
+    /// four corners, which can span a sliver of a many-cornered face (a line contact under a
+    /// flat seat). `false` = parry's default (for comparison).
+    pub face_quads: bool,
 }
 
 impl Default for TowerConfig {
@@ -210,6 +216,7 @@ impl Default for TowerConfig {
             w_margin: 0.5,
             margin_ref: 0.01,
             tower_stones: 4,
+            face_quads: true,
         }
     }
 }
@@ -377,6 +384,13 @@ impl TowerStone {
             reach,
             phys,
         })
+    }
+}
+
+impl TowerStone {
+    /// The convex collision shape rapier simulates (CoM frame): the planarised hull.
+    pub fn collision_shape(&self) -> &rapier3d_f64::prelude::SharedShape {
+        &self.phys.shape
     }
 }
 
@@ -1085,6 +1099,10 @@ fn tower_world(cfg: &TowerConfig) -> PhysicsWorld {
     let mut w = new_world(cfg.dt);
     w.integration_parameters.length_unit = cfg.length_unit;
     w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+    if cfg.face_quads {
+        w.narrow_phase =
+            rapier3d_f64::prelude::NarrowPhase::with_query_dispatcher(contact::tower_dispatcher());
+    }
     w
 }
 

@@ -22,6 +22,8 @@ use crate::support::SupportPolygon;
 
 mod valley;
 
+use super::diagnose;
+
 /// Terrain ⊕ placed stones as one elevation map, with the owner of every node
 /// (−1 = terrain, i = placed stone i).
 pub(crate) struct Ground {
@@ -1049,6 +1051,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     let mut band = cfg.rim_height_band;
     let base = baseline_moves(as_built, cfg)?;
     let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
+    let mut all_reports: Vec<CandidateReport> = Vec::new();
     for _ in 0..cfg.band_widenings {
         if plan.status == WallPlanStatus::Planned || plan.stats.candidate_rim_points == 0 {
             break;
@@ -1059,6 +1062,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             ..*cfg
         };
         let first = plan.reason.clone();
+        all_reports.append(&mut plan.candidates);
         plan = plan_band(
             target, as_built, stones, &wider, ports, t0, &mut tried, &base,
         )?;
@@ -1067,6 +1071,8 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             plan.reason
         );
     }
+    all_reports.extend(plan.candidates.iter().cloned());
+    plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
     Ok(plan)
 }
 
@@ -1226,6 +1232,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             stats,
             reason,
             seconds: t0.elapsed().as_secs_f64(),
+            stone_stages: Vec::new(),
         };
     if sel.is_empty() {
         return Ok(no_solution(
@@ -1677,6 +1684,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         ),
         stats,
         seconds: t0.elapsed().as_secs_f64(),
+        stone_stages: Vec::new(),
     })
 }
 

@@ -193,6 +193,7 @@ fn plan_diag(
     model: &ObjectModel,
     plan: &GraspPlan,
     com: &Point3<f64>,
+    true_mass: f64,
 ) {
     let fm = FrictionModel {
         mu: g.params().friction,
@@ -252,6 +253,17 @@ fn plan_diag(
         ks[0],
         cap(c, &cen),
         ks
+    ));
+    let w_true = true_mass * 9.81;
+    out.push(format!(
+        "plan: weight est {:.0} N (model volume {:.3} m^3), true {:.0} N; hold check {} checked, {} failed; top closing push {:.3} m; hold capacity ranks 1-10 (N): {:.0?}",
+        plan.stats.weight,
+        model.volume(),
+        w_true,
+        plan.stats.hold_checked,
+        plan.stats.hold_failed,
+        b.closing_push,
+        plan.grasps.iter().take(10).map(|g| g.hold_capacity).collect::<Vec<_>>()
     ));
 }
 
@@ -740,6 +752,7 @@ fn trial_inner(
         &model,
         &plan,
         &com_true,
+        ts.mass,
     );
 
     // Gripper: kinematic palm, dynamic jaws on motorised hinges. (The
