@@ -68,6 +68,57 @@ fn bench_tower(c: &mut Criterion) {
     c.bench_function("tower_pose_search_cube_on_slab_seats_only", |b| {
         b.iter(|| search_tower_pose(&inv, &[1], &cur, &state, &seats_only, 5).unwrap())
     });
+    // session 5: cost of the max-area face quads (tower::contact) in a settle of two
+    // 16-gon prisms (1 s, every step builds 2 face-face manifolds)
+    let prisms = vec![
+        TowerStone::new("p0", &prism16(0.05, 0.03), 2600.0).unwrap(),
+        TowerStone::new("p1", &prism16(0.04, 0.03), 2600.0).unwrap(),
+    ];
+    let placed = vec![
+        PlacedStone {
+            stone: 0,
+            pose: Isometry3::translation(0.0, 0.0, 0.015),
+        },
+        PlacedStone {
+            stone: 1,
+            pose: Isometry3::translation(0.0, 0.0, 0.0452),
+        },
+    ];
+    for (name, face_quads) in [
+        ("tower_settle_1s_two_16gon_prisms_face_quads", true),
+        ("tower_settle_1s_two_16gon_prisms_parry_faces", false),
+    ] {
+        let cfg = TowerConfig {
+            face_quads,
+            ..TowerConfig::default()
+        };
+        c.bench_function(name, |b| {
+            b.iter(|| drystone_planner::tower::simulate_tower(&prisms, 0.0, &placed, 1.0, &cfg))
+        });
+    }
+}
+
+/// Prism of height `h` over a regular 16-gon of circumradius `r`, axis z, centred.
+fn prism16(r: f64, h: f64) -> StoneMesh {
+    let n = 16u32;
+    let mut v = Vec::new();
+    for z in [-h / 2.0, h / 2.0] {
+        for k in 0..n {
+            let a = f64::from(k) * std::f64::consts::TAU / f64::from(n);
+            v.push(nalgebra::Point3::new(r * a.cos(), r * a.sin(), z));
+        }
+    }
+    v.push(nalgebra::Point3::new(0.0, 0.0, -h / 2.0));
+    v.push(nalgebra::Point3::new(0.0, 0.0, h / 2.0));
+    let mut t = Vec::new();
+    for k in 0..n {
+        let k1 = (k + 1) % n;
+        t.push([k, k1, k1 + n]);
+        t.push([k, k1 + n, k + n]);
+        t.push([2 * n, k1, k]);
+        t.push([2 * n + 1, k + n, k1 + n]);
+    }
+    StoneMesh::new(v, t).unwrap()
 }
 
 criterion_group!(benches, bench, bench_tower);

@@ -559,8 +559,16 @@ fn run_variant(
         if print_after == Some(step + 1) && colls.len() >= 2 {
             let (c1, c2) = (colls[colls.len() - 2], colls[colls.len() - 1]);
             if let Some(pair) = w.contact_pair(c1, c2) {
-                let pos1 = *w.colliders.get(pair.collider1).expect("collider").position();
-                let pos2 = *w.colliders.get(pair.collider2).expect("collider").position();
+                let pos1 = *w
+                    .colliders
+                    .get(pair.collider1)
+                    .expect("collider")
+                    .position();
+                let pos2 = *w
+                    .colliders
+                    .get(pair.collider2)
+                    .expect("collider")
+                    .position();
                 eprintln!(
                     "    manifolds after {} steps: {} (solver {})",
                     step + 1,
@@ -657,7 +665,9 @@ fn fixture_seats(inv: &[TowerStone], cfg: &TowerConfig) -> Vec<(String, Vec<Plac
             .iter()
             .flat_map(|r| {
                 tops.iter()
-                    .filter_map(|t| seat_on_face(&inv[b], r.face, Some(t), &Point3::origin(), &loads, 24))
+                    .filter_map(|t| {
+                        seat_on_face(&inv[b], r.face, Some(t), &Point3::origin(), &loads, 24)
+                    })
                     .collect::<Vec<_>>()
             })
             .max_by(|x, y| x.margin.total_cmp(&y.margin));

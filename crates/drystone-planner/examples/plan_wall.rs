@@ -11,7 +11,8 @@
 //! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`,
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
-//! `--valley-inset M` (0.1), `--no-planar` (plain convex hulls as physics shapes
+//! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
+//! `--widenings N` (3: rim-band doublings), `--rim-per-face N` (8), `--no-planar` (plain convex hulls as physics shapes
 //! instead of planarised ones), `--planar-offset M` (0.003). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
@@ -95,6 +96,9 @@ fn main() {
     }
     cfg.verify_candidates = arg(&args, "--verify", cfg.verify_candidates);
     cfg.valley_inset = arg(&args, "--valley-inset", cfg.valley_inset);
+    cfg.valley_inset_steps = arg(&args, "--valley-insets", cfg.valley_inset_steps);
+    cfg.band_widenings = arg(&args, "--widenings", cfg.band_widenings);
+    cfg.max_rim_points_per_face = arg(&args, "--rim-per-face", cfg.max_rim_points_per_face);
 
     let planar = if args.iter().any(|a| a == "--no-planar") {
         None
@@ -309,6 +313,17 @@ fn main() {
     } else {
         wall_equilibrium(&as_built, &cfg).ok()
     };
+    // a negative whole-wall margin: the first placement after which it turns negative
+    let first_negative = match &eq {
+        Some(e) if e.margin < 0.0 => (1..=as_built.placed.len()).find(|&k| {
+            let prefix = AsBuilt {
+                terrain: as_built.terrain.clone(),
+                placed: as_built.placed[..k].to_vec(),
+            };
+            wall_equilibrium(&prefix, &cfg).is_ok_and(|e| e.margin < 0.0)
+        }),
+        _ => None,
+    };
     let devs: Vec<_> = (0..target.faces.len())
         .filter_map(|f| face_deviation(&target, &as_built, f, 0.05, 0.10, &cfg).ok())
         .collect();
@@ -385,7 +400,9 @@ fn main() {
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
                    "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,
-                   "noise_mm": noise_mm, "noise_deg": noise_deg, "planar_offset": planar},
+                   "noise_mm": noise_mm, "noise_deg": noise_deg, "planar_offset": planar,
+                   "valley_inset_steps": cfg.valley_inset_steps, "band_widenings": cfg.band_widenings,
+                   "max_rim_points_per_face": cfg.max_rim_points_per_face, "verify_candidates": cfg.verify_candidates},
         "per_stone": per_stone,
         "totals": {
             "inventory": n_inventory,
@@ -409,6 +426,8 @@ fn main() {
             "final_settle_seconds": final_s,
             "stability_margin": eq.as_ref().map(|e| e.margin),
             "equilibrium_solver_failures": eq.as_ref().map(|e| e.solver_failures),
+            "margin_negative_from_placement": first_negative.map(|k| json!({
+                "placement": k, "stone_id": as_built.placed[k - 1].stone.id})),
             "seconds_per_stone_median": median,
             "cpu_seconds_per_stone_median": cpu_median,
             "seconds_total": t_all.elapsed().as_secs_f64(),

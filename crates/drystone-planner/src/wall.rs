@@ -175,9 +175,13 @@ pub struct WallConfig {
     pub valley_reach: f64,
     /// Lowest local minima kept per (stone, orientation, face, inset).
     pub valley_minima: usize,
-    /// Insets from the goal face tried besides 0 (m; the stone is moved this far into
-    /// the wall, across the rim, in 1 step); 0 = none.
+    /// Step between the insets from the goal face tried besides 0 (m; the stone is
+    /// moved this far into the wall, across the rim, per level, see
+    /// `valley_inset_steps`); 0 = none.
     pub valley_inset: f64,
+    /// Number of inset levels behind the goal face: `valley_inset`, 2 × `valley_inset`,
+    /// … (the slide then covers a grid across the wall, not only along its face).
+    pub valley_inset_steps: usize,
     /// Grid spacing of the gap-volume and face-distance rasters (m).
     pub score_cell: f64,
     /// Shifts tried along the rim tangent during the geometric fit (m, ± this, in
@@ -272,6 +276,17 @@ pub struct WallConfig {
     pub max_wall_creep: f64,
     /// Return the settled pose (true) or the fitted pose (false).
     pub return_settled_pose: bool,
+    /// Length of the long whole-wall check of the candidate about to be chosen (s;
+    /// 0 = off): the wall with the candidate is settled this long (every stone dynamic)
+    /// and compared with the wall alone over the same time; slow collapses that start
+    /// after the `settle_time` checks show up here.
+    pub final_check_time: f64,
+    /// Largest displacement of any stone in the long check beyond the wall's own (m);
+    /// the candidate's own displacement counts in full.
+    pub max_final_move: f64,
+    /// Feasible candidates (cheapest first) that may go through the long check before
+    /// the call gives up.
+    pub final_check_candidates: usize,
 }
 
 impl Default for WallConfig {
@@ -299,6 +314,7 @@ impl Default for WallConfig {
             valley_reach: 0.5,
             valley_minima: 3,
             valley_inset: 0.1,
+            valley_inset_steps: 1,
             score_cell: 0.1,
             fit_shift: 0.2,
             fit_shift_steps: 2,
@@ -338,6 +354,9 @@ impl Default for WallConfig {
             verify_candidates: 3,
             max_wall_creep: 0.004,
             return_settled_pose: true,
+            final_check_time: 5.0,
+            max_final_move: 0.01,
+            final_check_candidates: 3,
         }
     }
 }
@@ -374,6 +393,8 @@ impl WallConfig {
             ("min_face_area", self.min_face_area),
             ("fit_shift", self.fit_shift),
             ("valley_reach", self.valley_reach),
+            ("final_check_time", self.final_check_time),
+            ("max_final_move", self.max_final_move),
             ("valley_inset", self.valley_inset),
             ("rest_dedupe_angle", self.rest_dedupe_angle),
             ("face_tolerance", self.face_tolerance),
@@ -922,6 +943,8 @@ pub struct WallPlanStats {
     pub feasible: usize,
     /// Feasible candidates put through the whole-wall check.
     pub wall_checks: usize,
+    /// Candidates put through the long whole-wall check (`final_check_time`).
+    pub final_checks: usize,
     /// Unsupported fits (lowest first) sent to physics to judge their support.
     pub physics_support: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).

@@ -1,8 +1,9 @@
 //! Analytic seats of fixture limestones: a stone seated on the top face of another lies
 //! exactly on the top plane (no penetration, no gap, normals opposite) with the margin the
-//! seat reports, and the load margin keeps the combined CoM over the base's support. The
-//! rapier outcome of each seat is printed (`--nocapture`), not asserted: in session 4 two of
-//! five such seats stood, some with a 12 mm margin did not (see the README).
+//! seat reports, and the load margin keeps the combined CoM over the base's support. In
+//! session 4 two of five such seats stood in rapier; session 5 traced that to parry's
+//! four-corner support faces (see `tower::contact`): with `face_quads` (default) at least
+//! four of the five must stand (measured: five). The parry-default outcome is printed.
 
 #[path = "../examples/common/mod.rs"]
 mod common;
@@ -113,8 +114,13 @@ fn seats_on_fixture_stones_stand_where_planned() {
             pose: Translation3::new(0.0, 0.0, 5e-4) * seat.pose,
         });
         let rep = tower_stands(&inv, 0.0, &trial, &cfg, &crit);
+        let parry_cfg = TowerConfig {
+            face_quads: false,
+            ..cfg
+        };
+        let parry = tower_stands(&inv, 0.0, &trial, &parry_cfg, &crit);
         eprintln!(
-            "{} on {}: seat margin {:.1} mm, area {:.2} cm2, top tilt {:.1} deg -> moved {:.2} mm, turned {:.2} deg, stands {}",
+            "{} on {}: seat margin {:.1} mm, area {:.2} cm2, top tilt {:.1} deg -> moved {:.2} mm, turned {:.2} deg, stands {} (parry faces: moved {:.2} mm, stands {})",
             inv[b].id,
             inv[a].id,
             seat.margin * 1e3,
@@ -122,10 +128,16 @@ fn seats_on_fixture_stones_stand_where_planned() {
             t.normal.z.acos().to_degrees(),
             rep.max_displacement * 1e3,
             rep.max_rotation.to_degrees(),
-            rep.stands
+            rep.stands,
+            parry.max_displacement * 1e3,
+            parry.stands
         );
         stood += usize::from(rep.stands);
     }
     assert!(tried >= 3, "only {tried} pairs had a seat");
     eprintln!("{stood} of {tried} seats stood in rapier");
+    assert!(
+        stood + 1 >= tried,
+        "only {stood} of {tried} analytic seats stood in rapier"
+    );
 }

@@ -4,7 +4,7 @@
 //! sequential planner from the same run. Used for profiling:
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--grid-cell 0.15] [--dump grasps.json]
+//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--grid-cell 0.15] [--no-hold] [--dump grasps.json]
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
@@ -30,6 +30,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         .position(|a| a == "--grid-cell")
         .and_then(|i| args.get(i + 1))
         .and_then(|s| s.parse().ok());
+    // `--no-hold`: the holding check off (the ranking of session 4).
+    let hold = !args.iter().any(|a| a == "--no-hold");
     let dump = args
         .iter()
         .position(|a| a == "--dump")
@@ -49,6 +51,11 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         let p = PlannerParams {
             parallel,
             coupled_closing: coupled,
+            hold_check_top: if hold {
+                PlannerParams::default().hold_check_top
+            } else {
+                0
+            },
             grid_cell: grid_cell.unwrap_or(PlannerParams::default().grid_cell),
             ..PlannerParams::default()
         };

@@ -956,22 +956,35 @@ pub fn stroke_is_free(
     let (wlo, whi) = world_aabb(r.matrix(), &o, &lo_s, &hi_s);
     let rt = r.matrix().transpose();
     let mut free = true;
-    grid.for_each_in_box(&wlo, &whi, |_, w| {
-        if !free {
-            return;
+    // Cells whose bounding sphere misses the swept box (start-pose TCP
+    // frame) hold no point that can meet the gripper; the first colliding
+    // point ends the search.
+    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, _| {
+        if !sphere_meets_box(&(rt * (c - o)), hd, &lo_s, &hi_s) {
+            return true;
         }
-        let q = rt * (w - o);
-        let qs = Point3::new(q.x - travel, q.y, q.z);
-        for b in &bodies {
-            if let Some(t) = b.entry_along_x(&qs)
-                && t <= travel
-            {
-                free = false;
-                return;
+        for w in pts {
+            let q = rt * (w - o);
+            let qs = Point3::new(q.x - travel, q.y, q.z);
+            for b in &bodies {
+                if let Some(t) = b.entry_along_x(&qs)
+                    && t <= travel
+                {
+                    free = false;
+                    return false;
+                }
             }
         }
+        true
     });
     free
+}
+
+/// Whether a sphere (centre `c`, radius `rad`) can overlap the box
+/// `[lo, hi]` (a conservative test: the box grown by `rad`).
+#[inline]
+fn sphere_meets_box(c: &Vector3<f64>, rad: f64, lo: &Vector3<f64>, hi: &Vector3<f64>) -> bool {
+    (0..3).all(|k| c[k] >= lo[k] - rad && c[k] <= hi[k] + rad)
 }
 
 /// Whether the jaws can close from the opening angle `theta` to their contact
@@ -1009,23 +1022,27 @@ pub fn closing_is_free(
         let hi = Vector3::new(pv.x, pv.y.max(0.0) + p.jaw_length, hw);
         let (wlo, whi) = world_aabb(r.matrix(), &o, &lo, &hi);
         let (t_lo, t_hi) = ((phi + 1e-9).tan(), theta.tan());
-        grid.for_each_in_box(&wlo, &whi, |_, w| {
-            if !free {
-                return;
+        grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, _| {
+            if !sphere_meets_box(&(rt * (c - o)), hd, &lo, &hi) {
+                return true;
             }
-            let q = rt * (w - o);
-            if q.z.abs() > hw {
-                return;
+            for w in pts {
+                let q = rt * (w - o);
+                if q.z.abs() > hw {
+                    continue;
+                }
+                let a = pv.x - q.x;
+                let b = s * (q.y - pv.y);
+                if a <= 1e-12 || a * a + b * b > l2 {
+                    continue;
+                }
+                let t = b / a;
+                if t > t_lo && t <= t_hi {
+                    free = false;
+                    return false;
+                }
             }
-            let a = pv.x - q.x;
-            let b = s * (q.y - pv.y);
-            if a <= 1e-12 || a * a + b * b > l2 {
-                return;
-            }
-            let t = b / a;
-            if t > t_lo && t <= t_hi {
-                free = false;
-            }
+            true
         });
         if !free {
             return false;

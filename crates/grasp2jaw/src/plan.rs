@@ -96,8 +96,10 @@ pub struct PlannerParams {
     /// `GripperParams::max_closing_torque`, μ, the soft-finger contacts and
     /// the gravity wrench at the centroid, including its moment about the
     /// contact line, with gravity at the pick and at the place
-    /// orientation); those that cannot (capacity below `hold_safety` ×
-    /// the weight) are ranked after all others, the rest keep their order.
+    /// orientation); the checked ones that cannot (capacity below
+    /// `hold_safety` × the weight) are ranked after the checked ones that
+    /// can (which keep their order), the most capable first, and before the
+    /// unchecked rest.
     /// 0 switches the check off (the dissertation's order). It is skipped
     /// too when the gripper's torque limit is 0 (unknown).
     #[serde(default = "default_hold_check_top")]
@@ -810,9 +812,7 @@ pub fn plan_grasps(
     // Holding check: can the closing drive hold the weight (and its moment
     // about the contact line) with these contacts?
     let t_max = gp.max_closing_torque;
-    let mass = obj
-        .mass()
-        .unwrap_or(params.object_density * obj.volume());
+    let mass = obj.mass().unwrap_or(params.object_density * obj.volume());
     stats.weight = mass * 9.81;
     let n_hold = if t_max > 0.0 {
         params.hold_check_top.min(ranked.len())
@@ -858,7 +858,7 @@ pub fn plan_grasps(
     let mut passed = 0;
     while checked < n_hold && passed < HOLD_ENOUGH {
         let end = (checked + HOLD_BLOCK).min(n_hold);
-        let caps = map_par(params.parallel, &ranked[checked..end], &hold);
+        let caps = map_par(params.parallel, &ranked[checked..end], hold);
         for (i, c) in (checked..end).zip(caps) {
             let k = c?;
             ranked[i].hold_capacity = k;
@@ -871,16 +871,17 @@ pub fn plan_grasps(
     stats.hold_checked = n_hold;
     stats.hold_failed = fails.iter().filter(|f| **f).count();
     if stats.hold_failed > 0 {
-        // The predicted failures go last, the most capable first, so the
-        // top rank of an object too heavy for every grasp is the one that
-        // comes closest.
-        let (mut ok, mut bad): (Vec<_>, Vec<_>) = ranked
-            .into_iter()
-            .zip(fails)
-            .partition(|(_, f)| !*f);
+        // The checked ranks: the ones predicted to hold first (cascade
+        // order), then the predicted failures, the most capable first (so
+        // the top rank of an object too heavy for every grasp is the one
+        // that comes closest); the unchecked rest keeps its order behind.
+        let rest = ranked.split_off(n_hold);
+        let (mut ok, mut bad): (Vec<_>, Vec<_>) =
+            ranked.into_iter().zip(fails).partition(|(_, f)| !*f);
         bad.sort_by(|a, b| b.0.hold_capacity.total_cmp(&a.0.hold_capacity));
         ok.append(&mut bad);
         ranked = ok.into_iter().map(|(g, _)| g).collect();
+        ranked.extend(rest);
     }
     for (i, g) in ranked.iter_mut().enumerate() {
         g.rank = i;

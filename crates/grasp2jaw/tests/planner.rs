@@ -377,3 +377,111 @@ fn friction_margin_narrows_the_cone() {
     };
     assert!(plan_grasps(&g, &nan, &req).is_err());
 }
+
+#[test]
+fn holding_check_ranks_grasps_the_drive_cannot_hold_last() {
+    let g = Gripper::heap();
+    let (v, f) = sphere_mesh(0.5, 16);
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let pick = Isometry3::translation(0.0, 0.0, 0.5);
+    let place = Isometry3::translation(5.0, 0.0, 0.5);
+    let map: Vec<Point3<f64>> = Vec::new();
+    let req_for = |o| PlanRequest {
+        object: o,
+        pick: site(&map, &[], pick),
+        place: site(&map, &[], place),
+    };
+    let p = params(300);
+    let off = PlannerParams {
+        hold_check_top: 0,
+        ..params(300)
+    };
+    // Default: the mass is estimated from the volume and the density.
+    let plan = plan_grasps(&g, &p, &req_for(&obj)).unwrap();
+    let w = 2700.0 * obj.volume() * 9.81;
+    assert!((plan.stats.weight - w).abs() < 1e-6 * w);
+    assert!(plan.stats.hold_checked > 0);
+    let base = plan_grasps(&g, &off, &req_for(&obj)).unwrap();
+    assert_eq!(base.stats.hold_checked, 0);
+    assert!(base.grasps.iter().all(|gr| gr.hold_capacity.is_nan()));
+    assert_eq!(plan.grasps.len(), base.grasps.len());
+    let n_ok = plan.stats.hold_checked - plan.stats.hold_failed;
+    assert!(n_ok > 0, "{:?}", plan.stats);
+    // The passing ranks come first, in the cascade's order, and hold 1.5 W.
+    for gr in plan.grasps.iter().take(n_ok) {
+        assert!(gr.hold_capacity >= 1.5 * w, "{}", gr.hold_capacity);
+    }
+    let order = |pl: &GraspPlan| -> Vec<Isometry3<f64>> {
+        pl.grasps.iter().map(|gr| gr.t_map_tcp_place).collect()
+    };
+    let base_order: Vec<_> = order(&base)
+        .into_iter()
+        .filter(|t| {
+            plan.grasps[..n_ok]
+                .iter()
+                .any(|gr| gr.t_map_tcp_place == *t)
+        })
+        .collect();
+    assert_eq!(order(&plan)[..n_ok].to_vec(), base_order);
+
+    // A hundred times heavier: no grasp holds; all are checked and failed,
+    // the most capable first; the capacities do not depend on the mass.
+    let heavy = obj
+        .clone()
+        .with_mass(100.0 * 2700.0 * obj.volume())
+        .unwrap();
+    let hp = plan_grasps(&g, &p, &req_for(&heavy)).unwrap();
+    assert_eq!(hp.stats.hold_failed, hp.stats.hold_checked);
+    assert!(hp.stats.hold_checked > 0);
+    let caps: Vec<f64> = hp.grasps[..hp.stats.hold_checked]
+        .iter()
+        .map(|gr| gr.hold_capacity)
+        .collect();
+    assert!(caps.windows(2).all(|c| c[0] >= c[1]), "{caps:?}");
+    assert!(caps[0] < 1.5 * 100.0 * w);
+
+    // Twice the drive torque: twice the capacity of the same grasp.
+    let mut gp2 = g.params().clone();
+    gp2.max_closing_torque *= 2.0;
+    let g2 = Gripper::new(gp2).unwrap();
+    let p2 = plan_grasps(&g2, &p, &req_for(&heavy)).unwrap();
+    let first = &hp.grasps[0];
+    let same = p2
+        .grasps
+        .iter()
+        .find(|gr| gr.t_map_tcp_place == first.t_map_tcp_place)
+        .unwrap();
+    assert!(
+        (same.hold_capacity - 2.0 * first.hold_capacity).abs() < 1e-3 * first.hold_capacity,
+        "{} vs {}",
+        same.hold_capacity,
+        first.hold_capacity
+    );
+
+    // Unknown torque limit: no check.
+    let mut gp0 = g.params().clone();
+    gp0.max_closing_torque = 0.0;
+    let g0 = Gripper::new(gp0).unwrap();
+    let p0 = plan_grasps(&g0, &p, &req_for(&heavy)).unwrap();
+    assert_eq!(p0.stats.hold_checked, 0);
+    assert_eq!(order(&p0), order(&base));
+
+    // Bad input.
+    assert!(obj.clone().with_mass(-1.0).is_err());
+    assert!(obj.clone().with_mass(f64::NAN).is_err());
+    for bad in [
+        PlannerParams {
+            hold_safety: 0.5,
+            ..params(300)
+        },
+        PlannerParams {
+            object_density: f64::NAN,
+            ..params(300)
+        },
+    ] {
+        assert!(plan_grasps(&g, &bad, &req_for(&obj)).is_err());
+    }
+    let mut gpn = g.params().clone();
+    gpn.max_closing_torque = -1.0;
+    assert!(Gripper::new(gpn).is_err());
+}

@@ -333,6 +333,23 @@ impl Mapper {
                 information: info * self.cfg.icp_information_scale,
             })?;
         }
+        if std::env::var_os("ICP_SLAM_DBG").is_some() {
+            let e = self.graph.edges().last().map(|e| {
+                let nodes = self.graph.nodes();
+                crate::se3::log(&(e.measurement.inverse() * nodes[e.from].inverse() * nodes[e.to]))
+            });
+            let nodes = self.graph.nodes();
+            eprintln!(
+                "DBGQ {id} icp {:?} |q| last {:.3e} id {:.3e} d_odom {:.3e} odom {:.3e} odom_last {:.3e}",
+                icp.as_ref().map(|(_, r)| r.transform.rotation.norm() - 1.0),
+                nodes[last].rotation.norm() - 1.0,
+                nodes[id].rotation.norm() - 1.0,
+                d_odom.rotation.norm() - 1.0,
+                t_odom_sensor.rotation.norm() - 1.0,
+                self.odom_at_node[last].rotation.norm() - 1.0
+            );
+            eprintln!("DBG id {id} accepted {accepted} cost {} last-edge residual {:?}", self.graph.cost(), e.map(|v| v.as_slice().to_vec()));
+        }
         let t1 = Instant::now();
         up.optimize = Some(self.graph.optimize(&self.cfg.graph)?);
         up.optimize_seconds = t1.elapsed().as_secs_f64();

@@ -81,7 +81,9 @@ fn write_ply(path: &std::path::Path, groups: &[(&[Point3<f64>], [u8; 3])]) -> st
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let file = args.first().ok_or("usage: grasp_replay FILE.json [--samples N]")?;
+    let file = args
+        .first()
+        .ok_or("usage: grasp_replay FILE.json [--samples N]")?;
     let samples = args
         .iter()
         .position(|a| a == "--samples")
@@ -173,6 +175,72 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         pick.ground,
         out.display()
     );
+    // signed distance of the map's points to the model at the pick (nearest target point,
+    // along its normal): stone points the model does not explain become obstacles
+    let mut hist = [0usize; 8];
+    let edges = [-0.3, -0.1, -0.05, -0.02, 0.0, 0.02, 0.05, 0.1];
+    for p in &pick.map {
+        let Some((q, n)) = pc
+            .target_points
+            .iter()
+            .zip(&pc.target_normals)
+            .min_by(|a, b| (a.0 - p).norm().total_cmp(&(b.0 - p).norm()))
+        else {
+            continue;
+        };
+        if (q - p).norm() > 0.3 {
+            continue;
+        }
+        let d = (p - q).dot(n);
+        let k = edges.iter().rposition(|e| d >= *e).unwrap_or(0);
+        hist[k] += 1;
+    }
+    println!("map points within 0.3 m of the model, signed distance bins from {edges:?}: {hist:?}");
+    let cleaned = mission_sim::field::without_object_points(&pick.map, &object, &pick.t, 0.02);
+    println!(
+        "object's own points (inside or < 2 cm outside the model): {} of {} map points",
+        pick.map.len() - cleaned.len(),
+        pick.map.len()
+    );
+    let pick_clean = SiteData {
+        map: cleaned,
+        models: pick.models.clone(),
+        ground: pick.ground,
+        t: pick.t,
+    };
+    for (name, coupled, clean, ground) in [
+        ("coupled, map cleaned", true, true, true),
+        ("static, map cleaned", false, true, true),
+        ("coupled, cleaned, no ground", true, true, false),
+    ] {
+        let mut p = base.clone();
+        p.coupled_closing = coupled;
+        let mut pk = mk(if clean { &pick_clean } else { &pick });
+        let mut pl = mk(&place);
+        if !ground {
+            pk.ground = None;
+            pl.ground = None;
+        }
+        let plan = grasp2jaw::plan_grasps(
+            &g,
+            &p,
+            &PlanRequest {
+                object: &object,
+                pick: pk,
+                place: pl,
+            },
+        )?;
+        let s = &plan.stats;
+        println!(
+            "{name:32}: {:?}, grasps {}, hypotheses {}, antipodal {}, force closure {}, free at pick {}",
+            plan.no_grasp,
+            plan.grasps.len(),
+            s.hypotheses,
+            s.antipodal,
+            s.force_closure,
+            s.free_at_pick
+        );
+    }
     for (name, coupled, fill, ground) in [
         ("coupled", true, true, true),
         ("static", false, true, true),

@@ -638,6 +638,59 @@ fn dump_grasp_request(
     let _ = std::fs::write(path, v.to_string());
 }
 
+/// The map without the points that the object model at `t_map_object` explains as its own:
+/// points inside the model's surface or less than `margin` outside it (signed distance to the
+/// nearest model sample along that sample's outward normal; only points within 0.3 m of a
+/// sample are tested).
+///
+/// The grasp planner removes environment points within one voxel of the model's samples,
+/// but a model that is larger than the stone (the convex hull of a partial scan, a hull
+/// extended down to the ground) encloses the stone's own points in its concavities and the
+/// old ground points under its footprint; left in, every grasp "collides" with them.
+pub fn without_object_points(
+    map: &[Point3<f64>],
+    object: &ObjectModel,
+    t_map_object: &Isometry3<f64>,
+    margin: f64,
+) -> Vec<Point3<f64>> {
+    let pts: Vec<Point3<f64>> = object.points().iter().map(|p| t_map_object * p).collect();
+    let nrm: Vec<Vector3<f64>> = object
+        .normals()
+        .iter()
+        .map(|n| t_map_object.rotation * n)
+        .collect();
+    if pts.is_empty() {
+        return map.to_vec();
+    }
+    let reach = 0.3;
+    let (mut lo, mut hi) = (pts[0], pts[0]);
+    for p in &pts {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let lo = lo - Vector3::repeat(reach);
+    let hi = hi + Vector3::repeat(reach);
+    map.iter()
+        .filter(|p| {
+            if (0..3).any(|i| p[i] < lo[i] || p[i] > hi[i]) {
+                return true;
+            }
+            let mut best = (f64::INFINITY, 0usize);
+            for (k, q) in pts.iter().enumerate() {
+                let d = (*p - q).norm_squared();
+                if d < best.0 {
+                    best = (d, k);
+                }
+            }
+            if best.0 > reach * reach {
+                return true;
+            }
+            (*p - pts[best.1]).dot(&nrm[best.1]) >= margin
+        })
+        .copied()
+        .collect()
+}
+
 /// Convex hull of points as a closed mesh, `None` if degenerate.
 pub fn convex_hull_mesh(points: &[Point3<f64>]) -> Option<Mesh> {
     Mesh::convex_hull(points).ok()
@@ -805,10 +858,8 @@ pub fn setup_heap(
         grasp_params: PlannerParams {
             num_samples: grasp_samples,
             seed,
-            // `grasping::close_jaws` turns each jaw on its own until it touches, so the
-            // planner uses the matching static closing model (grasp2jaw's default is now the
-            // coupled one-DoF model of HEAP's mechanically linked jaws, §4.4).
-            coupled_closing: false,
+            // grasp2jaw's default closing model is the coupled one-DoF model of HEAP's
+            // mechanically linked jaws (§4.4), which `grasping::grasp_coupled` simulates
             ..PlannerParams::default()
         },
         motion: MotionParams {

@@ -330,8 +330,9 @@ impl Shape {
                 let t = uniform(rng, b.tilt_rad);
                 let az = rng.random_range(0.0..2.0 * PI);
                 let axis = Vector3::new(az.cos(), az.sin(), 0.0);
-                let n = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), t)
-                    * Vector3::new(0.0, 0.0, side);
+                let n =
+                    nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), t)
+                        * Vector3::new(0.0, 0.0, side);
                 shape.beds.push((n, 0.5 * h + side * mid));
             }
             for _ in 0..3 {
@@ -727,5 +728,37 @@ mod tests {
         assert!((s.mass_of(0) - 230.0).abs() < 1e-9);
         assert!((s.mass_of(s.count - 1) - 2425.0).abs() < 1e-9);
         assert!(s.count >= 60 && StoneSetSpec::limestones().count >= 12);
+    }
+
+    #[test]
+    fn bedded_limestones_have_two_flat_faces() {
+        let spec = StoneSetSpec::limestones_bedded();
+        assert_eq!((spec.count, spec.mass_range_kg), (16, [0.2, 1.5]));
+        let params = StoneParams {
+            mass_kg: spec.mass_of(3),
+            ..spec.params.clone()
+        };
+        let s = generate(&params, spec.base_seed + 3).unwrap();
+        assert!(s.mesh.topology().is_closed_oriented_manifold());
+        assert!((s.mass.mass - params.mass_kg).abs() < 1e-3);
+        // the bedding planes are within 2° of ±z: many vertices lie near the top and the
+        // bottom plane (tilt over the stone + undulation < 2.5 mm here)
+        let zs: Vec<f64> = s.mesh.vertices.iter().map(|v| v.z).collect();
+        let (lo, hi) = zs
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &z| {
+                (a.min(z), b.max(z))
+            });
+        let near = |z0: f64| zs.iter().filter(|&&z| (z - z0).abs() < 2.5e-3).count();
+        let n = zs.len() as f64;
+        assert!(near(hi) as f64 > 0.1 * n, "top bed: {} of {n}", near(hi));
+        assert!(near(lo) as f64 > 0.1 * n, "bottom bed: {} of {n}", near(lo));
+        // a bed that does not contain the centre is rejected
+        let mut bad = params.clone();
+        if let Some(b) = bad.bedding.as_mut() {
+            b.offset = [0.4, 0.45];
+            b.thickness = [0.6, 0.7];
+        }
+        assert!(bad.validate().is_err());
     }
 }

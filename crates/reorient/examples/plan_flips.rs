@@ -423,6 +423,10 @@ fn main() {
     if let Some(d) = getf("--max-pert-deg") {
         cfg.intermediate.max_perturbation = d.to_radians();
     }
+    // rest-pose search before the perturbed drops (`--rest-poses 0`: session-4 search only)
+    if let Some(n) = getf("--rest-poses") {
+        cfg.intermediate.rest_pose_candidates = n.max(0.0) as usize;
+    }
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };
@@ -443,6 +447,9 @@ fn main() {
     let mut desired_rank: BTreeMap<usize, usize> = BTreeMap::new();
     let (mut ub_found, mut ub_tested) = (0usize, 0usize);
     let mut placement_redraws = 0usize;
+    let mut fail_rest_tilt = Vec::new();
+    let mut fail_rest_clearance = Vec::new();
+    let mut fail_rest_most_clear = Vec::new();
     for i in 0..n_stones {
         let st = &pool[rng.random_range(0..pool.len())];
         let t_model = Instant::now();
@@ -562,6 +569,46 @@ fn main() {
             );
         }
         drops.push(plan.intermediate.attempts.len() as f64);
+        if !plan.is_feasible()
+            && let (Some(PlanFailure::NoIntermediatePose(_)), Some(bed)) = (plan.failure, &cfg.flip.bed)
+        {
+            // diagnostic: the groove rest poses of this stone (64 seeded starts, independent
+            // of the planner's), the one with the smallest desired-approach tilt, and the
+            // gripper's clearance to the site ground there
+            let g = Groove::of_bed(bed, &cfg.flip.t_world_base, cfg.flip.ground_height);
+            let mut r2 = ChaCha8Rng::seed_from_u64(7);
+            let starts: Vec<_> = (0..64).map(|_| random_rotation(&mut r2)).collect();
+            let rests = groove_rest_poses(&m, &g, &starts);
+            let all: Vec<(f64, f64)> = rests
+                .iter()
+                .map(|r| {
+                    let t = r.t_world_object;
+                    let a = t.rotation * desired.approach().into_inner();
+                    let gr = site_ground.transformed(&t.inverse());
+                    let (c, _) = gripper_ground_clearance(
+                        &gripper,
+                        desired.opening,
+                        &desired.t_object_tcp,
+                        &m,
+                        &gr,
+                    );
+                    ((-a.z).clamp(-1.0, 1.0).acos().to_degrees(), c)
+                })
+                .collect();
+            let best = all.iter().copied().min_by(|a, b| a.0.total_cmp(&b.0));
+            let most_clear = all.iter().map(|x| x.1).fold(f64::NEG_INFINITY, f64::max);
+            if let Some((tilt, c)) = best {
+                fail_rest_tilt.push(tilt);
+                fail_rest_clearance.push(c);
+                fail_rest_most_clear.push(most_clear);
+                if verbose {
+                    eprintln!(
+                        "   groove: {} rest poses; smallest approach tilt {tilt:.1} deg, gripper clearance there {c:.3} m",
+                        rests.len()
+                    );
+                }
+            }
+        }
         if !plan.is_feasible() {
             if verbose {
                 let rp: Vec<_> = plan
@@ -750,6 +797,16 @@ fn main() {
         "two_flip_plans": two_flips,
         "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },
         "failures": fails,
+        "rest_pose_candidates": cfg.intermediate.rest_pose_candidates,
+        "no_intermediate_pose_groove_rest_diagnostic": serde_json::json!({
+            "stones": fail_rest_tilt.len(),
+            "smallest_approach_tilt_deg_median": median(&mut fail_rest_tilt.clone()),
+            "smallest_approach_tilt_deg_min": fail_rest_tilt.iter().copied().fold(f64::INFINITY, f64::min),
+            "gripper_clearance_there_m_median": median(&mut fail_rest_clearance),
+            "gripper_clearance_there_m_max": fail_rest_clearance.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            "largest_gripper_clearance_over_rest_poses_m_median": median(&mut fail_rest_most_clear.clone()),
+            "stones_with_a_rest_pose_clear_by_1cm": fail_rest_most_clear.iter().filter(|c| **c >= 0.01).count(),
+        }),
     });
     println!("{out}");
 }

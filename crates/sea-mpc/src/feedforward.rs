@@ -21,6 +21,28 @@
 //! gear position integrated from the clipped motor velocity), adds the joint losses the
 //! controller's model knows (none for this crate's MPC) and compensates the first-order
 //! lag of the inner motor-velocity loop, `v_m,ref = r (q̇_g + T q̈_g)`.
+//!
+//! ```
+//! use nalgebra::DVector;
+//! use sea_mpc::Model;
+//! use sea_mpc::feedforward::{FeedforwardConfig, FeedforwardPlan};
+//! use sea_mpc::sea::SeaParams;
+//! let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/urdf/sea_arm.urdf");
+//! let model = Model::from_urdf_file(path)?;
+//! let sea = SeaParams::default();
+//! // a joint reference that jumps by 0.2 rad on sh_fle after 10 ms (1 ms samples)
+//! let q: Vec<DVector<f64>> = (0..100)
+//!     .map(|k| DVector::from_vec(vec![0.0, if k < 10 { 0.5 } else { 0.7 }, 1.3, -0.3, 0.0, 0.0]))
+//!     .collect();
+//! let cfg = FeedforwardConfig::actuator_consistent();
+//! let plan = FeedforwardPlan::from_joint_samples_with(&model, &sea, &cfg, 0.0, 1e-3, &q)?;
+//! for k in 0..100 {
+//!     let t = k as f64 * 1e-3;
+//!     assert!(plan.motor_velocity(t).amax() <= 600.0); // sea.max_motor_velocity
+//!     assert!(plan.joint_torque(t)[1].abs() <= 40.0); // sea.max_torque
+//! }
+//! # Ok::<(), sea_mpc::SeaMpcError>(())
+//! ```
 
 use crate::dynamics::{self, Data};
 use crate::error::{Result, SeaMpcError, check_vec};

@@ -271,3 +271,45 @@ fn ff2_closed_loop_on_a_10cm_step_does_not_diverge() {
     );
     assert!(ff.is_err(), "the unclipped plan did not diverge: {ff:?}");
 }
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(24))]
+    /// On any joint reference with jumps (random sizes and times, 1 ms samples) the ff2 plan
+    /// stays within the actuator limits and its gears are the forward sum of its motor
+    /// velocities.
+    #[test]
+    fn ff2_plan_stays_within_limits_on_random_jumps(
+        jumps in proptest::collection::vec((10usize..290, 0usize..6, -0.5f64..0.5), 1..5),
+    ) {
+        let (model, sea) = (sea_arm(), sea());
+        let samples: Vec<DVector<f64>> = (0..300)
+            .map(|k| {
+                let mut q = q0();
+                for &(at, j, dq) in &jumps {
+                    if k >= at {
+                        q[j] += dq;
+                    }
+                }
+                q
+            })
+            .collect();
+        let cfg = FeedforwardConfig::actuator_consistent();
+        let plan =
+            FeedforwardPlan::from_joint_samples_with(&model, &sea, &cfg, 0.0, 1e-3, &samples)
+                .unwrap();
+        for k in 0..300 {
+            let t = k as f64 * 1e-3;
+            let (tau, vm) = (plan.joint_torque(t), plan.motor_velocity(t));
+            for i in 0..6 {
+                proptest::prop_assert!(tau[i].abs() <= sea.max_torque[i]);
+                proptest::prop_assert!(vm[i].abs() <= sea.max_motor_velocity[i]);
+            }
+            if k < 299 {
+                let r = nalgebra::SVector::<f64, 6>::from_column_slice(&sea.gear_ratio);
+                let dg = (plan.gear_position(t + 1e-3) - plan.gear_position(t)).component_mul(&r)
+                    / 1e-3;
+                proptest::prop_assert!((dg - vm).amax() < 1e-8 * (1.0 + vm.amax()));
+            }
+        }
+    }
+}

@@ -104,6 +104,9 @@ pub struct WallMissionConfig {
     pub decomposition: Decomposition,
     /// Wall planner candidates settled in physics per stone.
     pub planner_physics_candidates: usize,
+    /// Wall planner cost per radian of rotation from the stone's current orientation
+    /// (drystone-planner's `w_rotation`; 0 = off, the dissertation's cost).
+    pub planner_rotation_weight: f64,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -125,6 +128,7 @@ impl Default for WallMissionConfig {
             recon_cell: 0.04,
             decomposition: Decomposition::ConvexHull,
             planner_physics_candidates: 4,
+            planner_rotation_weight: 0.5,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             quiet: false,
@@ -607,6 +611,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     .map_err(|x| stage_err("terrain map")(x.to_string()))?;
     let wcfg = WallConfig {
         max_physics_candidates: cfg.planner_physics_candidates,
+        // Prefer targets close to the stone's current orientation: the missions have no
+        // reorientation step yet, and a target tilted 90–170° from the pick pose (what the
+        // planner chose without this term) leaves no grasp that works at both pick and
+        // place (every one collides with the ground at the pick: `AllCollideAtPick`).
+        w_rotation: cfg.planner_rotation_weight,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {
@@ -626,7 +635,15 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 })
                 .collect(),
         };
-        let stones: Vec<WallStone> = inventory.iter().map(|s| s.wall_stone.clone()).collect();
+        let stones: Vec<WallStone> = inventory
+            .iter()
+            .map(|s| {
+                let mut w = s.wall_stone.clone();
+                // the model frame's orientation as the robot believes it now
+                w.current_orientation = Some(s.t_map_model.rotation);
+                w
+            })
+            .collect();
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();

@@ -29,8 +29,7 @@ use rapier3d_f64::parry::shape::{
 };
 
 /// The tower's query dispatcher: [`FaceQuadDispatcher`], then parry's default.
-pub fn tower_dispatcher() -> QueryDispatcherChain<FaceQuadDispatcher, DefaultQueryDispatcher>
-{
+pub fn tower_dispatcher() -> QueryDispatcherChain<FaceQuadDispatcher, DefaultQueryDispatcher> {
     FaceQuadDispatcher.chain(DefaultQueryDispatcher)
 }
 
@@ -174,7 +173,12 @@ impl QueryDispatcher for FaceQuadDispatcher {
         Err(Unsupported)
     }
 
-    fn distance(&self, _: &Pose, _: &dyn Shape, _: &dyn Shape) -> Result<ShapeDistance, Unsupported> {
+    fn distance(
+        &self,
+        _: &Pose,
+        _: &dyn Shape,
+        _: &dyn Shape,
+    ) -> Result<ShapeDistance, Unsupported> {
         Err(Unsupported)
     }
 
@@ -244,7 +248,15 @@ where
             manifolds.push(ContactManifold::new());
         }
         manifolds.truncate(1);
-        self.contact_manifold_convex_convex(pos12, g1, g2, None, None, prediction, &mut manifolds[0])
+        self.contact_manifold_convex_convex(
+            pos12,
+            g1,
+            g2,
+            None,
+            None,
+            prediction,
+            &mut manifolds[0],
+        )
     }
 
     fn contact_manifold_convex_convex(
@@ -282,7 +294,9 @@ mod tests {
         let q = max_area_quad(&pts);
         // area of the square inscribed in the unit circle is 2
         let area = |q: [usize; 4]| {
-            0.5 * (pts[q[2]] - pts[q[0]]).cross(pts[q[3]] - pts[q[1]]).length()
+            0.5 * (pts[q[2]] - pts[q[0]])
+                .cross(pts[q[3]] - pts[q[1]])
+                .length()
         };
         assert!((area(q) - 2.0).abs() < 1e-12, "{q:?} area {}", area(q));
         // consecutive corners span far less: what parry used
@@ -298,7 +312,9 @@ mod tests {
             .map(|a: &f64| Vector::new(2.0 * a.cos(), a.sin(), 0.0))
             .collect();
         let area = |q: [usize; 4]| {
-            0.5 * (pts[q[2]] - pts[q[0]]).cross(pts[q[3]] - pts[q[1]]).length()
+            0.5 * (pts[q[2]] - pts[q[0]])
+                .cross(pts[q[3]] - pts[q[1]])
+                .length()
         };
         let best = area(max_area_quad(&pts));
         let n = pts.len();

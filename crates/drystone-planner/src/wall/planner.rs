@@ -1635,12 +1635,35 @@ fn plan_band<P: WallPorts + ?Sized>(
             }
         }
         stats.wall_checks = results.len();
+        let mut passed: Vec<usize> = Vec::new();
         for (i, r) in results {
             if passes(&r) {
-                pick = pick.or(Some(i));
+                passed.push(i);
             } else {
                 reports[i].outcome = CandidateOutcome::WallMoved(r.0, r.1);
             }
+        }
+        // the long check: slow collapses start after `settle_time`
+        if cfg.final_check_time > 0.0 && !passed.is_empty() {
+            let long = WallConfig {
+                settle_time: cfg.final_check_time.max(cfg.dt),
+                ..*cfg
+            };
+            let long_base = baseline_moves(as_built, &long)?;
+            for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
+                let r = &reports[i];
+                let s = &stones[r.stone];
+                let res =
+                    verify_whole_wall(as_built, &long_base, s, &s.com_pose(&r.t_world_stone), &long)?;
+                stats.final_checks += 1;
+                if res.0 <= cfg.max_final_move && res.1 <= cfg.max_wall_creep {
+                    pick = Some(i);
+                    break;
+                }
+                reports[i].outcome = CandidateOutcome::WallMoved(res.0, res.1);
+            }
+        } else {
+            pick = passed.first().copied();
         }
     }
     let Some(bi) = pick else {

@@ -201,7 +201,7 @@ pub(super) fn valley_candidates(
         .collect();
     let mut insets = vec![0.0];
     if cfg.valley_inset > 0.0 {
-        insets.push(cfg.valley_inset);
+        insets.extend((1..=cfg.valley_inset_steps).map(|k| k as f64 * cfg.valley_inset));
     }
     jobs.par_iter()
         .flat_map_iter(|&(si, fi, q)| {
