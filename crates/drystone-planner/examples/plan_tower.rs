@@ -14,6 +14,7 @@
 //! moves no stone more than 5 mm / 2°.
 //!
 //! Other flags: `--set limestones_bedded` (fixture set, default `limestones`),
+//! `--contact-hz HZ` (rapier contact natural frequency, default 30), `--face-quads 0|1`,
 //! `--rapier-sweep 1 [--sweep-quads 1]` (the rapier-setting sweep on the five fixture seats of
 //! `tests/tower_seats.rs`, session 5), `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
 //! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`, `--n-seat-seeds`,
@@ -176,6 +177,8 @@ fn main() {
         cfg.com_margin = 0.0;
     }
     cfg.friction = arg(&args, "--friction", cfg.friction);
+    cfg.contact_hz = arg(&args, "--contact-hz", cfg.contact_hz);
+    cfg.face_quads = arg(&args, "--face-quads", f64::from(u8::from(cfg.face_quads))) > 0.5;
     cfg.n_local = arg(&args, "--n-local", cfg.n_local as f64) as usize;
     cfg.n_face_seeds = arg(&args, "--n-face-seeds", cfg.n_face_seeds as f64) as usize;
     cfg.w_top = arg(&args, "--w-top", cfg.w_top);

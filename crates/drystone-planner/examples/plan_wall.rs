@@ -22,12 +22,12 @@ mod common;
 
 use std::time::Instant;
 
+use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
     WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, settle_wall,
     stage_counts, wall_equilibrium,
 };
-use drystone_planner::faces::FaceConfig;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};

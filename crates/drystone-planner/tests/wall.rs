@@ -3,9 +3,9 @@
 use drystone_planner::PlannerError;
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
-    AsBuilt, CandidateOutcome, CandidateRoute, DefaultPorts, ElevationMap, PlacedWallStone,
-    SurfaceMesh, WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation,
-    plan_next_stone, rim_path, settle_wall, spfh, wall_equilibrium,
+    AsBuilt, CandidateOutcome, CandidateRoute, DefaultPorts, ElevationMap, FailureStage,
+    PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallStone, WallTarget,
+    face_deviation, plan_next_stone, rim_path, settle_wall, spfh, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
@@ -319,4 +319,117 @@ fn valley_candidates_sit_in_the_bottom_of_a_groove() {
             .iter()
             .all(|c| c.route != CandidateRoute::Valley)
     );
+}
+
+#[test]
+fn physics_shape_offset_is_validated() {
+    let m = StoneMesh::cuboid(Vector3::new(0.5, 0.4, 0.3));
+    let dev = 25f64.to_radians();
+    let e = WallStone::with_physics_shape("neg", &m, 2700.0, dev, Some(-0.001)).unwrap_err();
+    assert!(e.to_string().contains("planar_offset"), "{e}");
+    let e = WallStone::with_physics_shape("nan", &m, 2700.0, dev, Some(f64::NAN)).unwrap_err();
+    assert!(e.to_string().contains("planar_offset"), "{e}");
+    for o in [None, Some(0.0), Some(WallStone::PLANAR_OFFSET)] {
+        let s = WallStone::with_physics_shape("box", &m, 2700.0, dev, o).unwrap();
+        assert_eq!(s.rest_normals().len(), 6);
+    }
+}
+
+#[test]
+fn the_long_check_runs_on_the_chosen_candidate_and_can_reject_it() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let mut ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let mut inv = boxes(2);
+    let cfg = WallConfig {
+        final_check_time: 2.0,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    // no placed stone yet: no whole-wall check
+    assert_eq!(p.stats.final_checks, 0);
+    let s = inv.remove(p.stone.unwrap());
+    ab.placed.push(PlacedWallStone {
+        stone: s,
+        t_world_stone: p.t_world_stone,
+    });
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    assert_eq!(p.stats.final_checks, 1);
+    // a tolerance no simulated body meets: every checked candidate is dropped
+    let strict = WallConfig {
+        max_final_move: 1e-12,
+        final_check_candidates: 2,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::NoSolution);
+    // the remaining box's furthest stage over every rim band: the whole-wall check
+    assert_eq!(p.stone_stages.len(), 1);
+    // (its other feasible candidates, never long-checked, stay Feasible)
+    assert!(
+        p.stone_stages[0].stage >= FailureStage::WallMoved,
+        "{:?}",
+        p.stone_stages
+    );
+    assert!(
+        p.stone_stages[0]
+            .by_stage
+            .get("WallMoved")
+            .is_some_and(|&n| n >= 1)
+    );
+}
+
+#[path = "../examples/common/mod.rs"]
+mod common;
+
+#[test]
+fn planar_physics_shape_rests_boulders_on_their_faces() {
+    let dir = common::fixture_dir("boulders");
+    let dev = 25f64.to_radians();
+    // per shape (planar, plain hull): displacement of each boulder in 3 s on its largest
+    // stable facet, released 1 mm above flat terrain
+    let mut moves = [Vec::new(), Vec::new()];
+    for id in ["b000", "b001", "b002", "b003", "b004"] {
+        let Ok(mesh) = common::read_ply(&dir.join(format!("{id}.ply"))) else {
+            eprintln!("fixtures/stones/boulders absent: skipped");
+            return;
+        };
+        for (k, o) in [Some(WallStone::PLANAR_OFFSET), None]
+            .into_iter()
+            .enumerate()
+        {
+            let s = WallStone::with_physics_shape(id, &mesh, 2700.0, dev, o).unwrap();
+            let n = s.rest_normals()[0];
+            let q = UnitQuaternion::rotation_between(&n, &-Vector3::z()).unwrap();
+            let zmin = s
+                .hull()
+                .vertices
+                .iter()
+                .map(|v| (q * v.coords).z)
+                .fold(f64::INFINITY, f64::min);
+            let t_com = Isometry3::from_parts(Translation3::new(1.0, 0.0, -zmin + 0.001), q);
+            let ab = AsBuilt {
+                terrain: flat(0.0),
+                placed: vec![PlacedWallStone {
+                    t_world_stone: s.mesh_pose(&t_com),
+                    stone: s,
+                }],
+            };
+            let st = settle_wall(&ab, &WallConfig::default(), 3.0).unwrap();
+            moves[k].push(st.max_displacement);
+        }
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (mp, mh) = (mean(&moves[0]), mean(&moves[1]));
+    eprintln!(
+        "settle on the largest facet (m): planar {:?}, plain hull {:?}",
+        moves[0], moves[1]
+    );
+    // measured (debug and release alike): planar 3.9/3.4/1.2/2.3/14.0 mm, plain hull
+    // 5.0/9.4/3.7/9.7/8.8 mm — better on average, not on every stone
+    assert!(moves[0].iter().all(|&m| m < 0.03), "{moves:?}");
+    assert!(mp <= mh, "planar mean {mp} > plain hull mean {mh}");
 }

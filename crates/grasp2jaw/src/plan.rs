@@ -599,12 +599,21 @@ pub fn plan_grasps(
     let mut stats = PlanStats::default();
     let obj = req.object;
 
-    let place = build_cloud_inner(obj, &req.place, gripper.max_aperture(), &params.cloud, true)?;
     let pick_params = CloudParams {
         constraint_plane: false,
         ..params.cloud.clone()
     };
-    let pick = build_cloud_inner(obj, &req.pick, gripper.max_aperture(), &pick_params, false)?;
+    let place_cloud =
+        || build_cloud_inner(obj, &req.place, gripper.max_aperture(), &params.cloud, true);
+    let pick_cloud =
+        || build_cloud_inner(obj, &req.pick, gripper.max_aperture(), &pick_params, false);
+    // The two clouds are independent: build them at the same time.
+    let (place, pick) = if params.parallel {
+        rayon::join(place_cloud, pick_cloud)
+    } else {
+        (place_cloud(), pick_cloud())
+    };
+    let (place, pick) = (place?, pick?);
     stats.place_env_points = place.env_points.len();
     stats.target_points = place.target_points.len();
     stats.pick_env_points = pick.env_points.len();

@@ -3,7 +3,8 @@
 //! one JSON object with accuracy and timing.
 //!
 //! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --scans N]
-//! [--export DIR] [--cache DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--verbose]`
+//! [--export DIR] [--cache DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--normal-k K]
+//! [--diag] [--verbose]`
 
 use std::io::Write;
 use std::time::Instant;
@@ -147,6 +148,14 @@ fn main() {
     {
         cfg.icp_information_scale = v;
     }
+    if let Some(k) = args
+        .iter()
+        .position(|a| a == "--normal-k")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse().ok())
+    {
+        cfg.normal_k = k;
+    }
     if perfect {
         cfg.odom_sigma_translation = 1e-6;
         cfg.odom_sigma_rotation = 1e-6;
@@ -218,7 +227,10 @@ fn main() {
             let mut rel = String::new();
             for i in nn - 10..nn - 1 {
                 let gr = (g[nn - 1].inverse() * g[i]).rotation.scaled_axis().z;
-                let orl = (odom_at(nn - 1).inverse() * odom_at(i)).rotation.scaled_axis().z;
+                let orl = (odom_at(nn - 1).inverse() * odom_at(i))
+                    .rotation
+                    .scaled_axis()
+                    .z;
                 let trl = (diag_pairs[nn - 1].2.inverse() * diag_pairs[i].2)
                     .rotation
                     .scaled_axis()

@@ -506,7 +506,8 @@ pub fn register(
         / source.len() as f64)
         .sqrt()
         .max(1e-3);
-    let mut t = *init;
+    // a caller's non-unit quaternion would scale every transformed point (se3::renormalize)
+    let mut t = crate::se3::renormalize(init);
     let mut tau = cfg.max_correspondence_distance;
     let mut status = IcpStatus::MaxIterations;
     let mut iterations = 0;
@@ -535,7 +536,7 @@ pub fn register(
                 UnitQuaternion::from_scaled_axis(w),
             )
             * Translation3::from(-centroid.coords);
-        t = inc * t;
+        t = crate::se3::renormalize(&(inc * t));
         // adaptive threshold: shrink to 3 × RMS of the current correspondences
         let rms = (lin.sum_d2 / lin.count as f64).sqrt();
         tau = (3.0 * rms).clamp(cfg.min_correspondence_distance, tau);

@@ -311,7 +311,7 @@ impl Localizer {
             self.threshold = (self.threshold * self.cfg.grow).min(self.cfg.max_threshold);
             Correction::Rejected(mag)
         } else {
-            self.t_world_odom = t_world_base * t_odom_base.inverse();
+            self.t_world_odom = crate::se3::renormalize(&(t_world_base * t_odom_base.inverse()));
             self.threshold = (self.threshold * self.cfg.shrink).max(self.cfg.min_threshold);
             Correction::Accepted(mag)
         }

@@ -12,6 +12,7 @@ use crate::cloud::voxel_subsample;
 use crate::error::{Result, check_cloud, check_pose, check_positive};
 use crate::icp::{IcpConfig, IcpResult, IcpStatus, Target, register};
 use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
+use crate::se3::renormalize;
 
 /// Mapper parameters; `Default` = §4.3.2 / §4.3.5 values where the dissertation gives them.
 #[derive(Debug, Clone, PartialEq)]
@@ -252,6 +253,9 @@ impl Mapper {
     ) -> Result<MapperUpdate> {
         check_pose("t_odom_sensor", t_odom_sensor)?;
         check_cloud("scan pair", points)?;
+        // every composed pose below is renormalised (see se3::renormalize): a norm error
+        // would triple per node through reference⁻¹ · prediction and reference · ICP
+        let t_odom_sensor = &renormalize(t_odom_sensor);
         let mut up = MapperUpdate {
             node: None,
             icp: None,
@@ -271,11 +275,11 @@ impl Mapper {
             return Ok(up);
         }
         let last = n - 1;
-        let d_odom = self.odom_at_node[last].inverse() * t_odom_sensor;
+        let d_odom = renormalize(&(self.odom_at_node[last].inverse() * t_odom_sensor));
         if d_odom.translation.vector.norm() < self.cfg.d_poses {
             return Ok(up);
         }
-        let t_map_pred = self.graph.nodes()[last] * d_odom;
+        let t_map_pred = renormalize(&(self.graph.nodes()[last] * d_odom));
         let t_sub = Instant::now();
         self.select_submap(&t_map_pred)?;
         up.submap_seconds = t_sub.elapsed().as_secs_f64();
@@ -287,7 +291,7 @@ impl Mapper {
         up.source_points = source.len();
         let icp = match &self.target {
             Some(sub) if source.len() >= self.cfg.icp.min_points => {
-                let init = self.graph.nodes()[sub.reference].inverse() * t_map_pred;
+                let init = renormalize(&(self.graph.nodes()[sub.reference].inverse() * t_map_pred));
                 Some((
                     sub.reference,
                     register(&source, &sub.target, &init, &self.cfg.icp)?,
@@ -305,7 +309,9 @@ impl Mapper {
                 && self.agrees_with_odometry(*reference, n, t_odom_sensor, &r.transform)
         });
         let guess = match (&icp, accepted) {
-            (Some((reference, r)), true) => self.graph.nodes()[*reference] * r.transform,
+            (Some((reference, r)), true) => {
+                renormalize(&(self.graph.nodes()[*reference] * r.transform))
+            }
             _ => t_map_pred,
         };
         let id = self.graph.add_node(guess)?;
@@ -332,23 +338,6 @@ impl Mapper {
                 measurement: r.transform,
                 information: info * self.cfg.icp_information_scale,
             })?;
-        }
-        if std::env::var_os("ICP_SLAM_DBG").is_some() {
-            let e = self.graph.edges().last().map(|e| {
-                let nodes = self.graph.nodes();
-                crate::se3::log(&(e.measurement.inverse() * nodes[e.from].inverse() * nodes[e.to]))
-            });
-            let nodes = self.graph.nodes();
-            eprintln!(
-                "DBGQ {id} icp {:?} |q| last {:.3e} id {:.3e} d_odom {:.3e} odom {:.3e} odom_last {:.3e}",
-                icp.as_ref().map(|(_, r)| r.transform.rotation.norm() - 1.0),
-                nodes[last].rotation.norm() - 1.0,
-                nodes[id].rotation.norm() - 1.0,
-                d_odom.rotation.norm() - 1.0,
-                t_odom_sensor.rotation.norm() - 1.0,
-                self.odom_at_node[last].rotation.norm() - 1.0
-            );
-            eprintln!("DBG id {id} accepted {accepted} cost {} last-edge residual {:?}", self.graph.cost(), e.map(|v| v.as_slice().to_vec()));
         }
         let t1 = Instant::now();
         up.optimize = Some(self.graph.optimize(&self.cfg.graph)?);

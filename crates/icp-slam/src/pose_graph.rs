@@ -90,7 +90,7 @@ impl PoseGraph {
     /// Append a node, returning its id. Errors on a non-finite pose.
     pub fn add_node(&mut self, pose: Isometry3<f64>) -> Result<usize> {
         check_pose("pose-graph node", &pose)?;
-        self.nodes.push(pose);
+        self.nodes.push(se3::renormalize(&pose));
         Ok(self.nodes.len() - 1)
     }
 
@@ -112,7 +112,10 @@ impl PoseGraph {
         if !psd || edge.from == edge.to {
             return Err(IcpError::InvalidInformation { edge: id });
         }
-        self.edges.push(edge);
+        self.edges.push(Edge {
+            measurement: se3::renormalize(&edge.measurement),
+            ..edge
+        });
         Ok(id)
     }
 
@@ -131,7 +134,7 @@ impl PoseGraph {
         check_pose("pose-graph node", &pose)?;
         match self.nodes.get_mut(id) {
             Some(n) => {
-                *n = pose;
+                *n = se3::renormalize(&pose);
                 Ok(())
             }
             None => Err(IcpError::UnknownNode {
@@ -215,7 +218,7 @@ impl PoseGraph {
             let mut trial = self.nodes.clone();
             for (k, node) in trial.iter_mut().enumerate().skip(1) {
                 let d = Vector6::from_iterator(delta.rows(6 * (k - 1), 6).iter().copied());
-                *node *= se3::exp(&d);
+                *node = se3::renormalize(&(*node * se3::exp(&d)));
             }
             let new_cost = Self::cost_of(&trial, &self.edges);
             let mut small_gain = false;

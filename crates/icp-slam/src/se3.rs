@@ -66,6 +66,30 @@ pub fn ad(xi: &Vector6<f64>) -> Matrix6<f64> {
     a
 }
 
+/// The same pose with its rotation quaternion rescaled to unit norm.
+///
+/// nalgebra's `UnitQuaternion` products and inverses do not renormalise, and an
+/// `Isometry3` inverse uses the conjugate, so a quaternion whose norm is `1 + ε` gives
+/// `a⁻¹ · b` a norm error of `2ε` and `a · (a⁻¹ · b)` one of `3ε`. A mapper that composes
+/// its ICP results with its graph poses node after node therefore grows round-off
+/// geometrically (×3 per node) until rotated points are visibly scaled (1.5 % after 20
+/// nodes in swing_sequence). Every pose this crate stores or iterates on passes through
+/// this function.
+///
+/// ```
+/// use icp_slam::se3::renormalize;
+/// use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion};
+/// let q = UnitQuaternion::new_unchecked(Quaternion::new(1.01, 0.0, 0.0, 0.0));
+/// let t = renormalize(&Isometry3::from_parts(Translation3::new(1.0, 2.0, 3.0), q));
+/// assert!((t.rotation.norm() - 1.0).abs() < 1e-15);
+/// assert_eq!(t.translation.vector.x, 1.0);
+/// ```
+pub fn renormalize(t: &Isometry3<f64>) -> Isometry3<f64> {
+    let mut out = *t;
+    out.rotation.renormalize();
+    out
+}
+
 /// Translation error (m) and rotation error (rad) between two poses.
 pub fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     let d = a.inverse() * b;

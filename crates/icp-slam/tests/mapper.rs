@@ -56,6 +56,18 @@ fn short_swing_beats_drifting_odometry() {
         .copied()
         .zip(mapper.graph().nodes().iter().copied())
         .collect();
+    // every node's rotation stays a unit quaternion: the mapper composes ICP results and
+    // graph poses node after node (reference⁻¹ · prediction, reference · ICP), and a
+    // non-unit quaternion's norm error triples per accepted node, which scales every
+    // rotated submap point (the session-5 root cause of swing_sequence's failure at t ≈ 2 s)
+    let worst = mapper
+        .graph()
+        .nodes()
+        .iter()
+        .map(|n| (n.rotation.norm() - 1.0).abs())
+        .fold(0.0, f64::max);
+    println!("worst |q| - 1 over the nodes: {worst:.3e}");
+    assert!(worst < 1e-9, "node quaternion norm off by {worst:e}");
     let ate = ate_rmse(&truth, &est).unwrap();
     let odom_ate = ate_rmse(&truth, &odom_traj).unwrap();
     println!("ATE mapper {ate:.4} m, odometry {odom_ate:.4} m, accepted {accepted}/{matched}");

@@ -7,9 +7,7 @@
 //! Moved here from `examples/wall_mission` so that the wall and relocate missions run the
 //! same machine code.
 
-use grasp2jaw::{
-    Gripper, Jaw, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
-};
+use grasp2jaw::{Gripper, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -203,36 +201,10 @@ impl Robot {
         ok.then(|| (r.transform.inverse(), r.rmse))
     }
 
-    /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model.
+    /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model
+    /// ([`crate::grasping::jaw_faces`]).
     pub fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
-        let p = self.gripper.params();
-        let dphi = 1f64.to_radians();
-        let mk = |jaw: Jaw| {
-            let s = jaw.sign();
-            let pivot = self.gripper.pivot(jaw);
-            let mut stages = Vec::new();
-            let mut phi = theta;
-            while phi > self.gripper.min_opening_angle() {
-                let d = Vector3::new(-phi.cos(), s * phi.sin(), 0.0);
-                let mut points = Vec::new();
-                for f in &fr.jaw_fractions {
-                    for w in &fr.jaw_width_fractions {
-                        points.push(
-                            pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0),
-                        );
-                    }
-                }
-                stages.push((points, self.gripper.jaw_push_direction(jaw, phi)));
-                phi -= dphi;
-            }
-            JawFace {
-                stages,
-                step: p.jaw_length * dphi * 1.5,
-                pivot,
-                angle_step: dphi,
-            }
-        };
-        [mk(Jaw::Left), mk(Jaw::Right)]
+        crate::grasping::jaw_faces(&self.gripper, theta, fr)
     }
 }
 

@@ -25,6 +25,8 @@ use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
+use grasp2jaw::{Gripper, Jaw};
+
 use crate::error::{Result, SimError};
 use crate::site::{HitTarget, Site, StoneId};
 
@@ -81,6 +83,40 @@ pub struct JawFace {
     /// Hinge rotation between two stages, rad (stage `k` is the opening angle minus
     /// `k · angle_step`; both jaws of a coupled gripper share the stage index).
     pub angle_step: f64,
+}
+
+/// The jaws of `gripper` closing from opening angle `theta` in 1° hinge steps down to the
+/// gripper's smallest angle, sampled at `fr.jaw_fractions` × `fr.jaw_width_fractions` on each
+/// inner face (TCP frame). Both jaws get the same number of stages (one actuator).
+pub fn jaw_faces(gripper: &Gripper, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
+    let p = gripper.params();
+    let dphi = 1f64.to_radians();
+    let mk = |jaw: Jaw| {
+        let s = jaw.sign();
+        let pivot = gripper.pivot(jaw);
+        let mut stages = Vec::new();
+        let mut phi = theta;
+        while phi > gripper.min_opening_angle() {
+            let d = Vector3::new(-phi.cos(), s * phi.sin(), 0.0);
+            let mut points = Vec::new();
+            for f in &fr.jaw_fractions {
+                for w in &fr.jaw_width_fractions {
+                    points.push(
+                        pivot + d * (p.jaw_length * f) + Vector3::z() * (w * p.jaw_width / 2.0),
+                    );
+                }
+            }
+            stages.push((points, gripper.jaw_push_direction(jaw, phi)));
+            phi -= dphi;
+        }
+        JawFace {
+            stages,
+            step: p.jaw_length * dphi * 1.5,
+            pivot,
+            angle_step: dphi,
+        }
+    };
+    [mk(Jaw::Left), mk(Jaw::Right)]
 }
 
 /// One real jaw contact.
@@ -228,7 +264,8 @@ fn jaw_hit(
 /// touches the terrain or a non-stone body first, when pushing the stone needs more hinge
 /// torque than `max_closing_torque_nm` (ground friction `μ m g` times the pushing jaw's
 /// lever arm; μ is the mean of the site's stone and terrain friction, rapier's combine
-/// rule), or when the pushed stone would penetrate a neighbour by more than 2 cm.
+/// rule), or when the pushed stone would penetrate a neighbour 2 cm deeper than before the
+/// push.
 ///
 /// # Errors
 /// Non-finite poses (from the site's ray cast); jaws with different stage counts.
@@ -258,6 +295,8 @@ pub fn close_jaws_coupled(
         stall: None,
     };
     let mut arms = [0.0; 2];
+    // the pushed stone's overlap with neighbours before the push
+    let mut base_depth = 0.0;
     // the jaw that pushes and the index of its contact
     let mut pusher: Option<usize> = None;
     for s in 0..jaws[0].stages.len() {
@@ -268,7 +307,9 @@ pub fn close_jaws_coupled(
             let dir = t_world_tcp.rotation * jaws[k].stages[s].1;
             let h = Vector3::new(dir.x, dir.y, 0.0);
             let v = out.push + h * arms[k] * jaws[k].angle_step;
-            let depth = site.stone_penetration_shifted(id, &v)?;
+            // only new overlap counts: resting stones may already touch (and the
+            // solver leaves them slightly interpenetrating)
+            let depth = site.stone_penetration_shifted(id, &v)? - base_depth;
             if depth > 0.02 {
                 out.stall = Some(format!(
                     "pushed stone {} ran into a neighbour after {:.2} m",
@@ -311,6 +352,7 @@ pub fn close_jaws_coupled(
                         }
                         out.pushed = Some(id);
                         pusher = Some(k);
+                        base_depth = site.stone_penetration_shifted(id, &Vector3::zeros())?;
                     }
                     HitTarget::Stone(_) => {}
                     other => {

@@ -112,6 +112,22 @@ fn bench(c: &mut Criterion) {
             });
         }
     }
+    {
+        let (m, _, _, _) = setup();
+        c.bench_function("rest_poses/flat_synthetic_stone", |b| {
+            b.iter(|| rest_poses(&m).unwrap())
+        });
+        let groove = Groove::of_bed(&FlipBed::default(), &Isometry3::identity(), 0.0);
+        // as many starts as the intermediate search uses with one desired grasp (6 + 48 + 16)
+        let starts: Vec<UnitQuaternion<f64>> = (0..70)
+            .map(|k| {
+                UnitQuaternion::from_euler_angles(0.37 * k as f64, 0.71 * k as f64, 1.13 * k as f64)
+            })
+            .collect();
+        c.bench_function("rest_poses/groove_synthetic_stone_70_starts", |b| {
+            b.iter(|| groove_rest_poses(&m, &groove, &starts))
+        });
+    }
     c.bench_function("settle/synthetic_stone", |b| {
         let start = nalgebra::Translation3::new(0.0, 0.0, 0.05) * t0;
         b.iter(|| settle(&m, &Ground::default(), &start, &SettleConfig::default()).unwrap())

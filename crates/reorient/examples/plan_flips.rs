@@ -570,7 +570,8 @@ fn main() {
         }
         drops.push(plan.intermediate.attempts.len() as f64);
         if !plan.is_feasible()
-            && let (Some(PlanFailure::NoIntermediatePose(_)), Some(bed)) = (plan.failure, &cfg.flip.bed)
+            && let (Some(PlanFailure::NoIntermediatePose(_)), Some(bed)) =
+                (plan.failure, &cfg.flip.bed)
         {
             // diagnostic: the groove rest poses of this stone (64 seeded starts, independent
             // of the planner's), the one with the smallest desired-approach tilt, and the
@@ -629,8 +630,10 @@ fn main() {
                 let mut pad_best = f64::INFINITY;
                 for p in &poses {
                     for j in 0..8 {
-                        let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), j as f64 * PI / 4.0)
-                            * p.rotation;
+                        let r = UnitQuaternion::from_axis_angle(
+                            &Vector3::z_axis(),
+                            j as f64 * PI / 4.0,
+                        ) * p.rotation;
                         let ri = Isometry3::from_parts(Translation3::identity(), r);
                         let c = ri * m.com();
                         let t = Isometry3::from_parts(
@@ -643,7 +646,10 @@ fn main() {
                         }
                     }
                 }
-                eprintln!("   flat pad: {pad_ok} (face, yaw) feasible, best tilt {:.1} deg", pad_best.to_degrees());
+                eprintln!(
+                    "   flat pad: {pad_ok} (face, yaw) feasible, best tilt {:.1} deg",
+                    pad_best.to_degrees()
+                );
                 eprintln!(
                     "   rest poses: {} stable, min approach tilt {:.1} deg; {} candidates dropped: settled {}, supported {}, feasible {}",
                     poses.len(),
@@ -651,7 +657,9 @@ fn main() {
                     rp.len(),
                     rp.iter().filter(|a| a.settled).count(),
                     rp.iter().filter(|a| a.supported).count(),
-                    rp.iter().filter(|a| a.verdict == Some(Verdict::Feasible)).count(),
+                    rp.iter()
+                        .filter(|a| a.verdict == Some(Verdict::Feasible))
+                        .count(),
                 );
                 // diagnostics: per settled drop, the desired approach's angle from the
                 // vertical and the gripper's ground clearance at the grasp

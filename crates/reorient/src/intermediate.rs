@@ -65,8 +65,8 @@ pub struct IntermediateConfig {
     pub rest_pose_drop_height: f64,
     /// If set (on a solid ground that is a flipping bed), the rest poses are those of the
     /// object in this groove ([`crate::restpose::groove_rest_poses`], started from the
-    /// approach-down orientations at 12 yaws, the flat rest poses at 4 yaws and 32 seeded
-    /// random orientations), each also turned by 180° about the groove's vertical axis,
+    /// approach-down orientations at 6 yaws over half a turn, the 12 most stable flat rest
+    /// poses at 4 yaws and 16 seeded random orientations), each also turned by 180° about the groove's vertical axis,
     /// ordered by approach tilt and predicted with the port at the computed resting pose.
     pub groove: Option<crate::restpose::Groove>,
 }
@@ -155,7 +155,8 @@ impl IntermediateConfig {
                 why: "must be in [0, pi/2) rad",
             });
         }
-        if !(self.rest_pose_drop_height.is_finite() && (0.0..0.5).contains(&self.rest_pose_drop_height))
+        if !(self.rest_pose_drop_height.is_finite()
+            && (0.0..0.5).contains(&self.rest_pose_drop_height))
         {
             return Err(ReorientError::BadConfig {
                 field: "rest_pose_drop_height",
@@ -488,7 +489,7 @@ pub fn find_intermediate_pose_ranked(
             let b: Vec<_> = bases.iter().map(|b| b.2).collect();
             groove_candidates(model, desired, check, cfg, groove, &b)?
         }
-        _ => rest_pose_candidates(model, desired, check, cfg, &drop_pose_for)?,
+        _ => rest_pose_candidates(model, desired, check, cfg, drop_pose_for)?,
     };
     let mut done = false;
     for c in &candidates {
@@ -690,7 +691,8 @@ fn groove_candidates(
 ) -> Result<Vec<Candidate>, ReorientError> {
     let mut starts = Vec::new();
     for b in bases {
-        for k in 0..12 {
+        // yaws over half a turn: the half-turned twins are added below
+        for k in 0..6 {
             let yaw = std::f64::consts::PI * k as f64 / 6.0;
             starts.push(UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * b);
         }
@@ -702,7 +704,7 @@ fn groove_candidates(
         }
     }
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x9e57_9e57);
-    for _ in 0..32 {
+    for _ in 0..16 {
         let axis = random_unit(&mut rng);
         let angle = rng.random_range(0.0..std::f64::consts::PI);
         starts.push(UnitQuaternion::from_axis_angle(&axis, angle));
@@ -710,12 +712,11 @@ fn groove_candidates(
     let rests = crate::restpose::groove_rest_poses(model, groove, &starts);
     // the groove is symmetric under a half turn about its vertical axis
     let t_g = groove.t_world_groove;
-    let twin = t_g
-        * Isometry3::from_parts(
+    let twin =
+        t_g * Isometry3::from_parts(
             Translation3::identity(),
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI),
-        )
-        * t_g.inverse();
+        ) * t_g.inverse();
     let mut order: Vec<(f64, f64, usize, Isometry3<f64>)> = Vec::new();
     for (i, r) in rests.iter().enumerate() {
         for t in [r.t_world_object, twin * r.t_world_object] {
@@ -937,14 +938,17 @@ mod tests {
                 Verdict::Collides
             }
         };
+        // the perturbation search alone (rest poses off)
         let cfg = IntermediateConfig {
             max_attempts: 40,
             max_perturbation: 2.5,
+            rest_pose_candidates: 0,
             ..Default::default()
         };
         let out = find_on_ground(&m, &g, &want_z_up, &cfg).unwrap();
         assert!(out.t_world_object.is_some(), "{:?}", out.failure);
         assert!(out.chosen.unwrap() > 0);
+        assert!(out.attempts.iter().all(|a| a.rest_pose.is_none()));
         let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Unreachable;
         let cfg = IntermediateConfig {
             max_attempts: 3,
@@ -1023,6 +1027,46 @@ mod tests {
         assert_eq!(off.attempts[0].rerelease_ok, None);
         let bad = IntermediateConfig {
             rerelease_height: -0.1,
+            ..Default::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+
+    /// With rest poses on, the port's wish (object +z up) is met by the first drop: the
+    /// box released already lying on its -z face (the only stable face the port accepts),
+    /// where it stays; the perturbed drops are not needed.
+    #[test]
+    fn rest_pose_candidate_meets_the_port_first() {
+        let (m, g) = top_grasp_on_box();
+        let want_z_up = |_: &ObjectModel, t: &Isometry3<f64>, _: &Grasp| {
+            if (t.rotation * Vector3::z()).z > 0.99 {
+                Verdict::Feasible
+            } else {
+                Verdict::Collides
+            }
+        };
+        let out = find_on_ground(&m, &g, &want_z_up, &IntermediateConfig::default()).unwrap();
+        assert_eq!(out.chosen, Some(0), "{:?}", out.failure);
+        assert_eq!(out.attempts.len(), 1);
+        let a = out.attempts[0];
+        let face = a.rest_pose.expect("a rest-pose drop");
+        let poses = crate::restpose::rest_poses(&m).unwrap();
+        assert!(poses[face].normal.z < -0.99);
+        assert!(a.settled && a.supported);
+        let t = out.t_world_object.unwrap();
+        assert!((t.rotation * Vector3::z()).z > 0.999);
+        // a port that accepts nothing: every candidate is rejected at the prediction, the
+        // fallback drops run and the failure is reported as before
+        let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Collides;
+        let cfg = IntermediateConfig {
+            max_attempts: 2,
+            ..Default::default()
+        };
+        let out = find_on_ground(&m, &g, &never, &cfg).unwrap();
+        assert_eq!(out.attempts.len(), 2);
+        assert_eq!(out.failure, Some(IntermediateFailure::GraspCollides));
+        let bad = IntermediateConfig {
+            rest_pose_yaws: 0,
             ..Default::default()
         };
         assert!(bad.validate().is_err());

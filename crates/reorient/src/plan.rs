@@ -32,6 +32,11 @@ pub struct ReorientConfig {
     /// Two-flip fallback: number of seeded via poses (settled drops in random orientations)
     /// tried when the intermediate pose was found but no single flip reaches it; 0 disables.
     pub two_flip_via_poses: usize,
+    /// When the first intermediate pose found cannot be reached by a single flip, the
+    /// search is repeated (same seed) until up to this many further feasible intermediate
+    /// poses are found, and each is tried as the flip's target before the two-flip
+    /// fallback; 0 disables.
+    pub alternative_intermediate_poses: usize,
 }
 
 impl Default for ReorientConfig {
@@ -41,6 +46,7 @@ impl Default for ReorientConfig {
             regrasp: RegraspConfig::default(),
             flip: FlipZoneConfig::default(),
             two_flip_via_poses: 8,
+            alternative_intermediate_poses: 3,
         }
     }
 }
@@ -203,11 +209,14 @@ pub fn plan_reorientation_ranked(
                 IntermediateConfig {
                     drop_xy: [t_bed.translation.x, t_bed.translation.y],
                     align_closing_axis: Some(bed.axis_world(&cfg.flip.t_world_base)),
-                    groove: cfg.intermediate.groove.or(Some(crate::restpose::Groove::of_bed(
-                        bed,
-                        &cfg.flip.t_world_base,
-                        cfg.flip.ground_height,
-                    ))),
+                    groove: cfg
+                        .intermediate
+                        .groove
+                        .or(Some(crate::restpose::Groove::of_bed(
+                            bed,
+                            &cfg.flip.t_world_base,
+                            cfg.flip.ground_height,
+                        ))),
                     ..cfg.intermediate
                 },
             )
@@ -273,6 +282,56 @@ pub fn plan_reorientation_ranked(
         Err(e) => e,
     };
     plan.failure = Some(failure);
+    // other intermediate poses: the search continued until up to
+    // `cfg.alternative_intermediate_poses` more feasible poses are found, each tried directly
+    if failure != PlanFailure::NoFlipNeeded && cfg.alternative_intermediate_poses > 0 {
+        let more = IntermediateConfig {
+            feasible_to_compare: cfg.alternative_intermediate_poses + 1,
+            ..icfg
+        };
+        let all = find_intermediate_pose_ranked(model, &ground, desired, check, Some(up0), &more)?;
+        for (k, a) in all.attempts.iter().enumerate().filter(|(_, a)| {
+            a.verdict == Some(Verdict::Feasible)
+                && (a.t_world_object.rotation.angle_to(&t1.rotation) > 3f64.to_radians()
+                    || (a.t_world_object.translation.vector - t1.translation.vector).norm() > 0.03)
+        }) {
+            let (Some(gj), t_alt) = (a.grasp_index, a.t_world_object) else {
+                continue;
+            };
+            let target = desired[gj];
+            let accept = |t: &Isometry3<f64>| {
+                crate::intermediate::robust_verdict(
+                    check,
+                    model,
+                    t,
+                    &target,
+                    cfg.intermediate.robust_tilt,
+                    cfg.intermediate.robust_shift,
+                ) == Verdict::Feasible
+            };
+            if let Ok(f) = ctx.plan_one(
+                t_world_initial,
+                initial_ground_height,
+                &t_alt,
+                bed_solid.as_ref(),
+                &accept,
+            )? {
+                plan.failure = None;
+                plan.desired_index = Some(gj);
+                plan.intermediate = IntermediateOutcome {
+                    t_world_object: Some(t_alt),
+                    chosen: Some(k),
+                    grasp_index: Some(gj),
+                    ..all.clone()
+                };
+                plan.regrasp = Some(f.regrasp);
+                plan.sequence = Some(f.sequence.clone());
+                plan.flips.push(f);
+                plan.seconds = t_start.elapsed().as_secs_f64();
+                return Ok(plan);
+            }
+        }
+    }
     if failure == PlanFailure::NoFlipNeeded || cfg.two_flip_via_poses == 0 {
         plan.seconds = t_start.elapsed().as_secs_f64();
         return Ok(plan);

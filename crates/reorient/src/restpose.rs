@@ -88,11 +88,44 @@ pub fn hull_rest_poses(
             "rest poses: a hull point is not finite".into(),
         ));
     }
+    if !spans_volume(points) {
+        return Err(ReorientError::BadMesh(
+            "rest poses: the points span no volume".into(),
+        ));
+    }
     let g: Vec<_> = points.iter().map(p2g).collect();
     let hull = ConvexPolyhedron::from_convex_hull(&g).ok_or_else(|| {
         ReorientError::BadMesh("rest poses: the points have no 3-D convex hull".into())
     })?;
     Ok(poses_of(&hull, com))
+}
+
+/// True if the points are not all (nearly) coplanar.
+fn spans_volume(points: &[Point3<f64>]) -> bool {
+    let Some(p0) = points.first() else {
+        return false;
+    };
+    let far = |f: &dyn Fn(&Point3<f64>) -> f64| {
+        points
+            .iter()
+            .map(|p| (f(p), p))
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+    };
+    let Some((d1, p1)) = far(&|p| (p - p0).norm()) else {
+        return false;
+    };
+    if d1 < 1e-9 {
+        return false;
+    }
+    let e = (p1 - p0) / d1;
+    let Some((d2, p2)) = far(&|p| (p - p0 - e * (p - p0).dot(&e)).norm()) else {
+        return false;
+    };
+    if d2 < 1e-9 * d1.max(1.0) {
+        return false;
+    }
+    let n = e.cross(&(p2 - p0)).normalize();
+    far(&|p| (p - p0).dot(&n).abs()).is_some_and(|(d3, _)| d3 > 1e-9 * d1.max(1.0))
 }
 
 /// The stable rest poses of `model` on flat ground (faces of the mesh's convex hull whose
@@ -166,7 +199,9 @@ fn face_pose(
     // order the (convex) polygon by angle around its centroid, counter-clockwise in (u, v)
     poly.sort_by(|a, b| {
         let (da, db) = (a.coords - centre, b.coords - centre);
-        da.dot(&v).atan2(da.dot(&u)).total_cmp(&db.dot(&v).atan2(db.dot(&u)))
+        da.dot(&v)
+            .atan2(da.dot(&u))
+            .total_cmp(&db.dot(&v).atan2(db.dot(&u)))
     });
     let to2 = |p: &Vector3<f64>| (p.dot(&u), p.dot(&v));
     let (cx, cy) = to2(&com.coords);
@@ -220,11 +255,7 @@ pub struct Groove {
 
 impl Groove {
     /// The groove of a flipping bed.
-    pub fn of_bed(
-        bed: &crate::FlipBed,
-        t_world_base: &Isometry3<f64>,
-        ground_height: f64,
-    ) -> Self {
+    pub fn of_bed(bed: &crate::FlipBed, t_world_base: &Isometry3<f64>, ground_height: f64) -> Self {
         Self {
             t_world_groove: bed.t_world_bed(t_world_base, ground_height),
             depth: bed.depth,
@@ -455,11 +486,45 @@ mod tests {
                 nalgebra::Translation3::new(0.0, 0.0, 0.005 - m.lowest_height(&r)),
                 p.rotation,
             );
-            let s =
-                crate::settle::settle(&m, &Default::default(), &start, &Default::default()).unwrap();
+            let s = crate::settle::settle(&m, &Default::default(), &start, &Default::default())
+                .unwrap();
             assert!(s.settled);
             let down = s.t_world_object.rotation * p.normal.into_inner();
             assert!(down.z < -0.999, "{down:?}");
+        }
+    }
+
+    /// A box in the default bed's groove comes to rest with its long axis along the trench,
+    /// and rapier, released 5 mm above that pose into the real bed solid, leaves it there.
+    #[test]
+    fn groove_rest_pose_of_a_box_is_confirmed_by_rapier() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.25, 0.2));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let bed = crate::FlipBed::default();
+        let base = Isometry3::identity();
+        let g = Groove::of_bed(&bed, &base, 0.0);
+        let starts = [
+            UnitQuaternion::from_euler_angles(0.3, 0.2, 0.4),
+            UnitQuaternion::from_euler_angles(1.2, -0.4, 2.0),
+        ];
+        let rests = groove_rest_poses(&m, &g, &starts);
+        assert!(!rests.is_empty());
+        let axis = bed.axis_world(&base);
+        let ground = crate::Ground::Solid(bed.solid_world(&base, 0.0));
+        for r in &rests {
+            let long = r.t_world_object.rotation * Vector3::x();
+            assert!(long.dot(&axis).abs() > 0.99, "{long:?}");
+            assert!(r.well_depth > 0.0 && r.com_height > 0.19);
+            let start = nalgebra::Translation3::new(0.0, 0.0, 0.005) * r.t_world_object;
+            let s = crate::settle::settle(&m, &ground, &start, &Default::default()).unwrap();
+            assert!(s.settled);
+            let moved = s
+                .t_world_object
+                .rotation
+                .angle_to(&r.t_world_object.rotation);
+            assert!(moved < 3f64.to_radians(), "moved {moved}");
+            let dc = s.t_world_object * m.com() - r.t_world_object * m.com();
+            assert!(dc.norm() < 0.03, "{dc:?}");
         }
     }
 

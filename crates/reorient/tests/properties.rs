@@ -13,6 +13,36 @@ fn unit(v: [f64; 3]) -> Option<Unit<Vector3<f64>>> {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 
+    /// Every enumerated rest pose of a seeded stone that is not fragile (tipping angle ≥
+    /// 2°), released 5 mm above flat ground at any yaw, settles in rapier on the same face:
+    /// within 3° of the released orientation and with the face down.
+    #[test]
+    fn rest_poses_settle_where_enumerated(
+        seed in 0u64..1000,
+        sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
+        yaw in -3.2f64..3.2,
+    ) {
+        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let poses = rest_poses(&m).unwrap();
+        prop_assert!(!poses.is_empty());
+        let cfg = SettleConfig::default();
+        for p in poses.iter().filter(|p| p.tipping_angle >= 2f64.to_radians()).take(6) {
+            let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * p.rotation;
+            let ri = Isometry3::from_parts(Translation3::identity(), r);
+            let start = Isometry3::from_parts(
+                Translation3::new(0.0, 0.0, 0.005 - m.lowest_height(&ri)),
+                r,
+            );
+            let s = settle(&m, &Ground::default(), &start, &cfg).unwrap();
+            prop_assert!(s.settled);
+            let moved = s.t_world_object.rotation.angle_to(&r);
+            prop_assert!(moved < 3f64.to_radians(), "tipping {} rad: moved {} rad", p.tipping_angle, moved);
+            let down = s.t_world_object.rotation * p.normal.into_inner();
+            prop_assert!(down.z < -0.99, "{:?}", down);
+        }
+    }
+
     /// Any returned intermediate pose settled (energy and speeds below the thresholds),
     /// touches the flat ground, has its centre of mass over the support polygon and stays
     /// put when simulated again.

@@ -164,6 +164,9 @@ pub struct TowerConfig {
     /// four corners, which can span a sliver of a many-cornered face (a line contact under a
     /// flat seat). `false` = parry's default (for comparison).
     pub face_quads: bool,
+    /// Session 5: natural frequency (Hz) of rapier's soft stone/stone contacts (stone/ground
+    /// contacts get twice it, as rapier does); default 30 = rapier's default.
+    pub contact_hz: f64,
 }
 
 impl Default for TowerConfig {
@@ -217,6 +220,7 @@ impl Default for TowerConfig {
             margin_ref: 0.01,
             tower_stones: 4,
             face_quads: true,
+            contact_hz: 30.0,
         }
     }
 }
@@ -244,6 +248,7 @@ impl TowerConfig {
             ("rest_speed", self.rest_speed),
             ("length_unit", self.length_unit),
             ("margin_ref", self.margin_ref),
+            ("contact_hz", self.contact_hz),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -1099,6 +1104,10 @@ fn tower_world(cfg: &TowerConfig) -> PhysicsWorld {
     let mut w = new_world(cfg.dt);
     w.integration_parameters.length_unit = cfg.length_unit;
     w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
+    w.integration_parameters.contact_softness.natural_frequency = cfg.contact_hz;
+    w.integration_parameters
+        .static_contact_softness
+        .natural_frequency = 2.0 * cfg.contact_hz;
     if cfg.face_quads {
         w.narrow_phase =
             rapier3d_f64::prelude::NarrowPhase::with_query_dispatcher(contact::tower_dispatcher());

@@ -1653,8 +1653,13 @@ fn plan_band<P: WallPorts + ?Sized>(
             for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                 let r = &reports[i];
                 let s = &stones[r.stone];
-                let res =
-                    verify_whole_wall(as_built, &long_base, s, &s.com_pose(&r.t_world_stone), &long)?;
+                let res = verify_whole_wall(
+                    as_built,
+                    &long_base,
+                    s,
+                    &s.com_pose(&r.t_world_stone),
+                    &long,
+                )?;
                 stats.final_checks += 1;
                 if res.0 <= cfg.max_final_move && res.1 <= cfg.max_wall_creep {
                     pick = Some(i);
