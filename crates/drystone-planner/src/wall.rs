@@ -71,6 +71,11 @@
 //! 8. Whole-wall check (`verify_candidates`): the cheapest survivors are settled with
 //!    every placed stone dynamic; one that moves any stone more than the wall moves on
 //!    its own, or leaves a stone creeping, is dropped (`CandidateOutcome::WallMoved`).
+//!    The survivors then get the long check (`final_check_time`, 5 s, against the wall
+//!    alone over 5 s); the first that passes is chosen. Physics simulates each stone as
+//!    its convex hull with nearly coplanar facets snapped to planes
+//!    ([`WallStone::with_physics_shape`]), so a flat face rests on its whole polygon.
+//!    [`WallPlan::stone_stages`] says how far each stone's candidates got.
 //! 9. The cheapest survivor wins; its placement direction is the least occluded of a
 //!    fan of approach directions (ray marching against the ground map).
 //!
@@ -877,8 +882,9 @@ pub enum CandidateOutcome {
     /// Equilibrium margin below `min_margin`.
     Unstable(f64),
     /// Feasible with its neighbours, but in the whole-wall check (every placed stone
-    /// dynamic) a stone moved this much more than when the wall settles alone
-    /// (m), or some stone was still moving this much faster at the end (m/s).
+    /// dynamic; `settle_time` or, in the long check, `final_check_time`) a stone moved
+    /// this much more than when the wall settles alone (m), or some stone was still
+    /// moving this much faster at the end (m/s).
     WallMoved(f64, f64),
 }
 

@@ -420,6 +420,15 @@ fn planar_physics_shape_rests_boulders_on_their_faces() {
             };
             let st = settle_wall(&ab, &WallConfig::default(), 3.0).unwrap();
             moves[k].push(st.max_displacement);
+            let mut settled = ab.clone();
+            settled.placed[0].t_world_stone = st.poses[0];
+            let m0 = wall_equilibrium(&ab, &WallConfig::default())
+                .unwrap()
+                .margin;
+            let m1 = wall_equilibrium(&settled, &WallConfig::default())
+                .unwrap()
+                .margin;
+            eprintln!("{id} {k} margin released {m0:.3} settled {m1:.3}");
         }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
@@ -428,7 +437,7 @@ fn planar_physics_shape_rests_boulders_on_their_faces() {
         "settle on the largest facet (m): planar {:?}, plain hull {:?}",
         moves[0], moves[1]
     );
-    // measured (debug and release alike): planar 3.9/3.4/1.2/2.3/14.0 mm, plain hull
+    // measured (debug test build): planar 3.9/3.4/1.2/2.3/14.0 mm, plain hull
     // 5.0/9.4/3.7/9.7/8.8 mm — better on average, not on every stone
     assert!(moves[0].iter().all(|&m| m < 0.03), "{moves:?}");
     assert!(mp <= mh, "planar mean {mp} > plain hull mean {mh}");

@@ -39,6 +39,9 @@ fn write_ply(path: &std::path::Path, pts: &[Point3<f64>]) -> std::io::Result<()>
 /// `--pairdiag`: truth pose, assembled pair and horizontal scan of the reference node.
 type DiagRef = (Isometry3<f64>, Vec<Point3<f64>>, Vec<Point3<f64>>);
 
+/// `--diag`: a node's estimate-assembled pair, truth-assembled pair and true pose.
+type DiagPair = (Vec<Point3<f64>>, Vec<Point3<f64>>, Isometry3<f64>);
+
 /// `--cache DIR`: simulated scans are read from / written to DIR (raw little-endian f64
 /// x, y, z triples), so repeated runs skip the raycasting.
 fn cached_scan(
@@ -170,7 +173,7 @@ fn main() {
     let mut diag_ref: Option<DiagRef> = None;
     // `--diag`: per node, the pair (estimate-assembled), the truth-assembled pair, truth pose
     let diag = args.iter().any(|a| a == "--diag");
-    let mut diag_pairs: Vec<(Vec<Point3<f64>>, Vec<Point3<f64>>, Isometry3<f64>)> = Vec::new();
+    let mut diag_pairs: Vec<DiagPair> = Vec::new();
     let n_scans: u64 = args
         .iter()
         .position(|a| a == "--scans")

@@ -408,6 +408,33 @@ mod tests {
     }
 
     #[test]
+    fn stored_poses_are_renormalised() {
+        let q = nalgebra::UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            1.01, 0.0, 0.0, 0.02,
+        ));
+        let p = Isometry3::from_parts(nalgebra::Translation3::new(1.0, 0.0, 0.0), q);
+        let mut g = PoseGraph::new();
+        let a = g.add_node(Isometry3::identity()).unwrap();
+        let b = g.add_node(p).unwrap();
+        g.add_edge(Edge {
+            from: a,
+            to: b,
+            measurement: p,
+            information: info(),
+        })
+        .unwrap();
+        g.set_node(b, p * p).unwrap();
+        g.optimize(&GraphConfig::default()).unwrap();
+        for n in g.nodes() {
+            assert!((n.rotation.norm() - 1.0).abs() < 1e-12);
+        }
+        assert!((g.edges()[0].measurement.rotation.norm() - 1.0).abs() < 1e-12);
+        // the optimum is the (renormalised) measurement
+        let d = g.nodes()[b].inverse() * se3::renormalize(&p);
+        assert!(d.translation.vector.norm() < 1e-9 && d.rotation.angle() < 1e-9);
+    }
+
+    #[test]
     fn loop_closure_corrects_drift() {
         // square loop of 4 sides x 5 steps, odometry with a yaw bias, one loop closure
         let step = Isometry3::new(Vector3::new(1.0, 0.0, 0.0), Vector3::zeros());

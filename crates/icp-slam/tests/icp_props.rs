@@ -183,3 +183,21 @@ fn with_grid_cell_matches_new_then_set_grid_cell() {
         ));
     }
 }
+
+/// A non-unit initial-guess quaternion (what repeated nalgebra compositions produce) must
+/// neither scale the source nor come back in the result: `register` renormalises.
+#[test]
+fn non_unit_initial_guess_is_renormalised() {
+    let truth = Isometry3::new(Vector3::new(0.05, 0.02, 0.0), Vector3::new(0.0, 0.0, 0.03));
+    let world = sample(&structured_scene(), 60.0, 0.01, 9);
+    let source: Vec<_> = world.iter().map(|p| truth.inverse() * p).collect();
+    let q = truth.rotation.into_inner() * 1.02;
+    let init = Isometry3::from_parts(
+        truth.translation,
+        nalgebra::UnitQuaternion::new_unchecked(q),
+    );
+    let r = register(&source, target(), &init, &IcpConfig::default()).unwrap();
+    assert!((r.transform.rotation.norm() - 1.0).abs() < 1e-12);
+    let (et, er) = errors(&r.transform, &truth);
+    assert!(et < 0.005 && er < 0.2, "{et} m {er}° {:?}", r.status);
+}

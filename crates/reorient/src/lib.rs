@@ -6,7 +6,10 @@
 //! 1. [`find_intermediate_pose`] (§5.3.1): drop the object in rapier with the desired
 //!    grasp's approach pointing straight down, step until settled (speed and kinetic
 //!    energy thresholds held for a while, bounded time), ask the [`GraspCheck`] port, and
-//!    retry with seeded perturbations of growing size.
+//!    retry with seeded perturbations of growing size. First, though, the object's
+//!    quasi-static rest poses ([`restpose`]: hull faces on flat ground, local minima of the
+//!    centre-of-mass height in a bed's groove) are tried in order of the desired approach's
+//!    tilt, each released already resting and confirmed by the settle.
 //! 2. [`reorientation_grasp`] (§5.3.2): express the initial and the intermediate ground
 //!    planes in the object frame, take their bisecting [`middle_plane`], put the jaw plane
 //!    of the gripper on it, approach along it until the open polyhedral gripper touches the

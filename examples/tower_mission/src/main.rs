@@ -29,7 +29,7 @@ use mission_sim::cli::Cli;
 use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
 use mission_sim::stones::{Stone, fixtures_dir, load_set};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use pcseg::detection::{DetectionParams, ModelFeatures, detect};
+use pcseg::detection::{DetectionParams, ModelFeatures, detect, detect_all};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -444,14 +444,14 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let t0 = Instant::now();
     let dp = detection_params();
     let icp = icp();
+    // every known model against one scene description (pcseg's `detect_all`)
+    let feats: Vec<ModelFeatures> = ids.iter().map(|&i| w.known[i].features.clone()).collect();
+    let found = detect_all(&feats, &objects, &w.cam.origin, &dp, &icp)
+        .unwrap_or_else(|_| vec![None; ids.len()]);
     let det: Vec<(usize, Option<Isometry3<f64>>)> = ids
         .iter()
-        .map(|&i| {
-            let d = detect(&w.known[i].features, &objects, &w.cam.origin, &dp, &icp)
-                .ok()
-                .flatten();
-            (i, d.map(|d| d.transform))
-        })
+        .zip(found)
+        .map(|(&i, d)| (i, d.map(|d| d.transform)))
         .collect();
     clock("detection", t0);
     let mut detections = Vec::new();

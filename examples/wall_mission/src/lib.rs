@@ -767,7 +767,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let _ = world.site.export(&cfg.out.join("as_built.obj"));
     let _ = world.site.export(&cfg.out.join("as_built.ply"));
     report.notes.push(
-        "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; jaws close along their push direction (no hinge sweep); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
+        "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; HEAP's linked jaws close at one common angle (one actuator, torque-limited squeeze; the first jaw to touch pushes the stone horizontally, ray-cast contacts, no jaw bodies); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
     );
     report.complete = true;
     report.wall_clock_s = t_start.elapsed().as_secs_f64();
