@@ -49,9 +49,10 @@ pub struct MapperConfig {
     pub scan_voxel: f64,
     /// Voxel size of each pair kept for the submap, m (0.1; not in the dissertation).
     pub submap_voxel: f64,
-    /// Neighbours for submap normals (10; not in the dissertation. On true-pose submaps 30
+    /// Neighbours for submap normals (30; not in the dissertation. On true-pose submaps 30
     /// neighbours cut the ICP bias from ≈ 2.1 to ≈ 0.4 mm per 4 cm step, see
-    /// `examples/icp_bias.rs`, but made the swing_sequence mapper worse: README).
+    /// `examples/icp_bias.rs`; on swing_sequence at 150 scans ATE 2.09 → 0.67 cm, map
+    /// RMSE 1.57 → 1.36 cm against 10 neighbours: README).
     pub normal_k: usize,
     /// Odometry standard deviation per node, translation m (0.01).
     pub odom_sigma_translation: f64,
@@ -95,7 +96,7 @@ impl Default for MapperConfig {
             r_obj: 1.0,
             scan_voxel: 0.15,
             submap_voxel: 0.1,
-            normal_k: 10,
+            normal_k: 30,
             odom_sigma_translation: 0.01,
             odom_sigma_rotation: 0.005,
             max_icp_rmse: 0.05,
