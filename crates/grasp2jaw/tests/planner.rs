@@ -96,19 +96,26 @@ fn check_feasible(
     }
 }
 
+/// A 0.5 m sphere mesh as the object model (5 cm sampling).
+fn sphere_object() -> ObjectModel {
+    let (v, f) = sphere_mesh(0.5, 16);
+    ObjectModel::new(v, f, 0.05, 3).unwrap()
+}
+
+/// `obj` resting on open ground (empty map) at the origin, placed 5 m along x.
+fn open_ground_request(obj: &ObjectModel) -> PlanRequest<'_> {
+    PlanRequest {
+        object: obj,
+        pick: site(&[], &[], Isometry3::translation(0.0, 0.0, 0.5)),
+        place: site(&[], &[], Isometry3::translation(5.0, 0.0, 0.5)),
+    }
+}
+
 #[test]
 fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
     let g = Gripper::heap();
-    let (v, f) = sphere_mesh(0.5, 16);
-    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
-    let pick = Isometry3::translation(0.0, 0.0, 0.5);
-    let place = Isometry3::translation(5.0, 0.0, 0.5);
-    let map: Vec<Point3<f64>> = Vec::new();
-    let req = PlanRequest {
-        object: &obj,
-        pick: site(&map, &[], pick),
-        place: site(&map, &[], place),
-    };
+    let obj = sphere_object();
+    let req = open_ground_request(&obj);
     let p = PlannerParams {
         load_rank_top: 40,
         ..params(300)
@@ -332,8 +339,7 @@ fn gripper_geometry_is_consistent() {
 #[test]
 fn friction_margin_narrows_the_cone() {
     let g = Gripper::heap();
-    let (v, f) = sphere_mesh(0.5, 16);
-    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let obj = sphere_object();
     let pick = Isometry3::translation(0.0, 0.0, 0.5);
     let map: Vec<Point3<f64>> = Vec::new();
     let req = PlanRequest {
@@ -381,16 +387,8 @@ fn friction_margin_narrows_the_cone() {
 #[test]
 fn holding_check_ranks_grasps_the_drive_cannot_hold_last() {
     let g = Gripper::heap();
-    let (v, f) = sphere_mesh(0.5, 16);
-    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
-    let pick = Isometry3::translation(0.0, 0.0, 0.5);
-    let place = Isometry3::translation(5.0, 0.0, 0.5);
-    let map: Vec<Point3<f64>> = Vec::new();
-    let req_for = |o| PlanRequest {
-        object: o,
-        pick: site(&map, &[], pick),
-        place: site(&map, &[], place),
-    };
+    let obj = sphere_object();
+    let req_for = open_ground_request;
     let p = params(300);
     let off = PlannerParams {
         hold_check_top: 0,

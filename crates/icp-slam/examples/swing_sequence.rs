@@ -204,14 +204,9 @@ fn main() {
         // self-filter port: drop returns within 1.5 m of the horizontal LiDAR (cabin roof)
         let filt = |_: icp_slam::Lidar, p: &Point3<f64>| p.coords.norm() > 1.5;
         let pair = assemble_pair(&v, &h, &t_h_v, |t| interpolate(&est, t), &filt).unwrap();
-        if let Some(d) = &export {
-            write_ply(&d.join(format!("scan_{k:04}.ply")), &pair.points).unwrap();
-        }
-        let odom = interpolate(&est, th).unwrap();
-        if diag && mapper.graph().nodes().len() >= 11 {
-            // rebuild the mapper's submap (last 10 nodes) from graph / odometry / truth poses
-            let nn = mapper.graph().nodes().len();
-            let tpair = assemble_pair(
+        // the same pair assembled with the true LiDAR poses (diagnostics)
+        let truth_pair = || {
+            assemble_pair(
                 &v,
                 &h,
                 &t_h_v,
@@ -221,7 +216,16 @@ fn main() {
                 },
                 &filt,
             )
-            .unwrap();
+            .unwrap()
+        };
+        if let Some(d) = &export {
+            write_ply(&d.join(format!("scan_{k:04}.ply")), &pair.points).unwrap();
+        }
+        let odom = interpolate(&est, th).unwrap();
+        if diag && mapper.graph().nodes().len() >= 11 {
+            // rebuild the mapper's submap (last 10 nodes) from graph / odometry / truth poses
+            let nn = mapper.graph().nodes().len();
+            let tpair = truth_pair();
             let g = mapper.graph().nodes();
             let odom_at = |i: usize| interpolate(&est, mapper.stamps()[i]).unwrap();
             let cfg = mapper.config();
@@ -304,17 +308,7 @@ fn main() {
         }
         let up = mapper.process(th, &pair.points, &odom).unwrap();
         if diag && up.node.is_some() {
-            let tpair = assemble_pair(
-                &v,
-                &h,
-                &t_h_v,
-                |t| {
-                    let (b, y) = truth_base(t);
-                    Some(b * t_base_h(y))
-                },
-                &filt,
-            )
-            .unwrap();
+            let tpair = truth_pair();
             diag_pairs.push((pair.points.clone(), tpair.points, h_pose));
         }
         if up.node.is_some() && up.icp.is_some() {

@@ -79,6 +79,37 @@ fn write_ply(path: &std::path::Path, groups: &[(&[Point3<f64>], [u8; 3])]) -> st
     Ok(())
 }
 
+/// Plans one request and prints its outcome and funnel counts on one line.
+fn replay(
+    name: &str,
+    g: &Gripper,
+    p: &PlannerParams,
+    object: &ObjectModel,
+    pick: SiteInputs<'_>,
+    place: SiteInputs<'_>,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let plan = grasp2jaw::plan_grasps(
+        g,
+        p,
+        &PlanRequest {
+            object,
+            pick,
+            place,
+        },
+    )?;
+    let s = &plan.stats;
+    println!(
+        "{name:32}: {:?}, grasps {}, hypotheses {}, antipodal {}, force closure {}, free at pick {}",
+        plan.no_grasp,
+        plan.grasps.len(),
+        s.hypotheses,
+        s.antipodal,
+        s.force_closure,
+        s.free_at_pick
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let file = args
@@ -221,25 +252,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             pk.ground = None;
             pl.ground = None;
         }
-        let plan = grasp2jaw::plan_grasps(
-            &g,
-            &p,
-            &PlanRequest {
-                object: &object,
-                pick: pk,
-                place: pl,
-            },
-        )?;
-        let s = &plan.stats;
-        println!(
-            "{name:32}: {:?}, grasps {}, hypotheses {}, antipodal {}, force closure {}, free at pick {}",
-            plan.no_grasp,
-            plan.grasps.len(),
-            s.hypotheses,
-            s.antipodal,
-            s.force_closure,
-            s.free_at_pick
-        );
+        replay(name, &g, &p, &object, pk, pl)?;
     }
     for (name, coupled, fill, ground) in [
         ("coupled", true, true, true),
@@ -257,25 +270,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             pk.ground = None;
             pl.ground = None;
         }
-        let plan = grasp2jaw::plan_grasps(
-            &g,
-            &p,
-            &PlanRequest {
-                object: &object,
-                pick: pk,
-                place: pl,
-            },
-        )?;
-        let s = &plan.stats;
-        println!(
-            "{name:32}: {:?}, grasps {}, hypotheses {}, antipodal {}, force closure {}, free at pick {}",
-            plan.no_grasp,
-            plan.grasps.len(),
-            s.hypotheses,
-            s.antipodal,
-            s.force_closure,
-            s.free_at_pick
-        );
+        replay(name, &g, &p, &object, pk, pl)?;
     }
     Ok(())
 }

@@ -169,27 +169,10 @@ pub fn close_jaws(
     for (k, jaw) in jaws.iter().enumerate() {
         // close stage by stage; the first stage whose face meets a solid within one step
         // is the contact (the pad's push direction of that stage is returned as normal)
-        'stages: for (points, push) in &jaw.stages {
-            let dir = t_world_tcp.rotation * push;
-            let mut best: Option<(f64, JawContact)> = None;
-            for p in points {
-                let o = t_world_tcp * p;
-                if let Some(h) = site.raycast_solids(&o, &dir, jaw.step)?
-                    && best.as_ref().is_none_or(|b| h.distance < b.0)
-                {
-                    best = Some((
-                        h.distance,
-                        JawContact {
-                            point: h.point,
-                            normal: -dir,
-                            target: h.target,
-                        },
-                    ));
-                }
-            }
-            if let Some(b) = best {
-                out[k] = Some(b.1);
-                break 'stages;
+        for (points, push) in &jaw.stages {
+            if let Some(c) = jaw_hit(site, t_world_tcp, points, push, jaw.step, None)? {
+                out[k] = Some(c);
+                break;
             }
         }
     }
@@ -223,7 +206,7 @@ fn lever_arm(t_world_tcp: &Isometry3<f64>, pivot: &Point3<f64>, c: &JawContact) 
 }
 
 /// First contact of jaw face `points` (TCP frame) moving along `push` (TCP frame) by one
-/// step, with stone `shifted.0` translated by `shifted.1`.
+/// step, with stone `shifted.0` translated by `shifted.1` (`None`: the site as it is).
 fn jaw_hit(
     site: &Site,
     t_world_tcp: &Isometry3<f64>,
@@ -409,15 +392,26 @@ pub fn grasp_coupled(
         );
         return Ok((GraspOutcome::Missed { reason }, c));
     };
-    let stone = match (a.target, b.target) {
+    let out = judge_contacts(site, t_world_tcp, [a, b], p, c.jaw_force_n, rng)?;
+    Ok((out, c))
+}
+
+/// Judges two real jaw contacts: a miss unless both touch the same stone, otherwise the load
+/// margin at squeeze force `jaw_force` (N per jaw) and one slip draw from `rng`.
+fn judge_contacts(
+    site: &Site,
+    t_world_tcp: &Isometry3<f64>,
+    contacts: [JawContact; 2],
+    p: &SlipParams,
+    jaw_force: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<GraspOutcome> {
+    let stone = match (contacts[0].target, contacts[1].target) {
         (HitTarget::Stone(x), HitTarget::Stone(y)) if x == y => x,
         (ta, tb) => {
-            return Ok((
-                GraspOutcome::Missed {
-                    reason: format!("jaws touched {ta:?} and {tb:?}"),
-                },
-                c,
-            ));
+            return Ok(GraspOutcome::Missed {
+                reason: format!("jaws touched {ta:?} and {tb:?}"),
+            });
         }
     };
     let s = site
@@ -429,17 +423,16 @@ pub fn grasp_coupled(
         })?;
     let t_world_stone = site.stone_pose(stone)?;
     let com = t_world_stone * s.mass.com;
-    let margin = margin_with_force(&[a, b], s.mass.mass, &com, p, c.jaw_force_n);
-    let out = if rng.random::<f64>() < slip_probability(margin, p) {
-        GraspOutcome::Slipped { stone, margin }
+    let margin = margin_with_force(&contacts, s.mass.mass, &com, p, jaw_force);
+    if rng.random::<f64>() < slip_probability(margin, p) {
+        Ok(GraspOutcome::Slipped { stone, margin })
     } else {
-        GraspOutcome::Held {
+        Ok(GraspOutcome::Held {
             stone,
             t_tcp_stone: t_world_tcp.inverse() * t_world_stone,
             margin,
-        }
-    };
-    Ok((out, c))
+        })
+    }
 }
 
 /// Load margin of a two-jaw grasp on a body of `mass` with its CoM at `com` (world), the
@@ -522,33 +515,8 @@ pub fn grasp(
             ),
         });
     };
-    let stone = match (a.target, b.target) {
-        (HitTarget::Stone(x), HitTarget::Stone(y)) if x == y => x,
-        (ta, tb) => {
-            return Ok(GraspOutcome::Missed {
-                reason: format!("jaws touched {ta:?} and {tb:?}"),
-            });
-        }
-    };
-    let s = site
-        .stones()
-        .get(stone.0)
-        .ok_or_else(|| SimError::UnknownId {
-            kind: "stone",
-            id: stone.0.to_string(),
-        })?;
-    let t_world_stone = site.stone_pose(stone)?;
-    let com = t_world_stone * s.mass.com;
-    let margin = load_margin(&[a, b], s.mass.mass, &com, p);
-    if rng.random::<f64>() < slip_probability(margin, p) {
-        Ok(GraspOutcome::Slipped { stone, margin })
-    } else {
-        Ok(GraspOutcome::Held {
-            stone,
-            t_tcp_stone: t_world_tcp.inverse() * t_world_stone,
-            margin,
-        })
-    }
+    // load_margin's squeeze force is p.jaw_force_n
+    judge_contacts(site, t_world_tcp, [a, b], p, p.jaw_force_n, rng)
 }
 
 /// The gripper load cell: weight of the held stone (0 if nothing is held) plus noise, N.

@@ -247,16 +247,7 @@ pub fn plan_reorientation_ranked(
         return Ok(plan);
     };
     let target = desired[gi];
-    let accept_final = |t: &Isometry3<f64>| {
-        crate::intermediate::robust_verdict(
-            check,
-            model,
-            t,
-            &target,
-            cfg.intermediate.robust_tilt,
-            cfg.intermediate.robust_shift,
-        ) == Verdict::Feasible
-    };
+    let accept_final = |t: &Isometry3<f64>| robust_feasible(check, model, t, &target, cfg);
     let ctx = FlipCtx {
         model,
         gripper,
@@ -299,16 +290,7 @@ pub fn plan_reorientation_ranked(
                 continue;
             };
             let target = desired[gj];
-            let accept = |t: &Isometry3<f64>| {
-                crate::intermediate::robust_verdict(
-                    check,
-                    model,
-                    t,
-                    &target,
-                    cfg.intermediate.robust_tilt,
-                    cfg.intermediate.robust_shift,
-                ) == Verdict::Feasible
-            };
+            let accept = |t: &Isometry3<f64>| robust_feasible(check, model, t, &target, cfg);
             if let Ok(f) = ctx.plan_one(
                 t_world_initial,
                 initial_ground_height,
@@ -472,6 +454,25 @@ impl FlipCtx<'_> {
 }
 
 /// Uniformly distributed rotation (Shoemake).
+/// Whether `target` is feasible on the object at `t_world_object` and stays so under the
+/// intermediate search's robustness tilt and shift.
+fn robust_feasible(
+    check: &dyn GraspCheck,
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    target: &Grasp,
+    cfg: &ReorientConfig,
+) -> bool {
+    crate::intermediate::robust_verdict(
+        check,
+        model,
+        t_world_object,
+        target,
+        cfg.intermediate.robust_tilt,
+        cfg.intermediate.robust_shift,
+    ) == Verdict::Feasible
+}
+
 fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
     let tau = std::f64::consts::TAU;

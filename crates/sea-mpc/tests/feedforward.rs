@@ -2,18 +2,13 @@
 //! loop, the nominal plant follows the reference joint trajectory.
 mod common;
 
-use common::{Move, q0, sea_arm};
+use common::{Move, joint_move, q0, sea, sea_arm};
 use nalgebra::DVector;
 use sea_mpc::feedforward::FeedforwardPlan;
 use sea_mpc::ik::IkConfig;
 use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::TaskReference;
 use sea_mpc::{Data, Model, dynamics};
-
-fn sea() -> SeaParams {
-    let text = std::fs::read_to_string(common::fixture("sea_arm.sea.toml")).unwrap();
-    SeaParams::from_toml_str(&text).unwrap()
-}
 
 /// The plant as the plan's model sees it: no link damping or friction, and a motor
 /// velocity loop fast enough (2 kHz, time constant 80 µs) to be close to `q̇_g = v_m / r`.
@@ -23,18 +18,6 @@ fn nominal_sea() -> SeaParams {
     s.joint_friction = vec![0.0; 6];
     s.motor_velocity_bandwidth_hz = vec![2000.0; 6];
     s
-}
-
-/// Minimum-jerk joint move from `q0()` by `dq` in `t_move`, then held, sampled every `dt`.
-fn joint_move(dq: &[f64; 6], t_move: f64, t_end: f64, dt: f64) -> Vec<DVector<f64>> {
-    let n = (t_end / dt).round() as usize;
-    (0..=n)
-        .map(|k| {
-            let s = (k as f64 * dt / t_move).clamp(0.0, 1.0);
-            let p = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-            DVector::from_fn(6, |i, _| q0()[i] + dq[i] * p)
-        })
-        .collect()
 }
 
 /// Drive a plant on `model` from rest at `q0()` with the plan's held motor velocity over

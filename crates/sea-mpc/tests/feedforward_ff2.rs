@@ -5,7 +5,7 @@
 //! does not diverge.
 mod common;
 
-use common::{plant, q0, sea_arm};
+use common::{joint_move, plant, q0, sea, sea_arm};
 use nalgebra::{DVector, Matrix3, Vector3, Vector6};
 use sea_mpc::controller::{ControlStatus, Controller, MpcVmController};
 use sea_mpc::feedforward::{FeedforwardConfig, FeedforwardPlan};
@@ -16,11 +16,6 @@ use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
 use std::sync::Arc;
-
-fn sea() -> SeaParams {
-    let text = std::fs::read_to_string(common::fixture("sea_arm.sea.toml")).unwrap();
-    SeaParams::from_toml_str(&text).unwrap()
-}
 
 /// 10 cm steps of the end-effector reference, +x at `t_step` and +z 1 s later (the first
 /// two steps of the experiment), orientation held. The second target is close to the
@@ -143,18 +138,6 @@ fn ff2_plan_respects_the_actuator_limits_on_a_step() {
     // settled 0.9 s after the first step (the IK converges; the second target is where it
     // chatters)
     assert!(ff2.motor_velocity(1.1).amax() < 0.05 * sea.gear_ratio[0]);
-}
-
-/// Joint-space minimum-jerk move, sampled every `dt`.
-fn joint_move(dq: &[f64; 6], t_move: f64, t_end: f64, dt: f64) -> Vec<DVector<f64>> {
-    let n = (t_end / dt).round() as usize;
-    (0..=n)
-        .map(|k| {
-            let s = (k as f64 * dt / t_move).clamp(0.0, 1.0);
-            let p = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
-            DVector::from_fn(6, |i, _| q0()[i] + dq[i] * p)
-        })
-        .collect()
 }
 
 /// Worst joint error of the plan driven open loop (held `motor_velocity_over` per 1 ms) on a

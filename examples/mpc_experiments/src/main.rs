@@ -276,6 +276,20 @@ impl Controller for OpenLoopPlan {
     }
 }
 
+/// The FF2 study and diagnostic variants, in the order they run and are reported.
+const FF2_STUDIES: [Ctl; 10] = [
+    Ctl::Ff2StudyNoLimits,
+    Ctl::Ff2StudyNoLagCompensation,
+    Ctl::Ff2StudyPlantLosses,
+    Ctl::Ff2DiagPlantNoLosses,
+    Ctl::Ff2DiagPlantFastMotor,
+    Ctl::Ff2DiagPlantIdeal,
+    Ctl::Ff2DiagOpenLoop,
+    Ctl::Ff2DiagMpcSubsteps2,
+    Ctl::Ff2DiagMpcSubsteps4,
+    Ctl::Ff2DiagMpcSubsteps4NoObserver,
+];
+
 impl Ctl {
     fn name(self) -> &'static str {
         match self {
@@ -1195,18 +1209,9 @@ fn main() -> Result<(), ExpError> {
         Ctl::MpcVmFfNoObserver,
         Ctl::MpcVmFf2,
         Ctl::MpcVmFf2NoObserver,
-        Ctl::Ff2StudyNoLimits,
-        Ctl::Ff2StudyNoLagCompensation,
-        Ctl::Ff2StudyPlantLosses,
-        Ctl::Ff2DiagPlantNoLosses,
-        Ctl::Ff2DiagPlantFastMotor,
-        Ctl::Ff2DiagPlantIdeal,
-        Ctl::Ff2DiagOpenLoop,
-        Ctl::Ff2DiagMpcSubsteps2,
-        Ctl::Ff2DiagMpcSubsteps4,
-        Ctl::Ff2DiagMpcSubsteps4NoObserver,
     ]
     .into_iter()
+    .chain(FF2_STUDIES)
     .filter(|c| {
         only.as_ref()
             .is_none_or(|o| o.iter().any(|n| n == c.name()))
@@ -1401,21 +1406,10 @@ fn main() -> Result<(), ExpError> {
             }
             _ => Value::Null,
         };
-        let ff2_studies: Vec<Value> = [
-            Ctl::Ff2StudyNoLimits,
-            Ctl::Ff2StudyNoLagCompensation,
-            Ctl::Ff2StudyPlantLosses,
-            Ctl::Ff2DiagPlantNoLosses,
-            Ctl::Ff2DiagPlantFastMotor,
-            Ctl::Ff2DiagPlantIdeal,
-            Ctl::Ff2DiagOpenLoop,
-            Ctl::Ff2DiagMpcSubsteps2,
-            Ctl::Ff2DiagMpcSubsteps4,
-            Ctl::Ff2DiagMpcSubsteps4NoObserver,
-        ]
-        .iter()
-        .map(|&c| json!({"controller": c.name(), "checks": ff_checks(c)}))
-        .collect();
+        let ff2_studies: Vec<Value> = FF2_STUDIES
+            .iter()
+            .map(|&c| json!({"controller": c.name(), "checks": ff_checks(c)}))
+            .collect();
         checks.push(json!({
             "rate_hz": rate,
             "nominal_mpc_vm_position_ise_le_id": sum(vm_n, "position_ise_m2") <= sum(id_n, "position_ise_m2"),

@@ -83,6 +83,25 @@ impl TaskReference for Move {
     }
 }
 
+/// The sea_arm's actuator parameters (`sea_arm.sea.toml`).
+pub fn sea() -> SeaParams {
+    let text = std::fs::read_to_string(fixture("sea_arm.sea.toml")).unwrap();
+    SeaParams::from_toml_str(&text).unwrap()
+}
+
+/// Joint-space minimum-jerk move from [`Q0`] by `dq` in `t_move`, then held, sampled every
+/// `dt` up to `t_end`.
+pub fn joint_move(dq: &[f64; 6], t_move: f64, t_end: f64, dt: f64) -> Vec<DVector<f64>> {
+    let n = (t_end / dt).round() as usize;
+    (0..=n)
+        .map(|k| {
+            let s = (k as f64 * dt / t_move).clamp(0.0, 1.0);
+            let p = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+            DVector::from_fn(6, |i, _| q0()[i] + dq[i] * p)
+        })
+        .collect()
+}
+
 /// A plant on `model` at rest at [`Q0`], 1 ms RK4.
 pub fn plant(model: &Model, sea: &SeaParams) -> SeaPlant {
     let st = PlantState::at_rest(model, sea, &q0()).unwrap();
