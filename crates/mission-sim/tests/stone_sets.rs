@@ -93,6 +93,11 @@ fn limestones_fixture_is_valid_and_reproducible() {
 }
 
 #[test]
+fn bedded_limestones_fixture_is_valid_and_reproducible() {
+    check_set(&StoneSetSpec::limestones_bedded(), 0.2, 1.5, 12);
+}
+
+#[test]
 fn shapes_are_varied() {
     // elongated and flat stones both occur in the boulder set
     let m = read_manifest(&fixtures_dir().join("boulders")).unwrap();
