@@ -14,7 +14,9 @@
 //! moves no stone more than 5 mm / 2°.
 //!
 //! Other flags: `--set limestones_bedded` (fixture set, default `limestones`),
-//! `--contact-hz HZ` (rapier contact natural frequency, default 30), `--face-quads 0|1`,
+//! `--contact-hz HZ` (rapier contact natural frequency; overrides the default session-6
+//! rule `--contact-matched 1`: f = 0.125 · solver_iterations / dt = 240 Hz, see README),
+//! `--face-quads 0|1`,
 //! `--rapier-sweep 1 [--sweep-quads 1]` (the rapier-setting sweep on the five fixture seats of
 //! `tests/tower_seats.rs`, session 5), `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
 //! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`, `--n-seat-seeds`,
@@ -23,7 +25,8 @@
 //! `--check-last-support 0|1`, `--dissertation 1` (Table 6.1 search only: no face or seat seeds, no margin term,
 //! no look-ahead, no settling or noise checks).
 //!
-//! Prints one JSON object: {runs, all_four_fraction, seconds_per_stone_median, per_run}.
+//! Prints one JSON object: {runs, all_four_fraction, seconds_per_stone_median (wall),
+//! cpu_seconds_per_stone_median (process CPU, all threads), per_run}.
 
 mod common;
 
@@ -45,6 +48,34 @@ fn arg(args: &[String], name: &str, default: f64) -> f64 {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok())
         .unwrap_or(default)
+}
+
+/// CPU time (user + system, s) of the whole process, all threads, from /proc/self/stat
+/// (Linux; clock ticks of 10 ms). `None` elsewhere. Wall time on a loaded 2-core machine
+/// says little about the search itself; this is what `cpu_seconds_per_stone_*` report.
+fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // fields after the parenthesised command name; utime, stime are fields 14, 15
+    let rest = stat.rsplit_once(')')?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+fn median_or_none(v: &mut [f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| median(v))
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() {
+        0.0
+    } else if v.len() % 2 == 1 {
+        v[v.len() / 2]
+    } else {
+        (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0
+    }
 }
 
 /// A "detected" orientation: the stone lying on one of its stable hull faces, random yaw.
@@ -177,7 +208,16 @@ fn main() {
         cfg.com_margin = 0.0;
     }
     cfg.friction = arg(&args, "--friction", cfg.friction);
-    cfg.contact_hz = arg(&args, "--contact-hz", cfg.contact_hz);
+    if args.iter().any(|a| a == "--contact-hz") {
+        // An explicit frequency overrides the session-6 substep-matched rule.
+        cfg.contact_hz = arg(&args, "--contact-hz", cfg.contact_hz);
+        cfg.contact_substep_matched = false;
+    }
+    cfg.contact_substep_matched = arg(
+        &args,
+        "--contact-matched",
+        f64::from(u8::from(cfg.contact_substep_matched)),
+    ) > 0.5;
     cfg.face_quads = arg(&args, "--face-quads", f64::from(u8::from(cfg.face_quads))) > 0.5;
     cfg.n_local = arg(&args, "--n-local", cfg.n_local as f64) as usize;
     cfg.n_face_seeds = arg(&args, "--n-face-seeds", cfg.n_face_seeds as f64) as usize;
@@ -271,6 +311,7 @@ fn main() {
     };
     let mut per_run = Vec::new();
     let mut secs = Vec::new();
+    let mut cpu_secs = Vec::new();
     let mut all_four = 0;
     let mut stacked_hist = vec![0usize; n_stones + 1];
     for run in 0..runs {
@@ -289,10 +330,13 @@ fn main() {
         let mut failure: Option<String> = None;
         while !avail.is_empty() {
             let t0 = Instant::now();
+            let c0 = process_cpu_seconds();
             let plan = search_tower_pose(&inventory, &avail, &current, &state, &cfg, rng.random())
                 .expect("valid search input");
             let dt = t0.elapsed().as_secs_f64();
+            let cpu = c0.zip(process_cpu_seconds()).map(|(a, b)| b - a);
             secs.push(dt);
+            cpu_secs.extend(cpu);
             let Some(best) = plan.best else {
                 failure = Some(format!(
                     "no valid pose at level {}: {:?}",
@@ -318,6 +362,7 @@ fn main() {
                 "seat_rejections": plan.seat_rejections,
                 "candidates": plan.per_stone.len(),
                 "seconds": dt,
+                "cpu_seconds": cpu,
                 "stand": rep,
             }));
             if !rep.stands {
@@ -383,14 +428,8 @@ fn main() {
             "levels": levels,
         }));
     }
-    secs.sort_by(f64::total_cmp);
-    let median = if secs.is_empty() {
-        0.0
-    } else if secs.len() % 2 == 1 {
-        secs[secs.len() / 2]
-    } else {
-        (secs[secs.len() / 2 - 1] + secs[secs.len() / 2]) / 2.0
-    };
+    let median = median(&mut secs);
+    let cpu_median = median_or_none(&mut cpu_secs);
     let out = serde_json::json!({
         "stone_source": source,
         "pool": pool.iter().map(|&i| inventory[i].id.clone()).collect::<Vec<_>>(),
@@ -403,6 +442,9 @@ fn main() {
         "stones_standing_histogram": stacked_hist,
         "seconds_per_stone_median": median,
         "seconds_per_stone_max": secs.last().copied().unwrap_or(0.0),
+        "cpu_seconds_per_stone_median": cpu_median,
+        "cpu_seconds_per_stone_max": cpu_secs.last().copied(),
+        "load_average_at_end": std::fs::read_to_string("/proc/loadavg").ok(),
         "per_run": per_run,
     });
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
@@ -445,7 +487,7 @@ impl Variant {
             ccd: false,
             prediction: ip.normalized_prediction_distance,
             skin: 0.0,
-            soft_hz: ip.contact_softness.natural_frequency,
+            soft_hz: cfg.effective_contact_hz(),
             soft_zeta: ip.contact_softness.damping_ratio,
             clustering: ip.contact_clustering,
             friction: cfg.friction,
@@ -733,6 +775,7 @@ fn rapier_sweep(inv: &[TowerStone], cfg: &TowerConfig) {
         v(&|x| x.prediction = 0.002, "prediction distance x0.1"),
         v(&|x| x.skin = 5e-4, "contact skin 0.5 mm"),
         v(&|x| x.soft_hz = 120.0, "contact natural frequency 120 Hz"),
+        v(&|x| x.soft_hz = 30.0, "contact 30 Hz (rapier default)"),
         v(&|x| x.soft_zeta = 1.0, "contact damping ratio 1"),
         v(&|x| x.clustering = false, "contact clustering off"),
         v(&|x| x.base_fixed = true, "lower stone fixed"),

@@ -13,7 +13,10 @@
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
 //! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
 //! `--widenings N` (3: rim-band doublings), `--rim-per-face N` (8), `--no-planar` (plain convex hulls as physics shapes
-//! instead of planarised ones), `--planar-offset M` (0.003). Per stone and in the totals, `cpu_seconds` is the process
+//! instead of planarised ones), `--planar-offset M` (0.003), `--no-face-quads` (parry's own face
+//! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
+//! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
+//! failed call, 0 = off). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -90,6 +93,16 @@ fn main() {
     }
     if args.iter().any(|a| a == "--no-valley") {
         cfg.valley_candidates = false;
+    }
+    if args.iter().any(|a| a == "--no-seats") {
+        cfg.seat_candidates = false;
+    }
+    if args.iter().any(|a| a == "--no-polygon-contacts") {
+        cfg.polygon_contacts = false;
+    }
+    cfg.roll_candidates = arg(&args, "--roll", cfg.roll_candidates);
+    if args.iter().any(|a| a == "--no-face-quads") {
+        cfg.face_quads = false;
     }
     if args.iter().any(|a| a == "--no-route-rest") {
         cfg.rest_resting_route = false;

@@ -101,6 +101,7 @@
 //! assert!(z > 0.1 && z < 0.3, "{z}");
 //! ```
 
+mod contacts;
 mod diagnose;
 mod eval;
 mod maps;
@@ -292,6 +293,38 @@ pub struct WallConfig {
     /// Feasible candidates (cheapest first) that may go through the long check before
     /// the call gives up.
     pub final_check_candidates: usize,
+    /// Face-quad contacts in every wall rapier world (candidate settling, pre-screen,
+    /// whole-wall checks, evaluation): support faces of the planar hulls are the
+    /// largest-area 4-corner quads of the face polygon
+    /// ([`crate::tower::contact::FaceQuadDispatcher`]) instead of parry's first four
+    /// corners (beyond the dissertation; session 6).
+    pub face_quads: bool,
+    /// Equilibrium contacts from the faces of the physics shapes (face polygons clipped
+    /// against each other, corners on faces, terrain under the stone; see
+    /// `wall::contacts`) instead of rapier's one manifold per pair (beyond the
+    /// dissertation; session 6).
+    pub polygon_contacts: bool,
+    /// When no simulated candidate is feasible, the cheapest this many that slid or
+    /// rolled are simulated on for `roll_time`, and those that come to rest inside the
+    /// target are judged again from their rest pose (`CandidateRoute::Rolled`; 0 = off;
+    /// beyond the dissertation, session 6).
+    pub roll_candidates: usize,
+    /// Simulated time of the roll (s).
+    pub roll_time: f64,
+    /// Seat candidates (session 6, beyond the dissertation; `CandidateRoute::Seat`): each
+    /// stone's stable facets set onto the exposed near-horizontal top facets of the
+    /// placed stones' physics shapes, and onto the midpoints of pairs of them.
+    pub seat_candidates: bool,
+    /// Largest tilt of a seat facet from horizontal (rad).
+    pub seat_tilt: f64,
+    /// Smallest seat facet area (m²).
+    pub seat_min_area: f64,
+    /// Two facets of different stones closer than this form a pair seat (m).
+    pub seat_pair_distance: f64,
+    /// Lowest seats kept per call.
+    pub seat_max: usize,
+    /// Yaw angles sampled per seat and stone facet.
+    pub seat_yaws: usize,
 }
 
 impl Default for WallConfig {
@@ -362,6 +395,16 @@ impl Default for WallConfig {
             final_check_time: 5.0,
             max_final_move: 0.01,
             final_check_candidates: 3,
+            face_quads: true,
+            polygon_contacts: true,
+            roll_candidates: 12,
+            roll_time: 2.0,
+            seat_candidates: true,
+            seat_tilt: 30f64.to_radians(),
+            seat_min_area: 0.01,
+            seat_pair_distance: 0.8,
+            seat_max: 16,
+            seat_yaws: 4,
         }
     }
 }
@@ -414,6 +457,10 @@ impl WallConfig {
             ("contact_gap", self.contact_gap),
             ("support_tolerance", self.support_tolerance),
             ("prescreen_time", self.prescreen_time),
+            ("roll_time", self.roll_time),
+            ("seat_tilt", self.seat_tilt),
+            ("seat_min_area", self.seat_min_area),
+            ("seat_pair_distance", self.seat_pair_distance),
             ("max_rest_angle", self.max_rest_angle),
         ];
         crate::error::check_non_negative(&nonneg)?;
@@ -899,6 +946,12 @@ pub enum CandidateRoute {
     Resting,
     /// A resting orientation slid along the rim to a local minimum of its CoM height.
     Valley,
+    /// A stable facet of the stone set onto an exposed top facet (or a pair of facets)
+    /// of the placed stones, yaw sampled (session 6; see `WallConfig::seat_candidates`).
+    Seat,
+    /// A candidate of another route that slid or rolled in the physics checks, taken at
+    /// the pose it came to rest in (session 6; see `WallConfig::roll_candidates`).
+    Rolled,
 }
 
 /// One evaluated candidate.
@@ -953,6 +1006,11 @@ pub struct WallPlanStats {
     pub final_checks: usize,
     /// Unsupported fits (lowest first) sent to physics to judge their support.
     pub physics_support: usize,
+    /// Rolled candidates: rest poses after a slide or roll that passed the geometric
+    /// checks and were simulated again.
+    pub rolled: usize,
+    /// Seat candidates fitted (before the geometric checks).
+    pub seats: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

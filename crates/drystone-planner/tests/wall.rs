@@ -392,6 +392,7 @@ fn planar_physics_shape_rests_boulders_on_their_faces() {
     // per shape (planar, plain hull): displacement of each boulder in 3 s on its largest
     // stable facet, released 1 mm above flat terrain
     let mut moves = [Vec::new(), Vec::new()];
+    let mut margins = [Vec::new(), Vec::new()];
     for id in ["b000", "b001", "b002", "b003", "b004"] {
         let Ok(mesh) = common::read_ply(&dir.join(format!("{id}.ply"))) else {
             eprintln!("fixtures/stones/boulders absent: skipped");
@@ -422,15 +423,32 @@ fn planar_physics_shape_rests_boulders_on_their_faces() {
             moves[k].push(st.max_displacement);
             let mut settled = ab.clone();
             settled.placed[0].t_world_stone = st.poses[0];
-            let m0 = wall_equilibrium(&ab, &WallConfig::default())
-                .unwrap()
-                .margin;
-            let m1 = wall_equilibrium(&settled, &WallConfig::default())
-                .unwrap()
-                .margin;
-            eprintln!("{id} {k} margin released {m0:.3} settled {m1:.3}");
+            // margins of the settled stone: rapier manifolds without / with face quads,
+            // polygon contacts (the default)
+            let manifolds = WallConfig {
+                polygon_contacts: false,
+                face_quads: false,
+                ..WallConfig::default()
+            };
+            let quads = WallConfig {
+                polygon_contacts: false,
+                ..WallConfig::default()
+            };
+            let m = [manifolds, quads, WallConfig::default()]
+                .map(|c| wall_equilibrium(&settled, &c).unwrap().margin);
+            eprintln!(
+                "{id} shape {k}: settled margin parry {:.3}, face quads {:.3}, polygons {:.3}",
+                m[0], m[1], m[2]
+            );
+            margins[k].push(m[2]);
         }
     }
+    // polygon contacts: every boulder lying still on a face has a positive margin
+    // (rapier's manifolds gave −2 for 3 of 5 planar and 4 of 5 plain-hull shapes)
+    assert!(
+        margins.iter().flatten().all(|&m| m > 0.0),
+        "polygon-contact margins {margins:?}"
+    );
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (mp, mh) = (mean(&moves[0]), mean(&moves[1]));
     eprintln!(
@@ -441,4 +459,135 @@ fn planar_physics_shape_rests_boulders_on_their_faces() {
     // 5.0/9.4/3.7/9.7/8.8 mm — better on average, not on every stone
     assert!(moves[0].iter().all(|&m| m < 0.03), "{moves:?}");
     assert!(mp <= mh, "planar mean {mp} > plain hull mean {mh}");
+}
+
+/// A 0.8 x 0.8 x 0.4 m base box on flat terrain and a 0.4 m cube on it shifted by `dx`
+/// along the base's x axis, the whole stack turned by `yaw` about z.
+fn wall_stack(dx: f64, yaw: f64) -> AsBuilt {
+    let base = WallStone::new(
+        "base",
+        &StoneMesh::cuboid(Vector3::new(0.8, 0.8, 0.4)),
+        2700.0,
+    )
+    .unwrap();
+    let top = WallStone::new(
+        "top",
+        &StoneMesh::cuboid(Vector3::new(0.4, 0.4, 0.4)),
+        2700.0,
+    )
+    .unwrap();
+    let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let at = |s: &WallStone, x: f64, z: f64| {
+        let c = q * Vector3::new(x, 0.0, z) + Vector3::new(1.0, 0.0, 0.0);
+        s.mesh_pose(&Isometry3::from_parts(Translation3::from(c), q))
+    };
+    AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![
+            PlacedWallStone {
+                t_world_stone: at(&base, 0.0, 0.2),
+                stone: base,
+            },
+            PlacedWallStone {
+                t_world_stone: at(&top, dx, 0.6),
+                stone: top,
+            },
+        ],
+    }
+}
+
+#[test]
+fn wall_equilibrium_agrees_with_rapier_on_offset_stacks() {
+    // the cube's CoM leaves the base at dx = 0.4
+    let cfg = WallConfig::default();
+    for yaw in [0.0, 0.5] {
+        let mut last = f64::INFINITY;
+        for dx in [0.0, 0.15, 0.3, 0.45, 0.55] {
+            let ab = wall_stack(dx, yaw);
+            let m = wall_equilibrium(&ab, &cfg).unwrap().margin;
+            let stands = settle_wall(&ab, &cfg, 2.0).unwrap().max_displacement < 0.01;
+            assert_eq!(
+                m >= 0.0,
+                stands,
+                "yaw {yaw}, dx {dx}: margin {m}, rapier stands {stands}"
+            );
+            // more overhang, smaller margin
+            assert!(m <= last + 1e-6, "yaw {yaw}, dx {dx}: {m} after {last}");
+            last = m;
+        }
+    }
+    // the rapier-manifold contacts (session 5) on the same stacks, for comparison only
+    let manifolds = WallConfig {
+        polygon_contacts: false,
+        ..cfg
+    };
+    for dx in [0.0, 0.3] {
+        let m = wall_equilibrium(&wall_stack(dx, 0.5), &manifolds)
+            .unwrap()
+            .margin;
+        eprintln!("dx {dx}, yaw 0.5: rapier-manifold margin {m:.3}");
+    }
+}
+
+#[test]
+fn seat_candidates_set_a_box_flat_on_the_course_below() {
+    // a 1 m wall whose first course is one 1.0 x 0.6 x 0.3 box: the next box must go on top
+    let target = WallTarget::double_faced(1.0, 1.0, 0.6, 0.6, Isometry3::identity()).unwrap();
+    let base = WallStone::new(
+        "base",
+        &StoneMesh::cuboid(Vector3::new(1.0, 0.6, 0.3)),
+        2700.0,
+    )
+    .unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![PlacedWallStone {
+            t_world_stone: base.mesh_pose(&Isometry3::translation(0.5, 0.0, 0.15)),
+            stone: base,
+        }],
+    };
+    let inv = vec![
+        WallStone::new(
+            "top",
+            &StoneMesh::cuboid(Vector3::new(0.5, 0.4, 0.3)),
+            2700.0,
+        )
+        .unwrap(),
+    ];
+    let cfg = WallConfig {
+        verify_candidates: 1,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    assert!(p.stats.seats > 0);
+    let seats: Vec<_> = p
+        .candidates
+        .iter()
+        .filter(|c| c.route == CandidateRoute::Seat)
+        .collect();
+    assert!(!seats.is_empty());
+    // every seat candidate that passed the geometry lies flat on the base's top
+    for c in seats.iter().filter(|c| {
+        c.outcome == CandidateOutcome::NotSimulated
+            || c.outcome == CandidateOutcome::Feasible
+            || c.outcome == CandidateOutcome::Chosen
+    }) {
+        let z = inv[0].com_pose(&c.t_world_stone).translation.vector.z;
+        // on one of its faces: CoM 0.15, 0.2 or 0.25 above the base's top z = 0.3
+        assert!(
+            [0.45, 0.5, 0.55].iter().any(|h| (z - h).abs() < 0.02),
+            "seat z {z}"
+        );
+    }
+    assert!(
+        seats.iter().any(|c| matches!(
+            c.outcome,
+            CandidateOutcome::Feasible | CandidateOutcome::Chosen
+        )),
+        "{:?}",
+        seats.iter().map(|c| c.outcome).collect::<Vec<_>>()
+    );
+    let z = inv[0].com_pose(&p.t_world_stone).translation.vector.z;
+    assert!(z > 0.4, "chosen CoM z {z}");
 }

@@ -55,6 +55,7 @@ pub mod grid;
 pub mod gripper;
 pub mod object;
 pub mod plan;
+pub mod push;
 pub mod synthetic;
 
 pub use cloud::{CloudParams, Plane, PlanningCloud, PointSource, SiteInputs, build_planning_cloud};
@@ -66,6 +67,7 @@ pub use force_closure::{Contact, FrictionModel};
 pub use grid::PointGrid;
 pub use gripper::{Gripper, GripperParams, Jaw, Prism};
 pub use object::ObjectModel;
+pub use push::PushPrediction;
 pub use plan::{
     Detection, GraspCosts, GraspPlan, NoGraspReason, PlanRequest, PlanStats, PlannerParams,
     RankedGrasp, StageTimings, detect_hypotheses, plan_grasps,

@@ -14,6 +14,7 @@ use crate::force_closure::{
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
 use crate::object::ObjectModel;
+use crate::push::{PushPrediction, RestingObject};
 use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand::seq::index::sample as sample_indices;
@@ -115,6 +116,32 @@ pub struct PlannerParams {
     /// (default 2700, gneiss).
     #[serde(default = "default_density")]
     pub object_density: f64,
+    /// Push check (not in the dissertation; **on by default**, needs the
+    /// pick site's ground plane for the tip test): with coupled jaws the
+    /// first jaw to touch pushes the object until the other touches
+    /// ([`RankedGrasp::push`], [`crate::push`]). Grasps predicted to tip
+    /// the object while pushing it farther than `push_tip_free`, or to push
+    /// it farther than `push_max_distance`, are ranked after the others;
+    /// among the cascade's stage-3 survivors that pass, the shortest push
+    /// (the most centred grasp) comes first. Off = the cascade order.
+    #[serde(default = "default_true")]
+    pub push_check: bool,
+    /// Longest accepted push, m (default 0.10, a choice of this crate).
+    #[serde(default = "default_push_max")]
+    pub push_max_distance: f64,
+    /// Pushes up to this distance are accepted even if predicted to tip
+    /// the object, m (default 0.01, a choice of this crate).
+    #[serde(default = "default_push_tip_free")]
+    pub push_tip_free: f64,
+    /// Friction coefficient between the object and the ground at the pick
+    /// (default 0.6, rock on rock), used by the push check.
+    #[serde(default = "default_ground_friction")]
+    pub ground_friction: f64,
+    /// Model vertices within this height of the lowest one (above the pick
+    /// ground plane) are the support points of the push check, m (default
+    /// 0.03).
+    #[serde(default = "default_support_tolerance")]
+    pub support_tolerance: f64,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -148,6 +175,21 @@ fn default_density() -> f64 {
 fn nan() -> f64 {
     f64::NAN
 }
+fn default_true() -> bool {
+    true
+}
+fn default_push_max() -> f64 {
+    0.10
+}
+fn default_push_tip_free() -> f64 {
+    0.01
+}
+fn default_ground_friction() -> f64 {
+    0.6
+}
+fn default_support_tolerance() -> f64 {
+    0.03
+}
 
 impl Default for PlannerParams {
     fn default() -> Self {
@@ -174,6 +216,11 @@ impl Default for PlannerParams {
             hold_check_top: default_hold_check_top(),
             hold_safety: default_hold_safety(),
             object_density: default_density(),
+            push_check: true,
+            push_max_distance: default_push_max(),
+            push_tip_free: default_push_tip_free(),
+            ground_friction: default_ground_friction(),
+            support_tolerance: default_support_tolerance(),
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -249,6 +296,10 @@ impl PlannerParams {
         non_negative("max_closing_push", self.max_closing_push)?;
         non_negative("friction_margin", self.friction_margin)?;
         positive("object_density", self.object_density)?;
+        non_negative("push_max_distance", self.push_max_distance)?;
+        non_negative("push_tip_free", self.push_tip_free)?;
+        non_negative("ground_friction", self.ground_friction)?;
+        non_negative("support_tolerance", self.support_tolerance)?;
         if !(self.hold_safety.is_finite() && self.hold_safety >= 1.0) {
             return Err(GraspError::InvalidParameter {
                 name: "hold_safety",
@@ -351,6 +402,11 @@ pub struct RankedGrasp {
     /// difference of the two static contact angles times the mean distance
     /// of the contacts from their hinges.
     pub closing_push: f64,
+    /// Signed shift of the object along the TCP `y` axis while the coupled
+    /// jaws close, m ([`Hypothesis::closing_shift`]; 0 for the static
+    /// closing model).
+    #[serde(default)]
+    pub closing_shift: f64,
     /// Holding capacity, N (NaN if not computed, i.e. outside the best
     /// `PlannerParams::hold_check_top` ranks or with an unknown torque
     /// limit): the largest weight the closing drive holds with these
@@ -359,6 +415,11 @@ pub struct RankedGrasp {
     /// hold if it is at least `hold_safety` × the object's weight.
     #[serde(default = "nan")]
     pub hold_capacity: f64,
+    /// Push check of the coupled closing at the pick
+    /// ([`PlannerParams::push_check`]; the default value, NaN forces and
+    /// accepted, if the check is off).
+    #[serde(default)]
+    pub push: PushPrediction,
 }
 
 /// Counts per stage.
@@ -393,6 +454,9 @@ pub struct PlanStats {
     /// Object weight used by the holding check, N.
     #[serde(default)]
     pub weight: f64,
+    /// Grasps rejected by the push check (ranked after the accepted ones).
+    #[serde(default)]
+    pub push_rejected: usize,
 }
 
 /// Wall-clock time per stage, s.
@@ -730,11 +794,69 @@ pub fn plan_grasps(
     let t4 = Instant::now();
     let n_place = place.placement_direction;
     let palm = gripper.palm_center();
+    let mass = obj.mass().unwrap_or(params.object_density * obj.volume());
+    stats.weight = mass * 9.81;
+    // Push check: the object resting at the pick.
+    let t_pick_obj = req.pick.t_map_object;
+    let resting = req.pick.ground.filter(|_| params.push_check).map(|pl| {
+        let verts: Vec<Point3<f64>> = obj.vertices().iter().map(|v| t_pick_obj * v).collect();
+        RestingObject::new(
+            pl.normal,
+            pl.offset,
+            &verts,
+            t_pick_obj * obj.centroid(),
+            stats.weight,
+            params.ground_friction,
+            params.support_tolerance,
+        )
+    });
+    let predict_push = |h: &Hypothesis, distance: f64| -> PushPrediction {
+        if !params.push_check {
+            return PushPrediction::default();
+        }
+        // The jaw that touches first pushes: with the coupled model the
+        // object moves towards the left jaw (δ > 0) when the right one
+        // pushes; statically, the jaw with the larger contact angle
+        // touches first.
+        let k = if params.coupled_closing {
+            usize::from(h.closing_shift > 0.0)
+        } else {
+            usize::from(h.contact_angles[1] > h.contact_angles[0])
+        };
+        let c = t_pick_place * h.contacts[k].point;
+        let f = t_pick_place.rotation * h.contacts[k].normal;
+        let (slide_force, tip_force, slides) = match &resting {
+            Some(r) => {
+                let (s, t) = r.push_forces(&c, &f);
+                (s, t, s.is_finite() && s < t)
+            }
+            None => (f64::NAN, f64::NAN, true),
+        };
+        PushPrediction {
+            distance,
+            slide_force,
+            tip_force,
+            slides,
+            accepted: distance <= params.push_max_distance
+                && (slides || distance <= params.push_tip_free),
+        }
+    };
     let mut cands: Vec<RankedGrasp> = free
         .into_iter()
         .map(|(h, m, pick_pose)| {
             let n_app: Vector3<f64> = -(h.t_map_tcp.rotation * Vector3::x());
             let r = centroid - h.t_map_tcp * palm;
+        let closing_push = if params.coupled_closing {
+                h.closing_shift.abs()
+            } else {
+                let inv = h.t_map_tcp.inverse();
+                let r = |k: usize, jaw: crate::gripper::Jaw| {
+                    (inv * h.contacts[k].point - gripper.pivot(jaw)).xy().norm()
+                };
+                let rm =
+                    0.5 * (r(0, crate::gripper::Jaw::Left) + r(1, crate::gripper::Jaw::Right));
+                0.5 * (h.contact_angles[0] - h.contact_angles[1]).abs() * rm
+            };
             RankedGrasp {
                 rank: 0,
                 stage: 1,
@@ -755,17 +877,9 @@ pub fn plan_grasps(
                 lp_margin: m,
                 load_capacity: f64::NAN,
                 hold_capacity: f64::NAN,
-                closing_push: if params.coupled_closing {
-                    h.closing_shift.abs()
-                } else {
-                    let inv = h.t_map_tcp.inverse();
-                    let r = |k: usize, jaw: crate::gripper::Jaw| {
-                        (inv * h.contacts[k].point - gripper.pivot(jaw)).xy().norm()
-                    };
-                    let rm =
-                        0.5 * (r(0, crate::gripper::Jaw::Left) + r(1, crate::gripper::Jaw::Right));
-                    0.5 * (h.contact_angles[0] - h.contact_angles[1]).abs() * rm
-                },
+                closing_push,
+                closing_shift: h.closing_shift,
+                push: predict_push(h, closing_push),
             }
         })
         .collect();
@@ -818,11 +932,19 @@ pub fn plan_grasps(
         g
     }));
     ranked.extend(out1);
+    if params.push_check {
+        // Accepted pushes first (stage-3 survivors by push distance, the
+        // rest in cascade order), then the rejected ones in cascade order.
+        let (mut ok, bad): (Vec<_>, Vec<_>) = ranked.into_iter().partition(|g| g.push.accepted);
+        stats.push_rejected = bad.len();
+        let n3 = ok.iter().take_while(|g| g.stage == 3).count();
+        ok[..n3].sort_by(|a, b| a.push.distance.total_cmp(&b.push.distance));
+        ok.extend(bad);
+        ranked = ok;
+    }
     // Holding check: can the closing drive hold the weight (and its moment
     // about the contact line) with these contacts?
     let t_max = gp.max_closing_torque;
-    let mass = obj.mass().unwrap_or(params.object_density * obj.volume());
-    stats.weight = mass * 9.81;
     let n_hold = if t_max > 0.0 {
         params.hold_check_top.min(ranked.len())
     } else {

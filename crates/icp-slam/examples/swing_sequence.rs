@@ -3,7 +3,7 @@
 //! one JSON object with accuracy and timing.
 //!
 //! `cargo run --release -p icp-slam --features sim --example swing_sequence [-- --scans N]
-//! [--export DIR] [--cache DIR] [--keyframes] [--default-sigmas] [--icp-info-scale S] [--normal-k K]
+//! [--export DIR] [--cache DIR] [--last-m] [--no-refresh] [--default-sigmas] [--icp-info-scale S] [--normal-k K]
 //! [--diag] [--verbose]`
 
 use std::io::Write;
@@ -77,6 +77,15 @@ fn cached_scan(
     pts
 }
 
+/// Mapper event counts over the run.
+#[derive(Default)]
+struct Counts {
+    accepted: usize,
+    matched: usize,
+    rebuilds: usize,
+    reassemblies: usize,
+}
+
 fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -135,7 +144,16 @@ fn main() {
     if args.iter().any(|a| a == "--p2p") {
         cfg.icp.method = icp_slam::IcpMethod::PointToPoint;
     }
-    cfg.submap_from_keyframes = args.iter().any(|a| a == "--keyframes");
+    // keyframe submaps are the default; `--last-m` selects §4.3.2's last m pairs
+    // (`--keyframes` is accepted for older command lines)
+    if args.iter().any(|a| a == "--last-m") {
+        cfg.submap_from_keyframes = false;
+    }
+    // `--no-refresh`: never re-assemble a reused submap (sessions <= 5: stale keyframe poses)
+    if args.iter().any(|a| a == "--no-refresh") {
+        cfg.submap_refresh_translation = f64::INFINITY;
+        cfg.submap_refresh_rotation = f64::INFINITY;
+    }
     // the simulated state estimate drifts by 0.5 % of distance and 1 mrad/s of yaw, i.e.
     // ≈ 0.2 mm and 0.1 mrad per 0.1 s node: tell the mapper (conservatively, ~5× that)
     // unless `--default-sigmas` asks for MapperConfig's generic 1 cm / 5 mrad
@@ -164,6 +182,14 @@ fn main() {
         cfg.odom_sigma_rotation = 1e-6;
     }
     let mut mapper = Mapper::new(cfg).unwrap();
+    let mut counts = Counts::default();
+    // whole `Mapper::process` wall time of every scan that became a node
+    let mut proc_all: Vec<f64> = Vec::new();
+    let mut swing_map_rmse: Option<f64> = None;
+    let map_rmse_of = |map: &[Point3<f64>]| {
+        (map.iter().map(|p| scene.distance(p).powi(2)).sum::<f64>() / map.len().max(1) as f64)
+            .sqrt()
+    };
     let (mut reg_s, mut opt_s, mut npts) = (Vec::new(), Vec::new(), Vec::new());
     // per processed scan: submap build alone, and submap build + registration
     let (mut sub_s, mut total_s) = (Vec::new(), Vec::new());
@@ -306,7 +332,22 @@ fn main() {
             }
             eprintln!("{line}");
         }
+        let t_proc = Instant::now();
         let up = mapper.process(th, &pair.points, &odom).unwrap();
+        let proc_ms = t_proc.elapsed().as_secs_f64() * 1e3;
+        counts.rebuilds += usize::from(up.submap_rebuilt);
+        counts.reassemblies += usize::from(up.submap_reassembled);
+        if up.icp.is_some() {
+            counts.matched += 1;
+            counts.accepted += usize::from(up.icp_accepted);
+        }
+        if up.node.is_some() {
+            proc_all.push(proc_ms);
+        }
+        // the map at the end of the swing phase (the drive then moves the r_map crop)
+        if th < 60.0 && th + 0.1 >= 60.0 {
+            swing_map_rmse = Some(map_rmse_of(&mapper.map()));
+        }
         if diag && up.node.is_some() {
             let tpair = truth_pair();
             diag_pairs.push((pair.points.clone(), tpair.points, h_pose));
@@ -404,9 +445,16 @@ fn main() {
     let ate = ate_rmse(&truth_nodes, &est_final).unwrap();
     let rpe = rpe_trans_pct(&truth_nodes, &est_final).unwrap();
     let map = mapper.map();
-    let map_rmse = (map.iter().map(|p| scene.distance(p).powi(2)).sum::<f64>()
-        / map.len().max(1) as f64)
-        .sqrt();
+    let map_rmse = map_rmse_of(&map);
+    // per phase: swing (t < 60 s, base still) and drive (t >= 60 s)
+    let phase_ate = |drive: bool| {
+        let pick = |v: &[StampedPose]| -> Vec<StampedPose> {
+            v.iter().copied().filter(|(t, _)| (*t >= 60.0) == drive).collect()
+        };
+        ate_rmse(&pick(&truth_nodes), &pick(&est_final)).ok()
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    let (sub_mean, proc_mean) = (mean(&sub_s), mean(&proc_all));
     let odom_nodes: Vec<StampedPose> = truth_nodes
         .iter()
         .map(|(t, _)| (*t, interpolate(&est, *t).unwrap()))
@@ -437,6 +485,16 @@ fn main() {
         "graph_optimize_ms_median": median(&mut opt_s),
         "odometry_only_ate_m": odom_ate,
         "map_points": map.len(),
+        "ate_swing_m": phase_ate(false),
+        "ate_drive_m": phase_ate(true),
+        "map_rmse_end_of_swing_m": swing_map_rmse,
+        "icp_accepted": counts.accepted,
+        "icp_matched": counts.matched,
+        "submap_rebuilds": counts.rebuilds,
+        "submap_reassemblies": counts.reassemblies,
+        "submap_ms_mean": sub_mean,
+        "process_ms_median": median(&mut proc_all.clone()),
+        "process_ms_mean": proc_mean,
         "wall_time_s": t_start.elapsed().as_secs_f64(),
     });
     println!("{out}");

@@ -62,15 +62,24 @@ pub fn voxel_downsample(
 /// [`voxel_downsample`], the kept point lies on the sensed surface even where it is
 /// curved or at an edge, which removes a viewpoint-dependent bias from ICP.
 pub fn voxel_subsample(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64>>> {
+    Ok(voxel_subsample_indices(points, voxel)?
+        .into_iter()
+        .map(|i| points[i])
+        .collect())
+}
+
+/// The indices of the points [`voxel_subsample`] keeps, in the same (input) order.
+pub fn voxel_subsample_indices(points: &[Point3<f64>], voxel: f64) -> Result<Vec<usize>> {
     check_positive("voxel", voxel)?;
     let inv = 1.0 / voxel;
     let mut seen: HashSet<(i64, i64, i64), FastHash> =
         HashSet::with_capacity_and_hasher(points.len() / 2, FastHash);
     Ok(points
         .iter()
-        .filter(|p| p.coords.iter().all(|c| c.is_finite()))
-        .filter(|p| seen.insert(voxel_key(p, inv)))
-        .copied()
+        .enumerate()
+        .filter(|(_, p)| p.coords.iter().all(|c| c.is_finite()))
+        .filter(|(_, p)| seen.insert(voxel_key(p, inv)))
+        .map(|(i, _)| i)
         .collect())
 }
 
@@ -260,6 +269,9 @@ pub struct NnGrid {
     order: Vec<u32>,
     /// Point coordinates, in cell order (contiguous per cell).
     coords: Vec<[f64; 3]>,
+    /// Smallest and largest occupied cell key per axis.
+    key_lo: [i64; 3],
+    key_hi: [i64; 3],
 }
 
 impl NnGrid {
@@ -290,6 +302,13 @@ impl NnGrid {
                 start = i;
             }
         }
+        let (mut key_lo, mut key_hi) = ([i64::MAX; 3], [i64::MIN; 3]);
+        for ((x, y, z), _) in &keyed {
+            for (a, v) in [*x, *y, *z].into_iter().enumerate() {
+                key_lo[a] = key_lo[a].min(v);
+                key_hi[a] = key_hi[a].max(v);
+            }
+        }
         let order: Vec<u32> = keyed.iter().map(|(_, i)| *i).collect();
         let coords = order
             .iter()
@@ -304,7 +323,107 @@ impl NnGrid {
             cells,
             order,
             coords,
+            key_lo,
+            key_hi,
         })
+    }
+
+    /// Scan one cell for a point closer than `best_d2` (updated in place).
+    #[inline]
+    fn scan_cell(
+        &self,
+        key: (i64, i64, i64),
+        q: &Point3<f64>,
+        best_d2: &mut f64,
+        best: &mut Option<usize>,
+    ) {
+        if let Some(&(a, b)) = self.cells.get(&key) {
+            for k in a as usize..b as usize {
+                let c = self.coords[k];
+                let d2 = (c[0] - q.x).powi(2) + (c[1] - q.y).powi(2) + (c[2] - q.z).powi(2);
+                if d2 <= *best_d2 {
+                    *best_d2 = d2;
+                    *best = Some(k);
+                }
+            }
+        }
+    }
+
+    /// Nearest point within any `radius` of `q` (`(index, squared distance)`), or
+    /// `None`: exact (the same answer as a k-d tree, up to ties) also beyond
+    /// [`NnGrid::reach`]. Cells are visited in shells of growing Chebyshev distance from
+    /// the query's cell; a cell is skipped when its box is farther than the best point so
+    /// far, and the search stops once the next shell's nearest possible point, `(s − 1)`
+    /// cells away, is farther than the best. For radii within the reach it equals
+    /// [`NnGrid::nearest_within`].
+    pub fn nearest_any(&self, q: &Point3<f64>, radius: f64) -> Option<(usize, f64)> {
+        if radius <= self.reach {
+            return self.nearest_within(q, radius);
+        }
+        if radius.is_nan() {
+            return None;
+        }
+        let h = 1.0 / self.inv;
+        let own = [
+            (q.x * self.inv).floor() as i64,
+            (q.y * self.inv).floor() as i64,
+            (q.z * self.inv).floor() as i64,
+        ];
+        let qc = [q.x, q.y, q.z];
+        // distance from q to its cell's lower / upper face per axis
+        let lo: [f64; 3] = std::array::from_fn(|a| qc[a] - own[a] as f64 * h);
+        let hi: [f64; 3] = std::array::from_fn(|a| (own[a] + 1) as f64 * h - qc[a]);
+        // gap from q to the slab of cells `d` steps away along axis `a`
+        let gap = |a: usize, d: i64| -> f64 {
+            match d.cmp(&0) {
+                std::cmp::Ordering::Less => lo[a] + (-d - 1) as f64 * h,
+                std::cmp::Ordering::Equal => 0.0,
+                std::cmp::Ordering::Greater => hi[a] + (d - 1) as f64 * h,
+            }
+        };
+        // no occupied cell lies beyond this many shells
+        let extent = (0..3)
+            .map(|a| (own[a] - self.key_lo[a]).max(self.key_hi[a] - own[a]))
+            .max()
+            .unwrap_or(0)
+            .max(0);
+        let shells = if radius.is_finite() {
+            ((radius * self.inv).ceil() as i64).min(extent)
+        } else {
+            extent
+        };
+        let mut best_d2 = radius * radius;
+        let mut best = None;
+        self.scan_cell((own[0], own[1], own[2]), q, &mut best_d2, &mut best);
+        for s in 1..=shells {
+            let near = (s - 1) as f64 * h;
+            if near * near > best_d2 {
+                break;
+            }
+            for dx in -s..=s {
+                let gx = gap(0, dx).powi(2);
+                if gx > best_d2 {
+                    continue;
+                }
+                for dy in -s..=s {
+                    let gxy = gx + gap(1, dy).powi(2);
+                    if gxy > best_d2 {
+                        continue;
+                    }
+                    let on_shell = dx.abs() == s || dy.abs() == s;
+                    let mut dz = -s;
+                    while dz <= s {
+                        if gxy + gap(2, dz).powi(2) <= best_d2 {
+                            let key = (own[0] + dx, own[1] + dy, own[2] + dz);
+                            self.scan_cell(key, q, &mut best_d2, &mut best);
+                        }
+                        // inside the shell's x/y square only its two z caps are new
+                        dz += if on_shell || dz == s { 1 } else { 2 * s };
+                    }
+                }
+            }
+        }
+        best.map(|k| (self.order[k] as usize, best_d2))
     }
 
     /// Largest radius for which [`NnGrid::nearest_within`] is exact: half the cell edge.

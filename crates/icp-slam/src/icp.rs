@@ -304,8 +304,9 @@ impl Target {
     /// Nearest target point within `radius` of `p`: `(index, squared distance)`.
     pub fn nearest_within(&self, p: &Point3<f64>, radius: f64) -> Option<(usize, f64)> {
         match &self.grid {
-            Some(g) if radius <= g.reach() => g.nearest_within(p, radius),
-            _ => {
+            // exact for any radius (shell search), cheaper than a k-d tree descent
+            Some(g) => g.nearest_any(p, radius),
+            None => {
                 let (j, d2) = self.tree.nearest(p);
                 (d2 <= radius * radius).then_some((j, d2))
             }
@@ -314,6 +315,36 @@ impl Target {
 
     /// Build from points with given normals (zero normals are allowed and ignored).
     pub fn with_normals(points: Vec<Point3<f64>>, normals: Vec<Vector3<f64>>) -> Result<Self> {
+        let mut target = Self::from_parts(points, normals)?;
+        let mut spacing = Vec::with_capacity(target.points.len());
+        let mut nn = Vec::with_capacity(2);
+        for p in &target.points {
+            target.tree.knn_into(p, 2, &mut nn);
+            if let Some(&(_, d2)) = nn.get(1) {
+                spacing.push(d2.sqrt());
+            }
+        }
+        target.set_default_grid(spacing)?;
+        Ok(target)
+    }
+
+    /// Like [`Target::with_normals`] but with the correspondence grid cell given (m), so
+    /// no neighbour search at all is made: a k-d tree and one grid are built over the
+    /// points. This is how the mapper re-assembles a submap whose keyframes moved.
+    /// Errors on a non-positive cell, a length mismatch or non-finite input.
+    pub fn with_normals_and_grid_cell(
+        points: Vec<Point3<f64>>,
+        normals: Vec<Vector3<f64>>,
+        cell: f64,
+    ) -> Result<Self> {
+        check_positive("grid cell", cell)?;
+        let mut target = Self::from_parts(points, normals)?;
+        target.set_grid_cell(cell)?;
+        Ok(target)
+    }
+
+    /// Validated points + normals, offsets and k-d tree; no grid yet.
+    fn from_parts(points: Vec<Point3<f64>>, normals: Vec<Vector3<f64>>) -> Result<Self> {
         check_cloud("target", &points)?;
         if points.len() != normals.len() {
             return Err(IcpError::LengthMismatch {
@@ -337,23 +368,13 @@ impl Target {
             .zip(&normals)
             .map(|(p, n)| n.dot(&p.coords))
             .collect();
-        let mut spacing = Vec::with_capacity(points.len());
-        let mut nn = Vec::with_capacity(2);
-        for p in &points {
-            tree.knn_into(p, 2, &mut nn);
-            if let Some(&(_, d2)) = nn.get(1) {
-                spacing.push(d2.sqrt());
-            }
-        }
-        let mut target = Self {
+        Ok(Self {
             points,
             normals,
             offsets,
             tree,
             grid: None,
-        };
-        target.set_default_grid(spacing)?;
-        Ok(target)
+        })
     }
 
     /// Target points.

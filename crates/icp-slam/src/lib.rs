@@ -41,7 +41,7 @@ pub mod trajectory;
 pub use assembly::{AssembledScan, Lidar, Scan, SelfFilter, assemble_pair};
 pub use cloud::{
     NnGrid, PointTree, crop_cylinder, density_cap, estimate_normals, estimate_planes,
-    random_downsample, remove_sphere, voxel_downsample, voxel_subsample,
+    random_downsample, remove_sphere, voxel_downsample, voxel_subsample, voxel_subsample_indices,
 };
 pub use error::{IcpError, Result};
 pub use icp::{

@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use nalgebra::{Isometry3, Matrix6, Point3, Vector3};
 
-use crate::cloud::voxel_subsample;
+use crate::cloud::{voxel_subsample, voxel_subsample_indices};
 use crate::error::{Result, check_cloud, check_pose, check_positive};
 use crate::icp::{IcpConfig, IcpResult, IcpStatus, Target, register};
 use crate::pose_graph::{Edge, GraphConfig, OptimizeReport, PoseGraph};
@@ -19,18 +19,27 @@ use crate::se3::renormalize;
 pub struct MapperConfig {
     /// Scan pairs in the submap, `m` (10).
     pub submap_size: usize,
-    /// Submap selection. `false` (default, §4.3.2): the last `m` scan pairs, in the frame
-    /// of the last node. `true` (not in the dissertation): the `m` keyframes nearest to the
-    /// predicted pose, in the frame of the nearest, so revisited places are matched
-    /// against the earlier scans (on swing_sequence this mode is currently worse: merged
-    /// keyframes from two swing passes are mutually inconsistent by the ICP's
-    /// accumulated bias, see README).
+    /// Submap selection. `true` (default since session 6; not in the dissertation): the
+    /// `m` keyframes nearest to the predicted pose, in the frame of the nearest, so
+    /// revisited places are matched against the earlier scans and the submap is rebuilt
+    /// only when the keyframe set changes. `false` (§4.3.2): the last `m` scan pairs, in
+    /// the frame of the last node, rebuilt at every node. On swing_sequence at 400 scans
+    /// (40 s of swinging) the §4.3.2 chain drifts (ATE 2.09 cm, map 1.80 cm, ≈ 1 s per
+    /// scan) while keyframes give ATE 0.72 cm, map 1.47 cm at ≈ 45 ms per scan (README).
     pub submap_from_keyframes: bool,
     /// With `submap_from_keyframes`, a node becomes a keyframe when it is at least this
     /// far from every keyframe, m (0.3; not in the dissertation) ...
     pub keyframe_distance: f64,
     /// ... or rotated at least this much from it, rad (0.1; not in the dissertation).
     pub keyframe_angle: f64,
+    /// A reused submap (same keyframe set and reference) is re-assembled from its
+    /// keyframes' current graph poses when any keyframe's pose relative to the reference
+    /// has moved by more than this since the last assembly, m (0.001; not in the
+    /// dissertation). Re-assembly only transforms the stored points and normals (no
+    /// neighbour search). `f64::INFINITY` never re-assembles (sessions ≤ 5 behaviour).
+    pub submap_refresh_translation: f64,
+    /// ... or rotated by more than this, rad (0.0005; not in the dissertation).
+    pub submap_refresh_rotation: f64,
     /// Factor on the ICP information matrix in the graph (1; not in the dissertation).
     /// ICP's Hessian / residual variance treats every point as independent, which
     /// overstates the certainty; a value < 1 lets odometry count for more.
@@ -85,9 +94,11 @@ impl Default for MapperConfig {
     fn default() -> Self {
         Self {
             submap_size: 10,
-            submap_from_keyframes: false,
+            submap_from_keyframes: true,
             keyframe_distance: 0.3,
             keyframe_angle: 0.1,
+            submap_refresh_translation: 0.001,
+            submap_refresh_rotation: 0.0005,
             icp_information_scale: 1.0,
             d_poses: 0.01,
             r_map: 10.0,
@@ -147,6 +158,18 @@ impl MapperConfig {
                 });
             }
         }
+        for (field, value) in [
+            ("submap_refresh_translation", self.submap_refresh_translation),
+            ("submap_refresh_rotation", self.submap_refresh_rotation),
+        ] {
+            if value.is_nan() || value < 0.0 {
+                return Err(crate::error::IcpError::InvalidConfig {
+                    field,
+                    value,
+                    reason: "must be >= 0 (infinity disables re-assembly)",
+                });
+            }
+        }
         if !(0.0..=1.0).contains(&self.min_inlier_ratio) {
             return Err(crate::error::IcpError::InvalidConfig {
                 field: "min_inlier_ratio",
@@ -180,17 +203,33 @@ pub struct MapperUpdate {
     pub optimize_seconds: f64,
     /// Points of the (down-sampled) ICP source.
     pub source_points: usize,
+    /// The submap was rebuilt for this scan (its keyframe set or reference changed:
+    /// merge, subsample, k-NN normals).
+    pub submap_rebuilt: bool,
+    /// The reused submap was re-assembled for this scan because the graph moved one of
+    /// its keyframes (transform only, see [`MapperConfig::submap_refresh_translation`]).
+    pub submap_reassembled: bool,
 }
 
 /// One keyframe: node id and its down-sampled pair in its own sensor frame.
 type Keyframe = (usize, Vec<Point3<f64>>);
 
 /// The current registration target: merged keyframes in the frame of `reference`.
+///
+/// Every target point remembers where it came from (keyframe and point index) and its
+/// normal in that keyframe's sensor frame, so the submap can be re-assembled with the
+/// keyframes' current (re-optimised) poses by transforming alone.
 #[derive(Debug)]
 struct Submap {
     reference: usize,
     /// Slots in `Mapper::keyframes`, sorted (identifies the set).
     keyframes: Vec<usize>,
+    /// Members: keyframe slot and `t_reference_keyframe` used at the last assembly.
+    members: Vec<(usize, Isometry3<f64>)>,
+    /// Per target point: (member, index into that keyframe's points).
+    origin: Vec<(u32, u32)>,
+    /// Per target point: its normal in its keyframe's sensor frame (unit or zero).
+    local_normals: Vec<Vector3<f64>>,
     target: Target,
 }
 
@@ -267,6 +306,8 @@ impl Mapper {
             register_seconds: 0.0,
             optimize_seconds: 0.0,
             source_points: 0,
+            submap_rebuilt: false,
+            submap_reassembled: false,
         };
         let n = self.graph.nodes().len();
         if n == 0 {
@@ -282,7 +323,7 @@ impl Mapper {
         }
         let t_map_pred = renormalize(&(self.graph.nodes()[last] * d_odom));
         let t_sub = Instant::now();
-        self.select_submap(&t_map_pred)?;
+        (up.submap_rebuilt, up.submap_reassembled) = self.select_submap(&t_map_pred)?;
         up.submap_seconds = t_sub.elapsed().as_secs_f64();
         let t0 = Instant::now();
         let source = cap_points(
@@ -445,7 +486,8 @@ impl Mapper {
     /// nearest keyframe changes, so the registration is always relative to a keyframe
     /// close to the scan — subsample the union and estimate
     /// normals on it — normals from the dense merged cloud, not from one pair's rings.
-    fn select_submap(&mut self, t_map_pred: &Isometry3<f64>) -> Result<()> {
+    /// Returns (rebuilt, re-assembled).
+    fn select_submap(&mut self, t_map_pred: &Isometry3<f64>) -> Result<(bool, bool)> {
         let nodes = self.graph.nodes();
         let mut near: Vec<(f64, usize)> = self
             .keyframes
@@ -465,43 +507,84 @@ impl Mapper {
         }
         let Some(&(_, nearest)) = near.first() else {
             self.target = None;
-            return Ok(());
+            return Ok((false, false));
         };
         let mut set: Vec<usize> = near.iter().map(|(_, slot)| *slot).collect();
         set.sort_unstable();
         let reference = self.keyframes[nearest].0;
-        if self
-            .target
-            .as_ref()
-            .is_some_and(|t| t.keyframes == set && t.reference == reference)
-        {
-            return Ok(());
-        }
+        // the fixed-radius grid serves every iteration at the threshold floor
+        let cell = 2.0 * self.cfg.icp.min_correspondence_distance;
         let inv = nodes[reference].inverse();
-        let mut merged = Vec::new();
-        // nearest first, so the subsample keeps its points where pairs overlap
-        for (_, slot) in &near {
-            let (k, p) = &self.keyframes[*slot];
-            let t = inv * nodes[*k];
-            merged.extend(p.iter().map(|q| t * q));
+        if let Some(sub) = self
+            .target
+            .as_mut()
+            .filter(|t| t.keyframes == set && t.reference == reference)
+        {
+            // same keyframes: re-assemble only if the graph moved one of them
+            let current: Vec<Isometry3<f64>> = sub
+                .members
+                .iter()
+                .map(|(slot, _)| renormalize(&(inv * nodes[self.keyframes[*slot].0])))
+                .collect();
+            let moved = sub.members.iter().zip(&current).any(|((_, then), now)| {
+                let d = then.inverse() * now;
+                d.translation.vector.norm() > self.cfg.submap_refresh_translation
+                    || d.rotation.angle() > self.cfg.submap_refresh_rotation
+            });
+            if moved {
+                let (points, normals): (Vec<_>, Vec<_>) = sub
+                    .origin
+                    .iter()
+                    .zip(&sub.local_normals)
+                    .map(|(&(m, i), n)| {
+                        let t = &current[m as usize];
+                        let slot = sub.members[m as usize].0;
+                        (t * self.keyframes[slot].1[i as usize], t.rotation * n)
+                    })
+                    .unzip();
+                sub.target = Target::with_normals_and_grid_cell(points, normals, cell)?;
+                for ((_, then), now) in sub.members.iter_mut().zip(current) {
+                    *then = now;
+                }
+            }
+            return Ok((false, moved));
         }
-        let merged = voxel_subsample(&merged, self.cfg.submap_voxel)?;
+        let members: Vec<(usize, Isometry3<f64>)> = near
+            .iter()
+            .map(|(_, slot)| {
+                let t = renormalize(&(inv * nodes[self.keyframes[*slot].0]));
+                (*slot, t)
+            })
+            .collect();
+        let (mut merged, mut origin) = (Vec::new(), Vec::new());
+        // nearest first, so the subsample keeps its points where pairs overlap
+        for (m, (slot, t)) in members.iter().enumerate() {
+            let p = &self.keyframes[*slot].1;
+            merged.extend(p.iter().map(|q| t * q));
+            origin.extend((0..p.len()).map(|i| (m as u32, i as u32)));
+        }
+        let keep = voxel_subsample_indices(&merged, self.cfg.submap_voxel)?;
+        let origin: Vec<(u32, u32)> = keep.iter().map(|&i| origin[i]).collect();
+        let merged: Vec<Point3<f64>> = keep.iter().map(|&i| merged[i]).collect();
         self.target = if merged.len() >= self.cfg.icp.min_points.max(3) {
-            // the fixed-radius grid serves every iteration at the threshold floor
-            let target = Target::with_grid_cell(
-                merged,
-                self.cfg.normal_k,
-                2.0 * self.cfg.icp.min_correspondence_distance,
-            )?;
+            let target = Target::with_grid_cell(merged, self.cfg.normal_k, cell)?;
+            let local_normals = origin
+                .iter()
+                .zip(target.normals())
+                .map(|(&(m, _), n)| members[m as usize].1.rotation.inverse() * n)
+                .collect();
             Some(Submap {
                 reference,
                 keyframes: set,
+                members,
+                origin,
+                local_normals,
                 target,
             })
         } else {
             None
         };
-        Ok(())
+        Ok((true, false))
     }
 
     /// Remove map points within `r_obj` of a grasped object's centroid (map frame),
@@ -522,4 +605,116 @@ fn cap_points(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
     }
     let n = points.len();
     (0..max).map(|i| points[i * n / max]).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{sample, structured_scene};
+
+    /// Target points of submap member `m` (those that are its keyframe's points under
+    /// `t_ref_k`), with their target normals.
+    fn member_points(
+        mapper: &Mapper,
+        slot: usize,
+        t_ref_k: &Isometry3<f64>,
+    ) -> Vec<(Point3<f64>, Vector3<f64>)> {
+        let sub = mapper.target.as_ref().unwrap();
+        let tree = crate::cloud::PointTree::new(sub.target.points()).unwrap();
+        mapper.keyframes[slot]
+            .1
+            .iter()
+            .filter_map(|q| {
+                let p = t_ref_k * q;
+                let (j, d2) = tree.nearest(&p);
+                (d2 < 1e-18).then(|| (p, sub.target.normals()[j]))
+            })
+            .collect()
+    }
+
+    /// The reused keyframe submap follows the graph: after an optimisation moves a
+    /// keyframe, the submap (same keyframe set, same reference) holds that keyframe's
+    /// points at its new pose, with its normals rotated along (sessions ≤ 5 kept them
+    /// where they were when the submap was built).
+    #[test]
+    fn reused_submap_follows_reoptimised_keyframes() {
+        let scene = structured_scene();
+        let cfg = MapperConfig {
+            submap_from_keyframes: true,
+            keyframe_distance: 0.05,
+            ..MapperConfig::default()
+        };
+        let mut mapper = Mapper::new(cfg).unwrap();
+        for k in 0..5 {
+            let pose = Isometry3::translation(0.1 * k as f64, 0.0, 1.0);
+            let scan: Vec<_> = sample(&scene, 150.0, 0.01, 40 + k)
+                .iter()
+                .map(|p| pose.inverse() * p)
+                .collect();
+            mapper.process(0.1 * k as f64, &scan, &pose).unwrap();
+        }
+        assert_eq!(mapper.keyframes.len(), 5);
+        let last = mapper.graph.nodes().len() - 1;
+        // build the submap of all 5 keyframes, referenced to the last node
+        let pred = mapper.graph.nodes()[last];
+        mapper.select_submap(&pred).unwrap();
+        let (set, reference) = {
+            let sub = mapper.target.as_ref().unwrap();
+            (sub.keyframes.clone(), sub.reference)
+        };
+        assert_eq!((set.len(), reference), (5, last));
+        let slot = 1; // keyframe node 1, not the reference
+        let node = mapper.keyframes[slot].0;
+        let rel = |m: &Mapper| m.graph.nodes()[reference].inverse() * m.graph.nodes()[node];
+        let before_rel = rel(&mapper);
+        let before = member_points(&mapper, slot, &before_rel);
+        assert!(before.len() > 50, "{} points of keyframe {node}", before.len());
+        // a strong constraint (a loop closure) moves keyframe `node` relative to the
+        // reference by 5 cm and 20 mrad
+        let pull = Isometry3::new(Vector3::new(0.0, 0.05, 0.0), Vector3::z() * 0.02);
+        mapper
+            .graph
+            .add_edge(Edge {
+                from: reference,
+                to: node,
+                measurement: before_rel * pull,
+                information: Matrix6::identity() * 1e10,
+            })
+            .unwrap();
+        mapper.graph.optimize(&mapper.cfg.graph).unwrap();
+        let after_rel = rel(&mapper);
+        let moved = before_rel.inverse() * after_rel;
+        assert!(moved.translation.vector.norm() > 0.01, "{moved}");
+        // the same prediction: same keyframe set and reference, so the submap is reused
+        let pred = mapper.graph.nodes()[last];
+        mapper.select_submap(&pred).unwrap();
+        let sub = mapper.target.as_ref().unwrap();
+        assert_eq!((&sub.keyframes, sub.reference), (&set, reference));
+        let after = member_points(&mapper, slot, &after_rel);
+        assert_eq!(after.len(), before.len(), "keyframe {node} not at its new pose");
+        let stale = member_points(&mapper, slot, &before_rel);
+        assert!(stale.is_empty(), "{} points still at the old pose", stale.len());
+        for ((_, n0), (_, n1)) in before.iter().zip(&after) {
+            let n = after_rel.rotation * (before_rel.rotation.inverse() * n0);
+            assert!((n - n1).norm() < 1e-9, "{n0} -> {n1}");
+        }
+    }
+
+    #[test]
+    fn refresh_tolerances_are_validated() {
+        for (t, r) in [(-1.0, 0.0), (0.0, f64::NAN)] {
+            let cfg = MapperConfig {
+                submap_refresh_translation: t,
+                submap_refresh_rotation: r,
+                ..MapperConfig::default()
+            };
+            assert!(Mapper::new(cfg).is_err());
+        }
+        let cfg = MapperConfig {
+            submap_refresh_translation: f64::INFINITY,
+            submap_refresh_rotation: f64::INFINITY,
+            ..MapperConfig::default()
+        };
+        assert!(Mapper::new(cfg).is_ok());
+    }
 }

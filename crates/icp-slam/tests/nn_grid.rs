@@ -31,6 +31,35 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// Beyond the reach, the shell search still finds the k-d tree's nearest point.
+    #[test]
+    fn grid_matches_kdtree_at_any_radius(
+        raw in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0, -0.5f64..0.5), 20..300),
+        queries in prop::collection::vec((-3.0f64..3.0, -3.0f64..3.0, -1.5f64..1.5), 1..40),
+        cell in 0.05f64..1.0,
+        reaches in 0.0f64..8.0,
+        unbounded in any::<bool>(),
+    ) {
+        let pts: Vec<Point3<f64>> = raw.iter().map(|&(x, y, z)| Point3::new(x, y, z)).collect();
+        let grid = NnGrid::new(&pts, cell).unwrap();
+        let tree = PointTree::new(&pts).unwrap();
+        let radius = if unbounded { f64::INFINITY } else { reaches * grid.reach() };
+        for &(x, y, z) in &queries {
+            let q = Point3::new(x, y, z);
+            let (j, d2) = tree.nearest(&q);
+            match grid.nearest_any(&q, radius) {
+                Some((g, gd2)) => {
+                    prop_assert!((gd2 - d2).abs() < 1e-12, "grid {gd2} tree {d2}");
+                    prop_assert!(((pts[g] - q).norm_squared() - gd2).abs() < 1e-12);
+                }
+                None => prop_assert!(d2 > radius * radius, "missed {j} at {}", d2.sqrt()),
+            }
+        }
+    }
+}
+
 #[test]
 fn grid_rejects_bad_input() {
     assert!(NnGrid::new(&[], 0.1).is_err());

@@ -34,6 +34,36 @@ fn stage_err(stage: &'static str) -> impl Fn(String) -> SimError {
     move |reason| SimError::Stage { stage, reason }
 }
 
+/// Whether the environment variable `MISSION_SIM_TRACE` asks for timing traces on stderr.
+pub fn trace_enabled() -> bool {
+    std::env::var_os("MISSION_SIM_TRACE").is_some()
+}
+
+/// [`Site::settle`] with the default thresholds; with `MISSION_SIM_TRACE` set it prints the
+/// steps taken, whether the site settled and the wall-clock time to stderr.
+pub fn settle_traced(site: &mut Site, label: &str) -> crate::site::SettleReport {
+    let t0 = std::time::Instant::now();
+    let r = site.settle(&SettleParams::default());
+    if trace_enabled() {
+        let fastest = (0..site.stones().len())
+            .filter_map(|k| {
+                let (v, w) = site.stone_velocity(StoneId(k)).ok()?;
+                let p = site.stone_pose(StoneId(k)).ok()?.translation.vector;
+                Some((k, v.norm(), w.norm(), p))
+            })
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        eprintln!(
+            "[trace] settle ({label}): {} steps, settled {}, max speed {:.3} m/s, {:.2} s; fastest {:?}",
+            r.steps,
+            r.settled,
+            r.max_linear_speed,
+            t0.elapsed().as_secs_f64(),
+            fastest.map(|(k, v, w, p)| (k, v, w, p.x, p.y, p.z))
+        );
+    }
+    r
+}
+
 /// The simulator side: site, gripper body, slip model, seeded generator for physical chance.
 pub struct World {
     /// The site with terrain and stones (truth).
@@ -406,12 +436,12 @@ impl Ctx<'_> {
         let lifted = self.plan_and_move(&[t_grasp, up], true);
         if matches!(out, GraspOutcome::Slipped { .. }) {
             self.world.release().map_err(|e| e.to_string())?;
-            self.world.site.settle(&SettleParams::default());
+            settle_traced(&mut self.world.site, "after grasp");
         }
         if let Err(e) = lifted {
             // cannot lift: put it back down where it is
             if self.world.release().map_err(|e| e.to_string())?.is_some() {
-                self.world.site.settle(&SettleParams::default());
+                settle_traced(&mut self.world.site, "after grasp");
             }
             return Err(e);
         }
@@ -770,13 +800,13 @@ pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), Str
     if r.is_err() {
         // cannot reach the release pose: drop it from where we are (recorded by the caller)
         ctx.world.release().map_err(|e| e.to_string())?;
-        ctx.world.site.settle(&SettleParams::default());
+        settle_traced(&mut ctx.world.site, "set down");
         return r;
     }
     ctx.world.release().map_err(|e| e.to_string())?;
     let back = t_release * Translation3::new(0.6, 0.0, 0.0);
     let _ = ctx.plan_and_move(&[*t_release, back], true);
-    ctx.world.site.settle(&SettleParams::default());
+    settle_traced(&mut ctx.world.site, "set down");
     Ok(())
 }
 

@@ -166,6 +166,9 @@ struct RunLog {
     tau_cmd_j2: Vec<f64>,
     tau_meas_j2: Vec<f64>,
     solve_us: Vec<f64>,
+    /// The same updates in thread-CPU time (µs): not advanced while the thread is
+    /// preempted, so it is the cost of the update itself on one core.
+    solve_cpu_us: Vec<f64>,
     diverged: bool,
     diverged_at: Option<f64>,
     /// Why the run stopped early (controller error or status, distance, plant error).
@@ -712,6 +715,7 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
             log.stiffness_at = Some((t, plant.state.clone()));
         }
         let t0 = Instant::now();
+        let c0 = thread_cpu_us();
         let out = match ctrl.get().update(t, &plant.state, reference) {
             Ok(o) => o,
             Err(err) => {
@@ -722,8 +726,10 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
             }
         };
         let el = t0.elapsed().as_secs_f64() * 1e6;
+        let el_cpu = thread_cpu_us() - c0;
         if c.is_mpc() {
             log.solve_us.push(el);
+            log.solve_cpu_us.push(el_cpu);
         }
         if let Ok(ks) = ctrl.get().added_stiffness(t, &plant.state, reference) {
             log.stiffness_trace.push((t, ks));
@@ -777,6 +783,38 @@ fn ise(log: &RunLog) -> ([f64; 3], [f64; 3]) {
         }
     }
     (p, r)
+}
+
+#[repr(C)]
+struct Timespec {
+    tv_sec: i64,
+    tv_nsec: i64,
+}
+
+unsafe extern "C" {
+    fn clock_gettime(clk: i32, ts: *mut Timespec) -> i32;
+}
+
+/// Thread CPU time in µs (Linux `CLOCK_THREAD_CPUTIME_ID` = 3), the clock of
+/// `crates/sea-mpc/examples/timing.rs`; NaN if the clock is unavailable.
+fn thread_cpu_us() -> f64 {
+    let mut ts = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into the valid pointer we pass.
+    let rc = unsafe { clock_gettime(3, &mut ts) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    ts.tv_sec as f64 * 1e6 + ts.tv_nsec as f64 * 1e-3
+}
+
+/// `/proc/loadavg`'s 1/5/15-minute load averages (empty if unavailable).
+fn load_average() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .map(|s| s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
+        .unwrap_or_default()
 }
 
 fn pct(v: &[f64], q: f64) -> f64 {
@@ -1156,6 +1194,7 @@ fn main() -> Result<(), ExpError> {
         rates,
         settings,
     } = parse_args()?;
+    let (wall_start, load_start) = (Instant::now(), load_average());
     std::fs::create_dir_all(&out).map_err(|source| ExpError::Io {
         action: "create",
         path: out.clone(),
@@ -1296,6 +1335,8 @@ fn main() -> Result<(), ExpError> {
                     let cfg = c.mpc_config(&settings);
                     entry["mpc"] = json!({
                         "solve_time_us": {"median": pct(&log.solve_us, 0.5), "p99": pct(&log.solve_us, 0.99), "max": pct(&log.solve_us, 1.0)},
+                        "solve_thread_cpu_us": {"median": pct(&log.solve_cpu_us, 0.5), "p99": pct(&log.solve_cpu_us, 0.99), "max": pct(&log.solve_cpu_us, 1.0)},
+                        "load_average_after_run": load_average(),
                         "horizon_nodes": cfg.nodes,
                         "node_dt_s": cfg.horizon / cfg.nodes as f64,
                         "horizon_s": cfg.horizon,
@@ -1486,6 +1527,7 @@ fn main() -> Result<(), ExpError> {
             .and_then(|r| r["max_abs_added_stiffness_nm_per_rad"].as_f64())
     };
     let (kff2_250, kff2_1000) = (kff2(250.0), kff2(1000.0));
+    let done_when = done_when_block(&runs, &logs, &rates, (k250, k1000));
     let report = json!({
         "generator": "cargo run --release -p mpc_experiments",
         "urdf": "fixtures/urdf/sea_arm.urdf",
@@ -1518,6 +1560,10 @@ fn main() -> Result<(), ExpError> {
             "stiffness_dt_1ms": kff2_1000,
             "stiffness_shrinks_with_dt": match (kff2_250, kff2_1000) { (Some(a), Some(b)) => b < a, _ => false },
         },
+        "done_when": done_when,
+        "load_average_start": load_start,
+        "load_average_end": load_average(),
+        "wall_time_s": wall_start.elapsed().as_secs_f64(),
         "runs": runs,
         "checks": checks,
         "stiffness_analysis": analysis,
@@ -1543,6 +1589,166 @@ fn main() -> Result<(), ExpError> {
     })?;
     eprintln!("wrote {}", path.display());
     Ok(())
+}
+
+/// Issue 3's "done when" criteria as one block: evaluated at the criterion rate (1 kHz, the
+/// rate the issue requires the closed loop to run at) and, beside it, at the dissertation's
+/// 250 Hz (reported, not the criterion). Every entry holds the boolean and the numbers it
+/// compares. Criteria this experiment cannot evaluate name the command that does.
+fn done_when_block(
+    runs: &[Value],
+    logs: &[(Ctl, &'static str, f64, RunLog)],
+    rates: &[f64],
+    (k_4ms, k_1ms): (Option<f64>, Option<f64>),
+) -> Value {
+    let find = |c: Ctl, exp: &str, rate: f64| {
+        runs.iter()
+            .find(|r| r["controller"] == c.name() && r["experiment"] == exp && r["rate_hz"] == rate)
+    };
+    let sum = |r: &Value, key: &str| -> f64 {
+        ["x", "y", "z"]
+            .iter()
+            .map(|a| r[key][a].as_f64().unwrap_or(f64::NAN))
+            .sum()
+    };
+    let z = |r: &Value| r["position_ise_m2"]["z"].as_f64().unwrap_or(f64::NAN);
+    let kmax = |r: &Value| {
+        r["max_abs_added_stiffness_nm_per_rad"]
+            .as_f64()
+            .unwrap_or(f64::NAN)
+    };
+    let shrinks = json!({
+        "met": matches!((k_4ms, k_1ms), (Some(a), Some(b)) if b < a),
+        "mpc_vm_max_added_stiffness_dt_4ms": k_4ms,
+        "mpc_vm_max_added_stiffness_dt_1ms": k_1ms,
+        "ratio_1ms_over_4ms": match (k_4ms, k_1ms) { (Some(a), Some(b)) => json!(b / a), _ => Value::Null },
+        "expected_by_eq_3_12": "proportional to dt: 0.25 if the Riccati gain were the same at both rates",
+    });
+    let at = |rate: f64, label: &str| -> Value {
+        let (Some(id_n), Some(vm_n), Some(id_m), Some(vm_m)) = (
+            find(Ctl::Id, "pick_and_place", rate),
+            find(Ctl::MpcVm, "pick_and_place", rate),
+            find(Ctl::Id, "pick_and_place_unmodeled_0.92kg", rate),
+            find(Ctl::MpcVm, "pick_and_place_unmodeled_0.92kg", rate),
+        ) else {
+            return json!({"rate_hz": rate, "label": label, "evaluated": false,
+                "why": "the inverse_dynamics / mpc_vm runs at this rate are missing (--only / --rates)"});
+        };
+        let (p_vm, p_id) = (sum(vm_n, "position_ise_m2"), sum(id_n, "position_ise_m2"));
+        let (r_vm, r_id) = (
+            sum(vm_n, "rotation_ise_rad2"),
+            sum(id_n, "rotation_ise_rad2"),
+        );
+        let (g_vm, g_id) = (z(vm_m) / z(vm_n) - 1.0, z(id_m) / z(id_n) - 1.0);
+        let (k_vm, k_id) = (kmax(vm_n), kmax(id_n));
+        let below = match (
+            logs.iter()
+                .find(|l| l.0 == Ctl::MpcVm && l.1 == "pick_and_place" && l.2 == rate),
+            logs.iter()
+                .find(|l| l.0 == Ctl::Id && l.1 == "pick_and_place" && l.2 == rate),
+        ) {
+            (Some(v), Some(i)) => {
+                let n = v.3.stiffness_trace.len().min(i.3.stiffness_trace.len());
+                let b =
+                    v.3.stiffness_trace
+                        .iter()
+                        .zip(&i.3.stiffness_trace)
+                        .filter(|(a, b)| a.1.amax() < b.1.amax())
+                        .count();
+                json!(b as f64 / n.max(1) as f64)
+            }
+            _ => Value::Null,
+        };
+        // the closed loop at this rate: MPC-v_m updated once per control period over every
+        // experiment's whole duration, none stopped early
+        let vm_runs: Vec<&Value> = runs
+            .iter()
+            .filter(|r| r["controller"] == Ctl::MpcVm.name() && r["rate_hz"] == rate)
+            .collect();
+        let full = |r: &Value| {
+            let expected = (r["duration_s"].as_f64().unwrap_or(f64::NAN) * rate).round();
+            r["mpc"]["updates"].as_f64() == Some(expected) && r["diverged"] == false
+        };
+        let loop_ok = vm_runs.len() == 3 && vm_runs.iter().all(|r| full(r));
+        let cpu = vm_n["mpc"]["solve_thread_cpu_us"]["median"]
+            .as_f64()
+            .unwrap_or(f64::NAN);
+        let tau_m = find(Ctl::MpcTau, "pick_and_place_unmodeled_0.92kg", rate);
+        let met = [
+            loop_ok,
+            cpu <= 1000.0,
+            p_vm <= p_id,
+            r_vm <= r_id,
+            g_vm <= 0.25 && g_id > g_vm,
+            k_vm < k_id,
+            shrinks["met"] == true,
+        ];
+        json!({
+            "rate_hz": rate,
+            "control_period_s": 1.0 / rate,
+            "label": label,
+            "evaluated": true,
+            "all_met": met.iter().all(|&m| m),
+            "closed_loop_runs_at_this_rate": {
+                "met": met[0],
+                "what": "mpc_vm updated once per control period over the whole duration of all three experiments, none diverged",
+                "mpc_vm_runs": vm_runs.iter().map(|r| json!({
+                    "experiment": r["experiment"], "updates": r["mpc"]["updates"],
+                    "duration_s": r["duration_s"], "diverged": r["diverged"]})).collect::<Vec<_>>(),
+            },
+            "rti_median_le_1ms_one_core": {
+                "met": met[1],
+                "what": "median thread-CPU time of mpc_vm's controller update (one RTI + observer) in the nominal pick-and-place run, one thread",
+                "median_thread_cpu_us": cpu,
+                "p99_thread_cpu_us": vm_n["mpc"]["solve_thread_cpu_us"]["p99"],
+                "median_wall_us": vm_n["mpc"]["solve_time_us"]["median"],
+                "load_average_after_run": vm_n["mpc"]["load_average_after_run"],
+                "states": 18, "horizon_nodes": vm_n["mpc"]["horizon_nodes"], "horizon_s": vm_n["mpc"]["horizon_s"],
+                "dedicated_measurement": "cargo run --release -p sea-mpc --example timing (mpc_vm_rti.median_cpu_us) and tools/same_run_timing.sh",
+            },
+            "nominal_position_ise_le_id": {
+                "met": met[2], "mpc_vm_m2": p_vm, "inverse_dynamics_m2": p_id,
+                "mpc_vm_joint_level_feedback": vm_n["joint_level_feedback"],
+            },
+            "nominal_rotation_ise_le_id": {
+                "met": met[3], "mpc_vm_rad2": r_vm, "inverse_dynamics_rad2": r_id,
+                "mpc_vm_joint_level_feedback": vm_n["joint_level_feedback"],
+            },
+            "payload_z_ise_growth_le_25pct_and_id_grows_more": {
+                "met": met[4],
+                "mpc_vm_growth": g_vm, "inverse_dynamics_growth": g_id,
+                "mpc_vm_z_ise_nominal_m2": z(vm_n), "mpc_vm_z_ise_payload_m2": z(vm_m),
+                "inverse_dynamics_z_ise_nominal_m2": z(id_n), "inverse_dynamics_z_ise_payload_m2": z(id_m),
+                "mpc_vm_disturbance_observer": vm_n["disturbance_observer"],
+            },
+            "max_added_stiffness_smaller_than_id": {
+                "met": met[5],
+                "mpc_vm_nm_per_rad": k_vm, "inverse_dynamics_nm_per_rad": k_id,
+                "at_s": vm_n["added_stiffness_time_s"],
+                "fraction_of_updates_mpc_vm_below_id": below,
+            },
+            "max_added_stiffness_shrinks_with_dt": shrinks.clone(),
+            "mpc_tau_with_unmodeled_mass": {
+                "diverged": tau_m.map(|r| r["diverged"].clone()),
+                "z_ise_growth": tau_m.zip(find(Ctl::MpcTau, "pick_and_place", rate))
+                    .map(|(m, n)| z(m) / z(n) - 1.0),
+            },
+        })
+    };
+    json!({
+        "issue": 3,
+        "criterion_rate_hz": 1000.0,
+        "reading": "issue 3 requires the closed loop to run at 1 kHz in the experiment; the criteria are evaluated at that rate. The dissertation's 250 Hz is evaluated beside it and is reported, not the criterion.",
+        "at_1000_hz": if rates.contains(&1000.0) { at(1000.0, "criterion rate") } else { json!({"evaluated": false, "why": "--rates without 1000"}) },
+        "at_250_hz": if rates.contains(&250.0) { at(250.0, "dissertation rate, reported, not the criterion") } else { json!({"evaluated": false, "why": "--rates without 250"}) },
+        "not_evaluated_by_this_experiment": {
+            "dynamics_vs_pinocchio_1e-9": "cargo test -p sea-mpc --test pinocchio_reference",
+            "rnea_crba_within_2x_native_pinocchio": "tools/same_run_timing.sh (writes fixtures/reference/same_run_timing.json)",
+            "rti_le_1ms_dedicated_timing": "cargo run --release -p sea-mpc --example timing",
+            "proptest_riccati_equals_dense_kkt_1e-8": "cargo test -p sea-mpc --test riccati_kkt",
+            "proptest_sea_energy_conservation": "cargo test -p sea-mpc --test sea_plant",
+        },
+    })
 }
 
 fn write_csv(

@@ -26,7 +26,7 @@ use drystone_planner::tower::{
 use grasp2jaw::{Gripper, ObjectModel, PlanRequest, PlannerParams, SiteInputs, plan_grasps};
 use mission_sim::adapters::IcpAlign;
 use mission_sim::cli::Cli;
-use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::site::{Decomposition, SettleParams, Site, SiteParams, StoneId, TerrainParams};
 use mission_sim::stones::{Stone, fixtures_dir, load_set};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pcseg::detection::{DetectionParams, ModelFeatures, detect, detect_all};
@@ -43,6 +43,22 @@ const TOWER: usize = 4;
 /// Where the tower stands and where the arm's base is (world = table frame, z up).
 const TOWER_XY: (f64, f64) = (0.16, 0.02);
 const ARM_BASE: [f64; 3] = [0.0, -0.42, 0.0];
+/// The six table slots (x, y) the stones are dropped onto, m.
+const TABLE_SLOTS: [(f64, f64); ON_TABLE] = [
+    (-0.2, -0.05),
+    (-0.07, -0.05),
+    (0.06, -0.05),
+    (-0.2, 0.10),
+    (-0.07, 0.10),
+    (0.06, 0.10),
+];
+/// The depth camera's position and the point it looks at (world frame), m.
+const CAMERA: [f64; 3] = [0.0, -0.25, 0.55];
+const CAMERA_TARGET: [f64; 3] = [0.0, 0.05, 0.0];
+/// `--pool fits-gripper`: a stone is used if its middle principal extent is at most this
+/// fraction of the gripper's maximum aperture (§6.4.1: "the size of the objects is selected
+/// to fit in the finger stroke of the gripper"). Declared before any run with it.
+const FIT_FRACTION: f64 = 0.85;
 /// Placement noise of the execution model (the planner experiment's 2 mm / 1°).
 const NOISE_M: f64 = 2e-3;
 const NOISE_DEG: f64 = 1.0;
@@ -51,15 +67,43 @@ struct Args {
     runs: usize,
     seed: u64,
     out: PathBuf,
+    /// Fixture set under fixtures/stones/.
+    set: String,
+    /// Draw the 6 table stones only from those that fit the gripper's stroke.
+    fits_gripper: bool,
+    /// Stone colliders and contacts of the site (the judge's physics).
+    collider: ColliderModel,
+    /// Write every failed grasp request of a run here (JSON), for diagnosis.
+    dump: Option<PathBuf>,
+    /// Print the arm's top-down reach over the table and exit.
+    reach_map: bool,
 }
 
-const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR]";
+/// How the site's physics represents the stones (the truth the placements are judged by).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum ColliderModel {
+    /// Convex hull of each stone's exact mesh, a cuboid table, drystone-planner's
+    /// `FaceQuadDispatcher` and its contact-stiffness rule (the tower planner's physics).
+    HullFaceQuads,
+    /// mission-sim's default: V-HACD compound colliders on the terrain trimesh, parry's
+    /// default contact manifolds and rapier's default contact softness.
+    Vhacd,
+}
+
+const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
+[--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider hull-quads|vhacd] \
+[--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
         runs: 1,
         seed: 1,
         out: PathBuf::new(),
+        set: "limestones_bedded".into(),
+        fits_gripper: true,
+        collider: ColliderModel::HullFaceQuads,
+        dump: None,
+        reach_map: false,
     };
     let mut out = None;
     let mut cli = Cli::new(argv, USAGE);
@@ -73,6 +117,31 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             }
             "--seed" => a.seed = cli.value()?,
             "--out" => out = Some(cli.value()?),
+            "--set" => {
+                a.set = cli.value()?;
+                if !matches!(a.set.as_str(), "limestones_bedded" | "limestones") {
+                    return Err(format!(
+                        "--set must be limestones_bedded or limestones, got {}\n{USAGE}",
+                        a.set
+                    ));
+                }
+            }
+            "--pool" => {
+                a.fits_gripper = match cli.raw_value()? {
+                    "fits-gripper" => true,
+                    "all" => false,
+                    v => return Err(format!("--pool must be fits-gripper or all, got {v}\n{USAGE}")),
+                }
+            }
+            "--collider" => {
+                a.collider = match cli.raw_value()? {
+                    "hull-quads" => ColliderModel::HullFaceQuads,
+                    "vhacd" => ColliderModel::Vhacd,
+                    v => return Err(format!("--collider must be hull-quads or vhacd, got {v}\n{USAGE}")),
+                }
+            }
+            "--dump" => a.dump = Some(cli.value()?),
+            "--reach-map" => a.reach_map = true,
             other => return Err(cli.unknown(other)),
         }
     }
@@ -86,10 +155,15 @@ struct Known {
     stone: Stone,
     features: ModelFeatures,
     object: ObjectModel,
+    /// Surface samples of the model on a 2 mm voxel grid (stone frame): the target's own
+    /// scan points are cut out of the pick map with these.
+    surface: Vec<Point3<f64>>,
+    /// Principal extents of the stone (m), largest first.
+    extents: [f64; 3],
 }
 
-fn load_models() -> Result<(Vec<Known>, Vec<TowerStone>), String> {
-    let dir = fixtures_dir().join("limestones");
+fn load_models(set_name: &str) -> Result<(Vec<Known>, Vec<TowerStone>), String> {
+    let dir = fixtures_dir().join(set_name);
     let set = load_set(&dir).map_err(|e| format!("cannot read {}: {e}", dir.display()))?;
     if set.len() < ON_TABLE {
         return Err(format!(
@@ -114,11 +188,15 @@ fn load_models() -> Result<(Vec<Known>, Vec<TowerStone>), String> {
             TowerStone::new(entry.id.clone(), &mesh, entry.density_kg_m3)
                 .map_err(|e| format!("{}: {e}", entry.id))?,
         );
+        let mut extents = entry.principal_extents_m;
+        extents.sort_by(|a, b| b.total_cmp(a));
         known.push(Known {
             id: entry.id,
             stone,
             features,
             object,
+            surface: pts,
+            extents,
         });
     }
     Ok((known, tower))
@@ -311,6 +389,45 @@ fn icp() -> IcpAlign {
     }
 }
 
+/// The tower planner's physics in the site: the stones are single convex hulls (set by
+/// `Decomposition::ConvexHull`), the table trimesh is replaced by a cuboid slab with the same
+/// top (z = 0) and friction, contact manifolds come from drystone-planner's
+/// `tower::contact::tower_dispatcher` (max-area face quads), and the integration parameters
+/// (length unit, solver iterations, contact natural frequency) follow `TowerConfig`. Called
+/// right after `Site::new`, before any stone exists, so the fresh narrow phase has no pairs
+/// to lose. parry's compound shapes (V-HACD) recurse with its default dispatcher, which is
+/// why the hulls are needed for the face quads to act.
+fn tower_physics(site: &mut Site, cfg: &TowerConfig) {
+    use rapier3d_f64::prelude::{ColliderBuilder, NarrowPhase, RigidBodyBuilder, Vector};
+    let friction = site.params().terrain_friction;
+    let restitution = site.params().restitution;
+    let world = site.world_mut();
+    let ip = &mut world.integration_parameters;
+    ip.length_unit = cfg.length_unit;
+    ip.num_solver_iterations = cfg.solver_iterations;
+    let hz = cfg.effective_contact_hz();
+    ip.contact_softness.natural_frequency = hz;
+    ip.static_contact_softness.natural_frequency = 2.0 * hz;
+    if cfg.face_quads {
+        world.narrow_phase =
+            NarrowPhase::with_query_dispatcher(drystone_planner::tower::contact::tower_dispatcher());
+    }
+    for (_, co) in world.colliders.iter_mut() {
+        if co.user_data == 1 {
+            // mission-sim's terrain tag
+            co.set_enabled(false);
+        }
+    }
+    world.insert(
+        RigidBodyBuilder::fixed().translation(Vector::new(0.0, 0.0, -0.05)),
+        ColliderBuilder::cuboid(0.6, 0.6, 0.05)
+            .friction(friction)
+            .restitution(restitution)
+            .user_data(1),
+    );
+    site.refresh_queries();
+}
+
 /// The SEA arm's IK (sea-mpc) as a reachability check of TCP poses.
 struct Arm {
     model: sea_mpc::Model,
@@ -331,27 +448,61 @@ impl Arm {
     }
 
     /// Joint angles putting the gripper TCP at `t_world_tcp`, within the joint limits.
+    ///
+    /// sea-mpc's IK is a local (Jacobian) method, so it is started from several postures:
+    /// the shoulder turned towards the target, elbow up with the wrist pitched down, with
+    /// three wrist rolls, plus the session-3 posture. Revolute angles are wrapped by ±2π into
+    /// the limits where that is possible. The first solution within the limits is returned;
+    /// otherwise the error of the last seed.
     fn reach(&self, t_world_tcp: &Isometry3<f64>) -> Result<DVector<f64>, String> {
         let t = self.t_world_base.inverse() * t_world_tcp * self.t_flange_tcp.inverse();
-        let q0 = DVector::from_vec(vec![0.0, 0.6, 1.2, 1.0, 0.0, 0.0]);
-        let mut ik = sea_mpc::ik::Ik::new(self.model.clone(), Default::default(), &q0)
-            .map_err(|e| e.to_string())?;
+        let p = t.translation.vector;
+        let yaw = p.y.atan2(p.x);
         let r = sea_mpc::task::TaskRef::free_space(
-            t.translation.vector,
+            p,
             *t.rotation.to_rotation_matrix().matrix(),
             Default::default(),
             Default::default(),
         );
-        let q = ik.solve(&r, 1e-3, 400).map_err(|e| e.to_string())?;
-        for (b, v) in self.model.bodies.iter().zip(q.iter()) {
-            if *v < b.lower || *v > b.upper {
-                return Err(format!(
-                    "joint {} at {v:.2} rad outside its limits",
-                    b.joint_name
-                ));
+        let seeds = [
+            [0.0, 0.6, 1.2, 1.0, 0.0, 0.0],
+            [yaw, 0.4, 1.4, 1.3, 0.0, 0.0],
+            [yaw, 0.4, 1.4, 1.3, 0.0, 1.5],
+            [yaw, 0.4, 1.4, 1.3, 0.0, -1.5],
+            [yaw, 0.8, 1.0, 1.0, 0.0, 0.0],
+            [yaw, 0.1, 1.8, 1.0, 0.0, 0.0],
+        ];
+        let mut last = String::from("no IK seed");
+        for seed in seeds {
+            let q0 = DVector::from_row_slice(&seed);
+            let mut ik = sea_mpc::ik::Ik::new(self.model.clone(), Default::default(), &q0)
+                .map_err(|e| e.to_string())?;
+            let mut q = match ik.solve(&r, 1e-3, 400) {
+                Ok(q) => q,
+                Err(e) => {
+                    last = e.to_string();
+                    continue;
+                }
+            };
+            let mut ok = true;
+            for (b, v) in self.model.bodies.iter().zip(q.iter_mut()) {
+                let tau = std::f64::consts::TAU;
+                if *v < b.lower && *v + tau <= b.upper {
+                    *v += tau;
+                } else if *v > b.upper && *v - tau >= b.lower {
+                    *v -= tau;
+                }
+                if *v < b.lower || *v > b.upper {
+                    last = format!("joint {} at {v:.2} rad outside its limits", b.joint_name);
+                    ok = false;
+                    break;
+                }
+            }
+            if ok {
+                return Ok(q);
             }
         }
-        Ok(q)
+        Err(last)
     }
 }
 
@@ -360,6 +511,10 @@ struct World {
     inv: Vec<TowerStone>,
     arm: Arm,
     cam: Camera,
+    /// Indices of the stones the table scene is drawn from.
+    pool: Vec<usize>,
+    collider: ColliderModel,
+    dump: Option<PathBuf>,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -372,6 +527,167 @@ fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
         (a.translation.vector - b.translation.vector).norm(),
         a.rotation.angle_to(&b.rotation),
     )
+}
+
+/// Scan points farther than `cut` from the model surface `surface` placed at `t`.
+fn without_target(
+    pts: &[Point3<f64>],
+    surface: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    cut: f64,
+) -> Vec<Point3<f64>> {
+    let posed: Vec<Point3<f64>> = surface.iter().map(|p| t * p).collect();
+    let tree = pcseg::kdtree::KdTree::new(&posed);
+    pts.iter()
+        .filter(|p| tree.nearest(p).is_none_or(|(_, d2)| d2 > cut * cut))
+        .copied()
+        .collect()
+}
+
+/// Points within `r` of `c`.
+fn crop(c: &Point3<f64>, pts: &[Point3<f64>], r: f64) -> Vec<Point3<f64>> {
+    pts.iter().filter(|p| (*p - c).norm() < r).copied().collect()
+}
+
+/// Radius of the grasp planner's environment crops around a stone (m).
+const CROP_M: f64 = 0.15;
+/// Scan points closer than this to the detected model surface are the target's own (m):
+/// 1 mm range noise (3σ), sub-mm detection error, the 2 mm sample grid of the model.
+const SELF_CUT_M: f64 = 0.005;
+/// Grasps whose pick and place TCP poses are checked by IK, best rank first.
+const MAX_IK_GRASPS: usize = 60;
+
+/// The pick and place sites of one candidate as JSON (for `--dump`).
+fn dump_request(
+    pick: &Isometry3<f64>,
+    place: &Isometry3<f64>,
+    objects: &[Point3<f64>],
+    tower_scene: &[Point3<f64>],
+) -> Value {
+    let pts = |v: Vec<Point3<f64>>| json!(v.iter().map(|p| [p.x, p.y, p.z]).collect::<Vec<_>>());
+    json!({
+        "t_map_object_pick": iso_json(pick),
+        "t_map_object_place": iso_json(place),
+        "pick_crop": pts(crop(&Point3::from(pick.translation.vector), objects, CROP_M)),
+        "place_crop": pts(crop(&Point3::from(place.translation.vector), tower_scene, CROP_M)),
+    })
+}
+
+/// A chosen grasp: rank and the joint angles at the pick and at the place.
+type Executable = (usize, DVector<f64>, DVector<f64>);
+
+/// grasp2jaw grasps of stone `k` (at `pick`, to `place`) whose TCP poses the arm reaches,
+/// with a diagnosis record of what was tried.
+#[allow(clippy::too_many_arguments)]
+fn executable_grasp(
+    w: &World,
+    gripper: &Gripper,
+    gp: &PlannerParams,
+    table: Option<grasp2jaw::Plane>,
+    k: usize,
+    pick: &Isometry3<f64>,
+    place: &Isometry3<f64>,
+    objects: &[Point3<f64>],
+    tower_scene: &[Point3<f64>],
+) -> (Option<Executable>, Value) {
+    let raw = crop(&Point3::from(pick.translation.vector), objects, CROP_M);
+    // the target's own points, cut with the detected model (grasp2jaw's own self-removal
+    // keeps points farther than its 3 mm voxel from its 4 mm surface samples)
+    let pick_map = without_target(&raw, &w.known[k].surface, pick, SELF_CUT_M);
+    let place_map = crop(&Point3::from(place.translation.vector), tower_scene, CROP_M);
+    let site_in = |map, t| SiteInputs {
+        map,
+        models: &[],
+        ground: table,
+        t_map_object: t,
+    };
+    let req = PlanRequest {
+        object: &w.known[k].object,
+        pick: site_in(&pick_map, *pick),
+        place: site_in(&place_map, *place),
+    };
+    let mut d = json!({
+        "stone": w.inv[k].id,
+        "pick_crop_points": raw.len(),
+        "target_points_cut": raw.len() - pick_map.len(),
+        "place_crop_points": place_map.len(),
+    });
+    let gplan = match plan_grasps(gripper, gp, &req) {
+        Ok(g) => g,
+        Err(e) => {
+            d["outcome"] = json!(format!("grasp error {e}"));
+            return (None, d);
+        }
+    };
+    let st = &gplan.stats;
+    d["grasps"] = json!(gplan.grasps.len());
+    d["no_grasp"] = json!(gplan.no_grasp.map(|r| format!("{r:?}")));
+    d["stats"] = json!({
+        "hypotheses": st.hypotheses, "blocked_at_place": st.blocked_at_place,
+        "antipodal": st.antipodal, "force_closure": st.force_closure,
+        "free_at_pick": st.free_at_pick, "pick_env_points": st.pick_env_points,
+        "place_env_points": st.place_env_points,
+    });
+    let (mut tried, mut pick_fail, mut place_fail) = (0, 0, 0);
+    let mut last_err = None;
+    let mut found = None;
+    for g in gplan.grasps.iter().take(MAX_IK_GRASPS) {
+        tried += 1;
+        let a = match w.arm.reach(&g.t_map_tcp_pick) {
+            Ok(a) => a,
+            Err(e) => {
+                pick_fail += 1;
+                last_err = Some(e);
+                continue;
+            }
+        };
+        match w.arm.reach(&g.t_map_tcp_place) {
+            Ok(b) => {
+                found = Some((g.rank, a, b));
+                break;
+            }
+            Err(e) => {
+                place_fail += 1;
+                last_err = Some(e);
+            }
+        }
+    }
+    d["ik"] = json!({"tried": tried, "pick_unreachable": pick_fail,
+        "place_unreachable": place_fail, "last_error": last_err});
+    d["outcome"] = json!(match (&found, gplan.no_grasp) {
+        (Some((r, _, _)), _) => format!("grasp rank {r} reachable"),
+        (None, Some(r)) => format!("no grasp ({r:?})"),
+        (None, None) => format!(
+            "{} grasps, none of the first {tried} reachable by the arm (pick {pick_fail}, place {place_fail})",
+            gplan.grasps.len()
+        ),
+    });
+    (found, d)
+}
+
+/// A text map of where the arm reaches a top-down TCP (approach −z, two jaw yaws) over
+/// the table, at three heights: `#` both yaws, `+` one, `.` none.
+fn reach_map(arm: &Arm) -> String {
+    let mut out = String::new();
+    for z in [0.03, 0.12, 0.22] {
+        out += &format!("top-down TCP at z = {z:.2} m (x -0.40..0.40 across, y 0.35..-0.40 down, 5 cm; base at y = {:.2})\n", ARM_BASE[1]);
+        for iy in (0..16).rev() {
+            let y = -0.40 + 0.05 * iy as f64;
+            for ix in 0..17 {
+                let x = -0.40 + 0.05 * ix as f64;
+                let n = [0.0, std::f64::consts::FRAC_PI_2]
+                    .iter()
+                    .filter(|&&yaw| {
+                        let r = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw);
+                        arm.reach(&Isometry3::from_parts(Translation3::new(x, y, z), r)).is_ok()
+                    })
+                    .count();
+                out.push(['.', '+', '#'][n]);
+            }
+            out += &format!("  y = {y:.2}\n");
+        }
+    }
+    out
 }
 
 /// One run of the mission; `log` gets every record as it happens.
@@ -391,7 +707,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         rec
     };
     // the table scene: 6 of the fixture limestones dropped onto the table and settled
-    let mut ids: Vec<usize> = (0..w.known.len()).collect();
+    let mut ids: Vec<usize> = w.pool.clone();
     ids.shuffle(&mut rng);
     ids.truncate(ON_TABLE);
     ids.sort_unstable();
@@ -407,15 +723,22 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             ..Default::default()
         },
         dt: 1.0 / 240.0,
+        decomposition: match w.collider {
+            ColliderModel::HullFaceQuads => Decomposition::ConvexHull,
+            ColliderModel::Vhacd => Decomposition::default(),
+        },
         ..Default::default()
     };
     let mut site = match Site::new(params) {
         Ok(s) => s,
         Err(e) => return fail(rec, format!("site: {e}")),
     };
+    if w.collider == ColliderModel::HullFaceQuads {
+        tower_physics(&mut site, &TowerConfig::default());
+    }
     let mut sid: Vec<Option<StoneId>> = vec![None; w.known.len()];
     for (k, &i) in ids.iter().enumerate() {
-        let (x, y) = (-0.2 + 0.13 * (k % 3) as f64, -0.05 + 0.15 * (k / 3) as f64);
+        let (x, y) = TABLE_SLOTS[k];
         let q = UnitQuaternion::from_euler_angles(
             rng.random_range(-3.1..3.1),
             rng.random_range(-1.5..1.5),
@@ -484,6 +807,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let mut levels: Vec<Value> = Vec::new();
     let mut tower_scene = objects.clone();
     let mut failure = None;
+    let mut candidates: Vec<Value> = Vec::new();
     while state.placed.len() < TOWER && !avail.is_empty() {
         let level = state.placed.len();
         let t0 = Instant::now();
@@ -500,51 +824,48 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         let t0 = Instant::now();
         let mut chosen = None;
         let mut why = Vec::new();
-        let crop = |c: &Point3<f64>, pts: &[Point3<f64>]| -> Vec<Point3<f64>> {
-            pts.iter()
-                .filter(|p| (*p - c).norm() < 0.15)
-                .copied()
-                .collect()
-        };
         for cand in &plan.per_stone {
             let Some(pick) = pose_of[cand.stone] else {
                 continue;
             };
-            let pick_map = crop(&Point3::from(pick.translation.vector), &objects);
-            let place_map = crop(&Point3::from(cand.pose.translation.vector), &tower_scene);
-            let site_in = |map, t| SiteInputs {
-                map,
-                models: &[],
-                ground: table,
-                t_map_object: t,
-            };
-            let req = PlanRequest {
-                object: &w.known[cand.stone].object,
-                pick: site_in(&pick_map, pick),
-                place: site_in(&place_map, cand.pose),
-            };
-            let gplan = match plan_grasps(&gripper, &gp, &req) {
-                Ok(g) => g,
-                Err(e) => {
-                    why.push(format!("{}: grasp error {e}", w.inv[cand.stone].id));
-                    continue;
+            let (res, diag) = executable_grasp(
+                w,
+                &gripper,
+                &gp,
+                table,
+                cand.stone,
+                &pick,
+                &cand.pose,
+                &objects,
+                &tower_scene,
+            );
+            if res.is_none()
+                && let Some(dir) = &w.dump
+            {
+                let path = dir.join(format!(
+                    "request-run{run}-level{level}-{}.json",
+                    w.inv[cand.stone].id
+                ));
+                let mut d = diag.clone();
+                d["dump"] = dump_request(&pick, &cand.pose, &objects, &tower_scene);
+                if let Err(e) = std::fs::create_dir_all(dir)
+                    .and_then(|_| std::fs::write(&path, d.to_string()))
+                {
+                    eprintln!("tower_mission: cannot write {}: {e}", path.display());
                 }
-            };
-            let reachable = gplan.grasps.iter().take(20).find_map(|g| {
-                let a = w.arm.reach(&g.t_map_tcp_pick).ok()?;
-                let b = w.arm.reach(&g.t_map_tcp_place).ok()?;
-                Some((g.rank, a, b))
-            });
-            match reachable {
+            }
+            let mut d = diag;
+            d["level"] = json!(level);
+            candidates.push(d);
+            match res {
                 Some(r) => {
                     chosen = Some((cand.clone(), r));
                     break;
                 }
                 None => why.push(format!(
-                    "{}: {} grasps ({:?}), none reachable by the arm",
+                    "{}: {}",
                     w.inv[cand.stone].id,
-                    gplan.grasps.len(),
-                    gplan.no_grasp
+                    candidates.last().map_or("", |d| d["outcome"].as_str().unwrap_or(""))
                 )),
             }
         }
@@ -687,6 +1008,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     rec["all_four"] = json!(all_four);
     rec["failure"] = json!(failure);
     rec["levels"] = json!(levels);
+    rec["grasp_candidates"] = json!(candidates);
     rec["stage_seconds"] = Value::Object(stage);
     rec["wall_clock_s"] = json!(t_run.elapsed().as_secs_f64());
     rec
@@ -795,16 +1117,50 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(2);
     }
+    if args.reach_map {
+        return match Arm::new() {
+            Ok(arm) => {
+                print!("{}", reach_map(&arm));
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("tower_mission: {e}");
+                ExitCode::from(2)
+            }
+        };
+    }
     let t = Instant::now();
-    let world = match load_models().and_then(|(known, inv)| {
+    let world = match load_models(&args.set).and_then(|(known, inv)| {
+        let max_aperture = Gripper::small_arm().max_aperture();
+        let pool: Vec<usize> = (0..known.len())
+            .filter(|&k| !args.fits_gripper || known[k].extents[1] <= FIT_FRACTION * max_aperture)
+            .collect();
+        if pool.len() < ON_TABLE {
+            return Err(format!(
+                "only {} stones of {} fit the gripper (middle extent <= {:.1} cm), need {ON_TABLE}; try --pool all",
+                pool.len(),
+                args.set,
+                100.0 * FIT_FRACTION * max_aperture
+            ));
+        }
+        eprintln!(
+            "tower_mission: set {}, pool of {} stones ({}), collider {:?}",
+            args.set,
+            pool.len(),
+            pool.iter().map(|&k| known[k].id.as_str()).collect::<Vec<_>>().join(" "),
+            args.collider
+        );
         Ok(World {
             known,
             inv,
             arm: Arm::new()?,
             cam: Camera {
-                origin: Point3::new(0.0, -0.25, 0.55),
-                target: Point3::new(0.0, 0.05, 0.0),
+                origin: Point3::new(CAMERA[0], CAMERA[1], CAMERA[2]),
+                target: Point3::new(CAMERA_TARGET[0], CAMERA_TARGET[1], CAMERA_TARGET[2]),
             },
+            pool,
+            collider: args.collider,
+            dump: args.dump.clone(),
         })
     }) {
         Ok(w) => w,

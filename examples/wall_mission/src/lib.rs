@@ -111,6 +111,11 @@ pub struct WallMissionConfig {
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
     pub swing_step: f64,
+    /// Cell of the terrain elevation map the wall planner gets (median LiDAR height per
+    /// cell), m. The planner settles its candidates on this map as a triangle mesh, so a
+    /// fine cell makes every candidate simulation slow (session 6: 0.05 m → 0.7 s per
+    /// candidate).
+    pub terrain_cell: f64,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -131,6 +136,7 @@ impl Default for WallMissionConfig {
             planner_rotation_weight: 0.5,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
+            terrain_cell: 0.2,
             quiet: false,
         }
     }
@@ -166,9 +172,10 @@ impl WallMissionConfig {
             || self.max_grasp_attempts == 0
             || self.recon_cell.is_nan()
             || self.recon_cell <= 0.005
+            || !(self.terrain_cell.is_finite() && self.terrain_cell >= 0.01)
         {
             return Err(MissionError::Input(
-                "grasp samples, attempts and recon cell must be > 0".into(),
+                "grasp samples, attempts, recon cell and terrain cell (>= 0.01 m) must be > 0".into(),
             ));
         }
         Ok(())
@@ -322,6 +329,10 @@ pub struct InventoryStone {
 /// SPFH is kept; ICP refinement is icp-slam's through [`IcpAlign`].
 pub struct PlannerPorts {
     icp: IcpAlign,
+    /// ICP calls made through the port so far.
+    align_calls: usize,
+    /// Wall-clock seconds spent in them.
+    align_seconds: f64,
 }
 
 impl WallPorts for PlannerPorts {
@@ -332,7 +343,11 @@ impl WallPorts for PlannerPorts {
         initial: &Isometry3<f64>,
     ) -> drystone_planner::Result<drystone_planner::wall::AlignResult> {
         // source in the stone frame, target in the world: refine t_world_stone
-        match self.icp.refine(source, target, initial) {
+        let t0 = Instant::now();
+        let r = self.icp.refine(source, target, initial);
+        self.align_calls += 1;
+        self.align_seconds += t0.elapsed().as_secs_f64();
+        match r {
             Ok(r) => Ok(drystone_planner::wall::AlignResult {
                 pose: r.transform,
                 rms: r.rmse,
@@ -598,15 +613,12 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     }
 
     // ---- build phase
-    let terrain_pts: Vec<Point3<f64>> = robot.map.clone();
     let (lo, hi) = target_extent(&target);
-    let terrain = ElevationMap::from_points(
-        &terrain_pts,
-        lo.x - 1.0,
-        lo.y - 1.0,
-        hi.x + 1.0,
-        hi.y + 1.0,
-        0.05,
+    let terrain = terrain_map(
+        &robot.map,
+        [lo.x - 1.0, lo.y - 1.0],
+        [hi.x + 1.0, hi.y + 1.0],
+        cfg.terrain_cell,
     )
     .map_err(|x| stage_err("terrain map")(x.to_string()))?;
     let wcfg = WallConfig {
@@ -620,6 +632,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     };
     let mut ports = PlannerPorts {
         icp: robot.icp.clone(),
+        align_calls: 0,
+        align_seconds: 0.0,
     };
     let mut k_build = 0;
     while !inventory.is_empty() {
@@ -647,6 +661,26 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
+        if mission_sim::field::trace_enabled() {
+            let tris: usize = stones.iter().map(|s| s.mesh().triangles.len()).sum();
+            let hull_v: usize = stones.iter().map(|s| s.hull().vertices.len()).sum();
+            if let Ok(p) = &plan {
+                eprintln!(
+                    "[trace] wall planning: {plan_s:.1} s; {} stones ({tris} triangles, {hull_v} hull vertices), {} placed; fitted {}, geometric ok {}, simulated {}, geometry {:.1} s, physics {:.1} s; ICP port {} calls {:.1} s",
+                    stones.len(),
+                    placed.len(),
+                    p.stats.fitted,
+                    p.stats.geometric_ok,
+                    p.stats.simulated,
+                    p.stats.seconds_geometry,
+                    p.stats.seconds_physics,
+                    ports.align_calls,
+                    ports.align_seconds
+                );
+            }
+            ports.align_calls = 0;
+            ports.align_seconds = 0.0;
+        }
         let plan = match plan {
             Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
             Ok(p) => {
@@ -825,6 +859,59 @@ pub fn summary(r: &Report) -> String {
         ),
     ];
     summary_table(&rows)
+}
+
+/// The planner's terrain from LiDAR points: the median height of the points nearest to
+/// each node of a `cell` grid over the rectangle `lo`–`hi` (x, y), holes filled by
+/// drystone-planner. The median (not the highest point per cell, as
+/// `ElevationMap::from_points` takes) keeps the range noise out of the ground height.
+///
+/// # Errors
+/// No point inside the rectangle, or a bad rectangle / cell.
+pub fn terrain_map(
+    points: &[Point3<f64>],
+    lo: [f64; 2],
+    hi: [f64; 2],
+    cell: f64,
+) -> Result<ElevationMap, MissionError> {
+    let err = |e: String| MissionError::Stage {
+        stage: "terrain map",
+        reason: e,
+    };
+    if !(cell.is_finite() && cell > 0.0) || !(hi[0] > lo[0] && hi[1] > lo[1]) {
+        return Err(err(format!(
+            "bad terrain grid: cell {cell} over {lo:?}..{hi:?}"
+        )));
+    }
+    let nx = ((hi[0] - lo[0]) / cell).ceil() as usize + 1;
+    let ny = ((hi[1] - lo[1]) / cell).ceil() as usize + 1;
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); nx * ny];
+    for p in points {
+        if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+            continue;
+        }
+        let ix = ((p.x - lo[0]) / cell).round();
+        let iy = ((p.y - lo[1]) / cell).round();
+        if ix < 0.0 || iy < 0.0 || ix >= nx as f64 || iy >= ny as f64 {
+            continue;
+        }
+        bins[ix as usize + nx * iy as usize].push(p.z);
+    }
+    let nodes: Vec<Point3<f64>> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| !b.is_empty())
+        .map(|(i, b)| {
+            let (ix, iy) = (i % nx, i / nx);
+            Point3::new(
+                lo[0] + ix as f64 * cell,
+                lo[1] + iy as f64 * cell,
+                mission_sim::report::median(b),
+            )
+        })
+        .collect();
+    ElevationMap::from_points(&nodes, lo[0], lo[1], hi[0], hi[1], cell)
+        .map_err(|e| err(e.to_string()))
 }
 
 fn stock_slots() -> Vec<(f64, f64)> {
@@ -1248,7 +1335,9 @@ fn place_stone(
     })?;
     let back = release * Translation3::new(0.8, 0.0, 0.0);
     let _ = ctx.plan_and_move(&[release, back], true);
-    timer.time("settle", || ctx.world.site.settle(&SettleParams::default()));
+    timer.time("settle", || {
+        mission_sim::field::settle_traced(&mut ctx.world.site, "placed")
+    });
     if let (Some(id), Some(b)) = (true_id, before)
         && let Ok(a) = ctx.world.site.stone_pose(id)
     {

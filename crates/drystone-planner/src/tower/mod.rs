@@ -165,8 +165,15 @@ pub struct TowerConfig {
     /// flat seat). `false` = parry's default (for comparison).
     pub face_quads: bool,
     /// Session 5: natural frequency (Hz) of rapier's soft stone/stone contacts (stone/ground
-    /// contacts get twice it, as rapier does); default 30 = rapier's default.
+    /// contacts get twice it, as rapier does); 30 = rapier's default. Used only when
+    /// `contact_substep_matched` is false.
     pub contact_hz: f64,
+    /// Session 6 (the declared rule, see README): keep rapier's default soft-contact regime
+    /// per solver substep, i.e. f·h = 30 Hz · (1/60 s / 4) with the substep
+    /// h = `dt / solver_iterations`, so erp and cfm equal rapier's defaults. `true` (default)
+    /// uses [`TowerConfig::effective_contact_hz`] = 0.125 / h (240 Hz at dt = 1/240 s,
+    /// 8 iterations); `false` uses `contact_hz`.
+    pub contact_substep_matched: bool,
 }
 
 impl Default for TowerConfig {
@@ -221,11 +228,35 @@ impl Default for TowerConfig {
             tower_stones: 4,
             face_quads: true,
             contact_hz: 30.0,
+            contact_substep_matched: true,
         }
     }
 }
 
 impl TowerConfig {
+    /// rapier 0.36's default stone/stone contact frequency (Hz) times its default substep
+    /// (1/60 s over 4 iterations): the dimensionless f·h the declared rule keeps.
+    pub const RAPIER_CONTACT_HZ_TIMES_SUBSTEP: f64 = 30.0 / 240.0;
+
+    /// Natural frequency (Hz) of the stone/stone contacts actually simulated (stone/ground
+    /// gets twice it): `RAPIER_CONTACT_HZ_TIMES_SUBSTEP · solver_iterations / dt` when
+    /// `contact_substep_matched`, else `contact_hz`.
+    ///
+    /// ```
+    /// use drystone_planner::tower::TowerConfig;
+    /// let cfg = TowerConfig::default();
+    /// assert!((cfg.effective_contact_hz() - 240.0).abs() < 1e-9);
+    /// let old = TowerConfig { contact_substep_matched: false, ..cfg };
+    /// assert_eq!(old.effective_contact_hz(), 30.0);
+    /// ```
+    pub fn effective_contact_hz(&self) -> f64 {
+        if self.contact_substep_matched {
+            Self::RAPIER_CONTACT_HZ_TIMES_SUBSTEP * self.solver_iterations as f64 / self.dt
+        } else {
+            self.contact_hz
+        }
+    }
+
     /// Checks every field's range.
     ///
     /// # Errors
@@ -1104,10 +1135,11 @@ fn tower_world(cfg: &TowerConfig) -> PhysicsWorld {
     let mut w = new_world(cfg.dt);
     w.integration_parameters.length_unit = cfg.length_unit;
     w.integration_parameters.num_solver_iterations = cfg.solver_iterations;
-    w.integration_parameters.contact_softness.natural_frequency = cfg.contact_hz;
+    let hz = cfg.effective_contact_hz();
+    w.integration_parameters.contact_softness.natural_frequency = hz;
     w.integration_parameters
         .static_contact_softness
-        .natural_frequency = 2.0 * cfg.contact_hz;
+        .natural_frequency = 2.0 * hz;
     if cfg.face_quads {
         w.narrow_phase =
             rapier3d_f64::prelude::NarrowPhase::with_query_dispatcher(contact::tower_dispatcher());

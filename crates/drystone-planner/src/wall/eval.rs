@@ -4,9 +4,10 @@
 use nalgebra::{Isometry3, Point3};
 use rapier3d_f64::prelude::{RigidBodyBuilder, RigidBodyHandle, RigidBodyType};
 
+use super::contacts::{PolyBody, assembly_contacts};
 use super::maps::raster_max;
 use super::planner::{build_ground, rim_points};
-use super::world::terrain_collider;
+use super::world::{terrain_collider, wall_world};
 use super::{AsBuilt, WallConfig, WallTarget};
 use crate::convert::iso_from_glam;
 use crate::equilibrium::{
@@ -14,7 +15,7 @@ use crate::equilibrium::{
     check_equilibrium,
 };
 use crate::error::{PlannerError, Result};
-use crate::physics::{add_stone, contacts_between, new_world};
+use crate::physics::{add_stone, contacts_between};
 
 /// Result of [`settle_wall`].
 #[derive(Debug, Clone, PartialEq)]
@@ -34,7 +35,7 @@ pub struct WallSettle {
 /// A degenerate hull or terrain.
 pub fn settle_wall(as_built: &AsBuilt, cfg: &WallConfig, seconds: f64) -> Result<WallSettle> {
     cfg.validate()?;
-    let mut world = new_world(cfg.dt);
+    let mut world = wall_world(cfg);
     world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,
@@ -78,14 +79,16 @@ pub fn settle_wall(as_built: &AsBuilt, cfg: &WallConfig, seconds: f64) -> Result
     })
 }
 
-/// Equilibrium margin of the whole as-built wall: contacts from rapier's narrow phase
-/// on the stones' hulls and the terrain mesh, then [`check_equilibrium`].
+/// Equilibrium margin of the whole as-built wall, then [`check_equilibrium`]: contacts
+/// from the faces of the stones' physics shapes and the terrain map when
+/// `cfg.polygon_contacts` (default), else from rapier's narrow phase on the physics
+/// shapes and the terrain collider.
 ///
 /// # Errors
 /// Degenerate hulls, an empty wall, a failing solver setup.
 pub fn wall_equilibrium(as_built: &AsBuilt, cfg: &WallConfig) -> Result<EquilibriumReport> {
     cfg.validate()?;
-    let mut world = new_world(cfg.dt);
+    let mut world = wall_world(cfg);
     let (_, terrain) = world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,
@@ -109,6 +112,21 @@ pub fn wall_equilibrium(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Equilibr
             com: Point3::from(t.translation.vector),
         });
     }
+    let eq = EquilibriumConfig {
+        friction: cfg.friction,
+        ..EquilibriumConfig::default()
+    };
+    if cfg.polygon_contacts {
+        let bodies: Option<Vec<PolyBody>> = as_built
+            .placed
+            .iter()
+            .map(|p| PolyBody::new(&p.stone.phys, &p.stone.com_pose(&p.t_world_stone)))
+            .collect();
+        if let Some(bodies) = bodies {
+            let contacts = assembly_contacts(&as_built.terrain, &bodies, &[], cfg.contact_gap);
+            return check_equilibrium(&blocks, &contacts, &eq);
+        }
+    }
     world.detect_collisions(&(), &());
     let mut contacts = Vec::new();
     for (j, &cj) in colls.iter().enumerate() {
@@ -131,10 +149,6 @@ pub fn wall_equilibrium(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Equilibr
             }
         }
     }
-    let eq = EquilibriumConfig {
-        friction: cfg.friction,
-        ..EquilibriumConfig::default()
-    };
     check_equilibrium(&blocks, &contacts, &eq)
 }
 

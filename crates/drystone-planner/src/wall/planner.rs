@@ -6,10 +6,11 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use rapier3d_f64::prelude::{ColliderHandle, RigidBodyBuilder, RigidBodyType};
 use rayon::prelude::*;
 
+use super::contacts::{PolyBody, assembly_contacts};
 use super::maps::{ElevationMap, raster_max, raster_triangle};
 use super::ports::WallPorts;
 use super::target::WallTarget;
-use super::world::terrain_collider;
+use super::world::{terrain_collider, wall_world};
 use super::{
     AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig,
     WallCostTerms, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
@@ -17,9 +18,10 @@ use super::{
 use crate::convert::{iso_from_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
 use crate::error::{PlannerError, Result};
-use crate::physics::{add_stone, contacts_between, new_world};
+use crate::physics::{add_stone, contacts_between};
 use crate::support::SupportPolygon;
 
+mod seat;
 mod valley;
 
 use super::diagnose;
@@ -850,7 +852,7 @@ fn settle(
     let s = &ctx.stones[stone];
     let c = Point3::from(t_world_com.translation.vector);
     let rc = radius_of(s);
-    let mut world = new_world(cfg.dt);
+    let mut world = wall_world(cfg);
     let terrain_coll =
         terrain_collider(&as_built.terrain, Some((c.x, c.y, rc + 2.0)), cfg.friction)?;
     let (_, terrain_handle) = world.insert(RigidBodyBuilder::fixed(), terrain_coll);
@@ -861,6 +863,8 @@ fn settle(
         ColliderHandle,
     )> = Vec::new();
     let mut fixed_colls: Vec<ColliderHandle> = vec![terrain_handle];
+    // fixed neighbours (placed index, centre-of-mass pose) for the polygon contacts
+    let mut fixed_stones: Vec<(usize, Isometry3<f64>)> = Vec::new();
     let mut start = Vec::new();
     for (k, p) in as_built.placed.iter().enumerate() {
         let tp = p.stone.com_pose(&p.t_world_stone);
@@ -881,6 +885,7 @@ fn settle(
             start.push(tp);
         } else {
             fixed_colls.push(h);
+            fixed_stones.push((k, tp));
         }
     }
     let (cb, ch) = add_stone(
@@ -944,35 +949,51 @@ fn settle(
                 com,
             });
         }
-        world.detect_collisions(&(), &());
-        let mut contacts = Vec::new();
-        for (i, &(ci, bi)) in colls.iter().enumerate() {
-            for &(cj, bj) in colls.iter().take(i) {
-                for wc in contacts_between(&world, cj, ci, cfg.contact_gap) {
-                    contacts.push(Contact {
-                        point: wc.point,
-                        normal: wc.normal,
-                        a: bj,
-                        b: bi,
-                    });
-                }
-            }
-            for &g in &fixed_colls {
-                for wc in contacts_between(&world, g, ci, cfg.contact_gap) {
-                    contacts.push(Contact {
-                        point: wc.point,
-                        normal: wc.normal,
-                        a: ContactBody::Ground,
-                        b: bi,
-                    });
-                }
-            }
-        }
         let eq = EquilibriumConfig {
             friction: cfg.friction,
             ..EquilibriumConfig::default()
         };
-        margin = Some(check_equilibrium(&blocks, &contacts, &eq)?.margin);
+        if cfg.polygon_contacts
+            && let Some(m) = polygon_margin(
+                &world,
+                as_built,
+                s,
+                &end,
+                &blocks_dyn,
+                &fixed_stones,
+                &blocks,
+                cfg,
+                &eq,
+            )?
+        {
+            margin = Some(m);
+        } else {
+            world.detect_collisions(&(), &());
+            let mut contacts = Vec::new();
+            for (i, &(ci, bi)) in colls.iter().enumerate() {
+                for &(cj, bj) in colls.iter().take(i) {
+                    for wc in contacts_between(&world, cj, ci, cfg.contact_gap) {
+                        contacts.push(Contact {
+                            point: wc.point,
+                            normal: wc.normal,
+                            a: bj,
+                            b: bi,
+                        });
+                    }
+                }
+                for &g in &fixed_colls {
+                    for wc in contacts_between(&world, g, ci, cfg.contact_gap) {
+                        contacts.push(Contact {
+                            point: wc.point,
+                            normal: wc.normal,
+                            a: ContactBody::Ground,
+                            b: bi,
+                        });
+                    }
+                }
+            }
+            margin = Some(check_equilibrium(&blocks, &contacts, &eq)?.margin);
+        }
     }
     Ok(Settled {
         t_world_com: end,
@@ -982,6 +1003,51 @@ fn settle(
         neighbour_moved,
         margin,
     })
+}
+
+/// Margin of the settled candidate (block 0) and its dynamic neighbours from the
+/// polygon contacts of `wall::contacts`; `None` when a shape is not a polyhedron.
+#[allow(clippy::too_many_arguments)]
+fn polygon_margin(
+    world: &rapier3d_f64::prelude::PhysicsWorld,
+    as_built: &AsBuilt,
+    s: &WallStone,
+    end: &Isometry3<f64>,
+    blocks_dyn: &[(
+        usize,
+        rapier3d_f64::prelude::RigidBodyHandle,
+        ColliderHandle,
+    )],
+    fixed_stones: &[(usize, Isometry3<f64>)],
+    blocks: &[Block],
+    cfg: &WallConfig,
+    eq: &EquilibriumConfig,
+) -> Result<Option<f64>> {
+    let mut bodies = Vec::with_capacity(blocks_dyn.len() + 1);
+    let Some(b0) = PolyBody::new(&s.phys, end) else {
+        return Ok(None);
+    };
+    bodies.push(b0);
+    for (k, b, _) in blocks_dyn {
+        let stone = &as_built.placed[*k].stone;
+        let pose = world.bodies.get(*b).map_or_else(
+            || stone.com_pose(&as_built.placed[*k].t_world_stone),
+            |bb| iso_from_glam(bb.position()),
+        );
+        let Some(pb) = PolyBody::new(&stone.phys, &pose) else {
+            return Ok(None);
+        };
+        bodies.push(pb);
+    }
+    let mut fixed = Vec::with_capacity(fixed_stones.len());
+    for (k, pose) in fixed_stones {
+        let Some(pb) = PolyBody::new(&as_built.placed[*k].stone.phys, pose) else {
+            return Ok(None);
+        };
+        fixed.push(pb);
+    }
+    let contacts = assembly_contacts(&as_built.terrain, &bodies, &fixed, cfg.contact_gap);
+    Ok(Some(check_equilibrium(blocks, &contacts, eq)?.margin))
 }
 
 /// The least occluded approach: among a fan of retreat directions (vertical, tilted
@@ -1094,7 +1160,7 @@ fn whole_wall(
     extra: Option<(&WallStone, &Isometry3<f64>)>,
     cfg: &WallConfig,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let mut world = new_world(cfg.dt);
+    let mut world = wall_world(cfg);
     world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,
@@ -1388,6 +1454,11 @@ fn plan_band<P: WallPorts + ?Sized>(
     if cfg.valley_candidates {
         fitted.extend(valley::valley_candidates(&ctx, &rim, &sel, &jobs));
     }
+    if cfg.seat_candidates {
+        let seats = seat::seat_candidates(&ctx, as_built, &rim, &sel);
+        stats.seats = seats.len();
+        fitted.extend(seats);
+    }
     stats.fitted = fitted.len();
     // optional ICP refinement through the port
     if ports.aligns() {
@@ -1517,6 +1588,90 @@ fn plan_band<P: WallPorts + ?Sized>(
         if ok {
             break;
         }
+    }
+    // rolled candidates (session 6): when nothing came to rest where it was fitted, let
+    // the cheapest candidates that slid or rolled run on for `roll_time` and take the pose
+    // they come to rest in, if it passes the geometric checks (inside the target, d/h,
+    // top normal; physics is the support judge); those are settled again from that pose
+    // with the full checks below (the end pose must pass every check)
+    let any_feasible = settled.iter().any(|r| {
+        r.as_ref()
+            .is_ok_and(|st| st.outcome(cfg) == CandidateOutcome::Feasible)
+    });
+    if cfg.roll_candidates > 0 && !any_feasible {
+        let mut pool: Vec<usize> = prescreen_dropped.iter().map(|d| d.0).collect();
+        for (&i, r) in to_sim.iter().zip(&settled) {
+            if r.as_ref()
+                .is_ok_and(|st| matches!(st.outcome(cfg), CandidateOutcome::Unsettled(..)))
+            {
+                pool.push(i);
+            }
+        }
+        pool.sort_by(|&a, &b| {
+            fitted[a]
+                .terms
+                .total
+                .total_cmp(&fitted[b].terms.total)
+                .then(a.cmp(&b))
+        });
+        let mut nx = 0usize;
+        let pool = pick_batch(&fitted, &pool, &mut nx, &[], cfg.roll_candidates);
+        let roll = WallConfig {
+            settle_time: cfg.roll_time.max(cfg.dt),
+            use_equilibrium: false,
+            ..*cfg
+        };
+        let rctx = Ctx { cfg: &roll, ..ctx };
+        let res: Vec<Result<Settled>> = pool
+            .par_iter()
+            .map(|&i| settle(&rctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+            .collect();
+        let mut rolled: Vec<usize> = Vec::new();
+        for (&i, r) in pool.iter().zip(res) {
+            let st = r?;
+            if st.speed > cfg.rest_speed || st.neighbour_moved > cfg.max_neighbour_move {
+                continue;
+            }
+            let c = fitted[i].clone();
+            let q = st.t_world_com.rotation;
+            let p = Point3::from(st.t_world_com.translation.vector);
+            let (terms, outcome) = ctx.evaluate_with(
+                c.stone,
+                c.face,
+                &rim[c.rim].point,
+                &c.edge_mid,
+                &q,
+                &p,
+                false,
+            );
+            if outcome.is_none() {
+                fitted.push(Fitted {
+                    route: CandidateRoute::Rolled,
+                    physics_support: true,
+                    t_world_com: st.t_world_com,
+                    terms,
+                    outcome: None,
+                    ..c
+                });
+                rolled.push(fitted.len() - 1);
+            }
+        }
+        stats.rolled = rolled.len();
+        rolled.sort_by(|&a, &b| {
+            fitted[a]
+                .terms
+                .total
+                .total_cmp(&fitted[b].terms.total)
+                .then(a.cmp(&b))
+        });
+        let mut nx = 0usize;
+        let batch = pick_batch(&fitted, &rolled, &mut nx, &[], cfg.max_physics_candidates);
+        let res: Vec<Result<Settled>> = batch
+            .par_iter()
+            .map(|&i| settle(&ctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+            .collect();
+        to_sim.extend(batch);
+        settled.extend(res);
     }
     stats.simulated = to_sim.len();
     stats.seconds_physics = t0.elapsed().as_secs_f64() - stats.seconds_geometry;

@@ -5,9 +5,26 @@
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::ColliderBuilder;
 
+use super::WallConfig;
 use super::maps::ElevationMap;
 use crate::convert::{iso_to_glam, pt_to_glam};
 use crate::error::{PlannerError, Result};
+use crate::physics::new_world;
+
+/// A rapier world with the wall's integration parameters: gravity −z, `cfg.dt`, and, when
+/// `cfg.face_quads`, the tower's face-quad contact dispatcher
+/// ([`crate::tower::contact::FaceQuadDispatcher`]) so that a stone resting on a
+/// many-cornered planar face gets a manifold spanning that face instead of parry's
+/// first-four-corners sliver.
+pub(crate) fn wall_world(cfg: &WallConfig) -> rapier3d_f64::prelude::PhysicsWorld {
+    let mut w = new_world(cfg.dt);
+    if cfg.face_quads {
+        w.narrow_phase = rapier3d_f64::prelude::NarrowPhase::with_query_dispatcher(
+            crate::tower::contact::tower_dispatcher(),
+        );
+    }
+    w
+}
 
 /// Terrain within this distance of a least-squares plane counts as planar (m).
 const PLANAR_TOLERANCE: f64 = 1e-3;

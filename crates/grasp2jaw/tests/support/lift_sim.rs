@@ -265,6 +265,16 @@ fn plan_diag(
         b.closing_push,
         plan.grasps.iter().take(10).map(|g| g.hold_capacity).collect::<Vec<_>>()
     ));
+    out.push(format!(
+        "plan push: distance {:.3} m, slide force {:.0} N, tip force {:.0} N, slides {}, accepted {}; {} of {} grasps rejected by the push check",
+        b.push.distance,
+        b.push.slide_force,
+        b.push.tip_force,
+        b.push.slides,
+        b.push.accepted,
+        plan.stats.push_rejected,
+        plan.grasps.len()
+    ));
 }
 
 /// Rapier contacts between each jaw and the stone: points, normal, total
@@ -896,12 +906,18 @@ fn trial_inner(
         let th = angles(&world);
         let c = g2p(world.bodies[stone].center_of_mass());
         res.diag.push(format!(
-            "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}, command {:.1}), stone CoM moved {:.3} m while closing",
+            "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}, command {:.1}), stone CoM moved {:.3} m while closing (along the closing axis {:+.3} m, planned shift {:+.3} m), turned {:.1} deg",
             th[0].to_degrees(),
             th[1].to_degrees(),
             theta.to_degrees(),
             cmd.to_degrees(),
-            (c - com_true).norm()
+            (c - com_true).norm(),
+            (t_grasp.rotation * Vector3::y()).dot(&(c - com_true)),
+            plan.grasps[0].closing_shift,
+            g2iso(world.bodies[stone].position())
+                .rotation
+                .angle_to(&t_stone.rotation)
+                .to_degrees()
         ));
         contact_diag(
             &mut res.diag,
