@@ -4,6 +4,7 @@
 //! ```text
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
+//!     [--no-push] [--push-max-cm 10] [--push-tip-free-cm 1]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -42,6 +43,17 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `--friction-margin-deg N` sets `friction_margin`.
     if let Some(d) = get("--friction-margin-deg") {
         cfg.planner.friction_margin = (d as f64).to_radians();
+    }
+    // Push check: `--no-push` switches it off, `--push-max-cm N` sets
+    // `push_max_distance`, `--push-tip-free-cm N` sets `push_tip_free`.
+    if args.iter().any(|a| a == "--no-push") {
+        cfg.planner.push_check = false;
+    }
+    if let Some(cm) = get("--push-max-cm") {
+        cfg.planner.push_max_distance = cm as f64 / 100.0;
+    }
+    if let Some(cm) = get("--push-tip-free-cm") {
+        cfg.planner.push_tip_free = cm as f64 / 100.0;
     }
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;

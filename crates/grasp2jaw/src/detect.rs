@@ -64,6 +64,9 @@ pub(crate) struct Scratch {
 #[derive(Debug, Default)]
 pub(crate) struct Slab {
     points: Vec<(Point3<f64>, u32)>,
+    /// Grid cells of `points` in order: centre, bounding-sphere radius and
+    /// the range of their points in `points`.
+    cells: Vec<(Point3<f64>, f64, u32, u32)>,
 }
 
 /// Slack of the shared slab test, m: far above the rounding difference
@@ -96,6 +99,7 @@ pub(crate) fn gather_slab(
     slab: &mut Slab,
 ) {
     slab.points.clear();
+    slab.cells.clear();
     let Some(first) = rots.first() else {
         return;
     };
@@ -112,16 +116,22 @@ pub(crate) fn gather_slab(
     let z: Vector3<f64> = first.matrix().column(2).into_owned();
     let (z0, z1) = (lo.z - SLAB_SLACK, hi.z + SLAB_SLACK);
     let out = &mut slab.points;
+    let cells = &mut slab.cells;
     grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
         let cz = z.dot(&(c - p));
         if cz < z0 - hd || cz > z1 + hd {
             return true;
         }
+        let start = out.len() as u32;
         for (w, &id) in pts.iter().zip(ids) {
             let qz = z.dot(&(w - p));
             if qz >= z0 && qz <= z1 {
                 out.push((*w, id));
             }
+        }
+        let end = out.len() as u32;
+        if end > start {
+            cells.push((*c, hd, start, end));
         }
         true
     });
@@ -679,7 +689,42 @@ struct SweepState {
     env_blocked: bool,
 }
 
+/// Slack of the cell tests in [`try_orientation`], m: far above the
+/// rounding of the transformed cell centres.
+const CELL_SLACK: f64 = 1e-6;
+
 impl SweepState {
+    /// Whether a point within `rad` of `cq` (start-pose TCP frame) can pass
+    /// the per-point bound tests of some alive opening's palm or jaw.
+    #[inline]
+    fn cell_may_hit(&self, cq: &Vector3<f64>, rad: f64, model: &SweepModel) -> bool {
+        let (palm_lo, palm_hi) = (&model.palm_lo, &model.palm_hi);
+        let z = cq.z.abs() - rad;
+        let palm_yz = z <= palm_hi.z && cq.y + rad >= palm_lo.y && cq.y - rad <= palm_hi.y;
+        let jaw_z = z <= model.hw_jaw;
+        for k in 0..model.no {
+            if !self.alive[k] {
+                continue;
+            }
+            let cx = cq.x - model.s0[k];
+            if palm_yz {
+                let (x0, x1, _, _) = self.sb[k][0];
+                if cx + rad >= x0 && cx - rad <= x1.min(palm_hi.x) {
+                    return true;
+                }
+            }
+            if jaw_z {
+                for j in 1..3 {
+                    let (x0, x1, y0, y1) = self.sb[k][j];
+                    if cx + rad >= x0 && cx - rad <= x1 && cq.y + rad >= y0 && cq.y - rad <= y1 {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// A point meets the gripper of opening `k` after a stroke `t`: keeps
     /// the shortest; returns true if that kills the opening (`t < need`).
     #[inline]
@@ -749,18 +794,24 @@ pub(crate) fn try_orientation(
     st.alive[..no].fill(true);
     let (palm_lo, palm_hi) = (model.palm_lo, model.palm_hi);
     let hw_jaw = model.hw_jaw;
-    {
-        for (w, id) in &slab.points {
+    // Cells whose bounding sphere (grown by CELL_SLACK for rounding) misses
+    // the gather box or the current swept bounds of every alive body hold
+    // no point the per-point code below would act on: skipping them is
+    // exact, and the points of the other cells are visited in the same
+    // order as before. The closing's point list is built afterwards.
+    'cells: for &(c, hd, a, b) in &slab.cells {
+        let cq = rt * (c - p);
+        let rad = hd + CELL_SLACK;
+        if !sphere_meets_box(&cq, rad, lo, hi) || !st.cell_may_hit(&cq, rad, model) {
+            continue;
+        }
+        for (w, id) in &slab.points[a as usize..b as usize] {
             let id = *id;
             let q = rt * (w - p);
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
             let in_jaw_slab = q.z.abs() <= hw_jaw;
-            if in_jaw_slab {
-                // Only these can be touched by the closing jaws.
-                buf.push((Point3::from(q), id));
-            }
             // Per point, not per opening: the palm's y–z test and the one
             // jaw that can meet it. The left jaw lies in y >= 0, the right
             // one in y <= 0 (θ >= asin(-pivot_offset / jaw_length)).
@@ -805,7 +856,7 @@ pub(crate) fn try_orientation(
                 }
             }
             if st.n_alive == 0 {
-                break;
+                break 'cells;
             }
         }
     }
@@ -846,6 +897,42 @@ pub(crate) fn try_orientation(
     }
     // Stable: ties keep the `k` order.
     order[..n_order].sort_by(|a, b| b.1.total_cmp(&a.1));
+    if n_order > 0 {
+        // The points the closing jaws can touch: inside the gather box,
+        // within the jaw slab, in the slab's order (as one pass would have
+        // collected them), and within the jaws' reach along `x` at one of
+        // the final poses (a superset of what `close_jaw` and
+        // `close_coupled` keep; they drop the rest first).
+        let gp = g.params();
+        let (mut sh_lo, mut sh_hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for &(k, travel) in &order[..n_order] {
+            sh_lo = sh_lo.min(s0[k] - travel);
+            sh_hi = sh_hi.max(s0[k] - travel);
+        }
+        let x_lo = sh_lo + gp.tcp_to_palm - gp.jaw_length - 1e-9;
+        let x_hi = sh_hi + gp.tcp_to_palm + 1e-9;
+        for &(c, hd, a, b) in &slab.cells {
+            let cq = rt * (c - p);
+            let rad = hd + CELL_SLACK;
+            if !sphere_meets_box(&cq, rad, lo, hi)
+                || cq.z.abs() - rad > hw_jaw
+                || cq.x + rad < x_lo
+                || cq.x - rad > x_hi
+            {
+                continue;
+            }
+            for (w, id) in &slab.points[a as usize..b as usize] {
+                let q = rt * (w - p);
+                if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
+                    && q.z.abs() <= hw_jaw
+                    && q.x >= x_lo
+                    && q.x <= x_hi
+                {
+                    buf.push((Point3::from(q), *id));
+                }
+            }
+        }
+    }
     let mut best: Option<Hypothesis> = None;
     for &(k, travel) in &order[..n_order] {
         if best.is_some() {

@@ -449,7 +449,10 @@ fn main() {
     // per phase: swing (t < 60 s, base still) and drive (t >= 60 s)
     let phase_ate = |drive: bool| {
         let pick = |v: &[StampedPose]| -> Vec<StampedPose> {
-            v.iter().copied().filter(|(t, _)| (*t >= 60.0) == drive).collect()
+            v.iter()
+                .copied()
+                .filter(|(t, _)| (*t >= 60.0) == drive)
+                .collect()
         };
         ate_rmse(&pick(&truth_nodes), &pick(&est_final)).ok()
     };

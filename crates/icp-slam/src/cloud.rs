@@ -74,11 +74,20 @@ pub fn voxel_subsample_indices(points: &[Point3<f64>], voxel: f64) -> Result<Vec
     let inv = 1.0 / voxel;
     let mut seen: HashSet<(i64, i64, i64), FastHash> =
         HashSet::with_capacity_and_hasher(points.len() / 2, FastHash);
+    // consecutive scan points mostly share a voxel: the last key is already in `seen`
+    let mut last = None;
     Ok(points
         .iter()
         .enumerate()
         .filter(|(_, p)| p.coords.iter().all(|c| c.is_finite()))
-        .filter(|(_, p)| seen.insert(voxel_key(p, inv)))
+        .filter(|(_, p)| {
+            let key = voxel_key(p, inv);
+            if last == Some(key) {
+                return false;
+            }
+            last = Some(key);
+            seen.insert(key)
+        })
         .map(|(i, _)| i)
         .collect())
 }
@@ -346,6 +355,92 @@ impl NnGrid {
                     *best = Some(k);
                 }
             }
+        }
+    }
+
+    /// The `k` nearest points of `q`, closest first, as `(index, squared distance)` in
+    /// `out` (cleared first): exact, the same set as [`PointTree::knn_into`] up to ties.
+    /// Same shell search as [`NnGrid::nearest_any`], pruned by the k-th distance so far.
+    pub fn knn_into(&self, q: &Point3<f64>, k: usize, out: &mut Vec<(usize, f64)>) {
+        out.clear();
+        let k = k.min(self.order.len());
+        if k == 0 {
+            return;
+        }
+        let h = 1.0 / self.inv;
+        let own = [
+            (q.x * self.inv).floor() as i64,
+            (q.y * self.inv).floor() as i64,
+            (q.z * self.inv).floor() as i64,
+        ];
+        let qc = [q.x, q.y, q.z];
+        let lo: [f64; 3] = std::array::from_fn(|a| qc[a] - own[a] as f64 * h);
+        let hi: [f64; 3] = std::array::from_fn(|a| (own[a] + 1) as f64 * h - qc[a]);
+        let gap = |a: usize, d: i64| -> f64 {
+            match d.cmp(&0) {
+                std::cmp::Ordering::Less => lo[a] + (-d - 1) as f64 * h,
+                std::cmp::Ordering::Equal => 0.0,
+                std::cmp::Ordering::Greater => hi[a] + (d - 1) as f64 * h,
+            }
+        };
+        let extent = (0..3)
+            .map(|a| (own[a] - self.key_lo[a]).max(self.key_hi[a] - own[a]))
+            .max()
+            .unwrap_or(0)
+            .max(0);
+        // candidates in cell order, kept sorted by distance, at most k
+        let scan = |key: (i64, i64, i64), out: &mut Vec<(usize, f64)>| {
+            if let Some(&(a, b)) = self.cells.get(&key) {
+                for c in a as usize..b as usize {
+                    let p = self.coords[c];
+                    let d2 = (p[0] - q.x).powi(2) + (p[1] - q.y).powi(2) + (p[2] - q.z).powi(2);
+                    if out.len() == k {
+                        if d2 >= out[k - 1].1 {
+                            continue;
+                        }
+                        out.pop();
+                    }
+                    let at = out.partition_point(|e| e.1 <= d2);
+                    out.insert(at, (c, d2));
+                }
+            }
+        };
+        let worst = |out: &Vec<(usize, f64)>| {
+            if out.len() == k {
+                out[k - 1].1
+            } else {
+                f64::INFINITY
+            }
+        };
+        scan((own[0], own[1], own[2]), out);
+        for s in 1..=extent {
+            let near = (s - 1) as f64 * h;
+            if near * near > worst(out) {
+                break;
+            }
+            for dx in -s..=s {
+                let gx = gap(0, dx).powi(2);
+                if gx > worst(out) {
+                    continue;
+                }
+                for dy in -s..=s {
+                    let gxy = gx + gap(1, dy).powi(2);
+                    if gxy > worst(out) {
+                        continue;
+                    }
+                    let on_shell = dx.abs() == s || dy.abs() == s;
+                    let mut dz = -s;
+                    while dz <= s {
+                        if gxy + gap(2, dz).powi(2) <= worst(out) {
+                            scan((own[0] + dx, own[1] + dy, own[2] + dz), out);
+                        }
+                        dz += if on_shell || dz == s { 1 } else { 2 * s };
+                    }
+                }
+            }
+        }
+        for e in out.iter_mut() {
+            e.0 = self.order[e.0] as usize;
         }
     }
 

@@ -240,14 +240,20 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
+        // with a given cell the grid comes first and serves the k-NN too (same
+        // neighbours as the k-d tree, fewer operations)
+        let grid = cell.map(|c| NnGrid::new(&points, c)).transpose()?;
         let k = k.max(3);
-        let mut nn = Vec::with_capacity(k);
+        let mut nn = Vec::with_capacity(k + 1);
         // the spacing only serves the default grid cell
         let mut spacing = Vec::with_capacity(if cell.is_none() { points.len() } else { 0 });
         let normals: Vec<Vector3<f64>> = points
             .iter()
             .map(|p| {
-                tree.knn_into(p, k, &mut nn);
+                match &grid {
+                    Some(g) => g.knn_into(p, k, &mut nn),
+                    None => tree.knn_into(p, k, &mut nn),
+                }
                 if cell.is_none()
                     && let Some(&(_, d2)) = nn.get(1)
                 {
@@ -264,16 +270,16 @@ impl Target {
             .zip(&normals)
             .map(|(p, n)| n.dot(&p.coords))
             .collect();
+        let has_grid = grid.is_some();
         let mut target = Self {
             points,
             normals,
             offsets,
             tree,
-            grid: None,
+            grid,
         };
-        match cell {
-            Some(c) => target.set_grid_cell(c)?,
-            None => target.set_default_grid(spacing)?,
+        if !has_grid {
+            target.set_default_grid(spacing)?;
         }
         Ok(target)
     }
@@ -437,21 +443,28 @@ fn linearize(
         lin.count += 1;
         lin.sum_d2 += d2;
         let has_normal = n.norm_squared() > 0.5;
+        // the outer product serves both the degeneracy matrix and the point-to-plane
+        // normal matrix (most Huber weights are exactly 1)
         let jp = if has_normal {
             let mut row = Vector6::zeros();
             row.fixed_rows_mut::<3>(0).copy_from(&n);
             row.fixed_rows_mut::<3>(3).copy_from(&pc.cross(&n));
-            lin.h_plane += row * row.transpose();
-            Some(row)
+            let outer = row * row.transpose();
+            lin.h_plane += outer;
+            Some((row, outer))
         } else {
             None
         };
         match cfg.method {
             IcpMethod::PointToPlane => {
-                if let Some(row) = jp {
+                if let Some((row, outer)) = jp {
                     let r = n.dot(&p.coords) - target.offsets[j];
                     let w = cfg.kernel.weight(r, s);
-                    lin.h += w * row * row.transpose();
+                    if w == 1.0 {
+                        lin.h += outer;
+                    } else {
+                        lin.h += outer * w;
+                    }
                     lin.g += w * r * row;
                 }
             }

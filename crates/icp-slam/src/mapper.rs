@@ -116,6 +116,10 @@ impl Default for MapperConfig {
             max_source_points: 4000,
             icp: IcpConfig {
                 max_correspondence_distance: 0.5,
+                // 0.5 mm last step (IcpConfig: 0.1 mm): one Gauss–Newton iteration less
+                // on most scans; the remaining error is far below the ICP bias (≈ 0.4 mm
+                // per step, see `normal_k`)
+                translation_tolerance: 5e-4,
                 ..IcpConfig::default()
             },
             graph: GraphConfig {
@@ -159,7 +163,10 @@ impl MapperConfig {
             }
         }
         for (field, value) in [
-            ("submap_refresh_translation", self.submap_refresh_translation),
+            (
+                "submap_refresh_translation",
+                self.submap_refresh_translation,
+            ),
             ("submap_refresh_rotation", self.submap_refresh_rotation),
         ] {
             if value.is_nan() || value < 0.0 {
@@ -210,6 +217,9 @@ pub struct MapperUpdate {
     /// its keyframes (transform only, see [`MapperConfig::submap_refresh_translation`]).
     pub submap_reassembled: bool,
 }
+
+/// Integer voxel coordinates of the map.
+type VoxelKey = (i64, i64, i64);
 
 /// One keyframe: node id and its down-sampled pair in its own sensor frame.
 type Keyframe = (usize, Vec<Point3<f64>>);
@@ -441,9 +451,12 @@ impl Mapper {
         }
         // accumulate into the voxel map with the optimised pose, prune outside r_map
         let inv = 1.0 / self.cfg.r_voxel;
+        // consecutive scan points often share a voxel: sum runs of equal keys first
+        let r2 = self.cfg.r_map * self.cfg.r_map;
+        let mut run: Option<(VoxelKey, Vector3<f64>, u32)> = None;
         for p in points {
             let q = pose * p;
-            if (q.x - self.last_sensor.x).hypot(q.y - self.last_sensor.y) > self.cfg.r_map {
+            if (q.x - self.last_sensor.x).powi(2) + (q.y - self.last_sensor.y).powi(2) > r2 {
                 continue;
             }
             let key = (
@@ -451,9 +464,24 @@ impl Mapper {
                 (q.y * inv).floor() as i64,
                 (q.z * inv).floor() as i64,
             );
-            let e = self.voxels.entry(key).or_insert((Vector3::zeros(), 0));
-            e.0 += q.coords;
-            e.1 += 1;
+            match &mut run {
+                Some((k, sum, n)) if *k == key => {
+                    *sum += q.coords;
+                    *n += 1;
+                }
+                _ => {
+                    if let Some((k, sum, n)) = run.replace((key, q.coords, 1)) {
+                        let e = self.voxels.entry(k).or_insert((Vector3::zeros(), 0));
+                        e.0 += sum;
+                        e.1 += n;
+                    }
+                }
+            }
+        }
+        if let Some((k, sum, n)) = run {
+            let e = self.voxels.entry(k).or_insert((Vector3::zeros(), 0));
+            e.0 += sum;
+            e.1 += n;
         }
         if id.is_multiple_of(50) {
             let (c, r) = (self.last_sensor, self.cfg.r_map + 1.0);
@@ -668,7 +696,11 @@ mod tests {
         let rel = |m: &Mapper| m.graph.nodes()[reference].inverse() * m.graph.nodes()[node];
         let before_rel = rel(&mapper);
         let before = member_points(&mapper, slot, &before_rel);
-        assert!(before.len() > 50, "{} points of keyframe {node}", before.len());
+        assert!(
+            before.len() > 50,
+            "{} points of keyframe {node}",
+            before.len()
+        );
         // a strong constraint (a loop closure) moves keyframe `node` relative to the
         // reference by 5 cm and 20 mrad
         let pull = Isometry3::new(Vector3::new(0.0, 0.05, 0.0), Vector3::z() * 0.02);
@@ -691,9 +723,17 @@ mod tests {
         let sub = mapper.target.as_ref().unwrap();
         assert_eq!((&sub.keyframes, sub.reference), (&set, reference));
         let after = member_points(&mapper, slot, &after_rel);
-        assert_eq!(after.len(), before.len(), "keyframe {node} not at its new pose");
+        assert_eq!(
+            after.len(),
+            before.len(),
+            "keyframe {node} not at its new pose"
+        );
         let stale = member_points(&mapper, slot, &before_rel);
-        assert!(stale.is_empty(), "{} points still at the old pose", stale.len());
+        assert!(
+            stale.is_empty(),
+            "{} points still at the old pose",
+            stale.len()
+        );
         for ((_, n0), (_, n1)) in before.iter().zip(&after) {
             let n = after_rel.rotation * (before_rel.rotation.inverse() * n0);
             assert!((n - n1).norm() < 1e-9, "{n0} -> {n1}");

@@ -60,6 +60,34 @@ proptest! {
     }
 }
 
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+    /// The grid's k nearest neighbours are the k-d tree's (same squared distances, in
+    /// the same order).
+    #[test]
+    fn grid_knn_matches_kdtree(
+        raw in prop::collection::vec((-2.0f64..2.0, -2.0f64..2.0, -0.5f64..0.5), 20..300),
+        queries in prop::collection::vec((-3.0f64..3.0, -3.0f64..3.0, -1.5f64..1.5), 1..20),
+        cell in 0.05f64..1.0,
+        k in 1usize..40,
+    ) {
+        let pts: Vec<Point3<f64>> = raw.iter().map(|&(x, y, z)| Point3::new(x, y, z)).collect();
+        let grid = NnGrid::new(&pts, cell).unwrap();
+        let tree = PointTree::new(&pts).unwrap();
+        let (mut a, mut b) = (Vec::new(), Vec::new());
+        for &(x, y, z) in &queries {
+            let q = Point3::new(x, y, z);
+            tree.knn_into(&q, k, &mut a);
+            grid.knn_into(&q, k, &mut b);
+            prop_assert_eq!(a.len(), b.len());
+            for (ta, gb) in a.iter().zip(&b) {
+                prop_assert!((ta.1 - gb.1).abs() < 1e-12, "tree {:?} grid {:?}", a, b);
+                prop_assert!(((pts[gb.0] - q).norm_squared() - gb.1).abs() < 1e-12);
+            }
+        }
+    }
+}
+
 #[test]
 fn grid_rejects_bad_input() {
     assert!(NnGrid::new(&[], 0.1).is_err());

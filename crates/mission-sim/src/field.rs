@@ -25,7 +25,7 @@ use crate::sensors::{
     ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, remove_inside_boxes, sweep,
     sweep_towards,
 };
-use crate::site::{SettleParams, Site, StoneId};
+use crate::site::{Site, StoneId};
 
 /// Gneiss density the robot assumes for its models, kg/m³.
 pub const DENSITY: f64 = 2700.0;
@@ -39,11 +39,17 @@ pub fn trace_enabled() -> bool {
     std::env::var_os("MISSION_SIM_TRACE").is_some()
 }
 
-/// [`Site::settle`] with the default thresholds; with `MISSION_SIM_TRACE` set it prints the
-/// steps taken, whether the site settled and the wall-clock time to stderr.
+/// [`Site::settle_still`] with the default window (every stone moved < 1 cm and turned
+/// < 0.02 rad over 1 s): the missions' settle after a release, a slip or a set-down.
+/// With `MISSION_SIM_TRACE` set it prints the steps taken, whether the site settled, the
+/// wall-clock time and the fastest stone to stderr.
+///
+/// The instantaneous-speed check ([`Site::settle`]) never passed in the missions: a
+/// stone rocking in place at 0.03–0.08 m/s kept every settle at its 1200-step budget
+/// (session 6), and the steps of all stones are the bulk of the inventory phase.
 pub fn settle_traced(site: &mut Site, label: &str) -> crate::site::SettleReport {
     let t0 = std::time::Instant::now();
-    let r = site.settle(&SettleParams::default());
+    let r = site.settle_still(&crate::site::StillParams::default());
     if trace_enabled() {
         let fastest = (0..site.stones().len())
             .filter_map(|k| {

@@ -343,6 +343,33 @@ impl Default for SettleParams {
     }
 }
 
+/// Thresholds of the windowed "still" check of [`Site::settle_still`]: every stone has
+/// moved less than `max_move` and turned less than `max_turn` over the last `window_steps`
+/// steps. Unlike [`SettleParams`] (instantaneous speeds), a stone that jitters or rocks in
+/// place on the terrain mesh (rapier has no rolling resistance) counts as still.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StillParams {
+    /// Length of the window, steps.
+    pub window_steps: usize,
+    /// Largest displacement of any stone over the window, m.
+    pub max_move: f64,
+    /// Largest rotation of any stone over the window, rad.
+    pub max_turn: f64,
+    /// Give up after this many steps (the report then says `settled: false`).
+    pub max_steps: usize,
+}
+
+impl Default for StillParams {
+    fn default() -> Self {
+        StillParams {
+            window_steps: 60,
+            max_move: 0.01,
+            max_turn: 0.02,
+            max_steps: 1200,
+        }
+    }
+}
+
 /// Outcome of [`Site::settle`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SettleReport {
@@ -928,6 +955,50 @@ impl Site {
         let (l, a) = self.max_speeds();
         SettleReport {
             settled: calm >= p.consecutive_steps,
+            steps,
+            sim_time_s: self.time() - start,
+            max_linear_speed: l,
+            max_angular_speed: a,
+            kinetic_energy: self.kinetic_energy(),
+        }
+    }
+
+    /// Steps until every stone is still over a window ([`StillParams`]) or the budget
+    /// ends; checked every `window_steps` steps against the poses at the window's start.
+    pub fn settle_still(&mut self, p: &StillParams) -> SettleReport {
+        let start = self.time();
+        let window = p.window_steps.max(1);
+        let poses = |site: &Site| -> Vec<Option<Isometry3<f64>>> {
+            (0..site.stones.len())
+                .map(|k| site.stone_pose(StoneId(k)).ok())
+                .collect()
+        };
+        let mut before = poses(self);
+        let mut steps = 0;
+        let mut settled = false;
+        while steps < p.max_steps {
+            let n = window.min(p.max_steps - steps);
+            for _ in 0..n {
+                self.step();
+            }
+            steps += n;
+            let now = poses(self);
+            settled = n == window
+                && now.iter().zip(&before).all(|(a, b)| match (a, b) {
+                    (Some(a), Some(b)) => {
+                        (a.translation.vector - b.translation.vector).norm() < p.max_move
+                            && a.rotation.angle_to(&b.rotation) < p.max_turn
+                    }
+                    _ => true,
+                });
+            if settled {
+                break;
+            }
+            before = now;
+        }
+        let (l, a) = self.max_speeds();
+        SettleReport {
+            settled,
             steps,
             sim_time_s: self.time() - start,
             max_linear_speed: l,

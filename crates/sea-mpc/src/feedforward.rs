@@ -146,6 +146,10 @@ pub struct FeedforwardPlan {
     tau: Vec<SVector<f64, 6>>,
     gear_ratio: SVector<f64, 6>,
     config: FeedforwardConfig,
+    /// "MPC-v_m-ff3": the prediction step `h` the plan was made consistent with and the
+    /// clipped interval input `v_m,ref` on the samples
+    /// ([`FeedforwardPlan::discrete_step_consistent`]).
+    interval_input: Option<(f64, Vec<SVector<f64, 6>>)>,
 }
 
 /// Central differences on a uniform grid (second-order one-sided at the ends).
@@ -283,7 +287,108 @@ impl FeedforwardPlan {
             tau,
             gear_ratio,
             config: config.clone(),
+            interval_input: None,
         })
+    }
+
+    /// "MPC-v_m-ff3" (crate README, declared definition): the same `q_ref` samples with the
+    /// velocity and gear components chosen so that the MPC's own prediction step (one
+    /// semi-implicit Euler step of length `h` with the spring implicitness `theta`, see
+    /// [`crate::mpc::MpcConfig::spring_implicitness`]) maps the reference state at `t` exactly
+    /// onto the one at `t + h`:
+    /// `v_k = (q_ref(t) − q_ref(t − h)) / h`, `v_k+1 = (q_ref(t + h) − q_ref(t)) / h`,
+    /// `ã = (v_k+1 − v_k) / h`, `τ = clip(RNEA(q_ref, v_k, ã), ±max_torque)`,
+    /// `q_g = q_ref + θ h v_k+1 + k_s⁻¹ τ`, and the interval input
+    /// `v_m,ref(t) = clip(r (q_g(t + h) − q_g(t)) / h, ±max_motor_velocity)` — the
+    /// least-squares input of that step (the input enters only its gear row). The result's
+    /// [`FeedforwardPlan::motor_velocity_over`] returns this input for intervals of length
+    /// `h` (and the gear-difference formula for any other length);
+    /// [`FeedforwardPlan::joint_torque`], [`FeedforwardPlan::gear_position`] and
+    /// [`FeedforwardPlan::motor_velocity`] return `τ`, `q_g` and `v_m,ref` of this plan.
+    /// `q_ref` is held outside the sample span. Errors: `h` or `theta` not finite / `h ≤ 0`,
+    /// `theta` outside `[0, 1]`, wrong model or actuator dimensions.
+    pub fn discrete_step_consistent(
+        &self,
+        model: &Model,
+        sea: &SeaParams,
+        h: f64,
+        theta: f64,
+    ) -> Result<Self> {
+        if model.nv() != 6 {
+            return Err(SeaMpcError::Dimension {
+                what: "model joints (feedforward plan needs 6)",
+                expected: 6,
+                got: model.nv(),
+            });
+        }
+        sea.validate(6)?;
+        if !(h.is_finite() && h > 0.0) {
+            return Err(SeaMpcError::InvalidParameter {
+                name: "discrete-step plan interval h".into(),
+                reason: format!("{h}: need a finite h > 0"),
+            });
+        }
+        if !(theta.is_finite() && (0.0..=1.0).contains(&theta)) {
+            return Err(SeaMpcError::InvalidParameter {
+                name: "discrete-step plan spring implicitness theta".into(),
+                reason: format!("{theta}: need 0 <= theta <= 1"),
+            });
+        }
+        let v6 = |x: &[f64]| SVector::<f64, 6>::from_column_slice(&x[0..6]);
+        let tau_max = v6(&sea.max_torque);
+        let vm_max = v6(&sea.max_motor_velocity);
+        let ks = v6(&sea.spring_stiffness);
+        let gear_ratio = v6(&sea.gear_ratio);
+        let mut data = Data::new(model);
+        let n = self.q.len();
+        let time = |k: usize| self.t0 + k as f64 * self.dt;
+        let mut tau = Vec::with_capacity(n);
+        let mut q_g = Vec::with_capacity(n);
+        for k in 0..n {
+            let t = time(k);
+            let q = self.q[k];
+            let v_k = (q - self.joint_position(t - h)) / h;
+            let v_k1 = (self.joint_position(t + h) - q) / h;
+            let a = (v_k1 - v_k) / h;
+            let t_rnea = dynamics::rnea(
+                model,
+                &mut data,
+                &DVector::from_column_slice(q.as_slice()),
+                &DVector::from_column_slice(v_k.as_slice()),
+                &DVector::from_column_slice(a.as_slice()),
+            )?;
+            let tk = SVector::<f64, 6>::from_fn(|i, _| t_rnea[i].clamp(-tau_max[i], tau_max[i]));
+            q_g.push(q + v_k1 * (theta * h) + tk.component_div(&ks));
+            tau.push(tk);
+        }
+        let mut plan = FeedforwardPlan {
+            t0: self.t0,
+            dt: self.dt,
+            q: self.q.clone(),
+            q_g,
+            v_m: Vec::new(),
+            tau,
+            gear_ratio,
+            config: self.config.clone(),
+            interval_input: None,
+        };
+        let u: Vec<SVector<f64, 6>> = (0..n)
+            .map(|k| {
+                let t = time(k);
+                ((plan.gear_position(t + h) - plan.q_g[k]) / h)
+                    .component_mul(&gear_ratio)
+                    .zip_map(&vm_max, |x, m| x.clamp(-m, m))
+            })
+            .collect();
+        plan.v_m = u.clone();
+        plan.interval_input = Some((h, u));
+        Ok(plan)
+    }
+
+    /// The prediction step `h` this plan was made consistent with
+    /// ([`FeedforwardPlan::discrete_step_consistent`], "MPC-v_m-ff3"), if any.
+    pub fn discrete_step(&self) -> Option<f64> {
+        self.interval_input.as_ref().map(|(h, _)| *h)
     }
 
     /// Plan for a task-space reference: the joint trajectory is the iterative IK
@@ -404,8 +509,15 @@ impl FeedforwardPlan {
     }
 
     /// Held motor velocity over `[t, t + h]` that moves the gears from `q_g,ref(t)` to
-    /// `q_g,ref(t + h)`: `r (q_g,ref(t + h) − q_g,ref(t)) / h` (`h > 0`).
+    /// `q_g,ref(t + h)`: `r (q_g,ref(t + h) − q_g,ref(t)) / h` (`h > 0`). For a plan from
+    /// [`FeedforwardPlan::discrete_step_consistent`] and `h` equal to its step: the clipped
+    /// least-squares input of that step, interpolated between samples.
     pub fn motor_velocity_over(&self, t: f64, h: f64) -> SVector<f64, 6> {
+        if let Some((h0, u)) = &self.interval_input
+            && (h - h0).abs() <= 1e-9 * h0
+        {
+            return self.interp(u, t);
+        }
         ((self.gear_position(t + h) - self.gear_position(t)) / h).component_mul(&self.gear_ratio)
     }
 }

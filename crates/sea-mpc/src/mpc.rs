@@ -1000,6 +1000,72 @@ mod tests {
         assert!(ff.update(0.0, &x, &refs).is_ok());
     }
 
+    /// "MPC-v_m-ff3": from the plan's reference state at `t`, the MPC's own prediction
+    /// step with the plan's interval input lands on the plan's reference state at `t + h`
+    /// (the defining property of `FeedforwardPlan::discrete_step_consistent`); the ff2
+    /// plan's states do not.
+    #[test]
+    fn ff3_plan_input_makes_the_prediction_step_exact() {
+        use crate::feedforward::FeedforwardConfig;
+        let kind = MpcKind::MotorVelocity;
+        let cfg = MpcConfig::new(kind).with_feedforward_reference();
+        let (m, sea) = (model(), SeaParams::default());
+        let mut mpc = MpcVm::new(m.clone(), sea.clone(), kind, cfg.clone()).unwrap();
+        let h = mpc.node_dt() / cfg.substeps as f64;
+        let th = cfg.spring_implicitness;
+        // minimum-jerk joint move of 0.2–0.45 rad in 0.6 s, 1 ms samples
+        let q0 = [0.0, 0.5, 1.3, -0.3, 0.0, 0.0];
+        let samples: Vec<DVector<f64>> = (0..=1000)
+            .map(|k| {
+                let s = (k as f64 * 1e-3 / 0.6).min(1.0);
+                let p = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
+                DVector::from_fn(6, |i, _| q0[i] + (0.2 + 0.05 * i as f64) * p)
+            })
+            .collect();
+        let ff2 = FeedforwardPlan::from_joint_samples_with(
+            &m,
+            &sea,
+            &FeedforwardConfig::actuator_consistent(),
+            0.0,
+            1e-3,
+            &samples,
+        )
+        .unwrap();
+        let ff3 = ff2.discrete_step_consistent(&m, &sea, h, th).unwrap();
+        assert_eq!(ff3.discrete_step(), Some(h));
+        assert_eq!(ff2.discrete_step(), None);
+        let state = |p: &FeedforwardPlan, t: f64| {
+            let q = p.joint_position(t);
+            let v = (q - p.joint_position(t - h)) / h;
+            let g = p.gear_position(t);
+            SVector::<f64, 18>::from_fn(|i, _| match i {
+                0..6 => q[i],
+                6..12 => v[i - 6],
+                _ => g[i - 12],
+            })
+        };
+        let (mut worst3, mut worst2) = (0.0f64, 0.0f64);
+        for t in [0.05, 0.15, 0.3, 0.42, 0.55] {
+            let u3 = ff3.motor_velocity_over(t, h);
+            // not clipped here, so the residual must vanish
+            assert!(u3.amax() < 0.9 * sea.max_motor_velocity[0], "{u3}");
+            let tau = ff3.joint_torque(t);
+            assert!(
+                (0..6).all(|i| tau[i].abs() < 0.9 * sea.max_torque[i]),
+                "{tau}"
+            );
+            let (x3, _, _) = mpc.step_lin(&state(&ff3, t), &u3, h, false).unwrap();
+            let e3 = state(&ff3, t + h) - x3;
+            worst3 = worst3.max(e3.amax());
+            let u2 = ff2.motor_velocity_over(t, h);
+            let (x2, _, _) = mpc.step_lin(&state(&ff2, t), &u2, h, false).unwrap();
+            worst2 = worst2.max((state(&ff2, t + h) - x2).amax());
+        }
+        eprintln!("prediction-step residual: ff3 {worst3:.2e}, ff2 {worst2:.2e}");
+        assert!(worst3 < 1e-10, "ff3 residual {worst3:.3e}");
+        assert!(worst2 > 1e-6, "ff2 residual {worst2:.3e}");
+    }
+
     struct TaskRefConst(TaskRef);
     impl TaskReference for TaskRefConst {
         fn at(&self, _t: f64) -> TaskRef {

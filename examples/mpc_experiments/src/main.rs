@@ -218,6 +218,11 @@ enum Ctl {
     MpcVmFf2,
     /// The same without the observer.
     MpcVmFf2NoObserver,
+    /// Study row declared before it was measured (session 6), not the dissertation's
+    /// formulation: "MPC-v_m-ff3", the ff2 plan's `q_ref` with the input reference of each
+    /// interval computed from the MPC's own discrete prediction step
+    /// (`FeedforwardPlan::discrete_step_consistent`); with the momentum observer.
+    MpcVmFf3,
     /// Ablation study of MPC-v_m-ff2 (250 Hz only): without item 1 (no clipping).
     Ff2StudyNoLimits,
     /// Ablation study of MPC-v_m-ff2 (250 Hz only): without item 3 (no lag compensation).
@@ -305,6 +310,7 @@ impl Ctl {
             Ctl::MpcVmFfNoObserver => "mpc_vm_ff_no_observer",
             Ctl::MpcVmFf2 => "mpc_vm_ff2",
             Ctl::MpcVmFf2NoObserver => "mpc_vm_ff2_no_observer",
+            Ctl::MpcVmFf3 => "mpc_vm_ff3",
             Ctl::Ff2StudyNoLimits => "study_ff2_without_limits",
             Ctl::Ff2StudyNoLagCompensation => "study_ff2_without_lag_compensation",
             Ctl::Ff2StudyPlantLosses => "study_ff2_with_plant_losses_in_plan",
@@ -679,15 +685,24 @@ fn run(c: Ctl, e: &Experiment, settings: &Settings) -> Result<RunLog, ExpError> 
     let plant_sea = c.plant_sea(e.sea);
     let sea = &ctrl_sea;
     let plan = if c.is_ff() {
-        let horizon = c.mpc_config(settings).horizon;
-        Some(Arc::new(ff_plan(
+        let cfg = c.mpc_config(settings);
+        let p = ff_plan(
             e.ctrl_model,
             sea,
             &c.ff_config(&plant_sea),
             reference,
             e.t_end,
-            horizon,
-        )?))
+            cfg.horizon,
+        )?;
+        let p = if c == Ctl::MpcVmFf3 {
+            // MPC-v_m-ff3: the interval input from the MPC's own prediction step
+            let h = cfg.horizon / cfg.nodes as f64 / cfg.substeps as f64;
+            p.discrete_step_consistent(e.ctrl_model, sea, h, cfg.spring_implicitness)
+                .context("MPC-v_m-ff3 plan (discrete prediction step)")?
+        } else {
+            p
+        };
+        Some(Arc::new(p))
     } else {
         None
     };
@@ -1248,6 +1263,7 @@ fn main() -> Result<(), ExpError> {
         Ctl::MpcVmFfNoObserver,
         Ctl::MpcVmFf2,
         Ctl::MpcVmFf2NoObserver,
+        Ctl::MpcVmFf3,
     ]
     .into_iter()
     .chain(FF2_STUDIES)
@@ -1467,6 +1483,7 @@ fn main() -> Result<(), ExpError> {
             "mpc_vm_ff_no_observer": ff_checks(Ctl::MpcVmFfNoObserver),
             "mpc_vm_ff2": ff_checks(Ctl::MpcVmFf2),
             "mpc_vm_ff2_no_observer": ff_checks(Ctl::MpcVmFf2NoObserver),
+            "mpc_vm_ff3": ff_checks(Ctl::MpcVmFf3),
             "ff2_studies_and_diagnostics": ff2_studies,
             "mass_mpc_vm_no_observer_z_ise_growth": match (
                 find(Ctl::MpcVmNoObserver, "pick_and_place", rate),
@@ -1516,6 +1533,7 @@ fn main() -> Result<(), ExpError> {
             "mpc_vm_ff_no_observer": vm_parts(Ctl::MpcVmFfNoObserver),
             "mpc_vm_ff2": vm_parts(Ctl::MpcVmFf2),
             "mpc_vm_ff2_no_observer": vm_parts(Ctl::MpcVmFf2NoObserver),
+            "mpc_vm_ff3": vm_parts(Ctl::MpcVmFf3),
         }));
     }
     let k250 = find(Ctl::MpcVm, "pick_and_place", 250.0)
@@ -1564,6 +1582,11 @@ fn main() -> Result<(), ExpError> {
         "load_average_start": load_start,
         "load_average_end": load_average(),
         "wall_time_s": wall_start.elapsed().as_secs_f64(),
+        "mpc_vm_ff3": {
+            "declared": "study row declared in crates/sea-mpc/README.md ('MPC-v_m-ff3: declared definition', session 6) before it was measured; not in the dissertation; does not change the default",
+            "plan": "q_ref of the ff2 plan; v_k = (q_ref(t) - q_ref(t-h))/h, v_k+1 = (q_ref(t+h) - q_ref(t))/h, a = (v_k+1 - v_k)/h, tau = clip(RNEA(q_ref, v_k, a), +-max_torque), q_g = q_ref + theta h v_k+1 + tau / k_s; interval input v_m,ref(t) = clip(r (q_g(t+h) - q_g(t)) / h, +-max_motor_velocity): the least-squares input of the MPC's semi-implicit step (h = horizon / nodes / substeps, theta = spring_implicitness) from x_ref(t) to x_ref(t+h)",
+            "mpc_configuration": "identical to mpc_vm_ff2 (MpcConfig::with_feedforward_reference, observer as mpc_vm)",
+        },
         "runs": runs,
         "checks": checks,
         "stiffness_analysis": analysis,
@@ -1873,6 +1896,7 @@ fn figures(
         Ctl::MpcVmFfNoObserver => "MPC v_m-ff, no observer",
         Ctl::MpcVmFf2 => "MPC v_m-ff2 (declared variant)",
         Ctl::MpcVmFf2NoObserver => "MPC v_m-ff2, no observer",
+        Ctl::MpcVmFf3 => "MPC v_m-ff3 (study)",
         other => other.name(),
     };
     let track = |exp: &str, axis: usize, ctls: &[Ctl]| {
@@ -1905,6 +1929,7 @@ fn figures(
         Ctl::MpcVmHoldTorque,
         Ctl::MpcVmFf2,
         Ctl::MpcVmFf2NoObserver,
+        Ctl::MpcVmFf3,
     ];
     std::fs::write(
         out.join("fig3_5_tracking_x.svg"),

@@ -26,7 +26,7 @@ use mission_sim::field::{
 use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{Report, StageTimer, StoneRecord, mean};
 use mission_sim::sensors::{ExternalCloudParams, crop_sphere, external_cloud};
-use mission_sim::site::{SettleParams, Site, SiteParams, StoneId, TerrainParams};
+use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
 use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pcseg::inventory::Inventory;
@@ -453,7 +453,9 @@ impl Mission {
                 ctx.world.release()?;
                 let back = release * Translation3::new(0.8, 0.0, 0.0);
                 let _ = ctx.plan_and_move(&[release, back], true);
-                timer.time("settle", || ctx.world.site.settle(&SettleParams::default()));
+                timer.time("settle", || {
+                    mission_sim::field::settle_traced(&mut ctx.world.site, "released")
+                });
                 (release, true)
             }
             Err(e) => {
@@ -593,7 +595,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             ..Default::default()
         });
     }
-    site.settle(&SettleParams {
+    site.settle_still(&StillParams {
         max_steps: 900,
         ..Default::default()
     });

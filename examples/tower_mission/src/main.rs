@@ -41,20 +41,22 @@ use serde_json::{Value, json};
 const ON_TABLE: usize = 6;
 const TOWER: usize = 4;
 /// Where the tower stands and where the arm's base is (world = table frame, z up).
-const TOWER_XY: (f64, f64) = (0.16, 0.02);
+const TOWER_XY: (f64, f64) = (0.0, -0.10);
 const ARM_BASE: [f64; 3] = [0.0, -0.42, 0.0];
 /// The six table slots (x, y) the stones are dropped onto, m.
 const TABLE_SLOTS: [(f64, f64); ON_TABLE] = [
-    (-0.2, -0.05),
-    (-0.07, -0.05),
-    (0.06, -0.05),
-    (-0.2, 0.10),
-    (-0.07, 0.10),
-    (0.06, 0.10),
+    (-0.19, -0.27),
+    (0.19, -0.27),
+    (-0.21, -0.06),
+    (0.21, -0.06),
+    (-0.10, 0.10),
+    (0.10, 0.10),
 ];
-/// The depth camera's position and the point it looks at (world frame), m.
-const CAMERA: [f64; 3] = [0.0, -0.25, 0.55];
-const CAMERA_TARGET: [f64; 3] = [0.0, 0.05, 0.0];
+/// The depth camera's position and the point it looks at (world frame), m: behind and
+/// above the arm's base, 60° below the horizon, so that its view covers the six slots and
+/// the tower (`--reach-map` shows where the arm reaches top-down).
+const CAMERA: [f64; 3] = [0.0, -0.45, 0.70];
+const CAMERA_TARGET: [f64; 3] = [0.0, -0.05, 0.0];
 /// `--pool fits-gripper`: a stone is used if its middle principal extent is at most this
 /// fraction of the gripper's maximum aperture (§6.4.1: "the size of the objects is selected
 /// to fit in the finger stroke of the gripper"). Declared before any run with it.
@@ -88,10 +90,13 @@ enum ColliderModel {
     /// mission-sim's default: V-HACD compound colliders on the terrain trimesh, parry's
     /// default contact manifolds and rapier's default contact softness.
     Vhacd,
+    /// As `HullFaceQuads`, but each stone's collider is drystone-planner's planarised hull
+    /// (`TowerStone::collision_shape`): the judge then shares the planner's stone model.
+    PlanarFaceQuads,
 }
 
 const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
-[--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider hull-quads|vhacd] \
+[--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
 [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -101,7 +106,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         out: PathBuf::new(),
         set: "limestones_bedded".into(),
         fits_gripper: true,
-        collider: ColliderModel::HullFaceQuads,
+        collider: ColliderModel::Vhacd,
         dump: None,
         reach_map: false,
     };
@@ -130,14 +135,23 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 a.fits_gripper = match cli.raw_value()? {
                     "fits-gripper" => true,
                     "all" => false,
-                    v => return Err(format!("--pool must be fits-gripper or all, got {v}\n{USAGE}")),
+                    v => {
+                        return Err(format!(
+                            "--pool must be fits-gripper or all, got {v}\n{USAGE}"
+                        ));
+                    }
                 }
             }
             "--collider" => {
                 a.collider = match cli.raw_value()? {
                     "hull-quads" => ColliderModel::HullFaceQuads,
                     "vhacd" => ColliderModel::Vhacd,
-                    v => return Err(format!("--collider must be hull-quads or vhacd, got {v}\n{USAGE}")),
+                    "planar-quads" => ColliderModel::PlanarFaceQuads,
+                    v => {
+                        return Err(format!(
+                            "--collider must be vhacd, hull-quads or planar-quads, got {v}\n{USAGE}"
+                        ));
+                    }
                 }
             }
             "--dump" => a.dump = Some(cli.value()?),
@@ -409,8 +423,9 @@ fn tower_physics(site: &mut Site, cfg: &TowerConfig) {
     ip.contact_softness.natural_frequency = hz;
     ip.static_contact_softness.natural_frequency = 2.0 * hz;
     if cfg.face_quads {
-        world.narrow_phase =
-            NarrowPhase::with_query_dispatcher(drystone_planner::tower::contact::tower_dispatcher());
+        world.narrow_phase = NarrowPhase::with_query_dispatcher(
+            drystone_planner::tower::contact::tower_dispatcher(),
+        );
     }
     for (_, co) in world.colliders.iter_mut() {
         if co.user_data == 1 {
@@ -546,7 +561,10 @@ fn without_target(
 
 /// Points within `r` of `c`.
 fn crop(c: &Point3<f64>, pts: &[Point3<f64>], r: f64) -> Vec<Point3<f64>> {
-    pts.iter().filter(|p| (*p - c).norm() < r).copied().collect()
+    pts.iter()
+        .filter(|p| (*p - c).norm() < r)
+        .copied()
+        .collect()
 }
 
 /// Radius of the grasp planner's environment crops around a stone (m).
@@ -670,7 +688,10 @@ fn executable_grasp(
 fn reach_map(arm: &Arm) -> String {
     let mut out = String::new();
     for z in [0.03, 0.12, 0.22] {
-        out += &format!("top-down TCP at z = {z:.2} m (x -0.40..0.40 across, y 0.35..-0.40 down, 5 cm; base at y = {:.2})\n", ARM_BASE[1]);
+        out += &format!(
+            "top-down TCP at z = {z:.2} m (x -0.40..0.40 across, y 0.35..-0.40 down, 5 cm; base at y = {:.2})\n",
+            ARM_BASE[1]
+        );
         for iy in (0..16).rev() {
             let y = -0.40 + 0.05 * iy as f64;
             for ix in 0..17 {
@@ -679,7 +700,8 @@ fn reach_map(arm: &Arm) -> String {
                     .iter()
                     .filter(|&&yaw| {
                         let r = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw);
-                        arm.reach(&Isometry3::from_parts(Translation3::new(x, y, z), r)).is_ok()
+                        arm.reach(&Isometry3::from_parts(Translation3::new(x, y, z), r))
+                            .is_ok()
                     })
                     .count();
                 out.push(['.', '+', '#'][n]);
@@ -724,7 +746,9 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         },
         dt: 1.0 / 240.0,
         decomposition: match w.collider {
-            ColliderModel::HullFaceQuads => Decomposition::ConvexHull,
+            ColliderModel::HullFaceQuads | ColliderModel::PlanarFaceQuads => {
+                Decomposition::ConvexHull
+            }
             ColliderModel::Vhacd => Decomposition::default(),
         },
         ..Default::default()
@@ -733,7 +757,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         Ok(s) => s,
         Err(e) => return fail(rec, format!("site: {e}")),
     };
-    if w.collider == ColliderModel::HullFaceQuads {
+    if w.collider != ColliderModel::Vhacd {
         tower_physics(&mut site, &TowerConfig::default());
     }
     let mut sid: Vec<Option<StoneId>> = vec![None; w.known.len()];
@@ -748,6 +772,16 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         match site.add_stone(&w.known[i].id, &w.known[i].stone, &t) {
             Ok(s) => sid[i] = Some(s),
             Err(e) => return fail(rec, format!("add stone {}: {e}", w.known[i].id)),
+        }
+        if w.collider == ColliderModel::PlanarFaceQuads
+            && let Some(h) = sid[i].and_then(|s| site.stone_collider(s).ok())
+        {
+            // the planner's shape is in its own CoM frame; the site's stone frame is the
+            // fixture's CoM frame (the same mesh, so they agree to rounding)
+            if let Some(co) = site.world_mut().colliders.get_mut(h) {
+                co.set_shape(w.inv[i].collision_shape().clone());
+            }
+            site.refresh_queries();
         }
     }
     let settle = SettleParams {
@@ -848,8 +882,8 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 ));
                 let mut d = diag.clone();
                 d["dump"] = dump_request(&pick, &cand.pose, &objects, &tower_scene);
-                if let Err(e) = std::fs::create_dir_all(dir)
-                    .and_then(|_| std::fs::write(&path, d.to_string()))
+                if let Err(e) =
+                    std::fs::create_dir_all(dir).and_then(|_| std::fs::write(&path, d.to_string()))
                 {
                     eprintln!("tower_mission: cannot write {}: {e}", path.display());
                 }
@@ -865,7 +899,9 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 None => why.push(format!(
                     "{}: {}",
                     w.inv[cand.stone].id,
-                    candidates.last().map_or("", |d| d["outcome"].as_str().unwrap_or(""))
+                    candidates
+                        .last()
+                        .map_or("", |d| d["outcome"].as_str().unwrap_or(""))
                 )),
             }
         }

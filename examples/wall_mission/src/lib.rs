@@ -28,7 +28,7 @@ use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{ElevationGrid, Report, StageTimer, StoneRecord, elevation_svg};
 use mission_sim::sensors::{ExternalCloudParams, crop_sphere, external_cloud};
 use mission_sim::site::{
-    Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams,
+    Decomposition, HitTarget, Site, SiteParams, StillParams, StoneId, TerrainParams,
 };
 use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -39,6 +39,8 @@ use mission_sim::field::{
     Ctx, PickEnd, convex_hull_mesh, ground_z_at, pose7, sample_surface, set_down, setup_heap,
 };
 pub use mission_sim::field::{DENSITY, Robot, World};
+
+pub mod flip;
 
 /// Everything that can stop a mission before it starts (bad input) or break it.
 #[derive(Debug, thiserror::Error)]
@@ -116,6 +118,12 @@ pub struct WallMissionConfig {
     /// fine cell makes every candidate simulation slow (session 6: 0.05 m → 0.7 s per
     /// candidate).
     pub terrain_cell: f64,
+    /// Reorient a stone in the flipping zone when none of its placement grasps works at the
+    /// pick (`AllCollideAtPick`), at most once per stone.
+    pub reorient: bool,
+    /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
+    /// the stock field, away from the wall.
+    pub flip_zone: [f64; 2],
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -137,6 +145,8 @@ impl Default for WallMissionConfig {
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,
+            reorient: true,
+            flip_zone: [0.0, -3.3],
             quiet: false,
         }
     }
@@ -344,6 +354,11 @@ impl WallPorts for PlannerPorts {
     ) -> drystone_planner::Result<drystone_planner::wall::AlignResult> {
         // source in the stone frame, target in the world: refine t_world_stone
         let t0 = Instant::now();
+        // the target is the planner's ground map around the candidate (a 5 cm grid, ≈ 1300
+        // nodes): a 10 cm grid carries the same surface for a 0.5–1 m stone at a quarter of
+        // the normal-estimation and nearest-neighbour cost
+        let thinned = pcseg::filters::voxel_grid(target, 0.1, 1).map(|r| r.0);
+        let target = thinned.as_deref().unwrap_or(target);
         let r = self.icp.refine(source, target, initial);
         self.align_calls += 1;
         self.align_seconds += t0.elapsed().as_secs_f64();
@@ -437,7 +452,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             ..Default::default()
         });
     }
-    site.settle(&SettleParams {
+    site.settle_still(&StillParams {
         max_steps: 900,
         ..Default::default()
     });
@@ -635,6 +650,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         align_calls: 0,
         align_seconds: 0.0,
     };
+    let flip_params = cfg.reorient.then_some(flip::FlipParams {
+        zone: cfg.flip_zone,
+        desired_grasps: 8,
+        seed: cfg.seed,
+    });
     let mut k_build = 0;
     while !inventory.is_empty() {
         k_build += 1;
@@ -719,6 +739,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             &progress,
             &mut inv,
             &plan.t_world_stone,
+            flip_params.as_ref(),
             &mut rec,
             &mut stimer,
         );
@@ -1234,6 +1255,7 @@ fn place_stone(
     progress: &Progress,
     inv: &mut InventoryStone,
     t_target: &Isometry3<f64>,
+    flip: Option<&flip::FlipParams>,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
 ) -> Result<bool, MissionError> {
@@ -1258,7 +1280,7 @@ fn place_stone(
         progress,
     };
     progress.show("build", 0, "grasp + pick");
-    let (end, grasp) = ctx.pick(
+    let (mut end, mut grasp) = ctx.pick(
         &mut object,
         &mut t_pick,
         &samples,
@@ -1268,6 +1290,41 @@ fn place_stone(
         timer,
     )?;
     inv.t_map_model = t_pick;
+    if let (PickEnd::Failed(why), Some(fp)) = (&end, flip)
+        && why.contains("AllCollideAtPick")
+    {
+        // no placement grasp works where the stone lies: flip it in the zone (§5.3)
+        progress.show("build", 0, "reorientation");
+        let r = flip::flip_stone(
+            &mut ctx,
+            inv,
+            t_target,
+            &place_map,
+            &models,
+            wall_ground,
+            fp,
+            rec,
+            timer,
+        );
+        progress.note(&format!("reorientation: {}", r.note));
+        if r.flipped {
+            rec.reorientations += 1;
+            let mut t_pick = inv.t_map_model;
+            (end, grasp) = ctx.pick(
+                &mut object,
+                &mut t_pick,
+                &samples,
+                Some((t_target, &place_map, &models, wall_ground)),
+                inv.mass,
+                rec,
+                timer,
+            )?;
+            inv.t_map_model = t_pick;
+        } else {
+            end = PickEnd::Failed(format!("{why}; reorientation: {}", r.note));
+        }
+    }
+    let t_pick = inv.t_map_model;
     let Some(g) = grasp else {
         if let PickEnd::Failed(r) = end {
             rec.reason = Some(format!("pick: {r}"));

@@ -1,0 +1,292 @@
+//! Reorientation in the flipping zone (§5.3) for a stone whose placement grasp collides at
+//! the pick (`AllCollideAtPick`): plan with reorient (intermediate pose, reorientation grasp,
+//! flip sequence) through mission-sim's port adapters, then execute it in the site — pick
+//! with an ordinary grasp, set the stone down in the zone, re-localise it, grasp it with the
+//! reorientation grasp, lift, rotate, place, release, settle, re-localise.
+
+use grasp2jaw::{PlanRequest, Plane, SiteInputs};
+use mission_sim::adapters::{HeapReach, ReorientGraspCheck, t_reorient_tcp};
+use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down, settle_traced};
+use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::sensors::crop_sphere;
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use reorient::{
+    CollisionApprox, FlipZoneConfig, GripperGeometry, IntermediateConfig, ReorientConfig,
+    StepKind,
+};
+
+use crate::InventoryStone;
+
+/// Where and how the wall mission flips stones.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlipParams {
+    /// Flipping-zone centre (x, y) in the site frame (HEAP's chassis at the origin), m.
+    pub zone: [f64; 2],
+    /// Desired (placement) grasps handed to reorient, best first.
+    pub desired_grasps: usize,
+    /// Seed of reorient's intermediate-pose search.
+    pub seed: u64,
+}
+
+/// What a flip attempt did.
+pub struct FlipResult {
+    /// The stone was flipped and re-localised (`inv.t_map_model` updated).
+    pub flipped: bool,
+    /// What happened, for the record and the terminal.
+    pub note: String,
+}
+
+fn failed(note: String) -> FlipResult {
+    FlipResult {
+        flipped: false,
+        note,
+    }
+}
+
+/// Plans and executes one reorientation of `inv` so that one of its placement grasps at
+/// `t_target` becomes feasible at the pick.
+#[allow(clippy::too_many_arguments)]
+pub fn flip_stone(
+    ctx: &mut Ctx<'_>,
+    inv: &mut InventoryStone,
+    t_target: &Isometry3<f64>,
+    place_map: &[Point3<f64>],
+    models: &[Vec<Point3<f64>>],
+    wall_ground: Plane,
+    p: &FlipParams,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> FlipResult {
+    // ---- desired grasps: feasible at the placement pose (pick = place = the wall site)
+    let place_site = SiteInputs {
+        map: place_map,
+        models,
+        ground: Some(wall_ground),
+        t_map_object: *t_target,
+    };
+    let plan = timer.time("grasp_planning", || {
+        grasp2jaw::plan_grasps(
+            &ctx.robot.gripper,
+            &ctx.robot.grasp_params,
+            &PlanRequest {
+                object: &inv.object,
+                pick: place_site,
+                place: place_site,
+            },
+        )
+    });
+    let plan = match plan {
+        Ok(p) => p,
+        Err(e) => return failed(format!("placement grasps: {e}")),
+    };
+    let t_g2j_reo = t_reorient_tcp().inverse();
+    let desired: Vec<reorient::Grasp> = plan
+        .grasps
+        .iter()
+        // HEAP's rotator: approach within ~50° of straight down at the wall
+        .filter(|g| g.approach_place.z <= -0.64)
+        .take(p.desired_grasps)
+        .map(|g| reorient::Grasp {
+            t_object_tcp: t_target.inverse() * g.t_map_tcp_pick * t_g2j_reo,
+            opening: g.opening_angle,
+        })
+        .collect();
+    if desired.is_empty() {
+        return failed(format!(
+            "no placement grasp to reorient for ({} planned, none from above)",
+            plan.grasps.len()
+        ));
+    }
+    // ---- reorient's plan through the ports
+    let model = match reorient::ObjectModel::new(
+        inv.mesh.vertices.clone(),
+        inv.mesh.triangles.clone(),
+        DENSITY,
+        CollisionApprox::ConvexHull,
+    ) {
+        Ok(m) => m,
+        Err(e) => return failed(format!("reorient model: {e}")),
+    };
+    let ground_z = ctx.robot.ground.offset / ctx.robot.ground.normal.z.max(0.1);
+    let zone_c = Point3::new(p.zone[0], p.zone[1], ground_z);
+    let scene = crop_sphere(&ctx.robot.map, &zone_c, 3.0);
+    // the ground under the zone is added by the check itself
+    let scene: Vec<Point3<f64>> = scene
+        .into_iter()
+        .filter(|q| q.z > ground_z + 0.08)
+        .collect();
+    let reach = HeapReach::new(ctx.robot.rig.clone());
+    let check = ReorientGraspCheck {
+        gripper: &ctx.robot.gripper,
+        scene: &scene,
+        ground_z,
+        reach: Some(&reach),
+    };
+    let rcfg = ReorientConfig {
+        intermediate: IntermediateConfig {
+            rerelease_height: 0.02,
+            seed: p.seed,
+            ..IntermediateConfig::default()
+        },
+        flip: FlipZoneConfig {
+            t_world_base: Isometry3::identity(),
+            zone_in_base: p.zone,
+            ground_height: ground_z,
+            ..FlipZoneConfig::default()
+        },
+        ..ReorientConfig::default()
+    };
+    let gripper_geo = GripperGeometry::heap_like();
+    let rplan = timer.time("reorient_planning", || {
+        reorient::plan_reorientation_ranked(
+            &model,
+            &inv.t_map_model,
+            ground_z,
+            &desired,
+            &gripper_geo,
+            &check,
+            &reach,
+            &rcfg,
+        )
+    });
+    let rplan = match rplan {
+        Ok(r) => r,
+        Err(e) => return failed(format!("reorient: {e}")),
+    };
+    if !rplan.is_feasible() || rplan.flips.len() != 1 {
+        return failed(format!(
+            "reorient found no executable single flip ({})",
+            rplan
+                .failure
+                .map(|f| f.name())
+                .unwrap_or_else(|| format!("{} flips", rplan.flips.len()))
+        ));
+    }
+    let flip = &rplan.flips[0];
+    let seq = &flip.sequence;
+    ctx.progress.note(&format!(
+        "reorient: flip of {:.0}° planned in {:.1} s",
+        flip.regrasp.flip_angle.to_degrees(),
+        rplan.seconds
+    ));
+    // ---- 1. ordinary pick and set-down in the zone
+    let mut object = inv.object.clone();
+    let mut t_pick = inv.t_map_model;
+    let samples = inv.samples.clone();
+    let (end, grasp) = match ctx.pick(
+        &mut object,
+        &mut t_pick,
+        &samples,
+        None,
+        inv.mass,
+        rec,
+        timer,
+    ) {
+        Ok(x) => x,
+        Err(e) => return failed(format!("flip: pick for the zone: {e}")),
+    };
+    inv.t_map_model = t_pick;
+    let Some(g0) = grasp else {
+        let why = match end {
+            PickEnd::Failed(r) => r,
+            PickEnd::Held => "no grasp".into(),
+        };
+        return failed(format!("flip: pick for the zone: {why}"));
+    };
+    let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
+    let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
+    let t_release = Isometry3::from_parts(
+        Translation3::from(t_zone_tcp.translation.vector + Vector3::z() * 0.05),
+        t_zone_tcp.rotation,
+    );
+    let put = timer.time("flip", || set_down(ctx, &t_release));
+    let guess = Isometry3::from_parts(
+        Translation3::from(
+            (t_release * t_object_tcp0.inverse()).translation.vector,
+        ),
+        seq.t_world_zone.rotation,
+    );
+    let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
+        let c = Point3::from(guess.translation.vector);
+        let scan = timer
+            .time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))
+            .ok()?;
+        ctx.robot.relocalize(&samples, &scan, guess).map(|r| r.0)
+    };
+    let Some(t_zone) = relocate(ctx, &guess, timer) else {
+        // the stone is somewhere near the zone; keep the best guess
+        inv.t_map_model = guess;
+        return failed(format!(
+            "flip: stone not re-localised in the zone{}",
+            put.err().map(|e| format!(" ({e})")).unwrap_or_default()
+        ));
+    };
+    inv.t_map_model = t_zone;
+    // ---- 2. the reorientation grasp, lift, rotate, place, release
+    let delta = t_zone * seq.t_world_zone.inverse();
+    let tcp = |s: &reorient::FlipStep| delta * s.t_world_tcp * t_reorient_tcp();
+    let step = |k: StepKind| seq.steps.iter().find(|s| s.kind == k);
+    let Some(grasp_step) = step(StepKind::Grasp) else {
+        return failed("flip: sequence without a grasp step".into());
+    };
+    let gripper = &ctx.robot.gripper;
+    let mut rg = g0.clone();
+    rg.t_map_tcp_pick = tcp(grasp_step);
+    rg.opening_angle = gripper.opening_angle_for_aperture(gripper.max_aperture() * 0.9);
+    rg.travel = 0.2;
+    let held = match timer.time("flip", || ctx.try_grasp(&rg, inv.mass, rec)) {
+        Ok(h) => h,
+        Err(e) => return failed(format!("flip: reorientation grasp: {e}")),
+    };
+    if !held {
+        if let Some(t) = relocate(ctx, &t_zone, timer) {
+            inv.t_map_model = t;
+        }
+        return failed("flip: reorientation grasp did not hold".into());
+    }
+    let mut path = vec![match ctx.robot.rig.tcp_pose() {
+        Ok(t) => t,
+        Err(e) => return failed(format!("flip: {e}")),
+    }];
+    path.extend(
+        seq.steps
+            .iter()
+            .filter(|s| matches!(s.kind, StepKind::Lift | StepKind::Rotate(_) | StepKind::Place))
+            .map(tcp),
+    );
+    let moved = timer.time("flip", || ctx.plan_and_move(&path, true));
+    let t_release = *path.last().unwrap_or(&path[0]);
+    if let Err(e) = ctx.world.release() {
+        return failed(format!("flip: release: {e}"));
+    }
+    if let Some(r) = step(StepKind::Retreat) {
+        let _ = ctx.plan_and_move(&[t_release, tcp(r)], true);
+    }
+    settle_traced(&mut ctx.world.site, "flipped");
+    let planned = delta * seq.t_world_final;
+    let Some(t_final) = relocate(ctx, &planned, timer) else {
+        inv.t_map_model = planned;
+        return failed(format!(
+            "flip: not re-localised after the flip{}",
+            moved.err().map(|e| format!(" ({e})")).unwrap_or_default()
+        ));
+    };
+    inv.t_map_model = t_final;
+    if let Err(e) = moved {
+        return failed(format!("flip: motion broke off ({e}); stone released there"));
+    }
+    let c = Point3::from(t_final.translation.vector);
+    ctx.robot.map.retain(|q| (q - c).norm() > 1.2);
+    if let Ok(scan) = ctx.robot.local_scan(ctx.world, &c, 1.5) {
+        ctx.robot.map.extend(scan);
+    }
+    let tilt = (planned.rotation.inverse() * t_final.rotation).angle();
+    FlipResult {
+        flipped: true,
+        note: format!(
+            "flipped by {:.0}°, rests {:.0}° from the planned intermediate pose",
+            flip.regrasp.flip_angle.to_degrees(),
+            tilt.to_degrees()
+        ),
+    }
+}
