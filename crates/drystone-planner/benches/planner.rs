@@ -1,7 +1,8 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
-    AsBuilt, DefaultPorts, ElevationMap, WallConfig, WallStone, WallTarget, plan_next_stone,
+    AsBuilt, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallStone, WallTarget,
+    plan_next_stone, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Vector3};
 
@@ -25,6 +26,26 @@ fn bench(c: &mut Criterion) {
     let cfg = WallConfig::default();
     c.bench_function("wall_plan_first_stone_4_boxes", |b| {
         b.iter(|| plan_next_stone(&target, &as_built, &stones, &cfg, &mut DefaultPorts).unwrap())
+    });
+    // whole-wall equilibrium of a 3-box stack: polygon contacts (default) vs rapier's
+    // manifolds (session 6)
+    let mut stack = as_built.clone();
+    for (k, s) in stones.iter().take(3).enumerate() {
+        let t = Isometry3::translation(1.0 + 0.1 * k as f64, 0.0, 0.15 + 0.3 * k as f64);
+        stack.placed.push(PlacedWallStone {
+            t_world_stone: s.mesh_pose(&t),
+            stone: s.clone(),
+        });
+    }
+    c.bench_function("wall_equilibrium_3_boxes_polygon_contacts", |b| {
+        b.iter(|| wall_equilibrium(&stack, &cfg).unwrap())
+    });
+    let manifolds = WallConfig {
+        polygon_contacts: false,
+        ..cfg
+    };
+    c.bench_function("wall_equilibrium_3_boxes_rapier_manifolds", |b| {
+        b.iter(|| wall_equilibrium(&stack, &manifolds).unwrap())
     });
 }
 

@@ -17,7 +17,10 @@
 //! `--contact-hz HZ` (rapier contact natural frequency; overrides the default session-6
 //! rule `--contact-matched 1`: f = 0.125 · solver_iterations / dt = 240 Hz, see README),
 //! `--face-quads 0|1`,
-//! `--rapier-sweep 1 [--sweep-quads 1]` (the rapier-setting sweep on the five fixture seats of
+//! `--rest-window S` (the judge's at-rest window, default 1 s; 0 = the pre-session-6 test of
+//! rapier's end velocity ≤ 5 mm/s), `--only-runs 3,7` (run only these run indices; each run's draws depend only on `--seed`
+//! and the index), `--trace-failures 1` (print the settle of every failed judgement over
+//! time, session 6), `--rapier-sweep 1 [--sweep-quads 1]` (the rapier-setting sweep on the five fixture seats of
 //! `tests/tower_seats.rs`, session 5), `--ids l004,l007,...` (explicit pool), `--threads N` (rayon pool), `--friction`, `--n-local`, `--n-face-seeds`,
 //! `--w-top`, `--noise-trials`, `--verify-seconds`, `--com-margin`, `--n-seat-seeds`,
 //! `--w-margin`, `--top-tilt-deg`, `--analyse 1` (analytic bound of every 4-stone tower:
@@ -35,7 +38,7 @@ use std::time::Instant;
 use drystone_planner::tower::seed::{bottleneck, rest_states};
 use drystone_planner::tower::{
     PlacedStone, StandCriterion, TowerConfig, TowerState, TowerStone, perturb_pose,
-    search_tower_pose, top_support, tower_stands,
+    search_tower_pose, settle_trace, top_support, tower_stands,
 };
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
@@ -302,7 +305,14 @@ fn main() {
     }
     pool.sort_unstable();
 
-    let crit = StandCriterion::default();
+    let crit = StandCriterion {
+        rest_window: arg(
+            &args,
+            "--rest-window",
+            StandCriterion::default().rest_window,
+        ),
+        ..StandCriterion::default()
+    };
     let final_crit = StandCriterion {
         seconds: 5.0,
         max_displacement: 5e-3,
@@ -314,7 +324,30 @@ fn main() {
     let mut cpu_secs = Vec::new();
     let mut all_four = 0;
     let mut stacked_hist = vec![0usize; n_stones + 1];
+    let only_runs: Option<Vec<usize>> = args
+        .iter()
+        .position(|a| a == "--only-runs")
+        .and_then(|i| args.get(i + 1))
+        .map(|l| l.split(',').filter_map(|x| x.parse().ok()).collect());
+    let trace_failures = arg(&args, "--trace-failures", 0.0) > 0.5;
+    let print_trace = |label: &str, placed: &[PlacedStone], seconds: f64| {
+        let every = (0.1 / cfg.dt).round().max(1.0) as usize;
+        let tr = settle_trace(&inventory, 0.0, placed, seconds, every, &cfg);
+        eprintln!("  trace {label} (t s: per stone speed mm/s / displacement mm)");
+        for smp in &tr {
+            let cells: Vec<String> = smp
+                .speeds
+                .iter()
+                .zip(&smp.displacements)
+                .map(|(v, d)| format!("{:6.2}/{:5.2}", v * 1e3, d * 1e3))
+                .collect();
+            eprintln!("    {:4.1} {}", smp.t, cells.join("  "));
+        }
+    };
     for run in 0..runs {
+        if only_runs.as_ref().is_some_and(|l| !l.contains(&run)) {
+            continue;
+        }
         let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(run as u64));
         let mut ids = pool.clone();
         ids.shuffle(&mut rng);
@@ -366,13 +399,21 @@ fn main() {
                 "stand": rep,
             }));
             if !rep.stands {
+                if trace_failures {
+                    print_trace(
+                        &format!("run {run} level {}", state.placed.len()),
+                        &trial,
+                        crit.seconds,
+                    );
+                }
                 failure = Some(format!(
-                    "stone {} did not stand at level {} (moved {:.1} mm, turned {:.1} deg, speed {:.1} mm/s)",
+                    "stone {} did not stand at level {} (moved {:.1} mm, turned {:.1} deg, speed {:.1} mm/s, last-window mean {:.2} mm/s)",
                     inventory[best.stone].id,
                     state.placed.len(),
                     rep.max_displacement * 1e3,
                     rep.max_rotation.to_degrees(),
-                    rep.final_speed * 1e3
+                    rep.final_speed * 1e3,
+                    rep.window_speed * 1e3
                 ));
                 break;
             }
@@ -388,11 +429,20 @@ fn main() {
         if stands {
             let rep = tower_stands(&inventory, 0.0, &state.placed, &cfg, &final_crit);
             if !rep.stands {
+                if trace_failures {
+                    print_trace(
+                        &format!("run {run} final"),
+                        &state.placed,
+                        final_crit.seconds,
+                    );
+                }
                 stands = false;
                 failure = Some(format!(
-                    "final settle: moved {:.1} mm / {:.1} deg",
+                    "final settle: moved {:.1} mm / {:.1} deg, speed {:.1} mm/s, last-window mean {:.2} mm/s",
                     rep.max_displacement * 1e3,
-                    rep.max_rotation.to_degrees()
+                    rep.max_rotation.to_degrees(),
+                    rep.final_speed * 1e3,
+                    rep.window_speed * 1e3
                 ));
             }
             final_move = Some(rep);
@@ -437,8 +487,8 @@ fn main() {
         "noise_deg": noise_rad.to_degrees(),
         "config": format!("{cfg:?}"),
         "threads": rayon::current_num_threads(),
-        "runs": runs,
-        "all_four_fraction": all_four as f64 / runs.max(1) as f64,
+        "runs": per_run.len(),
+        "all_four_fraction": all_four as f64 / per_run.len().max(1) as f64,
         "stones_standing_histogram": stacked_hist,
         "seconds_per_stone_median": median,
         "seconds_per_stone_max": secs.last().copied().unwrap_or(0.0),

@@ -16,7 +16,7 @@
 //! instead of planarised ones), `--planar-offset M` (0.003), `--no-face-quads` (parry's own face
 //! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
 //! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
-//! failed call, 0 = off). Per stone and in the totals, `cpu_seconds` is the process
+//! failed call, 0 = off), `--w-size W` (size term weight). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -101,6 +101,7 @@ fn main() {
         cfg.polygon_contacts = false;
     }
     cfg.roll_candidates = arg(&args, "--roll", cfg.roll_candidates);
+    cfg.w_size = arg(&args, "--w-size", cfg.w_size);
     if args.iter().any(|a| a == "--no-face-quads") {
         cfg.face_quads = false;
     }

@@ -232,6 +232,10 @@ pub struct WallConfig {
     /// Weight of the rotation angle from the stone's current orientation (per rad);
     /// 0 disables (the dissertation has no such term; outlook §8.4).
     pub w_rotation: f64,
+    /// Weight of the size term `1 − V / V_max` (V_max = the largest stone of the
+    /// inventory passed to the call): the largest stones go into the lowest courses,
+    /// as a waller builds (beyond the dissertation, session 6; 0 = off).
+    pub w_size: f64,
     /// Weight of the margin shortfall below `margin_target`.
     pub w_margin: f64,
     /// Equilibrium margin (lateral load factor) below which a cost is added.
@@ -372,6 +376,7 @@ impl Default for WallConfig {
             w_face_miss: 0.5,
             w_height: 0.5,
             w_rotation: 0.0,
+            w_size: 0.0,
             w_margin: 1.0,
             margin_target: 0.2,
             min_margin: 0.03,
@@ -453,6 +458,7 @@ impl WallConfig {
             ("w_height", self.w_height),
             ("w_rotation", self.w_rotation),
             ("w_margin", self.w_margin),
+            ("w_size", self.w_size),
             ("margin_target", self.margin_target),
             ("contact_gap", self.contact_gap),
             ("support_tolerance", self.support_tolerance),
@@ -896,6 +902,8 @@ pub struct WallCostTerms {
     pub rotation_rad: f64,
     /// Equilibrium margin shortfall below `margin_target` (0 before physics).
     pub margin_shortfall: f64,
+    /// 1 − (stone volume ÷ largest inventory volume): the size term (session 6).
+    pub size_shortfall: f64,
     /// Weighted sum.
     pub total: f64,
 }

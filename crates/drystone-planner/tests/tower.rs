@@ -4,7 +4,7 @@
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::tower::{
     PlacedStone, StandCriterion, TowerConfig, TowerState, TowerStone, perturb_pose,
-    search_tower_pose, top_support, tower_stands,
+    search_tower_pose, settle_trace, top_support, tower_stands,
 };
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
@@ -191,4 +191,47 @@ proptest::proptest! {
             proptest::prop_assert!((s.pose.translation.z - (c + f.normal.dot(&f.centroid.coords))).abs() < 1e-9);
         }
     }
+}
+
+#[test]
+fn rest_window_measures_the_motion_of_the_last_window() {
+    // A box released 20 mm above the ground and judged after 0.05 s is still in free fall
+    // (it has fallen g/2 · 0.05² = 12.3 mm): over the last 0.025 s its mean speed is
+    // g/2 (0.05² − 0.025²) / 0.025 = 0.368 m/s (semi-implicit Euler at dt = 1/240 s: 5 %
+    // more), so the window test must report that speed and fail the stone.
+    let inv = two_boxes();
+    let cfg = TowerConfig::default();
+    let placed = [PlacedStone {
+        stone: 1,
+        pose: Isometry3::translation(0.0, 0.0, 0.07),
+    }];
+    let crit = StandCriterion {
+        seconds: 0.05,
+        rest_window: 0.025,
+        ..StandCriterion::default()
+    };
+    let rep = tower_stands(&inv, 0.0, &placed, &cfg, &crit);
+    let expected = 9.81 / 2.0 * (0.05f64.powi(2) - 0.025f64.powi(2)) / 0.025;
+    assert!(
+        (rep.window_speed - expected).abs() < 0.1 * expected,
+        "{} vs {expected}",
+        rep.window_speed
+    );
+    assert!(!rep.stands, "{rep:?}");
+    // the same box resting on the ground: at rest by the window test, and the trace's
+    // samples agree with the judge's final displacement
+    let rest = [PlacedStone {
+        stone: 1,
+        pose: Isometry3::translation(0.0, 0.0, 0.0505),
+    }];
+    let crit = StandCriterion {
+        seconds: 1.5,
+        ..StandCriterion::default()
+    };
+    let rep = tower_stands(&inv, 0.0, &rest, &cfg, &crit);
+    assert!(rep.stands && rep.window_speed < 5e-4, "{rep:?}");
+    let trace = settle_trace(&inv, 0.0, &rest, 1.5, 36, &cfg);
+    assert_eq!(trace.len(), 10);
+    let last = trace.last().unwrap();
+    assert!((last.displacements[0] - rep.max_displacement).abs() < 1e-9);
 }

@@ -580,14 +580,26 @@ fn seat_candidates_set_a_box_flat_on_the_course_below() {
             "seat z {z}"
         );
     }
-    assert!(
-        seats.iter().any(|c| matches!(
-            c.outcome,
-            CandidateOutcome::Feasible | CandidateOutcome::Chosen
-        )),
-        "{:?}",
-        seats.iter().map(|c| c.outcome).collect::<Vec<_>>()
-    );
-    let z = inv[0].com_pose(&p.t_world_stone).translation.vector.z;
-    assert!(z > 0.4, "chosen CoM z {z}");
+    // the cheapest seat that passed the geometry stands in rapier with a positive margin
+    let best = seats
+        .iter()
+        .filter(|c| {
+            matches!(
+                c.outcome,
+                CandidateOutcome::NotSimulated
+                    | CandidateOutcome::Feasible
+                    | CandidateOutcome::Chosen
+            )
+        })
+        .min_by(|a, b| a.terms.total.total_cmp(&b.terms.total))
+        .expect("a seat passed the geometric checks");
+    let mut ab2 = ab.clone();
+    ab2.placed.push(PlacedWallStone {
+        stone: inv[0].clone(),
+        t_world_stone: best.t_world_stone,
+    });
+    let st = settle_wall(&ab2, &cfg, 1.5).unwrap();
+    assert!(st.max_displacement < 0.01, "{}", st.max_displacement);
+    let eq = wall_equilibrium(&ab2, &cfg).unwrap();
+    assert!(eq.margin > 0.1, "{}", eq.margin);
 }

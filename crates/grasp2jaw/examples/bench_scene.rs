@@ -4,7 +4,7 @@
 //! sequential planner from the same run. Used for profiling:
 //!
 //! ```text
-//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--grid-cell 0.15] [--no-hold] [--no-push] [--dump grasps.json]
+//! cargo run --release -p grasp2jaw --example bench_scene -- [--runs N] [--seq-only | --par-only] [--static-closing] [--grid-cell 0.15] [--no-hold] [--push] [--dump grasps.json]
 //! valgrind --tool=callgrind target/release/examples/bench_scene --runs 1 --seq-only
 //! ```
 
@@ -32,8 +32,8 @@ fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
         .and_then(|s| s.parse().ok());
     // `--no-hold`: the holding check off (the ranking of session 4).
     let hold = !args.iter().any(|a| a == "--no-hold");
-    // `--no-push`: the push check off (the ranking of session 5).
-    let push = !args.iter().any(|a| a == "--no-push");
+    // `--push`: the push check on (off by default).
+    let push = args.iter().any(|a| a == "--push");
     let dump = args
         .iter()
         .position(|a| a == "--dump")

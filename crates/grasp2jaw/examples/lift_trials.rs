@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
-//!     [--no-push] [--push-max-cm 10] [--push-tip-free-cm 1]
+//!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -44,8 +44,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(d) = get("--friction-margin-deg") {
         cfg.planner.friction_margin = (d as f64).to_radians();
     }
-    // Push check: `--no-push` switches it off, `--push-max-cm N` sets
-    // `push_max_distance`, `--push-tip-free-cm N` sets `push_tip_free`.
+    // Push check (off by default): `--push` switches it on (`--no-push`
+    // off), `--push-max-cm N` sets `push_max_distance`,
+    // `--push-tip-free-cm N` sets `push_tip_free`.
+    if args.iter().any(|a| a == "--push") {
+        cfg.planner.push_check = true;
+    }
     if args.iter().any(|a| a == "--no-push") {
         cfg.planner.push_check = false;
     }

@@ -67,8 +67,8 @@ pub use force_closure::{Contact, FrictionModel};
 pub use grid::PointGrid;
 pub use gripper::{Gripper, GripperParams, Jaw, Prism};
 pub use object::ObjectModel;
-pub use push::PushPrediction;
 pub use plan::{
     Detection, GraspCosts, GraspPlan, NoGraspReason, PlanRequest, PlanStats, PlannerParams,
     RankedGrasp, StageTimings, detect_hypotheses, plan_grasps,
 };
+pub use push::PushPrediction;

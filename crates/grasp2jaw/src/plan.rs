@@ -116,15 +116,18 @@ pub struct PlannerParams {
     /// (default 2700, gneiss).
     #[serde(default = "default_density")]
     pub object_density: f64,
-    /// Push check (not in the dissertation; **on by default**, needs the
-    /// pick site's ground plane for the tip test): with coupled jaws the
+    /// Push check (not in the dissertation; **off by default**: in the
+    /// rapier lift trials it lifted fewer stones than the plain cascade, see
+    /// the README's Status; needs the pick site's ground plane for the tip
+    /// test): with coupled jaws the
     /// first jaw to touch pushes the object until the other touches
     /// ([`RankedGrasp::push`], [`crate::push`]). Grasps predicted to tip
     /// the object while pushing it farther than `push_tip_free`, or to push
     /// it farther than `push_max_distance`, are ranked after the others;
     /// among the cascade's stage-3 survivors that pass, the shortest push
-    /// (the most centred grasp) comes first. Off = the cascade order.
-    #[serde(default = "default_true")]
+    /// (the most centred grasp) comes first. Off = the cascade order. The
+    /// holding check acts after it on the resulting order.
+    #[serde(default)]
     pub push_check: bool,
     /// Longest accepted push, m (default 0.10, a choice of this crate).
     #[serde(default = "default_push_max")]
@@ -175,9 +178,6 @@ fn default_density() -> f64 {
 fn nan() -> f64 {
     f64::NAN
 }
-fn default_true() -> bool {
-    true
-}
 fn default_push_max() -> f64 {
     0.10
 }
@@ -216,7 +216,7 @@ impl Default for PlannerParams {
             hold_check_top: default_hold_check_top(),
             hold_safety: default_hold_safety(),
             object_density: default_density(),
-            push_check: true,
+            push_check: false,
             push_max_distance: default_push_max(),
             push_tip_free: default_push_tip_free(),
             ground_friction: default_ground_friction(),
@@ -846,15 +846,14 @@ pub fn plan_grasps(
         .map(|(h, m, pick_pose)| {
             let n_app: Vector3<f64> = -(h.t_map_tcp.rotation * Vector3::x());
             let r = centroid - h.t_map_tcp * palm;
-        let closing_push = if params.coupled_closing {
+            let closing_push = if params.coupled_closing {
                 h.closing_shift.abs()
             } else {
                 let inv = h.t_map_tcp.inverse();
                 let r = |k: usize, jaw: crate::gripper::Jaw| {
                     (inv * h.contacts[k].point - gripper.pivot(jaw)).xy().norm()
                 };
-                let rm =
-                    0.5 * (r(0, crate::gripper::Jaw::Left) + r(1, crate::gripper::Jaw::Right));
+                let rm = 0.5 * (r(0, crate::gripper::Jaw::Left) + r(1, crate::gripper::Jaw::Right));
                 0.5 * (h.contact_angles[0] - h.contact_angles[1]).abs() * rm
             };
             RankedGrasp {

@@ -1,4 +1,5 @@
-//! Push prediction for coupled jaws (not in the dissertation).
+//! Push prediction for coupled jaws (not in the dissertation; used by the
+//! planner when `PlannerParams::push_check` is on, off by default).
 //!
 //! One actuator drives both jaws, so the jaw that touches the object first
 //! pushes it along the closing axis until the other jaw touches. The

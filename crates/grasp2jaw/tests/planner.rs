@@ -483,3 +483,71 @@ fn holding_check_ranks_grasps_the_drive_cannot_hold_last() {
     gpn.max_closing_torque = -1.0;
     assert!(Gripper::new(gpn).is_err());
 }
+
+#[test]
+fn push_check_ranks_accepted_pushes_first_and_keeps_the_grasp_set() {
+    let g = Gripper::heap();
+    // A standing 0.3 × 0.3 × 1.0 m post: pushes on its upper part tip it
+    // (d / μ_g = 0.15 / 0.6 = 0.25 m above the ground).
+    let (v, f) = box_mesh(Vector3::new(0.15, 0.15, 0.5));
+    let obj = ObjectModel::new(v, f, 0.05, 3).unwrap();
+    let req = PlanRequest {
+        object: &obj,
+        pick: site(&[], &[], Isometry3::translation(0.0, 0.0, 0.5)),
+        place: site(&[], &[], Isometry3::translation(5.0, 0.0, 0.5)),
+    };
+    // The holding check (which acts after the push check) is off, so the
+    // push order is seen unchanged.
+    let on = PlannerParams {
+        push_check: true,
+        hold_check_top: 0,
+        ..params(300)
+    };
+    let off = PlannerParams {
+        push_check: false,
+        ..on.clone()
+    };
+    let plan = plan_grasps(&g, &on, &req).unwrap();
+    let base = plan_grasps(&g, &off, &req).unwrap();
+    assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
+    assert_eq!(plan.grasps.len(), base.grasps.len());
+    assert!(
+        base.grasps
+            .iter()
+            .all(|gr| gr.push == PushPrediction::default())
+    );
+    assert_eq!(base.stats.push_rejected, 0);
+    // Same grasps, reordered.
+    let key = |gr: &RankedGrasp| format!("{:?}", gr.t_map_tcp_place);
+    let mut a: Vec<String> = plan.grasps.iter().map(key).collect();
+    let mut b: Vec<String> = base.grasps.iter().map(key).collect();
+    a.sort();
+    b.sort();
+    assert_eq!(a, b);
+    let n_ok = plan.grasps.iter().filter(|gr| gr.push.accepted).count();
+    assert_eq!(plan.stats.push_rejected, plan.grasps.len() - n_ok);
+    assert!(n_ok > 0);
+    assert!(plan.grasps[..n_ok].iter().all(|gr| gr.push.accepted));
+    let mut tips = 0;
+    for gr in &plan.grasps {
+        let p = &gr.push;
+        assert_eq!(p.distance, gr.closing_push);
+        assert!(p.slide_force > 0.0 && p.tip_force >= 0.0, "{p:?}");
+        assert_eq!(p.slides, p.slide_force < p.tip_force);
+        assert_eq!(
+            p.accepted,
+            p.distance <= on.push_max_distance && (p.slides || p.distance <= on.push_tip_free)
+        );
+        tips += usize::from(!p.slides);
+    }
+    assert!(tips > 0, "a 1 m post squeezed high up must tip");
+    // The accepted stage-3 survivors lead, shortest push first.
+    let lead: Vec<f64> = plan
+        .grasps
+        .iter()
+        .take_while(|gr| gr.push.accepted && gr.stage == 3)
+        .map(|gr| gr.push.distance)
+        .collect();
+    assert!(!lead.is_empty());
+    assert!(lead.windows(2).all(|w| w[0] <= w[1]), "{lead:?}");
+}

@@ -11,8 +11,7 @@ use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use reorient::{
-    CollisionApprox, FlipZoneConfig, GripperGeometry, IntermediateConfig, ReorientConfig,
-    StepKind,
+    CollisionApprox, FlipZoneConfig, GripperGeometry, IntermediateConfig, ReorientConfig, StepKind,
 };
 
 use crate::InventoryStone;
@@ -201,9 +200,7 @@ pub fn flip_stone(
     );
     let put = timer.time("flip", || set_down(ctx, &t_release));
     let guess = Isometry3::from_parts(
-        Translation3::from(
-            (t_release * t_object_tcp0.inverse()).translation.vector,
-        ),
+        Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
         seq.t_world_zone.rotation,
     );
     let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
@@ -251,7 +248,12 @@ pub fn flip_stone(
     path.extend(
         seq.steps
             .iter()
-            .filter(|s| matches!(s.kind, StepKind::Lift | StepKind::Rotate(_) | StepKind::Place))
+            .filter(|s| {
+                matches!(
+                    s.kind,
+                    StepKind::Lift | StepKind::Rotate(_) | StepKind::Place
+                )
+            })
             .map(tcp),
     );
     let moved = timer.time("flip", || ctx.plan_and_move(&path, true));
@@ -273,7 +275,9 @@ pub fn flip_stone(
     };
     inv.t_map_model = t_final;
     if let Err(e) = moved {
-        return failed(format!("flip: motion broke off ({e}); stone released there"));
+        return failed(format!(
+            "flip: motion broke off ({e}); stone released there"
+        ));
     }
     let c = Point3::from(t_final.translation.vector);
     ctx.robot.map.retain(|q| (q - c).norm() > 1.2);

@@ -146,7 +146,8 @@ impl Default for WallMissionConfig {
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,
             reorient: true,
-            flip_zone: [0.0, -3.3],
+            // 3.8 m from the cabin axis at 259°, between two slots of the first stock ring
+            flip_zone: [-0.714, -3.732],
             quiet: false,
         }
     }
@@ -185,7 +186,8 @@ impl WallMissionConfig {
             || !(self.terrain_cell.is_finite() && self.terrain_cell >= 0.01)
         {
             return Err(MissionError::Input(
-                "grasp samples, attempts, recon cell and terrain cell (>= 0.01 m) must be > 0".into(),
+                "grasp samples, attempts, recon cell and terrain cell (>= 0.01 m) must be > 0"
+                    .into(),
             ));
         }
         Ok(())
@@ -1049,6 +1051,22 @@ fn inventory_stone(
             return Ok(None);
         }
     };
+    // diagnostic: the spin scan (TCP frame) as JSON for `examples/recon_probe.rs`
+    if let Ok(dir) = std::env::var("WALL_MISSION_DUMP_SCAN") {
+        let pts: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let boxes: Vec<Vec<[f64; 3]>> = ctx
+            .world
+            .gripper_body
+            .boxes
+            .iter()
+            .map(|b| b.iter().map(|p| [p.x, p.y, p.z]).collect())
+            .collect();
+        let _ = std::fs::create_dir_all(&dir);
+        let _ = std::fs::write(
+            Path::new(&dir).join(format!("scan-{next_id:03}.json")),
+            serde_json::json!({"points": pts, "gripper_boxes_tcp": boxes}).to_string(),
+        );
+    }
     // ---- reconstruct (TCP frame)
     progress.show("inventory", 0, "reconstruction");
     let recon = timer.time("reconstruction", || {
@@ -1208,7 +1226,12 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
     Ok((cloud, home))
 }
 
-fn reconstruct(
+/// The mission's spin-scan reconstruction: 0.5-cell voxel thinning, outward k-NN normals,
+/// pcseg's IMLS + marching tetrahedra; an open result is an `Err`.
+///
+/// # Errors
+/// Too few points, a pcseg error, or a reconstruction that is not watertight.
+pub fn reconstruct(
     cloud: &[Point3<f64>],
     cell: f64,
 ) -> Result<(Mesh, pcseg::recon::MassProperties), String> {

@@ -1378,6 +1378,71 @@ fn settle(
     seconds: f64,
     cfg: &TowerConfig,
 ) -> (Vec<Isometry3<f64>>, f64) {
+    let (poses, v, _) = settle_traced(inventory, ground_z, placed, seconds, cfg, None, 0);
+    (poses, v)
+}
+
+/// One sample of [`settle_trace`]: per stone (order of `placed`), the speed of its fastest
+/// point (m/s, linear speed + angular speed × reach), its CoM displacement (m) and rotation
+/// (rad) from the start pose.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct SettleSample {
+    /// Simulated time (s).
+    pub t: f64,
+    /// Fastest-point speed per stone (m/s).
+    pub speeds: Vec<f64>,
+    /// CoM displacement per stone from its start pose (m).
+    pub displacements: Vec<f64>,
+    /// Rotation per stone from its start pose (rad).
+    pub rotations: Vec<f64>,
+}
+
+/// The same simulation as [`simulate_tower`] / [`tower_stands`] (every stone dynamic, no
+/// sleeping), sampled every `sample_every` steps: what the stones do over time, e.g. to tell
+/// slow creep (displacement growing steadily) from a rattle (speed without displacement).
+///
+/// ```
+/// use drystone_planner::tower::{settle_trace, PlacedStone, TowerConfig, TowerStone};
+/// use drystone_planner::mesh::StoneMesh;
+/// use nalgebra::{Isometry3, Vector3};
+/// let mesh = StoneMesh::cuboid(Vector3::new(0.1, 0.1, 0.1));
+/// let cube = TowerStone::new("cube", &mesh, 2700.0).unwrap();
+/// let placed = [PlacedStone { stone: 0, pose: Isometry3::translation(0.0, 0.0, 0.051) }];
+/// let trace = settle_trace(&[cube], 0.0, &placed, 0.5, 12, &TowerConfig::default());
+/// assert_eq!(trace.len(), 10);
+/// let last = trace.last().unwrap();
+/// assert!(last.displacements[0] < 3e-3 && last.speeds[0] < 5e-3);
+/// ```
+pub fn settle_trace(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    seconds: f64,
+    sample_every: usize,
+    cfg: &TowerConfig,
+) -> Vec<SettleSample> {
+    let mut out = Vec::new();
+    settle_traced(
+        inventory,
+        ground_z,
+        placed,
+        seconds,
+        cfg,
+        Some((sample_every, &mut out)),
+        0,
+    );
+    out
+}
+
+fn settle_traced(
+    inventory: &[TowerStone],
+    ground_z: f64,
+    placed: &[PlacedStone],
+    seconds: f64,
+    cfg: &TowerConfig,
+    mut trace: Option<(usize, &mut Vec<SettleSample>)>,
+    window_steps: usize,
+) -> (Vec<Isometry3<f64>>, f64, f64) {
     let mut world = tower_world(cfg);
     add_ground(&mut world, ground_z, cfg.friction);
     let handles: Vec<RigidBodyHandle> = placed
@@ -1398,11 +1463,43 @@ fn settle(
         })
         .collect();
     let steps = (seconds / cfg.dt).ceil() as usize;
-    for _ in 0..steps {
+    let window_start = steps.saturating_sub(window_steps);
+    let mut window_poses: Vec<Isometry3<f64>> = placed.iter().map(|p| p.pose).collect();
+    for step in 0..steps {
+        if window_steps > 0 && step == window_start {
+            for (wp, h) in window_poses.iter_mut().zip(&handles) {
+                if let Some(b) = world.bodies.get(*h) {
+                    *wp = iso_from_glam(b.position());
+                }
+            }
+        }
         world.step();
+        if let Some((every, out)) = trace.as_mut()
+            && *every > 0
+            && (step + 1) % *every == 0
+        {
+            let mut smp = SettleSample {
+                t: (step + 1) as f64 * cfg.dt,
+                speeds: Vec::with_capacity(handles.len()),
+                displacements: Vec::with_capacity(handles.len()),
+                rotations: Vec::with_capacity(handles.len()),
+            };
+            for (h, p) in handles.iter().zip(placed) {
+                if let Some(b) = world.bodies.get(*h) {
+                    let reach = inventory[p.stone].reach;
+                    let pose = iso_from_glam(b.position());
+                    smp.speeds
+                        .push(b.linvel().length() + b.angvel().length() * reach);
+                    smp.displacements
+                        .push((pose.translation.vector - p.pose.translation.vector).norm());
+                    smp.rotations.push(pose.rotation.angle_to(&p.pose.rotation));
+                }
+            }
+            out.push(smp);
+        }
     }
     let mut vmax: f64 = 0.0;
-    let poses = handles
+    let poses: Vec<Isometry3<f64>> = handles
         .iter()
         .zip(placed)
         .map(|(h, p)| match world.bodies.get(*h) {
@@ -1414,7 +1511,17 @@ fn settle(
             None => p.pose,
         })
         .collect();
-    (poses, vmax)
+    // fastest-point motion over the window: CoM displacement + rotation × reach
+    let window_move = poses
+        .iter()
+        .zip(&window_poses)
+        .zip(placed)
+        .map(|((e, w), p)| {
+            (e.translation.vector - w.translation.vector).norm()
+                + e.rotation.angle_to(&w.rotation) * inventory[p.stone].reach
+        })
+        .fold(0.0, f64::max);
+    (poses, vmax, window_move)
 }
 
 /// Simulates the tower with every stone dynamic under gravity for `seconds` and returns
@@ -1440,18 +1547,29 @@ pub struct StandCriterion {
     /// Largest rotation of any stone from its start pose (rad).
     pub max_rotation: f64,
     /// Largest speed of any stone's fastest point at the end (m/s): it must be at rest.
+    /// Used when `rest_window` is 0 (rapier's instantaneous velocity).
     pub max_final_speed: f64,
+    /// Session 6 (fix 1, see README): when > 0, "at rest" is judged from the motion over
+    /// the final `rest_window` seconds instead of the solver's end velocity, which on a
+    /// resting stack can be a constant residual of several mm/s with no motion at all.
+    pub rest_window: f64,
+    /// Largest mean speed (m/s) of any stone's fastest point over the final
+    /// `rest_window`: its CoM displacement plus rotation × reach, divided by the window.
+    pub max_window_speed: f64,
 }
 
 impl Default for StandCriterion {
-    /// 3 s; 10 mm, 5°, 5 mm/s: a hand-sized stone that slid or rocked further than this,
-    /// or still moves, did not stand.
+    /// 3 s; 10 mm, 5°: a hand-sized stone that slid or rocked further than this did not
+    /// stand; at rest = its fastest point moved ≤ 0.5 mm over the last 1 s (session 6;
+    /// `rest_window: 0.0` restores the old test, rapier's end velocity ≤ 5 mm/s).
     fn default() -> Self {
         Self {
             seconds: 3.0,
             max_displacement: 0.01,
             max_rotation: 5f64.to_radians(),
             max_final_speed: 5e-3,
+            rest_window: 1.0,
+            max_window_speed: 5e-4,
         }
     }
 }
@@ -1467,6 +1585,9 @@ pub struct StandReport {
     pub max_rotation: f64,
     /// Largest final speed (m/s).
     pub final_speed: f64,
+    /// Largest mean fastest-point speed over the final `rest_window` (m/s; 0 when the
+    /// window is 0).
+    pub window_speed: f64,
     /// Settled poses, same order as the input.
     #[serde(skip)]
     pub poses: Vec<Isometry3<f64>>,
@@ -1474,7 +1595,7 @@ pub struct StandReport {
 
 /// Whether the stones `placed` stand: simulated with every stone dynamic for
 /// `crit.seconds`, no stone may move or turn more than the thresholds from its start pose
-/// and all must be at rest at the end.
+/// and all must be at rest at the end (see [`StandCriterion::rest_window`]).
 pub fn tower_stands(
     inventory: &[TowerStone],
     ground_z: f64,
@@ -1482,7 +1603,30 @@ pub fn tower_stands(
     cfg: &TowerConfig,
     crit: &StandCriterion,
 ) -> StandReport {
-    let (poses, final_speed) = settle(inventory, ground_z, placed, crit.seconds, cfg);
+    let window_steps = if crit.rest_window > 0.0 {
+        ((crit.rest_window / cfg.dt).round() as usize).max(1)
+    } else {
+        0
+    };
+    let (poses, final_speed, window_move) = settle_traced(
+        inventory,
+        ground_z,
+        placed,
+        crit.seconds,
+        cfg,
+        None,
+        window_steps,
+    );
+    let window_speed = if window_steps > 0 {
+        window_move / (window_steps as f64 * cfg.dt)
+    } else {
+        0.0
+    };
+    let at_rest = if window_steps > 0 {
+        window_speed <= crit.max_window_speed
+    } else {
+        final_speed <= crit.max_final_speed
+    };
     let mut max_displacement: f64 = 0.0;
     let mut max_rotation: f64 = 0.0;
     for (p, e) in placed.iter().zip(&poses) {
@@ -1493,10 +1637,11 @@ pub fn tower_stands(
     StandReport {
         stands: max_displacement <= crit.max_displacement
             && max_rotation <= crit.max_rotation
-            && final_speed <= crit.max_final_speed,
+            && at_rest,
         max_displacement,
         max_rotation,
         final_speed,
+        window_speed,
         poses,
     }
 }

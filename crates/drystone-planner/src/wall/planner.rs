@@ -334,6 +334,8 @@ struct Ctx<'a> {
     stones: &'a [WallStone],
     cfg: &'a WallConfig,
     zmin_rim: f64,
+    /// Volume of the largest inventory stone (m³; the size term's scale).
+    v_max: f64,
     /// Displacement of each placed stone when the as-built wall alone settles for
     /// `cfg.settle_time` (the baseline for the neighbour-movement check).
     base_move: &'a [f64],
@@ -719,7 +721,13 @@ impl Ctx<'_> {
         };
         terms.height_m = (rim_pt.z - self.zmin_rim).max(0.0);
         terms.rotation_rad = s.current_orientation.map(|c| c.angle_to(q)).unwrap_or(0.0);
-        terms.total = cfg.w_gap_under * gap_under / vol
+        terms.size_shortfall = if self.v_max > 0.0 {
+            (1.0 - vol / self.v_max).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        terms.total = cfg.w_size * terms.size_shortfall
+            + cfg.w_gap_under * gap_under / vol
             + cfg.w_gap_face * gap_face / vol
             + cfg.w_face_miss * terms.face_miss_fraction
             + cfg.w_height * terms.height_m
@@ -1376,6 +1384,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         stones,
         cfg,
         zmin_rim,
+        v_max: stones.iter().map(|s| s.mass.volume).fold(0.0, f64::max),
         base_move: &base.moves,
     };
     // fit every match in both edge orientations with either face outward
