@@ -511,10 +511,11 @@ fn push_check_ranks_accepted_pushes_first_and_keeps_the_grasp_set() {
     let base = plan_grasps(&g, &off, &req).unwrap();
     assert!(plan.no_grasp.is_none(), "{:?}", plan.stats);
     assert_eq!(plan.grasps.len(), base.grasps.len());
+    // Unchecked: NaN distance and forces, accepted.
     assert!(
-        base.grasps
-            .iter()
-            .all(|gr| gr.push == PushPrediction::default())
+        base.grasps.iter().all(|gr| gr.push.distance.is_nan()
+            && gr.push.slide_force.is_nan()
+            && gr.push.accepted)
     );
     assert_eq!(base.stats.push_rejected, 0);
     // Same grasps, reordered.

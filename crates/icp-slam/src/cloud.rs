@@ -359,13 +359,23 @@ impl NnGrid {
     }
 
     /// The `k` nearest points of `q`, closest first, as `(index, squared distance)` in
-    /// `out` (cleared first): exact, the same set as [`PointTree::knn_into`] up to ties.
-    /// Same shell search as [`NnGrid::nearest_any`], pruned by the k-th distance so far.
-    pub fn knn_into(&self, q: &Point3<f64>, k: usize, out: &mut Vec<(usize, f64)>) {
+    /// `out` (cleared first), searching at most `max_shells` shells of cells around the
+    /// query's cell (same shell search as [`NnGrid::nearest_any`], pruned by the k-th
+    /// distance so far). Returns `true` when the answer is exact (the same set as
+    /// [`PointTree::knn_into`] up to ties): `k` points found and none can lie beyond the
+    /// searched shells. On `false` (a sparse neighbourhood) `out` holds what was found
+    /// and the caller should ask a k-d tree.
+    pub fn knn_into(
+        &self,
+        q: &Point3<f64>,
+        k: usize,
+        max_shells: usize,
+        out: &mut Vec<(usize, f64)>,
+    ) -> bool {
         out.clear();
         let k = k.min(self.order.len());
         if k == 0 {
-            return;
+            return true;
         }
         let h = 1.0 / self.inv;
         let own = [
@@ -413,9 +423,13 @@ impl NnGrid {
             }
         };
         scan((own[0], own[1], own[2]), out);
-        for s in 1..=extent {
+        let shells = extent.min(i64::try_from(max_shells).unwrap_or(i64::MAX));
+        // every point beyond the last searched shell is at least this far
+        let mut beyond = shells as f64 * h;
+        for s in 1..=shells {
             let near = (s - 1) as f64 * h;
             if near * near > worst(out) {
+                beyond = f64::INFINITY;
                 break;
             }
             for dx in -s..=s {
@@ -442,6 +456,10 @@ impl NnGrid {
         for e in out.iter_mut() {
             e.0 = self.order[e.0] as usize;
         }
+        if shells == extent {
+            beyond = f64::INFINITY;
+        }
+        out.len() == k && out[k - 1].1 <= beyond * beyond
     }
 
     /// Nearest point within any `radius` of `q` (`(index, squared distance)`), or

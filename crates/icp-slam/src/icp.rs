@@ -240,8 +240,6 @@ impl Target {
             });
         }
         let tree = PointTree::new(&points)?;
-        // with a given cell the grid comes first and serves the k-NN too (same
-        // neighbours as the k-d tree, fewer operations)
         let grid = cell.map(|c| NnGrid::new(&points, c)).transpose()?;
         let k = k.max(3);
         let mut nn = Vec::with_capacity(k + 1);
@@ -250,10 +248,10 @@ impl Target {
         let normals: Vec<Vector3<f64>> = points
             .iter()
             .map(|p| {
-                match &grid {
-                    Some(g) => g.knn_into(p, k, &mut nn),
-                    None => tree.knn_into(p, k, &mut nn),
-                }
+                // k-d tree, not `NnGrid::knn_into`: on swing_sequence's submaps the grid
+                // k-NN (k = 30, 0.2 m cells, 2 shells, tree fallback) made the submap
+                // build ≈ 13× slower (session 6, 15 scans)
+                tree.knn_into(p, k, &mut nn);
                 if cell.is_none()
                     && let Some(&(_, d2)) = nn.get(1)
                 {

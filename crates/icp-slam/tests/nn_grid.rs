@@ -70,6 +70,7 @@ proptest! {
         queries in prop::collection::vec((-3.0f64..3.0, -3.0f64..3.0, -1.5f64..1.5), 1..20),
         cell in 0.05f64..1.0,
         k in 1usize..40,
+        max_shells in 0usize..6,
     ) {
         let pts: Vec<Point3<f64>> = raw.iter().map(|&(x, y, z)| Point3::new(x, y, z)).collect();
         let grid = NnGrid::new(&pts, cell).unwrap();
@@ -78,7 +79,17 @@ proptest! {
         for &(x, y, z) in &queries {
             let q = Point3::new(x, y, z);
             tree.knn_into(&q, k, &mut a);
-            grid.knn_into(&q, k, &mut b);
+            // unlimited shells: always exact
+            prop_assert!(grid.knn_into(&q, k, usize::MAX, &mut b));
+            prop_assert_eq!(a.len(), b.len());
+            for (ta, gb) in a.iter().zip(&b) {
+                prop_assert!((ta.1 - gb.1).abs() < 1e-12, "tree {:?} grid {:?}", a, b);
+            }
+            if !grid.knn_into(&q, k, max_shells, &mut b) {
+                // not exact: whatever it found are true neighbours, but not all k
+                prop_assert!(b.iter().all(|e| ((pts[e.0] - q).norm_squared() - e.1).abs() < 1e-12));
+                continue;
+            }
             prop_assert_eq!(a.len(), b.len());
             for (ta, gb) in a.iter().zip(&b) {
                 prop_assert!((ta.1 - gb.1).abs() < 1e-12, "tree {:?} grid {:?}", a, b);

@@ -13,6 +13,9 @@ fn bad_input_exits_2() {
         &["--runs", "many"],
         &["--seed", "-1"],
         &["--bogus"],
+        &["--set", "granite"],
+        &["--pool", "some"],
+        &["--collider", "spheres"],
         &["--out", "/proc/no/such/dir"],
     ] {
         let out = bin().args(args).output().expect("run binary");

@@ -901,7 +901,7 @@ pub fn terrain_map(
         stage: "terrain map",
         reason: e,
     };
-    if !(cell.is_finite() && cell > 0.0) || !(hi[0] > lo[0] && hi[1] > lo[1]) {
+    if !(cell.is_finite() && cell > 0.0 && hi[0] > lo[0] && hi[1] > lo[1]) {
         return Err(err(format!(
             "bad terrain grid: cell {cell} over {lo:?}..{hi:?}"
         )));
