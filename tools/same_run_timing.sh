@@ -4,6 +4,8 @@
 # measurement. Writes fixtures/reference/same_run_timing.json.
 #
 #   tools/same_run_timing.sh          (needs g++ and the venv of tools/pinocchio_cpp_timing.sh)
+#   SAME_RUN_OUT=/tmp/x.json tools/same_run_timing.sh   (write the JSON elsewhere, e.g. for a run
+#                                                        under load that should not replace the fixture)
 #
 # Both sides report wall-clock medians (criterion: median of its samples; C++: median of 201
 # batches of 2000 calls, std::chrono::steady_clock); the C++ side also reports thread-CPU
@@ -42,7 +44,7 @@ for round in 1 2; do
   done
   printf '%s\n%s\n%s\n%s\n%s\n%s\n%s\n' "$T0" "$L0" "$T1" "$L1" "$T2" "$L2" "$L3" > "$OUT/load_$round.txt"
 done
-python3 - "$OUT" "$ROOT/fixtures/reference/same_run_timing.json" <<'PY'
+python3 - "$OUT" "${SAME_RUN_OUT:-$ROOT/fixtures/reference/same_run_timing.json}" <<'PY'
 import json, sys, os
 out, dst = sys.argv[1], sys.argv[2]
 rounds = []
@@ -69,6 +71,7 @@ for r in (1, 2):
                    "criterion_start_utc": t1, "load_before_criterion": l1,
                    "end_utc": t2, "load_after_criterion": l2, "load_after_rust_thread_cpu": l3,
                    "mpc_vm_rti_thread_cpu_us": rcpu["mpc_vm_rti"]["median_cpu_us"],
+                   "mpc_vm_ff2_rti_thread_cpu_us": rcpu.get("mpc_vm_ff2_rti", {}).get("median_cpu_us"),
                    "mpc_vm_wrench_rti_contact_thread_cpu_us": rcpu["mpc_vm_wrench_rti_contact"]["median_cpu_us"],
                    "observer_update_thread_cpu_us": rcpu["observer_update_cpu_us"],
                    "results": rows})
