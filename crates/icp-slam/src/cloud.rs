@@ -260,6 +260,71 @@ impl PointTree {
     }
 }
 
+/// Where a query point sits in an [`NnGrid`]: its cell, the distances to that cell's
+/// lower / upper faces per axis, the cell edge and how many shells of cells around it
+/// can hold points at all.
+struct ShellFrame {
+    own: [i64; 3],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    h: f64,
+    extent: i64,
+}
+
+impl ShellFrame {
+    /// Gap from the query to the slab of cells `d` steps away along axis `a`.
+    #[inline]
+    fn gap(&self, a: usize, d: i64) -> f64 {
+        match d.cmp(&0) {
+            std::cmp::Ordering::Less => self.lo[a] + (-d - 1) as f64 * self.h,
+            std::cmp::Ordering::Equal => 0.0,
+            std::cmp::Ordering::Greater => self.hi[a] + (d - 1) as f64 * self.h,
+        }
+    }
+
+    /// Visits the cells of shells `1..=shells` (Chebyshev distance from the query's
+    /// cell) whose box is not farther than `bound(state)`, in a fixed order; stops when
+    /// a whole shell is beyond the bound and then returns `true`.
+    #[inline]
+    fn walk<S>(
+        &self,
+        shells: i64,
+        state: &mut S,
+        bound: impl Fn(&S) -> f64,
+        mut visit: impl FnMut((i64, i64, i64), &mut S),
+    ) -> bool {
+        let own = self.own;
+        for s in 1..=shells {
+            let near = (s - 1) as f64 * self.h;
+            if near * near > bound(state) {
+                return true;
+            }
+            for dx in -s..=s {
+                let gx = self.gap(0, dx).powi(2);
+                if gx > bound(state) {
+                    continue;
+                }
+                for dy in -s..=s {
+                    let gxy = gx + self.gap(1, dy).powi(2);
+                    if gxy > bound(state) {
+                        continue;
+                    }
+                    let on_shell = dx.abs() == s || dy.abs() == s;
+                    let mut dz = -s;
+                    while dz <= s {
+                        if gxy + self.gap(2, dz).powi(2) <= bound(state) {
+                            visit((own[0] + dx, own[1] + dy, own[2] + dz), state);
+                        }
+                        // inside the shell's x/y square only its two z caps are new
+                        dz += if on_shell || dz == s { 1 } else { 2 * s };
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
 /// Exact fixed-radius nearest-neighbour search on a hashed voxel grid.
 ///
 /// Points are bucketed into cubic cells of edge `cell`; a query with radius `r ≤ cell / 2`
@@ -358,6 +423,29 @@ impl NnGrid {
         }
     }
 
+    /// The query cell's geometry for the shell searches of [`NnGrid::knn_into`] and
+    /// [`NnGrid::nearest_any`].
+    fn shell_frame(&self, q: &Point3<f64>) -> ShellFrame {
+        let h = 1.0 / self.inv;
+        let own = [
+            (q.x * self.inv).floor() as i64,
+            (q.y * self.inv).floor() as i64,
+            (q.z * self.inv).floor() as i64,
+        ];
+        let qc = [q.x, q.y, q.z];
+        ShellFrame {
+            own,
+            lo: std::array::from_fn(|a| qc[a] - own[a] as f64 * h),
+            hi: std::array::from_fn(|a| (own[a] + 1) as f64 * h - qc[a]),
+            h,
+            extent: (0..3)
+                .map(|a| (own[a] - self.key_lo[a]).max(self.key_hi[a] - own[a]))
+                .max()
+                .unwrap_or(0)
+                .max(0),
+        }
+    }
+
     /// The `k` nearest points of `q`, closest first, as `(index, squared distance)` in
     /// `out` (cleared first), searching at most `max_shells` shells of cells around the
     /// query's cell (same shell search as [`NnGrid::nearest_any`], pruned by the k-th
@@ -377,27 +465,8 @@ impl NnGrid {
         if k == 0 {
             return true;
         }
-        let h = 1.0 / self.inv;
-        let own = [
-            (q.x * self.inv).floor() as i64,
-            (q.y * self.inv).floor() as i64,
-            (q.z * self.inv).floor() as i64,
-        ];
-        let qc = [q.x, q.y, q.z];
-        let lo: [f64; 3] = std::array::from_fn(|a| qc[a] - own[a] as f64 * h);
-        let hi: [f64; 3] = std::array::from_fn(|a| (own[a] + 1) as f64 * h - qc[a]);
-        let gap = |a: usize, d: i64| -> f64 {
-            match d.cmp(&0) {
-                std::cmp::Ordering::Less => lo[a] + (-d - 1) as f64 * h,
-                std::cmp::Ordering::Equal => 0.0,
-                std::cmp::Ordering::Greater => hi[a] + (d - 1) as f64 * h,
-            }
-        };
-        let extent = (0..3)
-            .map(|a| (own[a] - self.key_lo[a]).max(self.key_hi[a] - own[a]))
-            .max()
-            .unwrap_or(0)
-            .max(0);
+        let frame = self.shell_frame(q);
+        let own = frame.own;
         // candidates in cell order, kept sorted by distance, at most k
         let scan = |key: (i64, i64, i64), out: &mut Vec<(usize, f64)>| {
             if let Some(&(a, b)) = self.cells.get(&key) {
@@ -423,41 +492,18 @@ impl NnGrid {
             }
         };
         scan((own[0], own[1], own[2]), out);
-        let shells = extent.min(i64::try_from(max_shells).unwrap_or(i64::MAX));
+        let shells = frame
+            .extent
+            .min(i64::try_from(max_shells).unwrap_or(i64::MAX));
         // every point beyond the last searched shell is at least this far
-        let mut beyond = shells as f64 * h;
-        for s in 1..=shells {
-            let near = (s - 1) as f64 * h;
-            if near * near > worst(out) {
-                beyond = f64::INFINITY;
-                break;
-            }
-            for dx in -s..=s {
-                let gx = gap(0, dx).powi(2);
-                if gx > worst(out) {
-                    continue;
-                }
-                for dy in -s..=s {
-                    let gxy = gx + gap(1, dy).powi(2);
-                    if gxy > worst(out) {
-                        continue;
-                    }
-                    let on_shell = dx.abs() == s || dy.abs() == s;
-                    let mut dz = -s;
-                    while dz <= s {
-                        if gxy + gap(2, dz).powi(2) <= worst(out) {
-                            scan((own[0] + dx, own[1] + dy, own[2] + dz), out);
-                        }
-                        dz += if on_shell || dz == s { 1 } else { 2 * s };
-                    }
-                }
-            }
-        }
+        let stopped = frame.walk(shells, out, worst, scan);
+        let beyond = if stopped || shells == frame.extent {
+            f64::INFINITY
+        } else {
+            shells as f64 * frame.h
+        };
         for e in out.iter_mut() {
             e.0 = self.order[e.0] as usize;
-        }
-        if shells == extent {
-            beyond = f64::INFINITY;
         }
         out.len() == k && out[k - 1].1 <= beyond * beyond
     }
@@ -476,66 +522,22 @@ impl NnGrid {
         if radius.is_nan() {
             return None;
         }
-        let h = 1.0 / self.inv;
-        let own = [
-            (q.x * self.inv).floor() as i64,
-            (q.y * self.inv).floor() as i64,
-            (q.z * self.inv).floor() as i64,
-        ];
-        let qc = [q.x, q.y, q.z];
-        // distance from q to its cell's lower / upper face per axis
-        let lo: [f64; 3] = std::array::from_fn(|a| qc[a] - own[a] as f64 * h);
-        let hi: [f64; 3] = std::array::from_fn(|a| (own[a] + 1) as f64 * h - qc[a]);
-        // gap from q to the slab of cells `d` steps away along axis `a`
-        let gap = |a: usize, d: i64| -> f64 {
-            match d.cmp(&0) {
-                std::cmp::Ordering::Less => lo[a] + (-d - 1) as f64 * h,
-                std::cmp::Ordering::Equal => 0.0,
-                std::cmp::Ordering::Greater => hi[a] + (d - 1) as f64 * h,
-            }
-        };
-        // no occupied cell lies beyond this many shells
-        let extent = (0..3)
-            .map(|a| (own[a] - self.key_lo[a]).max(self.key_hi[a] - own[a]))
-            .max()
-            .unwrap_or(0)
-            .max(0);
+        let frame = self.shell_frame(q);
+        let own = frame.own;
         let shells = if radius.is_finite() {
-            ((radius * self.inv).ceil() as i64).min(extent)
+            ((radius * self.inv).ceil() as i64).min(frame.extent)
         } else {
-            extent
+            frame.extent
         };
-        let mut best_d2 = radius * radius;
-        let mut best = None;
-        self.scan_cell((own[0], own[1], own[2]), q, &mut best_d2, &mut best);
-        for s in 1..=shells {
-            let near = (s - 1) as f64 * h;
-            if near * near > best_d2 {
-                break;
-            }
-            for dx in -s..=s {
-                let gx = gap(0, dx).powi(2);
-                if gx > best_d2 {
-                    continue;
-                }
-                for dy in -s..=s {
-                    let gxy = gx + gap(1, dy).powi(2);
-                    if gxy > best_d2 {
-                        continue;
-                    }
-                    let on_shell = dx.abs() == s || dy.abs() == s;
-                    let mut dz = -s;
-                    while dz <= s {
-                        if gxy + gap(2, dz).powi(2) <= best_d2 {
-                            let key = (own[0] + dx, own[1] + dy, own[2] + dz);
-                            self.scan_cell(key, q, &mut best_d2, &mut best);
-                        }
-                        // inside the shell's x/y square only its two z caps are new
-                        dz += if on_shell || dz == s { 1 } else { 2 * s };
-                    }
-                }
-            }
-        }
+        let mut state = (radius * radius, None);
+        self.scan_cell((own[0], own[1], own[2]), q, &mut state.0, &mut state.1);
+        frame.walk(
+            shells,
+            &mut state,
+            |st| st.0,
+            |key, st| self.scan_cell(key, q, &mut st.0, &mut st.1),
+        );
+        let (best_d2, best) = state;
         best.map(|k| (self.order[k] as usize, best_d2))
     }
 

@@ -3,6 +3,31 @@
 use icp_slam::{NnGrid, PointTree};
 use nalgebra::Point3;
 use proptest::prelude::*;
+use proptest::test_runner::TestCaseError;
+
+/// `nearest(q)` agrees with the k-d tree for every query: the same squared distance
+/// (a true one for the returned index), or `None` only when nothing lies within
+/// `radius`.
+fn check_nearest(
+    pts: &[Point3<f64>],
+    tree: &PointTree,
+    queries: &[(f64, f64, f64)],
+    radius: f64,
+    nearest: impl Fn(&Point3<f64>) -> Option<(usize, f64)>,
+) -> Result<(), TestCaseError> {
+    for &(x, y, z) in queries {
+        let q = Point3::new(x, y, z);
+        let (j, d2) = tree.nearest(&q);
+        match nearest(&q) {
+            Some((g, gd2)) => {
+                prop_assert!((gd2 - d2).abs() < 1e-12, "grid {gd2} tree {d2}");
+                prop_assert!(((pts[g] - q).norm_squared() - gd2).abs() < 1e-12);
+            }
+            None => prop_assert!(d2 > radius * radius, "missed {j} at {}", d2.sqrt()),
+        }
+    }
+    Ok(())
+}
 
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(64))]
@@ -17,17 +42,7 @@ proptest! {
         let grid = NnGrid::new(&pts, cell).unwrap();
         let tree = PointTree::new(&pts).unwrap();
         let radius = frac * grid.reach();
-        for &(x, y, z) in &queries {
-            let q = Point3::new(x, y, z);
-            let (j, d2) = tree.nearest(&q);
-            match grid.nearest_within(&q, radius) {
-                Some((g, gd2)) => {
-                    prop_assert!((gd2 - d2).abs() < 1e-12, "grid {gd2} tree {d2}");
-                    prop_assert!(((pts[g] - q).norm_squared() - gd2).abs() < 1e-12);
-                }
-                None => prop_assert!(d2 > radius * radius, "missed {j} at {}", d2.sqrt()),
-            }
-        }
+        check_nearest(&pts, &tree, &queries, radius, |q| grid.nearest_within(q, radius))?;
     }
 }
 
@@ -46,17 +61,7 @@ proptest! {
         let grid = NnGrid::new(&pts, cell).unwrap();
         let tree = PointTree::new(&pts).unwrap();
         let radius = if unbounded { f64::INFINITY } else { reaches * grid.reach() };
-        for &(x, y, z) in &queries {
-            let q = Point3::new(x, y, z);
-            let (j, d2) = tree.nearest(&q);
-            match grid.nearest_any(&q, radius) {
-                Some((g, gd2)) => {
-                    prop_assert!((gd2 - d2).abs() < 1e-12, "grid {gd2} tree {d2}");
-                    prop_assert!(((pts[g] - q).norm_squared() - gd2).abs() < 1e-12);
-                }
-                None => prop_assert!(d2 > radius * radius, "missed {j} at {}", d2.sqrt()),
-            }
-        }
+        check_nearest(&pts, &tree, &queries, radius, |q| grid.nearest_any(q, radius))?;
     }
 }
 
