@@ -1548,16 +1548,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     if cfg.prescreen_candidates > 0 {
         let mut nx = 0usize;
         let batch = pick_batch(&fitted, &order, &mut nx, &[], cfg.prescreen_candidates);
-        let short = WallConfig {
-            settle_time: cfg.prescreen_time.max(cfg.dt),
-            use_equilibrium: false,
-            ..*cfg
-        };
-        let sctx = Ctx { cfg: &short, ..ctx };
-        let res: Vec<Result<Settled>> = batch
-            .par_iter()
-            .map(|&i| settle(&sctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
-            .collect();
+        let res = settle_for(&ctx, as_built, &fitted, &batch, cfg.prescreen_time);
         let mut keep = Vec::new();
         for (&i, r) in batch.iter().zip(res) {
             let st = r?;
@@ -1625,16 +1616,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         });
         let mut nx = 0usize;
         let pool = pick_batch(&fitted, &pool, &mut nx, &[], cfg.roll_candidates);
-        let roll = WallConfig {
-            settle_time: cfg.roll_time.max(cfg.dt),
-            use_equilibrium: false,
-            ..*cfg
-        };
-        let rctx = Ctx { cfg: &roll, ..ctx };
-        let res: Vec<Result<Settled>> = pool
-            .par_iter()
-            .map(|&i| settle(&rctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
-            .collect();
+        let res = settle_for(&ctx, as_built, &fitted, &pool, cfg.roll_time);
         let mut rolled: Vec<usize> = Vec::new();
         for (&i, r) in pool.iter().zip(res) {
             let st = r?;
@@ -1976,6 +1958,30 @@ fn rest_jobs(ctx: &Ctx<'_>) -> Vec<(usize, usize, UnitQuaternion<f64>)> {
         }
     }
     jobs
+}
+
+/// Settles the candidates `batch` of `fitted` in parallel for `time` seconds (at least one
+/// step) without the equilibrium check: the pre-screen and the rolled-candidate pass.
+fn settle_for(
+    ctx: &Ctx<'_>,
+    as_built: &AsBuilt,
+    fitted: &[Fitted],
+    batch: &[usize],
+    time: f64,
+) -> Vec<Result<Settled>> {
+    let short = WallConfig {
+        settle_time: time.max(ctx.cfg.dt),
+        use_equilibrium: false,
+        ..*ctx.cfg
+    };
+    let sctx = Ctx {
+        cfg: &short,
+        ..*ctx
+    };
+    batch
+        .par_iter()
+        .map(|&i| settle(&sctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+        .collect()
 }
 
 /// The next up to `n` candidates of `order` (from position `*next`) that are not
