@@ -192,14 +192,7 @@ impl FeedforwardPlan {
         dt: f64,
         q_samples: &[DVector<f64>],
     ) -> Result<Self> {
-        if model.nv() != 6 {
-            return Err(SeaMpcError::Dimension {
-                what: "model joints (feedforward plan needs 6)",
-                expected: 6,
-                got: model.nv(),
-            });
-        }
-        sea.validate(6)?;
+        check_six_joints(model, sea)?;
         config.validate()?;
         if !(dt.is_finite() && dt > 0.0 && t0.is_finite()) {
             return Err(SeaMpcError::InvalidParameter {
@@ -314,14 +307,7 @@ impl FeedforwardPlan {
         h: f64,
         theta: f64,
     ) -> Result<Self> {
-        if model.nv() != 6 {
-            return Err(SeaMpcError::Dimension {
-                what: "model joints (feedforward plan needs 6)",
-                expected: 6,
-                got: model.nv(),
-            });
-        }
-        sea.validate(6)?;
+        check_six_joints(model, sea)?;
         if !(h.is_finite() && h > 0.0) {
             return Err(SeaMpcError::InvalidParameter {
                 name: "discrete-step plan interval h".into(),
@@ -520,4 +506,17 @@ impl FeedforwardPlan {
         }
         ((self.gear_position(t + h) - self.gear_position(t)) / h).component_mul(&self.gear_ratio)
     }
+}
+
+/// The plans are built for the 6-joint arm: the model and the actuator parameters must
+/// both have six joints.
+fn check_six_joints(model: &Model, sea: &SeaParams) -> Result<()> {
+    if model.nv() != 6 {
+        return Err(SeaMpcError::Dimension {
+            what: "model joints (feedforward plan needs 6)",
+            expected: 6,
+            got: model.nv(),
+        });
+    }
+    sea.validate(6)
 }
