@@ -16,7 +16,8 @@
 //! instead of planarised ones), `--planar-offset M` (0.003), `--no-face-quads` (parry's own face
 //! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
 //! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
-//! failed call, 0 = off), `--w-size W` (size term weight). Per stone and in the totals, `cpu_seconds` is the process
+//! failed call, 0 = off), `--w-size W` (size term weight), session 7: `--no-course` (course rule off),
+//! `--course-band M` (0.3), `--course-window M` (0.4), `--w-course-size W` (0.5). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -102,6 +103,12 @@ fn main() {
     }
     cfg.roll_candidates = arg(&args, "--roll", cfg.roll_candidates);
     cfg.w_size = arg(&args, "--w-size", cfg.w_size);
+    if args.iter().any(|a| a == "--no-course") {
+        cfg.course_rule = false;
+    }
+    cfg.course_band = arg(&args, "--course-band", cfg.course_band);
+    cfg.course_window = arg(&args, "--course-window", cfg.course_window);
+    cfg.w_course_size = arg(&args, "--w-course-size", cfg.w_course_size);
     if args.iter().any(|a| a == "--no-face-quads") {
         cfg.face_quads = false;
     }
@@ -248,6 +255,7 @@ fn main() {
             .iter()
             .find(|c| c.outcome == CandidateOutcome::Chosen);
         let route = chosen.map(|c| format!("{:?}", c.route)).unwrap_or_default();
+        let rim_z = chosen.map(|c| c.rim_point[2]);
         let physics_support = chosen.is_some_and(|c| c.physics_support);
         let stone = inventory.remove(si);
         // placement error
@@ -305,6 +313,10 @@ fn main() {
         per_stone.push(json!({
             "stone_id": id,
             "route": route,
+            "rim_z": rim_z,
+            "course_level_m": plan.stats.course_level_m,
+            "course_band_m": plan.stats.course_band_m,
+            "mass_kg": as_built.placed.last().map(|p| p.stone.mass().mass),
             "support_judged_by_physics": physics_support,
             "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
             "score_terms": plan.terms,
@@ -412,7 +424,9 @@ fn main() {
     let out = json!({
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
-        "config": {"knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
+        "config": {"course_rule": cfg.course_rule, "course_band": cfg.course_band,
+                   "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
+                   "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
                    "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,
                    "noise_mm": noise_mm, "noise_deg": noise_deg, "planar_offset": planar,
                    "valley_inset_steps": cfg.valley_inset_steps, "band_widenings": cfg.band_widenings,

@@ -329,6 +329,28 @@ pub struct WallConfig {
     pub seat_max: usize,
     /// Yaw angles sampled per seat and stone facet.
     pub seat_yaws: usize,
+    /// Course rule (session 7, beyond the dissertation; the way wallers build, course by
+    /// course): the course level is the lowest point of the *fillable* rim profile over
+    /// the whole length of every goal face (each rim height replaced by the highest rim
+    /// height within ± `course_window` / 2 along its face, so a hole narrower than a
+    /// stone does not hold the course down); only rim points whose fillable height is
+    /// within `course_band` of it are selected (spread ≥ 2 rim spacings apart), and a
+    /// candidate whose lowest point lies more than `course_band` above the course level
+    /// is dropped (`CandidateOutcome::AboveCourse`); the height cost term then measures
+    /// the stone's lowest point above the course level. The band widenings (see
+    /// `band_widenings`) double `course_band` too.
+    pub course_rule: bool,
+    /// Height band of the course rule above the course level (m).
+    pub course_band: f64,
+    /// Window of the fillable rim profile along the face (m).
+    pub course_window: f64,
+    /// Weight of the course size term (session 7; "big stones go low"): the remaining
+    /// inventory ranked by volume, largest first; the stones whose larger neighbours in
+    /// the ranking hold less than the course's share φ of the inventory volume (φ = target
+    /// volume in the slab from the course level up one typical stone height ÷ target
+    /// volume above the course level) cost nothing, smaller ones up to this weight,
+    /// linearly in their volume rank beyond φ. Needs `course_rule`; 0 = off.
+    pub w_course_size: f64,
 }
 
 impl Default for WallConfig {
@@ -410,6 +432,10 @@ impl Default for WallConfig {
             seat_pair_distance: 0.8,
             seat_max: 16,
             seat_yaws: 4,
+            course_rule: true,
+            course_band: 0.3,
+            course_window: 0.4,
+            w_course_size: 0.5,
         }
     }
 }
@@ -438,6 +464,7 @@ impl WallConfig {
             ("rest_speed", self.rest_speed),
             ("valley_step", self.valley_step),
             ("max_wall_creep", self.max_wall_creep),
+            ("course_band", self.course_band),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -468,6 +495,8 @@ impl WallConfig {
             ("seat_min_area", self.seat_min_area),
             ("seat_pair_distance", self.seat_pair_distance),
             ("max_rest_angle", self.max_rest_angle),
+            ("course_window", self.course_window),
+            ("w_course_size", self.w_course_size),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -904,6 +933,11 @@ pub struct WallCostTerms {
     pub margin_shortfall: f64,
     /// 1 − (stone volume ÷ largest inventory volume): the size term (session 6).
     pub size_shortfall: f64,
+    /// Height of the stone's lowest point above the course level (m; course rule,
+    /// session 7; 0 when the rule is off).
+    pub course_height_m: f64,
+    /// Course size term in [0, 1] (session 7; see `WallConfig::w_course_size`).
+    pub course_size_shortfall: f64,
     /// Weighted sum.
     pub total: f64,
 }
@@ -936,6 +970,9 @@ pub enum CandidateOutcome {
     NeighbourMoved(f64),
     /// Equilibrium margin below `min_margin`.
     Unstable(f64),
+    /// Course rule (session 7): the stone's lowest point lies this far above the course
+    /// level, more than `course_band` (m).
+    AboveCourse(f64),
     /// Feasible with its neighbours, but in the whole-wall check (every placed stone
     /// dynamic; `settle_time` or, in the long check, `final_check_time`) a stone moved
     /// this much more than when the wall settles alone (m), or some stone was still
@@ -1019,6 +1056,12 @@ pub struct WallPlanStats {
     pub rolled: usize,
     /// Seat candidates fitted (before the geometric checks).
     pub seats: usize,
+    /// Course level of the last rim band planned (m; course rule, session 7).
+    pub course_level_m: Option<f64>,
+    /// Course band of the last rim band planned (m; doubled by the widenings).
+    pub course_band_m: Option<f64>,
+    /// Fitted poses dropped by the course rule (`CandidateOutcome::AboveCourse`).
+    pub above_course: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

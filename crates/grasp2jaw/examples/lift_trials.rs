@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
-//!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1]
+//!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -58,6 +58,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(cm) = get("--push-tip-free-cm") {
         cfg.planner.push_tip_free = cm as f64 / 100.0;
+    }
+    // Turn check: `--turn-top N` sets `turn_check_top` (0 = off),
+    // `--turn-max-deg N` sets `turn_max`.
+    if let Some(k) = get("--turn-top") {
+        cfg.planner.turn_check_top = k as usize;
+    }
+    if let Some(d) = get("--turn-max-deg") {
+        cfg.planner.turn_max = (d as f64).to_radians();
+    }
+    // Closing simulation ablations: `--support-margin-pct N` sets
+    // `closing_sim.support_margin` (percent of the object size),
+    // `--support-step-mm N` sets `closing_sim.support_step`.
+    if let Some(pc) = get("--support-margin-pct") {
+        cfg.planner.closing_sim.support_margin = pc as f64 / 100.0;
+    }
+    if let Some(mm) = get("--support-step-mm") {
+        cfg.planner.closing_sim.support_step = mm as f64 / 1000.0;
     }
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;

@@ -47,7 +47,9 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod closing_sim;
 pub mod cloud;
+mod convert;
 pub mod detect;
 pub mod error;
 pub mod force_closure;
@@ -58,6 +60,7 @@ pub mod plan;
 pub mod push;
 pub mod synthetic;
 
+pub use closing_sim::{ClosingSimParams, ClosingSimResult, simulate_closing};
 pub use cloud::{CloudParams, Plane, PlanningCloud, PointSource, SiteInputs, build_planning_cloud};
 pub use detect::{
     Hypothesis, closing_clears_plane, closing_is_free, pose_collides, stroke_is_free,

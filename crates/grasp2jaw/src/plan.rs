@@ -1,6 +1,7 @@
 //! The full planner: planning cloud at the place, detection, force closure,
 //! collision at the pick, and the ranking cascade (§4.4.3, §5.2.3).
 
+use crate::closing_sim::{ClosingSimParams, ClosingSimResult, simulate_closing};
 use crate::cloud::{CloudParams, PlanningCloud, SiteInputs, build_cloud_inner};
 use crate::detect::{
     Hypothesis, Reject, Scratch, Slab, SweepModel, SweepSettings, closing_clears_plane,
@@ -145,6 +146,26 @@ pub struct PlannerParams {
     /// 0.03).
     #[serde(default = "default_support_tolerance")]
     pub support_tolerance: f64,
+    /// Turn check (not in the dissertation; a choice of this crate, see the
+    /// README's Status for whether it is on by default): the best ranks (after
+    /// the holding check), in blocks of 2 until one passes or this many are
+    /// checked, get a rapier simulation of the coupled jaws closing on the
+    /// object where it rests on the pick ground plane
+    /// ([`crate::closing_sim`], [`RankedGrasp::closing_sim`]). Ranks whose
+    /// object turns more than `turn_max` or escapes go after the checked
+    /// ones that pass (least turn first), before the unchecked rest.
+    /// 0 switches it off; it is skipped without a pick ground plane or with
+    /// an unknown torque limit (`GripperParams::max_closing_torque` = 0).
+    /// Missing in serialized data = 0.
+    #[serde(default)]
+    pub turn_check_top: usize,
+    /// Largest accepted turn of the object while the jaws close, rad
+    /// (default 10°, a choice of this crate).
+    #[serde(default = "default_turn_max")]
+    pub turn_max: f64,
+    /// Parameters of the closing simulation of the turn check.
+    #[serde(default)]
+    pub closing_sim: ClosingSimParams,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -190,6 +211,11 @@ fn default_ground_friction() -> f64 {
 fn default_support_tolerance() -> f64 {
     0.03
 }
+fn default_turn_max() -> f64 {
+    10f64.to_radians()
+}
+/// Turn check: ranks per (parallel) block.
+const TURN_BLOCK: usize = 2;
 
 impl Default for PlannerParams {
     fn default() -> Self {
@@ -221,6 +247,9 @@ impl Default for PlannerParams {
             push_tip_free: default_push_tip_free(),
             ground_friction: default_ground_friction(),
             support_tolerance: default_support_tolerance(),
+            turn_check_top: 0,
+            turn_max: default_turn_max(),
+            closing_sim: ClosingSimParams::default(),
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -300,6 +329,8 @@ impl PlannerParams {
         non_negative("push_tip_free", self.push_tip_free)?;
         non_negative("ground_friction", self.ground_friction)?;
         non_negative("support_tolerance", self.support_tolerance)?;
+        non_negative("turn_max", self.turn_max)?;
+        self.closing_sim.validate()?;
         if !(self.hold_safety.is_finite() && self.hold_safety >= 1.0) {
             return Err(GraspError::InvalidParameter {
                 name: "hold_safety",
@@ -420,6 +451,11 @@ pub struct RankedGrasp {
     /// accepted, if the check is off).
     #[serde(default)]
     pub push: PushPrediction,
+    /// Turn check: the simulated closing at the pick
+    /// ([`PlannerParams::turn_check_top`]; the default value, unchecked and
+    /// accepted, outside the checked ranks).
+    #[serde(default)]
+    pub closing_sim: ClosingSimResult,
 }
 
 /// Counts per stage.
@@ -457,6 +493,12 @@ pub struct PlanStats {
     /// Grasps rejected by the push check (ranked after the accepted ones).
     #[serde(default)]
     pub push_rejected: usize,
+    /// Ranks simulated by the turn check.
+    #[serde(default)]
+    pub turn_checked: usize,
+    /// Of those, the ones rejected (turned more than `turn_max` or escaped).
+    #[serde(default)]
+    pub turn_rejected: usize,
 }
 
 /// Wall-clock time per stage, s.
@@ -470,8 +512,11 @@ pub struct StageTimings {
     pub force_closure: f64,
     /// Collision at the pick.
     pub collision: f64,
-    /// Costs, cascade, LP and ε on the top ranks.
+    /// Costs, cascade, LP and ε on the top ranks (including the turn check).
     pub ranking: f64,
+    /// Of `ranking`: the turn check's closing simulations.
+    #[serde(default)]
+    pub turn_check: f64,
     /// Everything.
     pub total: f64,
 }
@@ -879,6 +924,7 @@ pub fn plan_grasps(
                 closing_push,
                 closing_shift: h.closing_shift,
                 push: predict_push(h, closing_push),
+                closing_sim: ClosingSimResult::default(),
             }
         })
         .collect();
@@ -1013,6 +1059,64 @@ pub fn plan_grasps(
         ranked = ok.into_iter().map(|(g, _)| g).collect();
         ranked.extend(rest);
     }
+    // Turn check: simulate the closing at the pick for the best ranks.
+    let t_turn = Instant::now();
+    let n_turn = match req.pick.ground {
+        Some(_) if t_max > 0.0 => params.turn_check_top.min(ranked.len()),
+        _ => 0,
+    };
+    if n_turn > 0 {
+        let ground = req.pick.ground;
+        let verts: Vec<Point3<f64>> = obj.vertices().iter().map(|v| t_pick_obj * v).collect();
+        let centroid_pick = t_pick_obj * obj.centroid();
+        let sim = |g: &RankedGrasp| -> Result<ClosingSimResult> {
+            match &ground {
+                Some(pl) => simulate_closing(
+                    gripper,
+                    &params.closing_sim,
+                    &verts,
+                    &centroid_pick,
+                    mass,
+                    params.ground_friction,
+                    pl,
+                    &g.t_map_tcp_pick,
+                    g.opening_angle,
+                ),
+                None => Ok(ClosingSimResult::default()),
+            }
+        };
+        let mut checked = 0;
+        let mut passed = 0;
+        while checked < n_turn && passed == 0 {
+            let end = (checked + TURN_BLOCK).min(n_turn);
+            let res = map_par(params.parallel, &ranked[checked..end], sim);
+            for (i, r) in (checked..end).zip(res) {
+                let mut r = r?;
+                r.accepted = r.checked && !r.closed_through && r.turn <= params.turn_max;
+                passed += usize::from(r.accepted);
+                ranked[i].closing_sim = r;
+            }
+            checked = end;
+        }
+        stats.turn_checked = checked;
+        let rest = ranked.split_off(checked);
+        let (mut ok, mut bad): (Vec<_>, Vec<_>) =
+            ranked.into_iter().partition(|g| g.closing_sim.accepted);
+        stats.turn_rejected = bad.len();
+        // Rejected: the least turn first, escapes last.
+        let key = |g: &RankedGrasp| {
+            if g.closing_sim.closed_through {
+                f64::INFINITY
+            } else {
+                g.closing_sim.turn
+            }
+        };
+        bad.sort_by(|a, b| key(a).total_cmp(&key(b)));
+        ok.append(&mut bad);
+        ok.extend(rest);
+        ranked = ok;
+    }
+    timings.turn_check = t_turn.elapsed().as_secs_f64();
     for (i, g) in ranked.iter_mut().enumerate() {
         g.rank = i;
     }

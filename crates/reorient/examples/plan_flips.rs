@@ -9,6 +9,14 @@
 //! search uses the re-release check at 2 cm by default (`--rerelease H`, 0 = off);
 //! `--robust-tilt-deg`, `--robust-shift`, `--attempts`, `--max-pert-deg` are further options.
 //!
+//! `--grasp-port on` (default `off`) adds the grasp-generator port
+//! ([`reorient::plan_reorientation_generating`]): when the desired grasp is infeasible at a
+//! settled pose, the planner asks the generator below, which is the same top-grasp generator
+//! that produced the desired grasp (`top_grasps` at the placement orientation, `--yaws`,
+//! `--tilt`), filtered by the same pick check at the settled pose. It sees only the
+//! placement orientation and the settled pose it is asked about — nothing the mission would
+//! not know.
+//!
 //! Stones come from `fixtures/stones/boulders/manifest.json` (binary PLY meshes) if it
 //! exists, otherwise from `reorient::synthetic::stone` (convex, labelled "synthetic").
 //! The two port adapters below are EXAMPLE ADAPTERS, not the mission's: a polyhedral
@@ -423,6 +431,10 @@ fn main() {
     if let Some(d) = getf("--max-pert-deg") {
         cfg.intermediate.max_perturbation = d.to_radians();
     }
+    // release-side check of reorientation grasps onto the bed (`RegraspConfig::release_retreat`)
+    if let Some(r) = getf("--release-retreat") {
+        cfg.regrasp.release_retreat = r.max(0.0);
+    }
     // rest-pose search before the perturbed drops (`--rest-poses 0`: session-4 search only)
     if let Some(n) = getf("--rest-poses") {
         cfg.intermediate.rest_pose_candidates = n.max(0.0) as usize;
@@ -430,6 +442,14 @@ fn main() {
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };
+    let grasp_port = args
+        .iter()
+        .position(|a| a == "--grasp-port")
+        .and_then(|i| args.get(i + 1))
+        .is_some_and(|v| v == "on");
+    let mut regenerated_plans = 0usize;
+    let mut initial_has_generated = 0usize;
+    let mut generator_after_exec = 0usize;
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut feasible = 0usize;
     let mut within = 0usize;
@@ -509,6 +529,9 @@ fn main() {
         };
         // the single desired grasp is the best-ranked top grasp; `--ranked N` hands the
         // planner the N best
+        // every top grasp at the placement orientation (the generator's list, computed
+        // once: it depends only on the placement orientation)
+        let all_top = ranked.clone();
         ranked.truncate(n_ranked.max(1));
         let desired = ranked[0];
         // initial pose: dropped in a random orientation 5-7 m from the chassis; re-picked
@@ -552,9 +575,40 @@ fn main() {
             reach: &reach,
         };
         cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
-        let plan =
+        // EXAMPLE ADAPTER for the grasp-generator port: the placement grasp planner asked
+        // again at a settled pose = the top grasps at the placement orientation that also pass
+        // the pick check at that pose, in their placement rank
+        let generator = |o: &ObjectModel, t: &Isometry3<f64>| -> Vec<Grasp> {
+            all_top
+                .iter()
+                .filter(|g| check_final.check(o, t, g) == Verdict::Feasible)
+                .copied()
+                .collect()
+        };
+        if grasp_port
+            && all_top
+                .iter()
+                .any(|g| pick_check.check(&m, &t0, g) == Verdict::Feasible)
+        {
+            // the same stones are planned in both scenarios; counted, not skipped
+            initial_has_generated += 1;
+        }
+        let plan = if grasp_port {
+            plan_reorientation_generating(
+                &m,
+                &t0,
+                0.0,
+                &ranked,
+                &gripper,
+                &check_final,
+                &generator,
+                &reach,
+                &cfg,
+            )
+        } else {
             plan_reorientation_ranked(&m, &t0, 0.0, &ranked, &gripper, &check_final, &reach, &cfg)
-                .expect("valid input");
+        }
+        .expect("valid input");
         times.push(plan.seconds);
         if verbose {
             eprintln!(
@@ -726,10 +780,14 @@ fn main() {
         if plan.flips.len() == 2 {
             two_flips += 1;
         }
-        *desired_rank
-            .entry(plan.desired_index.unwrap_or(0))
-            .or_default() += 1;
-        let used = ranked[plan.desired_index.unwrap_or(0)];
+        if let Some(k) = plan.desired_index {
+            *desired_rank.entry(k).or_default() += 1;
+        }
+        let after = plan.after_flip.expect("a feasible plan records its grasp");
+        if after.source == GraspSource::Regenerated {
+            regenerated_plans += 1;
+        }
+        let used = after.grasp;
         // execute every flip in rapier from its planned zone pose; the chain counts as
         // within 10 deg only if every flip lands within 10 deg of its plan
         let mut ok = true;
@@ -767,6 +825,9 @@ fn main() {
             if check_final.check(&m, &ex.t_world_object, &used) == Verdict::Feasible {
                 grasp_free_after += 1;
             }
+            if grasp_port && !generator(&m, &ex.t_world_object).is_empty() {
+                generator_after_exec += 1;
+            }
         }
     }
     let n = n_stones.max(1) as f64;
@@ -790,6 +851,10 @@ fn main() {
         "model_build_seconds_median": median(&mut model_seconds),
         "executed_within_10deg_fraction": if executed > 0 { within as f64 / executed as f64 } else { 0.0 },
         "executed_within_10deg_and_desired_grasp_free_fraction": if executed > 0 { grasp_free_after as f64 / executed as f64 } else { 0.0 },
+        "grasp_port": if grasp_port { "on" } else { "off" },
+        "grasp_after_flip_regenerated_plans": regenerated_plans,
+        "executed_within_10deg_and_generator_has_a_grasp_fraction": if grasp_port && executed > 0 { serde_json::json!(generator_after_exec as f64 / executed as f64) } else { serde_json::Value::Null },
+        "initial_pose_already_has_a_top_grasp": if grasp_port { serde_json::json!(initial_has_generated) } else { serde_json::Value::Null },
         "executed_orientation_error_deg_median": median(&mut exec_err),
         "flip_angle_deg_median": median(&mut flip_angles),
         "initial_pose_repicks_because_no_flip_needed": not_needed_repicks,
@@ -806,6 +871,7 @@ fn main() {
         "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },
         "failures": fails,
         "rest_pose_candidates": cfg.intermediate.rest_pose_candidates,
+        "release_retreat_m": cfg.regrasp.release_retreat,
         "no_intermediate_pose_groove_rest_diagnostic": serde_json::json!({
             "stones": fail_rest_tilt.len(),
             "smallest_approach_tilt_deg_median": median(&mut fail_rest_tilt.clone()),

@@ -7,7 +7,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::error::ReorientError;
 use crate::model::{Grasp, Ground, ObjectModel};
-use crate::ports::{GraspCheck, Verdict};
+use crate::ports::{GraspCheck, GraspGenerator, Verdict};
 use parry3d_f64::shape::ConvexPolyhedron;
 
 use crate::convert::{iso2g, p2g};
@@ -206,6 +206,10 @@ pub struct Attempt {
     /// of the object (flat ground), or into the groove rest poses found by the search (with
     /// `groove` set; twins turned by 180° share the index); `None` for the perturbed drops.
     pub rest_pose: Option<usize>,
+    /// With a grasp generator ([`find_intermediate_pose_generating`]): the grasp it
+    /// returned at this pose when none of the desired grasps was feasible here (then
+    /// `grasp_index` is `None` and `verdict` is `Feasible`); `None` otherwise.
+    pub regenerated: Option<Grasp>,
 }
 
 /// Why no intermediate pose was found (most common reason over the attempts).
@@ -230,6 +234,9 @@ pub struct IntermediateOutcome {
     pub chosen: Option<usize>,
     /// Index of the desired grasp (into the ranked list given) that is feasible there.
     pub grasp_index: Option<usize>,
+    /// With a grasp generator: the generated grasp feasible at the chosen pose, when no
+    /// desired grasp is (`grasp_index` is then `None`).
+    pub regenerated: Option<Grasp>,
     /// Every drop, in order.
     pub attempts: Vec<Attempt>,
     /// Set when no pose was found.
@@ -312,6 +319,32 @@ pub fn find_intermediate_pose_ranked(
     reference_up: Option<Unit<Vector3<f64>>>,
     cfg: &IntermediateConfig,
 ) -> Result<IntermediateOutcome, ReorientError> {
+    find_intermediate_pose_generating(model, ground, desired, check, None, reference_up, cfg)
+}
+
+/// [`find_intermediate_pose_ranked`] with an optional placement grasp generator (the
+/// placement grasp planner asked again at the settled pose, [`GraspGenerator`]).
+///
+/// Everything is as without it (drop orientations, rest-pose order, checks of the desired
+/// grasps first) except that at a settled, supported pose where none of the desired grasps
+/// is feasible, the generator is asked; if it returns a grasp, the pose counts as feasible
+/// and the grasp is recorded ([`Attempt::regenerated`], [`IntermediateOutcome::regenerated`]).
+/// The generator's grasps are taken as feasible at the pose it was asked about (its
+/// contract); with robustness margins set they must also pass [`robust_verdict`] with
+/// `check`, and the first that does is used. A rest-pose candidate is kept if a desired grasp
+/// or a generated one is feasible at its predicted resting pose. A generated grasp that is
+/// not a grasp of the object (see [`validate_grasp`]) is an error. With `generator: None`
+/// this is exactly [`find_intermediate_pose_ranked`].
+#[allow(clippy::too_many_arguments)]
+pub fn find_intermediate_pose_generating(
+    model: &ObjectModel,
+    ground: &Ground,
+    desired: &[Grasp],
+    check: &dyn GraspCheck,
+    generator: Option<&dyn GraspGenerator>,
+    reference_up: Option<Unit<Vector3<f64>>>,
+    cfg: &IntermediateConfig,
+) -> Result<IntermediateOutcome, ReorientError> {
     cfg.validate()?;
     ground.validate()?;
     let Some(first) = desired.first() else {
@@ -358,6 +391,7 @@ pub fn find_intermediate_pose_ranked(
         t_world_object: None,
         chosen: None,
         grasp_index: None,
+        regenerated: None,
         attempts: Vec::new(),
         failure: None,
     };
@@ -424,6 +458,19 @@ pub fn find_intermediate_pose_ranked(
         } else {
             (None, None)
         };
+        // no desired grasp works here: hand the settled pose to the grasp generator
+        let mut regenerated = None;
+        let mut verdict = verdict;
+        if s.settled
+            && supported
+            && grasp_index.is_none()
+            && let Some(generator) = generator
+        {
+            regenerated = generated_grasp(generator, check, model, &s.t_world_object, cfg)?;
+            if regenerated.is_some() {
+                verdict = Some(Verdict::Feasible);
+            }
+        }
         // a feasible pose must also be reproducible: released again from a little above
         // it (as the flip releases the stone), the object comes back to it
         let mut rerelease_ok = None;
@@ -443,6 +490,7 @@ pub fn find_intermediate_pose_ranked(
                 supported = false;
                 verdict = None;
                 grasp_index = None;
+                regenerated = None;
             }
         }
         Ok(Attempt {
@@ -456,6 +504,7 @@ pub fn find_intermediate_pose_ranked(
             sim_time: s.sim_time,
             energy_per_kg: s.energy_per_kg,
             rest_pose,
+            regenerated,
         })
     };
     let mut best: Option<(f64, usize)> = None;
@@ -482,14 +531,21 @@ pub fn find_intermediate_pose_ranked(
         }
         false
     };
-    // 1. quasi-static rest poses, predicted feasible, lowest approach tilt first
+    // 1. quasi-static rest poses, predicted feasible (a desired grasp, else a generated
+    // one), lowest approach tilt first
+    let predicted_ok = |t: &Isometry3<f64>| {
+        desired
+            .iter()
+            .any(|g| check.check(model, t, g) == Verdict::Feasible)
+            || generator.is_some_and(|g| !g.generate(model, t).is_empty())
+    };
     let candidates = match (cfg.rest_pose_candidates, &cfg.groove, ground) {
         (0, _, _) => Vec::new(),
         (_, Some(groove), Ground::Solid(_)) => {
             let b: Vec<_> = bases.iter().map(|b| b.2).collect();
-            groove_candidates(model, desired, check, cfg, groove, &b)?
+            groove_candidates(model, desired, &predicted_ok, cfg, groove, &b)?
         }
-        _ => rest_pose_candidates(model, desired, check, cfg, drop_pose_for)?,
+        _ => rest_pose_candidates(model, desired, &predicted_ok, cfg, drop_pose_for)?,
     };
     let mut done = false;
     for c in &candidates {
@@ -524,6 +580,7 @@ pub fn find_intermediate_pose_ranked(
     if let Some((_, k)) = best {
         out.chosen = Some(k);
         out.grasp_index = out.attempts[k].grasp_index;
+        out.regenerated = out.attempts[k].regenerated;
         out.t_world_object = Some(out.attempts[k].t_world_object);
     } else {
         let count = |f: &dyn Fn(&Attempt) -> bool| out.attempts.iter().filter(|a| f(a)).count();
@@ -609,6 +666,43 @@ pub fn robust_verdict(
     Verdict::Feasible
 }
 
+/// The first grasp `generator` returns for the object at `t_world_object` that is a grasp of
+/// the object and, with robustness margins set, also passes [`robust_verdict`] with `check`
+/// (without margins the generator's word is taken). A generated grasp that is not a grasp
+/// of the object is an error naming the generator.
+pub(crate) fn generated_grasp(
+    generator: &dyn GraspGenerator,
+    check: &dyn GraspCheck,
+    model: &ObjectModel,
+    t_world_object: &Isometry3<f64>,
+    cfg: &IntermediateConfig,
+) -> Result<Option<Grasp>, ReorientError> {
+    for g in generator.generate(model, t_world_object) {
+        validate_grasp(model, &g).map_err(|e| match e {
+            ReorientError::GraspNotOnObject(m) => ReorientError::GraspNotOnObject(format!(
+                "grasp generator returned a grasp whose {m}"
+            )),
+            ReorientError::NonFinite(_) => {
+                ReorientError::NonFinite("a grasp returned by the grasp generator")
+            }
+            other => other,
+        })?;
+        if (cfg.robust_tilt == 0.0 && cfg.robust_shift == 0.0)
+            || robust_verdict(
+                check,
+                model,
+                t_world_object,
+                &g,
+                cfg.robust_tilt,
+                cfg.robust_shift,
+            ) == Verdict::Feasible
+        {
+            return Ok(Some(g));
+        }
+    }
+    Ok(None)
+}
+
 /// A rest pose turned about world z, predicted feasible.
 struct Candidate {
     start: Isometry3<f64>,
@@ -622,7 +716,7 @@ struct Candidate {
 fn rest_pose_candidates(
     model: &ObjectModel,
     desired: &[Grasp],
-    check: &dyn GraspCheck,
+    feasible_at: &dyn Fn(&Isometry3<f64>) -> bool,
     cfg: &IntermediateConfig,
     predict: impl Fn(UnitQuaternion<f64>, f64) -> Isometry3<f64>,
 ) -> Result<Vec<Candidate>, ReorientError> {
@@ -664,10 +758,7 @@ fn rest_pose_candidates(
             let yaw = std::f64::consts::TAU * j as f64 / cfg.rest_pose_yaws as f64;
             let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * base;
             let t = predict(rot, 0.0);
-            if desired
-                .iter()
-                .any(|g| check.check(model, &t, g) == Verdict::Feasible)
-            {
+            if feasible_at(&t) {
                 out.push(Candidate {
                     start: predict(rot, cfg.rest_pose_drop_height),
                     face: i,
@@ -684,7 +775,7 @@ fn rest_pose_candidates(
 fn groove_candidates(
     model: &ObjectModel,
     desired: &[Grasp],
-    check: &dyn GraspCheck,
+    feasible_at: &dyn Fn(&Isometry3<f64>) -> bool,
     cfg: &IntermediateConfig,
     groove: &crate::restpose::Groove,
     bases: &[UnitQuaternion<f64>],
@@ -736,10 +827,7 @@ fn groove_candidates(
         if n >= 2 * cfg.rest_pose_faces || out.len() >= cfg.rest_pose_candidates {
             break;
         }
-        if desired
-            .iter()
-            .any(|g| check.check(model, &t, g) == Verdict::Feasible)
-        {
+        if feasible_at(&t) {
             out.push(Candidate {
                 start: Translation3::new(0.0, 0.0, cfg.rest_pose_drop_height) * t,
                 face: i,
@@ -1070,6 +1158,53 @@ mod tests {
             ..Default::default()
         };
         assert!(bad.validate().is_err());
+    }
+
+    /// A generator whose grasp is not a grasp of the object is an error naming the
+    /// generator; one returning nothing leaves the search as without it.
+    #[test]
+    fn bad_generated_grasp_is_an_error() {
+        let (m, g) = top_grasp_on_box();
+        let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Collides;
+        let far = Grasp {
+            t_object_tcp: Isometry3::translation(0.0, 9.0, 0.0),
+            opening: 0.3,
+        };
+        let bad = |_: &ObjectModel, _: &Isometry3<f64>| vec![far];
+        let cfg = IntermediateConfig {
+            max_attempts: 2,
+            rest_pose_candidates: 0,
+            ..Default::default()
+        };
+        let r = find_intermediate_pose_generating(
+            &m,
+            &Ground::default(),
+            &[g],
+            &never,
+            Some(&bad),
+            None,
+            &cfg,
+        );
+        match r {
+            Err(ReorientError::GraspNotOnObject(msg)) => {
+                assert!(msg.contains("grasp generator"), "{msg}")
+            }
+            other => panic!("{other:?}"),
+        }
+        let none = |_: &ObjectModel, _: &Isometry3<f64>| Vec::new();
+        let a = find_intermediate_pose_generating(
+            &m,
+            &Ground::default(),
+            &[g],
+            &never,
+            Some(&none),
+            None,
+            &cfg,
+        )
+        .unwrap();
+        let b = find_on_ground(&m, &g, &never, &cfg).unwrap();
+        assert_eq!(a, b);
+        assert_eq!(a.failure, Some(IntermediateFailure::GraspCollides));
     }
 
     #[test]

@@ -25,6 +25,12 @@
 //! when the intermediate pose exists but no single flip reaches it, a two-flip fallback
 //! chains two flips through a settled via pose ([`ReorientPlan::flips`]).
 //!
+//! [`plan_reorientation_generating`] adds the optional [`GraspGenerator`] port: the
+//! settled object is handed back to the placement grasp planner (§5.3.3), which is asked
+//! for grasps feasible at both the settled pose and the placement pose whenever the
+//! desired grasps fail there; [`ReorientPlan::after_flip`] records which grasp (desired or
+//! regenerated) is to be used after the flip.
+//!
 //! Optionally the flip ends in a flipping bed ([`FlipBed`], `FlipZoneConfig::bed`): a
 //! V-groove dug beside the pad, modelled as a [`SolidGround`] that is used both for
 //! settling and for every gripper-vs-ground check, so stones rest cradled on two flanks and
@@ -90,7 +96,7 @@ pub use geometry::{
     FirstContact, gripper_clearance, gripper_ground_clearance, gripper_plane_clearance,
 };
 pub use model::{CollisionApprox, Grasp, GripperGeometry, Ground, Jaw, ObjectModel, Plane};
-pub use ports::{GraspCheck, Reach, Verdict};
+pub use ports::{GraspCheck, GraspGenerator, Reach, Verdict};
 pub use restpose::{Groove, GrooveRest, RestPose, groove_rest_poses, hull_rest_poses, rest_poses};
 pub use settle::{
     SettleConfig, Settled, Support, is_resting_on_ground, settle, support_on_flat,
@@ -101,7 +107,7 @@ pub mod regrasp;
 
 pub use intermediate::{
     Attempt, IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose,
-    find_intermediate_pose_ranked,
+    find_intermediate_pose_generating, find_intermediate_pose_ranked,
 };
 pub use regrasp::{
     ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp,
@@ -114,6 +120,6 @@ pub mod plan;
 pub use execute::{ExecuteConfig, Execution, simulate_flip, simulate_flip_on};
 pub use flip::{FlipSequence, FlipStep, FlipZoneConfig, StepKind, plan_flip_sequence};
 pub use plan::{
-    PlanFailure, PlannedFlip, ReorientConfig, ReorientPlan, plan_reorientation,
-    plan_reorientation_ranked,
+    GraspAfterFlip, GraspSource, PlanFailure, PlannedFlip, ReorientConfig, ReorientPlan,
+    plan_reorientation, plan_reorientation_generating, plan_reorientation_ranked,
 };

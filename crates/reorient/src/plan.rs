@@ -1,5 +1,6 @@
 //! The whole reorientation planner: intermediate pose → reorientation grasp → flip sequence.
 
+use std::cell::Cell;
 use std::time::Instant;
 
 use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
@@ -10,10 +11,11 @@ use crate::bed::SolidGround;
 use crate::error::ReorientError;
 use crate::flip::{FlipSequence, FlipZoneConfig, StepKind, plan_flip_sequence_accepting};
 use crate::intermediate::{
-    IntermediateConfig, IntermediateFailure, IntermediateOutcome, find_intermediate_pose_ranked,
+    IntermediateConfig, IntermediateFailure, IntermediateOutcome,
+    find_intermediate_pose_generating, generated_grasp,
 };
 use crate::model::{Grasp, GripperGeometry, Ground, ObjectModel};
-use crate::ports::{GraspCheck, Reach, Verdict};
+use crate::ports::{GraspCheck, GraspGenerator, Reach, Verdict};
 use crate::regrasp::{
     RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp,
     reorientation_grasp_onto,
@@ -88,13 +90,37 @@ pub struct PlannedFlip {
     pub sequence: FlipSequence,
 }
 
+/// Where the grasp to be used after the flip comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum GraspSource {
+    /// The caller's desired grasp with this index (into the ranked list given).
+    Desired(usize),
+    /// A grasp returned by the grasp generator ([`GraspGenerator`]) at a settled pose,
+    /// because no desired grasp was feasible there.
+    Regenerated,
+}
+
+/// The grasp with which the object is to be picked from the intermediate pose and placed
+/// after the flip (object frame), and where it comes from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GraspAfterFlip {
+    /// The grasp (object frame).
+    pub grasp: Grasp,
+    /// Desired or regenerated.
+    pub source: GraspSource,
+}
+
 /// A complete reorientation plan (or the reason there is none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReorientPlan {
     /// The intermediate pose search and its attempts.
     pub intermediate: IntermediateOutcome,
-    /// Index of the desired grasp (into the ranked list) that is feasible at the end.
+    /// Index of the desired grasp (into the ranked list) that is feasible at the end
+    /// (`None` when the plan uses a regenerated grasp, see `after_flip`).
     pub desired_index: Option<usize>,
+    /// The grasp to use after the flip, feasible at the planned final pose: a desired one
+    /// or, with a grasp generator, a regenerated one; set for every feasible plan.
+    pub after_flip: Option<GraspAfterFlip>,
     /// The reorientation grasp of the last flip (the one ending at the intermediate pose).
     pub regrasp: Option<ReorientationGrasp>,
     /// The last flip's sequence; its `t_world_final` is the planned intermediate pose.
@@ -165,7 +191,7 @@ pub fn plan_reorientation(
 /// [`plan_reorientation`] for a ranked list of desired grasps (best first, e.g. every top
 /// grasp the placement planner accepts at the placement pose): the intermediate pose is
 /// the first settled drop at which one of them is feasible
-/// ([`find_intermediate_pose_ranked`]); `plan.desired_index` tells which.
+/// ([`find_intermediate_pose_ranked`](crate::intermediate::find_intermediate_pose_ranked)); `plan.desired_index` tells which.
 ///
 /// If the intermediate pose exists but no single flip reaches it (no reorientation grasp,
 /// unreachable gripper poses, or the desired grasp infeasible after the flip), up to
@@ -179,6 +205,93 @@ pub fn plan_reorientation_ranked(
     desired: &[Grasp],
     gripper: &GripperGeometry,
     check: &dyn GraspCheck,
+    reach: &dyn Reach,
+    cfg: &ReorientConfig,
+) -> Result<ReorientPlan, ReorientError> {
+    plan_impl(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        desired,
+        gripper,
+        check,
+        None,
+        reach,
+        cfg,
+    )
+}
+
+/// [`plan_reorientation_ranked`] with a placement grasp generator: the settled object is
+/// handed back to the placement grasp planner (§5.3.3).
+///
+/// Wherever the desired grasps are all infeasible on a settled pose (a drop of the
+/// intermediate search, see [`find_intermediate_pose_generating`], or the final pose of a
+/// flip), `generator` is asked for grasps feasible both at that pose and at the placement
+/// pose; if it returns one, the pose is accepted. `plan.after_flip` records the grasp to
+/// use after the flip and whether it is desired or regenerated (`plan.desired_index` is then
+/// `None`). Without the desired grasps failing the plan is the same as without a generator.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+/// use reorient::*;
+/// let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+/// let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+/// let t0 = Isometry3::translation(2.0, 0.0, 0.3);
+/// // desired: approach along object -x; never feasible according to this port
+/// let rot = UnitQuaternion::rotation_between(&Vector3::z(), &-Vector3::x()).unwrap();
+/// let desired = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::new(0.9, 0.0, 0.0), rot), opening: 0.3 };
+/// let only_regenerated = |_: &ObjectModel, _: &Isometry3<f64>, g: &Grasp| {
+///     if *g == desired { Verdict::Collides } else { Verdict::Feasible }
+/// };
+/// // the generator offers a grasp from object +y at poses where object +y points up
+/// let rot_y = UnitQuaternion::rotation_between(&Vector3::z(), &-Vector3::y()).unwrap();
+/// let from_y = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::new(0.0, 0.8, 0.0), rot_y), opening: 0.3 };
+/// let generator = |_: &ObjectModel, t: &Isometry3<f64>| {
+///     if (t.rotation * Vector3::y()).z > 0.9 { vec![from_y] } else { vec![] }
+/// };
+/// let reach = |_: &Isometry3<f64>, _: f64| true;
+/// let plan = plan_reorientation_generating(&m, &t0, 0.0, &[desired], &GripperGeometry::heap_like(),
+///     &only_regenerated, &generator, &reach, &ReorientConfig::default()).unwrap();
+/// assert!(plan.is_feasible(), "{:?}", plan.failure);
+/// let used = plan.after_flip.unwrap();
+/// assert_eq!(used.source, GraspSource::Regenerated);
+/// assert_eq!(used.grasp, from_y);
+/// ```
+#[allow(clippy::too_many_arguments)]
+pub fn plan_reorientation_generating(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    desired: &[Grasp],
+    gripper: &GripperGeometry,
+    check: &dyn GraspCheck,
+    generator: &dyn GraspGenerator,
+    reach: &dyn Reach,
+    cfg: &ReorientConfig,
+) -> Result<ReorientPlan, ReorientError> {
+    plan_impl(
+        model,
+        t_world_initial,
+        initial_ground_height,
+        desired,
+        gripper,
+        check,
+        Some(generator),
+        reach,
+        cfg,
+    )
+}
+
+#[allow(clippy::too_many_arguments)]
+fn plan_impl(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    desired: &[Grasp],
+    gripper: &GripperGeometry,
+    check: &dyn GraspCheck,
+    generator: Option<&dyn GraspGenerator>,
     reach: &dyn Reach,
     cfg: &ReorientConfig,
 ) -> Result<ReorientPlan, ReorientError> {
@@ -229,25 +342,44 @@ pub fn plan_reorientation_ranked(
             },
         ),
     };
-    let inter = find_intermediate_pose_ranked(model, &ground, desired, check, Some(up0), &icfg)?;
+    let inter = find_intermediate_pose_generating(
+        model,
+        &ground,
+        desired,
+        check,
+        generator,
+        Some(up0),
+        &icfg,
+    )?;
     let mut plan = ReorientPlan {
         intermediate: inter.clone(),
         desired_index: None,
+        after_flip: None,
         regrasp: None,
         sequence: None,
         flips: Vec::new(),
         failure: None,
         seconds: 0.0,
     };
-    let (Some(t1), Some(gi)) = (inter.t_world_object, inter.grasp_index) else {
+    let (Some(t1), Some(target)) = (
+        inter.t_world_object,
+        grasp_at_pose(desired, inter.grasp_index, inter.regenerated),
+    ) else {
         plan.failure = Some(PlanFailure::NoIntermediatePose(
             inter.failure.unwrap_or(IntermediateFailure::NeverSettled),
         ));
         plan.seconds = t_start.elapsed().as_secs_f64();
         return Ok(plan);
     };
-    let target = desired[gi];
-    let accept_final = |t: &Isometry3<f64>| robust_feasible(check, model, t, &target, cfg);
+    let final_check = FinalCheck {
+        check,
+        generator,
+        model,
+        cfg,
+        target,
+        used: Cell::new(None),
+    };
+    let accept_final = |t: &Isometry3<f64>| final_check.accept(t);
     let ctx = FlipCtx {
         model,
         gripper,
@@ -263,7 +395,7 @@ pub fn plan_reorientation_ranked(
     )?;
     let failure = match direct {
         Ok(f) => {
-            plan.desired_index = Some(gi);
+            plan.set_after_flip(final_check.used.get());
             plan.regrasp = Some(f.regrasp);
             plan.sequence = Some(f.sequence.clone());
             plan.flips.push(f);
@@ -280,17 +412,35 @@ pub fn plan_reorientation_ranked(
             feasible_to_compare: cfg.alternative_intermediate_poses + 1,
             ..icfg
         };
-        let all = find_intermediate_pose_ranked(model, &ground, desired, check, Some(up0), &more)?;
+        let all = find_intermediate_pose_generating(
+            model,
+            &ground,
+            desired,
+            check,
+            generator,
+            Some(up0),
+            &more,
+        )?;
         for (k, a) in all.attempts.iter().enumerate().filter(|(_, a)| {
             a.verdict == Some(Verdict::Feasible)
                 && (a.t_world_object.rotation.angle_to(&t1.rotation) > 3f64.to_radians()
                     || (a.t_world_object.translation.vector - t1.translation.vector).norm() > 0.03)
         }) {
-            let (Some(gj), t_alt) = (a.grasp_index, a.t_world_object) else {
+            let (Some(target), t_alt) = (
+                grasp_at_pose(desired, a.grasp_index, a.regenerated),
+                a.t_world_object,
+            ) else {
                 continue;
             };
-            let target = desired[gj];
-            let accept = |t: &Isometry3<f64>| robust_feasible(check, model, t, &target, cfg);
+            let alt_check = FinalCheck {
+                check,
+                generator,
+                model,
+                cfg,
+                target,
+                used: Cell::new(None),
+            };
+            let accept = |t: &Isometry3<f64>| alt_check.accept(t);
             if let Ok(f) = ctx.plan_one(
                 t_world_initial,
                 initial_ground_height,
@@ -299,11 +449,12 @@ pub fn plan_reorientation_ranked(
                 &accept,
             )? {
                 plan.failure = None;
-                plan.desired_index = Some(gj);
+                plan.set_after_flip(alt_check.used.get());
                 plan.intermediate = IntermediateOutcome {
                     t_world_object: Some(t_alt),
                     chosen: Some(k),
-                    grasp_index: Some(gj),
+                    grasp_index: a.grasp_index,
+                    regenerated: a.regenerated,
                     ..all.clone()
                 };
                 plan.regrasp = Some(f.regrasp);
@@ -361,7 +512,7 @@ pub fn plan_reorientation_ranked(
             continue;
         };
         plan.failure = None;
-        plan.desired_index = Some(gi);
+        plan.set_after_flip(final_check.used.get());
         plan.regrasp = Some(second.regrasp);
         plan.sequence = Some(second.sequence.clone());
         plan.flips = vec![first, second];
@@ -453,7 +604,71 @@ impl FlipCtx<'_> {
     }
 }
 
-/// Uniformly distributed rotation (Shoemake).
+impl ReorientPlan {
+    fn set_after_flip(&mut self, used: Option<GraspAfterFlip>) {
+        self.after_flip = used;
+        self.desired_index = match used.map(|u| u.source) {
+            Some(GraspSource::Desired(i)) => Some(i),
+            _ => None,
+        };
+    }
+}
+
+/// The grasp found feasible at a settled pose: the desired one with index `index`, else
+/// the regenerated one.
+fn grasp_at_pose(
+    desired: &[Grasp],
+    index: Option<usize>,
+    regenerated: Option<Grasp>,
+) -> Option<GraspAfterFlip> {
+    match (index, regenerated) {
+        (Some(i), _) => desired.get(i).map(|g| GraspAfterFlip {
+            grasp: *g,
+            source: GraspSource::Desired(i),
+        }),
+        (None, Some(g)) => Some(GraspAfterFlip {
+            grasp: g,
+            source: GraspSource::Regenerated,
+        }),
+        (None, None) => None,
+    }
+}
+
+/// The check of a flip's final pose: the grasp found at the intermediate pose (with the
+/// robustness margins), else, with a generator, a grasp it returns at the final pose; the
+/// accepted grasp is remembered in `used` (the last accepted pose is the plan's final one).
+struct FinalCheck<'a> {
+    check: &'a dyn GraspCheck,
+    generator: Option<&'a dyn GraspGenerator>,
+    model: &'a ObjectModel,
+    cfg: &'a ReorientConfig,
+    target: GraspAfterFlip,
+    used: Cell<Option<GraspAfterFlip>>,
+}
+
+impl FinalCheck<'_> {
+    fn accept(&self, t: &Isometry3<f64>) -> bool {
+        if robust_feasible(self.check, self.model, t, &self.target.grasp, self.cfg) {
+            self.used.set(Some(self.target));
+            return true;
+        }
+        // a generated grasp that is not a grasp of the object counts as none here (at the
+        // intermediate search it is an error)
+        let Some(g) = self.generator.and_then(|gen_| {
+            generated_grasp(gen_, self.check, self.model, t, &self.cfg.intermediate)
+                .ok()
+                .flatten()
+        }) else {
+            return false;
+        };
+        self.used.set(Some(GraspAfterFlip {
+            grasp: g,
+            source: GraspSource::Regenerated,
+        }));
+        true
+    }
+}
+
 /// Whether `target` is feasible on the object at `t_world_object` and stays so under the
 /// intermediate search's robustness tilt and shift.
 fn robust_feasible(
@@ -473,6 +688,7 @@ fn robust_feasible(
     ) == Verdict::Feasible
 }
 
+/// Uniformly distributed rotation (Shoemake).
 fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
     let (u1, u2, u3): (f64, f64, f64) = (rng.random(), rng.random(), rng.random());
     let tau = std::f64::consts::TAU;

@@ -55,3 +55,28 @@ where
         self(t_world_tcp, opening)
     }
 }
+
+/// "Which placement grasps work on the object resting at this pose?" — the placement grasp
+/// planner, asked again once the object has settled at an intermediate pose (dissertation
+/// §5.3.3: the settled object is handed back to the placement grasp planner).
+///
+/// Given the settled pose `t_world_object`, an implementation returns the grasps (object
+/// frame) that are feasible BOTH for picking the object from that pose and at the placement
+/// pose it knows about, best first; an empty list means "none". The reorientation planner
+/// asks it only when none of the caller's desired grasps is feasible at a settled pose
+/// (and at the final pose of a flip), and records which grasp it took
+/// ([`crate::plan::GraspSource`]). Closures implement it.
+pub trait GraspGenerator {
+    /// Placement grasps feasible at the settled pose `t_world_object` and at the
+    /// placement pose, ranked best first.
+    fn generate(&self, object: &ObjectModel, t_world_object: &Isometry3<f64>) -> Vec<Grasp>;
+}
+
+impl<F> GraspGenerator for F
+where
+    F: Fn(&ObjectModel, &Isometry3<f64>) -> Vec<Grasp>,
+{
+    fn generate(&self, object: &ObjectModel, t_world_object: &Isometry3<f64>) -> Vec<Grasp> {
+        self(object, t_world_object)
+    }
+}

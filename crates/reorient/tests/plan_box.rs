@@ -290,3 +290,162 @@ fn box_flip_into_the_bed_plans_and_executes() {
     );
     assert_eq!(check(&m, &ex.t_world_object, &desired), Verdict::Feasible);
 }
+
+/// The grasp-generator port: the desired grasp (from object +x, jaws reaching 4 cm below
+/// the box) collides with the ground wherever the box settles, and the port's 30° tilt limit
+/// rejects it at every other pose; the generator (standing in for the placement grasp
+/// planner) offers a grasp from object +y that is feasible once +y points up. With the
+/// generator the plan succeeds and records the regenerated grasp, which is feasible at the
+/// planned final pose and after executing the flip in rapier; without it the plan fails.
+#[test]
+fn grasp_generator_rescues_a_desired_grasp_that_fails_after_settling() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::z() * 0.3);
+    let g = GripperGeometry::heap_like();
+    let along = |a: Vector3<f64>, d: f64, opening: f64| Grasp {
+        t_object_tcp: Isometry3::from_parts(
+            Translation3::from(-a * d),
+            UnitQuaternion::rotation_between(&Vector3::z(), &a).unwrap(),
+        ),
+        opening,
+    };
+    let desired = along(-Vector3::x(), 0.7, 0.3);
+    let regenerated = along(-Vector3::y(), 1.0, 0.5);
+    let ground = ground_check(&g);
+    // the port: ground clearance, and the approach within 30° of straight down
+    let check = move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
+        let a = tw.rotation * gr.approach().into_inner();
+        if -a.z < 30f64.to_radians().cos() {
+            Verdict::Unreachable
+        } else {
+            ground(o, tw, gr)
+        }
+    };
+    // the fixture does what it claims: at the resting pose with the desired approach
+    // vertical the desired grasp hits the ground; the regenerated one is clear with +y up
+    let rest_with_up = |up: Vector3<f64>| {
+        let r = UnitQuaternion::rotation_between(&up, &Vector3::z()).unwrap();
+        let ri = Isometry3::from_parts(Translation3::identity(), r);
+        Isometry3::from_parts(Translation3::new(0.0, 4.0, -m.lowest_height(&ri)), r)
+    };
+    assert_eq!(
+        check(&m, &rest_with_up(Vector3::x()), &desired),
+        Verdict::Collides
+    );
+    assert_eq!(
+        check(&m, &rest_with_up(Vector3::y()), &regenerated),
+        Verdict::Feasible
+    );
+    // the generator: its grasps at the placement pose, filtered by the pick check
+    let generator = |o: &ObjectModel, tw: &Isometry3<f64>| -> Vec<Grasp> {
+        [regenerated]
+            .into_iter()
+            .filter(|gr| check(o, tw, gr) == Verdict::Feasible)
+            .collect()
+    };
+    let reach = |_: &Isometry3<f64>, _: f64| true;
+    let cfg = ReorientConfig::default();
+    let without = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    assert!(!without.is_feasible());
+    assert!(
+        matches!(without.failure, Some(PlanFailure::NoIntermediatePose(_))),
+        "{:?}",
+        without.failure
+    );
+    assert_eq!(without.after_flip, None);
+    let plan = plan_reorientation_generating(
+        &m,
+        &t0,
+        0.0,
+        &[desired],
+        &g,
+        &check,
+        &generator,
+        &reach,
+        &cfg,
+    )
+    .unwrap();
+    assert!(plan.is_feasible(), "{:?}", plan.failure);
+    let used = plan.after_flip.unwrap();
+    assert_eq!(used.source, GraspSource::Regenerated);
+    assert_eq!(used.grasp, regenerated);
+    assert_eq!(plan.desired_index, None);
+    assert_eq!(plan.intermediate.grasp_index, None);
+    assert_eq!(plan.intermediate.regenerated, Some(regenerated));
+    let k = plan.intermediate.chosen.unwrap();
+    assert_eq!(plan.intermediate.attempts[k].regenerated, Some(regenerated));
+    let seq = plan.sequence.clone().unwrap();
+    assert_eq!(
+        check(&m, &seq.t_world_final, &regenerated),
+        Verdict::Feasible
+    );
+    assert_ne!(check(&m, &seq.t_world_final, &desired), Verdict::Feasible);
+    // execute the flip: the regenerated grasp is feasible where the box lands
+    let rg = plan.regrasp.unwrap();
+    let ex = simulate_flip(
+        &m,
+        &seq,
+        &rg.grasp.t_object_tcp,
+        rg.grasp.opening,
+        &g,
+        0.0,
+        &ExecuteConfig::default(),
+    )
+    .unwrap();
+    assert!(ex.orientation_error < 10f64.to_radians());
+    assert_eq!(
+        check(&m, &ex.t_world_object, &regenerated),
+        Verdict::Feasible
+    );
+}
+
+/// With a generator but a desired grasp that is feasible, the plan is the one without the
+/// generator (same poses, same grasps), and it records the desired grasp.
+#[test]
+fn grasp_generator_does_not_change_a_plan_the_desired_grasp_already_makes() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::z() * 0.3);
+    let g = GripperGeometry::heap_like();
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &-Vector3::x()).unwrap();
+    let desired = Grasp {
+        t_object_tcp: Isometry3::from_parts(Translation3::new(0.9, 0.0, 0.0), rot),
+        opening: 0.3,
+    };
+    let other = Grasp {
+        t_object_tcp: Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, 1.1),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+        ),
+        opening: 0.5,
+    };
+    let check = ground_check(&g);
+    let generator = |_: &ObjectModel, _: &Isometry3<f64>| vec![other];
+    let reach = |_: &Isometry3<f64>, _: f64| true;
+    let cfg = ReorientConfig::default();
+    let a = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    let b = plan_reorientation_generating(
+        &m,
+        &t0,
+        0.0,
+        &[desired],
+        &g,
+        &check,
+        &generator,
+        &reach,
+        &cfg,
+    )
+    .unwrap();
+    assert!(a.is_feasible(), "{:?}", a.failure);
+    let same = ReorientPlan {
+        seconds: a.seconds,
+        ..b.clone()
+    };
+    assert_eq!(a, same);
+    assert_eq!(
+        b.after_flip.map(|u| u.source),
+        Some(GraspSource::Desired(0))
+    );
+    assert_eq!(b.desired_index, Some(0));
+}

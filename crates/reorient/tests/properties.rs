@@ -1,4 +1,4 @@
-//! Property tests: settled + supported intermediate poses, middle-plane geometry and the
+//! Property tests: settled + supported intermediate poses (also with a grasp generator), middle-plane geometry and the
 //! mirror symmetry of reorientation grasps.
 
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -89,6 +89,55 @@ proptest! {
         } else {
             prop_assert!(out.failure.is_some());
             prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
+        }
+    }
+
+    /// With the grasp-generator port: the desired grasp is never feasible, the generator
+    /// offers a grasp along a random object direction wherever that approach points within
+    /// 40° of straight down. A returned pose is settled and supported, carries no desired
+    /// grasp index, and its recorded grasp is the generator's, which the generator offers
+    /// again at that pose; when none is found, every drop was tried and no grasp recorded.
+    #[test]
+    fn regenerated_intermediate_pose_is_settled_and_offered(
+        seed in 0u64..1000,
+        dir in prop::array::uniform3(-1.0f64..1.0),
+        other in prop::array::uniform3(-1.0f64..1.0),
+        sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
+    ) {
+        let (Some(a), Some(b)) = (unit(dir), unit(other)) else { return Ok(()); };
+        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let along = |d: Unit<Vector3<f64>>| {
+            let rot = UnitQuaternion::rotation_between(&Vector3::z(), &d)
+                .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+            let tcp = m.com() - d.into_inner() * (m.radius() + 0.3);
+            Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 }
+        };
+        let (desired, offered) = (along(a), along(b));
+        let never = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Collides;
+        let generator = move |_: &ObjectModel, t: &Isometry3<f64>| -> Vec<Grasp> {
+            let down = t.rotation * offered.approach().into_inner();
+            if -down.z > 40f64.to_radians().cos() { vec![offered] } else { Vec::new() }
+        };
+        let cfg = IntermediateConfig { seed, max_attempts: 8, max_perturbation: 2.0, ..Default::default() };
+        let out = find_intermediate_pose_generating(
+            &m, &Ground::default(), &[desired], &never, Some(&generator), None, &cfg,
+        ).unwrap();
+        if let Some(pose) = out.t_world_object {
+            let at = out.attempts[out.chosen.unwrap()];
+            prop_assert!(at.settled);
+            prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
+            let sup = support_on_flat(&m, &pose, 0.0, cfg.settle.support_tolerance);
+            prop_assert!(sup.is_supported(cfg.settle.support_tolerance), "{:?}", sup);
+            prop_assert_eq!(out.grasp_index, None);
+            prop_assert_eq!(out.regenerated, Some(offered));
+            prop_assert_eq!(at.regenerated, Some(offered));
+            prop_assert_eq!(generator(&m, &pose), vec![offered]);
+        } else {
+            prop_assert!(out.failure.is_some());
+            prop_assert_eq!(out.regenerated, None);
+            prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
+            prop_assert!(out.attempts.iter().all(|x| x.regenerated.is_none()));
         }
     }
 

@@ -50,13 +50,34 @@ fn main() {
     mpc.set_feedforward(Arc::new(plan));
     let mut t = 0.0;
     let mut acc = 0.0;
+    let mut last = None;
     for _ in 0..n {
         t += 0.004;
-        acc += mpc.update(t, &x, &reference).expect("rti").u0[0];
+        let out = mpc.update(t, &x, &reference).expect("rti");
+        acc += out.u0[0];
+        last = Some(out);
     }
     println!(
         "{} RTIs ({}), sum u0[0] = {acc:.6}",
         n,
         if ff { mode } else { "zero" }
     );
+    // fingerprint of the solution (compare runs of the same n to ~1e-12 relative):
+    // `RTI_FINGERPRINT=1 target/release/examples/rti_count zero 100`
+    if let (Some(out), true) = (last, std::env::var_os("RTI_FINGERPRINT").is_some()) {
+        println!("sum_u0[0] {acc:.17e}");
+        for (i, u) in out.u0.iter().enumerate() {
+            println!("u0[{i}] {u:.17e}");
+        }
+        for (i, g) in out.gain.iter().enumerate() {
+            println!("gain[{i}] {g:.17e}");
+        }
+        for (i, xn) in out.x_next.iter().enumerate() {
+            println!("x_next[{i}] {xn:.17e}");
+        }
+        let ps = mpc.predicted_states();
+        for (i, v) in ps[ps.len() - 1].iter().enumerate() {
+            println!("x_N[{i}] {v:.17e}");
+        }
+    }
 }

@@ -61,7 +61,9 @@ pub struct Data {
     hv: Vec<Force>,
     df: Vec<Force>,
     chol: DMatrix<f64>,
-    tmp: DVector<f64>,
+    zeros: Vec<f64>,
+    acc: Vec<f64>,
+    rhs: Vec<f64>,
 }
 
 impl Data {
@@ -111,7 +113,9 @@ impl Data {
             hv: vec![Force::default(); n],
             df: vec![Force::default(); n],
             chol: DMatrix::zeros(n, n),
-            tmp: DVector::zeros(n),
+            zeros: vec![0.0; n],
+            acc: vec![0.0; n],
+            rhs: vec![0.0; 3 * n * n],
         }
     }
 }
@@ -663,36 +667,60 @@ pub fn forward_dynamics_derivatives_regularized(
     if !cholesky_in_place(&mut data.chol) {
         return Err(SeaMpcError::NotPositiveDefinite("mass matrix".into()));
     }
-    let zero = vec![0.0; n];
-    rnea_no_fk(model, data, v.as_slice(), &zero, true);
-    let mut ddq = tau - &data.tau;
-    cholesky_solve(&data.chol, ddq.as_mut_slice());
-    rnea_no_fk(model, data, v.as_slice(), ddq.as_slice(), true);
+    let zeros = std::mem::take(&mut data.zeros);
+    rnea_no_fk(model, data, v.as_slice(), &zeros, true);
+    data.zeros = zeros;
+    let mut acc = std::mem::take(&mut data.acc);
+    for i in 0..n {
+        acc[i] = tau[i] - data.tau[i];
+    }
+    cholesky_solve(&data.chol, &mut acc);
+    rnea_no_fk(model, data, v.as_slice(), &acc, true);
+    for i in 0..n {
+        data.ddq[i] = acc[i];
+    }
+    data.acc = acc;
     rnea_tangents(model, data, v.as_slice());
-    for kk in 0..n {
-        for (which, src) in [(0, &data.dtau_dq), (1, &data.dtau_dv)] {
-            for i in 0..n {
-                data.tmp[i] = -src[(i, kk)];
-            }
-            cholesky_solve(&data.chol, data.tmp.as_mut_slice());
-            let dst = if which == 0 {
-                &mut data.dddq_dq
-            } else {
-                &mut data.dddq_dv
-            };
-            for i in 0..n {
-                dst[(i, kk)] = data.tmp[i];
-            }
-        }
-        data.tmp.fill(0.0);
-        data.tmp[kk] = 1.0;
-        cholesky_solve(&data.chol, data.tmp.as_mut_slice());
+    // one multi-column solve for [−∂τ/∂q, −∂τ/∂v, I]
+    let nn = n * n;
+    let rhs = &mut data.rhs;
+    for (x, y) in rhs[..nn].iter_mut().zip(data.dtau_dq.as_slice()) {
+        *x = -*y;
+    }
+    for (x, y) in rhs[nn..2 * nn].iter_mut().zip(data.dtau_dv.as_slice()) {
+        *x = -*y;
+    }
+    rhs[2 * nn..].fill(0.0);
+    for c in 0..n {
+        rhs[2 * nn + c * n + c] = 1.0;
+    }
+    cholesky_solve_columns(data.chol.as_slice(), n, rhs);
+    data.dddq_dq.as_mut_slice().copy_from_slice(&rhs[..nn]);
+    data.dddq_dv.as_mut_slice().copy_from_slice(&rhs[nn..2 * nn]);
+    data.minv.as_mut_slice().copy_from_slice(&rhs[2 * nn..]);
+    Ok(())
+}
+
+/// Solve `L Lᵀ X = B` in place for every column of `b` (column-major, `n` rows), with the
+/// column-major factor `l` from [`cholesky_in_place`]. Same operations per column as
+/// [`cholesky_solve`].
+fn cholesky_solve_columns(l: &[f64], n: usize, b: &mut [f64]) {
+    for col in b.chunks_exact_mut(n) {
         for i in 0..n {
-            data.minv[(i, kk)] = data.tmp[i];
+            let mut s = col[i];
+            for k in 0..i {
+                s -= l[k * n + i] * col[k];
+            }
+            col[i] = s / l[i * n + i];
+        }
+        for i in (0..n).rev() {
+            let mut s = col[i];
+            for k in (i + 1)..n {
+                s -= l[i * n + k] * col[k];
+            }
+            col[i] = s / l[i * n + i];
         }
     }
-    data.ddq.copy_from(&ddq);
-    Ok(())
 }
 
 /// Gravitational potential energy `−Σ m_i gᵀ c_i` of the moving bodies (zero at the world

@@ -26,7 +26,7 @@ use crate::lq::{self, LqProblem, LqStage};
 use crate::model::Model;
 use crate::sea::SeaParams;
 use crate::task::{
-    TaskRef, TaskReference, ee_terms, jacobian_transpose_wrench_dq, orientation_error,
+    self, TaskRef, TaskReference, jacobian_transpose_wrench_dq, orientation_error,
     orientation_error_jacobian,
 };
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
@@ -266,6 +266,12 @@ pub struct Mpc<const NX: usize, const NU: usize = 6> {
     problem: LqProblem<NX, NU>,
     jac: DMatrix<f64>,
     refs: Vec<TaskRef>,
+    // reused buffers (no allocation per real-time iteration)
+    qbuf: DVector<f64>,
+    vbuf: DVector<f64>,
+    taubuf: DVector<f64>,
+    bounds: Vec<(SVector<f64, NU>, SVector<f64, NU>)>,
+    lq_ws: lq::LqWorkspace<NX, NU>,
     disturbance: SVector<f64, 6>,
     feedforward: Option<Arc<FeedforwardPlan>>,
 }
@@ -343,6 +349,17 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             last_t: None,
             jac: DMatrix::zeros(6, 6),
             refs: Vec::with_capacity(n + 1),
+            qbuf: DVector::zeros(6),
+            vbuf: DVector::zeros(6),
+            taubuf: DVector::zeros(6),
+            bounds: Vec::with_capacity(n),
+            lq_ws: lq::LqWorkspace {
+                dx: Vec::with_capacity(n + 1),
+                du: Vec::with_capacity(n),
+                gain: vec![SMatrix::zeros(); n],
+                ff: vec![SVector::zeros(); n],
+                clamped_stages: 0,
+            },
             disturbance: SVector::zeros(),
             feedforward: None,
         })
@@ -448,7 +465,8 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         Ok((uref, d))
     }
 
-    /// One semi-implicit Euler step with sensitivities.
+    /// One semi-implicit Euler step with sensitivities, returned in full.
+    #[allow(clippy::type_complexity)]
     fn step_lin(
         &mut self,
         x: &SVector<f64, NX>,
@@ -456,8 +474,40 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         h: f64,
         contact: bool,
     ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>)> {
-        let q = dv6(&x.as_slice()[0..6]);
-        let v = dv6(&x.as_slice()[6..12]);
+        let mut xn = SVector::<f64, NX>::zeros();
+        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        let mut b = SMatrix::<f64, NX, NU>::zeros();
+        self.step_lin_factored(x, u, h, contact, &mut xn, &mut a, &mut b)?;
+        // A = T Â, B = T B̂: the position rows get h times the velocity rows (q⁺ = q + h v⁺)
+        for r in 0..6 {
+            for c in 0..NX {
+                a[(r, c)] += a[(6 + r, c)] * h;
+            }
+            for c in 0..NU {
+                b[(r, c)] += b[(6 + r, c)] * h;
+            }
+        }
+        Ok((xn, a, b))
+    }
+
+    /// One semi-implicit Euler step with sensitivities in the factored form
+    /// `A = T Â`, `B = T B̂` of [`lq::solve_shooting`]: `Â` is the identity except in the
+    /// velocity rows (`∂v⁺/∂x`), `B̂` holds `∂v⁺/∂u` and, for MPC-v_m, `∂q_g⁺/∂u`.
+    #[allow(clippy::too_many_arguments)]
+    fn step_lin_factored(
+        &mut self,
+        x: &SVector<f64, NX>,
+        u: &SVector<f64, NU>,
+        h: f64,
+        contact: bool,
+        xn: &mut SVector<f64, NX>,
+        a: &mut SMatrix<f64, NX, NX>,
+        b: &mut SMatrix<f64, NX, NU>,
+    ) -> Result<()> {
+        for i in 0..6 {
+            self.qbuf[i] = x[i];
+            self.vbuf[i] = x[6 + i];
+        }
         // wrench input (NU = 12, contact stages only): generalized force J(q)ᵀ λ and its
         // exact q-derivative
         let wrench = NU == 12 && contact;
@@ -466,7 +516,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let mut djtl = SMatrix::<f64, 6, 6>::zeros();
         if wrench {
             let lam = SVector::<f64, 6>::from_fn(|i, _| u[6 + i]);
-            dynamics::forward_kinematics(&self.model, &mut self.data, &q)?;
+            dynamics::forward_kinematics(&self.model, &mut self.data, &self.qbuf)?;
             dynamics::frame_jacobian(&self.model, &self.data, self.frame, &mut self.jac)?;
             jt = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.jac[(c, r)]);
             jtl = jt * lam;
@@ -478,21 +528,27 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let ks: [f64; 6] = std::array::from_fn(|i| self.sea.spring_stiffness[i]);
         let dist = self.disturbance;
         let th = self.config.spring_implicitness;
-        let (tau, h2) = match self.kind {
-            MpcKind::Torque => (DVector::from_fn(6, |i, _| u[i] + dist[i] + jtl[i]), 0.0),
-            MpcKind::MotorVelocity => (
-                DVector::from_fn(6, |i, _| {
-                    ks[i] * (x[12 + i] - x[i] - th * h * x[6 + i]) + dist[i] + jtl[i]
-                }),
-                th * h * h,
-            ),
+        let h2 = match self.kind {
+            MpcKind::Torque => {
+                for i in 0..6 {
+                    self.taubuf[i] = u[i] + dist[i] + jtl[i];
+                }
+                0.0
+            }
+            MpcKind::MotorVelocity => {
+                for i in 0..6 {
+                    self.taubuf[i] =
+                        ks[i] * (x[12 + i] - x[i] - th * h * x[6 + i]) + dist[i] + jtl[i];
+                }
+                th * h * h
+            }
         };
         dynamics::forward_dynamics_derivatives_regularized(
             &self.model,
             &mut self.data,
-            &q,
-            &v,
-            &tau,
+            &self.qbuf,
+            &self.vbuf,
+            &self.taubuf,
             &ks,
             h2,
         )?;
@@ -501,9 +557,9 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let mut da_v = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.dddq_dv[(r, c)]);
         let minv = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.minv[(r, c)]);
         let eye = SMatrix::<f64, 6, 6>::identity();
-        let mut xn = *x;
-        let mut a = SMatrix::<f64, NX, NX>::zeros();
-        let mut b = SMatrix::<f64, NX, NU>::zeros();
+        *xn = *x;
+        a.fill_with_identity();
+        b.fill(0.0);
         for i in 0..6 {
             let vn = x[6 + i] + h * d.ddq[i];
             xn[6 + i] = vn;
@@ -514,39 +570,33 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             da_q += minv * djtl;
             let bl = minv * jt;
             b.fixed_view_mut::<6, 6>(6, 6).copy_from(&(bl * h));
-            b.fixed_view_mut::<6, 6>(0, 6).copy_from(&(bl * (h * h)));
         }
-        let mut da_qg = SMatrix::<f64, 6, 6>::zeros();
         if self.kind == MpcKind::MotorVelocity {
-            let ks = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from(ks));
-            da_q -= minv * ks;
-            da_v -= minv * ks * (th * h);
-            da_qg = minv * ks;
+            // Ã⁻¹ K with K diagonal: column scaling
+            let mut mk = minv;
+            for (c, k) in ks.iter().enumerate() {
+                let mut col = mk.column_mut(c);
+                col *= *k;
+            }
+            da_q -= mk;
+            da_v -= mk * (th * h);
+            a.fixed_view_mut::<6, 6>(6, 12).copy_from(&(mk * h));
         }
-        let dvq = da_q * h;
-        let dvv = eye + da_v * h;
-        a.fixed_view_mut::<6, 6>(6, 0).copy_from(&dvq);
-        a.fixed_view_mut::<6, 6>(6, 6).copy_from(&dvv);
-        a.fixed_view_mut::<6, 6>(0, 0).copy_from(&(eye + dvq * h));
-        a.fixed_view_mut::<6, 6>(0, 6).copy_from(&(dvv * h));
+        a.fixed_view_mut::<6, 6>(6, 0).copy_from(&(da_q * h));
+        a.fixed_view_mut::<6, 6>(6, 6).copy_from(&(eye + da_v * h));
         match self.kind {
             MpcKind::Torque => {
                 b.fixed_view_mut::<6, 6>(6, 0).copy_from(&(minv * h));
-                b.fixed_view_mut::<6, 6>(0, 0).copy_from(&(minv * (h * h)));
             }
             MpcKind::MotorVelocity => {
-                let dvg = da_qg * h;
-                a.fixed_view_mut::<6, 6>(6, 12).copy_from(&dvg);
-                a.fixed_view_mut::<6, 6>(0, 12).copy_from(&(dvg * h));
                 for i in 0..6 {
-                    a[(12 + i, 12 + i)] = 1.0;
                     let r = self.sea.gear_ratio[i];
                     b[(12 + i, i)] = h / r;
                     xn[12 + i] = x[12 + i] + h * u[i] / r;
                 }
             }
         }
-        Ok((xn, a, b))
+        Ok(())
     }
 
     fn interval(
@@ -567,6 +617,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
     }
 
     /// Gauss–Newton cost terms at `x` (and input `u` for stages).
+    #[cfg(test)]
     #[allow(clippy::type_complexity)]
     fn cost_terms(
         &mut self,
@@ -581,21 +632,54 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         SVector<f64, NU>,
         SMatrix<f64, NU, NX>,
     )> {
-        let w = self.config.weights.clone();
-        let (wp, wo, ww) = if u.is_some() {
+        let mut hq = SMatrix::<f64, NX, NX>::zeros();
+        let mut g = SVector::<f64, NX>::zeros();
+        let mut hr = SMatrix::<f64, NU, NU>::zeros();
+        let mut gr = SVector::<f64, NU>::zeros();
+        let mut s = SMatrix::<f64, NU, NX>::zeros();
+        let input = u.map(|u| (u, &mut hr, &mut gr, &mut s));
+        self.cost_terms_into(x, input, r, t_node, false, 1.0, &mut hq, &mut g)?;
+        Ok((hq, g, hr, gr, s))
+    }
+
+    /// [`Mpc::cost_terms`] scaled by `scale`, written into the given matrices (every entry
+    /// is overwritten). `fk_current`: `self.data` already holds the forward kinematics at
+    /// `x`'s configuration (then it is not recomputed).
+    #[allow(clippy::type_complexity, clippy::too_many_arguments)]
+    fn cost_terms_into(
+        &mut self,
+        x: &SVector<f64, NX>,
+        input: Option<(
+            &SVector<f64, NU>,
+            &mut SMatrix<f64, NU, NU>,
+            &mut SVector<f64, NU>,
+            &mut SMatrix<f64, NU, NX>,
+        )>,
+        r: &TaskRef,
+        t_node: f64,
+        fk_current: bool,
+        scale_all: f64,
+        hq: &mut SMatrix<f64, NX, NX>,
+        g: &mut SVector<f64, NX>,
+    ) -> Result<()> {
+        let w = &self.config.weights;
+        let (wp, wo, ww) = if input.is_some() {
             (w.q_pos, w.q_o, w.q_w)
         } else {
             (w.qf_pos, w.qf_o, w.qf_w)
         };
-        let q = dv6(&x.as_slice()[0..6]);
-        let v = dv6(&x.as_slice()[6..12]);
-        let t = ee_terms(
+        for i in 0..6 {
+            self.qbuf[i] = x[i];
+            self.vbuf[i] = x[6 + i];
+        }
+        let t = task::ee_terms_impl(
             &self.model,
             &mut self.data,
             self.frame,
-            &q,
-            &v,
+            &self.qbuf,
+            &self.vbuf,
             &mut self.jac,
+            !fk_current,
         )?;
         let jl = t.jacobian.fixed_view::<3, 6>(0, 0).into_owned();
         let rp = t.position - r.position;
@@ -610,48 +694,58 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let gq =
             jl.transpose() * rp * wp + jo.transpose() * eo * wo + t.dtwist_dq.transpose() * rw * ww;
         let gv = t.jacobian.transpose() * rw * ww;
-        let mut hq = SMatrix::<f64, NX, NX>::zeros();
-        let mut g = SVector::<f64, NX>::zeros();
+        hq.fill(0.0);
+        g.fill(0.0);
         hq.fixed_view_mut::<6, 6>(0, 0).copy_from(&qqq);
         hq.fixed_view_mut::<6, 6>(0, 6).copy_from(&qqv);
         hq.fixed_view_mut::<6, 6>(6, 0).copy_from(&qqv.transpose());
         hq.fixed_view_mut::<6, 6>(6, 6).copy_from(&qvv);
         g.fixed_rows_mut::<6>(0).copy_from(&gq);
         g.fixed_rows_mut::<6>(6).copy_from(&gv);
-        let mut hr = SMatrix::<f64, NU, NU>::zeros();
-        let mut gr = SVector::<f64, NU>::zeros();
-        let mut s = SMatrix::<f64, NU, NX>::zeros();
-        if let Some(u) = u {
-            let (uref, duref) = self.input_ref(x, r, t_node)?;
-            let scale = |i: usize| {
-                if self.kind == MpcKind::MotorVelocity && w.r_nu_joint_side {
+        if let Some((u, hr, gr, s)) = input {
+            hr.fill(0.0);
+            gr.fill(0.0);
+            s.fill(0.0);
+            let r_lambda = self.config.weights.r_lambda;
+            let joint_side =
+                self.kind == MpcKind::MotorVelocity && self.config.weights.r_nu_joint_side;
+            let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
+                let sc = if joint_side {
                     1.0 / self.sea.gear_ratio[i].powi(2)
                 } else {
                     1.0
-                }
-            };
-            let rdiag = SMatrix::<f64, 6, 6>::from_diagonal(&SVector::<f64, 6>::from_fn(|i, _| {
-                w.r_nu[i] * scale(i)
+                };
+                self.config.weights.r_nu[i] * sc
             }));
+            let (uref, duref) = self.input_ref(x, r, t_node)?;
             let ru_all = u - uref;
             let ru = ru_all.fixed_rows::<6>(0).into_owned();
             hr.fixed_view_mut::<6, 6>(0, 0).copy_from(&rdiag);
             gr.fixed_rows_mut::<6>(0).copy_from(&(rdiag * ru));
             // ‖λ_des − λ‖²_{R_λ} (eq. 3.7)
             for i in 6..NU {
-                hr[(i, i)] = w.r_lambda[i - 6];
-                gr[i] = w.r_lambda[i - 6] * ru_all[i];
+                hr[(i, i)] = r_lambda[i - 6];
+                gr[i] = r_lambda[i - 6] * ru_all[i];
             }
             if duref.iter().any(|v| *v != 0.0) {
                 // state-dependent reference (g(q) for MPC-τ, r q̇ for the hold-torque
                 // MPC-v_m): residual u − ν_ref(x), d/dx = −∂ν_ref/∂x
-                hq += duref.transpose() * rdiag * duref;
-                g -= duref.transpose() * rdiag * ru;
+                *hq += duref.transpose() * rdiag * duref;
+                *g -= duref.transpose() * rdiag * ru;
                 s.fixed_view_mut::<6, NX>(0, 0)
                     .copy_from(&(-(rdiag * duref)));
             }
+            if scale_all != 1.0 {
+                *hr *= scale_all;
+                *gr *= scale_all;
+                *s *= scale_all;
+            }
         }
-        Ok((hq, g, hr, gr, s))
+        if scale_all != 1.0 {
+            *hq *= scale_all;
+            *g *= scale_all;
+        }
+        Ok(())
     }
 
     fn shift(&mut self, elapsed: f64) {
@@ -733,6 +827,65 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         }
     }
 
+    /// Linearise the dynamics and the cost along the current guess into `problem`.
+    fn build_lq(
+        &mut self,
+        t: f64,
+        x: &SVector<f64, NX>,
+        refs: &[TaskRef],
+        n: usize,
+        factored: bool,
+        problem: &mut LqProblem<NX, NU>,
+    ) -> Result<()> {
+        let w = 2.0 * self.dt;
+        let mut xn = SVector::<f64, NX>::zeros();
+        for k in 0..n {
+            let (xk, uk) = (self.xs[k], self.us[k]);
+            let st = &mut problem.stages[k];
+            if factored {
+                self.step_lin_factored(
+                    &xk,
+                    &uk,
+                    self.dt,
+                    refs[k].contact,
+                    &mut xn,
+                    &mut st.a,
+                    &mut st.b,
+                )?;
+            } else {
+                let (x2, a, b) = self.interval(&xk, &uk, refs[k].contact)?;
+                xn = x2;
+                st.a = a;
+                st.b = b;
+            }
+            st.c = xn - self.xs[k + 1];
+            // with one step per interval the kinematics in `data` are those of x_k
+            self.cost_terms_into(
+                &xk,
+                Some((&uk, &mut st.r, &mut st.rv, &mut st.s)),
+                &refs[k],
+                t + k as f64 * self.dt,
+                factored,
+                w,
+                &mut st.q,
+                &mut st.qv,
+            )?;
+        }
+        let xn = self.xs[n];
+        self.cost_terms_into(
+            &xn,
+            None,
+            &refs[n],
+            t + n as f64 * self.dt,
+            false,
+            2.0,
+            &mut problem.qf,
+            &mut problem.qf_v,
+        )?;
+        problem.dx0 = x - self.xs[0];
+        Ok(())
+    }
+
     fn rti(
         &mut self,
         t: f64,
@@ -745,41 +898,48 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             self.refs.push(reference.at(t + k as f64 * self.dt));
         }
         let refs = std::mem::take(&mut self.refs);
-        for k in 0..n {
-            let (xk, uk) = (self.xs[k], self.us[k]);
-            let (xn, a, b) = self.interval(&xk, &uk, refs[k].contact)?;
-            let (hq, g, hr, gr, s) =
-                self.cost_terms(&xk, Some(&uk), &refs[k], t + k as f64 * self.dt)?;
-            let st = &mut self.problem.stages[k];
-            st.a = a;
-            st.b = b;
-            st.c = xn - self.xs[k + 1];
-            let w = 2.0 * self.dt;
-            st.q = hq * w;
-            st.qv = g * w;
-            st.r = hr * w;
-            st.rv = gr * w;
-            st.s = s * w;
-        }
-        let xn = self.xs[n];
-        let (hq, g, ..) = self.cost_terms(&xn, None, &refs[n], t + n as f64 * self.dt)?;
+        let mut problem = std::mem::replace(
+            &mut self.problem,
+            LqProblem {
+                stages: Vec::new(),
+                qf: SMatrix::zeros(),
+                qf_v: SMatrix::zeros(),
+                dx0: SVector::zeros(),
+            },
+        );
+        // one semi-implicit Euler step per interval: factored sensitivities and the
+        // structured Riccati recursion (lq::solve_shooting); otherwise the dense one
+        let factored = self.config.substeps == 1;
+        let built = self.build_lq(t, x, &refs, n, factored, &mut problem);
         self.refs = refs;
-        self.problem.qf = hq * 2.0;
-        self.problem.qf_v = g * 2.0;
-        self.problem.dx0 = x - self.xs[0];
-        type Bounds<const NU: usize> = Vec<(SVector<f64, NU>, SVector<f64, NU>)>;
-        let bounds: Option<Bounds<NU>> = if self.config.input_limits {
-            // actuator limits on ν; the wrench input is unbounded
-            let lim = SVector::<f64, NU>::from_fn(|i, _| match (i, self.kind) {
-                (6.., _) => f64::INFINITY,
-                (_, MpcKind::Torque) => self.sea.max_torque[i],
-                (_, MpcKind::MotorVelocity) => self.sea.max_motor_velocity[i],
-            });
-            Some(self.us.iter().map(|u| (-lim - u, lim - u)).collect())
-        } else {
-            None
-        };
-        let sol = lq::solve(&self.problem, bounds.as_deref())?;
+        let solved = built.and_then(|()| {
+            self.bounds.clear();
+            if self.config.input_limits {
+                // actuator limits on ν; the wrench input is unbounded
+                let lim = SVector::<f64, NU>::from_fn(|i, _| match (i, self.kind) {
+                    (6.., _) => f64::INFINITY,
+                    (_, MpcKind::Torque) => self.sea.max_torque[i],
+                    (_, MpcKind::MotorVelocity) => self.sea.max_motor_velocity[i],
+                });
+                self.bounds
+                    .extend(self.us.iter().map(|u| (-lim - u, lim - u)));
+            }
+            let bounds = self.config.input_limits.then_some(self.bounds.as_slice());
+            if factored {
+                lq::solve_shooting(&problem, self.dt, bounds, &mut self.lq_ws)
+            } else {
+                let sol = lq::solve(&problem, bounds)?;
+                self.lq_ws.dx = sol.dx;
+                self.lq_ws.du = sol.du;
+                self.lq_ws.gain = sol.gain;
+                self.lq_ws.ff = sol.ff;
+                self.lq_ws.clamped_stages = sol.clamped_stages;
+                Ok(())
+            }
+        });
+        self.problem = problem;
+        solved?;
+        let sol = &self.lq_ws;
         for k in 0..=n {
             self.xs[k] += sol.dx[k];
         }
@@ -798,10 +958,10 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         }
         Ok(MpcOutput {
             u0: self.us[0],
-            gain: sol.gain[0],
+            gain: self.lq_ws.gain[0],
             x_next: self.xs[1],
             status: MpcStatus::Ok,
-            clamped_stages: sol.clamped_stages,
+            clamped_stages: self.lq_ws.clamped_stages,
         })
     }
 }

@@ -86,19 +86,35 @@ pub fn ee_terms(
     v: &DVector<f64>,
     jac: &mut DMatrix<f64>,
 ) -> Result<EeTerms> {
-    dynamics::forward_kinematics(model, data, q)?;
+    ee_terms_impl(model, data, frame, q, v, jac, true)
+}
+
+/// [`ee_terms`]; with `do_fk = false` the forward kinematics in `data` must already be
+/// those of `q` (they are not recomputed).
+pub(crate) fn ee_terms_impl(
+    model: &Model,
+    data: &mut Data,
+    frame: usize,
+    q: &DVector<f64>,
+    v: &DVector<f64>,
+    jac: &mut DMatrix<f64>,
+    do_fk: bool,
+) -> Result<EeTerms> {
+    if do_fk {
+        dynamics::forward_kinematics(model, data, q)?;
+    } else {
+        crate::error::check_vec("q", q.as_slice(), model.nv())?;
+    }
     dynamics::frame_jacobian(model, data, frame, jac)?;
     let pl = dynamics::frame_placement(model, data, frame);
     let j = SMatrix::<f64, 6, 6>::from_fn(|r, c| jac[(r, c)]);
     let vv = Vector6::from_fn(|i, _| v[i]);
     let twist = j * vv;
     // d(J v)/dq_k: columns of joints j move with rotations about ancestor axes k
-    let n = model.nv();
+    let n = model.nv().min(6);
     let p = pl.trans;
     let mut dtw = SMatrix::<f64, 6, 6>::zeros();
-    let supports: Vec<bool> = (0..n)
-        .map(|c| jac.column(c).iter().any(|x| *x != 0.0) || is_support(model, frame, c))
-        .collect();
+    let supports = support_mask(model, frame);
     for k in 0..n {
         if !supports[k] {
             continue;
@@ -127,6 +143,19 @@ pub fn ee_terms(
     })
 }
 
+/// Which of the first 6 joints support frame `frame` (lie on its path to the root).
+fn support_mask(model: &Model, frame: usize) -> [bool; 6] {
+    let mut m = [false; 6];
+    let mut cur = model.frames[frame].body;
+    while let Some(b) = cur {
+        if b < 6 {
+            m[b] = true;
+        }
+        cur = model.bodies[b].parent;
+    }
+    m
+}
+
 /// `∂J_{:,j}/∂q_k` (linear, angular) of the `LOCAL_WORLD_ALIGNED` Jacobian `jac` of a frame
 /// at `p`, for joints `j` and `k` that both support the frame.
 fn djac_column(
@@ -139,8 +168,9 @@ fn djac_column(
 ) -> (Vector3<f64>, Vector3<f64>) {
     let oj = data.o_m_i[j].trans;
     let ok = data.o_m_i[k].trans;
-    // k strictly above j on the chain: q_k moves joint j's axis and origin
-    let k_above_j = j != k && is_ancestor(model, k, j);
+    // k strictly above j on the chain: q_k moves joint j's axis and origin (both support
+    // the frame, so they lie on one path to the root, where parents have lower indices)
+    let k_above_j = k < j;
     let zero = Vector3::zeros();
     match (model.bodies[k].kind, model.bodies[j].kind) {
         (JointKind::Revolute, JointKind::Revolute) => {
@@ -194,7 +224,7 @@ pub fn jacobian_transpose_wrench_dq(
 ) -> SMatrix<f64, 6, 6> {
     let n = model.nv().min(6);
     let p = dynamics::frame_placement(model, data, frame).trans;
-    let supports: Vec<bool> = (0..n).map(|c| is_support(model, frame, c)).collect();
+    let supports = support_mask(model, frame);
     let f = Vector3::new(lambda[0], lambda[1], lambda[2]);
     let m = Vector3::new(lambda[3], lambda[4], lambda[5]);
     let mut d = SMatrix::<f64, 6, 6>::zeros();
@@ -211,23 +241,6 @@ pub fn jacobian_transpose_wrench_dq(
         }
     }
     d
-}
-
-fn is_ancestor(model: &Model, anc: usize, mut i: usize) -> bool {
-    while let Some(p) = model.bodies[i].parent {
-        if p == anc {
-            return true;
-        }
-        i = p;
-    }
-    false
-}
-
-fn is_support(model: &Model, frame: usize, joint: usize) -> bool {
-    match model.frames[frame].body {
-        Some(b) => b == joint || is_ancestor(model, joint, b),
-        None => false,
-    }
 }
 
 /// `∂e_o/∂q = −½ (tr(R_diff) I − R_diffᵀ) J_ω`.

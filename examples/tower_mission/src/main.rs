@@ -21,7 +21,8 @@ use std::time::Instant;
 
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::tower::{
-    PlacedStone, TowerConfig, TowerState, TowerStone, perturb_pose, search_tower_pose, top_support,
+    PlacedStone, TowerConfig, TowerState, TowerStone, perturb_pose, search_tower_pose,
+    simulate_tower, top_support,
 };
 use grasp2jaw::{Gripper, ObjectModel, PlanRequest, PlannerParams, SiteInputs, plan_grasps};
 use mission_sim::adapters::IcpAlign;
@@ -79,7 +80,50 @@ struct Args {
     dump: Option<PathBuf>,
     /// Print the arm's top-down reach over the table and exit.
     reach_map: bool,
+    /// What the tower search is given as the poses of the placed stones.
+    state: StateModel,
+    /// How the placed stones are found again in the rescan.
+    redetect: Redetect,
 }
+
+/// How the placed stones' poses are measured after every placement.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Redetect {
+    /// pcseg `detect` of every placed model in the tower scan (global: descriptors,
+    /// grouping, ICP, verification), no prior; a stone not found keeps its last estimate.
+    Global,
+    /// Tracking: ICP of the tower-scan points near each placed stone's last estimate (the
+    /// planned pose for the new one) onto its model surface; an estimate that does not
+    /// converge, has too few points or jumps farther than [`TRACK_MAX_M`] /
+    /// [`TRACK_MAX_DEG`] is dropped and the last estimate kept.
+    Track,
+}
+
+/// `--redetect track`: the largest correction accepted (a placement that moved more than
+/// 1 cm has not stood anyway), the scan crop around the posed model, the fewest points.
+const TRACK_MAX_M: f64 = 0.015;
+const TRACK_MAX_DEG: f64 = 10.0;
+const TRACK_CROP_M: f64 = 0.012;
+const TRACK_MIN_POINTS: usize = 40;
+
+/// The as-built state the tower search plans on (the poses of the placed stones).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum StateModel {
+    /// The re-detected poses (pcseg `detect` on the rescan), as they are.
+    Detected,
+    /// The re-detected poses, settled for [`STATE_SETTLE_S`] in the tower planner's own
+    /// physics (`simulate_tower`); a stone keeps its settled pose where that is within
+    /// [`STATE_TOL_M`] / [`STATE_TOL_DEG`] of its detection, else its detected pose.
+    Settled,
+    /// DIAGNOSIS ONLY (an oracle): the simulator's true poses of the placed stones.
+    Truth,
+}
+
+/// `--state settled`: simulated seconds, and how far the planner's physics may move a
+/// detected stone for its settled pose to replace the detection (about the placement noise).
+const STATE_SETTLE_S: f64 = 1.0;
+const STATE_TOL_M: f64 = 3e-3;
+const STATE_TOL_DEG: f64 = 2.0;
 
 /// How the site's physics represents the stones (the truth the placements are judged by).
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -97,7 +141,7 @@ enum ColliderModel {
 
 const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
-[--dump DIR] [--reach-map]";
+[--state detected|settled|truth] [--redetect global|track] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -109,6 +153,8 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         collider: ColliderModel::Vhacd,
         dump: None,
         reach_map: false,
+        state: StateModel::Detected,
+        redetect: Redetect::Global,
     };
     let mut out = None;
     let mut cli = Cli::new(argv, USAGE);
@@ -150,6 +196,29 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                     v => {
                         return Err(format!(
                             "--collider must be vhacd, hull-quads or planar-quads, got {v}\n{USAGE}"
+                        ));
+                    }
+                }
+            }
+            "--state" => {
+                a.state = match cli.raw_value()? {
+                    "detected" => StateModel::Detected,
+                    "settled" => StateModel::Settled,
+                    "truth" => StateModel::Truth,
+                    v => {
+                        return Err(format!(
+                            "--state must be detected, settled or truth, got {v}\n{USAGE}"
+                        ));
+                    }
+                }
+            }
+            "--redetect" => {
+                a.redetect = match cli.raw_value()? {
+                    "global" => Redetect::Global,
+                    "track" => Redetect::Track,
+                    v => {
+                        return Err(format!(
+                            "--redetect must be global or track, got {v}\n{USAGE}"
                         ));
                     }
                 }
@@ -529,6 +598,8 @@ struct World {
     /// Indices of the stones the table scene is drawn from.
     pool: Vec<usize>,
     collider: ColliderModel,
+    state: StateModel,
+    redetect: Redetect,
     dump: Option<PathBuf>,
 }
 
@@ -557,6 +628,53 @@ fn without_target(
         .filter(|p| tree.nearest(p).is_none_or(|(_, d2)| d2 > cut * cut))
         .copied()
         .collect()
+}
+
+/// `--redetect track`: the pose of a stone near `prior`, from ICP of the scan points within
+/// [`TRACK_CROP_M`] of the model surface `surface` posed at `prior` onto that surface
+/// (scan → model, so the model's hidden sides do not matter), run twice (the second time
+/// on a fresh crop around the first result). `None` if there are too few points, ICP does
+/// not converge, or the result is farther than [`TRACK_MAX_M`] / [`TRACK_MAX_DEG`] from
+/// the prior.
+fn track(
+    surface: &[Point3<f64>],
+    scene: &[Point3<f64>],
+    prior: &Isometry3<f64>,
+) -> Option<Isometry3<f64>> {
+    let mut t = *prior;
+    for (crop_m, min_m) in [(TRACK_CROP_M, 0.003), (0.005, 0.002)] {
+        let posed: Vec<Point3<f64>> = surface.iter().map(|p| t * p).collect();
+        let tree = pcseg::kdtree::KdTree::new(&posed);
+        let near: Vec<Point3<f64>> = scene
+            .iter()
+            .filter(|p| tree.nearest(p).is_some_and(|(_, d2)| d2 <= crop_m * crop_m))
+            .copied()
+            .collect();
+        if near.len() < TRACK_MIN_POINTS {
+            return None;
+        }
+        let icp = IcpAlign {
+            config: icp_slam::icp::IcpConfig {
+                max_iterations: 40,
+                max_correspondence_distance: crop_m,
+                min_correspondence_distance: min_m,
+                ..Default::default()
+            },
+            normal_k: 10,
+        };
+        // t_model_scene maps the scan points onto the model
+        let r = icp.refine(&near, surface, &t.inverse()).ok()?;
+        let ok = matches!(
+            r.status,
+            icp_slam::icp::IcpStatus::Converged | icp_slam::icp::IcpStatus::Degenerate { .. }
+        );
+        if !ok || r.inlier_ratio < 0.5 {
+            return None;
+        }
+        t = r.transform.inverse();
+    }
+    let e = pose_error(&t, prior);
+    (e.0 <= TRACK_MAX_M && e.1 <= TRACK_MAX_DEG.to_radians()).then_some(t)
 }
 
 /// Points within `r` of `c`.
@@ -956,22 +1074,66 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         });
         let mut redetected = 0;
         for p in &mut placed {
-            let d = detect(
-                &w.known[p.stone].features,
-                &tower_scene,
-                &w.cam.origin,
-                &dp,
-                &icp,
-            )
-            .ok()
-            .flatten();
+            let d = match w.redetect {
+                Redetect::Global => detect(
+                    &w.known[p.stone].features,
+                    &tower_scene,
+                    &w.cam.origin,
+                    &dp,
+                    &icp,
+                )
+                .ok()
+                .flatten()
+                .map(|d| d.transform),
+                Redetect::Track => track(&w.known[p.stone].surface, &tower_scene, &p.pose),
+            };
             if let Some(d) = d {
-                p.pose = d.transform;
+                p.pose = d;
                 redetected += 1;
             }
         }
-        clock("redetection", t0);
         let est = placed[level].pose;
+        // the as-built state for the next search: how far the planner's own physics moves
+        // the detected stones (0 for a state it can rest), and what the search is given
+        let detected: Vec<Isometry3<f64>> = placed.iter().map(|p| p.pose).collect();
+        let sim = simulate_tower(&w.inv, 0.0, &placed, STATE_SETTLE_S, &cfg);
+        let drift = placed.iter().zip(&sim).fold((0.0f64, 0.0f64), |a, (p, s)| {
+            let e = pose_error(&p.pose, s);
+            (a.0.max(e.0), a.1.max(e.1))
+        });
+        let mut state_kept = 0;
+        match w.state {
+            StateModel::Detected => {}
+            StateModel::Settled => {
+                for (p, s) in placed.iter_mut().zip(&sim) {
+                    let e = pose_error(&p.pose, s);
+                    if e.0 <= STATE_TOL_M && e.1 <= STATE_TOL_DEG.to_radians() {
+                        p.pose = *s;
+                        state_kept += 1;
+                    }
+                }
+            }
+            StateModel::Truth => {
+                for p in &mut placed {
+                    if let Some(t) = sid[p.stone].and_then(|s| site.stone_pose(s).ok()) {
+                        p.pose = t;
+                    }
+                }
+            }
+        }
+        // truth, judging only: the error of every placed stone's detection
+        let state_err = placed
+            .iter()
+            .zip(&detected)
+            .filter_map(|(p, d)| {
+                sid[p.stone]
+                    .and_then(|s| site.stone_pose(s).ok())
+                    .map(|t| (pose_error(d, &t), pose_error(&p.pose, &t)))
+            })
+            .fold([0.0f64; 4], |a, (d, g)| {
+                [a[0].max(d.0), a[1].max(d.1), a[2].max(g.0), a[3].max(g.1)]
+            });
+        clock("redetection", t0);
         let dev = pose_error(&est, &cand.pose);
         let det_err = pose_error(&est, &truth_new);
         levels.push(json!({
@@ -982,12 +1144,20 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "grasp_rank": grasp_rank, "settle_displacement_m": moved.0,
             "settle_rotation_deg": moved.1.to_degrees(), "stands": stands,
             "site_settled": settled.settled,
+            "state_drift_m": drift.0, "state_drift_deg": drift.1.to_degrees(),
+            "state_settled_kept": state_kept,
+            "state_detection_error_max_m": state_err[0],
+            "state_detection_error_max_deg": state_err[1].to_degrees(),
+            "state_error_max_m": state_err[2], "state_error_max_deg": state_err[3].to_degrees(),
         }));
         eprintln!(
-            "  run {run}: level {level} {} placed, stands {stands} (moved {:.1} mm), re-detected {redetected}/{}, elapsed {:.0} s",
+            "  run {run}: level {level} {} placed, stands {stands} (moved {:.1} mm), re-detected {redetected}/{} (max error {:.1} mm / {:.1} deg; planner-physics drift {:.1} mm), elapsed {:.0} s",
             w.inv[cand.stone].id,
             moved.0 * 1e3,
             placed.len(),
+            state_err[0] * 1e3,
+            state_err[1].to_degrees(),
+            drift.0 * 1e3,
             t_run.elapsed().as_secs_f64()
         );
         avail.retain(|&i| i != cand.stone);
@@ -1100,6 +1270,11 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "mission": "tower",
         "seed": args.seed,
         "complete": complete,
+        "set": args.set,
+        "pool": if args.fits_gripper { "fits-gripper" } else { "all" },
+        "collider": format!("{:?}", args.collider),
+        "state": format!("{:?}", args.state),
+        "redetect": format!("{:?}", args.redetect),
         "runs": per_run.len(),
         "runs_requested": args.runs,
         "stones_total": per_run.len() * ON_TABLE,
@@ -1180,11 +1355,13 @@ fn main() -> ExitCode {
             ));
         }
         eprintln!(
-            "tower_mission: set {}, pool of {} stones ({}), collider {:?}",
+            "tower_mission: set {}, pool of {} stones ({}), collider {:?}, state {:?}, redetect {:?}",
             args.set,
             pool.len(),
             pool.iter().map(|&k| known[k].id.as_str()).collect::<Vec<_>>().join(" "),
-            args.collider
+            args.collider,
+            args.state,
+            args.redetect
         );
         Ok(World {
             known,
@@ -1196,6 +1373,8 @@ fn main() -> ExitCode {
             },
             pool,
             collider: args.collider,
+            state: args.state,
+            redetect: args.redetect,
             dump: args.dump.clone(),
         })
     }) {

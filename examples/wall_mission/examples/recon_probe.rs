@@ -145,6 +145,50 @@ fn main() {
             mhi
         );
     }
+    // session 7: the mission's reconstruction with and without the gripper-hole fill
+    let boxes = boxes_of(&v);
+    for (label, fill) in [("mission recon, no fill", false), ("mission recon, gripper-hole fill", true)] {
+        let mut cloud = pts.clone();
+        let added = if fill {
+            let f = wall_mission::gripper_hole_fill(&pts, &boxes, cell, 0.12);
+            let n = f.len();
+            cloud.extend(f);
+            n
+        } else {
+            0
+        };
+        match wall_mission::reconstruct(&cloud, cell) {
+            Ok((m, mp)) => println!(
+                "{label}: watertight, {} triangles, {added} fill points, volume {:.4} m3",
+                m.triangles.len(),
+                mp.volume
+            ),
+            Err(e) => println!("{label}: {e} ({added} fill points)"),
+        }
+    }
+}
+
+/// The dumped gripper boxes (8 corners each, TCP frame).
+fn boxes_of(v: &serde_json::Value) -> Vec<[Point3<f64>; 8]> {
+    v["gripper_boxes_tcp"]
+        .as_array()
+        .map(|bs| {
+            bs.iter()
+                .filter_map(|b| {
+                    let c: Vec<Point3<f64>> = b
+                        .as_array()?
+                        .iter()
+                        .filter_map(|p| {
+                            let c: Vec<f64> =
+                                p.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
+                            (c.len() == 3).then(|| Point3::new(c[0], c[1], c[2]))
+                        })
+                        .collect();
+                    c.try_into().ok()
+                })
+                .collect()
+        })
+        .unwrap_or_default()
 }
 
 fn bbox(p: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {

@@ -124,6 +124,13 @@ pub struct WallMissionConfig {
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
+    /// Keep the as-built state the planner gets physically consistent: refine a placed
+    /// stone's pose by ICP on its own rescan points only (ground within 5 cm of the terrain
+    /// map and points within 4 cm of a neighbour's model cut), then settle the believed
+    /// wall in the planner's physics (`settle_wall`, 2 s) and keep the settled poses of
+    /// stones that moved less than 0.15 m. Off = session 6's behaviour (all rescan points,
+    /// measured poses as they came).
+    pub consistent_as_built: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -148,6 +155,7 @@ impl Default for WallMissionConfig {
             reorient: true,
             // 3.8 m from the cabin axis at 259°, between two slots of the first stock ring
             flip_zone: [-0.714, -3.732],
+            consistent_as_built: true,
             quiet: false,
         }
     }
@@ -334,6 +342,10 @@ pub struct InventoryStone {
     pub object: ObjectModel,
     /// Index in the report's stone list.
     pub record: usize,
+    /// Scoring and tracing only, never read by the robot's side: the model frame in the
+    /// simulated stone's own frame, taken from the simulator's truth when the stone joined
+    /// the inventory (`None` until then).
+    pub truth_stone_model: Option<Isometry3<f64>>,
 }
 
 /// Ports of the wall planner: pcseg's FPFH-style descriptors are not exposed as a
@@ -590,6 +602,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     rec.reason = None;
                     rec.inventory_id = Some(inv.id);
                     inv.record = ri;
+                    // truth for the trace and the report only (the model frame in the
+                    // simulated stone's frame, as far as the inventory ICP got it right)
+                    inv.truth_stone_model = find_stone(&world.site, &rec.name)
+                        .and_then(|id| world.site.stone_pose(id).ok())
+                        .map(|t| t.inverse() * inv.t_map_model);
                     inventory.push(inv);
                 }
                 Ok(None) => {}
@@ -700,6 +717,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     ports.align_seconds
                 );
             }
+            if let Ok(p) = &plan
+                && p.status != WallPlanStatus::Planned
+            {
+                eprintln!("[trace] no-solution outcomes: {}", outcome_summary(&p.candidates));
+            }
             ports.align_calls = 0;
             ports.align_seconds = 0.0;
         }
@@ -742,6 +764,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             &mut inv,
             &plan.t_world_stone,
             flip_params.as_ref(),
+            cfg.consistent_as_built.then_some(&terrain),
             &mut rec,
             &mut stimer,
         );
@@ -766,6 +789,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             rec.in_wall = Some(
                 covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
             );
+        }
+        if rec.status == "placed" {
+            as_built_feedback(&world.site, &report, &rec, &mut placed, &terrain, &wcfg, cfg);
         }
         progress.note(&format!(
             "stone {} -> {} {}",
@@ -935,6 +961,220 @@ pub fn terrain_map(
         .collect();
     ElevationMap::from_points(&nodes, lo[0], lo[1], hi[0], hi[1], cell)
         .map_err(|e| err(e.to_string()))
+}
+
+/// Deepest penetration (m) of `points` into the convex hull `hull` (hull in its own frame,
+/// posed by `t_world_hull`): for each point inside every face plane, its distance to the
+/// nearest face; 0 when no point is inside.
+pub fn hull_penetration(
+    points: &[Point3<f64>],
+    hull: &StoneMesh,
+    t_world_hull: &Isometry3<f64>,
+) -> f64 {
+    let planes: Vec<(Vector3<f64>, f64)> = (0..hull.triangles.len())
+        .filter_map(|t| {
+            let [a, _, _] = hull.corners(t);
+            let n = hull.area_normal(t).try_normalize(1e-12)?;
+            Some((n, n.dot(&a.coords)))
+        })
+        .collect();
+    if planes.is_empty() {
+        return 0.0;
+    }
+    let inv = t_world_hull.inverse();
+    points
+        .iter()
+        .map(|p| {
+            let q = inv * p;
+            planes
+                .iter()
+                .map(|(n, d)| d - n.dot(&q.coords))
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0)
+        })
+        .fold(0.0, f64::max)
+}
+
+/// Deepest penetration (m) of the posed points below the terrain map.
+pub fn terrain_penetration(points: &[Point3<f64>], terrain: &ElevationMap) -> f64 {
+    points
+        .iter()
+        .map(|p| terrain.height_at(p.x, p.y) - p.z)
+        .fold(0.0, f64::max)
+}
+
+/// The points of a rescan that belong to the stone just placed: near its model at the
+/// guess (within `0.2` m, as [`Robot::relocalize`] keeps them), but not within `ground_clear`
+/// above the terrain map and not within `neighbour_clear` of a neighbour's model surface.
+/// Without this cut the placed stone's bottom samples pair with ground and neighbour points
+/// and ICP pulls the model into the terrain and the wall (session 7).
+pub fn placed_stone_points(
+    scan: &[Point3<f64>],
+    terrain: &ElevationMap,
+    neighbours: &[Vec<Point3<f64>>],
+    ground_clear: f64,
+    neighbour_clear: f64,
+) -> Vec<Point3<f64>> {
+    let all: Vec<Point3<f64>> = neighbours.iter().flatten().copied().collect();
+    let tree = icp_slam::PointTree::new(&all).ok();
+    scan.iter()
+        .filter(|p| p.z > terrain.height_at(p.x, p.y) + ground_clear)
+        .filter(|p| {
+            tree.as_ref()
+                .is_none_or(|t| t.nearest(p).1.sqrt() > neighbour_clear)
+        })
+        .copied()
+        .collect()
+}
+
+/// After a placement: trace how the believed as-built state compares with the truth
+/// (`MISSION_SIM_TRACE`), and, with [`WallMissionConfig::consistent_as_built`], settle the
+/// believed wall in the planner's physics so that no believed stone floats in or
+/// penetrates the terrain or a neighbour.
+fn as_built_feedback(
+    site: &Site,
+    report: &Report,
+    rec: &StoneRecord,
+    placed: &mut [InventoryStone],
+    terrain: &ElevationMap,
+    wcfg: &WallConfig,
+    cfg: &WallMissionConfig,
+) {
+    let trace = mission_sim::field::trace_enabled();
+    let describe = |placed: &[InventoryStone], label: &str| {
+        let n = placed.len();
+        for (i, s) in placed.iter().enumerate() {
+            if label == "measured" && i + 1 != n {
+                continue;
+            }
+            let pts: Vec<Point3<f64>> = s.samples.iter().map(|p| s.t_map_model * p).collect();
+            let pen_terrain = terrain_penetration(&pts, terrain);
+            let pen_nb = placed
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, o)| hull_penetration(&pts, o.wall_stone.hull(), &o.t_map_model))
+                .fold(0.0, f64::max);
+            let name = if i + 1 == n {
+                rec.name.clone()
+            } else {
+                report.stones.get(s.record).map(|r| r.name.clone()).unwrap_or_default()
+            };
+            let truth = find_stone(site, &name)
+                .and_then(|id| site.stone_pose(id).ok())
+                .zip(s.truth_stone_model)
+                .map(|(t, m)| t * m);
+            let (dt, dr) = truth.map_or((f64::NAN, f64::NAN), |t| {
+                (
+                    (t.translation.vector - s.t_map_model.translation.vector).norm(),
+                    t.rotation.angle_to(&s.t_map_model.rotation).to_degrees(),
+                )
+            });
+            eprintln!(
+                "[trace] as-built {label} inv{}: vs truth {dt:.3} m {dr:.1} deg; penetration terrain {pen_terrain:.3} m, neighbours {pen_nb:.3} m",
+                s.id
+            );
+        }
+    };
+    if trace {
+        if let Some(pp) = rec.planned_pose {
+            let t = Isometry3::from_parts(
+                Translation3::new(pp[0], pp[1], pp[2]),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(pp[6], pp[3], pp[4], pp[5])),
+            );
+            if let Some(s) = placed.last()
+                && let Some(tt) = find_stone(site, &rec.name)
+                    .and_then(|id| site.stone_pose(id).ok())
+                    .zip(s.truth_stone_model)
+                    .map(|(a, m)| a * m)
+            {
+                eprintln!(
+                    "[trace] placed inv{}: planned vs truth {:.3} m {:.1} deg",
+                    s.id,
+                    (tt.translation.vector - t.translation.vector).norm(),
+                    tt.rotation.angle_to(&t.rotation).to_degrees()
+                );
+            }
+        }
+        describe(placed, "measured");
+    }
+    if !cfg.consistent_as_built {
+        return;
+    }
+    let ab = AsBuilt {
+        terrain: terrain.clone(),
+        placed: placed
+            .iter()
+            .map(|s| PlacedWallStone {
+                stone: s.wall_stone.clone(),
+                t_world_stone: s.t_map_model,
+            })
+            .collect(),
+    };
+    match drystone_planner::wall::settle_wall(&ab, wcfg, 2.0) {
+        Ok(st) => {
+            for ((s, t), d) in placed.iter_mut().zip(&st.poses).zip(&st.displacement) {
+                if *d < 0.15 {
+                    s.t_map_model = *t;
+                }
+            }
+            if trace {
+                eprintln!(
+                    "[trace] as-built settle: displacements {:?}",
+                    st.displacement
+                        .iter()
+                        .map(|d| (d * 1000.0).round() / 1000.0)
+                        .collect::<Vec<_>>()
+                );
+                describe(placed, "settled");
+            }
+        }
+        Err(e) => {
+            if trace {
+                eprintln!("[trace] as-built settle failed: {e}");
+            }
+        }
+    }
+}
+
+/// A one-line histogram of a planning call's candidate outcomes, with the medians of the
+/// numbers the physics verdicts carry (trace only).
+fn outcome_summary(cands: &[drystone_planner::wall::CandidateReport]) -> String {
+    use drystone_planner::wall::CandidateOutcome as O;
+    let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+    let (mut um, mut ur, mut us, mut wm, mut ws) = (vec![], vec![], vec![], vec![], vec![]);
+    for c in cands {
+        let name = format!("{:?}", c.outcome);
+        let key = name.split('(').next().unwrap_or("").to_string();
+        *counts.entry(key).or_default() += 1;
+        match c.outcome {
+            O::Unsettled(d, r, v) => {
+                um.push(d);
+                ur.push(r.to_degrees());
+                us.push(v);
+            }
+            O::WallMoved(d, v) => {
+                wm.push(d);
+                ws.push(v);
+            }
+            _ => {}
+        }
+    }
+    let med = |v: &[f64]| {
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            mission_sim::report::median(v)
+        }
+    };
+    format!(
+        "{counts:?}; unsettled median move {:.3} m, rotation {:.1} deg, speed {:.3} m/s; wall-moved median {:.3} m, {:.4} m/s",
+        med(&um),
+        med(&ur),
+        med(&us),
+        med(&wm),
+        med(&ws)
+    )
 }
 
 fn stock_slots() -> Vec<(f64, f64)> {
@@ -1162,6 +1402,7 @@ fn inventory_stone(
         wall_stone,
         object,
         record: 0,
+        truth_stone_model: None,
     }))
 }
 
@@ -1226,6 +1467,57 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
     Ok((cloud, home))
 }
 
+/// Closes the holes the gripper leaves in a spin scan (points in the TCP frame).
+///
+/// Where the jaws and the palm cover the stone no ray reaches it, and the self-filter
+/// removes a margin around them too, so the scan is open there and the implicit surface
+/// leaks out of the grid (session 6: all open edges of the reconstructions lay there).
+/// What the stone looks like under a jaw pad is unknown; this closes each such hole with
+/// the tightest convex guess the scan allows: the faces of the scan's convex hull that
+/// span the hole (under a pad that touches the stone: the pad's plane, clipped to the hole
+/// boundary). Returned are samples (`0.5 · cell` apart) of the hull surface that lie more
+/// than `1.5 · cell` from every scan point and within `near` of a gripper box (the
+/// boxes as 8 corners, TCP frame); the scan's other gaps are left alone. The result is
+/// an assumption, not a measurement: it can only overestimate the stone's volume there.
+pub fn gripper_hole_fill(
+    cloud: &[Point3<f64>],
+    boxes_tcp: &[[Point3<f64>; 8]],
+    cell: f64,
+    near: f64,
+) -> Vec<Point3<f64>> {
+    if cloud.len() < 20 || boxes_tcp.is_empty() || !(cell > 0.0) {
+        return Vec::new();
+    }
+    let Ok(hull) = Mesh::convex_hull(cloud) else {
+        return Vec::new();
+    };
+    let Ok(tree) = icp_slam::PointTree::new(cloud) else {
+        return Vec::new();
+    };
+    let boxes: Vec<(Point3<f64>, Point3<f64>)> = boxes_tcp
+        .iter()
+        .map(|c| {
+            let lo = c.iter().fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
+                Point3::from(a.coords.inf(&p.coords))
+            });
+            let hi = c.iter().fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
+                Point3::from(a.coords.sup(&p.coords))
+            });
+            (lo, hi)
+        })
+        .collect();
+    let gap = 1.5 * cell;
+    sample_surface(&hull, 0.5 * cell)
+        .into_iter()
+        .filter(|p| tree.nearest(p).1.sqrt() > gap)
+        .filter(|p| {
+            boxes.iter().any(|(lo, hi)| {
+                (0..3).all(|k| p[k] >= lo[k] - near && p[k] <= hi[k] + near)
+            })
+        })
+        .collect()
+}
+
 /// The mission's spin-scan reconstruction: 0.5-cell voxel thinning, outward k-NN normals,
 /// pcseg's IMLS + marching tetrahedra; an open result is an `Err`.
 ///
@@ -1279,6 +1571,7 @@ fn place_stone(
     inv: &mut InventoryStone,
     t_target: &Isometry3<f64>,
     flip: Option<&flip::FlipParams>,
+    own_points: Option<&ElevationMap>,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
 ) -> Result<bool, MissionError> {
@@ -1428,7 +1721,13 @@ fn place_stone(
     let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &tc, 1.6))?;
     let mut refined = *t_target;
     let mut refined_ok = false;
-    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, t_target) {
+    // the stone's own points: ground and neighbours cut (else ICP pairs the model's bottom
+    // and sides with them and pulls it into the terrain and the wall)
+    let own = match own_points {
+        Some(terrain) => placed_stone_points(&scan, terrain, &models, 0.05, 0.04),
+        None => scan.clone(),
+    };
+    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &own, t_target) {
         refined = t;
         refined_ok = true;
     } else {

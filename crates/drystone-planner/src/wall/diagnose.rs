@@ -16,6 +16,9 @@ pub enum FailureStage {
     /// Every fitted pose protruded beyond a goal face, the wall ends or the top: the
     /// stone is too big for the space left at the selected rim points.
     OutsideTarget,
+    /// Inside the target, but every pose lay above the course band (course rule,
+    /// session 7): the stone found no place in the lowest course.
+    AboveCourse,
     /// Inside the target, but every pose failed a static heuristic (d/h, top normal,
     /// ground-map support) and physics was not asked to judge it.
     Heuristics,
@@ -41,6 +44,7 @@ impl FailureStage {
             CandidateOutcome::OutsideTarget(_) | CandidateOutcome::BeyondEnds => {
                 Self::OutsideTarget
             }
+            CandidateOutcome::AboveCourse(_) => Self::AboveCourse,
             CandidateOutcome::NoSupport(_)
             | CandidateOutcome::DepthRatio(_)
             | CandidateOutcome::TopNormal(..) => Self::Heuristics,

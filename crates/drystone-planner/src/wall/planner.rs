@@ -135,12 +135,90 @@ pub(crate) fn rim_points(target: &WallTarget, ground: &Ground, cfg: &WallConfig)
     out
 }
 
+/// The course rule's view of the rim (session 7): for every rim point its *fillable*
+/// height (the highest rim height within ± `course_window` / 2 along its face: a hole
+/// narrower than that holds no stone and does not hold the course down), and the course
+/// level = the lowest fillable height over every rim point below the top goal surface.
+/// `None` level when no rim point is below the top.
+pub(crate) fn course_profile(
+    rim: &[RimPoint],
+    target: &WallTarget,
+    cfg: &WallConfig,
+) -> (Vec<f64>, Option<f64>) {
+    let half = 0.5 * cfg.course_window;
+    let filled: Vec<f64> = rim
+        .iter()
+        .map(|r| {
+            rim.iter()
+                .filter(|o| o.face == r.face && (o.u - r.u).abs() <= half + 1e-9)
+                .map(|o| o.point.z)
+                .fold(r.point.z, f64::max)
+        })
+        .collect();
+    let level = rim
+        .iter()
+        .zip(&filled)
+        .filter(|(r, _)| {
+            let p = r.point;
+            target.top_at(p.x, p.y).is_none_or(|zt| p.z < zt - 0.05)
+        })
+        .map(|(_, &h)| h)
+        .fold(f64::INFINITY, f64::min);
+    (filled, level.is_finite().then_some(level))
+}
+
+/// The course rule's rim selection: per face, the rim points of `near` whose fillable
+/// height is within `band` of the course level, lowest fillable height first (then the
+/// rim height), at least two rim spacings apart, at most `max_rim_points_per_face`.
+fn select_course(
+    rim: &[RimPoint],
+    near: &[usize],
+    filled: &[f64],
+    level: f64,
+    band: f64,
+    faces: usize,
+    cfg: &WallConfig,
+) -> Vec<usize> {
+    let mut out = Vec::new();
+    for fi in 0..faces {
+        let mut f: Vec<usize> = near
+            .iter()
+            .copied()
+            .filter(|&i| rim[i].face == fi && filled[i] <= level + band + 1e-9)
+            .collect();
+        f.sort_by(|&a, &b| {
+            filled[a]
+                .total_cmp(&filled[b])
+                .then(rim[a].point.z.total_cmp(&rim[b].point.z))
+                .then(a.cmp(&b))
+        });
+        let mut kept: Vec<usize> = Vec::new();
+        for i in f {
+            if kept.len() >= cfg.max_rim_points_per_face {
+                break;
+            }
+            if kept
+                .iter()
+                .all(|&k| (rim[k].u - rim[i].u).abs() >= 2.0 * cfg.rim_spacing - 1e-9)
+            {
+                kept.push(i);
+            }
+        }
+        kept.sort_unstable();
+        out.extend(kept);
+    }
+    out
+}
+
 /// Rim points near keypoints, low enough, at most `max_rim_points_per_face` per face.
+/// With the course rule (`course` = fillable heights and course level, see
+/// [`course_profile`]) the course band decides what is low enough.
 fn select_rim(
     rim: &[RimPoint],
     target: &WallTarget,
     cfg: &WallConfig,
     exclude: &[usize],
+    course: Option<(&[f64], f64)>,
 ) -> Vec<usize> {
     let near: Vec<usize> = (0..rim.len())
         .filter(|i| !exclude.contains(i))
@@ -154,6 +232,17 @@ fn select_rim(
             target.top_at(p.x, p.y).is_none_or(|zt| p.z < zt - 0.05)
         })
         .collect();
+    if let Some((filled, level)) = course {
+        return select_course(
+            rim,
+            &near,
+            filled,
+            level,
+            cfg.course_band,
+            target.faces.len(),
+            cfg,
+        );
+    }
     let zmin = near
         .iter()
         .map(|&i| rim[i].point.z)
@@ -336,6 +425,10 @@ struct Ctx<'a> {
     zmin_rim: f64,
     /// Volume of the largest inventory stone (m³; the size term's scale).
     v_max: f64,
+    /// Course rule: the course level (m) and band (m) of this pass.
+    course: Option<(f64, f64)>,
+    /// Course size term of every inventory stone (0 = one of the course's stones).
+    course_size: &'a [f64],
     /// Displacement of each placed stone when the as-built wall alone settles for
     /// `cfg.settle_time` (the baseline for the neighbour-movement check).
     base_move: &'a [f64],
@@ -611,6 +704,18 @@ impl Ctx<'_> {
         if worst > cfg.face_tolerance {
             return (terms, Some(CandidateOutcome::OutsideTarget(worst)));
         }
+        // course rule: the stone's lowest point within the band above the course level
+        if let Some((level, band)) = self.course {
+            let zb = hull
+                .vertices
+                .iter()
+                .map(|v| v.z)
+                .fold(f64::INFINITY, f64::min);
+            if zb > level + band + 1e-9 {
+                return (terms, Some(CandidateOutcome::AboveCourse(zb - level)));
+            }
+            terms.course_height_m = (zb - level).max(0.0);
+        }
         // eq. 7.1
         let e = t * edge_mid;
         let d = ((p.x - e.x).powi(2) + (p.y - e.y).powi(2)).sqrt();
@@ -726,11 +831,18 @@ impl Ctx<'_> {
         } else {
             0.0
         };
+        terms.course_size_shortfall = self.course_size.get(stone).copied().unwrap_or(0.0);
+        let height = if self.course.is_some() {
+            terms.course_height_m
+        } else {
+            terms.height_m
+        };
         terms.total = cfg.w_size * terms.size_shortfall
+            + cfg.w_course_size * terms.course_size_shortfall
             + cfg.w_gap_under * gap_under / vol
             + cfg.w_gap_face * gap_face / vol
             + cfg.w_face_miss * terms.face_miss_fraction
-            + cfg.w_height * terms.height_m
+            + cfg.w_height * height
             + cfg.w_rotation * terms.rotation_rad;
         (terms, None)
     }
@@ -1133,6 +1245,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         band *= 2.0;
         let wider = WallConfig {
             rim_height_band: band,
+            course_band: cfg.course_band * band / cfg.rim_height_band,
             ..*cfg
         };
         let first = plan.reason.clone();
@@ -1290,7 +1403,15 @@ fn plan_band<P: WallPorts + ?Sized>(
         keypoints: rim.iter().filter(|r| r.keypoint).count(),
         ..WallPlanStats::default()
     };
-    let sel = select_rim(&rim, target, cfg, tried);
+    let (filled, level) = if cfg.course_rule {
+        course_profile(&rim, target, cfg)
+    } else {
+        (Vec::new(), None)
+    };
+    let course = level.map(|l| (filled.as_slice(), l));
+    let sel = select_rim(&rim, target, cfg, tried, course);
+    stats.course_level_m = level;
+    stats.course_band_m = level.map(|_| cfg.course_band);
     let first_pass = tried.is_empty();
     tried.extend(&sel);
     stats.candidate_rim_points = sel.len();
@@ -1378,6 +1499,10 @@ fn plan_band<P: WallPorts + ?Sized>(
         matches.extend(ranked[..k].iter().map(|&(_, ei)| (ri, ei)));
     }
     stats.matches = matches.len();
+    let course_size = match level {
+        Some(l) if cfg.w_course_size > 0.0 => course_size_terms(target, stones, l),
+        _ => vec![0.0; stones.len()],
+    };
     let ctx = Ctx {
         target,
         ground: &ground,
@@ -1385,6 +1510,8 @@ fn plan_band<P: WallPorts + ?Sized>(
         cfg,
         zmin_rim,
         v_max: stones.iter().map(|s| s.mass.volume).fold(0.0, f64::max),
+        course: level.map(|l| (l, cfg.course_band)),
+        course_size: &course_size,
         base_move: &base.moves,
     };
     // fit every match in both edge orientations with either face outward
@@ -1469,6 +1596,10 @@ fn plan_band<P: WallPorts + ?Sized>(
         fitted.extend(seats);
     }
     stats.fitted = fitted.len();
+    stats.above_course = fitted
+        .iter()
+        .filter(|c| matches!(c.outcome, Some(CandidateOutcome::AboveCourse(_))))
+        .count();
     // optional ICP refinement through the port
     if ports.aligns() {
         for c in fitted.iter_mut().filter(|c| c.outcome.is_none()) {
@@ -1862,6 +1993,108 @@ fn plan_band<P: WallPorts + ?Sized>(
     })
 }
 
+/// Height of a stone resting on its largest stable hull facet (its extent along that
+/// facet's normal; the vertical extent of the hull if it has no stable facet).
+fn rest_height(s: &WallStone) -> f64 {
+    let n = s.rest_normals.first().copied().unwrap_or_else(Vector3::z);
+    let (lo, hi) = s
+        .hull
+        .vertices
+        .iter()
+        .map(|v| v.coords.dot(&n))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if hi > lo { hi - lo } else { 0.0 }
+}
+
+/// Share φ of the target volume above `level` that lies below `level + h`: sampled on a
+/// 0.1 m plan grid over the target's extent in 0.05 m layers (inside every goal face
+/// that covers the point and below the top surface, or below the highest face point
+/// beyond the top's plan extent).
+fn course_share(target: &WallTarget, level: f64, h: f64) -> f64 {
+    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+    for p in target
+        .faces
+        .iter()
+        .flat_map(|f| [f.lo, f.hi])
+        .chain(target.top.vertices.iter().copied())
+    {
+        x0 = x0.min(p.x);
+        y0 = y0.min(p.y);
+        x1 = x1.max(p.x);
+        y1 = y1.max(p.y);
+    }
+    let z_max = target
+        .faces
+        .iter()
+        .map(|f| f.z_range.1)
+        .chain(target.top.vertices.iter().map(|p| p.z))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (cell, dz) = (0.1, 0.05);
+    let (nx, ny) = (
+        ((x1 - x0) / cell).ceil() as usize,
+        ((y1 - y0) / cell).ceil() as usize,
+    );
+    let (mut slab, mut above) = (0usize, 0usize);
+    for iy in 0..ny {
+        for ix in 0..nx {
+            let x = x0 + (ix as f64 + 0.5) * cell;
+            let y = y0 + (iy as f64 + 0.5) * cell;
+            // beyond the top's plan (under a battered face) the faces bound the column
+            let zt = target.top_at(x, y).unwrap_or(z_max);
+            let mut z = level + 0.5 * dz;
+            while z < zt {
+                let (d, covered) = target.outside_distance(&Point3::new(x, y, z));
+                if covered && d <= 0.0 {
+                    above += 1;
+                    if z < level + h {
+                        slab += 1;
+                    }
+                }
+                z += dz;
+            }
+        }
+    }
+    if above == 0 {
+        1.0
+    } else {
+        slab as f64 / above as f64
+    }
+}
+
+/// The course size term of every stone (see `WallConfig::w_course_size`): stones ranked
+/// by volume, largest first; r = volume of the larger stones ÷ inventory volume; the
+/// term is 0 for r < φ (the course's share of the target volume above `level`, one
+/// median resting height thick), else (r − φ) / (1 − φ).
+fn course_size_terms(target: &WallTarget, stones: &[WallStone], level: f64) -> Vec<f64> {
+    let mut heights: Vec<f64> = stones.iter().map(rest_height).collect();
+    heights.sort_by(f64::total_cmp);
+    let h = heights.get(heights.len() / 2).copied().unwrap_or(0.0);
+    let phi = course_share(target, level, h).clamp(0.0, 1.0);
+    let total: f64 = stones.iter().map(|s| s.mass.volume).sum();
+    let mut order: Vec<usize> = (0..stones.len()).collect();
+    order.sort_by(|&a, &b| {
+        stones[b]
+            .mass
+            .volume
+            .total_cmp(&stones[a].mass.volume)
+            .then(a.cmp(&b))
+    });
+    let mut out = vec![0.0; stones.len()];
+    let mut larger = 0.0;
+    for i in order {
+        let r = if total > 0.0 { larger / total } else { 0.0 };
+        out[i] = if r < phi || phi >= 1.0 {
+            0.0
+        } else {
+            ((r - phi) / (1.0 - phi)).clamp(0.0, 1.0)
+        };
+        larger += stones[i].mass.volume;
+    }
+    out
+}
+
 /// Area-weighted mean normal of the upward-facing hull triangles after rotation `q`:
 /// the mean surface normal seen by an even top-down sampling of the stone.
 fn top_normal(s: &WallStone, q: &UnitQuaternion<f64>) -> Vector3<f64> {
@@ -2056,6 +2289,89 @@ mod tests {
 
     fn p(x: f64, y: f64) -> Point3<f64> {
         Point3::new(x, y, 0.0)
+    }
+
+    fn rim_row(face: usize, zs: &[f64]) -> Vec<RimPoint> {
+        zs.iter()
+            .enumerate()
+            .map(|(k, &z)| RimPoint {
+                face,
+                u: 0.05 + 0.1 * k as f64,
+                point: Point3::new(0.05 + 0.1 * k as f64, face as f64, z),
+                owner: None,
+                keypoint: true,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn course_profile_ignores_narrow_holes_and_finds_the_lowest_course() {
+        let target = WallTarget::double_faced(1.0, 3.0, 1.6, 0.9, Isometry3::identity()).unwrap();
+        let cfg = WallConfig::default(); // window 0.4 m: ±0.2 m = ±2 rim points
+        // face 0: course at 0.6 with a 0.2 m wide hole down to 0 (narrower than a stone)
+        let mut rim = rim_row(0, &[0.6, 0.6, 0.6, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.6]);
+        // face 1: a 0.5 m wide open stretch at 0.1, stones at 0.7 elsewhere
+        rim.extend(rim_row(1, &[0.7, 0.7, 0.1, 0.1, 0.1, 0.1, 0.1, 0.7, 0.7, 0.7]));
+        let (filled, level) = course_profile(&rim, &target, &cfg);
+        // the narrow hole is filled to its rims, the open stretch keeps its middle
+        assert!((filled[4] - 0.6).abs() < 1e-12 && (filled[5] - 0.6).abs() < 1e-12);
+        assert!((filled[10 + 4] - 0.1).abs() < 1e-12, "{}", filled[14]);
+        assert!((filled[10 + 2] - 0.7).abs() < 1e-12);
+        let level = level.unwrap();
+        assert!((level - 0.1).abs() < 1e-12, "{level}");
+        // selection: only the open stretch of face 1 is within 0.3 m of the course
+        let near: Vec<usize> = (0..rim.len()).collect();
+        let sel = select_course(&rim, &near, &filled, level, 0.3, 2, &cfg);
+        assert!(!sel.is_empty());
+        assert!(sel.iter().all(|&i| rim[i].face == 1 && filled[i] <= 0.4 + 1e-9));
+        // spread at least two rim spacings apart
+        for a in &sel {
+            for b in &sel {
+                assert!(a == b || (rim[*a].u - rim[*b].u).abs() >= 0.2 - 1e-9);
+            }
+        }
+        // a wider band reaches face 0 as well
+        let sel = select_course(&rim, &near, &filled, level, 0.6, 2, &cfg);
+        assert!(sel.iter().any(|&i| rim[i].face == 0));
+    }
+
+    #[test]
+    fn course_size_term_is_zero_for_the_largest_stones_and_grows_with_rank() {
+        let target = WallTarget::double_faced(5.0, 3.0, 1.6, 0.9, Isometry3::identity()).unwrap();
+        let stones: Vec<WallStone> = [0.3, 0.5, 0.4, 0.6, 0.35, 0.45]
+            .iter()
+            .enumerate()
+            .map(|(i, &a)| {
+                WallStone::new(
+                    format!("c{i}"),
+                    &crate::mesh::StoneMesh::cuboid(Vector3::new(a, a, a)),
+                    2700.0,
+                )
+                .unwrap()
+            })
+            .collect();
+        // at the bottom: φ = share of the lowest 0.4 m (median cube side) of a battered
+        // section, between 0.4/3 and its trapezoid share
+        let phi = course_share(&target, 0.0, 0.4);
+        let (b, t) = (1.6, 0.9);
+        let w = |z: f64| b - (b - t) * z / 3.0;
+        let exact = (w(0.0) + w(0.4)) / 2.0 * 0.4 / ((b + t) / 2.0 * 3.0);
+        assert!((phi - exact).abs() < 0.02, "{phi} vs {exact}");
+        let terms = course_size_terms(&target, &stones, 0.0);
+        // the largest stone (0.6) costs nothing, the smallest (0.3) the most
+        assert_eq!(terms[3], 0.0);
+        let max = terms.iter().copied().fold(0.0, f64::max);
+        assert_eq!(terms[0], max);
+        assert!(max > 0.5 && max <= 1.0, "{terms:?}");
+        // monotone in size
+        let mut by_size: Vec<usize> = (0..stones.len()).collect();
+        by_size.sort_by(|&a, &b| stones[b].mass.volume.total_cmp(&stones[a].mass.volume));
+        for w in by_size.windows(2) {
+            assert!(terms[w[0]] <= terms[w[1]], "{terms:?}");
+        }
+        // near the top the course holds everything that is left: no term
+        let top = course_size_terms(&target, &stones, 2.9);
+        assert!(top.iter().all(|&x| x == 0.0), "{top:?}");
     }
 
     #[test]

@@ -275,6 +275,22 @@ fn plan_diag(
         plan.stats.push_rejected,
         plan.grasps.len()
     ));
+    let cs = &b.closing_sim;
+    out.push(format!(
+        "plan turn: checked {}, predicted turn {:.1} deg, shift {:+.3} m, settle turn {:.1} deg, support {:.3} m, closed through {}, stalled {}, sim {:.2} s, accepted {}; {} checked, {} rejected; turn check {:.2} s",
+        cs.checked,
+        cs.turn.to_degrees(),
+        cs.shift,
+        cs.settle_turn.to_degrees(),
+        cs.support_height,
+        cs.closed_through,
+        cs.stalled,
+        cs.time,
+        cs.accepted,
+        plan.stats.turn_checked,
+        plan.stats.turn_rejected,
+        plan.timings.turn_check
+    ));
 }
 
 /// Rapier contacts between each jaw and the stone: points, normal, total
