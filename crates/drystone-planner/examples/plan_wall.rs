@@ -16,7 +16,7 @@
 //! instead of planarised ones), `--planar-offset M` (0.003), `--no-face-quads` (parry's own face
 //! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
 //! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
-//! failed call, 0 = off), `--w-size W` (size term weight), session 7: `--no-course` (course rule off),
+//! failed call, 0 = off), `--w-size W` (size term weight), session 7: `--course` / `--no-course` (course rule on / off; default off),
 //! `--course-band M` (0.3), `--course-window M` (0.4), `--w-course-size W` (0.5). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
@@ -29,7 +29,7 @@ use std::time::Instant;
 use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
-    WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, settle_wall,
+    WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path, settle_wall,
     stage_counts, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -103,6 +103,9 @@ fn main() {
     }
     cfg.roll_candidates = arg(&args, "--roll", cfg.roll_candidates);
     cfg.w_size = arg(&args, "--w-size", cfg.w_size);
+    if args.iter().any(|a| a == "--course") {
+        cfg.course_rule = true;
+    }
     if args.iter().any(|a| a == "--no-course") {
         cfg.course_rule = false;
     }
@@ -421,7 +424,16 @@ fn main() {
     });
     cpus.sort_by(f64::total_cmp);
     let cpu_median = cpus.get(cpus.len() / 2).copied().unwrap_or(0.0);
+    // the final rim path (face, u, z, owner): where the course rule's level sits
+    let final_rim: Vec<serde_json::Value> = rim_path(&target, &as_built, &cfg)
+        .map(|r| {
+            r.iter()
+                .map(|p| json!([p.face, p.u, p.point.z, p.owner]))
+                .collect()
+        })
+        .unwrap_or_default();
     let out = json!({
+        "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"course_rule": cfg.course_rule, "course_band": cfg.course_band,

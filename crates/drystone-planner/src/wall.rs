@@ -338,7 +338,8 @@ pub struct WallConfig {
     /// candidate whose lowest point lies more than `course_band` above the course level
     /// is dropped (`CandidateOutcome::AboveCourse`); the height cost term then measures
     /// the stone's lowest point above the course level. The band widenings (see
-    /// `band_widenings`) double `course_band` too.
+    /// `band_widenings`) double `course_band` too. Default **off**: measured in session 7
+    /// it placed fewer stones than without it (see the README, Status).
     pub course_rule: bool,
     /// Height band of the course rule above the course level (m).
     pub course_band: f64,
@@ -432,7 +433,7 @@ impl Default for WallConfig {
             seat_pair_distance: 0.8,
             seat_max: 16,
             seat_yaws: 4,
-            course_rule: true,
+            course_rule: false,
             course_band: 0.3,
             course_window: 0.4,
             w_course_size: 0.5,

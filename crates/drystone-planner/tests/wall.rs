@@ -603,3 +603,58 @@ fn seat_candidates_set_a_box_flat_on_the_course_below() {
     let eq = wall_equilibrium(&ab2, &cfg).unwrap();
     assert!(eq.margin > 0.1, "{}", eq.margin);
 }
+
+#[test]
+fn course_rule_keeps_the_next_stone_in_the_lowest_course() {
+    // a 2 m wall on flat ground; one tall box (0.45 m) already stands at one end: the
+    // course level is the open ground (0), so no stone may sit on top of the box
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let tall = WallStone::new(
+        "tall",
+        &StoneMesh::cuboid(Vector3::new(0.5, 0.4, 0.45)),
+        2700.0,
+    )
+    .unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![PlacedWallStone {
+            stone: tall,
+            t_world_stone: Isometry3::translation(0.3, -0.15, 0.225),
+        }],
+    };
+    let inv = boxes(2);
+    let cfg = WallConfig {
+        course_rule: true,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    let level = p.stats.course_level_m.unwrap();
+    assert!(level.abs() < 0.02, "course level {level}");
+    // seats on the box (bottom at 0.45 m) are dropped by the rule
+    assert!(p.stats.above_course > 0);
+    assert!(
+        p.candidates
+            .iter()
+            .any(|c| matches!(c.outcome, CandidateOutcome::AboveCourse(h) if h > cfg.course_band))
+    );
+    // every simulated candidate and the chosen one start with their lowest point in the band
+    let s = &inv[p.stone.unwrap()];
+    let lowest = s
+        .mesh()
+        .transformed(&p.t_world_stone)
+        .vertices
+        .iter()
+        .map(|v| v.z)
+        .fold(f64::INFINITY, f64::min);
+    assert!(lowest < level + cfg.course_band, "lowest point {lowest}");
+    assert!(p.terms.course_height_m <= cfg.course_band + 1e-9);
+    // without the rule nothing is dropped for its height
+    let off = WallConfig {
+        course_rule: false,
+        ..cfg
+    };
+    let q = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
+    assert_eq!(q.stats.above_course, 0);
+    assert!(q.stats.course_level_m.is_none());
+}

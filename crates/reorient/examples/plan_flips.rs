@@ -22,6 +22,8 @@
 //! The two port adapters below are EXAMPLE ADAPTERS, not the mission's: a polyhedral
 //! gripper-vs-ground/object check and an annulus/tilt reach model.
 
+#![recursion_limit = "256"]
+
 use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI};
 use std::path::{Path, PathBuf};
@@ -431,10 +433,6 @@ fn main() {
     if let Some(d) = getf("--max-pert-deg") {
         cfg.intermediate.max_perturbation = d.to_radians();
     }
-    // release-side check of reorientation grasps onto the bed (`RegraspConfig::release_retreat`)
-    if let Some(r) = getf("--release-retreat") {
-        cfg.regrasp.release_retreat = r.max(0.0);
-    }
     // rest-pose search before the perturbed drops (`--rest-poses 0`: session-4 search only)
     if let Some(n) = getf("--rest-poses") {
         cfg.intermediate.rest_pose_candidates = n.max(0.0) as usize;
@@ -577,12 +575,16 @@ fn main() {
         cfg.intermediate.seed = seed.wrapping_mul(1000).wrapping_add(i as u64);
         // EXAMPLE ADAPTER for the grasp-generator port: the placement grasp planner asked
         // again at a settled pose = the top grasps at the placement orientation that also pass
-        // the pick check at that pose, in their placement rank
+        // the pick check at that pose, in their placement rank. Only the best one is returned
+        // (the search stops at the first feasible grasp in rank order): without robustness
+        // margins the planner uses only the first grasp of the list, so this gives the same
+        // plans as the full list, with fewer port calls.
         let generator = |o: &ObjectModel, t: &Isometry3<f64>| -> Vec<Grasp> {
             all_top
                 .iter()
-                .filter(|g| check_final.check(o, t, g) == Verdict::Feasible)
+                .find(|g| check_final.check(o, t, g) == Verdict::Feasible)
                 .copied()
+                .into_iter()
                 .collect()
         };
         if grasp_port
@@ -871,7 +873,6 @@ fn main() {
         "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },
         "failures": fails,
         "rest_pose_candidates": cfg.intermediate.rest_pose_candidates,
-        "release_retreat_m": cfg.regrasp.release_retreat,
         "no_intermediate_pose_groove_rest_diagnostic": serde_json::json!({
             "stones": fail_rest_tilt.len(),
             "smallest_approach_tilt_deg_median": median(&mut fail_rest_tilt.clone()),

@@ -40,15 +40,6 @@ pub struct RegraspConfig {
     pub max_com_axis_ratio: f64,
     /// Flip angles below this need no reorientation (rad).
     pub min_flip_angle: f64,
-    /// Onto a solid intermediate ground (flipping bed) only: 0 = the whole approach of the
-    /// fully open gripper is checked against the initial plane AND the solid at the release
-    /// pose (sessions 3–6). > 0 (m) = the approach and closing are checked against the
-    /// initial plane only (that is where the gripper approaches the object), and at the
-    /// release pose the gripper is checked against the solid at the grasp (closed on the
-    /// object) and, opened by 0.1 rad more, at the grasp and along this retreat distance
-    /// back along the approach (in 4 steps) — the fully open gripper never has to fit into
-    /// the bed. A failure there counts as `JawsHitGround` (the next drop offset is tried).
-    pub release_retreat: f64,
 }
 
 impl Default for RegraspConfig {
@@ -64,7 +55,6 @@ impl Default for RegraspConfig {
             max_jaw_gap: 0.06,
             max_com_axis_ratio: 0.5,
             min_flip_angle: 0.05,
-            release_retreat: 0.0,
         }
     }
 }
@@ -80,7 +70,6 @@ impl RegraspConfig {
         nonneg("max_jaw_gap", self.max_jaw_gap)?;
         nonneg("max_com_axis_ratio", self.max_com_axis_ratio)?;
         nonneg("min_flip_angle", self.min_flip_angle)?;
-        nonneg("release_retreat", self.release_retreat)?;
         if !(self.contact_tolerance.is_finite()
             && self.contact_tolerance > 0.0
             && self.contact_tolerance < self.clearance.max(1e-9))
@@ -306,19 +295,15 @@ fn reorientation_grasp_impl(
             out.failure = Some(RegraspFailure::NoFlipNeeded);
             return Ok(out);
         }
-        let (obs, release) = match target {
-            Target::Flat(_) => (Obstacles::from_planes(&[plane_a, plane_b]), None),
+        let obs = match target {
+            Target::Flat(_) => Obstacles::from_planes(&[plane_a, plane_b]),
             Target::Solid(g) => {
                 // the solid at the release pose (object δ higher), in the object frame
                 let t_obj_world =
                     (nalgebra::Translation3::new(0.0, 0.0, delta) * t_world_intermediate).inverse();
-                let solid = Obstacles::new(&g.transformed(&t_obj_world))
-                    .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))?;
-                if cfg.release_retreat > 0.0 {
-                    (Obstacles::from_planes(&[plane_a]), Some(solid))
-                } else {
-                    (solid.with_planes(&[plane_a]), None)
-                }
+                Obstacles::new(&g.transformed(&t_obj_world))
+                    .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))?
+                    .with_planes(&[plane_a])
             }
         };
         // the in-plane directions are independent: evaluate them in parallel (rayon),
@@ -326,9 +311,7 @@ fn reorientation_grasp_impl(
         let angles = in_plane_angles(cfg, mid.towards_corner.is_some());
         let results: Vec<_> = angles
             .par_iter()
-            .map(|&psi| {
-                try_candidate(model, gripper, cfg, &obs, release.as_ref(), &mid, psi, delta)
-            })
+            .map(|&psi| try_candidate(model, gripper, cfg, &obs, &mid, psi, delta))
             .collect();
         for r in results {
             out.evaluated += 1;
@@ -402,7 +385,6 @@ fn try_candidate(
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
     obs: &Obstacles,
-    release: Option<&Obstacles>,
     mid: &MiddlePlane,
     psi: f64,
     delta: f64,
@@ -423,11 +405,6 @@ fn try_candidate(
     let com = model.com();
     let on_plane = com - y * mid.plane.signed_distance(&com);
     let r = grasp_along_obstacles(model, gripper, cfg, obs, &z, &y, &on_plane)?;
-    if let Some(rel) = release
-        && !release_clear(gripper, cfg, rel, &r.grasp)
-    {
-        return Err(RegraspFailure::JawsHitGround);
-    }
     Ok(ReorientationGrasp {
         grasp: r.grasp,
         drop_offset: delta,
@@ -437,30 +414,6 @@ fn try_candidate(
         middle_plane: mid.plane,
         jaw_gaps: r.jaw_gaps,
         com_axis_distance: r.com_axis_distance,
-    })
-}
-
-/// The release side of a grasp onto a solid (see [`RegraspConfig::release_retreat`]): the
-/// gripper closed at the grasp, and opened by 0.1 rad more at the grasp and along the
-/// retreat, keeps `cfg.clearance` from the solid (object frame, release pose).
-fn release_clear(
-    gripper: &GripperGeometry,
-    cfg: &RegraspConfig,
-    solid: &Obstacles,
-    grasp: &Grasp,
-) -> bool {
-    let (Some(closed), Some(opened)) = (
-        GripperShapes::new(gripper, grasp.opening),
-        GripperShapes::new(gripper, (grasp.opening + 0.1).min(gripper.max_opening)),
-    ) else {
-        return false;
-    };
-    if obstacle_clearance(&closed, &grasp.t_object_tcp, solid) < cfg.clearance {
-        return false;
-    }
-    (0..=4).all(|k| {
-        let back = advance(&grasp.t_object_tcp, -cfg.release_retreat * k as f64 / 4.0);
-        obstacle_clearance(&opened, &back, solid) >= cfg.clearance
     })
 }
 

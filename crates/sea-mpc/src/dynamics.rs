@@ -64,6 +64,7 @@ pub struct Data {
     zeros: Vec<f64>,
     acc: Vec<f64>,
     rhs: Vec<f64>,
+    lt: Vec<f64>,
 }
 
 impl Data {
@@ -116,6 +117,7 @@ impl Data {
             zeros: vec![0.0; n],
             acc: vec![0.0; n],
             rhs: vec![0.0; 3 * n * n],
+            lt: vec![0.0; n * n],
         }
     }
 }
@@ -681,6 +683,9 @@ pub fn forward_dynamics_derivatives_regularized(
     }
     data.acc = acc;
     rnea_tangents(model, data, v.as_slice());
+    if n == 6 && fd_solves_fixed6(data) {
+        return Ok(());
+    }
     // one multi-column solve for [−∂τ/∂q, −∂τ/∂v, I]
     let nn = n * n;
     let rhs = &mut data.rhs;
@@ -694,31 +699,66 @@ pub fn forward_dynamics_derivatives_regularized(
     for c in 0..n {
         rhs[2 * nn + c * n + c] = 1.0;
     }
-    cholesky_solve_columns(data.chol.as_slice(), n, rhs);
+    cholesky_solve_columns(data.chol.as_slice(), n, &mut data.lt, rhs);
     data.dddq_dq.as_mut_slice().copy_from_slice(&rhs[..nn]);
-    data.dddq_dv.as_mut_slice().copy_from_slice(&rhs[nn..2 * nn]);
+    data.dddq_dv
+        .as_mut_slice()
+        .copy_from_slice(&rhs[nn..2 * nn]);
     data.minv.as_mut_slice().copy_from_slice(&rhs[2 * nn..]);
     Ok(())
+}
+
+/// The solves of [`forward_dynamics_derivatives_regularized`] for 6 joints on stack
+/// matrices: `Ã⁻¹ = L⁻ᵀ L⁻¹`, `∂q̈/∂(q, v) = −Ã⁻¹ ∂τ/∂(q, v)`. False (nothing written) if
+/// the factor cannot be inverted.
+fn fd_solves_fixed6(data: &mut Data) -> bool {
+    type M6 = nalgebra::SMatrix<f64, 6, 6>;
+    let c = &data.chol;
+    let l = M6::from_fn(|r, k| if r >= k { c[(r, k)] } else { 0.0 });
+    let Some(linv) = l.solve_lower_triangular(&M6::identity()) else {
+        return false;
+    };
+    let minv = linv.tr_mul(&linv);
+    let dq = M6::from_column_slice(data.dtau_dq.as_slice());
+    let dv = M6::from_column_slice(data.dtau_dv.as_slice());
+    data.dddq_dq
+        .as_mut_slice()
+        .copy_from_slice((-(minv * dq)).as_slice());
+    data.dddq_dv
+        .as_mut_slice()
+        .copy_from_slice((-(minv * dv)).as_slice());
+    data.minv.as_mut_slice().copy_from_slice(minv.as_slice());
+    true
 }
 
 /// Solve `L Lᵀ X = B` in place for every column of `b` (column-major, `n` rows), with the
 /// column-major factor `l` from [`cholesky_in_place`]. Same operations per column as
 /// [`cholesky_solve`].
-fn cholesky_solve_columns(l: &[f64], n: usize, b: &mut [f64]) {
+fn cholesky_solve_columns(l: &[f64], n: usize, lt: &mut [f64], b: &mut [f64]) {
+    // row-major copy of the factor, so both substitutions read contiguous memory
+    for i in 0..n {
+        for k in 0..=i {
+            lt[i * n + k] = l[k * n + i];
+        }
+    }
     for col in b.chunks_exact_mut(n) {
         for i in 0..n {
-            let mut s = col[i];
-            for k in 0..i {
-                s -= l[k * n + i] * col[k];
+            let row = &lt[i * n..i * n + i + 1];
+            let (done, rest) = col.split_at_mut(i);
+            let mut s = rest[0];
+            for (a, x) in row.iter().zip(done.iter()) {
+                s -= a * x;
             }
-            col[i] = s / l[i * n + i];
+            rest[0] = s / row[i];
         }
         for i in (0..n).rev() {
-            let mut s = col[i];
-            for k in (i + 1)..n {
-                s -= l[i * n + k] * col[k];
+            let lc = &l[i * n..(i + 1) * n];
+            let (head, tail) = col.split_at_mut(i + 1);
+            let mut s = head[i];
+            for (a, x) in lc[i + 1..].iter().zip(tail.iter()) {
+                s -= a * x;
             }
-            col[i] = s / l[i * n + i];
+            head[i] = s / lc[i];
         }
     }
 }

@@ -161,10 +161,23 @@ pub(crate) struct LqWorkspace<const NX: usize, const NU: usize> {
     pub ff: Vec<SVector<f64, NU>>,
     /// Number of stages where a bound was active.
     pub clamped_stages: usize,
+    /// Scratch: the non-zero entries `(row, column, value)` of one stage's `B̂`.
+    pub entries: Vec<(usize, usize, f64)>,
 }
 
 /// Size of the position, velocity blocks of [`solve_shooting`]'s state.
 const NB: usize = 6;
+
+/// Dot product of the first `NB` entries (summed in order).
+#[inline]
+fn dot_nb(a: &[f64], b: &[f64]) -> f64 {
+    let (a, b) = (&a[..NB], &b[..NB]);
+    let mut s = 0.0;
+    for i in 0..NB {
+        s += a[i] * b[i];
+    }
+    s
+}
 
 /// Riccati recursion for the LQ problem of a multiple-shooting discretisation by one
 /// semi-implicit Euler step per interval, exploiting its structure. The stage matrices
@@ -207,7 +220,7 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
     let mut pv = p.qf_v;
     let mut pt = SMatrix::<f64, NX, NX>::zeros();
     let mut z = SMatrix::<f64, NX, NX>::zeros();
-    let mut nz = [0usize; NX];
+    let mut entries = std::mem::take(&mut ws.entries);
     for k in (0..n).rev() {
         let st = &p.stages[k];
         // pull the successor's value function back through T: P̃ = TᵀPT, p̃ = Tᵀ(p + P c)
@@ -255,55 +268,50 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
             }
         }
         let zs = z.as_slice();
-        // non-zero rows of B̂
-        let mut nnz = 0;
+        // non-zero entries of B̂
+        entries.clear();
         for r in 0..NX {
-            if (0..NU).any(|u| st.b[(r, u)] != 0.0) {
-                nz[nnz] = r;
-                nnz += 1;
+            for u in 0..NU {
+                let br = st.b[(r, u)];
+                if br != 0.0 {
+                    entries.push((r, u, br));
+                }
             }
         }
-        let nz = &nz[..nnz];
+        let be = entries.as_slice();
         // P̃ B̂, G = S + B̂ᵀ Z, H = R + B̂ᵀ P̃ B̂, h = r + B̂ᵀ p̃
         let mut pb = SMatrix::<f64, NX, NU>::zeros();
-        for u in 0..NU {
+        for &(r, u, br) in be {
             let pbc = &mut pb.as_mut_slice()[u * NX..(u + 1) * NX];
-            for &r in nz {
-                let br = st.b[(r, u)];
-                if br == 0.0 {
-                    continue;
-                }
-                for (x, y) in pbc.iter_mut().zip(&ps[r * NX..(r + 1) * NX]) {
-                    *x += br * y;
-                }
+            for (x, y) in pbc.iter_mut().zip(&ps[r * NX..(r + 1) * NX]) {
+                *x += br * y;
             }
         }
         let mut g = st.s;
-        for j in 0..NX {
-            for &r in nz {
-                let zrj = zs[j * NX + r];
-                for u in 0..NU {
-                    g[(u, j)] += st.b[(r, u)] * zrj;
+        {
+            let gs = g.as_mut_slice();
+            for j in 0..NX {
+                let zc = &zs[j * NX..(j + 1) * NX];
+                let gc = &mut gs[j * NU..(j + 1) * NU];
+                for &(r, u, br) in be {
+                    gc[u] += br * zc[r];
                 }
             }
         }
         let mut hm = st.r;
         let mut hv = st.rv;
-        for &r in nz {
-            for u in 0..NU {
-                let br = st.b[(r, u)];
-                if br == 0.0 {
-                    continue;
-                }
-                hv[u] += br * pvt[r];
-                for w in 0..NU {
-                    hm[(u, w)] += br * pb[(r, w)];
-                }
+        for &(r, u, br) in be {
+            hv[u] += br * pvt[r];
+            for w in 0..NU {
+                hm[(u, w)] += br * pb[(r, w)];
             }
         }
-        let chol = hm.cholesky().ok_or_else(|| {
-            SeaMpcError::NotPositiveDefinite(format!("Riccati input Hessian at stage {k}"))
-        })?;
+        let Some(chol) = hm.cholesky() else {
+            ws.entries = entries;
+            return Err(SeaMpcError::NotPositiveDefinite(format!(
+                "Riccati input Hessian at stage {k}"
+            )));
+        };
         let kk = -chol.solve(&g);
         let kf = -chol.solve(&hv);
         // P = Q + Âᵀ P̃ Â + Gᵀ K (symmetric: upper triangle, mirrored)
@@ -321,13 +329,11 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
                     } else {
                         zs[j * NX + i]
                     };
-                    let di = &asl[i * NX + NB..i * NX + 2 * NB];
-                    for (x, y) in di.iter().zip(zvj) {
-                        wij += x * y;
-                    }
+                    wij += dot_nb(&asl[i * NX + NB..i * NX + 2 * NB], zvj);
+                    let gi = &gs[i * NU..(i + 1) * NU];
                     let mut gk = 0.0;
-                    for (x, y) in gs[i * NU..(i + 1) * NU].iter().zip(kj) {
-                        gk += x * y;
+                    for u in 0..NU {
+                        gk += gi[u] * kj[u];
                     }
                     let v = qs[j * NX + i] + wij + gk;
                     pms[j * NX + i] = v;
@@ -352,6 +358,7 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
         ws.gain[k] = kk;
         ws.ff[k] = kf;
     }
+    ws.entries = entries;
     let mut x = p.dx0;
     ws.dx.push(x);
     let mut clamped_stages = 0;

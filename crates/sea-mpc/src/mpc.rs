@@ -292,6 +292,12 @@ fn missing_plan() -> SeaMpcError {
     }
 }
 
+fn scale_slice(x: &mut [f64], s: f64) {
+    for v in x {
+        *v *= s;
+    }
+}
+
 fn dv6(x: &[f64]) -> DVector<f64> {
     DVector::from_column_slice(x)
 }
@@ -359,6 +365,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                 gain: vec![SMatrix::zeros(); n],
                 ff: vec![SVector::zeros(); n],
                 clamped_stages: 0,
+                entries: Vec::with_capacity(NX * NU),
             },
             disturbance: SVector::zeros(),
             feedforward: None,
@@ -475,7 +482,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         contact: bool,
     ) -> Result<(SVector<f64, NX>, SMatrix<f64, NX, NX>, SMatrix<f64, NX, NU>)> {
         let mut xn = SVector::<f64, NX>::zeros();
-        let mut a = SMatrix::<f64, NX, NX>::zeros();
+        let mut a = SMatrix::<f64, NX, NX>::identity();
         let mut b = SMatrix::<f64, NX, NU>::zeros();
         self.step_lin_factored(x, u, h, contact, &mut xn, &mut a, &mut b)?;
         // A = T Â, B = T B̂: the position rows get h times the velocity rows (q⁺ = q + h v⁺)
@@ -491,7 +498,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
     }
 
     /// One semi-implicit Euler step with sensitivities in the factored form
-    /// `A = T Â`, `B = T B̂` of [`lq::solve_shooting`]: `Â` is the identity except in the
+    /// `A = T Â`, `B = T B̂` of `lq::solve_shooting`: `Â` is the identity except in the
     /// velocity rows (`∂v⁺/∂x`), `B̂` holds `∂v⁺/∂u` and, for MPC-v_m, `∂q_g⁺/∂u`.
     #[allow(clippy::too_many_arguments)]
     fn step_lin_factored(
@@ -558,8 +565,14 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let minv = SMatrix::<f64, 6, 6>::from_fn(|r, c| d.minv[(r, c)]);
         let eye = SMatrix::<f64, 6, 6>::identity();
         *xn = *x;
-        a.fill_with_identity();
-        b.fill(0.0);
+        // only the velocity rows of Â and the rows of B̂ that can be non-zero are written:
+        // the other rows of Â stay identity rows and rows 0..6 of B̂ stay zero (as created
+        // in `Mpc::new` / `step_lin`)
+        for c in 0..NU {
+            for r in 6..NX {
+                b[(r, c)] = 0.0;
+            }
+        }
         for i in 0..6 {
             let vn = x[6 + i] + h * d.ddq[i];
             xn[6 + i] = vn;
@@ -642,7 +655,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         Ok((hq, g, hr, gr, s))
     }
 
-    /// [`Mpc::cost_terms`] scaled by `scale`, written into the given matrices (every entry
+    /// `Mpc::cost_terms` scaled by `scale_all`, written into the given matrices (every entry
     /// is overwritten). `fk_current`: `self.data` already holds the forward kinematics at
     /// `x`'s configuration (then it is not recomputed).
     #[allow(clippy::type_complexity, clippy::too_many_arguments)]
@@ -694,8 +707,19 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         let gq =
             jl.transpose() * rp * wp + jo.transpose() * eo * wo + t.dtwist_dq.transpose() * rw * ww;
         let gv = t.jacobian.transpose() * rw * ww;
-        hq.fill(0.0);
-        g.fill(0.0);
+        // the (q, v) blocks are overwritten below; zero the rest (the gear states of MPC-v_m)
+        {
+            let hs = hq.as_mut_slice();
+            for c in 0..NX {
+                let col = &mut hs[c * NX..(c + 1) * NX];
+                if c < 12 {
+                    col[12..].fill(0.0);
+                } else {
+                    col.fill(0.0);
+                }
+            }
+        }
+        g.as_mut_slice()[12..].fill(0.0);
         hq.fixed_view_mut::<6, 6>(0, 0).copy_from(&qqq);
         hq.fixed_view_mut::<6, 6>(0, 6).copy_from(&qqv);
         hq.fixed_view_mut::<6, 6>(6, 0).copy_from(&qqv.transpose());
@@ -703,9 +727,9 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         g.fixed_rows_mut::<6>(0).copy_from(&gq);
         g.fixed_rows_mut::<6>(6).copy_from(&gv);
         if let Some((u, hr, gr, s)) = input {
-            hr.fill(0.0);
-            gr.fill(0.0);
-            s.fill(0.0);
+            hr.as_mut_slice().fill(0.0);
+            gr.as_mut_slice().fill(0.0);
+            s.as_mut_slice().fill(0.0);
             let r_lambda = self.config.weights.r_lambda;
             let joint_side =
                 self.kind == MpcKind::MotorVelocity && self.config.weights.r_nu_joint_side;
@@ -727,7 +751,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                 hr[(i, i)] = r_lambda[i - 6];
                 gr[i] = r_lambda[i - 6] * ru_all[i];
             }
-            if duref.iter().any(|v| *v != 0.0) {
+            if duref.as_slice().iter().any(|v| *v != 0.0) {
                 // state-dependent reference (g(q) for MPC-τ, r q̇ for the hold-torque
                 // MPC-v_m): residual u − ν_ref(x), d/dx = −∂ν_ref/∂x
                 *hq += duref.transpose() * rdiag * duref;
@@ -736,14 +760,14 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
                     .copy_from(&(-(rdiag * duref)));
             }
             if scale_all != 1.0 {
-                *hr *= scale_all;
-                *gr *= scale_all;
-                *s *= scale_all;
+                scale_slice(hr.as_mut_slice(), scale_all);
+                scale_slice(gr.as_mut_slice(), scale_all);
+                scale_slice(s.as_mut_slice(), scale_all);
             }
         }
         if scale_all != 1.0 {
-            *hq *= scale_all;
-            *g *= scale_all;
+            scale_slice(hq.as_mut_slice(), scale_all);
+            scale_slice(g.as_mut_slice(), scale_all);
         }
         Ok(())
     }

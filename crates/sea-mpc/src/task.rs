@@ -115,23 +115,62 @@ pub(crate) fn ee_terms_impl(
     let p = pl.trans;
     let mut dtw = SMatrix::<f64, 6, 6>::zeros();
     let supports = support_mask(model, frame);
-    for k in 0..n {
-        if !supports[k] {
-            continue;
+    let all_revolute = (0..n).all(|c| !supports[c] || model.bodies[c].kind == JointKind::Revolute);
+    if all_revolute {
+        // revolute chain: ∂(J v)_lin/∂q_k = z_k × Σ_{j>k} J_lin,j v_j + (Σ_{j≤k} z_j v_j) × J_lin,k
+        // and ∂(J v)_ang/∂q_k = z_k × Σ_{j>k} z_j v_j (joints above k move p, below k also
+        // rotate their axes and origins about z_k)
+        let col = |c: usize| {
+            (
+                Vector3::new(jac[(0, c)], jac[(1, c)], jac[(2, c)]),
+                Vector3::new(jac[(3, c)], jac[(4, c)], jac[(5, c)]),
+            )
+        };
+        let mut suf_lin = [Vector3::zeros(); 7];
+        let mut suf_ang = [Vector3::zeros(); 7];
+        for c in (0..n).rev() {
+            let (l, a) = col(c);
+            let (l, a) = if supports[c] {
+                (l * vv[c], a * vv[c])
+            } else {
+                (Vector3::zeros(), Vector3::zeros())
+            };
+            suf_lin[c] = suf_lin[c + 1] + l;
+            suf_ang[c] = suf_ang[c + 1] + a;
         }
-        let mut dlin = Vector3::zeros();
-        let mut dang = Vector3::zeros();
-        for jj in 0..n {
-            if !supports[jj] || vv[jj] == 0.0 {
+        let mut w_pre = Vector3::zeros();
+        for k in 0..n {
+            if !supports[k] {
                 continue;
             }
-            let (l, a) = djac_column(model, data, jac, &p, jj, k);
-            dlin += l * vv[jj];
-            dang += a * vv[jj];
+            let (lk, zk) = col(k);
+            w_pre += zk * vv[k];
+            let dlin = zk.cross(&suf_lin[k + 1]) + w_pre.cross(&lk);
+            let dang = zk.cross(&suf_ang[k + 1]);
+            for r in 0..3 {
+                dtw[(r, k)] = dlin[r];
+                dtw[(r + 3, k)] = dang[r];
+            }
         }
-        for r in 0..3 {
-            dtw[(r, k)] = dlin[r];
-            dtw[(r + 3, k)] = dang[r];
+    } else {
+        for k in 0..n {
+            if !supports[k] {
+                continue;
+            }
+            let mut dlin = Vector3::zeros();
+            let mut dang = Vector3::zeros();
+            for jj in 0..n {
+                if !supports[jj] || vv[jj] == 0.0 {
+                    continue;
+                }
+                let (l, a) = djac_column(model, data, jac, &p, jj, k);
+                dlin += l * vv[jj];
+                dang += a * vv[jj];
+            }
+            for r in 0..3 {
+                dtw[(r, k)] = dlin[r];
+                dtw[(r + 3, k)] = dang[r];
+            }
         }
     }
     Ok(EeTerms {

@@ -9,8 +9,10 @@
 //! grasp2jaw plans a small-arm grasp feasible at the pick and at the place; sea-mpc's IK
 //! checks that the arm reaches both TCP poses; the stone is released at the planned pose
 //! with 2 mm / 1° noise (execution model, no arm in the physics) and the site settles; the
-//! camera rescans and pcseg re-detects the tower stones, whose detected poses (not the
-//! truth) are the as-built state for the next search. The simulator's truth is used only to
+//! camera rescans and every tower stone is tracked from its last estimate (ICP onto its
+//! model; session 7, `--redetect track`), and the estimates, settled in the planner's own
+//! physics where that moves them by at most 3 mm / 2° (`--state settled`), are the as-built
+//! state for the next search (never the truth). The simulator's truth is used only to
 //! judge: did the tower stand, how far were the detections off.
 //!
 //! Writes `report.json` after every placement; progress goes to stderr.
@@ -84,6 +86,8 @@ struct Args {
     state: StateModel,
     /// How the placed stones are found again in the rescan.
     redetect: Redetect,
+    /// grasp2jaw samples per grasp request.
+    grasp_samples: usize,
 }
 
 /// How the placed stones' poses are measured after every placement.
@@ -92,7 +96,7 @@ enum Redetect {
     /// pcseg `detect` of every placed model in the tower scan (global: descriptors,
     /// grouping, ICP, verification), no prior; a stone not found keeps its last estimate.
     Global,
-    /// Tracking: ICP of the tower-scan points near each placed stone's last estimate (the
+    /// Tracking (default, session 7): ICP of the tower-scan points near each placed stone's last estimate (the
     /// planned pose for the new one) onto its model surface; an estimate that does not
     /// converge, has too few points or jumps farther than [`TRACK_MAX_M`] /
     /// [`TRACK_MAX_DEG`] is dropped and the last estimate kept.
@@ -109,9 +113,9 @@ const TRACK_MIN_POINTS: usize = 40;
 /// The as-built state the tower search plans on (the poses of the placed stones).
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum StateModel {
-    /// The re-detected poses (pcseg `detect` on the rescan), as they are.
+    /// The re-detected poses (see `--redetect`), as they are.
     Detected,
-    /// The re-detected poses, settled for [`STATE_SETTLE_S`] in the tower planner's own
+    /// Default (session 7): the re-detected poses, settled for [`STATE_SETTLE_S`] in the tower planner's own
     /// physics (`simulate_tower`); a stone keeps its settled pose where that is within
     /// [`STATE_TOL_M`] / [`STATE_TOL_DEG`] of its detection, else its detected pose.
     Settled,
@@ -131,17 +135,19 @@ enum ColliderModel {
     /// Convex hull of each stone's exact mesh, a cuboid table, drystone-planner's
     /// `FaceQuadDispatcher` and its contact-stiffness rule (the tower planner's physics).
     HullFaceQuads,
-    /// mission-sim's default: V-HACD compound colliders on the terrain trimesh, parry's
-    /// default contact manifolds and rapier's default contact softness.
+    /// mission-sim's default physics (the mission's default until session 6): V-HACD
+    /// compound colliders on the terrain trimesh, parry's default contact manifolds and
+    /// rapier's default contact softness.
     Vhacd,
     /// As `HullFaceQuads`, but each stone's collider is drystone-planner's planarised hull
     /// (`TowerStone::collision_shape`): the judge then shares the planner's stone model.
+    /// The default since session 7.
     PlanarFaceQuads,
 }
 
 const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
-[--state detected|settled|truth] [--redetect global|track] [--dump DIR] [--reach-map]";
+[--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -150,11 +156,12 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         out: PathBuf::new(),
         set: "limestones_bedded".into(),
         fits_gripper: true,
-        collider: ColliderModel::Vhacd,
+        collider: ColliderModel::PlanarFaceQuads,
         dump: None,
         reach_map: false,
-        state: StateModel::Detected,
-        redetect: Redetect::Global,
+        state: StateModel::Settled,
+        redetect: Redetect::Track,
+        grasp_samples: 500,
     };
     let mut out = None;
     let mut cli = Cli::new(argv, USAGE);
@@ -221,6 +228,12 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                             "--redetect must be global or track, got {v}\n{USAGE}"
                         ));
                     }
+                }
+            }
+            "--grasp-samples" => {
+                a.grasp_samples = cli.value()?;
+                if a.grasp_samples == 0 {
+                    return Err(format!("--grasp-samples must be at least 1\n{USAGE}"));
                 }
             }
             "--dump" => a.dump = Some(cli.value()?),
@@ -600,6 +613,7 @@ struct World {
     collider: ColliderModel,
     state: StateModel,
     redetect: Redetect,
+    grasp_samples: usize,
     dump: Option<PathBuf>,
 }
 
@@ -950,7 +964,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let cfg = TowerConfig::default();
     let gripper = Gripper::small_arm();
     let gp = PlannerParams {
-        num_samples: 500,
+        num_samples: w.grasp_samples,
         seed,
         ..PlannerParams::small_arm()
     };
@@ -1275,6 +1289,7 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "collider": format!("{:?}", args.collider),
         "state": format!("{:?}", args.state),
         "redetect": format!("{:?}", args.redetect),
+        "grasp_samples": args.grasp_samples,
         "runs": per_run.len(),
         "runs_requested": args.runs,
         "stones_total": per_run.len() * ON_TABLE,
@@ -1375,6 +1390,7 @@ fn main() -> ExitCode {
             collider: args.collider,
             state: args.state,
             redetect: args.redetect,
+            grasp_samples: args.grasp_samples,
             dump: args.dump.clone(),
         })
     }) {
@@ -1427,4 +1443,70 @@ fn main() -> ExitCode {
         args.out.display()
     );
     ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the surface of a 8 × 6 × 4 cm box centred at the origin, on a 2 mm grid.
+    fn box_surface() -> Vec<Point3<f64>> {
+        let h = [0.04, 0.03, 0.02];
+        let mut pts = Vec::new();
+        for axis in 0..3 {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            let (nu, nv) = ((h[u] / 0.001) as i32, (h[v] / 0.001) as i32);
+            for side in [-1.0, 1.0] {
+                for i in (-nu..=nu).step_by(2) {
+                    for j in (-nv..=nv).step_by(2) {
+                        let mut p = [0.0; 3];
+                        p[axis] = side * h[axis];
+                        p[u] = f64::from(i) * 0.001;
+                        p[v] = f64::from(j) * 0.001;
+                        pts.push(Point3::new(p[0], p[1], p[2]));
+                    }
+                }
+            }
+        }
+        pts
+    }
+
+    /// The box at `truth` as a camera above it sees it: its top and the two faces turned
+    /// to −x and −y only.
+    fn visible_scan(surface: &[Point3<f64>], truth: &Isometry3<f64>) -> Vec<Point3<f64>> {
+        surface
+            .iter()
+            .filter(|p| p.z > 0.0199 || p.x < -0.0399 || p.y < -0.0299)
+            .map(|p| truth * p)
+            .collect()
+    }
+
+    #[test]
+    fn tracking_recovers_a_small_pose_error_from_a_partial_scan() {
+        let surface = box_surface();
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.0, -0.1, 0.02),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+        );
+        let scan = visible_scan(&surface, &truth);
+        let prior = Isometry3::from_parts(
+            Translation3::new(0.004, -0.103, 0.021),
+            UnitQuaternion::from_euler_angles(0.03, -0.02, 0.34),
+        );
+        let (e0, r0) = pose_error(&prior, &truth);
+        assert!(e0 > 4e-3 && r0 > 2f64.to_radians());
+        let t = track(&surface, &scan, &prior).expect("tracked");
+        let (e, r) = pose_error(&t, &truth);
+        assert!(e < 5e-4 && r < 0.5f64.to_radians(), "{e} m, {r} rad");
+    }
+
+    #[test]
+    fn tracking_refuses_an_empty_neighbourhood() {
+        let surface = box_surface();
+        let truth = Isometry3::translation(0.0, 0.0, 0.02);
+        let scan = visible_scan(&surface, &truth);
+        // a prior 10 cm away: no scan point within the crop, so no estimate
+        let prior = Isometry3::translation(0.1, 0.0, 0.02);
+        assert!(track(&surface, &scan, &prior).is_none());
+    }
 }

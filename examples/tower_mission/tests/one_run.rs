@@ -16,6 +16,9 @@ fn bad_input_exits_2() {
         &["--set", "granite"],
         &["--pool", "some"],
         &["--collider", "spheres"],
+        &["--state", "oracle"],
+        &["--redetect", "icp"],
+        &["--grasp-samples", "0"],
         &["--out", "/proc/no/such/dir"],
     ] {
         let out = bin().args(args).output().expect("run binary");

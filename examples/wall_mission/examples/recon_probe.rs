@@ -147,10 +147,16 @@ fn main() {
     }
     // session 7: the mission's reconstruction with and without the gripper-hole fill
     let boxes = boxes_of(&v);
-    for (label, fill) in [("mission recon, no fill", false), ("mission recon, gripper-hole fill", true)] {
+    for (label, fill) in [
+        ("mission recon, no fill", None),
+        ("fill gap 1.5 cells, near 0.12", Some((1.5, 0.12))),
+        ("fill gap 1.0 cells, near 0.12", Some((1.0, 0.12))),
+        ("fill gap 1.0 cells, near 0.2", Some((1.0, 0.2))),
+        ("fill gap 0.75 cells, near 0.2", Some((0.75, 0.2))),
+    ] {
         let mut cloud = pts.clone();
-        let added = if fill {
-            let f = wall_mission::gripper_hole_fill(&pts, &boxes, cell, 0.12);
+        let added = if let Some((g, near)) = fill {
+            let f = wall_mission::gripper_hole_fill(&pts, &boxes, cell, g * cell, near);
             let n = f.len();
             cloud.extend(f);
             n

@@ -131,6 +131,10 @@ pub struct WallMissionConfig {
     /// stones that moved less than 0.15 m. Off = session 6's behaviour (all rescan points,
     /// measured poses as they came).
     pub consistent_as_built: bool,
+    /// Close the spin scan's holes under the jaws and the palm with the scan's convex
+    /// hull before reconstructing ([`gripper_hole_fill`], gap 1 cell, 0.2 m around the
+    /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
+    pub fill_gripper_holes: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -156,6 +160,7 @@ impl Default for WallMissionConfig {
             // 3.8 m from the cabin axis at 259°, between two slots of the first stock ring
             flip_zone: [-0.714, -3.732],
             consistent_as_built: true,
+            fill_gripper_holes: true,
             quiet: false,
         }
     }
@@ -545,6 +550,44 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             robot.ground = pl;
         }
     }
+    if mission_sim::field::trace_enabled() {
+        // truth, trace only: which simulated stones each segment's points lie nearest to
+        let centres: Vec<Point3<f64>> = (0..cfg.stones)
+            .filter_map(|k| world.site.stone_pose(StoneId(k)).ok())
+            .map(|t| Point3::from(t.translation.vector))
+            .collect();
+        let mut seen = vec![0usize; centres.len()];
+        let mut merged = 0;
+        for sg in &seg.segments {
+            let mut hits = vec![0usize; centres.len()];
+            for &i in &sg.indices {
+                let p = stock[i];
+                if let Some((k, _)) = centres
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| (k, (p - c).xy().norm()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                {
+                    hits[k] += 1;
+                }
+            }
+            let stones: Vec<usize> = (0..hits.len()).filter(|&k| hits[k] >= 20).collect();
+            if stones.len() > 1 {
+                merged += 1;
+                eprintln!(
+                    "[trace] segment of {} points spans stones {stones:?}",
+                    sg.indices.len()
+                );
+            }
+            for k in stones {
+                seen[k] += 1;
+            }
+        }
+        let unseen: Vec<usize> = (0..seen.len()).filter(|&k| seen[k] == 0).collect();
+        eprintln!(
+            "[trace] segmentation vs truth: {merged} segments span several stones; stones in no segment: {unseen:?}"
+        );
+    }
     progress.note(&format!(
         "segmentation: {} segments (stones in the field: {})",
         seg.segments.len(),
@@ -720,7 +763,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             if let Ok(p) = &plan
                 && p.status != WallPlanStatus::Planned
             {
-                eprintln!("[trace] no-solution outcomes: {}", outcome_summary(&p.candidates));
+                eprintln!(
+                    "[trace] no-solution outcomes: {}",
+                    outcome_summary(&p.candidates)
+                );
             }
             ports.align_calls = 0;
             ports.align_seconds = 0.0;
@@ -791,7 +837,15 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             );
         }
         if rec.status == "placed" {
-            as_built_feedback(&world.site, &report, &rec, &mut placed, &terrain, &wcfg, cfg);
+            as_built_feedback(
+                &world.site,
+                &report,
+                &rec,
+                &mut placed,
+                &terrain,
+                &wcfg,
+                cfg,
+            );
         }
         progress.note(&format!(
             "stone {} -> {} {}",
@@ -849,6 +903,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let _ = std::fs::write(cfg.out.join("elevation.svg"), svg);
     let _ = world.site.export(&cfg.out.join("as_built.obj"));
     let _ = world.site.export(&cfg.out.join("as_built.ply"));
+    if cfg.fill_gripper_holes {
+        report.notes.push(
+            "assumption: the spin-scan holes under the jaws and the palm (no ray reaches the stone there; the self-filter cuts 8 cm around the gripper) are closed with the scan's convex hull before reconstruction; the stone's true surface there is unknown".into(),
+        );
+    }
     report.notes.push(
         "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; HEAP's linked jaws close at one common angle (one actuator, torque-limited squeeze; the first jaw to touch pushes the stone horizontally, ray-cast contacts, no jaw bodies); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
     );
@@ -1058,7 +1117,11 @@ fn as_built_feedback(
             let name = if i + 1 == n {
                 rec.name.clone()
             } else {
-                report.stones.get(s.record).map(|r| r.name.clone()).unwrap_or_default()
+                report
+                    .stones
+                    .get(s.record)
+                    .map(|r| r.name.clone())
+                    .unwrap_or_default()
             };
             let truth = find_stone(site, &name)
                 .and_then(|id| site.stone_pose(id).ok())
@@ -1080,7 +1143,9 @@ fn as_built_feedback(
         if let Some(pp) = rec.planned_pose {
             let t = Isometry3::from_parts(
                 Translation3::new(pp[0], pp[1], pp[2]),
-                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(pp[6], pp[3], pp[4], pp[5])),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    pp[6], pp[3], pp[4], pp[5],
+                )),
             );
             if let Some(s) = placed.last()
                 && let Some(tt) = find_stone(site, &rec.name)
@@ -1309,9 +1374,19 @@ fn inventory_stone(
     }
     // ---- reconstruct (TCP frame)
     progress.show("inventory", 0, "reconstruction");
+    let boxes = ctx.world.gripper_body.boxes.clone();
+    // the scan plus the closure of the holes under the jaws and the palm
+    // (`gripper_hole_fill`; an assumption, stated in the report notes)
+    let filled = |cell: f64| {
+        let mut c = cloud.clone();
+        if cfg.fill_gripper_holes {
+            c.extend(gripper_hole_fill(&cloud, &boxes, cell, cell, 0.2));
+        }
+        c
+    };
     let recon = timer.time("reconstruction", || {
-        reconstruct(&cloud, cfg.recon_cell).or_else(|e1| {
-            reconstruct(&cloud, cfg.recon_cell * 1.5).or_else(|e2| {
+        reconstruct(&filled(cfg.recon_cell), cfg.recon_cell).or_else(|e1| {
+            reconstruct(&filled(cfg.recon_cell * 1.5), cfg.recon_cell * 1.5).or_else(|e2| {
                 // last resort: the convex hull of the scan (closed by construction)
                 let hull =
                     Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
@@ -1476,16 +1551,17 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
 /// the tightest convex guess the scan allows: the faces of the scan's convex hull that
 /// span the hole (under a pad that touches the stone: the pad's plane, clipped to the hole
 /// boundary). Returned are samples (`0.5 · cell` apart) of the hull surface that lie more
-/// than `1.5 · cell` from every scan point and within `near` of a gripper box (the
+/// than `gap` from every scan point and within `near` of a gripper box (the
 /// boxes as 8 corners, TCP frame); the scan's other gaps are left alone. The result is
 /// an assumption, not a measurement: it can only overestimate the stone's volume there.
 pub fn gripper_hole_fill(
     cloud: &[Point3<f64>],
     boxes_tcp: &[[Point3<f64>; 8]],
     cell: f64,
+    gap: f64,
     near: f64,
 ) -> Vec<Point3<f64>> {
-    if cloud.len() < 20 || boxes_tcp.is_empty() || !(cell > 0.0) {
+    if cloud.len() < 20 || boxes_tcp.is_empty() || cell.is_nan() || cell <= 0.0 {
         return Vec::new();
     }
     let Ok(hull) = Mesh::convex_hull(cloud) else {
@@ -1497,23 +1573,26 @@ pub fn gripper_hole_fill(
     let boxes: Vec<(Point3<f64>, Point3<f64>)> = boxes_tcp
         .iter()
         .map(|c| {
-            let lo = c.iter().fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
-                Point3::from(a.coords.inf(&p.coords))
-            });
-            let hi = c.iter().fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
-                Point3::from(a.coords.sup(&p.coords))
-            });
+            let lo = c
+                .iter()
+                .fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
+                    Point3::from(a.coords.inf(&p.coords))
+                });
+            let hi = c
+                .iter()
+                .fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
+                    Point3::from(a.coords.sup(&p.coords))
+                });
             (lo, hi)
         })
         .collect();
-    let gap = 1.5 * cell;
     sample_surface(&hull, 0.5 * cell)
         .into_iter()
         .filter(|p| tree.nearest(p).1.sqrt() > gap)
         .filter(|p| {
-            boxes.iter().any(|(lo, hi)| {
-                (0..3).all(|k| p[k] >= lo[k] - near && p[k] <= hi[k] + near)
-            })
+            boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - near && p[k] <= hi[k] + near))
         })
         .collect()
 }
@@ -1676,9 +1755,18 @@ fn place_stone(
         Translation3::from(t_place.translation.vector + Vector3::z() * 0.02),
         t_place.rotation,
     );
-    let moved = timer
-        .time("transfer", || ctx.transfer(&pre))
-        .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)));
+    let moved = timer.time("transfer", || ctx.transfer(&pre)).and_then(|_| {
+        timer.time("place", || {
+            // stop the stroke where the carried stone first presses into a placed
+            // one (load change), instead of shoving the wall aside
+            ctx.move_until_contact(&[pre, release], 0.01)
+                .map(|(k, early)| {
+                    if early && mission_sim::field::trace_enabled() {
+                        eprintln!("[trace] place stroke stopped at contact (sample {k})");
+                    }
+                })
+        })
+    });
     if let Err(e) = moved {
         // put it back in the stock field where it came from
         rec.reason = Some(format!("transfer/place: {e}"));
@@ -1706,8 +1794,10 @@ fn place_stone(
         stage: "release",
         reason: e.to_string(),
     })?;
-    let back = release * Translation3::new(0.8, 0.0, 0.0);
-    let _ = ctx.plan_and_move(&[release, back], true);
+    // back out along the approach from wherever the stroke stopped
+    let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
+    let back = here * Translation3::new(0.8, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[here, back], true);
     timer.time("settle", || {
         mission_sim::field::settle_traced(&mut ctx.world.site, "placed")
     });

@@ -2311,7 +2311,10 @@ mod tests {
         // face 0: course at 0.6 with a 0.2 m wide hole down to 0 (narrower than a stone)
         let mut rim = rim_row(0, &[0.6, 0.6, 0.6, 0.6, 0.0, 0.0, 0.6, 0.6, 0.6, 0.6]);
         // face 1: a 0.5 m wide open stretch at 0.1, stones at 0.7 elsewhere
-        rim.extend(rim_row(1, &[0.7, 0.7, 0.1, 0.1, 0.1, 0.1, 0.1, 0.7, 0.7, 0.7]));
+        rim.extend(rim_row(
+            1,
+            &[0.7, 0.7, 0.1, 0.1, 0.1, 0.1, 0.1, 0.7, 0.7, 0.7],
+        ));
         let (filled, level) = course_profile(&rim, &target, &cfg);
         // the narrow hole is filled to its rims, the open stretch keeps its middle
         assert!((filled[4] - 0.6).abs() < 1e-12 && (filled[5] - 0.6).abs() < 1e-12);
@@ -2323,7 +2326,10 @@ mod tests {
         let near: Vec<usize> = (0..rim.len()).collect();
         let sel = select_course(&rim, &near, &filled, level, 0.3, 2, &cfg);
         assert!(!sel.is_empty());
-        assert!(sel.iter().all(|&i| rim[i].face == 1 && filled[i] <= 0.4 + 1e-9));
+        assert!(
+            sel.iter()
+                .all(|&i| rim[i].face == 1 && filled[i] <= 0.4 + 1e-9)
+        );
         // spread at least two rim spacings apart
         for a in &sel {
             for b in &sel {
