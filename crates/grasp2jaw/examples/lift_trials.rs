@@ -5,6 +5,7 @@
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
+//!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -72,6 +73,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `--support-step-mm N` sets `closing_sim.support_step`.
     if let Some(pc) = get("--support-margin-pct") {
         cfg.planner.closing_sim.support_margin = pc as f64 / 100.0;
+    }
+    if let Some(pc) = get("--support-max-pct") {
+        cfg.planner.closing_sim.support_max_fraction = pc as f64 / 100.0;
     }
     if let Some(mm) = get("--support-step-mm") {
         cfg.planner.closing_sim.support_step = mm as f64 / 1000.0;

@@ -51,8 +51,9 @@ use crate::gripper::{Gripper, Jaw};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::math::Vector;
 use rapier3d_f64::prelude::{
-    CoefficientCombineRule, ColliderBuilder, Group, InteractionGroups, InteractionTestMode, ImpulseJointHandle, JointAxis, MotorModel,
-    PhysicsWorld, RevoluteJointBuilder, RigidBodyBuilder, RigidBodyHandle,
+    CoefficientCombineRule, ColliderBuilder, Group, ImpulseJointHandle, InteractionGroups,
+    InteractionTestMode, JointAxis, MotorModel, PhysicsWorld, RevoluteJointBuilder,
+    RigidBodyBuilder, RigidBodyHandle,
 };
 use serde::{Deserialize, Serialize};
 
@@ -358,9 +359,15 @@ pub fn simulate_closing(
         .iter()
         .map(|p| ground.distance(p))
         .fold(f64::INFINITY, f64::min);
-    let e1 = n.cross(&Vector3::x()).try_normalize(1e-6).unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
+    let e1 = n
+        .cross(&Vector3::x())
+        .try_normalize(1e-6)
+        .unwrap_or_else(|| n.cross(&Vector3::y()).normalize());
     let e2 = n.cross(&e1);
-    let heights: Vec<f64> = object_vertices.iter().map(|p| ground.distance(p) - lowest).collect();
+    let heights: Vec<f64> = object_vertices
+        .iter()
+        .map(|p| ground.distance(p) - lowest)
+        .collect();
     let xy: Vec<[f64; 2]> = object_vertices
         .iter()
         .map(|p| [e1.dot(&p.coords), e2.dot(&p.coords)])
@@ -381,7 +388,8 @@ pub fn simulate_closing(
     // gripper (group 3) only the object.
     let g_ground = InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And);
     let g_object = InteractionGroups::new(Group::GROUP_2, Group::ALL, InteractionTestMode::And);
-    let g_gripper = InteractionGroups::new(Group::GROUP_3, Group::GROUP_2, InteractionTestMode::And);
+    let g_gripper =
+        InteractionGroups::new(Group::GROUP_3, Group::GROUP_2, InteractionTestMode::And);
 
     // Ground: a slab under the raised plane, 100 object sizes wide.
     let rot_ground = UnitQuaternion::rotation_between(&Vector3::z(), &n).unwrap_or_else(|| {
@@ -507,7 +515,11 @@ pub fn simulate_closing(
         if closed_through {
             break;
         }
-        calm = if moving || !at_limit { 0.0 } else { calm + params.dt };
+        calm = if moving || !at_limit {
+            0.0
+        } else {
+            calm + params.dt
+        };
         if calm > 0.3 && t > 0.5 {
             stalled = true;
             break;

@@ -351,6 +351,71 @@ impl Ctx<'_> {
         Ok(())
     }
 
+    /// Like [`Ctx::plan_and_move`] along straight lines, but with the carried stone's load
+    /// watched: the motion stops at the first sample where the carried stone would press
+    /// into another stone deeper than `contact_depth` (HEAP feels that as a load change in
+    /// its cylinders, §4.5.3). Returns how many of the path samples were executed and
+    /// whether it stopped early. Without a carried stone it is `plan_and_move`.
+    ///
+    /// Only the translation along the path is checked (the carried stone's rotation is
+    /// that of the current pose), which holds for the straight place strokes it is for.
+    ///
+    /// # Errors
+    /// An IK or reach failure anywhere on the path (checked before moving), as
+    /// `plan_and_move`.
+    pub fn move_until_contact(
+        &mut self,
+        waypoints: &[Isometry3<f64>],
+        contact_depth: f64,
+    ) -> Result<(usize, bool), String> {
+        let mut path = Vec::new();
+        for w in waypoints.windows(2) {
+            let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
+            if path.is_empty() {
+                path.extend(seg);
+            } else {
+                path.extend(seg.into_iter().skip(1));
+            }
+        }
+        let mut motion = self
+            .robot
+            .rig
+            .check(path, &self.robot.motion)
+            .map_err(|f| {
+                let p = f.t_world_tcp.translation.vector;
+                format!(
+                    "motion: sample {} at r {:.2} m, z {:.2} m: {}",
+                    f.sample,
+                    p.xy().norm(),
+                    p.z,
+                    f.reason
+                )
+            })?;
+        let n = motion.tcp.len();
+        let mut stop = n;
+        if let Some((id, t_tcp_stone)) = self.world.carried {
+            self.world.site.refresh_queries();
+            let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
+            for (k, t) in motion.tcp.iter().enumerate() {
+                let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
+                let d = self
+                    .world
+                    .site
+                    .stone_penetration_shifted(id, &shift)
+                    .map_err(|e| e.to_string())?;
+                if d > contact_depth {
+                    stop = k.max(1);
+                    break;
+                }
+            }
+        }
+        motion.tcp.truncate(stop);
+        motion.q.truncate(stop);
+        self.world.execute(&motion).map_err(|e| e.to_string())?;
+        self.robot.rig.commit(&motion);
+        Ok((stop, stop < n))
+    }
+
     /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
     /// the transport height is lowered step by step until IK accepts the whole path.
     pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {

@@ -101,12 +101,15 @@ impl Default for RelocateConfig {
 }
 
 /// The initial stone field: two staggered arcs in front of the machine (inside HEAP's
-/// straight-down reach, `cargo run -p mission-sim --example reach_map`).
+/// straight-down reach, `cargo run -p mission-sim --example reach_map`). The outer arc is at
+/// 6.1 m: at 6.5 m (until session 6) a grasp off the stone's centre put the pre-grasp pose at
+/// r ≈ 6.8 m, beyond the stick's limit for a vertical approach, so no stone of the outer
+/// arc could ever be picked. Its slots sit between the inner ones (≥ 1.8 m from each).
 pub fn field_slots() -> Vec<[f64; 2]> {
     let mut out = Vec::new();
     for (r, angles) in [
         (4.6f64, [-40.0f64, -13.0, 13.0, 40.0]),
-        (6.5, [-30.0, -10.0, 10.0, 30.0]),
+        (6.1, [-26.0, 0.0, 26.0, 52.0]),
     ] {
         for a in angles {
             let a = a.to_radians();
