@@ -16,7 +16,7 @@ use crate::adapters::IcpAlign;
 use crate::error::SimError;
 use crate::grasping::{GraspOutcome, JawFace, SlipParams, grasp_coupled, measured_load};
 use crate::heap_motion::{
-    GripperBody, HeapRig, Motion, MotionParams, linear_path, transfer_waypoints,
+    GripperBody, HeapRig, Motion, MotionParams, linear_polyline, transfer_waypoints,
 };
 use crate::mesh::Mesh;
 use crate::progress::Progress;
@@ -321,15 +321,7 @@ impl Ctx<'_> {
         linear: bool,
     ) -> Result<(), String> {
         let motion = if linear {
-            let mut path = Vec::new();
-            for w in waypoints.windows(2) {
-                let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
-                if path.is_empty() {
-                    path.extend(seg);
-                } else {
-                    path.extend(seg.into_iter().skip(1));
-                }
-            }
+            let path = linear_polyline(waypoints, self.robot.motion.samples_per_m);
             self.robot.rig.check(path, &self.robot.motion)
         } else {
             self.robot.rig.plan(waypoints, &self.robot.motion)
@@ -368,15 +360,7 @@ impl Ctx<'_> {
         waypoints: &[Isometry3<f64>],
         contact_depth: f64,
     ) -> Result<(usize, bool), String> {
-        let mut path = Vec::new();
-        for w in waypoints.windows(2) {
-            let seg = linear_path(&w[0], &w[1], self.robot.motion.samples_per_m);
-            if path.is_empty() {
-                path.extend(seg);
-            } else {
-                path.extend(seg.into_iter().skip(1));
-            }
-        }
+        let path = linear_polyline(waypoints, self.robot.motion.samples_per_m);
         let mut motion = self
             .robot
             .rig

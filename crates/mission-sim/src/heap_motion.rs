@@ -322,6 +322,18 @@ pub fn linear_path(
         .collect()
 }
 
+/// [`linear_path`] through every waypoint in turn: one straight segment per pair, the shared
+/// ends kept once.
+pub fn linear_polyline(waypoints: &[Isometry3<f64>], samples_per_m: f64) -> Vec<Isometry3<f64>> {
+    let mut path = Vec::new();
+    for w in waypoints.windows(2) {
+        let seg = linear_path(&w[0], &w[1], samples_per_m);
+        let skip = usize::from(!path.is_empty());
+        path.extend(seg.into_iter().skip(skip));
+    }
+    path
+}
+
 /// Cubic Hermite interpolation of TCP positions through `waypoints` (Catmull–Rom tangents
 /// inside, vertical tangents at the two ends), slerp of rotations per segment; about
 /// `samples_per_m` samples per metre, at least 4 per segment, both ends included.
@@ -410,6 +422,22 @@ impl GripperBody {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn linear_polyline_keeps_each_shared_waypoint_once() {
+        let a = Isometry3::translation(0.0, 0.0, 0.0);
+        let b = Isometry3::translation(1.0, 0.0, 0.0);
+        let c = Isometry3::translation(1.0, 2.0, 0.0);
+        let ab = linear_path(&a, &b, 4.0);
+        let bc = linear_path(&b, &c, 4.0);
+        let path = linear_polyline(&[a, b, c], 4.0);
+        assert_eq!(path.len(), ab.len() + bc.len() - 1);
+        assert_eq!(path[ab.len() - 1], b);
+        assert_eq!(*path.last().unwrap(), c);
+        // consecutive samples never repeat (no doubled corner)
+        assert!(path.windows(2).all(|w| w[0] != w[1]));
+        assert!(linear_polyline(&[a], 4.0).is_empty());
+    }
 
     #[test]
     fn hermite_hits_waypoints_and_leaves_vertically() {
