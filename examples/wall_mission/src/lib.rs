@@ -721,16 +721,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     while !inventory.is_empty() {
         k_build += 1;
         progress.show("build", k_build, "planning");
-        let as_built = AsBuilt {
-            terrain: terrain.clone(),
-            placed: placed
-                .iter()
-                .map(|s| PlacedWallStone {
-                    stone: s.wall_stone.clone(),
-                    t_world_stone: s.t_map_model,
-                })
-                .collect(),
-        };
+        let as_built = as_built_of(&terrain, &placed);
         let stones: Vec<WallStone> = inventory
             .iter()
             .map(|s| {
@@ -1086,6 +1077,21 @@ pub fn placed_stone_points(
         .collect()
 }
 
+/// The as-built state the wall planner sees: the terrain map and every placed stone at its
+/// believed (measured) pose.
+fn as_built_of(terrain: &ElevationMap, placed: &[InventoryStone]) -> AsBuilt {
+    AsBuilt {
+        terrain: terrain.clone(),
+        placed: placed
+            .iter()
+            .map(|s| PlacedWallStone {
+                stone: s.wall_stone.clone(),
+                t_world_stone: s.t_map_model,
+            })
+            .collect(),
+    }
+}
+
 /// After a placement: trace how the believed as-built state compares with the truth
 /// (`MISSION_SIM_TRACE`), and, with [`WallMissionConfig::consistent_as_built`], settle the
 /// believed wall in the planner's physics so that no believed stone floats in or
@@ -1166,16 +1172,7 @@ fn as_built_feedback(
     if !cfg.consistent_as_built {
         return;
     }
-    let ab = AsBuilt {
-        terrain: terrain.clone(),
-        placed: placed
-            .iter()
-            .map(|s| PlacedWallStone {
-                stone: s.wall_stone.clone(),
-                t_world_stone: s.t_map_model,
-            })
-            .collect(),
-    };
+    let ab = as_built_of(terrain, placed);
     match drystone_planner::wall::settle_wall(&ab, wcfg, 2.0) {
         Ok(st) => {
             for ((s, t), d) in placed.iter_mut().zip(&st.poses).zip(&st.displacement) {
