@@ -125,14 +125,7 @@ pub fn solve<const NX: usize, const NU: usize>(
     for k in 0..n {
         let mut u = gain[k] * x + ff[k];
         if let Some(b) = bounds {
-            let (lo, hi) = &b[k];
-            let mut hit = false;
-            for i in 0..NU {
-                let c = u[i].clamp(lo[i], hi[i]);
-                hit |= c != u[i];
-                u[i] = c;
-            }
-            clamped_stages += hit as usize;
+            clamped_stages += clamp_input(&mut u, &b[k]) as usize;
         }
         let st = &p.stages[k];
         x = st.a * x + st.b * u + st.c;
@@ -163,6 +156,20 @@ pub(crate) struct LqWorkspace<const NX: usize, const NU: usize> {
     pub clamped_stages: usize,
     /// Scratch: the non-zero entries `(row, column, value)` of one stage's `B̂`.
     pub entries: Vec<(usize, usize, f64)>,
+}
+
+/// Clamps `u` into the box `(lo, hi)` entry by entry; true if any entry was clipped.
+fn clamp_input<const NU: usize>(
+    u: &mut SVector<f64, NU>,
+    (lo, hi): &(SVector<f64, NU>, SVector<f64, NU>),
+) -> bool {
+    let mut hit = false;
+    for i in 0..NU {
+        let c = u[i].clamp(lo[i], hi[i]);
+        hit |= c != u[i];
+        u[i] = c;
+    }
+    hit
 }
 
 /// Size of the position, velocity blocks of [`solve_shooting`]'s state.
@@ -365,14 +372,7 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
     for k in 0..n {
         let mut u = ws.gain[k] * x + ws.ff[k];
         if let Some(b) = bounds {
-            let (lo, hi) = &b[k];
-            let mut hit = false;
-            for i in 0..NU {
-                let c = u[i].clamp(lo[i], hi[i]);
-                hit |= c != u[i];
-                u[i] = c;
-            }
-            clamped_stages += hit as usize;
+            clamped_stages += clamp_input(&mut u, &b[k]) as usize;
         }
         let st = &p.stages[k];
         // x⁺ = T (Â x + B̂ u) + c
