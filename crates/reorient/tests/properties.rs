@@ -141,9 +141,10 @@ proptest! {
         }
     }
 
-    /// The same in the default flipping bed (V-groove): a returned pose settled, touches the
-    /// bed, has its centre of mass over the support polygon of its bed contacts, lies below
-    /// the site ground (inside the trench) and stays put when simulated again.
+    /// The same in the default flipping bed (V-groove), with the re-release check on (as
+    /// mission-sim runs it): a returned pose settled, touches the bed, has its centre of
+    /// mass over the support polygon of its bed contacts, lies below the site ground (inside
+    /// the trench) and stays put when simulated again.
     #[test]
     fn intermediate_pose_in_the_bed_is_settled_and_supported(
         seed in 0u64..1000,
@@ -165,6 +166,10 @@ proptest! {
             max_attempts: 4,
             drop_xy: [0.0, 3.0],
             align_closing_axis: Some(bed.axis_world(&Isometry3::identity())),
+            // "stays put when simulated again" is what the reproducibility check tests;
+            // without it (the default, 0) a marginal pose can be returned: seed 233 of the
+            // regression file settles, then tips 5.5° when simulated again
+            rerelease_height: 0.02,
             ..Default::default()
         };
         let ground = Ground::Solid(solid.clone());
