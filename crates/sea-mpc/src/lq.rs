@@ -85,15 +85,7 @@ pub fn solve<const NX: usize, const NU: usize>(
     bounds: Option<&[(SVector<f64, NU>, SVector<f64, NU>)]>,
 ) -> Result<LqSolution<NX, NU>> {
     let n = p.stages.len();
-    if let Some(b) = bounds
-        && b.len() != n
-    {
-        return Err(SeaMpcError::Dimension {
-            what: "bounds",
-            expected: n,
-            got: b.len(),
-        });
-    }
+    check_bounds_len(bounds, n)?;
     let mut gain = vec![SMatrix::<f64, NU, NX>::zeros(); n];
     let mut ff = vec![SVector::<f64, NU>::zeros(); n];
     let mut pm = p.qf;
@@ -158,6 +150,21 @@ pub(crate) struct LqWorkspace<const NX: usize, const NU: usize> {
     pub entries: Vec<(usize, usize, f64)>,
 }
 
+/// `bounds`, if given, must hold one `(lower, upper)` pair per stage.
+fn check_bounds_len<const NU: usize>(
+    bounds: Option<&[(SVector<f64, NU>, SVector<f64, NU>)]>,
+    n: usize,
+) -> Result<()> {
+    match bounds {
+        Some(b) if b.len() != n => Err(SeaMpcError::Dimension {
+            what: "bounds",
+            expected: n,
+            got: b.len(),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Clamps `u` into the box `(lo, hi)` entry by entry; true if any entry was clipped.
 fn clamp_input<const NU: usize>(
     u: &mut SVector<f64, NU>,
@@ -210,15 +217,7 @@ pub(crate) fn solve_shooting<const NX: usize, const NU: usize>(
             got: NX,
         });
     }
-    if let Some(b) = bounds
-        && b.len() != n
-    {
-        return Err(SeaMpcError::Dimension {
-            what: "bounds",
-            expected: n,
-            got: b.len(),
-        });
-    }
+    check_bounds_len(bounds, n)?;
     ws.gain.resize(n, SMatrix::zeros());
     ws.ff.resize(n, SVector::zeros());
     ws.dx.clear();
