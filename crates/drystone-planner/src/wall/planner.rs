@@ -41,14 +41,9 @@ impl Ground {
     }
 }
 
-/// Builds the current ground surface: the terrain resampled at `cfg.ground_cell` over
-/// the target's plan extent (+ margin), raised to the upper envelope of the placed
-/// stones' convex hulls.
-pub(crate) fn build_ground(
-    target: &WallTarget,
-    as_built: &AsBuilt,
-    cfg: &WallConfig,
-) -> Result<Ground> {
+/// Plan (x, y) extent of the target: the corners of every goal face and the top's vertices,
+/// as `(x0, y0, x1, y1)`.
+fn plan_extent(target: &WallTarget) -> (f64, f64, f64, f64) {
     let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
     for p in target
         .faces
@@ -61,6 +56,18 @@ pub(crate) fn build_ground(
         x1 = x1.max(p.x);
         y1 = y1.max(p.y);
     }
+    (x0, y0, x1, y1)
+}
+
+/// Builds the current ground surface: the terrain resampled at `cfg.ground_cell` over
+/// the target's plan extent (+ margin), raised to the upper envelope of the placed
+/// stones' convex hulls.
+pub(crate) fn build_ground(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    cfg: &WallConfig,
+) -> Result<Ground> {
+    let (x0, y0, x1, y1) = plan_extent(target);
     let m = cfg.ground_margin;
     let mut map = ElevationMap::flat(x0 - m, y0 - m, x1 + m, y1 + m, cfg.ground_cell, 0.0)?;
     for iy in 0..map.ny {
@@ -2013,18 +2020,7 @@ fn rest_height(s: &WallStone) -> f64 {
 /// that covers the point and below the top surface, or below the highest face point
 /// beyond the top's plan extent).
 fn course_share(target: &WallTarget, level: f64, h: f64) -> f64 {
-    let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
-    for p in target
-        .faces
-        .iter()
-        .flat_map(|f| [f.lo, f.hi])
-        .chain(target.top.vertices.iter().copied())
-    {
-        x0 = x0.min(p.x);
-        y0 = y0.min(p.y);
-        x1 = x1.max(p.x);
-        y1 = y1.max(p.y);
-    }
+    let (x0, y0, x1, y1) = plan_extent(target);
     let z_max = target
         .faces
         .iter()
