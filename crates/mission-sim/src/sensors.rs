@@ -274,6 +274,22 @@ pub fn external_cloud(site: &Site, p: &ExternalCloudParams, seed: u64) -> Result
     Ok(out)
 }
 
+/// Axis-aligned bounds `(min, max)` of a set of corner points (e.g. a gripper part's 8 box
+/// corners in its own frame); `(+MAX, −MAX)` when empty.
+pub fn corner_bounds(corners: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
+    let lo = corners
+        .iter()
+        .fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
+            Point3::from(a.coords.inf(&p.coords))
+        });
+    let hi = corners
+        .iter()
+        .fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
+            Point3::from(a.coords.sup(&p.coords))
+        });
+    (lo, hi)
+}
+
 /// Removes points that fall inside any of the given convex boxes (vertex lists as 8 corners of
 /// a box in the frame `t_world_box`), grown by `margin`: the geometric self-filter for the
 /// gripper in a spin scan. Only the robot's own known geometry is used.
@@ -286,16 +302,7 @@ pub fn remove_inside_boxes(
     let frames: Vec<(Isometry3<f64>, Point3<f64>, Point3<f64>)> = boxes
         .iter()
         .map(|(t, c)| {
-            let lo = c
-                .iter()
-                .fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
-                    Point3::from(a.coords.inf(&p.coords))
-                });
-            let hi = c
-                .iter()
-                .fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
-                    Point3::from(a.coords.sup(&p.coords))
-                });
+            let (lo, hi) = corner_bounds(c);
             (t.inverse(), lo, hi)
         })
         .collect();
@@ -324,6 +331,18 @@ pub fn crop_sphere(points: &[Point3<f64>], centre: &Point3<f64>, radius: f64) ->
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn corner_bounds_are_the_componentwise_extremes() {
+        let c = [
+            Point3::new(1.0, -2.0, 0.5),
+            Point3::new(-1.0, 3.0, 0.0),
+            Point3::new(0.0, 0.0, 2.0),
+        ];
+        let (lo, hi) = corner_bounds(&c);
+        assert_eq!(lo, Point3::new(-1.0, -2.0, 0.0));
+        assert_eq!(hi, Point3::new(1.0, 3.0, 2.0));
+    }
     use crate::site::{Decomposition, SiteParams, TerrainParams};
     use crate::stones::{StoneParams, generate};
 

@@ -1569,19 +1569,7 @@ pub fn gripper_hole_fill(
     };
     let boxes: Vec<(Point3<f64>, Point3<f64>)> = boxes_tcp
         .iter()
-        .map(|c| {
-            let lo = c
-                .iter()
-                .fold(Point3::from(Vector3::repeat(f64::MAX)), |a, p| {
-                    Point3::from(a.coords.inf(&p.coords))
-                });
-            let hi = c
-                .iter()
-                .fold(Point3::from(Vector3::repeat(f64::MIN)), |a, p| {
-                    Point3::from(a.coords.sup(&p.coords))
-                });
-            (lo, hi)
-        })
+        .map(|c| mission_sim::sensors::corner_bounds(c))
         .collect();
     sample_surface(&hull, 0.5 * cell)
         .into_iter()
