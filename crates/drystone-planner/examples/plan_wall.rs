@@ -17,7 +17,11 @@
 //! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
 //! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
 //! failed call, 0 = off), `--w-size W` (size term weight), session 7: `--course` / `--no-course` (course rule on / off; default off),
-//! `--course-band M` (0.3), `--course-window M` (0.4), `--w-course-size W` (0.5). Per stone and in the totals, `cpu_seconds` is the process
+//! `--course-band M` (0.3), `--course-window M` (0.4), `--w-course-size W` (0.5); session 8:
+//! `--rim-course` (course level from the rim as in session 7 instead of the section),
+//! `--course-section-window M` (0.6), `--hearting` / `--no-hearting`, `--hearting-cost C`
+//! (0.25), `--hearting-depth M` (0.2), `--hearting-fallback` (hearting only in a last pass
+//! after every band widening failed). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -112,6 +116,21 @@ fn main() {
     cfg.course_band = arg(&args, "--course-band", cfg.course_band);
     cfg.course_window = arg(&args, "--course-window", cfg.course_window);
     cfg.w_course_size = arg(&args, "--w-course-size", cfg.w_course_size);
+    if args.iter().any(|a| a == "--rim-course") {
+        cfg.course_section = false;
+    }
+    cfg.course_section_window = arg(&args, "--course-section-window", cfg.course_section_window);
+    if args.iter().any(|a| a == "--hearting") {
+        cfg.hearting_candidates = true;
+    }
+    if args.iter().any(|a| a == "--no-hearting") {
+        cfg.hearting_candidates = false;
+    }
+    cfg.hearting_cost = arg(&args, "--hearting-cost", cfg.hearting_cost);
+    if args.iter().any(|a| a == "--hearting-fallback") {
+        cfg.hearting_fallback = true;
+    }
+    cfg.hearting_min_depth = arg(&args, "--hearting-depth", cfg.hearting_min_depth);
     if args.iter().any(|a| a == "--no-face-quads") {
         cfg.face_quads = false;
     }
@@ -436,7 +455,7 @@ fn main() {
         "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
-        "config": {"course_rule": cfg.course_rule, "course_band": cfg.course_band,
+        "config": {"course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
                    "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,

@@ -352,6 +352,32 @@ pub struct WallConfig {
     /// volume above the course level) cost nothing, smaller ones up to this weight,
     /// linearly in their volume rank beyond φ. Needs `course_rule`; 0 = off.
     pub w_course_size: f64,
+    /// Where the course rule reads the course level (session 8): `true` = on the ground
+    /// map over the whole wall section (median ground height of the section nodes in
+    /// windows `course_section_window` long along the wall; level = the lowest incomplete
+    /// window; a candidate is dropped when the median ground height under its footprint
+    /// lies more than `course_band` above the level, and its height cost is that height
+    /// above the level); `false` = session 7's rim profile. Only used with `course_rule`.
+    pub course_section: bool,
+    /// Window length along the wall of the section course profile (m; one stone).
+    pub course_section_window: f64,
+    /// Hearting candidates (session 8, beyond the dissertation; `CandidateRoute::Hearting`):
+    /// stones that touch neither goal face, set into the interior gaps of the section
+    /// whose face strips stand at least `hearting_min_depth` above them, scored without
+    /// the face terms but with the constant `hearting_cost`.
+    pub hearting_candidates: bool,
+    /// Most hearting points per call (lowest first).
+    pub hearting_points: usize,
+    /// A ground node is interior when it lies at least this far inside every goal face (m).
+    pub hearting_clearance: f64,
+    /// Both face strips must stand at least this much above a hearting point (m).
+    pub hearting_min_depth: f64,
+    /// Cost of a hearting candidate in place of the face terms (gap and miss share).
+    pub hearting_cost: f64,
+    /// Hearting as the last resort (session 8): when every band widening found no
+    /// solution, one more pass over all rim points at the widest band with the hearting
+    /// candidates added (whatever `hearting_candidates` says). Default off.
+    pub hearting_fallback: bool,
 }
 
 impl Default for WallConfig {
@@ -437,6 +463,14 @@ impl Default for WallConfig {
             course_band: 0.3,
             course_window: 0.4,
             w_course_size: 0.5,
+            course_section: true,
+            course_section_window: 0.6,
+            hearting_candidates: false,
+            hearting_points: 8,
+            hearting_clearance: 0.15,
+            hearting_min_depth: 0.2,
+            hearting_cost: 0.25,
+            hearting_fallback: false,
         }
     }
 }
@@ -466,6 +500,7 @@ impl WallConfig {
             ("valley_step", self.valley_step),
             ("max_wall_creep", self.max_wall_creep),
             ("course_band", self.course_band),
+            ("course_section_window", self.course_section_window),
         ];
         crate::error::check_positive(&pos)?;
         let nonneg = [
@@ -498,6 +533,9 @@ impl WallConfig {
             ("max_rest_angle", self.max_rest_angle),
             ("course_window", self.course_window),
             ("w_course_size", self.w_course_size),
+            ("hearting_clearance", self.hearting_clearance),
+            ("hearting_min_depth", self.hearting_min_depth),
+            ("hearting_cost", self.hearting_cost),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -939,6 +977,9 @@ pub struct WallCostTerms {
     pub course_height_m: f64,
     /// Course size term in [0, 1] (session 7; see `WallConfig::w_course_size`).
     pub course_size_shortfall: f64,
+    /// Hearting cost in place of the face terms (session 8; 0 for face candidates; see
+    /// `WallConfig::hearting_cost`).
+    pub hearting: f64,
     /// Weighted sum.
     pub total: f64,
 }
@@ -998,6 +1039,10 @@ pub enum CandidateRoute {
     /// A candidate of another route that slid or rolled in the physics checks, taken at
     /// the pose it came to rest in (session 6; see `WallConfig::roll_candidates`).
     Rolled,
+    /// A hearting stone: a resting orientation set into an interior gap between the
+    /// placed stones, touching neither goal face (session 8; see
+    /// `WallConfig::hearting_candidates`).
+    Hearting,
 }
 
 /// One evaluated candidate.
@@ -1063,6 +1108,10 @@ pub struct WallPlanStats {
     pub course_band_m: Option<f64>,
     /// Fitted poses dropped by the course rule (`CandidateOutcome::AboveCourse`).
     pub above_course: usize,
+    /// Hearting points found in the last rim band planned (session 8).
+    pub hearting_points: usize,
+    /// Hearting candidates fitted in the last rim band planned (session 8).
+    pub hearting: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

@@ -623,8 +623,24 @@ fn course_rule_keeps_the_next_stone_in_the_lowest_course() {
         }],
     };
     let inv = boxes(2);
+    // session 8's section level: the stone goes onto the ground, not onto the box
+    let v3 = WallConfig {
+        course_rule: true,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &v3, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    assert!(p.stats.course_level_m.unwrap().abs() < 0.02);
+    assert!(p.terms.course_height_m <= v3.course_band + 1e-9);
+    let z = inv[p.stone.unwrap()]
+        .com_pose(&p.t_world_stone)
+        .translation
+        .z;
+    assert!(z < 0.3, "CoM {z}");
+    // session 7's rim level (v1)
     let cfg = WallConfig {
         course_rule: true,
+        course_section: false,
         ..small_cfg()
     };
     let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
@@ -657,4 +673,123 @@ fn course_rule_keeps_the_next_stone_in_the_lowest_course() {
     let q = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
     assert_eq!(q.stats.above_course, 0);
     assert!(q.stats.course_level_m.is_none());
+}
+
+/// A 2 m wall (base 1.4 m) with a row of three 0.6 × 0.4 × 0.4 m boxes along each face
+/// and the interior between them (|y| < 0.2 m) open down to the terrain.
+fn faced_rows() -> (WallTarget, AsBuilt) {
+    let target = WallTarget::double_faced(2.0, 1.0, 1.4, 1.0, Isometry3::identity()).unwrap();
+    let mut placed = Vec::new();
+    for (k, y) in [-0.4, 0.4].into_iter().enumerate() {
+        for (j, x) in [0.35, 1.0, 1.65].into_iter().enumerate() {
+            placed.push(PlacedWallStone {
+                stone: WallStone::new(
+                    format!("row{k}{j}"),
+                    &StoneMesh::cuboid(Vector3::new(0.6, 0.4, 0.4)),
+                    2700.0,
+                )
+                .unwrap(),
+                t_world_stone: Isometry3::translation(x, y, 0.2),
+            });
+        }
+    }
+    (
+        target,
+        AsBuilt {
+            terrain: flat(0.0),
+            placed,
+        },
+    )
+}
+
+#[test]
+fn hearting_candidates_fill_the_interior_between_two_face_rows() {
+    let (target, ab) = faced_rows();
+    let inv = vec![
+        WallStone::new(
+            "heart",
+            &StoneMesh::cuboid(Vector3::new(0.5, 0.3, 0.3)),
+            2700.0,
+        )
+        .unwrap(),
+    ];
+    let cfg = WallConfig {
+        hearting_candidates: true,
+        band_widenings: 0,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert!(p.stats.hearting_points > 0, "{:?}", p.stats);
+    assert!(p.stats.hearting > 0, "{:?}", p.stats);
+    // some hearting candidates that pass the geometric checks sit down in the gap; all pay
+    // the hearting cost instead of the face terms
+    let in_gap: Vec<_> = p
+        .candidates
+        .iter()
+        .filter(|c| c.route == CandidateRoute::Hearting)
+        .filter(|c| {
+            !matches!(
+                c.outcome,
+                CandidateOutcome::OutsideTarget(_)
+                    | CandidateOutcome::BeyondEnds
+                    | CandidateOutcome::NoSupport(_)
+                    | CandidateOutcome::TopNormal(..)
+            )
+        })
+        .collect();
+    assert!(
+        !in_gap.is_empty(),
+        "no hearting candidate passed the geometry"
+    );
+    let low = in_gap
+        .iter()
+        .filter(|c| {
+            let t = inv[c.stone].com_pose(&c.t_world_stone).translation.vector;
+            t.y.abs() < 0.1 && t.z < 0.3
+        })
+        .count();
+    assert!(low > 0, "no hearting candidate down in the gap");
+    for c in &in_gap {
+        assert_eq!(c.terms.hearting, cfg.hearting_cost);
+        assert_eq!(c.terms.gap_face_m3, 0.0);
+        assert_eq!(c.terms.face_miss_fraction, 0.0);
+    }
+    // off: no hearting candidate
+    let off = WallConfig {
+        hearting_candidates: false,
+        ..cfg
+    };
+    let q = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
+    assert!(
+        q.candidates
+            .iter()
+            .all(|c| c.route != CandidateRoute::Hearting)
+    );
+    assert_eq!(q.stats.hearting, 0);
+}
+
+#[test]
+fn section_course_level_sees_the_open_interior_that_the_rim_misses() {
+    // both face rows stand, set 0.1 m back from the face foot: the rim (read 5 cm inside
+    // the face) meets the bare terrain in front of them, but the section's median over
+    // the width reads the rows' top where they cover more than half of it (0.8 of 1.4 m),
+    // so the course level is 0.4 m
+    let (target, ab) = faced_rows();
+    let inv = boxes(1);
+    let cfg = WallConfig {
+        course_rule: true,
+        w_course_size: 0.0,
+        band_widenings: 0,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    let level = p.stats.course_level_m.unwrap();
+    assert!((level - 0.4).abs() < 0.02, "section course level {level}");
+    // on bare ground the level is the terrain
+    let bare = AsBuilt {
+        terrain: flat(0.0),
+        placed: Vec::new(),
+    };
+    let p = plan_next_stone(&target, &bare, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert!(p.stats.course_level_m.unwrap().abs() < 1e-9);
 }

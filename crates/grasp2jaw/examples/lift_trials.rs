@@ -5,7 +5,8 @@
 //! cargo run --release -p grasp2jaw --example lift_trials -- --stones 50 [--seed 1] [--samples 2000] [--rate 240] [--first 0]
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
-//!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5]
+//!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5] [--risk-top 20] [--risk-max-cm2 80]
+//!     [--hold-safety-pct 150]
 //! ```
 
 #[path = "../tests/support/lift_sim.rs"]
@@ -79,6 +80,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Some(mm) = get("--support-step-mm") {
         cfg.planner.closing_sim.support_step = mm as f64 / 1000.0;
+    }
+    // Turn-risk check: `--risk-top N` sets `turn_risk_top` (0 = off),
+    // `--risk-max-cm2 N` sets `turn_risk_max` (cm²).
+    if let Some(k) = get("--risk-top") {
+        cfg.planner.turn_risk_top = k as usize;
+    }
+    if let Some(a) = get("--risk-max-cm2") {
+        cfg.planner.turn_risk_max = a as f64 * 1e-4;
+    }
+    // `--hold-safety-pct N` sets `hold_safety` (percent of the weight).
+    if let Some(pc) = get("--hold-safety-pct") {
+        cfg.planner.hold_safety = pc as f64 / 100.0;
     }
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;

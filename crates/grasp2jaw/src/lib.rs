@@ -16,7 +16,11 @@
 //! 5. ranking cascade: alignment (eq. 5.1), enclosing (eq. 4.6), distance to
 //!    the approach line (eq. 4.7), then (optional, not in the dissertation)
 //!    the best `load_rank_top` re-ranked by their load capacity against the
-//!    object's weight ([`force_closure::load_capacity`]).
+//!    object's weight ([`force_closure::load_capacity`]);
+//! 6. re-ranking checks not in the dissertation: the holding check (on by
+//!    default) and, off by default, the push check ([`push`]), the
+//!    quasi-static turn risk ([`turn_risk`]) and the simulated closing
+//!    ([`closing_sim`]).
 //!
 //! ```
 //! use grasp2jaw::{Gripper, PlannerParams, PlanRequest, SiteInputs, Plane, ObjectModel, plan_grasps};
@@ -59,6 +63,7 @@ pub mod object;
 pub mod plan;
 pub mod push;
 pub mod synthetic;
+pub mod turn_risk;
 
 pub use closing_sim::{ClosingSimParams, ClosingSimResult, simulate_closing};
 pub use cloud::{CloudParams, Plane, PlanningCloud, PointSource, SiteInputs, build_planning_cloud};
@@ -75,3 +80,4 @@ pub use plan::{
     RankedGrasp, StageTimings, detect_hypotheses, plan_grasps,
 };
 pub use push::PushPrediction;
+pub use turn_risk::{TurnIndicators, turn_indicators};

@@ -16,6 +16,7 @@ use crate::grid::PointGrid;
 use crate::gripper::Gripper;
 use crate::object::ObjectModel;
 use crate::push::{PushPrediction, RestingObject};
+use crate::turn_risk::{TurnIndicators, turn_indicators};
 use nalgebra::{Isometry3, Point3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand::seq::index::sample as sample_indices;
@@ -166,6 +167,20 @@ pub struct PlannerParams {
     /// Parameters of the closing simulation of the turn check.
     #[serde(default)]
     pub closing_sim: ClosingSimParams,
+    /// Turn-risk check (not in the dissertation; a choice of this crate, see
+    /// the README's Status for whether it is on by default): among the best
+    /// this many ranks after the holding check (stopping at the first rank
+    /// predicted not to hold), grasps whose [`TurnIndicators::roll_risk`]
+    /// (closing shift × roll lever of the first jaw's push, m²) exceeds
+    /// `turn_risk_max` go after the ones that pass (which keep their order),
+    /// least risk first, before the rest. Quasi-static, no simulation.
+    /// 0 switches it off. Missing in serialized data = 0.
+    #[serde(default)]
+    pub turn_risk_top: usize,
+    /// Largest accepted roll risk of the turn-risk check, m² (default
+    /// 0.008, a choice of this crate; see the README).
+    #[serde(default = "default_turn_risk_max")]
+    pub turn_risk_max: f64,
     /// Cell edge of the point index used for collision queries, m.
     pub grid_cell: f64,
     /// Evaluate hypotheses in parallel with rayon.
@@ -211,6 +226,9 @@ fn default_ground_friction() -> f64 {
 fn default_support_tolerance() -> f64 {
     0.03
 }
+fn default_turn_risk_max() -> f64 {
+    0.008
+}
 fn default_turn_max() -> f64 {
     10f64.to_radians()
 }
@@ -250,6 +268,8 @@ impl Default for PlannerParams {
             turn_check_top: 0,
             turn_max: default_turn_max(),
             closing_sim: ClosingSimParams::default(),
+            turn_risk_top: 0,
+            turn_risk_max: default_turn_risk_max(),
             grid_cell: 0.15,
             parallel: true,
             compute_epsilon: true,
@@ -330,6 +350,7 @@ impl PlannerParams {
         non_negative("ground_friction", self.ground_friction)?;
         non_negative("support_tolerance", self.support_tolerance)?;
         non_negative("turn_max", self.turn_max)?;
+        non_negative("turn_risk_max", self.turn_risk_max)?;
         self.closing_sim.validate()?;
         if !(self.hold_safety.is_finite() && self.hold_safety >= 1.0) {
             return Err(GraspError::InvalidParameter {
@@ -456,6 +477,10 @@ pub struct RankedGrasp {
     /// accepted, outside the checked ranks).
     #[serde(default)]
     pub closing_sim: ClosingSimResult,
+    /// Quasi-static turn indicators at the pick ([`crate::turn_risk`]),
+    /// computed for every grasp (NaN if the contacts coincide).
+    #[serde(default)]
+    pub turn: TurnIndicators,
 }
 
 /// Counts per stage.
@@ -499,6 +524,13 @@ pub struct PlanStats {
     /// Of those, the ones rejected (turned more than `turn_max` or escaped).
     #[serde(default)]
     pub turn_rejected: usize,
+    /// Ranks looked at by the turn-risk check
+    /// ([`PlannerParams::turn_risk_top`]).
+    #[serde(default)]
+    pub turn_risk_checked: usize,
+    /// Of those, the ones moved back (roll risk above `turn_risk_max`).
+    #[serde(default)]
+    pub turn_risk_rejected: usize,
 }
 
 /// Wall-clock time per stage, s.
@@ -886,6 +918,22 @@ pub fn plan_grasps(
                 && (slides || distance <= params.push_tip_free),
         }
     };
+    let centroid_at_pick = t_pick_place * centroid;
+    let turn_at_pick = |h: &Hypothesis| -> TurnIndicators {
+        let c = h.contacts.map(|c| Contact {
+            point: t_pick_place * c.point,
+            normal: t_pick_place.rotation * c.normal,
+        });
+        let t_pick_tcp = t_pick_place * h.t_map_tcp;
+        turn_indicators(
+            &c,
+            &t_pick_tcp,
+            h.closing_shift,
+            &centroid_at_pick,
+            req.pick.ground.as_ref(),
+        )
+        .unwrap_or_default()
+    };
     let mut cands: Vec<RankedGrasp> = free
         .into_iter()
         .map(|(h, m, pick_pose)| {
@@ -925,6 +973,7 @@ pub fn plan_grasps(
                 closing_shift: h.closing_shift,
                 push: predict_push(h, closing_push),
                 closing_sim: ClosingSimResult::default(),
+                turn: turn_at_pick(h),
             }
         })
         .collect();
@@ -1058,6 +1107,28 @@ pub fn plan_grasps(
         ok.append(&mut bad);
         ranked = ok.into_iter().map(|(g, _)| g).collect();
         ranked.extend(rest);
+    }
+    // Turn-risk check (quasi-static) on the leading ranks that hold.
+    if params.turn_risk_top > 0 {
+        let n = ranked
+            .iter()
+            .take(params.turn_risk_top)
+            .take_while(|g| g.hold_capacity.is_nan() || g.hold_capacity >= need)
+            .count();
+        let rest = ranked.split_off(n);
+        let risk = |g: &RankedGrasp| {
+            let r = g.turn.roll_risk();
+            if r.is_nan() { f64::INFINITY } else { r }
+        };
+        let (mut ok, mut bad): (Vec<_>, Vec<_>) = ranked
+            .into_iter()
+            .partition(|g| risk(g) <= params.turn_risk_max);
+        stats.turn_risk_checked = n;
+        stats.turn_risk_rejected = bad.len();
+        bad.sort_by(|a, b| risk(a).total_cmp(&risk(b)));
+        ok.append(&mut bad);
+        ok.extend(rest);
+        ranked = ok;
     }
     // Turn check: simulate the closing at the pick for the best ranks.
     let t_turn = Instant::now();

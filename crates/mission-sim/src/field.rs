@@ -589,6 +589,8 @@ impl Ctx<'_> {
             let mut outcome = None;
             // only grasps whose pick (and place) poses HEAP can reach, with their strokes
             let mut reachable = Vec::new();
+            // why the others were left out: [tilt, pick IK, pre-grasp IK, place IK]
+            let mut why = [0usize; 4];
             for g in &plan.grasps {
                 if reachable.len() >= 4 {
                     break;
@@ -597,14 +599,23 @@ impl Ctx<'_> {
                 // HEAP's rotator tilts only so far: approach within ~50° of straight down
                 let app_pick = g.t_map_tcp_pick.rotation * -Vector3::x();
                 if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
+                    why[0] += 1;
                     continue;
                 }
-                let mut ok =
-                    self.robot.rig.reachable(&g.t_map_tcp_pick) && self.robot.rig.reachable(&pre);
+                let mut ok = self.robot.rig.reachable(&g.t_map_tcp_pick);
+                if !ok {
+                    why[1] += 1;
+                } else if !self.robot.rig.reachable(&pre) {
+                    why[2] += 1;
+                    ok = false;
+                }
                 if ok && place.is_some() {
                     let t_place = g.t_map_tcp_place;
                     let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
                     ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
+                    if !ok {
+                        why[3] += 1;
+                    }
                 }
                 if ok {
                     reachable.push(g.clone());
@@ -613,8 +624,13 @@ impl Ctx<'_> {
             if reachable.is_empty() {
                 return Ok((
                     PickEnd::Failed(format!(
-                        "none of {} grasps is reachable by HEAP from above",
-                        plan.grasps.len()
+                        "none of {} grasps is reachable by HEAP from above (approach tilted > 50° {}, pick IK {}, pre-grasp IK {}, place IK {}; stone at r {:.2} m)",
+                        plan.grasps.len(),
+                        why[0],
+                        why[1],
+                        why[2],
+                        why[3],
+                        t_pick.translation.vector.xy().norm()
                     )),
                     None,
                 ));

@@ -349,6 +349,13 @@ fn main() {
     let verbose = args.iter().any(|a| a == "--verbose");
     let uniform_placement = !args.iter().any(|a| a == "--stable-placement");
     let upper_bound = args.iter().any(|a| a == "--upper-bound");
+    // `--only K`: plan only stone K of the seeded sequence (the same stone, placement and
+    // initial pose as in the full run; the others are drawn but not planned), for diagnosis
+    let only = args
+        .iter()
+        .position(|a| a == "--only")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|s| s.parse::<usize>().ok());
     let fixtures = args
         .iter()
         .position(|a| a == "--fixtures")
@@ -566,6 +573,9 @@ fn main() {
             if attempt < 9 {
                 not_needed_repicks += 1;
             }
+        }
+        if only.is_some_and(|k| k != i) {
+            continue;
         }
         let check_final = PolyhedralGraspCheck {
             gripper: &gripper,
@@ -832,7 +842,11 @@ fn main() {
             }
         }
     }
-    let n = n_stones.max(1) as f64;
+    let n = if only.is_some() {
+        1.0
+    } else {
+        n_stones.max(1) as f64
+    };
     let fails: serde_json::Map<String, serde_json::Value> = failures
         .into_iter()
         .map(|(k, v)| (k, serde_json::Value::from(v)))

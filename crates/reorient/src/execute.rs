@@ -180,11 +180,13 @@ pub fn simulate_flip_on(
                 for c in cols.drain(..) {
                     sim.world.remove_collider(c);
                 }
+                // the opening planned for the release (the gripper's maximum for the usual
+                // grasp)
                 cols = gripper_colliders(
                     &mut sim,
                     g,
                     gripper,
-                    gripper.max_opening,
+                    st.opening.min(gripper.max_opening),
                     cfg.settle.friction,
                 );
                 released = true;

@@ -346,8 +346,21 @@ fn sequence_for(
         push(StepKind::Rotate(i), t, t * t_o_tcp, q_grasp);
     }
     push(StepKind::Place, t_place, t_place * t_o_tcp, q_grasp);
-    push(StepKind::Release, t_place, t_place * t_o_tcp, q_open);
-    push(StepKind::Retreat, t_final, t_place * t_o_tcp * back, q_open);
+    // the jaws open to the grasp's release opening (fully for the usual grasp)
+    let q_release = if regrasp.retreat_vertical {
+        regrasp.release_opening
+    } else {
+        q_open
+    };
+    push(StepKind::Release, t_place, t_place * t_o_tcp, q_release);
+    // back along the approach, or (a grasp whose approach was checked at the pick only)
+    // straight up from the release pose
+    let t_retreat = if regrasp.retreat_vertical {
+        Translation3::new(0.0, 0.0, cfg.retreat) * t_place * t_o_tcp
+    } else {
+        t_place * t_o_tcp * back
+    };
+    push(StepKind::Retreat, t_final, t_retreat, q_release);
     let first_unreachable = steps.iter().find(|s| !s.reachable).map(|s| s.kind);
     FlipSequence {
         steps,
@@ -428,5 +441,41 @@ mod tests {
         let steep_only = |t: &Isometry3<f64>, _: f64| (t.rotation * Vector3::z()).z < -0.95;
         let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &steep_only, &cfg).unwrap();
         assert!(seq.first_unreachable.is_some());
+    }
+
+    #[test]
+    fn vertical_retreat_lifts_the_partly_open_gripper_straight_up() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let t0 = Isometry3::new(Vector3::new(3.0, -2.0, 0.3), Vector3::z() * 0.4);
+        let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * FRAC_PI_2);
+        let g = GripperGeometry::heap_like();
+        let rg = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default())
+            .unwrap()
+            .candidates[0];
+        assert!(!rg.retreat_vertical && rg.release_opening == g.max_opening);
+        let always = |_: &Isometry3<f64>, _: f64| true;
+        let cfg = FlipZoneConfig::default();
+        let step = |s: &FlipSequence, k: StepKind| *s.steps.iter().find(|x| x.kind == k).unwrap();
+        // the usual grasp: fully open, back along the approach
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &always, &cfg).unwrap();
+        let (rel, ret) = (step(&seq, StepKind::Release), step(&seq, StepKind::Retreat));
+        assert_eq!(rel.opening, g.max_opening);
+        let a = rel.t_world_tcp.rotation * Vector3::z();
+        let d = ret.t_world_tcp.translation.vector - rel.t_world_tcp.translation.vector;
+        assert!((d + a * cfg.retreat).norm() < 1e-9, "{d:?}");
+        // a vertical-retreat grasp: opened by the release opening only, lifted straight up
+        let rv = ReorientationGrasp {
+            retreat_vertical: true,
+            release_opening: rg.grasp.opening + 0.1,
+            ..rg
+        };
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rv, &g, &always, &cfg).unwrap();
+        let (rel, ret) = (step(&seq, StepKind::Release), step(&seq, StepKind::Retreat));
+        assert!((rel.opening - (rg.grasp.opening + 0.1)).abs() < 1e-12);
+        assert_eq!(ret.opening, rel.opening);
+        let d = ret.t_world_tcp.translation.vector - rel.t_world_tcp.translation.vector;
+        assert!((d - Vector3::z() * cfg.retreat).norm() < 1e-9, "{d:?}");
+        assert!(ret.t_world_tcp.rotation.angle_to(&rel.t_world_tcp.rotation) < 1e-12);
     }
 }

@@ -40,6 +40,19 @@ pub struct RegraspConfig {
     pub max_com_axis_ratio: f64,
     /// Flip angles below this need no reorientation (rad).
     pub min_flip_angle: f64,
+    /// (session 8) Onto a solid ground: when the approach line cannot start clear of the
+    /// solid at the release, approach at the pick only and retreat straight up after the
+    /// release (see [`ReorientationGrasp::retreat_vertical`]).
+    pub vertical_retreat_fallback: bool,
+    /// (session 8) For a vertical retreat: how far each jaw opens beyond the grasp opening
+    /// to let go (rad, capped at the gripper's `max_opening`).
+    pub release_opening: f64,
+    /// (session 8) Onto a solid ground only: if no candidate exists up to
+    /// `max_drop_offset`, higher releases are tried in steps of `solid_drop_offset_step` up
+    /// to this offset (m; the object then falls into the bed).
+    pub max_drop_offset_solid: f64,
+    /// Step of the higher releases onto a solid ground (m; 0 = off).
+    pub solid_drop_offset_step: f64,
 }
 
 impl Default for RegraspConfig {
@@ -55,6 +68,10 @@ impl Default for RegraspConfig {
             max_jaw_gap: 0.06,
             max_com_axis_ratio: 0.5,
             min_flip_angle: 0.05,
+            vertical_retreat_fallback: true,
+            release_opening: 0.15,
+            max_drop_offset_solid: 0.52,
+            solid_drop_offset_step: 0.1,
         }
     }
 }
@@ -70,6 +87,9 @@ impl RegraspConfig {
         nonneg("max_jaw_gap", self.max_jaw_gap)?;
         nonneg("max_com_axis_ratio", self.max_com_axis_ratio)?;
         nonneg("min_flip_angle", self.min_flip_angle)?;
+        nonneg("release_opening", self.release_opening)?;
+        nonneg("max_drop_offset_solid", self.max_drop_offset_solid)?;
+        nonneg("solid_drop_offset_step", self.solid_drop_offset_step)?;
         if !(self.contact_tolerance.is_finite()
             && self.contact_tolerance > 0.0
             && self.contact_tolerance < self.clearance.max(1e-9))
@@ -139,6 +159,17 @@ pub struct ReorientationGrasp {
     pub jaw_gaps: [f64; 2],
     /// Distance of the centre of mass to the contact axis (m).
     pub com_axis_distance: f64,
+    /// `false` (the usual case): the whole approach line is clear of the ground at the pick
+    /// and at the release, and the open gripper retreats back along the approach after the
+    /// release. `true` (session 8, onto a solid ground only, when the usual approach cannot
+    /// start clear of it): the approach is checked against the initial ground only, the
+    /// gripper at the grasp (closed, and opening) against the solid at the release, and the
+    /// open gripper retreats straight up (world z) from the release pose instead.
+    pub retreat_vertical: bool,
+    /// Opening of each jaw at the release and during the retreat (rad): the gripper's
+    /// `max_opening` for the usual grasp, the grasp opening + [`RegraspConfig::release_opening`]
+    /// for a vertical retreat (a fully open gripper would not fit a flipping bed).
+    pub release_opening: f64,
 }
 
 /// Why no reorientation grasp was found.
@@ -156,6 +187,10 @@ pub enum RegraspFailure {
     OneSidedContact,
     /// The contact axis passes too far from the centre of mass.
     ComOffAxis,
+    /// (session 8) A grasp found with the approach checked at the pick only collides with
+    /// the solid intermediate ground at the release, or its open gripper cannot retreat
+    /// straight up from there.
+    ReleaseBlocked,
 }
 
 /// All valid candidates, best first, or the most common failure.
@@ -277,12 +312,27 @@ fn reorientation_grasp_impl(
     };
     let mut fails: Vec<RegraspFailure> = Vec::new();
     let n_off = cfg.drop_offset_steps;
-    for k in 0..=n_off {
-        let delta = if n_off == 0 {
-            0.0
-        } else {
-            cfg.max_drop_offset * k as f64 / n_off as f64
-        };
+    let mut offsets: Vec<f64> = (0..=n_off)
+        .map(|k| {
+            if n_off == 0 {
+                0.0
+            } else {
+                cfg.max_drop_offset * k as f64 / n_off as f64
+            }
+        })
+        .collect();
+    // onto a solid ground (a flipping bed): higher releases, tried only while nothing works
+    if matches!(target, Target::Solid(_)) && cfg.solid_drop_offset_step > 0.0 {
+        let mut d = cfg.max_drop_offset + cfg.solid_drop_offset_step;
+        while d <= cfg.max_drop_offset_solid + 1e-9 {
+            offsets.push(d);
+            d += cfg.solid_drop_offset_step;
+        }
+    }
+    for (k, &delta) in offsets.iter().enumerate() {
+        if k > n_off && !out.candidates.is_empty() {
+            break;
+        }
         let plane_b = Plane {
             normal: plane_b0.normal,
             offset: plane_b0.offset - delta,
@@ -295,15 +345,22 @@ fn reorientation_grasp_impl(
             out.failure = Some(RegraspFailure::NoFlipNeeded);
             return Ok(out);
         }
-        let obs = match target {
-            Target::Flat(_) => Obstacles::from_planes(&[plane_a, plane_b]),
+        let (obs, split) = match target {
+            Target::Flat(_) => (Obstacles::from_planes(&[plane_a, plane_b]), None),
             Target::Solid(g) => {
                 // the solid at the release pose (object δ higher), in the object frame
                 let t_obj_world =
                     (nalgebra::Translation3::new(0.0, 0.0, delta) * t_world_intermediate).inverse();
-                Obstacles::new(&g.transformed(&t_obj_world))
-                    .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))?
-                    .with_planes(&[plane_a])
+                let release = || {
+                    Obstacles::new(&g.transformed(&t_obj_world))
+                        .ok_or_else(|| ReorientError::BadGround("degenerate block".into()))
+                };
+                let split = PickRelease {
+                    pick: Obstacles::from_planes(&[plane_a]),
+                    release: release()?,
+                    up: t_world_intermediate.rotation.inverse() * Vector3::z(),
+                };
+                (release()?.with_planes(&[plane_a]), Some(split))
             }
         };
         // the in-plane directions are independent: evaluate them in parallel (rayon),
@@ -311,7 +368,7 @@ fn reorientation_grasp_impl(
         let angles = in_plane_angles(cfg, mid.towards_corner.is_some());
         let results: Vec<_> = angles
             .par_iter()
-            .map(|&psi| try_candidate(model, gripper, cfg, &obs, &mid, psi, delta))
+            .map(|&psi| try_candidate(model, gripper, cfg, &obs, split.as_ref(), &mid, psi, delta))
             .collect();
         for r in results {
             out.evaluated += 1;
@@ -332,6 +389,7 @@ fn reorientation_grasp_impl(
         (
             (c.first_contact != FirstContact::Object) as u8,
             (c.drop_offset * 1e3).round() as i64,
+            c.retreat_vertical as u8,
             (c.in_plane_angle.abs() * 1e3).round() as i64,
         )
     };
@@ -379,12 +437,22 @@ fn most_common(f: &[RegraspFailure]) -> Option<RegraspFailure> {
     best.map(|b| b.0)
 }
 
+/// The obstacles of a flip onto a solid ground, split by when they matter: the initial
+/// ground at the pick, the solid at the release (both in the object frame), and the world
+/// up direction at the release in the object frame.
+struct PickRelease {
+    pick: Obstacles,
+    release: Obstacles,
+    up: Vector3<f64>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn try_candidate(
     model: &ObjectModel,
     gripper: &GripperGeometry,
     cfg: &RegraspConfig,
     obs: &Obstacles,
+    split: Option<&PickRelease>,
     mid: &MiddlePlane,
     psi: f64,
     delta: f64,
@@ -404,7 +472,20 @@ fn try_candidate(
     let z = (u * psi.cos() + y.cross(&u) * psi.sin()).normalize();
     let com = model.com();
     let on_plane = com - y * mid.plane.signed_distance(&com);
-    let r = grasp_along_obstacles(model, gripper, cfg, obs, &z, &y, &on_plane)?;
+    let (r, vertical) = match grasp_along_obstacles(model, gripper, cfg, obs, &z, &y, &on_plane) {
+        Ok(r) => (r, None),
+        // the approach line runs into the solid at the release (e.g. a near-horizontal
+        // approach into a bank of a flipping bed): approach at the pick only, then check
+        // the grasp at the release and retreat straight up
+        Err(RegraspFailure::StartBlocked) if split.is_some() && cfg.vertical_retreat_fallback => {
+            let sp = split.ok_or(RegraspFailure::StartBlocked)?;
+            let r = grasp_along_obstacles(model, gripper, cfg, &sp.pick, &z, &y, &on_plane)?;
+            let q = (r.grasp.opening + cfg.release_opening).min(gripper.max_opening);
+            release_check(model, gripper, sp, &r.grasp, q)?;
+            (r, Some(q))
+        }
+        Err(e) => return Err(e),
+    };
     Ok(ReorientationGrasp {
         grasp: r.grasp,
         drop_offset: delta,
@@ -414,7 +495,104 @@ fn try_candidate(
         middle_plane: mid.plane,
         jaw_gaps: r.jaw_gaps,
         com_axis_distance: r.com_axis_distance,
+        retreat_vertical: vertical.is_some(),
+        release_opening: vertical.unwrap_or(gripper.max_opening),
     })
+}
+
+/// At the release (object frame, solid ground lowered by the drop offset): the closed
+/// gripper and the jaws while opening to `q1` stay clear of the solid, and the gripper
+/// opened to `q1` can move straight up by [`RETREAT_CHECK`] without touching the object or
+/// the solid.
+fn release_check(
+    model: &ObjectModel,
+    gripper: &GripperGeometry,
+    sp: &PickRelease,
+    grasp: &Grasp,
+    q1: f64,
+) -> Result<(), RegraspFailure> {
+    let tcp = grasp.t_object_tcp;
+    let q0 = grasp.opening;
+    for k in 0..=3 {
+        let q = q0 + (q1 - q0) * k as f64 / 3.0;
+        let shapes = if k == 0 {
+            GripperShapes::new(gripper, q)
+        } else {
+            GripperShapes::jaws_only(gripper, q)
+        }
+        .ok_or(RegraspFailure::ReleaseBlocked)?;
+        if obstacle_clearance(&shapes, &tcp, &sp.release) < 0.0 {
+            return Err(RegraspFailure::ReleaseBlocked);
+        }
+    }
+    let open = GripperShapes::new(gripper, q1).ok_or(RegraspFailure::ReleaseBlocked)?;
+    let up = sp
+        .up
+        .try_normalize(1e-9)
+        .ok_or(RegraspFailure::ReleaseBlocked)?;
+    if translate_until_contact(&open, &tcp, &up, model, &sp.release, RETREAT_CHECK) < RETREAT_CHECK
+    {
+        return Err(RegraspFailure::ReleaseBlocked);
+    }
+    Ok(())
+}
+
+/// Length of the straight-up retreat checked at the release (m).
+const RETREAT_CHECK: f64 = 0.5;
+
+/// Travel of the gripper from `t_object_tcp` along `dir` (object frame) until it touches
+/// the object or the obstacles, up to `max_travel`.
+fn translate_until_contact(
+    shapes: &GripperShapes,
+    t_object_tcp: &Isometry3<f64>,
+    dir: &Vector3<f64>,
+    model: &ObjectModel,
+    obs: &Obstacles,
+    max_travel: f64,
+) -> f64 {
+    // express the move as an approach along the tcp z axis of a rotated frame
+    let Some(r) = UnitQuaternion::rotation_between(&(t_object_tcp.rotation * Vector3::z()), dir)
+    else {
+        // dir is opposite to the approach
+        let flipped = t_object_tcp.rotation
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        return slide_along(shapes, t_object_tcp, &flipped, model, obs, max_travel);
+    };
+    slide_along(
+        shapes,
+        t_object_tcp,
+        &(r * t_object_tcp.rotation),
+        model,
+        obs,
+        max_travel,
+    )
+}
+
+fn slide_along(
+    shapes: &GripperShapes,
+    t_object_tcp: &Isometry3<f64>,
+    frame: &UnitQuaternion<f64>,
+    model: &ObjectModel,
+    obs: &Obstacles,
+    max_travel: f64,
+) -> f64 {
+    // the parts expressed in a frame whose z axis is the direction of travel
+    let rel = frame.inverse() * t_object_tcp.rotation;
+    let parts: Vec<_> = shapes
+        .parts
+        .iter()
+        .filter_map(|(_, v)| {
+            let pts: Vec<Point3<f64>> = v.iter().map(|p| rel * p).collect();
+            let gv: Vec<_> = pts.iter().map(crate::convert::p2g).collect();
+            parry3d_f64::shape::ConvexPolyhedron::from_convex_hull(&gv).map(|c| (c, pts))
+        })
+        .collect();
+    let moved = GripperShapes {
+        owner: vec![None; parts.len()],
+        parts,
+    };
+    let start = Isometry3::from_parts(t_object_tcp.translation, *frame);
+    slide_until_contact(&moved, &start, model, obs, 0.0, max_travel).0
 }
 
 /// A grasp found by moving the open gripper along a fixed approach and closing it.
@@ -709,5 +887,37 @@ mod tests {
         .unwrap();
         assert!(out.candidates.is_empty());
         assert_eq!(out.failure, Some(RegraspFailure::NoFlipNeeded));
+    }
+
+    #[test]
+    fn translation_until_contact_matches_box_geometry() {
+        // closed gripper pointing down (tcp z = -world z, x = world x), jaw tips 1.3 m
+        // ahead of the tcp; box [-0.5,0.5]x[-0.35,0.35]x[-0.3,0.3]
+        let m = unit_box();
+        let g = crate::model::GripperGeometry::heap_like();
+        let shapes = GripperShapes::new(&g, 0.0).unwrap();
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
+        let none = Obstacles::from_planes(&[]);
+        let above = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.7), rot);
+        // down: the tips (1.3 m ahead, at z = 0.4) touch the top face after 0.1 m
+        let down = translate_until_contact(&shapes, &above, &-Vector3::z(), &m, &none, 2.0);
+        assert!((down - 0.1).abs() < 1e-3, "{down}");
+        // up: nothing in the way
+        let up = translate_until_contact(&shapes, &above, &Vector3::z(), &m, &none, 2.0);
+        assert_eq!(up, 2.0);
+        // a roof at z = 2.2 stops the palm (0.4 m behind the tcp: its top is at z = 2.1)
+        let roof = Plane {
+            normal: -Vector3::z_axis(),
+            offset: -2.2,
+        };
+        let obs = Obstacles::from_planes(&[roof]);
+        let up = translate_until_contact(&shapes, &above, &Vector3::z(), &m, &obs, 2.0);
+        assert!((up - 0.1).abs() < 1e-9, "{up}");
+        // sideways (+x) with the tips below the top face: the tip quad reaches x = 0.181 at
+        // z = 0.3, so it meets the box's top edge (x = -0.5) after 2 - 0.5 - 0.181 m
+        let beside = Isometry3::from_parts(Translation3::new(-2.0, 0.0, 1.5), rot);
+        let side = translate_until_contact(&shapes, &beside, &Vector3::x(), &m, &none, 3.0);
+        let x_tip = 0.43 + (0.11 - 0.43) * (0.35 / 0.45);
+        assert!((side - (2.0 - 0.5 - x_tip)).abs() < 2e-3, "{side}");
     }
 }

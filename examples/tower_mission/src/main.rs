@@ -88,6 +88,12 @@ struct Args {
     redetect: Redetect,
     /// grasp2jaw samples per grasp request.
     grasp_samples: usize,
+    /// How the gripper sits on the arm's flange.
+    mount: Mount,
+    /// Also try each grasp with the jaws swapped.
+    jaw_swap: bool,
+    /// Extra tower searches when no candidate of a search has an executable grasp.
+    search_retries: usize,
 }
 
 /// How the placed stones' poses are measured after every placement.
@@ -147,7 +153,8 @@ enum ColliderModel {
 
 const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
-[--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] [--dump DIR] [--reach-map]";
+[--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
+[--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -162,6 +169,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         state: StateModel::Settled,
         redetect: Redetect::Track,
         grasp_samples: 500,
+        mount: Mount::PalmBack,
+        jaw_swap: true,
+        search_retries: 2,
     };
     let mut out = None;
     let mut cli = Cli::new(argv, USAGE);
@@ -234,6 +244,30 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 a.grasp_samples = cli.value()?;
                 if a.grasp_samples == 0 {
                     return Err(format!("--grasp-samples must be at least 1\n{USAGE}"));
+                }
+            }
+            "--mount" => {
+                a.mount = match cli.raw_value()? {
+                    "preset" => Mount::Preset,
+                    "palm-back" => Mount::PalmBack,
+                    v => {
+                        return Err(format!(
+                            "--mount must be preset or palm-back, got {v}\n{USAGE}"
+                        ));
+                    }
+                }
+            }
+            "--jaw-swap" => {
+                a.jaw_swap = match cli.raw_value()? {
+                    "on" => true,
+                    "off" => false,
+                    v => return Err(format!("--jaw-swap must be on or off, got {v}\n{USAGE}")),
+                }
+            }
+            "--search-retries" => {
+                a.search_retries = cli.value()?;
+                if a.search_retries > 8 {
+                    return Err(format!("--search-retries must be at most 8\n{USAGE}"));
                 }
             }
             "--dump" => a.dump = Some(cli.value()?),
@@ -525,6 +559,48 @@ fn tower_physics(site: &mut Site, cfg: &TowerConfig) {
     site.refresh_queries();
 }
 
+/// Why the arm's IK rejected a grasp (the last pose tried).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum IkFail {
+    PickNoConvergence,
+    PickJointLimits,
+    PlaceNoConvergence,
+    PlaceJointLimits,
+}
+
+impl IkFail {
+    fn classify(at_pick: bool, msg: &str) -> Self {
+        let limits = msg.contains("outside its limits");
+        match (at_pick, limits) {
+            (true, false) => Self::PickNoConvergence,
+            (true, true) => Self::PickJointLimits,
+            (false, false) => Self::PlaceNoConvergence,
+            (false, true) => Self::PlaceJointLimits,
+        }
+    }
+
+    fn key(self) -> &'static str {
+        match self {
+            Self::PickNoConvergence => "pick_no_convergence",
+            Self::PickJointLimits => "pick_joint_limits",
+            Self::PlaceNoConvergence => "place_no_convergence",
+            Self::PlaceJointLimits => "place_joint_limits",
+        }
+    }
+}
+
+/// How the gripper's TCP sits on the arm's flange (`--mount`).
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Mount {
+    /// grasp2jaw's `Gripper::small_arm().t_flange_tcp` as it is: 8 cm along flange z with
+    /// the flange's orientation, i.e. the flange beside the gripper on its hinge axis and
+    /// the arm's tool axis parallel to the hinges (the mission's mount until session 7).
+    Preset,
+    /// Default (session 8): the flange on the back of the palm, 8 cm behind the TCP, its
+    /// tool axis z along the grasp approach (TCP −x).
+    PalmBack,
+}
+
 /// The SEA arm's IK (sea-mpc) as a reachability check of TCP poses.
 struct Arm {
     model: sea_mpc::Model,
@@ -533,15 +609,65 @@ struct Arm {
 }
 
 impl Arm {
-    fn new() -> Result<Self, String> {
+    fn new(mount: Mount) -> Result<Self, String> {
         let urdf = fixtures_dir().join("../urdf/sea_arm.urdf");
         let model = sea_mpc::Model::from_urdf_file(&urdf)
             .map_err(|e| format!("cannot load {}: {e}", urdf.display()))?;
+        let preset = Gripper::small_arm().params().t_flange_tcp;
+        let t_flange_tcp = match mount {
+            Mount::Preset => preset,
+            // the flange at the back of the palm (tcp_to_palm + palm_depth = the preset's
+            // 8 cm), its tool axis z along the approach (TCP −x), hinges along flange x
+            Mount::PalmBack => {
+                let p = Gripper::small_arm().params().clone();
+                Isometry3::from_parts(
+                    Translation3::new(0.0, 0.0, p.tcp_to_palm + p.palm_depth),
+                    UnitQuaternion::from_axis_angle(
+                        &Vector3::y_axis(),
+                        std::f64::consts::FRAC_PI_2,
+                    ),
+                )
+            }
+        };
         Ok(Self {
             model,
             t_world_base: Isometry3::translation(ARM_BASE[0], ARM_BASE[1], ARM_BASE[2]),
-            t_flange_tcp: Gripper::small_arm().params().t_flange_tcp,
+            t_flange_tcp,
         })
+    }
+
+    /// Joint angles for a grasp's pick and place TCP poses. The small gripper is symmetric
+    /// under a half turn about its approach axis (the two jaws swap), so each grasp is
+    /// also tried with both TCP poses turned by π about TCP x (the same contacts, the
+    /// wrist rolled by π). On failure: which pose failed and the IK's message.
+    fn reach_grasp(
+        &self,
+        pick: &Isometry3<f64>,
+        place: &Isometry3<f64>,
+        jaw_swap: bool,
+    ) -> Result<(DVector<f64>, DVector<f64>), (IkFail, String)> {
+        let swap = Isometry3::rotation(Vector3::x() * std::f64::consts::PI);
+        let variants: &[bool] = if jaw_swap { &[false, true] } else { &[false] };
+        let mut last = (IkFail::PickNoConvergence, String::from("no IK variant"));
+        for &s in variants {
+            let (a, b) = if s {
+                (pick * swap, place * swap)
+            } else {
+                (*pick, *place)
+            };
+            let qa = match self.reach(&a) {
+                Ok(q) => q,
+                Err(e) => {
+                    last = (IkFail::classify(true, &e), e);
+                    continue;
+                }
+            };
+            match self.reach(&b) {
+                Ok(qb) => return Ok((qa, qb)),
+                Err(e) => last = (IkFail::classify(false, &e), e),
+            }
+        }
+        Err(last)
     }
 
     /// Joint angles putting the gripper TCP at `t_world_tcp`, within the joint limits.
@@ -615,6 +741,10 @@ struct World {
     redetect: Redetect,
     grasp_samples: usize,
     dump: Option<PathBuf>,
+    /// Try each grasp also with the jaws swapped (TCP turned by π about its x axis).
+    jaw_swap: bool,
+    /// Extra tower searches when no candidate of the first has an executable grasp.
+    search_retries: usize,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -756,8 +886,13 @@ fn executable_grasp(
         pick: site_in(&pick_map, *pick),
         place: site_in(&place_map, *place),
     };
+    // how far the stone turns over between the pick and the place: the angle between the
+    // world's up axis seen in the stone's frame at the two poses (180° = upside down)
+    let up_pick = pick.rotation.inverse() * Vector3::z();
+    let up_place = place.rotation.inverse() * Vector3::z();
     let mut d = json!({
         "stone": w.inv[k].id,
+        "turn_over_deg": up_pick.angle(&up_place).to_degrees(),
         "pick_crop_points": raw.len(),
         "target_points_cut": raw.len() - pick_map.len(),
         "place_crop_points": place_map.len(),
@@ -779,31 +914,32 @@ fn executable_grasp(
         "place_env_points": st.place_env_points,
     });
     let (mut tried, mut pick_fail, mut place_fail) = (0, 0, 0);
+    let mut classes = serde_json::Map::new();
     let mut last_err = None;
     let mut found = None;
     for g in gplan.grasps.iter().take(MAX_IK_GRASPS) {
         tried += 1;
-        let a = match w.arm.reach(&g.t_map_tcp_pick) {
-            Ok(a) => a,
-            Err(e) => {
-                pick_fail += 1;
-                last_err = Some(e);
-                continue;
-            }
-        };
-        match w.arm.reach(&g.t_map_tcp_place) {
-            Ok(b) => {
+        match w
+            .arm
+            .reach_grasp(&g.t_map_tcp_pick, &g.t_map_tcp_place, w.jaw_swap)
+        {
+            Ok((a, b)) => {
                 found = Some((g.rank, a, b));
                 break;
             }
-            Err(e) => {
-                place_fail += 1;
+            Err((class, e)) => {
+                match class {
+                    IkFail::PickNoConvergence | IkFail::PickJointLimits => pick_fail += 1,
+                    IkFail::PlaceNoConvergence | IkFail::PlaceJointLimits => place_fail += 1,
+                }
+                let n = classes.entry(class.key()).or_insert(json!(0));
+                *n = json!(n.as_u64().unwrap_or(0) + 1);
                 last_err = Some(e);
             }
         }
     }
     d["ik"] = json!({"tried": tried, "pick_unreachable": pick_fail,
-        "place_unreachable": place_fail, "last_error": last_err});
+        "place_unreachable": place_fail, "classes": classes, "last_error": last_err});
     d["outcome"] = json!(match (&found, gplan.no_grasp) {
         (Some((r, _, _)), _) => format!("grasp rank {r} reachable"),
         (None, Some(r)) => format!("no grasp ({r:?})"),
@@ -831,7 +967,12 @@ fn reach_map(arm: &Arm) -> String {
                 let n = [0.0, std::f64::consts::FRAC_PI_2]
                     .iter()
                     .filter(|&&yaw| {
-                        let r = UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, yaw);
+                        // grasp2jaw's TCP frame: x back to the palm (up), hinges z
+                        // horizontal at `yaw`, closing y = z × x
+                        let back = Vector3::z();
+                        let hinge = Vector3::new(yaw.cos(), yaw.sin(), 0.0);
+                        let m = nalgebra::Matrix3::from_columns(&[back, hinge.cross(&back), hinge]);
+                        let r = UnitQuaternion::from_matrix(&m);
                         arm.reach(&Isometry3::from_parts(Translation3::new(x, y, z), r))
                             .is_ok()
                     })
@@ -976,73 +1117,103 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let mut candidates: Vec<Value> = Vec::new();
     while state.placed.len() < TOWER && !avail.is_empty() {
         let level = state.placed.len();
-        let t0 = Instant::now();
         state.last_support = top_support(&w.inv, 0.0, &state.placed, &cfg);
-        let plan = match search_tower_pose(&w.inv, &avail, &current, &state, &cfg, rng.random()) {
-            Ok(p) => p,
-            Err(e) => {
-                failure = Some(format!("level {level}: tower search error: {e}"));
-                break;
-            }
-        };
-        clock("tower_search", t0);
-        // the cheapest stone/pose with a grasp the arm reaches at the pick and the place
-        let t0 = Instant::now();
+        // the cheapest stone/pose with a grasp the arm reaches at the pick and the place;
+        // when no candidate of a search has one, search again (up to `search_retries`
+        // times) with the dissertation's restarts only: orientations randomised around
+        // each stone's detected one (θ_init), no face seeds or seats, so the candidates
+        // keep the face that is up on the table and grasps from above stay possible
         let mut chosen = None;
         let mut why = Vec::new();
-        for cand in &plan.per_stone {
-            let Some(pick) = pose_of[cand.stone] else {
-                continue;
+        let mut n_candidates = Vec::new();
+        let mut rejections = Vec::new();
+        let mut search_error = None;
+        for attempt in 0..=w.search_retries {
+            let t0 = Instant::now();
+            let acfg = if attempt == 0 {
+                cfg
+            } else {
+                TowerConfig {
+                    n_face_seeds: 0,
+                    n_seat_seeds: 0,
+                    n_local: 2 * cfg.n_local,
+                    ..cfg
+                }
             };
-            let (res, diag) = executable_grasp(
-                w,
-                &gripper,
-                &gp,
-                table,
-                cand.stone,
-                &pick,
-                &cand.pose,
-                &objects,
-                &tower_scene,
-            );
-            if res.is_none()
-                && let Some(dir) = &w.dump
-            {
-                let path = dir.join(format!(
-                    "request-run{run}-level{level}-{}.json",
-                    w.inv[cand.stone].id
-                ));
-                let mut d = diag.clone();
-                d["dump"] = dump_request(&pick, &cand.pose, &objects, &tower_scene);
-                if let Err(e) =
-                    std::fs::create_dir_all(dir).and_then(|_| std::fs::write(&path, d.to_string()))
+            let plan =
+                match search_tower_pose(&w.inv, &avail, &current, &state, &acfg, rng.random()) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        search_error = Some(format!("level {level}: tower search error: {e}"));
+                        break;
+                    }
+                };
+            clock("tower_search", t0);
+            n_candidates.push(plan.per_stone.len());
+            rejections.push(format!("{:?}", plan.rejections));
+            let t0 = Instant::now();
+            for cand in &plan.per_stone {
+                let Some(pick) = pose_of[cand.stone] else {
+                    continue;
+                };
+                let (res, diag) = executable_grasp(
+                    w,
+                    &gripper,
+                    &gp,
+                    table,
+                    cand.stone,
+                    &pick,
+                    &cand.pose,
+                    &objects,
+                    &tower_scene,
+                );
+                if res.is_none()
+                    && let Some(dir) = &w.dump
                 {
-                    eprintln!("tower_mission: cannot write {}: {e}", path.display());
+                    let path = dir.join(format!(
+                        "request-run{run}-level{level}-search{attempt}-{}.json",
+                        w.inv[cand.stone].id
+                    ));
+                    let mut d = diag.clone();
+                    d["dump"] = dump_request(&pick, &cand.pose, &objects, &tower_scene);
+                    if let Err(e) = std::fs::create_dir_all(dir)
+                        .and_then(|_| std::fs::write(&path, d.to_string()))
+                    {
+                        eprintln!("tower_mission: cannot write {}: {e}", path.display());
+                    }
+                }
+                let mut d = diag;
+                d["level"] = json!(level);
+                d["search"] = json!(attempt);
+                let outcome = d["outcome"].as_str().unwrap_or("").to_string();
+                candidates.push(d);
+                match res {
+                    Some(r) => {
+                        chosen = Some((cand.clone(), r, attempt));
+                        break;
+                    }
+                    None => why.push(format!(
+                        "search {attempt} {}: {outcome}",
+                        w.inv[cand.stone].id
+                    )),
                 }
             }
-            let mut d = diag;
-            d["level"] = json!(level);
-            candidates.push(d);
-            match res {
-                Some(r) => {
-                    chosen = Some((cand.clone(), r));
-                    break;
-                }
-                None => why.push(format!(
-                    "{}: {}",
-                    w.inv[cand.stone].id,
-                    candidates
-                        .last()
-                        .map_or("", |d| d["outcome"].as_str().unwrap_or(""))
-                )),
+            clock("grasp_and_ik", t0);
+            if chosen.is_some() {
+                break;
             }
         }
-        clock("grasp_and_ik", t0);
-        let Some((cand, (grasp_rank, _q_pick, _q_place))) = chosen else {
+        if let Some(e) = search_error
+            && chosen.is_none()
+        {
+            failure = Some(e);
+            break;
+        }
+        let Some((cand, (grasp_rank, _q_pick, _q_place), search_attempt)) = chosen else {
             failure = Some(format!(
-                "level {level}: no executable stone ({} candidates; rejections {:?}; {})",
-                plan.per_stone.len(),
-                plan.rejections,
+                "level {level}: no executable stone ({n_candidates:?} candidates in {} searches; rejections {}; {})",
+                n_candidates.len(),
+                rejections.join(" / "),
                 why.join("; ")
             ));
             break;
@@ -1155,7 +1326,8 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "planned_pose": iso_json(&cand.pose), "refined_pose": iso_json(&est),
             "placement_deviation_m": dev.0, "redetection_error_m": det_err.0,
             "redetection_error_deg": det_err.1.to_degrees(), "redetected": redetected,
-            "grasp_rank": grasp_rank, "settle_displacement_m": moved.0,
+            "grasp_rank": grasp_rank, "search_attempt": search_attempt,
+            "settle_displacement_m": moved.0,
             "settle_rotation_deg": moved.1.to_degrees(), "stands": stands,
             "site_settled": settled.settled,
             "state_drift_m": drift.0, "state_drift_deg": drift.1.to_degrees(),
@@ -1344,7 +1516,7 @@ fn main() -> ExitCode {
         return ExitCode::from(2);
     }
     if args.reach_map {
-        return match Arm::new() {
+        return match Arm::new(args.mount) {
             Ok(arm) => {
                 print!("{}", reach_map(&arm));
                 ExitCode::SUCCESS
@@ -1381,7 +1553,7 @@ fn main() -> ExitCode {
         Ok(World {
             known,
             inv,
-            arm: Arm::new()?,
+            arm: Arm::new(args.mount)?,
             cam: Camera {
                 origin: Point3::new(CAMERA[0], CAMERA[1], CAMERA[2]),
                 target: Point3::new(CAMERA_TARGET[0], CAMERA_TARGET[1], CAMERA_TARGET[2]),
@@ -1392,6 +1564,8 @@ fn main() -> ExitCode {
             redetect: args.redetect,
             grasp_samples: args.grasp_samples,
             dump: args.dump.clone(),
+            jaw_swap: args.jaw_swap,
+            search_retries: args.search_retries,
         })
     }) {
         Ok(w) => w,

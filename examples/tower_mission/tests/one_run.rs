@@ -19,6 +19,10 @@ fn bad_input_exits_2() {
         &["--state", "oracle"],
         &["--redetect", "icp"],
         &["--grasp-samples", "0"],
+        &["--mount", "wrist"],
+        &["--jaw-swap", "maybe"],
+        &["--search-retries", "9"],
+        &["--search-retries", "x"],
         &["--out", "/proc/no/such/dir"],
     ] {
         let out = bin().args(args).output().expect("run binary");

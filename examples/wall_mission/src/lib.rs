@@ -135,6 +135,15 @@ pub struct WallMissionConfig {
     /// hull before reconstructing ([`gripper_hole_fill`], gap 1 cell, 0.2 m around the
     /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
     pub fill_gripper_holes: bool,
+    /// Lay the stock field out on the fixed rings of sessions 1–7 (slots 1.6 m apart on
+    /// rings 1.1 m apart, whatever the stones' sizes; neighbours touch and segment as one).
+    /// Off (default) = [`stock_layout`] with [`WallMissionConfig::stock_gap`].
+    pub stock_rings: bool,
+    /// Clear gap between the footprints of two stock stones, m (footprint = the stone's
+    /// largest horizontal distance from its centre of mass as laid). If the field is too
+    /// small for this gap, the mission lowers it in 0.1 m steps down to 0.15 m and says so
+    /// in `report.json`'s notes.
+    pub stock_gap: f64,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -161,6 +170,8 @@ impl Default for WallMissionConfig {
             flip_zone: [-0.714, -3.732],
             consistent_as_built: true,
             fill_gripper_holes: true,
+            stock_rings: false,
+            stock_gap: 0.5,
             quiet: false,
         }
     }
@@ -175,11 +186,23 @@ impl WallMissionConfig {
         if self.stones == 0 {
             return Err(MissionError::Input("--stones must be at least 1".into()));
         }
-        if self.stones > stock_slots().len() {
+        if self.stock_rings && self.stones > stock_slots().len() {
             return Err(MissionError::Input(format!(
                 "--stones {} exceeds the stock field (at most {} within HEAP's reach)",
                 self.stones,
                 stock_slots().len()
+            )));
+        }
+        if self.stones > 80 {
+            return Err(MissionError::Input(format!(
+                "--stones {} exceeds the stock field (at most 80 within HEAP's reach)",
+                self.stones
+            )));
+        }
+        if !(self.stock_gap.is_finite() && self.stock_gap >= 0.0) {
+            return Err(MissionError::Input(format!(
+                "stock gap {} m must be a finite number >= 0",
+                self.stock_gap
             )));
         }
         let [a, b] = self.mass_range;
@@ -450,8 +473,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     })
     .map_err(|x| e_site(x.to_string()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let slots = stock_slots();
-    for (k, &(x, y)) in slots.iter().enumerate().take(cfg.stones) {
+    let mut stock_stones = Vec::with_capacity(cfg.stones);
+    for k in 0..cfg.stones {
         let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
         let stone = generate(
             &StoneParams {
@@ -462,7 +485,62 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         )
         .map_err(|x| e_site(x.to_string()))?;
         let yaw = rng.random_range(-3.1..3.1);
-        site.lay_stone(&format!("s{k:02}"), &stone, x, y, yaw)
+        stock_stones.push((stone, yaw));
+    }
+    let slots = if cfg.stock_rings {
+        stock_slots()
+    } else {
+        let radii: Vec<f64> = stock_stones
+            .iter()
+            .map(|(s, _)| {
+                s.mesh
+                    .vertices
+                    .iter()
+                    .map(|v| v.coords.xy().norm())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let mut area = StockArea {
+            radius: [3.7, 6.6],
+            inner_edge: 2.95,
+            keep_out_boxes: vec![[
+                wall_centre.x - 0.5 * cfg.wall[0] - 1.0,
+                wall_centre.y - 2.0,
+                wall_centre.x + 0.5 * cfg.wall[0] + 1.0,
+                wall_centre.y + 2.0,
+            ]],
+            keep_out_discs: vec![[cfg.flip_zone[0], cfg.flip_zone[1], 0.9]],
+            step: 0.05,
+        };
+        let mut gap = cfg.stock_gap;
+        loop {
+            match stock_layout(&radii, gap, &area) {
+                Ok(l) => {
+                    report.notes.push(format!(
+                        "stock field: {} stones laid out with footprints >= {gap:.2} m apart \
+                         (footprint radii {:.2}..{:.2} m)",
+                        l.len(),
+                        radii.iter().copied().fold(f64::MAX, f64::min),
+                        radii.iter().copied().fold(0.0, f64::max)
+                    ));
+                    break l;
+                }
+                Err(e) if gap - 0.1 >= 0.15 - 1e-9 => {
+                    report.notes.push(format!("{e}; gap lowered by 0.1 m"));
+                    gap -= 0.1;
+                }
+                // at the smallest gap, the field grows outwards (beyond 6.6 m the
+                // stones are at the edge of HEAP's straight-down reach)
+                Err(e) if area.radius[1] < 7.2 - 1e-9 => {
+                    report.notes.push(format!("{e}; outer radius raised by 0.2 m"));
+                    area.radius[1] += 0.2;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    };
+    for (k, ((stone, yaw), &(x, y))) in stock_stones.iter().zip(&slots).enumerate() {
+        site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
             .map_err(|x| e_site(x.to_string()))?;
         report.stones.push(StoneRecord {
             name: format!("s{k:02}"),
@@ -758,6 +836,26 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     "[trace] no-solution outcomes: {}",
                     outcome_summary(&p.candidates)
                 );
+                // do the candidates physics would settle start inside the placed stones'
+                // hulls or the terrain? The same request once more with physics on one
+                // candidate only, so that the rest come back with their fitted poses
+                let probe_cfg = WallConfig {
+                    max_physics_candidates: 1,
+                    max_physics_rounds: 1,
+                    prescreen_candidates: 0,
+                    ..wcfg.clone()
+                };
+                if let Ok(q) = plan_next_stone(&target, &as_built, &stones, &probe_cfg, &mut ports)
+                {
+                    let pens = start_penetrations(&q.candidates, &stones, &as_built, 12);
+                    eprintln!(
+                        "[trace] fitted start poses of the {} cheapest unsimulated candidates: penetration (terrain m, placed hulls m): {:?}",
+                        pens.len(),
+                        pens.iter()
+                            .map(|(t, h)| format!("({t:.3}, {h:.3})"))
+                            .collect::<Vec<_>>()
+                    );
+                }
             }
             ports.align_calls = 0;
             ports.align_seconds = 0.0;
@@ -1053,6 +1151,36 @@ pub fn terrain_penetration(points: &[Point3<f64>], terrain: &ElevationMap) -> f6
         .fold(0.0, f64::max)
 }
 
+/// For the first `n` candidates of `candidates` that were not simulated (so their pose is
+/// the fitted start pose, in cost order): the deepest penetration of the stone's hull
+/// vertices into the terrain map and into any placed stone's hull, m. Tells whether
+/// candidates that blow apart in the planner's physics started inside something.
+pub fn start_penetrations(
+    candidates: &[drystone_planner::wall::CandidateReport],
+    stones: &[WallStone],
+    as_built: &AsBuilt,
+    n: usize,
+) -> Vec<(f64, f64)> {
+    candidates
+        .iter()
+        .filter(|c| c.outcome == drystone_planner::wall::CandidateOutcome::NotSimulated)
+        .take(n)
+        .filter_map(|c| {
+            let s = stones.get(c.stone)?;
+            let t = s.com_pose(&c.t_world_stone);
+            let pts: Vec<Point3<f64>> = s.hull().vertices.iter().map(|v| t * v).collect();
+            let hull = as_built
+                .placed
+                .iter()
+                .map(|p| {
+                    hull_penetration(&pts, p.stone.hull(), &p.stone.com_pose(&p.t_world_stone))
+                })
+                .fold(0.0, f64::max);
+            Some((terrain_penetration(&pts, &as_built.terrain), hull))
+        })
+        .collect()
+}
+
 /// The points of a rescan that belong to the stone just placed: near its model at the
 /// guess (within `0.2` m, as [`Robot::relocalize`] keeps them), but not within `ground_clear`
 /// above the terrain map and not within `neighbour_clear` of a neighbour's model surface.
@@ -1253,6 +1381,105 @@ fn stock_slots() -> Vec<(f64, f64)> {
         }
     }
     out
+}
+
+/// Where the stock field may put stones (site frame, m), for [`stock_layout`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StockArea {
+    /// Smallest and largest distance of a stone's centre from the cabin axis, m.
+    pub radius: [f64; 2],
+    /// Smallest distance of a stone's footprint from the cabin axis, m (the segmentation
+    /// keeps points farther than 2.8 m).
+    pub inner_edge: f64,
+    /// Axis-aligned boxes `[x_lo, y_lo, x_hi, y_hi]` no footprint may come closer to than
+    /// the gap (the wall's segmentation cut-out).
+    pub keep_out_boxes: Vec<[f64; 4]>,
+    /// Discs `[x, y, radius]` no footprint may come closer to than the gap (the flipping
+    /// zone).
+    pub keep_out_discs: Vec<[f64; 3]>,
+    /// Spacing of the candidate centres along the radius and along the arc, m.
+    pub step: f64,
+}
+
+/// Lays out stones of footprint radii `radii` (m, in the order given) in `area` so that
+/// the footprints of any two are at least `gap` apart and clear of the keep-out regions:
+/// greedy, each stone at the free candidate nearest to the cabin (ties: smallest angle
+/// from 130°, so the field fills ring-like away from the wall). Deterministic.
+///
+/// # Errors
+/// A non-finite or negative radius or gap, a bad area, or a stone that finds no free
+/// candidate (the message says which and how many fitted).
+pub fn stock_layout(
+    radii: &[f64],
+    gap: f64,
+    area: &StockArea,
+) -> Result<Vec<(f64, f64)>, MissionError> {
+    let [r_lo, r_hi] = area.radius;
+    if !(gap.is_finite() && gap >= 0.0) {
+        return Err(MissionError::Input(format!(
+            "stock gap {gap} m must be >= 0"
+        )));
+    }
+    if !(r_lo.is_finite() && r_hi.is_finite() && r_lo > 0.0 && r_hi >= r_lo)
+        || !(area.step.is_finite() && area.step > 1e-3)
+    {
+        return Err(MissionError::Input(format!(
+            "bad stock area: radius {:?}, step {}",
+            area.radius, area.step
+        )));
+    }
+    if let Some((k, r)) = radii
+        .iter()
+        .enumerate()
+        .find(|(_, r)| !(r.is_finite() && **r >= 0.0))
+    {
+        return Err(MissionError::Input(format!(
+            "stone {k}: footprint radius {r} m is not a finite non-negative number"
+        )));
+    }
+    let a0 = 130f64.to_radians();
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(radii.len());
+    for (k, &rho) in radii.iter().enumerate() {
+        let mut found = None;
+        let mut r = r_lo;
+        'radius: while r <= r_hi + 1e-9 {
+            if r - rho >= area.inner_edge {
+                let n = ((std::f64::consts::TAU * r) / area.step).ceil().max(8.0) as usize;
+                for j in 0..n {
+                    let a = a0 + std::f64::consts::TAU * j as f64 / n as f64;
+                    let (x, y) = (r * a.cos(), r * a.sin());
+                    let clear_boxes = area.keep_out_boxes.iter().all(|b| {
+                        let dx = (b[0] - x).max(x - b[2]).max(0.0);
+                        let dy = (b[1] - y).max(y - b[3]).max(0.0);
+                        (dx * dx + dy * dy).sqrt() >= rho + gap
+                    });
+                    let clear_discs = area.keep_out_discs.iter().all(|d| {
+                        ((x - d[0]).powi(2) + (y - d[1]).powi(2)).sqrt() >= d[2] + rho + gap
+                    });
+                    let clear_stones = out.iter().zip(radii).all(|(p, rq)| {
+                        ((x - p.0).powi(2) + (y - p.1).powi(2)).sqrt() >= rho + rq + gap
+                    });
+                    if clear_boxes && clear_discs && clear_stones {
+                        found = Some((x, y));
+                        break 'radius;
+                    }
+                }
+            }
+            r += area.step;
+        }
+        match found {
+            Some(p) => out.push(p),
+            None => {
+                return Err(MissionError::Input(format!(
+                    "stock field full: stone {k} (footprint radius {rho:.2} m) finds no place \
+                     {gap:.2} m clear of the others; {} of {} fitted in radius {r_lo}..{r_hi} m",
+                    out.len(),
+                    radii.len()
+                )));
+            }
+        }
+    }
+    Ok(out)
 }
 
 fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {

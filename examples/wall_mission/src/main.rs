@@ -12,7 +12,7 @@ use mission_sim::cli::Cli;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -35,6 +35,8 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--rotation-weight" => cfg.planner_rotation_weight = cli.value()?,
             "--no-hole-fill" => cfg.fill_gripper_holes = false,
             "--raw-as-built" => cfg.consistent_as_built = false,
+            "--ring-stock" => cfg.stock_rings = true,
+            "--stock-gap" => cfg.stock_gap = cli.value()?,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

@@ -22,6 +22,7 @@ use crate::physics::{add_stone, contacts_between};
 use crate::support::SupportPolygon;
 
 mod seat;
+mod section;
 mod valley;
 
 use super::diagnose;
@@ -674,11 +675,13 @@ impl Ctx<'_> {
         q: &UnitQuaternion<f64>,
         p: &Point3<f64>,
     ) -> (WallCostTerms, Option<CandidateOutcome>) {
-        self.evaluate_with(stone, face, rim_pt, edge_mid, q, p, true)
+        self.evaluate_with(stone, face, rim_pt, edge_mid, q, p, true, false)
     }
 
     /// [`Ctx::evaluate`], optionally without the ground-map support check (for fits
-    /// whose support physics judges with the real contact set).
+    /// whose support physics judges with the real contact set), and for a hearting
+    /// stone (`hearting`: no eq. 7.1, no inward top test, the face terms replaced by
+    /// `cfg.hearting_cost`).
     #[allow(clippy::too_many_arguments)]
     fn evaluate_with(
         &self,
@@ -689,6 +692,7 @@ impl Ctx<'_> {
         q: &UnitQuaternion<f64>,
         p: &Point3<f64>,
         check_support: bool,
+        hearting: bool,
     ) -> (WallCostTerms, Option<CandidateOutcome>) {
         let s = &self.stones[stone];
         let cfg = self.cfg;
@@ -712,7 +716,7 @@ impl Ctx<'_> {
             return (terms, Some(CandidateOutcome::OutsideTarget(worst)));
         }
         // course rule: the stone's lowest point within the band above the course level
-        if let Some((level, band)) = self.course {
+        if let Some((level, band)) = self.course.filter(|_| !cfg.course_section) {
             let zb = hull
                 .vertices
                 .iter()
@@ -727,7 +731,7 @@ impl Ctx<'_> {
         let e = t * edge_mid;
         let d = ((p.x - e.x).powi(2) + (p.y - e.y).powi(2)).sqrt();
         let h = p.z - e.z;
-        if h > 1e-6 && d / h <= cfg.min_d_over_h {
+        if !hearting && h > 1e-6 && d / h <= cfg.min_d_over_h {
             return (terms, Some(CandidateOutcome::DepthRatio(d / h)));
         }
         // static support on the ground map: CoM over the polygon of touching vertices
@@ -769,22 +773,39 @@ impl Ctx<'_> {
         }
         let mut n_top = Vector3::zeros();
         let mut gap_under = 0.0;
+        let mut under: Vec<f64> = Vec::new();
         for iy in 0..ny {
             for ix in 0..nx {
                 let i = ix + nx * iy;
                 if bot[i].is_finite() {
                     let x = gx0 + ix as f64 * cell;
                     let y = gy0 + iy as f64 * cell;
-                    gap_under += (bot[i] - m.height_at(x, y)).max(0.0) * cell * cell;
+                    let g = m.height_at(x, y);
+                    gap_under += (bot[i] - g).max(0.0) * cell * cell;
                     n_top += top[i].1;
+                    under.push(g);
                 }
             }
+        }
+        // course rule on the section (session 8): the ground under the footprint
+        if let Some((level, band)) = self.course.filter(|_| cfg.course_section) {
+            let g = section::median(&mut under).unwrap_or(p.z);
+            if g > level + band + 1e-9 {
+                return (terms, Some(CandidateOutcome::AboveCourse(g - level)));
+            }
+            terms.course_height_m = (g - level).max(0.0);
         }
         let n_top = n_top.try_normalize(1e-12).unwrap_or_else(Vector3::z);
         let e_y = -f.normal;
         let (ey, ez) = (e_y.dot(&n_top), n_top.z);
-        if ey < cfg.min_top_inward || ez <= cfg.min_top_up {
+        if (!hearting && ey < cfg.min_top_inward) || ez <= cfg.min_top_up {
             return (terms, Some(CandidateOutcome::TopNormal(ey, ez)));
+        }
+        let vol = s.mass.volume;
+        if hearting {
+            terms.gap_under_m3 = gap_under;
+            terms.hearting = cfg.hearting_cost;
+            return (self.totals(stone, terms, rim_pt, q, vol), None);
         }
         // outer face: distance to the goal face over the stone's projection on it
         let fc: Vec<Point3<f64>> = hull
@@ -818,7 +839,6 @@ impl Ctx<'_> {
                 miss += 1;
             }
         }
-        let vol = s.mass.volume;
         terms.gap_under_m3 = gap_under;
         terms.gap_face_m3 = gap_face;
         terms.face_miss_fraction = if nodes > 0 {
@@ -831,6 +851,20 @@ impl Ctx<'_> {
         } else {
             0.0
         };
+        (self.totals(stone, terms, rim_pt, q, vol), None)
+    }
+
+    /// The height, rotation and size terms of `terms` and the weighted total.
+    fn totals(
+        &self,
+        stone: usize,
+        mut terms: WallCostTerms,
+        rim_pt: &Point3<f64>,
+        q: &UnitQuaternion<f64>,
+        vol: f64,
+    ) -> WallCostTerms {
+        let cfg = self.cfg;
+        let s = &self.stones[stone];
         terms.height_m = (rim_pt.z - self.zmin_rim).max(0.0);
         terms.rotation_rad = s.current_orientation.map(|c| c.angle_to(q)).unwrap_or(0.0);
         terms.size_shortfall = if self.v_max > 0.0 {
@@ -846,12 +880,13 @@ impl Ctx<'_> {
         };
         terms.total = cfg.w_size * terms.size_shortfall
             + cfg.w_course_size * terms.course_size_shortfall
-            + cfg.w_gap_under * gap_under / vol
-            + cfg.w_gap_face * gap_face / vol
+            + cfg.w_gap_under * terms.gap_under_m3 / vol
+            + cfg.w_gap_face * terms.gap_face_m3 / vol
             + cfg.w_face_miss * terms.face_miss_fraction
+            + terms.hearting
             + cfg.w_height * height
             + cfg.w_rotation * terms.rotation_rad;
-        (terms, None)
+        terms
     }
 }
 
@@ -1265,6 +1300,26 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             plan.reason
         );
     }
+    // hearting as the last resort (session 8): one more pass over every rim point at the
+    // widest band, hearting candidates added
+    if cfg.hearting_fallback && plan.status != WallPlanStatus::Planned {
+        let last = WallConfig {
+            rim_height_band: band,
+            course_band: cfg.course_band * band / cfg.rim_height_band,
+            hearting_candidates: true,
+            ..*cfg
+        };
+        let first = plan.reason.clone();
+        all_reports.append(&mut plan.candidates);
+        tried.clear();
+        plan = plan_band(
+            target, as_built, stones, &last, ports, t0, &mut tried, &base,
+        )?;
+        plan.reason = format!(
+            "{} (hearting fallback at the {band:.2} m band after: {first})",
+            plan.reason
+        );
+    }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
     Ok(plan)
@@ -1410,7 +1465,15 @@ fn plan_band<P: WallPorts + ?Sized>(
         keypoints: rim.iter().filter(|r| r.keypoint).count(),
         ..WallPlanStats::default()
     };
-    let (filled, level) = if cfg.course_rule {
+    let (filled, level) = if cfg.course_rule && cfg.course_section {
+        let prof = section::section_profile(target, &ground, cfg.course_section_window);
+        let f0 = &target.faces[0];
+        let filled = rim
+            .iter()
+            .map(|r| prof.height_near(f0.u_of(&r.point)).unwrap_or(r.point.z))
+            .collect();
+        (filled, prof.level)
+    } else if cfg.course_rule {
         course_profile(&rim, target, cfg)
     } else {
         (Vec::new(), None)
@@ -1586,7 +1649,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         })
         .collect();
     let mut fitted = fitted;
-    let jobs = if cfg.rest_candidates || cfg.valley_candidates {
+    let jobs = if cfg.rest_candidates || cfg.valley_candidates || cfg.hearting_candidates {
         rest_jobs(&ctx)
     } else {
         Vec::new()
@@ -1596,6 +1659,22 @@ fn plan_band<P: WallPorts + ?Sized>(
     }
     if cfg.valley_candidates {
         fitted.extend(valley::valley_candidates(&ctx, &rim, &sel, &jobs));
+    }
+    if cfg.hearting_candidates {
+        let pts = section::hearting_points(
+            target,
+            &ground,
+            cfg.course_section_window,
+            cfg.hearting_clearance,
+            cfg.hearting_min_depth,
+            ctx.course.map(|(l, b)| l + b),
+            2.0 * cfg.hearting_clearance,
+            cfg.hearting_points,
+        );
+        stats.hearting_points = pts.len();
+        let h = hearting_candidates(&ctx, &rim, &sel, &jobs, &pts);
+        stats.hearting = h.len();
+        fitted.extend(h);
     }
     if cfg.seat_candidates {
         let seats = seat::seat_candidates(&ctx, as_built, &rim, &sel);
@@ -1667,8 +1746,16 @@ fn plan_band<P: WallPorts + ?Sized>(
             let q = c.t_world_com.rotation;
             let p = Point3::from(c.t_world_com.translation.vector);
             let rim_pt = rim[c.rim].point;
-            let (terms, outcome) =
-                ctx.evaluate_with(c.stone, c.face, &rim_pt, &c.edge_mid, &q, &p, false);
+            let (terms, outcome) = ctx.evaluate_with(
+                c.stone,
+                c.face,
+                &rim_pt,
+                &c.edge_mid,
+                &q,
+                &p,
+                false,
+                c.route == CandidateRoute::Hearting,
+            );
             if outcome.is_none() {
                 fitted[i].terms = terms;
                 fitted[i].outcome = None;
@@ -1772,6 +1859,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 &q,
                 &p,
                 false,
+                c.route == CandidateRoute::Hearting,
             );
             if outcome.is_none() {
                 fitted.push(Fitted {
@@ -2144,6 +2232,109 @@ fn rest_candidates(
                     }
                 })
                 .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// Hearting candidates (session 8): every resting orientation turned to the first goal
+/// face (`jobs` with face 0: the stone's broad side along the wall) dropped onto the
+/// ground map with its CoM over each hearting point and over the 4 points
+/// `HEART_SHIFT` away along and across the wall, kept inside every goal face; the lowest
+/// drop is evaluated as a hearting stone (and rested on the ground map if unsupported,
+/// without a push to a face). Each candidate is attributed to the nearest selected rim
+/// point (its height term and face).
+fn hearting_candidates(
+    ctx: &Ctx<'_>,
+    rim: &[RimPoint],
+    sel: &[usize],
+    jobs: &[(usize, usize, UnitQuaternion<f64>)],
+    pts: &[section::HeartPoint],
+) -> Vec<Fitted> {
+    const HEART_SHIFT: f64 = 0.1;
+    if pts.is_empty() || sel.is_empty() {
+        return Vec::new();
+    }
+    let target = ctx.target;
+    let m = &ctx.ground.map;
+    let f0 = &target.faces[0];
+    let (au, an) = (f0.axis_u, f0.normal);
+    let nearest = |p: &Point3<f64>| {
+        sel.iter()
+            .copied()
+            .min_by(|&a, &b| {
+                let da = (rim[a].point - p).xy().norm();
+                let db = (rim[b].point - p).xy().norm();
+                da.total_cmp(&db).then(a.cmp(&b))
+            })
+            .unwrap_or(sel[0])
+    };
+    let drop = |rv: &[Vector3<f64>], mut p: Point3<f64>| {
+        for _ in 0..3 {
+            for f in &target.faces {
+                let smax = rv
+                    .iter()
+                    .filter_map(|v| f.signed_distance(&(p + v)))
+                    .fold(f64::NEG_INFINITY, f64::max);
+                if smax.is_finite() && smax > 0.0 {
+                    p -= f.normal * smax;
+                }
+            }
+            let dz = rv
+                .iter()
+                .map(|v| {
+                    let q = p + v;
+                    q.z - m.height_at(q.x, q.y)
+                })
+                .fold(f64::INFINITY, f64::min);
+            p.z -= dz;
+        }
+        p
+    };
+    jobs.par_iter()
+        .filter(|j| j.1 == 0)
+        .flat_map_iter(|&(si, _, q)| {
+            let rv = ctx.rotated_hull(si, &q);
+            let mut out = Vec::new();
+            for hp in pts {
+                let c = hp.point;
+                let mut best: Option<Point3<f64>> = None;
+                for (du, dn) in [(0.0, 0.0), (1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)] {
+                    let s = c + (au * du + an * dn) * HEART_SHIFT;
+                    let p = drop(&rv, Point3::new(s.x, s.y, c.z + 5.0));
+                    if best.is_none_or(|b| p.z < b.z) {
+                        best = Some(p);
+                    }
+                }
+                let Some(p) = best else { continue };
+                let ri = nearest(&c);
+                let face = rim[ri].face;
+                let rim_pt = rim[ri].point;
+                let mid = p;
+                let eval = |q: &UnitQuaternion<f64>, p: &Point3<f64>| {
+                    ctx.evaluate_with(si, face, &rim_pt, &mid, q, p, true, true)
+                };
+                let (mut terms, mut outcome) = eval(&q, &p);
+                let (mut qq, mut pp) = (q, p);
+                if ctx.cfg.rest_unsupported
+                    && matches!(outcome, Some(CandidateOutcome::NoSupport(_)))
+                    && let Some((q2, p2)) = ctx.rest(si, q, p)
+                {
+                    (terms, outcome) = eval(&q2, &p2);
+                    (qq, pp) = (q2, p2);
+                }
+                out.push(Fitted {
+                    route: CandidateRoute::Hearting,
+                    physics_support: false,
+                    stone: si,
+                    face,
+                    rim: ri,
+                    edge_mid: mid,
+                    t_world_com: Isometry3::from_parts(Translation3::from(pp.coords), qq),
+                    terms,
+                    outcome,
+                });
+            }
+            out
         })
         .collect()
 }

@@ -26,7 +26,7 @@
 use grasp2jaw::force_closure::{load_capacity, primitive_wrenches, weight_wrench};
 use grasp2jaw::{
     Contact, FrictionModel, GraspPlan, Gripper, Jaw, ObjectModel, PlanRequest, Plane,
-    PlannerParams, SiteInputs, plan_grasps,
+    PlannerParams, SiteInputs, plan_grasps, turn_indicators,
 };
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -274,6 +274,53 @@ fn plan_diag(
         b.push.accepted,
         plan.stats.push_rejected,
         plan.grasps.len()
+    ));
+    // Quasi-static turn indicators from the planner's own view (model
+    // centroid, ground z = 0), for the top grasp and ranks 1-10.
+    let gp = Plane::new(Vector3::z(), Point3::origin()).ok();
+    let ti = |g: &grasp2jaw::RankedGrasp| {
+        turn_indicators(
+            &g.contacts_place,
+            &g.t_map_tcp_pick,
+            g.closing_shift,
+            &cen,
+            gp.as_ref(),
+        )
+        .unwrap_or_default()
+    };
+    let t0 = ti(b);
+    out.push(format!(
+        "feat: seg {:.2} tilt {:.2} lift_arm {:.4} yaw_arm {:.4} roll_arm {:.4} shift {:.4} mid_h {:.4}",
+        t0.segment_angle.to_degrees(),
+        t0.axis_tilt.to_degrees(),
+        t0.lift_arm,
+        t0.push_yaw_arm,
+        t0.push_roll_arm,
+        t0.shift,
+        t0.mid_height
+    ));
+    let alt: Vec<String> = plan
+        .grasps
+        .iter()
+        .take(10)
+        .map(|g| {
+            let t = ti(g);
+            format!(
+                "{:.1}/{:.1}/{:.3}/{:.3}",
+                t.segment_angle.to_degrees(),
+                t.axis_tilt.to_degrees(),
+                t.lift_arm,
+                t.push_yaw_arm
+            )
+        })
+        .collect();
+    out.push(format!("feat ranks: {}", alt.join(" ")));
+    out.push(format!(
+        "plan turn risk: top {:.4} m^2 (planner's own {:.4}); {} checked, {} rejected",
+        t0.roll_risk(),
+        b.turn.roll_risk(),
+        plan.stats.turn_risk_checked,
+        plan.stats.turn_risk_rejected
     ));
     let cs = &b.closing_sim;
     out.push(format!(
