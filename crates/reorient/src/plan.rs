@@ -595,6 +595,41 @@ impl FlipCtx<'_> {
                 last = PlanFailure::DesiredGraspAfterFlip(Verdict::Collides);
                 continue;
             }
+            // (session 8) a release higher than the usual drop offsets, or one with the
+            // vertical retreat, into a solid bed: the release is simulated (object dropped
+            // from the place pose) and must land within 3 deg / 3 cm of the planned pose
+            if let Some(solid) = onto
+                && (c.retreat_vertical || c.drop_offset > cfg.regrasp.max_drop_offset + 1e-9)
+            {
+                let place = seq
+                    .steps
+                    .iter()
+                    .find(|s| s.kind == StepKind::Place)
+                    .map(|s| s.t_world_object);
+                let lands = match place {
+                    Some(t_place) => {
+                        let s = settle(
+                            self.model,
+                            &Ground::Solid(solid.clone()),
+                            &t_place,
+                            &cfg.intermediate.settle,
+                        )?;
+                        let dc = (s.t_world_object * self.model.com())
+                            - (seq.t_world_final * self.model.com());
+                        s.settled
+                            && s.t_world_object
+                                .rotation
+                                .angle_to(&seq.t_world_final.rotation)
+                                < 3f64.to_radians()
+                            && dc.norm() < 0.03
+                    }
+                    None => false,
+                };
+                if !lands {
+                    last = PlanFailure::NoReorientationGrasp(RegraspFailure::ReleaseBlocked);
+                    continue;
+                }
+            }
             return Ok(Ok(PlannedFlip {
                 regrasp: *c,
                 sequence: seq,

@@ -532,7 +532,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 // at the smallest gap, the field grows outwards (beyond 6.6 m the
                 // stones are at the edge of HEAP's straight-down reach)
                 Err(e) if area.radius[1] < 7.2 - 1e-9 => {
-                    report.notes.push(format!("{e}; outer radius raised by 0.2 m"));
+                    report
+                        .notes
+                        .push(format!("{e}; outer radius raised by 0.2 m"));
                     area.radius[1] += 0.2;
                 }
                 Err(e) => return Err(e),
@@ -843,7 +845,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     max_physics_candidates: 1,
                     max_physics_rounds: 1,
                     prescreen_candidates: 0,
-                    ..wcfg.clone()
+                    ..wcfg
                 };
                 if let Ok(q) = plan_next_stone(&target, &as_built, &stones, &probe_cfg, &mut ports)
                 {
@@ -1420,9 +1422,8 @@ pub fn stock_layout(
             "stock gap {gap} m must be >= 0"
         )));
     }
-    if !(r_lo.is_finite() && r_hi.is_finite() && r_lo > 0.0 && r_hi >= r_lo)
-        || !(area.step.is_finite() && area.step > 1e-3)
-    {
+    let area_ok = r_lo.is_finite() && r_hi.is_finite() && r_lo > 0.0 && r_hi >= r_lo;
+    if !(area_ok && area.step.is_finite() && area.step > 1e-3) {
         return Err(MissionError::Input(format!(
             "bad stock area: radius {:?}, step {}",
             area.radius, area.step

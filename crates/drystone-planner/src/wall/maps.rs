@@ -198,6 +198,19 @@ impl ElevationMap {
         self.heights[ix + self.nx * iy]
     }
 
+    /// Least height of the points `p + v` (`v` in `offsets`) above the map: how far a body
+    /// with these vertex offsets at `p` can drop before it touches (negative: it is in the
+    /// ground already; `+inf` for no offsets).
+    pub(crate) fn min_clearance(&self, p: &Point3<f64>, offsets: &[Vector3<f64>]) -> f64 {
+        offsets
+            .iter()
+            .map(|v| {
+                let q = p + v;
+                q.z - self.height_at(q.x, q.y)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Bilinear height at `(x, y)`, clamped to the grid.
     pub fn height_at(&self, x: f64, y: f64) -> f64 {
         let fx = ((x - self.x0) / self.cell).clamp(0.0, (self.nx - 1) as f64);

@@ -478,14 +478,7 @@ impl Ctx<'_> {
             } else if umax > f.u_range.1 {
                 p -= f.axis_u * (umax - f.u_range.1);
             }
-            let dz = rv
-                .iter()
-                .map(|v| {
-                    let q = p + v;
-                    q.z - self.ground.map.height_at(q.x, q.y)
-                })
-                .fold(f64::INFINITY, f64::min);
-            p.z -= dz;
+            p.z -= self.ground.map.min_clearance(&p, rv);
         }
         p
     }
@@ -2279,14 +2272,7 @@ fn hearting_candidates(
                     p -= f.normal * smax;
                 }
             }
-            let dz = rv
-                .iter()
-                .map(|v| {
-                    let q = p + v;
-                    q.z - m.height_at(q.x, q.y)
-                })
-                .fold(f64::INFINITY, f64::min);
-            p.z -= dz;
+            p.z -= m.min_clearance(&p, rv);
         }
         p
     };

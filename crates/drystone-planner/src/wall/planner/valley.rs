@@ -168,15 +168,7 @@ impl<'a> Slider<'a> {
             } else if u + self.du.1 > f.u_range.1 {
                 p -= f.axis_u * (u + self.du.1 - f.u_range.1);
             }
-            let dz = self
-                .lower
-                .iter()
-                .map(|v| {
-                    let q = p + v;
-                    q.z - m.height_at(q.x, q.y)
-                })
-                .fold(f64::INFINITY, f64::min);
-            p.z -= dz;
+            p.z -= m.min_clearance(&p, &self.lower);
         }
         p
     }
