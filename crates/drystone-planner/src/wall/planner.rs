@@ -1273,6 +1273,19 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     let base = baseline_moves(as_built, cfg)?;
     let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
     let mut all_reports: Vec<CandidateReport> = Vec::new();
+    // one more pass with `pass_cfg`; its reason says why it ran (`why`) and what the
+    // pass before it found
+    let mut replan = |plan: &mut WallPlan,
+                      pass_cfg: &WallConfig,
+                      tried: &mut Vec<usize>,
+                      why: String|
+     -> Result<()> {
+        let first = plan.reason.clone();
+        all_reports.append(&mut plan.candidates);
+        *plan = plan_band(target, as_built, stones, pass_cfg, ports, t0, tried, &base)?;
+        plan.reason = format!("{} ({why} after: {first})", plan.reason);
+        Ok(())
+    };
     for _ in 0..cfg.band_widenings {
         if plan.status == WallPlanStatus::Planned || plan.stats.candidate_rim_points == 0 {
             break;
@@ -1283,15 +1296,8 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             course_band: cfg.course_band * band / cfg.rim_height_band,
             ..*cfg
         };
-        let first = plan.reason.clone();
-        all_reports.append(&mut plan.candidates);
-        plan = plan_band(
-            target, as_built, stones, &wider, ports, t0, &mut tried, &base,
-        )?;
-        plan.reason = format!(
-            "{} (rim band widened to {band:.2} m after: {first})",
-            plan.reason
-        );
+        let why = format!("rim band widened to {band:.2} m");
+        replan(&mut plan, &wider, &mut tried, why)?;
     }
     // hearting as the last resort (session 8): one more pass over every rim point at the
     // widest band, hearting candidates added
@@ -1302,16 +1308,9 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             hearting_candidates: true,
             ..*cfg
         };
-        let first = plan.reason.clone();
-        all_reports.append(&mut plan.candidates);
         tried.clear();
-        plan = plan_band(
-            target, as_built, stones, &last, ports, t0, &mut tried, &base,
-        )?;
-        plan.reason = format!(
-            "{} (hearting fallback at the {band:.2} m band after: {first})",
-            plan.reason
-        );
+        let why = format!("hearting fallback at the {band:.2} m band");
+        replan(&mut plan, &last, &mut tried, why)?;
     }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
