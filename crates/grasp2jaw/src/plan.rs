@@ -919,15 +919,15 @@ pub fn plan_grasps(
         }
     };
     let centroid_at_pick = t_pick_place * centroid;
-    let turn_at_pick = |h: &Hypothesis| -> TurnIndicators {
+    // `t_pick_tcp`: the pick pose the collision stage computed for `h`
+    let turn_at_pick = |h: &Hypothesis, t_pick_tcp: &Isometry3<f64>| -> TurnIndicators {
         let c = h.contacts.map(|c| Contact {
             point: t_pick_place * c.point,
             normal: t_pick_place.rotation * c.normal,
         });
-        let t_pick_tcp = t_pick_place * h.t_map_tcp;
         turn_indicators(
             &c,
-            &t_pick_tcp,
+            t_pick_tcp,
             h.closing_shift,
             &centroid_at_pick,
             req.pick.ground.as_ref(),
@@ -973,7 +973,7 @@ pub fn plan_grasps(
                 closing_shift: h.closing_shift,
                 push: predict_push(h, closing_push),
                 closing_sim: ClosingSimResult::default(),
-                turn: turn_at_pick(h),
+                turn: turn_at_pick(h, &pick_pose),
             }
         })
         .collect();
