@@ -394,8 +394,15 @@ mod tests {
     use crate::synthetic;
     use std::f64::consts::FRAC_PI_2;
 
-    #[test]
-    fn box_flip_sequence_lands_in_intermediate_orientation() {
+    /// A box lying at `t0`, to be turned a quarter about y onto `t1`, and its best
+    /// reorientation grasp for the HEAP-like gripper.
+    fn box_quarter_flip() -> (
+        ObjectModel,
+        Isometry3<f64>,
+        Isometry3<f64>,
+        GripperGeometry,
+        ReorientationGrasp,
+    ) {
         let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
         let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
         let t0 = Isometry3::new(Vector3::new(3.0, -2.0, 0.3), Vector3::z() * 0.4);
@@ -404,6 +411,12 @@ mod tests {
         let rg = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default())
             .unwrap()
             .candidates[0];
+        (m, t0, t1, g, rg)
+    }
+
+    #[test]
+    fn box_flip_sequence_lands_in_intermediate_orientation() {
+        let (m, t0, t1, g, rg) = box_quarter_flip();
         let always = |_: &Isometry3<f64>, _: f64| true;
         let cfg = FlipZoneConfig::default();
         let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &always, &cfg).unwrap();
@@ -445,14 +458,7 @@ mod tests {
 
     #[test]
     fn vertical_retreat_lifts_the_partly_open_gripper_straight_up() {
-        let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
-        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-        let t0 = Isometry3::new(Vector3::new(3.0, -2.0, 0.3), Vector3::z() * 0.4);
-        let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * FRAC_PI_2);
-        let g = GripperGeometry::heap_like();
-        let rg = reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &RegraspConfig::default())
-            .unwrap()
-            .candidates[0];
+        let (m, t0, t1, g, rg) = box_quarter_flip();
         assert!(!rg.retreat_vertical && rg.release_opening == g.max_opening);
         let always = |_: &Isometry3<f64>, _: f64| true;
         let cfg = FlipZoneConfig::default();
