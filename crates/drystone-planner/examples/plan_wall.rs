@@ -120,6 +120,11 @@ fn main() {
         cfg.course_section = false;
     }
     cfg.course_section_window = arg(&args, "--course-section-window", cfg.course_section_window);
+    cfg.course_section_percentile =
+        arg(&args, "--course-percentile", cfg.course_section_percentile);
+    cfg.hearting_share = arg(&args, "--hearting-share", cfg.hearting_share);
+    cfg.big_first_quantile = arg(&args, "--big-first", cfg.big_first_quantile);
+    cfg.big_first_height = arg(&args, "--big-first-height", cfg.big_first_height);
     if args.iter().any(|a| a == "--hearting") {
         cfg.hearting_candidates = true;
     }

@@ -361,6 +361,12 @@ pub struct WallConfig {
     pub course_section: bool,
     /// Window length along the wall of the section course profile (m; one stone).
     pub course_section_window: f64,
+    /// Percentile (in [0, 1)) of the incomplete windows' heights that is the section
+    /// course level (session 9): 0 = the lowest window (session 8's rule, the default);
+    /// e.g. 0.2 = the height below which a fifth of the incomplete windows lie, so a
+    /// hole one window wide that no stone can fill does not hold the level down. Lower
+    /// spots stay fillable (the band only bounds how far above the level a stone sits).
+    pub course_section_percentile: f64,
     /// Hearting candidates (session 8, beyond the dissertation; `CandidateRoute::Hearting`):
     /// stones that touch neither goal face, set into the interior gaps of the section
     /// whose face strips stand at least `hearting_min_depth` above them, scored without
@@ -378,6 +384,21 @@ pub struct WallConfig {
     /// solution, one more pass over all rim points at the widest band with the hearting
     /// candidates added (whatever `hearting_candidates` says). Default off.
     pub hearting_fallback: bool,
+    /// Largest share of hearting candidates in any prefix of the cost-ranked list that
+    /// feeds the physics pre-screen and the physics batches (session 9): when the next
+    /// cheapest candidate is a hearting one and taking it would lift the hearting share
+    /// above this, the next face candidate goes first (while any is left). 1 = no bound
+    /// (session 8's behaviour, the default).
+    pub hearting_share: f64,
+    /// "Big stones first" (session 9; dry-stone practice puts the largest stones in the
+    /// foundation courses): while the lowest rim point of the call lies less than
+    /// `big_first_height` above the bottom of the goal faces, a first pass considers only
+    /// the stones whose volume is at least this quantile (in [0, 1)) of the volumes of
+    /// the stones passed to the call; if it finds no solution, the call continues with
+    /// every stone as without the rule. 0 = off (the default).
+    pub big_first_quantile: f64,
+    /// Height above the bottom of the goal faces below which `big_first_quantile` applies (m).
+    pub big_first_height: f64,
 }
 
 impl Default for WallConfig {
@@ -465,12 +486,16 @@ impl Default for WallConfig {
             w_course_size: 0.5,
             course_section: true,
             course_section_window: 0.6,
+            course_section_percentile: 0.0,
             hearting_candidates: false,
             hearting_points: 8,
             hearting_clearance: 0.15,
             hearting_min_depth: 0.2,
             hearting_cost: 0.25,
             hearting_fallback: false,
+            hearting_share: 1.0,
+            big_first_quantile: 0.0,
+            big_first_height: 1.0,
         }
     }
 }
@@ -536,6 +561,7 @@ impl WallConfig {
             ("hearting_clearance", self.hearting_clearance),
             ("hearting_min_depth", self.hearting_min_depth),
             ("hearting_cost", self.hearting_cost),
+            ("big_first_height", self.big_first_height),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -546,6 +572,19 @@ impl WallConfig {
             ],
             |_| true,
             "must be finite",
+        )?;
+        crate::error::check_range(
+            &[
+                ("course_section_percentile", self.course_section_percentile),
+                ("big_first_quantile", self.big_first_quantile),
+            ],
+            |v| (0.0..1.0).contains(&v),
+            "a fraction in [0, 1)",
+        )?;
+        crate::error::check_range(
+            &[("hearting_share", self.hearting_share)],
+            |v| v > 0.0 && v <= 1.0,
+            "a fraction in (0, 1]",
         )?;
         crate::error::check_range(
             &[

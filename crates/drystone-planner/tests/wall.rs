@@ -793,3 +793,65 @@ fn section_course_level_sees_the_open_interior_that_the_rim_misses() {
     let p = plan_next_stone(&target, &bare, &inv, &cfg, &mut DefaultPorts).unwrap();
     assert!(p.stats.course_level_m.unwrap().abs() < 1e-9);
 }
+
+fn cuboids(sizes: &[[f64; 3]]) -> Vec<WallStone> {
+    sizes
+        .iter()
+        .enumerate()
+        .map(|(i, s)| {
+            WallStone::new(
+                format!("c{i}"),
+                &StoneMesh::cuboid(Vector3::new(s[0], s[1], s[2])),
+                2700.0,
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn big_first_places_a_stone_of_the_larger_half_low_and_falls_back_when_none_fits() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let cfg = WallConfig {
+        big_first_quantile: 0.5,
+        ..small_cfg()
+    };
+    // two small and two larger boxes: only the larger half is eligible in the first pass
+    let inv = cuboids(&[
+        [0.3, 0.25, 0.2],
+        [0.5, 0.4, 0.3],
+        [0.3, 0.25, 0.2],
+        [0.5, 0.4, 0.3],
+    ]);
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    let s = p.stone.unwrap();
+    assert!(s == 1 || s == 3, "stone {s}: {}", p.reason);
+    assert!(p.reason.contains("big stones first"), "{}", p.reason);
+    assert!(p.candidates.iter().all(|c| c.stone == 1 || c.stone == 3));
+    // the large stones cannot fit the 0.8 m base in any orientation: the call falls back
+    // to every stone
+    let inv = cuboids(&[
+        [0.5, 0.4, 0.3],
+        [1.0, 0.95, 0.95],
+        [1.0, 0.95, 0.95],
+        [0.5, 0.4, 0.3],
+    ]);
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    let s = p.stone.unwrap();
+    assert!(s == 0 || s == 3, "stone {s}: {}", p.reason);
+    assert!(p.reason.contains("found nothing"), "{}", p.reason);
+    // a bad quantile is a named config error
+    let e = WallConfig {
+        big_first_quantile: 1.0,
+        ..WallConfig::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("big_first_quantile"), "{e}");
+}

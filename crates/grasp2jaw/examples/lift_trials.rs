@@ -6,14 +6,19 @@
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
 //!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5] [--risk-top 20] [--risk-max-cm2 80]
-//!     [--hold-safety-pct 150]
+//!     [--hold-safety-pct 150] [--ranks 5]
 //! ```
+//!
+//! `--ranks K` executes each of the best `K` ranks of the one plan on the same
+//! (rebuilt) scene and prints one `row` line per executed grasp: outcome,
+//! harness turn while closing, and the planner-side features of that grasp;
+//! the summary then counts lifts per rank and stones with any lifting rank.
 
 #[path = "../tests/support/lift_sim.rs"]
 mod lift_sim;
 
 use grasp2jaw::Gripper;
-use lift_sim::{LiftConfig, Outcome, boulder_dir, load_stones, run_trial};
+use lift_sim::{LiftConfig, Outcome, boulder_dir, load_stones, run_trial, run_trial_ranks};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -112,6 +117,52 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         .position(|a| a == "--ids")
         .and_then(|i| args.get(i + 1))
         .map(|s| s.split(',').map(str::to_string).collect());
+    let ranks = get("--ranks").unwrap_or(0) as usize;
+    if ranks > 0 {
+        let mut per_rank = vec![(0usize, 0usize); ranks];
+        let (mut any, mut stones_run, mut top_ok) = (0usize, 0usize, 0usize);
+        for i in first..(first + n).min(stones.len()) {
+            if ids.as_ref().is_some_and(|l| !l.contains(&stones[i].id)) {
+                continue;
+            }
+            stones_run += 1;
+            let rs = run_trial_ranks(&stones, i, &g, &cfg, seed.wrapping_mul(1000) + i as u64, ranks);
+            let mut lifted_any = false;
+            for r in &rs {
+                let ok = r.outcome == Outcome::Lifted;
+                lifted_any |= ok;
+                if r.rank == 0 && ok {
+                    top_ok += 1;
+                }
+                if let Some(pr) = per_rank.get_mut(r.rank) {
+                    pr.0 += 1;
+                    pr.1 += ok as usize;
+                }
+                let f: Vec<String> = r.features.iter().map(|(k, v)| format!("{k}={v:.4}")).collect();
+                println!(
+                    "row id={} mass={:.0} rank={} lifted={} outcome={:?} slip={:.3} turn_deg={:.2} contact_off={:.3} grasps={} {}",
+                    r.id,
+                    r.mass,
+                    r.rank,
+                    ok as u8,
+                    r.outcome,
+                    r.max_slip,
+                    r.turn_closing.to_degrees(),
+                    r.contact_offset,
+                    r.grasps,
+                    f.join(" ")
+                );
+            }
+            any += lifted_any as usize;
+        }
+        for (k, (tried, ok)) in per_rank.iter().enumerate() {
+            println!("rank {k}: lifted {ok}/{tried}");
+        }
+        println!(
+            "top grasp lifted {top_ok}/{stones_run}; some rank < {ranks} lifted on {any}/{stones_run} stones (seed {seed})"
+        );
+        return Ok(());
+    }
     for i in first..(first + n).min(stones.len()) {
         if ids.as_ref().is_some_and(|l| !l.contains(&stones[i].id)) {
             continue;

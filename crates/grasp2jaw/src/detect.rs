@@ -58,15 +58,17 @@ pub(crate) struct Scratch {
     coupled: [Vec<Lean>; 4],
 }
 
-/// The points (map frame, with ids, in the grid's cell order) that can lie in
-/// the gather box of any orientation of a group sharing the hand's `z` axis:
-/// see [`gather_slab`].
+/// The points (with ids, in the grid's cell order) that can lie in the
+/// gather box of any orientation of a group sharing the hand's `z` axis:
+/// see [`gather_slab`]. Points and cell centres are stored as offsets from
+/// the sample point `p` (`w - p`, computed once per group instead of once
+/// per orientation; the same values).
 #[derive(Debug, Default)]
 pub(crate) struct Slab {
-    points: Vec<(Point3<f64>, u32)>,
-    /// Grid cells of `points` in order: centre, bounding-sphere radius and
-    /// the range of their points in `points`.
-    cells: Vec<(Point3<f64>, f64, u32, u32)>,
+    points: Vec<(Vector3<f64>, u32)>,
+    /// Grid cells of `points` in order: centre offset from `p`,
+    /// bounding-sphere radius and the range of their points in `points`.
+    cells: Vec<(Vector3<f64>, f64, u32, u32)>,
 }
 
 /// Slack of the shared slab test, m: far above the rounding difference
@@ -117,21 +119,23 @@ pub(crate) fn gather_slab(
     let (z0, z1) = (lo.z - SLAB_SLACK, hi.z + SLAB_SLACK);
     let out = &mut slab.points;
     let cells = &mut slab.cells;
-    grid.for_each_cell_in_box(&wlo, &whi, |c, hd, pts, ids| {
-        let cz = z.dot(&(c - p));
+    grid.for_each_cell_in_box_slab(&wlo, &whi, &z, p, z0, z1, |c, hd, pts, ids| {
+        let dc = c - p;
+        let cz = z.dot(&dc);
         if cz < z0 - hd || cz > z1 + hd {
             return true;
         }
         let start = out.len() as u32;
         for (w, &id) in pts.iter().zip(ids) {
-            let qz = z.dot(&(w - p));
+            let d = w - p;
+            let qz = z.dot(&d);
             if qz >= z0 && qz <= z1 {
-                out.push((*w, id));
+                out.push((d, id));
             }
         }
         let end = out.len() as u32;
         if end > start {
-            cells.push((*c, hd, start, end));
+            cells.push((dc, hd, start, end));
         }
         true
     });
@@ -576,8 +580,15 @@ impl EdgeSet {
     }
 
     /// Same result as [`Prism::entry_along_x`] for `(x, y, z)`.
-    #[inline]
+    #[cfg(test)]
     fn entry(&self, x: f64, y: f64, z: f64) -> Option<f64> {
+        self.entry_below(x, y, z, f64::INFINITY)
+    }
+
+    /// [`Self::entry`] if it is below `limit`, else `None` (a stroke of
+    /// `limit` or longer cannot shorten the sweep's current one).
+    #[inline]
+    fn entry_below(&self, x: f64, y: f64, z: f64, limit: f64) -> Option<f64> {
         if z.abs() > self.half_height {
             return None;
         }
@@ -589,6 +600,9 @@ impl EdgeSet {
         let mut lo = 0.0_f64;
         for &(nx, ny, d) in &self.lower[..self.n_lower] {
             lo = lo.max((d - (nx * x + ny * y)) / nx);
+        }
+        if lo >= limit {
+            return None;
         }
         for &(nx, ny, d) in &self.upper[..self.n_upper] {
             if (d - (nx * x + ny * y)) / nx < lo {
@@ -800,14 +814,14 @@ pub(crate) fn try_orientation(
     // exact, and the points of the other cells are visited in the same
     // order as before. The closing's point list is built afterwards.
     'cells: for &(c, hd, a, b) in &slab.cells {
-        let cq = rt * (c - p);
+        let cq = mat_vec(&rt, c);
         let rad = hd + CELL_SLACK;
         if !sphere_meets_box(&cq, rad, lo, hi) || !st.cell_may_hit(&cq, rad, model) {
             continue;
         }
         for (w, id) in &slab.points[a as usize..b as usize] {
             let id = *id;
-            let q = rt * (w - p);
+            let q = mat_vec(&rt, w);
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
@@ -848,7 +862,7 @@ pub(crate) fn try_orientation(
                     if qsx < x0 || qsx > x1 || q.y < y0 || q.y > y1 {
                         continue;
                     }
-                    if let Some(t) = model.jaws[k][j - 1].entry(qsx, q.y, q.z)
+                    if let Some(t) = model.jaws[k][j - 1].entry_below(qsx, q.y, q.z, st.entry[k])
                         && st.hit(k, t, is_target, model)
                     {
                         break;
@@ -912,7 +926,7 @@ pub(crate) fn try_orientation(
         let x_lo = sh_lo + gp.tcp_to_palm - gp.jaw_length - 1e-9;
         let x_hi = sh_hi + gp.tcp_to_palm + 1e-9;
         for &(c, hd, a, b) in &slab.cells {
-            let cq = rt * (c - p);
+            let cq = mat_vec(&rt, c);
             let rad = hd + CELL_SLACK;
             if !sphere_meets_box(&cq, rad, lo, hi)
                 || cq.z.abs() - rad > hw_jaw
@@ -922,7 +936,7 @@ pub(crate) fn try_orientation(
                 continue;
             }
             for (w, id) in &slab.points[a as usize..b as usize] {
-                let q = rt * (w - p);
+                let q = mat_vec(&rt, w);
                 if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
                     && q.z.abs() <= hw_jaw
                     && q.x >= x_lo
@@ -1065,6 +1079,20 @@ pub fn stroke_is_free(
         true
     });
     free
+}
+
+/// `m * v`, written out with the same operations in the same order as
+/// nalgebra's product of a static 3 × 3 matrix and a vector (column by
+/// column: `(m₀ v₀ + m₁ v₁) + m₂ v₂` per row), so the results are the same
+/// to the bit, without the generic product's overhead in the hot loops.
+#[inline(always)]
+fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
+    let (x, y, z) = (v.x, v.y, v.z);
+    Vector3::new(
+        m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * z,
+        m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * z,
+        m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * z,
+    )
 }
 
 /// Whether a sphere (centre `c`, radius `rad`) can overlap the box
@@ -1269,7 +1297,10 @@ mod tests {
                 let from_slab: Vec<u32> = slab
                     .points
                     .iter()
-                    .filter(|(w, _)| inside(&rt, w))
+                    .filter(|(d, _)| {
+                        let q = rt * d;
+                        (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
+                    })
                     .map(|&(_, id)| id)
                     .collect();
                 assert!(!own.is_empty());

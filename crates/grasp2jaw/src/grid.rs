@@ -159,6 +159,87 @@ impl PointGrid {
         }
     }
 
+    /// Like [`Self::for_each_cell_in_box`], restricted to the cells whose
+    /// centre `c` may satisfy `z0 - h <= axis · (c - p) <= z1 + h` (`h` the
+    /// cell's half diagonal): per row of cells along `x` only the range of
+    /// `i` where that can hold (widened by one cell on each side) is
+    /// visited. The cells visited are a superset of those meeting the slab
+    /// and come in the same order as in [`Self::for_each_cell_in_box`];
+    /// `f` must still apply its own test.
+    #[allow(clippy::too_many_arguments)]
+    pub fn for_each_cell_in_box_slab(
+        &self,
+        lo: &Point3<f64>,
+        hi: &Point3<f64>,
+        axis: &nalgebra::Vector3<f64>,
+        p: &Point3<f64>,
+        z0: f64,
+        z1: f64,
+        mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]) -> bool,
+    ) {
+        if self.points.is_empty() {
+            return;
+        }
+        for k in 0..3 {
+            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
+                return;
+            }
+        }
+        let half_diag = 0.5 * self.cell * 3f64.sqrt();
+        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
+        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
+        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
+        let (zl, zh) = (z0 - half_diag, z1 + half_diag);
+        // `axis · (c - p)` grows by `step` per cell along `x`.
+        let step = axis.x * self.cell;
+        for k in k0..=k1 {
+            for j in j0..=j1 {
+                let row = (k * self.dims[1] + j) * self.dims[0];
+                // Value at i = i0.
+                let c0 = Point3::new(
+                    self.origin.x + (i0 as f64 + 0.5) * self.cell,
+                    self.origin.y + (j as f64 + 0.5) * self.cell,
+                    self.origin.z + (k as f64 + 0.5) * self.cell,
+                );
+                let a = axis.dot(&(c0 - p));
+                let (ia, ib) = if step.abs() > 1e-12 {
+                    let (u, v) = ((zl - a) / step, (zh - a) / step);
+                    let (u, v) = if u <= v { (u, v) } else { (v, u) };
+                    if !(u.is_finite() && v.is_finite()) {
+                        (i0, i1)
+                    } else {
+                        let span = (i1 - i0) as f64;
+                        if v < -1.0 || u > span + 1.0 {
+                            continue;
+                        }
+                        let ua = (u.floor() - 1.0).max(0.0) as usize;
+                        let vb = (v.ceil() + 1.0).min(span) as usize;
+                        (i0 + ua, i0 + vb)
+                    }
+                } else if a < zl - 1e-9 || a > zh + 1e-9 {
+                    continue;
+                } else {
+                    (i0, i1)
+                };
+                for i in ia..=ib {
+                    let a = self.starts[row + i] as usize;
+                    let b = self.starts[row + i + 1] as usize;
+                    if a == b {
+                        continue;
+                    }
+                    let c = Point3::new(
+                        self.origin.x + (i as f64 + 0.5) * self.cell,
+                        self.origin.y + (j as f64 + 0.5) * self.cell,
+                        self.origin.z + (k as f64 + 0.5) * self.cell,
+                    );
+                    if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
+                        return;
+                    }
+                }
+            }
+        }
+    }
+
     /// Whether any point lies within `r` of `p`.
     pub fn any_within(&self, p: &Point3<f64>, r: f64) -> bool {
         let d = nalgebra::Vector3::repeat(r);

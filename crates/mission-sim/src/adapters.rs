@@ -5,9 +5,11 @@
 //! - [`ReorientGraspCheck`], [`HeapReach`]: grasp2jaw's gripper collision test and
 //!   heap-model's IK as reorient's [`reorient::GraspCheck`] and [`reorient::Reach`] ports,
 //!   with the TCP-frame conventions converted ([`t_reorient_tcp`]);
+//! - [`ReplanGraspGenerator`]: grasp2jaw's pick-and-place planner asked again at a settled
+//!   intermediate pose, as reorient's [`reorient::GraspGenerator`] port;
 //! - mesh conversions between mission-sim, pcseg and grasp2jaw types.
 
-use std::cell::RefCell;
+use std::cell::{Cell, RefCell};
 
 use icp_slam::{IcpConfig, IcpResult, Target, register};
 use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
@@ -177,6 +179,136 @@ impl reorient::Reach for HeapReach {
     fn reachable(&self, t_world_tcp: &Isometry3<f64>, _opening: f64) -> bool {
         let t = t_world_tcp * t_reorient_tcp();
         self.rig.borrow_mut().reachable(&t)
+    }
+}
+
+/// reorient's [`reorient::GraspGenerator`] port from grasp2jaw (§5.3.3: the settled stone
+/// is handed back to the placement grasp planner): at the settled pose it asks
+/// [`grasp2jaw::plan_grasps`] for grasps that work both for the pick from the flipping zone
+/// (the zone's scene points and its ground plane) and at the placement site, keeps those
+/// whose pick, pre-grasp and place TCP poses heap-model's IK reaches (through
+/// [`HeapReach`], if given), and returns them in reorient's TCP convention, best first.
+///
+/// A grasp plan costs about as much as the mission's own (hundreds of samples), so the
+/// generator answers at most `max_calls` times (later calls return no grasp) and counts
+/// its calls and the grasps it returned ([`ReplanGraspGenerator::calls`],
+/// [`ReplanGraspGenerator::returned`]).
+pub struct ReplanGraspGenerator<'a> {
+    /// The gripper of the grasp planner.
+    pub gripper: &'a grasp2jaw::Gripper,
+    /// The grasp planner's parameters.
+    pub params: grasp2jaw::PlannerParams,
+    /// The grasp planner's model of the stone (same model frame as reorient's).
+    pub object: &'a grasp2jaw::ObjectModel,
+    /// Scene points around the flipping zone (world frame), the stone itself excluded.
+    pub zone_scene: &'a [Point3<f64>],
+    /// Ground of the flipping zone.
+    pub zone_ground: grasp2jaw::Plane,
+    /// The placement site (map, placed models, ground, target pose of the stone).
+    pub place: grasp2jaw::SiteInputs<'a>,
+    /// Optional reach port (heap-model IK).
+    pub reach: Option<&'a HeapReach>,
+    /// Most grasps returned per call.
+    pub max_grasps: usize,
+    /// Most grasp plans over the generator's life.
+    pub max_calls: usize,
+    calls: Cell<usize>,
+    returned: Cell<usize>,
+}
+
+impl<'a> ReplanGraspGenerator<'a> {
+    /// A generator with the budget `max_calls` plans of at most `max_grasps` grasps each.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        gripper: &'a grasp2jaw::Gripper,
+        params: grasp2jaw::PlannerParams,
+        object: &'a grasp2jaw::ObjectModel,
+        zone_scene: &'a [Point3<f64>],
+        zone_ground: grasp2jaw::Plane,
+        place: grasp2jaw::SiteInputs<'a>,
+        reach: Option<&'a HeapReach>,
+        max_grasps: usize,
+        max_calls: usize,
+    ) -> Self {
+        ReplanGraspGenerator {
+            gripper,
+            params,
+            object,
+            zone_scene,
+            zone_ground,
+            place,
+            reach,
+            max_grasps,
+            max_calls,
+            calls: Cell::new(0),
+            returned: Cell::new(0),
+        }
+    }
+
+    /// Grasp plans made so far.
+    pub fn calls(&self) -> usize {
+        self.calls.get()
+    }
+
+    /// Grasps returned so far (over all calls).
+    pub fn returned(&self) -> usize {
+        self.returned.get()
+    }
+
+    fn reaches(&self, t_world_tcp_g2j: &Isometry3<f64>) -> bool {
+        self.reach.is_none_or(|r| {
+            reorient::Reach::reachable(r, &(t_world_tcp_g2j * t_reorient_tcp().inverse()), 0.0)
+        })
+    }
+}
+
+impl reorient::GraspGenerator for ReplanGraspGenerator<'_> {
+    fn generate(
+        &self,
+        _object: &reorient::ObjectModel,
+        t_world_object: &Isometry3<f64>,
+    ) -> Vec<reorient::Grasp> {
+        if self.calls.get() >= self.max_calls || self.max_grasps == 0 {
+            return Vec::new();
+        }
+        self.calls.set(self.calls.get() + 1);
+        let pick = grasp2jaw::SiteInputs {
+            map: self.zone_scene,
+            models: &[],
+            ground: Some(self.zone_ground),
+            t_map_object: *t_world_object,
+        };
+        let Ok(plan) = grasp2jaw::plan_grasps(
+            self.gripper,
+            &self.params,
+            &grasp2jaw::PlanRequest {
+                object: self.object,
+                pick,
+                place: self.place,
+            },
+        ) else {
+            return Vec::new();
+        };
+        let t_object_world = t_world_object.inverse();
+        let out: Vec<reorient::Grasp> = plan
+            .grasps
+            .iter()
+            .filter(|g| {
+                let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+                let pre_place = g.t_map_tcp_place * Translation3::new(0.5, 0.0, 0.0);
+                self.reaches(&g.t_map_tcp_pick)
+                    && self.reaches(&pre)
+                    && self.reaches(&g.t_map_tcp_place)
+                    && self.reaches(&pre_place)
+            })
+            .take(self.max_grasps)
+            .map(|g| reorient::Grasp {
+                t_object_tcp: t_object_world * g.t_map_tcp_pick * t_reorient_tcp().inverse(),
+                opening: g.opening_angle,
+            })
+            .collect();
+        self.returned.set(self.returned.get() + out.len());
+        out
     }
 }
 

@@ -589,23 +589,28 @@ impl Ctx<'_> {
             let mut outcome = None;
             // only grasps whose pick (and place) poses HEAP can reach, with their strokes
             let mut reachable = Vec::new();
-            // why the others were left out: [tilt, pick IK, pre-grasp IK, place IK]
+            // why the others were left out: [pick IK at the tool_tilt / tool_pitch limits,
+            // pick IK otherwise, pre-grasp IK, place IK]. There is no tilt pre-filter:
+            // heap-model's IK with heap.urdf's joint limits (tool_tilt ±0.7 rad,
+            // tool_pitch −1.9..1.3 rad) decides how far the approach may tilt
             let mut why = [0usize; 4];
             for g in &plan.grasps {
                 if reachable.len() >= 4 {
                     break;
                 }
                 let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
-                // HEAP's rotator tilts only so far: approach within ~50° of straight down
-                let app_pick = g.t_map_tcp_pick.rotation * -Vector3::x();
-                if app_pick.z > -0.64 || (place.is_some() && g.approach_place.z > -0.64) {
-                    why[0] += 1;
-                    continue;
-                }
-                let mut ok = self.robot.rig.reachable(&g.t_map_tcp_pick);
-                if !ok {
-                    why[1] += 1;
-                } else if !self.robot.rig.reachable(&pre) {
+                let mut ok = match self.robot.rig.ik(&g.t_map_tcp_pick, None) {
+                    Ok(_) => true,
+                    Err(e) => {
+                        if e.contains("tool_tilt") || e.contains("tool_pitch") {
+                            why[0] += 1;
+                        } else {
+                            why[1] += 1;
+                        }
+                        false
+                    }
+                };
+                if ok && !self.robot.rig.reachable(&pre) {
                     why[2] += 1;
                     ok = false;
                 }
@@ -624,7 +629,7 @@ impl Ctx<'_> {
             if reachable.is_empty() {
                 return Ok((
                     PickEnd::Failed(format!(
-                        "none of {} grasps is reachable by HEAP from above (approach tilted > 50° {}, pick IK {}, pre-grasp IK {}, place IK {}; stone at r {:.2} m)",
+                        "none of {} grasps is reachable by HEAP (pick IK at the tool tilt/pitch limits {}, pick IK otherwise {}, pre-grasp IK {}, place IK {}; stone at r {:.2} m)",
                         plan.grasps.len(),
                         why[0],
                         why[1],

@@ -257,6 +257,54 @@ impl Mesh {
         }
     }
 
+    /// Taubin smoothing (λ|μ, Taubin 1995): `iterations` pairs of umbrella-operator steps
+    /// over the mesh's edge graph, the first pulling each vertex `lambda` of the way to
+    /// the mean of its neighbours, the second pushing it back by `mu` (< −`lambda`), which
+    /// smooths the stair steps of a marching-cubes/tetrahedra surface without the
+    /// shrinkage of plain Laplacian smoothing. Topology and orientation are unchanged, so
+    /// a closed mesh stays closed. Vertices in no triangle do not move.
+    pub fn taubin_smoothed(&self, iterations: usize, lambda: f64, mu: f64) -> Mesh {
+        let n = self.vertices.len();
+        let mut nb: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if (a as usize) < n && (b as usize) < n {
+                    nb[a as usize].push(b);
+                    nb[b as usize].push(a);
+                }
+            }
+        }
+        for l in &mut nb {
+            l.sort_unstable();
+            l.dedup();
+        }
+        let mut v = self.vertices.clone();
+        let step = |v: &[Point3<f64>], f: f64| -> Vec<Point3<f64>> {
+            v.iter()
+                .zip(&nb)
+                .map(|(p, l)| {
+                    if l.is_empty() {
+                        return *p;
+                    }
+                    let m = l
+                        .iter()
+                        .fold(nalgebra::Vector3::zeros(), |a, &j| a + v[j as usize].coords)
+                        / l.len() as f64;
+                    p + (m - p.coords) * f
+                })
+                .collect()
+        };
+        for _ in 0..iterations {
+            v = step(&v, lambda);
+            v = step(&v, mu);
+        }
+        Mesh {
+            vertices: v,
+            triangles: self.triangles.clone(),
+        }
+    }
+
     /// Rounds every coordinate to `f32`, as stored in a PLY file.
     pub fn round_to_f32(&mut self) {
         self.map_vertices(|p| p.map(|c| c as f32 as f64));

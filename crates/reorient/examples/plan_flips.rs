@@ -5,7 +5,9 @@
 //!
 //! By default the flip ends in the default flipping bed (`FlipBed::default()`); `--flat`
 //! flips onto the flat pad; `--bed-depth`, `--bed-flank-deg`, `--bed-bottom`,
-//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed. The intermediate
+//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed; `--bed posts`
+//! (session 9) replaces the trench by a cradle of posts ([`reorient::PostCradle`], changed
+//! with `--posts-count`, `--posts-radius`, `--posts-height`, `--posts-tip`). The intermediate
 //! search uses the re-release check at 2 cm by default (`--rerelease H`, 0 = off);
 //! `--robust-tilt-deg`, `--robust-shift`, `--attempts`, `--max-pert-deg` are further options.
 //!
@@ -347,6 +349,9 @@ fn main() {
     let n_yaws = get("--yaws", 12) as usize;
     let decomp = args.iter().any(|a| a == "--decomp");
     let verbose = args.iter().any(|a| a == "--verbose");
+    // `--attempts-log`: one line per intermediate drop (settled, supported, verdict,
+    // re-release, approach tilt of the desired grasp at the settled pose)
+    let attempts_log = args.iter().any(|a| a == "--attempts-log");
     let uniform_placement = !args.iter().any(|a| a == "--stable-placement");
     let upper_bound = args.iter().any(|a| a == "--upper-bound");
     // `--only K`: plan only stone K of the seeded sequence (the same stone, placement and
@@ -400,6 +405,27 @@ fn main() {
         }
         if let Some(w) = getf("--bed-slot") {
             bed.slot_width = w;
+        }
+        if args
+            .iter()
+            .position(|a| a == "--bed")
+            .and_then(|i| args.get(i + 1))
+            .is_some_and(|s| s == "posts")
+        {
+            let mut p = PostCradle::default();
+            if let Some(n) = getf("--posts-count") {
+                p.count = n as usize;
+            }
+            if let Some(r) = getf("--posts-radius") {
+                p.circle_radius = r;
+            }
+            if let Some(h) = getf("--posts-height") {
+                p.height = h;
+            }
+            if let Some(r) = getf("--posts-tip") {
+                p.tip_radius = r;
+            }
+            bed.posts = Some(p);
         }
         cfg.flip.bed = Some(bed);
     }
@@ -622,6 +648,19 @@ fn main() {
         }
         .expect("valid input");
         times.push(plan.seconds);
+        if attempts_log {
+            for (k, a) in plan.intermediate.attempts.iter().enumerate() {
+                let ap = a.t_world_object.rotation * desired.approach().into_inner();
+                eprintln!(
+                    "  {i} drop {k}: settled {} supported {} verdict {:?} rerelease {:?} tilt {:.1} deg",
+                    a.settled,
+                    a.supported,
+                    a.verdict,
+                    a.rerelease_ok,
+                    (-ap.z).clamp(-1.0, 1.0).acos().to_degrees()
+                );
+            }
+        }
         if verbose {
             eprintln!(
                 "{i} {} attempts {} (first: settled {} e {:.2e} J/kg after {:.1} s) failure {:?} t {:.3}s",
@@ -638,6 +677,7 @@ fn main() {
         if !plan.is_feasible()
             && let (Some(PlanFailure::NoIntermediatePose(_)), Some(bed)) =
                 (plan.failure, &cfg.flip.bed)
+            && bed.posts.is_none()
         {
             // diagnostic: the groove rest poses of this stone (64 seeded starts, independent
             // of the planner's), the one with the smallest desired-approach tilt, and the
@@ -856,7 +896,7 @@ fn main() {
         "source": source,
         "collision_approx": if decomp { "convex_decomposition" } else { "convex_hull" },
         "flip_onto": match &cfg.flip.bed {
-            Some(b) => serde_json::json!({"bed": {"depth_m": b.depth, "flank_deg": b.flank_angle.to_degrees(), "bottom_width_m": b.bottom_width, "length_m": b.length, "centre_in_base": b.centre_in_base, "end_flank_deg": b.end_flank_angle.map(|a| a.to_degrees()), "bottom_length_m": b.bottom_length, "slot_width_m": b.slot_width}}),
+            Some(b) => serde_json::json!({"bed": {"depth_m": b.depth, "flank_deg": b.flank_angle.to_degrees(), "bottom_width_m": b.bottom_width, "length_m": b.length, "centre_in_base": b.centre_in_base, "end_flank_deg": b.end_flank_angle.map(|a| a.to_degrees()), "bottom_length_m": b.bottom_length, "slot_width_m": b.slot_width, "posts": b.posts.map(|p| serde_json::json!({"count": p.count, "circle_radius_m": p.circle_radius, "height_m": p.height, "tip_radius_m": p.tip_radius}))}}),
             None => serde_json::json!("flat_pad"),
         },
         "seed": seed,

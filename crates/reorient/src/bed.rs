@@ -109,6 +109,116 @@ pub struct FlipBed {
     /// Width of the jaw slot through each end wall, centred on the axis (m; only with end
     /// walls). It must exceed the jaw width so the jaws can reach below the stone.
     pub slot_width: f64,
+    /// (session 9) `Some`: instead of the trench, the bed is a cradle of rounded posts
+    /// standing on the flat site ground around the bed centre ([`PostCradle`]); the
+    /// trench fields above are then ignored (only `centre_in_base`, `axis_yaw_in_base` and
+    /// `extent` are used). `None` (default): the trench.
+    pub posts: Option<PostCradle>,
+}
+
+/// A cradle of `count` vertical posts with hemispherical tips, standing on the flat site
+/// ground at the corners of a regular polygon of circumradius `circle_radius` around the
+/// bed centre (the first post on the bed's +y axis). A stone lowered onto the tips touches
+/// three of them and is held there by friction in (nearly) the orientation it was lowered
+/// in, so the intermediate orientation can be chosen — unlike on a plane or in a groove,
+/// where only a few isolated rest orientations exist. The tips lift the stone
+/// `height` above the site ground, so jaws reaching below its mid-height stay clear of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PostCradle {
+    /// Number of posts (≥ 3).
+    pub count: usize,
+    /// Distance of each post axis from the bed centre (m).
+    pub circle_radius: f64,
+    /// Height of the post tips above the site ground (m).
+    pub height: f64,
+    /// Radius of the posts and of their hemispherical tips (m).
+    pub tip_radius: f64,
+}
+
+impl Default for PostCradle {
+    /// Three posts 0.3 m high, 4 cm tip radius, on a circle of radius 0.15 m (a triangle
+    /// with 0.26 m sides): site design values for boulders of 0.5–1.4 m (smallest extent
+    /// ≥ 0.33 m in the fixtures), not from the dissertation (which flips on flat ground).
+    fn default() -> Self {
+        Self {
+            count: 3,
+            circle_radius: 0.15,
+            height: 0.3,
+            tip_radius: 0.04,
+        }
+    }
+}
+
+impl PostCradle {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        if self.count < 3 || self.count > 12 {
+            return Err(ReorientError::BadConfig {
+                field: "bed.posts.count",
+                value: self.count as f64,
+                why: "must be in [3, 12]",
+            });
+        }
+        crate::error::check_positive("bed.posts.circle_radius", self.circle_radius)?;
+        crate::error::check_positive("bed.posts.tip_radius", self.tip_radius)?;
+        if !(self.height.is_finite() && self.height > 2.0 * self.tip_radius) {
+            return Err(ReorientError::BadConfig {
+                field: "bed.posts.height",
+                value: self.height,
+                why: "must exceed the tip diameter",
+            });
+        }
+        if self.circle_radius < 2.0 * self.tip_radius {
+            return Err(ReorientError::BadConfig {
+                field: "bed.posts.circle_radius",
+                value: self.circle_radius,
+                why: "posts would overlap (needs >= 2 tip radii)",
+            });
+        }
+        Ok(())
+    }
+
+    /// Centres of the tip hemispheres in the bed frame (origin at the bed centre on the
+    /// site ground, z up).
+    pub fn tip_centres(&self) -> Vec<Point3<f64>> {
+        (0..self.count)
+            .map(|i| {
+                let a = std::f64::consts::FRAC_PI_2
+                    + std::f64::consts::TAU * i as f64 / self.count as f64;
+                Point3::new(
+                    self.circle_radius * a.cos(),
+                    self.circle_radius * a.sin(),
+                    self.height - self.tip_radius,
+                )
+            })
+            .collect()
+    }
+
+    /// Each post as the vertices of its convex hull (a 12-sided prism from the ground to
+    /// the tip centre, capped by a faceted hemisphere), in the bed frame.
+    pub fn blocks(&self) -> Vec<Vec<Point3<f64>>> {
+        const SIDES: usize = 12;
+        let r = self.tip_radius;
+        self.tip_centres()
+            .iter()
+            .map(|c| {
+                let mut v = Vec::with_capacity(4 * SIDES + 1);
+                for (z, rr) in [
+                    (0.0, r),
+                    (c.z, r),
+                    (c.z + r * 30f64.to_radians().sin(), r * 30f64.to_radians().cos()),
+                    (c.z + r * 60f64.to_radians().sin(), r * 60f64.to_radians().cos()),
+                ] {
+                    for k in 0..SIDES {
+                        let a = std::f64::consts::TAU * k as f64 / SIDES as f64;
+                        v.push(Point3::new(c.x + rr * a.cos(), c.y + rr * a.sin(), z));
+                    }
+                }
+                v.push(Point3::new(c.x, c.y, c.z + r));
+                v
+            })
+            .collect()
+    }
 }
 
 impl Default for FlipBed {
@@ -127,6 +237,7 @@ impl Default for FlipBed {
             end_flank_angle: None,
             bottom_length: 0.3,
             slot_width: 0.7,
+            posts: None,
         }
     }
 }
@@ -134,6 +245,23 @@ impl Default for FlipBed {
 impl FlipBed {
     /// Checks every field.
     pub fn validate(&self) -> Result<(), ReorientError> {
+        if let Some(p) = &self.posts {
+            p.validate()?;
+            if !(self.centre_in_base.iter().all(|c| c.is_finite())
+                && self.axis_yaw_in_base.is_finite())
+            {
+                return Err(ReorientError::NonFinite("bed centre or axis"));
+            }
+            let need = p.circle_radius + 1.0;
+            if !(self.extent.is_finite() && self.extent >= need) {
+                return Err(ReorientError::BadConfig {
+                    field: "bed.extent",
+                    value: self.extent,
+                    why: "must cover the posts plus 1 m of site ground",
+                });
+            }
+            return Ok(());
+        }
         let pos = crate::error::check_positive;
         pos("bed.depth", self.depth)?;
         pos("bed.length", self.length)?;
@@ -223,7 +351,15 @@ impl FlipBed {
     /// The bed and the surrounding site ground as a solid in the bed frame: the half-space
     /// below the trench bottom, the two banks (trapezoidal prisms with the sloped flanks)
     /// and the two end blocks beyond the trench ends, all up to site-ground level 0.
+    ///
+    /// With [`Self::posts`] set: the site ground `z ≤ 0` and one block per post.
     pub fn solid_in_bed(&self) -> SolidGround {
+        if let Some(p) = &self.posts {
+            return SolidGround {
+                planes: vec![Plane::horizontal(0.0)],
+                blocks: p.blocks(),
+            };
+        }
         let (d, w, l2) = (self.depth, self.extent, 0.5 * self.length);
         let b = 0.5 * self.bottom_width;
         let a = 0.5 * self.top_width();

@@ -227,6 +227,22 @@ pub(crate) fn plan_flip_sequence_accepting(
     // The final yaw is free on flat ground: try the minimal rotation first, then the same
     // composed with yaws (π brings the gripper back to the chassis side after the swing).
     let finals: Vec<Isometry3<f64>> = match onto_bed {
+        Some(bed) if bed.posts.is_some() => {
+            // (session 9) the settled pose on the posts, or its twins turned about the
+            // vertical through the bed centre by the posts' symmetry angle
+            let t_bed = bed.t_world_bed(&base, cfg.ground_height);
+            let n = bed.posts.map_or(1, |p| p.count);
+            let o = t_bed.translation.vector;
+            (0..n)
+                .map(|k| {
+                    let a = std::f64::consts::TAU * k as f64 / n as f64;
+                    Translation3::new(o.x, o.y, 0.0)
+                        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), a)
+                        * Translation3::new(-o.x, -o.y, 0.0)
+                        * t_world_intermediate
+                })
+                .collect()
+        }
         Some(bed) => {
             // the settled pose in the bed, or its twin turned by π about the vertical
             // through the trench centre line next to the centre of mass

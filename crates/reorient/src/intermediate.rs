@@ -69,6 +69,16 @@ pub struct IntermediateConfig {
     /// poses at 4 yaws and 16 seeded random orientations), each also turned by 180° about the groove's vertical axis,
     /// ordered by approach tilt and predicted with the port at the computed resting pose.
     pub groove: Option<crate::restpose::Groove>,
+    /// (session 9) Cradle search (0 = off): on a solid ground, before the rest-pose
+    /// candidates, each distinct desired approach pointing straight down is turned about
+    /// world z to this many yaws (evenly over a full turn) and, with the centre of mass above
+    /// `drop_xy` or shifted 5 cm towards 6 azimuths, put at rest on exactly three blocks
+    /// of the ground (tilted as needed, at most 40°; else at first contact); these poses are
+    /// released `rest_pose_drop_height` above, least tilted first (at most 12), each only
+    /// if the port accepts a grasp at the predicted pose. Meant for a bed of posts ([`crate::PostCradle`]), where the stone
+    /// is held by friction near the orientation it was lowered in; the planner sets it from
+    /// `FlipZoneConfig::bed` when this is 0.
+    pub cradle_yaws: usize,
 }
 
 impl Default for IntermediateConfig {
@@ -91,6 +101,7 @@ impl Default for IntermediateConfig {
             rest_pose_min_tipping: 1f64.to_radians(),
             rest_pose_drop_height: 0.005,
             groove: None,
+            cradle_yaws: 0,
         }
     }
 }
@@ -539,15 +550,69 @@ pub fn find_intermediate_pose_generating(
             .any(|g| check.check(model, t, g) == Verdict::Feasible)
             || generator.is_some_and(|g| !g.generate(model, t).is_empty())
     };
+    let mut done = false;
+    // 0. (session 9) cradle: the approach-down orientations at several yaws, with the
+    // centre of mass above `drop_xy` or shifted by 5 cm towards 6 azimuths, put at rest on
+    // three blocks (the tips of a post cradle, tilted as needed; least tilt first), else at
+    // first contact; each released just above that pose if the port accepts it there
+    if cfg.cradle_yaws > 0
+        && let Some(obs) = obstacles.as_ref()
+    {
+        let mut solved: Vec<(f64, Isometry3<f64>)> = Vec::new();
+        let mut unsolved: Vec<Isometry3<f64>> = Vec::new();
+        for b in &bases {
+            for k in 0..cfg.cradle_yaws {
+                let yaw = std::f64::consts::TAU * k as f64 / cfg.cradle_yaws as f64;
+                let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * b.2;
+                let mut any = false;
+                for s in 0..7 {
+                    let xy = if s == 0 {
+                        cfg.drop_xy
+                    } else {
+                        let a = std::f64::consts::TAU * (s - 1) as f64 / 6.0;
+                        [
+                            cfg.drop_xy[0] + CRADLE_SHIFT * a.cos(),
+                            cfg.drop_xy[1] + CRADLE_SHIFT * a.sin(),
+                        ]
+                    };
+                    let c = IntermediateConfig { drop_xy: xy, ..*cfg };
+                    if let Some(t) = cradle_pose(model, obs, rot, &c) {
+                        solved.push((t.rotation.angle_to(&rot), t));
+                        any = true;
+                    }
+                }
+                if !any {
+                    unsolved.push(drop_pose_for(rot, 0.0));
+                }
+            }
+        }
+        solved.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut tried = 0usize;
+        for rest in solved.into_iter().map(|s| s.1).chain(unsolved) {
+            if tried >= CRADLE_MAX_DROPS {
+                break;
+            }
+            if !predicted_ok(&rest) {
+                continue;
+            }
+            tried += 1;
+            let start = Translation3::new(0.0, 0.0, cfg.rest_pose_drop_height) * rest;
+            let a = run_drop(&start, 0.0, None)?;
+            if record(&mut out, a) {
+                done = true;
+                break;
+            }
+        }
+    }
     let candidates = match (cfg.rest_pose_candidates, &cfg.groove, ground) {
         (0, _, _) => Vec::new(),
+        _ if done => Vec::new(),
         (_, Some(groove), Ground::Solid(_)) => {
             let b: Vec<_> = bases.iter().map(|b| b.2).collect();
             groove_candidates(model, desired, &predicted_ok, cfg, groove, &b)?
         }
         _ => rest_pose_candidates(model, desired, &predicted_ok, cfg, drop_pose_for)?,
     };
-    let mut done = false;
     for c in &candidates {
         let a = run_drop(&c.start, 0.0, Some(c.face))?;
         if record(&mut out, a) {
@@ -936,6 +1001,117 @@ fn drop_pose_solid(
     Isometry3::from_parts(Translation3::from(at(hi + cfg.drop_height)), rot)
 }
 
+/// Horizontal shift of the centre of mass from the cradle centre in the cradle search (m).
+const CRADLE_SHIFT: f64 = 0.05;
+/// At most this many cradle poses are released and settled per search.
+const CRADLE_MAX_DROPS: usize = 12;
+
+/// (session 9) The pose near rotation `rot` at which the object's hull touches exactly
+/// three blocks of a solid ground (e.g. the tips of a [`crate::PostCradle`]) with its centre
+/// of mass above `drop_xy`: the rotation is tilted about the horizontal world axes through
+/// the centre of mass and the height adjusted (Newton's method on the three signed hull-to-
+/// block distances, finite differences). `None` unless the ground has exactly three blocks,
+/// the solve converges to < 1 mm within a 40° tilt, the centre of mass projects inside the
+/// triangle of the three contact points (≥ 1 cm margin) and the half-spaces are clear by
+/// ≥ 1 cm.
+fn cradle_pose(
+    model: &ObjectModel,
+    obs: &Obstacles,
+    rot: UnitQuaternion<f64>,
+    cfg: &IntermediateConfig,
+) -> Option<Isometry3<f64>> {
+    use parry3d_f64::math::Pose;
+    if obs.blocks.len() != 3 {
+        return None;
+    }
+    let hull = ConvexPolyhedron::from_convex_hull(
+        &model.hull_points().iter().map(p2g).collect::<Vec<_>>(),
+    )?;
+    let com = model.com();
+    let start = drop_pose_solid(
+        model,
+        obs,
+        rot,
+        &IntermediateConfig {
+            drop_height: 0.0,
+            ..*cfg
+        },
+    );
+    let z0 = (start * com).z;
+    let pose_of = |x: &Vector3<f64>| {
+        let r = UnitQuaternion::from_scaled_axis(Vector3::new(x.x, x.y, 0.0)) * rot;
+        let c = r * com.coords;
+        Isometry3::from_parts(
+            Translation3::new(cfg.drop_xy[0] - c.x, cfg.drop_xy[1] - c.y, x.z - c.z),
+            r,
+        )
+    };
+    let contacts = |x: &Vector3<f64>| -> Option<[parry3d_f64::query::Contact; 3]> {
+        let p = iso2g(&pose_of(x));
+        let mut out = Vec::with_capacity(3);
+        for b in &obs.blocks {
+            out.push(parry3d_f64::query::contact(&p, &hull, &Pose::IDENTITY, b, 10.0).ok()??);
+        }
+        out.try_into().ok()
+    };
+    let resid = |x: &Vector3<f64>| contacts(x).map(|c| Vector3::new(c[0].dist, c[1].dist, c[2].dist));
+    let mut x = Vector3::new(0.0, 0.0, z0);
+    let mut converged = false;
+    for _ in 0..20 {
+        let f = resid(&x)?;
+        if f.amax() < 1e-3 {
+            converged = true;
+            break;
+        }
+        let mut j = nalgebra::Matrix3::zeros();
+        for k in 0..3 {
+            let h = 1e-4;
+            let mut xp = x;
+            xp[k] += h;
+            let fp = resid(&xp)?;
+            j.set_column(k, &((fp - f) / h));
+        }
+        let mut dx = j.try_inverse()? * (-f);
+        let ang = dx.xy().norm();
+        if ang > 0.1 {
+            dx *= 0.1 / ang;
+        }
+        x += dx;
+        if x.xy().norm() > 40f64.to_radians() {
+            return None;
+        }
+    }
+    if !converged {
+        return None;
+    }
+    let t = pose_of(&x);
+    let c = contacts(&x)?;
+    // contact points on the blocks (world: the blocks are at the identity), centre of mass inside their triangle
+    let pts: Vec<Vector3<f64>> = c
+        .iter()
+        .map(|k| Vector3::new(k.point2.x, k.point2.y, k.point2.z))
+        .collect();
+    let g = (t * com).coords;
+    for i in 0..3 {
+        let (a, b, o) = (pts[i], pts[(i + 1) % 3], pts[(i + 2) % 3]);
+        let e = (b - a).xy();
+        let n = nalgebra::Vector2::new(-e.y, e.x).try_normalize(1e-9)?;
+        let side = n.dot(&(o - a).xy()).signum();
+        if side * n.dot(&(g - a).xy()) < 0.01 {
+            return None;
+        }
+    }
+    let verts: Vec<_> = model.hull_points().iter().map(|p| t * p).collect();
+    if !obs
+        .planes
+        .iter()
+        .all(|pl| verts.iter().all(|p| pl.signed_distance(p) >= 0.01))
+    {
+        return None;
+    }
+    Some(t)
+}
+
 /// Pose with rotation `rot`, centre of mass above `drop_xy`, lowest vertex `drop_height`
 /// above the ground below it.
 fn drop_pose(
@@ -975,6 +1151,71 @@ mod tests {
     use crate::model::CollisionApprox;
     use crate::synthetic;
     use nalgebra::Point3;
+
+    /// A box turned corner-down (35° about x, 25° about y) is put at rest on the three tips
+    /// of the default post cradle: the solved pose touches all three tips, and released
+    /// 5 mm above it, the box stays within 2° of it (held by friction), still far from
+    /// lying on a face — on flat ground it would fall onto one.
+    #[test]
+    fn cradle_holds_a_tilted_box_where_it_was_put() {
+        let (v, t) = synthetic::cuboid(Vector3::new(0.35, 0.3, 0.2));
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let bed = crate::FlipBed {
+            centre_in_base: [0.0, 0.0],
+            posts: Some(crate::PostCradle::default()),
+            ..crate::FlipBed::default()
+        };
+        bed.validate().unwrap();
+        let solid = bed.solid_world(&Isometry3::identity(), 0.0);
+        assert_eq!(solid.blocks.len(), 3);
+        let obs = Obstacles::new(&solid).unwrap();
+        let cfg = IntermediateConfig::default();
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 35f64.to_radians())
+            * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 25f64.to_radians());
+        let rest = cradle_pose(&m, &obs, rot, &cfg).expect("three-contact pose");
+        // every tip is touched (within 1 mm), the centre of mass is above the centre
+        let hull = ConvexPolyhedron::from_convex_hull(
+            &m.hull_points().iter().map(p2g).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        for b in &obs.blocks {
+            let c = parry3d_f64::query::contact(
+                &iso2g(&rest),
+                &hull,
+                &parry3d_f64::math::Pose::IDENTITY,
+                b,
+                1.0,
+            )
+            .unwrap()
+            .unwrap();
+            assert!(c.dist.abs() < 1e-3, "{}", c.dist);
+        }
+        assert!((rest * m.com()).coords.xy().norm() < 1e-9);
+        let start = Translation3::new(0.0, 0.0, 0.005) * rest;
+        let s = crate::settle::settle(&m, &Ground::Solid(solid), &start, &cfg.settle).unwrap();
+        assert!(s.settled, "{s:?}");
+        let moved = s.t_world_object.rotation.angle_to(&rest.rotation).to_degrees();
+        for (ax, ay) in [(20.0f64, 15.0f64), (35.0, 25.0), (45.0, 30.0), (30.0, 0.0), (15.0, 40.0)] {
+            let rot = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), ax.to_radians())
+                * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), ay.to_radians());
+            if let Some(rest) = cradle_pose(&m, &obs, rot, &cfg) {
+                let st = Translation3::new(0.0, 0.0, 0.005) * rest;
+                let s = crate::settle::settle(&m, &Ground::Solid(bed.solid_world(&Isometry3::identity(), 0.0)), &st, &cfg.settle).unwrap();
+                eprintln!("DBG {ax} {ay}: tilt {:.1} moved {:.2} settled {}", rest.rotation.angle_to(&rot).to_degrees(), s.t_world_object.rotation.angle_to(&rest.rotation).to_degrees(), s.settled);
+            } else { eprintln!("DBG {ax} {ay}: none"); }
+        }
+        assert!(moved < 2.0, "moved {moved} deg");
+        // angle of the nearest face normal from the vertical
+        let r = s.t_world_object.rotation;
+        let face_tilt = [Vector3::x(), Vector3::y(), Vector3::z()]
+            .iter()
+            .map(|a| (r * a).z.abs().clamp(-1.0, 1.0).acos().to_degrees())
+            .fold(f64::INFINITY, f64::min);
+        assert!(face_tilt > 10.0, "face tilt {face_tilt} deg");
+        // a cradle needs three blocks
+        let flat = Obstacles::new(&crate::SolidGround::flat(0.0)).unwrap();
+        assert!(cradle_pose(&m, &flat, rot, &cfg).is_none());
+    }
 
     fn top_grasp_on_box() -> (ObjectModel, Grasp) {
         let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.25));

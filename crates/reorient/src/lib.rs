@@ -90,7 +90,7 @@ pub mod restpose;
 pub mod settle;
 pub mod synthetic;
 
-pub use bed::{FlipBed, SolidGround};
+pub use bed::{FlipBed, PostCradle, SolidGround};
 pub use error::ReorientError;
 pub use geometry::{
     FirstContact, gripper_clearance, gripper_ground_clearance, gripper_plane_clearance,

@@ -283,6 +283,9 @@ pub fn plan_reorientation_generating(
     )
 }
 
+/// Yaws of the cradle search on a bed of posts when `IntermediateConfig::cradle_yaws` is 0.
+const CRADLE_YAWS: usize = 12;
+
 #[allow(clippy::too_many_arguments)]
 fn plan_impl(
     model: &ObjectModel,
@@ -315,6 +318,23 @@ fn plan_impl(
         .bed
         .map(|b| b.solid_world(&cfg.flip.t_world_base, cfg.flip.ground_height));
     let (ground, icfg) = match (&cfg.flip.bed, &bed_solid) {
+        (Some(bed), Some(solid)) if bed.posts.is_some() => {
+            // (session 9) a cradle of posts: no trench axis, no groove; the cradle search
+            // lowers the approach-down orientation at 12 yaws onto the tips
+            let t_bed = bed.t_world_bed(&cfg.flip.t_world_base, cfg.flip.ground_height);
+            (
+                Ground::Solid(solid.clone()),
+                IntermediateConfig {
+                    drop_xy: [t_bed.translation.x, t_bed.translation.y],
+                    cradle_yaws: if cfg.intermediate.cradle_yaws == 0 {
+                        CRADLE_YAWS
+                    } else {
+                        cfg.intermediate.cradle_yaws
+                    },
+                    ..cfg.intermediate
+                },
+            )
+        }
         (Some(bed), Some(solid)) => {
             let t_bed = bed.t_world_bed(&cfg.flip.t_world_base, cfg.flip.ground_height);
             (

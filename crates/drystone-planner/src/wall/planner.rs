@@ -1271,8 +1271,48 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     let mut tried: Vec<usize> = Vec::new();
     let mut band = cfg.rim_height_band;
     let base = baseline_moves(as_built, cfg)?;
-    let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
     let mut all_reports: Vec<CandidateReport> = Vec::new();
+    // big stones first (session 9): one pass with the largest stones only, low down
+    let mut big_reason: Option<String> = None;
+    if let Some(big) = big_first_stones(target, as_built, stones, cfg)? {
+        let subset: Vec<WallStone> = big.iter().map(|&i| stones[i].clone()).collect();
+        let mut tried_big: Vec<usize> = Vec::new();
+        let mut p = plan_band(
+            target,
+            as_built,
+            &subset,
+            cfg,
+            ports,
+            t0,
+            &mut tried_big,
+            &base,
+        )?;
+        p.stone = p.stone.and_then(|i| big.get(i).copied());
+        for c in &mut p.candidates {
+            c.stone = big.get(c.stone).copied().unwrap_or(c.stone);
+        }
+        if p.status == WallPlanStatus::Planned {
+            p.reason = format!(
+                "{} (big stones first: {} of {})",
+                p.reason,
+                big.len(),
+                stones.len()
+            );
+            p.stone_stages = diagnose::stone_stages(stones.len(), &p.candidates);
+            return Ok(p);
+        }
+        big_reason = Some(format!(
+            "big stones first ({} of {}) found nothing: {}",
+            big.len(),
+            stones.len(),
+            p.reason
+        ));
+        all_reports.append(&mut p.candidates);
+    }
+    let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
+    if let Some(r) = big_reason {
+        plan.reason = format!("{} (after: {r})", plan.reason);
+    }
     // one more pass with `pass_cfg`; its reason says why it ran (`why`) and what the
     // pass before it found
     let mut replan = |plan: &mut WallPlan,
@@ -1315,6 +1355,42 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
     Ok(plan)
+}
+
+/// The stones of the "big stones first" pass (`WallConfig::big_first_quantile`), or
+/// `None` when the rule is off, the call's lowest rim point is not low enough, or every
+/// stone would be eligible.
+fn big_first_stones(
+    target: &WallTarget,
+    as_built: &AsBuilt,
+    stones: &[WallStone],
+    cfg: &WallConfig,
+) -> Result<Option<Vec<usize>>> {
+    if cfg.big_first_quantile <= 0.0 {
+        return Ok(None);
+    }
+    let ground = build_ground(target, as_built, cfg)?;
+    let rim = rim_points(target, &ground, cfg);
+    let zlow = rim.iter().map(|r| r.point.z).fold(f64::INFINITY, f64::min);
+    let z0 = target
+        .faces
+        .iter()
+        .map(|f| f.z_range.0)
+        .fold(f64::INFINITY, f64::min);
+    if !(zlow.is_finite() && z0.is_finite()) || zlow >= z0 + cfg.big_first_height {
+        return Ok(None);
+    }
+    let mut vols: Vec<f64> = stones.iter().map(|s| s.mass.volume).collect();
+    vols.sort_by(f64::total_cmp);
+    let k = ((cfg.big_first_quantile * vols.len() as f64).floor() as usize)
+        .min(vols.len().saturating_sub(1));
+    let Some(&v_q) = vols.get(k) else {
+        return Ok(None);
+    };
+    let big: Vec<usize> = (0..stones.len())
+        .filter(|&i| stones[i].mass.volume >= v_q)
+        .collect();
+    Ok((big.len() < stones.len() && !big.is_empty()).then_some(big))
 }
 
 /// How the as-built wall moves when it is simulated alone for `settle_time` (full
@@ -1458,7 +1534,12 @@ fn plan_band<P: WallPorts + ?Sized>(
         ..WallPlanStats::default()
     };
     let (filled, level) = if cfg.course_rule && cfg.course_section {
-        let prof = section::section_profile(target, &ground, cfg.course_section_window);
+        let prof = section::section_profile_at(
+            target,
+            &ground,
+            cfg.course_section_window,
+            cfg.course_section_percentile,
+        );
         let f0 = &target.faces[0];
         let filled = rim
             .iter()
@@ -1757,6 +1838,12 @@ fn plan_band<P: WallPorts + ?Sized>(
             }
         }
         stats.physics_support = added;
+    }
+    // hearting's bounded share of the ranked list (session 9)
+    if cfg.hearting_share < 1.0 {
+        order = bound_share(&order, cfg.hearting_share, |i| {
+            fitted[i].route == CandidateRoute::Hearting
+        });
     }
     // short physics pre-screen of many cheap candidates: drop those that slide or roll
     let all_order = order.clone();
@@ -2389,6 +2476,38 @@ fn settle_for(
         .collect()
 }
 
+/// Reorders the ranked list `order` so that in every prefix the share of the items
+/// `special` selects stays at most `share` (rounded up), while other items are left;
+/// both kinds keep their own order.
+fn bound_share(order: &[usize], share: f64, special: impl Fn(usize) -> bool) -> Vec<usize> {
+    // (rank in `order`, item) of each kind
+    type Ranked = Vec<(usize, usize)>;
+    let (sp, other): (Ranked, Ranked) = order
+        .iter()
+        .copied()
+        .enumerate()
+        .partition(|&(_, i)| special(i));
+    let (mut a, mut b) = (0usize, 0usize);
+    let mut out = Vec::with_capacity(order.len());
+    while a < sp.len() || b < other.len() {
+        let take_special = match (sp.get(a), other.get(b)) {
+            (None, _) => false,
+            (Some(_), None) => true,
+            (Some(s), Some(o)) => {
+                s.0 < o.0 && ((a + 1) as f64) <= (share * (out.len() + 1) as f64).ceil()
+            }
+        };
+        if take_special {
+            out.push(sp[a].1);
+            a += 1;
+        } else {
+            out.push(other[b].1);
+            b += 1;
+        }
+    }
+    out
+}
+
 /// The next up to `n` candidates of `order` (from position `*next`) that are not
 /// near-duplicates (same stone, < 0.1 m, < 10°) of each other or of `done`.
 fn pick_batch(
@@ -2550,6 +2669,30 @@ mod tests {
         // near the top the course holds everything that is left: no term
         let top = course_size_terms(&target, &stones, 2.9);
         assert!(top.iter().all(|&x| x == 0.0), "{top:?}");
+    }
+
+    #[test]
+    fn bound_share_caps_the_special_share_in_every_prefix_and_keeps_both_orders() {
+        // items 0..8 are special (cheapest), 8..12 are not
+        let order: Vec<usize> = (0..12).collect();
+        let out = bound_share(&order, 0.25, |i| i < 8);
+        assert_eq!(out.len(), 12);
+        for n in 1..=out.len() {
+            let k = out[..n].iter().filter(|&&i| i < 8).count();
+            let others_left = out[n..].iter().any(|&i| i >= 8);
+            if others_left {
+                assert!(k as f64 <= (0.25 * n as f64).ceil(), "prefix {n}: {out:?}");
+            }
+        }
+        let sp: Vec<usize> = out.iter().copied().filter(|&i| i < 8).collect();
+        let ot: Vec<usize> = out.iter().copied().filter(|&i| i >= 8).collect();
+        assert_eq!(sp, (0..8).collect::<Vec<_>>());
+        assert_eq!(ot, (8..12).collect::<Vec<_>>());
+        // share 1: unchanged
+        assert_eq!(bound_share(&order, 1.0, |i| i < 8), order);
+        // a cheaper face item always goes first
+        let out = bound_share(&[5, 1, 6], 0.25, |i| i == 1);
+        assert_eq!(out, vec![5, 1, 6]);
     }
 
     #[test]

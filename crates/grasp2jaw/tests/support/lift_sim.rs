@@ -353,9 +353,10 @@ fn contact_diag(
     com: &Point3<f64>,
     fm: &FrictionModel,
     lc: f64,
-) {
+) -> f64 {
     let dt = world.integration_parameters.dt;
     let mut realized: Vec<Contact> = Vec::new();
+    let mut offset = f64::NAN;
     for (k, jc) in jaw_cols.iter().enumerate() {
         let Some(pair) = world.contact_pair(*jc, stone) else {
             out.push(format!("{tag} jaw {k}: no contact pair"));
@@ -394,6 +395,8 @@ fn contact_diag(
             point: cpt,
             normal: nrm,
         });
+        let off = (cpt - planned[k].point).norm();
+        offset = if offset.is_nan() { off } else { offset.max(off) };
         out.push(format!(
             "{tag} jaw {k}: {n_pts} pts, normal force {:.1} kN, friction {:.1} kN (ratio {:.2}), at CoM + {} ({:.3} m from plan), push {} ({:.1} deg from plan)",
             fnorm / 1e3,
@@ -459,6 +462,7 @@ fn contact_diag(
             k
         ));
     }
+    offset
 }
 
 // ---- trial ----
@@ -574,6 +578,16 @@ pub struct TrialResult {
     /// Failure-analysis lines (planned contacts relative to the true centre
     /// of mass, load capacity, simulated jaw contacts and squeeze forces).
     pub diag: Vec<String>,
+    /// Rank of the executed grasp (0 = the planner's top grasp).
+    pub rank: usize,
+    /// Turn of the stone while the jaws closed, rad (NaN before closing).
+    pub turn_closing: f64,
+    /// Largest distance of a simulated jaw contact (after closing) from the
+    /// planned one, m (NaN if a jaw has no loaded contact).
+    pub contact_offset: f64,
+    /// Planner-side features of the executed grasp (name, value), for the
+    /// per-rank comparison of `lift_trials --ranks K`.
+    pub features: Vec<(&'static str, f64)>,
 }
 
 fn horizontal_radius(v: &[Point3<f64>]) -> f64 {
@@ -716,12 +730,88 @@ pub fn run_trial(
         grasps: 0,
         plan_time: 0.0,
         diag: Vec::new(),
+        rank: 0,
+        turn_closing: f64::NAN,
+        contact_offset: f64::NAN,
+        features: Vec::new(),
     };
     match trial_inner(stones, target, gripper, cfg, seed, &mut res) {
         Ok(o) => res.outcome = o,
         Err(e) => res.outcome = Outcome::Failed(e),
     }
     res
+}
+
+/// Runs the same trial as [`run_trial`] but executes each of the best
+/// `ranks` grasps of the one plan, each on a freshly rebuilt (identical,
+/// deterministic) settled scene. Element `r` is the trial of rank `r`; fewer
+/// elements if the plan has fewer grasps (one element if planning failed).
+pub fn run_trial_ranks(
+    stones: &[StoneMesh],
+    target: usize,
+    gripper: &Gripper,
+    cfg: &LiftConfig,
+    seed: u64,
+    ranks: usize,
+) -> Vec<TrialResult> {
+    let mut first = TrialResult {
+        id: stones[target].id.clone(),
+        mass: stones[target].mass,
+        outcome: Outcome::Failed(String::new()),
+        max_slip: 0.0,
+        lifted: 0.0,
+        target_points: 0,
+        grasps: 0,
+        plan_time: 0.0,
+        diag: Vec::new(),
+        rank: 0,
+        turn_closing: f64::NAN,
+        contact_offset: f64::NAN,
+        features: Vec::new(),
+    };
+    let prep = match prepare(stones, target, gripper, cfg, seed, &mut first) {
+        Ok(Ok(p)) => p,
+        Ok(Err(o)) => {
+            first.outcome = o;
+            return vec![first];
+        }
+        Err(e) => {
+            first.outcome = Outcome::Failed(e);
+            return vec![first];
+        }
+    };
+    let n = ranks.max(1).min(prep.plan.grasps.len());
+    let mut out = Vec::with_capacity(n);
+    let mut prep = Some(prep);
+    let mut plan_only: Option<(GraspPlan, ObjectModel)> = None;
+    for r in 0..n {
+        let mut res = TrialResult {
+            diag: Vec::new(),
+            rank: r,
+            features: Vec::new(),
+            ..first.clone()
+        };
+        let o = match prep.take() {
+            Some(p) => {
+                plan_only = Some((p.plan.clone(), p.model.clone()));
+                execute(p, gripper, cfg, r, &mut res)
+            }
+            None => match (&plan_only, build_scene(stones, target, cfg, seed)) {
+                (Some((plan, model)), Ok((world, stone))) => {
+                    let p = Prepared::new(world, stone, plan.clone(), model.clone());
+                    execute(p, gripper, cfg, r, &mut res)
+                }
+                (_, Err(e)) => Err(e),
+                (None, _) => Err("no plan".into()),
+            },
+        };
+        res.outcome = match o {
+            Ok(o) => o,
+            Err(e) => Outcome::Failed(e),
+        };
+        out.push(res);
+    }
+    out
 }
 
 fn trial_inner(
@@ -732,6 +822,19 @@ fn trial_inner(
     seed: u64,
     res: &mut TrialResult,
 ) -> Result<Outcome, String> {
+    match prepare(stones, target, gripper, cfg, seed, res)? {
+        Ok(p) => execute(p, gripper, cfg, 0, res),
+        Err(o) => Ok(o),
+    }
+}
+
+/// The settled scene (deterministic for a seed).
+fn build_scene(
+    stones: &[StoneMesh],
+    target: usize,
+    cfg: &LiftConfig,
+    seed: u64,
+) -> Result<(PhysicsWorld, RigidBodyHandle), String> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut world = PhysicsWorld {
         gravity: Vector::new(0.0, 0.0, -9.81),
@@ -775,7 +878,51 @@ fn trial_inner(
     for _ in 0..(cfg.settle_time / cfg.dt).ceil() as usize {
         world.step();
     }
+    Ok((world, stone))
+}
 
+/// A settled scene with the plan made on its scan.
+struct Prepared {
+    world: PhysicsWorld,
+    stone: RigidBodyHandle,
+    target_col: ColliderHandle,
+    t_stone: Isometry3<f64>,
+    com0: Point3<f64>,
+    com_true: Point3<f64>,
+    plan: GraspPlan,
+    model: ObjectModel,
+}
+
+impl Prepared {
+    fn new(world: PhysicsWorld, stone: RigidBodyHandle, plan: GraspPlan, model: ObjectModel) -> Self {
+        let t_stone = g2iso(world.bodies[stone].position());
+        let com0 = Point3::from(t_stone.translation.vector);
+        let target_col = world.bodies[stone].colliders()[0];
+        let com_true = g2p(world.bodies[stone].center_of_mass());
+        Self {
+            world,
+            stone,
+            target_col,
+            t_stone,
+            com0,
+            com_true,
+            plan,
+            model,
+        }
+    }
+}
+
+/// Builds and settles the scene, scans it and plans. `Ok(Err(o))`: no grasp
+/// to execute, with the outcome `o`.
+fn prepare(
+    stones: &[StoneMesh],
+    target: usize,
+    gripper: &Gripper,
+    cfg: &LiftConfig,
+    seed: u64,
+    res: &mut TrialResult,
+) -> Result<Result<Prepared, Outcome>, String> {
+    let (world, stone) = build_scene(stones, target, cfg, seed)?;
     // Scan and build the planner's view.
     let t_stone = g2iso(world.bodies[stone].position());
     let com0 = Point3::from(t_stone.translation.vector);
@@ -809,24 +956,128 @@ fn trial_inner(
     .map_err(|e| format!("planner: {e}"))?;
     res.plan_time = t_plan.elapsed().as_secs_f64();
     res.grasps = plan.grasps.len();
-    let Some(best) = plan.grasps.first() else {
-        return Ok(Outcome::NoGrasp(format!("{:?}", plan.no_grasp)));
+    if plan.grasps.is_empty() {
+        return Ok(Err(Outcome::NoGrasp(format!("{:?}", plan.no_grasp))));
+    }
+    Ok(Ok(Prepared::new(world, stone, plan, model)))
+}
+
+/// Planner-side features of grasp `g` (nothing from the harness's truth):
+/// see `lift_trials --ranks`.
+fn grasp_features(
+    gripper: &Gripper,
+    g: &grasp2jaw::RankedGrasp,
+    model: &ObjectModel,
+    weight: f64,
+) -> Vec<(&'static str, f64)> {
+    let c = &g.contacts_place;
+    let d = c[1].point - c[0].point;
+    let u = d.try_normalize(1e-12).unwrap_or_else(Vector3::zeros);
+    let ang = |n: &Vector3<f64>, d: &Vector3<f64>| n.dot(d).clamp(-1.0, 1.0).acos().to_degrees();
+    let a0 = ang(&c[0].normal, &u);
+    let a1 = ang(&c[1].normal, &-u);
+    let cen = model.centroid();
+    let t = &g.t_map_tcp_pick;
+    // Lowest point of each body at the approach opening and at contact.
+    let low = |p: grasp2jaw::Prism| {
+        p.vertices()
+            .iter()
+            .map(|v| (t * v).z)
+            .fold(f64::INFINITY, f64::min)
     };
-    let com_true = g2p(world.bodies[stone].center_of_mass());
+    let jaw_low_open = low(gripper.jaw(Jaw::Left, g.opening_angle))
+        .min(low(gripper.jaw(Jaw::Right, g.opening_angle)));
+    let jaw_low_contact = low(gripper.jaw(Jaw::Left, g.contact_angles[0]))
+        .min(low(gripper.jaw(Jaw::Right, g.contact_angles[1])));
+    let ti = &g.turn;
+    let approach_z = g.approach_place.z;
+    // Distance of each contact from the nearest model vertex: on a scan
+    // hull, a contact far from every vertex lies on a facet that spans
+    // unseen surface.
+    let vdist = |q: &Point3<f64>| {
+        model
+            .vertices()
+            .iter()
+            .map(|v| (v - q).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let vd = vdist(&c[0].point).max(vdist(&c[1].point));
+    let closing = t.rotation * Vector3::y();
+    vec![
+        ("open_deg", g.opening_angle.to_degrees()),
+        ("aperture", g.aperture),
+        ("width", d.norm()),
+        ("phi0_deg", g.contact_angles[0].to_degrees()),
+        ("phi1_deg", g.contact_angles[1].to_degrees()),
+        ("antip_max_deg", a0.max(a1)),
+        ("antip_sum_deg", a0 + a1),
+        ("eps", g.epsilon),
+        ("load_cap", g.load_capacity),
+        ("hold_ratio", g.hold_capacity / weight),
+        ("shift", g.closing_shift),
+        ("push", g.closing_push),
+        ("align_deg", g.costs.align.to_degrees()),
+        ("enc", g.costs.enclosing),
+        ("dist", g.costs.distance),
+        ("travel", g.travel),
+        ("approach_z", approach_z),
+        ("closing_z", closing.z.abs()),
+        ("contact_min_z", c[0].point.z.min(c[1].point.z)),
+        ("mid_minus_cen_z", 0.5 * (c[0].point.z + c[1].point.z) - cen.z),
+        ("cen_z", cen.z),
+        ("jaw_low_open", jaw_low_open),
+        ("jaw_low_contact", jaw_low_contact),
+        ("n0_z", c[0].normal.z),
+        ("n1_z", c[1].normal.z),
+        ("seg_deg", ti.segment_angle.to_degrees()),
+        ("tilt_deg", ti.axis_tilt.to_degrees()),
+        ("lift_arm", ti.lift_arm),
+        ("yaw_arm", ti.push_yaw_arm),
+        ("roll_arm", ti.push_roll_arm),
+        ("roll_risk", ti.roll_risk()),
+        ("weight_kn", weight / 1e3),
+        ("vertex_dist", vd),
+    ]
+}
+
+/// Executes rank `rank` of the prepared plan.
+fn execute(
+    prep: Prepared,
+    gripper: &Gripper,
+    cfg: &LiftConfig,
+    rank: usize,
+    res: &mut TrialResult,
+) -> Result<Outcome, String> {
+    let Prepared {
+        mut world,
+        stone,
+        target_col,
+        t_stone,
+        com0,
+        com_true,
+        plan,
+        model,
+    } = prep;
+    let ts_mass = res.mass;
+    let best = plan.grasps.get(rank).ok_or("rank out of range")?;
+    res.rank = rank;
+    res.features = grasp_features(gripper, best, &model, plan.stats.weight);
     let fmodel = FrictionModel {
         mu: gripper.params().friction,
         torsional_length: gripper.params().torsional_friction_length,
         cone_edges: cfg.planner.cone_edges,
     };
-    plan_diag(
-        &mut res.diag,
-        gripper,
-        &cfg.planner,
-        &model,
-        &plan,
-        &com_true,
-        ts.mass,
-    );
+    if rank == 0 {
+        plan_diag(
+            &mut res.diag,
+            gripper,
+            &cfg.planner,
+            &model,
+            &plan,
+            &com_true,
+            ts_mass,
+        );
+    }
 
     // Gripper: kinematic palm, dynamic jaws on motorised hinges. (The
     // friction model is switched only now so that the settled scene and the
@@ -968,6 +1219,9 @@ fn trial_inner(
     {
         let th = angles(&world);
         let c = g2p(world.bodies[stone].center_of_mass());
+        res.turn_closing = g2iso(world.bodies[stone].position())
+            .rotation
+            .angle_to(&t_stone.rotation);
         res.diag.push(format!(
             "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}, command {:.1}), stone CoM moved {:.3} m while closing (along the closing axis {:+.3} m, planned shift {:+.3} m), turned {:.1} deg",
             th[0].to_degrees(),
@@ -976,13 +1230,13 @@ fn trial_inner(
             cmd.to_degrees(),
             (c - com_true).norm(),
             (t_grasp.rotation * Vector3::y()).dot(&(c - com_true)),
-            plan.grasps[0].closing_shift,
+            best.closing_shift,
             g2iso(world.bodies[stone].position())
                 .rotation
                 .angle_to(&t_stone.rotation)
                 .to_degrees()
         ));
-        contact_diag(
+        res.contact_offset = contact_diag(
             &mut res.diag,
             &world,
             &jaw_cols,
@@ -1029,7 +1283,7 @@ fn trial_inner(
                 pose_of(&world, palm).translation.vector.z - t_grasp.translation.vector.z,
                 rel.coords.as_slice()
             ));
-            contact_diag(
+            let _ = contact_diag(
                 &mut res.diag,
                 &world,
                 &jaw_cols,

@@ -139,8 +139,21 @@ impl SectionProfile {
     }
 }
 
-/// The course profile of the current ground (see the module docs).
+/// The course profile of the current ground (see the module docs), level at the lowest
+/// incomplete window.
+#[cfg(test)]
 pub(crate) fn section_profile(target: &WallTarget, ground: &Ground, window: f64) -> SectionProfile {
+    section_profile_at(target, ground, window, 0.0)
+}
+
+/// The course profile with the level taken as the `percentile` (in [0, 1)) of the
+/// incomplete windows' heights (0 = the lowest; nearest-rank, rounding down).
+pub(crate) fn section_profile_at(
+    target: &WallTarget,
+    ground: &Ground,
+    window: f64,
+    percentile: f64,
+) -> SectionProfile {
     let nodes = section_nodes(target, ground);
     let u = window_centres(target, window);
     let mut height = Vec::with_capacity(u.len());
@@ -157,17 +170,21 @@ pub(crate) fn section_profile(target: &WallTarget, ground: &Ground, window: f64)
         height.push(median(&mut hs));
         complete.push(total > 0 && 2 * done > total);
     }
-    let level = height
+    let mut open: Vec<f64> = height
         .iter()
         .zip(&complete)
         .filter(|(_, c)| !**c)
         .filter_map(|(h, _)| *h)
-        .fold(f64::INFINITY, f64::min);
+        .collect();
+    open.sort_by(f64::total_cmp);
+    let k = ((percentile.clamp(0.0, 1.0) * open.len() as f64).floor() as usize)
+        .min(open.len().saturating_sub(1));
+    let level = open.get(k).copied();
     SectionProfile {
         u,
         height,
         complete,
-        level: level.is_finite().then_some(level),
+        level,
     }
 }
 
@@ -301,6 +318,28 @@ mod tests {
         let prof = section_profile(&target, &ground, 0.6);
         assert!(prof.complete.iter().all(|c| *c));
         assert_eq!(prof.level, None);
+    }
+
+    #[test]
+    fn section_level_percentile_skips_one_narrow_hole_but_not_a_low_half() {
+        // a full course at 0.5 m except one bare hole 0.4 m long at the end x in [0, 0.4]
+        let (target, ground) = setup(|x, _| if x < 0.4 { 0.0 } else { 0.5 });
+        let lowest = section_profile(&target, &ground, 0.6);
+        assert_eq!(lowest.level, Some(0.0));
+        let open = lowest
+            .height
+            .iter()
+            .flatten()
+            .filter(|h| **h < 0.25)
+            .count();
+        let n = lowest.height.iter().flatten().count();
+        assert!(open > 0 && 5 * open < n, "{open} of {n} windows low");
+        let p20 = section_profile_at(&target, &ground, 0.6, 0.2);
+        assert_eq!(p20.level, Some(0.5), "{:?}", p20.level);
+        // half the length bare: the 20 % level stays at the bare ground
+        let (target, ground) = setup(|x, _| if x < 2.0 { 0.0 } else { 0.5 });
+        let p20 = section_profile_at(&target, &ground, 0.6, 0.2);
+        assert_eq!(p20.level, Some(0.0), "{:?}", p20.level);
     }
 
     #[test]
