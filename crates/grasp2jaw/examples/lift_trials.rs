@@ -126,7 +126,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 continue;
             }
             stones_run += 1;
-            let rs = run_trial_ranks(&stones, i, &g, &cfg, seed.wrapping_mul(1000) + i as u64, ranks);
+            let rs = run_trial_ranks(
+                &stones,
+                i,
+                &g,
+                &cfg,
+                seed.wrapping_mul(1000) + i as u64,
+                ranks,
+            );
             let mut lifted_any = false;
             for r in &rs {
                 let ok = r.outcome == Outcome::Lifted;
@@ -138,7 +145,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     pr.0 += 1;
                     pr.1 += ok as usize;
                 }
-                let f: Vec<String> = r.features.iter().map(|(k, v)| format!("{k}={v:.4}")).collect();
+                let f: Vec<String> = r
+                    .features
+                    .iter()
+                    .map(|(k, v)| format!("{k}={v:.4}"))
+                    .collect();
                 println!(
                     "row id={} mass={:.0} rank={} lifted={} outcome={:?} slip={:.3} turn_deg={:.2} contact_off={:.3} grasps={} {}",
                     r.id,

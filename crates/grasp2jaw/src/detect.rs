@@ -814,14 +814,14 @@ pub(crate) fn try_orientation(
     // exact, and the points of the other cells are visited in the same
     // order as before. The closing's point list is built afterwards.
     'cells: for &(c, hd, a, b) in &slab.cells {
-        let cq = mat_vec(&rt, c);
+        let cq = rt * c;
         let rad = hd + CELL_SLACK;
         if !sphere_meets_box(&cq, rad, lo, hi) || !st.cell_may_hit(&cq, rad, model) {
             continue;
         }
         for (w, id) in &slab.points[a as usize..b as usize] {
             let id = *id;
-            let q = mat_vec(&rt, w);
+            let q = rt * w;
             if !(0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k]) {
                 continue;
             }
@@ -926,7 +926,7 @@ pub(crate) fn try_orientation(
         let x_lo = sh_lo + gp.tcp_to_palm - gp.jaw_length - 1e-9;
         let x_hi = sh_hi + gp.tcp_to_palm + 1e-9;
         for &(c, hd, a, b) in &slab.cells {
-            let cq = mat_vec(&rt, c);
+            let cq = rt * c;
             let rad = hd + CELL_SLACK;
             if !sphere_meets_box(&cq, rad, lo, hi)
                 || cq.z.abs() - rad > hw_jaw
@@ -936,7 +936,7 @@ pub(crate) fn try_orientation(
                 continue;
             }
             for (w, id) in &slab.points[a as usize..b as usize] {
-                let q = mat_vec(&rt, w);
+                let q = rt * w;
                 if (0..3).all(|k| q[k] >= lo[k] && q[k] <= hi[k])
                     && q.z.abs() <= hw_jaw
                     && q.x >= x_lo
@@ -1079,20 +1079,6 @@ pub fn stroke_is_free(
         true
     });
     free
-}
-
-/// `m * v`, written out with the same operations in the same order as
-/// nalgebra's product of a static 3 × 3 matrix and a vector (column by
-/// column: `(m₀ v₀ + m₁ v₁) + m₂ v₂` per row), so the results are the same
-/// to the bit, without the generic product's overhead in the hot loops.
-#[inline(always)]
-fn mat_vec(m: &Matrix3<f64>, v: &Vector3<f64>) -> Vector3<f64> {
-    let (x, y, z) = (v.x, v.y, v.z);
-    Vector3::new(
-        m[(0, 0)] * x + m[(0, 1)] * y + m[(0, 2)] * z,
-        m[(1, 0)] * x + m[(1, 1)] * y + m[(1, 2)] * z,
-        m[(2, 0)] * x + m[(2, 1)] * y + m[(2, 2)] * z,
-    )
 }
 
 /// Whether a sphere (centre `c`, radius `rad`) can overlap the box

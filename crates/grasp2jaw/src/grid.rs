@@ -289,4 +289,60 @@ mod tests {
         assert_eq!(got, want);
         assert!(g.any_within(&pts[5], 1e-9));
     }
+
+    #[test]
+    fn slab_cell_query_keeps_every_slab_cell_in_order() {
+        let pts: Vec<_> = (0..3000)
+            .map(|i| {
+                let f = i as f64;
+                Point3::new(
+                    (f * 0.37).sin() * 2.0,
+                    (f * 0.11).cos() * 2.0,
+                    (f * 0.05).sin() * 1.5,
+                )
+            })
+            .collect();
+        let g = PointGrid::new(&pts, 0.2);
+        let lo = Point3::new(-1.5, -1.2, -1.0);
+        let hi = Point3::new(1.7, 1.6, 1.2);
+        let p = Point3::new(0.1, -0.2, 0.05);
+        let mut visited_fewer = false;
+        for axis in [
+            nalgebra::Vector3::new(0.3, -0.5, 0.8).normalize(),
+            nalgebra::Vector3::new(1.0, 0.0, 0.0),
+            nalgebra::Vector3::new(0.0, 0.0, -1.0),
+            nalgebra::Vector3::new(-0.7, 0.7, 0.1).normalize(),
+        ] {
+            let (z0, z1) = (-0.25, 0.3);
+            // Reference: every cell of the box query whose centre passes the
+            // slab test, in order.
+            let mut want = Vec::new();
+            g.for_each_cell_in_box(&lo, &hi, |c, hd, pts, _| {
+                let cz = axis.dot(&(c - p));
+                if cz >= z0 - hd && cz <= z1 + hd {
+                    want.push((*c, pts.len()));
+                }
+                true
+            });
+            let (mut got, mut seen) = (Vec::new(), 0usize);
+            g.for_each_cell_in_box_slab(&lo, &hi, &axis, &p, z0, z1, |c, hd, pts, _| {
+                seen += 1;
+                let cz = axis.dot(&(c - p));
+                if cz >= z0 - hd && cz <= z1 + hd {
+                    got.push((*c, pts.len()));
+                }
+                true
+            });
+            assert!(!want.is_empty());
+            assert_eq!(got, want, "axis {axis}");
+            let mut all = 0usize;
+            g.for_each_cell_in_box(&lo, &hi, |_, _, _, _| {
+                all += 1;
+                true
+            });
+            visited_fewer |= seen < all;
+        }
+        // The restriction skips cells for the tilted axes.
+        assert!(visited_fewer);
+    }
 }

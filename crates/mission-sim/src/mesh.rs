@@ -828,4 +828,34 @@ mod tests {
         let hv = m.convex_hull_volume().unwrap();
         assert_relative_eq!(hv, m.signed_volume(), max_relative = 1e-9);
     }
+
+    #[test]
+    fn taubin_smoothing_removes_noise_keeps_topology_and_volume() {
+        let sphere = Mesh::geodesic_sphere(3).unwrap();
+        let r_of = |m: &Mesh| -> Vec<f64> { m.vertices.iter().map(|p| p.coords.norm()).collect() };
+        let spread = |r: &[f64]| {
+            let mean = r.iter().sum::<f64>() / r.len() as f64;
+            (r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / r.len() as f64).sqrt()
+        };
+        // radial noise of ±3 % on a unit sphere, deterministic
+        let mut noisy = sphere.clone();
+        for (k, v) in noisy.vertices.iter_mut().enumerate() {
+            let f = 1.0 + 0.03 * ((k as f64 * 2.399).sin());
+            *v = Point3::from(v.coords.normalize() * f);
+        }
+        let smooth = noisy.taubin_smoothed(10, 0.5, -0.53);
+        assert_eq!(smooth.triangles, noisy.triangles);
+        assert!(smooth.topology().is_closed_oriented_manifold());
+        let (before, after) = (spread(&r_of(&noisy)), spread(&r_of(&smooth)));
+        assert!(
+            after < 0.5 * before,
+            "radial spread {before:.4} -> {after:.4}"
+        );
+        // Taubin's point: little shrinkage (plain Laplacian at λ 0.5 shrinks far more)
+        let v0 = noisy.signed_volume();
+        let v1 = smooth.signed_volume();
+        assert!((v1 - v0).abs() < 0.03 * v0, "volume {v0:.4} -> {v1:.4}");
+        // zero iterations change nothing
+        assert_eq!(noisy.taubin_smoothed(0, 0.5, -0.53), noisy);
+    }
 }

@@ -80,7 +80,10 @@ fn returned_grasps_are_reachable_at_the_settled_and_the_placement_pose() {
         2,
     );
     let grasps = generator.generate(&f.reo, &f.t_settled);
-    assert!(!grasps.is_empty(), "a free boulder on flat ground has grasps");
+    assert!(
+        !grasps.is_empty(),
+        "a free boulder on flat ground has grasps"
+    );
     assert!(grasps.len() <= 3);
     assert_eq!(generator.calls(), 1);
     assert_eq!(generator.returned(), grasps.len());
@@ -108,7 +111,12 @@ fn a_walled_in_stone_gets_no_grasp() {
     // a dense shell of scene points from 0.12 m to 0.52 m beyond the stone's footprint
     // and a lid 0.12 m over its top: no jaw fits anywhere around it, from any direction
     let c = f.t_settled.translation.vector;
-    let verts: Vec<Point3<f64>> = f.object.vertices().iter().map(|p| f.t_settled * p).collect();
+    let verts: Vec<Point3<f64>> = f
+        .object
+        .vertices()
+        .iter()
+        .map(|p| f.t_settled * p)
+        .collect();
     let r_fp = verts
         .iter()
         .map(|p| (p.coords - c).xy().norm())

@@ -618,8 +618,12 @@ impl FlipCtx<'_> {
             // (session 8) a release higher than the usual drop offsets, or one with the
             // vertical retreat, into a solid bed: the release is simulated (object dropped
             // from the place pose) and must land within 3 deg / 3 cm of the planned pose
+            // (session 9) onto a cradle of posts every release is checked this way: the
+            // stone is held there by friction, so how it lands decides where it stays
             if let Some(solid) = onto
-                && (c.retreat_vertical || c.drop_offset > cfg.regrasp.max_drop_offset + 1e-9)
+                && (c.retreat_vertical
+                    || c.drop_offset > cfg.regrasp.max_drop_offset + 1e-9
+                    || bed.is_some_and(|b| b.posts.is_some()))
             {
                 let place = seq
                     .steps

@@ -17,6 +17,8 @@
 //!
 //! Writes `report.json` after every placement; progress goes to stderr.
 
+mod arm_mpc;
+
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
@@ -94,7 +96,55 @@ struct Args {
     jaw_swap: bool,
     /// Extra tower searches when no candidate of a search has an executable grasp.
     search_retries: usize,
+    /// Executable candidates per search whose next level is checked by a look-ahead
+    /// search (0 = off).
+    look_ahead: usize,
+    /// Second physics model each candidate must also stand in before it is executed.
+    check: CheckModel,
+    /// How the chosen stone gets to its planned pose.
+    execution: Execution,
+    /// One more search with the planned support polygon when a level has no candidate.
+    support_fallback: bool,
+    /// Index of the first run (runs `first_run .. first_run + runs`).
+    first_run: usize,
 }
+
+/// `--execution`: how the chosen stone is moved to the place.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Execution {
+    /// Default: the stone is set to the planned pose perturbed by 2 mm / 1° (no arm).
+    Teleport,
+    /// The arm carries it on sea-mpc's SEA plant under MPC-v_m ([`arm_mpc`]); the stone is
+    /// released where the plant's TCP actually is at the end (no placement noise added).
+    Mpc,
+}
+
+/// `--check`: a robot-side second physics model of the pre-scanned stones in which a
+/// candidate, released with the execution noise onto the as-built state, must also stand.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum CheckModel {
+    /// No second model (the planner's acceptance only).
+    Off,
+    /// mission-sim's physics (rapier defaults, parry's default manifolds, a flat trimesh
+    /// table) with V-HACD compounds of the models at [`CHECK_DECOMPOSITION`].
+    Vhacd,
+}
+
+/// `--check vhacd`: the decomposition of the robot's second model. Deliberately not the
+/// site's `Decomposition::default()` (resolution 32): the robot builds its own model of
+/// the pre-scanned stones and does not get the judge's colliders.
+const CHECK_DECOMPOSITION: Decomposition = Decomposition::Vhacd {
+    resolution: 48,
+    concavity: 0.01,
+    max_hulls: 16,
+};
+/// `--check vhacd`: simulated seconds for the state alone, then for the candidate; the
+/// largest motion accepted (stricter than the judge's 1 cm / 5°, a margin for the model
+/// difference).
+const CHECK_STATE_S: f64 = 1.0;
+const CHECK_SETTLE_S: f64 = 6.0;
+const CHECK_MAX_M: f64 = 5e-3;
+const CHECK_MAX_DEG: f64 = 3.0;
 
 /// How the placed stones' poses are measured after every placement.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -154,7 +204,9 @@ enum ColliderModel {
 const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
-[--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--dump DIR] [--reach-map]";
+[--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
+[--check off|vhacd] [--execution teleport|mpc] \
+[--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -172,6 +224,11 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         mount: Mount::PalmBack,
         jaw_swap: true,
         search_retries: 2,
+        look_ahead: 3,
+        check: CheckModel::Off,
+        execution: Execution::Teleport,
+        support_fallback: true,
+        first_run: 0,
     };
     let mut out = None;
     let mut cli = Cli::new(argv, USAGE);
@@ -268,6 +325,47 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 a.search_retries = cli.value()?;
                 if a.search_retries > 8 {
                     return Err(format!("--search-retries must be at most 8\n{USAGE}"));
+                }
+            }
+            "--look-ahead" => {
+                a.look_ahead = cli.value()?;
+                if a.look_ahead > 8 {
+                    return Err(format!("--look-ahead must be at most 8\n{USAGE}"));
+                }
+            }
+            "--check" => {
+                a.check = match cli.raw_value()? {
+                    "off" => CheckModel::Off,
+                    "vhacd" => CheckModel::Vhacd,
+                    v => return Err(format!("--check must be off or vhacd, got {v}\n{USAGE}")),
+                }
+            }
+            "--execution" => {
+                a.execution = match cli.raw_value()? {
+                    "teleport" => Execution::Teleport,
+                    "mpc" => Execution::Mpc,
+                    v => {
+                        return Err(format!(
+                            "--execution must be teleport or mpc, got {v}\n{USAGE}"
+                        ));
+                    }
+                }
+            }
+            "--support-fallback" => {
+                a.support_fallback = match cli.raw_value()? {
+                    "on" => true,
+                    "off" => false,
+                    v => {
+                        return Err(format!(
+                            "--support-fallback must be on or off, got {v}\n{USAGE}"
+                        ));
+                    }
+                }
+            }
+            "--first-run" => {
+                a.first_run = cli.value()?;
+                if a.first_run > 100_000 {
+                    return Err(format!("--first-run must be at most 100000\n{USAGE}"));
                 }
             }
             "--dump" => a.dump = Some(cli.value()?),
@@ -601,6 +699,9 @@ enum Mount {
     PalmBack,
 }
 
+/// Joint angles at the pick and the place and the TCP poses they reach (jaws as used).
+type Reached = (DVector<f64>, DVector<f64>, Isometry3<f64>, Isometry3<f64>);
+
 /// The SEA arm's IK (sea-mpc) as a reachability check of TCP poses.
 struct Arm {
     model: sea_mpc::Model,
@@ -645,7 +746,7 @@ impl Arm {
         pick: &Isometry3<f64>,
         place: &Isometry3<f64>,
         jaw_swap: bool,
-    ) -> Result<(DVector<f64>, DVector<f64>), (IkFail, String)> {
+    ) -> Result<Reached, (IkFail, String)> {
         let swap = Isometry3::rotation(Vector3::x() * std::f64::consts::PI);
         let variants: &[bool] = if jaw_swap { &[false, true] } else { &[false] };
         let mut last = (IkFail::PickNoConvergence, String::from("no IK variant"));
@@ -663,7 +764,7 @@ impl Arm {
                 }
             };
             match self.reach(&b) {
-                Ok(qb) => return Ok((qa, qb)),
+                Ok(qb) => return Ok((qa, qb, a, b)),
                 Err(e) => last = (IkFail::classify(false, &e), e),
             }
         }
@@ -745,6 +846,14 @@ struct World {
     jaw_swap: bool,
     /// Extra tower searches when no candidate of the first has an executable grasp.
     search_retries: usize,
+    /// `--look-ahead`: executable candidates per search checked for a next level.
+    look_ahead: usize,
+    /// `--check vhacd`: the second model's collider per known stone (None = no check).
+    check_shapes: Option<Vec<rapier3d_f64::prelude::SharedShape>>,
+    /// `--execution mpc`: the arm on the SEA plant (None = teleport).
+    mpc_arm: Option<arm_mpc::MpcArm>,
+    /// `--support-fallback`.
+    support_fallback: bool,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -853,8 +962,15 @@ fn dump_request(
     })
 }
 
-/// A chosen grasp: rank and the joint angles at the pick and at the place.
-type Executable = (usize, DVector<f64>, DVector<f64>);
+/// A chosen grasp: rank, the joint angles at the pick and at the place, and the pick and
+/// place TCP poses (world).
+type Executable = (
+    usize,
+    DVector<f64>,
+    DVector<f64>,
+    Isometry3<f64>,
+    Isometry3<f64>,
+);
 
 /// grasp2jaw grasps of stone `k` (at `pick`, to `place`) whose TCP poses the arm reaches,
 /// with a diagnosis record of what was tried.
@@ -923,8 +1039,8 @@ fn executable_grasp(
             .arm
             .reach_grasp(&g.t_map_tcp_pick, &g.t_map_tcp_place, w.jaw_swap)
         {
-            Ok((a, b)) => {
-                found = Some((g.rank, a, b));
+            Ok((a, b, tp, tq)) => {
+                found = Some((g.rank, a, b, tp, tq));
                 break;
             }
             Err((class, e)) => {
@@ -941,7 +1057,7 @@ fn executable_grasp(
     d["ik"] = json!({"tried": tried, "pick_unreachable": pick_fail,
         "place_unreachable": place_fail, "classes": classes, "last_error": last_err});
     d["outcome"] = json!(match (&found, gplan.no_grasp) {
-        (Some((r, _, _)), _) => format!("grasp rank {r} reachable"),
+        (Some((r, ..)), _) => format!("grasp rank {r} reachable"),
         (None, Some(r)) => format!("no grasp ({r:?})"),
         (None, None) => format!(
             "{} grasps, none of the first {tried} reachable by the arm (pick {pick_fail}, place {place_fail})",
@@ -949,6 +1065,100 @@ fn executable_grasp(
         ),
     });
     (found, d)
+}
+
+/// `--look-ahead`: the tower search of the next level on top of `cand` (the planned pose
+/// as its state, the other available stones): the number of stones with a candidate
+/// pose there and the rejection counts.
+#[allow(clippy::too_many_arguments)]
+fn next_level(
+    w: &World,
+    state: &TowerState,
+    avail: &[usize],
+    current: &[UnitQuaternion<f64>],
+    cand: &drystone_planner::tower::TowerCandidate,
+    cfg: &TowerConfig,
+    seed: u64,
+) -> Result<(usize, String), String> {
+    let mut hyp = state.clone();
+    hyp.placed.push(PlacedStone {
+        stone: cand.stone,
+        pose: cand.pose,
+    });
+    hyp.last_support = top_support(&w.inv, 0.0, &hyp.placed, cfg);
+    let rest: Vec<usize> = avail.iter().copied().filter(|&i| i != cand.stone).collect();
+    let plan =
+        search_tower_pose(&w.inv, &rest, current, &hyp, cfg, seed).map_err(|e| e.to_string())?;
+    Ok((plan.per_stone.len(), format!("{:?}", plan.rejections)))
+}
+
+/// `--check vhacd`: releases `cand` (perturbed like the execution, from `seed`) onto the
+/// as-built `placed` state in a fresh robot-side site whose stones have the second
+/// model's colliders. The state is first simulated alone for [`CHECK_STATE_S`]; returns
+/// the largest motion (m, rad) of any stone after the release, over [`CHECK_SETTLE_S`].
+fn second_model_motion(
+    w: &World,
+    shapes: &[rapier3d_f64::prelude::SharedShape],
+    placed: &[PlacedStone],
+    cand: &drystone_planner::tower::TowerCandidate,
+    seed: u64,
+) -> Result<(f64, f64), String> {
+    let params = SiteParams {
+        terrain: TerrainParams {
+            size_x: 1.2,
+            size_y: 1.2,
+            cell: 0.1,
+            amplitude: 0.0,
+            roughness: 0.0,
+            seed,
+            ..Default::default()
+        },
+        dt: 1.0 / 240.0,
+        decomposition: Decomposition::ConvexHull,
+        ..Default::default()
+    };
+    let mut site = Site::new(params).map_err(|e| e.to_string())?;
+    let add = |site: &mut Site, k: usize, t: &Isometry3<f64>| -> Result<StoneId, String> {
+        let id = site
+            .add_stone(&w.known[k].id, &w.known[k].stone, t)
+            .map_err(|e| e.to_string())?;
+        let h = site.stone_collider(id).map_err(|e| e.to_string())?;
+        if let Some(co) = site.world_mut().colliders.get_mut(h) {
+            co.set_shape(shapes[k].clone());
+        }
+        site.refresh_queries();
+        Ok(id)
+    };
+    let mut ids = Vec::new();
+    for p in placed {
+        ids.push(add(&mut site, p.stone, &p.pose)?);
+    }
+    let dt = site.params().dt;
+    let steps = |s: f64| (s / dt).round() as usize;
+    if !ids.is_empty() {
+        site.settle(&SettleParams {
+            max_steps: steps(CHECK_STATE_S),
+            ..Default::default()
+        });
+    }
+    let mut before: Vec<Isometry3<f64>> = ids
+        .iter()
+        .map(|&i| site.stone_pose(i).map_err(|e| e.to_string()))
+        .collect::<Result<_, _>>()?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let release = perturb_pose(&cand.pose, NOISE_M, NOISE_DEG.to_radians(), 1e-3, &mut rng);
+    ids.push(add(&mut site, cand.stone, &release)?);
+    before.push(release);
+    site.settle(&SettleParams {
+        max_steps: steps(CHECK_SETTLE_S),
+        ..Default::default()
+    });
+    let mut worst = (0.0f64, 0.0f64);
+    for (&i, b) in ids.iter().zip(&before) {
+        let e = pose_error(&site.stone_pose(i).map_err(|e| e.to_string())?, b);
+        worst = (worst.0.max(e.0), worst.1.max(e.1));
+    }
+    Ok(worst)
 }
 
 /// A text map of where the arm reaches a top-down TCP (approach −z, two jaw yaws) over
@@ -1115,6 +1325,8 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let mut tower_scene = objects.clone();
     let mut failure = None;
     let mut candidates: Vec<Value> = Vec::new();
+    // the support polygon of the last placed stone as its search planned it
+    let mut planned_support: Option<drystone_planner::support::SupportPolygon> = None;
     while state.placed.len() < TOWER && !avail.is_empty() {
         let level = state.placed.len();
         state.last_support = top_support(&w.inv, 0.0, &state.placed, &cfg);
@@ -1124,13 +1336,39 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         // each stone's detected one (θ_init), no face seeds or seats, so the candidates
         // keep the face that is up on the table and grasps from above stay possible
         let mut chosen = None;
+        // `--look-ahead`: the first executable candidate, taken when no checked candidate
+        // leaves the next level a pose
+        let mut fallback = None;
+        let mut ahead_log: Vec<Value> = Vec::new();
+        let mut check_log: Vec<Value> = Vec::new();
+        let check_ahead = w.look_ahead > 0 && level + 1 < TOWER && avail.len() > 1;
         let mut why = Vec::new();
         let mut n_candidates = Vec::new();
         let mut rejections = Vec::new();
         let mut search_error = None;
-        for attempt in 0..=w.search_retries {
+        let extra = usize::from(w.support_fallback);
+        for attempt in 0..=w.search_retries + extra {
             let t0 = Instant::now();
-            let acfg = if attempt == 0 {
+            // `--support-fallback`: one more search, only when every search of this level
+            // had no candidate at all, with S_j = the last stone's support polygon as planned
+            // (the one its own search computed) instead of the one from the re-measured state
+            let fallback_state;
+            let sstate = if attempt > w.search_retries {
+                let Some(sj) = planned_support
+                    .as_ref()
+                    .filter(|_| n_candidates.iter().all(|&n| n == 0))
+                else {
+                    break;
+                };
+                fallback_state = TowerState {
+                    last_support: Some(sj.clone()),
+                    ..state.clone()
+                };
+                &fallback_state
+            } else {
+                &state
+            };
+            let acfg = if attempt == 0 || attempt > w.search_retries {
                 cfg
             } else {
                 TowerConfig {
@@ -1141,7 +1379,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 }
             };
             let plan =
-                match search_tower_pose(&w.inv, &avail, &current, &state, &acfg, rng.random()) {
+                match search_tower_pose(&w.inv, &avail, &current, sstate, &acfg, rng.random()) {
                     Ok(p) => p,
                     Err(e) => {
                         search_error = Some(format!("level {level}: tower search error: {e}"));
@@ -1152,6 +1390,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             n_candidates.push(plan.per_stone.len());
             rejections.push(format!("{:?}", plan.rejections));
             let t0 = Instant::now();
+            let mut ahead_left = w.look_ahead;
             for cand in &plan.per_stone {
                 let Some(pick) = pose_of[cand.stone] else {
                     continue;
@@ -1189,8 +1428,74 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 candidates.push(d);
                 match res {
                     Some(r) => {
-                        chosen = Some((cand.clone(), r, attempt));
-                        break;
+                        if let Some(shapes) = &w.check_shapes {
+                            // the robot's second model of the same stones: released with
+                            // the execution noise onto the state, the candidate must stand
+                            let t1 = Instant::now();
+                            let c_seed = seed
+                                ^ 0x3C3C_C3C3_0000_0000
+                                ^ ((level as u64) << 24)
+                                ^ ((attempt as u64) << 16)
+                                ^ cand.stone as u64;
+                            let m = second_model_motion(w, shapes, &state.placed, cand, c_seed);
+                            clock("second_model", t1);
+                            let ok = matches!(m, Ok((d, a))
+                                if d <= CHECK_MAX_M && a <= CHECK_MAX_DEG.to_radians());
+                            check_log.push(json!({
+                                "stone": w.inv[cand.stone].id, "search": attempt,
+                                "moved_m": m.as_ref().ok().map(|m| m.0),
+                                "moved_deg": m.as_ref().ok().map(|m| m.1.to_degrees()),
+                                "error": m.as_ref().err(), "stands": ok,
+                            }));
+                            if !ok {
+                                why.push(format!(
+                                    "search {attempt} {}: executable, but it does not stand in the second model",
+                                    w.inv[cand.stone].id
+                                ));
+                                if fallback.is_none() {
+                                    fallback = Some((cand.clone(), r, attempt));
+                                }
+                                continue;
+                            }
+                        }
+                        if !check_ahead {
+                            chosen = Some((cand.clone(), r, attempt));
+                            break;
+                        }
+                        // look-ahead: does the next level still have a pose on top of
+                        // this candidate (the planner's own search, planned pose as state)?
+                        let t1 = Instant::now();
+                        let la_seed = seed
+                            ^ 0xA5A5_5A5A_0000_0000
+                            ^ ((level as u64) << 24)
+                            ^ ((attempt as u64) << 16)
+                            ^ cand.stone as u64;
+                        let ahead = next_level(w, &state, &avail, &current, cand, &cfg, la_seed);
+                        clock("look_ahead", t1);
+                        ahead_left -= 1;
+                        let next = ahead.as_ref().map(|a| a.0).unwrap_or(0);
+                        ahead_log.push(json!({
+                            "stone": w.inv[cand.stone].id, "search": attempt,
+                            "cost": cand.terms.cost, "next_candidates": next,
+                            "next_rejections": match &ahead {
+                                Ok(a) => a.1.clone(),
+                                Err(e) => format!("error: {e}"),
+                            },
+                        }));
+                        if next > 0 {
+                            chosen = Some((cand.clone(), r, attempt));
+                            break;
+                        }
+                        why.push(format!(
+                            "search {attempt} {}: executable, but the next level has no pose on it",
+                            w.inv[cand.stone].id
+                        ));
+                        if fallback.is_none() {
+                            fallback = Some((cand.clone(), r, attempt));
+                        }
+                        if ahead_left == 0 {
+                            break;
+                        }
                     }
                     None => why.push(format!(
                         "search {attempt} {}: {outcome}",
@@ -1203,13 +1508,20 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 break;
             }
         }
+        let ahead_passed = chosen.is_some() && check_ahead;
+        let used_fallback = chosen.is_none() && fallback.is_some();
+        if chosen.is_none() {
+            chosen = fallback;
+        }
         if let Some(e) = search_error
             && chosen.is_none()
         {
             failure = Some(e);
             break;
         }
-        let Some((cand, (grasp_rank, _q_pick, _q_place), search_attempt)) = chosen else {
+        let Some((cand, (grasp_rank, q_pick, _q_place, tcp_pick, tcp_place), search_attempt)) =
+            chosen
+        else {
             failure = Some(format!(
                 "level {level}: no executable stone ({n_candidates:?} candidates in {} searches; rejections {}; {})",
                 n_candidates.len(),
@@ -1221,7 +1533,45 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         // execution model: release at the planned pose with noise, let the site settle
         let t0 = Instant::now();
         let Some(s) = sid[cand.stone] else { break };
-        let release = perturb_pose(&cand.pose, NOISE_M, NOISE_DEG.to_radians(), 1e-3, &mut rng);
+        let mut tracking = Value::Null;
+        let release = match &w.mpc_arm {
+            None => perturb_pose(&cand.pose, NOISE_M, NOISE_DEG.to_radians(), 1e-3, &mut rng),
+            Some(arm) => {
+                // the stone moves rigidly with the TCP from the pick; it is released where
+                // the plant's TCP is at the end of the hold, 1 mm higher (as the teleport)
+                let Some(pick) = pose_of[cand.stone] else {
+                    break;
+                };
+                let com_in_tcp =
+                    tcp_pick.inverse_transform_point(&Point3::from(pick.translation.vector));
+                let t1 = Instant::now();
+                match arm.carry(
+                    &q_pick,
+                    &tcp_pick,
+                    &tcp_place,
+                    w.known[cand.stone].stone.mass.mass,
+                    &com_in_tcp.coords,
+                ) {
+                    Ok(tr) => {
+                        clock("arm_mpc", t1);
+                        tracking = json!({
+                            "release_error_m": tr.release_error.0,
+                            "release_error_deg": tr.release_error.1.to_degrees(),
+                            "max_error_m": tr.max_error_m, "rms_error_m": tr.rms_error_m,
+                            "sim_s": tr.sim_s, "wall_s": tr.wall_s,
+                            "median_update_us": tr.median_update_us,
+                        });
+                        let mut r = tr.t_world_tcp_reached * tcp_place.inverse() * cand.pose;
+                        r.translation.vector.z += 1e-3;
+                        r
+                    }
+                    Err(e) => {
+                        failure = Some(format!("level {level}: arm: {e}"));
+                        break;
+                    }
+                }
+            }
+        };
         let before: Vec<Isometry3<f64>> = state
             .placed
             .iter()
@@ -1327,6 +1677,9 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "placement_deviation_m": dev.0, "redetection_error_m": det_err.0,
             "redetection_error_deg": det_err.1.to_degrees(), "redetected": redetected,
             "grasp_rank": grasp_rank, "search_attempt": search_attempt,
+            "support_fallback": search_attempt > w.search_retries,
+            "look_ahead": ahead_log, "look_ahead_passed": ahead_passed,
+            "second_model": check_log, "fallback": used_fallback, "tracking": tracking,
             "settle_displacement_m": moved.0,
             "settle_rotation_deg": moved.1.to_degrees(), "stands": stands,
             "site_settled": settled.settled,
@@ -1347,6 +1700,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             t_run.elapsed().as_secs_f64()
         );
         avail.retain(|&i| i != cand.stone);
+        planned_support = Some(cand.support.clone());
         state.placed = placed;
         rec["levels"] = json!(levels);
         log(&rec);
@@ -1462,6 +1816,12 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "state": format!("{:?}", args.state),
         "redetect": format!("{:?}", args.redetect),
         "grasp_samples": args.grasp_samples,
+        "look_ahead": args.look_ahead,
+        "check": format!("{:?}", args.check),
+        "execution": format!("{:?}", args.execution),
+        "search_retries": args.search_retries,
+        "support_fallback": args.support_fallback,
+        "first_run": args.first_run,
         "runs": per_run.len(),
         "runs_requested": args.runs,
         "stones_total": per_run.len() * ON_TABLE,
@@ -1479,8 +1839,11 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "wall_clock_s": t.elapsed().as_secs_f64(),
         "all_four_fraction": four as f64 / per_run.len().max(1) as f64,
         "notes": [
-            "execution model: no arm in the physics; a chosen stone is released at the planned pose with 2 mm / 1 deg noise, 1 mm high",
-            "arm: sea-mpc IK checks the pick and place TCP poses of the grasp (joint limits); MPC-v_m tracking is not run",
+            match args.execution {
+                Execution::Teleport => "execution model (--execution teleport): no arm in the physics; a chosen stone is released at the planned pose with 2 mm / 1 deg noise, 1 mm high",
+                Execution::Mpc => "execution model (--execution mpc): the arm carries the stone on sea-mpc's SEA plant under MPC-v_m (pick, lift, above the place, place; 1.5 s per segment, 0.5 s hold); the stone is released where the plant's TCP is, 1 mm high; the arm is not in the site's physics",
+            },
+            "arm: sea-mpc IK checks the pick and place TCP poses of the grasp (joint limits)",
             "grasps are planned by grasp2jaw (small_arm preset) but not simulated: no slips possible, grasp_successes = attempts",
             "stands / all_four / stable / settle displacement / detection errors are judged with the simulator's truth",
         ],
@@ -1550,6 +1913,38 @@ fn main() -> ExitCode {
             args.state,
             args.redetect
         );
+        let mpc_arm = match args.execution {
+            Execution::Teleport => None,
+            Execution::Mpc => {
+                let arm = Arm::new(args.mount)?;
+                Some(arm_mpc::MpcArm::new(
+                    arm.model,
+                    &fixtures_dir().join("../urdf/sea_arm.sea.toml"),
+                    arm.t_world_base,
+                    arm.t_flange_tcp,
+                )?)
+            }
+        };
+        let check_shapes = match args.check {
+            CheckModel::Off => None,
+            CheckModel::Vhacd => Some(
+                known
+                    .iter()
+                    .enumerate()
+                    .map(|(i, k)| {
+                        // only the pool's stones are ever placed; the others keep a hull
+                        let d = if pool.contains(&i) {
+                            CHECK_DECOMPOSITION
+                        } else {
+                            Decomposition::ConvexHull
+                        };
+                        mission_sim::site::stone_shape(&k.stone.mesh, d)
+                            .map(|s| s.0)
+                            .map_err(|e| format!("{}: second model: {e}", k.id))
+                    })
+                    .collect::<Result<Vec<_>, String>>()?,
+            ),
+        };
         Ok(World {
             known,
             inv,
@@ -1566,6 +1961,10 @@ fn main() -> ExitCode {
             dump: args.dump.clone(),
             jaw_swap: args.jaw_swap,
             search_retries: args.search_retries,
+            look_ahead: args.look_ahead,
+            check_shapes,
+            mpc_arm,
+            support_fallback: args.support_fallback,
         })
     }) {
         Ok(w) => w,
@@ -1581,7 +1980,7 @@ fn main() -> ExitCode {
         t.elapsed().as_secs_f64()
     );
     let mut per_run: Vec<Value> = Vec::new();
-    for run in 0..args.runs {
+    for run in args.first_run..args.first_run + args.runs {
         let seed = args.seed.wrapping_mul(1000).wrapping_add(run as u64);
         let rec = run_mission(&world, run, seed, |partial| {
             let mut v = per_run.clone();
@@ -1592,7 +1991,7 @@ fn main() -> ExitCode {
         });
         eprintln!(
             "run {} of {}: all four {} ({} placed) {} — {:.0} s elapsed",
-            run + 1,
+            run + 1 - args.first_run,
             args.runs,
             rec["all_four"],
             rec["stones_placed"],
@@ -1602,7 +2001,7 @@ fn main() -> ExitCode {
         per_run.push(rec);
         if let Err(e) = write_report(
             &args.out,
-            &summary(&args, &per_run, &t, run + 1 == args.runs),
+            &summary(&args, &per_run, &t, run + 1 == args.first_run + args.runs),
         ) {
             eprintln!("tower_mission: {e}");
             return ExitCode::from(1);

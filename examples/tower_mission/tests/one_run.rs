@@ -23,6 +23,12 @@ fn bad_input_exits_2() {
         &["--jaw-swap", "maybe"],
         &["--search-retries", "9"],
         &["--search-retries", "x"],
+        &["--look-ahead", "9"],
+        &["--look-ahead", "-1"],
+        &["--check", "hull"],
+        &["--execution", "arm"],
+        &["--support-fallback", "yes"],
+        &["--first-run", "1000001"],
         &["--out", "/proc/no/such/dir"],
     ] {
         let out = bin().args(args).output().expect("run binary");

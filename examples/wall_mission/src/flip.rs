@@ -5,7 +5,7 @@
 //! reorientation grasp, lift, rotate, place, release, settle, re-localise.
 
 use grasp2jaw::{PlanRequest, Plane, SiteInputs};
-use mission_sim::adapters::{HeapReach, ReorientGraspCheck, t_reorient_tcp};
+use mission_sim::adapters::{HeapReach, ReorientGraspCheck, ReplanGraspGenerator, t_reorient_tcp};
 use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down, settle_traced};
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
@@ -25,6 +25,11 @@ pub struct FlipParams {
     pub desired_grasps: usize,
     /// Seed of reorient's intermediate-pose search.
     pub seed: u64,
+    /// Supply reorient's grasp-generator port ([`ReplanGraspGenerator`]: grasp2jaw asked
+    /// again at the settled intermediate pose); off = only the desired grasps.
+    pub grasp_port: bool,
+    /// Most grasp plans the generator makes per flip.
+    pub generator_calls: usize,
 }
 
 /// What a flip attempt did.
@@ -79,11 +84,22 @@ pub fn flip_stone(
         Err(e) => return failed(format!("placement grasps: {e}")),
     };
     let t_g2j_reo = t_reorient_tcp().inverse();
+    // HEAP's reach at the wall (heap-model IK with the tool_tilt / tool_pitch limits;
+    // no tilt pre-filter)
+    let reached: Vec<bool> = plan
+        .grasps
+        .iter()
+        .map(|g| {
+            let pre = g.t_map_tcp_place * Translation3::new(0.5, 0.0, 0.0);
+            ctx.robot.rig.reachable(&g.t_map_tcp_place) && ctx.robot.rig.reachable(&pre)
+        })
+        .collect();
     let desired: Vec<reorient::Grasp> = plan
         .grasps
         .iter()
-        // HEAP's rotator: approach within ~50° of straight down at the wall
-        .filter(|g| g.approach_place.z <= -0.64)
+        .zip(&reached)
+        .filter(|(_, r)| **r)
+        .map(|(g, _)| g)
         .take(p.desired_grasps)
         .map(|g| reorient::Grasp {
             t_object_tcp: t_target.inverse() * g.t_map_tcp_pick * t_g2j_reo,
@@ -92,7 +108,7 @@ pub fn flip_stone(
         .collect();
     if desired.is_empty() {
         return failed(format!(
-            "no placement grasp to reorient for ({} planned, none from above)",
+            "no placement grasp to reorient for ({} planned, none reachable by HEAP at the wall)",
             plan.grasps.len()
         ));
     }
@@ -136,8 +152,37 @@ pub fn flip_stone(
         ..ReorientConfig::default()
     };
     let gripper_geo = GripperGeometry::heap_like();
-    let rplan = timer.time("reorient_planning", || {
-        reorient::plan_reorientation_ranked(
+    // the grasp-generator port (§5.3.3): grasp2jaw asked again at the settled pose
+    let zone_ground = match Plane::new(Vector3::z(), Point3::new(0.0, 0.0, ground_z)) {
+        Ok(g) => g,
+        Err(e) => return failed(format!("flip zone ground: {e}")),
+    };
+    let generator = p.grasp_port.then(|| {
+        ReplanGraspGenerator::new(
+            &ctx.robot.gripper,
+            ctx.robot.grasp_params.clone(),
+            &inv.object,
+            &scene,
+            zone_ground,
+            place_site,
+            Some(&reach),
+            4,
+            p.generator_calls,
+        )
+    });
+    let rplan = timer.time("reorient_planning", || match &generator {
+        Some(g) => reorient::plan_reorientation_generating(
+            &model,
+            &inv.t_map_model,
+            ground_z,
+            &desired,
+            &gripper_geo,
+            &check,
+            g,
+            &reach,
+            &rcfg,
+        ),
+        None => reorient::plan_reorientation_ranked(
             &model,
             &inv.t_map_model,
             ground_z,
@@ -146,15 +191,37 @@ pub fn flip_stone(
             &check,
             &reach,
             &rcfg,
+        ),
+    });
+    let port_note = generator.as_ref().map_or_else(String::new, |g| {
+        format!(
+            "; grasp port: {} plans, {} grasps returned",
+            g.calls(),
+            g.returned()
         )
     });
+    if let Some(g) = &generator
+        && mission_sim::field::trace_enabled()
+    {
+        eprintln!(
+            "[trace] reorient grasp port: {} plans, {} grasps returned; regenerated grasp used: {}",
+            g.calls(),
+            g.returned(),
+            rplan
+                .as_ref()
+                .ok()
+                .and_then(|r| r.after_flip.as_ref())
+                .is_some_and(|a| a.source == reorient::GraspSource::Regenerated)
+        );
+    }
+    drop(generator);
     let rplan = match rplan {
         Ok(r) => r,
-        Err(e) => return failed(format!("reorient: {e}")),
+        Err(e) => return failed(format!("reorient: {e}{port_note}")),
     };
     if !rplan.is_feasible() || rplan.flips.len() != 1 {
         return failed(format!(
-            "reorient found no executable single flip ({})",
+            "reorient found no executable single flip ({}{port_note})",
             rplan
                 .failure
                 .map(|f| f.name())
@@ -164,7 +231,7 @@ pub fn flip_stone(
     let flip = &rplan.flips[0];
     let seq = &flip.sequence;
     ctx.progress.note(&format!(
-        "reorient: flip of {:.0}° planned in {:.1} s",
+        "reorient: flip of {:.0}° planned in {:.1} s{port_note}",
         flip.regrasp.flip_angle.to_degrees(),
         rplan.seconds
     ));

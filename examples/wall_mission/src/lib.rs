@@ -41,6 +41,7 @@ use mission_sim::field::{
 pub use mission_sim::field::{DENSITY, Robot, World};
 
 pub mod flip;
+pub mod replay;
 
 /// Everything that can stop a mission before it starts (bad input) or break it.
 #[derive(Debug, thiserror::Error)]
@@ -144,6 +145,14 @@ pub struct WallMissionConfig {
     /// small for this gap, the mission lowers it in 0.1 m steps down to 0.15 m and says so
     /// in `report.json`'s notes.
     pub stock_gap: f64,
+    /// Supply reorient's grasp-generator port when flipping (grasp2jaw re-planned at the
+    /// settled intermediate pose, [`mission_sim::adapters::ReplanGraspGenerator`]); off =
+    /// session 8 (the desired placement grasps only).
+    pub flip_grasp_port: bool,
+    /// Taubin smoothing iterations applied to a reconstruction before the wall planner
+    /// gets it (0 = the raw marching-tetrahedra mesh, as in session 8). The grasp planner
+    /// and the ICP samples keep the raw reconstruction.
+    pub planner_mesh_smoothing: usize,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -172,6 +181,8 @@ impl Default for WallMissionConfig {
             fill_gripper_holes: true,
             stock_rings: false,
             stock_gap: 0.5,
+            flip_grasp_port: true,
+            planner_mesh_smoothing: 0,
             quiet: false,
         }
     }
@@ -385,6 +396,17 @@ pub struct PlannerPorts {
     align_calls: usize,
     /// Wall-clock seconds spent in them.
     align_seconds: f64,
+}
+
+impl PlannerPorts {
+    /// The mission's planner ports around an ICP adapter.
+    pub fn new(icp: IcpAlign) -> Self {
+        PlannerPorts {
+            icp,
+            align_calls: 0,
+            align_seconds: 0.0,
+        }
+    }
 }
 
 impl WallPorts for PlannerPorts {
@@ -796,6 +818,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         zone: cfg.flip_zone,
         desired_grasps: 8,
         seed: cfg.seed,
+        grasp_port: cfg.flip_grasp_port,
+        generator_calls: 6,
     });
     let mut k_build = 0;
     while !inventory.is_empty() {
@@ -814,6 +838,23 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
+        if let Ok(p) = &plan
+            && p.status != WallPlanStatus::Planned
+            && let Some(dir) = std::env::var_os("WALL_MISSION_DUMP_PLAN")
+        {
+            let path = dump_plan_request(
+                Path::new(&dir),
+                &target_mesh,
+                &terrain,
+                &world.site,
+                &report,
+                &placed,
+                &inventory,
+                &wcfg,
+                &p.reason,
+            );
+            progress.note(&format!("planner request written to {path}"));
+        }
         if mission_sim::field::trace_enabled() {
             let tris: usize = stones.iter().map(|s| s.mesh().triangles.len()).sum();
             let hull_v: usize = stones.iter().map(|s| s.hull().vertices.len()).sum();
@@ -1013,6 +1054,83 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         eprintln!("{}", summary(&report));
     }
     Ok(report)
+}
+
+/// Writes a failing wall-planner request (with the simulator's truth beside it, for the
+/// offline diagnosis only; see [`replay`]) to `dir/plan-NNN.json`; returns the path or
+/// why it could not be written.
+#[allow(clippy::too_many_arguments)]
+fn dump_plan_request(
+    dir: &Path,
+    target_mesh: &Mesh,
+    terrain: &ElevationMap,
+    site: &Site,
+    report: &Report,
+    placed: &[InventoryStone],
+    inventory: &[InventoryStone],
+    wcfg: &WallConfig,
+    reason: &str,
+) -> String {
+    use replay::{DumpMap, DumpMesh, DumpStone, PlanDump};
+    let stone = |s: &InventoryStone| {
+        let name = report
+            .stones
+            .get(s.record)
+            .map(|r| r.name.clone())
+            .unwrap_or_default();
+        let truth = find_stone(site, &name).zip(s.truth_stone_model);
+        let (mesh, pose) = match truth {
+            Some((id, t_stone_model)) => {
+                let inv = t_stone_model.inverse();
+                let m = &site.stones()[id.0].mesh;
+                let v: Vec<Point3<f64>> = m.vertices.iter().map(|p| inv * p).collect();
+                (
+                    Some(DumpMesh::from_parts(&v, &m.triangles)),
+                    site.stone_pose(id)
+                        .ok()
+                        .map(|t| pose7(&(t * t_stone_model))),
+                )
+            }
+            None => (None, None),
+        };
+        DumpStone {
+            id: s.wall_stone.id.clone(),
+            believed: DumpMesh::from_parts(&s.mesh.vertices, &s.mesh.triangles),
+            t_world_believed: pose7(&s.t_map_model),
+            truth: mesh,
+            t_world_truth: pose,
+        }
+    };
+    let terrain_truth = (0..terrain.nx * terrain.ny)
+        .map(|i| {
+            let (ix, iy) = (i % terrain.nx, i / terrain.nx);
+            site.terrain().height_at(
+                terrain.x0 + ix as f64 * terrain.cell,
+                terrain.y0 + iy as f64 * terrain.cell,
+            )
+        })
+        .collect();
+    let d = PlanDump {
+        reason: reason.to_string(),
+        inventory: inventory.len(),
+        target: DumpMesh::from_parts(&target_mesh.vertices, &target_mesh.triangles),
+        terrain: DumpMap::of(terrain),
+        terrain_truth,
+        max_physics_candidates: wcfg.max_physics_candidates,
+        w_rotation: wcfg.w_rotation,
+        placed: placed.iter().map(stone).collect(),
+        stones: inventory.iter().map(stone).collect(),
+    };
+    let _ = std::fs::create_dir_all(dir);
+    let n = std::fs::read_dir(dir).map(|d| d.count()).unwrap_or(0);
+    let path = dir.join(format!("plan-{n:03}.json"));
+    match serde_json::to_string(&d)
+        .map_err(|e| e.to_string())
+        .and_then(|j| std::fs::write(&path, j).map_err(|e| e.to_string()))
+    {
+        Ok(()) => path.display().to_string(),
+        Err(e) => format!("(not written: {e})"),
+    }
 }
 
 /// The end-of-mission summary table.
@@ -1330,8 +1448,8 @@ fn as_built_feedback(
 }
 
 /// A one-line histogram of a planning call's candidate outcomes, with the medians of the
-/// numbers the physics verdicts carry (trace only).
-fn outcome_summary(cands: &[drystone_planner::wall::CandidateReport]) -> String {
+/// numbers the physics verdicts carry (traces and the offline replay).
+pub fn outcome_summary(cands: &[drystone_planner::wall::CandidateReport]) -> String {
     use drystone_planner::wall::CandidateOutcome as O;
     let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
     let (mut um, mut ur, mut us, mut wm, mut ws) = (vec![], vec![], vec![], vec![], vec![]);
@@ -1664,14 +1782,21 @@ fn inventory_stone(
     // update the map around the stone with the rescan
     ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
     ctx.robot.map.extend(scan);
+    // the planner's mesh: the reconstruction, Taubin-smoothed if configured (the stair
+    // steps of the marching tetrahedra otherwise become many tiny facets of its hull)
+    let planner_mesh = if cfg.planner_mesh_smoothing > 0 {
+        model_mesh.taubin_smoothed(cfg.planner_mesh_smoothing, 0.5, -0.53)
+    } else {
+        model_mesh.clone()
+    };
     let wall_stone = WallStone::new(
         format!("inv{next_id}"),
-        &StoneMesh::new(model_mesh.vertices.clone(), model_mesh.triangles.clone()).map_err(
-            |e| MissionError::Stage {
+        &StoneMesh::new(planner_mesh.vertices, planner_mesh.triangles).map_err(|e| {
+            MissionError::Stage {
                 stage: "wall stone",
                 reason: e.to_string(),
-            },
-        )?,
+            }
+        })?,
         DENSITY,
     );
     let wall_stone = match wall_stone {

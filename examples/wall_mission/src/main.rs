@@ -12,7 +12,7 @@ use mission_sim::cli::Cli;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -37,6 +37,8 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--raw-as-built" => cfg.consistent_as_built = false,
             "--ring-stock" => cfg.stock_rings = true,
             "--stock-gap" => cfg.stock_gap = cli.value()?,
+            "--no-flip-grasp-port" => cfg.flip_grasp_port = false,
+            "--planner-smoothing" => cfg.planner_mesh_smoothing = cli.value()?,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

@@ -396,7 +396,11 @@ fn contact_diag(
             normal: nrm,
         });
         let off = (cpt - planned[k].point).norm();
-        offset = if offset.is_nan() { off } else { offset.max(off) };
+        offset = if offset.is_nan() {
+            off
+        } else {
+            offset.max(off)
+        };
         out.push(format!(
             "{tag} jaw {k}: {n_pts} pts, normal force {:.1} kN, friction {:.1} kN (ratio {:.2}), at CoM + {} ({:.3} m from plan), push {} ({:.1} deg from plan)",
             fnorm / 1e3,
@@ -894,7 +898,12 @@ struct Prepared {
 }
 
 impl Prepared {
-    fn new(world: PhysicsWorld, stone: RigidBodyHandle, plan: GraspPlan, model: ObjectModel) -> Self {
+    fn new(
+        world: PhysicsWorld,
+        stone: RigidBodyHandle,
+        plan: GraspPlan,
+        model: ObjectModel,
+    ) -> Self {
         let t_stone = g2iso(world.bodies[stone].position());
         let com0 = Point3::from(t_stone.translation.vector);
         let target_col = world.bodies[stone].colliders()[0];
@@ -1023,7 +1032,10 @@ fn grasp_features(
         ("approach_z", approach_z),
         ("closing_z", closing.z.abs()),
         ("contact_min_z", c[0].point.z.min(c[1].point.z)),
-        ("mid_minus_cen_z", 0.5 * (c[0].point.z + c[1].point.z) - cen.z),
+        (
+            "mid_minus_cen_z",
+            0.5 * (c[0].point.z + c[1].point.z) - cen.z,
+        ),
         ("cen_z", cen.z),
         ("jaw_low_open", jaw_low_open),
         ("jaw_low_contact", jaw_low_contact),
