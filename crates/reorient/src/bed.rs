@@ -206,8 +206,14 @@ impl PostCradle {
                 for (z, rr) in [
                     (0.0, r),
                     (c.z, r),
-                    (c.z + r * 30f64.to_radians().sin(), r * 30f64.to_radians().cos()),
-                    (c.z + r * 60f64.to_radians().sin(), r * 60f64.to_radians().cos()),
+                    (
+                        c.z + r * 30f64.to_radians().sin(),
+                        r * 30f64.to_radians().cos(),
+                    ),
+                    (
+                        c.z + r * 60f64.to_radians().sin(),
+                        r * 60f64.to_radians().cos(),
+                    ),
                 ] {
                     for k in 0..SIDES {
                         let a = std::f64::consts::TAU * k as f64 / SIDES as f64;

@@ -164,10 +164,6 @@ pub fn simulate_flip_on(
     };
     let mut released = false;
     for st in &seq.steps {
-        if std::env::var("DBG_EXEC").is_ok() {
-            let p = sim.pose();
-            eprintln!("DBG before {:?}: err {:.1} deg com {:?}", st.kind, p.rotation.angle_to(&seq.t_world_final.rotation).to_degrees(), (p * model.com()).coords - seq.t_world_final * model.com().coords);
-        }
         match st.kind {
             StepKind::InZone | StepKind::PreGrasp | StepKind::Grasp => {}
             StepKind::Lift | StepKind::Rotate(_) | StepKind::Place => {

@@ -575,7 +575,10 @@ pub fn find_intermediate_pose_generating(
                             cfg.drop_xy[1] + CRADLE_SHIFT * a.sin(),
                         ]
                     };
-                    let c = IntermediateConfig { drop_xy: xy, ..*cfg };
+                    let c = IntermediateConfig {
+                        drop_xy: xy,
+                        ..*cfg
+                    };
                     if let Some(t) = cradle_pose(model, obs, rot, &c) {
                         solved.push((t.rotation.angle_to(&rot), t));
                         any = true;
@@ -1054,7 +1057,8 @@ fn cradle_pose(
         }
         out.try_into().ok()
     };
-    let resid = |x: &Vector3<f64>| contacts(x).map(|c| Vector3::new(c[0].dist, c[1].dist, c[2].dist));
+    let resid =
+        |x: &Vector3<f64>| contacts(x).map(|c| Vector3::new(c[0].dist, c[1].dist, c[2].dist));
     let mut x = Vector3::new(0.0, 0.0, z0);
     let mut converged = false;
     for _ in 0..20 {
@@ -1194,7 +1198,11 @@ mod tests {
         let start = Translation3::new(0.0, 0.0, 0.005) * rest;
         let s = crate::settle::settle(&m, &Ground::Solid(solid), &start, &cfg.settle).unwrap();
         assert!(s.settled, "{s:?}");
-        let moved = s.t_world_object.rotation.angle_to(&rest.rotation).to_degrees();
+        let moved = s
+            .t_world_object
+            .rotation
+            .angle_to(&rest.rotation)
+            .to_degrees();
         // (measured 4.8°: rapier lets the corner slip a little on the tips)
         assert!(moved < 6.0, "moved {moved} deg");
         // angle of the nearest face normal from the vertical

@@ -35,6 +35,9 @@
 //! V-groove dug beside the pad, modelled as a [`SolidGround`] that is used both for
 //! settling and for every gripper-vs-ground check, so stones rest cradled on two flanks and
 //! jaws closing along the trench axis can reach below the stone's contacts.
+//! With [`FlipBed::posts`] set, the bed is instead a cradle of rounded posts
+//! ([`PostCradle`]) on which the stone is lowered in the orientation that points the desired
+//! approach down (tilted just enough to touch three tips) and held there by friction.
 //!
 //! [`simulate_flip`] executes a planned flip in rapier (kinematic gripper body, object
 //! held by a fixed joint, released at the place pose) to check where the object lands.
