@@ -210,3 +210,50 @@ impl MpcArm {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn path_twist_is_the_derivative_of_its_pose() {
+        let a = Isometry3::new(Vector3::new(0.3, 0.1, 0.2), Vector3::new(0.0, 1.0, 0.0));
+        let b = Isometry3::new(Vector3::new(0.1, 0.4, 0.35), Vector3::new(0.4, 1.2, -0.3));
+        let c = Isometry3::new(Vector3::new(0.0, 0.4, 0.1), Vector3::new(0.4, 1.5, -0.3));
+        let path = Path {
+            poses: vec![a, b, c],
+            segment: 1.5,
+        };
+        // rest at both ends of a segment, the waypoints themselves are hit
+        for (t, p) in [(0.0, &a), (1.5, &b), (3.0, &c), (4.0, &c)] {
+            let r = path.at(t);
+            assert!(
+                (r.position - p.translation.vector).norm() < 1e-12,
+                "t = {t}"
+            );
+            assert!(r.twist.norm() < 1e-12 && r.accel.norm() < 1e-9, "t = {t}");
+        }
+        // inside a segment the twist is the finite difference of the pose
+        let h = 1e-6;
+        for t in [0.4, 0.75, 1.1, 2.2] {
+            let (r0, r1) = (path.at(t - h), path.at(t + h));
+            let v = (r1.position - r0.position) / (2.0 * h);
+            let rot = |m: &Matrix3<f64>| {
+                UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(
+                    *m,
+                ))
+            };
+            let w = rot(&r0.rotation)
+                .rotation_to(&rot(&r1.rotation))
+                .scaled_axis()
+                / (2.0 * h);
+            let r = path.at(t);
+            let lin = Vector3::new(r.twist[0], r.twist[1], r.twist[2]);
+            let ang = Vector3::new(r.twist[3], r.twist[4], r.twist[5]);
+            assert!((v - lin).norm() < 1e-6, "t = {t}: {v} vs {lin}");
+            assert!((w - ang).norm() < 1e-6, "t = {t}: {w} vs {ang}");
+            let dv = (r1.twist - r0.twist) / (2.0 * h);
+            assert!((dv - r.accel).norm() < 1e-4, "t = {t}");
+        }
+    }
+}
