@@ -8,7 +8,8 @@
 //!
 //! Each variant sends the same request to `plan_next_stone` with one ingredient changed:
 //! `mission` = as the mission sent it; `defaults` = the planner's default config
-//! (`max_physics_candidates` 12, `w_rotation` 0); `truth-meshes` = the simulated stones'
+//! (`max_physics_candidates` 12, `w_rotation` 0; `phys12`, `wrot0`: only one of the two);
+//! `truth-meshes` = the simulated stones'
 //! exact meshes (placed ones at their true poses) instead of the reconstructions;
 //! `truth-ground` = the site's terrain instead of the LiDAR terrain map; `hulls` = the
 //! reconstructions' convex hulls; `no-icp` = the planner's built-in ports instead of the
@@ -107,6 +108,23 @@ fn main() {
         let (inputs, cfg, icp) = match v.as_str() {
             "mission" => (base, mc, true),
             "defaults" => (base, WallConfig::default(), true),
+            // one of the mission's two overrides at a time
+            "phys12" => (
+                base,
+                WallConfig {
+                    max_physics_candidates: WallConfig::default().max_physics_candidates,
+                    ..mc
+                },
+                true,
+            ),
+            "wrot0" => (
+                base,
+                WallConfig {
+                    w_rotation: WallConfig::default().w_rotation,
+                    ..mc
+                },
+                true,
+            ),
             "truth-meshes" => (truth, mc, true),
             "truth-placed" => (
                 ReplayInputs {

@@ -105,7 +105,11 @@ pub struct WallMissionConfig {
     pub recon_cell: f64,
     /// Physics colliders of the stones.
     pub decomposition: Decomposition,
-    /// Wall planner candidates settled in physics per stone.
+    /// Wall planner candidates settled in physics per batch (drystone-planner's
+    /// `max_physics_candidates`). 12 = the planner's default since session 9: with 4
+    /// (sessions 5–8) a replayed failing request of the full run left one feasible
+    /// candidate for the whole-wall check and failed, with 12 it planned
+    /// (`examples/plan_replay.rs`, mission-sim README, Status).
     pub planner_physics_candidates: usize,
     /// Wall planner cost per radian of rotation from the stone's current orientation
     /// (drystone-planner's `w_rotation`; 0 = off, the dissertation's cost).
@@ -169,7 +173,7 @@ impl Default for WallMissionConfig {
             grasp_samples: 600,
             recon_cell: 0.04,
             decomposition: Decomposition::ConvexHull,
-            planner_physics_candidates: 4,
+            planner_physics_candidates: 12,
             planner_rotation_weight: 0.5,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
