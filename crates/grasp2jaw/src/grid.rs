@@ -69,6 +69,30 @@ impl PointGrid {
         (((p - self.origin[k]) / self.cell).floor().max(0.0) as usize).min(self.dims[k] - 1)
     }
 
+    /// The inclusive cell index ranges along x, y and z of the cells that
+    /// overlap the box `[lo, hi]`, or `None` if the grid is empty or the box
+    /// misses it.
+    fn cell_ranges(&self, lo: &Point3<f64>, hi: &Point3<f64>) -> Option<[(usize, usize); 3]> {
+        if self.points.is_empty() {
+            return None;
+        }
+        for k in 0..3 {
+            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
+                return None;
+            }
+        }
+        Some([0, 1, 2].map(|k| (self.coord(lo[k], k), self.coord(hi[k], k))))
+    }
+
+    /// Centre of cell `(i, j, k)`.
+    fn cell_center(&self, i: usize, j: usize, k: usize) -> Point3<f64> {
+        Point3::new(
+            self.origin.x + (i as f64 + 0.5) * self.cell,
+            self.origin.y + (j as f64 + 0.5) * self.cell,
+            self.origin.z + (k as f64 + 0.5) * self.cell,
+        )
+    }
+
     fn key(&self, p: &Point3<f64>) -> usize {
         let i = self.coord(p.x, 0);
         let j = self.coord(p.y, 1);
@@ -94,17 +118,9 @@ impl PointGrid {
         hi: &Point3<f64>,
         mut f: impl FnMut(u32, &Point3<f64>),
     ) {
-        if self.points.is_empty() {
+        let Some([(i0, i1), (j0, j1), (k0, k1)]) = self.cell_ranges(lo, hi) else {
             return;
-        }
-        for k in 0..3 {
-            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
-                return;
-            }
-        }
-        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
-        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
-        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
+        };
         for k in k0..=k1 {
             for j in j0..=j1 {
                 let row = (k * self.dims[1] + j) * self.dims[0];
@@ -125,18 +141,10 @@ impl PointGrid {
         hi: &Point3<f64>,
         mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]) -> bool,
     ) {
-        if self.points.is_empty() {
+        let Some([(i0, i1), (j0, j1), (k0, k1)]) = self.cell_ranges(lo, hi) else {
             return;
-        }
-        for k in 0..3 {
-            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
-                return;
-            }
-        }
+        };
         let half_diag = 0.5 * self.cell * 3f64.sqrt();
-        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
-        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
-        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
         for k in k0..=k1 {
             for j in j0..=j1 {
                 let row = (k * self.dims[1] + j) * self.dims[0];
@@ -146,11 +154,7 @@ impl PointGrid {
                     if a == b {
                         continue;
                     }
-                    let c = Point3::new(
-                        self.origin.x + (i as f64 + 0.5) * self.cell,
-                        self.origin.y + (j as f64 + 0.5) * self.cell,
-                        self.origin.z + (k as f64 + 0.5) * self.cell,
-                    );
+                    let c = self.cell_center(i, j, k);
                     if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
                         return;
                     }
@@ -177,18 +181,10 @@ impl PointGrid {
         z1: f64,
         mut f: impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]) -> bool,
     ) {
-        if self.points.is_empty() {
+        let Some([(i0, i1), (j0, j1), (k0, k1)]) = self.cell_ranges(lo, hi) else {
             return;
-        }
-        for k in 0..3 {
-            if hi[k] < self.origin[k] || lo[k] > self.origin[k] + self.cell * self.dims[k] as f64 {
-                return;
-            }
-        }
+        };
         let half_diag = 0.5 * self.cell * 3f64.sqrt();
-        let (i0, i1) = (self.coord(lo.x, 0), self.coord(hi.x, 0));
-        let (j0, j1) = (self.coord(lo.y, 1), self.coord(hi.y, 1));
-        let (k0, k1) = (self.coord(lo.z, 2), self.coord(hi.z, 2));
         let (zl, zh) = (z0 - half_diag, z1 + half_diag);
         // `axis · (c - p)` grows by `step` per cell along `x`.
         let step = axis.x * self.cell;
@@ -196,11 +192,7 @@ impl PointGrid {
             for j in j0..=j1 {
                 let row = (k * self.dims[1] + j) * self.dims[0];
                 // Value at i = i0.
-                let c0 = Point3::new(
-                    self.origin.x + (i0 as f64 + 0.5) * self.cell,
-                    self.origin.y + (j as f64 + 0.5) * self.cell,
-                    self.origin.z + (k as f64 + 0.5) * self.cell,
-                );
+                let c0 = self.cell_center(i0, j, k);
                 let a = axis.dot(&(c0 - p));
                 let (ia, ib) = if step.abs() > 1e-12 {
                     let (u, v) = ((zl - a) / step, (zh - a) / step);
@@ -227,11 +219,7 @@ impl PointGrid {
                     if a == b {
                         continue;
                     }
-                    let c = Point3::new(
-                        self.origin.x + (i as f64 + 0.5) * self.cell,
-                        self.origin.y + (j as f64 + 0.5) * self.cell,
-                        self.origin.z + (k as f64 + 0.5) * self.cell,
-                    );
+                    let c = self.cell_center(i, j, k);
                     if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
                         return;
                     }

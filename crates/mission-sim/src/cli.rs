@@ -67,6 +67,34 @@ impl<'a> Cli<'a> {
             .map_err(|e| format!("{flag} {raw:?}: {e}\n{}", self.usage))
     }
 
+    /// The value after the current flag, one of the named `options`; the error names the
+    /// flag and lists the options in their order.
+    ///
+    /// ```
+    /// let args: Vec<String> = ["--mode", "fast", "--mode", "slow"].map(String::from).to_vec();
+    /// let mut cli = mission_sim::cli::Cli::new(&args, "usage: demo [--mode fast|safe]");
+    /// let modes = [("fast", 1), ("safe", 2)];
+    /// cli.next_flag();
+    /// assert_eq!(cli.choice(&modes)?, 1);
+    /// cli.next_flag();
+    /// assert!(cli.choice(&modes).unwrap_err().starts_with("--mode must be fast or safe, got slow"));
+    /// # Ok::<(), String>(())
+    /// ```
+    pub fn choice<T: Copy>(&mut self, options: &[(&str, T)]) -> Result<T, String> {
+        let flag = self.flag;
+        let raw = self.raw_value()?;
+        if let Some(&(_, v)) = options.iter().find(|(name, _)| *name == raw) {
+            return Ok(v);
+        }
+        let names: Vec<&str> = options.iter().map(|(name, _)| *name).collect();
+        let list = match names.split_last() {
+            Some((last, rest)) if !rest.is_empty() => format!("{} or {last}", rest.join(", ")),
+            Some((last, _)) => last.to_string(),
+            None => String::new(),
+        };
+        Err(format!("{flag} must be {list}, got {raw}\n{}", self.usage))
+    }
+
     /// The message for a flag nobody knows (or `-h`/`--help`: just the usage).
     pub fn unknown(&self, flag: &str) -> String {
         if flag == "-h" || flag == "--help" {
@@ -102,6 +130,26 @@ mod tests {
         let e = cli.value::<u64>().unwrap_err();
         assert!(e.starts_with("--seed \"x1\":"), "{e}");
         assert_eq!(cli.next_flag(), None);
+    }
+
+    #[test]
+    fn a_choice_is_one_of_its_options_or_an_error_listing_them() {
+        let a = args(&["--bed", "posts", "--bed", "sand", "--bed"]);
+        let mut cli = Cli::new(&a, "USAGE");
+        let beds = [("trench", 0), ("flat", 1), ("posts", 2)];
+        cli.next_flag();
+        assert_eq!(cli.choice(&beds), Ok(2));
+        cli.next_flag();
+        assert_eq!(
+            cli.choice(&beds),
+            Err("--bed must be trench, flat or posts, got sand\nUSAGE".to_string())
+        );
+        cli.next_flag();
+        assert!(
+            cli.choice(&beds)
+                .unwrap_err()
+                .starts_with("--bed needs a value")
+        );
     }
 
     #[test]

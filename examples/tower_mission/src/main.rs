@@ -251,51 +251,24 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                     ));
                 }
             }
-            "--pool" => {
-                a.fits_gripper = match cli.raw_value()? {
-                    "fits-gripper" => true,
-                    "all" => false,
-                    v => {
-                        return Err(format!(
-                            "--pool must be fits-gripper or all, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
-            }
+            "--pool" => a.fits_gripper = cli.choice(&[("fits-gripper", true), ("all", false)])?,
             "--collider" => {
-                a.collider = match cli.raw_value()? {
-                    "hull-quads" => ColliderModel::HullFaceQuads,
-                    "vhacd" => ColliderModel::Vhacd,
-                    "planar-quads" => ColliderModel::PlanarFaceQuads,
-                    v => {
-                        return Err(format!(
-                            "--collider must be vhacd, hull-quads or planar-quads, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.collider = cli.choice(&[
+                    ("hull-quads", ColliderModel::HullFaceQuads),
+                    ("vhacd", ColliderModel::Vhacd),
+                    ("planar-quads", ColliderModel::PlanarFaceQuads),
+                ])?
             }
             "--state" => {
-                a.state = match cli.raw_value()? {
-                    "detected" => StateModel::Detected,
-                    "settled" => StateModel::Settled,
-                    "truth" => StateModel::Truth,
-                    v => {
-                        return Err(format!(
-                            "--state must be detected, settled or truth, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.state = cli.choice(&[
+                    ("detected", StateModel::Detected),
+                    ("settled", StateModel::Settled),
+                    ("truth", StateModel::Truth),
+                ])?
             }
             "--redetect" => {
-                a.redetect = match cli.raw_value()? {
-                    "global" => Redetect::Global,
-                    "track" => Redetect::Track,
-                    v => {
-                        return Err(format!(
-                            "--redetect must be global or track, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.redetect =
+                    cli.choice(&[("global", Redetect::Global), ("track", Redetect::Track)])?
             }
             "--grasp-samples" => {
                 a.grasp_samples = cli.value()?;
@@ -304,23 +277,10 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 }
             }
             "--mount" => {
-                a.mount = match cli.raw_value()? {
-                    "preset" => Mount::Preset,
-                    "palm-back" => Mount::PalmBack,
-                    v => {
-                        return Err(format!(
-                            "--mount must be preset or palm-back, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.mount =
+                    cli.choice(&[("preset", Mount::Preset), ("palm-back", Mount::PalmBack)])?
             }
-            "--jaw-swap" => {
-                a.jaw_swap = match cli.raw_value()? {
-                    "on" => true,
-                    "off" => false,
-                    v => return Err(format!("--jaw-swap must be on or off, got {v}\n{USAGE}")),
-                }
-            }
+            "--jaw-swap" => a.jaw_swap = cli.choice(&[("on", true), ("off", false)])?,
             "--search-retries" => {
                 a.search_retries = cli.value()?;
                 if a.search_retries > 8 {
@@ -334,33 +294,14 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 }
             }
             "--check" => {
-                a.check = match cli.raw_value()? {
-                    "off" => CheckModel::Off,
-                    "vhacd" => CheckModel::Vhacd,
-                    v => return Err(format!("--check must be off or vhacd, got {v}\n{USAGE}")),
-                }
+                a.check = cli.choice(&[("off", CheckModel::Off), ("vhacd", CheckModel::Vhacd)])?
             }
             "--execution" => {
-                a.execution = match cli.raw_value()? {
-                    "teleport" => Execution::Teleport,
-                    "mpc" => Execution::Mpc,
-                    v => {
-                        return Err(format!(
-                            "--execution must be teleport or mpc, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.execution =
+                    cli.choice(&[("teleport", Execution::Teleport), ("mpc", Execution::Mpc)])?
             }
             "--support-fallback" => {
-                a.support_fallback = match cli.raw_value()? {
-                    "on" => true,
-                    "off" => false,
-                    v => {
-                        return Err(format!(
-                            "--support-fallback must be on or off, got {v}\n{USAGE}"
-                        ));
-                    }
-                }
+                a.support_fallback = cli.choice(&[("on", true), ("off", false)])?
             }
             "--first-run" => {
                 a.first_run = cli.value()?;

@@ -594,6 +594,28 @@ pub struct TrialResult {
     pub features: Vec<(&'static str, f64)>,
 }
 
+impl TrialResult {
+    /// The record of a trial on `stone` before anything has run: failed with
+    /// an empty reason, rank 0, nothing measured yet.
+    fn untried(stone: &StoneMesh) -> Self {
+        TrialResult {
+            id: stone.id.clone(),
+            mass: stone.mass,
+            outcome: Outcome::Failed(String::new()),
+            max_slip: 0.0,
+            lifted: 0.0,
+            target_points: 0,
+            grasps: 0,
+            plan_time: 0.0,
+            diag: Vec::new(),
+            rank: 0,
+            turn_closing: f64::NAN,
+            contact_offset: f64::NAN,
+            features: Vec::new(),
+        }
+    }
+}
+
 fn horizontal_radius(v: &[Point3<f64>]) -> f64 {
     v.iter().map(|p| p.coords.norm()).fold(0.0, f64::max)
 }
@@ -724,21 +746,7 @@ pub fn run_trial(
     cfg: &LiftConfig,
     seed: u64,
 ) -> TrialResult {
-    let mut res = TrialResult {
-        id: stones[target].id.clone(),
-        mass: stones[target].mass,
-        outcome: Outcome::Failed(String::new()),
-        max_slip: 0.0,
-        lifted: 0.0,
-        target_points: 0,
-        grasps: 0,
-        plan_time: 0.0,
-        diag: Vec::new(),
-        rank: 0,
-        turn_closing: f64::NAN,
-        contact_offset: f64::NAN,
-        features: Vec::new(),
-    };
+    let mut res = TrialResult::untried(&stones[target]);
     match trial_inner(stones, target, gripper, cfg, seed, &mut res) {
         Ok(o) => res.outcome = o,
         Err(e) => res.outcome = Outcome::Failed(e),
@@ -758,21 +766,7 @@ pub fn run_trial_ranks(
     seed: u64,
     ranks: usize,
 ) -> Vec<TrialResult> {
-    let mut first = TrialResult {
-        id: stones[target].id.clone(),
-        mass: stones[target].mass,
-        outcome: Outcome::Failed(String::new()),
-        max_slip: 0.0,
-        lifted: 0.0,
-        target_points: 0,
-        grasps: 0,
-        plan_time: 0.0,
-        diag: Vec::new(),
-        rank: 0,
-        turn_closing: f64::NAN,
-        contact_offset: f64::NAN,
-        features: Vec::new(),
-    };
+    let mut first = TrialResult::untried(&stones[target]);
     let prep = match prepare(stones, target, gripper, cfg, seed, &mut first) {
         Ok(Ok(p)) => p,
         Ok(Err(o)) => {
