@@ -84,6 +84,31 @@ impl PointGrid {
         Some([0, 1, 2].map(|k| (self.coord(lo[k], k), self.coord(hi[k], k))))
     }
 
+    /// Calls `f(cell_center, half_diag, points, ids)` for every non-empty cell `(i, j, k)`
+    /// with `i` in `is`, in increasing `i`; false as soon as `f` returns false.
+    fn visit_row_cells(
+        &self,
+        is: std::ops::RangeInclusive<usize>,
+        j: usize,
+        k: usize,
+        half_diag: f64,
+        f: &mut impl FnMut(&Point3<f64>, f64, &[Point3<f64>], &[u32]) -> bool,
+    ) -> bool {
+        let row = (k * self.dims[1] + j) * self.dims[0];
+        for i in is {
+            let a = self.starts[row + i] as usize;
+            let b = self.starts[row + i + 1] as usize;
+            if a == b {
+                continue;
+            }
+            let c = self.cell_center(i, j, k);
+            if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
+                return false;
+            }
+        }
+        true
+    }
+
     /// Centre of cell `(i, j, k)`.
     fn cell_center(&self, i: usize, j: usize, k: usize) -> Point3<f64> {
         Point3::new(
@@ -147,17 +172,8 @@ impl PointGrid {
         let half_diag = 0.5 * self.cell * 3f64.sqrt();
         for k in k0..=k1 {
             for j in j0..=j1 {
-                let row = (k * self.dims[1] + j) * self.dims[0];
-                for i in i0..=i1 {
-                    let a = self.starts[row + i] as usize;
-                    let b = self.starts[row + i + 1] as usize;
-                    if a == b {
-                        continue;
-                    }
-                    let c = self.cell_center(i, j, k);
-                    if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
-                        return;
-                    }
+                if !self.visit_row_cells(i0..=i1, j, k, half_diag, &mut f) {
+                    return;
                 }
             }
         }
@@ -190,7 +206,6 @@ impl PointGrid {
         let step = axis.x * self.cell;
         for k in k0..=k1 {
             for j in j0..=j1 {
-                let row = (k * self.dims[1] + j) * self.dims[0];
                 // Value at i = i0.
                 let c0 = self.cell_center(i0, j, k);
                 let a = axis.dot(&(c0 - p));
@@ -213,16 +228,8 @@ impl PointGrid {
                 } else {
                     (i0, i1)
                 };
-                for i in ia..=ib {
-                    let a = self.starts[row + i] as usize;
-                    let b = self.starts[row + i + 1] as usize;
-                    if a == b {
-                        continue;
-                    }
-                    let c = self.cell_center(i, j, k);
-                    if !f(&c, half_diag, &self.points[a..b], &self.ids[a..b]) {
-                        return;
-                    }
+                if !self.visit_row_cells(ia..=ib, j, k, half_diag, &mut f) {
+                    return;
                 }
             }
         }

@@ -1037,14 +1037,10 @@ fn next_level(
 /// as-built `placed` state in a fresh robot-side site whose stones have the second
 /// model's colliders. The state is first simulated alone for [`CHECK_STATE_S`]; returns
 /// the largest motion (m, rad) of any stone after the release, over [`CHECK_SETTLE_S`].
-fn second_model_motion(
-    w: &World,
-    shapes: &[rapier3d_f64::prelude::SharedShape],
-    placed: &[PlacedStone],
-    cand: &drystone_planner::tower::TowerCandidate,
-    seed: u64,
-) -> Result<(f64, f64), String> {
-    let params = SiteParams {
+/// The table of the tower site: a flat 1.2 m × 1.2 m plate at 240 Hz, with the stones'
+/// colliders built by `decomposition`.
+fn table_site(seed: u64, decomposition: Decomposition) -> SiteParams {
+    SiteParams {
         terrain: TerrainParams {
             size_x: 1.2,
             size_y: 1.2,
@@ -1055,9 +1051,19 @@ fn second_model_motion(
             ..Default::default()
         },
         dt: 1.0 / 240.0,
-        decomposition: Decomposition::ConvexHull,
+        decomposition,
         ..Default::default()
-    };
+    }
+}
+
+fn second_model_motion(
+    w: &World,
+    shapes: &[rapier3d_f64::prelude::SharedShape],
+    placed: &[PlacedStone],
+    cand: &drystone_planner::tower::TowerCandidate,
+    seed: u64,
+) -> Result<(f64, f64), String> {
+    let params = table_site(seed, Decomposition::ConvexHull);
     let mut site = Site::new(params).map_err(|e| e.to_string())?;
     let add = |site: &mut Site, k: usize, t: &Isometry3<f64>| -> Result<StoneId, String> {
         let id = site
@@ -1158,25 +1164,15 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     ids.truncate(ON_TABLE);
     ids.sort_unstable();
     rec["stones"] = json!(ids.iter().map(|&i| &w.known[i].id).collect::<Vec<_>>());
-    let params = SiteParams {
-        terrain: TerrainParams {
-            size_x: 1.2,
-            size_y: 1.2,
-            cell: 0.1,
-            amplitude: 0.0,
-            roughness: 0.0,
-            seed,
-            ..Default::default()
-        },
-        dt: 1.0 / 240.0,
-        decomposition: match w.collider {
+    let params = table_site(
+        seed,
+        match w.collider {
             ColliderModel::HullFaceQuads | ColliderModel::PlanarFaceQuads => {
                 Decomposition::ConvexHull
             }
             ColliderModel::Vhacd => Decomposition::default(),
         },
-        ..Default::default()
-    };
+    );
     let mut site = match Site::new(params) {
         Ok(s) => s,
         Err(e) => return fail(rec, format!("site: {e}")),
