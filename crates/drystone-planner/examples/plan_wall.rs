@@ -21,7 +21,9 @@
 //! `--rim-course` (course level from the rim as in session 7 instead of the section),
 //! `--course-section-window M` (0.6), `--hearting` / `--no-hearting`, `--hearting-cost C`
 //! (0.25), `--hearting-depth M` (0.2), `--hearting-fallback` (hearting only in a last pass
-//! after every band widening failed). Per stone and in the totals, `cpu_seconds` is the process
+//! after every band widening failed); session 10: `--edge` (on-edge orientations, default
+//! off), `--edge-ratio R` (0.8), `--gap` (gap bedding, default off), `--gap-width M` (0.3),
+//! `--gap-bearing M` (0.15). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -136,6 +138,15 @@ fn main() {
         cfg.hearting_fallback = true;
     }
     cfg.hearting_min_depth = arg(&args, "--hearting-depth", cfg.hearting_min_depth);
+    if args.iter().any(|a| a == "--edge") {
+        cfg.edge_candidates = true;
+    }
+    cfg.edge_width_ratio = arg(&args, "--edge-ratio", cfg.edge_width_ratio);
+    if args.iter().any(|a| a == "--gap") {
+        cfg.gap_candidates = true;
+    }
+    cfg.gap_max_width = arg(&args, "--gap-width", cfg.gap_max_width);
+    cfg.gap_bearing = arg(&args, "--gap-bearing", cfg.gap_bearing);
     if args.iter().any(|a| a == "--no-face-quads") {
         cfg.face_quads = false;
     }
@@ -323,6 +334,16 @@ fn main() {
         }
         let t = plan.t_world_stone;
         let (r, pch, y) = t.rotation.euler_angles();
+        // how the stone sits: its extent across the wall (y) against its principal extents
+        let across_wall_m = as_built.placed.last().map(|p| {
+            let (lo, hi) = p.stone.mesh().transformed(&t).aabb();
+            hi.y - lo.y
+        });
+        let principal_m = as_built.placed.last().map(|p| {
+            let fr = drystone_planner::mesh::principal_frame(p.stone.mass());
+            let e = drystone_planner::mesh::extents_in_frame(p.stone.mesh(), &fr);
+            [e.x, e.y, e.z]
+        });
         eprintln!(
             "[{:>2}] {id} {route}{} face-miss {:.2} gap-under {:.3} m³ margin {:?} settle {:.3} m  {:.2} s",
             as_built.placed.len(),
@@ -346,6 +367,8 @@ fn main() {
             "mass_kg": as_built.placed.last().map(|p| p.stone.mass().mass),
             "support_judged_by_physics": physics_support,
             "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
+            "across_wall_m": across_wall_m,
+            "principal_extents_m": principal_m,
             "score_terms": plan.terms,
             "stability_margin": plan.stability_margin,
             "settle_after_placement_m": new_disp,
@@ -460,7 +483,9 @@ fn main() {
         "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
-        "config": {"course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
+        "config": {"edge_candidates": cfg.edge_candidates, "edge_width_ratio": cfg.edge_width_ratio,
+                   "gap_candidates": cfg.gap_candidates, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
+                   "course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
                    "w_rotation": cfg.w_rotation, "use_equilibrium": cfg.use_equilibrium,

@@ -399,6 +399,30 @@ pub struct WallConfig {
     pub big_first_quantile: f64,
     /// Height above the bottom of the goal faces below which `big_first_quantile` applies (m).
     pub big_first_height: f64,
+    /// Stones on edge (session 10, beyond the dissertation; the way wallers set long
+    /// stones in the narrow upper courses): for every stone whose middle principal extent
+    /// (its width lying flat) is at least `edge_width_ratio` of the target's width at the
+    /// top, extra resting orientations with a stable facet near the middle principal axis
+    /// down and a large face near the smallest principal axis outward (long axis along
+    /// the wall, thinnest extent across it), fitted by the resting, valley and gap routes
+    /// with every usual check; a fit is kept only where the stone lying flat would be too
+    /// wide (flat width ≥ `edge_width_ratio` × the target width at the fit's lowest point
+    /// plus the stone's thickness). Default off.
+    pub edge_candidates: bool,
+    /// Flat width ÷ target width from which a stone also gets its on-edge orientations.
+    pub edge_width_ratio: f64,
+    /// Gap bedding (session 10, beyond the dissertation; `CandidateRoute::Gap`): where the
+    /// rim passes from one placed stone to another (with at most `gap_max_width` of lower
+    /// ground between them), within `valley_reach` along the face of a selected rim
+    /// point, at any height, every resting orientation long enough to bear `gap_bearing`
+    /// on each side is set with its centre of mass over the middle of the gap, pushed to
+    /// the goal face and dropped onto the ground map, so its base spans both neighbours.
+    /// Default off.
+    pub gap_candidates: bool,
+    /// Widest gap of lower ground between the two neighbours that is bridged (m).
+    pub gap_max_width: f64,
+    /// Least length of the stone along the face beyond the gap on each side (m).
+    pub gap_bearing: f64,
 }
 
 impl Default for WallConfig {
@@ -496,6 +520,11 @@ impl Default for WallConfig {
             hearting_share: 1.0,
             big_first_quantile: 0.0,
             big_first_height: 1.0,
+            edge_candidates: false,
+            edge_width_ratio: 0.8,
+            gap_candidates: false,
+            gap_max_width: 0.3,
+            gap_bearing: 0.15,
         }
     }
 }
@@ -562,6 +591,9 @@ impl WallConfig {
             ("hearting_min_depth", self.hearting_min_depth),
             ("hearting_cost", self.hearting_cost),
             ("big_first_height", self.big_first_height),
+            ("edge_width_ratio", self.edge_width_ratio),
+            ("gap_max_width", self.gap_max_width),
+            ("gap_bearing", self.gap_bearing),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -1082,6 +1114,9 @@ pub enum CandidateRoute {
     /// placed stones, touching neither goal face (session 8; see
     /// `WallConfig::hearting_candidates`).
     Hearting,
+    /// A resting orientation bedded over the gap between two placed stones, its base
+    /// spanning both (session 10; see `WallConfig::gap_candidates`).
+    Gap,
 }
 
 /// One evaluated candidate.
@@ -1151,6 +1186,14 @@ pub struct WallPlanStats {
     pub hearting_points: usize,
     /// Hearting candidates fitted in the last rim band planned (session 8).
     pub hearting: usize,
+    /// On-edge resting orientations in the last rim band planned (session 10).
+    pub edge_jobs: usize,
+    /// Fits of on-edge orientations kept (upper courses) in the last rim band planned.
+    pub edge: usize,
+    /// Gaps between two placed stones found in the last rim band planned (session 10).
+    pub gaps: usize,
+    /// Gap-bedding candidates fitted in the last rim band planned (session 10).
+    pub gap: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

@@ -21,6 +21,7 @@ use crate::error::{PlannerError, Result};
 use crate::physics::{add_stone, contacts_between};
 use crate::support::SupportPolygon;
 
+mod edge;
 mod seat;
 mod section;
 mod valley;
@@ -1722,7 +1723,11 @@ fn plan_band<P: WallPorts + ?Sized>(
         })
         .collect();
     let mut fitted = fitted;
-    let jobs = if cfg.rest_candidates || cfg.valley_candidates || cfg.hearting_candidates {
+    let jobs = if cfg.rest_candidates
+        || cfg.valley_candidates
+        || cfg.hearting_candidates
+        || cfg.gap_candidates
+    {
         rest_jobs(&ctx)
     } else {
         Vec::new()
@@ -1748,6 +1753,42 @@ fn plan_band<P: WallPorts + ?Sized>(
         let h = hearting_candidates(&ctx, &rim, &sel, &jobs, &pts);
         stats.hearting = h.len();
         fitted.extend(h);
+    }
+    let gaps = if cfg.gap_candidates {
+        edge::gaps(
+            &rim,
+            &sel,
+            cfg.valley_reach,
+            cfg.gap_max_width,
+            cfg.rim_spacing,
+        )
+    } else {
+        Vec::new()
+    };
+    stats.gaps = gaps.len();
+    if cfg.gap_candidates {
+        let g = edge::gap_candidates(&ctx, &rim, &gaps, &jobs);
+        stats.gap = g.len();
+        fitted.extend(g);
+    }
+    // stones on edge (session 10): the resting, valley and gap routes fit these
+    // orientations too; only the fits in the upper courses are kept
+    let on_edge = edge::edge_jobs(&ctx, &jobs);
+    stats.edge_jobs = on_edge.len();
+    if !on_edge.is_empty() {
+        let mut e: Vec<Fitted> = Vec::new();
+        if cfg.rest_candidates {
+            e.extend(rest_candidates(&ctx, &rim, &sel, &on_edge));
+        }
+        if cfg.valley_candidates {
+            e.extend(valley::valley_candidates(&ctx, &rim, &sel, &on_edge));
+        }
+        if cfg.gap_candidates {
+            e.extend(edge::gap_candidates(&ctx, &rim, &gaps, &on_edge));
+        }
+        let e = edge::upper_only(&ctx, e);
+        stats.edge = e.len();
+        fitted.extend(e);
     }
     if cfg.seat_candidates {
         let seats = seat::seat_candidates(&ctx, as_built, &rim, &sel);
