@@ -6,7 +6,7 @@
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
 //!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5] [--risk-top 20] [--risk-max-cm2 80]
-//!     [--hold-safety-pct 150] [--ranks 5]
+//!     [--hold-safety-pct 150] [--ranks 5] [--hold-faces | --no-hold-faces] [--hold-margin-deg 5] [--hold-at-opening] [--hold-required] [--hold-top 100]
 //! ```
 //!
 //! `--ranks K` executes each of the best `K` ranks of the one plan on the same
@@ -97,6 +97,29 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `--hold-safety-pct N` sets `hold_safety` (percent of the weight).
     if let Some(pc) = get("--hold-safety-pct") {
         cfg.planner.hold_safety = pc as f64 / 100.0;
+    }
+    // Jaw-face holding model: `--hold-faces` on, `--no-hold-faces` off,
+    // `--hold-margin-deg N` sets `hold_angle_margin`; `--hold-required`
+    // returns no grasp when no checked rank is predicted to hold.
+    if args.iter().any(|a| a == "--hold-faces") {
+        cfg.planner.hold_jaw_faces = true;
+    }
+    if args.iter().any(|a| a == "--no-hold-faces") {
+        cfg.planner.hold_jaw_faces = false;
+    }
+    if let Some(d) = get("--hold-margin-deg") {
+        cfg.planner.hold_angle_margin = (d as f64).to_radians();
+    }
+    // `--hold-top N` sets `hold_check_top` (0 = holding check off).
+    if let Some(k) = get("--hold-top") {
+        cfg.planner.hold_check_top = k as usize;
+    }
+    // `--hold-at-opening`: the jaw-face model at the opening angle.
+    if args.iter().any(|a| a == "--hold-at-opening") {
+        cfg.planner.hold_at_opening = true;
+    }
+    if args.iter().any(|a| a == "--hold-required") {
+        cfg.planner.hold_required = true;
     }
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;

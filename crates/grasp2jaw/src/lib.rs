@@ -59,6 +59,7 @@ pub mod error;
 pub mod force_closure;
 pub mod grid;
 pub mod gripper;
+pub mod hold;
 pub mod object;
 pub mod plan;
 pub mod push;

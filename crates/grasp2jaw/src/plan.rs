@@ -10,10 +10,11 @@ use crate::detect::{
 use crate::error::{GraspError, Result, non_negative, positive};
 use crate::force_closure::{
     Contact, FrictionModel, epsilon_quality, force_closure_lp, is_antipodal, load_capacity,
-    primitive_wrenches, two_soft_contacts_force_closure, weight_wrench, weighted_load_capacity,
+    primitive_wrenches, two_soft_contacts_force_closure, weight_wrench,
 };
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
+use crate::hold::{drive_hold_capacity, jaw_face_contacts};
 use crate::object::ObjectModel;
 use crate::push::{PushPrediction, RestingObject};
 use crate::turn_risk::{TurnIndicators, turn_indicators};
@@ -113,6 +114,33 @@ pub struct PlannerParams {
     /// scanned model and the real ones.
     #[serde(default = "default_hold_safety")]
     pub hold_safety: f64,
+    /// Jaw-face holding model (not in the dissertation): the holding check
+    /// takes each contact's normal from the jaw's own inner face at its
+    /// contact angle plus `hold_angle_margin`, instead of the planned
+    /// contact normal (which is the object's model normal for contacts on a
+    /// jaw edge); see [`crate::hold`]. Missing in serialized data = off.
+    #[serde(default)]
+    pub hold_jaw_faces: bool,
+    /// Jaw-face holding model: the jaws are assumed to stall this much
+    /// wider than planned, but not wider than the opening angle, rad
+    /// (default 5°, a choice of this crate: the real object is at least as
+    /// large as the hull of its scan points).
+    #[serde(default = "default_hold_angle_margin")]
+    pub hold_angle_margin: f64,
+    /// Jaw-face holding model, worst case: take each jaw's face normal at
+    /// the planned *opening* angle instead (the widest angle at which a jaw
+    /// can stall, if the real object is so much larger than its model that
+    /// the jaws stop as soon as they move; an angular jaw's holding force
+    /// only drops as it opens, so this bounds every stall angle in
+    /// between); `hold_angle_margin` is then not used. Missing in serialized
+    /// data = off.
+    #[serde(default)]
+    pub hold_at_opening: bool,
+    /// With the holding check on: when no checked rank is predicted to hold,
+    /// return no grasp with [`NoGraspReason::NoneHolds`] instead of the
+    /// list ordered by capacity. Missing in serialized data = off.
+    #[serde(default)]
+    pub hold_required: bool,
     /// Density used to estimate the object's mass from the model volume
     /// when the model carries no mass ([`ObjectModel::with_mass`]), kg/m³
     /// (default 2700, gneiss).
@@ -208,6 +236,9 @@ fn default_hold_check_top() -> usize {
 fn default_hold_safety() -> f64 {
     1.5
 }
+fn default_hold_angle_margin() -> f64 {
+    5f64.to_radians()
+}
 fn default_density() -> f64 {
     2700.0
 }
@@ -259,6 +290,10 @@ impl Default for PlannerParams {
             friction_margin: 0.0,
             hold_check_top: default_hold_check_top(),
             hold_safety: default_hold_safety(),
+            hold_jaw_faces: false,
+            hold_angle_margin: default_hold_angle_margin(),
+            hold_at_opening: false,
+            hold_required: false,
             object_density: default_density(),
             push_check: false,
             push_max_distance: default_push_max(),
@@ -344,6 +379,13 @@ impl PlannerParams {
         non_negative("patch_tolerance", self.patch_tolerance)?;
         non_negative("max_closing_push", self.max_closing_push)?;
         non_negative("friction_margin", self.friction_margin)?;
+        if !(self.hold_angle_margin.is_finite() && self.hold_angle_margin.abs() < 0.5) {
+            return Err(GraspError::InvalidParameter {
+                name: "hold_angle_margin",
+                value: self.hold_angle_margin,
+                reason: "must be finite and below 0.5 rad in magnitude",
+            });
+        }
         positive("object_density", self.object_density)?;
         non_negative("push_max_distance", self.push_max_distance)?;
         non_negative("push_tip_free", self.push_tip_free)?;
@@ -398,6 +440,11 @@ pub enum NoGraspReason {
     /// Force-closure grasps exist but all collide at the pick site: the
     /// caller should reorient the object (§5.3).
     AllCollideAtPick,
+    /// Collision-free force-closure grasps exist, but none of the ranks the
+    /// holding check examined is predicted to hold the object's weight
+    /// (only with `PlannerParams::hold_required`): the caller should
+    /// reorient the object or use a stronger gripper.
+    NoneHolds,
 }
 
 /// The three costs of the ranking cascade.
@@ -1045,34 +1092,34 @@ pub fn plan_grasps(
         0
     };
     let same_gravity = (g_pick - g_place).norm() <= 1e-12;
+    let dirs: &[Vector3<f64>] = if same_gravity {
+        &[g_place]
+    } else {
+        &[g_pick, g_place]
+    };
     let hold = |g: &RankedGrasp| -> Result<f64> {
-        let w = primitive_wrenches(&g.contacts_place, &centroid, lc, &model)?;
-        let per = w.len() / 2;
-        let inv = g.t_map_tcp_place.inverse();
-        let mut costs = Vec::with_capacity(w.len());
-        for (k, jaw) in [crate::gripper::Jaw::Left, crate::gripper::Jaw::Right]
-            .into_iter()
-            .enumerate()
-        {
-            // Lever of a normal force on the jaw face about its hinge (an
-            // upper bound for edge contacts), at least 1 mm.
-            let r = (inv * g.contacts_place[k].point - gripper.pivot(jaw))
-                .xy()
-                .norm()
-                .max(1e-3);
-            costs.extend(std::iter::repeat_n(r / t_max, per));
-        }
-        let mut k = f64::INFINITY;
-        let dirs: &[Vector3<f64>] = if same_gravity {
-            &[g_place]
+        let contacts = if params.hold_jaw_faces {
+            // A jaw stalls at most at the opening angle.
+            let th = g.opening_angle;
+            let angles = if params.hold_at_opening {
+                [th; 2]
+            } else {
+                g.contact_angles
+                    .map(|phi| (phi + params.hold_angle_margin).min(th.max(phi)))
+            };
+            jaw_face_contacts(gripper, &g.t_map_tcp_place, &g.contacts_place, angles, 0.0)?
         } else {
-            &[g_pick, g_place]
+            g.contacts_place
         };
-        for gd in dirs {
-            let we = weight_wrench(gd, &centroid, &centroid, lc)?;
-            k = k.min(weighted_load_capacity(&w, &costs, &we)?);
-        }
-        Ok(k)
+        drive_hold_capacity(
+            gripper,
+            &g.t_map_tcp_place,
+            &contacts,
+            &centroid,
+            lc,
+            &model,
+            dirs,
+        )
     };
     let need = params.hold_safety * stats.weight;
     let mut fails = vec![false; ranked.len()];
@@ -1107,6 +1154,15 @@ pub fn plan_grasps(
         ok.append(&mut bad);
         ranked = ok.into_iter().map(|(g, _)| g).collect();
         ranked.extend(rest);
+    }
+    if params.hold_required && n_hold > 0 && stats.hold_failed == n_hold {
+        timings.ranking = t4.elapsed().as_secs_f64();
+        return Ok(finish(
+            Vec::new(),
+            Some(NoGraspReason::NoneHolds),
+            stats,
+            timings,
+        ));
     }
     // Turn-risk check (quasi-static) on the leading ranks that hold.
     if params.turn_risk_top > 0 {
