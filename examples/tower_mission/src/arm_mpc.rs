@@ -6,29 +6,108 @@
 //! segment is a quintic time scaling (zero velocity and acceleration at both ends) of a
 //! straight line with a slerp of the orientation, [`SEGMENT_S`] long, followed by a hold of
 //! [`HOLD_S`] at the place. The plant starts at rest at the IK solution of the pick.
-//! The carried stone is a mass at its centre of mass, added to the **plant's** model at the
-//! `ee` frame; the controller's model is the bare arm, and its momentum-based disturbance
-//! observer (sea-mpc's `with_disturbance_observer`, default gains) estimates the load.
+//!
+//! **Controller and plant differ** ([`PlantErrors`], sampled per run from a seed): the
+//! plant's spring stiffnesses and link masses are off by a few per cent, its joint
+//! friction and damping (which MPC-v_m does not model at all) are scaled per joint, and it
+//! carries the stone as a mass at its centre of mass on the `ee` frame. The controller's
+//! model is the bare nominal arm; its momentum-based disturbance observer (sea-mpc's
+//! `with_disturbance_observer`, default gains) estimates the load. The controller sees the
+//! plant only through noisy sensors: joint encoders, a joint-velocity estimate and the
+//! spring-torque sensor, whose reading it turns into a deflection with its **nominal**
+//! stiffness. MPC-v_m runs at [`PlantErrors::control_period_s`] (default 4 ms, 250 Hz) and
+//! its motor-velocity command is held over the plant's 1 kHz steps.
 //! The TCP pose the plant actually reaches at the end of the hold is the release pose.
 
 use std::time::Instant;
 
 use nalgebra::{DVector, Isometry3, Matrix3, UnitQuaternion, Vector3, Vector6};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 use sea_mpc::controller::{ControlStatus, Controller, MpcVmController};
 use sea_mpc::mpc::{MpcConfig, MpcKind};
 use sea_mpc::observer::ObserverConfig;
-use sea_mpc::sea::{PlantState, SeaParams, SeaPlant};
+use sea_mpc::sea::{ActuatorCommand, PlantState, SeaParams, SeaPlant};
 use sea_mpc::task::{TaskRef, TaskReference};
 use sea_mpc::{Data, Model, dynamics};
 
-/// Control and plant period (s): MPC-v_m at 1 kHz.
-const PERIOD_S: f64 = 1e-3;
+/// Plant integration period (s): the SEA plant at 1 kHz.
+const PLANT_PERIOD_S: f64 = 1e-3;
 /// Duration of each of the three path segments (s).
 pub const SEGMENT_S: f64 = 1.5;
 /// Hold at the place before the release (s).
 pub const HOLD_S: f64 = 0.5;
 /// Lift above the pick and above the place (m).
 const LIFT_M: f64 = 0.10;
+
+/// How the simulated arm differs from the controller's model, and how noisy the controller's
+/// sensors are (`--execution mpc`). The defaults are declared in the README; they were set
+/// before any measurement and are not tuned.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PlantErrors {
+    /// Spring stiffness: the plant's `k_s` is the nominal one times `1 + U(−e, e)` per joint
+    /// (default 0.05).
+    pub stiffness: f64,
+    /// Link mass, first moment and rotational inertia: the plant's are the URDF's times
+    /// `1 + U(−e, e)` per link (default 0.05).
+    pub link_mass: f64,
+    /// Joint Coulomb friction and viscous damping in the plant: the TOML's values times
+    /// `1 + U(−e, e)` per joint (default 0.5; MPC-v_m models neither).
+    pub friction: f64,
+    /// Joint encoder noise, standard deviation (rad, default 1e-4).
+    pub encoder_sigma_rad: f64,
+    /// Joint velocity estimate noise, standard deviation (rad/s, default 0.01).
+    pub velocity_sigma_rad_s: f64,
+    /// Spring-torque sensor noise, standard deviation (Nm, default 0.05).
+    pub torque_sigma_nm: f64,
+    /// MPC-v_m update period (s, default 4e-3 = 250 Hz); the command is held over the
+    /// plant's 1 kHz steps in between. Must be a whole number of plant steps.
+    pub control_period_s: f64,
+}
+
+impl Default for PlantErrors {
+    fn default() -> Self {
+        Self {
+            stiffness: 0.05,
+            link_mass: 0.05,
+            friction: 0.5,
+            encoder_sigma_rad: 1e-4,
+            velocity_sigma_rad_s: 0.01,
+            torque_sigma_nm: 0.05,
+            control_period_s: 4e-3,
+        }
+    }
+}
+
+impl PlantErrors {
+    /// An ideal plant: the controller's model plus the stone, exact sensors, MPC at 1 kHz
+    /// (the session-9 setting).
+    pub fn ideal() -> Self {
+        Self {
+            stiffness: 0.0,
+            link_mass: 0.0,
+            friction: 0.0,
+            encoder_sigma_rad: 0.0,
+            velocity_sigma_rad_s: 0.0,
+            torque_sigma_nm: 0.0,
+            control_period_s: 1e-3,
+        }
+    }
+}
+
+/// One sampled plant: its model (without the stone) and actuator parameters.
+#[derive(Clone, Debug)]
+pub struct SampledPlant {
+    model: Model,
+    sea: SeaParams,
+    /// Per-joint spring-stiffness factors (plant / nominal).
+    pub stiffness_factor: Vec<f64>,
+    /// Per-link mass factors (plant / URDF).
+    pub mass_factor: Vec<f64>,
+    /// Per-joint friction and damping factors (plant / TOML).
+    pub friction_factor: Vec<f64>,
+}
 
 /// A piecewise path of `ee` poses (arm base frame) with quintic timing per segment.
 struct Path {
@@ -66,14 +145,20 @@ pub struct Tracking {
     pub t_world_tcp_reached: Isometry3<f64>,
     /// TCP position / orientation error at the release (m, rad).
     pub release_error: (f64, f64),
-    /// Largest and RMS TCP position error along the path (m).
+    /// Largest TCP position error along the path, sampled at every plant step (m).
     pub max_error_m: f64,
-    /// RMS position error along the path (m).
+    /// RMS TCP position error along the path (m).
     pub rms_error_m: f64,
+    /// Largest TCP orientation error along the path (rad).
+    pub max_error_rad: f64,
     /// Simulated seconds of the motion (path + hold).
     pub sim_s: f64,
     /// Wall-clock seconds the controller and plant took.
     pub wall_s: f64,
+    /// Wall-clock seconds in the controller's updates (MPC + observer).
+    pub controller_s: f64,
+    /// Number of controller updates.
+    pub updates: usize,
     /// Median controller update (µs, wall).
     pub median_update_us: f64,
 }
@@ -84,33 +169,86 @@ pub struct MpcArm {
     sea: SeaParams,
     t_world_base: Isometry3<f64>,
     t_flange_tcp: Isometry3<f64>,
+    errors: PlantErrors,
 }
 
 impl MpcArm {
     /// Loads the arm (`model` from fixtures/urdf/sea_arm.urdf) and its SEA parameters
-    /// (fixtures/urdf/sea_arm.sea.toml).
+    /// (fixtures/urdf/sea_arm.sea.toml); `errors` says how the plant differs from them.
     pub fn new(
         model: Model,
         sea_toml: &std::path::Path,
         t_world_base: Isometry3<f64>,
         t_flange_tcp: Isometry3<f64>,
+        errors: PlantErrors,
     ) -> Result<Self, String> {
         let text = std::fs::read_to_string(sea_toml)
             .map_err(|e| format!("cannot read {}: {e}", sea_toml.display()))?;
         let sea =
             SeaParams::from_toml_str(&text).map_err(|e| format!("{}: {e}", sea_toml.display()))?;
+        let ratio = errors.control_period_s / PLANT_PERIOD_S;
+        if !(ratio >= 1.0 && (ratio - ratio.round()).abs() < 1e-9) {
+            return Err(format!(
+                "MPC period {} s is not a whole number of 1 ms plant steps",
+                errors.control_period_s
+            ));
+        }
         Ok(Self {
             model,
             sea,
             t_world_base,
             t_flange_tcp,
+            errors,
         })
     }
 
+    /// The plant of one run: the nominal arm with the errors of [`PlantErrors`] drawn from
+    /// `seed`.
+    pub fn sample_plant(&self, seed: u64) -> SampledPlant {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let e = &self.errors;
+        let mut u = |b: f64| {
+            if b > 0.0 {
+                1.0 + rng.random_range(-b..=b)
+            } else {
+                1.0
+            }
+        };
+        let n = self.sea.n();
+        let stiffness_factor: Vec<f64> = (0..n).map(|_| u(e.stiffness)).collect();
+        let friction_factor: Vec<f64> = (0..n).map(|_| u(e.friction)).collect();
+        let mass_factor: Vec<f64> = (0..self.model.bodies.len())
+            .map(|_| u(e.link_mass))
+            .collect();
+        let mut model = self.model.clone();
+        for (b, f) in model.bodies.iter_mut().zip(&mass_factor) {
+            b.inertia.mass *= f;
+            b.inertia.h *= *f;
+            b.inertia.i_o *= *f;
+        }
+        let mut sea = self.sea.clone();
+        for i in 0..n {
+            sea.spring_stiffness[i] *= stiffness_factor[i];
+            sea.joint_friction[i] *= friction_factor[i];
+            sea.joint_damping[i] *= friction_factor[i];
+        }
+        SampledPlant {
+            model,
+            sea,
+            stiffness_factor,
+            mass_factor,
+            friction_factor,
+        }
+    }
+
     /// Carries a stone of `mass` kg, whose centre of mass is at `com_in_tcp` in the TCP
-    /// frame, from the TCP pose `pick` (joint angles `q_pick`) to the TCP pose `place`.
+    /// frame, from the TCP pose `pick` (joint angles `q_pick`) to the TCP pose `place`, on
+    /// `plant`; the sensor noise is drawn from `noise_seed`.
+    #[allow(clippy::too_many_arguments)]
     pub fn carry(
         &self,
+        plant_of_run: &SampledPlant,
+        noise_seed: u64,
         q_pick: &DVector<f64>,
         pick: &Isometry3<f64>,
         place: &Isometry3<f64>,
@@ -121,7 +259,7 @@ impl MpcArm {
         let s = |e: sea_mpc::SeaMpcError| e.to_string();
         let offset = self.t_flange_tcp * nalgebra::Point3::from(*com_in_tcp);
         let i_com = Matrix3::identity() * (mass * 1e-3);
-        let model = self
+        let model = plant_of_run
             .model
             .with_extra_mass("ee", mass, offset.coords, i_com)
             .map_err(s)?;
@@ -144,14 +282,16 @@ impl MpcArm {
             poses: tcp_path.iter().map(to_ee).collect(),
             segment: SEGMENT_S,
         };
-        let state = PlantState::at_rest(&model, &self.sea, q_pick).map_err(s)?;
+        let sea_plant = &plant_of_run.sea;
+        let state = PlantState::at_rest(&model, sea_plant, q_pick).map_err(s)?;
         let mut plant =
-            SeaPlant::new(model.clone(), self.sea.clone(), state, PERIOD_S).map_err(s)?;
+            SeaPlant::new(model.clone(), sea_plant.clone(), state, PLANT_PERIOD_S).map_err(s)?;
+        let e = &self.errors;
         let mut ctrl = MpcVmController::new(
             self.model.clone(),
             self.sea.clone(),
             MpcConfig::new(MpcKind::MotorVelocity),
-            PERIOD_S,
+            e.control_period_s,
         )
         .map_err(s)?
         .with_disturbance_observer(
@@ -159,37 +299,66 @@ impl MpcArm {
             ObserverConfig::new(&self.sea.max_torque),
         )
         .map_err(s)?;
+        let normal = |sigma: f64| Normal::new(0.0, sigma.max(0.0)).map_err(|e| e.to_string());
+        let (n_q, n_v, n_t) = (
+            normal(e.encoder_sigma_rad)?,
+            normal(e.velocity_sigma_rad_s)?,
+            normal(e.torque_sigma_nm)?,
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(noise_seed);
+        let n = self.sea.n();
         let mut data = Data::new(&model);
         let ee = model.frame_id("ee").map_err(s)?;
         let t_end = 3.0 * SEGMENT_S + HOLD_S;
-        let steps = (t_end / PERIOD_S).round() as usize;
-        let (mut max_e, mut sum_e2) = (0.0f64, 0.0f64);
-        let mut updates = Vec::with_capacity(steps);
+        let per_update = (e.control_period_s / PLANT_PERIOD_S).round().max(1.0) as usize;
+        let steps = (t_end / PLANT_PERIOD_S).round() as usize;
+        let (mut max_e, mut max_r, mut sum_e2) = (0.0f64, 0.0f64, 0.0f64);
+        let mut updates = Vec::with_capacity(steps / per_update + 1);
         let mut last = (Vector3::zeros(), Matrix3::identity());
+        let mut command = ActuatorCommand::MotorVelocity(DVector::zeros(n));
         for k in 0..=steps {
-            let t = k as f64 * PERIOD_S;
+            let t = k as f64 * PLANT_PERIOD_S;
             dynamics::forward_kinematics(&model, &mut data, &plant.state.q).map_err(s)?;
             let pl = dynamics::frame_placement(&model, &data, ee);
             let r = path.at(t);
-            let e = (pl.trans - r.position).norm();
-            max_e = max_e.max(e);
-            sum_e2 += e * e;
+            let err = (pl.trans - r.position).norm();
+            let rot_err = (r.rotation.transpose() * pl.rot).trace();
+            max_r = max_r.max(((rot_err - 1.0) / 2.0).clamp(-1.0, 1.0).acos());
+            max_e = max_e.max(err);
+            sum_e2 += err * err;
             last = (pl.trans, pl.rot);
-            if e > 0.5 {
+            if err > 0.5 {
                 return Err(format!(
-                    "MPC-v_m: TCP {e:.2} m from the reference at t = {t:.3} s"
+                    "MPC-v_m: TCP {err:.2} m from the reference at t = {t:.3} s"
                 ));
             }
             if k == steps {
                 break;
             }
-            let t0 = Instant::now();
-            let out = ctrl.update(t, &plant.state, &path).map_err(s)?;
-            updates.push(t0.elapsed().as_secs_f64() * 1e6);
-            if out.status == ControlStatus::Diverged {
-                return Err(format!("MPC-v_m diverged at t = {t:.3} s"));
+            if k % per_update == 0 {
+                // what the controller measures: encoders, a velocity estimate, and the
+                // torque sensor read back into a deflection with the nominal stiffness
+                let tau = plant.state.spring_torque(sea_plant);
+                let q_m = DVector::from_fn(n, |i, _| plant.state.q[i] + n_q.sample(&mut rng));
+                let v_m = DVector::from_fn(n, |i, _| plant.state.v[i] + n_v.sample(&mut rng));
+                let qg_m = DVector::from_fn(n, |i, _| {
+                    q_m[i] + (tau[i] + n_t.sample(&mut rng)) / self.sea.spring_stiffness[i]
+                });
+                let measured = PlantState {
+                    q: q_m,
+                    v: v_m,
+                    q_g: qg_m,
+                    v_m: plant.state.v_m.clone(),
+                };
+                let t0 = Instant::now();
+                let out = ctrl.update(t, &measured, &path).map_err(s)?;
+                updates.push(t0.elapsed().as_secs_f64());
+                if out.status == ControlStatus::Diverged {
+                    return Err(format!("MPC-v_m diverged at t = {t:.3} s"));
+                }
+                command = out.command;
             }
-            plant.step(&out.command, PERIOD_S).map_err(s)?;
+            plant.step(&command, PLANT_PERIOD_S).map_err(s)?;
         }
         let rot = UnitQuaternion::from_matrix(&last.1);
         let t_base_ee = Isometry3::from_parts(last.0.into(), rot);
@@ -198,15 +367,20 @@ impl MpcArm {
             (reached.translation.vector - place.translation.vector).norm(),
             reached.rotation.angle_to(&place.rotation),
         );
+        let controller_s = updates.iter().sum();
+        let n_updates = updates.len();
         updates.sort_by(f64::total_cmp);
         Ok(Tracking {
             t_world_tcp_reached: reached,
             release_error,
             max_error_m: max_e,
             rms_error_m: (sum_e2 / (steps + 1) as f64).sqrt(),
+            max_error_rad: max_r,
             sim_s: t_end,
             wall_s: wall.elapsed().as_secs_f64(),
-            median_update_us: updates.get(updates.len() / 2).copied().unwrap_or(0.0),
+            controller_s,
+            updates: n_updates,
+            median_update_us: updates.get(n_updates / 2).copied().unwrap_or(0.0) * 1e6,
         })
     }
 }
@@ -214,6 +388,81 @@ impl MpcArm {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn arm(errors: PlantErrors) -> MpcArm {
+        let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf");
+        let model = Model::from_urdf_file(urdf.join("sea_arm.urdf")).expect("urdf");
+        MpcArm::new(
+            model,
+            &urdf.join("sea_arm.sea.toml"),
+            Isometry3::identity(),
+            Isometry3::identity(),
+            errors,
+        )
+        .expect("arm")
+    }
+
+    #[test]
+    fn the_ideal_plant_is_the_nominal_arm() {
+        let a = arm(PlantErrors::ideal());
+        let p = a.sample_plant(7);
+        assert_eq!(p.sea, a.sea);
+        for (b, n) in p.model.bodies.iter().zip(&a.model.bodies) {
+            assert_eq!(b.inertia, n.inertia);
+        }
+        assert!(p.stiffness_factor.iter().all(|&f| f == 1.0));
+    }
+
+    #[test]
+    fn plant_errors_stay_in_their_bounds_and_follow_the_seed() {
+        let e = PlantErrors::default();
+        let a = arm(e.clone());
+        let p = a.sample_plant(3);
+        let within = |v: &[f64], b: f64| v.iter().all(|f| (f - 1.0).abs() <= b + 1e-12);
+        assert!(within(&p.stiffness_factor, e.stiffness));
+        assert!(within(&p.mass_factor, e.link_mass));
+        assert!(within(&p.friction_factor, e.friction));
+        // the errors are drawn: not all factors are 1, and the plant's parameters carry them
+        assert!(p.stiffness_factor.iter().any(|&f| (f - 1.0).abs() > 1e-3));
+        for i in 0..6 {
+            let k = a.sea.spring_stiffness[i] * p.stiffness_factor[i];
+            assert!((p.sea.spring_stiffness[i] - k).abs() < 1e-9);
+            let mu = a.sea.joint_friction[i] * p.friction_factor[i];
+            assert!((p.sea.joint_friction[i] - mu).abs() < 1e-12);
+        }
+        for ((b, n), f) in p
+            .model
+            .bodies
+            .iter()
+            .zip(&a.model.bodies)
+            .zip(&p.mass_factor)
+        {
+            assert!((b.inertia.mass - n.inertia.mass * f).abs() < 1e-12);
+            // the centre of mass stays where it was
+            assert!((b.inertia.com() - n.inertia.com()).norm() < 1e-12);
+        }
+        // the same seed gives the same plant, another seed another one
+        assert_eq!(a.sample_plant(3).stiffness_factor, p.stiffness_factor);
+        assert_ne!(a.sample_plant(4).stiffness_factor, p.stiffness_factor);
+    }
+
+    #[test]
+    fn a_control_period_off_the_plant_grid_is_refused() {
+        let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf");
+        let model = Model::from_urdf_file(urdf.join("sea_arm.urdf")).expect("urdf");
+        let e = PlantErrors {
+            control_period_s: 2.5e-3,
+            ..PlantErrors::default()
+        };
+        let r = MpcArm::new(
+            model,
+            &urdf.join("sea_arm.sea.toml"),
+            Isometry3::identity(),
+            Isometry3::identity(),
+            e,
+        );
+        assert!(r.is_err());
+    }
 
     #[test]
     fn path_twist_is_the_derivative_of_its_pose() {

@@ -66,6 +66,13 @@ const CAMERA_TARGET: [f64; 3] = [0.0, -0.05, 0.0];
 /// fraction of the gripper's maximum aperture (§6.4.1: "the size of the objects is selected
 /// to fit in the finger stroke of the gripper"). Declared before any run with it.
 const FIT_FRACTION: f64 = 0.85;
+/// `--exclusive-detections on`: detections whose centres are closer than this claim the
+/// same stone (the table slots are ≥ 0.19 m apart).
+const SAME_STONE_M: f64 = 0.05;
+/// `--execution mpc`: if some point of a stone's true surface lies farther than this from
+/// its surface at the detected pose ([`surface_offset`]), the stone is not where the
+/// closing jaws expect it and the grasp misses (the run ends there, as after any failure).
+const GRASP_MISS_M: f64 = 0.01;
 /// Placement noise of the execution model (the planner experiment's 2 mm / 1°).
 const NOISE_M: f64 = 2e-3;
 const NOISE_DEG: f64 = 1.0;
@@ -103,6 +110,13 @@ struct Args {
     check: CheckModel,
     /// How the chosen stone gets to its planned pose.
     execution: Execution,
+    /// `--execution mpc`: a plant that differs from the controller's model, with noisy
+    /// sensors (true), or the ideal plant of session 9 (false).
+    plant_errors: bool,
+    /// `--execution mpc`: MPC-v_m update rate (Hz).
+    mpc_hz: u32,
+    /// Two detections at one stone: keep the better one only.
+    exclusive_detections: bool,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
@@ -205,7 +219,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
-[--check off|vhacd] [--execution teleport|mpc] \
+[--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] \
 [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -227,6 +241,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         look_ahead: 3,
         check: CheckModel::Off,
         execution: Execution::Teleport,
+        plant_errors: true,
+        mpc_hz: 250,
+        exclusive_detections: true,
         support_fallback: true,
         first_run: 0,
     };
@@ -299,6 +316,16 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             "--execution" => {
                 a.execution =
                     cli.choice(&[("teleport", Execution::Teleport), ("mpc", Execution::Mpc)])?
+            }
+            "--exclusive-detections" => {
+                a.exclusive_detections = cli.choice(&[("on", true), ("off", false)])?
+            }
+            "--plant" => a.plant_errors = cli.choice(&[("errors", true), ("ideal", false)])?,
+            "--mpc-hz" => {
+                a.mpc_hz = cli.value()?;
+                if ![1000, 500, 250, 125].contains(&a.mpc_hz) {
+                    return Err(format!("--mpc-hz must be 1000, 500, 250 or 125\n{USAGE}"));
+                }
             }
             "--support-fallback" => {
                 a.support_fallback = cli.choice(&[("on", true), ("off", false)])?
@@ -795,6 +822,8 @@ struct World {
     mpc_arm: Option<arm_mpc::MpcArm>,
     /// `--support-fallback`.
     support_fallback: bool,
+    /// `--exclusive-detections`: see [`exclusive`].
+    exclusive_detections: bool,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -807,6 +836,60 @@ fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
         (a.translation.vector - b.translation.vector).norm(),
         a.rotation.angle_to(&b.rotation),
     )
+}
+
+/// A model's detection: its index and, if detected, (pose, inlier ratio, RMSE).
+type Scored = (usize, Option<(Isometry3<f64>, f64, f64)>);
+/// A model's index and its detected pose, if any.
+type Detected = (usize, Option<Isometry3<f64>>);
+
+/// `--exclusive-detections on`: two detected models whose centres lie closer than
+/// [`SAME_STONE_M`] claim the same stone; the one with the higher inlier ratio (then the
+/// lower RMSE) keeps it and the other is treated as not detected. Returns the detections
+/// and the dropped models.
+fn exclusive(scored: &[Scored]) -> (Vec<Detected>, Vec<usize>) {
+    let better = |a: &(Isometry3<f64>, f64, f64), b: &(Isometry3<f64>, f64, f64)| {
+        a.1 > b.1 || (a.1 == b.1 && a.2 < b.2)
+    };
+    let mut dropped = Vec::new();
+    let det = scored
+        .iter()
+        .map(|(i, d)| {
+            let keep = d.filter(|a| {
+                !scored.iter().any(|(j, e)| {
+                    j != i
+                        && e.is_some_and(|b| {
+                            (a.0.translation.vector - b.0.translation.vector).norm() < SAME_STONE_M
+                                && better(&b, a)
+                        })
+                })
+            });
+            if d.is_some() && keep.is_none() {
+                dropped.push(*i);
+            }
+            (*i, keep.map(|k| k.0))
+        })
+        .collect();
+    (det, dropped)
+}
+
+/// The largest distance from a point of the model surface `surface` posed at `truth` to
+/// the same surface posed at `detected` (one-sided Hausdorff distance over the samples; a
+/// symmetric stone detected turned over onto itself gives ≈ 0).
+fn surface_offset(
+    surface: &[Point3<f64>],
+    truth: &Isometry3<f64>,
+    detected: &Isometry3<f64>,
+) -> f64 {
+    let posed: Vec<Point3<f64>> = surface.iter().map(|p| detected * p).collect();
+    let tree = pcseg::kdtree::KdTree::new(&posed);
+    surface
+        .iter()
+        .map(|p| {
+            tree.nearest(&(truth * p))
+                .map_or(f64::INFINITY, |(_, d2)| d2.sqrt())
+        })
+        .fold(0.0, f64::max)
 }
 
 /// Scan points farther than `cut` from the model surface `surface` placed at `t`.
@@ -1154,6 +1237,11 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         }
     };
     let mut rec = json!({"run": run, "seed": seed});
+    // `--execution mpc`: this run's arm (mismatch drawn from the run's seed, own stream)
+    let arm_plant = w
+        .mpc_arm
+        .as_ref()
+        .map(|a| a.sample_plant(seed.wrapping_mul(0x9E37_79B9).wrapping_add(17)));
     let fail = |mut rec: Value, why: String| {
         rec["failure"] = json!(why);
         rec
@@ -1225,11 +1313,25 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let feats: Vec<ModelFeatures> = ids.iter().map(|&i| w.known[i].features.clone()).collect();
     let found = detect_all(&feats, &objects, &w.cam.origin, &dp, &icp)
         .unwrap_or_else(|_| vec![None; ids.len()]);
-    let det: Vec<(usize, Option<Isometry3<f64>>)> = ids
+    let scored: Vec<Scored> = ids
         .iter()
         .zip(found)
-        .map(|(&i, d)| (i, d.map(|d| d.transform)))
+        .map(|(&i, d)| (i, d.map(|d| (d.transform, d.inlier_ratio, d.rmse))))
         .collect();
+    let (det, dropped) = if w.exclusive_detections {
+        exclusive(&scored)
+    } else {
+        (
+            scored.iter().map(|(i, d)| (*i, d.map(|d| d.0))).collect(),
+            Vec::new(),
+        )
+    };
+    rec["detections_dropped_as_duplicates"] = json!(
+        dropped
+            .iter()
+            .map(|&i| w.known[i].id.clone())
+            .collect::<Vec<_>>()
+    );
     clock("detection", t0);
     let mut detections = Vec::new();
     let mut current = vec![UnitQuaternion::identity(); w.known.len()];
@@ -1479,10 +1581,28 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 let Some(pick) = pose_of[cand.stone] else {
                     break;
                 };
+                let Some(plant) = &arm_plant else { break };
+                // the stone sits in the hand where it truly was at the pick (the
+                // detection error carries over), not where the robot thinks it is
+                let truth_pick = site.stone_pose(s).unwrap_or(pick);
+                let in_hand = pose_error(&truth_pick, &pick);
+                let off_surface = surface_offset(&w.known[cand.stone].surface, &truth_pick, &pick);
+                if off_surface > GRASP_MISS_M {
+                    failure = Some(format!(
+                        "level {level}: grasp missed: {}'s true surface lies up to {:.1} mm from its detected one ({:.1} mm / {:.1} deg pose error)",
+                        w.inv[cand.stone].id,
+                        off_surface * 1e3,
+                        in_hand.0 * 1e3,
+                        in_hand.1.to_degrees()
+                    ));
+                    break;
+                }
                 let com_in_tcp =
-                    tcp_pick.inverse_transform_point(&Point3::from(pick.translation.vector));
+                    tcp_pick.inverse_transform_point(&Point3::from(truth_pick.translation.vector));
                 let t1 = Instant::now();
                 match arm.carry(
+                    plant,
+                    seed.wrapping_mul(31).wrapping_add(level as u64),
                     &q_pick,
                     &tcp_pick,
                     &tcp_place,
@@ -1495,10 +1615,24 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                             "release_error_m": tr.release_error.0,
                             "release_error_deg": tr.release_error.1.to_degrees(),
                             "max_error_m": tr.max_error_m, "rms_error_m": tr.rms_error_m,
+                            "max_error_deg": tr.max_error_rad.to_degrees(),
                             "sim_s": tr.sim_s, "wall_s": tr.wall_s,
+                            "controller_s": tr.controller_s, "updates": tr.updates,
                             "median_update_us": tr.median_update_us,
+                            "plant": {
+                                "stiffness_factor": plant.stiffness_factor,
+                                "mass_factor": plant.mass_factor,
+                                "friction_factor": plant.friction_factor,
+                            },
+                            // truth in hand vs detection, and a check that the grasp's two
+                            // TCP poses map the detected pick onto the planned pose (≈ 0)
+                            "in_hand_error_m": in_hand.0,
+                            "in_hand_error_deg": in_hand.1.to_degrees(),
+                            "in_hand_surface_offset_m": off_surface,
+                            "grasp_frame_check_m":
+                                pose_error(&(tcp_place * tcp_pick.inverse() * pick), &cand.pose).0,
                         });
-                        let mut r = tr.t_world_tcp_reached * tcp_place.inverse() * cand.pose;
+                        let mut r = tr.t_world_tcp_reached * tcp_pick.inverse() * truth_pick;
                         r.translation.vector.z += 1e-3;
                         r
                     }
@@ -1756,6 +1890,9 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "look_ahead": args.look_ahead,
         "check": format!("{:?}", args.check),
         "execution": format!("{:?}", args.execution),
+        "plant": if args.plant_errors { "errors" } else { "ideal" },
+        "mpc_hz": args.mpc_hz,
+        "exclusive_detections": args.exclusive_detections,
         "search_retries": args.search_retries,
         "support_fallback": args.support_fallback,
         "first_run": args.first_run,
@@ -1778,7 +1915,7 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "notes": [
             match args.execution {
                 Execution::Teleport => "execution model (--execution teleport): no arm in the physics; a chosen stone is released at the planned pose with 2 mm / 1 deg noise, 1 mm high",
-                Execution::Mpc => "execution model (--execution mpc): the arm carries the stone on sea-mpc's SEA plant under MPC-v_m (pick, lift, above the place, place; 1.5 s per segment, 0.5 s hold); the stone is released where the plant's TCP is, 1 mm high; the arm is not in the site's physics",
+                Execution::Mpc => "execution model (--execution mpc): the arm carries the stone on sea-mpc's SEA plant under MPC-v_m (pick, lift, above the place, place; 1.5 s per segment, 0.5 s hold); with --plant errors the plant's stiffness / link masses / friction differ from the controller's model and its sensors are noisy (see per-level tracking.plant); the stone, at its true pose in the hand at the pick, is released where the plant's TCP is, 1 mm high; the arm is not in the site's physics",
             },
             "arm: sea-mpc IK checks the pick and place TCP poses of the grasp (joint limits)",
             "grasps are planned by grasp2jaw (small_arm preset) but not simulated: no slips possible, grasp_successes = attempts",
@@ -1854,11 +1991,18 @@ fn main() -> ExitCode {
             Execution::Teleport => None,
             Execution::Mpc => {
                 let arm = Arm::new(args.mount)?;
+                let mut errors = if args.plant_errors {
+                    arm_mpc::PlantErrors::default()
+                } else {
+                    arm_mpc::PlantErrors::ideal()
+                };
+                errors.control_period_s = 1.0 / f64::from(args.mpc_hz);
                 Some(arm_mpc::MpcArm::new(
                     arm.model,
                     &fixtures_dir().join("../urdf/sea_arm.sea.toml"),
                     arm.t_world_base,
                     arm.t_flange_tcp,
+                    errors,
                 )?)
             }
         };
@@ -1902,6 +2046,7 @@ fn main() -> ExitCode {
             check_shapes,
             mpc_arm,
             support_fallback: args.support_fallback,
+            exclusive_detections: args.exclusive_detections,
         })
     }) {
         Ok(w) => w,
@@ -2008,6 +2153,49 @@ mod tests {
         let t = track(&surface, &scan, &prior).expect("tracked");
         let (e, r) = pose_error(&t, &truth);
         assert!(e < 5e-4 && r < 0.5f64.to_radians(), "{e} m, {r} rad");
+    }
+
+    #[test]
+    fn two_detections_at_one_stone_keep_the_better_one() {
+        let at = |x: f64| Isometry3::translation(x, 0.0, 0.0);
+        let scored = vec![
+            (0, Some((at(0.0), 0.9, 1e-3))),
+            (1, Some((at(0.02), 0.7, 1e-3))),
+            (2, Some((at(0.3), 0.5, 1e-3))),
+            (3, None),
+        ];
+        let (det, dropped) = exclusive(&scored);
+        assert_eq!(dropped, vec![1]);
+        assert!(det[0].1.is_some() && det[1].1.is_none() && det[2].1.is_some());
+        assert!(det[3].1.is_none());
+    }
+
+    #[test]
+    fn surface_offset_sees_a_shift_and_ignores_a_symmetric_turn() {
+        // a 4 × 2 × 1 cm box's surface samples: turned by π about z it covers itself
+        let mut surface = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=10 {
+                for k in 0..=5 {
+                    let (x, y, z) = (
+                        i as f64 * 2e-3 - 0.02,
+                        j as f64 * 2e-3 - 0.01,
+                        k as f64 * 2e-3 - 0.005,
+                    );
+                    if i == 0 || i == 20 || j == 0 || j == 10 || k == 0 || k == 5 {
+                        surface.push(Point3::new(x, y, z));
+                    }
+                }
+            }
+        }
+        let at = Isometry3::translation(0.1, -0.2, 0.03);
+        let turned = at * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI);
+        assert!(surface_offset(&surface, &turned, &at) < 1e-9);
+        let shifted = Isometry3::translation(0.0, 0.015, 0.0) * at;
+        let d = surface_offset(&surface, &shifted, &at);
+        assert!((d - 0.015).abs() < 2e-3, "{d}");
+        let tilted = at * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.5);
+        assert!(surface_offset(&surface, &tilted, &at) > 3e-3);
     }
 
     #[test]
