@@ -855,3 +855,109 @@ fn big_first_places_a_stone_of_the_larger_half_low_and_falls_back_when_none_fits
     .unwrap_err();
     assert!(e.to_string().contains("big_first_quantile"), "{e}");
 }
+
+#[test]
+fn gap_bedding_proposes_seats_over_the_gap_between_two_stones_only_when_on() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    // two blocks across the wall with 0.2 m of bare terrain between them along it
+    let block = |x: f64| PlacedWallStone {
+        stone: WallStone::new(
+            format!("b{x}"),
+            &StoneMesh::cuboid(Vector3::new(0.7, 0.72, 0.3)),
+            2700.0,
+        )
+        .unwrap(),
+        t_world_stone: Isometry3::translation(x, 0.0, 0.15),
+    };
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![block(0.5), block(1.4)],
+    };
+    let inv = cuboids(&[[0.8, 0.5, 0.2]]);
+    // one pass: its stats and candidates are the plan's
+    let off = WallConfig {
+        band_widenings: 0,
+        ..small_cfg()
+    };
+    let on = WallConfig {
+        gap_candidates: true,
+        ..off
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &on, &mut DefaultPorts).unwrap();
+    assert!(p.stats.gaps >= 1, "{:?}", p.stats);
+    assert!(p.stats.gap >= 1, "{:?}", p.stats);
+    let over_gap: Vec<_> = p
+        .candidates
+        .iter()
+        .filter(|c| c.route == CandidateRoute::Gap)
+        .collect();
+    assert!(!over_gap.is_empty());
+    // a gap seat that passed geometry sits with its centre over the gap, on top of the
+    // blocks (x 0.85 .. 1.05 is bare; the stone is longer than the gap)
+    let geometric = |o: &CandidateOutcome| {
+        !matches!(
+            o,
+            CandidateOutcome::OutsideTarget(_)
+                | CandidateOutcome::BeyondEnds
+                | CandidateOutcome::NoSupport(_)
+                | CandidateOutcome::DepthRatio(_)
+                | CandidateOutcome::TopNormal(..)
+        )
+    };
+    let seated: Vec<_> = over_gap.iter().filter(|c| geometric(&c.outcome)).collect();
+    assert!(
+        !seated.is_empty(),
+        "{:?}",
+        over_gap.iter().map(|c| c.outcome).collect::<Vec<_>>()
+    );
+    for c in &seated {
+        let t = c.t_world_stone.translation.vector;
+        assert!((t.x - 0.95).abs() < 0.2 && t.z > 0.3, "{t:?}");
+    }
+    // off (the default): no gap route at all
+    let p = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
+    assert_eq!(p.stats.gaps, 0);
+    assert!(p.candidates.iter().all(|c| c.route != CandidateRoute::Gap));
+    let e = WallConfig {
+        gap_bearing: -0.1,
+        ..WallConfig::default()
+    }
+    .validate()
+    .unwrap_err();
+    assert!(e.to_string().contains("gap_bearing"), "{e}");
+}
+
+#[test]
+fn on_edge_orientations_stand_a_stone_too_wide_for_the_top_on_its_side() {
+    // 0.8 m base, 0.6 m top: a 0.7 m wide slab is too wide for the top lying flat
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let inv = cuboids(&[[0.9, 0.7, 0.3]]);
+    let off = WallConfig {
+        band_widenings: 0,
+        ..small_cfg()
+    };
+    let on = WallConfig {
+        edge_candidates: true,
+        ..off
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &on, &mut DefaultPorts).unwrap();
+    assert!(p.stats.edge_jobs >= 1, "{:?}", p.stats);
+    assert!(p.stats.edge >= 1, "{:?}", p.stats);
+    // some candidate stands on edge: the 0.3 m axis across the wall, the 0.9 m along it
+    let on_edge = p.candidates.iter().any(|c| {
+        let r = c.t_world_stone.rotation;
+        (r * Vector3::z()).y.abs() > 0.95 && (r * Vector3::x()).x.abs() > 0.95
+    });
+    assert!(on_edge);
+    // a stone narrow enough to lie flat at the top gets none
+    let narrow = cuboids(&[[0.9, 0.4, 0.3]]);
+    let p = plan_next_stone(&target, &ab, &narrow, &on, &mut DefaultPorts).unwrap();
+    assert_eq!(p.stats.edge_jobs, 0, "{:?}", p.stats);
+    // off (the default): none
+    let p = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
+    assert_eq!((p.stats.edge_jobs, p.stats.edge), (0, 0));
+}
