@@ -470,6 +470,22 @@ fn main() {
     if let Some(n) = getf("--rest-poses") {
         cfg.intermediate.rest_pose_candidates = n.max(0.0) as usize;
     }
+    // (session 10) `--force-flip on|off` (default on): plan a flip even when the first
+    // intermediate pose needs none, so every stone is a flip problem; the natural count
+    // (plans whose first pose needed no flip) is reported as `no_flip_needed_natural`
+    cfg.force_flip = args
+        .iter()
+        .position(|a| a == "--force-flip")
+        .and_then(|i| args.get(i + 1))
+        .is_none_or(|v| v != "off");
+    // (session 10) `--landing-shift M`: shifted releases onto posts (default 0.003 m, 0 = off)
+    if let Some(d) = getf("--landing-shift") {
+        cfg.post_landing_shift = d;
+    }
+    // (session 10) `--cradle-margin M`: centre of mass inside the posts' contact triangle
+    if let Some(d) = getf("--cradle-margin") {
+        cfg.intermediate.cradle_com_margin = d;
+    }
     let reach = AnnulusReach {
         t_world_base: cfg.flip.t_world_base,
     };
@@ -491,6 +507,9 @@ fn main() {
     let mut exec_err = Vec::new();
     let mut failures: BTreeMap<String, usize> = BTreeMap::new();
     let mut not_needed_repicks = 0usize;
+    let mut natural_no_flip = 0usize;
+    let mut zone_drift_1cm = 0usize;
+    let mut initial_already_feasible = 0usize;
     let mut model_seconds = Vec::new();
     let mut drops = Vec::new();
     let mut two_flips = 0usize;
@@ -598,6 +617,9 @@ fn main() {
             }
             if attempt < 9 {
                 not_needed_repicks += 1;
+            } else if only.is_none_or(|k| k == i) {
+                // the tenth pick is kept although a desired grasp is feasible there
+                initial_already_feasible += 1;
             }
         }
         if only.is_some_and(|k| k != i) {
@@ -648,6 +670,9 @@ fn main() {
         }
         .expect("valid input");
         times.push(plan.seconds);
+        if plan.no_flip_needed_first {
+            natural_no_flip += 1;
+        }
         if attempts_log {
             for (k, a) in plan.intermediate.attempts.iter().enumerate() {
                 let ap = a.t_world_object.rotation * desired.approach().into_inner();
@@ -855,6 +880,9 @@ fn main() {
                 &ExecuteConfig::default(),
             )
             .expect("valid input");
+            if ex.zone_drift > 0.01 {
+                zone_drift_1cm += 1;
+            }
             flip_angles.push(f.regrasp.flip_angle.to_degrees());
             exec_err.push(ex.orientation_error.to_degrees());
             ok &= ex.orientation_error <= 10f64.to_radians();
@@ -926,6 +954,13 @@ fn main() {
         "two_flip_plans": two_flips,
         "upper_bound_60_uniform_drops": if upper_bound { serde_json::json!({"tested": ub_tested, "found": ub_found}) } else { serde_json::Value::Null },
         "failures": fails,
+        "force_flip": cfg.force_flip,
+        "executed_flips_zone_drift_over_1cm": zone_drift_1cm,
+        "post_landing_shift_m": cfg.post_landing_shift,
+        "no_flip_needed_natural": serde_json::json!({
+            "first_intermediate_pose_needs_no_flip": natural_no_flip,
+            "desired_grasp_feasible_at_initial_pose": initial_already_feasible,
+        }),
         "rest_pose_candidates": cfg.intermediate.rest_pose_candidates,
         "no_intermediate_pose_groove_rest_diagnostic": serde_json::json!({
             "stones": fail_rest_tilt.len(),

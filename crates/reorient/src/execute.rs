@@ -50,6 +50,9 @@ pub struct Execution {
     pub settled: bool,
     /// Simulated seconds of the whole manoeuvre.
     pub sim_time: f64,
+    /// (session 10) How far the object's centre of mass moved while it settled in the
+    /// flipping zone before the grasp (m); the grasp is taken on the object where it rests.
+    pub zone_drift: f64,
 }
 
 fn gripper_colliders(
@@ -118,10 +121,15 @@ pub fn simulate_flip_on(
     let mass = model.mass();
     let s0 = sim.run_until_settled(mass, &cfg.settle);
     let mut time = s0.sim_time;
-    // the gripper closes where the plan puts it; the grasp on the body is what results
-    let tcp_start = seq.t_world_zone * t_object_tcp;
+    // (session 10) the planned grasp (object frame) is taken on the object where it actually
+    // rests: a stone put down in the zone can creep or slide a little before it settles, and
+    // a grasp closed at the planned world pose would then hold it off-centre (a 7 cm offset
+    // carried to a bed of posts tips the stone off them). Following the planned TCP path
+    // from there carries the object along the planned object poses.
     let actual = sim.pose();
-    let local_on_object = actual.inverse() * tcp_start;
+    let tcp_start = actual * t_object_tcp;
+    let local_on_object = *t_object_tcp;
+    let zone_drift = (actual * model.com() - seq.t_world_zone * model.com()).norm();
     let g = sim
         .world
         .insert_body(RigidBodyBuilder::kinematic_position_based().pose(iso2g(&tcp_start)));
@@ -211,5 +219,6 @@ pub fn simulate_flip_on(
         position_error: (c_exec.xy() - c_plan.xy()).norm(),
         settled: s.settled,
         sim_time: time,
+        zone_drift,
     })
 }

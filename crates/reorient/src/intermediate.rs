@@ -79,6 +79,10 @@ pub struct IntermediateConfig {
     /// is held by friction near the orientation it was lowered in; the planner sets it from
     /// `FlipZoneConfig::bed` when this is 0.
     pub cradle_yaws: usize,
+    /// (session 10) Least distance of the centre of mass (horizontal) inside the triangle of
+    /// the three contact points for a cradle pose to be accepted (m; default 0.03, session 9
+    /// used 0.01).
+    pub cradle_com_margin: f64,
 }
 
 impl Default for IntermediateConfig {
@@ -102,6 +106,7 @@ impl Default for IntermediateConfig {
             rest_pose_drop_height: 0.005,
             groove: None,
             cradle_yaws: 0,
+            cradle_com_margin: 0.03,
         }
     }
 }
@@ -125,6 +130,7 @@ impl IntermediateConfig {
             });
         }
         crate::error::check_non_negative("max_perturbation", self.max_perturbation)?;
+        crate::error::check_non_negative("cradle_com_margin", self.cradle_com_margin)?;
         if !self.drop_xy.iter().all(|c| c.is_finite()) {
             return Err(ReorientError::NonFinite("drop_xy"));
         }
@@ -1101,7 +1107,7 @@ fn cradle_pose(
         let e = (b - a).xy();
         let n = nalgebra::Vector2::new(-e.y, e.x).try_normalize(1e-9)?;
         let side = n.dot(&(o - a).xy()).signum();
-        if side * n.dot(&(g - a).xy()) < 0.01 {
+        if side * n.dot(&(g - a).xy()) < cfg.cradle_com_margin {
             return None;
         }
     }

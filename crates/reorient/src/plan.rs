@@ -3,7 +3,7 @@
 use std::cell::Cell;
 use std::time::Instant;
 
-use nalgebra::{Isometry3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -39,6 +39,19 @@ pub struct ReorientConfig {
     /// poses are found, and each is tried as the flip's target before the two-flip
     /// fallback; 0 disables.
     pub alternative_intermediate_poses: usize,
+    /// (session 10) Onto a bed of posts ([`crate::PostCradle`]): besides the nominal
+    /// release (within 3° / 3 cm), releases from the place pose shifted by ± this distance
+    /// along world x and y must also come to rest within 10° / 5 cm of the (equally shifted)
+    /// planned pose (m; 0 = only the nominal release, as in session 9). A stone held on three point contacts can sit on a
+    /// knife edge where one simulated release lands and a slightly different one tips off.
+    pub post_landing_shift: f64,
+    /// (session 10) Plan a flip even when the intermediate pose found first needs none (its
+    /// up direction is within `RegraspConfig::min_flip_angle` of the initial one): the
+    /// search then continues with the alternative intermediate poses and the two-flip
+    /// fallback, so every call is a flip problem. `false` (default) ends such plans with
+    /// [`PlanFailure::NoFlipNeeded`] as before. [`ReorientPlan::no_flip_needed_first`] records
+    /// it either way.
+    pub force_flip: bool,
 }
 
 impl Default for ReorientConfig {
@@ -49,6 +62,8 @@ impl Default for ReorientConfig {
             flip: FlipZoneConfig::default(),
             two_flip_via_poses: 8,
             alternative_intermediate_poses: 3,
+            post_landing_shift: 0.003,
+            force_flip: false,
         }
     }
 }
@@ -132,6 +147,9 @@ pub struct ReorientPlan {
     pub failure: Option<PlanFailure>,
     /// Wall-clock planning time (s).
     pub seconds: f64,
+    /// (session 10) The intermediate pose found first needed no flip (the plan then ends
+    /// with [`PlanFailure::NoFlipNeeded`] unless [`ReorientConfig::force_flip`] is set).
+    pub no_flip_needed_first: bool,
 }
 
 impl ReorientPlan {
@@ -305,6 +323,7 @@ fn plan_impl(
     gripper.validate()?;
     cfg.flip.validate()?;
     cfg.regrasp.validate()?;
+    crate::error::check_non_negative("post_landing_shift", cfg.post_landing_shift)?;
     let flat = Ground::Flat {
         height: cfg.flip.ground_height,
     };
@@ -380,6 +399,7 @@ fn plan_impl(
         flips: Vec::new(),
         failure: None,
         seconds: 0.0,
+        no_flip_needed_first: false,
     };
     let (Some(t1), Some(target)) = (
         inter.t_world_object,
@@ -425,9 +445,13 @@ fn plan_impl(
         Err(e) => e,
     };
     plan.failure = Some(failure);
+    plan.no_flip_needed_first = failure == PlanFailure::NoFlipNeeded;
+    // with `force_flip`, a first pose that needs no flip is treated like one no single
+    // flip reaches: the alternatives and the two-flip fallback are tried
+    let give_up_no_flip = failure == PlanFailure::NoFlipNeeded && !cfg.force_flip;
     // other intermediate poses: the search continued until up to
     // `cfg.alternative_intermediate_poses` more feasible poses are found, each tried directly
-    if failure != PlanFailure::NoFlipNeeded && cfg.alternative_intermediate_poses > 0 {
+    if !give_up_no_flip && cfg.alternative_intermediate_poses > 0 {
         let more = IntermediateConfig {
             feasible_to_compare: cfg.alternative_intermediate_poses + 1,
             ..icfg
@@ -485,7 +509,7 @@ fn plan_impl(
             }
         }
     }
-    if failure == PlanFailure::NoFlipNeeded || cfg.two_flip_via_poses == 0 {
+    if give_up_no_flip || cfg.two_flip_via_poses == 0 {
         plan.seconds = t_start.elapsed().as_secs_f64();
         return Ok(plan);
     }
@@ -630,25 +654,47 @@ impl FlipCtx<'_> {
                     .iter()
                     .find(|s| s.kind == StepKind::Place)
                     .map(|s| s.t_world_object);
-                let lands = match place {
-                    Some(t_place) => {
-                        let s = settle(
-                            self.model,
-                            &Ground::Solid(solid.clone()),
-                            &t_place,
-                            &cfg.intermediate.settle,
-                        )?;
-                        let dc = (s.t_world_object * self.model.com())
-                            - (seq.t_world_final * self.model.com());
-                        s.settled
-                            && s.t_world_object
-                                .rotation
-                                .angle_to(&seq.t_world_final.rotation)
-                                < 3f64.to_radians()
-                            && dc.norm() < 0.03
-                    }
-                    None => false,
+                let on_posts = bed.is_some_and(|b| b.posts.is_some());
+                let lands_from = |shift: Vector3<f64>,
+                                  max_angle_deg: f64,
+                                  max_dist: f64|
+                 -> Result<bool, ReorientError> {
+                    let Some(t_place) = place else {
+                        return Ok(false);
+                    };
+                    let t_shift = Translation3::from(shift);
+                    let s = settle(
+                        self.model,
+                        &Ground::Solid(solid.clone()),
+                        &(t_shift * t_place),
+                        &cfg.intermediate.settle,
+                    )?;
+                    let t_end = t_shift * seq.t_world_final;
+                    let dc = (s.t_world_object * self.model.com()) - (t_end * self.model.com());
+                    Ok(s.settled
+                        && s.t_world_object.rotation.angle_to(&t_end.rotation)
+                            < max_angle_deg.to_radians()
+                        && dc.norm() < max_dist)
                 };
+                let mut lands = lands_from(Vector3::zeros(), 3.0, 0.03)?;
+                // (session 10) onto posts: slightly shifted releases must land as well
+                let d = cfg.post_landing_shift;
+                if lands && on_posts && d > 0.0 {
+                    for shift in [
+                        Vector3::new(d, 0.0, 0.0),
+                        Vector3::new(-d, 0.0, 0.0),
+                        Vector3::new(0.0, d, 0.0),
+                        Vector3::new(0.0, -d, 0.0),
+                    ] {
+                        // a shifted release touches the tips elsewhere on the stone, so it
+                        // may rest a few degrees differently: only a stone that tips off
+                        // (or rolls) beyond 10 deg / 5 cm is rejected
+                        if !lands_from(shift, 10.0, 0.05)? {
+                            lands = false;
+                            break;
+                        }
+                    }
+                }
                 if !lands {
                     last = PlanFailure::NoReorientationGrasp(RegraspFailure::ReleaseBlocked);
                     continue;

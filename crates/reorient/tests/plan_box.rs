@@ -449,3 +449,47 @@ fn grasp_generator_does_not_change_a_plan_the_desired_grasp_already_makes() {
     );
     assert_eq!(b.desired_index, Some(0));
 }
+
+/// (session 10) A box resting on its −z face with a desired top grasp (approach −z in the
+/// object frame): the first intermediate pose needs no flip. By default the plan ends
+/// `NoFlipNeeded`; with `force_flip` a flip is planned anyway (every pose with the same
+/// face up needs none, so it goes through a via pose: two flips, each a real rotation).
+#[test]
+fn force_flip_plans_a_flip_when_none_is_needed() {
+    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::z() * 0.3);
+    // approach −z, jaws closing along the box's 0.7 m side (object y)
+    let rot = UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_basis_unchecked(&[
+        Vector3::y(),
+        Vector3::x(),
+        -Vector3::z(),
+    ]));
+    let desired = Grasp {
+        t_object_tcp: Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.1), rot),
+        opening: 0.5,
+    };
+    let g = GripperGeometry::heap_like();
+    let check = ground_check(&g);
+    let reach = |_: &Isometry3<f64>, _: f64| true;
+    assert_eq!(check(&m, &t0, &desired), Verdict::Feasible);
+    let cfg = ReorientConfig::default();
+    assert!(!cfg.force_flip);
+    let plan = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
+    assert_eq!(plan.failure, Some(PlanFailure::NoFlipNeeded));
+    assert!(plan.no_flip_needed_first && !plan.is_feasible());
+    let forced = ReorientConfig {
+        force_flip: true,
+        ..cfg
+    };
+    let plan = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &forced).unwrap();
+    assert!(plan.no_flip_needed_first);
+    assert!(plan.is_feasible(), "{:?}", plan.failure);
+    assert!(!plan.flips.is_empty());
+    for f in &plan.flips {
+        assert!(f.regrasp.flip_angle > cfg.regrasp.min_flip_angle);
+    }
+    // the last flip ends with the desired grasp feasible
+    let last = plan.sequence.unwrap();
+    assert_eq!(check(&m, &last.t_world_final, &desired), Verdict::Feasible);
+}
