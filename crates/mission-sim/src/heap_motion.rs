@@ -188,6 +188,7 @@ impl HeapRig {
     ) -> std::result::Result<Motion, MotionFailure> {
         let mut q_prev = self.q.clone();
         let mut qs = Vec::with_capacity(tcp.len());
+        let mut out_tcp: Vec<Isometry3<f64>> = Vec::with_capacity(tcp.len());
         let yaw_axis = self.arm.yaw_origin();
         for (i, t) in tcp.iter().enumerate() {
             let pos = t.translation.vector;
@@ -208,28 +209,87 @@ impl HeapRig {
                 reason: format!("IK: {e}"),
             })?;
             if i > 0 {
-                let jump = self
-                    .arm
-                    .arm_coords
-                    .iter()
-                    .map(|&c| wrap_angle(q[c] - q_prev[c]).abs())
-                    .fold(0.0, f64::max);
+                let jump = self.joint_jump(&q, &q_prev);
                 if jump > p.max_joint_step {
-                    return Err(MotionFailure {
-                        sample: i,
-                        t_world_tcp: *t,
-                        reason: format!("joint jump of {jump:.2} between samples"),
-                    });
+                    // a jump between two samples may only be the sampling (the tool turns
+                    // fast over a short stretch): bisect the stretch up to 4 times (16
+                    // sub-samples); a jump that stays is a change of IK branch
+                    let t_prev = out_tcp.last().copied().unwrap_or(*t);
+                    let sub =
+                        self.bisect(&t_prev, &q_prev, t, p, 4)
+                            .map_err(|reason| MotionFailure {
+                                sample: i,
+                                t_world_tcp: *t,
+                                reason,
+                            })?;
+                    for (ts, qs_) in sub {
+                        out_tcp.push(ts);
+                        qs.push(qs_);
+                    }
+                    q_prev = qs.last().cloned().unwrap_or(q);
+                    continue;
                 }
             }
             q_prev = q.clone();
+            out_tcp.push(*t);
             qs.push(q);
         }
+        let tcp = out_tcp;
         let length = tcp
             .windows(2)
             .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
             .sum();
         Ok(Motion { tcp, q: qs, length })
+    }
+
+    /// Largest change of an arm joint (wrapped) between two joint vectors.
+    fn joint_jump(&self, q: &[f64], q_prev: &[f64]) -> f64 {
+        self.arm
+            .arm_coords
+            .iter()
+            .map(|&c| wrap_angle(q[c] - q_prev[c]).abs())
+            .fold(0.0, f64::max)
+    }
+
+    /// Samples between `a` (joints `qa`) and `b`, halving the stretch until every joint step
+    /// is within `p.max_joint_step` (at most `depth` halvings); returns the samples after `a`
+    /// up to and including `b`, or why it failed.
+    fn bisect(
+        &mut self,
+        a: &Isometry3<f64>,
+        qa: &[f64],
+        b: &Isometry3<f64>,
+        p: &MotionParams,
+        depth: usize,
+    ) -> std::result::Result<Vec<Sample>, String> {
+        let yaw_axis = self.arm.yaw_origin();
+        let pos = b.translation.vector;
+        let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
+        if r < p.keep_out_radius && pos.z < p.keep_out_top {
+            return Err(format!(
+                "TCP {r:.2} m from the cabin axis at height {:.2} m (keep-out {:.2} m)",
+                pos.z, p.keep_out_radius
+            ));
+        }
+        let qb = self.ik(b, Some(qa)).map_err(|e| format!("IK: {e}"))?;
+        let jump = self.joint_jump(&qb, qa);
+        if jump <= p.max_joint_step {
+            return Ok(vec![(*b, qb)]);
+        }
+        if depth == 0 {
+            return Err(format!("joint jump of {jump:.2} between samples"));
+        }
+        let mid = Isometry3::from_parts(
+            Translation3::from(a.translation.vector.lerp(&b.translation.vector, 0.5)),
+            a.rotation.slerp(&b.rotation, 0.5),
+        );
+        let mut first = self.bisect(a, qa, &mid, p, depth - 1)?;
+        let qm = first
+            .last()
+            .map(|x| x.1.clone())
+            .unwrap_or_else(|| qa.to_vec());
+        first.extend(self.bisect(&mid, &qm, b, p, depth - 1)?);
+        Ok(first)
     }
 
     /// Adopts the final joints of an executed motion.
@@ -239,6 +299,9 @@ impl HeapRig {
         }
     }
 }
+
+/// One path sample: TCP pose and the joints that reach it.
+type Sample = (Isometry3<f64>, Vec<f64>);
 
 fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
@@ -478,5 +541,31 @@ mod tests {
         rig.q = rig.ik(&start, None).unwrap();
         let err = rig.check(linear_path(&start, &cabin, 4.0), &p).unwrap_err();
         assert!(err.reason.contains("keep-out"), "{err:?}");
+    }
+
+    #[test]
+    fn a_sparsely_sampled_turn_is_bisected_not_a_jump() {
+        let mut rig = HeapRig::heap().unwrap();
+        let down = UnitQuaternion::rotation_between(&Vector3::x(), &Vector3::z()).unwrap();
+        let a = Isometry3::from_parts(Translation3::new(5.0, 0.0, 1.5), down);
+        // the same point, the tool turned 1.2 rad about its own axis: one rotator step of
+        // 1.2 rad if sampled at the two ends only
+        let b = a * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 1.2);
+        rig.q = rig.ik(&a, None).expect("start reachable");
+        let p = MotionParams::default();
+        let m = rig.check(vec![a, b], &p).expect("bisected");
+        assert!(m.tcp.len() > 2, "{} samples", m.tcp.len());
+        assert_eq!(m.tcp.len(), m.q.len());
+        assert_eq!(*m.tcp.last().unwrap(), b);
+        for w in m.q.windows(2) {
+            assert!(rig.joint_jump(&w[1], &w[0]) <= p.max_joint_step + 1e-9);
+        }
+        // without room to bisect the same turn is a joint jump
+        let tight = MotionParams {
+            max_joint_step: 0.01,
+            ..MotionParams::default()
+        };
+        let err = rig.check(vec![a, b], &tight).unwrap_err();
+        assert!(err.reason.contains("joint jump"), "{err:?}");
     }
 }

@@ -361,3 +361,47 @@ pub fn flip_stone(
         ),
     }
 }
+
+/// Tool directions [`zone_reach_score`] tries: straight down, and tilted 30°, 60° and 90°
+/// from the vertical at 8 azimuths, each with 2 jaw rolls (0° and 90°).
+pub const ZONE_TEST_DIRECTIONS: usize = 2 * (1 + 3 * 8);
+
+/// How well HEAP reaches a flipping zone centred at `zone` (x, y, site frame) on ground
+/// `ground_z`: the number of test tool directions ([`ZONE_TEST_DIRECTIONS`]) for which
+/// heap-model's IK (from the rig's current joints) reaches the grasp pose (TCP 0.35 m above
+/// the ground), the pre-grasp (0.5 m back along the tool) and the grasp lifted by `lift`.
+/// These are the poses of a flip that reorient checks first (`PreGrasp`, `Grasp`, `Lift`);
+/// a zone that scores 0 cannot execute any flip.
+pub fn zone_reach_score(
+    rig: &mut mission_sim::heap_motion::HeapRig,
+    zone: [f64; 2],
+    ground_z: f64,
+    lift: f64,
+) -> usize {
+    use nalgebra::{UnitQuaternion, UnitVector3};
+    let c = Vector3::new(zone[0], zone[1], ground_z + 0.35);
+    let mut dirs = vec![Vector3::z()];
+    for tilt in [30f64, 60.0, 90.0] {
+        for k in 0..8 {
+            let (t, a) = (tilt.to_radians(), k as f64 * std::f64::consts::FRAC_PI_4);
+            dirs.push(Vector3::new(t.sin() * a.cos(), t.sin() * a.sin(), t.cos()));
+        }
+    }
+    let mut n = 0;
+    for d in dirs {
+        // the TCP's x axis points back from the object along the tool
+        let Some(r0) = UnitQuaternion::rotation_between(&Vector3::x(), &d) else {
+            continue;
+        };
+        for roll in [0.0, std::f64::consts::FRAC_PI_2] {
+            let r = UnitQuaternion::from_axis_angle(&UnitVector3::new_normalize(d), roll) * r0;
+            let g = Isometry3::from_parts(Translation3::from(c), r);
+            let pre = g * Translation3::new(0.5, 0.0, 0.0);
+            let lifted = Translation3::new(0.0, 0.0, lift) * g;
+            if rig.reachable(&g) && rig.reachable(&pre) && rig.reachable(&lifted) {
+                n += 1;
+            }
+        }
+    }
+    n
+}

@@ -179,8 +179,11 @@ impl Default for WallMissionConfig {
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,
             reorient: true,
-            // 3.8 m from the cabin axis at 259°, between two slots of the first stock ring
-            flip_zone: [-0.714, -3.732],
+            // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
+            // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
+            // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift
+            // only; `cargo run --release -p wall_mission --example flip_zone_reach`)
+            flip_zone: [-0.846, -4.420],
             consistent_as_built: true,
             fill_gripper_holes: true,
             stock_rings: false,
@@ -1713,10 +1716,26 @@ fn inventory_stone(
             .iter()
             .map(|b| b.iter().map(|p| [p.x, p.y, p.z]).collect())
             .collect();
+        // the simulator's truth, for diagnosis only: the carried stone's exact mesh in
+        // the TCP frame (the robot side never reads it)
+        let truth = ctx.world.carried.and_then(|(id, t_tcp_stone)| {
+            let s = ctx.world.site.stones().get(id.0)?;
+            let v: Vec<[f64; 3]> = s
+                .mesh
+                .vertices
+                .iter()
+                .map(|p| {
+                    let q = t_tcp_stone * p;
+                    [q.x, q.y, q.z]
+                })
+                .collect();
+            Some(serde_json::json!({"name": s.name, "vertices": v, "triangles": s.mesh.triangles}))
+        });
         let _ = std::fs::create_dir_all(&dir);
         let _ = std::fs::write(
             Path::new(&dir).join(format!("scan-{next_id:03}.json")),
-            serde_json::json!({"points": pts, "gripper_boxes_tcp": boxes}).to_string(),
+            serde_json::json!({"points": pts, "gripper_boxes_tcp": boxes, "truth_tcp": truth})
+                .to_string(),
         );
     }
     // ---- reconstruct (TCP frame)
@@ -1939,19 +1958,75 @@ pub fn gripper_hole_fill(
         .collect()
 }
 
-/// The mission's spin-scan reconstruction: 0.5-cell voxel thinning, outward k-NN normals,
-/// pcseg's IMLS + marching tetrahedra; an open result is an `Err`.
+/// How a spin scan becomes a reconstruction ([`reconstruct_with`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReconSettings {
+    /// Grid cell of the marching tetrahedra, m.
+    pub cell: f64,
+    /// Voxel size of the thinning before the normals, as a fraction of `cell`.
+    pub thin: f64,
+    /// Nearest oriented points in the IMLS average.
+    pub k: usize,
+    /// Gaussian bandwidth of the IMLS weights, as a fraction of `cell`.
+    pub bandwidth: f64,
+    /// Close the holes under the gripper ([`gripper_hole_fill`]) first.
+    pub fill_gripper_holes: bool,
+}
+
+impl Default for ReconSettings {
+    fn default() -> Self {
+        ReconSettings::session9()
+    }
+}
+
+impl ReconSettings {
+    /// The pipeline of sessions 6–9: 0.04 m cell, 0.5-cell thinning, k 10, bandwidth one
+    /// cell, hole fill on.
+    pub fn session9() -> Self {
+        ReconSettings {
+            cell: 0.04,
+            thin: 0.5,
+            k: 10,
+            bandwidth: 1.0,
+            fill_gripper_holes: true,
+        }
+    }
+}
+
+/// The mission's spin-scan reconstruction with the session-9 settings at `cell`
+/// ([`reconstruct_with`]).
 ///
 /// # Errors
-/// Too few points, a pcseg error, or a reconstruction that is not watertight.
+/// As [`reconstruct_with`].
 pub fn reconstruct(
     cloud: &[Point3<f64>],
     cell: f64,
 ) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
+    reconstruct_with(
+        cloud,
+        &ReconSettings {
+            cell,
+            ..ReconSettings::session9()
+        },
+    )
+}
+
+/// The mission's spin-scan reconstruction: voxel thinning, outward k-NN normals,
+/// pcseg's IMLS + marching tetrahedra; an open result is an `Err`. The cloud is taken as
+/// it is (the hole fill, if any, is the caller's).
+///
+/// # Errors
+/// Too few points, a pcseg error, or a reconstruction that is not watertight.
+pub fn reconstruct_with(
+    cloud: &[Point3<f64>],
+    s: &ReconSettings,
+) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
     if cloud.len() < 200 {
         return Err(format!("only {} points in the spin scan", cloud.len()));
     }
-    let (pts, _) = pcseg::filters::voxel_grid(cloud, cell * 0.5, 1).map_err(|e| e.to_string())?;
+    let cell = s.cell;
+    let (pts, _) =
+        pcseg::filters::voxel_grid(cloud, cell * s.thin, 1).map_err(|e| e.to_string())?;
     let nrm = pcseg::normals::estimate_normals(
         &pts,
         &pcseg::normals::NormalParams {
@@ -1965,8 +2040,8 @@ pub fn reconstruct(
         &nrm.normals,
         &pcseg::recon::ReconParams {
             cell,
-            k: 10,
-            bandwidth: cell,
+            k: s.k,
+            bandwidth: cell * s.bandwidth,
         },
     )
     .map_err(|e| e.to_string())?;
