@@ -243,7 +243,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         execution: Execution::Teleport,
         plant_errors: true,
         mpc_hz: 250,
-        exclusive_detections: true,
+        exclusive_detections: false,
         support_fallback: true,
         first_run: 0,
     };
