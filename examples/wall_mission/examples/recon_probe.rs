@@ -30,17 +30,7 @@ fn main() {
             std::process::exit(2);
         }
     };
-    let pts: Vec<Point3<f64>> = v["points"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|p| {
-                    let c: Vec<f64> = p.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
-                    (c.len() == 3).then(|| Point3::new(c[0], c[1], c[2]))
-                })
-                .collect()
-        })
-        .unwrap_or_default();
+    let pts = wall_mission::points_from_json(&v["points"]);
     println!("{path}: {} points, cell {cell} m", pts.len());
     let (lo, hi) = bbox(&pts);
     println!("cloud box {lo:?} .. {hi:?}");
@@ -180,18 +170,7 @@ fn boxes_of(v: &serde_json::Value) -> Vec<[Point3<f64>; 8]> {
         .as_array()
         .map(|bs| {
             bs.iter()
-                .filter_map(|b| {
-                    let c: Vec<Point3<f64>> = b
-                        .as_array()?
-                        .iter()
-                        .filter_map(|p| {
-                            let c: Vec<f64> =
-                                p.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
-                            (c.len() == 3).then(|| Point3::new(c[0], c[1], c[2]))
-                        })
-                        .collect();
-                    c.try_into().ok()
-                })
+                .filter_map(|b| wall_mission::points_from_json(b).try_into().ok())
                 .collect()
         })
         .unwrap_or_default()

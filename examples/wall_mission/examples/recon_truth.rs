@@ -18,7 +18,7 @@
 
 use mission_sim::mesh::Mesh;
 use nalgebra::{Point3, Vector3};
-use wall_mission::{ReconSettings, gripper_hole_fill, reconstruct_with};
+use wall_mission::{ReconSettings, gripper_hole_fill, points_from_json, reconstruct_with};
 
 struct Truth {
     mesh: Mesh,
@@ -26,19 +26,6 @@ struct Truth {
     normals: Vec<Vector3<f64>>,
     tree: icp_slam::PointTree,
     volume: f64,
-}
-
-fn parse_pts(v: &serde_json::Value) -> Vec<Point3<f64>> {
-    v.as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|p| {
-                    let c: Vec<f64> = p.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
-                    (c.len() == 3).then(|| Point3::new(c[0], c[1], c[2]))
-                })
-                .collect()
-        })
-        .unwrap_or_default()
 }
 
 /// Surface samples about `spacing` apart with the triangle's outward normal.
@@ -66,7 +53,7 @@ fn oriented_samples(m: &Mesh, spacing: f64) -> (Vec<Point3<f64>>, Vec<Vector3<f6
 
 fn truth_of(v: &serde_json::Value) -> Option<Truth> {
     let t = &v["truth_tcp"];
-    let vertices = parse_pts(&t["vertices"]);
+    let vertices = points_from_json(&t["vertices"]);
     let triangles: Vec<[u32; 3]> = t["triangles"]
         .as_array()?
         .iter()
@@ -166,12 +153,12 @@ fn main() {
             eprintln!("{path}: not JSON");
             continue;
         };
-        let cloud = parse_pts(&v["points"]);
+        let cloud = points_from_json(&v["points"]);
         let boxes8: Vec<[Point3<f64>; 8]> = v["gripper_boxes_tcp"]
             .as_array()
             .map(|a| {
                 a.iter()
-                    .filter_map(|b| <[Point3<f64>; 8]>::try_from(parse_pts(b)).ok())
+                    .filter_map(|b| <[Point3<f64>; 8]>::try_from(points_from_json(b)).ok())
                     .collect()
             })
             .unwrap_or_default();

@@ -1141,6 +1141,30 @@ fn dump_plan_request(
 }
 
 /// The end-of-mission summary table.
+/// Reads a JSON array of `[x, y, z]` triples, as written by the spin-scan dump
+/// (`WALL_MISSION_DUMP_SCAN`); entries that are not three numbers are skipped, and anything
+/// that is not an array gives no points.
+///
+/// ```
+/// let v = serde_json::json!([[1.0, 2.0, 3.0], [4.0, 5.0], "x", [0.0, 0.0, -1.5]]);
+/// let p = wall_mission::points_from_json(&v);
+/// assert_eq!(p.len(), 2);
+/// assert_eq!(p[1].z, -1.5);
+/// assert!(wall_mission::points_from_json(&serde_json::json!({"a": 1})).is_empty());
+/// ```
+pub fn points_from_json(v: &serde_json::Value) -> Vec<Point3<f64>> {
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| {
+                    let c: Vec<f64> = p.as_array()?.iter().filter_map(|x| x.as_f64()).collect();
+                    (c.len() == 3).then(|| Point3::new(c[0], c[1], c[2]))
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 pub fn summary(r: &Report) -> String {
     let rows = vec![
         (
