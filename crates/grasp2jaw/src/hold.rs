@@ -10,7 +10,7 @@
 //! [`jaw_face_contacts`] gives the contacts of the *jaw-face model*
 //! (`PlannerParams::hold_jaw_faces`): each contact keeps its point, but its
 //! normal is the jaw's own inner-face normal at the contact angle plus a
-//! margin (`PlannerParams::hold_angle_margin`). Two things make this the
+//! margin (`PlannerParams::hold_angle_margin`, see [`stall_angles`]). Two things make this the
 //! safer normal for holding:
 //! * a contact planned on a jaw's tip or side edge takes the object's model
 //!   normal, and the model (a hull of scan points) is least reliable exactly
@@ -30,28 +30,44 @@ use crate::force_closure::{
 use crate::gripper::{Gripper, Jaw};
 use nalgebra::{Isometry3, Point3, Vector3};
 
+/// The jaw angles at which the jaw-face model assumes the jaws stall: each
+/// planned contact angle plus `margin`, but never wider than the planned
+/// `opening` angle (nor narrower than the contact angle itself); with
+/// `at_opening`, the opening angle for both jaws (the worst case).
+pub fn stall_angles(
+    contact_angles: [f64; 2],
+    opening: f64,
+    margin: f64,
+    at_opening: bool,
+) -> [f64; 2] {
+    if at_opening {
+        [opening; 2]
+    } else {
+        contact_angles.map(|phi| (phi + margin).min(opening.max(phi)))
+    }
+}
+
 /// The contacts of the jaw-face holding model: the planned points
 /// `contacts` (map frame, left jaw first) with the normal of each jaw's
-/// inner face at its contact angle `angles[k] + margin`, for the TCP pose
-/// `t_map_tcp`.
+/// inner face at the jaw angle `angles[k]` (e.g. from [`stall_angles`]),
+/// for the TCP pose `t_map_tcp`.
 ///
 /// # Errors
-/// A non-finite angle or margin, or a non-finite contact point.
+/// A non-finite angle or a non-finite contact point.
 pub fn jaw_face_contacts(
     gripper: &Gripper,
     t_map_tcp: &Isometry3<f64>,
     contacts: &[Contact; 2],
     angles: [f64; 2],
-    margin: f64,
 ) -> Result<[Contact; 2]> {
     let mut out = *contacts;
     for (k, jaw) in [Jaw::Left, Jaw::Right].into_iter().enumerate() {
-        let phi = angles[k] + margin;
+        let phi = angles[k];
         if !phi.is_finite() || !contacts[k].point.iter().all(|v| v.is_finite()) {
             return Err(GraspError::InvalidParameter {
                 name: "contact_angles",
                 value: phi,
-                reason: "contact angles, margin and points must be finite",
+                reason: "contact angles and points must be finite",
             });
         }
         out[k].normal = t_map_tcp.rotation * gripper.jaw_push_direction(jaw, phi);
@@ -159,26 +175,23 @@ mod tests {
     /// Gravity pulls the object out of the jaws (along the approach, `-x`).
     const OUT: [Vector3<f64>; 1] = [Vector3::new(-1.0, 0.0, 0.0)];
 
+    /// [`drive_hold_capacity`] at the identity TCP pose, weight at `mid`
+    /// pulling along [`OUT`], torques normalized by 0.5 m.
+    fn capacity(g: &Gripper, c: &[Contact; 2], mid: &Point3<f64>) -> f64 {
+        drive_hold_capacity(g, &Isometry3::identity(), c, mid, 0.5, &model(g), &OUT).unwrap()
+    }
+
     #[test]
     fn box_between_parallel_jaws_holds_mu_t_over_d() {
         let g = Gripper::heap();
         let d = 0.7;
         let (c, mid) = box_contacts(&g, 0.0, d);
-        let faces = jaw_face_contacts(&g, &Isometry3::identity(), &c, [0.0, 0.0], 0.0).unwrap();
+        let faces = jaw_face_contacts(&g, &Isometry3::identity(), &c, [0.0, 0.0]).unwrap();
         // Parallel jaws: the face normals are the box normals.
         for k in 0..2 {
             assert!((faces[k].normal - c[k].normal).norm() < 1e-12);
         }
-        let cap = drive_hold_capacity(
-            &g,
-            &Isometry3::identity(),
-            &faces,
-            &mid,
-            0.5,
-            &model(&g),
-            &OUT,
-        )
-        .unwrap();
+        let cap = capacity(&g, &faces, &mid);
         // Squeeze T/d in total, all of it along the approach by friction.
         let want = g.params().friction * g.params().max_closing_torque / d;
         assert!((cap - want).abs() < 1e-3 * want, "{cap} vs {want}");
@@ -189,33 +202,15 @@ mod tests {
         let g = Gripper::heap();
         let (d, phi) = (0.8, 12f64.to_radians());
         let (c, mid) = box_contacts(&g, phi, d);
-        let faces = jaw_face_contacts(&g, &Isometry3::identity(), &c, [phi, phi], 0.0).unwrap();
-        let cap = drive_hold_capacity(
-            &g,
-            &Isometry3::identity(),
-            &faces,
-            &mid,
-            0.5,
-            &model(&g),
-            &OUT,
-        )
-        .unwrap();
+        let faces = jaw_face_contacts(&g, &Isometry3::identity(), &c, [phi, phi]).unwrap();
+        let cap = capacity(&g, &faces, &mid);
         let mu = g.params().friction;
         let n = g.params().max_closing_torque / (2.0 * d);
         let want = 2.0 * n * (mu * phi.cos() - phi.sin());
         assert!((cap - want).abs() < 1e-3 * want, "{cap} vs {want}");
         // The margin tilts the faces further: strictly less.
-        let wider = jaw_face_contacts(&g, &Isometry3::identity(), &c, [phi, phi], 0.1).unwrap();
-        let cap2 = drive_hold_capacity(
-            &g,
-            &Isometry3::identity(),
-            &wider,
-            &mid,
-            0.5,
-            &model(&g),
-            &OUT,
-        )
-        .unwrap();
+        let wider = jaw_face_contacts(&g, &Isometry3::identity(), &c, [phi + 0.1; 2]).unwrap();
+        let cap2 = capacity(&g, &wider, &mid);
         assert!(cap2 < 0.8 * cap, "{cap2} vs {cap}");
     }
 
@@ -227,14 +222,13 @@ mod tests {
         // touching the box's vertical faces with their tips.
         let phi = 30f64.to_radians();
         let (c, mid) = box_contacts(&g, phi, gp.jaw_length);
-        let m = model(&g);
         let id = Isometry3::identity();
         // With the box's own normals the tip edges would hold it ...
-        let planned = drive_hold_capacity(&g, &id, &c, &mid, 0.5, &m, &OUT).unwrap();
+        let planned = capacity(&g, &c, &mid);
         assert!(planned > 1e4, "{planned}");
         // ... the jaw faces at that angle push it out: no weight held.
-        let faces = jaw_face_contacts(&g, &id, &c, [phi, phi], 0.0).unwrap();
-        let cap = drive_hold_capacity(&g, &id, &faces, &mid, 0.5, &m, &OUT).unwrap();
+        let faces = jaw_face_contacts(&g, &id, &c, [phi, phi]).unwrap();
+        let cap = capacity(&g, &faces, &mid);
         assert!(cap < 1e-6 * planned, "{cap}");
     }
 
@@ -254,7 +248,7 @@ mod tests {
                 normal: t.rotation * c[1].normal,
             },
         ];
-        let f = jaw_face_contacts(&g, &t, &moved, [phi, phi], 0.0).unwrap();
+        let f = jaw_face_contacts(&g, &t, &moved, [phi, phi]).unwrap();
         for (k, jaw) in [Jaw::Left, Jaw::Right].into_iter().enumerate() {
             let want = t.rotation * g.jaw_push_direction(jaw, phi);
             assert!((f[k].normal - want).norm() < 1e-12);
@@ -264,12 +258,25 @@ mod tests {
     }
 
     #[test]
+    fn stall_angles_add_the_margin_up_to_the_opening() {
+        // 0.1 + 0.05 stays below the 0.3 opening; 0.28 + 0.05 is clamped to it.
+        let a = stall_angles([0.1, 0.28], 0.3, 0.05, false);
+        assert!(
+            (a[0] - 0.15).abs() < 1e-15 && (a[1] - 0.3).abs() < 1e-15,
+            "{a:?}"
+        );
+        // A contact already wider than the opening keeps its own angle.
+        assert_eq!(stall_angles([0.35, 0.1], 0.3, 0.05, false)[0], 0.35);
+        assert_eq!(stall_angles([0.1, 0.2], 0.3, 0.05, true), [0.3, 0.3]);
+    }
+
+    #[test]
     fn bad_input_is_an_error() {
         let g = Gripper::heap();
         let (c, mid) = box_contacts(&g, 0.0, 0.5);
         let id = Isometry3::identity();
-        assert!(jaw_face_contacts(&g, &id, &c, [f64::NAN, 0.0], 0.0).is_err());
-        assert!(jaw_face_contacts(&g, &id, &c, [0.0, 0.0], f64::INFINITY).is_err());
+        assert!(jaw_face_contacts(&g, &id, &c, [f64::NAN, 0.0]).is_err());
+        assert!(jaw_face_contacts(&g, &id, &c, [0.0, f64::INFINITY]).is_err());
         assert!(drive_hold_capacity(&g, &id, &c, &mid, 0.5, &model(&g), &[]).is_err());
         let mut p = g.params().clone();
         p.max_closing_torque = 0.0;

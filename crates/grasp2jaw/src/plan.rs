@@ -14,7 +14,7 @@ use crate::force_closure::{
 };
 use crate::grid::PointGrid;
 use crate::gripper::Gripper;
-use crate::hold::{drive_hold_capacity, jaw_face_contacts};
+use crate::hold::{drive_hold_capacity, jaw_face_contacts, stall_angles};
 use crate::object::ObjectModel;
 use crate::push::{PushPrediction, RestingObject};
 use crate::turn_risk::{TurnIndicators, turn_indicators};
@@ -1099,15 +1099,13 @@ pub fn plan_grasps(
     };
     let hold = |g: &RankedGrasp| -> Result<f64> {
         let contacts = if params.hold_jaw_faces {
-            // A jaw stalls at most at the opening angle.
-            let th = g.opening_angle;
-            let angles = if params.hold_at_opening {
-                [th; 2]
-            } else {
-                g.contact_angles
-                    .map(|phi| (phi + params.hold_angle_margin).min(th.max(phi)))
-            };
-            jaw_face_contacts(gripper, &g.t_map_tcp_place, &g.contacts_place, angles, 0.0)?
+            let angles = stall_angles(
+                g.contact_angles,
+                g.opening_angle,
+                params.hold_angle_margin,
+                params.hold_at_opening,
+            );
+            jaw_face_contacts(gripper, &g.t_map_tcp_place, &g.contacts_place, angles)?
         } else {
             g.contacts_place
         };

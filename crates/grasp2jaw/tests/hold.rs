@@ -73,8 +73,7 @@ fn jaw_face_capacities_are_the_documented_lp_and_order_the_ranks() {
         let angles = gr
             .contact_angles
             .map(|phi| (phi + p.hold_angle_margin).min(th.max(phi)));
-        let c =
-            jaw_face_contacts(&g, &gr.t_map_tcp_place, &gr.contacts_place, angles, 0.0).unwrap();
+        let c = jaw_face_contacts(&g, &gr.t_map_tcp_place, &gr.contacts_place, angles).unwrap();
         let k = drive_hold_capacity(
             &g,
             &gr.t_map_tcp_place,
@@ -105,7 +104,6 @@ fn jaw_face_capacities_are_the_documented_lp_and_order_the_ranks() {
             &gr.t_map_tcp_place,
             &gr.contacts_place,
             gr.contact_angles,
-            0.0,
         )
         .unwrap();
         let k0 = drive_hold_capacity(
