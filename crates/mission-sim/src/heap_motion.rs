@@ -189,25 +189,13 @@ impl HeapRig {
         let mut q_prev = self.q.clone();
         let mut qs = Vec::with_capacity(tcp.len());
         let mut out_tcp: Vec<Isometry3<f64>> = Vec::with_capacity(tcp.len());
-        let yaw_axis = self.arm.yaw_origin();
         for (i, t) in tcp.iter().enumerate() {
-            let pos = t.translation.vector;
-            let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
-            if r < p.keep_out_radius && pos.z < p.keep_out_top {
-                return Err(MotionFailure {
-                    sample: i,
-                    t_world_tcp: *t,
-                    reason: format!(
-                        "TCP {r:.2} m from the cabin axis at height {:.2} m (keep-out {:.2} m)",
-                        pos.z, p.keep_out_radius
-                    ),
-                });
-            }
-            let q = self.ik(t, Some(&q_prev)).map_err(|e| MotionFailure {
+            let fail = |reason| MotionFailure {
                 sample: i,
                 t_world_tcp: *t,
-                reason: format!("IK: {e}"),
-            })?;
+                reason,
+            };
+            let q = self.reach_sample(t, &q_prev, p).map_err(fail)?;
             if i > 0 {
                 let jump = self.joint_jump(&q, &q_prev);
                 if jump > p.max_joint_step {
@@ -215,13 +203,7 @@ impl HeapRig {
                     // fast over a short stretch): bisect the stretch up to 4 times (16
                     // sub-samples); a jump that stays is a change of IK branch
                     let t_prev = out_tcp.last().copied().unwrap_or(*t);
-                    let sub =
-                        self.bisect(&t_prev, &q_prev, t, p, 4)
-                            .map_err(|reason| MotionFailure {
-                                sample: i,
-                                t_world_tcp: *t,
-                                reason,
-                            })?;
+                    let sub = self.bisect(&t_prev, &q_prev, t, p, 4).map_err(fail)?;
                     for (ts, qs_) in sub {
                         out_tcp.push(ts);
                         qs.push(qs_);
@@ -240,6 +222,26 @@ impl HeapRig {
             .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
             .sum();
         Ok(Motion { tcp, q: qs, length })
+    }
+
+    /// One path sample: the cabin keep-out test of the TCP pose `t`, then the IK warm-started
+    /// at `q_prev`; returns the joints, or why the sample fails.
+    fn reach_sample(
+        &mut self,
+        t: &Isometry3<f64>,
+        q_prev: &[f64],
+        p: &MotionParams,
+    ) -> std::result::Result<Vec<f64>, String> {
+        let yaw_axis = self.arm.yaw_origin();
+        let pos = t.translation.vector;
+        let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
+        if r < p.keep_out_radius && pos.z < p.keep_out_top {
+            return Err(format!(
+                "TCP {r:.2} m from the cabin axis at height {:.2} m (keep-out {:.2} m)",
+                pos.z, p.keep_out_radius
+            ));
+        }
+        self.ik(t, Some(q_prev)).map_err(|e| format!("IK: {e}"))
     }
 
     /// Largest change of an arm joint (wrapped) between two joint vectors.
@@ -262,16 +264,7 @@ impl HeapRig {
         p: &MotionParams,
         depth: usize,
     ) -> std::result::Result<Vec<Sample>, String> {
-        let yaw_axis = self.arm.yaw_origin();
-        let pos = b.translation.vector;
-        let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
-        if r < p.keep_out_radius && pos.z < p.keep_out_top {
-            return Err(format!(
-                "TCP {r:.2} m from the cabin axis at height {:.2} m (keep-out {:.2} m)",
-                pos.z, p.keep_out_radius
-            ));
-        }
-        let qb = self.ik(b, Some(qa)).map_err(|e| format!("IK: {e}"))?;
+        let qb = self.reach_sample(b, qa, p)?;
         let jump = self.joint_jump(&qb, qa);
         if jump <= p.max_joint_step {
             return Ok(vec![(*b, qb)]);
