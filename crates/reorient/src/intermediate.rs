@@ -12,7 +12,9 @@ use parry3d_f64::shape::ConvexPolyhedron;
 
 use crate::convert::{iso2g, p2g};
 use crate::geometry::Obstacles;
-use crate::settle::{SettleConfig, SimWorld, all_finite, is_resting_on_ground, support_on_flat};
+use crate::settle::{
+    SettleConfig, SimWorld, all_finite, is_resting_on_ground, near_pose, support_on_flat,
+};
 
 /// Parameters of the intermediate pose search.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -497,11 +499,13 @@ pub fn find_intermediate_pose_generating(
             let mut again = SimWorld::new(model, ground, &up, &cfg.settle)?;
             let a = again.run_until_settled(model.mass(), &cfg.settle);
             let ok = a.settled
-                && a.t_world_object
-                    .rotation
-                    .angle_to(&s.t_world_object.rotation)
-                    < 3f64.to_radians()
-                && (a.t_world_object * model.com() - s.t_world_object * model.com()).norm() < 0.03;
+                && near_pose(
+                    model,
+                    &a.t_world_object,
+                    &s.t_world_object,
+                    3f64.to_radians(),
+                    0.03,
+                );
             rerelease_ok = Some(ok);
             if !ok {
                 supported = false;

@@ -20,7 +20,7 @@ use crate::regrasp::{
     RegraspConfig, RegraspFailure, ReorientationGrasp, reorientation_grasp,
     reorientation_grasp_onto,
 };
-use crate::settle::{all_finite, settle, support_on_flat};
+use crate::settle::{all_finite, near_pose, settle, support_on_flat};
 
 /// All parameters of [`plan_reorientation`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -670,11 +670,14 @@ impl FlipCtx<'_> {
                         &cfg.intermediate.settle,
                     )?;
                     let t_end = t_shift * seq.t_world_final;
-                    let dc = (s.t_world_object * self.model.com()) - (t_end * self.model.com());
                     Ok(s.settled
-                        && s.t_world_object.rotation.angle_to(&t_end.rotation)
-                            < max_angle_deg.to_radians()
-                        && dc.norm() < max_dist)
+                        && near_pose(
+                            self.model,
+                            &s.t_world_object,
+                            &t_end,
+                            max_angle_deg.to_radians(),
+                            max_dist,
+                        ))
                 };
                 let mut lands = lands_from(Vector3::zeros(), 3.0, 0.03)?;
                 // (session 10) onto posts: slightly shifted releases must land as well

@@ -467,7 +467,6 @@ pub fn is_resting_on_ground(
         return Ok(true);
     }
     let solid = Ground::Solid(ground.clone());
-    let com0 = t_world_object * model.com();
     let mut sim = SimWorld::new(model, &solid, t_world_object, cfg)?;
     let axis = rapier3d_f64::math::Vector::new(1.0, 1.0, 0.0) * std::f64::consts::FRAC_1_SQRT_2;
     sim.world.bodies[sim.body].set_angvel(axis * 0.1, true);
@@ -475,11 +474,26 @@ pub fn is_resting_on_ground(
     for _ in 0..steps {
         sim.world.step();
     }
-    let t = sim.pose();
-    Ok(
-        t.rotation.angle_to(&t_world_object.rotation) < 3f64.to_radians()
-            && (t * model.com() - com0).norm() < 0.03,
-    )
+    Ok(near_pose(
+        model,
+        &sim.pose(),
+        t_world_object,
+        3f64.to_radians(),
+        0.03,
+    ))
+}
+
+/// Whether the object at pose `a` is turned less than `max_angle` (rad) from pose `b` and
+/// its centre of mass lies less than `max_dist` (m) from where it is at `b`.
+pub(crate) fn near_pose(
+    model: &ObjectModel,
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+    max_angle: f64,
+    max_dist: f64,
+) -> bool {
+    a.rotation.angle_to(&b.rotation) < max_angle
+        && (a * model.com() - b * model.com()).norm() < max_dist
 }
 
 /// Highest point of the solid: block vertices and horizontal half-spaces (a tilted
