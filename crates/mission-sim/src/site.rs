@@ -1,8 +1,10 @@
 //! The simulated site: seeded rough terrain (a height grid) and stones as rapier rigid bodies.
 //!
-//! Physics uses a convex decomposition of each stone ([`Decomposition`]); sensing
-//! ([`Site::raycast`]) and export use the same colliders, and the exact meshes are kept per
-//! stone for the as-built scene ([`Site::as_built`]). z is up, gravity −z, SI units.
+//! Physics uses a convex decomposition of each stone ([`Decomposition`]). Sensing
+//! ([`Site::raycast`] and its variants, so every simulated sensor) casts against each
+//! stone's exact triangle mesh at its body's current pose, never against the dynamics
+//! collider: a concavity that the convex hull fills is seen as the concavity. The exact
+//! meshes are also the as-built scene ([`Site::as_built`]). z is up, gravity −z, SI units.
 
 use std::path::Path;
 use std::time::Instant;
@@ -428,6 +430,8 @@ pub struct SiteStone {
     pub convex_parts: usize,
     /// Wall time spent building the collider, s.
     pub decomposition_seconds: f64,
+    /// The exact mesh as a parry trimesh (stone frame): what the ray casts hit.
+    sensing: SharedShape,
     body: RigidBodyHandle,
     collider: ColliderHandle,
 }
@@ -448,13 +452,26 @@ pub struct Site {
     queries: Vec<QueryEntry>,
 }
 
-/// One collider as seen by the ray queries: world pose and bounds at the last refresh.
+/// One collider as seen by the queries: world pose and bounds at the last refresh. `shape`
+/// and `aabb` are the dynamics collider (contact queries); `ray_shape` and `ray_aabb` what
+/// rays hit — for a stone its exact mesh, for anything else the collider itself.
 struct QueryEntry {
     shape: SharedShape,
     pose: Pose,
     aabb: Aabb,
+    ray_shape: SharedShape,
+    ray_aabb: Aabb,
     tag: u128,
     sensor: bool,
+}
+
+/// The exact mesh of a stone as a ray-castable trimesh (stone frame).
+fn sensing_shape(mesh: &Mesh) -> Result<SharedShape> {
+    SharedShape::trimesh(
+        mesh.vertices.iter().map(p2g).collect(),
+        mesh.triangles.clone(),
+    )
+    .map_err(|e| SimError::mesh("sensing mesh", format!("{e:?}")))
 }
 
 /// Builds the compound collider shape of a stone mesh.
@@ -567,10 +584,28 @@ impl Site {
                 Some(b) => *b.position() * co.position_wrt_parent().copied().unwrap_or_default(),
                 None => *co.position(),
             };
+            let aabb = co.shape().compute_aabb(&pose);
+            // a stone's rays hit its exact mesh (stone frame = body frame, no offset)
+            let exact = if co.user_data >> 64 == TAG_STONE >> 64 {
+                self.stones
+                    .get((co.user_data & u64::MAX as u128) as usize)
+                    .map(|s| s.sensing.clone())
+            } else {
+                None
+            };
+            let (ray_shape, ray_aabb) = match exact {
+                Some(m) => {
+                    let a = m.compute_aabb(&pose);
+                    (m, a)
+                }
+                None => (co.shared_shape().clone(), aabb),
+            };
             self.queries.push(QueryEntry {
                 shape: co.shared_shape().clone(),
-                aabb: co.shape().compute_aabb(&pose),
+                aabb,
                 pose,
+                ray_shape,
+                ray_aabb,
                 tag: co.user_data,
                 sensor: co.is_sensor(),
             });
@@ -645,6 +680,7 @@ impl Site {
         let t0 = Instant::now();
         let (shape, parts) = stone_shape(&stone.mesh, self.params.decomposition)?;
         let secs = t0.elapsed().as_secs_f64();
+        let sensing = sensing_shape(&stone.mesh)?;
         let k = self.stones.len();
         let body = self
             .stone_body_builder(k, &stone.mass, false)
@@ -657,6 +693,7 @@ impl Site {
             mass: stone.mass,
             convex_parts: parts,
             decomposition_seconds: secs,
+            sensing,
             body,
             collider,
         });
@@ -1008,7 +1045,8 @@ impl Site {
     }
 
     /// First hit of the ray `origin + t·dir` (`dir` is normalised), `0 ≤ t ≤ max_range`,
-    /// against terrain, stones and other bodies.
+    /// against terrain, stones and other bodies. Stones are hit on their exact meshes at
+    /// their current body poses, not on their dynamics colliders (see the module docs).
     pub fn raycast(
         &self,
         origin: &Point3<f64>,
@@ -1134,10 +1172,12 @@ impl Site {
                 _ => &ray0,
             };
             let limit = best.map_or(max_range, |b| b.0);
-            if q.aabb.cast_local_ray(ray, limit, true).is_none() {
+            if q.ray_aabb.cast_local_ray(ray, limit, true).is_none() {
                 continue;
             }
-            if let Some(hit) = q.shape.cast_ray_and_get_normal(&q.pose, ray, limit, true)
+            if let Some(hit) = q
+                .ray_shape
+                .cast_ray_and_get_normal(&q.pose, ray, limit, true)
                 && best.is_none_or(|b| hit.time_of_impact < b.0)
             {
                 best = Some((hit.time_of_impact, hit.normal, q.tag));
