@@ -6,7 +6,8 @@
 //!     [--ids b008,b011] [--diag | --diag-failed] [--coulomb] [--load-top 40] [--max-push-cm 5] [--static-closing] [--friction-margin-deg 10]
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
 //!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5] [--risk-top 20] [--risk-max-cm2 80]
-//!     [--hold-safety-pct 150] [--ranks 5] [--hold-faces | --no-hold-faces] [--hold-margin-deg 5] [--hold-at-opening] [--hold-required] [--hold-top 100]
+//!     [--hold-safety-pct 150] [--ranks 5] [--hold-faces | --no-hold-faces] [--hold-margin-deg 5] [--hold-at-opening] [--hold-required] [--hold-top 100] [--hold-faces-min-kg 600]
+//!     [--exec-rate 240] [--exec-iters 16] [--exec-pgs 1] [--contact-hz 30] [--contact-zeta 10] [--no-recycle]
 //! ```
 //!
 //! `--ranks K` executes each of the best `K` ranks of the one plan on the same
@@ -39,6 +40,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg.dt = 1.0 / hz as f64;
     }
     cfg.coulomb_friction = args.iter().any(|a| a == "--coulomb");
+    // Execution-phase physics (convergence study; settle and scan unchanged):
+    // `--exec-rate HZ`, `--exec-iters N`, `--exec-pgs N`, `--contact-hz N`,
+    // `--contact-zeta N`, `--no-recycle`.
+    if let Some(hz) = get("--exec-rate") {
+        cfg.exec.dt = Some(1.0 / hz as f64);
+    }
+    if let Some(k) = get("--exec-iters") {
+        cfg.exec.solver_iterations = Some(k as usize);
+    }
+    if let Some(k) = get("--exec-pgs") {
+        cfg.exec.pgs_iterations = Some(k as usize);
+    }
+    if let Some(f) = get("--contact-hz") {
+        cfg.exec.contact_frequency = Some(f as f64);
+    }
+    if let Some(z) = get("--contact-zeta") {
+        cfg.exec.contact_damping = Some(z as f64);
+    }
+    cfg.exec.contact_recycling = !args.iter().any(|a| a == "--no-recycle");
     // Planner ablations: `--load-top 0` keeps the dissertation's order,
     // `--max-push-cm N` sets `max_closing_push`.
     if let Some(k) = get("--load-top") {
@@ -117,6 +137,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // `--hold-at-opening`: the jaw-face model at the opening angle.
     if args.iter().any(|a| a == "--hold-at-opening") {
         cfg.planner.hold_at_opening = true;
+    }
+    // `--hold-faces-min-kg N` sets `hold_faces_min_mass` (per-object
+    // switch; 0 = off).
+    if let Some(kg) = get("--hold-faces-min-kg") {
+        cfg.planner.hold_faces_min_mass = (kg > 0).then_some(kg as f64);
     }
     if args.iter().any(|a| a == "--hold-required") {
         cfg.planner.hold_required = true;
@@ -216,8 +241,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         println!(
-            "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s",
-            r.id, r.mass, r.outcome, r.max_slip, r.lifted, r.target_points, r.grasps, r.plan_time
+            "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s  slip at lift end {:.3} m",
+            r.id,
+            r.mass,
+            r.outcome,
+            r.max_slip,
+            r.lifted,
+            r.target_points,
+            r.grasps,
+            r.plan_time,
+            r.slip_lift_end
         );
     }
     println!(

@@ -136,6 +136,16 @@ pub struct PlannerParams {
     /// data = off.
     #[serde(default)]
     pub hold_at_opening: bool,
+    /// Per-object switch of the holding model by estimated mass (session
+    /// 11, not in the dissertation): for an object whose mass (its own, or
+    /// `object_density` × model volume) is at least this many kg, the
+    /// holding check uses the jaw-face model at the opening angle (as with
+    /// `hold_jaw_faces` and `hold_at_opening` on); lighter objects keep the
+    /// other settings. `None` (the default; missing in serialized data) =
+    /// no per-object switch; the README gives the lift-trial results with
+    /// 600 kg.
+    #[serde(default)]
+    pub hold_faces_min_mass: Option<f64>,
     /// With the holding check on: when no checked rank is predicted to hold,
     /// return no grasp with [`NoGraspReason::NoneHolds`] instead of the
     /// list ordered by capacity. Missing in serialized data = off.
@@ -293,6 +303,7 @@ impl Default for PlannerParams {
             hold_jaw_faces: false,
             hold_angle_margin: default_hold_angle_margin(),
             hold_at_opening: false,
+            hold_faces_min_mass: None,
             hold_required: false,
             object_density: default_density(),
             push_check: false,
@@ -387,6 +398,9 @@ impl PlannerParams {
             });
         }
         positive("object_density", self.object_density)?;
+        if let Some(m) = self.hold_faces_min_mass {
+            positive("hold_faces_min_mass", m)?;
+        }
         non_negative("push_max_distance", self.push_max_distance)?;
         non_negative("push_tip_free", self.push_tip_free)?;
         non_negative("ground_friction", self.ground_friction)?;
@@ -1097,13 +1111,17 @@ pub fn plan_grasps(
     } else {
         &[g_pick, g_place]
     };
+    // Per-object switch by estimated mass (`hold_faces_min_mass`).
+    let heavy = params.hold_faces_min_mass.is_some_and(|m| mass >= m);
+    let hold_faces = params.hold_jaw_faces || heavy;
+    let hold_at_opening = params.hold_at_opening || heavy;
     let hold = |g: &RankedGrasp| -> Result<f64> {
-        let contacts = if params.hold_jaw_faces {
+        let contacts = if hold_faces {
             let angles = stall_angles(
                 g.contact_angles,
                 g.opening_angle,
                 params.hold_angle_margin,
-                params.hold_at_opening,
+                hold_at_opening,
             );
             jaw_face_contacts(gripper, &g.t_map_tcp_place, &g.contacts_place, angles)?
         } else {

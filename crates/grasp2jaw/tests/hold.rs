@@ -165,3 +165,52 @@ fn bad_hold_angle_margin_is_an_error() {
         assert!(plan_grasps(&g, &p, &request(&obj)).is_err(), "{m}");
     }
 }
+
+/// Capacities of the checked ranks (the part of a plan the holding model
+/// decides).
+fn capacities(plan: &GraspPlan) -> Vec<u64> {
+    plan.grasps[..plan.stats.hold_checked]
+        .iter()
+        .map(|g| g.hold_capacity.to_bits())
+        .collect()
+}
+
+#[test]
+fn mass_switch_uses_the_face_model_only_for_heavy_objects() {
+    let g = Gripper::heap();
+    let plain = PlannerParams {
+        hold_faces_min_mass: None,
+        ..params()
+    };
+    let faces = PlannerParams {
+        hold_jaw_faces: true,
+        hold_at_opening: true,
+        ..plain.clone()
+    };
+    let switch = PlannerParams {
+        hold_faces_min_mass: Some(1000.0),
+        ..plain.clone()
+    };
+    // 999 kg: below the switch, the default model; 1000 kg: at it, the
+    // face model at the opening angle.
+    let light = sphere(Some(999.0));
+    let heavy = sphere(Some(1000.0));
+    let plan = |p: &PlannerParams, o: &ObjectModel| plan_grasps(&g, p, &request(o)).unwrap();
+    let l_switch = plan(&switch, &light);
+    let l_default = plan(&plain, &light);
+    let l_faces = plan(&faces, &light);
+    assert_eq!(capacities(&l_switch), capacities(&l_default));
+    assert_ne!(capacities(&l_switch), capacities(&l_faces));
+    let h_switch = plan(&switch, &heavy);
+    let h_faces = plan(&faces, &heavy);
+    assert_eq!(capacities(&h_switch), capacities(&h_faces));
+    assert_ne!(capacities(&h_switch), capacities(&plan(&plain, &heavy)));
+    // Bad switch masses are errors.
+    for m in [0.0, -5.0, f64::NAN] {
+        let p = PlannerParams {
+            hold_faces_min_mass: Some(m),
+            ..params()
+        };
+        assert!(plan_grasps(&g, &p, &request(&light)).is_err(), "{m}");
+    }
+}

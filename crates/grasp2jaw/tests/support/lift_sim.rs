@@ -515,8 +515,45 @@ pub struct LiftConfig {
     /// Rapier's per-point Coulomb friction instead of its default
     /// "simplified" model (one friction constraint per manifold + twist).
     pub coulomb_friction: bool,
+    /// Execution-phase physics (approach, closing, lift, hold) for the
+    /// convergence study; the settle and the scan always use `dt` and
+    /// `solver_iterations`, so the scene and the plan do not depend on it.
+    pub exec: ExecPhysics,
     /// Planner parameters.
     pub planner: PlannerParams,
+}
+
+/// Physics of the execution phase of a trial (session 11's convergence
+/// study). `None` / the default keeps the harness's (and rapier's) setting.
+#[derive(Debug, Clone)]
+pub struct ExecPhysics {
+    /// Time step, s (`None`: `LiftConfig::dt`).
+    pub dt: Option<f64>,
+    /// Solver iterations (`None`: `LiftConfig::solver_iterations`).
+    pub solver_iterations: Option<usize>,
+    /// Internal PGS iterations per solver iteration (`None`: rapier's 1).
+    pub pgs_iterations: Option<usize>,
+    /// Contact spring natural frequency, Hz, for dynamic–dynamic contacts
+    /// (`None`: rapier's 30 Hz); contacts with fixed bodies get twice it.
+    pub contact_frequency: Option<f64>,
+    /// Contact spring damping ratio (`None`: rapier's 10).
+    pub contact_damping: Option<f64>,
+    /// Rapier's contact recycling (reuses a pair's contacts while it moved
+    /// less than 5 cm; default on, as in rapier).
+    pub contact_recycling: bool,
+}
+
+impl Default for ExecPhysics {
+    fn default() -> Self {
+        Self {
+            dt: None,
+            solver_iterations: None,
+            pgs_iterations: None,
+            contact_frequency: None,
+            contact_damping: None,
+            contact_recycling: true,
+        }
+    }
 }
 
 impl Default for LiftConfig {
@@ -540,6 +577,7 @@ impl Default for LiftConfig {
             slip_threshold: 0.05,
             stone_friction: 0.7,
             coulomb_friction: false,
+            exec: ExecPhysics::default(),
             planner: PlannerParams::default(),
         }
     }
@@ -571,6 +609,8 @@ pub struct TrialResult {
     pub outcome: Outcome,
     /// Largest stone displacement relative to a jaw during lift and hold, m.
     pub max_slip: f64,
+    /// The same, up to the end of the lift (before the hold), m.
+    pub slip_lift_end: f64,
     /// Height gained by the stone's centre of mass, m.
     pub lifted: f64,
     /// Target scan points.
@@ -603,6 +643,7 @@ impl TrialResult {
             mass: stone.mass,
             outcome: Outcome::Failed(String::new()),
             max_slip: 0.0,
+            slip_lift_end: 0.0,
             lifted: 0.0,
             target_points: 0,
             grasps: 0,
@@ -1092,6 +1133,25 @@ fn execute(
         world.integration_parameters.friction_model =
             rapier3d_f64::dynamics::FrictionModel::Coulomb;
     }
+    // Execution-phase physics (convergence study; defaults change nothing).
+    let dt = cfg.exec.dt.unwrap_or(cfg.dt);
+    {
+        let ip = &mut world.integration_parameters;
+        ip.dt = dt;
+        ip.num_solver_iterations = cfg.exec.solver_iterations.unwrap_or(cfg.solver_iterations);
+        if let Some(k) = cfg.exec.pgs_iterations {
+            ip.num_internal_pgs_iterations = k;
+        }
+        if let Some(f) = cfg.exec.contact_frequency {
+            ip.contact_softness.natural_frequency = f;
+            ip.static_contact_softness.natural_frequency = 2.0 * f;
+        }
+        if let Some(z) = cfg.exec.contact_damping {
+            ip.contact_softness.damping_ratio = z;
+            ip.static_contact_softness.damping_ratio = z;
+        }
+        ip.contact_recycling = cfg.exec.contact_recycling;
+    }
     let gpar = gripper.params();
     let t_grasp = best.t_map_tcp_pick;
     let t_pre = t_grasp * Translation3::new(best.travel + 0.05, 0.0, 0.0);
@@ -1156,7 +1216,7 @@ fn execute(
         let th = angles(w);
         let mean = 0.5 * (th[0] + th[1]);
         let floor = mean - cfg.max_closing_torque / (2.0 * k_link);
-        let next = *cmd - cfg.close_speed * cfg.dt;
+        let next = *cmd - cfg.close_speed * dt;
         let at_limit = next <= floor;
         *cmd = next.max(floor);
         for (_, j, s) in &jaws {
@@ -1169,7 +1229,7 @@ fn execute(
     };
     let mut cmd = theta;
     // Approach (jaws held open at θ).
-    let n = ((best.travel + 0.05) / cfg.approach_speed / cfg.dt)
+    let n = ((best.travel + 0.05) / cfg.approach_speed / dt)
         .ceil()
         .max(1.0) as usize;
     for i in 1..=n {
@@ -1189,14 +1249,14 @@ fn execute(
         let at_limit = drive(&mut world, &mut cmd);
         world.bodies[palm].set_next_kinematic_position(iso2g(&t_grasp));
         world.step();
-        t += cfg.dt;
+        t += dt;
         let th = angles(&world);
         let mut moving = false;
         for k in 0..2 {
             if th[k] < min_angle + 0.02 {
                 closed_through = true;
             }
-            if !last[k].is_nan() && ((th[k] - last[k]) / cfg.dt).abs() > 0.01 {
+            if !last[k].is_nan() && ((th[k] - last[k]) / dt).abs() > 0.01 {
                 moving = true;
             }
             last[k] = th[k];
@@ -1204,11 +1264,7 @@ fn execute(
         if closed_through {
             break;
         }
-        calm = if moving || !at_limit {
-            0.0
-        } else {
-            calm + cfg.dt
-        };
+        calm = if moving || !at_limit { 0.0 } else { calm + dt };
         if calm > 0.3 && t > 0.5 {
             break;
         }
@@ -1266,8 +1322,8 @@ fn execute(
     let z0 = g2iso(world.bodies[stone].position()).translation.vector.z;
     // Lift with a cosine profile, then hold.
     let dur = std::f64::consts::FRAC_PI_2 * cfg.lift_height / cfg.lift_speed;
-    let n_lift = (dur / cfg.dt).ceil() as usize;
-    let n_hold = (cfg.hold_time / cfg.dt).ceil() as usize;
+    let n_lift = (dur / dt).ceil() as usize;
+    let n_hold = (cfg.hold_time / dt).ceil() as usize;
     let mut max_slip: f64 = 0.0;
     let mut reported = false;
     for i in 1..=(n_lift + n_hold) {
@@ -1279,6 +1335,9 @@ fn execute(
         world.step();
         for (k, (b, _, _)) in jaws.iter().enumerate() {
             max_slip = max_slip.max((com_in(&world, *b) - refs[k]).norm());
+        }
+        if i == n_lift {
+            res.slip_lift_end = max_slip;
         }
         if !reported && (max_slip > 0.5 * cfg.slip_threshold || i == n_lift / 4) {
             reported = true;
