@@ -23,7 +23,11 @@
 //! (0.25), `--hearting-depth M` (0.2), `--hearting-fallback` (hearting only in a last pass
 //! after every band widening failed); session 10: `--edge` (on-edge orientations, default
 //! off), `--edge-ratio R` (0.8), `--gap` (gap bedding, default off), `--gap-width M` (0.3),
-//! `--gap-bearing M` (0.15). Per stone and in the totals, `cpu_seconds` is the process
+//! `--gap-bearing M` (0.15); session 11: `--hole-width M` (0 = off; narrow-hole skipping),
+//! `--hole-depth M` (0.15), `--hole-across M` (0.3), `--final-abs` / `--no-final-abs` (absolute long check),
+//! `--final-creep V` (0.0005 m/s), `--final-check-time S` (5), `--diag` (candidate outcomes by route over all
+//! calls in `diagnosis`), `--probe-long S` (after every placement a further S-second
+//! settle of a copy of the wall, reported in `diagnosis.long_probes`). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -81,6 +85,13 @@ fn main() {
     let final_s: f64 = arg(&args, "--final", 5.0);
     let svg: String = arg(&args, "--svg", String::new());
     let verbose = args.iter().any(|a| a == "--verbose");
+    // session 11 diagnosis: candidate outcomes by route over all calls, and a long
+    // settle of the as-built wall after every placement (does not change the wall)
+    let diag = args.iter().any(|a| a == "--diag");
+    let probe_long: f64 = arg(&args, "--probe-long", 0.0);
+    let mut diag_table: std::collections::BTreeMap<(String, String), usize> =
+        std::collections::BTreeMap::new();
+    let mut probes: Vec<serde_json::Value> = Vec::new();
     let mut cfg = WallConfig {
         knn_k: arg(&args, "--knn", WallConfig::default().knn_k),
         max_physics_candidates: arg(
@@ -147,6 +158,17 @@ fn main() {
     }
     cfg.gap_max_width = arg(&args, "--gap-width", cfg.gap_max_width);
     cfg.gap_bearing = arg(&args, "--gap-bearing", cfg.gap_bearing);
+    cfg.hole_skip_width = arg(&args, "--hole-width", cfg.hole_skip_width);
+    if args.iter().any(|a| a == "--final-abs") {
+        cfg.final_check_absolute = true;
+    }
+    if args.iter().any(|a| a == "--no-final-abs") {
+        cfg.final_check_absolute = false;
+    }
+    cfg.max_final_creep = arg(&args, "--final-creep", cfg.max_final_creep);
+    cfg.final_check_time = arg(&args, "--final-check-time", cfg.final_check_time);
+    cfg.hole_skip_depth = arg(&args, "--hole-depth", cfg.hole_skip_depth);
+    cfg.hole_skip_across = arg(&args, "--hole-across", cfg.hole_skip_across);
     if args.iter().any(|a| a == "--no-face-quads") {
         cfg.face_quads = false;
     }
@@ -263,6 +285,17 @@ fn main() {
             }
             eprintln!("  outcomes {counts:?}");
         }
+        if diag {
+            for c in &plan.candidates {
+                let route = format!("{:?}{}", c.route, if c.on_edge { "+edge" } else { "" });
+                *diag_table
+                    .entry((route, outcome_class(&c.outcome, &cfg)))
+                    .or_insert(0) += 1;
+            }
+            *diag_table
+                .entry(("Resting+edge".into(), "dropped as too low".into()))
+                .or_insert(0) += plan.stats.edge_low;
+        }
         if plan.status != WallPlanStatus::Planned {
             stop_reason = plan.reason.clone();
             // why each remaining stone failed: the furthest stage it reached
@@ -331,6 +364,25 @@ fn main() {
         max_place_settle = max_place_settle.max(new_disp);
         for (p, t) in as_built.placed.iter_mut().zip(&st.poses) {
             p.t_world_stone = *t;
+        }
+        if probe_long > 0.0 {
+            let pr = settle_wall(&as_built, &cfg, probe_long).expect("probe settle");
+            let mut d: Vec<(usize, f64)> = pr.displacement.iter().copied().enumerate().collect();
+            d.sort_by(|a, b| b.1.total_cmp(&a.1));
+            eprintln!(
+                "  probe {probe_long} s after placement {}: max {:.4} m, worst {:?}",
+                as_built.placed.len(),
+                pr.max_displacement,
+                d.iter()
+                    .take(3)
+                    .map(|&(i, m)| (i + 1, (m * 1e4).round() / 1e4))
+                    .collect::<Vec<_>>()
+            );
+            probes.push(json!({
+                "placement": as_built.placed.len(),
+                "max_m": pr.max_displacement,
+                "worst": d.iter().take(3).map(|&(i, m)| json!([i + 1, m])).collect::<Vec<_>>(),
+            }));
         }
         let t = plan.t_world_stone;
         let (r, pch, y) = t.rotation.euler_angles();
@@ -479,12 +531,17 @@ fn main() {
                 .collect()
         })
         .unwrap_or_default();
+    let diag_json: Vec<serde_json::Value> = diag_table
+        .iter()
+        .map(|((r, o), n)| json!({"route": r, "outcome": o, "count": n}))
+        .collect();
     let out = json!({
+        "diagnosis": {"outcomes_by_route": diag_json, "long_probes": probes},
         "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"edge_candidates": cfg.edge_candidates, "edge_width_ratio": cfg.edge_width_ratio,
-                   "gap_candidates": cfg.gap_candidates, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
+                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
                    "course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
@@ -590,6 +647,27 @@ fn filled_target_volume(
         }
     }
     vol
+}
+
+/// The diagnosis class of a candidate outcome: the variant name, `Unsettled` split by
+/// which limit it broke (moved too far, rotated, still moving).
+fn outcome_class(o: &CandidateOutcome, cfg: &WallConfig) -> String {
+    match o {
+        CandidateOutcome::Unsettled(m, r, _) => {
+            if *m > cfg.max_settle_move {
+                "Unsettled: moved too far".into()
+            } else if *r > cfg.max_settle_rotation {
+                "Unsettled: rotated".into()
+            } else {
+                "Unsettled: still moving".into()
+            }
+        }
+        other => format!("{other:?}")
+            .split('(')
+            .next()
+            .unwrap_or("")
+            .to_string(),
+    }
 }
 
 /// CPU time of this process (user + system, all threads) from /proc/self/stat, in

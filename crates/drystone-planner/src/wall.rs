@@ -297,6 +297,19 @@ pub struct WallConfig {
     /// Feasible candidates (cheapest first) that may go through the long check before
     /// the call gives up.
     pub final_check_candidates: usize,
+    /// Absolute long check (session 11): the long check judges every stone's own
+    /// displacement against `max_final_move` and its mean speed over the last quarter
+    /// of `final_check_time` against `max_final_creep`, with no credit for how far the
+    /// wall alone moves (the baseline). The wall with the candidate is first settled
+    /// for `settle_time`, then put at rest where it is in a fresh rapier world and run
+    /// for `final_check_time` with sleeping disabled (rapier puts a slowly creeping
+    /// stone to sleep, which stops it); displacements count from the first start. A
+    /// stone that already creeps in the as-built wall then fails every candidate
+    /// instead of being subtracted away. Default off.
+    pub final_check_absolute: bool,
+    /// Largest late speed of any stone in the absolute long check (m/s; 0.0005 =
+    /// 2.5 mm in 5 s).
+    pub max_final_creep: f64,
     /// Face-quad contacts in every wall rapier world (candidate settling, pre-screen,
     /// whole-wall checks, evaluation): support faces of the planar hulls are the
     /// largest-area 4-corner quads of the face polygon
@@ -423,6 +436,19 @@ pub struct WallConfig {
     pub gap_max_width: f64,
     /// Least length of the stone along the face beyond the gap on each side (m).
     pub gap_bearing: f64,
+    /// Narrow-hole skipping (session 11): a rim point is not selected when on both
+    /// sides, within this distance along its face, the rim rises more than
+    /// `hole_skip_depth` above it (or the face ends): a hole (often the sliver under the
+    /// battered face at the foot of a stone) that no stone fits. Unless that leaves no
+    /// rim point. 0 = off (the default).
+    pub hole_skip_width: f64,
+    /// Least rise of the rim on both sides of a skipped hole (m).
+    pub hole_skip_depth: f64,
+    /// Across the wall (session 11, with `hole_skip_width` > 0): a rim point is also
+    /// skipped when the ground rises more than `hole_skip_depth` above it within this
+    /// distance inward of its inset: the sliver between a stone standing back from the
+    /// battered face and the face (m; 0 = no across test).
+    pub hole_skip_across: f64,
 }
 
 impl Default for WallConfig {
@@ -494,6 +520,8 @@ impl Default for WallConfig {
             final_check_time: 5.0,
             max_final_move: 0.01,
             final_check_candidates: 3,
+            final_check_absolute: false,
+            max_final_creep: 0.0005,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -525,6 +553,9 @@ impl Default for WallConfig {
             gap_candidates: false,
             gap_max_width: 0.3,
             gap_bearing: 0.15,
+            hole_skip_width: 0.0,
+            hole_skip_depth: 0.15,
+            hole_skip_across: 0.3,
         }
     }
 }
@@ -594,6 +625,10 @@ impl WallConfig {
             ("edge_width_ratio", self.edge_width_ratio),
             ("gap_max_width", self.gap_max_width),
             ("gap_bearing", self.gap_bearing),
+            ("hole_skip_width", self.hole_skip_width),
+            ("hole_skip_depth", self.hole_skip_depth),
+            ("hole_skip_across", self.hole_skip_across),
+            ("max_final_creep", self.max_final_creep),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -1124,6 +1159,9 @@ pub enum CandidateRoute {
 pub struct CandidateReport {
     /// Which generator proposed it.
     pub route: CandidateRoute,
+    /// An on-edge orientation (`WallConfig::edge_candidates`, session 10) fitted by the
+    /// resting, valley or gap route.
+    pub on_edge: bool,
     /// It failed the ground-map support check and physics judged its support
     /// (`WallConfig::physics_support`).
     pub physics_support: bool,
@@ -1190,10 +1228,20 @@ pub struct WallPlanStats {
     pub edge_jobs: usize,
     /// Fits of on-edge orientations kept (upper courses) in the last rim band planned.
     pub edge: usize,
+    /// Fits of on-edge orientations dropped as too low (not in the upper courses) in
+    /// the last rim band planned (session 11).
+    pub edge_low: usize,
     /// Gaps between two placed stones found in the last rim band planned (session 10).
     pub gaps: usize,
     /// Gap-bedding candidates fitted in the last rim band planned (session 10).
     pub gap: usize,
+    /// Rim points in holes too narrow for a stone (`WallConfig::hole_skip_width`,
+    /// session 11) in the last rim band planned.
+    pub hole_rim_points: usize,
+    /// Long check of the chosen candidate (session 11): the largest displacement of any
+    /// stone (m) and the largest late speed (m/s), over the wall alone's unless
+    /// `WallConfig::final_check_absolute`.
+    pub final_check_worst: Option<(f64, f64)>,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

@@ -114,6 +114,7 @@ mod tests {
     fn report(stone: usize, outcome: CandidateOutcome) -> CandidateReport {
         CandidateReport {
             route: CandidateRoute::Resting,
+            on_edge: false,
             physics_support: false,
             stone,
             face: 0,

@@ -228,9 +228,20 @@ fn select_rim(
     cfg: &WallConfig,
     exclude: &[usize],
     course: Option<(&[f64], f64)>,
+    holes: &[bool],
 ) -> Vec<usize> {
+    // session 11: rim points in holes too narrow for a stone (`holes`) are not selected
+    // (unless that would leave none)
+    let eligible = |i: usize| !holes.get(i).copied().unwrap_or(false);
+    let skip = (0..rim.len()).any(|i| {
+        !exclude.contains(&i) && eligible(i) && {
+            let p = rim[i].point;
+            target.top_at(p.x, p.y).is_none_or(|zt| p.z < zt - 0.05)
+        }
+    });
     let near: Vec<usize> = (0..rim.len())
         .filter(|i| !exclude.contains(i))
+        .filter(|&i| !skip || eligible(i))
         .filter(|&i| {
             rim.iter().any(|k| {
                 k.keypoint && k.face == rim[i].face && (k.u - rim[i].u).abs() <= cfg.keypoint_radius
@@ -269,6 +280,58 @@ fn select_rim(
         out.extend(f);
     }
     out
+}
+
+/// The rim points that lie in a hole too narrow for a stone (session 11): along the
+/// face, on both sides within `hole_skip_width`, the rim rises more than
+/// `hole_skip_depth` above the point (or the face ends); or, when `map` is given,
+/// across the wall the ground `map` rises that much within `hole_skip_across` inward of
+/// the rim point's inset (`rim_inset`; the sliver between a stone and the battered
+/// face). All `false` when `hole_skip_width` is 0.
+pub(crate) fn narrow_holes(
+    rim: &[RimPoint],
+    target: &WallTarget,
+    map: Option<&ElevationMap>,
+    cfg: &WallConfig,
+) -> Vec<bool> {
+    let (width, depth) = (cfg.hole_skip_width, cfg.hole_skip_depth);
+    if width <= 0.0 {
+        return vec![false; rim.len()];
+    }
+    rim.iter()
+        .map(|r| {
+            let Some(f) = target.faces.get(r.face) else {
+                return false;
+            };
+            if let Some(m) = map
+                && cfg.hole_skip_across > 0.0
+                && let Some(inward) =
+                    Vector3::new(-f.normal.x, -f.normal.y, 0.0).try_normalize(1e-9)
+            {
+                let n = (cfg.hole_skip_across / m.cell).ceil().max(1.0) as usize;
+                let covered = (0..=n).any(|k| {
+                    let d = cfg.rim_inset + cfg.hole_skip_across * k as f64 / n as f64;
+                    let q = r.point + inward * d;
+                    m.height_at(q.x, q.y) > r.point.z + depth
+                });
+                if covered {
+                    return true;
+                }
+            }
+            let wall = |side: f64| {
+                let end = if side < 0.0 { f.u_range.0 } else { f.u_range.1 };
+                (end - r.u).abs() <= width
+                    || rim.iter().any(|o| {
+                        let du = (o.u - r.u) * side;
+                        o.face == r.face
+                            && du > 1e-9
+                            && du <= width
+                            && o.point.z > r.point.z + depth
+                    })
+            };
+            wall(-1.0) && wall(1.0)
+        })
+        .collect()
 }
 
 /// The ideal fitting surface at a rim point: ground nodes inside the wall (normals
@@ -423,6 +486,8 @@ struct Fitted {
     t_world_com: Isometry3<f64>,
     terms: WallCostTerms,
     outcome: Option<CandidateOutcome>,
+    /// An on-edge orientation (session 10's `edge_candidates`).
+    on_edge: bool,
 }
 
 /// Per-call context.
@@ -656,6 +721,7 @@ impl Ctx<'_> {
             t_world_com: Isometry3::from_parts(Translation3::from(p.coords), q),
             terms,
             outcome,
+            on_edge: false,
         }
     }
 
@@ -1406,42 +1472,80 @@ pub(crate) struct Baseline {
 
 /// Simulates the placed stones (all dynamic) and, if given, one more stone at its pose
 /// for `cfg.settle_time`: per body (placed stones first, the extra stone last) its
-/// displacement and its mean speed over the last quarter of the time.
+/// displacement and its mean speed over the last quarter of the time. With `restart`
+/// = `Some(t)` the stones are first settled for `t` seconds (sleeping allowed), then put
+/// at rest where they are in a fresh world for the `cfg.settle_time` run (session 11's
+/// absolute long check); the displacement is then from the first start.
 fn whole_wall(
     as_built: &AsBuilt,
     extra: Option<(&WallStone, &Isometry3<f64>)>,
     cfg: &WallConfig,
+    no_sleep: bool,
+    restart: Option<f64>,
 ) -> Result<(Vec<f64>, Vec<f64>)> {
+    let stones: Vec<(&WallStone, Isometry3<f64>)> = as_built
+        .placed
+        .iter()
+        .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
+        .chain(extra.map(|(s, t)| (s, *t)))
+        .collect();
+    let start: Vec<Isometry3<f64>> = stones.iter().map(|(_, t)| *t).collect();
+    let mut from = start.clone();
+    if let Some(t1) = restart {
+        from = run_wall(as_built, &stones, &from, t1, cfg, false)?.0;
+    }
+    let (end, mark) = run_wall(as_built, &stones, &from, cfg.settle_time, cfg, no_sleep)?;
+    let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
+    let span = (steps / 4).max(1) as f64 * cfg.dt;
+    let moves = start
+        .iter()
+        .zip(&end)
+        .map(|(t, e)| (e.translation.vector - t.translation.vector).norm())
+        .collect();
+    let speeds = end
+        .iter()
+        .zip(&mark)
+        .map(|(e, m)| (e.translation.vector - m.translation.vector).norm() / span)
+        .collect();
+    Ok((moves, speeds))
+}
+
+/// Poses of the stones of a wall run, in order.
+type Poses = Vec<Isometry3<f64>>;
+
+/// One rapier run of `stones` (all dynamic) from the poses `from` for `seconds`: the
+/// end poses and the poses at the start of the last quarter.
+fn run_wall(
+    as_built: &AsBuilt,
+    stones: &[(&WallStone, Isometry3<f64>)],
+    from: &[Isometry3<f64>],
+    seconds: f64,
+    cfg: &WallConfig,
+    no_sleep: bool,
+) -> Result<(Poses, Poses)> {
     let mut world = wall_world(cfg);
     world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,
     );
-    let mut bodies = Vec::with_capacity(as_built.placed.len() + 1);
-    let all = as_built
-        .placed
-        .iter()
-        .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
-        .chain(extra.map(|(s, t)| (s, *t)));
-    for (s, t) in all {
-        let (b, _) = add_stone(
-            &mut world,
-            &s.phys,
-            &t,
-            RigidBodyType::Dynamic,
-            cfg.friction,
-        );
-        bodies.push((b, t));
+    let mut bodies = Vec::with_capacity(stones.len());
+    for ((s, _), t) in stones.iter().zip(from) {
+        let (b, _) = add_stone(&mut world, &s.phys, t, RigidBodyType::Dynamic, cfg.friction);
+        // a creeping stone that falls asleep stops creeping; the long check must see it
+        if no_sleep && let Some(rb) = world.bodies.get_mut(b) {
+            *rb.activation_mut() = rapier3d_f64::prelude::RigidBodyActivation::cannot_sleep();
+        }
+        bodies.push((b, *t));
     }
-    let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
+    let steps = (seconds / cfg.dt).ceil() as usize;
     let window = (steps / 4).max(1);
-    let pos = |w: &rapier3d_f64::prelude::PhysicsWorld| -> Vec<Vector3<f64>> {
+    let pos = |w: &rapier3d_f64::prelude::PhysicsWorld| -> Vec<Isometry3<f64>> {
         bodies
             .iter()
             .map(|(b, t)| {
-                w.bodies.get(*b).map_or(t.translation.vector, |bb| {
-                    iso_from_glam(bb.position()).translation.vector
-                })
+                w.bodies
+                    .get(*b)
+                    .map_or(*t, |bb| iso_from_glam(bb.position()))
             })
             .collect()
     };
@@ -1452,19 +1556,7 @@ fn whole_wall(
         }
         world.step();
     }
-    let end = pos(&world);
-    let span = window as f64 * cfg.dt;
-    let moves = bodies
-        .iter()
-        .zip(&end)
-        .map(|((_, t), e)| (e - t.translation.vector).norm())
-        .collect();
-    let speeds = end
-        .iter()
-        .zip(&mark)
-        .map(|(e, m)| (e - m).norm() / span)
-        .collect();
-    Ok((moves, speeds))
+    Ok((pos(&world), mark))
 }
 
 fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
@@ -1474,21 +1566,24 @@ fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
             speeds: Vec::new(),
         });
     }
-    let (moves, speeds) = whole_wall(as_built, None, cfg)?;
+    let (moves, speeds) = whole_wall(as_built, None, cfg, false, None)?;
     Ok(Baseline { moves, speeds })
 }
 
 /// The whole-wall check of a settled candidate: (largest extra displacement of any
 /// stone over the baseline — the candidate's baseline is 0, it starts from its settled
-/// pose —, largest extra late speed of any stone).
+/// pose —, largest extra late speed of any stone). `restart`: see [`whole_wall`]; the
+/// restarted run has sleeping disabled.
 fn verify_whole_wall(
     as_built: &AsBuilt,
     base: &Baseline,
     stone: &WallStone,
     t_world_com: &Isometry3<f64>,
     cfg: &WallConfig,
+    restart: Option<f64>,
 ) -> Result<(f64, f64)> {
-    let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg)?;
+    let no_sleep = restart.is_some();
+    let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg, no_sleep, restart)?;
     let n = as_built.placed.len();
     let mut worst_move: f64 = 0.0;
     let mut worst_speed: f64 = 0.0;
@@ -1553,7 +1648,9 @@ fn plan_band<P: WallPorts + ?Sized>(
         (Vec::new(), None)
     };
     let course = level.map(|l| (filled.as_slice(), l));
-    let sel = select_rim(&rim, target, cfg, tried, course);
+    let holes = narrow_holes(&rim, target, Some(&ground.map), cfg);
+    stats.hole_rim_points = holes.iter().filter(|h| **h).count();
+    let sel = select_rim(&rim, target, cfg, tried, course, &holes);
     stats.course_level_m = level;
     stats.course_band_m = level.map(|_| cfg.course_band);
     let first_pass = tried.is_empty();
@@ -1786,8 +1883,13 @@ fn plan_band<P: WallPorts + ?Sized>(
         if cfg.gap_candidates {
             e.extend(edge::gap_candidates(&ctx, &rim, &gaps, &on_edge));
         }
+        for c in &mut e {
+            c.on_edge = true;
+        }
+        let n_fits = e.len();
         let e = edge::upper_only(&ctx, e);
         stats.edge = e.len();
+        stats.edge_low = n_fits - e.len();
         fitted.extend(e);
     }
     if cfg.seat_candidates {
@@ -2030,6 +2132,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         }
         reports.push(CandidateReport {
             route: c.route,
+            on_edge: c.on_edge,
             physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
@@ -2048,6 +2151,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let c = &fitted[*i];
         reports.push(CandidateReport {
             route: c.route,
+            on_edge: c.on_edge,
             physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
@@ -2069,6 +2173,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             let c = &fitted[i];
             reports.push(CandidateReport {
                 route: c.route,
+                on_edge: c.on_edge,
                 physics_support: c.physics_support,
                 stone: c.stone,
                 face: c.face,
@@ -2083,6 +2188,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     for c in fitted.iter().filter(|c| c.outcome.is_some()) {
         reports.push(CandidateReport {
             route: c.route,
+            on_edge: c.on_edge,
             physics_support: c.physics_support,
             stone: c.stone,
             face: c.face,
@@ -2111,7 +2217,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let check = |i: usize| {
             let r = &reports[i];
             let s = &stones[r.stone];
-            verify_whole_wall(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg)
+            verify_whole_wall(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
         };
         let passes = |r: &(f64, f64)| r.0 <= cfg.max_neighbour_move && r.1 <= cfg.max_wall_creep;
         // the cheapest alone first; only if it fails, the next ones in parallel
@@ -2141,7 +2247,20 @@ fn plan_band<P: WallPorts + ?Sized>(
                 settle_time: cfg.final_check_time.max(cfg.dt),
                 ..*cfg
             };
-            let long_base = baseline_moves(as_built, &long)?;
+            // the absolute check (session 11) gives the wall alone no credit
+            let long_base = if cfg.final_check_absolute {
+                Baseline {
+                    moves: Vec::new(),
+                    speeds: Vec::new(),
+                }
+            } else {
+                baseline_moves(as_built, &long)?
+            };
+            let creep = if cfg.final_check_absolute {
+                cfg.max_final_creep
+            } else {
+                cfg.max_wall_creep
+            };
             for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                 let r = &reports[i];
                 let s = &stones[r.stone];
@@ -2151,9 +2270,11 @@ fn plan_band<P: WallPorts + ?Sized>(
                     s,
                     &s.com_pose(&r.t_world_stone),
                     &long,
+                    cfg.final_check_absolute.then_some(cfg.settle_time),
                 )?;
                 stats.final_checks += 1;
-                if res.0 <= cfg.max_final_move && res.1 <= cfg.max_wall_creep {
+                if res.0 <= cfg.max_final_move && res.1 <= creep {
+                    stats.final_check_worst = Some(res);
                     pick = Some(i);
                     break;
                 }
@@ -2445,6 +2566,7 @@ fn hearting_candidates(
                     t_world_com: Isometry3::from_parts(Translation3::from(pp.coords), qq),
                     terms,
                     outcome,
+                    on_edge: false,
                 });
             }
             out
@@ -2634,6 +2756,94 @@ mod tests {
                 keypoint: true,
             })
             .collect()
+    }
+
+    #[test]
+    fn narrow_holes_are_skipped_and_open_stretches_and_stones_are_not() {
+        let target = WallTarget::double_faced(5.0, 3.0, 1.6, 0.9, Isometry3::identity()).unwrap();
+        let f = &target.faces[0];
+        let n = ((f.u_range.1 - f.u_range.0) / 0.1).round() as usize;
+        // stones at 0.6 m; a 0.2 m corner at the start, a 0.3 m hole at 1.5-1.8 m and a
+        // 1.5 m open stretch at 3.0-4.5 m, all at 0
+        let z = |k: usize| match k {
+            0..=1 | 15..=17 | 30..=44 => 0.0,
+            _ => 0.6,
+        };
+        let rim: Vec<RimPoint> = (0..n)
+            .map(|k| {
+                let u = f.u_range.0 + 0.05 + 0.1 * k as f64;
+                let mut point = f.point_at(u, 0.0).unwrap();
+                point.z = z(k);
+                RimPoint {
+                    face: 0,
+                    u,
+                    point,
+                    owner: (z(k) > 0.0).then_some(0),
+                    keypoint: true,
+                }
+            })
+            .collect();
+        let on = |w: f64, d: f64| WallConfig {
+            hole_skip_width: w,
+            hole_skip_depth: d,
+            ..WallConfig::default()
+        };
+        let holes = narrow_holes(&rim, &target, None, &on(0.6, 0.15));
+        for (k, &h) in holes.iter().enumerate() {
+            let want = matches!(k, 0..=1 | 15..=17);
+            assert_eq!(h, want, "rim point {k}");
+        }
+        // off: nothing skipped; a rise below the depth is no hole
+        assert!(
+            narrow_holes(&rim, &target, None, &on(0.0, 0.15))
+                .iter()
+                .all(|h| !h)
+        );
+        assert!(
+            narrow_holes(&rim, &target, None, &on(0.6, 0.7))
+                .iter()
+                .all(|h| !h)
+        );
+        // the selection takes the open stretch, not the hole or the corner
+        let cfg = WallConfig {
+            hole_skip_width: 0.6,
+            ..WallConfig::default()
+        };
+        let sel = select_rim(&rim, &target, &cfg, &[], None, &holes);
+        assert!(!sel.is_empty());
+        assert!(sel.iter().all(|&i| (30..=44).contains(&i)), "{sel:?}");
+        let sel0 = select_rim(&rim, &target, &WallConfig::default(), &[], None, &[]);
+        assert!(
+            sel0.iter().any(|&i| i <= 1 || (15..=17).contains(&i)),
+            "{sel0:?}"
+        );
+        // when only holes are left, they are selected after all
+        let tried: Vec<usize> = (0..n).filter(|k| !holes[*k]).collect();
+        let sel = select_rim(&rim, &target, &cfg, &tried, None, &holes);
+        assert!(!sel.is_empty() && sel.iter().all(|&i| holes[i]), "{sel:?}");
+        // across the wall: a stone 0.2 m behind the open stretch's middle makes those
+        // rim points a sliver; one 0.5 m behind does not
+        let mut map = ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.05, 0.0).unwrap();
+        let inward = -Vector3::new(f.normal.x, f.normal.y, 0.0).normalize();
+        let behind = |map: &mut ElevationMap, d: f64| {
+            for r in &rim[36..=38] {
+                let q = r.point + inward * d;
+                let (ix, iy) = map.nearest_node(q.x, q.y).unwrap();
+                let nx = map.nx;
+                for jy in iy - 1..=iy + 1 {
+                    for jx in ix - 1..=ix + 1 {
+                        map.heights[jx + nx * jy] = 0.5;
+                    }
+                }
+            }
+        };
+        behind(&mut map, 0.2);
+        let h = narrow_holes(&rim, &target, Some(&map), &cfg);
+        assert!((36..=38).all(|k| h[k]) && !h[33] && !h[41], "{h:?}");
+        let mut far = ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.05, 0.0).unwrap();
+        behind(&mut far, 0.5);
+        let h = narrow_holes(&rim, &target, Some(&far), &cfg);
+        assert!((30..=44).all(|k| !h[k]), "{h:?}");
     }
 
     #[test]
