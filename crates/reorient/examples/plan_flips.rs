@@ -482,6 +482,16 @@ fn main() {
     if let Some(d) = getf("--landing-shift") {
         cfg.post_landing_shift = d;
     }
+    // (session 11) `--recentre N`: re-centring steps of the reorientation grasp when one jaw
+    // stops short (default 2, 0 = the session-10 grasp)
+    if let Some(n) = getf("--recentre") {
+        cfg.regrasp.recentre_steps = n.max(0.0) as usize;
+    }
+    // (session 11) `--max-tilt-from-vertical DEG`: the reorientation grasp's approach at most
+    // this far from the vertical at the pick and the release (default off)
+    if let Some(d) = getf("--max-tilt-from-vertical") {
+        cfg.regrasp.max_approach_tilt = Some(d.to_radians());
+    }
     // (session 10) `--cradle-margin M`: centre of mass inside the posts' contact triangle
     if let Some(d) = getf("--cradle-margin") {
         cfg.intermediate.cradle_com_margin = d;
@@ -566,7 +576,13 @@ fn main() {
                     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-PI..PI));
                 tilt * yaw * s.t_world_object.rotation
             };
-            let gs = top_grasps(&m, r_place, &gripper, &cfg.regrasp, n_yaws, tilt);
+            // the placement planner's stand-in keeps the session-10 grasp (no re-centring),
+            // so the desired grasps, and with them the 50 problems, are unchanged
+            let place_cfg = RegraspConfig {
+                recentre_steps: 0,
+                ..cfg.regrasp
+            };
+            let gs = top_grasps(&m, r_place, &gripper, &place_cfg, n_yaws, tilt);
             if !gs.is_empty() {
                 desired = Some(gs);
                 break;
@@ -957,6 +973,8 @@ fn main() {
         "force_flip": cfg.force_flip,
         "executed_flips_zone_drift_over_1cm": zone_drift_1cm,
         "post_landing_shift_m": cfg.post_landing_shift,
+        "regrasp_recentre_steps": cfg.regrasp.recentre_steps,
+        "max_tilt_from_vertical_deg": cfg.regrasp.max_approach_tilt.map(f64::to_degrees),
         "no_flip_needed_natural": serde_json::json!({
             "first_intermediate_pose_needs_no_flip": natural_no_flip,
             "desired_grasp_feasible_at_initial_pose": initial_already_feasible,

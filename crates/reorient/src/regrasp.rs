@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use crate::bed::SolidGround;
 use crate::error::ReorientError;
 use crate::geometry::{
-    CloseStop, FirstContact, GripperShapes, Obstacles, advance, close_until_contact,
+    CloseStop, Closure, FirstContact, GripperShapes, Obstacles, advance, close_until_contact,
     object_distance, obstacle_clearance, slide_until_contact,
 };
 use crate::model::{Grasp, GripperGeometry, ObjectModel, Plane};
@@ -53,6 +53,18 @@ pub struct RegraspConfig {
     pub max_drop_offset_solid: f64,
     /// Step of the higher releases onto a solid ground (m; 0 = off).
     pub solid_drop_offset_step: f64,
+    /// (session 11) When one jaw touches and the other stops more than `max_jaw_gap` short,
+    /// the approach line is moved along the closing axis towards the touching jaw by half the
+    /// difference of the two gaps and the approach repeated, up to this many times
+    /// (0 = off, the session-10 behaviour).
+    pub recentre_steps: usize,
+    /// (session 11) Largest tilt of the reorientation grasp's approach from the vertical
+    /// (pointing down) at the pick and at the release (rad; `None` = no limit). A machine
+    /// that reaches the flipping zone only with its tool near vertical (e.g. HEAP, about
+    /// 60°) sets it; candidates beyond it fail with [`RegraspFailure::ApproachTooTilted`].
+    /// The approach keeps its world tilt during the flip's yaw moves, so the pick and the
+    /// release are the poses where it is checked.
+    pub max_approach_tilt: Option<f64>,
 }
 
 impl Default for RegraspConfig {
@@ -72,6 +84,8 @@ impl Default for RegraspConfig {
             release_opening: 0.15,
             max_drop_offset_solid: 0.52,
             solid_drop_offset_step: 0.1,
+            recentre_steps: 2,
+            max_approach_tilt: None,
         }
     }
 }
@@ -90,6 +104,15 @@ impl RegraspConfig {
         nonneg("release_opening", self.release_opening)?;
         nonneg("max_drop_offset_solid", self.max_drop_offset_solid)?;
         nonneg("solid_drop_offset_step", self.solid_drop_offset_step)?;
+        if let Some(t) = self.max_approach_tilt
+            && !(t.is_finite() && t > 0.0 && t <= std::f64::consts::PI)
+        {
+            return Err(ReorientError::BadConfig {
+                field: "max_approach_tilt",
+                value: t,
+                why: "must be in (0, pi] rad",
+            });
+        }
         if !(self.contact_tolerance.is_finite()
             && self.contact_tolerance > 0.0
             && self.contact_tolerance < self.clearance.max(1e-9))
@@ -191,6 +214,9 @@ pub enum RegraspFailure {
     /// the solid intermediate ground at the release, or its open gripper cannot retreat
     /// straight up from there.
     ReleaseBlocked,
+    /// (session 11) The approach is tilted from the vertical by more than
+    /// [`RegraspConfig::max_approach_tilt`] at the pick or at the release.
+    ApproachTooTilted,
 }
 
 /// All valid candidates, best first, or the most common failure.
@@ -370,7 +396,20 @@ fn reorientation_grasp_impl(
             .par_iter()
             .map(|&psi| try_candidate(model, gripper, cfg, &obs, split.as_ref(), &mid, psi, delta))
             .collect();
+        // (session 11) the approach's tilt from the vertical at the pick and the release
+        let too_tilted = |c: &ReorientationGrasp| {
+            cfg.max_approach_tilt.is_some_and(|max| {
+                let a = c.grasp.t_object_tcp.rotation * Vector3::z();
+                [t_world_initial, t_world_intermediate]
+                    .iter()
+                    .any(|t| approach_tilt(&(t.rotation * a)) > max + 1e-9)
+            })
+        };
         for r in results {
+            let r = match r {
+                Ok(c) if too_tilted(&c) => Err(RegraspFailure::ApproachTooTilted),
+                r => r,
+            };
             out.evaluated += 1;
             match r {
                 Ok(c) => out.candidates.push(c),
@@ -408,6 +447,13 @@ fn reorientation_grasp_impl(
         }
     }
     Ok(out)
+}
+
+/// Angle of a world direction from straight down (rad).
+pub(crate) fn approach_tilt(approach_world: &Vector3<f64>) -> f64 {
+    (-approach_world.z / approach_world.norm().max(1e-12))
+        .clamp(-1.0, 1.0)
+        .acos()
 }
 
 fn in_plane_angles(cfg: &RegraspConfig, has_corner: bool) -> Vec<f64> {
@@ -684,7 +730,7 @@ fn grasp_along_obstacles(
             hi = hi.max(s);
         }
     }
-    let lateral = if lo <= hi { 0.5 * (lo + hi) } else { 0.0 };
+    let lateral0 = if lo <= hi { 0.5 * (lo + hi) } else { 0.0 };
     let along = (com - plane_point).dot(&z);
     let reach = gripper
         .polyhedra(gripper.max_opening)
@@ -695,59 +741,78 @@ fn grasp_along_obstacles(
     let full_back = model.radius() + reach + 0.5;
     let open =
         GripperShapes::new(gripper, gripper.max_opening).ok_or(RegraspFailure::StartBlocked)?;
-    // start far back along the approach; if that pose is blocked (e.g. a near-horizontal
-    // approach whose far start lies inside a bank of a flipping bed), start closer, but
-    // always at least 0.5 m of free travel plus the object's radius behind its centre
-    let mut found = None;
-    for frac in [1.0, 0.8, 0.6, 0.45] {
-        let back = (full_back * frac).max(model.radius() + 0.5);
-        let start_pt: Point3<f64> = plane_point + x * lateral + z * (along - back);
-        let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
-        if obstacle_clearance(&open, &start, planes) >= cfg.clearance
-            && object_distance(&open, &start, model).is_some_and(|d| d >= cfg.clearance)
-        {
-            found = Some((back, start));
-            break;
-        }
-    }
-    let Some((back, start)) = found else {
-        return Err(RegraspFailure::StartBlocked);
-    };
-    let (s0, first) = slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
-    // closing swings the jaw tips forward: back off along the approach if they would
-    // cross a plane
-    let mut s = s0;
-    let mut tcp;
-    let mut backed_off = 0;
-    let closure = loop {
-        tcp = advance(&start, s);
-        match close_until_contact(
-            gripper,
-            &tcp,
-            model,
-            planes,
-            gripper.max_opening,
-            cfg.min_opening,
-            cfg.contact_tolerance,
-        ) {
-            Ok(c) => break c,
-            Err(CloseStop::Plane) if backed_off < 10 && s > 0.05 => {
-                s -= 0.05;
-                backed_off += 1;
+    // one approach with the approach line shifted `lateral` along the closing axis
+    let approach_at =
+        |lateral: f64| -> Result<(Isometry3<f64>, Closure, FirstContact), RegraspFailure> {
+            // start far back along the approach; if that pose is blocked (e.g. a near-horizontal
+            // approach whose far start lies inside a bank of a flipping bed), start closer, but
+            // always at least 0.5 m of free travel plus the object's radius behind its centre
+            let mut found = None;
+            for frac in [1.0, 0.8, 0.6, 0.45] {
+                let back = (full_back * frac).max(model.radius() + 0.5);
+                let start_pt: Point3<f64> = plane_point + x * lateral + z * (along - back);
+                let start = Isometry3::from_parts(Translation3::from(start_pt.coords), rot);
+                if obstacle_clearance(&open, &start, planes) >= cfg.clearance
+                    && object_distance(&open, &start, model).is_some_and(|d| d >= cfg.clearance)
+                {
+                    found = Some((back, start));
+                    break;
+                }
             }
-            Err(CloseStop::Plane) => return Err(RegraspFailure::JawsHitGround),
-            Err(CloseStop::NoContact) => {
-                return Err(RegraspFailure::NoJawContact);
+            let Some((back, start)) = found else {
+                return Err(RegraspFailure::StartBlocked);
+            };
+            let (s0, first) =
+                slide_until_contact(&open, &start, model, planes, cfg.clearance, 4.0 * back);
+            // closing swings the jaw tips forward: back off along the approach if they would
+            // cross a plane
+            let mut s = s0;
+            let mut backed_off = 0;
+            loop {
+                let tcp = advance(&start, s);
+                match close_until_contact(
+                    gripper,
+                    &tcp,
+                    model,
+                    planes,
+                    gripper.max_opening,
+                    cfg.min_opening,
+                    cfg.contact_tolerance,
+                ) {
+                    Ok(c) => return Ok((tcp, c, first)),
+                    Err(CloseStop::Plane) if backed_off < 10 && s > 0.05 => {
+                        s -= 0.05;
+                        backed_off += 1;
+                    }
+                    Err(CloseStop::Plane) => return Err(RegraspFailure::JawsHitGround),
+                    Err(CloseStop::NoContact) => return Err(RegraspFailure::NoJawContact),
+                }
             }
+        };
+    let mut lateral = lateral0;
+    let mut recentred = 0usize;
+    let (tcp, closure, first, c0, c1) = loop {
+        let (tcp, closure, first) = approach_at(lateral)?;
+        let [Some(c0), Some(c1)] = closure.contacts else {
+            return Err(RegraspFailure::NoJawContact);
+        };
+        let [g0, g1] = closure.jaw_gaps;
+        if g0.max(g1) <= cfg.max_jaw_gap {
+            break (tcp, closure, first, c0, c1);
         }
-    };
-    let [Some(c0), Some(c1)] = closure.contacts else {
-        return Err(RegraspFailure::NoJawContact);
+        if recentred >= cfg.recentre_steps || !(g0.is_finite() && g1.is_finite()) {
+            return Err(RegraspFailure::OneSidedContact);
+        }
+        // (session 11) one jaw touches, the other stops short: the stone lies off-centre
+        // towards the touching jaw, so the approach line moves that way by half the
+        // difference of the gaps and the approach is repeated, as a machine would centre
+        // its open gripper on the stone it sees
+        let near = if g0 > g1 { c1 } else { c0 };
+        let side = (near - tcp.translation.vector).coords.dot(&x).signum();
+        lateral += side * 0.5 * (g0 - g1).abs();
+        recentred += 1;
     };
     let xa = tcp.rotation * Vector3::x();
-    if closure.jaw_gaps.iter().any(|&g| g > cfg.max_jaw_gap) {
-        return Err(RegraspFailure::OneSidedContact);
-    }
     if (c0 - com).dot(&xa) * (c1 - com).dot(&xa) >= 0.0 {
         return Err(RegraspFailure::OneSidedContact);
     }
@@ -868,6 +933,98 @@ mod tests {
             let xa = c.grasp.t_object_tcp.rotation * Vector3::x();
             assert!(xa.y.abs() > 0.99, "closing along y, got {xa:?}");
         }
+    }
+
+    /// (session 11) The approach-tilt limit: a 90° flip of a box has its least tilted
+    /// approach at 45° from the vertical (towards the corner); in-plane rotations by ψ tilt
+    /// it to acos(cos ψ / √2) (52.2° at ψ = ±30°). A 50° limit keeps only candidates within
+    /// it at both poses, a 40° limit none.
+    #[test]
+    fn approach_tilt_limit_filters_candidates_at_pick_and_release() {
+        let m = unit_box();
+        let g = crate::model::GripperGeometry::heap_like();
+        let t0 = Isometry3::translation(0.0, 0.0, 0.3);
+        let t1 = Isometry3::new(Vector3::new(0.0, 0.0, 0.5), Vector3::y() * FRAC_PI_2);
+        let run = |limit: Option<f64>| {
+            let cfg = RegraspConfig {
+                max_approach_tilt: limit.map(f64::to_radians),
+                ..RegraspConfig::default()
+            };
+            reorientation_grasp(&m, &t0, 0.0, &t1, 0.0, &g, &cfg).unwrap()
+        };
+        let tilt_deg = |t: &Isometry3<f64>, c: &ReorientationGrasp| {
+            approach_tilt(&(t.rotation * c.grasp.approach())).to_degrees()
+        };
+        let free = run(None);
+        assert!(
+            free.candidates
+                .iter()
+                .any(|c| tilt_deg(&t0, c) > 50.0 + 1e-6),
+            "without a limit some candidate is tilted beyond 50 deg: {free:?}"
+        );
+        let at50 = run(Some(50.0));
+        assert!(!at50.candidates.is_empty(), "{at50:?}");
+        for c in &at50.candidates {
+            for t in [&t0, &t1] {
+                assert!(tilt_deg(t, c) <= 50.0 + 1e-6, "{c:?}");
+            }
+            // the analytic tilt at the pick
+            let expect = (c.in_plane_angle.cos() / 2f64.sqrt()).acos().to_degrees();
+            assert!((tilt_deg(&t0, c) - expect).abs() < 1e-6, "{c:?}");
+        }
+        assert!(at50.candidates.len() < free.candidates.len());
+        let at40 = run(Some(40.0));
+        assert!(at40.candidates.is_empty(), "{at40:?}");
+        assert!(
+            at40.failure_counts
+                .iter()
+                .any(|(f, n)| *f == RegraspFailure::ApproachTooTilted && *n > 0),
+            "{at40:?}"
+        );
+        let bad = RegraspConfig {
+            max_approach_tilt: Some(0.0),
+            ..RegraspConfig::default()
+        };
+        assert!(bad.validate().is_err());
+    }
+
+    /// (session 11) Re-centring: a box sheared along x (x += 0.4 z, a parallelogram
+    /// cross-section) grasped from the top. Centred on its extent, one jaw touches the
+    /// overhanging top edge while the other stops more than `max_jaw_gap` short; with
+    /// re-centring the approach line moves towards the touching jaw and both jaws touch.
+    #[test]
+    fn recentring_turns_a_one_sided_grasp_into_a_two_sided_one() {
+        let g = crate::model::GripperGeometry::heap_like();
+        let (mut v, t) = synthetic::cuboid(Vector3::new(0.4, 0.3, 0.3));
+        for p in &mut v {
+            p.x += 0.4 * p.z;
+        }
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let ground = Plane::horizontal(-0.3);
+        let grasp = |steps: usize| {
+            let cfg = RegraspConfig {
+                recentre_steps: steps,
+                ..RegraspConfig::default()
+            };
+            grasp_along(
+                &m,
+                &g,
+                &cfg,
+                &[ground],
+                &-Vector3::z(),
+                &Vector3::y(),
+                &m.com(),
+            )
+        };
+        assert_eq!(grasp(0), Err(RegraspFailure::OneSidedContact));
+        let r = grasp(2).expect("re-centred grasp");
+        let max_gap = RegraspConfig::default().max_jaw_gap;
+        assert!(r.jaw_gaps.iter().all(|&gap| gap <= max_gap), "{r:?}");
+        // the approach line moved off the extent's centre (x = 0)
+        assert!(
+            r.grasp.t_object_tcp.translation.vector.x.abs() > 0.01,
+            "{r:?}"
+        );
     }
 
     #[test]
