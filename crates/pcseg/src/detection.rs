@@ -10,7 +10,7 @@ use crate::features::{
 use crate::kdtree::KdTree;
 use crate::normals::{Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree};
 use crate::registration::Align;
-use nalgebra::{Isometry3, Point3};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// Parameters of [`detect`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -618,8 +618,6 @@ pub fn detect_in_scene(
     icp: &dyn Align,
 ) -> Result<DetectionReport> {
     let p = &sd.params;
-    let scene = &sd.points[..];
-    let viewpoint = &sd.viewpoint;
     let ms = |t: std::time::Instant| t.elapsed().as_secs_f64() * 1e3;
     let mut timings = [0.0; 4];
     timings[0] = sd.describe_ms;
@@ -631,94 +629,13 @@ pub fn detect_in_scene(
     let hyps = geometric_consistency(&model.keypoints, &sd.keypoints, &corr, &p.gc);
     timings[2] = ms(t0);
     let t0 = std::time::Instant::now();
-    let tree = &sd.tree;
     let mut best: Option<Detection> = None;
     let mut refined = Vec::new();
-    let mut near = Vec::new();
     for h in &hyps {
-        // the ICP port sees only the scene around the hypothesis and only the model
-        // points visible from the viewpoint under the current pose
-        let mut t = h.transform;
-        tree.radius(
-            &(t * model.centroid),
-            model.radius + p.icp_crop_margin,
-            &mut near,
-        );
-        let local: Vec<Point3<f64>> = near.iter().map(|&i| scene[i]).collect();
-        if local.len() >= 3 {
-            let rounds = p.icp_rounds + usize::from(p.fine_icp);
-            for round in 0..rounds {
-                let fine = round >= p.icp_rounds;
-                let (_, front) = visibility_impl(
-                    &model.points,
-                    &t,
-                    scene,
-                    viewpoint,
-                    p.visibility_cell,
-                    p.visibility_tolerance,
-                    fine,
-                );
-                let src: Vec<Point3<f64>> = front.iter().map(|&i| model.points[i]).collect();
-                if src.len() < 3 {
-                    break;
-                }
-                let src = if !fine {
-                    let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
-                    reps.iter().map(|&i| src[i]).collect()
-                } else {
-                    src
-                };
-                t = icp.align(&src, &local, &t).transform;
-            }
-        }
-        let (mut s, mut n) = (0.0, 0usize);
-        for q in &model.points {
-            if let Some((_, d2)) = tree.nearest(&(t * q))
-                && d2 <= p.inlier_distance * p.inlier_distance
-            {
-                s += d2;
-                n += 1;
-            }
-        }
-        let ratio = n as f64 / model.points.len() as f64;
-        let rmse = if n > 0 {
-            (s / n as f64).sqrt()
-        } else {
-            f64::INFINITY
-        };
-        let (vis, front) = visibility_check(
-            &model.points,
-            &t,
-            scene,
-            viewpoint,
-            p.visibility_cell,
-            p.visibility_tolerance,
-        );
-        let fit = front
-            .iter()
-            .filter(|&&i| {
-                tree.nearest(&(t * model.points[i]))
-                    .is_some_and(|(_, d2)| d2 <= p.fit_distance * p.fit_distance)
-            })
-            .count();
-        let fit_ratio = fit as f64 / front.len().max(1) as f64;
-        let accepted = ratio >= p.min_inlier_ratio
-            && fit_ratio >= p.min_fit_ratio
-            && vis.support >= p.min_support
-            && vis.violation <= p.max_violation
-            && vis.unoccluded >= p.min_unoccluded;
-        let d = Detection {
-            transform: t,
-            inlier_ratio: ratio,
-            rmse,
-            votes: h.group.len(),
-            visibility: vis,
-            fit_ratio,
-            accepted,
-        };
+        let d = refine_in_scene(model, sd, icp, &h.transform, h.group.len())?;
         // among accepted poses the one whose visible surface fits the scene best
         let score = |d: &Detection| d.fit_ratio;
-        if accepted && best.as_ref().is_none_or(|b| score(&d) > score(b)) {
+        if d.accepted && best.as_ref().is_none_or(|b| score(&d) > score(b)) {
             best = Some(d.clone());
         }
         refined.push(d);
@@ -732,6 +649,650 @@ pub fn detect_in_scene(
         hypotheses: hyps,
         refined,
         timings,
+    })
+}
+
+/// Refines the pose `initial` of `model` in the prepared scene through the ICP port
+/// (the scene cropped around it, only the model points visible from the viewpoint
+/// under the current pose; `icp_rounds` thinned rounds, then one fine round if
+/// `fine_icp`) and verifies the result as [`detect_in_scene`] does (inlier ratio,
+/// fit ratio, [`Visibility`]). `votes` is recorded as the seeding group's size.
+pub fn refine_in_scene(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    icp: &dyn Align,
+    initial: &Isometry3<f64>,
+    votes: usize,
+) -> Result<Detection> {
+    let p = &sd.params;
+    let scene = &sd.points[..];
+    let viewpoint = &sd.viewpoint;
+    let tree = &sd.tree;
+    let mut near = Vec::new();
+    let mut t = *initial;
+    tree.radius(
+        &(t * model.centroid),
+        model.radius + p.icp_crop_margin,
+        &mut near,
+    );
+    let local: Vec<Point3<f64>> = near.iter().map(|&i| scene[i]).collect();
+    if local.len() >= 3 {
+        let rounds = p.icp_rounds + usize::from(p.fine_icp);
+        for round in 0..rounds {
+            let fine = round >= p.icp_rounds;
+            let (_, front) = visibility_impl(
+                &model.points,
+                &t,
+                scene,
+                viewpoint,
+                p.visibility_cell,
+                p.visibility_tolerance,
+                fine,
+            );
+            let src: Vec<Point3<f64>> = front.iter().map(|&i| model.points[i]).collect();
+            if src.len() < 3 {
+                break;
+            }
+            let src = if !fine {
+                let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
+                reps.iter().map(|&i| src[i]).collect()
+            } else {
+                src
+            };
+            t = icp.align(&src, &local, &t).transform;
+        }
+    }
+    Ok(verify_in_scene(model, sd, &t, votes))
+}
+
+/// Verifies the pose `t` of `model` in the prepared scene without refining it:
+/// inlier ratio, RMSE, fit ratio of the visible front points and the
+/// [`Visibility`] check, and whether every acceptance gate holds.
+pub fn verify_in_scene(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    t: &Isometry3<f64>,
+    votes: usize,
+) -> Detection {
+    let p = &sd.params;
+    let tree = &sd.tree;
+    let (mut s, mut n) = (0.0, 0usize);
+    for q in &model.points {
+        if let Some((_, d2)) = tree.nearest(&(t * q))
+            && d2 <= p.inlier_distance * p.inlier_distance
+        {
+            s += d2;
+            n += 1;
+        }
+    }
+    let ratio = n as f64 / model.points.len() as f64;
+    let rmse = if n > 0 {
+        (s / n as f64).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    let (vis, front) = visibility_check(
+        &model.points,
+        t,
+        &sd.points,
+        &sd.viewpoint,
+        p.visibility_cell,
+        p.visibility_tolerance,
+    );
+    let fit = front
+        .iter()
+        .filter(|&&i| {
+            tree.nearest(&(t * model.points[i]))
+                .is_some_and(|(_, d2)| d2 <= p.fit_distance * p.fit_distance)
+        })
+        .count();
+    let fit_ratio = fit as f64 / front.len().max(1) as f64;
+    let accepted = ratio >= p.min_inlier_ratio
+        && fit_ratio >= p.min_fit_ratio
+        && vis.support >= p.min_support
+        && vis.violation <= p.max_violation
+        && vis.unoccluded >= p.min_unoccluded;
+    Detection {
+        transform: *t,
+        inlier_ratio: ratio,
+        rmse,
+        votes,
+        visibility: vis,
+        fit_ratio,
+        accepted,
+    }
+}
+
+/// The principal axes (unit vectors, object frame) of a model's points about
+/// their centroid, largest spread first.
+pub fn principal_axes(model: &ModelFeatures) -> [Vector3<f64>; 3] {
+    let mut c = Matrix3::zeros();
+    for q in &model.points {
+        let d = q - model.centroid;
+        c += d * d.transpose();
+    }
+    let e = c.symmetric_eigen();
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| e.eigenvalues[b].total_cmp(&e.eigenvalues[a]));
+    order.map(|k| e.eigenvectors.column(k).into_owned())
+}
+
+/// `t` turned over by π about the model's principal axis `axis` (object frame)
+/// through the model's centroid: the pose a near-symmetric object is confused with.
+pub fn turned_over(
+    model: &ModelFeatures,
+    t: &Isometry3<f64>,
+    axis: &Vector3<f64>,
+) -> Isometry3<f64> {
+    let c = model.centroid.coords;
+    let r = UnitQuaternion::from_axis_angle(
+        &nalgebra::Unit::new_normalize(*axis),
+        std::f64::consts::PI,
+    );
+    // x -> c + R (x - c) in the object frame, then t
+    let flip = Isometry3::from_parts(Translation3::from(c - r * c), r);
+    t * flip
+}
+
+/// Parameters of [`detect_all_joint`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointParams {
+    /// Scene points closer than this (m) are linked into one region (Euclidean
+    /// clustering); each region is claimed by at most one model.
+    pub region_tolerance: f64,
+    /// Regions with fewer points are not claimable.
+    pub min_region_points: usize,
+    /// Also try each accepted pose turned over by π about each of the model's
+    /// principal axes (refined by ICP), and keep per hypothesis the pose with the
+    /// lower [`turn_score`].
+    pub turn_alternatives: bool,
+    /// Two accepted hypotheses of one model whose poses lie within this distance
+    /// (m, and [`JointParams::duplicate_angle`]) are one candidate.
+    pub duplicate_distance: f64,
+    /// Angle (rad) of [`JointParams::duplicate_distance`].
+    pub duplicate_angle: f64,
+    /// The plane every object rests on, if known (see [`turn_score`]).
+    pub support: Option<SupportPlane>,
+}
+
+impl Default for JointParams {
+    fn default() -> Self {
+        Self {
+            region_tolerance: 0.01,
+            min_region_points: 30,
+            turn_alternatives: true,
+            duplicate_distance: 0.003,
+            duplicate_angle: 0.05,
+            support: None,
+        }
+    }
+}
+
+/// One verified pose of one model that the joint assignment may choose.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointCandidate {
+    /// Index of the model in the list given to [`detect_all_joint`].
+    pub model: usize,
+    /// The refined, accepted pose and its scores.
+    pub detection: Detection,
+    /// The scene region the pose claims: the region holding most of the scene
+    /// points that fit its visible front points.
+    pub region: usize,
+    /// What the assignment maximises the sum of: the number of scene points of
+    /// the region explained by the pose (within `fit_distance` of a visible model
+    /// point) divided by the region's size, plus the fit ratio.
+    pub score: f64,
+    /// The principal axis (0 = largest spread) this pose was turned about from the
+    /// hypothesis ICP first converged to, if a turned alternative was kept.
+    pub turned: Option<usize>,
+    /// [`turn_score`] of the kept pose.
+    pub turn_score: f64,
+    /// The poses the turn check compared (see [`TurnCheck::considered`]).
+    pub considered: Vec<(Isometry3<f64>, f64, bool)>,
+}
+
+/// Result of [`detect_all_joint`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointDetections {
+    /// Per model: the chosen candidate's index into `candidates`, if any.
+    pub chosen: Vec<Option<usize>>,
+    /// Every candidate (accepted, claiming a region), all models.
+    pub candidates: Vec<JointCandidate>,
+    /// The claimable scene regions: indices into the scene points, per region.
+    pub regions: Vec<Vec<usize>>,
+    /// Sum of the chosen candidates' scores.
+    pub total_score: f64,
+    /// What an independent per-model choice ([`detect`]'s best) would have taken,
+    /// per model, as an index into `candidates` (for comparison).
+    pub independent: Vec<Option<usize>>,
+}
+
+impl JointDetections {
+    /// The chosen detection of model `i`, if any.
+    pub fn detection(&self, i: usize) -> Option<&Detection> {
+        self.chosen
+            .get(i)
+            .copied()
+            .flatten()
+            .map(|k| &self.candidates[k].detection)
+    }
+}
+
+/// Terms of the disagreement between a pose `t` of `model` and the scene (see
+/// [`turn_score`]): `[front RMS, region RMS, front far fraction, region far
+/// fraction]`, the RMS with every distance capped at `cap` (m), the far fractions
+/// counting distances above `far` (m). Front: the visible front model points to the
+/// nearest scene point; region: the scene points `region` to the nearest posed
+/// model point.
+pub fn turn_terms(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    t: &Isometry3<f64>,
+    region: &[usize],
+    cap: f64,
+    far: f64,
+) -> [f64; 4] {
+    let p = &sd.params;
+    let (_, front) = visibility_check(
+        &model.points,
+        t,
+        &sd.points,
+        &sd.viewpoint,
+        p.visibility_cell,
+        p.visibility_tolerance,
+    );
+    let stats = |d2: &mut dyn Iterator<Item = f64>| {
+        let (mut s, mut n, mut f) = (0.0, 0usize, 0usize);
+        for v in d2 {
+            s += v.min(cap * cap);
+            n += 1;
+            f += usize::from(v > far * far);
+        }
+        if n == 0 {
+            (cap, 1.0)
+        } else {
+            ((s / n as f64).sqrt(), f as f64 / n as f64)
+        }
+    };
+    let (fr, ff) = stats(&mut front.iter().map(|&i| {
+        sd.tree
+            .nearest(&(t * model.points[i]))
+            .map_or(f64::INFINITY, |(_, d2)| d2)
+    }));
+    let posed: Vec<Point3<f64>> = model.points.iter().map(|q| t * q).collect();
+    let mtree = KdTree::new(&posed);
+    let (rr, rf) = stats(
+        &mut region
+            .iter()
+            .filter_map(|&i| sd.points.get(i))
+            .map(|q| mtree.nearest(q).map_or(f64::INFINITY, |(_, d2)| d2)),
+    );
+    [fr, rr, ff, rf]
+}
+
+/// How badly a pose disagrees with the scene, to tell a pose from its turned-over
+/// alternatives (lower is better, m): the RMS over the visible front model points of
+/// the distance to the nearest scene point, plus the RMS over the scene points
+/// `region` (indices into the scene; the stone's own points) of the distance to the
+/// nearest point of the posed model, every distance capped at `inlier_distance`,
+/// plus the free-space violation fraction times `inlier_distance`. The second term
+/// sees what the first cannot: scene surface the posed model does not have (its
+/// silhouette or relief differs where the object is not symmetric). With a `support`
+/// plane the object rests on, plus `|`[`support_gap`]`|` capped at `inlier_distance`
+/// (the hidden underside of a turned-over pose sinks into or floats above it).
+pub fn turn_score(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    d: &Detection,
+    region: &[usize],
+    support: Option<&SupportPlane>,
+) -> f64 {
+    let p = &sd.params;
+    let cap2 = p.inlier_distance * p.inlier_distance;
+    let (_, front) = visibility_check(
+        &model.points,
+        &d.transform,
+        &sd.points,
+        &sd.viewpoint,
+        p.visibility_cell,
+        p.visibility_tolerance,
+    );
+    let rms = |s: f64, n: usize| {
+        if n == 0 {
+            p.inlier_distance
+        } else {
+            (s / n as f64).sqrt()
+        }
+    };
+    let s: f64 = front
+        .iter()
+        .map(|&i| {
+            sd.tree
+                .nearest(&(d.transform * model.points[i]))
+                .map_or(cap2, |(_, d2)| d2.min(cap2))
+        })
+        .sum();
+    let mut score = rms(s, front.len()) + d.visibility.violation * p.inlier_distance;
+    if !region.is_empty() {
+        let posed: Vec<Point3<f64>> = model.points.iter().map(|q| d.transform * q).collect();
+        let mtree = KdTree::new(&posed);
+        let s: f64 = region
+            .iter()
+            .filter_map(|&i| sd.points.get(i))
+            .map(|q| mtree.nearest(q).map_or(cap2, |(_, d2)| d2.min(cap2)))
+            .sum();
+        score += rms(s, region.len());
+    }
+    if let Some(pl) = support {
+        score += support_gap(model, &d.transform, pl)
+            .abs()
+            .min(p.inlier_distance);
+    }
+    score
+}
+
+/// A plane the objects rest on (e.g. the table, fitted by RANSAC): unit `normal`
+/// pointing away from the support into the free side and `offset` with
+/// `normal · x + offset = 0` on the plane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportPlane {
+    /// Unit normal, towards the objects.
+    pub normal: Vector3<f64>,
+    /// Plane offset.
+    pub offset: f64,
+}
+
+/// Signed distance (m) of the lowest point of `model` posed by `t` above the support
+/// plane: ≈ 0 for an object resting on it, negative if the pose sinks into it,
+/// positive if it floats.
+pub fn support_gap(model: &ModelFeatures, t: &Isometry3<f64>, pl: &SupportPlane) -> f64 {
+    model
+        .points
+        .iter()
+        .map(|q| pl.normal.dot(&(t * q).coords) + pl.offset)
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Compares the accepted detection `d` with its turned-over alternatives (π about
+/// each of `axes`, see [`turned_over`] and [`principal_axes`], each refined by
+/// [`refine_in_scene`]) and returns the accepted one with the lowest [`turn_score`]:
+/// the detection, the index of the axis it was turned about (`None`: `d` itself) and
+/// its score. `region`: the scene points of the object's region (see [`turn_score`]).
+pub fn resolve_turn(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    icp: &dyn Align,
+    d: &Detection,
+    axes: &[Vector3<f64>],
+    region: &[usize],
+    support: Option<&SupportPlane>,
+) -> Result<TurnCheck> {
+    let s0 = turn_score(model, sd, d, region, support);
+    let mut considered = vec![(d.transform, s0, d.accepted)];
+    let mut kept = (d.clone(), None, s0);
+    for (a, axis) in axes.iter().enumerate() {
+        let t = turned_over(model, &d.transform, axis);
+        let e = refine_in_scene(model, sd, icp, &t, d.votes)?;
+        let ts = turn_score(model, sd, &e, region, support);
+        considered.push((e.transform, ts, e.accepted));
+        if e.accepted && ts < kept.2 {
+            kept = (e, Some(a), ts);
+        }
+    }
+    Ok(TurnCheck {
+        detection: kept.0,
+        turned: kept.1,
+        score: kept.2,
+        considered,
+    })
+}
+
+/// Result of [`resolve_turn`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TurnCheck {
+    /// The kept detection.
+    pub detection: Detection,
+    /// The principal axis the kept pose was turned about (`None`: the given one).
+    pub turned: Option<usize>,
+    /// Its [`turn_score`] (m).
+    pub score: f64,
+    /// Every pose compared: the given one first, then one per axis after ICP, each
+    /// with its [`turn_score`] and whether it passed the acceptance gates.
+    pub considered: Vec<(Isometry3<f64>, f64, bool)>,
+}
+
+/// Scene points explained by the pose `t`: indices of scene points within
+/// `fit_distance` of a visible front point of the posed model.
+fn explained(model: &ModelFeatures, sd: &SceneDescription, t: &Isometry3<f64>) -> Vec<usize> {
+    let p = &sd.params;
+    let (_, front) = visibility_check(
+        &model.points,
+        t,
+        &sd.points,
+        &sd.viewpoint,
+        p.visibility_cell,
+        p.visibility_tolerance,
+    );
+    let posed: Vec<Point3<f64>> = front.iter().map(|&i| t * model.points[i]).collect();
+    if posed.is_empty() {
+        return Vec::new();
+    }
+    let mtree = KdTree::new(&posed);
+    // only scene points near the model can be explained
+    let c = crate::types::centroid(&posed);
+    let r = posed.iter().map(|q| (q - c).norm()).fold(0.0, f64::max) + p.fit_distance;
+    let mut near = Vec::new();
+    sd.tree.radius(&c, r, &mut near);
+    near.into_iter()
+        .filter(|&i| {
+            mtree
+                .nearest(&sd.points[i])
+                .is_some_and(|(_, d2)| d2 <= p.fit_distance * p.fit_distance)
+        })
+        .collect()
+}
+
+/// The region (label of `labels`, `< n_regions`) holding most of the scene points
+/// the pose `t` explains, and how many of them; `None` if it explains none.
+fn claimed_region(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    t: &Isometry3<f64>,
+    labels: &[usize],
+    n_regions: usize,
+) -> Option<(usize, usize)> {
+    let mut count = vec![0usize; n_regions];
+    for i in explained(model, sd, t) {
+        if let Some(c) = labels.get(i).and_then(|&l| count.get_mut(l)) {
+            *c += 1;
+        }
+    }
+    count
+        .into_iter()
+        .enumerate()
+        .max_by_key(|&(_, n)| n)
+        .filter(|&(_, n)| n > 0)
+}
+
+/// Chooses at most one candidate per model and at most one per region so that the
+/// sum of the chosen scores is the largest (exact: depth-first search over the
+/// models with a bound from each remaining model's best score). `candidates` are
+/// (model, region, score) with `model < n_models`; non-positive scores are never
+/// chosen. Returns the chosen candidate index per model and the total.
+pub fn assign_one_to_one(
+    candidates: &[(usize, usize, f64)],
+    n_models: usize,
+) -> (Vec<Option<usize>>, f64) {
+    let mut per_model: Vec<Vec<usize>> = vec![Vec::new(); n_models];
+    for (k, &(m, _, s)) in candidates.iter().enumerate() {
+        if m < n_models && s > 0.0 && s.is_finite() {
+            per_model[m].push(k);
+        }
+    }
+    for v in &mut per_model {
+        v.sort_by(|&a, &b| candidates[b].2.total_cmp(&candidates[a].2));
+    }
+    // bound[m] = the sum of the best scores of models m.. (each alone)
+    let mut bound = vec![0.0; n_models + 1];
+    for m in (0..n_models).rev() {
+        bound[m] = bound[m + 1] + per_model[m].first().map_or(0.0, |&k| candidates[k].2);
+    }
+    struct Search<'a> {
+        c: &'a [(usize, usize, f64)],
+        per_model: &'a [Vec<usize>],
+        bound: &'a [f64],
+        used: Vec<usize>,
+        pick: Vec<Option<usize>>,
+        best: (Vec<Option<usize>>, f64),
+    }
+    impl Search<'_> {
+        fn go(&mut self, m: usize, total: f64) {
+            if m == self.per_model.len() {
+                if total > self.best.1 {
+                    self.best = (self.pick.clone(), total);
+                }
+                return;
+            }
+            if total + self.bound[m] <= self.best.1 {
+                return;
+            }
+            let pm = self.per_model;
+            for &k in &pm[m] {
+                let region = self.c[k].1;
+                if self.used.contains(&region) {
+                    continue;
+                }
+                self.used.push(region);
+                self.pick[m] = Some(k);
+                self.go(m + 1, total + self.c[k].2);
+                self.pick[m] = None;
+                self.used.pop();
+            }
+            self.go(m + 1, total);
+        }
+    }
+    let mut s = Search {
+        c: candidates,
+        per_model: &per_model,
+        bound: &bound,
+        used: Vec::new(),
+        pick: vec![None; n_models],
+        best: (vec![None; n_models], 0.0),
+    };
+    s.go(0, 0.0);
+    s.best
+}
+
+/// Detects every model of `models` in one prepared scene and assigns them one to
+/// one: every accepted refined hypothesis of every model (optionally with its
+/// turned-over alternatives, see [`JointParams::turn_alternatives`]) becomes a
+/// candidate claiming one scene region, and [`assign_one_to_one`] chooses the joint
+/// assignment (each region claimed by at most one model, each model at most once)
+/// with the largest total score ([`JointCandidate::score`]). Uses only the scene
+/// and the models.
+pub fn detect_all_joint(
+    models: &[ModelFeatures],
+    sd: &SceneDescription,
+    icp: &dyn Align,
+    jp: &JointParams,
+) -> Result<JointDetections> {
+    let valid = jp.region_tolerance > 0.0
+        && jp.region_tolerance.is_finite()
+        && jp.duplicate_distance >= 0.0
+        && jp.duplicate_distance.is_finite()
+        && jp.duplicate_angle >= 0.0
+        && jp.duplicate_angle.is_finite();
+    if !valid {
+        return Err(PcError::InvalidParam(format!(
+            "joint detection parameters invalid: {jp:?}"
+        )));
+    }
+    let clusters = crate::cluster::euclidean_clustering(
+        &sd.points,
+        &crate::cluster::ClusterParams {
+            tolerance: jp.region_tolerance,
+            min_points: jp.min_region_points.max(1),
+            max_points: usize::MAX,
+        },
+    )?;
+    let mut label = vec![usize::MAX; sd.points.len()];
+    for (r, c) in clusters.clusters.iter().enumerate() {
+        for &i in c {
+            label[i] = r;
+        }
+    }
+    let mut candidates: Vec<JointCandidate> = Vec::new();
+    let mut independent = vec![None; models.len()];
+    for (m, model) in models.iter().enumerate() {
+        let report = detect_in_scene(model, sd, icp)?;
+        let axes = principal_axes(model);
+        let first = candidates.len();
+        for d in report.refined.iter().filter(|d| d.accepted) {
+            let Some(r0) = claimed_region(model, sd, &d.transform, &label, clusters.clusters.len())
+            else {
+                continue;
+            };
+            let own = &clusters.clusters[r0.0];
+            let tc = if jp.turn_alternatives {
+                resolve_turn(model, sd, icp, d, &axes, own, jp.support.as_ref())?
+            } else {
+                let s = turn_score(model, sd, d, own, jp.support.as_ref());
+                TurnCheck {
+                    detection: d.clone(),
+                    turned: None,
+                    score: s,
+                    considered: vec![(d.transform, s, d.accepted)],
+                }
+            };
+            let det = tc.detection.clone();
+            let dup = candidates[first..].iter().any(|c| {
+                (c.detection.transform.translation.vector - det.transform.translation.vector).norm()
+                    <= jp.duplicate_distance
+                    && c.detection
+                        .transform
+                        .rotation
+                        .angle_to(&det.transform.rotation)
+                        <= jp.duplicate_angle
+            });
+            if dup {
+                continue;
+            }
+            let Some((region, n)) =
+                claimed_region(model, sd, &det.transform, &label, clusters.clusters.len())
+            else {
+                continue;
+            };
+            let score = n as f64 / clusters.clusters[region].len() as f64 + det.fit_ratio;
+            candidates.push(JointCandidate {
+                model: m,
+                detection: det,
+                region,
+                score,
+                turned: tc.turned,
+                turn_score: tc.score,
+                considered: tc.considered,
+            });
+        }
+        // what `detect` alone would take: the best fit ratio among this model's
+        // candidates
+        independent[m] = (first..candidates.len()).max_by(|&a, &b| {
+            candidates[a]
+                .detection
+                .fit_ratio
+                .total_cmp(&candidates[b].detection.fit_ratio)
+        });
+    }
+    let triples: Vec<(usize, usize, f64)> = candidates
+        .iter()
+        .map(|c| (c.model, c.region, c.score))
+        .collect();
+    let (chosen, total_score) = assign_one_to_one(&triples, models.len());
+    Ok(JointDetections {
+        chosen,
+        candidates,
+        regions: clusters.clusters,
+        total_score,
+        independent,
     })
 }
 
@@ -921,6 +1482,190 @@ mod tests {
         // the plain front is unaffected by the missing half
         let (_, front) = visibility_check(&model, &id, &half, &vp, 0.004, 0.0025);
         assert_eq!(front.len(), model.len());
+    }
+
+    /// Every assignment of at most one candidate per model and per region, by brute
+    /// force: the best total.
+    fn brute_force(c: &[(usize, usize, f64)], n_models: usize) -> f64 {
+        fn go(c: &[(usize, usize, f64)], m: usize, n: usize, used: &mut Vec<usize>) -> f64 {
+            if m == n {
+                return 0.0;
+            }
+            let mut best = go(c, m + 1, n, used);
+            for &(cm, r, s) in c {
+                if cm == m && s > 0.0 && !used.contains(&r) {
+                    used.push(r);
+                    best = best.max(s + go(c, m + 1, n, used));
+                    used.pop();
+                }
+            }
+            best
+        }
+        go(c, 0, n_models, &mut Vec::new())
+    }
+
+    #[test]
+    fn joint_assignment_beats_the_greedy_per_model_choice() {
+        // model 0 fits region 0 (a neighbour's stone) a little better than its own
+        // region 1; model 1 fits only region 0, its own. Each model alone takes
+        // region 0; the joint assignment gives region 0 to model 1 and region 1 to
+        // model 0.
+        let c: [(usize, usize, f64); 5] = [
+            (0, 0, 1.8),
+            (0, 1, 1.5),
+            (1, 0, 1.7),
+            (2, 2, 1.0),
+            (2, 0, 1.2),
+        ];
+        let greedy: Vec<usize> = (0..3)
+            .map(|m| {
+                let best = c
+                    .iter()
+                    .filter(|x| x.0 == m)
+                    .max_by(|a, b| a.2.total_cmp(&b.2))
+                    .map(|x| x.1);
+                best.unwrap_or(usize::MAX)
+            })
+            .collect();
+        assert_eq!(greedy, vec![0, 0, 0], "every model alone claims region 0");
+        let (pick, total) = assign_one_to_one(&c, 3);
+        assert_eq!(pick, vec![Some(1), Some(2), Some(3)]);
+        assert!((total - 4.2).abs() < 1e-12);
+        // a model with no candidate stays unassigned; bad scores are never chosen
+        let (pick, total) = assign_one_to_one(&[(1, 0, 1.0), (0, 1, f64::NAN), (0, 2, -1.0)], 3);
+        assert_eq!(pick, vec![None, Some(0), None]);
+        assert_eq!(total, 1.0);
+    }
+
+    #[test]
+    fn joint_assignment_is_exact_on_random_cases() {
+        // deterministic pseudo-random instances against brute force
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x
+        };
+        for _ in 0..200 {
+            let n_models = 1 + (next() % 6) as usize;
+            let n_regions = 1 + (next() % 7) as usize;
+            let c: Vec<(usize, usize, f64)> = (0..(next() % 14))
+                .map(|_| {
+                    (
+                        (next() % n_models as u64) as usize,
+                        (next() % n_regions as u64) as usize,
+                        (next() % 1000) as f64 / 500.0,
+                    )
+                })
+                .collect();
+            let (pick, total) = assign_one_to_one(&c, n_models);
+            assert!((total - brute_force(&c, n_models)).abs() < 1e-9, "{c:?}");
+            // the pick is feasible and sums to the total
+            let mut regions: Vec<usize> = pick.iter().flatten().map(|&k| c[k].1).collect();
+            let sum: f64 = pick.iter().flatten().map(|&k| c[k].2).sum();
+            assert!((sum - total).abs() < 1e-9);
+            for (m, k) in pick.iter().enumerate() {
+                assert!(k.is_none_or(|k| c[k].0 == m));
+            }
+            regions.sort_unstable();
+            let n = regions.len();
+            regions.dedup();
+            assert_eq!(regions.len(), n, "a region claimed twice: {c:?} {pick:?}");
+        }
+    }
+
+    /// A near-symmetric slab (8 x 5 x 2 cm, every face sampled at 1 mm) with a low
+    /// bump on one end of its top face: turned over about its long axis it shows its
+    /// flat bottom where the bump should be.
+    fn bumped_slab() -> Vec<Point3<f64>> {
+        let (a, b, h) = (0.04, 0.025, 0.01);
+        let bump = |x: f64, y: f64| {
+            let r2 = (x - 0.025).powi(2) + y * y;
+            0.004 * (-r2 / 0.0001).exp()
+        };
+        let mut v = Vec::new();
+        let n = |l: f64| (2.0 * l / 0.001) as usize;
+        for i in 0..=n(a) {
+            for j in 0..=n(b) {
+                let (x, y) = (-a + i as f64 * 0.001, -b + j as f64 * 0.001);
+                v.push(Point3::new(x, y, h + bump(x, y)));
+                v.push(Point3::new(x, y, -h));
+            }
+        }
+        for i in 0..=n(a) {
+            for k in 1..n(h) {
+                let (x, z) = (-a + i as f64 * 0.001, -h + k as f64 * 0.001);
+                v.push(Point3::new(x, -b, z));
+                v.push(Point3::new(x, b, z));
+            }
+        }
+        for j in 1..n(b) {
+            for k in 1..n(h) {
+                let (y, z) = (-b + j as f64 * 0.001, -h + k as f64 * 0.001);
+                v.push(Point3::new(-a, y, z));
+                v.push(Point3::new(a, y, z));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_turned_over_fit_is_replaced_by_the_right_side_up_pose() {
+        let d = DetectionParams {
+            min_fit_ratio: 0.5,
+            ..Default::default()
+        };
+        let model = bumped_slab();
+        let m = ModelFeatures::new(&model, &d).unwrap();
+        let vp = Point3::new(0.05, -0.1, 0.5);
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.01, 0.02, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.3),
+        );
+        // the scene: what the viewpoint sees of the slab at the truth
+        let posed: Vec<Point3<f64>> = model.iter().map(|q| truth * q).collect();
+        let (_, front) = visibility_check(&model, &truth, &posed, &vp, 0.004, 0.0025);
+        let scene: Vec<Point3<f64>> = front.iter().map(|&i| posed[i]).collect();
+        let sd = SceneDescription::new(&scene, &vp, &d).unwrap();
+        let axes = principal_axes(&m);
+        assert!(axes[0].x.abs() > 0.99, "the long axis first: {axes:?}");
+        // the slab turned over about its long axis: its flat bottom up, the bump hidden
+        let wrong = turned_over(&m, &truth, &axes[0]);
+        let dw = verify_in_scene(&m, &sd, &wrong, 0);
+        let dt = verify_in_scene(&m, &sd, &truth, 0);
+        assert!(dt.accepted, "{dt:?}");
+        let all: Vec<usize> = (0..scene.len()).collect();
+        for region in [&[][..], &all[..]] {
+            let (st, sw) = (
+                turn_score(&m, &sd, &dt, region, None),
+                turn_score(&m, &sd, &dw, region, None),
+            );
+            assert!(st < 0.2 * sw, "{st} {sw}");
+        }
+        // the check finds the right side up from the turned-over pose
+        let tc = resolve_turn(&m, &sd, &NoIcp, &dw, &axes, &all, None).unwrap();
+        assert_eq!(tc.turned, Some(0));
+        assert!(tc.detection.accepted);
+        assert_eq!(tc.considered.len(), 4);
+        assert_eq!(tc.considered[0].0, wrong);
+        let e = tc.detection.transform.inverse() * truth;
+        assert!(e.translation.vector.norm() < 1e-9 && e.rotation.angle() < 1e-9);
+        assert!(tc.score < 2e-4, "{}", tc.score);
+        // and keeps a pose that is already right
+        let tc = resolve_turn(&m, &sd, &NoIcp, &dt, &axes, &all, None).unwrap();
+        assert_eq!((tc.turned, tc.detection.transform), (None, truth));
+        // the slab rests on z = -0.01: the true pose touches it, the pose lifted by
+        // 3 mm floats and scores worse by the gap
+        let table = SupportPlane {
+            normal: Vector3::z(),
+            offset: 0.01,
+        };
+        assert!(support_gap(&m, &truth, &table).abs() < 1e-9);
+        let up = Isometry3::translation(0.0, 0.0, 0.003) * truth;
+        assert!((support_gap(&m, &up, &table) - 0.003).abs() < 1e-9);
+        let with = turn_score(&m, &sd, &dt, &all, Some(&table));
+        assert!((with - turn_score(&m, &sd, &dt, &all, None)).abs() < 1e-9);
     }
 
     /// An aligner that returns the initial guess (the hypotheses are then verified as given).
