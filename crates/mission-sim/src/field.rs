@@ -215,26 +215,19 @@ impl Robot {
         scan: &[Point3<f64>],
         guess: &Isometry3<f64>,
     ) -> Option<(Isometry3<f64>, f64)> {
-        if scan.len() < 30 || samples.len() < 10 {
-            return None;
-        }
-        // keep the scan points near the model at the guess (neighbours and ground go)
-        let world_samples: Vec<Point3<f64>> = samples.iter().map(|p| guess * p).collect();
-        let tree = icp_slam::PointTree::new(&world_samples).ok()?;
-        let near: Vec<Point3<f64>> = scan
-            .iter()
-            .filter(|p| tree.nearest(p).1.sqrt() < 0.2)
-            .copied()
-            .collect();
-        if near.len() < 30 {
-            return None;
-        }
-        // source: scan (partial view), target: the full model surface (model frame)
-        let r = self.icp.refine(&near, samples, &guess.inverse()).ok()?;
-        let ok = r.rmse < 0.05
-            && r.inlier_ratio > 0.5
-            && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
-        ok.then(|| (r.transform.inverse(), r.rmse))
+        relocalize_with(&self.icp, samples, scan, guess)
+    }
+
+    /// [`Robot::relocalize`] from the guess and from 23 more orientations about the model's
+    /// centre; see [`relocalize_multistart`].
+    pub fn relocalize_multistart(
+        &self,
+        samples: &[Point3<f64>],
+        scan: &[Point3<f64>],
+        guess: &Isometry3<f64>,
+        accept: impl Fn(&Isometry3<f64>) -> bool,
+    ) -> Option<(Isometry3<f64>, f64)> {
+        relocalize_multistart(&self.icp, samples, scan, guess, accept)
     }
 
     /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model
@@ -242,6 +235,110 @@ impl Robot {
     pub fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
         crate::grasping::jaw_faces(&self.gripper, theta, fr)
     }
+}
+
+/// ICP of a stone model (`samples`, model frame) onto `scan` (world) from `guess`: the
+/// refined `t_map_model` and its RMSE, or `None` when too few points are near the model or
+/// the fit is poor (RMSE ≥ 5 cm, inliers ≤ 50 %).
+pub fn relocalize_with(
+    icp: &IcpAlign,
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+) -> Option<(Isometry3<f64>, f64)> {
+    if scan.len() < 30 || samples.len() < 10 {
+        return None;
+    }
+    // keep the scan points near the model at the guess (neighbours and ground go)
+    let world_samples: Vec<Point3<f64>> = samples.iter().map(|p| guess * p).collect();
+    let tree = icp_slam::PointTree::new(&world_samples).ok()?;
+    let near: Vec<Point3<f64>> = scan
+        .iter()
+        .filter(|p| tree.nearest(p).1.sqrt() < 0.2)
+        .copied()
+        .collect();
+    if near.len() < 30 {
+        return None;
+    }
+    // source: scan (partial view), target: the full model surface (model frame)
+    let r = icp.refine(&near, samples, &guess.inverse()).ok()?;
+    let ok = r.rmse < 0.05
+        && r.inlier_ratio > 0.5
+        && !matches!(r.status, icp_slam::IcpStatus::TooFewCorrespondences { .. });
+    ok.then(|| (r.transform.inverse(), r.rmse))
+}
+
+/// The 24 rotations that map the principal axes of `samples` onto themselves up to sign
+/// and order (the rotation group of a box), as rotations in the model frame (about the
+/// samples' centroid when conjugated with its translation); the identity first.
+pub fn principal_box_rotations(samples: &[Point3<f64>]) -> Vec<UnitQuaternion<f64>> {
+    let n = samples.len().max(1) as f64;
+    let c = samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let cov = samples.iter().fold(nalgebra::Matrix3::zeros(), |a, p| {
+        a + (p.coords - c) * (p.coords - c).transpose()
+    }) / n;
+    let mut axes = cov.symmetric_eigen().eigenvectors;
+    if axes.determinant() < 0.0 {
+        axes.column_mut(2).neg_mut();
+    }
+    let r_pa = UnitQuaternion::from_matrix(&axes);
+    let mut out = vec![UnitQuaternion::identity()];
+    for perm in [
+        [0, 1, 2],
+        [1, 2, 0],
+        [2, 0, 1],
+        [1, 0, 2],
+        [0, 2, 1],
+        [2, 1, 0],
+    ] {
+        for signs in 0..8u8 {
+            let mut m = nalgebra::Matrix3::zeros();
+            for (row, &col) in perm.iter().enumerate() {
+                m[(row, col)] = if signs >> row & 1 == 1 { -1.0 } else { 1.0 };
+            }
+            if m.determinant() < 0.0 {
+                continue;
+            }
+            let g = r_pa * UnitQuaternion::from_matrix(&m) * r_pa.inverse();
+            if g.angle() > 1e-6 {
+                out.push(g);
+            }
+        }
+    }
+    out
+}
+
+/// [`relocalize_with`] from `guess` and from `guess` turned about the samples' centroid by each
+/// of [`principal_box_rotations`] (24 starts): ICP alone keeps a wrong orientation when the
+/// guess is more than a few tens of degrees off, e.g. after a placed stone tipped over.
+/// Results that `accept` rejects (e.g. a model deep in the terrain) are dropped; of the
+/// rest the lowest RMSE wins, and within 2 mm of it the one closest in rotation to `guess`.
+pub fn relocalize_multistart(
+    icp: &IcpAlign,
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+    accept: impl Fn(&Isometry3<f64>) -> bool,
+) -> Option<(Isometry3<f64>, f64)> {
+    let n = samples.len().max(1) as f64;
+    let c = Translation3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+    let fits: Vec<(Isometry3<f64>, f64)> = principal_box_rotations(samples)
+        .iter()
+        .filter_map(|r| {
+            // turned about the samples' centroid
+            let start = guess * c * r * c.inverse();
+            relocalize_with(icp, samples, scan, &start)
+        })
+        .filter(|(t, _)| accept(t))
+        .collect();
+    let best = fits.iter().map(|f| f.1).fold(f64::INFINITY, f64::min);
+    fits.into_iter()
+        .filter(|f| f.1 <= best + 0.002)
+        .min_by(|a, b| {
+            let da = a.0.rotation.angle_to(&guess.rotation);
+            let db = b.0.rotation.angle_to(&guess.rotation);
+            da.total_cmp(&db)
+        })
 }
 
 impl World {

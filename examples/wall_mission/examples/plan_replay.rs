@@ -11,6 +11,7 @@
 //! (`max_physics_candidates` 12, `w_rotation` 0; `phys12`, `wrot0`: only one of the two);
 //! `truth-meshes` = the simulated stones'
 //! exact meshes (placed ones at their true poses) instead of the reconstructions;
+//! `truth-poses` = the placed stones' reconstructions at their true poses (pose error only);
 //! `truth-ground` = the site's terrain instead of the LiDAR terrain map; `hulls` = the
 //! reconstructions' convex hulls; `no-icp` = the planner's built-in ports instead of the
 //! mission's ICP port; `standalone` = defaults + truth meshes + truth ground + no ICP port
@@ -137,6 +138,14 @@ fn main() {
             "truth-inventory" => (
                 ReplayInputs {
                     truth_inventory: true,
+                    ..base
+                },
+                mc,
+                true,
+            ),
+            "truth-poses" => (
+                ReplayInputs {
+                    truth_placed_poses: true,
                     ..base
                 },
                 mc,

@@ -103,7 +103,7 @@ pub struct WallMissionConfig {
     pub grasp_samples: usize,
     /// Reconstruction grid cell, m.
     pub recon_cell: f64,
-    /// Physics colliders of the stones.
+    /// Physics colliders of the stones (default V-HACD, `--decomposition hull|vhacd`).
     pub decomposition: Decomposition,
     /// Wall planner candidates settled in physics per batch (drystone-planner's
     /// `max_physics_candidates`). 12 = the planner's default since session 9: with 4
@@ -136,6 +136,15 @@ pub struct WallMissionConfig {
     /// stones that moved less than 0.15 m. Off = session 6's behaviour (all rescan points,
     /// measured poses as they came).
     pub consistent_as_built: bool,
+    /// Refine a placed stone's pose by ICP from the planned pose and from 23 more
+    /// orientations about the model's centroid (the box rotations of its principal axes,
+    /// `mission_sim::field::relocalize_multistart`), keeping the best fit whose model does
+    /// not sink more than 5 cm into the terrain map. A stone that tipped over on release
+    /// is otherwise believed at a wrong orientation (session 11: 130°–155° on seed 4).
+    /// Default off: on seeds 4 and 5 (12 stones) it mended one of four placed poses
+    /// (155° → 91°) and broke another (5° → 174°), as the lowest RMSE of a partial view
+    /// often belongs to a symmetric flip. Off = ICP from the planned pose only.
+    pub place_icp_multistart: bool,
     /// Close the spin scan's holes under the jaws and the palm with the scan's convex
     /// hull before reconstructing ([`gripper_hole_fill`], gap 1 cell, 0.2 m around the
     /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
@@ -172,7 +181,10 @@ impl Default for WallMissionConfig {
             wall: [5.0, 3.0, 1.6, 0.9],
             grasp_samples: 600,
             recon_cell: 0.04,
-            decomposition: Decomposition::ConvexHull,
+            // V-HACD (session 11): 12-stone runs on seeds 4 and 5 took 3:57 and 3:36
+            // against 5:24 and 2:32 with one hull, settle medians 1.7 / 0.8 s against
+            // 4.1 / 2.6 s (mission-sim README, session 11)
+            decomposition: Decomposition::default(),
             planner_physics_candidates: 12,
             planner_rotation_weight: 0.5,
             max_grasp_attempts: 3,
@@ -185,6 +197,7 @@ impl Default for WallMissionConfig {
             // only; `cargo run --release -p wall_mission --example flip_zone_reach`)
             flip_zone: [-0.846, -4.420],
             consistent_as_built: true,
+            place_icp_multistart: false,
             fill_gripper_holes: true,
             stock_rings: false,
             stock_gap: 0.5,
@@ -950,6 +963,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             &plan.t_world_stone,
             flip_params.as_ref(),
             cfg.consistent_as_built.then_some(&terrain),
+            cfg.place_icp_multistart.then_some(&terrain),
             &mut rec,
             &mut stimer,
         );
@@ -2092,6 +2106,7 @@ fn place_stone(
     t_target: &Isometry3<f64>,
     flip: Option<&flip::FlipParams>,
     own_points: Option<&ElevationMap>,
+    multistart: Option<&ElevationMap>,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
 ) -> Result<bool, MissionError> {
@@ -2258,7 +2273,16 @@ fn place_stone(
         Some(terrain) => placed_stone_points(&scan, terrain, &models, 0.05, 0.04),
         None => scan.clone(),
     };
-    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &own, t_target) {
+    let fit = match multistart {
+        Some(terrain) => ctx
+            .robot
+            .relocalize_multistart(&inv.samples, &own, t_target, |t| {
+                let pts: Vec<Point3<f64>> = inv.samples.iter().map(|p| t * p).collect();
+                terrain_penetration(&pts, terrain) < 0.05
+            }),
+        None => ctx.robot.relocalize(&inv.samples, &own, t_target),
+    };
+    if let Some((t, _)) = fit {
         refined = t;
         refined_ok = true;
     } else {

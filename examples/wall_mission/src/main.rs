@@ -9,10 +9,11 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use mission_sim::cli::Cli;
+use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -39,6 +40,13 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--stock-gap" => cfg.stock_gap = cli.value()?,
             "--no-flip-grasp-port" => cfg.flip_grasp_port = false,
             "--planner-smoothing" => cfg.planner_mesh_smoothing = cli.value()?,
+            "--decomposition" => {
+                cfg.decomposition = cli.choice(&[
+                    ("hull", Decomposition::ConvexHull),
+                    ("vhacd", Decomposition::default()),
+                ])?
+            }
+            "--multistart-icp" => cfg.place_icp_multistart = true,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

@@ -155,6 +155,10 @@ pub struct ReplayInputs {
     pub truth_ground: bool,
     /// The convex hulls of the reconstructions instead of the reconstructions.
     pub hulls: bool,
+    /// The placed stones' reconstructions (as the robot built them) at their true poses
+    /// instead of their believed ones: separates the pose error of the as-built state
+    /// from its mesh error.
+    pub truth_placed_poses: bool,
 }
 
 /// A pose from (x, y, z, qx, qy, qz, qw).
@@ -199,11 +203,19 @@ impl PlanDump {
             None
         };
         let terrain = self.terrain.map(heights.as_deref())?;
-        let stone = |d: &DumpStone, truth: bool| -> Result<(WallStone, Isometry3<f64>), String> {
+        let stone = |d: &DumpStone,
+                     truth: bool,
+                     truth_pose: bool|
+         -> Result<(WallStone, Isometry3<f64>), String> {
             let (mesh, pose) = if truth {
                 match (&d.truth, &d.t_world_truth) {
                     (Some(m), Some(p)) => (m, *p),
                     _ => return Err(format!("{}: no truth in the dump", d.id)),
+                }
+            } else if truth_pose {
+                match &d.t_world_truth {
+                    Some(p) => (&d.believed, *p),
+                    None => return Err(format!("{}: no true pose in the dump", d.id)),
                 }
             } else {
                 (&d.believed, d.t_world_believed)
@@ -230,7 +242,7 @@ impl PlanDump {
         };
         let mut placed = Vec::new();
         for d in &self.placed {
-            match stone(d, inputs.truth_placed) {
+            match stone(d, inputs.truth_placed, inputs.truth_placed_poses) {
                 Ok((w, t)) => placed.push(PlacedWallStone {
                     stone: w,
                     t_world_stone: t,
@@ -240,7 +252,7 @@ impl PlanDump {
         }
         let mut stones = Vec::new();
         for d in &self.stones {
-            match stone(d, inputs.truth_inventory) {
+            match stone(d, inputs.truth_inventory, false) {
                 Ok((w, _)) => stones.push(w),
                 Err(e) => notes.push(format!("inventory stone left out: {e}")),
             }
