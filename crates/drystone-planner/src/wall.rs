@@ -305,7 +305,8 @@ pub struct WallConfig {
     /// for `final_check_time` with sleeping disabled (rapier puts a slowly creeping
     /// stone to sleep, which stops it); displacements count from the first start. A
     /// stone that already creeps in the as-built wall then fails every candidate
-    /// instead of being subtracted away. Default off.
+    /// instead of being subtracted away. Default on (session 11; off = session 10's
+    /// check against the wall alone).
     pub final_check_absolute: bool,
     /// Largest late speed of any stone in the absolute long check (m/s; 0.0005 =
     /// 2.5 mm in 5 s).
@@ -520,7 +521,7 @@ impl Default for WallConfig {
             final_check_time: 5.0,
             max_final_move: 0.01,
             final_check_candidates: 3,
-            final_check_absolute: false,
+            final_check_absolute: true,
             max_final_creep: 0.0005,
             face_quads: true,
             polygon_contacts: true,

@@ -2759,6 +2759,62 @@ mod tests {
     }
 
     #[test]
+    fn the_absolute_long_check_sees_a_sliding_stone_the_relative_one_subtracts() {
+        use crate::mesh::StoneMesh;
+        use crate::wall::PlacedWallStone;
+        let slope = 35f64.to_radians(); // tan 35° = 0.70 > friction 0.6: it slides
+        let mut terrain = ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.1, 0.0).unwrap();
+        for iy in 0..terrain.ny {
+            for ix in 0..terrain.nx {
+                let x = terrain.x0 + ix as f64 * terrain.cell;
+                terrain.heights[ix + terrain.nx * iy] = (-x).max(0.0) * slope.tan();
+            }
+        }
+        let cube = StoneMesh::cuboid(Vector3::new(0.6, 0.5, 0.4));
+        let slider = WallStone::new("slider", &cube, 2700.0).unwrap();
+        let n = Vector3::new(slope.sin(), 0.0, slope.cos());
+        let on_slope = Point3::new(-1.5, 0.0, 1.5 * slope.tan()) + n * 0.203;
+        let t_slide = Isometry3::from_parts(
+            Translation3::from(on_slope.coords),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), slope),
+        );
+        let as_built = AsBuilt {
+            terrain,
+            placed: vec![PlacedWallStone {
+                t_world_stone: slider.mesh_pose(&t_slide),
+                stone: slider,
+            }],
+        };
+        // the candidate rests on the flat part, far from the slide
+        let cand = WallStone::new("cand", &cube, 2700.0).unwrap();
+        let t_cand = Isometry3::translation(2.3, 0.0, 0.202);
+        let long = WallConfig {
+            settle_time: 3.0,
+            ..WallConfig::default()
+        };
+        let base = baseline_moves(&as_built, &long).unwrap();
+        assert!(base.moves[0] > 0.03, "the slider slides: {:?}", base.moves);
+        let rel = verify_whole_wall(&as_built, &base, &cand, &t_cand, &long, None).unwrap();
+        assert!(
+            rel.0 < 0.01,
+            "relative: the slide is subtracted away: {rel:?}"
+        );
+        let none = Baseline {
+            moves: Vec::new(),
+            speeds: Vec::new(),
+        };
+        let abs = verify_whole_wall(&as_built, &none, &cand, &t_cand, &long, Some(1.5)).unwrap();
+        assert!(abs.0 > 0.03, "absolute: the slide counts: {abs:?}");
+        // the candidate alone on flat ground passes the absolute check
+        let flat = AsBuilt {
+            terrain: ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.1, 0.0).unwrap(),
+            placed: Vec::new(),
+        };
+        let alone = verify_whole_wall(&flat, &none, &cand, &t_cand, &long, Some(1.5)).unwrap();
+        assert!(alone.0 < 0.005 && alone.1 < 5e-4, "{alone:?}");
+    }
+
+    #[test]
     fn narrow_holes_are_skipped_and_open_stretches_and_stones_are_not() {
         let target = WallTarget::double_faced(5.0, 3.0, 1.6, 0.9, Isometry3::identity()).unwrap();
         let f = &target.faces[0];
