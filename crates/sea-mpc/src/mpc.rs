@@ -274,6 +274,7 @@ pub struct Mpc<const NX: usize, const NU: usize = 6> {
     lq_ws: lq::LqWorkspace<NX, NU>,
     disturbance: SVector<f64, 6>,
     feedforward: Option<Arc<FeedforwardPlan>>,
+    last_divergence: Option<String>,
 }
 
 /// MPC with torque input.
@@ -353,6 +354,7 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
             config,
             frame,
             last_t: None,
+            last_divergence: None,
             jac: DMatrix::zeros(6, 6),
             refs: Vec::with_capacity(n + 1),
             qbuf: DVector::zeros(6),
@@ -405,6 +407,12 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         }
         self.disturbance = *tau_d;
         Ok(())
+    }
+
+    /// Why the last update that returned [`MpcStatus::Diverged`] failed (the solver's
+    /// error message), if one did.
+    pub fn last_divergence(&self) -> Option<&str> {
+        self.last_divergence.as_deref()
     }
 
     /// The disturbance torque currently used by the prediction model.
@@ -838,8 +846,9 @@ impl<const NX: usize, const NU: usize> Mpc<NX, NU> {
         match self.rti(t, x, reference, n) {
             Ok(out) => Ok(out),
             Err(e @ (SeaMpcError::NonFinite { .. } | SeaMpcError::Dimension { .. })) => Err(e),
-            Err(_) => {
+            Err(e) => {
                 self.last_t = None;
+                self.last_divergence = Some(e.to_string());
                 Ok(MpcOutput {
                     u0: SVector::zeros(),
                     gain: SMatrix::zeros(),

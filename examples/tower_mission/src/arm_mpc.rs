@@ -139,6 +139,21 @@ impl TaskReference for Path {
     }
 }
 
+/// [`MpcArm::path_check`]: the sampling period of the reference path (s).
+pub const PATH_CHECK_DT_S: f64 = 0.05;
+/// [`MpcArm::path_check`]: the smallest singular value of the `ee` Jacobian (m or rad per
+/// rad) a carry's path may come to.
+pub const PATH_MIN_SIGMA: f64 = 0.02;
+
+/// What [`MpcArm::path_check`] found on an executable path.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PathCheck {
+    /// Smallest singular value of the `ee` Jacobian along the path.
+    pub min_sigma: f64,
+    /// Largest joint speed of the IK solutions along the path (rad/s).
+    pub max_joint_speed: f64,
+}
+
 /// What the tracking did.
 pub struct Tracking {
     /// The TCP pose the plant reached at the end of the hold (world).
@@ -241,6 +256,89 @@ impl MpcArm {
         }
     }
 
+    /// The reference of a carry from the TCP pose `pick` to `place` (world): `ee`
+    /// poses in the arm's base frame through the pick, the lift above it, the point
+    /// above the place and the place.
+    fn path(&self, pick: &Isometry3<f64>, place: &Isometry3<f64>) -> Path {
+        let top = pick.translation.z.max(place.translation.z) + LIFT_M;
+        let lift = |t: &Isometry3<f64>, z: f64| {
+            let mut l = *t;
+            l.translation.z = z;
+            l
+        };
+        let tcp_path = [
+            *pick,
+            lift(pick, (pick.translation.z + LIFT_M).max(top)),
+            lift(place, top),
+            *place,
+        ];
+        let to_ee =
+            |t: &Isometry3<f64>| self.t_world_base.inverse() * t * self.t_flange_tcp.inverse();
+        Path {
+            poses: tcp_path.iter().map(to_ee).collect(),
+            segment: SEGMENT_S,
+        }
+    }
+
+    /// Checks, before a carry, that the nominal arm can follow its whole reference
+    /// path from the joint angles `q_pick` (not only its two ends, which the grasp's
+    /// IK checks): the path is sampled every [`PATH_CHECK_DT_S`], each sample solved
+    /// by IK warm-started from the previous one, and every sample must be reached
+    /// within the joint limits with the smallest singular value of the `ee` Jacobian
+    /// at least [`PATH_MIN_SIGMA`] (away from the stretched-elbow and wrist
+    /// singularities, near which MPC-v_m's prediction runs away). Returns the
+    /// smallest singular value met, or why the path is not executable.
+    pub fn path_check(
+        &self,
+        q_pick: &DVector<f64>,
+        pick: &Isometry3<f64>,
+        place: &Isometry3<f64>,
+    ) -> Result<PathCheck, String> {
+        let s = |e: sea_mpc::SeaMpcError| e.to_string();
+        let path = self.path(pick, place);
+        let mut ik =
+            sea_mpc::ik::Ik::new(self.model.clone(), Default::default(), q_pick).map_err(s)?;
+        let mut data = Data::new(&self.model);
+        let ee = self.model.frame_id("ee").map_err(s)?;
+        let mut jac = nalgebra::DMatrix::zeros(6, self.model.nv());
+        let t_end = 3.0 * SEGMENT_S;
+        let steps = (t_end / PATH_CHECK_DT_S).round() as usize;
+        let mut q_prev = q_pick.clone();
+        let (mut min_sigma, mut max_speed) = (f64::INFINITY, 0.0f64);
+        for k in 0..=steps {
+            let t = k as f64 * PATH_CHECK_DT_S;
+            let r = path.at(t);
+            let q = ik
+                .solve(&r, 1e-4, 400)
+                .map_err(|e| format!("path not reachable at t = {t:.2} s: {e}"))?;
+            for (b, v) in self.model.bodies.iter().zip(q.iter()) {
+                if *v < b.lower || *v > b.upper {
+                    return Err(format!(
+                        "path leaves the limits of joint {} at t = {t:.2} s ({v:.2} rad)",
+                        b.joint_name
+                    ));
+                }
+            }
+            dynamics::forward_kinematics(&self.model, &mut data, &q).map_err(s)?;
+            dynamics::frame_jacobian(&self.model, &data, ee, &mut jac).map_err(s)?;
+            let sigma = jac.clone().svd(false, false).singular_values.min();
+            min_sigma = min_sigma.min(sigma);
+            if k > 0 {
+                max_speed = max_speed.max((&q - &q_prev).amax() / PATH_CHECK_DT_S);
+            }
+            if sigma < PATH_MIN_SIGMA {
+                return Err(format!(
+                    "path passes a singularity at t = {t:.2} s (smallest Jacobian singular value {sigma:.4} < {PATH_MIN_SIGMA})"
+                ));
+            }
+            q_prev = q;
+        }
+        Ok(PathCheck {
+            min_sigma,
+            max_joint_speed: max_speed,
+        })
+    }
+
     /// Carries a stone of `mass` kg, whose centre of mass is at `com_in_tcp` in the TCP
     /// frame, from the TCP pose `pick` (joint angles `q_pick`) to the TCP pose `place`, on
     /// `plant`; the sensor noise is drawn from `noise_seed`.
@@ -263,25 +361,7 @@ impl MpcArm {
             .model
             .with_extra_mass("ee", mass, offset.coords, i_com)
             .map_err(s)?;
-        let up = Vector3::z() * LIFT_M;
-        let top = pick.translation.z.max(place.translation.z) + LIFT_M;
-        let lift = |t: &Isometry3<f64>, z: f64| {
-            let mut l = *t;
-            l.translation.z = z;
-            l
-        };
-        let tcp_path = [
-            *pick,
-            lift(pick, (pick.translation.z + up.z).max(top)),
-            lift(place, top),
-            *place,
-        ];
-        let to_ee =
-            |t: &Isometry3<f64>| self.t_world_base.inverse() * t * self.t_flange_tcp.inverse();
-        let path = Path {
-            poses: tcp_path.iter().map(to_ee).collect(),
-            segment: SEGMENT_S,
-        };
+        let path = self.path(pick, place);
         let sea_plant = &plant_of_run.sea;
         let state = PlantState::at_rest(&model, sea_plant, q_pick).map_err(s)?;
         let mut plant =
@@ -354,7 +434,10 @@ impl MpcArm {
                 let out = ctrl.update(t, &measured, &path).map_err(s)?;
                 updates.push(t0.elapsed().as_secs_f64());
                 if out.status == ControlStatus::Diverged {
-                    return Err(format!("MPC-v_m diverged at t = {t:.3} s"));
+                    return Err(format!(
+                        "MPC-v_m diverged at t = {t:.3} s: {}",
+                        ctrl.mpc.last_divergence().unwrap_or("no reason")
+                    ));
                 }
                 command = out.command;
             }
@@ -504,5 +587,110 @@ mod tests {
             let dv = (r1.twist - r0.twist) / (2.0 * h);
             assert!((dv - r.accel).norm() < 1e-4, "t = {t}");
         }
+    }
+
+    /// The carry of seed 3, run 7 (level 2) on which MPC-v_m diverged at t = 1.204 s in
+    /// session 10: joint angles at the pick, pick and place TCP poses (world, column-major
+    /// homogeneous matrices), as the mission computed them.
+    fn diverged_carry() -> (DVector<f64>, Isometry3<f64>, Isometry3<f64>) {
+        let q = DVector::from_row_slice(&[
+            1.7755950557439748,
+            0.9687432638346791,
+            0.3709273457167965,
+            1.7915721588043765,
+            0.023598765789332763,
+            -2.2522202906834323,
+        ]);
+        let iso = |m: [f64; 16]| {
+            let m = nalgebra::Matrix4::from_column_slice(&m);
+            let r = nalgebra::Rotation3::from_matrix(&m.fixed_view::<3, 3>(0, 0).into_owned());
+            Isometry3::from_parts(
+                nalgebra::Translation3::new(m[(0, 3)], m[(1, 3)], m[(2, 3)]),
+                UnitQuaternion::from_rotation_matrix(&r),
+            )
+        };
+        let pick = iso([
+            -0.02100421906189598,
+            -0.014935732283330727,
+            0.9996678181689962,
+            0.0,
+            0.5533468252544029,
+            -0.8329505514941824,
+            -0.0008183803586075955,
+            0.0,
+            0.8326860835647933,
+            0.5531458240524814,
+            0.025760115893141644,
+            0.0,
+            -0.11150262319396895,
+            0.15394845634507087,
+            0.04705202647707528,
+            1.0,
+        ]);
+        let place = iso([
+            0.027132428740967322,
+            -0.07433411816350363,
+            0.9968642185310248,
+            0.0,
+            0.5109775893777778,
+            0.8581338682650962,
+            0.050081606304685056,
+            0.0,
+            -0.8591657200239611,
+            0.5080164397076503,
+            0.06126632453862336,
+            0.0,
+            -0.009435733257880866,
+            -0.10943315153208193,
+            0.10677838877394051,
+            1.0,
+        ]);
+        (q, pick, place)
+    }
+
+    /// The mission's arm: base at (0, −0.42, 0), the palm-back flange.
+    fn mission_arm(errors: PlantErrors) -> MpcArm {
+        let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../fixtures/urdf");
+        let model = Model::from_urdf_file(urdf.join("sea_arm.urdf")).expect("urdf");
+        let flange = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.08),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), std::f64::consts::FRAC_PI_2),
+        );
+        MpcArm::new(
+            model,
+            &urdf.join("sea_arm.sea.toml"),
+            Isometry3::translation(0.0, -0.42, 0.0),
+            flange,
+            errors,
+        )
+        .expect("arm")
+    }
+
+    #[test]
+    fn a_carry_path_out_of_reach_is_refused_before_the_mpc_runs() {
+        let a = mission_arm(PlantErrors::default());
+        // session 10's seed 3, run 7, level 2: the pick at the edge of the reach; its 10 cm
+        // lift is out of reach (the elbow stretches, the Jacobian's smallest singular value
+        // falls from 0.046 at the pick to 0.023 at t = 0.4 s), where MPC-v_m diverged
+        let (q, pick, place) = diverged_carry();
+        let e = a.path_check(&q, &pick, &place).unwrap_err();
+        assert!(e.contains("t = 0.4"), "{e}");
+        // the same place reached from above it is executable
+        let mut above = place;
+        above.translation.z += 0.05;
+        let q_above = {
+            let t = a.t_world_base.inverse() * above * a.t_flange_tcp.inverse();
+            let r = TaskRef::free_space(
+                t.translation.vector,
+                *t.rotation.to_rotation_matrix().matrix(),
+                Default::default(),
+                Default::default(),
+            );
+            let q0 = DVector::from_row_slice(&[1.573, -0.05, 1.7, 1.4, -0.03, 1.81]);
+            let mut ik = sea_mpc::ik::Ik::new(a.model.clone(), Default::default(), &q0).unwrap();
+            ik.solve(&r, 1e-4, 400).unwrap()
+        };
+        let ok = a.path_check(&q_above, &above, &place).unwrap();
+        assert!(ok.min_sigma >= PATH_MIN_SIGMA, "{ok:?}");
     }
 }

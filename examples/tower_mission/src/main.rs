@@ -34,7 +34,10 @@ use mission_sim::cli::Cli;
 use mission_sim::site::{Decomposition, SettleParams, Site, SiteParams, StoneId, TerrainParams};
 use mission_sim::stones::{Stone, fixtures_dir, load_set};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use pcseg::detection::{DetectionParams, ModelFeatures, detect, detect_all};
+use pcseg::detection::{
+    DetectionParams, JointParams, ModelFeatures, SceneDescription, SupportPlane, detect,
+    detect_all, detect_all_joint,
+};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -117,6 +120,12 @@ struct Args {
     mpc_hz: u32,
     /// Two detections at one stone: keep the better one only.
     exclusive_detections: bool,
+    /// Models to stones one to one by pcseg's joint assignment (true), or each model's
+    /// best detection on its own (false, the session-10 behaviour).
+    joint_assignment: bool,
+    /// Joint assignment: also try each accepted pose turned over about the model's
+    /// principal axes and keep the better one.
+    turn_check: bool,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
@@ -219,7 +228,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
-[--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] \
+[--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
 [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -244,6 +253,8 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         plant_errors: true,
         mpc_hz: 250,
         exclusive_detections: false,
+        joint_assignment: true,
+        turn_check: true,
         support_fallback: true,
         first_run: 0,
     };
@@ -320,6 +331,10 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             "--exclusive-detections" => {
                 a.exclusive_detections = cli.choice(&[("on", true), ("off", false)])?
             }
+            "--assignment" => {
+                a.joint_assignment = cli.choice(&[("joint", true), ("independent", false)])?
+            }
+            "--turn-check" => a.turn_check = cli.choice(&[("on", true), ("off", false)])?,
             "--plant" => a.plant_errors = cli.choice(&[("errors", true), ("ideal", false)])?,
             "--mpc-hz" => {
                 a.mpc_hz = cli.value()?;
@@ -545,7 +560,10 @@ fn ray_triangle(
 }
 
 /// The scan without the table (RANSAC plane, 4 mm), thinned to 2 mm.
-fn objects_above_table(scan: &[Point3<f64>], seed: u64) -> Result<Vec<Point3<f64>>, String> {
+fn objects_above_table(
+    scan: &[Point3<f64>],
+    seed: u64,
+) -> Result<(Vec<Point3<f64>>, SupportPlane), String> {
     let fit = pcseg::ransac::ransac_plane(
         scan,
         &pcseg::ransac::RansacParams {
@@ -568,9 +586,19 @@ fn objects_above_table(scan: &[Point3<f64>], seed: u64) -> Result<Vec<Point3<f64
         .filter(|e| *e.1)
         .map(|e| *e.0)
         .collect();
-    Ok(pcseg::filters::voxel_grid(&rest, 0.002, 1)
-        .map_err(|e| e.to_string())?
-        .0)
+    // the table plane as the robot measured it, normal up
+    let (n, d) = (fit.plane.normal, fit.plane.d);
+    let up = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let table = SupportPlane {
+        normal: n * up,
+        offset: d * up,
+    };
+    Ok((
+        pcseg::filters::voxel_grid(&rest, 0.002, 1)
+            .map_err(|e| e.to_string())?
+            .0,
+        table,
+    ))
 }
 
 fn icp() -> IcpAlign {
@@ -824,6 +852,10 @@ struct World {
     support_fallback: bool,
     /// `--exclusive-detections`: see [`exclusive`].
     exclusive_detections: bool,
+    /// `--assignment joint`: pcseg's one-to-one assignment of models to scene regions.
+    joint_assignment: bool,
+    /// `--turn-check`: turned-over alternatives in the joint assignment.
+    turn_check: bool,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -1053,7 +1085,7 @@ fn executable_grasp(
         "free_at_pick": st.free_at_pick, "pick_env_points": st.pick_env_points,
         "place_env_points": st.place_env_points,
     });
-    let (mut tried, mut pick_fail, mut place_fail) = (0, 0, 0);
+    let (mut tried, mut pick_fail, mut place_fail, mut path_fail) = (0, 0, 0, 0);
     let mut classes = serde_json::Map::new();
     let mut last_err = None;
     let mut found = None;
@@ -1064,6 +1096,15 @@ fn executable_grasp(
             .reach_grasp(&g.t_map_tcp_pick, &g.t_map_tcp_place, w.jaw_swap)
         {
             Ok((a, b, tp, tq)) => {
+                // `--execution mpc`: the whole carry path must be executable, not only its
+                // ends (a lift out of reach drove MPC-v_m into the stretched elbow)
+                if let Some(arm) = &w.mpc_arm
+                    && let Err(e) = arm.path_check(&a, &tp, &tq)
+                {
+                    path_fail += 1;
+                    last_err = Some(e);
+                    continue;
+                }
                 found = Some((g.rank, a, b, tp, tq));
                 break;
             }
@@ -1079,12 +1120,13 @@ fn executable_grasp(
         }
     }
     d["ik"] = json!({"tried": tried, "pick_unreachable": pick_fail,
-        "place_unreachable": place_fail, "classes": classes, "last_error": last_err});
+        "place_unreachable": place_fail, "path_unexecutable": path_fail, "classes": classes,
+        "last_error": last_err});
     d["outcome"] = json!(match (&found, gplan.no_grasp) {
         (Some((r, ..)), _) => format!("grasp rank {r} reachable"),
         (None, Some(r)) => format!("no grasp ({r:?})"),
         (None, None) => format!(
-            "{} grasps, none of the first {tried} reachable by the arm (pick {pick_fail}, place {place_fail})",
+            "{} grasps, none of the first {tried} reachable by the arm (pick {pick_fail}, place {place_fail}, carry path {path_fail})",
             gplan.grasps.len()
         ),
     });
@@ -1301,7 +1343,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     // initial scan and detection of every known model on the table
     let t0 = Instant::now();
     let scan = w.cam.scan(&site, rng.random());
-    let objects = match objects_above_table(&scan, rng.random()) {
+    let (objects, table_plane) = match objects_above_table(&scan, rng.random()) {
         Ok(o) => o,
         Err(e) => return fail(rec, format!("table removal: {e}")),
     };
@@ -1311,8 +1353,58 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
     let icp = icp();
     // every known model against one scene description (pcseg's `detect_all`)
     let feats: Vec<ModelFeatures> = ids.iter().map(|&i| w.known[i].features.clone()).collect();
-    let found = detect_all(&feats, &objects, &w.cam.origin, &dp, &icp)
-        .unwrap_or_else(|_| vec![None; ids.len()]);
+    let mut joint_log = Vec::new();
+    let found: Vec<Option<pcseg::detection::Detection>> = if w.joint_assignment {
+        let jp = JointParams {
+            turn_alternatives: w.turn_check,
+            support: Some(table_plane),
+            ..JointParams::default()
+        };
+        match SceneDescription::new(&objects, &w.cam.origin, &dp)
+            .and_then(|sd| detect_all_joint(&feats, &sd, &icp, &jp).map(|j| (sd, j)))
+        {
+            Ok((sd, j)) => {
+                // truth, judging only: where every candidate lies against its stone
+                for (k, c) in j.candidates.iter().enumerate() {
+                    let i = ids[c.model];
+                    let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
+                    let off = truth
+                        .map(|tr| surface_offset(&w.known[i].surface, &tr, &c.detection.transform));
+                    let err = truth.map(|tr| pose_error(&c.detection.transform, &tr));
+                    let considered: Vec<Value> = c
+                        .considered
+                        .iter()
+                        .map(|(t, sc, acc)| {
+                            let off = truth.map(|tr| surface_offset(&w.known[i].surface, &tr, t));
+                            let reg = &j.regions[c.region];
+                            let f = &feats[c.model];
+                            let t4 = pcseg::detection::turn_terms(f, &sd, t, reg, 0.004, 0.003);
+                            let t10 = pcseg::detection::turn_terms(f, &sd, t, reg, 0.01, 0.003);
+                            let gap = pcseg::detection::support_gap(f, t, &table_plane);
+                            json!({"turn_score_mm": sc * 1e3, "accepted": acc, "t4": t4, "t10": t10,
+                                "gap_mm": gap * 1e3,
+                                "surface_offset_mm": off.map(|o| o * 1e3)})
+                        })
+                        .collect();
+                    joint_log.push(json!({"stone": w.known[i].id, "region": c.region,
+                        "score": c.score, "fit_ratio": c.detection.fit_ratio,
+                        "inlier_ratio": c.detection.inlier_ratio, "turned": c.turned,
+                        "turn_score_mm": c.turn_score * 1e3,
+                        "chosen": j.chosen[c.model] == Some(k),
+                        "independent": j.independent[c.model] == Some(k),
+                        "surface_offset_mm": off.map(|o| o * 1e3),
+                        "error_mm": err.map(|e| e.0 * 1e3),
+                        "error_deg": err.map(|e| e.1.to_degrees()), "considered": considered}));
+                }
+                (0..ids.len()).map(|m| j.detection(m).cloned()).collect()
+            }
+            Err(_) => vec![None; ids.len()],
+        }
+    } else {
+        detect_all(&feats, &objects, &w.cam.origin, &dp, &icp)
+            .unwrap_or_else(|_| vec![None; ids.len()])
+    };
+    rec["joint_candidates"] = json!(joint_log);
     let scored: Vec<Scored> = ids
         .iter()
         .zip(found)
@@ -1666,7 +1758,9 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         // re-detection of the tower (as-built poses from the camera, not the truth)
         let t0 = Instant::now();
         let scan = w.cam.scan(&site, rng.random());
-        let all = objects_above_table(&scan, rng.random()).unwrap_or_default();
+        let all = objects_above_table(&scan, rng.random())
+            .map(|o| o.0)
+            .unwrap_or_default();
         let base = Point3::new(TOWER_XY.0, TOWER_XY.1, 0.0);
         tower_scene = all
             .iter()
@@ -1893,6 +1987,8 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "plant": if args.plant_errors { "errors" } else { "ideal" },
         "mpc_hz": args.mpc_hz,
         "exclusive_detections": args.exclusive_detections,
+        "assignment": if args.joint_assignment { "joint" } else { "independent" },
+        "turn_check": args.turn_check,
         "search_retries": args.search_retries,
         "support_fallback": args.support_fallback,
         "first_run": args.first_run,
@@ -2047,6 +2143,8 @@ fn main() -> ExitCode {
             mpc_arm,
             support_fallback: args.support_fallback,
             exclusive_detections: args.exclusive_detections,
+            joint_assignment: args.joint_assignment,
+            turn_check: args.turn_check,
         })
     }) {
         Ok(w) => w,
