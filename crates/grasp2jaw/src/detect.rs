@@ -45,6 +45,14 @@ pub struct Hypothesis {
     /// off). The contacts are the points of the object (in its unshifted
     /// pose) that the jaws touch after this push.
     pub closing_shift: f64,
+    /// Closing asymmetry, rad: the angle the second jaw still has to close
+    /// when the first one touches the object in its unshifted pose, i.e.
+    /// `|φ_L − φ_R|` of the two jaws' first-touch angles on the target
+    /// points (a jaw that meets no target point counts as touching at the
+    /// gripper's minimum opening angle). 0 for an object centred between
+    /// the jaws. Diagnostic, not used in the ranking.
+    #[serde(default)]
+    pub closing_angle_gap: f64,
 }
 
 /// Reusable buffers of [`try_orientation`] (one per worker thread).
@@ -360,7 +368,7 @@ fn close_coupled(
     edge_tol: f64,
     normals: &[Vector3<f64>],
     lists: &mut [Vec<Lean>; 4],
-) -> Option<(JawContact, JawContact, f64)> {
+) -> Option<(JawContact, JawContact, f64, f64)> {
     let n_target = normals.len() as u32;
     let p = g.params();
     let hw = p.jaw_width / 2.0;
@@ -432,6 +440,16 @@ fn close_coupled(
     if g0.is_nan() {
         return None;
     }
+    // First-touch angles before the push (a jaw that meets no target point
+    // closes to the minimum opening angle).
+    let touch = |t: f64| {
+        if t.is_finite() {
+            t.atan()
+        } else {
+            g.min_opening_angle()
+        }
+    };
+    let angle_gap = (touch(env0[0].0) - touch(env0[1].0)).abs();
     let delta = if g0 == 0.0 {
         0.0
     } else {
@@ -535,7 +553,7 @@ fn close_coupled(
     let right = patch(-1.0, tr, er, env0[1].0)?;
     // Both jaws must really meet at (nearly) one angle; otherwise the search
     // ended at the edge of a jaw's reach, not at a contact pair.
-    ((left.phi - right.phi).abs() <= 2e-3).then_some((left, right, delta))
+    ((left.phi - right.phi).abs() <= 2e-3).then_some((left, right, delta, angle_gap))
 }
 
 /// Most opening angles one sweep handles.
@@ -958,7 +976,7 @@ pub(crate) fn try_orientation(
         let shift_total = s0 - travel;
         // Close both jaws at the final pose (TCP moved by -travel along x,
         // i.e. points shifted by +travel).
-        let (l, rr, closing_shift) = if set.coupled {
+        let (l, rr, closing_shift, closing_angle_gap) = if set.coupled {
             match close_coupled(
                 g,
                 th,
@@ -998,7 +1016,8 @@ pub(crate) fn try_orientation(
             let (Some(l), Some(rr)) = (left, right) else {
                 continue;
             };
-            (l, rr, 0.0)
+            let gap = (l.phi - rr.phi).abs();
+            (l, rr, 0.0, gap)
         };
         if !(l.clean && rr.clean) {
             env_blocked = true;
@@ -1028,6 +1047,7 @@ pub(crate) fn try_orientation(
             contact_angles: [l.phi, rr.phi],
             sample,
             closing_shift,
+            closing_angle_gap,
         });
     }
     match best {
@@ -1220,6 +1240,69 @@ mod tests {
         (pts, normals)
     }
 
+    /// Points on the six faces of an axis-aligned box (grid with the edges
+    /// included), outward normals.
+    fn box_cloud(lo: Point3<f64>, hi: Point3<f64>, n: usize) -> Cloud {
+        let mut pts = Vec::new();
+        let mut normals = Vec::new();
+        let t = |k: usize| k as f64 / (n - 1) as f64;
+        for axis in 0..3 {
+            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+            for side in [0usize, 1] {
+                for i in 0..n {
+                    for j in 0..n {
+                        let mut q = Point3::origin();
+                        q[axis] = if side == 0 { lo[axis] } else { hi[axis] };
+                        q[u] = lo[u] + t(i) * (hi[u] - lo[u]);
+                        q[v] = lo[v] + t(j) * (hi[v] - lo[v]);
+                        let mut nv = Vector3::zeros();
+                        nv[axis] = if side == 0 { -1.0 } else { 1.0 };
+                        pts.push((q, pts.len() as u32));
+                        normals.push(nv);
+                    }
+                }
+            }
+        }
+        (pts, normals)
+    }
+
+    /// Closing asymmetry of a box between the HEAP jaws (pivots at
+    /// `x = tcp_to_palm = 0.5`, `y = ±pivot_offset = ±0.35`): a box of
+    /// half-width `h = 0.2` along `y`, `x` in `[-0.3, 0.3]` (the far edge is
+    /// `A = 0.8` in front of the pivots), shifted by `d` along `y`. Each jaw
+    /// first touches the far edge of its face, so
+    /// `gap = atan((d + h − 0.35) / A) − atan((−d + h − 0.35) / A)`: 0 for
+    /// `d = 0`, atan(−0.125) − atan(−0.25) = 0.120624 rad for `d = 0.05`.
+    #[test]
+    fn closing_angle_gap_of_a_shifted_box() {
+        let g = Gripper::heap();
+        let th = g.params().max_opening_angle;
+        let (h, a) = (0.2, 0.8);
+        let expected = |d: f64| {
+            let pv = g.params().pivot_offset;
+            ((d + h - pv) / a).atan() - ((-d + h - pv) / a).atan()
+        };
+        assert!((expected(0.05) - 0.120624).abs() < 1e-6);
+        let mut lists: [Vec<Lean>; 4] = Default::default();
+        for d in [0.0, 0.05, -0.05, 0.1] {
+            let (pts, normals) = box_cloud(
+                Point3::new(-0.3, -h + d, -0.1),
+                Point3::new(0.3, h + d, 0.1),
+                21,
+            );
+            let (l, r, delta, gap) =
+                close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
+            assert!(
+                (gap - expected(d).abs()).abs() < 1e-9,
+                "d {d}: gap {gap} expected {}",
+                expected(d).abs()
+            );
+            // The first jaw pushes the box back to the centre.
+            assert!((delta + d).abs() < 1e-3, "d {d}: delta {delta}");
+            assert!((l.phi - r.phi).abs() < 1e-3);
+        }
+    }
+
     /// The shared slab, filtered by each orientation's exact box test, gives
     /// the same points in the same order as a gather of that orientation's
     /// own box (the list `try_orientation` used before the slab).
@@ -1309,7 +1392,7 @@ mod tests {
         let y0 = 0.15;
         let (pts, normals) = sphere(6000, 0.3, Point3::new(-0.1, y0, 0.0));
         let mut lists: [Vec<Lean>; 4] = Default::default();
-        let (l, r, delta) =
+        let (l, r, delta, gap) =
             close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
         // The left jaw touches first and pushes the sphere until it is centred.
         assert!((delta + y0).abs() < 0.01, "delta {delta}");
@@ -1346,9 +1429,11 @@ mod tests {
         )
         .unwrap();
         assert!(ls.phi - rs.phi > 0.1, "{} {}", ls.phi, rs.phi);
+        // The coupled model's closing asymmetry is the static angle gap.
+        assert!((gap - (ls.phi - rs.phi)).abs() < 1e-9, "{gap}");
         // A centred sphere is not pushed.
         let (pts0, n0) = sphere(6000, 0.3, Point3::new(-0.1, 0.0, 0.0));
-        let (_, _, d0) = close_coupled(&g, th, &pts0, 0.0, 0.02, 0.03, &n0, &mut lists).unwrap();
+        let (_, _, d0, _) = close_coupled(&g, th, &pts0, 0.0, 0.02, 0.03, &n0, &mut lists).unwrap();
         assert!(d0.abs() < 0.005, "{d0}");
     }
 
@@ -1361,7 +1446,8 @@ mod tests {
         // at the start, but the right jaw meets it before the sphere.
         pts.push((Point3::new(-0.1, -0.33, 0.0), normals.len() as u32));
         let mut lists: [Vec<Lean>; 4] = Default::default();
-        let (l, r, _) = close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
+        let (l, r, _, _) =
+            close_coupled(&g, th, &pts, 0.0, 0.02, 0.03, &normals, &mut lists).unwrap();
         assert!(l.clean);
         assert!(!r.clean);
     }

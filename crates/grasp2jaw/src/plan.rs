@@ -520,6 +520,11 @@ pub struct RankedGrasp {
     /// closing model).
     #[serde(default)]
     pub closing_shift: f64,
+    /// Closing asymmetry, rad ([`Hypothesis::closing_angle_gap`]): the angle
+    /// the second jaw still has to close when the first one touches.
+    /// Diagnostic, not used in the ranking.
+    #[serde(default)]
+    pub closing_angle_gap: f64,
     /// Holding capacity, N (NaN if not computed, i.e. outside the best
     /// `PlannerParams::hold_check_top` ranks or with an unknown torque
     /// limit): the largest weight the closing drive holds with these
@@ -1032,6 +1037,7 @@ pub fn plan_grasps(
                 hold_capacity: f64::NAN,
                 closing_push,
                 closing_shift: h.closing_shift,
+                closing_angle_gap: h.closing_angle_gap,
                 push: predict_push(h, closing_push),
                 closing_sim: ClosingSimResult::default(),
                 turn: turn_at_pick(h, &pick_pose),

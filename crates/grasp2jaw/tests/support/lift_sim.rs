@@ -290,14 +290,15 @@ fn plan_diag(
     };
     let t0 = ti(b);
     out.push(format!(
-        "feat: seg {:.2} tilt {:.2} lift_arm {:.4} yaw_arm {:.4} roll_arm {:.4} shift {:.4} mid_h {:.4}",
+        "feat: seg {:.2} tilt {:.2} lift_arm {:.4} yaw_arm {:.4} roll_arm {:.4} shift {:.4} mid_h {:.4} gap_deg {:.3}",
         t0.segment_angle.to_degrees(),
         t0.axis_tilt.to_degrees(),
         t0.lift_arm,
         t0.push_yaw_arm,
         t0.push_roll_arm,
         t0.shift,
-        t0.mid_height
+        t0.mid_height,
+        b.closing_angle_gap.to_degrees()
     ));
     let alt: Vec<String> = plan
         .grasps
@@ -1060,6 +1061,7 @@ fn grasp_features(
         ("hold_ratio", g.hold_capacity / weight),
         ("shift", g.closing_shift),
         ("push", g.closing_push),
+        ("angle_gap_deg", g.closing_angle_gap.to_degrees()),
         ("align_deg", g.costs.align.to_degrees()),
         ("enc", g.costs.enclosing),
         ("dist", g.costs.distance),
