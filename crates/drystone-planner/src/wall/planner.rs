@@ -2597,22 +2597,37 @@ fn rest_jobs(ctx: &Ctx<'_>) -> Vec<(usize, usize, UnitQuaternion<f64>)> {
                     let Some(q) = rest_rotation(s, nr, &face.normal, &f.normal) else {
                         continue;
                     };
-                    if (q * face.normal).dot(&f.normal) < 0.7
-                        || seen.iter().any(|o| o.angle_to(&q) < cfg.rest_dedupe_angle)
+                    if (q * face.normal).dot(&f.normal) >= 0.7
+                        && admit_job(s, &f.normal, q, &mut seen, cfg)
                     {
-                        continue;
+                        jobs.push((si, fi, q));
                     }
-                    let nt = top_normal(s, &q);
-                    if (-f.normal).dot(&nt) < cfg.min_top_inward || nt.z <= cfg.min_top_up {
-                        continue;
-                    }
-                    seen.push(q);
-                    jobs.push((si, fi, q));
                 }
             }
         }
     }
     jobs
+}
+
+/// The shared tail of the resting and on-edge job loops: `q` is admitted (and added to
+/// `seen`) unless it lies within `rest_dedupe_angle` of an orientation in `seen` or its
+/// top normal fails eq. 7.2 for the goal face of outward normal `n_face`.
+pub(super) fn admit_job(
+    s: &WallStone,
+    n_face: &Vector3<f64>,
+    q: UnitQuaternion<f64>,
+    seen: &mut Vec<UnitQuaternion<f64>>,
+    cfg: &WallConfig,
+) -> bool {
+    if seen.iter().any(|o| o.angle_to(&q) < cfg.rest_dedupe_angle) {
+        return false;
+    }
+    let nt = top_normal(s, &q);
+    if (-n_face).dot(&nt) < cfg.min_top_inward || nt.z <= cfg.min_top_up {
+        return false;
+    }
+    seen.push(q);
+    true
 }
 
 /// Settles the candidates `batch` of `fitted` in parallel for `time` seconds (at least one

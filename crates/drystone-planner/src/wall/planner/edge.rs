@@ -19,7 +19,7 @@
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
-use super::{CandidateRoute, Ctx, Fitted, RimPoint, rest_rotation, top_normal};
+use super::{CandidateRoute, Ctx, Fitted, RimPoint, admit_job, rest_rotation};
 use crate::mesh::principal_frame;
 use crate::wall::target::WallTarget;
 
@@ -110,20 +110,14 @@ pub(super) fn edge_jobs(ctx: &Ctx<'_>, existing: &[Job]) -> Vec<Job> {
                     let Some(q) = rest_rotation(s, &nb, &nf, &f.normal) else {
                         continue;
                     };
-                    if seen.iter().any(|o| o.angle_to(&q) < cfg.rest_dedupe_angle) {
-                        continue;
-                    }
                     // on edge indeed: across the wall nearer the thickness than the width
                     let rv = ctx.rotated_hull(si, &q);
                     if extent_along(&rv, &across) > 0.5 * (ext[1] + ext[2]) {
                         continue;
                     }
-                    let nt = top_normal(s, &q);
-                    if (-f.normal).dot(&nt) < cfg.min_top_inward || nt.z <= cfg.min_top_up {
-                        continue;
+                    if admit_job(s, &f.normal, q, &mut seen, cfg) {
+                        out.push((si, fi, q));
                     }
-                    seen.push(q);
-                    out.push((si, fi, q));
                 }
             }
         }
