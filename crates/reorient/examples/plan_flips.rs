@@ -3,11 +3,12 @@
 //!
 //! `cargo run --release -p reorient --example plan_flips -- --stones 50 --seed 1`
 //!
-//! By default the flip ends in the default flipping bed (`FlipBed::default()`); `--flat`
-//! flips onto the flat pad; `--bed-depth`, `--bed-flank-deg`, `--bed-bottom`,
-//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change the bed; `--bed posts`
-//! (session 9) replaces the trench by a cradle of posts ([`reorient::PostCradle`], changed
-//! with `--posts-count`, `--posts-radius`, `--posts-height`, `--posts-tip`). The intermediate
+//! By default (since session 11) the flip ends on a cradle of posts (`--bed posts`,
+//! [`reorient::PostCradle::default()`], changed with `--posts-count`, `--posts-radius`,
+//! `--posts-height`, `--posts-tip`); `--bed trench` uses the library's default flipping bed
+//! (`FlipBed::default()`, a trench; `--bed-depth`, `--bed-flank-deg`, `--bed-bottom`,
+//! `--bed-end-deg`, `--bed-bottom-length`, `--bed-slot` change it); `--flat` flips onto the
+//! flat pad. The intermediate
 //! search uses the re-release check at 2 cm by default (`--rerelease H`, 0 = off);
 //! `--robust-tilt-deg`, `--robust-shift`, `--attempts`, `--max-pert-deg` are further options.
 //!
@@ -25,6 +26,9 @@
 //! gripper-vs-ground/object check and an annulus/tilt reach model.
 
 #![recursion_limit = "256"]
+
+/// The bed when `--bed` is not given (session 11: the posts, by the README's rule).
+const DEFAULT_BED: &str = "posts";
 
 use std::collections::BTreeMap;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -406,12 +410,16 @@ fn main() {
         if let Some(w) = getf("--bed-slot") {
             bed.slot_width = w;
         }
-        if args
+        let bed_kind = args
             .iter()
             .position(|a| a == "--bed")
             .and_then(|i| args.get(i + 1))
-            .is_some_and(|s| s == "posts")
-        {
+            .map_or(DEFAULT_BED, String::as_str);
+        if !matches!(bed_kind, "posts" | "trench") {
+            eprintln!("plan_flips: --bed must be posts or trench, not {bed_kind}");
+            std::process::exit(2);
+        }
+        if bed_kind == "posts" {
             let mut p = PostCradle::default();
             if let Some(n) = getf("--posts-count") {
                 p.count = n as usize;

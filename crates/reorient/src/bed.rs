@@ -136,14 +136,18 @@ pub struct PostCradle {
 }
 
 impl Default for PostCradle {
-    /// Three posts 0.3 m high, 4 cm tip radius, on a circle of radius 0.15 m (a triangle
-    /// with 0.26 m sides): site design values for boulders of 0.5–1.4 m (smallest extent
+    /// Three posts 0.4 m high, 4 cm tip radius, on a circle of radius 0.25 m (a triangle
+    /// with 0.43 m sides): site design values for boulders of 0.5–1.4 m (smallest extent
     /// ≥ 0.33 m in the fixtures), not from the dissertation (which flips on flat ground).
+    /// Chosen in session 11 on development seeds 4–6 of `plan_flips` over 0.3 m / 0.15 m
+    /// (sessions 9–10), 0.4 m / 0.15 m and 0.4 m / 0.2 m: taller posts keep the gripper
+    /// clear of the site ground under tilted cradle poses, a wider triangle gives more
+    /// stones a three-tip rest.
     fn default() -> Self {
         Self {
             count: 3,
-            circle_radius: 0.15,
-            height: 0.3,
+            circle_radius: 0.25,
+            height: 0.4,
             tip_radius: 0.04,
         }
     }

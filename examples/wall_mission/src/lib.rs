@@ -145,6 +145,11 @@ pub struct WallMissionConfig {
     /// (155° → 91°) and broke another (5° → 174°), as the lowest RMSE of a partial view
     /// often belongs to a symmetric flip. Off = ICP from the planned pose only.
     pub place_icp_multistart: bool,
+    /// (session 11) The planner's whole-wall check after each candidate: `true` (the
+    /// planner's default, `WallConfig::final_check_absolute`) requires every stone to stay
+    /// put in absolute terms; `false` counts only motion beyond what the believed wall does
+    /// alone (the check before session 11).
+    pub planner_final_check_absolute: bool,
     /// Close the spin scan's holes under the jaws and the palm with the scan's convex
     /// hull before reconstructing ([`gripper_hole_fill`], gap 1 cell, 0.2 m around the
     /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
@@ -198,6 +203,7 @@ impl Default for WallMissionConfig {
             flip_zone: [-0.846, -4.420],
             consistent_as_built: true,
             place_icp_multistart: false,
+            planner_final_check_absolute: true,
             fill_gripper_holes: true,
             stock_rings: false,
             stock_gap: 0.5,
@@ -827,6 +833,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // planner chose without this term) leaves no grasp that works at both pick and
         // place (every one collides with the ground at the pick: `AllCollideAtPick`).
         w_rotation: cfg.planner_rotation_weight,
+        final_check_absolute: cfg.planner_final_check_absolute,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {
