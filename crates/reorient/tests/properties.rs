@@ -193,6 +193,54 @@ proptest! {
         }
     }
 
+    /// The same on the default cradle of posts (`PostCradle::default()`, `plan_flips`' bed
+    /// since session 11), with the cradle search at 12 yaws and the re-release check on, as
+    /// the planner runs it there: a returned pose settled below the energy threshold, is
+    /// supported by the solid ground (posts and site ground) with its centre of mass over
+    /// the support polygon, and stays put when simulated again.
+    #[test]
+    fn intermediate_pose_on_the_posts_is_settled_and_supported(
+        seed in 0u64..1000,
+        dir in prop::array::uniform3(-1.0f64..1.0),
+        sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
+    ) {
+        let Some(a) = unit(dir) else { return Ok(()); };
+        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
+        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a)
+            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+        let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
+        let g = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 };
+        let bed = FlipBed { centre_in_base: [0.0, 3.0], posts: Some(PostCradle::default()), ..FlipBed::default() };
+        let solid = bed.solid_world(&Isometry3::identity(), 0.0);
+        let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
+        let cfg = IntermediateConfig {
+            seed,
+            max_attempts: 4,
+            drop_xy: [0.0, 3.0],
+            cradle_yaws: 12,
+            rerelease_height: 0.02,
+            ..Default::default()
+        };
+        let ground = Ground::Solid(solid.clone());
+        let out = find_intermediate_pose(&m, &ground, &g, &always, None, &cfg).unwrap();
+        if let Some(pose) = out.t_world_object {
+            let at = out.attempts[out.chosen.unwrap()];
+            prop_assert!(at.settled);
+            prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
+            let tol = cfg.settle.support_tolerance;
+            let sup = support_on_ground(&m, &pose, &solid, tol).unwrap();
+            prop_assert!(sup.gap <= tol, "{:?}", sup);
+            prop_assert!(is_resting_on_ground(&m, &pose, &solid, &cfg.settle).unwrap(), "{:?}", sup);
+            let again = settle(&m, &ground, &pose, &cfg.settle).unwrap();
+            prop_assert!(again.settled);
+            let moved = again.t_world_object.rotation.angle_to(&pose.rotation);
+            prop_assert!(moved < 3f64.to_radians(), "moved {} rad", moved);
+        } else {
+            prop_assert!(out.failure.is_some());
+        }
+    }
+
     /// Points on the middle plane are equidistant from both ground planes, and the plane's
     /// reflection maps one ground normal onto the other.
     #[test]
