@@ -10,6 +10,54 @@ fn unit(v: [f64; 3]) -> Option<Unit<Vector3<f64>>> {
     (v.norm() > 0.2).then(|| Unit::new_normalize(v))
 }
 
+/// A seeded synthetic stone and a grasp approaching its centre of mass along `dir` from
+/// 0.3 m outside its bounding sphere (`None` for a near-zero direction).
+fn stone_with_grasp(seed: u64, dir: [f64; 3], size: [f64; 3]) -> Option<(ObjectModel, Grasp)> {
+    let a = unit(dir)?;
+    let (v, t) = synthetic::stone(seed, Vector3::from(size), 0.12, 80);
+    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+    let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
+    let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
+    let g = Grasp {
+        t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot),
+        opening: 0.3,
+    };
+    Some((m, g))
+}
+
+/// On a solid ground (trench or posts): a returned pose settled below the energy threshold,
+/// touches the ground within the support tolerance, rests with its centre of mass over the
+/// support polygon and stays within 3° when simulated again; no pose comes with a reason.
+fn check_solid_rest(
+    m: &ObjectModel,
+    solid: &SolidGround,
+    cfg: &IntermediateConfig,
+    out: &IntermediateOutcome,
+) -> Result<(), TestCaseError> {
+    let Some(pose) = out.t_world_object else {
+        prop_assert!(out.failure.is_some());
+        return Ok(());
+    };
+    let at = out.attempts[out.chosen.unwrap()];
+    prop_assert!(at.settled);
+    prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
+    let tol = cfg.settle.support_tolerance;
+    let sup = support_on_ground(m, &pose, solid, tol).unwrap();
+    prop_assert!(sup.gap <= tol, "{:?}", sup);
+    prop_assert!(
+        is_resting_on_ground(m, &pose, solid, &cfg.settle).unwrap(),
+        "{:?}",
+        sup
+    );
+    let again = settle(m, &Ground::Solid(solid.clone()), &pose, &cfg.settle).unwrap();
+    prop_assert!(again.settled);
+    let moved = again.t_world_object.rotation.angle_to(&pose.rotation);
+    prop_assert!(moved < 3f64.to_radians(), "moved {} rad", moved);
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 12, ..ProptestConfig::default() })]
 
@@ -53,13 +101,7 @@ proptest! {
         sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
         accept in 0u8..3,
     ) {
-        let Some(a) = unit(dir) else { return Ok(()); };
-        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
-        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a)
-            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-        let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
-        let g = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 };
+        let Some((m, g)) = stone_with_grasp(seed, dir, [sx, sy, sz]) else { return Ok(()); };
         // a port that accepts only some resting faces, so perturbations are exercised
         let port = move |_: &ObjectModel, t: &Isometry3<f64>, _: &Grasp| {
             let up = t.rotation.inverse() * Vector3::z();
@@ -151,13 +193,7 @@ proptest! {
         dir in prop::array::uniform3(-1.0f64..1.0),
         sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
     ) {
-        let Some(a) = unit(dir) else { return Ok(()); };
-        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
-        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a)
-            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-        let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
-        let g = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 };
+        let Some((m, g)) = stone_with_grasp(seed, dir, [sx, sy, sz]) else { return Ok(()); };
         let bed = FlipBed { centre_in_base: [0.0, 3.0], ..FlipBed::default() };
         let solid = bed.solid_world(&Isometry3::identity(), 0.0);
         let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
@@ -172,25 +208,13 @@ proptest! {
             rerelease_height: 0.02,
             ..Default::default()
         };
-        let ground = Ground::Solid(solid.clone());
-        let out = find_intermediate_pose(&m, &ground, &g, &always, None, &cfg).unwrap();
+        let out = find_intermediate_pose(&m, &Ground::Solid(solid.clone()), &g, &always, None, &cfg).unwrap();
         if let Some(pose) = out.t_world_object {
-            let at = out.attempts[out.chosen.unwrap()];
-            prop_assert!(at.settled);
-            prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
-            let tol = cfg.settle.support_tolerance;
-            let sup = support_on_ground(&m, &pose, &solid, tol).unwrap();
-            prop_assert!(sup.gap <= tol, "{:?}", sup);
-            prop_assert!(is_resting_on_ground(&m, &pose, &solid, &cfg.settle).unwrap(), "{:?}", sup);
+            // inside the trench, below the site ground
             prop_assert!(m.lowest_height(&pose) < 0.0);
-            let again = settle(&m, &ground, &pose, &cfg.settle).unwrap();
-            prop_assert!(again.settled);
-            let moved = again.t_world_object.rotation.angle_to(&pose.rotation);
-            prop_assert!(moved < 3f64.to_radians(), "moved {} rad", moved);
-        } else {
-            prop_assert!(out.failure.is_some());
-            prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
         }
+        check_solid_rest(&m, &solid, &cfg, &out)?;
+        prop_assert!(out.t_world_object.is_some() || out.attempts.len() == cfg.max_attempts);
     }
 
     /// The same on the default cradle of posts (`PostCradle::default()`, `plan_flips`' bed
@@ -204,13 +228,7 @@ proptest! {
         dir in prop::array::uniform3(-1.0f64..1.0),
         sx in 0.35f64..0.7, sy in 0.3f64..0.6, sz in 0.2f64..0.45,
     ) {
-        let Some(a) = unit(dir) else { return Ok(()); };
-        let (v, t) = synthetic::stone(seed, Vector3::new(sx, sy, sz), 0.12, 80);
-        let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-        let rot = UnitQuaternion::rotation_between(&Vector3::z(), &a)
-            .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
-        let tcp = m.com() - a.into_inner() * (m.radius() + 0.3);
-        let g = Grasp { t_object_tcp: Isometry3::from_parts(Translation3::from(tcp.coords), rot), opening: 0.3 };
+        let Some((m, g)) = stone_with_grasp(seed, dir, [sx, sy, sz]) else { return Ok(()); };
         let bed = FlipBed { centre_in_base: [0.0, 3.0], posts: Some(PostCradle::default()), ..FlipBed::default() };
         let solid = bed.solid_world(&Isometry3::identity(), 0.0);
         let always = |_: &ObjectModel, _: &Isometry3<f64>, _: &Grasp| Verdict::Feasible;
@@ -222,23 +240,8 @@ proptest! {
             rerelease_height: 0.02,
             ..Default::default()
         };
-        let ground = Ground::Solid(solid.clone());
-        let out = find_intermediate_pose(&m, &ground, &g, &always, None, &cfg).unwrap();
-        if let Some(pose) = out.t_world_object {
-            let at = out.attempts[out.chosen.unwrap()];
-            prop_assert!(at.settled);
-            prop_assert!(at.energy_per_kg < cfg.settle.energy_threshold_per_kg);
-            let tol = cfg.settle.support_tolerance;
-            let sup = support_on_ground(&m, &pose, &solid, tol).unwrap();
-            prop_assert!(sup.gap <= tol, "{:?}", sup);
-            prop_assert!(is_resting_on_ground(&m, &pose, &solid, &cfg.settle).unwrap(), "{:?}", sup);
-            let again = settle(&m, &ground, &pose, &cfg.settle).unwrap();
-            prop_assert!(again.settled);
-            let moved = again.t_world_object.rotation.angle_to(&pose.rotation);
-            prop_assert!(moved < 3f64.to_radians(), "moved {} rad", moved);
-        } else {
-            prop_assert!(out.failure.is_some());
-        }
+        let out = find_intermediate_pose(&m, &Ground::Solid(solid.clone()), &g, &always, None, &cfg).unwrap();
+        check_solid_rest(&m, &solid, &cfg, &out)?;
     }
 
     /// Points on the middle plane are equidistant from both ground planes, and the plane's
