@@ -255,6 +255,19 @@ pub struct SceneDescription {
 }
 
 impl SceneDescription {
+    /// [`visibility_check`] of `model` posed by `t` against this scene, from its
+    /// viewpoint, with its visibility cell and tolerance.
+    fn visibility(&self, model: &ModelFeatures, t: &Isometry3<f64>) -> (Visibility, Vec<usize>) {
+        visibility_check(
+            &model.points,
+            t,
+            &self.points,
+            &self.viewpoint,
+            self.params.visibility_cell,
+            self.params.visibility_tolerance,
+        )
+    }
+
     /// Describes `scene` seen from `viewpoint` (normals oriented towards it) with
     /// the keypoint, normal and descriptor settings of `p`.
     pub fn new(
@@ -731,14 +744,7 @@ pub fn verify_in_scene(
     } else {
         f64::INFINITY
     };
-    let (vis, front) = visibility_check(
-        &model.points,
-        t,
-        &sd.points,
-        &sd.viewpoint,
-        p.visibility_cell,
-        p.visibility_tolerance,
-    );
+    let (vis, front) = sd.visibility(model, t);
     let fit = front
         .iter()
         .filter(|&&i| {
@@ -892,15 +898,7 @@ pub fn turn_terms(
     cap: f64,
     far: f64,
 ) -> [f64; 4] {
-    let p = &sd.params;
-    let (_, front) = visibility_check(
-        &model.points,
-        t,
-        &sd.points,
-        &sd.viewpoint,
-        p.visibility_cell,
-        p.visibility_tolerance,
-    );
+    let (_, front) = sd.visibility(model, t);
     let stats = |d2: &mut dyn Iterator<Item = f64>| {
         let (mut s, mut n, mut f) = (0.0, 0usize, 0usize);
         for v in d2 {
@@ -919,6 +917,11 @@ pub fn turn_terms(
             .nearest(&(t * model.points[i]))
             .map_or(f64::INFINITY, |(_, d2)| d2)
     }));
+    if region.is_empty() {
+        // no scene region to explain: the region terms are at their caps, as `stats`
+        // gives for no distances, without building the posed model's tree
+        return [fr, cap, ff, 1.0];
+    }
     let posed: Vec<Point3<f64>> = model.points.iter().map(|q| t * q).collect();
     let mtree = KdTree::new(&posed);
     let (rr, rf) = stats(
@@ -948,40 +951,17 @@ pub fn turn_score(
     support: Option<&SupportPlane>,
 ) -> f64 {
     let p = &sd.params;
-    let cap2 = p.inlier_distance * p.inlier_distance;
-    let (_, front) = visibility_check(
-        &model.points,
+    let [front, region_rms, _, _] = turn_terms(
+        model,
+        sd,
         &d.transform,
-        &sd.points,
-        &sd.viewpoint,
-        p.visibility_cell,
-        p.visibility_tolerance,
+        region,
+        p.inlier_distance,
+        p.inlier_distance,
     );
-    let rms = |s: f64, n: usize| {
-        if n == 0 {
-            p.inlier_distance
-        } else {
-            (s / n as f64).sqrt()
-        }
-    };
-    let s: f64 = front
-        .iter()
-        .map(|&i| {
-            sd.tree
-                .nearest(&(d.transform * model.points[i]))
-                .map_or(cap2, |(_, d2)| d2.min(cap2))
-        })
-        .sum();
-    let mut score = rms(s, front.len()) + d.visibility.violation * p.inlier_distance;
+    let mut score = front + d.visibility.violation * p.inlier_distance;
     if !region.is_empty() {
-        let posed: Vec<Point3<f64>> = model.points.iter().map(|q| d.transform * q).collect();
-        let mtree = KdTree::new(&posed);
-        let s: f64 = region
-            .iter()
-            .filter_map(|&i| sd.points.get(i))
-            .map(|q| mtree.nearest(q).map_or(cap2, |(_, d2)| d2.min(cap2)))
-            .sum();
-        score += rms(s, region.len());
+        score += region_rms;
     }
     if let Some(pl) = support {
         score += support_gap(model, &d.transform, pl)
@@ -1065,14 +1045,7 @@ pub struct TurnCheck {
 /// `fit_distance` of a visible front point of the posed model.
 fn explained(model: &ModelFeatures, sd: &SceneDescription, t: &Isometry3<f64>) -> Vec<usize> {
     let p = &sd.params;
-    let (_, front) = visibility_check(
-        &model.points,
-        t,
-        &sd.points,
-        &sd.viewpoint,
-        p.visibility_cell,
-        p.visibility_tolerance,
-    );
+    let (_, front) = sd.visibility(model, t);
     let posed: Vec<Point3<f64>> = front.iter().map(|&i| t * model.points[i]).collect();
     if posed.is_empty() {
         return Vec::new();
