@@ -27,7 +27,8 @@
 //! `--hole-depth M` (0.15), `--hole-across M` (0.3), `--final-abs` / `--no-final-abs` (absolute long check),
 //! `--final-creep V` (0.0005 m/s), `--final-check-time S` (5), `--diag` (candidate outcomes by route over all
 //! calls in `diagnosis`), `--probe-long S` (after every placement a further S-second
-//! settle of a copy of the wall, reported in `diagnosis.long_probes`). Per stone and in the totals, `cpu_seconds` is the process
+//! settle of a copy of the wall, reported in `diagnosis.long_probes`); session 12:
+//! `--settle-as-built` (settle the as-built wall once before each call's checks, off). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -161,6 +162,9 @@ fn main() {
     cfg.hole_skip_width = arg(&args, "--hole-width", cfg.hole_skip_width);
     if args.iter().any(|a| a == "--final-abs") {
         cfg.final_check_absolute = true;
+    }
+    if args.iter().any(|a| a == "--settle-as-built") {
+        cfg.settle_as_built = true;
     }
     if args.iter().any(|a| a == "--no-final-abs") {
         cfg.final_check_absolute = false;
@@ -541,7 +545,7 @@ fn main() {
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"edge_candidates": cfg.edge_candidates, "edge_width_ratio": cfg.edge_width_ratio,
-                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
+                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "settle_as_built": cfg.settle_as_built, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
                    "course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,

@@ -450,6 +450,15 @@ pub struct WallConfig {
     /// distance inward of its inset: the sliver between a stone standing back from the
     /// battered face and the face (m; 0 = no across test).
     pub hole_skip_across: f64,
+    /// Settle the given as-built wall once before the checks (session 12, for a wall
+    /// whose poses are measured, e.g. the wall mission's: a stone a few millimetres
+    /// above its support or slightly penetrating a neighbour): the placed stones (all
+    /// dynamic, the terrain fixed) are simulated for `settle_time` and the call plans on
+    /// the settled poses (ground map, rim, the wall-alone baseline, every candidate's
+    /// settling and whole-wall checks start from them). How far the wall moved is
+    /// reported in `WallPlanStats::as_built_settle` and, without a solution, in the
+    /// reason. Default off.
+    pub settle_as_built: bool,
 }
 
 impl Default for WallConfig {
@@ -523,6 +532,7 @@ impl Default for WallConfig {
             final_check_candidates: 3,
             final_check_absolute: true,
             max_final_creep: 0.0005,
+            settle_as_built: false,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -1243,10 +1253,70 @@ pub struct WallPlanStats {
     /// stone (m) and the largest late speed (m/s), over the wall alone's unless
     /// `WallConfig::final_check_absolute`.
     pub final_check_worst: Option<(f64, f64)>,
+    /// The largest motion of any stone in the whole-wall checks (short and long) of
+    /// the candidates that failed them, over all rim bands of the call (session 12).
+    pub wall_moved_worst: Option<WallMotion>,
+    /// How far the as-built wall moved when it was settled before the checks
+    /// (`WallConfig::settle_as_built`; session 12).
+    pub as_built_settle: Option<WallMotion>,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.
     pub seconds_physics: f64,
+}
+
+/// The largest motion of a whole-wall simulation: the stone that moved farthest and
+/// the one that was fastest at the end (session 12).
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct WallMotion {
+    /// Largest displacement of any stone (m; beyond the wall alone's in the relative
+    /// checks).
+    pub moved_m: f64,
+    /// Index in `AsBuilt::placed` of that stone; `None` = the candidate itself.
+    pub moved_stone: Option<usize>,
+    /// Largest mean speed of any stone over the last quarter of the run (m/s; beyond
+    /// the wall alone's in the relative checks).
+    pub speed_m_s: f64,
+    /// Index in `AsBuilt::placed` of that stone; `None` = the candidate itself.
+    pub speed_stone: Option<usize>,
+}
+
+impl WallMotion {
+    /// The larger of two motions, field by field (with the stone of the larger one).
+    #[must_use]
+    pub fn max(self, o: WallMotion) -> WallMotion {
+        let (moved_m, moved_stone) = if o.moved_m > self.moved_m {
+            (o.moved_m, o.moved_stone)
+        } else {
+            (self.moved_m, self.moved_stone)
+        };
+        let (speed_m_s, speed_stone) = if o.speed_m_s > self.speed_m_s {
+            (o.speed_m_s, o.speed_stone)
+        } else {
+            (self.speed_m_s, self.speed_stone)
+        };
+        WallMotion {
+            moved_m,
+            moved_stone,
+            speed_m_s,
+            speed_stone,
+        }
+    }
+
+    /// "stone #k (id) moved X mm, …" for reasons; `ids` names the placed stones.
+    pub fn describe(&self, ids: &[&str]) -> String {
+        let name = |s: Option<usize>| match s {
+            None => "the candidate".to_string(),
+            Some(k) => format!("placed #{k} ({})", ids.get(k).copied().unwrap_or("?")),
+        };
+        format!(
+            "largest move {:.1} mm ({}), largest late speed {:.2} mm/s ({})",
+            self.moved_m * 1e3,
+            name(self.moved_stone),
+            self.speed_m_s * 1e3,
+            name(self.speed_stone)
+        )
+    }
 }
 
 /// The planner's answer.

@@ -961,3 +961,48 @@ fn on_edge_orientations_stand_a_stone_too_wide_for_the_top_on_its_side() {
     let p = plan_next_stone(&target, &ab, &inv, &off, &mut DefaultPorts).unwrap();
     assert_eq!((p.stats.edge_jobs, p.stats.edge), (0, 0));
 }
+
+#[test]
+fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let mut ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let mut inv = boxes(2);
+    let cfg = WallConfig {
+        final_check_time: 2.0,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    let s = inv.remove(p.stone.unwrap());
+    // the first box as "measured": 2 cm above where it rests (the long check allows 1 cm)
+    let lifted = Isometry3::translation(0.0, 0.0, 0.02) * p.t_world_stone;
+    ab.placed.push(PlacedWallStone {
+        stone: s,
+        t_world_stone: lifted,
+    });
+    // off (the default): the long check sees the given stone drop, every candidate fails
+    assert!(!cfg.settle_as_built);
+    let off = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(off.status, WallPlanStatus::NoSolution, "{}", off.reason);
+    assert!(off.stats.as_built_settle.is_none());
+    let worst = off
+        .stats
+        .wall_moved_worst
+        .expect("a whole-wall check failed");
+    assert_eq!(worst.moved_stone, Some(0), "{worst:?}");
+    assert!(worst.moved_m > 0.015, "{worst:?}");
+    assert!(off.reason.contains("placed #0 (box"), "{}", off.reason);
+    // on: the wall is settled first and the next box is planned on it
+    let on = WallConfig {
+        settle_as_built: true,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &on, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    let m = p.stats.as_built_settle.expect("settled");
+    assert_eq!(m.moved_stone, Some(0));
+    assert!(m.moved_m > 0.015 && m.moved_m < 0.03, "{m:?}");
+    assert!(p.stats.final_check_worst.is_some_and(|w| w.0 <= 0.01));
+}

@@ -13,7 +13,7 @@ use super::target::WallTarget;
 use super::world::{terrain_collider, wall_world};
 use super::{
     AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig,
-    WallCostTerms, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
+    WallCostTerms, WallMotion, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
 };
 use crate::convert::{iso_from_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
@@ -1337,10 +1337,22 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     }
     let mut tried: Vec<usize> = Vec::new();
     let mut band = cfg.rim_height_band;
+    // session 12: plan on the as-built wall settled once
+    let settled;
+    let mut as_built_settle = None;
+    let as_built = if cfg.settle_as_built && !as_built.placed.is_empty() {
+        let (s, m) = settled_as_built(as_built, cfg)?;
+        settled = s;
+        as_built_settle = Some(m);
+        &settled
+    } else {
+        as_built
+    };
     let base = baseline_moves(as_built, cfg)?;
     let mut all_reports: Vec<CandidateReport> = Vec::new();
     // big stones first (session 9): one pass with the largest stones only, low down
     let mut big_reason: Option<String> = None;
+    let mut big_worst: Option<WallMotion> = None;
     if let Some(big) = big_first_stones(target, as_built, stones, cfg)? {
         let subset: Vec<WallStone> = big.iter().map(|&i| stones[i].clone()).collect();
         let mut tried_big: Vec<usize> = Vec::new();
@@ -1366,8 +1378,10 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
                 stones.len()
             );
             p.stone_stages = diagnose::stone_stages(stones.len(), &p.candidates);
+            p.stats.as_built_settle = as_built_settle;
             return Ok(p);
         }
+        big_worst = p.stats.wall_moved_worst;
         big_reason = Some(format!(
             "big stones first ({} of {}) found nothing: {}",
             big.len(),
@@ -1377,6 +1391,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         all_reports.append(&mut p.candidates);
     }
     let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
+    plan.stats.wall_moved_worst = merge_motion(big_worst, plan.stats.wall_moved_worst);
     if let Some(r) = big_reason {
         plan.reason = format!("{} (after: {r})", plan.reason);
     }
@@ -1388,8 +1403,10 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
                       why: String|
      -> Result<()> {
         let first = plan.reason.clone();
+        let worst = plan.stats.wall_moved_worst;
         all_reports.append(&mut plan.candidates);
         *plan = plan_band(target, as_built, stones, pass_cfg, ports, t0, tried, &base)?;
+        plan.stats.wall_moved_worst = merge_motion(worst, plan.stats.wall_moved_worst);
         plan.reason = format!("{} ({why} after: {first})", plan.reason);
         Ok(())
     };
@@ -1421,6 +1438,19 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
+    plan.stats.as_built_settle = as_built_settle;
+    if let Some(m) = as_built_settle.filter(|_| plan.status != WallPlanStatus::Planned) {
+        let ids: Vec<&str> = as_built
+            .placed
+            .iter()
+            .map(|p| p.stone.id.as_str())
+            .collect();
+        plan.reason = format!(
+            "{} (as-built wall settled first: {})",
+            plan.reason,
+            m.describe(&ids)
+        );
+    }
     Ok(plan)
 }
 
@@ -1574,6 +1604,7 @@ fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
 /// stone over the baseline — the candidate's baseline is 0, it starts from its settled
 /// pose —, largest extra late speed of any stone). `restart`: see [`whole_wall`]; the
 /// restarted run has sleeping disabled.
+#[cfg(test)]
 fn verify_whole_wall(
     as_built: &AsBuilt,
     base: &Baseline,
@@ -1582,11 +1613,23 @@ fn verify_whole_wall(
     cfg: &WallConfig,
     restart: Option<f64>,
 ) -> Result<(f64, f64)> {
+    let m = whole_wall_motion(as_built, base, stone, t_world_com, cfg, restart)?;
+    Ok((m.moved_m, m.speed_m_s))
+}
+
+/// [`verify_whole_wall`] with the stones that moved farthest and fastest (session 12).
+fn whole_wall_motion(
+    as_built: &AsBuilt,
+    base: &Baseline,
+    stone: &WallStone,
+    t_world_com: &Isometry3<f64>,
+    cfg: &WallConfig,
+    restart: Option<f64>,
+) -> Result<WallMotion> {
     let no_sleep = restart.is_some();
     let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg, no_sleep, restart)?;
     let n = as_built.placed.len();
-    let mut worst_move: f64 = 0.0;
-    let mut worst_speed: f64 = 0.0;
+    let mut m = WallMotion::default();
     for k in 0..moves.len() {
         let (bm, bs) = if k < n {
             (
@@ -1597,10 +1640,51 @@ fn verify_whole_wall(
             (0.0, 0.0)
         };
         // the candidate starts from its settled pose: it, too, must stay put
-        worst_move = worst_move.max(moves[k] - bm);
-        worst_speed = worst_speed.max(speeds[k] - bs);
+        let who = (k < n).then_some(k);
+        m = m.max(WallMotion {
+            moved_m: moves[k] - bm,
+            moved_stone: who,
+            speed_m_s: speeds[k] - bs,
+            speed_stone: who,
+        });
     }
-    Ok((worst_move, worst_speed))
+    Ok(m)
+}
+
+/// The larger of two optional motions (see [`WallMotion::max`]).
+fn merge_motion(a: Option<WallMotion>, b: Option<WallMotion>) -> Option<WallMotion> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// The as-built wall settled once (`WallConfig::settle_as_built`): every placed stone
+/// dynamic for `cfg.settle_time` from its given pose (sleeping allowed), and how far the
+/// stones moved (absolute, from the given poses).
+fn settled_as_built(as_built: &AsBuilt, cfg: &WallConfig) -> Result<(AsBuilt, WallMotion)> {
+    let stones: Vec<(&WallStone, Isometry3<f64>)> = as_built
+        .placed
+        .iter()
+        .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
+        .collect();
+    let start: Vec<Isometry3<f64>> = stones.iter().map(|(_, t)| *t).collect();
+    let (end, mark) = run_wall(as_built, &stones, &start, cfg.settle_time, cfg, false)?;
+    let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
+    let span = (steps / 4).max(1) as f64 * cfg.dt;
+    let mut m = WallMotion::default();
+    let mut out = as_built.clone();
+    for (k, p) in out.placed.iter_mut().enumerate() {
+        let (t, e, q) = (&start[k], &end[k], &mark[k]);
+        m = m.max(WallMotion {
+            moved_m: (e.translation.vector - t.translation.vector).norm(),
+            moved_stone: Some(k),
+            speed_m_s: (e.translation.vector - q.translation.vector).norm() / span,
+            speed_stone: Some(k),
+        });
+        p.t_world_stone = p.stone.mesh_pose(e);
+    }
+    Ok((out, m))
 }
 
 /// One planning pass over the rim points not in `tried` within `cfg.rim_height_band`
@@ -2217,15 +2301,17 @@ fn plan_band<P: WallPorts + ?Sized>(
         let check = |i: usize| {
             let r = &reports[i];
             let s = &stones[r.stone];
-            verify_whole_wall(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
+            whole_wall_motion(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
         };
-        let passes = |r: &(f64, f64)| r.0 <= cfg.max_neighbour_move && r.1 <= cfg.max_wall_creep;
+        let passes = |r: &WallMotion| {
+            r.moved_m <= cfg.max_neighbour_move && r.speed_m_s <= cfg.max_wall_creep
+        };
         // the cheapest alone first; only if it fails, the next ones in parallel
-        let mut results: Vec<(usize, (f64, f64))> = Vec::new();
+        let mut results: Vec<(usize, WallMotion)> = Vec::new();
         if let Some(&first) = top.first() {
             results.push((first, check(first)?));
             if !passes(&results[0].1) {
-                let more: Vec<Result<(f64, f64)>> =
+                let more: Vec<Result<WallMotion>> =
                     top[1..].par_iter().map(|&i| check(i)).collect();
                 for (&i, r) in top[1..].iter().zip(more) {
                     results.push((i, r?));
@@ -2238,7 +2324,8 @@ fn plan_band<P: WallPorts + ?Sized>(
             if passes(&r) {
                 passed.push(i);
             } else {
-                reports[i].outcome = CandidateOutcome::WallMoved(r.0, r.1);
+                reports[i].outcome = CandidateOutcome::WallMoved(r.moved_m, r.speed_m_s);
+                stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(r, |w| w.max(r)));
             }
         }
         // the long check: slow collapses start after `settle_time`
@@ -2264,7 +2351,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                 let r = &reports[i];
                 let s = &stones[r.stone];
-                let res = verify_whole_wall(
+                let m = whole_wall_motion(
                     as_built,
                     &long_base,
                     s,
@@ -2273,12 +2360,13 @@ fn plan_band<P: WallPorts + ?Sized>(
                     cfg.final_check_absolute.then_some(cfg.settle_time),
                 )?;
                 stats.final_checks += 1;
-                if res.0 <= cfg.max_final_move && res.1 <= creep {
-                    stats.final_check_worst = Some(res);
+                if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
+                    stats.final_check_worst = Some((m.moved_m, m.speed_m_s));
                     pick = Some(i);
                     break;
                 }
-                reports[i].outcome = CandidateOutcome::WallMoved(res.0, res.1);
+                reports[i].outcome = CandidateOutcome::WallMoved(m.moved_m, m.speed_m_s);
+                stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(m, |w| w.max(m)));
             }
         } else {
             pick = passed.first().copied();
@@ -2291,9 +2379,19 @@ fn plan_band<P: WallPorts + ?Sized>(
                 stats.fitted
             )
         } else if stats.feasible > 0 {
+            let ids: Vec<&str> = as_built
+                .placed
+                .iter()
+                .map(|p| p.stone.id.as_str())
+                .collect();
             format!(
-                "all {} checked of {} feasible candidates moved the wall in the whole-wall check",
-                stats.wall_checks, stats.feasible
+                "all {} checked of {} feasible candidates moved the wall in the whole-wall check{}",
+                stats.wall_checks,
+                stats.feasible,
+                stats
+                    .wall_moved_worst
+                    .map(|w| format!(" ({})", w.describe(&ids)))
+                    .unwrap_or_default()
             )
         } else {
             format!(
