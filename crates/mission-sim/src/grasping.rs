@@ -424,6 +424,26 @@ fn judge_contacts(
     let t_world_stone = site.stone_pose(stone)?;
     let com = t_world_stone * s.mass.com;
     let margin = margin_with_force(&contacts, s.mass.mass, &com, p, jaw_force);
+    if crate::field::trace_enabled() {
+        let axis = (contacts[1].point - contacts[0].point)
+            .try_normalize(1e-9)
+            .unwrap_or_else(Vector3::zeros);
+        let off = |k: usize, dir: Vector3<f64>| {
+            dir.dot(&-contacts[k].normal)
+                .clamp(-1.0, 1.0)
+                .acos()
+                .to_degrees()
+        };
+        let tcp = |k: usize| t_world_tcp.inverse_transform_point(&contacts[k].point);
+        eprintln!(
+            "[trace] grasp contacts: squeeze line {:.1} / {:.1} deg off the pads (cone {:.1}), contacts in TCP {:?} {:?}, margin {margin:.2}",
+            off(0, axis),
+            off(1, -axis),
+            p.friction.atan().to_degrees(),
+            tcp(0).coords.as_slice(),
+            tcp(1).coords.as_slice()
+        );
+    }
     if rng.random::<f64>() < slip_probability(margin, p) {
         Ok(GraspOutcome::Slipped { stone, margin })
     } else {

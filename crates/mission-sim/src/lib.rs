@@ -46,6 +46,7 @@
 #![warn(missing_docs)]
 
 pub mod adapters;
+pub mod carry;
 pub mod cli;
 pub mod convert;
 pub mod error;

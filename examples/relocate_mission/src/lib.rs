@@ -78,6 +78,12 @@ pub struct RelocateConfig {
     pub swing_step: f64,
     /// Terrain undulation (standard deviation of height), m.
     pub terrain_amplitude: f64,
+    /// Check every carry of a held stone against the mapped stones and guard the physics
+    /// (`mission_sim::carry`); `false` = session 11's unchecked kinematic carry.
+    pub carry_check: bool,
+    /// Clearance of the carry check, m (`mission_sim::carry::CarryCheck::clearance`;
+    /// 0 = no sweep test, the physics guard stays).
+    pub carry_clearance: f64,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -95,6 +101,8 @@ impl Default for RelocateConfig {
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_amplitude: 0.05,
+            carry_check: true,
+            carry_clearance: mission_sim::carry::CarryCheck::default().clearance,
             quiet: false,
         }
     }
@@ -153,6 +161,9 @@ impl RelocateConfig {
                 "swing_step must be > 1e-3 rad, got {}",
                 self.swing_step
             ));
+        }
+        if !self.carry_clearance.is_finite() {
+            return bad("carry_clearance must be finite".into());
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
             return bad("terrain_amplitude must be finite and >= 0".into());
@@ -305,6 +316,25 @@ fn near_cloud(
         .collect()
 }
 
+/// [`set_down`] with the carry's force limit and physics guard: a guarded transfer to
+/// `t_release` (no stroke), release, back off 0.6 m, settle. If the transfer fails the
+/// stone is released where it is and the error returned.
+fn set_down_guarded(
+    ctx: &mut Ctx<'_>,
+    t_release: &Isometry3<f64>,
+    scene: &mission_sim::carry::CarryScene<'_>,
+    check: &mission_sim::carry::CarryCheck,
+) -> Result<(), String> {
+    let r = mission_sim::carry::transfer_clear(ctx, t_release, &[], scene, check);
+    ctx.world.release().map_err(|e| e.to_string())?;
+    if let Ok(at) = &r {
+        let back = at * Translation3::new(0.6, 0.0, 0.0);
+        let _ = ctx.plan_and_move(&[*at, back], true);
+    }
+    mission_sim::field::settle_traced(&mut ctx.world.site, "set down");
+    r.map(|_| ())
+}
+
 /// What one move ended with.
 struct MoveEnd {
     moved: bool,
@@ -313,6 +343,10 @@ struct MoveEnd {
 }
 
 struct Mission {
+    /// Simulation faults seen (physics guard), for the report.
+    faults: Vec<String>,
+    carry_check: bool,
+    carry_clearance: f64,
     world: World,
     robot: Robot,
     inventory: Inventory,
@@ -448,18 +482,44 @@ impl Mission {
             progress: &self.progress,
         };
         self.progress.show("relocate", 0, "transfer + place");
-        let moved = timer
-            .time("transfer", || ctx.transfer(&pre))
-            .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)));
+        // what the robot believes it holds: the object cloud where it was found (d), seen
+        // from the grasp; the obstacles of the carry: every other object's cloud
+        let t_tcp_map = g.t_map_tcp_pick.inverse();
+        let held_tcp: Vec<Point3<f64>> = cloud.iter().map(|p| t_tcp_map * (d * p)).collect();
+        let obstacles: Vec<Point3<f64>> = self
+            .inventory
+            .objects()
+            .iter()
+            .filter(|o| o.id != id)
+            .flat_map(|o| o.cloud.iter().copied())
+            .collect();
+        let scene = mission_sim::carry::CarryScene {
+            held_tcp: &held_tcp,
+            obstacles: &obstacles,
+        };
+        let check = mission_sim::carry::CarryCheck {
+            clearance: self.carry_clearance,
+            ..Default::default()
+        };
+        let moved = if self.carry_check {
+            timer.time("transfer", || {
+                mission_sim::carry::transfer_clear(&mut ctx, &pre, &[pre, release], &scene, &check)
+            })
+        } else {
+            timer
+                .time("transfer", || ctx.transfer(&pre))
+                .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)))
+                .map(|_| release)
+        };
         let (released_at, ok) = match moved {
-            Ok(()) => {
+            Ok(reached) => {
                 ctx.world.release()?;
-                let back = release * Translation3::new(0.8, 0.0, 0.0);
-                let _ = ctx.plan_and_move(&[release, back], true);
+                let back = reached * Translation3::new(0.8, 0.0, 0.0);
+                let _ = ctx.plan_and_move(&[reached, back], true);
                 timer.time("settle", || {
                     mission_sim::field::settle_traced(&mut ctx.world.site, "released")
                 });
-                (release, true)
+                (reached, true)
             }
             Err(e) => {
                 // put it back where it came from
@@ -468,12 +528,25 @@ impl Mission {
                     Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05),
                     g.t_map_tcp_pick.rotation,
                 );
-                if set_down(&mut ctx, &back).is_err() {
+                let put_back = if self.carry_check {
+                    set_down_guarded(&mut ctx, &back, &scene, &check)
+                } else {
+                    set_down(&mut ctx, &back)
+                };
+                if put_back.is_err() {
                     rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
                 }
                 (back, false)
             }
         };
+        // simulator side: a stone flung by the physics is a fault, never silent
+        if let Err(e) =
+            mission_sim::carry::check_speeds(&ctx.world.site, None, check.max_stone_speed)
+        {
+            rec.reason = Some(format!("after the release: {e}"));
+            self.faults
+                .push(format!("{}: after the release: {e}", rec.name));
+        }
         // remove the object's old points from the map (it is no longer there)
         if let Ok(tree) = icp_slam::PointTree::new(&cloud) {
             self.robot
@@ -610,6 +683,9 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         cfg.seed,
     )?;
     let mut m = Mission {
+        faults: Vec::new(),
+        carry_check: cfg.carry_check,
+        carry_clearance: cfg.carry_clearance,
         world,
         robot,
         inventory: Inventory::new(),
@@ -845,7 +921,13 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         })
         .fold(0.0, f64::max);
     report.max_settle_displacement_m = max_disp;
-    report.stable = !ids.is_empty() && max_disp <= 0.02;
+    if let Err(e) = mission_sim::carry::check_speeds(&m.world.site, None, 10.0) {
+        m.faults.push(format!("final settle: {e}"));
+    }
+    for f in &m.faults {
+        report.notes.push(format!("simulation fault: {f}"));
+    }
+    report.stable = !ids.is_empty() && max_disp <= 0.02 && m.faults.is_empty();
     let _ = m.world.site.export(&cfg.out.join("as_built.obj"));
     let _ = m.world.site.export(&cfg.out.join("as_built.ply"));
     report.notes.push(

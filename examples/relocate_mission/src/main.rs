@@ -15,7 +15,8 @@ use mission_sim::cli::Cli;
 use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
-[--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet]";
+[--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet] [--no-carry-check] \
+[--carry-clearance M]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -48,6 +49,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
                 cfg.swing_step = 3f64.to_radians();
             }
             "--quiet" => cfg.quiet = true,
+            "--no-carry-check" => cfg.carry_check = false,
+            "--carry-clearance" => cfg.carry_clearance = cli.value()?,
             other => return Err(cli.unknown(other)),
         }
     }
