@@ -28,7 +28,14 @@
 //! `--final-creep V` (0.0005 m/s), `--final-check-time S` (5), `--diag` (candidate outcomes by route over all
 //! calls in `diagnosis`), `--probe-long S` (after every placement a further S-second
 //! settle of a copy of the wall, reported in `diagnosis.long_probes`); session 12:
-//! `--settle-as-built` (settle the as-built wall once before each call's checks, off). Per stone and in the totals, `cpu_seconds` is the process
+//! `--settle-as-built` (settle the as-built wall once before each call's checks, off),
+//! `--support-probe N` (0; per rim band N fits the ground-map support test rejected are
+//! judged by the later stages anyway, summed in `diagnosis.support_probe`),
+//! `--bottom-support` (bottom-surface support test as a second chance, off),
+//! `--wall-check-rounds N` (1; rounds of whole-wall checks over the feasible list),
+//! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
+//! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
+//! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -41,7 +48,7 @@ use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
     WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path, settle_wall,
-    stage_counts, wall_equilibrium,
+    settle_wall_tilted, stage_counts, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
@@ -89,6 +96,7 @@ fn main() {
     // session 11 diagnosis: candidate outcomes by route over all calls, and a long
     // settle of the as-built wall after every placement (does not change the wall)
     let diag = args.iter().any(|a| a == "--diag");
+    let margin_trace = args.iter().any(|a| a == "--margin-trace");
     let probe_long: f64 = arg(&args, "--probe-long", 0.0);
     let mut diag_table: std::collections::BTreeMap<(String, String), usize> =
         std::collections::BTreeMap::new();
@@ -162,6 +170,11 @@ fn main() {
     cfg.hole_skip_width = arg(&args, "--hole-width", cfg.hole_skip_width);
     if args.iter().any(|a| a == "--final-abs") {
         cfg.final_check_absolute = true;
+    }
+    cfg.support_probe = arg(&args, "--support-probe", cfg.support_probe);
+    cfg.wall_check_rounds = arg(&args, "--wall-check-rounds", cfg.wall_check_rounds);
+    if args.iter().any(|a| a == "--bottom-support") {
+        cfg.bottom_support = true;
     }
     if args.iter().any(|a| a == "--settle-as-built") {
         cfg.settle_as_built = true;
@@ -261,6 +274,7 @@ fn main() {
     let mut stop_reason = String::from("inventory empty");
     let mut failure = serde_json::Value::Null;
     let t_all = Instant::now();
+    let mut probe_sum = drystone_planner::wall::SupportProbe::default();
     while !inventory.is_empty() && as_built.placed.len() < max_place {
         let cpu0 = cpu_seconds();
         let plan = match plan_next_stone(&target, &as_built, &inventory, &cfg, &mut DefaultPorts) {
@@ -289,6 +303,7 @@ fn main() {
             }
             eprintln!("  outcomes {counts:?}");
         }
+        probe_sum = probe_sum.plus(plan.stats.support_probe);
         if diag {
             for c in &plan.candidates {
                 let route = format!("{:?}{}", c.route, if c.on_edge { "+edge" } else { "" });
@@ -456,6 +471,47 @@ fn main() {
         }),
         _ => None,
     };
+    // session 12: where the whole-wall margin comes from (`--margin-trace`): the margin of
+    // every prefix of the wall, the per-direction load factors, and rapier under gravity
+    // tilted by α in the weakest direction
+    let margin_trace = match (&eq, margin_trace) {
+        (Some(e), true) => {
+            let prefix: Vec<Option<f64>> = (1..=as_built.placed.len())
+                .map(|k| {
+                    let prefix = AsBuilt {
+                        terrain: as_built.terrain.clone(),
+                        placed: as_built.placed[..k].to_vec(),
+                    };
+                    wall_equilibrium(&prefix, &cfg).ok().map(|e| e.margin)
+                })
+                .collect();
+            let tilts: Vec<serde_json::Value> = [0.01, 0.03, 0.05, 0.1]
+                .iter()
+                .map(|&a| {
+                    let r =
+                        settle_wall_tilted(&as_built, &cfg, 3.0, &(e.weakest_direction * a)).ok();
+                    let worst = r.as_ref().and_then(|r| {
+                        r.displacement
+                            .iter()
+                            .copied()
+                            .enumerate()
+                            .max_by(|x, y| x.1.total_cmp(&y.1))
+                    });
+                    json!({"alpha": a, "seconds": 3.0,
+                           "max_displacement_m": worst.map(|w| w.1),
+                           "stone_id": worst.map(|w| as_built.placed[w.0].stone.id.clone()),
+                           "placed_index": worst.map(|w| w.0)})
+                })
+                .collect();
+            json!({
+                "prefix_margins": prefix,
+                "weakest_direction": [e.weakest_direction.x, e.weakest_direction.y, e.weakest_direction.z],
+                "per_direction": e.per_direction.iter().map(|(d, a)| json!([d.x, d.y, *a])).collect::<Vec<_>>(),
+                "rapier_tilted": tilts,
+            })
+        }
+        _ => serde_json::Value::Null,
+    };
     let devs: Vec<_> = (0..target.faces.len())
         .filter_map(|f| face_deviation(&target, &as_built, f, 0.05, 0.10, &cfg).ok())
         .collect();
@@ -540,12 +596,12 @@ fn main() {
         .map(|((r, o), n)| json!({"route": r, "outcome": o, "count": n}))
         .collect();
     let out = json!({
-        "diagnosis": {"outcomes_by_route": diag_json, "long_probes": probes},
+        "diagnosis": {"outcomes_by_route": diag_json, "long_probes": probes, "support_probe": probe_sum, "margin_trace": margin_trace},
         "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"edge_candidates": cfg.edge_candidates, "edge_width_ratio": cfg.edge_width_ratio,
-                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "settle_as_built": cfg.settle_as_built, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
+                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "settle_as_built": cfg.settle_as_built, "bottom_support": cfg.bottom_support, "wall_check_rounds": cfg.wall_check_rounds, "support_probe": cfg.support_probe, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
                    "course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,

@@ -114,7 +114,8 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 pub use diagnose::{FailureStage, StoneStage, stage_counts};
 pub use eval::{
-    FaceDeviation, WallSettle, assembly_of, face_deviation, settle_wall, wall_equilibrium,
+    FaceDeviation, WallSettle, assembly_of, face_deviation, settle_wall, settle_wall_tilted,
+    wall_equilibrium,
 };
 pub use maps::ElevationMap;
 pub use planner::{plan_next_stone, rim_path};
@@ -459,6 +460,24 @@ pub struct WallConfig {
     /// reported in `WallPlanStats::as_built_settle` and, without a solution, in the
     /// reason. Default off.
     pub settle_as_built: bool,
+    /// Diagnosis of the ground-map support test (session 12; changes no decision): per
+    /// rim band, up to this many fits that the test rejected (spread evenly over the
+    /// list of such fits) are judged by the later stages anyway — top normal / course,
+    /// candidate settle, whole-wall and long check — and counted in
+    /// `WallPlanStats::support_probe`. 0 = off (the default).
+    pub support_probe: usize,
+    /// Bottom-surface support (session 12): a fit whose hull vertices fail the
+    /// ground-map support test is accepted when its whole lowest surface, rasterised on
+    /// the ground map's grid, touches the ground (within `support_tolerance`) over a
+    /// polygon that holds the CoM `support_margin` inside (a flat bottom resting on a
+    /// neighbour's ridge touches it between its vertices). Default off.
+    pub bottom_support: bool,
+    /// Rounds of whole-wall checks (session 12): when none of the cheapest
+    /// `verify_candidates` feasible candidates passes both the whole-wall and the long
+    /// check (the long check runs on at most `final_check_candidates` of those that pass
+    /// the first), the next `verify_candidates` feasible ones in cost order go through
+    /// both checks, up to this many rounds. 1 = session 11's behaviour (the default).
+    pub wall_check_rounds: usize,
 }
 
 impl Default for WallConfig {
@@ -533,6 +552,9 @@ impl Default for WallConfig {
             final_check_absolute: true,
             max_final_creep: 0.0005,
             settle_as_built: false,
+            support_probe: 0,
+            bottom_support: false,
+            wall_check_rounds: 1,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -1259,10 +1281,52 @@ pub struct WallPlanStats {
     /// How far the as-built wall moved when it was settled before the checks
     /// (`WallConfig::settle_as_built`; session 12).
     pub as_built_settle: Option<WallMotion>,
+    /// Fits rejected by the ground-map support test and judged by the later stages anyway
+    /// (`WallConfig::support_probe`), over all rim bands of the call (session 12).
+    pub support_probe: SupportProbe,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.
     pub seconds_physics: f64,
+}
+
+/// Outcomes of the fits that failed the ground-map support test when they are judged by
+/// the later stages anyway (`WallConfig::support_probe`, session 12).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
+pub struct SupportProbe {
+    /// Fits probed.
+    pub sampled: usize,
+    /// Failed a later geometric test (top normal, course rule).
+    pub later_geometric: usize,
+    /// Slid, rotated or still moving in the candidate settle.
+    pub unsettled: usize,
+    /// Moved a neighbour, or equilibrium margin below the minimum.
+    pub neighbour_or_margin: usize,
+    /// Moved the wall in the whole-wall or the long check.
+    pub wall_moved: usize,
+    /// Passed every check: would have been a feasible, placeable candidate.
+    pub feasible: usize,
+    /// Of the probed fits, those the bottom-surface support test accepts.
+    pub bottom_supported: usize,
+    /// Of the feasible ones, those the bottom-surface support test accepts.
+    pub bottom_supported_feasible: usize,
+}
+
+impl SupportProbe {
+    /// Field-by-field sum.
+    #[must_use]
+    pub fn plus(self, o: SupportProbe) -> SupportProbe {
+        SupportProbe {
+            sampled: self.sampled + o.sampled,
+            later_geometric: self.later_geometric + o.later_geometric,
+            unsettled: self.unsettled + o.unsettled,
+            neighbour_or_margin: self.neighbour_or_margin + o.neighbour_or_margin,
+            wall_moved: self.wall_moved + o.wall_moved,
+            feasible: self.feasible + o.feasible,
+            bottom_supported: self.bottom_supported + o.bottom_supported,
+            bottom_supported_feasible: self.bottom_supported_feasible + o.bottom_supported_feasible,
+        }
+    }
 }
 
 /// The largest motion of a whole-wall simulation: the stone that moved farthest and

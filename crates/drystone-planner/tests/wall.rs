@@ -1006,3 +1006,51 @@ fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
     assert!(m.moved_m > 0.015 && m.moved_m < 0.03, "{m:?}");
     assert!(p.stats.final_check_worst.is_some_and(|w| w.0 <= 0.01));
 }
+
+#[test]
+fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let mut ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let mut inv = boxes(3);
+    let cfg = WallConfig {
+        final_check_time: 1.0,
+        ..small_cfg()
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    let s = inv.remove(p.stone.unwrap());
+    ab.placed.push(PlacedWallStone {
+        stone: s,
+        t_world_stone: p.t_world_stone,
+    });
+    // a long-check tolerance nothing meets, one candidate per round
+    let strict = WallConfig {
+        max_final_move: 1e-12,
+        verify_candidates: 1,
+        final_check_candidates: 1,
+        band_widenings: 0,
+        ..cfg
+    };
+    let one = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
+    assert_eq!(one.status, WallPlanStatus::NoSolution);
+    assert!(one.stats.feasible >= 2, "{:?}", one.stats);
+    assert_eq!((one.stats.wall_checks, one.stats.final_checks), (1, 1));
+    let rounds = WallConfig {
+        wall_check_rounds: 4,
+        ..strict
+    };
+    let four = plan_next_stone(&target, &ab, &inv, &rounds, &mut DefaultPorts).unwrap();
+    assert_eq!(four.status, WallPlanStatus::NoSolution);
+    let n = four.stats.feasible.min(4);
+    assert_eq!((four.stats.wall_checks, four.stats.final_checks), (n, n));
+    // with the default tolerance the first round already finds one
+    let ok = WallConfig {
+        wall_check_rounds: 4,
+        band_widenings: 0,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &ok, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+}

@@ -34,8 +34,26 @@ pub struct WallSettle {
 /// # Errors
 /// A degenerate hull or terrain.
 pub fn settle_wall(as_built: &AsBuilt, cfg: &WallConfig, seconds: f64) -> Result<WallSettle> {
+    settle_wall_tilted(as_built, cfg, seconds, &nalgebra::Vector3::zeros())
+}
+
+/// [`settle_wall`] under gravity with a lateral part: g · (`lateral` − e_z), e.g.
+/// `lateral` = α · the weakest direction of [`wall_equilibrium`] to test its margin α in
+/// rapier (session 12).
+///
+/// # Errors
+/// A degenerate hull or terrain.
+pub fn settle_wall_tilted(
+    as_built: &AsBuilt,
+    cfg: &WallConfig,
+    seconds: f64,
+    lateral: &nalgebra::Vector3<f64>,
+) -> Result<WallSettle> {
     cfg.validate()?;
     let mut world = wall_world(cfg);
+    let g = 9.81;
+    world.gravity =
+        crate::convert::vec_to_glam(&nalgebra::Vector3::new(lateral.x * g, lateral.y * g, -g));
     world.insert(
         RigidBodyBuilder::fixed(),
         terrain_collider(&as_built.terrain, None, cfg.friction)?,

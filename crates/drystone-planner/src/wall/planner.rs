@@ -12,7 +12,7 @@ use super::ports::WallPorts;
 use super::target::WallTarget;
 use super::world::{terrain_collider, wall_world};
 use super::{
-    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, WallConfig,
+    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, SupportProbe, WallConfig,
     WallCostTerms, WallMotion, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
 };
 use crate::convert::{iso_from_glam, vec_from_glam};
@@ -803,7 +803,8 @@ impl Ctx<'_> {
             .copied()
             .collect();
         let supported = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
-            .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin));
+            .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin))
+            || (cfg.bottom_support && check_support && self.bottom_supported(&hull, p));
         if check_support && !supported {
             return (terms, Some(CandidateOutcome::NoSupport(touching.len())));
         }
@@ -912,6 +913,51 @@ impl Ctx<'_> {
             0.0
         };
         (self.totals(stone, terms, rim_pt, q, vol), None)
+    }
+
+    /// Support judged on the stone's whole bottom surface (session 12): the hull's
+    /// lowest surface rasterised on the ground map's grid, and its vertices; the points
+    /// within `support_tolerance` of the ground (or below it) form the support polygon,
+    /// which must hold the CoM projection `support_margin` inside (the vertex-only test
+    /// misses a stone whose flat bottom rests on a neighbour's ridge).
+    fn bottom_supported(&self, hull: &crate::mesh::StoneMesh, p: &Point3<f64>) -> bool {
+        let cfg = self.cfg;
+        let m = &self.ground.map;
+        let mut touching: Vec<Point3<f64>> = hull
+            .vertices
+            .iter()
+            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
+            .copied()
+            .collect();
+        let (lo, hi) = hull.aabb();
+        let cell = m.cell;
+        let gx0 = m.x0 + ((lo.x - m.x0) / cell).floor() * cell;
+        let gy0 = m.y0 + ((lo.y - m.y0) / cell).floor() * cell;
+        let nx = ((hi.x - gx0) / cell).ceil() as usize + 1;
+        let ny = ((hi.y - gy0) / cell).ceil() as usize + 1;
+        let mut bot = vec![f64::INFINITY; nx * ny];
+        for ti in 0..hull.triangles.len() {
+            raster_triangle(hull.corners(ti), gx0, gy0, cell, nx, ny, |ix, iy, z| {
+                let i = ix + nx * iy;
+                if z < bot[i] {
+                    bot[i] = z;
+                }
+            });
+        }
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let z = bot[ix + nx * iy];
+                if z.is_finite() {
+                    let x = gx0 + ix as f64 * cell;
+                    let y = gy0 + iy as f64 * cell;
+                    if z - m.height_at(x, y) <= cfg.support_tolerance {
+                        touching.push(Point3::new(x, y, z));
+                    }
+                }
+            }
+        }
+        SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
+            .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin))
     }
 
     /// The height, rotation and size terms of `terms` and the weighted total.
@@ -1404,9 +1450,11 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
      -> Result<()> {
         let first = plan.reason.clone();
         let worst = plan.stats.wall_moved_worst;
+        let probe = plan.stats.support_probe;
         all_reports.append(&mut plan.candidates);
         *plan = plan_band(target, as_built, stones, pass_cfg, ports, t0, tried, &base)?;
         plan.stats.wall_moved_worst = merge_motion(worst, plan.stats.wall_moved_worst);
+        plan.stats.support_probe = probe.plus(plan.stats.support_probe);
         plan.reason = format!("{} ({why} after: {first})", plan.reason);
         Ok(())
     };
@@ -1629,7 +1677,7 @@ fn whole_wall_motion(
     let no_sleep = restart.is_some();
     let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg, no_sleep, restart)?;
     let n = as_built.placed.len();
-    let mut m = WallMotion::default();
+    let mut m: Option<WallMotion> = None;
     for k in 0..moves.len() {
         let (bm, bs) = if k < n {
             (
@@ -1641,14 +1689,95 @@ fn whole_wall_motion(
         };
         // the candidate starts from its settled pose: it, too, must stay put
         let who = (k < n).then_some(k);
-        m = m.max(WallMotion {
+        let here = WallMotion {
             moved_m: moves[k] - bm,
             moved_stone: who,
             speed_m_s: speeds[k] - bs,
             speed_stone: who,
-        });
+        };
+        m = merge_motion(m, Some(here));
     }
-    Ok(m)
+    Ok(m.unwrap_or_default())
+}
+
+/// One fit that failed the ground-map support test, judged by the later stages (see
+/// `WallConfig::support_probe`): a one-count [`SupportProbe`].
+fn probe_support(
+    ctx: &Ctx<'_>,
+    as_built: &AsBuilt,
+    base: &Baseline,
+    c: &Fitted,
+    rim_pt: &Point3<f64>,
+) -> Result<SupportProbe> {
+    let cfg = ctx.cfg;
+    let mut out = SupportProbe {
+        sampled: 1,
+        ..SupportProbe::default()
+    };
+    let q = c.t_world_com.rotation;
+    let p = Point3::from(c.t_world_com.translation.vector);
+    let hull = ctx.stones[c.stone].lite.transformed(&c.t_world_com);
+    let bottom = ctx.bottom_supported(&hull, &p);
+    out.bottom_supported = usize::from(bottom);
+    let (_, outcome) = ctx.evaluate_with(
+        c.stone,
+        c.face,
+        rim_pt,
+        &c.edge_mid,
+        &q,
+        &p,
+        false,
+        c.route == CandidateRoute::Hearting,
+    );
+    if outcome.is_some() {
+        out.later_geometric = 1;
+        return Ok(out);
+    }
+    let st = settle(ctx, as_built, c.stone, &c.t_world_com)?;
+    match st.outcome(cfg) {
+        CandidateOutcome::Feasible => {}
+        CandidateOutcome::Unsettled(..) => {
+            out.unsettled = 1;
+            return Ok(out);
+        }
+        _ => {
+            out.neighbour_or_margin = 1;
+            return Ok(out);
+        }
+    }
+    let s = &ctx.stones[c.stone];
+    if !as_built.placed.is_empty() {
+        let m = whole_wall_motion(as_built, base, s, &st.t_world_com, cfg, None)?;
+        if m.moved_m > cfg.max_neighbour_move || m.speed_m_s > cfg.max_wall_creep {
+            out.wall_moved = 1;
+            return Ok(out);
+        }
+        if cfg.final_check_time > 0.0 && cfg.final_check_absolute {
+            let long = WallConfig {
+                settle_time: cfg.final_check_time.max(cfg.dt),
+                ..*cfg
+            };
+            let none = Baseline {
+                moves: Vec::new(),
+                speeds: Vec::new(),
+            };
+            let m = whole_wall_motion(
+                as_built,
+                &none,
+                s,
+                &st.t_world_com,
+                &long,
+                Some(cfg.settle_time),
+            )?;
+            if m.moved_m > cfg.max_final_move || m.speed_m_s > cfg.max_final_creep {
+                out.wall_moved = 1;
+                return Ok(out);
+            }
+        }
+    }
+    out.feasible = 1;
+    out.bottom_supported_feasible = usize::from(bottom);
+    Ok(out)
 }
 
 /// The larger of two optional motions (see [`WallMotion::max`]).
@@ -1672,19 +1801,20 @@ fn settled_as_built(as_built: &AsBuilt, cfg: &WallConfig) -> Result<(AsBuilt, Wa
     let (end, mark) = run_wall(as_built, &stones, &start, cfg.settle_time, cfg, false)?;
     let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
     let span = (steps / 4).max(1) as f64 * cfg.dt;
-    let mut m = WallMotion::default();
+    let mut m: Option<WallMotion> = None;
     let mut out = as_built.clone();
     for (k, p) in out.placed.iter_mut().enumerate() {
         let (t, e, q) = (&start[k], &end[k], &mark[k]);
-        m = m.max(WallMotion {
+        let here = WallMotion {
             moved_m: (e.translation.vector - t.translation.vector).norm(),
             moved_stone: Some(k),
             speed_m_s: (e.translation.vector - q.translation.vector).norm() / span,
             speed_stone: Some(k),
-        });
+        };
+        m = merge_motion(m, Some(here));
         p.t_world_stone = p.stone.mesh_pose(e);
     }
-    Ok((out, m))
+    Ok((out, m.unwrap_or_default()))
 }
 
 /// One planning pass over the rim points not in `tried` within `cfg.rim_height_band`
@@ -2021,6 +2151,21 @@ fn plan_band<P: WallPorts + ?Sized>(
             .total_cmp(&fitted[b].terms.total)
             .then(a.cmp(&b))
     });
+    // session 12 diagnosis: fits the support test rejected, judged by the later stages
+    if cfg.support_probe > 0 {
+        let rejected: Vec<usize> = (0..fitted.len())
+            .filter(|&i| matches!(fitted[i].outcome, Some(CandidateOutcome::NoSupport(_))))
+            .collect();
+        let n = cfg.support_probe.min(rejected.len());
+        let sample: Vec<usize> = (0..n).map(|k| rejected[k * rejected.len() / n]).collect();
+        let judged: Vec<Result<SupportProbe>> = sample
+            .par_iter()
+            .map(|&i| probe_support(&ctx, as_built, base, &fitted[i], &rim[fitted[i].rim].point))
+            .collect();
+        for r in judged {
+            stats.support_probe = stats.support_probe.plus(r?);
+        }
+    }
     // physics judges the support of the lowest unsupported fits when the geometric
     // survivors leave room in the pre-screen: the ground map is an upper envelope and
     // cannot see a stone leaning into its neighbours' sides; rapier's contacts can
@@ -2297,79 +2442,96 @@ fn plan_band<P: WallPorts + ?Sized>(
     if cfg.verify_candidates == 0 || as_built.placed.is_empty() {
         pick = feas.first().copied();
     } else {
-        let top: Vec<usize> = feas.iter().copied().take(cfg.verify_candidates).collect();
-        let check = |i: usize| {
-            let r = &reports[i];
-            let s = &stones[r.stone];
-            whole_wall_motion(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
-        };
-        let passes = |r: &WallMotion| {
-            r.moved_m <= cfg.max_neighbour_move && r.speed_m_s <= cfg.max_wall_creep
-        };
-        // the cheapest alone first; only if it fails, the next ones in parallel
-        let mut results: Vec<(usize, WallMotion)> = Vec::new();
-        if let Some(&first) = top.first() {
-            results.push((first, check(first)?));
-            if !passes(&results[0].1) {
-                let more: Vec<Result<WallMotion>> =
-                    top[1..].par_iter().map(|&i| check(i)).collect();
-                for (&i, r) in top[1..].iter().zip(more) {
-                    results.push((i, r?));
-                }
+        // session 12: `wall_check_rounds` rounds, each over the next `verify_candidates`
+        // feasible candidates not checked yet (cost order), until one passes both checks
+        let mut checked: Vec<usize> = Vec::new();
+        for _round in 0..cfg.wall_check_rounds.max(1) {
+            let top: Vec<usize> = feas
+                .iter()
+                .copied()
+                .filter(|i| !checked.contains(i))
+                .take(cfg.verify_candidates)
+                .collect();
+            if top.is_empty() {
+                break;
             }
-        }
-        stats.wall_checks = results.len();
-        let mut passed: Vec<usize> = Vec::new();
-        for (i, r) in results {
-            if passes(&r) {
-                passed.push(i);
-            } else {
-                reports[i].outcome = CandidateOutcome::WallMoved(r.moved_m, r.speed_m_s);
-                stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(r, |w| w.max(r)));
-            }
-        }
-        // the long check: slow collapses start after `settle_time`
-        if cfg.final_check_time > 0.0 && !passed.is_empty() {
-            let long = WallConfig {
-                settle_time: cfg.final_check_time.max(cfg.dt),
-                ..*cfg
-            };
-            // the absolute check (session 11) gives the wall alone no credit
-            let long_base = if cfg.final_check_absolute {
-                Baseline {
-                    moves: Vec::new(),
-                    speeds: Vec::new(),
-                }
-            } else {
-                baseline_moves(as_built, &long)?
-            };
-            let creep = if cfg.final_check_absolute {
-                cfg.max_final_creep
-            } else {
-                cfg.max_wall_creep
-            };
-            for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
+            let check = |i: usize| {
                 let r = &reports[i];
                 let s = &stones[r.stone];
-                let m = whole_wall_motion(
-                    as_built,
-                    &long_base,
-                    s,
-                    &s.com_pose(&r.t_world_stone),
-                    &long,
-                    cfg.final_check_absolute.then_some(cfg.settle_time),
-                )?;
-                stats.final_checks += 1;
-                if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
-                    stats.final_check_worst = Some((m.moved_m, m.speed_m_s));
-                    pick = Some(i);
-                    break;
+                whole_wall_motion(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
+            };
+            let passes = |r: &WallMotion| {
+                r.moved_m <= cfg.max_neighbour_move && r.speed_m_s <= cfg.max_wall_creep
+            };
+            // the cheapest alone first; only if it fails, the next ones in parallel
+            let mut results: Vec<(usize, WallMotion)> = Vec::new();
+            if let Some(&first) = top.first() {
+                results.push((first, check(first)?));
+                if !passes(&results[0].1) {
+                    let more: Vec<Result<WallMotion>> =
+                        top[1..].par_iter().map(|&i| check(i)).collect();
+                    for (&i, r) in top[1..].iter().zip(more) {
+                        results.push((i, r?));
+                    }
                 }
-                reports[i].outcome = CandidateOutcome::WallMoved(m.moved_m, m.speed_m_s);
-                stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(m, |w| w.max(m)));
             }
-        } else {
-            pick = passed.first().copied();
+            stats.wall_checks += results.len();
+            checked.extend(results.iter().map(|r| r.0));
+            let mut passed: Vec<usize> = Vec::new();
+            for (i, r) in results {
+                if passes(&r) {
+                    passed.push(i);
+                } else {
+                    reports[i].outcome = CandidateOutcome::WallMoved(r.moved_m, r.speed_m_s);
+                    stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(r, |w| w.max(r)));
+                }
+            }
+            // the long check: slow collapses start after `settle_time`
+            if cfg.final_check_time > 0.0 && !passed.is_empty() {
+                let long = WallConfig {
+                    settle_time: cfg.final_check_time.max(cfg.dt),
+                    ..*cfg
+                };
+                // the absolute check (session 11) gives the wall alone no credit
+                let long_base = if cfg.final_check_absolute {
+                    Baseline {
+                        moves: Vec::new(),
+                        speeds: Vec::new(),
+                    }
+                } else {
+                    baseline_moves(as_built, &long)?
+                };
+                let creep = if cfg.final_check_absolute {
+                    cfg.max_final_creep
+                } else {
+                    cfg.max_wall_creep
+                };
+                for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
+                    let r = &reports[i];
+                    let s = &stones[r.stone];
+                    let m = whole_wall_motion(
+                        as_built,
+                        &long_base,
+                        s,
+                        &s.com_pose(&r.t_world_stone),
+                        &long,
+                        cfg.final_check_absolute.then_some(cfg.settle_time),
+                    )?;
+                    stats.final_checks += 1;
+                    if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
+                        stats.final_check_worst = Some((m.moved_m, m.speed_m_s));
+                        pick = Some(i);
+                        break;
+                    }
+                    reports[i].outcome = CandidateOutcome::WallMoved(m.moved_m, m.speed_m_s);
+                    stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(m, |w| w.max(m)));
+                }
+            } else {
+                pick = passed.first().copied();
+            }
+            if pick.is_some() {
+                break;
+            }
         }
     }
     let Some(bi) = pick else {
