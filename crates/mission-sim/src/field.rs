@@ -139,6 +139,21 @@ impl Robot {
         world: &mut World,
         focus: Option<(Point3<f64>, f64)>,
     ) -> Result<Vec<Point3<f64>>, SimError> {
+        Ok(self
+            .cabin_scan_rays(world, focus)?
+            .into_iter()
+            .flat_map(|(_, p)| p)
+            .collect())
+    }
+
+    /// [`Robot::cabin_scan`] with each LiDAR's points kept apart with its origin (the
+    /// sensor position the robot knows from its kinematics): the rays, for free-space
+    /// tests. The same points in the same order as `cabin_scan`.
+    pub fn cabin_scan_rays(
+        &mut self,
+        world: &mut World,
+        focus: Option<(Point3<f64>, f64)>,
+    ) -> Result<Vec<ScanRays>, SimError> {
         let e = stage_err("scan");
         let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
         world
@@ -147,7 +162,7 @@ impl Robot {
             .map_err(|x| e(x.to_string()))?;
         world.site.refresh_queries();
         let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
-        let mut pts = Vec::new();
+        let mut per_lidar = Vec::new();
         for (k, pose) in poses.iter().take(2).enumerate() {
             let seed = self.next_seed();
             let lim = SweepLimits {
@@ -159,13 +174,15 @@ impl Robot {
                 None => sweep(&world.site, &self.lidar, pose, &lim, seed),
             }
             .map_err(|x| e(x.to_string()))?;
-            pts.extend(scan.points);
+            per_lidar.push((scan.origin(), scan.points));
         }
         // machine points: heap-model's self-filter, and the gripper boxes we know
         let sf = self.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
-        let pts = sf.filter(&pts);
         let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
-        Ok(remove_inside_boxes(&pts, &boxes, 0.08))
+        Ok(per_lidar
+            .into_iter()
+            .map(|(o, pts)| (o, remove_inside_boxes(&sf.filter(&pts), &boxes, 0.08)))
+            .collect())
     }
 
     /// Swings the cabin around `yaws` and scans at every yaw.
@@ -189,6 +206,34 @@ impl Robot {
     pub fn yaw_of(&self, p: &Point3<f64>) -> f64 {
         let o = self.rig.arm.yaw_origin();
         (p.y - o.y).atan2(p.x - o.x)
+    }
+
+    /// [`Robot::local_scan`] with the rays kept (each LiDAR sweep's origin and its points,
+    /// cropped to the sphere): the same points in the same order as `local_scan`.
+    pub fn local_scan_rays(
+        &mut self,
+        world: &mut World,
+        centre: &Point3<f64>,
+        radius: f64,
+    ) -> Result<Vec<ScanRays>, SimError> {
+        let y0 = self.yaw_of(centre);
+        let q0 = self.rig.q.clone();
+        let mut all = Vec::new();
+        for k in -4..=4 {
+            self.rig.set_yaw(y0 + k as f64 * 2.5f64.to_radians());
+            match self.cabin_scan_rays(world, Some((*centre, radius))) {
+                Ok(r) => all.extend(r),
+                Err(e) => {
+                    self.rig.q = q0;
+                    return Err(e);
+                }
+            }
+        }
+        self.rig.q = q0;
+        Ok(all
+            .into_iter()
+            .map(|(o, p)| (o, crop_sphere(&p, centre, radius)))
+            .collect())
     }
 
     /// Local rescan around `centre` with a small cabin swing.
@@ -235,6 +280,64 @@ impl Robot {
     pub fn jaw_faces(&self, theta: f64, fr: &SlipParams) -> [JawFace; 2] {
         crate::grasping::jaw_faces(&self.gripper, theta, fr)
     }
+}
+
+/// One LiDAR sweep as rays: the sensor origin and the returns (world frame).
+pub type ScanRays = (Point3<f64>, Vec<Point3<f64>>);
+
+/// Free-space test of a model pose against the rays of a scan: the fraction of the
+/// model's surface points (world frame) that lie in front of the returns of the rays
+/// that passed them by more than `margin` (the beams went through where the model would
+/// be), among the points some ray passed by. Rays are bucketed by direction per origin in
+/// cells of `cell` rad; a model point is violating when even the nearest return of its
+/// cell is farther than the point by `margin` (so a cell on a silhouette, with returns
+/// from the stone and from behind it, does not count against it). Returns
+/// (violating fraction, points tested); (0, 0) when no ray passed near the model.
+pub fn free_space_violation(
+    rays: &[ScanRays],
+    points: &[Point3<f64>],
+    cell: f64,
+    margin: f64,
+) -> (f64, usize) {
+    use std::collections::HashMap;
+    let key = |d: &Vector3<f64>| -> (i64, i64) {
+        let az = d.y.atan2(d.x);
+        let el = d.z.atan2(d.xy().norm());
+        ((az / cell).floor() as i64, (el / cell).floor() as i64)
+    };
+    let mut tested = vec![false; points.len()];
+    let mut bad = vec![false; points.len()];
+    for (o, pts) in rays {
+        // nearest return per direction cell
+        let mut far: HashMap<(i64, i64), f64> = HashMap::new();
+        for p in pts {
+            let d = p - o;
+            let r = d.norm();
+            if r < 1e-6 {
+                continue;
+            }
+            let e = far.entry(key(&d)).or_insert(f64::INFINITY);
+            *e = e.min(r);
+        }
+        for (i, m) in points.iter().enumerate() {
+            let d = m - o;
+            let r = d.norm();
+            if r < 1e-6 {
+                continue;
+            }
+            if let Some(&f) = far.get(&key(&d)) {
+                tested[i] = true;
+                if f > r + margin {
+                    bad[i] = true;
+                }
+            }
+        }
+    }
+    let n = tested.iter().filter(|t| **t).count();
+    if n == 0 {
+        return (0.0, 0);
+    }
+    (bad.iter().filter(|b| **b).count() as f64 / n as f64, n)
 }
 
 /// ICP of a stone model (`samples`, model frame) onto `scan` (world) from `guess`: the
@@ -495,6 +598,88 @@ impl Ctx<'_> {
         self.world.execute(&motion).map_err(|e| e.to_string())?;
         self.robot.rig.commit(&motion);
         Ok((stop, stop < n))
+    }
+
+    /// Like [`Ctx::move_until_contact`], but the path is sampled every `step` metres and
+    /// the carried stone's contact with anything solid counts (terrain, stones, other
+    /// bodies; [`Site::stone_contact_shifted`]): the motion ends at the last sample where
+    /// the carried stone presses no deeper than `contact_depth`. With the motion's coarse
+    /// sampling (4 per metre) a stroke stops up to 25 cm short of the contact; this one
+    /// stops within `step` of it. Returns the samples executed and whether it stopped early.
+    ///
+    /// # Errors
+    /// A `step` that is not positive and finite; an IK or reach failure anywhere on the
+    /// path (checked before moving).
+    pub fn move_until_touch(
+        &mut self,
+        waypoints: &[Isometry3<f64>],
+        step: f64,
+        contact_depth: f64,
+    ) -> Result<(usize, bool), String> {
+        if !(step.is_finite() && step > 0.0) {
+            return Err(format!("move_until_touch: step {step} m"));
+        }
+        let path = linear_polyline(waypoints, 1.0 / step);
+        let mut motion = self
+            .robot
+            .rig
+            .check(path, &self.robot.motion)
+            .map_err(|f| {
+                let p = f.t_world_tcp.translation.vector;
+                format!(
+                    "motion: sample {} at r {:.2} m, z {:.2} m: {}",
+                    f.sample,
+                    p.xy().norm(),
+                    p.z,
+                    f.reason
+                )
+            })?;
+        let n = motion.tcp.len();
+        let mut stop = n;
+        if let Some((id, t_tcp_stone)) = self.world.carried {
+            self.world.site.refresh_queries();
+            let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
+            for (k, t) in motion.tcp.iter().enumerate() {
+                let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
+                let d = self
+                    .world
+                    .site
+                    .stone_contact_shifted(id, &shift)
+                    .map_err(|e| e.to_string())?;
+                if d > contact_depth {
+                    stop = k.max(1);
+                    break;
+                }
+            }
+        }
+        motion.tcp.truncate(stop);
+        motion.q.truncate(stop);
+        self.world.execute(&motion).map_err(|e| e.to_string())?;
+        self.robot.rig.commit(&motion);
+        Ok((stop, stop < n))
+    }
+
+    /// Lowers the carried stone straight down (world −z) from the current TCP until it
+    /// touches its support ([`Ctx::move_until_touch`] with `step`), at most `max_depth`;
+    /// returns how far it went down (m). Used before the jaws open, so a stone is set on
+    /// its support instead of dropped.
+    ///
+    /// # Errors
+    /// As [`Ctx::move_until_touch`]; a TCP pose that cannot be read.
+    pub fn lower_until_touch(
+        &mut self,
+        max_depth: f64,
+        step: f64,
+        contact_depth: f64,
+    ) -> Result<f64, String> {
+        let here = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        let down = Isometry3::from_parts(
+            Translation3::from(here.translation.vector - Vector3::z() * max_depth),
+            here.rotation,
+        );
+        self.move_until_touch(&[here, down], step, contact_depth)?;
+        let now = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        Ok(here.translation.z - now.translation.z)
     }
 
     /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;

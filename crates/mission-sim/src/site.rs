@@ -1099,6 +1099,26 @@ impl Site {
     /// # Errors
     /// Non-finite shift, unknown stone.
     pub fn stone_penetration_shifted(&self, id: StoneId, shift: &Vector3<f64>) -> Result<f64> {
+        self.penetration_shifted_inner(id, shift, false)
+    }
+
+    /// Like [`Site::stone_penetration_shifted`], but the terrain and the other solid bodies
+    /// (not sensors) count too: the deepest penetration of stone `id`, translated by
+    /// `shift`, into anything that would bear on it. Used to lower a carried stone until
+    /// it is supported (HEAP feels the load leave its cylinders, §4.5.3).
+    ///
+    /// # Errors
+    /// Non-finite shift, unknown stone.
+    pub fn stone_contact_shifted(&self, id: StoneId, shift: &Vector3<f64>) -> Result<f64> {
+        self.penetration_shifted_inner(id, shift, true)
+    }
+
+    fn penetration_shifted_inner(
+        &self,
+        id: StoneId,
+        shift: &Vector3<f64>,
+        everything: bool,
+    ) -> Result<f64> {
         self.stone(id)?;
         if !shift.iter().all(|c| c.is_finite()) {
             return Err(SimError::InvalidPose {
@@ -1115,7 +1135,7 @@ impl Site {
         let aabb = me.shape.compute_aabb(&pose);
         let mut deepest = 0.0f64;
         for q in &self.queries {
-            if q.sensor || q.tag == tag || q.tag >> 64 != TAG_STONE >> 64 {
+            if q.sensor || q.tag == tag || (!everything && q.tag >> 64 != TAG_STONE >> 64) {
                 continue;
             }
             if !aabb.intersects(&q.aabb) {
