@@ -241,6 +241,7 @@ pub struct CarryScene<'a> {
     /// Held object's model points, TCP frame (e.g. its inventory cloud seen from the grasp).
     pub held_tcp: &'a [Point3<f64>],
     /// Obstacle points, world frame (e.g. the other objects' clouds). Empty: nothing to avoid.
+    /// Points within the clearance of the held model at the carry's start are left out.
     pub obstacles: &'a [Point3<f64>],
 }
 
@@ -263,12 +264,27 @@ pub fn transfer_clear(
     check: &CarryCheck,
 ) -> Result<Isometry3<f64>, String> {
     let held = subsample(scene.held_tcp, check.max_model_points);
-    let tree = if scene.obstacles.is_empty() || held.is_empty() || check.clearance <= 0.0 {
+    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    // obstacle points already within the clearance of the held model where the carry
+    // starts are not what the carry would run into (a neighbour the stone was lifted from
+    // beside, or a stale map point): only the rest is checked
+    let obstacles: Vec<Point3<f64>> = match PointTree::new(&held) {
+        Ok(t) if check.clearance > 0.0 => {
+            let t_tcp_world = cur.inverse();
+            scene
+                .obstacles
+                .iter()
+                .filter(|p| t.nearest(&(t_tcp_world * *p)).1.sqrt() >= check.clearance)
+                .copied()
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    let tree = if obstacles.is_empty() || held.is_empty() || check.clearance <= 0.0 {
         None
     } else {
-        PointTree::new(scene.obstacles).ok()
+        PointTree::new(&obstacles).ok()
     };
-    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
     let mut last = String::from("no transport height tried");
     let mut chosen: Option<Motion> = None;
     for h in [4.2, 3.7, 3.2, 2.7, 2.2] {

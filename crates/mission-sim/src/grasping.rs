@@ -53,6 +53,10 @@ pub struct SlipParams {
     pub jaw_fractions: Vec<f64>,
     /// Jaw sample offsets across the jaw width, as fractions of the half width.
     pub jaw_width_fractions: Vec<f64>,
+    /// In the coupled closing, the pushing jaw's contact normal is its pad normal at the
+    /// stage where the closing stopped (the pad turned while pushing); `false` keeps the
+    /// normal of its first touch (session 11 and before).
+    pub pusher_normal_at_stall: bool,
 }
 
 impl Default for SlipParams {
@@ -66,6 +70,7 @@ impl Default for SlipParams {
             load_sigma_n: 200.0,
             jaw_fractions: vec![0.35, 0.5, 0.65, 0.8, 0.95],
             jaw_width_fractions: vec![-0.8, 0.0, 0.8],
+            pusher_normal_at_stall: true,
         }
     }
 }
@@ -347,11 +352,18 @@ pub fn close_jaws_coupled(
             _ => {}
         }
     }
-    // the pusher's contact moved with the stone
+    // the pusher's contact moved with the stone, and its pad turned on with the hinge: the
+    // contact normal of a flat pad is the pad's normal at the stage where the closing
+    // stopped, not at first touch (the pad turns by one hinge step per pushed stage)
     if let Some(k) = pusher
         && let Some(c) = out.contacts[k].as_mut()
     {
         c.point += out.push;
+        if p.pusher_normal_at_stall
+            && let Some((_, push)) = jaws[k].stages.get(out.stage)
+        {
+            c.normal = -(t_world_tcp.rotation * push);
+        }
     }
     if out.contacts.iter().all(Option::is_some) {
         let r = (arms[0] + arms[1]).max(1e-3);

@@ -155,3 +155,47 @@ fn a_jaw_on_the_terrain_stalls_the_actuator() {
     );
     assert!(r.jaw_force_n == 0.0 || r.contacts.iter().all(|k| k.is_some()));
 }
+
+#[test]
+fn the_pushing_jaws_pad_normal_turns_with_the_hinge_while_it_pushes() {
+    // off-centre: one jaw touches first and pushes the stone until the other touches. The
+    // pushing pad keeps turning with the hinge, so at the stall its contact normal is the
+    // pad normal of the last stage, both pads at the same hinge angle (one actuator)
+    let (site, _, c) = scene();
+    let g = Gripper::heap();
+    let t = tcp_at(&c, 0.25);
+    let run = |at_stall: bool| {
+        let p = SlipParams {
+            pusher_normal_at_stall: at_stall,
+            ..SlipParams::default()
+        };
+        let jaws = jaw_faces(&g, g.params().max_opening_angle, &p);
+        let r = close_jaws_coupled(&site, &t, &jaws, &p).unwrap();
+        (r, jaws)
+    };
+    let (r, jaws) = run(true);
+    assert!(r.push.norm() > 0.05, "the stone must be pushed: {r:?}");
+    assert!(r.contacts.iter().all(Option::is_some), "{r:?}");
+    // the pusher is the jaw whose contact moved with the stone: find it by the stages
+    let pad = |k: usize| -(t.rotation * jaws[k].stages[r.stage].1);
+    for k in 0..2 {
+        let n = r.contacts[k].unwrap().normal;
+        assert!(
+            (n - pad(k)).norm() < 1e-9,
+            "jaw {k}: contact normal {n:?} is not the pad normal at the stall {:?}",
+            pad(k)
+        );
+    }
+    // session 11's first-touch normal: the pusher's differs from its stall pad normal by
+    // the hinge angle turned while pushing (one degree per stage)
+    let (r0, _) = run(false);
+    assert_eq!(r0.stage, r.stage);
+    let turned = (0..2)
+        .map(|k| r0.contacts[k].unwrap().normal.angle(&pad(k)).to_degrees())
+        .fold(0.0, f64::max);
+    assert!(
+        turned > 2.0,
+        "pushed {:.2} m, turned {turned:.1} deg",
+        r.push.norm()
+    );
+}

@@ -84,6 +84,16 @@ pub struct RelocateConfig {
     /// Clearance of the carry check, m (`mission_sim::carry::CarryCheck::clearance`;
     /// 0 = no sweep test, the physics guard stays).
     pub carry_clearance: f64,
+    /// Turn the tool straight down before each move (a strongly tilted release can leave
+    /// the arm where every later transfer fails); `false` = session 11.
+    pub unwind_tool: bool,
+    /// The slip model's pushing jaw keeps the contact normal of its first touch
+    /// (`SlipParams::pusher_normal_at_stall = false`, session 11).
+    pub first_touch_normal: bool,
+    /// Grasp model = convex hull of the object cloud and its projection onto the ground
+    /// (session 11); `false`: the hull of the object cloud alone (the mass estimate still
+    /// uses the hull down to the ground).
+    pub grasp_hull_to_ground: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -103,6 +113,9 @@ impl Default for RelocateConfig {
             terrain_amplitude: 0.05,
             carry_check: true,
             carry_clearance: mission_sim::carry::CarryCheck::default().clearance,
+            unwind_tool: true,
+            first_touch_normal: false,
+            grasp_hull_to_ground: true,
             quiet: false,
         }
     }
@@ -335,6 +348,32 @@ fn set_down_guarded(
     r.map(|_| ())
 }
 
+/// Turns the tool back to pointing straight down, from wherever the last move left it:
+/// a transfer lifts the tool with its current tilt, and from a release at a strongly tilted
+/// approach that lift can leave HEAP's tool-pitch range, which would fail every later
+/// transfer from the same pose (dev seed 4: 23 of 28 moves). Tries a spline to a
+/// straight-down pose 0.4–1.2 m above the tool, then the same as a transfer; leaves the arm
+/// where it is if none is reachable (the next transfer then reports why).
+fn unwind_tool(ctx: &mut Ctx<'_>) {
+    let Ok(cur) = ctx.robot.rig.tcp_pose() else {
+        return;
+    };
+    if (cur.rotation * -Vector3::x()).z < -0.985 {
+        return; // within 10 deg of straight down
+    }
+    let y = cur.rotation * Vector3::y();
+    let yaw = y.y.atan2(y.x) - std::f64::consts::FRAC_PI_2;
+    for dz in [0.4, 0.8, 1.2] {
+        let up = Isometry3::from_parts(
+            Translation3::from(cur.translation.vector + Vector3::z() * dz),
+            mission_sim::field::down_rotation(yaw),
+        );
+        if ctx.plan_and_move(&[cur, up], false).is_ok() || ctx.transfer(&up).is_ok() {
+            return;
+        }
+    }
+}
+
 /// What one move ended with.
 struct MoveEnd {
     moved: bool,
@@ -343,6 +382,10 @@ struct MoveEnd {
 }
 
 struct Mission {
+    /// Grasp model down to the ground (see [`RelocateConfig::grasp_hull_to_ground`]).
+    grasp_hull_to_ground: bool,
+    /// Turn the tool straight down before each move ([`unwind_tool`]).
+    unwind: bool,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -389,9 +432,20 @@ impl Mission {
             return Ok(fail);
         };
         let expected_mass = hull.mass_properties(DENSITY).map(|m| m.mass).unwrap_or(0.0) * 0.5;
+        // the grasp model: the hull down to the ground (session 11), or the hull of the seen
+        // cloud alone, whose lower sides follow the stone's seen flanks instead of vertical
+        // walls down to the ground that an undercut stone does not have
+        let grasp_hull = if self.grasp_hull_to_ground {
+            hull
+        } else {
+            match convex_hull_mesh(&cloud_o) {
+                Some(h) => h,
+                None => hull,
+            }
+        };
         let mut object = match ObjectModel::new(
-            hull.vertices.clone(),
-            hull.triangles.clone(),
+            grasp_hull.vertices.clone(),
+            grasp_hull.triangles.clone(),
             0.04,
             self.robot.grasp_params.seed,
         ) {
@@ -435,6 +489,9 @@ impl Mission {
             robot: &mut self.robot,
             progress: &self.progress,
         };
+        if self.unwind {
+            unwind_tool(&mut ctx);
+        }
         let (end, grasp) = ctx.pick(
             &mut object,
             &mut t_pick,
@@ -682,8 +739,12 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         cfg.max_grasp_attempts,
         cfg.seed,
     )?;
+    let mut world = world;
+    world.slip.pusher_normal_at_stall = !cfg.first_touch_normal;
     let mut m = Mission {
         faults: Vec::new(),
+        grasp_hull_to_ground: cfg.grasp_hull_to_ground,
+        unwind: cfg.unwind_tool,
         carry_check: cfg.carry_check,
         carry_clearance: cfg.carry_clearance,
         world,

@@ -16,7 +16,8 @@ use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
 [--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet] [--no-carry-check] \
-[--carry-clearance M]";
+[--carry-clearance M] [--no-unwind] [--first-touch-normal] \
+[--grasp-hull ground|cloud]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -50,6 +51,15 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             }
             "--quiet" => cfg.quiet = true,
             "--no-carry-check" => cfg.carry_check = false,
+            "--no-unwind" => cfg.unwind_tool = false,
+            "--first-touch-normal" => cfg.first_touch_normal = true,
+            "--grasp-hull" => {
+                cfg.grasp_hull_to_ground = match cli.raw_value()? {
+                    "ground" => true,
+                    "cloud" => false,
+                    v => return Err(format!("--grasp-hull must be ground or cloud, got {v:?}")),
+                }
+            }
             "--carry-clearance" => cfg.carry_clearance = cli.value()?,
             other => return Err(cli.unknown(other)),
         }
