@@ -291,6 +291,29 @@ impl SceneDescription {
         })
     }
 
+    /// A scene seen from `viewpoint` without keypoints or descriptors: enough to
+    /// refine, verify and score poses found in another view ([`refine_in_scene`],
+    /// [`verify_in_scene`], [`turn_score`], [`resolve_in_views`]), not to detect in
+    /// (it yields no correspondences).
+    pub fn for_verification(
+        scene: &[Point3<f64>],
+        viewpoint: &Point3<f64>,
+        p: &DetectionParams,
+    ) -> Result<Self> {
+        check_cloud(scene, "verification scene")?;
+        check_cloud(std::slice::from_ref(viewpoint), "verification viewpoint")?;
+        p.validate()?;
+        Ok(Self {
+            points: scene.to_vec(),
+            viewpoint: *viewpoint,
+            keypoints: Vec::new(),
+            desc: Vec::new(),
+            tree: KdTree::new(scene),
+            params: *p,
+            describe_ms: 0.0,
+        })
+    }
+
     /// The scene points.
     pub fn points(&self) -> &[Point3<f64>] {
         &self.points
@@ -1041,6 +1064,298 @@ pub struct TurnCheck {
     pub considered: Vec<(Isometry3<f64>, f64, bool)>,
 }
 
+/// One view of a scene for [`resolve_in_views`]: its description and the scene
+/// points of the object's region in it (indices into the view's points).
+#[derive(Debug, Clone, Copy)]
+pub struct ViewRegion<'a> {
+    /// The view (its viewpoint, points and parameters).
+    pub sd: &'a SceneDescription,
+    /// The object's own scene points in this view (see [`turn_score`]).
+    pub region: &'a [usize],
+}
+
+/// Scene regions of one view (Euclidean clustering of its points), to find the
+/// region a pose claims in a view the pose was not found in.
+#[derive(Debug, Clone)]
+pub struct SceneRegions {
+    /// Indices into the scene points, per region.
+    pub regions: Vec<Vec<usize>>,
+    labels: Vec<usize>,
+}
+
+impl SceneRegions {
+    /// Clusters the points of `sd`: points closer than `tolerance` (m) are linked;
+    /// clusters with fewer than `min_points` are not regions.
+    pub fn new(sd: &SceneDescription, tolerance: f64, min_points: usize) -> Result<Self> {
+        if !(tolerance > 0.0 && tolerance.is_finite()) {
+            return Err(PcError::InvalidParam(format!(
+                "region tolerance must be positive and finite, got {tolerance}"
+            )));
+        }
+        let c = crate::cluster::euclidean_clustering(
+            &sd.points,
+            &crate::cluster::ClusterParams {
+                tolerance,
+                min_points: min_points.max(1),
+                max_points: usize::MAX,
+            },
+        )?;
+        let mut labels = vec![usize::MAX; sd.points.len()];
+        for (r, cl) in c.clusters.iter().enumerate() {
+            for &i in cl {
+                labels[i] = r;
+            }
+        }
+        Ok(Self {
+            regions: c.clusters,
+            labels,
+        })
+    }
+
+    /// The region holding most of the scene points that `model` posed by `t`
+    /// explains (within `fit_distance` of a visible front point), if any.
+    pub fn claimed(
+        &self,
+        model: &ModelFeatures,
+        sd: &SceneDescription,
+        t: &Isometry3<f64>,
+    ) -> Option<usize> {
+        claimed_region(model, sd, t, &self.labels, self.regions.len()).map(|(r, _)| r)
+    }
+}
+
+/// Refines the pose `initial` of `model` against several views of one scene at
+/// once: every ICP round aligns the union of the model points visible in any view
+/// (under the current pose) to the union of the views' scene points near the pose
+/// (cropped as in [`refine_in_scene`], with the parameters of the first view).
+/// Returns the refined pose.
+pub fn refine_in_views(
+    model: &ModelFeatures,
+    views: &[ViewRegion],
+    icp: &dyn Align,
+    initial: &Isometry3<f64>,
+) -> Result<Isometry3<f64>> {
+    let Some(first) = views.first() else {
+        return Err(PcError::InvalidParam(
+            "refine_in_views needs at least one view".into(),
+        ));
+    };
+    let p = &first.sd.params;
+    let mut t = *initial;
+    let mut local = Vec::new();
+    let mut near = Vec::new();
+    for v in views {
+        near.clear();
+        v.sd.tree.radius(
+            &(t * model.centroid),
+            model.radius + p.icp_crop_margin,
+            &mut near,
+        );
+        local.extend(near.iter().map(|&i| v.sd.points[i]));
+    }
+    if local.len() < 3 {
+        return Ok(t);
+    }
+    let rounds = p.icp_rounds + usize::from(p.fine_icp);
+    for round in 0..rounds {
+        let fine = round >= p.icp_rounds;
+        let mut seen = vec![false; model.points.len()];
+        for v in views {
+            let (_, front) = visibility_impl(
+                &model.points,
+                &t,
+                &v.sd.points,
+                &v.sd.viewpoint,
+                v.sd.params.visibility_cell,
+                v.sd.params.visibility_tolerance,
+                fine,
+            );
+            for i in front {
+                if let Some(s) = seen.get_mut(i) {
+                    *s = true;
+                }
+            }
+        }
+        let src: Vec<Point3<f64>> = model
+            .points
+            .iter()
+            .zip(&seen)
+            .filter(|e| *e.1)
+            .map(|e| *e.0)
+            .collect();
+        if src.len() < 3 {
+            break;
+        }
+        let src = if !fine {
+            let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
+            reps.iter().map(|&i| src[i]).collect()
+        } else {
+            src
+        };
+        t = icp.align(&src, &local, &t).transform;
+    }
+    Ok(t)
+}
+
+/// `t` turned upside down: by π about the axis through the posed model's centroid
+/// that is parallel to the support plane `pl` and makes the angle `angle` (rad) with
+/// the plane's first in-plane direction (the normal crossed with x, or with y if the
+/// normal is near x). Over `angle` in [0, π) these are every upside-down pose of a flat
+/// object lying on the plane with the same centroid.
+pub fn flipped_about_support(
+    model: &ModelFeatures,
+    t: &Isometry3<f64>,
+    pl: &SupportPlane,
+    angle: f64,
+) -> Isometry3<f64> {
+    let n = pl.normal.normalize();
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = n.cross(&helper).normalize();
+    let v = n.cross(&u);
+    let axis = u * angle.cos() + v * angle.sin();
+    let c = (t * model.centroid).coords;
+    let r =
+        UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), std::f64::consts::PI);
+    Isometry3::from_parts(Translation3::from(c - r * c), r) * t
+}
+
+/// The start poses [`resolve_in_views`] adds to the given ones.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MoreStarts<'a> {
+    /// Every start also turned by π about each of these principal axes (object frame).
+    pub axes: &'a [Vector3<f64>],
+    /// The first start turned upside down about this many axes parallel to the support.
+    pub flips: usize,
+    /// The first start turned about the support normal by every multiple of 2π/`yaws`.
+    pub yaws: usize,
+}
+
+/// Result of [`resolve_in_views`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewsCheck {
+    /// The kept pose, verified in the first view (its gates decide `accepted`).
+    pub detection: Detection,
+    /// Index into `considered` of the kept pose.
+    pub kept: usize,
+    /// Sum over the views of [`turn_score`] of the kept pose (m).
+    pub score: f64,
+    /// Every pose compared, after [`refine_in_views`]: the pose, its per-view
+    /// [`turn_score`]s and whether it passed the first view's acceptance gates.
+    pub considered: Vec<(Isometry3<f64>, Vec<f64>, bool)>,
+}
+
+/// Chooses the pose of `model` that agrees best with every view of the scene: each
+/// start pose of `starts` and each of its π turns about `axes` (see [`turned_over`]),
+/// and, with a `support` plane, the first start turned upside down about `flips` axes
+/// parallel to the plane through its centroid, evenly spaced over 180° (see
+/// [`flipped_about_support`]; near-duplicate starts, within 2 mm and 0.05 rad, are
+/// tried once), and the first start turned about the plane's normal through its
+/// centroid by every multiple of 2π/`yaws` (none for `yaws` ≤ 1), is refined against all
+/// views together ([`refine_in_views`]) and scored
+/// by the sum over the views of
+/// [`turn_score`] (each view with its own region); the lowest-scoring pose accepted by
+/// the first view's gates is kept (if none is accepted, the lowest-scoring one, not
+/// accepted). A pose turned over onto a near-symmetric object can fit the part one
+/// view sees; a second view from another side sees the part where it does not fit.
+/// `support`: the plane the object rests on, if known. Uses only the scene views and
+/// the model.
+pub fn resolve_in_views(
+    model: &ModelFeatures,
+    views: &[ViewRegion],
+    icp: &dyn Align,
+    starts: &[Isometry3<f64>],
+    more: &MoreStarts,
+    support: Option<&SupportPlane>,
+) -> Result<ViewsCheck> {
+    let MoreStarts { axes, flips, yaws } = *more;
+    let Some(first) = views.first() else {
+        return Err(PcError::InvalidParam(
+            "resolve_in_views needs at least one view".into(),
+        ));
+    };
+    let mut tried: Vec<Isometry3<f64>> = Vec::new();
+    let flipped: Vec<Isometry3<f64>> = match (starts.first(), support) {
+        (Some(s), Some(pl)) => (0..flips)
+            .map(|k| {
+                let a = std::f64::consts::PI * k as f64 / flips as f64;
+                flipped_about_support(model, s, pl, a)
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
+    let yawed: Vec<Isometry3<f64>> = match (starts.first(), support) {
+        (Some(s), Some(pl)) => (1..yaws.max(1))
+            .map(|k| {
+                let a = 2.0 * std::f64::consts::PI * k as f64 / yaws as f64;
+                let c = (s * model.centroid).coords;
+                let r =
+                    UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(pl.normal), a);
+                Isometry3::from_parts(Translation3::from(c - r * c), r) * s
+            })
+            .collect(),
+        _ => Vec::new(),
+    };
+    let expanded = starts
+        .iter()
+        .flat_map(|s| std::iter::once(*s).chain(axes.iter().map(|a| turned_over(model, s, a))))
+        .chain(flipped)
+        .chain(yawed);
+    {
+        for t in expanded {
+            let dup = tried.iter().any(|u| {
+                (u.translation.vector - t.translation.vector).norm() <= 0.002
+                    && u.rotation.angle_to(&t.rotation) <= 0.05
+            });
+            if !dup {
+                tried.push(t);
+            }
+        }
+    }
+    if tried.is_empty() {
+        return Err(PcError::InvalidParam(
+            "resolve_in_views needs at least one start pose".into(),
+        ));
+    }
+    let mut considered = Vec::with_capacity(tried.len());
+    let mut best: Option<(usize, bool, f64, Detection)> = None;
+    for t0 in &tried {
+        let t = refine_in_views(model, views, icp, t0)?;
+        let mut per_view = Vec::with_capacity(views.len());
+        let mut primary = None;
+        for v in views {
+            let d = verify_in_scene(model, v.sd, &t, 0);
+            per_view.push(turn_score(model, v.sd, &d, v.region, support));
+            if primary.is_none() {
+                primary = Some(d);
+            }
+        }
+        let d = primary.unwrap_or_else(|| verify_in_scene(model, first.sd, &t, 0));
+        let total: f64 = per_view.iter().sum();
+        let k = considered.len();
+        considered.push((t, per_view, d.accepted));
+        let better = match &best {
+            None => true,
+            Some((_, acc, s, _)) => (d.accepted, -total) > (*acc, -*s),
+        };
+        if better {
+            best = Some((k, d.accepted, total, d));
+        }
+    }
+    let Some((kept, _, score, detection)) = best else {
+        return Err(PcError::InvalidParam("no pose compared".into()));
+    };
+    Ok(ViewsCheck {
+        detection,
+        kept,
+        score,
+        considered,
+    })
+}
+
 /// Scene points explained by the pose `t`: indices of scene points within
 /// `fit_distance` of a visible front point of the posed model.
 fn explained(model: &ModelFeatures, sd: &SceneDescription, t: &Isometry3<f64>) -> Vec<usize> {
@@ -1639,6 +1954,194 @@ mod tests {
         assert!((support_gap(&m, &up, &table) - 0.003).abs() < 1e-9);
         let with = turn_score(&m, &sd, &dt, &all, Some(&table));
         assert!((with - turn_score(&m, &sd, &dt, &all, None)).abs() < 1e-9);
+    }
+
+    /// A slab (8 x 5 x 2 cm, 1 mm samples) with a bump on its +x end face near the
+    /// top: turned over about its long axis (x) the bump goes near the bottom, and every
+    /// other face maps onto a face of the same shape.
+    fn end_bumped_slab() -> Vec<Point3<f64>> {
+        let (a, b, h) = (0.04, 0.025, 0.01);
+        let bump = |y: f64, z: f64| 0.004 * (-(y * y + (z - 0.005).powi(2)) / 0.00002).exp();
+        let n = |l: f64| (2.0 * l / 0.001) as usize;
+        let mut v = Vec::new();
+        for i in 0..=n(a) {
+            for j in 0..=n(b) {
+                let (x, y) = (-a + i as f64 * 0.001, -b + j as f64 * 0.001);
+                v.push(Point3::new(x, y, h));
+                v.push(Point3::new(x, y, -h));
+            }
+        }
+        for i in 0..=n(a) {
+            for k in 1..n(h) {
+                let (x, z) = (-a + i as f64 * 0.001, -h + k as f64 * 0.001);
+                v.push(Point3::new(x, -b, z));
+                v.push(Point3::new(x, b, z));
+            }
+        }
+        for j in 1..n(b) {
+            for k in 1..n(h) {
+                let (y, z) = (-b + j as f64 * 0.001, -h + k as f64 * 0.001);
+                v.push(Point3::new(-a, y, z));
+                v.push(Point3::new(a + bump(y, z), y, z));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn a_second_view_resolves_a_turn_the_first_cannot_see() {
+        let d = DetectionParams {
+            min_fit_ratio: 0.5,
+            ..Default::default()
+        };
+        let model = end_bumped_slab();
+        let m = ModelFeatures::new(&model, &d).unwrap();
+        let truth = Isometry3::from_parts(
+            Translation3::new(0.01, -0.02, 0.0),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1),
+        );
+        let posed: Vec<Point3<f64>> = model.iter().map(|q| truth * q).collect();
+        // view 1 from the -x side (the bumped end faces away), view 2 from the +x side
+        let view = |vp: Point3<f64>| {
+            let (_, front) = visibility_check(&model, &truth, &posed, &vp, 0.004, 0.0025);
+            let scene: Vec<Point3<f64>> = front.iter().map(|&i| posed[i]).collect();
+            SceneDescription::for_verification(&scene, &vp, &d).unwrap()
+        };
+        let (v1, v2) = (
+            view(Point3::new(-0.45, 0.0, 0.35)),
+            view(Point3::new(0.45, 0.0, 0.35)),
+        );
+        assert!(v1.keypoints().is_empty());
+        let axes = principal_axes(&m);
+        assert!(axes[0].x.abs() > 0.99, "the long axis first: {axes:?}");
+        let wrong = turned_over(&m, &truth, &axes[0]);
+        let (all1, all2): (Vec<usize>, Vec<usize>) = (
+            (0..v1.points().len()).collect(),
+            (0..v2.points().len()).collect(),
+        );
+        let score = |sd: &SceneDescription, reg: &[usize], t: &Isometry3<f64>| {
+            turn_score(&m, sd, &verify_in_scene(&m, sd, t, 0), reg, None)
+        };
+        // the first view cannot tell the two apart; the second can
+        let (s1t, s1w) = (score(&v1, &all1, &truth), score(&v1, &all1, &wrong));
+        assert!((s1t - s1w).abs() < 3e-4, "{s1t} {s1w}");
+        let (s2t, s2w) = (score(&v2, &all2, &truth), score(&v2, &all2, &wrong));
+        assert!(s2w > s2t + 1e-3, "{s2t} {s2w}");
+        let views = [
+            ViewRegion {
+                sd: &v1,
+                region: &all1,
+            },
+            ViewRegion {
+                sd: &v2,
+                region: &all2,
+            },
+        ];
+        // from the turned-over start, both views together find the truth
+        let vc = resolve_in_views(
+            &m,
+            &views,
+            &NoIcp,
+            &[wrong],
+            &MoreStarts {
+                axes: &axes,
+                flips: 0,
+                yaws: 0,
+            },
+            None,
+        )
+        .unwrap();
+        assert!(vc.detection.accepted);
+        let e = vc.detection.transform.inverse() * truth;
+        assert!(e.translation.vector.norm() < 1e-9 && e.rotation.angle() < 1e-9);
+        assert_eq!(vc.considered.len(), 4);
+        assert_eq!(vc.considered[0].0, wrong);
+        assert_eq!(vc.considered[vc.kept].1.len(), 2);
+        assert!(vc.considered[0].1.iter().sum::<f64>() > vc.score + 1e-3);
+        // the same turn as an upside-down flip about the horizontal long axis (at
+        // yaw 0.1 rad, i.e. π/2 + 0.1 from the plane's first direction, y)
+        let table = SupportPlane {
+            normal: Vector3::z(),
+            offset: 0.01,
+        };
+        let back = flipped_about_support(&m, &wrong, &table, std::f64::consts::FRAC_PI_2 + 0.1);
+        // (up to the tilt of the model's principal axis by its bump, 0.3 mrad here)
+        let e = back.inverse() * truth;
+        assert!(
+            e.translation.vector.norm() < 1e-6 && e.rotation.angle() < 1e-3,
+            "{e:?}"
+        );
+        let other = flipped_about_support(&m, &truth, &table, 0.7);
+        assert!((other * m.centroid - truth * m.centroid).norm() < 1e-12);
+        assert!(((other * Vector3::z()).dot(&(truth * Vector3::z())) + 1.0).abs() < 1e-9);
+        // twelve flips of the turned-over start are compared, and none is kept over
+        // the truth's own start
+        let vc = resolve_in_views(
+            &m,
+            &views,
+            &NoIcp,
+            &[truth],
+            &MoreStarts {
+                axes: &axes,
+                flips: 12,
+                yaws: 4,
+            },
+            Some(&table),
+        )
+        .unwrap();
+        // the yaw by π is the π turn about the vertical principal axis: tried once
+        assert_eq!(vc.considered.len(), 1 + 3 + 12 + 3 - 1);
+        assert_eq!(vc.kept, 0);
+        // a right start is kept
+        let vc = resolve_in_views(
+            &m,
+            &views,
+            &NoIcp,
+            &[truth],
+            &MoreStarts {
+                axes: &axes,
+                flips: 0,
+                yaws: 0,
+            },
+            None,
+        )
+        .unwrap();
+        assert_eq!((vc.kept, vc.detection.transform), (0, truth));
+        // bad input
+        assert!(
+            resolve_in_views(
+                &m,
+                &[],
+                &NoIcp,
+                &[truth],
+                &MoreStarts {
+                    axes: &axes,
+                    flips: 0,
+                    yaws: 0
+                },
+                None
+            )
+            .is_err()
+        );
+        assert!(
+            resolve_in_views(
+                &m,
+                &views,
+                &NoIcp,
+                &[],
+                &MoreStarts {
+                    axes: &axes,
+                    flips: 0,
+                    yaws: 0
+                },
+                None
+            )
+            .is_err()
+        );
+        let r = SceneRegions::new(&v1, 0.01, 10).unwrap();
+        assert_eq!(r.regions.len(), 1);
+        assert_eq!(r.claimed(&m, &v1, &truth), Some(0));
+        assert!(SceneRegions::new(&v1, 0.0, 10).is_err());
     }
 
     /// An aligner that returns the initial guess (the hypotheses are then verified as given).

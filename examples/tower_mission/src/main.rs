@@ -35,8 +35,8 @@ use mission_sim::site::{Decomposition, SettleParams, Site, SiteParams, StoneId, 
 use mission_sim::stones::{Stone, fixtures_dir, load_set};
 use nalgebra::{DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use pcseg::detection::{
-    DetectionParams, JointParams, ModelFeatures, SceneDescription, SupportPlane, detect,
-    detect_all, detect_all_joint,
+    DetectionParams, JointParams, ModelFeatures, MoreStarts, SceneDescription, SceneRegions,
+    SupportPlane, ViewRegion, detect, detect_all, detect_all_joint, resolve_in_views,
 };
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -65,6 +65,11 @@ const TABLE_SLOTS: [(f64, f64); ON_TABLE] = [
 /// the tower (`--reach-map` shows where the arm reaches top-down).
 const CAMERA: [f64; 3] = [0.0, -0.45, 0.70];
 const CAMERA_TARGET: [f64; 3] = [0.0, -0.05, 0.0];
+/// `--second-look on`: the second view of the table, from the side opposite the first
+/// (the first camera pose mirrored about the plane y = −0.05 m through its target), so it
+/// sees the sides of the stones the first view does not. Not IK-checked, as the first.
+const CAMERA2: [f64; 3] = [0.0, 0.35, 0.70];
+const CAMERA2_TARGET: [f64; 3] = [0.0, -0.05, 0.0];
 /// `--pool fits-gripper`: a stone is used if its middle principal extent is at most this
 /// fraction of the gripper's maximum aperture (§6.4.1: "the size of the objects is selected
 /// to fit in the finger stroke of the gripper"). Declared before any run with it.
@@ -126,6 +131,12 @@ struct Args {
     /// Joint assignment: also try each accepted pose turned over about the model's
     /// principal axes and keep the better one.
     turn_check: bool,
+    /// Joint assignment: check every chosen pose against a second view of the table.
+    second_look: bool,
+    /// `--second-look`: upside-down flips of each chosen pose compared.
+    look_flips: usize,
+    /// `--second-look`: turns of each chosen pose about the table normal compared.
+    look_yaws: usize,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
@@ -229,7 +240,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
 [--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
-[--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
+[--second-look on|off] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -255,6 +266,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         exclusive_detections: false,
         joint_assignment: true,
         turn_check: true,
+        second_look: true,
+        look_flips: 12,
+        look_yaws: 12,
         support_fallback: true,
         first_run: 0,
     };
@@ -335,6 +349,19 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 a.joint_assignment = cli.choice(&[("joint", true), ("independent", false)])?
             }
             "--turn-check" => a.turn_check = cli.choice(&[("on", true), ("off", false)])?,
+            "--second-look" => a.second_look = cli.choice(&[("on", true), ("off", false)])?,
+            "--look-yaws" => {
+                a.look_yaws = cli.value()?;
+                if a.look_yaws > 36 {
+                    return Err(format!("--look-yaws must be at most 36\n{USAGE}"));
+                }
+            }
+            "--look-flips" => {
+                a.look_flips = cli.value()?;
+                if a.look_flips > 36 {
+                    return Err(format!("--look-flips must be at most 36\n{USAGE}"));
+                }
+            }
             "--plant" => a.plant_errors = cli.choice(&[("errors", true), ("ideal", false)])?,
             "--mpc-hz" => {
                 a.mpc_hz = cli.value()?;
@@ -856,6 +883,12 @@ struct World {
     joint_assignment: bool,
     /// `--turn-check`: turned-over alternatives in the joint assignment.
     turn_check: bool,
+    /// `--second-look on`: the camera of the second view (None = off).
+    cam2: Option<Camera>,
+    /// `--look-flips`.
+    look_flips: usize,
+    /// `--look-yaws`.
+    look_yaws: usize,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -1268,6 +1301,128 @@ fn reach_map(arm: &Arm) -> String {
 }
 
 /// One run of the mission; `log` gets every record as it happens.
+/// One model's pose after the second look: the detection, its per-view scores, how many and which was kept.
+/// poses were compared, which was kept, and whether it replaces the first view's pose.
+/// Last: diagnostics only, the per-view scores at the simulator's true pose and after
+/// refining from it.
+type Looked = (
+    pcseg::detection::Detection,
+    Vec<f64>,
+    usize,
+    usize,
+    bool,
+    [Vec<f64>; 2],
+);
+
+/// `--second-look on`: scans the table from the second camera pose and, for every model
+/// the joint assignment chose, compares its turn check's poses (and their π turns), refined
+/// against both views, by the sum of their per-view turn scores
+/// (`pcseg::detection::resolve_in_views`), with the first pose also turned upside down
+/// about `flips` horizontal axes (`--look-flips`). A model's pose is replaced only by one accepted
+/// in the first view that claims the same region of the first view. Robot-side only (the
+/// scans, the models, the measured table plane). Its own random stream, so that the rest
+/// of the run draws the same numbers with the option on or off.
+#[allow(clippy::too_many_arguments)]
+fn second_look(
+    cam2: &Camera,
+    flips: usize,
+    yaws: usize,
+    truth: &dyn Fn(usize) -> Option<Isometry3<f64>>,
+    site: &Site,
+    seed: u64,
+    feats: &[ModelFeatures],
+    sd: &SceneDescription,
+    j: &pcseg::detection::JointDetections,
+    icp: &IcpAlign,
+    dp: &DetectionParams,
+    table: &SupportPlane,
+) -> Result<Vec<Option<Looked>>, String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EC0_4D10_0C00_0002);
+    let scan = cam2.scan(site, rng.random());
+    let (objects, _) = objects_above_table(&scan, rng.random())?;
+    let sd2 = SceneDescription::for_verification(&objects, &cam2.origin, dp)
+        .map_err(|e| e.to_string())?;
+    let jp = JointParams::default();
+    let r1 = SceneRegions::new(sd, jp.region_tolerance, jp.min_region_points)
+        .map_err(|e| e.to_string())?;
+    let r2 = SceneRegions::new(&sd2, jp.region_tolerance, jp.min_region_points)
+        .map_err(|e| e.to_string())?;
+    let mut out = Vec::with_capacity(feats.len());
+    for (m, f) in feats.iter().enumerate() {
+        let Some(c) = j
+            .chosen
+            .get(m)
+            .copied()
+            .flatten()
+            .and_then(|k| j.candidates.get(k))
+        else {
+            out.push(None);
+            continue;
+        };
+        let t = &c.detection.transform;
+        let reg2: &[usize] = r2.claimed(f, &sd2, t).map_or(&[], |r| &r2.regions[r][..]);
+        let Some(reg1) = j.regions.get(c.region) else {
+            out.push(None);
+            continue;
+        };
+        let views = [
+            ViewRegion { sd, region: reg1 },
+            ViewRegion {
+                sd: &sd2,
+                region: reg2,
+            },
+        ];
+        let starts: Vec<Isometry3<f64>> = c.considered.iter().map(|x| x.0).collect();
+        let vc = resolve_in_views(
+            f,
+            &views,
+            icp,
+            &starts,
+            &MoreStarts {
+                axes: &[],
+                flips,
+                yaws,
+            },
+            Some(table),
+        )
+        .map_err(|e| e.to_string())?;
+        let n = vc.considered.len();
+        let same_region = r1
+            .claimed(f, sd, &vc.detection.transform)
+            .and_then(|r| r1.regions.get(r))
+            .is_some_and(|r| r == reg1);
+        let per_view = vc
+            .considered
+            .get(vc.kept)
+            .map(|x| x.1.clone())
+            .unwrap_or_default();
+        let replace = vc.detection.accepted && same_region;
+        // truth, diagnostics only (never in the decision above)
+        let mut at_truth = [Vec::new(), Vec::new()];
+        if let Some(tr) = truth(m) {
+            let refined = pcseg::detection::refine_in_views(f, &views, icp, &tr).unwrap_or(tr);
+            for (k, t) in [tr, refined].iter().enumerate() {
+                at_truth[k] = views
+                    .iter()
+                    .map(|v| {
+                        let d = pcseg::detection::verify_in_scene(f, v.sd, t, 0);
+                        pcseg::detection::turn_score(f, v.sd, &d, v.region, Some(table))
+                    })
+                    .collect();
+            }
+        }
+        out.push(Some((
+            vc.detection,
+            per_view,
+            n,
+            vc.kept,
+            replace,
+            at_truth,
+        )));
+    }
+    Ok(out)
+}
+
 fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) -> Value {
     let t_run = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -1396,7 +1551,63 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                         "error_mm": err.map(|e| e.0 * 1e3),
                         "error_deg": err.map(|e| e.1.to_degrees()), "considered": considered}));
                 }
-                (0..ids.len()).map(|m| j.detection(m).cloned()).collect()
+                let mut found: Vec<_> = (0..ids.len()).map(|m| j.detection(m).cloned()).collect();
+                if let Some(cam2) = &w.cam2 {
+                    let t1 = Instant::now();
+                    let look = second_look(
+                        cam2,
+                        w.look_flips,
+                        w.look_yaws,
+                        &|m| {
+                            ids.get(m)
+                                .and_then(|&i| sid[i])
+                                .and_then(|s| site.stone_pose(s).ok())
+                        },
+                        &site,
+                        seed,
+                        &feats,
+                        &sd,
+                        &j,
+                        &icp,
+                        &dp,
+                        &table_plane,
+                    );
+                    match look {
+                        Ok(better) => {
+                            let mut log = Vec::new();
+                            for (m, b) in better.into_iter().enumerate() {
+                                let Some((d, per_view, n_poses, kept, replace, at_truth)) = b
+                                else {
+                                    continue;
+                                };
+                                let i = ids[m];
+                                let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
+                                let before = found[m].as_ref().map(|f| f.transform);
+                                let off = |t: &Isometry3<f64>| {
+                                    truth
+                                        .map(|tr| surface_offset(&w.known[i].surface, &tr, t) * 1e3)
+                                };
+                                let moved = before.map(|b| pose_error(&b, &d.transform));
+                                log.push(json!({"stone": w.known[i].id, "poses": n_poses, "kept": kept,
+                                    "replaced": replace,
+                                    "truth_scores_mm": at_truth[0].iter().map(|v| v * 1e3).collect::<Vec<_>>(),
+                                    "truth_refined_scores_mm": at_truth[1].iter().map(|v| v * 1e3).collect::<Vec<_>>(), "accepted": d.accepted,
+                                    "scores_mm": per_view.iter().map(|v| v * 1e3).collect::<Vec<_>>(),
+                                    "changed_mm": moved.map(|e| e.0 * 1e3),
+                                    "changed_deg": moved.map(|e| e.1.to_degrees()),
+                                    "surface_offset_before_mm": before.and_then(|b| off(&b)),
+                                    "surface_offset_after_mm": off(&d.transform)}));
+                                if replace {
+                                    found[m] = Some(d);
+                                }
+                            }
+                            rec["second_look"] = json!(log);
+                        }
+                        Err(e) => rec["second_look_error"] = json!(e),
+                    }
+                    clock("second_look", t1);
+                }
+                found
             }
             Err(_) => vec![None; ids.len()],
         }
@@ -1989,6 +2200,7 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "exclusive_detections": args.exclusive_detections,
         "assignment": if args.joint_assignment { "joint" } else { "independent" },
         "turn_check": args.turn_check,
+        "second_look": [args.second_look && args.joint_assignment, args.look_flips, args.look_yaws],
         "search_retries": args.search_retries,
         "support_fallback": args.support_fallback,
         "first_run": args.first_run,
@@ -2145,6 +2357,12 @@ fn main() -> ExitCode {
             exclusive_detections: args.exclusive_detections,
             joint_assignment: args.joint_assignment,
             turn_check: args.turn_check,
+            cam2: (args.second_look && args.joint_assignment).then(|| Camera {
+                origin: Point3::new(CAMERA2[0], CAMERA2[1], CAMERA2[2]),
+                target: Point3::new(CAMERA2_TARGET[0], CAMERA2_TARGET[1], CAMERA2_TARGET[2]),
+            }),
+            look_flips: args.look_flips,
+            look_yaws: args.look_yaws,
         })
     }) {
         Ok(w) => w,
