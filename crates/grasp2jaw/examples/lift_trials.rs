@@ -7,6 +7,7 @@
 //!     [--push] [--push-max-cm 10] [--push-tip-free-cm 1] [--turn-top 6] [--turn-max-deg 10]
 //!     [--support-margin-pct 2] [--support-max-pct 30] [--support-step-mm 5] [--risk-top 20] [--risk-max-cm2 80]
 //!     [--hold-safety-pct 150] [--ranks 5] [--hold-faces | --no-hold-faces] [--hold-margin-deg 5] [--hold-at-opening] [--hold-required] [--hold-top 100] [--hold-faces-min-kg 600]
+//!     [--scan-at-rest] [--follow [--follow-dead-n 500] [--follow-damping 2000] [--follow-vmax-cm 60]]
 //!     [--exec-rate 240] [--exec-iters 16] [--exec-pgs 1] [--contact-hz 30] [--contact-zeta 10] [--no-recycle]
 //! ```
 //!
@@ -149,6 +150,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;
     }
+    // `--follow`: the arm follows the closing (lateral admittance, session 12);
+    // `--follow-dead-n N` / `--follow-damping N` (N s/m) / `--follow-vmax-cm N`
+    // (cm/s) change its constants.
+    if args.iter().any(|a| a == "--follow") {
+        let mut fc = lift_sim::FollowClosing::default();
+        if let Some(n) = get("--follow-dead-n") {
+            fc.deadband = n as f64;
+        }
+        if let Some(b) = get("--follow-damping") {
+            fc.damping = b as f64;
+        }
+        if let Some(v) = get("--follow-vmax-cm") {
+            fc.max_speed = v as f64 / 100.0;
+        }
+        cfg.follow_closing = Some(fc);
+    }
+    // `--scan-at-rest`: scan only once the target is at rest (session 12).
+    if args.iter().any(|a| a == "--scan-at-rest") {
+        cfg.scan_at_rest = Some(lift_sim::ScanAtRest::default());
+    }
     let g = Gripper::heap();
     let n = n.min(stones.len());
     let first = get("--first").unwrap_or(0) as usize;
@@ -241,7 +262,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
         println!(
-            "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s  slip at lift end {:.3} m",
+            "{} {:7.0} kg  {:?}  slip {:.3} m  lifted {:.3} m  target pts {}  grasps {}  plan {:.2} s  slip at lift end {:.3} m  turn while closing {:.1} deg  palm follow {:+.3} m  turn at both-jaw touch {:.1} deg (t {:.2} s)  after approach {:.1} deg  approach force {:.1} kN  spin at scan {:.2} deg/s",
             r.id,
             r.mass,
             r.outcome,
@@ -250,7 +271,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.target_points,
             r.grasps,
             r.plan_time,
-            r.slip_lift_end
+            r.slip_lift_end,
+            r.turn_closing.to_degrees(),
+            r.follow_shift,
+            r.turn_touch.to_degrees(),
+            r.t_touch,
+            r.turn_approach.to_degrees(),
+            r.approach_force / 1e3,
+            r.angvel_scan.to_degrees()
         );
     }
     println!(

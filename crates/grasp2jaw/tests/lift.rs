@@ -6,7 +6,7 @@
 mod support;
 
 use grasp2jaw::Gripper;
-use support::lift_sim::{LiftConfig, Outcome, boulder_dir, load_stones, run_trial};
+use support::lift_sim::{FollowClosing, LiftConfig, Outcome, boulder_dir, load_stones, run_trial};
 
 #[test]
 fn top_grasp_lifts_three_boulders_without_slip() {
@@ -28,4 +28,41 @@ fn top_grasp_lifts_three_boulders_without_slip() {
         assert!(r.max_slip <= cfg.slip_threshold, "{r:?}");
         assert!(r.lifted >= cfg.lift_height - cfg.slip_threshold, "{r:?}");
     }
+}
+
+/// `LiftConfig::follow_closing`: on a trial where the coupled jaws push the
+/// stone 15 cm along the closing axis (dev seed 4, stone b003: planned shift
+/// +0.152 m), the arm's lateral compliance moves the palm the other way
+/// instead, and the stone moves less than half as far.
+#[test]
+fn arm_following_the_closing_moves_the_palm_instead_of_the_stone() {
+    let dir = boulder_dir();
+    if !dir.join("manifest.json").exists() {
+        eprintln!("fixtures/stones/boulders absent: follow test skipped");
+        return;
+    }
+    let stones = load_stones(&dir).expect("fixture stones");
+    let g = Gripper::heap();
+    let fixed = LiftConfig::default();
+    let r0 = run_trial(&stones, 3, &g, &fixed, 4003);
+    let follow = LiftConfig {
+        follow_closing: Some(FollowClosing::default()),
+        ..LiftConfig::default()
+    };
+    let r1 = run_trial(&stones, 3, &g, &follow, 4003);
+    eprintln!(
+        "fixed: stone shift {:+.3} m; follow: stone shift {:+.3} m, palm {:+.3} m",
+        r0.shift_closing, r1.shift_closing, r1.follow_shift
+    );
+    assert_eq!(r0.follow_shift, 0.0);
+    assert!(r0.shift_closing.abs() > 0.1, "{r0:?}");
+    assert!(
+        r1.shift_closing.abs() < 0.5 * r0.shift_closing.abs(),
+        "{r1:?}"
+    );
+    assert!(r1.follow_shift.abs() > 0.08, "{r1:?}");
+    assert!(
+        r1.follow_shift.signum() != r0.shift_closing.signum(),
+        "{r1:?}"
+    );
 }

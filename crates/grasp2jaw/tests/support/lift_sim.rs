@@ -341,6 +341,64 @@ fn plan_diag(
     ));
 }
 
+/// Component along `axis` of the summed normal contact forces that the rest
+/// of the world exerts on the colliders `cols` in the last step, N (contacts
+/// among `cols` themselves cancel and are skipped).
+fn lateral_force(world: &PhysicsWorld, cols: &[ColliderHandle], axis: &Vector3<f64>) -> f64 {
+    let dt = world.integration_parameters.dt;
+    let mut f = 0.0;
+    for c in cols {
+        for pair in world.contact_pairs_with(*c) {
+            let (other, sgn) = if pair.collider1 == *c {
+                (pair.collider2, -1.0)
+            } else {
+                (pair.collider1, 1.0)
+            };
+            if cols.contains(&other) {
+                continue;
+            }
+            for m in pair.solver_manifolds() {
+                // The manifold normal points from collider 1 to collider 2;
+                // the normal impulse pushes collider 2 along it.
+                let n = Vector3::new(m.data.normal.x, m.data.normal.y, m.data.normal.z);
+                let lam: f64 = m.points.iter().map(|p| p.data.impulse.max(0.0)).sum();
+                f += sgn * n.dot(axis) * lam / dt;
+            }
+        }
+    }
+    f
+}
+
+/// Normal force per jaw above which `TrialResult::turn_touch` counts the
+/// jaw as touching the stone, N.
+const TOUCH_FORCE: f64 = 1000.0;
+
+/// Summed normal contact force between colliders `a` and `b` in the last
+/// step, N (0 without a contact pair).
+fn stone_force(world: &PhysicsWorld, a: ColliderHandle, b: ColliderHandle) -> f64 {
+    let dt = world.integration_parameters.dt;
+    world.contact_pair(a, b).map_or(0.0, |p| {
+        p.solver_manifolds()
+            .iter()
+            .flat_map(|m| m.points.iter())
+            .map(|q| q.data.impulse.max(0.0))
+            .sum::<f64>()
+            / dt
+    })
+}
+
+/// Summed normal contact force on collider `c` in the last step, N.
+fn normal_force(world: &PhysicsWorld, c: ColliderHandle) -> f64 {
+    let dt = world.integration_parameters.dt;
+    world
+        .contact_pairs_with(c)
+        .flat_map(|p| p.solver_manifolds().iter())
+        .flat_map(|m| m.points.iter())
+        .map(|p| p.data.impulse.max(0.0))
+        .sum::<f64>()
+        / dt
+}
+
 /// Rapier contacts between each jaw and the stone: points, normal, total
 /// normal force, and the distance to the planned contact.
 #[allow(clippy::too_many_arguments)]
@@ -520,8 +578,83 @@ pub struct LiftConfig {
     /// convergence study; the settle and the scan always use `dt` and
     /// `solver_iterations`, so the scene and the plan do not depend on it.
     pub exec: ExecPhysics,
+    /// Scan only once the target is at rest (session 12; `None` = off: scan
+    /// right after `settle_time`).
+    pub scan_at_rest: Option<ScanAtRest>,
+    /// Lateral arm compliance while the jaws close (session 12; `None` =
+    /// off, the palm stays at the planned TCP pose).
+    pub follow_closing: Option<FollowClosing>,
     /// Planner parameters.
     pub planner: PlannerParams,
+}
+
+/// Wait for the target to come to rest before the scan (session 12): after
+/// `LiftConfig::settle_time` the same simulation steps on in windows of
+/// `hold` seconds until the target moved less than `max_shift` and turned
+/// less than `max_turn` over one window, or until `max_time` more seconds
+/// have passed. With the 2 s settle alone most targets still move when
+/// scanned (on dev seeds 4-6 they turn a median 5 deg during the approach
+/// without any gripper contact), so the planned pose is stale by the time
+/// the gripper arrives. A robot does the same by scanning twice and
+/// comparing.
+#[derive(Debug, Clone)]
+pub struct ScanAtRest {
+    /// Largest extra settling time, s.
+    pub max_time: f64,
+    /// Largest displacement over one window for the target to count as
+    /// still, m.
+    pub max_shift: f64,
+    /// Largest turn over one window for the target to count as still, rad.
+    pub max_turn: f64,
+    /// Window length, s.
+    pub hold: f64,
+}
+
+impl Default for ScanAtRest {
+    fn default() -> Self {
+        Self {
+            max_time: 20.0,
+            max_shift: 0.002,
+            max_turn: 0.2f64.to_radians(),
+            hold: 0.5,
+        }
+    }
+}
+
+/// The arm follows the closing (session 12): during the closing phase only,
+/// the palm is moved along its closing axis y by an admittance law on the
+/// sensed lateral force `F_y` (the palm-frame y-component of all normal
+/// contact forces the world exerts on the jaws and the palm, which the arm's
+/// cylinder forces give at the flange):
+/// `v_y = sign(F_y) · min(max_speed, max(0, |F_y| − deadband) / damping)`.
+/// The first jaw to touch is pushed back by the stone instead of pushing it,
+/// so the TCP ends up centred between the real contacts. Once both jaws
+/// press with more than `freeze_force` each (the gripper piston pressure
+/// rises), the palm is held where it is for the rest of the
+/// closing and the lift (the squeeze forces are far larger than the
+/// deadband, and their small imbalance is not a push to yield to).
+#[derive(Debug, Clone)]
+pub struct FollowClosing {
+    /// Lateral force below which the arm does not move, N.
+    pub deadband: f64,
+    /// Admittance damping: lateral force per lateral palm speed, N s / m.
+    pub damping: f64,
+    /// Largest lateral palm speed, m/s.
+    pub max_speed: f64,
+    /// Normal contact force that each of the two jaws must exceed for the
+    /// palm to stop following (latched), N.
+    pub freeze_force: f64,
+}
+
+impl Default for FollowClosing {
+    fn default() -> Self {
+        Self {
+            deadband: 500.0,
+            damping: 2000.0,
+            max_speed: 1.5,
+            freeze_force: 5000.0,
+        }
+    }
 }
 
 /// Physics of the execution phase of a trial (session 11's convergence
@@ -579,6 +712,8 @@ impl Default for LiftConfig {
             stone_friction: 0.7,
             coulomb_friction: false,
             exec: ExecPhysics::default(),
+            follow_closing: None,
+            scan_at_rest: None,
             planner: PlannerParams::default(),
         }
     }
@@ -633,6 +768,29 @@ pub struct TrialResult {
     /// Planner-side features of the executed grasp (name, value), for the
     /// per-rank comparison of `lift_trials --ranks K`.
     pub features: Vec<(&'static str, f64)>,
+    /// Displacement of the stone's centre of mass along the planned TCP's
+    /// closing axis `y` while the jaws closed, m (NaN before closing).
+    pub shift_closing: f64,
+    /// Turn of the stone at the end of the approach stroke, before the jaws
+    /// close, rad (NaN if not reached).
+    pub turn_approach: f64,
+    /// Largest summed normal force between the gripper (jaws and palm) and
+    /// the stone during the approach stroke, N.
+    pub approach_force: f64,
+    /// Angular speed of the stone when it was scanned (after settling),
+    /// rad/s.
+    pub angvel_scan: f64,
+    /// Turn of the stone when both jaws first press on it with more than
+    /// 1 kN each, rad (NaN if they never do): the part of `turn_closing`
+    /// that happened before the squeeze.
+    pub turn_touch: f64,
+    /// Closing time at that moment, s (NaN if never).
+    pub t_touch: f64,
+    /// Lateral palm offset at the end of the closing with `follow_closing`,
+    /// m along the closing axis (0 when off).
+    pub follow_shift: f64,
+    /// Largest lateral palm offset during the closing, m (0 when off).
+    pub follow_max: f64,
 }
 
 impl TrialResult {
@@ -654,6 +812,14 @@ impl TrialResult {
             turn_closing: f64::NAN,
             contact_offset: f64::NAN,
             features: Vec::new(),
+            follow_shift: 0.0,
+            follow_max: 0.0,
+            turn_touch: f64::NAN,
+            t_touch: f64::NAN,
+            shift_closing: f64::NAN,
+            turn_approach: f64::NAN,
+            approach_force: 0.0,
+            angvel_scan: f64::NAN,
         }
     }
 }
@@ -918,6 +1084,28 @@ fn build_scene(
     for _ in 0..(cfg.settle_time / cfg.dt).ceil() as usize {
         world.step();
     }
+    if let Some(rw) = &cfg.scan_at_rest {
+        // Same physics, only more time: step on in windows of `rw.hold`
+        // until the target moved less than `max_shift` and turned less than
+        // `max_turn` over one window, or `rw.max_time` has passed. (The
+        // solver's contact jitter keeps the instantaneous velocities of a
+        // resting stone noisy, so the pose change is what counts.)
+        let n = (rw.hold / cfg.dt).ceil().max(1.0) as usize;
+        let mut t = 0.0;
+        while t < rw.max_time {
+            let before = g2iso(world.bodies[stone].position());
+            for _ in 0..n {
+                world.step();
+            }
+            t += n as f64 * cfg.dt;
+            let after = g2iso(world.bodies[stone].position());
+            if (after.translation.vector - before.translation.vector).norm() < rw.max_shift
+                && after.rotation.angle_to(&before.rotation) < rw.max_turn
+            {
+                break;
+            }
+        }
+    }
     Ok((world, stone))
 }
 
@@ -1108,6 +1296,7 @@ fn execute(
         model,
     } = prep;
     let ts_mass = res.mass;
+    res.angvel_scan = world.bodies[stone].angvel().length();
     let best = plan.grasps.get(rank).ok_or("rank out of range")?;
     res.rank = rank;
     res.features = grasp_features(gripper, best, &model, plan.stats.weight);
@@ -1164,7 +1353,7 @@ fn execute(
             .ok_or("palm hull")?
             .friction(mu)
             .friction_combine_rule(CoefficientCombineRule::Min);
-    world.insert_collider(palm_col, Some(palm));
+    let palm_handle = world.insert_collider(palm_col, Some(palm));
     let theta = best.opening_angle;
     // One closing DoF (§4.4: both jaws are linked and moved by one hydraulic
     // actuator): each hinge has a stiff spring-damper position motor towards
@@ -1239,7 +1428,16 @@ fn execute(
         let p = t_grasp * Translation3::new((1.0 - f) * (best.travel + 0.05), 0.0, 0.0);
         world.bodies[palm].set_next_kinematic_position(iso2g(&p));
         world.step();
+        let f_touch = jaw_cols
+            .iter()
+            .chain(std::iter::once(&palm_handle))
+            .map(|c| stone_force(&world, *c, target_col))
+            .sum::<f64>();
+        res.approach_force = res.approach_force.max(f_touch);
     }
+    res.turn_approach = g2iso(world.bodies[stone].position())
+        .rotation
+        .angle_to(&t_stone.rotation);
     // Close until the actuator stalls at its torque limit with the jaws at
     // rest, or the jaws close through (missed), or the time is up.
     let min_angle = gripper.min_opening_angle();
@@ -1247,12 +1445,49 @@ fn execute(
     let mut calm = 0.0;
     let mut t = 0.0;
     let mut closed_through = false;
+    // Lateral palm offset along the closing axis (only with `follow_closing`).
+    let mut follow_y = 0.0;
+    let mut follow_max: f64 = 0.0;
+    let mut frozen = false;
+    let y_axis = t_grasp.rotation * Vector3::y();
     while t < 6.0 {
         let at_limit = drive(&mut world, &mut cmd);
-        world.bodies[palm].set_next_kinematic_position(iso2g(&t_grasp));
+        if let Some(fc) = cfg.follow_closing.as_ref().filter(|_| !frozen) {
+            let fy = lateral_force(&world, &[jaw_cols[0], jaw_cols[1], palm_handle], &y_axis);
+            let v =
+                fy.signum() * ((fy.abs() - fc.deadband).max(0.0) / fc.damping).min(fc.max_speed);
+            follow_y += v * dt;
+            follow_max = follow_max.max(follow_y.abs());
+        }
+        world.bodies[palm]
+            .set_next_kinematic_position(iso2g(&(t_grasp * Translation3::new(0.0, follow_y, 0.0))));
         world.step();
         t += dt;
         let th = angles(&world);
+        if let Some(fc) = cfg.follow_closing.as_ref().filter(|_| !frozen) {
+            // Both jaws squeeze: the smaller of the two jaws' summed normal
+            // contact forces exceeds `freeze_force` (with one jaw touching,
+            // the admittance keeps its force near the deadband). The harness
+            // reads it from the contacts; on HEAP the rise of the gripper
+            // piston pressure shows it.
+            let squeeze = jaw_cols
+                .iter()
+                .map(|c| normal_force(&world, *c))
+                .fold(f64::INFINITY, f64::min);
+            if squeeze > fc.freeze_force {
+                frozen = true;
+            }
+        }
+        if res.turn_touch.is_nan()
+            && jaw_cols
+                .iter()
+                .all(|c| stone_force(&world, *c, target_col) > TOUCH_FORCE)
+        {
+            res.turn_touch = g2iso(world.bodies[stone].position())
+                .rotation
+                .angle_to(&t_stone.rotation);
+            res.t_touch = t;
+        }
         let mut moving = false;
         for k in 0..2 {
             if th[k] < min_angle + 0.02 {
@@ -1286,6 +1521,7 @@ fn execute(
         res.turn_closing = g2iso(world.bodies[stone].position())
             .rotation
             .angle_to(&t_stone.rotation);
+        res.shift_closing = (t_grasp.rotation * Vector3::y()).dot(&(c - com_true));
         res.diag.push(format!(
             "closed: t {t:.2} s, jaw angles {:.1}/{:.1} deg (open {:.1}, command {:.1}), stone CoM moved {:.3} m while closing (along the closing axis {:+.3} m, planned shift {:+.3} m), turned {:.1} deg",
             th[0].to_degrees(),
@@ -1312,6 +1548,14 @@ fn execute(
             model.char_length(),
         );
     }
+    res.follow_shift = follow_y;
+    res.follow_max = follow_max;
+    if cfg.follow_closing.is_some() {
+        res.diag.push(format!(
+            "arm followed the closing: palm shifted {follow_y:+.3} m along the closing axis (largest {follow_max:.3} m)"
+        ));
+    }
+    let t_grasp = t_grasp * Translation3::new(0.0, follow_y, 0.0);
     if closed_through {
         return Ok(Outcome::Missed);
     }
