@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -48,6 +48,9 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             }
             "--multistart-icp" => cfg.place_icp_multistart = true,
             "--relative-final-check" => cfg.planner_final_check_absolute = false,
+            "--no-place-touch" => cfg.place_until_touch = false,
+            "--no-rest-starts" => cfg.place_icp_rest_starts = false,
+            "--planner-settle" => cfg.planner_settle_as_built = true,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }
