@@ -33,6 +33,8 @@
 //! judged by the later stages anyway, summed in `diagnosis.support_probe`),
 //! `--bottom-support` (bottom-surface support test as a second chance, off),
 //! `--wall-check-rounds N` (1; rounds of whole-wall checks over the feasible list),
+//! `--physics-rounds N` (`max_physics_rounds`, 4), `--neighbour-move M`
+//! (`max_neighbour_move`, 0.005 m),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
 //! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction). Per stone and in the totals, `cpu_seconds` is the process
@@ -173,6 +175,8 @@ fn main() {
     }
     cfg.support_probe = arg(&args, "--support-probe", cfg.support_probe);
     cfg.wall_check_rounds = arg(&args, "--wall-check-rounds", cfg.wall_check_rounds);
+    cfg.max_physics_rounds = arg(&args, "--physics-rounds", cfg.max_physics_rounds);
+    cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
     }
@@ -601,7 +605,7 @@ fn main() {
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
         "config": {"edge_candidates": cfg.edge_candidates, "edge_width_ratio": cfg.edge_width_ratio,
-                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "settle_as_built": cfg.settle_as_built, "bottom_support": cfg.bottom_support, "wall_check_rounds": cfg.wall_check_rounds, "support_probe": cfg.support_probe, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
+                   "gap_candidates": cfg.gap_candidates, "hole_skip_width": cfg.hole_skip_width, "hole_skip_depth": cfg.hole_skip_depth, "hole_skip_across": cfg.hole_skip_across, "final_check_absolute": cfg.final_check_absolute, "settle_as_built": cfg.settle_as_built, "bottom_support": cfg.bottom_support, "wall_check_rounds": cfg.wall_check_rounds, "max_physics_rounds": cfg.max_physics_rounds, "max_neighbour_move": cfg.max_neighbour_move, "support_probe": cfg.support_probe, "max_final_creep": cfg.max_final_creep, "final_check_time": cfg.final_check_time, "gap_max_width": cfg.gap_max_width, "gap_bearing": cfg.gap_bearing,
                    "course_section": cfg.course_section, "hearting": cfg.hearting_candidates, "hearting_fallback": cfg.hearting_fallback, "course_rule": cfg.course_rule, "course_band": cfg.course_band,
                    "course_window": cfg.course_window, "w_course_size": cfg.w_course_size,
                    "w_size": cfg.w_size, "knn_k": cfg.knn_k, "max_physics_candidates": cfg.max_physics_candidates,
