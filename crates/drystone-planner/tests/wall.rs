@@ -5,7 +5,8 @@ use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, CandidateRoute, DefaultPorts, ElevationMap, FailureStage,
     PlacedWallStone, SurfaceMesh, WallConfig, WallPlanStatus, WallStone, WallTarget,
-    face_deviation, plan_next_stone, rim_path, settle_wall, spfh, wall_equilibrium,
+    face_deviation, plan_next_stone, rim_path, settle_wall, settle_wall_tilted, spfh,
+    wall_equilibrium,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;
@@ -1053,4 +1054,26 @@ fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
     };
     let p = plan_next_stone(&target, &ab, &inv, &ok, &mut DefaultPorts).unwrap();
     assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+}
+
+#[test]
+fn a_box_stands_under_a_lateral_load_below_friction_and_slides_above_it() {
+    let b = boxes(1).remove(0);
+    let t = Isometry3::translation(1.0, 0.0, 0.15);
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![PlacedWallStone {
+            t_world_stone: b.mesh_pose(&t),
+            stone: b,
+        }],
+    };
+    let cfg = WallConfig::default();
+    // friction 0.6; the 0.5 x 0.4 x 0.3 box tips only beyond a load of 0.4 / 0.3 = 1.33
+    let low = settle_wall_tilted(&ab, &cfg, 1.0, &Vector3::new(0.3, 0.0, 0.0)).unwrap();
+    assert!(low.max_displacement < 0.005, "{low:?}");
+    let high = settle_wall_tilted(&ab, &cfg, 1.0, &Vector3::new(0.9, 0.0, 0.0)).unwrap();
+    assert!(high.max_displacement > 0.2, "{high:?}");
+    // and the whole-wall margin of a box on the ground is about the friction
+    let e = wall_equilibrium(&ab, &cfg).unwrap();
+    assert!((e.margin - 0.6).abs() < 0.05, "{}", e.margin);
 }
