@@ -94,6 +94,10 @@ pub struct RelocateConfig {
     /// (session 11); `false`: the hull of the object cloud alone (the mass estimate still
     /// uses the hull down to the ground).
     pub grasp_hull_to_ground: bool,
+    /// After the lift, scan the held stone and re-localize it in the jaws (the closing may
+    /// have pushed it), so that the inventory follows where it really is; `false` =
+    /// session 11 (the planned grasp relation is believed).
+    pub inhand_relocalize: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -116,6 +120,7 @@ impl Default for RelocateConfig {
             unwind_tool: true,
             first_touch_normal: false,
             grasp_hull_to_ground: true,
+            inhand_relocalize: true,
             quiet: false,
         }
     }
@@ -382,6 +387,8 @@ struct MoveEnd {
 }
 
 struct Mission {
+    /// Re-localize the held stone in the jaws after the lift ([`Mission::relocalize_in_hand`]).
+    inhand_relocalize: bool,
     /// Grasp model down to the ground (see [`RelocateConfig::grasp_hull_to_ground`]).
     grasp_hull_to_ground: bool,
     /// Turn the tool straight down before each move ([`unwind_tool`]).
@@ -516,6 +523,13 @@ impl Mission {
             let tracked = self.realign_at(id, &(d * c), g_pick, timer)?.is_some();
             return Ok(MoveEnd { tracked, ..fail });
         };
+        // the closing may have pushed the stone: look at it in the jaws and take the pose
+        // the scan shows (falls back to the planned relation if the fit is poor)
+        let d = if self.inhand_relocalize {
+            self.relocalize_in_hand(&cloud_o, &t_map_o0, d, &g.t_map_tcp_pick, timer)?
+        } else {
+            d
+        };
         // the stone was at d · (inventory cloud) when the jaws closed on it
         self.inventory
             .grasp(id, d.inverse() * g.t_map_tcp_pick)
@@ -625,6 +639,38 @@ impl Mission {
             moved: ok,
             tracked: realigned.is_some(),
             deviation,
+        })
+    }
+
+    /// The held stone's pose at the grasp as the robot sees it in the jaws: a local scan
+    /// around where the lifted stone should be, ICP of the object cloud (`cloud_o`, frame O
+    /// placed at `t_map_o0` in the inventory) onto it, mapped back through the arm's own
+    /// motion since the grasp (`t_grasp` → current TCP). Returns the corrected `d` (stone
+    /// = d · inventory cloud at the grasp), or `d` unchanged if the fit is poor.
+    fn relocalize_in_hand(
+        &mut self,
+        cloud_o: &[Point3<f64>],
+        t_map_o0: &Isometry3<f64>,
+        d: Isometry3<f64>,
+        t_grasp: &Isometry3<f64>,
+        timer: &mut StageTimer,
+    ) -> Result<Isometry3<f64>, SimError> {
+        let Ok(t_up) = self.robot.rig.tcp_pose() else {
+            return Ok(d);
+        };
+        let to_now = t_up * t_grasp.inverse();
+        let guess = to_now * d * t_map_o0;
+        let centre = Point3::from(guess.translation.vector);
+        let scan = timer.time("rescan", || {
+            self.robot.local_scan(&mut self.world, &centre, 1.5)
+        })?;
+        Ok(match self.robot.relocalize(cloud_o, &scan, &guess) {
+            Some((e, rms))
+                if rms < 0.03 && (e.translation.vector - guess.translation.vector).norm() < 0.6 =>
+            {
+                to_now.inverse() * e * t_map_o0.inverse()
+            }
+            _ => d,
         })
     }
 
@@ -743,6 +789,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
     world.slip.pusher_normal_at_stall = !cfg.first_touch_normal;
     let mut m = Mission {
         faults: Vec::new(),
+        inhand_relocalize: cfg.inhand_relocalize,
         grasp_hull_to_ground: cfg.grasp_hull_to_ground,
         unwind: cfg.unwind_tool,
         carry_check: cfg.carry_check,
