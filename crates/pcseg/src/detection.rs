@@ -1232,6 +1232,10 @@ pub struct MoreStarts<'a> {
     pub flips: usize,
     /// The first start turned about the support normal by every multiple of 2π/`yaws`.
     pub yaws: usize,
+    /// Also compare the given starts as they are, without refining them against all
+    /// views (after the refined poses in [`ViewsCheck::considered`]): a pose already
+    /// refined in its own view is kept if joint refinement only makes it worse.
+    pub unrefined_starts: bool,
 }
 
 /// Result of [`resolve_in_views`].
@@ -1255,7 +1259,8 @@ pub struct ViewsCheck {
 /// [`flipped_about_support`]; near-duplicate starts, within 2 mm and 0.05 rad, are
 /// tried once), and the first start turned about the plane's normal through its
 /// centroid by every multiple of 2π/`yaws` (none for `yaws` ≤ 1), is refined against all
-/// views together ([`refine_in_views`]) and scored
+/// views together ([`refine_in_views`]; with [`MoreStarts::unrefined_starts`] the given
+/// starts are also compared unrefined) and scored
 /// by the sum over the views of
 /// [`turn_score`] (each view with its own region); the lowest-scoring pose accepted by
 /// the first view's gates is kept (if none is accepted, the lowest-scoring one, not
@@ -1271,7 +1276,9 @@ pub fn resolve_in_views(
     more: &MoreStarts,
     support: Option<&SupportPlane>,
 ) -> Result<ViewsCheck> {
-    let MoreStarts { axes, flips, yaws } = *more;
+    let MoreStarts {
+        axes, flips, yaws, ..
+    } = *more;
     let Some(first) = views.first() else {
         return Err(PcError::InvalidParam(
             "resolve_in_views needs at least one view".into(),
@@ -1322,8 +1329,16 @@ pub fn resolve_in_views(
     }
     let mut considered = Vec::with_capacity(tried.len());
     let mut best: Option<(usize, bool, f64, Detection)> = None;
-    for t0 in &tried {
-        let t = refine_in_views(model, views, icp, t0)?;
+    // with `unrefined_starts`, the given starts also as they are (after the refined
+    // poses, so the refined ones keep their indices)
+    let as_given: &[Isometry3<f64>] = if more.unrefined_starts { starts } else { &[] };
+    let n_tried = tried.len();
+    for (k0, t0) in tried.iter().chain(as_given).enumerate() {
+        let t = if k0 < n_tried {
+            refine_in_views(model, views, icp, t0)?
+        } else {
+            *t0
+        };
         let mut per_view = Vec::with_capacity(views.len());
         let mut primary = None;
         for v in views {
@@ -2047,6 +2062,7 @@ mod tests {
                 axes: &axes,
                 flips: 0,
                 yaws: 0,
+                unrefined_starts: false,
             },
             None,
         )
@@ -2085,12 +2101,13 @@ mod tests {
                 axes: &axes,
                 flips: 12,
                 yaws: 4,
+                unrefined_starts: true,
             },
             Some(&table),
         )
         .unwrap();
         // the yaw by π is the π turn about the vertical principal axis: tried once
-        assert_eq!(vc.considered.len(), 1 + 3 + 12 + 3 - 1);
+        assert_eq!(vc.considered.len(), 1 + 3 + 12 + 3 - 1 + 1);
         assert_eq!(vc.kept, 0);
         // a right start is kept
         let vc = resolve_in_views(
@@ -2102,6 +2119,7 @@ mod tests {
                 axes: &axes,
                 flips: 0,
                 yaws: 0,
+                unrefined_starts: false,
             },
             None,
         )
@@ -2117,7 +2135,8 @@ mod tests {
                 &MoreStarts {
                     axes: &axes,
                     flips: 0,
-                    yaws: 0
+                    yaws: 0,
+                    unrefined_starts: false,
                 },
                 None
             )
@@ -2132,12 +2151,41 @@ mod tests {
                 &MoreStarts {
                     axes: &axes,
                     flips: 0,
-                    yaws: 0
+                    yaws: 0,
+                    unrefined_starts: false,
                 },
                 None
             )
             .is_err()
         );
+        // an aligner that spoils every pose by 3 mm: only the start kept as given
+        // (`unrefined_starts`) stays at the truth
+        struct Spoil;
+        impl Align for Spoil {
+            fn align(
+                &self,
+                _: &[Point3<f64>],
+                _: &[Point3<f64>],
+                initial: &Isometry3<f64>,
+            ) -> crate::registration::AlignResult {
+                crate::registration::AlignResult {
+                    transform: Isometry3::translation(0.003, 0.0, 0.0) * initial,
+                    converged: true,
+                }
+            }
+        }
+        for keep in [true, false] {
+            let more = MoreStarts {
+                axes: &axes,
+                flips: 0,
+                yaws: 0,
+                unrefined_starts: keep,
+            };
+            let vc = resolve_in_views(&m, &views, &Spoil, &[truth], &more, None).unwrap();
+            assert_eq!(vc.considered.len(), 4 + usize::from(keep));
+            let at_truth = vc.detection.transform == truth;
+            assert_eq!(at_truth, keep, "{keep} {:?}", vc.detection.transform);
+        }
         let r = SceneRegions::new(&v1, 0.01, 10).unwrap();
         assert_eq!(r.regions.len(), 1);
         assert_eq!(r.claimed(&m, &v1, &truth), Some(0));

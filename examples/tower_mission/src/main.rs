@@ -137,6 +137,8 @@ struct Args {
     look_flips: usize,
     /// `--second-look`: turns of each chosen pose about the table normal compared.
     look_yaws: usize,
+    /// `--second-look`: the first view's poses also compared as they are.
+    look_keep_starts: bool,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
@@ -240,7 +242,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
 [--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
-[--second-look on|off] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
+[--second-look on|off] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -269,6 +271,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         second_look: true,
         look_flips: 12,
         look_yaws: 12,
+        look_keep_starts: true,
         support_fallback: true,
         first_run: 0,
     };
@@ -350,6 +353,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             }
             "--turn-check" => a.turn_check = cli.choice(&[("on", true), ("off", false)])?,
             "--second-look" => a.second_look = cli.choice(&[("on", true), ("off", false)])?,
+            "--look-keep-starts" => {
+                a.look_keep_starts = cli.choice(&[("on", true), ("off", false)])?
+            }
             "--look-yaws" => {
                 a.look_yaws = cli.value()?;
                 if a.look_yaws > 36 {
@@ -889,6 +895,8 @@ struct World {
     look_flips: usize,
     /// `--look-yaws`.
     look_yaws: usize,
+    /// `--look-keep-starts`.
+    look_keep_starts: bool,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -1327,6 +1335,7 @@ fn second_look(
     cam2: &Camera,
     flips: usize,
     yaws: usize,
+    keep_starts: bool,
     truth: &dyn Fn(usize) -> Option<Isometry3<f64>>,
     site: &Site,
     seed: u64,
@@ -1382,6 +1391,7 @@ fn second_look(
                 axes: &[],
                 flips,
                 yaws,
+                unrefined_starts: keep_starts,
             },
             Some(table),
         )
@@ -1558,6 +1568,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                         cam2,
                         w.look_flips,
                         w.look_yaws,
+                        w.look_keep_starts,
                         &|m| {
                             ids.get(m)
                                 .and_then(|&i| sid[i])
@@ -2200,7 +2211,7 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "exclusive_detections": args.exclusive_detections,
         "assignment": if args.joint_assignment { "joint" } else { "independent" },
         "turn_check": args.turn_check,
-        "second_look": [args.second_look && args.joint_assignment, args.look_flips, args.look_yaws],
+        "second_look": [args.second_look && args.joint_assignment, args.look_flips, args.look_yaws, args.look_keep_starts],
         "search_retries": args.search_retries,
         "support_fallback": args.support_fallback,
         "first_run": args.first_run,
@@ -2363,6 +2374,7 @@ fn main() -> ExitCode {
             }),
             look_flips: args.look_flips,
             look_yaws: args.look_yaws,
+            look_keep_starts: args.look_keep_starts,
         })
     }) {
         Ok(w) => w,
