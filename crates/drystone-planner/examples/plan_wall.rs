@@ -37,7 +37,8 @@
 //! (`max_neighbour_move`, 0.005 m),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
-//! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction). Per stone and in the totals, `cpu_seconds` is the process
+//! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction, and the final margin with
+//! `contact_gap` 0.01 / 0.02 m instead of 0.005). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
 //! the 2 cores when both are busy).
 //! Prints one JSON object on stdout, progress on stderr.
@@ -507,7 +508,20 @@ fn main() {
                            "placed_index": worst.map(|w| w.0)})
                 })
                 .collect();
+            // the contact set: stones that close a gap of a few mm under load
+            let by_gap: Vec<serde_json::Value> = [0.01, 0.02]
+                .iter()
+                .map(|&g| {
+                    let c = WallConfig {
+                        contact_gap: g,
+                        ..cfg
+                    };
+                    json!({"contact_gap_m": g,
+                           "margin": wall_equilibrium(&as_built, &c).ok().map(|e| e.margin)})
+                })
+                .collect();
             json!({
+                "margin_by_contact_gap": by_gap,
                 "prefix_margins": prefix,
                 "weakest_direction": [e.weakest_direction.x, e.weakest_direction.y, e.weakest_direction.z],
                 "per_direction": e.per_direction.iter().map(|(d, a)| json!([d.x, d.y, *a])).collect::<Vec<_>>(),
