@@ -6,7 +6,9 @@
 mod support;
 
 use grasp2jaw::Gripper;
-use support::lift_sim::{FollowClosing, LiftConfig, Outcome, boulder_dir, load_stones, run_trial};
+use support::lift_sim::{
+    FollowClosing, LiftConfig, Outcome, ScanAtRest, boulder_dir, load_stones, run_trial,
+};
 
 #[test]
 fn top_grasp_lifts_three_boulders_without_slip() {
@@ -65,4 +67,34 @@ fn arm_following_the_closing_moves_the_palm_instead_of_the_stone() {
         r1.follow_shift.signum() != r0.shift_closing.signum(),
         "{r1:?}"
     );
+}
+
+/// `LiftConfig::scan_at_rest`: on a trial whose target is still rocking
+/// after the 2 s settle (dev seed 4, stone b001: it turns 4.3 deg during the
+/// approach without any gripper contact), waiting for rest before the scan
+/// leaves it still while the gripper approaches.
+#[test]
+fn scanning_at_rest_stops_the_target_turning_during_the_approach() {
+    let dir = boulder_dir();
+    if !dir.join("manifest.json").exists() {
+        eprintln!("fixtures/stones/boulders absent: rest test skipped");
+        return;
+    }
+    let stones = load_stones(&dir).expect("fixture stones");
+    let g = Gripper::heap();
+    let r0 = run_trial(&stones, 1, &g, &LiftConfig::default(), 4001);
+    let rest = LiftConfig {
+        scan_at_rest: Some(ScanAtRest::default()),
+        ..LiftConfig::default()
+    };
+    let r1 = run_trial(&stones, 1, &g, &rest, 4001);
+    eprintln!(
+        "turn during the approach: default {:.2} deg (gripper force {:.0} N), at rest {:.2} deg",
+        r0.turn_approach.to_degrees(),
+        r0.approach_force,
+        r1.turn_approach.to_degrees()
+    );
+    assert!(r0.approach_force < 1.0, "{r0:?}");
+    assert!(r0.turn_approach > 2f64.to_radians(), "{r0:?}");
+    assert!(r1.turn_approach < 0.5f64.to_radians(), "{r1:?}");
 }
