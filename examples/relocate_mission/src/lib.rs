@@ -95,8 +95,10 @@ pub struct RelocateConfig {
     /// uses the hull down to the ground).
     pub grasp_hull_to_ground: bool,
     /// After the lift, scan the held stone and re-localize it in the jaws (the closing may
-    /// have pushed it), so that the inventory follows where it really is; `false` =
-    /// session 11 (the planned grasp relation is believed).
+    /// have pushed it), so that the inventory follows where it really is; `false`
+    /// (default) = the planned grasp relation is believed. Off by default: on measurement
+    /// seed 1 it led to a stone dropped from the lift beside a leaning neighbour, which
+    /// was launched (caught by the physics guard; see the README).
     pub inhand_relocalize: bool,
     /// Suppress terminal output.
     pub quiet: bool,
@@ -120,7 +122,7 @@ impl Default for RelocateConfig {
             unwind_tool: true,
             first_touch_normal: false,
             grasp_hull_to_ground: true,
-            inhand_relocalize: true,
+            inhand_relocalize: false,
             quiet: false,
         }
     }
@@ -508,6 +510,16 @@ impl Mission {
             rec,
             timer,
         )?;
+        // the pick's lift carries the stone without the carry's force limit: a stone it
+        // flung is a fault, named here
+        if let Err(e) = mission_sim::carry::check_speeds(
+            &self.world.site,
+            self.world.carried.map(|c| c.0),
+            mission_sim::carry::CarryCheck::default().max_stone_speed,
+        ) {
+            self.faults
+                .push(format!("{}: after the pick: {e}", rec.name));
+        }
         // the stone was found at d · (inventory cloud) (d = identity unless re-localised)
         let d = t_pick * t_map_o0.inverse();
         let Some(g) = grasp else {
@@ -614,7 +626,11 @@ impl Mission {
         if let Err(e) =
             mission_sim::carry::check_speeds(&ctx.world.site, None, check.max_stone_speed)
         {
-            rec.reason = Some(format!("after the release: {e}"));
+            let why = format!("after the release: {e}");
+            rec.reason = Some(match rec.reason.take() {
+                Some(r) => format!("{r}; {why}"),
+                None => why,
+            });
             self.faults
                 .push(format!("{}: after the release: {e}", rec.name));
         }
