@@ -150,11 +150,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(cm) = get("--max-push-cm") {
         cfg.planner.max_closing_push = cm as f64 / 100.0;
     }
-    // `--follow`: the arm follows the closing (lateral admittance, session 12);
-    // `--follow-dead-n N` / `--follow-damping N` (N s/m) / `--follow-vmax-cm N`
-    // (cm/s) change its constants.
-    if args.iter().any(|a| a == "--follow") {
-        let mut fc = lift_sim::FollowClosing::default();
+    // The arm follows the closing (lateral admittance) and the target is
+    // scanned at rest: both the harness default since session 12.
+    // `--no-follow` / `--no-scan-at-rest` give the old harness;
+    // `--follow-dead-n N` / `--follow-damping N` (N s/m) /
+    // `--follow-vmax-cm N` (cm/s) change the follow constants. `--follow`
+    // and `--scan-at-rest` are accepted and change nothing.
+    if args.iter().any(|a| a == "--no-follow") {
+        cfg.follow_closing = None;
+    }
+    if let Some(fc) = cfg.follow_closing.as_mut() {
         if let Some(n) = get("--follow-dead-n") {
             fc.deadband = n as f64;
         }
@@ -164,11 +169,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         if let Some(v) = get("--follow-vmax-cm") {
             fc.max_speed = v as f64 / 100.0;
         }
-        cfg.follow_closing = Some(fc);
     }
-    // `--scan-at-rest`: scan only once the target is at rest (session 12).
-    if args.iter().any(|a| a == "--scan-at-rest") {
-        cfg.scan_at_rest = Some(lift_sim::ScanAtRest::default());
+    if args.iter().any(|a| a == "--no-scan-at-rest") {
+        cfg.scan_at_rest = None;
     }
     let g = Gripper::heap();
     let n = n.min(stones.len());

@@ -45,10 +45,17 @@ fn arm_following_the_closing_moves_the_palm_instead_of_the_stone() {
     }
     let stones = load_stones(&dir).expect("fixture stones");
     let g = Gripper::heap();
-    let fixed = LiftConfig::default();
+    // Both in the session-11 scene (scanned right after the settle), where
+    // this push was found.
+    let fixed = LiftConfig {
+        follow_closing: None,
+        scan_at_rest: None,
+        ..LiftConfig::default()
+    };
     let r0 = run_trial(&stones, 3, &g, &fixed, 4003);
     let follow = LiftConfig {
         follow_closing: Some(FollowClosing::default()),
+        scan_at_rest: None,
         ..LiftConfig::default()
     };
     let r1 = run_trial(&stones, 3, &g, &follow, 4003);
@@ -82,10 +89,16 @@ fn scanning_at_rest_stops_the_target_turning_during_the_approach() {
     }
     let stones = load_stones(&dir).expect("fixture stones");
     let g = Gripper::heap();
-    let r0 = run_trial(&stones, 1, &g, &LiftConfig::default(), 4001);
+    // Without the arm's follow, so only the scan time differs.
+    let old = LiftConfig {
+        follow_closing: None,
+        scan_at_rest: None,
+        ..LiftConfig::default()
+    };
+    let r0 = run_trial(&stones, 1, &g, &old, 4001);
     let rest = LiftConfig {
         scan_at_rest: Some(ScanAtRest::default()),
-        ..LiftConfig::default()
+        ..old.clone()
     };
     let r1 = run_trial(&stones, 1, &g, &rest, 4001);
     eprintln!(

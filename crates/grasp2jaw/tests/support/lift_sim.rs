@@ -578,11 +578,12 @@ pub struct LiftConfig {
     /// convergence study; the settle and the scan always use `dt` and
     /// `solver_iterations`, so the scene and the plan do not depend on it.
     pub exec: ExecPhysics,
-    /// Scan only once the target is at rest (session 12; `None` = off: scan
-    /// right after `settle_time`).
+    /// Scan only once the target is at rest (default since session 12;
+    /// `None` = the old harness: scan right after `settle_time`, when most
+    /// targets are still moving).
     pub scan_at_rest: Option<ScanAtRest>,
-    /// Lateral arm compliance while the jaws close (session 12; `None` =
-    /// off, the palm stays at the planned TCP pose).
+    /// Lateral arm compliance while the jaws close (default since session
+    /// 12; `None` = the palm stays at the planned TCP pose).
     pub follow_closing: Option<FollowClosing>,
     /// Planner parameters.
     pub planner: PlannerParams,
@@ -712,8 +713,8 @@ impl Default for LiftConfig {
             stone_friction: 0.7,
             coulomb_friction: false,
             exec: ExecPhysics::default(),
-            follow_closing: None,
-            scan_at_rest: None,
+            follow_closing: Some(FollowClosing::default()),
+            scan_at_rest: Some(ScanAtRest::default()),
             planner: PlannerParams::default(),
         }
     }
