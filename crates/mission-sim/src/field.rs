@@ -560,44 +560,8 @@ impl Ctx<'_> {
         waypoints: &[Isometry3<f64>],
         contact_depth: f64,
     ) -> Result<(usize, bool), String> {
-        let path = linear_polyline(waypoints, self.robot.motion.samples_per_m);
-        let mut motion = self
-            .robot
-            .rig
-            .check(path, &self.robot.motion)
-            .map_err(|f| {
-                let p = f.t_world_tcp.translation.vector;
-                format!(
-                    "motion: sample {} at r {:.2} m, z {:.2} m: {}",
-                    f.sample,
-                    p.xy().norm(),
-                    p.z,
-                    f.reason
-                )
-            })?;
-        let n = motion.tcp.len();
-        let mut stop = n;
-        if let Some((id, t_tcp_stone)) = self.world.carried {
-            self.world.site.refresh_queries();
-            let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
-            for (k, t) in motion.tcp.iter().enumerate() {
-                let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
-                let d = self
-                    .world
-                    .site
-                    .stone_penetration_shifted(id, &shift)
-                    .map_err(|e| e.to_string())?;
-                if d > contact_depth {
-                    stop = k.max(1);
-                    break;
-                }
-            }
-        }
-        motion.tcp.truncate(stop);
-        motion.q.truncate(stop);
-        self.world.execute(&motion).map_err(|e| e.to_string())?;
-        self.robot.rig.commit(&motion);
-        Ok((stop, stop < n))
+        let per_m = self.robot.motion.samples_per_m;
+        self.stroke(waypoints, per_m, contact_depth, false)
     }
 
     /// Like [`Ctx::move_until_contact`], but the path is sampled every `step` metres and
@@ -619,7 +583,21 @@ impl Ctx<'_> {
         if !(step.is_finite() && step > 0.0) {
             return Err(format!("move_until_touch: step {step} m"));
         }
-        let path = linear_polyline(waypoints, 1.0 / step);
+        self.stroke(waypoints, 1.0 / step, contact_depth, true)
+    }
+
+    /// The stroke shared by [`Ctx::move_until_contact`] (stones only) and
+    /// [`Ctx::move_until_touch`] (`solid`: terrain and other bodies count too): the
+    /// path sampled `per_m` times a metre, IK-checked whole, executed up to the last
+    /// sample where the carried stone presses no deeper than `contact_depth`.
+    fn stroke(
+        &mut self,
+        waypoints: &[Isometry3<f64>],
+        per_m: f64,
+        contact_depth: f64,
+        solid: bool,
+    ) -> Result<(usize, bool), String> {
+        let path = linear_polyline(waypoints, per_m);
         let mut motion = self
             .robot
             .rig
@@ -641,11 +619,13 @@ impl Ctx<'_> {
             let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
             for (k, t) in motion.tcp.iter().enumerate() {
                 let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
-                let d = self
-                    .world
-                    .site
-                    .stone_contact_shifted(id, &shift)
-                    .map_err(|e| e.to_string())?;
+                let site = &self.world.site;
+                let d = if solid {
+                    site.stone_contact_shifted(id, &shift)
+                } else {
+                    site.stone_penetration_shifted(id, &shift)
+                }
+                .map_err(|e| e.to_string())?;
                 if d > contact_depth {
                     stop = k.max(1);
                     break;

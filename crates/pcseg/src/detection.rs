@@ -1882,17 +1882,23 @@ mod tests {
     /// bump on one end of its top face: turned over about its long axis it shows its
     /// flat bottom where the bump should be.
     fn bumped_slab() -> Vec<Point3<f64>> {
-        let (a, b, h) = (0.04, 0.025, 0.01);
         let bump = |x: f64, y: f64| {
             let r2 = (x - 0.025).powi(2) + y * y;
             0.004 * (-r2 / 0.0001).exp()
         };
+        slab(bump, |_, _| 0.0)
+    }
+
+    /// The 8 x 5 x 2 cm slab sampled at 1 mm on every face, its top face raised by
+    /// `top(x, y)` and its +x end face pushed out by `end(y, z)`.
+    fn slab(top: impl Fn(f64, f64) -> f64, end: impl Fn(f64, f64) -> f64) -> Vec<Point3<f64>> {
+        let (a, b, h) = (0.04, 0.025, 0.01);
         let mut v = Vec::new();
         let n = |l: f64| (2.0 * l / 0.001) as usize;
         for i in 0..=n(a) {
             for j in 0..=n(b) {
                 let (x, y) = (-a + i as f64 * 0.001, -b + j as f64 * 0.001);
-                v.push(Point3::new(x, y, h + bump(x, y)));
+                v.push(Point3::new(x, y, h + top(x, y)));
                 v.push(Point3::new(x, y, -h));
             }
         }
@@ -1907,7 +1913,7 @@ mod tests {
             for k in 1..n(h) {
                 let (y, z) = (-b + j as f64 * 0.001, -h + k as f64 * 0.001);
                 v.push(Point3::new(-a, y, z));
-                v.push(Point3::new(a, y, z));
+                v.push(Point3::new(a + end(y, z), y, z));
             }
         }
         v
@@ -1975,32 +1981,8 @@ mod tests {
     /// top: turned over about its long axis (x) the bump goes near the bottom, and every
     /// other face maps onto a face of the same shape.
     fn end_bumped_slab() -> Vec<Point3<f64>> {
-        let (a, b, h) = (0.04, 0.025, 0.01);
         let bump = |y: f64, z: f64| 0.004 * (-(y * y + (z - 0.005).powi(2)) / 0.00002).exp();
-        let n = |l: f64| (2.0 * l / 0.001) as usize;
-        let mut v = Vec::new();
-        for i in 0..=n(a) {
-            for j in 0..=n(b) {
-                let (x, y) = (-a + i as f64 * 0.001, -b + j as f64 * 0.001);
-                v.push(Point3::new(x, y, h));
-                v.push(Point3::new(x, y, -h));
-            }
-        }
-        for i in 0..=n(a) {
-            for k in 1..n(h) {
-                let (x, z) = (-a + i as f64 * 0.001, -h + k as f64 * 0.001);
-                v.push(Point3::new(x, -b, z));
-                v.push(Point3::new(x, b, z));
-            }
-        }
-        for j in 1..n(b) {
-            for k in 1..n(h) {
-                let (y, z) = (-b + j as f64 * 0.001, -h + k as f64 * 0.001);
-                v.push(Point3::new(-a, y, z));
-                v.push(Point3::new(a + bump(y, z), y, z));
-            }
-        }
-        v
+        slab(|_, _| 0.0, bump)
     }
 
     #[test]
