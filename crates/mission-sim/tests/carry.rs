@@ -3,28 +3,21 @@
 //! ([`carry::execute_guarded`]) the arm stops at the contact and the other stone stays put.
 //! The robot-side sweep test finds the same collision from point clouds alone.
 
+mod support;
+
 use mission_sim::carry::{self, CarryCheck};
 use mission_sim::field::{World, setup_heap};
 use mission_sim::heap_motion::Motion;
-use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
-use mission_sim::stones::{fixtures_dir, load_set};
+use mission_sim::site::{StillParams, StoneId};
+
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 /// Stone 0 resting at (5, 0); stone 1 carried beside it at (5, -1.6) at the same height,
 /// and a straight sideways TCP path of 3.2 m (5 cm samples) that sweeps stone 1 through
 /// stone 0.
 fn scene() -> (World, Motion) {
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 14.0,
-            size_y: 14.0,
-            seed: 3,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .unwrap();
-    let set = load_set(&fixtures_dir().join("boulders")).unwrap();
+    let mut site = support::terrain_site(14.0, 3);
+    let set = support::boulders();
     site.lay_stone("resting", &set[0].1, 5.0, 0.0, 0.0).unwrap();
     site.settle_still(&StillParams::default());
     let z0 = site.stone_pose(StoneId(0)).unwrap().translation.z;

@@ -2,11 +2,12 @@
 //! grasps it returns are reachable by HEAP at the settled pose and at the placement pose,
 //! a stone walled in by scene points gets none, and its plan budget holds.
 
+mod support;
+
 use grasp2jaw::{Plane, SiteInputs};
 use mission_sim::adapters::{HeapReach, ReplanGraspGenerator, t_reorient_tcp};
 use mission_sim::field::setup_heap;
-use mission_sim::site::{Site, SiteParams, TerrainParams};
-use mission_sim::stones::{fixtures_dir, load_set};
+
 use nalgebra::{Isometry3, Point3, Translation3};
 use reorient::GraspGenerator;
 
@@ -21,18 +22,9 @@ struct Fixture {
 }
 
 fn fixture() -> Fixture {
-    let site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 10.0,
-            size_y: 10.0,
-            seed: 2,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .unwrap();
+    let site = support::terrain_site(10.0, 2);
     let (_world, robot) = setup_heap(site, &Point3::new(4.5, 0.0, 3.0), 120, 1, 1).unwrap();
-    let set = load_set(&fixtures_dir().join("boulders")).unwrap();
+    let set = support::boulders();
     let mesh = &set[0].1.mesh;
     let object =
         grasp2jaw::ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, 1)

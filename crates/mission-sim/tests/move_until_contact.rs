@@ -1,26 +1,19 @@
 //! `Ctx::move_until_contact`: a straight stroke carrying a stone stops where the carried
 //! stone starts to press into another one, and runs to its end when nothing is in the way.
 
+mod support;
+
 use mission_sim::field::{Ctx, setup_heap};
 use mission_sim::progress::Progress;
-use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
-use mission_sim::stones::{fixtures_dir, load_set};
+use mission_sim::site::{StillParams, StoneId};
+
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 /// A site with stone 0 resting on the ground at (5, 0) and stone 1 carried 1.2 m under
 /// the TCP, which is parked 3.4 m above the ground over stone 0 (or `dy` beside it).
 fn scene(dy: f64) -> (mission_sim::field::World, mission_sim::field::Robot) {
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 14.0,
-            size_y: 14.0,
-            seed: 3,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .unwrap();
-    let set = load_set(&fixtures_dir().join("boulders")).unwrap();
+    let mut site = support::terrain_site(14.0, 3);
+    let set = support::boulders();
     site.lay_stone("below", &set[0].1, 5.0, 0.0, 0.0).unwrap();
     site.settle_still(&StillParams::default());
     let (mut world, mut robot) = setup_heap(site, &Point3::new(5.0, dy, 3.4), 100, 1, 1).unwrap();

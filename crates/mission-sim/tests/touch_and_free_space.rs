@@ -3,26 +3,19 @@
 //! and `free_space_violation` tells a model at its true pose from one moved into space the
 //! rays saw free.
 
+mod support;
+
 use mission_sim::field::{Ctx, ScanRays, free_space_violation, setup_heap};
 use mission_sim::progress::Progress;
-use mission_sim::site::{Site, SiteParams, StoneId, TerrainParams};
-use mission_sim::stones::{fixtures_dir, load_set};
+use mission_sim::site::StoneId;
+
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// A site with no other stone and stone 0 carried `h` m above the terrain under the TCP,
 /// which is parked at (5, 0, 3.4).
 fn carried_over_ground(h: f64) -> (mission_sim::field::World, mission_sim::field::Robot) {
-    let site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 14.0,
-            size_y: 14.0,
-            seed: 3,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .unwrap();
-    let set = load_set(&fixtures_dir().join("boulders")).unwrap();
+    let site = support::terrain_site(14.0, 3);
+    let set = support::boulders();
     let (mut world, mut robot) = setup_heap(site, &Point3::new(5.0, 0.0, 3.4), 100, 1, 1).unwrap();
     let tcp = robot.rig.tcp_pose().unwrap();
     // put the stone's lowest vertex h above the terrain under it
