@@ -8,7 +8,9 @@ use crate::features::{
     shot,
 };
 use crate::kdtree::KdTree;
-use crate::normals::{Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree};
+use crate::normals::{
+    Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree, perpendicular_pair,
+};
 use crate::registration::Align;
 use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 
@@ -385,13 +387,7 @@ impl Camera {
         let d = target - o;
         let dist = d.norm();
         let a = d.try_normalize(1e-12)?;
-        let h = if a.x.abs() < 0.9 {
-            nalgebra::Vector3::x()
-        } else {
-            nalgebra::Vector3::y()
-        };
-        let u = a.cross(&h).normalize();
-        let v = a.cross(&u);
+        let (u, v) = perpendicular_pair(&a);
         Some(Self {
             o: *o,
             a,
@@ -726,16 +722,10 @@ pub fn refine_in_scene(
                 fine,
             );
             let src: Vec<Point3<f64>> = front.iter().map(|&i| model.points[i]).collect();
-            if src.len() < 3 {
-                break;
+            match icp_round(icp, src, &local, &t, fine, p.icp_voxel)? {
+                Some(next) => t = next,
+                None => break,
             }
-            let src = if !fine {
-                let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
-                reps.iter().map(|&i| src[i]).collect()
-            } else {
-                src
-            };
-            t = icp.align(&src, &local, &t).transform;
         }
     }
     Ok(verify_in_scene(model, sd, &t, votes))
@@ -1183,18 +1173,35 @@ pub fn refine_in_views(
             .filter(|e| *e.1)
             .map(|e| *e.0)
             .collect();
-        if src.len() < 3 {
-            break;
+        match icp_round(icp, src, &local, &t, fine, p.icp_voxel)? {
+            Some(next) => t = next,
+            None => break,
         }
-        let src = if !fine {
-            let (_, reps) = crate::filters::voxel_grid(&src, p.icp_voxel, 1)?;
-            reps.iter().map(|&i| src[i]).collect()
-        } else {
-            src
-        };
-        t = icp.align(&src, &local, &t).transform;
     }
     Ok(t)
+}
+
+/// One ICP round of the pose refinements: the model points `src` seen under `t`,
+/// thinned to one per `voxel` unless `fine`, aligned to the cropped scene `local`
+/// through the port. `None` when fewer than 3 points are seen (the refinement stops).
+fn icp_round(
+    icp: &dyn Align,
+    src: Vec<Point3<f64>>,
+    local: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    fine: bool,
+    voxel: f64,
+) -> Result<Option<Isometry3<f64>>> {
+    if src.len() < 3 {
+        return Ok(None);
+    }
+    let src = if fine {
+        src
+    } else {
+        let (_, reps) = crate::filters::voxel_grid(&src, voxel, 1)?;
+        reps.iter().map(|&i| src[i]).collect()
+    };
+    Ok(Some(icp.align(&src, local, t).transform))
 }
 
 /// `t` turned upside down: by π about the axis through the posed model's centroid
@@ -1209,13 +1216,7 @@ pub fn flipped_about_support(
     angle: f64,
 ) -> Isometry3<f64> {
     let n = pl.normal.normalize();
-    let helper = if n.x.abs() < 0.9 {
-        Vector3::x()
-    } else {
-        Vector3::y()
-    };
-    let u = n.cross(&helper).normalize();
-    let v = n.cross(&u);
+    let (u, v) = perpendicular_pair(&n);
     let axis = u * angle.cos() + v * angle.sin();
     let c = (t * model.centroid).coords;
     let r =

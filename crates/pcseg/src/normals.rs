@@ -156,6 +156,18 @@ pub fn estimate_normals_with_tree(
     Normals { normals, curvature }
 }
 
+/// Two unit vectors that make a right-handed orthonormal frame with the unit vector `n`:
+/// `u = n × x` (or `n × y` when `n` is near x), normalized, and `v = n × u`.
+pub(crate) fn perpendicular_pair(n: &Vector3<f64>) -> (Vector3<f64>, Vector3<f64>) {
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let u = n.cross(&helper).normalize();
+    (u, n.cross(&u))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

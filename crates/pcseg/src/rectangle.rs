@@ -28,7 +28,9 @@ use crate::cluster::{ClusterParams, conditional_euclidean_clustering, normals_al
 use crate::error::{PcError, Result, check_cloud};
 use crate::filters::crop_box;
 use crate::kdtree::KdTree;
-use crate::normals::{Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree};
+use crate::normals::{
+    Neighbourhood, NormalParams, Orientation, estimate_normals_with_tree, perpendicular_pair,
+};
 use crate::ransac::{RansacParams, ransac_plane};
 use nalgebra::{
     Isometry3, Matrix2, Matrix3, Point3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion,
@@ -194,13 +196,7 @@ pub fn detect_rectangles(
             nz = -nz;
         }
         // in-plane principal axes
-        let seed_axis = if nz.x.abs() < 0.9 {
-            Vector3::x()
-        } else {
-            Vector3::y()
-        };
-        let u0 = nz.cross(&seed_axis).normalize();
-        let v0 = nz.cross(&u0);
+        let (u0, v0) = perpendicular_pair(&nz);
         let mut cov = Matrix2::zeros();
         for q in &inl {
             let d = q - c0;
