@@ -738,6 +738,28 @@ impl Ctx<'_> {
         self.evaluate_with(stone, face, rim_pt, edge_mid, q, p, true, false)
     }
 
+    /// The geometric tests and cost terms of the fitted candidate `c` (its stone, face,
+    /// edge midpoint and route) at the pose `t_world_com`, without the ground-map
+    /// support test: used where physics judges the support.
+    fn evaluate_fitted_at(
+        &self,
+        c: &Fitted,
+        rim_pt: &Point3<f64>,
+        t_world_com: &Isometry3<f64>,
+    ) -> (WallCostTerms, Option<CandidateOutcome>) {
+        let p = Point3::from(t_world_com.translation.vector);
+        self.evaluate_with(
+            c.stone,
+            c.face,
+            rim_pt,
+            &c.edge_mid,
+            &t_world_com.rotation,
+            &p,
+            false,
+            c.route == CandidateRoute::Hearting,
+        )
+    }
+
     /// [`Ctx::evaluate`], optionally without the ground-map support check (for fits
     /// whose support physics judges with the real contact set), and for a hearting
     /// stone (`hearting`: no eq. 7.1, no inward top test, the face terms replaced by
@@ -1714,21 +1736,11 @@ fn probe_support(
         sampled: 1,
         ..SupportProbe::default()
     };
-    let q = c.t_world_com.rotation;
     let p = Point3::from(c.t_world_com.translation.vector);
     let hull = ctx.stones[c.stone].lite.transformed(&c.t_world_com);
     let bottom = ctx.bottom_supported(&hull, &p);
     out.bottom_supported = usize::from(bottom);
-    let (_, outcome) = ctx.evaluate_with(
-        c.stone,
-        c.face,
-        rim_pt,
-        &c.edge_mid,
-        &q,
-        &p,
-        false,
-        c.route == CandidateRoute::Hearting,
-    );
+    let (_, outcome) = ctx.evaluate_fitted_at(c, rim_pt, &c.t_world_com);
     if outcome.is_some() {
         out.later_geometric = 1;
         return Ok(out);
@@ -2188,19 +2200,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 break;
             }
             let c = &fitted[i];
-            let q = c.t_world_com.rotation;
-            let p = Point3::from(c.t_world_com.translation.vector);
-            let rim_pt = rim[c.rim].point;
-            let (terms, outcome) = ctx.evaluate_with(
-                c.stone,
-                c.face,
-                &rim_pt,
-                &c.edge_mid,
-                &q,
-                &p,
-                false,
-                c.route == CandidateRoute::Hearting,
-            );
+            let (terms, outcome) = ctx.evaluate_fitted_at(c, &rim[c.rim].point, &c.t_world_com);
             if outcome.is_none() {
                 fitted[i].terms = terms;
                 fitted[i].outcome = None;
@@ -2300,18 +2300,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 continue;
             }
             let c = fitted[i].clone();
-            let q = st.t_world_com.rotation;
-            let p = Point3::from(st.t_world_com.translation.vector);
-            let (terms, outcome) = ctx.evaluate_with(
-                c.stone,
-                c.face,
-                &rim[c.rim].point,
-                &c.edge_mid,
-                &q,
-                &p,
-                false,
-                c.route == CandidateRoute::Hearting,
-            );
+            let (terms, outcome) = ctx.evaluate_fitted_at(&c, &rim[c.rim].point, &st.t_world_com);
             if outcome.is_none() {
                 fitted.push(Fitted {
                     route: CandidateRoute::Rolled,
