@@ -963,26 +963,37 @@ fn on_edge_orientations_stand_a_stone_too_wide_for_the_top_on_its_side() {
     assert_eq!((p.stats.edge_jobs, p.stats.edge), (0, 0));
 }
 
-#[test]
-fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
+/// A 2 m × 1 m target on flat ground, `n` boxes and the small config with a final check
+/// of `final_check_time` s; the first planned box is placed, reported `lift` m above its
+/// planned pose. Returns the target, the as-built wall, the boxes left and the config.
+fn one_box_placed(
+    n: usize,
+    final_check_time: f64,
+    lift: f64,
+) -> (WallTarget, AsBuilt, Vec<WallStone>, WallConfig) {
     let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
     let mut ab = AsBuilt {
         terrain: flat(0.0),
         placed: vec![],
     };
-    let mut inv = boxes(2);
+    let mut inv = boxes(n);
     let cfg = WallConfig {
-        final_check_time: 2.0,
+        final_check_time,
         ..small_cfg()
     };
     let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
     let s = inv.remove(p.stone.unwrap());
-    // the first box as "measured": 2 cm above where it rests (the long check allows 1 cm)
-    let lifted = Isometry3::translation(0.0, 0.0, 0.02) * p.t_world_stone;
     ab.placed.push(PlacedWallStone {
         stone: s,
-        t_world_stone: lifted,
+        t_world_stone: Isometry3::translation(0.0, 0.0, lift) * p.t_world_stone,
     });
+    (target, ab, inv, cfg)
+}
+
+#[test]
+fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
+    // the first box as "measured": 2 cm above where it rests (the long check allows 1 cm)
+    let (target, ab, inv, cfg) = one_box_placed(2, 2.0, 0.02);
     // off (the default): the long check sees the given stone drop, every candidate fails
     assert!(!cfg.settle_as_built);
     let off = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
@@ -1010,22 +1021,7 @@ fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
 
 #[test]
 fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
-    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
-    let mut ab = AsBuilt {
-        terrain: flat(0.0),
-        placed: vec![],
-    };
-    let mut inv = boxes(3);
-    let cfg = WallConfig {
-        final_check_time: 1.0,
-        ..small_cfg()
-    };
-    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
-    let s = inv.remove(p.stone.unwrap());
-    ab.placed.push(PlacedWallStone {
-        stone: s,
-        t_world_stone: p.t_world_stone,
-    });
+    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
     // a long-check tolerance nothing meets, one candidate per round
     let strict = WallConfig {
         max_final_move: 1e-12,
