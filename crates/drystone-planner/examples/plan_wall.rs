@@ -35,6 +35,11 @@
 //! `--wall-check-rounds N` (1; rounds of whole-wall checks over the feasible list),
 //! `--physics-rounds N` (`max_physics_rounds`, 4), `--neighbour-move M`
 //! (`max_neighbour_move`, 0.005 m),
+//! session 13: `--rescue F` (`rescue_budget`, 0 = off: one more pass with the search
+//! budgets x F when a call finds nothing), `--min-feasible N` (`min_feasible`, 1),
+//! `--contact-start` (`contact_start`, off: every candidate settle starts at contact),
+//! `--check-from-settled` (`wall_check_from_settled`, off: whole-wall checks start the
+//! neighbours where the candidate's settle left them),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
 //! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction, and the final margin with
@@ -177,6 +182,10 @@ fn main() {
     cfg.support_probe = arg(&args, "--support-probe", cfg.support_probe);
     cfg.wall_check_rounds = arg(&args, "--wall-check-rounds", cfg.wall_check_rounds);
     cfg.max_physics_rounds = arg(&args, "--physics-rounds", cfg.max_physics_rounds);
+    cfg.rescue_budget = arg(&args, "--rescue", cfg.rescue_budget);
+    cfg.min_feasible = arg(&args, "--min-feasible", cfg.min_feasible);
+    cfg.contact_start = args.iter().any(|a| a == "--contact-start");
+    cfg.wall_check_from_settled = args.iter().any(|a| a == "--check-from-settled");
     cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
@@ -280,6 +289,11 @@ fn main() {
     let mut failure = serde_json::Value::Null;
     let t_all = Instant::now();
     let mut probe_sum = drystone_planner::wall::SupportProbe::default();
+    // contact starts over all calls: raised, lowered, largest raise, largest lowering
+    let mut start_sum = (0usize, 0usize, 0.0f64, 0.0f64);
+    // deepest candidate/placed overlap at the start of the whole-wall checks, per call
+    let mut overlap_max = 0.0f64;
+    let mut overlaps: Vec<f64> = Vec::new();
     while !inventory.is_empty() && as_built.placed.len() < max_place {
         let cpu0 = cpu_seconds();
         let plan = match plan_next_stone(&target, &as_built, &inventory, &cfg, &mut DefaultPorts) {
@@ -290,6 +304,12 @@ fn main() {
             }
         };
         seconds.push(plan.seconds);
+        start_sum.0 += plan.stats.start_raised;
+        start_sum.1 += plan.stats.start_lowered;
+        start_sum.2 = start_sum.2.max(plan.stats.start_raised_max);
+        start_sum.3 = start_sum.3.max(plan.stats.start_lowered_max);
+        overlap_max = overlap_max.max(plan.stats.wall_check_overlap);
+        overlaps.push(plan.stats.wall_check_overlap);
         let cpu = cpu_seconds() - cpu0;
         cpus.push(cpu);
         if verbose {
@@ -657,6 +677,27 @@ fn main() {
             "seconds_total": t_all.elapsed().as_secs_f64(),
         }
     });
+    let mut out = out;
+    if let Some(c) = out.get_mut("config").and_then(|c| c.as_object_mut()) {
+        c.insert("rescue_budget".into(), json!(cfg.rescue_budget));
+        c.insert("min_feasible".into(), json!(cfg.min_feasible));
+        c.insert("contact_start".into(), json!(cfg.contact_start));
+        c.insert(
+            "wall_check_from_settled".into(),
+            json!(cfg.wall_check_from_settled),
+        );
+    }
+    if let Some(d) = out.get_mut("diagnosis").and_then(|c| c.as_object_mut()) {
+        d.insert(
+            "contact_start".into(),
+            json!({"raised": start_sum.0, "lowered": start_sum.1,
+                   "raised_max_m": start_sum.2, "lowered_max_m": start_sum.3}),
+        );
+        d.insert(
+            "wall_check_overlap".into(),
+            json!({"max_m": overlap_max, "per_call_m": overlaps}),
+        );
+    }
     println!("{}", serde_json::to_string_pretty(&out).expect("json"));
 }
 

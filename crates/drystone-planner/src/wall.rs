@@ -478,6 +478,38 @@ pub struct WallConfig {
     /// the first), the next `verify_candidates` feasible ones in cost order go through
     /// both checks, up to this many rounds. 1 = session 11's behaviour (the default).
     pub wall_check_rounds: usize,
+    /// Least number of feasible candidates the physics rounds collect before they stop
+    /// (session 13): the rounds of `max_physics_candidates` settles go on until this
+    /// many came to rest feasibly or `max_physics_rounds` is reached. 1 = stop at the
+    /// first round with a feasible candidate (the behaviour before session 13, the
+    /// default).
+    pub min_feasible: usize,
+    /// Rescue pass (session 13): when every pass of a call (the base band, its
+    /// widenings, the hearting fallback) found nothing, one more pass over every rim
+    /// point (already-tried ones included) at the widest band, with the search budgets
+    /// multiplied by this factor: `max_rim_points_per_face`, `rest_rim_points`,
+    /// `prescreen_candidates`, `max_physics_rounds`, `roll_candidates`,
+    /// `final_check_candidates`; `wall_check_rounds` becomes the factor + 1 and
+    /// `min_feasible` `verify_candidates` × `wall_check_rounds`, so the physics rounds
+    /// go on past the first feasible candidate. The physics thresholds are unchanged.
+    /// 0 = off (the default).
+    pub rescue_budget: usize,
+    /// Start every candidate settle at contact (session 13): before it is simulated the
+    /// candidate is lifted 0.1 m and cast straight down onto the neighbours and the
+    /// terrain (parry shape cast on the physics shapes), so it starts neither
+    /// penetrating a neighbour (the ground map is a 5 cm grid over the hull vertices and
+    /// can miss a neighbour's ridge) nor hanging above its support (dropped with speed).
+    /// Kept at the fitted pose if it overlaps something even when lifted or nothing is
+    /// within 5 cm below. Default off.
+    pub contact_start: bool,
+    /// Whole-wall checks from the candidate's settled state (session 13): the short and
+    /// the long whole-wall check start the placed stones that were dynamic in the
+    /// candidate's settle at the poses that settle left them in (with
+    /// `return_settled_pose`, the candidate starts from its settled pose; without this
+    /// its neighbours start from their as-built poses, so the two can overlap by up to
+    /// the neighbour's move in the settle). Moves are measured from those start poses.
+    /// Default off.
+    pub wall_check_from_settled: bool,
 }
 
 impl Default for WallConfig {
@@ -555,6 +587,10 @@ impl Default for WallConfig {
             support_probe: 0,
             bottom_support: false,
             wall_check_rounds: 1,
+            min_feasible: 1,
+            rescue_budget: 0,
+            contact_start: false,
+            wall_check_from_settled: false,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -1284,6 +1320,20 @@ pub struct WallPlanStats {
     /// Fits rejected by the ground-map support test and judged by the later stages anyway
     /// (`WallConfig::support_probe`), over all rim bands of the call (session 12).
     pub support_probe: SupportProbe,
+    /// Candidate settles started at contact that were raised by more than 1 mm (they
+    /// started penetrating a neighbour or the terrain; `WallConfig::contact_start`,
+    /// session 13).
+    pub start_raised: usize,
+    /// Candidate settles started at contact that were lowered by more than 1 mm (they
+    /// started above their support).
+    pub start_lowered: usize,
+    /// Largest raise of a candidate settle's start (m).
+    pub start_raised_max: f64,
+    /// Largest lowering of a candidate settle's start (m).
+    pub start_lowered_max: f64,
+    /// Deepest overlap (m) between a candidate and a placed stone at the start of the
+    /// whole-wall checks of the call's last pass (session 13; diagnosis).
+    pub wall_check_overlap: f64,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

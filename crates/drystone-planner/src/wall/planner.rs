@@ -1105,6 +1105,10 @@ struct Settled {
     speed: f64,
     neighbour_moved: f64,
     margin: Option<f64>,
+    /// Vertical shift applied to start at contact (`WallConfig::contact_start`; m).
+    start_dz: f64,
+    /// End poses of the dynamic neighbours (index into `as_built.placed`, CoM pose).
+    neighbours_end: Vec<(usize, Isometry3<f64>)>,
 }
 
 impl Settled {
@@ -1178,6 +1182,17 @@ fn settle(
             fixed_stones.push((k, tp));
         }
     }
+    // session 13: start at contact (lowered or raised onto the first collider below)
+    let start_dz = if cfg.contact_start {
+        contact_drop(&world, s, t_world_com)
+    } else {
+        None
+    };
+    let mut fitted_pose = *t_world_com;
+    if let Some(dz) = start_dz {
+        fitted_pose.translation.vector.z += dz;
+    }
+    let t_world_com = &fitted_pose;
     let (cb, ch) = add_stone(
         &mut world,
         &s.phys,
@@ -1208,9 +1223,11 @@ fn settle(
         + end.rotation.angle_to(&mark.rotation) * rc)
         / span;
     let mut neighbour_moved: f64 = 0.0;
+    let mut neighbours_end: Vec<(usize, Isometry3<f64>)> = Vec::new();
     for ((k, b, _), t0) in blocks_dyn.iter().zip(&start) {
         if let Some(bb) = world.bodies.get(*b) {
             let p = iso_from_glam(bb.position());
+            neighbours_end.push((*k, p));
             let d = (p.translation.vector - t0.translation.vector).norm();
             let base = ctx.base_move.get(*k).copied().unwrap_or(0.0);
             neighbour_moved = neighbour_moved.max(d - base);
@@ -1292,7 +1309,104 @@ fn settle(
         speed,
         neighbour_moved,
         margin,
+        start_dz: start_dz.unwrap_or(0.0),
+        neighbours_end,
     })
+}
+
+/// Deepest overlap (m) of the candidate `stone` at `t_world_com` with a placed stone at
+/// the start of a whole-wall check (placed stones at their as-built poses, or at
+/// `from_poses` where given): diagnosis of how far the check starts out of contact
+/// equilibrium (session 13).
+fn start_overlap(
+    as_built: &AsBuilt,
+    from_poses: &[(usize, Isometry3<f64>)],
+    stone: &WallStone,
+    t_world_com: &Isometry3<f64>,
+) -> f64 {
+    use rapier3d_f64::parry::query::contact;
+    let pc = crate::convert::iso_to_glam(t_world_com);
+    let rc = radius_of(stone);
+    let mut deepest: f64 = 0.0;
+    for (k, p) in as_built.placed.iter().enumerate() {
+        let t = from_poses
+            .iter()
+            .find(|(j, _)| *j == k)
+            .map_or_else(|| p.stone.com_pose(&p.t_world_stone), |(_, t)| *t);
+        if (t.translation.vector - t_world_com.translation.vector).norm()
+            > rc + radius_of(&p.stone) + 0.05
+        {
+            continue;
+        }
+        let pk = crate::convert::iso_to_glam(&t);
+        if let Ok(Some(c)) = contact(
+            &pc,
+            stone.phys.shape.as_ref(),
+            &pk,
+            p.stone.phys.shape.as_ref(),
+            0.0,
+        ) {
+            deepest = deepest.max(-c.dist);
+        }
+    }
+    deepest
+}
+
+/// Counts a settle's start shift (`WallConfig::contact_start`) in `stats`.
+fn note_start(stats: &mut WallPlanStats, st: &Settled) {
+    if st.start_dz > 1e-3 {
+        stats.start_raised += 1;
+        stats.start_raised_max = stats.start_raised_max.max(st.start_dz);
+    } else if st.start_dz < -1e-3 {
+        stats.start_lowered += 1;
+        stats.start_lowered_max = stats.start_lowered_max.max(-st.start_dz);
+    }
+}
+
+/// Lift above the fitted pose from which a candidate is lowered onto its support
+/// (`WallConfig::contact_start`; m).
+const CONTACT_LIFT: f64 = 0.1;
+/// Furthest a candidate is lowered below its fitted pose to reach contact (m).
+const CONTACT_REACH: f64 = 0.05;
+
+/// Vertical shift that puts the stone `s` at `t_world_com` in contact with the
+/// colliders of `world` (session 13): lifted by [`CONTACT_LIFT`] and cast straight
+/// down onto the first collider below. `None` when it still overlaps something when
+/// lifted (wedged sideways), when nothing is hit within [`CONTACT_REACH`] below the
+/// fitted pose, or when a shape pair is not supported by the cast.
+fn contact_drop(
+    world: &rapier3d_f64::prelude::PhysicsWorld,
+    s: &WallStone,
+    t_world_com: &Isometry3<f64>,
+) -> Option<f64> {
+    use rapier3d_f64::parry::query::{ShapeCastOptions, cast_shapes, intersection_test};
+    let mut lifted = *t_world_com;
+    lifted.translation.vector.z += CONTACT_LIFT;
+    let pose = crate::convert::iso_to_glam(&lifted);
+    let down = rapier3d_f64::math::Vector::new(0.0, 0.0, -1.0);
+    let zero = rapier3d_f64::math::Vector::ZERO;
+    let opts = ShapeCastOptions {
+        max_time_of_impact: CONTACT_LIFT + CONTACT_REACH,
+        target_distance: 0.0,
+        stop_at_penetration: true,
+        compute_impact_geometry_on_penetration: false,
+    };
+    let shape = s.phys.shape.as_ref();
+    let mut toi: Option<f64> = None;
+    for (_, c) in world.colliders.iter() {
+        if intersection_test(&pose, shape, c.position(), c.shape())
+            .ok()?
+            .intersecting
+        {
+            return None;
+        }
+        if let Some(hit) =
+            cast_shapes(&pose, down, shape, c.position(), zero, c.shape(), opts).ok()?
+        {
+            toi = Some(toi.map_or(hit.time_of_impact, |t: f64| t.min(hit.time_of_impact)));
+        }
+    }
+    toi.map(|t| CONTACT_LIFT - t)
 }
 
 /// Margin of the settled candidate (block 0) and its dynamic neighbours from the
@@ -1473,8 +1587,13 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         let first = plan.reason.clone();
         let worst = plan.stats.wall_moved_worst;
         let probe = plan.stats.support_probe;
+        let prev = plan.stats;
         all_reports.append(&mut plan.candidates);
         *plan = plan_band(target, as_built, stones, pass_cfg, ports, t0, tried, &base)?;
+        plan.stats.start_raised += prev.start_raised;
+        plan.stats.start_lowered += prev.start_lowered;
+        plan.stats.start_raised_max = plan.stats.start_raised_max.max(prev.start_raised_max);
+        plan.stats.start_lowered_max = plan.stats.start_lowered_max.max(prev.start_lowered_max);
         plan.stats.wall_moved_worst = merge_motion(worst, plan.stats.wall_moved_worst);
         plan.stats.support_probe = probe.plus(plan.stats.support_probe);
         plan.reason = format!("{} ({why} after: {first})", plan.reason);
@@ -1505,6 +1624,31 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         tried.clear();
         let why = format!("hearting fallback at the {band:.2} m band");
         replan(&mut plan, &last, &mut tried, why)?;
+    }
+    // the rescue pass (session 13): every rim point again at the widest band, with the
+    // search budgets (not the physics thresholds) multiplied
+    if cfg.rescue_budget > 0
+        && plan.status != WallPlanStatus::Planned
+        && plan.stats.candidate_rim_points > 0
+    {
+        let f = cfg.rescue_budget;
+        let rounds = f + 1;
+        let rescue = WallConfig {
+            rim_height_band: band,
+            course_band: cfg.course_band * band / cfg.rim_height_band,
+            max_rim_points_per_face: cfg.max_rim_points_per_face * f,
+            rest_rim_points: cfg.rest_rim_points * f,
+            prescreen_candidates: cfg.prescreen_candidates * f,
+            max_physics_rounds: cfg.max_physics_rounds * f,
+            roll_candidates: cfg.roll_candidates * f,
+            final_check_candidates: cfg.final_check_candidates * f,
+            wall_check_rounds: rounds,
+            min_feasible: cfg.verify_candidates.max(1) * rounds,
+            ..*cfg
+        };
+        tried.clear();
+        let why = format!("rescue pass (budget x{f}) at the {band:.2} m band");
+        replan(&mut plan, &rescue, &mut tried, why)?;
     }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
@@ -1582,13 +1726,20 @@ fn whole_wall(
     cfg: &WallConfig,
     no_sleep: bool,
     restart: Option<f64>,
+    from_poses: &[(usize, Isometry3<f64>)],
 ) -> Result<(Vec<f64>, Vec<f64>)> {
-    let stones: Vec<(&WallStone, Isometry3<f64>)> = as_built
+    let mut stones: Vec<(&WallStone, Isometry3<f64>)> = as_built
         .placed
         .iter()
         .map(|p| (&p.stone, p.stone.com_pose(&p.t_world_stone)))
         .chain(extra.map(|(s, t)| (s, *t)))
         .collect();
+    // session 13: placed stones started where the candidate's settle left them
+    for (k, t) in from_poses {
+        if let Some(e) = stones.get_mut(*k).filter(|_| *k < as_built.placed.len()) {
+            e.1 = *t;
+        }
+    }
     let start: Vec<Isometry3<f64>> = stones.iter().map(|(_, t)| *t).collect();
     let mut from = start.clone();
     if let Some(t1) = restart {
@@ -1666,7 +1817,7 @@ fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
             speeds: Vec::new(),
         });
     }
-    let (moves, speeds) = whole_wall(as_built, None, cfg, false, None)?;
+    let (moves, speeds) = whole_wall(as_built, None, cfg, false, None, &[])?;
     Ok(Baseline { moves, speeds })
 }
 
@@ -1696,8 +1847,30 @@ fn whole_wall_motion(
     cfg: &WallConfig,
     restart: Option<f64>,
 ) -> Result<WallMotion> {
+    whole_wall_motion_from(as_built, base, stone, t_world_com, cfg, restart, &[])
+}
+
+/// [`whole_wall_motion`] with some placed stones (index into `as_built.placed`, centre-
+/// of-mass pose) started from other poses than the as-built ones (session 13,
+/// `WallConfig::wall_check_from_settled`); their moves are measured from those poses.
+fn whole_wall_motion_from(
+    as_built: &AsBuilt,
+    base: &Baseline,
+    stone: &WallStone,
+    t_world_com: &Isometry3<f64>,
+    cfg: &WallConfig,
+    restart: Option<f64>,
+    from_poses: &[(usize, Isometry3<f64>)],
+) -> Result<WallMotion> {
     let no_sleep = restart.is_some();
-    let (moves, speeds) = whole_wall(as_built, Some((stone, t_world_com)), cfg, no_sleep, restart)?;
+    let (moves, speeds) = whole_wall(
+        as_built,
+        Some((stone, t_world_com)),
+        cfg,
+        no_sleep,
+        restart,
+        from_poses,
+    )?;
     let n = as_built.placed.len();
     let mut m: Option<WallMotion> = None;
     for k in 0..moves.len() {
@@ -2228,6 +2401,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let mut keep = Vec::new();
         for (&i, r) in batch.iter().zip(res) {
             let st = r?;
+            note_start(&mut stats, &st);
             if st.moved <= cfg.max_settle_move && st.rotated <= cfg.max_settle_rotation {
                 keep.push(i);
             } else {
@@ -2255,13 +2429,16 @@ fn plan_band<P: WallPorts + ?Sized>(
             .par_iter()
             .map(|&i| settle(&ctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
             .collect();
-        let ok = res.iter().any(|r| {
-            r.as_ref()
-                .is_ok_and(|st| st.outcome(cfg) == CandidateOutcome::Feasible)
-        });
         to_sim.extend(batch);
         settled.extend(res);
-        if ok {
+        let n_ok = settled
+            .iter()
+            .filter(|r| {
+                r.as_ref()
+                    .is_ok_and(|st| st.outcome(cfg) == CandidateOutcome::Feasible)
+            })
+            .count();
+        if n_ok >= cfg.min_feasible.max(1) {
             break;
         }
     }
@@ -2296,6 +2473,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let mut rolled: Vec<usize> = Vec::new();
         for (&i, r) in pool.iter().zip(res) {
             let st = r?;
+            note_start(&mut stats, &st);
             if st.speed > cfg.rest_speed || st.neighbour_moved > cfg.max_neighbour_move {
                 continue;
             }
@@ -2333,8 +2511,12 @@ fn plan_band<P: WallPorts + ?Sized>(
     stats.simulated = to_sim.len();
     stats.seconds_physics = t0.elapsed().as_secs_f64() - stats.seconds_geometry;
     let mut reports: Vec<CandidateReport> = Vec::with_capacity(fitted.len());
+    // the dynamic neighbours' end poses of each simulated report (same index)
+    let mut report_neighbours: Vec<Vec<(usize, Isometry3<f64>)>> = Vec::new();
     for (&i, st) in to_sim.iter().zip(settled) {
         let st = st?;
+        note_start(&mut stats, &st);
+        report_neighbours.push(st.neighbours_end.clone());
         let c = &mut fitted[i];
         let outcome = st.outcome(cfg);
         if outcome == CandidateOutcome::Feasible {
@@ -2444,25 +2626,42 @@ fn plan_band<P: WallPorts + ?Sized>(
             if top.is_empty() {
                 break;
             }
+            let from_of = |i: usize| -> &[(usize, Isometry3<f64>)] {
+                match report_neighbours.get(i) {
+                    Some(v) if cfg.wall_check_from_settled && cfg.return_settled_pose => v,
+                    _ => &[],
+                }
+            };
             let check = |i: usize| {
                 let r = &reports[i];
                 let s = &stones[r.stone];
-                whole_wall_motion(as_built, base, s, &s.com_pose(&r.t_world_stone), cfg, None)
+                let t = s.com_pose(&r.t_world_stone);
+                let from = from_of(i);
+                let overlap = start_overlap(as_built, from, s, &t);
+                whole_wall_motion_from(as_built, base, s, &t, cfg, None, from).map(|m| (m, overlap))
             };
             let passes = |r: &WallMotion| {
                 r.moved_m <= cfg.max_neighbour_move && r.speed_m_s <= cfg.max_wall_creep
             };
             // the cheapest alone first; only if it fails, the next ones in parallel
             let mut results: Vec<(usize, WallMotion)> = Vec::new();
+            let mut overlaps: Vec<f64> = Vec::new();
             if let Some(&first) = top.first() {
-                results.push((first, check(first)?));
+                let (m, o) = check(first)?;
+                results.push((first, m));
+                overlaps.push(o);
                 if !passes(&results[0].1) {
-                    let more: Vec<Result<WallMotion>> =
+                    let more: Vec<Result<(WallMotion, f64)>> =
                         top[1..].par_iter().map(|&i| check(i)).collect();
                     for (&i, r) in top[1..].iter().zip(more) {
-                        results.push((i, r?));
+                        let (m, o) = r?;
+                        results.push((i, m));
+                        overlaps.push(o);
                     }
                 }
+            }
+            for o in overlaps {
+                stats.wall_check_overlap = stats.wall_check_overlap.max(o);
             }
             stats.wall_checks += results.len();
             checked.extend(results.iter().map(|r| r.0));
@@ -2498,13 +2697,14 @@ fn plan_band<P: WallPorts + ?Sized>(
                 for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                     let r = &reports[i];
                     let s = &stones[r.stone];
-                    let m = whole_wall_motion(
+                    let m = whole_wall_motion_from(
                         as_built,
                         &long_base,
                         s,
                         &s.com_pose(&r.t_world_stone),
                         &long,
                         cfg.final_check_absolute.then_some(cfg.settle_time),
+                        from_of(i),
                     )?;
                     stats.final_checks += 1;
                     if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
@@ -3076,6 +3276,92 @@ mod tests {
         };
         let alone = verify_whole_wall(&flat, &none, &cand, &t_cand, &long, Some(1.5)).unwrap();
         assert!(alone.0 < 0.005 && alone.1 < 5e-4, "{alone:?}");
+    }
+
+    /// A 0.6 × 0.5 × 0.4 m box resting on flat ground at x = 0 (AsBuilt) and a second
+    /// box of the same size.
+    fn box_on_ground() -> (AsBuilt, WallStone) {
+        use crate::mesh::StoneMesh;
+        use crate::wall::PlacedWallStone;
+        let cube = StoneMesh::cuboid(Vector3::new(0.6, 0.5, 0.4));
+        let low = WallStone::new("low", &cube, 2700.0).unwrap();
+        let t_low = Isometry3::translation(0.0, 0.0, 0.2);
+        let as_built = AsBuilt {
+            terrain: ElevationMap::flat(-2.0, -2.0, 2.0, 2.0, 0.1, 0.0).unwrap(),
+            placed: vec![PlacedWallStone {
+                t_world_stone: low.mesh_pose(&t_low),
+                stone: low,
+            }],
+        };
+        (as_built, WallStone::new("top", &cube, 2700.0).unwrap())
+    }
+
+    #[test]
+    fn contact_start_lowers_a_hovering_and_raises_a_penetrating_candidate() {
+        let (as_built, top) = box_on_ground();
+        let cfg = WallConfig::default();
+        let mut world = wall_world(&cfg);
+        world.insert(
+            RigidBodyBuilder::fixed(),
+            terrain_collider(&as_built.terrain, None, cfg.friction).unwrap(),
+        );
+        let p = &as_built.placed[0];
+        add_stone(
+            &mut world,
+            &p.stone.phys,
+            &p.stone.com_pose(&p.t_world_stone),
+            RigidBodyType::Fixed,
+            cfg.friction,
+        );
+        // on top of the lower box the contact height of the CoM is 0.4 + 0.2 = 0.6 m
+        let hover = contact_drop(&world, &top, &Isometry3::translation(0.0, 0.0, 0.62)).unwrap();
+        assert!((hover + 0.02).abs() < 2e-3, "lowered by 2 cm: {hover}");
+        let deep = contact_drop(&world, &top, &Isometry3::translation(0.0, 0.0, 0.59)).unwrap();
+        assert!((deep - 0.01).abs() < 2e-3, "raised by 1 cm: {deep}");
+        // 10 cm above: beyond the 5 cm reach, kept where it is
+        assert!(contact_drop(&world, &top, &Isometry3::translation(0.0, 0.0, 0.7)).is_none());
+        // overlapping the lower box sideways by 0.3 m at its own height: wedged, kept
+        assert!(contact_drop(&world, &top, &Isometry3::translation(0.3, 0.0, 0.2)).is_none());
+    }
+
+    #[test]
+    fn whole_wall_checks_start_from_given_poses_and_report_the_overlap() {
+        let (as_built, top) = box_on_ground();
+        let t_top = Isometry3::translation(0.0, 0.0, 0.6);
+        assert!(start_overlap(&as_built, &[], &top, &t_top) < 1e-3);
+        // the lower box pushed 1 cm up (as if it had been lifted in the candidate's
+        // settle): the candidate overlaps it by 1 cm unless the check starts it there
+        let lifted = vec![(0usize, Isometry3::translation(0.0, 0.0, 0.21))];
+        let t_in = Isometry3::translation(0.0, 0.0, 0.61);
+        let o = start_overlap(&as_built, &[], &top, &t_in);
+        assert!((o - 0.0).abs() < 1e-3, "no overlap from above: {o}");
+        let o = start_overlap(
+            &as_built,
+            &[],
+            &top,
+            &Isometry3::translation(0.0, 0.0, 0.59),
+        );
+        assert!((o - 0.01).abs() < 2e-3, "1 cm overlap: {o}");
+        let o = start_overlap(
+            &as_built,
+            &lifted,
+            &top,
+            &Isometry3::translation(0.0, 0.0, 0.6),
+        );
+        assert!(
+            (o - 0.01).abs() < 2e-3,
+            "1 cm overlap with the lifted pose: {o}"
+        );
+        // the lower box started 1 cm up falls back by about 1 cm: measured from there
+        let cfg = WallConfig::default();
+        let none = Baseline {
+            moves: Vec::new(),
+            speeds: Vec::new(),
+        };
+        let m = whole_wall_motion_from(&as_built, &none, &top, &t_in, &cfg, None, &lifted).unwrap();
+        assert!(m.moved_m > 0.005 && m.moved_m < 0.03, "{m:?}");
+        let m0 = whole_wall_motion(&as_built, &none, &top, &t_top, &cfg, None).unwrap();
+        assert!(m0.moved_m < 0.003, "{m0:?}");
     }
 
     #[test]
