@@ -1487,6 +1487,87 @@ pub fn assign_one_to_one(
     s.best
 }
 
+/// How well the pose `t` of `model` agrees with one view of the scene (higher is
+/// better): in the units of [`JointCandidate::score`], the fraction of the scene
+/// region the pose claims in that view (`regions`, the view's clustering) that the
+/// pose explains plus the pose's fit ratio in that view, minus its [`turn_score`] in
+/// that view (with that region and `support`) divided by the view's
+/// `inlier_distance`. No region claimed: the explained fraction is 0 and the turn
+/// score's region term is at its cap. A pose found in another view is scored as it
+/// is (not refined in this one).
+pub fn view_score(
+    model: &ModelFeatures,
+    sd: &SceneDescription,
+    regions: &SceneRegions,
+    t: &Isometry3<f64>,
+    support: Option<&SupportPlane>,
+) -> f64 {
+    let d = verify_in_scene(model, sd, t, 0);
+    let claimed = claimed_region(model, sd, t, &regions.labels, regions.regions.len())
+        .and_then(|(r, n)| regions.regions.get(r).map(|reg| (n, reg)));
+    let (explained, region) = match claimed {
+        Some((n, reg)) => (n as f64 / reg.len().max(1) as f64, &reg[..]),
+        None => (0.0, &[][..]),
+    };
+    let mut ts = turn_score(model, sd, &d, region, support);
+    if region.is_empty() {
+        // turn_score leaves the region term out without a region; count it at its cap
+        ts += sd.params.inlier_distance;
+    }
+    explained + d.fit_ratio - ts / sd.params.inlier_distance.max(f64::EPSILON)
+}
+
+/// Result of [`assign_in_views`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ViewsAssignment {
+    /// Per model: the chosen candidate's index into [`JointDetections::candidates`].
+    pub chosen: Vec<Option<usize>>,
+    /// Sum of the chosen candidates' scores over all views.
+    pub total_score: f64,
+    /// Per candidate: its [`view_score`] summed over the extra views.
+    pub extra_scores: Vec<f64>,
+}
+
+/// The joint assignment of [`detect_all_joint`] chosen again with every candidate
+/// scored in more views of the same scene: its first-view
+/// [`JointCandidate::score`] plus its [`view_score`] in each of `extra` (a view and
+/// its regions), solved by [`assign_one_to_one`] over the first view's regions (each
+/// first-view region to at most one model, each model at most once); `support`: the
+/// plane the objects rest on, if known (see [`view_score`]). A model put on
+/// another model's object, or on an object whose own model was not found, can fit the
+/// side one view sees and not the side another view sees. Uses only the views and the
+/// models.
+pub fn assign_in_views(
+    models: &[ModelFeatures],
+    joint: &JointDetections,
+    extra: &[(&SceneDescription, &SceneRegions)],
+    support: Option<&SupportPlane>,
+) -> Result<ViewsAssignment> {
+    let mut extra_scores = Vec::with_capacity(joint.candidates.len());
+    let mut triples = Vec::with_capacity(joint.candidates.len());
+    for c in &joint.candidates {
+        let Some(model) = models.get(c.model) else {
+            return Err(PcError::InvalidParam(format!(
+                "candidate of model {} but {} models",
+                c.model,
+                models.len()
+            )));
+        };
+        let e: f64 = extra
+            .iter()
+            .map(|(sd, r)| view_score(model, sd, r, &c.detection.transform, support))
+            .sum();
+        extra_scores.push(e);
+        triples.push((c.model, c.region, c.score + e));
+    }
+    let (chosen, total_score) = assign_one_to_one(&triples, models.len());
+    Ok(ViewsAssignment {
+        chosen,
+        total_score,
+        extra_scores,
+    })
+}
+
 /// Detects every model of `models` in one prepared scene and assigns them one to
 /// one: every accepted refined hypothesis of every model (optionally with its
 /// turned-over alternatives, see [`JointParams::turn_alternatives`]) becomes a
@@ -2173,6 +2254,110 @@ mod tests {
         assert_eq!(r.regions.len(), 1);
         assert_eq!(r.claimed(&m, &v1, &truth), Some(0));
         assert!(SceneRegions::new(&v1, 0.0, 10).is_err());
+    }
+
+    #[test]
+    fn a_second_view_undoes_a_swap_the_first_view_prefers() {
+        let d = DetectionParams {
+            min_fit_ratio: 0.5,
+            ..Default::default()
+        };
+        // model 0: the slab with a bump on its +x end; model 1: the plain slab. Seen
+        // from the -x side they look alike; the +x side shows the bump.
+        let (a, b) = (end_bumped_slab(), slab(|_, _| 0.0, |_, _| 0.0));
+        let models = [
+            ModelFeatures::new(&a, &d).unwrap(),
+            ModelFeatures::new(&b, &d).unwrap(),
+        ];
+        let at = |x: f64| Isometry3::translation(x, 0.0, 0.0);
+        let (p0, p1) = (at(-0.06), at(0.06));
+        let view = |vp: Point3<f64>| {
+            let mut scene = Vec::new();
+            for (pts, t) in [(&a, &p0), (&b, &p1)] {
+                let posed: Vec<Point3<f64>> = pts.iter().map(|q| t * q).collect();
+                let (_, front) = visibility_check(pts, t, &posed, &vp, 0.004, 0.0025);
+                scene.extend(front.iter().map(|&i| posed[i]));
+            }
+            SceneDescription::for_verification(&scene, &vp, &d).unwrap()
+        };
+        let (v1, v2) = (
+            view(Point3::new(-0.45, 0.0, 0.35)),
+            view(Point3::new(0.45, 0.0, 0.35)),
+        );
+        let (r1, r2) = (
+            SceneRegions::new(&v1, 0.01, 30).unwrap(),
+            SceneRegions::new(&v2, 0.01, 30).unwrap(),
+        );
+        assert_eq!((r1.regions.len(), r2.regions.len()), (2, 2));
+        // the four candidates of the two models at the two stones, scored in view 1
+        // as detect_all_joint scores them; the swapped pair gets 0.01 more, so that
+        // the first view alone chooses the swap
+        let cand = |m: usize, t: &Isometry3<f64>, bonus: f64| {
+            let det = verify_in_scene(&models[m], &v1, t, 0);
+            let (region, n) = claimed_region(&models[m], &v1, t, &r1.labels, 2).unwrap();
+            JointCandidate {
+                model: m,
+                score: n as f64 / r1.regions[region].len() as f64 + det.fit_ratio + bonus,
+                detection: det,
+                region,
+                turned: None,
+                turn_score: 0.0,
+                considered: Vec::new(),
+            }
+        };
+        let candidates = vec![
+            cand(0, &p0, 0.0),
+            cand(0, &p1, 0.01),
+            cand(1, &p0, 0.01),
+            cand(1, &p1, 0.0),
+        ];
+        assert_ne!(candidates[0].region, candidates[1].region);
+        let right = candidates[0].score + candidates[3].score;
+        let swap = candidates[1].score + candidates[2].score;
+        // view 1 alone can hardly tell them apart (the bonus aside)
+        assert!((swap - 0.02 - right).abs() < 0.02, "{swap} {right}");
+        let triples: Vec<_> = candidates
+            .iter()
+            .map(|c| (c.model, c.region, c.score))
+            .collect();
+        let (first, _) = assign_one_to_one(&triples, 2);
+        assert_eq!(first, vec![Some(1), Some(2)], "view 1 chooses the swap");
+        let joint = JointDetections {
+            chosen: first.clone(),
+            candidates,
+            regions: r1.regions.clone(),
+            total_score: swap,
+            independent: first,
+        };
+        let va = assign_in_views(&models, &joint, &[(&v2, &r2)], None).unwrap();
+        assert_eq!(va.chosen, vec![Some(0), Some(3)], "{:?}", va.extra_scores);
+        assert!(
+            va.extra_scores[0] > va.extra_scores[1] + 0.1,
+            "{:?}",
+            va.extra_scores
+        );
+        assert!(
+            va.extra_scores[3] > va.extra_scores[2] + 0.1,
+            "{:?}",
+            va.extra_scores
+        );
+        // the plain model alone, its own stone against the bumped stone (whose model
+        // was not found): view 1 prefers the bumped stone, view 2 does not
+        let mut plain_only = joint.clone();
+        plain_only.candidates.retain(|c| c.model == 1);
+        let only: Vec<_> = plain_only
+            .candidates
+            .iter()
+            .map(|c| (c.model, c.region, c.score))
+            .collect();
+        assert_eq!(assign_one_to_one(&only, 2).0, vec![None, Some(0)]);
+        let va = assign_in_views(&models, &plain_only, &[(&v2, &r2)], None).unwrap();
+        assert_eq!(va.chosen, vec![None, Some(1)], "{:?}", va.extra_scores);
+        // no extra view: the first view's choice
+        let va = assign_in_views(&models, &joint, &[], None).unwrap();
+        assert_eq!(va.chosen, vec![Some(1), Some(2)]);
+        // a candidate of a model that is not given is an error
+        assert!(assign_in_views(&models[..1], &joint, &[(&v2, &r2)], None).is_err());
     }
 
     /// An aligner that returns the initial guess (the hypotheses are then verified as given).
