@@ -57,7 +57,40 @@ pub fn reconstruct(
     normals: &[Vector3<f64>],
     p: &ReconParams,
 ) -> Result<Reconstruction> {
+    reconstruct_clipped(points, normals, p, &[])
+}
+
+/// [`reconstruct`] kept inside a convex region: the solid is the intersection of the
+/// implicit surface's inside with the half-spaces `n · x ≤ d` of `halfspaces` (`(n, d)`,
+/// `n` a unit outward normal), e.g. the faces of the input points' convex hull. The grid
+/// function becomes `max(f, max_i(n_i · x − d_i))`, so where the points leave a gap the
+/// surface no longer bulges past the region (the implicit average extrapolates the rims'
+/// tangent planes across a gap); the clipped parts come out as the region's planar faces.
+/// An empty `halfspaces` is [`reconstruct`].
+///
+/// # Errors
+/// As [`reconstruct`]; a half-space with a non-finite or zero normal or a non-finite
+/// offset is an invalid parameter.
+pub fn reconstruct_clipped(
+    points: &[Point3<f64>],
+    normals: &[Vector3<f64>],
+    p: &ReconParams,
+    halfspaces: &[(Vector3<f64>, f64)],
+) -> Result<Reconstruction> {
     check_cloud(points, "reconstruction input")?;
+    let mut planes = Vec::with_capacity(halfspaces.len());
+    for (n, d) in halfspaces {
+        match n.try_normalize(1e-12) {
+            Some(u) if d.is_finite() && u.iter().all(|c| c.is_finite()) => {
+                planes.push((u, d / n.norm()))
+            }
+            _ => {
+                return Err(PcError::InvalidParam(format!(
+                    "clip half-space ({n:?}, {d}) is invalid"
+                )));
+            }
+        }
+    }
     if normals.len() != points.len() {
         return Err(PcError::InvalidParam(format!(
             "{} normals for {} points",
@@ -147,6 +180,21 @@ pub fn reconstruct(
                 })
         })
         .collect();
+    let f: Vec<f64> = if planes.is_empty() {
+        f
+    } else {
+        f.into_par_iter()
+            .enumerate()
+            .map(|(g, v)| {
+                let (i, j, k) = (g % dims.x, (g / dims.x) % dims.y, g / (dims.x * dims.y));
+                let x = origin + Vector3::new(i as f64, j as f64, k as f64) * p.cell;
+                planes
+                    .iter()
+                    .map(|(n, d)| n.dot(&x.coords) - d)
+                    .fold(v, f64::max)
+            })
+            .collect()
+    };
     let mesh = marching_tets(&f, dims.x, dims.y, dims.z, &origin, p.cell);
     let before = mesh.triangles.len();
     let mesh = clean_mesh(&mesh);
@@ -520,5 +568,79 @@ mod tests {
                 .iter()
                 .all(|p| (p.coords.norm() - 0.3).abs() < 0.01)
         );
+    }
+
+    /// Oriented samples of a 0.3 m sphere without its cap below `z_cut` (an unseen bottom).
+    fn capless_sphere(z_cut: f64) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+        let (mut pts, mut nrm) = (Vec::new(), Vec::new());
+        let n = 6000;
+        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        for i in 0..n {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let u = Vector3::new(
+                r * (golden * i as f64).cos(),
+                r * (golden * i as f64).sin(),
+                z,
+            );
+            if 0.3 * z >= z_cut {
+                pts.push(Point3::from(u * 0.3));
+                nrm.push(u);
+            }
+        }
+        (pts, nrm)
+    }
+
+    #[test]
+    fn a_clipped_reconstruction_stays_inside_the_half_spaces() {
+        // the sphere's cap below z = -0.2 is not sampled; the samples' convex hull is the
+        // sphere cut by z = -0.2 (its bottom face: -z · x <= 0.2), approximated here by
+        // that plane and the sphere's tangent planes, which do not cut it
+        let (pts, nrm) = capless_sphere(-0.2);
+        let p = ReconParams {
+            cell: 0.02,
+            ..Default::default()
+        };
+        let free = reconstruct(&pts, &nrm, &p).unwrap();
+        let clip = reconstruct_clipped(&pts, &nrm, &p, &[(-Vector3::z(), 0.2)]).unwrap();
+        let lowest = |m: &Mesh| m.vertices.iter().map(|v| v.z).fold(f64::INFINITY, f64::min);
+        // unclipped, the gap is closed by continuing the rim's tangents: the surface bulges
+        // down past the cut (and the true sphere's -0.3 m is no bound for it)
+        assert!(
+            lowest(&free.mesh) < -0.21,
+            "unclipped lowest {}",
+            lowest(&free.mesh)
+        );
+        // clipped: closed, nothing below the cut (up to the grid's interpolation), the cut
+        // is a flat face, and the rest is the sphere
+        assert!(clip.watertight);
+        assert!(
+            lowest(&clip.mesh) >= -0.2 - 1e-9,
+            "clipped lowest {}",
+            lowest(&clip.mesh)
+        );
+        let on_cut = clip.mesh.vertices.iter().filter(|v| v.z < -0.199).count();
+        assert!(on_cut > 50, "{on_cut} vertices on the cut");
+        assert!(
+            clip.mesh
+                .vertices
+                .iter()
+                .filter(|v| v.z > -0.19)
+                .all(|v| (v.coords.norm() - 0.3).abs() < 0.01)
+        );
+        // volume: the sphere minus its cap of height h = 0.1 (π h² (3r − h) / 3)
+        let (r, h) = (0.3f64, 0.1f64);
+        let v = 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+            - std::f64::consts::PI * h * h * (3.0 * r - h) / 3.0;
+        let mp = mass_properties(&clip.mesh, 1.0).unwrap();
+        assert!((mp.volume - v).abs() / v < 0.03, "{} vs {v}", mp.volume);
+        // without half-spaces it is `reconstruct`
+        let same = reconstruct_clipped(&pts, &nrm, &p, &[]).unwrap();
+        assert_eq!(same.mesh.vertices.len(), free.mesh.vertices.len());
+        // a zero normal is a parameter error
+        assert!(matches!(
+            reconstruct_clipped(&pts, &nrm, &p, &[(Vector3::zeros(), 0.0)]),
+            Err(PcError::InvalidParam(_))
+        ));
     }
 }

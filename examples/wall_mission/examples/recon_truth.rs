@@ -97,6 +97,79 @@ fn signed(tr: &Truth, pts: &[Point3<f64>]) -> Vec<f64> {
         .collect()
 }
 
+/// Where the reconstruction lies more than 3 cm outside the truth: the share of its
+/// surface, and of that share the parts farther than 6 cm from every scan point (not
+/// measured, made up by the implicit surface), outside the scan's convex hull by more than
+/// 1 cm, or near the gripper; and their position along the tool axis (TCP x, the spin axis) as a fraction of
+/// the true stone's extent along it.
+fn bulges(
+    rs: &[Point3<f64>],
+    off: &[f64],
+    cloud: &[Point3<f64>],
+    boxes: &[(Point3<f64>, Point3<f64>)],
+    tr: &Truth,
+) {
+    let Ok(ctree) = icp_slam::PointTree::new(cloud) else {
+        return;
+    };
+    let Ok(hull) = Mesh::convex_hull(cloud) else {
+        return;
+    };
+    let planes: Vec<(Vector3<f64>, f64)> = hull
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let [a, b, c] = t.map(|i| hull.vertices[i as usize]);
+            let n = (b - a).cross(&(c - a)).try_normalize(1e-15)?;
+            Some((n, n.dot(&a.coords)))
+        })
+        .collect();
+    let outside = |p: &Point3<f64>| {
+        planes
+            .iter()
+            .map(|(n, d)| n.dot(&p.coords) - d)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let zlo = tr
+        .mesh
+        .vertices
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::INFINITY, f64::min);
+    let zhi = tr
+        .mesh
+        .vertices
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let idx: Vec<usize> = (0..rs.len()).filter(|&i| off[i] > 0.03).collect();
+    let n = idx.len().max(1) as f64;
+    let unseen = idx
+        .iter()
+        .filter(|&&i| ctree.nearest(&rs[i]).1.sqrt() > 0.06)
+        .count() as f64;
+    let out_hull = idx.iter().filter(|&&i| outside(&rs[i]) > 0.01).count() as f64;
+    let near_g = idx
+        .iter()
+        .filter(|&&i| near_boxes(&rs[i], boxes, 0.2))
+        .count() as f64;
+    let mut hist = [0usize; 5];
+    for &i in &idx {
+        let f = ((rs[i].x - zlo) / (zhi - zlo).max(1e-9)).clamp(0.0, 0.999);
+        hist[(f * 5.0) as usize] += 1;
+    }
+    let worst = idx.iter().map(|&i| off[i]).fold(0.0f64, f64::max);
+    let worst_out = rs.iter().map(&outside).fold(f64::NEG_INFINITY, f64::max);
+    println!(
+        "    bulges > 3 cm: {:.1} % of the surface (max {:.3} m); of them unseen (> 6 cm from the scan) {:.0} %, outside the scan hull {:.0} %, near the gripper {:.0} %; along the tool axis TCP x (true x {zlo:+.2}..{zhi:+.2}) fifths {hist:?}; recon max outside the scan hull {worst_out:.3} m",
+        100.0 * idx.len() as f64 / rs.len().max(1) as f64,
+        worst,
+        100.0 * unseen / n,
+        100.0 * out_hull / n,
+        100.0 * near_g / n,
+    );
+}
+
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
         f64::NAN
@@ -132,6 +205,13 @@ fn main() {
             ReconSettings {
                 k: 20,
                 bandwidth: 2.0,
+                ..ReconSettings::session9()
+            },
+        ),
+        (
+            "hull clip",
+            ReconSettings {
+                clip_to_scan_hull: true,
                 ..ReconSettings::session9()
             },
         ),
@@ -223,6 +303,9 @@ fn main() {
                         t0.elapsed().as_secs_f64()
                     );
                     sums[vi].push((dv, mean(&off), h_fwd.max(back), m.triangles.len()));
+                    if vi == 0 || name == &"hull clip" {
+                        bulges(&rs, &off, &cloud, &boxes, &tr);
+                    }
                 }
                 Err(e) => println!("  {name:>13}: failed: {e}"),
             }

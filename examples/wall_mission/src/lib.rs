@@ -154,6 +154,10 @@ pub struct WallMissionConfig {
     /// hull before reconstructing ([`gripper_hole_fill`], gap 1 cell, 0.2 m around the
     /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
     pub fill_gripper_holes: bool,
+    /// Keep the spin-scan reconstruction inside the convex hull of the scan (with the hole
+    /// fill, if on): [`ReconSettings::clip_to_scan_hull`]. Off = the implicit surface as it
+    /// comes, which bulges up to 13–19 cm past the scan where the scan has gaps (session 13).
+    pub recon_clip_to_scan_hull: bool,
     /// Lay the stock field out on the fixed rings of sessions 1–7 (slots 1.6 m apart on
     /// rings 1.1 m apart, whatever the stones' sizes; neighbours touch and segment as one).
     /// Off (default) = [`stock_layout`] with [`WallMissionConfig::stock_gap`].
@@ -225,6 +229,7 @@ impl Default for WallMissionConfig {
             place_icp_multistart: false,
             planner_final_check_absolute: true,
             fill_gripper_holes: true,
+            recon_clip_to_scan_hull: false,
             stock_rings: false,
             stock_gap: 0.5,
             flip_grasp_port: true,
@@ -893,8 +898,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let t_plan = Instant::now();
         let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
+        // diagnosis: failing requests with `WALL_MISSION_DUMP_PLAN`, every request when
+        // `WALL_MISSION_DUMP_PLAN_ALL` is set as well (the first one holds the whole inventory)
         if let Ok(p) = &plan
-            && p.status != WallPlanStatus::Planned
+            && (p.status != WallPlanStatus::Planned
+                || std::env::var_os("WALL_MISSION_DUMP_PLAN_ALL").is_some())
             && let Some(dir) = std::env::var_os("WALL_MISSION_DUMP_PLAN")
         {
             let path = dump_plan_request(
@@ -1826,8 +1834,14 @@ fn inventory_stone(
         c
     };
     let recon = timer.time("reconstruction", || {
-        reconstruct(&filled(cfg.recon_cell), cfg.recon_cell).or_else(|e1| {
-            reconstruct(&filled(cfg.recon_cell * 1.5), cfg.recon_cell * 1.5).or_else(|e2| {
+        let settings = |cell: f64| ReconSettings {
+            cell,
+            clip_to_scan_hull: cfg.recon_clip_to_scan_hull,
+            ..ReconSettings::session9()
+        };
+        let (c1, c2) = (cfg.recon_cell, cfg.recon_cell * 1.5);
+        reconstruct_with(&filled(c1), &settings(c1)).or_else(|e1| {
+            reconstruct_with(&filled(c2), &settings(c2)).or_else(|e2| {
                 // last resort: the convex hull of the scan (closed by construction)
                 let hull =
                     Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
@@ -2051,6 +2065,11 @@ pub struct ReconSettings {
     pub bandwidth: f64,
     /// Close the holes under the gripper ([`gripper_hole_fill`]) first.
     pub fill_gripper_holes: bool,
+    /// Keep the solid inside the convex hull of the cloud it is made from
+    /// ([`pcseg::recon::reconstruct_clipped`] with the hull's faces): across a gap in the
+    /// scan the implicit surface no longer bulges past what was scanned, and the hull the
+    /// planner's physics uses is never larger than the scan's.
+    pub clip_to_scan_hull: bool,
 }
 
 impl Default for ReconSettings {
@@ -2069,6 +2088,7 @@ impl ReconSettings {
             k: 10,
             bandwidth: 1.0,
             fill_gripper_holes: true,
+            clip_to_scan_hull: false,
         }
     }
 }
@@ -2115,7 +2135,12 @@ pub fn reconstruct_with(
         },
     )
     .map_err(|e| e.to_string())?;
-    let r = pcseg::recon::reconstruct(
+    let halfspaces = if s.clip_to_scan_hull {
+        hull_halfspaces(cloud)?
+    } else {
+        Vec::new()
+    };
+    let r = pcseg::recon::reconstruct_clipped(
         &pts,
         &nrm.normals,
         &pcseg::recon::ReconParams {
@@ -2123,6 +2148,7 @@ pub fn reconstruct_with(
             k: s.k,
             bandwidth: cell * s.bandwidth,
         },
+        &halfspaces,
     )
     .map_err(|e| e.to_string())?;
     if !r.watertight {
@@ -2134,6 +2160,24 @@ pub fn reconstruct_with(
     let mp = pcseg::recon::mass_properties(&r.mesh, DENSITY).map_err(|e| e.to_string())?;
     let mesh = Mesh::new(r.mesh.vertices, r.mesh.triangles).map_err(|e| e.to_string())?;
     Ok((mesh, mp))
+}
+
+/// The faces of the convex hull of `cloud` as half-spaces `(n, d)` (`n · x ≤ d` inside,
+/// `n` unit and outward); degenerate faces are skipped.
+///
+/// # Errors
+/// A cloud without a hull (fewer than 4 points, flat, or non-finite).
+pub fn hull_halfspaces(cloud: &[Point3<f64>]) -> Result<Vec<(Vector3<f64>, f64)>, String> {
+    let hull = Mesh::convex_hull(cloud).map_err(|e| format!("scan hull: {e}"))?;
+    Ok(hull
+        .triangles
+        .iter()
+        .filter_map(|t| {
+            let [a, b, c] = t.map(|i| hull.vertices[i as usize]);
+            let n = (b - a).cross(&(c - a)).try_normalize(1e-15)?;
+            Some((n, n.dot(&a.coords)))
+        })
+        .collect())
 }
 
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),

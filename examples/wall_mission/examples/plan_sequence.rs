@@ -1,0 +1,190 @@
+//! Separates the planner from the reconstruction (diagnosis only): plans a whole wall from
+//! one dumped mission request, stone after stone, once with the mission's reconstructions
+//! and once with the simulated stones' true meshes (same model frames, same terrain map,
+//! same planner config), and prints per variant how many stones were placed and why the
+//! sequence stopped.
+//!
+//! ```text
+//! WALL_MISSION_DUMP_PLAN=/tmp/dumps WALL_MISSION_DUMP_PLAN_ALL=1 \
+//!     cargo run --release -p wall_mission -- --stones 12
+//! cargo run --release -p wall_mission --example plan_sequence -- /tmp/dumps/plan-000.json \
+//!     [--variants recon,truth] [--max N]
+//! ```
+//!
+//! A planned stone is put at the planner's pose (no robot, no settling beyond the planner's
+//! own) and the next call sees it there. In the `recon` variant each planned pose is also
+//! checked against the truth: the true meshes of the stones planned so far, at their
+//! planned poses, are settled for 2 s in the planner's physics (`settle_wall`) and the new
+//! stone's displacement is printed ("truth at plan"), i.e. would the real stone stay where
+//! the reconstruction was planned to rest.
+//!
+//! The truth is used here for measurement only; the mission never plans on it.
+
+use std::time::Instant;
+
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::wall::{
+    AsBuilt, PlacedWallStone, WallPlanStatus, WallStone, plan_next_stone, settle_wall,
+};
+use mission_sim::adapters::IcpAlign;
+use wall_mission::replay::{PlanDump, ReplayInputs};
+use wall_mission::{PlannerPorts, outcome_summary, target_from_mesh};
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let Some(file) = args.get(1).filter(|a| !a.starts_with("--")) else {
+        eprintln!("usage: plan_sequence FILE.json [--variants recon,truth] [--max N]");
+        std::process::exit(2);
+    };
+    let opt = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .cloned()
+    };
+    let variants: Vec<String> = opt("--variants")
+        .unwrap_or_else(|| "recon,truth".into())
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let max_calls: usize = opt("--max")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(usize::MAX);
+    let dump: PlanDump = match std::fs::read_to_string(file)
+        .map_err(|e| e.to_string())
+        .and_then(|t| serde_json::from_str(&t).map_err(|e| e.to_string()))
+    {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("{file}: {e}");
+            std::process::exit(1);
+        }
+    };
+    let target =
+        match mission_sim::mesh::Mesh::new(dump.target.points(), dump.target.triangles.clone())
+            .map_err(|e| e.to_string())
+            .and_then(|m| target_from_mesh(&m).map_err(|e| e.to_string()))
+        {
+            Ok(t) => t,
+            Err(e) => {
+                eprintln!("target: {e}");
+                std::process::exit(1);
+            }
+        };
+    println!(
+        "{file}: {} placed, {} in the inventory",
+        dump.placed.len(),
+        dump.stones.len()
+    );
+    // the true meshes of the inventory, by id (for the truth-at-plan check)
+    let truth_stones: Vec<Option<WallStone>> = dump
+        .stones
+        .iter()
+        .map(|d| {
+            let m = d.truth.as_ref()?;
+            let sm = StoneMesh::new(m.points(), m.triangles.clone()).ok()?;
+            WallStone::new(d.id.clone(), &sm, wall_mission::DENSITY).ok()
+        })
+        .collect();
+    let cfg = dump.mission_config();
+    for v in &variants {
+        let inputs = match v.as_str() {
+            "recon" => ReplayInputs::default(),
+            "truth" => ReplayInputs {
+                truth_placed: true,
+                truth_inventory: true,
+                ..ReplayInputs::default()
+            },
+            other => {
+                eprintln!("unknown variant {other}");
+                continue;
+            }
+        };
+        let (mut as_built, stones, notes) = match dump.request(inputs) {
+            Ok(r) => r,
+            Err(e) => {
+                println!("{v}: {e}");
+                continue;
+            }
+        };
+        for n in &notes {
+            println!("{v}: {n}");
+        }
+        // (stone, index into dump.stones)
+        let mut inventory: Vec<(WallStone, usize)> = stones
+            .into_iter()
+            .map(|s| {
+                let k = dump.stones.iter().position(|d| d.id == s.id).unwrap_or(0);
+                (s, k)
+            })
+            .collect();
+        // the truth twins of the stones planned so far (recon variant's check)
+        let mut truth_wall: Vec<PlacedWallStone> = Vec::new();
+        let mut ports = PlannerPorts::new(IcpAlign::default());
+        let (mut placed, mut calls, t0) = (0usize, 0usize, Instant::now());
+        let mut stop = String::from("inventory empty");
+        while !inventory.is_empty() && calls < max_calls {
+            calls += 1;
+            let ws: Vec<WallStone> = inventory.iter().map(|(s, _)| s.clone()).collect();
+            let t = Instant::now();
+            let plan = match plan_next_stone(&target, &as_built, &ws, &cfg, &mut ports) {
+                Ok(p) => p,
+                Err(e) => {
+                    stop = format!("planner error: {e}");
+                    break;
+                }
+            };
+            let secs = t.elapsed().as_secs_f64();
+            let chosen = plan
+                .stone
+                .filter(|_| plan.status == WallPlanStatus::Planned);
+            let Some(idx) = chosen else {
+                stop = format!(
+                    "no solution: {} [{}]",
+                    plan.reason,
+                    outcome_summary(&plan.candidates)
+                );
+                println!("{v}: call {calls} ({secs:.0} s): {stop}");
+                break;
+            };
+            let (stone, k) = inventory.remove(idx);
+            let mut line = format!(
+                "{v}: call {calls} ({secs:.0} s): {} at ({:.2}, {:.2}, {:.2})",
+                stone.id,
+                plan.t_world_stone.translation.vector.x,
+                plan.t_world_stone.translation.vector.y,
+                plan.t_world_stone.translation.vector.z
+            );
+            if v == "recon"
+                && let Some(Some(tw)) = truth_stones.get(k)
+            {
+                truth_wall.push(PlacedWallStone {
+                    stone: tw.clone(),
+                    t_world_stone: plan.t_world_stone,
+                });
+                let ab = AsBuilt {
+                    terrain: as_built.terrain.clone(),
+                    placed: truth_wall.clone(),
+                };
+                if let Ok(st) = settle_wall(&ab, &cfg, 2.0) {
+                    line.push_str(&format!(
+                        "; truth at plan moves {:.3} m (wall max {:.3} m)",
+                        st.displacement.last().copied().unwrap_or(f64::NAN),
+                        st.max_displacement
+                    ));
+                }
+            }
+            println!("{line}");
+            as_built.placed.push(PlacedWallStone {
+                stone,
+                t_world_stone: plan.t_world_stone,
+            });
+            placed += 1;
+        }
+        println!(
+            "{v}: placed {placed} of {} in {calls} calls, {:.0} s; stopped: {stop}",
+            dump.stones.len(),
+            t0.elapsed().as_secs_f64()
+        );
+    }
+}
