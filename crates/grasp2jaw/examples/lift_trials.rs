@@ -144,6 +144,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let Some(kg) = get("--hold-faces-min-kg") {
         cfg.planner.hold_faces_min_mass = (kg > 0).then_some(kg as f64);
     }
+    // `--wedge-pct N` sets `wedge_max_fraction` to N % of the friction
+    // angle (0 = off).
+    if let Some(pc) = get("--wedge-pct") {
+        cfg.planner.wedge_max_fraction = (pc > 0).then_some(pc as f64 / 100.0);
+    }
     if args.iter().any(|a| a == "--hold-required") {
         cfg.planner.hold_required = true;
     }

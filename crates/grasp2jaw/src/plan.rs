@@ -151,6 +151,17 @@ pub struct PlannerParams {
     /// list ordered by capacity. Missing in serialized data = off.
     #[serde(default)]
     pub hold_required: bool,
+    /// Wedge check (session 13, not in the dissertation): ranks whose jaw
+    /// contact angle `max(φ_L, φ_R)` exceeds this fraction of the friction
+    /// angle `atan μ` are moved behind the others (stable, before the
+    /// holding check). At `φ > 0` the jaw tips stand further apart than the
+    /// hinges, so the squeeze pushes the object out of the jaws' mouth with
+    /// `sin φ` of its magnitude and friction must carry that push as well as
+    /// the weight. Default (also for missing serialized data) `Some(0.5)`
+    /// (13.3° for μ = 0.5), on since session 13 (README: its lift trials);
+    /// `None` = off.
+    #[serde(default = "default_wedge_max_fraction")]
+    pub wedge_max_fraction: Option<f64>,
     /// Density used to estimate the object's mass from the model volume
     /// when the model carries no mass ([`ObjectModel::with_mass`]), kg/m³
     /// (default 2700, gneiss).
@@ -249,6 +260,9 @@ fn default_hold_safety() -> f64 {
 fn default_hold_angle_margin() -> f64 {
     5f64.to_radians()
 }
+fn default_wedge_max_fraction() -> Option<f64> {
+    Some(0.5)
+}
 fn default_density() -> f64 {
     2700.0
 }
@@ -305,6 +319,7 @@ impl Default for PlannerParams {
             hold_at_opening: false,
             hold_faces_min_mass: None,
             hold_required: false,
+            wedge_max_fraction: default_wedge_max_fraction(),
             object_density: default_density(),
             push_check: false,
             push_max_distance: default_push_max(),
@@ -398,6 +413,15 @@ impl PlannerParams {
             });
         }
         positive("object_density", self.object_density)?;
+        if let Some(f) = self.wedge_max_fraction
+            && !(f.is_finite() && (0.0..=1.0).contains(&f))
+        {
+            return Err(GraspError::InvalidParameter {
+                name: "wedge_max_fraction",
+                value: f,
+                reason: "must be in [0, 1]",
+            });
+        }
         if let Some(m) = self.hold_faces_min_mass {
             positive("hold_faces_min_mass", m)?;
         }
@@ -597,6 +621,10 @@ pub struct PlanStats {
     /// Of those, the ones moved back (roll risk above `turn_risk_max`).
     #[serde(default)]
     pub turn_risk_rejected: usize,
+    /// Grasps moved back by the wedge check
+    /// ([`PlannerParams::wedge_max_fraction`]).
+    #[serde(default)]
+    pub wedge_rejected: usize,
 }
 
 /// Wall-clock time per stage, s.
@@ -1103,6 +1131,25 @@ pub fn plan_grasps(
         ok.extend(bad);
         ranked = ok;
     }
+    // Wedge check: jaws tilted open by more than the limit at their
+    // contacts push the object out of the mouth; those go last. Applied
+    // before the holding check (so it checks the others first) and again
+    // after it (its reordering must not bring them forward again).
+    let wedge_limit = params.wedge_max_fraction.map(|f| f * gp.friction.atan());
+    let wedge_last = |ranked: Vec<RankedGrasp>| -> (Vec<RankedGrasp>, usize) {
+        match wedge_limit {
+            Some(limit) => {
+                let (mut ok, bad): (Vec<_>, Vec<_>) = ranked
+                    .into_iter()
+                    .partition(|g| g.contact_angles[0].max(g.contact_angles[1]) <= limit);
+                let n = bad.len();
+                ok.extend(bad);
+                (ok, n)
+            }
+            None => (ranked, 0),
+        }
+    };
+    (ranked, stats.wedge_rejected) = wedge_last(ranked);
     // Holding check: can the closing drive hold the weight (and its moment
     // about the contact line) with these contacts?
     let t_max = gp.max_closing_torque;
@@ -1176,6 +1223,7 @@ pub fn plan_grasps(
         ok.append(&mut bad);
         ranked = ok.into_iter().map(|(g, _)| g).collect();
         ranked.extend(rest);
+        (ranked, _) = wedge_last(ranked);
     }
     if params.hold_required && n_hold > 0 && stats.hold_failed == n_hold {
         timings.ranking = t4.elapsed().as_secs_f64();

@@ -116,8 +116,12 @@ fn sphere_on_open_ground_has_ranked_force_closure_grasps() {
     let g = Gripper::heap();
     let obj = sphere_object();
     let req = open_ground_request(&obj);
+    // The wedge check (a later stage that moves wide-mouth grasps behind
+    // the others, across cascade stages) is off: this test checks the
+    // cascade's and the load stage's own order.
     let p = PlannerParams {
         load_rank_top: 40,
+        wedge_max_fraction: None,
         ..params(300)
     };
     let plan = plan_grasps(&g, &p, &req).unwrap();

@@ -19,9 +19,12 @@ fn box_plan(turn_check_top: usize) -> (ObjectModel, Isometry3<f64>, GraspPlan) {
         ground: Some(ground()),
         t_map_object: pose,
     };
+    // Wedge check off: these tests take the plan's top grasp as the
+    // closing simulation's test case (the one they were written for).
     let p = PlannerParams {
         num_samples: 150,
         turn_check_top,
+        wedge_max_fraction: None,
         cloud: CloudParams {
             voxel_size: 0.05,
             ..CloudParams::default()

@@ -963,6 +963,22 @@ pub fn run_trial(
     res
 }
 
+/// The plan of the trial [`run_trial`] would execute (same settled scene,
+/// scan and planner call), and the scan-hull object model it was made on.
+pub fn plan_trial(
+    stones: &[StoneMesh],
+    target: usize,
+    gripper: &Gripper,
+    cfg: &LiftConfig,
+    seed: u64,
+) -> Result<(GraspPlan, ObjectModel), String> {
+    let mut res = TrialResult::untried(&stones[target]);
+    match prepare(stones, target, gripper, cfg, seed, &mut res)? {
+        Ok(p) => Ok((p.plan, p.model)),
+        Err(o) => Err(format!("no plan: {o:?}")),
+    }
+}
+
 /// Runs the same trial as [`run_trial`] but executes each of the best
 /// `ranks` grasps of the one plan, each on a freshly rebuilt (identical,
 /// deterministic) settled scene. Element `r` is the trial of rank `r`; fewer
@@ -1278,6 +1294,43 @@ fn grasp_features(
     ]
 }
 
+/// Harness truth at the planned contacts (diagnostic only, never given to
+/// the planner): a ray from 0.4 m outside each planned contact along its
+/// planned push direction against the true stone collider. `t_bulgeK` is
+/// how far before the planned point the true surface is hit (> 0: the true
+/// stone sticks out of the model there; NaN if missed), `t_nangK` the angle
+/// (deg) between the true inward surface normal at the hit and the planned
+/// push.
+fn truth_at_contacts(
+    world: &PhysicsWorld,
+    target_col: ColliderHandle,
+    planned: &[Contact; 2],
+) -> Vec<(&'static str, f64)> {
+    let col = &world.colliders[target_col];
+    let names = [("t_bulge0", "t_nang0"), ("t_bulge1", "t_nang1")];
+    let mut out = Vec::new();
+    for (c, (nb, na)) in planned.iter().zip(names) {
+        let back = 0.4;
+        let o = c.point - c.normal * back;
+        let ray = Ray::new(p2g(&o), p2g(&Point3::from(c.normal)));
+        match col
+            .shape()
+            .cast_ray_and_get_normal(col.position(), &ray, 2.0, false)
+        {
+            Some(h) => {
+                let n = -Vector3::new(h.normal.x, h.normal.y, h.normal.z);
+                out.push((nb, back - h.time_of_impact));
+                out.push((na, n.dot(&c.normal).clamp(-1.0, 1.0).acos().to_degrees()));
+            }
+            None => {
+                out.push((nb, f64::NAN));
+                out.push((na, f64::NAN));
+            }
+        }
+    }
+    out
+}
+
 /// Executes rank `rank` of the prepared plan.
 fn execute(
     prep: Prepared,
@@ -1301,6 +1354,8 @@ fn execute(
     let best = plan.grasps.get(rank).ok_or("rank out of range")?;
     res.rank = rank;
     res.features = grasp_features(gripper, best, &model, plan.stats.weight);
+    res.features
+        .extend(truth_at_contacts(&world, target_col, &best.contacts_place));
     let fmodel = FrictionModel {
         mu: gripper.params().friction,
         torsional_length: gripper.params().torsional_friction_length,
