@@ -38,8 +38,9 @@
 //! session 13: `--rescue F` (`rescue_budget`, 0 = off: one more pass with the search
 //! budgets x F when a call finds nothing), `--min-feasible N` (`min_feasible`, 1),
 //! `--contact-start` (`contact_start`, off: every candidate settle starts at contact),
-//! `--check-from-settled` (`wall_check_from_settled`, off: whole-wall checks start the
-//! neighbours where the candidate's settle left them),
+//! `--check-from-settled` / `--no-check-from-settled` (`wall_check_from_settled`, on
+//! since session 13: whole-wall checks start the neighbours where the candidate's
+//! settle left them),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
 //! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction, and the final margin with
@@ -185,7 +186,12 @@ fn main() {
     cfg.rescue_budget = arg(&args, "--rescue", cfg.rescue_budget);
     cfg.min_feasible = arg(&args, "--min-feasible", cfg.min_feasible);
     cfg.contact_start = args.iter().any(|a| a == "--contact-start");
-    cfg.wall_check_from_settled = args.iter().any(|a| a == "--check-from-settled");
+    if args.iter().any(|a| a == "--check-from-settled") {
+        cfg.wall_check_from_settled = true;
+    }
+    if args.iter().any(|a| a == "--no-check-from-settled") {
+        cfg.wall_check_from_settled = false;
+    }
     cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;

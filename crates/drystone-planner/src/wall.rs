@@ -508,7 +508,8 @@ pub struct WallConfig {
     /// `return_settled_pose`, the candidate starts from its settled pose; without this
     /// its neighbours start from their as-built poses, so the two can overlap by up to
     /// the neighbour's move in the settle). Moves are measured from those start poses.
-    /// Default off.
+    /// Default **on** since session 13 (dev seeds 4/5/6 of `plan_wall`: 28/31/26
+    /// placed, 22/29/28 without it).
     pub wall_check_from_settled: bool,
 }
 
@@ -590,7 +591,7 @@ impl Default for WallConfig {
             min_feasible: 1,
             rescue_budget: 0,
             contact_start: false,
-            wall_check_from_settled: false,
+            wall_check_from_settled: true,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,

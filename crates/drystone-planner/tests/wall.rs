@@ -994,7 +994,18 @@ fn one_box_placed(
 fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
     // the first box as "measured": 2 cm above where it rests (the long check allows 1 cm)
     let (target, ab, inv, cfg) = one_box_placed(2, 2.0, 0.02);
-    // off (the default): the long check sees the given stone drop, every candidate fails
+    // session 13's default, whole-wall checks from the candidate's settled state: the
+    // given stone has dropped onto its support in the candidate's settle, and the
+    // checks start it there
+    assert!(cfg.wall_check_from_settled);
+    let from = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(from.status, WallPlanStatus::Planned, "{}", from.reason);
+    let cfg = WallConfig {
+        wall_check_from_settled: false,
+        ..cfg
+    };
+    // off (the default) and checks from the as-built poses: the long check sees the
+    // given stone drop, every candidate fails
     assert!(!cfg.settle_as_built);
     let off = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
     assert_eq!(off.status, WallPlanStatus::NoSolution, "{}", off.reason);
