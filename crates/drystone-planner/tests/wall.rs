@@ -1084,3 +1084,49 @@ fn a_box_stands_under_a_lateral_load_below_friction_and_slides_above_it() {
     let e = wall_equilibrium(&ab, &cfg).unwrap();
     assert!((e.margin - 0.6).abs() < 0.05, "{}", e.margin);
 }
+
+#[test]
+fn the_rescue_pass_runs_only_after_every_pass_failed_and_checks_deeper() {
+    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
+    // a long-check tolerance nothing meets, one candidate per round
+    let strict = WallConfig {
+        max_final_move: 1e-12,
+        verify_candidates: 1,
+        final_check_candidates: 1,
+        band_widenings: 0,
+        ..cfg
+    };
+    let off = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
+    assert_eq!(off.status, WallPlanStatus::NoSolution);
+    assert!(!off.reason.contains("rescue"), "{}", off.reason);
+    assert_eq!(off.stats.wall_checks, 1);
+    let rescue = WallConfig {
+        rescue_budget: 2,
+        ..strict
+    };
+    let r = plan_next_stone(&target, &ab, &inv, &rescue, &mut DefaultPorts).unwrap();
+    assert_eq!(r.status, WallPlanStatus::NoSolution);
+    assert!(r.reason.contains("rescue pass (budget x2)"), "{}", r.reason);
+    // the rescue pass: 3 rounds of whole-wall checks, physics until 3 feasible
+    assert!(
+        r.stats.feasible >= off.stats.feasible.min(3),
+        "{:?}",
+        r.stats
+    );
+    assert_eq!(
+        r.stats.wall_checks,
+        r.stats.feasible.min(3),
+        "{:?}",
+        r.stats
+    );
+    assert!(r.stats.wall_checks > off.stats.wall_checks, "{:?}", r.stats);
+    // a call that finds a stone never runs it
+    let ok = WallConfig {
+        rescue_budget: 2,
+        band_widenings: 0,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &ok, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    assert!(!p.reason.contains("rescue"), "{}", p.reason);
+}
