@@ -8,8 +8,18 @@
 //! WALL_MISSION_DUMP_PLAN=/tmp/dumps WALL_MISSION_DUMP_PLAN_ALL=1 \
 //!     cargo run --release -p wall_mission -- --stones 12
 //! cargo run --release -p wall_mission --example plan_sequence -- /tmp/dumps/plan-000.json \
-//!     [--variants recon,truth] [--max N]
+//!     [--variants recon,truth] [--max N] [--planner key=value,...]
 //! ```
+//!
+//! Variants: `recon` (the mission's inputs), `truth` (true meshes, placed ones at their
+//! true poses), `truth-ground` (also the site's terrain instead of the LiDAR map),
+//! `truth-defaults` (true meshes with the planner's default config, `--planner` ignored).
+//!
+//! `--planner` changes the mission's planner config (the dump's) by field name:
+//! `rescue_budget`, `min_feasible`, `wall_check_rounds`, `max_physics_rounds`,
+//! `final_check_candidates` (integers), `contact_start`, `wall_check_from_settled`,
+//! `final_check_absolute`, `settle_as_built` (true/false), `max_final_creep`,
+//! `max_final_move` (m/s, m).
 //!
 //! A planned stone is put at the planner's pose (no robot, no settling beyond the planner's
 //! own) and the next call sees it there. In the `recon` variant each planned pose is also
@@ -86,19 +96,102 @@ fn main() {
             WallStone::new(d.id.clone(), &sm, wall_mission::DENSITY).ok()
         })
         .collect();
-    let cfg = dump.mission_config();
+    let mut cfg = dump.mission_config();
+    if let Some(list) = opt("--planner") {
+        for kv in list.split(',') {
+            let Some((k, v)) = kv.split_once('=') else {
+                eprintln!("--planner: {kv} is not key=value");
+                std::process::exit(2);
+            };
+            let (n, b, f) = (v.parse::<usize>(), v.parse::<bool>(), v.parse::<f64>());
+            let ok = match (k, n, b, f) {
+                ("rescue_budget", Ok(n), _, _) => {
+                    cfg.rescue_budget = n;
+                    true
+                }
+                ("min_feasible", Ok(n), _, _) => {
+                    cfg.min_feasible = n;
+                    true
+                }
+                ("wall_check_rounds", Ok(n), _, _) => {
+                    cfg.wall_check_rounds = n;
+                    true
+                }
+                ("max_physics_rounds", Ok(n), _, _) => {
+                    cfg.max_physics_rounds = n;
+                    true
+                }
+                ("final_check_candidates", Ok(n), _, _) => {
+                    cfg.final_check_candidates = n;
+                    true
+                }
+                ("contact_start", _, Ok(b), _) => {
+                    cfg.contact_start = b;
+                    true
+                }
+                ("wall_check_from_settled", _, Ok(b), _) => {
+                    cfg.wall_check_from_settled = b;
+                    true
+                }
+                ("final_check_absolute", _, Ok(b), _) => {
+                    cfg.final_check_absolute = b;
+                    true
+                }
+                ("settle_as_built", _, Ok(b), _) => {
+                    cfg.settle_as_built = b;
+                    true
+                }
+                ("max_final_creep", _, _, Ok(f)) => {
+                    cfg.max_final_creep = f;
+                    true
+                }
+                ("max_final_move", _, _, Ok(f)) => {
+                    cfg.max_final_move = f;
+                    true
+                }
+                _ => false,
+            };
+            if !ok {
+                eprintln!("--planner: unknown key or bad value: {kv}");
+                std::process::exit(2);
+            }
+        }
+    }
+    println!(
+        "planner: rescue_budget {}, min_feasible {}, wall_check_rounds {}, contact_start {}, wall_check_from_settled {}, final_check_absolute {}, max_final_creep {}, max_final_move {}",
+        cfg.rescue_budget,
+        cfg.min_feasible,
+        cfg.wall_check_rounds,
+        cfg.contact_start,
+        cfg.wall_check_from_settled,
+        cfg.final_check_absolute,
+        cfg.max_final_creep,
+        cfg.max_final_move
+    );
     for v in &variants {
         let inputs = match v.as_str() {
             "recon" => ReplayInputs::default(),
-            "truth" => ReplayInputs {
+            "truth" | "truth-defaults" => ReplayInputs {
                 truth_placed: true,
                 truth_inventory: true,
+                ..ReplayInputs::default()
+            },
+            "truth-ground" => ReplayInputs {
+                truth_placed: true,
+                truth_inventory: true,
+                truth_ground: true,
                 ..ReplayInputs::default()
             },
             other => {
                 eprintln!("unknown variant {other}");
                 continue;
             }
+        };
+        // `truth-defaults`: the planner's default config instead of the mission's
+        let cfg = if v == "truth-defaults" {
+            drystone_planner::wall::WallConfig::default()
+        } else {
+            cfg
         };
         let (mut as_built, stones, notes) = match dump.request(inputs) {
             Ok(r) => r,

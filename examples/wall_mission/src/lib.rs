@@ -155,8 +155,9 @@ pub struct WallMissionConfig {
     /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
     pub fill_gripper_holes: bool,
     /// Keep the spin-scan reconstruction inside the convex hull of the scan (with the hole
-    /// fill, if on): [`ReconSettings::clip_to_scan_hull`]. Off = the implicit surface as it
-    /// comes, which bulges up to 13–19 cm past the scan where the scan has gaps (session 13).
+    /// fill, if on): [`ReconSettings::clip_to_scan_hull`]. Default on (session 13); off =
+    /// the implicit surface as it comes, which bulged up to 15 cm past the scan's hull
+    /// where the scan has gaps (dev seeds 4–6).
     pub recon_clip_to_scan_hull: bool,
     /// Lay the stock field out on the fixed rings of sessions 1–7 (slots 1.6 m apart on
     /// rings 1.1 m apart, whatever the stones' sizes; neighbours touch and segment as one).
@@ -229,7 +230,7 @@ impl Default for WallMissionConfig {
             place_icp_multistart: false,
             planner_final_check_absolute: true,
             fill_gripper_holes: true,
-            recon_clip_to_scan_hull: false,
+            recon_clip_to_scan_hull: true,
             stock_rings: false,
             stock_gap: 0.5,
             flip_grasp_port: true,

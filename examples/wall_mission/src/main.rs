@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -35,7 +35,7 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--planner-candidates" => cfg.planner_physics_candidates = cli.value()?,
             "--rotation-weight" => cfg.planner_rotation_weight = cli.value()?,
             "--no-hole-fill" => cfg.fill_gripper_holes = false,
-            "--recon-hull-clip" => cfg.recon_clip_to_scan_hull = true,
+            "--no-recon-hull-clip" => cfg.recon_clip_to_scan_hull = false,
             "--raw-as-built" => cfg.consistent_as_built = false,
             "--ring-stock" => cfg.stock_rings = true,
             "--stock-gap" => cfg.stock_gap = cli.value()?,
