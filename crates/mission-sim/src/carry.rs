@@ -368,6 +368,39 @@ pub fn transfer_clear(
     Ok(reached)
 }
 
+/// A straight-line move of the arm through `waypoints` (IK-checked whole before anything
+/// moves, as [`Ctx::plan_and_move`] with `linear`), executed with the arm's force limit and
+/// the physics guard ([`execute_guarded`]); the joints of the last executed sample are
+/// adopted. Used for the pick's lift, which carries the stone as a transfer does.
+///
+/// # Errors
+/// `Err(reason)` for an IK or reach failure on the path (nothing moved then), the physics
+/// guard's fault, or a stall: the carried stone met another stone and the arm stopped
+/// (the joints reached are kept).
+pub fn move_guarded(
+    ctx: &mut Ctx<'_>,
+    waypoints: &[Isometry3<f64>],
+    check: &CarryCheck,
+) -> Result<GuardedRun, String> {
+    let path = linear_polyline(waypoints, ctx.robot.motion.samples_per_m);
+    let motion = ctx.robot.rig.check(path, &ctx.robot.motion).map_err(|f| {
+        let p = f.t_world_tcp.translation.vector;
+        format!(
+            "motion: sample {} at r {:.2} m, z {:.2} m: {}",
+            f.sample,
+            p.xy().norm(),
+            p.z,
+            f.reason
+        )
+    })?;
+    let run = execute_guarded(ctx.world, &motion, check).map_err(|e| e.to_string())?;
+    commit_executed(ctx, &motion, run.executed);
+    match &run.stalled {
+        Some(why) => Err(format!("carry stopped: {why}")),
+        None => Ok(run),
+    }
+}
+
 /// Adopts the joints of the last executed sample of `motion`.
 fn commit_executed(ctx: &mut Ctx<'_>, motion: &Motion, executed: usize) {
     if let Some(q) = executed.checked_sub(1).and_then(|k| motion.q.get(k)) {

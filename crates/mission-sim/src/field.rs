@@ -750,7 +750,10 @@ impl Ctx<'_> {
             Translation3::from(t_grasp.translation.vector + Vector3::z() * lift_h),
             t_grasp.rotation,
         );
-        let lifted = self.plan_and_move(&[t_grasp, up], true);
+        // with the arm's force limit and the physics guard, as a transfer (carry.rs)
+        let lifted =
+            crate::carry::move_guarded(self, &[t_grasp, up], &crate::carry::CarryCheck::default())
+                .map(|_| ());
         if matches!(out, GraspOutcome::Slipped { .. }) {
             self.world.release().map_err(|e| e.to_string())?;
             settle_traced(&mut self.world.site, "after grasp");

@@ -100,6 +100,10 @@ pub struct RelocateConfig {
     /// seed 1 it led to a stone dropped from the lift beside a leaning neighbour, which
     /// was launched (caught by the physics guard; see the README).
     pub inhand_relocalize: bool,
+    /// Lower the held stone until it touches its support before the jaws open (at the
+    /// place and when a stone is put back); `false` = session 12: release where the place
+    /// stroke ended (3 cm above the planned place, or wherever the stroke stopped).
+    pub lower_to_contact: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -123,6 +127,7 @@ impl Default for RelocateConfig {
             first_touch_normal: false,
             grasp_hull_to_ground: true,
             inhand_relocalize: false,
+            lower_to_contact: true,
             quiet: false,
         }
     }
@@ -287,17 +292,6 @@ fn local_ground(map: &[Point3<f64>], c: &Point3<f64>, fallback: f64) -> f64 {
     z[(z.len() as f64 * 0.3) as usize]
 }
 
-/// Whether the object cloud fits the scan after realignment: (inlier fraction at 5 cm, rms).
-fn fit_quality(cloud: &[Point3<f64>], scan: &[Point3<f64>]) -> (f64, f64) {
-    let Ok(tree) = icp_slam::PointTree::new(scan) else {
-        return (0.0, f64::INFINITY);
-    };
-    let d: Vec<f64> = cloud.iter().map(|p| tree.nearest(p).1.sqrt()).collect();
-    let inl: Vec<f64> = d.iter().copied().filter(|x| *x < 0.05).collect();
-    let rms = (inl.iter().map(|x| x * x).sum::<f64>() / inl.len().max(1) as f64).sqrt();
-    (inl.len() as f64 / d.len().max(1) as f64, rms)
-}
-
 /// The realignment ICP, run from the partial rescan onto the object cloud (and inverted):
 /// every scan point has a true partner in the cloud, while cloud points on sides the rescan
 /// does not see would pull a cloud-onto-scan ICP sideways.
@@ -344,8 +338,13 @@ fn set_down_guarded(
     t_release: &Isometry3<f64>,
     scene: &mission_sim::carry::CarryScene<'_>,
     check: &mission_sim::carry::CarryCheck,
+    lower: bool,
 ) -> Result<(), String> {
     let r = mission_sim::carry::transfer_clear(ctx, t_release, &[], scene, check);
+    let r = match r {
+        Ok(at) if lower => Ok(lower_onto_support(ctx, at)),
+        other => other,
+    };
     ctx.world.release().map_err(|e| e.to_string())?;
     if let Ok(at) = &r {
         let back = at * Translation3::new(0.6, 0.0, 0.0);
@@ -353,6 +352,27 @@ fn set_down_guarded(
     }
     mission_sim::field::settle_traced(&mut ctx.world.site, "set down");
     r.map(|_| ())
+}
+
+/// Lowers the held stone straight down from `at` until it touches its support (terrain or
+/// another stone: the load on HEAP's cylinders drops), at most 0.4 m in 1 cm steps
+/// ([`Ctx::lower_until_touch`]), so that the jaws open over a stone that rests instead of
+/// dropping it. Returns the TCP pose reached (`at` if the lowering could not move).
+fn lower_onto_support(ctx: &mut Ctx<'_>, at: Isometry3<f64>) -> Isometry3<f64> {
+    match ctx.lower_until_touch(0.4, 0.01, 0.005) {
+        Ok(dz) => {
+            if mission_sim::field::trace_enabled() {
+                eprintln!("[trace] set down: lowered {dz:.3} m to contact before the release");
+            }
+            ctx.robot.rig.tcp_pose().unwrap_or(at)
+        }
+        Err(e) => {
+            if mission_sim::field::trace_enabled() {
+                eprintln!("[trace] set down: no lowering ({e})");
+            }
+            at
+        }
+    }
 }
 
 /// Turns the tool back to pointing straight down, from wherever the last move left it:
@@ -395,6 +415,8 @@ struct Mission {
     grasp_hull_to_ground: bool,
     /// Turn the tool straight down before each move ([`unwind_tool`]).
     unwind: bool,
+    /// Lower the stone to contact before a release ([`lower_onto_support`]).
+    lower_to_contact: bool,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -403,9 +425,35 @@ struct Mission {
     robot: Robot,
     inventory: Inventory,
     progress: Progress,
+    /// Evaluation links, read only to print the realignment trace under
+    /// `MISSION_SIM_TRACE` (never by the robot's decisions).
+    trace_truth: Vec<TruthLink>,
 }
 
 impl Mission {
+    /// Diagnostic: with `MISSION_SIM_TRACE` set, the true position of the material point
+    /// that object `id`'s centroid tracks (evaluation only).
+    fn trace_truth_point(&self, id: u64) -> Option<Point3<f64>> {
+        if !mission_sim::field::trace_enabled() {
+            return None;
+        }
+        let l = self.trace_truth.iter().find(|l| l.inventory_id == id)?;
+        let t = self.world.site.stone_pose(l.stone).ok()?;
+        Some(t * l.centroid_in_stone)
+    }
+
+    /// Diagnostic: with `MISSION_SIM_TRACE` set, the distance of object `id`'s inventory
+    /// centroid from the truth (evaluation only; nothing the robot decides depends on it).
+    fn trace_error(&self, id: u64) -> Option<f64> {
+        if !mission_sim::field::trace_enabled() {
+            return None;
+        }
+        let l = self.trace_truth.iter().find(|l| l.inventory_id == id)?;
+        let obj = self.inventory.get(id)?;
+        let t = self.world.site.stone_pose(l.stone).ok()?;
+        Some((obj.centroid - t * l.centroid_in_stone).norm())
+    }
+
     /// Grasps inventory object `id`, moves it to `target` (x, y) and realigns it.
     fn move_object(
         &mut self,
@@ -596,6 +644,11 @@ impl Mission {
         };
         let (released_at, ok) = match moved {
             Ok(reached) => {
+                let reached = if self.lower_to_contact {
+                    lower_onto_support(&mut ctx, reached)
+                } else {
+                    reached
+                };
                 ctx.world.release()?;
                 let back = reached * Translation3::new(0.8, 0.0, 0.0);
                 let _ = ctx.plan_and_move(&[reached, back], true);
@@ -612,7 +665,7 @@ impl Mission {
                     g.t_map_tcp_pick.rotation,
                 );
                 let put_back = if self.carry_check {
-                    set_down_guarded(&mut ctx, &back, &scene, &check)
+                    set_down_guarded(&mut ctx, &back, &scene, &check, self.lower_to_contact)
                 } else {
                     set_down(&mut ctx, &back)
                 };
@@ -690,8 +743,12 @@ impl Mission {
         })
     }
 
-    /// Rescans around `centre`, updates the map there and realigns object `id` by ICP on the
-    /// scan. Returns the new centroid if the fit is good.
+    /// Rescans around `centre` (the predicted centroid), updates the map there and realigns
+    /// object `id` on the scan ([`choose_fit`]: ICP from the predicted pose and from
+    /// starts shifted and turned about it, each fit scored by how much of the object's part
+    /// of the rescan it explains and how little of it lies where the beams saw free space).
+    /// The best fit is applied if it explains the rescan better than the prediction does;
+    /// returns the new centroid if it also passes [`FitScore::accepted`].
     fn realign_at(
         &mut self,
         id: u64,
@@ -700,35 +757,312 @@ impl Mission {
         timer: &mut StageTimer,
     ) -> Result<Option<Point3<f64>>, SimError> {
         self.progress.show("relocate", 0, "rescan + realign");
-        let scan = timer.time("rescan", || {
-            self.robot.local_scan(&mut self.world, centre, 1.6)
+        let rays = timer.time("rescan", || {
+            self.robot.local_scan_rays(&mut self.world, centre, 1.6)
         })?;
+        let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
         self.robot.map.retain(|p| (p - centre).norm() > 1.2);
         self.robot.map.extend(scan.iter().copied());
         let Some(obj) = self.inventory.get(id) else {
             return Ok(None);
         };
-        let near = near_cloud(&scan, &obj.cloud, 0.3, ground);
-        if near.len() < 30 {
+        let cloud = obj.cloud.clone();
+        // the other objects' clouds near here explain their own points of the rescan
+        let others: Vec<Point3<f64>> = self
+            .inventory
+            .objects()
+            .iter()
+            .filter(|o| o.id != id && (o.centroid - centre).norm() < 3.5)
+            .flat_map(|o| o.cloud.iter().copied())
+            .collect();
+        let seg = object_part(&scan, &others, centre, ground);
+        let err_prior = self.trace_error(id);
+        if seg.len() < 30 {
+            if let Some(e) = err_prior {
+                eprintln!(
+                    "[realign] id {id}: scan {} object part {} -> too few (prior err {e:.3} m)",
+                    scan.len(),
+                    seg.len()
+                );
+            }
             return Ok(None);
         }
         let icp = self.robot.icp.clone();
-        timer
-            .time("realign", || {
-                self.inventory.realign(id, &near, &ScanOntoModel(&icp))
-            })
-            .map_err(|e| SimError::Stage {
+        let truth = self.trace_truth_point(id);
+        let chosen = timer.time("realign", || {
+            choose_fit(&icp, &cloud, &seg, &rays, centre, truth)
+        });
+        let Some((t, score, prior)) = chosen else {
+            return Ok(None);
+        };
+        if score.rank() > prior.rank() {
+            // apply t: grasp at identity, release at t
+            let apply = self
+                .inventory
+                .grasp(id, Isometry3::identity())
+                .and_then(|_| self.inventory.release(id, t));
+            apply.map_err(|e| SimError::Stage {
                 stage: "realign",
                 reason: e.to_string(),
             })?;
-        let Some(obj) = self.inventory.get(id) else {
-            return Ok(None);
+        }
+        let ok = if score.rank() > prior.rank() {
+            score.accepted()
+        } else {
+            prior.accepted()
         };
-        let (inliers, rms) = fit_quality(&obj.cloud, &near);
-        // and the rescan must lie on the realigned cloud (the check from the other side)
-        let (s_inl, s_rms) = fit_quality(&near, &obj.cloud);
-        Ok((inliers > 0.5 && rms < 0.04 && s_inl > 0.7 && s_rms < 0.04).then_some(obj.centroid))
+        if let (Some(e0), Some(e1)) = (err_prior, self.trace_error(id)) {
+            eprintln!(
+                "[realign] id {id}: scan {} part {}; prior {prior}; best {score}; shift {:.3} m; {} ; err prior {e0:.3} -> {e1:.3} m",
+                scan.len(),
+                seg.len(),
+                t.translation.vector.norm(),
+                if ok { "ACCEPT" } else { "reject" },
+            );
+        }
+        Ok(ok
+            .then(|| self.inventory.get(id).map(|o| o.centroid))
+            .flatten())
     }
+}
+
+/// The object's part of a rescan: points above the ground (`ground` + 15 cm) within 1.3 m
+/// (horizontally) of the predicted centroid that no other object's cloud explains (more
+/// than 10 cm from it).
+fn object_part(
+    scan: &[Point3<f64>],
+    others: &[Point3<f64>],
+    centre: &Point3<f64>,
+    ground: f64,
+) -> Vec<Point3<f64>> {
+    let tree = icp_slam::PointTree::new(others).ok();
+    scan.iter()
+        .filter(|p| {
+            p.z > ground + 0.15
+                && (p.xy() - centre.xy()).norm() < 1.3
+                && tree.as_ref().is_none_or(|t| t.nearest(p).1.sqrt() > 0.1)
+        })
+        .copied()
+        .collect()
+}
+
+/// How well an object cloud at a pose fits the object's part of a rescan.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FitScore {
+    /// Fraction of the object's part of the rescan within 5 cm of the cloud.
+    explained: f64,
+    /// Of the rescan points within 25 cm of the cloud (those it could own), the fraction
+    /// within 5 cm.
+    local_inliers: f64,
+    /// Rescan points within 25 cm of the cloud.
+    local_points: usize,
+    /// RMS distance of the inliers (within 5 cm), m.
+    rms: f64,
+    /// Fraction of the cloud's points lying where the rescan's beams saw free space
+    /// ([`mission_sim::field::free_space_violation`], 0.5° cells, 5 cm margin).
+    free_space: f64,
+}
+
+impl FitScore {
+    fn of(
+        cloud: &[Point3<f64>],
+        seg: &[Point3<f64>],
+        rays: &[mission_sim::field::ScanRays],
+    ) -> FitScore {
+        let bad = FitScore {
+            explained: 0.0,
+            local_inliers: 0.0,
+            local_points: 0,
+            rms: f64::INFINITY,
+            free_space: 1.0,
+        };
+        let Ok(tree) = icp_slam::PointTree::new(cloud) else {
+            return bad;
+        };
+        let d: Vec<f64> = seg.iter().map(|p| tree.nearest(p).1.sqrt()).collect();
+        let inl: Vec<f64> = d.iter().copied().filter(|x| *x < 0.05).collect();
+        let local = d.iter().filter(|x| **x < 0.25).count();
+        let rms = (inl.iter().map(|x| x * x).sum::<f64>() / inl.len().max(1) as f64).sqrt();
+        let (free, n) =
+            mission_sim::field::free_space_violation(rays, cloud, 0.5f64.to_radians(), 0.05);
+        FitScore {
+            explained: inl.len() as f64 / d.len().max(1) as f64,
+            local_inliers: inl.len() as f64 / local.max(1) as f64,
+            local_points: local,
+            rms,
+            free_space: if n < 20 { 0.0 } else { free },
+        }
+    }
+
+    /// Ranking of candidate fits: the rescan explained, less the cloud in free space.
+    fn rank(&self) -> f64 {
+        self.explained - 2.0 * self.free_space
+    }
+
+    /// Whether the fit is good enough to claim the object tracked: at least half of the
+    /// object's part of the rescan on the cloud (the rest are faces the inventory cloud
+    /// never saw: a stone moved behind the machine shows its other side), inliers within
+    /// 3 cm rms, at most 10 % of the cloud in seen free space (13.5 % if the cloud
+    /// explains ≥ 85 % of the part). Set on dev seeds 4–6 (session 13): fits 0.14–0.7 m
+    /// off the truth had free space ≥ 0.14, fits within 1 cm of it 0.04–0.21; fits 5–11 cm
+    /// off (6 of about 60 accepted) are not told apart by these numbers.
+    fn accepted(&self) -> bool {
+        let free_max = if self.explained >= 0.85 { 0.135 } else { 0.1 };
+        self.local_points >= 100
+            && self.explained >= 0.5
+            && self.rms < 0.03
+            && self.free_space <= free_max
+    }
+
+    /// A fit worth keeping over the starts of a later stage (turned, tipped): the
+    /// robot prefers the explanation that moves the stone least.
+    fn plausible(&self) -> bool {
+        self.local_points >= 100
+            && self.explained >= 0.5
+            && self.rms < 0.03
+            && self.free_space <= 0.25
+    }
+}
+
+impl std::fmt::Display for FitScore {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "expl {:.2} local {:.2} of {} rms {:.3} free {:.3}",
+            self.explained, self.local_inliers, self.local_points, self.rms, self.free_space
+        )
+    }
+}
+
+/// The realignment: ICP of the object `cloud` (at its predicted pose) onto the object's
+/// part of the rescan `seg`, in stages, each tried only if the one before gave no accepted
+/// fit, and its best taken only if it ranks clearly higher (by 0.05):
+/// 1. from the prediction and from it shifted ±0.3 m and onto the part's centroid (the
+///    jaws push a stone 0.1–0.4 m while closing, so the prediction is often that far off);
+/// 2. the same turned ±30°, ±90° and 180° about the vertical through `centre`;
+/// 3. the turns of the cloud's principal box (a stone that tipped on release).
+///
+/// Each fit is scored ([`FitScore`]). Returns the best transform, its score and the
+/// prediction's own score; `None` if no start had enough points near it. `truth` (trace
+/// only): the true position of the cloud's centroid, to print every stage's best against.
+fn choose_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    cloud: &[Point3<f64>],
+    seg: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    centre: &Point3<f64>,
+    truth: Option<Point3<f64>>,
+) -> Option<(Isometry3<f64>, FitScore, FitScore)> {
+    let prior = FitScore::of(cloud, seg, rays);
+    let seg_c = pcseg::centroid(seg);
+    let cloud_c = pcseg::centroid(cloud);
+    let about = |r: UnitQuaternion<f64>, shift: Vector3<f64>| {
+        Translation3::from(centre.coords + shift) * r * Translation3::from(-centre.coords)
+    };
+    let to_seg = Vector3::new(seg_c.x - cloud_c.x, seg_c.y - cloud_c.y, 0.0);
+    let mut shifts = vec![Vector3::zeros(), to_seg];
+    for (dx, dy) in [
+        (0.3, 0.0),
+        (-0.3, 0.0),
+        (0.0, 0.3),
+        (0.0, -0.3),
+        (0.3, 0.3),
+        (0.3, -0.3),
+        (-0.3, 0.3),
+        (-0.3, -0.3),
+    ] {
+        shifts.push(Vector3::new(dx, dy, 0.0));
+    }
+    let stage1: Vec<Isometry3<f64>> = shifts
+        .iter()
+        .map(|v| about(UnitQuaternion::identity(), *v))
+        .collect();
+    let mut stage2 = Vec::new();
+    for deg in [30.0f64, -30.0, 90.0, -90.0, 180.0] {
+        let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), deg.to_radians());
+        stage2.push(about(r, Vector3::zeros()));
+        stage2.push(about(r, to_seg));
+    }
+    let c = Translation3::from(cloud_c.coords);
+    let stage3: Vec<Isometry3<f64>> = mission_sim::field::principal_box_rotations(cloud)
+        .into_iter()
+        .skip(1)
+        .flat_map(|r| {
+            let turn = c * r * c.inverse();
+            [Isometry3::from(turn), Translation3::from(to_seg) * turn]
+        })
+        .collect();
+    let mut best: Option<(Isometry3<f64>, FitScore)> = None;
+    for (k, starts) in [stage1, stage2, stage3].iter().enumerate() {
+        if best.as_ref().is_some_and(|b| b.1.plausible()) {
+            break;
+        }
+        let Some(b) = fit_from(icp, cloud, seg, rays, starts) else {
+            continue;
+        };
+        if let Some(tp) = truth {
+            eprintln!(
+                "[realign]   stage {}: {} ; err {:.3} m",
+                k + 1,
+                b.1,
+                (b.0 * cloud_c - tp).norm()
+            );
+        }
+        if best
+            .as_ref()
+            .is_none_or(|cur| b.1.rank() > cur.1.rank() + if k == 0 { 0.0 } else { 0.15 })
+        {
+            best = Some(b);
+        }
+    }
+    // polish: ICP once more from the best fit with only the rescan points within 10 cm of
+    // it (the 30 cm neighbourhood of the starts holds ground and neighbours' points that
+    // pull the fit sideways); kept unless it ranks lower
+    if let Some((t, sc)) = best {
+        let moved: Vec<Point3<f64>> = cloud.iter().map(|p| t * p).collect();
+        let near = near_cloud(seg, &moved, 0.1, f64::NEG_INFINITY);
+        if near.len() >= 30 {
+            let r = pcseg::registration::Align::align(&ScanOntoModel(icp), cloud, &near, &t);
+            let at: Vec<Point3<f64>> = cloud.iter().map(|p| r.transform * p).collect();
+            let s2 = FitScore::of(&at, seg, rays);
+            if let Some(tp) = truth {
+                eprintln!(
+                    "[realign]   polish: {s2} ; err {:.3} m",
+                    (r.transform * cloud_c - tp).norm()
+                );
+            }
+            if s2.rank() >= sc.rank() {
+                best = Some((r.transform, s2));
+            }
+        }
+    }
+    best.map(|(t, s)| (t, s, prior))
+}
+
+/// ICP of `cloud` onto `seg` from each start (the scan points within 30 cm of the cloud at
+/// the start as the source, [`ScanOntoModel`]); the fit with the best [`FitScore::rank`].
+fn fit_from(
+    icp: &mission_sim::adapters::IcpAlign,
+    cloud: &[Point3<f64>],
+    seg: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    starts: &[Isometry3<f64>],
+) -> Option<(Isometry3<f64>, FitScore)> {
+    let mut best: Option<(Isometry3<f64>, FitScore)> = None;
+    for start in starts {
+        let moved: Vec<Point3<f64>> = cloud.iter().map(|p| start * p).collect();
+        let near = near_cloud(seg, &moved, 0.3, f64::NEG_INFINITY);
+        if near.len() < 30 {
+            continue;
+        }
+        let r = pcseg::registration::Align::align(&ScanOntoModel(icp), cloud, &near, start);
+        let at: Vec<Point3<f64>> = cloud.iter().map(|p| r.transform * p).collect();
+        let s = FitScore::of(&at, seg, rays);
+        if best.as_ref().is_none_or(|b| s.rank() > b.1.rank()) {
+            best = Some((r.transform, s));
+        }
+    }
+    best
 }
 
 /// Runs the mission.
@@ -806,6 +1140,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
     let mut m = Mission {
         faults: Vec::new(),
         inhand_relocalize: cfg.inhand_relocalize,
+        lower_to_contact: cfg.lower_to_contact,
         grasp_hull_to_ground: cfg.grasp_hull_to_ground,
         unwind: cfg.unwind_tool,
         carry_check: cfg.carry_check,
@@ -814,6 +1149,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         robot,
         inventory: Inventory::new(),
         progress,
+        trace_truth: Vec::new(),
     };
 
     // ---- map, external cloud, segmentation
@@ -923,6 +1259,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             ));
         }
     }
+    m.trace_truth = truth.clone();
     m.progress.note(&format!(
         "segmentation: {} segments, {} objects in the inventory",
         seg.segments.len(),

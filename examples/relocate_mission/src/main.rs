@@ -17,7 +17,7 @@ use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
 [--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet] [--no-carry-check] \
 [--carry-clearance M] [--no-unwind] [--first-touch-normal] \
-[--grasp-hull ground|cloud] [--inhand-relocalize]";
+[--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -53,6 +53,7 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-carry-check" => cfg.carry_check = false,
             "--no-unwind" => cfg.unwind_tool = false,
             "--inhand-relocalize" => cfg.inhand_relocalize = true,
+            "--drop-release" => cfg.lower_to_contact = false,
             "--first-touch-normal" => cfg.first_touch_normal = true,
             "--grasp-hull" => {
                 cfg.grasp_hull_to_ground = match cli.raw_value()? {

@@ -1,0 +1,87 @@
+//! `mission_sim::carry::move_guarded`, the straight move the pick's lift runs on
+//! (`Ctx::try_grasp`): a carried stone driven sideways into a resting stone stops at the
+//! contact (the arm's force limit) instead of shoving it; a clear lift runs to its end.
+
+mod support;
+
+use mission_sim::carry::{self, CarryCheck};
+use mission_sim::field::{Ctx, Robot, World, setup_heap};
+use mission_sim::progress::Progress;
+use mission_sim::site::{StillParams, StoneId};
+
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+
+/// Stone 0 resting at (5, 0); stone 1 carried at the TCP, beside it at (5, -1.6).
+fn scene() -> (World, Robot, Isometry3<f64>) {
+    let mut site = support::terrain_site(14.0, 3);
+    let set = support::boulders();
+    site.lay_stone("resting", &set[0].1, 5.0, 0.0, 0.0).unwrap();
+    site.settle_still(&StillParams::default());
+    let z0 = site.stone_pose(StoneId(0)).unwrap().translation.z;
+    let (mut world, mut robot) = setup_heap(site, &Point3::new(5.0, -1.6, 3.0), 100, 1, 1).unwrap();
+    let tcp = robot.rig.tcp_pose().unwrap();
+    let t_world_stone =
+        Isometry3::from_parts(Translation3::new(5.0, -1.6, z0 + 0.05), Default::default());
+    let id = world
+        .site
+        .add_stone("carried", &set[1].1, &t_world_stone)
+        .unwrap();
+    world.site.set_stone_carried(id, true).unwrap();
+    world.carried = Some((id, tcp.inverse() * t_world_stone));
+    world.site.refresh_queries();
+    (world, robot, tcp)
+}
+
+fn resting_position(world: &World) -> Vector3<f64> {
+    world
+        .site
+        .stone_pose(StoneId(0))
+        .unwrap()
+        .translation
+        .vector
+}
+
+#[test]
+fn a_guarded_move_into_a_resting_stone_stops_and_leaves_it() {
+    let (mut world, mut robot, tcp) = scene();
+    let before = resting_position(&world);
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let goal = Translation3::new(0.0, 3.2, 0.0) * tcp;
+    let r = carry::move_guarded(&mut ctx, &[tcp, goal], &CarryCheck::default());
+    let why = r.expect_err("the arm must stop at the contact");
+    assert!(why.contains("carry stopped"), "{why}");
+    // the arm stopped part of the way: its joints are those of a sample short of the goal
+    let now = robot.rig.tcp_pose().unwrap();
+    let went = (now.translation.vector - tcp.translation.vector).norm();
+    assert!(went > 0.05 && went < 3.0, "the TCP went {went:.3} m");
+    let moved = (resting_position(&world) - before).norm();
+    assert!(moved < 0.05, "the resting stone moved {moved:.3} m");
+    assert!(carry::check_speeds(&world.site, Some(StoneId(1)), 1.0).is_ok());
+}
+
+#[test]
+fn a_clear_lift_runs_to_its_end() {
+    let (mut world, mut robot, tcp) = scene();
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let up = Translation3::new(0.0, 0.0, 0.5) * tcp;
+    let run = carry::move_guarded(&mut ctx, &[tcp, up], &CarryCheck::default())
+        .expect("nothing is in the way");
+    assert_eq!(run.executed, run.samples);
+    assert!(run.stalled.is_none());
+    let now = robot.rig.tcp_pose().unwrap();
+    assert!((now.translation.vector - up.translation.vector).norm() < 1e-3);
+    // the carried stone went up with the TCP
+    let z = world.site.stone_pose(StoneId(1)).unwrap().translation.z;
+    let z_expected = (up * world.carried.unwrap().1).translation.z;
+    assert!((z - z_expected).abs() < 1e-3, "{z} vs {z_expected}");
+}
