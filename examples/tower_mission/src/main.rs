@@ -139,11 +139,37 @@ struct Args {
     look_yaws: usize,
     /// `--second-look`: the first view's poses also compared as they are.
     look_keep_starts: bool,
+    /// Joint assignment: every candidate also scored in the second view (true), or in
+    /// the first view only (false, the session-12 behaviour).
+    assign_both_views: bool,
+    /// `--second-look`: which chosen poses are looked at again.
+    look_when: LookWhen,
+    /// End every run after the detection (diagnosis of the detection only).
+    detect_only: bool,
+    /// Searches with the retry configuration after the support fallback while no
+    /// candidate of a level is executable.
+    more_retries: usize,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
     first_run: usize,
 }
+
+/// `--look-when`: which chosen poses the second look compares again.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum LookWhen {
+    /// Every chosen pose (the session-12 behaviour).
+    Always,
+    /// Only a chosen pose whose turn score in the first view (the turn check's) plus its
+    /// turn score in the second view (unrefined, with its region there and the table
+    /// plane) is above this many metres.
+    Ambiguous(f64),
+}
+
+/// Default of `--look-when`: `above-8` (8 mm), set on dev seeds 4–6 (30 detection-only
+/// runs, 158 chosen poses): the 6 poses more than 3 mm from the truth summed 9.4–12.5
+/// mm, 80 of the 158 sum more than 8 mm.
+const LOOK_ABOVE_M: f64 = 8e-3;
 
 /// `--execution`: how the chosen stone is moved to the place.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
@@ -242,7 +268,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
 [--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
-[--second-look on|off] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
+[--second-look on|off] [--assign-views both|first] [--look-when always|above-MM] [--detect-only] [--more-retries N (0..8)] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -272,6 +298,10 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         look_flips: 12,
         look_yaws: 12,
         look_keep_starts: true,
+        assign_both_views: true,
+        look_when: LookWhen::Ambiguous(LOOK_ABOVE_M),
+        detect_only: false,
+        more_retries: 4,
         support_fallback: true,
         first_run: 0,
     };
@@ -353,6 +383,32 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             }
             "--turn-check" => a.turn_check = cli.choice(&[("on", true), ("off", false)])?,
             "--second-look" => a.second_look = cli.choice(&[("on", true), ("off", false)])?,
+            "--assign-views" => {
+                a.assign_both_views = cli.choice(&[("both", true), ("first", false)])?
+            }
+            "--detect-only" => a.detect_only = true,
+            "--more-retries" => {
+                a.more_retries = cli.value()?;
+                if a.more_retries > 8 {
+                    return Err(format!("--more-retries must be at most 8\n{USAGE}"));
+                }
+            }
+            "--look-when" => {
+                let v: String = cli.value()?;
+                a.look_when = match v.as_str() {
+                    "always" => LookWhen::Always,
+                    _ => match v.strip_prefix("above-").map(str::parse::<f64>) {
+                        Some(Ok(mm)) if mm.is_finite() && mm >= 0.0 => {
+                            LookWhen::Ambiguous(mm * 1e-3)
+                        }
+                        _ => {
+                            return Err(format!(
+                                "--look-when must be always or above-MM (a turn score in mm), got {v}\n{USAGE}"
+                            ));
+                        }
+                    },
+                };
+            }
             "--look-keep-starts" => {
                 a.look_keep_starts = cli.choice(&[("on", true), ("off", false)])?
             }
@@ -897,6 +953,17 @@ struct World {
     look_yaws: usize,
     /// `--look-keep-starts`.
     look_keep_starts: bool,
+    /// `--second-look`: whether the chosen poses are compared again (the second view
+    /// can also be taken for `--assign-views both` alone).
+    second_look: bool,
+    /// `--assign-views both`.
+    assign_both_views: bool,
+    /// `--look-when`.
+    look_when: LookWhen,
+    /// `--detect-only`.
+    detect_only: bool,
+    /// `--more-retries`.
+    more_retries: usize,
 }
 
 fn iso_json(t: &Isometry3<f64>) -> Value {
@@ -1308,53 +1375,68 @@ fn reach_map(arm: &Arm) -> String {
     out
 }
 
-/// One run of the mission; `log` gets every record as it happens.
-/// One model's pose after the second look: the detection, its per-view scores, how many and which was kept.
-/// poses were compared, which was kept, and whether it replaces the first view's pose.
-/// Last: diagnostics only, the per-view scores at the simulator's true pose and after
-/// refining from it.
-type Looked = (
-    pcseg::detection::Detection,
-    Vec<f64>,
-    usize,
-    usize,
-    bool,
-    [Vec<f64>; 2],
-);
+/// One model's pose after the second look (`Looked`): the detection, its per-view
+/// scores, how many poses were compared, which was kept, whether it replaces the first
+/// view's pose, the chosen pose's second-view turn score before the look (m), and whether
+/// it was looked at (`--look-when`). Last: diagnostics only, the per-view scores at the
+/// simulator's true pose and after refining from it.
+struct Looked {
+    detection: pcseg::detection::Detection,
+    per_view: Vec<f64>,
+    poses: usize,
+    kept: usize,
+    replace: bool,
+    before_view2: f64,
+    looked: bool,
+    at_truth: [Vec<f64>; 2],
+}
 
-/// `--second-look on`: scans the table from the second camera pose and, for every model
-/// the joint assignment chose, compares its turn check's poses (and their π turns), refined
-/// against both views, by the sum of their per-view turn scores
-/// (`pcseg::detection::resolve_in_views`), with the first pose also turned upside down
-/// about `flips` horizontal axes (`--look-flips`). A model's pose is replaced only by one accepted
-/// in the first view that claims the same region of the first view. Robot-side only (the
-/// scans, the models, the measured table plane). Its own random stream, so that the rest
-/// of the run draws the same numbers with the option on or off.
-#[allow(clippy::too_many_arguments)]
-fn second_look(
+/// The second view of the table (`--second-look` or `--assign-views both`): the scan from
+/// the second camera pose, its objects above the table as a verification scene, and its
+/// regions. Robot-side only. Its own random stream, so that the rest of the run draws the
+/// same numbers whether the second view is taken or not.
+fn second_view(
     cam2: &Camera,
-    flips: usize,
-    yaws: usize,
-    keep_starts: bool,
-    truth: &dyn Fn(usize) -> Option<Isometry3<f64>>,
     site: &Site,
     seed: u64,
-    feats: &[ModelFeatures],
-    sd: &SceneDescription,
-    j: &pcseg::detection::JointDetections,
-    icp: &IcpAlign,
     dp: &DetectionParams,
-    table: &SupportPlane,
-) -> Result<Vec<Option<Looked>>, String> {
+) -> Result<(SceneDescription, SceneRegions), String> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EC0_4D10_0C00_0002);
     let scan = cam2.scan(site, rng.random());
     let (objects, _) = objects_above_table(&scan, rng.random())?;
     let sd2 = SceneDescription::for_verification(&objects, &cam2.origin, dp)
         .map_err(|e| e.to_string())?;
     let jp = JointParams::default();
-    let r1 = SceneRegions::new(sd, jp.region_tolerance, jp.min_region_points)
-        .map_err(|e| e.to_string())?;
     let r2 = SceneRegions::new(&sd2, jp.region_tolerance, jp.min_region_points)
+        .map_err(|e| e.to_string())?;
+    Ok((sd2, r2))
+}
+
+/// `--second-look on`: for every model the joint assignment chose, compares its turn
+/// check's poses (and their π turns), refined against both views, by the sum of their
+/// per-view turn scores (`pcseg::detection::resolve_in_views`), with the first pose also
+/// turned upside down about `flips` horizontal axes (`--look-flips`) and about the table
+/// normal (`--look-yaws`). With `--look-when above-MM` only the chosen poses whose
+/// turn scores in the two views (the first view's turn check, the second unrefined) sum
+/// to more than MM are compared. A model's pose is replaced only by
+/// one accepted in the first view that claims the same region of the first view.
+/// Robot-side only (the scans, the models, the measured table plane).
+#[allow(clippy::too_many_arguments)]
+fn second_look(
+    (sd2, r2): (&SceneDescription, &SceneRegions),
+    flips: usize,
+    yaws: usize,
+    keep_starts: bool,
+    look_when: LookWhen,
+    truth: &dyn Fn(usize) -> Option<Isometry3<f64>>,
+    feats: &[ModelFeatures],
+    sd: &SceneDescription,
+    j: &pcseg::detection::JointDetections,
+    icp: &IcpAlign,
+    table: &SupportPlane,
+) -> Result<Vec<Option<Looked>>, String> {
+    let jp = JointParams::default();
+    let r1 = SceneRegions::new(sd, jp.region_tolerance, jp.min_region_points)
         .map_err(|e| e.to_string())?;
     let mut out = Vec::with_capacity(feats.len());
     for (m, f) in feats.iter().enumerate() {
@@ -1369,7 +1451,7 @@ fn second_look(
             continue;
         };
         let t = &c.detection.transform;
-        let reg2: &[usize] = r2.claimed(f, &sd2, t).map_or(&[], |r| &r2.regions[r][..]);
+        let reg2: &[usize] = r2.claimed(f, sd2, t).map_or(&[], |r| &r2.regions[r][..]);
         let Some(reg1) = j.regions.get(c.region) else {
             out.push(None);
             continue;
@@ -1377,10 +1459,46 @@ fn second_look(
         let views = [
             ViewRegion { sd, region: reg1 },
             ViewRegion {
-                sd: &sd2,
+                sd: sd2,
                 region: reg2,
             },
         ];
+        let before_view2 = pcseg::detection::turn_score(
+            f,
+            sd2,
+            &pcseg::detection::verify_in_scene(f, sd2, t, 0),
+            reg2,
+            Some(table),
+        );
+        // truth, diagnostics only (never in the decisions below)
+        let mut at_truth = [Vec::new(), Vec::new()];
+        if let Some(tr) = truth(m) {
+            let refined = pcseg::detection::refine_in_views(f, &views, icp, &tr).unwrap_or(tr);
+            for (k, t) in [tr, refined].iter().enumerate() {
+                at_truth[k] = views
+                    .iter()
+                    .map(|v| {
+                        let d = pcseg::detection::verify_in_scene(f, v.sd, t, 0);
+                        pcseg::detection::turn_score(f, v.sd, &d, v.region, Some(table))
+                    })
+                    .collect();
+            }
+        }
+        if let LookWhen::Ambiguous(tau) = look_when
+            && c.turn_score + before_view2 <= tau
+        {
+            out.push(Some(Looked {
+                detection: c.detection.clone(),
+                per_view: Vec::new(),
+                poses: 0,
+                kept: 0,
+                replace: false,
+                before_view2,
+                looked: false,
+                at_truth,
+            }));
+            continue;
+        }
         let starts: Vec<Isometry3<f64>> = c.considered.iter().map(|x| x.0).collect();
         let vc = resolve_in_views(
             f,
@@ -1396,7 +1514,7 @@ fn second_look(
             Some(table),
         )
         .map_err(|e| e.to_string())?;
-        let n = vc.considered.len();
+        let poses = vc.considered.len();
         let same_region = r1
             .claimed(f, sd, &vc.detection.transform)
             .and_then(|r| r1.regions.get(r))
@@ -1407,32 +1525,21 @@ fn second_look(
             .map(|x| x.1.clone())
             .unwrap_or_default();
         let replace = vc.detection.accepted && same_region;
-        // truth, diagnostics only (never in the decision above)
-        let mut at_truth = [Vec::new(), Vec::new()];
-        if let Some(tr) = truth(m) {
-            let refined = pcseg::detection::refine_in_views(f, &views, icp, &tr).unwrap_or(tr);
-            for (k, t) in [tr, refined].iter().enumerate() {
-                at_truth[k] = views
-                    .iter()
-                    .map(|v| {
-                        let d = pcseg::detection::verify_in_scene(f, v.sd, t, 0);
-                        pcseg::detection::turn_score(f, v.sd, &d, v.region, Some(table))
-                    })
-                    .collect();
-            }
-        }
-        out.push(Some((
-            vc.detection,
+        out.push(Some(Looked {
+            detection: vc.detection,
             per_view,
-            n,
-            vc.kept,
+            poses,
+            kept: vc.kept,
             replace,
+            before_view2,
+            looked: true,
             at_truth,
-        )));
+        }));
     }
     Ok(out)
 }
 
+/// One run of the mission; `log` gets every record as it happens.
 fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) -> Value {
     let t_run = Instant::now();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
@@ -1528,7 +1635,43 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         match SceneDescription::new(&objects, &w.cam.origin, &dp)
             .and_then(|sd| detect_all_joint(&feats, &sd, &icp, &jp).map(|j| (sd, j)))
         {
-            Ok((sd, j)) => {
+            Ok((sd, mut j)) => {
+                // the second view (robot side): for the assignment and the second look
+                let view2 = w
+                    .cam2
+                    .as_ref()
+                    .map(|cam2| second_view(cam2, &site, seed, &dp));
+                let first_chosen = j.chosen.clone();
+                let mut view2_scores: Vec<f64> = Vec::new();
+                if let Some(Err(e)) = &view2 {
+                    rec["second_view_error"] = json!(e);
+                }
+                if w.assign_both_views
+                    && let Some(Ok((sd2, r2))) = &view2
+                {
+                    match pcseg::detection::assign_in_views(
+                        &feats,
+                        &j,
+                        &[(sd2, r2)],
+                        Some(&table_plane),
+                    ) {
+                        Ok(va) => {
+                            view2_scores = va.extra_scores;
+                            j.chosen = va.chosen;
+                            j.total_score = va.total_score;
+                        }
+                        Err(e) => rec["assign_views_error"] = json!(e.to_string()),
+                    }
+                }
+                rec["assignment_changed"] = json!(
+                    first_chosen
+                        .iter()
+                        .zip(&j.chosen)
+                        .enumerate()
+                        .filter(|(_, (a, b))| a != b)
+                        .map(|(m, _)| w.known[ids[m]].id.clone())
+                        .collect::<Vec<_>>()
+                );
                 // truth, judging only: where every candidate lies against its stone
                 for (k, c) in j.candidates.iter().enumerate() {
                     let i = ids[c.model];
@@ -1553,44 +1696,46 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                         .collect();
                     joint_log.push(json!({"stone": w.known[i].id, "region": c.region,
                         "score": c.score, "fit_ratio": c.detection.fit_ratio,
+                        "view2_score": view2_scores.get(k),
                         "inlier_ratio": c.detection.inlier_ratio, "turned": c.turned,
                         "turn_score_mm": c.turn_score * 1e3,
                         "chosen": j.chosen[c.model] == Some(k),
+                        "chosen_first_view": first_chosen[c.model] == Some(k),
                         "independent": j.independent[c.model] == Some(k),
                         "surface_offset_mm": off.map(|o| o * 1e3),
                         "error_mm": err.map(|e| e.0 * 1e3),
                         "error_deg": err.map(|e| e.1.to_degrees()), "considered": considered}));
                 }
                 let mut found: Vec<_> = (0..ids.len()).map(|m| j.detection(m).cloned()).collect();
-                if let Some(cam2) = &w.cam2 {
+                if w.second_look
+                    && let Some(Ok((sd2, r2))) = &view2
+                {
                     let t1 = Instant::now();
                     let look = second_look(
-                        cam2,
+                        (sd2, r2),
                         w.look_flips,
                         w.look_yaws,
                         w.look_keep_starts,
+                        w.look_when,
                         &|m| {
                             ids.get(m)
                                 .and_then(|&i| sid[i])
                                 .and_then(|s| site.stone_pose(s).ok())
                         },
-                        &site,
-                        seed,
                         &feats,
                         &sd,
                         &j,
                         &icp,
-                        &dp,
                         &table_plane,
                     );
                     match look {
                         Ok(better) => {
                             let mut log = Vec::new();
                             for (m, b) in better.into_iter().enumerate() {
-                                let Some((d, per_view, n_poses, kept, replace, at_truth)) = b
-                                else {
+                                let Some(lk) = b else {
                                     continue;
                                 };
+                                let d = &lk.detection;
                                 let i = ids[m];
                                 let truth = sid[i].and_then(|s| site.stone_pose(s).ok());
                                 let before = found[m].as_ref().map(|f| f.transform);
@@ -1599,17 +1744,18 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                                         .map(|tr| surface_offset(&w.known[i].surface, &tr, t) * 1e3)
                                 };
                                 let moved = before.map(|b| pose_error(&b, &d.transform));
-                                log.push(json!({"stone": w.known[i].id, "poses": n_poses, "kept": kept,
-                                    "replaced": replace,
-                                    "truth_scores_mm": at_truth[0].iter().map(|v| v * 1e3).collect::<Vec<_>>(),
-                                    "truth_refined_scores_mm": at_truth[1].iter().map(|v| v * 1e3).collect::<Vec<_>>(), "accepted": d.accepted,
-                                    "scores_mm": per_view.iter().map(|v| v * 1e3).collect::<Vec<_>>(),
+                                log.push(json!({"stone": w.known[i].id, "poses": lk.poses, "kept": lk.kept,
+                                    "replaced": lk.replace, "looked": lk.looked,
+                                    "view2_before_mm": lk.before_view2 * 1e3,
+                                    "truth_scores_mm": lk.at_truth[0].iter().map(|v| v * 1e3).collect::<Vec<_>>(),
+                                    "truth_refined_scores_mm": lk.at_truth[1].iter().map(|v| v * 1e3).collect::<Vec<_>>(), "accepted": d.accepted,
+                                    "scores_mm": lk.per_view.iter().map(|v| v * 1e3).collect::<Vec<_>>(),
                                     "changed_mm": moved.map(|e| e.0 * 1e3),
                                     "changed_deg": moved.map(|e| e.1.to_degrees()),
                                     "surface_offset_before_mm": before.and_then(|b| off(&b)),
                                     "surface_offset_after_mm": off(&d.transform)}));
-                                if replace {
-                                    found[m] = Some(d);
+                                if lk.replace {
+                                    found[m] = Some(lk.detection);
                                 }
                             }
                             rec["second_look"] = json!(log);
@@ -1661,6 +1807,14 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         }
     }
     rec["detections"] = json!(detections);
+    if w.detect_only {
+        rec["failure"] = json!("detect only");
+        rec["stones_placed"] = json!(0);
+        rec["all_four"] = json!(false);
+        rec["stage_seconds"] = Value::Object(stage);
+        rec["wall_clock_s"] = json!(t_run.elapsed().as_secs_f64());
+        return rec;
+    }
     let mut avail: Vec<usize> = det.iter().filter(|d| d.1.is_some()).map(|d| d.0).collect();
     eprintln!("  run {run}: detected {} of {ON_TABLE} stones", avail.len());
 
@@ -1700,18 +1854,24 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         let mut rejections = Vec::new();
         let mut search_error = None;
         let extra = usize::from(w.support_fallback);
-        for attempt in 0..=w.search_retries + extra {
+        for attempt in 0..=w.search_retries + extra + w.more_retries {
+            // `--more-retries`: the searches after the fallback run only while no
+            // candidate of this level was executable
+            let more = attempt > w.search_retries + extra;
+            if more && fallback.is_some() {
+                break;
+            }
             let t0 = Instant::now();
             // `--support-fallback`: one more search, only when every search of this level
             // had no candidate at all, with S_j = the last stone's support polygon as planned
             // (the one its own search computed) instead of the one from the re-measured state
             let fallback_state;
-            let sstate = if attempt > w.search_retries {
+            let sstate = if attempt > w.search_retries && !more {
                 let Some(sj) = planned_support
                     .as_ref()
                     .filter(|_| n_candidates.iter().all(|&n| n == 0))
                 else {
-                    break;
+                    continue;
                 };
                 fallback_state = TowerState {
                     last_support: Some(sj.clone()),
@@ -1721,7 +1881,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             } else {
                 &state
             };
-            let acfg = if attempt == 0 || attempt > w.search_retries {
+            let acfg = if attempt == 0 || (attempt > w.search_retries && !more) {
                 cfg
             } else {
                 TowerConfig {
@@ -2064,7 +2224,9 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "placement_deviation_m": dev.0, "redetection_error_m": det_err.0,
             "redetection_error_deg": det_err.1.to_degrees(), "redetected": redetected,
             "grasp_rank": grasp_rank, "search_attempt": search_attempt,
-            "support_fallback": search_attempt > w.search_retries,
+            "support_fallback": search_attempt > w.search_retries
+                && search_attempt <= w.search_retries + usize::from(w.support_fallback),
+            "more_retry": search_attempt > w.search_retries + usize::from(w.support_fallback),
             "look_ahead": ahead_log, "look_ahead_passed": ahead_passed,
             "second_model": check_log, "fallback": used_fallback, "tracking": tracking,
             "settle_displacement_m": moved.0,
@@ -2193,7 +2355,11 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         })
         .collect();
     let dev = f("placement_deviation_m");
-    json!({
+    let look_when = match args.look_when {
+        LookWhen::Always => "always".to_string(),
+        LookWhen::Ambiguous(t) => format!("above-{}", t * 1e3),
+    };
+    let mut v = json!({
         "mission": "tower",
         "seed": args.seed,
         "complete": complete,
@@ -2212,6 +2378,7 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "assignment": if args.joint_assignment { "joint" } else { "independent" },
         "turn_check": args.turn_check,
         "second_look": [args.second_look && args.joint_assignment, args.look_flips, args.look_yaws, args.look_keep_starts],
+        "views": [if args.joint_assignment && args.assign_both_views { "both" } else { "first" }, look_when, args.detect_only],
         "search_retries": args.search_retries,
         "support_fallback": args.support_fallback,
         "first_run": args.first_run,
@@ -2241,7 +2408,9 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
             "stands / all_four / stable / settle displacement / detection errors are judged with the simulator's truth",
         ],
         "per_run": per_run,
-    })
+    });
+    v["more_retries"] = json!(args.more_retries);
+    v
 }
 
 fn write_report(dir: &Path, v: &Value) -> Result<(), String> {
@@ -2368,13 +2537,18 @@ fn main() -> ExitCode {
             exclusive_detections: args.exclusive_detections,
             joint_assignment: args.joint_assignment,
             turn_check: args.turn_check,
-            cam2: (args.second_look && args.joint_assignment).then(|| Camera {
+            cam2: ((args.second_look || args.assign_both_views) && args.joint_assignment).then(|| Camera {
                 origin: Point3::new(CAMERA2[0], CAMERA2[1], CAMERA2[2]),
                 target: Point3::new(CAMERA2_TARGET[0], CAMERA2_TARGET[1], CAMERA2_TARGET[2]),
             }),
             look_flips: args.look_flips,
             look_yaws: args.look_yaws,
             look_keep_starts: args.look_keep_starts,
+            second_look: args.second_look,
+            assign_both_views: args.assign_both_views,
+            look_when: args.look_when,
+            detect_only: args.detect_only,
+            more_retries: args.more_retries,
         })
     }) {
         Ok(w) => w,

@@ -28,6 +28,11 @@ fn bad_input_exits_2() {
         &["--check", "hull"],
         &["--execution", "arm"],
         &["--support-fallback", "yes"],
+        &["--assign-views", "second"],
+        &["--look-when", "sometimes"],
+        &["--look-when", "above-x"],
+        &["--look-when", "above--1"],
+        &["--more-retries", "9"],
         &["--first-run", "1000001"],
         &["--out", "/proc/no/such/dir"],
     ] {
