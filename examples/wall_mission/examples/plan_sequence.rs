@@ -13,7 +13,9 @@
 //!
 //! Variants: `recon` (the mission's inputs), `truth` (true meshes, placed ones at their
 //! true poses), `truth-ground` (also the site's terrain instead of the LiDAR map),
-//! `truth-defaults` (true meshes with the planner's default config, `--planner` ignored).
+//! `truth-defaults` (true meshes with the planner's default config, `--planner` ignored),
+//! `truth-flat` / `recon-flat` (true meshes / reconstructions on a flat ground at the
+//! terrain map's mean height).
 //!
 //! `--planner` changes the mission's planner config (the dump's) by field name:
 //! `rescue_budget`, `min_feasible`, `wall_check_rounds`, `max_physics_rounds`,
@@ -170,8 +172,8 @@ fn main() {
     );
     for v in &variants {
         let inputs = match v.as_str() {
-            "recon" => ReplayInputs::default(),
-            "truth" | "truth-defaults" => ReplayInputs {
+            "recon" | "recon-flat" => ReplayInputs::default(),
+            "truth" | "truth-defaults" | "truth-flat" => ReplayInputs {
                 truth_placed: true,
                 truth_inventory: true,
                 ..ReplayInputs::default()
@@ -202,6 +204,13 @@ fn main() {
         };
         for n in &notes {
             println!("{v}: {n}");
+        }
+        if v.ends_with("-flat") {
+            // flat ground at the map's mean height (the placed stones, if any, stay)
+            let h = &mut as_built.terrain.heights;
+            let mean = h.iter().sum::<f64>() / h.len().max(1) as f64;
+            h.iter_mut().for_each(|x| *x = mean);
+            println!("{v}: ground flattened at {mean:.3} m");
         }
         // (stone, index into dump.stones)
         let mut inventory: Vec<(WallStone, usize)> = stones
@@ -248,7 +257,7 @@ fn main() {
                 plan.t_world_stone.translation.vector.y,
                 plan.t_world_stone.translation.vector.z
             );
-            if v == "recon"
+            if v.starts_with("recon")
                 && let Some(Some(tw)) = truth_stones.get(k)
             {
                 truth_wall.push(PlacedWallStone {
