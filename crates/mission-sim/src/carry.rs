@@ -383,16 +383,11 @@ pub fn move_guarded(
     check: &CarryCheck,
 ) -> Result<GuardedRun, String> {
     let path = linear_polyline(waypoints, ctx.robot.motion.samples_per_m);
-    let motion = ctx.robot.rig.check(path, &ctx.robot.motion).map_err(|f| {
-        let p = f.t_world_tcp.translation.vector;
-        format!(
-            "motion: sample {} at r {:.2} m, z {:.2} m: {}",
-            f.sample,
-            p.xy().norm(),
-            p.z,
-            f.reason
-        )
-    })?;
+    let motion = ctx
+        .robot
+        .rig
+        .check(path, &ctx.robot.motion)
+        .map_err(|f| format!("motion: {f}"))?;
     let run = execute_guarded(ctx.world, &motion, check).map_err(|e| e.to_string())?;
     commit_executed(ctx, &motion, run.executed);
     match &run.stalled {

@@ -602,16 +602,7 @@ impl Ctx<'_> {
             .robot
             .rig
             .check(path, &self.robot.motion)
-            .map_err(|f| {
-                let p = f.t_world_tcp.translation.vector;
-                format!(
-                    "motion: sample {} at r {:.2} m, z {:.2} m: {}",
-                    f.sample,
-                    p.xy().norm(),
-                    p.z,
-                    f.reason
-                )
-            })?;
+            .map_err(|f| format!("motion: {f}"))?;
         let n = motion.tcp.len();
         let mut stop = n;
         if let Some((id, t_tcp_stone)) = self.world.carried {

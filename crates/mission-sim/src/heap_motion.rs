@@ -60,6 +60,22 @@ pub struct MotionFailure {
     pub reason: String,
 }
 
+impl std::fmt::Display for MotionFailure {
+    /// "sample K at r R m, z Z m: reason", with r the TCP's horizontal distance from the
+    /// base axis.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let p = self.t_world_tcp.translation.vector;
+        write!(
+            f,
+            "sample {} at r {:.2} m, z {:.2} m: {}",
+            self.sample,
+            p.xy().norm(),
+            p.z,
+            self.reason
+        )
+    }
+}
+
 /// A verified joint-space path.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Motion {

@@ -6,9 +6,9 @@
 mod support;
 
 use mission_sim::carry::{self, CarryCheck};
-use mission_sim::field::{World, setup_heap};
+use mission_sim::field::World;
 use mission_sim::heap_motion::Motion;
-use mission_sim::site::{StillParams, StoneId};
+use mission_sim::site::StoneId;
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
@@ -16,22 +16,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 /// and a straight sideways TCP path of 3.2 m (5 cm samples) that sweeps stone 1 through
 /// stone 0.
 fn scene() -> (World, Motion) {
-    let mut site = support::terrain_site(14.0, 3);
-    let set = support::boulders();
-    site.lay_stone("resting", &set[0].1, 5.0, 0.0, 0.0).unwrap();
-    site.settle_still(&StillParams::default());
-    let z0 = site.stone_pose(StoneId(0)).unwrap().translation.z;
-    let (mut world, mut robot) = setup_heap(site, &Point3::new(5.0, -1.6, 3.0), 100, 1, 1).unwrap();
-    let tcp = robot.rig.tcp_pose().unwrap();
-    let t_world_stone =
-        Isometry3::from_parts(Translation3::new(5.0, -1.6, z0 + 0.05), Default::default());
-    let id = world
-        .site
-        .add_stone("carried", &set[1].1, &t_world_stone)
-        .unwrap();
-    world.site.set_stone_carried(id, true).unwrap();
-    world.carried = Some((id, tcp.inverse() * t_world_stone));
-    world.site.refresh_queries();
+    let (world, _robot, tcp) = support::carried_beside_resting();
     let tcp_path: Vec<Isometry3<f64>> = (0..=64)
         .map(|k| Translation3::new(0.0, 0.05 * k as f64, 0.0) * tcp)
         .collect();

@@ -5,31 +5,15 @@
 mod support;
 
 use mission_sim::carry::{self, CarryCheck};
-use mission_sim::field::{Ctx, Robot, World, setup_heap};
+use mission_sim::field::{Ctx, Robot, World};
 use mission_sim::progress::Progress;
-use mission_sim::site::{StillParams, StoneId};
+use mission_sim::site::StoneId;
 
-use nalgebra::{Isometry3, Point3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3, Vector3};
 
 /// Stone 0 resting at (5, 0); stone 1 carried at the TCP, beside it at (5, -1.6).
 fn scene() -> (World, Robot, Isometry3<f64>) {
-    let mut site = support::terrain_site(14.0, 3);
-    let set = support::boulders();
-    site.lay_stone("resting", &set[0].1, 5.0, 0.0, 0.0).unwrap();
-    site.settle_still(&StillParams::default());
-    let z0 = site.stone_pose(StoneId(0)).unwrap().translation.z;
-    let (mut world, mut robot) = setup_heap(site, &Point3::new(5.0, -1.6, 3.0), 100, 1, 1).unwrap();
-    let tcp = robot.rig.tcp_pose().unwrap();
-    let t_world_stone =
-        Isometry3::from_parts(Translation3::new(5.0, -1.6, z0 + 0.05), Default::default());
-    let id = world
-        .site
-        .add_stone("carried", &set[1].1, &t_world_stone)
-        .unwrap();
-    world.site.set_stone_carried(id, true).unwrap();
-    world.carried = Some((id, tcp.inverse() * t_world_stone));
-    world.site.refresh_queries();
-    (world, robot, tcp)
+    support::carried_beside_resting()
 }
 
 fn resting_position(world: &World) -> Vector3<f64> {

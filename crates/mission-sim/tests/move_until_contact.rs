@@ -22,13 +22,7 @@ fn scene(dy: f64) -> (mission_sim::field::World, mission_sim::field::Robot) {
         Translation3::from(tcp.translation.vector - Vector3::new(0.0, 0.0, 1.2)),
         Default::default(),
     );
-    let id = world
-        .site
-        .add_stone("carried", &set[1].1, &t_world_stone)
-        .unwrap();
-    world.site.set_stone_carried(id, true).unwrap();
-    world.carried = Some((id, tcp.inverse() * t_world_stone));
-    world.site.refresh_queries();
+    support::carry_stone(&mut world, &tcp, &set[1].1, &t_world_stone);
     (world, robot)
 }
 
