@@ -534,21 +534,7 @@ mod tests {
 
     #[test]
     fn sphere_from_oriented_points() {
-        let mut pts = Vec::new();
-        let mut nrm = Vec::new();
-        let n = 4000;
-        let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
-        for i in 0..n {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-            let r = (1.0 - z * z).sqrt();
-            let u = Vector3::new(
-                r * (golden * i as f64).cos(),
-                r * (golden * i as f64).sin(),
-                z,
-            );
-            pts.push(Point3::from(u * 0.3));
-            nrm.push(u);
-        }
+        let (pts, nrm) = sphere_samples(4000, f64::NEG_INFINITY);
         let rec = reconstruct(
             &pts,
             &nrm,
@@ -572,8 +558,13 @@ mod tests {
 
     /// Oriented samples of a 0.3 m sphere without its cap below `z_cut` (an unseen bottom).
     fn capless_sphere(z_cut: f64) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
+        sphere_samples(6000, z_cut)
+    }
+
+    /// `n` oriented samples on a Fibonacci spiral over a 0.3 m sphere at the origin, keeping
+    /// those at or above height `z_cut`.
+    fn sphere_samples(n: usize, z_cut: f64) -> (Vec<Point3<f64>>, Vec<Vector3<f64>>) {
         let (mut pts, mut nrm) = (Vec::new(), Vec::new());
-        let n = 6000;
         let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
         for i in 0..n {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
