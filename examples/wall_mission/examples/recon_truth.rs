@@ -18,7 +18,9 @@
 
 use mission_sim::mesh::Mesh;
 use nalgebra::{Point3, Vector3};
-use wall_mission::{ReconSettings, gripper_hole_fill, points_from_json, reconstruct_with};
+use wall_mission::{
+    ReconSettings, gripper_hole_fill, hull_halfspaces, points_from_json, reconstruct_with,
+};
 
 struct Truth {
     mesh: Mesh,
@@ -112,18 +114,9 @@ fn bulges(
     let Ok(ctree) = icp_slam::PointTree::new(cloud) else {
         return;
     };
-    let Ok(hull) = Mesh::convex_hull(cloud) else {
+    let Ok(planes) = hull_halfspaces(cloud) else {
         return;
     };
-    let planes: Vec<(Vector3<f64>, f64)> = hull
-        .triangles
-        .iter()
-        .filter_map(|t| {
-            let [a, b, c] = t.map(|i| hull.vertices[i as usize]);
-            let n = (b - a).cross(&(c - a)).try_normalize(1e-15)?;
-            Some((n, n.dot(&a.coords)))
-        })
-        .collect();
     let outside = |p: &Point3<f64>| {
         planes
             .iter()
