@@ -92,8 +92,8 @@ proptest! {
     }
 
     /// Any returned intermediate pose settled (energy and speeds below the thresholds),
-    /// touches the flat ground, has its centre of mass over the support polygon and stays
-    /// put when simulated again.
+    /// touches the flat ground, has its centre of mass over the support polygon and, with
+    /// the re-release check on, stays put when simulated again.
     #[test]
     fn intermediate_pose_is_settled_and_supported(
         seed in 0u64..1000,
@@ -111,7 +111,16 @@ proptest! {
                 Verdict::Collides
             }
         };
-        let cfg = IntermediateConfig { seed, max_attempts: 8, max_perturbation: 2.0, ..Default::default() };
+        // "stays put when simulated again" is what the reproducibility check tests; without
+        // it (the default, 0) a marginal pose can be returned: seed 648 of the regression
+        // file settles, then turns 0.47 rad when simulated again (found by CI, session 13)
+        let cfg = IntermediateConfig {
+            seed,
+            max_attempts: 8,
+            max_perturbation: 2.0,
+            rerelease_height: 0.02,
+            ..Default::default()
+        };
         let out = find_intermediate_pose(&m, &Ground::default(), &g, &port, None, &cfg).unwrap();
         if let Some(pose) = out.t_world_object {
             let at = out.attempts[out.chosen.unwrap()];
@@ -130,7 +139,9 @@ proptest! {
             prop_assert!((again.t_world_object.translation.vector - pose.translation.vector).norm() < 0.02);
         } else {
             prop_assert!(out.failure.is_some());
-            prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
+            // every fallback drop was tried (the rest-pose drops before them come on top;
+            // seed 681 of the regression file has 8 of them, found by CI, session 13)
+            prop_assert_eq!(out.attempts.iter().filter(|a| a.rest_pose.is_none()).count(), cfg.max_attempts);
         }
     }
 
@@ -178,7 +189,9 @@ proptest! {
         } else {
             prop_assert!(out.failure.is_some());
             prop_assert_eq!(out.regenerated, None);
-            prop_assert_eq!(out.attempts.len(), cfg.max_attempts);
+            // every fallback drop was tried (the rest-pose drops before them come on top;
+            // seed 681 of the regression file has 8 of them, found by CI, session 13)
+            prop_assert_eq!(out.attempts.iter().filter(|a| a.rest_pose.is_none()).count(), cfg.max_attempts);
             prop_assert!(out.attempts.iter().all(|x| x.regenerated.is_none()));
         }
     }
@@ -214,7 +227,10 @@ proptest! {
             prop_assert!(m.lowest_height(&pose) < 0.0);
         }
         check_solid_rest(&m, &solid, &cfg, &out)?;
-        prop_assert!(out.t_world_object.is_some() || out.attempts.len() == cfg.max_attempts);
+        prop_assert!(
+            out.t_world_object.is_some()
+                || out.attempts.iter().filter(|a| a.rest_pose.is_none()).count() == cfg.max_attempts
+        );
     }
 
     /// The same on the default cradle of posts (`PostCradle::default()`, `plan_flips`' bed
