@@ -511,6 +511,23 @@ pub struct WallConfig {
     /// Default **on** since session 13 (dev seeds 4/5/6 of `plan_wall`: 28/31/26
     /// placed, 22/29/28 without it).
     pub wall_check_from_settled: bool,
+    /// Whole-wall checks for the first stone too (session 14): with no stone placed yet
+    /// the cheapest feasible candidates still go through the short and the long
+    /// whole-wall check (the candidate alone on the terrain, from its settled pose), so
+    /// a first stone still sliding at up to `rest_speed` when its settle ends is not
+    /// chosen. Off: the cheapest feasible candidate is the first stone unchecked
+    /// (session 13 and before).
+    pub wall_check_first: bool,
+    /// Rapier's contact clustering in the wall's physics worlds (session 14): on, the
+    /// manifolds of the terrain's triangles under a stone are merged into one cluster of
+    /// at most 4 points per contact plane (rapier's default). On a rough terrain map
+    /// (a triangle mesh) that leaves a stone at rest in its settle creeping at about
+    /// 1 mm/s in every later run (dev dump b5, true meshes on the site's terrain: the
+    /// first stone moves 2.7 / 2.3 / 2.5 mm in three 2 s runs, 1.7 / 0.0 / 0.0 mm
+    /// without clustering), over `max_final_creep`, so the long check refuses every
+    /// candidate. Off by default since session 14; a flat or planar terrain (a slab)
+    /// and the stones (convex) are not affected.
+    pub terrain_contact_clustering: bool,
 }
 
 impl Default for WallConfig {
@@ -592,6 +609,8 @@ impl Default for WallConfig {
             rescue_budget: 0,
             contact_start: false,
             wall_check_from_settled: true,
+            wall_check_first: false,
+            terrain_contact_clustering: false,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,

@@ -1130,3 +1130,53 @@ fn the_rescue_pass_runs_only_after_every_pass_failed_and_checks_deeper() {
     assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
     assert!(!p.reason.contains("rescue"), "{}", p.reason);
 }
+
+/// Session 14: a box dropped on a rough 0.2 m terrain map (a triangle mesh: bumps of
+/// ±1 cm on a 1 % slope) comes to rest in 3 s and then stays put in two more runs,
+/// each from the last one's end pose (as a planned stone is settled in one call and
+/// checked in the next). With rapier's contact clustering it keeps creeping.
+fn box_on_bumps_creep(cfg: &WallConfig) -> (f64, f64) {
+    let (nx, ny) = (30, 20);
+    let heights: Vec<f64> = (0..nx * ny)
+        .map(|k| {
+            let (i, j) = ((k % nx) as f64, (k / nx) as f64);
+            0.01 * (1.7 * i + 0.3 * j).sin() * (0.9 * j - 0.4 * i).cos() + 0.002 * i
+        })
+        .collect();
+    let terrain = ElevationMap::new(-3.0, -2.0, 0.2, nx, ny, heights).unwrap();
+    let cube = StoneMesh::cuboid(Vector3::new(0.4, 0.3, 0.2));
+    let stone = WallStone::new("box", &cube, 2700.0).unwrap();
+    let z = terrain.height_at(-0.3, 0.1) + 0.1 + 0.03;
+    let mut ab = AsBuilt {
+        terrain,
+        placed: vec![PlacedWallStone {
+            t_world_stone: stone.mesh_pose(&Isometry3::translation(-0.3, 0.1, z)),
+            stone,
+        }],
+    };
+    let mut runs = Vec::new();
+    for seconds in [3.0, 2.0, 2.0] {
+        let st = settle_wall(&ab, cfg, seconds).unwrap();
+        ab.placed[0].t_world_stone = st.poses[0];
+        runs.push(st.max_displacement);
+    }
+    (runs[1], runs[2])
+}
+
+#[test]
+fn a_box_at_rest_on_a_rough_terrain_stays_put_across_restarts() {
+    let cfg = WallConfig::default();
+    assert!(!cfg.terrain_contact_clustering);
+    let (a, b) = box_on_bumps_creep(&cfg);
+    assert!(a < 2e-4 && b < 2e-4, "moves {a} m, then {b} m");
+    let clustered = WallConfig {
+        terrain_contact_clustering: true,
+        ..WallConfig::default()
+    };
+    let (ca, cb) = box_on_bumps_creep(&clustered);
+    // the reason for the default (rapier 0.36): clustered, the same box creeps
+    assert!(
+        ca.max(cb) > 3e-4,
+        "clustering off: {a} / {b} m; on: {ca} / {cb} m"
+    );
+}

@@ -19,9 +19,9 @@
 //!
 //! `--planner` changes the mission's planner config (the dump's) by field name:
 //! `rescue_budget`, `min_feasible`, `wall_check_rounds`, `max_physics_rounds`,
-//! `final_check_candidates` (integers), `contact_start`, `wall_check_from_settled`,
+//! `final_check_candidates` (integers), `contact_start`, `wall_check_from_settled`, `wall_check_first`, `terrain_contact_clustering`,
 //! `final_check_absolute`, `settle_as_built` (true/false), `max_final_creep`,
-//! `max_final_move` (m/s, m).
+//! `max_final_move`, `rest_speed`, `settle_time` (m/s, m, m/s, s).
 //!
 //! A planned stone is put at the planner's pose (no robot, no settling beyond the planner's
 //! own) and the next call sees it there. In the `recon` variant each planned pose is also
@@ -131,6 +131,14 @@ fn main() {
                     cfg.contact_start = b;
                     true
                 }
+                ("terrain_contact_clustering", _, Ok(b), _) => {
+                    cfg.terrain_contact_clustering = b;
+                    true
+                }
+                ("wall_check_first", _, Ok(b), _) => {
+                    cfg.wall_check_first = b;
+                    true
+                }
                 ("wall_check_from_settled", _, Ok(b), _) => {
                     cfg.wall_check_from_settled = b;
                     true
@@ -151,6 +159,14 @@ fn main() {
                     cfg.max_final_move = f;
                     true
                 }
+                ("rest_speed", _, _, Ok(f)) => {
+                    cfg.rest_speed = f;
+                    true
+                }
+                ("settle_time", _, _, Ok(f)) => {
+                    cfg.settle_time = f;
+                    true
+                }
                 _ => false,
             };
             if !ok {
@@ -160,15 +176,19 @@ fn main() {
         }
     }
     println!(
-        "planner: rescue_budget {}, min_feasible {}, wall_check_rounds {}, contact_start {}, wall_check_from_settled {}, final_check_absolute {}, max_final_creep {}, max_final_move {}",
+        "planner: rescue_budget {}, min_feasible {}, wall_check_rounds {}, contact_start {}, wall_check_from_settled {}, wall_check_first {}, terrain_contact_clustering {}, final_check_absolute {}, max_final_creep {}, max_final_move {}, rest_speed {}, settle_time {}",
         cfg.rescue_budget,
         cfg.min_feasible,
         cfg.wall_check_rounds,
         cfg.contact_start,
         cfg.wall_check_from_settled,
+        cfg.wall_check_first,
+        cfg.terrain_contact_clustering,
         cfg.final_check_absolute,
         cfg.max_final_creep,
-        cfg.max_final_move
+        cfg.max_final_move,
+        cfg.rest_speed,
+        cfg.settle_time
     );
     for v in &variants {
         let inputs = match v.as_str() {
@@ -274,6 +294,57 @@ fn main() {
                         st.displacement.last().copied().unwrap_or(f64::NAN),
                         st.max_displacement
                     ));
+                }
+            }
+            // session 14: the planned wall itself (these meshes, this terrain) settled for
+            // 2 s in the planner's physics: per stone its move (mm) and how far its lowest
+            // vertex is above the terrain map (mm; ~0 = it rests on the ground)
+            let mut with_new = as_built.clone();
+            with_new.placed.push(PlacedWallStone {
+                stone: stone.clone(),
+                t_world_stone: plan.t_world_stone,
+            });
+            if let Ok(st) = settle_wall(&with_new, &cfg, 2.0) {
+                let per: Vec<String> = with_new
+                    .placed
+                    .iter()
+                    .zip(&st.displacement)
+                    .map(|(p, d)| {
+                        let gap = p
+                            .stone
+                            .mesh()
+                            .vertices
+                            .iter()
+                            .map(|v| {
+                                let w = p.t_world_stone * v;
+                                w.z - with_new.terrain.height_at(w.x, w.y)
+                            })
+                            .fold(f64::INFINITY, f64::min);
+                        format!(
+                            "{} {:.1} mm (ground gap {:.1} mm)",
+                            p.stone.id,
+                            d * 1e3,
+                            gap * 1e3
+                        )
+                    })
+                    .collect();
+                line.push_str(&format!("; wall at plan, 2 s: {}", per.join(", ")));
+                // two more 2 s runs, each from the last one's end poses (fresh world, at
+                // rest): a creep moves each time, a restart transient dies out
+                let mut again = with_new.clone();
+                let mut last = st;
+                for run in 2..4 {
+                    for (p, t) in again.placed.iter_mut().zip(&last.poses) {
+                        p.t_world_stone = *t;
+                    }
+                    let Ok(next) = settle_wall(&again, &cfg, 2.0) else {
+                        break;
+                    };
+                    line.push_str(&format!(
+                        "; run {run} max {:.1} mm",
+                        next.max_displacement * 1e3
+                    ));
+                    last = next;
                 }
             }
             println!("{line}");

@@ -2610,7 +2610,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             .then(a.cmp(&b))
     });
     let mut pick = None;
-    if cfg.verify_candidates == 0 || as_built.placed.is_empty() {
+    if cfg.verify_candidates == 0 || (as_built.placed.is_empty() && !cfg.wall_check_first) {
         pick = feas.first().copied();
     } else {
         // session 12: `wall_check_rounds` rounds, each over the next `verify_candidates`
@@ -3294,6 +3294,46 @@ mod tests {
             }],
         };
         (as_built, WallStone::new("top", &cube, 2700.0).unwrap())
+    }
+
+    /// A rough 0.2 m map (deterministic bumps of ±1 cm) and the contact height of a
+    /// 0.3 × 0.3 × 0.2 m box over it at a few places, once on the collider of the
+    /// region a candidate settle builds and once on the whole map's (whole-wall check).
+    #[test]
+    fn regional_terrain_collider_is_the_whole_maps_surface() {
+        use crate::mesh::StoneMesh;
+        let (nx, ny) = (30, 20);
+        let heights: Vec<f64> = (0..nx * ny)
+            .map(|k| {
+                let (i, j) = ((k % nx) as f64, (k / nx) as f64);
+                0.01 * (1.7 * i + 0.3 * j).sin() * (0.9 * j - 0.4 * i).cos() + 0.002 * i
+            })
+            .collect();
+        let map = ElevationMap::new(-3.0, -2.0, 0.2, nx, ny, heights).unwrap();
+        let cube = StoneMesh::cuboid(Vector3::new(0.3, 0.3, 0.2));
+        let stone = WallStone::new("box", &cube, 2700.0).unwrap();
+        let cfg = WallConfig::default();
+        let drop_on = |region: super::super::world::Region, x: f64, y: f64| {
+            let mut world = wall_world(&cfg);
+            world.insert(
+                RigidBodyBuilder::fixed(),
+                terrain_collider(&map, region, cfg.friction).unwrap(),
+            );
+            let z = map.height_at(x, y) + 0.1 + 0.03;
+            contact_drop(&world, &stone, &Isometry3::translation(x, y, z)).unwrap()
+        };
+        let mut n = 0;
+        for (x, y) in [(-1.93, -0.71), (-0.37, 0.55), (1.11, -1.29), (0.26, 0.0)] {
+            let whole = drop_on(None, x, y);
+            // a region centred off the node grid, as a candidate's is
+            let part = drop_on(Some((x + 0.013, y - 0.071, 1.3)), x, y);
+            assert!(
+                (whole - part).abs() < 1e-6,
+                "at ({x}, {y}): contact {whole} m on the whole map, {part} m on the region"
+            );
+            n += 1;
+        }
+        assert_eq!(n, 4);
     }
 
     #[test]

@@ -11,13 +11,16 @@ use crate::convert::{iso_to_glam, pt_to_glam};
 use crate::error::{PlannerError, Result};
 use crate::physics::new_world;
 
-/// A rapier world with the wall's integration parameters: gravity −z, `cfg.dt`, and, when
+/// A rapier world with the wall's integration parameters: gravity −z, `cfg.dt`,
+/// rapier's contact clustering only with `cfg.terrain_contact_clustering`, and, when
 /// `cfg.face_quads`, the tower's face-quad contact dispatcher
 /// ([`crate::tower::contact::FaceQuadDispatcher`]) so that a stone resting on a
 /// many-cornered planar face gets a manifold spanning that face instead of parry's
 /// first-four-corners sliver.
 pub(crate) fn wall_world(cfg: &WallConfig) -> rapier3d_f64::prelude::PhysicsWorld {
     let mut w = new_world(cfg.dt);
+    // session 14: the terrain's triangle manifolds solved as they are (see the field)
+    w.integration_parameters.contact_clustering = cfg.terrain_contact_clustering;
     if cfg.face_quads {
         w.narrow_phase = rapier3d_f64::prelude::NarrowPhase::with_query_dispatcher(
             crate::tower::contact::tower_dispatcher(),
@@ -32,22 +35,47 @@ const PLANAR_TOLERANCE: f64 = 1e-3;
 /// A square region of the terrain: centre (x, y) and half side (m); `None` = all of it.
 pub(crate) type Region = Option<(f64, f64, f64)>;
 
+/// Coarsest node spacing of a regional terrain collider (m): on a finer map the region
+/// takes every k-th node (k = ⌈this / cell⌉) to bound the triangle count.
+const REGION_MIN_CELL: f64 = 0.05;
+
 /// Collider of the terrain over `region` with `friction`: a slab whose top face is the
 /// fitted plane when every node is within [`PLANAR_TOLERANCE`] of it (one convex
 /// contact instead of one per triangle), else the node grid as a triangle mesh.
+///
+/// A region is the block of the map's own nodes covering it (session 14): on a map with
+/// cells of at least [`REGION_MIN_CELL`] its triangles are exactly those of the whole
+/// map's collider there, so a stone settled on the regional collider (a candidate
+/// settle) is at rest on the whole-map one (the whole-wall check, the baseline, the
+/// as-built evaluation) too. Until session 13 the region was resampled on a grid
+/// aligned to the region's corner by bilinear interpolation: a surface up to a few mm
+/// off the whole map's triangles on a rough map, on which the planner's own settled
+/// stones moved in the next call's check.
 pub(crate) fn terrain_collider(
     t: &ElevationMap,
     region: Region,
     friction: f64,
 ) -> Result<ColliderBuilder> {
-    let (x0, y0, nx, ny, cell) = match region {
-        None => (t.x0, t.y0, t.nx, t.ny, t.cell),
+    // node columns / rows ix0, ix0 + step, ..., (nx of them), likewise rows
+    let (ix0, iy0, nx, ny, step) = match region {
+        None => (0, 0, t.nx, t.ny, 1),
         Some((cx, cy, reach)) => {
-            let cell = t.cell.max(0.05);
-            let n = (2.0 * reach / cell).ceil() as usize + 1;
-            (cx - reach, cy - reach, n, n, cell)
+            let step = ((REGION_MIN_CELL / t.cell).ceil() as usize).max(1);
+            let span = |c: f64, o: f64, n: usize| -> (usize, usize) {
+                let last = n.saturating_sub(1);
+                let lo = ((c - reach - o) / t.cell).floor().clamp(0.0, last as f64) as usize;
+                let hi = ((c + reach - o) / t.cell).ceil().clamp(0.0, last as f64) as usize;
+                // lo aligned to the stride so that the regions of a fine map share nodes
+                let lo = lo - lo % step;
+                // no node past the map's last one (no repeated, degenerate rows)
+                (lo, (hi - lo).div_ceil(step).min((last - lo) / step) + 1)
+            };
+            let (ix0, nx) = span(cx, t.x0, t.nx);
+            let (iy0, ny) = span(cy, t.y0, t.ny);
+            (ix0, iy0, nx, ny, step)
         }
     };
+    let cell = t.cell * step as f64;
     if nx < 2 || ny < 2 {
         return Err(PlannerError::InvalidInput {
             what: "terrain".into(),
@@ -57,13 +85,10 @@ pub(crate) fn terrain_collider(
     let mut pts = Vec::with_capacity(nx * ny);
     for iy in 0..ny {
         for ix in 0..nx {
-            let x = x0 + ix as f64 * cell;
-            let y = y0 + iy as f64 * cell;
-            let z = match region {
-                None => t.node(ix, iy),
-                Some(_) => t.height_at(x, y),
-            };
-            pts.push(Point3::new(x, y, z));
+            let (jx, jy) = (ix0 + ix * step, iy0 + iy * step);
+            let x = t.x0 + jx as f64 * t.cell;
+            let y = t.y0 + jy as f64 * t.cell;
+            pts.push(Point3::new(x, y, t.node(jx, jy)));
         }
     }
     if let Some((n, c)) = planar_fit(&pts) {
