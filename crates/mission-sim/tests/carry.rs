@@ -28,18 +28,8 @@ fn scene() -> (World, Motion) {
     (world, motion)
 }
 
-/// Where the resting stone (stone 0) is now.
-fn resting_position(world: &World) -> Vector3<f64> {
-    world
-        .site
-        .stone_pose(StoneId(0))
-        .unwrap()
-        .translation
-        .vector
-}
-
 fn resting_shift(world: &World, before: &Vector3<f64>) -> f64 {
-    (resting_position(world) - before).norm()
+    (support::resting_position(world) - before).norm()
 }
 
 #[test]
@@ -47,7 +37,7 @@ fn an_unguarded_kinematic_carry_shoves_the_resting_stone() {
     // the defect the guard is for (session 11's launch in relocate): documents that the
     // plain execution pushes with unlimited force
     let (mut world, motion) = scene();
-    let before = resting_position(&world);
+    let before = support::resting_position(&world);
     world.execute(&motion).unwrap();
     let moved = resting_shift(&world, &before);
     assert!(moved > 0.3, "the resting stone moved only {moved:.3} m");
@@ -56,7 +46,7 @@ fn an_unguarded_kinematic_carry_shoves_the_resting_stone() {
 #[test]
 fn a_guarded_carry_stops_at_the_contact_and_leaves_the_resting_stone() {
     let (mut world, motion) = scene();
-    let before = resting_position(&world);
+    let before = support::resting_position(&world);
     let check = CarryCheck::default();
     let run = carry::execute_guarded(&mut world, &motion, &check).unwrap();
     assert!(run.stalled.is_some(), "the arm must stop: {run:?}");

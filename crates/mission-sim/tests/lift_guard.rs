@@ -5,30 +5,17 @@
 mod support;
 
 use mission_sim::carry::{self, CarryCheck};
-use mission_sim::field::{Ctx, Robot, World};
+use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::site::StoneId;
 
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::Translation3;
 
 /// Stone 0 resting at (5, 0); stone 1 carried at the TCP, beside it at (5, -1.6).
-fn scene() -> (World, Robot, Isometry3<f64>) {
-    support::carried_beside_resting()
-}
-
-fn resting_position(world: &World) -> Vector3<f64> {
-    world
-        .site
-        .stone_pose(StoneId(0))
-        .unwrap()
-        .translation
-        .vector
-}
-
 #[test]
 fn a_guarded_move_into_a_resting_stone_stops_and_leaves_it() {
-    let (mut world, mut robot, tcp) = scene();
-    let before = resting_position(&world);
+    let (mut world, mut robot, tcp) = support::carried_beside_resting();
+    let before = support::resting_position(&world);
     let progress = Progress::new(1, true);
     let mut ctx = Ctx {
         world: &mut world,
@@ -43,14 +30,14 @@ fn a_guarded_move_into_a_resting_stone_stops_and_leaves_it() {
     let now = robot.rig.tcp_pose().unwrap();
     let went = (now.translation.vector - tcp.translation.vector).norm();
     assert!(went > 0.05 && went < 3.0, "the TCP went {went:.3} m");
-    let moved = (resting_position(&world) - before).norm();
+    let moved = (support::resting_position(&world) - before).norm();
     assert!(moved < 0.05, "the resting stone moved {moved:.3} m");
     assert!(carry::check_speeds(&world.site, Some(StoneId(1)), 1.0).is_ok());
 }
 
 #[test]
 fn a_clear_lift_runs_to_its_end() {
-    let (mut world, mut robot, tcp) = scene();
+    let (mut world, mut robot, tcp) = support::carried_beside_resting();
     let progress = Progress::new(1, true);
     let mut ctx = Ctx {
         world: &mut world,

@@ -7,7 +7,7 @@ use mission_sim::field::{Robot, World, setup_heap};
 use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
 use mission_sim::stones::{ManifestEntry, Stone, fixtures_dir, load_set};
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 /// A site of `size` × `size` m of the default rough terrain made with `seed`, no stones.
 pub fn terrain_site(size: f64, seed: u64) -> Site {
@@ -59,4 +59,14 @@ pub fn carried_beside_resting() -> (World, Robot, Isometry3<f64>) {
         Isometry3::from_parts(Translation3::new(5.0, -1.6, z0 + 0.05), Default::default());
     carry_stone(&mut world, &tcp, &set[1].1, &t_world_stone);
     (world, robot, tcp)
+}
+
+/// Where the resting stone of [`carried_beside_resting`] (stone 0) is now.
+pub fn resting_position(world: &World) -> Vector3<f64> {
+    world
+        .site
+        .stone_pose(StoneId(0))
+        .unwrap()
+        .translation
+        .vector
 }
