@@ -26,7 +26,9 @@ pub struct Object {
     pub id: u64,
     /// Points in the map frame.
     pub cloud: Vec<Point3<f64>>,
-    /// Mean of the cloud.
+    /// Mean of the cloud when the object was added, moved rigidly with the object ever
+    /// since: the material point the inventory tracks. A cloud replaced by
+    /// [`Inventory::replace_cloud`] keeps it (so it can then differ from the new mean).
     pub centroid: Point3<f64>,
     /// Mesh in the map frame, when reconstructed.
     pub mesh: Option<Mesh>,
@@ -131,6 +133,51 @@ impl Inventory {
         Ok(r.transform)
     }
 
+    /// Applies a rigid correction `t` (map frame) to an object lying in the map: its
+    /// cloud, centroid and mesh move by `t` (e.g. the result of an external realignment).
+    ///
+    /// # Errors
+    /// [`PcError::InvalidParam`] if there is no such object, it is grasped, or `t` is
+    /// not finite.
+    pub fn transform(&mut self, id: u64, t: &Isometry3<f64>) -> Result<()> {
+        let finite = t.translation.vector.iter().all(|v| v.is_finite())
+            && t.rotation.coords.iter().all(|v| v.is_finite());
+        if !finite {
+            return Err(PcError::InvalidParam(format!(
+                "correction of object {id} is not finite"
+            )));
+        }
+        let o = self.get_mut(id)?;
+        if let ObjectState::Grasped { .. } = o.state {
+            return Err(PcError::InvalidParam(format!(
+                "object {id} is grasped; correct it after the release"
+            )));
+        }
+        apply(o, t);
+        Ok(())
+    }
+
+    /// Replaces the cloud of an object lying in the map (e.g. cleaned of stray points and
+    /// merged with a rescan at its realigned pose). The centroid stays where it is — it is
+    /// the material point the object tracks, not the mean of whatever cloud it holds — and
+    /// the mesh, no longer matching the cloud, is dropped.
+    ///
+    /// # Errors
+    /// [`PcError::InvalidParam`] if there is no such object or it is grasped; the cloud
+    /// errors of [`Inventory::add`] (empty, non-finite). The object is unchanged then.
+    pub fn replace_cloud(&mut self, id: u64, cloud: Vec<Point3<f64>>) -> Result<()> {
+        check_cloud(&cloud, "replacement cloud")?;
+        let o = self.get_mut(id)?;
+        if let ObjectState::Grasped { .. } = o.state {
+            return Err(PcError::InvalidParam(format!(
+                "object {id} is grasped; replace its cloud after the release"
+            )));
+        }
+        o.cloud = cloud;
+        o.mesh = None;
+        Ok(())
+    }
+
     /// Map points to remove when `id` is grasped: indices within `r_obj` (1 m) of its centroid.
     pub fn removal_indices(&self, id: u64, map: &[Point3<f64>], r_obj: f64) -> Result<Vec<usize>> {
         let o = self
@@ -179,5 +226,46 @@ mod tests {
         assert!((o.centroid - t * centroid(&cloud)).norm() < 1e-12);
         assert!(inv.release(id, r).is_err());
         assert_eq!(inv.objects().len(), 1);
+    }
+
+    #[test]
+    fn transform_and_replace_cloud_edit_one_object_in_the_map() {
+        let mut inv = Inventory::new();
+        let a = vec![Point3::new(0.0, 0.0, 0.0), Point3::new(1.0, 0.0, 0.0)];
+        let b = vec![Point3::new(5.0, 5.0, 0.0), Point3::new(5.0, 6.0, 0.0)];
+        let ia = inv.add(a.clone(), None).unwrap();
+        let ib = inv.add(b.clone(), None).unwrap();
+        let t = Isometry3::new(Vector3::new(0.5, -1.0, 0.2), Vector3::new(0.0, 0.0, 0.7));
+        inv.transform(ia, &t).unwrap();
+        let oa = inv.get(ia).unwrap();
+        for (p, q) in a.iter().zip(&oa.cloud) {
+            assert!((t * p - q).norm() < 1e-12);
+        }
+        assert!((oa.centroid - t * Point3::new(0.5, 0.0, 0.0)).norm() < 1e-12);
+        // the other object is untouched
+        assert_eq!(inv.get(ib).unwrap().cloud, b);
+        // a new cloud: the tracked point stays, the mean moves
+        let c_before = inv.get(ia).unwrap().centroid;
+        let fresh = vec![Point3::new(3.0, 0.0, 0.0), Point3::new(3.0, 1.0, 1.0)];
+        inv.replace_cloud(ia, fresh.clone()).unwrap();
+        let oa = inv.get(ia).unwrap();
+        assert_eq!(oa.cloud, fresh);
+        assert_eq!(oa.centroid, c_before);
+        // bad edits leave the object as it was
+        assert!(inv.replace_cloud(ia, Vec::new()).is_err());
+        assert!(
+            inv.replace_cloud(ia, vec![Point3::new(f64::NAN, 0.0, 0.0)])
+                .is_err()
+        );
+        assert!(inv.replace_cloud(99, fresh.clone()).is_err());
+        let nan = Isometry3::translation(f64::NAN, 0.0, 0.0);
+        assert!(inv.transform(ia, &nan).is_err());
+        assert_eq!(inv.get(ia).unwrap().cloud, fresh);
+        // a held object is edited only after its release
+        inv.grasp(ib, Isometry3::identity()).unwrap();
+        assert!(inv.transform(ib, &t).is_err());
+        assert!(inv.replace_cloud(ib, fresh).is_err());
+        inv.release(ib, Isometry3::identity()).unwrap();
+        assert_eq!(inv.get(ib).unwrap().cloud, b);
     }
 }
