@@ -41,6 +41,8 @@
 //! `--check-from-settled` / `--no-check-from-settled` (`wall_check_from_settled`, on
 //! since session 13: whole-wall checks start the neighbours where the candidate's
 //! settle left them),
+//! session 14: `--w-course-mass W` (`w_course_mass`, 0 = off), `--terrain FILE` (an elevation-map file in the wall frame, e.g.
+//! fixtures/terrain/wall_seedS.json, the wall mission's ground; default: flat at z = 0),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
 //! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction, and the final margin with
@@ -84,6 +86,38 @@ fn random_rotation(rng: &mut ChaCha8Rng) -> UnitQuaternion<f64> {
         s1 * (t * u[1]).cos(),
         s2 * (t * u[2]).sin(),
     ))
+}
+
+/// Reads an elevation-map file (`"drystone elevation map v1"`, JSON with `x0`, `y0`,
+/// `cell`, `nx`, `ny` and row-major `heights`, in the wall frame), as written by
+/// mission-sim's `export_terrain` example.
+fn read_terrain(path: &str) -> Result<ElevationMap, String> {
+    let text = std::fs::read_to_string(path).map_err(|e| e.to_string())?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+    if v["format"] != "drystone elevation map v1" {
+        return Err(format!("unknown format {}", v["format"]));
+    }
+    let num = |k: &str| v[k].as_f64().ok_or_else(|| format!("field {k} missing"));
+    let cnt = |k: &str| {
+        v[k].as_u64()
+            .map(|n| n as usize)
+            .ok_or_else(|| format!("field {k} missing"))
+    };
+    let heights: Vec<f64> = v["heights"]
+        .as_array()
+        .ok_or("field heights missing")?
+        .iter()
+        .map(|h| h.as_f64().unwrap_or(f64::NAN))
+        .collect();
+    ElevationMap::new(
+        num("x0")?,
+        num("y0")?,
+        num("cell")?,
+        cnt("nx")?,
+        cnt("ny")?,
+        heights,
+    )
+    .map_err(|e| e.to_string())
 }
 
 fn main() {
@@ -193,6 +227,7 @@ fn main() {
         cfg.wall_check_from_settled = false;
     }
     cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
+    cfg.w_course_mass = arg(&args, "--w-course-mass", cfg.w_course_mass);
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
     }
@@ -282,7 +317,18 @@ fn main() {
     let n_inventory = inventory.len();
     let target = WallTarget::double_faced(length, height, base, top, Isometry3::identity())
         .expect("valid wall");
-    let terrain = ElevationMap::flat(-2.0, -3.0, length + 2.0, 3.0, 0.1, 0.0).expect("terrain");
+    let terrain_file: String = arg(&args, "--terrain", String::new());
+    let terrain = if terrain_file.is_empty() {
+        ElevationMap::flat(-2.0, -3.0, length + 2.0, 3.0, 0.1, 0.0).expect("terrain")
+    } else {
+        match read_terrain(&terrain_file) {
+            Ok(m) => m,
+            Err(e) => {
+                eprintln!("terrain file {terrain_file}: {e}");
+                std::process::exit(1);
+            }
+        }
+    };
     let mut as_built = AsBuilt {
         terrain,
         placed: Vec::new(),
@@ -688,6 +734,15 @@ fn main() {
         c.insert("rescue_budget".into(), json!(cfg.rescue_budget));
         c.insert("min_feasible".into(), json!(cfg.min_feasible));
         c.insert("contact_start".into(), json!(cfg.contact_start));
+        c.insert("w_course_mass".into(), json!(cfg.w_course_mass));
+        c.insert(
+            "terrain".into(),
+            json!(if terrain_file.is_empty() {
+                "flat"
+            } else {
+                terrain_file.as_str()
+            }),
+        );
         c.insert(
             "wall_check_from_settled".into(),
             json!(cfg.wall_check_from_settled),

@@ -528,6 +528,13 @@ pub struct WallConfig {
     /// candidate. Off by default since session 14; a flat or planar terrain (a slab)
     /// and the stones (convex) are not affected.
     pub terrain_contact_clustering: bool,
+    /// Weight of the course-aware stone order (session 14; "heavy stones low, light ones
+    /// high"): a candidate costs `w_course_mass · ((1 − μ)(1 − ζ) + μ ζ)` more, with μ
+    /// the stone's mass rank among the stones passed to the call (0 the lightest, 1 the
+    /// heaviest; 1 when only one stone is left) and ζ the height of its rim point above
+    /// the bottom of the goal faces ÷ the faces' height, clamped to [0, 1]. At ζ = ½ the
+    /// term is ½ for every stone. Independent of `course_rule`. 0 = off (the default).
+    pub w_course_mass: f64,
 }
 
 impl Default for WallConfig {
@@ -611,6 +618,7 @@ impl Default for WallConfig {
             wall_check_from_settled: true,
             wall_check_first: false,
             terrain_contact_clustering: false,
+            w_course_mass: 0.0,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -707,6 +715,7 @@ impl WallConfig {
             ("max_rest_angle", self.max_rest_angle),
             ("course_window", self.course_window),
             ("w_course_size", self.w_course_size),
+            ("w_course_mass", self.w_course_mass),
             ("hearting_clearance", self.hearting_clearance),
             ("hearting_min_depth", self.hearting_min_depth),
             ("hearting_cost", self.hearting_cost),
@@ -1172,6 +1181,9 @@ pub struct WallCostTerms {
     pub course_height_m: f64,
     /// Course size term in [0, 1] (session 7; see `WallConfig::w_course_size`).
     pub course_size_shortfall: f64,
+    /// Course mass term in [0, 1] (session 14; see `WallConfig::w_course_mass`; 0 when
+    /// the weight is 0).
+    pub course_mass: f64,
     /// Hearting cost in place of the face terms (session 8; 0 for face candidates; see
     /// `WallConfig::hearting_cost`).
     pub hearting: f64,

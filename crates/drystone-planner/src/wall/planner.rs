@@ -503,6 +503,9 @@ struct Ctx<'a> {
     course: Option<(f64, f64)>,
     /// Course size term of every inventory stone (0 = one of the course's stones).
     course_size: &'a [f64],
+    /// Mass rank μ of every inventory stone in [0, 1] (1 = heaviest) and the bottom and
+    /// height of the goal faces (m), for `WallConfig::w_course_mass`.
+    course_mass: (&'a [f64], f64, f64),
     /// Displacement of each placed stone when the as-built wall alone settles for
     /// `cfg.settle_time` (the baseline for the neighbour-movement check).
     base_move: &'a [f64],
@@ -1001,6 +1004,11 @@ impl Ctx<'_> {
             0.0
         };
         terms.course_size_shortfall = self.course_size.get(stone).copied().unwrap_or(0.0);
+        if cfg.w_course_mass > 0.0 {
+            let (ranks, z0, h) = self.course_mass;
+            let mu = ranks.get(stone).copied().unwrap_or(1.0);
+            terms.course_mass = course_mass_term(mu, rim_pt.z, z0, h);
+        }
         let height = if self.course.is_some() {
             terms.course_height_m
         } else {
@@ -1008,6 +1016,7 @@ impl Ctx<'_> {
         };
         terms.total = cfg.w_size * terms.size_shortfall
             + cfg.w_course_size * terms.course_size_shortfall
+            + cfg.w_course_mass * terms.course_mass
             + cfg.w_gap_under * terms.gap_under_m3 / vol
             + cfg.w_gap_face * terms.gap_face_m3 / vol
             + cfg.w_face_miss * terms.face_miss_fraction
@@ -2143,6 +2152,8 @@ fn plan_band<P: WallPorts + ?Sized>(
         Some(l) if cfg.w_course_size > 0.0 => course_size_terms(target, stones, l),
         _ => vec![0.0; stones.len()],
     };
+    let mass_rank = mass_ranks(stones);
+    let (face_z0, face_h) = face_span(target);
     let ctx = Ctx {
         target,
         ground: &ground,
@@ -2152,6 +2163,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         v_max: stones.iter().map(|s| s.mass.volume).fold(0.0, f64::max),
         course: level.map(|l| (l, cfg.course_band)),
         course_size: &course_size,
+        course_mass: (&mass_rank, face_z0, face_h),
         base_move: &base.moves,
     };
     // fit every match in both edge orientations with either face outward
@@ -2869,6 +2881,58 @@ fn course_size_terms(target: &WallTarget, stones: &[WallStone], level: f64) -> V
     out
 }
 
+/// Mass rank of every stone in [0, 1]: 0 for the lightest, 1 for the heaviest (ties by
+/// index; 1 when there is only one stone).
+fn mass_ranks(stones: &[WallStone]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..stones.len()).collect();
+    order.sort_by(|&a, &b| {
+        stones[a]
+            .mass
+            .mass
+            .total_cmp(&stones[b].mass.mass)
+            .then(a.cmp(&b))
+    });
+    let mut out = vec![1.0; stones.len()];
+    let d = stones.len().saturating_sub(1).max(1) as f64;
+    if stones.len() > 1 {
+        for (r, i) in order.into_iter().enumerate() {
+            out[i] = r as f64 / d;
+        }
+    }
+    out
+}
+
+/// Bottom of the goal faces and their height (m; height 0 for a degenerate target).
+fn face_span(target: &WallTarget) -> (f64, f64) {
+    let z0 = target
+        .faces
+        .iter()
+        .map(|f| f.z_range.0)
+        .fold(f64::INFINITY, f64::min);
+    let z1 = target
+        .faces
+        .iter()
+        .map(|f| f.z_range.1)
+        .fold(f64::NEG_INFINITY, f64::max);
+    if z0.is_finite() && z1 > z0 {
+        (z0, z1 - z0)
+    } else {
+        (0.0, 0.0)
+    }
+}
+
+/// The course mass term `(1 − μ)(1 − ζ) + μ ζ` (see `WallConfig::w_course_mass`) of a
+/// stone of mass rank `mu` at rim height `z` over goal faces from `z0`, `h` high.
+fn course_mass_term(mu: f64, z: f64, z0: f64, h: f64) -> f64 {
+    let zeta = if h > 0.0 {
+        ((z - z0) / h).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let mu = mu.clamp(0.0, 1.0);
+    (1.0 - mu) * (1.0 - zeta) + mu * zeta
+}
+
 /// Area-weighted mean normal of the upward-facing hull triangles after rotation `q`:
 /// the mean surface normal seen by an even top-down sampling of the stone.
 fn top_normal(s: &WallStone, q: &UnitQuaternion<f64>) -> Vector3<f64> {
@@ -3527,6 +3591,42 @@ mod tests {
         // a wider band reaches face 0 as well
         let sel = select_course(&rim, &near, &filled, level, 0.6, 2, &cfg);
         assert!(sel.iter().any(|&i| rim[i].face == 0));
+    }
+
+    #[test]
+    fn course_mass_term_prefers_heavy_stones_low_and_light_ones_high() {
+        // heaviest at the bottom and lightest at the top cost nothing; the reverse costs 1
+        assert_eq!(course_mass_term(1.0, 0.0, 0.0, 3.0), 0.0);
+        assert_eq!(course_mass_term(0.0, 3.0, 0.0, 3.0), 0.0);
+        assert_eq!(course_mass_term(0.0, 0.0, 0.0, 3.0), 1.0);
+        assert_eq!(course_mass_term(1.0, 3.0, 0.0, 3.0), 1.0);
+        // mid height is neutral; heights outside the faces clamp
+        for mu in [0.0, 0.3, 1.0] {
+            assert!((course_mass_term(mu, 1.5, 0.0, 3.0) - 0.5).abs() < 1e-12);
+        }
+        assert_eq!(course_mass_term(1.0, -0.2, 0.0, 3.0), 0.0);
+        assert_eq!(course_mass_term(0.0, 4.0, 0.0, 3.0), 0.0);
+        // low down the heavier stone is cheaper
+        assert!(course_mass_term(0.8, 0.3, 0.0, 3.0) < course_mass_term(0.2, 0.3, 0.0, 3.0));
+    }
+
+    #[test]
+    fn mass_ranks_run_from_the_lightest_to_the_heaviest() {
+        use crate::mesh::StoneMesh;
+        let stones: Vec<WallStone> = [0.5, 0.3, 0.7]
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| {
+                WallStone::new(
+                    format!("s{k}"),
+                    &StoneMesh::cuboid(Vector3::new(a, 0.4, 0.3)),
+                    2700.0,
+                )
+                .unwrap()
+            })
+            .collect();
+        assert_eq!(mass_ranks(&stones), vec![0.5, 0.0, 1.0]);
+        assert_eq!(mass_ranks(&stones[..1]), vec![1.0]);
     }
 
     #[test]
