@@ -14,7 +14,10 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::adapters::IcpAlign;
 use crate::error::SimError;
-use crate::grasping::{GraspOutcome, JawFace, SlipParams, grasp_coupled, measured_load};
+use crate::grasping::{
+    CoupledClosing, GraspOutcome, JawFace, SlipParams, Squeeze, closing_squeeze, grasp_coupled,
+    measured_load, predicted_squeeze,
+};
 use crate::heap_motion::{
     GripperBody, HeapRig, Motion, MotionParams, linear_polyline, transfer_waypoints,
 };
@@ -25,6 +28,7 @@ use crate::sensors::{
     ExternalCloudParams, LidarModel, SweepLimits, crop_sphere, remove_inside_boxes, sweep,
     sweep_towards,
 };
+use crate::site::HitTarget;
 use crate::site::{Site, StoneId};
 
 /// Gneiss density the robot assumes for its models, kg/m³.
@@ -108,6 +112,123 @@ pub struct Robot {
     pub seed: u64,
     /// Scans taken so far (each gets its own seed).
     pub scans: u64,
+    /// Rules the pick loop applies to the planner's ranked grasps.
+    pub pick_rules: PickRules,
+}
+
+/// Rules of the pick loop ([`Ctx::pick`]) on top of the grasp planner's ranking.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PickRules {
+    /// Squeeze-line rule: grasps whose predicted squeeze line (the line between the planner's
+    /// two contacts) leans more than `atan μ − margin` out of either flat pad's push direction
+    /// ([`crate::grasping::predicted_squeeze`]) go after the others, in their order. A flat
+    /// pad pushes along its normal, so such a squeeze holds by friction only if the real
+    /// contacts lie better than planned. Radians; `None` = off.
+    pub squeeze_cone_margin: Option<f64>,
+    /// Next-best-grasp rule (§5.2.4): after a failed attempt (slip, miss or low load), the
+    /// following attempts on the same stone try first the grasps that differ from every
+    /// failed one — in the stone's frame, a TCP more than `.0` m away or turned more than
+    /// `.1` rad (a half turn about the approach axis is the same grasp); similar grasps go
+    /// last, in their order. `None` = off (every re-plan starts from its best rank).
+    pub distinct_retry: Option<(f64, f64)>,
+    /// Edge-contact rule: a flat pad meets an irregular stone at its highest point, which can
+    /// lie anywhere across the pad's width, so the two real contacts may sit at opposite pad
+    /// edges. The worst squeeze-line angle is then `atan(e / d)`, with `d` the planned
+    /// contacts' distance along the closing axis and `e` the across-pad offset they could
+    /// have: the model's extent along the TCP z axis at the contacts' depth, at most the jaw
+    /// width. Grasps whose worst angle exceeds `atan μ − margin` go after the others, in
+    /// their order. Radians; `None` = off.
+    pub edge_squeeze_margin: Option<f64>,
+}
+
+impl Default for PickRules {
+    fn default() -> Self {
+        PickRules {
+            squeeze_cone_margin: None,
+            // on since session 14 (dev seeds 4 and 6, mission-sim README)
+            distinct_retry: Some((0.15, 20f64.to_radians())),
+            edge_squeeze_margin: None,
+        }
+    }
+}
+
+impl PickRules {
+    /// The planner's grasps in the order the pick loop tries them (stable: the grasps that
+    /// pass every rule first, then the rest).
+    ///
+    /// `samples` are points on the object model (object frame) at `t_pick` (map frame).
+    pub fn order<'g>(
+        &self,
+        gripper: &Gripper,
+        grasps: &'g [RankedGrasp],
+        t_pick: &Isometry3<f64>,
+        samples: &[Point3<f64>],
+    ) -> Vec<&'g RankedGrasp> {
+        let cone = gripper.params().friction.atan();
+        let squeeze_ok = |g: &RankedGrasp| match self.squeeze_cone_margin {
+            None => true,
+            Some(m) => predicted_squeeze(gripper, g).is_some_and(|s| s.worst() <= cone - m),
+        };
+        let edge_ok = |g: &RankedGrasp| match self.edge_squeeze_margin {
+            None => true,
+            Some(m) => {
+                worst_edge_squeeze(gripper, g, t_pick, samples).is_some_and(|a| a <= cone - m)
+            }
+        };
+        if self.squeeze_cone_margin.is_none() && self.edge_squeeze_margin.is_none() {
+            return grasps.iter().collect();
+        }
+        let (mut good, bad): (Vec<_>, Vec<_>) =
+            grasps.iter().partition(|g| squeeze_ok(g) && edge_ok(g));
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {} grasps pass the squeeze-line / edge-contact rules",
+                good.len(),
+                grasps.len()
+            );
+        }
+        good.extend(bad);
+        good
+    }
+
+    /// [`PickRules::distinct_retry`]: `order` (grasps of the object at `t_pick`) with the
+    /// grasps similar to one of `failed` (TCP poses in the object frame) moved to the end.
+    pub fn after_failures<'g>(
+        &self,
+        order: Vec<&'g RankedGrasp>,
+        t_pick: &Isometry3<f64>,
+        failed: &[Isometry3<f64>],
+    ) -> Vec<&'g RankedGrasp> {
+        let Some((dist, turn)) = self.distinct_retry else {
+            return order;
+        };
+        if failed.is_empty() {
+            return order;
+        }
+        let half = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let similar = |g: &RankedGrasp| {
+            let t = t_pick.inverse() * g.t_map_tcp_pick;
+            failed.iter().any(|f| {
+                let d = (t.translation.vector - f.translation.vector).norm();
+                let a = t
+                    .rotation
+                    .angle_to(&f.rotation)
+                    .min(t.rotation.angle_to(&(f.rotation * half)));
+                d <= dist && a <= turn
+            })
+        };
+        let n = order.len();
+        let (mut fresh, old): (Vec<_>, Vec<_>) = order.into_iter().partition(|g| !similar(g));
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {n} grasps differ from the {} failed ones",
+                fresh.len(),
+                failed.len()
+            );
+        }
+        fresh.extend(old);
+        fresh
+    }
 }
 
 /// A pose as (x, y, z, qx, qy, qz, qw) for reports.
@@ -672,13 +793,14 @@ impl Ctx<'_> {
     }
 
     /// Moves from the current TCP to the pre-grasp pose and strokes in, closes the jaws,
-    /// lifts and reads the load cell. Returns whether the load says "held".
+    /// lifts and reads the load cell. Returns how the attempt ended ([`GraspTry::held`]: the
+    /// load says "held"); the kind of failure is the simulator's diagnosis for the report.
     pub fn try_grasp(
         &mut self,
         g: &RankedGrasp,
         expected_mass: f64,
         rec: &mut StoneRecord,
-    ) -> Result<bool, String> {
+    ) -> Result<GraspTry, String> {
         let t_grasp = g.t_map_tcp_pick;
         let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
         self.transfer(&pre)?;
@@ -696,6 +818,51 @@ impl Ctx<'_> {
         .map_err(|e| e.to_string())?;
         let push = closing.push.norm();
         let squeeze = closing.jaw_force_n / 1e3;
+        let predicted = predicted_squeeze(&self.robot.gripper, g);
+        let real = closing_squeeze(&t_grasp, &closing);
+        let contact_error = contact_error(g, &t_grasp, &closing);
+        if trace_enabled() {
+            let deg = |s: Option<Squeeze>| {
+                s.map(|s| {
+                    format!(
+                        "{:.1}/{:.1} deg, {:.2} m across",
+                        s.off[0].to_degrees(),
+                        s.off[1].to_degrees(),
+                        s.across
+                    )
+                })
+                .unwrap_or_else(|| "-".into())
+            };
+            let inv = g.t_map_tcp_place.inverse();
+            let planned: Vec<[f64; 3]> = g
+                .contacts_place
+                .iter()
+                .map(|c| {
+                    let q = inv * c.point;
+                    [q.x, q.y, q.z]
+                })
+                .collect();
+            let real_pts: Vec<[f64; 3]> = closing
+                .contacts
+                .iter()
+                .flatten()
+                .map(|c| {
+                    let q = t_grasp.inverse() * c.point;
+                    [q.x, q.y, q.z]
+                })
+                .collect();
+            eprintln!(
+                "[trace] grasp rank {}: planned squeeze {}, real {}, contact error {:?}; planned contacts (TCP) {planned:.2?}, real {real_pts:.2?}, opening {:.1} deg, contact angles {:.1}/{:.1} deg, approach z {:.2}",
+                g.rank,
+                deg(predicted),
+                deg(real),
+                contact_error,
+                g.opening_angle.to_degrees(),
+                g.contact_angles[0].to_degrees(),
+                g.contact_angles[1].to_degrees(),
+                (t_grasp.rotation * -Vector3::x()).z
+            );
+        }
         match &out {
             GraspOutcome::Held { margin, .. } => self.progress.note(&format!(
                 "jaws closed: held (load margin {margin:.2}, {squeeze:.0} kN per jaw, pushed {push:.2} m)"
@@ -774,7 +941,34 @@ impl Ctx<'_> {
                 expected_mass * 9.81
             ));
         }
-        Ok(ok)
+        let cone = self.world.slip.friction.atan();
+        let attempt = if ok {
+            GraspTry::Held
+        } else {
+            match &out {
+                GraspOutcome::Missed { reason } => GraspTry::Missed {
+                    kind: miss_kind(&closing),
+                    reason: reason.clone(),
+                    contact_error,
+                },
+                GraspOutcome::Slipped { margin, .. } => GraspTry::Slipped {
+                    margin: *margin,
+                    cone,
+                    squeeze: real,
+                    predicted,
+                    contact_error,
+                },
+                GraspOutcome::Held { .. } => GraspTry::LowLoad {
+                    load_n: load,
+                    expected_n: expected_mass * 9.81,
+                },
+            }
+        };
+        if !ok {
+            self.progress
+                .note(&format!("grasp failed: {}", attempt.describe()));
+        }
+        Ok(attempt)
     }
 
     /// Map points within `r` of `c`.
@@ -796,6 +990,10 @@ impl Ctx<'_> {
         timer: &mut StageTimer,
     ) -> Result<(PickEnd, Option<RankedGrasp>), SimError> {
         let mut last_reason = String::from("no attempt");
+        // one diagnosis per failed grasp attempt, for the final reason
+        let mut failures: Vec<String> = Vec::new();
+        // failed grasps' TCP poses in the object frame (next-best-grasp rule)
+        let mut failed_tcp: Vec<Isometry3<f64>> = Vec::new();
         for attempt in 0..self.robot.max_attempts {
             let c = Point3::from(t_pick.translation.vector);
             let map = self.local_map(&c, 3.0);
@@ -850,7 +1048,13 @@ impl Ctx<'_> {
             // heap-model's IK with heap.urdf's joint limits (tool_tilt ±0.7 rad,
             // tool_pitch −1.9..1.3 rad) decides how far the approach may tilt
             let mut why = [0usize; 4];
-            for g in &plan.grasps {
+            let rules = &self.robot.pick_rules;
+            let order = rules.after_failures(
+                rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                t_pick,
+                &failed_tcp,
+            );
+            for g in order {
                 if reachable.len() >= 4 {
                     break;
                 }
@@ -898,12 +1102,14 @@ impl Ctx<'_> {
             }
             for g in reachable.iter() {
                 match timer.time("pick", || self.try_grasp(g, expected_mass, rec)) {
-                    Ok(true) => {
+                    Ok(GraspTry::Held) => {
                         outcome = Some(g.clone());
                         break;
                     }
-                    Ok(false) => {
-                        last_reason = "grasp did not hold".into();
+                    Ok(t) => {
+                        last_reason = t.describe();
+                        failures.push(t.describe());
+                        failed_tcp.push(t_pick.inverse() * g.t_map_tcp_pick);
                         break;
                     }
                     Err(m) => {
@@ -930,14 +1136,243 @@ impl Ctx<'_> {
             let _ = &object;
         }
         Ok((
-            PickEnd::Failed(format!(
-                "gave up after {} attempts: {last_reason}",
-                self.robot.max_attempts
-            )),
+            PickEnd::Failed(if failures.is_empty() {
+                format!(
+                    "gave up after {} attempts: {last_reason}",
+                    self.robot.max_attempts
+                )
+            } else {
+                format!(
+                    "gave up after {} attempts: {}",
+                    self.robot.max_attempts,
+                    failures.join("; ")
+                )
+            }),
             None,
         ))
     }
 }
+
+/// The worst squeeze-line angle of grasp `g` if its two contacts sit at opposite edges of the
+/// pads ([`PickRules::edge_squeeze_margin`]), rad: `atan(e / d)` with `d` the planned
+/// contacts' distance along the TCP y (closing) axis and `e` the model's extent along TCP z
+/// among the `samples` (object frame, object at `t_pick`) that lie between the contacts' TCP
+/// x ± 0.1 m, clipped to the jaw width. `None` if the contacts coincide along y.
+pub fn worst_edge_squeeze(
+    gripper: &Gripper,
+    g: &RankedGrasp,
+    t_pick: &Isometry3<f64>,
+    samples: &[Point3<f64>],
+) -> Option<f64> {
+    let inv = g.t_map_tcp_place.inverse();
+    let c = [
+        inv * g.contacts_place[0].point,
+        inv * g.contacts_place[1].point,
+    ];
+    let d = (c[1].y - c[0].y).abs();
+    if d < 1e-6 {
+        return None;
+    }
+    let hw = gripper.params().jaw_width / 2.0;
+    let (x0, x1) = (c[0].x.min(c[1].x) - 0.1, c[0].x.max(c[1].x) + 0.1);
+    let t = g.t_map_tcp_pick.inverse() * t_pick;
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in samples {
+        let q = t * p;
+        if q.x >= x0 && q.x <= x1 && q.z.abs() <= hw {
+            lo = lo.min(q.z);
+            hi = hi.max(q.z);
+        }
+    }
+    let e = if hi >= lo { hi - lo } else { 2.0 * hw };
+    Some((e / d).atan())
+}
+
+/// Why the jaws did not close on one stone ([`GraspTry::Missed`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum MissKind {
+    /// The jaws touched two different bodies (a neighbour inside the jaws).
+    TwoBodies,
+    /// The pushed stone ran into a neighbour and stalled the actuator.
+    PushedIntoNeighbour,
+    /// A jaw met the terrain (or another non-stone body) first.
+    Terrain,
+    /// The first jaw could not push the stone (too heavy for the closing torque).
+    TooHeavyToPush,
+    /// One jaw or both touched nothing: the stone is not where the robot believed.
+    Empty,
+}
+
+impl MissKind {
+    fn label(self) -> &'static str {
+        match self {
+            MissKind::TwoBodies => "jaws touch two bodies",
+            MissKind::PushedIntoNeighbour => "pushed stone ran into a neighbour",
+            MissKind::Terrain => "a jaw met the terrain",
+            MissKind::TooHeavyToPush => "stone too heavy to push",
+            MissKind::Empty => "jaws closed on nothing (pose error)",
+        }
+    }
+}
+
+fn miss_kind(c: &CoupledClosing) -> MissKind {
+    if let Some(s) = &c.stall {
+        if s.contains("ran into a neighbour") {
+            return MissKind::PushedIntoNeighbour;
+        }
+        if s.contains("cannot push") {
+            return MissKind::TooHeavyToPush;
+        }
+        return MissKind::Terrain;
+    }
+    match (c.contacts[0], c.contacts[1]) {
+        (Some(a), Some(b)) if a.target != b.target => MissKind::TwoBodies,
+        (Some(a), Some(b))
+            if !matches!(a.target, HitTarget::Stone(_))
+                || !matches!(b.target, HitTarget::Stone(_)) =>
+        {
+            MissKind::Terrain
+        }
+        _ => MissKind::Empty,
+    }
+}
+
+/// Largest distance between a planned and a real jaw contact (TCP frame, across the closing
+/// axis only: the coupled push moves contacts along TCP y), m; `None` unless both touched.
+fn contact_error(g: &RankedGrasp, t_grasp: &Isometry3<f64>, c: &CoupledClosing) -> Option<f64> {
+    let inv_plan = g.t_map_tcp_place.inverse();
+    let inv_real = t_grasp.inverse();
+    let mut worst: Option<f64> = None;
+    for k in 0..2 {
+        let real = c.contacts[k]?;
+        let p = inv_plan * g.contacts_place[k].point;
+        let r = inv_real * real.point;
+        let e = ((p.x - r.x).powi(2) + (p.z - r.z).powi(2)).sqrt();
+        worst = Some(worst.map_or(e, |w: f64| w.max(e)));
+    }
+    worst
+}
+
+/// How one grasp attempt ended ([`Ctx::try_grasp`]). The failure kinds are the simulator's
+/// diagnosis for the report and the log; the robot itself only sees "held" or not (the load
+/// cell).
+#[derive(Debug, Clone, PartialEq)]
+pub enum GraspTry {
+    /// The load cell reads the expected weight.
+    Held,
+    /// The jaws did not close on one stone.
+    Missed {
+        /// Which kind of miss.
+        kind: MissKind,
+        /// What the jaws touched.
+        reason: String,
+        /// Planned vs real contact distance, m, if both jaws touched.
+        contact_error: Option<f64>,
+    },
+    /// The jaws closed on one stone, but it slipped while lifting.
+    Slipped {
+        /// Load margin of the real contacts (0: squeeze line outside the friction cone).
+        margin: f64,
+        /// Friction cone half angle of the slip model, rad.
+        cone: f64,
+        /// Squeeze geometry of the real contacts.
+        squeeze: Option<Squeeze>,
+        /// Squeeze geometry the planner's contacts predicted.
+        predicted: Option<Squeeze>,
+        /// Planned vs real contact distance, m.
+        contact_error: Option<f64>,
+    },
+    /// The jaws held a stone, but the load is below half the expected weight (a smaller or
+    /// another stone than believed).
+    LowLoad {
+        /// Measured load, N.
+        load_n: f64,
+        /// Expected load, N.
+        expected_n: f64,
+    },
+}
+
+impl GraspTry {
+    /// Whether the load cell said "held".
+    pub fn held(&self) -> bool {
+        matches!(self, GraspTry::Held)
+    }
+
+    /// Short class of the attempt: `held`, `miss: <kind>`, `slip: outside friction cone`,
+    /// `slip: pose error`, `slip: low margin`, `slip: drawn`, `low load`.
+    pub fn class(&self) -> String {
+        match self {
+            GraspTry::Held => "held".into(),
+            GraspTry::Missed { kind, .. } => format!("miss: {}", kind.label()),
+            GraspTry::Slipped {
+                margin,
+                contact_error,
+                ..
+            } => {
+                if *margin <= 0.0 {
+                    if contact_error.is_some_and(|e| e > POSE_ERROR_M) {
+                        "slip: outside friction cone, pose error".into()
+                    } else {
+                        "slip: outside friction cone".into()
+                    }
+                } else if *margin < 1.0 {
+                    "slip: low margin".into()
+                } else {
+                    "slip: drawn".into()
+                }
+            }
+            GraspTry::LowLoad { .. } => "low load".into(),
+        }
+    }
+
+    /// One-line diagnosis: the class and its numbers.
+    pub fn describe(&self) -> String {
+        let err = |e: &Option<f64>| {
+            e.map(|e| format!(", contacts {e:.2} m from the planned"))
+                .unwrap_or_default()
+        };
+        let sq = |s: &Option<Squeeze>| {
+            s.map(|s| {
+                format!(
+                    "{:.0}/{:.0} deg off the pads, {:.2} m apart across",
+                    s.off[0].to_degrees(),
+                    s.off[1].to_degrees(),
+                    s.across
+                )
+            })
+            .unwrap_or_else(|| "?".into())
+        };
+        match self {
+            GraspTry::Held => "held".into(),
+            GraspTry::Missed {
+                reason,
+                contact_error,
+                ..
+            } => format!("{} ({reason}{})", self.class(), err(contact_error)),
+            GraspTry::Slipped {
+                margin,
+                cone,
+                squeeze,
+                predicted,
+                contact_error,
+            } => format!(
+                "{} (margin {margin:.2}; squeeze {} vs cone {:.1} deg; planned {}{})",
+                self.class(),
+                sq(squeeze),
+                cone.to_degrees(),
+                sq(predicted),
+                err(contact_error)
+            ),
+            GraspTry::LowLoad { load_n, expected_n } => format!(
+                "{} ({load_n:.0} N of {expected_n:.0} N expected)",
+                self.class()
+            ),
+        }
+    }
+}
+
+/// Planned and real contacts further apart than this (m) make a slip a pose (or model) error.
+const POSE_ERROR_M: f64 = 0.1;
 
 /// Diagnostic: writes a failed grasp-planning request as JSON into `dir` (object mesh,
 /// pick and place sites). Enabled by the environment variable `MISSION_SIM_DUMP_GRASP`;
@@ -1206,6 +1641,7 @@ pub fn setup_heap(
         max_attempts,
         seed,
         scans: 0,
+        pick_rules: PickRules::default(),
     };
     Ok((world, robot))
 }

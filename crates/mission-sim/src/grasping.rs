@@ -516,6 +516,72 @@ pub fn margin_with_force(
     m_force.min(m_torque)
 }
 
+/// Squeeze geometry of two jaw contacts with flat pads: how far the line joining the contacts
+/// leans out of each pad's push direction, and how far apart the contacts lie across the pad
+/// width. A flat pad can only push along its normal (plus friction), so the squeeze holds by
+/// friction only while both angles stay inside the friction cone `atan μ`
+/// ([`margin_with_force`] returns 0 otherwise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Squeeze {
+    /// Angle between the contact line and the left and right pad's push direction, rad.
+    pub off: [f64; 2],
+    /// Separation of the two contacts along the TCP z axis (across the pad width), m.
+    pub across: f64,
+    /// Separation of the two contacts along the TCP x axis (the approach axis), m.
+    pub along: f64,
+}
+
+impl Squeeze {
+    /// The larger of the two pads' angles, rad.
+    pub fn worst(&self) -> f64 {
+        self.off[0].max(self.off[1])
+    }
+}
+
+/// [`Squeeze`] of contacts `points` (TCP frame, left jaw first) pushed by pads whose push
+/// directions are `push` (TCP frame, unit, towards the object). `None` if the points coincide.
+pub fn squeeze_geometry(points: [Point3<f64>; 2], push: [Vector3<f64>; 2]) -> Option<Squeeze> {
+    let d = points[1] - points[0];
+    let axis = d.try_normalize(1e-9)?;
+    let off = |dir: Vector3<f64>, n: &Vector3<f64>| {
+        let n = n.try_normalize(1e-12).unwrap_or(dir);
+        dir.dot(&n).clamp(-1.0, 1.0).acos()
+    };
+    Some(Squeeze {
+        off: [off(axis, &push[0]), off(-axis, &push[1])],
+        across: d.z.abs(),
+        along: d.x.abs(),
+    })
+}
+
+/// The [`Squeeze`] of a planned grasp as the robot predicts it: the planner's contacts on its
+/// model (TCP frame) with the flat pads' push directions at the planned contact angles.
+pub fn predicted_squeeze(gripper: &Gripper, g: &grasp2jaw::RankedGrasp) -> Option<Squeeze> {
+    let inv = g.t_map_tcp_place.inverse();
+    let pts = [
+        inv * g.contacts_place[0].point,
+        inv * g.contacts_place[1].point,
+    ];
+    let push = [
+        gripper.jaw_push_direction(Jaw::Left, g.contact_angles[0]),
+        gripper.jaw_push_direction(Jaw::Right, g.contact_angles[1]),
+    ];
+    squeeze_geometry(pts, push)
+}
+
+/// The [`Squeeze`] of the real contacts of a closing (`None` unless both jaws touch), with the
+/// pads' push directions taken from the contact normals (the pad normals, see [`JawContact`]).
+pub fn closing_squeeze(t_world_tcp: &Isometry3<f64>, c: &CoupledClosing) -> Option<Squeeze> {
+    let (Some(a), Some(b)) = (c.contacts[0], c.contacts[1]) else {
+        return None;
+    };
+    let inv = t_world_tcp.inverse();
+    squeeze_geometry(
+        [inv * a.point, inv * b.point],
+        [inv * -a.normal, inv * -b.normal],
+    )
+}
+
 /// Slip probability for a load margin.
 pub fn slip_probability(margin: f64, p: &SlipParams) -> f64 {
     if margin <= 0.0 {

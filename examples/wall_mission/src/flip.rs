@@ -302,11 +302,14 @@ pub fn flip_stone(
         Ok(h) => h,
         Err(e) => return failed(format!("flip: reorientation grasp: {e}")),
     };
-    if !held {
+    if !held.held() {
         if let Some(t) = relocate(ctx, &t_zone, timer) {
             inv.t_map_model = t;
         }
-        return failed("flip: reorientation grasp did not hold".into());
+        return failed(format!(
+            "flip: reorientation grasp did not hold: {}",
+            held.describe()
+        ));
     }
     let mut path = vec![match ctx.robot.rig.tcp_pose() {
         Ok(t) => t,

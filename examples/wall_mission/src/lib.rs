@@ -126,6 +126,8 @@ pub struct WallMissionConfig {
     /// Reorient a stone in the flipping zone when none of its placement grasps works at the
     /// pick (`AllCollideAtPick`), at most once per stone.
     pub reorient: bool,
+    /// Rules of the pick loop on the planner's grasps (mission-sim's `PickRules`; README).
+    pub pick_rules: mission_sim::field::PickRules,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
@@ -221,6 +223,7 @@ impl Default for WallMissionConfig {
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,
             reorient: true,
+            pick_rules: mission_sim::field::PickRules::default(),
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift
@@ -640,6 +643,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         cfg.max_grasp_attempts,
         cfg.seed,
     )?;
+    robot.pick_rules = cfg.pick_rules.clone();
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
     let mut placed: Vec<InventoryStone> = Vec::new();

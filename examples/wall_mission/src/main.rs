@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -52,6 +52,22 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--no-place-touch" => cfg.place_until_touch = false,
             "--no-rest-starts" => cfg.place_icp_rest_starts = false,
             "--planner-settle" => cfg.planner_settle_as_built = true,
+            "--squeeze-cone-margin" => {
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.squeeze_cone_margin = Some(deg.to_radians());
+            }
+            "--no-squeeze-rule" => cfg.pick_rules.squeeze_cone_margin = None,
+            "--distinct-retry" => {
+                let m: f64 = cli.value()?;
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.distinct_retry = Some((m, deg.to_radians()));
+            }
+            "--no-distinct-retry" => cfg.pick_rules.distinct_retry = None,
+            "--edge-squeeze-margin" => {
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.edge_squeeze_margin = Some(deg.to_radians());
+            }
+            "--no-edge-rule" => cfg.pick_rules.edge_squeeze_margin = None,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }
