@@ -1543,9 +1543,32 @@ pub fn assign_in_views(
     extra: &[(&SceneDescription, &SceneRegions)],
     support: Option<&SupportPlane>,
 ) -> Result<ViewsAssignment> {
+    assign_in_views_above(models, joint, extra, support, None)
+}
+
+/// [`assign_in_views`] with a floor on the extra views: a candidate whose
+/// [`view_score`] summed over `extra` is below `min_extra` (when given) takes no part
+/// in the assignment, so a model whose credible candidates are all below it is not
+/// detected, and the region it claimed is open to the other models' candidates.
+/// `min_extra` must be finite. The returned `extra_scores` still list every candidate.
+pub fn assign_in_views_above(
+    models: &[ModelFeatures],
+    joint: &JointDetections,
+    extra: &[(&SceneDescription, &SceneRegions)],
+    support: Option<&SupportPlane>,
+    min_extra: Option<f64>,
+) -> Result<ViewsAssignment> {
+    if let Some(f) = min_extra
+        && !f.is_finite()
+    {
+        return Err(PcError::InvalidParam(format!(
+            "min_extra must be finite, got {f}"
+        )));
+    }
     let mut extra_scores = Vec::with_capacity(joint.candidates.len());
     let mut triples = Vec::with_capacity(joint.candidates.len());
-    for c in &joint.candidates {
+    let mut kept = Vec::with_capacity(joint.candidates.len());
+    for (k, c) in joint.candidates.iter().enumerate() {
         let Some(model) = models.get(c.model) else {
             return Err(PcError::InvalidParam(format!(
                 "candidate of model {} but {} models",
@@ -1558,9 +1581,17 @@ pub fn assign_in_views(
             .map(|(sd, r)| view_score(model, sd, r, &c.detection.transform, support))
             .sum();
         extra_scores.push(e);
-        triples.push((c.model, c.region, c.score + e));
+        if min_extra.is_none_or(|f| extra.is_empty() || e >= f) {
+            triples.push((c.model, c.region, c.score + e));
+            kept.push(k);
+        }
     }
+    // the assignment's indices are into `triples`; back to `joint.candidates`
     let (chosen, total_score) = assign_one_to_one(&triples, models.len());
+    let chosen = chosen
+        .into_iter()
+        .map(|t| t.and_then(|t| kept.get(t).copied()))
+        .collect();
     Ok(ViewsAssignment {
         chosen,
         total_score,
@@ -2353,6 +2384,41 @@ mod tests {
         assert_eq!(assign_one_to_one(&only, 2).0, vec![None, Some(0)]);
         let va = assign_in_views(&models, &plain_only, &[(&v2, &r2)], None).unwrap();
         assert_eq!(va.chosen, vec![None, Some(1)], "{:?}", va.extra_scores);
+        // a floor on the second view's score: the plain model on the bumped stone alone
+        // is kept below its score and dropped above it; the right pair stays
+        let mut wrong_only = plain_only.clone();
+        wrong_only.candidates.truncate(1);
+        assert_eq!(wrong_only.candidates[0].region, joint.candidates[0].region);
+        let va = assign_in_views(&models, &wrong_only, &[(&v2, &r2)], None).unwrap();
+        assert_eq!(va.chosen, vec![None, Some(0)]);
+        let wrong = va.extra_scores[0];
+        let below = assign_in_views_above(
+            &models,
+            &wrong_only,
+            &[(&v2, &r2)],
+            None,
+            Some(wrong - 0.05),
+        )
+        .unwrap();
+        assert_eq!(below.chosen, vec![None, Some(0)]);
+        let above = assign_in_views_above(
+            &models,
+            &wrong_only,
+            &[(&v2, &r2)],
+            None,
+            Some(wrong + 0.05),
+        )
+        .unwrap();
+        assert_eq!(above.chosen, vec![None, None]);
+        assert_eq!(above.extra_scores.len(), 1);
+        let full = assign_in_views(&models, &joint, &[(&v2, &r2)], None).unwrap();
+        let floor = full.extra_scores[0].min(full.extra_scores[3]) - 0.05;
+        assert!(floor > wrong, "{:?} {wrong}", full.extra_scores);
+        let va = assign_in_views_above(&models, &joint, &[(&v2, &r2)], None, Some(floor)).unwrap();
+        assert_eq!(va.chosen, vec![Some(0), Some(3)]);
+        assert!(
+            assign_in_views_above(&models, &joint, &[(&v2, &r2)], None, Some(f64::NAN)).is_err()
+        );
         // no extra view: the first view's choice
         let va = assign_in_views(&models, &joint, &[], None).unwrap();
         assert_eq!(va.chosen, vec![Some(1), Some(2)]);

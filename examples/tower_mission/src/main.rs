@@ -116,6 +116,11 @@ struct Args {
     look_ahead: usize,
     /// Second physics model each candidate must also stand in before it is executed.
     check: CheckModel,
+    /// `--check`: perturbed releases of each candidate simulated in the second model.
+    check_copies: usize,
+    /// `--min-view2`: a joint candidate whose second-view score is below this is not
+    /// taken by the both-view assignment (None = no floor).
+    min_view2: Option<f64>,
     /// How the chosen stone gets to its planned pose.
     execution: Execution,
     /// `--execution mpc`: a plant that differs from the controller's model, with noisy
@@ -185,12 +190,24 @@ enum Execution {
 /// candidate, released with the execution noise onto the as-built state, must also stand.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum CheckModel {
-    /// No second model (the planner's acceptance only).
+    /// No second model (the planner's acceptance only; the default before session 14).
     Off,
     /// mission-sim's physics (rapier defaults, parry's default manifolds, a flat trimesh
     /// table) with V-HACD compounds of the models at [`CHECK_DECOMPOSITION`].
     Vhacd,
+    /// The tower planner's own physics (its planarised hulls, face-quad contacts, its
+    /// solver settings; the site's `planar-quads` model): a perturbation margin on the
+    /// planner's acceptance. The default since session 14.
+    Planar,
 }
+
+/// Default of `--check-copies`: perturbed releases per candidate in the second model.
+const CHECK_COPIES: usize = 3;
+
+/// Default of `--min-view2`, set on dev seeds 4–8 (detection-only runs, `--runs 10`)
+/// before any measurement-seed run: the lowest second-view score of a chosen pose
+/// within 3 mm of its stone, minus 0.2, rounded down to 0.1.
+const MIN_VIEW2: f64 = -0.5;
 
 /// `--check vhacd`: the decomposition of the robot's second model. Deliberately not the
 /// site's `Decomposition::default()` (resolution 32): the robot builds its own model of
@@ -267,7 +284,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--set limestones_bedded|limestones] [--pool fits-gripper|all] [--collider vhacd|hull-quads|planar-quads] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
-[--check off|vhacd] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
+[--check off|vhacd|planar] [--check-copies N (1..8)] [--min-view2 off|SCORE] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
 [--second-look on|off] [--assign-views both|first] [--look-when always|above-MM] [--detect-only] [--more-retries N (0..8)] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
@@ -287,7 +304,9 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         jaw_swap: true,
         search_retries: 2,
         look_ahead: 3,
-        check: CheckModel::Off,
+        check: CheckModel::Planar,
+        check_copies: CHECK_COPIES,
+        min_view2: Some(MIN_VIEW2),
         execution: Execution::Teleport,
         plant_errors: true,
         mpc_hz: 250,
@@ -369,7 +388,31 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
                 }
             }
             "--check" => {
-                a.check = cli.choice(&[("off", CheckModel::Off), ("vhacd", CheckModel::Vhacd)])?
+                a.check = cli.choice(&[
+                    ("off", CheckModel::Off),
+                    ("vhacd", CheckModel::Vhacd),
+                    ("planar", CheckModel::Planar),
+                ])?
+            }
+            "--check-copies" => {
+                a.check_copies = cli.value()?;
+                if !(1..=8).contains(&a.check_copies) {
+                    return Err(format!("--check-copies must be 1 to 8\n{USAGE}"));
+                }
+            }
+            "--min-view2" => {
+                let v: String = cli.value()?;
+                a.min_view2 = match v.as_str() {
+                    "off" => None,
+                    _ => match v.parse::<f64>() {
+                        Ok(f) if f.is_finite() => Some(f),
+                        _ => {
+                            return Err(format!(
+                                "--min-view2 must be off or a number, got {v}\n{USAGE}"
+                            ));
+                        }
+                    },
+                };
             }
             "--execution" => {
                 a.execution =
@@ -933,8 +976,14 @@ struct World {
     search_retries: usize,
     /// `--look-ahead`: executable candidates per search checked for a next level.
     look_ahead: usize,
-    /// `--check vhacd`: the second model's collider per known stone (None = no check).
+    /// `--check vhacd|planar`: the second model's collider per known stone (None = no check).
     check_shapes: Option<Vec<rapier3d_f64::prelude::SharedShape>>,
+    /// `--check planar`: the second model runs the tower planner's physics settings.
+    check_planar: bool,
+    /// `--check-copies`.
+    check_copies: usize,
+    /// `--min-view2`.
+    min_view2: Option<f64>,
     /// `--execution mpc`: the arm on the SEA plant (None = teleport).
     mpc_arm: Option<arm_mpc::MpcArm>,
     /// `--support-fallback`.
@@ -1289,7 +1338,33 @@ fn table_site(seed: u64, decomposition: Decomposition) -> SiteParams {
     }
 }
 
+/// `--check vhacd|planar`: [`w.check_copies`](World::check_copies) releases of `cand`,
+/// each perturbed like the teleport execution with its own seed, onto the as-built
+/// `placed` state in a fresh robot-side site with the second model's colliders (see
+/// [`second_model_copy`]); the largest motion (m, rad) of any stone over the copies.
 fn second_model_motion(
+    w: &World,
+    shapes: &[rapier3d_f64::prelude::SharedShape],
+    placed: &[PlacedStone],
+    cand: &drystone_planner::tower::TowerCandidate,
+    seed: u64,
+) -> Result<(f64, f64), String> {
+    // `--check-copies`: every copy released with its own noise; the worst one counts
+    let mut worst = (0.0f64, 0.0f64);
+    for c in 0..w.check_copies.max(1) {
+        let s = if c == 0 {
+            seed
+        } else {
+            seed ^ ((c as u64) << 40)
+        };
+        let m = second_model_copy(w, shapes, placed, cand, s)?;
+        worst = (worst.0.max(m.0), worst.1.max(m.1));
+    }
+    Ok(worst)
+}
+
+/// One release of [`second_model_motion`].
+fn second_model_copy(
     w: &World,
     shapes: &[rapier3d_f64::prelude::SharedShape],
     placed: &[PlacedStone],
@@ -1298,6 +1373,9 @@ fn second_model_motion(
 ) -> Result<(f64, f64), String> {
     let params = table_site(seed, Decomposition::ConvexHull);
     let mut site = Site::new(params).map_err(|e| e.to_string())?;
+    if w.check_planar {
+        tower_physics(&mut site, &TowerConfig::default());
+    }
     let add = |site: &mut Site, k: usize, t: &Isometry3<f64>| -> Result<StoneId, String> {
         let id = site
             .add_stone(&w.known[k].id, &w.known[k].stone, t)
@@ -1649,11 +1727,12 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 if w.assign_both_views
                     && let Some(Ok((sd2, r2))) = &view2
                 {
-                    match pcseg::detection::assign_in_views(
+                    match pcseg::detection::assign_in_views_above(
                         &feats,
                         &j,
                         &[(sd2, r2)],
                         Some(&table_plane),
+                        w.min_view2,
                     ) {
                         Ok(va) => {
                             view2_scores = va.extra_scores;
@@ -1663,6 +1742,17 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                         Err(e) => rec["assign_views_error"] = json!(e.to_string()),
                     }
                 }
+                // `--min-view2`: models the first view found that the both-view
+                // assignment left without a credible candidate (not detected)
+                rec["view2_not_detected"] = json!(
+                    first_chosen
+                        .iter()
+                        .zip(&j.chosen)
+                        .enumerate()
+                        .filter(|(_, (a, b))| a.is_some() && b.is_none())
+                        .map(|(m, _)| w.known[ids[m]].id.clone())
+                        .collect::<Vec<_>>()
+                );
                 rec["assignment_changed"] = json!(
                     first_chosen
                         .iter()
@@ -1697,6 +1787,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                     joint_log.push(json!({"stone": w.known[i].id, "region": c.region,
                         "score": c.score, "fit_ratio": c.detection.fit_ratio,
                         "view2_score": view2_scores.get(k),
+                        "below_min_view2": w.min_view2.zip(view2_scores.get(k)).map(|(f, &v)| v < f),
                         "inlier_ratio": c.detection.inlier_ratio, "turned": c.turned,
                         "turn_score_mm": c.turn_score * 1e3,
                         "chosen": j.chosen[c.model] == Some(k),
@@ -2410,6 +2501,8 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         "per_run": per_run,
     });
     v["more_retries"] = json!(args.more_retries);
+    v["check_copies"] = json!(args.check_copies);
+    v["min_view2"] = json!(args.min_view2);
     v
 }
 
@@ -2513,6 +2606,7 @@ fn main() -> ExitCode {
                     })
                     .collect::<Result<Vec<_>, String>>()?,
             ),
+            CheckModel::Planar => Some(inv.iter().map(|t| t.collision_shape().clone()).collect()),
         };
         Ok(World {
             known,
@@ -2532,6 +2626,9 @@ fn main() -> ExitCode {
             search_retries: args.search_retries,
             look_ahead: args.look_ahead,
             check_shapes,
+            check_planar: args.check == CheckModel::Planar,
+            check_copies: args.check_copies,
+            min_view2: args.min_view2,
             mpc_arm,
             support_fallback: args.support_fallback,
             exclusive_detections: args.exclusive_detections,
