@@ -104,6 +104,16 @@ pub struct RelocateConfig {
     /// place and when a stone is put back); `false` = session 12: release where the place
     /// stroke ended (3 cm above the planned place, or wherever the stroke stopped).
     pub lower_to_contact: bool,
+    /// After an accepted realignment, replace the object's cloud by the fitted cloud
+    /// without its points in seen free space plus the rescan's part of the object
+    /// (session 14); `false`: the cloud is only moved (session 13).
+    pub rebuild_cloud: bool,
+    /// Before the first round, rescan every object where it was segmented and clean its
+    /// cloud the same way ([`RelocateConfig::rebuild_cloud`]'s rebuild, the segment being
+    /// the fitted cloud: it has not moved); `false` (default): the segment as it is. Off:
+    /// on dev seeds 4–6 (session 14) it ended fewer stones within 5 cm of the truth
+    /// (14 of 21 against 17) and placed fewer (7 against 9 relocated every round).
+    pub initial_look: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -128,6 +138,8 @@ impl Default for RelocateConfig {
             grasp_hull_to_ground: true,
             inhand_relocalize: false,
             lower_to_contact: true,
+            rebuild_cloud: true,
+            initial_look: false,
             quiet: false,
         }
     }
@@ -254,8 +266,8 @@ pub struct Outcome {
     pub site: Site,
     /// Inventory ↔ simulated stone links (truth, for evaluation).
     pub truth: Vec<TruthLink>,
-    /// Inventory ids the robot believes it tracked through every round (every
-    /// realignment fitted the rescan).
+    /// Inventory ids the robot believes it knows at the end: the last realignment of each
+    /// (after its last move, or a second look before it) was accepted.
     pub tracked_ids: Vec<u64>,
 }
 
@@ -404,7 +416,9 @@ fn unwind_tool(ctx: &mut Ctx<'_>) {
 /// What one move ended with.
 struct MoveEnd {
     moved: bool,
-    tracked: bool,
+    /// The realignment's verdict, `None` when nothing was rescanned (the move stopped
+    /// before touching the stone).
+    tracked: Option<bool>,
     deviation: Option<f64>,
 }
 
@@ -417,6 +431,8 @@ struct Mission {
     unwind: bool,
     /// Lower the stone to contact before a release ([`lower_onto_support`]).
     lower_to_contact: bool,
+    /// Rebuild an object's cloud after an accepted realignment ([`rebuilt_cloud`]).
+    rebuild_cloud: bool,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -464,7 +480,7 @@ impl Mission {
     ) -> Result<MoveEnd, SimError> {
         let fail = MoveEnd {
             moved: false,
-            tracked: true,
+            tracked: None,
             deviation: None,
         };
         let Some(obj) = self.inventory.get(id) else {
@@ -581,7 +597,10 @@ impl Mission {
                 let _ = self.inventory.release(id, d);
             }
             let tracked = self.realign_at(id, &(d * c), g_pick, timer)?.is_some();
-            return Ok(MoveEnd { tracked, ..fail });
+            return Ok(MoveEnd {
+                tracked: Some(tracked),
+                ..fail
+            });
         };
         // the closing may have pushed the stone: look at it in the jaws and take the pose
         // the scan shows (falls back to the planned relation if the fit is poor)
@@ -706,9 +725,73 @@ impl Mission {
         let deviation = realigned.map(|c2| (c2 - predicted).norm());
         Ok(MoveEnd {
             moved: ok,
-            tracked: realigned.is_some(),
+            tracked: Some(realigned.is_some()),
             deviation,
         })
+    }
+
+    /// A first look at object `id` before it is ever moved: a local rescan where it was
+    /// segmented; its cloud (the map's segment, at its true place) becomes
+    /// [`rebuilt_cloud`] of the segment and the rescan (points the rescan's beams passed
+    /// dropped, the rescan's part that touches the segment added). Returns the cloud sizes
+    /// before and after, `None` if the rescan left too little to rebuild.
+    fn initial_look(
+        &mut self,
+        id: u64,
+        timer: &mut StageTimer,
+    ) -> Result<Option<(usize, usize)>, SimError> {
+        let Some(obj) = self.inventory.get(id) else {
+            return Ok(None);
+        };
+        let (c, cloud) = (obj.centroid, obj.cloud.clone());
+        let ground = local_ground(&self.robot.map, &c, c.z - 0.4);
+        let rays = timer.time("rescan", || {
+            self.robot.local_scan_rays(&mut self.world, &c, 1.6)
+        })?;
+        let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+        let others: Vec<Point3<f64>> = self
+            .inventory
+            .objects()
+            .iter()
+            .filter(|o| o.id != id && (o.centroid - c).norm() < 3.5)
+            .flat_map(|o| o.cloud.iter().copied())
+            .collect();
+        let part = object_part(&scan, &others, &c, ground);
+        let Some(new_cloud) = rebuilt_cloud(&cloud, &part, &rays) else {
+            return Ok(None);
+        };
+        let sizes = (cloud.len(), new_cloud.len());
+        self.inventory
+            .replace_cloud(id, new_cloud)
+            .map_err(|e| SimError::Stage {
+                stage: "inventory",
+                reason: e.to_string(),
+            })?;
+        if mission_sim::field::trace_enabled() {
+            let stray = free_space_mask(&rays, &cloud, 0.5f64.to_radians(), 0.05);
+            eprintln!(
+                "[realign] id {id}: first look: {} of {} segment points in seen free space, cloud {} -> {} points",
+                stray.iter().filter(|b| **b).count(),
+                cloud.len(),
+                sizes.0,
+                sizes.1
+            );
+        }
+        Ok(Some(sizes))
+    }
+
+    /// A second look at object `id` where the robot believes it is (its last realignment
+    /// was rejected): rescan and realign there ([`Mission::realign_at`]). Returns whether
+    /// the fit was accepted.
+    fn look_again(&mut self, id: u64, timer: &mut StageTimer) -> Result<bool, SimError> {
+        let Some(c) = self.inventory.get(id).map(|o| o.centroid) else {
+            return Ok(false);
+        };
+        let g = local_ground(&self.robot.map, &c, c.z - 0.4);
+        if mission_sim::field::trace_enabled() {
+            eprintln!("[realign] id {id}: second look before the pick");
+        }
+        Ok(self.realign_at(id, &c, g, timer)?.is_some())
     }
 
     /// The held stone's pose at the grasp as the robot sees it in the jaws: a local scan
@@ -796,21 +879,41 @@ impl Mission {
             return Ok(None);
         };
         if score.rank() > prior.rank() {
-            // apply t: grasp at identity, release at t
-            let apply = self
-                .inventory
-                .grasp(id, Isometry3::identity())
-                .and_then(|_| self.inventory.release(id, t));
-            apply.map_err(|e| SimError::Stage {
-                stage: "realign",
-                reason: e.to_string(),
-            })?;
+            self.inventory
+                .transform(id, &t)
+                .map_err(|e| SimError::Stage {
+                    stage: "realign",
+                    reason: e.to_string(),
+                })?;
         }
         let ok = if score.rank() > prior.rank() {
             score.accepted()
         } else {
             prior.accepted()
         };
+        // an accepted fit: the stored cloud becomes what the robot now knows of the stone —
+        // the fitted cloud without its points in seen free space, plus the rescan's part
+        // that belongs to it (so stray points do not accumulate round after round)
+        let mut rebuilt = None;
+        if ok && self.rebuild_cloud {
+            let fitted = self
+                .inventory
+                .get(id)
+                .map(|o| o.cloud.clone())
+                .unwrap_or_default();
+            if let Some(new_cloud) = rebuilt_cloud(&fitted, &seg, &rays) {
+                rebuilt = Some((fitted.len(), new_cloud.len()));
+                self.inventory
+                    .replace_cloud(id, new_cloud)
+                    .map_err(|e| SimError::Stage {
+                        stage: "realign",
+                        reason: e.to_string(),
+                    })?;
+            }
+        }
+        if let (Some((a, b)), true) = (rebuilt, mission_sim::field::trace_enabled()) {
+            eprintln!("[realign] id {id}: cloud rebuilt {a} -> {b} points");
+        }
         if let (Some(e0), Some(e1)) = (err_prior, self.trace_error(id)) {
             eprintln!(
                 "[realign] id {id}: scan {} part {}; prior {prior}; best {score}; shift {:.3} m; {} ; err prior {e0:.3} -> {e1:.3} m",
@@ -824,6 +927,83 @@ impl Mission {
             .then(|| self.inventory.get(id).map(|o| o.centroid))
             .flatten())
     }
+}
+
+/// Which of `points` lie where a beam of `rays` passed them by more than `margin` (the
+/// scanner saw free space there): per origin, the nearest return per direction cell of
+/// `cell` rad in azimuth and elevation.
+fn free_space_mask(
+    rays: &[mission_sim::field::ScanRays],
+    points: &[Point3<f64>],
+    cell: f64,
+    margin: f64,
+) -> Vec<bool> {
+    let key = |d: &Vector3<f64>| {
+        (
+            (d.y.atan2(d.x) / cell).floor() as i64,
+            (d.z.atan2(d.xy().norm()) / cell).floor() as i64,
+        )
+    };
+    let mut bad = vec![false; points.len()];
+    for (o, returns) in rays {
+        let mut nearest: std::collections::HashMap<(i64, i64), f64> =
+            std::collections::HashMap::new();
+        for p in returns {
+            let d = p - o;
+            let r = d.norm();
+            if r > 1e-6 {
+                let e = nearest.entry(key(&d)).or_insert(f64::INFINITY);
+                *e = e.min(r);
+            }
+        }
+        for (b, m) in bad.iter_mut().zip(points) {
+            let d = m - o;
+            let r = d.norm();
+            if r > 1e-6 && nearest.get(&key(&d)).is_some_and(|&f| f > r + margin) {
+                *b = true;
+            }
+        }
+    }
+    bad
+}
+
+/// The object cloud after an accepted realignment: the `fitted` cloud without its points in
+/// seen free space (0.5° cells, 5 cm margin, as [`FitScore`]), plus the clusters (8 cm
+/// links) of the rescan's object part `seg` that touch the fitted cloud (a point within
+/// 5 cm), on a 3 cm voxel grid so the cloud does not grow round after round. `None` if
+/// fewer than 100 points would be left.
+fn rebuilt_cloud(
+    fitted: &[Point3<f64>],
+    seg: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+) -> Option<Vec<Point3<f64>>> {
+    let stray = free_space_mask(rays, fitted, 0.5f64.to_radians(), 0.05);
+    let mut pts: Vec<Point3<f64>> = fitted
+        .iter()
+        .zip(&stray)
+        .filter(|(_, s)| !**s)
+        .map(|(p, _)| *p)
+        .collect();
+    let tree = icp_slam::PointTree::new(fitted).ok()?;
+    let clusters = pcseg::cluster::euclidean_clustering(
+        seg,
+        &pcseg::cluster::ClusterParams {
+            tolerance: 0.08,
+            min_points: 1,
+            max_points: usize::MAX,
+        },
+    )
+    .ok()?;
+    for c in &clusters.clusters {
+        if c.iter().any(|&i| tree.nearest(&seg[i]).1.sqrt() < 0.05) {
+            pts.extend(c.iter().map(|&i| seg[i]));
+        }
+    }
+    if pts.len() < 100 {
+        return None;
+    }
+    let (down, _) = pcseg::filters::voxel_grid(&pts, 0.03, 1).ok()?;
+    (down.len() >= 100).then_some(down)
 }
 
 /// The object's part of a rescan: points above the ground (`ground` + 15 cm) within 1.3 m
@@ -1141,6 +1321,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         faults: Vec::new(),
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
+        rebuild_cloud: cfg.rebuild_cloud,
         grasp_hull_to_ground: cfg.grasp_hull_to_ground,
         unwind: cfg.unwind_tool,
         carry_check: cfg.carry_check,
@@ -1275,9 +1456,28 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         s.stage_seconds = timer.seconds.clone();
     }
 
+    // ---- a first look at every object where it lies
+    if cfg.initial_look {
+        let mut looked = 0;
+        for &(id, _) in &order {
+            m.progress.show("map", 0, "first look");
+            if let Ok(Some(_)) = m.initial_look(id, &mut timer) {
+                looked += 1;
+            }
+        }
+        report.notes.push(format!(
+            "first look: {looked} of {} object clouds cleaned and completed by a rescan",
+            order.len()
+        ));
+    }
+
     // ---- rounds
     let sets = [field_slots(), cfg.target_positions()];
+    // the robot's current claim per object (its last realignment accepted), and whether
+    // every realignment of it was accepted (session 13's strict count, for the notes)
     let mut tracked: Vec<bool> = vec![true; order.len()];
+    let mut every_round: Vec<bool> = vec![true; order.len()];
+    let mut second_looks = (0usize, 0usize);
     let mut moves_ok: Vec<usize> = vec![0; order.len()];
     let mut devs: Vec<Vec<f64>> = vec![Vec::new(); order.len()];
     let mut step = 0;
@@ -1312,6 +1512,18 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             taken.push(slot);
             let mut rec = std::mem::take(&mut report.stones[k]);
             let mut st = StageTimer::default();
+            // a stone whose last realignment was rejected: look at it again where the
+            // robot believes it is before planning a grasp on that belief
+            if !tracked[j] {
+                m.progress.show("relocate", step, "second look");
+                if let Ok(g) = m.look_again(id, &mut st) {
+                    second_looks.0 += 1;
+                    if g {
+                        second_looks.1 += 1;
+                        tracked[j] = true;
+                    }
+                }
+            }
             let res = m.move_object(id, set[slot], &mut rec, &mut st);
             for (key, v) in st.seconds {
                 *rec.stage_seconds.entry(key).or_default() += v;
@@ -1323,7 +1535,10 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
                     } else {
                         taken.retain(|&s| s != slot);
                     }
-                    tracked[j] &= e.tracked;
+                    if let Some(t) = e.tracked {
+                        tracked[j] = t;
+                        every_round[j] &= t;
+                    }
                     if let Some(d) = e.deviation {
                         devs[j].push(d);
                     }
@@ -1331,6 +1546,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
                 Err(e) => {
                     rec.reason = Some(format!("round {}: {e}", round + 1));
                     tracked[j] = false;
+                    every_round[j] = false;
                 }
             }
             rec.status = if moves_ok[j] == round + 1 {
@@ -1382,6 +1598,26 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         })
         .fold(0.0, f64::max);
     report.max_settle_displacement_m = max_disp;
+    // evaluation note (truth): which stones still moved, from where to where
+    for (l, b) in truth.iter().zip(&before) {
+        if let Ok(a) = m.world.site.stone_pose(l.stone) {
+            let d = (a.translation.vector - b.translation.vector).norm();
+            if d > 0.01 {
+                let (p, q) = (b.translation.vector, a.translation.vector);
+                report.notes.push(format!(
+                    "final settle (truth): {} moved {d:.3} m, ({:.2}, {:.2}, {:.2}) -> ({:.2}, {:.2}, {:.2}), turned {:.1} deg",
+                    l.name,
+                    p.x,
+                    p.y,
+                    p.z,
+                    q.x,
+                    q.y,
+                    q.z,
+                    (a.rotation * b.rotation.inverse()).angle().to_degrees()
+                ));
+            }
+        }
+    }
     if let Err(e) = mission_sim::carry::check_speeds(&m.world.site, None, 10.0) {
         m.faults.push(format!("final settle: {e}"));
     }
@@ -1395,6 +1631,14 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         "simplified: the gripper body is a sensor (never pushes stones); a carried stone is kinematic; HEAP's base and legs are not bodies in the site".into(),
     );
     report.objects_tracked = Some(tracked.iter().filter(|t| **t).count());
+    report.notes.push(format!(
+        "objects_tracked: {} of {} with their last realignment accepted; {} with every realignment accepted; second looks at lost objects: {} ({} accepted)",
+        tracked.iter().filter(|t| **t).count(),
+        tracked.len(),
+        every_round.iter().filter(|t| **t).count(),
+        second_looks.0,
+        second_looks.1
+    ));
     report.complete = true;
     report.wall_clock_s = t_start.elapsed().as_secs_f64();
     report.aggregate();
@@ -1444,4 +1688,63 @@ pub fn summary(r: &Report) -> String {
         ("wall clock".to_string(), format!("{:.0} s", r.wall_clock_s)),
     ];
     summary_table(&rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A patch of the plane x = `x`, 1 m × 1 m about (y, z) = (0, 1), on a 2 cm grid.
+    fn patch(x: f64, dy: f64) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        for i in 0..50 {
+            for k in 0..50 {
+                v.push(Point3::new(
+                    x,
+                    dy - 0.5 + 0.02 * i as f64,
+                    0.5 + 0.02 * k as f64,
+                ));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn rebuilt_cloud_drops_points_in_seen_free_space_and_keeps_touching_scan_parts() {
+        // the scanner at the origin sees a face at x = 5; the stored cloud holds that face
+        // plus stray points at x = 4 in front of it, where the beams passed
+        let origin = Point3::origin();
+        let face = patch(5.0, 0.0);
+        let rays: Vec<mission_sim::field::ScanRays> = vec![(origin, face.clone())];
+        let mut fitted: Vec<Point3<f64>> = face.iter().step_by(3).copied().collect();
+        // (well inside the face's cone of rays)
+        let stray: Vec<Point3<f64>> = (0..30)
+            .map(|i| Point3::new(4.0, -0.3 + 0.02 * i as f64, 0.7 + 0.01 * i as f64))
+            .collect();
+        fitted.extend(&stray);
+        let mask = free_space_mask(&rays, &fitted, 0.5f64.to_radians(), 0.05);
+        assert_eq!(mask.iter().filter(|b| **b).count(), stray.len());
+        assert!(mask[..fitted.len() - stray.len()].iter().all(|b| !*b));
+        // the rescan's part: the seen face extended by a strip the cloud never held, and a
+        // separate blob 1 m away that does not touch the cloud
+        let mut seg = face.clone();
+        seg.extend(patch(5.0, 0.9).into_iter().filter(|p| p.y > 0.5));
+        let blob: Vec<Point3<f64>> = patch(5.0, 2.5).into_iter().step_by(7).collect();
+        seg.extend(&blob);
+        let out = rebuilt_cloud(&fitted, &seg, &rays).expect("enough points");
+        assert!(
+            out.iter().all(|p| (p.x - 5.0).abs() < 1e-9),
+            "stray points left"
+        );
+        assert!(
+            out.iter().any(|p| p.y > 1.2),
+            "the new strip was not merged"
+        );
+        assert!(
+            out.iter().all(|p| p.y < 1.5),
+            "the separate blob was merged"
+        );
+        // on a 3 cm grid: fewer points than the 2 cm input of the same area
+        assert!(out.len() < seg.len() - blob.len());
+    }
 }

@@ -17,7 +17,8 @@ use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
 [--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet] [--no-carry-check] \
 [--carry-clearance M] [--no-unwind] [--first-touch-normal] \
-[--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release]";
+[--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release] [--no-rebuild-cloud] \
+[--first-look]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -54,6 +55,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-unwind" => cfg.unwind_tool = false,
             "--inhand-relocalize" => cfg.inhand_relocalize = true,
             "--drop-release" => cfg.lower_to_contact = false,
+            "--no-rebuild-cloud" => cfg.rebuild_cloud = false,
+            "--first-look" => cfg.initial_look = true,
             "--first-touch-normal" => cfg.first_touch_normal = true,
             "--grasp-hull" => {
                 cfg.grasp_hull_to_ground = match cli.raw_value()? {
