@@ -8,7 +8,8 @@
 //! WALL_MISSION_DUMP_PLAN=/tmp/dumps WALL_MISSION_DUMP_PLAN_ALL=1 \
 //!     cargo run --release -p wall_mission -- --stones 12
 //! cargo run --release -p wall_mission --example plan_sequence -- /tmp/dumps/plan-000.json \
-//!     [--variants recon,truth] [--max N] [--planner key=value,...]
+//!     [--variants recon,truth] [--max N] [--planner key=value,...] [--scans DIR]
+//!     [--max-unmeasured-support F] [--support-replans N] [--unmeasured-support-anywhere]
 //! ```
 //!
 //! Variants: `recon` (the mission's inputs), `truth` (true meshes, placed ones at their
@@ -28,7 +29,9 @@
 //! checked against the truth: the true meshes of the stones planned so far, at their
 //! planned poses, are settled for 2 s in the planner's physics (`settle_wall`) and the new
 //! stone's displacement is printed ("truth at plan"), i.e. would the real stone stay where
-//! the reconstruction was planned to rest.
+//! the reconstruction was planned to rest. With it, "contact:" gives the reconstruction's
+//! error where it touches its support at the plan (`contact_error`); with `--scans DIR` (the
+//! same mission's `WALL_MISSION_DUMP_SCAN` folder) it also says what made that surface.
 //!
 //! The truth is used here for measurement only; the mission never plans on it.
 
@@ -59,6 +62,8 @@ fn main() {
         .split(',')
         .map(str::to_string)
         .collect();
+    // spin scans of the same mission (`WALL_MISSION_DUMP_SCAN`), for the contact check
+    let scans = opt("--scans");
     let max_calls: usize = opt("--max")
         .and_then(|s| s.parse().ok())
         .unwrap_or(usize::MAX);
@@ -190,6 +195,23 @@ fn main() {
         cfg.rest_speed,
         cfg.settle_time
     );
+    // the spin scans by dump stone (`--scans`), for the contact check and the rule below
+    let frames: Vec<Option<ScanFrame>> = dump
+        .stones
+        .iter()
+        .map(|d| {
+            let dir = scans.as_deref()?;
+            scan_frame(dir, &d.id, d.truth.as_ref()?)
+        })
+        .collect();
+    // `--max-unmeasured-support F`: the mission's rule of the same name (needs `--scans`)
+    let max_unmeasured: Option<f64> = opt("--max-unmeasured-support").and_then(|s| s.parse().ok());
+    // `--unmeasured-support-anywhere`: count the unseen bottom too (default: only within
+    // 0.2 m of the gripper boxes, the mission's default)
+    let near_gripper = (!args.iter().any(|a| a == "--unmeasured-support-anywhere")).then_some(0.2);
+    let support_replans: usize = opt("--support-replans")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(2);
     for v in &variants {
         let inputs = match v.as_str() {
             "recon" | "recon-flat" => ReplayInputs::default(),
@@ -249,17 +271,84 @@ fn main() {
             calls += 1;
             let ws: Vec<WallStone> = inventory.iter().map(|(s, _)| s.clone()).collect();
             let t = Instant::now();
-            let plan = match plan_next_stone(&target, &as_built, &ws, &cfg, &mut ports) {
+            let mut plan = match plan_next_stone(&target, &as_built, &ws, &cfg, &mut ports) {
                 Ok(p) => p,
                 Err(e) => {
                     stop = format!("planner error: {e}");
                     break;
                 }
             };
+            // the mission's `max_unmeasured_support` rule: index map into `inventory`
+            let mut map: Vec<usize> = (0..inventory.len()).collect();
+            if let Some(max_f) = max_unmeasured {
+                let mut first: Option<(drystone_planner::wall::WallPlan, Vec<usize>)> = None;
+                let mut excluded: Vec<usize> = Vec::new();
+                loop {
+                    let verdict = plan
+                        .stone
+                        .filter(|_| plan.status == WallPlanStatus::Planned)
+                        .and_then(|i| map.get(i).copied())
+                        .and_then(|j| {
+                            let (st, k) = &inventory[j];
+                            let f = frames.get(*k)?.as_ref()?;
+                            wall_mission::unmeasured_support(
+                                &st.mesh().vertices,
+                                &f.measured,
+                                &plan.t_world_stone,
+                                &as_built,
+                                0.02,
+                                0.06,
+                                near_gripper.map(|n| (&f.boxes[..], n)),
+                            )
+                            .ok()
+                            .map(|c| (j, c))
+                        });
+                    let Some((j, c)) = verdict.filter(|(_, c)| c.unmeasured_fraction() > max_f)
+                    else {
+                        if plan.status != WallPlanStatus::Planned
+                            && let Some((p0, m0)) = first.take()
+                        {
+                            plan = p0;
+                            map = m0;
+                        }
+                        break;
+                    };
+                    println!(
+                        "{v}: call {calls}: {} set aside ({} of {} contact samples unmeasured)",
+                        inventory[j].0.id, c.unmeasured, c.contact
+                    );
+                    excluded.push(j);
+                    let m: Vec<usize> = (0..inventory.len())
+                        .filter(|i| !excluded.contains(i))
+                        .collect();
+                    if excluded.len() > support_replans || m.is_empty() {
+                        if let Some((p0, m0)) = first.take() {
+                            plan = p0;
+                            map = m0;
+                        }
+                        break;
+                    }
+                    let sub: Vec<WallStone> = m.iter().map(|&i| inventory[i].0.clone()).collect();
+                    let Ok(next) = plan_next_stone(&target, &as_built, &sub, &cfg, &mut ports)
+                    else {
+                        if let Some((p0, m0)) = first.take() {
+                            plan = p0;
+                            map = m0;
+                        }
+                        break;
+                    };
+                    let prev = std::mem::replace(&mut plan, next);
+                    let prev_map = std::mem::replace(&mut map, m);
+                    if first.is_none() {
+                        first = Some((prev, prev_map));
+                    }
+                }
+            }
             let secs = t.elapsed().as_secs_f64();
             let chosen = plan
                 .stone
-                .filter(|_| plan.status == WallPlanStatus::Planned);
+                .filter(|_| plan.status == WallPlanStatus::Planned)
+                .and_then(|i| map.get(i).copied());
             let Some(idx) = chosen else {
                 stop = format!(
                     "no solution: {} [{}]",
@@ -295,6 +384,32 @@ fn main() {
                         st.max_displacement
                     ));
                 }
+                let scan = frames.get(k).and_then(Option::as_ref);
+                for (label, region) in [("anywhere", None), ("near gripper", Some(0.2))] {
+                    if let Some(c) = scan.and_then(|f| {
+                        wall_mission::unmeasured_support(
+                            &stone.mesh().vertices,
+                            &f.measured,
+                            &plan.t_world_stone,
+                            &as_built,
+                            0.02,
+                            0.06,
+                            region.map(|n| (&f.boxes[..], n)),
+                        )
+                        .ok()
+                    }) {
+                        line.push_str(&format!(
+                            "; support unmeasured {label} {} of {} ({:.2})",
+                            c.unmeasured,
+                            c.contact,
+                            c.unmeasured_fraction()
+                        ));
+                    }
+                }
+                line.push_str(&format!(
+                    "; {}",
+                    contact_error(&stone, tw, &plan.t_world_stone, &as_built, scan)
+                ));
             }
             // session 14: the planned wall itself (these meshes, this terrain) settled for
             // 2 s in the planner's physics: per stone its move (mm) and how far its lowest
@@ -360,4 +475,210 @@ fn main() {
             t0.elapsed().as_secs_f64()
         );
     }
+}
+
+/// One inventory stone's spin scan (`WALL_MISSION_DUMP_SCAN` file `scan-NNN.json` of
+/// `invNNN`): the scan and the gripper boxes in the model frame (the TCP frame of the spin
+/// scan shifted by the reconstruction's CoM, found from the dumped true mesh, which is in
+/// both frames).
+struct ScanFrame {
+    tree: icp_slam::PointTree,
+    boxes: Vec<(nalgebra::Point3<f64>, nalgebra::Point3<f64>)>,
+    hull: Vec<(nalgebra::Vector3<f64>, f64)>,
+    /// The scan thinned to 3 cm (the mission's `InventoryStone::measured`).
+    measured: Vec<nalgebra::Point3<f64>>,
+}
+
+fn scan_frame(
+    dir: &str,
+    id: &str,
+    truth_model: &wall_mission::replay::DumpMesh,
+) -> Option<ScanFrame> {
+    let n: usize = id.strip_prefix("inv")?.parse().ok()?;
+    let text = std::fs::read_to_string(format!("{dir}/scan-{n:03}.json")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let t_tcp = wall_mission::points_from_json(&v["truth_tcp"]["vertices"]);
+    let t_model = truth_model.points();
+    // model = TCP − CoM: a pure shift
+    let shift = t_model.first()? - t_tcp.first()?;
+    let cloud: Vec<_> = wall_mission::points_from_json(&v["points"])
+        .iter()
+        .map(|p| p + shift)
+        .collect();
+    let boxes = v["gripper_boxes_tcp"]
+        .as_array()?
+        .iter()
+        .filter_map(|b| {
+            let c = wall_mission::points_from_json(b);
+            if c.len() != 8 {
+                return None;
+            }
+            let (lo, hi) = mission_sim::sensors::corner_bounds(&c);
+            Some((lo + shift, hi + shift))
+        })
+        .collect();
+    Some(ScanFrame {
+        measured: pcseg::filters::voxel_grid(&cloud, 0.03, 1).ok()?.0,
+        hull: wall_mission::hull_halfspaces(&cloud).ok()?,
+        tree: icp_slam::PointTree::new(&cloud).ok()?,
+        boxes,
+    })
+}
+
+/// Signed distance of `p` from a convex hull given by its face planes (positive outside;
+/// exact inside, a lower bound outside).
+fn hull_offset(planes: &[(nalgebra::Vector3<f64>, f64)], p: &nalgebra::Point3<f64>) -> f64 {
+    planes
+        .iter()
+        .map(|(n, d)| n.dot(&p.coords) - d)
+        .fold(f64::NEG_INFINITY, f64::max)
+}
+
+/// The recon-vs-truth error where the planned stone touches its support: samples of the
+/// reconstruction's hull (what the planner's physics simulates) that lie within 2 cm of the
+/// terrain map or of another placed stone's hull, their offset from the true stone's hull at
+/// the same pose (positive: the reconstruction reaches past the true stone, which then
+/// hangs or tips), and for the ones more than 2 cm out, what made that surface: the scan
+/// (a point within 6 cm), the hole fill under the gripper (within 0.2 m of a gripper box),
+/// the scan-hull clip (on a face of the scan's hull) or another gap.
+fn contact_error(
+    recon: &WallStone,
+    truth: &WallStone,
+    t: &nalgebra::Isometry3<f64>,
+    as_built: &AsBuilt,
+    scan: Option<&ScanFrame>,
+) -> String {
+    use mission_sim::mesh::Mesh;
+    let hull = |s: &WallStone| Mesh::convex_hull(&s.mesh().vertices).ok();
+    let (Some(rh), Some(th)) = (hull(recon), hull(truth)) else {
+        return "contact: no hull".into();
+    };
+    let Ok(tplanes) = wall_mission::hull_halfspaces(&th.vertices) else {
+        return "contact: no truth planes".into();
+    };
+    let others: Vec<Vec<(nalgebra::Vector3<f64>, f64)>> = as_built
+        .placed
+        .iter()
+        .filter_map(|p| {
+            let w: Vec<_> = p
+                .stone
+                .mesh()
+                .vertices
+                .iter()
+                .map(|v| p.t_world_stone * v)
+                .collect();
+            wall_mission::hull_halfspaces(&w).ok()
+        })
+        .collect();
+    let samples = mission_sim::field::sample_surface(&rh, 0.02);
+    let (mut n_contact, mut worst, mut sum) = (0usize, f64::NEG_INFINITY, 0.0);
+    let mut kinds = [0usize; 4]; // scan, fill, clip, gap
+    let mut lowest_r = f64::INFINITY;
+    for p in &samples {
+        let w = t * p;
+        lowest_r = lowest_r.min(w.z - as_built.terrain.height_at(w.x, w.y));
+        let ground = w.z - as_built.terrain.height_at(w.x, w.y) < 0.02;
+        let stone = others.iter().any(|pl| hull_offset(pl, &w) < 0.02);
+        if !(ground || stone) {
+            continue;
+        }
+        n_contact += 1;
+        let off = hull_offset(&tplanes, p);
+        worst = worst.max(off);
+        sum += off;
+        if off > 0.02
+            && let Some(s) = scan
+        {
+            let k = if s.tree.nearest(p).1.sqrt() < 0.06 {
+                0
+            } else if s
+                .boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - 0.2 && p[k] <= hi[k] + 0.2))
+            {
+                1
+            } else if hull_offset(&s.hull, p) > -0.005 {
+                2
+            } else {
+                3
+            };
+            kinds[k] += 1;
+        }
+    }
+    let lowest_t = truth
+        .mesh()
+        .vertices
+        .iter()
+        .map(|v| {
+            let w = t * v;
+            w.z - as_built.terrain.height_at(w.x, w.y)
+        })
+        .fold(f64::INFINITY, f64::min);
+    // the other way: the true stone where it sinks into the map or a neighbour (the recon
+    // was too small there); the deepest such sample, and where it is in the spin scan
+    let Ok(rplanes) = wall_mission::hull_halfspaces(&rh.vertices) else {
+        return "contact: no recon planes".into();
+    };
+    let (tmin, tmax) = th
+        .vertices
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+            (a.min(p.x), b.max(p.x))
+        });
+    let mut sink: Option<(f64, f64, nalgebra::Point3<f64>)> = None; // (depth, past recon, p)
+    let mut n_sink = 0usize;
+    for p in mission_sim::field::sample_surface(&th, 0.02) {
+        let w = t * p;
+        let depth = (as_built.terrain.height_at(w.x, w.y) - w.z).max(
+            others
+                .iter()
+                .map(|pl| -hull_offset(pl, &w))
+                .fold(f64::NEG_INFINITY, f64::max),
+        );
+        if depth > 0.01 {
+            n_sink += 1;
+            if sink.is_none_or(|s| depth > s.0) {
+                sink = Some((depth, hull_offset(&rplanes, &p), p));
+            }
+        }
+    }
+    let sink_s = match sink {
+        None => "none".to_string(),
+        Some((d, past, p)) => {
+            let at = scan.map_or_else(String::new, |s| {
+                let gd = s
+                    .boxes
+                    .iter()
+                    .map(|(lo, hi)| {
+                        (0..3)
+                            .map(|k| (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0).powi(2))
+                            .sum::<f64>()
+                            .sqrt()
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                format!(
+                    ", nearest scan point {:.3} m, gripper box {:.3} m, scan hull {:+.3} m",
+                    s.tree.nearest(&p).1.sqrt(),
+                    gd,
+                    hull_offset(&s.hull, &p)
+                )
+            });
+            format!(
+                "{n_sink} samples, deepest {d:.3} m, {past:+.3} m past the recon hull, at tool-axis fraction {:.2} (0 bottom, 1 top as held){at}",
+                (p.x - tmin) / (tmax - tmin).max(1e-9)
+            )
+        }
+    };
+    format!(
+        "contact: {n_contact} of {} recon-hull samples, recon past truth max {:.3} m mean {:+.3} m; of > 2 cm: scan {} fill {} clip {} gap {}; lowest above map recon {:+.3} truth {:+.3} m; truth sinks: {sink_s}",
+        samples.len(),
+        worst,
+        sum / n_contact.max(1) as f64,
+        kinds[0],
+        kinds[1],
+        kinds[2],
+        kinds[3],
+        lowest_r,
+        lowest_t
+    )
 }

@@ -161,6 +161,21 @@ pub struct WallMissionConfig {
     /// the implicit surface as it comes, which bulged up to 15 cm past the scan's hull
     /// where the scan has gaps (dev seeds 4–6).
     pub recon_clip_to_scan_hull: bool,
+    /// (session 14) Largest share of a planned pose's support that may rest on surface the
+    /// spin scan never measured ([`unmeasured_support`]: reconstruction-hull samples within
+    /// 2 cm of the terrain map or a placed stone, farther than 6 cm from every scan point,
+    /// i.e. the hole fill under the jaws or the hull clip across an unseen bottom). A plan
+    /// above it is set aside and the planner asked again without that stone (at most
+    /// [`WallMissionConfig::support_replans`] times; then the first plan is taken). `None`
+    /// = no check (sessions 1–13).
+    pub max_unmeasured_support: Option<f64>,
+    /// Planner calls spent per build step on plans that fail
+    /// [`WallMissionConfig::max_unmeasured_support`].
+    pub support_replans: usize,
+    /// Count only unmeasured support within this distance (m) of the gripper's boxes (the
+    /// hole fill under the jaws) in [`WallMissionConfig::max_unmeasured_support`]; `None` =
+    /// everywhere (the unseen bottom too).
+    pub unmeasured_support_near_gripper: Option<f64>,
     /// Lay the stock field out on the fixed rings of sessions 1–7 (slots 1.6 m apart on
     /// rings 1.1 m apart, whatever the stones' sizes; neighbours touch and segment as one).
     /// Off (default) = [`stock_layout`] with [`WallMissionConfig::stock_gap`].
@@ -234,6 +249,9 @@ impl Default for WallMissionConfig {
             planner_final_check_absolute: true,
             fill_gripper_holes: true,
             recon_clip_to_scan_hull: true,
+            max_unmeasured_support: None,
+            support_replans: 2,
+            unmeasured_support_near_gripper: Some(0.2),
             stock_rings: false,
             stock_gap: 0.5,
             flip_grasp_port: true,
@@ -443,6 +461,12 @@ pub struct InventoryStone {
     /// simulated stone's own frame, taken from the simulator's truth when the stone joined
     /// the inventory (`None` until then).
     pub truth_stone_model: Option<Isometry3<f64>>,
+    /// The spin scan in the model frame, thinned to 3 cm (what of the surface was measured;
+    /// [`unmeasured_support`]); empty for stones without one.
+    pub measured: Vec<Point3<f64>>,
+    /// The gripper's boxes during the spin scan (axis-aligned bounds, model frame): where
+    /// the hole fill is ([`unmeasured_support`]'s region).
+    pub gripper_boxes_model: Vec<AxisBox>,
 }
 
 /// Ports of the wall planner: pcseg's FPFH-style descriptors are not exposed as a
@@ -971,6 +995,83 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             ports.align_calls = 0;
             ports.align_seconds = 0.0;
         }
+        // session 14: a plan whose support is mostly unmeasured surface is set aside and
+        // the planner asked again without that stone (`max_unmeasured_support`)
+        let mut plan = plan;
+        let mut plan_map: Vec<usize> = (0..inventory.len()).collect();
+        let mut replan_s = 0.0;
+        if let Some(max_f) = cfg.max_unmeasured_support {
+            let mut first = None;
+            let mut excluded: Vec<usize> = Vec::new();
+            loop {
+                let verdict = match &plan {
+                    Ok(p) if p.status == WallPlanStatus::Planned => {
+                        p.stone.and_then(|i| plan_map.get(i)).and_then(|&k| {
+                            let s = &inventory[k];
+                            unmeasured_support(
+                                &s.wall_stone.mesh().vertices,
+                                &s.measured,
+                                &p.t_world_stone,
+                                &as_built,
+                                0.02,
+                                0.06,
+                                cfg.unmeasured_support_near_gripper
+                                    .map(|near| (&s.gripper_boxes_model[..], near)),
+                            )
+                            .ok()
+                            .map(|c| (k, c))
+                        })
+                    }
+                    _ => None,
+                };
+                let Some((k, c)) = verdict.filter(|(_, c)| c.unmeasured_fraction() > max_f) else {
+                    if !matches!(&plan, Ok(p) if p.status == WallPlanStatus::Planned)
+                        && let Some((p0, m0)) = first.take()
+                    {
+                        // the replan found nothing: the first plan after all
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                };
+                progress.note(&format!(
+                    "planner: inv{} planned on {} of {} contact samples unmeasured ({:.0} %); set aside",
+                    inventory[k].id,
+                    c.unmeasured,
+                    c.contact,
+                    100.0 * c.unmeasured_fraction()
+                ));
+                if excluded.len() >= cfg.support_replans {
+                    if let Some((p0, m0)) = first.take() {
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                }
+                excluded.push(k);
+                let map: Vec<usize> = (0..inventory.len())
+                    .filter(|i| !excluded.contains(i))
+                    .collect();
+                if map.is_empty() {
+                    if let Some((p0, m0)) = first.take() {
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                }
+                let subset: Vec<WallStone> = map.iter().map(|&i| stones[i].clone()).collect();
+                let t_re = Instant::now();
+                let next = plan_next_stone(&target, &as_built, &subset, &wcfg, &mut ports);
+                replan_s += t_re.elapsed().as_secs_f64();
+                let prev = std::mem::replace(&mut plan, next);
+                if first.is_none() {
+                    first = Some((prev, std::mem::replace(&mut plan_map, map)));
+                } else {
+                    plan_map = map;
+                }
+            }
+        }
+        let plan_s = plan_s + replan_s;
         let plan = match plan {
             Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
             Ok(p) => {
@@ -994,7 +1095,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 break;
             }
         };
-        let idx = plan.stone.unwrap_or(0);
+        let idx = plan_map.get(plan.stone.unwrap_or(0)).copied().unwrap_or(0);
         let mut inv = inventory.remove(idx);
         let ri = inv.record;
         let mut rec = std::mem::take(&mut report.stones[ri]);
@@ -1950,6 +2051,16 @@ fn inventory_stone(
         // the model frame is the reconstruction's CoM in the TCP frame of the spin scan
         truth_stone_model: truth_tcp_stone
             .map(|t| t.inverse() * Isometry3::from(Translation3::from(mass.com.coords))),
+        measured: pcseg::filters::voxel_grid(&cloud, 0.03, 1)
+            .map(|(p, _)| p.iter().map(|q| q - mass.com.coords).collect())
+            .unwrap_or_default(),
+        gripper_boxes_model: boxes
+            .iter()
+            .map(|b| {
+                let (lo, hi) = mission_sim::sensors::corner_bounds(b);
+                (lo - mass.com.coords, hi - mass.com.coords)
+            })
+            .collect(),
     }))
 }
 
@@ -2165,6 +2276,102 @@ pub fn reconstruct_with(
     let mp = pcseg::recon::mass_properties(&r.mesh, DENSITY).map_err(|e| e.to_string())?;
     let mesh = Mesh::new(r.mesh.vertices, r.mesh.triangles).map_err(|e| e.to_string())?;
     Ok((mesh, mp))
+}
+
+/// An axis-aligned box as its (lowest, highest) corners.
+pub type AxisBox = (Point3<f64>, Point3<f64>);
+
+/// How much of a planned pose's support rests on unmeasured surface (session 14).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupportCheck {
+    /// Samples (2 cm apart) of the stone's convex hull, the solid the planner simulates.
+    pub samples: usize,
+    /// Of them, the ones within `touch` of the terrain map or a placed stone's hull.
+    pub contact: usize,
+    /// Of the contact samples, the ones farther than `measured_radius` from every
+    /// measured point.
+    pub unmeasured: usize,
+}
+
+impl SupportCheck {
+    /// `unmeasured / contact` (0 without contact).
+    pub fn unmeasured_fraction(&self) -> f64 {
+        if self.contact == 0 {
+            0.0
+        } else {
+            self.unmeasured as f64 / self.contact as f64
+        }
+    }
+}
+
+/// Where a stone planned at `t_world_stone` touches its support (the terrain map and the
+/// placed stones of `as_built`), is that surface measured? `mesh` is the planner's mesh of
+/// the stone and `measured` the spin-scan points, both in the model frame. A contact
+/// sample farther than `measured_radius` from every measured point lies on what the
+/// reconstruction assumed: the hole fill under the jaws or the clip across an unseen
+/// bottom, where the true stone can reach farther (session 14, dev dumps of seeds 4–6: at
+/// the plans whose true stone sank into the map, it reached 6–19 cm past the
+/// reconstruction under the jaws but at most 2.5 cm past it across the unseen bottom).
+/// With `region = Some((boxes, near))` (axis-aligned boxes in the model frame, e.g. the
+/// gripper's) only unmeasured samples within `near` of a box are counted as unmeasured.
+/// Only the robot's own data is read.
+///
+/// # Errors
+/// No convex hull of `mesh`, or no measured points.
+pub fn unmeasured_support(
+    mesh: &[Point3<f64>],
+    measured: &[Point3<f64>],
+    t_world_stone: &Isometry3<f64>,
+    as_built: &AsBuilt,
+    touch: f64,
+    measured_radius: f64,
+    region: Option<(&[AxisBox], f64)>,
+) -> Result<SupportCheck, String> {
+    let hull = Mesh::convex_hull(mesh).map_err(|e| format!("stone hull: {e}"))?;
+    let tree = icp_slam::PointTree::new(measured).map_err(|e| format!("measured points: {e}"))?;
+    let placed: Vec<Vec<(Vector3<f64>, f64)>> = as_built
+        .placed
+        .iter()
+        .filter_map(|p| {
+            let w: Vec<Point3<f64>> = p
+                .stone
+                .mesh()
+                .vertices
+                .iter()
+                .map(|v| p.t_world_stone * v)
+                .collect();
+            hull_halfspaces(&w).ok()
+        })
+        .collect();
+    let outside = |planes: &[(Vector3<f64>, f64)], p: &Point3<f64>| {
+        planes
+            .iter()
+            .map(|(n, d)| n.dot(&p.coords) - d)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let samples = sample_surface(&hull, 0.02);
+    let mut check = SupportCheck {
+        samples: samples.len(),
+        contact: 0,
+        unmeasured: 0,
+    };
+    for p in &samples {
+        let w = t_world_stone * p;
+        let on_ground = w.z - as_built.terrain.height_at(w.x, w.y) < touch;
+        if !(on_ground || placed.iter().any(|pl| outside(pl, &w) < touch)) {
+            continue;
+        }
+        check.contact += 1;
+        let in_region = region.is_none_or(|(boxes, near)| {
+            boxes
+                .iter()
+                .any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - near && p[k] <= hi[k] + near))
+        });
+        if in_region && tree.nearest(p).1.sqrt() > measured_radius {
+            check.unmeasured += 1;
+        }
+    }
+    Ok(check)
 }
 
 /// The faces of the convex hull of `cloud` as half-spaces `(n, d)` (`n · x ≤ d` inside,

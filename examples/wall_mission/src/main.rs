@@ -68,6 +68,12 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
                 cfg.pick_rules.edge_squeeze_margin = Some(deg.to_radians());
             }
             "--no-edge-rule" => cfg.pick_rules.edge_squeeze_margin = None,
+            "--max-unmeasured-support" => {
+                let f: f64 = cli.value()?;
+                cfg.max_unmeasured_support = (f < 1.0).then_some(f);
+            }
+            "--support-replans" => cfg.support_replans = cli.value()?,
+            "--unmeasured-support-anywhere" => cfg.unmeasured_support_near_gripper = None,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

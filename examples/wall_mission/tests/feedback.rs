@@ -78,3 +78,111 @@ fn hole_fill_closes_only_the_hole_next_to_the_gripper() {
     assert!(gripper_hole_fill(&cloud, &[], 0.04, 0.04, 0.2).is_empty());
     assert!(gripper_hole_fill(&cloud, &[jaw], f64::NAN, 0.04, 0.2).is_empty());
 }
+
+/// Session 14: the support check says whether a planned pose rests on measured surface.
+#[test]
+fn unmeasured_support_counts_contacts_far_from_the_scan() {
+    use drystone_planner::wall::{AsBuilt, PlacedWallStone, WallStone};
+    use wall_mission::unmeasured_support;
+    // a 1 m cube (model frame at its centre) resting on flat ground at z = 0
+    let cube = mission_sim::mesh::Mesh::cuboid(Vector3::new(0.5, 0.5, 0.5));
+    let all = mission_sim::field::sample_surface(&cube, 0.03);
+    // a scan that saw the sides and the top but not the bottom face (z = −0.5)
+    let no_bottom: Vec<Point3<f64>> = all.iter().filter(|p| p.z > -0.45).copied().collect();
+    let map = ElevationMap::flat(-3.0, -3.0, 3.0, 3.0, 0.2, 0.0).expect("flat map");
+    let ground = AsBuilt {
+        terrain: map.clone(),
+        placed: Vec::new(),
+    };
+    let t = Isometry3::translation(0.0, 0.0, 0.5);
+    let seen =
+        unmeasured_support(&cube.vertices, &all, &t, &ground, 0.02, 0.06, None).expect("check");
+    assert!(seen.contact > 100, "{seen:?}");
+    assert_eq!(seen.unmeasured, 0, "{seen:?}");
+    let blind = unmeasured_support(&cube.vertices, &no_bottom, &t, &ground, 0.02, 0.06, None)
+        .expect("check");
+    assert_eq!(blind.contact, seen.contact);
+    // the bottom's rim lies within 6 cm of the seen sides; its inside does not
+    assert!(blind.unmeasured_fraction() > 0.6, "{blind:?}");
+    // turned over (bottom face up), it rests on its measured top: no unmeasured contact
+    let flipped = Isometry3::from_parts(
+        nalgebra::Translation3::new(0.0, 0.0, 0.5),
+        nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    );
+    let top = unmeasured_support(
+        &cube.vertices,
+        &no_bottom,
+        &flipped,
+        &ground,
+        0.02,
+        0.06,
+        None,
+    )
+    .expect("check");
+    assert_eq!(top.unmeasured, 0, "{top:?}");
+    // lifted 0.1 m off the ground: no contact at all
+    let up = Isometry3::translation(0.0, 0.0, 0.6);
+    let free = unmeasured_support(&cube.vertices, &no_bottom, &up, &ground, 0.02, 0.06, None)
+        .expect("check");
+    assert_eq!(free.contact, 0);
+    assert_eq!(free.unmeasured_fraction(), 0.0);
+    // resting on a placed stone's top (another cube below) counts as contact too
+    let below = WallStone::new(
+        "below",
+        &StoneMesh::cuboid(Vector3::new(1.0, 1.0, 1.0)),
+        2500.0,
+    )
+    .expect("stone");
+    let stacked = AsBuilt {
+        terrain: map,
+        placed: vec![PlacedWallStone {
+            stone: below,
+            t_world_stone: Isometry3::translation(0.0, 0.0, 0.5),
+        }],
+    };
+    let on_top = Isometry3::translation(0.0, 0.0, 1.5);
+    let s = unmeasured_support(
+        &cube.vertices,
+        &no_bottom,
+        &on_top,
+        &stacked,
+        0.02,
+        0.06,
+        None,
+    )
+    .expect("check");
+    assert_eq!(s.contact, blind.contact);
+    assert_eq!(s.unmeasured, blind.unmeasured);
+    // a region: only unmeasured contact within `near` of a box counts (a "jaw" box beside
+    // the bottom's +x half counts that half; one above the top counts nothing)
+    let jaw_low = [(Point3::new(0.6, -0.5, -0.6), Point3::new(0.8, 0.5, -0.4))];
+    let half = unmeasured_support(
+        &cube.vertices,
+        &no_bottom,
+        &t,
+        &ground,
+        0.02,
+        0.06,
+        Some((&jaw_low[..], 0.6)),
+    )
+    .expect("check");
+    assert!(
+        half.unmeasured > 0 && half.unmeasured < blind.unmeasured,
+        "{half:?}"
+    );
+    let jaw_high = [(Point3::new(-0.5, -0.5, 0.6), Point3::new(0.5, 0.5, 0.8))];
+    let none = unmeasured_support(
+        &cube.vertices,
+        &no_bottom,
+        &t,
+        &ground,
+        0.02,
+        0.06,
+        Some((&jaw_high[..], 0.2)),
+    )
+    .expect("check");
+    assert_eq!(none.unmeasured, 0, "{none:?}");
+    assert_eq!(none.contact, blind.contact);
+    // no measured points: an error, not a silent pass
+    assert!(unmeasured_support(&cube.vertices, &[], &t, &ground, 0.02, 0.06, None).is_err());
+}
