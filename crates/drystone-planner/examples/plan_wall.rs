@@ -41,7 +41,8 @@
 //! `--check-from-settled` / `--no-check-from-settled` (`wall_check_from_settled`, on
 //! since session 13: whole-wall checks start the neighbours where the candidate's
 //! settle left them),
-//! session 14: `--w-course-mass W` (`w_course_mass`, 0 = off), `--terrain FILE` (an elevation-map file in the wall frame, e.g.
+//! session 14: `--w-course-mass W` (`w_course_mass`, 0 = off), `--placement-check`
+//! (`placement_check`, off; stderr `placement checks N refused M` per call), `--terrain FILE` (an elevation-map file in the wall frame, e.g.
 //! fixtures/terrain/wall_seedS.json, the wall mission's ground; default: flat at z = 0),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
@@ -228,6 +229,9 @@ fn main() {
     }
     cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
     cfg.w_course_mass = arg(&args, "--w-course-mass", cfg.w_course_mass);
+    if args.iter().any(|a| a == "--placement-check") {
+        cfg.placement_check = true;
+    }
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
     }
@@ -356,6 +360,12 @@ fn main() {
             }
         };
         seconds.push(plan.seconds);
+        if cfg.placement_check {
+            eprintln!(
+                "  placement checks {} refused {}",
+                plan.stats.placement_checks, plan.stats.placement_refused
+            );
+        }
         start_sum.0 += plan.stats.start_raised;
         start_sum.1 += plan.stats.start_lowered;
         start_sum.2 = start_sum.2.max(plan.stats.start_raised_max);
@@ -735,6 +745,7 @@ fn main() {
         c.insert("min_feasible".into(), json!(cfg.min_feasible));
         c.insert("contact_start".into(), json!(cfg.contact_start));
         c.insert("w_course_mass".into(), json!(cfg.w_course_mass));
+        c.insert("placement_check".into(), json!(cfg.placement_check));
         c.insert(
             "terrain".into(),
             json!(if terrain_file.is_empty() {

@@ -535,6 +535,13 @@ pub struct WallConfig {
     /// the bottom of the goal faces ÷ the faces' height, clamped to [0, 1]. At ζ = ½ the
     /// term is ½ for every stone. Independent of `course_rule`. 0 = off (the default).
     pub w_course_mass: f64,
+    /// Placement check (session 14): with `wall_check_from_settled`, a candidate that
+    /// passed the long whole-wall check also goes through it with its neighbours at
+    /// their as-built poses (as a placement at the returned settled pose starts them)
+    /// and is refused (`CandidateOutcome::WallMoved`) if that run exceeds
+    /// `max_final_move` / `max_final_creep` (`max_wall_creep` without
+    /// `final_check_absolute`). Default off.
+    pub placement_check: bool,
 }
 
 impl Default for WallConfig {
@@ -619,6 +626,7 @@ impl Default for WallConfig {
             wall_check_first: false,
             terrain_contact_clustering: false,
             w_course_mass: 0.0,
+            placement_check: false,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -1308,6 +1316,11 @@ pub struct WallPlanStats {
     pub wall_checks: usize,
     /// Candidates put through the long whole-wall check (`final_check_time`).
     pub final_checks: usize,
+    /// Candidates that passed the long check and went through the placement check
+    /// (`WallConfig::placement_check`, session 14).
+    pub placement_checks: usize,
+    /// Of those, the ones the placement check refused.
+    pub placement_refused: usize,
     /// Unsupported fits (lowest first) sent to physics to judge their support.
     pub physics_support: usize,
     /// Rolled candidates: rest poses after a slide or roll that passed the geometric

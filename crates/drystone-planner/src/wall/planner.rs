@@ -2719,6 +2719,29 @@ fn plan_band<P: WallPorts + ?Sized>(
                         from_of(i),
                     )?;
                     stats.final_checks += 1;
+                    // session 14: the placement check, neighbours at their as-built poses
+                    let m = if cfg.placement_check
+                        && !from_of(i).is_empty()
+                        && m.moved_m <= cfg.max_final_move
+                        && m.speed_m_s <= creep
+                    {
+                        let p = whole_wall_motion_from(
+                            as_built,
+                            &long_base,
+                            s,
+                            &s.com_pose(&r.t_world_stone),
+                            &long,
+                            cfg.final_check_absolute.then_some(cfg.settle_time),
+                            &[],
+                        )?;
+                        stats.placement_checks += 1;
+                        if p.moved_m > cfg.max_final_move || p.speed_m_s > creep {
+                            stats.placement_refused += 1;
+                        }
+                        p.max(m)
+                    } else {
+                        m
+                    };
                     if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
                         stats.final_check_worst = Some((m.moved_m, m.speed_m_s));
                         pick = Some(i);
