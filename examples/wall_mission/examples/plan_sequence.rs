@@ -556,20 +556,7 @@ fn contact_error(
     let Ok(tplanes) = wall_mission::hull_halfspaces(&th.vertices) else {
         return "contact: no truth planes".into();
     };
-    let others: Vec<Vec<(nalgebra::Vector3<f64>, f64)>> = as_built
-        .placed
-        .iter()
-        .filter_map(|p| {
-            let w: Vec<_> = p
-                .stone
-                .mesh()
-                .vertices
-                .iter()
-                .map(|v| p.t_world_stone * v)
-                .collect();
-            wall_mission::hull_halfspaces(&w).ok()
-        })
-        .collect();
+    let others = wall_mission::placed_hull_halfspaces(as_built);
     let samples = mission_sim::field::sample_surface(&rh, 0.02);
     let (mut n_contact, mut worst, mut sum) = (0usize, f64::NEG_INFINITY, 0.0);
     let mut kinds = [0usize; 4]; // scan, fill, clip, gap

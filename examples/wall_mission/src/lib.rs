@@ -2329,20 +2329,7 @@ pub fn unmeasured_support(
 ) -> Result<SupportCheck, String> {
     let hull = Mesh::convex_hull(mesh).map_err(|e| format!("stone hull: {e}"))?;
     let tree = icp_slam::PointTree::new(measured).map_err(|e| format!("measured points: {e}"))?;
-    let placed: Vec<Vec<(Vector3<f64>, f64)>> = as_built
-        .placed
-        .iter()
-        .filter_map(|p| {
-            let w: Vec<Point3<f64>> = p
-                .stone
-                .mesh()
-                .vertices
-                .iter()
-                .map(|v| p.t_world_stone * v)
-                .collect();
-            hull_halfspaces(&w).ok()
-        })
-        .collect();
+    let placed = placed_hull_halfspaces(as_built);
     let outside = |planes: &[(Vector3<f64>, f64)], p: &Point3<f64>| {
         planes
             .iter()
@@ -2372,6 +2359,26 @@ pub fn unmeasured_support(
         }
     }
     Ok(check)
+}
+
+/// The half-spaces of each placed stone's convex hull in the world frame (stones whose
+/// hull fails are left out): the solids the planner's physics simulates for the as-built
+/// wall.
+pub fn placed_hull_halfspaces(as_built: &AsBuilt) -> Vec<Vec<(Vector3<f64>, f64)>> {
+    as_built
+        .placed
+        .iter()
+        .filter_map(|p| {
+            let w: Vec<Point3<f64>> = p
+                .stone
+                .mesh()
+                .vertices
+                .iter()
+                .map(|v| p.t_world_stone * v)
+                .collect();
+            hull_halfspaces(&w).ok()
+        })
+        .collect()
 }
 
 /// The faces of the convex hull of `cloud` as half-spaces `(n, d)` (`n · x ≤ d` inside,
