@@ -822,17 +822,7 @@ impl Ctx<'_> {
         let real = closing_squeeze(&t_grasp, &closing);
         let contact_error = contact_error(g, &t_grasp, &closing);
         if trace_enabled() {
-            let deg = |s: Option<Squeeze>| {
-                s.map(|s| {
-                    format!(
-                        "{:.1}/{:.1} deg, {:.2} m across",
-                        s.off[0].to_degrees(),
-                        s.off[1].to_degrees(),
-                        s.across
-                    )
-                })
-                .unwrap_or_else(|| "-".into())
-            };
+            let deg = |s: Option<Squeeze>| s.map(|s| s.to_string()).unwrap_or_else(|| "-".into());
             let inv = g.t_map_tcp_place.inverse();
             let planned: Vec<[f64; 3]> = g
                 .contacts_place
@@ -1331,17 +1321,7 @@ impl GraspTry {
             e.map(|e| format!(", contacts {e:.2} m from the planned"))
                 .unwrap_or_default()
         };
-        let sq = |s: &Option<Squeeze>| {
-            s.map(|s| {
-                format!(
-                    "{:.0}/{:.0} deg off the pads, {:.2} m apart across",
-                    s.off[0].to_degrees(),
-                    s.off[1].to_degrees(),
-                    s.across
-                )
-            })
-            .unwrap_or_else(|| "?".into())
-        };
+        let sq = |s: &Option<Squeeze>| s.map(|s| s.to_string()).unwrap_or_else(|| "?".into());
         match self {
             GraspTry::Held => "held".into(),
             GraspTry::Missed {

@@ -531,6 +531,19 @@ pub struct Squeeze {
     pub along: f64,
 }
 
+impl std::fmt::Display for Squeeze {
+    /// "L/R deg off the pads, A m across" (one decimal place of a degree, cm).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{:.1}/{:.1} deg off the pads, {:.2} m across",
+            self.off[0].to_degrees(),
+            self.off[1].to_degrees(),
+            self.across
+        )
+    }
+}
+
 impl Squeeze {
     /// The larger of the two pads' angles, rad.
     pub fn worst(&self) -> f64 {
