@@ -776,42 +776,7 @@ impl Ctx<'_> {
 
     /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
     /// the transport height is lowered step by step until IK accepts the whole path.
-    ///
-    /// When no height works from where the TCP is, the arm may be in a corner of its
-    /// workspace where the vertical lift itself is out of reach (session 14, wall mission
-    /// seed 3: a TCP left high and close to the cabin, r 3.15 m, z 2.15 m, needed the boom
-    /// beyond its limit for every later path, so 30 stones failed). The arm then first
-    /// moves straight out from the cabin (0.5 m, then 1 m, level or 0.3 m lower) and
-    /// tries the transfer again from there. If the transfer still fails, the arm stays
-    /// where that move left it, which the caller sees through the TCP pose.
     pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
-        let first = self.transfer_from_here(goal);
-        let Err(e0) = first else {
-            return Ok(());
-        };
-        let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let o = self.robot.rig.arm.yaw_origin();
-        let Some(out) =
-            Vector3::new(cur.translation.x - o.x, cur.translation.y - o.y, 0.0).try_normalize(1e-9)
-        else {
-            return Err(e0);
-        };
-        for (d, dz) in [(0.5, 0.0), (0.5, -0.3), (1.0, 0.0), (1.0, -0.3)] {
-            let step = Isometry3::from_parts(
-                Translation3::from(cur.translation.vector + out * d + Vector3::z() * dz),
-                cur.rotation,
-            );
-            if self.plan_and_move(&[cur, step], true).is_ok() {
-                return self
-                    .transfer_from_here(goal)
-                    .map_err(|e| format!("{e0}; after moving {d:.1} m out from the cabin: {e}"));
-            }
-        }
-        Err(e0)
-    }
-
-    /// [`Ctx::transfer`] without the move out of a workspace corner.
-    fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
         let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
         let mut last = String::new();
         for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
