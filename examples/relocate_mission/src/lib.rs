@@ -447,6 +447,19 @@ struct Mission {
 }
 
 impl Mission {
+    /// The inventory's objects other than `id` whose centroid lies within 3.5 m of `c`:
+    /// the neighbours whose clouds explain their own points of a rescan there.
+    fn objects_near<'a>(
+        &'a self,
+        id: u64,
+        c: &'a Point3<f64>,
+    ) -> impl Iterator<Item = &'a pcseg::inventory::Object> + 'a {
+        self.inventory
+            .objects()
+            .iter()
+            .filter(move |o| o.id != id && (o.centroid - c).norm() < 3.5)
+    }
+
     /// Diagnostic: with `MISSION_SIM_TRACE` set, the true position of the material point
     /// that object `id`'s centroid tracks (evaluation only).
     fn trace_truth_point(&self, id: u64) -> Option<Point3<f64>> {
@@ -536,10 +549,7 @@ impl Mission {
         let place_c = t_place * Point3::origin();
         let place_map = crop_sphere(&self.robot.map, &place_c, 3.0);
         let models: Vec<Vec<Point3<f64>>> = self
-            .inventory
-            .objects()
-            .iter()
-            .filter(|o| o.id != id && (o.centroid - place_c).norm() < 3.5)
+            .objects_near(id, &place_c)
             .map(|o| o.cloud.clone())
             .collect();
         let ground_place =
@@ -750,10 +760,7 @@ impl Mission {
         })?;
         let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
         let others: Vec<Point3<f64>> = self
-            .inventory
-            .objects()
-            .iter()
-            .filter(|o| o.id != id && (o.centroid - c).norm() < 3.5)
+            .objects_near(id, &c)
             .flat_map(|o| o.cloud.iter().copied())
             .collect();
         let part = object_part(&scan, &others, &c, ground);
@@ -852,10 +859,7 @@ impl Mission {
         let cloud = obj.cloud.clone();
         // the other objects' clouds near here explain their own points of the rescan
         let others: Vec<Point3<f64>> = self
-            .inventory
-            .objects()
-            .iter()
-            .filter(|o| o.id != id && (o.centroid - centre).norm() < 3.5)
+            .objects_near(id, centre)
             .flat_map(|o| o.cloud.iter().copied())
             .collect();
         let seg = object_part(&scan, &others, centre, ground);
