@@ -302,7 +302,10 @@ impl Robot {
         let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
         Ok(per_lidar
             .into_iter()
-            .map(|(o, pts)| (o, remove_inside_boxes(&sf.filter(&pts), &boxes, 0.08)))
+            .map(|(o, pts)| {
+                let margin = world.gripper_body.filter_margin;
+                (o, remove_inside_boxes(&sf.filter(&pts), &boxes, margin))
+            })
             .collect())
     }
 
@@ -601,6 +604,9 @@ impl World {
             self.site
                 .set_stone_carried(id, false)
                 .map_err(|x| e(x.to_string()))?;
+            self.gripper_body
+                .open_jaws(&mut self.site)
+                .map_err(|x| e(x.to_string()))?;
             return Ok(Some(id));
         }
         Ok(None)
@@ -816,6 +822,15 @@ impl Ctx<'_> {
             &mut self.world.rng,
         )
         .map_err(|e| e.to_string())?;
+        // the jaws stay where the closing stopped (the robot reads that angle from its jaw
+        // actuator): the gripper body and the self-filter follow them
+        if !matches!(out, GraspOutcome::Missed { .. }) {
+            let closed = g.opening_angle - closing.stage as f64 * jaws[0].angle_step;
+            self.world
+                .gripper_body
+                .set_jaw_angle(&mut self.world.site, closed)
+                .map_err(|e| e.to_string())?;
+        }
         let push = closing.push.norm();
         let squeeze = closing.jaw_force_n / 1e3;
         let predicted = predicted_squeeze(&self.robot.gripper, g);
@@ -1573,18 +1588,15 @@ pub fn setup_heap(
     let e = stage_err("setup");
     let gripper = Gripper::heap();
     let theta_open = gripper.params().max_opening_angle;
-    let boxes: Vec<[Point3<f64>; 8]> = gripper
-        .bodies(theta_open)
-        .iter()
-        .map(|b| b.vertices())
-        .collect();
     let mut rig = HeapRig::heap()?;
     let park = Isometry3::from_parts(Translation3::from(park.coords), down_rotation(0.0));
     rig.q = rig
         .ik(&park, None)
         .map_err(|x| e(format!("park pose unreachable: {x}")))?;
     let tcp0 = rig.tcp_pose()?;
-    let gripper_body = GripperBody::add(&mut site, 1, boxes, &tcp0)?;
+    // the jaws start open; `Ctx::try_grasp` poses them where the closing stopped and
+    // `World::release` opens them again
+    let gripper_body = GripperBody::with_jaws(&mut site, 1, &gripper, theta_open, &tcp0)?;
     let world = World {
         site,
         gripper_body,

@@ -13,6 +13,8 @@ use heap_model::{Data, HeapArm, IkConfig, LidarMounts, Model, forward_kinematics
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rapier3d_f64::prelude::RigidBodyHandle;
 
+use grasp2jaw::Gripper;
+
 use crate::error::{Result, SimError};
 use crate::site::Site;
 
@@ -450,17 +452,35 @@ pub fn hermite_path(waypoints: &[Isometry3<f64>], samples_per_m: f64) -> Vec<Iso
 
 /// The kinematic gripper body in the site: palm and jaws as sensor boxes (seen by LiDAR rays,
 /// so scans contain gripper points; never pushing stones), posed at the TCP.
+///
+/// Made by [`GripperBody::with_jaws`], the jaw boxes follow the hinge angle the robot
+/// commands or measures ([`GripperBody::set_jaw_angle`]): open for the approach, at the angle
+/// where the closing stopped while a stone is held, so the rays and the self-filter see the
+/// jaws where they are.
 #[derive(Debug, Clone)]
 pub struct GripperBody {
     /// The rapier body.
     pub body: RigidBodyHandle,
     /// Tag of its colliders ([`crate::site::HitTarget::Other`]).
     pub tag: u64,
-    /// Boxes in the TCP frame (8 corners each), for the geometric self-filter.
+    /// Boxes in the TCP frame (8 corners each, in the order of grasp2jaw's
+    /// `Prism::vertices`), for the geometric self-filter.
     pub boxes: Vec<[Point3<f64>; 8]>,
+    /// The gripper the boxes are the palm and jaws of (`None`: fixed boxes from
+    /// [`GripperBody::add`]).
+    pub gripper: Option<Gripper>,
+    /// Jaw hinge angle the boxes are posed at, rad (`None` for fixed boxes).
+    pub jaw_angle: Option<f64>,
+    /// Margin around the boxes of the geometric self-filter, m: what the LiDAR range noise
+    /// (σ 1.5 cm, 3σ) and the 1° closing step (1.7 cm at a 1 m jaw tip) leave uncertain
+    /// about where the gripper's surface is. Default [`GripperBody::DEFAULT_FILTER_MARGIN`].
+    pub filter_margin: f64,
 }
 
 impl GripperBody {
+    /// Default [`GripperBody::filter_margin`], m (session 14 and before: 0.08).
+    pub const DEFAULT_FILTER_MARGIN: f64 = 0.05;
+
     /// Adds the gripper (boxes given as 8 corners in the TCP frame) at `t_world_tcp`.
     ///
     /// # Errors
@@ -471,15 +491,69 @@ impl GripperBody {
         boxes: Vec<[Point3<f64>; 8]>,
         t_world_tcp: &Isometry3<f64>,
     ) -> Result<Self> {
-        let mut parts = Vec::new();
-        for b in &boxes {
-            let pts: Vec<_> = b.iter().map(crate::convert::p2g).collect();
-            let shape = rapier3d_f64::parry::shape::SharedShape::convex_hull(&pts)
-                .ok_or_else(|| SimError::mesh("gripper box", "degenerate box"))?;
-            parts.push((Isometry3::identity(), shape));
+        let body = site.add_kinematic_sensor_body(tag, box_shapes(&boxes)?, t_world_tcp)?;
+        Ok(GripperBody {
+            body,
+            tag,
+            boxes,
+            gripper: None,
+            jaw_angle: None,
+            filter_margin: Self::DEFAULT_FILTER_MARGIN,
+        })
+    }
+
+    /// Adds `gripper`'s palm and jaws at hinge angle `theta` (rad) at `t_world_tcp`.
+    ///
+    /// # Errors
+    /// A non-finite angle, degenerate boxes or a bad pose.
+    pub fn with_jaws(
+        site: &mut Site,
+        tag: u64,
+        gripper: &Gripper,
+        theta: f64,
+        t_world_tcp: &Isometry3<f64>,
+    ) -> Result<Self> {
+        let theta = checked_angle(gripper, theta)?;
+        let mut g = Self::add(site, tag, jaw_boxes(gripper, theta), t_world_tcp)?;
+        g.gripper = Some(gripper.clone());
+        g.jaw_angle = Some(theta);
+        Ok(g)
+    }
+
+    /// Poses the jaw boxes (sensor colliders and self-filter) at hinge angle `theta`, rad,
+    /// clamped to the gripper's range. A no-op when the angle is unchanged.
+    ///
+    /// # Errors
+    /// Fixed boxes (made by [`GripperBody::add`]), a non-finite angle, or a site error.
+    pub fn set_jaw_angle(&mut self, site: &mut Site, theta: f64) -> Result<()> {
+        let gripper = self
+            .gripper
+            .as_ref()
+            .ok_or_else(|| SimError::param("jaw angle", "the gripper body has fixed boxes"))?;
+        let theta = checked_angle(gripper, theta)?;
+        if self.jaw_angle == Some(theta) {
+            return Ok(());
         }
-        let body = site.add_kinematic_sensor_body(tag, parts, t_world_tcp)?;
-        Ok(GripperBody { body, tag, boxes })
+        let boxes = jaw_boxes(gripper, theta);
+        site.set_sensor_body_parts(self.body, self.tag, box_shapes(&boxes)?)?;
+        self.boxes = boxes;
+        self.jaw_angle = Some(theta);
+        Ok(())
+    }
+
+    /// Opens the jaws fully ([`GripperBody::set_jaw_angle`] at the largest opening angle);
+    /// a no-op for fixed boxes.
+    ///
+    /// # Errors
+    /// A site error.
+    pub fn open_jaws(&mut self, site: &mut Site) -> Result<()> {
+        match &self.gripper {
+            Some(g) => {
+                let open = g.params().max_opening_angle;
+                self.set_jaw_angle(site, open)
+            }
+            None => Ok(()),
+        }
     }
 
     /// Moves the gripper to `t_world_tcp`.
@@ -489,6 +563,37 @@ impl GripperBody {
     pub fn set_pose(&self, site: &mut Site, t_world_tcp: &Isometry3<f64>) -> Result<()> {
         site.set_kinematic_pose(self.body, t_world_tcp)
     }
+}
+
+fn checked_angle(gripper: &Gripper, theta: f64) -> Result<f64> {
+    if !theta.is_finite() {
+        return Err(SimError::param(
+            "jaw angle",
+            format!("must be finite, got {theta}"),
+        ));
+    }
+    Ok(theta.clamp(
+        gripper.min_opening_angle(),
+        gripper.params().max_opening_angle,
+    ))
+}
+
+fn jaw_boxes(gripper: &Gripper, theta: f64) -> Vec<[Point3<f64>; 8]> {
+    gripper.bodies(theta).iter().map(|b| b.vertices()).collect()
+}
+
+fn box_shapes(
+    boxes: &[[Point3<f64>; 8]],
+) -> Result<Vec<(Isometry3<f64>, rapier3d_f64::parry::shape::SharedShape)>> {
+    boxes
+        .iter()
+        .map(|b| {
+            let pts: Vec<_> = b.iter().map(crate::convert::p2g).collect();
+            rapier3d_f64::parry::shape::SharedShape::convex_hull(&pts)
+                .map(|s| (Isometry3::identity(), s))
+                .ok_or_else(|| SimError::mesh("gripper box", "degenerate box"))
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -290,28 +290,108 @@ pub fn corner_bounds(corners: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
     (lo, hi)
 }
 
-/// Removes points that fall inside any of the given convex boxes (vertex lists as 8 corners of
-/// a box in the frame `t_world_box`), grown by `margin`: the geometric self-filter for the
-/// gripper in a spin scan. Only the robot's own known geometry is used.
+/// An oriented box from 8 corners in grasp2jaw's `Prism::vertices` order (a quadrilateral
+/// `0..4` and the same one shifted, `4..8`): corner 0 and its edges to corners 1, 3 and 4.
+/// Tests points against the box grown by a margin.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientedBox {
+    origin: Point3<f64>,
+    /// Inverse of the edge matrix: box coordinates in `[0, 1]³` inside.
+    inv: nalgebra::Matrix3<f64>,
+    /// Edge lengths, m.
+    len: [f64; 3],
+}
+
+impl OrientedBox {
+    /// The box of `c`; `None` when the corners are not a parallelepiped in that order
+    /// (degenerate edges, or a corner more than 1 mm off `c0 + combination of the edges`).
+    pub fn new(c: &[Point3<f64>; 8]) -> Option<Self> {
+        let e = [c[1] - c[0], c[3] - c[0], c[4] - c[0]];
+        let m = nalgebra::Matrix3::from_columns(&e);
+        let inv = m.try_inverse()?;
+        let len = [e[0].norm(), e[1].norm(), e[2].norm()];
+        if len.iter().any(|l| l.is_nan() || *l <= 1e-9) {
+            return None;
+        }
+        let ob = OrientedBox {
+            origin: c[0],
+            inv,
+            len,
+        };
+        // every corner must sit at a vertex of the unit cube in box coordinates
+        let ok = c.iter().all(|p| {
+            let u = ob.coords(p);
+            (0..3).all(|k| (u[k].min((u[k] - 1.0).abs()) * ob.len[k]).abs() < 1e-3)
+        });
+        ok.then_some(ob)
+    }
+
+    fn coords(&self, p: &Point3<f64>) -> Vector3<f64> {
+        self.inv * (p - self.origin)
+    }
+
+    /// Whether `p` lies inside the box grown by `margin` (m) along each edge direction.
+    pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
+        let u = self.coords(p);
+        (0..3).all(|k| {
+            let m = margin / self.len[k];
+            u[k] >= -m && u[k] <= 1.0 + m
+        })
+    }
+}
+
+/// Whether `p` (the corners' frame) lies inside the box of 8 `corners` grown by `margin`:
+/// the oriented box ([`OrientedBox`]) when the corners form one, their axis-aligned bounds
+/// otherwise.
+pub fn inside_corners(p: &Point3<f64>, corners: &[Point3<f64>; 8], margin: f64) -> bool {
+    match OrientedBox::new(corners) {
+        Some(b) => b.contains(p, margin),
+        None => {
+            let (lo, hi) = corner_bounds(corners);
+            (0..3).all(|k| p[k] >= lo[k] - margin && p[k] <= hi[k] + margin)
+        }
+    }
+}
+
+/// Removes points that fall inside any of the given convex boxes (8 corners of a box in
+/// the frame `t_world_box`, as in [`OrientedBox`]), grown by `margin`: the geometric
+/// self-filter for the gripper in a spin scan. Only the robot's own known geometry is used.
+/// Each box is tested as the oriented box its corners span (session 14 and before: their
+/// axis-aligned bounds, which for a turned jaw reach far into the space between the jaws);
+/// corners that form no parallelepiped fall back to the axis-aligned bounds.
 pub fn remove_inside_boxes(
     points: &[Point3<f64>],
     boxes: &[(Isometry3<f64>, [Point3<f64>; 8])],
     margin: f64,
 ) -> Vec<Point3<f64>> {
-    // each box: its corners give an oriented box (corner 0 and its three neighbours)
-    let frames: Vec<(Isometry3<f64>, Point3<f64>, Point3<f64>)> = boxes
+    enum Test {
+        Oriented(OrientedBox),
+        Bounds(Point3<f64>, Point3<f64>),
+    }
+    let frames: Vec<(Isometry3<f64>, Test)> = boxes
         .iter()
         .map(|(t, c)| {
-            let (lo, hi) = corner_bounds(c);
-            (t.inverse(), lo, hi)
+            let test = match OrientedBox::new(c) {
+                Some(b) => Test::Oriented(b),
+                None => {
+                    let (lo, hi) = corner_bounds(c);
+                    Test::Bounds(lo, hi)
+                }
+            };
+            (t.inverse(), test)
         })
         .collect();
     points
         .iter()
         .filter(|p| {
-            !frames.iter().any(|(inv, lo, hi)| {
+            !frames.iter().any(|(inv, test)| {
                 let q = inv * *p;
-                (0..3).all(|k| q[k] >= lo[k] - margin && q[k] <= hi[k] + margin)
+                match test {
+                    Test::Oriented(b) => b.contains(&q, margin),
+                    Test::Bounds(lo, hi) => {
+                        (0..3).all(|k| q[k] >= lo[k] - margin && q[k] <= hi[k] + margin)
+                    }
+                }
             })
         })
         .copied()
@@ -438,5 +518,42 @@ mod tests {
         let pts = vec![Point3::new(5.5, 0.0, 0.0), Point3::new(0.0, 0.0, 0.0)];
         let kept = remove_inside_boxes(&pts, &[(t, c)], 0.05);
         assert_eq!(kept, vec![Point3::new(0.0, 0.0, 0.0)]);
+    }
+
+    #[test]
+    fn a_turned_jaw_filters_its_own_volume_not_its_bounds() {
+        // HEAP's left jaw at 20°: its axis-aligned bounds cover 0.34 m of the space between
+        // the jaws; the oriented box only the plate
+        let g = grasp2jaw::Gripper::heap();
+        let theta = 20f64.to_radians();
+        let c = g.jaw(grasp2jaw::Jaw::Left, theta).vertices();
+        let b = OrientedBox::new(&c).expect("a jaw plate is a box");
+        let pivot = g.pivot(grasp2jaw::Jaw::Left);
+        let d = Vector3::new(-theta.cos(), theta.sin(), 0.0);
+        let out = Vector3::new(theta.sin(), theta.cos(), 0.0);
+        let on_plate = pivot + d * 0.5 + out * 0.04;
+        let inner = pivot + d * 0.5 - out * 0.06;
+        let below_pivot_inside = pivot + d * 0.9 - out * 0.2;
+        let (lo, hi) = corner_bounds(&c);
+        let in_bounds = |p: &Point3<f64>| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]);
+        assert!(in_bounds(&below_pivot_inside), "the bounds cover it");
+        assert!(b.contains(&on_plate, 0.0));
+        assert!(!b.contains(&inner, 0.05) && b.contains(&inner, 0.07));
+        assert!(!b.contains(&below_pivot_inside, 0.05));
+        let t = Isometry3::translation(1.0, 2.0, 3.0);
+        let pts: Vec<_> = [on_plate, inner, below_pivot_inside]
+            .iter()
+            .map(|p| t * p)
+            .collect();
+        assert_eq!(
+            remove_inside_boxes(&pts, &[(t, c)], 0.05),
+            pts[1..].to_vec()
+        );
+        // corners out of order are no box: the bounds are used
+        let mut shuffled = c;
+        shuffled.swap(1, 2);
+        assert!(OrientedBox::new(&shuffled).is_none());
+        assert!(inside_corners(&below_pivot_inside, &shuffled, 0.0));
+        assert!(!inside_corners(&below_pivot_inside, &c, 0.0));
     }
 }

@@ -907,6 +907,50 @@ impl Site {
         Ok(body)
     }
 
+    /// Replaces the sensor colliders of a body made by [`Site::add_kinematic_sensor_body`]
+    /// with `parts` (e.g. the gripper's jaws at a new hinge angle); the body keeps its pose.
+    ///
+    /// # Errors
+    /// An unknown body, no parts, or a non-finite part pose.
+    pub fn set_sensor_body_parts(
+        &mut self,
+        body: RigidBodyHandle,
+        tag: u64,
+        parts: Vec<(Isometry3<f64>, SharedShape)>,
+    ) -> Result<()> {
+        if parts.is_empty() {
+            return Err(SimError::param(
+                "parts",
+                "a body needs at least one collider",
+            ));
+        }
+        for (t, _) in &parts {
+            check_iso(t, "kinematic body part")?;
+        }
+        let old: Vec<_> = self
+            .world
+            .bodies
+            .get(body)
+            .ok_or_else(|| SimError::UnknownId {
+                kind: "rigid body",
+                id: format!("{body:?}"),
+            })?
+            .colliders()
+            .to_vec();
+        for h in old {
+            self.world.remove_collider(h);
+        }
+        for (t, shape) in parts {
+            let c = ColliderBuilder::new(shape)
+                .position(iso2g(&t))
+                .sensor(true)
+                .user_data(Site::other_tag(tag));
+            self.world.insert_collider(c, Some(body));
+        }
+        self.refresh_queries();
+        Ok(())
+    }
+
     /// Moves a kinematic body: sets its pose now (for queries) and as its next kinematic target.
     pub fn set_kinematic_pose(
         &mut self,

@@ -2134,7 +2134,7 @@ fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), St
 /// the tightest convex guess the scan allows: the faces of the scan's convex hull that
 /// span the hole (under a pad that touches the stone: the pad's plane, clipped to the hole
 /// boundary). Returned are samples (`0.5 · cell` apart) of the hull surface that lie more
-/// than `gap` from every scan point and within `near` of a gripper box (the
+/// than `gap` from every scan point and within `near` of a gripper box (oriented, `mission_sim::sensors::inside_corners`; the
 /// boxes as 8 corners, TCP frame); the scan's other gaps are left alone. The result is
 /// an assumption, not a measurement: it can only overestimate the stone's volume there.
 pub fn gripper_hole_fill(
@@ -2153,17 +2153,13 @@ pub fn gripper_hole_fill(
     let Ok(tree) = icp_slam::PointTree::new(cloud) else {
         return Vec::new();
     };
-    let boxes: Vec<(Point3<f64>, Point3<f64>)> = boxes_tcp
-        .iter()
-        .map(|c| mission_sim::sensors::corner_bounds(c))
-        .collect();
     sample_surface(&hull, 0.5 * cell)
         .into_iter()
         .filter(|p| tree.nearest(p).1.sqrt() > gap)
         .filter(|p| {
-            boxes
+            boxes_tcp
                 .iter()
-                .any(|(lo, hi)| (0..3).all(|k| p[k] >= lo[k] - near && p[k] <= hi[k] + near))
+                .any(|c| mission_sim::sensors::inside_corners(p, c, near))
         })
         .collect()
 }
