@@ -103,6 +103,24 @@ fn main() {
             WallStone::new(d.id.clone(), &sm, wall_mission::DENSITY).ok()
         })
         .collect();
+    // session 15: `WallStone::new` centres each mesh at its own centre of mass, so the true
+    // stone's frame is not the reconstruction's: the true mesh sits at `truth_offsets[k]`
+    // (its CoM minus the reconstruction's, model frame) in the reconstruction's centred
+    // frame. Before, the truth was placed with its CoM at the reconstruction's, shifted by
+    // that offset against where the rigid grasp really puts it.
+    let truth_offsets: Vec<Option<nalgebra::Vector3<f64>>> = dump
+        .stones
+        .iter()
+        .map(|d| {
+            let com = |m: &wall_mission::replay::DumpMesh| {
+                mission_sim::mesh::Mesh::new(m.points(), m.triangles.clone())
+                    .and_then(|m| m.mass_properties(wall_mission::DENSITY))
+                    .ok()
+                    .map(|p| p.com.coords)
+            };
+            Some(com(d.truth.as_ref()?)? - com(&d.believed)?)
+        })
+        .collect();
     let mut cfg = dump.mission_config();
     if let Some(list) = opt("--planner") {
         for kv in list.split(',') {
@@ -369,9 +387,11 @@ fn main() {
             if v.starts_with("recon")
                 && let Some(Some(tw)) = truth_stones.get(k)
             {
+                let off = truth_offsets.get(k).copied().flatten().unwrap_or_default();
+                let t_truth = plan.t_world_stone * nalgebra::Translation3::from(off);
                 truth_wall.push(PlacedWallStone {
                     stone: tw.clone(),
-                    t_world_stone: plan.t_world_stone,
+                    t_world_stone: t_truth,
                 });
                 let ab = AsBuilt {
                     terrain: as_built.terrain.clone(),
@@ -408,7 +428,25 @@ fn main() {
                 }
                 line.push_str(&format!(
                     "; {}",
-                    contact_error(&stone, tw, &plan.t_world_stone, &as_built, scan)
+                    contact_error(&stone, tw, &off, &plan.t_world_stone, &as_built, scan)
+                ));
+                // session 15: where the true stone's centre of mass lies against the
+                // reconstruction's (world frame at the plan pose; the planner judged the
+                // balance with the reconstruction's) and the volume ratio truth / recon
+                let vol = |m: &StoneMesh| {
+                    mission_sim::mesh::Mesh::new(m.vertices.clone(), m.triangles.clone())
+                        .and_then(|m| m.mass_properties(wall_mission::DENSITY))
+                        .ok()
+                        .map(|p| p.volume)
+                };
+                let d = plan.t_world_stone.rotation * off;
+                line.push_str(&format!(
+                    "; CoM truth - recon (world) ({:+.3}, {:+.3}, {:+.3}) m, horizontal {:.3} m, volume truth/recon {:.2}",
+                    d.x,
+                    d.y,
+                    d.z,
+                    d.xy().norm(),
+                    vol(tw.mesh()).unwrap_or(f64::NAN) / vol(stone.mesh()).unwrap_or(f64::NAN)
                 ));
             }
             // session 14: the planned wall itself (these meshes, this terrain) settled for
@@ -544,13 +582,21 @@ fn hull_offset(planes: &[(nalgebra::Vector3<f64>, f64)], p: &nalgebra::Point3<f6
 fn contact_error(
     recon: &WallStone,
     truth: &WallStone,
+    truth_offset: &nalgebra::Vector3<f64>,
     t: &nalgebra::Isometry3<f64>,
     as_built: &AsBuilt,
     scan: Option<&ScanFrame>,
 ) -> String {
     use mission_sim::mesh::Mesh;
-    let hull = |s: &WallStone| Mesh::convex_hull(&s.mesh().vertices).ok();
-    let (Some(rh), Some(th)) = (hull(recon), hull(truth)) else {
+    let hull = |v: &[nalgebra::Point3<f64>]| Mesh::convex_hull(v).ok();
+    // the true mesh in the reconstruction's centred frame
+    let truth_v: Vec<_> = truth
+        .mesh()
+        .vertices
+        .iter()
+        .map(|p| p + truth_offset)
+        .collect();
+    let (Some(rh), Some(th)) = (hull(&recon.mesh().vertices), hull(&truth_v)) else {
         return "contact: no hull".into();
     };
     let Ok(tplanes) = wall_mission::hull_halfspaces(&th.vertices) else {
@@ -592,9 +638,7 @@ fn contact_error(
             kinds[k] += 1;
         }
     }
-    let lowest_t = truth
-        .mesh()
-        .vertices
+    let lowest_t = truth_v
         .iter()
         .map(|v| {
             let w = t * v;
