@@ -781,8 +781,18 @@ impl Ctx<'_> {
     }
 
     /// Transfer from the current TCP to `goal`: lift, swing at a transport height, descend;
-    /// the transport height is lowered step by step until IK accepts the whole path.
+    /// the transport height is lowered step by step until IK accepts the whole path. With
+    /// [`MotionParams::recovery`] set, a transfer that fails from the current pose is tried
+    /// once more after parking the arm ([`Ctx::transfer_after_park`]).
     pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
+        match self.transfer_from_here(goal) {
+            Err(e) if self.robot.motion.recovery.is_some() => self.transfer_after_park(goal, e),
+            r => r,
+        }
+    }
+
+    /// [`Ctx::transfer`] from the current joints only (no recovery).
+    pub fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
         let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
         let mut last = String::new();
         for h in [4.2, 3.7, 3.2, 2.7, 2.2] {

@@ -35,6 +35,10 @@ pub struct MotionParams {
     pub keep_out_top: f64,
     /// Largest joint change between consecutive samples, rad or m (no jumps).
     pub max_joint_step: f64,
+    /// Arm recovery: when a transfer from the current pose fails, park the arm by a
+    /// joint-space move and plan the transfer once more from there
+    /// ([`crate::recover`]). `None` (the default): no recovery.
+    pub recovery: Option<crate::recover::ParkRecovery>,
 }
 
 impl Default for MotionParams {
@@ -47,6 +51,7 @@ impl Default for MotionParams {
             keep_out_radius: 2.2,
             keep_out_top: 2.6,
             max_joint_step: 0.5,
+            recovery: None,
         }
     }
 }

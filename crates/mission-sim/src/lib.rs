@@ -19,7 +19,9 @@
 //! - [`field`]: the robot in the loop shared by the missions (world, robot, pick-and-place
 //!   skills with slip detection and regrasp, drone-cloud registration);
 //! - [`report`]: `report.json` (schema in README), stage timers, elevation SVG;
-//! - [`progress`]: terminal progress and the summary table.
+//! - [`progress`]: terminal progress and the summary table;
+//! - [`recover`]: the arm's joint-space move back to its park configuration after a failed
+//!   transfer.
 //!
 //! The wall mission itself is `examples/wall_mission` (`cargo run --release -p wall_mission`).
 //!
@@ -55,6 +57,7 @@ pub mod grasping;
 pub mod heap_motion;
 pub mod mesh;
 pub mod progress;
+pub mod recover;
 pub mod report;
 pub mod sensors;
 pub mod site;

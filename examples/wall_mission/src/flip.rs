@@ -30,6 +30,10 @@ pub struct FlipParams {
     pub grasp_port: bool,
     /// Most grasp plans the generator makes per flip.
     pub generator_calls: usize,
+    /// Plan the pick that carries the stone to the zone with the zone as its place (the
+    /// stone's planned zone pose, the zone's mapped points and ground), falling back to a
+    /// plain pick (place = pick) when that finds no grasp; off = the plain pick only.
+    pub zone_place: bool,
 }
 
 /// What a flip attempt did.
@@ -239,25 +243,53 @@ pub fn flip_stone(
     let mut object = inv.object.clone();
     let mut t_pick = inv.t_map_model;
     let samples = inv.samples.clone();
-    let (end, grasp) = match ctx.pick(
-        &mut object,
-        &mut t_pick,
-        &samples,
-        None,
-        inv.mass,
-        rec,
-        timer,
-    ) {
-        Ok(x) => x,
-        Err(e) => return failed(format!("flip: pick for the zone: {e}")),
-    };
+    // the zone as the pick's place: grasp2jaw's hypotheses are made where the stone will be
+    // set down (open ground) and checked at the pick, and HEAP's reach is checked at both
+    let zone_site = (&seq.t_world_zone, scene.as_slice(), &[][..], zone_ground);
+    let mut zone_note = String::new();
+    let (mut end, mut grasp) = (PickEnd::Failed("no zone pick".into()), None);
+    if p.zone_place {
+        (end, grasp) = match ctx.pick(
+            &mut object,
+            &mut t_pick,
+            &samples,
+            Some(zone_site),
+            inv.mass,
+            rec,
+            timer,
+        ) {
+            Ok(x) => x,
+            Err(e) => return failed(format!("flip: pick for the zone: {e}")),
+        };
+    }
+    // a planning failure (nothing was tried) falls back to the plain pick where it lies
+    if let PickEnd::Failed(why) = &end
+        && grasp.is_none()
+        && (!p.zone_place || planning_failure(why))
+    {
+        if p.zone_place {
+            zone_note = format!(" (with the zone as place: {why})");
+        }
+        (end, grasp) = match ctx.pick(
+            &mut object,
+            &mut t_pick,
+            &samples,
+            None,
+            inv.mass,
+            rec,
+            timer,
+        ) {
+            Ok(x) => x,
+            Err(e) => return failed(format!("flip: pick for the zone: {e}{zone_note}")),
+        };
+    }
     inv.t_map_model = t_pick;
     let Some(g0) = grasp else {
         let why = match end {
             PickEnd::Failed(r) => r,
             PickEnd::Held => "no grasp".into(),
         };
-        return failed(format!("flip: pick for the zone: {why}"));
+        return failed(format!("flip: pick for the zone: {why}{zone_note}"));
     };
     let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
     let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
@@ -363,6 +395,12 @@ pub fn flip_stone(
             tilt.to_degrees()
         ),
     }
+}
+
+/// Whether a failed pick's reason is from planning, before any grasp was tried: no grasp
+/// from grasp2jaw, or none of its grasps reachable by HEAP.
+fn planning_failure(why: &str) -> bool {
+    why.starts_with("no grasp") || why.starts_with("none of ")
 }
 
 /// Tool directions [`zone_reach_score`] tries: straight down, and tilted 30°, 60° and 90°

@@ -128,6 +128,13 @@ pub struct WallMissionConfig {
     pub reorient: bool,
     /// Rules of the pick loop on the planner's grasps (mission-sim's `PickRules`; README).
     pub pick_rules: mission_sim::field::PickRules,
+    /// Park the arm by a joint-space move and plan once more from there when a transfer
+    /// from the current pose fails (mission-sim's `ParkRecovery`; the park configuration is
+    /// the one the mission starts in).
+    pub park_recovery: bool,
+    /// The flip's pick for the zone is planned with the zone as its place (flip.rs
+    /// `FlipParams::zone_place`; falls back to the plain pick).
+    pub flip_zone_place: bool,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
@@ -239,6 +246,8 @@ impl Default for WallMissionConfig {
             terrain_cell: 0.2,
             reorient: true,
             pick_rules: mission_sim::field::PickRules::default(),
+            park_recovery: true,
+            flip_zone_place: true,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift
@@ -668,6 +677,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         cfg.seed,
     )?;
     robot.pick_rules = cfg.pick_rules.clone();
+    if cfg.park_recovery {
+        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery::to(robot.rig.q.clone()));
+    }
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
     let mut placed: Vec<InventoryStone> = Vec::new();
@@ -909,6 +921,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         seed: cfg.seed,
         grasp_port: cfg.flip_grasp_port,
         generator_calls: 6,
+        zone_place: cfg.flip_zone_place,
     });
     let mut k_build = 0;
     while !inventory.is_empty() {
