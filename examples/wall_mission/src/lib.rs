@@ -1047,14 +1047,22 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     }
                     break;
                 };
-                progress.note(&format!(
+                let note = format!(
                     "planner: inv{} planned on {} of {} contact samples unmeasured ({:.0} %); set aside",
                     inventory[k].id,
                     c.unmeasured,
                     c.contact,
                     100.0 * c.unmeasured_fraction()
-                ));
-                if excluded.len() >= cfg.support_replans {
+                );
+                progress.note(&note);
+                // session 15: the decision goes into the report too (`--quiet` hides notes)
+                let spent = excluded.len() >= cfg.support_replans;
+                report.notes.push(if spent {
+                    format!("{note}: replans spent, the first plan taken")
+                } else {
+                    note
+                });
+                if spent {
                     if let Some((p0, m0)) = first.take() {
                         plan = p0;
                         plan_map = m0;
