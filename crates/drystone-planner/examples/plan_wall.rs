@@ -41,8 +41,10 @@
 //! `--check-from-settled` / `--no-check-from-settled` (`wall_check_from_settled`, on
 //! since session 13: whole-wall checks start the neighbours where the candidate's
 //! settle left them),
-//! session 14: `--w-course-mass W` (`w_course_mass`, 0 = off), `--placement-check`
-//! (`placement_check`, off; stderr `placement checks N refused M` per call), `--terrain FILE` (an elevation-map file in the wall frame, e.g.
+//! session 14: `--w-course-mass W` (`w_course_mass`, 0 = off), `--placement-check` /
+//! `--no-placement-check` (`placement_check`, off; stderr `placement checks N refused M` per call); session 15:
+//! `--clustering` (`terrain_contact_clustering` on: rapier's contact clustering in every
+//! wall world; default off), `--terrain FILE` (an elevation-map file in the wall frame, e.g.
 //! fixtures/terrain/wall_seedS.json, the wall mission's ground; default: flat at z = 0),
 //! `--margin-trace` (in `diagnosis.margin_trace`: the whole-wall margin of every prefix
 //! of the wall, per direction, and the final wall in rapier for 3 s under gravity tilted
@@ -231,6 +233,12 @@ fn main() {
     cfg.w_course_mass = arg(&args, "--w-course-mass", cfg.w_course_mass);
     if args.iter().any(|a| a == "--placement-check") {
         cfg.placement_check = true;
+    }
+    if args.iter().any(|a| a == "--no-placement-check") {
+        cfg.placement_check = false;
+    }
+    if args.iter().any(|a| a == "--clustering") {
+        cfg.terrain_contact_clustering = true;
     }
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;

@@ -526,7 +526,10 @@ pub struct WallConfig {
     /// first stone moves 2.7 / 2.3 / 2.5 mm in three 2 s runs, 1.7 / 0.0 / 0.0 mm
     /// without clustering), over `max_final_creep`, so the long check refuses every
     /// candidate. Off by default since session 14; a flat or planar terrain (a slab)
-    /// and the stones (convex) are not affected.
+    /// and the stones (convex) are not affected: rapier 0.36 clusters only the pairs with
+    /// more than one manifold (a convex shape against a triangle mesh), and every other
+    /// pair of the wall's worlds has one, so stone-on-stone contacts are never clustered
+    /// (session 15: flat `plan_wall --seed 4` bit-identical with it on and off).
     pub terrain_contact_clustering: bool,
     /// Weight of the course-aware stone order (session 14; "heavy stones low, light ones
     /// high"): a candidate costs `w_course_mass · ((1 − μ)(1 − ζ) + μ ζ)` more, with μ
@@ -540,7 +543,12 @@ pub struct WallConfig {
     /// their as-built poses (as a placement at the returned settled pose starts them)
     /// and is refused (`CandidateOutcome::WallMoved`) if that run exceeds
     /// `max_final_move` / `max_final_creep` (`max_wall_creep` without
-    /// `final_check_absolute`). Default off.
+    /// `final_check_absolute`). Default off. Session 15, flat `plan_wall --stones 40
+    /// --final 5`: dev seeds 4 / 5 / 6 / 7 23 / 26 / 28 / 23 placed with it, 22 / 17 / 28 /
+    /// 20 without; measurement seeds 1 / 2 / 3 25 / 25 / 23 with, 28 / 25 / 23 without. It
+    /// also refuses every candidate next to a stone whose given pose is off its support
+    /// by more than `max_final_move` (a measured as-built pose; test
+    /// `settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support`).
     pub placement_check: bool,
 }
 

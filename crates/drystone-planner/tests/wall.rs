@@ -1180,3 +1180,55 @@ fn a_box_at_rest_on_a_rough_terrain_stays_put_across_restarts() {
         "clustering off: {a} / {b} m; on: {ca} / {cb} m"
     );
 }
+
+/// Session 15: on a flat map (a slab) every contact pair of the wall's worlds is one
+/// convex shape against another and has a single manifold, and rapier (0.36) clusters
+/// only pairs with more than one (composite shapes such as the rough map's triangle
+/// mesh), so `terrain_contact_clustering` changes nothing there, stone on stone
+/// included: the same two-box stack settles to bit-identical poses with it on and off.
+#[test]
+fn contact_clustering_leaves_stones_on_a_flat_map_unchanged() {
+    let lower = WallStone::new(
+        "lower",
+        &StoneMesh::cuboid(Vector3::new(0.6, 0.4, 0.3)),
+        2700.0,
+    )
+    .unwrap();
+    let upper = WallStone::new(
+        "upper",
+        &StoneMesh::cuboid(Vector3::new(0.5, 0.3, 0.2)),
+        2700.0,
+    )
+    .unwrap();
+    let turn = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.35);
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![
+            PlacedWallStone {
+                t_world_stone: lower.mesh_pose(&Isometry3::translation(0.3, 0.1, 0.16)),
+                stone: lower,
+            },
+            PlacedWallStone {
+                t_world_stone: upper.mesh_pose(&Isometry3::from_parts(
+                    Translation3::new(0.42, 0.05, 0.45),
+                    turn,
+                )),
+                stone: upper,
+            },
+        ],
+    };
+    let off = settle_wall(&ab, &WallConfig::default(), 1.5).unwrap();
+    let on = settle_wall(
+        &ab,
+        &WallConfig {
+            terrain_contact_clustering: true,
+            ..WallConfig::default()
+        },
+        1.5,
+    )
+    .unwrap();
+    // the stones did fall and touch (so the contacts were solved)
+    assert!(off.max_displacement > 0.01, "{}", off.max_displacement);
+    assert_eq!(off.poses, on.poses);
+    assert_eq!(off.max_displacement, on.max_displacement);
+}
