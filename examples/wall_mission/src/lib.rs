@@ -133,7 +133,7 @@ pub struct WallMissionConfig {
     /// the one the mission starts in).
     pub park_recovery: bool,
     /// The flip's pick for the zone is planned with the zone as its place (flip.rs
-    /// `FlipParams::zone_place`; falls back to the plain pick).
+    /// `FlipParams::zone_place`; falls back to the plain pick). Default off.
     pub flip_zone_place: bool,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
@@ -247,7 +247,8 @@ impl Default for WallMissionConfig {
             reorient: true,
             pick_rules: mission_sim::field::PickRules::default(),
             park_recovery: true,
-            flip_zone_place: true,
+            // off: worse on 12-stone dev seeds 4 and 5 (placed 2 and 4, against 3 and 5)
+            flip_zone_place: false,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift

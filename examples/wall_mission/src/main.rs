@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--no-park-recovery] [--no-zone-place] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--no-park-recovery] [--zone-place] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -69,7 +69,7 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             }
             "--no-edge-rule" => cfg.pick_rules.edge_squeeze_margin = None,
             "--no-park-recovery" => cfg.park_recovery = false,
-            "--no-zone-place" => cfg.flip_zone_place = false,
+            "--zone-place" => cfg.flip_zone_place = true,
             "--max-unmeasured-support" => {
                 let f: f64 = cli.value()?;
                 cfg.max_unmeasured_support = (f < 1.0).then_some(f);
