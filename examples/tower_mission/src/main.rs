@@ -156,6 +156,12 @@ struct Args {
     more_retries: usize,
     /// One more search with the planned support polygon when a level has no candidate.
     support_fallback: bool,
+    /// `--retry-support planned`: the `--more-retries` searches use the support fallback's
+    /// state when every measured search of the level found no candidate.
+    retry_support_planned: bool,
+    /// `--state-fallback on`: a re-measured state the planner's physics does not rest is
+    /// replaced by one built from the previous state (see [`fallback_state`]).
+    state_fallback: bool,
     /// Index of the first run (runs `first_run .. first_run + runs`).
     first_run: usize,
 }
@@ -285,7 +291,7 @@ const USAGE: &str = "usage: tower_mission [--runs N] [--seed S] [--out DIR] \
 [--state detected|settled|truth] [--redetect global|track] [--grasp-samples N] \
 [--mount palm-back|preset] [--jaw-swap on|off] [--search-retries N (0..8)] [--look-ahead N (0..8)] \
 [--check off|vhacd|planar] [--check-copies N (1..8)] [--min-view2 off|SCORE] [--execution teleport|mpc] [--plant errors|ideal] [--mpc-hz 1000|500|250|125] [--exclusive-detections on|off] [--assignment joint|independent] [--turn-check on|off] \
-[--second-look on|off] [--assign-views both|first] [--look-when always|above-MM] [--detect-only] [--more-retries N (0..8)] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
+[--second-look on|off] [--assign-views both|first] [--look-when always|above-MM] [--detect-only] [--more-retries N (0..8)] [--look-flips N (0..36)] [--look-yaws N (0..36)] [--look-keep-starts on|off] [--support-fallback on|off] [--retry-support planned|measured] [--state-fallback on|off] [--first-run K] [--dump DIR] [--reach-map]";
 
 fn parse_args(argv: &[String]) -> Result<Args, String> {
     let mut a = Args {
@@ -322,6 +328,8 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         detect_only: false,
         more_retries: 4,
         support_fallback: true,
+        retry_support_planned: true,
+        state_fallback: true,
         first_run: 0,
     };
     let mut out = None;
@@ -477,6 +485,10 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
             "--support-fallback" => {
                 a.support_fallback = cli.choice(&[("on", true), ("off", false)])?
             }
+            "--retry-support" => {
+                a.retry_support_planned = cli.choice(&[("planned", true), ("measured", false)])?
+            }
+            "--state-fallback" => a.state_fallback = cli.choice(&[("on", true), ("off", false)])?,
             "--first-run" => {
                 a.first_run = cli.value()?;
                 if a.first_run > 100_000 {
@@ -988,6 +1000,10 @@ struct World {
     mpc_arm: Option<arm_mpc::MpcArm>,
     /// `--support-fallback`.
     support_fallback: bool,
+    /// `--retry-support planned`.
+    retry_support_planned: bool,
+    /// `--state-fallback on`.
+    state_fallback: bool,
     /// `--exclusive-detections`: see [`exclusive`].
     exclusive_detections: bool,
     /// `--assignment joint`: pcseg's one-to-one assignment of models to scene regions.
@@ -1288,6 +1304,52 @@ fn executable_grasp(
         ),
     });
     (found, d)
+}
+
+/// The largest motion (m, rad) of any stone between `placed` and its simulation `sim`.
+fn max_drift(placed: &[PlacedStone], sim: &[Isometry3<f64>]) -> (f64, f64) {
+    placed.iter().zip(sim).fold((0.0f64, 0.0f64), |a, (p, s)| {
+        let e = pose_error(&p.pose, s);
+        (a.0.max(e.0), a.1.max(e.1))
+    })
+}
+
+/// `--state-fallback on`: when the planner's own physics moves some stone of the
+/// re-measured state `placed` more than [`STATE_TOL_M`] / [`STATE_TOL_DEG`] in
+/// [`STATE_SETTLE_S`], the state the next search would get does not rest there and every
+/// candidate on it fails the settling test. Two other states are tried in turn: the stones
+/// below the new one at their poses of the previous state `prev` (as the last search was
+/// given them) with the new one at its re-measured pose, then the same with the new one at
+/// its planned pose `planned`. The first whose every stone stays within the tolerance is
+/// returned with its settled poses and the name of the variant; None when neither does.
+fn fallback_state(
+    inv: &[TowerStone],
+    prev: &[PlacedStone],
+    placed: &[PlacedStone],
+    planned: &Isometry3<f64>,
+    cfg: &TowerConfig,
+) -> Option<(Vec<PlacedStone>, &'static str)> {
+    let (new, _) = placed.split_last()?;
+    let tol = (STATE_TOL_M, STATE_TOL_DEG.to_radians());
+    for (name, new_pose) in [
+        ("previous+measured", new.pose),
+        ("previous+planned", *planned),
+    ] {
+        let mut alt: Vec<PlacedStone> = prev.to_vec();
+        alt.push(PlacedStone {
+            stone: new.stone,
+            pose: new_pose,
+        });
+        let sim = simulate_tower(inv, 0.0, &alt, STATE_SETTLE_S, cfg);
+        let d = max_drift(&alt, &sim);
+        if d.0 <= tol.0 && d.1 <= tol.1 {
+            for (p, s) in alt.iter_mut().zip(&sim) {
+                p.pose = *s;
+            }
+            return Some((alt, name));
+        }
+    }
+    None
 }
 
 /// `--look-ahead`: the tower search of the next level on top of `cand` (the planned pose
@@ -1956,8 +2018,27 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             // `--support-fallback`: one more search, only when every search of this level
             // had no candidate at all, with S_j = the last stone's support polygon as planned
             // (the one its own search computed) instead of the one from the re-measured state
+            // `--retry-support planned`: the more retries use that state too when every
+            // search on the measured state (the first `search_retries + 1`) found no candidate
+            let measured_empty = n_candidates
+                .iter()
+                .take(w.search_retries + 1)
+                .all(|&n| n == 0);
             let fallback_state;
-            let sstate = if attempt > w.search_retries && !more {
+            let planned_sj = if more {
+                planned_support
+                    .as_ref()
+                    .filter(|_| w.retry_support_planned && w.support_fallback && measured_empty)
+            } else {
+                None
+            };
+            let sstate = if let Some(sj) = planned_sj {
+                fallback_state = TowerState {
+                    last_support: Some(sj.clone()),
+                    ..state.clone()
+                };
+                &fallback_state
+            } else if attempt > w.search_retries && !more {
                 let Some(sj) = planned_support
                     .as_ref()
                     .filter(|_| n_candidates.iter().all(|&n| n == 0))
@@ -1992,7 +2073,14 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
                 };
             clock("tower_search", t0);
             n_candidates.push(plan.per_stone.len());
-            rejections.push(format!("{:?}", plan.rejections));
+            // the searches on the planned S_j (support fallback, `--retry-support planned`)
+            // are marked in the log
+            let planned_tag = if std::ptr::eq(sstate, &state) {
+                ""
+            } else {
+                "planned S_j: "
+            };
+            rejections.push(format!("{planned_tag}{:?}", plan.rejections));
             let t0 = Instant::now();
             let mut ahead_left = w.look_ahead;
             for cand in &plan.per_stone {
@@ -2270,19 +2358,27 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
         // the detected stones (0 for a state it can rest), and what the search is given
         let detected: Vec<Isometry3<f64>> = placed.iter().map(|p| p.pose).collect();
         let sim = simulate_tower(&w.inv, 0.0, &placed, STATE_SETTLE_S, &cfg);
-        let drift = placed.iter().zip(&sim).fold((0.0f64, 0.0f64), |a, (p, s)| {
-            let e = pose_error(&p.pose, s);
-            (a.0.max(e.0), a.1.max(e.1))
-        });
+        let drift = max_drift(&placed, &sim);
         let mut state_kept = 0;
+        let mut state_fallback_used = None;
         match w.state {
             StateModel::Detected => {}
             StateModel::Settled => {
-                for (p, s) in placed.iter_mut().zip(&sim) {
-                    let e = pose_error(&p.pose, s);
-                    if e.0 <= STATE_TOL_M && e.1 <= STATE_TOL_DEG.to_radians() {
-                        p.pose = *s;
-                        state_kept += 1;
+                let alt = (w.state_fallback
+                    && (drift.0 > STATE_TOL_M || drift.1 > STATE_TOL_DEG.to_radians()))
+                .then(|| fallback_state(&w.inv, &state.placed, &placed, &cand.pose, &cfg))
+                .flatten();
+                if let Some((alt, name)) = alt {
+                    state_kept = alt.len();
+                    placed = alt;
+                    state_fallback_used = Some(name);
+                } else {
+                    for (p, s) in placed.iter_mut().zip(&sim) {
+                        let e = pose_error(&p.pose, s);
+                        if e.0 <= STATE_TOL_M && e.1 <= STATE_TOL_DEG.to_radians() {
+                            p.pose = *s;
+                            state_kept += 1;
+                        }
                     }
                 }
             }
@@ -2325,6 +2421,7 @@ fn run_mission(w: &World, run: usize, seed: u64, mut log: impl FnMut(&Value)) ->
             "site_settled": settled.settled,
             "state_drift_m": drift.0, "state_drift_deg": drift.1.to_degrees(),
             "state_settled_kept": state_kept,
+            "state_fallback": state_fallback_used,
             "state_detection_error_max_m": state_err[0],
             "state_detection_error_max_deg": state_err[1].to_degrees(),
             "state_error_max_m": state_err[2], "state_error_max_deg": state_err[3].to_degrees(),
@@ -2450,6 +2547,11 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
         LookWhen::Always => "always".to_string(),
         LookWhen::Ambiguous(t) => format!("above-{}", t * 1e3),
     };
+    let retry_support = if args.retry_support_planned {
+        "planned"
+    } else {
+        "measured"
+    };
     let mut v = json!({
         "mission": "tower",
         "seed": args.seed,
@@ -2503,6 +2605,8 @@ fn summary(args: &Args, per_run: &[Value], t: &Instant, complete: bool) -> Value
     v["more_retries"] = json!(args.more_retries);
     v["check_copies"] = json!(args.check_copies);
     v["min_view2"] = json!(args.min_view2);
+    v["retry_support"] = json!(retry_support);
+    v["state_fallback"] = json!(args.state_fallback);
     v
 }
 
@@ -2631,6 +2735,8 @@ fn main() -> ExitCode {
             min_view2: args.min_view2,
             mpc_arm,
             support_fallback: args.support_fallback,
+            retry_support_planned: args.retry_support_planned,
+            state_fallback: args.state_fallback,
             exclusive_detections: args.exclusive_detections,
             joint_assignment: args.joint_assignment,
             turn_check: args.turn_check,
@@ -2795,6 +2901,58 @@ mod tests {
         assert!((d - 0.015).abs() < 2e-3, "{d}");
         let tilted = at * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.5);
         assert!(surface_offset(&surface, &tilted, &at) > 3e-3);
+    }
+
+    #[test]
+    fn fallback_state_takes_the_previous_poses_or_the_planned_one() {
+        let inv: Vec<TowerStone> = [
+            Vector3::new(0.12, 0.10, 0.05),
+            Vector3::new(0.10, 0.08, 0.06),
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, e)| TowerStone::new(format!("box{i}"), &StoneMesh::cuboid(*e), 2700.0).unwrap())
+        .collect();
+        let cfg = TowerConfig::default();
+        let at = |i: usize, z: f64| PlacedStone {
+            stone: i,
+            pose: Isometry3::translation(0.0, 0.0, z),
+        };
+        let (low, top) = (at(0, 0.025), at(1, 0.08));
+        let prev = vec![low.clone()];
+        // the stack at rest: the planner's physics keeps it within the state tolerance
+        let rest = vec![low.clone(), top.clone()];
+        let d = max_drift(
+            &rest,
+            &simulate_tower(&inv, 0.0, &rest, STATE_SETTLE_S, &cfg),
+        );
+        assert!(
+            d.0 <= STATE_TOL_M && d.1 <= STATE_TOL_DEG.to_radians(),
+            "{d:?}"
+        );
+        // the lower stone re-measured 8° turned: that state drifts, the previous one rests
+        let mut tilted = low.clone();
+        tilted.pose.rotation = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.14);
+        let measured = vec![tilted, top.clone()];
+        let d = max_drift(
+            &measured,
+            &simulate_tower(&inv, 0.0, &measured, STATE_SETTLE_S, &cfg),
+        );
+        assert!(
+            d.0 > STATE_TOL_M || d.1 > STATE_TOL_DEG.to_radians(),
+            "{d:?}"
+        );
+        let (alt, name) = fallback_state(&inv, &prev, &measured, &top.pose, &cfg).expect("a state");
+        assert_eq!(name, "previous+measured");
+        assert!(pose_error(&alt[0].pose, &low.pose).0 < STATE_TOL_M);
+        // the new stone re-measured 15 mm high: it falls, its planned pose rests
+        let high = vec![low.clone(), at(1, 0.095)];
+        let (alt, name) = fallback_state(&inv, &prev, &high, &top.pose, &cfg).expect("a state");
+        assert_eq!(name, "previous+planned");
+        assert!(pose_error(&alt[1].pose, &top.pose).0 < STATE_TOL_M);
+        // planned high too: no state rests, None
+        let planned_high = Isometry3::translation(0.0, 0.0, 0.095);
+        assert!(fallback_state(&inv, &prev, &high, &planned_high, &cfg).is_none());
     }
 
     #[test]

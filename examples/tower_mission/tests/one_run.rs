@@ -32,6 +32,8 @@ fn bad_input_exits_2() {
         &["--min-view2", "NaN"],
         &["--execution", "arm"],
         &["--support-fallback", "yes"],
+        &["--retry-support", "both"],
+        &["--state-fallback", "maybe"],
         &["--assign-views", "second"],
         &["--look-when", "sometimes"],
         &["--look-when", "above-x"],
