@@ -15,8 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::adapters::IcpAlign;
 use crate::error::SimError;
 use crate::grasping::{
-    CoupledClosing, GraspOutcome, JawFace, SlipParams, Squeeze, closing_squeeze, grasp_coupled,
-    measured_load, predicted_squeeze,
+    CoupledClosing, GraspOutcome, JawFace, PointHash, SlipParams, Squeeze, closing_squeeze,
+    grasp_coupled, measured_load, neighbour_points_extruded, neighbour_risk, predicted_squeeze,
+    sensed_contacts,
 };
 use crate::heap_motion::{
     GripperBody, HeapRig, Motion, MotionParams, linear_polyline, transfer_waypoints,
@@ -114,6 +115,11 @@ pub struct Robot {
     pub scans: u64,
     /// Rules the pick loop applies to the planner's ranked grasps.
     pub pick_rules: PickRules,
+    /// The stone's own sensed points (world frame) for the pick rules of the next
+    /// [`Ctx::pick`], when the caller knows them (the initial grasp: the stone's segment):
+    /// map points within 4 cm of them are the stone's, the others its neighbours'. Empty =
+    /// the map's points within 6 cm of the model are the stone's. [`Ctx::pick`] empties it.
+    pub pick_own_points: Vec<Point3<f64>>,
 }
 
 /// Rules of the pick loop ([`Ctx::pick`]) on top of the grasp planner's ranking.
@@ -139,6 +145,30 @@ pub struct PickRules {
     /// width. Grasps whose worst angle exceeds `atan μ − margin` go after the others, in
     /// their order. Radians; `None` = off.
     pub edge_squeeze_margin: Option<f64>,
+    /// Neighbour rule: grasps whose open jaws' mouth holds map points of a neighbour, or whose
+    /// stone, pushed by the planned closing shift plus this margin, would run into one
+    /// ([`crate::grasping::neighbour_risk`]), go after the others, in their order. Neighbour
+    /// points are the local map's points farther than 6 cm from the model of the stone (at
+    /// every pose believed in this pick) and at least 10 cm above the local terrain
+    /// ([`crate::grasping::neighbour_points`]). Metres (the margin for the mouth and the
+    /// push); `None` = off.
+    pub neighbour_clearance: Option<f64>,
+    /// With the neighbour rule: the neighbours' map points are extruded down to the terrain
+    /// ([`crate::grasping::neighbour_points_extruded`]), since the gaps between stones are
+    /// not seen from the cabin.
+    pub neighbour_extrude: bool,
+    /// Sensed-contact squeeze rule: grasps whose squeeze line between the contacts predicted
+    /// on the stone's own sensed points ([`crate::grasping::sensed_contacts`]: the map's
+    /// points within 6 cm of the model, after a failed attempt the rescan's) leans more than
+    /// `atan μ − margin` out of either pad's push direction go after the others, in their
+    /// order; grasps whose pads see no sensed point pass. Radians; `None` = off.
+    pub sensed_squeeze_margin: Option<f64>,
+    /// Crop the pick site's map (the planner's collision environment, 3 m) and aim the
+    /// rescan after a failed attempt (1.5 m) at the model's centroid at its pick pose. Off:
+    /// at the origin of the model's frame, which for a model built in the map frame (the
+    /// initial grasp on a segment's hull, pose = identity) is the map origin at the machine,
+    /// so the planner then sees no neighbour of a stone farther than 3 m from the machine.
+    pub crop_at_stone: bool,
 }
 
 impl Default for PickRules {
@@ -148,6 +178,10 @@ impl Default for PickRules {
             // on since session 14 (dev seeds 4 and 6, mission-sim README)
             distinct_retry: Some((0.15, 20f64.to_radians())),
             edge_squeeze_margin: None,
+            neighbour_clearance: None,
+            neighbour_extrude: true,
+            sensed_squeeze_margin: None,
+            crop_at_stone: false,
         }
     }
 }
@@ -185,6 +219,83 @@ impl PickRules {
                 "[trace] pick rules: {} of {} grasps pass the squeeze-line / edge-contact rules",
                 good.len(),
                 grasps.len()
+            );
+        }
+        good.extend(bad);
+        good
+    }
+
+    /// [`PickRules::neighbour_clearance`]: `order` with the grasps that may meet a neighbour
+    /// moved to the end. `surface` are points on the model at its pick pose (world frame),
+    /// `neighbours` the hashed [`neighbour_points`]. Grasps are checked in order until 8 clear
+    /// ones are found; the unchecked rest keeps its place before the flagged ones.
+    pub fn clear_of_neighbours<'g>(
+        &self,
+        gripper: &Gripper,
+        order: Vec<&'g RankedGrasp>,
+        surface: &[Point3<f64>],
+        neighbours: &PointHash,
+    ) -> Vec<&'g RankedGrasp> {
+        let Some(margin) = self.neighbour_clearance else {
+            return order;
+        };
+        let n = order.len();
+        let (mut clear, mut flagged, mut rest) = (Vec::new(), Vec::new(), Vec::new());
+        for g in order {
+            if clear.len() >= 8 {
+                rest.push(g);
+                continue;
+            }
+            let risk = neighbour_risk(
+                gripper,
+                &g.t_map_tcp_pick,
+                g.opening_angle,
+                g.closing_shift,
+                surface,
+                neighbours,
+                margin,
+            );
+            if risk.clear(NEIGHBOUR_TOLERANCE) {
+                clear.push(g);
+            } else {
+                flagged.push(g);
+            }
+        }
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: neighbour rule flagged {} of {} checked grasps ({n} in all)",
+                flagged.len(),
+                clear.len() + flagged.len()
+            );
+        }
+        clear.extend(rest);
+        clear.extend(flagged);
+        clear
+    }
+
+    /// [`PickRules::sensed_squeeze_margin`]: `order` with the grasps whose squeeze line on the
+    /// stone's sensed points (`stone`, world frame) leans out of the friction cone moved to
+    /// the end.
+    pub fn sensed_squeeze<'g>(
+        &self,
+        gripper: &Gripper,
+        order: Vec<&'g RankedGrasp>,
+        stone: &[Point3<f64>],
+    ) -> Vec<&'g RankedGrasp> {
+        let Some(margin) = self.sensed_squeeze_margin else {
+            return order;
+        };
+        let cone = gripper.params().friction.atan();
+        let n = order.len();
+        let (mut good, bad): (Vec<_>, Vec<_>) = order.into_iter().partition(|g| {
+            sensed_contacts(gripper, &g.t_map_tcp_pick, g.opening_angle, stone)
+                .and_then(|c| c.squeeze(gripper))
+                .is_none_or(|s| s.worst() <= cone - margin)
+        });
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {n} grasps pass the sensed-contact squeeze rule",
+                good.len()
             );
         }
         good.extend(bad);
@@ -229,6 +340,35 @@ impl PickRules {
         fresh.extend(old);
         fresh
     }
+}
+
+/// Neighbour points a grasp may meet before [`PickRules::neighbour_clearance`] flags it
+/// (stray map noise).
+const NEIGHBOUR_TOLERANCE: usize = 2;
+
+/// Map points closer than this to the model of the stone are its own (m).
+const OWN_RADIUS: f64 = 0.06;
+
+/// Map points closer than this to the stone's segment are its own (m).
+const SEGMENT_RADIUS: f64 = 0.04;
+
+/// Map points lower than this above the local terrain are terrain (m).
+const GROUND_CLEARANCE: f64 = 0.1;
+
+/// Points on cells of edge `cell`: one (the first) per occupied cell.
+fn thin(points: &[Point3<f64>], cell: f64) -> Vec<Point3<f64>> {
+    let mut seen = std::collections::HashSet::new();
+    points
+        .iter()
+        .filter(|p| {
+            seen.insert((
+                (p.x / cell).floor() as i64,
+                (p.y / cell).floor() as i64,
+                (p.z / cell).floor() as i64,
+            ))
+        })
+        .copied()
+        .collect()
 }
 
 /// A pose as (x, y, z, qx, qy, qz, qw) for reports.
@@ -866,6 +1006,17 @@ impl Ctx<'_> {
                     [q.x, q.y, q.z]
                 })
                 .collect();
+            // what the robot's map holds within 0.1 m of each real contact (diagnosis only)
+            let seen: Vec<usize> = closing
+                .contacts
+                .iter()
+                .flatten()
+                .map(|c| crop_sphere(&self.robot.map, &c.point, 0.1).len())
+                .collect();
+            eprintln!(
+                "[trace] grasp rank {}: map points within 0.1 m of the real contacts {seen:?}; shift {:.2} m",
+                g.rank, g.closing_shift
+            );
             eprintln!(
                 "[trace] grasp rank {}: planned squeeze {}, real {}, contact error {:?}; planned contacts (TCP) {planned:.2?}, real {real_pts:.2?}, opening {:.1} deg, contact angles {:.1}/{:.1} deg, approach z {:.2}",
                 g.rank,
@@ -1009,9 +1160,65 @@ impl Ctx<'_> {
         let mut failures: Vec<String> = Vec::new();
         // failed grasps' TCP poses in the object frame (next-best-grasp rule)
         let mut failed_tcp: Vec<Isometry3<f64>> = Vec::new();
+        // the stone's model at every pose believed in this pick (its map points stay where
+        // it was first seen), for the neighbour rule
+        let mut own: Vec<Point3<f64>> = Vec::new();
+        let mut last_scan: Option<Vec<Point3<f64>>> = None;
+        let segment = std::mem::take(&mut self.robot.pick_own_points);
         for attempt in 0..self.robot.max_attempts {
-            let c = Point3::from(t_pick.translation.vector);
+            let c = if self.robot.pick_rules.crop_at_stone {
+                *t_pick * object.centroid()
+            } else {
+                Point3::from(t_pick.translation.vector)
+            };
             let map = self.local_map(&c, 3.0);
+            let surface: Vec<Point3<f64>> = samples.iter().map(|p| *t_pick * p).collect();
+            let neighbours =
+                if self.robot.pick_rules.neighbour_clearance.is_some() || trace_enabled() {
+                    let r = if segment.is_empty() || attempt > 0 {
+                        own.extend(surface.iter().copied());
+                        OWN_RADIUS
+                    } else {
+                        // the segment's points are map points: only those and their duplicates
+                        own.extend(segment.iter().copied());
+                        SEGMENT_RADIUS
+                    };
+                    PointHash::new(
+                        &neighbour_points_extruded(
+                            &map,
+                            &own,
+                            r,
+                            GROUND_CLEARANCE,
+                            self.robot.pick_rules.neighbour_extrude,
+                        ),
+                        0.05,
+                    )
+                } else {
+                    PointHash::default()
+                };
+            // the stone's own sensed points: the map's near the model, after a failed
+            // attempt the rescan's (the map still shows the stone where it was first seen)
+            let stone_pts: Vec<Point3<f64>> = if attempt == 0 && !segment.is_empty() {
+                segment.clone()
+            } else {
+                let near = PointHash::new(&surface, OWN_RADIUS);
+                last_scan
+                    .as_deref()
+                    .unwrap_or(&map)
+                    .iter()
+                    .filter(|p| near.any_within(p, OWN_RADIUS))
+                    .copied()
+                    .collect()
+            };
+            let surface = thin(&surface, 0.1);
+            if trace_enabled() {
+                eprintln!(
+                    "[trace] pick: {} neighbour points (extruded: {}) of {} map points within 3 m",
+                    neighbours.points().count(),
+                    self.robot.pick_rules.neighbour_extrude,
+                    map.len()
+                );
+            }
             let req_place = place.map(|(t, m, models, g)| SiteInputs {
                 map: m,
                 models,
@@ -1024,6 +1231,17 @@ impl Ctx<'_> {
                 ground: Some(self.robot.ground),
                 t_map_object: *t_pick,
             };
+            // without a place: the grasps are detected on the stone where it lies; with
+            // `crop_at_stone` the neighbours enter the pick-collision test only (as the map
+            // cropped at the machine left them out of both before)
+            let free_site = if self.robot.pick_rules.crop_at_stone {
+                SiteInputs {
+                    map: &[],
+                    ..pick_site
+                }
+            } else {
+                pick_site
+            };
             let mut params = self.robot.grasp_params.clone();
             params.seed = params.seed.wrapping_add(attempt as u64);
             let plan = timer.time("grasp_planning", || {
@@ -1033,7 +1251,7 @@ impl Ctx<'_> {
                     &PlanRequest {
                         object,
                         pick: pick_site,
-                        place: req_place.unwrap_or(pick_site),
+                        place: req_place.unwrap_or(free_site),
                     },
                 )
             });
@@ -1065,7 +1283,16 @@ impl Ctx<'_> {
             let mut why = [0usize; 4];
             let rules = &self.robot.pick_rules;
             let order = rules.after_failures(
-                rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                rules.clear_of_neighbours(
+                    &self.robot.gripper,
+                    rules.sensed_squeeze(
+                        &self.robot.gripper,
+                        rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                        &stone_pts,
+                    ),
+                    &surface,
+                    &neighbours,
+                ),
                 t_pick,
                 &failed_tcp,
             );
@@ -1116,7 +1343,42 @@ impl Ctx<'_> {
                 ));
             }
             for g in reachable.iter() {
-                match timer.time("pick", || self.try_grasp(g, expected_mass, rec)) {
+                let tried = timer.time("pick", || self.try_grasp(g, expected_mass, rec));
+                if trace_enabled()
+                    && let Ok(t) = &tried
+                {
+                    let m = self.robot.pick_rules.neighbour_clearance.unwrap_or(0.1);
+                    let risk = neighbour_risk(
+                        &self.robot.gripper,
+                        &g.t_map_tcp_pick,
+                        g.opening_angle,
+                        g.closing_shift,
+                        &surface,
+                        &neighbours,
+                        m,
+                    );
+                    let sensed = sensed_contacts(
+                        &self.robot.gripper,
+                        &g.t_map_tcp_pick,
+                        g.opening_angle,
+                        &stone_pts,
+                    );
+                    eprintln!(
+                        "[trace] attempt {}: {}; neighbour points in the mouth {}, push hits {} (margin {m:.2} m, shift {:.2} m); sensed contacts (TCP) {:.2?}, sensed squeeze {}, {} stone points",
+                        rec.grasp_attempts,
+                        t.class(),
+                        risk.in_mouth,
+                        risk.push_hits,
+                        g.closing_shift,
+                        sensed.map(|c| c.points.map(|p| [p.x, p.y, p.z])),
+                        sensed
+                            .and_then(|c| c.squeeze(&self.robot.gripper))
+                            .map(|s| format!("{s} worst {:.1} deg", s.worst().to_degrees()))
+                            .unwrap_or_else(|| "-".into()),
+                        stone_pts.len()
+                    );
+                }
+                match tried {
                     Ok(GraspTry::Held) => {
                         outcome = Some(g.clone());
                         break;
@@ -1148,6 +1410,7 @@ impl Ctx<'_> {
             if let Some((t, _)) = self.robot.relocalize(samples, &scan, t_pick) {
                 *t_pick = t;
             }
+            last_scan = Some(scan);
             let _ = &object;
         }
         Ok((
@@ -1644,6 +1907,7 @@ pub fn setup_heap(
         seed,
         scans: 0,
         pick_rules: PickRules::default(),
+        pick_own_points: Vec::new(),
     };
     Ok((world, robot))
 }

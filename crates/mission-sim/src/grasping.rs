@@ -645,6 +645,313 @@ pub fn measured_load(
     m * 9.81 + n * p.load_sigma_n
 }
 
+/// Points hashed on a cubic grid for radius queries (the neighbour checks of the pick loop).
+#[derive(Debug, Clone, Default)]
+pub struct PointHash {
+    cell: f64,
+    cells: std::collections::HashMap<(i64, i64, i64), Vec<Point3<f64>>>,
+}
+
+impl PointHash {
+    /// Hashes `points` on cells of edge `cell` (m; clamped to at least 1 mm).
+    pub fn new(points: &[Point3<f64>], cell: f64) -> Self {
+        let cell = cell.max(1e-3);
+        let mut h = PointHash {
+            cell,
+            cells: std::collections::HashMap::new(),
+        };
+        for p in points {
+            h.cells.entry(h.key(p)).or_default().push(*p);
+        }
+        h
+    }
+
+    fn key(&self, p: &Point3<f64>) -> (i64, i64, i64) {
+        (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+            (p.z / self.cell).floor() as i64,
+        )
+    }
+
+    /// Whether a point lies within `r` (≤ the cell edge) of `p`.
+    pub fn any_within(&self, p: &Point3<f64>, r: f64) -> bool {
+        let (i, j, k) = self.key(p);
+        let r2 = r * r;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                for dk in -1..=1 {
+                    if let Some(v) = self.cells.get(&(i + di, j + dj, k + dk))
+                        && v.iter().any(|q| (q - p).norm_squared() <= r2)
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// Every hashed point.
+    pub fn points(&self) -> impl Iterator<Item = &Point3<f64>> {
+        self.cells.values().flatten()
+    }
+}
+
+/// Map points around a stone that belong neither to the stone nor to the terrain: the
+/// neighbours the jaws and the pushed stone can meet ([`neighbour_risk`]).
+///
+/// A map point is the stone's own if it lies within `own_radius` of one of `own` (points on
+/// the robot's model of the stone, world frame, at its believed pose and at earlier believed
+/// poses whose map points are still in the map). It is terrain if it lies less than
+/// `ground_clearance` above the lowest map point of the 0.3 m columns around it (3 × 3).
+///
+/// With `extrude`, each neighbour point (one per 5 cm cell) is also copied downwards every
+/// 5 cm to that terrain height plus `ground_clearance`: a LiDAR on the cabin sees the tops of
+/// the stones, not the gaps between them, and what lies under a seen stone surface is taken
+/// to be stone.
+pub fn neighbour_points_extruded(
+    map: &[Point3<f64>],
+    own: &[Point3<f64>],
+    own_radius: f64,
+    ground_clearance: f64,
+    extrude: bool,
+) -> Vec<Point3<f64>> {
+    let (pts, ground) = neighbours_and_ground(map, own, own_radius, ground_clearance);
+    if !extrude {
+        return pts;
+    }
+    let step = 0.05;
+    let mut seen = std::collections::HashSet::new();
+    let mut out = Vec::with_capacity(pts.len() * 4);
+    for (p, z0) in pts.iter().zip(ground) {
+        let (i, j, k0) = (
+            (p.x / step).floor() as i64,
+            (p.y / step).floor() as i64,
+            (p.z / step).floor() as i64,
+        );
+        for n in 0.. {
+            let z = p.z - step * n as f64;
+            if n > 0 && z < z0 + ground_clearance - 1e-9 {
+                break;
+            }
+            if seen.insert((i, j, k0 - n)) {
+                out.push(Point3::new(p.x, p.y, z));
+            } else if n > 0 {
+                // the column below was filled from an earlier point of this cell
+                break;
+            }
+        }
+    }
+    out
+}
+
+/// [`neighbour_points_extruded`] without the extrusion.
+pub fn neighbour_points(
+    map: &[Point3<f64>],
+    own: &[Point3<f64>],
+    own_radius: f64,
+    ground_clearance: f64,
+) -> Vec<Point3<f64>> {
+    neighbours_and_ground(map, own, own_radius, ground_clearance).0
+}
+
+/// The neighbour points of [`neighbour_points`] and the terrain height under each.
+fn neighbours_and_ground(
+    map: &[Point3<f64>],
+    own: &[Point3<f64>],
+    own_radius: f64,
+    ground_clearance: f64,
+) -> (Vec<Point3<f64>>, Vec<f64>) {
+    let own = PointHash::new(own, own_radius);
+    let col = 0.3;
+    let key = |p: &Point3<f64>| ((p.x / col).floor() as i64, (p.y / col).floor() as i64);
+    let mut low: std::collections::HashMap<(i64, i64), f64> = std::collections::HashMap::new();
+    for p in map {
+        let e = low.entry(key(p)).or_insert(f64::INFINITY);
+        *e = e.min(p.z);
+    }
+    let mut pts = Vec::new();
+    let mut ground = Vec::new();
+    for p in map {
+        let (i, j) = key(p);
+        let mut z0 = f64::INFINITY;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                if let Some(z) = low.get(&(i + di, j + dj)) {
+                    z0 = z0.min(*z);
+                }
+            }
+        }
+        if p.z - z0 >= ground_clearance && !own.any_within(p, own_radius) {
+            pts.push(*p);
+            ground.push(z0);
+        }
+    }
+    (pts, ground)
+}
+
+/// What the closing of a planned grasp may meet besides its stone ([`neighbour_risk`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct NeighbourRisk {
+    /// Neighbour points in the open jaws' mouth: inside both open inner faces (grown by the
+    /// margin), within the jaw width (grown by the margin) and the jaw length.
+    pub in_mouth: usize,
+    /// Neighbour points the stone, pushed by the planned closing shift plus the margin along
+    /// the closing axis, would run into (within 5 cm of its shifted surface).
+    pub push_hits: usize,
+}
+
+impl NeighbourRisk {
+    /// Whether both counts are at most `tolerance` points (stray map noise).
+    pub fn clear(&self, tolerance: usize) -> bool {
+        self.in_mouth <= tolerance && self.push_hits <= tolerance
+    }
+}
+
+/// The neighbour points a grasp's closing may meet: `t_tcp` the pick TCP pose (world),
+/// `theta` the opening angle, `closing_shift` the planner's signed shift of the stone along
+/// TCP y while the coupled jaws close ([`grasp2jaw::RankedGrasp::closing_shift`]), `surface`
+/// points on the model at its pick pose (world), `neighbours` hashed [`neighbour_points`]
+/// (cell ≥ 5 cm), `margin` m. A shift below 1 cm is checked in both directions.
+pub fn neighbour_risk(
+    gripper: &Gripper,
+    t_tcp: &Isometry3<f64>,
+    theta: f64,
+    closing_shift: f64,
+    surface: &[Point3<f64>],
+    neighbours: &PointHash,
+    margin: f64,
+) -> NeighbourRisk {
+    let gp = gripper.params();
+    let inv = t_tcp.inverse();
+    let (tan_open, hw) = (theta.tan(), gp.jaw_width / 2.0 + margin);
+    // the mouth's depth below the hinges: to the open jaws' tips
+    let depth = gp.jaw_length * theta.cos() + margin;
+    let mut risk = NeighbourRisk::default();
+    for p in neighbours.points() {
+        let q = inv * p;
+        if q.z.abs() > hw {
+            continue;
+        }
+        let inside = [Jaw::Left, Jaw::Right].iter().all(|&jaw| {
+            let pv = gripper.pivot(jaw);
+            let a = pv.x - q.x;
+            // outward distance of q from the open jaw's inner face line (TCP x–y plane)
+            let b = jaw.sign() * (q.y - pv.y);
+            let out = (b - a * tan_open) * theta.cos();
+            a > 0.0 && a <= depth && out <= margin
+        });
+        if inside {
+            risk.in_mouth += 1;
+        }
+    }
+    let dirs: Vec<f64> = if closing_shift.abs() < 0.01 {
+        vec![1.0, -1.0]
+    } else {
+        vec![closing_shift.signum()]
+    };
+    let far = closing_shift.abs() + margin;
+    let step = 0.03;
+    let hit_r = 0.05;
+    let mut hits: std::collections::HashSet<(i64, i64, i64)> = std::collections::HashSet::new();
+    for sgn in dirs {
+        let u = t_tcp.rotation * Vector3::new(0.0, sgn, 0.0);
+        let Some(u) = Vector3::new(u.x, u.y, 0.0).try_normalize(1e-6) else {
+            continue;
+        };
+        let n = (far / step).ceil().max(1.0) as usize;
+        for k in 1..=n {
+            let s = far * k as f64 / n as f64;
+            for q in surface {
+                let p = q + u * s;
+                if neighbours.any_within(&p, hit_r) {
+                    // count distinct 5 cm cells of the shifted surface that meet a neighbour
+                    hits.insert((
+                        (q.x / hit_r).floor() as i64,
+                        (q.y / hit_r).floor() as i64,
+                        (q.z / hit_r).floor() as i64,
+                    ));
+                }
+            }
+        }
+    }
+    risk.push_hits = hits.len();
+    risk
+}
+
+/// Where the flat pads of a grasp would first meet the stone's sensed points
+/// ([`sensed_contacts`]): per jaw (left, right) the contact in the TCP frame and the jaw
+/// angle at first touch, rad.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SensedContacts {
+    /// First-touch points, TCP frame.
+    pub points: [Point3<f64>; 2],
+    /// Jaw angles at first touch, rad.
+    pub angles: [f64; 2],
+}
+
+impl SensedContacts {
+    /// The squeeze line of the sensed contacts with the pads' push directions at their
+    /// first-touch angles.
+    pub fn squeeze(&self, gripper: &Gripper) -> Option<Squeeze> {
+        squeeze_geometry(
+            self.points,
+            [
+                gripper.jaw_push_direction(Jaw::Left, self.angles[0]),
+                gripper.jaw_push_direction(Jaw::Right, self.angles[1]),
+            ],
+        )
+    }
+}
+
+/// The points of `stone` (the stone's own sensed points, world frame) that each flat pad of
+/// the gripper at `t_tcp`, open at `theta`, meets first while it closes: among the points
+/// within the pad's width and length and inside the open pad, the one at the largest polar
+/// angle about the jaw's hinge. A flat pad touches an irregular stone at its most
+/// protruding point, wherever that lies across the pad; the hull of the segment extruded to
+/// the ground puts the contacts where the hull's faces are instead. `None` if a pad sees no
+/// point (the stone's flank under it was not sensed).
+pub fn sensed_contacts(
+    gripper: &Gripper,
+    t_tcp: &Isometry3<f64>,
+    theta: f64,
+    stone: &[Point3<f64>],
+) -> Option<SensedContacts> {
+    let gp = gripper.params();
+    let hw = gp.jaw_width / 2.0;
+    let l2 = gp.jaw_length * gp.jaw_length;
+    let tan_open = theta.tan();
+    let inv = t_tcp.inverse();
+    let mut best: [Option<(f64, Point3<f64>)>; 2] = [None, None];
+    for p in stone {
+        let q = inv * p;
+        if q.z.abs() > hw {
+            continue;
+        }
+        for (k, jaw) in [Jaw::Left, Jaw::Right].into_iter().enumerate() {
+            let pv = gripper.pivot(jaw);
+            let a = pv.x - q.x;
+            let b = jaw.sign() * (q.y - pv.y);
+            // a pad meets the stone on its own side of the mid-plane
+            if a <= 1e-9 || a * a + b * b > l2 || jaw.sign() * q.y <= 0.0 {
+                continue;
+            }
+            let t = b / a;
+            if t <= tan_open && best[k].is_none_or(|(bt, _)| t > bt) {
+                best[k] = Some((t, q));
+            }
+        }
+    }
+    let (Some(l), Some(r)) = (best[0], best[1]) else {
+        return None;
+    };
+    Some(SensedContacts {
+        points: [l.1, r.1],
+        angles: [l.0.atan(), r.0.atan()],
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

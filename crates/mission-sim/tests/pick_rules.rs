@@ -130,6 +130,7 @@ fn the_edge_rule_puts_narrow_grasps_after_wide_ones() {
         edge_squeeze_margin: Some(10f64.to_radians()),
         distinct_retry: None,
         squeeze_cone_margin: None,
+        ..PickRules::default()
     };
     let limit = 0.5f64.atan() - 10f64.to_radians();
     let order = strict.order(&g, &grasps, &t_pick, &samples);
@@ -141,4 +142,127 @@ fn the_edge_rule_puts_narrow_grasps_after_wide_ones() {
     // passing grasps first, then the others
     let first_fail = pass.iter().position(|p| !p).unwrap_or(pass.len());
     assert!(pass[first_fail..].iter().all(|p| !p), "{pass:?}");
+}
+
+/// A vertical TCP (approach straight down, closing along world y) with the TCP at `z`.
+fn down_tcp(z: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        nalgebra::Translation3::new(0.0, 0.0, z),
+        mission_sim::field::down_rotation(0.0),
+    )
+}
+
+#[test]
+fn a_neighbour_in_the_mouth_or_in_the_push_path_is_flagged() {
+    use mission_sim::grasping::{PointHash, neighbour_risk};
+    let g = Gripper::heap();
+    let theta = g.params().max_opening_angle;
+    let t = down_tcp(0.6);
+    // the jaws' closing axis (TCP y) in the world
+    let y = t.rotation * Vector3::y();
+    let z = t.rotation * Vector3::z();
+    // stone: points on a 0.3 m sphere around the TCP
+    let (v, _) = sphere_mesh(0.3, 12);
+    let stone: Vec<Point3<f64>> = v.iter().map(|p| t * p).collect();
+    // a neighbour's points: a small blob at 0.6 m along the closing axis (inside the open
+    // mouth, which reaches about 0.85 m there) and one far outside
+    let blob = |c: Point3<f64>| -> Vec<Point3<f64>> {
+        (0..27)
+            .map(|i| {
+                let d = Vector3::new(
+                    (i % 3) as f64 - 1.0,
+                    ((i / 3) % 3) as f64 - 1.0,
+                    (i / 9) as f64 - 1.0,
+                );
+                c + d * 0.03
+            })
+            .collect()
+    };
+    let inside = PointHash::new(&blob(Point3::new(0.0, 0.0, 0.6) + y * 0.6), 0.05);
+    let r = neighbour_risk(&g, &t, theta, 0.0, &stone, &inside, 0.05);
+    assert!(r.in_mouth >= 27, "{r:?}");
+    assert!(!r.clear(2));
+    // beside the jaws (along the hinge axis, 1 m off): nothing in the mouth, nothing pushed into
+    let beside = PointHash::new(&blob(Point3::new(0.0, 0.0, 0.6) + z * 1.0), 0.05);
+    let r = neighbour_risk(&g, &t, theta, 0.0, &stone, &beside, 0.05);
+    assert!(r.clear(0), "{r:?}");
+    // a neighbour 0.08 m beyond the stone's side along +y: pushed 0.1 m towards it the stone
+    // meets it, pushed away it does not
+    let ahead = PointHash::new(&blob(Point3::new(0.0, 0.0, 0.6) + y * 0.38), 0.05);
+    let towards = neighbour_risk(&g, &t, theta, 0.1, &stone, &ahead, 0.0);
+    let away = neighbour_risk(&g, &t, theta, -0.1, &stone, &ahead, 0.0);
+    assert!(towards.push_hits > 0, "{towards:?}");
+    assert_eq!(away.push_hits, 0, "{away:?}");
+}
+
+#[test]
+fn neighbour_points_leave_out_the_stone_and_the_terrain() {
+    use mission_sim::grasping::{neighbour_points, neighbour_points_extruded};
+    let mut map = Vec::new();
+    // terrain: a flat grid at z = 0 over 2 m x 2 m
+    for i in 0..40 {
+        for j in 0..40 {
+            map.push(Point3::new(
+                i as f64 * 0.05 - 1.0,
+                j as f64 * 0.05 - 1.0,
+                0.0,
+            ));
+        }
+    }
+    // the stone's top at z = 0.5 around the origin, a neighbour's top at z = 0.6 at x = 0.8
+    let own: Vec<Point3<f64>> = (0..9)
+        .map(|i| Point3::new((i % 3) as f64 * 0.05, (i / 3) as f64 * 0.05, 0.5))
+        .collect();
+    map.extend(own.iter().copied());
+    let other = Point3::new(0.8, 0.0, 0.6);
+    map.push(other);
+    let n = neighbour_points(&map, &own, 0.04, 0.1);
+    assert_eq!(n, vec![other]);
+    // extruded down to 0.1 m above the terrain every 5 cm: 0.6, 0.55, ..., 0.1
+    let e = neighbour_points_extruded(&map, &own, 0.04, 0.1, true);
+    assert_eq!(e.len(), 11, "{e:?}");
+    assert!(
+        e.iter()
+            .all(|p| (p.x - 0.8).abs() < 1e-12 && p.z >= 0.1 - 1e-9)
+    );
+}
+
+#[test]
+fn sensed_contacts_are_the_points_each_pad_meets_first() {
+    use mission_sim::grasping::sensed_contacts;
+    let g = Gripper::heap();
+    let theta = g.params().max_opening_angle;
+    let cone = g.params().friction.atan();
+    let t = down_tcp(0.6);
+    // stone flanks in the TCP frame: planes at y = ±0.4, with one bump each at opposite
+    // pad edges (z = ±0.15), 3 cm proud
+    let mut tcp_pts = Vec::new();
+    for i in 0..9 {
+        for k in 0..9 {
+            let x = -0.45 + i as f64 * 0.05;
+            let z = -0.16 + k as f64 * 0.04;
+            tcp_pts.push(Point3::new(x, 0.4, z));
+            tcp_pts.push(Point3::new(x, -0.4, z));
+        }
+    }
+    let bump_l = Point3::new(-0.3, 0.43, 0.15);
+    let bump_r = Point3::new(-0.3, -0.43, -0.15);
+    tcp_pts.push(bump_l);
+    tcp_pts.push(bump_r);
+    let world: Vec<Point3<f64>> = tcp_pts.iter().map(|p| t * p).collect();
+    let c = sensed_contacts(&g, &t, theta, &world).unwrap();
+    assert!((c.points[0] - bump_l).norm() < 1e-9, "{c:?}");
+    assert!((c.points[1] - bump_r).norm() < 1e-9, "{c:?}");
+    // the squeeze line leans atan(0.3 / 0.86) = 19.2° across the pads, plus the pads' own
+    // angles: within μ = 0.5's cone here, outside it with a 10° margin
+    let s = c.squeeze(&g).unwrap();
+    assert!(s.worst() > (0.3f64 / 0.86).atan() - 1e-6, "{s:?}");
+    assert!(s.worst() < cone, "{s:?}");
+    // a pad that sees nothing: no prediction
+    let left_only: Vec<Point3<f64>> = world
+        .iter()
+        .copied()
+        .filter(|p| (t.inverse() * p).y > 0.0)
+        .collect();
+    assert!(sensed_contacts(&g, &t, theta, &left_only).is_none());
 }

@@ -1887,6 +1887,8 @@ fn inventory_stone(
     };
     let mut t_pick = Isometry3::identity();
     let samples = sample_surface(&hull, 0.05);
+    // the pick rules tell the stone's own points from its neighbours' by its segment
+    robot.pick_own_points = segpts.to_vec();
     let mut ctx = Ctx {
         world,
         robot,

@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--no-park-recovery] [--zone-place] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--no-park-recovery] [--zone-place] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -68,6 +68,18 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
                 cfg.pick_rules.edge_squeeze_margin = Some(deg.to_radians());
             }
             "--no-edge-rule" => cfg.pick_rules.edge_squeeze_margin = None,
+            "--neighbour-clearance" => {
+                cfg.pick_rules.neighbour_clearance = Some(cli.value()?);
+            }
+            "--no-neighbour-rule" => cfg.pick_rules.neighbour_clearance = None,
+            "--no-neighbour-extrude" => cfg.pick_rules.neighbour_extrude = false,
+            "--sensed-squeeze-margin" => {
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.sensed_squeeze_margin = Some(deg.to_radians());
+            }
+            "--no-sensed-squeeze-rule" => cfg.pick_rules.sensed_squeeze_margin = None,
+            "--crop-at-stone" => cfg.pick_rules.crop_at_stone = true,
+            "--no-crop-at-stone" => cfg.pick_rules.crop_at_stone = false,
             "--no-park-recovery" => cfg.park_recovery = false,
             "--zone-place" => cfg.flip_zone_place = true,
             "--max-unmeasured-support" => {
