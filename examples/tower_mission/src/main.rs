@@ -185,9 +185,10 @@ const LOOK_ABOVE_M: f64 = 8e-3;
 /// `--execution`: how the chosen stone is moved to the place.
 #[derive(Clone, Copy, PartialEq, Eq, Debug)]
 enum Execution {
-    /// Default: the stone is set to the planned pose perturbed by 2 mm / 1° (no arm).
+    /// The stone is set to the planned pose perturbed by 2 mm / 1° (no arm; the default
+    /// until session 14).
     Teleport,
-    /// The arm carries it on sea-mpc's SEA plant under MPC-v_m ([`arm_mpc`]); the stone is
+    /// Default since session 15: the arm carries it on sea-mpc's SEA plant under MPC-v_m ([`arm_mpc`]); the stone is
     /// released where the plant's TCP actually is at the end (no placement noise added).
     Mpc,
 }
@@ -313,7 +314,7 @@ fn parse_args(argv: &[String]) -> Result<Args, String> {
         check: CheckModel::Planar,
         check_copies: CHECK_COPIES,
         min_view2: Some(MIN_VIEW2),
-        execution: Execution::Teleport,
+        execution: Execution::Mpc,
         plant_errors: true,
         mpc_hz: 250,
         exclusive_detections: false,
