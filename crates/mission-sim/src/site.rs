@@ -525,6 +525,19 @@ fn check_iso(iso: &Isometry3<f64>, what: &str) -> Result<()> {
     }
 }
 
+/// A sensor body's parts: at least one, each with a finite unit pose.
+fn check_sensor_parts(parts: &[(Isometry3<f64>, SharedShape)]) -> Result<()> {
+    if parts.is_empty() {
+        return Err(SimError::param(
+            "parts",
+            "a body needs at least one collider",
+        ));
+    }
+    parts
+        .iter()
+        .try_for_each(|(t, _)| check_iso(t, "kinematic body part"))
+}
+
 impl Site {
     /// Creates the world with gravity −z and the seeded terrain as a fixed trimesh collider.
     pub fn new(params: SiteParams) -> Result<Self> {
@@ -886,17 +899,22 @@ impl Site {
         t_world_body: &Isometry3<f64>,
     ) -> Result<RigidBodyHandle> {
         check_iso(t_world_body, "add_kinematic_sensor_body")?;
-        if parts.is_empty() {
-            return Err(SimError::param(
-                "parts",
-                "a body needs at least one collider",
-            ));
-        }
+        check_sensor_parts(&parts)?;
         let body = self
             .world
             .insert_body(RigidBodyBuilder::kinematic_position_based().pose(iso2g(t_world_body)));
+        self.insert_sensor_parts(body, tag, parts);
+        Ok(body)
+    }
+
+    /// Attaches checked sensor `parts` (tagged `tag`) to `body` and refreshes the queries.
+    fn insert_sensor_parts(
+        &mut self,
+        body: RigidBodyHandle,
+        tag: u64,
+        parts: Vec<(Isometry3<f64>, SharedShape)>,
+    ) {
         for (t, shape) in parts {
-            check_iso(&t, "kinematic body part")?;
             let c = ColliderBuilder::new(shape)
                 .position(iso2g(&t))
                 .sensor(true)
@@ -904,7 +922,6 @@ impl Site {
             self.world.insert_collider(c, Some(body));
         }
         self.refresh_queries();
-        Ok(body)
     }
 
     /// Replaces the sensor colliders of a body made by [`Site::add_kinematic_sensor_body`]
@@ -918,15 +935,7 @@ impl Site {
         tag: u64,
         parts: Vec<(Isometry3<f64>, SharedShape)>,
     ) -> Result<()> {
-        if parts.is_empty() {
-            return Err(SimError::param(
-                "parts",
-                "a body needs at least one collider",
-            ));
-        }
-        for (t, _) in &parts {
-            check_iso(t, "kinematic body part")?;
-        }
+        check_sensor_parts(&parts)?;
         let old: Vec<_> = self
             .world
             .bodies
@@ -940,14 +949,7 @@ impl Site {
         for h in old {
             self.world.remove_collider(h);
         }
-        for (t, shape) in parts {
-            let c = ColliderBuilder::new(shape)
-                .position(iso2g(&t))
-                .sensor(true)
-                .user_data(Site::other_tag(tag));
-            self.world.insert_collider(c, Some(body));
-        }
-        self.refresh_queries();
+        self.insert_sensor_parts(body, tag, parts);
         Ok(())
     }
 
