@@ -13,7 +13,8 @@
 //! [`Ctx::transfer`] do that when a transfer from the current pose fails: park once, then
 //! plan the transfer again from the park pose. The park move is checked before anything
 //! moves ([`park_path`]): every sample within the joint limits, the joint step bounded, the
-//! TCP and the gripper outside the cabin/leg keep-out cylinder, the gripper clear of the
+//! TCP and the gripper outside the cabin/leg keep-out cylinder (one that is inside at the
+//! start may only leave it), the gripper clear of the
 //! ground plane and of the mapped points (the robot's map, never the simulator's truth). A
 //! TCP close to the ground is first lifted straight up. It is executed with the arm's force
 //! limit and the physics guard ([`crate::carry::execute_guarded`]).
@@ -111,7 +112,7 @@ pub fn distance_to_park(rig: &HeapRig, rec: &ParkRecovery) -> f64 {
 
 /// Plans the joint-space move from the rig's current joints to the park configuration and
 /// checks every sample: joint limits, keep-out cylinder (`p`, for the TCP and every gripper
-/// point), ground clearance (a gripper point closer than `rec.clearance` to the ground may
+/// point; a gripper inside it at the start may only get out), ground clearance (a gripper point closer than `rec.clearance` to the ground may
 /// not go lower) and the mapped obstacles (`scene.obstacles` farther than `rec.clearance`
 /// from the gripper at the start must stay so). The rig's joints are not changed.
 ///
@@ -174,6 +175,7 @@ pub fn park_path(
     let mut tcp = Vec::with_capacity(n + 1);
     let mut qs = Vec::with_capacity(n + 1);
     let mut prev_low = f64::INFINITY;
+    let mut prev_depth = 0.0_f64;
     let mut result = Ok(());
     for k in 0..=n {
         let f = k as f64 / n as f64;
@@ -198,19 +200,29 @@ pub fn park_path(
             .chain(scene.gripper_tcp.iter().copied())
             .map(|g| t * g)
             .collect();
-        if let Some(pt) = pts.iter().find(|w| {
-            let r = ((w.x - yaw_axis.x).powi(2) + (w.y - yaw_axis.y).powi(2)).sqrt();
-            r < p.keep_out_radius && w.z < p.keep_out_top
-        }) {
+        // how deep the gripper is in the keep-out cylinder: a gripper already inside at the
+        // start (a stage may end there) may leave it, but no sample may go deeper
+        let depth = pts
+            .iter()
+            .map(|w| {
+                let r = ((w.x - yaw_axis.x).powi(2) + (w.y - yaw_axis.y).powi(2)).sqrt();
+                (p.keep_out_radius - r).min(p.keep_out_top - w.z)
+            })
+            .fold(f64::NEG_INFINITY, f64::max);
+        if k == 0 {
+            prev_depth = depth.max(0.0);
+        } else if depth > 0.0 && depth > prev_depth + 1e-6 {
             result = Err(fail(
                 k,
                 t,
                 format!(
-                    "gripper point at height {:.2} m inside the keep-out ({:.2} m)",
-                    pt.z, p.keep_out_radius
+                    "gripper {depth:.2} m inside the keep-out (radius {:.2} m, top {:.2} m) and going deeper",
+                    p.keep_out_radius, p.keep_out_top
                 ),
             ));
             break;
+        } else {
+            prev_depth = depth.max(0.0);
         }
         let low = pts.iter().map(height).fold(f64::INFINITY, f64::min);
         if low < rec.clearance && low < prev_low - 1e-3 {

@@ -152,3 +152,56 @@ fn the_park_move_respects_the_joint_limits_and_the_map() {
     let bad = ParkRecovery::to(vec![0.0; 2]);
     assert!(park_path(&mut robot.rig, &bad, &robot.motion, &empty).is_err());
 }
+
+/// Wall mission seed 3 (session 15): a stage ended with a gripper point inside the cabin
+/// keep-out, and the park move failed at its first sample. A gripper that starts inside may
+/// leave the keep-out; one that starts outside may not enter it.
+#[test]
+fn a_gripper_inside_the_keep_out_may_leave_it_but_not_enter() {
+    let q_park = park_q();
+    let site = support::terrain_site(14.0, 3);
+    let (world, mut robot) = setup_heap(site, &Point3::new(3.15, 0.0, 2.15), 100, 1, 1).unwrap();
+    let rec = ParkRecovery::to(q_park);
+    let gripper = gripper_points(&world.gripper_body.boxes);
+    let scene = ParkScene {
+        gripper_tcp: &gripper,
+        obstacles: &[],
+        ground: (Vector3::z(), 0.0),
+    };
+    // a keep-out that reaches past the start (TCP at r 3.15 m) but not to the park pose
+    // (r 4.5 m): the start is inside it
+    let wide = MotionParams {
+        keep_out_radius: 3.4,
+        ..robot.motion.clone()
+    };
+    let t0 = robot.rig.tcp_pose().unwrap();
+    assert!(t0.translation.vector.xy().norm() < wide.keep_out_radius);
+    let m = park_path(&mut robot.rig, &rec, &wide, &scene).expect("leaving the keep-out");
+    let yaw_axis = robot.rig.arm.yaw_origin();
+    let depth = |t: &Isometry3<f64>| {
+        std::iter::once(Point3::origin())
+            .chain(gripper.iter().copied())
+            .map(|g| {
+                let w = t * g;
+                let r = ((w.x - yaw_axis.x).powi(2) + (w.y - yaw_axis.y).powi(2)).sqrt();
+                (wide.keep_out_radius - r).min(wide.keep_out_top - w.z)
+            })
+            .fold(f64::NEG_INFINITY, f64::max)
+            .max(0.0)
+    };
+    assert!(depth(&m.tcp[0]) > 0.0, "the start is inside");
+    assert_eq!(
+        depth(m.tcp.last().unwrap()),
+        0.0,
+        "the park pose is outside"
+    );
+    for w in m.tcp.windows(2) {
+        assert!(depth(&w[1]) <= depth(&w[0]) + 1e-6, "went deeper");
+    }
+    // the reverse move, from the park pose into the keep-out, is refused
+    let into = ParkRecovery::to(robot.rig.q.clone());
+    robot.rig.q = m.q.last().unwrap().clone();
+    let err = park_path(&mut robot.rig, &into, &wide, &scene).unwrap_err();
+    assert!(err.reason.contains("keep-out"), "{err}");
+    assert!(err.sample > 0);
+}

@@ -1230,9 +1230,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let _ = world.site.export(&cfg.out.join("as_built.obj"));
     let _ = world.site.export(&cfg.out.join("as_built.ply"));
     if cfg.fill_gripper_holes {
-        report.notes.push(
-            "assumption: the spin-scan holes under the jaws and the palm (no ray reaches the stone there; the self-filter cuts 8 cm around the gripper) are closed with the scan's convex hull before reconstruction; the stone's true surface there is unknown".into(),
-        );
+        report.notes.push(format!(
+            "assumption: the spin-scan holes under the jaws and the palm (no ray reaches the stone there; the self-filter cuts {:.0} cm around the gripper's boxes at the closed jaw angle) are closed with the scan's convex hull before reconstruction; the stone's true surface there is unknown",
+            world.gripper_body.filter_margin * 100.0
+        ));
     }
     report.notes.push(
         "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; HEAP's linked jaws close at one common angle (one actuator, torque-limited squeeze; the first jaw to touch pushes the stone horizontally, ray-cast contacts, no jaw bodies); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
