@@ -227,8 +227,9 @@ impl PickRules {
 
     /// [`PickRules::neighbour_clearance`]: `order` with the grasps that may meet a neighbour
     /// moved to the end. `surface` are points on the model at its pick pose (world frame),
-    /// `neighbours` the hashed [`neighbour_points`]. Grasps are checked in order until 8 clear
-    /// ones are found; the unchecked rest keeps its place before the flagged ones.
+    /// `neighbours` the hashed [`neighbour_points`](crate::grasping::neighbour_points).
+    /// Grasps are checked in order until 8 clear ones are found; the unchecked rest keeps
+    /// its place before the flagged ones.
     pub fn clear_of_neighbours<'g>(
         &self,
         gripper: &Gripper,
