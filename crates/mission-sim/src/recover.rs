@@ -87,6 +87,15 @@ pub fn gripper_points(boxes: &[[Point3<f64>; 8]]) -> Vec<Point3<f64>> {
     out
 }
 
+/// The TCP and the `gripper` points (TCP frame) with the TCP at `t`, world frame: what the
+/// park checks test against the keep-out, the ground and the map.
+fn tcp_and_gripper_at(t: &Isometry3<f64>, gripper: &[Point3<f64>]) -> Vec<Point3<f64>> {
+    std::iter::once(Point3::origin())
+        .chain(gripper.iter().copied())
+        .map(|g| t * g)
+        .collect()
+}
+
 /// The park configuration for the rig's current joints: `q_park` with the current cabin
 /// yaw and jaw.
 pub fn park_target(rig: &HeapRig, rec: &ParkRecovery) -> Vec<f64> {
@@ -196,10 +205,7 @@ pub fn park_path(
                 break;
             }
         };
-        let pts: Vec<Point3<f64>> = std::iter::once(Point3::origin())
-            .chain(scene.gripper_tcp.iter().copied())
-            .map(|g| t * g)
-            .collect();
+        let pts = tcp_and_gripper_at(&t, scene.gripper_tcp);
         // how deep the gripper is in the keep-out cylinder: a gripper already inside at the
         // start (a stage may end there) may leave it, but no sample may go deeper
         let depth = pts
@@ -272,9 +278,9 @@ impl Ctx<'_> {
         let gripper = gripper_points(&self.world.gripper_body.boxes);
         let ground = (self.robot.ground.normal, self.robot.ground.offset);
         let here = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let low = std::iter::once(Point3::origin())
-            .chain(gripper.iter().copied())
-            .map(|g| ground.0.dot(&(here * g).coords) - ground.1)
+        let low = tcp_and_gripper_at(&here, &gripper)
+            .iter()
+            .map(|w| ground.0.dot(&w.coords) - ground.1)
             .fold(f64::INFINITY, f64::min);
         let check = CarryCheck::default();
         if low < rec.lift_below {

@@ -2706,43 +2706,37 @@ fn plan_band<P: WallPorts + ?Sized>(
                 } else {
                     cfg.max_wall_creep
                 };
+                let at_rest =
+                    |m: &WallMotion| m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep;
                 for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                     let r = &reports[i];
                     let s = &stones[r.stone];
-                    let m = whole_wall_motion_from(
-                        as_built,
-                        &long_base,
-                        s,
-                        &s.com_pose(&r.t_world_stone),
-                        &long,
-                        cfg.final_check_absolute.then_some(cfg.settle_time),
-                        from_of(i),
-                    )?;
-                    stats.final_checks += 1;
-                    // session 14: the placement check, neighbours at their as-built poses
-                    let m = if cfg.placement_check
-                        && !from_of(i).is_empty()
-                        && m.moved_m <= cfg.max_final_move
-                        && m.speed_m_s <= creep
-                    {
-                        let p = whole_wall_motion_from(
+                    // the long whole-wall check, its neighbours starting from `from`
+                    let check = |from: &[(usize, Isometry3<f64>)]| {
+                        whole_wall_motion_from(
                             as_built,
                             &long_base,
                             s,
                             &s.com_pose(&r.t_world_stone),
                             &long,
                             cfg.final_check_absolute.then_some(cfg.settle_time),
-                            &[],
-                        )?;
+                            from,
+                        )
+                    };
+                    let m = check(from_of(i))?;
+                    stats.final_checks += 1;
+                    // session 14: the placement check, neighbours at their as-built poses
+                    let m = if cfg.placement_check && !from_of(i).is_empty() && at_rest(&m) {
+                        let p = check(&[])?;
                         stats.placement_checks += 1;
-                        if p.moved_m > cfg.max_final_move || p.speed_m_s > creep {
+                        if !at_rest(&p) {
                             stats.placement_refused += 1;
                         }
                         p.max(m)
                     } else {
                         m
                     };
-                    if m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep {
+                    if at_rest(&m) {
                         stats.final_check_worst = Some((m.moved_m, m.speed_m_s));
                         pick = Some(i);
                         break;
