@@ -1,0 +1,210 @@
+//! The as-built state the planner sees: the terrain elevation map, the placed stones and their
+//! measured feedback.
+
+use crate::{
+    InventoryStone, MissionError, WallMissionConfig, find_stone, hull_penetration,
+    terrain_penetration,
+};
+use drystone_planner::wall::{AsBuilt, ElevationMap, PlacedWallStone, WallConfig};
+use mission_sim::report::{Report, StoneRecord};
+use mission_sim::site::Site;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+
+/// The planner's terrain from LiDAR points: the median height of the points nearest to
+/// each node of a `cell` grid over the rectangle `lo`–`hi` (x, y), holes filled by
+/// drystone-planner. The median (not the highest point per cell, as
+/// `ElevationMap::from_points` takes) keeps the range noise out of the ground height.
+///
+/// # Errors
+/// No point inside the rectangle, or a bad rectangle / cell.
+pub fn terrain_map(
+    points: &[Point3<f64>],
+    lo: [f64; 2],
+    hi: [f64; 2],
+    cell: f64,
+) -> Result<ElevationMap, MissionError> {
+    let err = |e: String| MissionError::Stage {
+        stage: "terrain map",
+        reason: e,
+    };
+    if !(cell.is_finite() && cell > 0.0 && hi[0] > lo[0] && hi[1] > lo[1]) {
+        return Err(err(format!(
+            "bad terrain grid: cell {cell} over {lo:?}..{hi:?}"
+        )));
+    }
+    let nx = ((hi[0] - lo[0]) / cell).ceil() as usize + 1;
+    let ny = ((hi[1] - lo[1]) / cell).ceil() as usize + 1;
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); nx * ny];
+    for p in points {
+        if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite()) {
+            continue;
+        }
+        let ix = ((p.x - lo[0]) / cell).round();
+        let iy = ((p.y - lo[1]) / cell).round();
+        if ix < 0.0 || iy < 0.0 || ix >= nx as f64 || iy >= ny as f64 {
+            continue;
+        }
+        bins[ix as usize + nx * iy as usize].push(p.z);
+    }
+    let nodes: Vec<Point3<f64>> = bins
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| !b.is_empty())
+        .map(|(i, b)| {
+            let (ix, iy) = (i % nx, i / nx);
+            Point3::new(
+                lo[0] + ix as f64 * cell,
+                lo[1] + iy as f64 * cell,
+                mission_sim::report::median(b),
+            )
+        })
+        .collect();
+    ElevationMap::from_points(&nodes, lo[0], lo[1], hi[0], hi[1], cell)
+        .map_err(|e| err(e.to_string()))
+}
+
+/// The points of a rescan that belong to the stone just placed: near its model at the
+/// guess (within `0.2` m, as [`Robot::relocalize`](crate::Robot::relocalize) keeps them), but not within `ground_clear`
+/// above the terrain map and not within `neighbour_clear` of a neighbour's model surface.
+/// Without this cut the placed stone's bottom samples pair with ground and neighbour points
+/// and ICP pulls the model into the terrain and the wall (session 7).
+pub fn placed_stone_points(
+    scan: &[Point3<f64>],
+    terrain: &ElevationMap,
+    neighbours: &[Vec<Point3<f64>>],
+    ground_clear: f64,
+    neighbour_clear: f64,
+) -> Vec<Point3<f64>> {
+    let all: Vec<Point3<f64>> = neighbours.iter().flatten().copied().collect();
+    let tree = icp_slam::PointTree::new(&all).ok();
+    scan.iter()
+        .filter(|p| p.z > terrain.height_at(p.x, p.y) + ground_clear)
+        .filter(|p| {
+            tree.as_ref()
+                .is_none_or(|t| t.nearest(p).1.sqrt() > neighbour_clear)
+        })
+        .copied()
+        .collect()
+}
+
+/// The as-built state the wall planner sees: the terrain map and every placed stone at its
+/// believed (measured) pose.
+pub(crate) fn as_built_of(terrain: &ElevationMap, placed: &[InventoryStone]) -> AsBuilt {
+    AsBuilt {
+        terrain: terrain.clone(),
+        placed: placed
+            .iter()
+            .map(|s| PlacedWallStone {
+                stone: s.wall_stone.clone(),
+                t_world_stone: s.t_map_model,
+            })
+            .collect(),
+    }
+}
+
+/// After a placement: trace how the believed as-built state compares with the truth
+/// (`MISSION_SIM_TRACE`), and, with [`WallMissionConfig::consistent_as_built`], settle the
+/// believed wall in the planner's physics so that no believed stone floats in or
+/// penetrates the terrain or a neighbour.
+pub(crate) fn as_built_feedback(
+    site: &Site,
+    report: &Report,
+    rec: &StoneRecord,
+    placed: &mut [InventoryStone],
+    terrain: &ElevationMap,
+    wcfg: &WallConfig,
+    cfg: &WallMissionConfig,
+) {
+    let trace = mission_sim::field::trace_enabled();
+    let describe = |placed: &[InventoryStone], label: &str| {
+        let n = placed.len();
+        for (i, s) in placed.iter().enumerate() {
+            if label == "measured" && i + 1 != n {
+                continue;
+            }
+            let pts: Vec<Point3<f64>> = s.samples.iter().map(|p| s.t_map_model * p).collect();
+            let pen_terrain = terrain_penetration(&pts, terrain);
+            let pen_nb = placed
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, o)| hull_penetration(&pts, o.wall_stone.hull(), &o.t_map_model))
+                .fold(0.0, f64::max);
+            let name = if i + 1 == n {
+                rec.name.clone()
+            } else {
+                report
+                    .stones
+                    .get(s.record)
+                    .map(|r| r.name.clone())
+                    .unwrap_or_default()
+            };
+            let truth = find_stone(site, &name)
+                .and_then(|id| site.stone_pose(id).ok())
+                .zip(s.truth_stone_model)
+                .map(|(t, m)| t * m);
+            let (dt, dr) = truth.map_or((f64::NAN, f64::NAN), |t| {
+                (
+                    (t.translation.vector - s.t_map_model.translation.vector).norm(),
+                    t.rotation.angle_to(&s.t_map_model.rotation).to_degrees(),
+                )
+            });
+            eprintln!(
+                "[trace] as-built {label} inv{}: vs truth {dt:.3} m {dr:.1} deg; penetration terrain {pen_terrain:.3} m, neighbours {pen_nb:.3} m",
+                s.id
+            );
+        }
+    };
+    if trace {
+        if let Some(pp) = rec.planned_pose {
+            let t = Isometry3::from_parts(
+                Translation3::new(pp[0], pp[1], pp[2]),
+                UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                    pp[6], pp[3], pp[4], pp[5],
+                )),
+            );
+            if let Some(s) = placed.last()
+                && let Some(tt) = find_stone(site, &rec.name)
+                    .and_then(|id| site.stone_pose(id).ok())
+                    .zip(s.truth_stone_model)
+                    .map(|(a, m)| a * m)
+            {
+                eprintln!(
+                    "[trace] placed inv{}: planned vs truth {:.3} m {:.1} deg",
+                    s.id,
+                    (tt.translation.vector - t.translation.vector).norm(),
+                    tt.rotation.angle_to(&t.rotation).to_degrees()
+                );
+            }
+        }
+        describe(placed, "measured");
+    }
+    if !cfg.consistent_as_built {
+        return;
+    }
+    let ab = as_built_of(terrain, placed);
+    match drystone_planner::wall::settle_wall(&ab, wcfg, 2.0) {
+        Ok(st) => {
+            for ((s, t), d) in placed.iter_mut().zip(&st.poses).zip(&st.displacement) {
+                if *d < 0.15 {
+                    s.t_map_model = *t;
+                }
+            }
+            if trace {
+                eprintln!(
+                    "[trace] as-built settle: displacements {:?}",
+                    st.displacement
+                        .iter()
+                        .map(|d| (d * 1000.0).round() / 1000.0)
+                        .collect::<Vec<_>>()
+                );
+                describe(placed, "settled");
+            }
+        }
+        Err(e) => {
+            if trace {
+                eprintln!("[trace] as-built settle failed: {e}");
+            }
+        }
+    }
+}

@@ -1,0 +1,265 @@
+//! The mission configuration: one flat struct with the §7.3 defaults, and the output folder.
+
+use std::path::{Path, PathBuf};
+
+use crate::{MissionError, stock_slots};
+use mission_sim::site::Decomposition;
+
+/// Mission configuration (one flat struct; `Default` = the §7.3 wall with 40 stones).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WallMissionConfig {
+    /// Number of stones in the stock field.
+    pub stones: usize,
+    /// Seed of every random choice (site, stones, sensors, slips).
+    pub seed: u64,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Optional target: a closed PLY mesh of the wall volume (site frame).
+    pub target: Option<PathBuf>,
+    /// Stone mass range, kg.
+    pub mass_range: [f64; 2],
+    /// Default target: length, height, base width, top width (m).
+    pub wall: [f64; 4],
+    /// Grasp samples per plan (2000 in the dissertation).
+    pub grasp_samples: usize,
+    /// Reconstruction grid cell, m.
+    pub recon_cell: f64,
+    /// Physics colliders of the stones (default V-HACD, `--decomposition hull|vhacd`).
+    pub decomposition: Decomposition,
+    /// Wall planner candidates settled in physics per batch (drystone-planner's
+    /// `max_physics_candidates`). 12 = the planner's default since session 9: with 4
+    /// (sessions 5–8) a replayed failing request of the full run left one feasible
+    /// candidate for the whole-wall check and failed, with 12 it planned
+    /// (`examples/plan_replay.rs`, mission-sim README, Status).
+    pub planner_physics_candidates: usize,
+    /// Wall planner cost per radian of rotation from the stone's current orientation
+    /// (drystone-planner's `w_rotation`; 0 = off, the dissertation's cost).
+    pub planner_rotation_weight: f64,
+    /// Grasp attempts per stone and stage before giving up.
+    pub max_grasp_attempts: usize,
+    /// Yaw step of the mapping swing, rad.
+    pub swing_step: f64,
+    /// Cell of the terrain elevation map the wall planner gets (median LiDAR height per
+    /// cell), m. The planner settles its candidates on this map as a triangle mesh, so a
+    /// fine cell makes every candidate simulation slow (session 6: 0.05 m → 0.7 s per
+    /// candidate).
+    pub terrain_cell: f64,
+    /// Reorient a stone in the flipping zone when none of its placement grasps works at the
+    /// pick (`AllCollideAtPick`), at most once per stone.
+    pub reorient: bool,
+    /// Rules of the pick loop on the planner's grasps (mission-sim's `PickRules`; README).
+    pub pick_rules: mission_sim::field::PickRules,
+    /// Park the arm by a joint-space move and plan once more from there when a transfer
+    /// from the current pose fails (mission-sim's `ParkRecovery`; the park configuration is
+    /// the one the mission starts in).
+    pub park_recovery: bool,
+    /// The flip's pick for the zone is planned with the zone as its place (flip.rs
+    /// `FlipParams::zone_place`; falls back to the plain pick). Default off.
+    pub flip_zone_place: bool,
+    /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
+    /// the stock field, away from the wall.
+    pub flip_zone: [f64; 2],
+    /// Keep the as-built state the planner gets physically consistent: refine a placed
+    /// stone's pose by ICP on its own rescan points only (ground within 5 cm of the terrain
+    /// map and points within 4 cm of a neighbour's model cut), then settle the believed
+    /// wall in the planner's physics (`settle_wall`, 2 s) and keep the settled poses of
+    /// stones that moved less than 0.15 m. Off = session 6's behaviour (all rescan points,
+    /// measured poses as they came).
+    pub consistent_as_built: bool,
+    /// Refine a placed stone's pose by ICP from the planned pose and from 23 more
+    /// orientations about the model's centroid (the box rotations of its principal axes,
+    /// `mission_sim::field::relocalize_multistart`), keeping the best fit whose model does
+    /// not sink more than 5 cm into the terrain map. A stone that tipped over on release
+    /// is otherwise believed at a wrong orientation (session 11: 130°–155° on seed 4).
+    /// Default off: on seeds 4 and 5 (12 stones) it mended one of four placed poses
+    /// (155° → 91°) and broke another (5° → 174°), as the lowest RMSE of a partial view
+    /// often belongs to a symmetric flip. Off = ICP from the planned pose only.
+    pub place_icp_multistart: bool,
+    /// (session 11) The planner's whole-wall check after each candidate: `true` (the
+    /// planner's default, `WallConfig::final_check_absolute`) requires every stone to stay
+    /// put in absolute terms; `false` counts only motion beyond what the believed wall does
+    /// alone (the check before session 11).
+    pub planner_final_check_absolute: bool,
+    /// Close the spin scan's holes under the jaws and the palm with the scan's convex
+    /// hull before reconstructing ([`gripper_hole_fill`](crate::gripper_hole_fill), gap 1 cell, 0.2 m around the
+    /// gripper boxes). Off = session 6 (open scans, convex-hull fallback).
+    pub fill_gripper_holes: bool,
+    /// Keep the spin-scan reconstruction inside the convex hull of the scan (with the hole
+    /// fill, if on): [`ReconSettings::clip_to_scan_hull`](crate::ReconSettings::clip_to_scan_hull). Default on (session 13); off =
+    /// the implicit surface as it comes, which bulged up to 15 cm past the scan's hull
+    /// where the scan has gaps (dev seeds 4–6).
+    pub recon_clip_to_scan_hull: bool,
+    /// (session 14) Largest share of a planned pose's support that may rest on surface the
+    /// spin scan never measured ([`unmeasured_support`](crate::unmeasured_support): reconstruction-hull samples within
+    /// 2 cm of the terrain map or a placed stone, farther than 6 cm from every scan point,
+    /// i.e. the hole fill under the jaws or the hull clip across an unseen bottom). A plan
+    /// above it is set aside and the planner asked again without that stone (at most
+    /// [`WallMissionConfig::support_replans`] times; then the first plan is taken). `None`
+    /// = no check (sessions 1–13).
+    pub max_unmeasured_support: Option<f64>,
+    /// Planner calls spent per build step on plans that fail
+    /// [`WallMissionConfig::max_unmeasured_support`].
+    pub support_replans: usize,
+    /// Count only unmeasured support within this distance (m) of the gripper's boxes (the
+    /// hole fill under the jaws) in [`WallMissionConfig::max_unmeasured_support`]; `None` =
+    /// everywhere (the unseen bottom too).
+    pub unmeasured_support_near_gripper: Option<f64>,
+    /// Lay the stock field out on the fixed rings of sessions 1–7 (slots 1.6 m apart on
+    /// rings 1.1 m apart, whatever the stones' sizes; neighbours touch and segment as one).
+    /// Off (default) = [`stock_layout`](crate::stock_layout) with [`WallMissionConfig::stock_gap`].
+    pub stock_rings: bool,
+    /// Clear gap between the footprints of two stock stones, m (footprint = the stone's
+    /// largest horizontal distance from its centre of mass as laid). If the field is too
+    /// small for this gap, the mission lowers it in 0.1 m steps down to 0.15 m and says so
+    /// in `report.json`'s notes.
+    pub stock_gap: f64,
+    /// Supply reorient's grasp-generator port when flipping (grasp2jaw re-planned at the
+    /// settled intermediate pose, [`mission_sim::adapters::ReplanGraspGenerator`]); off =
+    /// session 8 (the desired placement grasps only).
+    pub flip_grasp_port: bool,
+    /// Taubin smoothing iterations applied to a reconstruction before the wall planner
+    /// gets it (0 = the raw marching-tetrahedra mesh, as in session 8). The grasp planner
+    /// and the ICP samples keep the raw reconstruction.
+    pub planner_mesh_smoothing: usize,
+    /// (session 12) Set a stone down on its support: the place stroke is sampled every
+    /// 5 mm and stops where the carried stone touches anything (terrain included) by more
+    /// than 5 mm, then the stone is lowered straight down (at most 0.3 m) until it touches,
+    /// and only then the jaws open. Off = the session-11 stroke (4 samples per metre,
+    /// stopped one sample, up to 25 cm, before a stone-stone contact deeper than 1 cm,
+    /// terrain not sensed; released 2 cm above the planned pose).
+    pub place_until_touch: bool,
+    /// (session 12) Refine a placed stone's pose by ICP from the planned pose and from
+    /// the poses its reconstruction comes to rest in when released at the believed
+    /// release pose (and tilted ±6° about the two horizontal axes) on the believed wall in
+    /// the planner's physics (`settle_wall`, 1.5 s, placed stones within 2.5 m); of the
+    /// fits whose model sinks less than 15 cm into the terrain map, those with a
+    /// free-space violation (surface points in space the rescan's rays saw free,
+    /// [`mission_sim::field::free_space_violation`]) within 0.05 of the smallest are kept
+    /// and the lowest RMSE of them wins.
+    /// Off = ICP from the planned pose only (session 11).
+    pub place_icp_rest_starts: bool,
+    /// (session 12) Let the wall planner settle the believed as-built wall once before its
+    /// checks (`WallConfig::settle_as_built`) and plan on the settled poses. Default off.
+    pub planner_settle_as_built: bool,
+    /// Suppress terminal output.
+    pub quiet: bool,
+}
+
+impl Default for WallMissionConfig {
+    fn default() -> Self {
+        WallMissionConfig {
+            stones: 40,
+            seed: 1,
+            out: PathBuf::from("target/missions/wall-1"),
+            target: None,
+            mass_range: [230.0, 1550.0],
+            wall: [5.0, 3.0, 1.6, 0.9],
+            grasp_samples: 600,
+            recon_cell: 0.04,
+            // V-HACD (session 11): 12-stone runs on seeds 4 and 5 took 3:57 and 3:36
+            // against 5:24 and 2:32 with one hull, settle medians 1.7 / 0.8 s against
+            // 4.1 / 2.6 s (mission-sim README, session 11)
+            decomposition: Decomposition::default(),
+            planner_physics_candidates: 12,
+            planner_rotation_weight: 0.5,
+            max_grasp_attempts: 3,
+            swing_step: 2f64.to_radians(),
+            terrain_cell: 0.2,
+            reorient: true,
+            pick_rules: mission_sim::field::PickRules::default(),
+            park_recovery: true,
+            // off: worse on 12-stone dev seeds 4 and 5 (placed 2 and 4, against 3 and 5)
+            flip_zone_place: false,
+            // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
+            // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
+            // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift
+            // only; `cargo run --release -p wall_mission --example flip_zone_reach`)
+            flip_zone: [-0.846, -4.420],
+            consistent_as_built: true,
+            place_icp_multistart: false,
+            planner_final_check_absolute: true,
+            fill_gripper_holes: true,
+            recon_clip_to_scan_hull: true,
+            max_unmeasured_support: None,
+            support_replans: 2,
+            unmeasured_support_near_gripper: Some(0.2),
+            stock_rings: false,
+            stock_gap: 0.5,
+            flip_grasp_port: true,
+            planner_mesh_smoothing: 0,
+            place_until_touch: true,
+            place_icp_rest_starts: true,
+            planner_settle_as_built: false,
+            quiet: false,
+        }
+    }
+}
+
+impl WallMissionConfig {
+    /// Checks the configuration.
+    ///
+    /// # Errors
+    /// Zero stones, an empty/inverted mass range, non-positive sizes.
+    pub fn validate(&self) -> Result<(), MissionError> {
+        if self.stones == 0 {
+            return Err(MissionError::Input("--stones must be at least 1".into()));
+        }
+        if self.stock_rings && self.stones > stock_slots().len() {
+            return Err(MissionError::Input(format!(
+                "--stones {} exceeds the stock field (at most {} within HEAP's reach)",
+                self.stones,
+                stock_slots().len()
+            )));
+        }
+        if self.stones > 80 {
+            return Err(MissionError::Input(format!(
+                "--stones {} exceeds the stock field (at most 80 within HEAP's reach)",
+                self.stones
+            )));
+        }
+        if !(self.stock_gap.is_finite() && self.stock_gap >= 0.0) {
+            return Err(MissionError::Input(format!(
+                "stock gap {} m must be a finite number >= 0",
+                self.stock_gap
+            )));
+        }
+        let [a, b] = self.mass_range;
+        if !(a.is_finite() && b.is_finite() && a > 0.0 && b >= a) {
+            return Err(MissionError::Input(format!("bad mass range {a}..{b} kg")));
+        }
+        if self.wall.iter().any(|v| !(v.is_finite() && *v > 0.0)) || self.wall[3] > self.wall[2] {
+            return Err(MissionError::Input(format!(
+                "bad wall dimensions {:?}",
+                self.wall
+            )));
+        }
+        if self.grasp_samples == 0
+            || self.max_grasp_attempts == 0
+            || self.recon_cell.is_nan()
+            || self.recon_cell <= 0.005
+            || !(self.terrain_cell.is_finite() && self.terrain_cell >= 0.01)
+        {
+            return Err(MissionError::Input(
+                "grasp samples, attempts, recon cell and terrain cell (>= 0.01 m) must be > 0"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Makes the output folder and proves it is writable.
+///
+/// # Errors
+/// [`MissionError::Output`].
+pub fn prepare_out(dir: &Path) -> Result<(), MissionError> {
+    let err = |r: String| MissionError::Output {
+        path: dir.display().to_string(),
+        reason: r,
+    };
+    std::fs::create_dir_all(dir).map_err(|e| err(e.to_string()))?;
+    let probe = dir.join(".write-test");
+    std::fs::write(&probe, b"ok").map_err(|e| err(e.to_string()))?;
+    std::fs::remove_file(&probe).map_err(|e| err(e.to_string()))?;
+    Ok(())
+}

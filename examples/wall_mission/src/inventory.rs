@@ -1,0 +1,370 @@
+//! The inventory phase: an initial grasp on each segment, the spin scan, reconstruction and set-
+//! down.
+
+use std::path::Path;
+
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::wall::WallStone;
+use grasp2jaw::ObjectModel;
+use mission_sim::mesh::Mesh;
+use mission_sim::progress::Progress;
+use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::site::{Site, StoneId};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::{
+    AxisBox, MissionError, ReconSettings, WallMissionConfig, gripper_hole_fill, reconstruct_with,
+};
+use mission_sim::field::{Ctx, PickEnd, convex_hull_mesh, sample_surface, set_down};
+use mission_sim::field::{DENSITY, Robot, World};
+
+/// An inventory stone as the robot knows it.
+#[derive(Clone)]
+pub struct InventoryStone {
+    /// Inventory id.
+    pub id: u64,
+    /// Reconstructed closed mesh in the model frame (origin at its CoM).
+    pub mesh: Mesh,
+    /// Estimated pose of the model frame in the map.
+    pub t_map_model: Isometry3<f64>,
+    /// Estimated mass, kg.
+    pub mass: f64,
+    /// Surface samples in the model frame (for ICP).
+    pub samples: Vec<Point3<f64>>,
+    /// The planner's view of it.
+    pub wall_stone: WallStone,
+    /// The grasp planner's view of it.
+    pub object: ObjectModel,
+    /// Index in the report's stone list.
+    pub record: usize,
+    /// Scoring and tracing only, never read by the robot's side: the model frame in the
+    /// simulated stone's own frame, taken from the simulator's truth when the stone joined
+    /// the inventory (`None` until then).
+    pub truth_stone_model: Option<Isometry3<f64>>,
+    /// The spin scan in the model frame, thinned to 3 cm (what of the surface was measured;
+    /// [`unmeasured_support`](crate::unmeasured_support)); empty for stones without one.
+    pub measured: Vec<Point3<f64>>,
+    /// The gripper's boxes during the spin scan (axis-aligned bounds, model frame): where
+    /// the hole fill is ([`unmeasured_support`](crate::unmeasured_support)'s region).
+    pub gripper_boxes_model: Vec<AxisBox>,
+}
+
+pub(crate) fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {
+    candidates
+        .iter()
+        .filter_map(|&k| {
+            site.stone_pose(StoneId(k))
+                .ok()
+                .map(|t| (k, (t.translation.vector - c.coords).xy().norm()))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .filter(|x| x.1 < 1.0)
+        .map(|x| x.0)
+}
+
+pub(crate) fn find_stone(site: &Site, name: &str) -> Option<StoneId> {
+    site.stones()
+        .iter()
+        .position(|s| s.name == name)
+        .map(StoneId)
+}
+
+/// Inventory of one segment: initial grasp on the segment's hull, pick, spin scan,
+/// reconstruction, set down, ICP re-localisation.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn inventory_stone(
+    world: &mut World,
+    robot: &mut Robot,
+    next_id: usize,
+    progress: &Progress,
+    segpts: &[Point3<f64>],
+    cfg: &WallMissionConfig,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<Option<InventoryStone>, MissionError> {
+    // object model from the segment: hull of the points and their ground projection
+    let gz = robot.ground.offset / robot.ground.normal.z.max(0.1);
+    let mut hull_pts = segpts.to_vec();
+    hull_pts.extend(segpts.iter().map(|p| Point3::new(p.x, p.y, gz)));
+    let Some(hull) = convex_hull_mesh(&hull_pts) else {
+        rec.reason = Some("segment hull degenerate".into());
+        return Ok(None);
+    };
+    let mp = hull.mass_properties(DENSITY).ok();
+    // the hull down to the ground overestimates the volume: expect at least half of it
+    let expected_mass = mp.map(|m| m.mass).unwrap_or(0.0) * 0.5;
+    let mut object = match ObjectModel::new(
+        hull.vertices.clone(),
+        hull.triangles.clone(),
+        0.04,
+        cfg.seed,
+    ) {
+        Ok(o) => o,
+        Err(e) => {
+            rec.reason = Some(format!("segment object model: {e}"));
+            return Ok(None);
+        }
+    };
+    let mut t_pick = Isometry3::identity();
+    let samples = sample_surface(&hull, 0.05);
+    // the pick rules tell the stone's own points from its neighbours' by its segment
+    robot.pick_own_points = segpts.to_vec();
+    let mut ctx = Ctx {
+        world,
+        robot,
+        progress,
+    };
+    let (end, grasp) = ctx.pick(
+        &mut object,
+        &mut t_pick,
+        &samples,
+        None,
+        expected_mass,
+        rec,
+        timer,
+    )?;
+    let Some(g) = grasp else {
+        if let PickEnd::Failed(r) = end {
+            rec.reason = Some(format!("initial grasp: {r}"));
+        }
+        return Ok(None);
+    };
+    // ---- spin scan in front of the cabin
+    progress.show("inventory", 0, "spin scan");
+    let (cloud, t_world_tcp_home) = match timer.time("spin_scan", || spin_scan(&mut ctx)) {
+        Ok(x) => x,
+        Err(e) => {
+            rec.reason = Some(format!("spin scan: {e}"));
+            set_down(&mut ctx, &g.t_map_tcp_pick).ok();
+            return Ok(None);
+        }
+    };
+    // diagnostic: the spin scan (TCP frame) as JSON for `examples/recon_probe.rs`
+    if let Ok(dir) = std::env::var("WALL_MISSION_DUMP_SCAN") {
+        let pts: Vec<[f64; 3]> = cloud.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let boxes: Vec<Vec<[f64; 3]>> = ctx
+            .world
+            .gripper_body
+            .boxes
+            .iter()
+            .map(|b| b.iter().map(|p| [p.x, p.y, p.z]).collect())
+            .collect();
+        // the simulator's truth, for diagnosis only: the carried stone's exact mesh in
+        // the TCP frame (the robot side never reads it)
+        let truth = ctx.world.carried.and_then(|(id, t_tcp_stone)| {
+            let s = ctx.world.site.stones().get(id.0)?;
+            let v: Vec<[f64; 3]> = s
+                .mesh
+                .vertices
+                .iter()
+                .map(|p| {
+                    let q = t_tcp_stone * p;
+                    [q.x, q.y, q.z]
+                })
+                .collect();
+            Some(serde_json::json!({"name": s.name, "vertices": v, "triangles": s.mesh.triangles}))
+        });
+        let _ = std::fs::create_dir_all(&dir);
+        let _ = std::fs::write(
+            Path::new(&dir).join(format!("scan-{next_id:03}.json")),
+            serde_json::json!({"points": pts, "gripper_boxes_tcp": boxes, "truth_tcp": truth})
+                .to_string(),
+        );
+    }
+    // ---- reconstruct (TCP frame)
+    progress.show("inventory", 0, "reconstruction");
+    let boxes = ctx.world.gripper_body.boxes.clone();
+    // the scan plus the closure of the holes under the jaws and the palm
+    // (`gripper_hole_fill`; an assumption, stated in the report notes)
+    let filled = |cell: f64| {
+        let mut c = cloud.clone();
+        if cfg.fill_gripper_holes {
+            c.extend(gripper_hole_fill(&cloud, &boxes, cell, cell, 0.2));
+        }
+        c
+    };
+    let recon = timer.time("reconstruction", || {
+        let settings = |cell: f64| ReconSettings {
+            cell,
+            clip_to_scan_hull: cfg.recon_clip_to_scan_hull,
+            ..ReconSettings::session9()
+        };
+        let (c1, c2) = (cfg.recon_cell, cfg.recon_cell * 1.5);
+        reconstruct_with(&filled(c1), &settings(c1)).or_else(|e1| {
+            reconstruct_with(&filled(c2), &settings(c2)).or_else(|e2| {
+                // last resort: the convex hull of the scan (closed by construction)
+                let hull =
+                    Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
+                let mp = pcseg::recon::mass_properties(
+                    &mission_sim::adapters::to_pcseg_mesh(&hull),
+                    DENSITY,
+                )
+                .map_err(|e| e.to_string())?;
+                progress.note(&format!(
+                    "reconstruction failed ({e1}); convex hull of the scan used"
+                ));
+                Ok::<_, String>((hull, mp))
+            })
+        })
+    });
+    // the simulator's truth, for scoring and tracing only: the carried stone's pose in the
+    // TCP frame while the spin scan (and so the reconstruction's frame) was taken
+    let truth_tcp_stone = ctx.world.carried.map(|c| c.1);
+    // ---- set down where it was
+    progress.show("inventory", 0, "set down");
+    let t_release = Isometry3::from_parts(
+        Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05),
+        g.t_map_tcp_pick.rotation,
+    );
+    timer
+        .time("set_down", || set_down(&mut ctx, &t_release))
+        .map_err(|e| MissionError::Stage {
+            stage: "set down",
+            reason: e,
+        })?;
+    let (mesh, mass) = match recon {
+        Ok(x) => x,
+        Err(e) => {
+            rec.reason = Some(format!("reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    let _ = t_world_tcp_home;
+    // believed pose after release, refined by ICP on a rescan
+    let mut t_map_model = t_release * Translation3::from(mass.com.coords);
+    let model_mesh = {
+        let mut m = mesh.clone();
+        let c = mass.com.coords;
+        m.map_vertices(|p| p - c);
+        m
+    };
+    let samples = sample_surface(&model_mesh, 0.04);
+    let c = Point3::from(t_map_model.translation.vector);
+    let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))?;
+    if let Some((t, _)) = ctx.robot.relocalize(&samples, &scan, &t_map_model) {
+        t_map_model = t;
+    }
+    // update the map around the stone with the rescan
+    ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
+    ctx.robot.map.extend(scan);
+    // the planner's mesh: the reconstruction, Taubin-smoothed if configured (the stair
+    // steps of the marching tetrahedra otherwise become many tiny facets of its hull)
+    let planner_mesh = if cfg.planner_mesh_smoothing > 0 {
+        model_mesh.taubin_smoothed(cfg.planner_mesh_smoothing, 0.5, -0.53)
+    } else {
+        model_mesh.clone()
+    };
+    let wall_stone = WallStone::new(
+        format!("inv{next_id}"),
+        &StoneMesh::new(planner_mesh.vertices, planner_mesh.triangles).map_err(|e| {
+            MissionError::Stage {
+                stage: "wall stone",
+                reason: e.to_string(),
+            }
+        })?,
+        DENSITY,
+    );
+    let wall_stone = match wall_stone {
+        Ok(w) => w,
+        Err(e) => {
+            rec.reason = Some(format!("planner rejected the reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    let object = match ObjectModel::new(
+        model_mesh.vertices.clone(),
+        model_mesh.triangles.clone(),
+        0.04,
+        cfg.seed,
+    ) {
+        Ok(o) => o,
+        Err(e) => {
+            rec.reason = Some(format!("grasp model of the reconstruction: {e}"));
+            return Ok(None);
+        }
+    };
+    Ok(Some(InventoryStone {
+        id: next_id as u64,
+        mesh: model_mesh,
+        t_map_model,
+        mass: mass.mass,
+        samples,
+        wall_stone,
+        object,
+        record: 0,
+        // the model frame is the reconstruction's CoM in the TCP frame of the spin scan
+        truth_stone_model: truth_tcp_stone
+            .map(|t| t.inverse() * Isometry3::from(Translation3::from(mass.com.coords))),
+        measured: pcseg::filters::voxel_grid(&cloud, 0.03, 1)
+            .map(|(p, _)| p.iter().map(|q| q - mass.com.coords).collect())
+            .unwrap_or_default(),
+        gripper_boxes_model: boxes
+            .iter()
+            .map(|b| {
+                let (lo, hi) = mission_sim::sensors::corner_bounds(b);
+                (lo - mass.com.coords, hi - mass.com.coords)
+            })
+            .collect(),
+    }))
+}
+
+/// Moves the held stone in front of the cabin LiDARs and turns it about the vertical in
+/// 15° steps, scanning at each; returns the gripper-filtered cloud in the TCP frame.
+pub(crate) fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), String> {
+    let yaw = ctx.robot.rig.q[ctx.robot.rig.arm.arm_coords[0]];
+    let cab = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    let o = ctx.robot.rig.arm.yaw_origin();
+    // keep the grasp's orientation
+    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    let r0 = cur.rotation;
+    let mut found = None;
+    'search: for r in [4.6, 4.0, 5.2] {
+        for z in [3.4, 3.0, 2.6, 2.2] {
+            let c = o + cab * Vector3::new(r, -0.55, 0.0);
+            let home = Isometry3::from_parts(Translation3::new(c.x, c.y, z), r0);
+            if ctx.robot.rig.reachable(&home) && ctx.transfer(&home).is_ok() {
+                found = Some((c, z));
+                break 'search;
+            }
+        }
+    }
+    let (centre, z_scan) = found.ok_or_else(|| "no reachable spin-scan pose".to_string())?;
+    // the rotator turns the stone about the tool axis (TCP x)
+    let pose = |a: f64| {
+        Isometry3::from_parts(Translation3::new(centre.x, centre.y, z_scan), r0)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a)
+    };
+    let home = pose(0.0);
+    let step = 15f64.to_radians();
+    let down: Vec<Isometry3<f64>> = (0..=11).map(|k| pose(-(k as f64) * step)).collect();
+    ctx.plan_and_move(&down, true)?;
+    let mut cloud = Vec::new();
+    for k in -11..=11 {
+        let t = pose(k as f64 * step);
+        if k > -11 {
+            let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+            ctx.plan_and_move(&[cur, t], true)?;
+        }
+        ctx.world.site.step();
+        let pts = ctx
+            .robot
+            .cabin_scan(
+                ctx.world,
+                Some((Point3::new(centre.x, centre.y, z_scan - 0.6), 1.6)),
+            )
+            .map_err(|e| e.to_string())?;
+        let inv = t.inverse();
+        for p in pts {
+            let q = inv * p;
+            if q.coords.norm() < 1.8 && p.z > 1.0 {
+                cloud.push(q);
+            }
+        }
+    }
+    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    let back: Vec<Isometry3<f64>> = (0..=11).rev().map(|k| pose(k as f64 * step)).collect();
+    let mut wp = vec![cur];
+    wp.extend(back);
+    ctx.plan_and_move(&wp, true)?;
+    Ok((cloud, home))
+}

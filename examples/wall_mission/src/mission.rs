@@ -1,0 +1,785 @@
+//! The mission loop ([`run`]): map, inventory phase, then the build phase stone by stone, and the
+//! summary table.
+
+use std::path::Path;
+use std::time::Instant;
+
+use drystone_planner::wall::{WallConfig, WallPlanStatus, WallStone, plan_next_stone};
+use grasp2jaw::Plane;
+use mission_sim::mesh::Mesh;
+use mission_sim::progress::{Progress, summary_table};
+use mission_sim::report::{Report, StageTimer, StoneRecord, elevation_svg};
+use mission_sim::sensors::{ExternalCloudParams, external_cloud};
+use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
+use mission_sim::stones::{StoneParams, generate};
+use nalgebra::{Isometry3, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::{
+    InventoryStone, MissionError, PlannerPorts, StockArea, WallMissionConfig, as_built_feedback,
+    as_built_of, default_wall_frame, dump_plan_request, face_grids, find_stone, flip,
+    inventory_stone, nearest_record, outcome_summary, place_stone, prepare_out, stage_err,
+    start_penetrations, stock_layout, stock_slots, target_extent, target_from_mesh, terrain_map,
+    unmeasured_support, wall_prism,
+};
+use mission_sim::field::{ground_z_at, pose7, setup_heap};
+
+/// Runs the wall mission; the report is also written to `cfg.out` after every stone.
+///
+/// # Errors
+/// Bad input ([`MissionError::Input`], [`MissionError::Output`]) or a stage that cannot be
+/// routed around (site construction, mapping).
+pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
+    let t_start = Instant::now();
+    cfg.validate()?;
+    prepare_out(&cfg.out)?;
+    // ---- target (designer input)
+    let target_mesh = match &cfg.target {
+        Some(p) => Mesh::read_ply(p)
+            .map_err(|e| MissionError::Input(format!("--target {}: {e}", p.display())))?,
+        None => wall_prism(cfg.wall, &default_wall_frame(cfg.wall[0])),
+    };
+    let target = target_from_mesh(&target_mesh)?;
+    target_mesh
+        .write_ply(&cfg.out.join("target.ply"), "wall_mission target")
+        .map_err(|e| MissionError::Output {
+            path: cfg.out.display().to_string(),
+            reason: e.to_string(),
+        })?;
+    let wall_centre = target.t_world_wall.translation.vector;
+
+    let mut report = Report {
+        mission: "wall".into(),
+        seed: cfg.seed,
+        stones_total: cfg.stones,
+        mapping: "cabin swing scans (2 VLP-16 at heap-model mounts, self-filtered) fused with the known HEAP pose; drone cloud registered by pcseg segment registration (icp-slam ICP port), ICP from the survey prior if that is rejected".into(),
+        planner: "drystone-planner wall::plan_next_stone (SPFH descriptors built in, icp-slam ICP port)".into(),
+        ..Default::default()
+    };
+    let mut progress = Progress::new(cfg.stones, cfg.quiet);
+
+    // ---- the simulated site (truth)
+    let e_site = stage_err("site");
+    let mut site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 22.0,
+            size_y: 22.0,
+            cell: 0.25,
+            amplitude: 0.03,
+            wavelength: 3.0,
+            roughness: 0.005,
+            seed: cfg.seed,
+        },
+        decomposition: cfg.decomposition,
+        ..Default::default()
+    })
+    .map_err(|x| e_site(x.to_string()))?;
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut stock_stones = Vec::with_capacity(cfg.stones);
+    for k in 0..cfg.stones {
+        let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
+        let stone = generate(
+            &StoneParams {
+                mass_kg: mass,
+                ..Default::default()
+            },
+            cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
+        )
+        .map_err(|x| e_site(x.to_string()))?;
+        let yaw = rng.random_range(-3.1..3.1);
+        stock_stones.push((stone, yaw));
+    }
+    let slots = if cfg.stock_rings {
+        stock_slots()
+    } else {
+        let radii: Vec<f64> = stock_stones
+            .iter()
+            .map(|(s, _)| {
+                s.mesh
+                    .vertices
+                    .iter()
+                    .map(|v| v.coords.xy().norm())
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        let mut area = StockArea {
+            radius: [3.7, 6.6],
+            inner_edge: 2.95,
+            keep_out_boxes: vec![[
+                wall_centre.x - 0.5 * cfg.wall[0] - 1.0,
+                wall_centre.y - 2.0,
+                wall_centre.x + 0.5 * cfg.wall[0] + 1.0,
+                wall_centre.y + 2.0,
+            ]],
+            keep_out_discs: vec![[cfg.flip_zone[0], cfg.flip_zone[1], 0.9]],
+            step: 0.05,
+        };
+        let mut gap = cfg.stock_gap;
+        loop {
+            match stock_layout(&radii, gap, &area) {
+                Ok(l) => {
+                    report.notes.push(format!(
+                        "stock field: {} stones laid out with footprints >= {gap:.2} m apart \
+                         (footprint radii {:.2}..{:.2} m)",
+                        l.len(),
+                        radii.iter().copied().fold(f64::MAX, f64::min),
+                        radii.iter().copied().fold(0.0, f64::max)
+                    ));
+                    break l;
+                }
+                Err(e) if gap - 0.1 >= 0.15 - 1e-9 => {
+                    report.notes.push(format!("{e}; gap lowered by 0.1 m"));
+                    gap -= 0.1;
+                }
+                // at the smallest gap, the field grows outwards (beyond 6.6 m the
+                // stones are at the edge of HEAP's straight-down reach)
+                Err(e) if area.radius[1] < 7.2 - 1e-9 => {
+                    report
+                        .notes
+                        .push(format!("{e}; outer radius raised by 0.2 m"));
+                    area.radius[1] += 0.2;
+                }
+                Err(e) => return Err(e),
+            }
+        }
+    };
+    for (k, ((stone, yaw), &(x, y))) in stock_stones.iter().zip(&slots).enumerate() {
+        site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
+            .map_err(|x| e_site(x.to_string()))?;
+        report.stones.push(StoneRecord {
+            name: format!("s{k:02}"),
+            status: "skipped".into(),
+            reason: Some("not seen by the mapping".into()),
+            ..Default::default()
+        });
+    }
+    site.settle_still(&StillParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    // park the arm: gripper up and in front of the cabin
+    let (mut world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        cfg.seed,
+    )?;
+    robot.pick_rules = cfg.pick_rules.clone();
+    if cfg.park_recovery {
+        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery::to(robot.rig.q.clone()));
+    }
+
+    let mut inventory: Vec<InventoryStone> = Vec::new();
+    let mut placed: Vec<InventoryStone> = Vec::new();
+
+    // ---- map: swing scans fused with the known pose
+    let mut timer = StageTimer::default();
+    progress.show("map", 0, "swing scan");
+    let (map, raw_len, n_yaws) =
+        timer.time("mapping", || robot.swing_map(&mut world, cfg.swing_step))?;
+    progress.note(&format!(
+        "map: {} points ({} raw) from {} yaws",
+        map.len(),
+        raw_len,
+        n_yaws
+    ));
+    robot.map = map;
+
+    // ---- external (drone) cloud: register and merge
+    progress.show("map", 0, "external cloud");
+    let ext_p = ExternalCloudParams {
+        spacing: 0.08,
+        size: 20.0,
+        ..Default::default()
+    };
+    let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0)
+        .map_err(|x| stage_err("external")(x.to_string()))?;
+    match timer.time("registration", || {
+        robot.merge_external(&drone, &ext_p, cfg.seed)
+    }) {
+        Ok(note) => report.notes.push(note),
+        Err(why) => report
+            .notes
+            .push(format!("external cloud not merged: {why}")),
+    }
+
+    // ---- segmentation of the stock field
+    progress.show("map", 0, "segmentation");
+    let stock: Vec<Point3<f64>> = robot
+        .map
+        .iter()
+        .filter(|p| {
+            let r = (p.x * p.x + p.y * p.y).sqrt();
+            let in_wall = (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0
+                && (p.y - wall_centre.y).abs() < 2.0;
+            r > 2.8 && r < 10.0 && !in_wall
+        })
+        .copied()
+        .collect();
+    let seg = timer
+        .time("segmentation", || {
+            pcseg::segment::segment(
+                &stock,
+                &pcseg::segment::SegmentParams {
+                    min_points: 60,
+                    cluster_tolerance: 0.12,
+                    seed: cfg.seed,
+                    ..Default::default()
+                },
+            )
+        })
+        .map_err(|x| stage_err("segmentation")(x.to_string()))?;
+    if !seg.ground.is_empty() {
+        let gz = ground_z_at(&seg, &stock);
+        if let Ok(pl) = Plane::new(Vector3::z(), Point3::new(0.0, 0.0, gz)) {
+            robot.ground = pl;
+        }
+    }
+    if mission_sim::field::trace_enabled() {
+        // truth, trace only: which simulated stones each segment's points lie nearest to
+        let centres: Vec<Point3<f64>> = (0..cfg.stones)
+            .filter_map(|k| world.site.stone_pose(StoneId(k)).ok())
+            .map(|t| Point3::from(t.translation.vector))
+            .collect();
+        let mut seen = vec![0usize; centres.len()];
+        let mut merged = 0;
+        for sg in &seg.segments {
+            let mut hits = vec![0usize; centres.len()];
+            for &i in &sg.indices {
+                let p = stock[i];
+                if let Some((k, _)) = centres
+                    .iter()
+                    .enumerate()
+                    .map(|(k, c)| (k, (p - c).xy().norm()))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                {
+                    hits[k] += 1;
+                }
+            }
+            let stones: Vec<usize> = (0..hits.len()).filter(|&k| hits[k] >= 20).collect();
+            if stones.len() > 1 {
+                merged += 1;
+                eprintln!(
+                    "[trace] segment of {} points spans stones {stones:?}",
+                    sg.indices.len()
+                );
+            }
+            for k in stones {
+                seen[k] += 1;
+            }
+        }
+        let unseen: Vec<usize> = (0..seen.len()).filter(|&k| seen[k] == 0).collect();
+        eprintln!(
+            "[trace] segmentation vs truth: {merged} segments span several stones; stones in no segment: {unseen:?}"
+        );
+    }
+    progress.note(&format!(
+        "segmentation: {} segments (stones in the field: {})",
+        seg.segments.len(),
+        cfg.stones
+    ));
+    report.notes.push(format!(
+        "segments found: {} of {} stones",
+        seg.segments.len(),
+        cfg.stones
+    ));
+
+    // ---- inventory phase: grasp each segment, spin scan, reconstruct, set down
+    let mut segments: Vec<Vec<Point3<f64>>> = seg
+        .segments
+        .iter()
+        .map(|s| s.indices.iter().map(|&i| stock[i]).collect())
+        .collect();
+    // nearest to the machine first
+    segments.sort_by(|a, b| {
+        let ra = pcseg::centroid(a).coords.xy().norm();
+        let rb = pcseg::centroid(b).coords.xy().norm();
+        ra.total_cmp(&rb)
+    });
+    let mut unmatched_records: Vec<usize> = (0..cfg.stones).collect();
+    for (k, segpts) in segments.iter().enumerate() {
+        progress.show("inventory", k + 1, "initial grasp");
+        let t0 = Instant::now();
+        let mut rec = StoneRecord {
+            status: "failed".into(),
+            ..Default::default()
+        };
+        let mut stimer = StageTimer::default();
+        let res = inventory_stone(
+            &mut world,
+            &mut robot,
+            inventory.len(),
+            &progress,
+            segpts,
+            cfg,
+            &mut rec,
+            &mut stimer,
+        );
+        // which true stone did we take? (report bookkeeping only: the record of the
+        // simulated stone nearest to the segment centroid)
+        let c = pcseg::centroid(segpts);
+        let ri = nearest_record(&world.site, &unmatched_records, &c);
+        if let Some(ri) = ri {
+            unmatched_records.retain(|&x| x != ri);
+            let name = report.stones[ri].name.clone();
+            rec.name = name;
+            rec.stage_seconds = stimer.seconds.clone();
+            match res {
+                Ok(Some(mut inv)) => {
+                    rec.status = "inventory".into();
+                    rec.reason = None;
+                    rec.inventory_id = Some(inv.id);
+                    inv.record = ri;
+                    // truth for the trace and the report only (the model frame in the
+                    // simulated stone's frame): from the carried stone's true pose in the
+                    // gripper during the spin scan, else as far as the inventory ICP got
+                    // it right
+                    if inv.truth_stone_model.is_none() {
+                        inv.truth_stone_model = find_stone(&world.site, &rec.name)
+                            .and_then(|id| world.site.stone_pose(id).ok())
+                            .map(|t| t.inverse() * inv.t_map_model);
+                    }
+                    inventory.push(inv);
+                }
+                Ok(None) => {}
+                Err(e) => rec.reason = Some(e.to_string()),
+            }
+            report.stones[ri] = rec;
+        }
+        progress.note(&format!(
+            "segment {}: {:.1} s",
+            k + 1,
+            t0.elapsed().as_secs_f64()
+        ));
+        report.wall_clock_s = t_start.elapsed().as_secs_f64();
+        report.aggregate();
+        let _ = report.write(&cfg.out);
+    }
+    // the build phase counts grasps from here on
+    let inv_attempts: Vec<(usize, usize, usize)> = report
+        .stones
+        .iter()
+        .map(|s| (s.grasp_attempts, s.grasp_successes, s.slips))
+        .collect();
+    for s in &mut report.stones {
+        s.stage_seconds.retain(|_, _| true);
+    }
+    report.notes.push(format!(
+        "inventory phase: {} of {} stones scanned and reconstructed; grasp attempts {} (successes {}, slips {})",
+        inventory.len(),
+        cfg.stones,
+        inv_attempts.iter().map(|a| a.0).sum::<usize>(),
+        inv_attempts.iter().map(|a| a.1).sum::<usize>(),
+        inv_attempts.iter().map(|a| a.2).sum::<usize>()
+    ));
+    for s in &mut report.stones {
+        s.grasp_attempts = 0;
+        s.grasp_successes = 0;
+        s.slips = 0;
+    }
+
+    // ---- build phase
+    let (lo, hi) = target_extent(&target);
+    let terrain = terrain_map(
+        &robot.map,
+        [lo.x - 1.0, lo.y - 1.0],
+        [hi.x + 1.0, hi.y + 1.0],
+        cfg.terrain_cell,
+    )
+    .map_err(|x| stage_err("terrain map")(x.to_string()))?;
+    let wcfg = WallConfig {
+        max_physics_candidates: cfg.planner_physics_candidates,
+        // Prefer targets close to the stone's current orientation: the missions have no
+        // reorientation step yet, and a target tilted 90–170° from the pick pose (what the
+        // planner chose without this term) leaves no grasp that works at both pick and
+        // place (every one collides with the ground at the pick: `AllCollideAtPick`).
+        w_rotation: cfg.planner_rotation_weight,
+        final_check_absolute: cfg.planner_final_check_absolute,
+        settle_as_built: cfg.planner_settle_as_built,
+        ..WallConfig::default()
+    };
+    let mut ports = PlannerPorts {
+        icp: robot.icp.clone(),
+        align_calls: 0,
+        align_seconds: 0.0,
+    };
+    let flip_params = cfg.reorient.then_some(flip::FlipParams {
+        zone: cfg.flip_zone,
+        desired_grasps: 8,
+        seed: cfg.seed,
+        grasp_port: cfg.flip_grasp_port,
+        generator_calls: 6,
+        zone_place: cfg.flip_zone_place,
+    });
+    let mut k_build = 0;
+    while !inventory.is_empty() {
+        k_build += 1;
+        progress.show("build", k_build, "planning");
+        let as_built = as_built_of(&terrain, &placed);
+        let stones: Vec<WallStone> = inventory
+            .iter()
+            .map(|s| {
+                let mut w = s.wall_stone.clone();
+                // the model frame's orientation as the robot believes it now
+                w.current_orientation = Some(s.t_map_model.rotation);
+                w
+            })
+            .collect();
+        let t_plan = Instant::now();
+        let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
+        let plan_s = t_plan.elapsed().as_secs_f64();
+        // diagnosis: failing requests with `WALL_MISSION_DUMP_PLAN`, every request when
+        // `WALL_MISSION_DUMP_PLAN_ALL` is set as well (the first one holds the whole inventory)
+        if let Ok(p) = &plan
+            && (p.status != WallPlanStatus::Planned
+                || std::env::var_os("WALL_MISSION_DUMP_PLAN_ALL").is_some())
+            && let Some(dir) = std::env::var_os("WALL_MISSION_DUMP_PLAN")
+        {
+            let path = dump_plan_request(
+                Path::new(&dir),
+                &target_mesh,
+                &terrain,
+                &world.site,
+                &report,
+                &placed,
+                &inventory,
+                &wcfg,
+                &p.reason,
+            );
+            progress.note(&format!("planner request written to {path}"));
+        }
+        if mission_sim::field::trace_enabled() {
+            let tris: usize = stones.iter().map(|s| s.mesh().triangles.len()).sum();
+            let hull_v: usize = stones.iter().map(|s| s.hull().vertices.len()).sum();
+            if let Ok(p) = &plan {
+                eprintln!(
+                    "[trace] wall planning: {plan_s:.1} s; {} stones ({tris} triangles, {hull_v} hull vertices), {} placed; fitted {}, geometric ok {}, simulated {}, geometry {:.1} s, physics {:.1} s; ICP port {} calls {:.1} s",
+                    stones.len(),
+                    placed.len(),
+                    p.stats.fitted,
+                    p.stats.geometric_ok,
+                    p.stats.simulated,
+                    p.stats.seconds_geometry,
+                    p.stats.seconds_physics,
+                    ports.align_calls,
+                    ports.align_seconds
+                );
+            }
+            if let Ok(p) = &plan
+                && p.status != WallPlanStatus::Planned
+            {
+                eprintln!(
+                    "[trace] no-solution outcomes: {}",
+                    outcome_summary(&p.candidates)
+                );
+                // do the candidates physics would settle start inside the placed stones'
+                // hulls or the terrain? The same request once more with physics on one
+                // candidate only, so that the rest come back with their fitted poses
+                let probe_cfg = WallConfig {
+                    max_physics_candidates: 1,
+                    max_physics_rounds: 1,
+                    prescreen_candidates: 0,
+                    ..wcfg
+                };
+                if let Ok(q) = plan_next_stone(&target, &as_built, &stones, &probe_cfg, &mut ports)
+                {
+                    let pens = start_penetrations(&q.candidates, &stones, &as_built, 12);
+                    eprintln!(
+                        "[trace] fitted start poses of the {} cheapest unsimulated candidates: penetration (terrain m, placed hulls m): {:?}",
+                        pens.len(),
+                        pens.iter()
+                            .map(|(t, h)| format!("({t:.3}, {h:.3})"))
+                            .collect::<Vec<_>>()
+                    );
+                }
+            }
+            ports.align_calls = 0;
+            ports.align_seconds = 0.0;
+        }
+        // session 14: a plan whose support is mostly unmeasured surface is set aside and
+        // the planner asked again without that stone (`max_unmeasured_support`)
+        let mut plan = plan;
+        let mut plan_map: Vec<usize> = (0..inventory.len()).collect();
+        let mut replan_s = 0.0;
+        if let Some(max_f) = cfg.max_unmeasured_support {
+            let mut first = None;
+            let mut excluded: Vec<usize> = Vec::new();
+            loop {
+                let verdict = match &plan {
+                    Ok(p) if p.status == WallPlanStatus::Planned => {
+                        p.stone.and_then(|i| plan_map.get(i)).and_then(|&k| {
+                            let s = &inventory[k];
+                            unmeasured_support(
+                                &s.wall_stone.mesh().vertices,
+                                &s.measured,
+                                &p.t_world_stone,
+                                &as_built,
+                                0.02,
+                                0.06,
+                                cfg.unmeasured_support_near_gripper
+                                    .map(|near| (&s.gripper_boxes_model[..], near)),
+                            )
+                            .ok()
+                            .map(|c| (k, c))
+                        })
+                    }
+                    _ => None,
+                };
+                let Some((k, c)) = verdict.filter(|(_, c)| c.unmeasured_fraction() > max_f) else {
+                    if !matches!(&plan, Ok(p) if p.status == WallPlanStatus::Planned)
+                        && let Some((p0, m0)) = first.take()
+                    {
+                        // the replan found nothing: the first plan after all
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                };
+                let note = format!(
+                    "planner: inv{} planned on {} of {} contact samples unmeasured ({:.0} %); set aside",
+                    inventory[k].id,
+                    c.unmeasured,
+                    c.contact,
+                    100.0 * c.unmeasured_fraction()
+                );
+                progress.note(&note);
+                // session 15: the decision goes into the report too (`--quiet` hides notes)
+                let spent = excluded.len() >= cfg.support_replans;
+                report.notes.push(if spent {
+                    format!("{note}: replans spent, the first plan taken")
+                } else {
+                    note
+                });
+                if spent {
+                    if let Some((p0, m0)) = first.take() {
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                }
+                excluded.push(k);
+                let map: Vec<usize> = (0..inventory.len())
+                    .filter(|i| !excluded.contains(i))
+                    .collect();
+                if map.is_empty() {
+                    if let Some((p0, m0)) = first.take() {
+                        plan = p0;
+                        plan_map = m0;
+                    }
+                    break;
+                }
+                let subset: Vec<WallStone> = map.iter().map(|&i| stones[i].clone()).collect();
+                let t_re = Instant::now();
+                let next = plan_next_stone(&target, &as_built, &subset, &wcfg, &mut ports);
+                replan_s += t_re.elapsed().as_secs_f64();
+                let prev = std::mem::replace(&mut plan, next);
+                if first.is_none() {
+                    first = Some((prev, std::mem::replace(&mut plan_map, map)));
+                } else {
+                    plan_map = map;
+                }
+            }
+        }
+        let plan_s = plan_s + replan_s;
+        let plan = match plan {
+            Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
+            Ok(p) => {
+                for s in &inventory {
+                    let r = &mut report.stones[s.record];
+                    r.status = "failed".into();
+                    r.reason = Some(format!("planner: no solution: {}", p.reason));
+                }
+                progress.note(&format!(
+                    "planner: no solution ({}); stopping the build",
+                    p.reason
+                ));
+                break;
+            }
+            Err(e) => {
+                for s in &inventory {
+                    let r = &mut report.stones[s.record];
+                    r.status = "failed".into();
+                    r.reason = Some(format!("planner error: {e}"));
+                }
+                break;
+            }
+        };
+        let idx = plan_map.get(plan.stone.unwrap_or(0)).copied().unwrap_or(0);
+        let mut inv = inventory.remove(idx);
+        let ri = inv.record;
+        let mut rec = std::mem::take(&mut report.stones[ri]);
+        rec.status = "failed".into();
+        *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
+        rec.planned_pose = Some(pose7(&plan.t_world_stone));
+        let mut stimer = StageTimer::default();
+        let res = place_stone(
+            &mut world,
+            &mut robot,
+            &placed,
+            &progress,
+            &mut inv,
+            &plan.t_world_stone,
+            flip_params.as_ref(),
+            cfg.consistent_as_built.then_some(&terrain),
+            cfg.place_icp_multistart.then_some(&terrain),
+            cfg.place_until_touch,
+            (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
+            &mut rec,
+            &mut stimer,
+        );
+        for (k, v) in stimer.seconds {
+            *rec.stage_seconds.entry(k).or_default() += v;
+        }
+        match res {
+            Ok(true) => {
+                rec.status = "placed".into();
+                placed.push(inv);
+            }
+            Ok(false) => {}
+            Err(e) => rec.reason = Some(e.to_string()),
+        }
+        // truth, for the report only: where did the stone end up?
+        if rec.status == "placed"
+            && let Some(tid) = find_stone(&world.site, &rec.name)
+            && let Ok(t) = world.site.stone_pose(tid)
+        {
+            let p = Point3::from(t.translation.vector);
+            let (d, covered) = target.outside_distance(&p);
+            rec.in_wall = Some(
+                covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
+            );
+        }
+        if rec.status == "placed" {
+            as_built_feedback(
+                &world.site,
+                &report,
+                &rec,
+                &mut placed,
+                &terrain,
+                &wcfg,
+                cfg,
+            );
+        }
+        progress.note(&format!(
+            "stone {} -> {} {}",
+            rec.name,
+            rec.status,
+            rec.reason.clone().unwrap_or_default()
+        ));
+        report.stones[ri] = rec;
+        progress.finish_item();
+        report.wall_clock_s = t_start.elapsed().as_secs_f64();
+        report.aggregate();
+        let _ = report.write(&cfg.out);
+    }
+
+    // ---- final checks (truth): stability, face accuracy, exports
+    progress.show("report", cfg.stones, "stability check");
+    let placed_ids: Vec<StoneId> = report
+        .stones
+        .iter()
+        .filter(|s| s.status == "placed")
+        .filter_map(|s| find_stone(&world.site, &s.name))
+        .collect();
+    let before: Vec<Isometry3<f64>> = placed_ids
+        .iter()
+        .filter_map(|&i| world.site.stone_pose(i).ok())
+        .collect();
+    for _ in 0..300 {
+        world.site.step();
+    }
+    let mut max_disp: f64 = 0.0;
+    for (i, id) in placed_ids.iter().enumerate() {
+        if let (Ok(t), Some(b)) = (world.site.stone_pose(*id), before.get(i)) {
+            max_disp = max_disp.max((t.translation.vector - b.translation.vector).norm());
+        }
+    }
+    report.max_settle_displacement_m = max_disp;
+    report.stable = !placed_ids.is_empty() && max_disp <= 0.02;
+    let grids = face_grids(&world.site, &target, 0.1);
+    let cells: usize = grids.iter().map(|g| g.values.len()).sum();
+    let within: f64 = grids
+        .iter()
+        .map(|g| g.within_fraction(0.1) * g.values.len() as f64)
+        .sum();
+    report.face_within_10cm_fraction = if cells > 0 {
+        within / cells as f64
+    } else {
+        0.0
+    };
+    let with_vals: Vec<f64> = grids
+        .iter()
+        .flat_map(|g| g.values.iter().flatten().map(|d| d.abs()))
+        .collect();
+    report.face_deviation_mean_m = mission_sim::report::mean(&with_vals);
+    let svg = elevation_svg(&[("front face", &grids[0]), ("back face", &grids[1])]);
+    let _ = std::fs::write(cfg.out.join("elevation.svg"), svg);
+    let _ = world.site.export(&cfg.out.join("as_built.obj"));
+    let _ = world.site.export(&cfg.out.join("as_built.ply"));
+    if cfg.fill_gripper_holes {
+        report.notes.push(format!(
+            "assumption: the spin-scan holes under the jaws and the palm (no ray reaches the stone there; the self-filter cuts {:.0} cm around the gripper's boxes at the closed jaw angle) are closed with the scan's convex hull before reconstruction; the stone's true surface there is unknown",
+            world.gripper_body.filter_margin * 100.0
+        ));
+    }
+    report.notes.push(
+        "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; HEAP's linked jaws close at one common angle (one actuator, torque-limited squeeze; the first jaw to touch pushes the stone horizontally, ray-cast contacts, no jaw bodies); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
+    );
+    report.complete = true;
+    report.wall_clock_s = t_start.elapsed().as_secs_f64();
+    report.aggregate();
+    report.write(&cfg.out).map_err(|e| MissionError::Output {
+        path: cfg.out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    if !cfg.quiet {
+        eprintln!("{}", summary(&report));
+    }
+    Ok(report)
+}
+
+pub fn summary(r: &Report) -> String {
+    let rows = vec![
+        (
+            "stones placed".to_string(),
+            format!("{} / {}", r.stones_placed, r.stones_total),
+        ),
+        ("out of wall".into(), r.placements_out_of_wall.to_string()),
+        (
+            "first-attempt grasp success".into(),
+            format!("{:.1} %", 100.0 * r.first_attempt_success),
+        ),
+        (
+            "grasp attempts / successes".into(),
+            format!("{} / {}", r.grasp_attempts, r.grasp_successes),
+        ),
+        (
+            "attempts per placement".into(),
+            format!("{:.2}", r.attempts_per_placement),
+        ),
+        ("slips".into(), r.slips.to_string()),
+        (
+            "placement deviation (mean)".into(),
+            format!("{:.3} m", r.placement_deviation_mean_m),
+        ),
+        (
+            "face deviation (mean)".into(),
+            format!("{:.3} m", r.face_deviation_mean_m),
+        ),
+        (
+            "face within 10 cm".into(),
+            format!("{:.1} %", 100.0 * r.face_within_10cm_fraction),
+        ),
+        (
+            "stable".into(),
+            format!("{} (max {:.3} m)", r.stable, r.max_settle_displacement_m),
+        ),
+        (
+            "wall clock".into(),
+            mission_sim::progress::clock(r.wall_clock_s),
+        ),
+    ];
+    summary_table(&rows)
+}

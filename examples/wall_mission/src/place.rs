@@ -1,0 +1,586 @@
+//! The build phase's placement of one stone: pick (and flip), in-hand refinement, transfer,
+//! release, settle, rescan and ICP refinement.
+
+use drystone_planner::wall::{AsBuilt, ElevationMap, PlacedWallStone, WallConfig, WallStone};
+use grasp2jaw::Plane;
+use mission_sim::progress::Progress;
+use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::sensors::crop_sphere;
+use mission_sim::site::{Site, StillParams, StoneId};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+use crate::{InventoryStone, MissionError, flip, placed_stone_points, terrain_penetration};
+use mission_sim::field::{Ctx, PickEnd, pose7, set_down};
+use mission_sim::field::{Robot, World};
+
+/// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
+/// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn place_stone(
+    world: &mut World,
+    robot: &mut Robot,
+    placed: &[InventoryStone],
+    progress: &Progress,
+    inv: &mut InventoryStone,
+    t_target: &Isometry3<f64>,
+    flip: Option<&flip::FlipParams>,
+    own_points: Option<&ElevationMap>,
+    multistart: Option<&ElevationMap>,
+    until_touch: bool,
+    rest_starts: Option<(&ElevationMap, &WallConfig)>,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<bool, MissionError> {
+    let tc = Point3::from(t_target.translation.vector);
+    let place_map: Vec<Point3<f64>> = crop_sphere(&robot.map, &tc, 3.0);
+    let models: Vec<Vec<Point3<f64>>> = placed
+        .iter()
+        .filter(|s| (s.t_map_model.translation.vector - tc.coords).norm() < 3.5)
+        .map(|s| s.samples.iter().map(|p| s.t_map_model * p).collect())
+        .collect();
+    let wall_ground =
+        Plane::new(Vector3::z(), Point3::new(0.0, 0.0, 0.0)).map_err(|e| MissionError::Stage {
+            stage: "place",
+            reason: e.to_string(),
+        })?;
+    let mut object = inv.object.clone();
+    let mut t_pick = inv.t_map_model;
+    let samples = inv.samples.clone();
+    let mut ctx = Ctx {
+        world,
+        robot,
+        progress,
+    };
+    progress.show("build", 0, "grasp + pick");
+    let (mut end, mut grasp) = ctx.pick(
+        &mut object,
+        &mut t_pick,
+        &samples,
+        Some((t_target, &place_map, &models, wall_ground)),
+        inv.mass,
+        rec,
+        timer,
+    )?;
+    inv.t_map_model = t_pick;
+    if let (PickEnd::Failed(why), Some(fp)) = (&end, flip)
+        && why.contains("AllCollideAtPick")
+    {
+        // no placement grasp works where the stone lies: flip it in the zone (§5.3)
+        progress.show("build", 0, "reorientation");
+        let r = flip::flip_stone(
+            &mut ctx,
+            inv,
+            t_target,
+            &place_map,
+            &models,
+            wall_ground,
+            fp,
+            rec,
+            timer,
+        );
+        progress.note(&format!("reorientation: {}", r.note));
+        if r.flipped {
+            rec.reorientations += 1;
+            let mut t_pick = inv.t_map_model;
+            (end, grasp) = ctx.pick(
+                &mut object,
+                &mut t_pick,
+                &samples,
+                Some((t_target, &place_map, &models, wall_ground)),
+                inv.mass,
+                rec,
+                timer,
+            )?;
+            inv.t_map_model = t_pick;
+        } else {
+            end = PickEnd::Failed(format!("{why}; reorientation: {}", r.note));
+        }
+    }
+    let t_pick = inv.t_map_model;
+    let Some(g) = grasp else {
+        if let PickEnd::Failed(r) = end {
+            rec.reason = Some(format!("pick: {r}"));
+        }
+        return Ok(false);
+    };
+    // believed model pose in the TCP frame; refine in hand by ICP on a scan at the lift pose
+    let t_lift = ctx.robot.rig.tcp_pose().map_err(|e| MissionError::Stage {
+        stage: "pick",
+        reason: e.to_string(),
+    })?;
+    let mut t_tcp_model = g.t_map_tcp_pick.inverse() * t_pick;
+    // truth diagnostics (trace only): the held stone's true model pose in the TCP frame
+    let trace = mission_sim::field::trace_enabled();
+    let truth_tcp_model = ctx
+        .world
+        .carried
+        .zip(inv.truth_stone_model)
+        .map(|((_, t), m)| t * m);
+    let mut diag = PlaceDiag::default();
+    if let Some(tt) = truth_tcp_model {
+        diag.in_hand_before = Some(pose_err(&t_tcp_model, &tt));
+    }
+    let guess = t_lift * t_tcp_model;
+    let c = Point3::from(guess.translation.vector);
+    let scan = timer.time("in_hand_refine", || {
+        ctx.robot.cabin_scan(ctx.world, Some((c, 1.4)))
+    })?;
+    let scan = crop_sphere(&scan, &c, 1.4);
+    // gripper points are already filtered; keep what is above the ground
+    let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
+    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, &guess) {
+        t_tcp_model = t_lift.inverse() * t;
+    }
+    if let Some(tt) = truth_tcp_model {
+        diag.in_hand_after = Some(pose_err(&t_tcp_model, &tt));
+    }
+    // place: TCP for the target model pose, approach along the planned direction
+    progress.show("build", 0, "transfer + place");
+    let t_place = t_target * t_tcp_model.inverse();
+    let approach = t_place.rotation * -Vector3::x();
+    let pre = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3),
+        t_place.rotation,
+    );
+    let release = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector + Vector3::z() * 0.02),
+        t_place.rotation,
+    );
+    let moved = timer.time("transfer", || ctx.transfer(&pre)).and_then(|_| {
+        timer.time("place", || {
+            // stop the stroke where the carried stone first presses into a placed
+            // one (load change), instead of shoving the wall aside
+            if until_touch {
+                // set it on its support: stop the stroke at the first touch (5 mm
+                // samples), then lower it until it touches, at most 0.3 m
+                ctx.move_until_touch(&[pre, release], 0.005, 0.005)
+                    .and_then(|(_, early)| {
+                        diag.stroke_early = early;
+                        ctx.lower_until_touch(0.3, 0.005, 0.005)
+                    })
+                    .map(|dz| diag.lowered = Some(dz))
+            } else {
+                ctx.move_until_contact(&[pre, release], 0.01)
+                    .map(|(k, early)| {
+                        if early && mission_sim::field::trace_enabled() {
+                            eprintln!("[trace] place stroke stopped at contact (sample {k})");
+                        }
+                        diag.stroke_early = early;
+                    })
+            }
+        })
+    });
+    if let Err(e) = moved {
+        // put it back in the stock field where it came from
+        rec.reason = Some(format!("transfer/place: {e}"));
+        let back = g.t_map_tcp_pick * Translation3::new(0.0, 0.0, 0.0);
+        let back = Isometry3::from_parts(
+            Translation3::from(back.translation.vector + Vector3::z() * 0.05),
+            back.rotation,
+        );
+        if set_down(&mut ctx, &back).is_err() {
+            rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
+        }
+        let cc = Point3::from((back * t_tcp_model).translation.vector);
+        let scan = ctx.robot.local_scan(ctx.world, &cc, 1.5)?;
+        if let Some((t, _)) = ctx
+            .robot
+            .relocalize(&inv.samples, &scan, &(back * t_tcp_model))
+        {
+            inv.t_map_model = t;
+        }
+        return Ok(false);
+    }
+    let true_id = ctx.world.carried.map(|c| c.0);
+    let before = true_id.and_then(|id| ctx.world.site.stone_pose(id).ok());
+    // the believed model pose at the moment the jaws open
+    let t_release_model = ctx
+        .robot
+        .rig
+        .tcp_pose()
+        .map_or(*t_target, |h| h * t_tcp_model);
+    if trace && let (Some(id), Some(b), Some(m)) = (true_id, before, inv.truth_stone_model) {
+        let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
+        // where the robot believes the stone is at release vs where it is
+        diag.release_vs_plan = Some(pose_err(&(b * m), t_target));
+        diag.believed_release_vs_plan = Some(pose_err(&(here * t_tcp_model), t_target));
+        diag.drop = release_gap(&ctx.world.site, id).ok();
+        // would the true stone rest at the plan? (a fresh site with the true terrain and
+        // the true stones within 2.5 m; truth, diagnosis only)
+        diag.truth_at_plan = truth_rest_probe(&ctx.world.site, id, &(t_target * m.inverse()));
+        diag.truth_at_release = truth_rest_probe(&ctx.world.site, id, &b);
+        // and the reconstruction at the plan in the planner's physics on the believed wall
+        if let Some((terrain, wcfg)) = rest_starts {
+            let r = rest_start_poses(terrain, placed, inv, t_target, wcfg);
+            diag.recon_at_plan = r.first().map(|p| pose_err(p, t_target));
+        }
+        // the lowest point of the reconstruction and of the true mesh at the planned pose
+        if let Some(st) = ctx.world.site.stones().get(id.0) {
+            let t_stone = t_target * m.inverse();
+            let low_true = st.mesh.vertices.iter().map(|p| (t_stone * p).z);
+            let low_rec = inv.mesh.vertices.iter().map(|p| (t_target * p).z);
+            diag.bottom_bulge = Some(
+                low_true.fold(f64::INFINITY, f64::min) - low_rec.fold(f64::INFINITY, f64::min),
+            );
+        }
+    }
+    ctx.world.release().map_err(|e| MissionError::Stage {
+        stage: "release",
+        reason: e.to_string(),
+    })?;
+    // back out along the approach from wherever the stroke stopped
+    let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
+    let back = here * Translation3::new(0.8, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[here, back], true);
+    timer.time("settle", || {
+        mission_sim::field::settle_traced(&mut ctx.world.site, "placed")
+    });
+    if let (Some(id), Some(b)) = (true_id, before)
+        && let Ok(a) = ctx.world.site.stone_pose(id)
+    {
+        rec.settle_displacement_m = Some((a.translation.vector - b.translation.vector).norm());
+        if let Some(m) = inv.truth_stone_model {
+            diag.settled_vs_plan = Some(pose_err(&(a * m), t_target));
+            diag.settled_vs_release = Some(pose_err(&(a * m), &(b * m)));
+        }
+    }
+    // rescan and refine
+    progress.show("build", 0, "rescan + ICP");
+    let rays = timer.time("rescan", || ctx.robot.local_scan_rays(ctx.world, &tc, 1.6))?;
+    let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+    let mut refined = *t_target;
+    let mut refined_ok = false;
+    // the stone's own points: ground and neighbours cut (else ICP pairs the model's bottom
+    // and sides with them and pulls it into the terrain and the wall)
+    let own = match own_points {
+        Some(terrain) => placed_stone_points(&scan, terrain, &models, 0.05, 0.04),
+        None => scan.clone(),
+    };
+    let fit = match (rest_starts, multistart) {
+        (Some((terrain, wcfg)), _) => {
+            let starts = timer.time("rest_starts", || {
+                rest_start_poses(terrain, placed, inv, &t_release_model, wcfg)
+            });
+            let truth_now = true_id
+                .zip(inv.truth_stone_model)
+                .and_then(|(id, m)| ctx.world.site.stone_pose(id).ok().map(|a| a * m));
+            let mut all = vec![*t_target];
+            all.extend(starts);
+            select_fit(
+                &ctx.robot.icp,
+                &inv.samples,
+                &own,
+                &rays,
+                terrain,
+                &all,
+                truth_now.as_ref().filter(|_| trace),
+            )
+        }
+        (None, Some(terrain)) => {
+            ctx.robot
+                .relocalize_multistart(&inv.samples, &own, t_target, |t| {
+                    let pts: Vec<Point3<f64>> = inv.samples.iter().map(|p| t * p).collect();
+                    terrain_penetration(&pts, terrain) < 0.05
+                })
+        }
+        (None, None) => ctx.robot.relocalize(&inv.samples, &own, t_target),
+    };
+    if let Some((t, _)) = fit {
+        refined = t;
+        refined_ok = true;
+    } else {
+        rec.reason = Some("ICP refinement of the placed pose failed; planned pose kept".into());
+    }
+    if trace {
+        if let (Some(id), Some(m)) = (true_id, inv.truth_stone_model)
+            && let Ok(a) = ctx.world.site.stone_pose(id)
+        {
+            diag.icp_vs_truth = Some(pose_err(&refined, &(a * m)));
+            if let (Some((terrain, _)), Some(st)) = (rest_starts, ctx.world.site.stones().get(id.0))
+            {
+                let v: Vec<Point3<f64>> = st.mesh.vertices.iter().map(|p| a * p).collect();
+                diag.truth_in_terrain_map = Some(terrain_penetration(&v, terrain));
+            }
+        }
+        eprintln!("[trace] place-diag inv{}: {}", inv.id, diag.line());
+    }
+    ctx.robot.map.retain(|p| (p - tc).norm() > 1.2);
+    ctx.robot.map.extend(scan);
+    inv.t_map_model = refined;
+    // no refinement, no measurement: the deviation stays unknown (not 0)
+    if refined_ok {
+        rec.refined_pose = Some(pose7(&refined));
+        rec.placement_deviation_m =
+            Some((refined.translation.vector - t_target.translation.vector).norm());
+    }
+    Ok(true)
+}
+
+/// Truth diagnostics of one placement, printed with `MISSION_SIM_TRACE` (the robot side
+/// never reads them): pose errors as (translation m, rotation deg) of the model frame.
+#[derive(Default)]
+pub(crate) struct PlaceDiag {
+    /// Believed vs true model pose in the TCP frame after the pick (pick-time estimate and
+    /// grasp push), before the in-hand refinement.
+    in_hand_before: Option<(f64, f64)>,
+    /// The same after the in-hand ICP refinement.
+    in_hand_after: Option<(f64, f64)>,
+    /// True model pose at the moment the jaws open vs the plan.
+    release_vs_plan: Option<(f64, f64)>,
+    /// Believed model pose at the moment the jaws open vs the plan (stroke stop only).
+    believed_release_vs_plan: Option<(f64, f64)>,
+    /// Whether the place stroke stopped at contact.
+    stroke_early: bool,
+    /// How far the stone was lowered after the stroke until it touched (m).
+    lowered: Option<f64>,
+    /// The true stone released exactly at the planned pose in a fresh truth site: how far
+    /// it moves while settling.
+    truth_at_plan: Option<(f64, f64)>,
+    /// The same from its true pose at release.
+    truth_at_release: Option<(f64, f64)>,
+    /// How far the reconstruction reaches below the true mesh at the planned pose (m; > 0:
+    /// the model the planner set down has a bottom the stone does not).
+    bottom_bulge: Option<f64>,
+    /// The true mesh at its settled true pose: how deep it sinks into the terrain map (m).
+    truth_in_terrain_map: Option<f64>,
+    /// The reconstruction released at the planned pose on the believed wall in the
+    /// planner's physics (1.5 s): how far it moves.
+    recon_at_plan: Option<(f64, f64)>,
+    /// The gap under the true stone at release: (to the terrain, to another stone), m.
+    drop: Option<(f64, f64)>,
+    /// True settled model pose vs the plan.
+    settled_vs_plan: Option<(f64, f64)>,
+    /// True settled model pose vs the true pose at release (the tip).
+    settled_vs_release: Option<(f64, f64)>,
+    /// ICP-refined vs true settled model pose.
+    icp_vs_truth: Option<(f64, f64)>,
+}
+
+impl PlaceDiag {
+    fn line(&self) -> String {
+        let f = |x: Option<(f64, f64)>| {
+            x.map_or("-".to_string(), |(t, r)| format!("{t:.3} m {r:.1} deg"))
+        };
+        let d = self
+            .drop
+            .map_or("-".to_string(), |(a, b)| format!("{a:.3}/{b:.3} m"));
+        format!(
+            "in-hand before {} after {}; release vs plan {} (believed {}, stroke early {}, lowered {}); gap terrain/stone {d}; settled vs plan {} vs release {}; ICP vs truth {}; probes: truth at plan moves {}, truth at release {}, recon at plan (planner physics) {}; recon below truth at plan {}; true mesh in terrain map {}",
+            f(self.in_hand_before),
+            f(self.in_hand_after),
+            f(self.release_vs_plan),
+            f(self.believed_release_vs_plan),
+            self.stroke_early,
+            self.lowered
+                .map_or("-".to_string(), |z| format!("{z:.3} m")),
+            f(self.settled_vs_plan),
+            f(self.settled_vs_release),
+            f(self.icp_vs_truth),
+            f(self.truth_at_plan),
+            f(self.truth_at_release),
+            f(self.recon_at_plan),
+            self.bottom_bulge
+                .map_or("-".to_string(), |z| format!("{z:.3} m")),
+            self.truth_in_terrain_map
+                .map_or("-".to_string(), |z| format!("{z:.3} m")),
+        )
+    }
+}
+
+/// The poses a placed stone's reconstruction comes to rest in when released at
+/// `t_release` (and tilted ±6° about the world x and y axes, 1 cm higher) on the believed
+/// wall (placed stones within 2.5 m and the terrain map) in the planner's physics
+/// (`settle_wall`, 1.5 s); near-duplicates (within 3 cm and 5°) dropped. A settle that
+/// fails is skipped.
+pub(crate) fn rest_start_poses(
+    terrain: &ElevationMap,
+    placed: &[InventoryStone],
+    inv: &InventoryStone,
+    t_release: &Isometry3<f64>,
+    wcfg: &WallConfig,
+) -> Vec<Isometry3<f64>> {
+    let c = t_release.translation.vector;
+    let near: Vec<PlacedWallStone> = placed
+        .iter()
+        .filter(|s| (s.t_map_model.translation.vector - c).norm() < 2.5)
+        .map(|s| PlacedWallStone {
+            stone: s.wall_stone.clone(),
+            t_world_stone: s.t_map_model,
+        })
+        .collect();
+    rest_poses(terrain, &near, &inv.wall_stone, t_release, wcfg)
+}
+
+/// The poses `stone` comes to rest in when released at `t_release` (model frame = the
+/// stone's mesh frame), and tilted ±6° about the world x and y axes, 1 cm higher, on
+/// `placed` and `terrain` in the planner's physics (`settle_wall`, 1.5 s; every stone
+/// dynamic); near-duplicates (within 3 cm and 5°) dropped, failed settles skipped. The
+/// starts for [`select_fit`] after a release.
+pub fn rest_poses(
+    terrain: &ElevationMap,
+    near: &[PlacedWallStone],
+    stone: &WallStone,
+    t_release: &Isometry3<f64>,
+    wcfg: &WallConfig,
+) -> Vec<Isometry3<f64>> {
+    let c = t_release.translation.vector;
+    let tilt = 6f64.to_radians();
+    let tilts = [
+        (Vector3::x_axis(), 0.0),
+        (Vector3::x_axis(), tilt),
+        (Vector3::x_axis(), -tilt),
+        (Vector3::y_axis(), tilt),
+        (Vector3::y_axis(), -tilt),
+    ];
+    let mut out: Vec<Isometry3<f64>> = Vec::new();
+    for (axis, a) in tilts {
+        let t = Isometry3::from_parts(
+            Translation3::from(c + Vector3::z() * 0.01),
+            UnitQuaternion::from_axis_angle(&axis, a) * t_release.rotation,
+        );
+        let mut ab = AsBuilt {
+            terrain: terrain.clone(),
+            placed: near.to_vec(),
+        };
+        ab.placed.push(PlacedWallStone {
+            stone: stone.clone(),
+            t_world_stone: t,
+        });
+        let Ok(st) = drystone_planner::wall::settle_wall(&ab, wcfg, 1.5) else {
+            continue;
+        };
+        let Some(rest) = st.poses.last() else {
+            continue;
+        };
+        let dup = out.iter().any(|o| {
+            let (dt, dr) = pose_err(o, rest);
+            dt < 0.03 && dr < 5.0
+        });
+        if !dup {
+            out.push(*rest);
+        }
+    }
+    out
+}
+
+/// ICP from each of `starts` (the first is the planned pose). Of the fits whose model
+/// sinks < 15 cm into the terrain map (a sanity bound only: on dev seed 5 the fit 1.5 cm /
+/// 0.9° from the truth sank 10.7 cm, as the reconstruction reaches below the stone), those
+/// whose free-space violation (the fraction of its surface points in space the rays saw
+/// free, [`mission_sim::field::free_space_violation`]) is within 0.05 of the smallest are
+/// kept, and of them the lowest RMSE wins. (A relative bound: on the dev seeds the fits
+/// near the truth violated 0.07–0.13, those tipped 70°–130° off 0.24–0.28.) With `truth`
+/// (trace only) every start's fit is printed against the truth. `None` when no start
+/// gives a fit.
+pub fn select_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    own: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    terrain: &ElevationMap,
+    starts: &[Isometry3<f64>],
+    truth: Option<&Isometry3<f64>>,
+) -> Option<(Isometry3<f64>, f64)> {
+    // (pose, rmse, free-space violation)
+    let mut fits: Vec<(Isometry3<f64>, f64, f64)> = Vec::new();
+    for (k, start) in starts.iter().enumerate() {
+        let Some((t, rmse)) = mission_sim::field::relocalize_with(icp, samples, own, start) else {
+            if let Some(tt) = truth {
+                let (a, b) = pose_err(start, tt);
+                eprintln!("[trace] rest-start {k}: start vs truth {a:.3} m {b:.1} deg; no fit");
+            }
+            continue;
+        };
+        let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+        let pen = terrain_penetration(&pts, terrain);
+        let (free, n) =
+            mission_sim::field::free_space_violation(rays, &pts, 0.5f64.to_radians(), 0.05);
+        // too few points tested: no evidence against it
+        let free = if n < 20 { 0.0 } else { free };
+        if let Some(tt) = truth {
+            let (a, b) = pose_err(start, tt);
+            let (c, d) = pose_err(&t, tt);
+            eprintln!(
+                "[trace] rest-start {k}: start vs truth {a:.3} m {b:.1} deg; fit vs truth {c:.3} m {d:.1} deg, rmse {rmse:.4}, terrain {pen:.3} m, free-space {free:.3} of {n}"
+            );
+        }
+        if pen < 0.15 {
+            fits.push((t, rmse, free));
+        }
+    }
+    let least = fits.iter().map(|f| f.2).fold(f64::INFINITY, f64::min);
+    fits.into_iter()
+        .filter(|f| f.2 <= least + 0.05)
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(t, rmse, _)| (t, rmse))
+}
+
+/// Truth diagnostic: a fresh site with the same parameters (the true terrain) and the true
+/// stones within 2.5 m of `t_world_stone` at their current poses, stone `id` added at
+/// `t_world_stone` and settled (the missions' still window); how far it moved.
+pub(crate) fn truth_rest_probe(
+    site: &Site,
+    id: StoneId,
+    t_world_stone: &Isometry3<f64>,
+) -> Option<(f64, f64)> {
+    let mut probe = Site::new(site.params().clone()).ok()?;
+    let c = t_world_stone.translation.vector;
+    let as_stone = |s: &mission_sim::site::SiteStone| mission_sim::stones::Stone {
+        mesh: s.mesh.clone(),
+        mass: s.mass,
+        principal_extents: Vector3::zeros(),
+    };
+    for (k, s) in site.stones().iter().enumerate() {
+        if k == id.0 {
+            continue;
+        }
+        let Ok(t) = site.stone_pose(StoneId(k)) else {
+            continue;
+        };
+        if (t.translation.vector - c).norm() < 2.5 {
+            probe.add_stone(&s.name, &as_stone(s), &t).ok()?;
+        }
+    }
+    let me = site.stones().get(id.0)?;
+    let k = probe
+        .add_stone(&me.name, &as_stone(me), t_world_stone)
+        .ok()?;
+    probe.settle_still(&StillParams::default());
+    probe
+        .stone_pose(k)
+        .ok()
+        .map(|a| pose_err(&a, t_world_stone))
+}
+
+/// Translation (m) and rotation (deg) between two poses.
+pub(crate) fn pose_err(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
+    (
+        (a.translation.vector - b.translation.vector).norm(),
+        a.rotation.angle_to(&b.rotation).to_degrees(),
+    )
+}
+
+/// Truth diagnostic: the vertical gap under a stone at its current pose, to the terrain
+/// (its exact mesh's vertices over the terrain's heights; negative when it is in the
+/// ground) and to the other stones (the smallest downward shift, 5 mm steps up to 0.6 m,
+/// at which its collider touches one; 0 when it already does, 0.6 when none is below).
+pub(crate) fn release_gap(site: &Site, id: StoneId) -> Result<(f64, f64), mission_sim::SimError> {
+    let t = site.stone_pose(id)?;
+    let terrain = site.stones().get(id.0).map_or(f64::INFINITY, |s| {
+        s.mesh
+            .vertices
+            .iter()
+            .map(|p| t * p)
+            .filter_map(|q| site.terrain().height_at(q.x, q.y).map(|h| q.z - h))
+            .fold(f64::INFINITY, f64::min)
+    });
+    let mut stone = 0.6;
+    for k in 0..=120 {
+        let dz = k as f64 * 0.005;
+        if site.stone_penetration_shifted(id, &(-Vector3::z() * dz))? > 0.0 {
+            stone = dz;
+            break;
+        }
+    }
+    Ok((terrain, stone))
+}

@@ -1,0 +1,64 @@
+//! The ports the wall planner calls, served by the mission (ICP through the robot's aligner).
+
+use std::time::Instant;
+
+use drystone_planner::wall::WallPorts;
+use mission_sim::adapters::IcpAlign;
+use nalgebra::{Isometry3, Point3};
+
+/// Ports of the wall planner: pcseg's FPFH-style descriptors are not exposed as a
+/// rotation-invariant per-point call on arbitrary query points, so the planner's built-in
+/// SPFH is kept; ICP refinement is icp-slam's through [`IcpAlign`].
+pub struct PlannerPorts {
+    pub(crate) icp: IcpAlign,
+    /// ICP calls made through the port so far.
+    pub(crate) align_calls: usize,
+    /// Wall-clock seconds spent in them.
+    pub(crate) align_seconds: f64,
+}
+
+impl PlannerPorts {
+    /// The mission's planner ports around an ICP adapter.
+    pub fn new(icp: IcpAlign) -> Self {
+        PlannerPorts {
+            icp,
+            align_calls: 0,
+            align_seconds: 0.0,
+        }
+    }
+}
+
+impl WallPorts for PlannerPorts {
+    fn align(
+        &mut self,
+        source: &[Point3<f64>],
+        target: &[Point3<f64>],
+        initial: &Isometry3<f64>,
+    ) -> drystone_planner::Result<drystone_planner::wall::AlignResult> {
+        // source in the stone frame, target in the world: refine t_world_stone
+        let t0 = Instant::now();
+        // the target is the planner's ground map around the candidate (a 5 cm grid, ≈ 1300
+        // nodes): a 10 cm grid carries the same surface for a 0.5–1 m stone at a quarter of
+        // the normal-estimation and nearest-neighbour cost
+        let thinned = pcseg::filters::voxel_grid(target, 0.1, 1).map(|r| r.0);
+        let target = thinned.as_deref().unwrap_or(target);
+        let r = self.icp.refine(source, target, initial);
+        self.align_calls += 1;
+        self.align_seconds += t0.elapsed().as_secs_f64();
+        match r {
+            Ok(r) => Ok(drystone_planner::wall::AlignResult {
+                pose: r.transform,
+                rms: r.rmse,
+                converged: r.converged(),
+            }),
+            Err(_) => Ok(drystone_planner::wall::AlignResult {
+                pose: *initial,
+                rms: f64::NAN,
+                converged: false,
+            }),
+        }
+    }
+    fn aligns(&self) -> bool {
+        true
+    }
+}

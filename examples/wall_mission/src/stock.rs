@@ -1,0 +1,117 @@
+//! The stock area: where the inventory phase sets the scanned stones down.
+
+use crate::MissionError;
+
+pub(crate) fn stock_slots() -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    // three rings inside HEAP's reach (see `cargo run -p mission-sim --example reach_map`),
+    // on the 280° that the wall (around +y) leaves free; nearest ring first
+    for (ri, r) in [4.4f64, 5.5, 6.6].iter().enumerate() {
+        let arc = (280f64).to_radians();
+        let n = ((r * arc) / 1.6).floor() as usize;
+        for k in 0..n {
+            let a =
+                (130f64).to_radians() + (k as f64 + 0.5 + 0.25 * (ri % 2) as f64) * arc / n as f64;
+            out.push((r * a.cos(), r * a.sin()));
+        }
+    }
+    out
+}
+
+/// Where the stock field may put stones (site frame, m), for [`stock_layout`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct StockArea {
+    /// Smallest and largest distance of a stone's centre from the cabin axis, m.
+    pub radius: [f64; 2],
+    /// Smallest distance of a stone's footprint from the cabin axis, m (the segmentation
+    /// keeps points farther than 2.8 m).
+    pub inner_edge: f64,
+    /// Axis-aligned boxes `[x_lo, y_lo, x_hi, y_hi]` no footprint may come closer to than
+    /// the gap (the wall's segmentation cut-out).
+    pub keep_out_boxes: Vec<[f64; 4]>,
+    /// Discs `[x, y, radius]` no footprint may come closer to than the gap (the flipping
+    /// zone).
+    pub keep_out_discs: Vec<[f64; 3]>,
+    /// Spacing of the candidate centres along the radius and along the arc, m.
+    pub step: f64,
+}
+
+/// Lays out stones of footprint radii `radii` (m, in the order given) in `area` so that
+/// the footprints of any two are at least `gap` apart and clear of the keep-out regions:
+/// greedy, each stone at the free candidate nearest to the cabin (ties: smallest angle
+/// from 130°, so the field fills ring-like away from the wall). Deterministic.
+///
+/// # Errors
+/// A non-finite or negative radius or gap, a bad area, or a stone that finds no free
+/// candidate (the message says which and how many fitted).
+pub fn stock_layout(
+    radii: &[f64],
+    gap: f64,
+    area: &StockArea,
+) -> Result<Vec<(f64, f64)>, MissionError> {
+    let [r_lo, r_hi] = area.radius;
+    if !(gap.is_finite() && gap >= 0.0) {
+        return Err(MissionError::Input(format!(
+            "stock gap {gap} m must be >= 0"
+        )));
+    }
+    let area_ok = r_lo.is_finite() && r_hi.is_finite() && r_lo > 0.0 && r_hi >= r_lo;
+    if !(area_ok && area.step.is_finite() && area.step > 1e-3) {
+        return Err(MissionError::Input(format!(
+            "bad stock area: radius {:?}, step {}",
+            area.radius, area.step
+        )));
+    }
+    if let Some((k, r)) = radii
+        .iter()
+        .enumerate()
+        .find(|(_, r)| !(r.is_finite() && **r >= 0.0))
+    {
+        return Err(MissionError::Input(format!(
+            "stone {k}: footprint radius {r} m is not a finite non-negative number"
+        )));
+    }
+    let a0 = 130f64.to_radians();
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(radii.len());
+    for (k, &rho) in radii.iter().enumerate() {
+        let mut found = None;
+        let mut r = r_lo;
+        'radius: while r <= r_hi + 1e-9 {
+            if r - rho >= area.inner_edge {
+                let n = ((std::f64::consts::TAU * r) / area.step).ceil().max(8.0) as usize;
+                for j in 0..n {
+                    let a = a0 + std::f64::consts::TAU * j as f64 / n as f64;
+                    let (x, y) = (r * a.cos(), r * a.sin());
+                    let clear_boxes = area.keep_out_boxes.iter().all(|b| {
+                        let dx = (b[0] - x).max(x - b[2]).max(0.0);
+                        let dy = (b[1] - y).max(y - b[3]).max(0.0);
+                        (dx * dx + dy * dy).sqrt() >= rho + gap
+                    });
+                    let clear_discs = area.keep_out_discs.iter().all(|d| {
+                        ((x - d[0]).powi(2) + (y - d[1]).powi(2)).sqrt() >= d[2] + rho + gap
+                    });
+                    let clear_stones = out.iter().zip(radii).all(|(p, rq)| {
+                        ((x - p.0).powi(2) + (y - p.1).powi(2)).sqrt() >= rho + rq + gap
+                    });
+                    if clear_boxes && clear_discs && clear_stones {
+                        found = Some((x, y));
+                        break 'radius;
+                    }
+                }
+            }
+            r += area.step;
+        }
+        match found {
+            Some(p) => out.push(p),
+            None => {
+                return Err(MissionError::Input(format!(
+                    "stock field full: stone {k} (footprint radius {rho:.2} m) finds no place \
+                     {gap:.2} m clear of the others; {} of {} fitted in radius {r_lo}..{r_hi} m",
+                    out.len(),
+                    radii.len()
+                )));
+            }
+        }
+    }
+    Ok(out)
+}
