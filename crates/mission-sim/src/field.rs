@@ -1272,6 +1272,7 @@ impl Ctx<'_> {
                 }
                 return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
             }
+            rec.grasp_costs.add_plan(&plan.grasps);
             // try the ranked grasps (best first) until one can be executed
             let mut tried_motion = 0;
             let mut outcome = None;
@@ -1345,6 +1346,10 @@ impl Ctx<'_> {
             }
             for g in reachable.iter() {
                 let tried = timer.time("pick", || self.try_grasp(g, expected_mass, rec));
+                let class = tried
+                    .as_ref()
+                    .map_or_else(|_| "motion".into(), GraspTry::class);
+                rec.grasp_costs.add_try(&plan.grasps, g, &class);
                 if trace_enabled()
                     && let Ok(t) = &tried
                 {

@@ -19,6 +19,7 @@
 //! - [`field`]: the robot in the loop shared by the missions (world, robot, pick-and-place
 //!   skills with slip detection and regrasp, drone-cloud registration);
 //! - [`report`]: `report.json` (schema in README), stage timers, elevation SVG;
+//! - [`grasp_costs`]: the grasp-cost distributions (Fig. 4.10, Table 5.4) of a mission's plans;
 //! - [`progress`]: terminal progress and the summary table;
 //! - [`recover`]: the arm's joint-space move back to its park configuration after a failed
 //!   transfer.
@@ -53,6 +54,7 @@ pub mod cli;
 pub mod convert;
 pub mod error;
 pub mod field;
+pub mod grasp_costs;
 pub mod grasping;
 pub mod heap_motion;
 pub mod mesh;

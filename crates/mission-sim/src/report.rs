@@ -9,6 +9,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Result, SimError};
+use crate::grasp_costs::{CostTable, GraspCostLog, cost_table, grasp_costs_svg};
 
 /// What happened to one stone.
 #[derive(Debug, Clone, Default, Serialize, PartialEq)]
@@ -41,6 +42,10 @@ pub struct StoneRecord {
     pub in_wall: Option<bool>,
     /// Wall-clock seconds per stage for this stone.
     pub stage_seconds: BTreeMap<String, f64>,
+    /// The costs of this stone's grasp plans and executed grasps, all stages
+    /// ([`crate::grasp_costs`]).
+    #[serde(skip_serializing_if = "GraspCostLog::is_empty")]
+    pub grasp_costs: GraspCostLog,
 }
 
 /// The mission report; serialised as `report.json`.
@@ -97,6 +102,9 @@ pub struct Report {
     /// every release) at the end.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub objects_tracked: Option<usize>,
+    /// Normalised costs of the executed grasps that held against those that slipped, over
+    /// all stones and stages (Table 5.4; [`crate::grasp_costs::cost_table`]).
+    pub grasp_cost_table: CostTable,
     /// Per-stone records.
     pub stones: Vec<StoneRecord>,
 }
@@ -143,21 +151,40 @@ impl Report {
             }
         }
         self.stage_seconds = stages.into_iter().map(|(k, v)| (k, median(&v))).collect();
+        self.grasp_cost_table = cost_table(&self.grasp_cost_logs());
     }
 
-    /// Writes `report.json` into `dir` atomically (temporary file + rename).
+    /// The per-stone grasp-cost logs.
+    pub fn grasp_cost_logs(&self) -> Vec<&GraspCostLog> {
+        self.stones.iter().map(|s| &s.grasp_costs).collect()
+    }
+
+    /// Writes `report.json` into `dir` atomically (temporary file + rename), and
+    /// `grasp_costs.svg` ([`grasp_costs_svg`]) once any grasp was planned.
     ///
     /// # Errors
     /// I/O errors with the path.
     pub fn write(&self, dir: &Path) -> Result<PathBuf> {
         let path = dir.join("report.json");
-        let tmp = dir.join("report.json.tmp");
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| SimError::param("report", e.to_string()))?;
-        std::fs::write(&tmp, text).map_err(|e| SimError::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| SimError::io(&path, e))?;
+        write_atomic(&path, &text)?;
+        let logs = self.grasp_cost_logs();
+        if logs.iter().any(|l| !l.is_empty()) {
+            write_atomic(&dir.join("grasp_costs.svg"), &grasp_costs_svg(&logs))?;
+        }
         Ok(path)
     }
+}
+
+/// Writes `text` to `path` through a temporary file and a rename.
+fn write_atomic(path: &Path, text: &str) -> Result<()> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    std::fs::write(&tmp, text).map_err(|e| SimError::io(&tmp, e))?;
+    std::fs::rename(&tmp, path).map_err(|e| SimError::io(path, e))?;
+    Ok(())
 }
 
 fn ratio(a: usize, b: usize) -> f64 {

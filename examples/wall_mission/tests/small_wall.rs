@@ -109,6 +109,7 @@ fn small_wall_end_to_end() {
         "max_settle_displacement_m",
         "stage_seconds",
         "wall_clock_s",
+        "grasp_cost_table",
     ] {
         assert!(v.get(k).is_some(), "report.json lacks {k}");
     }
@@ -126,6 +127,7 @@ fn small_wall_end_to_end() {
         "as_built.obj",
         "as_built.ply",
         "target.ply",
+        "grasp_costs.svg",
     ] {
         let len = std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
         assert!(len > 100, "{f} missing or empty");
