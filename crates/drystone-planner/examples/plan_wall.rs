@@ -51,7 +51,15 @@
 //! by α = 0.01 / 0.03 / 0.05 / 0.1 in the weakest direction, and the final margin with
 //! `contact_gap` 0.01 / 0.02 m instead of 0.005). Per stone and in the totals, `cpu_seconds` is the process
 //! CPU time of the planning call (both threads; about twice the unloaded wall time on
-//! the 2 cores when both are busy).
+//! the 2 cores when both are busy). Session 16: `--resampled-region` /
+//! `--no-resampled-region` (`resampled_region_collider`, on: a planar terrain region of
+//! the candidate settle as in session 13; off: the map's own nodes as in sessions 14-15),
+//! `--final-credit` (`final_check_credit`: the absolute long check credits a placed
+//! stone's own motion in the wall alone; stderr `credit checks N passed M` per call),
+//! `--final-move M` (`max_final_move`, 0.01 m), `--check-recycling M`
+//! (`wall_check_recycling`, 0 = off: rapier's contact recycling in the whole-wall checks
+//! below this drift, m); the failure JSON's `unsettled` counts which settle limit the
+//! unsettled candidates of the last call broke.
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -240,6 +248,17 @@ fn main() {
     if args.iter().any(|a| a == "--clustering") {
         cfg.terrain_contact_clustering = true;
     }
+    if args.iter().any(|a| a == "--resampled-region") {
+        cfg.resampled_region_collider = true;
+    }
+    if args.iter().any(|a| a == "--no-resampled-region") {
+        cfg.resampled_region_collider = false;
+    }
+    if args.iter().any(|a| a == "--final-credit") {
+        cfg.final_check_credit = true;
+    }
+    cfg.max_final_move = arg(&args, "--final-move", cfg.max_final_move);
+    cfg.wall_check_recycling = arg(&args, "--check-recycling", cfg.wall_check_recycling);
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
     }
@@ -368,6 +387,12 @@ fn main() {
             }
         };
         seconds.push(plan.seconds);
+        if cfg.final_check_credit {
+            eprintln!(
+                "  credit checks {} passed {} alone worst {:?}",
+                plan.stats.credit_checks, plan.stats.credit_passed, plan.stats.credit_alone_worst
+            );
+        }
         if cfg.placement_check {
             eprintln!(
                 "  placement checks {} refused {}",
@@ -419,7 +444,31 @@ fn main() {
                 let k = k.split('(').next().unwrap_or("").to_string();
                 *outcome_counts.entry(k).or_insert(0usize) += 1;
             }
+            // session 16: which settle limit the unsettled candidates broke
+            let (mut un, mut far, mut turned, mut slow_only) = (0usize, 0usize, 0usize, 0usize);
+            let mut moved_m: Vec<f64> = Vec::new();
+            for c in &plan.candidates {
+                if let CandidateOutcome::Unsettled(d, r, v) = c.outcome {
+                    un += 1;
+                    far += usize::from(d > cfg.max_settle_move);
+                    turned += usize::from(r > cfg.max_settle_rotation);
+                    slow_only += usize::from(
+                        d <= cfg.max_settle_move
+                            && r <= cfg.max_settle_rotation
+                            && v > cfg.rest_speed,
+                    );
+                    moved_m.push(d);
+                }
+            }
+            moved_m.sort_by(f64::total_cmp);
             failure = json!({
+                "unsettled": {
+                    "candidates": un,
+                    "moved_too_far": far,
+                    "rotated_too_far": turned,
+                    "only_still_moving": slow_only,
+                    "moved_m_median": moved_m.get(moved_m.len() / 2),
+                },
                 "placed_before": as_built.placed.len(),
                 "stones_by_furthest_stage": stage_counts(&plan.stone_stages),
                 "last_band_outcomes": outcome_counts,

@@ -531,6 +531,31 @@ pub struct WallConfig {
     /// pair of the wall's worlds has one, so stone-on-stone contacts are never clustered
     /// (session 15: flat `plan_wall --seed 4` bit-identical with it on and off).
     pub terrain_contact_clustering: bool,
+    /// The candidate settle's regional terrain collider as in session 13 where the
+    /// region is planar (session 16, the flat-drop bisection): nodes every
+    /// `max(cell, 5 cm)` from the region's corner with bilinearly interpolated heights,
+    /// i.e. a slab centred on the region, instead of the block of the map's own nodes
+    /// (session 14; the same plane as a slab with another centre and size). A region
+    /// that is not planar is the block of the map's own nodes either way (a resample
+    /// there is off the whole map's triangles). **On** by default since session 16
+    /// (flat `plan_wall` dev seeds 4 / 5 / 6 / 7: 28 / 31 / 26 / 23 placed, off 22 / 17 /
+    /// 28 / 20).
+    pub resampled_region_collider: bool,
+    /// Credit for the wall's own motion in the absolute long check (session 16): a
+    /// candidate the absolute check refuses because a placed stone moved or crept is run
+    /// against the wall alone in the same check (once per call); a placed stone that
+    /// alone moves more than `max_final_move` (creeps faster than `max_final_creep`)
+    /// may then move up to `max_neighbour_move` more (creep up to `max_final_creep`
+    /// faster) than alone. The candidate itself is judged absolutely. Off by default.
+    pub final_check_credit: bool,
+    /// Rapier's contact recycling in the whole-wall checks only (session 16; m, 0 =
+    /// off): a contact pair whose relative pose drifted less than this since its last
+    /// full narrow-phase update keeps its contact points instead of being recomputed.
+    /// These runs read back poses only, not contacts; on a rough map (a triangle mesh)
+    /// the narrow phase against every terrain triangle is most of their cost. The
+    /// candidate settle, whose contacts feed the equilibrium check, is not affected.
+    /// Off by default.
+    pub wall_check_recycling: f64,
     /// Weight of the course-aware stone order (session 14; "heavy stones low, light ones
     /// high"): a candidate costs `w_course_mass · ((1 − μ)(1 − ζ) + μ ζ)` more, with μ
     /// the stone's mass rank among the stones passed to the call (0 the lightest, 1 the
@@ -633,6 +658,9 @@ impl Default for WallConfig {
             wall_check_from_settled: true,
             wall_check_first: false,
             terrain_contact_clustering: false,
+            resampled_region_collider: true,
+            final_check_credit: false,
+            wall_check_recycling: 0.0,
             w_course_mass: 0.0,
             placement_check: false,
             face_quads: true,
@@ -709,6 +737,7 @@ impl WallConfig {
             ("valley_reach", self.valley_reach),
             ("final_check_time", self.final_check_time),
             ("max_final_move", self.max_final_move),
+            ("wall_check_recycling", self.wall_check_recycling),
             ("valley_inset", self.valley_inset),
             ("rest_dedupe_angle", self.rest_dedupe_angle),
             ("face_tolerance", self.face_tolerance),
@@ -1329,6 +1358,15 @@ pub struct WallPlanStats {
     pub placement_checks: usize,
     /// Of those, the ones the placement check refused.
     pub placement_refused: usize,
+    /// Candidates that failed the absolute long check on a placed stone and were judged
+    /// again with the credit for the wall alone (`WallConfig::final_check_credit`,
+    /// session 16).
+    pub credit_checks: usize,
+    /// Of those, the ones that passed with the credit.
+    pub credit_passed: usize,
+    /// The wall alone in the absolute long check (run once per call when a credit check
+    /// is needed): (largest displacement, largest late speed) of any placed stone.
+    pub credit_alone_worst: Option<(f64, f64)>,
     /// Unsupported fits (lowest first) sent to physics to judge their support.
     pub physics_support: usize,
     /// Rolled candidates: rest poses after a slide or roll that passed the geometric

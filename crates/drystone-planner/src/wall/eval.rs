@@ -56,7 +56,7 @@ pub fn settle_wall_tilted(
         crate::convert::vec_to_glam(&nalgebra::Vector3::new(lateral.x * g, lateral.y * g, -g));
     world.insert(
         RigidBodyBuilder::fixed(),
-        terrain_collider(&as_built.terrain, None, cfg.friction)?,
+        terrain_collider(&as_built.terrain, None, cfg.friction, false)?,
     );
     let mut bodies: Vec<RigidBodyHandle> = Vec::new();
     let mut start = Vec::new();
@@ -109,7 +109,7 @@ pub fn wall_equilibrium(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Equilibr
     let mut world = wall_world(cfg);
     let (_, terrain) = world.insert(
         RigidBodyBuilder::fixed(),
-        terrain_collider(&as_built.terrain, None, cfg.friction)?,
+        terrain_collider(&as_built.terrain, None, cfg.friction, false)?,
     );
     let mut colls = Vec::new();
     let mut blocks = Vec::new();

@@ -1156,8 +1156,12 @@ fn settle(
     let c = Point3::from(t_world_com.translation.vector);
     let rc = radius_of(s);
     let mut world = wall_world(cfg);
-    let terrain_coll =
-        terrain_collider(&as_built.terrain, Some((c.x, c.y, rc + 2.0)), cfg.friction)?;
+    let terrain_coll = terrain_collider(
+        &as_built.terrain,
+        Some((c.x, c.y, rc + 2.0)),
+        cfg.friction,
+        cfg.resampled_region_collider,
+    )?;
     let (_, terrain_handle) = world.insert(RigidBodyBuilder::fixed(), terrain_coll);
     // neighbours
     let mut blocks_dyn: Vec<(
@@ -1784,9 +1788,15 @@ fn run_wall(
     no_sleep: bool,
 ) -> Result<(Poses, Poses)> {
     let mut world = wall_world(cfg);
+    // session 16: poses only are read back here
+    if cfg.wall_check_recycling > 0.0 {
+        let ip = &mut world.integration_parameters;
+        ip.contact_recycling = true;
+        ip.normalized_contact_recycle_distance = cfg.wall_check_recycling / ip.length_unit;
+    }
     world.insert(
         RigidBodyBuilder::fixed(),
-        terrain_collider(&as_built.terrain, None, cfg.friction)?,
+        terrain_collider(&as_built.terrain, None, cfg.friction, false)?,
     );
     let mut bodies = Vec::with_capacity(stones.len());
     for ((s, _), t) in stones.iter().zip(from) {
@@ -1817,6 +1827,29 @@ fn run_wall(
         world.step();
     }
     Ok((pos(&world), mark))
+}
+
+/// The credit of `WallConfig::final_check_credit` from the wall alone's absolute long
+/// check (`moves`, `speeds` per placed stone), as a [`Baseline`] to subtract: a stone
+/// within the absolute limits alone gets none; one beyond them may move
+/// `max_neighbour_move` more and creep `max_final_creep` faster than alone.
+fn credit_baseline(moves: &[f64], speeds: &[f64], cfg: &WallConfig) -> Baseline {
+    Baseline {
+        moves: moves
+            .iter()
+            .map(|&m| {
+                if m > cfg.max_final_move {
+                    m + cfg.max_neighbour_move - cfg.max_final_move
+                } else {
+                    0.0
+                }
+            })
+            .collect(),
+        speeds: speeds
+            .iter()
+            .map(|&v| if v > cfg.max_final_creep { v } else { 0.0 })
+            .collect(),
+    }
 }
 
 fn baseline_moves(as_built: &AsBuilt, cfg: &WallConfig) -> Result<Baseline> {
@@ -2708,6 +2741,8 @@ fn plan_band<P: WallPorts + ?Sized>(
                 };
                 let at_rest =
                     |m: &WallMotion| m.moved_m <= cfg.max_final_move && m.speed_m_s <= creep;
+                // session 16: the wall alone in the absolute check, for the credit
+                let mut credit: Option<Baseline> = None;
                 for &i in passed.iter().take(cfg.final_check_candidates.max(1)) {
                     let r = &reports[i];
                     let s = &stones[r.stone];
@@ -2725,6 +2760,49 @@ fn plan_band<P: WallPorts + ?Sized>(
                     };
                     let m = check(from_of(i))?;
                     stats.final_checks += 1;
+                    let blamed_on_wall = m.moved_stone.is_some() && m.moved_m > cfg.max_final_move
+                        || m.speed_stone.is_some() && m.speed_m_s > creep;
+                    let m = if cfg.final_check_credit
+                        && cfg.final_check_absolute
+                        && !at_rest(&m)
+                        && blamed_on_wall
+                    {
+                        if credit.is_none() {
+                            let (am, asp) = whole_wall(
+                                as_built,
+                                None,
+                                &long,
+                                true,
+                                Some(cfg.settle_time),
+                                &[],
+                            )?;
+                            let worst = (
+                                am.iter().copied().fold(0.0, f64::max),
+                                asp.iter().copied().fold(0.0, f64::max),
+                            );
+                            stats.credit_alone_worst = Some(worst);
+                            credit = Some(credit_baseline(&am, &asp, cfg));
+                        }
+                        let c = credit.as_ref().unwrap_or(&long_base);
+                        let r = &reports[i];
+                        let s = &stones[r.stone];
+                        let mc = whole_wall_motion_from(
+                            as_built,
+                            c,
+                            s,
+                            &s.com_pose(&r.t_world_stone),
+                            &long,
+                            Some(cfg.settle_time),
+                            from_of(i),
+                        )?;
+                        stats.credit_checks += 1;
+                        if at_rest(&mc) {
+                            stats.credit_passed += 1;
+                        }
+                        mc
+                    } else {
+                        m
+                    };
                     // session 14: the placement check, neighbours at their as-built poses
                     let m = if cfg.placement_check && !from_of(i).is_empty() && at_rest(&m) {
                         let p = check(&[])?;
@@ -3350,6 +3428,27 @@ mod tests {
         };
         let abs = verify_whole_wall(&as_built, &none, &cand, &t_cand, &long, Some(1.5)).unwrap();
         assert!(abs.0 > 0.03, "absolute: the slide counts: {abs:?}");
+        // session 16, the credit: the wall alone in the same absolute check slides as
+        // far, so the slider may move up to `max_neighbour_move` more than alone
+        let cfg = WallConfig::default();
+        let (am, asp) = whole_wall(&as_built, None, &long, true, Some(1.5), &[]).unwrap();
+        assert!(am[0] > 0.03, "alone, the slider slides: {am:?}");
+        let credit = credit_baseline(&am, &asp, &cfg);
+        let cred = verify_whole_wall(&as_built, &credit, &cand, &t_cand, &long, Some(1.5)).unwrap();
+        assert!(
+            cred.0 <= cfg.max_final_move && cred.0 < abs.0 - 0.02,
+            "credited: {cred:?}, absolute {abs:?}"
+        );
+        // the candidate itself gets no credit: put it on the slope too, beside the slider
+        let t_on = Isometry3::from_parts(
+            Translation3::from((on_slope + Vector3::y() * 0.6).coords),
+            UnitQuaternion::from_axis_angle(&Vector3::y_axis(), slope),
+        );
+        let own = verify_whole_wall(&as_built, &credit, &cand, &t_on, &long, Some(1.5)).unwrap();
+        assert!(
+            own.0 > 0.03,
+            "the candidate's own slide counts in full: {own:?}"
+        );
         // the candidate alone on flat ground passes the absolute check
         let flat = AsBuilt {
             terrain: ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.1, 0.0).unwrap(),
@@ -3398,7 +3497,9 @@ mod tests {
             let mut world = wall_world(&cfg);
             world.insert(
                 RigidBodyBuilder::fixed(),
-                terrain_collider(&map, region, cfg.friction).unwrap(),
+                // with the session-16 option on: a rough region keeps the map's nodes
+                terrain_collider(&map, region, cfg.friction, cfg.resampled_region_collider)
+                    .unwrap(),
             );
             let z = map.height_at(x, y) + 0.1 + 0.03;
             contact_drop(&world, &stone, &Isometry3::translation(x, y, z)).unwrap()
@@ -3424,7 +3525,7 @@ mod tests {
         let mut world = wall_world(&cfg);
         world.insert(
             RigidBodyBuilder::fixed(),
-            terrain_collider(&as_built.terrain, None, cfg.friction).unwrap(),
+            terrain_collider(&as_built.terrain, None, cfg.friction, false).unwrap(),
         );
         let p = &as_built.placed[0];
         add_stone(

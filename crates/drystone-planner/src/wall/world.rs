@@ -51,11 +51,35 @@ const REGION_MIN_CELL: f64 = 0.05;
 /// aligned to the region's corner by bilinear interpolation: a surface up to a few mm
 /// off the whole map's triangles on a rough map, on which the planner's own settled
 /// stones moved in the next call's check.
+///
+/// `resampled` (session 16, [`WallConfig::resampled_region_collider`]): a region that
+/// is planar is built as in session 13, from nodes every `max(cell, 5 cm)` from the
+/// region's corner with bilinearly interpolated heights (a slab centred on the region);
+/// a region that is not planar takes the map's own nodes either way. `None` is the
+/// whole map either way.
 pub(crate) fn terrain_collider(
     t: &ElevationMap,
     region: Region,
     friction: f64,
+    resampled: bool,
 ) -> Result<ColliderBuilder> {
+    if let (true, Some((cx, cy, reach))) = (resampled, region) {
+        let cell = t.cell.max(REGION_MIN_CELL);
+        let n = (2.0 * reach / cell).ceil() as usize + 1;
+        let (x0, y0) = (cx - reach, cy - reach);
+        let mut pts = Vec::with_capacity(n * n);
+        for iy in 0..n {
+            for ix in 0..n {
+                let (x, y) = (x0 + ix as f64 * cell, y0 + iy as f64 * cell);
+                pts.push(Point3::new(x, y, t.height_at(x, y)));
+            }
+        }
+        // only a planar region: on a rough one the resample is off the whole map's
+        // triangles (the session-14 defect), so it takes the map's own nodes below
+        if planar_fit(&pts).is_some() {
+            return grid_collider(&pts, n, n, cell, friction);
+        }
+    }
     // node columns / rows ix0, ix0 + step, ..., (nx of them), likewise rows
     let (ix0, iy0, nx, ny, step) = match region {
         None => (0, 0, t.nx, t.ny, 1),
@@ -76,12 +100,6 @@ pub(crate) fn terrain_collider(
         }
     };
     let cell = t.cell * step as f64;
-    if nx < 2 || ny < 2 {
-        return Err(PlannerError::InvalidInput {
-            what: "terrain".into(),
-            reason: format!("{nx} x {ny} nodes: too small for a collider"),
-        });
-    }
     let mut pts = Vec::with_capacity(nx * ny);
     for iy in 0..ny {
         for ix in 0..nx {
@@ -91,7 +109,25 @@ pub(crate) fn terrain_collider(
             pts.push(Point3::new(x, y, t.node(jx, jy)));
         }
     }
-    if let Some((n, c)) = planar_fit(&pts) {
+    grid_collider(&pts, nx, ny, cell, friction)
+}
+
+/// The collider of a row-major `nx` × `ny` node grid with spacing `cell`: a slab on
+/// its fitted plane when planar (see [`planar_fit`]), else the grid's triangle mesh.
+fn grid_collider(
+    pts: &[Point3<f64>],
+    nx: usize,
+    ny: usize,
+    cell: f64,
+    friction: f64,
+) -> Result<ColliderBuilder> {
+    if nx < 2 || ny < 2 {
+        return Err(PlannerError::InvalidInput {
+            what: "terrain".into(),
+            reason: format!("{nx} x {ny} nodes: too small for a collider"),
+        });
+    }
+    if let Some((n, c)) = planar_fit(pts) {
         let half = 0.5 * ((nx - 1) as f64 * cell).hypot((ny - 1) as f64 * cell) + 1.0;
         let q = UnitQuaternion::rotation_between(&Vector3::z(), &n)
             .unwrap_or_else(UnitQuaternion::identity);
@@ -149,6 +185,28 @@ fn planar_fit(pts: &[Point3<f64>]) -> Option<(Vector3<f64>, Point3<f64>)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_resampled_planar_region_is_a_slab_centred_on_the_region() {
+        let map = ElevationMap::flat(-3.0, -2.0, 3.0, 2.0, 0.1, 0.25).unwrap();
+        let (cx, cy) = (0.537, -0.213);
+        let at = |resampled: bool| {
+            let c = terrain_collider(&map, Some((cx, cy, 1.3)), 0.6, resampled).unwrap();
+            let p = c.position.translation;
+            (p.x, p.y, p.z)
+        };
+        let (x, y, z) = at(true);
+        // a slab 1 m thick under the plane z = 0.25, centred within a node of the region
+        assert!((x - cx).abs() < 0.05 && (y - cy).abs() < 0.05, "({x}, {y})");
+        assert!((z - (0.25 - 0.5)).abs() < 1e-9, "{z}");
+        // the map's own nodes: the block of nodes covering it, clamped to the map
+        let (xn, yn, zn) = at(false);
+        assert!((zn - z).abs() < 1e-9);
+        assert!(
+            (xn - x).abs() + (yn - y).abs() > 1e-3,
+            "({xn}, {yn}) vs ({x}, {y})"
+        );
+    }
 
     #[test]
     fn planar_fit_finds_tilted_planes_and_rejects_bumps() {
