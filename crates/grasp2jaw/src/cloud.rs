@@ -77,6 +77,21 @@ pub struct CloudParams {
     pub ray_radius: f64,
     /// Drop points beyond the constraint plane.
     pub constraint_plane: bool,
+    /// Environment points inside the object's closed mesh are the object's own
+    /// ([`ObjectModel::contains`]) and are dropped, like those near its surface. For a site
+    /// whose map sees the object (the pick): a model that is coarser or larger than the
+    /// object (the convex hull of a partial scan, extended down to the ground) encloses the
+    /// object's own map points deeper than `own_margin`, and with the coupled closing the
+    /// first jaw sweeps into the object's volume as it pushes it. [`crate::plan_grasps`]
+    /// applies it to the pick site only. Default off.
+    #[serde(default)]
+    pub own_inside: bool,
+    /// Environment points within this distance (m) of the object's surface samples are the
+    /// object's own and are dropped; `None` = `voxel_size` (one voxel).
+    /// [`crate::plan_grasps`] applies it to the pick site only (the place site keeps one
+    /// voxel).
+    #[serde(default)]
+    pub own_margin: Option<f64>,
 }
 
 impl Default for CloudParams {
@@ -89,6 +104,8 @@ impl Default for CloudParams {
             placement_rays: 500,
             ray_radius: 0.05,
             constraint_plane: true,
+            own_inside: false,
+            own_margin: None,
         }
     }
 }
@@ -103,6 +120,9 @@ impl CloudParams {
         positive("target_voxel_size", self.target_voxel_size)?;
         positive("crop_factor", self.crop_factor)?;
         positive("ray_radius", self.ray_radius)?;
+        if let Some(m) = self.own_margin {
+            positive("own_margin", m)?;
+        }
         if self.placement_rays < 8 {
             return Err(GraspError::InvalidParameter {
                 name: "placement_rays",
@@ -232,7 +252,8 @@ pub struct SiteInputs<'a> {
 
 /// Builds the grasp planning cloud around the object at `site.t_map_object`.
 ///
-/// Environment points within `voxel_size` of the target's own surface are
+/// Environment points within `voxel_size` (or [`CloudParams::own_margin`]) of the
+/// target's own surface, and with [`CloudParams::own_inside`] those inside it, are
 /// treated as belonging to the target and removed (at the pick site the map
 /// sees the object itself).
 ///
@@ -280,12 +301,21 @@ pub(crate) fn build_cloud_inner(
             .collect();
         (p, n)
     };
-    let target_grid = crate::grid::PointGrid::new(&target_points, (4.0 * v).max(1e-3));
+    let own = params.own_margin.unwrap_or(v);
+    let target_grid = crate::grid::PointGrid::new(&target_points, (4.0 * own).max(1e-3));
+    let t_inv = t.inverse();
+    let verts: Vec<Point3<f64>> = object.vertices().iter().map(|p| t * p).collect();
+    let (obj_lo, obj_hi) = bounds(&verts);
+    let in_object = |p: &Point3<f64>| {
+        params.own_inside
+            && (0..3).all(|k| p[k] >= obj_lo[k] && p[k] <= obj_hi[k])
+            && object.contains(&(t_inv * p))
+    };
 
     // Merge map and models inside the crop box.
     let mut env: Vec<Point3<f64>> = Vec::new();
     let mut src: Vec<PointSource> = Vec::new();
-    let accept = |p: &Point3<f64>| inside(p) && !target_grid.any_within(p, v);
+    let accept = |p: &Point3<f64>| inside(p) && !target_grid.any_within(p, own) && !in_object(p);
     for p in site.map {
         if accept(p) {
             env.push(*p);
@@ -407,4 +437,13 @@ pub(crate) fn build_cloud_inner(
         free_rays,
         dropped_by_constraint: dropped,
     })
+}
+
+/// Axis-aligned bounds of `pts` (the origin for none).
+fn bounds(pts: &[Point3<f64>]) -> (Point3<f64>, Point3<f64>) {
+    let mut it = pts.iter();
+    let Some(first) = it.next() else {
+        return (Point3::origin(), Point3::origin());
+    };
+    it.fold((*first, *first), |(lo, hi), p| (lo.inf(p), hi.sup(p)))
 }

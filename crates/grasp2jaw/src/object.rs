@@ -202,6 +202,24 @@ impl ObjectModel {
     pub fn normals(&self) -> &[Vector3<f64>] {
         &self.normals
     }
+
+    /// Whether `p` (object frame) lies inside the closed mesh: its winding number (the sum
+    /// of the triangles' signed solid angles seen from `p`, over 4π) exceeds one half.
+    /// Points on the surface may go either way.
+    pub fn contains(&self, p: &Point3<f64>) -> bool {
+        let mut omega = 0.0;
+        for t in &self.triangles {
+            let a = self.vertices[t[0] as usize] - p;
+            let b = self.vertices[t[1] as usize] - p;
+            let c = self.vertices[t[2] as usize] - p;
+            let (la, lb, lc) = (a.norm(), b.norm(), c.norm());
+            // Van Oosterom and Strackee's formula for the solid angle of a triangle
+            let num = a.dot(&b.cross(&c));
+            let den = la * lb * lc + a.dot(&b) * lc + a.dot(&c) * lb + b.dot(&c) * la;
+            omega += 2.0 * num.atan2(den);
+        }
+        omega > 2.0 * std::f64::consts::PI
+    }
 }
 
 /// A closed, outward-oriented box mesh centred at the origin (test helper and
@@ -269,6 +287,17 @@ pub fn sphere_mesh(r: f64, n: usize) -> (Vec<Point3<f64>>, Vec<[u32; 3]>) {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn contains_tells_inside_from_outside() {
+        let (v, f) = box_mesh(Vector3::new(0.5, 0.3, 0.2));
+        let o = ObjectModel::new(v, f, 0.05, 1).unwrap();
+        assert!(o.contains(&Point3::origin()));
+        assert!(o.contains(&Point3::new(0.49, -0.29, 0.19)));
+        assert!(!o.contains(&Point3::new(0.51, 0.0, 0.0)));
+        assert!(!o.contains(&Point3::new(0.0, 0.0, -0.21)));
+        assert!(!o.contains(&Point3::new(3.0, 2.0, 1.0)));
+    }
     use super::*;
 
     #[test]

@@ -838,8 +838,14 @@ pub fn plan_grasps(
         constraint_plane: false,
         ..params.cloud.clone()
     };
+    // the own-point options are for a site whose map sees the object: the pick
+    let place_params = CloudParams {
+        own_inside: false,
+        own_margin: None,
+        ..params.cloud.clone()
+    };
     let place_cloud =
-        || build_cloud_inner(obj, &req.place, gripper.max_aperture(), &params.cloud, true);
+        || build_cloud_inner(obj, &req.place, gripper.max_aperture(), &place_params, true);
     let pick_cloud =
         || build_cloud_inner(obj, &req.pick, gripper.max_aperture(), &pick_params, false);
     // The two clouds are independent: build them at the same time.
