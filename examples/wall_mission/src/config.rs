@@ -56,6 +56,13 @@ pub struct WallMissionConfig {
     /// The flip's pick for the zone is planned with the zone as its place (flip.rs
     /// `FlipParams::zone_place`; falls back to the plain pick). Default off.
     pub flip_zone_place: bool,
+    /// (session 16) Execute reorient's two-flip plans (flip.rs `FlipParams::two_flips`).
+    /// Off = single flips only, a two-flip plan is given up (sessions 6–15).
+    pub flip_two_flips: bool,
+    /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
+    /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off = the gripper
+    /// only (session 15).
+    pub park_arm_check: bool,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
@@ -141,6 +148,22 @@ pub struct WallMissionConfig {
     /// (session 12) Let the wall planner settle the believed as-built wall once before its
     /// checks (`WallConfig::settle_as_built`) and plan on the settled poses. Default off.
     pub planner_settle_as_built: bool,
+    /// (session 16) When the wall planner finds no solution, the stones it was given wait
+    /// until the wall has changed (another stone placed) and the build goes on with the
+    /// rest; the build stops when no stone is left to try, each with its last reason. Off =
+    /// the build stops at the first planner failure and every stone left is lost
+    /// (sessions 1–15).
+    pub no_early_stop: bool,
+    /// (session 16) Later tries a stone gets after a failed pick or placement (it goes back
+    /// to the inventory where it was last re-localised and is planned again once the wall
+    /// has changed). 0 = a failed stone is lost (sessions 1–15). A stone whose position is
+    /// no longer known (dropped, still in the jaws) is never retried.
+    pub build_retries: usize,
+    /// (session 16) On a stone's first `AllCollideAtPick` the flip is put off: the stone goes
+    /// back to the inventory (not counted against [`WallMissionConfig::build_retries`]),
+    /// the planner is asked again without it, and the flip runs on its next try, or once
+    /// nothing else is left to try. Off = flip at once (sessions 6–15).
+    pub defer_flip: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -170,6 +193,8 @@ impl Default for WallMissionConfig {
             park_recovery: true,
             // off: worse on 12-stone dev seeds 4 and 5 (placed 2 and 4, against 3 and 5)
             flip_zone_place: false,
+            flip_two_flips: true,
+            park_arm_check: true,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift
@@ -190,6 +215,9 @@ impl Default for WallMissionConfig {
             place_until_touch: true,
             place_icp_rest_starts: true,
             planner_settle_as_built: false,
+            no_early_stop: true,
+            build_retries: 2,
+            defer_flip: true,
             quiet: false,
         }
     }

@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--no-park-recovery] [--zone-place] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-park-recovery] [--no-park-arm-check] [--zone-place] [--no-two-flips] [--early-stop] [--build-retries N] [--no-defer-flip] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -80,14 +80,22 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--no-sensed-squeeze-rule" => cfg.pick_rules.sensed_squeeze_margin = None,
             "--crop-at-stone" => cfg.pick_rules.crop_at_stone = true,
             "--no-crop-at-stone" => cfg.pick_rules.crop_at_stone = false,
+            "--own-inside" => cfg.pick_rules.own_inside = true,
+            "--no-own-inside" => cfg.pick_rules.own_inside = false,
+            "--own-margin" => cfg.pick_rules.own_margin = Some(cli.value()?),
             "--no-park-recovery" => cfg.park_recovery = false,
             "--zone-place" => cfg.flip_zone_place = true,
+            "--no-two-flips" => cfg.flip_two_flips = false,
+            "--no-park-arm-check" => cfg.park_arm_check = false,
             "--max-unmeasured-support" => {
                 let f: f64 = cli.value()?;
                 cfg.max_unmeasured_support = (f < 1.0).then_some(f);
             }
             "--support-replans" => cfg.support_replans = cli.value()?,
             "--unmeasured-support-anywhere" => cfg.unmeasured_support_near_gripper = None,
+            "--early-stop" => cfg.no_early_stop = false,
+            "--build-retries" => cfg.build_retries = cli.value()?,
+            "--no-defer-flip" => cfg.defer_flip = false,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

@@ -1,6 +1,7 @@
 //! The mission loop ([`run`]): map, inventory phase, then the build phase stone by stone, and the
 //! summary table.
 
+use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
@@ -17,13 +18,97 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    InventoryStone, MissionError, PlannerPorts, StockArea, WallMissionConfig, as_built_feedback,
-    as_built_of, default_wall_frame, dump_plan_request, face_grids, find_stone, flip,
-    inventory_stone, nearest_record, outcome_summary, place_stone, prepare_out, stage_err,
+    InventoryStone, MissionError, PlaceEnd, PlannerPorts, StockArea, WallMissionConfig,
+    as_built_feedback, as_built_of, default_wall_frame, dump_plan_request, face_grids, find_stone,
+    flip, inventory_stone, nearest_record, outcome_summary, place_stone, prepare_out, stage_err,
     start_penetrations, stock_layout, stock_slots, target_extent, target_from_mesh, terrain_map,
     unmeasured_support, wall_prism,
 };
 use mission_sim::field::{ground_z_at, pose7, setup_heap};
+
+/// The flip chance of one stone in the build loop (the reorientation runs at most once).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+enum FlipChance {
+    /// Not used yet.
+    #[default]
+    Unused,
+    /// Its first `AllCollideAtPick` was sent back without a flip (`defer_flip`); the next
+    /// try may flip.
+    Deferred,
+    /// Flipped, or given up.
+    Used,
+}
+
+/// What the build loop remembers of one inventory stone's failed tries.
+#[derive(Debug, Clone, Default)]
+struct Tries {
+    /// Failed tries that count against `build_retries` (a deferred flip does not).
+    failed: usize,
+    /// Stones placed when it last failed: it is planned again once the wall has changed.
+    since: Option<usize>,
+    /// Its flip chance.
+    flip: FlipChance,
+    /// The reason of every failed try, oldest first.
+    reasons: Vec<String>,
+}
+
+impl Tries {
+    /// Whether the stone may be planned with `n_placed` stones on the wall: never failed,
+    /// or the wall changed since.
+    fn plannable(&self, n_placed: usize) -> bool {
+        self.since.is_none_or(|n| n_placed > n)
+    }
+
+    /// Books a failed try that left the stone where the robot believes it (`end` is
+    /// [`PlaceEnd::PickPlanning`] or [`PlaceEnd::Failed`]); returns whether it goes back
+    /// to the inventory. `flip_now`: the try was one of the deferred flips given when
+    /// nothing else was left; `defer`: `defer_flip` is on and the mission flips at all.
+    fn after_failure(
+        &mut self,
+        end: PlaceEnd,
+        why: String,
+        n_placed: usize,
+        flip_now: bool,
+        defer: bool,
+        retries: usize,
+    ) -> bool {
+        self.reasons.push(why);
+        self.since = Some(n_placed);
+        if flip_now || matches!(end, PlaceEnd::Failed { flip_tried: true }) {
+            self.flip = FlipChance::Used;
+        }
+        if defer
+            && self.flip == FlipChance::Unused
+            && matches!(end, PlaceEnd::PickPlanning { all_collide: true })
+        {
+            // its flip is put off: the wall is planned without it first
+            self.flip = FlipChance::Deferred;
+            return true;
+        }
+        self.failed += 1;
+        self.failed <= retries
+    }
+}
+
+/// The inventory stones (indices into `ids`) the build loop plans with now: those never
+/// failed or failed before the last placement. When there are none, the stones whose flip
+/// was put off (the second value is then `true`); an empty list ends the build.
+fn select_active(ids: &[u64], tries: &HashMap<u64, Tries>, n_placed: usize) -> (Vec<usize>, bool) {
+    let active: Vec<usize> = (0..ids.len())
+        .filter(|&i| tries.get(&ids[i]).is_none_or(|t| t.plannable(n_placed)))
+        .collect();
+    if !active.is_empty() {
+        return (active, false);
+    }
+    let deferred = (0..ids.len())
+        .filter(|&i| {
+            tries
+                .get(&ids[i])
+                .is_some_and(|t| t.flip == FlipChance::Deferred)
+        })
+        .collect();
+    (deferred, true)
+}
 
 /// Runs the wall mission; the report is also written to `cfg.out` after every stone.
 ///
@@ -168,7 +253,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     )?;
     robot.pick_rules = cfg.pick_rules.clone();
     if cfg.park_recovery {
-        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery::to(robot.rig.q.clone()));
+        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
+            check_arm: cfg.park_arm_check,
+            ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
+        });
     }
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
@@ -412,9 +500,20 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         grasp_port: cfg.flip_grasp_port,
         generator_calls: 6,
         zone_place: cfg.flip_zone_place,
+        two_flips: cfg.flip_two_flips,
     });
     let mut k_build = 0;
+    // per inventory id: what the build loop remembers of the stone's failed tries
+    let mut tries: HashMap<u64, Tries> = HashMap::new();
     while !inventory.is_empty() {
+        // the stones to plan with now: not given up, and the wall changed since their last
+        // failure (a plan on the same wall would come out the same)
+        let n_placed = placed.len();
+        let ids: Vec<u64> = inventory.iter().map(|s| s.id).collect();
+        let (active, flip_now) = select_active(&ids, &tries, n_placed);
+        if active.is_empty() {
+            break;
+        }
         k_build += 1;
         progress.show("build", k_build, "planning");
         let as_built = as_built_of(&terrain, &placed);
@@ -427,8 +526,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 w
             })
             .collect();
+        let active_stones: Vec<WallStone> = active.iter().map(|&i| stones[i].clone()).collect();
         let t_plan = Instant::now();
-        let plan = plan_next_stone(&target, &as_built, &stones, &wcfg, &mut ports);
+        let plan = plan_next_stone(&target, &as_built, &active_stones, &wcfg, &mut ports);
         let plan_s = t_plan.elapsed().as_secs_f64();
         // diagnosis: failing requests with `WALL_MISSION_DUMP_PLAN`, every request when
         // `WALL_MISSION_DUMP_PLAN_ALL` is set as well (the first one holds the whole inventory)
@@ -437,6 +537,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 || std::env::var_os("WALL_MISSION_DUMP_PLAN_ALL").is_some())
             && let Some(dir) = std::env::var_os("WALL_MISSION_DUMP_PLAN")
         {
+            let planned: Vec<InventoryStone> =
+                active.iter().map(|&i| inventory[i].clone()).collect();
             let path = dump_plan_request(
                 Path::new(&dir),
                 &target_mesh,
@@ -444,19 +546,19 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 &world.site,
                 &report,
                 &placed,
-                &inventory,
+                &planned,
                 &wcfg,
                 &p.reason,
             );
             progress.note(&format!("planner request written to {path}"));
         }
         if mission_sim::field::trace_enabled() {
-            let tris: usize = stones.iter().map(|s| s.mesh().triangles.len()).sum();
-            let hull_v: usize = stones.iter().map(|s| s.hull().vertices.len()).sum();
+            let tris: usize = active_stones.iter().map(|s| s.mesh().triangles.len()).sum();
+            let hull_v: usize = active_stones.iter().map(|s| s.hull().vertices.len()).sum();
             if let Ok(p) = &plan {
                 eprintln!(
                     "[trace] wall planning: {plan_s:.1} s; {} stones ({tris} triangles, {hull_v} hull vertices), {} placed; fitted {}, geometric ok {}, simulated {}, geometry {:.1} s, physics {:.1} s; ICP port {} calls {:.1} s",
-                    stones.len(),
+                    active_stones.len(),
                     placed.len(),
                     p.stats.fitted,
                     p.stats.geometric_ok,
@@ -483,9 +585,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     prescreen_candidates: 0,
                     ..wcfg
                 };
-                if let Ok(q) = plan_next_stone(&target, &as_built, &stones, &probe_cfg, &mut ports)
+                if let Ok(q) =
+                    plan_next_stone(&target, &as_built, &active_stones, &probe_cfg, &mut ports)
                 {
-                    let pens = start_penetrations(&q.candidates, &stones, &as_built, 12);
+                    let pens = start_penetrations(&q.candidates, &active_stones, &as_built, 12);
                     eprintln!(
                         "[trace] fitted start poses of the {} cheapest unsimulated candidates: penetration (terrain m, placed hulls m): {:?}",
                         pens.len(),
@@ -501,7 +604,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // session 14: a plan whose support is mostly unmeasured surface is set aside and
         // the planner asked again without that stone (`max_unmeasured_support`)
         let mut plan = plan;
-        let mut plan_map: Vec<usize> = (0..inventory.len()).collect();
+        let mut plan_map: Vec<usize> = active.clone();
         let mut replan_s = 0.0;
         if let Some(max_f) = cfg.max_unmeasured_support {
             let mut first = None;
@@ -560,7 +663,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     break;
                 }
                 excluded.push(k);
-                let map: Vec<usize> = (0..inventory.len())
+                let map: Vec<usize> = active
+                    .iter()
+                    .copied()
                     .filter(|i| !excluded.contains(i))
                     .collect();
                 if map.is_empty() {
@@ -585,6 +690,36 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let plan_s = plan_s + replan_s;
         let plan = match plan {
             Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
+            Ok(p) if cfg.no_early_stop => {
+                // no stone of this set fits the wall as it is: each waits for the wall to
+                // change (a later placement), a deferred flip is not given again
+                for &i in &active {
+                    let s = &inventory[i];
+                    let pos = plan_map.iter().position(|&k| k == i);
+                    let t = tries.entry(s.id).or_default();
+                    t.since = Some(n_placed);
+                    if flip_now {
+                        t.flip = FlipChance::Used;
+                    }
+                    let stage = p
+                        .stone_stages
+                        .iter()
+                        .find(|g| Some(g.stone) == pos)
+                        .map(|g| format!("; its furthest stage {:?}", g.stage))
+                        .unwrap_or_default();
+                    let why = format!("planner: no solution: {}{stage}", p.reason);
+                    t.reasons.push(why.clone());
+                    let r = &mut report.stones[s.record];
+                    r.status = "failed".into();
+                    r.reason = Some(why);
+                }
+                progress.note(&format!(
+                    "planner: no solution for {} stone(s) ({}); they wait for the wall to change",
+                    active.len(),
+                    p.reason
+                ));
+                continue;
+            }
             Ok(p) => {
                 for s in &inventory {
                     let r = &mut report.stones[s.record];
@@ -609,8 +744,18 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let idx = plan_map.get(plan.stone.unwrap_or(0)).copied().unwrap_or(0);
         let mut inv = inventory.remove(idx);
         let ri = inv.record;
+        let mut t = tries.remove(&inv.id).unwrap_or_default();
+        // the flip: at most once per stone; with `defer_flip` only once the stone's first
+        // `AllCollideAtPick` sent it back and a replan without it has been tried
+        let flip_allowed = match t.flip {
+            FlipChance::Unused => !cfg.defer_flip,
+            FlipChance::Deferred => true,
+            FlipChance::Used => false,
+        };
         let mut rec = std::mem::take(&mut report.stones[ri]);
         rec.status = "failed".into();
+        // a retried stone: the last try's reason is in `t.reasons`
+        rec.reason = None;
         *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
         rec.planned_pose = Some(pose7(&plan.t_world_stone));
         let mut stimer = StageTimer::default();
@@ -621,7 +766,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             &progress,
             &mut inv,
             &plan.t_world_stone,
-            flip_params.as_ref(),
+            flip_params.as_ref().filter(|_| flip_allowed),
             cfg.consistent_as_built.then_some(&terrain),
             cfg.place_icp_multistart.then_some(&terrain),
             cfg.place_until_touch,
@@ -632,12 +777,37 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         for (k, v) in stimer.seconds {
             *rec.stage_seconds.entry(k).or_default() += v;
         }
+        let mut back_to_inventory = None;
         match res {
-            Ok(true) => {
+            Ok(PlaceEnd::Placed) => {
                 rec.status = "placed".into();
                 placed.push(inv);
             }
-            Ok(false) => {}
+            Ok(end @ (PlaceEnd::PickPlanning { .. } | PlaceEnd::Failed { .. })) => {
+                let why = rec.reason.clone().unwrap_or_else(|| "not placed".into());
+                let again = t.after_failure(
+                    end,
+                    why.clone(),
+                    placed.len(),
+                    flip_now,
+                    cfg.defer_flip && flip_params.is_some(),
+                    cfg.build_retries,
+                );
+                if again {
+                    rec.reason = Some(format!(
+                        "{why} (try {}; back in the inventory for a later try)",
+                        t.reasons.len()
+                    ));
+                    back_to_inventory = Some((inv, t));
+                } else if t.reasons.len() > 1 {
+                    rec.reason = Some(format!(
+                        "{why} (given up after {} tries; earlier: {})",
+                        t.reasons.len(),
+                        t.reasons[..t.reasons.len() - 1].join(" | ")
+                    ));
+                }
+            }
+            Ok(PlaceEnd::Lost) => {}
             Err(e) => rec.reason = Some(e.to_string()),
         }
         // truth, for the report only: where did the stone end up?
@@ -669,11 +839,36 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             rec.reason.clone().unwrap_or_default()
         ));
         report.stones[ri] = rec;
-        progress.finish_item();
+        if let Some((inv, t)) = back_to_inventory {
+            tries.insert(inv.id, t);
+            inventory.push(inv);
+        } else {
+            progress.finish_item();
+        }
         report.wall_clock_s = t_start.elapsed().as_secs_f64();
         report.aggregate();
         let _ = report.write(&cfg.out);
     }
+    // the stones left: nothing more to try for them (the wall did not change since their
+    // last failure)
+    for s in &inventory {
+        let r = &mut report.stones[s.record];
+        r.status = "failed".into();
+        if let Some(t) = tries.get(&s.id)
+            && let Some((last, earlier)) = t.reasons.split_last()
+        {
+            r.reason = Some(if earlier.is_empty() {
+                format!("{last} (nothing left to try)")
+            } else {
+                format!(
+                    "{last} (nothing left to try after {} tries; earlier: {})",
+                    t.reasons.len(),
+                    earlier.join(" | ")
+                )
+            });
+        }
+    }
+    report.aggregate();
 
     // ---- final checks (truth): stability, face accuracy, exports
     progress.show("report", cfg.stones, "stability check");
@@ -782,4 +977,91 @@ pub fn summary(r: &Report) -> String {
         ),
     ];
     summary_table(&rows)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const COLLIDE: PlaceEnd = PlaceEnd::PickPlanning { all_collide: true };
+    const UNREACHABLE: PlaceEnd = PlaceEnd::PickPlanning { all_collide: false };
+
+    #[test]
+    fn a_failed_stone_waits_for_the_wall_to_change_and_is_given_up_after_its_retries() {
+        let mut t = Tries::default();
+        assert!(t.plannable(0));
+        // two retries: the first and second failures send it back, the third does not
+        assert!(t.after_failure(UNREACHABLE, "a".into(), 0, false, true, 2));
+        assert!(!t.plannable(0));
+        assert!(t.plannable(1));
+        assert!(t.after_failure(
+            PlaceEnd::Failed { flip_tried: false },
+            "b".into(),
+            1,
+            false,
+            true,
+            2
+        ));
+        assert!(!t.after_failure(UNREACHABLE, "c".into(), 2, false, true, 2));
+        assert_eq!(t.reasons, ["a", "b", "c"]);
+        // no retries: lost at the first failure (sessions 1-15)
+        let mut t = Tries::default();
+        assert!(!t.after_failure(UNREACHABLE, "a".into(), 0, false, false, 0));
+    }
+
+    #[test]
+    fn the_first_all_collide_defers_the_flip_once_without_using_a_retry() {
+        let mut t = Tries::default();
+        assert!(t.after_failure(COLLIDE, "a".into(), 3, false, true, 0));
+        assert_eq!((t.flip, t.failed), (FlipChance::Deferred, 0));
+        // the second all-collide (the flip was allowed but did not run) counts
+        assert!(!t.after_failure(COLLIDE, "b".into(), 4, false, true, 0));
+        // without `defer_flip` the first all-collide counts at once
+        let mut t = Tries::default();
+        assert!(!t.after_failure(COLLIDE, "a".into(), 0, false, false, 0));
+        assert_eq!(t.flip, FlipChance::Unused);
+        // a flip that ran uses the chance
+        let mut t = Tries::default();
+        assert!(t.after_failure(
+            PlaceEnd::Failed { flip_tried: true },
+            "a".into(),
+            0,
+            false,
+            true,
+            1
+        ));
+        assert_eq!(t.flip, FlipChance::Used);
+    }
+
+    #[test]
+    fn deferred_flips_come_back_when_nothing_else_is_left_and_then_the_build_ends() {
+        let ids = [10, 11, 12];
+        let mut tries: HashMap<u64, Tries> = HashMap::new();
+        assert_eq!(select_active(&ids, &tries, 0), (vec![0, 1, 2], false));
+        let mut t = Tries::default();
+        t.after_failure(COLLIDE, "a".into(), 0, false, true, 2);
+        tries.insert(11, t);
+        assert_eq!(select_active(&ids, &tries, 0), (vec![0, 2], false));
+        for id in [10, 12] {
+            let mut t = Tries::default();
+            t.after_failure(UNREACHABLE, "b".into(), 0, false, true, 2);
+            tries.insert(id, t);
+        }
+        // nothing plannable on the same wall: the deferred flip
+        assert_eq!(select_active(&ids, &tries, 0), (vec![1], true));
+        // once it is used, the build ends
+        if let Some(t) = tries.get_mut(&11) {
+            t.after_failure(
+                PlaceEnd::Failed { flip_tried: true },
+                "c".into(),
+                0,
+                true,
+                true,
+                2,
+            );
+        }
+        assert_eq!(select_active(&ids, &tries, 0), (vec![], true));
+        // a placement wakes every stone still in the inventory
+        assert_eq!(select_active(&ids, &tries, 1), (vec![0, 1, 2], false));
+    }
 }

@@ -13,6 +13,29 @@ use crate::{InventoryStone, MissionError, flip, placed_stone_points, terrain_pen
 use mission_sim::field::{Ctx, PickEnd, pose7, set_down};
 use mission_sim::field::{Robot, World};
 
+/// How one placement attempt of the build phase ended: the build loop decides from it
+/// whether a stone that was not placed goes back to the inventory for a later try.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlaceEnd {
+    /// Released at the planned pose, settled, rescanned.
+    Placed,
+    /// The pick failed at grasp planning or reach, before HEAP moved: the stone lies where
+    /// the robot believes it. `all_collide`: every placement grasp collided at the pick
+    /// (`AllCollideAtPick`), the case a flip is for.
+    PickPlanning {
+        /// Every placement grasp collided at the pick.
+        all_collide: bool,
+    },
+    /// The stone was touched or carried and set down again; it lies where it was last
+    /// re-localised (`InventoryStone::t_map_model`).
+    Failed {
+        /// The flip in the zone ran (successfully or not).
+        flip_tried: bool,
+    },
+    /// Where the stone is is not known (dropped on the way back, or still in the jaws).
+    Lost,
+}
+
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
 /// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
 #[allow(clippy::too_many_arguments)]
@@ -30,7 +53,7 @@ pub(crate) fn place_stone(
     rest_starts: Option<(&ElevationMap, &WallConfig)>,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
-) -> Result<bool, MissionError> {
+) -> Result<PlaceEnd, MissionError> {
     let tc = Point3::from(t_target.translation.vector);
     let place_map: Vec<Point3<f64>> = crop_sphere(&robot.map, &tc, 3.0);
     let models: Vec<Vec<Point3<f64>>> = placed
@@ -62,6 +85,10 @@ pub(crate) fn place_stone(
         timer,
     )?;
     inv.t_map_model = t_pick;
+    // a pick that failed at grasp planning or reach has not moved anything yet
+    let mut planning_only = matches!(&end, PickEnd::Failed(why) if pick_failed_at_planning(why));
+    let all_collide = matches!(&end, PickEnd::Failed(why) if why.contains("AllCollideAtPick"));
+    let mut flip_tried = false;
     if let (PickEnd::Failed(why), Some(fp)) = (&end, flip)
         && why.contains("AllCollideAtPick")
     {
@@ -79,6 +106,8 @@ pub(crate) fn place_stone(
             timer,
         );
         progress.note(&format!("reorientation: {}", r.note));
+        planning_only = false;
+        flip_tried = true;
         if r.flipped {
             rec.reorientations += 1;
             let mut t_pick = inv.t_map_model;
@@ -101,7 +130,13 @@ pub(crate) fn place_stone(
         if let PickEnd::Failed(r) = end {
             rec.reason = Some(format!("pick: {r}"));
         }
-        return Ok(false);
+        return Ok(if planning_only {
+            PlaceEnd::PickPlanning { all_collide }
+        } else if ctx.world.carried.is_some() {
+            PlaceEnd::Lost
+        } else {
+            PlaceEnd::Failed { flip_tried }
+        });
     };
     // believed model pose in the TCP frame; refine in hand by ICP on a scan at the lift pose
     let t_lift = ctx.robot.rig.tcp_pose().map_err(|e| MissionError::Stage {
@@ -178,7 +213,8 @@ pub(crate) fn place_stone(
             Translation3::from(back.translation.vector + Vector3::z() * 0.05),
             back.rotation,
         );
-        if set_down(&mut ctx, &back).is_err() {
+        let dropped = set_down(&mut ctx, &back).is_err();
+        if dropped {
             rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
         }
         let cc = Point3::from((back * t_tcp_model).translation.vector);
@@ -189,7 +225,11 @@ pub(crate) fn place_stone(
         {
             inv.t_map_model = t;
         }
-        return Ok(false);
+        return Ok(if dropped || ctx.world.carried.is_some() {
+            PlaceEnd::Lost
+        } else {
+            PlaceEnd::Failed { flip_tried }
+        });
     }
     let true_id = ctx.world.carried.map(|c| c.0);
     let before = true_id.and_then(|id| ctx.world.site.stone_pose(id).ok());
@@ -313,7 +353,15 @@ pub(crate) fn place_stone(
         rec.placement_deviation_m =
             Some((refined.translation.vector - t_target.translation.vector).norm());
     }
-    Ok(true)
+    Ok(PlaceEnd::Placed)
+}
+
+/// Whether a pick's failure reason (mission-sim's `PickEnd::Failed`) is one of grasp
+/// planning or reach, which `Ctx::pick` reports before HEAP moves.
+pub(crate) fn pick_failed_at_planning(why: &str) -> bool {
+    why.starts_with("no grasp:")
+        || why.starts_with("grasp planning error")
+        || why.starts_with("none of ")
 }
 
 /// Truth diagnostics of one placement, printed with `MISSION_SIM_TRACE` (the robot side
