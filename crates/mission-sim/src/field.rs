@@ -169,6 +169,15 @@ pub struct PickRules {
     /// initial grasp on a segment's hull, pose = identity) is the map origin at the machine,
     /// so the planner then sees no neighbour of a stone farther than 3 m from the machine.
     pub crop_at_stone: bool,
+    /// The planner takes the pick map's points inside the stone's model for the stone's own
+    /// (grasp2jaw `CloudParams::own_inside`), not for obstacles: a segment hull extended to
+    /// the ground encloses the stone's own map points and the old ground under it, and the
+    /// coupled closing's first jaw sweeps into the stone's volume as it pushes it.
+    pub own_inside: bool,
+    /// The planner takes the pick map's points within this distance (m) of the model's
+    /// surface for the stone's own (grasp2jaw `CloudParams::own_margin`); `None` = the
+    /// planner's default (one environment voxel, 5 cm).
+    pub own_margin: Option<f64>,
 }
 
 impl Default for PickRules {
@@ -182,6 +191,8 @@ impl Default for PickRules {
             neighbour_extrude: true,
             sensed_squeeze_margin: None,
             crop_at_stone: false,
+            own_inside: false,
+            own_margin: None,
         }
     }
 }
@@ -1245,6 +1256,10 @@ impl Ctx<'_> {
             };
             let mut params = self.robot.grasp_params.clone();
             params.seed = params.seed.wrapping_add(attempt as u64);
+            params.cloud.own_inside |= self.robot.pick_rules.own_inside;
+            if let Some(m) = self.robot.pick_rules.own_margin {
+                params.cloud.own_margin = Some(m);
+            }
             let plan = timer.time("grasp_planning", || {
                 grasp2jaw::plan_grasps(
                     &self.robot.gripper,
