@@ -95,10 +95,11 @@ pub struct RelocateConfig {
     /// uses the hull down to the ground).
     pub grasp_hull_to_ground: bool,
     /// After the lift, scan the held stone and re-localize it in the jaws (the closing may
-    /// have pushed it), so that the inventory follows where it really is; `false`
-    /// (default) = the planned grasp relation is believed. Off by default: on measurement
-    /// seed 1 it led to a stone dropped from the lift beside a leaning neighbour, which
-    /// was launched (caught by the physics guard; see the README).
+    /// have pushed it), so that the inventory follows where it really is; `false` = the
+    /// planned grasp relation is believed. On since session 16 (dev seeds 4–6 with the stick
+    /// look, the prior gate, park recovery and the neighbour rule, see the README); off in
+    /// sessions 12–15 after a launch on seed 1 that the guarded lift and the lowering to
+    /// contact now prevent.
     pub inhand_relocalize: bool,
     /// Lower the held stone until it touches its support before the jaws open (at the
     /// place and when a stone is put back); `false` = session 12: release where the place
@@ -114,6 +115,30 @@ pub struct RelocateConfig {
     /// on dev seeds 4–6 (session 14) it ended fewer stones within 5 cm of the truth
     /// (14 of 21 against 17) and placed fewer (7 against 9 relocated every round).
     pub initial_look: bool,
+    /// Add one sweep of the stick LiDAR, from wherever the arm is (above the stone after a
+    /// release, beside it in the jaws after the lift), to every rescan of a realignment and
+    /// of the in-hand re-localization: a second viewpoint that constrains the fit. `false`:
+    /// the cabin LiDARs only (session 14). Default on (session 16).
+    pub stick_look: bool,
+    /// Gate on the prior, m: a realignment whose fit is not accepted is still applied when
+    /// it explains the rescan better than the prior (session 13), unless this gate is set
+    /// and the fit moves the centroid farther than this from where the robot believed the
+    /// stone (after a move: the TCP at the release times the grasp's relation). `None`: no
+    /// gate. Default 0.15 m (session 16, dev seeds 4–6).
+    pub prior_gate: Option<f64>,
+    /// The pick loop's rules on top of the grasp planner's ranking
+    /// ([`mission_sim::field::PickRules`]; default: its default, `distinct_retry` on, plus
+    /// `neighbour_clearance` 0.1 m since session 16).
+    pub pick_rules: mission_sim::field::PickRules,
+    /// With [`RelocateConfig::rebuild_cloud`]: the rescan's points are merged into the
+    /// cloud only after a fit that explains at least this fraction of the object's part of
+    /// the rescan; after a fit that explains less, the rebuild only drops the cloud's points
+    /// in seen free space. `None`: always merged (session 14).
+    pub rebuild_min_explained: Option<f64>,
+    /// Park the arm once and re-plan when a transfer from the current pose fails
+    /// (`mission_sim::recover`, `MotionParams::recovery` to the start configuration);
+    /// `false`: no recovery (session 14). Default on (session 16).
+    pub park_recovery: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -136,10 +161,18 @@ impl Default for RelocateConfig {
             unwind_tool: true,
             first_touch_normal: false,
             grasp_hull_to_ground: true,
-            inhand_relocalize: false,
+            inhand_relocalize: true,
             lower_to_contact: true,
             rebuild_cloud: true,
             initial_look: false,
+            stick_look: true,
+            prior_gate: Some(0.15),
+            pick_rules: mission_sim::field::PickRules {
+                neighbour_clearance: Some(0.1),
+                ..mission_sim::field::PickRules::default()
+            },
+            park_recovery: true,
+            rebuild_min_explained: None,
             quiet: false,
         }
     }
@@ -287,6 +320,11 @@ pub fn centroid_errors(o: &Outcome) -> Vec<(String, f64)> {
         .collect()
 }
 
+/// The inventory centroid of object `id`.
+fn cloud_centroid_of(inv: &Inventory, id: u64) -> Option<Point3<f64>> {
+    inv.get(id).map(|o| o.centroid)
+}
+
 /// Lowest 30 % of the map heights in an annulus around `c` (the ground next to a stone).
 fn local_ground(map: &[Point3<f64>], c: &Point3<f64>, fallback: f64) -> f64 {
     let mut z: Vec<f64> = map
@@ -340,6 +378,52 @@ fn near_cloud(
         .filter(|p| p.z > ground + 0.08 && tree.nearest(p).1.sqrt() < radius)
         .copied()
         .collect()
+}
+
+/// One sweep of HEAP's stick LiDAR at the current joints, only the rays into the sphere
+/// (`centre`, `radius`), self-filtered like the cabin scans (heap-model's self filter and
+/// the gripper boxes at the TCP): a second viewpoint on a stone next to the tool, which the
+/// cabin LiDARs see from one side only. `None` if the sweep returned nothing there.
+fn stick_scan_rays(
+    robot: &mut Robot,
+    world: &mut World,
+    centre: &Point3<f64>,
+    radius: f64,
+) -> Result<Option<mission_sim::field::ScanRays>, SimError> {
+    let e = |x: String| SimError::Stage {
+        stage: "stick scan",
+        reason: x,
+    };
+    let tcp = robot.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+    world
+        .gripper_body
+        .set_pose(&mut world.site, &tcp)
+        .map_err(|x| e(x.to_string()))?;
+    world.site.refresh_queries();
+    let poses = robot.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
+    let seed = robot.next_seed();
+    let lim = mission_sim::sensors::SweepLimits {
+        max_range: 14.0,
+        decimate: 1,
+    };
+    let scan = mission_sim::sensors::sweep_towards(
+        &world.site,
+        &robot.lidar,
+        &poses[2],
+        &lim,
+        centre,
+        radius,
+        seed,
+    )?;
+    let sf = robot.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
+    let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (tcp, *b)).collect();
+    let pts = mission_sim::sensors::remove_inside_boxes(
+        &sf.filter(&scan.points),
+        &boxes,
+        world.gripper_body.filter_margin,
+    );
+    let pts = crop_sphere(&pts, centre, radius);
+    Ok((!pts.is_empty()).then(|| (scan.origin(), pts)))
 }
 
 /// [`set_down`] with the carry's force limit and physics guard: a guarded transfer to
@@ -433,6 +517,12 @@ struct Mission {
     lower_to_contact: bool,
     /// Rebuild an object's cloud after an accepted realignment ([`rebuilt_cloud`]).
     rebuild_cloud: bool,
+    /// Add a stick-LiDAR sweep to every rescan ([`RelocateConfig::stick_look`]).
+    stick_look: bool,
+    /// [`RelocateConfig::prior_gate`].
+    prior_gate: Option<f64>,
+    /// [`RelocateConfig::rebuild_min_explained`].
+    rebuild_min_explained: Option<f64>,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -764,7 +854,7 @@ impl Mission {
             .flat_map(|o| o.cloud.iter().copied())
             .collect();
         let part = object_part(&scan, &others, &c, ground);
-        let Some(new_cloud) = rebuilt_cloud(&cloud, &part, &rays) else {
+        let Some(new_cloud) = rebuilt_cloud(&cloud, &part, &rays, true) else {
             return Ok(None);
         };
         let sizes = (cloud.len(), new_cloud.len());
@@ -820,10 +910,28 @@ impl Mission {
         let to_now = t_up * t_grasp.inverse();
         let guess = to_now * d * t_map_o0;
         let centre = Point3::from(guess.translation.vector);
-        let scan = timer.time("rescan", || {
+        let mut scan = timer.time("rescan", || {
             self.robot.local_scan(&mut self.world, &centre, 1.5)
         })?;
-        Ok(match self.robot.relocalize(cloud_o, &scan, &guess) {
+        if self.stick_look
+            && let Some((_, p)) = timer.time("rescan", || {
+                stick_scan_rays(&mut self.robot, &mut self.world, &centre, 1.5)
+            })?
+        {
+            scan.extend(p);
+        }
+        let fit = self.robot.relocalize(cloud_o, &scan, &guess);
+        if mission_sim::field::trace_enabled() {
+            match &fit {
+                Some((e, rms)) => eprintln!(
+                    "[realign] in hand: {} scan points, rms {rms:.3} m, shift {:.3} m",
+                    scan.len(),
+                    (e.translation.vector - guess.translation.vector).norm()
+                ),
+                None => eprintln!("[realign] in hand: {} scan points, no fit", scan.len()),
+            }
+        }
+        Ok(match fit {
             Some((e, rms))
                 if rms < 0.03 && (e.translation.vector - guess.translation.vector).norm() < 0.6 =>
             {
@@ -847,9 +955,18 @@ impl Mission {
         timer: &mut StageTimer,
     ) -> Result<Option<Point3<f64>>, SimError> {
         self.progress.show("relocate", 0, "rescan + realign");
-        let rays = timer.time("rescan", || {
+        let mut rays = timer.time("rescan", || {
             self.robot.local_scan_rays(&mut self.world, centre, 1.6)
         })?;
+        let mut stick_points = 0;
+        if self.stick_look
+            && let Some(r) = timer.time("rescan", || {
+                stick_scan_rays(&mut self.robot, &mut self.world, centre, 1.6)
+            })?
+        {
+            stick_points = r.1.len();
+            rays.push(r);
+        }
         let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
         self.robot.map.retain(|p| (p - centre).norm() > 1.2);
         self.robot.map.extend(scan.iter().copied());
@@ -882,7 +999,20 @@ impl Mission {
         let Some((t, score, prior)) = chosen else {
             return Ok(None);
         };
-        if score.rank() > prior.rank() {
+        let better = score.rank() > prior.rank();
+        let ok = if better {
+            score.accepted()
+        } else {
+            prior.accepted()
+        };
+        let score_used = if better { score } else { prior };
+        // the prior: where the robot believed the stone before this rescan (after a move:
+        // the TCP at the release times the grasp's relation); a fit that is not accepted
+        // and moves the centroid farther than the gate from it is not applied
+        let c0 = cloud_centroid_of(&self.inventory, id).unwrap_or(*centre);
+        let moved_by = (t * c0 - c0).norm();
+        let gated = better && !ok && self.prior_gate.is_some_and(|g| moved_by > g);
+        if better && !gated {
             self.inventory
                 .transform(id, &t)
                 .map_err(|e| SimError::Stage {
@@ -890,11 +1020,6 @@ impl Mission {
                     reason: e.to_string(),
                 })?;
         }
-        let ok = if score.rank() > prior.rank() {
-            score.accepted()
-        } else {
-            prior.accepted()
-        };
         // an accepted fit: the stored cloud becomes what the robot now knows of the stone —
         // the fitted cloud without its points in seen free space, plus the rescan's part
         // that belongs to it (so stray points do not accumulate round after round)
@@ -905,7 +1030,12 @@ impl Mission {
                 .get(id)
                 .map(|o| o.cloud.clone())
                 .unwrap_or_default();
-            if let Some(new_cloud) = rebuilt_cloud(&fitted, &seg, &rays) {
+            // a fit that explains only part of the rescan (the side the cloud never saw) is
+            // the least sure: its new points would carry its error into the cloud for good
+            let merge = self
+                .rebuild_min_explained
+                .is_none_or(|f| score_used.explained >= f);
+            if let Some(new_cloud) = rebuilt_cloud(&fitted, &seg, &rays, merge) {
                 rebuilt = Some((fitted.len(), new_cloud.len()));
                 self.inventory
                     .replace_cloud(id, new_cloud)
@@ -920,11 +1050,17 @@ impl Mission {
         }
         if let (Some(e0), Some(e1)) = (err_prior, self.trace_error(id)) {
             eprintln!(
-                "[realign] id {id}: scan {} part {}; prior {prior}; best {score}; shift {:.3} m; {} ; err prior {e0:.3} -> {e1:.3} m",
+                "[realign] id {id}: scan {} (stick {stick_points}) part {}; prior {prior}; best {score}; shift {:.3} m; moved {moved_by:.3} m; {} ; err prior {e0:.3} -> {e1:.3} m",
                 scan.len(),
                 seg.len(),
                 t.translation.vector.norm(),
-                if ok { "ACCEPT" } else { "reject" },
+                if ok {
+                    "ACCEPT"
+                } else if gated {
+                    "reject, not applied (prior gate)"
+                } else {
+                    "reject"
+                },
             );
         }
         Ok(ok
@@ -974,12 +1110,14 @@ fn free_space_mask(
 /// The object cloud after an accepted realignment: the `fitted` cloud without its points in
 /// seen free space (0.5° cells, 5 cm margin, as [`FitScore`]), plus the clusters (8 cm
 /// links) of the rescan's object part `seg` that touch the fitted cloud (a point within
-/// 5 cm), on a 3 cm voxel grid so the cloud does not grow round after round. `None` if
-/// fewer than 100 points would be left.
+/// 5 cm), on a 3 cm voxel grid so the cloud does not grow round after round; with `merge`
+/// false only the points in seen free space go. `None` if fewer than 100 points would be
+/// left.
 fn rebuilt_cloud(
     fitted: &[Point3<f64>],
     seg: &[Point3<f64>],
     rays: &[mission_sim::field::ScanRays],
+    merge: bool,
 ) -> Option<Vec<Point3<f64>>> {
     let stray = free_space_mask(rays, fitted, 0.5f64.to_radians(), 0.05);
     let mut pts: Vec<Point3<f64>> = fitted
@@ -988,6 +1126,13 @@ fn rebuilt_cloud(
         .filter(|(_, s)| !**s)
         .map(|(p, _)| *p)
         .collect();
+    if !merge {
+        if pts.len() < 100 {
+            return None;
+        }
+        let (down, _) = pcseg::filters::voxel_grid(&pts, 0.03, 1).ok()?;
+        return (down.len() >= 100).then_some(down);
+    }
     let tree = icp_slam::PointTree::new(fitted).ok()?;
     let clusters = pcseg::cluster::euclidean_clustering(
         seg,
@@ -1320,9 +1465,17 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         cfg.seed,
     )?;
     let mut world = world;
+    let mut robot = robot;
+    robot.pick_rules = cfg.pick_rules.clone();
+    if cfg.park_recovery {
+        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery::to(robot.rig.q.clone()));
+    }
     world.slip.pusher_normal_at_stall = !cfg.first_touch_normal;
     let mut m = Mission {
         faults: Vec::new(),
+        stick_look: cfg.stick_look,
+        prior_gate: cfg.prior_gate,
+        rebuild_min_explained: cfg.rebuild_min_explained,
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
         rebuild_cloud: cfg.rebuild_cloud,
@@ -1735,7 +1888,7 @@ mod tests {
         seg.extend(patch(5.0, 0.9).into_iter().filter(|p| p.y > 0.5));
         let blob: Vec<Point3<f64>> = patch(5.0, 2.5).into_iter().step_by(7).collect();
         seg.extend(&blob);
-        let out = rebuilt_cloud(&fitted, &seg, &rays).expect("enough points");
+        let out = rebuilt_cloud(&fitted, &seg, &rays, true).expect("enough points");
         assert!(
             out.iter().all(|p| (p.x - 5.0).abs() < 1e-9),
             "stray points left"
@@ -1750,5 +1903,13 @@ mod tests {
         );
         // on a 3 cm grid: fewer points than the 2 cm input of the same area
         assert!(out.len() < seg.len() - blob.len());
+        // without the merge (a fit that explained too little of the rescan): the strays go,
+        // nothing of the rescan comes in
+        let clean = rebuilt_cloud(&fitted, &seg, &rays, false).expect("enough points");
+        assert!(clean.iter().all(|p| (p.x - 5.0).abs() < 1e-9));
+        assert!(
+            clean.iter().all(|p| p.y <= 0.5 + 1e-9),
+            "rescan points merged"
+        );
     }
 }

@@ -18,7 +18,11 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--targets x,y;x,y;...] [--grasp-samples N] [--quick] [--quiet] [--no-carry-check] \
 [--carry-clearance M] [--no-unwind] [--first-touch-normal] \
 [--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release] [--no-rebuild-cloud] \
-[--first-look]";
+[--first-look] [--stick-look|--no-stick-look] [--prior-gate M] \
+[--no-prior-gate] [--neighbour-clearance M] [--no-neighbour-rule] [--sensed-squeeze-margin DEG] [--edge-squeeze-margin DEG] \
+[--no-distinct-retry] \
+[--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
+[--rebuild-min-explained F]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -57,6 +61,33 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--drop-release" => cfg.lower_to_contact = false,
             "--no-rebuild-cloud" => cfg.rebuild_cloud = false,
             "--first-look" => cfg.initial_look = true,
+            "--neighbour-clearance" => {
+                cfg.pick_rules.neighbour_clearance = Some(cli.value()?);
+            }
+            "--no-neighbour-rule" => cfg.pick_rules.neighbour_clearance = None,
+            "--no-prior-gate" => cfg.prior_gate = None,
+            "--sensed-squeeze-margin" => {
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.sensed_squeeze_margin = Some(deg.to_radians());
+            }
+            "--edge-squeeze-margin" => {
+                let deg: f64 = cli.value()?;
+                cfg.pick_rules.edge_squeeze_margin = Some(deg.to_radians());
+            }
+            "--no-distinct-retry" => cfg.pick_rules.distinct_retry = None,
+            "--rebuild-min-explained" => {
+                let f: f64 = cli.value()?;
+                cfg.rebuild_min_explained = (f > 0.0).then_some(f);
+            }
+            "--park-recovery" => cfg.park_recovery = true,
+            "--no-park-recovery" => cfg.park_recovery = false,
+            "--no-inhand-relocalize" => cfg.inhand_relocalize = false,
+            "--stick-look" => cfg.stick_look = true,
+            "--no-stick-look" => cfg.stick_look = false,
+            "--prior-gate" => {
+                let g: f64 = cli.value()?;
+                cfg.prior_gate = (g > 0.0).then_some(g);
+            }
             "--first-touch-normal" => cfg.first_touch_normal = true,
             "--grasp-hull" => {
                 cfg.grasp_hull_to_ground = match cli.raw_value()? {
