@@ -189,7 +189,14 @@ impl Default for WallMissionConfig {
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,
             reorient: true,
-            pick_rules: mission_sim::field::PickRules::default(),
+            // session 16 (12-stone dev seeds 4-6, inventory phase: 42 attempts / 30 held at
+            // first / 0 misses against 46 / 29 / 2 with mission-sim's defaults)
+            pick_rules: mission_sim::field::PickRules {
+                crop_at_stone: true,
+                own_inside: true,
+                own_margin: Some(0.075),
+                ..mission_sim::field::PickRules::default()
+            },
             park_recovery: true,
             // off: worse on 12-stone dev seeds 4 and 5 (placed 2 and 4, against 3 and 5)
             flip_zone_place: false,
