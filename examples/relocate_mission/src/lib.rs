@@ -958,6 +958,14 @@ impl Mission {
         let mut rays = timer.time("rescan", || {
             self.robot.local_scan_rays(&mut self.world, centre, 1.6)
         })?;
+        // the map takes the cabin LiDARs' points only: the stick LiDAR hangs next to the
+        // tool, whose parts its self-filter may miss (measurement seed 3, session 16: a
+        // mapped point 2.9 m up where the tool hangs, likely the tool's, blocked every
+        // later park move)
+        self.robot.map.retain(|p| (p - centre).norm() > 1.2);
+        self.robot
+            .map
+            .extend(rays.iter().flat_map(|(_, p)| p.iter().copied()));
         let mut stick_points = 0;
         if self.stick_look
             && let Some(r) = timer.time("rescan", || {
@@ -968,8 +976,6 @@ impl Mission {
             rays.push(r);
         }
         let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
-        self.robot.map.retain(|p| (p - centre).norm() > 1.2);
-        self.robot.map.extend(scan.iter().copied());
         let Some(obj) = self.inventory.get(id) else {
             return Ok(None);
         };
