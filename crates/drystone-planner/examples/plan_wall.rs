@@ -59,7 +59,10 @@
 //! `--final-move M` (`max_final_move`, 0.01 m), `--check-recycling M`
 //! (`wall_check_recycling`, 0 = off: rapier's contact recycling in the whole-wall checks
 //! below this drift, m); the failure JSON's `unsettled` counts which settle limit the
-//! unsettled candidates of the last call broke.
+//! unsettled candidates of the last call broke; `--settle-extend S` (`settle_extend`, 0 =
+//! off: a candidate still moving faster than `max_wall_creep` at the end of its settle
+//! settles S s more), `--check-first` (`wall_check_first` on: the first stone goes
+//! through the whole-wall checks too).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -259,6 +262,10 @@ fn main() {
     }
     cfg.max_final_move = arg(&args, "--final-move", cfg.max_final_move);
     cfg.wall_check_recycling = arg(&args, "--check-recycling", cfg.wall_check_recycling);
+    cfg.settle_extend = arg(&args, "--settle-extend", cfg.settle_extend);
+    if args.iter().any(|a| a == "--check-first") {
+        cfg.wall_check_first = true;
+    }
     if args.iter().any(|a| a == "--bottom-support") {
         cfg.bottom_support = true;
     }

@@ -539,7 +539,7 @@ pub struct WallConfig {
     /// that is not planar is the block of the map's own nodes either way (a resample
     /// there is off the whole map's triangles). **On** by default since session 16
     /// (flat `plan_wall` dev seeds 4 / 5 / 6 / 7: 28 / 31 / 26 / 23 placed, off 22 / 17 /
-    /// 28 / 20).
+    /// 28 / 20; measured once on seeds 1 / 2 / 3: 25 / 22 / 24, off 28 / 25 / 23).
     pub resampled_region_collider: bool,
     /// Credit for the wall's own motion in the absolute long check (session 16): a
     /// candidate the absolute check refuses because a placed stone moved or crept is run
@@ -556,6 +556,15 @@ pub struct WallConfig {
     /// candidate settle, whose contacts feed the equilibrium check, is not affected.
     /// Off by default.
     pub wall_check_recycling: f64,
+    /// Longer settle for a candidate still moving at the end of its settle (session 16;
+    /// s, 0 = off): a candidate settle (not the pre-screen or the roll) that ends within
+    /// `max_settle_move` and `max_settle_rotation` but with its speed over the last
+    /// quarter above `max_wall_creep` (though perhaps below `rest_speed`) runs this
+    /// much longer, and is judged on the pose and the speed (last quarter of the
+    /// extension) where it then is. A stone still sliding at up to `rest_speed` counted
+    /// as at rest and then moved in the whole-wall check that starts from its settled
+    /// pose. Off by default.
+    pub settle_extend: f64,
     /// Weight of the course-aware stone order (session 14; "heavy stones low, light ones
     /// high"): a candidate costs `w_course_mass · ((1 − μ)(1 − ζ) + μ ζ)` more, with μ
     /// the stone's mass rank among the stones passed to the call (0 the lightest, 1 the
@@ -661,6 +670,7 @@ impl Default for WallConfig {
             resampled_region_collider: true,
             final_check_credit: false,
             wall_check_recycling: 0.0,
+            settle_extend: 0.0,
             w_course_mass: 0.0,
             placement_check: false,
             face_quads: true,
@@ -738,6 +748,7 @@ impl WallConfig {
             ("final_check_time", self.final_check_time),
             ("max_final_move", self.max_final_move),
             ("wall_check_recycling", self.wall_check_recycling),
+            ("settle_extend", self.settle_extend),
             ("valley_inset", self.valley_inset),
             ("rest_dedupe_angle", self.rest_dedupe_angle),
             ("face_tolerance", self.face_tolerance),

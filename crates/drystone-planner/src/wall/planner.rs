@@ -1225,16 +1225,36 @@ fn settle(
         }
         world.step();
     }
-    let body = world.bodies.get(cb).ok_or_else(|| {
-        PlannerError::Solver("candidate body vanished from the physics world".into())
-    })?;
-    let end = iso_from_glam(body.position());
+    let gone = || PlannerError::Solver("candidate body vanished from the physics world".into());
+    let mut end = iso_from_glam(world.bodies.get(cb).ok_or_else(gone)?.position());
+    let mut span = window as f64 * cfg.dt;
+    let speed_of = |end: &Isometry3<f64>, mark: &Isometry3<f64>, span: f64| {
+        ((end.translation.vector - mark.translation.vector).norm()
+            + end.rotation.angle_to(&mark.rotation) * rc)
+            / span
+    };
+    // session 16: a candidate still moving within the limits settles on
+    if cfg.settle_extend > 0.0
+        && speed_of(&end, &mark, span) > cfg.max_wall_creep
+        && (end.translation.vector - t_world_com.translation.vector).norm() <= cfg.max_settle_move
+        && end.rotation.angle_to(&t_world_com.rotation) <= cfg.max_settle_rotation
+    {
+        let more = (cfg.settle_extend / cfg.dt).ceil() as usize;
+        let w2 = (more / 4).max(1);
+        for k in 0..more {
+            if k + w2 == more
+                && let Some(b) = world.bodies.get(cb)
+            {
+                mark = iso_from_glam(b.position());
+            }
+            world.step();
+        }
+        end = iso_from_glam(world.bodies.get(cb).ok_or_else(gone)?.position());
+        span = w2 as f64 * cfg.dt;
+    }
     let moved = (end.translation.vector - t_world_com.translation.vector).norm();
     let rotated = end.rotation.angle_to(&t_world_com.rotation);
-    let span = window as f64 * cfg.dt;
-    let speed = ((end.translation.vector - mark.translation.vector).norm()
-        + end.rotation.angle_to(&mark.rotation) * rc)
-        / span;
+    let speed = speed_of(&end, &mark, span);
     let mut neighbour_moved: f64 = 0.0;
     let mut neighbours_end: Vec<(usize, Isometry3<f64>)> = Vec::new();
     for ((k, b, _), t0) in blocks_dyn.iter().zip(&start) {
@@ -3250,6 +3270,7 @@ fn settle_for(
     let short = WallConfig {
         settle_time: time.max(ctx.cfg.dt),
         use_equilibrium: false,
+        settle_extend: 0.0,
         ..*ctx.cfg
     };
     let sctx = Ctx {
