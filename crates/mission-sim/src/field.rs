@@ -1852,7 +1852,22 @@ pub fn register_external(
 
 /// Moves the held stone to `t_release` (TCP), releases it, backs off and lets it settle.
 pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), String> {
-    let r = ctx.transfer(t_release);
+    set_down_holding(ctx, t_release, &[])
+}
+
+/// [`set_down`] with the held stone's model points in the TCP frame (`held_tcp`, the
+/// robot's belief), which a park move of the transfer's recovery checks
+/// ([`Ctx::transfer_holding`]).
+///
+/// # Errors
+/// As [`set_down`]: the release pose cannot be reached (the stone is dropped from where the
+/// arm is) or the release fails.
+pub fn set_down_holding(
+    ctx: &mut Ctx<'_>,
+    t_release: &Isometry3<f64>,
+    held_tcp: &[Point3<f64>],
+) -> Result<(), String> {
+    let r = ctx.transfer_holding(t_release, held_tcp);
     if r.is_err() {
         // cannot reach the release pose: drop it from where we are (recorded by the caller)
         ctx.world.release().map_err(|e| e.to_string())?;

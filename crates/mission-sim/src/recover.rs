@@ -14,8 +14,10 @@
 //! plan the transfer again from the park pose. The park move is checked before anything
 //! moves ([`park_path`]): every sample within the joint limits, the joint step bounded, the
 //! TCP and the gripper outside the cabin/leg keep-out cylinder (one that is inside at the
-//! start may only leave it), the gripper clear of the
-//! ground plane and of the mapped points (the robot's map, never the simulator's truth). A
+//! start may only leave it), the gripper (and a held stone, [`Ctx::transfer_holding`]) clear
+//! of the ground plane and of the mapped points (the robot's map, never the simulator's
+//! truth), and the boom, stick and rotator clear of the mapped points
+//! ([`ParkRecovery::check_arm`]). A
 //! TCP close to the ground is first lifted straight up. It is executed with the arm's force
 //! limit and the physics guard ([`crate::carry::execute_guarded`]).
 
@@ -43,11 +45,21 @@ pub struct ParkRecovery {
     pub lift_below: f64,
     /// Height of that lift, m.
     pub lift: f64,
+    /// Also keep the arm's links (boom, stick, telescope, rotator: heap-model's URDF
+    /// collision boxes, inflated by `clearance`) clear of the mapped points along the park
+    /// move; points the machine already touches at the start are not counted. Off = the
+    /// gripper (and a held stone) only, as in session 15.
+    pub check_arm: bool,
+    /// When the straight joint-space line to the park configuration fails a check, try
+    /// "boom first": the boom alone turned by this much (rad) in the direction that raises
+    /// the TCP, then the straight line; 0 = the straight line only (session 15).
+    pub boom_raise: f64,
 }
 
 impl ParkRecovery {
     /// Recovery to `q_park` with the default limits: joint step 0.05, clearance 0.1 m,
-    /// lift of 0.5 m when the gripper is less than 1 m above the ground.
+    /// lift of 0.5 m when the gripper is less than 1 m above the ground, the arm's links
+    /// checked against the map, boom first (0.3 rad) when the straight line fails.
     pub fn to(q_park: Vec<f64>) -> Self {
         ParkRecovery {
             q_park,
@@ -55,6 +67,8 @@ impl ParkRecovery {
             clearance: 0.1,
             lift_below: 1.0,
             lift: 0.5,
+            check_arm: true,
+            boom_raise: 0.3,
         }
     }
 }
@@ -63,6 +77,9 @@ impl ParkRecovery {
 pub struct ParkScene<'a> {
     /// Points of the gripper in the TCP frame.
     pub gripper_tcp: &'a [Point3<f64>],
+    /// Points of the held stone's model in the TCP frame, as the robot believes it holds it
+    /// (empty: nothing held). They are checked like the gripper's points.
+    pub held_tcp: &'a [Point3<f64>],
     /// Mapped obstacle points, world frame.
     pub obstacles: &'a [Point3<f64>],
     /// Ground plane: unit normal `n` and offset `d` with `n·p = d` on the plane.
@@ -121,9 +138,12 @@ pub fn distance_to_park(rig: &HeapRig, rec: &ParkRecovery) -> f64 {
 
 /// Plans the joint-space move from the rig's current joints to the park configuration and
 /// checks every sample: joint limits, keep-out cylinder (`p`, for the TCP and every gripper
-/// point; a gripper inside it at the start may only get out), ground clearance (a gripper point closer than `rec.clearance` to the ground may
-/// not go lower) and the mapped obstacles (`scene.obstacles` farther than `rec.clearance`
-/// from the gripper at the start must stay so). The rig's joints are not changed.
+/// and held-stone point; one inside it at the start may only get out), ground clearance (a
+/// gripper or held-stone point closer than `rec.clearance` to the ground may not go lower),
+/// the mapped obstacles (`scene.obstacles` farther than `rec.clearance` from the gripper
+/// and the held stone at the start must stay so) and, with `rec.check_arm`, the arm's
+/// links (heap-model's collision boxes inflated by `rec.clearance` may not reach a mapped
+/// point they did not touch at the start). The rig's joints are not changed.
 ///
 /// # Errors
 /// A [`MotionFailure`] naming the first failing sample: a park vector of the wrong length,
@@ -133,6 +153,71 @@ pub fn park_path(
     rec: &ParkRecovery,
     p: &MotionParams,
     scene: &ParkScene<'_>,
+) -> Result<Motion, MotionFailure> {
+    let target = park_target(rig, rec);
+    let direct = checked_joint_path(rig, rec, p, scene, std::slice::from_ref(&target));
+    let Err(first) = direct else {
+        return direct;
+    };
+    let Some((rise, via)) = boom_first_via(rig, rec) else {
+        return Err(first);
+    };
+    checked_joint_path(rig, rec, p, scene, &[via, target]).map_err(|f| MotionFailure {
+        reason: format!(
+            "{}; boom first (TCP up {:.2} m): sample {}: {}",
+            first.reason, rise, f.sample, f.reason
+        ),
+        ..first
+    })
+}
+
+/// The via configuration of [`park_path`]'s "boom first" path: the rig's current joints
+/// with the boom alone turned by `rec.boom_raise` (within its limits) in the direction that
+/// raises the TCP more, and how far the TCP rises (m). `None` when `boom_raise` is not
+/// positive, the park vector has the wrong length, or neither direction raises the TCP by
+/// more than 5 cm. The rig's joints are not changed.
+pub fn boom_first_via(rig: &mut HeapRig, rec: &ParkRecovery) -> Option<(f64, Vec<f64>)> {
+    if rec.boom_raise <= 0.0 || rec.q_park.len() != rig.q.len() {
+        return None;
+    }
+    let boom = rig.arm.arm_coords[1];
+    let q0 = rig.q.clone();
+    let z_at = |rig: &mut HeapRig, q: &[f64]| {
+        rig.q = q.to_vec();
+        rig.tcp_pose().map(|t| t.translation.z).unwrap_or(f64::NAN)
+    };
+    let (lo, hi) = (rig.model.lower_limits(), rig.model.upper_limits());
+    let mut best: Option<(f64, Vec<f64>)> = None;
+    for sign in [1.0, -1.0] {
+        let mut q = q0.clone();
+        let (l, h) = (lo.get(boom).copied(), hi.get(boom).copied());
+        let (Some(l), Some(h), Some(b)) = (l, h, q.get_mut(boom)) else {
+            continue;
+        };
+        *b = (*b + sign * rec.boom_raise).clamp(l, h);
+        let z = z_at(rig, &q);
+        if z.is_finite() && best.as_ref().is_none_or(|(bz, _)| z > *bz) {
+            best = Some((z, q));
+        }
+    }
+    let z0 = z_at(rig, &q0);
+    rig.q = q0;
+    best.filter(|(z, _)| *z > z0 + 0.05)
+        .map(|(z, q)| (z - z0, q))
+}
+
+/// The joint-space polyline from the rig's current joints through `legs` (full joint
+/// vectors), sampled with joint steps of at most `rec.step` and checked as [`park_path`]
+/// describes. The rig's joints are not changed.
+///
+/// # Errors
+/// As [`park_path`].
+pub fn checked_joint_path(
+    rig: &mut HeapRig,
+    rec: &ParkRecovery,
+    p: &MotionParams,
+    scene: &ParkScene<'_>,
+    legs: &[Vec<f64>],
 ) -> Result<Motion, MotionFailure> {
     let q0 = rig.q.clone();
     let start = rig.tcp_pose().unwrap_or_else(|_| Isometry3::identity());
@@ -152,20 +237,37 @@ pub fn park_path(
             ),
         ));
     }
-    let target = park_target(rig, rec);
-    let span = q0
-        .iter()
-        .zip(&target)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0, f64::max);
-    let n = ((span / rec.step.max(1e-3)).ceil() as usize).max(1);
+    // the samples: the start, then every leg in joint steps of at most `rec.step`
+    let mut samples = vec![q0.clone()];
+    for leg in legs {
+        let from = samples.last().cloned().unwrap_or_else(|| q0.clone());
+        let span = from
+            .iter()
+            .zip(leg)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let n = ((span / rec.step.max(1e-3)).ceil() as usize).max(1);
+        samples.extend((1..=n).map(|k| {
+            let f = k as f64 / n as f64;
+            from.iter()
+                .zip(leg)
+                .map(|(a, b)| a + f * (b - a))
+                .collect::<Vec<f64>>()
+        }));
+    }
+    let n = samples.len() - 1;
     let (normal, offset) = scene.ground;
     let height = |q: &Point3<f64>| normal.dot(&q.coords) - offset;
     // obstacle points already within the clearance of the gripper at the start are not
     // what the move would run into
+    let carried: Vec<Point3<f64>> = scene
+        .gripper_tcp
+        .iter()
+        .chain(scene.held_tcp)
+        .copied()
+        .collect();
     let near_start = |o: &Point3<f64>| {
-        scene
-            .gripper_tcp
+        carried
             .iter()
             .any(|g| (start * g - o).norm() < rec.clearance)
     };
@@ -180,19 +282,29 @@ pub fn park_path(
     } else {
         PointTree::new(&kept).ok()
     };
+    // the arm's links: mapped points the machine (inflated by the clearance) does not touch
+    // at the start; the chassis and the cabin do not move (the yaw is kept), so what they
+    // touch is dropped here
+    let arm_kept: Vec<Point3<f64>> = if rec.check_arm && rec.clearance > 0.0 {
+        match rig.self_filter(rec.clearance) {
+            Ok(sf) => scene
+                .obstacles
+                .iter()
+                .filter(|o| !sf.is_on_machine(o))
+                .copied()
+                .collect(),
+            Err(e) => return Err(fail(0, start, format!("arm geometry: {e}"))),
+        }
+    } else {
+        Vec::new()
+    };
     let yaw_axis = rig.arm.yaw_origin();
     let mut tcp = Vec::with_capacity(n + 1);
     let mut qs = Vec::with_capacity(n + 1);
     let mut prev_low = f64::INFINITY;
     let mut prev_depth = 0.0_f64;
     let mut result = Ok(());
-    for k in 0..=n {
-        let f = k as f64 / n as f64;
-        let q: Vec<f64> = q0
-            .iter()
-            .zip(&target)
-            .map(|(a, b)| a + f * (b - a))
-            .collect();
+    for (k, q) in samples.into_iter().enumerate() {
         if !rig.model.within_limits(&q, 1e-9) {
             result = Err(fail(k, start, "a joint beyond its limits".into()));
             break;
@@ -205,7 +317,7 @@ pub fn park_path(
                 break;
             }
         };
-        let pts = tcp_and_gripper_at(&t, scene.gripper_tcp);
+        let pts = tcp_and_gripper_at(&t, &carried);
         // how deep the gripper is in the keep-out cylinder: a gripper already inside at the
         // start (a stage may end there) may leave it, but no sample may go deeper
         let depth = pts
@@ -249,6 +361,26 @@ pub fn park_path(
             result = Err(fail(k, t, format!("gripper {d:.2} m from a mapped point")));
             break;
         }
+        if !arm_kept.is_empty() {
+            let hit = match rig.self_filter(rec.clearance) {
+                Ok(sf) => arm_kept.iter().find(|o| sf.is_on_machine(o)).copied(),
+                Err(e) => {
+                    result = Err(fail(k, t, format!("arm geometry: {e}")));
+                    break;
+                }
+            };
+            if let Some(o) = hit {
+                result = Err(fail(
+                    k,
+                    t,
+                    format!(
+                        "arm within {:.2} m of a mapped point at ({:.2}, {:.2}, {:.2})",
+                        rec.clearance, o.x, o.y, o.z
+                    ),
+                ));
+                break;
+            }
+        }
         tcp.push(t);
         qs.push(q);
     }
@@ -272,13 +404,24 @@ impl Ctx<'_> {
     /// No recovery configured, the park move fails a check (nothing moved then, apart from
     /// the lift), or the arm stopped on the way (the joints reached are kept).
     pub fn park(&mut self) -> Result<(), String> {
+        self.park_holding(&[])
+    }
+
+    /// [`Ctx::park`] with a held stone: `held_tcp` are its model points in the TCP frame
+    /// (the robot's belief), checked like the gripper's against the keep-out, the ground
+    /// and the map.
+    ///
+    /// # Errors
+    /// As [`Ctx::park`].
+    pub fn park_holding(&mut self, held_tcp: &[Point3<f64>]) -> Result<(), String> {
         let Some(rec) = self.robot.motion.recovery.clone() else {
             return Err("no park configuration".into());
         };
         let gripper = gripper_points(&self.world.gripper_body.boxes);
         let ground = (self.robot.ground.normal, self.robot.ground.offset);
         let here = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let low = tcp_and_gripper_at(&here, &gripper)
+        let carried: Vec<Point3<f64>> = gripper.iter().chain(held_tcp).copied().collect();
+        let low = tcp_and_gripper_at(&here, &carried)
             .iter()
             .map(|w| ground.0.dot(&w.coords) - ground.1)
             .fold(f64::INFINITY, f64::min);
@@ -312,6 +455,7 @@ impl Ctx<'_> {
             .collect();
         let scene = ParkScene {
             gripper_tcp: &gripper,
+            held_tcp,
             obstacles: &obstacles,
             ground,
         };
@@ -357,13 +501,46 @@ impl Ctx<'_> {
         goal: &Isometry3<f64>,
         first: String,
     ) -> Result<(), String> {
+        self.transfer_after_park_holding(goal, first, &[])
+    }
+
+    /// [`Ctx::transfer`] while holding a stone whose model points in the TCP frame are
+    /// `held_tcp` (the robot's belief): the park move of the recovery checks them too
+    /// ([`Ctx::park_holding`]). With an empty `held_tcp` it is [`Ctx::transfer`].
+    ///
+    /// # Errors
+    /// As [`Ctx::transfer`].
+    pub fn transfer_holding(
+        &mut self,
+        goal: &Isometry3<f64>,
+        held_tcp: &[Point3<f64>],
+    ) -> Result<(), String> {
+        match self.transfer_from_here(goal) {
+            Err(e) if self.robot.motion.recovery.is_some() => {
+                self.transfer_after_park_holding(goal, e, held_tcp)
+            }
+            r => r,
+        }
+    }
+
+    /// [`Ctx::transfer_after_park`] with a held stone (`held_tcp`, TCP frame).
+    ///
+    /// # Errors
+    /// As [`Ctx::transfer_after_park`].
+    pub fn transfer_after_park_holding(
+        &mut self,
+        goal: &Isometry3<f64>,
+        first: String,
+        held_tcp: &[Point3<f64>],
+    ) -> Result<(), String> {
         let Some(rec) = self.robot.motion.recovery.clone() else {
             return Err(first);
         };
         if distance_to_park(&self.robot.rig, &rec) < 1e-3 {
             return Err(first);
         }
-        self.park().map_err(|e| format!("{first}; {e}"))?;
+        self.park_holding(held_tcp)
+            .map_err(|e| format!("{first}; {e}"))?;
         self.transfer_from_here(goal)
             .map_err(|e| format!("{e} (from the park pose; before parking: {first})"))
     }

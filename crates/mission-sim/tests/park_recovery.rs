@@ -9,7 +9,10 @@ mod support;
 use mission_sim::field::{Ctx, down_rotation, setup_heap};
 use mission_sim::heap_motion::{MotionParams, transfer_waypoints};
 use mission_sim::progress::Progress;
-use mission_sim::recover::{ParkRecovery, ParkScene, gripper_points, park_path, park_target};
+use mission_sim::recover::{
+    ParkRecovery, ParkScene, boom_first_via, checked_joint_path, gripper_points, park_path,
+    park_target,
+};
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
@@ -80,6 +83,7 @@ fn the_park_move_respects_the_joint_limits_and_the_map() {
     let gripper = gripper_points(&world.gripper_body.boxes);
     let empty = ParkScene {
         gripper_tcp: &gripper,
+        held_tcp: &[],
         obstacles: &[],
         ground: (Vector3::z(), 0.0),
     };
@@ -165,6 +169,7 @@ fn a_gripper_inside_the_keep_out_may_leave_it_but_not_enter() {
     let gripper = gripper_points(&world.gripper_body.boxes);
     let scene = ParkScene {
         gripper_tcp: &gripper,
+        held_tcp: &[],
         obstacles: &[],
         ground: (Vector3::z(), 0.0),
     };
@@ -204,4 +209,186 @@ fn a_gripper_inside_the_keep_out_may_leave_it_but_not_enter() {
     let err = park_path(&mut robot.rig, &into, &wide, &scene).unwrap_err();
     assert!(err.reason.contains("keep-out"), "{err}");
     assert!(err.sample > 0);
+}
+
+/// Session 16: the park move checks the arm's links (boom, stick, ...) and a held stone
+/// against the map, not only the gripper. A mapped point at the middle of the stick, where
+/// it passes half-way through the move and far from every gripper point of the path,
+/// passes the gripper-only check and blocks the move with `check_arm`; a held stone's
+/// point that would sweep through a mapped point blocks it too.
+#[test]
+fn the_park_move_checks_the_stick_and_a_held_stone_against_the_map() {
+    let q_park = park_q();
+    let site = support::terrain_site(14.0, 3);
+    let (world, mut robot) = setup_heap(site, &Point3::new(3.15, 0.0, 2.15), 100, 1, 1).unwrap();
+    let gripper = gripper_points(&world.gripper_body.boxes);
+    let empty = ParkScene {
+        gripper_tcp: &gripper,
+        held_tcp: &[],
+        obstacles: &[],
+        ground: (Vector3::z(), 0.0),
+    };
+    let rec = ParkRecovery::to(q_park);
+    assert!(rec.check_arm, "the arm check is on by default");
+    let m = park_path(&mut robot.rig, &rec, &robot.motion, &empty).expect("park move");
+    // a point on the stick's box (URDF: 2.6 m × 0.45 m × 0.5 m, centred 0.9 m along the
+    // stick link) at the middle sample that the machine, inflated by 0.15 m, does not touch
+    // at the start and that no gripper point of the path comes near
+    let mid = m.q.len() / 2;
+    let model = &robot.rig.model.clone();
+    let stick = model.frame_id("stick").unwrap();
+    let mut data = heap_model::Data::new(model);
+    heap_model::forward_kinematics(model, &mut data, &m.q[0]).unwrap();
+    let at_start = heap_model::SelfFilter::new(model, &data, rec.clearance + 0.05).unwrap();
+    heap_model::forward_kinematics(model, &mut data, &m.q[mid]).unwrap();
+    let t_stick = data.link_poses[stick];
+    let gripper_path: Vec<Point3<f64>> = m
+        .tcp
+        .iter()
+        .flat_map(|t| {
+            std::iter::once(Point3::origin())
+                .chain(gripper.iter().copied())
+                .map(move |g| t * g)
+        })
+        .collect();
+    let nearest_gripper = |p: &Point3<f64>| {
+        gripper_path
+            .iter()
+            .map(|w| (w - p).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let p_stick = (0..=12)
+        .flat_map(|i| {
+            let x = -0.4 + 0.2 * i as f64;
+            [0.25, -0.25].map(|z| t_stick * Point3::new(x, 0.0, z))
+        })
+        .find(|p| !at_start.is_on_machine(p) && nearest_gripper(p) > 0.5)
+        .expect("a point on the stick that it reaches only during the move");
+    let block = [p_stick];
+    let blocked = ParkScene {
+        obstacles: &block,
+        ..empty
+    };
+    let gripper_only = ParkRecovery {
+        check_arm: false,
+        ..rec.clone()
+    };
+    park_path(&mut robot.rig, &gripper_only, &robot.motion, &blocked)
+        .expect("the gripper-only check does not see the stick's point");
+    let err = park_path(&mut robot.rig, &rec, &robot.motion, &blocked).unwrap_err();
+    assert!(err.reason.contains("arm within"), "{err}");
+    assert!(err.sample > 0 && err.sample <= mid, "sample {}", err.sample);
+    // a point the arm touches at the start is not counted (it does not move into it)
+    heap_model::forward_kinematics(model, &mut data, &m.q[0]).unwrap();
+    let touched = [data.link_poses[stick] * Point3::new(0.9, 0.0, 0.0)];
+    let touching = ParkScene {
+        obstacles: &touched,
+        ..empty
+    };
+    park_path(&mut robot.rig, &rec, &robot.motion, &touching)
+        .expect("a point the stick touches at the start is ignored");
+    // a held stone: one model point 0.8 m under the TCP's jaws (TCP x points back along
+    // the tool, so "ahead of the jaws" is −x); a mapped point where it passes half-way
+    let held = [Point3::new(-0.8, 0.0, 0.0)];
+    let p_held = m.tcp[mid] * held[0];
+    let far = nearest_gripper(&p_held);
+    let obstacle = [p_held];
+    let without = ParkScene {
+        obstacles: &obstacle,
+        ..empty
+    };
+    let with = ParkScene {
+        held_tcp: &held,
+        ..without
+    };
+    if far > rec.clearance {
+        park_path(&mut robot.rig, &gripper_only, &robot.motion, &without)
+            .expect("nothing held: the point is clear of the gripper");
+    }
+    let err = park_path(&mut robot.rig, &gripper_only, &robot.motion, &with).unwrap_err();
+    assert!(err.reason.contains("mapped point"), "{err}");
+    assert!(err.sample > 0);
+}
+
+/// Session 16 (wall mission seed 6, full default): a pick left the arm stretched out low (TCP
+/// at r 7.9 m, gripper 0.29 m above the ground, the stick at its limit), the lift failed and
+/// the straight park line brought the gripper within 0.07 m of a mapped point at its first
+/// sample, so every later transfer failed. "Boom first" raises the boom alone, then takes
+/// the straight line: a mapped point on the straight line's early samples blocks the
+/// straight line and not the boom-first path.
+#[test]
+fn boom_first_parks_where_the_straight_line_meets_a_mapped_point() {
+    let q_park = park_q();
+    let site = support::terrain_site(14.0, 3);
+    let (world, mut robot) = setup_heap(site, &Point3::new(6.5, 0.0, 1.2), 100, 1, 1).unwrap();
+    let gripper = gripper_points(&world.gripper_body.boxes);
+    let empty = ParkScene {
+        gripper_tcp: &gripper,
+        held_tcp: &[],
+        obstacles: &[],
+        ground: (Vector3::z(), 0.0),
+    };
+    let rec = ParkRecovery::to(q_park);
+    assert!(rec.boom_raise > 0.0, "boom first is on by default");
+    let straight = ParkRecovery {
+        boom_raise: 0.0,
+        ..rec.clone()
+    };
+    let m = park_path(&mut robot.rig, &straight, &robot.motion, &empty).expect("straight");
+    let world_pts = |t: &Isometry3<f64>| -> Vec<Point3<f64>> {
+        std::iter::once(Point3::origin())
+            .chain(gripper.iter().copied())
+            .map(|g| t * g)
+            .collect()
+    };
+    let start_pts = world_pts(&m.tcp[0]);
+    // the boom-first path without obstacles
+    let (rise, via) = boom_first_via(&mut robot.rig, &rec).expect("the boom raises the TCP");
+    assert!(rise > 0.05);
+    let target = park_target(&robot.rig, &rec);
+    let bf = checked_joint_path(&mut robot.rig, &rec, &robot.motion, &empty, &[via, target])
+        .expect("boom first, nothing mapped");
+    let bf_pts: Vec<Point3<f64>> = bf.tcp.iter().flat_map(&world_pts).collect();
+    // a gripper point of the straight line far (> 0.3 m) from the start's gripper and from
+    // every gripper point of a boom-first path
+    let block = m
+        .tcp
+        .iter()
+        .flat_map(&world_pts)
+        .find(|w| {
+            start_pts.iter().all(|s| (s - w).norm() > 0.3)
+                && bf_pts.iter().all(|s| (s - w).norm() > 0.3)
+        })
+        .expect("the straight line and boom first part");
+    let obstacle = [block];
+    let blocked = ParkScene {
+        obstacles: &obstacle,
+        ..empty
+    };
+    let err = park_path(&mut robot.rig, &straight, &robot.motion, &blocked).unwrap_err();
+    assert!(err.reason.contains("mapped point"), "{err}");
+    let q0 = robot.rig.q.clone();
+    let m = park_path(&mut robot.rig, &rec, &robot.motion, &blocked).expect("boom first");
+    assert_eq!(robot.rig.q, q0, "planning leaves the joints alone");
+    // the first leg turns the boom only, and the TCP goes up
+    let boom = robot.rig.arm.arm_coords[1];
+    let moved: Vec<usize> = (0..q0.len())
+        .filter(|&i| (m.q[1][i] - q0[i]).abs() > 1e-12)
+        .collect();
+    assert_eq!(moved, vec![boom], "first step moves {moved:?}");
+    assert!(m.tcp[1].translation.z > m.tcp[0].translation.z);
+    assert_eq!(m.q.last().unwrap(), &park_target(&robot.rig, &rec));
+    for t in &m.tcp {
+        for w in world_pts(t) {
+            assert!((w - block).norm() >= rec.clearance, "passes {w:?}");
+        }
+    }
+    for w in m.q.windows(2) {
+        let step = w[0]
+            .iter()
+            .zip(&w[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(step <= rec.step + 1e-9, "joint step {step}");
+    }
 }

@@ -59,10 +59,16 @@ pub struct WallMissionConfig {
     /// (session 16) Execute reorient's two-flip plans (flip.rs `FlipParams::two_flips`).
     /// Off = single flips only, a two-flip plan is given up (sessions 6–15).
     pub flip_two_flips: bool,
+    /// (session 16) Re-localise a stone in the flipping zone by multi-start ICP (flip.rs
+    /// `FlipParams::zone_multistart`). Off = ICP from the guess only (sessions 6–15).
+    pub flip_zone_multistart: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off = the gripper
     /// only (session 15).
     pub park_arm_check: bool,
+    /// (session 16) When the straight park line fails a check, try the boom alone first
+    /// (mission-sim's `ParkRecovery::boom_raise`, 0.3 rad). Off = the straight line only.
+    pub park_boom_first: bool,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
@@ -201,7 +207,9 @@ impl Default for WallMissionConfig {
             // off: worse on 12-stone dev seeds 4 and 5 (placed 2 and 4, against 3 and 5)
             flip_zone_place: false,
             flip_two_flips: true,
+            flip_zone_multistart: true,
             park_arm_check: true,
+            park_boom_first: true,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift

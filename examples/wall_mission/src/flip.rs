@@ -6,7 +6,7 @@
 
 use grasp2jaw::{PlanRequest, Plane, SiteInputs};
 use mission_sim::adapters::{HeapReach, ReorientGraspCheck, ReplanGraspGenerator, t_reorient_tcp};
-use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down, settle_traced};
+use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down_holding, settle_traced};
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
@@ -34,6 +34,14 @@ pub struct FlipParams {
     /// stone's planned zone pose, the zone's mapped points and ground), falling back to a
     /// plain pick (place = pick) when that finds no grasp; off = the plain pick only.
     pub zone_place: bool,
+    /// Execute reorient's two-flip plans (its fallback through a settled via pose in the
+    /// zone): the second flip starts where the first left the stone; off = single flips
+    /// only (sessions 6–15).
+    pub two_flips: bool,
+    /// Re-localise the stone in the zone (after the set-down and after the flip) by ICP
+    /// from the guess and from the 23 turns of the model's principal box (mission-sim's
+    /// `relocalize_multistart`); off = ICP from the guess only (sessions 6–15).
+    pub zone_multistart: bool,
 }
 
 /// What a flip attempt did.
@@ -223,130 +231,253 @@ pub fn flip_stone(
         Ok(r) => r,
         Err(e) => return failed(format!("reorient: {e}{port_note}")),
     };
-    if !rplan.is_feasible() || rplan.flips.len() != 1 {
+    let n_flips = rplan.flips.len();
+    if !rplan.is_feasible() || n_flips == 0 || (n_flips > 1 && !p.two_flips) {
         return failed(format!(
             "reorient found no executable single flip ({}{port_note})",
             rplan
                 .failure
                 .map(|f| f.name())
-                .unwrap_or_else(|| format!("{} flips", rplan.flips.len()))
+                .unwrap_or_else(|| format!("{n_flips} flips"))
         ));
     }
-    let flip = &rplan.flips[0];
-    let seq = &flip.sequence;
+    let angles: Vec<String> = rplan
+        .flips
+        .iter()
+        .map(|f| format!("{:.0}°", f.regrasp.flip_angle.to_degrees()))
+        .collect();
     ctx.progress.note(&format!(
-        "reorient: flip of {:.0}° planned in {:.1} s{port_note}",
-        flip.regrasp.flip_angle.to_degrees(),
+        "reorient: flip of {} planned in {:.1} s{port_note}",
+        angles.join(" + "),
         rplan.seconds
     ));
-    // ---- 1. ordinary pick and set-down in the zone
-    let mut object = inv.object.clone();
-    let mut t_pick = inv.t_map_model;
-    let samples = inv.samples.clone();
-    // the zone as the pick's place: grasp2jaw's hypotheses are made where the stone will be
-    // set down (open ground) and checked at the pick, and HEAP's reach is checked at both
-    let zone_site = (&seq.t_world_zone, scene.as_slice(), &[][..], zone_ground);
-    let mut zone_note = String::new();
-    let (mut end, mut grasp) = (PickEnd::Failed("no zone pick".into()), None);
-    if p.zone_place {
-        (end, grasp) = match ctx.pick(
-            &mut object,
-            &mut t_pick,
-            &samples,
-            Some(zone_site),
-            inv.mass,
-            rec,
-            timer,
-        ) {
-            Ok(x) => x,
-            Err(e) => return failed(format!("flip: pick for the zone: {e}")),
-        };
-    }
-    // a planning failure (nothing was tried) falls back to the plain pick where it lies
-    if let PickEnd::Failed(why) = &end
-        && grasp.is_none()
-        && (!p.zone_place || planning_failure(why))
-    {
-        if p.zone_place {
-            zone_note = format!(" (with the zone as place: {why})");
-        }
-        (end, grasp) = match ctx.pick(
-            &mut object,
-            &mut t_pick,
-            &samples,
-            None,
-            inv.mass,
-            rec,
-            timer,
-        ) {
-            Ok(x) => x,
-            Err(e) => return failed(format!("flip: pick for the zone: {e}{zone_note}")),
-        };
-    }
-    inv.t_map_model = t_pick;
-    let Some(g0) = grasp else {
-        let why = match end {
-            PickEnd::Failed(r) => r,
-            PickEnd::Held => "no grasp".into(),
-        };
-        return failed(format!("flip: pick for the zone: {why}{zone_note}"));
+    let zone = ZoneScene {
+        scene: &scene,
+        ground: zone_ground,
     };
-    let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
-    let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
-    let t_release = Isometry3::from_parts(
-        Translation3::from(t_zone_tcp.translation.vector + Vector3::z() * 0.05),
-        t_zone_tcp.rotation,
-    );
-    let put = timer.time("flip", || set_down(ctx, &t_release));
-    let guess = Isometry3::from_parts(
-        Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
-        seq.t_world_zone.rotation,
-    );
+    let mut notes = Vec::new();
+    let mut template = None;
+    for (k, flip) in rplan.flips.iter().enumerate() {
+        let label = if n_flips > 1 {
+            format!("flip {} of {n_flips}: ", k + 1)
+        } else {
+            String::new()
+        };
+        match execute_flip(ctx, inv, flip, k, &zone, &mut template, p, rec, timer) {
+            Ok(note) => notes.push(note),
+            Err(why) => return failed(format!("{label}{why}")),
+        }
+    }
+    FlipResult {
+        flipped: true,
+        note: notes.join("; then "),
+    }
+}
+
+/// The flipping zone's mapped points (ground removed) and ground plane.
+struct ZoneScene<'a> {
+    scene: &'a [Point3<f64>],
+    ground: Plane,
+}
+
+/// Most rotation (about any axis) by which a stone may rest off the planned pose after
+/// the first of two flips for the second flip's plan still to be executed, rad. A yaw about
+/// the vertical is taken up by moving the second flip's sequence with the stone.
+const SECOND_FLIP_TILT: f64 = 0.17;
+
+/// Executes flip `k` of a plan on the stone `inv`: for the first flip (or a later one whose
+/// moved sequence HEAP cannot reach) an ordinary pick and set-down at the sequence's zone
+/// pose and a re-localisation; then the reorientation grasp, lift, rotate, place, release,
+/// settle and re-localisation (`inv.t_map_model` updated). `template`: the zone pick's
+/// grasp, whose parameters the reorientation grasp takes (set by the first zone pick).
+/// Returns a note, or why it failed.
+#[allow(clippy::too_many_arguments)]
+fn execute_flip(
+    ctx: &mut Ctx<'_>,
+    inv: &mut InventoryStone,
+    flip: &reorient::PlannedFlip,
+    k: usize,
+    zone: &ZoneScene<'_>,
+    template: &mut Option<grasp2jaw::RankedGrasp>,
+    p: &FlipParams,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<String, String> {
+    let seq = &flip.sequence;
+    let samples = inv.samples.clone();
+    let ground_z = zone.ground.offset / zone.ground.normal.z.max(0.1);
     let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
         let c = Point3::from(guess.translation.vector);
         let scan = timer
             .time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))
             .ok()?;
-        ctx.robot.relocalize(&samples, &scan, guess).map(|r| r.0)
+        if !p.zone_multistart {
+            return ctx.robot.relocalize(&samples, &scan, guess).map(|r| r.0);
+        }
+        // a stone set down or flipped in the zone may have rolled: ICP from the guess and
+        // from the 23 turns of the model's principal box; a fit deep in the zone's ground or
+        // more than 1 m from the guess is dropped
+        let accept = |t: &Isometry3<f64>| {
+            let low = samples
+                .iter()
+                .map(|q| (t * q).z)
+                .fold(f64::INFINITY, f64::min);
+            low > ground_z - 0.1 && (t.translation.vector - guess.translation.vector).norm() < 1.0
+        };
+        ctx.robot
+            .relocalize_multistart(&samples, &scan, guess, accept)
+            .map(|r| r.0)
     };
-    let Some(t_zone) = relocate(ctx, &guess, timer) else {
-        // the stone is somewhere near the zone; keep the best guess
-        inv.t_map_model = guess;
-        return failed(format!(
-            "flip: stone not re-localised in the zone{}",
-            put.err().map(|e| format!(" ({e})")).unwrap_or_default()
-        ));
+    // the TCP poses of the sequence moved with the stone (delta: planned zone pose to the
+    // re-localised one)
+    let moved_tcp =
+        |delta: &Isometry3<f64>, s: &reorient::FlipStep| delta * s.t_world_tcp * t_reorient_tcp();
+    let arm_steps = |s: &&reorient::FlipStep| {
+        matches!(
+            s.kind,
+            StepKind::PreGrasp
+                | StepKind::Grasp
+                | StepKind::Lift
+                | StepKind::Rotate(_)
+                | StepKind::Place
+                | StepKind::Retreat
+        )
+    };
+    // a later flip starts where the earlier one left the stone, in the zone: its sequence
+    // is moved there when that differs from the plan by a turn about the vertical only and
+    // HEAP reaches every moved pose; otherwise the stone is picked and set down first
+    let mut in_place = None;
+    if k > 0 && template.is_some() {
+        let now = inv.t_map_model;
+        let delta = now * seq.t_world_zone.inverse();
+        let up = delta.rotation * Vector3::z();
+        let tilt = up.z.clamp(-1.0, 1.0).acos();
+        if tilt <= SECOND_FLIP_TILT
+            && seq
+                .steps
+                .iter()
+                .filter(arm_steps)
+                .all(|s| ctx.robot.rig.reachable(&moved_tcp(&delta, s)))
+        {
+            in_place = Some(now);
+        } else if mission_sim::field::trace_enabled() {
+            eprintln!(
+                "[trace] flip {}: stone {:.0}° off the planned zone pose (tilt {:.0}°); pick and set down first",
+                k + 1,
+                delta.rotation.angle().to_degrees(),
+                tilt.to_degrees()
+            );
+        }
+    }
+    let t_zone = match in_place {
+        Some(t) => t,
+        None => {
+            // ---- 1. ordinary pick and set-down in the zone
+            let mut object = inv.object.clone();
+            let mut t_pick = inv.t_map_model;
+            // the zone as the pick's place: grasp2jaw's hypotheses are made where the stone
+            // will be set down (open ground) and checked at the pick, and HEAP's reach is
+            // checked at both
+            let zone_site = (&seq.t_world_zone, zone.scene, &[][..], zone.ground);
+            let mut zone_note = String::new();
+            let (mut end, mut grasp) = (PickEnd::Failed("no zone pick".into()), None);
+            if p.zone_place {
+                (end, grasp) = ctx
+                    .pick(
+                        &mut object,
+                        &mut t_pick,
+                        &samples,
+                        Some(zone_site),
+                        inv.mass,
+                        rec,
+                        timer,
+                    )
+                    .map_err(|e| format!("flip: pick for the zone: {e}"))?;
+            }
+            // a planning failure (nothing was tried) falls back to the plain pick where it lies
+            if let PickEnd::Failed(why) = &end
+                && grasp.is_none()
+                && (!p.zone_place || planning_failure(why))
+            {
+                if p.zone_place {
+                    zone_note = format!(" (with the zone as place: {why})");
+                }
+                (end, grasp) = ctx
+                    .pick(
+                        &mut object,
+                        &mut t_pick,
+                        &samples,
+                        None,
+                        inv.mass,
+                        rec,
+                        timer,
+                    )
+                    .map_err(|e| format!("flip: pick for the zone: {e}{zone_note}"))?;
+            }
+            inv.t_map_model = t_pick;
+            let Some(g0) = grasp else {
+                let why = match end {
+                    PickEnd::Failed(r) => r,
+                    PickEnd::Held => "no grasp".into(),
+                };
+                return Err(format!("flip: pick for the zone: {why}{zone_note}"));
+            };
+            let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
+            let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
+            let t_release = Isometry3::from_parts(
+                Translation3::from(t_zone_tcp.translation.vector + Vector3::z() * 0.05),
+                t_zone_tcp.rotation,
+            );
+            // the held stone's model points in the TCP frame, for the park move's checks
+            let held: Vec<Point3<f64>> = samples
+                .iter()
+                .map(|q| t_object_tcp0.inverse() * q)
+                .collect();
+            *template = Some(g0);
+            let put = timer.time("flip", || set_down_holding(ctx, &t_release, &held));
+            let guess = Isometry3::from_parts(
+                Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
+                seq.t_world_zone.rotation,
+            );
+            let Some(t) = relocate(ctx, &guess, timer) else {
+                // the stone is somewhere near the zone; keep the best guess
+                inv.t_map_model = guess;
+                return Err(format!(
+                    "flip: stone not re-localised in the zone{}",
+                    put.err().map(|e| format!(" ({e})")).unwrap_or_default()
+                ));
+            };
+            t
+        }
     };
     inv.t_map_model = t_zone;
     // ---- 2. the reorientation grasp, lift, rotate, place, release
     let delta = t_zone * seq.t_world_zone.inverse();
-    let tcp = |s: &reorient::FlipStep| delta * s.t_world_tcp * t_reorient_tcp();
-    let step = |k: StepKind| seq.steps.iter().find(|s| s.kind == k);
+    let tcp = |s: &reorient::FlipStep| moved_tcp(&delta, s);
+    let step = |kind: StepKind| seq.steps.iter().find(|s| s.kind == kind);
     let Some(grasp_step) = step(StepKind::Grasp) else {
-        return failed("flip: sequence without a grasp step".into());
+        return Err("flip: sequence without a grasp step".into());
     };
     let gripper = &ctx.robot.gripper;
-    let mut rg = g0.clone();
+    let Some(mut rg) = template.clone() else {
+        return Err("flip: no zone pick before the reorientation grasp".into());
+    };
     rg.t_map_tcp_pick = tcp(grasp_step);
     rg.opening_angle = gripper.opening_angle_for_aperture(gripper.max_aperture() * 0.9);
     rg.travel = 0.2;
-    let held = match timer.time("flip", || ctx.try_grasp(&rg, inv.mass, rec)) {
-        Ok(h) => h,
-        Err(e) => return failed(format!("flip: reorientation grasp: {e}")),
-    };
+    let held = timer
+        .time("flip", || ctx.try_grasp(&rg, inv.mass, rec))
+        .map_err(|e| format!("flip: reorientation grasp: {e}"))?;
     if !held.held() {
         if let Some(t) = relocate(ctx, &t_zone, timer) {
             inv.t_map_model = t;
         }
-        return failed(format!(
+        return Err(format!(
             "flip: reorientation grasp did not hold: {}",
             held.describe()
         ));
     }
-    let mut path = vec![match ctx.robot.rig.tcp_pose() {
-        Ok(t) => t,
-        Err(e) => return failed(format!("flip: {e}")),
-    }];
+    let mut path = vec![ctx.robot.rig.tcp_pose().map_err(|e| format!("flip: {e}"))?];
     path.extend(
         seq.steps
             .iter()
@@ -360,9 +491,9 @@ pub fn flip_stone(
     );
     let moved = timer.time("flip", || ctx.plan_and_move(&path, true));
     let t_release = *path.last().unwrap_or(&path[0]);
-    if let Err(e) = ctx.world.release() {
-        return failed(format!("flip: release: {e}"));
-    }
+    ctx.world
+        .release()
+        .map_err(|e| format!("flip: release: {e}"))?;
     if let Some(r) = step(StepKind::Retreat) {
         let _ = ctx.plan_and_move(&[t_release, tcp(r)], true);
     }
@@ -370,14 +501,14 @@ pub fn flip_stone(
     let planned = delta * seq.t_world_final;
     let Some(t_final) = relocate(ctx, &planned, timer) else {
         inv.t_map_model = planned;
-        return failed(format!(
+        return Err(format!(
             "flip: not re-localised after the flip{}",
             moved.err().map(|e| format!(" ({e})")).unwrap_or_default()
         ));
     };
     inv.t_map_model = t_final;
     if let Err(e) = moved {
-        return failed(format!(
+        return Err(format!(
             "flip: motion broke off ({e}); stone released there"
         ));
     }
@@ -387,14 +518,16 @@ pub fn flip_stone(
         ctx.robot.map.extend(scan);
     }
     let tilt = (planned.rotation.inverse() * t_final.rotation).angle();
-    FlipResult {
-        flipped: true,
-        note: format!(
-            "flipped by {:.0}°, rests {:.0}° from the planned intermediate pose",
-            flip.regrasp.flip_angle.to_degrees(),
-            tilt.to_degrees()
-        ),
-    }
+    Ok(format!(
+        "flipped by {:.0}°{}, rests {:.0}° from the planned intermediate pose",
+        flip.regrasp.flip_angle.to_degrees(),
+        if in_place.is_some() {
+            " (in place)"
+        } else {
+            ""
+        },
+        tilt.to_degrees()
+    ))
 }
 
 /// Whether a failed pick's reason is from planning, before any grasp was tried: no grasp

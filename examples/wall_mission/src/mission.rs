@@ -255,6 +255,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     if cfg.park_recovery {
         robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
             check_arm: cfg.park_arm_check,
+            boom_raise: if cfg.park_boom_first { 0.3 } else { 0.0 },
             ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
         });
     }
@@ -501,6 +502,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         generator_calls: 6,
         zone_place: cfg.flip_zone_place,
         two_flips: cfg.flip_two_flips,
+        zone_multistart: cfg.flip_zone_multistart,
     });
     let mut k_build = 0;
     // per inventory id: what the build loop remembers of the stone's failed tries
