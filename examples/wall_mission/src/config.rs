@@ -63,8 +63,8 @@ pub struct WallMissionConfig {
     /// `FlipParams::zone_multistart`). Off = ICP from the guess only (sessions 6–15).
     pub flip_zone_multistart: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
-    /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off = the gripper
-    /// only (session 15).
+    /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
+    /// the gripper only (session 15).
     pub park_arm_check: bool,
     /// (session 16) When the straight park line fails a check, try the boom alone first
     /// (mission-sim's `ParkRecovery::boom_raise`, 0.3 rad). Off = the straight line only.
@@ -208,7 +208,10 @@ impl Default for WallMissionConfig {
             flip_zone_place: false,
             flip_two_flips: true,
             flip_zone_multistart: true,
-            park_arm_check: true,
+            // off since the session-16 measurement: on seeds 3 and 5 every park move was
+            // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
+            // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)
+            park_arm_check: false,
             park_boom_first: true,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
