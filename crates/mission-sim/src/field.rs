@@ -1287,7 +1287,7 @@ impl Ctx<'_> {
                 }
                 return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
             }
-            rec.grasp_costs.add_plan(&plan.grasps);
+            let cost_medians = rec.grasp_costs.add_plan(&plan.grasps);
             // try the ranked grasps (best first) until one can be executed
             let mut tried_motion = 0;
             let mut outcome = None;
@@ -1364,7 +1364,7 @@ impl Ctx<'_> {
                 let class = tried
                     .as_ref()
                     .map_or_else(|_| "motion".into(), GraspTry::class);
-                rec.grasp_costs.add_try(&plan.grasps, g, &class);
+                rec.grasp_costs.add_try(cost_medians, g, &class);
                 if trace_enabled()
                     && let Ok(t) = &tried
                 {

@@ -107,8 +107,9 @@ impl GraspCostLog {
         self.plans == 0 && self.tried.is_empty()
     }
 
-    /// Adds one plan's ranked grasps.
-    pub fn add_plan(&mut self, grasps: &[RankedGrasp]) {
+    /// Adds one plan's ranked grasps. Returns the plan's cost medians, to normalise its
+    /// executed grasps with ([`GraspCostLog::add_try`]).
+    pub fn add_plan(&mut self, grasps: &[RankedGrasp]) -> [f64; 3] {
         let c: Vec<[f64; 3]> = grasps.iter().map(costs).collect();
         let m = medians(&c);
         let n: Vec<[f64; 3]> = c.iter().map(|c| normalise(*c, m)).collect();
@@ -118,6 +119,7 @@ impl GraspCostLog {
                 *u += 1;
             }
         }
+        m
     }
 
     /// Adds one plan's grasps whose costs are already normalised (NaN entries are left out).
@@ -140,10 +142,10 @@ impl GraspCostLog {
         }
     }
 
-    /// Adds the executed grasp `g` of the plan `grasps` with its outcome.
-    pub fn add_try(&mut self, grasps: &[RankedGrasp], g: &RankedGrasp, outcome: &str) {
-        let c: Vec<[f64; 3]> = grasps.iter().map(costs).collect();
-        self.add_normalised_try(g.rank, normalise(costs(g), medians(&c)), outcome);
+    /// Adds the executed grasp `g` with its outcome; `medians` are its plan's, as
+    /// [`GraspCostLog::add_plan`] returned them.
+    pub fn add_try(&mut self, medians: [f64; 3], g: &RankedGrasp, outcome: &str) {
+        self.add_normalised_try(g.rank, normalise(costs(g), medians), outcome);
     }
 
     /// Adds an executed grasp whose costs are already normalised.

@@ -90,7 +90,7 @@ pub(crate) fn place_stone(
     let all_collide = matches!(&end, PickEnd::Failed(why) if why.contains("AllCollideAtPick"));
     let mut flip_tried = false;
     if let (PickEnd::Failed(why), Some(fp)) = (&end, flip)
-        && why.contains("AllCollideAtPick")
+        && all_collide
     {
         // no placement grasp works where the stone lies: flip it in the zone (§5.3)
         progress.show("build", 0, "reorientation");
