@@ -62,7 +62,11 @@
 //! unsettled candidates of the last call broke; `--settle-extend S` (`settle_extend`, 0 =
 //! off: a candidate still moving faster than `max_wall_creep` at the end of its settle
 //! settles S s more), `--check-first` (`wall_check_first` on: the first stone goes
-//! through the whole-wall checks too).
+//! through the whole-wall checks too). Session 17: `--check-budget N`
+//! (`wall_check_budget`, 0 = off: whole-wall check rounds go on until N feasible
+//! candidates per rim band went through the short check; stderr `wall checks N long M
+//! blamed ...` per call); the failure JSON's `blocking_stone` is the placed stone every
+//! failed whole-wall check of the last call blamed.
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -263,6 +267,7 @@ fn main() {
     cfg.max_final_move = arg(&args, "--final-move", cfg.max_final_move);
     cfg.wall_check_recycling = arg(&args, "--check-recycling", cfg.wall_check_recycling);
     cfg.settle_extend = arg(&args, "--settle-extend", cfg.settle_extend);
+    cfg.wall_check_budget = arg(&args, "--check-budget", cfg.wall_check_budget);
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }
@@ -400,6 +405,16 @@ fn main() {
                 plan.stats.credit_checks, plan.stats.credit_passed, plan.stats.credit_alone_worst
             );
         }
+        if cfg.wall_check_budget > 0 {
+            eprintln!(
+                "  wall checks {} long {} blamed {:?} x{} other {}",
+                plan.stats.wall_checks,
+                plan.stats.final_checks,
+                plan.stats.wall_blamed_stone,
+                plan.stats.wall_blamed_checks,
+                plan.stats.wall_blamed_other
+            );
+        }
         if cfg.placement_check {
             eprintln!(
                 "  placement checks {} refused {}",
@@ -433,7 +448,14 @@ fn main() {
         probe_sum = probe_sum.plus(plan.stats.support_probe);
         if diag {
             for c in &plan.candidates {
-                let route = format!("{:?}{}", c.route, if c.on_edge { "+edge" } else { "" });
+                // session 17: "+ps" = a fit that failed the ground-map support test
+                // and went to physics (`physics_support`)
+                let route = format!(
+                    "{:?}{}{}",
+                    c.route,
+                    if c.on_edge { "+edge" } else { "" },
+                    if c.physics_support { "+ps" } else { "" }
+                );
                 *diag_table
                     .entry((route, outcome_class(&c.outcome, &cfg)))
                     .or_insert(0) += 1;
@@ -477,6 +499,9 @@ fn main() {
                     "moved_m_median": moved_m.get(moved_m.len() / 2),
                 },
                 "placed_before": as_built.placed.len(),
+                // session 17: the placed stone every failed whole-wall check blamed
+                "blocking_stone": plan.stats.blocking_stone(),
+                "wall_blamed": [plan.stats.wall_blamed_stone, Some(plan.stats.wall_blamed_checks), Some(plan.stats.wall_blamed_other)],
                 "stones_by_furthest_stage": stage_counts(&plan.stone_stages),
                 "last_band_outcomes": outcome_counts,
                 "per_stone": plan.stone_stages.iter().map(|s| json!({
@@ -806,6 +831,7 @@ fn main() {
     let mut out = out;
     if let Some(c) = out.get_mut("config").and_then(|c| c.as_object_mut()) {
         c.insert("rescue_budget".into(), json!(cfg.rescue_budget));
+        c.insert("wall_check_budget".into(), json!(cfg.wall_check_budget));
         c.insert("min_feasible".into(), json!(cfg.min_feasible));
         c.insert("contact_start".into(), json!(cfg.contact_start));
         c.insert("w_course_mass".into(), json!(cfg.w_course_mass));

@@ -478,6 +478,13 @@ pub struct WallConfig {
     /// the first), the next `verify_candidates` feasible ones in cost order go through
     /// both checks, up to this many rounds. 1 = session 11's behaviour (the default).
     pub wall_check_rounds: usize,
+    /// Whole-wall check budget per rim band (session 17; 0 = off, the default): the
+    /// rounds of whole-wall checks (see `wall_check_rounds`) go on over the feasible
+    /// candidates in cost order until this many went through the short whole-wall check
+    /// in the band (or the list ends), whatever `wall_check_rounds` says. With the
+    /// rounds alone a band whose cheapest candidate passes the short check but fails the
+    /// long one checks only that one.
+    pub wall_check_budget: usize,
     /// Least number of feasible candidates the physics rounds collect before they stop
     /// (session 13): the rounds of `max_physics_candidates` settles go on until this
     /// many came to rest feasibly or `max_physics_rounds` is reached. 1 = stop at the
@@ -661,6 +668,7 @@ impl Default for WallConfig {
             support_probe: 0,
             bottom_support: false,
             wall_check_rounds: 1,
+            wall_check_budget: 0,
             min_feasible: 1,
             rescue_budget: 0,
             contact_start: false,
@@ -1416,6 +1424,16 @@ pub struct WallPlanStats {
     /// The largest motion of any stone in the whole-wall checks (short and long) of
     /// the candidates that failed them, over all rim bands of the call (session 12).
     pub wall_moved_worst: Option<WallMotion>,
+    /// The placed stone (index in `AsBuilt::placed`) blamed by the first failed
+    /// whole-wall check (short or long) of the call: the stone that moved too far, or
+    /// else the one that crept too fast (session 17). See
+    /// [`WallPlanStats::blocking_stone`].
+    pub wall_blamed_stone: Option<usize>,
+    /// Failed whole-wall checks of the call that blamed `wall_blamed_stone`.
+    pub wall_blamed_checks: usize,
+    /// Failed whole-wall checks of the call that blamed another placed stone or the
+    /// candidate itself.
+    pub wall_blamed_other: usize,
     /// How far the as-built wall moved when it was settled before the checks
     /// (`WallConfig::settle_as_built`; session 12).
     pub as_built_settle: Option<WallMotion>,
@@ -1440,6 +1458,53 @@ pub struct WallPlanStats {
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.
     pub seconds_physics: f64,
+}
+
+impl WallPlanStats {
+    /// The placed stone (index in `AsBuilt::placed`) that every failed whole-wall check
+    /// of the call blamed, if at least one check failed and all of them blamed that one
+    /// stone (session 17). A caller that builds from measured poses may re-measure it:
+    /// a stone given off its support moves in every candidate's check.
+    #[must_use]
+    pub fn blocking_stone(&self) -> Option<usize> {
+        self.wall_blamed_stone
+            .filter(|_| self.wall_blamed_checks > 0 && self.wall_blamed_other == 0)
+    }
+
+    /// Counts one failed whole-wall check that blamed `stone` (`None` = the candidate).
+    pub(crate) fn blame(&mut self, stone: Option<usize>) {
+        match (stone, self.wall_blamed_stone) {
+            (Some(k), None) if self.wall_blamed_checks == 0 => {
+                self.wall_blamed_stone = Some(k);
+                self.wall_blamed_checks = 1;
+            }
+            (Some(k), Some(b)) if k == b => self.wall_blamed_checks += 1,
+            _ => self.wall_blamed_other += 1,
+        }
+    }
+
+    /// Adds the blame counts of an earlier pass of the same call.
+    pub(crate) fn merge_blame(&mut self, earlier: &WallPlanStats) {
+        match (earlier.wall_blamed_stone, self.wall_blamed_stone) {
+            (Some(a), Some(b)) if a != b => {
+                // keep the stone with more checks; the other's count goes to "other"
+                let (keep, n_keep, n_other) =
+                    if earlier.wall_blamed_checks > self.wall_blamed_checks {
+                        (a, earlier.wall_blamed_checks, self.wall_blamed_checks)
+                    } else {
+                        (b, self.wall_blamed_checks, earlier.wall_blamed_checks)
+                    };
+                self.wall_blamed_stone = Some(keep);
+                self.wall_blamed_checks = n_keep;
+                self.wall_blamed_other += earlier.wall_blamed_other + n_other;
+            }
+            (a, b) => {
+                self.wall_blamed_stone = b.or(a);
+                self.wall_blamed_checks += earlier.wall_blamed_checks;
+                self.wall_blamed_other += earlier.wall_blamed_other;
+            }
+        }
+    }
 }
 
 /// Outcomes of the fits that failed the ground-map support test when they are judged by
@@ -1611,5 +1676,36 @@ mod tests {
         }
         let (vh, vl) = (hull.signed_volume(), lite.signed_volume());
         assert!(vl <= vh + 1e-12 && vl > 0.95 * vh, "{vl} vs {vh}");
+    }
+
+    #[test]
+    fn blocking_stone_is_the_one_stone_every_failed_check_blamed() {
+        let mut s = WallPlanStats::default();
+        assert_eq!(s.blocking_stone(), None, "no failed check, no blocker");
+        s.blame(Some(3));
+        s.blame(Some(3));
+        assert_eq!(s.blocking_stone(), Some(3));
+        assert_eq!(s.wall_blamed_checks, 2);
+        // an earlier pass of the call that blamed the same stone keeps it
+        let mut later = WallPlanStats::default();
+        later.blame(Some(3));
+        later.merge_blame(&s);
+        assert_eq!(later.blocking_stone(), Some(3));
+        assert_eq!(later.wall_blamed_checks, 3);
+        // a pass that blamed another stone, or the candidate itself, clears it
+        let mut other = WallPlanStats::default();
+        other.blame(Some(5));
+        other.merge_blame(&later);
+        assert_eq!(other.blocking_stone(), None);
+        assert_eq!(other.wall_blamed_stone, Some(3));
+        assert_eq!((other.wall_blamed_checks, other.wall_blamed_other), (3, 1));
+        let mut own = WallPlanStats::default();
+        own.blame(Some(1));
+        own.blame(None);
+        assert_eq!(own.blocking_stone(), None);
+        // a pass with no failed check changes nothing
+        let mut quiet = WallPlanStats::default();
+        quiet.merge_blame(&s);
+        assert_eq!(quiet.blocking_stone(), Some(3));
     }
 }

@@ -1568,6 +1568,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     // big stones first (session 9): one pass with the largest stones only, low down
     let mut big_reason: Option<String> = None;
     let mut big_worst: Option<WallMotion> = None;
+    let mut big_stats: Option<WallPlanStats> = None;
     if let Some(big) = big_first_stones(target, as_built, stones, cfg)? {
         let subset: Vec<WallStone> = big.iter().map(|&i| stones[i].clone()).collect();
         let mut tried_big: Vec<usize> = Vec::new();
@@ -1597,6 +1598,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             return Ok(p);
         }
         big_worst = p.stats.wall_moved_worst;
+        big_stats = Some(p.stats);
         big_reason = Some(format!(
             "big stones first ({} of {}) found nothing: {}",
             big.len(),
@@ -1607,6 +1609,9 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     }
     let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
     plan.stats.wall_moved_worst = merge_motion(big_worst, plan.stats.wall_moved_worst);
+    if let Some(b) = &big_stats {
+        plan.stats.merge_blame(b);
+    }
     if let Some(r) = big_reason {
         plan.reason = format!("{} (after: {r})", plan.reason);
     }
@@ -1629,6 +1634,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         plan.stats.start_lowered_max = plan.stats.start_lowered_max.max(prev.start_lowered_max);
         plan.stats.wall_moved_worst = merge_motion(worst, plan.stats.wall_moved_worst);
         plan.stats.support_probe = probe.plus(plan.stats.support_probe);
+        plan.stats.merge_blame(&prev);
         plan.reason = format!("{} ({why} after: {first})", plan.reason);
         Ok(())
     };
@@ -1686,6 +1692,22 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
     plan.stats.as_built_settle = as_built_settle;
+    // session 17: say when every failed whole-wall check blamed one placed stone
+    if let Some(k) = plan
+        .stats
+        .blocking_stone()
+        .filter(|_| plan.status != WallPlanStatus::Planned)
+    {
+        let id = as_built
+            .placed
+            .get(k)
+            .map(|p| p.stone.id.as_str())
+            .unwrap_or("?");
+        plan.reason = format!(
+            "every failed whole-wall check ({}) blamed placed #{k} ({id}); {}",
+            plan.stats.wall_blamed_checks, plan.reason
+        );
+    }
     if let Some(m) = as_built_settle.filter(|_| plan.status != WallPlanStatus::Planned) {
         let ids: Vec<&str> = as_built
             .placed
@@ -2680,13 +2702,26 @@ fn plan_band<P: WallPorts + ?Sized>(
     } else {
         // session 12: `wall_check_rounds` rounds, each over the next `verify_candidates`
         // feasible candidates not checked yet (cost order), until one passes both checks
+        // session 17: with `wall_check_budget`, rounds until that many were checked
         let mut checked: Vec<usize> = Vec::new();
-        for _round in 0..cfg.wall_check_rounds.max(1) {
+        for round in 0.. {
+            let take = if cfg.wall_check_budget > 0 {
+                if checked.len() >= cfg.wall_check_budget {
+                    break;
+                }
+                cfg.verify_candidates
+                    .min(cfg.wall_check_budget - checked.len())
+            } else {
+                if round >= cfg.wall_check_rounds.max(1) {
+                    break;
+                }
+                cfg.verify_candidates
+            };
             let top: Vec<usize> = feas
                 .iter()
                 .copied()
                 .filter(|i| !checked.contains(i))
-                .take(cfg.verify_candidates)
+                .take(take)
                 .collect();
             if top.is_empty() {
                 break;
@@ -2737,6 +2772,11 @@ fn plan_band<P: WallPorts + ?Sized>(
                 } else {
                     reports[i].outcome = CandidateOutcome::WallMoved(r.moved_m, r.speed_m_s);
                     stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(r, |w| w.max(r)));
+                    stats.blame(if r.moved_m > cfg.max_neighbour_move {
+                        r.moved_stone
+                    } else {
+                        r.speed_stone
+                    });
                 }
             }
             // the long check: slow collapses start after `settle_time`
@@ -2841,6 +2881,11 @@ fn plan_band<P: WallPorts + ?Sized>(
                     }
                     reports[i].outcome = CandidateOutcome::WallMoved(m.moved_m, m.speed_m_s);
                     stats.wall_moved_worst = Some(stats.wall_moved_worst.map_or(m, |w| w.max(m)));
+                    stats.blame(if m.moved_m > cfg.max_final_move {
+                        m.moved_stone
+                    } else {
+                        m.speed_stone
+                    });
                 }
             } else {
                 pick = passed.first().copied();
