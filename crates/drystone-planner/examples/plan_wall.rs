@@ -490,7 +490,21 @@ fn main() {
                 }
             }
             moved_m.sort_by(f64::total_cmp);
+            // session 17: the last call's outcomes by route ("+ps": physics-judged support)
+            let mut by_route = std::collections::BTreeMap::new();
+            for c in &plan.candidates {
+                let route = format!(
+                    "{:?}{}{}",
+                    c.route,
+                    if c.on_edge { "+edge" } else { "" },
+                    if c.physics_support { "+ps" } else { "" }
+                );
+                *by_route
+                    .entry(format!("{route} {}", outcome_class(&c.outcome, &cfg)))
+                    .or_insert(0usize) += 1;
+            }
             failure = json!({
+                "last_call_by_route": by_route,
                 "unsettled": {
                     "candidates": un,
                     "moved_too_far": far,
