@@ -208,3 +208,175 @@ pub(crate) fn as_built_feedback(
         }
     }
 }
+
+/// What a rescan shows of a stone at the pose the robot believes it has (session 17).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacementEvidence {
+    /// Fraction of the model's surface samples with a rescan point within the inlier
+    /// distance (the model's fitness in the rescan; the bottom and the faces pressed
+    /// against neighbours are never seen, so a stone that is there scores well below 1).
+    pub support: f64,
+    /// Rescan points within the inlier distance of the model.
+    pub inliers: usize,
+}
+
+impl PlacementEvidence {
+    /// Whether the rescan shows the stone: at least `min_support` of its samples seen and
+    /// at least 30 rescan points on it.
+    pub fn confirms(&self, min_support: f64) -> bool {
+        self.support >= min_support && self.inliers >= 30
+    }
+}
+
+/// The evidence of a rescan (`points`: the stone's own points, ground and neighbours cut,
+/// see [`placed_stone_points`]) for a stone model whose surface samples, placed at the
+/// believed pose, are `model_world`: how many of the samples have a point within `inlier`
+/// (m), and how many points lie that close to the model.
+pub fn placement_evidence(
+    model_world: &[Point3<f64>],
+    points: &[Point3<f64>],
+    inlier: f64,
+) -> PlacementEvidence {
+    let none = PlacementEvidence {
+        support: 0.0,
+        inliers: 0,
+    };
+    if model_world.is_empty() || points.is_empty() {
+        return none;
+    }
+    let (Ok(scan_tree), Ok(model_tree)) = (
+        icp_slam::PointTree::new(points),
+        icp_slam::PointTree::new(model_world),
+    ) else {
+        return none;
+    };
+    let r2 = inlier * inlier;
+    let seen = model_world
+        .iter()
+        .filter(|p| scan_tree.nearest(p).1 <= r2)
+        .count();
+    let inliers = points
+        .iter()
+        .filter(|p| model_tree.nearest(p).1 <= r2)
+        .count();
+    PlacementEvidence {
+        support: seen as f64 / model_world.len() as f64,
+        inliers,
+    }
+}
+
+/// Euclidean clusters of `points`: voxels of `cell` (m) joined when they touch (26
+/// neighbours); clusters with fewer than `min_points` points dropped; largest first.
+pub fn point_clusters(
+    points: &[Point3<f64>],
+    cell: f64,
+    min_points: usize,
+) -> Vec<Vec<Point3<f64>>> {
+    use std::collections::HashMap;
+    if !(cell.is_finite() && cell > 0.0) {
+        return Vec::new();
+    }
+    let key = |p: &Point3<f64>| {
+        (
+            (p.x / cell).floor() as i64,
+            (p.y / cell).floor() as i64,
+            (p.z / cell).floor() as i64,
+        )
+    };
+    let mut voxels: HashMap<(i64, i64, i64), Vec<usize>> = HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        if p.x.is_finite() && p.y.is_finite() && p.z.is_finite() {
+            voxels.entry(key(p)).or_default().push(i);
+        }
+    }
+    let mut label: HashMap<(i64, i64, i64), usize> = HashMap::new();
+    let mut clusters: Vec<Vec<Point3<f64>>> = Vec::new();
+    let keys: Vec<(i64, i64, i64)> = voxels.keys().copied().collect();
+    for k0 in keys {
+        if label.contains_key(&k0) {
+            continue;
+        }
+        let id = clusters.len();
+        let mut members = Vec::new();
+        let mut stack = vec![k0];
+        label.insert(k0, id);
+        while let Some(k) = stack.pop() {
+            if let Some(idx) = voxels.get(&k) {
+                members.extend(idx.iter().map(|&i| points[i]));
+            }
+            for dx in -1..=1 {
+                for dy in -1..=1 {
+                    for dz in -1..=1 {
+                        let n = (k.0 + dx, k.1 + dy, k.2 + dz);
+                        if voxels.contains_key(&n) && !label.contains_key(&n) {
+                            label.insert(n, id);
+                            stack.push(n);
+                        }
+                    }
+                }
+            }
+        }
+        clusters.push(members);
+    }
+    clusters.retain(|c| c.len() >= min_points);
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
+    clusters
+}
+
+/// Re-measures the planner's ground from a rescan (session 17): every node of `terrain`
+/// within `radius` (m, horizontally) of `centre` that has at least 3 rescan points nearest
+/// to it, none of them within `clear` (m) of a placed stone's model (`placed_models`,
+/// world frame), gets the median height of those points. Returns how many nodes changed
+/// by more than 2 cm. Used when a placed stone is not where the robot believed it: what
+/// lies there now (the stone fallen off the wall, a pushed neighbour) is ground to the
+/// planner.
+pub fn remeasure_terrain(
+    terrain: &mut ElevationMap,
+    scan: &[Point3<f64>],
+    placed_models: &[Vec<Point3<f64>>],
+    centre: &Point3<f64>,
+    radius: f64,
+    clear: f64,
+) -> usize {
+    let all: Vec<Point3<f64>> = placed_models.iter().flatten().copied().collect();
+    let tree = icp_slam::PointTree::new(&all).ok();
+    let (nx, ny, cell) = (terrain.nx, terrain.ny, terrain.cell);
+    let mut bins: Vec<Vec<f64>> = vec![Vec::new(); nx * ny];
+    for p in scan {
+        if !(p.x.is_finite() && p.y.is_finite() && p.z.is_finite())
+            || (p.xy() - centre.xy()).norm() > radius + cell
+        {
+            continue;
+        }
+        if tree
+            .as_ref()
+            .is_some_and(|t| t.nearest(p).1.sqrt() <= clear)
+        {
+            continue;
+        }
+        let ix = ((p.x - terrain.x0) / cell).round();
+        let iy = ((p.y - terrain.y0) / cell).round();
+        if ix < 0.0 || iy < 0.0 || ix >= nx as f64 || iy >= ny as f64 {
+            continue;
+        }
+        bins[ix as usize + nx * iy as usize].push(p.z);
+    }
+    let mut changed = 0;
+    for (i, b) in bins.iter().enumerate() {
+        let (ix, iy) = (i % nx, i / nx);
+        let node = Point3::new(
+            terrain.x0 + ix as f64 * cell,
+            terrain.y0 + iy as f64 * cell,
+            0.0,
+        );
+        if b.len() < 3 || (node.xy() - centre.xy()).norm() > radius {
+            continue;
+        }
+        let h = mission_sim::report::median(b);
+        if (h - terrain.heights[i]).abs() > 0.02 {
+            changed += 1;
+        }
+        terrain.heights[i] = h;
+    }
+    changed
+}

@@ -170,6 +170,36 @@ pub struct WallMissionConfig {
     /// the planner is asked again without it, and the flip runs on its next try, or once
     /// nothing else is left to try. Off = flip at once (sessions 6–15).
     pub defer_flip: bool,
+    /// (session 17) Confirm every placement from the rescan: the stone's model at its
+    /// believed (ICP-refined) pose must have at least this fraction of its surface samples
+    /// within 4 cm of a rescan point of its own ([`crate::placement_evidence`]); a stone not
+    /// shown is searched for in a wider rescan ([`WallMissionConfig::refind_radius`]) and,
+    /// when not found on the wall, removed from the as-built state with the reason. `None`
+    /// = every released stone counts as placed at its ICP pose (sessions 1–16).
+    pub confirm_min_support: Option<f64>,
+    /// (session 17) Radius (m) of the wider rescan around the goal that looks for a placed
+    /// stone the rescan did not show; 0 = no search.
+    pub refind_radius: f64,
+    /// (session 17) When a placed stone is not shown, re-measure the planner's ground
+    /// within the wider rescan's radius from the rescan points off the placed stones
+    /// ([`crate::remeasure_terrain`]): what lies there now is ground to the planner.
+    pub remeasure_ground: bool,
+    /// (session 17) When the planner's whole-wall check fails (`WallMoved`), settle the
+    /// believed wall alone in the planner's physics; the placed stone the planner's failed
+    /// checks all blamed (`WallPlanStats::blocking_stone`) and a placed stone that moves
+    /// there more than 1 cm are rescanned and ICP-refined (from the belief and the settled
+    /// pose, the pose the rescan supports best wins),
+    /// its belief updated (or the stone removed when the rescan does not show it), and the
+    /// stones are planned again on the updated wall.
+    pub remeasure_moving: bool,
+    /// (session 17) Wall-clock budget of the whole mission (s): no planner call starts when
+    /// the elapsed time plus the median build step so far exceeds it, and a failed stone
+    /// gets no later try after 75 % of it. `None` = no budget.
+    pub time_budget_s: Option<f64>,
+    /// (session 17) Refine the held stone's pose in the jaws by ICP from 24 starts (the
+    /// belief turned by its principal box's rotations), the fit the scan supports best
+    /// (`place::inhand_fit`). Off = ICP from the belief only (sessions 1–16).
+    pub inhand_multistart: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -236,6 +266,12 @@ impl Default for WallMissionConfig {
             no_early_stop: true,
             build_retries: 2,
             defer_flip: true,
+            confirm_min_support: Some(0.1),
+            refind_radius: 3.0,
+            remeasure_ground: true,
+            remeasure_moving: true,
+            time_budget_s: Some(870.0),
+            inhand_multistart: false,
             quiet: false,
         }
     }

@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--early-stop] [--build-retries N] [--no-defer-flip] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--early-stop] [--build-retries N] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -100,6 +100,17 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--early-stop" => cfg.no_early_stop = false,
             "--build-retries" => cfg.build_retries = cli.value()?,
             "--no-defer-flip" => cfg.defer_flip = false,
+            "--confirm-support" => cfg.confirm_min_support = Some(cli.value()?),
+            "--no-confirm-placement" => cfg.confirm_min_support = None,
+            "--refind-radius" => cfg.refind_radius = cli.value()?,
+            "--no-remeasure-ground" => cfg.remeasure_ground = false,
+            "--no-remeasure-moving" => cfg.remeasure_moving = false,
+            "--time-budget" => {
+                let s: f64 = cli.value()?;
+                cfg.time_budget_s = (s > 0.0).then_some(s);
+            }
+            "--no-time-budget" => cfg.time_budget_s = None,
+            "--inhand-multistart" => cfg.inhand_multistart = true,
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

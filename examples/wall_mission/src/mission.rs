@@ -5,7 +5,9 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::time::Instant;
 
-use drystone_planner::wall::{WallConfig, WallPlanStatus, WallStone, plan_next_stone};
+use drystone_planner::wall::{
+    CandidateOutcome, WallConfig, WallPlanStatus, WallStone, WallTarget, plan_next_stone,
+};
 use grasp2jaw::Plane;
 use mission_sim::mesh::Mesh;
 use mission_sim::progress::{Progress, summary_table};
@@ -18,9 +20,10 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    InventoryStone, MissionError, PlaceEnd, PlannerPorts, StockArea, WallMissionConfig,
-    as_built_feedback, as_built_of, default_wall_frame, dump_plan_request, face_grids, find_stone,
-    flip, inventory_stone, nearest_record, outcome_summary, place_stone, prepare_out, stage_err,
+    ConfirmParams, InventoryStone, MissionError, PlaceEnd, PlaceEvidence, PlannerPorts, StockArea,
+    WallMissionConfig, as_built_feedback, as_built_of, default_wall_frame, dump_plan_request,
+    face_grids, find_stone, flip, inventory_stone, nearest_record, outcome_summary, place_stone,
+    placed_stone_points, placement_evidence, prepare_out, remeasure_terrain, stage_err,
     start_penetrations, stock_layout, stock_slots, target_extent, target_from_mesh, terrain_map,
     unmeasured_support, wall_prism,
 };
@@ -108,6 +111,162 @@ fn select_active(ids: &[u64], tries: &HashMap<u64, Tries>, n_placed: usize) -> (
         })
         .collect();
     (deferred, true)
+}
+
+/// Whether the robot believes a stone centred at `p` is part of the wall: over a goal
+/// face's extent, within 0.1 m of the target volume and not above its top by more than
+/// 0.1 m (the truth test of the report, on the belief).
+fn believed_in_wall(target: &WallTarget, p: &Point3<f64>) -> bool {
+    let (d, covered) = target.outside_distance(p);
+    covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1)
+}
+
+/// (session 17) After a whole-wall check failure: the believed wall settled alone in the
+/// planner's physics (`final_check_time`); the placed stone the planner's failed checks all
+/// blamed (`blamed`, drystone-planner's `WallPlanStats::blocking_stone`) and each placed
+/// stone that moves there more than 1 cm (two at most, the blamed one and those that move
+/// most) is rescanned and ICP-refined from its belief and from its
+/// settled pose (the pose the rescan supports best wins). Shown in the rescan: its belief becomes it; not
+/// shown (`confirm`): it is removed from the as-built state with the reason and the ground
+/// around it re-measured. Returns whether the believed wall changed.
+#[allow(clippy::too_many_arguments)]
+fn remeasure_moving_stones(
+    world: &mut crate::World,
+    robot: &mut crate::Robot,
+    placed: &mut Vec<InventoryStone>,
+    terrain: &mut drystone_planner::wall::ElevationMap,
+    wcfg: &WallConfig,
+    blamed: Option<usize>,
+    confirm: Option<&ConfirmParams>,
+    cfg: &WallMissionConfig,
+    report: &mut Report,
+    progress: &Progress,
+) -> bool {
+    let ab = as_built_of(terrain, placed);
+    let Ok(st) = drystone_planner::wall::settle_wall(&ab, wcfg, wcfg.final_check_time) else {
+        return false;
+    };
+    let mut moving: Vec<(usize, f64)> = st
+        .displacement
+        .iter()
+        .copied()
+        .enumerate()
+        .filter(|(_, d)| *d > 0.01)
+        .collect();
+    moving.sort_by(|a, b| b.1.total_cmp(&a.1));
+    moving.truncate(2);
+    // the stone the planner's failed checks all blamed comes first
+    if let Some(k) = blamed.filter(|&k| k < placed.len()) {
+        moving.retain(|m| m.0 != k);
+        moving.insert(0, (k, st.displacement.get(k).copied().unwrap_or(0.0)));
+        moving.truncate(2);
+    }
+    let trace = mission_sim::field::trace_enabled();
+    if trace {
+        eprintln!(
+            "[trace] whole-wall check failed; the believed wall alone moves: {:?}",
+            st.displacement
+                .iter()
+                .map(|d| (d * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>()
+        );
+    }
+    let mut changed = false;
+    let mut removed: Vec<usize> = Vec::new();
+    for &(i, d) in &moving {
+        let Some(s) = placed.get(i) else {
+            continue;
+        };
+        let c = Point3::from(s.t_map_model.translation.vector);
+        progress.show("build", 0, "re-measure a moving stone");
+        let Ok(rays) = robot.local_scan_rays(world, &c, 1.6) else {
+            continue;
+        };
+        let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+        let others: Vec<Vec<Point3<f64>>> = placed
+            .iter()
+            .enumerate()
+            .filter(|(j, o)| *j != i && (o.t_map_model.translation.vector - c.coords).norm() < 3.5)
+            .map(|(_, o)| o.samples.iter().map(|p| o.t_map_model * p).collect())
+            .collect();
+        let own = placed_stone_points(&scan, terrain, &others, 0.05, 0.04);
+        // ICP from its belief and from its settled pose; the pose the rescan shows best
+        // (most support) wins, the belief itself included
+        let evidence_at = |t: &Isometry3<f64>| {
+            let pts: Vec<Point3<f64>> = s.samples.iter().map(|p| t * p).collect();
+            placement_evidence(&pts, &own, 0.04)
+        };
+        let mut at = s.t_map_model;
+        let mut ev = evidence_at(&at);
+        let mut fit = None;
+        for start in [s.t_map_model, st.poses[i]] {
+            if let Some((t, rmse)) =
+                mission_sim::field::relocalize_with(&robot.icp, &s.samples, &own, &start)
+            {
+                let e = evidence_at(&t);
+                if e.support >= ev.support {
+                    (at, ev, fit) = (t, e, Some((t, rmse)));
+                }
+            }
+        }
+        let name = report
+            .stones
+            .get(s.record)
+            .map(|r| r.name.clone())
+            .unwrap_or_default();
+        let shown = confirm.is_none_or(|cp| ev.confirms(cp.min_support));
+        let moved = (at.translation.vector - s.t_map_model.translation.vector).norm();
+        let note = format!(
+            "re-measured {name} ({}moves {d:.3} m in the believed wall alone): ICP {}, {moved:.3} m from its belief, support {:.3} ({} points){}",
+            if Some(i) == blamed {
+                "blamed by the planner's checks; "
+            } else {
+                ""
+            },
+            if fit.is_some() { "ok" } else { "failed" },
+            ev.support,
+            ev.inliers,
+            if shown {
+                ""
+            } else {
+                "; not shown: removed from the as-built state"
+            }
+        );
+        if trace {
+            eprintln!("[trace] {note}");
+        }
+        progress.note(&note);
+        report.notes.push(note);
+        robot.map.retain(|p| (p - c).norm() > 1.2);
+        robot.map.extend(scan.iter().copied());
+        if shown {
+            if fit.is_some() && moved > 0.002 {
+                if let Some(s) = placed.get_mut(i) {
+                    s.t_map_model = at;
+                }
+                changed = true;
+            }
+        } else {
+            removed.push(i);
+            if let Some(r) = report.stones.get_mut(s.record) {
+                r.status = "failed".into();
+                r.reason = Some(format!(
+                    "placed, then re-measured after a whole-wall check failure: the rescan does not show it at its believed pose (support {:.2}); removed from the as-built state",
+                    ev.support
+                ));
+            }
+            if cfg.remeasure_ground {
+                let models: Vec<Vec<Point3<f64>>> = others.clone();
+                remeasure_terrain(terrain, &scan, &models, &c, 1.6, 0.06);
+            }
+            changed = true;
+        }
+    }
+    removed.sort_unstable();
+    for i in removed.into_iter().rev() {
+        placed.remove(i);
+    }
+    changed
 }
 
 /// Runs the wall mission; the report is also written to `cfg.out` after every stone.
@@ -471,7 +630,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
 
     // ---- build phase
     let (lo, hi) = target_extent(&target);
-    let terrain = terrain_map(
+    let mut terrain = terrain_map(
         &robot.map,
         [lo.x - 1.0, lo.y - 1.0],
         [hi.x + 1.0, hi.y + 1.0],
@@ -507,15 +666,50 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let mut k_build = 0;
     // per inventory id: what the build loop remembers of the stone's failed tries
     let mut tries: HashMap<u64, Tries> = HashMap::new();
+    let confirm = cfg.confirm_min_support.map(|m| ConfirmParams {
+        min_support: m,
+        inlier: 0.04,
+        refind_radius: cfg.refind_radius,
+    });
+    // the as-built state's version: counts placements and every other change of the
+    // believed wall (a stone removed or re-measured, the ground re-measured); a stone that
+    // failed waits for the next version
+    let mut wall_version = 0usize;
+    // wall versions at which the moving placed stones were re-measured (once per version)
+    let mut remeasured_at: Option<usize> = None;
+    // seconds of each build step (plan + place), for the time budget
+    let mut step_s: Vec<f64> = Vec::new();
     while !inventory.is_empty() {
         // the stones to plan with now: not given up, and the wall changed since their last
         // failure (a plan on the same wall would come out the same)
-        let n_placed = placed.len();
+        let n_placed = wall_version;
         let ids: Vec<u64> = inventory.iter().map(|s| s.id).collect();
         let (active, flip_now) = select_active(&ids, &tries, n_placed);
         if active.is_empty() {
             break;
         }
+        // the time budget: no planner call that would end after it
+        if let Some(budget) = cfg.time_budget_s {
+            let elapsed = t_start.elapsed().as_secs_f64();
+            let next = if step_s.is_empty() {
+                0.0
+            } else {
+                mission_sim::report::median(&step_s)
+            };
+            if elapsed + next > budget {
+                let why = format!(
+                    "time budget: {elapsed:.0} s elapsed, a build step takes {next:.0} s (median), budget {budget:.0} s"
+                );
+                progress.note(&why);
+                report.notes.push(format!("build stopped: {why}"));
+                for s in &inventory {
+                    let t = tries.entry(s.id).or_default();
+                    t.reasons.push(why.clone());
+                }
+                break;
+            }
+        }
+        let t_step = Instant::now();
         k_build += 1;
         progress.show("build", k_build, "planning");
         let as_built = as_built_of(&terrain, &placed);
@@ -693,6 +887,40 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let plan = match plan {
             Ok(p) if p.status == WallPlanStatus::Planned && p.stone.is_some() => p,
             Ok(p) if cfg.no_early_stop => {
+                // the whole-wall check failed: do placed stones move in the believed wall?
+                // Re-measure them, and plan again on the updated wall
+                // (the planner names the placed stone every failed check blamed)
+                let blamed = p.stats.blocking_stone();
+                let wall_moved = blamed.is_some()
+                    || p.stats.wall_blamed_checks + p.stats.wall_blamed_other > 0
+                    || p.candidates
+                        .iter()
+                        .any(|c| matches!(c.outcome, CandidateOutcome::WallMoved(..)));
+                if cfg.remeasure_moving
+                    && wall_moved
+                    && remeasured_at != Some(wall_version)
+                    && !placed.is_empty()
+                {
+                    remeasured_at = Some(wall_version);
+                    let changed = remeasure_moving_stones(
+                        &mut world,
+                        &mut robot,
+                        &mut placed,
+                        &mut terrain,
+                        &wcfg,
+                        blamed,
+                        confirm.as_ref(),
+                        cfg,
+                        &mut report,
+                        &progress,
+                    );
+                    if changed {
+                        wall_version += 1;
+                        remeasured_at = Some(wall_version);
+                        step_s.push(t_step.elapsed().as_secs_f64());
+                        continue;
+                    }
+                }
                 // no stone of this set fits the wall as it is: each waits for the wall to
                 // change (a later placement), a deferred flip is not given again
                 for &i in &active {
@@ -720,6 +948,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     active.len(),
                     p.reason
                 ));
+                step_s.push(t_step.elapsed().as_secs_f64());
                 continue;
             }
             Ok(p) => {
@@ -761,6 +990,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
         rec.planned_pose = Some(pose7(&plan.t_world_stone));
         let mut stimer = StageTimer::default();
+        let mut evidence = PlaceEvidence::default();
         let res = place_stone(
             &mut world,
             &mut robot,
@@ -773,6 +1003,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             cfg.place_icp_multistart.then_some(&terrain),
             cfg.place_until_touch,
             (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
+            confirm.as_ref(),
+            cfg.inhand_multistart,
+            &mut evidence,
             &mut rec,
             &mut stimer,
         );
@@ -780,20 +1013,95 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             *rec.stage_seconds.entry(k).or_default() += v;
         }
         let mut back_to_inventory = None;
+        if let Some(ev) = evidence.at_belief {
+            report.notes.push(format!(
+                "placement evidence {}: support {:.3} ({} points){}",
+                rec.name,
+                ev.support,
+                ev.inliers,
+                if matches!(res, Ok(PlaceEnd::NotShown { .. })) {
+                    format!(
+                        "; not shown, re-find over {} clusters: {}",
+                        evidence.clusters,
+                        evidence.refound.map_or("no fit".into(), |e| format!(
+                            "best support {:.3} ({} points)",
+                            e.support, e.inliers
+                        ))
+                    )
+                } else {
+                    String::new()
+                }
+            ));
+        }
+        let tc = Point3::from(plan.t_world_stone.translation.vector);
         match res {
             Ok(PlaceEnd::Placed) => {
                 rec.status = "placed".into();
                 placed.push(inv);
+                wall_version += 1;
+            }
+            Ok(PlaceEnd::NotShown { refound }) => {
+                // the rescan does not show the stone where the robot believed it
+                let p = Point3::from(inv.t_map_model.translation.vector);
+                let on_wall = refound && believed_in_wall(&target, &p);
+                let support = evidence.at_belief.map_or(0.0, |e| e.support);
+                if on_wall {
+                    rec.status = "placed".into();
+                    progress.note(&format!(
+                        "{}: not shown at the believed pose (support {support:.2}); re-found on the wall at ({:.2}, {:.2}, {:.2})",
+                        rec.name, p.x, p.y, p.z
+                    ));
+                    placed.push(inv);
+                } else {
+                    rec.reason = Some(if refound {
+                        format!(
+                            "released, but the rescan does not show it at the believed pose (support {support:.2}); re-found off the wall at ({:.2}, {:.2}, {:.2}): removed from the as-built state",
+                            p.x, p.y, p.z
+                        )
+                    } else {
+                        format!(
+                            "released, but the rescan does not show it at the believed pose (support {support:.2}) and the wider rescan did not find it: removed from the as-built state"
+                        )
+                    });
+                }
+                if cfg.remeasure_ground {
+                    let models: Vec<Vec<Point3<f64>>> = placed
+                        .iter()
+                        .map(|s| s.samples.iter().map(|q| s.t_map_model * q).collect())
+                        .collect();
+                    let n = remeasure_terrain(
+                        &mut terrain,
+                        &evidence.rescan,
+                        &models,
+                        &tc,
+                        cfg.refind_radius.max(1.6),
+                        0.06,
+                    );
+                    report.notes.push(format!(
+                        "{}: ground re-measured from the rescan, {n} terrain nodes changed by > 2 cm",
+                        rec.name
+                    ));
+                }
+                wall_version += 1;
             }
             Ok(end @ (PlaceEnd::PickPlanning { .. } | PlaceEnd::Failed { .. })) => {
                 let why = rec.reason.clone().unwrap_or_else(|| "not placed".into());
+                // the time budget: no later try in its last quarter
+                let retries = if cfg
+                    .time_budget_s
+                    .is_some_and(|b| t_start.elapsed().as_secs_f64() > 0.75 * b)
+                {
+                    0
+                } else {
+                    cfg.build_retries
+                };
                 let again = t.after_failure(
                     end,
                     why.clone(),
-                    placed.len(),
+                    wall_version,
                     flip_now,
                     cfg.defer_flip && flip_params.is_some(),
-                    cfg.build_retries,
+                    retries,
                 );
                 if again {
                     rec.reason = Some(format!(
@@ -847,6 +1155,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         } else {
             progress.finish_item();
         }
+        step_s.push(t_step.elapsed().as_secs_f64());
         report.wall_clock_s = t_start.elapsed().as_secs_f64();
         report.aggregate();
         let _ = report.write(&cfg.out);

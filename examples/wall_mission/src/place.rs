@@ -34,6 +34,43 @@ pub enum PlaceEnd {
     },
     /// Where the stone is is not known (dropped on the way back, or still in the jaws).
     Lost,
+    /// (session 17) Released and settled, but the rescan does not show the stone at the
+    /// pose the robot believes ([`ConfirmParams`]). `refound`: a wider rescan found it
+    /// elsewhere (`InventoryStone::t_map_model` then holds that pose), else where it is is
+    /// not known.
+    NotShown {
+        /// The wider rescan found the stone.
+        refound: bool,
+    },
+}
+
+/// (session 17) How a placement is confirmed by the rescan: the stone's model at its
+/// believed (ICP-refined) pose must be seen in the rescan ([`crate::placement_evidence`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ConfirmParams {
+    /// Least fraction of the model's surface samples with a rescan point within
+    /// `inlier` m.
+    pub min_support: f64,
+    /// Inlier distance (m).
+    pub inlier: f64,
+    /// Radius (m) of the wider rescan around the goal that looks for a stone the rescan
+    /// does not show; 0 = no search (the stone is given up at once).
+    pub refind_radius: f64,
+}
+
+/// What the rescan of one placement showed (session 17): the evidence at the believed
+/// pose, and of the search when it ran.
+#[derive(Debug, Clone, Default)]
+pub struct PlaceEvidence {
+    /// Evidence at the believed (ICP-refined, or planned when ICP failed) pose.
+    pub at_belief: Option<crate::PlacementEvidence>,
+    /// Evidence of the best fit the wider rescan found (when it ran).
+    pub refound: Option<crate::PlacementEvidence>,
+    /// Clusters the wider rescan tried.
+    pub clusters: usize,
+    /// The rescan points (the local rescan and the wider one): what the planner's ground
+    /// is re-measured from when the stone is not shown.
+    pub rescan: Vec<Point3<f64>>,
 }
 
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
@@ -51,6 +88,9 @@ pub(crate) fn place_stone(
     multistart: Option<&ElevationMap>,
     until_touch: bool,
     rest_starts: Option<(&ElevationMap, &WallConfig)>,
+    confirm: Option<&ConfirmParams>,
+    inhand_multistart: bool,
+    evidence: &mut PlaceEvidence,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
 ) -> Result<PlaceEnd, MissionError> {
@@ -163,7 +203,12 @@ pub(crate) fn place_stone(
     let scan = crop_sphere(&scan, &c, 1.4);
     // gripper points are already filtered; keep what is above the ground
     let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
-    if let Some((t, _)) = ctx.robot.relocalize(&inv.samples, &scan, &guess) {
+    let fit = if inhand_multistart {
+        inhand_fit(&ctx.robot.icp, &inv.samples, &scan, &guess)
+    } else {
+        ctx.robot.relocalize(&inv.samples, &scan, &guess)
+    };
+    if let Some((t, _)) = fit {
         t_tcp_model = t_lift.inverse() * t;
     }
     if let Some(tt) = truth_tcp_model {
@@ -344,6 +389,83 @@ pub(crate) fn place_stone(
         }
         eprintln!("[trace] place-diag inv{}: {}", inv.id, diag.line());
     }
+    let mut end = PlaceEnd::Placed;
+    if let Some(cp) = confirm {
+        let model_at = |t: &Isometry3<f64>| -> Vec<Point3<f64>> {
+            inv.samples.iter().map(|p| t * p).collect()
+        };
+        let ev = crate::placement_evidence(&model_at(&refined), &own, cp.inlier);
+        evidence.at_belief = Some(ev);
+        if trace {
+            eprintln!(
+                "[trace] placement evidence inv{}: support {:.3}, {} points; ICP ok {refined_ok}; ICP vs truth {}",
+                inv.id,
+                ev.support,
+                ev.inliers,
+                diag.icp_vs_truth
+                    .map_or("-".into(), |(a, b)| format!("{a:.3} m {b:.1} deg"))
+            );
+        }
+        // an ICP failure with the stone shown at the planned pose keeps the planned pose
+        if !ev.confirms(cp.min_support) {
+            evidence.rescan.extend(scan.iter().copied());
+            let ground = own_points.or(rest_starts.map(|r| r.0));
+            let found = match ground.filter(|_| cp.refind_radius > 0.0) {
+                Some(terrain) => {
+                    progress.show("build", 0, "re-find");
+                    let wide = timer.time("refind", || {
+                        ctx.robot.local_scan(ctx.world, &tc, cp.refind_radius)
+                    })?;
+                    let found = timer.time("refind", || {
+                        refind_stone(
+                            &ctx.robot.icp,
+                            &inv.samples,
+                            &wide,
+                            terrain,
+                            &models,
+                            &refined,
+                            cp,
+                            evidence,
+                        )
+                    });
+                    evidence.rescan.extend(wide);
+                    found
+                }
+                None => None,
+            };
+            if trace {
+                let truth_now = true_id
+                    .zip(inv.truth_stone_model)
+                    .and_then(|(id, m)| ctx.world.site.stone_pose(id).ok().map(|a| a * m));
+                eprintln!(
+                    "[trace] placement not shown inv{}: re-find over {} clusters -> {}; truth {}",
+                    inv.id,
+                    evidence.clusters,
+                    found.map_or("none".into(), |t| format!(
+                        "{:.2?}",
+                        t.translation.vector.as_slice()
+                    )),
+                    truth_now.map_or("-".into(), |t| format!(
+                        "{:.2?}{}",
+                        t.translation.vector.as_slice(),
+                        found.map_or(String::new(), |f| format!(
+                            ", re-found vs truth {:.3} m",
+                            (f.translation.vector - t.translation.vector).norm()
+                        ))
+                    ))
+                );
+            }
+            if let Some(t) = found {
+                refined = t;
+                refined_ok = true;
+            } else {
+                refined_ok = false;
+            }
+            end = PlaceEnd::NotShown {
+                refound: found.is_some(),
+            };
+        }
+    }
     ctx.robot.map.retain(|p| (p - tc).norm() > 1.2);
     ctx.robot.map.extend(scan);
     inv.t_map_model = refined;
@@ -352,8 +474,97 @@ pub(crate) fn place_stone(
         rec.refined_pose = Some(pose7(&refined));
         rec.placement_deviation_m =
             Some((refined.translation.vector - t_target.translation.vector).norm());
+    } else {
+        rec.refined_pose = None;
+        rec.placement_deviation_m = None;
     }
-    Ok(PlaceEnd::Placed)
+    Ok(end)
+}
+
+/// (session 17) The in-hand refinement from several starts: ICP of the model onto the scan
+/// of the held stone from the believed pose and from it turned about the model's centroid
+/// by the 23 other rotations of its principal box
+/// ([`mission_sim::field::principal_box_rotations`]); of the fits whose centroid stays
+/// within 0.35 m of the believed one (the stone is in the jaws), the one the scan supports
+/// best ([`crate::placement_evidence`], 4 cm) wins, the lower RMSE on a tie within 0.02.
+pub fn inhand_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+) -> Option<(Isometry3<f64>, f64)> {
+    let n = samples.len().max(1) as f64;
+    let c = Translation3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+    let centre = |t: &Isometry3<f64>| t * Point3::from(c.vector);
+    let mut best: Option<(Isometry3<f64>, f64, f64)> = None;
+    for r in mission_sim::field::principal_box_rotations(samples) {
+        let start = guess * c * r * c.inverse();
+        let Some((t, rmse)) = mission_sim::field::relocalize_with(icp, samples, scan, &start)
+        else {
+            continue;
+        };
+        if (centre(&t) - centre(guess)).norm() > 0.35 {
+            continue;
+        }
+        let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+        let support = crate::placement_evidence(&pts, scan, 0.04).support;
+        let better = best
+            .as_ref()
+            .is_none_or(|b| support > b.2 + 0.02 || ((support - b.2).abs() <= 0.02 && rmse < b.1));
+        if better {
+            best = Some((t, rmse, support));
+        }
+    }
+    best.map(|b| (b.0, b.1))
+}
+
+/// (session 17) Looks for a placed stone that the rescan did not show at its believed pose:
+/// the points of the wider rescan `wide` above the ground (5 cm over `terrain`) and off the
+/// placed neighbours' models (4 cm), clustered (10 cm voxels, ≥ 40 points); ICP of the
+/// model onto each of the six largest clusters from its centroid in 24 orientations (the
+/// fit may not sink > 10 cm into the terrain map); the fit with the most support that
+/// [`crate::PlacementEvidence::confirms`] wins.
+#[allow(clippy::too_many_arguments)]
+pub fn refind_stone(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    wide: &[Point3<f64>],
+    terrain: &ElevationMap,
+    models: &[Vec<Point3<f64>>],
+    belief: &Isometry3<f64>,
+    cp: &ConfirmParams,
+    evidence: &mut PlaceEvidence,
+) -> Option<Isometry3<f64>> {
+    let cand = placed_stone_points(wide, terrain, models, 0.05, 0.04);
+    let clusters = crate::point_clusters(&cand, 0.1, 40);
+    let n = samples.len().max(1) as f64;
+    let c_model = samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let mut best: Option<(Isometry3<f64>, crate::PlacementEvidence)> = None;
+    for cl in clusters.iter().take(6) {
+        evidence.clusters += 1;
+        let m = cl.len() as f64;
+        let c = cl.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m;
+        // the model's centroid on the cluster's, the believed orientation
+        let start = Isometry3::from_parts(
+            Translation3::from(c - belief.rotation * c_model),
+            belief.rotation,
+        );
+        let Some((t, _)) =
+            mission_sim::field::relocalize_multistart(icp, samples, cl, &start, |t| {
+                let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+                terrain_penetration(&pts, terrain) < 0.1
+            })
+        else {
+            continue;
+        };
+        let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+        let ev = crate::placement_evidence(&pts, cl, cp.inlier);
+        if best.as_ref().is_none_or(|b| ev.support > b.1.support) {
+            best = Some((t, ev));
+        }
+    }
+    evidence.refound = best.map(|b| b.1);
+    best.filter(|b| b.1.confirms(cp.min_support)).map(|b| b.0)
 }
 
 /// Whether a pick's failure reason (mission-sim's `PickEnd::Failed`) is one of grasp
