@@ -54,12 +54,19 @@ pub struct ParkRecovery {
     /// "boom first": the boom alone turned by this much (rad) in the direction that raises
     /// the TCP, then the straight line; 0 = the straight line only (session 15).
     pub boom_raise: f64,
+    /// When the straight line and boom first both fail, search further via poses (session
+    /// 17, [`park_vias`]): the telescope retracted first, retracted and then the boom raised,
+    /// the boom raised twice as far, the stick first, and raised then turned to another cabin
+    /// yaw (±0.35, ±0.7 rad) with the park pose at that yaw. Off = straight line and boom
+    /// first only (session 16).
+    pub via_search: bool,
 }
 
 impl ParkRecovery {
     /// Recovery to `q_park` with the default limits: joint step 0.05, clearance 0.1 m,
     /// lift of 0.5 m when the gripper is less than 1 m above the ground, the arm's links
-    /// checked against the map, boom first (0.3 rad) when the straight line fails.
+    /// checked against the map, boom first (0.3 rad) when the straight line fails, then the
+    /// via search ([`ParkRecovery::via_search`]).
     pub fn to(q_park: Vec<f64>) -> Self {
         ParkRecovery {
             q_park,
@@ -69,6 +76,7 @@ impl ParkRecovery {
             lift: 0.5,
             check_arm: true,
             boom_raise: 0.3,
+            via_search: true,
         }
     }
 }
@@ -159,16 +167,129 @@ pub fn park_path(
     let Err(first) = direct else {
         return direct;
     };
-    let Some((rise, via)) = boom_first_via(rig, rec) else {
-        return Err(first);
+    let mut reason = first.reason.clone();
+    if let Some((rise, via)) = boom_first_via(rig, rec) {
+        match checked_joint_path(rig, rec, p, scene, &[via, target]) {
+            Ok(m) => return Ok(m),
+            Err(f) => {
+                reason = format!(
+                    "{reason}; boom first (TCP up {rise:.2} m): sample {}: {}",
+                    f.sample, f.reason
+                );
+            }
+        }
+    }
+    if rec.via_search {
+        let mut tried = 0;
+        for (name, legs) in park_vias(rig, rec) {
+            tried += 1;
+            match checked_joint_path(rig, rec, p, scene, &legs) {
+                Ok(m) => {
+                    if trace_enabled() {
+                        eprintln!("[trace] park move: via search: {name} ({reason})");
+                    }
+                    return Ok(m);
+                }
+                Err(f) if tried <= 2 => {
+                    reason = format!("{reason}; {name}: sample {}: {}", f.sample, f.reason);
+                }
+                Err(_) => {}
+            }
+        }
+        reason = format!("{reason}; {tried} via paths tried, none clear");
+    }
+    Err(MotionFailure { reason, ..first })
+}
+
+/// The via paths of [`ParkRecovery::via_search`], in the order they are tried: each a name
+/// and the joint vectors to pass through, the last one a park configuration (the current
+/// cabin yaw's, or another yaw's for the turned paths). Joints are clamped to their limits;
+/// a path whose vias do not move a joint is left out. The rig's joints are not changed.
+pub fn park_vias(rig: &mut HeapRig, rec: &ParkRecovery) -> Vec<(String, Vec<Vec<f64>>)> {
+    let q0 = rig.q.clone();
+    if rec.q_park.len() != q0.len() {
+        return Vec::new();
+    }
+    let target = park_target(rig, rec);
+    let [yaw, boom, stick, tele, ..] = rig.arm.arm_coords;
+    let (lo, hi) = (rig.model.lower_limits(), rig.model.upper_limits());
+    let clamp = |q: &mut Vec<f64>| {
+        for (i, v) in q.iter_mut().enumerate() {
+            if let (Some(l), Some(h)) = (lo.get(i), hi.get(i)) {
+                *v = v.clamp(*l, *h);
+            }
+        }
     };
-    checked_joint_path(rig, rec, p, scene, &[via, target]).map_err(|f| MotionFailure {
-        reason: format!(
-            "{}; boom first (TCP up {:.2} m): sample {}: {}",
-            first.reason, rise, f.sample, f.reason
+    let with = |base: &[f64], sets: &[(usize, f64)]| {
+        let mut q = base.to_vec();
+        for &(i, v) in sets {
+            if let Some(x) = q.get_mut(i) {
+                *x = v;
+            }
+        }
+        clamp(&mut q);
+        q
+    };
+    let at = |q: &[f64], i: usize| q.get(i).copied().unwrap_or(0.0);
+    // the boom direction that raises the TCP (boom_first_via's choice), else +1
+    let up = match boom_first_via(
+        rig,
+        &ParkRecovery {
+            boom_raise: rec.boom_raise.max(0.3),
+            ..rec.clone()
+        },
+    ) {
+        Some((_, v)) if at(&v, boom) < at(&q0, boom) => -1.0,
+        _ => 1.0,
+    };
+    let raise = rec.boom_raise.max(0.3);
+    let retracted = with(&q0, &[(tele, at(&target, tele))]);
+    let raised_of = |q: &[f64], by: f64| with(q, &[(boom, at(q, boom) + up * by)]);
+    let mut out: Vec<(String, Vec<Vec<f64>>)> = vec![
+        (
+            "telescope first".into(),
+            vec![retracted.clone(), target.clone()],
         ),
-        ..first
-    })
+        (
+            "telescope, then boom up".into(),
+            vec![
+                retracted.clone(),
+                raised_of(&retracted, raise),
+                target.clone(),
+            ],
+        ),
+        (
+            "boom up twice as far".into(),
+            vec![raised_of(&q0, 2.0 * raise), target.clone()],
+        ),
+        (
+            "stick first".into(),
+            vec![with(&q0, &[(stick, at(&target, stick))]), target.clone()],
+        ),
+    ];
+    let raised = raised_of(&retracted, raise);
+    for dy in [0.35, -0.35, 0.7, -0.7] {
+        let y = at(&q0, yaw) + dy;
+        let turned = with(&raised, &[(yaw, y)]);
+        let park_there = with(&target, &[(yaw, y)]);
+        out.push((
+            format!("up and turned {dy:+.2} rad"),
+            vec![retracted.clone(), raised.clone(), turned, park_there],
+        ));
+    }
+    // drop vias that equal the joints before them (a joint already at its limit or value)
+    for (_, legs) in &mut out {
+        let mut prev = q0.clone();
+        legs.retain(|q| {
+            let moved = q.iter().zip(&prev).any(|(a, b)| (a - b).abs() > 1e-9);
+            if moved {
+                prev = q.clone();
+            }
+            moved
+        });
+    }
+    out.retain(|(_, legs)| !legs.is_empty());
+    out
 }
 
 /// The via configuration of [`park_path`]'s "boom first" path: the rig's current joints
@@ -353,12 +474,23 @@ pub fn checked_joint_path(
         }
         prev_low = low;
         if let Some(tree) = &tree
-            && let Some(d) = pts
+            && let Some((i, d)) = pts
                 .iter()
-                .map(|w| tree.nearest(w).1.sqrt())
-                .find(|&d| d < rec.clearance)
+                .map(|w| {
+                    let (i, d2) = tree.nearest(w);
+                    (i, d2.sqrt())
+                })
+                .find(|&(_, d)| d < rec.clearance)
         {
-            result = Err(fail(k, t, format!("gripper {d:.2} m from a mapped point")));
+            let at = kept
+                .get(i)
+                .map(|o| format!(" at ({:.2}, {:.2}, {:.2})", o.x, o.y, o.z))
+                .unwrap_or_default();
+            result = Err(fail(
+                k,
+                t,
+                format!("gripper {d:.2} m from a mapped point{at}"),
+            ));
             break;
         }
         if !arm_kept.is_empty() {

@@ -79,7 +79,11 @@ fn the_park_move_respects_the_joint_limits_and_the_map() {
     // a cabin yaw that differs from the park configuration's: it is kept
     let yaw = robot.rig.arm.arm_coords[0];
     robot.rig.q[yaw] = 0.4;
-    let rec = ParkRecovery::to(q_park);
+    // the checks themselves: the via search (tested below) would find a way around
+    let rec = ParkRecovery {
+        via_search: false,
+        ..ParkRecovery::to(q_park)
+    };
     let gripper = gripper_points(&world.gripper_body.boxes);
     let empty = ParkScene {
         gripper_tcp: &gripper,
@@ -228,7 +232,11 @@ fn the_park_move_checks_the_stick_and_a_held_stone_against_the_map() {
         obstacles: &[],
         ground: (Vector3::z(), 0.0),
     };
-    let rec = ParkRecovery::to(q_park);
+    // the checks themselves: the via search (tested below) would find a way around
+    let rec = ParkRecovery {
+        via_search: false,
+        ..ParkRecovery::to(q_park)
+    };
     assert!(rec.check_arm, "the arm check is on by default");
     let m = park_path(&mut robot.rig, &rec, &robot.motion, &empty).expect("park move");
     // a point on the stick's box (URDF: 2.6 m × 0.45 m × 0.5 m, centred 0.9 m along the
@@ -328,7 +336,11 @@ fn boom_first_parks_where_the_straight_line_meets_a_mapped_point() {
         obstacles: &[],
         ground: (Vector3::z(), 0.0),
     };
-    let rec = ParkRecovery::to(q_park);
+    // the checks themselves: the via search (tested below) would find a way around
+    let rec = ParkRecovery {
+        via_search: false,
+        ..ParkRecovery::to(q_park)
+    };
     assert!(rec.boom_raise > 0.0, "boom first is on by default");
     let straight = ParkRecovery {
         boom_raise: 0.0,
@@ -381,6 +393,115 @@ fn boom_first_parks_where_the_straight_line_meets_a_mapped_point() {
     for t in &m.tcp {
         for w in world_pts(t) {
             assert!((w - block).norm() >= rec.clearance, "passes {w:?}");
+        }
+    }
+    for w in m.q.windows(2) {
+        let step = w[0]
+            .iter()
+            .zip(&w[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(step <= rec.step + 1e-9, "joint step {step}");
+    }
+}
+
+/// Session 17: a park refused by both the straight line and boom first left the arm where
+/// it was for the rest of the run (wall mission 12-stone seed 4, session 16: five later
+/// picks failed from the same pose). The via search ([`ParkRecovery::via_search`]) tries
+/// the telescope first, other boom raises, the stick first and other cabin yaws: with a
+/// mapped point on the straight line and one on the boom-first path it parks clear of both,
+/// and without it the move is refused.
+#[test]
+fn the_via_search_parks_when_the_straight_line_and_boom_first_are_blocked() {
+    let q_park = park_q();
+    let site = support::terrain_site(14.0, 3);
+    let (world, mut robot) = setup_heap(site, &Point3::new(6.5, 0.0, 1.2), 100, 1, 1).unwrap();
+    let gripper = gripper_points(&world.gripper_body.boxes);
+    let empty = ParkScene {
+        gripper_tcp: &gripper,
+        held_tcp: &[],
+        obstacles: &[],
+        ground: (Vector3::z(), 0.0),
+    };
+    assert!(ParkRecovery::to(q_park.clone()).via_search, "on by default");
+    // the gripper's check only: the points are picked on the gripper's paths (the arm's
+    // links sweep other places, which would make the choice of points longer)
+    let rec = ParkRecovery {
+        check_arm: false,
+        ..ParkRecovery::to(q_park)
+    };
+    let world_pts = |t: &Isometry3<f64>| -> Vec<Point3<f64>> {
+        std::iter::once(Point3::origin())
+            .chain(gripper.iter().copied())
+            .map(|g| t * g)
+            .collect()
+    };
+    let path_pts = |m: &mission_sim::heap_motion::Motion| -> Vec<Point3<f64>> {
+        m.tcp.iter().flat_map(&world_pts).collect()
+    };
+    let target = park_target(&robot.rig, &rec);
+    let straight = checked_joint_path(
+        &mut robot.rig,
+        &rec,
+        &robot.motion,
+        &empty,
+        std::slice::from_ref(&target),
+    )
+    .expect("straight, nothing mapped");
+    let (_, via) = boom_first_via(&mut robot.rig, &rec).expect("the boom raises the TCP");
+    let bf = checked_joint_path(&mut robot.rig, &rec, &robot.motion, &empty, &[via, target])
+        .expect("boom first, nothing mapped");
+    let start_pts = world_pts(&straight.tcp[0]);
+    let far_from_start = |w: &Point3<f64>| start_pts.iter().all(|s| (s - w).norm() > 0.3);
+    // a point on each of the two paths, away from the start, and the last third of the
+    // straight line (where every path comes together) left free
+    let cut = straight.tcp.len() * 2 / 3;
+    let tail: Vec<Point3<f64>> = straight.tcp[cut..].iter().flat_map(&world_pts).collect();
+    let free_tail = |w: &Point3<f64>| tail.iter().all(|s| (s - w).norm() > 0.5);
+    // (on the later half of the boom-first path: its first samples are every raise's)
+    let bf_pts = path_pts(&bf);
+    let a = path_pts(&straight)
+        .into_iter()
+        .find(|w| far_from_start(w) && free_tail(w) && bf_pts.iter().all(|s| (s - w).norm() > 0.3))
+        .expect("a point on the straight line");
+    // the boom's raise (its first leg, 0.3 rad in steps of `rec.step`) is shared with the
+    // turned paths: b lies on the second leg, away from it
+    let raise_n = (rec.boom_raise / rec.step).ceil() as usize + 1;
+    let raise_pts: Vec<Point3<f64>> = bf.tcp[..raise_n].iter().flat_map(&world_pts).collect();
+    let b = bf.tcp[raise_n..]
+        .iter()
+        .flat_map(&world_pts)
+        .find(|w| {
+            free_tail(w) && (w - a).norm() > 0.3 && raise_pts.iter().all(|s| (s - w).norm() > 0.3)
+        })
+        .expect("a point on the boom-first path");
+    let obstacles = [a, b];
+    let blocked = ParkScene {
+        obstacles: &obstacles,
+        ..empty
+    };
+    let without = ParkRecovery {
+        via_search: false,
+        ..rec.clone()
+    };
+    let err = park_path(&mut robot.rig, &without, &robot.motion, &blocked).unwrap_err();
+    assert!(err.reason.contains("boom first"), "{err}");
+    let q0 = robot.rig.q.clone();
+    let m = park_path(&mut robot.rig, &rec, &robot.motion, &blocked).expect("a via path");
+    assert_eq!(robot.rig.q, q0, "planning leaves the joints alone");
+    for t in &m.tcp {
+        for w in world_pts(t) {
+            for o in &obstacles {
+                assert!((w - o).norm() >= rec.clearance, "passes {o:?} at {w:?}");
+            }
+        }
+    }
+    // it ends parked: the park configuration at some cabin yaw
+    let end = m.q.last().unwrap();
+    let yaw = robot.rig.arm.arm_coords[0];
+    for (i, (e, p)) in end.iter().zip(&park_target(&robot.rig, &rec)).enumerate() {
+        if i != yaw {
+            assert!((e - p).abs() < 1e-9, "joint {i}: {e} vs park {p}");
         }
     }
     for w in m.q.windows(2) {

@@ -69,6 +69,15 @@ pub struct WallMissionConfig {
     /// (session 16) When the straight park line fails a check, try the boom alone first
     /// (mission-sim's `ParkRecovery::boom_raise`, 0.3 rad). Off = the straight line only.
     pub park_boom_first: bool,
+    /// (session 17) Leave the robot's own points (heap-model's self-filter at the survey's
+    /// joints and the gripper boxes at its TCP, + 0.1 m) out of the registered drone cloud
+    /// before it is merged into the map (mission-sim's `Robot::merge_external`). Off = every
+    /// drone point is merged (session 16: the gripper body appeared in the map).
+    pub drone_self_filter: bool,
+    /// (session 17) When the straight park line and boom first both fail, search other via
+    /// poses (mission-sim's `ParkRecovery::via_search`: telescope first, other boom raises,
+    /// stick first, other cabin yaws). Off = refused (session 16).
+    pub park_via_search: bool,
     /// Flipping-zone centre (x, y), site frame, m: between the cabin and the first ring of
     /// the stock field, away from the wall.
     pub flip_zone: [f64; 2],
@@ -243,6 +252,8 @@ impl Default for WallMissionConfig {
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)
             park_arm_check: false,
             park_boom_first: true,
+            drone_self_filter: true,
+            park_via_search: true,
             // 4.5 m from the cabin axis at 259° (sessions 6–9: 3.8 m). heap-model's IK
             // reaches a flip's grasp and pre-grasp with the tool tilted 60° from the
             // vertical and pointing back at the cabin only from 4.5 m on (at 3.8 m: lift

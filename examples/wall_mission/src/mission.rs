@@ -415,6 +415,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
             check_arm: cfg.park_arm_check,
             boom_raise: if cfg.park_boom_first { 0.3 } else { 0.0 },
+            via_search: cfg.park_via_search,
             ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
         });
     }
@@ -445,7 +446,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let drone = external_cloud(&world.site, &ext_p, cfg.seed ^ 0xd0)
         .map_err(|x| stage_err("external")(x.to_string()))?;
     match timer.time("registration", || {
-        robot.merge_external(&drone, &ext_p, cfg.seed)
+        let own = cfg.drone_self_filter.then_some(&world.gripper_body);
+        robot.merge_external(own, &drone, &ext_p, cfg.seed)
     }) {
         Ok(note) => report.notes.push(note),
         Err(why) => report
