@@ -66,7 +66,9 @@
 //! (`wall_check_budget`, 0 = off: whole-wall check rounds go on until N feasible
 //! candidates per rim band went through the short check; stderr `wall checks N long M
 //! blamed ...` per call); the failure JSON's `blocking_stone` is the placed stone every
-//! failed whole-wall check of the last call blamed.
+//! failed whole-wall check of the last call blamed; `--no-physics-support`
+//! (`physics_support` off: no fits that failed the ground-map support test fill the
+//! pre-screen).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -268,6 +270,9 @@ fn main() {
     cfg.wall_check_recycling = arg(&args, "--check-recycling", cfg.wall_check_recycling);
     cfg.settle_extend = arg(&args, "--settle-extend", cfg.settle_extend);
     cfg.wall_check_budget = arg(&args, "--check-budget", cfg.wall_check_budget);
+    if args.iter().any(|a| a == "--no-physics-support") {
+        cfg.physics_support = false;
+    }
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }
