@@ -178,6 +178,13 @@ pub struct PickRules {
     /// surface for the stone's own (grasp2jaw `CloudParams::own_margin`); `None` = the
     /// planner's default (one environment voxel, 5 cm).
     pub own_margin: Option<f64>,
+    /// Seen-contact rule: grasps whose two planned contacts (moved to the pick) do not both
+    /// lie within this distance (m) of one of the pick's `samples` go after the others, in
+    /// their order. The rule means "contacts on the part of the stone the robot saw" when the
+    /// samples are the stone's sensed points (the relocate mission passes its object cloud;
+    /// the wall mission passes surface samples of its model, where the rule is void).
+    /// `None` = off.
+    pub seen_contact_radius: Option<f64>,
 }
 
 impl Default for PickRules {
@@ -193,6 +200,7 @@ impl Default for PickRules {
             crop_at_stone: false,
             own_inside: false,
             own_margin: None,
+            seen_contact_radius: None,
         }
     }
 }
@@ -314,6 +322,31 @@ impl PickRules {
         good
     }
 
+    /// [`PickRules::seen_contact_radius`]: `order` with the grasps whose planned contacts at
+    /// the pick are not both near a seen point moved to the end. `seen` are the hashed seen
+    /// points at the pick (world frame), hashed with a cell of at least the radius.
+    pub fn seen_contacts<'g>(
+        &self,
+        order: Vec<&'g RankedGrasp>,
+        seen: &PointHash,
+    ) -> Vec<&'g RankedGrasp> {
+        let Some(r) = self.seen_contact_radius else {
+            return order;
+        };
+        let n = order.len();
+        let (mut good, bad): (Vec<_>, Vec<_>) = order
+            .into_iter()
+            .partition(|g| pick_contacts(g).iter().all(|c| seen.any_within(c, r)));
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {n} grasps have both planned contacts within {r:.2} m of a seen point",
+                good.len()
+            );
+        }
+        good.extend(bad);
+        good
+    }
+
     /// [`PickRules::distinct_retry`]: `order` (grasps of the object at `t_pick`) with the
     /// grasps similar to one of `failed` (TCP poses in the object frame) moved to the end.
     pub fn after_failures<'g>(
@@ -354,6 +387,13 @@ impl PickRules {
     }
 }
 
+/// The planner's two contacts of `g` moved with the object from the place to the pick (world
+/// frame).
+pub fn pick_contacts(g: &RankedGrasp) -> [Point3<f64>; 2] {
+    let t = g.t_map_tcp_pick * g.t_map_tcp_place.inverse();
+    [t * g.contacts_place[0].point, t * g.contacts_place[1].point]
+}
+
 /// Neighbour points a grasp may meet before [`PickRules::neighbour_clearance`] flags it
 /// (stray map noise).
 const NEIGHBOUR_TOLERANCE: usize = 2;
@@ -366,13 +406,6 @@ const SEGMENT_RADIUS: f64 = 0.04;
 
 /// Map points lower than this above the local terrain are terrain (m).
 const GROUND_CLEARANCE: f64 = 0.1;
-
-/// Margin around the gripper boxes of [`Robot::without_swept_gripper`], m.
-pub const SWEPT_GRIPPER_MARGIN: f64 = 0.1;
-
-/// Margin of the robot's self-filter on registered drone points, m: the drone's range noise
-/// (σ 1 cm) and the registration error (a few cm) leave the robot's surface that uncertain.
-pub const DRONE_SELF_MARGIN: f64 = 0.1;
 
 /// Points on cells of edge `cell`: one (the first) per occupied cell.
 fn thin(points: &[Point3<f64>], cell: f64) -> Vec<Point3<f64>> {
@@ -468,13 +501,7 @@ impl Robot {
             .collect())
     }
 
-    /// Swings the cabin around `yaws` and scans at every yaw, then turns back: the joints
-    /// and the gripper body (which every scan poses at the TCP it scans from) are back at
-    /// the pose before the swing, also when a scan fails, so a later sensor (the drone's
-    /// survey) sees the gripper where the robot's joints say it is.
-    ///
-    /// # Errors
-    /// A scan failed (the joints and the gripper body are restored first).
+    /// Swings the cabin around `yaws` and scans at every yaw.
     pub fn swing(
         &mut self,
         world: &mut World,
@@ -483,68 +510,12 @@ impl Robot {
     ) -> Result<Vec<Point3<f64>>, SimError> {
         let q0 = self.rig.q.clone();
         let mut all = Vec::new();
-        let mut failed = None;
         for &y in yaws {
             self.rig.set_yaw(y);
-            match self.cabin_scan(world, focus) {
-                Ok(p) => all.extend(p),
-                Err(e) => {
-                    failed = Some(e);
-                    break;
-                }
-            }
+            all.extend(self.cabin_scan(world, focus)?);
         }
         self.rig.q = q0;
-        self.pose_gripper_body(world)?;
-        match failed {
-            Some(e) => Err(e),
-            None => Ok(all),
-        }
-    }
-
-    /// Poses the gripper body in the site at the TCP of the rig's current joints.
-    ///
-    /// # Errors
-    /// Forward kinematics or a bad pose.
-    pub fn pose_gripper_body(&mut self, world: &mut World) -> Result<(), SimError> {
-        let e = stage_err("scan");
-        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        world
-            .gripper_body
-            .set_pose(&mut world.site, &tcp)
-            .map_err(|x| e(x.to_string()))?;
-        world.site.refresh_queries();
-        Ok(())
-    }
-
-    /// Points of `pts` (map frame) that are not on the robot as it stands now: outside
-    /// heap-model's self-filter at the current joints (collision primitives + `margin`) and
-    /// outside `gripper`'s boxes at the current TCP (+ `margin`). Returns the kept points
-    /// and how many the self-filter and the gripper boxes removed. This is the robot's own
-    /// knowledge of its pose, as a real machine filters itself out of another sensor's
-    /// cloud taken while it stood still.
-    ///
-    /// # Errors
-    /// Forward kinematics or the self-filter failed, or a negative margin.
-    pub fn without_robot_points(
-        &mut self,
-        gripper: &GripperBody,
-        pts: &[Point3<f64>],
-        margin: f64,
-    ) -> Result<(Vec<Point3<f64>>, usize, usize), SimError> {
-        let e = stage_err("self-filter");
-        let sf = self.rig.self_filter(margin).map_err(|x| e(x.to_string()))?;
-        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        let off: Vec<Point3<f64>> = pts
-            .iter()
-            .filter(|p| !sf.is_on_machine(p))
-            .copied()
-            .collect();
-        let n_machine = pts.len() - off.len();
-        let boxes: Vec<_> = gripper.boxes.iter().map(|b| (tcp, *b)).collect();
-        let kept = remove_inside_boxes(&off, &boxes, margin);
-        let n_gripper = off.len() - kept.len();
-        Ok((kept, n_machine, n_gripper))
+        Ok(all)
     }
 
     /// Cabin yaw that faces `p`.
@@ -1291,6 +1262,11 @@ impl Ctx<'_> {
                     .copied()
                     .collect()
             };
+            let seen = match self.robot.pick_rules.seen_contact_radius {
+                Some(r) => PointHash::new(&surface, r.max(0.01)),
+                None if trace_enabled() => PointHash::new(&surface, 0.05),
+                None => PointHash::default(),
+            };
             let surface = thin(&surface, 0.1);
             if trace_enabled() {
                 eprintln!(
@@ -1371,10 +1347,13 @@ impl Ctx<'_> {
             let order = rules.after_failures(
                 rules.clear_of_neighbours(
                     &self.robot.gripper,
-                    rules.sensed_squeeze(
-                        &self.robot.gripper,
-                        rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
-                        &stone_pts,
+                    rules.seen_contacts(
+                        rules.sensed_squeeze(
+                            &self.robot.gripper,
+                            rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                            &stone_pts,
+                        ),
+                        &seen,
                     ),
                     &surface,
                     &neighbours,
@@ -1452,6 +1431,18 @@ impl Ctx<'_> {
                         &g.t_map_tcp_pick,
                         g.opening_angle,
                         &stone_pts,
+                    );
+                    let seen_at: Vec<bool> = pick_contacts(g)
+                        .iter()
+                        .map(|c| seen.any_within(c, 0.05))
+                        .collect();
+                    let above: Vec<f64> = pick_contacts(g)
+                        .iter()
+                        .map(|c| self.robot.ground.distance(c))
+                        .collect();
+                    eprintln!(
+                        "[trace] attempt {}: planned contacts within 0.05 m of a seen sample {seen_at:?}, {above:.2?} m above the ground plane",
+                        rec.grasp_attempts
                     );
                     eprintln!(
                         "[trace] attempt {}: {}; neighbour points in the mouth {}, push hits {} (margin {m:.2} m, shift {:.2} m); sensed contacts (TCP) {:.2?}, sensed squeeze {}, {} stone points",
@@ -2020,9 +2011,7 @@ pub fn setup_heap(
 impl Robot {
     /// The mapping swing: the cabin turns a full circle in `step` increments, both cabin
     /// LiDARs sweep at every yaw, the self-filtered points are fused with the known HEAP
-    /// pose, the points in the space the gripper swept are left out
-    /// ([`Robot::without_swept_gripper`]) and the rest is thinned to a 4 cm voxel grid.
-    /// Returns (map, raw point count before that filter, yaw count).
+    /// pose and thinned to a 4 cm voxel grid. Returns (map, raw point count, yaw count).
     ///
     /// # Errors
     /// A sensor or filter call failed.
@@ -2042,108 +2031,23 @@ impl Robot {
             .map(|k| -std::f64::consts::PI + k as f64 * step)
             .collect();
         let raw = self.swing(world, &yaws, None)?;
-        let n_raw = raw.len();
-        let raw = self.without_swept_gripper(world, &raw, &yaws)?;
-        if trace_enabled() {
-            eprintln!(
-                "[trace] mapping swing: {} of {n_raw} points in the space the gripper swept left out",
-                n_raw - raw.len()
-            );
-        }
         let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1)
             .map_err(|x| stage_err("mapping")(x.to_string()))?;
-        Ok((map, n_raw, yaws.len()))
-    }
-
-    /// `pts` without the points inside the gripper boxes (+ [`SWEPT_GRIPPER_MARGIN`]) at the
-    /// TCP of any of `yaws` (the other joints as they are): the space the gripper swept
-    /// through during a swing held the gripper, so what a scan sees there is the gripper
-    /// (a point just outside the scan's own gripper filter, session 17: 3 of 313 299 points
-    /// of the wall mission's mapping swing, 2.8–3.0 m up). The joints are not changed.
-    ///
-    /// # Errors
-    /// Forward kinematics failed.
-    pub fn without_swept_gripper(
-        &mut self,
-        world: &World,
-        pts: &[Point3<f64>],
-        yaws: &[f64],
-    ) -> Result<Vec<Point3<f64>>, SimError> {
-        let q0 = self.rig.q.clone();
-        let mut tcps = Vec::with_capacity(yaws.len());
-        for &y in yaws {
-            self.rig.set_yaw(y);
-            match self.rig.tcp_pose() {
-                Ok(t) => tcps.push(t),
-                Err(x) => {
-                    self.rig.q = q0;
-                    return Err(stage_err("mapping")(x.to_string()));
-                }
-            }
-        }
-        self.rig.q = q0;
-        // a bounding sphere of the boxes (TCP frame) picks the candidates cheaply
-        let corners: Vec<Point3<f64>> =
-            world.gripper_body.boxes.iter().flatten().copied().collect();
-        let (lo, hi) = crate::sensors::corner_bounds(&corners);
-        let centre = nalgebra::center(&lo, &hi);
-        let radius = 0.5 * (hi - lo).norm() + SWEPT_GRIPPER_MARGIN;
-        let boxes_at = |t: &Isometry3<f64>| -> Vec<(Isometry3<f64>, [Point3<f64>; 8])> {
-            world.gripper_body.boxes.iter().map(|b| (*t, *b)).collect()
-        };
-        let all: Vec<_> = tcps.iter().map(boxes_at).collect();
-        Ok(pts
-            .iter()
-            .filter(|p| {
-                !tcps.iter().zip(&all).any(|(t, boxes)| {
-                    (*p - t * centre).norm() < radius
-                        && remove_inside_boxes(&[**p], boxes, SWEPT_GRIPPER_MARGIN).is_empty()
-                })
-            })
-            .copied()
-            .collect())
+        Ok((map, raw.len(), yaws.len()))
     }
 
     /// Registers the drone cloud (see [`register_external`]) and merges it into the map
-    /// (4 cm voxel grid). With `robot` (the gripper body whose boxes the robot knows), the
-    /// registered points on the robot are left out first ([`Robot::without_robot_points`]
-    /// at the current joints, margin [`DRONE_SELF_MARGIN`]): the survey was flown while
-    /// the machine stood at these joints. `None` merges every point (session 16). Returns a
-    /// note on how it was registered and what was left out, or why it was not merged.
-    ///
-    /// # Errors
-    /// Registration not accepted, or the filters failed (text).
+    /// (4 cm voxel grid). Returns a note on how it was registered, or why it was not merged.
     pub fn merge_external(
         &mut self,
-        robot: Option<&GripperBody>,
         drone: &[Point3<f64>],
         p: &ExternalCloudParams,
         seed: u64,
     ) -> Result<String, String> {
         let (t, how) = register_external(self, drone, p, seed)?;
-        let registered: Vec<Point3<f64>> = drone.iter().map(|q| t * q).collect();
-        let (kept, removed) = match robot {
-            Some(g) => {
-                let (kept, n_machine, n_gripper) = self
-                    .without_robot_points(g, &registered, DRONE_SELF_MARGIN)
-                    .map_err(|x| x.to_string())?;
-                let msg = format!(
-                    "; left out {n_machine} points on the machine and {n_gripper} on the gripper"
-                );
-                (kept, msg)
-            }
-            None => (registered, String::new()),
-        };
-        if trace_enabled() {
-            eprintln!(
-                "[trace] external cloud: {} of {} registered points merged{removed}",
-                kept.len(),
-                drone.len()
-            );
-        }
-        self.map.extend(kept);
+        self.map.extend(drone.iter().map(|q| t * q));
         let (m, _) = pcseg::filters::voxel_grid(&self.map, 0.04, 1).map_err(|x| x.to_string())?;
         self.map = m;
-        Ok(format!("external cloud: {how}{removed}"))
+        Ok(format!("external cloud: {how}"))
     }
 }

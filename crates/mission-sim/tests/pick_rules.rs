@@ -266,3 +266,63 @@ fn sensed_contacts_are_the_points_each_pad_meets_first() {
         .collect();
     assert!(sensed_contacts(&g, &t, theta, &left_only).is_none());
 }
+
+/// Points on the sphere of `radius` about `c`, about `n` of them (Fibonacci lattice).
+fn sphere_points(c: Point3<f64>, radius: f64, n: usize) -> Vec<Point3<f64>> {
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let r = (1.0 - z * z).sqrt();
+            let a = golden * i as f64;
+            c + Vector3::new(r * a.cos(), r * a.sin(), z) * radius
+        })
+        .collect()
+}
+
+#[test]
+fn grasps_with_unseen_contacts_go_last() {
+    use mission_sim::field::pick_contacts;
+    use mission_sim::grasping::PointHash;
+    let (_, grasps, t_pick, _) = sphere_plan(0.5);
+    let c = t_pick * Point3::origin();
+    let all = sphere_points(c, 0.5, 4000);
+    let r = 0.05;
+    let rules = PickRules {
+        seen_contact_radius: Some(r),
+        distinct_retry: None,
+        ..PickRules::default()
+    };
+    let order: Vec<&RankedGrasp> = grasps.iter().collect();
+    // the whole sphere seen: every planned contact lies on it, the planner's order stays
+    let seen_all = PointHash::new(&all, r);
+    let kept = rules.seen_contacts(order.clone(), &seen_all);
+    assert!(kept.iter().zip(&order).all(|(a, b)| std::ptr::eq(*a, *b)));
+    // only the half with x > 0 seen: grasps with both contacts there first
+    let half: Vec<Point3<f64>> = all.iter().filter(|p| p.x > c.x).copied().collect();
+    let seen_half = PointHash::new(&half, r);
+    let next = rules.seen_contacts(order.clone(), &seen_half);
+    assert_eq!(next.len(), grasps.len());
+    let pass = |g: &RankedGrasp| pick_contacts(g).iter().all(|p| seen_half.any_within(p, r));
+    let n_pass = next.iter().filter(|g| pass(g)).count();
+    assert!(
+        n_pass > 0 && n_pass < grasps.len(),
+        "{n_pass} of {}",
+        grasps.len()
+    );
+    assert!(next[..n_pass].iter().all(|g| pass(g)));
+    assert!(next[n_pass..].iter().all(|g| !pass(g)));
+    // a passing grasp's contacts really lie on the seen half (within the radius)
+    for g in &next[..n_pass] {
+        for p in pick_contacts(g) {
+            assert!(p.x > c.x - r, "{p:?}");
+        }
+    }
+    // the rule off: the planner's order
+    let off = PickRules {
+        distinct_retry: None,
+        ..PickRules::default()
+    };
+    let same = off.seen_contacts(order.clone(), &seen_half);
+    assert!(same.iter().zip(&order).all(|(a, b)| std::ptr::eq(*a, *b)));
+}

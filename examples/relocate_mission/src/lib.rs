@@ -94,6 +94,13 @@ pub struct RelocateConfig {
     /// (session 11); `false`: the hull of the object cloud alone (the mass estimate still
     /// uses the hull down to the ground).
     pub grasp_hull_to_ground: bool,
+    /// With [`RelocateConfig::grasp_hull_to_ground`]: the cloud's ground projection is
+    /// scaled by this factor about the centroid's vertical (a footprint the stone rests on,
+    /// narrower than its seen outline), so the unseen lower flanks of the grasp model slope
+    /// in from the lowest seen points instead of falling straight down; the seen points stay
+    /// in the hull. 1 = straight down (sessions 11–16). Default 0.7 (session 17, dev seeds
+    /// 4–6). The mass estimate keeps the straight hull.
+    pub grasp_footprint: f64,
     /// After the lift, scan the held stone and re-localize it in the jaws (the closing may
     /// have pushed it), so that the inventory follows where it really is; `false` = the
     /// planned grasp relation is believed. On since session 16 (dev seeds 4–6 with the stick
@@ -161,6 +168,8 @@ impl Default for RelocateConfig {
             unwind_tool: true,
             first_touch_normal: false,
             grasp_hull_to_ground: true,
+            // session 17, dev seeds 4–6 (README)
+            grasp_footprint: 0.7,
             inhand_relocalize: true,
             lower_to_contact: true,
             rebuild_cloud: true,
@@ -234,6 +243,20 @@ impl RelocateConfig {
         }
         if !self.carry_clearance.is_finite() {
             return bad("carry_clearance must be finite".into());
+        }
+        if !(self.grasp_footprint.is_finite()
+            && self.grasp_footprint > 0.0
+            && self.grasp_footprint <= 1.0)
+        {
+            return bad(format!(
+                "grasp_footprint must be in (0, 1], got {}",
+                self.grasp_footprint
+            ));
+        }
+        if let Some(r) = self.pick_rules.seen_contact_radius
+            && !(r.is_finite() && r > 0.0)
+        {
+            return bad(format!("seen contact radius must be > 0 m, got {r}"));
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
             return bad("terrain_amplitude must be finite and >= 0".into());
@@ -511,6 +534,8 @@ struct Mission {
     inhand_relocalize: bool,
     /// Grasp model down to the ground (see [`RelocateConfig::grasp_hull_to_ground`]).
     grasp_hull_to_ground: bool,
+    /// [`RelocateConfig::grasp_footprint`].
+    grasp_footprint: f64,
     /// Turn the tool straight down before each move ([`unwind_tool`]).
     unwind: bool,
     /// Lower the stone to contact before a release ([`lower_onto_support`]).
@@ -612,7 +637,18 @@ impl Mission {
         // cloud alone, whose lower sides follow the stone's seen flanks instead of vertical
         // walls down to the ground that an undercut stone does not have
         let grasp_hull = if self.grasp_hull_to_ground {
-            hull
+            let f = self.grasp_footprint;
+            if (f - 1.0).abs() > 1e-9 {
+                let mut pts = cloud_o.clone();
+                pts.extend(
+                    cloud_o
+                        .iter()
+                        .map(|p| Point3::new(p.x * f, p.y * f, g_pick - c.z)),
+                );
+                convex_hull_mesh(&pts).unwrap_or(hull)
+            } else {
+                hull
+            }
         } else {
             match convex_hull_mesh(&cloud_o) {
                 Some(h) => h,
@@ -1486,6 +1522,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         lower_to_contact: cfg.lower_to_contact,
         rebuild_cloud: cfg.rebuild_cloud,
         grasp_hull_to_ground: cfg.grasp_hull_to_ground,
+        grasp_footprint: cfg.grasp_footprint,
         unwind: cfg.unwind_tool,
         carry_check: cfg.carry_check,
         carry_clearance: cfg.carry_clearance,
@@ -1515,9 +1552,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
     };
     let drone = external_cloud(&m.world.site, &ext_p, cfg.seed ^ 0xd0)?;
     match timer.time("registration", || {
-        // the robot's own points (the gripper above all) are left out of the survey
-        m.robot
-            .merge_external(Some(&m.world.gripper_body), &drone, &ext_p, cfg.seed)
+        m.robot.merge_external(&drone, &ext_p, cfg.seed)
     }) {
         Ok(note) => report.notes.push(note),
         Err(why) => report

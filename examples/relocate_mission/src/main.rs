@@ -20,7 +20,7 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release] [--no-rebuild-cloud] \
 [--first-look] [--stick-look|--no-stick-look] [--prior-gate M] \
 [--no-prior-gate] [--neighbour-clearance M] [--no-neighbour-rule] [--sensed-squeeze-margin DEG] [--edge-squeeze-margin DEG] \
-[--no-distinct-retry] \
+[--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--grasp-footprint F] \
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F]";
 
@@ -75,6 +75,9 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
                 cfg.pick_rules.edge_squeeze_margin = Some(deg.to_radians());
             }
             "--no-distinct-retry" => cfg.pick_rules.distinct_retry = None,
+            "--seen-contacts" => cfg.pick_rules.seen_contact_radius = Some(cli.value()?),
+            "--no-seen-contacts" => cfg.pick_rules.seen_contact_radius = None,
+            "--grasp-footprint" => cfg.grasp_footprint = cli.value()?,
             "--rebuild-min-explained" => {
                 let f: f64 = cli.value()?;
                 cfg.rebuild_min_explained = (f > 0.0).then_some(f);
