@@ -407,6 +407,13 @@ const SEGMENT_RADIUS: f64 = 0.04;
 /// Map points lower than this above the local terrain are terrain (m).
 const GROUND_CLEARANCE: f64 = 0.1;
 
+/// Margin around the gripper boxes of [`Robot::without_swept_gripper`], m.
+pub const SWEPT_GRIPPER_MARGIN: f64 = 0.1;
+
+/// Margin of the robot's self-filter on registered drone points, m: the drone's range noise
+/// (σ 1 cm) and the registration error (a few cm) leave the robot's surface that uncertain.
+pub const DRONE_SELF_MARGIN: f64 = 0.1;
+
 /// Points on cells of edge `cell`: one (the first) per occupied cell.
 fn thin(points: &[Point3<f64>], cell: f64) -> Vec<Point3<f64>> {
     let mut seen = std::collections::HashSet::new();
@@ -501,7 +508,13 @@ impl Robot {
             .collect())
     }
 
-    /// Swings the cabin around `yaws` and scans at every yaw.
+    /// Swings the cabin around `yaws` and scans at every yaw, then turns back: the joints
+    /// and the gripper body (which every scan poses at the TCP it scans from) are back at
+    /// the pose before the swing, also when a scan fails, so a later sensor (the drone's
+    /// survey) sees the gripper where the robot's joints say it is.
+    ///
+    /// # Errors
+    /// A scan failed (the joints and the gripper body are restored first).
     pub fn swing(
         &mut self,
         world: &mut World,
@@ -510,12 +523,68 @@ impl Robot {
     ) -> Result<Vec<Point3<f64>>, SimError> {
         let q0 = self.rig.q.clone();
         let mut all = Vec::new();
+        let mut failed = None;
         for &y in yaws {
             self.rig.set_yaw(y);
-            all.extend(self.cabin_scan(world, focus)?);
+            match self.cabin_scan(world, focus) {
+                Ok(p) => all.extend(p),
+                Err(e) => {
+                    failed = Some(e);
+                    break;
+                }
+            }
         }
         self.rig.q = q0;
-        Ok(all)
+        self.pose_gripper_body(world)?;
+        match failed {
+            Some(e) => Err(e),
+            None => Ok(all),
+        }
+    }
+
+    /// Poses the gripper body in the site at the TCP of the rig's current joints.
+    ///
+    /// # Errors
+    /// Forward kinematics or a bad pose.
+    pub fn pose_gripper_body(&mut self, world: &mut World) -> Result<(), SimError> {
+        let e = stage_err("scan");
+        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+        world
+            .gripper_body
+            .set_pose(&mut world.site, &tcp)
+            .map_err(|x| e(x.to_string()))?;
+        world.site.refresh_queries();
+        Ok(())
+    }
+
+    /// Points of `pts` (map frame) that are not on the robot as it stands now: outside
+    /// heap-model's self-filter at the current joints (collision primitives + `margin`) and
+    /// outside `gripper`'s boxes at the current TCP (+ `margin`). Returns the kept points
+    /// and how many the self-filter and the gripper boxes removed. This is the robot's own
+    /// knowledge of its pose, as a real machine filters itself out of another sensor's
+    /// cloud taken while it stood still.
+    ///
+    /// # Errors
+    /// Forward kinematics or the self-filter failed, or a negative margin.
+    pub fn without_robot_points(
+        &mut self,
+        gripper: &GripperBody,
+        pts: &[Point3<f64>],
+        margin: f64,
+    ) -> Result<(Vec<Point3<f64>>, usize, usize), SimError> {
+        let e = stage_err("self-filter");
+        let sf = self.rig.self_filter(margin).map_err(|x| e(x.to_string()))?;
+        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+        let off: Vec<Point3<f64>> = pts
+            .iter()
+            .filter(|p| !sf.is_on_machine(p))
+            .copied()
+            .collect();
+        let n_machine = pts.len() - off.len();
+        let boxes: Vec<_> = gripper.boxes.iter().map(|b| (tcp, *b)).collect();
+        let kept = remove_inside_boxes(&off, &boxes, margin);
+        let n_gripper = off.len() - kept.len();
+        Ok((kept, n_machine, n_gripper))
     }
 
     /// Cabin yaw that faces `p`.
@@ -2011,7 +2080,9 @@ pub fn setup_heap(
 impl Robot {
     /// The mapping swing: the cabin turns a full circle in `step` increments, both cabin
     /// LiDARs sweep at every yaw, the self-filtered points are fused with the known HEAP
-    /// pose and thinned to a 4 cm voxel grid. Returns (map, raw point count, yaw count).
+    /// pose, the points in the space the gripper swept are left out
+    /// ([`Robot::without_swept_gripper`]) and the rest is thinned to a 4 cm voxel grid.
+    /// Returns (map, raw point count before that filter, yaw count).
     ///
     /// # Errors
     /// A sensor or filter call failed.
@@ -2031,23 +2102,108 @@ impl Robot {
             .map(|k| -std::f64::consts::PI + k as f64 * step)
             .collect();
         let raw = self.swing(world, &yaws, None)?;
+        let n_raw = raw.len();
+        let raw = self.without_swept_gripper(world, &raw, &yaws)?;
+        if trace_enabled() {
+            eprintln!(
+                "[trace] mapping swing: {} of {n_raw} points in the space the gripper swept left out",
+                n_raw - raw.len()
+            );
+        }
         let (map, _) = pcseg::filters::voxel_grid(&raw, 0.04, 1)
             .map_err(|x| stage_err("mapping")(x.to_string()))?;
-        Ok((map, raw.len(), yaws.len()))
+        Ok((map, n_raw, yaws.len()))
+    }
+
+    /// `pts` without the points inside the gripper boxes (+ [`SWEPT_GRIPPER_MARGIN`]) at the
+    /// TCP of any of `yaws` (the other joints as they are): the space the gripper swept
+    /// through during a swing held the gripper, so what a scan sees there is the gripper
+    /// (a point just outside the scan's own gripper filter, session 17: 3 of 313 299 points
+    /// of the wall mission's mapping swing, 2.8–3.0 m up). The joints are not changed.
+    ///
+    /// # Errors
+    /// Forward kinematics failed.
+    pub fn without_swept_gripper(
+        &mut self,
+        world: &World,
+        pts: &[Point3<f64>],
+        yaws: &[f64],
+    ) -> Result<Vec<Point3<f64>>, SimError> {
+        let q0 = self.rig.q.clone();
+        let mut tcps = Vec::with_capacity(yaws.len());
+        for &y in yaws {
+            self.rig.set_yaw(y);
+            match self.rig.tcp_pose() {
+                Ok(t) => tcps.push(t),
+                Err(x) => {
+                    self.rig.q = q0;
+                    return Err(stage_err("mapping")(x.to_string()));
+                }
+            }
+        }
+        self.rig.q = q0;
+        // a bounding sphere of the boxes (TCP frame) picks the candidates cheaply
+        let corners: Vec<Point3<f64>> =
+            world.gripper_body.boxes.iter().flatten().copied().collect();
+        let (lo, hi) = crate::sensors::corner_bounds(&corners);
+        let centre = nalgebra::center(&lo, &hi);
+        let radius = 0.5 * (hi - lo).norm() + SWEPT_GRIPPER_MARGIN;
+        let boxes_at = |t: &Isometry3<f64>| -> Vec<(Isometry3<f64>, [Point3<f64>; 8])> {
+            world.gripper_body.boxes.iter().map(|b| (*t, *b)).collect()
+        };
+        let all: Vec<_> = tcps.iter().map(boxes_at).collect();
+        Ok(pts
+            .iter()
+            .filter(|p| {
+                !tcps.iter().zip(&all).any(|(t, boxes)| {
+                    (*p - t * centre).norm() < radius
+                        && remove_inside_boxes(&[**p], boxes, SWEPT_GRIPPER_MARGIN).is_empty()
+                })
+            })
+            .copied()
+            .collect())
     }
 
     /// Registers the drone cloud (see [`register_external`]) and merges it into the map
-    /// (4 cm voxel grid). Returns a note on how it was registered, or why it was not merged.
+    /// (4 cm voxel grid). With `robot` (the gripper body whose boxes the robot knows), the
+    /// registered points on the robot are left out first ([`Robot::without_robot_points`]
+    /// at the current joints, margin [`DRONE_SELF_MARGIN`]): the survey was flown while
+    /// the machine stood at these joints. `None` merges every point (session 16). Returns a
+    /// note on how it was registered and what was left out, or why it was not merged.
+    ///
+    /// # Errors
+    /// Registration not accepted, or the filters failed (text).
     pub fn merge_external(
         &mut self,
+        robot: Option<&GripperBody>,
         drone: &[Point3<f64>],
         p: &ExternalCloudParams,
         seed: u64,
     ) -> Result<String, String> {
         let (t, how) = register_external(self, drone, p, seed)?;
-        self.map.extend(drone.iter().map(|q| t * q));
+        let registered: Vec<Point3<f64>> = drone.iter().map(|q| t * q).collect();
+        let (kept, removed) = match robot {
+            Some(g) => {
+                let (kept, n_machine, n_gripper) = self
+                    .without_robot_points(g, &registered, DRONE_SELF_MARGIN)
+                    .map_err(|x| x.to_string())?;
+                let msg = format!(
+                    "; left out {n_machine} points on the machine and {n_gripper} on the gripper"
+                );
+                (kept, msg)
+            }
+            None => (registered, String::new()),
+        };
+        if trace_enabled() {
+            eprintln!(
+                "[trace] external cloud: {} of {} registered points merged{removed}",
+                kept.len(),
+                drone.len()
+            );
+        }
+        self.map.extend(kept);
         let (m, _) = pcseg::filters::voxel_grid(&self.map, 0.04, 1).map_err(|x| x.to_string())?;
         self.map = m;
-        Ok(format!("external cloud: {how}"))
+        Ok(format!("external cloud: {how}{removed}"))
     }
 }

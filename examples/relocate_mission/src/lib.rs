@@ -1552,7 +1552,9 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
     };
     let drone = external_cloud(&m.world.site, &ext_p, cfg.seed ^ 0xd0)?;
     match timer.time("registration", || {
-        m.robot.merge_external(&drone, &ext_p, cfg.seed)
+        // the robot's own points (the gripper above all) are left out of the survey
+        m.robot
+            .merge_external(Some(&m.world.gripper_body), &drone, &ext_p, cfg.seed)
     }) {
         Ok(note) => report.notes.push(note),
         Err(why) => report
