@@ -205,6 +205,12 @@ pub struct WallMissionConfig {
     /// the elapsed time plus the median build step so far exceeds it, and a failed stone
     /// gets no later try after 75 % of it. `None` = no budget.
     pub time_budget_s: Option<f64>,
+    /// (session 17) With [`WallMissionConfig::remeasure_moving`]: a re-measured placed
+    /// stone that the rescan shows where the robot believes it but that still moves more
+    /// than 5 cm in the believed wall alone leaves the as-built state and becomes ground
+    /// (the terrain within 1 m re-measured from the rescan, its points included; it stays
+    /// placed in the report). Off = it stays a placed stone.
+    pub moving_to_ground: bool,
     /// (session 17) Refine the held stone's pose in the jaws by ICP from 24 starts (the
     /// belief turned by its principal box's rotations), the fit the scan supports best
     /// (`place::inhand_fit`). Off = ICP from the belief only (sessions 1–16).
@@ -283,6 +289,7 @@ impl Default for WallMissionConfig {
             remeasure_moving: true,
             time_budget_s: Some(870.0),
             inhand_multistart: false,
+            moving_to_ground: false,
             quiet: false,
         }
     }

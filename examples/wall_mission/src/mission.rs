@@ -245,6 +245,18 @@ fn remeasure_moving_stones(
                     s.t_map_model = at;
                 }
                 changed = true;
+            } else if cfg.moving_to_ground && d > 0.05 {
+                // the rescan shows it where the robot believes it, yet the planner's
+                // physics cannot hold it there: it becomes ground to the planner (the
+                // terrain re-measured from the rescan, the stone's points included)
+                removed.push(i);
+                remeasure_terrain(terrain, &scan, &others, &c, 1.0, 0.06);
+                let note = format!(
+                    "{name}: shown where believed but moves {d:.3} m in the planner's physics; now part of the planner's ground"
+                );
+                progress.note(&note);
+                report.notes.push(note);
+                changed = true;
             }
         } else {
             removed.push(i);
