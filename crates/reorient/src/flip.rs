@@ -31,6 +31,11 @@ pub struct FlipZoneConfig {
     /// grasped there, lifted, rotated while it is carried over the bed, and placed in the
     /// bed in its settled intermediate pose.
     pub bed: Option<FlipBed>,
+    /// (session 17) When no sequence from the zone pose whose approach points away from the
+    /// chassis is fully reachable (or accepted), try the zone pose turned about the vertical
+    /// by ±π/4, ±π/2, ±3π/4 and π as well (the stone is set down in the zone by the robot,
+    /// so its yaw there is free). `false` = the outward zone yaw only (sessions 1–16).
+    pub zone_yaw_search: bool,
 }
 
 impl Default for FlipZoneConfig {
@@ -44,6 +49,7 @@ impl Default for FlipZoneConfig {
             release_gap: 0.02,
             rotation_waypoints: 6,
             bed: None,
+            zone_yaw_search: false,
         }
     }
 }
@@ -210,6 +216,72 @@ pub(crate) fn plan_flip_sequence_accepting(
     } else {
         0.0
     };
+    let offsets: &[f64] = if cfg.zone_yaw_search && onto_bed.is_none() {
+        &ZONE_YAW_OFFSETS
+    } else {
+        &ZONE_YAW_OFFSETS[..1]
+    };
+    let mut best: Option<FlipSequence> = None;
+    let mut rejected: Option<FlipSequence> = None;
+    for &offset in offsets {
+        let yaw = yaw + offset;
+        if let Some(seq) = sequences_at_zone_yaw(
+            model,
+            t_world_initial,
+            initial_ground_height,
+            t_world_intermediate,
+            t_o_tcp,
+            regrasp,
+            gripper,
+            reach,
+            cfg,
+            onto_bed,
+            accept,
+            yaw,
+            &mut best,
+            &mut rejected,
+        ) {
+            return Ok(seq);
+        }
+    }
+    rejected
+        .or(best)
+        .ok_or(ReorientError::NonFinite("flip sequence"))
+}
+
+/// Zone yaws tried by [`FlipZoneConfig::zone_yaw_search`], relative to the outward one.
+const ZONE_YAW_OFFSETS: [f64; 8] = [
+    0.0,
+    std::f64::consts::FRAC_PI_4,
+    -std::f64::consts::FRAC_PI_4,
+    std::f64::consts::FRAC_PI_2,
+    -std::f64::consts::FRAC_PI_2,
+    3.0 * std::f64::consts::FRAC_PI_4,
+    -3.0 * std::f64::consts::FRAC_PI_4,
+    std::f64::consts::PI,
+];
+
+/// The sequences of one zone yaw: returns the first fully reachable and accepted one;
+/// otherwise updates `best` (reachable longest) and `rejected` (reachable, not accepted).
+#[allow(clippy::too_many_arguments)]
+fn sequences_at_zone_yaw(
+    model: &ObjectModel,
+    t_world_initial: &Isometry3<f64>,
+    initial_ground_height: f64,
+    t_world_intermediate: &Isometry3<f64>,
+    t_o_tcp: Isometry3<f64>,
+    regrasp: &ReorientationGrasp,
+    gripper: &GripperGeometry,
+    reach: &dyn Reach,
+    cfg: &FlipZoneConfig,
+    onto_bed: Option<&FlipBed>,
+    accept: &dyn Fn(&Isometry3<f64>) -> bool,
+    yaw: f64,
+    best: &mut Option<FlipSequence>,
+    rejected: &mut Option<FlipSequence>,
+) -> Option<FlipSequence> {
+    let base = cfg.t_world_base;
+    let zone = base * Point3::new(cfg.zone_in_base[0], cfg.zone_in_base[1], 0.0);
     let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
     let r_zone = rz * t_world_initial.rotation;
     let rest = model.lowest_height(t_world_initial) - initial_ground_height;
@@ -270,8 +342,6 @@ pub(crate) fn plan_flip_sequence_accepting(
             })
             .collect(),
     };
-    let mut best: Option<FlipSequence> = None;
-    let mut rejected: Option<FlipSequence> = None;
     for t_final in finals {
         let seq = sequence_for(
             model, &t_zone, &t_final, t_o_tcp, regrasp, gripper, reach, cfg,
@@ -283,19 +353,17 @@ pub(crate) fn plan_flip_sequence_accepting(
         };
         if seq.first_unreachable.is_none() {
             if accept(&seq.t_world_final) {
-                return Ok(seq);
+                return Some(seq);
             }
-            rejected = Some(seq);
+            *rejected = Some(seq);
             continue;
         }
         let reached = |s: &FlipSequence| s.steps.iter().take_while(|x| x.reachable).count();
         if best.as_ref().is_none_or(|b| reached(&seq) > reached(b)) {
-            best = Some(seq);
+            *best = Some(seq);
         }
     }
-    rejected
-        .or(best)
-        .ok_or(ReorientError::NonFinite("flip sequence"))
+    None
 }
 
 const FINAL_YAWS: [f64; 8] = [
@@ -470,6 +538,34 @@ mod tests {
         let steep_only = |t: &Isometry3<f64>, _: f64| (t.rotation * Vector3::z()).z < -0.95;
         let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &steep_only, &cfg).unwrap();
         assert!(seq.first_unreachable.is_some());
+    }
+
+    #[test]
+    fn zone_yaw_search_turns_the_zone_pose_when_the_outward_approach_is_unreachable() {
+        let (m, t0, t1, g, rg) = box_quarter_flip();
+        // a reach model that refuses every pose whose approach points outward (+y) at all
+        let not_outward = |t: &Isometry3<f64>, _: f64| (t.rotation * Vector3::z()).y <= 0.1;
+        let off = FlipZoneConfig::default();
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &not_outward, &off).unwrap();
+        assert!(seq.first_unreachable.is_some());
+        let on = FlipZoneConfig {
+            zone_yaw_search: true,
+            ..off
+        };
+        let seq = plan_flip_sequence(&m, &t0, 0.0, &t1, &rg, &g, &not_outward, &on).unwrap();
+        assert!(
+            seq.first_unreachable.is_none(),
+            "{:?}",
+            seq.first_unreachable
+        );
+        let a = seq.t_world_zone.rotation * rg.grasp.approach().into_inner();
+        assert!(a.y <= 0.1, "{a:?}");
+        // the zone pose still rests on the ground at the zone centre, the final pose keeps
+        // the intermediate "up"
+        assert!(m.lowest_height(&seq.t_world_zone).abs() < 1e-9);
+        let up_final = seq.t_world_final.rotation.inverse() * Vector3::z();
+        let up_int = t1.rotation.inverse() * Vector3::z();
+        assert!(up_final.dot(&up_int) > 1.0 - 1e-9);
     }
 
     #[test]

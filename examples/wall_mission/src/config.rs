@@ -62,6 +62,21 @@ pub struct WallMissionConfig {
     /// (session 16) Re-localise a stone in the flipping zone by multi-start ICP (flip.rs
     /// `FlipParams::zone_multistart`). Off = ICP from the guess only (sessions 6–15).
     pub flip_zone_multistart: bool,
+    /// (session 17) Let the flip's plan turn the stone's zone pose about the vertical when
+    /// the outward yaw gives no reachable sequence (flip.rs `FlipParams::zone_yaw_search`).
+    pub flip_zone_yaw_search: bool,
+    /// (session 17) Re-localise in the flipping zone from two more cabin viewpoints (flip.rs
+    /// `FlipParams::zone_side_views`).
+    pub flip_zone_side_views: bool,
+    /// (session 17) Drop the zone rescan's ground points before its ICP (flip.rs
+    /// `FlipParams::zone_ground_cut`).
+    pub flip_zone_ground_cut: bool,
+    /// (session 17) Take the zone fit from the expected pose first when it is accepted
+    /// (flip.rs `FlipParams::zone_prior_first`).
+    pub flip_zone_prior_first: bool,
+    /// (session 17) Raise the TCP 1 m after the flip's retreat, before the rescan (flip.rs
+    /// `FlipParams::zone_clear_lift`).
+    pub flip_zone_clear_lift: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -253,6 +268,13 @@ impl Default for WallMissionConfig {
             flip_zone_place: false,
             flip_two_flips: true,
             flip_zone_multistart: true,
+            flip_zone_yaw_search: false,
+            flip_zone_side_views: false,
+            flip_zone_ground_cut: false,
+            // session 17 flip harness, dev seeds 4/5 x 6 stones: 2 of 8 flips succeeded
+            // against 1 of 8 without it (ground cut 2, side views 1, zone yaw search 1)
+            flip_zone_prior_first: true,
+            flip_zone_clear_lift: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

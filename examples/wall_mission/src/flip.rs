@@ -42,6 +42,32 @@ pub struct FlipParams {
     /// from the guess and from the 23 turns of the model's principal box (mission-sim's
     /// `relocalize_multistart`); off = ICP from the guess only (sessions 6–15).
     pub zone_multistart: bool,
+    /// (session 17) Let reorient turn the stone's zone pose about the vertical when the
+    /// outward zone yaw gives no reachable flip sequence (reorient's
+    /// `FlipZoneConfig::zone_yaw_search`); off = the outward yaw only (sessions 6–16).
+    pub zone_yaw_search: bool,
+    /// (session 17) Re-localise in the zone from two more viewpoints: besides the local
+    /// rescan facing the stone, the cabin sweeps with the stone 35° to either side of its
+    /// forward direction (the arm, which turns with the cabin, then shades less of it), and
+    /// the fit uses all three sweeps; off = the facing rescan only (sessions 6–16).
+    pub zone_side_views: bool,
+    /// (session 17) Before the zone's ICP, drop the rescan's points less than
+    /// [`ZONE_GROUND_CUT`] above the zone's ground (the fit keeps scan points within 0.2 m
+    /// of the model, which near the ground are mostly ground points) and accept no fit whose
+    /// lowest model point is more than 5 cm below the ground (10 cm without it); off = the
+    /// whole rescan (sessions 6–16).
+    pub zone_ground_cut: bool,
+    /// (session 17) In the zone's multi-start re-localisation, take the fit of the single
+    /// ICP from the expected pose when it is accepted (RMSE < 5 cm, inliers > 50 %, not deep
+    /// in the ground, < 1 m away) and turned less than [`ZONE_PRIOR_TURN`] from it, before
+    /// the other 23 starts are tried (a partial view lets a wrong turn fit with a lower
+    /// RMSE); off = the lowest RMSE of all 24 starts (session 16).
+    pub zone_prior_first: bool,
+    /// (session 17) After the flip's release and retreat, raise the TCP straight up by
+    /// [`ZONE_CLEAR_LIFT`] before the rescan, so the gripper and stick stand clear of the
+    /// stone the cabin LiDARs look at (a failed raise is ignored); off = scan from the
+    /// retreat pose (sessions 6–16).
+    pub zone_clear_lift: bool,
 }
 
 /// What a flip attempt did.
@@ -50,12 +76,17 @@ pub struct FlipResult {
     pub flipped: bool,
     /// What happened, for the record and the terminal.
     pub note: String,
+    /// The pose (model frame in the map) the last executed flip planned the stone to rest
+    /// in, moved with the stone's re-localised zone pose; `None` when no flip ran to its
+    /// release.
+    pub planned_rest: Option<Isometry3<f64>>,
 }
 
 fn failed(note: String) -> FlipResult {
     FlipResult {
         flipped: false,
         note,
+        planned_rest: None,
     }
 }
 
@@ -159,6 +190,7 @@ pub fn flip_stone(
             t_world_base: Isometry3::identity(),
             zone_in_base: p.zone,
             ground_height: ground_z,
+            zone_yaw_search: p.zone_yaw_search,
             ..FlipZoneConfig::default()
         },
         ..ReorientConfig::default()
@@ -232,6 +264,38 @@ pub fn flip_stone(
         Err(e) => return failed(format!("reorient: {e}{port_note}")),
     };
     let n_flips = rplan.flips.len();
+    if mission_sim::field::trace_enabled()
+        && let Some(seq) = &rplan.sequence
+    {
+        let tcp = |k: StepKind| {
+            seq.steps
+                .iter()
+                .find(|s| s.kind == k)
+                .map(|s| s.t_world_tcp * t_reorient_tcp())
+        };
+        let show = |t: Option<Isometry3<f64>>| {
+            t.map_or_else(
+                || "-".into(),
+                |t| {
+                    let v = t.translation.vector;
+                    format!(
+                        "r {:.2} z {:.2} approach z {:.2}",
+                        v.xy().norm(),
+                        v.z,
+                        (t.rotation * -Vector3::x()).z
+                    )
+                },
+            )
+        };
+        eprintln!(
+            "[trace] flip sequence: zone yaw {:.0}°, approach tilt {:.0}°, first unreachable {:?}; pre-grasp {}, grasp {}",
+            seq.zone_yaw.to_degrees(),
+            seq.approach_tilt.to_degrees(),
+            seq.first_unreachable,
+            show(tcp(StepKind::PreGrasp)),
+            show(tcp(StepKind::Grasp))
+        );
+    }
     if !rplan.is_feasible() || n_flips == 0 || (n_flips > 1 && !p.two_flips) {
         return failed(format!(
             "reorient found no executable single flip ({}{port_note})",
@@ -257,20 +321,38 @@ pub fn flip_stone(
     };
     let mut notes = Vec::new();
     let mut template = None;
+    let mut planned_rest = None;
     for (k, flip) in rplan.flips.iter().enumerate() {
         let label = if n_flips > 1 {
             format!("flip {} of {n_flips}: ", k + 1)
         } else {
             String::new()
         };
-        match execute_flip(ctx, inv, flip, k, &zone, &mut template, p, rec, timer) {
+        match execute_flip(
+            ctx,
+            inv,
+            flip,
+            k,
+            &zone,
+            &mut template,
+            &mut planned_rest,
+            p,
+            rec,
+            timer,
+        ) {
             Ok(note) => notes.push(note),
-            Err(why) => return failed(format!("{label}{why}")),
+            Err(why) => {
+                return FlipResult {
+                    planned_rest,
+                    ..failed(format!("{label}{why}"))
+                };
+            }
         }
     }
     FlipResult {
         flipped: true,
         note: notes.join("; then "),
+        planned_rest,
     }
 }
 
@@ -279,6 +361,21 @@ struct ZoneScene<'a> {
     scene: &'a [Point3<f64>],
     ground: Plane,
 }
+
+/// How far the cabin turns to either side of the stone for the zone's side views
+/// ([`FlipParams::zone_side_views`]), degrees.
+const ZONE_SIDE_VIEW: f64 = 35.0;
+
+/// Height above the zone's ground below which [`FlipParams::zone_ground_cut`] drops rescan
+/// points, m.
+pub const ZONE_GROUND_CUT: f64 = 0.05;
+
+/// Most turn from the expected pose of a single-start zone fit that
+/// [`FlipParams::zone_prior_first`] takes, degrees.
+pub const ZONE_PRIOR_TURN: f64 = 30.0;
+
+/// How far [`FlipParams::zone_clear_lift`] raises the TCP before the rescan, m.
+pub const ZONE_CLEAR_LIFT: f64 = 1.0;
 
 /// Most rotation (about any axis) by which a stone may rest off the planned pose after
 /// the first of two flips for the second flip's plan still to be executed, rad. A yaw about
@@ -290,7 +387,8 @@ const SECOND_FLIP_TILT: f64 = 0.17;
 /// pose and a re-localisation; then the reorientation grasp, lift, rotate, place, release,
 /// settle and re-localisation (`inv.t_map_model` updated). `template`: the zone pick's
 /// grasp, whose parameters the reorientation grasp takes (set by the first zone pick).
-/// Returns a note, or why it failed.
+/// `planned_rest`: set to the planned rest pose once the stone is released. Returns a note,
+/// or why it failed.
 #[allow(clippy::too_many_arguments)]
 fn execute_flip(
     ctx: &mut Ctx<'_>,
@@ -299,6 +397,7 @@ fn execute_flip(
     k: usize,
     zone: &ZoneScene<'_>,
     template: &mut Option<grasp2jaw::RankedGrasp>,
+    planned_rest: &mut Option<Isometry3<f64>>,
     p: &FlipParams,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
@@ -308,9 +407,25 @@ fn execute_flip(
     let ground_z = zone.ground.offset / zone.ground.normal.z.max(0.1);
     let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
         let c = Point3::from(guess.translation.vector);
-        let scan = timer
+        let mut scan = timer
             .time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))
             .ok()?;
+        if p.zone_side_views {
+            let y0 = ctx.robot.yaw_of(&c);
+            let side = ZONE_SIDE_VIEW.to_radians();
+            let yaws: Vec<f64> = [-side, side]
+                .iter()
+                .flat_map(|s| (-2..=2).map(move |k| y0 + s + k as f64 * 2.5f64.to_radians()))
+                .collect();
+            if let Ok(more) = timer.time("rescan", || {
+                ctx.robot.swing(ctx.world, &yaws, Some((c, 1.5)))
+            }) {
+                scan.extend(crop_sphere(&more, &c, 1.5));
+            }
+        }
+        if p.zone_ground_cut {
+            scan.retain(|q| q.z > ground_z + ZONE_GROUND_CUT);
+        }
         if !p.zone_multistart {
             return ctx.robot.relocalize(&samples, &scan, guess).map(|r| r.0);
         }
@@ -322,8 +437,17 @@ fn execute_flip(
                 .iter()
                 .map(|q| (t * q).z)
                 .fold(f64::INFINITY, f64::min);
-            low > ground_z - 0.1 && (t.translation.vector - guess.translation.vector).norm() < 1.0
+            let deepest = if p.zone_ground_cut { 0.05 } else { 0.1 };
+            low > ground_z - deepest
+                && (t.translation.vector - guess.translation.vector).norm() < 1.0
         };
+        if p.zone_prior_first
+            && let Some((t, _)) = ctx.robot.relocalize(&samples, &scan, guess)
+            && accept(&t)
+            && t.rotation.angle_to(&guess.rotation) < ZONE_PRIOR_TURN.to_radians()
+        {
+            return Some(t);
+        }
         ctx.robot
             .relocalize_multistart(&samples, &scan, guess, accept)
             .map(|r| r.0)
@@ -498,7 +622,19 @@ fn execute_flip(
         let _ = ctx.plan_and_move(&[t_release, tcp(r)], true);
     }
     settle_traced(&mut ctx.world.site, "flipped");
+    if p.zone_clear_lift
+        && let Ok(here) = ctx.robot.rig.tcp_pose()
+    {
+        let up = Translation3::new(0.0, 0.0, ZONE_CLEAR_LIFT) * here;
+        let lifted = ctx.plan_and_move(&[here, up], true);
+        if let Err(e) = lifted
+            && mission_sim::field::trace_enabled()
+        {
+            eprintln!("[trace] flip: raise before the rescan failed: {e}");
+        }
+    }
     let planned = delta * seq.t_world_final;
+    *planned_rest = Some(planned);
     let Some(t_final) = relocate(ctx, &planned, timer) else {
         inv.t_map_model = planned;
         return Err(format!(

@@ -676,6 +676,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         zone_place: cfg.flip_zone_place,
         two_flips: cfg.flip_two_flips,
         zone_multistart: cfg.flip_zone_multistart,
+        zone_yaw_search: cfg.flip_zone_yaw_search,
+        zone_side_views: cfg.flip_zone_side_views,
+        zone_ground_cut: cfg.flip_zone_ground_cut,
+        zone_prior_first: cfg.flip_zone_prior_first,
+        zone_clear_lift: cfg.flip_zone_clear_lift,
     });
     let mut k_build = 0;
     // per inventory id: what the build loop remembers of the stone's failed tries

@@ -1,0 +1,375 @@
+//! The flip path alone: one generated stone (the wall mission's generator and mass range)
+//! lies on the site's ground beside the flipping zone, HEAP maps the site, and the stone is
+//! to be placed on the wall's ground line turned by 90°, 135° or 180° about a horizontal axis —
+//! a target at which grasp2jaw finds placement grasps but every one collides at the pick
+//! (`AllCollideAtPick`, the mission's flip condition). [`wall_mission::flip::flip_stone`]
+//! then plans and executes the reorientation in mission-sim's physics.
+//!
+//! Per trial it prints: whether a flip was needed and planned, whether it was executed,
+//! the angle between the stone's true rest pose and the flip's planned rest pose, and
+//! whether a placement grasp is then free at the pick (grasp2jaw asked again with the
+//! robot's re-localised pose). The robot's side is given the stone's true mesh and pose
+//! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
+//!
+//! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
+//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--tol-deg 20]`
+
+use std::time::Instant;
+
+use grasp2jaw::{ObjectModel, PlanRequest, Plane, SiteInputs};
+use mission_sim::field::{Ctx, DENSITY, sample_surface, setup_heap};
+use mission_sim::progress::Progress;
+use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
+use mission_sim::stones::{StoneParams, generate};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use wall_mission::flip::{FlipParams, flip_stone};
+use wall_mission::{InventoryStone, WallMissionConfig};
+
+struct Args {
+    seeds: Vec<u64>,
+    stones: usize,
+    tol_deg: f64,
+    flip: FlipParams,
+}
+
+fn parse() -> Result<Args, String> {
+    let cfg = WallMissionConfig::default();
+    let mut a = Args {
+        seeds: vec![4, 5],
+        stones: 6,
+        tol_deg: 20.0,
+        flip: FlipParams {
+            zone: cfg.flip_zone,
+            desired_grasps: 8,
+            seed: 0,
+            grasp_port: cfg.flip_grasp_port,
+            generator_calls: 6,
+            zone_place: cfg.flip_zone_place,
+            two_flips: cfg.flip_two_flips,
+            zone_multistart: cfg.flip_zone_multistart,
+            zone_yaw_search: cfg.flip_zone_yaw_search,
+            zone_side_views: cfg.flip_zone_side_views,
+            zone_ground_cut: cfg.flip_zone_ground_cut,
+            zone_prior_first: cfg.flip_zone_prior_first,
+            zone_clear_lift: cfg.flip_zone_clear_lift,
+        },
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let mut val = || it.next().ok_or(format!("{k} needs a value"));
+        match k.as_str() {
+            "--seeds" => {
+                a.seeds = val()?
+                    .split(',')
+                    .map(|s| s.trim().parse().map_err(|e| format!("--seeds: {e}")))
+                    .collect::<Result<_, _>>()?
+            }
+            "--stones" => a.stones = val()?.parse().map_err(|e| format!("--stones: {e}"))?,
+            "--tol-deg" => a.tol_deg = val()?.parse().map_err(|e| format!("--tol-deg: {e}"))?,
+            "--zone-place" => a.flip.zone_place = true,
+            "--no-zone-place" => a.flip.zone_place = false,
+            "--no-two-flips" => a.flip.two_flips = false,
+            "--no-zone-multistart" => a.flip.zone_multistart = false,
+            "--no-grasp-port" => a.flip.grasp_port = false,
+            "--zone-yaw-search" => a.flip.zone_yaw_search = true,
+            "--no-zone-yaw-search" => a.flip.zone_yaw_search = false,
+            "--zone-side-views" => a.flip.zone_side_views = true,
+            "--no-zone-side-views" => a.flip.zone_side_views = false,
+            "--zone-ground-cut" => a.flip.zone_ground_cut = true,
+            "--no-zone-ground-cut" => a.flip.zone_ground_cut = false,
+            "--zone-prior-first" => a.flip.zone_prior_first = true,
+            "--no-zone-prior-first" => a.flip.zone_prior_first = false,
+            "--zone-clear-lift" => a.flip.zone_clear_lift = true,
+            "--no-zone-clear-lift" => a.flip.zone_clear_lift = false,
+            other => return Err(format!("unknown option {other}")),
+        }
+    }
+    Ok(a)
+}
+
+/// One trial's outcome.
+#[derive(Default)]
+struct Outcome {
+    needed: bool,
+    flipped: bool,
+    rest_deg: Option<f64>,
+    free_after: bool,
+    note: String,
+}
+
+fn placement_plan(
+    inv: &InventoryStone,
+    t_pick: &Isometry3<f64>,
+    t_target: &Isometry3<f64>,
+    map_pick: &[Point3<f64>],
+    robot: &mission_sim::field::Robot,
+    ground: Plane,
+) -> grasp2jaw::GraspPlan {
+    let pick = SiteInputs {
+        map: map_pick,
+        models: &[],
+        ground: Some(ground),
+        t_map_object: *t_pick,
+    };
+    let place = SiteInputs {
+        map: &[],
+        models: &[],
+        ground: Some(ground),
+        t_map_object: *t_target,
+    };
+    match grasp2jaw::plan_grasps(
+        &robot.gripper,
+        &robot.grasp_params,
+        &PlanRequest {
+            object: &inv.object,
+            pick,
+            place,
+        },
+    ) {
+        Ok(p) => p,
+        Err(_) => grasp2jaw::GraspPlan {
+            grasps: Vec::new(),
+            no_grasp: None,
+            placement_direction: Vector3::z(),
+            stats: Default::default(),
+            timings: Default::default(),
+        },
+    }
+}
+
+fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
+    let cfg = WallMissionConfig::default();
+    let mut site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 22.0,
+            size_y: 22.0,
+            cell: 0.25,
+            amplitude: 0.03,
+            wavelength: 3.0,
+            roughness: 0.005,
+            seed,
+        },
+        decomposition: cfg.decomposition,
+        ..Default::default()
+    })
+    .map_err(|e| e.to_string())?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(k as u64));
+    let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
+    let stone = generate(
+        &StoneParams {
+            mass_kg: mass,
+            ..Default::default()
+        },
+        seed.wrapping_mul(7919).wrapping_add(k as u64),
+    )
+    .map_err(|e| e.to_string())?;
+    // beside the zone, on the stock field's ring (r 5.6 m, 20° further round than the zone)
+    let [zx, zy] = cfg.flip_zone;
+    let bearing = zy.atan2(zx) + 20f64.to_radians();
+    let (x, y) = (5.6 * bearing.cos(), 5.6 * bearing.sin());
+    let yaw = rng.random_range(-3.1..3.1);
+    site.lay_stone("s00", &stone, x, y, yaw)
+        .map_err(|e| e.to_string())?;
+    site.settle_still(&StillParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    let (mut world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        seed,
+    )
+    .map_err(|e| e.to_string())?;
+    robot.pick_rules = cfg.pick_rules.clone();
+    robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
+        check_arm: cfg.park_arm_check,
+        boom_raise: if cfg.park_boom_first { 0.3 } else { 0.0 },
+        ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
+    });
+    let (map, _, _) = robot
+        .swing_map(&mut world, cfg.swing_step)
+        .map_err(|e| e.to_string())?;
+    robot.map = map;
+    // the robot's model: the true mesh about its CoM, at the true pose
+    let com = stone.mass.com.coords;
+    let mut mesh = stone.mesh.clone();
+    mesh.map_vertices(|p| p - com);
+    let t_true = |world: &mission_sim::field::World| {
+        world
+            .site
+            .stone_pose(StoneId(0))
+            .map(|t| t * Translation3::from(com))
+    };
+    let t0 = t_true(&world).map_err(|e| e.to_string())?;
+    let samples = sample_surface(&mesh, 0.04);
+    let planner_mesh =
+        drystone_planner::mesh::StoneMesh::new(mesh.vertices.clone(), mesh.triangles.clone())
+            .map_err(|e| e.to_string())?;
+    let wall_stone = drystone_planner::wall::WallStone::new("s00", &planner_mesh, DENSITY)
+        .map_err(|e| e.to_string())?;
+    let object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, seed)
+        .map_err(|e| e.to_string())?;
+    let mut inv = InventoryStone {
+        id: 0,
+        mesh,
+        t_map_model: t0,
+        mass: stone.mass.mass,
+        samples,
+        wall_stone,
+        object,
+        record: 0,
+        truth_stone_model: None,
+        measured: Vec::new(),
+        gripper_boxes_model: Vec::new(),
+    };
+    let ground = Plane::new(Vector3::z(), Point3::origin()).map_err(|e| e.to_string())?;
+    // the target: on the wall's ground line at (0.4 k - 1, 4.6), turned about a horizontal
+    // axis; the first turn that needs a flip is used
+    let c0 = Point3::from(t0.translation.vector);
+    let map_pick = mission_sim::sensors::crop_sphere(&robot.map, &c0, 3.0);
+    let axis_yaw = rng.random_range(0.0..std::f64::consts::PI);
+    let mut chosen = None;
+    let mut tried = Vec::new();
+    // turns about 4 horizontal axes (45° apart, from a random one) by π, ±π/2, 3π/4
+    let turns: Vec<(f64, f64)> = [
+        std::f64::consts::PI,
+        std::f64::consts::FRAC_PI_2,
+        -std::f64::consts::FRAC_PI_2,
+        3.0 * std::f64::consts::FRAC_PI_4,
+    ]
+    .iter()
+    .flat_map(|&ang| (0..4).map(move |j| (j as f64 * std::f64::consts::FRAC_PI_4, ang)))
+    .collect();
+    for (ax_off, ang) in turns {
+        let ax = Vector3::new((axis_yaw + ax_off).cos(), (axis_yaw + ax_off).sin(), 0.0);
+        let r =
+            UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(ax), ang) * t0.rotation;
+        let low = inv
+            .samples
+            .iter()
+            .map(|q| (r * q).z)
+            .fold(f64::INFINITY, f64::min);
+        let t_target = Isometry3::from_parts(
+            Translation3::new(0.4 * (k % 6) as f64 - 1.0, 4.6, 0.01 - low),
+            r,
+        );
+        let plan = placement_plan(&inv, &t0, &t_target, &map_pick, &robot, ground);
+        if plan.grasps.is_empty()
+            && plan.no_grasp == Some(grasp2jaw::NoGraspReason::AllCollideAtPick)
+        {
+            chosen = Some(t_target);
+            break;
+        }
+        tried.push(format!("{}: {:?}", plan.grasps.len(), plan.no_grasp));
+    }
+    let Some(t_target) = chosen else {
+        return Ok(Outcome {
+            note: format!(
+                "no target turn needs a flip (grasps per turn: {})",
+                tried.join(", ")
+            ),
+            ..Outcome::default()
+        });
+    };
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let mut rec = StoneRecord::default();
+    let mut timer = StageTimer::default();
+    let fp = FlipParams { seed, ..a.flip };
+    let r = flip_stone(
+        &mut ctx,
+        &mut inv,
+        &t_target,
+        &[],
+        &[],
+        ground,
+        &fp,
+        &mut rec,
+        &mut timer,
+    );
+    let mut out = Outcome {
+        needed: true,
+        flipped: r.flipped,
+        note: r.note,
+        ..Outcome::default()
+    };
+    let t_now = t_true(ctx.world).map_err(|e| e.to_string())?;
+    if let Some(planned) = r.planned_rest {
+        out.rest_deg = Some(
+            (planned.rotation.inverse() * t_now.rotation)
+                .angle()
+                .to_degrees(),
+        );
+    }
+    if r.flipped {
+        let c = Point3::from(inv.t_map_model.translation.vector);
+        let map_pick = mission_sim::sensors::crop_sphere(&ctx.robot.map, &c, 3.0);
+        let plan = placement_plan(
+            &inv,
+            &inv.t_map_model,
+            &t_target,
+            &map_pick,
+            ctx.robot,
+            ground,
+        );
+        out.free_after = !plan.grasps.is_empty();
+        if !out.free_after {
+            out.note += &format!("; after the flip: {:?}", plan.no_grasp);
+        }
+    }
+    Ok(out)
+}
+
+fn main() {
+    let a = match parse() {
+        Ok(a) => a,
+        Err(e) => {
+            eprintln!("flip_harness: {e}");
+            std::process::exit(2);
+        }
+    };
+    let t_all = Instant::now();
+    let (mut n, mut needed, mut flipped, mut within, mut free, mut success) = (0, 0, 0, 0, 0, 0);
+    for &seed in &a.seeds {
+        for k in 0..a.stones {
+            let t = Instant::now();
+            n += 1;
+            match trial(seed, k, &a) {
+                Ok(o) => {
+                    needed += usize::from(o.needed);
+                    flipped += usize::from(o.flipped);
+                    let ok_rest = o.flipped && o.rest_deg.is_some_and(|d| d <= a.tol_deg);
+                    within += usize::from(ok_rest);
+                    free += usize::from(o.flipped && o.free_after);
+                    success += usize::from(ok_rest && o.free_after);
+                    println!(
+                        "seed {seed} stone {k}: needed {} flipped {} rest {} free-after {} ({:.0} s): {}",
+                        o.needed,
+                        o.flipped,
+                        o.rest_deg
+                            .map_or_else(|| "-".into(), |d| format!("{d:.0}°")),
+                        o.free_after,
+                        t.elapsed().as_secs_f64(),
+                        o.note
+                    );
+                }
+                Err(e) => println!("seed {seed} stone {k}: setup failed: {e}"),
+            }
+        }
+    }
+    println!(
+        "trials {n}: flip needed {needed}, flipped {flipped}, rest within {:.0}° {within}, \
+         placement grasp free after {free}; success (flipped, within, free) {success} of {needed}; {:.0} s",
+        a.tol_deg,
+        t_all.elapsed().as_secs_f64(),
+    );
+}
