@@ -475,12 +475,8 @@ impl Robot {
         focus: Option<(Point3<f64>, f64)>,
     ) -> Result<Vec<ScanRays>, SimError> {
         let e = stage_err("scan");
+        self.pose_gripper_body(world)?;
         let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        world
-            .gripper_body
-            .set_pose(&mut world.site, &tcp)
-            .map_err(|x| e(x.to_string()))?;
-        world.site.refresh_queries();
         let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
         let mut per_lidar = Vec::new();
         for (k, pose) in poses.iter().take(2).enumerate() {

@@ -16,6 +16,16 @@ use mission_sim::recover::{
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
+/// A scene with only the gripper: nothing held, no mapped point, the ground at z = 0.
+fn free_scene(gripper: &[Point3<f64>]) -> ParkScene<'_> {
+    ParkScene {
+        gripper_tcp: gripper,
+        held_tcp: &[],
+        obstacles: &[],
+        ground: (Vector3::z(), 0.0),
+    }
+}
+
 /// The wall mission's park pose (gripper down, 4.5 m in front of the cabin, 3 m high).
 fn park_q() -> Vec<f64> {
     let site = support::terrain_site(14.0, 3);
@@ -85,12 +95,7 @@ fn the_park_move_respects_the_joint_limits_and_the_map() {
         ..ParkRecovery::to(q_park)
     };
     let gripper = gripper_points(&world.gripper_body.boxes);
-    let empty = ParkScene {
-        gripper_tcp: &gripper,
-        held_tcp: &[],
-        obstacles: &[],
-        ground: (Vector3::z(), 0.0),
-    };
+    let empty = free_scene(&gripper);
     let q0 = robot.rig.q.clone();
     let m = park_path(&mut robot.rig, &rec, &robot.motion, &empty).expect("park move");
     assert_eq!(robot.rig.q, q0, "planning leaves the joints alone");
@@ -171,12 +176,7 @@ fn a_gripper_inside_the_keep_out_may_leave_it_but_not_enter() {
     let (world, mut robot) = setup_heap(site, &Point3::new(3.15, 0.0, 2.15), 100, 1, 1).unwrap();
     let rec = ParkRecovery::to(q_park);
     let gripper = gripper_points(&world.gripper_body.boxes);
-    let scene = ParkScene {
-        gripper_tcp: &gripper,
-        held_tcp: &[],
-        obstacles: &[],
-        ground: (Vector3::z(), 0.0),
-    };
+    let scene = free_scene(&gripper);
     // a keep-out that reaches past the start (TCP at r 3.15 m) but not to the park pose
     // (r 4.5 m): the start is inside it
     let wide = MotionParams {
@@ -226,12 +226,7 @@ fn the_park_move_checks_the_stick_and_a_held_stone_against_the_map() {
     let site = support::terrain_site(14.0, 3);
     let (world, mut robot) = setup_heap(site, &Point3::new(3.15, 0.0, 2.15), 100, 1, 1).unwrap();
     let gripper = gripper_points(&world.gripper_body.boxes);
-    let empty = ParkScene {
-        gripper_tcp: &gripper,
-        held_tcp: &[],
-        obstacles: &[],
-        ground: (Vector3::z(), 0.0),
-    };
+    let empty = free_scene(&gripper);
     // the checks themselves: the via search (tested below) would find a way around
     let rec = ParkRecovery {
         via_search: false,
@@ -330,12 +325,7 @@ fn boom_first_parks_where_the_straight_line_meets_a_mapped_point() {
     let site = support::terrain_site(14.0, 3);
     let (world, mut robot) = setup_heap(site, &Point3::new(6.5, 0.0, 1.2), 100, 1, 1).unwrap();
     let gripper = gripper_points(&world.gripper_body.boxes);
-    let empty = ParkScene {
-        gripper_tcp: &gripper,
-        held_tcp: &[],
-        obstacles: &[],
-        ground: (Vector3::z(), 0.0),
-    };
+    let empty = free_scene(&gripper);
     // the checks themselves: the via search (tested below) would find a way around
     let rec = ParkRecovery {
         via_search: false,
@@ -417,12 +407,7 @@ fn the_via_search_parks_when_the_straight_line_and_boom_first_are_blocked() {
     let site = support::terrain_site(14.0, 3);
     let (world, mut robot) = setup_heap(site, &Point3::new(6.5, 0.0, 1.2), 100, 1, 1).unwrap();
     let gripper = gripper_points(&world.gripper_body.boxes);
-    let empty = ParkScene {
-        gripper_tcp: &gripper,
-        held_tcp: &[],
-        obstacles: &[],
-        ground: (Vector3::z(), 0.0),
-    };
+    let empty = free_scene(&gripper);
     assert!(ParkRecovery::to(q_park.clone()).via_search, "on by default");
     // the gripper's check only: the points are picked on the gripper's paths (the arm's
     // links sweep other places, which would make the choice of points longer)

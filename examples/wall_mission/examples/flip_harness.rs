@@ -41,21 +41,7 @@ fn parse() -> Result<Args, String> {
         seeds: vec![4, 5],
         stones: 6,
         tol_deg: 20.0,
-        flip: FlipParams {
-            zone: cfg.flip_zone,
-            desired_grasps: 8,
-            seed: 0,
-            grasp_port: cfg.flip_grasp_port,
-            generator_calls: 6,
-            zone_place: cfg.flip_zone_place,
-            two_flips: cfg.flip_two_flips,
-            zone_multistart: cfg.flip_zone_multistart,
-            zone_yaw_search: cfg.flip_zone_yaw_search,
-            zone_side_views: cfg.flip_zone_side_views,
-            zone_ground_cut: cfg.flip_zone_ground_cut,
-            zone_prior_first: cfg.flip_zone_prior_first,
-            zone_clear_lift: cfg.flip_zone_clear_lift,
-        },
+        flip: FlipParams::from_config(&cfg, 0),
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {

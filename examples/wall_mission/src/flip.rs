@@ -70,6 +70,28 @@ pub struct FlipParams {
     pub zone_clear_lift: bool,
 }
 
+impl FlipParams {
+    /// The mission's flip settings from its configuration, with reorient's search seeded
+    /// by `seed` (8 desired grasps, at most 6 generator plans per flip).
+    pub fn from_config(cfg: &crate::WallMissionConfig, seed: u64) -> Self {
+        FlipParams {
+            zone: cfg.flip_zone,
+            desired_grasps: 8,
+            seed,
+            grasp_port: cfg.flip_grasp_port,
+            generator_calls: 6,
+            zone_place: cfg.flip_zone_place,
+            two_flips: cfg.flip_two_flips,
+            zone_multistart: cfg.flip_zone_multistart,
+            zone_yaw_search: cfg.flip_zone_yaw_search,
+            zone_side_views: cfg.flip_zone_side_views,
+            zone_ground_cut: cfg.flip_zone_ground_cut,
+            zone_prior_first: cfg.flip_zone_prior_first,
+            zone_clear_lift: cfg.flip_zone_clear_lift,
+        }
+    }
+}
+
 /// What a flip attempt did.
 pub struct FlipResult {
     /// The stone was flipped and re-localised (`inv.t_map_model` updated).

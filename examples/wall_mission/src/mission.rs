@@ -667,21 +667,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         align_calls: 0,
         align_seconds: 0.0,
     };
-    let flip_params = cfg.reorient.then_some(flip::FlipParams {
-        zone: cfg.flip_zone,
-        desired_grasps: 8,
-        seed: cfg.seed,
-        grasp_port: cfg.flip_grasp_port,
-        generator_calls: 6,
-        zone_place: cfg.flip_zone_place,
-        two_flips: cfg.flip_two_flips,
-        zone_multistart: cfg.flip_zone_multistart,
-        zone_yaw_search: cfg.flip_zone_yaw_search,
-        zone_side_views: cfg.flip_zone_side_views,
-        zone_ground_cut: cfg.flip_zone_ground_cut,
-        zone_prior_first: cfg.flip_zone_prior_first,
-        zone_clear_lift: cfg.flip_zone_clear_lift,
-    });
+    let flip_params = cfg
+        .reorient
+        .then(|| flip::FlipParams::from_config(cfg, cfg.seed));
     let mut k_build = 0;
     // per inventory id: what the build loop remembers of the stone's failed tries
     let mut tries: HashMap<u64, Tries> = HashMap::new();

@@ -4,6 +4,8 @@
 //! at the believed pose must not confirm it, the wider rescan must find it where it lies,
 //! and the ground re-measured from the rescan must show it.
 
+mod support;
+
 use drystone_planner::wall::ElevationMap;
 use mission_sim::adapters::IcpAlign;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -14,25 +16,8 @@ use wall_mission::{
 
 const H: [f64; 3] = [0.4, 0.25, 0.15];
 
-/// Points on the block's faces (model frame, centred), every `step`.
 fn block_surface(step: f64) -> Vec<Point3<f64>> {
-    let mut out = Vec::new();
-    let n = |e: f64| (2.0 * e / step).ceil() as i64;
-    for ax in 0..3 {
-        let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
-        for s in [-1.0, 1.0] {
-            for i in 0..=n(H[u]) {
-                for j in 0..=n(H[v]) {
-                    let mut p = [0.0; 3];
-                    p[ax] = s * H[ax];
-                    p[u] = (-H[u] + i as f64 * step).min(H[u]);
-                    p[v] = (-H[v] + j as f64 * step).min(H[v]);
-                    out.push(Point3::new(p[0], p[1], p[2]));
-                }
-            }
-        }
-    }
-    out
+    support::block_surface(H, step)
 }
 
 /// What a LiDAR above and to the -x side sees of the block at `t`: its top and the faces

@@ -4,6 +4,8 @@
 //! rest poses of the block released at that pose in the planner's physics give starts
 //! from which the fit lands on the block where the scan saw it.
 
+mod support;
+
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{ElevationMap, WallConfig, WallStone};
 use mission_sim::adapters::IcpAlign;
@@ -13,25 +15,8 @@ use wall_mission::{DENSITY, rest_poses, select_fit};
 
 const H: [f64; 3] = [0.5, 0.3, 0.2];
 
-/// Points on the block's faces (model frame, centred), every `step`.
 fn block_surface(step: f64) -> Vec<Point3<f64>> {
-    let mut out = Vec::new();
-    let n = |e: f64| (2.0 * e / step).ceil() as i64;
-    for ax in 0..3 {
-        let (u, v) = ((ax + 1) % 3, (ax + 2) % 3);
-        for s in [-1.0, 1.0] {
-            for i in 0..=n(H[u]) {
-                for j in 0..=n(H[v]) {
-                    let mut p = [0.0; 3];
-                    p[ax] = s * H[ax];
-                    p[u] = (-H[u] + i as f64 * step).min(H[u]);
-                    p[v] = (-H[v] + j as f64 * step).min(H[v]);
-                    out.push(Point3::new(p[0], p[1], p[2]));
-                }
-            }
-        }
-    }
-    out
+    support::block_surface(H, step)
 }
 
 /// Rays from `o` towards the block at pose `t` (world): the first hit on it or on the
