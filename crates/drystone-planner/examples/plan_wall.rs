@@ -77,9 +77,9 @@ use std::time::Instant;
 
 use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
-    AsBuilt, CandidateOutcome, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig,
-    WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path, settle_wall,
-    settle_wall_tilted, stage_counts, wall_equilibrium,
+    AsBuilt, CandidateOutcome, CandidateReport, DefaultPorts, ElevationMap, PlacedWallStone,
+    WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path,
+    settle_wall, settle_wall_tilted, stage_counts, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
@@ -453,16 +453,8 @@ fn main() {
         probe_sum = probe_sum.plus(plan.stats.support_probe);
         if diag {
             for c in &plan.candidates {
-                // session 17: "+ps" = a fit that failed the ground-map support test
-                // and went to physics (`physics_support`)
-                let route = format!(
-                    "{:?}{}{}",
-                    c.route,
-                    if c.on_edge { "+edge" } else { "" },
-                    if c.physics_support { "+ps" } else { "" }
-                );
                 *diag_table
-                    .entry((route, outcome_class(&c.outcome, &cfg)))
+                    .entry((route_label(c), outcome_class(&c.outcome, &cfg)))
                     .or_insert(0) += 1;
             }
             *diag_table
@@ -498,14 +490,12 @@ fn main() {
             // session 17: the last call's outcomes by route ("+ps": physics-judged support)
             let mut by_route = std::collections::BTreeMap::new();
             for c in &plan.candidates {
-                let route = format!(
-                    "{:?}{}{}",
-                    c.route,
-                    if c.on_edge { "+edge" } else { "" },
-                    if c.physics_support { "+ps" } else { "" }
-                );
                 *by_route
-                    .entry(format!("{route} {}", outcome_class(&c.outcome, &cfg)))
+                    .entry(format!(
+                        "{} {}",
+                        route_label(c),
+                        outcome_class(&c.outcome, &cfg)
+                    ))
                     .or_insert(0usize) += 1;
             }
             failure = json!({
@@ -947,6 +937,18 @@ fn filled_target_volume(
         }
     }
     vol
+}
+
+/// A candidate's route for the diagnosis tables: "+edge" for an edge seat, "+ps" (session
+/// 17) for a fit that failed the ground-map support test and went to physics
+/// (`physics_support`).
+fn route_label(c: &CandidateReport) -> String {
+    format!(
+        "{:?}{}{}",
+        c.route,
+        if c.on_edge { "+edge" } else { "" },
+        if c.physics_support { "+ps" } else { "" }
+    )
 }
 
 /// The diagnosis class of a candidate outcome: the variant name, `Unsettled` split by

@@ -2144,16 +2144,16 @@ impl Robot {
         let (lo, hi) = crate::sensors::corner_bounds(&corners);
         let centre = nalgebra::center(&lo, &hi);
         let radius = 0.5 * (hi - lo).norm() + SWEPT_GRIPPER_MARGIN;
-        let boxes_at = |t: &Isometry3<f64>| -> Vec<(Isometry3<f64>, [Point3<f64>; 8])> {
-            world.gripper_body.boxes.iter().map(|b| (*t, *b)).collect()
+        let boxes_at = |t: &Isometry3<f64>| {
+            let boxes: Vec<_> = world.gripper_body.boxes.iter().map(|b| (*t, *b)).collect();
+            crate::sensors::BoxSet::new(&boxes)
         };
         let all: Vec<_> = tcps.iter().map(boxes_at).collect();
         Ok(pts
             .iter()
             .filter(|p| {
                 !tcps.iter().zip(&all).any(|(t, boxes)| {
-                    (*p - t * centre).norm() < radius
-                        && remove_inside_boxes(&[**p], boxes, SWEPT_GRIPPER_MARGIN).is_empty()
+                    (*p - t * centre).norm() < radius && boxes.contains(p, SWEPT_GRIPPER_MARGIN)
                 })
             })
             .copied()

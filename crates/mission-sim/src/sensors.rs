@@ -364,38 +364,57 @@ pub fn remove_inside_boxes(
     boxes: &[(Isometry3<f64>, [Point3<f64>; 8])],
     margin: f64,
 ) -> Vec<Point3<f64>> {
-    enum Test {
-        Oriented(OrientedBox),
-        Bounds(Point3<f64>, Point3<f64>),
-    }
-    let frames: Vec<(Isometry3<f64>, Test)> = boxes
-        .iter()
-        .map(|(t, c)| {
-            let test = match OrientedBox::new(c) {
-                Some(b) => Test::Oriented(b),
-                None => {
-                    let (lo, hi) = corner_bounds(c);
-                    Test::Bounds(lo, hi)
-                }
-            };
-            (t.inverse(), test)
-        })
-        .collect();
+    let set = BoxSet::new(boxes);
     points
         .iter()
-        .filter(|p| {
-            !frames.iter().any(|(inv, test)| {
-                let q = inv * *p;
-                match test {
-                    Test::Oriented(b) => b.contains(&q, margin),
-                    Test::Bounds(lo, hi) => {
-                        (0..3).all(|k| q[k] >= lo[k] - margin && q[k] <= hi[k] + margin)
-                    }
-                }
-            })
-        })
+        .filter(|p| !set.contains(p, margin))
         .copied()
         .collect()
+}
+
+/// Boxes prepared once for many point tests (see [`remove_inside_boxes`], which uses it):
+/// each the oriented box its 8 corners span, or their axis-aligned bounds where the corners
+/// form no parallelepiped.
+pub struct BoxSet {
+    frames: Vec<(Isometry3<f64>, BoxTest)>,
+}
+
+enum BoxTest {
+    Oriented(OrientedBox),
+    Bounds(Point3<f64>, Point3<f64>),
+}
+
+impl BoxSet {
+    /// Boxes given as 8 corners in the frame `t_world_box`.
+    pub fn new(boxes: &[(Isometry3<f64>, [Point3<f64>; 8])]) -> Self {
+        let frames = boxes
+            .iter()
+            .map(|(t, c)| {
+                let test = match OrientedBox::new(c) {
+                    Some(b) => BoxTest::Oriented(b),
+                    None => {
+                        let (lo, hi) = corner_bounds(c);
+                        BoxTest::Bounds(lo, hi)
+                    }
+                };
+                (t.inverse(), test)
+            })
+            .collect();
+        BoxSet { frames }
+    }
+
+    /// Whether `p` (world frame) is inside any box grown by `margin`.
+    pub fn contains(&self, p: &Point3<f64>, margin: f64) -> bool {
+        self.frames.iter().any(|(inv, test)| {
+            let q = inv * p;
+            match test {
+                BoxTest::Oriented(b) => b.contains(&q, margin),
+                BoxTest::Bounds(lo, hi) => {
+                    (0..3).all(|k| q[k] >= lo[k] - margin && q[k] <= hi[k] + margin)
+                }
+            }
+        })
+    }
 }
 
 /// Keeps points within `radius` of `centre`.

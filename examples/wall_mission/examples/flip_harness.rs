@@ -172,11 +172,7 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
     )
     .map_err(|e| e.to_string())?;
     robot.pick_rules = cfg.pick_rules.clone();
-    robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
-        check_arm: cfg.park_arm_check,
-        boom_raise: if cfg.park_boom_first { 0.3 } else { 0.0 },
-        ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
-    });
+    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
     let (map, _, _) = robot
         .swing_map(&mut world, cfg.swing_step)
         .map_err(|e| e.to_string())?;

@@ -318,6 +318,18 @@ impl Default for WallMissionConfig {
 }
 
 impl WallMissionConfig {
+    /// The arm's park recovery this configuration asks for (arm check, boom first, via
+    /// search), parking at `q_park`; `None` when `park_recovery` is off.
+    pub fn park_recovery_to(&self, q_park: Vec<f64>) -> Option<mission_sim::recover::ParkRecovery> {
+        self.park_recovery
+            .then(|| mission_sim::recover::ParkRecovery {
+                check_arm: self.park_arm_check,
+                boom_raise: if self.park_boom_first { 0.3 } else { 0.0 },
+                via_search: self.park_via_search,
+                ..mission_sim::recover::ParkRecovery::to(q_park)
+            })
+    }
+
     /// Checks the configuration.
     ///
     /// # Errors

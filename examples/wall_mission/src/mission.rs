@@ -424,12 +424,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     )?;
     robot.pick_rules = cfg.pick_rules.clone();
     if cfg.park_recovery {
-        robot.motion.recovery = Some(mission_sim::recover::ParkRecovery {
-            check_arm: cfg.park_arm_check,
-            boom_raise: if cfg.park_boom_first { 0.3 } else { 0.0 },
-            via_search: cfg.park_via_search,
-            ..mission_sim::recover::ParkRecovery::to(robot.rig.q.clone())
-        });
+        robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
     }
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
