@@ -268,8 +268,7 @@ fn remeasure_moving_stones(
                 ));
             }
             if cfg.remeasure_ground {
-                let models: Vec<Vec<Point3<f64>>> = others.clone();
-                remeasure_terrain(terrain, &scan, &models, &c, 1.6, 0.06);
+                remeasure_terrain(terrain, &scan, &others, &c, 1.6, 0.06);
             }
             changed = true;
         }
