@@ -889,6 +889,8 @@ pub struct WallStone {
     /// Statically stable resting faces of the hull on a plane: outward unit normals,
     /// largest first.
     rest_normals: Vec<Vector3<f64>>,
+    /// A fixed body when placed (see [`WallStone::anchored`]).
+    anchored: bool,
 }
 
 impl std::fmt::Debug for WallStone {
@@ -1036,6 +1038,7 @@ impl WallStone {
             None => PhysStone::new(&hull, mp).map_err(tag)?,
         };
         Ok(Self {
+            anchored: false,
             rest_normals,
             lite,
             lite_samples,
@@ -1086,6 +1089,23 @@ impl WallStone {
     /// Mesh-frame pose for a centre-of-mass-frame pose.
     pub fn mesh_pose(&self, t_world_com: &Isometry3<f64>) -> Isometry3<f64> {
         t_world_com * Isometry3::translation(-self.mass.com.x, -self.mass.com.y, -self.mass.com.z)
+    }
+
+    /// The stone marked as anchored (`true`) or not (session 18): a placed stone
+    /// ([`AsBuilt::placed`]) that is anchored is a fixed body in the planner's
+    /// simulations — candidate settles, the wall-alone baseline, the whole-wall and long
+    /// checks, [`settle_wall`] and `WallConfig::settle_as_built` — so it never moves there
+    /// (the caller trusts its measured pose). Read only for placed stones; a new stone is
+    /// not anchored ([`WallStone::new`]).
+    #[must_use]
+    pub fn anchored(mut self, anchored: bool) -> Self {
+        self.anchored = anchored;
+        self
+    }
+
+    /// Whether the stone is anchored (see [`WallStone::anchored`]).
+    pub fn is_anchored(&self) -> bool {
+        self.anchored
     }
 }
 

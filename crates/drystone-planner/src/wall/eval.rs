@@ -28,7 +28,8 @@ pub struct WallSettle {
     pub max_displacement: f64,
 }
 
-/// Simulates all placed stones (dynamic, convex hulls) on the terrain (fixed triangle
+/// Simulates all placed stones (dynamic, convex hulls; anchored ones fixed, see
+/// [`WallStone::anchored`](crate::wall::WallStone::anchored)) on the terrain (fixed triangle
 /// mesh) for `seconds` with `cfg.dt` and `cfg.friction`, and reports where they end up.
 ///
 /// # Errors
@@ -62,16 +63,13 @@ pub fn settle_wall_tilted(
     let mut start = Vec::new();
     for p in &as_built.placed {
         let t = p.stone.com_pose(&p.t_world_stone);
-        bodies.push(
-            add_stone(
-                &mut world,
-                &p.stone.phys,
-                &t,
-                RigidBodyType::Dynamic,
-                cfg.friction,
-            )
-            .0,
-        );
+        // session 18: an anchored placed stone is a fixed body
+        let ty = if p.stone.is_anchored() {
+            RigidBodyType::Fixed
+        } else {
+            RigidBodyType::Dynamic
+        };
+        bodies.push(add_stone(&mut world, &p.stone.phys, &t, ty, cfg.friction).0);
         start.push(t);
     }
     let steps = (seconds.max(0.0) / cfg.dt).ceil() as usize;

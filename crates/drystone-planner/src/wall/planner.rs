@@ -1180,7 +1180,7 @@ fn settle(
         if d > rc + rp + 1.5 {
             continue;
         }
-        let dynamic = d <= rc + rp + 0.3;
+        let dynamic = d <= rc + rp + 0.3 && !p.stone.anchored;
         let ty = if dynamic {
             RigidBodyType::Dynamic
         } else {
@@ -1842,7 +1842,13 @@ fn run_wall(
     );
     let mut bodies = Vec::with_capacity(stones.len());
     for ((s, _), t) in stones.iter().zip(from) {
-        let (b, _) = add_stone(&mut world, &s.phys, t, RigidBodyType::Dynamic, cfg.friction);
+        // session 18: an anchored placed stone is a fixed body
+        let ty = if s.anchored {
+            RigidBodyType::Fixed
+        } else {
+            RigidBodyType::Dynamic
+        };
+        let (b, _) = add_stone(&mut world, &s.phys, t, ty, cfg.friction);
         // a creeping stone that falls asleep stops creeping; the long check must see it
         if no_sleep && let Some(rb) = world.bodies.get_mut(b) {
             *rb.activation_mut() = rapier3d_f64::prelude::RigidBodyActivation::cannot_sleep();
