@@ -185,6 +185,14 @@ pub struct PickRules {
     /// the wall mission passes surface samples of its model, where the rule is void).
     /// `None` = off.
     pub seen_contact_radius: Option<f64>,
+    /// Tip-contact rule: grasps whose two planned contacts do not both lie within this
+    /// distance (m, along the approach) above the jaw tips at their contact angles
+    /// ([`planned_contact_tip_heights`]) go after the others, in their order. A pad meets the
+    /// stone first where it is widest along the pad; with the contacts planned high on the
+    /// pads, an unseen flank that is wider lower down meets the pads' lower part first, so
+    /// the real contacts move to the tips and the squeeze line leans out of the friction cone.
+    /// Contacts near the tips leave no pad below them. `None` = off.
+    pub tip_contact_depth: Option<f64>,
 }
 
 impl Default for PickRules {
@@ -201,6 +209,7 @@ impl Default for PickRules {
             own_inside: false,
             own_margin: None,
             seen_contact_radius: None,
+            tip_contact_depth: None,
         }
     }
 }
@@ -347,6 +356,32 @@ impl PickRules {
         good
     }
 
+    /// [`PickRules::tip_contact_depth`]: `order` with the grasps whose planned contacts are
+    /// not both within the depth above the jaw tips moved to the end.
+    pub fn tip_contacts<'g>(
+        &self,
+        gripper: &Gripper,
+        order: Vec<&'g RankedGrasp>,
+    ) -> Vec<&'g RankedGrasp> {
+        let Some(depth) = self.tip_contact_depth else {
+            return order;
+        };
+        let n = order.len();
+        let (mut good, bad): (Vec<_>, Vec<_>) = order.into_iter().partition(|g| {
+            planned_contact_tip_heights(gripper, g)
+                .iter()
+                .all(|h| *h <= depth)
+        });
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {n} grasps have both planned contacts within {depth:.2} m of the jaw tips",
+                good.len()
+            );
+        }
+        good.extend(bad);
+        good
+    }
+
     /// [`PickRules::distinct_retry`]: `order` (grasps of the object at `t_pick`) with the
     /// grasps similar to one of `failed` (TCP poses in the object frame) moved to the end.
     pub fn after_failures<'g>(
@@ -392,6 +427,14 @@ impl PickRules {
 pub fn pick_contacts(g: &RankedGrasp) -> [Point3<f64>; 2] {
     let t = g.t_map_tcp_pick * g.t_map_tcp_place.inverse();
     [t * g.contacts_place[0].point, t * g.contacts_place[1].point]
+}
+
+/// How far (m, along the approach axis, TCP `x`) each of the planner's two contacts of `g`
+/// lies above its jaw's tip at the planned contact angle (negative: beyond the tip).
+pub fn planned_contact_tip_heights(gripper: &Gripper, g: &RankedGrasp) -> [f64; 2] {
+    let inv = g.t_map_tcp_place.inverse();
+    let h = |k: usize| (inv * g.contacts_place[k].point).x - gripper.tip_x(g.contact_angles[k]);
+    [h(0), h(1)]
 }
 
 /// Neighbour points a grasp may meet before [`PickRules::neighbour_clearance`] flags it
@@ -1413,10 +1456,13 @@ impl Ctx<'_> {
                 rules.clear_of_neighbours(
                     &self.robot.gripper,
                     rules.seen_contacts(
-                        rules.sensed_squeeze(
+                        rules.tip_contacts(
                             &self.robot.gripper,
-                            rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
-                            &stone_pts,
+                            rules.sensed_squeeze(
+                                &self.robot.gripper,
+                                rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                                &stone_pts,
+                            ),
                         ),
                         &seen,
                     ),
@@ -1506,8 +1552,9 @@ impl Ctx<'_> {
                         .map(|c| self.robot.ground.distance(c))
                         .collect();
                     eprintln!(
-                        "[trace] attempt {}: planned contacts within 0.05 m of a seen sample {seen_at:?}, {above:.2?} m above the ground plane",
-                        rec.grasp_attempts
+                        "[trace] attempt {}: planned contacts within 0.05 m of a seen sample {seen_at:?}, {above:.2?} m above the ground plane, {:.2?} m above the jaw tips",
+                        rec.grasp_attempts,
+                        planned_contact_tip_heights(&self.robot.gripper, g)
                     );
                     eprintln!(
                         "[trace] attempt {}: {}; neighbour points in the mouth {}, push hits {} (margin {m:.2} m, shift {:.2} m); sensed contacts (TCP) {:.2?}, sensed squeeze {}, {} stone points",

@@ -326,3 +326,65 @@ fn grasps_with_unseen_contacts_go_last() {
     let same = off.seen_contacts(order.clone(), &seen_half);
     assert!(same.iter().zip(&order).all(|(a, b)| std::ptr::eq(*a, *b)));
 }
+
+#[test]
+fn grasps_with_contacts_high_on_the_pads_go_last() {
+    use mission_sim::field::{pick_contacts, planned_contact_tip_heights};
+    let (g, grasps, _, _) = sphere_plan(0.5);
+    // the heights above the tips by another route: the contacts moved to the pick, in the
+    // pick TCP frame, against the tip of a jaw at its contact angle
+    let len = g.params().jaw_length;
+    for r in &grasps {
+        let h = planned_contact_tip_heights(&g, r);
+        let pts = pick_contacts(r);
+        for k in 0..2 {
+            let q = r.t_map_tcp_pick.inverse() * pts[k];
+            let want = q.x - g.tip_x(r.contact_angles[k]);
+            assert!((h[k] - want).abs() < 1e-6, "{h:?} vs {want}");
+            // a contact lies on its jaw: between the tip and the palm
+            assert!(h[k] > -0.05 && h[k] < len + 0.05, "{h:?}");
+        }
+    }
+    let worst: Vec<f64> = grasps
+        .iter()
+        .map(|r| {
+            planned_contact_tip_heights(&g, r)
+                .into_iter()
+                .fold(f64::MIN, f64::max)
+        })
+        .collect();
+    let mut sorted = worst.clone();
+    sorted.sort_by(f64::total_cmp);
+    let depth = sorted[sorted.len() / 2];
+    let rules = PickRules {
+        tip_contact_depth: Some(depth),
+        distinct_retry: None,
+        ..PickRules::default()
+    };
+    let order: Vec<&RankedGrasp> = grasps.iter().collect();
+    let next = rules.tip_contacts(&g, order.clone());
+    assert_eq!(next.len(), grasps.len());
+    let pass = |r: &RankedGrasp| {
+        planned_contact_tip_heights(&g, r)
+            .iter()
+            .all(|h| *h <= depth)
+    };
+    let n_pass = grasps.iter().filter(|r| pass(r)).count();
+    assert!(
+        n_pass > 0 && n_pass < grasps.len(),
+        "{n_pass} of {}",
+        grasps.len()
+    );
+    assert!(next[..n_pass].iter().all(|r| pass(r)));
+    assert!(next[n_pass..].iter().all(|r| !pass(r)));
+    // stable: the passing grasps keep the planner's order
+    let ranks: Vec<usize> = next[..n_pass].iter().map(|r| r.rank).collect();
+    assert!(ranks.windows(2).all(|w| w[0] < w[1]), "{ranks:?}");
+    // off: the planner's order
+    let off = PickRules {
+        distinct_retry: None,
+        ..PickRules::default()
+    };
+    let same = off.tip_contacts(&g, order.clone());
+    assert!(same.iter().zip(&order).all(|(a, b)| std::ptr::eq(*a, *b)));
+}

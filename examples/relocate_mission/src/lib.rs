@@ -135,7 +135,8 @@ pub struct RelocateConfig {
     pub prior_gate: Option<f64>,
     /// The pick loop's rules on top of the grasp planner's ranking
     /// ([`mission_sim::field::PickRules`]; default: its default, `distinct_retry` on, plus
-    /// `neighbour_clearance` 0.1 m since session 16).
+    /// `neighbour_clearance` 0.1 m since session 16 and `tip_contact_depth` 0.15 m since
+    /// session 18).
     pub pick_rules: mission_sim::field::PickRules,
     /// With [`RelocateConfig::rebuild_cloud`]: the rescan's points are merged into the
     /// cloud only after a fit that explains at least this fraction of the object's part of
@@ -178,6 +179,8 @@ impl Default for RelocateConfig {
             prior_gate: Some(0.15),
             pick_rules: mission_sim::field::PickRules {
                 neighbour_clearance: Some(0.1),
+                // session 18, dev seeds 4–6 (README)
+                tip_contact_depth: Some(0.15),
                 ..mission_sim::field::PickRules::default()
             },
             park_recovery: true,
@@ -257,6 +260,11 @@ impl RelocateConfig {
             && !(r.is_finite() && r > 0.0)
         {
             return bad(format!("seen contact radius must be > 0 m, got {r}"));
+        }
+        if let Some(d) = self.pick_rules.tip_contact_depth
+            && !d.is_finite()
+        {
+            return bad(format!("tip contact depth must be finite, got {d}"));
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
             return bad("terrain_amplitude must be finite and >= 0".into());

@@ -20,7 +20,8 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release] [--no-rebuild-cloud] \
 [--first-look] [--stick-look|--no-stick-look] [--prior-gate M] \
 [--no-prior-gate] [--neighbour-clearance M] [--no-neighbour-rule] [--sensed-squeeze-margin DEG] [--edge-squeeze-margin DEG] \
-[--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--grasp-footprint F] \
+[--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--tip-contacts M|--no-tip-contacts] \
+[--grasp-footprint F] \
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F]";
 
@@ -77,6 +78,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-distinct-retry" => cfg.pick_rules.distinct_retry = None,
             "--seen-contacts" => cfg.pick_rules.seen_contact_radius = Some(cli.value()?),
             "--no-seen-contacts" => cfg.pick_rules.seen_contact_radius = None,
+            "--tip-contacts" => cfg.pick_rules.tip_contact_depth = Some(cli.value()?),
+            "--no-tip-contacts" => cfg.pick_rules.tip_contact_depth = None,
             "--grasp-footprint" => cfg.grasp_footprint = cli.value()?,
             "--rebuild-min-explained" => {
                 let f: f64 = cli.value()?;
