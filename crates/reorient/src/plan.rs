@@ -52,6 +52,14 @@ pub struct ReorientConfig {
     /// [`PlanFailure::NoFlipNeeded`] as before. [`ReorientPlan::no_flip_needed_first`] records
     /// it either way.
     pub force_flip: bool,
+    /// (session 18) Two-flip fallback: before the seeded random via poses, try the model's
+    /// stable hull faces ([`crate::rest_poses`]) as via poses, ordered by the larger of the
+    /// two flip angles (initial → via, via → intermediate), up to `two_flip_via_poses` of
+    /// them. Splitting a large flip into two of about half the angle keeps the middle-plane
+    /// approach steeper (its tilt below the horizontal is about (π − flip angle) / 2), which
+    /// a machine that reaches the zone only with a steep tool can execute. `false`
+    /// (default): the random via poses only (sessions 6–17).
+    pub two_flip_rest_faces: bool,
 }
 
 impl Default for ReorientConfig {
@@ -64,6 +72,7 @@ impl Default for ReorientConfig {
             alternative_intermediate_poses: 3,
             post_landing_shift: 0.003,
             force_flip: false,
+            two_flip_rest_faces: false,
         }
     }
 }
@@ -516,8 +525,24 @@ fn plan_impl(
     // two-flip fallback through a settled via pose
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.intermediate.seed ^ 0x7f1f_0b5e);
     let h = cfg.flip.ground_height;
+    let mut via_rotations = Vec::new();
+    if cfg.two_flip_rest_faces {
+        let up1 = t1.rotation.inverse() * Vector3::z();
+        let mut faces: Vec<(f64, UnitQuaternion<f64>)> = crate::restpose::rest_poses(model)?
+            .iter()
+            .filter_map(|f| {
+                let up = -f.normal.into_inner();
+                let (a, b) = (up.angle(&up0.into_inner()), up.angle(&up1));
+                (a.min(b) >= cfg.regrasp.min_flip_angle).then_some((a.max(b), f.rotation))
+            })
+            .collect();
+        faces.sort_by(|x, y| x.0.total_cmp(&y.0));
+        via_rotations.extend(faces.iter().take(cfg.two_flip_via_poses).map(|f| f.1));
+    }
     for _ in 0..cfg.two_flip_via_poses {
-        let r = random_rotation(&mut rng);
+        via_rotations.push(random_rotation(&mut rng));
+    }
+    for r in via_rotations {
         let r_iso = Isometry3::from_parts(nalgebra::Translation3::identity(), r);
         let c = r_iso * model.com();
         let start = Isometry3::from_parts(
