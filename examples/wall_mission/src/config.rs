@@ -230,6 +230,11 @@ pub struct WallMissionConfig {
     /// belief turned by its principal box's rotations), the fit the scan supports best
     /// (`place::inhand_fit`). Off = ICP from the belief only (sessions 1–16).
     pub inhand_multistart: bool,
+    /// (session 18) Refine the held stone's pose in the jaws on a spin scan in front of the
+    /// cabin (`place::inhand_spin_fit`) instead of the lift-pose scan.
+    pub inhand_spin: bool,
+    /// (session 18) Least support of the in-hand spin fit; below it the belief is kept.
+    pub inhand_spin_support: f64,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -311,6 +316,8 @@ impl Default for WallMissionConfig {
             remeasure_moving: true,
             time_budget_s: Some(870.0),
             inhand_multistart: false,
+            inhand_spin: false,
+            inhand_spin_support: 0.5,
             moving_to_ground: false,
             quiet: false,
         }
@@ -318,6 +325,15 @@ impl Default for WallMissionConfig {
 }
 
 impl WallMissionConfig {
+    /// (session 18) How the build phase refines the held stone's pose in the jaws.
+    pub fn inhand_params(&self) -> crate::place::InHandParams {
+        crate::place::InHandParams {
+            multistart: self.inhand_multistart,
+            spin: self.inhand_spin,
+            min_support: self.inhand_spin_support,
+        }
+    }
+
     /// The arm's park recovery this configuration asks for (arm check, boom first, via
     /// search), parking at `q_park`; `None` when `park_recovery` is off.
     pub fn park_recovery_to(&self, q_park: Vec<f64>) -> Option<mission_sim::recover::ParkRecovery> {

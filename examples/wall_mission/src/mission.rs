@@ -1005,7 +1005,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             cfg.place_until_touch,
             (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
             confirm.as_ref(),
-            cfg.inhand_multistart,
+            &cfg.inhand_params(),
             &mut evidence,
             &mut rec,
             &mut stimer,

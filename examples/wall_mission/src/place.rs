@@ -58,6 +58,19 @@ pub struct ConfirmParams {
     pub refind_radius: f64,
 }
 
+/// (session 18) How the held stone's pose in the jaws is refined before the transfer.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct InHandParams {
+    /// ICP of the lift-pose scan from 24 starts ([`inhand_fit`]); off = from the belief.
+    pub multistart: bool,
+    /// A spin scan in front of the cabin (the inventory phase's, `spin_scan`) fitted in
+    /// the TCP frame from 24 starts ([`inhand_spin_fit`]) instead of the lift-pose scan.
+    pub spin: bool,
+    /// Least support (fraction of model samples with a spin-scan point within 4 cm) for
+    /// the spin fit to be used; below it the belief is kept.
+    pub min_support: f64,
+}
+
 /// What the rescan of one placement showed (session 17): the evidence at the believed
 /// pose, and of the search when it ran.
 #[derive(Debug, Clone, Default)]
@@ -89,7 +102,7 @@ pub(crate) fn place_stone(
     until_touch: bool,
     rest_starts: Option<(&ElevationMap, &WallConfig)>,
     confirm: Option<&ConfirmParams>,
-    inhand_multistart: bool,
+    inhand: &InHandParams,
     evidence: &mut PlaceEvidence,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
@@ -195,22 +208,48 @@ pub(crate) fn place_stone(
     if let Some(tt) = truth_tcp_model {
         diag.in_hand_before = Some(pose_err(&t_tcp_model, &tt));
     }
-    let guess = t_lift * t_tcp_model;
-    let c = Point3::from(guess.translation.vector);
-    let scan = timer.time("in_hand_refine", || {
-        ctx.robot.cabin_scan(ctx.world, Some((c, 1.4)))
-    })?;
-    let scan = crop_sphere(&scan, &c, 1.4);
-    // gripper points are already filtered; keep what is above the ground
-    let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
-    let fit = if inhand_multistart {
-        inhand_fit(&ctx.robot.icp, &inv.samples, &scan, &guess)
-    } else {
-        ctx.robot.relocalize(&inv.samples, &scan, &guess)
-    };
-    if let Some((t, _)) = fit {
-        t_tcp_model = t_lift.inverse() * t;
+    // (session 18) a spin scan in front of the cabin, clear of the ground and the stock
+    // field, fitted in the TCP frame (`inhand.spin`); a fit below `inhand.min_support`
+    // keeps the belief. Without it, or when the spin scan cannot be made, the scan where
+    // the TCP is (the lift pose) is fitted.
+    let mut spun = false;
+    if inhand.spin {
+        progress.show("build", 0, "in-hand spin scan");
+        if let Ok((cloud, _)) = timer.time("in_hand_spin", || crate::inventory::spin_scan(&mut ctx))
+        {
+            spun = true;
+            let f = inhand_spin_fit(&ctx.robot.icp, &inv.samples, &cloud, &t_tcp_model);
+            diag.spin = Some(f.map(|(_, _, sup)| sup));
+            if let Some((t, _, _)) = f.filter(|(_, _, sup)| *sup >= inhand.min_support) {
+                t_tcp_model = t;
+            }
+        }
     }
+    if !spun && ctx.world.carried.is_some() {
+        let t_now = ctx.robot.rig.tcp_pose().unwrap_or(t_lift);
+        let guess = t_now * t_tcp_model;
+        let c = Point3::from(guess.translation.vector);
+        let scan = timer.time("in_hand_refine", || {
+            ctx.robot.cabin_scan(ctx.world, Some((c, 1.4)))
+        })?;
+        let scan = crop_sphere(&scan, &c, 1.4);
+        // gripper points are already filtered; keep what is above the ground
+        let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
+        let fit = if inhand.multistart {
+            inhand_fit(&ctx.robot.icp, &inv.samples, &scan, &guess)
+        } else {
+            ctx.robot.relocalize(&inv.samples, &scan, &guess)
+        };
+        if let Some((t, _)) = fit {
+            t_tcp_model = t_now.inverse() * t;
+        }
+    }
+    // the truth after the refinement (the stone may have moved in the jaws meanwhile)
+    let truth_tcp_model = ctx
+        .world
+        .carried
+        .zip(inv.truth_stone_model)
+        .map(|((_, t), m)| t * m);
     if let Some(tt) = truth_tcp_model {
         diag.in_hand_after = Some(pose_err(&t_tcp_model, &tt));
     }
@@ -286,6 +325,16 @@ pub(crate) fn place_stone(
         .map_or(*t_target, |h| h * t_tcp_model);
     if trace && let (Some(id), Some(b), Some(m)) = (true_id, before, inv.truth_stone_model) {
         let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
+        let (p, q) = (
+            t_release_model.translation.vector,
+            (b * m).translation.vector,
+        );
+        diag.parts = Some([
+            p - t_target.translation.vector,
+            q - p,
+            Vector3::zeros(),
+            Vector3::zeros(),
+        ]);
         // where the robot believes the stone is at release vs where it is
         diag.release_vs_plan = Some(pose_err(&(b * m), t_target));
         diag.believed_release_vs_plan = Some(pose_err(&(here * t_tcp_model), t_target));
@@ -381,6 +430,10 @@ pub(crate) fn place_stone(
             && let Ok(a) = ctx.world.site.stone_pose(id)
         {
             diag.icp_vs_truth = Some(pose_err(&refined, &(a * m)));
+            if let (Some(parts), Some(b)) = (diag.parts.as_mut(), before) {
+                parts[2] = (a * m).translation.vector - (b * m).translation.vector;
+                parts[3] = refined.translation.vector - (a * m).translation.vector;
+            }
             if let (Some((terrain, _)), Some(st)) = (rest_starts, ctx.world.site.stones().get(id.0))
             {
                 let v: Vec<Point3<f64>> = st.mesh.vertices.iter().map(|p| a * p).collect();
@@ -388,6 +441,24 @@ pub(crate) fn place_stone(
             }
         }
         eprintln!("[trace] place-diag inv{}: {}", inv.id, diag.line());
+        if let Some(p) = diag.parts {
+            let v =
+                |x: &Vector3<f64>| format!("{:.3} [{:.3} {:.3} {:.3}]", x.norm(), x.x, x.y, x.z);
+            eprintln!(
+                "[trace] place-parts inv{}: deviation {}; stroke stop {}; in-hand at goal {}; release motion {}; ICP {}; in-hand spin {}",
+                inv.id,
+                v(&(p[0] + p[1] + p[2] + p[3])),
+                v(&p[0]),
+                v(&p[1]),
+                v(&p[2]),
+                v(&p[3]),
+                match diag.spin {
+                    None => "off".to_string(),
+                    Some(None) => "no fit".to_string(),
+                    Some(Some(sup)) => format!("support {sup:.3}"),
+                }
+            );
+        }
     }
     let mut end = PlaceEnd::Placed;
     if let Some(cp) = confirm {
@@ -518,6 +589,59 @@ pub fn inhand_fit(
     best.map(|b| (b.0, b.1))
 }
 
+/// (session 18) The in-hand refinement on a spin scan (`cloud`, TCP frame, the gripper
+/// filtered, so it shows the held stone only): ICP of the model onto the cloud from the
+/// believed `t_tcp_model`, from the belief moved so that the model's centroid lies on the
+/// cloud's (a grasp that pushed the stone leaves the belief far off), and from both turned
+/// about the model's centroid by the 23 other rotations of its principal box (48 starts);
+/// fits whose centroid lies more than 0.5 m from the cloud's are dropped; of the rest the
+/// one the cloud supports best (4 cm) wins, the lower RMSE on a tie within 0.02. Returns
+/// (t_tcp_model, RMSE, support).
+pub fn inhand_spin_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    cloud: &[Point3<f64>],
+    t_tcp_model: &Isometry3<f64>,
+) -> Option<(Isometry3<f64>, f64, f64)> {
+    let n = samples.len().max(1) as f64;
+    let c = Translation3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+    let centre = |t: &Isometry3<f64>| t * Point3::from(c.vector);
+    // thin the cloud (23 views overlap): 2 cm voxels, one point each
+    let cloud: Vec<Point3<f64>> = pcseg::filters::voxel_grid(cloud, 0.02, 1)
+        .map(|(p, _)| p)
+        .unwrap_or_else(|_| cloud.to_vec());
+    if cloud.is_empty() {
+        return None;
+    }
+    let cc =
+        Point3::from(cloud.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / cloud.len() as f64);
+    let centred = Translation3::from(cc - centre(t_tcp_model)) * t_tcp_model;
+    let rotations = mission_sim::field::principal_box_rotations(samples);
+    let mut best: Option<(Isometry3<f64>, f64, f64)> = None;
+    for (base, r) in [t_tcp_model, &centred]
+        .into_iter()
+        .flat_map(|b| rotations.iter().map(move |r| (b, r)))
+    {
+        let start = base * c * r * c.inverse();
+        let Some((t, rmse)) = mission_sim::field::relocalize_with(icp, samples, &cloud, &start)
+        else {
+            continue;
+        };
+        if (centre(&t) - cc).norm() > 0.5 {
+            continue;
+        }
+        let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+        let support = crate::placement_evidence(&pts, &cloud, 0.04).support;
+        let better = best
+            .as_ref()
+            .is_none_or(|b| support > b.2 + 0.02 || ((support - b.2).abs() <= 0.02 && rmse < b.1));
+        if better {
+            best = Some((t, rmse, support));
+        }
+    }
+    best
+}
+
 /// (session 17) Looks for a placed stone that the rescan did not show at its believed pose:
 /// the points of the wider rescan `wide` above the ground (5 cm over `terrain`) and off the
 /// placed neighbours' models (4 cm), clustered (10 cm voxels, ≥ 40 points); ICP of the
@@ -584,6 +708,13 @@ pub(crate) struct PlaceDiag {
     in_hand_before: Option<(f64, f64)>,
     /// The same after the in-hand ICP refinement.
     in_hand_after: Option<(f64, f64)>,
+    /// (session 18) The in-hand spin fit's support when it ran (`None` inside: no fit).
+    spin: Option<Option<f64>>,
+    /// (session 18) The parts of the deviation as translations (m, world frame) that sum to
+    /// it exactly: plan → believed release (stroke stop), believed → true release (the
+    /// in-hand error at the goal), true release → true settled (release motion), true
+    /// settled → ICP-refined.
+    parts: Option<[Vector3<f64>; 4]>,
     /// True model pose at the moment the jaws open vs the plan.
     release_vs_plan: Option<(f64, f64)>,
     /// Believed model pose at the moment the jaws open vs the plan (stroke stop only).
