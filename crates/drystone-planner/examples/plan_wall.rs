@@ -68,7 +68,11 @@
 //! blamed ...` per call); the failure JSON's `blocking_stone` is the placed stone every
 //! failed whole-wall check of the last call blamed; `--no-physics-support`
 //! (`physics_support` off: no fits that failed the ground-map support test fill the
-//! pre-screen).
+//! pre-screen). Session 18: with `--diag`, `diagnosis.fit_support` bins every simulated
+//! candidate by its fitted-pose support (`CandidateReport::fit_support`: CoM inside the
+//! touching polygon, steepest slope, supporters) into came to rest / fell; every call that
+//! names a blocking stone settles the as-built wall alone for `final_check_time` and
+//! reports that stone's displacement in `diagnosis.blocking_stone_alone`.
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -77,9 +81,9 @@ use std::time::Instant;
 
 use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
-    AsBuilt, CandidateOutcome, CandidateReport, DefaultPorts, ElevationMap, PlacedWallStone,
-    WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation, plan_next_stone, rim_path,
-    settle_wall, settle_wall_tilted, stage_counts, wall_equilibrium,
+    AsBuilt, CandidateOutcome, CandidateReport, DefaultPorts, ElevationMap, FitSupport,
+    PlacedWallStone, WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation,
+    plan_next_stone, rim_path, settle_wall, settle_wall_tilted, stage_counts, wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
@@ -163,6 +167,12 @@ fn main() {
     let probe_long: f64 = arg(&args, "--probe-long", 0.0);
     let mut diag_table: std::collections::BTreeMap<(String, String), usize> =
         std::collections::BTreeMap::new();
+    // session 18: simulated candidates by their fitted-pose support features,
+    // (feature, bin) -> (came to rest, fell)
+    let mut fall_table: std::collections::BTreeMap<(String, String), (usize, usize)> =
+        std::collections::BTreeMap::new();
+    // session 18: per call that named a blocking stone, that stone in the wall alone
+    let mut blocker_alone: Vec<serde_json::Value> = Vec::new();
     let mut probes: Vec<serde_json::Value> = Vec::new();
     let mut cfg = WallConfig {
         knn_k: arg(&args, "--knn", WallConfig::default().knn_k),
@@ -460,6 +470,43 @@ fn main() {
             *diag_table
                 .entry(("Resting+edge".into(), "dropped as too low".into()))
                 .or_insert(0) += plan.stats.edge_low;
+            for c in &plan.candidates {
+                let Some(fs) = c.fit_support else { continue };
+                let fell = matches!(c.outcome, CandidateOutcome::Unsettled(..));
+                for key in fall_bins(c, &fs) {
+                    let e = fall_table.entry(key).or_insert((0, 0));
+                    if fell {
+                        e.1 += 1;
+                    } else {
+                        e.0 += 1;
+                    }
+                }
+            }
+        }
+        // session 18: is the stone every failed whole-wall check blamed unstable in the
+        // as-built wall alone (no candidate)? Then the wall model is at fault.
+        if let Some(k) = plan.stats.blocking_stone() {
+            match settle_wall(&as_built, &cfg, cfg.final_check_time) {
+                Ok(ws) => {
+                    let d = ws.displacement.get(k).copied();
+                    eprintln!(
+                        "  blocking stone #{k} alone: moved {:?} m in {} s (wall max {:.4} m)",
+                        d, cfg.final_check_time, ws.max_displacement
+                    );
+                    blocker_alone.push(json!({
+                        "call": as_built.placed.len() + 1,
+                        "placed_index": k,
+                        "stone_id": as_built.placed.get(k).map(|p| p.stone.id.clone()),
+                        "checks": plan.stats.wall_blamed_checks,
+                        "planned": plan.status == WallPlanStatus::Planned,
+                        "alone_seconds": cfg.final_check_time,
+                        "alone_displacement_m": d,
+                        "alone_wall_max_m": ws.max_displacement,
+                        "unstable_alone": d.map(|d| d > cfg.max_final_move),
+                    }));
+                }
+                Err(e) => eprintln!("  blocking stone #{k} alone: settle error {e}"),
+            }
         }
         if plan.status != WallPlanStatus::Planned {
             stop_reason = plan.reason.clone();
@@ -793,8 +840,13 @@ fn main() {
         .iter()
         .map(|((r, o), n)| json!({"route": r, "outcome": o, "count": n}))
         .collect();
+    let fall_json: Vec<serde_json::Value> = fall_table
+        .iter()
+        .map(|((f, b), (rest, fell))| json!({"feature": f, "bin": b, "rest": rest, "fell": fell}))
+        .collect();
+    let diagnosis = json!({"outcomes_by_route": diag_json, "long_probes": probes, "support_probe": probe_sum, "margin_trace": margin_trace, "fit_support": fall_json, "blocking_stone_alone": blocker_alone});
     let out = json!({
-        "diagnosis": {"outcomes_by_route": diag_json, "long_probes": probes, "support_probe": probe_sum, "margin_trace": margin_trace},
+        "diagnosis": diagnosis,
         "final_rim_face_u_z_owner": final_rim,
         "seed": seed,
         "wall": {"length": length, "height": height, "base_width": base, "top_width": top},
@@ -949,6 +1001,47 @@ fn route_label(c: &CandidateReport) -> String {
         if c.on_edge { "+edge" } else { "" },
         if c.physics_support { "+ps" } else { "" }
     )
+}
+
+/// The bins of a simulated candidate's fitted-pose support features (session 18,
+/// `--diag` `diagnosis.fit_support`): each (feature, bin) it falls in.
+fn fall_bins(c: &CandidateReport, fs: &FitSupport) -> Vec<(String, String)> {
+    let inside = match fs.com_inside_m {
+        None => "no polygon".to_string(),
+        Some(d) if d < 0.0 => "< 0".to_string(),
+        Some(d) if d < 0.02 => "0-2 cm".to_string(),
+        Some(d) if d < 0.05 => "2-5 cm".to_string(),
+        Some(d) if d < 0.10 => "5-10 cm".to_string(),
+        Some(_) => ">= 10 cm".to_string(),
+    };
+    let slope = match fs.max_slope_deg {
+        a if a < 10.0 => "< 10 deg",
+        a if a < 20.0 => "10-20 deg",
+        a if a < 31.0 => "20-31 deg",
+        _ => ">= 31 deg",
+    };
+    let steep = match fs.steep_fraction {
+        f if f <= 0.0 => "none",
+        f if f < 0.5 => "< half",
+        _ => ">= half",
+    };
+    let supporters = match fs.supporters {
+        0 => "0",
+        1 => "1",
+        2 => "2",
+        _ => "3+",
+    };
+    let route = route_label(c);
+    vec![
+        ("all".into(), "all".into()),
+        ("route".into(), route.clone()),
+        ("com_inside".into(), inside.clone()),
+        ("route x com_inside".into(), format!("{route} {inside}")),
+        ("max_slope".into(), slope.into()),
+        ("steep_fraction".into(), steep.into()),
+        ("supporters".into(), supporters.into()),
+        ("route x supporters".into(), format!("{route} {supporters}")),
+    ]
 }
 
 /// The diagnosis class of a candidate outcome: the variant name, `Unsettled` split by

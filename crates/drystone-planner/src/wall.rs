@@ -112,7 +112,7 @@ mod world;
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
-pub use diagnose::{FailureStage, StoneStage, stage_counts};
+pub use diagnose::{FailureStage, FitSupport, StoneStage, stage_counts};
 pub use eval::{
     FaceDeviation, WallSettle, assembly_of, face_deviation, settle_wall, settle_wall_tilted,
     wall_equilibrium,
@@ -1365,6 +1365,9 @@ pub struct CandidateReport {
     pub margin: Option<f64>,
     /// Outcome.
     pub outcome: CandidateOutcome,
+    /// The ground-map support at the fitted pose, for the simulated candidates (session
+    /// 18, reporting only; `None` for candidates that were not simulated).
+    pub fit_support: Option<FitSupport>,
 }
 
 /// Counts of the pipeline stages.

@@ -1232,3 +1232,49 @@ fn contact_clustering_leaves_stones_on_a_flat_map_unchanged() {
     assert_eq!(off.poses, on.poses);
     assert_eq!(off.max_displacement, on.max_displacement);
 }
+
+#[test]
+fn fit_support_reports_a_box_on_flat_ground_as_seen_by_the_support_test() {
+    let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
+    let ab = AsBuilt {
+        terrain: flat(0.0),
+        placed: vec![],
+    };
+    let inv = boxes(1);
+    let cfg = small_cfg();
+    let p = plan_next_stone(&target, &ab, &inv, &cfg, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    let simulated = |o: &CandidateOutcome| {
+        matches!(
+            o,
+            CandidateOutcome::Chosen
+                | CandidateOutcome::Feasible
+                | CandidateOutcome::Unsettled(..)
+                | CandidateOutcome::NeighbourMoved(..)
+                | CandidateOutcome::Unstable(..)
+                | CandidateOutcome::WallMoved(..)
+        )
+    };
+    let mut n = 0;
+    for c in &p.candidates {
+        if !simulated(&c.outcome) {
+            assert!(c.fit_support.is_none(), "{:?}", c.outcome);
+            continue;
+        }
+        let fs = c
+            .fit_support
+            .expect("a simulated candidate has its fit support");
+        n += 1;
+        if c.outcome == CandidateOutcome::Chosen {
+            // a 0.5 x 0.4 x 0.3 box on a face: four bottom corners on the terrain, the
+            // CoM half the shorter bottom side inside (0.15 or 0.2 m), no slope
+            assert!(fs.touching >= 4, "{fs:?}");
+            let d = fs.com_inside_m.expect("a polygon");
+            assert!((d - 0.15).abs() < 0.01 || (d - 0.2).abs() < 0.01, "{fs:?}");
+            assert!(fs.max_slope_deg < 1.0, "{fs:?}");
+            assert_eq!(fs.steep_fraction, 0.0);
+            assert_eq!(fs.supporters, 1, "the terrain only");
+        }
+    }
+    assert!(n >= 1, "no simulated candidate");
+}

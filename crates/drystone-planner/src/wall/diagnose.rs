@@ -5,6 +5,27 @@ use std::collections::BTreeMap;
 
 use super::{CandidateOutcome, CandidateReport};
 
+/// The ground-map support of a simulated candidate at the pose it was fitted in, before
+/// physics (session 18, reporting only): what the geometric support test saw, to compare
+/// the candidates that came to rest with those that fell.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
+pub struct FitSupport {
+    /// Light-hull vertices within `WallConfig::support_tolerance` of the ground map.
+    pub touching: usize,
+    /// Signed distance (m) of the CoM's vertical projection inside the polygon of the
+    /// touching vertices (negative: outside); `None` with fewer than three touching
+    /// vertices or a polygon of zero area.
+    pub com_inside_m: Option<f64>,
+    /// Steepest ground-map slope (degrees from horizontal) under a touching vertex.
+    pub max_slope_deg: f64,
+    /// Fraction of the touching vertices whose ground slope exceeds the friction angle
+    /// (atan of `WallConfig::friction`).
+    pub steep_fraction: f64,
+    /// Distinct supporters under the touching vertices (the terrain counts as one, each
+    /// placed stone as one).
+    pub supporters: usize,
+}
+
 /// The furthest stage a stone's candidates reached in a planning call, in pipeline
 /// order (later = closer to being placed).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize)]
@@ -123,6 +144,7 @@ mod tests {
             terms: WallCostTerms::default(),
             margin: None,
             outcome,
+            fit_support: None,
         }
     }
 

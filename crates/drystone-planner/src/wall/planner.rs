@@ -12,8 +12,8 @@ use super::ports::WallPorts;
 use super::target::WallTarget;
 use super::world::{terrain_collider, wall_world};
 use super::{
-    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, RimPoint, SupportProbe, WallConfig,
-    WallCostTerms, WallMotion, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
+    AsBuilt, CandidateOutcome, CandidateReport, CandidateRoute, FitSupport, RimPoint, SupportProbe,
+    WallConfig, WallCostTerms, WallMotion, WallPlan, WallPlanStats, WallPlanStatus, WallStone,
 };
 use crate::convert::{iso_from_glam, vec_from_glam};
 use crate::equilibrium::{Block, Contact, ContactBody, EquilibriumConfig, check_equilibrium};
@@ -761,6 +761,60 @@ impl Ctx<'_> {
             false,
             c.route == CandidateRoute::Hearting,
         )
+    }
+
+    /// What the ground-map support test sees of `stone` at `t_world_com` (session 18,
+    /// reporting only; see [`FitSupport`]).
+    fn fit_support(&self, stone: usize, t_world_com: &Isometry3<f64>) -> FitSupport {
+        let cfg = self.cfg;
+        let m = &self.ground.map;
+        let hull = self.stones[stone].lite.transformed(t_world_com);
+        let touching: Vec<Point3<f64>> = hull
+            .vertices
+            .iter()
+            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
+            .copied()
+            .collect();
+        let p = Point3::from(t_world_com.translation.vector);
+        let com_inside_m = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
+            .filter(|sp| sp.hull.len() >= 3 && sp.area > 0.0)
+            .map(|sp| {
+                let k = sp.hull.len();
+                (0..k)
+                    .map(|i| {
+                        let (a, b) = (sp.hull[i], sp.hull[(i + 1) % k]);
+                        let e = b - a;
+                        let inward = Vector3::new(-e.y, e.x, 0.0);
+                        let n = inward.norm().max(1e-12);
+                        // the hull runs counter-clockwise about an upward normal
+                        ((p.x - a.x) * inward.x + (p.y - a.y) * inward.y) / n
+                    })
+                    .fold(f64::INFINITY, f64::min)
+            });
+        let friction_angle = cfg.friction.atan();
+        let mut max_slope: f64 = 0.0;
+        let mut steep = 0usize;
+        let mut owners: Vec<i64> = Vec::new();
+        for v in &touching {
+            let slope = m.normal_at(v.x, v.y).z.clamp(-1.0, 1.0).acos();
+            max_slope = max_slope.max(slope);
+            steep += usize::from(slope > friction_angle);
+            let o = self.ground.owner_at(v.x, v.y).map_or(-1, |k| k as i64);
+            if !owners.contains(&o) {
+                owners.push(o);
+            }
+        }
+        FitSupport {
+            touching: touching.len(),
+            com_inside_m,
+            max_slope_deg: max_slope.to_degrees(),
+            steep_fraction: if touching.is_empty() {
+                0.0
+            } else {
+                steep as f64 / touching.len() as f64
+            },
+            supporters: owners.len(),
+        }
     }
 
     /// [`Ctx::evaluate`], optionally without the ground-map support check (for fits
@@ -2610,6 +2664,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         let st = st?;
         note_start(&mut stats, &st);
         report_neighbours.push(st.neighbours_end.clone());
+        let fit_support = ctx.fit_support(fitted[i].stone, &fitted[i].t_world_com);
         let c = &mut fitted[i];
         let outcome = st.outcome(cfg);
         if outcome == CandidateOutcome::Feasible {
@@ -2634,6 +2689,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             terms: c.terms,
             margin: st.margin,
             outcome,
+            fit_support: Some(fit_support),
         });
     }
     stats.feasible = reports
@@ -2653,6 +2709,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             terms: c.terms,
             margin: None,
             outcome: CandidateOutcome::Unsettled(st.moved, st.rotated, st.speed),
+            fit_support: Some(ctx.fit_support(c.stone, &c.t_world_com)),
         });
     }
     stats.simulated += prescreen_dropped.len();
@@ -2675,6 +2732,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 terms: c.terms,
                 margin: None,
                 outcome: CandidateOutcome::NotSimulated,
+                fit_support: None,
             });
         }
     }
@@ -2690,6 +2748,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             terms: c.terms,
             margin: None,
             outcome: c.outcome.unwrap_or(CandidateOutcome::NotSimulated),
+            fit_support: None,
         });
     }
     let mut feas: Vec<usize> = (0..reports.len())
