@@ -33,6 +33,8 @@ struct Args {
     stones: usize,
     tol_deg: f64,
     flip: FlipParams,
+    reach_probe: bool,
+    only: Vec<(u64, usize)>,
 }
 
 fn parse() -> Result<Args, String> {
@@ -42,6 +44,8 @@ fn parse() -> Result<Args, String> {
         stones: 6,
         tol_deg: 20.0,
         flip: FlipParams::from_config(&cfg, 0),
+        reach_probe: false,
+        only: Vec::new(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -70,6 +74,33 @@ fn parse() -> Result<Args, String> {
             "--no-zone-prior-first" => a.flip.zone_prior_first = false,
             "--zone-clear-lift" => a.flip.zone_clear_lift = true,
             "--no-zone-clear-lift" => a.flip.zone_clear_lift = false,
+            "--two-flip-faces" => a.flip.two_flip_faces = true,
+            "--no-two-flip-faces" => a.flip.two_flip_faces = false,
+            "--zone-radius" => {
+                let r: f64 = val()?.parse().map_err(|e| format!("--zone-radius: {e}"))?;
+                let [x, y] = a.flip.zone;
+                let n = x.hypot(y);
+                a.flip.zone = [x * r / n, y * r / n];
+            }
+            "--zone-rest-fit" => a.flip.zone_rest_fit = true,
+            "--no-zone-rest-fit" => a.flip.zone_rest_fit = false,
+            "--zone-prior-shifts" => a.flip.zone_prior_shifts = true,
+            "--no-zone-prior-shifts" => a.flip.zone_prior_shifts = false,
+            "--reach-probe" => a.reach_probe = true,
+            "--only" => {
+                a.only = val()?
+                    .split(',')
+                    .map(|t| {
+                        let (s, k) = t
+                            .split_once(':')
+                            .ok_or(format!("--only: {t} is not SEED:STONE"))?;
+                        Ok((
+                            s.trim().parse().map_err(|e| format!("--only: {e}"))?,
+                            k.trim().parse().map_err(|e| format!("--only: {e}"))?,
+                        ))
+                    })
+                    .collect::<Result<_, String>>()?
+            }
             other => return Err(format!("unknown option {other}")),
         }
     }
@@ -153,7 +184,7 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
     )
     .map_err(|e| e.to_string())?;
     // beside the zone, on the stock field's ring (r 5.6 m, 20° further round than the zone)
-    let [zx, zy] = cfg.flip_zone;
+    let [zx, zy] = a.flip.zone;
     let bearing = zy.atan2(zx) + 20f64.to_radians();
     let (x, y) = (5.6 * bearing.cos(), 5.6 * bearing.sin());
     let yaw = rng.random_range(-3.1..3.1);
@@ -205,7 +236,8 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
         wall_stone,
         object,
         record: 0,
-        truth_stone_model: None,
+        // tracing only (flip.rs compares its zone fits with the truth under MISSION_SIM_TRACE)
+        truth_stone_model: Some(Isometry3::from(Translation3::from(com))),
         measured: Vec::new(),
         gripper_boxes_model: Vec::new(),
     };
@@ -264,7 +296,10 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
         robot: &mut robot,
         progress: &progress,
     };
-    let mut rec = StoneRecord::default();
+    let mut rec = StoneRecord {
+        name: "s00".into(),
+        ..StoneRecord::default()
+    };
     let mut timer = StageTimer::default();
     let fp = FlipParams { seed, ..a.flip };
     let r = flip_stone(
@@ -291,6 +326,11 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
                 .angle()
                 .to_degrees(),
         );
+    }
+    if let Some(planned) = r.planned_rest {
+        out.note += &format!("; fit vs truth {}", pose_error(&inv.t_map_model, &t_now));
+        let gz = ground_z(ctx.robot);
+        out.note += &rescan_diagnosis(&mut ctx, &inv.samples, &t_now, &planned, gz);
     }
     if r.flipped {
         let c = Point3::from(inv.t_map_model.translation.vector);
@@ -319,10 +359,20 @@ fn main() {
             std::process::exit(2);
         }
     };
+    if a.reach_probe {
+        if let Err(e) = reach_probe(a.seeds.first().copied().unwrap_or(4)) {
+            eprintln!("flip_harness: {e}");
+            std::process::exit(1);
+        }
+        return;
+    }
     let t_all = Instant::now();
     let (mut n, mut needed, mut flipped, mut within, mut free, mut success) = (0, 0, 0, 0, 0, 0);
     for &seed in &a.seeds {
         for k in 0..a.stones {
+            if !a.only.is_empty() && !a.only.contains(&(seed, k)) {
+                continue;
+            }
             let t = Instant::now();
             n += 1;
             match trial(seed, k, &a) {
@@ -354,4 +404,158 @@ fn main() {
         a.tol_deg,
         t_all.elapsed().as_secs_f64(),
     );
+}
+
+/// `--reach-probe`: heap-model IK (from the rig's mapping pose) at a reorientation grasp in
+/// the flipping zone's direction, by zone radius, grasp height, approach tilt below the
+/// horizontal (approach pointing away from the cabin), jaw roll and pre-grasp retreat.
+fn reach_probe(seed: u64) -> Result<(), String> {
+    use nalgebra::UnitVector3;
+    let cfg = WallMissionConfig::default();
+    let site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 22.0,
+            size_y: 22.0,
+            cell: 0.25,
+            amplitude: 0.03,
+            wavelength: 3.0,
+            roughness: 0.005,
+            seed,
+        },
+        decomposition: cfg.decomposition,
+        ..Default::default()
+    })
+    .map_err(|e| e.to_string())?;
+    let (mut world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        seed,
+    )
+    .map_err(|e| e.to_string())?;
+    let _ = robot
+        .swing_map(&mut world, cfg.swing_step)
+        .map_err(|e| e.to_string())?;
+    let [zx, zy] = cfg.flip_zone;
+    let bearing = zy.atan2(zx);
+    let out = Vector3::new(bearing.cos(), bearing.sin(), 0.0);
+    let retreats = [0.5, 0.4, 0.3, 0.2, 0.1];
+    println!("radius height tilt roll: grasp | pre-grasp reachable at retreat {retreats:?}");
+    for radius in [4.0, 4.5, 5.0, 5.5, 6.0, 6.5, 7.0] {
+        for h in [0.4, 0.6, 0.8, 1.0] {
+            for tilt in [0.0f64, 5.0, 10.0, 15.0, 20.0, 25.0, 30.0] {
+                for roll in [0.0f64] {
+                    let t = tilt.to_radians();
+                    let approach = out * t.cos() - Vector3::z() * t.sin();
+                    let back = -approach;
+                    let Some(r0) = UnitQuaternion::rotation_between(&Vector3::x(), &back) else {
+                        continue;
+                    };
+                    let r = UnitQuaternion::from_axis_angle(
+                        &UnitVector3::new_normalize(back),
+                        roll.to_radians(),
+                    ) * r0;
+                    let c = out * radius + Vector3::z() * h;
+                    let g = Isometry3::from_parts(Translation3::from(c), r);
+                    let ok_g = robot.rig.reachable(&g);
+                    let pre: Vec<&str> = retreats
+                        .iter()
+                        .map(|&d| {
+                            if robot.rig.reachable(&(g * Translation3::new(d, 0.0, 0.0))) {
+                                "y"
+                            } else {
+                                "."
+                            }
+                        })
+                        .collect();
+                    println!(
+                        "{radius:.1} {h:.1} {tilt:2.0} {roll:2.0}: {} | {}",
+                        if ok_g { "y" } else { "." },
+                        pre.join(" ")
+                    );
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// "A° / D m" between two model poses.
+fn pose_error(a: &Isometry3<f64>, b: &Isometry3<f64>) -> String {
+    format!(
+        "{:.0}° / {:.2} m",
+        a.rotation.angle_to(&b.rotation).to_degrees(),
+        (a.translation.vector - b.translation.vector).norm()
+    )
+}
+
+/// The robot's ground height under the site frame's origin.
+fn ground_z(robot: &mission_sim::field::Robot) -> f64 {
+    robot.ground.offset / robot.ground.normal.z.max(0.1)
+}
+
+/// Diagnosis of the zone rescan after a flip, with the simulator's truth (never the robot's
+/// input): a fresh local rescan around the true pose; how many of its points lie on the
+/// stone's true surface (within 3 cm of the model at the truth), within the 0.2 m band the
+/// re-localisation keeps, and of those how many are ground (< 5 cm above it); and plain ICP
+/// of the band from the truth and from the planned pose (RMSE, inliers, error to the truth).
+fn rescan_diagnosis(
+    ctx: &mut Ctx<'_>,
+    samples: &[Point3<f64>],
+    t_true: &Isometry3<f64>,
+    planned: &Isometry3<f64>,
+    gz: f64,
+) -> String {
+    let c = Point3::from(t_true.translation.vector);
+    let Ok(scan) = ctx.robot.local_scan(ctx.world, &c, 1.5) else {
+        return "; rescan failed".into();
+    };
+    let world: Vec<Point3<f64>> = samples.iter().map(|q| t_true * q).collect();
+    let dist = |p: &Point3<f64>| {
+        world
+            .iter()
+            .map(|q| (q - p).norm_squared())
+            .fold(f64::INFINITY, f64::min)
+            .sqrt()
+    };
+    let d: Vec<f64> = scan.iter().map(dist).collect();
+    let on = d.iter().filter(|&&x| x < 0.03).count();
+    let band: Vec<Point3<f64>> = scan
+        .iter()
+        .zip(&d)
+        .filter(|(_, x)| **x < 0.2)
+        .map(|(p, _)| *p)
+        .collect();
+    let ground = band.iter().filter(|p| p.z < gz + 0.05).count();
+    let icp_from = |guess: &Isometry3<f64>| {
+        let wg: Vec<Point3<f64>> = samples.iter().map(|q| guess * q).collect();
+        let near: Vec<Point3<f64>> = scan
+            .iter()
+            .filter(|p| {
+                wg.iter()
+                    .map(|q| (*q - **p).norm_squared())
+                    .fold(f64::INFINITY, f64::min)
+                    < 0.04
+            })
+            .copied()
+            .collect();
+        match ctx.robot.icp.refine(&near, samples, &guess.inverse()) {
+            Ok(r) => format!(
+                "{} pts rmse {:.3} inl {:.2} -> {}",
+                near.len(),
+                r.rmse,
+                r.inlier_ratio,
+                pose_error(&r.transform.inverse(), t_true)
+            ),
+            Err(e) => format!("{} pts: {e}", near.len()),
+        }
+    };
+    format!(
+        "; rescan {} pts, on stone {on}, band {} (ground {ground}); ICP from truth [{}], from planned [{}]",
+        scan.len(),
+        band.len(),
+        icp_from(t_true),
+        icp_from(planned)
+    )
 }

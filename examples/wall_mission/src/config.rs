@@ -77,6 +77,15 @@ pub struct WallMissionConfig {
     /// (session 17) Raise the TCP 1 m after the flip's retreat, before the rescan (flip.rs
     /// `FlipParams::zone_clear_lift`).
     pub flip_zone_clear_lift: bool,
+    /// (session 18) The two-flip fallback tries the stone's stable hull faces as via poses
+    /// first, smallest larger flip first (flip.rs `FlipParams::two_flip_faces`).
+    pub flip_two_flip_faces: bool,
+    /// (session 18) Zone fits must rest on the zone's ground (flip.rs
+    /// `FlipParams::zone_rest_fit`).
+    pub flip_zone_rest_fit: bool,
+    /// (session 18) The zone's fit from the expected pose also starts from it moved
+    /// horizontally (flip.rs `FlipParams::zone_prior_shifts`).
+    pub flip_zone_prior_shifts: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -280,6 +289,9 @@ impl Default for WallMissionConfig {
             // against 1 of 8 without it (ground cut 2, side views 1, zone yaw search 1)
             flip_zone_prior_first: true,
             flip_zone_clear_lift: false,
+            flip_two_flip_faces: false,
+            flip_zone_rest_fit: false,
+            flip_zone_prior_shifts: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

@@ -68,6 +68,24 @@ pub struct FlipParams {
     /// stone the cabin LiDARs look at (a failed raise is ignored); off = scan from the
     /// retreat pose (sessions 6–16).
     pub zone_clear_lift: bool,
+    /// (session 18) reorient's two-flip fallback tries the stone's stable hull faces as via
+    /// poses before its random ones, the pair of flips with the smaller larger angle first
+    /// (reorient's `ReorientConfig::two_flip_rest_faces`): a flip of more than about 120°
+    /// has a middle-plane approach flatter than 30° below the horizontal, which HEAP does
+    /// not reach in the zone; off = random via poses only (sessions 16–17).
+    pub two_flip_faces: bool,
+    /// (session 18) The zone's re-localisation accepts only fits whose lowest model point is
+    /// less than [`ZONE_REST_GAP`] above the zone's ground (a stone set down or flipped there
+    /// rests on it; a wrong turn fitted to a partial view often floats); off = only the
+    /// depth limit below the ground (sessions 16–17).
+    pub zone_rest_fit: bool,
+    /// (session 18) When [`FlipParams::zone_prior_first`]'s fit from the expected pose is
+    /// not taken, try the expected pose moved vertically until its lowest model point is on
+    /// the zone's ground, and that moved horizontally by [`ZONE_PRIOR_SHIFT`] in 8
+    /// directions (same rotation), and take the accepted fit with the lowest RMSE that turned
+    /// less than [`ZONE_PRIOR_TURN`], before the 23 turned starts; off = the expected pose
+    /// only (session 17).
+    pub zone_prior_shifts: bool,
 }
 
 impl FlipParams {
@@ -88,6 +106,9 @@ impl FlipParams {
             zone_ground_cut: cfg.flip_zone_ground_cut,
             zone_prior_first: cfg.flip_zone_prior_first,
             zone_clear_lift: cfg.flip_zone_clear_lift,
+            two_flip_faces: cfg.flip_two_flip_faces,
+            zone_rest_fit: cfg.flip_zone_rest_fit,
+            zone_prior_shifts: cfg.flip_zone_prior_shifts,
         }
     }
 }
@@ -215,6 +236,7 @@ pub fn flip_stone(
             zone_yaw_search: p.zone_yaw_search,
             ..FlipZoneConfig::default()
         },
+        two_flip_rest_faces: p.two_flip_faces,
         ..ReorientConfig::default()
     };
     let gripper_geo = GripperGeometry::heap_like();
@@ -396,6 +418,13 @@ pub const ZONE_GROUND_CUT: f64 = 0.05;
 /// [`FlipParams::zone_prior_first`] takes, degrees.
 pub const ZONE_PRIOR_TURN: f64 = 30.0;
 
+/// Most height of a zone fit's lowest model point above the zone's ground that
+/// [`FlipParams::zone_rest_fit`] accepts, m.
+pub const ZONE_REST_GAP: f64 = 0.06;
+
+/// Horizontal shift of the extra starts of [`FlipParams::zone_prior_shifts`], m.
+pub const ZONE_PRIOR_SHIFT: f64 = 0.12;
+
 /// How far [`FlipParams::zone_clear_lift`] raises the TCP before the rescan, m.
 pub const ZONE_CLEAR_LIFT: f64 = 1.0;
 
@@ -427,7 +456,9 @@ fn execute_flip(
     let seq = &flip.sequence;
     let samples = inv.samples.clone();
     let ground_z = zone.ground.offset / zone.ground.normal.z.max(0.1);
-    let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
+    // scoring and tracing only, never the robot's input: the stone's true model pose
+    let truth_id = crate::find_stone(&ctx.world.site, &rec.name).zip(inv.truth_stone_model);
+    let relocate_fit = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
         let c = Point3::from(guess.translation.vector);
         let mut scan = timer
             .time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))
@@ -460,19 +491,69 @@ fn execute_flip(
                 .map(|q| (t * q).z)
                 .fold(f64::INFINITY, f64::min);
             let deepest = if p.zone_ground_cut { 0.05 } else { 0.1 };
-            low > ground_z - deepest
+            // a stone that was set down or flipped rests on the zone's ground
+            let resting = !p.zone_rest_fit || low < ground_z + ZONE_REST_GAP;
+            resting
+                && low > ground_z - deepest
                 && (t.translation.vector - guess.translation.vector).norm() < 1.0
         };
-        if p.zone_prior_first
-            && let Some((t, _)) = ctx.robot.relocalize(&samples, &scan, guess)
-            && accept(&t)
-            && t.rotation.angle_to(&guess.rotation) < ZONE_PRIOR_TURN.to_radians()
-        {
-            return Some(t);
+        let prior_fit = |g: &Isometry3<f64>| {
+            ctx.robot.relocalize(&samples, &scan, g).filter(|(t, _)| {
+                accept(t) && t.rotation.angle_to(&guess.rotation) < ZONE_PRIOR_TURN.to_radians()
+            })
+        };
+        if p.zone_prior_first {
+            if let Some((t, _)) = prior_fit(guess) {
+                return Some(t);
+            }
+            // (session 18) the guess moved horizontally: a set-down from the hand lands the
+            // stone up to ~0.2 m from where the in-hand pose put it
+            if p.zone_prior_shifts {
+                // the stone rests on the zone's ground: the expected pose lowered or raised
+                // until its lowest model point is on it, then moved horizontally
+                let low = samples
+                    .iter()
+                    .map(|q| (guess * q).z)
+                    .fold(f64::INFINITY, f64::min);
+                let grounded = Translation3::new(0.0, 0.0, ground_z - low) * guess;
+                let best = (0..9)
+                    .filter_map(|k| {
+                        let a = k as f64 * std::f64::consts::FRAC_PI_4;
+                        let r = if k == 0 { 0.0 } else { ZONE_PRIOR_SHIFT };
+                        let d = Vector3::new(a.cos(), a.sin(), 0.0) * r;
+                        prior_fit(&(Translation3::from(d) * grounded))
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1));
+                if let Some((t, _)) = best {
+                    return Some(t);
+                }
+            }
         }
         ctx.robot
             .relocalize_multistart(&samples, &scan, guess, accept)
             .map(|r| r.0)
+    };
+    let relocate = |ctx: &mut Ctx<'_>, guess: &Isometry3<f64>, timer: &mut StageTimer| {
+        let fit = relocate_fit(ctx, guess, timer);
+        if mission_sim::field::trace_enabled()
+            && let Some((id, t_sm)) = truth_id
+            && let Ok(t_s) = ctx.world.site.stone_pose(id)
+        {
+            let t_true = t_s * t_sm;
+            let err = |t: &Isometry3<f64>| {
+                format!(
+                    "{:.0}° / {:.2} m",
+                    t.rotation.angle_to(&t_true.rotation).to_degrees(),
+                    (t.translation.vector - t_true.translation.vector).norm()
+                )
+            };
+            eprintln!(
+                "[trace] flip zone fit: guess vs truth {}, fit vs truth {}",
+                err(guess),
+                fit.as_ref().map_or_else(|| "none".into(), err)
+            );
+        }
+        fit
     };
     // the TCP poses of the sequence moved with the stone (delta: planned zone pose to the
     // re-localised one)

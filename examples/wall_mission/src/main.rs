@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--no-drone-self-filter] [--no-park-via-search] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--zone-yaw-search] [--no-zone-yaw-search] [--zone-side-views] [--no-zone-side-views] [--zone-ground-cut] [--no-zone-ground-cut] [--zone-prior-first] [--no-zone-prior-first] [--zone-clear-lift] [--no-zone-clear-lift] [--early-stop] [--build-retries N] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--inhand-spin] [--no-inhand-spin] [--inhand-spin-support F] [--moving-to-ground] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--no-drone-self-filter] [--no-park-via-search] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--zone-yaw-search] [--no-zone-yaw-search] [--zone-side-views] [--no-zone-side-views] [--zone-ground-cut] [--no-zone-ground-cut] [--zone-prior-first] [--no-zone-prior-first] [--zone-clear-lift] [--no-zone-clear-lift] [--two-flip-faces] [--no-two-flip-faces] [--zone-rest-fit] [--no-zone-rest-fit] [--zone-prior-shifts] [--no-zone-prior-shifts] [--early-stop] [--build-retries N] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--inhand-spin] [--no-inhand-spin] [--inhand-spin-support F] [--moving-to-ground] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -98,6 +98,12 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--no-zone-prior-first" => cfg.flip_zone_prior_first = false,
             "--zone-clear-lift" => cfg.flip_zone_clear_lift = true,
             "--no-zone-clear-lift" => cfg.flip_zone_clear_lift = false,
+            "--two-flip-faces" => cfg.flip_two_flip_faces = true,
+            "--no-two-flip-faces" => cfg.flip_two_flip_faces = false,
+            "--zone-rest-fit" => cfg.flip_zone_rest_fit = true,
+            "--no-zone-rest-fit" => cfg.flip_zone_rest_fit = false,
+            "--zone-prior-shifts" => cfg.flip_zone_prior_shifts = true,
+            "--no-zone-prior-shifts" => cfg.flip_zone_prior_shifts = false,
             "--park-arm-check" => cfg.park_arm_check = true,
             "--no-park-arm-check" => cfg.park_arm_check = false,
             "--no-park-boom-first" => cfg.park_boom_first = false,
