@@ -3,12 +3,13 @@
 
 use crate::{
     InventoryStone, MissionError, WallMissionConfig, find_stone, hull_penetration,
-    terrain_penetration,
+    terrain_penetration, wall_alone_diagnosis,
 };
 use drystone_planner::wall::{AsBuilt, ElevationMap, PlacedWallStone, WallConfig};
 use mission_sim::report::{Report, StoneRecord};
 use mission_sim::site::Site;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use std::fmt;
 
 /// The planner's terrain from LiDAR points: the median height of the points nearest to
 /// each node of a `cell` grid over the rectangle `lo`–`hi` (x, y), holes filled by
@@ -179,7 +180,25 @@ pub(crate) fn as_built_feedback(
         }
         describe(placed, "measured");
     }
+    if trace {
+        trace_wall_alone(site, report, rec, placed, terrain, wcfg, "after placement");
+    }
     if !cfg.consistent_as_built {
+        return;
+    }
+    if cfg.anchor_rule != AnchorRule::Off {
+        anchor_or_adopt(placed, terrain, wcfg, cfg, trace);
+        if trace {
+            trace_wall_alone(
+                site,
+                report,
+                rec,
+                placed,
+                terrain,
+                wcfg,
+                "after the anchor rule",
+            );
+        }
         return;
     }
     let ab = as_built_of(terrain, placed);
@@ -338,6 +357,25 @@ pub fn remeasure_terrain(
     radius: f64,
     clear: f64,
 ) -> usize {
+    remeasure_terrain_keeping(terrain, scan, placed_models, centre, radius, clear, false)
+}
+
+/// [`remeasure_terrain`], and with `keep_footprints` (session 18) no node under a placed
+/// stone changes: a node that a placed model's point projects onto (rounded to the grid)
+/// keeps its height, as the ground under a stone cannot be seen and the points above it
+/// are the stone's own (a believed pose a few cm off the truth leaves some of them farther
+/// than `clear` from the model, and the planner's ground then rose into the stone:
+/// 12-stone dev seed 5, two nodes +0.15 m under two placed stones that were then launched
+/// in the planner's physics).
+pub fn remeasure_terrain_keeping(
+    terrain: &mut ElevationMap,
+    scan: &[Point3<f64>],
+    placed_models: &[Vec<Point3<f64>>],
+    centre: &Point3<f64>,
+    radius: f64,
+    clear: f64,
+    keep_footprints: bool,
+) -> usize {
     let all: Vec<Point3<f64>> = placed_models.iter().flatten().copied().collect();
     let tree = icp_slam::PointTree::new(&all).ok();
     let (nx, ny, cell) = (terrain.nx, terrain.ny, terrain.cell);
@@ -361,8 +399,21 @@ pub fn remeasure_terrain(
         }
         bins[ix as usize + nx * iy as usize].push(p.z);
     }
+    let mut covered = vec![false; nx * ny];
+    if keep_footprints {
+        for p in placed_models.iter().flatten() {
+            let ix = ((p.x - terrain.x0) / cell).round();
+            let iy = ((p.y - terrain.y0) / cell).round();
+            if ix >= 0.0 && iy >= 0.0 && ix < nx as f64 && iy < ny as f64 {
+                covered[ix as usize + nx * iy as usize] = true;
+            }
+        }
+    }
     let mut changed = 0;
     for (i, b) in bins.iter().enumerate() {
+        if covered[i] {
+            continue;
+        }
         let (ix, iy) = (i % nx, i / nx);
         let node = Point3::new(
             terrain.x0 + ix as f64 * cell,
@@ -379,4 +430,208 @@ pub fn remeasure_terrain(
         terrain.heights[i] = h;
     }
     changed
+}
+
+/// (session 18) How a placed stone the rescan confirmed is made to stand in the planner's
+/// physics ([`WallMissionConfig::anchor_rule`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum AnchorRule {
+    /// No anchors: the believed wall settles with every stone dynamic and a stone that
+    /// moves less than 0.15 m takes its settled pose (session 17).
+    Off,
+    /// After each placement the believed wall settles with the older placed stones fixed;
+    /// the new stone takes its settled pose when it moves at most
+    /// [`WallMissionConfig::anchor_adopt_move`] and
+    /// [`WallMissionConfig::anchor_adopt_rotation`], else it is anchored (a fixed body in
+    /// the planner's simulations) at its measured pose. A re-measured stone the rescan shows
+    /// where believed but that moves in the believed wall alone is anchored too.
+    Moving,
+    /// Every placed stone is anchored at its measured pose.
+    All,
+}
+
+impl fmt::Display for AnchorRule {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            AnchorRule::Off => "off",
+            AnchorRule::Moving => "moving",
+            AnchorRule::All => "all",
+        })
+    }
+}
+
+/// Marks a placed stone anchored in the planner's simulations (see [`AnchorRule`]).
+pub(crate) fn anchor(s: &mut InventoryStone) {
+    if !s.wall_stone.is_anchored() {
+        s.wall_stone = s.wall_stone.clone().anchored(true);
+    }
+}
+
+/// What [`AnchorRule::Moving`] does with the last placed stone of `as_built` (session 18).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AnchorVerdict {
+    /// It settles on the fixed older wall within the limits: it takes the settled pose
+    /// (mesh frame, world).
+    Adopt(Isometry3<f64>),
+    /// It moves more (or the settle failed): anchored at its measured pose.
+    Anchor,
+}
+
+/// The believed wall `as_built` settled for 2 s in the planner's physics with every placed
+/// stone but the last fixed (anchored): the last one's settled pose when it moved at most
+/// `max_move` (m) and `max_rotation` (rad) from its given pose, else
+/// [`AnchorVerdict::Anchor`]; also how far it moved (m, rad; `None` if the settle failed).
+pub fn anchor_verdict(
+    as_built: &AsBuilt,
+    wcfg: &WallConfig,
+    max_move: f64,
+    max_rotation: f64,
+) -> (AnchorVerdict, Option<(f64, f64)>) {
+    let Some(n) = as_built.placed.len().checked_sub(1) else {
+        return (AnchorVerdict::Anchor, None);
+    };
+    let mut ab = as_built.clone();
+    for p in ab.placed.iter_mut().take(n) {
+        if !p.stone.is_anchored() {
+            p.stone = p.stone.clone().anchored(true);
+        }
+    }
+    let given = as_built.placed[n].t_world_stone;
+    let Some(t) = drystone_planner::wall::settle_wall(&ab, wcfg, 2.0)
+        .ok()
+        .and_then(|st| st.poses.get(n).copied())
+    else {
+        return (AnchorVerdict::Anchor, None);
+    };
+    let d = (t.translation.vector - given.translation.vector).norm();
+    let r = t.rotation.angle_to(&given.rotation);
+    let v = if d <= max_move && r <= max_rotation {
+        AnchorVerdict::Adopt(t)
+    } else {
+        AnchorVerdict::Anchor
+    };
+    (v, Some((d, r)))
+}
+
+/// The anchor rule for the stone just placed (the last of `placed`), see [`AnchorRule`].
+fn anchor_or_adopt(
+    placed: &mut [InventoryStone],
+    terrain: &ElevationMap,
+    wcfg: &WallConfig,
+    cfg: &WallMissionConfig,
+    trace: bool,
+) {
+    let Some(n) = placed.len().checked_sub(1) else {
+        return;
+    };
+    if cfg.anchor_rule == AnchorRule::All {
+        anchor(&mut placed[n]);
+        return;
+    }
+    let (verdict, moved) = anchor_verdict(
+        &as_built_of(terrain, placed),
+        wcfg,
+        cfg.anchor_adopt_move,
+        cfg.anchor_adopt_rotation,
+    );
+    if trace {
+        eprintln!(
+            "[trace] anchor rule inv{}: settles on the fixed older wall {}; {}",
+            placed[n].id,
+            moved.map_or("(settle failed)".into(), |(d, r)| format!(
+                "{d:.3} m {:.1} deg",
+                r.to_degrees()
+            )),
+            match verdict {
+                AnchorVerdict::Adopt(_) => "settled pose adopted",
+                AnchorVerdict::Anchor => "anchored at its measured pose",
+            }
+        );
+    }
+    match verdict {
+        AnchorVerdict::Adopt(t) => placed[n].t_map_model = t,
+        AnchorVerdict::Anchor => anchor(&mut placed[n]),
+    }
+}
+
+/// Trace (`MISSION_SIM_TRACE`): every placed stone of the believed wall settled alone for
+/// 2 s in the planner's physics — its motion, its physics hull's start penetration into the
+/// terrain map and the neighbours' hulls, its lowest hull point above the map, and (truth,
+/// for the diagnosis only) the terrain map's largest error under its footprint and its
+/// belief's distance from its true pose.
+pub(crate) fn trace_wall_alone(
+    site: &Site,
+    report: &Report,
+    rec: &StoneRecord,
+    placed: &[InventoryStone],
+    terrain: &ElevationMap,
+    wcfg: &WallConfig,
+    label: &str,
+) {
+    let ab = as_built_of(terrain, placed);
+    let Some(diag) = wall_alone_diagnosis(&ab, wcfg, 2.0) else {
+        eprintln!("[trace] wall alone ({label}): settle failed");
+        return;
+    };
+    let n = placed.len();
+    for (d, s) in diag.iter().zip(placed) {
+        // the stone just placed: its record is out of the report while it is placed
+        let name = if d.index + 1 == n {
+            rec.name.clone()
+        } else {
+            report
+                .stones
+                .get(s.record)
+                .map(|r| r.name.clone())
+                .unwrap_or_default()
+        };
+        let truth = find_stone(site, &name)
+            .and_then(|id| site.stone_pose(id).ok())
+            .zip(s.truth_stone_model)
+            .map(|(t, m)| t * m);
+        let dt = truth.map_or(f64::NAN, |t| {
+            (t.translation.vector - s.t_map_model.translation.vector).norm()
+        });
+        // the terrain map against the true terrain under the stone's footprint
+        let t = s.wall_stone.com_pose(&s.t_map_model);
+        let pts: Vec<Point3<f64>> = s.wall_stone.hull().vertices.iter().map(|v| t * v).collect();
+        let (lo, hi) = pts.iter().fold(
+            ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
+            |(lo, hi), p| {
+                (
+                    [lo[0].min(p.x), lo[1].min(p.y)],
+                    [hi[0].max(p.x), hi[1].max(p.y)],
+                )
+            },
+        );
+        let mut map_err: f64 = 0.0;
+        let c = terrain.cell;
+        let mut x = lo[0];
+        while x <= hi[0] {
+            let mut y = lo[1];
+            while y <= hi[1] {
+                let e = site
+                    .terrain()
+                    .height_at(x, y)
+                    .map_or(0.0, |h| terrain.height_at(x, y) - h);
+                if e.abs() > map_err.abs() {
+                    map_err = e;
+                }
+                y += c;
+            }
+            x += c;
+        }
+        eprintln!(
+            "[trace] wall alone ({label}) #{} inv{} {name}: moves {:.3} m; start penetration terrain {:.3} m, neighbours {:.3} m (#{}), lowest hull point {:+.3} m above the map; map - truth under it {:+.3} m; belief vs truth {dt:.3} m{}",
+            d.index,
+            s.id,
+            d.moved,
+            d.terrain_penetration,
+            d.neighbour_penetration,
+            d.deepest_neighbour.map_or("-".into(), |j| j.to_string()),
+            d.lowest_above_terrain,
+            map_err,
+            if d.anchored { "; anchored" } else { "" }
+        );
+    }
 }

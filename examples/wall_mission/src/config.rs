@@ -244,6 +244,21 @@ pub struct WallMissionConfig {
     pub inhand_spin: bool,
     /// (session 18) Least support of the in-hand spin fit; below it the belief is kept.
     pub inhand_spin_support: f64,
+    /// (session 18) How placed stones the rescan confirmed are made to stand in the
+    /// planner's physics (with [`WallMissionConfig::consistent_as_built`]): see
+    /// [`AnchorRule`](crate::AnchorRule).
+    pub anchor_rule: crate::AnchorRule,
+    /// (session 18) When the ground is re-measured from a rescan
+    /// ([`WallMissionConfig::remeasure_ground`], the re-measure of moving stones), the nodes
+    /// under placed stones keep their height ([`crate::remeasure_terrain_keeping`]). Off =
+    /// session 17 (every node with rescan points off the models, which raised the ground
+    /// under placed stones).
+    pub remeasure_keep_footprints: bool,
+    /// (session 18) With [`AnchorRule::Moving`](crate::AnchorRule::Moving): the largest
+    /// move (m) of a new stone on the fixed older wall whose settled pose is adopted.
+    pub anchor_adopt_move: f64,
+    /// (session 18) As [`WallMissionConfig::anchor_adopt_move`], the largest rotation (rad).
+    pub anchor_adopt_rotation: f64,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -331,6 +346,10 @@ impl Default for WallMissionConfig {
             inhand_spin: false,
             inhand_spin_support: 0.5,
             moving_to_ground: false,
+            remeasure_keep_footprints: true,
+            anchor_rule: crate::AnchorRule::Off,
+            anchor_adopt_move: 0.03,
+            anchor_adopt_rotation: 3f64.to_radians(),
             quiet: false,
         }
     }
@@ -377,6 +396,16 @@ impl WallMissionConfig {
             return Err(MissionError::Input(format!(
                 "--stones {} exceeds the stock field (at most 80 within HEAP's reach)",
                 self.stones
+            )));
+        }
+        if !(self.anchor_adopt_move.is_finite()
+            && self.anchor_adopt_move >= 0.0
+            && self.anchor_adopt_rotation.is_finite()
+            && self.anchor_adopt_rotation >= 0.0)
+        {
+            return Err(MissionError::Input(format!(
+                "anchor adopt limits {} m, {} rad must be finite numbers >= 0",
+                self.anchor_adopt_move, self.anchor_adopt_rotation
             )));
         }
         if !(self.stock_gap.is_finite() && self.stock_gap >= 0.0) {

@@ -224,3 +224,106 @@ pub fn outcome_summary(cands: &[drystone_planner::wall::CandidateReport]) -> Str
         med(&ws)
     )
 }
+
+/// How one placed stone of the believed wall stands in the planner's physics (session 18,
+/// [`wall_alone_diagnosis`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlacedStoneDiag {
+    /// Index in the placed list.
+    pub index: usize,
+    /// Displacement of its centre of mass when the believed wall settles alone (m).
+    pub moved: f64,
+    /// Deepest penetration of its physics hull's surface points below the terrain map (m).
+    pub terrain_penetration: f64,
+    /// Height of its lowest hull surface point above the terrain map (m; negative = below).
+    pub lowest_above_terrain: f64,
+    /// Deepest penetration of its hull's surface points into another placed stone's hull,
+    /// or of that hull's surface points into its own (m).
+    pub neighbour_penetration: f64,
+    /// The placed stone of that deepest penetration.
+    pub deepest_neighbour: Option<usize>,
+    /// Whether the stone is anchored in the planner's simulations.
+    pub anchored: bool,
+}
+
+/// The believed wall settled alone for `seconds` in the planner's physics (anchored stones
+/// fixed) and, for every placed stone, how far it moved and how deep its physics hull
+/// starts inside the terrain map and its neighbours' hulls: which stones move, and whether
+/// they start interpenetrating. `None` when the settle fails (degenerate terrain).
+pub fn wall_alone_diagnosis(
+    as_built: &AsBuilt,
+    wcfg: &WallConfig,
+    seconds: f64,
+) -> Option<Vec<PlacedStoneDiag>> {
+    let st = drystone_planner::wall::settle_wall(as_built, wcfg, seconds).ok()?;
+    let hulls: Vec<(Vec<Point3<f64>>, Isometry3<f64>)> = as_built
+        .placed
+        .iter()
+        .map(|p| {
+            let t = p.stone.com_pose(&p.t_world_stone);
+            (
+                hull_surface_points(p.stone.hull(), 4)
+                    .iter()
+                    .map(|v| t * v)
+                    .collect(),
+                t,
+            )
+        })
+        .collect();
+    let out = as_built
+        .placed
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let (pts, _) = &hulls[i];
+            let lowest = pts
+                .iter()
+                .map(|q| q.z - as_built.terrain.height_at(q.x, q.y))
+                .fold(f64::INFINITY, f64::min);
+            let mut deepest = (0.0, None);
+            for (j, o) in as_built.placed.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let (opts, ot) = &hulls[j];
+                let d = hull_penetration(pts, o.stone.hull(), ot).max(hull_penetration(
+                    opts,
+                    p.stone.hull(),
+                    &hulls[i].1,
+                ));
+                if d > deepest.0 {
+                    deepest = (d, Some(j));
+                }
+            }
+            PlacedStoneDiag {
+                index: i,
+                moved: st.displacement.get(i).copied().unwrap_or(f64::NAN),
+                terrain_penetration: terrain_penetration(pts, &as_built.terrain),
+                lowest_above_terrain: lowest,
+                neighbour_penetration: deepest.0,
+                deepest_neighbour: deepest.1,
+                anchored: p.stone.is_anchored(),
+            }
+        })
+        .collect();
+    Some(out)
+}
+
+/// Points on the surface of `mesh`: on each triangle the barycentric grid of `n` steps per
+/// edge (vertices, edge points and interior points), so that a face pressed into another
+/// body shows its depth even where no vertex does.
+pub fn hull_surface_points(mesh: &StoneMesh, n: usize) -> Vec<Point3<f64>> {
+    let n = n.max(1);
+    let mut out = Vec::new();
+    for t in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(t);
+        for i in 0..=n {
+            for j in 0..=(n - i) {
+                let (u, v) = (i as f64 / n as f64, j as f64 / n as f64);
+                let w = 1.0 - u - v;
+                out.push(Point3::from(a.coords * w + b.coords * u + c.coords * v));
+            }
+        }
+    }
+    out
+}

@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--no-drone-self-filter] [--no-park-via-search] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--zone-yaw-search] [--no-zone-yaw-search] [--zone-side-views] [--no-zone-side-views] [--zone-ground-cut] [--no-zone-ground-cut] [--zone-prior-first] [--no-zone-prior-first] [--zone-clear-lift] [--no-zone-clear-lift] [--two-flip-faces] [--no-two-flip-faces] [--zone-rest-fit] [--no-zone-rest-fit] [--zone-prior-shifts] [--no-zone-prior-shifts] [--early-stop] [--build-retries N] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--inhand-spin] [--no-inhand-spin] [--inhand-spin-support F] [--moving-to-ground] [--quiet]";
+[--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--no-drone-self-filter] [--no-park-via-search] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--zone-yaw-search] [--no-zone-yaw-search] [--zone-side-views] [--no-zone-side-views] [--zone-ground-cut] [--no-zone-ground-cut] [--zone-prior-first] [--no-zone-prior-first] [--zone-clear-lift] [--no-zone-clear-lift] [--two-flip-faces] [--no-two-flip-faces] [--zone-rest-fit] [--no-zone-rest-fit] [--zone-prior-shifts] [--no-zone-prior-shifts] [--early-stop] [--build-retries N] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--inhand-spin] [--no-inhand-spin] [--inhand-spin-support F] [--moving-to-ground] [--remeasure-under-stones] [--anchor off|moving|all] [--anchor-adopt-move M] [--anchor-adopt-rotation DEG] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
     let mut cfg = WallMissionConfig::default();
@@ -133,6 +133,19 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--no-inhand-spin" => cfg.inhand_spin = false,
             "--inhand-spin-support" => cfg.inhand_spin_support = cli.value()?,
             "--moving-to-ground" => cfg.moving_to_ground = true,
+            "--anchor" => {
+                cfg.anchor_rule = cli.choice(&[
+                    ("off", wall_mission::AnchorRule::Off),
+                    ("moving", wall_mission::AnchorRule::Moving),
+                    ("all", wall_mission::AnchorRule::All),
+                ])?
+            }
+            "--remeasure-under-stones" => cfg.remeasure_keep_footprints = false,
+            "--anchor-adopt-move" => cfg.anchor_adopt_move = cli.value()?,
+            "--anchor-adopt-rotation" => {
+                let deg: f64 = cli.value()?;
+                cfg.anchor_adopt_rotation = deg.to_radians();
+            }
             "--quiet" => cfg.quiet = true,
             other => return Err(cli.unknown(other)),
         }

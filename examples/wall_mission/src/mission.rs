@@ -240,12 +240,28 @@ fn remeasure_moving_stones(
         robot.map.retain(|p| (p - c).norm() > 1.2);
         robot.map.extend(scan.iter().copied());
         if shown {
-            if fit.is_some() && moved > 0.002 {
+            let updated = fit.is_some() && moved > 0.002;
+            if updated {
                 if let Some(s) = placed.get_mut(i) {
                     s.t_map_model = at;
                 }
                 changed = true;
-            } else if cfg.moving_to_ground && d > 0.05 {
+            }
+            if cfg.anchor_rule != crate::AnchorRule::Off {
+                // session 18: shown, yet the planner's physics cannot hold it: the
+                // planner takes it as fixed where the rescan shows it
+                if let Some(s) = placed.get_mut(i)
+                    && !s.wall_stone.is_anchored()
+                {
+                    crate::as_built::anchor(s);
+                    let note = format!(
+                        "{name}: shown by the rescan but moves {d:.3} m in the planner's physics; anchored (a fixed body in the planner's checks)"
+                    );
+                    progress.note(&note);
+                    report.notes.push(note);
+                    changed = true;
+                }
+            } else if !updated && cfg.moving_to_ground && d > 0.05 {
                 // the rescan shows it where the robot believes it, yet the planner's
                 // physics cannot hold it there: it becomes ground to the planner (the
                 // terrain re-measured from the rescan, the stone's points included)
@@ -268,7 +284,15 @@ fn remeasure_moving_stones(
                 ));
             }
             if cfg.remeasure_ground {
-                remeasure_terrain(terrain, &scan, &others, &c, 1.6, 0.06);
+                crate::remeasure_terrain_keeping(
+                    terrain,
+                    &scan,
+                    &others,
+                    &c,
+                    1.6,
+                    0.06,
+                    cfg.remeasure_keep_footprints,
+                );
             }
             changed = true;
         }
@@ -1070,13 +1094,14 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                         .iter()
                         .map(|s| s.samples.iter().map(|q| s.t_map_model * q).collect())
                         .collect();
-                    let n = remeasure_terrain(
+                    let n = crate::remeasure_terrain_keeping(
                         &mut terrain,
                         &evidence.rescan,
                         &models,
                         &tc,
                         cfg.refind_radius.max(1.6),
                         0.06,
+                        cfg.remeasure_keep_footprints,
                     );
                     report.notes.push(format!(
                         "{}: ground re-measured from the rescan, {n} terrain nodes changed by > 2 cm",
