@@ -3,6 +3,9 @@
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use reorient::*;
 
+mod common;
+use common::ground_check;
+
 #[test]
 fn box_flip_plans_and_executes_within_ten_degrees() {
     let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
@@ -105,20 +108,6 @@ fn bad_inputs_are_errors() {
         settle(&m, &ground, &t0, &SettleConfig::default()),
         Err(ReorientError::BadGround(_))
     ));
-}
-
-/// A polyhedral ground check of the crate's own gripper (test adapter for the port).
-fn ground_check(g: &GripperGeometry) -> impl Fn(&ObjectModel, &Isometry3<f64>, &Grasp) -> Verdict {
-    let g = g.clone();
-    move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
-        let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
-        let (clear, obj) = gripper_clearance(&g, gr.opening, &gr.t_object_tcp, o, &[ground]);
-        if clear > 0.01 && obj.is_some() {
-            Verdict::Feasible
-        } else {
-            Verdict::Collides
-        }
-    }
 }
 
 #[test]

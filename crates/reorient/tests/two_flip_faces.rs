@@ -4,19 +4,8 @@
 use nalgebra::{Isometry3, Vector3};
 use reorient::*;
 
-/// A polyhedral ground check of the crate's own gripper (test adapter for the port).
-fn ground_check(g: &GripperGeometry) -> impl Fn(&ObjectModel, &Isometry3<f64>, &Grasp) -> Verdict {
-    let g = g.clone();
-    move |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
-        let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
-        let (clear, obj) = gripper_clearance(&g, gr.opening, &gr.t_object_tcp, o, &[ground]);
-        if clear > 0.01 && obj.is_some() {
-            Verdict::Feasible
-        } else {
-            Verdict::Collides
-        }
-    }
-}
+mod common;
+use common::ground_check;
 
 #[test]
 fn rest_face_via_splits_a_half_turn_into_two_steep_flips() {

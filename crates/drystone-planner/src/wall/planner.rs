@@ -763,18 +763,24 @@ impl Ctx<'_> {
         )
     }
 
+    /// The vertices of `hull` (world frame) within `support_tolerance` of the ground map:
+    /// the points the static support tests build their polygon from.
+    fn touching_vertices(&self, hull: &crate::mesh::StoneMesh) -> Vec<Point3<f64>> {
+        let m = &self.ground.map;
+        hull.vertices
+            .iter()
+            .filter(|v| v.z - m.height_at(v.x, v.y) <= self.cfg.support_tolerance)
+            .copied()
+            .collect()
+    }
+
     /// What the ground-map support test sees of `stone` at `t_world_com` (session 18,
     /// reporting only; see [`FitSupport`]).
     fn fit_support(&self, stone: usize, t_world_com: &Isometry3<f64>) -> FitSupport {
         let cfg = self.cfg;
         let m = &self.ground.map;
         let hull = self.stones[stone].lite.transformed(t_world_com);
-        let touching: Vec<Point3<f64>> = hull
-            .vertices
-            .iter()
-            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
-            .copied()
-            .collect();
+        let touching = self.touching_vertices(&hull);
         let p = Point3::from(t_world_com.translation.vector);
         let com_inside_m = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
             .filter(|sp| sp.hull.len() >= 3 && sp.area > 0.0)
@@ -875,12 +881,7 @@ impl Ctx<'_> {
         }
         // static support on the ground map: CoM over the polygon of touching vertices
         let m = &self.ground.map;
-        let touching: Vec<Point3<f64>> = hull
-            .vertices
-            .iter()
-            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
-            .copied()
-            .collect();
+        let touching = self.touching_vertices(&hull);
         let supported = SupportPolygon::from_points(&touching, 0.01, &Vector3::z())
             .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin))
             || (cfg.bottom_support && check_support && self.bottom_supported(&hull, p));
@@ -1002,12 +1003,7 @@ impl Ctx<'_> {
     fn bottom_supported(&self, hull: &crate::mesh::StoneMesh, p: &Point3<f64>) -> bool {
         let cfg = self.cfg;
         let m = &self.ground.map;
-        let mut touching: Vec<Point3<f64>> = hull
-            .vertices
-            .iter()
-            .filter(|v| v.z - m.height_at(v.x, v.y) <= cfg.support_tolerance)
-            .copied()
-            .collect();
+        let mut touching = self.touching_vertices(hull);
         let (lo, hi) = hull.aabb();
         let cell = m.cell;
         let gx0 = m.x0 + ((lo.x - m.x0) / cell).floor() * cell;
