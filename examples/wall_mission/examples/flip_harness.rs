@@ -20,7 +20,7 @@ use grasp2jaw::{ObjectModel, PlanRequest, Plane, SiteInputs};
 use mission_sim::field::{Ctx, DENSITY, sample_surface, setup_heap};
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
-use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
+use mission_sim::site::{Site, StillParams, StoneId};
 use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -159,20 +159,7 @@ fn placement_plan(
 
 fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
     let cfg = WallMissionConfig::default();
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 22.0,
-            size_y: 22.0,
-            cell: 0.25,
-            amplitude: 0.03,
-            wavelength: 3.0,
-            roughness: 0.005,
-            seed,
-        },
-        decomposition: cfg.decomposition,
-        ..Default::default()
-    })
-    .map_err(|e| e.to_string())?;
+    let mut site = Site::new(cfg.site_params(seed)).map_err(|e| e.to_string())?;
     let mut rng = ChaCha8Rng::seed_from_u64(seed.wrapping_mul(1000).wrapping_add(k as u64));
     let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
     let stone = generate(
@@ -412,20 +399,7 @@ fn main() {
 fn reach_probe(seed: u64) -> Result<(), String> {
     use nalgebra::UnitVector3;
     let cfg = WallMissionConfig::default();
-    let site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 22.0,
-            size_y: 22.0,
-            cell: 0.25,
-            amplitude: 0.03,
-            wavelength: 3.0,
-            roughness: 0.005,
-            seed,
-        },
-        decomposition: cfg.decomposition,
-        ..Default::default()
-    })
-    .map_err(|e| e.to_string())?;
+    let site = Site::new(cfg.site_params(seed)).map_err(|e| e.to_string())?;
     let (mut world, mut robot) = setup_heap(
         site,
         &Point3::new(4.5, 0.0, 3.0),

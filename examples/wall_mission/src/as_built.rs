@@ -103,6 +103,31 @@ pub(crate) fn as_built_of(terrain: &ElevationMap, placed: &[InventoryStone]) -> 
     }
 }
 
+/// Diagnosis only: the name of placed stone `s` and its true model pose in the simulator
+/// (`last` = the stone just placed, whose record is out of the report while it is placed).
+fn placed_truth(
+    site: &Site,
+    report: &Report,
+    rec: &StoneRecord,
+    s: &InventoryStone,
+    last: bool,
+) -> (String, Option<Isometry3<f64>>) {
+    let name = if last {
+        rec.name.clone()
+    } else {
+        report
+            .stones
+            .get(s.record)
+            .map(|r| r.name.clone())
+            .unwrap_or_default()
+    };
+    let truth = find_stone(site, &name)
+        .and_then(|id| site.stone_pose(id).ok())
+        .zip(s.truth_stone_model)
+        .map(|(t, m)| t * m);
+    (name, truth)
+}
+
 /// After a placement: trace how the believed as-built state compares with the truth
 /// (`MISSION_SIM_TRACE`), and, with [`WallMissionConfig::consistent_as_built`], settle the
 /// believed wall in the planner's physics so that no believed stone floats in or
@@ -131,19 +156,7 @@ pub(crate) fn as_built_feedback(
                 .filter(|(j, _)| *j != i)
                 .map(|(_, o)| hull_penetration(&pts, o.wall_stone.hull(), &o.t_map_model))
                 .fold(0.0, f64::max);
-            let name = if i + 1 == n {
-                rec.name.clone()
-            } else {
-                report
-                    .stones
-                    .get(s.record)
-                    .map(|r| r.name.clone())
-                    .unwrap_or_default()
-            };
-            let truth = find_stone(site, &name)
-                .and_then(|id| site.stone_pose(id).ok())
-                .zip(s.truth_stone_model)
-                .map(|(t, m)| t * m);
+            let (_, truth) = placed_truth(site, report, rec, s, i + 1 == n);
             let (dt, dr) = truth.map_or((f64::NAN, f64::NAN), |t| {
                 (
                     (t.translation.vector - s.t_map_model.translation.vector).norm(),
@@ -575,20 +588,7 @@ pub(crate) fn trace_wall_alone(
     };
     let n = placed.len();
     for (d, s) in diag.iter().zip(placed) {
-        // the stone just placed: its record is out of the report while it is placed
-        let name = if d.index + 1 == n {
-            rec.name.clone()
-        } else {
-            report
-                .stones
-                .get(s.record)
-                .map(|r| r.name.clone())
-                .unwrap_or_default()
-        };
-        let truth = find_stone(site, &name)
-            .and_then(|id| site.stone_pose(id).ok())
-            .zip(s.truth_stone_model)
-            .map(|(t, m)| t * m);
+        let (name, truth) = placed_truth(site, report, rec, s, d.index + 1 == n);
         let dt = truth.map_or(f64::NAN, |t| {
             (t.translation.vector - s.t_map_model.translation.vector).norm()
         });

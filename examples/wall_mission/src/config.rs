@@ -356,6 +356,25 @@ impl Default for WallMissionConfig {
 }
 
 impl WallMissionConfig {
+    /// The simulated site for `seed`: 22 m × 22 m of gently rolling terrain (3 cm
+    /// amplitude, 3 m wavelength) with this configuration's stone colliders. The mission
+    /// and the flip harness build their sites from it.
+    pub fn site_params(&self, seed: u64) -> mission_sim::site::SiteParams {
+        mission_sim::site::SiteParams {
+            terrain: mission_sim::site::TerrainParams {
+                size_x: 22.0,
+                size_y: 22.0,
+                cell: 0.25,
+                amplitude: 0.03,
+                wavelength: 3.0,
+                roughness: 0.005,
+                seed,
+            },
+            decomposition: self.decomposition,
+            ..Default::default()
+        }
+    }
+
     /// (session 18) How the build phase refines the held stone's pose in the jaws.
     pub fn inhand_params(&self) -> crate::place::InHandParams {
         crate::place::InHandParams {

@@ -13,7 +13,7 @@ use mission_sim::mesh::Mesh;
 use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{Report, StageTimer, StoneRecord, elevation_svg};
 use mission_sim::sensors::{ExternalCloudParams, external_cloud};
-use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
+use mission_sim::site::{Site, StillParams, StoneId};
 use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -340,20 +340,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
 
     // ---- the simulated site (truth)
     let e_site = stage_err("site");
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 22.0,
-            size_y: 22.0,
-            cell: 0.25,
-            amplitude: 0.03,
-            wavelength: 3.0,
-            roughness: 0.005,
-            seed: cfg.seed,
-        },
-        decomposition: cfg.decomposition,
-        ..Default::default()
-    })
-    .map_err(|x| e_site(x.to_string()))?;
+    let mut site = Site::new(cfg.site_params(cfg.seed)).map_err(|x| e_site(x.to_string()))?;
     let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
     let mut stock_stones = Vec::with_capacity(cfg.stones);
     for k in 0..cfg.stones {

@@ -63,6 +63,15 @@ fn errors(a: &Isometry3<f64>, b: &Isometry3<f64>) -> (f64, f64) {
     )
 }
 
+/// The spin fit `t` lies within 1 cm and 2° of the held pose.
+fn assert_at_held(t: &Isometry3<f64>, rmse: f64, support: f64) {
+    let (dt, dr) = errors(t, &held());
+    assert!(
+        dt < 0.01 && dr < 2.0,
+        "fit {dt:.3} m {dr:.1} deg (rmse {rmse:.4}, support {support:.2})"
+    );
+}
+
 #[test]
 fn the_spin_fit_recovers_the_held_pose_from_a_belief_off_by_8_cm_and_25_deg() {
     let samples = shape(0.04);
@@ -76,11 +85,7 @@ fn the_spin_fit_recovers_the_held_pose_from_a_belief_off_by_8_cm_and_25_deg() {
     assert!(t0 > 0.07 && r0 > 20.0, "belief {t0:.3} m {r0:.1} deg");
     let (t, rmse, support) =
         inhand_spin_fit(&IcpAlign::default(), &samples, &cloud, &belief).expect("a fit");
-    let (dt, dr) = errors(&t, &held());
-    assert!(
-        dt < 0.01 && dr < 2.0,
-        "fit {dt:.3} m {dr:.1} deg (rmse {rmse:.4}, support {support:.2})"
-    );
+    assert_at_held(&t, rmse, support);
     assert!(support > 0.8, "support {support:.2}");
 }
 
@@ -110,11 +115,7 @@ fn the_spin_fit_turns_a_flipped_belief_back() {
     }
     let (t, rmse, support) =
         inhand_spin_fit(&IcpAlign::default(), &samples, &cloud, &belief).expect("a fit");
-    let (dt, dr) = errors(&t, &held());
-    assert!(
-        dt < 0.01 && dr < 2.0,
-        "fit {dt:.3} m {dr:.1} deg (rmse {rmse:.4}, support {support:.2})"
-    );
+    assert_at_held(&t, rmse, support);
 }
 
 #[test]
@@ -131,9 +132,5 @@ fn the_spin_fit_finds_a_stone_held_far_from_its_belief() {
     );
     let (t, rmse, support) =
         inhand_spin_fit(&IcpAlign::default(), &samples, &cloud, &belief).expect("a fit");
-    let (dt, dr) = errors(&t, &held());
-    assert!(
-        dt < 0.01 && dr < 2.0,
-        "fit {dt:.3} m {dr:.1} deg (rmse {rmse:.4}, support {support:.2})"
-    );
+    assert_at_held(&t, rmse, support);
 }
