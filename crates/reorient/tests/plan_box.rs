@@ -4,7 +4,7 @@ use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use reorient::*;
 
 mod common;
-use common::ground_check;
+use common::{ground_check, half_turn_box};
 
 #[test]
 fn box_flip_plans_and_executes_within_ten_degrees() {
@@ -18,15 +18,7 @@ fn box_flip_plans_and_executes_within_ten_degrees() {
         opening: 0.3,
     };
     let g = GripperGeometry::heap_like();
-    let check = |o: &ObjectModel, tw: &Isometry3<f64>, gr: &Grasp| {
-        let ground = Plane::horizontal(0.0).transformed(&tw.inverse());
-        let (clear, obj) = gripper_clearance(&g, gr.opening, &gr.t_object_tcp, o, &[ground]);
-        if clear > 0.01 && obj.is_some() {
-            Verdict::Feasible
-        } else {
-            Verdict::Collides
-        }
-    };
+    let check = ground_check(&g);
     let reach = |_: &Isometry3<f64>, _: f64| true;
     let cfg = ReorientConfig::default();
     let plan = plan_reorientation(&m, &t0, 0.0, &desired, &g, &check, &reach, &cfg).unwrap();
@@ -153,15 +145,7 @@ fn ranked_desired_grasps_use_the_first_feasible_one() {
 
 #[test]
 fn two_flip_fallback_when_the_direct_flip_is_unreachable() {
-    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
-    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::zeros());
-    let g = GripperGeometry::heap_like();
-    // desired grasp approaches along object +z: the box must rest upside down (180° flip)
-    let desired = Grasp {
-        t_object_tcp: Isometry3::translation(0.0, 0.0, -1.1),
-        opening: 0.5,
-    };
+    let (m, t0, g, desired) = half_turn_box();
     let check = ground_check(&g);
     // a reach port that refuses jaw-plane normals (TCP y) pointing more than ~53° below the
     // horizontal: a direct 180° flip ends with it straight down, a 90° flip at 45°

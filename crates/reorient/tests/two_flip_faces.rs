@@ -5,19 +5,11 @@ use nalgebra::{Isometry3, Vector3};
 use reorient::*;
 
 mod common;
-use common::ground_check;
+use common::{ground_check, half_turn_box};
 
 #[test]
 fn rest_face_via_splits_a_half_turn_into_two_steep_flips() {
-    let (v, t) = synthetic::cuboid(Vector3::new(0.5, 0.35, 0.3));
-    let m = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
-    let t0 = Isometry3::new(Vector3::new(5.0, 1.0, 0.3), Vector3::zeros());
-    let g = GripperGeometry::heap_like();
-    // desired grasp approaches along object +z: the box must rest upside down (180° flip)
-    let desired = Grasp {
-        t_object_tcp: Isometry3::translation(0.0, 0.0, -1.1),
-        opening: 0.5,
-    };
+    let (m, t0, g, desired) = half_turn_box();
     let check = ground_check(&g);
     // a reach port that takes only approaches (TCP z) at least 30° below the horizontal:
     // a flip of θ has its middle-plane approach about (180° − θ) / 2 below it
