@@ -347,7 +347,9 @@ impl Default for WallMissionConfig {
             inhand_spin_support: 0.5,
             moving_to_ground: false,
             remeasure_keep_footprints: true,
-            anchor_rule: crate::AnchorRule::Off,
+            // session 19: full default dev seeds 6 / 7 / 8 (`--no-time-budget`, one binary per
+            // pair) placed 1 / 1 / 9 with off, 14 / 10 / 10 with all, every real wall stable
+            anchor_rule: crate::AnchorRule::All,
             anchor_adopt_move: 0.03,
             anchor_adopt_rotation: 3f64.to_radians(),
             quiet: false,
