@@ -39,6 +39,13 @@ pub struct MotionParams {
     /// joint-space move and plan the transfer once more from there
     /// ([`crate::recover`]). `None` (the default): no recovery.
     pub recovery: Option<crate::recover::ParkRecovery>,
+    /// (session 19) In [`transfer_waypoints`], the point above the goal carries the tool
+    /// straight down (approach −z), as the transport points do, and the goal's own tilt is
+    /// taken on in the final descent; `false` (the default): that point keeps the goal's
+    /// tilt (sessions 1–18). For goals whose approach is far from vertical (the
+    /// reorientation grasp's pre-grasp in the flipping zone), where the tilted tool high
+    /// above the goal is at the tool / boom limits.
+    pub level_above_goal: bool,
 }
 
 impl Default for MotionParams {
@@ -52,6 +59,7 @@ impl Default for MotionParams {
             keep_out_top: 2.6,
             max_joint_step: 0.5,
             recovery: None,
+            level_above_goal: false,
         }
     }
 }
@@ -329,7 +337,8 @@ fn heap_err(e: heap_model::HeapError) -> SimError {
 }
 
 /// Waypoints of a transfer from `from` to `to` (TCP poses): lift along +z, transport at
-/// `transport_height` (or above both ends), descend along −z.
+/// `transport_height` (or above both ends), descend along −z. With
+/// [`MotionParams::level_above_goal`] the point above `to` has the tool straight down.
 pub fn transfer_waypoints(
     from: &Isometry3<f64>,
     to: &Isometry3<f64>,
@@ -342,7 +351,10 @@ pub fn transfer_waypoints(
         )
     };
     let a = up(from, p.approach_height);
-    let b = up(to, p.approach_height);
+    let mut b = up(to, p.approach_height);
+    if p.level_above_goal {
+        b.rotation = straight_down(&b.rotation);
+    }
     let top = p.transport_height.max(a.translation.z).max(b.translation.z);
     // swing around the cabin: the transport point is at the mean radius and mean azimuth
     // of the two ends (about the yaw axis at the origin), not on the chord
@@ -367,15 +379,21 @@ pub fn transfer_waypoints(
         // the transport points carry the tool straight down (approach −z), where HEAP's
         // arm reaches farthest; the ends keep their own tilt
         let r_mid = a.rotation.slerp(&b.rotation, f);
-        let level = UnitQuaternion::rotation_between(&(r_mid * -Vector3::x()), &-Vector3::z())
-            .unwrap_or_else(UnitQuaternion::identity);
         out.push(Isometry3::from_parts(
             Translation3::new(rm * am.cos(), rm * am.sin(), top),
-            level * r_mid,
+            straight_down(&r_mid),
         ));
     }
     out.extend([b, *to]);
     out
+}
+
+/// `r` turned by the smallest rotation that points its approach (−x) straight down (−z);
+/// `r` itself when its approach points straight up.
+fn straight_down(r: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&(r * -Vector3::x()), &-Vector3::z())
+        .unwrap_or_else(UnitQuaternion::identity)
+        * r
 }
 
 /// Straight-line TCP samples from `a` to `b` (slerp of the rotation), at least 2, about
@@ -634,6 +652,40 @@ mod tests {
         assert!(d.normalize().z > 0.95, "first step {d:?}");
         let d = last.translation.vector - path[path.len() - 2].translation.vector;
         assert!(d.normalize().z < -0.95, "last step {d:?}");
+    }
+
+    #[test]
+    fn level_above_goal_points_the_tool_down_above_a_tilted_goal_only() {
+        let a = Isometry3::translation(5.0, 0.0, 0.5);
+        // a goal approached 20° below the horizontal, outwards
+        let t = 20f64.to_radians();
+        let approach = Vector3::new(t.cos(), 0.0, -t.sin());
+        let r = UnitQuaternion::rotation_between(&-Vector3::x(), &approach).unwrap();
+        let b = Isometry3::from_parts(Translation3::new(0.0, 4.5, 0.8), r);
+        let down = |w: &Isometry3<f64>| (w.rotation * -Vector3::x()).z;
+        let off = transfer_waypoints(&a, &b, &MotionParams::default());
+        let on = transfer_waypoints(
+            &a,
+            &b,
+            &MotionParams {
+                level_above_goal: true,
+                ..MotionParams::default()
+            },
+        );
+        assert_eq!(off.len(), on.len());
+        let n = on.len();
+        // the point above the goal: tilted as the goal without, straight down with
+        assert!((down(&off[n - 2]) - approach.z).abs() < 1e-9);
+        assert!(down(&on[n - 2]) < -1.0 + 1e-9);
+        assert_eq!(on[n - 2].translation, off[n - 2].translation);
+        // the goal and the lift are the same; the transport points are at the same places,
+        // tool down (their roll is slerped towards the point above the goal)
+        assert_eq!(on[n - 1], b);
+        assert_eq!(on[..2], off[..2]);
+        for k in 2..n - 2 {
+            assert_eq!(on[k].translation, off[k].translation, "waypoint {k}");
+            assert!(down(&on[k]) < -1.0 + 1e-9, "waypoint {k}");
+        }
     }
 
     #[test]

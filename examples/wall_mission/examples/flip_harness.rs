@@ -86,6 +86,8 @@ fn parse() -> Result<Args, String> {
             "--no-zone-rest-fit" => a.flip.zone_rest_fit = false,
             "--zone-prior-shifts" => a.flip.zone_prior_shifts = true,
             "--no-zone-prior-shifts" => a.flip.zone_prior_shifts = false,
+            "--zone-level-approach" => a.flip.zone_level_approach = true,
+            "--no-zone-level-approach" => a.flip.zone_level_approach = false,
             "--reach-probe" => a.reach_probe = true,
             "--only" => {
                 a.only = val()?

@@ -86,6 +86,9 @@ pub struct WallMissionConfig {
     /// (session 18) The zone's fit from the expected pose also starts from it moved
     /// horizontally (flip.rs `FlipParams::zone_prior_shifts`).
     pub flip_zone_prior_shifts: bool,
+    /// (session 19) The transfer to the reorientation grasp's pre-grasp carries the tool
+    /// straight down above it (flip.rs `FlipParams::zone_level_approach`).
+    pub flip_zone_level_approach: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -299,14 +302,18 @@ impl Default for WallMissionConfig {
             flip_zone_multistart: true,
             flip_zone_yaw_search: false,
             flip_zone_side_views: false,
-            flip_zone_ground_cut: false,
+            // session 19 flip harness, dev seeds 6-9 x 6 stones (one binary): with ground cut,
+            // two-flip faces, rest fit and prior shifts 4 of 23 flips succeeded, 2 of 23
+            // without (session 18, seeds 4/5: 2 of 8 both)
+            flip_zone_ground_cut: true,
             // session 17 flip harness, dev seeds 4/5 x 6 stones: 2 of 8 flips succeeded
             // against 1 of 8 without it (ground cut 2, side views 1, zone yaw search 1)
             flip_zone_prior_first: true,
             flip_zone_clear_lift: false,
-            flip_two_flip_faces: false,
-            flip_zone_rest_fit: false,
-            flip_zone_prior_shifts: false,
+            flip_two_flip_faces: true,
+            flip_zone_rest_fit: true,
+            flip_zone_prior_shifts: true,
+            flip_zone_level_approach: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

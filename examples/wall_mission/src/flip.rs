@@ -86,6 +86,13 @@ pub struct FlipParams {
     /// less than [`ZONE_PRIOR_TURN`], before the 23 turned starts; off = the expected pose
     /// only (session 17).
     pub zone_prior_shifts: bool,
+    /// (session 19) The transfer to the reorientation grasp's pre-grasp carries the tool
+    /// straight down at the point above the pre-grasp (mission-sim's
+    /// `MotionParams::level_above_goal`) and tilts it in the final descent: the pre-grasp
+    /// of a flip's grasp approaches 5–30° below the horizontal, and that tilt held 0.5 m
+    /// higher put HEAP at its tool / boom limits; off = the tilt kept above it (sessions
+    /// 6–18).
+    pub zone_level_approach: bool,
 }
 
 impl FlipParams {
@@ -109,6 +116,7 @@ impl FlipParams {
             two_flip_faces: cfg.flip_two_flip_faces,
             zone_rest_fit: cfg.flip_zone_rest_fit,
             zone_prior_shifts: cfg.flip_zone_prior_shifts,
+            zone_level_approach: cfg.flip_zone_level_approach,
         }
     }
 }
@@ -497,6 +505,9 @@ fn execute_flip(
                 && low > ground_z - deepest
                 && (t.translation.vector - guess.translation.vector).norm() < 1.0
         };
+        if mission_sim::field::trace_enabled() {
+            trace_single_fit(ctx, &samples, &scan, guess, ground_z);
+        }
         let prior_fit = |g: &Isometry3<f64>| {
             ctx.robot.relocalize(&samples, &scan, g).filter(|(t, _)| {
                 accept(t) && t.rotation.angle_to(&guess.rotation) < ZONE_PRIOR_TURN.to_radians()
@@ -681,6 +692,26 @@ fn execute_flip(
     // ---- 2. the reorientation grasp, lift, rotate, place, release
     let delta = t_zone * seq.t_world_zone.inverse();
     let tcp = |s: &reorient::FlipStep| moved_tcp(&delta, s);
+    if mission_sim::field::trace_enabled() {
+        // (session 19) which steps HEAP's IK still reaches once the sequence is moved with
+        // the re-localised stone (reorient checked them at the planned zone pose)
+        let reach: Vec<String> = seq
+            .steps
+            .iter()
+            .filter(arm_steps)
+            .map(|s| {
+                let ok = ctx.robot.rig.reachable(&tcp(s));
+                format!("{:?} {}", s.kind, if ok { "y" } else { "n" })
+            })
+            .collect();
+        eprintln!(
+            "[trace] flip {}: zone pose {:.0}° / {:.2} m from the planned one; moved steps reachable: {}",
+            k + 1,
+            delta.rotation.angle().to_degrees(),
+            (t_zone.translation.vector - seq.t_world_zone.translation.vector).norm(),
+            reach.join(", ")
+        );
+    }
     let step = |kind: StepKind| seq.steps.iter().find(|s| s.kind == kind);
     let Some(grasp_step) = step(StepKind::Grasp) else {
         return Err("flip: sequence without a grasp step".into());
@@ -692,9 +723,11 @@ fn execute_flip(
     rg.t_map_tcp_pick = tcp(grasp_step);
     rg.opening_angle = gripper.opening_angle_for_aperture(gripper.max_aperture() * 0.9);
     rg.travel = 0.2;
-    let held = timer
-        .time("flip", || ctx.try_grasp(&rg, inv.mass, rec))
-        .map_err(|e| format!("flip: reorientation grasp: {e}"))?;
+    let level_before = ctx.robot.motion.level_above_goal;
+    ctx.robot.motion.level_above_goal = p.zone_level_approach;
+    let held = timer.time("flip", || ctx.try_grasp(&rg, inv.mass, rec));
+    ctx.robot.motion.level_above_goal = level_before;
+    let held = held.map_err(|e| format!("flip: reorientation grasp: {e}"))?;
     if !held.held() {
         if let Some(t) = relocate(ctx, &t_zone, timer) {
             inv.t_map_model = t;
@@ -767,6 +800,53 @@ fn execute_flip(
         },
         tilt.to_degrees()
     ))
+}
+
+/// Trace only (`MISSION_SIM_TRACE`): the single ICP from `guess` as mission-sim's
+/// `relocalize_with` runs it (scan points within 0.2 m of the model at the guess), with what
+/// the acceptance tests look at — RMSE (< 0.05 m), inlier ratio (> 0.5), status, the fit's
+/// turn and shift from the guess, and its lowest model point above the zone's ground.
+fn trace_single_fit(
+    ctx: &Ctx<'_>,
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+    ground_z: f64,
+) {
+    let world: Vec<Point3<f64>> = samples.iter().map(|q| guess * q).collect();
+    let Ok(tree) = icp_slam::PointTree::new(&world) else {
+        return;
+    };
+    let near: Vec<Point3<f64>> = scan
+        .iter()
+        .filter(|q| tree.nearest(q).1.sqrt() < 0.2)
+        .copied()
+        .collect();
+    let ground = near.iter().filter(|q| q.z < ground_z + 0.05).count();
+    let what = match ctx.robot.icp.refine(&near, samples, &guess.inverse()) {
+        Ok(r) => {
+            let t = r.transform.inverse();
+            let low = samples
+                .iter()
+                .map(|q| (t * q).z)
+                .fold(f64::INFINITY, f64::min);
+            format!(
+                "rmse {:.3} inliers {:.2} {:?}; turn {:.0}° shift {:.2} m from the guess, lowest point {:+.2} m above the ground",
+                r.rmse,
+                r.inlier_ratio,
+                r.status,
+                t.rotation.angle_to(&guess.rotation).to_degrees(),
+                (t.translation.vector - guess.translation.vector).norm(),
+                low - ground_z
+            )
+        }
+        Err(e) => e.to_string(),
+    };
+    eprintln!(
+        "[trace] flip zone single fit from the guess: {} of {} scan points in the band ({ground} ground): {what}",
+        near.len(),
+        scan.len()
+    );
 }
 
 /// Whether a failed pick's reason is from planning, before any grasp was tried: no grasp
