@@ -258,6 +258,15 @@ pub struct SiteParams {
     pub stone_linear_damping: f64,
     /// Angular velocity damping of stones, 1/s (see `stone_linear_damping`).
     pub stone_angular_damping: f64,
+    /// (session 19) rapier's contact clustering (`IntegrationParameters::contact_clustering`,
+    /// on by default in rapier 0.36): it merges a manifold's contacts into at most 4 points;
+    /// on a trimesh the drystone planner found it makes resting stones creep ~1 mm/s
+    /// (session 13). Default on (the sessions before 19).
+    pub contact_clustering: bool,
+    /// (session 19) rapier's contact recycling (`IntegrationParameters::contact_recycling`,
+    /// on by default in rapier 0.36): a pair that moved less than 5 cm since its last full
+    /// contact update keeps its old contact points. Default on (the sessions before 19).
+    pub contact_recycling: bool,
 }
 
 impl Default for SiteParams {
@@ -271,6 +280,8 @@ impl Default for SiteParams {
             decomposition: Decomposition::default(),
             stone_linear_damping: 0.2,
             stone_angular_damping: 0.5,
+            contact_clustering: true,
+            contact_recycling: true,
         }
     }
 }
@@ -549,6 +560,8 @@ impl Site {
             ..Default::default()
         };
         world.integration_parameters.dt = params.dt;
+        world.integration_parameters.contact_clustering = params.contact_clustering;
+        world.integration_parameters.contact_recycling = params.contact_recycling;
         let shape = SharedShape::trimesh_with_flags(
             terrain_mesh.vertices.iter().map(p2g).collect(),
             terrain_mesh.triangles.clone(),

@@ -247,6 +247,16 @@ pub struct WallMissionConfig {
     pub inhand_spin: bool,
     /// (session 18) Least support of the in-hand spin fit; below it the belief is kept.
     pub inhand_spin_support: f64,
+    /// (session 19) Re-localise a stone set down in the inventory phase by ICP on its own
+    /// rescan points (the ground cut) from the release pose and from it lowered 2.5 / 5 cm
+    /// ([`crate::setdown_fit`]). Off = ICP on the whole rescan from the release pose only
+    /// (sessions 1–18).
+    pub setdown_own_points: bool,
+    /// (session 19) rapier's contact clustering in the site's physics (the truth; mission-sim
+    /// `SiteParams::contact_clustering`). On (sessions 1–18), a released stone resting on the
+    /// wall crept ~0.6 cm/s for the whole 20 s settle (12-stone dev s4: 0.12 / 0.15 m); off
+    /// it came to rest within 0.002–0.040 m (truth probes of the same releases).
+    pub site_contact_clustering: bool,
     /// (session 18) How placed stones the rescan confirmed are made to stand in the
     /// planner's physics (with [`WallMissionConfig::consistent_as_built`]): see
     /// [`AnchorRule`](crate::AnchorRule).
@@ -352,6 +362,8 @@ impl Default for WallMissionConfig {
             inhand_multistart: false,
             inhand_spin: false,
             inhand_spin_support: 0.5,
+            setdown_own_points: false,
+            site_contact_clustering: true,
             moving_to_ground: false,
             remeasure_keep_footprints: true,
             // session 19: full default dev seeds 6 / 7 / 8 (`--no-time-budget`, one binary per
@@ -380,6 +392,7 @@ impl WallMissionConfig {
                 seed,
             },
             decomposition: self.decomposition,
+            contact_clustering: self.site_contact_clustering,
             ..Default::default()
         }
     }

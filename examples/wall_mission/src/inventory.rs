@@ -210,6 +210,7 @@ pub(crate) fn inventory_stone(
     // the simulator's truth, for scoring and tracing only: the carried stone's pose in the
     // TCP frame while the spin scan (and so the reconstruction's frame) was taken
     let truth_tcp_stone = ctx.world.carried.map(|c| c.1);
+    let held = ctx.world.carried.map(|c| c.0);
     // ---- set down where it was
     progress.show("inventory", 0, "set down");
     let t_release = Isometry3::from_parts(
@@ -240,9 +241,69 @@ pub(crate) fn inventory_stone(
     };
     let samples = sample_surface(&model_mesh, 0.04);
     let c = Point3::from(t_map_model.translation.vector);
-    let scan = timer.time("rescan", || ctx.robot.local_scan(ctx.world, &c, 1.5))?;
-    if let Some((t, _)) = ctx.robot.relocalize(&samples, &scan, &t_map_model) {
+    // (the same points in the same order as `local_scan`, with the rays kept)
+    let rays = timer.time("rescan", || ctx.robot.local_scan_rays(ctx.world, &c, 1.5))?;
+    let scan: Vec<Point3<f64>> = rays.iter().flat_map(|(_, p)| p.iter().copied()).collect();
+    let guess = t_map_model;
+    let single = ctx.robot.relocalize(&samples, &scan, &guess);
+    let trace = mission_sim::field::trace_enabled();
+    // (session 19) ICP on the stone's own points, the ground cut (`cfg.setdown_own_points`);
+    // in a trace run it is computed either way, for the comparison below
+    let multi = (cfg.setdown_own_points || trace).then(|| {
+        timer.time("setdown_fit", || {
+            setdown_fit(
+                &ctx.robot.icp,
+                &ctx.robot.map,
+                &samples,
+                &scan,
+                segpts,
+                &guess,
+            )
+        })
+    });
+    let chosen = if cfg.setdown_own_points {
+        multi.flatten()
+    } else {
+        single
+    };
+    if let Some((t, _)) = chosen {
         t_map_model = t;
+    }
+    if trace {
+        // truth, diagnosis only: the model frame's true pose after the set-down
+        let truth = held.zip(truth_tcp_stone).and_then(|(id, tts)| {
+            let t = ctx.world.site.stone_pose(id).ok()?;
+            Some(t * tts.inverse() * Translation3::from(mass.com.coords))
+        });
+        if let Some(tt) = truth {
+            let f = |x: Option<Isometry3<f64>>| {
+                x.map_or("no fit".to_string(), |x| {
+                    let (a, b) = crate::place::pose_err(&x, &tt);
+                    format!("{a:.3} m {b:.1} deg")
+                })
+            };
+            eprintln!(
+                "[trace] set-down inv{next_id}: belief vs truth: release guess {}, single-start ICP {}, own-points fit {} (used: {}); variants: {}",
+                f(Some(guess)),
+                f(single.map(|x| x.0)),
+                f(multi.flatten().map(|x| x.0)),
+                if cfg.setdown_own_points {
+                    "own points"
+                } else {
+                    "single"
+                },
+                setdown_variants(
+                    &ctx.robot.icp,
+                    &ctx.robot.map,
+                    &samples,
+                    &scan,
+                    &rays,
+                    segpts,
+                    &guess,
+                    &tt
+                )
+            );
+        }
     }
     // update the map around the stone with the rescan
     ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
@@ -367,4 +428,120 @@ pub(crate) fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry
     wp.extend(back);
     ctx.plan_and_move(&wp, true)?;
     Ok((cloud, home))
+}
+
+/// (session 19) The ground around a stone set down where it lay: the robot's `map`
+/// within 2 m of `c` with the points within 10 cm of the stone's segment `segpts` (where it
+/// lay) removed, as a 0.2 m median height grid ([`crate::terrain_map`]).
+pub fn setdown_ground(
+    map: &[Point3<f64>],
+    segpts: &[Point3<f64>],
+    c: &Point3<f64>,
+) -> Option<drystone_planner::wall::ElevationMap> {
+    let seg_tree = icp_slam::PointTree::new(segpts).ok();
+    let ground: Vec<Point3<f64>> = map
+        .iter()
+        .filter(|p| (p.coords - c.coords).xy().norm() < 2.0)
+        .filter(|p| {
+            seg_tree
+                .as_ref()
+                .is_none_or(|t| t.nearest(p).1.sqrt() > 0.1)
+        })
+        .copied()
+        .collect();
+    crate::terrain_map(&ground, [c.x - 2.0, c.y - 2.0], [c.x + 2.0, c.y + 2.0], 0.2).ok()
+}
+
+/// (session 19) The set-down re-localisation on the stone's own points: ICP of the model
+/// onto the rescan points more than 5 cm above the ground ([`setdown_ground`]; the ground
+/// under and around it otherwise pulls the model's bottom, and turned the fit 10–40° on the
+/// 12-stone dev seeds 4/5) from the release guess and from it lowered by 2.5 and 5 cm (it
+/// was released 5 cm above where it lay); the lowest RMSE wins. Without a ground grid, the
+/// whole scan. `None` when no start gives a fit.
+pub fn setdown_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    map: &[Point3<f64>],
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    segpts: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+) -> Option<(Isometry3<f64>, f64)> {
+    let own = setdown_own_points(map, scan, segpts, guess);
+    [0.0, 0.025, 0.05]
+        .iter()
+        .filter_map(|dz| {
+            let start = Translation3::new(0.0, 0.0, -dz) * guess;
+            mission_sim::field::relocalize_with(icp, samples, &own, &start)
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// The rescan points of [`setdown_fit`]: more than 5 cm above the ground grid.
+fn setdown_own_points(
+    map: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    segpts: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+) -> Vec<Point3<f64>> {
+    let c = Point3::from(guess.translation.vector);
+    match setdown_ground(map, segpts, &c) {
+        Some(g) => scan
+            .iter()
+            .filter(|p| p.z > g.height_at(p.x, p.y) + 0.05)
+            .copied()
+            .collect(),
+        None => scan.to_vec(),
+    }
+}
+
+/// (session 19, trace only) The set-down fit's variants against the truth `tt`: from the
+/// guess on the own points, from the guess lowered 5 cm on them, and from 24 starts on them
+/// chosen by the free-space test ([`crate::select_fit_by`]).
+#[allow(clippy::too_many_arguments)]
+fn setdown_variants(
+    icp: &mission_sim::adapters::IcpAlign,
+    map: &[Point3<f64>],
+    samples: &[Point3<f64>],
+    scan: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    segpts: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+    tt: &Isometry3<f64>,
+) -> String {
+    let own = setdown_own_points(map, scan, segpts, guess);
+    let f = |x: Option<(Isometry3<f64>, f64)>| {
+        x.map_or("no fit".to_string(), |(x, rmse)| {
+            let (a, b) = crate::place::pose_err(&x, tt);
+            format!("{a:.3} m {b:.1} deg (rmse {rmse:.4})")
+        })
+    };
+    let c = Point3::from(guess.translation.vector);
+    let ground = setdown_ground(map, segpts, &c);
+    let n = samples.len().max(1) as f64;
+    let centroid =
+        Translation3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+    let starts: Vec<Isometry3<f64>> = mission_sim::field::principal_box_rotations(samples)
+        .iter()
+        .map(|r| guess * centroid * r * centroid.inverse())
+        .collect();
+    let multi = crate::select_fit_by(icp, samples, &own, rays, &starts, None, |pts| {
+        ground
+            .as_ref()
+            .map_or(0.0, |t| crate::terrain_penetration(pts, t))
+    });
+    format!(
+        "own points {} of {}: from guess {}, lowered 5 cm {}, 24 starts + free space {}",
+        own.len(),
+        scan.len(),
+        f(mission_sim::field::relocalize_with(
+            icp, samples, &own, guess
+        )),
+        f(mission_sim::field::relocalize_with(
+            icp,
+            samples,
+            &own,
+            &(Translation3::new(0.0, 0.0, -0.05) * guess)
+        )),
+        f(multi),
+    )
 }

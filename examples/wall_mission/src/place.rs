@@ -323,6 +323,7 @@ pub(crate) fn place_stone(
         .rig
         .tcp_pose()
         .map_or(*t_target, |h| h * t_tcp_model);
+    let mut probe_at_release: Vec<((bool, bool), (Site, StoneId))> = Vec::new();
     if trace && let (Some(id), Some(b), Some(m)) = (true_id, before, inv.truth_stone_model) {
         let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
         let (p, q) = (
@@ -343,6 +344,19 @@ pub(crate) fn place_stone(
         // the true stones within 2.5 m; truth, diagnosis only)
         diag.truth_at_plan = truth_rest_probe(&ctx.world.site, id, &(t_target * m.inverse()));
         diag.truth_at_release = truth_rest_probe(&ctx.world.site, id, &b);
+        // (session 19) the same probe, kept to be stepped as long as the mission's settle,
+        // with the site's physics and with rapier's contact clustering / recycling off
+        let p0 = ctx.world.site.params().clone();
+        for (c, r) in [(true, true), (false, true), (true, false), (false, false)] {
+            let p = mission_sim::site::SiteParams {
+                contact_clustering: p0.contact_clustering && c,
+                contact_recycling: p0.contact_recycling && r,
+                ..p0.clone()
+            };
+            if let Some(x) = truth_probe_site(&ctx.world.site, id, &b, p) {
+                probe_at_release.push(((c, r), x));
+            }
+        }
         // and the reconstruction at the plan in the planner's physics on the believed wall
         if let Some((terrain, wcfg)) = rest_starts {
             let r = rest_start_poses(terrain, placed, inv, t_target, wcfg);
@@ -366,9 +380,57 @@ pub(crate) fn place_stone(
     let here = ctx.robot.rig.tcp_pose().unwrap_or(release);
     let back = here * Translation3::new(0.8, 0.0, 0.0);
     let _ = ctx.plan_and_move(&[here, back], true);
-    timer.time("settle", || {
-        mission_sim::field::settle_traced(&mut ctx.world.site, "placed")
-    });
+    match (true_id, before) {
+        (Some(id), Some(b)) => {
+            let (r, own, most) =
+                timer.time("settle", || settle_windows(&mut ctx.world.site, id, &b));
+            if trace {
+                // the probes stepped as many steps as the mission's settle ran
+                let fmt = |v: &[f64]| {
+                    v.iter()
+                        .map(|x| format!("{x:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                };
+                let probe =
+                    std::mem::take(&mut probe_at_release)
+                        .into_iter()
+                        .map(|((c, rc), (mut p, k))| {
+                            let mut at = Vec::new();
+                            for n in 1..=r.steps {
+                                p.step();
+                                if n % 60 == 0 || n == r.steps {
+                                    at.extend(p.stone_pose(k).ok().map(|a| {
+                                        (a.translation.vector - b.translation.vector).norm()
+                                    }));
+                                }
+                            }
+                            format!("[clustering {c} recycling {rc}: {}]", fmt(&at))
+                        })
+                        .collect::<Vec<_>>()
+                        .join(" ");
+                eprintln!(
+                    "[trace] release-settle inv{} (site stone {}): {} steps, settled {}, max speed {:.3} m/s; stone moved per 60-step window (cumulative, m): {}; truth probes at release, same steps: {}; most-moving stone per window: {}",
+                    inv.id,
+                    id.0,
+                    r.steps,
+                    r.settled,
+                    r.max_linear_speed,
+                    fmt(&own),
+                    probe,
+                    most.iter()
+                        .map(|(k, d)| format!("{k}:{d:.3}"))
+                        .collect::<Vec<_>>()
+                        .join(" ")
+                );
+            }
+        }
+        _ => {
+            timer.time("settle", || {
+                mission_sim::field::settle_traced(&mut ctx.world.site, "placed")
+            });
+        }
+    }
     if let (Some(id), Some(b)) = (true_id, before)
         && let Ok(a) = ctx.world.site.stone_pose(id)
     {
@@ -871,6 +933,22 @@ pub fn select_fit(
     starts: &[Isometry3<f64>],
     truth: Option<&Isometry3<f64>>,
 ) -> Option<(Isometry3<f64>, f64)> {
+    select_fit_by(icp, samples, own, rays, starts, truth, |pts| {
+        terrain_penetration(pts, terrain)
+    })
+}
+
+/// (session 19) [`select_fit`] with the depth a fit sinks into the ground measured by
+/// `penetration` (m, of the model's surface samples at the fit) instead of a terrain map.
+pub fn select_fit_by(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    own: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    starts: &[Isometry3<f64>],
+    truth: Option<&Isometry3<f64>>,
+    penetration: impl Fn(&[Point3<f64>]) -> f64,
+) -> Option<(Isometry3<f64>, f64)> {
     // (pose, rmse, free-space violation)
     let mut fits: Vec<(Isometry3<f64>, f64, f64)> = Vec::new();
     for (k, start) in starts.iter().enumerate() {
@@ -882,7 +960,7 @@ pub fn select_fit(
             continue;
         };
         let pts: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
-        let pen = terrain_penetration(&pts, terrain);
+        let pen = penetration(&pts);
         let (free, n) =
             mission_sim::field::free_space_violation(rays, &pts, 0.5f64.to_radians(), 0.05);
         // too few points tested: no evidence against it
@@ -913,7 +991,25 @@ pub(crate) fn truth_rest_probe(
     id: StoneId,
     t_world_stone: &Isometry3<f64>,
 ) -> Option<(f64, f64)> {
-    let mut probe = Site::new(site.params().clone()).ok()?;
+    let (mut probe, k) = truth_probe_site(site, id, t_world_stone, site.params().clone())?;
+    probe.settle_still(&StillParams::default());
+    probe
+        .stone_pose(k)
+        .ok()
+        .map(|a| pose_err(&a, t_world_stone))
+}
+
+/// (session 19) The fresh site of [`truth_rest_probe`] before it is settled: the true
+/// terrain, the true stones within 2.5 m of `t_world_stone` at their current poses and
+/// stone `id` added at `t_world_stone`, with the physics `params` (the site's, or a
+/// variant); with the id it has there.
+pub(crate) fn truth_probe_site(
+    site: &Site,
+    id: StoneId,
+    t_world_stone: &Isometry3<f64>,
+    params: mission_sim::site::SiteParams,
+) -> Option<(Site, StoneId)> {
+    let mut probe = Site::new(params).ok()?;
     let c = t_world_stone.translation.vector;
     let as_stone = |s: &mission_sim::site::SiteStone| mission_sim::stones::Stone {
         mesh: s.mesh.clone(),
@@ -935,11 +1031,59 @@ pub(crate) fn truth_rest_probe(
     let k = probe
         .add_stone(&me.name, &as_stone(me), t_world_stone)
         .ok()?;
-    probe.settle_still(&StillParams::default());
-    probe
-        .stone_pose(k)
-        .ok()
-        .map(|a| pose_err(&a, t_world_stone))
+    Some((probe, k))
+}
+
+/// (session 19) The settle after a release, window by window: the site's still check
+/// ([`Site::settle_still`] with the default [`StillParams`], one window per call, which is
+/// the same stepping and the same stop as one call), with how far stone `id` moved from
+/// `start` after each window and, per window, the stone that moved most in it (index, m).
+pub(crate) fn settle_windows(
+    site: &mut Site,
+    id: StoneId,
+    start: &Isometry3<f64>,
+) -> (mission_sim::site::SettleReport, Vec<f64>, Vec<(usize, f64)>) {
+    let d = StillParams::default();
+    let one = StillParams {
+        max_steps: d.window_steps,
+        ..d
+    };
+    let poses = |site: &Site| -> Vec<Option<Vector3<f64>>> {
+        (0..site.stones().len())
+            .map(|k| {
+                site.stone_pose(StoneId(k))
+                    .ok()
+                    .map(|t| t.translation.vector)
+            })
+            .collect()
+    };
+    let mut own = Vec::new();
+    let mut most = Vec::new();
+    let mut steps = 0;
+    let mut sim = 0.0;
+    let mut before = poses(site);
+    loop {
+        let mut r = site.settle_still(&one);
+        steps += r.steps;
+        sim += r.sim_time_s;
+        let now = poses(site);
+        if let Ok(t) = site.stone_pose(id) {
+            own.push((t.translation.vector - start.translation.vector).norm());
+        }
+        let m = now
+            .iter()
+            .zip(&before)
+            .enumerate()
+            .filter_map(|(k, (a, b))| Some((k, (a.as_ref()? - b.as_ref()?).norm())))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
+        most.extend(m);
+        before = now;
+        if r.settled || steps >= d.max_steps || r.steps == 0 {
+            r.steps = steps;
+            r.sim_time_s = sim;
+            return (r, own, most);
+        }
+    }
 }
 
 /// Translation (m) and rotation (deg) between two poses.
