@@ -72,7 +72,12 @@
 //! candidate by its fitted-pose support (`CandidateReport::fit_support`: CoM inside the
 //! touching polygon, steepest slope, supporters) into came to rest / fell; every call that
 //! names a blocking stone settles the as-built wall alone for `final_check_time` and
-//! reports that stone's displacement in `diagnosis.blocking_stone_alone`.
+//! reports that stone's displacement in `diagnosis.blocking_stone_alone`. Session 19:
+//! `--support-first M` (`support_first_com`, 0 = off: the fits whose CoM lies at least M
+//! inside their touching polygon go first into physics), `--rough-recycling M`
+//! (`rough_check_recycling`, 0.002; 0 = off: `wall_check_recycling` = M when the terrain is
+//! rough), `--rough-rms M` (`rough_terrain_rms`, 0.002: the roughness threshold); the
+//! config JSON's `terrain_roughness_m` and `rough_recycling_active`.
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -83,7 +88,8 @@ use drystone_planner::faces::FaceConfig;
 use drystone_planner::wall::{
     AsBuilt, CandidateOutcome, CandidateReport, DefaultPorts, ElevationMap, FitSupport,
     PlacedWallStone, WallConfig, WallPlanStatus, WallStone, WallTarget, face_deviation,
-    plan_next_stone, rim_path, settle_wall, settle_wall_tilted, stage_counts, wall_equilibrium,
+    plan_next_stone, rim_path, settle_wall, settle_wall_tilted, stage_counts, terrain_roughness,
+    wall_equilibrium,
 };
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use rand::seq::SliceRandom;
@@ -283,6 +289,9 @@ fn main() {
     if args.iter().any(|a| a == "--no-physics-support") {
         cfg.physics_support = false;
     }
+    cfg.support_first_com = arg(&args, "--support-first", cfg.support_first_com);
+    cfg.rough_check_recycling = arg(&args, "--rough-recycling", cfg.rough_check_recycling);
+    cfg.rough_terrain_rms = arg(&args, "--rough-rms", cfg.rough_terrain_rms);
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }
@@ -387,6 +396,8 @@ fn main() {
             }
         }
     };
+    let roughness = terrain_roughness(&target, &terrain);
+    eprintln!("terrain roughness under the target: {roughness:?} m");
     let mut as_built = AsBuilt {
         terrain,
         placed: Vec::new(),
@@ -897,6 +908,21 @@ fn main() {
         c.insert("contact_start".into(), json!(cfg.contact_start));
         c.insert("w_course_mass".into(), json!(cfg.w_course_mass));
         c.insert("placement_check".into(), json!(cfg.placement_check));
+        c.insert("support_first_com".into(), json!(cfg.support_first_com));
+        c.insert(
+            "rough_check_recycling".into(),
+            json!(cfg.rough_check_recycling),
+        );
+        c.insert("rough_terrain_rms".into(), json!(cfg.rough_terrain_rms));
+        c.insert("terrain_roughness_m".into(), json!(roughness));
+        c.insert(
+            "rough_recycling_active".into(),
+            json!(
+                cfg.wall_check_recycling == 0.0
+                    && cfg.rough_check_recycling > 0.0
+                    && roughness.is_some_and(|r| r > cfg.rough_terrain_rms)
+            ),
+        );
         c.insert(
             "terrain".into(),
             json!(if terrain_file.is_empty() {

@@ -118,7 +118,7 @@ pub use eval::{
     wall_equilibrium,
 };
 pub use maps::ElevationMap;
-pub use planner::{plan_next_stone, rim_path};
+pub use planner::{plan_next_stone, rim_path, terrain_roughness};
 pub use ports::{AlignResult, DefaultPorts, SPFH_LEN, WallPorts, spfh};
 pub use target::{GoalFace, SurfaceMesh, WallTarget};
 
@@ -591,6 +591,25 @@ pub struct WallConfig {
     /// by more than `max_final_move` (a measured as-built pose; test
     /// `settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support`).
     pub placement_check: bool,
+    /// Support-first physics order (session 19; m, 0 = off): the geometric survivors
+    /// whose CoM projects at least this far inside the polygon of their light-hull
+    /// vertices touching the ground map (`FitSupport::com_inside_m` at the fitted pose)
+    /// go first into the physics pre-screen and batches, in cost order; the others
+    /// (nearer the polygon's edge, outside it or without a polygon, the physics-support
+    /// filler included) follow in their old order. Session 18's flat seed 4: 55 % of
+    /// the simulated candidates with the CoM >= 5 cm inside came to rest, 17 % at 2-5 cm.
+    pub support_first_com: f64,
+    /// Contact recycling of the whole-wall checks on rough terrain only (session 19; m,
+    /// 0 = off): when `wall_check_recycling` is 0 and [`terrain_roughness`] of the
+    /// as-built terrain under the target exceeds `rough_terrain_rms`, the call runs its
+    /// whole-wall checks as with `wall_check_recycling` = this value. Default 0.002 m
+    /// (session 18, rough dev seeds 4-9 with 0.002: 26 / 22 / 25 / 17 / 20 / 24 placed
+    /// against 17 / 22 / 3 / 17 / 20 / 14 without; on flat ground it lost, session 17).
+    pub rough_check_recycling: f64,
+    /// Roughness above which the terrain counts as rough for `rough_check_recycling`
+    /// (m, RMS of the terrain's heights about their least-squares plane under the
+    /// target; default 0.002 m: a flat map gives 0).
+    pub rough_terrain_rms: f64,
 }
 
 impl Default for WallConfig {
@@ -681,6 +700,9 @@ impl Default for WallConfig {
             settle_extend: 0.0,
             w_course_mass: 0.0,
             placement_check: false,
+            support_first_com: 0.0,
+            rough_check_recycling: 0.002,
+            rough_terrain_rms: 0.002,
             face_quads: true,
             polygon_contacts: true,
             roll_candidates: 12,
@@ -756,6 +778,9 @@ impl WallConfig {
             ("final_check_time", self.final_check_time),
             ("max_final_move", self.max_final_move),
             ("wall_check_recycling", self.wall_check_recycling),
+            ("support_first_com", self.support_first_com),
+            ("rough_check_recycling", self.rough_check_recycling),
+            ("rough_terrain_rms", self.rough_terrain_rms),
             ("settle_extend", self.settle_extend),
             ("valley_inset", self.valley_inset),
             ("rest_dedupe_angle", self.rest_dedupe_angle),
@@ -1411,6 +1436,12 @@ pub struct WallPlanStats {
     pub credit_alone_worst: Option<(f64, f64)>,
     /// Unsupported fits (lowest first) sent to physics to judge their support.
     pub physics_support: usize,
+    /// Geometric survivors (and physics-support fits) that `support_first_com` moved
+    /// behind the well-supported ones.
+    pub support_deferred: usize,
+    /// The call ran its whole-wall checks with `rough_check_recycling` (the terrain
+    /// under the target was rougher than `rough_terrain_rms`).
+    pub rough_recycling: bool,
     /// Rolled candidates: rest poses after a slide or roll that passed the geometric
     /// checks and were simulated again.
     pub rolled: usize,

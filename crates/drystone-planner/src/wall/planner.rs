@@ -1600,6 +1600,20 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     if stones.is_empty() {
         return Err(PlannerError::EmptyInventory);
     }
+    // session 19: contact recycling in the whole-wall checks on rough terrain only
+    let rough_cfg;
+    let rough = cfg.wall_check_recycling == 0.0
+        && cfg.rough_check_recycling > 0.0
+        && terrain_roughness(target, &as_built.terrain).is_some_and(|r| r > cfg.rough_terrain_rms);
+    let cfg = if rough {
+        rough_cfg = WallConfig {
+            wall_check_recycling: cfg.rough_check_recycling,
+            ..*cfg
+        };
+        &rough_cfg
+    } else {
+        cfg
+    };
     let mut tried: Vec<usize> = Vec::new();
     let mut band = cfg.rim_height_band;
     // session 12: plan on the as-built wall settled once
@@ -1742,6 +1756,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
     plan.stats.as_built_settle = as_built_settle;
+    plan.stats.rough_recycling = rough;
     // session 17: say when every failed whole-wall check blamed one placed stone
     if let Some(k) = plan
         .stats
@@ -1771,6 +1786,56 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         );
     }
     Ok(plan)
+}
+
+/// Roughness of `terrain` under `target` (session 19; m): the RMS of the heights of the
+/// map nodes whose ground point lies inside the wall's goal faces, about the
+/// least-squares plane through them (a flat or uniformly tilted map gives 0). `None`
+/// when fewer than three nodes lie under the target or their plane is degenerate.
+/// `WallConfig::rough_check_recycling` acts when this exceeds
+/// `WallConfig::rough_terrain_rms`.
+#[must_use]
+pub fn terrain_roughness(target: &WallTarget, terrain: &ElevationMap) -> Option<f64> {
+    let mut pts: Vec<Point3<f64>> = Vec::new();
+    for iy in 0..terrain.ny {
+        for ix in 0..terrain.nx {
+            let p = Point3::new(
+                terrain.x0 + ix as f64 * terrain.cell,
+                terrain.y0 + iy as f64 * terrain.cell,
+                terrain.node(ix, iy),
+            );
+            let (d, covered) = target.outside_distance(&p);
+            if covered && d <= 0.0 {
+                pts.push(p);
+            }
+        }
+    }
+    if pts.len() < 3 {
+        return None;
+    }
+    // z = a x + b y + c by the normal equations, about the centroid
+    let n = pts.len() as f64;
+    let c = pts.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let (mut sxx, mut sxy, mut syy, mut sxz, mut syz) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for p in &pts {
+        let (x, y, z) = (p.x - c.x, p.y - c.y, p.z - c.z);
+        sxx += x * x;
+        sxy += x * y;
+        syy += y * y;
+        sxz += x * z;
+        syz += y * z;
+    }
+    let det = sxx * syy - sxy * sxy;
+    if det.abs() <= 1e-12 * (sxx * syy).max(1e-300) {
+        return None;
+    }
+    let a = (sxz * syy - syz * sxy) / det;
+    let b = (syz * sxx - sxz * sxy) / det;
+    let ss: f64 = pts
+        .iter()
+        .map(|p| (p.z - c.z - a * (p.x - c.x) - b * (p.y - c.y)).powi(2))
+        .sum();
+    Some((ss / n).sqrt())
 }
 
 /// The stones of the "big stones first" pass (`WallConfig::big_first_quantile`), or
@@ -2532,6 +2597,21 @@ fn plan_band<P: WallPorts + ?Sized>(
         order = bound_share(&order, cfg.hearting_share, |i| {
             fitted[i].route == CandidateRoute::Hearting
         });
+    }
+    // session 19: the fits whose CoM lies well inside their ground-map support first
+    if cfg.support_first_com > 0.0 {
+        let (mut first, mut rest): (Vec<usize>, Vec<usize>) = (Vec::new(), Vec::new());
+        for &i in &order {
+            let fs = ctx.fit_support(fitted[i].stone, &fitted[i].t_world_com);
+            if fs.com_inside_m.is_some_and(|d| d >= cfg.support_first_com) {
+                first.push(i);
+            } else {
+                rest.push(i);
+            }
+        }
+        stats.support_deferred = rest.len();
+        first.extend(rest);
+        order = first;
     }
     // short physics pre-screen of many cheap candidates: drop those that slide or roll
     let all_order = order.clone();
