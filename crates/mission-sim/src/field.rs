@@ -193,6 +193,48 @@ pub struct PickRules {
     /// the real contacts move to the tips and the squeeze line leans out of the friction cone.
     /// Contacts near the tips leave no pad below them. `None` = off.
     pub tip_contact_depth: Option<f64>,
+    /// Centred closing ([`centred_grasp`]): which grasps are executed with the TCP moved along
+    /// the closing axis by the planner's closing shift, so that the coupled jaws meet the
+    /// stone where the planner expects it to end instead of pushing it there.
+    pub centre_closing: CentreClosing,
+    /// After a failed attempt, no grasp similar to a failed one (the thresholds of
+    /// [`PickRules::distinct_retry`], 0.15 m / 20° without it) is tried again in this pick:
+    /// when only such grasps are reachable, the pick ends without an attempt (the stone
+    /// stays where it is for a later pick). `false`: similar grasps go last but are tried.
+    pub no_similar_retry: bool,
+    /// Re-localisation after a failed attempt from more starts ([`Robot::relocalize_after_miss`]):
+    /// besides the belief, the belief moved onto the centroid of the rescan's points that are
+    /// neither terrain nor a neighbour's, turned about the vertical by 0°, 90°, 180° and 270°;
+    /// the fit that explains most of those points wins. `false`: one ICP from the belief.
+    pub relocalize_part_starts: bool,
+}
+
+/// Which grasps [`PickRules::centre_closing`] centres.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum CentreClosing {
+    /// None: every grasp is executed at the planner's TCP pose.
+    #[default]
+    Off,
+    /// The grasps the neighbour rule flags whose centred variant it does not flag (with the
+    /// neighbour rule on; without it, none).
+    Flagged,
+    /// Every grasp.
+    All,
+}
+
+/// The grasp `g` with its pick and place TCP poses moved along the TCP `y` (closing) axis by
+/// minus the planner's closing shift: the coupled jaws, closing from there, reach the
+/// contacts the planner predicted after its push without pushing the modelled stone (the
+/// stone ends in the same place relative to the TCP). Its `closing_shift` and
+/// `closing_push` are 0; contacts, contact angles and opening are the planner's.
+pub fn centred_grasp(g: &RankedGrasp) -> RankedGrasp {
+    let s = Translation3::new(0.0, -g.closing_shift, 0.0);
+    let mut c = g.clone();
+    c.t_map_tcp_pick = g.t_map_tcp_pick * s;
+    c.t_map_tcp_place = g.t_map_tcp_place * s;
+    c.closing_shift = 0.0;
+    c.closing_push = 0.0;
+    c
 }
 
 impl Default for PickRules {
@@ -210,6 +252,9 @@ impl Default for PickRules {
             own_margin: None,
             seen_contact_radius: None,
             tip_contact_depth: None,
+            centre_closing: CentreClosing::Off,
+            no_similar_retry: false,
+            relocalize_part_starts: false,
         }
     }
 }
@@ -390,24 +435,10 @@ impl PickRules {
         t_pick: &Isometry3<f64>,
         failed: &[Isometry3<f64>],
     ) -> Vec<&'g RankedGrasp> {
-        let Some((dist, turn)) = self.distinct_retry else {
-            return order;
-        };
-        if failed.is_empty() {
+        if self.distinct_retry.is_none() || failed.is_empty() {
             return order;
         }
-        let half = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
-        let similar = |g: &RankedGrasp| {
-            let t = t_pick.inverse() * g.t_map_tcp_pick;
-            failed.iter().any(|f| {
-                let d = (t.translation.vector - f.translation.vector).norm();
-                let a = t
-                    .rotation
-                    .angle_to(&f.rotation)
-                    .min(t.rotation.angle_to(&(f.rotation * half)));
-                d <= dist && a <= turn
-            })
-        };
+        let similar = |g: &RankedGrasp| self.similar_to_failed(g, t_pick, failed);
         let n = order.len();
         let (mut fresh, old): (Vec<_>, Vec<_>) = order.into_iter().partition(|g| !similar(g));
         if trace_enabled() {
@@ -419,6 +450,80 @@ impl PickRules {
         }
         fresh.extend(old);
         fresh
+    }
+}
+
+impl PickRules {
+    /// Whether grasp `g` (object at `t_pick`) is similar to one of `failed` (TCP poses in the
+    /// object frame): a TCP within the [`PickRules::distinct_retry`] distance and turn (0.15 m
+    /// and 20° when that rule is off; a half turn about the approach axis is the same grasp).
+    pub fn similar_to_failed(
+        &self,
+        g: &RankedGrasp,
+        t_pick: &Isometry3<f64>,
+        failed: &[Isometry3<f64>],
+    ) -> bool {
+        let (dist, turn) = self.distinct_retry.unwrap_or((0.15, 20f64.to_radians()));
+        let half = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+        let t = t_pick.inverse() * g.t_map_tcp_pick;
+        failed.iter().any(|f| {
+            let d = (t.translation.vector - f.translation.vector).norm();
+            let a = t
+                .rotation
+                .angle_to(&f.rotation)
+                .min(t.rotation.angle_to(&(f.rotation * half)));
+            d <= dist && a <= turn
+        })
+    }
+
+    /// [`PickRules::centre_closing`] applied to the planner's grasps (same order): with
+    /// [`CentreClosing::Flagged`], a grasp the neighbour rule flags (`surface`, `neighbours`
+    /// as in [`PickRules::clear_of_neighbours`]) is replaced by its [`centred_grasp`] if the
+    /// rule does not flag that one; with [`CentreClosing::All`], every grasp with a closing
+    /// shift of at least 1 cm is. Returns the grasps and how many were centred.
+    pub fn centred(
+        &self,
+        gripper: &Gripper,
+        grasps: &[RankedGrasp],
+        surface: &[Point3<f64>],
+        neighbours: &PointHash,
+    ) -> (Vec<RankedGrasp>, usize) {
+        let mut n = 0;
+        let out = grasps
+            .iter()
+            .map(|g| {
+                if g.closing_shift.abs() < 0.01 {
+                    return g.clone();
+                }
+                let c = centred_grasp(g);
+                let take = match (self.centre_closing, self.neighbour_clearance) {
+                    (CentreClosing::Off, _) | (CentreClosing::Flagged, None) => false,
+                    (CentreClosing::All, _) => true,
+                    (CentreClosing::Flagged, Some(margin)) => {
+                        let clear = |h: &RankedGrasp| {
+                            neighbour_risk(
+                                gripper,
+                                &h.t_map_tcp_pick,
+                                h.opening_angle,
+                                h.closing_shift,
+                                surface,
+                                neighbours,
+                                margin,
+                            )
+                            .clear(NEIGHBOUR_TOLERANCE)
+                        };
+                        !clear(g) && clear(&c)
+                    }
+                };
+                if take {
+                    n += 1;
+                    c
+                } else {
+                    g.clone()
+                }
+            })
+            .collect();
+        (out, n)
     }
 }
 
@@ -435,6 +540,58 @@ pub fn planned_contact_tip_heights(gripper: &Gripper, g: &RankedGrasp) -> [f64; 
     let inv = g.t_map_tcp_place.inverse();
     let h = |k: usize| (inv * g.contacts_place[k].point).x - gripper.tip_x(g.contact_angles[k]);
     [h(0), h(1)]
+}
+
+/// How far from the believed centroid [`Robot::relocalize_after_miss`] looks for the stone, m.
+pub const MISS_SEARCH_RADIUS: f64 = 1.0;
+
+/// Clusters of `points`: connected components of the points within `link` of each other.
+pub fn point_clusters(points: &[Point3<f64>], link: f64) -> Vec<Vec<Point3<f64>>> {
+    let cell = link.max(1e-3);
+    let key = |p: &Point3<f64>| {
+        (
+            (p.x / cell).floor() as i64,
+            (p.y / cell).floor() as i64,
+            (p.z / cell).floor() as i64,
+        )
+    };
+    let mut cells: std::collections::HashMap<(i64, i64, i64), Vec<usize>> =
+        std::collections::HashMap::new();
+    for (i, p) in points.iter().enumerate() {
+        cells.entry(key(p)).or_default().push(i);
+    }
+    let mut done = vec![false; points.len()];
+    let mut out = Vec::new();
+    for start in 0..points.len() {
+        if done[start] {
+            continue;
+        }
+        done[start] = true;
+        let mut stack = vec![start];
+        let mut cluster = Vec::new();
+        while let Some(i) = stack.pop() {
+            let p = points[i];
+            cluster.push(p);
+            let (a, b, c) = key(&p);
+            for da in -1..=1 {
+                for db in -1..=1 {
+                    for dc in -1..=1 {
+                        let Some(v) = cells.get(&(a + da, b + db, c + dc)) else {
+                            continue;
+                        };
+                        for &j in v {
+                            if !done[j] && (points[j] - p).norm() <= link {
+                                done[j] = true;
+                                stack.push(j);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out.push(cluster);
+    }
+    out
 }
 
 /// Neighbour points a grasp may meet before [`PickRules::neighbour_clearance`] flags it
@@ -697,6 +854,81 @@ impl Robot {
         accept: impl Fn(&Isometry3<f64>) -> bool,
     ) -> Option<(Isometry3<f64>, f64)> {
         relocalize_multistart(&self.icp, samples, scan, guess, accept)
+    }
+
+    /// Re-localisation after a failed attempt ([`PickRules::relocalize_part_starts`]): ICP
+    /// ([`relocalize_with`]) from `guess`; if that finds no fit, from `guess` moved onto the
+    /// centroid of each cluster (8 cm links, at least 30 points, nearest first, centroid
+    /// within [`MISS_SEARCH_RADIUS`] of the believed centroid) of the `scan` points more than
+    /// 15 cm above the ground plane, turned about the vertical through the samples'
+    /// centroid by 0°, 90°, 180° and 270°. Of one cluster's fits the one that explains most
+    /// of the cluster's points (within 3 cm) wins; the first cluster with a fit ends the
+    /// search. `None` if nothing fits.
+    pub fn relocalize_after_miss(
+        &self,
+        samples: &[Point3<f64>],
+        scan: &[Point3<f64>],
+        guess: &Isometry3<f64>,
+    ) -> Option<(Isometry3<f64>, f64)> {
+        if let Some(f) = self.relocalize(samples, scan, guess) {
+            return Some(f);
+        }
+        let n = samples.len().max(1) as f64;
+        let c_model = Point3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+        let c_world = guess * c_model;
+        let part: Vec<Point3<f64>> = scan
+            .iter()
+            .filter(|p| self.ground.distance(p) > 0.15)
+            .copied()
+            .collect();
+        let mut clusters: Vec<(f64, Vec<Point3<f64>>)> = point_clusters(&part, 0.08)
+            .into_iter()
+            .filter(|k| k.len() >= 30)
+            .filter_map(|k| {
+                let m = k.len() as f64;
+                let cc = Point3::from(k.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m);
+                let d = (cc - c_world).norm();
+                (d <= MISS_SEARCH_RADIUS).then_some((d, k))
+            })
+            .collect();
+        clusters.sort_by(|a, b| a.0.total_cmp(&b.0));
+        for (d, k) in clusters {
+            let m = k.len() as f64;
+            let cc = Point3::from(k.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m);
+            let mut best: Option<(Isometry3<f64>, f64, usize)> = None;
+            for quarter in 0..4 {
+                let turn = UnitQuaternion::from_axis_angle(
+                    &Vector3::z_axis(),
+                    quarter as f64 * std::f64::consts::FRAC_PI_2,
+                );
+                // model centroid onto the cluster's, turned about the vertical through it
+                let rot = turn * guess.rotation;
+                let start = Isometry3::from_parts(
+                    Translation3::from(cc.coords - rot * c_model.coords),
+                    rot,
+                );
+                let Some((t, rmse)) = relocalize_with(&self.icp, samples, scan, &start) else {
+                    continue;
+                };
+                let world: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+                let hash = PointHash::new(&world, 0.03);
+                let explained = k.iter().filter(|p| hash.any_within(p, 0.03)).count();
+                if best.as_ref().is_none_or(|b| explained > b.2) {
+                    best = Some((t, rmse, explained));
+                }
+            }
+            if let Some((t, rmse, explained)) = best {
+                if trace_enabled() {
+                    eprintln!(
+                        "[trace] re-localisation after the miss: cluster {d:.2} m from the belief ({} points, {explained} explained), moved {:.2} m, rmse {rmse:.3}",
+                        k.len(),
+                        (t * c_model - c_world).norm()
+                    );
+                }
+                return Some((t, rmse));
+            }
+        }
+        None
     }
 
     /// The grasp planner's gripper jaws closing from `theta` in 1° steps, for the slip model
@@ -1451,7 +1683,25 @@ impl Ctx<'_> {
             // heap-model's IK with heap.urdf's joint limits (tool_tilt ±0.7 rad,
             // tool_pitch −1.9..1.3 rad) decides how far the approach may tilt
             let mut why = [0usize; 4];
+            // grasps left out as similar to a failed one (`no_similar_retry`)
+            let mut similar = 0usize;
             let rules = &self.robot.pick_rules;
+            let centred_plan;
+            let grasps: &[RankedGrasp] = if rules.centre_closing == CentreClosing::Off {
+                &plan.grasps
+            } else {
+                let (c, n) =
+                    rules.centred(&self.robot.gripper, &plan.grasps, &surface, &neighbours);
+                if trace_enabled() {
+                    eprintln!(
+                        "[trace] pick rules: {n} of {} grasps centred on their closing shift ({:?})",
+                        plan.grasps.len(),
+                        rules.centre_closing
+                    );
+                }
+                centred_plan = c;
+                &centred_plan
+            };
             let order = rules.after_failures(
                 rules.clear_of_neighbours(
                     &self.robot.gripper,
@@ -1460,7 +1710,7 @@ impl Ctx<'_> {
                             &self.robot.gripper,
                             rules.sensed_squeeze(
                                 &self.robot.gripper,
-                                rules.order(&self.robot.gripper, &plan.grasps, t_pick, samples),
+                                rules.order(&self.robot.gripper, grasps, t_pick, samples),
                                 &stone_pts,
                             ),
                         ),
@@ -1475,6 +1725,15 @@ impl Ctx<'_> {
             for g in order {
                 if reachable.len() >= 4 {
                     break;
+                }
+                if self.robot.pick_rules.no_similar_retry
+                    && self
+                        .robot
+                        .pick_rules
+                        .similar_to_failed(g, t_pick, &failed_tcp)
+                {
+                    similar += 1;
+                    continue;
                 }
                 let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
                 let mut ok = match self.robot.rig.ik(&g.t_map_tcp_pick, None) {
@@ -1503,6 +1762,15 @@ impl Ctx<'_> {
                 if ok {
                     reachable.push(g.clone());
                 }
+            }
+            if reachable.is_empty() && similar > 0 {
+                return Ok((
+                    PickEnd::Failed(format!(
+                        "only grasps similar to the failed ones are reachable ({similar} left out); {}",
+                        failures.join("; ")
+                    )),
+                    None,
+                ));
             }
             if reachable.is_empty() {
                 return Ok((
@@ -1600,7 +1868,12 @@ impl Ctx<'_> {
             }
             // slip or miss: re-localize the stone, then the next attempt re-plans
             let scan = timer.time("rescan", || self.robot.local_scan(self.world, &c, 1.5))?;
-            if let Some((t, _)) = self.robot.relocalize(samples, &scan, t_pick) {
+            let fit = if self.robot.pick_rules.relocalize_part_starts {
+                self.robot.relocalize_after_miss(samples, &scan, t_pick)
+            } else {
+                self.robot.relocalize(samples, &scan, t_pick)
+            };
+            if let Some((t, _)) = fit {
                 *t_pick = t;
             }
             last_scan = Some(scan);

@@ -147,6 +147,11 @@ pub struct RelocateConfig {
     /// (`mission_sim::recover`, `MotionParams::recovery` to the start configuration);
     /// `false`: no recovery (session 14). Default on (session 16).
     pub park_recovery: bool,
+    /// After a pick with a failed attempt (the jaws may have pushed the stone into a
+    /// neighbour), rescan and realign every other object whose centroid lies within this
+    /// distance (m) of the picked one, once the pick's move has ended; their tracked claims
+    /// follow those realignments. `None` (default): only the moved object is realigned.
+    pub realign_neighbours: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -185,6 +190,7 @@ impl Default for RelocateConfig {
             },
             park_recovery: true,
             rebuild_min_explained: None,
+            realign_neighbours: None,
             quiet: false,
         }
     }
@@ -265,6 +271,13 @@ impl RelocateConfig {
             && !d.is_finite()
         {
             return bad(format!("tip contact depth must be finite, got {d}"));
+        }
+        if let Some(r) = self.realign_neighbours
+            && !(r.is_finite() && r > 0.0)
+        {
+            return bad(format!(
+                "neighbour realignment radius must be > 0 m, got {r}"
+            ));
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
             return bad("terrain_amplitude must be finite and >= 0".into());
@@ -535,6 +548,9 @@ struct MoveEnd {
     /// before touching the stone).
     tracked: Option<bool>,
     deviation: Option<f64>,
+    /// Neighbours realigned after a pick with a failed attempt
+    /// ([`RelocateConfig::realign_neighbours`]): (object, accepted).
+    neighbours: Vec<(u64, bool)>,
 }
 
 struct Mission {
@@ -556,6 +572,8 @@ struct Mission {
     prior_gate: Option<f64>,
     /// [`RelocateConfig::rebuild_min_explained`].
     rebuild_min_explained: Option<f64>,
+    /// [`RelocateConfig::realign_neighbours`].
+    realign_neighbours: Option<f64>,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -618,7 +636,9 @@ impl Mission {
             moved: false,
             tracked: None,
             deviation: None,
+            neighbours: Vec::new(),
         };
+        let failed_before = rec.grasp_attempts - rec.grasp_successes;
         let Some(obj) = self.inventory.get(id) else {
             rec.reason = Some(format!("object {id} not in the inventory"));
             return Ok(fail);
@@ -741,8 +761,10 @@ impl Mission {
                 let _ = self.inventory.release(id, d);
             }
             let tracked = self.realign_at(id, &(d * c), g_pick, timer)?.is_some();
+            let neighbours = self.realign_neighbours(id, &(d * c), failed_before, rec, timer)?;
             return Ok(MoveEnd {
                 tracked: Some(tracked),
+                neighbours,
                 ..fail
             });
         };
@@ -867,11 +889,51 @@ impl Mission {
         let g_here = if ok { g_place } else { g_pick };
         let realigned = self.realign_at(id, &predicted, g_here, timer)?;
         let deviation = realigned.map(|c2| (c2 - predicted).norm());
+        let neighbours = self.realign_neighbours(id, &(d * c), failed_before, rec, timer)?;
         Ok(MoveEnd {
             moved: ok,
             tracked: Some(realigned.is_some()),
             deviation,
+            neighbours,
         })
+    }
+
+    /// [`RelocateConfig::realign_neighbours`]: after a pick of object `id` at `picked_at`
+    /// with a failed attempt (the record's failed attempts grew from `failed_before`), the
+    /// other objects within the radius of `picked_at` are realigned where the robot
+    /// believes them. Returns (object, accepted) per realigned neighbour.
+    fn realign_neighbours(
+        &mut self,
+        id: u64,
+        picked_at: &Point3<f64>,
+        failed_before: usize,
+        rec: &StoneRecord,
+        timer: &mut StageTimer,
+    ) -> Result<Vec<(u64, bool)>, SimError> {
+        let Some(radius) = self.realign_neighbours else {
+            return Ok(Vec::new());
+        };
+        if rec.grasp_attempts - rec.grasp_successes <= failed_before {
+            return Ok(Vec::new());
+        }
+        let near: Vec<(u64, Point3<f64>)> = self
+            .inventory
+            .objects()
+            .iter()
+            .filter(|o| o.id != id && (o.centroid - picked_at).norm() <= radius)
+            .map(|o| (o.id, o.centroid))
+            .collect();
+        let mut out = Vec::new();
+        for (n, c) in near {
+            let g = local_ground(&self.robot.map, &c, c.z - 0.4);
+            self.progress.note(&format!(
+                "realigning neighbour {n} after a failed attempt on {}",
+                rec.name
+            ));
+            let ok = self.realign_at(n, &c, g, timer)?.is_some();
+            out.push((n, ok));
+        }
+        Ok(out)
     }
 
     /// A first look at object `id` before it is ever moved: a local rescan where it was
@@ -1526,6 +1588,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         stick_look: cfg.stick_look,
         prior_gate: cfg.prior_gate,
         rebuild_min_explained: cfg.rebuild_min_explained,
+        realign_neighbours: cfg.realign_neighbours,
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
         rebuild_cloud: cfg.rebuild_cloud,
@@ -1751,6 +1814,12 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
                     }
                     if let Some(d) = e.deviation {
                         devs[j].push(d);
+                    }
+                    for (n, ok) in e.neighbours {
+                        if let Some(i) = order.iter().position(|&(o, _)| o == n) {
+                            tracked[i] = ok;
+                            every_round[i] &= ok;
+                        }
                     }
                 }
                 Err(e) => {

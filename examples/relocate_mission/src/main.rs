@@ -12,6 +12,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use mission_sim::cli::Cli;
+use mission_sim::field::CentreClosing;
 use relocate_mission::{RelocateConfig, RelocateError, centroid_errors, run};
 
 const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S] [--out DIR] \
@@ -23,7 +24,9 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--tip-contacts M|--no-tip-contacts] \
 [--grasp-footprint F] \
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
-[--rebuild-min-explained F]";
+[--rebuild-min-explained F] [--centre-closing off|flagged|all] \
+[--no-similar-retry|--similar-retry] [--part-starts|--no-part-starts] \
+[--realign-neighbours M|--no-realign-neighbours]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -81,6 +84,27 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--tip-contacts" => cfg.pick_rules.tip_contact_depth = Some(cli.value()?),
             "--no-tip-contacts" => cfg.pick_rules.tip_contact_depth = None,
             "--grasp-footprint" => cfg.grasp_footprint = cli.value()?,
+            "--centre-closing" => {
+                cfg.pick_rules.centre_closing = match cli.raw_value()? {
+                    "off" => CentreClosing::Off,
+                    "flagged" => CentreClosing::Flagged,
+                    "all" => CentreClosing::All,
+                    v => {
+                        return Err(format!(
+                            "--centre-closing must be off, flagged or all, got {v:?}"
+                        ));
+                    }
+                }
+            }
+            "--no-similar-retry" => cfg.pick_rules.no_similar_retry = true,
+            "--similar-retry" => cfg.pick_rules.no_similar_retry = false,
+            "--realign-neighbours" => {
+                let r: f64 = cli.value()?;
+                cfg.realign_neighbours = (r > 0.0).then_some(r);
+            }
+            "--no-realign-neighbours" => cfg.realign_neighbours = None,
+            "--part-starts" => cfg.pick_rules.relocalize_part_starts = true,
+            "--no-part-starts" => cfg.pick_rules.relocalize_part_starts = false,
             "--rebuild-min-explained" => {
                 let f: f64 = cli.value()?;
                 cfg.rebuild_min_explained = (f > 0.0).then_some(f);
