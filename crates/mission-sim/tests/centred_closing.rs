@@ -2,36 +2,18 @@
 //! clusters of the re-localisation after a miss (`field::point_clusters`) and the similar-grasp
 //! test (`PickRules::similar_to_failed`).
 
-use grasp2jaw::{
-    CloudParams, Gripper, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
-};
+mod support;
+
+use grasp2jaw::{Gripper, ObjectModel, Plane, RankedGrasp, SiteInputs};
 use mission_sim::field::{CentreClosing, PickRules, centred_grasp, point_clusters};
 use mission_sim::grasping::{PointHash, SlipParams, close_jaws_coupled, jaw_faces, neighbour_risk};
-use mission_sim::site::{Decomposition, SettleParams, Site, SiteParams, TerrainParams};
-use mission_sim::stones::{fixtures_dir, load_set};
+use mission_sim::site::Site;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// A settled boulder on gentle terrain, and the planner's grasps on its exact mesh at its
 /// settled pose.
 fn boulder_plan() -> (Site, Gripper, Vec<RankedGrasp>) {
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 6.0,
-            size_y: 6.0,
-            seed: 7,
-            ..Default::default()
-        },
-        decomposition: Decomposition::ConvexHull,
-        ..Default::default()
-    })
-    .unwrap();
-    let stone = load_set(&fixtures_dir().join("boulders"))
-        .unwrap()
-        .swap_remove(3)
-        .1;
-    let id = site.lay_stone("b", &stone, 0.0, 0.0, 0.0).unwrap();
-    site.settle(&SettleParams::default());
-    let pose = site.stone_pose(id).unwrap();
+    let (site, stone, _, pose) = support::settled_boulder();
     let g = Gripper::heap();
     let obj = ObjectModel::new(
         stone.mesh.vertices.clone(),
@@ -53,24 +35,7 @@ fn boulder_plan() -> (Site, Gripper, Vec<RankedGrasp>) {
         ground: Some(ground),
         t_map_object: pose,
     };
-    let p = PlannerParams {
-        num_samples: 400,
-        cloud: CloudParams {
-            voxel_size: 0.05,
-            ..CloudParams::default()
-        },
-        ..PlannerParams::default()
-    };
-    let plan = grasp2jaw::plan_grasps(
-        &g,
-        &p,
-        &PlanRequest {
-            object: &obj,
-            pick: at,
-            place: at,
-        },
-    )
-    .unwrap();
+    let plan = support::plan_in_place(&g, &obj, at, 400);
     (site, g, plan.grasps)
 }
 

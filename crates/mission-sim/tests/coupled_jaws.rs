@@ -1,14 +1,13 @@
 //! HEAP's coupled jaws (one actuator, one DoF) closing on a boulder resting on the terrain.
 
+mod support;
+
 use grasp2jaw::Gripper;
 use mission_sim::field::down_rotation;
 use mission_sim::grasping::{
     GraspOutcome, SlipParams, close_jaws_coupled, grasp_coupled, jaw_faces,
 };
-use mission_sim::site::{
-    Decomposition, HitTarget, SettleParams, Site, SiteParams, StoneId, TerrainParams,
-};
-use mission_sim::stones::{fixtures_dir, load_set};
+use mission_sim::site::{HitTarget, Site, StoneId};
 use nalgebra::{Isometry3, Point3, Translation3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -16,25 +15,8 @@ use rand_chacha::ChaCha8Rng;
 /// A settled boulder on gentle terrain; returns the site, the stone and the TCP pose that
 /// straddles its centre with the closing axis along world y (`dy` shifts the TCP along y).
 fn scene() -> (Site, StoneId, Point3<f64>) {
-    let mut site = Site::new(SiteParams {
-        terrain: TerrainParams {
-            size_x: 6.0,
-            size_y: 6.0,
-            seed: 7,
-            ..Default::default()
-        },
-        decomposition: Decomposition::ConvexHull,
-        ..Default::default()
-    })
-    .unwrap();
-    let stone = load_set(&fixtures_dir().join("boulders"))
-        .unwrap()
-        .swap_remove(3)
-        .1;
-    let id = site.lay_stone("b", &stone, 0.0, 0.0, 0.0).unwrap();
-    site.settle(&SettleParams::default());
-    let c = Point3::from(site.stone_pose(id).unwrap().translation.vector);
-    (site, id, c)
+    let (site, _, id, pose) = support::settled_boulder();
+    (site, id, Point3::from(pose.translation.vector))
 }
 
 fn tcp_at(c: &Point3<f64>, dy: f64) -> Isometry3<f64> {

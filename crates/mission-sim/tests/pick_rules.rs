@@ -1,10 +1,10 @@
 //! The pick loop's rules on the planner's grasps (`field::PickRules`) and the squeeze
 //! geometry they use (`grasping::squeeze_geometry`).
 
+mod support;
+
 use grasp2jaw::object::sphere_mesh;
-use grasp2jaw::{
-    CloudParams, Gripper, ObjectModel, PlanRequest, Plane, PlannerParams, RankedGrasp, SiteInputs,
-};
+use grasp2jaw::{Gripper, ObjectModel, Plane, RankedGrasp, SiteInputs};
 use mission_sim::field::{PickRules, worst_edge_squeeze};
 use mission_sim::grasping::squeeze_geometry;
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -47,24 +47,7 @@ fn sphere_plan(radius: f64) -> (Gripper, Vec<RankedGrasp>, Isometry3<f64>, Vec<P
         ground: Some(ground),
         t_map_object: t_pick,
     };
-    let p = PlannerParams {
-        num_samples: 300,
-        cloud: CloudParams {
-            voxel_size: 0.05,
-            ..CloudParams::default()
-        },
-        ..PlannerParams::default()
-    };
-    let plan = grasp2jaw::plan_grasps(
-        &g,
-        &p,
-        &PlanRequest {
-            object: &obj,
-            pick: site,
-            place: site,
-        },
-    )
-    .unwrap();
+    let plan = support::plan_in_place(&g, &obj, site, 300);
     assert!(plan.grasps.len() > 3, "{:?}", plan.no_grasp);
     (g, plan.grasps, t_pick, samples)
 }

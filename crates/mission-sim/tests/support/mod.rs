@@ -3,8 +3,13 @@
 // each test file uses only some of these
 #![allow(dead_code)]
 
+use grasp2jaw::{
+    CloudParams, GraspPlan, Gripper, ObjectModel, PlanRequest, PlannerParams, SiteInputs,
+};
 use mission_sim::field::{Robot, World, setup_heap};
-use mission_sim::site::{Site, SiteParams, StillParams, StoneId, TerrainParams};
+use mission_sim::site::{
+    Decomposition, SettleParams, Site, SiteParams, StillParams, StoneId, TerrainParams,
+};
 use mission_sim::stones::{ManifestEntry, Stone, fixtures_dir, load_set};
 
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
@@ -26,6 +31,55 @@ pub fn terrain_site(size: f64, seed: u64) -> Site {
 /// The fixture boulders (`fixtures/stones/boulders`) in manifest order.
 pub fn boulders() -> Vec<(ManifestEntry, Stone)> {
     load_set(&fixtures_dir().join("boulders")).unwrap()
+}
+
+/// Fixture boulder 3 settled on gentle 6 m × 6 m terrain (seed 7, convex-hull dynamics):
+/// the site, the stone, its id and its settled pose.
+pub fn settled_boulder() -> (Site, Stone, StoneId, Isometry3<f64>) {
+    let mut site = Site::new(SiteParams {
+        terrain: TerrainParams {
+            size_x: 6.0,
+            size_y: 6.0,
+            seed: 7,
+            ..Default::default()
+        },
+        decomposition: Decomposition::ConvexHull,
+        ..Default::default()
+    })
+    .unwrap();
+    let stone = boulders().swap_remove(3).1;
+    let id = site.lay_stone("b", &stone, 0.0, 0.0, 0.0).unwrap();
+    site.settle(&SettleParams::default());
+    let pose = site.stone_pose(id).unwrap();
+    (site, stone, id, pose)
+}
+
+/// The grasp planner's plan for `object` picked and placed at the same `at`, with
+/// `num_samples` surface samples and 5 cm voxels.
+pub fn plan_in_place(
+    gripper: &Gripper,
+    object: &ObjectModel,
+    at: SiteInputs,
+    num_samples: usize,
+) -> GraspPlan {
+    let p = PlannerParams {
+        num_samples,
+        cloud: CloudParams {
+            voxel_size: 0.05,
+            ..CloudParams::default()
+        },
+        ..PlannerParams::default()
+    };
+    grasp2jaw::plan_grasps(
+        gripper,
+        &p,
+        &PlanRequest {
+            object,
+            pick: at,
+            place: at,
+        },
+    )
+    .unwrap()
 }
 
 /// Adds `stone` at `t_world_stone` as the stone the gripper carries (kinematic, held at
