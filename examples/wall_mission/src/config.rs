@@ -247,6 +247,13 @@ pub struct WallMissionConfig {
     pub inhand_spin: bool,
     /// (session 18) Least support of the in-hand spin fit; below it the belief is kept.
     pub inhand_spin_support: f64,
+    /// (session 20) The place stroke's check (place.rs `InHandParams::stroke_retry`): a
+    /// stroke that stops more than this (m) short of the planned pose is tried once more
+    /// straight down. `None` (the default) = release where it stopped.
+    pub stroke_retry: Option<f64>,
+    /// (session 20) With `stroke_retry`: a straight-down stroke still short puts the stone
+    /// back instead of releasing it (place.rs `InHandParams::stroke_abort`). Default off.
+    pub stroke_abort: bool,
     /// (session 19) Re-localise a stone set down in the inventory phase by ICP on its own
     /// rescan points (the ground cut) from the release pose and from it lowered 2.5 / 5 cm
     /// ([`crate::setdown_fit`]). Off = ICP on the whole rescan from the release pose only
@@ -362,6 +369,8 @@ impl Default for WallMissionConfig {
             inhand_multistart: false,
             inhand_spin: false,
             inhand_spin_support: 0.5,
+            stroke_retry: None,
+            stroke_abort: false,
             setdown_own_points: false,
             site_contact_clustering: true,
             moving_to_ground: false,
@@ -403,6 +412,8 @@ impl WallMissionConfig {
             multistart: self.inhand_multistart,
             spin: self.inhand_spin,
             min_support: self.inhand_spin_support,
+            stroke_retry: self.stroke_retry,
+            stroke_abort: self.stroke_abort,
         }
     }
 

@@ -69,6 +69,16 @@ pub struct InHandParams {
     /// Least support (fraction of model samples with a spin-scan point within 4 cm) for
     /// the spin fit to be used; below it the belief is kept.
     pub min_support: f64,
+    /// (session 20) The place stroke's check ([`stroke_next`]): when the until-touch
+    /// stroke leaves the held stone's believed pose more than this far (m) from its
+    /// planned pose, the TCP backs out to the stroke's start and strokes again straight
+    /// down from 0.5 m above the release pose. `None` = release where the stroke stopped
+    /// (sessions 1–19).
+    pub stroke_retry: Option<f64>,
+    /// (session 20) With `stroke_retry`: when the straight-down stroke also stops short by
+    /// more than that, the stone is not released there but put back where it was picked
+    /// (the attempt fails, the stone gets a later try). Off = release it there.
+    pub stroke_abort: bool,
 }
 
 /// What the rescan of one placement showed (session 17): the evidence at the believed
@@ -277,7 +287,31 @@ pub(crate) fn place_stone(
                         diag.stroke_early = early;
                         ctx.lower_until_touch(0.3, 0.005, 0.005)
                     })
-                    .map(|dz| diag.lowered = Some(dz))
+                    .map(|dz| diag.lowered = Some(dz))?;
+                // (session 20) stopped short of the goal: once more straight down
+                if inhand.stroke_retry.is_none() {
+                    return Ok(());
+                }
+                let short = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
+                if stroke_next(inhand, short, false) != StrokeNext::StraightDown {
+                    return Ok(());
+                }
+                let here = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+                let above = Isometry3::from_parts(
+                    Translation3::from(release.translation.vector + Vector3::z() * 0.5),
+                    release.rotation,
+                );
+                ctx.plan_and_move(&[here, pre, above], true)?;
+                ctx.move_until_touch(&[above, release], 0.005, 0.005)
+                    .and_then(|_| ctx.lower_until_touch(0.3, 0.005, 0.005))?;
+                let again = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
+                diag.stroke_retry = Some((short, again));
+                if stroke_next(inhand, again, true) == StrokeNext::PutBack {
+                    return Err(format!(
+                        "the place stroke stopped {short:.3} m short of the goal, straight down {again:.3} m: not released"
+                    ));
+                }
+                Ok(())
             } else {
                 ctx.move_until_contact(&[pre, release], 0.01)
                     .map(|(k, early)| {
@@ -785,6 +819,8 @@ pub(crate) struct PlaceDiag {
     stroke_early: bool,
     /// How far the stone was lowered after the stroke until it touched (m).
     lowered: Option<f64>,
+    /// (session 20) The stroke's shortfall (m) before and after the straight-down retry.
+    stroke_retry: Option<(f64, f64)>,
     /// The true stone released exactly at the planned pose in a fresh truth site: how far
     /// it moves while settling.
     truth_at_plan: Option<(f64, f64)>,
@@ -817,7 +853,7 @@ impl PlaceDiag {
             .drop
             .map_or("-".to_string(), |(a, b)| format!("{a:.3}/{b:.3} m"));
         format!(
-            "in-hand before {} after {}; release vs plan {} (believed {}, stroke early {}, lowered {}); gap terrain/stone {d}; settled vs plan {} vs release {}; ICP vs truth {}; probes: truth at plan moves {}, truth at release {}, recon at plan (planner physics) {}; recon below truth at plan {}; true mesh in terrain map {}",
+            "in-hand before {} after {}; release vs plan {} (believed {}, stroke early {}, lowered {}, retry {}); gap terrain/stone {d}; settled vs plan {} vs release {}; ICP vs truth {}; probes: truth at plan moves {}, truth at release {}, recon at plan (planner physics) {}; recon below truth at plan {}; true mesh in terrain map {}",
             f(self.in_hand_before),
             f(self.in_hand_after),
             f(self.release_vs_plan),
@@ -825,6 +861,8 @@ impl PlaceDiag {
             self.stroke_early,
             self.lowered
                 .map_or("-".to_string(), |z| format!("{z:.3} m")),
+            self.stroke_retry
+                .map_or("-".to_string(), |(a, b)| format!("{a:.3} -> {b:.3} m")),
             f(self.settled_vs_plan),
             f(self.settled_vs_release),
             f(self.icp_vs_truth),
@@ -1084,6 +1122,42 @@ pub(crate) fn settle_windows(
             return (r, own, most);
         }
     }
+}
+
+/// (session 20) What the place stroke does after it stopped (the check of
+/// [`InHandParams::stroke_retry`] / [`InHandParams::stroke_abort`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StrokeNext {
+    /// Open the jaws where the stroke stopped.
+    Release,
+    /// Back out and stroke again straight down from above the release pose.
+    StraightDown,
+    /// Do not release here: put the stone back where it was picked.
+    PutBack,
+}
+
+/// (session 20) The stroke check's decision: the stroke stopped with the believed model pose
+/// `short` m from the plan, on its first stroke or (`retried`) the straight-down one.
+pub fn stroke_next(p: &InHandParams, short: f64, retried: bool) -> StrokeNext {
+    match p.stroke_retry {
+        Some(gap) if short > gap => match (retried, p.stroke_abort) {
+            (false, _) => StrokeNext::StraightDown,
+            (true, true) => StrokeNext::PutBack,
+            (true, false) => StrokeNext::Release,
+        },
+        _ => StrokeNext::Release,
+    }
+}
+
+/// (session 20) How far (m) the held stone's believed model pose (the TCP's pose now times
+/// `t_tcp_model`) is from `t_target`: what is left of the place stroke after it stopped.
+pub(crate) fn stroke_shortfall(
+    ctx: &mut Ctx<'_>,
+    t_tcp_model: &Isometry3<f64>,
+    t_target: &Isometry3<f64>,
+) -> Result<f64, String> {
+    let tcp = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    Ok(((tcp * t_tcp_model).translation.vector - t_target.translation.vector).norm())
 }
 
 /// Translation (m) and rotation (deg) between two poses.
