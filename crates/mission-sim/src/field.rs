@@ -1722,6 +1722,21 @@ impl Ctx<'_> {
                 t_pick,
                 &failed_tcp,
             );
+            if trace_enabled()
+                && let Some((t, ..)) = place
+            {
+                // how far the planned rotation from the pick tilts the vertical: a grasp
+                // tilted a at the pick and b at the place has a + b >= this
+                let r = t.rotation * t_pick.rotation.inverse();
+                let forced = (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees();
+                eprintln!(
+                    "[trace] pick reach: planned rotation from the pick {:.0} deg, tilts the vertical {forced:.0} deg; stone at r {:.2} m, goal r {:.2} z {:.2} m",
+                    r.angle().to_degrees(),
+                    t_pick.translation.vector.xy().norm(),
+                    t.translation.vector.xy().norm(),
+                    t.translation.vector.z
+                );
+            }
             for g in order {
                 if reachable.len() >= 4 {
                     break;
@@ -1735,6 +1750,7 @@ impl Ctx<'_> {
                     similar += 1;
                     continue;
                 }
+                let why_before = why;
                 let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
                 let mut ok = match self.robot.rig.ik(&g.t_map_tcp_pick, None) {
                     Ok(_) => true,
@@ -1758,6 +1774,31 @@ impl Ctx<'_> {
                     if !ok {
                         why[3] += 1;
                     }
+                }
+                if trace_enabled() {
+                    let tilt = |t: &Isometry3<f64>| {
+                        (t.rotation * Vector3::x())
+                            .z
+                            .clamp(-1.0, 1.0)
+                            .acos()
+                            .to_degrees()
+                    };
+                    let at = |t: &Isometry3<f64>| {
+                        (t.translation.vector.xy().norm(), t.translation.vector.z)
+                    };
+                    let (pr, pz) = at(&g.t_map_tcp_pick);
+                    let (qr, qz) = at(&g.t_map_tcp_place);
+                    eprintln!(
+                        "[trace] pick reach: grasp {} {}: pick r {pr:.2} z {pz:.2} tilt {:.0} deg; place r {qr:.2} z {qz:.2} tilt {:.0} deg",
+                        if ok { "ok" } else { "out" },
+                        (0..4)
+                            .find(|&k| why[k] > why_before[k])
+                            .map_or("reachable", |k| {
+                                ["pick-tilt", "pick-ik", "pre-grasp", "place"][k]
+                            }),
+                        tilt(&g.t_map_tcp_pick),
+                        tilt(&g.t_map_tcp_place)
+                    );
                 }
                 if ok {
                     reachable.push(g.clone());

@@ -201,6 +201,16 @@ pub struct WallMissionConfig {
     /// has changed). 0 = a failed stone is lost (sessions 1–15). A stone whose position is
     /// no longer known (dropped, still in the jaws) is never retried.
     pub build_retries: usize,
+    /// (session 20) When none of a stone's grasps is reachable by HEAP for the planned pose
+    /// ("pick: none of N grasps is reachable by HEAP"), the pick is planned again for up
+    /// to this many of the plan's other feasible poses of the same stone (cheapest first,
+    /// each its own grasp plan) before the try counts as failed. 0 = the try fails at the
+    /// first pose (sessions 1–19).
+    pub reach_alternatives: usize,
+    /// (session 20) The alternatives of [`WallMissionConfig::reach_alternatives`] are the
+    /// poses whose rotation from the stone's current orientation tilts its vertical by at
+    /// most this much (degrees).
+    pub reach_alternative_tilt_deg: f64,
     /// (session 16) On a stone's first `AllCollideAtPick` the flip is put off: the stone goes
     /// back to the inventory (not counted against [`WallMissionConfig::build_retries`]),
     /// the planner is asked again without it, and the flip runs on its next try, or once
@@ -360,6 +370,8 @@ impl Default for WallMissionConfig {
             planner_settle_as_built: false,
             no_early_stop: true,
             build_retries: 2,
+            reach_alternatives: 0,
+            reach_alternative_tilt_deg: 60.0,
             defer_flip: true,
             confirm_min_support: Some(0.1),
             refind_radius: 3.0,

@@ -6,7 +6,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use drystone_planner::wall::{
-    CandidateOutcome, WallConfig, WallPlanStatus, WallStone, WallTarget, plan_next_stone,
+    CandidateOutcome, CandidateReport, WallConfig, WallPlan, WallPlanStatus, WallStone, WallTarget,
+    plan_next_stone,
 };
 use grasp2jaw::Plane;
 use mission_sim::mesh::Mesh;
@@ -15,7 +16,7 @@ use mission_sim::report::{Report, StageTimer, StoneRecord, elevation_svg};
 use mission_sim::sensors::{ExternalCloudParams, external_cloud};
 use mission_sim::site::{Site, StillParams, StoneId};
 use mission_sim::stones::{StoneParams, generate};
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -111,6 +112,74 @@ fn select_active(ids: &[u64], tries: &HashMap<u64, Tries>, n_placed: usize) -> (
         })
         .collect();
     (deferred, true)
+}
+
+/// (session 20) Up to `n` of the plan's other feasible poses of its chosen stone, cheapest
+/// first, with their costs: each at least 5 cm or 10° from the chosen pose and from the
+/// poses kept before it. The planner's whole-wall check ran on the chosen pose only; with
+/// `--anchor all` (the default) it holds the placed stones fixed, as the candidate's own
+/// physics check did.
+/// Only poses whose rotation from the stone's `current` orientation tilts the vertical by
+/// at most `max_tilt_deg` are kept (a grasp tilted a from vertical at the pick is tilted at
+/// least that tilt − a at the place: session 20's 12-stone dev runs s4 / s8 found every
+/// "none reachable" pick at a planned tilt of 80–151°).
+fn reach_alternatives(
+    plan: &WallPlan,
+    current: &UnitQuaternion<f64>,
+    max_tilt_deg: f64,
+    n: usize,
+) -> Vec<(Isometry3<f64>, f64)> {
+    match plan.stone {
+        Some(stone) => feasible_alternatives(
+            &plan.candidates,
+            stone,
+            &plan.t_world_stone,
+            current,
+            max_tilt_deg,
+            n,
+        ),
+        None => Vec::new(),
+    }
+}
+
+/// How far (degrees) turning a stone from orientation `from` to `to` tilts the vertical.
+pub(crate) fn vertical_tilt_deg(from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>) -> f64 {
+    let r = to * from.inverse();
+    (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// The poses of [`reach_alternatives`] from the candidate reports of a plan that chose
+/// stone `stone` at `chosen`.
+fn feasible_alternatives(
+    candidates: &[CandidateReport],
+    stone: usize,
+    chosen: &Isometry3<f64>,
+    current: &UnitQuaternion<f64>,
+    max_tilt_deg: f64,
+    n: usize,
+) -> Vec<(Isometry3<f64>, f64)> {
+    let mut feasible: Vec<&CandidateReport> = candidates
+        .iter()
+        .filter(|c| c.stone == stone && c.outcome == CandidateOutcome::Feasible)
+        .filter(|c| vertical_tilt_deg(current, &c.t_world_stone.rotation) <= max_tilt_deg)
+        .collect();
+    feasible.sort_by(|a, b| a.terms.total.total_cmp(&b.terms.total));
+    let distinct = |a: &Isometry3<f64>, b: &Isometry3<f64>| {
+        (a.translation.vector - b.translation.vector).norm() > 0.05
+            || a.rotation.angle_to(&b.rotation) > 10f64.to_radians()
+    };
+    let mut kept: Vec<(Isometry3<f64>, f64)> = Vec::new();
+    for c in feasible {
+        if kept.len() >= n {
+            break;
+        }
+        if distinct(&c.t_world_stone, chosen)
+            && kept.iter().all(|(t, _)| distinct(&c.t_world_stone, t))
+        {
+            kept.push((c.t_world_stone, c.terms.total));
+        }
+    }
+    kept
 }
 
 /// Whether the robot believes a stone centred at `p` is part of the wall: over a goal
@@ -1003,24 +1072,72 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         rec.planned_pose = Some(pose7(&plan.t_world_stone));
         let mut stimer = StageTimer::default();
         let mut evidence = PlaceEvidence::default();
-        let res = place_stone(
-            &mut world,
-            &mut robot,
-            &placed,
-            &progress,
-            &mut inv,
-            &plan.t_world_stone,
-            flip_params.as_ref().filter(|_| flip_allowed),
-            cfg.consistent_as_built.then_some(&terrain),
-            cfg.place_icp_multistart.then_some(&terrain),
-            cfg.place_until_touch,
-            (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
-            confirm.as_ref(),
-            &cfg.inhand_params(),
-            &mut evidence,
-            &mut rec,
-            &mut stimer,
+        // session 20: the plan's other feasible poses of this stone, for a pick that finds
+        // none of its grasps reachable at the planned pose (`reach_alternatives`)
+        let alternatives = reach_alternatives(
+            &plan,
+            &inv.t_map_model.rotation,
+            cfg.reach_alternative_tilt_deg,
+            cfg.reach_alternatives,
         );
+        let mut t_goal = plan.t_world_stone;
+        let mut alt_used = 0usize;
+        let res = loop {
+            let attempts_before = rec.grasp_attempts;
+            let res = place_stone(
+                &mut world,
+                &mut robot,
+                &placed,
+                &progress,
+                &mut inv,
+                &t_goal,
+                flip_params.as_ref().filter(|_| flip_allowed),
+                cfg.consistent_as_built.then_some(&terrain),
+                cfg.place_icp_multistart.then_some(&terrain),
+                cfg.place_until_touch,
+                (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
+                confirm.as_ref(),
+                &cfg.inhand_params(),
+                &mut evidence,
+                &mut rec,
+                &mut stimer,
+            );
+            // only when nothing was touched: no grasp attempt in this pick
+            let reach_failed = matches!(res, Ok(PlaceEnd::PickPlanning { all_collide: false }))
+                && rec.grasp_attempts == attempts_before
+                && rec
+                    .reason
+                    .as_deref()
+                    .is_some_and(|r| r.contains("reachable by HEAP"));
+            let Some(next) = alternatives.get(alt_used).filter(|_| reach_failed) else {
+                if alt_used > 0
+                    && let Some(r) = rec.reason.take()
+                {
+                    rec.reason = Some(format!(
+                        "{r} (the plan's pose {alt_used} of {} other feasible poses tried after the chosen one)",
+                        alternatives.len()
+                    ));
+                }
+                break res;
+            };
+            alt_used += 1;
+            let note = format!(
+                "{}: {}; the plan's feasible pose {} of {} instead (cost {:.3}, centre ({:.2}, {:.2}, {:.2}))",
+                rec.name,
+                rec.reason.take().unwrap_or_default(),
+                alt_used,
+                alternatives.len(),
+                next.1,
+                next.0.translation.vector.x,
+                next.0.translation.vector.y,
+                next.0.translation.vector.z
+            );
+            progress.note(&note);
+            report.notes.push(note);
+            t_goal = next.0;
+            rec.planned_pose = Some(pose7(&t_goal));
+            evidence = PlaceEvidence::default();
+        };
         for (k, v) in stimer.seconds {
             *rec.stage_seconds.entry(k).or_default() += v;
         }
@@ -1045,7 +1162,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 }
             ));
         }
-        let tc = Point3::from(plan.t_world_stone.translation.vector);
+        let tc = Point3::from(t_goal.translation.vector);
         match res {
             Ok(PlaceEnd::Placed) => {
                 rec.status = "placed".into();
@@ -1309,6 +1426,69 @@ mod tests {
 
     const COLLIDE: PlaceEnd = PlaceEnd::PickPlanning { all_collide: true };
     const UNREACHABLE: PlaceEnd = PlaceEnd::PickPlanning { all_collide: false };
+
+    fn candidate(stone: usize, x: f64, yaw_deg: f64, total: f64, ok: bool) -> CandidateReport {
+        CandidateReport {
+            route: Default::default(),
+            on_edge: false,
+            physics_support: false,
+            stone,
+            face: 0,
+            rim_point: [x, 0.0, 0.0],
+            t_world_stone: Isometry3::new(
+                Vector3::new(x, 0.0, 0.5),
+                Vector3::z() * yaw_deg.to_radians(),
+            ),
+            terms: drystone_planner::wall::WallCostTerms {
+                total,
+                ..Default::default()
+            },
+            margin: None,
+            outcome: if ok {
+                CandidateOutcome::Feasible
+            } else {
+                CandidateOutcome::NotSimulated
+            },
+            fit_support: None,
+        }
+    }
+
+    #[test]
+    fn reach_alternatives_are_the_chosen_stones_other_feasible_poses_cheapest_first() {
+        let chosen = candidate(0, 0.0, 0.0, 1.0, true);
+        let cands = vec![
+            chosen.clone(),
+            // the chosen pose again (2 cm, 3°): left out
+            candidate(0, 0.02, 3.0, 1.1, true),
+            candidate(0, 1.0, 0.0, 1.5, true),
+            // another stone, and a pose that was not simulated: left out
+            candidate(1, 2.0, 0.0, 1.2, true),
+            candidate(0, 3.0, 0.0, 1.05, false),
+            // same place, turned 30°: kept, and cheaper than the one at x = 1
+            candidate(0, 0.0, 30.0, 1.3, true),
+            // a twin of the x = 1 pose: left out
+            candidate(0, 1.01, 1.0, 1.6, true),
+            candidate(0, -1.0, 0.0, 1.7, true),
+        ];
+        let up = UnitQuaternion::identity();
+        let alt = feasible_alternatives(&cands, 0, &chosen.t_world_stone, &up, 60.0, 5);
+        let got: Vec<(f64, f64)> = alt
+            .iter()
+            .map(|(t, c)| (t.translation.vector.x, *c))
+            .collect();
+        assert_eq!(got, vec![(0.0, 1.3), (1.0, 1.5), (-1.0, 1.7)]);
+        let n = |c: &UnitQuaternion<f64>, tilt: f64, n: usize| {
+            feasible_alternatives(&cands, 0, &chosen.t_world_stone, c, tilt, n).len()
+        };
+        assert_eq!(n(&up, 60.0, 1), 1);
+        assert_eq!(n(&up, 60.0, 0), 0);
+        // a stone lying turned over by 90° about x: the yaw-only poses tilt its vertical 90°
+        let over = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_2, 0.0, 0.0);
+        assert_eq!(n(&over, 60.0, 5), 0);
+        assert_eq!(n(&over, 90.5, 5), 3);
+        let t = vertical_tilt_deg(&up, &UnitQuaternion::from_euler_angles(0.0, 0.0, 2.0));
+        assert!(t.abs() < 1e-6, "{t}");
+    }
 
     #[test]
     fn a_failed_stone_waits_for_the_wall_to_change_and_is_given_up_after_its_retries() {
