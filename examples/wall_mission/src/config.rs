@@ -289,6 +289,13 @@ pub struct WallMissionConfig {
     pub anchor_adopt_move: f64,
     /// (session 18) As [`WallMissionConfig::anchor_adopt_move`], the largest rotation (rad).
     pub anchor_adopt_rotation: f64,
+    /// (session 20) Stop after the inventory phase (map, segment, initial grasps, spin scans,
+    /// set-downs) and write the report; no build phase. Off = the whole mission.
+    pub inventory_only: bool,
+    /// (session 20) Split stock-field segments that hold several stones bridged by low points
+    /// ([`crate::split_bridged_segment`]): the height (m) above the local lowest point below
+    /// which points are left out of the split's clustering. `None` = off (sessions 1–19).
+    pub segment_split_cut: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -392,6 +399,8 @@ impl Default for WallMissionConfig {
             anchor_rule: crate::AnchorRule::All,
             anchor_adopt_move: 0.03,
             anchor_adopt_rotation: 3f64.to_radians(),
+            inventory_only: false,
+            segment_split_cut: None,
             quiet: false,
         }
     }

@@ -62,6 +62,23 @@ pub(crate) fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>)
         .map(|x| x.0)
 }
 
+/// As [`nearest_record`] at any distance (report bookkeeping only).
+pub(crate) fn nearest_record_any(
+    site: &Site,
+    candidates: &[usize],
+    c: &Point3<f64>,
+) -> Option<usize> {
+    candidates
+        .iter()
+        .filter_map(|&k| {
+            site.stone_pose(StoneId(k))
+                .ok()
+                .map(|t| (k, (t.translation.vector - c.coords).xy().norm()))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|x| x.0)
+}
+
 pub(crate) fn find_stone(site: &Site, name: &str) -> Option<StoneId> {
     site.stones()
         .iter()
@@ -231,14 +248,38 @@ pub(crate) fn inventory_stone(
         }
     };
     let _ = t_world_tcp_home;
+    // (session 20) the planner's and the grasp planner's models of the reconstruction; when
+    // either rejects it (sessions 1-19 lost the stone: a surface too small for the grasp
+    // sampling, edges the planner finds open, a zero-area triangle), the convex hull of the
+    // scan (closed by construction) instead
+    let (mass, model_mesh, wall_stone, object) = match stone_models(&mesh, &mass, next_id, cfg) {
+        Ok((m, w, o)) => (mass, m, w, o),
+        Err(e1) => {
+            let hull = Mesh::convex_hull(&cloud)
+                .map_err(|e| e.to_string())
+                .and_then(|h| {
+                    let mp = pcseg::recon::mass_properties(
+                        &mission_sim::adapters::to_pcseg_mesh(&h),
+                        DENSITY,
+                    )
+                    .map_err(|e| e.to_string())?;
+                    let (m, w, o) = stone_models(&h, &mp, next_id, cfg)?;
+                    Ok((mp, m, w, o))
+                });
+            match hull {
+                Ok(x) => {
+                    progress.note(&format!("{e1}; convex hull of the scan used"));
+                    x
+                }
+                Err(e2) => {
+                    rec.reason = Some(format!("{e1}; convex hull of the scan: {e2}"));
+                    return Ok(None);
+                }
+            }
+        }
+    };
     // believed pose after release, refined by ICP on a rescan
     let mut t_map_model = t_release * Translation3::from(mass.com.coords);
-    let model_mesh = {
-        let mut m = mesh.clone();
-        let c = mass.com.coords;
-        m.map_vertices(|p| p - c);
-        m
-    };
     let samples = sample_surface(&model_mesh, 0.04);
     let c = Point3::from(t_map_model.translation.vector);
     // (the same points in the same order as `local_scan`, with the rays kept)
@@ -308,42 +349,6 @@ pub(crate) fn inventory_stone(
     // update the map around the stone with the rescan
     ctx.robot.map.retain(|p| (p - c).norm() > 1.2);
     ctx.robot.map.extend(scan);
-    // the planner's mesh: the reconstruction, Taubin-smoothed if configured (the stair
-    // steps of the marching tetrahedra otherwise become many tiny facets of its hull)
-    let planner_mesh = if cfg.planner_mesh_smoothing > 0 {
-        model_mesh.taubin_smoothed(cfg.planner_mesh_smoothing, 0.5, -0.53)
-    } else {
-        model_mesh.clone()
-    };
-    let wall_stone = WallStone::new(
-        format!("inv{next_id}"),
-        &StoneMesh::new(planner_mesh.vertices, planner_mesh.triangles).map_err(|e| {
-            MissionError::Stage {
-                stage: "wall stone",
-                reason: e.to_string(),
-            }
-        })?,
-        DENSITY,
-    );
-    let wall_stone = match wall_stone {
-        Ok(w) => w,
-        Err(e) => {
-            rec.reason = Some(format!("planner rejected the reconstruction: {e}"));
-            return Ok(None);
-        }
-    };
-    let object = match ObjectModel::new(
-        model_mesh.vertices.clone(),
-        model_mesh.triangles.clone(),
-        0.04,
-        cfg.seed,
-    ) {
-        Ok(o) => o,
-        Err(e) => {
-            rec.reason = Some(format!("grasp model of the reconstruction: {e}"));
-            return Ok(None);
-        }
-    };
     Ok(Some(InventoryStone {
         id: next_id as u64,
         mesh: model_mesh,
@@ -367,6 +372,38 @@ pub(crate) fn inventory_stone(
             })
             .collect(),
     }))
+}
+
+/// The reconstruction `mesh` (TCP frame, centre of mass `mass.com`) as the model mesh (origin
+/// at its centre of mass), the planner's stone (Taubin-smoothed if configured: the stair steps
+/// of the marching tetrahedra otherwise become many tiny facets of its hull) and the grasp
+/// planner's object; the error says which of them rejected it.
+fn stone_models(
+    mesh: &Mesh,
+    mass: &pcseg::recon::MassProperties,
+    next_id: usize,
+    cfg: &WallMissionConfig,
+) -> Result<(Mesh, WallStone, ObjectModel), String> {
+    let mut model_mesh = mesh.clone();
+    let c = mass.com.coords;
+    model_mesh.map_vertices(|p| p - c);
+    let planner_mesh = if cfg.planner_mesh_smoothing > 0 {
+        model_mesh.taubin_smoothed(cfg.planner_mesh_smoothing, 0.5, -0.53)
+    } else {
+        model_mesh.clone()
+    };
+    let stone_mesh = StoneMesh::new(planner_mesh.vertices, planner_mesh.triangles)
+        .map_err(|e| format!("planner rejected the reconstruction: {e}"))?;
+    let wall_stone = WallStone::new(format!("inv{next_id}"), &stone_mesh, DENSITY)
+        .map_err(|e| format!("planner rejected the reconstruction: {e}"))?;
+    let object = ObjectModel::new(
+        model_mesh.vertices.clone(),
+        model_mesh.triangles.clone(),
+        0.04,
+        cfg.seed,
+    )
+    .map_err(|e| format!("grasp model of the reconstruction: {e}"))?;
+    Ok((model_mesh, wall_stone, object))
 }
 
 /// Moves the held stone in front of the cabin LiDARs and turns it about the vertical in

@@ -23,10 +23,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::{
     ConfirmParams, InventoryStone, MissionError, PlaceEnd, PlaceEvidence, PlannerPorts, StockArea,
     WallMissionConfig, as_built_feedback, as_built_of, default_wall_frame, dump_plan_request,
-    face_grids, find_stone, flip, inventory_stone, nearest_record, outcome_summary, place_stone,
-    placed_stone_points, placement_evidence, prepare_out, remeasure_terrain, stage_err,
-    start_penetrations, stock_layout, stock_slots, target_extent, target_from_mesh, terrain_map,
-    unmeasured_support, wall_prism,
+    face_grids, find_stone, flip, inventory_stone, nearest_record, nearest_record_any,
+    outcome_summary, place_stone, placed_stone_points, placement_evidence, prepare_out,
+    remeasure_terrain, stage_err, start_penetrations, stock_layout, stock_slots, target_extent,
+    target_from_mesh, terrain_map, unmeasured_support, wall_prism,
 };
 use mission_sim::field::{ground_z_at, pose7, setup_heap};
 
@@ -573,23 +573,53 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             robot.ground = pl;
         }
     }
+    // (session 20) the segments as point lists; segments of several stones bridged by low
+    // points split (`cfg.segment_split_cut`)
+    let mut segments: Vec<Vec<Point3<f64>>> = Vec::with_capacity(seg.segments.len());
+    for s in &seg.segments {
+        let pts: Vec<Point3<f64>> = s.indices.iter().map(|&i| stock[i]).collect();
+        match cfg.segment_split_cut {
+            Some(cut) => {
+                let parts = crate::split_bridged_segment(&pts, cut, 0.12, 40);
+                if parts.len() > 1 {
+                    report.notes.push(format!(
+                        "segment of {} points split into {} ({:?} points)",
+                        pts.len(),
+                        parts.len(),
+                        parts.iter().map(Vec::len).collect::<Vec<_>>()
+                    ));
+                }
+                segments.extend(parts);
+            }
+            None => segments.push(pts),
+        }
+    }
     if mission_sim::field::trace_enabled() {
         // truth, trace only: which simulated stones each segment's points lie nearest to
-        let centres: Vec<Point3<f64>> = (0..cfg.stones)
-            .filter_map(|k| world.site.stone_pose(StoneId(k)).ok())
-            .map(|t| Point3::from(t.translation.vector))
-            .collect();
-        let mut seen = vec![0usize; centres.len()];
+        // (session 20: nearest true surface vertex within 20 cm; up to session 19 the
+        // nearest stone centre, which gave a large stone's far points to its neighbours)
+        let mut verts: Vec<Point3<f64>> = Vec::new();
+        let mut owner: Vec<usize> = Vec::new();
+        for k in 0..cfg.stones {
+            if let (Ok(t), Some(st)) = (
+                world.site.stone_pose(StoneId(k)),
+                world.site.stones().get(k),
+            ) {
+                for v in &st.mesh.vertices {
+                    verts.push(t * v);
+                    owner.push(k);
+                }
+            }
+        }
+        let tree = icp_slam::PointTree::new(&verts).ok();
+        let mut seen = vec![0usize; cfg.stones];
         let mut merged = 0;
-        for sg in &seg.segments {
-            let mut hits = vec![0usize; centres.len()];
-            for &i in &sg.indices {
-                let p = stock[i];
-                if let Some((k, _)) = centres
-                    .iter()
-                    .enumerate()
-                    .map(|(k, c)| (k, (p - c).xy().norm()))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
+        for sg in &segments {
+            let mut hits = vec![0usize; cfg.stones];
+            for p in sg {
+                if let Some((i, d2)) = tree.as_ref().map(|t| t.nearest(p))
+                    && d2 < 0.04
+                    && let Some(&k) = owner.get(i)
                 {
                     hits[k] += 1;
                 }
@@ -599,7 +629,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 merged += 1;
                 eprintln!(
                     "[trace] segment of {} points spans stones {stones:?}",
-                    sg.indices.len()
+                    sg.len()
                 );
             }
             for k in stones {
@@ -607,27 +637,24 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             }
         }
         let unseen: Vec<usize> = (0..seen.len()).filter(|&k| seen[k] == 0).collect();
+        let split: Vec<usize> = (0..seen.len()).filter(|&k| seen[k] > 1).collect();
         eprintln!(
-            "[trace] segmentation vs truth: {merged} segments span several stones; stones in no segment: {unseen:?}"
+            "[trace] segmentation vs truth: {} segments, {merged} span several stones; stones in no segment: {unseen:?}; stones in several: {split:?}",
+            segments.len()
         );
     }
     progress.note(&format!(
         "segmentation: {} segments (stones in the field: {})",
-        seg.segments.len(),
+        segments.len(),
         cfg.stones
     ));
     report.notes.push(format!(
         "segments found: {} of {} stones",
-        seg.segments.len(),
+        segments.len(),
         cfg.stones
     ));
 
     // ---- inventory phase: grasp each segment, spin scan, reconstruct, set down
-    let mut segments: Vec<Vec<Point3<f64>>> = seg
-        .segments
-        .iter()
-        .map(|s| s.indices.iter().map(|&i| stock[i]).collect())
-        .collect();
     // nearest to the machine first
     segments.sort_by(|a, b| {
         let ra = pcseg::centroid(a).coords.xy().norm();
@@ -643,6 +670,10 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             ..Default::default()
         };
         let mut stimer = StageTimer::default();
+        // which true stone is it? (report bookkeeping only: the record of the simulated
+        // stone nearest to the segment centroid before the grasp can push it; session 20)
+        let c = pcseg::centroid(segpts);
+        let ri_before = nearest_record(&world.site, &unmatched_records, &c);
         let res = inventory_stone(
             &mut world,
             &mut robot,
@@ -653,10 +684,25 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             &mut rec,
             &mut stimer,
         );
-        // which true stone did we take? (report bookkeeping only: the record of the
-        // simulated stone nearest to the segment centroid)
-        let c = pcseg::centroid(segpts);
-        let ri = nearest_record(&world.site, &unmatched_records, &c);
+        // else the one nearest after it, else the nearest unmatched one at any distance: a
+        // scanned stone is never dropped for want of a record (up to session 19 it was, when
+        // no simulated stone was within 1 m of its segment after the inventory step)
+        let ri = ri_before
+            .or_else(|| nearest_record(&world.site, &unmatched_records, &c))
+            .or_else(|| nearest_record_any(&world.site, &unmatched_records, &c));
+        if mission_sim::field::trace_enabled() {
+            eprintln!(
+                "[trace] segment {} ({} points) matched record {:?} (before the step {:?}); scanned: {}",
+                k + 1,
+                segpts.len(),
+                ri.and_then(|r| report.stones.get(r))
+                    .map(|r| r.name.clone()),
+                ri_before
+                    .and_then(|r| report.stones.get(r))
+                    .map(|r| r.name.clone()),
+                matches!(res, Ok(Some(_)))
+            );
+        }
         if let Some(ri) = ri {
             unmatched_records.retain(|&x| x != ri);
             let name = report.stones[ri].name.clone();
@@ -710,6 +756,20 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         inv_attempts.iter().map(|a| a.1).sum::<usize>(),
         inv_attempts.iter().map(|a| a.2).sum::<usize>()
     ));
+    if cfg.inventory_only {
+        // (session 20) stop here: the report holds the inventory phase only
+        report
+            .notes
+            .push("stopped after the inventory phase (--inventory-only)".into());
+        report.complete = true;
+        report.wall_clock_s = t_start.elapsed().as_secs_f64();
+        report.aggregate();
+        report.write(&cfg.out).map_err(|e| MissionError::Output {
+            path: cfg.out.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        return Ok(report);
+    }
     for s in &mut report.stones {
         s.grasp_attempts = 0;
         s.grasp_successes = 0;

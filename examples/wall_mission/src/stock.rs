@@ -1,5 +1,7 @@
 //! The stock area: where the inventory phase sets the scanned stones down.
 
+use nalgebra::Point3;
+
 use crate::MissionError;
 
 pub(crate) fn stock_slots() -> Vec<(f64, f64)> {
@@ -114,4 +116,79 @@ pub fn stock_layout(
         }
     }
     Ok(out)
+}
+
+/// (session 20) Splits a stock-field segment that holds several stones bridged by low
+/// points (the one ground plane of the segmentation leaves the rolling terrain between close
+/// stones above its margin). The points more than `cut` (m) above the lowest segment point
+/// within 1 m (horizontally) are clustered with `tolerance`; when that gives two or more
+/// clusters of at least `min_points`, every point of the segment goes to the cluster of its
+/// nearest high point. Otherwise (one stone, or too few points) the segment is returned whole.
+pub fn split_bridged_segment(
+    points: &[Point3<f64>],
+    cut: f64,
+    tolerance: f64,
+    min_points: usize,
+) -> Vec<Vec<Point3<f64>>> {
+    let whole = || vec![points.to_vec()];
+    if points.len() < 2 * min_points.max(1) {
+        return whole();
+    }
+    // the lowest point within 1 m of each point: the local ground or the bridge
+    let high: Vec<Point3<f64>> = points
+        .iter()
+        .filter(|p| {
+            let base = points
+                .iter()
+                .filter(|q| (q.coords - p.coords).xy().norm_squared() < 1.0)
+                .map(|q| q.z)
+                .fold(f64::INFINITY, f64::min);
+            p.z > base + cut
+        })
+        .copied()
+        .collect();
+    if high.len() < 2 * min_points.max(1) {
+        return whole();
+    }
+    let Ok(cl) = pcseg::cluster::euclidean_clustering(
+        &high,
+        &pcseg::cluster::ClusterParams {
+            tolerance,
+            min_points,
+            max_points: usize::MAX,
+        },
+    ) else {
+        return whole();
+    };
+    if cl.clusters.len() < 2 {
+        return whole();
+    }
+    let mut label = vec![usize::MAX; high.len()];
+    for (c, idx) in cl.clusters.iter().enumerate() {
+        for &i in idx {
+            if let Some(l) = label.get_mut(i) {
+                *l = c;
+            }
+        }
+    }
+    let labelled: Vec<(Point3<f64>, usize)> = high
+        .iter()
+        .zip(&label)
+        .filter(|(_, l)| **l != usize::MAX)
+        .map(|(p, l)| (*p, *l))
+        .collect();
+    let mut out = vec![Vec::new(); cl.clusters.len()];
+    for p in points {
+        let nearest = labelled.iter().min_by(|a, b| {
+            (a.0 - p)
+                .norm_squared()
+                .total_cmp(&(b.0 - p).norm_squared())
+        });
+        if let Some((_, l)) = nearest
+            && let Some(g) = out.get_mut(*l)
+        {
+            g.push(*p);
+        }
+    }
+    out
 }
