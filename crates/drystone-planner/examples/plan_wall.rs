@@ -77,7 +77,10 @@
 //! inside their touching polygon go first into physics), `--rough-recycling M`
 //! (`rough_check_recycling`, 0.002; 0 = off: `wall_check_recycling` = M when the terrain is
 //! rough), `--rough-rms M` (`rough_terrain_rms`, 0.002: the roughness threshold); the
-//! config JSON's `terrain_roughness_m` and `rough_recycling_active`.
+//! config JSON's `terrain_roughness_m` and `rough_recycling_active`. Session 20: `--slide M`
+//! (`slide_com`, 0 = off: fits whose CoM lies less than M inside their touching polygon
+//! slide inward up to `--slide-max M` (`slide_max`, 0.1) until it lies M inside), stderr
+//! `slid N` per call.
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -290,6 +293,8 @@ fn main() {
         cfg.physics_support = false;
     }
     cfg.support_first_com = arg(&args, "--support-first", cfg.support_first_com);
+    cfg.slide_com = arg(&args, "--slide", cfg.slide_com);
+    cfg.slide_max = arg(&args, "--slide-max", cfg.slide_max);
     cfg.rough_check_recycling = arg(&args, "--rough-recycling", cfg.rough_check_recycling);
     cfg.rough_terrain_rms = arg(&args, "--rough-rms", cfg.rough_terrain_rms);
     if args.iter().any(|a| a == "--check-first") {
@@ -440,6 +445,9 @@ fn main() {
                 plan.stats.wall_blamed_checks,
                 plan.stats.wall_blamed_other
             );
+        }
+        if cfg.slide_com > 0.0 {
+            eprintln!("  slid {}", plan.stats.slid);
         }
         if cfg.placement_check {
             eprintln!(
@@ -909,6 +917,8 @@ fn main() {
         c.insert("w_course_mass".into(), json!(cfg.w_course_mass));
         c.insert("placement_check".into(), json!(cfg.placement_check));
         c.insert("support_first_com".into(), json!(cfg.support_first_com));
+        c.insert("slide_com".into(), json!(cfg.slide_com));
+        c.insert("slide_max".into(), json!(cfg.slide_max));
         c.insert(
             "rough_check_recycling".into(),
             json!(cfg.rough_check_recycling),

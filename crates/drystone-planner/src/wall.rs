@@ -599,6 +599,19 @@ pub struct WallConfig {
     /// filler included) follow in their old order. Session 18's flat seed 4: 55 % of
     /// the simulated candidates with the CoM >= 5 cm inside came to rest, 17 % at 2-5 cm.
     pub support_first_com: f64,
+    /// Inward slide of fitted poses (session 20; m, 0 = off): a geometric survivor (or
+    /// physics-support fit) whose CoM projects less than this far inside the polygon of
+    /// its light-hull vertices touching the ground map (`FitSupport::com_inside_m`) is
+    /// slid horizontally in 2 cm steps, up to `slide_max`, inward from its goal face,
+    /// diagonally inward or along the face, and dropped onto the ground map at each
+    /// step (never lifted by more than one step); the first pose with the CoM at least
+    /// this far inside that passes the geometric tests replaces the fit before physics
+    /// (its cost terms recomputed, its place in the cost order kept). Session 18's flat
+    /// seed 4 table: 76 % of the simulated fits with the CoM >= 10 cm inside came to
+    /// rest, 40 % at 5-10 cm, 17-24 % below 5 cm.
+    pub slide_com: f64,
+    /// Longest inward slide (m) of `slide_com`; default 0.1.
+    pub slide_max: f64,
     /// Contact recycling of the whole-wall checks on rough terrain only (session 19; m,
     /// 0 = off): when `wall_check_recycling` is 0 and [`terrain_roughness`] of the
     /// as-built terrain under the target exceeds `rough_terrain_rms`, the call runs its
@@ -701,6 +714,8 @@ impl Default for WallConfig {
             w_course_mass: 0.0,
             placement_check: false,
             support_first_com: 0.0,
+            slide_com: 0.0,
+            slide_max: 0.1,
             rough_check_recycling: 0.002,
             rough_terrain_rms: 0.002,
             face_quads: true,
@@ -779,6 +794,8 @@ impl WallConfig {
             ("max_final_move", self.max_final_move),
             ("wall_check_recycling", self.wall_check_recycling),
             ("support_first_com", self.support_first_com),
+            ("slide_com", self.slide_com),
+            ("slide_max", self.slide_max),
             ("rough_check_recycling", self.rough_check_recycling),
             ("rough_terrain_rms", self.rough_terrain_rms),
             ("settle_extend", self.settle_extend),
@@ -1439,6 +1456,8 @@ pub struct WallPlanStats {
     /// Geometric survivors (and physics-support fits) that `support_first_com` moved
     /// behind the well-supported ones.
     pub support_deferred: usize,
+    /// Fits that `slide_com` slid inward to a better-supported pose.
+    pub slid: usize,
     /// The call ran its whole-wall checks with `rough_check_recycling` (the terrain
     /// under the target was rougher than `rough_terrain_rms`).
     pub rough_recycling: bool,

@@ -1,4 +1,5 @@
-//! Session 19: the support-first physics order and the rough-terrain test.
+//! Session 19: the support-first physics order and the rough-terrain test; session 20:
+//! the inward slide of fitted poses.
 
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
@@ -126,4 +127,57 @@ fn support_first_defers_the_fits_whose_com_is_nearer_the_edge_than_asked() {
         low.stats.support_deferred,
         all.stats.support_deferred
     );
+}
+
+/// An octagonal slab (circumradius `r`, height `h`): eight bottom corners, so on a bumpy
+/// map the polygon of those touching it (and the CoM's distance inside it) varies with
+/// the position, which a box's four corners do not.
+fn octagon(r: f64, h: f64) -> WallStone {
+    let mut v = Vec::new();
+    for z in [-0.5 * h, 0.5 * h] {
+        for i in 0..8 {
+            let a = std::f64::consts::TAU * i as f64 / 8.0;
+            v.push(nalgebra::Point3::new(r * a.cos(), r * a.sin(), z));
+        }
+    }
+    let mut t: Vec<[u32; 3]> = Vec::new();
+    for i in 1..7u32 {
+        t.push([0, i + 1, i]);
+        t.push([8, 8 + i, 8 + i + 1]);
+    }
+    for i in 0..8u32 {
+        let j = (i + 1) % 8;
+        t.push([i, j, 8 + j]);
+        t.push([i, 8 + j, 8 + i]);
+    }
+    WallStone::new("oct0", &StoneMesh::new(v, t).unwrap(), 2700.0).unwrap()
+}
+
+#[test]
+fn inward_slide_moves_poorly_supported_fits_only_when_asked() {
+    let t = target();
+    let inv = vec![octagon(0.28, 0.25)];
+    // bumps of +-4 cm: only some of the slab's bottom corners lie within the 2 cm
+    // support tolerance of the map, more at some places than at others
+    let ab = AsBuilt {
+        terrain: map(|x, y| 0.02 * ((7.0 * x).sin() + (5.0 * y).cos())),
+        placed: vec![],
+    };
+    let run = |x: f64| {
+        let cfg = WallConfig {
+            slide_com: x,
+            ..small_cfg()
+        };
+        plan_next_stone(&t, &ab, &inv, &cfg, &mut DefaultPorts).unwrap()
+    };
+    let off = run(0.0);
+    assert_eq!(off.stats.slid, 0);
+    // lying flat on all eight corners the CoM is 0.26 m inside; 0.2 m needs at least
+    // six neighbouring corners on the map
+    let on = run(0.2);
+    assert_eq!(on.status, WallPlanStatus::Planned, "{}", on.reason);
+    assert!(on.stats.slid > 0, "{:?}", on.stats);
+    assert!(on.stats.slid <= on.stats.geometric_ok + on.stats.physics_support);
+    // no pose of the slab has its CoM 1 m inside: nothing slides
+    assert_eq!(run(1.0).stats.slid, 0);
 }

@@ -823,6 +823,59 @@ impl Ctx<'_> {
         }
     }
 
+    /// The inward slide of `WallConfig::slide_com` (session 20): `None` when the fit's
+    /// CoM already lies `slide_com` inside its ground-map touching polygon or no slide up
+    /// to `slide_max` reaches that with a pose passing the geometric tests; else the
+    /// slid pose and its cost terms.
+    fn slide_inward(
+        &self,
+        c: &Fitted,
+        rim_pt: &Point3<f64>,
+    ) -> Option<(Isometry3<f64>, WallCostTerms)> {
+        const SLIDE_STEP: f64 = 0.02;
+        let cfg = self.cfg;
+        let enough = |t: &Isometry3<f64>| {
+            self.fit_support(c.stone, t)
+                .com_inside_m
+                .is_some_and(|d| d >= cfg.slide_com)
+        };
+        if enough(&c.t_world_com) {
+            return None;
+        }
+        let f = &self.target.faces[c.face];
+        let inward = Vector3::new(-f.normal.x, -f.normal.y, 0.0).try_normalize(1e-9)?;
+        let along = Vector3::new(f.axis_u.x, f.axis_u.y, 0.0).try_normalize(1e-9)?;
+        let dirs = [
+            inward,
+            (inward + along).normalize(),
+            (inward - along).normalize(),
+            along,
+            -along,
+        ];
+        let q = c.t_world_com.rotation;
+        let rv = self.rotated_hull(c.stone, &q);
+        let p0 = Point3::from(c.t_world_com.translation.vector);
+        let steps = (cfg.slide_max / SLIDE_STEP).round() as usize;
+        for k in 1..=steps {
+            let s = k as f64 * SLIDE_STEP;
+            for d in &dirs {
+                let mut p = p0 + d * s;
+                p.z -= self.ground.map.min_clearance(&p, &rv);
+                if p.z > p0.z + SLIDE_STEP {
+                    continue;
+                }
+                let t = Isometry3::from_parts(Translation3::from(p.coords), q);
+                if enough(&t) {
+                    let (terms, outcome) = self.evaluate_fitted_at(c, rim_pt, &t);
+                    if outcome.is_none() {
+                        return Some((t, terms));
+                    }
+                }
+            }
+        }
+        None
+    }
+
     /// [`Ctx::evaluate`], optionally without the ground-map support check (for fits
     /// whose support physics judges with the real contact set), and for a hearting
     /// stone (`hearting`: no eq. 7.1, no inward top test, the face terms replaced by
@@ -2597,6 +2650,20 @@ fn plan_band<P: WallPorts + ?Sized>(
         order = bound_share(&order, cfg.hearting_share, |i| {
             fitted[i].route == CandidateRoute::Hearting
         });
+    }
+    // session 20: slide poorly supported fits inward until the CoM is well inside
+    if cfg.slide_com > 0.0 {
+        let slid: Vec<Option<(Isometry3<f64>, WallCostTerms)>> = order
+            .par_iter()
+            .map(|&i| ctx.slide_inward(&fitted[i], &rim[fitted[i].rim].point))
+            .collect();
+        for (&i, s) in order.iter().zip(slid) {
+            if let Some((t, terms)) = s {
+                fitted[i].t_world_com = t;
+                fitted[i].terms = terms;
+                stats.slid += 1;
+            }
+        }
     }
     // session 19: the fits whose CoM lies well inside their ground-map support first
     if cfg.support_first_com > 0.0 {
