@@ -545,52 +545,33 @@ pub fn planned_contact_tip_heights(gripper: &Gripper, g: &RankedGrasp) -> [f64; 
 /// How far from the believed centroid [`Robot::relocalize_after_miss`] looks for the stone, m.
 pub const MISS_SEARCH_RADIUS: f64 = 1.0;
 
-/// Clusters of `points`: connected components of the points within `link` of each other.
-pub fn point_clusters(points: &[Point3<f64>], link: f64) -> Vec<Vec<Point3<f64>>> {
-    let cell = link.max(1e-3);
-    let key = |p: &Point3<f64>| {
-        (
-            (p.x / cell).floor() as i64,
-            (p.y / cell).floor() as i64,
-            (p.z / cell).floor() as i64,
-        )
+/// The clusters [`Robot::relocalize_after_miss`] tries, nearest first: pcseg's Euclidean
+/// clusters (8 cm links, at least 30 points) of `part` whose centroid lies within
+/// [`MISS_SEARCH_RADIUS`] of `belief`, each as (distance, centroid, points).
+pub fn miss_clusters(
+    part: &[Point3<f64>],
+    belief: &Point3<f64>,
+) -> Vec<(f64, Point3<f64>, Vec<Point3<f64>>)> {
+    let params = pcseg::cluster::ClusterParams {
+        tolerance: 0.08,
+        min_points: 30,
+        max_points: usize::MAX,
     };
-    let mut cells: std::collections::HashMap<(i64, i64, i64), Vec<usize>> =
-        std::collections::HashMap::new();
-    for (i, p) in points.iter().enumerate() {
-        cells.entry(key(p)).or_default().push(i);
-    }
-    let mut done = vec![false; points.len()];
-    let mut out = Vec::new();
-    for start in 0..points.len() {
-        if done[start] {
-            continue;
-        }
-        done[start] = true;
-        let mut stack = vec![start];
-        let mut cluster = Vec::new();
-        while let Some(i) = stack.pop() {
-            let p = points[i];
-            cluster.push(p);
-            let (a, b, c) = key(&p);
-            for da in -1..=1 {
-                for db in -1..=1 {
-                    for dc in -1..=1 {
-                        let Some(v) = cells.get(&(a + da, b + db, c + dc)) else {
-                            continue;
-                        };
-                        for &j in v {
-                            if !done[j] && (points[j] - p).norm() <= link {
-                                done[j] = true;
-                                stack.push(j);
-                            }
-                        }
-                    }
-                }
-            }
-        }
-        out.push(cluster);
-    }
+    let Ok(clustering) = pcseg::cluster::euclidean_clustering(part, &params) else {
+        return Vec::new();
+    };
+    let mut out: Vec<(f64, Point3<f64>, Vec<Point3<f64>>)> = clustering
+        .clusters
+        .into_iter()
+        .filter_map(|idx| {
+            let k: Vec<Point3<f64>> = idx.iter().map(|&i| part[i]).collect();
+            let m = k.len() as f64;
+            let cc = Point3::from(k.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m);
+            let d = (cc - belief).norm();
+            (d <= MISS_SEARCH_RADIUS).then_some((d, cc, k))
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.total_cmp(&b.0));
     out
 }
 
@@ -858,9 +839,8 @@ impl Robot {
 
     /// Re-localisation after a failed attempt ([`PickRules::relocalize_part_starts`]): ICP
     /// ([`relocalize_with`]) from `guess`; if that finds no fit, from `guess` moved onto the
-    /// centroid of each cluster (8 cm links, at least 30 points, nearest first, centroid
-    /// within [`MISS_SEARCH_RADIUS`] of the believed centroid) of the `scan` points more than
-    /// 15 cm above the ground plane, turned about the vertical through the samples'
+    /// centroid of each cluster ([`miss_clusters`]) of the `scan` points more than 15 cm
+    /// above the ground plane, turned about the vertical through the samples'
     /// centroid by 0°, 90°, 180° and 270°. Of one cluster's fits the one that explains most
     /// of the cluster's points (within 3 cm) wins; the first cluster with a fit ends the
     /// search. `None` if nothing fits.
@@ -881,20 +861,7 @@ impl Robot {
             .filter(|p| self.ground.distance(p) > 0.15)
             .copied()
             .collect();
-        let mut clusters: Vec<(f64, Vec<Point3<f64>>)> = point_clusters(&part, 0.08)
-            .into_iter()
-            .filter(|k| k.len() >= 30)
-            .filter_map(|k| {
-                let m = k.len() as f64;
-                let cc = Point3::from(k.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m);
-                let d = (cc - c_world).norm();
-                (d <= MISS_SEARCH_RADIUS).then_some((d, k))
-            })
-            .collect();
-        clusters.sort_by(|a, b| a.0.total_cmp(&b.0));
-        for (d, k) in clusters {
-            let m = k.len() as f64;
-            let cc = Point3::from(k.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m);
+        for (d, cc, k) in miss_clusters(&part, &c_world) {
             let mut best: Option<(Isometry3<f64>, f64, usize)> = None;
             for quarter in 0..4 {
                 let turn = UnitQuaternion::from_axis_angle(

@@ -1,11 +1,11 @@
 //! The pick rules added in session 19: centred closing (`field::centred_grasp`), the point
-//! clusters of the re-localisation after a miss (`field::point_clusters`) and the similar-grasp
+//! clusters the re-localisation after a miss tries (`field::miss_clusters`) and the similar-grasp
 //! test (`PickRules::similar_to_failed`).
 
 mod support;
 
 use grasp2jaw::{Gripper, ObjectModel, Plane, RankedGrasp, SiteInputs};
-use mission_sim::field::{CentreClosing, PickRules, centred_grasp, point_clusters};
+use mission_sim::field::{CentreClosing, PickRules, centred_grasp, miss_clusters};
 use mission_sim::grasping::{PointHash, SlipParams, close_jaws_coupled, jaw_faces, neighbour_risk};
 use mission_sim::site::Site;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -146,17 +146,30 @@ fn centring_follows_the_rule_mode() {
 }
 
 #[test]
-fn clusters_are_the_linked_components() {
-    let mut pts: Vec<Point3<f64>> = (0..20)
-        .map(|i| Point3::new(0.05 * i as f64, 0.0, 0.0))
+fn miss_clusters_are_the_near_linked_components_nearest_first() {
+    // a 40-point row at x 0..2, a 35-point row 0.5 m off in y, a 20-point row (too few
+    // points), a 40-point row 3 m away (outside the search radius), a stray point
+    let row = |n: usize, y: f64, z: f64| -> Vec<Point3<f64>> {
+        (0..n).map(|i| Point3::new(0.05 * i as f64, y, z)).collect()
+    };
+    let mut pts = row(40, 0.0, 0.0);
+    pts.extend(row(35, 0.5, 0.0));
+    pts.extend(row(20, -0.5, 0.0));
+    pts.extend(row(40, 3.0, 0.0));
+    pts.push(Point3::new(0.5, 0.0, 0.5));
+    // believed centroid next to the second row's centroid (0.85, 0.5, 0)
+    let found = miss_clusters(&pts, &Point3::new(0.85, 0.45, 0.0));
+    let sizes: Vec<usize> = found.iter().map(|c| c.2.len()).collect();
+    assert_eq!(sizes, vec![35, 40]);
+    assert!((found[0].1 - Point3::new(0.85, 0.5, 0.0)).norm() < 1e-9);
+    assert!((found[0].0 - 0.05).abs() < 1e-9);
+    assert!((found[1].1 - Point3::new(0.975, 0.0, 0.0)).norm() < 1e-9);
+    assert!(found[0].0 < found[1].0);
+    // links of 8 cm: rows of 5 cm spacing hold together; at 10 cm spacing nothing links
+    let sparse: Vec<Point3<f64>> = (0..40)
+        .map(|i| Point3::new(0.1 * i as f64, 0.0, 0.0))
         .collect();
-    pts.extend((0..10).map(|i| Point3::new(0.05 * i as f64, 2.0, 0.0)));
-    pts.push(Point3::new(5.0, 5.0, 5.0));
-    let mut sizes: Vec<usize> = point_clusters(&pts, 0.08).iter().map(Vec::len).collect();
-    sizes.sort_unstable();
-    assert_eq!(sizes, vec![1, 10, 20]);
-    // links shorter than the spacing: every point alone
-    assert_eq!(point_clusters(&pts, 0.04).len(), pts.len());
+    assert!(miss_clusters(&sparse, &Point3::new(2.0, 0.0, 0.0)).is_empty());
 }
 
 #[test]

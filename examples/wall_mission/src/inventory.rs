@@ -290,18 +290,15 @@ pub(crate) fn inventory_stone(
     let trace = mission_sim::field::trace_enabled();
     // (session 19) ICP on the stone's own points, the ground cut (`cfg.setdown_own_points`);
     // in a trace run it is computed either way, for the comparison below
-    let multi = (cfg.setdown_own_points || trace).then(|| {
+    let fitted = (cfg.setdown_own_points || trace).then(|| {
         timer.time("setdown_fit", || {
-            setdown_fit(
-                &ctx.robot.icp,
-                &ctx.robot.map,
-                &samples,
-                &scan,
-                segpts,
-                &guess,
-            )
+            let o = setdown_points(&ctx.robot.map, &scan, segpts, &guess);
+            let fit = setdown_fit_on(&ctx.robot.icp, &samples, &o.own, &guess);
+            (o, fit)
         })
     });
+    let multi = fitted.as_ref().map(|x| x.1);
+    let own_pts = fitted.as_ref().map(|x| &x.0);
     let chosen = if cfg.setdown_own_points {
         multi.flatten()
     } else {
@@ -333,16 +330,15 @@ pub(crate) fn inventory_stone(
                 } else {
                     "single"
                 },
-                setdown_variants(
+                own_pts.map_or(String::new(), |o| setdown_variants(
                     &ctx.robot.icp,
-                    &ctx.robot.map,
                     &samples,
-                    &scan,
+                    scan.len(),
                     &rays,
-                    segpts,
+                    o,
                     &guess,
                     &tt
-                )
+                ))
             );
         }
     }
@@ -503,57 +499,73 @@ pub fn setdown_fit(
     segpts: &[Point3<f64>],
     guess: &Isometry3<f64>,
 ) -> Option<(Isometry3<f64>, f64)> {
-    let own = setdown_own_points(map, scan, segpts, guess);
+    let pts = setdown_points(map, scan, segpts, guess);
+    setdown_fit_on(icp, samples, &pts.own, guess)
+}
+
+/// [`setdown_fit`] on the own points already cut.
+fn setdown_fit_on(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    own: &[Point3<f64>],
+    guess: &Isometry3<f64>,
+) -> Option<(Isometry3<f64>, f64)> {
     [0.0, 0.025, 0.05]
         .iter()
         .filter_map(|dz| {
             let start = Translation3::new(0.0, 0.0, -dz) * guess;
-            mission_sim::field::relocalize_with(icp, samples, &own, &start)
+            mission_sim::field::relocalize_with(icp, samples, own, &start)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-/// The rescan points of [`setdown_fit`]: more than 5 cm above the ground grid.
-fn setdown_own_points(
+/// The ground grid and the rescan points of [`setdown_fit`].
+struct SetdownPoints {
+    /// [`setdown_ground`] around the guess.
+    ground: Option<drystone_planner::wall::ElevationMap>,
+    /// The rescan points more than 5 cm above it (the whole scan without a grid).
+    own: Vec<Point3<f64>>,
+}
+
+/// Cuts the rescan for [`setdown_fit`].
+fn setdown_points(
     map: &[Point3<f64>],
     scan: &[Point3<f64>],
     segpts: &[Point3<f64>],
     guess: &Isometry3<f64>,
-) -> Vec<Point3<f64>> {
+) -> SetdownPoints {
     let c = Point3::from(guess.translation.vector);
-    match setdown_ground(map, segpts, &c) {
+    let ground = setdown_ground(map, segpts, &c);
+    let own = match &ground {
         Some(g) => scan
             .iter()
             .filter(|p| p.z > g.height_at(p.x, p.y) + 0.05)
             .copied()
             .collect(),
         None => scan.to_vec(),
-    }
+    };
+    SetdownPoints { ground, own }
 }
 
 /// (session 19, trace only) The set-down fit's variants against the truth `tt`: from the
 /// guess on the own points, from the guess lowered 5 cm on them, and from 24 starts on them
 /// chosen by the free-space test ([`crate::select_fit_by`]).
-#[allow(clippy::too_many_arguments)]
 fn setdown_variants(
     icp: &mission_sim::adapters::IcpAlign,
-    map: &[Point3<f64>],
     samples: &[Point3<f64>],
-    scan: &[Point3<f64>],
+    scan_len: usize,
     rays: &[mission_sim::field::ScanRays],
-    segpts: &[Point3<f64>],
+    pts: &SetdownPoints,
     guess: &Isometry3<f64>,
     tt: &Isometry3<f64>,
 ) -> String {
-    let own = setdown_own_points(map, scan, segpts, guess);
+    let own = &pts.own;
     let f = |x: Option<(Isometry3<f64>, f64)>| {
         x.map_or("no fit".to_string(), |(x, rmse)| {
             let (a, b) = crate::place::pose_err(&x, tt);
             format!("{a:.3} m {b:.1} deg (rmse {rmse:.4})")
         })
     };
-    let c = Point3::from(guess.translation.vector);
-    let ground = setdown_ground(map, segpts, &c);
     let n = samples.len().max(1) as f64;
     let centroid =
         Translation3::from(samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
@@ -561,22 +573,21 @@ fn setdown_variants(
         .iter()
         .map(|r| guess * centroid * r * centroid.inverse())
         .collect();
-    let multi = crate::select_fit_by(icp, samples, &own, rays, &starts, None, |pts| {
-        ground
+    let multi = crate::select_fit_by(icp, samples, own, rays, &starts, None, |q| {
+        pts.ground
             .as_ref()
-            .map_or(0.0, |t| crate::terrain_penetration(pts, t))
+            .map_or(0.0, |t| crate::terrain_penetration(q, t))
     });
     format!(
-        "own points {} of {}: from guess {}, lowered 5 cm {}, 24 starts + free space {}",
+        "own points {} of {scan_len}: from guess {}, lowered 5 cm {}, 24 starts + free space {}",
         own.len(),
-        scan.len(),
         f(mission_sim::field::relocalize_with(
-            icp, samples, &own, guess
+            icp, samples, own, guess
         )),
         f(mission_sim::field::relocalize_with(
             icp,
             samples,
-            &own,
+            own,
             &(Translation3::new(0.0, 0.0, -0.05) * guess)
         )),
         f(multi),

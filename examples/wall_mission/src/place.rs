@@ -415,49 +415,50 @@ pub(crate) fn place_stone(
     let back = here * Translation3::new(0.8, 0.0, 0.0);
     let _ = ctx.plan_and_move(&[here, back], true);
     match (true_id, before) {
-        (Some(id), Some(b)) => {
+        // the windowed settle only for the trace: the same stepping and stop as
+        // `settle_traced`, with per-window statistics
+        (Some(id), Some(b)) if trace => {
             let (r, own, most) =
                 timer.time("settle", || settle_windows(&mut ctx.world.site, id, &b));
-            if trace {
-                // the probes stepped as many steps as the mission's settle ran
-                let fmt = |v: &[f64]| {
-                    v.iter()
-                        .map(|x| format!("{x:.3}"))
-                        .collect::<Vec<_>>()
-                        .join(" ")
-                };
-                let probe =
-                    std::mem::take(&mut probe_at_release)
-                        .into_iter()
-                        .map(|((c, rc), (mut p, k))| {
-                            let mut at = Vec::new();
-                            for n in 1..=r.steps {
-                                p.step();
-                                if n % 60 == 0 || n == r.steps {
-                                    at.extend(p.stone_pose(k).ok().map(|a| {
-                                        (a.translation.vector - b.translation.vector).norm()
-                                    }));
-                                }
-                            }
-                            format!("[clustering {c} recycling {rc}: {}]", fmt(&at))
-                        })
-                        .collect::<Vec<_>>()
-                        .join(" ");
-                eprintln!(
-                    "[trace] release-settle inv{} (site stone {}): {} steps, settled {}, max speed {:.3} m/s; stone moved per 60-step window (cumulative, m): {}; truth probes at release, same steps: {}; most-moving stone per window: {}",
-                    inv.id,
-                    id.0,
-                    r.steps,
-                    r.settled,
-                    r.max_linear_speed,
-                    fmt(&own),
-                    probe,
-                    most.iter()
-                        .map(|(k, d)| format!("{k}:{d:.3}"))
-                        .collect::<Vec<_>>()
-                        .join(" ")
-                );
-            }
+            // the probes stepped as many steps as the mission's settle ran
+            let fmt = |v: &[f64]| {
+                v.iter()
+                    .map(|x| format!("{x:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            let probe = std::mem::take(&mut probe_at_release)
+                .into_iter()
+                .map(|((c, rc), (mut p, k))| {
+                    let mut at = Vec::new();
+                    for n in 1..=r.steps {
+                        p.step();
+                        if n % 60 == 0 || n == r.steps {
+                            at.extend(
+                                p.stone_pose(k)
+                                    .ok()
+                                    .map(|a| (a.translation.vector - b.translation.vector).norm()),
+                            );
+                        }
+                    }
+                    format!("[clustering {c} recycling {rc}: {}]", fmt(&at))
+                })
+                .collect::<Vec<_>>()
+                .join(" ");
+            eprintln!(
+                "[trace] release-settle inv{} (site stone {}): {} steps, settled {}, max speed {:.3} m/s; stone moved per 60-step window (cumulative, m): {}; truth probes at release, same steps: {}; most-moving stone per window: {}",
+                inv.id,
+                id.0,
+                r.steps,
+                r.settled,
+                r.max_linear_speed,
+                fmt(&own),
+                probe,
+                most.iter()
+                    .map(|(k, d)| format!("{k}:{d:.3}"))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            );
         }
         _ => {
             timer.time("settle", || {
