@@ -1140,6 +1140,28 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             cfg.reach_alternative_tilt_deg,
             cfg.reach_alternatives,
         );
+        if mission_sim::field::trace_enabled()
+            && let Some(k) = plan.stone
+        {
+            // the vertical tilt of the chosen pose and of the stone's other feasible poses
+            let cur = &inv.t_map_model.rotation;
+            let mut tilts: Vec<f64> = plan
+                .candidates
+                .iter()
+                .filter(|c| c.stone == k && c.outcome == CandidateOutcome::Feasible)
+                .map(|c| vertical_tilt_deg(cur, &c.t_world_stone.rotation))
+                .collect();
+            tilts.sort_by(f64::total_cmp);
+            eprintln!(
+                "[trace] reach alternatives: chosen pose tilts the vertical {:.0} deg; {} other feasible poses of the stone, tilts {:.0?} deg; {} kept (<= {:.0} deg, at most {})",
+                vertical_tilt_deg(cur, &plan.t_world_stone.rotation),
+                tilts.len(),
+                tilts,
+                alternatives.len(),
+                cfg.reach_alternative_tilt_deg,
+                cfg.reach_alternatives
+            );
+        }
         let mut t_goal = plan.t_world_stone;
         let mut alt_used = 0usize;
         let res = loop {
