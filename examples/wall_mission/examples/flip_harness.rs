@@ -12,7 +12,7 @@
 //! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
 //!
 //! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
-//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--tol-deg 20]`
+//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--tol-deg 20]`
 
 use std::time::Instant;
 
@@ -88,6 +88,12 @@ fn parse() -> Result<Args, String> {
             "--no-zone-prior-shifts" => a.flip.zone_prior_shifts = false,
             "--zone-level-approach" => a.flip.zone_level_approach = true,
             "--no-zone-level-approach" => a.flip.zone_level_approach = false,
+            "--flip-sim-gripper" => a.flip.sim_gripper = true,
+            "--no-flip-sim-gripper" => a.flip.sim_gripper = false,
+            "--flip-planned-carry" => a.flip.planned_carry = true,
+            "--no-flip-planned-carry" => a.flip.planned_carry = false,
+            "--flip-setdown-shift" => a.flip.setdown_shift = true,
+            "--no-flip-setdown-shift" => a.flip.setdown_shift = false,
             "--reach-probe" => a.reach_probe = true,
             "--only" => {
                 a.only = val()?

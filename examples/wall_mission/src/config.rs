@@ -89,6 +89,15 @@ pub struct WallMissionConfig {
     /// (session 19) The transfer to the reorientation grasp's pre-grasp carries the tool
     /// straight down above it (flip.rs `FlipParams::zone_level_approach`).
     pub flip_zone_level_approach: bool,
+    /// (session 20) reorient plans the reorientation grasp with the mission's own jaws
+    /// (flip.rs `FlipParams::sim_gripper`, `reorient_gripper`) instead of `heap_like`.
+    pub flip_sim_gripper: bool,
+    /// (session 20) A flip's carry takes the planned poses when a moved one is out of reach
+    /// (flip.rs `FlipParams::planned_carry`).
+    pub flip_planned_carry: bool,
+    /// (session 20) The zone set-down is aimed with the stone moved by the pick's closing
+    /// shift (flip.rs `FlipParams::setdown_shift`).
+    pub flip_setdown_shift: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -348,6 +357,9 @@ impl Default for WallMissionConfig {
             flip_zone_rest_fit: true,
             flip_zone_prior_shifts: true,
             flip_zone_level_approach: false,
+            flip_sim_gripper: false,
+            flip_planned_carry: false,
+            flip_setdown_shift: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

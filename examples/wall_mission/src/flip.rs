@@ -93,6 +93,25 @@ pub struct FlipParams {
     /// higher put HEAP at its tool / boom limits; off = the tilt kept above it (sessions
     /// 6–18).
     pub zone_level_approach: bool,
+    /// (session 20) Plan the reorientation grasp with the mission's own jaws
+    /// ([`reorient_gripper`]: grasp2jaw's HEAP gripper, 1.0 m straight jaws on pivots
+    /// 0.35 m off the centre, as the simulated gripper body) instead of reorient's
+    /// illustrative `GripperGeometry::heap_like` (1.3 m jaws with inward-bent tips): with
+    /// the latter the planned contacts lie up to 0.3 m beyond the real jaws' tips and the
+    /// jaws close above the stone; off = `heap_like` (sessions 6–19).
+    pub sim_gripper: bool,
+    /// (session 20) When HEAP does not reach one of the flip's carry poses (lift, rotation,
+    /// place, retreat) moved with the stone's re-localised zone pose, carry it along the
+    /// planned poses (where reorient checked the reach) if HEAP reaches all of those: the
+    /// stone, held the same way, is then placed at the planned rest pose; off = the moved
+    /// poses only (sessions 6–19).
+    pub planned_carry: bool,
+    /// (session 20) Aim the zone set-down (and the re-localisation's guess) with the stone
+    /// as grasp2jaw predicts it is held: moved by the zone pick's closing shift along the
+    /// TCP's closing axis (the coupled jaws push it until both touch), so it lands at the
+    /// planned zone pose; off = the planned grasp's object pose (sessions 6–19: the stone
+    /// landed up to 0.35 m off, about the closing shift).
+    pub setdown_shift: bool,
 }
 
 impl FlipParams {
@@ -117,6 +136,9 @@ impl FlipParams {
             zone_rest_fit: cfg.flip_zone_rest_fit,
             zone_prior_shifts: cfg.flip_zone_prior_shifts,
             zone_level_approach: cfg.flip_zone_level_approach,
+            sim_gripper: cfg.flip_sim_gripper,
+            planned_carry: cfg.flip_planned_carry,
+            setdown_shift: cfg.flip_setdown_shift,
         }
     }
 }
@@ -247,7 +269,14 @@ pub fn flip_stone(
         two_flip_rest_faces: p.two_flip_faces,
         ..ReorientConfig::default()
     };
-    let gripper_geo = GripperGeometry::heap_like();
+    let gripper_geo = if p.sim_gripper {
+        match reorient_gripper(&ctx.robot.gripper) {
+            Ok(g) => g,
+            Err(e) => return failed(format!("reorient gripper: {e}")),
+        }
+    } else {
+        GripperGeometry::heap_like()
+    };
     // the grasp-generator port (§5.3.3): grasp2jaw asked again at the settled pose
     let zone_ground = match Plane::new(Vector3::z(), Point3::new(0.0, 0.0, ground_z)) {
         Ok(g) => g,
@@ -661,6 +690,13 @@ fn execute_flip(
                 return Err(format!("flip: pick for the zone: {why}{zone_note}"));
             };
             let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
+            // (session 20) the stone as held: grasp2jaw's coupled-closing model pushes it by
+            // the grasp's closing shift along the TCP's y axis before both jaws touch
+            let t_object_tcp0 = if p.setdown_shift {
+                t_object_tcp0 * Translation3::new(0.0, -g0.closing_shift, 0.0)
+            } else {
+                t_object_tcp0
+            };
             let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
             let t_release = Isometry3::from_parts(
                 Translation3::from(t_zone_tcp.translation.vector + Vector3::z() * 0.05),
@@ -712,6 +748,41 @@ fn execute_flip(
             reach.join(", ")
         );
     }
+    // (session 20) the carry after the reorientation grasp (lift, rotation, place, retreat):
+    // moved with the stone, or, when HEAP does not reach one of the moved poses, the
+    // planned poses reorient checked (the stone is held the same way, so it is carried
+    // onto the planned rest pose; the lift starts up to |delta| beside the grasp)
+    let carry_step = |s: &reorient::FlipStep| {
+        matches!(
+            s.kind,
+            StepKind::Lift | StepKind::Rotate(_) | StepKind::Place | StepKind::Retreat
+        )
+    };
+    let planned_tcp = |s: &reorient::FlipStep| s.t_world_tcp * t_reorient_tcp();
+    let carry_planned = p.planned_carry
+        && seq
+            .steps
+            .iter()
+            .filter(|s| carry_step(s))
+            .any(|s| !ctx.robot.rig.reachable(&tcp(s)))
+        && seq
+            .steps
+            .iter()
+            .filter(|s| carry_step(s))
+            .all(|s| ctx.robot.rig.reachable(&planned_tcp(s)));
+    if carry_planned && mission_sim::field::trace_enabled() {
+        eprintln!(
+            "[trace] flip {}: a moved carry pose is out of reach; carrying along the planned poses",
+            k + 1
+        );
+    }
+    let carry = |s: &reorient::FlipStep| {
+        if carry_planned {
+            planned_tcp(s)
+        } else {
+            tcp(s)
+        }
+    };
     let step = |kind: StepKind| seq.steps.iter().find(|s| s.kind == kind);
     let Some(grasp_step) = step(StepKind::Grasp) else {
         return Err("flip: sequence without a grasp step".into());
@@ -723,6 +794,35 @@ fn execute_flip(
     rg.t_map_tcp_pick = tcp(grasp_step);
     rg.opening_angle = gripper.opening_angle_for_aperture(gripper.max_aperture() * 0.9);
     rg.travel = 0.2;
+    if mission_sim::field::trace_enabled() {
+        // (session 20) where the stone (model samples at the re-localised zone pose) lies
+        // in the reorientation grasp's TCP frame: the points inside the jaws' slab
+        // (|z| <= half the jaw width, |y| <= half the aperture) and how deep they reach,
+        // against the jaw tips' x at the grasp's opening
+        let gp = gripper.params();
+        let inv_tcp = rg.t_map_tcp_pick.inverse();
+        let half_ap = gripper.aperture(rg.opening_angle) / 2.0;
+        let inside: Vec<Point3<f64>> = samples
+            .iter()
+            .map(|q| inv_tcp * (t_zone * q))
+            .filter(|q| q.z.abs() <= gp.jaw_width / 2.0 && q.y.abs() <= half_ap)
+            .collect();
+        let (lo, hi) = inside
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, q| {
+                (a.0.min(q.x), a.1.max(q.x))
+            });
+        eprintln!(
+            "[trace] flip {}: reorientation grasp: {} of {} stone samples inside the jaw slab, x {:.2}..{:.2} m (TCP frame; jaw tips at x {:.2}, palm at {:.2})",
+            k + 1,
+            inside.len(),
+            samples.len(),
+            lo,
+            hi,
+            gripper.tip_x(rg.opening_angle),
+            gp.tcp_to_palm
+        );
+    }
     let level_before = ctx.robot.motion.level_above_goal;
     ctx.robot.motion.level_above_goal = p.zone_level_approach;
     let held = timer.time("flip", || ctx.try_grasp(&rg, inv.mass, rec));
@@ -747,7 +847,7 @@ fn execute_flip(
                     StepKind::Lift | StepKind::Rotate(_) | StepKind::Place
                 )
             })
-            .map(tcp),
+            .map(carry),
     );
     let moved = timer.time("flip", || ctx.plan_and_move(&path, true));
     let t_release = *path.last().unwrap_or(&path[0]);
@@ -755,7 +855,7 @@ fn execute_flip(
         .release()
         .map_err(|e| format!("flip: release: {e}"))?;
     if let Some(r) = step(StepKind::Retreat) {
-        let _ = ctx.plan_and_move(&[t_release, tcp(r)], true);
+        let _ = ctx.plan_and_move(&[t_release, carry(r)], true);
     }
     settle_traced(&mut ctx.world.site, "flipped");
     if p.zone_clear_lift
@@ -769,7 +869,11 @@ fn execute_flip(
             eprintln!("[trace] flip: raise before the rescan failed: {e}");
         }
     }
-    let planned = delta * seq.t_world_final;
+    let planned = if carry_planned {
+        seq.t_world_final
+    } else {
+        delta * seq.t_world_final
+    };
     *planned_rest = Some(planned);
     let Some(t_final) = relocate(ctx, &planned, timer) else {
         inv.t_map_model = planned;
@@ -849,6 +953,52 @@ fn trace_single_fit(
     );
 }
 
+/// grasp2jaw's gripper model as reorient's polyhedral gripper (TCP on the palm face,
+/// approach z, closing x, hinge y; [`t_reorient_tcp`] maps grasp2jaw's TCP frame into it):
+/// the palm and the two jaw plates as grasp2jaw's prisms with the jaws at the opening
+/// where their tips meet (reorient's closed configuration), each hinge at its pivot.
+/// reorient's opening `q` is grasp2jaw's opening angle minus
+/// [`grasp2jaw::Gripper::min_opening_angle`]; `max_opening` the difference of the two
+/// limits.
+///
+/// # Errors
+/// A gripper whose opening range is empty, or one reorient's validation rejects.
+pub fn reorient_gripper(g: &grasp2jaw::Gripper) -> Result<GripperGeometry, String> {
+    use grasp2jaw::Jaw as Side;
+    use nalgebra::UnitQuaternion;
+    let t = t_reorient_tcp();
+    let closed = g.min_opening_angle();
+    let max_opening = g.params().max_opening_angle - closed;
+    if !(max_opening.is_finite() && max_opening > 0.0) {
+        return Err(format!("gripper opening range {max_opening} rad"));
+    }
+    let to_reo = |p: &grasp2jaw::Prism| p.vertices().iter().map(|q| t * q).collect::<Vec<_>>();
+    let jaw = |side: Side| {
+        let hinge = t * g.pivot(side);
+        // the tips meet on the closing centre at the closed opening
+        let rel = t * Point3::new(g.tip_x(closed), 0.0, 0.0) - hinge;
+        // the axis (±y) about which a positive turn moves the tip away from the centre
+        let turned = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.1) * rel;
+        let axis = if (turned.x - rel.x) * hinge.x > 0.0 {
+            Vector3::y_axis()
+        } else {
+            -Vector3::y_axis()
+        };
+        reorient::Jaw {
+            parts: vec![to_reo(&g.jaw(side, closed))],
+            hinge,
+            axis,
+        }
+    };
+    let geo = GripperGeometry {
+        palm: to_reo(&g.palm()),
+        jaws: [jaw(Side::Left), jaw(Side::Right)],
+        max_opening,
+    };
+    geo.validate().map_err(|e| e.to_string())?;
+    Ok(geo)
+}
+
 /// Whether a failed pick's reason is from planning, before any grasp was tried: no grasp
 /// from grasp2jaw, or none of its grasps reachable by HEAP.
 fn planning_failure(why: &str) -> bool {
@@ -897,4 +1047,44 @@ pub fn zone_reach_score(
         }
     }
     n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+
+    /// reorient's jaws from [`reorient_gripper`], turned about their hinges by reorient's
+    /// opening `q`, are grasp2jaw's jaw prisms at opening angle `min + q` (in reorient's
+    /// TCP frame); the palm is grasp2jaw's palm; at `q = 0` the tips meet on the centre.
+    #[test]
+    fn reorient_gripper_turns_like_grasp2jaws_jaws() {
+        let g = grasp2jaw::Gripper::heap();
+        let geo = reorient_gripper(&g).unwrap();
+        let t = t_reorient_tcp();
+        let min = g.min_opening_angle();
+        assert!((geo.max_opening - (g.params().max_opening_angle - min)).abs() < 1e-12);
+        let palm: Vec<Point3<f64>> = g.palm().vertices().iter().map(|q| t * q).collect();
+        assert_eq!(geo.palm, palm);
+        for (jaw, side) in geo
+            .jaws
+            .iter()
+            .zip([grasp2jaw::Jaw::Left, grasp2jaw::Jaw::Right])
+        {
+            for q in [0.0, 0.3, geo.max_opening] {
+                let r = UnitQuaternion::from_axis_angle(&jaw.axis, q);
+                let ours: Vec<Point3<f64>> = jaw.parts[0]
+                    .iter()
+                    .map(|v| jaw.hinge + r * (v - jaw.hinge))
+                    .collect();
+                let theirs = g.jaw(side, min + q).vertices();
+                for (a, b) in ours.iter().zip(theirs.iter().map(|v| t * v)) {
+                    assert!((a - b).norm() < 1e-9, "{side:?} q {q}: {a} vs {b}");
+                }
+            }
+            // closed: the inner face's tip is on the closing centre, 1.0 m ahead of the palm
+            let tip = t * Point3::new(g.tip_x(min), 0.0, 0.0);
+            assert!(tip.x.abs() < 1e-9 && tip.z > 0.5, "{tip}");
+        }
+    }
 }
