@@ -306,6 +306,14 @@ pub(crate) fn place_stone(
                     .and_then(|_| ctx.lower_until_touch(0.3, 0.005, 0.005))?;
                 let again = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
                 diag.stroke_retry = Some((short, again));
+                if trace {
+                    eprintln!(
+                        "[trace] stroke-retry inv{}: short {short:.3} m, straight down {again:.3} m; in-hand after refinement {}",
+                        inv.id,
+                        diag.in_hand_after
+                            .map_or("-".into(), |(a, b)| format!("{a:.3} m {b:.1} deg"))
+                    );
+                }
                 if stroke_next(inhand, again, true) == StrokeNext::PutBack {
                     return Err(format!(
                         "the place stroke stopped {short:.3} m short of the goal, straight down {again:.3} m: not released"
