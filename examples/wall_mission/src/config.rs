@@ -305,6 +305,10 @@ pub struct WallMissionConfig {
     /// ([`crate::split_bridged_segment`]): the height (m) above the local lowest point below
     /// which points are left out of the split's clustering. `None` = off (sessions 1–19).
     pub segment_split_cut: Option<f64>,
+    /// (session 20) The centred closing ([`mission_sim::field::PickRules::centre_closing`])
+    /// of the inventory phase's initial grasps; `None` = the pick rules' own (also the build
+    /// phase's).
+    pub inventory_centre_closing: Option<mission_sim::field::CentreClosing>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -413,6 +417,7 @@ impl Default for WallMissionConfig {
             anchor_adopt_rotation: 3f64.to_radians(),
             inventory_only: false,
             segment_split_cut: None,
+            inventory_centre_closing: None,
             quiet: false,
         }
     }

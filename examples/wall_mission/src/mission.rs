@@ -662,6 +662,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         ra.total_cmp(&rb)
     });
     let mut unmatched_records: Vec<usize> = (0..cfg.stones).collect();
+    // (session 20) the inventory phase's own centred closing, if set
+    let build_centre_closing = robot.pick_rules.centre_closing;
+    if let Some(c) = cfg.inventory_centre_closing {
+        robot.pick_rules.centre_closing = c;
+    }
     for (k, segpts) in segments.iter().enumerate() {
         progress.show("inventory", k + 1, "initial grasp");
         let t0 = Instant::now();
@@ -739,6 +744,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         report.aggregate();
         let _ = report.write(&cfg.out);
     }
+    robot.pick_rules.centre_closing = build_centre_closing;
     // the build phase counts grasps from here on
     let inv_attempts: Vec<(usize, usize, usize)> = report
         .stones
