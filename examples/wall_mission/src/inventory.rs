@@ -49,15 +49,10 @@ pub struct InventoryStone {
     pub gripper_boxes_model: Vec<AxisBox>,
 }
 
+/// The record among `candidates` whose simulated stone lies nearest (horizontally) to `c`
+/// and within 1 m of it.
 pub(crate) fn nearest_record(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<usize> {
-    candidates
-        .iter()
-        .filter_map(|&k| {
-            site.stone_pose(StoneId(k))
-                .ok()
-                .map(|t| (k, (t.translation.vector - c.coords).xy().norm()))
-        })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
+    nearest_record_at(site, candidates, c)
         .filter(|x| x.1 < 1.0)
         .map(|x| x.0)
 }
@@ -68,6 +63,11 @@ pub(crate) fn nearest_record_any(
     candidates: &[usize],
     c: &Point3<f64>,
 ) -> Option<usize> {
+    nearest_record_at(site, candidates, c).map(|x| x.0)
+}
+
+/// The nearest record (horizontally) to `c` and its distance, m.
+fn nearest_record_at(site: &Site, candidates: &[usize], c: &Point3<f64>) -> Option<(usize, f64)> {
     candidates
         .iter()
         .filter_map(|&k| {
@@ -76,7 +76,6 @@ pub(crate) fn nearest_record_any(
                 .map(|t| (k, (t.translation.vector - c.coords).xy().norm()))
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|x| x.0)
 }
 
 pub(crate) fn find_stone(site: &Site, name: &str) -> Option<StoneId> {

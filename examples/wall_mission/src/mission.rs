@@ -767,13 +767,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         report
             .notes
             .push("stopped after the inventory phase (--inventory-only)".into());
-        report.complete = true;
-        report.wall_clock_s = t_start.elapsed().as_secs_f64();
-        report.aggregate();
-        report.write(&cfg.out).map_err(|e| MissionError::Output {
-            path: cfg.out.display().to_string(),
-            reason: e.to_string(),
-        })?;
+        finish_report(&mut report, &cfg.out, t_start)?;
         return Ok(report);
     }
     for s in &mut report.stones {
@@ -1451,13 +1445,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     report.notes.push(
         "simplified: the gripper body is a sensor (never pushes stones); the carried stone is kinematic; HEAP's linked jaws close at one common angle (one actuator, torque-limited squeeze; the first jaw to touch pushes the stone horizontally, ray-cast contacts, no jaw bodies); HEAP's base and legs are not bodies in the site; no in-sweep LiDAR motion".into(),
     );
-    report.complete = true;
-    report.wall_clock_s = t_start.elapsed().as_secs_f64();
-    report.aggregate();
-    report.write(&cfg.out).map_err(|e| MissionError::Output {
-        path: cfg.out.display().to_string(),
-        reason: e.to_string(),
-    })?;
+    finish_report(&mut report, &cfg.out, t_start)?;
     if !cfg.quiet {
         eprintln!("{}", summary(&report));
     }
@@ -1506,6 +1494,19 @@ pub fn summary(r: &Report) -> String {
         ),
     ];
     summary_table(&rows)
+}
+
+/// The mission's last step: marks `report` complete, stamps its wall clock (from `t_start`),
+/// aggregates it and writes it to `out`.
+fn finish_report(report: &mut Report, out: &Path, t_start: Instant) -> Result<(), MissionError> {
+    report.complete = true;
+    report.wall_clock_s = t_start.elapsed().as_secs_f64();
+    report.aggregate();
+    report.write(out).map_err(|e| MissionError::Output {
+        path: out.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    Ok(())
 }
 
 #[cfg(test)]
