@@ -618,6 +618,13 @@ pub fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
     [v.x, v.y, v.z, q.x, q.y, q.z, q.w]
 }
 
+/// How far (degrees) turning a body from orientation `from` to `to` tilts its vertical: a
+/// grasp tilted a from vertical at the pick is tilted at least this − a at the place.
+pub fn vertical_tilt_deg(from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>) -> f64 {
+    let r = to * from.inverse();
+    (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees()
+}
+
 /// TCP orientation pointing straight down (TCP x up, approach −z), closing axis turned by `yaw`.
 pub fn down_rotation(yaw: f64) -> UnitQuaternion<f64> {
     // TCP x up (approach −z), closing axis y turned by yaw
@@ -1694,11 +1701,10 @@ impl Ctx<'_> {
             {
                 // how far the planned rotation from the pick tilts the vertical: a grasp
                 // tilted a at the pick and b at the place has a + b >= this
-                let r = t.rotation * t_pick.rotation.inverse();
-                let forced = (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees();
+                let forced = vertical_tilt_deg(&t_pick.rotation, &t.rotation);
                 eprintln!(
                     "[trace] pick reach: planned rotation from the pick {:.0} deg, tilts the vertical {forced:.0} deg; stone at r {:.2} m, goal r {:.2} z {:.2} m",
-                    r.angle().to_degrees(),
+                    t_pick.rotation.angle_to(&t.rotation).to_degrees(),
                     t_pick.translation.vector.xy().norm(),
                     t.translation.vector.xy().norm(),
                     t.translation.vector.z

@@ -209,13 +209,7 @@ pub(crate) fn inventory_stone(
         reconstruct_with(&filled(c1), &settings(c1)).or_else(|e1| {
             reconstruct_with(&filled(c2), &settings(c2)).or_else(|e2| {
                 // last resort: the convex hull of the scan (closed by construction)
-                let hull =
-                    Mesh::convex_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
-                let mp = pcseg::recon::mass_properties(
-                    &mission_sim::adapters::to_pcseg_mesh(&hull),
-                    DENSITY,
-                )
-                .map_err(|e| e.to_string())?;
+                let (hull, mp) = scan_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
                 progress.note(&format!(
                     "reconstruction failed ({e1}); convex hull of the scan used"
                 ));
@@ -254,17 +248,10 @@ pub(crate) fn inventory_stone(
     let (mass, model_mesh, wall_stone, object) = match stone_models(&mesh, &mass, next_id, cfg) {
         Ok((m, w, o)) => (mass, m, w, o),
         Err(e1) => {
-            let hull = Mesh::convex_hull(&cloud)
-                .map_err(|e| e.to_string())
-                .and_then(|h| {
-                    let mp = pcseg::recon::mass_properties(
-                        &mission_sim::adapters::to_pcseg_mesh(&h),
-                        DENSITY,
-                    )
-                    .map_err(|e| e.to_string())?;
-                    let (m, w, o) = stone_models(&h, &mp, next_id, cfg)?;
-                    Ok((mp, m, w, o))
-                });
+            let hull = scan_hull(&cloud).and_then(|(h, mp)| {
+                let (m, w, o) = stone_models(&h, &mp, next_id, cfg)?;
+                Ok((mp, m, w, o))
+            });
             match hull {
                 Ok(x) => {
                     progress.note(&format!("{e1}; convex hull of the scan used"));
@@ -367,6 +354,15 @@ pub(crate) fn inventory_stone(
             })
             .collect(),
     }))
+}
+
+/// The convex hull of the spin scan `cloud` (closed by construction) and its mass
+/// properties: a stone's model when its reconstruction failed or was rejected.
+fn scan_hull(cloud: &[Point3<f64>]) -> Result<(Mesh, pcseg::recon::MassProperties), String> {
+    let hull = Mesh::convex_hull(cloud).map_err(|e| e.to_string())?;
+    let mp = pcseg::recon::mass_properties(&mission_sim::adapters::to_pcseg_mesh(&hull), DENSITY)
+        .map_err(|e| e.to_string())?;
+    Ok((hull, mp))
 }
 
 /// The reconstruction `mesh` (TCP frame, centre of mass `mass.com`) as the model mesh (origin

@@ -28,7 +28,7 @@ use crate::{
     remeasure_terrain, stage_err, start_penetrations, stock_layout, stock_slots, target_extent,
     target_from_mesh, terrain_map, unmeasured_support, wall_prism,
 };
-use mission_sim::field::{ground_z_at, pose7, setup_heap};
+use mission_sim::field::{ground_z_at, pose7, setup_heap, vertical_tilt_deg};
 
 /// The flip chance of one stone in the build loop (the reorientation runs at most once).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -140,12 +140,6 @@ fn reach_alternatives(
         ),
         None => Vec::new(),
     }
-}
-
-/// How far (degrees) turning a stone from orientation `from` to `to` tilts the vertical.
-pub(crate) fn vertical_tilt_deg(from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>) -> f64 {
-    let r = to * from.inverse();
-    (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees()
 }
 
 /// The poses of [`reach_alternatives`] from the candidate reports of a plan that chose
