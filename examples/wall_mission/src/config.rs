@@ -35,6 +35,9 @@ pub struct WallMissionConfig {
     /// Wall planner cost per radian of rotation from the stone's current orientation
     /// (drystone-planner's `w_rotation`; 0 = off, the dissertation's cost).
     pub planner_rotation_weight: f64,
+    /// Whole-wall checks per rim band (drystone-planner's `wall_check_budget`; 0 = the
+    /// planner's default, only the cheapest feasible candidates of each round are checked).
+    pub planner_check_budget: usize,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -330,6 +333,7 @@ impl Default for WallMissionConfig {
             decomposition: Decomposition::default(),
             planner_physics_candidates: 12,
             planner_rotation_weight: 0.5,
+            planner_check_budget: 0,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,

@@ -788,6 +788,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         w_rotation: cfg.planner_rotation_weight,
         final_check_absolute: cfg.planner_final_check_absolute,
         settle_as_built: cfg.planner_settle_as_built,
+        wall_check_budget: cfg.planner_check_budget,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {
