@@ -83,6 +83,12 @@ pub struct Report {
     pub stable: bool,
     /// Largest displacement in that check, m.
     pub max_settle_displacement_m: f64,
+    /// (session 21) Wall mission: placed stones that had left the site at the final check
+    /// (fell through the terrain or off its edge; simulator truth,
+    /// [`crate::site::Site::stone_left`]). They stay counted in `stones_placed`; their
+    /// `reason` says so, and the wall is not `stable`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub placed_left_site: Option<usize>,
     /// Median wall-clock seconds per stage over all stones.
     pub stage_seconds: BTreeMap<String, f64>,
     /// Wall-clock seconds of the whole run.

@@ -184,6 +184,24 @@ impl Terrain {
         })
     }
 
+    /// Whether a point (a stone's centre of mass) has left the site: outside the grid's
+    /// (x, y) rectangle, or more than [`LEFT_SITE_DEPTH`] below the surface.
+    pub fn left_site(&self, x: f64, y: f64, z: f64) -> Option<LeftSite> {
+        match self.height_at(x, y) {
+            Some(h) if z < h - LEFT_SITE_DEPTH => Some(LeftSite::BelowTerrain { depth: h - z }),
+            Some(_) => None,
+            None => {
+                let x1 = self.origin[0] + (self.nx - 1) as f64 * self.cell;
+                let y1 = self.origin[1] + (self.ny - 1) as f64 * self.cell;
+                let dx = (self.origin[0] - x).max(x - x1).max(0.0);
+                let dy = (self.origin[1] - y).max(y - y1).max(0.0);
+                Some(LeftSite::BeyondEdge {
+                    distance: dx.hypot(dy),
+                })
+            }
+        }
+    }
+
     /// The triangulated surface (normals up).
     pub fn mesh(&self) -> Mesh {
         let mut vertices = Vec::with_capacity(self.nx * self.ny);
@@ -447,6 +465,120 @@ pub struct SiteStone {
     collider: ColliderHandle,
 }
 
+/// How a stone has left the site (simulator truth; [`Site::stone_left`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LeftSite {
+    /// Its centre of mass is more than [`LEFT_SITE_DEPTH`] below the terrain surface under
+    /// it: it went through the terrain mesh. `depth` is how far below, m.
+    BelowTerrain {
+        /// Height of the terrain surface minus the centre of mass, m.
+        depth: f64,
+    },
+    /// Its centre of mass is outside the terrain grid's (x, y) extent: it was pushed or
+    /// flung off the edge. `distance` is how far outside, m.
+    BeyondEdge {
+        /// Horizontal distance of the centre of mass from the grid's rectangle, m.
+        distance: f64,
+    },
+}
+
+impl LeftSite {
+    /// One line for reports.
+    pub fn describe(&self) -> String {
+        match self {
+            LeftSite::BelowTerrain { depth } => {
+                format!("below the terrain (centre {depth:.2} m under its surface)")
+            }
+            LeftSite::BeyondEdge { distance } => {
+                format!("beyond the terrain's edge ({distance:.2} m outside the grid)")
+            }
+        }
+    }
+}
+
+/// A centre of mass this far below the terrain surface counts as through it, m. A stone
+/// resting on the terrain has its centre of mass above the surface under it.
+pub const LEFT_SITE_DEPTH: f64 = 0.1;
+
+/// A free stone faster than this is logged as launched ([`StoneEvent`]), m/s: faster than
+/// a free fall of 5 m; the carry guard's limit ([`crate::carry::CarryCheck`]).
+pub const LAUNCH_SPEED: f64 = 10.0;
+
+/// What [`StoneEvent`] saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StoneEventKind {
+    /// The free stone moved faster than [`LAUNCH_SPEED`].
+    Launched,
+    /// The free stone left the site ([`LeftSite`]).
+    Left(LeftSite),
+}
+
+/// The first step at which a free (dynamic) stone was seen launched or leaving the site,
+/// logged by [`Site::step`] once per stone and kind ([`Site::stone_events`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct StoneEvent {
+    /// The stone.
+    pub stone: StoneId,
+    /// What was seen.
+    pub kind: StoneEventKind,
+    /// Site time of the step, s ([`Site::time`]).
+    pub time: f64,
+    /// Its centre of mass then, world frame, m.
+    pub position: Vector3<f64>,
+    /// Its linear velocity then, m/s.
+    pub velocity: Vector3<f64>,
+    /// The carried (kinematic) stones at that step and their centres of mass.
+    pub carried: Vec<(StoneId, Vector3<f64>)>,
+}
+
+impl StoneEvent {
+    /// One line for reports and traces (the stone by its site name).
+    pub fn describe(&self, site: &Site) -> String {
+        let name = |id: StoneId| {
+            site.stones()
+                .get(id.0)
+                .map(|s| s.name.clone())
+                .unwrap_or_else(|| id.0.to_string())
+        };
+        let what = match self.kind {
+            StoneEventKind::Launched => "launched".to_string(),
+            StoneEventKind::Left(l) => format!("left the site, {}", l.describe()),
+        };
+        let (p, v) = (self.position, self.velocity);
+        let carried: Vec<String> = self
+            .carried
+            .iter()
+            .map(|(id, c)| {
+                format!(
+                    "{} at x {:.2} y {:.2} z {:.2} ({:.2} m away)",
+                    name(*id),
+                    c.x,
+                    c.y,
+                    c.z,
+                    (c - p).norm()
+                )
+            })
+            .collect();
+        format!(
+            "stone {} {what} at site time {:.2} s: centre x {:.2} y {:.2} z {:.2}, velocity {:.1} m/s ({:.1}, {:.1}, {:.1}); carried: {}",
+            name(self.stone),
+            self.time,
+            p.x,
+            p.y,
+            p.z,
+            v.norm(),
+            v.x,
+            v.y,
+            v.z,
+            if carried.is_empty() {
+                "none".to_string()
+            } else {
+                carried.join(", ")
+            }
+        )
+    }
+}
+
 const TAG_TERRAIN: u128 = 1;
 const TAG_STONE: u128 = 2 << 64;
 const TAG_OTHER: u128 = 3 << 64;
@@ -459,6 +591,8 @@ pub struct Site {
     terrain_mesh: Mesh,
     stones: Vec<SiteStone>,
     steps: u64,
+    /// First launch / leaving of each stone ([`Site::stone_events`]).
+    events: Vec<StoneEvent>,
     /// Collider poses and bounds for ray queries (see [`Site::refresh_queries`]).
     queries: Vec<QueryEntry>,
 }
@@ -583,6 +717,7 @@ impl Site {
             terrain_mesh,
             stones: Vec::new(),
             steps: 0,
+            events: Vec::new(),
             queries: Vec::new(),
         };
         site.refresh_queries();
@@ -1005,6 +1140,68 @@ impl Site {
         self.world.step();
         self.steps += 1;
         self.refresh_queries();
+        self.log_stone_events();
+    }
+
+    /// Where a stone is relative to the terrain: `Some` when it has left the site (its
+    /// centre of mass more than [`LEFT_SITE_DEPTH`] below the terrain surface under it, or
+    /// outside the terrain grid), `None` while it is over the terrain.
+    ///
+    /// # Errors
+    /// An unknown stone.
+    pub fn stone_left(&self, id: StoneId) -> Result<Option<LeftSite>> {
+        let c = self.stone_pose(id)?.translation.vector;
+        Ok(self.terrain.left_site(c.x, c.y, c.z))
+    }
+
+    /// Every stone's first launch ([`LAUNCH_SPEED`]) and first leaving of the site
+    /// ([`Site::stone_left`]) while free, in the order [`Site::step`] saw them.
+    pub fn stone_events(&self) -> &[StoneEvent] {
+        &self.events
+    }
+
+    /// Logs the free stones seen launched or leaving the site for the first time.
+    fn log_stone_events(&mut self) {
+        let time = self.time();
+        let mut carried = Vec::new();
+        let mut seen = Vec::new();
+        for (k, s) in self.stones.iter().enumerate() {
+            let Some(b) = self.world.bodies.get(s.body) else {
+                continue;
+            };
+            let c = g2v(b.translation());
+            if !b.is_dynamic() {
+                carried.push((StoneId(k), c));
+                continue;
+            }
+            let v = g2v(b.linvel());
+            if v.norm() > LAUNCH_SPEED {
+                seen.push((StoneId(k), StoneEventKind::Launched, c, v));
+            }
+            if let Some(l) = self.terrain.left_site(c.x, c.y, c.z) {
+                seen.push((StoneId(k), StoneEventKind::Left(l), c, v));
+            }
+        }
+        for (stone, kind, position, velocity) in seen {
+            let same = |e: &StoneEvent| {
+                e.stone == stone
+                    && matches!(
+                        (e.kind, kind),
+                        (StoneEventKind::Launched, StoneEventKind::Launched)
+                            | (StoneEventKind::Left(_), StoneEventKind::Left(_))
+                    )
+            };
+            if !self.events.iter().any(same) {
+                self.events.push(StoneEvent {
+                    stone,
+                    kind,
+                    time,
+                    position,
+                    velocity,
+                    carried: carried.clone(),
+                });
+            }
+        }
     }
 
     /// Total kinetic energy of the stones, J.

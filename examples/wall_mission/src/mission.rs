@@ -1410,7 +1410,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         }
     }
     report.max_settle_displacement_m = max_disp;
-    report.stable = !placed_ids.is_empty() && max_disp <= 0.02;
+    // (session 21) placed stones that fell through or off the terrain: their own class
+    let left_site = crate::left_site_check(&world.site, &mut report);
+    report.stable = !placed_ids.is_empty() && max_disp <= 0.02 && left_site == 0;
     let grids = face_grids(&world.site, &target, 0.1);
     let cells: usize = grids.iter().map(|g| g.values.len()).sum();
     let within: f64 = grids

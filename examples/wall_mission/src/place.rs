@@ -4,7 +4,7 @@
 use drystone_planner::wall::{AsBuilt, ElevationMap, PlacedWallStone, WallConfig, WallStone};
 use grasp2jaw::Plane;
 use mission_sim::progress::Progress;
-use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::report::{Report, StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
 use mission_sim::site::{Site, StillParams, StoneId};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
@@ -98,8 +98,65 @@ pub struct PlaceEvidence {
 
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
 /// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
+///
+/// (session 21) Stones the site saw launched or leaving it during the attempt
+/// ([`Site::stone_events`], simulator truth) are noted on the terminal (and in trace runs
+/// as `[trace] site event`), naming the stone the attempt was for.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn place_stone(
+    world: &mut World,
+    robot: &mut Robot,
+    placed: &[InventoryStone],
+    progress: &Progress,
+    inv: &mut InventoryStone,
+    t_target: &Isometry3<f64>,
+    flip: Option<&flip::FlipParams>,
+    own_points: Option<&ElevationMap>,
+    multistart: Option<&ElevationMap>,
+    until_touch: bool,
+    rest_starts: Option<(&ElevationMap, &WallConfig)>,
+    confirm: Option<&ConfirmParams>,
+    inhand: &InHandParams,
+    evidence: &mut PlaceEvidence,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<PlaceEnd, MissionError> {
+    let seen = world.site.stone_events().len();
+    let end = place_stone_attempt(
+        world,
+        robot,
+        placed,
+        progress,
+        inv,
+        t_target,
+        flip,
+        own_points,
+        multistart,
+        until_touch,
+        rest_starts,
+        confirm,
+        inhand,
+        evidence,
+        rec,
+        timer,
+    );
+    for line in site_events_since(&world.site, seen) {
+        let note = format!(
+            "site event during the build attempt on {}: {line}",
+            rec.name
+        );
+        if mission_sim::field::trace_enabled() {
+            eprintln!("[trace] {note}");
+        } else {
+            progress.note(&note);
+        }
+    }
+    end
+}
+
+/// [`place_stone`] without the site-event note.
+#[allow(clippy::too_many_arguments)]
+fn place_stone_attempt(
     world: &mut World,
     robot: &mut Robot,
     placed: &[InventoryStone],
@@ -1200,4 +1257,54 @@ pub(crate) fn release_gap(site: &Site, id: StoneId) -> Result<(f64, f64), missio
         }
     }
     Ok((terrain, stone))
+}
+
+/// (session 21) The site's stone events ([`Site::stone_events`]) from index `from` on, one
+/// line each.
+pub fn site_events_since(site: &Site, from: usize) -> Vec<String> {
+    site.stone_events()
+        .iter()
+        .skip(from)
+        .map(|e| e.describe(site))
+        .collect()
+}
+
+/// (session 21) The final check's class for placed stones that left the site (simulator
+/// truth: centre of mass under the terrain surface or outside its grid,
+/// [`Site::stone_left`]): each such record's `reason` names where it is and the site's
+/// first event for it (launch / leaving, with the site time and the carried stone then);
+/// `report.placed_left_site` counts them; every stone event of the run (any stone) goes to
+/// the notes. Status and `stones_placed` are left alone (the placement happened; the
+/// stability check sees the stone move). Returns the count.
+pub fn left_site_check(site: &Site, report: &mut Report) -> usize {
+    let mut count = 0;
+    for rec in report.stones.iter_mut().filter(|r| r.status == "placed") {
+        let Some(id) = crate::inventory::find_stone(site, &rec.name) else {
+            continue;
+        };
+        let Ok(Some(left)) = site.stone_left(id) else {
+            continue;
+        };
+        count += 1;
+        let first = site
+            .stone_events()
+            .iter()
+            .find(|e| e.stone == id)
+            .map(|e| format!("; first seen: {}", e.describe(site)))
+            .unwrap_or_default();
+        let was = rec
+            .reason
+            .take()
+            .map(|r| format!(" (before: {r})"))
+            .unwrap_or_default();
+        rec.reason = Some(format!(
+            "placed, then left the site: {}{first}{was}",
+            left.describe()
+        ));
+    }
+    for line in site_events_since(site, 0) {
+        report.notes.push(format!("site event: {line}"));
+    }
+    report.placed_left_site = Some(count);
+    count
 }
