@@ -9,6 +9,10 @@
 //! `--phys N`, `--max-place N` (stop after N placements), `--no-rest` (no resting of
 //! unsupported fits), `--noise-mm`, `--noise-deg` (0), `--settle S` (2 s after each
 //! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`,
+//! `--max-tilt DEG` (180 = off) and `--w-tilt W` (0): the tilt of the stone's vertical from
+//! its start orientation (session 21; each placed stone's `tilt_deg`, totals' `tilt_deg`),
+//! `--rest-stock` (start orientation = resting on the largest stable hull facet instead of
+//! the seed's random turn; only the tilt terms see it),
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
 //! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
@@ -169,6 +173,7 @@ fn main() {
     let final_s: f64 = arg(&args, "--final", 5.0);
     let svg: String = arg(&args, "--svg", String::new());
     let verbose = args.iter().any(|a| a == "--verbose");
+    let rest_stock = args.iter().any(|a| a == "--rest-stock");
     // session 11 diagnosis: candidate outcomes by route over all calls, and a long
     // settle of the as-built wall after every placement (does not change the wall)
     let diag = args.iter().any(|a| a == "--diag");
@@ -191,6 +196,9 @@ fn main() {
             WallConfig::default().max_physics_candidates,
         ),
         w_rotation: arg(&args, "--w-rotation", 0.0),
+        // session 21: the tilt of the stone's vertical (cost per rad; cap in degrees)
+        w_tilt: arg(&args, "--w-tilt", 0.0),
+        max_tilt: arg(&args, "--max-tilt", 180.0f64).to_radians(),
         ..WallConfig::default()
     };
     let max_place: usize = arg(&args, "--max-place", usize::MAX);
@@ -381,6 +389,19 @@ fn main() {
         match w {
             Ok(mut w) => {
                 w.current_orientation = Some(UnitQuaternion::identity());
+                // session 21, `--rest-stock`: the stone lies on its largest stable hull
+                // facet (as a stone in a stock pile), not in the seed's random turn
+                if rest_stock && let Some(n) = w.rest_normals().first() {
+                    let down = -Vector3::z();
+                    w.current_orientation = Some(
+                        UnitQuaternion::rotation_between(n, &down).unwrap_or_else(|| {
+                            UnitQuaternion::from_axis_angle(
+                                &Vector3::x_axis(),
+                                std::f64::consts::PI,
+                            )
+                        }),
+                    );
+                }
                 inventory.push(w);
             }
             Err(e) => eprintln!("skipping {id}: {e}"),
@@ -408,6 +429,7 @@ fn main() {
         placed: Vec::new(),
     };
     let mut per_stone = Vec::new();
+    let mut tilts_deg: Vec<f64> = Vec::new();
     let mut seconds = Vec::new();
     let mut cpus: Vec<f64> = Vec::new();
     let mut max_place_settle: f64 = 0.0;
@@ -656,6 +678,15 @@ fn main() {
         }
         let t = plan.t_world_stone;
         let (r, pch, y) = t.rotation.euler_angles();
+        // session 21: the tilt of the stone's vertical at the returned pose from its
+        // start orientation (the identity, or its rest on the largest facet)
+        let start = as_built
+            .placed
+            .last()
+            .and_then(|p| p.stone.current_orientation)
+            .unwrap_or_else(UnitQuaternion::identity);
+        let tilt_deg = drystone_planner::wall::vertical_tilt(&start, &t.rotation).to_degrees();
+        tilts_deg.push(tilt_deg);
         // how the stone sits: its extent across the wall (y) against its principal extents
         let across_wall_m = as_built.placed.last().map(|p| {
             let (lo, hi) = p.stone.mesh().transformed(&t).aabb();
@@ -690,6 +721,7 @@ fn main() {
             "support_judged_by_physics": physics_support,
             "pose": {"xyz": [t.translation.x, t.translation.y, t.translation.z], "rpy": [r, pch, y]},
             "across_wall_m": across_wall_m,
+            "tilt_deg": tilt_deg,
             "principal_extents_m": principal_m,
             "score_terms": plan.terms,
             "stability_margin": plan.stability_margin,
@@ -909,8 +941,14 @@ fn main() {
         }
     });
     let mut out = out;
+    if let Some(t) = out.get_mut("totals").and_then(|c| c.as_object_mut()) {
+        t.insert("tilt_deg".into(), tilt_summary(&tilts_deg));
+    }
     if let Some(c) = out.get_mut("config").and_then(|c| c.as_object_mut()) {
         c.insert("rescue_budget".into(), json!(cfg.rescue_budget));
+        c.insert("w_tilt".into(), json!(cfg.w_tilt));
+        c.insert("rest_stock".into(), json!(rest_stock));
+        c.insert("max_tilt_deg".into(), json!(cfg.max_tilt.to_degrees()));
         c.insert("wall_check_budget".into(), json!(cfg.wall_check_budget));
         c.insert("min_feasible".into(), json!(cfg.min_feasible));
         c.insert("contact_start".into(), json!(cfg.contact_start));
@@ -1104,6 +1142,22 @@ fn outcome_class(o: &CandidateOutcome, cfg: &WallConfig) -> String {
 /// CPU time of this process (user + system, all threads) from /proc/self/stat, in
 /// seconds (0 where unavailable): under machine load it shows the work a planning call
 /// does, independent of how long it waited for a core.
+/// The tilt distribution of the placed stones (session 21): median and the shares
+/// above 60° and 80° (degrees of the stone's vertical from its start orientation).
+fn tilt_summary(t: &[f64]) -> serde_json::Value {
+    let mut v = t.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    let median = match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
+    };
+    let share =
+        |lim: f64| (n > 0).then(|| v.iter().filter(|&&x| x > lim).count() as f64 / n as f64);
+    json!({"median": median, "over_60_fraction": share(60.0), "over_80_fraction": share(80.0), "n": n})
+}
+
 fn cpu_seconds() -> f64 {
     let Ok(s) = std::fs::read_to_string("/proc/self/stat") else {
         return 0.0;

@@ -233,6 +233,17 @@ pub struct WallConfig {
     /// Weight of the rotation angle from the stone's current orientation (per rad);
     /// 0 disables (the dissertation has no such term; outlook §8.4).
     pub w_rotation: f64,
+    /// Weight of the tilt of the stone's vertical from its current orientation (per rad;
+    /// session 21, 0 = off): `WallCostTerms::tilt_rad`, the angle between the world
+    /// vertical and the stone's current vertical carried to the planned orientation.
+    /// Unlike `w_rotation` it charges no yaw (a yaw costs a grasp nothing; a tilt forces
+    /// a tilted grasp at pick or at place).
+    pub w_tilt: f64,
+    /// Largest tilt of the stone's vertical (rad; session 21): fitted poses tilted more
+    /// from the stone's current orientation are dropped before physics
+    /// (`CandidateOutcome::Tilted`, counted in `WallPlanStats::tilted`). Default π (off:
+    /// no tilt exceeds it); no effect on stones without a current orientation.
+    pub max_tilt: f64,
     /// Weight of the size term `1 − V / V_max` (V_max = the largest stone of the
     /// inventory passed to the call): the largest stones go into the lowest courses,
     /// as a waller builds (beyond the dissertation, session 6; 0 = off).
@@ -670,6 +681,8 @@ impl Default for WallConfig {
             w_face_miss: 0.5,
             w_height: 0.5,
             w_rotation: 0.0,
+            w_tilt: 0.0,
+            max_tilt: std::f64::consts::PI,
             w_size: 0.0,
             w_margin: 1.0,
             margin_target: 0.2,
@@ -808,6 +821,8 @@ impl WallConfig {
             ("w_face_miss", self.w_face_miss),
             ("w_height", self.w_height),
             ("w_rotation", self.w_rotation),
+            ("w_tilt", self.w_tilt),
+            ("max_tilt", self.max_tilt),
             ("w_margin", self.w_margin),
             ("w_size", self.w_size),
             ("margin_target", self.margin_target),
@@ -896,6 +911,15 @@ impl WallConfig {
         }
         Ok(())
     }
+}
+
+/// The tilt of a stone's vertical (rad, in [0, π]) when it turns from orientation
+/// `current` to `planned` (both of its mesh frame in the world): the angle between the
+/// world vertical ẑ and `planned · current⁻¹ · ẑ`, the stone's current vertical carried
+/// to the planned orientation. A pure yaw (about ẑ) gives 0, a quarter roll π/2.
+pub fn vertical_tilt(current: &UnitQuaternion<f64>, planned: &UnitQuaternion<f64>) -> f64 {
+    let v = (planned * current.inverse()) * Vector3::z();
+    v.z.clamp(-1.0, 1.0).acos()
 }
 
 /// An inventory stone, prepared for planning.
@@ -1298,6 +1322,9 @@ pub struct WallCostTerms {
     pub height_m: f64,
     /// Rotation from the current orientation (rad; 0 if unknown).
     pub rotation_rad: f64,
+    /// Tilt of the stone's vertical from its current orientation (rad, in [0, π]; 0 if
+    /// unknown; session 21): see [`vertical_tilt`].
+    pub tilt_rad: f64,
     /// Equilibrium margin shortfall below `margin_target` (0 before physics).
     pub margin_shortfall: f64,
     /// 1 − (stone volume ÷ largest inventory volume): the size term (session 6).
@@ -1348,6 +1375,9 @@ pub enum CandidateOutcome {
     /// Course rule (session 7): the stone's lowest point lies this far above the course
     /// level, more than `course_band` (m).
     AboveCourse(f64),
+    /// The stone's vertical is tilted this far (rad) from its current orientation, more
+    /// than `WallConfig::max_tilt` (session 21).
+    Tilted(f64),
     /// Feasible with its neighbours, but in the whole-wall check (every placed stone
     /// dynamic; `settle_time` or, in the long check, `final_check_time`) a stone moved
     /// this much more than when the wall settles alone (m), or some stone was still
@@ -1472,6 +1502,9 @@ pub struct WallPlanStats {
     pub course_band_m: Option<f64>,
     /// Fitted poses dropped by the course rule (`CandidateOutcome::AboveCourse`).
     pub above_course: usize,
+    /// Fitted poses dropped by the tilt cap (`CandidateOutcome::Tilted`,
+    /// `WallConfig::max_tilt`; session 21).
+    pub tilted: usize,
     /// Hearting points found in the last rim band planned (session 8).
     pub hearting_points: usize,
     /// Hearting candidates fitted in the last rim band planned (session 8).

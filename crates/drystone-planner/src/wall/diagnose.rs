@@ -34,6 +34,9 @@ pub enum FailureStage {
     /// No pose was fitted for the stone at all (no descriptor match, no resting or
     /// valley orientation).
     NoFit,
+    /// Every fitted pose tilted the stone's vertical more than `WallConfig::max_tilt`
+    /// (session 21).
+    Tilted,
     /// Every fitted pose protruded beyond a goal face, the wall ends or the top: the
     /// stone is too big for the space left at the selected rim points.
     OutsideTarget,
@@ -66,6 +69,7 @@ impl FailureStage {
                 Self::OutsideTarget
             }
             CandidateOutcome::AboveCourse(_) => Self::AboveCourse,
+            CandidateOutcome::Tilted(_) => Self::Tilted,
             CandidateOutcome::NoSupport(_)
             | CandidateOutcome::DepthRatio(_)
             | CandidateOutcome::TopNormal(..) => Self::Heuristics,

@@ -896,8 +896,15 @@ impl Ctx<'_> {
         let cfg = self.cfg;
         let f = &self.target.faces[face];
         let t = Isometry3::from_parts(Translation3::from(p.coords), *q);
-        let hull = s.lite.transformed(&t);
         let mut terms = WallCostTerms::default();
+        // tilt cap (session 21): cheapest test, before any geometry
+        if let Some(c) = s.current_orientation {
+            terms.tilt_rad = super::vertical_tilt(&c, q);
+            if terms.tilt_rad > cfg.max_tilt {
+                return (terms, Some(CandidateOutcome::Tilted(terms.tilt_rad)));
+            }
+        }
+        let hull = s.lite.transformed(&t);
         // inside the target
         let mut worst: f64 = f64::NEG_INFINITY;
         for v in &hull.vertices {
@@ -1101,6 +1108,10 @@ impl Ctx<'_> {
         let s = &self.stones[stone];
         terms.height_m = (rim_pt.z - self.zmin_rim).max(0.0);
         terms.rotation_rad = s.current_orientation.map(|c| c.angle_to(q)).unwrap_or(0.0);
+        terms.tilt_rad = s
+            .current_orientation
+            .map(|c| super::vertical_tilt(&c, q))
+            .unwrap_or(0.0);
         terms.size_shortfall = if self.v_max > 0.0 {
             (1.0 - vol / self.v_max).clamp(0.0, 1.0)
         } else {
@@ -1125,7 +1136,8 @@ impl Ctx<'_> {
             + cfg.w_face_miss * terms.face_miss_fraction
             + terms.hearting
             + cfg.w_height * height
-            + cfg.w_rotation * terms.rotation_rad;
+            + cfg.w_rotation * terms.rotation_rad
+            + cfg.w_tilt * terms.tilt_rad;
         terms
     }
 }
@@ -2561,6 +2573,10 @@ fn plan_band<P: WallPorts + ?Sized>(
     stats.above_course = fitted
         .iter()
         .filter(|c| matches!(c.outcome, Some(CandidateOutcome::AboveCourse(_))))
+        .count();
+    stats.tilted = fitted
+        .iter()
+        .filter(|c| matches!(c.outcome, Some(CandidateOutcome::Tilted(_))))
         .count();
     // optional ICP refinement through the port
     if ports.aligns() {
