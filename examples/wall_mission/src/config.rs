@@ -38,6 +38,14 @@ pub struct WallMissionConfig {
     /// Whole-wall checks per rim band (drystone-planner's `wall_check_budget`; 0 = the
     /// planner's default, only the cheapest feasible candidates of each round are checked).
     pub planner_check_budget: usize,
+    /// (session 21) Largest tilt of a stone's vertical from its current orientation that
+    /// the wall planner may plan (degrees; drystone-planner's `max_tilt`): fitted poses
+    /// tilted more are dropped before physics. 180 = off (the default).
+    pub planner_max_tilt_deg: f64,
+    /// (session 21) Wall planner cost per radian of tilt of the stone's vertical
+    /// (drystone-planner's `w_tilt`; unlike `planner_rotation_weight` it charges no yaw).
+    /// 0 = off (the default).
+    pub planner_tilt_weight: f64,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -334,6 +342,8 @@ impl Default for WallMissionConfig {
             planner_physics_candidates: 12,
             planner_rotation_weight: 0.5,
             planner_check_budget: 0,
+            planner_max_tilt_deg: 180.0,
+            planner_tilt_weight: 0.0,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,

@@ -789,6 +789,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         final_check_absolute: cfg.planner_final_check_absolute,
         settle_as_built: cfg.planner_settle_as_built,
         wall_check_budget: cfg.planner_check_budget,
+        // session 21: the tilt of the stone's vertical (off by default)
+        max_tilt: cfg.planner_max_tilt_deg.to_radians(),
+        w_tilt: cfg.planner_tilt_weight,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {
