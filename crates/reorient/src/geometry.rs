@@ -6,7 +6,7 @@ use parry3d_f64::query::{self, PointQuery, ShapeCastOptions};
 use parry3d_f64::shape::{ConvexPolyhedron, Shape};
 
 use crate::bed::SolidGround;
-use crate::convert::{g2p, iso2g, p2g, v2g};
+use crate::convert::{g2p, g2v, iso2g, p2g, v2g};
 use crate::model::{GripperGeometry, ObjectModel, Plane};
 
 /// Farthest distance reported for a block of solid ground (m); clearances beyond it are
@@ -396,6 +396,41 @@ pub(crate) fn close_until_contact(
             contact_patch(&polys[1], t_object_tcp, object, band).or(closest[1]),
         ],
     })
+}
+
+/// (session 21) The contact normal at each jaw: parry's contact query of each of the jaw's
+/// parts (at `opening`) against the object mesh, within `prediction`; the part nearest the
+/// object gives the jaw's normal, the object's outward normal at that contact (object frame,
+/// unit). Between a separated jaw part and a mesh triangle it is the direction between the
+/// closest points: the mesh face's normal where a jaw edge or corner (e.g. a tip) touches a
+/// face, the jaw face's (pad's) normal where an object vertex or edge touches a pad face.
+/// `None` for a jaw with no part within `prediction`.
+pub(crate) fn jaw_contact_normals(
+    g: &GripperGeometry,
+    t_object_tcp: &Isometry3<f64>,
+    object: &ObjectModel,
+    opening: f64,
+    prediction: f64,
+) -> [Option<Vector3<f64>>; 2] {
+    let mut best: [Option<(f64, Vector3<f64>)>; 2] = [None, None];
+    let Some(s) = GripperShapes::jaws_only(g, opening) else {
+        return [None, None];
+    };
+    let pose = iso2g(t_object_tcp);
+    let mesh = object.query_mesh();
+    for ((poly, _), o) in s.parts.iter().zip(&s.owner) {
+        let Some(j) = *o else { continue };
+        let Ok(Some(c)) = query::contact(&pose, poly, &Pose::IDENTITY, mesh, prediction) else {
+            continue;
+        };
+        let Some(n) = g2v(c.normal2).try_normalize(1e-9) else {
+            continue;
+        };
+        if best[j].is_none_or(|(d, _)| c.dist < d) {
+            best[j] = Some((c.dist, n));
+        }
+    }
+    [best[0].map(|b| b.1), best[1].map(|b| b.1)]
 }
 
 /// Centroid of the object's surface samples within `band` of any of the given parts.

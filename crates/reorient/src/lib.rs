@@ -113,8 +113,9 @@ pub use intermediate::{
     find_intermediate_pose_generating, find_intermediate_pose_ranked,
 };
 pub use regrasp::{
-    ApproachGrasp, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome, ReorientationGrasp,
-    grasp_along, grasp_along_ground, middle_plane, reorientation_grasp, reorientation_grasp_onto,
+    ApproachGrasp, FrictionCone, MiddlePlane, RegraspConfig, RegraspFailure, RegraspOutcome,
+    ReorientationGrasp, grasp_along, grasp_along_ground, middle_plane, reorientation_grasp,
+    reorientation_grasp_onto, squeeze_angles,
 };
 pub mod execute;
 pub mod flip;

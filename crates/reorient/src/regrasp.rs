@@ -10,7 +10,7 @@ use crate::bed::SolidGround;
 use crate::error::ReorientError;
 use crate::geometry::{
     CloseStop, Closure, FirstContact, GripperShapes, Obstacles, advance, close_until_contact,
-    object_distance, obstacle_clearance, slide_until_contact,
+    jaw_contact_normals, object_distance, obstacle_clearance, slide_until_contact,
 };
 use crate::model::{Grasp, GripperGeometry, ObjectModel, Plane};
 use crate::settle::all_finite;
@@ -65,6 +65,77 @@ pub struct RegraspConfig {
     /// The approach keeps its world tilt during the flip's yaw moves, so the pick and the
     /// release are the poses where it is checked.
     pub max_approach_tilt: Option<f64>,
+    /// (session 21) Friction-cone test of the closed grasp (`None` = off, sessions 1–20):
+    /// the line between the two jaw contacts (the squeeze line) must lie inside the friction
+    /// cone around each contact's push direction (the object's inward contact normal, see
+    /// [`FrictionCone`]); candidates that fail it fail with
+    /// [`RegraspFailure::OutsideFrictionCone`].
+    pub friction_cone: Option<FrictionCone>,
+}
+
+/// (session 21) The friction-cone test of a two-jaw grasp ([`RegraspConfig::friction_cone`]).
+///
+/// Two contacts can only squeeze along the line joining them, so the grasp holds by friction
+/// only while that line leans less than `atan μ` from each contact's normal. The contact
+/// normal is taken from the object's model at the contact: the mesh face's normal where a jaw
+/// edge or corner (a tip) touches a face, the jaw face's (pad's) normal where an object
+/// vertex or edge touches a pad face (parry's contact query of the nearest jaw part).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrictionCone {
+    /// Jaw–object friction coefficient μ (the cone's half-angle is `atan μ`).
+    pub friction: f64,
+    /// Margin kept inside the cone (rad): the squeeze line may lean at most
+    /// `atan μ − margin` from each contact normal.
+    pub margin: f64,
+}
+
+impl FrictionCone {
+    /// Largest accepted angle between the squeeze line and a contact's push direction (rad).
+    pub fn max_angle(&self) -> f64 {
+        self.friction.atan() - self.margin
+    }
+
+    /// Checks μ (finite, > 0) and the margin (finite, ≥ 0, smaller than the cone).
+    pub fn validate(&self) -> Result<(), ReorientError> {
+        if !(self.friction.is_finite() && self.friction > 0.0) {
+            return Err(ReorientError::BadConfig {
+                field: "friction_cone.friction",
+                value: self.friction,
+                why: "must be finite and > 0",
+            });
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0 && self.max_angle() > 0.0) {
+            return Err(ReorientError::BadConfig {
+                field: "friction_cone.margin",
+                value: self.margin,
+                why: "must be >= 0 and smaller than atan(friction)",
+            });
+        }
+        Ok(())
+    }
+}
+
+/// (session 21) How far the squeeze line of two contacts leans out of each contact's push
+/// direction (rad): for contact `k` at `points[k]` with the object's outward normal
+/// `normals[k]`, the angle between the inward normal `-normals[k]` and the direction towards
+/// the other contact. `None` if the contacts coincide or a normal is zero.
+///
+/// # Examples
+/// ```
+/// use nalgebra::{Point3, Vector3};
+/// // a box squeezed across its x faces: the line is along both normals
+/// let a = reorient::regrasp::squeeze_angles(
+///     [Point3::new(-0.5, 0.0, 0.0), Point3::new(0.5, 0.0, 0.0)],
+///     [-Vector3::x(), Vector3::x()],
+/// ).unwrap();
+/// assert!(a[0].abs() < 1e-12 && a[1].abs() < 1e-12);
+/// ```
+pub fn squeeze_angles(points: [Point3<f64>; 2], normals: [Vector3<f64>; 2]) -> Option<[f64; 2]> {
+    let axis = (points[1] - points[0]).try_normalize(1e-9)?;
+    let n0 = normals[0].try_normalize(1e-12)?;
+    let n1 = normals[1].try_normalize(1e-12)?;
+    let off = |dir: Vector3<f64>, n: Vector3<f64>| dir.dot(&-n).clamp(-1.0, 1.0).acos();
+    Some([off(axis, n0), off(-axis, n1)])
 }
 
 impl Default for RegraspConfig {
@@ -86,6 +157,7 @@ impl Default for RegraspConfig {
             solid_drop_offset_step: 0.1,
             recentre_steps: 2,
             max_approach_tilt: None,
+            friction_cone: None,
         }
     }
 }
@@ -112,6 +184,9 @@ impl RegraspConfig {
                 value: t,
                 why: "must be in (0, pi] rad",
             });
+        }
+        if let Some(c) = &self.friction_cone {
+            c.validate()?;
         }
         if !(self.contact_tolerance.is_finite()
             && self.contact_tolerance > 0.0
@@ -182,6 +257,10 @@ pub struct ReorientationGrasp {
     pub jaw_gaps: [f64; 2],
     /// Distance of the centre of mass to the contact axis (m).
     pub com_axis_distance: f64,
+    /// (session 21) With [`RegraspConfig::friction_cone`]: how far the squeeze line leans out
+    /// of each jaw contact's push direction ([`squeeze_angles`], rad); `None` when the test
+    /// is off.
+    pub squeeze_off: Option<[f64; 2]>,
     /// `false` (the usual case): the whole approach line is clear of the ground at the pick
     /// and at the release, and the open gripper retreats back along the approach after the
     /// release. `true` (session 8, onto a solid ground only, when the usual approach cannot
@@ -217,6 +296,9 @@ pub enum RegraspFailure {
     /// (session 11) The approach is tilted from the vertical by more than
     /// [`RegraspConfig::max_approach_tilt`] at the pick or at the release.
     ApproachTooTilted,
+    /// (session 21) The squeeze line leaves a contact's friction cone
+    /// ([`RegraspConfig::friction_cone`]), or a jaw's contact normal could not be found.
+    OutsideFrictionCone,
 }
 
 /// All valid candidates, best first, or the most common failure.
@@ -541,6 +623,7 @@ fn try_candidate(
         middle_plane: mid.plane,
         jaw_gaps: r.jaw_gaps,
         com_axis_distance: r.com_axis_distance,
+        squeeze_off: r.squeeze_off,
         retreat_vertical: vertical.is_some(),
         release_opening: vertical.unwrap_or(gripper.max_opening),
     })
@@ -652,6 +735,9 @@ pub struct ApproachGrasp {
     pub jaw_gaps: [f64; 2],
     /// Distance of the centre of mass to the line through the two contact-patch centroids.
     pub com_axis_distance: f64,
+    /// (session 21) With [`RegraspConfig::friction_cone`]: the squeeze line's lean out of each
+    /// jaw contact's push direction ([`squeeze_angles`], rad); `None` when the test is off.
+    pub squeeze_off: Option<[f64; 2]>,
 }
 
 /// Moves the open gripper along `approach` (object frame) with its jaws moving in the plane
@@ -825,6 +911,25 @@ fn grasp_along_obstacles(
     if com_d > cfg.max_com_axis_ratio * model.radius() {
         return Err(RegraspFailure::ComOffAxis);
     }
+    // (session 21) the friction-cone test: the squeeze line between the contact-patch
+    // centroids inside both cones around the contact normals
+    let squeeze_off = match &cfg.friction_cone {
+        None => None,
+        Some(cone) => {
+            let reach = cfg.max_jaw_gap + cfg.contact_tolerance + 0.02;
+            let [Some(n0), Some(n1)] =
+                jaw_contact_normals(gripper, &tcp, model, closure.opening, reach)
+            else {
+                return Err(RegraspFailure::OutsideFrictionCone);
+            };
+            let off =
+                squeeze_angles([c0, c1], [n0, n1]).ok_or(RegraspFailure::OutsideFrictionCone)?;
+            if off[0].max(off[1]) > cone.max_angle() {
+                return Err(RegraspFailure::OutsideFrictionCone);
+            }
+            Some(off)
+        }
+    };
     Ok(ApproachGrasp {
         grasp: Grasp {
             t_object_tcp: tcp,
@@ -833,6 +938,7 @@ fn grasp_along_obstacles(
         first_contact: first,
         jaw_gaps: closure.jaw_gaps,
         com_axis_distance: com_d,
+        squeeze_off,
     })
 }
 
@@ -1025,6 +1131,144 @@ mod tests {
             r.grasp.t_object_tcp.translation.vector.x.abs() > 0.01,
             "{r:?}"
         );
+    }
+
+    /// (session 21) The friction-cone test on analytic cases, each grasped from the top
+    /// (approach −z, jaws closing along x) with `heap_like`, and accepted without the test:
+    /// a box squeezed across its parallel x faces passes (the squeeze line lies along both
+    /// face normals); a trapezoidal prism whose squeezed faces lean 40° from the vertical (a
+    /// wedge steeper than the 26.6° cone of μ = 0.5) fails; a slab wider than the open tips,
+    /// touched only by the jaw tips on its top face (the contacts lie beyond the tips, the
+    /// normals point along the approach), fails.
+    #[test]
+    fn friction_cone_test_passes_parallel_faces_and_rejects_wedges_and_tip_contacts() {
+        let g = crate::model::GripperGeometry::heap_like();
+        let cone = FrictionCone {
+            friction: 0.5,
+            margin: 2f64.to_radians(),
+        };
+        let run = |m: &ObjectModel, ground: f64, with: bool| {
+            let cfg = RegraspConfig {
+                friction_cone: with.then_some(cone),
+                ..RegraspConfig::default()
+            };
+            grasp_along(
+                m,
+                &g,
+                &cfg,
+                &[Plane::horizontal(ground)],
+                &-Vector3::z(),
+                &Vector3::y(),
+                &m.com(),
+            )
+        };
+        // the box: contacts on the x faces, squeeze line along x
+        let (v, t) = synthetic::cuboid(Vector3::new(0.4, 0.35, 0.3));
+        let boxed = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let free = run(&boxed, -0.3, false).expect("box grasp without the test");
+        assert_eq!(free.squeeze_off, None);
+        let r = run(&boxed, -0.3, true).expect("box grasp passes the cone test");
+        let off = r.squeeze_off.expect("angles recorded");
+        assert!(off[0].max(off[1]) < 5f64.to_radians(), "{off:?}");
+        // the wedge: x half-width 0.55 at the bottom (z = -0.3), narrowing by tan 40° per m of
+        // height to 0.05 at the top (z = +0.3); its x faces' normals lean 40° up from ±x
+        let (mut v, t) = synthetic::cuboid(Vector3::new(1.0, 0.35, 0.3));
+        let k = 40f64.to_radians().tan();
+        for p in &mut v {
+            p.x = p.x.signum() * (0.55 - k * (p.z + 0.3)).max(0.05);
+        }
+        let wedge = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let w = run(&wedge, -0.3, false).expect("wedge grasp without the test");
+        assert!(w.jaw_gaps.iter().all(|&d| d <= 0.06), "{w:?}");
+        assert_eq!(
+            run(&wedge, -0.3, true),
+            Err(RegraspFailure::OutsideFrictionCone)
+        );
+        // a steeper cone (μ = 1, 45°) accepts the 40° wedge: the test measures the lean
+        let wide = RegraspConfig {
+            friction_cone: Some(FrictionCone {
+                friction: 1.0,
+                margin: 0.0,
+            }),
+            ..RegraspConfig::default()
+        };
+        let r = grasp_along(
+            &wedge,
+            &g,
+            &wide,
+            &[Plane::horizontal(-0.3)],
+            &-Vector3::z(),
+            &Vector3::y(),
+            &wedge.com(),
+        )
+        .expect("the 40 deg wedge inside a 45 deg cone");
+        let off = r.squeeze_off.unwrap();
+        for a in off {
+            assert!((a.to_degrees() - 40.0).abs() < 3.0, "{off:?}");
+        }
+        // the slab: 3.2 m long, wider than the open tips' span, so the tips close on its top
+        let (v, t) = synthetic::cuboid(Vector3::new(1.6, 0.35, 0.2));
+        let slab = ObjectModel::new(v, t, 2700.0, CollisionApprox::ConvexHull).unwrap();
+        let s = run(&slab, -0.2, false).expect("slab grasp without the test");
+        let tcp = s.grasp.t_object_tcp;
+        let tip_z = (0..2)
+            .flat_map(|j| g.jaw_parts(j, s.grasp.opening))
+            .flatten()
+            .map(|q| (tcp * q).z)
+            .fold(f64::INFINITY, f64::min);
+        assert!(tip_z > 0.18, "the jaws stay above the top face: {tip_z}");
+        // both contact normals are the top face's (+z), along the approach
+        let normals = crate::geometry::jaw_contact_normals(&g, &tcp, &slab, s.grasp.opening, 0.1);
+        for n in normals {
+            let n = n.expect("a contact normal");
+            assert!(n.z > 0.99, "{n:?}");
+        }
+        assert_eq!(
+            run(&slab, -0.2, true),
+            Err(RegraspFailure::OutsideFrictionCone)
+        );
+    }
+
+    #[test]
+    fn friction_cone_config_is_validated() {
+        let bad = |c: FrictionCone| {
+            RegraspConfig {
+                friction_cone: Some(c),
+                ..RegraspConfig::default()
+            }
+            .validate()
+            .is_err()
+        };
+        assert!(bad(FrictionCone {
+            friction: 0.0,
+            margin: 0.0
+        }));
+        assert!(bad(FrictionCone {
+            friction: 0.5,
+            margin: 0.5
+        }));
+        assert!(bad(FrictionCone {
+            friction: f64::NAN,
+            margin: 0.0
+        }));
+        assert!(!bad(FrictionCone {
+            friction: 0.5,
+            margin: 0.1
+        }));
+        // squeeze angles of a tilted pair: contacts offset along z by tan 30° per m across
+        let a = squeeze_angles(
+            [
+                Point3::new(-0.5, 0.0, 0.0),
+                Point3::new(0.5, 0.0, 30f64.to_radians().tan()),
+            ],
+            [-Vector3::x(), Vector3::x()],
+        )
+        .unwrap();
+        assert!(
+            (a[0].to_degrees() - 30.0).abs() < 1e-3 && (a[1].to_degrees() - 30.0).abs() < 1e-3,
+            "{a:?}"
+        );
+        assert!(squeeze_angles([Point3::origin(); 2], [Vector3::x(), -Vector3::x()]).is_none());
     }
 
     #[test]
