@@ -59,10 +59,14 @@ impl Default for CarryCheck {
 
 /// The fastest stone body of the site other than `except` (the carried stone: a kinematic
 /// body following the TCP samples moves up to a few decimetres per step) and its linear
-/// speed, m/s.
+/// speed, m/s. Stones that have left the site ([`Site::stone_left`]: fallen through or off
+/// the terrain, in free fall ever since) are not counted: that fault happened earlier and
+/// is the site's record ([`Site::stone_events`]); counting it would fail every later motion
+/// (session 21: one stock stone under the terrain failed 15 picks of a 40-stone wall).
 pub fn fastest_stone(site: &Site, except: Option<StoneId>) -> Option<(StoneId, f64)> {
     (0..site.stones().len())
         .filter(|&k| except != Some(StoneId(k)))
+        .filter(|&k| !matches!(site.stone_left(StoneId(k)), Ok(Some(_))))
         .filter_map(|k| {
             let (v, _) = site.stone_velocity(StoneId(k)).ok()?;
             Some((StoneId(k), v.norm()))

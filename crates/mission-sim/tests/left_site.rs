@@ -82,3 +82,34 @@ fn a_stone_beyond_the_edge_is_beyond_it_and_a_thrown_one_is_launched() {
         StoneEventKind::Left(LeftSite::BeyondEdge { .. })
     ));
 }
+
+#[test]
+fn the_speed_guard_skips_a_stone_that_left_the_site() {
+    // a stone falling under the terrain is in free fall forever; the guard of later motions
+    // must not fail on it (session 21: one such stone failed 15 picks of a wall run)
+    let (mut site, _stone, id, pose) = support::settled_boulder();
+    let h = site.terrain().height_at(1.0, -1.0).unwrap();
+    // first thrown fast while still on the site: the guard names it
+    let thrown = Isometry3::from_parts(Translation3::new(1.0, -1.0, h + 1.0), pose.rotation);
+    site.set_stone_pose(id, &thrown).unwrap();
+    let b = site.stone_body(id).unwrap();
+    if let Some(body) = site.world_mut().bodies.get_mut(b) {
+        body.set_linvel(
+            rapier3d_f64::parry::math::Vector::new(0.0, 0.0, -2.0 * LAUNCH_SPEED),
+            true,
+        );
+    }
+    assert!(mission_sim::carry::check_speeds(&site, None, LAUNCH_SPEED).is_err());
+    // the same speed under the terrain: left the site, not counted
+    let under = Isometry3::from_parts(Translation3::new(1.0, -1.0, h - 2.0), pose.rotation);
+    site.set_stone_pose(id, &under).unwrap();
+    if let Some(body) = site.world_mut().bodies.get_mut(b) {
+        body.set_linvel(
+            rapier3d_f64::parry::math::Vector::new(0.0, 0.0, -2.0 * LAUNCH_SPEED),
+            true,
+        );
+    }
+    assert!(site.stone_left(id).unwrap().is_some());
+    assert!(mission_sim::carry::fastest_stone(&site, None).is_none());
+    assert!(mission_sim::carry::check_speeds(&site, None, LAUNCH_SPEED).is_ok());
+}
