@@ -1255,12 +1255,71 @@ impl Ctx<'_> {
                     break;
                 }
             }
+            if trace_enabled() && stop < n {
+                self.trace_stroke_stop(id, &now, &(&motion.tcp[stop], &motion.tcp[n - 1]), n);
+            }
         }
         motion.tcp.truncate(stop);
         motion.q.truncate(stop);
         self.world.execute(&motion).map_err(|e| e.to_string())?;
         self.robot.rig.commit(&motion);
         Ok((stop, stop < n))
+    }
+
+    /// (session 21, `MISSION_SIM_TRACE` only) What the carried stone `id` touches where a
+    /// stroke stopped (`tcps.0`, the first sample that pressed too deep) and what it would
+    /// overlap at the stroke's end (`tcps.1`): each solid with its depth and the contact's
+    /// height over the stone's centre there, and how far (and how high) the stop is from the
+    /// end (simulator truth).
+    fn trace_stroke_stop(
+        &self,
+        id: StoneId,
+        now: &Isometry3<f64>,
+        tcps: &(&Isometry3<f64>, &Isometry3<f64>),
+        n: usize,
+    ) {
+        let Some((_, t_tcp_stone)) = self.world.carried else {
+            return;
+        };
+        let site = &self.world.site;
+        let name = |t: &crate::site::HitTarget| match t {
+            crate::site::HitTarget::Terrain => "terrain".to_string(),
+            crate::site::HitTarget::Stone(s) => site
+                .stones()
+                .get(s.0)
+                .map_or_else(|| format!("stone {}", s.0), |x| x.name.clone()),
+            crate::site::HitTarget::Other(t) => format!("body {t}"),
+        };
+        let at = |t: &Isometry3<f64>| {
+            let c = (t * t_tcp_stone).translation.vector;
+            let list = site
+                .stone_contacts_shifted(id, &(c - now.translation.vector))
+                .map(|v| {
+                    v.iter()
+                        .map(|(t, d, p)| {
+                            format!("{} {:.3} m deep at dz {:+.2}", name(t), d, p.z - c.z)
+                        })
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                })
+                .unwrap_or_else(|e| e.to_string());
+            (
+                c,
+                if list.is_empty() {
+                    "nothing".into()
+                } else {
+                    list
+                },
+            )
+        };
+        let (c_stop, touch) = at(tcps.0);
+        let (c_end, at_end) = at(tcps.1);
+        eprintln!(
+            "[trace] stroke stop {}: sample of {n}, {:.3} m from the stroke's end ({:+.3} m above it); touches {touch}; at the end it would overlap {at_end}",
+            site.stones().get(id.0).map_or("?", |s| s.name.as_str()),
+            (c_stop - c_end).norm(),
+            c_stop.z - c_end.z
+        );
     }
 
     /// Lowers the carried stone straight down (world −z) from the current TCP until it

@@ -1369,6 +1369,57 @@ impl Site {
         self.penetration_shifted_inner(id, shift, true)
     }
 
+    /// (session 21, diagnostics) Every solid (terrain, stone, other non-sensor body) that
+    /// stone `id`, translated by `shift`, overlaps: what it is, how deep, and the contact
+    /// point on it (world frame), deepest first.
+    ///
+    /// # Errors
+    /// Non-finite shift, unknown stone.
+    pub fn stone_contacts_shifted(
+        &self,
+        id: StoneId,
+        shift: &Vector3<f64>,
+    ) -> Result<Vec<(HitTarget, f64, Point3<f64>)>> {
+        self.stone(id)?;
+        if !shift.iter().all(|c| c.is_finite()) {
+            return Err(SimError::InvalidPose {
+                context: "stone_contacts_shifted".into(),
+                reason: format!("shift {shift:?}"),
+            });
+        }
+        let tag = TAG_STONE | id.0 as u128;
+        let Some(me) = self.queries.iter().find(|q| q.tag == tag) else {
+            return Ok(Vec::new());
+        };
+        let mut pose = me.pose;
+        pose.translation += v2g(shift);
+        let aabb = me.shape.compute_aabb(&pose);
+        let mut out = Vec::new();
+        for q in &self.queries {
+            if q.sensor || q.tag == tag || !aabb.intersects(&q.aabb) {
+                continue;
+            }
+            if let Ok(Some(c)) = rapier3d_f64::parry::query::contact(
+                &pose,
+                me.shape.as_ref(),
+                &q.pose,
+                q.shape.as_ref(),
+                0.0,
+            ) && c.dist < 0.0
+            {
+                let target = match q.tag >> 64 {
+                    2 => HitTarget::Stone(StoneId((q.tag & u64::MAX as u128) as usize)),
+                    3 => HitTarget::Other((q.tag & u64::MAX as u128) as u64),
+                    _ => HitTarget::Terrain,
+                };
+                let p = c.point2;
+                out.push((target, -c.dist, Point3::new(p.x, p.y, p.z)));
+            }
+        }
+        out.sort_by(|a, b| b.1.total_cmp(&a.1));
+        Ok(out)
+    }
+
     fn penetration_shifted_inner(
         &self,
         id: StoneId,
