@@ -12,7 +12,7 @@
 //! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
 //!
 //! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
-//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--tol-deg 20]`
+//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--tol-deg 20]`
 
 use std::time::Instant;
 
@@ -94,6 +94,14 @@ fn parse() -> Result<Args, String> {
             "--no-flip-planned-carry" => a.flip.planned_carry = false,
             "--flip-setdown-shift" => a.flip.setdown_shift = true,
             "--no-flip-setdown-shift" => a.flip.setdown_shift = false,
+            "--flip-cone-test" => {
+                a.flip.cone_margin_deg = Some(
+                    val()?
+                        .parse()
+                        .map_err(|e| format!("--flip-cone-test: {e}"))?,
+                )
+            }
+            "--no-flip-cone-test" => a.flip.cone_margin_deg = None,
             "--reach-probe" => a.reach_probe = true,
             "--only" => {
                 a.only = val()?

@@ -109,6 +109,10 @@ pub struct WallMissionConfig {
     /// (session 20) The zone set-down is aimed with the stone moved by the pick's closing
     /// shift (flip.rs `FlipParams::setdown_shift`).
     pub flip_setdown_shift: bool,
+    /// (session 21) reorient accepts a reorientation grasp only if its squeeze line lies
+    /// inside both contacts' friction cones (μ of the mission's gripper) with this margin,
+    /// degrees (flip.rs `FlipParams::cone_margin_deg`); `None` = off (sessions 6–20).
+    pub flip_cone_test: Option<f64>,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -378,6 +382,7 @@ impl Default for WallMissionConfig {
             flip_sim_gripper: false,
             flip_planned_carry: false,
             flip_setdown_shift: false,
+            flip_cone_test: None,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

@@ -11,7 +11,8 @@ use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use reorient::{
-    CollisionApprox, FlipZoneConfig, GripperGeometry, IntermediateConfig, ReorientConfig, StepKind,
+    CollisionApprox, FlipZoneConfig, FrictionCone, GripperGeometry, IntermediateConfig,
+    RegraspConfig, ReorientConfig, StepKind,
 };
 
 use crate::InventoryStone;
@@ -112,6 +113,11 @@ pub struct FlipParams {
     /// planned zone pose; off = the planned grasp's object pose (sessions 6–19: the stone
     /// landed up to 0.35 m off, about the closing shift).
     pub setdown_shift: bool,
+    /// (session 21) reorient's friction-cone test of the reorientation grasp
+    /// (`RegraspConfig::friction_cone`, μ = the mission gripper's friction): the squeeze line
+    /// between the two planned jaw contacts must lean less than `atan μ` minus this margin
+    /// (degrees) from each contact normal of the stone's model; `None` = off (sessions 6–20).
+    pub cone_margin_deg: Option<f64>,
 }
 
 impl FlipParams {
@@ -139,6 +145,7 @@ impl FlipParams {
             sim_gripper: cfg.flip_sim_gripper,
             planned_carry: cfg.flip_planned_carry,
             setdown_shift: cfg.flip_setdown_shift,
+            cone_margin_deg: cfg.flip_cone_test,
         }
     }
 }
@@ -267,6 +274,13 @@ pub fn flip_stone(
             ..FlipZoneConfig::default()
         },
         two_flip_rest_faces: p.two_flip_faces,
+        regrasp: RegraspConfig {
+            friction_cone: p.cone_margin_deg.map(|m| FrictionCone {
+                friction: ctx.robot.gripper.params().friction,
+                margin: m.to_radians(),
+            }),
+            ..RegraspConfig::default()
+        },
         ..ReorientConfig::default()
     };
     let gripper_geo = if p.sim_gripper {
@@ -396,6 +410,19 @@ pub fn flip_stone(
         angles.join(" + "),
         rplan.seconds
     ));
+    if mission_sim::field::trace_enabled() {
+        // (session 21) the planned squeeze line against the model's contact normals
+        for (k, f) in rplan.flips.iter().enumerate() {
+            if let Some([a, b]) = f.regrasp.squeeze_off {
+                eprintln!(
+                    "[trace] flip {}: reorientation grasp's squeeze line {:.1}/{:.1}° off the model's contact normals",
+                    k + 1,
+                    a.to_degrees(),
+                    b.to_degrees()
+                );
+            }
+        }
+    }
     let zone = ZoneScene {
         scene: &scene,
         ground: zone_ground,
