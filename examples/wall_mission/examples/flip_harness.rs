@@ -12,7 +12,7 @@
 //! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
 //!
 //! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
-//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--tol-deg 20]`
+//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--flip-cone-fallback] [--tol-deg 20]`
 
 use std::time::Instant;
 
@@ -102,6 +102,8 @@ fn parse() -> Result<Args, String> {
                 )
             }
             "--no-flip-cone-test" => a.flip.cone_margin_deg = None,
+            "--flip-cone-fallback" => a.flip.cone_fallback = true,
+            "--no-flip-cone-fallback" => a.flip.cone_fallback = false,
             "--reach-probe" => a.reach_probe = true,
             "--only" => {
                 a.only = val()?

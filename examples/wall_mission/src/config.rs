@@ -113,6 +113,9 @@ pub struct WallMissionConfig {
     /// inside both contacts' friction cones (μ of the mission's gripper) with this margin,
     /// degrees (flip.rs `FlipParams::cone_margin_deg`); `None` = off (sessions 6–20).
     pub flip_cone_test: Option<f64>,
+    /// (session 21) When the cone test rejects every reorientation grasp, plan again with
+    /// `heap_like` and no cone test (flip.rs `FlipParams::cone_fallback`).
+    pub flip_cone_fallback: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -383,6 +386,7 @@ impl Default for WallMissionConfig {
             flip_planned_carry: false,
             flip_setdown_shift: false,
             flip_cone_test: None,
+            flip_cone_fallback: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

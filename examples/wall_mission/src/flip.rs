@@ -118,6 +118,11 @@ pub struct FlipParams {
     /// between the two planned jaw contacts must lean less than `atan μ` minus this margin
     /// (degrees) from each contact normal of the stone's model; `None` = off (sessions 6–20).
     pub cone_margin_deg: Option<f64>,
+    /// (session 21) When [`FlipParams::cone_margin_deg`]'s test rejects every reorientation
+    /// grasp (reorient's `NoReorientationGrasp(OutsideFrictionCone)`), plan once more with
+    /// `GripperGeometry::heap_like` and no cone test (as with both options off); off = that
+    /// stone is not flipped.
+    pub cone_fallback: bool,
 }
 
 impl FlipParams {
@@ -146,6 +151,7 @@ impl FlipParams {
             planned_carry: cfg.flip_planned_carry,
             setdown_shift: cfg.flip_setdown_shift,
             cone_margin_deg: cfg.flip_cone_test,
+            cone_fallback: cfg.flip_cone_fallback,
         }
     }
 }
@@ -309,29 +315,58 @@ pub fn flip_stone(
             p.generator_calls,
         )
     });
-    let rplan = timer.time("reorient_planning", || match &generator {
-        Some(g) => reorient::plan_reorientation_generating(
-            &model,
-            &inv.t_map_model,
-            ground_z,
-            &desired,
-            &gripper_geo,
-            &check,
-            g,
-            &reach,
-            &rcfg,
-        ),
-        None => reorient::plan_reorientation_ranked(
-            &model,
-            &inv.t_map_model,
-            ground_z,
-            &desired,
-            &gripper_geo,
-            &check,
-            &reach,
-            &rcfg,
-        ),
-    });
+    let plan_with = |timer: &mut StageTimer, geo: &GripperGeometry, cfg: &ReorientConfig| {
+        timer.time("reorient_planning", || match &generator {
+            Some(g) => reorient::plan_reorientation_generating(
+                &model,
+                &inv.t_map_model,
+                ground_z,
+                &desired,
+                geo,
+                &check,
+                g,
+                &reach,
+                cfg,
+            ),
+            None => reorient::plan_reorientation_ranked(
+                &model,
+                &inv.t_map_model,
+                ground_z,
+                &desired,
+                geo,
+                &check,
+                &reach,
+                cfg,
+            ),
+        })
+    };
+    let mut rplan = plan_with(timer, &gripper_geo, &rcfg);
+    // (session 21) the cone test rejected every reorientation grasp of the mission's jaws:
+    // plan again as without both options
+    if p.cone_fallback
+        && rcfg.regrasp.friction_cone.is_some()
+        && rplan.as_ref().is_ok_and(|r| {
+            !r.is_feasible()
+                && r.failure
+                    == Some(reorient::PlanFailure::NoReorientationGrasp(
+                        reorient::RegraspFailure::OutsideFrictionCone,
+                    ))
+        })
+    {
+        if mission_sim::field::trace_enabled() {
+            eprintln!(
+                "[trace] reorient: no reorientation grasp inside the friction cone; planning again with heap_like and no cone test"
+            );
+        }
+        let plain = ReorientConfig {
+            regrasp: RegraspConfig {
+                friction_cone: None,
+                ..rcfg.regrasp
+            },
+            ..rcfg
+        };
+        rplan = plan_with(timer, &GripperGeometry::heap_like(), &plain);
+    }
     let port_note = generator.as_ref().map_or_else(String::new, |g| {
         format!(
             "; grasp port: {} plans, {} grasps returned",
