@@ -1380,42 +1380,21 @@ impl Site {
         id: StoneId,
         shift: &Vector3<f64>,
     ) -> Result<Vec<(HitTarget, f64, Point3<f64>)>> {
-        self.stone(id)?;
-        if !shift.iter().all(|c| c.is_finite()) {
-            return Err(SimError::InvalidPose {
-                context: "stone_contacts_shifted".into(),
-                reason: format!("shift {shift:?}"),
-            });
-        }
-        let tag = TAG_STONE | id.0 as u128;
-        let Some(me) = self.queries.iter().find(|q| q.tag == tag) else {
-            return Ok(Vec::new());
-        };
-        let mut pose = me.pose;
-        pose.translation += v2g(shift);
-        let aabb = me.shape.compute_aabb(&pose);
         let mut out = Vec::new();
-        for q in &self.queries {
-            if q.sensor || q.tag == tag || !aabb.intersects(&q.aabb) {
-                continue;
-            }
-            if let Ok(Some(c)) = rapier3d_f64::parry::query::contact(
-                &pose,
-                me.shape.as_ref(),
-                &q.pose,
-                q.shape.as_ref(),
-                0.0,
-            ) && c.dist < 0.0
-            {
-                let target = match q.tag >> 64 {
-                    2 => HitTarget::Stone(StoneId((q.tag & u64::MAX as u128) as usize)),
-                    3 => HitTarget::Other((q.tag & u64::MAX as u128) as u64),
+        self.overlaps_shifted(
+            id,
+            shift,
+            "stone_contacts_shifted",
+            |_| true,
+            |tag, depth, p| {
+                let target = match tag >> 64 {
+                    2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
+                    3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
                     _ => HitTarget::Terrain,
                 };
-                let p = c.point2;
-                out.push((target, -c.dist, Point3::new(p.x, p.y, p.z)));
-            }
-        }
+                out.push((target, depth, p));
+            },
+        )?;
         out.sort_by(|a, b| b.1.total_cmp(&a.1));
         Ok(out)
     }
@@ -1426,26 +1405,44 @@ impl Site {
         shift: &Vector3<f64>,
         everything: bool,
     ) -> Result<f64> {
+        let mut deepest = 0.0f64;
+        self.overlaps_shifted(
+            id,
+            shift,
+            "stone_penetration_shifted",
+            |tag| everything || tag >> 64 == TAG_STONE >> 64,
+            |_, depth, _| deepest = deepest.max(depth),
+        )?;
+        Ok(deepest)
+    }
+
+    /// Every solid (not a sensor, not the stone itself, kept by `keep` on its query tag)
+    /// that stone `id` translated by `shift` overlaps, handed to `found` as (tag, depth,
+    /// contact point on the solid, world frame).
+    fn overlaps_shifted(
+        &self,
+        id: StoneId,
+        shift: &Vector3<f64>,
+        context: &str,
+        keep: impl Fn(u128) -> bool,
+        mut found: impl FnMut(u128, f64, Point3<f64>),
+    ) -> Result<()> {
         self.stone(id)?;
         if !shift.iter().all(|c| c.is_finite()) {
             return Err(SimError::InvalidPose {
-                context: "stone_penetration_shifted".into(),
+                context: context.into(),
                 reason: format!("shift {shift:?}"),
             });
         }
         let tag = TAG_STONE | id.0 as u128;
         let Some(me) = self.queries.iter().find(|q| q.tag == tag) else {
-            return Ok(0.0);
+            return Ok(());
         };
         let mut pose = me.pose;
         pose.translation += v2g(shift);
         let aabb = me.shape.compute_aabb(&pose);
-        let mut deepest = 0.0f64;
         for q in &self.queries {
-            if q.sensor || q.tag == tag || (!everything && q.tag >> 64 != TAG_STONE >> 64) {
-                continue;
-            }
-            if !aabb.intersects(&q.aabb) {
+            if q.sensor || q.tag == tag || !keep(q.tag) || !aabb.intersects(&q.aabb) {
                 continue;
             }
             if let Ok(Some(c)) = rapier3d_f64::parry::query::contact(
@@ -1456,10 +1453,11 @@ impl Site {
                 0.0,
             ) && c.dist < 0.0
             {
-                deepest = deepest.max(-c.dist);
+                let p = c.point2;
+                found(q.tag, -c.dist, Point3::new(p.x, p.y, p.z));
             }
         }
-        Ok(deepest)
+        Ok(())
     }
 
     fn raycast_inner(

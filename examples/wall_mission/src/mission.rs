@@ -1164,6 +1164,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let mut alt_used = 0usize;
         let res = loop {
             let attempts_before = rec.grasp_attempts;
+            let events_before = world.site.stone_events().len();
             let res = place_stone(
                 &mut world,
                 &mut robot,
@@ -1182,6 +1183,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 &mut rec,
                 &mut stimer,
             );
+            crate::place::note_site_events(&world.site, events_before, &rec.name, &progress);
             // only when nothing was touched: no grasp attempt in this pick
             let reach_failed = matches!(res, Ok(PlaceEnd::PickPlanning { all_collide: false }))
                 && rec.grasp_attempts == attempts_before

@@ -98,65 +98,8 @@ pub struct PlaceEvidence {
 
 /// Build phase for one stone: grasp planning at pick and place, pick (regrasp on slip),
 /// in-hand ICP refinement, transfer, release, settle, rescan, ICP refinement.
-///
-/// (session 21) Stones the site saw launched or leaving it during the attempt
-/// ([`Site::stone_events`], simulator truth) are noted on the terminal (and in trace runs
-/// as `[trace] site event`), naming the stone the attempt was for.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn place_stone(
-    world: &mut World,
-    robot: &mut Robot,
-    placed: &[InventoryStone],
-    progress: &Progress,
-    inv: &mut InventoryStone,
-    t_target: &Isometry3<f64>,
-    flip: Option<&flip::FlipParams>,
-    own_points: Option<&ElevationMap>,
-    multistart: Option<&ElevationMap>,
-    until_touch: bool,
-    rest_starts: Option<(&ElevationMap, &WallConfig)>,
-    confirm: Option<&ConfirmParams>,
-    inhand: &InHandParams,
-    evidence: &mut PlaceEvidence,
-    rec: &mut StoneRecord,
-    timer: &mut StageTimer,
-) -> Result<PlaceEnd, MissionError> {
-    let seen = world.site.stone_events().len();
-    let end = place_stone_attempt(
-        world,
-        robot,
-        placed,
-        progress,
-        inv,
-        t_target,
-        flip,
-        own_points,
-        multistart,
-        until_touch,
-        rest_starts,
-        confirm,
-        inhand,
-        evidence,
-        rec,
-        timer,
-    );
-    for line in site_events_since(&world.site, seen) {
-        let note = format!(
-            "site event during the build attempt on {}: {line}",
-            rec.name
-        );
-        if mission_sim::field::trace_enabled() {
-            eprintln!("[trace] {note}");
-        } else {
-            progress.note(&note);
-        }
-    }
-    end
-}
-
-/// [`place_stone`] without the site-event note.
-#[allow(clippy::too_many_arguments)]
-fn place_stone_attempt(
     world: &mut World,
     robot: &mut Robot,
     placed: &[InventoryStone],
@@ -1257,6 +1200,20 @@ pub(crate) fn release_gap(site: &Site, id: StoneId) -> Result<(f64, f64), missio
         }
     }
     Ok((terrain, stone))
+}
+
+/// (session 21) Stones the site saw launched or leaving it ([`Site::stone_events`],
+/// simulator truth) since event `from`, noted on the terminal (in trace runs as `[trace]
+/// site event …`), naming the stone whose build attempt it was.
+pub(crate) fn note_site_events(site: &Site, from: usize, name: &str, progress: &Progress) {
+    for line in site_events_since(site, from) {
+        let note = format!("site event during the build attempt on {name}: {line}");
+        if mission_sim::field::trace_enabled() {
+            eprintln!("[trace] {note}");
+        } else {
+            progress.note(&note);
+        }
+    }
 }
 
 /// (session 21) The site's stone events ([`Site::stone_events`]) from index `from` on, one
