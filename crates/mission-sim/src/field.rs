@@ -620,9 +620,9 @@ pub fn pose7(t: &Isometry3<f64>) -> [f64; 7] {
 
 /// How far (degrees) turning a body from orientation `from` to `to` tilts its vertical: a
 /// grasp tilted a from vertical at the pick is tilted at least this − a at the place.
+/// ([`drystone_planner::wall::vertical_tilt`] in degrees.)
 pub fn vertical_tilt_deg(from: &UnitQuaternion<f64>, to: &UnitQuaternion<f64>) -> f64 {
-    let r = to * from.inverse();
-    (r * Vector3::z()).z.clamp(-1.0, 1.0).acos().to_degrees()
+    drystone_planner::wall::vertical_tilt(from, to).to_degrees()
 }
 
 /// TCP orientation pointing straight down (TCP x up, approach −z), closing axis turned by `yaw`.

@@ -556,12 +556,12 @@ impl Squeeze {
 pub fn squeeze_geometry(points: [Point3<f64>; 2], push: [Vector3<f64>; 2]) -> Option<Squeeze> {
     let d = points[1] - points[0];
     let axis = d.try_normalize(1e-9)?;
-    let off = |dir: Vector3<f64>, n: &Vector3<f64>| {
-        let n = n.try_normalize(1e-12).unwrap_or(dir);
-        dir.dot(&n).clamp(-1.0, 1.0).acos()
-    };
+    // reorient's squeeze angles take the object's outward normals (= −push); a zero push
+    // direction counts as along the squeeze line (0 off)
+    let normal = |p: &Vector3<f64>, dir: Vector3<f64>| -p.try_normalize(1e-12).unwrap_or(dir);
+    let off = reorient::squeeze_angles(points, [normal(&push[0], axis), normal(&push[1], -axis)])?;
     Some(Squeeze {
-        off: [off(axis, &push[0]), off(-axis, &push[1])],
+        off,
         across: d.z.abs(),
         along: d.x.abs(),
     })

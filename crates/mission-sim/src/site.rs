@@ -583,6 +583,15 @@ const TAG_TERRAIN: u128 = 1;
 const TAG_STONE: u128 = 2 << 64;
 const TAG_OTHER: u128 = 3 << 64;
 
+/// What a query entry's tag names (see the `TAG_*` constants).
+fn hit_target(tag: u128) -> HitTarget {
+    match tag >> 64 {
+        2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
+        3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
+        _ => HitTarget::Terrain,
+    }
+}
+
 /// The simulated site: terrain + stones in a rapier world.
 pub struct Site {
     params: SiteParams,
@@ -1386,14 +1395,7 @@ impl Site {
             shift,
             "stone_contacts_shifted",
             |_| true,
-            |tag, depth, p| {
-                let target = match tag >> 64 {
-                    2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
-                    3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
-                    _ => HitTarget::Terrain,
-                };
-                out.push((target, depth, p));
-            },
+            |tag, depth, p| out.push((hit_target(tag), depth, p)),
         )?;
         out.sort_by(|a, b| b.1.total_cmp(&a.1));
         Ok(out)
@@ -1508,18 +1510,11 @@ impl Site {
                 best = Some((hit.time_of_impact, hit.normal, q.tag));
             }
         }
-        Ok(best.map(|(toi, normal, tag)| {
-            let target = match tag >> 64 {
-                2 => HitTarget::Stone(StoneId((tag & u64::MAX as u128) as usize)),
-                3 => HitTarget::Other((tag & u64::MAX as u128) as u64),
-                _ => HitTarget::Terrain,
-            };
-            RayHit {
-                distance: toi,
-                point: origin + d * toi,
-                normal: g2v(normal),
-                target,
-            }
+        Ok(best.map(|(toi, normal, tag)| RayHit {
+            distance: toi,
+            point: origin + d * toi,
+            normal: g2v(normal),
+            target: hit_target(tag),
         }))
     }
 

@@ -1095,7 +1095,8 @@ impl Ctx<'_> {
             .is_some_and(|sp| sp.contains_projection(p, &-Vector3::z(), cfg.support_margin))
     }
 
-    /// The height, rotation and size terms of `terms` and the weighted total.
+    /// The height, rotation and size terms of `terms` and the weighted total (the tilt term
+    /// is set by [`Ctx::evaluate_with`], before its cap).
     fn totals(
         &self,
         stone: usize,
@@ -1108,10 +1109,6 @@ impl Ctx<'_> {
         let s = &self.stones[stone];
         terms.height_m = (rim_pt.z - self.zmin_rim).max(0.0);
         terms.rotation_rad = s.current_orientation.map(|c| c.angle_to(q)).unwrap_or(0.0);
-        terms.tilt_rad = s
-            .current_orientation
-            .map(|c| super::vertical_tilt(&c, q))
-            .unwrap_or(0.0);
         terms.size_shortfall = if self.v_max > 0.0 {
             (1.0 - vol / self.v_max).clamp(0.0, 1.0)
         } else {
