@@ -2399,6 +2399,67 @@ pub fn set_down_holding(
     Ok(())
 }
 
+/// (session 22) [`set_down_holding`] as a guarded motion: the transfer to `t_release` (the
+/// same transport heights and path as [`Ctx::transfer`]) runs with the arm's force limit
+/// ([`crate::carry::transfer_clear`] without mapped obstacles, i.e.
+/// [`crate::carry::execute_guarded`]): when the carried (kinematic) stone would press into
+/// another stone the arm stops there and the stone is released where it is, instead of
+/// being pushed through the other one with unlimited force. A transfer HEAP cannot reach
+/// from the current joints is tried once more after parking ([`Ctx::park_holding`] with
+/// `held_tcp`), as [`Ctx::transfer_holding`] does. Returns the reason the descent stopped
+/// early, if it did.
+///
+/// # Errors
+/// The release pose cannot be reached (the stone is dropped from where the arm is), the
+/// physics guard fired, or the release fails.
+pub fn set_down_guarded(
+    ctx: &mut Ctx<'_>,
+    t_release: &Isometry3<f64>,
+    held_tcp: &[Point3<f64>],
+) -> Result<Option<String>, String> {
+    let check = crate::carry::CarryCheck::default();
+    let scene = crate::carry::CarryScene {
+        held_tcp,
+        obstacles: &[],
+    };
+    let mut r = crate::carry::transfer_clear(ctx, t_release, &[], &scene, &check);
+    if let Err(e) = &r
+        && e.starts_with("motion:")
+        && ctx.robot.motion.recovery.is_some()
+    {
+        let first = e.clone();
+        r = match ctx.park_holding(held_tcp) {
+            Ok(()) => crate::carry::transfer_clear(ctx, t_release, &[], &scene, &check)
+                .map_err(|e| format!("{e} (from the park pose; before parking: {first})")),
+            Err(p) => Err(format!("{first}; {p}")),
+        };
+    }
+    let stopped = match r {
+        Ok(_) => None,
+        Err(e) if e.starts_with("carry stopped") => Some(e),
+        Err(e) => {
+            // cannot reach the release pose: drop it from where we are (recorded by the caller)
+            ctx.world.release().map_err(|e| e.to_string())?;
+            settle_traced(&mut ctx.world.site, "set down");
+            return Err(e);
+        }
+    };
+    if trace_enabled()
+        && let Some(why) = &stopped
+    {
+        eprintln!("[trace] guarded set-down stopped before the release pose: {why}");
+    }
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let here = match stopped {
+        None => *t_release,
+        Some(_) => ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?,
+    };
+    let back = here * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[here, back], true);
+    settle_traced(&mut ctx.world.site, "set down");
+    Ok(stopped)
+}
+
 /// HEAP in a site: adds the kinematic gripper body (tag 1) with the arm parked gripper-down
 /// at `park` (site frame), and returns the simulator side and the robot side. `seed` drives
 /// the sensor noise, the slip draws and the grasp planner.

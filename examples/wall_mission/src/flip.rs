@@ -6,7 +6,8 @@
 
 use grasp2jaw::{PlanRequest, Plane, SiteInputs};
 use mission_sim::adapters::{HeapReach, ReorientGraspCheck, ReplanGraspGenerator, t_reorient_tcp};
-use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down_holding, settle_traced};
+use mission_sim::carry::{CarryCheck, move_guarded};
+use mission_sim::field::{Ctx, DENSITY, PickEnd, set_down_guarded, settle_traced};
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
@@ -252,7 +253,13 @@ pub fn flip_stone(
         Err(e) => return failed(format!("reorient model: {e}")),
     };
     let ground_z = ctx.robot.ground.offset / ctx.robot.ground.normal.z.max(0.1);
-    let zone_c = Point3::new(p.zone[0], p.zone[1], ground_z);
+    // (session 22, always on) HEAP looks at the flipping zone before it uses it: a stone
+    // lying at the zone spot (one an earlier flip left there) is never set down onto
+    let zone_xy = match free_zone_spot(ctx, inv, p.zone, ground_z) {
+        Ok(z) => z,
+        Err(why) => return failed(why),
+    };
+    let zone_c = Point3::new(zone_xy[0], zone_xy[1], ground_z);
     let scene = crop_sphere(&ctx.robot.map, &zone_c, 3.0);
     // the ground under the zone is added by the check itself
     let scene: Vec<Point3<f64>> = scene
@@ -274,7 +281,7 @@ pub fn flip_stone(
         },
         flip: FlipZoneConfig {
             t_world_base: Isometry3::identity(),
-            zone_in_base: p.zone,
+            zone_in_base: zone_xy,
             ground_height: ground_z,
             zone_yaw_search: p.zone_yaw_search,
             ..FlipZoneConfig::default()
@@ -497,6 +504,189 @@ pub fn flip_stone(
         note: notes.join("; then "),
         planned_rest,
     }
+}
+
+/// Margin around a stone's horizontal extent that must be free of other stones at a zone
+/// spot ([`free_zone_spot`]), m.
+pub const ZONE_FREE_MARGIN: f64 = 0.3;
+/// A zone-check scan point this far above the spot's fitted ground counts as a stone, m.
+pub const ZONE_FREE_HEIGHT: f64 = 0.15;
+/// A zone spot with this many stone points ([`ZONE_FREE_HEIGHT`]) is occupied.
+pub const ZONE_FREE_POINTS: usize = 10;
+/// Most height difference of another zone spot's fitted ground from the mapped ground
+/// plane that [`free_zone_spot`] accepts (reorient plans on that plane), m.
+pub const ZONE_SPOT_STEP: f64 = 0.1;
+/// Other zone spots [`free_zone_spot`] tries when the configured one is occupied: turns of
+/// the zone about the chassis (degrees, same distance) and radial shifts (m, same turn).
+pub const ZONE_SPOT_TURNS: [f64; 6] = [12.0, -12.0, 24.0, -24.0, 36.0, -36.0];
+/// See [`ZONE_SPOT_TURNS`].
+pub const ZONE_SPOT_SHIFTS: [f64; 2] = [-0.8, 0.8];
+/// Offset of the zone check scan's noise stream from the robot's scan counter, so that the
+/// check draws no noise from the stream every other scan of the mission uses.
+const ZONE_SCAN_STREAM: u64 = 1 << 40;
+
+/// How a zone spot looks in the zone check's scan: the points of other stones on it and
+/// its fitted ground height at the spot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SpotView {
+    /// Scan points higher than [`ZONE_FREE_HEIGHT`] over the fitted ground within the
+    /// stone's radius plus [`ZONE_FREE_MARGIN`] of the spot.
+    pub stone_points: usize,
+    /// The fitted ground's height at the spot, m (`None`: too few points to fit).
+    pub ground_z: Option<f64>,
+}
+
+/// Looks at one zone spot `(x, y)` in `scan` (robot's points, the flipped stone's own
+/// points removed): fits the ground (least squares z = a x + b y + c over the points within
+/// `radius + 0.5` m, three times keeping the points less than 5 cm over the fit) and counts
+/// the points within `radius` that stand more than [`ZONE_FREE_HEIGHT`] over it.
+pub fn view_spot(scan: &[Point3<f64>], spot: [f64; 2], radius: f64) -> SpotView {
+    let d = |q: &Point3<f64>| (q.x - spot[0]).hypot(q.y - spot[1]);
+    let mut ground: Vec<Point3<f64>> = scan
+        .iter()
+        .filter(|q| d(q) <= radius + 0.5)
+        .copied()
+        .collect();
+    let mut plane = None;
+    for _ in 0..3 {
+        if ground.len() < 10 {
+            break;
+        }
+        let (mut m, mut r) = (nalgebra::Matrix3::<f64>::zeros(), Vector3::zeros());
+        for q in &ground {
+            let a = Vector3::new(q.x - spot[0], q.y - spot[1], 1.0);
+            m += a * a.transpose();
+            r += a * q.z;
+        }
+        let Some(c) = m.lu().solve(&r) else {
+            break;
+        };
+        plane = Some(c);
+        let above = |q: &Point3<f64>| q.z - (c.x * (q.x - spot[0]) + c.y * (q.y - spot[1]) + c.z);
+        ground.retain(|q| above(q) < 0.05);
+    }
+    let Some(c) = plane else {
+        return SpotView {
+            stone_points: 0,
+            ground_z: None,
+        };
+    };
+    let stone_points = scan
+        .iter()
+        .filter(|q| d(q) <= radius)
+        .filter(|q| q.z - (c.x * (q.x - spot[0]) + c.y * (q.y - spot[1]) + c.z) > ZONE_FREE_HEIGHT)
+        .count();
+    SpotView {
+        stone_points,
+        ground_z: Some(c.z),
+    }
+}
+
+/// The zone spots [`free_zone_spot`] tries, in order: `zone`, then `zone` turned about the
+/// site origin (HEAP's chassis) by [`ZONE_SPOT_TURNS`], then shifted along its radius by
+/// [`ZONE_SPOT_SHIFTS`].
+pub fn zone_spots(zone: [f64; 2]) -> Vec<[f64; 2]> {
+    let r = zone[0].hypot(zone[1]);
+    let a = zone[1].atan2(zone[0]);
+    let mut out = vec![zone];
+    for t in ZONE_SPOT_TURNS {
+        let b = a + t.to_radians();
+        out.push([r * b.cos(), r * b.sin()]);
+    }
+    for s in ZONE_SPOT_SHIFTS {
+        out.push([(r + s) * a.cos(), (r + s) * a.sin()]);
+    }
+    out
+}
+
+/// (session 22) The flipping-zone spot to use for `inv`: HEAP scans the zone with its cabin
+/// LiDARs (what the machine sees, not the simulator's truth; the scan is not merged into the
+/// map, and its noise is drawn from a stream of its own), removes the stone's own points
+/// (it may lie in the zone after an earlier try), and takes the configured `zone` when no
+/// other stone lies within the stone's horizontal radius plus [`ZONE_FREE_MARGIN`];
+/// otherwise the first free spot of [`zone_spots`] whose ground is within
+/// [`ZONE_SPOT_STEP`] of `ground_z` and that HEAP reaches ([`zone_reach_score`] > 0).
+///
+/// # Errors
+/// The scan failed, or every spot is occupied, uneven or out of reach (the reason names
+/// the configured spot's stone points).
+pub fn free_zone_spot(
+    ctx: &mut Ctx<'_>,
+    inv: &InventoryStone,
+    zone: [f64; 2],
+    ground_z: f64,
+) -> Result<[f64; 2], String> {
+    let own: Vec<Point3<f64>> = inv.samples.iter().map(|q| inv.t_map_model * q).collect();
+    let n = own.len().max(1) as f64;
+    let c = own.iter().fold(Vector3::zeros(), |a, q| a + q.coords) / n;
+    let radius = own
+        .iter()
+        .map(|q| (q.x - c.x).hypot(q.y - c.y))
+        .fold(0.0, f64::max)
+        + ZONE_FREE_MARGIN;
+    let centre = Point3::new(zone[0], zone[1], ground_z);
+    let scans = ctx.robot.scans;
+    ctx.robot.scans = scans.wrapping_add(ZONE_SCAN_STREAM);
+    let scan = ctx.robot.local_scan(ctx.world, &centre, 3.5);
+    ctx.robot.scans = scans;
+    let scan = scan.map_err(|e| format!("flip zone check: scan: {e}"))?;
+    let scan: Vec<Point3<f64>> = match icp_slam::PointTree::new(&own) {
+        Ok(t) => scan
+            .into_iter()
+            .filter(|q| t.nearest(q).1.sqrt() > 0.15)
+            .collect(),
+        Err(_) => scan,
+    };
+    let first = view_spot(&scan, zone, radius);
+    let trace = mission_sim::field::trace_enabled();
+    if first.stone_points < ZONE_FREE_POINTS {
+        return Ok(zone);
+    }
+    let mut tried = Vec::new();
+    for spot in zone_spots(zone).into_iter().skip(1) {
+        let v = view_spot(&scan, spot, radius);
+        let even = v
+            .ground_z
+            .is_some_and(|z| (z - ground_z).abs() <= ZONE_SPOT_STEP);
+        let free = v.stone_points < ZONE_FREE_POINTS;
+        let reach = free && even && zone_reach_score(&mut ctx.robot.rig, spot, ground_z, 0.5) > 0;
+        tried.push(format!(
+            "({:.2}, {:.2}) {} points{}",
+            spot[0],
+            spot[1],
+            v.stone_points,
+            if !even {
+                ", uneven"
+            } else if free && !reach {
+                ", out of reach"
+            } else {
+                ""
+            }
+        ));
+        if free && even && reach {
+            if trace {
+                eprintln!(
+                    "[trace] flip zone check: ({:.2}, {:.2}) occupied ({} stone points within {radius:.2} m); using {}",
+                    zone[0],
+                    zone[1],
+                    first.stone_points,
+                    tried.join("; ")
+                );
+            }
+            ctx.progress.note(&format!(
+                "flip zone ({:.2}, {:.2}) occupied ({} stone points): set down at ({:.2}, {:.2})",
+                zone[0], zone[1], first.stone_points, spot[0], spot[1]
+            ));
+            return Ok(spot);
+        }
+    }
+    Err(format!(
+        "flipping zone occupied: ({:.2}, {:.2}) has {} stone points within {radius:.2} m, and no other spot is free, even and reachable ({})",
+        zone[0],
+        zone[1],
+        first.stone_points,
+        tried.join("; ")
+    ))
 }
 
 /// The flipping zone's mapped points (ground removed) and ground plane.
@@ -770,7 +960,13 @@ fn execute_flip(
                 .map(|q| t_object_tcp0.inverse() * q)
                 .collect();
             *template = Some(g0);
-            let put = timer.time("flip", || set_down_holding(ctx, &t_release, &held));
+            // (session 22, always on) a guarded set-down: the arm stops where the carried
+            // stone meets a stone lying in the zone
+            let put = timer.time("flip", || set_down_guarded(ctx, &t_release, &held));
+            if let Ok(Some(why)) = &put {
+                ctx.progress
+                    .note(&format!("flip zone set-down stopped early: {why}"));
+            }
             let guess = Isometry3::from_parts(
                 Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
                 seq.t_world_zone.rotation,
@@ -911,7 +1107,11 @@ fn execute_flip(
             })
             .map(carry),
     );
-    let moved = timer.time("flip", || ctx.plan_and_move(&path, true));
+    // (session 22, always on) the lift, rotation and place with the arm's force limit: a
+    // carried stone that meets another stone stops there instead of pushing it
+    let moved = timer.time("flip", || {
+        move_guarded(ctx, &path, &CarryCheck::default()).map(|_| ())
+    });
     let t_release = *path.last().unwrap_or(&path[0]);
     ctx.world
         .release()
@@ -1115,6 +1315,57 @@ pub fn zone_reach_score(
 mod tests {
     use super::*;
     use nalgebra::UnitQuaternion;
+
+    /// A sloped ground (z = 0.1 x + 0.05 y, 5 cm grid) with a 0.6 m stone-like box standing
+    /// on it at (1, 1): the spot on the box is occupied, a spot 3 m away is free and its
+    /// fitted ground is the slope's height there.
+    #[test]
+    fn view_spot_sees_a_stone_on_sloped_ground() {
+        let z = |x: f64, y: f64| 0.1 * x + 0.05 * y;
+        let mut scan = Vec::new();
+        for i in -80..=80 {
+            for j in -80..=80 {
+                let (x, y) = (i as f64 * 0.05, j as f64 * 0.05);
+                if (x - 1.0).abs() < 0.3 && (y - 1.0).abs() < 0.3 {
+                    // the box's top and a few levels of its sides
+                    for k in 1..=6 {
+                        scan.push(Point3::new(x, y, z(x, y) + 0.1 * k as f64));
+                    }
+                } else {
+                    scan.push(Point3::new(x, y, z(x, y)));
+                }
+            }
+        }
+        let on = view_spot(&scan, [1.0, 1.0], 0.8);
+        assert!(on.stone_points >= ZONE_FREE_POINTS, "{on:?}");
+        // 0.3 m beside the box's edge the margin still sees it
+        let near = view_spot(&scan, [1.0, 2.0], 0.8);
+        assert!(near.stone_points >= ZONE_FREE_POINTS, "{near:?}");
+        let off = view_spot(&scan, [-2.0, -1.0], 0.8);
+        assert_eq!(off.stone_points, 0, "{off:?}");
+        let g = off.ground_z.expect("fitted");
+        assert!((g - z(-2.0, -1.0)).abs() < 0.01, "{g}");
+        // no points: no fit, nothing counted
+        let empty = view_spot(&[], [0.0, 0.0], 0.8);
+        assert_eq!(empty.ground_z, None);
+    }
+
+    #[test]
+    fn zone_spots_start_at_the_zone_and_keep_its_distance_when_turned() {
+        let zone = [-0.85, -4.42];
+        let spots = zone_spots(zone);
+        assert_eq!(spots[0], zone);
+        assert_eq!(
+            spots.len(),
+            1 + ZONE_SPOT_TURNS.len() + ZONE_SPOT_SHIFTS.len()
+        );
+        let r = zone[0].hypot(zone[1]);
+        for s in &spots[1..=ZONE_SPOT_TURNS.len()] {
+            assert!((s[0].hypot(s[1]) - r).abs() < 1e-9);
+            let d = (s[0] - zone[0]).hypot(s[1] - zone[1]);
+            assert!(d > 0.9, "{s:?} only {d:.2} m from the zone");
+        }
+    }
 
     /// reorient's jaws from [`reorient_gripper`], turned about their hinges by reorient's
     /// opening `q`, are grasp2jaw's jaw prisms at opening angle `min + q` (in reorient's
