@@ -118,6 +118,90 @@ impl Terrain {
         let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
         let nx = (p.size_x / p.cell).round() as usize + 1;
         let ny = (p.size_y / p.cell).round() as usize + 1;
+        let (waves, norm) = Self::waves(p, &mut rng);
+        let origin = [
+            -((nx - 1) as f64) * p.cell / 2.0,
+            -((ny - 1) as f64) * p.cell / 2.0,
+        ];
+        let mut heights = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = origin[0] + i as f64 * p.cell;
+                let y = origin[1] + j as f64 * p.cell;
+                let h = Self::wave_height(&waves, norm, p.amplitude, x, y);
+                let r = if p.roughness > 0.0 {
+                    rng.random_range(-p.roughness..p.roughness)
+                } else {
+                    0.0
+                };
+                heights.push(h + r);
+            }
+        }
+        Ok(Terrain {
+            nx,
+            ny,
+            cell: p.cell,
+            origin,
+            heights,
+        })
+    }
+
+    /// (session 22) This grid continued by `cells` nodes on every side (the apron of
+    /// [`SiteParams::terrain_margin`]): the grid's own nodes keep their heights exactly
+    /// (`self` must be [`Terrain::generate`]`(p)`), the new ones follow the same plane
+    /// waves plus roughness drawn per node from a stream keyed on the seed and the node's
+    /// position (so an apron node's height does not depend on the grid's size or the
+    /// order the nodes are made in).
+    pub fn with_apron(&self, p: &TerrainParams, cells: usize) -> Terrain {
+        let mut rng = ChaCha8Rng::seed_from_u64(p.seed);
+        let (waves, norm) = Self::waves(p, &mut rng);
+        let (nx, ny) = (self.nx + 2 * cells, self.ny + 2 * cells);
+        let origin = [
+            self.origin[0] - cells as f64 * self.cell,
+            self.origin[1] - cells as f64 * self.cell,
+        ];
+        let mut heights = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let inside =
+                    (cells..cells + self.nx).contains(&i) && (cells..cells + self.ny).contains(&j);
+                if inside {
+                    heights.push(self.heights[(j - cells) * self.nx + (i - cells)]);
+                    continue;
+                }
+                let x = origin[0] + i as f64 * self.cell;
+                let y = origin[1] + j as f64 * self.cell;
+                let h = Self::wave_height(&waves, norm, p.amplitude, x, y);
+                let r = if p.roughness > 0.0 {
+                    // the node's integer position in the grid's spacing, centred on the origin
+                    let (gi, gj) = (
+                        (x / self.cell).round() as i64,
+                        (y / self.cell).round() as i64,
+                    );
+                    let key = (gi as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                        ^ (gj as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+                        ^ p.seed.wrapping_mul(0x1656_67B1_9E37_79F9)
+                        ^ APRON_STREAM;
+                    ChaCha8Rng::seed_from_u64(key).random_range(-p.roughness..p.roughness)
+                } else {
+                    0.0
+                };
+                heights.push(h + r);
+            }
+        }
+        Terrain {
+            nx,
+            ny,
+            cell: self.cell,
+            origin,
+            heights,
+        }
+    }
+
+    /// The plane waves of [`Terrain::generate`] (the first draws of its stream) and their
+    /// normalisation.
+    #[allow(clippy::type_complexity)]
+    fn waves(p: &TerrainParams, rng: &mut ChaCha8Rng) -> (Vec<(f64, f64, f64, f64)>, f64) {
         let n_waves = 10;
         let waves: Vec<(f64, f64, f64, f64)> = (0..n_waves)
             .map(|_| {
@@ -134,35 +218,56 @@ impl Terrain {
             .collect();
         // amplitude ∝ wavelength (smoother at large scale), normalised to `amplitude` std.
         let norm: f64 = waves.iter().map(|w| w.3 * w.3 / 2.0).sum::<f64>().sqrt();
-        let origin = [
-            -((nx - 1) as f64) * p.cell / 2.0,
-            -((ny - 1) as f64) * p.cell / 2.0,
-        ];
-        let mut heights = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let x = origin[0] + i as f64 * p.cell;
-                let y = origin[1] + j as f64 * p.cell;
-                let h: f64 = waves
-                    .iter()
-                    .map(|(kx, ky, ph, l)| l * (kx * x + ky * y + ph).sin())
-                    .sum::<f64>()
-                    * (p.amplitude / norm.max(1e-12));
-                let r = if p.roughness > 0.0 {
-                    rng.random_range(-p.roughness..p.roughness)
-                } else {
-                    0.0
-                };
-                heights.push(h + r);
+        (waves, norm)
+    }
+
+    /// The waves' height at (x, y) (the terrain without roughness).
+    fn wave_height(
+        waves: &[(f64, f64, f64, f64)],
+        norm: f64,
+        amplitude: f64,
+        x: f64,
+        y: f64,
+    ) -> f64 {
+        waves
+            .iter()
+            .map(|(kx, ky, ph, l)| l * (kx * x + ky * y + ph).sin())
+            .sum::<f64>()
+            * (amplitude / norm.max(1e-12))
+    }
+
+    /// Whether (x, y) is within `d` of the grid's edge or outside it.
+    pub fn near_edge(&self, x: f64, y: f64, d: f64) -> bool {
+        let x1 = self.origin[0] + (self.nx - 1) as f64 * self.cell;
+        let y1 = self.origin[1] + (self.ny - 1) as f64 * self.cell;
+        x < self.origin[0] + d || x > x1 - d || y < self.origin[1] + d || y > y1 - d
+    }
+
+    /// The triangulated sub-grid of nodes `i0..=i1` × `j0..=j1` (normals up).
+    fn mesh_part(&self, i0: usize, i1: usize, j0: usize, j1: usize) -> Mesh {
+        let w = i1 - i0 + 1;
+        let mut vertices = Vec::new();
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                vertices.push(Point3::new(
+                    self.origin[0] + i as f64 * self.cell,
+                    self.origin[1] + j as f64 * self.cell,
+                    self.heights[j * self.nx + i],
+                ));
             }
         }
-        Ok(Terrain {
-            nx,
-            ny,
-            cell: p.cell,
-            origin,
-            heights,
-        })
+        let id = |i: usize, j: usize| ((j - j0) * w + (i - i0)) as u32;
+        let mut triangles = Vec::new();
+        for j in j0..j1 {
+            for i in i0..i1 {
+                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
+                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
+            }
+        }
+        Mesh {
+            vertices,
+            triangles,
+        }
     }
 
     /// Height of the triangulated surface at (x, y), or `None` outside the grid.
@@ -285,6 +390,12 @@ pub struct SiteParams {
     /// on by default in rapier 0.36): a pair that moved less than 5 cm since its last full
     /// contact update keeps its old contact points. Default on (the sessions before 19).
     pub contact_recycling: bool,
+    /// (session 22) How far the terrain continues beyond its grid on every side, m (whole
+    /// cells, [`Terrain::with_apron`]). The apron is added to the physics only when a free
+    /// stone first comes within [`APRON_TRIGGER`] of the grid's edge, so a site is the same
+    /// as without it until then; from then on a stone leaves the site only beyond the apron.
+    /// `0`: no apron (the sessions before 22: the grid's edge is the site's). Default 4 m.
+    pub terrain_margin: f64,
 }
 
 impl Default for SiteParams {
@@ -300,6 +411,7 @@ impl Default for SiteParams {
             stone_angular_damping: 0.5,
             contact_clustering: true,
             contact_recycling: true,
+            terrain_margin: 4.0,
         }
     }
 }
@@ -320,6 +432,7 @@ impl SiteParams {
             ("restitution", self.restitution),
             ("stone_linear_damping", self.stone_linear_damping),
             ("stone_angular_damping", self.stone_angular_damping),
+            ("terrain_margin", self.terrain_margin),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SimError::param(
@@ -496,6 +609,13 @@ impl LeftSite {
     }
 }
 
+/// (session 22) The terrain's apron ([`SiteParams::terrain_margin`]) is added to the
+/// physics when a free stone's centre of mass first comes this close to the grid's edge, m.
+pub const APRON_TRIGGER: f64 = 1.0;
+
+/// Key of the apron's roughness stream ([`Terrain::with_apron`]).
+const APRON_STREAM: u64 = 0x00A9_2053_7A1E_0022;
+
 /// A centre of mass this far below the terrain surface counts as through it, m. A stone
 /// resting on the terrain has its centre of mass above the surface under it.
 pub const LEFT_SITE_DEPTH: f64 = 0.1;
@@ -602,6 +722,10 @@ pub struct Site {
     steps: u64,
     /// First launch / leaving of each stone ([`Site::stone_events`]).
     events: Vec<StoneEvent>,
+    /// (session 22) The grid with its apron ([`SiteParams::terrain_margin`]; `None`: no
+    /// margin) and whether its colliders are in the physics yet.
+    apron: Option<Terrain>,
+    apron_added: bool,
     /// Collider poses and bounds for ray queries (see [`Site::refresh_queries`]).
     queries: Vec<QueryEntry>,
 }
@@ -719,6 +843,8 @@ impl Site {
                 .user_data(TAG_TERRAIN),
         );
         world.detect_collisions(&(), &());
+        let cells = (params.terrain_margin / params.terrain.cell).round() as usize;
+        let apron = (cells > 0).then(|| terrain.with_apron(&params.terrain, cells));
         let mut site = Site {
             params,
             world,
@@ -727,6 +853,8 @@ impl Site {
             stones: Vec::new(),
             steps: 0,
             events: Vec::new(),
+            apron,
+            apron_added: false,
             queries: Vec::new(),
         };
         site.refresh_queries();
@@ -790,6 +918,57 @@ impl Site {
     /// The terrain height grid.
     pub fn terrain(&self) -> &Terrain {
         &self.terrain
+    }
+
+    /// (session 22) The terrain the physics has now: the grid with its apron once that was
+    /// added ([`SiteParams::terrain_margin`], [`Site::apron_added`]), else the grid.
+    pub fn physics_terrain(&self) -> &Terrain {
+        match &self.apron {
+            Some(a) if self.apron_added => a,
+            _ => &self.terrain,
+        }
+    }
+
+    /// (session 22) Whether the terrain's apron is in the physics (a free stone came within
+    /// [`APRON_TRIGGER`] of the grid's edge).
+    pub fn apron_added(&self) -> bool {
+        self.apron_added
+    }
+
+    /// Adds the apron's four strips (N, S over the whole width; W, E between them) as fixed
+    /// trimesh colliders with the terrain's tag and friction; their edge nodes are the grid's.
+    fn add_apron(&mut self) -> Result<()> {
+        let Some(a) = &self.apron else {
+            return Ok(());
+        };
+        let cells = (a.nx - self.terrain.nx) / 2;
+        let (i1, j1) = (a.nx - 1, a.ny - 1);
+        let (ia, ib) = (cells, cells + self.terrain.nx - 1);
+        let (ja, jb) = (cells, cells + self.terrain.ny - 1);
+        let parts = [
+            a.mesh_part(0, i1, 0, ja),
+            a.mesh_part(0, i1, jb, j1),
+            a.mesh_part(0, ia, ja, jb),
+            a.mesh_part(ib, i1, ja, jb),
+        ];
+        for m in parts {
+            let shape = SharedShape::trimesh_with_flags(
+                m.vertices.iter().map(p2g).collect(),
+                m.triangles,
+                TriMeshFlags::FIX_INTERNAL_EDGES,
+            )
+            .map_err(|e| SimError::mesh("terrain apron", format!("{e:?}")))?;
+            self.world.insert(
+                RigidBodyBuilder::fixed(),
+                ColliderBuilder::new(shape)
+                    .friction(self.params.terrain_friction)
+                    .restitution(self.params.restitution)
+                    .user_data(TAG_TERRAIN),
+            );
+        }
+        self.apron_added = true;
+        self.refresh_queries();
+        Ok(())
     }
 
     /// The stones, indexed by [`StoneId`].
@@ -1160,7 +1339,7 @@ impl Site {
     /// An unknown stone.
     pub fn stone_left(&self, id: StoneId) -> Result<Option<LeftSite>> {
         let c = self.stone_pose(id)?.translation.vector;
-        Ok(self.terrain.left_site(c.x, c.y, c.z))
+        Ok(self.physics_terrain().left_site(c.x, c.y, c.z))
     }
 
     /// Every stone's first launch ([`LAUNCH_SPEED`]) and first leaving of the site
@@ -1169,8 +1348,22 @@ impl Site {
         &self.events
     }
 
-    /// Logs the free stones seen launched or leaving the site for the first time.
+    /// Logs the free stones seen launched or leaving the site for the first time; adds the
+    /// terrain's apron when a free stone first comes near the grid's edge, and freezes a
+    /// stone that left the site (session 22: [`Site::freeze_left`]).
     fn log_stone_events(&mut self) {
+        if self.apron.is_some() && !self.apron_added {
+            let near = self.stones.iter().any(|s| {
+                self.world.bodies.get(s.body).is_some_and(|b| {
+                    let c = b.translation();
+                    b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER)
+                })
+            });
+            if near && self.add_apron().is_err() {
+                // a strip that cannot be built: the site goes on without the apron
+                self.apron = None;
+            }
+        }
         let time = self.time();
         let mut carried = Vec::new();
         let mut seen = Vec::new();
@@ -1187,10 +1380,15 @@ impl Site {
             if v.norm() > LAUNCH_SPEED {
                 seen.push((StoneId(k), StoneEventKind::Launched, c, v));
             }
-            if let Some(l) = self.terrain.left_site(c.x, c.y, c.z) {
+            if let Some(l) = self.physics_terrain().left_site(c.x, c.y, c.z) {
                 seen.push((StoneId(k), StoneEventKind::Left(l), c, v));
             }
         }
+        let left: Vec<StoneId> = seen
+            .iter()
+            .filter(|(_, kind, _, _)| matches!(kind, StoneEventKind::Left(_)))
+            .map(|(id, _, _, _)| *id)
+            .collect();
         for (stone, kind, position, velocity) in seen {
             let same = |e: &StoneEvent| {
                 e.stone == stone
@@ -1210,6 +1408,31 @@ impl Site {
                     carried: carried.clone(),
                 });
             }
+        }
+        if !left.is_empty() {
+            for id in left {
+                self.freeze_left(id);
+            }
+            self.refresh_queries();
+        }
+    }
+
+    /// (session 22) Takes a stone that left the site out of the physics: its body and
+    /// colliders are disabled and its velocity zeroed, so it costs no solver time, no longer
+    /// keeps [`Site::settle`] from settling, and no ray or contact query sees it. Its pose
+    /// stays where it left ([`Site::stone_pose`], [`Site::stone_left`], the event log).
+    fn freeze_left(&mut self, id: StoneId) {
+        let Some(s) = self.stones.get(id.0) else {
+            return;
+        };
+        let (bh, ch) = (s.body, s.collider);
+        if let Some(b) = self.world.bodies.get_mut(bh) {
+            b.set_linvel(Vector::ZERO, false);
+            b.set_angvel(Vector::ZERO, false);
+            b.set_enabled(false);
+        }
+        if let Some(c) = self.world.colliders.get_mut(ch) {
+            c.set_enabled(false);
         }
     }
 
