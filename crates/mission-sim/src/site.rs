@@ -1359,6 +1359,28 @@ impl Site {
                     b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER)
                 })
             });
+            if near && crate::field::trace_enabled() {
+                // (trace only) which stone brought the apron in, where and how fast
+                for (k, s) in self.stones.iter().enumerate() {
+                    if let Some(b) = self.world.bodies.get(s.body) {
+                        let (c, v) = (b.translation(), b.linvel());
+                        if b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER) {
+                            eprintln!(
+                                "[trace] terrain apron added at site time {:.2} s: stone {k} ({}) at x {:.2} y {:.2} z {:.2}, velocity {:.2} m/s ({:.2}, {:.2}, {:.2})",
+                                self.time(),
+                                s.name,
+                                c.x,
+                                c.y,
+                                c.z,
+                                v.length(),
+                                v.x,
+                                v.y,
+                                v.z
+                            );
+                        }
+                    }
+                }
+            }
             if near && self.add_apron().is_err() {
                 // a strip that cannot be built: the site goes on without the apron
                 self.apron = None;
@@ -1399,6 +1421,17 @@ impl Site {
                     )
             };
             if !self.events.iter().any(same) {
+                if crate::field::trace_enabled() {
+                    eprintln!(
+                        "[trace] site event at site time {time:.2} s: stone {} {:?} at x {:.2} y {:.2} z {:.2}, {:.1} m/s",
+                        stone.0,
+                        kind,
+                        position.x,
+                        position.y,
+                        position.z,
+                        velocity.norm()
+                    );
+                }
                 self.events.push(StoneEvent {
                     stone,
                     kind,
