@@ -133,6 +133,8 @@ struct Outcome {
     rest_deg: Option<f64>,
     free_after: bool,
     note: String,
+    /// (session 22) The site's events (stones launched > 10 m/s or gone off the site).
+    events: usize,
 }
 
 fn placement_plan(
@@ -353,6 +355,11 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
             out.note += &format!("; after the flip: {:?}", plan.no_grasp);
         }
     }
+    let site = &ctx.world.site;
+    out.events = site.stone_events().len();
+    for e in site.stone_events() {
+        out.note += &format!("; site event: {}", e.describe(site));
+    }
     Ok(out)
 }
 
@@ -373,6 +380,7 @@ fn main() {
     }
     let t_all = Instant::now();
     let (mut n, mut needed, mut flipped, mut within, mut free, mut success) = (0, 0, 0, 0, 0, 0);
+    let mut events = 0;
     for &seed in &a.seeds {
         for k in 0..a.stones {
             if !a.only.is_empty() && !a.only.contains(&(seed, k)) {
@@ -388,6 +396,7 @@ fn main() {
                     within += usize::from(ok_rest);
                     free += usize::from(o.flipped && o.free_after);
                     success += usize::from(ok_rest && o.free_after);
+                    events += o.events;
                     println!(
                         "seed {seed} stone {k}: needed {} flipped {} rest {} free-after {} ({:.0} s): {}",
                         o.needed,
@@ -405,7 +414,8 @@ fn main() {
     }
     println!(
         "trials {n}: flip needed {needed}, flipped {flipped}, rest within {:.0}° {within}, \
-         placement grasp free after {free}; success (flipped, within, free) {success} of {needed}; {:.0} s",
+         placement grasp free after {free}; success (flipped, within, free) {success} of {needed}; \
+         site events (launched > 10 m/s, left the site) {events}; {:.0} s",
         a.tol_deg,
         t_all.elapsed().as_secs_f64(),
     );
