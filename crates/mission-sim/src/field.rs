@@ -1860,6 +1860,12 @@ impl Ctx<'_> {
                 ));
             }
             for g in reachable.iter() {
+                if trace_enabled() {
+                    eprintln!(
+                        "[trace] pick truth: {}",
+                        mouth_truth(&self.world.site, &self.robot.gripper, g, &surface)
+                    );
+                }
                 let tried = timer.time("pick", || self.try_grasp(g, expected_mass, rec));
                 let class = tried
                     .as_ref()
@@ -2003,6 +2009,99 @@ pub fn worst_edge_squeeze(
     }
     let e = if hi >= lo { hi - lo } else { 2.0 * hw };
     Some((e / d).atan())
+}
+
+/// Trace only (reads the simulator's truth): where the true stones near a grasp lie in its
+/// TCP frame before the jaws close, against the believed model. For the stone nearest to the
+/// model (`surface`, map frame) and every other stone within 0.5 m of the open mouth: its
+/// vertices' extent in TCP x (along the approach; the jaw tips at `tip_x`), y (closing) and
+/// z (jaw width), the count inside the open mouth, and for the nearest one the believed
+/// model's centroid and top against the truth.
+pub fn mouth_truth(
+    site: &Site,
+    gripper: &Gripper,
+    g: &RankedGrasp,
+    surface: &[Point3<f64>],
+) -> String {
+    let inv = g.t_map_tcp_pick.inverse();
+    let gp = gripper.params();
+    let tip = gripper.tip_x(g.opening_angle);
+    let half_open = gripper.aperture(g.opening_angle) / 2.0;
+    let hw = gp.jaw_width / 2.0;
+    let n = surface.len().max(1) as f64;
+    let mc = Point3::from(surface.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n);
+    let mtop = surface
+        .iter()
+        .map(|p| p.z)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let mut rows: Vec<(f64, String)> = Vec::new();
+    let mut nearest: Option<(f64, usize)> = None;
+    for (k, st) in site.stones().iter().enumerate() {
+        let Ok(t) = site.stone_pose(StoneId(k)) else {
+            continue;
+        };
+        let world: Vec<Point3<f64>> = st.mesh.vertices.iter().map(|v| t * v).collect();
+        let c = t * st.mass.com;
+        let d = (c.coords - mc.coords).xy().norm();
+        if nearest.is_none_or(|x| d < x.0) {
+            nearest = Some((d, k));
+        }
+        let local: Vec<Point3<f64>> = world.iter().map(|p| inv * p).collect();
+        let (mut lo, mut hi) = (
+            Vector3::repeat(f64::INFINITY),
+            Vector3::repeat(f64::NEG_INFINITY),
+        );
+        let mut inside = 0usize;
+        for q in &local {
+            lo = lo.inf(&q.coords);
+            hi = hi.sup(&q.coords);
+            if q.x >= tip && q.x <= gp.tcp_to_palm && q.y.abs() <= half_open && q.z.abs() <= hw {
+                inside += 1;
+            }
+        }
+        // distance from the open mouth box to the stone's extent box
+        let gap = |a: f64, b: f64, l: f64, h: f64| (a - h).max(l - b).max(0.0);
+        let dm = Vector3::new(
+            gap(lo.x, hi.x, tip, gp.tcp_to_palm),
+            gap(lo.y, hi.y, -half_open, half_open),
+            gap(lo.z, hi.z, -hw, hw),
+        )
+        .norm();
+        if dm > 0.5 && d > 0.5 {
+            continue;
+        }
+        let model = if d < 0.5 {
+            let top = world.iter().map(|p| p.z).fold(f64::NEG_INFINITY, f64::max);
+            format!(
+                ", model centroid off {:.2} m, model top {:+.2} m vs true",
+                d,
+                mtop - top
+            )
+        } else {
+            String::new()
+        };
+        rows.push((
+            d,
+            format!(
+                "stone {k} x [{:.2}, {:.2}] y [{:.2}, {:.2}] z [{:.2}, {:.2}], {inside} of {} vertices in the mouth, {dm:.2} m from it{model}",
+                lo.x,
+                hi.x,
+                lo.y,
+                hi.y,
+                lo.z,
+                hi.z,
+                local.len()
+            ),
+        ));
+    }
+    rows.sort_by(|a, b| a.0.total_cmp(&b.0));
+    format!(
+        "rank {} (mouth x [{tip:.2}, {:.2}] y +-{half_open:.2} z +-{hw:.2}; nearest true stone {:?}): {}",
+        g.rank,
+        gp.tcp_to_palm,
+        nearest.map(|x| x.1),
+        rows.into_iter().map(|r| r.1).collect::<Vec<_>>().join("; ")
+    )
 }
 
 /// Why the jaws did not close on one stone ([`GraspTry::Missed`]).

@@ -327,6 +327,11 @@ pub struct WallMissionConfig {
     /// of the inventory phase's initial grasps; `None` = the pick rules' own (also the build
     /// phase's).
     pub inventory_centre_closing: Option<mission_sim::field::CentreClosing>,
+    /// (session 22) grasp2jaw's push check (`PlannerParams::push_check`) for the inventory
+    /// phase's initial grasps only, with this longest accepted push (m,
+    /// `push_max_distance`): the grasps whose coupled closing would push the stone farther
+    /// go after the others, the rest shortest push first. `None` = off (sessions 1–21).
+    pub inventory_push_check: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -441,6 +446,7 @@ impl Default for WallMissionConfig {
             inventory_only: false,
             segment_split_cut: None,
             inventory_centre_closing: None,
+            inventory_push_check: None,
             quiet: false,
         }
     }

@@ -125,12 +125,26 @@ pub(crate) fn inventory_stone(
     let samples = sample_surface(&hull, 0.05);
     // the pick rules tell the stone's own points from its neighbours' by its segment
     robot.pick_own_points = segpts.to_vec();
+    // (session 22) the planner's push check for the initial grasp only
+    let build_push = (
+        robot.grasp_params.push_check,
+        robot.grasp_params.push_max_distance,
+    );
+    if let Some(m) = cfg.inventory_push_check {
+        if !(m.is_finite() && m >= 0.0) {
+            return Err(MissionError::Input(format!(
+                "--inventory-push-check: the longest push must be >= 0 m, got {m}"
+            )));
+        }
+        robot.grasp_params.push_check = true;
+        robot.grasp_params.push_max_distance = m;
+    }
     let mut ctx = Ctx {
         world,
         robot,
         progress,
     };
-    let (end, grasp) = ctx.pick(
+    let picked = ctx.pick(
         &mut object,
         &mut t_pick,
         &samples,
@@ -138,7 +152,12 @@ pub(crate) fn inventory_stone(
         expected_mass,
         rec,
         timer,
-    )?;
+    );
+    (
+        ctx.robot.grasp_params.push_check,
+        ctx.robot.grasp_params.push_max_distance,
+    ) = build_push;
+    let (end, grasp) = picked?;
     let Some(g) = grasp else {
         if let PickEnd::Failed(r) = end {
             rec.reason = Some(format!("initial grasp: {r}"));
