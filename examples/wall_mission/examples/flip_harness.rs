@@ -12,7 +12,7 @@
 //! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
 //!
 //! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
-//! [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--flip-cone-fallback] [--tol-deg 20]`
+//! [--zone-stone] [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--flip-cone-fallback] [--tol-deg 20]`
 
 use std::time::Instant;
 
@@ -35,6 +35,9 @@ struct Args {
     flip: FlipParams,
     reach_probe: bool,
     only: Vec<(u64, usize)>,
+    /// (session 22) `--zone-stone`: a second generated stone lies at the flipping zone's
+    /// centre (an occupied zone, as a failed flip leaves it).
+    zone_stone: bool,
 }
 
 fn parse() -> Result<Args, String> {
@@ -46,6 +49,7 @@ fn parse() -> Result<Args, String> {
         flip: FlipParams::from_config(&cfg, 0),
         reach_probe: false,
         only: Vec::new(),
+        zone_stone: false,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -105,6 +109,7 @@ fn parse() -> Result<Args, String> {
             "--flip-cone-fallback" => a.flip.cone_fallback = true,
             "--no-flip-cone-fallback" => a.flip.cone_fallback = false,
             "--reach-probe" => a.reach_probe = true,
+            "--zone-stone" => a.zone_stone = true,
             "--only" => {
                 a.only = val()?
                     .split(',')
@@ -197,6 +202,18 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
     let yaw = rng.random_range(-3.1..3.1);
     site.lay_stone("s00", &stone, x, y, yaw)
         .map_err(|e| e.to_string())?;
+    if a.zone_stone {
+        let other = generate(
+            &StoneParams {
+                mass_kg: rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]),
+                ..Default::default()
+            },
+            seed.wrapping_mul(7919).wrapping_add(1000 + k as u64),
+        )
+        .map_err(|e| e.to_string())?;
+        site.lay_stone("s01", &other, zx, zy, rng.random_range(-3.1..3.1))
+            .map_err(|e| e.to_string())?;
+    }
     site.settle_still(&StillParams {
         max_steps: 900,
         ..Default::default()
