@@ -332,6 +332,10 @@ pub struct WallMissionConfig {
     /// `push_max_distance`): the grasps whose coupled closing would push the stone farther
     /// go after the others, the rest shortest push first. `None` = off (sessions 1–21).
     pub inventory_push_check: Option<f64>,
+    /// (session 22) The inventory phase's set-down settle judged on the stones within this
+    /// distance (m) of the release pose only (`inventory::settle_near`); `None` = off
+    /// (the whole site's stones, sessions 1–21).
+    pub inventory_local_settle: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -447,6 +451,7 @@ impl Default for WallMissionConfig {
             segment_split_cut: None,
             inventory_centre_closing: None,
             inventory_push_check: None,
+            inventory_local_settle: None,
             quiet: false,
         }
     }

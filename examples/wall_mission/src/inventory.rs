@@ -85,6 +85,82 @@ pub(crate) fn find_stone(site: &Site, name: &str) -> Option<StoneId> {
         .map(StoneId)
 }
 
+/// (session 22) The settle of `site` judged on the stones whose centre of mass lies within
+/// `radius` (m, horizontally) of `centre` only: the same windows as
+/// [`mission_sim::site::StillParams::default`] (60 steps, 1 cm, 0.02 rad, at most 1200
+/// steps), so a stone moving far from a set-down does not keep it stepping. Returns (steps,
+/// settled).
+pub fn settle_near(site: &mut Site, centre: &Point3<f64>, radius: f64) -> (usize, bool) {
+    let p = mission_sim::site::StillParams::default();
+    let near: Vec<StoneId> = (0..site.stones().len())
+        .map(StoneId)
+        .filter(|&id| {
+            site.stone_pose(id)
+                .is_ok_and(|t| (t.translation.vector - centre.coords).xy().norm() <= radius)
+        })
+        .collect();
+    let poses = |site: &Site| -> Vec<Option<Isometry3<f64>>> {
+        near.iter().map(|&id| site.stone_pose(id).ok()).collect()
+    };
+    let window = p.window_steps.max(1);
+    let mut before = poses(site);
+    let (mut steps, mut settled) = (0, false);
+    while steps < p.max_steps {
+        let n = window.min(p.max_steps - steps);
+        for _ in 0..n {
+            site.step();
+        }
+        steps += n;
+        let now = poses(site);
+        settled = n == window
+            && now.iter().zip(&before).all(|(a, b)| match (a, b) {
+                (Some(a), Some(b)) => {
+                    (a.translation.vector - b.translation.vector).norm() < p.max_move
+                        && a.rotation.angle_to(&b.rotation) < p.max_turn
+                }
+                _ => true,
+            });
+        if settled {
+            break;
+        }
+        before = now;
+    }
+    if mission_sim::field::trace_enabled() {
+        eprintln!(
+            "[trace] settle near the set-down ({} stones within {radius:.1} m): {steps} steps, settled {settled}",
+            near.len()
+        );
+    }
+    (steps, settled)
+}
+
+/// (session 22) [`set_down`] with the settle after the release judged near the release
+/// pose ([`settle_near`]). A release pose HEAP cannot reach drops the stone from where the
+/// arm is and settles the whole site, as [`set_down`] does.
+///
+/// # Errors
+/// As [`set_down`].
+pub fn set_down_settle_near(
+    ctx: &mut Ctx<'_>,
+    t_release: &Isometry3<f64>,
+    radius: f64,
+) -> Result<(), String> {
+    if let Err(e) = ctx.transfer_holding(t_release, &[]) {
+        ctx.world.release().map_err(|e| e.to_string())?;
+        mission_sim::field::settle_traced(&mut ctx.world.site, "set down");
+        return Err(e);
+    }
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[*t_release, back], true);
+    settle_near(
+        &mut ctx.world.site,
+        &Point3::from(t_release.translation.vector),
+        radius,
+    );
+    Ok(())
+}
+
 /// Inventory of one segment: initial grasp on the segment's hull, pick, spin scan,
 /// reconstruction, set down, ICP re-localisation.
 #[allow(clippy::too_many_arguments)]
@@ -247,7 +323,10 @@ pub(crate) fn inventory_stone(
         g.t_map_tcp_pick.rotation,
     );
     timer
-        .time("set_down", || set_down(&mut ctx, &t_release))
+        .time("set_down", || match cfg.inventory_local_settle {
+            Some(r) => set_down_settle_near(&mut ctx, &t_release, r),
+            None => set_down(&mut ctx, &t_release),
+        })
         .map_err(|e| MissionError::Stage {
             stage: "set down",
             reason: e,
