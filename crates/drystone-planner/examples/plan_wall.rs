@@ -11,6 +11,8 @@
 //! placement), `--final S` (5), `--w-rotation W` (0), `--svg PATH`, `--no-equilibrium`,
 //! `--max-tilt DEG` (180 = off) and `--w-tilt W` (0): the tilt of the stone's vertical from
 //! its start orientation (session 21; each placed stone's `tilt_deg`, totals' `tilt_deg`),
+//! `--robust N` (0 = off), `--robust-tilt DEG` (4), `--robust-shift M` (0.025),
+//! `--robust-max-move M` (0.05): the plan robustness check (session 22, `WallConfig::robust_variants`),
 //! `--rest-stock` (start orientation = resting on the largest stable hull facet instead of
 //! the seed's random turn; only the tilt terms see it),
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
@@ -305,6 +307,11 @@ fn main() {
     cfg.slide_max = arg(&args, "--slide-max", cfg.slide_max);
     cfg.rough_check_recycling = arg(&args, "--rough-recycling", cfg.rough_check_recycling);
     cfg.rough_terrain_rms = arg(&args, "--rough-rms", cfg.rough_terrain_rms);
+    // session 22: the plan robustness check
+    cfg.robust_variants = arg(&args, "--robust", cfg.robust_variants);
+    cfg.robust_tilt = arg(&args, "--robust-tilt", cfg.robust_tilt.to_degrees()).to_radians();
+    cfg.robust_shift = arg(&args, "--robust-shift", cfg.robust_shift);
+    cfg.robust_max_move = arg(&args, "--robust-max-move", cfg.robust_max_move);
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }

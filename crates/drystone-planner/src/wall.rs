@@ -634,6 +634,24 @@ pub struct WallConfig {
     /// (m, RMS of the terrain's heights about their least-squares plane under the
     /// target; default 0.002 m: a flat map gives 0).
     pub rough_terrain_rms: f64,
+    /// Plan robustness check (session 22; 0 = off, the default): before its whole-wall
+    /// check, a feasible candidate is settled again from this many perturbed starts (at
+    /// most 8, taken in the order tilt about +x, shift +x, tilt about −y, shift −y, tilt
+    /// about −x, shift −x, tilt about +y, shift +y; tilts of `robust_tilt` about the
+    /// centre of mass, horizontal shifts of `robust_shift`, each then started at contact
+    /// as with `contact_start`, no equilibrium check) and refused
+    /// (`CandidateOutcome::NotRobust`) when a start does not come to rest (final speed
+    /// above `rest_speed`) or ends farther than `robust_max_move` from the candidate's
+    /// settled pose. A model of the robot's pose and shape errors: a plan that rests
+    /// only for the exact reconstruction falls for the true stone.
+    pub robust_variants: usize,
+    /// Tilt of the robustness starts (rad; default 4°).
+    pub robust_tilt: f64,
+    /// Horizontal shift of the robustness starts (m; default 0.025).
+    pub robust_shift: f64,
+    /// Largest distance of a robustness start's end from the candidate's settled
+    /// centre of mass (m; default 0.05).
+    pub robust_max_move: f64,
 }
 
 impl Default for WallConfig {
@@ -765,6 +783,10 @@ impl Default for WallConfig {
             hole_skip_width: 0.0,
             hole_skip_depth: 0.15,
             hole_skip_across: 0.3,
+            robust_variants: 0,
+            robust_tilt: 4f64.to_radians(),
+            robust_shift: 0.025,
+            robust_max_move: 0.05,
         }
     }
 }
@@ -848,6 +870,9 @@ impl WallConfig {
             ("hole_skip_depth", self.hole_skip_depth),
             ("hole_skip_across", self.hole_skip_across),
             ("max_final_creep", self.max_final_creep),
+            ("robust_tilt", self.robust_tilt),
+            ("robust_shift", self.robust_shift),
+            ("robust_max_move", self.robust_max_move),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -1383,6 +1408,10 @@ pub enum CandidateOutcome {
     /// this much more than when the wall settles alone (m), or some stone was still
     /// moving this much faster at the end (m/s).
     WallMoved(f64, f64),
+    /// Feasible, but refused by the robustness check (`WallConfig::robust_variants`,
+    /// session 22): of its perturbed starts, the largest distance of an end from its
+    /// settled pose (m) and the largest final speed (m/s).
+    NotRobust(f64, f64),
 }
 
 /// Which candidate generator proposed a candidate.
@@ -1560,6 +1589,11 @@ pub struct WallPlanStats {
     /// Deepest overlap (m) between a candidate and a placed stone at the start of the
     /// whole-wall checks of the call's last pass (session 13; diagnosis).
     pub wall_check_overlap: f64,
+    /// Feasible candidates put through the robustness check
+    /// (`WallConfig::robust_variants`, session 22).
+    pub robust_checks: usize,
+    /// Of those, the ones it refused (`CandidateOutcome::NotRobust`).
+    pub robust_refused: usize,
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

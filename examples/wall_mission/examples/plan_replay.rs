@@ -16,10 +16,25 @@
 //! reconstructions' convex hulls; `no-icp` = the planner's built-in ports instead of the
 //! mission's ICP port; `standalone` = defaults + truth meshes + truth ground + no ICP port
 //! (what `plan_wall` gives the planner, short of its flat ground).
+//!
+//! Session 22: ingredients join with `+` (`truth-meshes+anchored`); `anchored` /
+//! `unanchored` = every / no placed stone a fixed body (the mission's default `--anchor all`
+//! anchors every placed stone; dumps before session 22 do not record it, so they replay
+//! unanchored unless told); `settle-as-built`, `credit`, `contact-start`, `budgetN`,
+//! `physN`, `roundsN`, `rescueN`, `finalN` (long checks), `extendS`, `finalmoveM`,
+//! `finalcreepV`, `restspeedV`, `robustN` set the planner option of that name; `drop-movedD` leaves out the placed
+//! stones whose believed pose is more than D m from the truth (diagnosis); `norecycle`
+//! runs the whole-wall checks without the rough-terrain contact recycling. `--check-budget N`
+//! sets the mission's `wall_check_budget` for every variant (dumps before session 22 do not
+//! record it); `--verbose` prints the wall alone's largest moves and the candidates that
+//! reached the whole-wall check or did not come to rest.
 
 use std::time::Instant;
 
-use drystone_planner::wall::{DefaultPorts, WallConfig, WallPorts, plan_next_stone};
+use drystone_planner::wall::{
+    AsBuilt, CandidateOutcome, CandidateReport, DefaultPorts, WallConfig, WallPorts, WallStone,
+    plan_next_stone,
+};
 use mission_sim::adapters::IcpAlign;
 use wall_mission::replay::{PlanDump, ReplayInputs};
 use wall_mission::{PlannerPorts, outcome_summary, target_from_mesh};
@@ -51,6 +66,12 @@ fn main() {
             },
             |v| v.split(',').map(str::to_string).collect(),
         );
+    let check_budget: Option<usize> = args
+        .iter()
+        .position(|a| a == "--check-budget")
+        .and_then(|i| args.get(i + 1))
+        .and_then(|v| v.parse().ok());
+    let verbose = args.iter().any(|a| a == "--verbose");
     let text = match std::fs::read_to_string(file) {
         Ok(t) => t,
         Err(e) => {
@@ -98,97 +119,31 @@ fn main() {
         "terrain map - truth over {} nodes: mean {mean:+.3} m, max |d| {max:.3} m",
         ground_diff.len()
     );
+    if let Some(b) = check_budget {
+        println!(
+            "check budget override: {b} (dumped: {:?})",
+            dump.wall_check_budget
+        );
+    }
     for v in &variants {
-        let base = ReplayInputs::default();
-        let truth = ReplayInputs {
-            truth_placed: true,
-            truth_inventory: true,
-            ..base
-        };
-        let mc = dump.mission_config();
-        let (inputs, cfg, icp) = match v.as_str() {
-            "mission" => (base, mc, true),
-            "defaults" => (base, WallConfig::default(), true),
-            // one of the mission's two overrides at a time
-            "phys12" => (
-                base,
-                WallConfig {
-                    max_physics_candidates: WallConfig::default().max_physics_candidates,
-                    ..mc
-                },
-                true,
-            ),
-            "wrot0" => (
-                base,
-                WallConfig {
-                    w_rotation: WallConfig::default().w_rotation,
-                    ..mc
-                },
-                true,
-            ),
-            "truth-meshes" => (truth, mc, true),
-            "truth-placed" => (
-                ReplayInputs {
-                    truth_placed: true,
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            "truth-inventory" => (
-                ReplayInputs {
-                    truth_inventory: true,
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            "truth-poses" => (
-                ReplayInputs {
-                    truth_placed_poses: true,
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            "truth-ground" => (
-                ReplayInputs {
-                    truth_ground: true,
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            "hulls" => (
-                ReplayInputs {
-                    hulls: true,
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            s if s.starts_with("smooth") => (
-                ReplayInputs {
-                    smooth: s[6..].parse().unwrap_or(10),
-                    ..base
-                },
-                mc,
-                true,
-            ),
-            "no-icp" => (base, mc, false),
-            "standalone" => (
-                ReplayInputs {
-                    truth_ground: true,
-                    ..truth
-                },
-                WallConfig::default(),
-                false,
-            ),
-            other => {
-                eprintln!("unknown variant {other}");
-                continue;
+        let mut mc = dump.mission_config();
+        if let Some(b) = check_budget {
+            mc.wall_check_budget = b;
+        }
+        // a variant is one or more ingredients joined by '+', applied in order
+        let mut setup = (ReplayInputs::default(), mc, true);
+        let mut bad = None;
+        for part in v.split('+') {
+            if let Err(e) = apply(part, &mut setup, &mc) {
+                bad = Some(e);
+                break;
             }
-        };
+        }
+        if let Some(e) = bad {
+            eprintln!("{v}: {e}");
+            continue;
+        }
+        let (inputs, cfg, icp) = setup;
         let (as_built, stones, notes) = match dump.request(inputs) {
             Ok(r) => r,
             Err(e) => {
@@ -205,6 +160,9 @@ fn main() {
         } else {
             &mut DefaultPorts
         };
+        if verbose && !as_built.placed.is_empty() {
+            print_wall_alone(v, &as_built, &cfg);
+        }
         let t0 = Instant::now();
         let r = plan_next_stone(&target, &as_built, &stones, &cfg, ports);
         let s = t0.elapsed().as_secs_f64();
@@ -220,8 +178,136 @@ fn main() {
                     p.reason
                 );
                 println!("{v}: outcomes {}", outcome_summary(&p.candidates));
+                if verbose {
+                    print_checked(v, &p.candidates, &stones);
+                }
             }
             Err(e) => println!("{v}: error {e} after {s:.1} s"),
+        }
+    }
+}
+
+/// Applies one ingredient of a variant to (inputs, config, ICP port on).
+fn apply(
+    part: &str,
+    (inputs, cfg, icp): &mut (ReplayInputs, WallConfig, bool),
+    mc: &WallConfig,
+) -> Result<(), String> {
+    let d = WallConfig::default();
+    let num = |prefix: &str| -> Result<f64, String> {
+        part[prefix.len()..]
+            .parse::<f64>()
+            .map_err(|e| format!("{part}: {e}"))
+    };
+    match part {
+        "mission" => {}
+        "defaults" => *cfg = d,
+        // one of the mission's two overrides at a time
+        "phys12" => cfg.max_physics_candidates = d.max_physics_candidates,
+        "wrot0" => cfg.w_rotation = d.w_rotation,
+        "truth-meshes" => {
+            inputs.truth_placed = true;
+            inputs.truth_inventory = true;
+        }
+        "truth-placed" => inputs.truth_placed = true,
+        "truth-inventory" => inputs.truth_inventory = true,
+        "truth-poses" => inputs.truth_placed_poses = true,
+        "truth-ground" => inputs.truth_ground = true,
+        "hulls" => inputs.hulls = true,
+        "no-icp" => *icp = false,
+        "standalone" => {
+            inputs.truth_placed = true;
+            inputs.truth_inventory = true;
+            inputs.truth_ground = true;
+            *cfg = d;
+            *icp = false;
+        }
+        // session 22: the placed stones anchored (fixed bodies) as the mission's default
+        // `--anchor all` has them, or none anchored
+        "anchored" => inputs.anchor = Some(true),
+        "unanchored" => inputs.anchor = Some(false),
+        "settle-as-built" => cfg.settle_as_built = true,
+        "credit" => cfg.final_check_credit = true,
+        "contact-start" => cfg.contact_start = true,
+        "mission-cfg" => *cfg = *mc,
+        s if s.starts_with("drop-moved") => inputs.drop_moved = Some(num("drop-moved")?),
+        "norecycle" => cfg.rough_check_recycling = 0.0,
+        s if s.starts_with("robust") => cfg.robust_variants = num("robust")? as usize,
+        s if s.starts_with("smooth") => inputs.smooth = s[6..].parse().unwrap_or(10),
+        s if s.starts_with("budget") => cfg.wall_check_budget = num("budget")? as usize,
+        s if s.starts_with("phys") => cfg.max_physics_candidates = num("phys")? as usize,
+        s if s.starts_with("rounds") => cfg.max_physics_rounds = num("rounds")? as usize,
+        s if s.starts_with("rescue") => cfg.rescue_budget = num("rescue")? as usize,
+        s if s.starts_with("extend") => cfg.settle_extend = num("extend")?,
+        s if s.starts_with("finalmove") => cfg.max_final_move = num("finalmove")?,
+        s if s.starts_with("finalcreep") => cfg.max_final_creep = num("finalcreep")?,
+        s if s.starts_with("restspeed") => cfg.rest_speed = num("restspeed")?,
+        s if s.starts_with("final") => cfg.final_check_candidates = num("final")? as usize,
+        other => return Err(format!("unknown variant ingredient {other}")),
+    }
+    Ok(())
+}
+
+/// The believed wall settled alone (2 s and the long check's time): its largest moves.
+fn print_wall_alone(v: &str, as_built: &AsBuilt, cfg: &WallConfig) {
+    let anchored = as_built
+        .placed
+        .iter()
+        .filter(|p| p.stone.is_anchored())
+        .count();
+    for secs in [cfg.settle_time, cfg.final_check_time] {
+        match drystone_planner::wall::settle_wall(as_built, cfg, secs) {
+            Ok(st) => {
+                let mut idx: Vec<usize> = (0..st.displacement.len()).collect();
+                idx.sort_by(|&a, &b| st.displacement[b].total_cmp(&st.displacement[a]));
+                let top: Vec<String> = idx
+                    .iter()
+                    .take(3)
+                    .map(|&k| format!("{} {:.3}", as_built.placed[k].stone.id, st.displacement[k]))
+                    .collect();
+                println!(
+                    "{v}: wall alone {secs:.1} s ({anchored} of {} anchored): largest moves {}",
+                    as_built.placed.len(),
+                    top.join(", ")
+                );
+            }
+            Err(e) => println!("{v}: wall alone {secs:.1} s: {e}"),
+        }
+    }
+}
+
+/// The candidates that reached the whole-wall check or failed their settle: one line each.
+fn print_checked(v: &str, cands: &[CandidateReport], stones: &[WallStone]) {
+    let mut unsettled = 0;
+    for c in cands {
+        let id = stones.get(c.stone).map_or("?", |s| s.id.as_str());
+        match c.outcome {
+            CandidateOutcome::WallMoved(m, s) => println!(
+                "{v}:   {id} {:?}{} wall-moved {m:.3} m {s:.4} m/s at ({:.2}, {:.2}, {:.2}) cost {:.3} margin {:?}",
+                c.route,
+                if c.physics_support { "+ps" } else { "" },
+                c.t_world_stone.translation.x,
+                c.t_world_stone.translation.y,
+                c.t_world_stone.translation.z,
+                c.terms.total,
+                c.margin.map(|m| (m * 1000.0).round() / 1000.0),
+            ),
+            CandidateOutcome::Chosen | CandidateOutcome::Feasible => println!(
+                "{v}:   {id} {:?} {:?} cost {:.3}",
+                c.route, c.outcome, c.terms.total
+            ),
+            CandidateOutcome::Unsettled(m, r, s) => {
+                unsettled += 1;
+                if unsettled <= 8 {
+                    println!(
+                        "{v}:   {id} {:?}{} unsettled {m:.3} m {:.1} deg {s:.3} m/s",
+                        c.route,
+                        if c.physics_support { "+ps" } else { "" },
+                        r.to_degrees()
+                    );
+                }
+            }
+            _ => {}
         }
     }
 }

@@ -46,6 +46,15 @@ pub struct WallMissionConfig {
     /// (drystone-planner's `w_tilt`; unlike `planner_rotation_weight` it charges no yaw).
     /// 0 = off (the default).
     pub planner_tilt_weight: f64,
+    /// (session 22) Before the planner is asked on a changed wall, rescan the wall and take
+    /// out of the as-built state the placed stones whose believed body the scan's rays pass
+    /// through (`recheck` module: a stone that fell or was pushed off after its placement
+    /// was confirmed). Default off.
+    pub planner_recheck_wall: bool,
+    /// (session 22) Wall planner's plan robustness check (drystone-planner's
+    /// `robust_variants`): each feasible candidate re-settled from this many perturbed
+    /// starts (tilted 4°, shifted 2.5 cm) before its whole-wall check. 0 = off (the default).
+    pub planner_robust_variants: usize,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -360,6 +369,8 @@ impl Default for WallMissionConfig {
             planner_check_budget: 0,
             planner_max_tilt_deg: 180.0,
             planner_tilt_weight: 0.0,
+            planner_recheck_wall: false,
+            planner_robust_variants: 0,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,

@@ -56,6 +56,7 @@ pub(crate) fn dump_plan_request(
             t_world_believed: pose7(&s.t_map_model),
             truth: mesh,
             t_world_truth: pose,
+            anchored: Some(s.wall_stone.is_anchored()),
         }
     };
     let terrain_truth = (0..terrain.nx * terrain.ny)
@@ -75,6 +76,10 @@ pub(crate) fn dump_plan_request(
         terrain_truth,
         max_physics_candidates: wcfg.max_physics_candidates,
         w_rotation: wcfg.w_rotation,
+        wall_check_budget: Some(wcfg.wall_check_budget),
+        settle_as_built: Some(wcfg.settle_as_built),
+        max_tilt: Some(wcfg.max_tilt),
+        w_tilt: Some(wcfg.w_tilt),
         placed: placed.iter().map(stone).collect(),
         stones: inventory.iter().map(stone).collect(),
     };

@@ -25,6 +25,7 @@ mod inventory;
 mod mission;
 mod place;
 mod ports;
+mod recheck;
 mod recon;
 mod stock;
 mod target;

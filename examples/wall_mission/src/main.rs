@@ -13,7 +13,7 @@ use mission_sim::site::Decomposition;
 use wall_mission::{MissionError, WallMissionConfig, run};
 
 const USAGE: &str = "usage: wall_mission [--stones N] [--seed S] [--out DIR] [--target FILE.ply] \
-[--max-tilt DEG] [--tilt-weight W] \
+[--max-tilt DEG] [--tilt-weight W] [--recheck-wall] [--planner-robust N] \
 [--grasp-samples N] [--quick] [--planner-candidates N] [--rotation-weight W] [--check-budget N] [--raw-as-built] [--no-hole-fill] [--no-recon-hull-clip] [--ring-stock] [--stock-gap M] [--no-flip-grasp-port] [--planner-smoothing N] [--decomposition hull|vhacd] [--multistart-icp] [--relative-final-check] [--no-place-touch] [--no-rest-starts] [--planner-settle] [--squeeze-cone-margin DEG] [--no-squeeze-rule] [--distinct-retry M DEG] [--no-distinct-retry] [--edge-squeeze-margin DEG] [--no-edge-rule] [--neighbour-clearance M] [--no-neighbour-rule] [--no-neighbour-extrude] [--sensed-squeeze-margin DEG] [--no-sensed-squeeze-rule] [--crop-at-stone] [--no-crop-at-stone] [--own-inside] [--no-own-inside] [--own-margin M] [--no-own-margin] [--no-park-recovery] [--park-arm-check] [--no-park-arm-check] [--no-park-boom-first] [--no-drone-self-filter] [--no-park-via-search] [--zone-place] [--no-two-flips] [--no-zone-multistart] [--zone-yaw-search] [--no-zone-yaw-search] [--zone-side-views] [--no-zone-side-views] [--zone-ground-cut] [--no-zone-ground-cut] [--zone-prior-first] [--no-zone-prior-first] [--zone-clear-lift] [--no-zone-clear-lift] [--two-flip-faces] [--no-two-flip-faces] [--zone-rest-fit] [--no-zone-rest-fit] [--zone-prior-shifts] [--no-zone-prior-shifts] [--zone-level-approach] [--no-zone-level-approach] [--flip-sim-gripper] [--no-flip-sim-gripper] [--flip-planned-carry] [--no-flip-planned-carry] [--flip-setdown-shift] [--no-flip-setdown-shift] [--flip-cone-test DEG] [--no-flip-cone-test] [--flip-cone-fallback] [--no-flip-cone-fallback] [--early-stop] [--build-retries N] [--reach-alternatives N] [--reach-alternative-tilt DEG] [--no-defer-flip] [--confirm-support F] [--no-confirm-placement] [--refind-radius M] [--no-remeasure-ground] [--no-remeasure-moving] [--time-budget S] [--no-time-budget] [--inhand-multistart] [--inhand-spin] [--no-inhand-spin] [--inhand-spin-support F] [--stroke-retry M] [--no-stroke-retry] [--stroke-abort] [--no-stroke-abort] [--setdown-own-points] [--no-setdown-own-points] [--site-clustering] [--no-site-clustering] [--moving-to-ground] [--remeasure-under-stones] [--anchor off|moving|all] [--anchor-adopt-move M] [--anchor-adopt-rotation DEG] [--centre-closing off|flagged|all] [--part-starts] [--no-part-starts] [--inventory-centre-closing off|flagged|all] [--inventory-only] [--segment-split M] [--no-segment-split] [--inventory-push-check M] [--no-inventory-push-check] [--inventory-local-settle M] [--no-inventory-local-settle] [--quiet]";
 
 fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
@@ -38,6 +38,8 @@ fn parse(args: &[String]) -> Result<WallMissionConfig, String> {
             "--check-budget" => cfg.planner_check_budget = cli.value()?,
             "--max-tilt" => cfg.planner_max_tilt_deg = cli.value()?,
             "--tilt-weight" => cfg.planner_tilt_weight = cli.value()?,
+            "--recheck-wall" => cfg.planner_recheck_wall = true,
+            "--planner-robust" => cfg.planner_robust_variants = cli.value()?,
             "--no-hole-fill" => cfg.fill_gripper_holes = false,
             "--no-recon-hull-clip" => cfg.recon_clip_to_scan_hull = false,
             "--raw-as-built" => cfg.consistent_as_built = false,

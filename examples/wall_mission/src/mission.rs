@@ -792,6 +792,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // session 21: the tilt of the stone's vertical (off by default)
         max_tilt: cfg.planner_max_tilt_deg.to_radians(),
         w_tilt: cfg.planner_tilt_weight,
+        // session 22: the plan robustness check (off by default)
+        robust_variants: cfg.planner_robust_variants,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {
@@ -814,6 +816,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     // believed wall (a stone removed or re-measured, the ground re-measured); a stone that
     // failed waits for the next version
     let mut wall_version = 0usize;
+    // session 22: the wall version the last wall recheck saw (`--recheck-wall`)
+    let mut rechecked_at: Option<usize> = None;
     // wall versions at which the moving placed stones were re-measured (once per version)
     let mut remeasured_at: Option<usize> = None;
     // seconds of each build step (plan + place), for the time budget
@@ -850,6 +854,44 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         }
         let t_step = Instant::now();
         k_build += 1;
+        // session 22 (`--recheck-wall`): on a changed wall, the placed stones the wall's
+        // rescan passes through are taken out of the as-built state before planning
+        if cfg.planner_recheck_wall && rechecked_at != Some(wall_version) && !placed.is_empty() {
+            rechecked_at = Some(wall_version);
+            progress.show("build", k_build, "wall recheck");
+            let centre = Point3::from((lo.coords + hi.coords) / 2.0);
+            let radius = (hi - lo).norm() / 2.0 + 0.5;
+            match robot.local_scan_rays(&mut world, &centre, radius) {
+                Ok(rays) => {
+                    let seen = crate::recheck::core_rays(&rays, &placed);
+                    let mut k = placed.len();
+                    while k > 0 {
+                        k -= 1;
+                        if seen.get(k).is_some_and(|c| c.absent()) {
+                            let s = placed.remove(k);
+                            let c = seen[k];
+                            let name = report
+                                .stones
+                                .get(s.record)
+                                .map_or(String::new(), |r| r.name.clone());
+                            let note = format!(
+                                "wall recheck: {name} (inv{}) taken out of the as-built state: {} of {} scan rays into its believed body pass through it",
+                                s.id, c.through, c.entering
+                            );
+                            progress.note(&note);
+                            report.notes.push(note);
+                        }
+                    }
+                    if placed.len() < seen.len() {
+                        wall_version += 1;
+                        rechecked_at = Some(wall_version);
+                    }
+                }
+                Err(e) => report
+                    .notes
+                    .push(format!("wall recheck: rescan failed: {e}")),
+            }
+        }
         progress.show("build", k_build, "planning");
         let as_built = as_built_of(&terrain, &placed);
         let stones: Vec<WallStone> = inventory

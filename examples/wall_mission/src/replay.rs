@@ -68,6 +68,10 @@ pub struct DumpStone {
     pub truth: Option<DumpMesh>,
     /// True pose of the model frame (simulator), if known.
     pub t_world_truth: Option<[f64; 7]>,
+    /// Whether the stone was anchored (a fixed body in the planner's simulations) when
+    /// the request was made; `None` in dumps written before session 22.
+    #[serde(default)]
+    pub anchored: Option<bool>,
 }
 
 /// The elevation map of a dump.
@@ -134,6 +138,18 @@ pub struct PlanDump {
     pub max_physics_candidates: usize,
     /// The mission's `w_rotation`.
     pub w_rotation: f64,
+    /// The mission's `wall_check_budget` (`None` in dumps written before session 22).
+    #[serde(default)]
+    pub wall_check_budget: Option<usize>,
+    /// The mission's `settle_as_built` (`None` in dumps written before session 22).
+    #[serde(default)]
+    pub settle_as_built: Option<bool>,
+    /// The mission's `max_tilt` (rad; `None` in dumps written before session 22).
+    #[serde(default)]
+    pub max_tilt: Option<f64>,
+    /// The mission's `w_tilt` (`None` in dumps written before session 22).
+    #[serde(default)]
+    pub w_tilt: Option<f64>,
     /// The placed stones.
     pub placed: Vec<DumpStone>,
     /// The inventory passed to the planner.
@@ -141,7 +157,7 @@ pub struct PlanDump {
 }
 
 /// Which inputs of a dumped request a replay takes from the truth.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ReplayInputs {
     /// True meshes of the placed stones, at their true poses, instead of the
     /// reconstructions at the believed poses.
@@ -159,6 +175,14 @@ pub struct ReplayInputs {
     /// instead of their believed ones: separates the pose error of the as-built state
     /// from its mesh error.
     pub truth_placed_poses: bool,
+    /// Anchoring of the placed stones: `None` = as the dump says (not anchored in dumps
+    /// written before session 22), `Some(true)` = every placed stone anchored (the
+    /// mission's default `--anchor all`), `Some(false)` = none.
+    pub anchor: Option<bool>,
+    /// Leave out the placed stones whose believed pose is farther than this (m) from
+    /// their true pose (stones that fell or were pushed away while the mission still
+    /// believes them in place; diagnosis only, it needs the truth).
+    pub drop_moved: Option<f64>,
 }
 
 /// A pose from (x, y, z, qx, qy, qz, qw).
@@ -171,12 +195,17 @@ pub fn iso7(p: &[f64; 7]) -> Isometry3<f64> {
 
 impl PlanDump {
     /// The mission's planner configuration at the call (the planner's defaults with the
-    /// mission's two overrides).
+    /// mission's overrides that the dump holds).
     pub fn mission_config(&self) -> WallConfig {
+        let d = WallConfig::default();
         WallConfig {
             max_physics_candidates: self.max_physics_candidates,
             w_rotation: self.w_rotation,
-            ..WallConfig::default()
+            wall_check_budget: self.wall_check_budget.unwrap_or(d.wall_check_budget),
+            settle_as_built: self.settle_as_built.unwrap_or(d.settle_as_built),
+            max_tilt: self.max_tilt.unwrap_or(d.max_tilt),
+            w_tilt: self.w_tilt.unwrap_or(d.w_tilt),
+            ..d
         }
     }
 
@@ -205,7 +234,8 @@ impl PlanDump {
         let terrain = self.terrain.map(heights.as_deref())?;
         let stone = |d: &DumpStone,
                      truth: bool,
-                     truth_pose: bool|
+                     truth_pose: bool,
+                     anchored: bool|
          -> Result<(WallStone, Isometry3<f64>), String> {
             let (mesh, pose) = if truth {
                 match (&d.truth, &d.t_world_truth) {
@@ -235,14 +265,28 @@ impl PlanDump {
                 m = StoneMesh::new(hull.vertices, hull.triangles).map_err(|e| e.to_string())?;
             }
             let mut w = WallStone::new(d.id.clone(), &m, crate::DENSITY)
-                .map_err(|e| format!("{}: {e}", d.id))?;
+                .map_err(|e| format!("{}: {e}", d.id))?
+                .anchored(anchored);
             let t = iso7(&pose);
             w.current_orientation = Some(t.rotation);
             Ok((w, t))
         };
         let mut placed = Vec::new();
         for d in &self.placed {
-            match stone(d, inputs.truth_placed, inputs.truth_placed_poses) {
+            if let (Some(max), Some(t)) = (inputs.drop_moved, &d.t_world_truth) {
+                let b = &d.t_world_believed;
+                let off =
+                    ((b[0] - t[0]).powi(2) + (b[1] - t[1]).powi(2) + (b[2] - t[2]).powi(2)).sqrt();
+                if off > max {
+                    notes.push(format!(
+                        "placed stone left out: {} is {off:.2} m from its believed pose",
+                        d.id
+                    ));
+                    continue;
+                }
+            }
+            let anchored = inputs.anchor.unwrap_or(d.anchored.unwrap_or(false));
+            match stone(d, inputs.truth_placed, inputs.truth_placed_poses, anchored) {
                 Ok((w, t)) => placed.push(PlacedWallStone {
                     stone: w,
                     t_world_stone: t,
@@ -252,7 +296,7 @@ impl PlanDump {
         }
         let mut stones = Vec::new();
         for d in &self.stones {
-            match stone(d, inputs.truth_inventory, false) {
+            match stone(d, inputs.truth_inventory, false, false) {
                 Ok((w, _)) => stones.push(w),
                 Err(e) => notes.push(format!("inventory stone left out: {e}")),
             }

@@ -53,6 +53,9 @@ pub enum FailureStage {
     Unsettled,
     /// Came to rest but pushed a neighbour, or its equilibrium margin was too low.
     NeighbourOrMargin,
+    /// Feasible, but refused by the robustness check (`WallConfig::robust_variants`,
+    /// session 22).
+    NotRobust,
     /// Feasible with its neighbours, but moved the wall in the whole-wall check.
     WallMoved,
     /// Feasible and passed every check, but another candidate was cheaper.
@@ -78,6 +81,7 @@ impl FailureStage {
             CandidateOutcome::NeighbourMoved(_) | CandidateOutcome::Unstable(_) => {
                 Self::NeighbourOrMargin
             }
+            CandidateOutcome::NotRobust(..) => Self::NotRobust,
             CandidateOutcome::WallMoved(..) => Self::WallMoved,
             CandidateOutcome::Feasible => Self::Feasible,
             CandidateOutcome::Chosen => Self::Chosen,

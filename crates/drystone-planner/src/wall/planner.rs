@@ -22,6 +22,7 @@ use crate::physics::{add_stone, contacts_between};
 use crate::support::SupportPolygon;
 
 mod edge;
+mod robust;
 mod seat;
 mod section;
 mod valley;
@@ -2925,6 +2926,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         // feasible candidates not checked yet (cost order), until one passes both checks
         // session 17: with `wall_check_budget`, rounds until that many were checked
         let mut checked: Vec<usize> = Vec::new();
+        let mut refused: Vec<usize> = Vec::new();
         for round in 0.. {
             let take = if cfg.wall_check_budget > 0 {
                 if checked.len() >= cfg.wall_check_budget {
@@ -2938,12 +2940,43 @@ fn plan_band<P: WallPorts + ?Sized>(
                 }
                 cfg.verify_candidates
             };
-            let top: Vec<usize> = feas
-                .iter()
-                .copied()
-                .filter(|i| !checked.contains(i))
-                .take(take)
-                .collect();
+            // session 22: with `robust_variants`, the next ones that pass the robustness
+            // check (those it refuses are not counted against the budget)
+            let mut top: Vec<usize> = Vec::new();
+            loop {
+                let next: Vec<usize> = feas
+                    .iter()
+                    .copied()
+                    .filter(|i| !checked.contains(i) && !refused.contains(i) && !top.contains(i))
+                    .take(take - top.len())
+                    .collect();
+                if next.is_empty() || cfg.robust_variants == 0 {
+                    top.extend(next);
+                    break;
+                }
+                let res: Vec<Result<(f64, f64)>> = next
+                    .par_iter()
+                    .map(|&i| {
+                        let r = &reports[i];
+                        let s = &stones[r.stone];
+                        robust::robust_worst(&ctx, as_built, r.stone, &s.com_pose(&r.t_world_stone))
+                    })
+                    .collect();
+                for (&i, r) in next.iter().zip(res) {
+                    let (d, v) = r?;
+                    stats.robust_checks += 1;
+                    if d > cfg.robust_max_move || v > cfg.rest_speed {
+                        reports[i].outcome = CandidateOutcome::NotRobust(d, v);
+                        stats.robust_refused += 1;
+                        refused.push(i);
+                    } else {
+                        top.push(i);
+                    }
+                }
+                if top.len() >= take {
+                    break;
+                }
+            }
             if top.is_empty() {
                 break;
             }
@@ -3121,6 +3154,11 @@ fn plan_band<P: WallPorts + ?Sized>(
             format!(
                 "none of {} fitted poses passed the geometric checks (target, d/h, top normal)",
                 stats.fitted
+            )
+        } else if stats.feasible > 0 && stats.wall_checks == 0 && stats.robust_refused > 0 {
+            format!(
+                "all {} robustness-checked of {} feasible candidates failed the robustness check",
+                stats.robust_checks, stats.feasible
             )
         } else if stats.feasible > 0 {
             let ids: Vec<&str> = as_built
