@@ -686,3 +686,60 @@ fn setdown_variants(
         f(multi),
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use mission_sim::site::{SiteParams, StillParams, TerrainParams};
+    use mission_sim::stones::{StoneParams, generate};
+
+    /// Two 500 kg stones 5 m apart, settled; then the far one (`b`) tipped and lifted 2 m.
+    fn site_with_a_falling_stone() -> (Site, StoneId, StoneId) {
+        let mut site = Site::new(SiteParams {
+            terrain: TerrainParams {
+                size_x: 8.0,
+                size_y: 8.0,
+                seed: 7,
+                ..Default::default()
+            },
+            ..Default::default()
+        })
+        .unwrap();
+        let p = StoneParams {
+            mass_kg: 500.0,
+            ..StoneParams::default()
+        };
+        let a = site
+            .lay_stone("a", &generate(&p, 1).unwrap(), -2.5, 0.0, 0.0)
+            .unwrap();
+        let b = site
+            .lay_stone("b", &generate(&p, 2).unwrap(), 2.5, 0.0, 0.0)
+            .unwrap();
+        assert!(site.settle_still(&StillParams::default()).settled);
+        // tipped on its side 2 m up: it falls, tumbles and rolls for a while
+        let t = site.stone_pose(b).unwrap();
+        let tipped = Translation3::new(0.0, 0.0, 2.0)
+            * t
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 1.4);
+        site.set_stone_pose(b, &tipped).unwrap();
+        (site, a, b)
+    }
+
+    #[test]
+    fn the_settle_near_a_set_down_waits_only_for_the_stones_near_it() {
+        let (mut whole, _, _) = site_with_a_falling_stone();
+        let full = whole.settle_still(&StillParams::default());
+        // the falling stone keeps the whole site's settle going for several windows
+        assert!(full.steps >= 240, "{full:?}");
+        // judged near the resting stone only: done before the falling stone is
+        let (mut near, a, _) = site_with_a_falling_stone();
+        let c = Point3::from(near.stone_pose(a).unwrap().translation.vector);
+        let (steps, settled) = settle_near(&mut near, &c, 1.0);
+        assert!(settled);
+        assert!(steps < full.steps, "{steps} vs {full:?}");
+        // a radius that holds both stones judges as the whole site's settle does
+        let (mut both, a, _) = site_with_a_falling_stone();
+        let c = Point3::from(both.stone_pose(a).unwrap().translation.vector);
+        assert_eq!(settle_near(&mut both, &c, 10.0), (full.steps, full.settled));
+    }
+}
