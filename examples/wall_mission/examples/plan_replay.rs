@@ -23,7 +23,8 @@
 //! unanchored unless told); `settle-as-built`, `credit`, `contact-start`, `budgetN`,
 //! `physN`, `roundsN`, `rescueN`, `finalN` (long checks), `extendS`, `finalmoveM`,
 //! `finalcreepV`, `restspeedV`, `robustN` set the planner option of that name; `drop-movedD` leaves out the placed
-//! stones whose believed pose is more than D m from the truth (diagnosis); `norecycle`
+//! stones whose believed pose is more than D m from the truth (diagnosis), `drop-indexK` the
+//! placed stone K of the dump (a control); `norecycle`
 //! runs the whole-wall checks without the rough-terrain contact recycling. `--check-budget N`
 //! sets the mission's `wall_check_budget` for every variant (dumps before session 22 do not
 //! record it); `--verbose` prints the wall alone's largest moves and the candidates that
@@ -230,6 +231,7 @@ fn apply(
         "credit" => cfg.final_check_credit = true,
         "contact-start" => cfg.contact_start = true,
         "mission-cfg" => *cfg = *mc,
+        s if s.starts_with("drop-index") => inputs.drop_index = Some(num("drop-index")? as usize),
         s if s.starts_with("drop-moved") => inputs.drop_moved = Some(num("drop-moved")?),
         "norecycle" => cfg.rough_check_recycling = 0.0,
         s if s.starts_with("robust") => cfg.robust_variants = num("robust")? as usize,

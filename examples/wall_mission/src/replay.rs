@@ -183,6 +183,9 @@ pub struct ReplayInputs {
     /// their true pose (stones that fell or were pushed away while the mission still
     /// believes them in place; diagnosis only, it needs the truth).
     pub drop_moved: Option<f64>,
+    /// Leave out the placed stone with this index in the dump (a control for
+    /// `drop_moved`: any one stone less).
+    pub drop_index: Option<usize>,
 }
 
 /// A pose from (x, y, z, qx, qy, qz, qw).
@@ -272,7 +275,11 @@ impl PlanDump {
             Ok((w, t))
         };
         let mut placed = Vec::new();
-        for d in &self.placed {
+        for (k, d) in self.placed.iter().enumerate() {
+            if inputs.drop_index == Some(k) {
+                notes.push(format!("placed stone left out: {} (by index)", d.id));
+                continue;
+            }
             if let (Some(max), Some(t)) = (inputs.drop_moved, &d.t_world_truth) {
                 let b = &d.t_world_believed;
                 let off =
