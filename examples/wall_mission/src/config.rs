@@ -49,7 +49,9 @@ pub struct WallMissionConfig {
     /// (session 22) Before the planner is asked on a changed wall, rescan the wall and take
     /// out of the as-built state the placed stones whose believed body the scan's rays pass
     /// through (`recheck` module: a stone that fell or was pushed off after its placement
-    /// was confirmed). Default off.
+    /// was confirmed). Default off. **Known wrong (session 22):** on dev s7 it took out 6
+    /// stones that the final check found 2–9 cm from their plans (5 in the wall); do not
+    /// use it until its ray test is fixed.
     pub planner_recheck_wall: bool,
     /// (session 22) Wall planner's plan robustness check (drystone-planner's
     /// `robust_variants`): each feasible candidate re-settled from this many perturbed

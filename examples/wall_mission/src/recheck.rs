@@ -4,6 +4,13 @@
 //! out of the as-built state. A stone that fell or was pushed off the wall after its
 //! placement was confirmed otherwise stays in the as-built state as a "ghost" the planner
 //! builds on (dev s6 / s7 with the option set C: stones 1.5–3.0 m from their believed pose).
+//!
+//! **Known wrong (session 22):** the one mission run with it (dev s7, option set C) took out
+//! six placed stones that the final check found 2–9 cm from their plans (5 in the wall): the
+//! rays pass through the believed cores of present stones. Not yet traced (a cuboid's hull
+//! has outward triangles, so the planes are not inverted there); candidates are the frame of
+//! the hull against the believed pose, the map frame of the believed poses against the world
+//! frame of the scan, and sensor origins of rays whose returns were filtered.
 
 use mission_sim::field::ScanRays;
 use nalgebra::{Point3, Vector3};
