@@ -1524,12 +1524,18 @@ impl Site {
     /// Steps until every stone is still over a window ([`StillParams`]) or the budget
     /// ends; checked every `window_steps` steps against the poses at the window's start.
     pub fn settle_still(&mut self, p: &StillParams) -> SettleReport {
+        let all: Vec<StoneId> = (0..self.stones.len()).map(StoneId).collect();
+        self.settle_still_of(p, &all)
+    }
+
+    /// [`Site::settle_still`] judged on the stones `ids` only (every stone is stepped; a
+    /// stone moving elsewhere does not keep the settle going). The report's speeds and
+    /// energy are the whole site's.
+    pub fn settle_still_of(&mut self, p: &StillParams, ids: &[StoneId]) -> SettleReport {
         let start = self.time();
         let window = p.window_steps.max(1);
         let poses = |site: &Site| -> Vec<Option<Isometry3<f64>>> {
-            (0..site.stones.len())
-                .map(|k| site.stone_pose(StoneId(k)).ok())
-                .collect()
+            ids.iter().map(|&id| site.stone_pose(id).ok()).collect()
         };
         let mut before = poses(self);
         let mut steps = 0;

@@ -99,32 +99,8 @@ pub fn settle_near(site: &mut Site, centre: &Point3<f64>, radius: f64) -> (usize
                 .is_ok_and(|t| (t.translation.vector - centre.coords).xy().norm() <= radius)
         })
         .collect();
-    let poses = |site: &Site| -> Vec<Option<Isometry3<f64>>> {
-        near.iter().map(|&id| site.stone_pose(id).ok()).collect()
-    };
-    let window = p.window_steps.max(1);
-    let mut before = poses(site);
-    let (mut steps, mut settled) = (0, false);
-    while steps < p.max_steps {
-        let n = window.min(p.max_steps - steps);
-        for _ in 0..n {
-            site.step();
-        }
-        steps += n;
-        let now = poses(site);
-        settled = n == window
-            && now.iter().zip(&before).all(|(a, b)| match (a, b) {
-                (Some(a), Some(b)) => {
-                    (a.translation.vector - b.translation.vector).norm() < p.max_move
-                        && a.rotation.angle_to(&b.rotation) < p.max_turn
-                }
-                _ => true,
-            });
-        if settled {
-            break;
-        }
-        before = now;
-    }
+    let r = site.settle_still_of(&p, &near);
+    let (steps, settled) = (r.steps, r.settled);
     if mission_sim::field::trace_enabled() {
         eprintln!(
             "[trace] settle near the set-down ({} stones within {radius:.1} m): {steps} steps, settled {settled}",
