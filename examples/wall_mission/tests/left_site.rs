@@ -47,7 +47,9 @@ fn a_placed_stone_under_the_terrain_or_beyond_its_edge_is_its_own_class() {
     .unwrap();
     site.set_stone_pose(
         off,
-        &Isometry3::from_parts(Translation3::new(0.0, 5.0, 0.4), r),
+        // beyond the grid's edge (y = 3 m) and beyond the terrain's apron (session 22,
+        // `SiteParams::terrain_margin`, 4 m by default)
+        &Isometry3::from_parts(Translation3::new(0.0, 9.0, 0.4), r),
     )
     .unwrap();
     for _ in 0..10 {
