@@ -2484,17 +2484,35 @@ pub fn set_down_holding(
     t_release: &Isometry3<f64>,
     held_tcp: &[Point3<f64>],
 ) -> Result<(), String> {
-    let r = ctx.transfer_holding(t_release, held_tcp);
-    if r.is_err() {
-        // cannot reach the release pose: drop it from where we are (recorded by the caller)
-        ctx.world.release().map_err(|e| e.to_string())?;
-        settle_traced(&mut ctx.world.site, "set down");
-        return r;
+    if let Err(e) = ctx.transfer_holding(t_release, held_tcp) {
+        drop_where_held(ctx)?;
+        return Err(e);
     }
-    ctx.world.release().map_err(|e| e.to_string())?;
-    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
-    let _ = ctx.plan_and_move(&[*t_release, back], true);
+    release_and_back_off(ctx, t_release)?;
     settle_traced(&mut ctx.world.site, "set down");
+    Ok(())
+}
+
+/// Opens the jaws where the arm is and lets the site settle: what a set-down does when HEAP
+/// cannot reach its release pose (the caller records the drop).
+///
+/// # Errors
+/// The release fails.
+pub fn drop_where_held(ctx: &mut Ctx<'_>) -> Result<(), String> {
+    ctx.world.release().map_err(|e| e.to_string())?;
+    settle_traced(&mut ctx.world.site, "set down");
+    Ok(())
+}
+
+/// Opens the jaws with the TCP at `at` and backs the gripper 0.6 m off along the TCP's x
+/// axis (a back-off that fails is ignored: the stone is down). The caller settles.
+///
+/// # Errors
+/// The release fails.
+pub fn release_and_back_off(ctx: &mut Ctx<'_>, at: &Isometry3<f64>) -> Result<(), String> {
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let back = at * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[*at, back], true);
     Ok(())
 }
 
@@ -2527,19 +2545,15 @@ pub fn set_down_guarded(
         && ctx.robot.motion.recovery.is_some()
     {
         let first = e.clone();
-        r = match ctx.park_holding(held_tcp) {
-            Ok(()) => crate::carry::transfer_clear(ctx, t_release, &[], &scene, &check)
-                .map_err(|e| format!("{e} (from the park pose; before parking: {first})")),
-            Err(p) => Err(format!("{first}; {p}")),
-        };
+        r = ctx.after_park_holding(first, held_tcp, |ctx| {
+            crate::carry::transfer_clear(ctx, t_release, &[], &scene, &check)
+        });
     }
     let stopped = match r {
         Ok(_) => None,
         Err(e) if e.starts_with("carry stopped") => Some(e),
         Err(e) => {
-            // cannot reach the release pose: drop it from where we are (recorded by the caller)
-            ctx.world.release().map_err(|e| e.to_string())?;
-            settle_traced(&mut ctx.world.site, "set down");
+            drop_where_held(ctx)?;
             return Err(e);
         }
     };
@@ -2548,13 +2562,11 @@ pub fn set_down_guarded(
     {
         eprintln!("[trace] guarded set-down stopped before the release pose: {why}");
     }
-    ctx.world.release().map_err(|e| e.to_string())?;
     let here = match stopped {
         None => *t_release,
         Some(_) => ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?,
     };
-    let back = here * Translation3::new(0.6, 0.0, 0.0);
-    let _ = ctx.plan_and_move(&[here, back], true);
+    release_and_back_off(ctx, &here)?;
     settle_traced(&mut ctx.world.site, "set down");
     Ok(stopped)
 }

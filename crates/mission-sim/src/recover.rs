@@ -671,9 +671,23 @@ impl Ctx<'_> {
         if distance_to_park(&self.robot.rig, &rec) < 1e-3 {
             return Err(first);
         }
+        self.after_park_holding(first, held_tcp, |ctx| ctx.transfer_from_here(goal))
+    }
+
+    /// Parks holding a stone (`held_tcp`, TCP frame; [`Ctx::park_holding`]) after the motion
+    /// that failed with `first`, then runs `again` from the park pose; either error names
+    /// `first`.
+    ///
+    /// # Errors
+    /// The park move failed, or `again` failed from the park pose.
+    pub fn after_park_holding<T>(
+        &mut self,
+        first: String,
+        held_tcp: &[Point3<f64>],
+        again: impl FnOnce(&mut Self) -> Result<T, String>,
+    ) -> Result<T, String> {
         self.park_holding(held_tcp)
             .map_err(|e| format!("{first}; {e}"))?;
-        self.transfer_from_here(goal)
-            .map_err(|e| format!("{e} (from the park pose; before parking: {first})"))
+        again(self).map_err(|e| format!("{e} (from the park pose; before parking: {first})"))
     }
 }

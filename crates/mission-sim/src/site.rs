@@ -309,28 +309,7 @@ impl Terrain {
 
     /// The triangulated surface (normals up).
     pub fn mesh(&self) -> Mesh {
-        let mut vertices = Vec::with_capacity(self.nx * self.ny);
-        for j in 0..self.ny {
-            for i in 0..self.nx {
-                vertices.push(Point3::new(
-                    self.origin[0] + i as f64 * self.cell,
-                    self.origin[1] + j as f64 * self.cell,
-                    self.heights[j * self.nx + i],
-                ));
-            }
-        }
-        let mut triangles = Vec::with_capacity(2 * (self.nx - 1) * (self.ny - 1));
-        let id = |i: usize, j: usize| (j * self.nx + i) as u32;
-        for j in 0..self.ny - 1 {
-            for i in 0..self.nx - 1 {
-                triangles.push([id(i, j), id(i + 1, j), id(i + 1, j + 1)]);
-                triangles.push([id(i, j), id(i + 1, j + 1), id(i, j + 1)]);
-            }
-        }
-        Mesh {
-            vertices,
-            triangles,
-        }
+        self.mesh_part(0, self.nx - 1, 0, self.ny - 1)
     }
 }
 
@@ -712,6 +691,30 @@ fn hit_target(tag: u128) -> HitTarget {
     }
 }
 
+/// Adds `mesh` (the terrain grid, or a strip of its apron) to `world` as a fixed trimesh
+/// collider with fixed internal edges and the terrain's friction, restitution and tag.
+fn insert_terrain_mesh(
+    world: &mut PhysicsWorld,
+    mesh: &Mesh,
+    params: &SiteParams,
+    what: &str,
+) -> Result<()> {
+    let shape = SharedShape::trimesh_with_flags(
+        mesh.vertices.iter().map(p2g).collect(),
+        mesh.triangles.clone(),
+        TriMeshFlags::FIX_INTERNAL_EDGES,
+    )
+    .map_err(|e| SimError::mesh(what, format!("{e:?}")))?;
+    world.insert(
+        RigidBodyBuilder::fixed(),
+        ColliderBuilder::new(shape)
+            .friction(params.terrain_friction)
+            .restitution(params.restitution)
+            .user_data(TAG_TERRAIN),
+    );
+    Ok(())
+}
+
 /// The simulated site: terrain + stones in a rapier world.
 pub struct Site {
     params: SiteParams,
@@ -829,19 +832,7 @@ impl Site {
         world.integration_parameters.dt = params.dt;
         world.integration_parameters.contact_clustering = params.contact_clustering;
         world.integration_parameters.contact_recycling = params.contact_recycling;
-        let shape = SharedShape::trimesh_with_flags(
-            terrain_mesh.vertices.iter().map(p2g).collect(),
-            terrain_mesh.triangles.clone(),
-            TriMeshFlags::FIX_INTERNAL_EDGES,
-        )
-        .map_err(|e| SimError::mesh("terrain", format!("{e:?}")))?;
-        world.insert(
-            RigidBodyBuilder::fixed(),
-            ColliderBuilder::new(shape)
-                .friction(params.terrain_friction)
-                .restitution(params.restitution)
-                .user_data(TAG_TERRAIN),
-        );
+        insert_terrain_mesh(&mut world, &terrain_mesh, &params, "terrain")?;
         world.detect_collisions(&(), &());
         let cells = (params.terrain_margin / params.terrain.cell).round() as usize;
         let apron = (cells > 0).then(|| terrain.with_apron(&params.terrain, cells));
@@ -951,20 +942,8 @@ impl Site {
             a.mesh_part(0, ia, ja, jb),
             a.mesh_part(ib, i1, ja, jb),
         ];
-        for m in parts {
-            let shape = SharedShape::trimesh_with_flags(
-                m.vertices.iter().map(p2g).collect(),
-                m.triangles,
-                TriMeshFlags::FIX_INTERNAL_EDGES,
-            )
-            .map_err(|e| SimError::mesh("terrain apron", format!("{e:?}")))?;
-            self.world.insert(
-                RigidBodyBuilder::fixed(),
-                ColliderBuilder::new(shape)
-                    .friction(self.params.terrain_friction)
-                    .restitution(self.params.restitution)
-                    .user_data(TAG_TERRAIN),
-            );
+        for m in &parts {
+            insert_terrain_mesh(&mut self.world, m, &self.params, "terrain apron")?;
         }
         self.apron_added = true;
         self.refresh_queries();
@@ -1353,35 +1332,36 @@ impl Site {
     /// stone that left the site (session 22: [`Site::freeze_left`]).
     fn log_stone_events(&mut self) {
         if self.apron.is_some() && !self.apron_added {
-            let near = self.stones.iter().any(|s| {
-                self.world.bodies.get(s.body).is_some_and(|b| {
-                    let c = b.translation();
-                    b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER)
+            let near: Vec<usize> = (0..self.stones.len())
+                .filter(|&k| {
+                    self.world.bodies.get(self.stones[k].body).is_some_and(|b| {
+                        let c = b.translation();
+                        b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER)
+                    })
                 })
-            });
-            if near && crate::field::trace_enabled() {
+                .collect();
+            if crate::field::trace_enabled() {
                 // (trace only) which stone brought the apron in, where and how fast
-                for (k, s) in self.stones.iter().enumerate() {
+                for &k in &near {
+                    let s = &self.stones[k];
                     if let Some(b) = self.world.bodies.get(s.body) {
                         let (c, v) = (b.translation(), b.linvel());
-                        if b.is_dynamic() && self.terrain.near_edge(c.x, c.y, APRON_TRIGGER) {
-                            eprintln!(
-                                "[trace] terrain apron added at site time {:.2} s: stone {k} ({}) at x {:.2} y {:.2} z {:.2}, velocity {:.2} m/s ({:.2}, {:.2}, {:.2})",
-                                self.time(),
-                                s.name,
-                                c.x,
-                                c.y,
-                                c.z,
-                                v.length(),
-                                v.x,
-                                v.y,
-                                v.z
-                            );
-                        }
+                        eprintln!(
+                            "[trace] terrain apron added at site time {:.2} s: stone {k} ({}) at x {:.2} y {:.2} z {:.2}, velocity {:.2} m/s ({:.2}, {:.2}, {:.2})",
+                            self.time(),
+                            s.name,
+                            c.x,
+                            c.y,
+                            c.z,
+                            v.length(),
+                            v.x,
+                            v.y,
+                            v.z
+                        );
                     }
                 }
             }
-            if near && self.add_apron().is_err() {
+            if !near.is_empty() && self.add_apron().is_err() {
                 // a strip that cannot be built: the site goes on without the apron
                 self.apron = None;
             }

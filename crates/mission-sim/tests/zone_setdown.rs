@@ -51,6 +51,17 @@ fn launched(world: &mission_sim::field::World) -> usize {
         .count()
 }
 
+/// How far the lying stone (stone 0) is from where it lay, m.
+fn moved_from(world: &mission_sim::field::World, lying: &Vector3<f64>) -> f64 {
+    let now = world
+        .site
+        .stone_pose(StoneId(0))
+        .unwrap()
+        .translation
+        .vector;
+    (now - lying).norm()
+}
+
 #[test]
 fn an_unguarded_set_down_onto_a_lying_stone_shoves_it() {
     // the defect the guarded set-down is for: documents that this scene can fail
@@ -62,13 +73,7 @@ fn an_unguarded_set_down_onto_a_lying_stone_shoves_it() {
         progress: &progress,
     };
     let _ = set_down_holding(&mut ctx, &t_release, &[]);
-    let now = world
-        .site
-        .stone_pose(StoneId(0))
-        .unwrap()
-        .translation
-        .vector;
-    let moved = (now - lying).norm();
+    let moved = moved_from(&world, &lying);
     assert!(
         moved > 0.2 || launched(&world) > 0,
         "the lying stone moved only {moved:.3} m"
@@ -88,13 +93,7 @@ fn a_guarded_set_down_stops_on_the_lying_stone_and_leaves_it() {
     let why = stopped.expect("the descent must stop on the lying stone");
     assert!(why.contains("met another stone"), "{why}");
     assert!(world.carried.is_none(), "released");
-    let now = world
-        .site
-        .stone_pose(StoneId(0))
-        .unwrap()
-        .translation
-        .vector;
-    let moved = (now - lying).norm();
+    let moved = moved_from(&world, &lying);
     assert!(moved < 0.1, "the lying stone moved {moved:.3} m");
     assert_eq!(launched(&world), 0, "{:?}", world.site.stone_events());
     // nothing moves faster than 2 m/s after the settle

@@ -122,13 +122,10 @@ pub fn set_down_settle_near(
     radius: f64,
 ) -> Result<(), String> {
     if let Err(e) = ctx.transfer_holding(t_release, &[]) {
-        ctx.world.release().map_err(|e| e.to_string())?;
-        mission_sim::field::settle_traced(&mut ctx.world.site, "set down");
+        mission_sim::field::drop_where_held(ctx)?;
         return Err(e);
     }
-    ctx.world.release().map_err(|e| e.to_string())?;
-    let back = t_release * Translation3::new(0.6, 0.0, 0.0);
-    let _ = ctx.plan_and_move(&[*t_release, back], true);
+    mission_sim::field::release_and_back_off(ctx, t_release)?;
     settle_near(
         &mut ctx.world.site,
         &Point3::from(t_release.translation.vector),

@@ -143,23 +143,13 @@ mod tests {
     #[test]
     fn a_ray_through_a_cube_is_clipped_to_its_faces() {
         // unit cube [0, 1]^3 as 12 outward triangles
-        let v: Vec<Point3<f64>> = (0..8)
-            .map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
+        let cube = drystone_planner::mesh::StoneMesh::cuboid(Vector3::repeat(1.0));
+        let v: Vec<Point3<f64>> = cube
+            .vertices
+            .iter()
+            .map(|p| p + Vector3::repeat(0.5))
             .collect();
-        let t: Vec<[u32; 3]> = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
+        let t = cube.triangles;
         let pl = planes(&v, &t);
         assert_eq!(pl.len(), 12);
         // every normal points away from the centre
