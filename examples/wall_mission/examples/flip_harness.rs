@@ -12,7 +12,7 @@
 //! (a perfect reconstruction): the harness isolates the flip from recon and mapping errors.
 //!
 //! `cargo run --release -p wall_mission --example flip_harness -- --seeds 4,5 --stones 6
-//! [--zone-stone] [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--flip-cone-fallback] [--tol-deg 20]`
+//! [--zone-stone] [--zone-place] [--zone-yaw-search] [--zone-side-views] [--zone-ground-cut] [--zone-prior-first] [--zone-clear-lift] [--no-two-flips] [--no-zone-multistart] [--flip-sim-gripper] [--flip-planned-carry] [--flip-setdown-shift] [--flip-cone-test DEG] [--flip-cone-fallback] [--flip-clear-zone] [--tol-deg 20]`
 
 use std::time::Instant;
 
@@ -108,6 +108,8 @@ fn parse() -> Result<Args, String> {
             "--no-flip-cone-test" => a.flip.cone_margin_deg = None,
             "--flip-cone-fallback" => a.flip.cone_fallback = true,
             "--no-flip-cone-fallback" => a.flip.cone_fallback = false,
+            "--flip-clear-zone" => a.flip.clear_zone = true,
+            "--no-flip-clear-zone" => a.flip.clear_zone = false,
             "--reach-probe" => a.reach_probe = true,
             "--zone-stone" => a.zone_stone = true,
             "--only" => {

@@ -127,6 +127,11 @@ pub struct WallMissionConfig {
     /// (session 21) When the cone test rejects every reorientation grasp, plan again with
     /// `heap_like` and no cone test (flip.rs `FlipParams::cone_fallback`).
     pub flip_cone_fallback: bool,
+    /// (session 23) After a flip that failed with the stone lying in the flipping zone (and
+    /// not held), carry it out of the zone to a free, even spot HEAP reaches, away from the
+    /// zone and the wall, checked with the cabin LiDARs, and keep it in the inventory at its
+    /// re-localised pose (flip.rs `FlipParams::clear_zone`). Default off.
+    pub flip_clear_zone: bool,
     /// (session 16) The park move also keeps the arm's links (boom, stick, rotator) clear
     /// of the mapped points (mission-sim's `ParkRecovery::check_arm`). Off (the default) =
     /// the gripper only (session 15).
@@ -409,6 +414,7 @@ impl Default for WallMissionConfig {
             flip_setdown_shift: false,
             flip_cone_test: None,
             flip_cone_fallback: false,
+            flip_clear_zone: false,
             // off since the session-16 measurement: on seeds 3 and 5 every park move was
             // refused by a mapped point 3.5 m up (likely the arm's own points in the map), the
             // arm stayed trapped and 10 / 39 stones were lost (seed 5: 0 of 40 placed)

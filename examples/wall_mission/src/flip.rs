@@ -124,6 +124,12 @@ pub struct FlipParams {
     /// `GripperGeometry::heap_like` and no cone test (as with both options off); off = that
     /// stone is not flipped.
     pub cone_fallback: bool,
+    /// (session 23) After a flip that failed with the stone lying in the zone (not held),
+    /// carry it out of the zone ([`clear_zone`]): to the first free, even spot (cabin
+    /// LiDAR check, as [`free_zone_spot`]) of [`clear_spots`] that HEAP reaches, where it
+    /// stays in the inventory at its re-localised pose; off = the stone stays in the zone
+    /// (sessions 6–22), where it can block later flips.
+    pub clear_zone: bool,
 }
 
 impl FlipParams {
@@ -153,6 +159,7 @@ impl FlipParams {
             setdown_shift: cfg.flip_setdown_shift,
             cone_margin_deg: cfg.flip_cone_test,
             cone_fallback: cfg.flip_cone_fallback,
+            clear_zone: cfg.flip_clear_zone,
         }
     }
 }
@@ -492,9 +499,13 @@ pub fn flip_stone(
         ) {
             Ok(note) => notes.push(note),
             Err(why) => {
+                let mut note = format!("{label}{why}");
+                if p.clear_zone {
+                    note += &clear_after_failure(ctx, inv, zone_xy, ground_z, p, rec, timer);
+                }
                 return FlipResult {
                     planned_rest,
-                    ..failed(format!("{label}{why}"))
+                    ..failed(note)
                 };
             }
         }
@@ -686,6 +697,283 @@ pub fn free_zone_spot(
         zone[1],
         first.stone_points,
         tried.join("; ")
+    ))
+}
+
+/// The stone's believed footprint: the horizontal centre of its model samples at
+/// `inv.t_map_model`, and their largest horizontal distance from it.
+fn footprint(inv: &InventoryStone) -> (Point3<f64>, f64) {
+    let own: Vec<Point3<f64>> = inv.samples.iter().map(|q| inv.t_map_model * q).collect();
+    let n = own.len().max(1) as f64;
+    let c = Point3::from(own.iter().fold(Vector3::zeros(), |a, q| a + q.coords) / n);
+    let r = own
+        .iter()
+        .map(|q| (q.x - c.x).hypot(q.y - c.y))
+        .fold(0.0, f64::max);
+    (c, r)
+}
+
+/// A failed flip's stone counts as lying in the zone ([`FlipParams::clear_zone`]) when its
+/// believed centre is this close to the zone spot the flip used (horizontally), m.
+pub const CLEAR_NEAR: f64 = 1.5;
+/// Least horizontal distance of a [`clear_spots`] spot from the zone spot beyond the
+/// stone's own footprint radius, m: the zone check ([`free_zone_spot`]) looks within the
+/// next stone's radius (up to about 1 m) plus [`ZONE_FREE_MARGIN`].
+pub const CLEAR_GAP: f64 = 1.5;
+/// Turns about the chassis (degrees from the zone's direction) of the [`clear_spots`]:
+/// on the zone's side of the machine only, the wall lies on the other side.
+pub const CLEAR_TURNS: [f64; 12] = [
+    20.0, -20.0, 30.0, -30.0, 40.0, -40.0, 50.0, -50.0, 60.0, -60.0, 70.0, -70.0,
+];
+/// Radial offsets (m) from the zone's distance of the [`clear_spots`].
+pub const CLEAR_SHIFTS: [f64; 3] = [0.0, 0.9, -0.6];
+/// Nearest and farthest distance from the chassis of a [`clear_spots`] spot, m.
+pub const CLEAR_RADII: [f64; 2] = [3.4, 7.0];
+/// Most [`clear_spots`] spots [`clear_zone`] looks at (each a cabin scan).
+pub const CLEAR_LOOKS: usize = 12;
+/// Most picks [`clear_zone`] plans towards different spots when a pick fails at planning
+/// (no grasp, or none reachable at the spot).
+pub const CLEAR_PICKS: usize = 3;
+
+/// (session 23) Where [`clear_zone`] may put a stone of footprint radius `radius` that lies
+/// in the zone spot `zone`: the zone turned about the chassis by [`CLEAR_TURNS`] and moved
+/// along its radius by [`CLEAR_SHIFTS`], within [`CLEAR_RADII`] of the chassis and at least
+/// `radius +` [`CLEAR_GAP`] from `zone`. Spots as far from every other zone spot
+/// ([`zone_spots`]) come first, then by distance from `zone` (the shortest carry).
+pub fn clear_spots(zone: [f64; 2], radius: f64) -> Vec<[f64; 2]> {
+    let r = zone[0].hypot(zone[1]);
+    let a = zone[1].atan2(zone[0]);
+    let others = zone_spots(zone);
+    let dist = |p: &[f64; 2], q: &[f64; 2]| (p[0] - q[0]).hypot(p[1] - q[1]);
+    let mut out: Vec<(bool, f64, [f64; 2])> = Vec::new();
+    for t in CLEAR_TURNS {
+        for s in CLEAR_SHIFTS {
+            let (rr, b) = (r + s, a + t.to_radians());
+            if !(CLEAR_RADII[0]..=CLEAR_RADII[1]).contains(&rr) {
+                continue;
+            }
+            let q = [rr * b.cos(), rr * b.sin()];
+            let d = dist(&q, &zone);
+            if d < radius + CLEAR_GAP {
+                continue;
+            }
+            let blocks = others[1..].iter().any(|o| dist(&q, o) < radius + CLEAR_GAP);
+            out.push((blocks, d, q));
+        }
+    }
+    out.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.total_cmp(&y.1)));
+    out.into_iter().map(|(_, _, q)| q).collect()
+}
+
+/// [`clear_zone`] when the failed flip left the stone lying in the zone: not held, and its
+/// believed centre within [`CLEAR_NEAR`] of `zone`. Returns the note to append to the
+/// flip's reason (empty when the stone is not in the zone).
+#[allow(clippy::too_many_arguments)]
+fn clear_after_failure(
+    ctx: &mut Ctx<'_>,
+    inv: &mut InventoryStone,
+    zone: [f64; 2],
+    ground_z: f64,
+    p: &FlipParams,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> String {
+    let (c, _) = footprint(inv);
+    if ctx.world.carried.is_some() || (c.x - zone[0]).hypot(c.y - zone[1]) > CLEAR_NEAR {
+        return String::new();
+    }
+    let note = match clear_zone(ctx, inv, zone, ground_z, p, rec, timer) {
+        Ok(n) => format!("; zone cleared: {n}"),
+        Err(e) => format!("; zone not cleared: {e}"),
+    };
+    if mission_sim::field::trace_enabled() {
+        eprintln!("[trace] flip{note}");
+    }
+    ctx.progress.note(note.trim_start_matches("; "));
+    note
+}
+
+/// (session 23, [`FlipParams::clear_zone`]) Carries a stone that a failed flip left in the
+/// flipping zone spot `zone` out of it: looks at the [`clear_spots`] with the cabin LiDARs
+/// (the zone check's own noise stream, the stone's own points removed; free, and even as in
+/// [`free_zone_spot`]), picks the stone with the spot as the pick's place (grasp2jaw's
+/// grasps checked there, HEAP's reach at both ends), sets it down guarded at its present
+/// orientation moved onto the spot, re-localises it there and rescans both places into the
+/// map. `inv.t_map_model` follows the stone (the re-localised pose, else the best guess).
+/// Returns where it went.
+///
+/// # Errors
+/// No spot is free, even and reachable, the pick failed, or the set-down failed; the
+/// reason says which (the stone is then where the robot last believed it).
+#[allow(clippy::too_many_arguments)]
+pub fn clear_zone(
+    ctx: &mut Ctx<'_>,
+    inv: &mut InventoryStone,
+    zone: [f64; 2],
+    ground_z: f64,
+    p: &FlipParams,
+    rec: &mut StoneRecord,
+    timer: &mut StageTimer,
+) -> Result<String, String> {
+    let (c0, radius) = footprint(inv);
+    let own: Vec<Point3<f64>> = inv.samples.iter().map(|q| inv.t_map_model * q).collect();
+    let own_tree = icp_slam::PointTree::new(&own).ok();
+    let look = radius + ZONE_FREE_MARGIN;
+    let mut looked = Vec::new();
+    let mut picks = 0;
+    let samples = inv.samples.clone();
+    for spot in clear_spots(zone, radius).into_iter().take(CLEAR_LOOKS) {
+        let centre = Point3::new(spot[0], spot[1], ground_z);
+        let scans = ctx.robot.scans;
+        ctx.robot.scans = scans.wrapping_add(ZONE_SCAN_STREAM);
+        let scan = ctx.robot.local_scan(ctx.world, &centre, look + 0.6);
+        ctx.robot.scans = scans;
+        let scan = scan.map_err(|e| format!("scan: {e}"))?;
+        let scan: Vec<Point3<f64>> = match &own_tree {
+            Some(t) => scan
+                .into_iter()
+                .filter(|q| t.nearest(q).1.sqrt() > 0.15)
+                .collect(),
+            None => scan,
+        };
+        let v = view_spot(&scan, spot, look);
+        let Some(g) = v
+            .ground_z
+            .filter(|z| (z - ground_z).abs() <= ZONE_SPOT_STEP)
+        else {
+            looked.push(format!("({:.2}, {:.2}) uneven", spot[0], spot[1]));
+            continue;
+        };
+        if v.stone_points >= ZONE_FREE_POINTS {
+            looked.push(format!(
+                "({:.2}, {:.2}) {} points",
+                spot[0], spot[1], v.stone_points
+            ));
+            continue;
+        }
+        // the stone as it rests now, moved onto the spot's ground
+        let t_dest =
+            Translation3::new(spot[0] - c0.x, spot[1] - c0.y, g - ground_z) * inv.t_map_model;
+        let dest_c = Point3::new(spot[0], spot[1], g);
+        let scene: Vec<Point3<f64>> = crop_sphere(&ctx.robot.map, &dest_c, 3.0)
+            .into_iter()
+            .filter(|q| q.z > g + 0.08)
+            .collect();
+        let dest_ground = Plane::new(Vector3::z(), dest_c).map_err(|e| e.to_string())?;
+        let mut object = inv.object.clone();
+        let mut t_pick = inv.t_map_model;
+        let (end, grasp) = ctx
+            .pick(
+                &mut object,
+                &mut t_pick,
+                &samples,
+                Some((&t_dest, &scene, &[][..], dest_ground)),
+                inv.mass,
+                rec,
+                timer,
+            )
+            .map_err(|e| format!("pick: {e}"))?;
+        inv.t_map_model = t_pick;
+        picks += 1;
+        let g0 = match (end, grasp) {
+            (_, Some(g0)) => g0,
+            (PickEnd::Failed(why), None) if planning_failure(&why) && picks < CLEAR_PICKS => {
+                looked.push(format!("({:.2}, {:.2}) pick: {why}", spot[0], spot[1]));
+                continue;
+            }
+            (PickEnd::Failed(why), None) => {
+                return Err(format!(
+                    "pick towards ({:.2}, {:.2}): {why}",
+                    spot[0], spot[1]
+                ));
+            }
+            (PickEnd::Held, None) => return Err("pick: no grasp".into()),
+        };
+        let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
+        let t_object_tcp0 = if p.setdown_shift {
+            t_object_tcp0 * Translation3::new(0.0, -g0.closing_shift, 0.0)
+        } else {
+            t_object_tcp0
+        };
+        let t_dest_tcp = t_dest * t_object_tcp0;
+        let t_release = Isometry3::from_parts(
+            Translation3::from(t_dest_tcp.translation.vector + Vector3::z() * 0.05),
+            t_dest_tcp.rotation,
+        );
+        let held: Vec<Point3<f64>> = samples
+            .iter()
+            .map(|q| t_object_tcp0.inverse() * q)
+            .collect();
+        let put = timer.time("flip", || set_down_guarded(ctx, &t_release, &held));
+        let guess = Isometry3::from_parts(
+            Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
+            t_dest.rotation,
+        );
+        inv.t_map_model = guess;
+        let stopped = match put {
+            Ok(s) => s,
+            Err(e) => return Err(format!("set-down at ({:.2}, {:.2}): {e}", spot[0], spot[1])),
+        };
+        // re-localise where it was set down: ground points cut, the fit must rest on the
+        // spot's ground and lie within 1 m of the guess
+        let gc = Point3::from(guess.translation.vector);
+        let found = ctx
+            .robot
+            .local_scan(ctx.world, &gc, 1.5)
+            .ok()
+            .and_then(|mut scan| {
+                scan.retain(|q| q.z > g + ZONE_GROUND_CUT);
+                let accept = |t: &Isometry3<f64>| {
+                    let low = samples
+                        .iter()
+                        .map(|q| (t * q).z)
+                        .fold(f64::INFINITY, f64::min);
+                    low < g + ZONE_REST_GAP
+                        && low > g - 0.05
+                        && (t.translation.vector - guess.translation.vector).norm() < 1.0
+                };
+                ctx.robot
+                    .relocalize(&samples, &scan, &guess)
+                    .filter(|(t, _)| accept(t))
+                    .or_else(|| {
+                        ctx.robot
+                            .relocalize_multistart(&samples, &scan, &guess, accept)
+                    })
+                    .map(|r| r.0)
+            });
+        if let Some(t) = found {
+            inv.t_map_model = t;
+        }
+        // the map: the stone's old place and its new one rescanned
+        let (c1, _) = footprint(inv);
+        for at in [c0, c1] {
+            ctx.robot.map.retain(|q| (q - at).norm() > 1.2);
+            if let Ok(scan) = ctx.robot.local_scan(ctx.world, &at, 1.5) {
+                ctx.robot.map.extend(scan);
+            }
+        }
+        return Ok(format!(
+            "carried to ({:.2}, {:.2}){}{}{}",
+            c1.x,
+            c1.y,
+            if found.is_some() {
+                ", re-localised"
+            } else {
+                ", not re-localised (the guess kept)"
+            },
+            stopped
+                .map(|s| format!(", set-down stopped early: {s}"))
+                .unwrap_or_default(),
+            if looked.is_empty() {
+                String::new()
+            } else {
+                format!(" (passed over {})", looked.join("; "))
+            }
+        ));
+    }
+    Err(format!(
+        "no free, even, reachable spot outside the zone ({})",
+        looked.join("; ")
     ))
 }
 

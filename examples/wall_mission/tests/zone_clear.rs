@@ -1,0 +1,149 @@
+//! (session 23) `flip::clear_zone`: a stone left lying in the flipping zone is carried out
+//! of it to a free spot, seen free by the cabin LiDARs, and its inventory pose follows it.
+
+use grasp2jaw::ObjectModel;
+use mission_sim::field::{Ctx, DENSITY, sample_surface, setup_heap};
+use mission_sim::progress::Progress;
+use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::site::{Site, StillParams, StoneId};
+use mission_sim::stones::{StoneParams, generate};
+use nalgebra::{Point3, Translation3};
+use wall_mission::flip::{CLEAR_GAP, CLEAR_RADII, FlipParams, clear_spots, clear_zone};
+use wall_mission::{InventoryStone, WallMissionConfig};
+
+/// The spots lie on the zone's side of the chassis, within the radii, clear of the zone by
+/// the stone's radius plus the gap; those clear of every other zone spot come first.
+#[test]
+fn clear_spots_keep_off_the_zone_and_on_its_side() {
+    let zone = [-0.85, -4.42];
+    let spots = clear_spots(zone, 0.7);
+    assert!(spots.len() >= 10, "{}", spots.len());
+    let others = wall_mission::flip::zone_spots(zone);
+    let mut blocking_seen = false;
+    for s in &spots {
+        let r = s[0].hypot(s[1]);
+        assert!(
+            (CLEAR_RADII[0] - 1e-9..=CLEAR_RADII[1] + 1e-9).contains(&r),
+            "{s:?}"
+        );
+        assert!((s[0] - zone[0]).hypot(s[1] - zone[1]) >= 0.7 + CLEAR_GAP - 1e-9);
+        // the zone's side: less than 90° from the zone's direction
+        assert!(s[0] * zone[0] + s[1] * zone[1] > 0.0, "{s:?}");
+        let blocks = others[1..]
+            .iter()
+            .any(|o| (s[0] - o[0]).hypot(s[1] - o[1]) < 0.7 + CLEAR_GAP);
+        assert!(
+            !(blocking_seen && !blocks),
+            "a free spot after a blocking one"
+        );
+        blocking_seen |= blocks;
+    }
+}
+
+#[test]
+fn a_stone_lying_in_the_zone_is_carried_out_and_tracked() {
+    let cfg = WallMissionConfig::default();
+    let seed = 6;
+    let mut site = Site::new(cfg.site_params(seed)).expect("site");
+    let stone = generate(
+        &StoneParams {
+            mass_kg: 600.0,
+            ..Default::default()
+        },
+        seed.wrapping_mul(7919),
+    )
+    .expect("stone");
+    let zone = cfg.flip_zone;
+    site.lay_stone("s00", &stone, zone[0], zone[1], 0.4)
+        .expect("lay");
+    site.settle_still(&StillParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    let (mut world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        seed,
+    )
+    .expect("heap");
+    robot.pick_rules = cfg.pick_rules.clone();
+    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
+    let (map, _, _) = robot.swing_map(&mut world, cfg.swing_step).expect("map");
+    robot.map = map;
+    let com = stone.mass.com.coords;
+    let mut mesh = stone.mesh.clone();
+    mesh.map_vertices(|p| p - com);
+    let t_true = |world: &mission_sim::field::World| {
+        world
+            .site
+            .stone_pose(StoneId(0))
+            .map(|t| t * Translation3::from(com))
+            .expect("pose")
+    };
+    let t0 = t_true(&world);
+    let samples = sample_surface(&mesh, 0.04);
+    let planner_mesh =
+        drystone_planner::mesh::StoneMesh::new(mesh.vertices.clone(), mesh.triangles.clone())
+            .expect("mesh");
+    let wall_stone =
+        drystone_planner::wall::WallStone::new("s00", &planner_mesh, DENSITY).expect("stone");
+    let object =
+        ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, seed).expect("obj");
+    let mut inv = InventoryStone {
+        id: 0,
+        mesh,
+        t_map_model: t0,
+        mass: stone.mass.mass,
+        samples,
+        wall_stone,
+        object,
+        record: 0,
+        truth_stone_model: None,
+        measured: Vec::new(),
+        gripper_boxes_model: Vec::new(),
+    };
+    let radius = inv
+        .samples
+        .iter()
+        .map(|q| {
+            let p = t0 * q;
+            (p.x - t0.translation.x).hypot(p.y - t0.translation.y)
+        })
+        .fold(0.0, f64::max);
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let mut rec = StoneRecord {
+        name: "s00".into(),
+        ..StoneRecord::default()
+    };
+    let mut timer = StageTimer::default();
+    let fp = FlipParams {
+        clear_zone: true,
+        ..FlipParams::from_config(&cfg, seed)
+    };
+    let note = clear_zone(&mut ctx, &mut inv, zone, 0.0, &fp, &mut rec, &mut timer)
+        .expect("the zone is cleared");
+    eprintln!("clear_zone: {note}");
+    let t1 = t_true(ctx.world);
+    let d = (t1.translation.x - zone[0]).hypot(t1.translation.y - zone[1]);
+    // the set-down may stop or roll a little short of the spot
+    assert!(
+        d > radius + CLEAR_GAP - 0.3,
+        "{note}: the stone is {d:.2} m from the zone (radius {radius:.2})"
+    );
+    let err = (inv.t_map_model.translation.vector - t1.translation.vector).norm();
+    assert!(err < 0.15, "{note}: belief {err:.2} m from the truth");
+    let turn = inv.t_map_model.rotation.angle_to(&t1.rotation).to_degrees();
+    assert!(
+        turn < 15.0,
+        "{note}: belief turned {turn:.0}° from the truth"
+    );
+    assert!(ctx.world.carried.is_none());
+    assert!(ctx.world.site.stone_events().is_empty());
+}
