@@ -205,6 +205,14 @@ pub struct WallMissionConfig {
     /// small for this gap, the mission lowers it in 0.1 m steps down to 0.15 m and says so
     /// in `report.json`'s notes.
     pub stock_gap: f64,
+    /// (session 23) Smallest centre radius of a stock stone, m ([`StockArea::radius`]'s
+    /// lower end; the outer end stays 6.6 m). Default 3.7 m (sessions 16-22); a larger one keeps
+    /// the field inside HEAP's reach for tools tilted toward the cabin (example `tilt_reach`).
+    /// When the field does not fit, it comes back toward 3.7 m ([`lay_out_stock_field`]).
+    ///
+    /// [`lay_out_stock_field`]: crate::lay_out_stock_field
+    /// [`StockArea::radius`]: crate::StockArea::radius
+    pub stock_inner_radius: f64,
     /// Supply reorient's grasp-generator port when flipping (grasp2jaw re-planned at the
     /// settled intermediate pose, [`mission_sim::adapters::ReplanGraspGenerator`]); off =
     /// session 8 (the desired placement grasps only).
@@ -307,6 +315,10 @@ pub struct WallMissionConfig {
     /// (session 20) With `stroke_retry`: a straight-down stroke still short puts the stone
     /// back instead of releasing it (place.rs `InHandParams::stroke_abort`). Default off.
     pub stroke_abort: bool,
+    /// (session 23) A place stroke that stops more than this (m) short of the planned pose
+    /// measures the held stone again on a spin scan and strokes once more (place.rs
+    /// `InHandParams::stroke_spin`). `None` (the default) = off.
+    pub stroke_spin: Option<f64>,
     /// (session 19) Re-localise a stone set down in the inventory phase by ICP on its own
     /// rescan points (the ground cut) from the release pose and from it lowered 2.5 / 5 cm
     /// ([`crate::setdown_fit`]). Off = ICP on the whole rescan from the release pose only
@@ -437,6 +449,7 @@ impl Default for WallMissionConfig {
             unmeasured_support_near_gripper: Some(0.2),
             stock_rings: false,
             stock_gap: 0.5,
+            stock_inner_radius: crate::STOCK_INNER_RADIUS,
             flip_grasp_port: true,
             planner_mesh_smoothing: 0,
             place_until_touch: true,
@@ -457,6 +470,7 @@ impl Default for WallMissionConfig {
             inhand_spin_support: 0.5,
             stroke_retry: None,
             stroke_abort: false,
+            stroke_spin: None,
             setdown_own_points: false,
             site_contact_clustering: true,
             moving_to_ground: false,
@@ -505,6 +519,7 @@ impl WallMissionConfig {
             min_support: self.inhand_spin_support,
             stroke_retry: self.stroke_retry,
             stroke_abort: self.stroke_abort,
+            stroke_spin: self.stroke_spin,
         }
     }
 
@@ -549,6 +564,15 @@ impl WallMissionConfig {
             return Err(MissionError::Input(format!(
                 "anchor adopt limits {} m, {} rad must be finite numbers >= 0",
                 self.anchor_adopt_move, self.anchor_adopt_rotation
+            )));
+        }
+        if !(self.stock_inner_radius.is_finite()
+            && self.stock_inner_radius > 0.0
+            && self.stock_inner_radius <= 6.6)
+        {
+            return Err(MissionError::Input(format!(
+                "--stock-inner-radius {} m must be a number in (0, 6.6]",
+                self.stock_inner_radius
             )));
         }
         if !(self.stock_gap.is_finite() && self.stock_gap >= 0.0) {

@@ -15,18 +15,16 @@ use mission_sim::progress::{Progress, summary_table};
 use mission_sim::report::{Report, StageTimer, StoneRecord, elevation_svg};
 use mission_sim::sensors::{ExternalCloudParams, external_cloud};
 use mission_sim::site::{Site, StillParams, StoneId};
-use mission_sim::stones::{StoneParams, generate};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 use crate::{
-    ConfirmParams, InventoryStone, MissionError, PlaceEnd, PlaceEvidence, PlannerPorts, StockArea,
+    ConfirmParams, InventoryStone, MissionError, PlaceEnd, PlaceEvidence, PlannerPorts,
     WallMissionConfig, as_built_feedback, as_built_of, default_wall_frame, dump_plan_request,
-    face_grids, find_stone, flip, inventory_stone, nearest_record, nearest_record_any,
-    outcome_summary, place_stone, placed_stone_points, placement_evidence, prepare_out,
-    remeasure_terrain, stage_err, start_penetrations, stock_layout, stock_slots, target_extent,
-    target_from_mesh, terrain_map, unmeasured_support, wall_prism,
+    face_grids, find_stone, flip, footprint_radius, inventory_stone, lay_out_stock_field,
+    mission_stock_area, nearest_record, nearest_record_any, outcome_summary, place_stone,
+    placed_stone_points, placement_evidence, prepare_out, remeasure_terrain, stage_err,
+    start_penetrations, stock_slots, stock_stones, target_extent, target_from_mesh, terrain_map,
+    unmeasured_support, wall_prism,
 };
 use mission_sim::field::{ground_z_at, pose7, setup_heap, vertical_tilt_deg};
 
@@ -404,74 +402,21 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     // ---- the simulated site (truth)
     let e_site = stage_err("site");
     let mut site = Site::new(cfg.site_params(cfg.seed)).map_err(|x| e_site(x.to_string()))?;
-    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-    let mut stock_stones = Vec::with_capacity(cfg.stones);
-    for k in 0..cfg.stones {
-        let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
-        let stone = generate(
-            &StoneParams {
-                mass_kg: mass,
-                ..Default::default()
-            },
-            cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
-        )
-        .map_err(|x| e_site(x.to_string()))?;
-        let yaw = rng.random_range(-3.1..3.1);
-        stock_stones.push((stone, yaw));
-    }
+    let stock_stones = stock_stones(cfg).map_err(&e_site)?;
     let slots = if cfg.stock_rings {
         stock_slots()
     } else {
         let radii: Vec<f64> = stock_stones
             .iter()
-            .map(|(s, _)| {
-                s.mesh
-                    .vertices
-                    .iter()
-                    .map(|v| v.coords.xy().norm())
-                    .fold(0.0, f64::max)
-            })
+            .map(|(s, _)| footprint_radius(&s.mesh))
             .collect();
-        let mut area = StockArea {
-            radius: [3.7, 6.6],
-            inner_edge: 2.95,
-            keep_out_boxes: vec![[
-                wall_centre.x - 0.5 * cfg.wall[0] - 1.0,
-                wall_centre.y - 2.0,
-                wall_centre.x + 0.5 * cfg.wall[0] + 1.0,
-                wall_centre.y + 2.0,
-            ]],
-            keep_out_discs: vec![[cfg.flip_zone[0], cfg.flip_zone[1], 0.9]],
-            step: 0.05,
-        };
-        let mut gap = cfg.stock_gap;
-        loop {
-            match stock_layout(&radii, gap, &area) {
-                Ok(l) => {
-                    report.notes.push(format!(
-                        "stock field: {} stones laid out with footprints >= {gap:.2} m apart \
-                         (footprint radii {:.2}..{:.2} m)",
-                        l.len(),
-                        radii.iter().copied().fold(f64::MAX, f64::min),
-                        radii.iter().copied().fold(0.0, f64::max)
-                    ));
-                    break l;
-                }
-                Err(e) if gap - 0.1 >= 0.15 - 1e-9 => {
-                    report.notes.push(format!("{e}; gap lowered by 0.1 m"));
-                    gap -= 0.1;
-                }
-                // at the smallest gap, the field grows outwards (beyond 6.6 m the
-                // stones are at the edge of HEAP's straight-down reach)
-                Err(e) if area.radius[1] < 7.2 - 1e-9 => {
-                    report
-                        .notes
-                        .push(format!("{e}; outer radius raised by 0.2 m"));
-                    area.radius[1] += 0.2;
-                }
-                Err(e) => return Err(e),
-            }
-        }
+        let field = lay_out_stock_field(
+            &radii,
+            cfg.stock_gap,
+            &mission_stock_area(cfg, &wall_centre),
+        )?;
+        report.notes.extend(field.notes);
+        field.centres
     };
     for (k, ((stone, yaw), &(x, y))) in stock_stones.iter().zip(&slots).enumerate() {
         site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)

@@ -1,8 +1,12 @@
 //! The stock area: where the inventory phase sets the scanned stones down.
 
-use nalgebra::Point3;
+use mission_sim::mesh::Mesh;
+use mission_sim::stones::{Stone, StoneParams, generate};
+use nalgebra::{Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
-use crate::MissionError;
+use crate::{MissionError, WallMissionConfig};
 
 pub(crate) fn stock_slots() -> Vec<(f64, f64)> {
     let mut out = Vec::new();
@@ -116,6 +120,127 @@ pub fn stock_layout(
         }
     }
     Ok(out)
+}
+
+/// The default smallest centre radius of the stock field, m (sessions 16-22).
+pub const STOCK_INNER_RADIUS: f64 = 3.7;
+
+/// (session 23) The mission's stock stones for `cfg` (its seed, stone count and mass range),
+/// each with the yaw it is laid with: the same draws, in the same order, as every session
+/// before. `cfg` is not validated here.
+///
+/// # Errors
+/// The stone generator's error (a bad mass range), as text.
+pub fn stock_stones(cfg: &WallMissionConfig) -> Result<Vec<(Stone, f64)>, String> {
+    let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+    let mut out = Vec::with_capacity(cfg.stones);
+    for k in 0..cfg.stones {
+        let mass = rng.random_range(cfg.mass_range[0]..=cfg.mass_range[1]);
+        let stone = generate(
+            &StoneParams {
+                mass_kg: mass,
+                ..Default::default()
+            },
+            cfg.seed.wrapping_mul(7919).wrapping_add(k as u64),
+        )
+        .map_err(|x| x.to_string())?;
+        let yaw = rng.random_range(-3.1..3.1);
+        out.push((stone, yaw));
+    }
+    Ok(out)
+}
+
+/// (session 23) A stock stone's footprint radius: the largest horizontal distance of a mesh
+/// vertex from the mesh frame's origin (the point [`stock_layout`] places), m.
+pub fn footprint_radius(mesh: &Mesh) -> f64 {
+    mesh.vertices
+        .iter()
+        .map(|v| v.coords.xy().norm())
+        .fold(0.0, f64::max)
+}
+
+/// (session 23) The mission's stock area: centre radius from
+/// [`WallMissionConfig::stock_inner_radius`] to 6.6 m, footprints 2.95 m from the cabin
+/// axis, clear of the wall's box (its length + 1 m on either side, ±2 m across) around
+/// `wall_centre` and of the flipping zone (0.9 m), candidates every 0.05 m.
+pub fn mission_stock_area(cfg: &WallMissionConfig, wall_centre: &Vector3<f64>) -> StockArea {
+    StockArea {
+        radius: [cfg.stock_inner_radius, cfg.stock_inner_radius.max(6.6)],
+        inner_edge: 2.95,
+        keep_out_boxes: vec![[
+            wall_centre.x - 0.5 * cfg.wall[0] - 1.0,
+            wall_centre.y - 2.0,
+            wall_centre.x + 0.5 * cfg.wall[0] + 1.0,
+            wall_centre.y + 2.0,
+        ]],
+        keep_out_discs: vec![[cfg.flip_zone[0], cfg.flip_zone[1], 0.9]],
+        step: 0.05,
+    }
+}
+
+/// (session 23) A laid-out stock field: [`lay_out_stock_field`]'s answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StockField {
+    /// Each stone's centre (x, y), m, in the order of the radii given.
+    pub centres: Vec<(f64, f64)>,
+    /// The gap between footprints the layout kept, m.
+    pub gap: f64,
+    /// The largest centre radius the layout was allowed, m.
+    pub outer_radius: f64,
+    /// What the layout gave up on its way (for `report.json`'s notes), the last line the
+    /// layout that held.
+    pub notes: Vec<String>,
+}
+
+/// (session 23) The mission's stock layout: [`stock_layout`] at `gap`; when the field is
+/// full, the gap is lowered by 0.1 m while it stays >= 0.15 m, then the area's outer radius
+/// is raised by 0.2 m up to 7.2 m (beyond 6.6 m the stones are at the edge of HEAP's
+/// straight-down reach): the steps and notes of sessions 16-22. Then an inner radius above
+/// [`STOCK_INNER_RADIUS`] is lowered by 0.1 m steps down to it.
+///
+/// # Errors
+/// [`stock_layout`]'s error once neither step is left.
+pub fn lay_out_stock_field(
+    radii: &[f64],
+    gap: f64,
+    area: &StockArea,
+) -> Result<StockField, MissionError> {
+    let mut area = area.clone();
+    let mut gap = gap;
+    let mut notes = Vec::new();
+    loop {
+        match stock_layout(radii, gap, &area) {
+            Ok(l) => {
+                notes.push(format!(
+                    "stock field: {} stones laid out with footprints >= {gap:.2} m apart \
+                     (footprint radii {:.2}..{:.2} m)",
+                    l.len(),
+                    radii.iter().copied().fold(f64::MAX, f64::min),
+                    radii.iter().copied().fold(0.0, f64::max)
+                ));
+                return Ok(StockField {
+                    centres: l,
+                    gap,
+                    outer_radius: area.radius[1],
+                    notes,
+                });
+            }
+            Err(e) if gap - 0.1 >= 0.15 - 1e-9 => {
+                notes.push(format!("{e}; gap lowered by 0.1 m"));
+                gap -= 0.1;
+            }
+            Err(e) if area.radius[1] < 7.2 - 1e-9 => {
+                notes.push(format!("{e}; outer radius raised by 0.2 m"));
+                area.radius[1] += 0.2;
+            }
+            // a raised inner radius (--stock-inner-radius) comes back toward the default
+            Err(e) if area.radius[0] > STOCK_INNER_RADIUS + 1e-9 => {
+                notes.push(format!("{e}; inner radius lowered by 0.1 m"));
+                area.radius[0] = (area.radius[0] - 0.1).max(STOCK_INNER_RADIUS);
+            }
+            Err(e) => return Err(e),
+        }
+    }
 }
 
 /// (session 20) Splits a stock-field segment that holds several stones bridged by low
