@@ -315,6 +315,10 @@ pub struct WallMissionConfig {
     /// (session 20) With `stroke_retry`: a straight-down stroke still short puts the stone
     /// back instead of releasing it (place.rs `InHandParams::stroke_abort`). Default off.
     pub stroke_abort: bool,
+    /// (session 23) A place stroke that stops more than this (m) short of the planned pose
+    /// measures the held stone again on a spin scan and strokes once more (place.rs
+    /// `InHandParams::stroke_spin`). `None` (the default) = off.
+    pub stroke_spin: Option<f64>,
     /// (session 19) Re-localise a stone set down in the inventory phase by ICP on its own
     /// rescan points (the ground cut) from the release pose and from it lowered 2.5 / 5 cm
     /// ([`crate::setdown_fit`]). Off = ICP on the whole rescan from the release pose only
@@ -466,6 +470,7 @@ impl Default for WallMissionConfig {
             inhand_spin_support: 0.5,
             stroke_retry: None,
             stroke_abort: false,
+            stroke_spin: None,
             setdown_own_points: false,
             site_contact_clustering: true,
             moving_to_ground: false,
@@ -514,6 +519,7 @@ impl WallMissionConfig {
             min_support: self.inhand_spin_support,
             stroke_retry: self.stroke_retry,
             stroke_abort: self.stroke_abort,
+            stroke_spin: self.stroke_spin,
         }
     }
 

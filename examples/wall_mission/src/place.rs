@@ -79,6 +79,12 @@ pub struct InHandParams {
     /// more than that, the stone is not released there but put back where it was picked
     /// (the attempt fails, the stone gets a later try). Off = release it there.
     pub stroke_abort: bool,
+    /// (session 23) When the until-touch stroke leaves the held stone's believed pose more
+    /// than this far (m) from its planned pose and no spin scan was made yet, the TCP backs
+    /// out to the stroke's start, the held stone is measured again on a spin scan in front
+    /// of the cabin ([`inhand_spin_fit`], `min_support`) and the stroke is made once more
+    /// with that in-hand pose ([`stroke_spin_due`]). `None` = off (sessions 1–22).
+    pub stroke_spin: Option<f64>,
 }
 
 /// What the rescan of one placement showed (session 17): the evidence at the believed
@@ -266,15 +272,7 @@ pub(crate) fn place_stone(
     // place: TCP for the target model pose, approach along the planned direction
     progress.show("build", 0, "transfer + place");
     let t_place = t_target * t_tcp_model.inverse();
-    let approach = t_place.rotation * -Vector3::x();
-    let pre = Isometry3::from_parts(
-        Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3),
-        t_place.rotation,
-    );
-    let release = Isometry3::from_parts(
-        Translation3::from(t_place.translation.vector + Vector3::z() * 0.02),
-        t_place.rotation,
-    );
+    let (mut pre, mut release) = stroke_poses(&t_place);
     let moved = timer.time("transfer", || ctx.transfer(&pre)).and_then(|_| {
         timer.time("place", || {
             // stop the stroke where the carried stone first presses into a placed
@@ -288,6 +286,46 @@ pub(crate) fn place_stone(
                         ctx.lower_until_touch(0.3, 0.005, 0.005)
                     })
                     .map(|dz| diag.lowered = Some(dz))?;
+                // (session 23) stopped short of the goal: measure the held stone again on
+                // a spin scan and stroke once more with that in-hand pose
+                if let Some(gap) = inhand.stroke_spin {
+                    let short = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
+                    if stroke_spin_due(gap, short, spun) {
+                        let here = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+                        // back out to the stroke's start (a back-out that fails is left
+                        // to the transfer of the spin scan)
+                        let _ = ctx.plan_and_move(&[here, pre], true);
+                        let fit = crate::inventory::spin_scan(&mut ctx).ok().and_then(|(cloud, _)| {
+                            inhand_spin_fit(&ctx.robot.icp, &inv.samples, &cloud, &t_tcp_model)
+                        });
+                        let support = fit.map(|f| f.2);
+                        if let Some((t, _, _)) = fit.filter(|f| f.2 >= inhand.min_support) {
+                            t_tcp_model = t;
+                        }
+                        (pre, release) = stroke_poses(&(t_target * t_tcp_model.inverse()));
+                        ctx.transfer(&pre)?;
+                        ctx.move_until_touch(&[pre, release], 0.005, 0.005)
+                            .and_then(|(_, early)| {
+                                diag.stroke_early = early;
+                                ctx.lower_until_touch(0.3, 0.005, 0.005)
+                            })
+                            .map(|dz| diag.lowered = Some(dz))?;
+                        let again = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
+                        if trace {
+                            let now = ctx
+                                .world
+                                .carried
+                                .zip(inv.truth_stone_model)
+                                .map(|((_, t), m)| pose_err(&t_tcp_model, &(t * m)));
+                            eprintln!(
+                                "[trace] stroke-spin inv{}: short {short:.3} m, spin support {}, stroke again short {again:.3} m; in-hand now {}",
+                                inv.id,
+                                support.map_or("no fit".into(), |s| format!("{s:.3}")),
+                                now.map_or("-".into(), |(a, b)| format!("{a:.3} m {b:.1} deg"))
+                            );
+                        }
+                    }
+                }
                 // (session 20) stopped short of the goal: once more straight down
                 if inhand.stroke_retry.is_none() {
                     return Ok(());
@@ -1156,6 +1194,29 @@ pub fn stroke_next(p: &InHandParams, short: f64, retried: bool) -> StrokeNext {
         },
         _ => StrokeNext::Release,
     }
+}
+
+/// (session 23) The place stroke's start and end for the TCP pose `t_place` that puts the
+/// held stone at its planned pose: the start 0.5 m back along the approach (the TCP's −x)
+/// and 0.3 m up, the release 2 cm above `t_place`.
+fn stroke_poses(t_place: &Isometry3<f64>) -> (Isometry3<f64>, Isometry3<f64>) {
+    let approach = t_place.rotation * -Vector3::x();
+    let pre = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector - approach * 0.5 + Vector3::z() * 0.3),
+        t_place.rotation,
+    );
+    let release = Isometry3::from_parts(
+        Translation3::from(t_place.translation.vector + Vector3::z() * 0.02),
+        t_place.rotation,
+    );
+    (pre, release)
+}
+
+/// (session 23) [`InHandParams::stroke_spin`]'s decision: a stroke that left the held
+/// stone's believed pose more than `gap` (m) from the plan is measured again on a spin scan,
+/// unless a spin scan was made already for this placement (`spun`).
+pub fn stroke_spin_due(gap: f64, short: f64, spun: bool) -> bool {
+    !spun && short > gap
 }
 
 /// (session 20) How far (m) the held stone's believed model pose (the TCP's pose now times

@@ -11,6 +11,7 @@ fn params(retry: Option<f64>, abort: bool) -> InHandParams {
         min_support: 0.5,
         stroke_retry: retry,
         stroke_abort: abort,
+        stroke_spin: None,
     }
 }
 
