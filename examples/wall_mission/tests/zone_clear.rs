@@ -32,10 +32,7 @@ fn clear_spots_keep_off_the_zone_and_on_its_side() {
         let blocks = others[1..]
             .iter()
             .any(|o| (s[0] - o[0]).hypot(s[1] - o[1]) < 0.7 + CLEAR_GAP);
-        assert!(
-            !(blocking_seen && !blocks),
-            "a free spot after a blocking one"
-        );
+        assert!(!blocking_seen || blocks, "a free spot after a blocking one");
         blocking_seen |= blocks;
     }
 }
