@@ -262,6 +262,9 @@ pub fn flip_stone(
     let ground_z = ctx.robot.ground.offset / ctx.robot.ground.normal.z.max(0.1);
     // (session 22, always on) HEAP looks at the flipping zone before it uses it: a stone
     // lying at the zone spot (one an earlier flip left there) is never set down onto
+    // where the stone lay before the flip ([`FlipParams::clear_zone`] clears only a stone the
+    // flip carried into the zone)
+    let start_c = footprint(inv).0;
     let zone_xy = match free_zone_spot(ctx, inv, p.zone, ground_z) {
         Ok(z) => z,
         Err(why) => return failed(why),
@@ -501,7 +504,8 @@ pub fn flip_stone(
             Err(why) => {
                 let mut note = format!("{label}{why}");
                 if p.clear_zone {
-                    note += &clear_after_failure(ctx, inv, zone_xy, ground_z, p, rec, timer);
+                    note +=
+                        &clear_after_failure(ctx, inv, start_c, zone_xy, ground_z, p, rec, timer);
                 }
                 return FlipResult {
                     planned_rest,
@@ -716,6 +720,9 @@ fn footprint(inv: &InventoryStone) -> (Point3<f64>, f64) {
 /// A failed flip's stone counts as lying in the zone ([`FlipParams::clear_zone`]) when its
 /// believed centre is this close to the zone spot the flip used (horizontally), m.
 pub const CLEAR_NEAR: f64 = 1.5;
+/// (session 23, after the dev runs) A failed flip's stone counts as carried into the zone
+/// when its believed centre moved more than this from where it lay before the flip, m.
+pub const CLEAR_MOVED: f64 = 0.5;
 /// Least horizontal distance of a [`clear_spots`] spot from the zone spot beyond the
 /// stone's own footprint radius, m: the zone check ([`free_zone_spot`]) looks within the
 /// next stone's radius (up to about 1 m) plus [`ZONE_FREE_MARGIN`].
@@ -765,13 +772,16 @@ pub fn clear_spots(zone: [f64; 2], radius: f64) -> Vec<[f64; 2]> {
     out.into_iter().map(|(_, _, q)| q).collect()
 }
 
-/// [`clear_zone`] when the failed flip left the stone lying in the zone: not held, and its
-/// believed centre within [`CLEAR_NEAR`] of `zone`. Returns the note to append to the
-/// flip's reason (empty when the stone is not in the zone).
+/// [`clear_zone`] when the failed flip left the stone lying in the zone: not held, its
+/// believed centre within [`CLEAR_NEAR`] of `zone` and more than [`CLEAR_MOVED`] from
+/// `start` (where it lay before the flip: a stock stone near a turned zone spot whose pick
+/// for the zone failed is left alone). Returns the note to append to the flip's reason
+/// (empty when the stone is not in the zone).
 #[allow(clippy::too_many_arguments)]
 fn clear_after_failure(
     ctx: &mut Ctx<'_>,
     inv: &mut InventoryStone,
+    start: Point3<f64>,
     zone: [f64; 2],
     ground_z: f64,
     p: &FlipParams,
@@ -779,7 +789,10 @@ fn clear_after_failure(
     timer: &mut StageTimer,
 ) -> String {
     let (c, _) = footprint(inv);
-    if ctx.world.carried.is_some() || (c.x - zone[0]).hypot(c.y - zone[1]) > CLEAR_NEAR {
+    if ctx.world.carried.is_some()
+        || (c.x - zone[0]).hypot(c.y - zone[1]) > CLEAR_NEAR
+        || (c.x - start.x).hypot(c.y - start.y) <= CLEAR_MOVED
+    {
         return String::new();
     }
     let note = match clear_zone(ctx, inv, zone, ground_z, p, rec, timer) {
