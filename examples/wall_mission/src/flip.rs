@@ -632,13 +632,7 @@ pub fn free_zone_spot(
     ground_z: f64,
 ) -> Result<[f64; 2], String> {
     let own: Vec<Point3<f64>> = inv.samples.iter().map(|q| inv.t_map_model * q).collect();
-    let n = own.len().max(1) as f64;
-    let c = own.iter().fold(Vector3::zeros(), |a, q| a + q.coords) / n;
-    let radius = own
-        .iter()
-        .map(|q| (q.x - c.x).hypot(q.y - c.y))
-        .fold(0.0, f64::max)
-        + ZONE_FREE_MARGIN;
+    let radius = footprint(inv).1 + ZONE_FREE_MARGIN;
     let centre = Point3::new(zone[0], zone[1], ground_z);
     let scans = ctx.robot.scans;
     ctx.robot.scans = scans.wrapping_add(ZONE_SCAN_STREAM);
@@ -902,26 +896,8 @@ pub fn clear_zone(
             }
             (PickEnd::Held, None) => return Err("pick: no grasp".into()),
         };
-        let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
-        let t_object_tcp0 = if p.setdown_shift {
-            t_object_tcp0 * Translation3::new(0.0, -g0.closing_shift, 0.0)
-        } else {
-            t_object_tcp0
-        };
-        let t_dest_tcp = t_dest * t_object_tcp0;
-        let t_release = Isometry3::from_parts(
-            Translation3::from(t_dest_tcp.translation.vector + Vector3::z() * 0.05),
-            t_dest_tcp.rotation,
-        );
-        let held: Vec<Point3<f64>> = samples
-            .iter()
-            .map(|q| t_object_tcp0.inverse() * q)
-            .collect();
+        let (t_release, held, guess) = held_set_down(p, &g0, &t_pick, &t_dest, &samples);
         let put = timer.time("flip", || set_down_guarded(ctx, &t_release, &held));
-        let guess = Isometry3::from_parts(
-            Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
-            t_dest.rotation,
-        );
         inv.t_map_model = guess;
         let stopped = match put {
             Ok(s) => s,
@@ -1022,6 +998,41 @@ pub const ZONE_CLEAR_LIFT: f64 = 1.0;
 /// the first of two flips for the second flip's plan still to be executed, rad. A yaw about
 /// the vertical is taken up by moving the second flip's sequence with the stone.
 const SECOND_FLIP_TILT: f64 = 0.17;
+
+/// A zone set-down with the zone pick's grasp `g0` of the stone believed at `t_pick`, its
+/// model to end at `t_dest`: the release TCP pose (5 cm above the destination), the model
+/// `samples` in the TCP frame (for the guarded motion's checks) and the model pose the
+/// release leaves as the best guess. With [`FlipParams::setdown_shift`] the stone is taken
+/// as held (session 20): grasp2jaw's coupled-closing model pushes it by the grasp's closing
+/// shift along the TCP's y axis before both jaws touch.
+fn held_set_down(
+    p: &FlipParams,
+    g0: &grasp2jaw::RankedGrasp,
+    t_pick: &Isometry3<f64>,
+    t_dest: &Isometry3<f64>,
+    samples: &[Point3<f64>],
+) -> (Isometry3<f64>, Vec<Point3<f64>>, Isometry3<f64>) {
+    let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
+    let t_object_tcp0 = if p.setdown_shift {
+        t_object_tcp0 * Translation3::new(0.0, -g0.closing_shift, 0.0)
+    } else {
+        t_object_tcp0
+    };
+    let t_dest_tcp = t_dest * t_object_tcp0;
+    let t_release = Isometry3::from_parts(
+        Translation3::from(t_dest_tcp.translation.vector + Vector3::z() * 0.05),
+        t_dest_tcp.rotation,
+    );
+    let held = samples
+        .iter()
+        .map(|q| t_object_tcp0.inverse() * q)
+        .collect();
+    let guess = Isometry3::from_parts(
+        Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
+        t_dest.rotation,
+    );
+    (t_release, held, guess)
+}
 
 /// Executes flip `k` of a plan on the stone `inv`: for the first flip (or a later one whose
 /// moved sequence HEAP cannot reach) an ordinary pick and set-down at the sequence's zone
@@ -1242,24 +1253,8 @@ fn execute_flip(
                 };
                 return Err(format!("flip: pick for the zone: {why}{zone_note}"));
             };
-            let t_object_tcp0 = t_pick.inverse() * g0.t_map_tcp_pick;
-            // (session 20) the stone as held: grasp2jaw's coupled-closing model pushes it by
-            // the grasp's closing shift along the TCP's y axis before both jaws touch
-            let t_object_tcp0 = if p.setdown_shift {
-                t_object_tcp0 * Translation3::new(0.0, -g0.closing_shift, 0.0)
-            } else {
-                t_object_tcp0
-            };
-            let t_zone_tcp = seq.t_world_zone * t_object_tcp0;
-            let t_release = Isometry3::from_parts(
-                Translation3::from(t_zone_tcp.translation.vector + Vector3::z() * 0.05),
-                t_zone_tcp.rotation,
-            );
-            // the held stone's model points in the TCP frame, for the park move's checks
-            let held: Vec<Point3<f64>> = samples
-                .iter()
-                .map(|q| t_object_tcp0.inverse() * q)
-                .collect();
+            let (t_release, held, guess) =
+                held_set_down(p, &g0, &t_pick, &seq.t_world_zone, &samples);
             *template = Some(g0);
             // (session 22, always on) a guarded set-down: the arm stops where the carried
             // stone meets a stone lying in the zone
@@ -1268,10 +1263,6 @@ fn execute_flip(
                 ctx.progress
                     .note(&format!("flip zone set-down stopped early: {why}"));
             }
-            let guess = Isometry3::from_parts(
-                Translation3::from((t_release * t_object_tcp0.inverse()).translation.vector),
-                seq.t_world_zone.rotation,
-            );
             let Some(t) = relocate(ctx, &guess, timer) else {
                 // the stone is somewhere near the zone; keep the best guess
                 inv.t_map_model = guess;
