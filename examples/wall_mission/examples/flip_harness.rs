@@ -16,8 +16,8 @@
 
 use std::time::Instant;
 
-use grasp2jaw::{ObjectModel, PlanRequest, Plane, SiteInputs};
-use mission_sim::field::{Ctx, DENSITY, sample_surface, setup_heap};
+use grasp2jaw::{PlanRequest, Plane, SiteInputs};
+use mission_sim::field::{Ctx, setup_heap};
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::site::{Site, StillParams, StoneId};
@@ -26,6 +26,7 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use wall_mission::flip::{FlipParams, flip_stone};
+use wall_mission::harness::{known_stone, mapped_heap, true_pose};
 use wall_mission::{InventoryStone, WallMissionConfig};
 
 struct Args {
@@ -220,53 +221,14 @@ fn trial(seed: u64, k: usize, a: &Args) -> Result<Outcome, String> {
         max_steps: 900,
         ..Default::default()
     });
-    let (mut world, mut robot) = setup_heap(
-        site,
-        &Point3::new(4.5, 0.0, 3.0),
-        cfg.grasp_samples,
-        cfg.max_grasp_attempts,
-        seed,
-    )
-    .map_err(|e| e.to_string())?;
-    robot.pick_rules = cfg.pick_rules.clone();
-    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
-    let (map, _, _) = robot
-        .swing_map(&mut world, cfg.swing_step)
-        .map_err(|e| e.to_string())?;
-    robot.map = map;
-    // the robot's model: the true mesh about its CoM, at the true pose
-    let com = stone.mass.com.coords;
-    let mut mesh = stone.mesh.clone();
-    mesh.map_vertices(|p| p - com);
-    let t_true = |world: &mission_sim::field::World| {
-        world
-            .site
-            .stone_pose(StoneId(0))
-            .map(|t| t * Translation3::from(com))
-    };
+    let (mut world, mut robot) = mapped_heap(&cfg, site, seed).map_err(|e| e.to_string())?;
+    // the robot's model: the true mesh about its CoM, at the true pose (the truth's model
+    // frame is kept for tracing only: flip.rs compares its zone fits with the truth under
+    // MISSION_SIM_TRACE)
+    let com = stone.mass.com;
+    let t_true = |world: &mission_sim::field::World| true_pose(world, StoneId(0), &com);
     let t0 = t_true(&world).map_err(|e| e.to_string())?;
-    let samples = sample_surface(&mesh, 0.04);
-    let planner_mesh =
-        drystone_planner::mesh::StoneMesh::new(mesh.vertices.clone(), mesh.triangles.clone())
-            .map_err(|e| e.to_string())?;
-    let wall_stone = drystone_planner::wall::WallStone::new("s00", &planner_mesh, DENSITY)
-        .map_err(|e| e.to_string())?;
-    let object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, seed)
-        .map_err(|e| e.to_string())?;
-    let mut inv = InventoryStone {
-        id: 0,
-        mesh,
-        t_map_model: t0,
-        mass: stone.mass.mass,
-        samples,
-        wall_stone,
-        object,
-        record: 0,
-        // tracing only (flip.rs compares its zone fits with the truth under MISSION_SIM_TRACE)
-        truth_stone_model: Some(Isometry3::from(Translation3::from(com))),
-        measured: Vec::new(),
-        gripper_boxes_model: Vec::new(),
-    };
+    let mut inv = known_stone("s00", &stone, t0, seed, true).map_err(|e| e.to_string())?;
     let ground = Plane::new(Vector3::z(), Point3::origin()).map_err(|e| e.to_string())?;
     // the target: on the wall's ground line at (0.4 k - 1, 4.6), turned about a horizontal
     // axis; the first turn that needs a flip is used

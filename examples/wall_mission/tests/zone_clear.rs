@@ -1,15 +1,14 @@
 //! (session 23) `flip::clear_zone`: a stone left lying in the flipping zone is carried out
 //! of it to a free spot, seen free by the cabin LiDARs, and its inventory pose follows it.
 
-use grasp2jaw::ObjectModel;
-use mission_sim::field::{Ctx, DENSITY, sample_surface, setup_heap};
+use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::site::{Site, StillParams, StoneId};
 use mission_sim::stones::{StoneParams, generate};
-use nalgebra::{Point3, Translation3};
+use wall_mission::WallMissionConfig;
 use wall_mission::flip::{CLEAR_GAP, CLEAR_RADII, FlipParams, clear_spots, clear_zone};
-use wall_mission::{InventoryStone, WallMissionConfig};
+use wall_mission::harness::{known_stone, mapped_heap, true_pose};
 
 /// The spots lie on the zone's side of the chassis, within the radii, clear of the zone by
 /// the stone's radius plus the gap; those clear of every other zone spot come first.
@@ -57,50 +56,10 @@ fn a_stone_lying_in_the_zone_is_carried_out_and_tracked() {
         max_steps: 900,
         ..Default::default()
     });
-    let (mut world, mut robot) = setup_heap(
-        site,
-        &Point3::new(4.5, 0.0, 3.0),
-        cfg.grasp_samples,
-        cfg.max_grasp_attempts,
-        seed,
-    )
-    .expect("heap");
-    robot.pick_rules = cfg.pick_rules.clone();
-    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
-    let (map, _, _) = robot.swing_map(&mut world, cfg.swing_step).expect("map");
-    robot.map = map;
-    let com = stone.mass.com.coords;
-    let mut mesh = stone.mesh.clone();
-    mesh.map_vertices(|p| p - com);
-    let t_true = |world: &mission_sim::field::World| {
-        world
-            .site
-            .stone_pose(StoneId(0))
-            .map(|t| t * Translation3::from(com))
-            .expect("pose")
-    };
-    let t0 = t_true(&world);
-    let samples = sample_surface(&mesh, 0.04);
-    let planner_mesh =
-        drystone_planner::mesh::StoneMesh::new(mesh.vertices.clone(), mesh.triangles.clone())
-            .expect("mesh");
-    let wall_stone =
-        drystone_planner::wall::WallStone::new("s00", &planner_mesh, DENSITY).expect("stone");
-    let object =
-        ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, seed).expect("obj");
-    let mut inv = InventoryStone {
-        id: 0,
-        mesh,
-        t_map_model: t0,
-        mass: stone.mass.mass,
-        samples,
-        wall_stone,
-        object,
-        record: 0,
-        truth_stone_model: None,
-        measured: Vec::new(),
-        gripper_boxes_model: Vec::new(),
-    };
+    let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
+    let com = stone.mass.com;
+    let t0 = true_pose(&world, StoneId(0), &com).expect("pose");
+    let mut inv = known_stone("s00", &stone, t0, seed, false).expect("stone");
     let radius = inv
         .samples
         .iter()
@@ -127,7 +86,7 @@ fn a_stone_lying_in_the_zone_is_carried_out_and_tracked() {
     let note = clear_zone(&mut ctx, &mut inv, zone, 0.0, &fp, &mut rec, &mut timer)
         .expect("the zone is cleared");
     eprintln!("clear_zone: {note}");
-    let t1 = t_true(ctx.world);
+    let t1 = true_pose(ctx.world, StoneId(0), &com).expect("pose");
     let d = (t1.translation.x - zone[0]).hypot(t1.translation.y - zone[1]);
     // the set-down may stop or roll a little short of the spot
     assert!(

@@ -1,0 +1,91 @@
+//! Set-ups for the examples and tests that run one part of the mission on its own (the
+//! flip harness, the zone-clearing test): HEAP mapped on a settled site, and a stone the
+//! robot knows by its true mesh.
+
+use drystone_planner::mesh::StoneMesh;
+use drystone_planner::wall::WallStone;
+use grasp2jaw::ObjectModel;
+use mission_sim::field::{DENSITY, Robot, World, sample_surface, setup_heap};
+use mission_sim::site::{Site, StoneId};
+use mission_sim::stones::Stone;
+use nalgebra::{Isometry3, Point3, Translation3};
+
+use crate::{InventoryStone, MissionError, WallMissionConfig};
+
+/// HEAP on `site` (already settled) with the mission's arm park pose, pick rules and park
+/// recovery of `cfg`, and its map from a swing scan (`robot.map`).
+///
+/// # Errors
+/// HEAP's set-up or the swing scan failed.
+pub fn mapped_heap(
+    cfg: &WallMissionConfig,
+    site: Site,
+    seed: u64,
+) -> Result<(World, Robot), MissionError> {
+    let (mut world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        seed,
+    )?;
+    robot.pick_rules = cfg.pick_rules.clone();
+    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
+    let (map, _, _) = robot.swing_map(&mut world, cfg.swing_step)?;
+    robot.map = map;
+    Ok((world, robot))
+}
+
+/// The true pose of site stone `id` in the frame of its mesh about the CoM (`com`: the
+/// generated stone's CoM in its own frame).
+///
+/// # Errors
+/// `id` is not a stone of the site.
+pub fn true_pose(
+    world: &World,
+    id: StoneId,
+    com: &Point3<f64>,
+) -> Result<Isometry3<f64>, MissionError> {
+    Ok(world.site.stone_pose(id)? * Translation3::from(com.coords))
+}
+
+/// An inventory entry (id 0, record 0) of `stone` known by its true mesh about its CoM at
+/// `t_map_model` (see [`true_pose`]): samples and models at 4 cm. `truth_trace` also stores
+/// the truth's model frame (`InventoryStone::truth_stone_model`, used only by traces).
+///
+/// # Errors
+/// The planner or the grasp planner rejects the mesh.
+pub fn known_stone(
+    name: &str,
+    stone: &Stone,
+    t_map_model: Isometry3<f64>,
+    seed: u64,
+    truth_trace: bool,
+) -> Result<InventoryStone, MissionError> {
+    let bad = |e: String| MissionError::Stage {
+        stage: "harness",
+        reason: e,
+    };
+    let com = stone.mass.com.coords;
+    let mut mesh = stone.mesh.clone();
+    mesh.map_vertices(|p| p - com);
+    let planner_mesh = StoneMesh::new(mesh.vertices.clone(), mesh.triangles.clone())
+        .map_err(|e| bad(e.to_string()))?;
+    let wall_stone =
+        WallStone::new(name, &planner_mesh, DENSITY).map_err(|e| bad(e.to_string()))?;
+    let object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, seed)
+        .map_err(|e| bad(e.to_string()))?;
+    Ok(InventoryStone {
+        id: 0,
+        samples: sample_surface(&mesh, 0.04),
+        mesh,
+        t_map_model,
+        mass: stone.mass.mass,
+        wall_stone,
+        object,
+        record: 0,
+        truth_stone_model: truth_trace.then(|| Isometry3::from(Translation3::from(com))),
+        measured: Vec::new(),
+        gripper_boxes_model: Vec::new(),
+    })
+}
