@@ -319,6 +319,10 @@ pub struct WallMissionConfig {
     /// measures the held stone again on a spin scan and strokes once more (place.rs
     /// `InHandParams::stroke_spin`). `None` (the default) = off.
     pub stroke_spin: Option<f64>,
+    /// (session 24) Measure the held stone on its held-stone points (place.rs
+    /// `InHandParams::global`, `held_fit`: the lift-pose scan, or a spin scan when it shows
+    /// too few points). Default off.
+    pub inhand_global: bool,
     /// (session 19) Re-localise a stone set down in the inventory phase by ICP on its own
     /// rescan points (the ground cut) from the release pose and from it lowered 2.5 / 5 cm
     /// ([`crate::setdown_fit`]). Off = ICP on the whole rescan from the release pose only
@@ -471,6 +475,7 @@ impl Default for WallMissionConfig {
             stroke_retry: None,
             stroke_abort: false,
             stroke_spin: None,
+            inhand_global: false,
             setdown_own_points: false,
             site_contact_clustering: true,
             moving_to_ground: false,
@@ -520,6 +525,7 @@ impl WallMissionConfig {
             stroke_retry: self.stroke_retry,
             stroke_abort: self.stroke_abort,
             stroke_spin: self.stroke_spin,
+            global: self.inhand_global,
         }
     }
 

@@ -85,6 +85,14 @@ pub struct InHandParams {
     /// of the cabin ([`inhand_spin_fit`], `min_support`) and the stroke is made once more
     /// with that in-hand pose ([`stroke_spin_due`]). `None` = off (sessions 1–22).
     pub stroke_spin: Option<f64>,
+    /// (session 24) The held stone is measured by [`held_fit`] on its own points
+    /// ([`held_points`], cut out around the grasp's contacts, no crop by the belief) from 48
+    /// starts, so a belief far off (a grasp that pushed the stone) is recovered: on the
+    /// lift-pose scan when it shows at least [`HeldFitParams::min_points`] of them, else on
+    /// a spin scan in front of the cabin (then [`inhand_spin_fit`] with `min_support` when
+    /// the held fit fails); with no fit the lift-pose refinement (`multistart` or ICP from
+    /// the belief) as before. Off = unchanged.
+    pub global: bool,
 }
 
 /// What the rescan of one placement showed (session 17): the evidence at the believed
@@ -244,14 +252,114 @@ pub(crate) fn place_stone(
     if !spun && ctx.world.carried.is_some() {
         let t_now = ctx.robot.rig.tcp_pose().unwrap_or(t_lift);
         let guess = t_now * t_tcp_model;
-        let c = Point3::from(guess.translation.vector);
+        // (session 24, `inhand.global`) the scan is centred on the grasp's contacts (where
+        // the stone is held, however far off the belief is), 1.6 m
+        let inv_tcp = g.t_map_tcp_place.inverse();
+        let anchor = Point3::from(
+            ((inv_tcp * g.contacts_place[0].point).coords
+                + (inv_tcp * g.contacts_place[1].point).coords)
+                / 2.0,
+        );
+        let (c, radius) = if inhand.global {
+            (t_now * anchor, 1.6)
+        } else {
+            (Point3::from(guess.translation.vector), 1.4)
+        };
         let scan = timer.time("in_hand_refine", || {
-            ctx.robot.cabin_scan(ctx.world, Some((c, 1.4)))
+            ctx.robot.cabin_scan(ctx.world, Some((c, radius)))
         })?;
-        let scan = crop_sphere(&scan, &c, 1.4);
+        let scan = crop_sphere(&scan, &c, radius);
         // gripper points are already filtered; keep what is above the ground
         let scan: Vec<Point3<f64>> = scan.into_iter().filter(|p| p.z > 0.2).collect();
-        let fit = if inhand.multistart {
+        let held = if inhand.global {
+            let hp = HeldFitParams::default();
+            let local: Vec<Point3<f64>> = scan.iter().map(|p| t_now.inverse() * p).collect();
+            let pts = held_points(&local, &anchor, &hp);
+            let thin = pts.as_ref().map_or(0, |h| {
+                pcseg::filters::voxel_grid(h, 0.02, 1).map_or(h.len(), |(q, _)| q.len())
+            });
+            let f = pts
+                .as_ref()
+                .filter(|_| thin >= hp.min_points)
+                .and_then(|h| held_fit(&ctx.robot.icp, &inv.samples, h, &t_tcp_model, &hp));
+            let truth_err = |t: &Isometry3<f64>, ctx: &Ctx<'_>| {
+                ctx.world
+                    .carried
+                    .zip(inv.truth_stone_model)
+                    .map_or("-".into(), |((_, tt), m)| {
+                        let (a, b) = pose_err(t, &(tt * m));
+                        format!("{a:.3} m {b:.1} deg")
+                    })
+            };
+            let show = |f: &Option<HeldFit>| {
+                f.map_or("none".into(), |f| {
+                    format!(
+                        "explained {:.3} support {:.3} rmse {:.3} ({} starts fitted)",
+                        f.explained, f.support, f.rmse, f.fits
+                    )
+                })
+            };
+            if trace {
+                eprintln!(
+                    "[trace] inhand-global inv{}: lift scan {} points, held cluster {} ({thin} thinned); fit {}; belief vs truth {}, fit vs truth {}",
+                    inv.id,
+                    local.len(),
+                    pts.as_ref().map_or("none".into(), |h| h.len().to_string()),
+                    show(&f),
+                    truth_err(&t_tcp_model, &ctx),
+                    f.map_or("-".into(), |f| truth_err(&f.t, &ctx))
+                );
+            }
+            match f {
+                Some(f) => Some(f.t),
+                None => {
+                    // too few points or no fit: a spin scan in front of the cabin, its
+                    // held cluster fitted the same way (TCP frame); then the session-18
+                    // spin fit; else the lift-pose refinement below
+                    progress.show("build", 0, "in-hand spin scan");
+                    let spin = timer.time("in_hand_spin", || crate::inventory::spin_scan(&mut ctx));
+                    let (sf, alt) = match &spin {
+                        Ok((cloud, _)) => {
+                            let sp = held_points(cloud, &anchor, &hp);
+                            let sf = sp.as_ref().and_then(|h| {
+                                held_fit(&ctx.robot.icp, &inv.samples, h, &t_tcp_model, &hp)
+                            });
+                            let alt = if sf.is_none() {
+                                inhand_spin_fit(&ctx.robot.icp, &inv.samples, cloud, &t_tcp_model)
+                                    .filter(|x| x.2 >= inhand.min_support)
+                            } else {
+                                None
+                            };
+                            (sf, alt)
+                        }
+                        Err(_) => (None, None),
+                    };
+                    if trace {
+                        eprintln!(
+                            "[trace] inhand-global spin inv{}: {}; held fit {} vs truth {}; spin fit {}",
+                            inv.id,
+                            spin.as_ref().map_or_else(
+                                |e| format!("no spin scan ({e})"),
+                                |(c, _)| format!("{} points", c.len())
+                            ),
+                            show(&sf),
+                            sf.map_or("-".into(), |f| truth_err(&f.t, &ctx)),
+                            alt.map_or("-".into(), |(t, _, sup)| format!(
+                                "support {sup:.3} vs truth {}",
+                                truth_err(&t, &ctx)
+                            ))
+                        );
+                    }
+                    sf.map(|f| f.t).or(alt.map(|a| a.0))
+                }
+            }
+        } else {
+            None
+        };
+        // the held fit is in the TCP frame (the TCP may have moved for the spin scan)
+        let fit = if let Some(t) = held {
+            Some((t_now * t, 0.0))
+        } else if inhand.multistart {
             inhand_fit(&ctx.robot.icp, &inv.samples, &scan, &guess)
         } else {
             ctx.robot.relocalize(&inv.samples, &scan, &guess)
@@ -783,6 +891,154 @@ pub fn inhand_spin_fit(
         }
     }
     best
+}
+
+/// (session 24) The held-stone fit from large errors (`--inhand-global`): its tuning.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldFitParams {
+    /// Voxel (m) of the Euclidean clustering that cuts the held stone's points out of the
+    /// lift-pose scan.
+    pub cell: f64,
+    /// Largest distance (m) from the grasp's contact midpoint (TCP frame, inside the
+    /// stone) to the nearest point of a cluster taken for the held stone.
+    pub anchor_radius: f64,
+    /// Least share of the cluster's points within 4 cm of the fitted model.
+    pub min_explained: f64,
+    /// Least share of the model's samples with a cluster point within 4 cm.
+    pub min_support: f64,
+    /// Largest move (m) of the model's centroid from the belief (the stone is in the jaws).
+    pub max_move: f64,
+    /// Least held points (2 cm voxels) for the lift-pose scan's fit; fewer (the lift-pose
+    /// scan sees the held stone from one side, often with tens of points only) and the
+    /// held stone is measured on a spin scan instead.
+    pub min_points: usize,
+}
+
+impl Default for HeldFitParams {
+    fn default() -> Self {
+        HeldFitParams {
+            cell: 0.1,
+            anchor_radius: 0.7,
+            min_explained: 0.8,
+            min_support: 0.25,
+            max_move: 1.0,
+            min_points: 150,
+        }
+    }
+}
+
+/// (session 24) What [`held_fit`] found: the model pose in the frame of the points given,
+/// its ICP RMSE, the share of the held points it explains (4 cm), the share of model
+/// samples seen (4 cm), and how many starts gave a fit.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldFit {
+    /// The fitted model pose (the frame of the held points).
+    pub t: Isometry3<f64>,
+    /// ICP RMSE (m).
+    pub rmse: f64,
+    /// Share of the held points within 4 cm of the fitted model's samples.
+    pub explained: f64,
+    /// Share of the model's samples with a held point within 4 cm.
+    pub support: f64,
+    /// Starts whose ICP converged.
+    pub fits: usize,
+}
+
+/// (session 24) The held stone's points in a scan (any frame): the Euclidean clusters
+/// ([`crate::point_clusters`], `p.cell`, ≥ 30 points) with a point within
+/// `p.anchor_radius` of `anchor` (the grasp's contact midpoint, where the jaws hold the
+/// stone; the jaws' filter may split its points in two); `None` when there is none.
+/// Neighbours and ground that do not come that close are cut, so the fit does not depend on
+/// the belief to crop the scan.
+pub fn held_points(
+    scan: &[Point3<f64>],
+    anchor: &Point3<f64>,
+    p: &HeldFitParams,
+) -> Option<Vec<Point3<f64>>> {
+    let near = |cl: &Vec<Point3<f64>>| {
+        cl.iter()
+            .map(|q| (q - anchor).norm())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let out: Vec<Point3<f64>> = crate::point_clusters(scan, p.cell, 30)
+        .into_iter()
+        .filter(|cl| near(cl) <= p.anchor_radius)
+        .flatten()
+        .collect();
+    (!out.is_empty()).then_some(out)
+}
+
+/// (session 24) The held stone's pose from a belief that may be far off (0.1-0.9 m and
+/// any turn after a grasp that pushed the stone): ICP of the held points (no crop by the
+/// belief: they are the stone's alone, [`held_points`]) onto the model from the belief and
+/// from the belief moved so that the model's centroid lies on the points' centroid, each
+/// turned about the model's centroid by the 24 rotations of its principal box (48 starts).
+/// A fit is kept when its centroid lies within `p.max_move` of the belief's; of those the
+/// one with the highest explained + support share (4 cm each way) wins, the lower RMSE on a
+/// tie within 0.02. `None` when no fit reaches `p.min_explained` and `p.min_support`.
+pub fn held_fit(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    held: &[Point3<f64>],
+    belief: &Isometry3<f64>,
+    p: &HeldFitParams,
+) -> Option<HeldFit> {
+    let held: Vec<Point3<f64>> = pcseg::filters::voxel_grid(held, 0.02, 1)
+        .map(|(q, _)| q)
+        .unwrap_or_else(|_| held.to_vec());
+    if held.len() < 30 || samples.len() < 10 {
+        return None;
+    }
+    let n = samples.len() as f64;
+    let c = Translation3::from(samples.iter().fold(Vector3::zeros(), |a, q| a + q.coords) / n);
+    let centre = |t: &Isometry3<f64>| t * Point3::from(c.vector);
+    let hc =
+        Point3::from(held.iter().fold(Vector3::zeros(), |a, q| a + q.coords) / held.len() as f64);
+    let centred = Translation3::from(hc - centre(belief)) * belief;
+    let rotations = mission_sim::field::principal_box_rotations(samples);
+    let mut best: Option<HeldFit> = None;
+    let mut fits = 0usize;
+    for (base, r) in [belief, &centred]
+        .into_iter()
+        .flat_map(|b| rotations.iter().map(move |r| (b, r)))
+    {
+        let start = base * c * r * c.inverse();
+        let Ok(res) = icp.refine(&held, samples, &start.inverse()) else {
+            continue;
+        };
+        if res.rmse >= 0.05
+            || matches!(
+                res.status,
+                icp_slam::IcpStatus::TooFewCorrespondences { .. }
+            )
+        {
+            continue;
+        }
+        let t = res.transform.inverse();
+        if (centre(&t) - centre(belief)).norm() > p.max_move {
+            continue;
+        }
+        fits += 1;
+        let pts: Vec<Point3<f64>> = samples.iter().map(|q| t * q).collect();
+        let ev = crate::placement_evidence(&pts, &held, 0.04);
+        let explained = ev.inliers as f64 / held.len() as f64;
+        let score = explained + ev.support;
+        let better = best.as_ref().is_none_or(|b| {
+            let sb = b.explained + b.support;
+            score > sb + 0.02 || ((score - sb).abs() <= 0.02 && res.rmse < b.rmse)
+        });
+        if better {
+            best = Some(HeldFit {
+                t,
+                rmse: res.rmse,
+                explained,
+                support: ev.support,
+                fits: 0,
+            });
+        }
+    }
+    best.map(|b| HeldFit { fits, ..b })
+        .filter(|b| b.explained >= p.min_explained && b.support >= p.min_support)
 }
 
 /// (session 17) Looks for a placed stone that the rescan did not show at its believed pose:

@@ -12,6 +12,7 @@ fn params(retry: Option<f64>, abort: bool) -> InHandParams {
         stroke_retry: retry,
         stroke_abort: abort,
         stroke_spin: None,
+        global: false,
     }
 }
 
