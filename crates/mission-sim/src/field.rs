@@ -1127,6 +1127,44 @@ pub enum PickEnd {
     Failed(String),
 }
 
+/// (session 24) What grasp planning and the reach filter found for one pick, before any
+/// motion ([`Ctx::grasp_check`]; [`Ctx::pick`] makes the same check at every attempt).
+#[derive(Debug, Clone)]
+pub struct GraspCheck {
+    /// The planner's grasps, best first.
+    pub grasps: Vec<RankedGrasp>,
+    /// Those HEAP reaches at pick, pre-grasp and place, in the pick rules' order (at most 4).
+    pub reachable: Vec<RankedGrasp>,
+    /// Why the others were left out: pick IK at the tool tilt / pitch limits, pick IK
+    /// otherwise, pre-grasp IK, place IK.
+    pub why: [usize; 4],
+    /// Grasps left out as similar to a failed one (`no_similar_retry`).
+    pub similar: usize,
+}
+
+impl GraspCheck {
+    /// Whether a pick would have a grasp to try.
+    pub fn passes(&self) -> bool {
+        !self.reachable.is_empty()
+    }
+}
+
+/// One pick attempt's inputs taken from the map ([`Ctx::pick`]).
+struct AttemptInputs {
+    /// Where the local map is cropped (and the rescan after a failed attempt aimed).
+    c: Point3<f64>,
+    /// The local map (3 m around `c`).
+    map: Vec<Point3<f64>>,
+    /// The model's surface samples at the pick, thinned to 0.1 m.
+    surface: Vec<Point3<f64>>,
+    /// The neighbours' map points.
+    neighbours: PointHash,
+    /// The stone's own sensed points.
+    stone_pts: Vec<Point3<f64>>,
+    /// The model's surface samples at the pick for the seen-contact rule.
+    seen: PointHash,
+}
+
 /// The place site of a grasp plan: target pose, map points, other models, ground.
 pub type PlaceSite<'a> = (
     &'a Isometry3<f64>,
@@ -1567,6 +1605,321 @@ impl Ctx<'_> {
         crop_sphere(&self.robot.map, c, r)
     }
 
+    /// One pick attempt's inputs from the map (attempt `attempt` of [`Ctx::pick`]): where
+    /// the local map is cropped, the stone's surface samples at `t_pick`, its neighbours'
+    /// points, its own sensed points and the seen-contact hash. `own` gathers the stone's
+    /// model points over the attempts (the neighbour rule).
+    #[allow(clippy::too_many_arguments)]
+    fn attempt_inputs(
+        &self,
+        object: &ObjectModel,
+        t_pick: &Isometry3<f64>,
+        samples: &[Point3<f64>],
+        attempt: usize,
+        segment: &[Point3<f64>],
+        own: &mut Vec<Point3<f64>>,
+        last_scan: Option<&[Point3<f64>]>,
+    ) -> AttemptInputs {
+        let c = if self.robot.pick_rules.crop_at_stone {
+            *t_pick * object.centroid()
+        } else {
+            Point3::from(t_pick.translation.vector)
+        };
+        let map = self.local_map(&c, 3.0);
+        let surface: Vec<Point3<f64>> = samples.iter().map(|p| *t_pick * p).collect();
+        let neighbours = if self.robot.pick_rules.neighbour_clearance.is_some() || trace_enabled() {
+            let r = if segment.is_empty() || attempt > 0 {
+                own.extend(surface.iter().copied());
+                OWN_RADIUS
+            } else {
+                // the segment's points are map points: only those and their duplicates
+                own.extend(segment.iter().copied());
+                SEGMENT_RADIUS
+            };
+            PointHash::new(
+                &neighbour_points_extruded(
+                    &map,
+                    own,
+                    r,
+                    GROUND_CLEARANCE,
+                    self.robot.pick_rules.neighbour_extrude,
+                ),
+                0.05,
+            )
+        } else {
+            PointHash::default()
+        };
+        // the stone's own sensed points: the map's near the model, after a failed
+        // attempt the rescan's (the map still shows the stone where it was first seen)
+        let stone_pts: Vec<Point3<f64>> = if attempt == 0 && !segment.is_empty() {
+            segment.to_vec()
+        } else {
+            let near = PointHash::new(&surface, OWN_RADIUS);
+            last_scan
+                .unwrap_or(&map)
+                .iter()
+                .filter(|p| near.any_within(p, OWN_RADIUS))
+                .copied()
+                .collect()
+        };
+        let seen = match self.robot.pick_rules.seen_contact_radius {
+            Some(r) => PointHash::new(&surface, r.max(0.01)),
+            None if trace_enabled() => PointHash::new(&surface, 0.05),
+            None => PointHash::default(),
+        };
+        let surface = thin(&surface, 0.1);
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick: {} neighbour points (extruded: {}) of {} map points within 3 m",
+                neighbours.points().count(),
+                self.robot.pick_rules.neighbour_extrude,
+                map.len()
+            );
+        }
+        AttemptInputs {
+            c,
+            map,
+            surface,
+            neighbours,
+            stone_pts,
+            seen,
+        }
+    }
+
+    /// Grasp planning at pick and place (grasp2jaw) and the reach filter of one pick attempt
+    /// ([`Ctx::pick`]'s, no motion): the planner's grasps and those of them, in the pick
+    /// rules' order, whose pick, pre-grasp and place poses HEAP reaches (at most 4). `Err`:
+    /// the planner's error or its no-grasp reason, as [`Ctx::pick`] reports them.
+    #[allow(clippy::too_many_arguments)]
+    fn plan_reachable(
+        &mut self,
+        object: &ObjectModel,
+        t_pick: &Isometry3<f64>,
+        samples: &[Point3<f64>],
+        place: Option<PlaceSite<'_>>,
+        attempt: usize,
+        inputs: &AttemptInputs,
+        failed_tcp: &[Isometry3<f64>],
+        timer: &mut StageTimer,
+    ) -> Result<GraspCheck, String> {
+        let req_place = place.map(|(t, m, models, g)| SiteInputs {
+            map: m,
+            models,
+            ground: Some(g),
+            t_map_object: *t,
+        });
+        let pick_site = SiteInputs {
+            map: &inputs.map,
+            models: &[],
+            ground: Some(self.robot.ground),
+            t_map_object: *t_pick,
+        };
+        // without a place: the grasps are detected on the stone where it lies; with
+        // `crop_at_stone` the neighbours enter the pick-collision test only (as the map
+        // cropped at the machine left them out of both before)
+        let free_site = if self.robot.pick_rules.crop_at_stone {
+            SiteInputs {
+                map: &[],
+                ..pick_site
+            }
+        } else {
+            pick_site
+        };
+        let mut params = self.robot.grasp_params.clone();
+        params.seed = params.seed.wrapping_add(attempt as u64);
+        params.cloud.own_inside |= self.robot.pick_rules.own_inside;
+        if let Some(m) = self.robot.pick_rules.own_margin {
+            params.cloud.own_margin = Some(m);
+        }
+        let plan = timer.time("grasp_planning", || {
+            grasp2jaw::plan_grasps(
+                &self.robot.gripper,
+                &params,
+                &PlanRequest {
+                    object,
+                    pick: pick_site,
+                    place: req_place.unwrap_or(free_site),
+                },
+            )
+        });
+        let plan = match plan {
+            Ok(p) => p,
+            Err(e) => return Err(format!("grasp planning error: {e}")),
+        };
+        if let Some(r) = plan.no_grasp {
+            if let Ok(dir) = std::env::var("MISSION_SIM_DUMP_GRASP") {
+                dump_grasp_request(
+                    &dir,
+                    object,
+                    &pick_site,
+                    &req_place.unwrap_or(pick_site),
+                    &format!("{r:?}"),
+                );
+            }
+            return Err(format!("no grasp: {r:?}"));
+        }
+        // only grasps whose pick (and place) poses HEAP can reach, with their strokes
+        let mut reachable = Vec::new();
+        // why the others were left out: [pick IK at the tool_tilt / tool_pitch limits,
+        // pick IK otherwise, pre-grasp IK, place IK]. There is no tilt pre-filter:
+        // heap-model's IK with heap.urdf's joint limits (tool_tilt ±0.7 rad,
+        // tool_pitch −1.9..1.3 rad) decides how far the approach may tilt
+        let mut why = [0usize; 4];
+        // grasps left out as similar to a failed one (`no_similar_retry`)
+        let mut similar = 0usize;
+        let rules = &self.robot.pick_rules;
+        let centred_plan;
+        let grasps: &[RankedGrasp] = if rules.centre_closing == CentreClosing::Off {
+            &plan.grasps
+        } else {
+            let (c, n) = rules.centred(
+                &self.robot.gripper,
+                &plan.grasps,
+                &inputs.surface,
+                &inputs.neighbours,
+            );
+            if trace_enabled() {
+                eprintln!(
+                    "[trace] pick rules: {n} of {} grasps centred on their closing shift ({:?})",
+                    plan.grasps.len(),
+                    rules.centre_closing
+                );
+            }
+            centred_plan = c;
+            &centred_plan
+        };
+        let order = rules.after_failures(
+            rules.clear_of_neighbours(
+                &self.robot.gripper,
+                rules.seen_contacts(
+                    rules.tip_contacts(
+                        &self.robot.gripper,
+                        rules.sensed_squeeze(
+                            &self.robot.gripper,
+                            rules.order(&self.robot.gripper, grasps, t_pick, samples),
+                            &inputs.stone_pts,
+                        ),
+                    ),
+                    &inputs.seen,
+                ),
+                &inputs.surface,
+                &inputs.neighbours,
+            ),
+            t_pick,
+            failed_tcp,
+        );
+        if trace_enabled()
+            && let Some((t, ..)) = place
+        {
+            // how far the planned rotation from the pick tilts the vertical: a grasp
+            // tilted a at the pick and b at the place has a + b >= this
+            let forced = vertical_tilt_deg(&t_pick.rotation, &t.rotation);
+            eprintln!(
+                "[trace] pick reach: planned rotation from the pick {:.0} deg, tilts the vertical {forced:.0} deg; stone at r {:.2} m, goal r {:.2} z {:.2} m",
+                t_pick.rotation.angle_to(&t.rotation).to_degrees(),
+                t_pick.translation.vector.xy().norm(),
+                t.translation.vector.xy().norm(),
+                t.translation.vector.z
+            );
+        }
+        for g in order {
+            if reachable.len() >= 4 {
+                break;
+            }
+            if self.robot.pick_rules.no_similar_retry
+                && self
+                    .robot
+                    .pick_rules
+                    .similar_to_failed(g, t_pick, failed_tcp)
+            {
+                similar += 1;
+                continue;
+            }
+            let why_before = why;
+            let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
+            let mut ok = match self.robot.rig.ik(&g.t_map_tcp_pick, None) {
+                Ok(_) => true,
+                Err(e) => {
+                    if e.contains("tool_tilt") || e.contains("tool_pitch") {
+                        why[0] += 1;
+                    } else {
+                        why[1] += 1;
+                    }
+                    false
+                }
+            };
+            if ok && !self.robot.rig.reachable(&pre) {
+                why[2] += 1;
+                ok = false;
+            }
+            if ok && place.is_some() {
+                let t_place = g.t_map_tcp_place;
+                let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
+                ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
+                if !ok {
+                    why[3] += 1;
+                }
+            }
+            if trace_enabled() {
+                let tilt = |t: &Isometry3<f64>| {
+                    (t.rotation * Vector3::x())
+                        .z
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                        .to_degrees()
+                };
+                let at =
+                    |t: &Isometry3<f64>| (t.translation.vector.xy().norm(), t.translation.vector.z);
+                let (pr, pz) = at(&g.t_map_tcp_pick);
+                let (qr, qz) = at(&g.t_map_tcp_place);
+                eprintln!(
+                    "[trace] pick reach: grasp {} {}: pick r {pr:.2} z {pz:.2} tilt {:.0} deg; place r {qr:.2} z {qz:.2} tilt {:.0} deg",
+                    if ok { "ok" } else { "out" },
+                    (0..4)
+                        .find(|&k| why[k] > why_before[k])
+                        .map_or("reachable", |k| {
+                            ["pick-tilt", "pick-ik", "pre-grasp", "place"][k]
+                        }),
+                    tilt(&g.t_map_tcp_pick),
+                    tilt(&g.t_map_tcp_place)
+                );
+            }
+            if ok {
+                reachable.push(g.clone());
+            }
+        }
+        Ok(GraspCheck {
+            grasps: plan.grasps,
+            reachable,
+            why,
+            similar,
+        })
+    }
+
+    /// (session 24) The check [`Ctx::pick`] makes before it moves HEAP, on its own: grasp2jaw
+    /// grasps for `object` at `t_pick` and at `place`, and the reach filter, with what the
+    /// machine knows (map, the believed pose, the model); nothing moves and the robot's
+    /// `pick_own_points` are left for the next pick. It agrees with the first attempt of
+    /// [`Ctx::pick`] on the same inputs: `Ok` with no reachable grasp where the pick would
+    /// report "none of N grasps is reachable by HEAP", `Err` with the pick's
+    /// "no grasp: …" / "grasp planning error: …" text.
+    ///
+    /// # Errors
+    /// The grasp planner's error or its no-grasp reason, as text.
+    pub fn grasp_check(
+        &mut self,
+        object: &ObjectModel,
+        t_pick: &Isometry3<f64>,
+        samples: &[Point3<f64>],
+        place: Option<PlaceSite<'_>>,
+    ) -> Result<GraspCheck, String> {
+        let segment = self.robot.pick_own_points.clone();
+        let mut own = Vec::new();
+        let inputs = self.attempt_inputs(object, t_pick, samples, 0, &segment, &mut own, None);
+        let mut timer = StageTimer::default();
+        self.plan_reachable(object, t_pick, samples, place, 0, &inputs, &[], &mut timer)
+    }
+
     /// Plans grasps for `object` at `t_pick` (and the same pose as "place" when `place` is
     /// None) and tries them best first, re-localizing after each failure.
     #[allow(clippy::too_many_arguments)]
@@ -1591,251 +1944,46 @@ impl Ctx<'_> {
         let mut last_scan: Option<Vec<Point3<f64>>> = None;
         let segment = std::mem::take(&mut self.robot.pick_own_points);
         for attempt in 0..self.robot.max_attempts {
-            let c = if self.robot.pick_rules.crop_at_stone {
-                *t_pick * object.centroid()
-            } else {
-                Point3::from(t_pick.translation.vector)
+            let inputs = self.attempt_inputs(
+                object,
+                t_pick,
+                samples,
+                attempt,
+                &segment,
+                &mut own,
+                last_scan.as_deref(),
+            );
+            let checked = self.plan_reachable(
+                object,
+                t_pick,
+                samples,
+                place,
+                attempt,
+                &inputs,
+                &failed_tcp,
+                timer,
+            );
+            let GraspCheck {
+                grasps,
+                reachable,
+                why,
+                similar,
+            } = match checked {
+                Ok(c) => c,
+                Err(f) => return Ok((PickEnd::Failed(f), None)),
             };
-            let map = self.local_map(&c, 3.0);
-            let surface: Vec<Point3<f64>> = samples.iter().map(|p| *t_pick * p).collect();
-            let neighbours =
-                if self.robot.pick_rules.neighbour_clearance.is_some() || trace_enabled() {
-                    let r = if segment.is_empty() || attempt > 0 {
-                        own.extend(surface.iter().copied());
-                        OWN_RADIUS
-                    } else {
-                        // the segment's points are map points: only those and their duplicates
-                        own.extend(segment.iter().copied());
-                        SEGMENT_RADIUS
-                    };
-                    PointHash::new(
-                        &neighbour_points_extruded(
-                            &map,
-                            &own,
-                            r,
-                            GROUND_CLEARANCE,
-                            self.robot.pick_rules.neighbour_extrude,
-                        ),
-                        0.05,
-                    )
-                } else {
-                    PointHash::default()
-                };
-            // the stone's own sensed points: the map's near the model, after a failed
-            // attempt the rescan's (the map still shows the stone where it was first seen)
-            let stone_pts: Vec<Point3<f64>> = if attempt == 0 && !segment.is_empty() {
-                segment.clone()
-            } else {
-                let near = PointHash::new(&surface, OWN_RADIUS);
-                last_scan
-                    .as_deref()
-                    .unwrap_or(&map)
-                    .iter()
-                    .filter(|p| near.any_within(p, OWN_RADIUS))
-                    .copied()
-                    .collect()
-            };
-            let seen = match self.robot.pick_rules.seen_contact_radius {
-                Some(r) => PointHash::new(&surface, r.max(0.01)),
-                None if trace_enabled() => PointHash::new(&surface, 0.05),
-                None => PointHash::default(),
-            };
-            let surface = thin(&surface, 0.1);
-            if trace_enabled() {
-                eprintln!(
-                    "[trace] pick: {} neighbour points (extruded: {}) of {} map points within 3 m",
-                    neighbours.points().count(),
-                    self.robot.pick_rules.neighbour_extrude,
-                    map.len()
-                );
-            }
-            let req_place = place.map(|(t, m, models, g)| SiteInputs {
-                map: m,
-                models,
-                ground: Some(g),
-                t_map_object: *t,
-            });
-            let pick_site = SiteInputs {
-                map: &map,
-                models: &[],
-                ground: Some(self.robot.ground),
-                t_map_object: *t_pick,
-            };
-            // without a place: the grasps are detected on the stone where it lies; with
-            // `crop_at_stone` the neighbours enter the pick-collision test only (as the map
-            // cropped at the machine left them out of both before)
-            let free_site = if self.robot.pick_rules.crop_at_stone {
-                SiteInputs {
-                    map: &[],
-                    ..pick_site
-                }
-            } else {
-                pick_site
-            };
-            let mut params = self.robot.grasp_params.clone();
-            params.seed = params.seed.wrapping_add(attempt as u64);
-            params.cloud.own_inside |= self.robot.pick_rules.own_inside;
-            if let Some(m) = self.robot.pick_rules.own_margin {
-                params.cloud.own_margin = Some(m);
-            }
-            let plan = timer.time("grasp_planning", || {
-                grasp2jaw::plan_grasps(
-                    &self.robot.gripper,
-                    &params,
-                    &PlanRequest {
-                        object,
-                        pick: pick_site,
-                        place: req_place.unwrap_or(free_site),
-                    },
-                )
-            });
-            let plan = match plan {
-                Ok(p) => p,
-                Err(e) => return Ok((PickEnd::Failed(format!("grasp planning error: {e}")), None)),
-            };
-            if let Some(r) = plan.no_grasp {
-                if let Ok(dir) = std::env::var("MISSION_SIM_DUMP_GRASP") {
-                    dump_grasp_request(
-                        &dir,
-                        object,
-                        &pick_site,
-                        &req_place.unwrap_or(pick_site),
-                        &format!("{r:?}"),
-                    );
-                }
-                return Ok((PickEnd::Failed(format!("no grasp: {r:?}")), None));
-            }
-            let cost_medians = rec.grasp_costs.add_plan(&plan.grasps);
+            let AttemptInputs {
+                c,
+                surface,
+                neighbours,
+                stone_pts,
+                seen,
+                ..
+            } = inputs;
+            let cost_medians = rec.grasp_costs.add_plan(&grasps);
             // try the ranked grasps (best first) until one can be executed
             let mut tried_motion = 0;
             let mut outcome = None;
-            // only grasps whose pick (and place) poses HEAP can reach, with their strokes
-            let mut reachable = Vec::new();
-            // why the others were left out: [pick IK at the tool_tilt / tool_pitch limits,
-            // pick IK otherwise, pre-grasp IK, place IK]. There is no tilt pre-filter:
-            // heap-model's IK with heap.urdf's joint limits (tool_tilt ±0.7 rad,
-            // tool_pitch −1.9..1.3 rad) decides how far the approach may tilt
-            let mut why = [0usize; 4];
-            // grasps left out as similar to a failed one (`no_similar_retry`)
-            let mut similar = 0usize;
-            let rules = &self.robot.pick_rules;
-            let centred_plan;
-            let grasps: &[RankedGrasp] = if rules.centre_closing == CentreClosing::Off {
-                &plan.grasps
-            } else {
-                let (c, n) =
-                    rules.centred(&self.robot.gripper, &plan.grasps, &surface, &neighbours);
-                if trace_enabled() {
-                    eprintln!(
-                        "[trace] pick rules: {n} of {} grasps centred on their closing shift ({:?})",
-                        plan.grasps.len(),
-                        rules.centre_closing
-                    );
-                }
-                centred_plan = c;
-                &centred_plan
-            };
-            let order = rules.after_failures(
-                rules.clear_of_neighbours(
-                    &self.robot.gripper,
-                    rules.seen_contacts(
-                        rules.tip_contacts(
-                            &self.robot.gripper,
-                            rules.sensed_squeeze(
-                                &self.robot.gripper,
-                                rules.order(&self.robot.gripper, grasps, t_pick, samples),
-                                &stone_pts,
-                            ),
-                        ),
-                        &seen,
-                    ),
-                    &surface,
-                    &neighbours,
-                ),
-                t_pick,
-                &failed_tcp,
-            );
-            if trace_enabled()
-                && let Some((t, ..)) = place
-            {
-                // how far the planned rotation from the pick tilts the vertical: a grasp
-                // tilted a at the pick and b at the place has a + b >= this
-                let forced = vertical_tilt_deg(&t_pick.rotation, &t.rotation);
-                eprintln!(
-                    "[trace] pick reach: planned rotation from the pick {:.0} deg, tilts the vertical {forced:.0} deg; stone at r {:.2} m, goal r {:.2} z {:.2} m",
-                    t_pick.rotation.angle_to(&t.rotation).to_degrees(),
-                    t_pick.translation.vector.xy().norm(),
-                    t.translation.vector.xy().norm(),
-                    t.translation.vector.z
-                );
-            }
-            for g in order {
-                if reachable.len() >= 4 {
-                    break;
-                }
-                if self.robot.pick_rules.no_similar_retry
-                    && self
-                        .robot
-                        .pick_rules
-                        .similar_to_failed(g, t_pick, &failed_tcp)
-                {
-                    similar += 1;
-                    continue;
-                }
-                let why_before = why;
-                let pre = g.t_map_tcp_pick * Translation3::new(g.travel + 0.3, 0.0, 0.0);
-                let mut ok = match self.robot.rig.ik(&g.t_map_tcp_pick, None) {
-                    Ok(_) => true,
-                    Err(e) => {
-                        if e.contains("tool_tilt") || e.contains("tool_pitch") {
-                            why[0] += 1;
-                        } else {
-                            why[1] += 1;
-                        }
-                        false
-                    }
-                };
-                if ok && !self.robot.rig.reachable(&pre) {
-                    why[2] += 1;
-                    ok = false;
-                }
-                if ok && place.is_some() {
-                    let t_place = g.t_map_tcp_place;
-                    let pre_place = t_place * Translation3::new(0.5, 0.0, 0.0);
-                    ok = self.robot.rig.reachable(&t_place) && self.robot.rig.reachable(&pre_place);
-                    if !ok {
-                        why[3] += 1;
-                    }
-                }
-                if trace_enabled() {
-                    let tilt = |t: &Isometry3<f64>| {
-                        (t.rotation * Vector3::x())
-                            .z
-                            .clamp(-1.0, 1.0)
-                            .acos()
-                            .to_degrees()
-                    };
-                    let at = |t: &Isometry3<f64>| {
-                        (t.translation.vector.xy().norm(), t.translation.vector.z)
-                    };
-                    let (pr, pz) = at(&g.t_map_tcp_pick);
-                    let (qr, qz) = at(&g.t_map_tcp_place);
-                    eprintln!(
-                        "[trace] pick reach: grasp {} {}: pick r {pr:.2} z {pz:.2} tilt {:.0} deg; place r {qr:.2} z {qz:.2} tilt {:.0} deg",
-                        if ok { "ok" } else { "out" },
-                        (0..4)
-                            .find(|&k| why[k] > why_before[k])
-                            .map_or("reachable", |k| {
-                                ["pick-tilt", "pick-ik", "pre-grasp", "place"][k]
-                            }),
-                        tilt(&g.t_map_tcp_pick),
-                        tilt(&g.t_map_tcp_place)
-                    );
-                }
-                if ok {
-                    reachable.push(g.clone());
-                }
-            }
             if reachable.is_empty() && similar > 0 {
                 return Ok((
                     PickEnd::Failed(format!(
@@ -1849,7 +1997,7 @@ impl Ctx<'_> {
                 return Ok((
                     PickEnd::Failed(format!(
                         "none of {} grasps is reachable by HEAP (pick IK at the tool tilt/pitch limits {}, pick IK otherwise {}, pre-grasp IK {}, place IK {}; stone at r {:.2} m)",
-                        plan.grasps.len(),
+                        grasps.len(),
                         why[0],
                         why[1],
                         why[2],

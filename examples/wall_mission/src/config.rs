@@ -368,6 +368,11 @@ pub struct WallMissionConfig {
     /// distance (m) of the release pose only (`inventory::settle_near`); `None` = off
     /// (the whole site's stones, sessions 1–21).
     pub inventory_local_settle: Option<f64>,
+    /// (session 24) Before HEAP moves, check the plan's chosen (stone, pose) and then its
+    /// other feasible candidates of every stone, cheapest first, with grasp2jaw at pick and
+    /// place and HEAP's reach filter (at most this many checks, [`crate::graspcheck`]); the
+    /// first that passes is built. 0 = off (the plan's choice, sessions 1–23).
+    pub grasp_check: usize,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -490,6 +495,7 @@ impl Default for WallMissionConfig {
             inventory_centre_closing: None,
             inventory_push_check: None,
             inventory_local_settle: None,
+            grasp_check: 0,
             quiet: false,
         }
     }

@@ -17,6 +17,7 @@ pub use mission_sim::field::{DENSITY, Robot, World};
 
 pub mod flip;
 pub mod harness;
+pub mod graspcheck;
 pub mod replay;
 
 mod as_built;

@@ -1099,6 +1099,37 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             }
         };
         let idx = plan_map.get(plan.stone.unwrap_or(0)).copied().unwrap_or(0);
+        // session 24 (`--grasp-check K`): the plan's choice and then its other feasible
+        // candidates are checked for a reachable grasp before HEAP moves
+        let t_check = Instant::now();
+        let check = plan.stone.filter(|_| cfg.grasp_check > 0).and_then(|k| {
+            crate::graspcheck::choose(
+                &mut mission_sim::field::Ctx {
+                    world: &mut world,
+                    robot: &mut robot,
+                    progress: &progress,
+                },
+                &placed,
+                &inventory,
+                &plan_map,
+                &plan.candidates,
+                k,
+                &plan.t_world_stone,
+                cfg.grasp_check,
+            )
+        });
+        let check_s = t_check.elapsed().as_secs_f64();
+        let check_note = check.as_ref().map(|c| {
+            let name = |i: usize| {
+                inventory
+                    .get(i)
+                    .map_or("?".into(), |s| format!("inv{}", s.id))
+            };
+            c.describe(&name(idx), &name(c.inventory))
+        });
+        let (idx, t_planned) = check
+            .as_ref()
+            .map_or((idx, plan.t_world_stone), |c| (c.inventory, c.t_target));
         let mut inv = inventory.remove(idx);
         let ri = inv.record;
         let mut t = tries.remove(&inv.id).unwrap_or_default();
@@ -1114,17 +1145,34 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // a retried stone: the last try's reason is in `t.reasons`
         rec.reason = None;
         *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
-        rec.planned_pose = Some(pose7(&plan.t_world_stone));
+        rec.planned_pose = Some(pose7(&t_planned));
+        if let Some(note) = check_note {
+            *rec.stage_seconds.entry("grasp_check".into()).or_default() += check_s;
+            progress.note(&format!("{}: {note}", rec.name));
+            report
+                .notes
+                .push(format!("{}: {note} ({check_s:.1} s)", rec.name));
+        }
         let mut stimer = StageTimer::default();
         let mut evidence = PlaceEvidence::default();
         // session 20: the plan's other feasible poses of this stone, for a pick that finds
         // none of its grasps reachable at the planned pose (`reach_alternatives`)
-        let alternatives = reach_alternatives(
-            &plan,
-            &inv.t_map_model.rotation,
-            cfg.reach_alternative_tilt_deg,
-            cfg.reach_alternatives,
-        );
+        let alternatives = match check.as_ref().filter(|c| c.switched()) {
+            Some(c) => feasible_alternatives(
+                &plan.candidates,
+                c.stone,
+                &c.t_target,
+                &inv.t_map_model.rotation,
+                cfg.reach_alternative_tilt_deg,
+                cfg.reach_alternatives,
+            ),
+            None => reach_alternatives(
+                &plan,
+                &inv.t_map_model.rotation,
+                cfg.reach_alternative_tilt_deg,
+                cfg.reach_alternatives,
+            ),
+        };
         if mission_sim::field::trace_enabled()
             && let Some(k) = plan.stone
         {
@@ -1147,7 +1195,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 cfg.reach_alternatives
             );
         }
-        let mut t_goal = plan.t_world_stone;
+        let mut t_goal = t_planned;
         let mut alt_used = 0usize;
         let res = loop {
             let attempts_before = rec.grasp_attempts;
