@@ -351,6 +351,11 @@ pub struct WallMissionConfig {
     /// (session 20) Stop after the inventory phase (map, segment, initial grasps, spin scans,
     /// set-downs) and write the report; no build phase. Off = the whole mission.
     pub inventory_only: bool,
+    /// (session 24) After the inventory phase, a second swing scan: stock-field segments that
+    /// no inventory stone explains and that lie away from a failed inventory step go through
+    /// the inventory too (stones the first segmentation merged with a neighbour; mission.rs
+    /// `second_look_segments`). Off = one look (sessions 1–23).
+    pub second_look: bool,
     /// (session 20) Split stock-field segments that hold several stones bridged by low points
     /// ([`crate::split_bridged_segment`]): the height (m) above the local lowest point below
     /// which points are left out of the split's clustering. `None` = off (sessions 1–19).
@@ -491,6 +496,7 @@ impl Default for WallMissionConfig {
             anchor_adopt_move: 0.03,
             anchor_adopt_rotation: 3f64.to_radians(),
             inventory_only: false,
+            second_look: false,
             segment_split_cut: None,
             inventory_centre_closing: None,
             inventory_push_check: None,

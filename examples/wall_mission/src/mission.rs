@@ -26,7 +26,7 @@ use crate::{
     start_penetrations, stock_slots, stock_stones, target_extent, target_from_mesh, terrain_map,
     unmeasured_support, wall_prism,
 };
-use mission_sim::field::{ground_z_at, pose7, setup_heap, vertical_tilt_deg};
+use mission_sim::field::{Robot, World, ground_z_at, pose7, setup_heap, vertical_tilt_deg};
 
 /// The flip chance of one stone in the build loop (the reorientation runs at most once).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -485,25 +485,12 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     let stock: Vec<Point3<f64>> = robot
         .map
         .iter()
-        .filter(|p| {
-            let r = (p.x * p.x + p.y * p.y).sqrt();
-            let in_wall = (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0
-                && (p.y - wall_centre.y).abs() < 2.0;
-            r > 2.8 && r < 10.0 && !in_wall
-        })
+        .filter(|p| in_stock_region(p, cfg, &wall_centre))
         .copied()
         .collect();
     let seg = timer
         .time("segmentation", || {
-            pcseg::segment::segment(
-                &stock,
-                &pcseg::segment::SegmentParams {
-                    min_points: 60,
-                    cluster_tolerance: 0.12,
-                    seed: cfg.seed,
-                    ..Default::default()
-                },
-            )
+            pcseg::segment::segment(&stock, &stock_segment_params(cfg.seed))
         })
         .map_err(|x| stage_err("segmentation")(x.to_string()))?;
     if !seg.ground.is_empty() {
@@ -606,82 +593,60 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     if let Some(c) = cfg.inventory_centre_closing {
         robot.pick_rules.centre_closing = c;
     }
+    // (session 24) where an inventory step left no stone in the inventory (the robot's
+    // knowledge: the segment centroids), for the second look
+    let mut failed_at: Vec<Point3<f64>> = Vec::new();
     for (k, segpts) in segments.iter().enumerate() {
-        progress.show("inventory", k + 1, "initial grasp");
-        let t0 = Instant::now();
-        let mut rec = StoneRecord {
-            status: "failed".into(),
-            ..Default::default()
-        };
-        let mut stimer = StageTimer::default();
-        // which true stone is it? (report bookkeeping only: the record of the simulated
-        // stone nearest to the segment centroid before the grasp can push it; session 20)
-        let c = pcseg::centroid(segpts);
-        let ri_before = nearest_record(&world.site, &unmatched_records, &c);
-        let res = inventory_stone(
+        let joined = inventory_segment(
             &mut world,
             &mut robot,
-            inventory.len(),
             &progress,
-            segpts,
             cfg,
-            &mut rec,
-            &mut stimer,
+            k,
+            segpts,
+            &mut inventory,
+            &mut unmatched_records,
+            &mut report,
+            t_start,
         );
-        // else the one nearest after it, else the nearest unmatched one at any distance: a
-        // scanned stone is never dropped for want of a record (up to session 19 it was, when
-        // no simulated stone was within 1 m of its segment after the inventory step)
-        let ri = ri_before
-            .or_else(|| nearest_record(&world.site, &unmatched_records, &c))
-            .or_else(|| nearest_record_any(&world.site, &unmatched_records, &c));
-        if mission_sim::field::trace_enabled() {
-            eprintln!(
-                "[trace] segment {} ({} points) matched record {:?} (before the step {:?}); scanned: {}",
-                k + 1,
-                segpts.len(),
-                ri.and_then(|r| report.stones.get(r))
-                    .map(|r| r.name.clone()),
-                ri_before
-                    .and_then(|r| report.stones.get(r))
-                    .map(|r| r.name.clone()),
-                matches!(res, Ok(Some(_)))
-            );
+        if !joined {
+            failed_at.push(pcseg::centroid(segpts));
         }
-        if let Some(ri) = ri {
-            unmatched_records.retain(|&x| x != ri);
-            let name = report.stones[ri].name.clone();
-            rec.name = name;
-            rec.stage_seconds = stimer.seconds.clone();
-            match res {
-                Ok(Some(mut inv)) => {
-                    rec.status = "inventory".into();
-                    rec.reason = None;
-                    rec.inventory_id = Some(inv.id);
-                    inv.record = ri;
-                    // truth for the trace and the report only (the model frame in the
-                    // simulated stone's frame): from the carried stone's true pose in the
-                    // gripper during the spin scan, else as far as the inventory ICP got
-                    // it right
-                    if inv.truth_stone_model.is_none() {
-                        inv.truth_stone_model = find_stone(&world.site, &rec.name)
-                            .and_then(|id| world.site.stone_pose(id).ok())
-                            .map(|t| t.inverse() * inv.t_map_model);
-                    }
-                    inventory.push(inv);
+    }
+    if cfg.second_look {
+        // (session 24) a second swing scan after the inventory phase: what it sees in the
+        // stock field that no inventory stone (at its believed pose) explains and that is not
+        // where an inventory step failed is a stone the first segmentation merged with a
+        // neighbour ("not seen by the mapping")
+        progress.show("inventory", segments.len(), "second look");
+        match second_look_segments(
+            &mut world,
+            &mut robot,
+            cfg,
+            &wall_centre,
+            &inventory,
+            &failed_at,
+        ) {
+            Ok((found, note)) => {
+                report.notes.push(note.clone());
+                progress.note(&note);
+                for (j, segpts) in found.iter().enumerate() {
+                    inventory_segment(
+                        &mut world,
+                        &mut robot,
+                        &progress,
+                        cfg,
+                        segments.len() + j,
+                        segpts,
+                        &mut inventory,
+                        &mut unmatched_records,
+                        &mut report,
+                        t_start,
+                    );
                 }
-                Ok(None) => {}
-                Err(e) => rec.reason = Some(e.to_string()),
             }
-            report.stones[ri] = rec;
+            Err(e) => report.notes.push(format!("second look: not made: {e}")),
         }
-        progress.note(&format!(
-            "segment {}: {:.1} s",
-            k + 1,
-            t0.elapsed().as_secs_f64()
-        ));
-        report.wall_clock_s = t_start.elapsed().as_secs_f64();
-        report.aggregate();
-        let _ = report.write(&cfg.out);
     }
     robot.pick_rules.centre_closing = build_centre_closing;
     // the build phase counts grasps from here on
@@ -1544,6 +1509,281 @@ fn finish_report(report: &mut Report, out: &Path, t_start: Instant) -> Result<()
         reason: e.to_string(),
     })?;
     Ok(())
+}
+
+/// Whether map point `p` lies in the stock field's region: 2.8–10 m from the machine and
+/// off the wall's site (the wall's length + 1 m each side, 2 m either side of its centre line).
+fn in_stock_region(p: &Point3<f64>, cfg: &WallMissionConfig, wall_centre: &Vector3<f64>) -> bool {
+    let r = p.coords.xy().norm();
+    let in_wall =
+        (p.x - wall_centre.x).abs() < 0.5 * cfg.wall[0] + 1.0 && (p.y - wall_centre.y).abs() < 2.0;
+    r > 2.8 && r < 10.0 && !in_wall
+}
+
+/// The segmentation parameters of the stock field (≥ 60 points a segment, 12 cm tolerance).
+fn stock_segment_params(seed: u64) -> pcseg::segment::SegmentParams {
+    pcseg::segment::SegmentParams {
+        min_points: 60,
+        cluster_tolerance: 0.12,
+        seed,
+        ..Default::default()
+    }
+}
+
+/// A stock-field segment's map points.
+pub type StockSegment = Vec<Point3<f64>>;
+
+/// (session 24) Map points within this distance (m) of an inventory stone's surface samples
+/// at its believed pose are explained by it (`--second-look`, mission.rs `second_look_segments`).
+pub const SECOND_LOOK_EXPLAINED: f64 = 0.10;
+
+/// (session 24) The second look of `--second-look`: a new swing scan after the inventory
+/// phase, its stock-field points less those explained by the inventory stones at their
+/// believed poses ([`SECOND_LOOK_EXPLAINED`]), segmented as the first time. A segment is new
+/// when its centroid lies more than 0.6 m (horizontally) from every place an inventory step
+/// failed (`failed_at`: a stone there was seen and tried already) and it spans at least
+/// 0.2 m from its centroid (smaller ones are remnants of known stones). Returns the new
+/// segments, nearest to the machine first, and a note of the counts. The robot's map is not
+/// changed.
+///
+/// # Errors
+/// The swing scan, the point tree or the segmentation failed.
+fn second_look_segments(
+    world: &mut World,
+    robot: &mut Robot,
+    cfg: &WallMissionConfig,
+    wall_centre: &Vector3<f64>,
+    inventory: &[InventoryStone],
+    failed_at: &[Point3<f64>],
+) -> Result<(Vec<StockSegment>, String), MissionError> {
+    let (map, _, _) = robot.swing_map(world, cfg.swing_step)?;
+    // every inventory stone explains the points at its belief and, when the new scan fits
+    // it elsewhere nearby, at that fit too (a belief a few cm off leaves no remnant)
+    let ground_z = robot.ground.offset;
+    let mut known: Vec<Point3<f64>> = Vec::new();
+    let mut refits = 0usize;
+    for s in inventory {
+        known.extend(s.samples.iter().map(|q| s.t_map_model * q));
+        if let Some(t) = refit_seen(&robot.icp, &map, &s.samples, &s.t_map_model, ground_z) {
+            refits += 1;
+            known.extend(s.samples.iter().map(|q| t * q));
+        }
+    }
+    let in_stock: Vec<Point3<f64>> = map
+        .iter()
+        .filter(|p| in_stock_region(p, cfg, wall_centre))
+        .copied()
+        .collect();
+    let (found, c) = unexplained_segments(&in_stock, &known, failed_at, cfg.seed)?;
+    let note = format!(
+        "second look: {} stock-field points, {} not explained by the {} inventory stones ({} refitted on the new scan); {} segments: {} where an inventory step failed, {} smaller than 0.2 m, {} new",
+        in_stock.len(),
+        c.unexplained,
+        inventory.len(),
+        refits,
+        c.segments,
+        c.near_failed,
+        c.small,
+        found.len()
+    );
+    Ok((found, note))
+}
+
+/// (session 24) The pose of a known stone (model `samples`, believed at `belief`) fitted by
+/// `icp` on the scan points within 0.3 m of it that lie more than 5 cm above `ground_z`;
+/// `None` when fewer than 50 such points, or the fit's RMSE exceeds 3 cm, its inlier ratio
+/// is below 0.5 or it moved the stone more than 0.3 m.
+pub fn refit_seen(
+    icp: &mission_sim::adapters::IcpAlign,
+    scan: &[Point3<f64>],
+    samples: &[Point3<f64>],
+    belief: &Isometry3<f64>,
+    ground_z: f64,
+) -> Option<Isometry3<f64>> {
+    let at: Vec<Point3<f64>> = samples.iter().map(|q| belief * q).collect();
+    let tree = icp_slam::PointTree::new(&at).ok()?;
+    let near: Vec<Point3<f64>> = scan
+        .iter()
+        .filter(|q| q.z > ground_z + 0.05 && tree.nearest(q).1 < 0.09)
+        .copied()
+        .collect();
+    if near.len() < 50 {
+        return None;
+    }
+    let r = icp.refine(&near, samples, &belief.inverse()).ok()?;
+    let t = r.transform.inverse();
+    let moved = (t.translation.vector - belief.translation.vector).norm();
+    (r.rmse <= 0.03 && r.inlier_ratio >= 0.5 && moved <= 0.3).then_some(t)
+}
+
+/// (session 24) What [`unexplained_segments`] counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SecondLookCounts {
+    /// Points not explained by a known stone.
+    pub unexplained: usize,
+    /// Segments of those points.
+    pub segments: usize,
+    /// Segments left out: centroid within 0.6 m of a failed inventory step.
+    pub near_failed: usize,
+    /// Segments left out: spanning less than 0.2 m from the centroid.
+    pub small: usize,
+}
+
+/// (session 24) The new segments of `--second-look` (mission.rs `second_look_segments`): the points of `in_stock` farther
+/// than [`SECOND_LOOK_EXPLAINED`] from every point of `known` (the inventory stones' samples
+/// at their believed poses), segmented with the stock field's parameters; segments whose
+/// centroid lies within 0.6 m (horizontally) of a point of `failed_at` or that span less
+/// than 0.2 m from their centroid are left out. Nearest to the machine first.
+///
+/// # Errors
+/// The point tree or the segmentation failed.
+pub fn unexplained_segments(
+    in_stock: &[Point3<f64>],
+    known: &[Point3<f64>],
+    failed_at: &[Point3<f64>],
+    seed: u64,
+) -> Result<(Vec<StockSegment>, SecondLookCounts), MissionError> {
+    let tree = if known.is_empty() {
+        None
+    } else {
+        Some(icp_slam::PointTree::new(known).map_err(|x| stage_err("second look")(x.to_string()))?)
+    };
+    let unexplained: Vec<Point3<f64>> = in_stock
+        .iter()
+        .filter(|p| {
+            tree.as_ref()
+                .is_none_or(|t| t.nearest(p).1 > SECOND_LOOK_EXPLAINED.powi(2))
+        })
+        .copied()
+        .collect();
+    let mut c = SecondLookCounts {
+        unexplained: unexplained.len(),
+        ..Default::default()
+    };
+    let seg = pcseg::segment::segment(&unexplained, &stock_segment_params(seed))
+        .map_err(|x| stage_err("second look")(x.to_string()))?;
+    c.segments = seg.segments.len();
+    let mut found: Vec<StockSegment> = Vec::new();
+    for sg in &seg.segments {
+        let pts: Vec<Point3<f64>> = sg.indices.iter().map(|&i| unexplained[i]).collect();
+        let centre = pcseg::centroid(&pts);
+        if failed_at.iter().any(|f| (f - centre).xy().norm() < 0.6) {
+            c.near_failed += 1;
+            continue;
+        }
+        let span = pts
+            .iter()
+            .map(|p| (p - centre).xy().norm())
+            .fold(0.0, f64::max);
+        if span < 0.2 {
+            c.small += 1;
+            continue;
+        }
+        found.push(pts);
+    }
+    found.sort_by(|a, b| {
+        let ra = pcseg::centroid(a).coords.xy().norm();
+        let rb = pcseg::centroid(b).coords.xy().norm();
+        ra.total_cmp(&rb)
+    });
+    Ok((found, c))
+}
+
+/// One step of the inventory phase on stock-field segment `segpts` (number `k`, from 0):
+/// initial grasp, spin scan, reconstruction, set-down ([`inventory_stone`]); the stone's
+/// record (report bookkeeping from the simulator's truth: the nearest unmatched record)
+/// is written and the report saved. Returns whether a stone joined the inventory.
+#[allow(clippy::too_many_arguments)]
+fn inventory_segment(
+    world: &mut World,
+    robot: &mut Robot,
+    progress: &Progress,
+    cfg: &WallMissionConfig,
+    k: usize,
+    segpts: &[Point3<f64>],
+    inventory: &mut Vec<InventoryStone>,
+    unmatched_records: &mut Vec<usize>,
+    report: &mut Report,
+    t_start: Instant,
+) -> bool {
+    progress.show("inventory", k + 1, "initial grasp");
+    let t0 = Instant::now();
+    let mut rec = StoneRecord {
+        status: "failed".into(),
+        ..Default::default()
+    };
+    let mut stimer = StageTimer::default();
+    // which true stone is it? (report bookkeeping only: the record of the simulated
+    // stone nearest to the segment centroid before the grasp can push it; session 20)
+    let c = pcseg::centroid(segpts);
+    let ri_before = nearest_record(&world.site, unmatched_records, &c);
+    let res = inventory_stone(
+        world,
+        robot,
+        inventory.len(),
+        progress,
+        segpts,
+        cfg,
+        &mut rec,
+        &mut stimer,
+    );
+    // else the one nearest after it, else the nearest unmatched one at any distance: a
+    // scanned stone is never dropped for want of a record (up to session 19 it was, when
+    // no simulated stone was within 1 m of its segment after the inventory step)
+    let ri = ri_before
+        .or_else(|| nearest_record(&world.site, unmatched_records, &c))
+        .or_else(|| nearest_record_any(&world.site, unmatched_records, &c));
+    if mission_sim::field::trace_enabled() {
+        eprintln!(
+            "[trace] segment {} ({} points) matched record {:?} (before the step {:?}); scanned: {}",
+            k + 1,
+            segpts.len(),
+            ri.and_then(|r| report.stones.get(r))
+                .map(|r| r.name.clone()),
+            ri_before
+                .and_then(|r| report.stones.get(r))
+                .map(|r| r.name.clone()),
+            matches!(res, Ok(Some(_)))
+        );
+    }
+    let mut joined = false;
+    if let Some(ri) = ri {
+        unmatched_records.retain(|&x| x != ri);
+        let name = report.stones[ri].name.clone();
+        rec.name = name;
+        rec.stage_seconds = stimer.seconds.clone();
+        match res {
+            Ok(Some(mut inv)) => {
+                rec.status = "inventory".into();
+                rec.reason = None;
+                rec.inventory_id = Some(inv.id);
+                inv.record = ri;
+                // truth for the trace and the report only (the model frame in the
+                // simulated stone's frame): from the carried stone's true pose in the
+                // gripper during the spin scan, else as far as the inventory ICP got
+                // it right
+                if inv.truth_stone_model.is_none() {
+                    inv.truth_stone_model = find_stone(&world.site, &rec.name)
+                        .and_then(|id| world.site.stone_pose(id).ok())
+                        .map(|t| t.inverse() * inv.t_map_model);
+                }
+                inventory.push(inv);
+                joined = true;
+            }
+            Ok(None) => {}
+            Err(e) => rec.reason = Some(e.to_string()),
+        }
+        report.stones[ri] = rec;
+    }
+    progress.note(&format!(
+        "segment {}: {:.1} s",
+        k + 1,
+        t0.elapsed().as_secs_f64()
+    ));
+    report.wall_clock_s = t_start.elapsed().as_secs_f64();
+    report.aggregate();
+    let _ = report.write(&cfg.out);
+    joined
 }
 
 #[cfg(test)]
