@@ -16,8 +16,8 @@
 pub use mission_sim::field::{DENSITY, Robot, World};
 
 pub mod flip;
-pub mod harness;
 pub mod graspcheck;
+pub mod harness;
 pub mod replay;
 
 mod as_built;
