@@ -186,6 +186,9 @@ impl Default for RelocateConfig {
                 neighbour_clearance: Some(0.1),
                 // session 18, dev seeds 4–6 (README)
                 tip_contact_depth: Some(0.15),
+                // session 24: held 364 / 420 grasps against 344 / 436, tracked 86 against 82
+                // over seeds 4–17 (README)
+                centre_closing: mission_sim::field::CentreClosing::All,
                 ..mission_sim::field::PickRules::default()
             },
             park_recovery: true,
