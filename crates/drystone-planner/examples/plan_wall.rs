@@ -15,6 +15,8 @@
 //! `--robust-max-move M` (0.05): the plan robustness check (session 22, `WallConfig::robust_variants`),
 //! `--rest-stock` (start orientation = resting on the largest stable hull facet instead of
 //! the seed's random turn; only the tilt terms see it),
+//! `--roll-damping D` (0 = off): damping (1/s) of the rolled candidates' run-on (session 24,
+//! `WallConfig::roll_damping`),
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
 //! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
@@ -312,6 +314,8 @@ fn main() {
     cfg.robust_tilt = arg(&args, "--robust-tilt", cfg.robust_tilt.to_degrees()).to_radians();
     cfg.robust_shift = arg(&args, "--robust-shift", cfg.robust_shift);
     cfg.robust_max_move = arg(&args, "--robust-max-move", cfg.robust_max_move);
+    // session 24: damped rolled candidates
+    cfg.roll_damping = arg(&args, "--roll-damping", cfg.roll_damping);
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }

@@ -341,6 +341,13 @@ pub struct WallConfig {
     pub roll_candidates: usize,
     /// Simulated time of the roll (s).
     pub roll_time: f64,
+    /// Damping (1/s, linear and angular) of the candidate body while the rolled
+    /// candidates run on for `roll_time` (session 24; 0 = undamped = sessions 6–23): a
+    /// damped stone that tips or slides off its fit comes to rest in the nearest
+    /// pocket instead of tumbling off the wall, as a stone lowered and released
+    /// slowly would. Damping changes no static equilibrium, and each rest pose found
+    /// is settled again undamped with every check. Default 0 = off.
+    pub roll_damping: f64,
     /// Seat candidates (session 6, beyond the dissertation; `CandidateRoute::Seat`): each
     /// stone's stable facets set onto the exposed near-horizontal top facets of the
     /// placed stones' physics shapes, and onto the midpoints of pairs of them.
@@ -753,6 +760,7 @@ impl Default for WallConfig {
             polygon_contacts: true,
             roll_candidates: 12,
             roll_time: 2.0,
+            roll_damping: 0.0,
             seat_candidates: true,
             seat_tilt: 30f64.to_radians(),
             seat_min_area: 0.01,
@@ -852,6 +860,7 @@ impl WallConfig {
             ("support_tolerance", self.support_tolerance),
             ("prescreen_time", self.prescreen_time),
             ("roll_time", self.roll_time),
+            ("roll_damping", self.roll_damping),
             ("seat_tilt", self.seat_tilt),
             ("seat_min_area", self.seat_min_area),
             ("seat_pair_distance", self.seat_pair_distance),

@@ -29,6 +29,10 @@
 //! sets the mission's `wall_check_budget` for every variant (dumps before session 22 do not
 //! record it); `--verbose` prints the wall alone's largest moves and the candidates that
 //! reached the whole-wall check or did not come to rest.
+//!
+//! Session 24: `--classes` prints why the simulated candidates did not come to rest (fell /
+//! slid / not at rest in time) and which geometric check rejected the fitted poses and by how
+//! much; `rolldampD`, `rolltimeS`, `rollN` set `roll_damping`, `roll_time`, `roll_candidates`.
 
 use std::time::Instant;
 
@@ -73,6 +77,7 @@ fn main() {
         .and_then(|i| args.get(i + 1))
         .and_then(|v| v.parse().ok());
     let verbose = args.iter().any(|a| a == "--verbose");
+    let classes = args.iter().any(|a| a == "--classes");
     let text = match std::fs::read_to_string(file) {
         Ok(t) => t,
         Err(e) => {
@@ -169,7 +174,7 @@ fn main() {
         let s = t0.elapsed().as_secs_f64();
         match r {
             Ok(p) => {
-                let st = p.status;
+                let st = &p.status;
                 println!(
                     "{v}: {st:?} in {s:.1} s; stone {:?}; fitted {}, geometric ok {}, simulated {}; reason: {}",
                     p.stone.map(|k| stones[k].id.clone()),
@@ -181,6 +186,9 @@ fn main() {
                 println!("{v}: outcomes {}", outcome_summary(&p.candidates));
                 if verbose {
                     print_checked(v, &p.candidates, &stones);
+                }
+                if classes {
+                    print_classes(v, &p, &cfg);
                 }
             }
             Err(e) => println!("{v}: error {e} after {s:.1} s"),
@@ -241,6 +249,9 @@ fn apply(
         s if s.starts_with("rounds") => cfg.max_physics_rounds = num("rounds")? as usize,
         s if s.starts_with("rescue") => cfg.rescue_budget = num("rescue")? as usize,
         s if s.starts_with("extend") => cfg.settle_extend = num("extend")?,
+        s if s.starts_with("rolldamp") => cfg.roll_damping = num("rolldamp")?,
+        s if s.starts_with("rolltime") => cfg.roll_time = num("rolltime")?,
+        s if s.starts_with("roll") => cfg.roll_candidates = num("roll")? as usize,
         s if s.starts_with("finalmove") => cfg.max_final_move = num("finalmove")?,
         s if s.starts_with("finalcreep") => cfg.max_final_creep = num("finalcreep")?,
         s if s.starts_with("restspeed") => cfg.rest_speed = num("restspeed")?,
@@ -312,4 +323,109 @@ fn print_checked(v: &str, cands: &[CandidateReport], stones: &[WallStone]) {
             _ => {}
         }
     }
+}
+
+/// Session 24 (`--classes`): why the simulated candidates of the last rim band did not come
+/// to rest, and which geometric check rejected the fitted poses and by how much.
+fn print_classes(v: &str, p: &drystone_planner::wall::WallPlan, cfg: &WallConfig) {
+    let q = |x: &mut Vec<f64>| -> String {
+        if x.is_empty() {
+            return "-".into();
+        }
+        x.sort_by(f64::total_cmp);
+        let at = |f: f64| x[((x.len() - 1) as f64 * f).round() as usize];
+        format!(
+            "p10 {:.3} / median {:.3} / p90 {:.3}",
+            at(0.1),
+            at(0.5),
+            at(0.9)
+        )
+    };
+    // unsettled: fell (rotated > 20 deg or moved > 0.25 m), slid (moved or rotated beyond
+    // the limits, less than that), not at rest in time (within the move / rotation limits,
+    // speed above rest_speed); near = moved <= 2 x max_settle_move, rotated <= 2 x the
+    // rotation limit and speed <= 5 x rest_speed
+    let mut n = [[0usize; 4]; 2];
+    let (mut mv, mut rot, mut sp, mut inside) = (vec![], vec![], vec![], vec![]);
+    for c in &p.candidates {
+        if let CandidateOutcome::Unsettled(m, r, s) = c.outcome {
+            let k = usize::from(c.physics_support);
+            let class = if r > 20f64.to_radians() || m > 0.25 {
+                0
+            } else if m > cfg.max_settle_move || r > cfg.max_settle_rotation {
+                1
+            } else {
+                2
+            };
+            n[k][class] += 1;
+            if m <= 2.0 * cfg.max_settle_move
+                && r <= 2.0 * cfg.max_settle_rotation
+                && s <= 5.0 * cfg.rest_speed
+            {
+                n[k][3] += 1;
+            }
+            mv.push(m);
+            rot.push(r.to_degrees());
+            sp.push(s);
+            if let Some(d) = c.fit_support.and_then(|f| f.com_inside_m) {
+                inside.push(d);
+            }
+        }
+    }
+    for (k, name) in ["geometric survivors", "physics-support fits"]
+        .iter()
+        .enumerate()
+    {
+        println!(
+            "{v}: classes unsettled {name}: fell {} / slid {} / not at rest in time {} (near a rest {})",
+            n[k][0], n[k][1], n[k][2], n[k][3]
+        );
+    }
+    println!("{v}: classes unsettled move m {}", q(&mut mv));
+    println!("{v}: classes unsettled rotation deg {}", q(&mut rot));
+    println!("{v}: classes unsettled speed m/s {}", q(&mut sp));
+    println!(
+        "{v}: classes unsettled CoM inside touching polygon m {}",
+        q(&mut inside)
+    );
+    let (mut out, mut dh, mut top_y, mut top_z, mut touch) =
+        (vec![], vec![], vec![], vec![], vec![]);
+    let mut ends = 0usize;
+    for c in &p.candidates {
+        match c.outcome {
+            CandidateOutcome::OutsideTarget(d) => out.push(d),
+            CandidateOutcome::DepthRatio(r) => dh.push(r),
+            CandidateOutcome::TopNormal(y, z) => {
+                top_y.push(y);
+                top_z.push(z);
+            }
+            CandidateOutcome::NoSupport(t) => touch.push(t as f64),
+            CandidateOutcome::BeyondEnds => ends += 1,
+            _ => {}
+        }
+    }
+    println!(
+        "{v}: classes geometric: OutsideTarget {} (m {}), BeyondEnds {ends}, DepthRatio {} (d/h {}), TopNormal {} (e_y.n {}; e_z.n {}), NoSupport {} (touching vertices {})",
+        out.len(),
+        q(&mut out.clone()),
+        dh.len(),
+        q(&mut dh.clone()),
+        top_y.len(),
+        q(&mut top_y),
+        q(&mut top_z),
+        touch.len(),
+        q(&mut touch.clone()),
+    );
+    let st = &p.stats;
+    println!(
+        "{v}: classes stats: physics_support {}, rolled {}, start raised {} (max {:.3} m), lowered {} (max {:.3} m), feasible {}, wall checks {}",
+        st.physics_support,
+        st.rolled,
+        st.start_raised,
+        st.start_raised_max,
+        st.start_lowered,
+        st.start_lowered_max,
+        st.feasible,
+        st.wall_checks
+    );
 }

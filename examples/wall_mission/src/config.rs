@@ -57,6 +57,9 @@ pub struct WallMissionConfig {
     /// `robust_variants`): each feasible candidate re-settled from this many perturbed
     /// starts (tilted 4°, shifted 2.5 cm) before its whole-wall check. 0 = off (the default).
     pub planner_robust_variants: usize,
+    /// (session 24) Damping (1/s) of the wall planner's rolled candidates while they look
+    /// for a rest near their fit (drystone-planner's `roll_damping`). 0 = off (the default).
+    pub planner_roll_damping: f64,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -404,6 +407,7 @@ impl Default for WallMissionConfig {
             planner_tilt_weight: 0.0,
             planner_recheck_wall: false,
             planner_robust_variants: 0,
+            planner_roll_damping: 0.0,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,

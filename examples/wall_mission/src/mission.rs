@@ -704,6 +704,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         w_tilt: cfg.planner_tilt_weight,
         // session 22: the plan robustness check (off by default)
         robust_variants: cfg.planner_robust_variants,
+        // session 24: damped rolled candidates (off by default)
+        roll_damping: cfg.planner_roll_damping,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {

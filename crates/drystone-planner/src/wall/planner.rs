@@ -1264,6 +1264,19 @@ fn settle(
     stone: usize,
     t_world_com: &Isometry3<f64>,
 ) -> Result<Settled> {
+    settle_damped(ctx, as_built, stone, t_world_com, 0.0)
+}
+
+/// [`settle`] with the candidate body's linear and angular velocity damped by `damping`
+/// (1/s; 0 = undamped, the physical settle). Used only to find a rest pose near the fit
+/// (`WallConfig::roll_damping`); every rest pose found that way is judged again undamped.
+fn settle_damped(
+    ctx: &Ctx<'_>,
+    as_built: &AsBuilt,
+    stone: usize,
+    t_world_com: &Isometry3<f64>,
+    damping: f64,
+) -> Result<Settled> {
     let cfg = ctx.cfg;
     let s = &ctx.stones[stone];
     let c = Point3::from(t_world_com.translation.vector);
@@ -1326,6 +1339,12 @@ fn settle(
         RigidBodyType::Dynamic,
         cfg.friction,
     );
+    if damping > 0.0
+        && let Some(b) = world.bodies.get_mut(cb)
+    {
+        b.set_linear_damping(damping);
+        b.set_angular_damping(damping);
+    }
     let steps = (cfg.settle_time / cfg.dt).ceil() as usize;
     // speed = mean over the last quarter of the settling time (robust to contact jitter)
     let window = (steps / 4).max(1);
@@ -2773,7 +2792,14 @@ fn plan_band<P: WallPorts + ?Sized>(
         });
         let mut nx = 0usize;
         let pool = pick_batch(&fitted, &pool, &mut nx, &[], cfg.roll_candidates);
-        let res = settle_for(&ctx, as_built, &fitted, &pool, cfg.roll_time);
+        let res = settle_for_damped(
+            &ctx,
+            as_built,
+            &fitted,
+            &pool,
+            cfg.roll_time,
+            cfg.roll_damping,
+        );
         let mut rolled: Vec<usize> = Vec::new();
         for (&i, r) in pool.iter().zip(res) {
             let st = r?;
@@ -3571,6 +3597,18 @@ fn settle_for(
     batch: &[usize],
     time: f64,
 ) -> Vec<Result<Settled>> {
+    settle_for_damped(ctx, as_built, fitted, batch, time, 0.0)
+}
+
+/// [`settle_for`] with the candidate damped (see [`settle_damped`]).
+fn settle_for_damped(
+    ctx: &Ctx<'_>,
+    as_built: &AsBuilt,
+    fitted: &[Fitted],
+    batch: &[usize],
+    time: f64,
+    damping: f64,
+) -> Vec<Result<Settled>> {
     let short = WallConfig {
         settle_time: time.max(ctx.cfg.dt),
         use_equilibrium: false,
@@ -3583,7 +3621,15 @@ fn settle_for(
     };
     batch
         .par_iter()
-        .map(|&i| settle(&sctx, as_built, fitted[i].stone, &fitted[i].t_world_com))
+        .map(|&i| {
+            settle_damped(
+                &sctx,
+                as_built,
+                fitted[i].stone,
+                &fitted[i].t_world_com,
+                damping,
+            )
+        })
         .collect()
 }
 
@@ -3781,6 +3827,91 @@ mod tests {
         };
         let alone = verify_whole_wall(&flat, &none, &cand, &t_cand, &long, Some(1.5)).unwrap();
         assert!(alone.0 < 0.005 && alone.1 < 5e-4, "{alone:?}");
+    }
+
+    /// Session 24, `WallConfig::roll_damping`: on a 15° slope (tan 15° = 0.27 < friction
+    /// 0.6) a box started tipped 8° onto its lower edge falls back onto its face and the
+    /// damped run-on comes to rest; settled again undamped from that rest it stays (the
+    /// rest is a static one, not an artefact of the damping). On a 35° slope (tan 35° =
+    /// 0.70 > 0.6) the damped run-on still sees the box sliding (damping never stops a
+    /// slide).
+    #[test]
+    fn damped_run_on_finds_a_static_rest_and_never_stops_a_slide() {
+        use crate::mesh::StoneMesh;
+        let cube = StoneMesh::cuboid(Vector3::new(0.6, 0.5, 0.4));
+        let stones = vec![WallStone::new("box", &cube, 2700.0).unwrap()];
+        let target = WallTarget::double_faced(4.0, 1.0, 1.0, 0.6, Isometry3::identity()).unwrap();
+        let cfg = WallConfig::default();
+        let tip = 8f64.to_radians();
+        let run = |deg: f64, damping: f64, start: Option<Isometry3<f64>>| {
+            let slope = f64::to_radians(deg);
+            let mut terrain = ElevationMap::flat(-3.0, -1.0, 3.0, 1.0, 0.1, 0.0).unwrap();
+            for iy in 0..terrain.ny {
+                for ix in 0..terrain.nx {
+                    let x = terrain.x0 + ix as f64 * terrain.cell;
+                    terrain.heights[ix + terrain.nx * iy] = (-x).max(0.0) * slope.tan();
+                }
+            }
+            let ground = Ground {
+                map: terrain.clone(),
+                owner: vec![-1; terrain.nx * terrain.ny],
+            };
+            let as_built = AsBuilt {
+                terrain,
+                placed: Vec::new(),
+            };
+            let n = Vector3::new(slope.sin(), 0.0, slope.cos());
+            // on its lower (downhill) edge, the lowest corner about 1 cm above the slope
+            let lift = 0.2 * tip.cos() + 0.3 * tip.sin() + 0.01;
+            let c = Point3::new(-1.5, 0.0, 1.5 * slope.tan()) + n * lift;
+            let t = Isometry3::from_parts(
+                Translation3::from(c.coords),
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), slope - tip),
+            );
+            let base = vec![0.0; 0];
+            let ctx = Ctx {
+                target: &target,
+                ground: &ground,
+                stones: &stones,
+                cfg: &cfg,
+                zmin_rim: 0.0,
+                v_max: stones[0].mass.volume,
+                course: None,
+                course_size: &[0.0],
+                course_mass: (&[0.0], 0.0, 1.0),
+                base_move: &base,
+            };
+            settle_damped(&ctx, &as_built, 0, &start.unwrap_or(t), damping).unwrap()
+        };
+        let damped = run(15.0, 5.0, None);
+        assert!(
+            damped.speed <= cfg.rest_speed,
+            "damped, it rests: {} m/s",
+            damped.speed
+        );
+        // it fell back onto its face: turned by about the tip angle
+        assert!(
+            (damped.rotated - tip).abs() < 2f64.to_radians(),
+            "turned {:.2} deg",
+            damped.rotated.to_degrees()
+        );
+        let again = run(15.0, 0.0, Some(damped.t_world_com));
+        assert!(
+            again.moved < 0.01
+                && again.rotated < 1f64.to_radians()
+                && again.speed <= cfg.rest_speed,
+            "undamped from the damped rest it stays: {} m, {:.2} deg, {} m/s",
+            again.moved,
+            again.rotated.to_degrees(),
+            again.speed
+        );
+        let slide = run(35.0, 5.0, None);
+        assert!(
+            slide.speed > cfg.rest_speed && slide.moved > 0.05,
+            "damped, the slide goes on: {} m/s, {} m",
+            slide.speed,
+            slide.moved
+        );
     }
 
     /// A 0.6 × 0.5 × 0.4 m box resting on flat ground at x = 0 (AsBuilt) and a second
