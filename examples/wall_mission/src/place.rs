@@ -388,12 +388,7 @@ pub(crate) fn place_stone(
             if until_touch {
                 // set it on its support: stop the stroke at the first touch (5 mm
                 // samples), then lower it until it touches, at most 0.3 m
-                ctx.move_until_touch(&[pre, release], 0.005, 0.005)
-                    .and_then(|(_, early)| {
-                        diag.stroke_early = early;
-                        ctx.lower_until_touch(0.3, 0.005, 0.005)
-                    })
-                    .map(|dz| diag.lowered = Some(dz))?;
+                stroke_to_touch(&mut ctx, &pre, &release, &mut diag)?;
                 // (session 23) stopped short of the goal: measure the held stone again on
                 // a spin scan and stroke once more with that in-hand pose
                 if let Some(gap) = inhand.stroke_spin {
@@ -412,12 +407,7 @@ pub(crate) fn place_stone(
                         }
                         (pre, release) = stroke_poses(&(t_target * t_tcp_model.inverse()));
                         ctx.transfer(&pre)?;
-                        ctx.move_until_touch(&[pre, release], 0.005, 0.005)
-                            .and_then(|(_, early)| {
-                                diag.stroke_early = early;
-                                ctx.lower_until_touch(0.3, 0.005, 0.005)
-                            })
-                            .map(|dz| diag.lowered = Some(dz))?;
+                        stroke_to_touch(&mut ctx, &pre, &release, &mut diag)?;
                         let again = stroke_shortfall(&mut ctx, &t_tcp_model, t_target)?;
                         if trace {
                             let now = ctx
@@ -1450,6 +1440,22 @@ pub fn stroke_next(p: &InHandParams, short: f64, retried: bool) -> StrokeNext {
         },
         _ => StrokeNext::Release,
     }
+}
+
+/// The until-touch place stroke (the first stroke and `stroke_spin`'s second): from `pre`
+/// toward `release` in 5 mm samples until the carried stone first touches, then lowered
+/// until it touches, at most 0.3 m; where it stopped and how far it was lowered go to
+/// `diag`.
+fn stroke_to_touch(
+    ctx: &mut Ctx<'_>,
+    pre: &Isometry3<f64>,
+    release: &Isometry3<f64>,
+    diag: &mut PlaceDiag,
+) -> Result<(), String> {
+    let (_, early) = ctx.move_until_touch(&[*pre, *release], 0.005, 0.005)?;
+    diag.stroke_early = early;
+    diag.lowered = Some(ctx.lower_until_touch(0.3, 0.005, 0.005)?);
+    Ok(())
 }
 
 /// (session 23) The place stroke's start and end for the TCP pose `t_place` that puts the
