@@ -2,7 +2,6 @@
 //! release, settle, rescan and ICP refinement.
 
 use drystone_planner::wall::{AsBuilt, ElevationMap, PlacedWallStone, WallConfig, WallStone};
-use grasp2jaw::Plane;
 use mission_sim::progress::Progress;
 use mission_sim::report::{Report, StageTimer, StoneRecord};
 use mission_sim::sensors::crop_sphere;
@@ -132,16 +131,12 @@ pub(crate) fn place_stone(
     timer: &mut StageTimer,
 ) -> Result<PlaceEnd, MissionError> {
     let tc = Point3::from(t_target.translation.vector);
-    let place_map: Vec<Point3<f64>> = crop_sphere(&robot.map, &tc, 3.0);
-    let models: Vec<Vec<Point3<f64>>> = placed
-        .iter()
-        .filter(|s| (s.t_map_model.translation.vector - tc.coords).norm() < 3.5)
-        .map(|s| s.samples.iter().map(|p| s.t_map_model * p).collect())
-        .collect();
-    let wall_ground =
-        Plane::new(Vector3::z(), Point3::new(0.0, 0.0, 0.0)).map_err(|e| MissionError::Stage {
-            stage: "place",
-            reason: e.to_string(),
+    let (place_map, models, wall_ground) =
+        crate::graspcheck::place_inputs(&robot.map, placed, t_target).map_err(|reason| {
+            MissionError::Stage {
+                stage: "place",
+                reason,
+            }
         })?;
     let mut object = inv.object.clone();
     let mut t_pick = inv.t_map_model;
