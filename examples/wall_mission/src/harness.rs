@@ -6,11 +6,40 @@ use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::WallStone;
 use grasp2jaw::ObjectModel;
 use mission_sim::field::{DENSITY, Robot, World, sample_surface, setup_heap};
-use mission_sim::site::{Site, StoneId};
-use mission_sim::stones::Stone;
+use mission_sim::site::{Site, StillParams, StoneId};
+use mission_sim::stones::{Stone, StoneParams, generate};
 use nalgebra::{Isometry3, Point3, Translation3};
 
 use crate::{InventoryStone, MissionError, WallMissionConfig};
+
+/// The mission's site of `seed` with one generated stone of `mass_kg` (stone seed
+/// `seed` × 7919) laid at (`at`, yaw `yaw`) and settled (at most 900 steps): the set-up of
+/// the tests that run one part of the mission on one stone.
+///
+/// # Errors
+/// The site, the stone or the laying failed.
+pub fn lone_stone_site(
+    cfg: &WallMissionConfig,
+    seed: u64,
+    mass_kg: f64,
+    at: [f64; 2],
+    yaw: f64,
+) -> Result<(Site, Stone), MissionError> {
+    let mut site = Site::new(cfg.site_params(seed))?;
+    let stone = generate(
+        &StoneParams {
+            mass_kg,
+            ..Default::default()
+        },
+        seed.wrapping_mul(7919),
+    )?;
+    site.lay_stone("s00", &stone, at[0], at[1], yaw)?;
+    site.settle_still(&StillParams {
+        max_steps: 900,
+        ..Default::default()
+    });
+    Ok((site, stone))
+}
 
 /// HEAP on `site` (already settled) with the mission's arm park pose, pick rules and park
 /// recovery of `cfg`, and its map from a swing scan (`robot.map`).

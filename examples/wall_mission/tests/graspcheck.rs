@@ -5,12 +5,11 @@
 use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
-use mission_sim::site::{Site, StillParams, StoneId};
-use mission_sim::stones::{StoneParams, generate};
+use mission_sim::site::StoneId;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use wall_mission::WallMissionConfig;
 use wall_mission::graspcheck::{CheckCandidate, check_stone, place_inputs, select_first};
-use wall_mission::harness::{known_stone, mapped_heap, true_pose};
+use wall_mission::harness::{known_stone, lone_stone_site, mapped_heap, true_pose};
 
 fn cand(stone: usize, x: f64, yaw_deg: f64, cost: f64) -> CheckCandidate {
     CheckCandidate {
@@ -77,22 +76,8 @@ fn the_first_passing_candidate_is_taken_within_the_limit() {
 fn the_check_agrees_with_the_picks_reach_filter() {
     let cfg = WallMissionConfig::default();
     let seed = 6;
-    let mut site = Site::new(cfg.site_params(seed)).expect("site");
-    let stone = generate(
-        &StoneParams {
-            mass_kg: 600.0,
-            ..Default::default()
-        },
-        seed.wrapping_mul(7919),
-    )
-    .expect("stone");
     let zone = cfg.flip_zone;
-    site.lay_stone("s00", &stone, zone[0], zone[1], 0.4)
-        .expect("lay");
-    site.settle_still(&StillParams {
-        max_steps: 900,
-        ..Default::default()
-    });
+    let (site, stone) = lone_stone_site(&cfg, seed, 600.0, zone, 0.4).expect("site");
     let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
     let com = stone.mass.com;
     let t0 = true_pose(&world, StoneId(0), &com).expect("pose");

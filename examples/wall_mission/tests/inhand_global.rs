@@ -12,35 +12,7 @@ use mission_sim::adapters::IcpAlign;
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use wall_mission::{HeldFitParams, held_fit, held_points};
 
-const H: [f64; 3] = [0.4, 0.25, 0.15];
-const BUMP: [f64; 3] = [0.15, 0.1, 0.075];
-const BUMP_AT: [f64; 3] = [0.22, 0.12, 0.225];
-
-/// The shape's surface (model frame), points every `step`.
-fn shape(step: f64) -> Vec<Point3<f64>> {
-    let mut out = support::block_surface(H, step);
-    out.extend(
-        support::block_surface(BUMP, step)
-            .into_iter()
-            .map(|p| p + Vector3::new(BUMP_AT[0], BUMP_AT[1], BUMP_AT[2]))
-            .filter(|p| p.z > H[2] + 1e-9),
-    );
-    out.retain(|p| {
-        let under = (p.z - H[2]).abs() < 1e-9
-            && (p.x - BUMP_AT[0]).abs() < BUMP[0] - 1e-9
-            && (p.y - BUMP_AT[1]).abs() < BUMP[1] - 1e-9;
-        !under
-    });
-    out
-}
-
-/// The held pose in the TCP frame: the stone hangs below the palm (TCP -x), turned.
-fn held() -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(-0.45, 0.02, 0.01),
-        UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9),
-    )
-}
+use support::{H, bumped_block as shape, held};
 
 /// Where the jaws touch the held stone (TCP frame): the model's ±y faces' centres.
 fn contact_mid() -> Point3<f64> {

@@ -4,11 +4,10 @@
 use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
-use mission_sim::site::{Site, StillParams, StoneId};
-use mission_sim::stones::{StoneParams, generate};
+use mission_sim::site::StoneId;
 use wall_mission::WallMissionConfig;
 use wall_mission::flip::{CLEAR_GAP, CLEAR_RADII, FlipParams, clear_spots, clear_zone};
-use wall_mission::harness::{known_stone, mapped_heap, true_pose};
+use wall_mission::harness::{known_stone, lone_stone_site, mapped_heap, true_pose};
 
 /// The spots lie on the zone's side of the chassis, within the radii, clear of the zone by
 /// the stone's radius plus the gap; those clear of every other zone spot come first.
@@ -40,22 +39,8 @@ fn clear_spots_keep_off_the_zone_and_on_its_side() {
 fn a_stone_lying_in_the_zone_is_carried_out_and_tracked() {
     let cfg = WallMissionConfig::default();
     let seed = 6;
-    let mut site = Site::new(cfg.site_params(seed)).expect("site");
-    let stone = generate(
-        &StoneParams {
-            mass_kg: 600.0,
-            ..Default::default()
-        },
-        seed.wrapping_mul(7919),
-    )
-    .expect("stone");
     let zone = cfg.flip_zone;
-    site.lay_stone("s00", &stone, zone[0], zone[1], 0.4)
-        .expect("lay");
-    site.settle_still(&StillParams {
-        max_steps: 900,
-        ..Default::default()
-    });
+    let (site, stone) = lone_stone_site(&cfg, seed, 600.0, zone, 0.4).expect("site");
     let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
     let com = stone.mass.com;
     let t0 = true_pose(&world, StoneId(0), &com).expect("pose");

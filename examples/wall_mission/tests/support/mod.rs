@@ -1,6 +1,44 @@
 //! Shared helpers of the wall mission's integration tests.
+#![allow(dead_code)] // each test binary uses only some of them
 
-use nalgebra::Point3;
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+/// Half extents (m) of the in-hand tests' block.
+pub const H: [f64; 3] = [0.4, 0.25, 0.15];
+/// Half extents (m) of the bump on the block's top (it makes the shape asymmetric).
+pub const BUMP: [f64; 3] = [0.15, 0.1, 0.075];
+/// The bump's centre in the model frame: on the top, over the +x +y corner.
+pub const BUMP_AT: [f64; 3] = [0.22, 0.12, 0.225];
+
+/// The in-hand tests' stone (model frame): block [`H`] with bump [`BUMP`] at [`BUMP_AT`],
+/// surface points every `step`.
+pub fn bumped_block(step: f64) -> Vec<Point3<f64>> {
+    let mut out = block_surface(H, step);
+    // the bump, without the part of its bottom that lies on the block's top
+    out.extend(
+        block_surface(BUMP, step)
+            .into_iter()
+            .map(|p| p + Vector3::new(BUMP_AT[0], BUMP_AT[1], BUMP_AT[2]))
+            .filter(|p| p.z > H[2] + 1e-9),
+    );
+    // the top of the block under the bump is inside the shape
+    out.retain(|p| {
+        let under = (p.z - H[2]).abs() < 1e-9
+            && (p.x - BUMP_AT[0]).abs() < BUMP[0] - 1e-9
+            && (p.y - BUMP_AT[1]).abs() < BUMP[1] - 1e-9;
+        !under
+    });
+    out
+}
+
+/// The in-hand tests' held pose in the TCP frame: the stone hangs below the palm (TCP -x),
+/// turned.
+pub fn held() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(-0.45, 0.02, 0.01),
+        UnitQuaternion::from_euler_angles(0.3, -0.2, 0.9),
+    )
+}
 
 /// Points on the faces of a centred box with half extents `h` (model frame), every `step`.
 pub fn block_surface(h: [f64; 3], step: f64) -> Vec<Point3<f64>> {
