@@ -1147,6 +1147,21 @@ impl GraspCheck {
     pub fn passes(&self) -> bool {
         !self.reachable.is_empty()
     }
+
+    /// Why no grasp is reachable, in the pick's words, with `tail` (e.g. where the stone
+    /// lies) before the closing parenthesis.
+    pub fn unreachable_reason(&self, tail: &str) -> String {
+        unreachable_reason(self.grasps.len(), &self.why, tail)
+    }
+}
+
+/// "none of `n` grasps is reachable by HEAP (…)" with the counts of [`GraspCheck::why`] and
+/// `tail` before the closing parenthesis.
+fn unreachable_reason(n: usize, why: &[usize; 4], tail: &str) -> String {
+    format!(
+        "none of {n} grasps is reachable by HEAP (pick IK at the tool tilt/pitch limits {}, pick IK otherwise {}, pre-grasp IK {}, place IK {}{tail})",
+        why[0], why[1], why[2], why[3]
+    )
 }
 
 /// One pick attempt's inputs taken from the map ([`Ctx::pick`]).
@@ -1995,14 +2010,13 @@ impl Ctx<'_> {
             }
             if reachable.is_empty() {
                 return Ok((
-                    PickEnd::Failed(format!(
-                        "none of {} grasps is reachable by HEAP (pick IK at the tool tilt/pitch limits {}, pick IK otherwise {}, pre-grasp IK {}, place IK {}; stone at r {:.2} m)",
+                    PickEnd::Failed(unreachable_reason(
                         grasps.len(),
-                        why[0],
-                        why[1],
-                        why[2],
-                        why[3],
-                        t_pick.translation.vector.xy().norm()
+                        &why,
+                        &format!(
+                            "; stone at r {:.2} m",
+                            t_pick.translation.vector.xy().norm()
+                        ),
                     )),
                     None,
                 ));

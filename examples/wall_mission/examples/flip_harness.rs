@@ -17,7 +17,7 @@
 use std::time::Instant;
 
 use grasp2jaw::{PlanRequest, Plane, SiteInputs};
-use mission_sim::field::{Ctx, setup_heap};
+use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::site::{Site, StillParams, StoneId};
@@ -409,17 +409,8 @@ fn reach_probe(seed: u64) -> Result<(), String> {
     use nalgebra::UnitVector3;
     let cfg = WallMissionConfig::default();
     let site = Site::new(cfg.site_params(seed)).map_err(|e| e.to_string())?;
-    let (mut world, mut robot) = setup_heap(
-        site,
-        &Point3::new(4.5, 0.0, 3.0),
-        cfg.grasp_samples,
-        cfg.max_grasp_attempts,
-        seed,
-    )
-    .map_err(|e| e.to_string())?;
-    let _ = robot
-        .swing_map(&mut world, cfg.swing_step)
-        .map_err(|e| e.to_string())?;
+    // the rig as after the mission's mapping (only its IK is probed)
+    let (_, mut robot) = mapped_heap(&cfg, site, seed).map_err(|e| e.to_string())?;
     let [zx, zy] = cfg.flip_zone;
     let bearing = zy.atan2(zx);
     let out = Vector3::new(bearing.cos(), bearing.sin(), 0.0);

@@ -154,14 +154,7 @@ pub fn check_stone(
     if c.passes() {
         Ok(())
     } else {
-        Err(format!(
-            "none of {} grasps is reachable by HEAP (pick IK at the tool tilt/pitch limits {}, pick IK otherwise {}, pre-grasp IK {}, place IK {})",
-            c.grasps.len(),
-            c.why[0],
-            c.why[1],
-            c.why[2],
-            c.why[3]
-        ))
+        Err(c.unreachable_reason(""))
     }
 }
 

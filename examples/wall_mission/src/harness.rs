@@ -41,8 +41,32 @@ pub fn lone_stone_site(
     Ok((site, stone))
 }
 
-/// HEAP on `site` (already settled) with the mission's arm park pose, pick rules and park
-/// recovery of `cfg`, and its map from a swing scan (`robot.map`).
+/// HEAP on `site` (already settled) as the mission sets it up: the arm parked with the
+/// gripper up in front of the cabin, `cfg`'s grasp samples, attempts and pick rules, and
+/// the park recovery when `cfg.park_recovery`. No map yet.
+///
+/// # Errors
+/// HEAP's set-up failed.
+pub fn parked_heap(
+    cfg: &WallMissionConfig,
+    site: Site,
+    seed: u64,
+) -> Result<(World, Robot), MissionError> {
+    let (world, mut robot) = setup_heap(
+        site,
+        &Point3::new(4.5, 0.0, 3.0),
+        cfg.grasp_samples,
+        cfg.max_grasp_attempts,
+        seed,
+    )?;
+    robot.pick_rules = cfg.pick_rules.clone();
+    if cfg.park_recovery {
+        robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
+    }
+    Ok((world, robot))
+}
+
+/// [`parked_heap`] with its map from a swing scan (`robot.map`).
 ///
 /// # Errors
 /// HEAP's set-up or the swing scan failed.
@@ -51,15 +75,7 @@ pub fn mapped_heap(
     site: Site,
     seed: u64,
 ) -> Result<(World, Robot), MissionError> {
-    let (mut world, mut robot) = setup_heap(
-        site,
-        &Point3::new(4.5, 0.0, 3.0),
-        cfg.grasp_samples,
-        cfg.max_grasp_attempts,
-        seed,
-    )?;
-    robot.pick_rules = cfg.pick_rules.clone();
-    robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
+    let (mut world, mut robot) = parked_heap(cfg, site, seed)?;
     let (map, _, _) = robot.swing_map(&mut world, cfg.swing_step)?;
     robot.map = map;
     Ok((world, robot))

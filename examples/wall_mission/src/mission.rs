@@ -26,7 +26,7 @@ use crate::{
     start_penetrations, stock_slots, stock_stones, target_extent, target_from_mesh, terrain_map,
     unmeasured_support, wall_prism,
 };
-use mission_sim::field::{Robot, World, ground_z_at, pose7, setup_heap, vertical_tilt_deg};
+use mission_sim::field::{Robot, World, ground_z_at, pose7, vertical_tilt_deg};
 
 /// The flip chance of one stone in the build loop (the reorientation runs at most once).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -433,17 +433,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         ..Default::default()
     });
     // park the arm: gripper up and in front of the cabin
-    let (mut world, mut robot) = setup_heap(
-        site,
-        &Point3::new(4.5, 0.0, 3.0),
-        cfg.grasp_samples,
-        cfg.max_grasp_attempts,
-        cfg.seed,
-    )?;
-    robot.pick_rules = cfg.pick_rules.clone();
-    if cfg.park_recovery {
-        robot.motion.recovery = cfg.park_recovery_to(robot.rig.q.clone());
-    }
+    let (mut world, mut robot) = crate::harness::parked_heap(cfg, site, cfg.seed)?;
 
     let mut inventory: Vec<InventoryStone> = Vec::new();
     let mut placed: Vec<InventoryStone> = Vec::new();
@@ -1604,10 +1594,13 @@ pub fn refit_seen(
 ) -> Option<Isometry3<f64>> {
     let at: Vec<Point3<f64>> = samples.iter().map(|q| belief * q).collect();
     let tree = icp_slam::PointTree::new(&at).ok()?;
-    let near: Vec<Point3<f64>> = scan
-        .iter()
+    // only points within the stone's radius + 0.3 m of its centre can lie within 0.3 m of a
+    // sample: crop the whole scan to them before the tree queries
+    let reach = samples.iter().map(|q| q.coords.norm()).fold(0.0, f64::max) + 0.3;
+    let centre = Point3::from(belief.translation.vector);
+    let near: Vec<Point3<f64>> = mission_sim::sensors::crop_sphere(scan, &centre, reach)
+        .into_iter()
         .filter(|q| q.z > ground_z + 0.05 && tree.nearest(q).1 < 0.09)
-        .copied()
         .collect();
     if near.len() < 50 {
         return None;

@@ -41,6 +41,15 @@ fn dome(x: f64, y: f64, r: f64) -> Vec<Point3<f64>> {
     pts
 }
 
+/// The ground with `domes` on it.
+fn on_ground(domes: &[&[Point3<f64>]]) -> Vec<Point3<f64>> {
+    let mut scene = ground();
+    for d in domes {
+        scene.extend_from_slice(d);
+    }
+    scene
+}
+
 fn centre(pts: &[Point3<f64>]) -> Point3<f64> {
     Point3::from(pts.iter().map(|p| p.coords).sum::<Vector3<f64>>() / pts.len() as f64)
 }
@@ -49,9 +58,7 @@ fn centre(pts: &[Point3<f64>]) -> Point3<f64> {
 fn the_stone_no_inventory_stone_explains_is_new() {
     let a = dome(5.0, -0.6, 0.4);
     let b = dome(5.0, 0.6, 0.4);
-    let mut scene = ground();
-    scene.extend(a.iter().copied());
-    scene.extend(b.iter().copied());
+    let scene = on_ground(&[&a, &b]);
     // the known stone A, believed 4 cm off its true place (within the explained distance)
     const { assert!(0.04 < SECOND_LOOK_EXPLAINED) };
     let known: Vec<Point3<f64>> = a.iter().map(|p| p + Vector3::new(0.04, 0.0, 0.0)).collect();
@@ -66,7 +73,7 @@ fn the_stone_no_inventory_stone_explains_is_new() {
         found[0].len(),
         b.len()
     );
-    // with nothing known both domes are new, nearest to the machine first
+    // with nothing known both domes are new
     let (found, _) = unexplained_segments(&scene, &[], &[], 1).expect("segments");
     assert_eq!(found.len(), 2);
 }
@@ -75,9 +82,7 @@ fn the_stone_no_inventory_stone_explains_is_new() {
 fn a_stone_where_an_inventory_step_failed_is_left() {
     let a = dome(5.0, -0.6, 0.4);
     let b = dome(5.0, 0.6, 0.4);
-    let mut scene = ground();
-    scene.extend(a.iter().copied());
-    scene.extend(b.iter().copied());
+    let scene = on_ground(&[&a, &b]);
     let (found, c) =
         unexplained_segments(&scene, &a, &[Point3::new(5.1, 0.5, 0.2)], 1).expect("segments");
     assert!(found.is_empty(), "{c:?}");
@@ -87,8 +92,7 @@ fn a_stone_where_an_inventory_step_failed_is_left() {
 #[test]
 fn a_known_stone_believed_15_cm_off_is_refitted_and_leaves_no_remnant() {
     let a = dome(5.0, 0.0, 0.4);
-    let mut scene = ground();
-    scene.extend(a.iter().copied());
+    let scene = on_ground(&[&a]);
     // the model: the dome about its own centre; believed 15 cm off along x
     let samples: Vec<Point3<f64>> = a.iter().map(|p| p - Vector3::new(5.0, 0.0, 0.0)).collect();
     let belief = Isometry3::translation(5.15, 0.0, 0.0);
