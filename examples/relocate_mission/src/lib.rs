@@ -152,6 +152,14 @@ pub struct RelocateConfig {
     /// distance (m) of the picked one, once the pick's move has ended; their tracked claims
     /// follow those realignments. `None` (default): only the moved object is realigned.
     pub realign_neighbours: Option<f64>,
+    /// Acceptance near the belief, m: a realignment fit that the strict bounds reject is
+    /// still accepted (applied, the object tracked, its cloud rebuilt) when it moves the
+    /// centroid at most this far from where the robot believed the stone and it explains
+    /// the rescan (≥ 50 % of the object's part, inlier rms < 3 cm, ≥ 100 local points) with
+    /// at most 25 % of its cloud points near the part (within 0.3 m of it) in seen free space
+    /// (`near_belief_fit`). Two sources then agree: the arm's motion with the in-hand scan,
+    /// and the rescan. `None` (default): the strict bounds only (sessions 13–24).
+    pub near_belief_accept: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -194,6 +202,7 @@ impl Default for RelocateConfig {
             park_recovery: true,
             rebuild_min_explained: None,
             realign_neighbours: None,
+            near_belief_accept: None,
             quiet: false,
         }
     }
@@ -280,6 +289,13 @@ impl RelocateConfig {
         {
             return bad(format!(
                 "neighbour realignment radius must be > 0 m, got {r}"
+            ));
+        }
+        if let Some(m) = self.near_belief_accept
+            && !(m.is_finite() && m > 0.0)
+        {
+            return bad(format!(
+                "near-belief acceptance distance must be > 0 m, got {m}"
             ));
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
@@ -577,6 +593,8 @@ struct Mission {
     rebuild_min_explained: Option<f64>,
     /// [`RelocateConfig::realign_neighbours`].
     realign_neighbours: Option<f64>,
+    /// [`RelocateConfig::near_belief_accept`].
+    near_belief_accept: Option<f64>,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -1114,18 +1132,35 @@ impl Mission {
         let Some((t, score, prior)) = chosen else {
             return Ok(None);
         };
-        let better = score.rank() > prior.rank();
-        let ok = if better {
+        if let (Some(tp), Some(c0)) = (truth, cloud_centroid_of(&self.inventory, id)) {
+            eprintln!(
+                "[realign] id {id}: fit err {:.3} m; {}",
+                (t * c0 - tp).norm(),
+                free_space_where(&cloud, &t, &seg, &rays)
+            );
+        }
+        let mut better = score.rank() > prior.rank();
+        let mut ok = if better {
             score.accepted()
         } else {
             prior.accepted()
         };
-        let score_used = if better { score } else { prior };
         // the prior: where the robot believed the stone before this rescan (after a move:
         // the TCP at the release times the grasp's relation); a fit that is not accepted
         // and moves the centroid farther than the gate from it is not applied
         let c0 = cloud_centroid_of(&self.inventory, id).unwrap_or(*centre);
         let moved_by = (t * c0 - c0).norm();
+        // acceptance near the belief: the fit (else the belief itself) explains the rescan
+        // and stays near where the robot believed the stone
+        let mut near_belief = false;
+        if !ok && let Some(m) = self.near_belief_accept {
+            if moved_by <= m && near_belief_fit(&score, &cloud, &t, &seg, &rays) {
+                (better, ok, near_belief) = (true, true, true);
+            } else if near_belief_fit(&prior, &cloud, &Isometry3::identity(), &seg, &rays) {
+                (better, ok, near_belief) = (false, true, true);
+            }
+        }
+        let score_used = if better { score } else { prior };
         let gated = better && !ok && self.prior_gate.is_some_and(|g| moved_by > g);
         if better && !gated {
             self.inventory
@@ -1169,7 +1204,9 @@ impl Mission {
                 scan.len(),
                 seg.len(),
                 t.translation.vector.norm(),
-                if ok {
+                if near_belief {
+                    "ACCEPT (near belief)"
+                } else if ok {
                     "ACCEPT"
                 } else if gated {
                     "reject, not applied (prior gate)"
@@ -1182,6 +1219,72 @@ impl Mission {
             .then(|| self.inventory.get(id).map(|o| o.centroid))
             .flatten())
     }
+}
+
+/// [`RelocateConfig::near_belief_accept`]'s test of the object `cloud` at the fit `t`
+/// (scored `score` on the object's part `seg` of the rescan `rays`): at least half of the
+/// part explained, inlier rms < 3 cm, ≥ 100 rescan points within 25 cm, and of the cloud's
+/// points within 0.3 m of the part that a beam tested, at most 25 % in seen free space (0.5°
+/// cells, 5 cm margin). Cloud points farther from the part are left out: a stale piece of
+/// the cloud (a neighbour merged into the segment, session 25's dev seed 17) says nothing of
+/// the fit, and the rebuild after the acceptance drops it. Set on the traces of dev seeds 11,
+/// 12 and 17 (session 25): fits within 5 cm of the truth rejected by the strict bounds had
+/// 10–23 % of the cloud in free space, and the wrong fits of 0.24–0.58 m moved the centroid
+/// 0.24–0.94 m from the belief.
+fn near_belief_fit(
+    score: &FitScore,
+    cloud: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    seg: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+) -> bool {
+    if score.local_points < 100 || score.explained < 0.5 || score.rms >= 0.03 {
+        return false;
+    }
+    let Ok(tree) = icp_slam::PointTree::new(seg) else {
+        return false;
+    };
+    let near: Vec<Point3<f64>> = cloud
+        .iter()
+        .map(|p| t * p)
+        .filter(|p| tree.nearest(p).1.sqrt() < 0.3)
+        .collect();
+    let (free, n) =
+        mission_sim::field::free_space_violation(rays, &near, 0.5f64.to_radians(), 0.05);
+    n >= 20 && free <= 0.25
+}
+
+/// Diagnostic (trace only): where the points of `cloud` at the fit `t` that lie in seen
+/// free space are, by their distance to the object's part of the rescan `seg`.
+fn free_space_where(
+    cloud: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    seg: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+) -> String {
+    let moved: Vec<Point3<f64>> = cloud.iter().map(|p| t * p).collect();
+    let mask = free_space_mask(rays, &moved, 0.5f64.to_radians(), 0.05);
+    let Ok(tree) = icp_slam::PointTree::new(seg) else {
+        return "free space: no part".into();
+    };
+    let mut n = [0usize; 3];
+    for (p, _) in moved.iter().zip(&mask).filter(|(_, b)| **b) {
+        let d = tree.nearest(p).1.sqrt();
+        n[if d < 0.1 {
+            0
+        } else if d < 0.3 {
+            1
+        } else {
+            2
+        }] += 1;
+    }
+    format!(
+        "free-space points by distance to the part <0.1/0.1-0.3/>0.3 m: {}/{}/{} of {}",
+        n[0],
+        n[1],
+        n[2],
+        cloud.len()
+    )
 }
 
 /// Which of `points` lie where a beam of `rays` passed them by more than `margin` (the
@@ -1592,6 +1695,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         prior_gate: cfg.prior_gate,
         rebuild_min_explained: cfg.rebuild_min_explained,
         realign_neighbours: cfg.realign_neighbours,
+        near_belief_accept: cfg.near_belief_accept,
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
         rebuild_cloud: cfg.rebuild_cloud,
@@ -2036,5 +2140,60 @@ mod tests {
             clean.iter().all(|p| p.y <= 0.5 + 1e-9),
             "rescan points merged"
         );
+    }
+
+    /// Points of the plane x = `x` in front of the seen face (well inside its cone of rays
+    /// from the origin): 30 × 20 on a 2 cm grid.
+    fn stale_piece(x: f64) -> Vec<Point3<f64>> {
+        let mut v = Vec::new();
+        for i in 0..30 {
+            for k in 0..20 {
+                v.push(Point3::new(
+                    x,
+                    -0.3 + 0.02 * i as f64,
+                    0.7 + 0.02 * k as f64,
+                ));
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn near_belief_fit_leaves_out_a_stale_piece_far_from_the_rescan_only() {
+        // the scanner at the origin sees a face at x = 5 (the object's part of the rescan);
+        // the cloud holds that face and a stale piece where the beams passed
+        let origin = Point3::origin();
+        let face = patch(5.0, 0.0);
+        let rays: Vec<mission_sim::field::ScanRays> = vec![(origin, face.clone())];
+        let id = Isometry3::identity();
+        let with = |x: f64| {
+            let mut c: Vec<Point3<f64>> = face.iter().step_by(3).copied().collect();
+            c.extend(stale_piece(x));
+            c
+        };
+        // the piece 1 m in front of the face (a neighbour merged into the segment): the
+        // strict bounds reject the fit (42 % of the cloud in free space), the near-belief
+        // test leaves the piece out and accepts it
+        let far = with(4.0);
+        let s = FitScore::of(&far, &face, &rays);
+        assert!(s.explained > 0.99 && s.rms < 0.02, "{s}");
+        assert!(s.free_space > 0.4 && !s.accepted(), "{s}");
+        assert!(near_belief_fit(&s, &far, &id, &face, &rays));
+        // the same piece 15 cm in front of the face is near the rescan: it counts, and the
+        // fit is refused
+        let near = with(4.85);
+        let s = FitScore::of(&near, &face, &rays);
+        assert!(s.free_space > 0.4 && !s.accepted(), "{s}");
+        assert!(!near_belief_fit(&s, &near, &id, &face, &rays));
+        // the clean cloud 4 cm off the face along the beams: inliers too far (rms >= 3 cm)
+        let clean: Vec<Point3<f64>> = face.iter().step_by(3).copied().collect();
+        let off = Isometry3::translation(-0.04, 0.0, 0.0);
+        let moved: Vec<Point3<f64>> = clean.iter().map(|p| off * p).collect();
+        let s = FitScore::of(&moved, &face, &rays);
+        assert!(s.rms >= 0.03, "{s}");
+        assert!(!near_belief_fit(&s, &clean, &off, &face, &rays));
+        // and the clean cloud on the face passes both
+        let s = FitScore::of(&clean, &face, &rays);
+        assert!(s.accepted() && near_belief_fit(&s, &clean, &id, &face, &rays));
     }
 }

@@ -116,6 +116,10 @@ fn bad_input_is_refused() {
             volume_range: [1.0, 0.5],
             ..RelocateConfig::default()
         },
+        RelocateConfig {
+            near_belief_accept: Some(0.0),
+            ..RelocateConfig::default()
+        },
     ] {
         let cfg = RelocateConfig {
             out: out_dir("bad"),
