@@ -158,7 +158,9 @@ pub struct RelocateConfig {
     /// the rescan (≥ 50 % of the object's part, inlier rms < 3 cm, ≥ 100 local points) with
     /// at most 25 % of its cloud points near the part (within 0.3 m of it) in seen free space
     /// (`near_belief_fit`). Two sources then agree: the arm's motion with the in-hand scan,
-    /// and the rescan. `None` (default): the strict bounds only (sessions 13–24).
+    /// and the rescan. Default 0.2 m since session 25 (dev seeds 11–17: objects tracked 45
+    /// against 40, grasps held 175 / 213 against 177 / 216, README); `None`: the strict
+    /// bounds only (sessions 13–24).
     pub near_belief_accept: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
@@ -202,7 +204,8 @@ impl Default for RelocateConfig {
             park_recovery: true,
             rebuild_min_explained: None,
             realign_neighbours: None,
-            near_belief_accept: None,
+            // session 25, dev seeds 11–17 (README)
+            near_belief_accept: Some(0.2),
             quiet: false,
         }
     }
