@@ -17,6 +17,11 @@
 //! the seed's random turn; only the tilt terms see it),
 //! `--roll-damping D` (0 = off): damping (1/s) of the rolled candidates' run-on (session 24,
 //! `WallConfig::roll_damping`),
+//! `--drop N` (12 since session 25; 0 = off = the build before it): the drop fallback over
+//! the N lowest ground nodes inside the target when a call would end the build
+//! (`WallConfig::drop_fallback`),
+//! `--drop-spacing M` (0.3) and `--drop-checks N` (12): its drop points' spacing and its
+//! whole-wall check budget,
 //! `--no-valley` (no valley candidates), `--no-route-rest` (do not rest the resting
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
 //! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
@@ -316,6 +321,10 @@ fn main() {
     cfg.robust_max_move = arg(&args, "--robust-max-move", cfg.robust_max_move);
     // session 24: damped rolled candidates
     cfg.roll_damping = arg(&args, "--roll-damping", cfg.roll_damping);
+    // session 25: the drop fallback
+    cfg.drop_fallback = arg(&args, "--drop", cfg.drop_fallback);
+    cfg.drop_spacing = arg(&args, "--drop-spacing", cfg.drop_spacing);
+    cfg.drop_checks = arg(&args, "--drop-checks", cfg.drop_checks);
     if args.iter().any(|a| a == "--check-first") {
         cfg.wall_check_first = true;
     }
@@ -481,6 +490,12 @@ fn main() {
         }
         if cfg.slide_com > 0.0 {
             eprintln!("  slid {}", plan.stats.slid);
+        }
+        if cfg.drop_fallback > 0 && plan.reason.contains("drop fallback") {
+            eprintln!(
+                "  drop fallback ran: rechecked {} passed {}",
+                plan.stats.drop_rechecked.0, plan.stats.drop_rechecked.1
+            );
         }
         if cfg.placement_check {
             eprintln!(
@@ -968,6 +983,10 @@ fn main() {
         c.insert("support_first_com".into(), json!(cfg.support_first_com));
         c.insert("slide_com".into(), json!(cfg.slide_com));
         c.insert("slide_max".into(), json!(cfg.slide_max));
+        c.insert("drop_fallback".into(), json!(cfg.drop_fallback));
+        c.insert("drop_spacing".into(), json!(cfg.drop_spacing));
+        c.insert("drop_checks".into(), json!(cfg.drop_checks));
+        c.insert("roll_damping".into(), json!(cfg.roll_damping));
         c.insert(
             "rough_check_recycling".into(),
             json!(cfg.rough_check_recycling),

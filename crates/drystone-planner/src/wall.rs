@@ -659,6 +659,24 @@ pub struct WallConfig {
     /// Largest distance of a robustness start's end from the candidate's settled
     /// centre of mass (m; default 0.05).
     pub robust_max_move: f64,
+    /// The drop fallback (session 25; default 12, 0 = off): when every pass of a call
+    /// (base band, its widenings, the hearting fallback, the rescue pass) found nothing,
+    /// one more pass whose only candidates are every stone in each of its resting
+    /// orientations dropped with its CoM over each of the `drop_fallback` lowest
+    /// ground-map nodes inside the target (at least `drop_spacing` apart in plan), lowest
+    /// first, rested on the ground map if unsupported and judged as hearting stones
+    /// (inside the target, top normal, physics); its physics rounds (twice
+    /// `max_physics_rounds`) go on until `drop_checks` candidates came to rest, and its
+    /// whole-wall checks until `drop_checks` feasible candidates went through the short
+    /// check; one that failed that check only on its own displacement is checked again
+    /// from where it came to rest. A call that
+    /// plans without it is unchanged, so a build goes on at least as far as without it.
+    pub drop_fallback: usize,
+    /// Least plan distance between two drop points of the drop fallback (m; default 0.3).
+    pub drop_spacing: f64,
+    /// Whole-wall check budget of the drop fallback pass (feasible candidates through the
+    /// short check; default 12).
+    pub drop_checks: usize,
 }
 
 impl Default for WallConfig {
@@ -795,6 +813,9 @@ impl Default for WallConfig {
             robust_tilt: 4f64.to_radians(),
             robust_shift: 0.025,
             robust_max_move: 0.05,
+            drop_fallback: 12,
+            drop_spacing: 0.3,
+            drop_checks: 12,
         }
     }
 }
@@ -882,6 +903,7 @@ impl WallConfig {
             ("robust_tilt", self.robust_tilt),
             ("robust_shift", self.robust_shift),
             ("robust_max_move", self.robust_max_move),
+            ("drop_spacing", self.drop_spacing),
         ];
         crate::error::check_non_negative(&nonneg)?;
         crate::error::check_range(
@@ -1603,6 +1625,10 @@ pub struct WallPlanStats {
     pub robust_checks: usize,
     /// Of those, the ones it refused (`CandidateOutcome::NotRobust`).
     pub robust_refused: usize,
+    /// Drop fallback (session 25): candidates whose short whole-wall check failed only on
+    /// their own displacement and that were checked again from where that check left
+    /// them at rest, and how many of those passed the short check then.
+    pub drop_rechecked: (usize, usize),
     /// Wall-clock seconds spent before physics (ground, rim, descriptors, fits).
     pub seconds_geometry: f64,
     /// Wall-clock seconds spent in physics and equilibrium.

@@ -15,6 +15,9 @@ fn small_cfg() -> WallConfig {
     WallConfig {
         max_physics_candidates: 2,
         prescreen_candidates: 4,
+        // these tests look at one pass's stats; the drop fallback (default on since
+        // session 25) has its own test
+        drop_fallback: 0,
         ..WallConfig::default()
     }
 }
@@ -1129,6 +1132,83 @@ fn the_rescue_pass_runs_only_after_every_pass_failed_and_checks_deeper() {
     let p = plan_next_stone(&target, &ab, &inv, &ok, &mut DefaultPorts).unwrap();
     assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
     assert!(!p.reason.contains("rescue"), "{}", p.reason);
+}
+
+#[test]
+fn the_drop_fallback_runs_only_when_every_pass_failed_with_drop_candidates_only() {
+    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
+    assert_eq!(WallConfig::default().drop_fallback, 12);
+    // a long-check tolerance nothing meets, one candidate per round
+    let strict = WallConfig {
+        max_final_move: 1e-12,
+        verify_candidates: 1,
+        final_check_candidates: 1,
+        band_widenings: 0,
+        ..cfg
+    };
+    let off = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
+    assert_eq!(off.status, WallPlanStatus::NoSolution);
+    assert!(!off.reason.contains("drop fallback"), "{}", off.reason);
+    let on = WallConfig {
+        drop_fallback: 6,
+        drop_checks: 3,
+        ..strict
+    };
+    let d = plan_next_stone(&target, &ab, &inv, &on, &mut DefaultPorts).unwrap();
+    assert_eq!(d.status, WallPlanStatus::NoSolution);
+    assert!(
+        d.reason
+            .contains("drop fallback over the 6 lowest ground nodes"),
+        "{}",
+        d.reason
+    );
+    // the last pass is the drop pass: no descriptor matches fitted, every fit a hearting
+    // drop over one of at most 6 drop points, nothing above the wall's lowest ground
+    assert!(
+        d.stats.hearting_points >= 1 && d.stats.hearting_points <= 6,
+        "{:?}",
+        d.stats
+    );
+    assert_eq!(d.stats.fitted, d.stats.hearting, "{:?}", d.stats);
+    assert!(d.stats.hearting > 0, "{:?}", d.stats);
+    for c in &d.candidates {
+        assert!(
+            matches!(c.route, CandidateRoute::Hearting | CandidateRoute::Rolled),
+            "{:?}",
+            c.route
+        );
+    }
+    // its whole-wall checks go on to `drop_checks` (each feasible one fails the strict
+    // long check)
+    assert!(d.stats.feasible >= 1, "{:?}", d.stats);
+    assert_eq!(
+        d.stats.wall_checks,
+        d.stats.feasible.min(3),
+        "{:?}",
+        d.stats
+    );
+    // a call that finds a stone never runs it: the same plan as without it
+    let ok = WallConfig {
+        drop_fallback: 6,
+        band_widenings: 0,
+        ..cfg
+    };
+    let p = plan_next_stone(&target, &ab, &inv, &ok, &mut DefaultPorts).unwrap();
+    assert_eq!(p.status, WallPlanStatus::Planned, "{}", p.reason);
+    assert!(!p.reason.contains("drop fallback"), "{}", p.reason);
+    let p0 = plan_next_stone(
+        &target,
+        &ab,
+        &inv,
+        &WallConfig {
+            drop_fallback: 0,
+            ..ok
+        },
+        &mut DefaultPorts,
+    )
+    .unwrap();
+    assert_eq!(p.t_world_stone, p0.t_world_stone);
+    assert_eq!(p.stone, p0.stone);
 }
 
 /// Session 14: a box dropped on a rough 0.2 m terrain map (a triangle mesh: bumps of

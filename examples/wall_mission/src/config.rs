@@ -60,6 +60,11 @@ pub struct WallMissionConfig {
     /// (session 24) Damping (1/s) of the wall planner's rolled candidates while they look
     /// for a rest near their fit (drystone-planner's `roll_damping`). 0 = off (the default).
     pub planner_roll_damping: f64,
+    /// (session 25) The wall planner's drop fallback (drystone-planner's `drop_fallback`):
+    /// when a request would find no solution, one more pass over this many lowest ground
+    /// nodes inside the target. 0 = off (the mission's default, pinned while the planner's
+    /// default is 12: the mission has not been measured with it).
+    pub planner_drop_fallback: usize,
     /// Grasp attempts per stone and stage before giving up.
     pub max_grasp_attempts: usize,
     /// Yaw step of the mapping swing, rad.
@@ -408,6 +413,7 @@ impl Default for WallMissionConfig {
             planner_recheck_wall: false,
             planner_robust_variants: 0,
             planner_roll_damping: 0.0,
+            planner_drop_fallback: 0,
             max_grasp_attempts: 3,
             swing_step: 2f64.to_radians(),
             terrain_cell: 0.2,

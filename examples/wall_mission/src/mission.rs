@@ -696,6 +696,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         robust_variants: cfg.planner_robust_variants,
         // session 24: damped rolled candidates (off by default)
         roll_damping: cfg.planner_roll_damping,
+        // session 25: the planner's drop fallback, pinned off here (planner default 12)
+        drop_fallback: cfg.planner_drop_fallback,
         ..WallConfig::default()
     };
     let mut ports = PlannerPorts {

@@ -208,6 +208,8 @@ impl PlanDump {
             settle_as_built: self.settle_as_built.unwrap_or(d.settle_as_built),
             max_tilt: self.max_tilt.unwrap_or(d.max_tilt),
             w_tilt: self.w_tilt.unwrap_or(d.w_tilt),
+            // session 25: the mission pins the planner's drop fallback off (its default)
+            drop_fallback: 0,
             ..d
         }
     }

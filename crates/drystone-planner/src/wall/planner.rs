@@ -1727,6 +1727,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             t0,
             &mut tried_big,
             &base,
+            0,
         )?;
         p.stone = p.stone.and_then(|i| big.get(i).copied());
         for c in &mut p.candidates {
@@ -1753,7 +1754,9 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         ));
         all_reports.append(&mut p.candidates);
     }
-    let mut plan = plan_band(target, as_built, stones, cfg, ports, t0, &mut tried, &base)?;
+    let mut plan = plan_band(
+        target, as_built, stones, cfg, ports, t0, &mut tried, &base, 0,
+    )?;
     plan.stats.wall_moved_worst = merge_motion(big_worst, plan.stats.wall_moved_worst);
     if let Some(b) = &big_stats {
         plan.stats.merge_blame(b);
@@ -1766,14 +1769,17 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
     let mut replan = |plan: &mut WallPlan,
                       pass_cfg: &WallConfig,
                       tried: &mut Vec<usize>,
-                      why: String|
+                      why: String,
+                      drop: usize|
      -> Result<()> {
         let first = plan.reason.clone();
         let worst = plan.stats.wall_moved_worst;
         let probe = plan.stats.support_probe;
         let prev = plan.stats;
         all_reports.append(&mut plan.candidates);
-        *plan = plan_band(target, as_built, stones, pass_cfg, ports, t0, tried, &base)?;
+        *plan = plan_band(
+            target, as_built, stones, pass_cfg, ports, t0, tried, &base, drop,
+        )?;
         plan.stats.start_raised += prev.start_raised;
         plan.stats.start_lowered += prev.start_lowered;
         plan.stats.start_raised_max = plan.stats.start_raised_max.max(prev.start_raised_max);
@@ -1795,7 +1801,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             ..*cfg
         };
         let why = format!("rim band widened to {band:.2} m");
-        replan(&mut plan, &wider, &mut tried, why)?;
+        replan(&mut plan, &wider, &mut tried, why, 0)?;
     }
     // hearting as the last resort (session 8): one more pass over every rim point at the
     // widest band, hearting candidates added
@@ -1808,7 +1814,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         };
         tried.clear();
         let why = format!("hearting fallback at the {band:.2} m band");
-        replan(&mut plan, &last, &mut tried, why)?;
+        replan(&mut plan, &last, &mut tried, why, 0)?;
     }
     // the rescue pass (session 13): every rim point again at the widest band, with the
     // search budgets (not the physics thresholds) multiplied
@@ -1833,7 +1839,31 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         };
         tried.clear();
         let why = format!("rescue pass (budget x{f}) at the {band:.2} m band");
-        replan(&mut plan, &rescue, &mut tried, why)?;
+        replan(&mut plan, &rescue, &mut tried, why, 0)?;
+    }
+    // the drop fallback (session 25): the stones dropped over the lowest ground nodes
+    // inside the target, as the only candidates of one more pass at the widest band
+    if cfg.drop_fallback > 0 && plan.status != WallPlanStatus::Planned {
+        let drop = WallConfig {
+            rim_height_band: band,
+            course_band: cfg.course_band * band / cfg.rim_height_band,
+            rest_candidates: false,
+            valley_candidates: false,
+            seat_candidates: false,
+            gap_candidates: false,
+            edge_candidates: false,
+            hearting_candidates: false,
+            max_physics_rounds: 2 * cfg.max_physics_rounds,
+            min_feasible: cfg.drop_checks.max(1),
+            wall_check_budget: cfg.drop_checks.max(1),
+            ..*cfg
+        };
+        tried.clear();
+        let why = format!(
+            "drop fallback over the {} lowest ground nodes",
+            cfg.drop_fallback
+        );
+        replan(&mut plan, &drop, &mut tried, why, cfg.drop_fallback)?;
     }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
@@ -1980,6 +2010,18 @@ fn whole_wall(
     restart: Option<f64>,
     from_poses: &[(usize, Isometry3<f64>)],
 ) -> Result<(Vec<f64>, Vec<f64>)> {
+    whole_wall_ends(as_built, extra, cfg, no_sleep, restart, from_poses).map(|(m, s, _)| (m, s))
+}
+
+/// [`whole_wall`] with the end poses of the bodies (same order).
+fn whole_wall_ends(
+    as_built: &AsBuilt,
+    extra: Option<(&WallStone, &Isometry3<f64>)>,
+    cfg: &WallConfig,
+    no_sleep: bool,
+    restart: Option<f64>,
+    from_poses: &[(usize, Isometry3<f64>)],
+) -> Result<(Vec<f64>, Vec<f64>, Poses)> {
     let mut stones: Vec<(&WallStone, Isometry3<f64>)> = as_built
         .placed
         .iter()
@@ -2010,7 +2052,7 @@ fn whole_wall(
         .zip(&mark)
         .map(|(e, m)| (e.translation.vector - m.translation.vector).norm() / span)
         .collect();
-    Ok((moves, speeds))
+    Ok((moves, speeds, end))
 }
 
 /// Poses of the stones of a wall run, in order.
@@ -2290,7 +2332,11 @@ fn settled_as_built(as_built: &AsBuilt, cfg: &WallConfig) -> Result<(AsBuilt, Wa
 }
 
 /// One planning pass over the rim points not in `tried` within `cfg.rim_height_band`
-/// of the lowest of them; the selected ones are appended to `tried`.
+/// of the lowest of them; the selected ones are appended to `tried`. `drop` > 0: the
+/// drop fallback's pass (`WallConfig::drop_fallback`): its candidates are the stones
+/// dropped over the `drop` lowest section nodes (no descriptor fits), and a candidate
+/// that fails the short whole-wall check on its own displacement only is checked again
+/// from where it came to rest.
 #[allow(clippy::too_many_arguments)]
 fn plan_band<P: WallPorts + ?Sized>(
     target: &WallTarget,
@@ -2301,6 +2347,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     t0: Instant,
     tried: &mut Vec<usize>,
     base: &Baseline,
+    drop: usize,
 ) -> Result<WallPlan> {
     let ground = build_ground(target, as_built, cfg)?;
     let rim = rim_points(target, &ground, cfg);
@@ -2426,6 +2473,10 @@ fn plan_band<P: WallPorts + ?Sized>(
         matches.extend(ranked[..k].iter().map(|&(_, ei)| (ri, ei)));
     }
     stats.matches = matches.len();
+    // the drop fallback's pass has the drop candidates only
+    if drop > 0 {
+        matches.clear();
+    }
     let course_size = match level {
         Some(l) if cfg.w_course_size > 0.0 => course_size_terms(target, stones, l),
         _ => vec![0.0; stones.len()],
@@ -2513,6 +2564,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         || cfg.valley_candidates
         || cfg.hearting_candidates
         || cfg.gap_candidates
+        || drop > 0
     {
         rest_jobs(&ctx)
     } else {
@@ -2538,6 +2590,13 @@ fn plan_band<P: WallPorts + ?Sized>(
         stats.hearting_points = pts.len();
         let h = hearting_candidates(&ctx, &rim, &sel, &jobs, &pts);
         stats.hearting = h.len();
+        fitted.extend(h);
+    }
+    if drop > 0 {
+        let pts = section::drop_points(target, &ground, cfg.drop_spacing, drop);
+        stats.hearting_points += pts.len();
+        let h = hearting_candidates(&ctx, &rim, &sel, &jobs, &pts);
+        stats.hearting += h.len();
         fitted.extend(h);
     }
     let gaps = if cfg.gap_candidates {
@@ -3045,6 +3104,36 @@ fn plan_band<P: WallPorts + ?Sized>(
             }
             stats.wall_checks += results.len();
             checked.extend(results.iter().map(|r| r.0));
+            // session 25, the drop fallback's pass only: a candidate that failed the short
+            // check on its own displacement alone (within `max_settle_move`, the wall and
+            // its end speed within the limits) is checked again from where it came to rest
+            if drop > 0 {
+                for (i, r) in results.iter_mut() {
+                    if passes(r)
+                        || r.moved_stone.is_some()
+                        || r.moved_m > cfg.max_settle_move
+                        || r.speed_m_s > cfg.max_wall_creep
+                    {
+                        continue;
+                    }
+                    let rep = &reports[*i];
+                    let s = &stones[rep.stone];
+                    let t = s.com_pose(&rep.t_world_stone);
+                    let from = from_of(*i);
+                    let (_, _, end) =
+                        whole_wall_ends(as_built, Some((s, &t)), cfg, false, None, from)?;
+                    let Some(t2) = end.last().copied() else {
+                        continue;
+                    };
+                    let m2 = whole_wall_motion_from(as_built, base, s, &t2, cfg, None, from)?;
+                    stats.drop_rechecked.0 += 1;
+                    if passes(&m2) {
+                        stats.drop_rechecked.1 += 1;
+                        reports[*i].t_world_stone = s.mesh_pose(&t2);
+                        *r = m2;
+                    }
+                }
+            }
             let mut passed: Vec<usize> = Vec::new();
             for (i, r) in results {
                 if passes(&r) {

@@ -273,6 +273,43 @@ pub(crate) fn hearting_points(
     kept
 }
 
+/// The drop points of the drop fallback (session 25, `WallConfig::drop_fallback`): the
+/// section nodes below the top goal surface, lowest first, at least `spacing` apart in
+/// plan, at most `max` (each as a [`HeartPoint`] of depth 0). The low cells first: a stone
+/// dropped there fills the wall where it is lowest, wherever that is across the section.
+pub(crate) fn drop_points(
+    target: &WallTarget,
+    ground: &Ground,
+    spacing: f64,
+    max: usize,
+) -> Vec<HeartPoint> {
+    let mut nodes: Vec<Node> = section_nodes(target, ground)
+        .into_iter()
+        .filter(|n| !n.complete)
+        .collect();
+    nodes.sort_by(|a, b| {
+        a.h.total_cmp(&b.h)
+            .then(a.x.total_cmp(&b.x))
+            .then(a.y.total_cmp(&b.y))
+    });
+    let mut kept: Vec<HeartPoint> = Vec::new();
+    for n in nodes {
+        if kept.len() >= max {
+            break;
+        }
+        if kept
+            .iter()
+            .all(|k| ((k.point.x - n.x).powi(2) + (k.point.y - n.y).powi(2)).sqrt() >= spacing)
+        {
+            kept.push(HeartPoint {
+                point: Point3::new(n.x, n.y, n.h),
+                depth: 0.0,
+            });
+        }
+    }
+    kept
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -385,5 +422,54 @@ mod tests {
             }
         });
         assert!(hearting_points(&target, &ground, 0.6, 0.15, 0.2, None, 0.3, 8).is_empty());
+    }
+
+    #[test]
+    fn drop_points_take_the_lowest_open_nodes_first_apart_and_inside_the_target() {
+        // a 0.1 m deep-lying pit at 2.5 < x < 3.1, 0.1 < y < 0.4 (by the y > 0 face) in
+        // ground at 0.5; x < 1 built up to the top (1.2 m): complete, never a drop point
+        let (target, ground) = setup(|x, y| {
+            if x < 1.0 {
+                1.2
+            } else if x > 2.5 && x < 3.1 && y > 0.1 && y < 0.4 {
+                0.1
+            } else {
+                0.5
+            }
+        });
+        let pts = drop_points(&target, &ground, 0.3, 6);
+        assert_eq!(pts.len(), 6);
+        // lowest first
+        for w in pts.windows(2) {
+            assert!(w[0].point.z <= w[1].point.z + 1e-12, "{pts:?}");
+        }
+        // the pit (0.6 m x 0.3 m at 0.3 m spacing: two or three nodes) before the rest
+        let in_pit = pts
+            .iter()
+            .take_while(|h| (h.point.z - 0.1).abs() < 1e-9)
+            .count();
+        assert!((2..=3).contains(&in_pit), "{pts:?}");
+        for h in &pts[..in_pit] {
+            assert!(
+                h.point.x > 2.5 && h.point.x < 3.1 && h.point.y > 0.1,
+                "{h:?}"
+            );
+        }
+        for (i, a) in pts.iter().enumerate() {
+            // on the ground, inside every goal face, not in the complete stretch
+            assert!(a.point.x >= 1.0, "{a:?}");
+            for f in &target.faces {
+                assert!(
+                    f.signed_distance(&a.point).is_none_or(|d| d <= 1e-9),
+                    "{a:?}"
+                );
+            }
+            for b in &pts[i + 1..] {
+                assert!((a.point - b.point).xy().norm() >= 0.3 - 1e-9);
+            }
+        }
+        // a wall built to the top everywhere has none
+        let (target, ground) = setup(|_, _| 1.2);
+        assert!(drop_points(&target, &ground, 0.3, 6).is_empty());
     }
 }
