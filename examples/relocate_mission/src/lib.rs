@@ -162,6 +162,12 @@ pub struct RelocateConfig {
     /// against 40, grasps held 175 / 213 against 177 / 216, README); `None`: the strict
     /// bounds only (sessions 13–24).
     pub near_belief_accept: Option<f64>,
+    /// When a transfer fails and the put-back then fails too (the jaws open where the arm
+    /// stopped, "dropped on the way back"), the stone is believed where the arm opened the
+    /// jaws (the TCP then times the grasp relation) and realigned there; `false` (default):
+    /// believed at the put-back pose (sessions 12–25; session 25's dev seed 17 with
+    /// `--near-belief-accept 0.2`: r4 dropped near its target, 13 m from that belief).
+    pub belief_at_drop: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -206,6 +212,7 @@ impl Default for RelocateConfig {
             realign_neighbours: None,
             // session 25, dev seeds 11–17 (README)
             near_belief_accept: Some(0.2),
+            belief_at_drop: false,
             quiet: false,
         }
     }
@@ -598,6 +605,8 @@ struct Mission {
     realign_neighbours: Option<f64>,
     /// [`RelocateConfig::near_belief_accept`].
     near_belief_accept: Option<f64>,
+    /// [`RelocateConfig::belief_at_drop`].
+    belief_at_drop: bool,
     /// Simulation faults seen (physics guard), for the report.
     faults: Vec<String>,
     carry_check: bool,
@@ -851,6 +860,7 @@ impl Mission {
                 .and_then(|_| timer.time("place", || ctx.plan_and_move(&[pre, release], true)))
                 .map(|_| release)
         };
+        let mut dropped = false;
         let (released_at, ok) = match moved {
             Ok(reached) => {
                 let reached = if self.lower_to_contact {
@@ -880,8 +890,27 @@ impl Mission {
                 };
                 if put_back.is_err() {
                     rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
+                    // the jaws opened where the arm stopped
+                    if let (true, Ok(at)) = (self.belief_at_drop, ctx.robot.rig.tcp_pose()) {
+                        dropped = true;
+                        if mission_sim::field::trace_enabled() {
+                            eprintln!(
+                                "[realign] dropped on the way back: believed at the TCP ({:.2}, {:.2}, {:.2}), not at the put-back pose ({:.2}, {:.2}, {:.2})",
+                                at.translation.x,
+                                at.translation.y,
+                                at.translation.z,
+                                back.translation.x,
+                                back.translation.y,
+                                back.translation.z
+                            );
+                        }
+                        (at, false)
+                    } else {
+                        (back, false)
+                    }
+                } else {
+                    (back, false)
                 }
-                (back, false)
             }
         };
         // simulator side: a stone flung by the physics is a fault, never silent
@@ -910,7 +939,13 @@ impl Mission {
                 reason: e.to_string(),
             })?
             * c;
-        let g_here = if ok { g_place } else { g_pick };
+        let g_here = if ok {
+            g_place
+        } else if dropped {
+            local_ground(&self.robot.map, &predicted, g_pick)
+        } else {
+            g_pick
+        };
         let realigned = self.realign_at(id, &predicted, g_here, timer)?;
         let deviation = realigned.map(|c2| (c2 - predicted).norm());
         let neighbours = self.realign_neighbours(id, &(d * c), failed_before, rec, timer)?;
@@ -1699,6 +1734,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         rebuild_min_explained: cfg.rebuild_min_explained,
         realign_neighbours: cfg.realign_neighbours,
         near_belief_accept: cfg.near_belief_accept,
+        belief_at_drop: cfg.belief_at_drop,
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
         rebuild_cloud: cfg.rebuild_cloud,

@@ -26,7 +26,7 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F] [--centre-closing off|flagged|all] \
 [--no-similar-retry|--similar-retry] [--part-starts|--no-part-starts] \
-[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept]";
+[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept] [--belief-at-drop|--no-belief-at-drop]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -108,6 +108,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
                 cfg.near_belief_accept = (m > 0.0).then_some(m);
             }
             "--no-near-belief-accept" => cfg.near_belief_accept = None,
+            "--belief-at-drop" => cfg.belief_at_drop = true,
+            "--no-belief-at-drop" => cfg.belief_at_drop = false,
             "--part-starts" => cfg.pick_rules.relocalize_part_starts = true,
             "--no-part-starts" => cfg.pick_rules.relocalize_part_starts = false,
             "--rebuild-min-explained" => {
