@@ -1033,17 +1033,22 @@ fn settling_the_as_built_wall_first_forgives_a_stone_given_above_its_support() {
     assert!(p.stats.final_check_worst.is_some_and(|w| w.0 <= 0.01));
 }
 
-#[test]
-fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
-    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
-    // a long-check tolerance nothing meets, one candidate per round
-    let strict = WallConfig {
+/// `cfg` with a long-check tolerance nothing meets, one candidate per round and no band
+/// widening: a call ends without a solution unless a later pass finds one.
+fn long_check_fails(cfg: &WallConfig) -> WallConfig {
+    WallConfig {
         max_final_move: 1e-12,
         verify_candidates: 1,
         final_check_candidates: 1,
         band_widenings: 0,
-        ..cfg
-    };
+        ..*cfg
+    }
+}
+
+#[test]
+fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
+    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
+    let strict = long_check_fails(&cfg);
     let one = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
     assert_eq!(one.status, WallPlanStatus::NoSolution);
     assert!(one.stats.feasible >= 2, "{:?}", one.stats);
@@ -1091,14 +1096,7 @@ fn a_box_stands_under_a_lateral_load_below_friction_and_slides_above_it() {
 #[test]
 fn the_rescue_pass_runs_only_after_every_pass_failed_and_checks_deeper() {
     let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
-    // a long-check tolerance nothing meets, one candidate per round
-    let strict = WallConfig {
-        max_final_move: 1e-12,
-        verify_candidates: 1,
-        final_check_candidates: 1,
-        band_widenings: 0,
-        ..cfg
-    };
+    let strict = long_check_fails(&cfg);
     let off = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
     assert_eq!(off.status, WallPlanStatus::NoSolution);
     assert!(!off.reason.contains("rescue"), "{}", off.reason);
@@ -1138,14 +1136,7 @@ fn the_rescue_pass_runs_only_after_every_pass_failed_and_checks_deeper() {
 fn the_drop_fallback_runs_only_when_every_pass_failed_with_drop_candidates_only() {
     let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
     assert_eq!(WallConfig::default().drop_fallback, 12);
-    // a long-check tolerance nothing meets, one candidate per round
-    let strict = WallConfig {
-        max_final_move: 1e-12,
-        verify_candidates: 1,
-        final_check_candidates: 1,
-        band_widenings: 0,
-        ..cfg
-    };
+    let strict = long_check_fails(&cfg);
     let off = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
     assert_eq!(off.status, WallPlanStatus::NoSolution);
     assert!(!off.reason.contains("drop fallback"), "{}", off.reason);
