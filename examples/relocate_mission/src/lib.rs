@@ -888,11 +888,15 @@ impl Mission {
                 } else {
                     set_down(&mut ctx, &back)
                 };
+                let mut believed = back;
                 if put_back.is_err() {
                     rec.reason = Some(format!("transfer/place: {e}; dropped on the way back"));
                     // the jaws opened where the arm stopped
-                    if let (true, Ok(at)) = (self.belief_at_drop, ctx.robot.rig.tcp_pose()) {
+                    if self.belief_at_drop
+                        && let Ok(at) = ctx.robot.rig.tcp_pose()
+                    {
                         dropped = true;
+                        believed = at;
                         if mission_sim::field::trace_enabled() {
                             eprintln!(
                                 "[realign] dropped on the way back: believed at the TCP ({:.2}, {:.2}, {:.2}), not at the put-back pose ({:.2}, {:.2}, {:.2})",
@@ -904,13 +908,9 @@ impl Mission {
                                 back.translation.z
                             );
                         }
-                        (at, false)
-                    } else {
-                        (back, false)
                     }
-                } else {
-                    (back, false)
                 }
+                (believed, false)
             }
         };
         // simulator side: a stone flung by the physics is a fault, never silent
