@@ -386,6 +386,13 @@ pub struct WallMissionConfig {
     /// place and HEAP's reach filter (at most this many checks, [`crate::graspcheck`]); the
     /// first that passes is built. 0 = off (the plan's choice, sessions 1–23).
     pub grasp_check: usize,
+    /// (session 26) Before HEAP moves, build the plan's chosen (stone, pose) only when its
+    /// rotation from the stone's believed orientation tilts the vertical by at most this
+    /// many degrees, else the cheapest feasible candidate of any stone within it
+    /// ([`crate::graspcheck::choose_by_tilt`]; none = the plan's choice). With
+    /// `grasp_check` on, a candidate beyond it fails its grasp check at once. `None` = off
+    /// (sessions 1–25).
+    pub reach_tilt_filter_deg: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -512,6 +519,7 @@ impl Default for WallMissionConfig {
             inventory_push_check: None,
             inventory_local_settle: None,
             grasp_check: 0,
+            reach_tilt_filter_deg: None,
             quiet: false,
         }
     }

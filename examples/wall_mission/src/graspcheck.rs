@@ -10,7 +10,7 @@ use drystone_planner::wall::{CandidateOutcome, CandidateReport};
 use grasp2jaw::Plane;
 use mission_sim::field::{Ctx, GraspCheck};
 use mission_sim::sensors::crop_sphere;
-use nalgebra::{Isometry3, Point3, Vector3};
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 use crate::InventoryStone;
 
@@ -181,16 +181,37 @@ impl Choice {
 
     /// One line for the report's notes.
     pub fn describe(&self, chosen_name: &str, taken_name: &str) -> String {
+        self.describe_as(
+            "grasp check",
+            "has no usable grasp",
+            chosen_name,
+            taken_name,
+        )
+    }
+
+    /// [`Choice::describe`] for the tilt filter (`--reach-tilt-filter`).
+    pub fn describe_tilt(&self, chosen_name: &str, taken_name: &str) -> String {
+        self.describe_as(
+            "tilt filter",
+            "tilts its vertical too far",
+            chosen_name,
+            taken_name,
+        )
+    }
+
+    /// The note with `label` ("grasp check", "tilt filter") at its head and `fails` (what
+    /// the plan's choice failed) when another candidate was taken.
+    fn describe_as(&self, label: &str, fails: &str, chosen_name: &str, taken_name: &str) -> String {
         let s = &self.selection;
         let head = match s.taken {
             Some(0) => format!("the plan's choice {chosen_name} passed"),
             Some(r) => format!(
-                "{chosen_name} at the plan's pose has no usable grasp; candidate rank {r} taken ({taken_name})"
+                "{chosen_name} at the plan's pose {fails}; candidate rank {r} taken ({taken_name})"
             ),
             None => format!("none passed, the plan's choice {chosen_name} kept"),
         };
         format!(
-            "grasp check: {head}; {} checks of {} candidates, {} twins skipped",
+            "{label}: {head}; {} checks of {} candidates, {} twins skipped",
             s.checks, self.walked, s.twins
         )
     }
@@ -198,8 +219,10 @@ impl Choice {
 
 /// The grasp check of a plan (`--grasp-check K`): walks [`check_order`] over the plan's
 /// candidates with at most `limit` checks ([`select_first`], [`check_stone`]); `plan_map`
-/// maps the plan's stone indices to `inventory` indices. `None` when the plan's choice is
-/// not in `plan_map`.
+/// maps the plan's stone indices to `inventory` indices. With `max_tilt_deg` (the tilt
+/// filter, `--reach-tilt-filter`) a candidate that tilts its stone's vertical further fails
+/// its check at once ([`choose_by_tilt`]'s test). `None` when the plan's choice is not in
+/// `plan_map`.
 #[allow(clippy::too_many_arguments)]
 pub fn choose(
     ctx: &mut Ctx<'_>,
@@ -210,11 +233,16 @@ pub fn choose(
     chosen_stone: usize,
     chosen: &Isometry3<f64>,
     limit: usize,
+    max_tilt_deg: Option<f64>,
 ) -> Option<Choice> {
     let first = *plan_map.get(chosen_stone)?;
     let order = check_order(candidates, chosen_stone, chosen);
     let trace = mission_sim::field::trace_enabled();
     let selection = select_first(&order, limit, |c| {
+        // with the tilt filter on, a candidate beyond its tilt fails without grasp planning
+        if let Some(t) = max_tilt_deg {
+            tilt_ok(inventory, plan_map, c, t)?;
+        }
         let stone = plan_map
             .get(c.stone)
             .and_then(|&i| inventory.get(i))
@@ -244,4 +272,80 @@ pub fn choose(
         selection,
         walked: order.len(),
     })
+}
+
+/// (session 26) How far the rotation from `current` to `planned` tilts the stone's
+/// vertical, in degrees ([`mission_sim::field::vertical_tilt_deg`]). A grasp tilted a
+/// from the vertical at the pick is tilted at least this − a at the place, so above
+/// ≈ 80° no grasp is near vertical at both ends (session 20: every "none of N grasps is
+/// reachable by HEAP" pick of 12-stone dev s4 / s8 was planned at 80–151°).
+pub fn planned_tilt_deg(current: &UnitQuaternion<f64>, planned: &Isometry3<f64>) -> f64 {
+    mission_sim::field::vertical_tilt_deg(current, &planned.rotation)
+}
+
+/// The tilt filter of a plan (`--reach-tilt-filter DEG`): walks [`check_order`] over the
+/// plan's candidates (the plan's choice first, then every feasible candidate of every
+/// stone, cheapest first) and takes the first whose rotation from its stone's believed
+/// inventory orientation tilts the vertical by at most `max_tilt_deg`
+/// ([`planned_tilt_deg`]); no grasp planning, no motion. When none does, the plan's choice
+/// is kept. `None` when the plan's choice is not in `plan_map`.
+pub fn choose_by_tilt(
+    inventory: &[InventoryStone],
+    plan_map: &[usize],
+    candidates: &[CandidateReport],
+    chosen_stone: usize,
+    chosen: &Isometry3<f64>,
+    max_tilt_deg: f64,
+) -> Option<Choice> {
+    let first = *plan_map.get(chosen_stone)?;
+    let order = check_order(candidates, chosen_stone, chosen);
+    let selection = select_by_tilt(&order, inventory, plan_map, max_tilt_deg);
+    let (inventory_idx, stone, t_target) = match selection.taken.and_then(|r| order.get(r)) {
+        Some(c) => (*plan_map.get(c.stone)?, c.stone, c.t_world_stone),
+        None => (first, chosen_stone, *chosen),
+    };
+    Some(Choice {
+        inventory: inventory_idx,
+        stone,
+        t_target,
+        selection,
+        walked: order.len(),
+    })
+}
+
+/// [`select_first`] over all of `order` with the tilt test of [`choose_by_tilt`]: the first
+/// candidate whose pose tilts its stone's vertical (from `inventory[plan_map[stone]]`'s
+/// believed orientation) by at most `max_tilt_deg`.
+pub fn select_by_tilt(
+    order: &[CheckCandidate],
+    inventory: &[InventoryStone],
+    plan_map: &[usize],
+    max_tilt_deg: f64,
+) -> Selection {
+    select_first(order, order.len(), |c| {
+        tilt_ok(inventory, plan_map, c, max_tilt_deg)
+    })
+}
+
+/// `Ok(())` when candidate `c`'s pose tilts its stone's vertical (from the believed
+/// inventory orientation) by at most `max_tilt_deg`; `Err` says by how much it does.
+fn tilt_ok(
+    inventory: &[InventoryStone],
+    plan_map: &[usize],
+    c: &CheckCandidate,
+    max_tilt_deg: f64,
+) -> Result<(), String> {
+    let stone = plan_map
+        .get(c.stone)
+        .and_then(|&i| inventory.get(i))
+        .ok_or_else(|| format!("stone {} is not in the inventory", c.stone))?;
+    let tilt = planned_tilt_deg(&stone.t_map_model.rotation, &c.t_world_stone);
+    if tilt <= max_tilt_deg {
+        Ok(())
+    } else {
+        Err(format!(
+            "inv{} tilts its vertical {tilt:.0} deg (> {max_tilt_deg:.0})",
+            stone.id
+        ))
+    }
 }

@@ -1075,8 +1075,24 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 k,
                 &plan.t_world_stone,
                 cfg.grasp_check,
+                cfg.reach_tilt_filter_deg,
             )
         });
+        // session 26 (`--reach-tilt-filter DEG`, without the grasp check): the plan's choice
+        // and then its other feasible candidates, the first whose rotation from the stone's
+        // believed orientation tilts the vertical by at most DEG
+        let by_tilt = check.is_none() && cfg.grasp_check == 0;
+        let check = match (check, plan.stone, cfg.reach_tilt_filter_deg) {
+            (None, Some(k), Some(deg)) if by_tilt => crate::graspcheck::choose_by_tilt(
+                &inventory,
+                &plan_map,
+                &plan.candidates,
+                k,
+                &plan.t_world_stone,
+                deg,
+            ),
+            (c, ..) => c,
+        };
         let check_s = t_check.elapsed().as_secs_f64();
         let check_note = check.as_ref().map(|c| {
             let name = |i: usize| {
@@ -1084,7 +1100,11 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     .get(i)
                     .map_or("?".into(), |s| format!("inv{}", s.id))
             };
-            c.describe(&name(idx), &name(c.inventory))
+            if by_tilt {
+                c.describe_tilt(&name(idx), &name(c.inventory))
+            } else {
+                c.describe(&name(idx), &name(c.inventory))
+            }
         });
         let (idx, t_planned) = check
             .as_ref()
@@ -1106,7 +1126,12 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         *rec.stage_seconds.entry("wall_planning".into()).or_default() += plan_s;
         rec.planned_pose = Some(pose7(&t_planned));
         if let Some(note) = check_note {
-            *rec.stage_seconds.entry("grasp_check".into()).or_default() += check_s;
+            let stage = if by_tilt {
+                "tilt_filter"
+            } else {
+                "grasp_check"
+            };
+            *rec.stage_seconds.entry(stage.into()).or_default() += check_s;
             progress.note(&format!("{}: {note}", rec.name));
             report
                 .notes
