@@ -18,6 +18,7 @@ pub use mission_sim::field::{DENSITY, Robot, World};
 pub mod flip;
 pub mod graspcheck;
 pub mod harness;
+pub mod planprobe;
 pub mod replay;
 
 mod as_built;

@@ -535,6 +535,19 @@ pub(crate) fn place_stone(
             let r = rest_start_poses(terrain, placed, inv, t_target, wcfg);
             diag.recon_at_plan = r.first().map(|p| pose_err(p, t_target));
         }
+        // (session 26) probes that swap one thing at a time between the two above
+        if let Some(st) = ctx.world.site.stones().get(id.0) {
+            plan_probes(
+                &ctx.world.site,
+                id,
+                &st.mesh,
+                &m,
+                inv,
+                t_target,
+                placed,
+                rest_starts,
+            );
+        }
         // the lowest point of the reconstruction and of the true mesh at the planned pose
         if let Some(st) = ctx.world.site.stones().get(id.0) {
             let t_stone = t_target * m.inverse();
@@ -1307,6 +1320,110 @@ pub fn select_fit_by(
         .filter(|f| f.2 <= least + 0.05)
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(t, rmse, _)| (t, rmse))
+}
+
+/// (session 26) Trace only: the probes of [`crate::planprobe`] for one placement at the
+/// plan `t_target` (model pose), printed as one `[trace] plan-probes` line: the true
+/// mesh's hull in the planner's physics on the believed wall, the reconstruction in the
+/// planner's physics among the true stones (on the terrain map), the true mesh's hull in the
+/// site among the true stones, the reconstruction (V-HACD and hull) in the site among the
+/// true stones, and the reconstruction's shape error against the true mesh.
+#[allow(clippy::too_many_arguments)]
+fn plan_probes(
+    site: &Site,
+    id: StoneId,
+    true_mesh: &mission_sim::mesh::Mesh,
+    m: &Isometry3<f64>,
+    inv: &InventoryStone,
+    t_target: &Isometry3<f64>,
+    placed: &[InventoryStone],
+    rest_starts: Option<(&ElevationMap, &WallConfig)>,
+) {
+    use crate::planprobe::{com_stone, settle_probe, shape_error};
+    let f =
+        |x: Option<(f64, f64)>| x.map_or("-".to_string(), |(t, r)| format!("{t:.3} m {r:.1} deg"));
+    // the true mesh in the model frame
+    let mut true_model = true_mesh.clone();
+    let mi = m.inverse();
+    true_model.map_vertices(|p| mi * p);
+    let true_planner = rest_starts.and_then(|(terrain, wcfg)| {
+        let sm = drystone_planner::mesh::StoneMesh::new(
+            true_model.vertices.clone(),
+            true_model.triangles.clone(),
+        )
+        .ok()?;
+        let ws = WallStone::new("truth", &sm, crate::DENSITY).ok()?;
+        let c = t_target.translation.vector;
+        let near: Vec<PlacedWallStone> = placed
+            .iter()
+            .filter(|s| (s.t_map_model.translation.vector - c).norm() < 2.5)
+            .map(|s| PlacedWallStone {
+                stone: s.wall_stone.clone(),
+                t_world_stone: s.t_map_model,
+            })
+            .collect();
+        rest_poses(terrain, &near, &ws, t_target, wcfg)
+            .first()
+            .map(|p| pose_err(p, t_target))
+    });
+    // the reconstruction in the planner's physics among the TRUE stones (their meshes at
+    // their true poses) on the terrain map: the believed wall against the true one
+    let recon_true_wall = rest_starts.and_then(|(terrain, wcfg)| {
+        let c = t_target.translation.vector;
+        let near: Vec<PlacedWallStone> = site
+            .stones()
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != id.0)
+            .filter_map(|(k, s)| {
+                let t = site.stone_pose(StoneId(k)).ok()?;
+                if (t.translation.vector - c).norm() >= 2.5 {
+                    return None;
+                }
+                let sm = drystone_planner::mesh::StoneMesh::new(
+                    s.mesh.vertices.clone(),
+                    s.mesh.triangles.clone(),
+                )
+                .ok()?;
+                Some(PlacedWallStone {
+                    stone: WallStone::new(s.name.clone(), &sm, crate::DENSITY).ok()?,
+                    t_world_stone: t,
+                })
+            })
+            .collect();
+        rest_poses(terrain, &near, &inv.wall_stone, t_target, wcfg)
+            .first()
+            .map(|p| pose_err(p, t_target))
+    });
+    let t_stone = t_target * mi;
+    let in_site = |mesh: &mission_sim::mesh::Mesh, pose: &Isometry3<f64>, hull: bool| {
+        let (s, shift) = com_stone(mesh, crate::DENSITY, hull)?;
+        let t = pose * shift.inverse();
+        settle_probe(site, id, &s, &t)
+    };
+    let true_hull_site = in_site(true_mesh, &t_stone, true);
+    let recon_site = in_site(&inv.mesh, t_target, false);
+    let recon_hull_site = in_site(&inv.mesh, t_target, true);
+    let shape = shape_error(
+        &true_model,
+        &inv.mesh,
+        &inv.gripper_boxes_model,
+        0.05,
+        &t_target.rotation,
+        0.10,
+        0.02,
+    )
+    .map_or_else(|e| format!("shape error failed: {e}"), |e| e.line());
+    eprintln!(
+        "[trace] plan-probes inv{}: true hull in planner physics (believed wall) moves {}; recon in planner physics (true stones, terrain map) {}; true hull in site (true wall) {}; recon V-HACD in site (true wall) {}; recon hull in site (true wall) {}; shape: {}",
+        inv.id,
+        f(true_planner),
+        f(recon_true_wall),
+        f(true_hull_site),
+        f(recon_site),
+        f(recon_hull_site),
+        shape
+    );
 }
 
 /// Truth diagnostic: a fresh site with the same parameters (the true terrain) and the true
