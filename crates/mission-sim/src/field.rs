@@ -207,6 +207,86 @@ pub struct PickRules {
     /// neither terrain nor a neighbour's, turned about the vertical by 0°, 90°, 180° and 270°;
     /// the fit that explains most of those points wins. `false`: one ICP from the belief.
     pub relocalize_part_starts: bool,
+    /// Jaw-terrain rule: grasps whose jaws, at the pick pose with the approach opening and
+    /// with their contact angles, come within this height (m) of the local terrain
+    /// ([`jaw_terrain_clearance`], the terrain being the lowest map point of the 0.3 m columns
+    /// around each jaw corner) go after the others, in their order. The planner takes the map
+    /// points inside the stone's ground-extended model (and within its own margin) for the
+    /// stone's, so a jaw planned to reach below the stone's lowest seen flank can meet the
+    /// terrain that the planner did not see as an obstacle. `None` = off.
+    pub jaw_terrain_clearance: Option<f64>,
+}
+
+/// Lowest terrain height (map frame `z`) over 0.3 m columns of a point set: the terrain
+/// under a point is the lowest point of the 3 × 3 columns around it.
+#[derive(Debug, Clone, Default)]
+pub struct TerrainLows {
+    low: std::collections::HashMap<(i64, i64), f64>,
+}
+
+impl TerrainLows {
+    /// Column width, m.
+    pub const COLUMN: f64 = 0.3;
+
+    fn key(x: f64, y: f64) -> (i64, i64) {
+        (
+            (x / Self::COLUMN).floor() as i64,
+            (y / Self::COLUMN).floor() as i64,
+        )
+    }
+
+    /// The lowest point of every column of `map`.
+    pub fn new(map: &[Point3<f64>]) -> Self {
+        let mut low = std::collections::HashMap::new();
+        for p in map {
+            let e = low.entry(Self::key(p.x, p.y)).or_insert(f64::INFINITY);
+            *e = p.z.min(*e);
+        }
+        TerrainLows { low }
+    }
+
+    /// Terrain height under `(x, y)`: the lowest point of the 3 × 3 columns around it, or
+    /// `None` where none of them holds a point.
+    pub fn height(&self, x: f64, y: f64) -> Option<f64> {
+        let (i, j) = Self::key(x, y);
+        let mut z0: Option<f64> = None;
+        for di in -1..=1 {
+            for dj in -1..=1 {
+                if let Some(z) = self.low.get(&(i + di, j + dj)) {
+                    z0 = Some(z0.map_or(*z, |a: f64| a.min(*z)));
+                }
+            }
+        }
+        z0
+    }
+}
+
+/// How far (m) the lowest jaw corner of grasp `g` lies above the terrain under it
+/// ([`TerrainLows::height`]), over both jaws at the pick pose, each at the approach's opening
+/// angle and at its contact angle (the jaws sweep between the two while closing). Negative =
+/// a corner below the terrain; `None` = no corner has a mapped column around it.
+pub fn jaw_terrain_clearance(
+    gripper: &Gripper,
+    g: &RankedGrasp,
+    terrain: &TerrainLows,
+) -> Option<f64> {
+    let jaws = [
+        (grasp2jaw::Jaw::Left, g.contact_angles[0]),
+        (grasp2jaw::Jaw::Right, g.contact_angles[1]),
+    ];
+    let mut lowest: Option<f64> = None;
+    for (jaw, contact) in jaws {
+        for theta in [g.opening_angle, contact] {
+            for v in gripper.jaw(jaw, theta).vertices() {
+                let w = g.t_map_tcp_pick * v;
+                if let Some(z0) = terrain.height(w.x, w.y) {
+                    let d = w.z - z0;
+                    lowest = Some(lowest.map_or(d, |a: f64| a.min(d)));
+                }
+            }
+        }
+    }
+    lowest
 }
 
 /// Which grasps [`PickRules::centre_closing`] centres.
@@ -255,6 +335,7 @@ impl Default for PickRules {
             centre_closing: CentreClosing::Off,
             no_similar_retry: false,
             relocalize_part_starts: false,
+            jaw_terrain_clearance: None,
         }
     }
 }
@@ -420,6 +501,31 @@ impl PickRules {
         if trace_enabled() {
             eprintln!(
                 "[trace] pick rules: {} of {n} grasps have both planned contacts within {depth:.2} m of the jaw tips",
+                good.len()
+            );
+        }
+        good.extend(bad);
+        good
+    }
+
+    /// [`PickRules::jaw_terrain_clearance`]: `order` with the grasps whose jaws come within
+    /// the clearance of `terrain` moved to the end (grasps over unmapped columns pass).
+    pub fn clear_of_terrain<'g>(
+        &self,
+        gripper: &Gripper,
+        order: Vec<&'g RankedGrasp>,
+        terrain: &TerrainLows,
+    ) -> Vec<&'g RankedGrasp> {
+        let Some(clearance) = self.jaw_terrain_clearance else {
+            return order;
+        };
+        let n = order.len();
+        let (mut good, bad): (Vec<_>, Vec<_>) = order.into_iter().partition(|g| {
+            jaw_terrain_clearance(gripper, g, terrain).is_none_or(|d| d >= clearance)
+        });
+        if trace_enabled() {
+            eprintln!(
+                "[trace] pick rules: {} of {n} grasps keep their jaws {clearance:.2} m above the terrain",
                 good.len()
             );
         }
@@ -1803,22 +1909,31 @@ impl Ctx<'_> {
             centred_plan = c;
             &centred_plan
         };
+        let terrain = if rules.jaw_terrain_clearance.is_some() {
+            TerrainLows::new(&inputs.map)
+        } else {
+            TerrainLows::default()
+        };
         let order = rules.after_failures(
-            rules.clear_of_neighbours(
+            rules.clear_of_terrain(
                 &self.robot.gripper,
-                rules.seen_contacts(
-                    rules.tip_contacts(
-                        &self.robot.gripper,
-                        rules.sensed_squeeze(
+                rules.clear_of_neighbours(
+                    &self.robot.gripper,
+                    rules.seen_contacts(
+                        rules.tip_contacts(
                             &self.robot.gripper,
-                            rules.order(&self.robot.gripper, grasps, t_pick, samples),
-                            &inputs.stone_pts,
+                            rules.sensed_squeeze(
+                                &self.robot.gripper,
+                                rules.order(&self.robot.gripper, grasps, t_pick, samples),
+                                &inputs.stone_pts,
+                            ),
                         ),
+                        &inputs.seen,
                     ),
-                    &inputs.seen,
+                    &inputs.surface,
+                    &inputs.neighbours,
                 ),
-                &inputs.surface,
-                &inputs.neighbours,
+                &terrain,
             ),
             t_pick,
             failed_tcp,
@@ -1989,6 +2104,7 @@ impl Ctx<'_> {
             };
             let AttemptInputs {
                 c,
+                map,
                 surface,
                 neighbours,
                 stone_pts,
@@ -2061,9 +2177,10 @@ impl Ctx<'_> {
                         .map(|c| self.robot.ground.distance(c))
                         .collect();
                     eprintln!(
-                        "[trace] attempt {}: planned contacts within 0.05 m of a seen sample {seen_at:?}, {above:.2?} m above the ground plane, {:.2?} m above the jaw tips",
+                        "[trace] attempt {}: planned contacts within 0.05 m of a seen sample {seen_at:?}, {above:.2?} m above the ground plane, {:.2?} m above the jaw tips; jaws {:.3?} m above the local terrain",
                         rec.grasp_attempts,
-                        planned_contact_tip_heights(&self.robot.gripper, g)
+                        planned_contact_tip_heights(&self.robot.gripper, g),
+                        jaw_terrain_clearance(&self.robot.gripper, g, &TerrainLows::new(&map))
                     );
                     eprintln!(
                         "[trace] attempt {}: {}; neighbour points in the mouth {}, push hits {} (margin {m:.2} m, shift {:.2} m); sensed contacts (TCP) {:.2?}, sensed squeeze {}, {} stone points",

@@ -294,6 +294,11 @@ impl RelocateConfig {
         {
             return bad(format!("tip contact depth must be finite, got {d}"));
         }
+        if let Some(d) = self.pick_rules.jaw_terrain_clearance
+            && !d.is_finite()
+        {
+            return bad(format!("jaw terrain clearance must be finite, got {d}"));
+        }
         if let Some(r) = self.realign_neighbours
             && !(r.is_finite() && r > 0.0)
         {

@@ -21,7 +21,7 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--grasp-hull ground|cloud] [--inhand-relocalize] [--drop-release] [--no-rebuild-cloud] \
 [--first-look] [--stick-look|--no-stick-look] [--prior-gate M] \
 [--no-prior-gate] [--neighbour-clearance M] [--no-neighbour-rule] [--sensed-squeeze-margin DEG] [--edge-squeeze-margin DEG] \
-[--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--tip-contacts M|--no-tip-contacts] \
+[--no-distinct-retry] [--seen-contacts M|--no-seen-contacts] [--tip-contacts M|--no-tip-contacts] [--jaw-terrain M|--no-jaw-terrain] \
 [--grasp-footprint F] \
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F] [--centre-closing off|flagged|all] \
@@ -83,6 +83,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-seen-contacts" => cfg.pick_rules.seen_contact_radius = None,
             "--tip-contacts" => cfg.pick_rules.tip_contact_depth = Some(cli.value()?),
             "--no-tip-contacts" => cfg.pick_rules.tip_contact_depth = None,
+            "--jaw-terrain" => cfg.pick_rules.jaw_terrain_clearance = Some(cli.value()?),
+            "--no-jaw-terrain" => cfg.pick_rules.jaw_terrain_clearance = None,
             "--grasp-footprint" => cfg.grasp_footprint = cli.value()?,
             "--centre-closing" => {
                 cfg.pick_rules.centre_closing = match cli.raw_value()? {
