@@ -393,6 +393,12 @@ pub struct WallMissionConfig {
     /// `grasp_check` on, a candidate beyond it fails its grasp check at once. `None` = off
     /// (sessions 1–25).
     pub reach_tilt_filter_deg: Option<f64>,
+    /// (session 26) The plan's shape check ([`crate::shapecheck`], `--plan-shape-check B`): a
+    /// plan whose reconstruction, bulged outward by up to B m where the spin scan measured
+    /// nothing, moves or turns at the plan in the planner's physics is set aside and the
+    /// planner asked again without that stone (the set-aside of `max_unmeasured_support`, at
+    /// most `support_replans` times). `None` = off (sessions 1–25).
+    pub plan_shape_check: Option<crate::shapecheck::ShapeCheckParams>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -520,6 +526,7 @@ impl Default for WallMissionConfig {
             inventory_local_settle: None,
             grasp_check: 0,
             reach_tilt_filter_deg: None,
+            plan_shape_check: None,
             quiet: false,
         }
     }

@@ -20,6 +20,7 @@ pub mod graspcheck;
 pub mod harness;
 pub mod planprobe;
 pub mod replay;
+pub mod shapecheck;
 
 mod as_built;
 mod config;

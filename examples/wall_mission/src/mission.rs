@@ -887,7 +887,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let mut plan = plan;
         let mut plan_map: Vec<usize> = active.clone();
         let mut replan_s = 0.0;
-        if let Some(max_f) = cfg.max_unmeasured_support {
+        // session 26: the plan's shape check (`plan_shape_check`) sets aside the same way
+        if cfg.max_unmeasured_support.is_some() || cfg.plan_shape_check.is_some() {
             let mut first = None;
             let mut excluded: Vec<usize> = Vec::new();
             loop {
@@ -895,23 +896,56 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     Ok(p) if p.status == WallPlanStatus::Planned => {
                         p.stone.and_then(|i| plan_map.get(i)).and_then(|&k| {
                             let s = &inventory[k];
-                            unmeasured_support(
-                                &s.wall_stone.mesh().vertices,
-                                &s.measured,
-                                &p.t_world_stone,
-                                &as_built,
-                                0.02,
-                                0.06,
-                                cfg.unmeasured_support_near_gripper
-                                    .map(|near| (&s.gripper_boxes_model[..], near)),
-                            )
-                            .ok()
-                            .map(|c| (k, c))
+                            let unmeasured = cfg.max_unmeasured_support.and_then(|max_f| {
+                                unmeasured_support(
+                                    &s.wall_stone.mesh().vertices,
+                                    &s.measured,
+                                    &p.t_world_stone,
+                                    &as_built,
+                                    0.02,
+                                    0.06,
+                                    cfg.unmeasured_support_near_gripper
+                                        .map(|near| (&s.gripper_boxes_model[..], near)),
+                                )
+                                .ok()
+                                .filter(|c| c.unmeasured_fraction() > max_f)
+                                .map(|c| {
+                                    format!(
+                                        "planner: inv{} planned on {} of {} contact samples unmeasured ({:.0} %); set aside",
+                                        s.id,
+                                        c.unmeasured,
+                                        c.contact,
+                                        100.0 * c.unmeasured_fraction()
+                                    )
+                                })
+                            });
+                            unmeasured
+                                .or_else(|| {
+                                    let sp = cfg.plan_shape_check?;
+                                    let v = crate::shapecheck::plan_shape_check(
+                                        &s.wall_stone,
+                                        &s.measured,
+                                        &p.t_world_stone,
+                                        &as_built,
+                                        &wcfg,
+                                        &sp,
+                                    );
+                                    if mission_sim::field::trace_enabled() {
+                                        eprintln!("[trace] plan shape check inv{}: {v:?}", s.id);
+                                    }
+                                    v.ok().filter(|v| v.fails).map(|v| {
+                                        format!(
+                                            "planner: inv{} plan not at rest for its reconstruction bulged by up to {:.2} m where unmeasured ({} vertices): moves {:.3} m {:.1} deg; set aside",
+                                            s.id, sp.bulge, v.pushed, v.moved.0, v.moved.1
+                                        )
+                                    })
+                                })
+                                .map(|note| (k, note))
                         })
                     }
                     _ => None,
                 };
-                let Some((k, c)) = verdict.filter(|(_, c)| c.unmeasured_fraction() > max_f) else {
+                let Some((k, note)) = verdict else {
                     if !matches!(&plan, Ok(p) if p.status == WallPlanStatus::Planned)
                         && let Some((p0, m0)) = first.take()
                     {
@@ -921,13 +955,6 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     }
                     break;
                 };
-                let note = format!(
-                    "planner: inv{} planned on {} of {} contact samples unmeasured ({:.0} %); set aside",
-                    inventory[k].id,
-                    c.unmeasured,
-                    c.contact,
-                    100.0 * c.unmeasured_fraction()
-                );
                 progress.note(&note);
                 // session 15: the decision goes into the report too (`--quiet` hides notes)
                 let spent = excluded.len() >= cfg.support_replans;
