@@ -1513,7 +1513,9 @@ pub struct WallPlanStats {
     pub candidate_rim_points: usize,
     /// Usable stone edges over the inventory.
     pub stone_edges: usize,
-    /// (rim point, edge) matches after the k-NN descriptor step.
+    /// (rim point, edge) matches after the k-NN descriptor step (0 in the drop
+    /// fallback's pass, which fits no descriptor matches and computes none since
+    /// session 26).
     pub matches: usize,
     /// Poses fitted (matches × orientations passing the bottom-face test).
     pub fitted: usize,

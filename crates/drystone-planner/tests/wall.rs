@@ -1072,6 +1072,65 @@ fn wall_check_rounds_go_on_down_the_feasible_list_when_the_cheapest_fail() {
 }
 
 #[test]
+fn the_wall_check_budget_goes_on_past_a_cheapest_candidate_that_passes_short_and_fails_long() {
+    // session 26: with the default round (`verify_candidates` 3) the cheapest feasible
+    // candidate passes the short check, fails the long one, and the pass ends there; a
+    // budget of K checks the next ones in cost order until K went through the checks
+    let (target, ab, inv, cfg) = one_box_placed(3, 1.0, 0.0);
+    let strict = WallConfig {
+        max_final_move: 1e-12,
+        band_widenings: 0,
+        wall_check_budget: 0,
+        ..cfg
+    };
+    let one = plan_next_stone(&target, &ab, &inv, &strict, &mut DefaultPorts).unwrap();
+    assert_eq!(one.status, WallPlanStatus::NoSolution);
+    assert!(one.stats.feasible >= 2, "{:?}", one.stats);
+    assert_eq!((one.stats.wall_checks, one.stats.final_checks), (1, 1));
+    for k in [2, 4] {
+        let budget = WallConfig {
+            wall_check_budget: k,
+            ..strict
+        };
+        let p = plan_next_stone(&target, &ab, &inv, &budget, &mut DefaultPorts).unwrap();
+        assert_eq!(p.status, WallPlanStatus::NoSolution);
+        // the same feasible list, checked further down
+        assert_eq!(p.stats.feasible, one.stats.feasible, "{:?}", p.stats);
+        let n = p.stats.feasible.min(k);
+        assert_eq!((p.stats.wall_checks, p.stats.final_checks), (n, n), "k {k}");
+    }
+    // with the default tolerance the budget changes nothing: the cheapest passes
+    let ok = WallConfig {
+        band_widenings: 0,
+        ..cfg
+    };
+    let p0 = plan_next_stone(
+        &target,
+        &ab,
+        &inv,
+        &WallConfig {
+            wall_check_budget: 0,
+            ..ok
+        },
+        &mut DefaultPorts,
+    )
+    .unwrap();
+    let p4 = plan_next_stone(
+        &target,
+        &ab,
+        &inv,
+        &WallConfig {
+            wall_check_budget: 4,
+            ..ok
+        },
+        &mut DefaultPorts,
+    )
+    .unwrap();
+    assert_eq!(p0.status, WallPlanStatus::Planned, "{}", p0.reason);
+    assert_eq!((p4.stone, p4.t_world_stone), (p0.stone, p0.t_world_stone));
+}
+
+#[test]
 fn a_box_stands_under_a_lateral_load_below_friction_and_slides_above_it() {
     let b = boxes(1).remove(0);
     let t = Isometry3::translation(1.0, 0.0, 0.15);
@@ -1162,6 +1221,9 @@ fn the_drop_fallback_runs_only_when_every_pass_failed_with_drop_candidates_only(
     );
     assert_eq!(d.stats.fitted, d.stats.hearting, "{:?}", d.stats);
     assert!(d.stats.hearting > 0, "{:?}", d.stats);
+    // session 26: the drop pass computes no descriptor matches (the normal passes do)
+    assert!(off.stats.matches > 0, "{:?}", off.stats);
+    assert_eq!(d.stats.matches, 0, "{:?}", d.stats);
     for c in &d.candidates {
         assert!(
             matches!(c.route, CandidateRoute::Hearting | CandidateRoute::Rolled),

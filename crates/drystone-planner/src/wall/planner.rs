@@ -2431,52 +2431,13 @@ fn plan_band<P: WallPorts + ?Sized>(
             Vec::new(),
         ));
     }
-    let mut edge_desc: Vec<Vec<f64>> = Vec::with_capacity(edges.len());
-    for (si, s) in stones.iter().enumerate() {
-        let at: Vec<Point3<f64>> = edges
-            .iter()
-            .filter(|e| e.stone == si)
-            .map(|e| e.mid)
-            .collect();
-        if at.is_empty() {
-            continue;
-        }
-        let d = ports.describe(&s.centred.vertices, &s.normals, &at, cfg.descriptor_radius)?;
-        edge_desc.extend(d);
-    }
+    // session 26: the drop fallback's pass fits no descriptor matches, so it computes
+    // none (it used to compute them and then clear them: the same candidates, slower)
     let mut matches: Vec<(usize, usize)> = Vec::new(); // (rim index, edge index)
-    for &ri in &sel {
-        let (pts, nrm) = rim_template(&rim[ri], target, &ground, cfg.descriptor_radius);
-        let d = ports
-            .describe(&pts, &nrm, &[rim[ri].point], cfg.descriptor_radius)?
-            .pop()
-            .unwrap_or_default();
-        let mut ranked: Vec<(f64, usize)> = edge_desc
-            .iter()
-            .enumerate()
-            .map(|(ei, ed)| {
-                let dist: f64 = ed
-                    .iter()
-                    .zip(&d)
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum::<f64>()
-                    + (ed.len() as f64 - d.len() as f64).abs();
-                (dist, ei)
-            })
-            .collect();
-        ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-        let k = if cfg.knn_k == 0 {
-            ranked.len()
-        } else {
-            cfg.knn_k.min(ranked.len())
-        };
-        matches.extend(ranked[..k].iter().map(|&(_, ei)| (ri, ei)));
+    if drop == 0 {
+        matches = descriptor_matches(stones, &edges, &rim, &sel, target, &ground, cfg, ports)?;
     }
     stats.matches = matches.len();
-    // the drop fallback's pass has the drop candidates only
-    if drop > 0 {
-        matches.clear();
-    }
     let course_size = match level {
         Some(l) if cfg.w_course_size > 0.0 => course_size_terms(target, stones, l),
         _ => vec![0.0; stones.len()],
@@ -3322,6 +3283,63 @@ fn plan_band<P: WallPorts + ?Sized>(
         seconds: t0.elapsed().as_secs_f64(),
         stone_stages: Vec::new(),
     })
+}
+
+/// The (rim index, edge index) matches of a pass: every usable stone edge's descriptor
+/// against each selected rim point's, the `knn_k` nearest per rim point.
+#[allow(clippy::too_many_arguments)]
+fn descriptor_matches<P: WallPorts + ?Sized>(
+    stones: &[WallStone],
+    edges: &[EdgeRef],
+    rim: &[RimPoint],
+    sel: &[usize],
+    target: &WallTarget,
+    ground: &Ground,
+    cfg: &WallConfig,
+    ports: &mut P,
+) -> Result<Vec<(usize, usize)>> {
+    let mut matches: Vec<(usize, usize)> = Vec::new();
+    let mut edge_desc: Vec<Vec<f64>> = Vec::with_capacity(edges.len());
+    for (si, s) in stones.iter().enumerate() {
+        let at: Vec<Point3<f64>> = edges
+            .iter()
+            .filter(|e| e.stone == si)
+            .map(|e| e.mid)
+            .collect();
+        if at.is_empty() {
+            continue;
+        }
+        let d = ports.describe(&s.centred.vertices, &s.normals, &at, cfg.descriptor_radius)?;
+        edge_desc.extend(d);
+    }
+    for &ri in sel {
+        let (pts, nrm) = rim_template(&rim[ri], target, ground, cfg.descriptor_radius);
+        let d = ports
+            .describe(&pts, &nrm, &[rim[ri].point], cfg.descriptor_radius)?
+            .pop()
+            .unwrap_or_default();
+        let mut ranked: Vec<(f64, usize)> = edge_desc
+            .iter()
+            .enumerate()
+            .map(|(ei, ed)| {
+                let dist: f64 = ed
+                    .iter()
+                    .zip(&d)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    + (ed.len() as f64 - d.len() as f64).abs();
+                (dist, ei)
+            })
+            .collect();
+        ranked.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let k = if cfg.knn_k == 0 {
+            ranked.len()
+        } else {
+            cfg.knn_k.min(ranked.len())
+        };
+        matches.extend(ranked[..k].iter().map(|&(_, ei)| (ri, ei)));
+    }
+    Ok(matches)
 }
 
 /// Height of a stone resting on its largest stable hull facet (its extent along that
