@@ -217,6 +217,32 @@ impl Choice {
     }
 }
 
+impl Choice {
+    /// The walk's result as a choice: the taken candidate of `order`, or the plan's choice
+    /// (`first` in the inventory, `chosen_stone` in the plan, at `chosen`) when none was
+    /// taken. `None` when the taken candidate's stone is not in `plan_map`.
+    fn from_walk(
+        order: &[CheckCandidate],
+        selection: Selection,
+        plan_map: &[usize],
+        first: usize,
+        chosen_stone: usize,
+        chosen: &Isometry3<f64>,
+    ) -> Option<Choice> {
+        let (inventory, stone, t_target) = match selection.taken.and_then(|r| order.get(r)) {
+            Some(c) => (*plan_map.get(c.stone)?, c.stone, c.t_world_stone),
+            None => (first, chosen_stone, *chosen),
+        };
+        Some(Choice {
+            inventory,
+            stone,
+            t_target,
+            selection,
+            walked: order.len(),
+        })
+    }
+}
+
 /// The grasp check of a plan (`--grasp-check K`): walks [`check_order`] over the plan's
 /// candidates with at most `limit` checks ([`select_first`], [`check_stone`]); `plan_map`
 /// maps the plan's stone indices to `inventory` indices. With `max_tilt_deg` (the tilt
@@ -261,17 +287,7 @@ pub fn choose(
         }
         r
     });
-    let (inventory_idx, stone, t_target) = match selection.taken.and_then(|r| order.get(r)) {
-        Some(c) => (*plan_map.get(c.stone)?, c.stone, c.t_world_stone),
-        None => (first, chosen_stone, *chosen),
-    };
-    Some(Choice {
-        inventory: inventory_idx,
-        stone,
-        t_target,
-        selection,
-        walked: order.len(),
-    })
+    Choice::from_walk(&order, selection, plan_map, first, chosen_stone, chosen)
 }
 
 /// (session 26) How far the rotation from `current` to `planned` tilts the stone's
@@ -300,17 +316,7 @@ pub fn choose_by_tilt(
     let first = *plan_map.get(chosen_stone)?;
     let order = check_order(candidates, chosen_stone, chosen);
     let selection = select_by_tilt(&order, inventory, plan_map, max_tilt_deg);
-    let (inventory_idx, stone, t_target) = match selection.taken.and_then(|r| order.get(r)) {
-        Some(c) => (*plan_map.get(c.stone)?, c.stone, c.t_world_stone),
-        None => (first, chosen_stone, *chosen),
-    };
-    Some(Choice {
-        inventory: inventory_idx,
-        stone,
-        t_target,
-        selection,
-        walked: order.len(),
-    })
+    Choice::from_walk(&order, selection, plan_map, first, chosen_stone, chosen)
 }
 
 /// [`select_first`] over all of `order` with the tilt test of [`choose_by_tilt`]: the first

@@ -1190,16 +1190,22 @@ pub(crate) fn rest_start_poses(
     t_release: &Isometry3<f64>,
     wcfg: &WallConfig,
 ) -> Vec<Isometry3<f64>> {
-    let c = t_release.translation.vector;
-    let near: Vec<PlacedWallStone> = placed
+    let near = placed_near(placed, t_release);
+    rest_poses(terrain, &near, &inv.wall_stone, t_release, wcfg)
+}
+
+/// The placed stones (believed poses) whose centres lie within 2.5 m of `t`'s origin, as
+/// the planner's neighbours of a stone released there.
+fn placed_near(placed: &[InventoryStone], t: &Isometry3<f64>) -> Vec<PlacedWallStone> {
+    let c = t.translation.vector;
+    placed
         .iter()
         .filter(|s| (s.t_map_model.translation.vector - c).norm() < 2.5)
         .map(|s| PlacedWallStone {
             stone: s.wall_stone.clone(),
             t_world_stone: s.t_map_model,
         })
-        .collect();
-    rest_poses(terrain, &near, &inv.wall_stone, t_release, wcfg)
+        .collect()
 }
 
 /// The poses `stone` comes to rest in when released at `t_release` (model frame = the
@@ -1353,15 +1359,7 @@ fn plan_probes(
         )
         .ok()?;
         let ws = WallStone::new("truth", &sm, crate::DENSITY).ok()?;
-        let c = t_target.translation.vector;
-        let near: Vec<PlacedWallStone> = placed
-            .iter()
-            .filter(|s| (s.t_map_model.translation.vector - c).norm() < 2.5)
-            .map(|s| PlacedWallStone {
-                stone: s.wall_stone.clone(),
-                t_world_stone: s.t_map_model,
-            })
-            .collect();
+        let near = placed_near(placed, t_target);
         rest_poses(terrain, &near, &ws, t_target, wcfg)
             .first()
             .map(|p| pose_err(p, t_target))
