@@ -162,6 +162,13 @@ pub struct RelocateConfig {
     /// against 40, grasps held 175 / 213 against 177 / 216, README); `None`: the strict
     /// bounds only (sessions 13–24).
     pub near_belief_accept: Option<f64>,
+    /// (session 26) Far-fit check: a realignment fit the strict bounds accept is rejected
+    /// when it moves the centroid more than [`FAR_FIT_MOVE`] from the belief and explains
+    /// less than this fraction of the rescan part ([`far_fit_rejected`]; rejected, the
+    /// prior gate then keeps it from being applied). Session 26's trace of dev seeds 11–17:
+    /// accepted fits that moved > 0.3 m were wrong at explained 0.55–0.74 and right at 0.85
+    /// / 0.99. `None` (default): off.
+    pub far_fit_min_explained: Option<f64>,
     /// When a transfer fails and the put-back then fails too (the jaws open where the arm
     /// stopped, "dropped on the way back"), the stone is believed where the arm opened the
     /// jaws (the TCP then times the grasp relation) and realigned there; `false` (default):
@@ -212,6 +219,7 @@ impl Default for RelocateConfig {
             realign_neighbours: None,
             // session 25, dev seeds 11–17 (README)
             near_belief_accept: Some(0.2),
+            far_fit_min_explained: None,
             belief_at_drop: false,
             quiet: false,
         }
@@ -311,6 +319,13 @@ impl RelocateConfig {
         {
             return bad(format!(
                 "near-belief acceptance distance must be > 0 m, got {m}"
+            ));
+        }
+        if let Some(f) = self.far_fit_min_explained
+            && !(f.is_finite() && (0.0..=1.0).contains(&f))
+        {
+            return bad(format!(
+                "far-fit explained fraction must be in [0, 1], got {f}"
             ));
         }
         if !(self.terrain_amplitude.is_finite() && self.terrain_amplitude >= 0.0) {
@@ -610,6 +625,8 @@ struct Mission {
     realign_neighbours: Option<f64>,
     /// [`RelocateConfig::near_belief_accept`].
     near_belief_accept: Option<f64>,
+    /// [`RelocateConfig::far_fit_min_explained`].
+    far_fit_min_explained: Option<f64>,
     /// [`RelocateConfig::belief_at_drop`].
     belief_at_drop: bool,
     /// Simulation faults seen (physics guard), for the report.
@@ -1203,6 +1220,13 @@ impl Mission {
                 (better, ok, near_belief) = (false, true, true);
             }
         }
+        let far_rejected = ok
+            && better
+            && !near_belief
+            && far_fit_rejected(moved_by, score.explained, self.far_fit_min_explained);
+        if far_rejected {
+            ok = false;
+        }
         let score_used = if better { score } else { prior };
         let gated = better && !ok && self.prior_gate.is_some_and(|g| moved_by > g);
         if better && !gated {
@@ -1249,6 +1273,8 @@ impl Mission {
                 t.translation.vector.norm(),
                 if near_belief {
                     "ACCEPT (near belief)"
+                } else if far_rejected {
+                    "reject (far fit, low explained)"
                 } else if ok {
                     "ACCEPT"
                 } else if gated {
@@ -1262,6 +1288,16 @@ impl Mission {
             .then(|| self.inventory.get(id).map(|o| o.centroid))
             .flatten())
     }
+}
+
+/// How far (m) a fit must move the centroid for [`far_fit_rejected`] to look at it.
+pub const FAR_FIT_MOVE: f64 = 0.3;
+
+/// [`RelocateConfig::far_fit_min_explained`]'s test: a fit that moves the centroid more
+/// than [`FAR_FIT_MOVE`] and explains less than `min_explained` of the rescan part is
+/// rejected. `None`: never.
+pub fn far_fit_rejected(moved_by: f64, explained: f64, min_explained: Option<f64>) -> bool {
+    min_explained.is_some_and(|f| moved_by > FAR_FIT_MOVE && explained < f)
 }
 
 /// [`RelocateConfig::near_belief_accept`]'s test of the object `cloud` at the fit `t`
@@ -1739,6 +1775,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
         rebuild_min_explained: cfg.rebuild_min_explained,
         realign_neighbours: cfg.realign_neighbours,
         near_belief_accept: cfg.near_belief_accept,
+        far_fit_min_explained: cfg.far_fit_min_explained,
         belief_at_drop: cfg.belief_at_drop,
         inhand_relocalize: cfg.inhand_relocalize,
         lower_to_contact: cfg.lower_to_contact,
@@ -2123,6 +2160,23 @@ pub fn summary(r: &Report) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn far_fit_check_rejects_only_far_fits_that_explain_little() {
+        // session 26's accepted far fits: wrong at explained 0.55–0.74, right at 0.85 / 0.99
+        assert!(far_fit_rejected(0.5, 0.74, Some(0.8)));
+        assert!(!far_fit_rejected(0.5, 0.85, Some(0.8)));
+        // a near fit is never looked at, however little it explains
+        assert!(!far_fit_rejected(0.2, 0.55, Some(0.8)));
+        // off
+        assert!(!far_fit_rejected(0.5, 0.55, None));
+        // the config refuses a fraction outside [0, 1]
+        let cfg = RelocateConfig {
+            far_fit_min_explained: Some(1.5),
+            ..RelocateConfig::default()
+        };
+        assert!(cfg.validate().is_err());
+    }
 
     /// A patch of the plane x = `x`, 1 m × 1 m about (y, z) = (0, 1), on a 2 cm grid.
     fn patch(x: f64, dy: f64) -> Vec<Point3<f64>> {
