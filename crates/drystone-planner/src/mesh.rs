@@ -112,6 +112,23 @@ impl StoneMesh {
         (b - a).cross(&(c - a))
     }
 
+    /// Area-weighted vertex normals: the sum of the [`StoneMesh::area_normal`]s of the
+    /// triangles at each vertex, normalised; `fallback` where that sum vanishes (a vertex no
+    /// triangle uses, or whose triangles cancel).
+    pub fn vertex_normals(&self, fallback: Vector3<f64>) -> Vec<Vector3<f64>> {
+        let mut normals = vec![Vector3::zeros(); self.vertices.len()];
+        for (t, tri) in self.triangles.iter().enumerate() {
+            let n = self.area_normal(t);
+            for &i in tri {
+                normals[i as usize] += n;
+            }
+        }
+        for n in &mut normals {
+            *n = n.try_normalize(1e-15).unwrap_or(fallback);
+        }
+        normals
+    }
+
     /// Number of undirected edges not shared by exactly two triangles.
     pub fn open_edge_count(&self) -> usize {
         let mut count: HashMap<(u32, u32), usize> = HashMap::new();

@@ -1113,16 +1113,7 @@ impl WallStone {
             -mass.com.z,
         ));
         let hull = hull_of(&centred).map_err(tag)?;
-        let mut normals = vec![Vector3::zeros(); centred.vertices.len()];
-        for (t, tri) in centred.triangles.iter().enumerate() {
-            let n = centred.area_normal(t);
-            for &i in tri {
-                normals[i as usize] += n;
-            }
-        }
-        for n in &mut normals {
-            *n = n.try_normalize(1e-15).unwrap_or_else(Vector3::z);
-        }
+        let normals = centred.vertex_normals(Vector3::z());
         let faces = partition_faces(
             &centred,
             &FaceConfig {

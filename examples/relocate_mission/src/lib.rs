@@ -1224,9 +1224,7 @@ impl Mission {
             && better
             && !near_belief
             && far_fit_rejected(moved_by, score.explained, self.far_fit_min_explained);
-        if far_rejected {
-            ok = false;
-        }
+        ok &= !far_rejected;
         let score_used = if better { score } else { prior };
         let gated = better && !ok && self.prior_gate.is_some_and(|g| moved_by > g);
         if better && !gated {

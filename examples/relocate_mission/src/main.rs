@@ -110,10 +110,7 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
                 cfg.near_belief_accept = (m > 0.0).then_some(m);
             }
             "--no-near-belief-accept" => cfg.near_belief_accept = None,
-            "--far-fit-explained" => {
-                let f: f64 = cli.value()?;
-                cfg.far_fit_min_explained = Some(f);
-            }
+            "--far-fit-explained" => cfg.far_fit_min_explained = Some(cli.value()?),
             "--no-far-fit-explained" => cfg.far_fit_min_explained = None,
             "--belief-at-drop" => cfg.belief_at_drop = true,
             "--no-belief-at-drop" => cfg.belief_at_drop = false,

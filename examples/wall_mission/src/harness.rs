@@ -94,6 +94,40 @@ pub fn true_pose(
     Ok(world.site.stone_pose(id)? * Translation3::from(com.coords))
 }
 
+/// The one-stone set-up of the tests of a pick, a grasp check or a flip on their own.
+pub struct LoneStone {
+    /// The world: the site of [`lone_stone_site`].
+    pub world: World,
+    /// HEAP with its swing map ([`mapped_heap`]).
+    pub robot: Robot,
+    /// The generated stone.
+    pub stone: Stone,
+    /// Its true pose about its CoM ([`true_pose`]).
+    pub t0: Isometry3<f64>,
+    /// The robot's entry for it, known by its true mesh at `t0` ([`known_stone`] "s00").
+    pub inv: InventoryStone,
+}
+
+/// A 600 kg stone laid in `cfg`'s flipping zone at yaw 0.4 rad on the site of `seed`
+/// ([`lone_stone_site`]), HEAP mapped beside it ([`mapped_heap`]), and the stone known by its
+/// true mesh at its true pose.
+///
+/// # Errors
+/// Any step of the set-up failed.
+pub fn lone_known_stone(cfg: &WallMissionConfig, seed: u64) -> Result<LoneStone, MissionError> {
+    let (site, stone) = lone_stone_site(cfg, seed, 600.0, cfg.flip_zone, 0.4)?;
+    let (world, robot) = mapped_heap(cfg, site, seed)?;
+    let t0 = true_pose(&world, StoneId(0), &stone.mass.com)?;
+    let inv = known_stone("s00", &stone, t0, seed, false)?;
+    Ok(LoneStone {
+        world,
+        robot,
+        stone,
+        t0,
+        inv,
+    })
+}
+
 /// An inventory entry (id 0, record 0) of `stone` known by its true mesh about its CoM at
 /// `t_map_model` (see [`true_pose`]): samples and models at 4 cm. `truth_trace` also stores
 /// the truth's model frame (`InventoryStone::truth_stone_model`, used only by traces).

@@ -1108,9 +1108,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // session 26 (`--reach-tilt-filter DEG`, without the grasp check): the plan's choice
         // and then its other feasible candidates, the first whose rotation from the stone's
         // believed orientation tilts the vertical by at most DEG
-        let by_tilt = check.is_none() && cfg.grasp_check == 0;
-        let check = match (check, plan.stone, cfg.reach_tilt_filter_deg) {
-            (None, Some(k), Some(deg)) if by_tilt => crate::graspcheck::choose_by_tilt(
+        let by_tilt = cfg.grasp_check == 0;
+        let check = match (plan.stone, cfg.reach_tilt_filter_deg) {
+            (Some(k), Some(deg)) if by_tilt => crate::graspcheck::choose_by_tilt(
                 &inventory,
                 &plan_map,
                 &plan.candidates,
@@ -1118,7 +1118,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 &plan.t_world_stone,
                 deg,
             ),
-            (c, ..) => c,
+            _ => check,
         };
         let check_s = t_check.elapsed().as_secs_f64();
         let check_note = check.as_ref().map(|c| {

@@ -50,39 +50,22 @@ impl Default for ShapeCheckParams {
     }
 }
 
-/// Area-weighted outward vertex normals of a closed mesh (zero for unused vertices).
-fn vertex_normals(vertices: &[Point3<f64>], triangles: &[[u32; 3]]) -> Vec<Vector3<f64>> {
-    let mut n = vec![Vector3::zeros(); vertices.len()];
-    for t in triangles {
-        let [a, b, c] = t.map(|i| i as usize);
-        if a >= vertices.len() || b >= vertices.len() || c >= vertices.len() {
-            continue;
-        }
-        let f = (vertices[b] - vertices[a]).cross(&(vertices[c] - vertices[a]));
-        for k in [a, b, c] {
-            n[k] += f;
-        }
-    }
-    n.into_iter()
-        .map(|v| v.try_normalize(1e-15).unwrap_or_else(Vector3::zeros))
-        .collect()
-}
-
 /// The pessimistic variant of a model-frame mesh: vertices farther than
-/// `p.measured_radius` from every point of `measured` pushed outward along their normals by
+/// `p.measured_radius` from every point of `measured` pushed outward along their
+/// area-weighted normals ([`StoneMesh::vertex_normals`]; a vertex without one stays) by
 /// `min(p.bulge, p.slope · (distance − p.measured_radius))`; triangles unchanged.
 ///
 /// # Errors
 /// No measured points (nothing to tell measured surface from unmeasured).
 pub fn bulge_unmeasured(
-    vertices: &[Point3<f64>],
-    triangles: &[[u32; 3]],
+    mesh: &StoneMesh,
     measured: &[Point3<f64>],
     p: &ShapeCheckParams,
 ) -> Result<Vec<Point3<f64>>, String> {
     let tree = icp_slam::PointTree::new(measured).map_err(|e| format!("measured points: {e}"))?;
-    let normals = vertex_normals(vertices, triangles);
-    Ok(vertices
+    let normals = mesh.vertex_normals(Vector3::zeros());
+    Ok(mesh
+        .vertices
         .iter()
         .zip(&normals)
         .map(|(v, n)| {
@@ -123,7 +106,7 @@ pub fn plan_shape_check(
     p: &ShapeCheckParams,
 ) -> Result<ShapeVerdict, String> {
     let m = stone.mesh();
-    let moved_v = bulge_unmeasured(&m.vertices, &m.triangles, measured, p)?;
+    let moved_v = bulge_unmeasured(m, measured, p)?;
     let pushed = moved_v
         .iter()
         .zip(&m.vertices)

@@ -5,11 +5,10 @@
 use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
-use mission_sim::site::StoneId;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use wall_mission::WallMissionConfig;
 use wall_mission::graspcheck::{CheckCandidate, check_stone, place_inputs, select_first};
-use wall_mission::harness::{known_stone, lone_stone_site, mapped_heap, true_pose};
+use wall_mission::harness::{LoneStone, lone_known_stone};
 
 fn cand(stone: usize, x: f64, yaw_deg: f64, cost: f64) -> CheckCandidate {
     CheckCandidate {
@@ -76,12 +75,13 @@ fn the_first_passing_candidate_is_taken_within_the_limit() {
 fn the_check_agrees_with_the_picks_reach_filter() {
     let cfg = WallMissionConfig::default();
     let seed = 6;
-    let zone = cfg.flip_zone;
-    let (site, stone) = lone_stone_site(&cfg, seed, 600.0, zone, 0.4).expect("site");
-    let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
-    let com = stone.mass.com;
-    let t0 = true_pose(&world, StoneId(0), &com).expect("pose");
-    let inv = known_stone("s00", &stone, t0, seed, false).expect("stone");
+    let LoneStone {
+        mut world,
+        mut robot,
+        t0,
+        inv,
+        ..
+    } = lone_known_stone(&cfg, seed).expect("set-up");
     let progress = Progress::new(1, true);
     let mut ctx = Ctx {
         world: &mut world,

@@ -51,7 +51,8 @@ fn unmeasured_surface_is_pushed_out_and_measured_surface_stays() {
         .filter(|p| p.z > 0.0)
         .collect();
     let p = ShapeCheckParams::default();
-    let v = bulge_unmeasured(&m.vertices, &m.triangles, &measured, &p).expect("variant");
+    let sm = StoneMesh::new(m.vertices.clone(), m.triangles.clone()).expect("stone mesh");
+    let v = bulge_unmeasured(&sm, &measured, &p).expect("variant");
     for (a, b) in v.iter().zip(&m.vertices) {
         if b.z > -0.05 {
             assert!((a - b).norm() < 1e-12, "measured vertex moved: {b} -> {a}");
@@ -61,7 +62,7 @@ fn unmeasured_surface_is_pushed_out_and_measured_surface_stays() {
             assert!((a.z - (b.z - p.bulge)).abs() < 1e-9, "{b} -> {a}");
         }
     }
-    assert!(bulge_unmeasured(&m.vertices, &m.triangles, &[], &p).is_err());
+    assert!(bulge_unmeasured(&sm, &[], &p).is_err());
 }
 
 #[test]

@@ -5,22 +5,22 @@
 
 use mission_sim::field::Ctx;
 use mission_sim::progress::Progress;
-use mission_sim::site::StoneId;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use wall_mission::WallMissionConfig;
 use wall_mission::graspcheck::{CheckCandidate, check_stone, planned_tilt_deg, select_by_tilt};
-use wall_mission::harness::{known_stone, lone_stone_site, mapped_heap, true_pose};
+use wall_mission::harness::{LoneStone, lone_known_stone};
 
 #[test]
 fn a_goal_turned_over_is_unreachable_and_the_filter_takes_the_upright_one() {
     let cfg = WallMissionConfig::default();
     let seed = 6;
-    let zone = cfg.flip_zone;
-    let (site, stone) = lone_stone_site(&cfg, seed, 600.0, zone, 0.4).expect("site");
-    let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
-    let com = stone.mass.com;
-    let t0 = true_pose(&world, StoneId(0), &com).expect("pose");
-    let inv = known_stone("s00", &stone, t0, seed, false).expect("stone");
+    let LoneStone {
+        mut world,
+        mut robot,
+        t0,
+        inv,
+        ..
+    } = lone_known_stone(&cfg, seed).expect("set-up");
     // a goal 4.7 m in front of the cabin, 0.6 m above where the stone lies (a second
     // course): turned over (150° about a horizontal axis) and turned about the vertical only
     let at = Translation3::new(0.0, 4.7, t0.translation.vector.z + 0.6);

@@ -7,7 +7,7 @@ use mission_sim::report::{StageTimer, StoneRecord};
 use mission_sim::site::StoneId;
 use wall_mission::WallMissionConfig;
 use wall_mission::flip::{CLEAR_GAP, CLEAR_RADII, FlipParams, clear_spots, clear_zone};
-use wall_mission::harness::{known_stone, lone_stone_site, mapped_heap, true_pose};
+use wall_mission::harness::{LoneStone, lone_known_stone, true_pose};
 
 /// The spots lie on the zone's side of the chassis, within the radii, clear of the zone by
 /// the stone's radius plus the gap; those clear of every other zone spot come first.
@@ -39,12 +39,15 @@ fn clear_spots_keep_off_the_zone_and_on_its_side() {
 fn a_stone_lying_in_the_zone_is_carried_out_and_tracked() {
     let cfg = WallMissionConfig::default();
     let seed = 6;
+    let LoneStone {
+        mut world,
+        mut robot,
+        stone,
+        t0,
+        mut inv,
+    } = lone_known_stone(&cfg, seed).expect("set-up");
     let zone = cfg.flip_zone;
-    let (site, stone) = lone_stone_site(&cfg, seed, 600.0, zone, 0.4).expect("site");
-    let (mut world, mut robot) = mapped_heap(&cfg, site, seed).expect("heap");
     let com = stone.mass.com;
-    let t0 = true_pose(&world, StoneId(0), &com).expect("pose");
-    let mut inv = known_stone("s00", &stone, t0, seed, false).expect("stone");
     let radius = inv
         .samples
         .iter()

@@ -2431,12 +2431,14 @@ fn plan_band<P: WallPorts + ?Sized>(
             Vec::new(),
         ));
     }
-    // session 26: the drop fallback's pass fits no descriptor matches, so it computes
-    // none (it used to compute them and then clear them: the same candidates, slower)
-    let mut matches: Vec<(usize, usize)> = Vec::new(); // (rim index, edge index)
-    if drop == 0 {
-        matches = descriptor_matches(stones, &edges, &rim, &sel, target, &ground, cfg, ports)?;
-    }
+    // (rim index, edge index); session 26: the drop fallback's pass fits no descriptor
+    // matches, so it computes none (it used to compute them and then clear them: the same
+    // candidates, slower)
+    let matches = if drop == 0 {
+        descriptor_matches(stones, &edges, &rim, &sel, target, &ground, cfg, ports)?
+    } else {
+        Vec::new()
+    };
     stats.matches = matches.len();
     let course_size = match level {
         Some(l) if cfg.w_course_size > 0.0 => course_size_terms(target, stones, l),
