@@ -175,6 +175,14 @@ pub struct RelocateConfig {
     /// believed at the put-back pose (sessions 12–25; session 25's dev seed 17 with
     /// `--near-belief-accept 0.2`: r4 dropped near its target, 13 m from that belief).
     pub belief_at_drop: bool,
+    /// (session 27) Final look: after the last round, rescan and realign every object where
+    /// the robot believes it (as the second look before a pick does); its claim (tracked or
+    /// not) is that realignment's. Nothing is moved. Stones creep after their last
+    /// realignment while the other stones are moved (session 27's trace of `--jaw-terrain
+    /// 0.02` on dev seeds 4–17: 8 claims 5–11 cm off were stones that had moved 2–10 cm
+    /// since their last accepted realignment). `false` (default): the claims of the last
+    /// round stand.
+    pub final_look: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -221,6 +229,7 @@ impl Default for RelocateConfig {
             near_belief_accept: Some(0.2),
             far_fit_min_explained: None,
             belief_at_drop: false,
+            final_look: false,
             quiet: false,
         }
     }
@@ -679,6 +688,32 @@ impl Mission {
         Some((obj.centroid - t * l.centroid_in_stone).norm())
     }
 
+    /// Diagnostic: with `MISSION_SIM_TRACE` set, the true pose of every linked stone (empty
+    /// otherwise; evaluation only).
+    fn trace_poses(&self) -> Vec<(String, Isometry3<f64>)> {
+        if !mission_sim::field::trace_enabled() {
+            return Vec::new();
+        }
+        self.trace_truth
+            .iter()
+            .filter_map(|l| Some((l.name.clone(), self.world.site.stone_pose(l.stone).ok()?)))
+            .collect()
+    }
+
+    /// Diagnostic: prints the stones other than `moving` that moved more than 1 cm since
+    /// `before` ([`Mission::trace_poses`]), with the phase `what` (evaluation only).
+    fn trace_moved_since(&self, before: &[(String, Isometry3<f64>)], moving: &str, what: &str) {
+        for ((name, b), (_, a)) in before.iter().zip(self.trace_poses()) {
+            let d = (a.translation.vector - b.translation.vector).norm();
+            if name != moving && d > 0.01 {
+                eprintln!(
+                    "[truth] {what} of {moving}: {name} moved {d:.3} m, turned {:.1} deg",
+                    (a.rotation * b.rotation.inverse()).angle().to_degrees()
+                );
+            }
+        }
+    }
+
     /// Grasps inventory object `id`, moves it to `target` (x, y) and realigns it.
     fn move_object(
         &mut self,
@@ -776,6 +811,7 @@ impl Mission {
                 .map
                 .retain(|p| p.z < g_pick + 0.08 || tree.nearest(p).1.sqrt() > 0.1);
         }
+        let poses_at_start = self.trace_poses();
         let mut ctx = Ctx {
             world: &mut self.world,
             robot: &mut self.robot,
@@ -803,6 +839,8 @@ impl Mission {
             self.faults
                 .push(format!("{}: after the pick: {e}", rec.name));
         }
+        self.trace_moved_since(&poses_at_start, &rec.name, "pick");
+        let poses_after_pick = self.trace_poses();
         // the stone was found at d · (inventory cloud) (d = identity unless re-localised)
         let d = t_pick * t_map_o0.inverse();
         let Some(g) = grasp else {
@@ -935,9 +973,10 @@ impl Mission {
                 (believed, false)
             }
         };
+        self.trace_moved_since(&poses_after_pick, &rec.name, "transfer and release");
         // simulator side: a stone flung by the physics is a fault, never silent
         if let Err(e) =
-            mission_sim::carry::check_speeds(&ctx.world.site, None, check.max_stone_speed)
+            mission_sim::carry::check_speeds(&self.world.site, None, check.max_stone_speed)
         {
             let why = format!("after the release: {e}");
             rec.reason = Some(match rec.reason.take() {
@@ -1065,15 +1104,15 @@ impl Mission {
     }
 
     /// A second look at object `id` where the robot believes it is (its last realignment
-    /// was rejected): rescan and realign there ([`Mission::realign_at`]). Returns whether
-    /// the fit was accepted.
-    fn look_again(&mut self, id: u64, timer: &mut StageTimer) -> Result<bool, SimError> {
+    /// was rejected, or the final look): rescan and realign there ([`Mission::realign_at`]).
+    /// `why` names the look in the trace. Returns whether the fit was accepted.
+    fn look_again(&mut self, id: u64, why: &str, timer: &mut StageTimer) -> Result<bool, SimError> {
         let Some(c) = self.inventory.get(id).map(|o| o.centroid) else {
             return Ok(false);
         };
         let g = local_ground(&self.robot.map, &c, c.z - 0.4);
         if mission_sim::field::trace_enabled() {
-            eprintln!("[realign] id {id}: second look before the pick");
+            eprintln!("[realign] id {id}: {why}");
         }
         Ok(self.realign_at(id, &c, g, timer)?.is_some())
     }
@@ -1975,7 +2014,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             // robot believes it is before planning a grasp on that belief
             if !tracked[j] {
                 m.progress.show("relocate", step, "second look");
-                if let Ok(g) = m.look_again(id, &mut st) {
+                if let Ok(g) = m.look_again(id, "second look before the pick", &mut st) {
                     second_looks.0 += 1;
                     if g {
                         second_looks.1 += 1;
@@ -2044,6 +2083,28 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             report.aggregate();
             let _ = report.write(&cfg.out);
         }
+    }
+    // ---- final look: every object realigned where the robot believes it
+    if cfg.final_look {
+        let mut looks = (0usize, 0usize);
+        for (j, &(id, k)) in order.iter().enumerate() {
+            m.progress
+                .show("relocate", step, &format!("final look, stone {k}"));
+            let mut st = StageTimer::default();
+            // a look that fails (a simulation error) leaves the claim as it was
+            if let Ok(g) = m.look_again(id, "final look", &mut st) {
+                looks.0 += 1;
+                looks.1 += usize::from(g);
+                tracked[j] = g;
+            }
+            for (key, v) in st.seconds {
+                *report.stones[k].stage_seconds.entry(key).or_default() += v;
+            }
+        }
+        report.notes.push(format!(
+            "final look: {} objects realigned after the last round, {} accepted",
+            looks.0, looks.1
+        ));
     }
     // ---- final stability check (truth)
     let ids: Vec<StoneId> = truth.iter().map(|l| l.stone).collect();

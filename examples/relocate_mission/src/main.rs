@@ -26,7 +26,7 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F] [--centre-closing off|flagged|all] \
 [--no-similar-retry|--similar-retry] [--part-starts|--no-part-starts] \
-[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept] [--far-fit-explained F|--no-far-fit-explained] [--belief-at-drop|--no-belief-at-drop]";
+[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept] [--far-fit-explained F|--no-far-fit-explained] [--belief-at-drop|--no-belief-at-drop] [--final-look|--no-final-look]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -114,6 +114,8 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-far-fit-explained" => cfg.far_fit_min_explained = None,
             "--belief-at-drop" => cfg.belief_at_drop = true,
             "--no-belief-at-drop" => cfg.belief_at_drop = false,
+            "--final-look" => cfg.final_look = true,
+            "--no-final-look" => cfg.final_look = false,
             "--part-starts" => cfg.pick_rules.relocalize_part_starts = true,
             "--no-part-starts" => cfg.pick_rules.relocalize_part_starts = false,
             "--rebuild-min-explained" => {

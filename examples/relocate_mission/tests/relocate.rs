@@ -93,6 +93,58 @@ fn small_relocation_tracks_every_stone() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// `final_look`: after the last round every object is rescanned and realigned where the
+/// robot believes it. The look moves nothing (the stones end bit for bit where they end
+/// without it, with the same grasps), it is recorded in the notes, and the robot's claim
+/// is the look's: the objects tracked are those whose final realignment was accepted.
+/// (Seed 1, 3 stones, 1 round: r1 ends 0.050 m off the truth with the look, 0.041 m
+/// without; the look's fit explains 0.99 of the rescan and leaves it 0.044 m off.)
+#[test]
+fn final_look_realigns_every_object_and_moves_nothing() {
+    let without = RelocateConfig {
+        rounds: 1,
+        ..small(&out_dir("no-final-look"))
+    };
+    let with = RelocateConfig {
+        final_look: true,
+        out: out_dir("final-look"),
+        ..without.clone()
+    };
+    let a = run(&without).expect("mission runs");
+    let b = run(&with).expect("mission runs with the final look");
+    assert_eq!(a.report.grasp_attempts, b.report.grasp_attempts);
+    assert_eq!(a.report.grasp_successes, b.report.grasp_successes);
+    assert_eq!(a.report.stable, b.report.stable);
+    for l in &a.truth {
+        assert_eq!(
+            a.site.stone_pose(l.stone).ok(),
+            b.site.stone_pose(l.stone).ok(),
+            "{} moved by the final look",
+            l.name
+        );
+    }
+    assert!(
+        !a.report.notes.iter().any(|n| n.starts_with("final look")),
+        "no final look without the option"
+    );
+    let note = b
+        .report
+        .notes
+        .iter()
+        .find(|n| n.starts_with("final look"))
+        .expect("the final look is noted");
+    assert!(
+        note.contains(&format!(
+            "3 objects realigned after the last round, {} accepted",
+            b.tracked_ids.len()
+        )),
+        "{note}"
+    );
+    assert_eq!(b.report.objects_tracked, Some(b.tracked_ids.len()));
+    let _ = std::fs::remove_dir_all(&without.out);
+    let _ = std::fs::remove_dir_all(&with.out);
+}
+
 #[test]
 fn bad_input_is_refused() {
     for cfg in [
