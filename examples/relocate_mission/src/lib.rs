@@ -183,6 +183,13 @@ pub struct RelocateConfig {
     /// since their last accepted realignment). `false` (default): the claims of the last
     /// round stand.
     pub final_look: bool,
+    /// (session 27) With [`RelocateConfig::final_look`]: a final-look fit that moves the
+    /// centroid less than this (m) is not applied; the belief stays and its own score decides
+    /// the claim. The final looks of session 27's `--final-look` runs on dev seeds 11–15
+    /// (stones that had not moved) explained 0.97–1.00 of the rescan at the belief and
+    /// moved it 0.002–0.029 m, twice making a claim within 5 cm one outside. `None`
+    /// (default): every fit that ranks higher is applied, as in every other realignment.
+    pub final_look_min_move: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -230,6 +237,7 @@ impl Default for RelocateConfig {
             far_fit_min_explained: None,
             belief_at_drop: false,
             final_look: false,
+            final_look_min_move: None,
             quiet: false,
         }
     }
@@ -329,6 +337,11 @@ impl RelocateConfig {
             return bad(format!(
                 "near-belief acceptance distance must be > 0 m, got {m}"
             ));
+        }
+        if let Some(m) = self.final_look_min_move
+            && !(m.is_finite() && m > 0.0)
+        {
+            return bad(format!("final-look minimum move must be > 0 m, got {m}"));
         }
         if let Some(f) = self.far_fit_min_explained
             && !(f.is_finite() && (0.0..=1.0).contains(&f))
@@ -853,7 +866,9 @@ impl Mission {
                 let _ = self.inventory.grasp(id, Isometry3::identity());
                 let _ = self.inventory.release(id, d);
             }
-            let tracked = self.realign_at(id, &(d * c), g_pick, timer)?.is_some();
+            let tracked = self
+                .realign_at(id, &(d * c), g_pick, None, timer)?
+                .is_some();
             let neighbours = self.realign_neighbours(id, &(d * c), failed_before, rec, timer)?;
             return Ok(MoveEnd {
                 tracked: Some(tracked),
@@ -1007,7 +1022,7 @@ impl Mission {
         } else {
             g_pick
         };
-        let realigned = self.realign_at(id, &predicted, g_here, timer)?;
+        let realigned = self.realign_at(id, &predicted, g_here, None, timer)?;
         let deviation = realigned.map(|c2| (c2 - predicted).norm());
         let neighbours = self.realign_neighbours(id, &(d * c), failed_before, rec, timer)?;
         Ok(MoveEnd {
@@ -1050,7 +1065,7 @@ impl Mission {
                 "realigning neighbour {n} after a failed attempt on {}",
                 rec.name
             ));
-            let ok = self.realign_at(n, &c, g, timer)?.is_some();
+            let ok = self.realign_at(n, &c, g, None, timer)?.is_some();
             out.push((n, ok));
         }
         Ok(out)
@@ -1105,8 +1120,16 @@ impl Mission {
 
     /// A second look at object `id` where the robot believes it is (its last realignment
     /// was rejected, or the final look): rescan and realign there ([`Mission::realign_at`]).
-    /// `why` names the look in the trace. Returns whether the fit was accepted.
-    fn look_again(&mut self, id: u64, why: &str, timer: &mut StageTimer) -> Result<bool, SimError> {
+    /// `why` names the look in the trace; `min_move`: a fit that moves the centroid less than
+    /// this is not applied (the belief's own score decides). Returns whether the fit (or the
+    /// kept belief) was accepted.
+    fn look_again(
+        &mut self,
+        id: u64,
+        why: &str,
+        min_move: Option<f64>,
+        timer: &mut StageTimer,
+    ) -> Result<bool, SimError> {
         let Some(c) = self.inventory.get(id).map(|o| o.centroid) else {
             return Ok(false);
         };
@@ -1114,7 +1137,7 @@ impl Mission {
         if mission_sim::field::trace_enabled() {
             eprintln!("[realign] id {id}: {why}");
         }
-        Ok(self.realign_at(id, &c, g, timer)?.is_some())
+        Ok(self.realign_at(id, &c, g, min_move, timer)?.is_some())
     }
 
     /// The held stone's pose at the grasp as the robot sees it in the jaws: a local scan
@@ -1178,6 +1201,7 @@ impl Mission {
         id: u64,
         centre: &Point3<f64>,
         ground: f64,
+        min_move: Option<f64>,
         timer: &mut StageTimer,
     ) -> Result<Option<Point3<f64>>, SimError> {
         self.progress.show("relocate", 0, "rescan + realign");
@@ -1238,17 +1262,19 @@ impl Mission {
                 free_space_where(&cloud, &t, &seg, &rays)
             );
         }
-        let mut better = score.rank() > prior.rank();
-        let mut ok = if better {
-            score.accepted()
-        } else {
-            prior.accepted()
-        };
         // the prior: where the robot believed the stone before this rescan (after a move:
         // the TCP at the release times the grasp's relation); a fit that is not accepted
         // and moves the centroid farther than the gate from it is not applied
         let c0 = cloud_centroid_of(&self.inventory, id).unwrap_or(*centre);
         let moved_by = (t * c0 - c0).norm();
+        // a look that asks whether the stone moved (`min_move`) keeps the belief under a
+        // fit that moves the centroid less than that
+        let mut better = score.rank() > prior.rank() && min_move.is_none_or(|m| moved_by >= m);
+        let mut ok = if better {
+            score.accepted()
+        } else {
+            prior.accepted()
+        };
         // acceptance near the belief: the fit (else the belief itself) explains the rescan
         // and stays near where the robot believed the stone
         let mut near_belief = false;
@@ -2014,7 +2040,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
             // robot believes it is before planning a grasp on that belief
             if !tracked[j] {
                 m.progress.show("relocate", step, "second look");
-                if let Ok(g) = m.look_again(id, "second look before the pick", &mut st) {
+                if let Ok(g) = m.look_again(id, "second look before the pick", None, &mut st) {
                     second_looks.0 += 1;
                     if g {
                         second_looks.1 += 1;
@@ -2092,7 +2118,7 @@ pub fn run(cfg: &RelocateConfig) -> Result<Outcome, RelocateError> {
                 .show("relocate", step, &format!("final look, stone {k}"));
             let mut st = StageTimer::default();
             // a look that fails (a simulation error) leaves the claim as it was
-            if let Ok(g) = m.look_again(id, "final look", &mut st) {
+            if let Ok(g) = m.look_again(id, "final look", cfg.final_look_min_move, &mut st) {
                 looks.0 += 1;
                 looks.1 += usize::from(g);
                 tracked[j] = g;

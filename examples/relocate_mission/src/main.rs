@@ -26,7 +26,7 @@ const USAGE: &str = "usage: relocate_mission [--stones N] [--rounds R] [--seed S
 [--park-recovery|--no-park-recovery] [--no-inhand-relocalize] \
 [--rebuild-min-explained F] [--centre-closing off|flagged|all] \
 [--no-similar-retry|--similar-retry] [--part-starts|--no-part-starts] \
-[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept] [--far-fit-explained F|--no-far-fit-explained] [--belief-at-drop|--no-belief-at-drop] [--final-look|--no-final-look]";
+[--realign-neighbours M|--no-realign-neighbours] [--near-belief-accept M|--no-near-belief-accept] [--far-fit-explained F|--no-far-fit-explained] [--belief-at-drop|--no-belief-at-drop] [--final-look|--no-final-look] [--final-look-min-move M]";
 
 fn parse(args: &[String]) -> Result<RelocateConfig, String> {
     let mut cfg = RelocateConfig::default();
@@ -116,6 +116,7 @@ fn parse(args: &[String]) -> Result<RelocateConfig, String> {
             "--no-belief-at-drop" => cfg.belief_at_drop = false,
             "--final-look" => cfg.final_look = true,
             "--no-final-look" => cfg.final_look = false,
+            "--final-look-min-move" => cfg.final_look_min_move = Some(cli.value()?),
             "--part-starts" => cfg.pick_rules.relocalize_part_starts = true,
             "--no-part-starts" => cfg.pick_rules.relocalize_part_starts = false,
             "--rebuild-min-explained" => {

@@ -141,8 +141,24 @@ fn final_look_realigns_every_object_and_moves_nothing() {
         "{note}"
     );
     assert_eq!(b.report.objects_tracked, Some(b.tracked_ids.len()));
-    let _ = std::fs::remove_dir_all(&without.out);
-    let _ = std::fs::remove_dir_all(&with.out);
+    // with a minimum move no fit can reach, the look keeps every belief
+    let keep = RelocateConfig {
+        final_look_min_move: Some(10.0),
+        out: out_dir("final-look-keep"),
+        ..with.clone()
+    };
+    let c = run(&keep).expect("mission runs with the final look keeping beliefs");
+    for l in &a.truth {
+        assert_eq!(
+            a.inventory.get(l.inventory_id).map(|o| o.centroid),
+            c.inventory.get(l.inventory_id).map(|o| o.centroid),
+            "{}: belief moved by a final look that keeps beliefs",
+            l.name
+        );
+    }
+    for o in [&without.out, &with.out, &keep.out] {
+        let _ = std::fs::remove_dir_all(o);
+    }
 }
 
 #[test]
@@ -170,6 +186,10 @@ fn bad_input_is_refused() {
         },
         RelocateConfig {
             near_belief_accept: Some(0.0),
+            ..RelocateConfig::default()
+        },
+        RelocateConfig {
+            final_look_min_move: Some(-0.02),
             ..RelocateConfig::default()
         },
     ] {
