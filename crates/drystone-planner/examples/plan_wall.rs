@@ -93,7 +93,12 @@
 //! config JSON's `terrain_roughness_m` and `rough_recycling_active`. Session 20: `--slide M`
 //! (`slide_com`, 0 = off: fits whose CoM lies less than M inside their touching polygon
 //! slide inward up to `--slide-max M` (`slide_max`, 0.1) until it lies M inside), stderr
-//! `slid N` per call.
+//! `slid N` per call. Session 27: `--reserve W` (`w_reserve`, 0 = off: the candidates of
+//! stones too wide to lie flat under the top cost 1 − W (1 − r) times their total, r the
+//! share of the height left in which they still can), `--heavy-trace KG` (per call, in
+//! `diagnosis.heavy_trace`: the chosen candidate and, for every stone heavier than KG, its
+//! candidates by outcome, its cheapest geometric and physics survivors and how many
+//! cheaper geometric survivors the call had).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -188,6 +193,9 @@ fn main() {
     let diag = args.iter().any(|a| a == "--diag");
     let margin_trace = args.iter().any(|a| a == "--margin-trace");
     let probe_long: f64 = arg(&args, "--probe-long", 0.0);
+    // session 27: per call, the heavy stones' best candidates against the chosen one
+    let heavy_kg: f64 = arg(&args, "--heavy-trace", 0.0);
+    let mut heavy_calls: Vec<serde_json::Value> = Vec::new();
     let mut diag_table: std::collections::BTreeMap<(String, String), usize> =
         std::collections::BTreeMap::new();
     // session 18: simulated candidates by their fitted-pose support features,
@@ -284,6 +292,8 @@ fn main() {
     }
     cfg.max_neighbour_move = arg(&args, "--neighbour-move", cfg.max_neighbour_move);
     cfg.w_course_mass = arg(&args, "--w-course-mass", cfg.w_course_mass);
+    // session 27: the course-aware reserve
+    cfg.w_reserve = arg(&args, "--reserve", cfg.w_reserve);
     if args.iter().any(|a| a == "--placement-check") {
         cfg.placement_check = true;
     }
@@ -528,6 +538,15 @@ fn main() {
             eprintln!("  outcomes {counts:?}");
         }
         probe_sum = probe_sum.plus(plan.stats.support_probe);
+        if heavy_kg > 0.0 {
+            heavy_calls.push(heavy_call(
+                &plan,
+                &inventory,
+                heavy_kg,
+                (base, top, height),
+                as_built.placed.len() + 1,
+            ));
+        }
         if diag {
             for c in &plan.candidates {
                 *diag_table
@@ -983,6 +1002,7 @@ fn main() {
         c.insert("support_first_com".into(), json!(cfg.support_first_com));
         c.insert("slide_com".into(), json!(cfg.slide_com));
         c.insert("slide_max".into(), json!(cfg.slide_max));
+        c.insert("w_reserve".into(), json!(cfg.w_reserve));
         c.insert("drop_fallback".into(), json!(cfg.drop_fallback));
         c.insert("drop_spacing".into(), json!(cfg.drop_spacing));
         c.insert("drop_checks".into(), json!(cfg.drop_checks));
@@ -1015,6 +1035,9 @@ fn main() {
         );
     }
     if let Some(d) = out.get_mut("diagnosis").and_then(|c| c.as_object_mut()) {
+        if heavy_kg > 0.0 {
+            d.insert("heavy_trace".into(), json!(heavy_calls));
+        }
         d.insert(
             "contact_start".into(),
             json!({"raised": start_sum.0, "lowered": start_sum.1,
@@ -1098,6 +1121,138 @@ fn filled_target_volume(
 /// A candidate's route for the diagnosis tables: "+edge" for an edge seat, "+ps" (session
 /// 17) for a fit that failed the ground-map support test and went to physics
 /// (`physics_support`).
+/// Did the candidate pass every geometric test (it reached the physics stage or was
+/// ranked out of it)?
+fn geometric_survivor(o: &CandidateOutcome) -> bool {
+    matches!(
+        o,
+        CandidateOutcome::Chosen
+            | CandidateOutcome::Feasible
+            | CandidateOutcome::NotSimulated
+            | CandidateOutcome::Unsettled(..)
+            | CandidateOutcome::NeighbourMoved(..)
+            | CandidateOutcome::Unstable(..)
+            | CandidateOutcome::WallMoved(..)
+            | CandidateOutcome::NotRobust(..)
+    )
+}
+
+/// Did the candidate pass physics and equilibrium?
+fn physics_survivor(o: &CandidateOutcome) -> bool {
+    matches!(
+        o,
+        CandidateOutcome::Chosen
+            | CandidateOutcome::Feasible
+            | CandidateOutcome::WallMoved(..)
+            | CandidateOutcome::NotRobust(..)
+    )
+}
+
+/// One candidate in the heavy trace: cost, terms, outcome, rim height and the target's
+/// depth there.
+fn heavy_cand(c: &CandidateReport, s: &WallStone, wall: (f64, f64, f64)) -> serde_json::Value {
+    let (base, top, height) = wall;
+    let z = s.com_pose(&c.t_world_stone).translation.z;
+    let (lo, hi) = s.mesh().transformed(&c.t_world_stone).aabb();
+    json!({
+        "total": c.terms.total,
+        "outcome": format!("{:?}", c.outcome),
+        "route": route_label(c),
+        "rim_z": c.rim_point[2],
+        "com_z": z,
+        "bottom_z": lo.z,
+        "across_m": hi.y - lo.y,
+        "target_depth_at_com_m": base - (base - top) * (z / height).clamp(0.0, 1.0),
+        "gap_under_per_vol": c.terms.gap_under_m3,
+        "face_miss": c.terms.face_miss_fraction,
+        "height_m": c.terms.height_m,
+        "terms": c.terms,
+    })
+}
+
+/// The session-27 heavy trace of one planning call (`--heavy-trace KG`): the chosen
+/// candidate, and for every stone heavier than `kg` its candidates by stage, its cheapest
+/// geometric survivor and cheapest physics survivor, how many geometric survivors of
+/// other stones were cheaper, and its smallest protrusion among the OutsideTarget fits.
+/// Only the call's last pass is seen (`WallPlan::candidates`).
+fn heavy_call(
+    plan: &drystone_planner::wall::WallPlan,
+    inventory: &[WallStone],
+    kg: f64,
+    wall: (f64, f64, f64),
+    call: usize,
+) -> serde_json::Value {
+    let chosen = plan
+        .candidates
+        .iter()
+        .find(|c| c.outcome == CandidateOutcome::Chosen);
+    let mut survivors: Vec<f64> = plan
+        .candidates
+        .iter()
+        .filter(|c| geometric_survivor(&c.outcome))
+        .map(|c| c.terms.total)
+        .collect();
+    survivors.sort_by(f64::total_cmp);
+    let mut stones = Vec::new();
+    for (i, s) in inventory.iter().enumerate() {
+        let m = s.mass().mass;
+        if m <= kg {
+            continue;
+        }
+        let mine: Vec<&CandidateReport> = plan.candidates.iter().filter(|c| c.stone == i).collect();
+        let mut by = std::collections::BTreeMap::new();
+        for c in &mine {
+            let k = format!("{:?}", c.outcome);
+            let k = k.split('(').next().unwrap_or("").to_string();
+            *by.entry(k).or_insert(0usize) += 1;
+        }
+        let best = |f: &dyn Fn(&CandidateOutcome) -> bool| {
+            mine.iter()
+                .filter(|c| f(&c.outcome))
+                .min_by(|a, b| a.terms.total.total_cmp(&b.terms.total))
+                .copied()
+        };
+        let best_geo = best(&geometric_survivor);
+        let best_phys = best(&physics_survivor);
+        let least_out = mine
+            .iter()
+            .filter_map(|c| match c.outcome {
+                CandidateOutcome::OutsideTarget(d) => {
+                    Some((d, s.com_pose(&c.t_world_stone).translation.z))
+                }
+                _ => None,
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let fr = drystone_planner::mesh::principal_frame(s.mass());
+        let e = drystone_planner::mesh::extents_in_frame(s.mesh(), &fr);
+        stones.push(json!({
+            "stone": i,
+            "stone_id": s.id,
+            "mass_kg": m,
+            "volume_m3": s.mass().volume,
+            "principal_extents_m": [e.x, e.y, e.z],
+            "candidates": mine.len(),
+            "by_outcome": by,
+            "best_geometric": best_geo.map(|c| heavy_cand(c, s, wall)),
+            "cheaper_survivors_of_others": best_geo.map(|c| {
+                survivors.partition_point(|&t| t < c.terms.total)
+            }),
+            "best_physics": best_phys.map(|c| heavy_cand(c, s, wall)),
+            "least_outside_m": least_out.map(|(d, z)| json!({"m": d, "rim_z": z})),
+        }));
+    }
+    json!({
+        "call": call,
+        "status": format!("{:?}", plan.status),
+        "geometric_survivors": survivors.len(),
+        "chosen": chosen.map(|c| {
+            let s = &inventory[c.stone];
+            json!({"stone_id": s.id, "mass_kg": s.mass().mass, "cand": heavy_cand(c, s, wall)})
+        }),
+        "heavy": stones,
+    })
+}
+
 fn route_label(c: &CandidateReport) -> String {
     format!(
         "{:?}{}{}",

@@ -597,6 +597,20 @@ pub struct WallConfig {
     /// the bottom of the goal faces ÷ the faces' height, clamped to [0, 1]. At ζ = ½ the
     /// term is ½ for every stone. Independent of `course_rule`. 0 = off (the default).
     pub w_course_mass: f64,
+    /// Weight of the course-aware reserve (session 27; a fraction in [0, 1), 0 = off, the
+    /// default): a stone whose flat width (its middle principal extent: long axis along
+    /// the wall, shortest vertical) is wider than the goal faces are apart above some
+    /// height z_d (its deadline; the faces' depth is read at the middle of the first face)
+    /// is a reserve stone, and each of its candidates costs `1 − w_reserve · (1 − r)`
+    /// times its total, with r = (z_d − z) / (z_top − z) clamped to [0, 1], z the
+    /// candidate's centre-of-mass height and z_top the top of the goal faces: the share of
+    /// the height still left above the candidate in which the stone can still lie flat.
+    /// A stone that fits flat under the top is never a reserve stone; the discount grows as
+    /// the build nears a reserve stone's deadline. Why: the heavy (wide) stones cost about
+    /// twice the chosen ones in the low courses (mostly the face-miss share of their larger
+    /// rounded faces), are never simulated there, and are what is left when the narrow top
+    /// can no longer take them.
+    pub w_reserve: f64,
     /// Placement check (session 14): with `wall_check_from_settled`, a candidate that
     /// passed the long whole-wall check also goes through it with its neighbours at
     /// their as-built poses (as a placement at the returned settled pose starts them)
@@ -768,6 +782,7 @@ impl Default for WallConfig {
             wall_check_recycling: 0.0,
             settle_extend: 0.0,
             w_course_mass: 0.0,
+            w_reserve: 0.0,
             placement_check: false,
             support_first_com: 0.0,
             slide_com: 0.0,
@@ -919,6 +934,7 @@ impl WallConfig {
             &[
                 ("course_section_percentile", self.course_section_percentile),
                 ("big_first_quantile", self.big_first_quantile),
+                ("w_reserve", self.w_reserve),
             ],
             |v| (0.0..1.0).contains(&v),
             "a fraction in [0, 1)",
@@ -1387,6 +1403,10 @@ pub struct WallCostTerms {
     /// Hearting cost in place of the face terms (session 8; 0 for face candidates; see
     /// `WallConfig::hearting_cost`).
     pub hearting: f64,
+    /// Reserve discount in [0, 1) (session 27; see `WallConfig::w_reserve`): `total` is
+    /// the weighted sum times 1 − this (0 when the weight is 0 or the stone fits flat
+    /// under the top).
+    pub reserve: f64,
     /// Weighted sum.
     pub total: f64,
 }

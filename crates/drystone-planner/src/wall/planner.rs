@@ -507,6 +507,10 @@ struct Ctx<'a> {
     /// Mass rank μ of every inventory stone in [0, 1] (1 = heaviest) and the bottom and
     /// height of the goal faces (m), for `WallConfig::w_course_mass`.
     course_mass: (&'a [f64], f64, f64),
+    /// Reserve deadline of every inventory stone (world z, m; `f64::INFINITY` = not a
+    /// reserve stone) and the top of the goal faces, for `WallConfig::w_reserve`
+    /// (session 27; empty when the weight is 0).
+    reserve: (&'a [f64], f64),
     /// Displacement of each placed stone when the as-built wall alone settles for
     /// `cfg.settle_time` (the baseline for the neighbour-movement check).
     base_move: &'a [f64],
@@ -1007,7 +1011,7 @@ impl Ctx<'_> {
         if hearting {
             terms.gap_under_m3 = gap_under;
             terms.hearting = cfg.hearting_cost;
-            return (self.totals(stone, terms, rim_pt, q, vol), None);
+            return (self.totals(stone, terms, rim_pt, q, vol, p.z), None);
         }
         // outer face: distance to the goal face over the stone's projection on it
         let fc: Vec<Point3<f64>> = hull
@@ -1053,7 +1057,7 @@ impl Ctx<'_> {
         } else {
             0.0
         };
-        (self.totals(stone, terms, rim_pt, q, vol), None)
+        (self.totals(stone, terms, rim_pt, q, vol, p.z), None)
     }
 
     /// Support judged on the stone's whole bottom surface (session 12): the hull's
@@ -1105,6 +1109,7 @@ impl Ctx<'_> {
         rim_pt: &Point3<f64>,
         q: &UnitQuaternion<f64>,
         vol: f64,
+        com_z: f64,
     ) -> WallCostTerms {
         let cfg = self.cfg;
         let s = &self.stones[stone];
@@ -1136,6 +1141,13 @@ impl Ctx<'_> {
             + cfg.w_height * height
             + cfg.w_rotation * terms.rotation_rad
             + cfg.w_tilt * terms.tilt_rad;
+        if cfg.w_reserve > 0.0 {
+            let (deadlines, z_top) = self.reserve;
+            if let Some(&zd) = deadlines.get(stone) {
+                terms.reserve = cfg.w_reserve * (1.0 - reserve_room(zd, com_z, z_top));
+                terms.total *= 1.0 - terms.reserve;
+            }
+        }
         terms
     }
 }
@@ -2446,6 +2458,11 @@ fn plan_band<P: WallPorts + ?Sized>(
     };
     let mass_rank = mass_ranks(stones);
     let (face_z0, face_h) = face_span(target);
+    let deadlines = if cfg.w_reserve > 0.0 {
+        reserve_deadlines(target, stones)
+    } else {
+        Vec::new()
+    };
     let ctx = Ctx {
         target,
         ground: &ground,
@@ -2456,6 +2473,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         course: level.map(|l| (l, cfg.course_band)),
         course_size: &course_size,
         course_mass: (&mass_rank, face_z0, face_h),
+        reserve: (&deadlines, face_z0 + face_h),
         base_move: &base.moves,
     };
     // fit every match in both edge orientations with either face outward
@@ -3475,6 +3493,60 @@ fn face_span(target: &WallTarget) -> (f64, f64) {
     }
 }
 
+/// Depth of the target (m) at height `z`: how far apart the first two goal faces are at
+/// the middle of the first face's u range (`None` with fewer than two faces or where a
+/// face does not cover the point).
+fn target_depth_at(target: &WallTarget, z: f64) -> Option<f64> {
+    let (f0, f1) = (target.faces.first()?, target.faces.get(1)?);
+    let u = 0.5 * (f0.u_range.0 + f0.u_range.1);
+    let p = f0.point_at(u, z)?;
+    Some(-f1.signed_distance(&p)?)
+}
+
+/// The reserve deadline of every stone (session 27, `WallConfig::w_reserve`): the lowest
+/// height (world z, 5 cm steps from the bottom of the goal faces) at which the target is
+/// shallower than the stone's flat width (its middle principal extent), or
+/// `f64::INFINITY` when the stone fits flat up to the top of the faces (not a reserve
+/// stone, also for targets whose depth cannot be read).
+fn reserve_deadlines(target: &WallTarget, stones: &[WallStone]) -> Vec<f64> {
+    let (z0, h) = face_span(target);
+    let steps = (h / 0.05).ceil().max(0.0) as usize;
+    let depths: Vec<(f64, Option<f64>)> = (0..=steps)
+        .map(|k| {
+            let z = (z0 + k as f64 * 0.05).min(z0 + h);
+            (z, target_depth_at(target, z))
+        })
+        .collect();
+    stones
+        .iter()
+        .map(|s| {
+            let fr = crate::mesh::principal_frame(&s.mass);
+            let e = crate::mesh::extents_in_frame(&s.mesh, &fr);
+            let mut ext = [e.x, e.y, e.z];
+            ext.sort_by(f64::total_cmp);
+            let width = ext[1];
+            depths
+                .iter()
+                .find(|(_, d)| d.is_some_and(|d| d < width))
+                .map_or(f64::INFINITY, |&(z, _)| z)
+        })
+        .collect()
+}
+
+/// The share of the height left above a candidate at `z` in which a stone of reserve
+/// deadline `deadline` can still lie flat, in [0, 1]: (deadline − z) / (z_top − z),
+/// 1 for a stone that is not a reserve stone (infinite deadline), 0 at or above the
+/// deadline or the top.
+fn reserve_room(deadline: f64, z: f64, z_top: f64) -> f64 {
+    if !deadline.is_finite() {
+        return 1.0;
+    }
+    if z >= z_top || z >= deadline {
+        return 0.0;
+    }
+    ((deadline - z) / (z_top - z)).clamp(0.0, 1.0)
+}
+
 /// The course mass term `(1 − μ)(1 − ζ) + μ ζ` (see `WallConfig::w_course_mass`) of a
 /// stone of mass rank `mu` at rim height `z` over goal faces from `z0`, `h` high.
 fn course_mass_term(mu: f64, z: f64, z0: f64, h: f64) -> f64 {
@@ -3988,6 +4060,7 @@ mod tests {
                 course: None,
                 course_size: &[0.0],
                 course_mass: (&[0.0], 0.0, 1.0),
+                reserve: (&[], 1.0),
                 base_move: &base,
             };
             settle_damped(&ctx, &as_built, 0, &start.unwrap_or(t), damping).unwrap()
@@ -4274,6 +4347,94 @@ mod tests {
         // a wider band reaches face 0 as well
         let sel = select_course(&rim, &near, &filled, level, 0.6, 2, &cfg);
         assert!(sel.iter().any(|&i| rim[i].face == 0));
+    }
+
+    #[test]
+    fn reserve_deadline_is_where_the_battered_target_gets_narrower_than_the_flat_width() {
+        use crate::mesh::StoneMesh;
+        // base 1.6 m, top 0.9 m, 3 m high: depth 1.6 - 0.7 z / 3
+        let target = WallTarget::double_faced(5.0, 3.0, 1.6, 0.9, Isometry3::identity()).unwrap();
+        for z in [0.0, 1.0, 2.0, 3.0] {
+            let d = target_depth_at(&target, z).unwrap();
+            assert!(
+                (d - (1.6 - 0.7 * z / 3.0)).abs() < 0.02,
+                "depth at {z}: {d}"
+            );
+        }
+        let stone = |x: f64, y: f64, z: f64| {
+            WallStone::new("box", &StoneMesh::cuboid(Vector3::new(x, y, z)), 2700.0).unwrap()
+        };
+        // middle extents 1.0 (any axis order), 1.2, 0.8 (narrower than the top), 1.7 (wider
+        // than the base)
+        let stones = [
+            stone(1.2, 1.0, 0.5),
+            stone(0.5, 1.2, 1.4),
+            stone(1.0, 0.5, 0.8),
+            stone(1.7, 1.8, 0.4),
+        ];
+        let dl = reserve_deadlines(&target, &stones);
+        // 1.6 - 0.7 z / 3 < 1.0 from z = 2.571: the first 5 cm step is 2.60
+        assert!((dl[0] - 2.60).abs() < 0.051, "{dl:?}");
+        // < 1.2 from z = 1.714: 1.75
+        assert!((dl[1] - 1.75).abs() < 0.051, "{dl:?}");
+        assert!(dl[2].is_infinite(), "{dl:?}");
+        assert!(dl[3].abs() < 1e-9, "{dl:?}");
+        // the room left: all of it for a stone that fits under the top; the share of the
+        // height left above the candidate below the deadline; none at or above it
+        assert_eq!(reserve_room(f64::INFINITY, 2.9, 3.0), 1.0);
+        assert!((reserve_room(1.75, 0.0, 3.0) - 1.75 / 3.0).abs() < 1e-12);
+        assert!((reserve_room(1.75, 1.0, 3.0) - 0.75 / 2.0).abs() < 1e-12);
+        assert_eq!(reserve_room(1.75, 1.75, 3.0), 0.0);
+        assert_eq!(reserve_room(1.75, 2.5, 3.0), 0.0);
+        assert_eq!(reserve_room(0.0, 0.0, 3.0), 0.0);
+        // the discount grows as the build nears the deadline
+        assert!(reserve_room(2.6, 1.5, 3.0) < reserve_room(2.6, 0.5, 3.0));
+        // the total: times 1 - w (1 - r) for the reserve stone, unchanged for the other
+        let terrain = ElevationMap::flat(-1.0, -2.0, 6.0, 2.0, 0.1, 0.0).unwrap();
+        let ground = Ground {
+            owner: vec![-1; terrain.nx * terrain.ny],
+            map: terrain,
+        };
+        let base = vec![0.0; 0];
+        let two = [stones[1].clone(), stones[2].clone()];
+        let deadlines = reserve_deadlines(&target, &two);
+        let total = |w: f64, stone: usize, z: f64| {
+            let cfg = WallConfig {
+                w_reserve: w,
+                ..WallConfig::default()
+            };
+            let ctx = Ctx {
+                target: &target,
+                ground: &ground,
+                stones: &two,
+                cfg: &cfg,
+                zmin_rim: 0.0,
+                v_max: two[0].mass.volume,
+                course: None,
+                course_size: &[0.0, 0.0],
+                course_mass: (&[0.0, 0.0], 0.0, 3.0),
+                reserve: (&deadlines, 3.0),
+                base_move: &base,
+            };
+            let terms = WallCostTerms {
+                gap_under_m3: 0.1,
+                face_miss_fraction: 0.4,
+                ..WallCostTerms::default()
+            };
+            let vol = two[stone].mass.volume;
+            let q = UnitQuaternion::identity();
+            ctx.totals(stone, terms, &Point3::origin(), &q, vol, z)
+        };
+        let (off, on) = (total(0.0, 0, 1.0), total(0.5, 0, 1.0));
+        assert_eq!(off.reserve, 0.0);
+        let r = (deadlines[0] - 1.0) / 2.0;
+        assert!((on.reserve - 0.5 * (1.0 - r)).abs() < 1e-12, "{on:?}");
+        assert!((on.total - off.total * (1.0 - 0.5 * (1.0 - r))).abs() < 1e-12);
+        // higher up, nearer the deadline: cheaper still
+        assert!(total(0.5, 0, 1.5).total < on.total);
+        // the stone that fits flat under the top keeps its total
+        assert_eq!(total(0.5, 1, 1.0).total, total(0.0, 1, 1.0).total);
+        assert_eq!(total(0.5, 1, 1.0).reserve, 0.0);
     }
 
     #[test]
