@@ -399,6 +399,11 @@ pub struct WallMissionConfig {
     /// planner asked again without that stone (the set-aside of `max_unmeasured_support`, at
     /// most `support_replans` times). `None` = off (sessions 1–25).
     pub plan_shape_check: Option<crate::shapecheck::ShapeCheckParams>,
+    /// (session 27) After the inventory's spin scan, set the stone down turned on its side,
+    /// pick it again and spin it once more; the second scan, fitted to the first
+    /// reconstruction, joins the first before the reconstruction is made again
+    /// ([`crate::regrip`], `--regrip-scan`). `false` = off (sessions 1–26).
+    pub regrip_scan: bool,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -527,6 +532,7 @@ impl Default for WallMissionConfig {
             grasp_check: 0,
             reach_tilt_filter_deg: None,
             plan_shape_check: None,
+            regrip_scan: false,
             quiet: false,
         }
     }

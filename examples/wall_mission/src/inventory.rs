@@ -215,7 +215,7 @@ pub(crate) fn inventory_stone(
     };
     // ---- spin scan in front of the cabin
     progress.show("inventory", 0, "spin scan");
-    let (cloud, t_world_tcp_home) = match timer.time("spin_scan", || spin_scan(&mut ctx)) {
+    let (mut cloud, t_world_tcp_home) = match timer.time("spin_scan", || spin_scan(&mut ctx)) {
         Ok(x) => x,
         Err(e) => {
             rec.reason = Some(format!("spin scan: {e}"));
@@ -257,53 +257,177 @@ pub(crate) fn inventory_stone(
     }
     // ---- reconstruct (TCP frame)
     progress.show("inventory", 0, "reconstruction");
-    let boxes = ctx.world.gripper_body.boxes.clone();
+    let mut boxes = ctx.world.gripper_body.boxes.clone();
     // the scan plus the closure of the holes under the jaws and the palm
     // (`gripper_hole_fill`; an assumption, stated in the report notes)
-    let filled = |cell: f64| {
-        let mut c = cloud.clone();
+    let filled = |cloud: &[Point3<f64>], boxes: &[[Point3<f64>; 8]], cell: f64| {
+        let mut c = cloud.to_vec();
         if cfg.fill_gripper_holes {
-            c.extend(gripper_hole_fill(&cloud, &boxes, cell, cell, 0.2));
+            c.extend(gripper_hole_fill(cloud, boxes, cell, cell, 0.2));
         }
         c
     };
-    let recon = timer.time("reconstruction", || {
+    let recon_of = |cloud: &[Point3<f64>], boxes: &[[Point3<f64>; 8]]| {
         let settings = |cell: f64| ReconSettings {
             cell,
             clip_to_scan_hull: cfg.recon_clip_to_scan_hull,
             ..ReconSettings::session9()
         };
         let (c1, c2) = (cfg.recon_cell, cfg.recon_cell * 1.5);
-        reconstruct_with(&filled(c1), &settings(c1)).or_else(|e1| {
-            reconstruct_with(&filled(c2), &settings(c2)).or_else(|e2| {
+        reconstruct_with(&filled(cloud, boxes, c1), &settings(c1)).or_else(|e1| {
+            reconstruct_with(&filled(cloud, boxes, c2), &settings(c2)).or_else(|e2| {
                 // last resort: the convex hull of the scan (closed by construction)
-                let (hull, mp) = scan_hull(&cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
+                let (hull, mp) = scan_hull(cloud).map_err(|e| format!("{e1}; {e2}; hull: {e}"))?;
                 progress.note(&format!(
                     "reconstruction failed ({e1}); convex hull of the scan used"
                 ));
                 Ok::<_, String>((hull, mp))
             })
         })
-    });
+    };
+    let mut recon = timer.time("reconstruction", || recon_of(&cloud, &boxes));
     // the simulator's truth, for scoring and tracing only: the carried stone's pose in the
     // TCP frame while the spin scan (and so the reconstruction's frame) was taken
     let truth_tcp_stone = ctx.world.carried.map(|c| c.1);
     let held = ctx.world.carried.map(|c| c.0);
-    // ---- set down where it was
+    // (session 27, `--regrip-scan`) set down on its side, picked again, spun again: the
+    // second scan joins the first in the first TCP frame ([`crate::regrip`]). `t_tcp_tcp1`:
+    // the first TCP frame in the frame of the hold the set-down starts from (the first hold:
+    // identity); `on_ground`: the belief of the first TCP frame in the map when the
+    // stone already lies on the ground
+    let mut pick_pose = g.t_map_tcp_pick;
+    let mut t_tcp_tcp1 = Isometry3::identity();
+    let mut on_ground: Option<Isometry3<f64>> = None;
+    let mut unfitted_hold = false;
+    if cfg.regrip_scan
+        && let Some((m1, mp1)) = recon.as_ref().ok().cloned()
+    {
+        progress.show("inventory", 0, "regrip scan");
+        let t0 = std::time::Instant::now();
+        let first = crate::regrip::FirstHold {
+            mesh: &m1,
+            com: mp1.com,
+            mass: mp1.mass,
+            t_map_tcp_pick: g.t_map_tcp_pick,
+            segpts,
+            min_support: cfg.inhand_spin_support,
+            seed: cfg.seed,
+        };
+        let com1 = mp1.com.coords;
+        let r = crate::regrip::regrip_scan(&mut ctx, &first, rec, timer);
+        let outcome = match r {
+            crate::regrip::Regrip::FirstHold(why) => format!("kept the first hold: {why}"),
+            crate::regrip::Regrip::OnGround { why, t_map_model } => {
+                on_ground = Some(t_map_model * Translation3::from(-com1));
+                format!("on the ground: {why}")
+            }
+            crate::regrip::Regrip::Held {
+                t_tcp1_tcp2,
+                cloud: c2,
+                boxes: b2,
+                t_map_tcp_pick,
+                support,
+                why,
+            } => {
+                pick_pose = t_map_tcp_pick;
+                t_tcp_tcp1 = t_tcp1_tcp2.inverse();
+                // truth, diagnosis only: the second hold in the first TCP frame
+                let fit_err = truth_tcp_stone
+                    .zip(ctx.world.carried.map(|c| c.1))
+                    .map(|(a, b)| {
+                        let (d, r) = crate::place::pose_err(&t_tcp1_tcp2, &(a * b.inverse()));
+                        format!("{d:.3} m {r:.1} deg")
+                    })
+                    .unwrap_or_else(|| "-".into());
+                let n2 = c2.len();
+                unfitted_hold = n2 == 0;
+                if n2 > 0 {
+                    cloud.extend(c2);
+                    boxes.extend(b2);
+                    recon = recon_of(&cloud, &boxes);
+                }
+                format!(
+                    "second hold, scan points {n2}, fit support {support:.2}, fit vs truth {fit_err}{}",
+                    why.map_or(String::new(), |w| format!(" ({w})"))
+                )
+            }
+        };
+        let secs = t0.elapsed().as_secs_f64();
+        *timer.seconds.entry("regrip".to_string()).or_default() += secs;
+        if mission_sim::field::trace_enabled() {
+            eprintln!("[trace] regrip inv{next_id}: {outcome}; {secs:.1} s");
+            // the reconstruction of the first hold's scan and of both against the truth (TCP
+            // frame of the first hold; jaws = its boxes, bottom = as the stone lay)
+            if let (Some(tts), Ok((m, _))) = (truth_tcp_stone, &recon)
+                && let Some(s) = held.and_then(|id| ctx.world.site.stones().get(id.0))
+            {
+                let mut truth = s.mesh.clone();
+                truth.map_vertices(|p| tts * p);
+                let first_boxes: Vec<AxisBox> = ctx
+                    .world
+                    .gripper_body
+                    .boxes
+                    .iter()
+                    .map(|b| mission_sim::sensors::corner_bounds(&b[..]))
+                    .collect();
+                let line = |m: &Mesh| {
+                    crate::planprobe::shape_error(
+                        &truth,
+                        m,
+                        &first_boxes,
+                        0.05,
+                        &g.t_map_tcp_pick.rotation,
+                        0.10,
+                        0.02,
+                    )
+                    .map_or_else(|e| format!("shape error failed: {e}"), |e| e.line())
+                };
+                eprintln!(
+                    "[trace] regrip inv{next_id} shape: first hold only: {}; both holds: {}",
+                    line(&m1),
+                    line(m)
+                );
+            }
+        }
+        progress.note(&format!("regrip scan: {outcome}"));
+    }
+    // ---- set down where it was (picked)
     progress.show("inventory", 0, "set down");
     let t_release = Isometry3::from_parts(
-        Translation3::from(g.t_map_tcp_pick.translation.vector + Vector3::z() * 0.05),
-        g.t_map_tcp_pick.rotation,
+        Translation3::from(pick_pose.translation.vector + Vector3::z() * 0.05),
+        pick_pose.rotation,
     );
-    timer
-        .time("set_down", || match cfg.inventory_local_settle {
+    // (`--regrip-scan`) where the belief of the stone's frame is uncertain: the final fit
+    // starts from 24 orientations
+    let mut regrip_uncertain = on_ground.is_some() || (cfg.regrip_scan && unfitted_hold);
+    if on_ground.is_none() {
+        let r = timer.time("set_down", || match cfg.inventory_local_settle {
             Some(r) => set_down_settle_near(&mut ctx, &t_release, r),
             None => set_down(&mut ctx, &t_release),
-        })
-        .map_err(|e| MissionError::Stage {
-            stage: "set down",
-            reason: e,
-        })?;
+        });
+        match r {
+            Ok(()) => {}
+            // (`--regrip-scan`) a set-down from the second hold that HEAP cannot make drops
+            // the stone where the arm is (`set_down`): it is located there
+            Err(e) if pick_pose != g.t_map_tcp_pick => {
+                let t_now = ctx.robot.rig.tcp_pose().map_err(|x| MissionError::Stage {
+                    stage: "set down",
+                    reason: format!("{e}; {x}"),
+                })?;
+                on_ground = Some(t_now * t_tcp_tcp1);
+                regrip_uncertain = true;
+                progress.note(&format!(
+                    "regrip scan: set-down failed ({e}); dropped where held"
+                ));
+            }
+            Err(e) => {
+                return Err(MissionError::Stage {
+                    stage: "set down",
+                    reason: e,
+                });
+            }
+        }
+    }
     let (mesh, mass) = match recon {
         Ok(x) => x,
         Err(e) => {
@@ -336,7 +460,8 @@ pub(crate) fn inventory_stone(
         }
     };
     // believed pose after release, refined by ICP on a rescan
-    let mut t_map_model = t_release * Translation3::from(mass.com.coords);
+    let t_map_tcp1 = on_ground.unwrap_or(t_release * t_tcp_tcp1);
+    let mut t_map_model = t_map_tcp1 * Translation3::from(mass.com.coords);
     let samples = sample_surface(&model_mesh, 0.04);
     let c = Point3::from(t_map_model.translation.vector);
     // (the same points in the same order as `local_scan`, with the rays kept)
@@ -347,7 +472,7 @@ pub(crate) fn inventory_stone(
     let trace = mission_sim::field::trace_enabled();
     // (session 19) ICP on the stone's own points, the ground cut (`cfg.setdown_own_points`);
     // in a trace run it is computed either way, for the comparison below
-    let fitted = (cfg.setdown_own_points || trace).then(|| {
+    let fitted = (cfg.setdown_own_points || trace || regrip_uncertain).then(|| {
         timer.time("setdown_fit", || {
             let o = setdown_points(&ctx.robot.map, &scan, segpts, &guess);
             let fit = setdown_fit_on(&ctx.robot.icp, &samples, &o.own, &guess);
@@ -356,7 +481,12 @@ pub(crate) fn inventory_stone(
     });
     let multi = fitted.as_ref().map(|x| x.1);
     let own_pts = fitted.as_ref().map(|x| &x.0);
-    let chosen = if cfg.setdown_own_points {
+    let chosen = if regrip_uncertain {
+        let own = own_pts.map_or(&scan, |o| &o.own);
+        ctx.robot
+            .relocalize_multistart(&samples, own, &guess, |_| true)
+            .or(single)
+    } else if cfg.setdown_own_points {
         multi.flatten()
     } else {
         single
@@ -382,10 +512,12 @@ pub(crate) fn inventory_stone(
                 f(Some(guess)),
                 f(single.map(|x| x.0)),
                 f(multi.flatten().map(|x| x.0)),
-                if cfg.setdown_own_points {
-                    "own points"
+                if regrip_uncertain {
+                    format!("regrip multistart {}", f(chosen.map(|x| x.0)))
+                } else if cfg.setdown_own_points {
+                    "own points".to_string()
                 } else {
-                    "single"
+                    "single".to_string()
                 },
                 own_pts.map_or(String::new(), |o| setdown_variants(
                     &ctx.robot.icp,

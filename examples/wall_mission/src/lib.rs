@@ -19,6 +19,7 @@ pub mod flip;
 pub mod graspcheck;
 pub mod harness;
 pub mod planprobe;
+pub mod regrip;
 pub mod replay;
 pub mod shapecheck;
 
