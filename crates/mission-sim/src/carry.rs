@@ -23,7 +23,7 @@ use nalgebra::{Isometry3, Point3};
 use crate::error::SimError;
 use crate::field::Ctx;
 use crate::field::World;
-use crate::heap_motion::{Motion, MotionParams, linear_polyline, transfer_waypoints};
+use crate::heap_motion::{Motion, MotionParams, linear_polyline};
 use crate::site::{Site, StoneId};
 
 /// Limits of the carry check and the physics guard.
@@ -296,11 +296,10 @@ pub fn transfer_clear(
             transport_height: h,
             ..ctx.robot.motion.clone()
         };
-        let motion = match ctx
-            .robot
-            .rig
-            .plan(&transfer_waypoints(&cur, goal, &mp), &ctx.robot.motion)
-        {
+        let motion = match ctx.robot.rig.plan(
+            &ctx.robot.rig.transfer_waypoints(&cur, goal, &mp),
+            &ctx.robot.motion,
+        ) {
             Ok(m) => m,
             Err(f) => {
                 last = format!(

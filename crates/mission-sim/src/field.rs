@@ -19,9 +19,7 @@ use crate::grasping::{
     grasp_coupled, measured_load, neighbour_points_extruded, neighbour_risk, predicted_squeeze,
     sensed_contacts,
 };
-use crate::heap_motion::{
-    GripperBody, HeapRig, Motion, MotionParams, linear_polyline, transfer_waypoints,
-};
+use crate::heap_motion::{GripperBody, HeapRig, Motion, MotionParams, linear_polyline};
 use crate::mesh::Mesh;
 use crate::progress::Progress;
 use crate::report::{StageTimer, StoneRecord};
@@ -120,6 +118,12 @@ pub struct Robot {
     /// map points within 4 cm of them are the stone's, the others its neighbours'. Empty =
     /// the map's points within 6 cm of the model are the stone's. [`Ctx::pick`] empties it.
     pub pick_own_points: Vec<Point3<f64>>,
+    /// The robot's belief of its base pose in its map (identity by default: the base at the
+    /// map origin). [`Robot::yaw_of`] turns map points into cabin yaws with it. The rig's
+    /// world-frame queries use the rig's true base pose ([`HeapRig::t_world_base`]), so the
+    /// map-frame targets the robot hands the rig are exact while the two are equal (no
+    /// walk yet: docs/s54-preset.md, design item 2).
+    pub t_map_base: Isometry3<f64>,
 }
 
 /// Rules of the pick loop ([`Ctx::pick`]) on top of the grasp planner's ranking.
@@ -877,9 +881,15 @@ impl Robot {
         Ok((kept, n_machine, n_gripper))
     }
 
-    /// Cabin yaw that faces `p`.
+    /// Cabin yaw that faces the map point `p`: its azimuth about the yaw axis in the base
+    /// frame the robot believes it stands in ([`Robot::t_map_base`]).
     pub fn yaw_of(&self, p: &Point3<f64>) -> f64 {
         let o = self.rig.arm.yaw_origin();
+        let p = if self.t_map_base == Isometry3::identity() {
+            *p
+        } else {
+            self.t_map_base.inverse() * p
+        };
         (p.y - o.y).atan2(p.x - o.x)
     }
 
@@ -1524,7 +1534,7 @@ impl Ctx<'_> {
                 transport_height: h,
                 ..self.robot.motion.clone()
             };
-            match self.plan_and_move(&transfer_waypoints(&cur, goal, &mp), false) {
+            match self.plan_and_move(&self.robot.rig.transfer_waypoints(&cur, goal, &mp), false) {
                 Ok(()) => return Ok(()),
                 Err(e) => last = e,
             }
@@ -2913,6 +2923,7 @@ pub fn setup_heap(
         scans: 0,
         pick_rules: PickRules::default(),
         pick_own_points: Vec::new(),
+        t_map_base: Isometry3::identity(),
     };
     Ok((world, robot))
 }

@@ -102,7 +102,14 @@ pub struct Motion {
     pub length: f64,
 }
 
-/// The HEAP model with its IK and current joint state.
+/// The HEAP model with its IK and current joint state, standing at a base pose in the world.
+///
+/// heap-model's kinematics work in the base (root) frame. The rig's world-frame queries
+/// ([`HeapRig::tcp_pose`], [`HeapRig::lidar_poses`], [`HeapRig::self_filter`],
+/// [`HeapRig::ik`], [`HeapRig::reachable`], [`HeapRig::plan`], [`HeapRig::check`],
+/// [`HeapRig::yaw_origin`], [`HeapRig::transfer_waypoints`]) go through the base pose
+/// [`HeapRig::t_world_base`] (identity by default: the base at the world origin, as in every
+/// session before 27; at identity the queries are the base-frame ones, bit for bit).
 #[derive(Debug, Clone)]
 pub struct HeapRig {
     /// Kinematic model.
@@ -114,6 +121,12 @@ pub struct HeapRig {
     /// Current joint vector.
     pub q: Vec<f64>,
     data: Data,
+    /// The base's true pose in the world (the simulator's frame).
+    t_world_base: Isometry3<f64>,
+    /// Its inverse.
+    t_base_world: Isometry3<f64>,
+    /// Whether the base pose is not the identity (false: no transform is applied at all).
+    moved: bool,
 }
 
 impl HeapRig {
@@ -132,7 +145,107 @@ impl HeapRig {
             mounts,
             q,
             data,
+            t_world_base: Isometry3::identity(),
+            t_base_world: Isometry3::identity(),
+            moved: false,
         })
+    }
+
+    /// The rig with its base at `t_world_base` ([`HeapRig::set_base`]).
+    pub fn with_base(mut self, t_world_base: Isometry3<f64>) -> Self {
+        self.set_base(t_world_base);
+        self
+    }
+
+    /// Puts the base at `t_world_base` (joints unchanged): every world-frame query of the rig
+    /// goes through this pose from now on.
+    pub fn set_base(&mut self, t_world_base: Isometry3<f64>) {
+        self.t_world_base = t_world_base;
+        self.t_base_world = t_world_base.inverse();
+        self.moved = t_world_base != Isometry3::identity();
+    }
+
+    /// The base's pose in the world (identity unless [`HeapRig::set_base`] moved it).
+    pub fn t_world_base(&self) -> Isometry3<f64> {
+        self.t_world_base
+    }
+
+    /// A world pose in the base frame.
+    pub fn to_base(&self, t_world: &Isometry3<f64>) -> Isometry3<f64> {
+        if self.moved {
+            self.t_base_world * t_world
+        } else {
+            *t_world
+        }
+    }
+
+    /// A base-frame pose in the world.
+    pub fn to_world(&self, t_base: &Isometry3<f64>) -> Isometry3<f64> {
+        if self.moved {
+            self.t_world_base * t_base
+        } else {
+            *t_base
+        }
+    }
+
+    /// A world point in the base frame.
+    pub fn point_to_base(&self, p: &Point3<f64>) -> Point3<f64> {
+        if self.moved {
+            self.t_base_world * p
+        } else {
+            *p
+        }
+    }
+
+    /// A base-frame point in the world.
+    pub fn point_to_world(&self, p: &Point3<f64>) -> Point3<f64> {
+        if self.moved {
+            self.t_world_base * p
+        } else {
+            *p
+        }
+    }
+
+    /// The origin of the cabin's yaw axis in the world (heap-model's
+    /// [`HeapArm::yaw_origin`] is in the base frame).
+    pub fn yaw_origin(&self) -> Vector3<f64> {
+        self.point_to_world(&Point3::from(self.arm.yaw_origin()))
+            .coords
+    }
+
+    /// The direction of the cabin's yaw axis in the world (the base's z axis).
+    pub fn yaw_axis(&self) -> Vector3<f64> {
+        if self.moved {
+            self.t_world_base.rotation * Vector3::z()
+        } else {
+            Vector3::z()
+        }
+    }
+
+    /// The cabin yaw (joint value) that faces the world point `p`: its azimuth about the
+    /// yaw axis, in the base frame.
+    pub fn yaw_towards(&self, p: &Point3<f64>) -> f64 {
+        let o = self.arm.yaw_origin();
+        let p = self.point_to_base(p);
+        (p.y - o.y).atan2(p.x - o.x)
+    }
+
+    /// [`transfer_waypoints`] about this rig's cabin: the ends taken into the base frame, the
+    /// swing planned there (about the base's z axis through its origin), the waypoints
+    /// returned in the world.
+    pub fn transfer_waypoints(
+        &self,
+        from: &Isometry3<f64>,
+        to: &Isometry3<f64>,
+        p: &MotionParams,
+    ) -> Vec<Isometry3<f64>> {
+        if !self.moved {
+            return transfer_waypoints(from, to, p);
+        }
+        transfer_waypoints(&self.to_base(from), &self.to_base(to), p)
+            .iter()
+            .map(|t| self.to_world(t))
+            .collect()
     }
 
     /// Sets the cabin yaw (arm otherwise unchanged).
@@ -140,31 +253,63 @@ impl HeapRig {
         self.q[self.arm.arm_coords[0]] = yaw;
     }
 
-    /// Poses of [cabin horizontal, cabin vertical, stick] LiDARs at the current joints.
+    /// Poses in the world of [cabin horizontal, cabin vertical, stick] LiDARs at the current
+    /// joints.
     ///
     /// # Errors
     /// Forward-kinematics errors (bad joint vector).
     pub fn lidar_poses(&mut self) -> Result<[Isometry3<f64>; 3]> {
+        let poses = self.lidar_poses_in_base()?;
+        Ok(poses.map(|t| self.to_world(&t)))
+    }
+
+    /// [`HeapRig::lidar_poses`] in the base frame.
+    ///
+    /// # Errors
+    /// Forward-kinematics errors (bad joint vector).
+    pub fn lidar_poses_in_base(&mut self) -> Result<[Isometry3<f64>; 3]> {
         forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
         self.mounts.poses(&self.data).map_err(heap_err)
     }
 
-    /// TCP pose at the current joints.
+    /// TCP pose in the world at the current joints.
     ///
     /// # Errors
     /// Forward-kinematics errors.
     pub fn tcp_pose(&mut self) -> Result<Isometry3<f64>> {
+        let t = self.tcp_pose_in_base()?;
+        Ok(self.to_world(&t))
+    }
+
+    /// [`HeapRig::tcp_pose`] in the base frame.
+    ///
+    /// # Errors
+    /// Forward-kinematics errors.
+    pub fn tcp_pose_in_base(&mut self) -> Result<Isometry3<f64>> {
         forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
         Ok(self.data.link_poses[self.arm.tcp_frame])
     }
 
-    /// IK for one TCP pose, warm-started from `q_ref` (or the current joints).
+    /// IK for one TCP pose in the world, warm-started from `q_ref` (or the current joints).
     ///
     /// # Errors
     /// The heap-model error (out of reach, joint limit, singular, not converged) as text.
     pub fn ik(
         &mut self,
         t_world_tcp: &Isometry3<f64>,
+        q_ref: Option<&[f64]>,
+    ) -> std::result::Result<Vec<f64>, String> {
+        let t_base_tcp = self.to_base(t_world_tcp);
+        self.ik_in_base(&t_base_tcp, q_ref)
+    }
+
+    /// [`HeapRig::ik`] for a TCP pose in the base frame.
+    ///
+    /// # Errors
+    /// The heap-model error (out of reach, joint limit, singular, not converged) as text.
+    pub fn ik_in_base(
+        &mut self,
+        t_base_tcp: &Isometry3<f64>,
         q_ref: Option<&[f64]>,
     ) -> std::result::Result<Vec<f64>, String> {
         let qr = q_ref.map(|q| q.to_vec()).unwrap_or_else(|| self.q.clone());
@@ -177,7 +322,7 @@ impl HeapRig {
             &self.model,
             &self.arm,
             &mut self.data,
-            t_world_tcp,
+            t_base_tcp,
             Some(&qr),
             &cfg,
         )
@@ -185,16 +330,23 @@ impl HeapRig {
         .map_err(|e| e.to_string())
     }
 
-    /// heap-model's self-filter for the current joints (machine points in scans).
+    /// heap-model's self-filter for the current joints (machine points in scans), for world
+    /// points ([`RigSelfFilter`]).
     ///
     /// # Errors
     /// Forward-kinematics errors.
-    pub fn self_filter(&mut self, margin: f64) -> Result<heap_model::SelfFilter> {
+    pub fn self_filter(&mut self, margin: f64) -> Result<RigSelfFilter> {
         forward_kinematics(&self.model, &mut self.data, &self.q).map_err(heap_err)?;
-        heap_model::SelfFilter::new(&self.model, &self.data, margin).map_err(heap_err)
+        let inner =
+            heap_model::SelfFilter::new(&self.model, &self.data, margin).map_err(heap_err)?;
+        Ok(RigSelfFilter {
+            inner,
+            t_base_world: self.moved.then_some(self.t_base_world),
+        })
     }
 
-    /// Whether the TCP pose is reachable (IK succeeds) — the reach port for other crates.
+    /// Whether the TCP pose (world) is reachable (IK succeeds) — the reach port for other
+    /// crates.
     pub fn reachable(&mut self, t_world_tcp: &Isometry3<f64>) -> bool {
         self.ik(t_world_tcp, None).is_ok()
     }
@@ -255,14 +407,16 @@ impl HeapRig {
         Ok(Motion { tcp, q: qs, length })
     }
 
-    /// One path sample: the cabin keep-out test of the TCP pose `t`, then the IK warm-started
-    /// at `q_prev`; returns the joints, or why the sample fails.
+    /// One path sample: the cabin keep-out test of the TCP pose `t` (world; the cylinder
+    /// stands on the base), then the IK warm-started at `q_prev`; returns the joints, or why
+    /// the sample fails.
     fn reach_sample(
         &mut self,
         t: &Isometry3<f64>,
         q_prev: &[f64],
         p: &MotionParams,
     ) -> std::result::Result<Vec<f64>, String> {
+        let t = self.to_base(t);
         let yaw_axis = self.arm.yaw_origin();
         let pos = t.translation.vector;
         let r = ((pos.x - yaw_axis.x).powi(2) + (pos.y - yaw_axis.y).powi(2)).sqrt();
@@ -272,7 +426,8 @@ impl HeapRig {
                 pos.z, p.keep_out_radius
             ));
         }
-        self.ik(t, Some(q_prev)).map_err(|e| format!("IK: {e}"))
+        self.ik_in_base(&t, Some(q_prev))
+            .map_err(|e| format!("IK: {e}"))
     }
 
     /// Largest change of an arm joint (wrapped) between two joint vectors.
@@ -327,6 +482,56 @@ impl HeapRig {
 /// One path sample: TCP pose and the joints that reach it.
 type Sample = (Isometry3<f64>, Vec<f64>);
 
+/// heap-model's [`heap_model::SelfFilter`] of a [`HeapRig`] at its base pose: takes world
+/// points (moved into the base frame for the test), returns them unchanged.
+#[derive(Debug, Clone)]
+pub struct RigSelfFilter {
+    inner: heap_model::SelfFilter,
+    /// The world-to-base transform (`None`: the base is at the world origin).
+    t_base_world: Option<Isometry3<f64>>,
+}
+
+impl RigSelfFilter {
+    /// The filter in the base frame.
+    pub fn in_base(&self) -> &heap_model::SelfFilter {
+        &self.inner
+    }
+
+    /// True if the world point `p` lies inside a primitive of the machine inflated by the
+    /// margin ([`heap_model::SelfFilter::is_on_machine`]).
+    pub fn is_on_machine(&self, p: &Point3<f64>) -> bool {
+        match &self.t_base_world {
+            Some(t) => self.inner.is_on_machine(&(t * p)),
+            None => self.inner.is_on_machine(p),
+        }
+    }
+
+    /// The world points that are not on the machine (and finite), in input order.
+    pub fn filter(&self, points: &[Point3<f64>]) -> Vec<Point3<f64>> {
+        match &self.t_base_world {
+            None => self.inner.filter(points),
+            Some(_) => points
+                .iter()
+                .filter(|p| p.coords.iter().all(|x| x.is_finite()) && !self.is_on_machine(p))
+                .copied()
+                .collect(),
+        }
+    }
+
+    /// Per world point: `true` if it is kept by [`RigSelfFilter::filter`].
+    pub fn keep_mask(&self, points: &[Point3<f64>]) -> Vec<bool> {
+        points
+            .iter()
+            .map(|p| p.coords.iter().all(|x| x.is_finite()) && !self.is_on_machine(p))
+            .collect()
+    }
+
+    /// The margin (m).
+    pub fn margin(&self) -> f64 {
+        self.inner.margin()
+    }
+}
+
 fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI
@@ -339,6 +544,8 @@ fn heap_err(e: heap_model::HeapError) -> SimError {
 /// Waypoints of a transfer from `from` to `to` (TCP poses): lift along +z, transport at
 /// `transport_height` (or above both ends), descend along −z. With
 /// [`MotionParams::level_above_goal`] the point above `to` has the tool straight down.
+/// The swing is about the z axis through the frame's origin: for a rig whose base is not
+/// at the world origin use [`HeapRig::transfer_waypoints`].
 pub fn transfer_waypoints(
     from: &Isometry3<f64>,
     to: &Isometry3<f64>,

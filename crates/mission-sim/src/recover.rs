@@ -419,6 +419,7 @@ pub fn checked_joint_path(
     } else {
         Vec::new()
     };
+    // the keep-out cylinder stands on the base: the depth is taken in the base frame
     let yaw_axis = rig.arm.yaw_origin();
     let mut tcp = Vec::with_capacity(n + 1);
     let mut qs = Vec::with_capacity(n + 1);
@@ -444,6 +445,7 @@ pub fn checked_joint_path(
         let depth = pts
             .iter()
             .map(|w| {
+                let w = rig.point_to_base(w);
                 let r = ((w.x - yaw_axis.x).powi(2) + (w.y - yaw_axis.y).powi(2)).sqrt();
                 (p.keep_out_radius - r).min(p.keep_out_top - w.z)
             })
@@ -577,12 +579,15 @@ impl Ctx<'_> {
         }
         // the map points near the arm's path only (the move spans a few metres)
         let from = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let reach = (from.translation.vector.xy().norm() + 8.0).max(10.0);
+        // distances about the base's z axis (through its origin)
+        let rig = &self.robot.rig;
+        let radius = |p: &Point3<f64>| rig.point_to_base(p).coords.xy().norm();
+        let reach = (radius(&Point3::from(from.translation.vector)) + 8.0).max(10.0);
         let obstacles: Vec<Point3<f64>> = self
             .robot
             .map
             .iter()
-            .filter(|q| q.coords.xy().norm() < reach)
+            .filter(|q| radius(q) < reach)
             .copied()
             .collect();
         let scene = ParkScene {

@@ -605,15 +605,19 @@ fn stone_models(
 pub(crate) fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry3<f64>), String> {
     let yaw = ctx.robot.rig.q[ctx.robot.rig.arm.arm_coords[0]];
     let cab = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
+    // the scan poses are laid out in the base frame (about the yaw axis) and moved into the
+    // world by the rig's base pose
     let o = ctx.robot.rig.arm.yaw_origin();
+    let rig_base = ctx.robot.rig.clone();
+    let to_world = |t: &Isometry3<f64>| rig_base.to_world(t);
     // keep the grasp's orientation
     let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-    let r0 = cur.rotation;
+    let r0 = ctx.robot.rig.to_base(&cur).rotation;
     let mut found = None;
     'search: for r in [4.6, 4.0, 5.2] {
         for z in [3.4, 3.0, 2.6, 2.2] {
             let c = o + cab * Vector3::new(r, -0.55, 0.0);
-            let home = Isometry3::from_parts(Translation3::new(c.x, c.y, z), r0);
+            let home = to_world(&Isometry3::from_parts(Translation3::new(c.x, c.y, z), r0));
             if ctx.robot.rig.reachable(&home) && ctx.transfer(&home).is_ok() {
                 found = Some((c, z));
                 break 'search;
@@ -623,8 +627,10 @@ pub(crate) fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry
     let (centre, z_scan) = found.ok_or_else(|| "no reachable spin-scan pose".to_string())?;
     // the rotator turns the stone about the tool axis (TCP x)
     let pose = |a: f64| {
-        Isometry3::from_parts(Translation3::new(centre.x, centre.y, z_scan), r0)
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a)
+        to_world(
+            &(Isometry3::from_parts(Translation3::new(centre.x, centre.y, z_scan), r0)
+                * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a)),
+        )
     };
     let home = pose(0.0);
     let step = 15f64.to_radians();
@@ -642,13 +648,16 @@ pub(crate) fn spin_scan(ctx: &mut Ctx<'_>) -> Result<(Vec<Point3<f64>>, Isometry
             .robot
             .cabin_scan(
                 ctx.world,
-                Some((Point3::new(centre.x, centre.y, z_scan - 0.6), 1.6)),
+                Some((
+                    rig_base.point_to_world(&Point3::new(centre.x, centre.y, z_scan - 0.6)),
+                    1.6,
+                )),
             )
             .map_err(|e| e.to_string())?;
         let inv = t.inverse();
         for p in pts {
             let q = inv * p;
-            if q.coords.norm() < 1.8 && p.z > 1.0 {
+            if q.coords.norm() < 1.8 && rig_base.point_to_base(&p).z > 1.0 {
                 cloud.push(q);
             }
         }
