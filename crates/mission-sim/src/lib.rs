@@ -22,7 +22,9 @@
 //! - [`grasp_costs`]: the grasp-cost distributions (Fig. 4.10, Table 5.4) of a mission's plans;
 //! - [`progress`]: terminal progress and the summary table;
 //! - [`recover`]: the arm's joint-space move back to its park configuration after a failed
-//!   transfer.
+//!   transfer;
+//! - [`walk`]: the walk check of the chassis footprint along a path against the map's cells
+//!   above the ground (docs/s54-preset.md item 2; not used by a mission yet).
 //!
 //! The wall mission itself is `examples/wall_mission` (`cargo run --release -p wall_mission`).
 //!
@@ -64,5 +66,6 @@ pub mod report;
 pub mod sensors;
 pub mod site;
 pub mod stones;
+pub mod walk;
 
 pub use error::{Result, SimError};
