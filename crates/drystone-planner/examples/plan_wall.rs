@@ -98,7 +98,10 @@
 //! share of the height left in which they still can), `--heavy-trace KG` (per call, in
 //! `diagnosis.heavy_trace`: the chosen candidate and, for every stone heavier than KG, its
 //! candidates by outcome, its cheapest geometric and physics survivors and how many
-//! cheaper geometric survivors the call had).
+//! cheaper geometric survivors the call had), `--face-miss-open-top` (`face_miss_open_top`,
+//! off: the face-miss share leaves out the set-back open top edge), `--face-miss-scaled`
+//! (`face_miss_scaled`, off: stones above the median volume are judged at a tolerance
+//! scaled by (V ÷ V_median)^⅓).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -294,6 +297,13 @@ fn main() {
     cfg.w_course_mass = arg(&args, "--w-course-mass", cfg.w_course_mass);
     // session 27: the course-aware reserve
     cfg.w_reserve = arg(&args, "--reserve", cfg.w_reserve);
+    // session 27 (planner2): the face-miss share without the open top edge
+    if args.iter().any(|a| a == "--face-miss-open-top") {
+        cfg.face_miss_open_top = true;
+    }
+    if args.iter().any(|a| a == "--face-miss-scaled") {
+        cfg.face_miss_scaled = true;
+    }
     if args.iter().any(|a| a == "--placement-check") {
         cfg.placement_check = true;
     }
@@ -1003,6 +1013,8 @@ fn main() {
         c.insert("slide_com".into(), json!(cfg.slide_com));
         c.insert("slide_max".into(), json!(cfg.slide_max));
         c.insert("w_reserve".into(), json!(cfg.w_reserve));
+        c.insert("face_miss_open_top".into(), json!(cfg.face_miss_open_top));
+        c.insert("face_miss_scaled".into(), json!(cfg.face_miss_scaled));
         c.insert("drop_fallback".into(), json!(cfg.drop_fallback));
         c.insert("drop_spacing".into(), json!(cfg.drop_spacing));
         c.insert("drop_checks".into(), json!(cfg.drop_checks));

@@ -611,6 +611,24 @@ pub struct WallConfig {
     /// rounded faces), are never simulated there, and are what is left when the narrow top
     /// can no longer take them.
     pub w_reserve: f64,
+    /// Face-miss share without the open top edge (session 27; default false = off): the
+    /// face-miss share a candidate is charged (`w_face_miss`) leaves out the nodes of its
+    /// face projection that are set back by more than `face_accuracy` above the highest
+    /// node of their column that is within `face_accuracy` (or protrudes), i.e.
+    /// `face_miss_fraction − face_open_top_fraction` of [`WallCostTerms`]. That edge lies
+    /// above the rim the stone leaves, so the built-face measure does not count it until
+    /// the next course, whose stones can cover it. Why: a larger rounded stone has a
+    /// larger share of its projection set back at its rounded top, and pays for it in
+    /// every low course.
+    pub face_miss_open_top: bool,
+    /// Face-miss share at a size-scaled tolerance (session 27; default false = off): a
+    /// stone larger than the median of the stones passed to the call has its face-miss
+    /// share (and its set-back and open-top shares) measured at `face_accuracy ·
+    /// (V ÷ V_median)^⅓` instead of `face_accuracy`. Why: on a rounded face the share
+    /// within a fixed tolerance falls as the stone grows (a sphere of radius R touching the
+    /// goal face is within `a` of it over a disc of radius √(2Ra − a²), a share ≈ 2a/R), so
+    /// at a fixed 10 cm the term charges size as well as shape.
+    pub face_miss_scaled: bool,
     /// Placement check (session 14): with `wall_check_from_settled`, a candidate that
     /// passed the long whole-wall check also goes through it with its neighbours at
     /// their as-built poses (as a placement at the returned settled pose starts them)
@@ -783,6 +801,8 @@ impl Default for WallConfig {
             settle_extend: 0.0,
             w_course_mass: 0.0,
             w_reserve: 0.0,
+            face_miss_open_top: false,
+            face_miss_scaled: false,
             placement_check: false,
             support_first_com: 0.0,
             slide_com: 0.0,
@@ -1379,6 +1399,14 @@ pub struct WallCostTerms {
     pub gap_face_m3: f64,
     /// Share of the outer-face projection farther than `face_accuracy` from the goal face.
     pub face_miss_fraction: f64,
+    /// Share of the outer-face projection set back (behind the goal face) by more than
+    /// `face_accuracy` (session 27; the rest of `face_miss_fraction` protrudes).
+    pub face_setback_fraction: f64,
+    /// Share of the outer-face projection set back by more than `face_accuracy` above the
+    /// highest point of its column (up the face) that is within `face_accuracy` or
+    /// protrudes (session 27): the open top edge, which lies above the rim the stone
+    /// leaves and which the next course can cover (see `WallConfig::face_miss_open_top`).
+    pub face_open_top_fraction: f64,
     /// Mean distance of the outer face from the goal face over its projection (m).
     pub face_mean_distance_m: f64,
     /// Rim height above the lowest candidate rim point (m).

@@ -500,6 +500,8 @@ struct Ctx<'a> {
     zmin_rim: f64,
     /// Volume of the largest inventory stone (m³; the size term's scale).
     v_max: f64,
+    /// Median volume of the stones passed to the call (m³; `WallConfig::face_miss_scaled`).
+    v_median: f64,
     /// Course rule: the course level (m) and band (m) of this pass.
     course: Option<(f64, f64)>,
     /// Course size term of every inventory stone (0 = one of the course's stones).
@@ -1036,27 +1038,15 @@ impl Ctx<'_> {
         let fnz = ((zhi - zlo) / cell).ceil() as usize + 1;
         let mut smax = vec![f64::NEG_INFINITY; fnu * fnz];
         raster_max(&fc, &hull.triangles, ulo, zlo, cell, fnu, fnz, &mut smax);
-        let (mut nodes, mut miss, mut sum_abs, mut gap_face) = (0usize, 0usize, 0.0, 0.0);
-        for s in smax.iter().filter(|s| s.is_finite()) {
-            nodes += 1;
-            sum_abs += s.abs();
-            gap_face += (-s).max(0.0) * cell * cell;
-            if s.abs() > cfg.face_accuracy {
-                miss += 1;
-            }
-        }
+        let tol =
+            cfg.face_accuracy * face_tolerance_scale(vol, self.v_median, cfg.face_miss_scaled);
+        let fs = face_stats(&smax, fnu, cell, tol);
         terms.gap_under_m3 = gap_under;
-        terms.gap_face_m3 = gap_face;
-        terms.face_miss_fraction = if nodes > 0 {
-            miss as f64 / nodes as f64
-        } else {
-            1.0
-        };
-        terms.face_mean_distance_m = if nodes > 0 {
-            sum_abs / nodes as f64
-        } else {
-            0.0
-        };
+        terms.gap_face_m3 = fs.gap_face_m3;
+        terms.face_miss_fraction = fs.miss_fraction;
+        terms.face_setback_fraction = fs.setback_fraction;
+        terms.face_open_top_fraction = fs.open_top_fraction;
+        terms.face_mean_distance_m = fs.mean_distance_m;
         (self.totals(stone, terms, rim_pt, q, vol, p.z), None)
     }
 
@@ -1136,7 +1126,7 @@ impl Ctx<'_> {
             + cfg.w_course_mass * terms.course_mass
             + cfg.w_gap_under * terms.gap_under_m3 / vol
             + cfg.w_gap_face * terms.gap_face_m3 / vol
-            + cfg.w_face_miss * terms.face_miss_fraction
+            + cfg.w_face_miss * charged_face_miss(&terms, cfg.face_miss_open_top)
             + terms.hearting
             + cfg.w_height * height
             + cfg.w_rotation * terms.rotation_rad
@@ -2470,6 +2460,8 @@ fn plan_band<P: WallPorts + ?Sized>(
         cfg,
         zmin_rim,
         v_max: stones.iter().map(|s| s.mass.volume).fold(0.0, f64::max),
+        v_median: section::median(&mut stones.iter().map(|s| s.mass.volume).collect::<Vec<_>>())
+            .unwrap_or(0.0),
         course: level.map(|l| (l, cfg.course_band)),
         course_size: &course_size,
         course_mass: (&mass_rank, face_z0, face_h),
@@ -3547,6 +3539,95 @@ fn reserve_room(deadline: f64, z: f64, z_top: f64) -> f64 {
     ((deadline - z) / (z_top - z)).clamp(0.0, 1.0)
 }
 
+/// Face-projection statistics of one candidate (see [`face_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct FaceStats {
+    /// Share of the projection's nodes farther than the tolerance from the goal face.
+    miss_fraction: f64,
+    /// Share of the nodes set back (behind the goal face) by more than the tolerance.
+    setback_fraction: f64,
+    /// Share of the nodes set back by more than the tolerance above the highest node of
+    /// their column that is within the tolerance or protrudes (the open top edge).
+    open_top_fraction: f64,
+    /// Mean |distance| over the nodes (m).
+    mean_distance_m: f64,
+    /// Set-back volume between the stone and the goal face (m³).
+    gap_face_m3: f64,
+}
+
+/// Statistics of a stone's projection on a goal face: `smax` holds, per node of a grid
+/// `nu` wide (index `iu + nu · iz`, `iz` up the face) with spacing `cell`, the stone's
+/// outermost signed distance from the face (> 0 protruding, < 0 set back; −∞ where the
+/// stone does not project). With no node, the miss share is 1 and the rest 0.
+fn face_stats(smax: &[f64], nu: usize, cell: f64, tol: f64) -> FaceStats {
+    let (mut nodes, mut miss, mut setback, mut open_top) = (0usize, 0usize, 0usize, 0usize);
+    let (mut sum_abs, mut gap_face) = (0.0, 0.0);
+    for s in smax.iter().filter(|s| s.is_finite()) {
+        nodes += 1;
+        sum_abs += s.abs();
+        gap_face += (-s).max(0.0) * cell * cell;
+        if s.abs() > tol {
+            miss += 1;
+        }
+        if *s < -tol {
+            setback += 1;
+        }
+    }
+    if let Some(nz) = smax.len().checked_div(nu) {
+        for iu in 0..nu {
+            let col = |iz: usize| smax[iu + nu * iz];
+            let Some(top) = (0..nz)
+                .rev()
+                .find(|&iz| col(iz).is_finite() && col(iz) >= -tol)
+            else {
+                continue;
+            };
+            open_top += (top + 1..nz)
+                .filter(|&iz| col(iz).is_finite() && col(iz) < -tol)
+                .count();
+        }
+    }
+    let share = |k: usize| {
+        if nodes > 0 {
+            k as f64 / nodes as f64
+        } else {
+            0.0
+        }
+    };
+    FaceStats {
+        miss_fraction: if nodes > 0 { share(miss) } else { 1.0 },
+        setback_fraction: share(setback),
+        open_top_fraction: share(open_top),
+        mean_distance_m: if nodes > 0 {
+            sum_abs / nodes as f64
+        } else {
+            0.0
+        },
+        gap_face_m3: gap_face,
+    }
+}
+
+/// The factor on `face_accuracy` for the face-miss share of a stone of volume `vol`
+/// (see `WallConfig::face_miss_scaled`): with `scaled`, max(1, (vol ÷ v_median)^⅓);
+/// else (or without a median) 1.
+fn face_tolerance_scale(vol: f64, v_median: f64, scaled: bool) -> f64 {
+    if scaled && v_median > 0.0 && vol > v_median {
+        (vol / v_median).cbrt()
+    } else {
+        1.0
+    }
+}
+
+/// The face-miss share a candidate is charged (see `WallConfig::face_miss_open_top`):
+/// `face_miss_fraction`, less `face_open_top_fraction` when `open_top`.
+fn charged_face_miss(terms: &WallCostTerms, open_top: bool) -> f64 {
+    if open_top {
+        (terms.face_miss_fraction - terms.face_open_top_fraction).max(0.0)
+    } else {
+        terms.face_miss_fraction
+    }
+}
+
 /// The course mass term `(1 − μ)(1 − ζ) + μ ζ` (see `WallConfig::w_course_mass`) of a
 /// stone of mass rank `mu` at rim height `z` over goal faces from `z0`, `h` high.
 fn course_mass_term(mu: f64, z: f64, z0: f64, h: f64) -> f64 {
@@ -4057,6 +4138,7 @@ mod tests {
                 cfg: &cfg,
                 zmin_rim: 0.0,
                 v_max: stones[0].mass.volume,
+                v_median: 0.0,
                 course: None,
                 course_size: &[0.0],
                 course_mass: (&[0.0], 0.0, 1.0),
@@ -4349,6 +4431,81 @@ mod tests {
         assert!(sel.iter().any(|&i| rim[i].face == 0));
     }
 
+    /// A face projection of `n` × `n` nodes at spacing `cell` centred on the origin, with
+    /// signed distance `d(u, z)` (`None` where the stone does not project).
+    fn face_grid(n: usize, cell: f64, d: impl Fn(f64, f64) -> Option<f64>) -> Vec<f64> {
+        let h = (n as f64 - 1.0) / 2.0;
+        let mut g = vec![f64::NEG_INFINITY; n * n];
+        for iz in 0..n {
+            for iu in 0..n {
+                let (u, z) = ((iu as f64 - h) * cell, (iz as f64 - h) * cell);
+                if let Some(v) = d(u, z) {
+                    g[iu + n * iz] = v;
+                }
+            }
+        }
+        g
+    }
+
+    #[test]
+    fn face_miss_of_a_sphere_open_top_and_scaled_tolerance_and_a_flush_box_has_none() {
+        use std::f64::consts::PI;
+        let (r, tol, cell, n) = (0.5, 0.1, 0.005, 201);
+        // a box face flush with the goal face, and one protruding 0.2 m
+        for (off, miss) in [(0.0, 0.0), (0.2, 1.0)] {
+            let g = face_grid(n, cell, |_, _| Some(off));
+            let fs = face_stats(&g, n, cell, tol);
+            assert_eq!(fs.miss_fraction, miss);
+            assert_eq!((fs.setback_fraction, fs.open_top_fraction), (0.0, 0.0));
+        }
+        // a sphere of radius R touching the goal face: set back by R − √(R² − ρ²)
+        let g = face_grid(n, cell, |u, z| {
+            let rho2 = u * u + z * z;
+            (rho2 <= r * r).then(|| -(r - (r * r - rho2).sqrt()))
+        });
+        let fs = face_stats(&g, n, cell, tol);
+        // within tolerance on the disc ρ ≤ c, c² = 2 R tol − tol² (0.3 m for R 0.5, tol 0.1)
+        let c2: f64 = 2.0 * r * tol - tol * tol;
+        let c = c2.sqrt();
+        let disc = PI * r * r;
+        let miss = 1.0 - c2 / (r * r); // 0.64
+        // open top: over |u| < c, from √(c² − u²) up to √(R² − u²)
+        let upper = c * (r * r - c2).sqrt() + r * r * (c / r).asin() - PI * c2 / 2.0;
+        let open_top = upper / disc; // 0.178
+        assert!((fs.miss_fraction - miss).abs() < 0.01, "{fs:?} vs {miss}");
+        assert_eq!(fs.setback_fraction, fs.miss_fraction);
+        assert!(
+            (fs.open_top_fraction - open_top).abs() < 0.01,
+            "{fs:?} vs {open_top}"
+        );
+        assert!((open_top - 0.1777).abs() < 1e-3);
+        // the share charged with the option: 0.64 − 0.18 = 0.46; without: 0.64
+        let terms = WallCostTerms {
+            face_miss_fraction: fs.miss_fraction,
+            face_open_top_fraction: fs.open_top_fraction,
+            ..WallCostTerms::default()
+        };
+        assert_eq!(charged_face_miss(&terms, false), fs.miss_fraction);
+        let on = charged_face_miss(&terms, true);
+        assert!((on - (miss - open_top)).abs() < 0.02, "{on}");
+        // the set-back volume: ∫ (R − √(R² − ρ²)) over the disc = π R³ / 3
+        assert!(
+            (fs.gap_face_m3 - PI * r.powi(3) / 3.0).abs() < 0.002,
+            "{fs:?}"
+        );
+        // scaled tolerance: a stone 8 × the median volume is judged at 2 × 0.1 m, and the
+        // sphere is then within 0.2 m over ρ ≤ √(2 · 0.5 · 0.2 − 0.04) = 0.4 m: miss 0.36
+        assert_eq!(face_tolerance_scale(0.8, 0.1, false), 1.0);
+        assert_eq!(face_tolerance_scale(0.05, 0.1, true), 1.0);
+        let k = face_tolerance_scale(0.8, 0.1, true);
+        assert!((k - 2.0).abs() < 1e-12);
+        let scaled = face_stats(&g, n, cell, tol * k);
+        assert!((scaled.miss_fraction - 0.36).abs() < 0.01, "{scaled:?}");
+        // no node: all miss
+        let none = face_stats(&[f64::NEG_INFINITY; 4], 2, cell, tol);
+        assert_eq!((none.miss_fraction, none.open_top_fraction), (1.0, 0.0));
+    }
+
     #[test]
     fn reserve_deadline_is_where_the_battered_target_gets_narrower_than_the_flat_width() {
         use crate::mesh::StoneMesh;
@@ -4410,6 +4567,7 @@ mod tests {
                 cfg: &cfg,
                 zmin_rim: 0.0,
                 v_max: two[0].mass.volume,
+                v_median: 0.0,
                 course: None,
                 course_size: &[0.0, 0.0],
                 course_mass: (&[0.0, 0.0], 0.0, 3.0),
