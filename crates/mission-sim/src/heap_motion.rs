@@ -615,9 +615,16 @@ pub fn linear_path(
     let k = ((len * samples_per_m.max(0.1)).ceil() as usize)
         .max((ang / 0.1).ceil() as usize)
         .max(1);
-    (0..=k)
+    interpolate_poses(a, b, k)
+}
+
+/// `n + 1` poses from `a` to `b` (`n` ≥ 1 steps): the translation interpolated linearly, the
+/// rotation by slerp, both ends included.
+pub fn interpolate_poses(a: &Isometry3<f64>, b: &Isometry3<f64>, n: usize) -> Vec<Isometry3<f64>> {
+    let n = n.max(1);
+    (0..=n)
         .map(|i| {
-            let t = i as f64 / k as f64;
+            let t = i as f64 / n as f64;
             Isometry3::from_parts(
                 Translation3::from(a.translation.vector.lerp(&b.translation.vector, t)),
                 a.rotation.slerp(&b.rotation, t),

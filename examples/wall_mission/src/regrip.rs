@@ -58,16 +58,8 @@ pub enum Regrip {
 /// interpolated alike).
 fn rotation_steps(a: &Isometry3<f64>, b: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
     let angle = a.rotation.angle_to(&b.rotation);
-    let n = ((angle / 15f64.to_radians()).ceil() as usize).max(1);
-    (0..=n)
-        .map(|k| {
-            let s = k as f64 / n as f64;
-            Isometry3::from_parts(
-                Translation3::from(a.translation.vector.lerp(&b.translation.vector, s)),
-                a.rotation.slerp(&b.rotation, s),
-            )
-        })
-        .collect()
+    let n = (angle / 15f64.to_radians()).ceil() as usize;
+    mission_sim::heap_motion::interpolate_poses(a, b, n)
 }
 
 /// Of the second scan's points (first TCP frame), the clusters ([`crate::point_clusters`],
