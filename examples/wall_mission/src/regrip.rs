@@ -62,6 +62,43 @@ fn rotation_steps(a: &Isometry3<f64>, b: &Isometry3<f64>) -> Vec<Isometry3<f64>>
     mission_sim::heap_motion::interpolate_poses(a, b, n)
 }
 
+/// How far the open jaws back off along the tool's x axis after the turned release, m.
+pub const TURNED_BACK_OFF: f64 = 0.15;
+
+/// Opens the jaws at the turned release pose `t_rel`, backs the tool off by
+/// [`TURNED_BACK_OFF`] along its x axis, then turns it back up along `turn_path` (the turn
+/// that brought the stone down, reversed and moved by the back-off): a back-off along the
+/// turned tool's x axis alone (`release_and_back_off`) leaves the arm low with the tool near
+/// the horizontal, where HEAP's tool pitch refuses every next motion. A return that HEAP
+/// does not make falls back to the plain back-off. The caller settles.
+///
+/// # Errors
+/// The release fails.
+fn turned_release_and_back_off(
+    ctx: &mut Ctx<'_>,
+    t_rel: &Isometry3<f64>,
+    turn_path: &[Isometry3<f64>],
+) -> Result<(), String> {
+    ctx.world.release().map_err(|e| e.to_string())?;
+    let shift = t_rel.rotation * Vector3::x() * TURNED_BACK_OFF;
+    let mut up: Vec<Isometry3<f64>> = vec![*t_rel];
+    up.extend(
+        turn_path
+            .iter()
+            .rev()
+            .map(|t| Translation3::from(shift) * t),
+    );
+    if ctx.plan_and_move(&up, true).is_ok() {
+        return Ok(());
+    }
+    if mission_sim::field::trace_enabled() {
+        eprintln!("[trace] regrip: the turn back up after the release failed; plain back-off");
+    }
+    let plain = *t_rel * Translation3::new(0.6, 0.0, 0.0);
+    let _ = ctx.plan_and_move(&[*t_rel, plain], true);
+    Ok(())
+}
+
 /// Of the second scan's points (first TCP frame), the clusters ([`crate::point_clusters`],
 /// 0.1 m cells, at least 30 points) with a point within 0.1 m of the first
 /// reconstruction's surface (`samples` about `com`): the stone's own surface, also where
@@ -209,13 +246,13 @@ pub fn regrip_scan(
             why = format!("turned set-down turn: {e}");
             continue;
         }
-        chosen = Some((t_rel, roll, turn));
+        chosen = Some((t_rel, roll, turn, path));
         break;
     }
-    let Some((t_rel, roll, turn)) = chosen else {
+    let Some((t_rel, roll, turn, path)) = chosen else {
         return Regrip::FirstHold(why);
     };
-    if let Err(e) = mission_sim::field::release_and_back_off(ctx, &t_rel) {
+    if let Err(e) = turned_release_and_back_off(ctx, &t_rel, &path) {
         // the jaws opened where the arm was: the stone is on the ground near the release
         return Regrip::OnGround {
             why: format!("turned release: {e}"),
