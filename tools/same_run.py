@@ -6,10 +6,12 @@
 Compares `report.json` of the two folders with every key whose name holds
 "second", "wall_clock", "elapsed" or ends in "_s" removed (timings differ run to
 run; seeded outcomes must not), and `as_built.ply` byte for byte when both
-folders have one. Prints each difference (JSON path, value in A, value in B) and
+folders have one, or against `as_built.ply.sha256` (the hex digest) where a folder keeps only
+that (the baselines committed under docs/sessions/baselines/). Prints each difference (JSON path, value in A, value in B) and
 exits 0 when there is none, 1 otherwise, 2 on unreadable input.
 """
 
+import hashlib
 import json
 import sys
 from pathlib import Path
@@ -43,6 +45,15 @@ def diff(a, b, path, out):
         out.append((path, a, b))
 
 
+def ply_digest(d: Path):
+    """sha256 of d/as_built.ply, or the digest kept in d/as_built.ply.sha256, or None."""
+    if (d / "as_built.ply").exists():
+        return hashlib.sha256((d / "as_built.ply").read_bytes()).hexdigest()
+    if (d / "as_built.ply.sha256").exists():
+        return (d / "as_built.ply.sha256").read_text().split()[0]
+    return None
+
+
 def main() -> int:
     if len(sys.argv) != 3:
         print(__doc__.strip(), file=sys.stderr)
@@ -61,11 +72,11 @@ def main() -> int:
     if len(out) > 50:
         print(f"... {len(out) - 50} more")
     print(f"report.json: {len(out)} differences (timing keys removed)")
-    pa, pb = da / "as_built.ply", db / "as_built.ply"
+    ha, hb = ply_digest(da), ply_digest(db)
     ply_same = True
-    if pa.exists() and pb.exists():
-        ply_same = pa.read_bytes() == pb.read_bytes()
-        print(f"as_built.ply: {'identical' if ply_same else 'DIFFERENT'}")
+    if ha and hb:
+        ply_same = ha == hb
+        print(f"as_built.ply: {'identical' if ply_same else 'DIFFERENT'} (sha256 {ha[:12]} | {hb[:12]})")
     else:
         print("as_built.ply: not in both folders, not compared")
     return 0 if not out and ply_same else 1
