@@ -144,7 +144,9 @@ pub fn execute_guarded(
     // diagnostics (MISSION_SIM_TRACE, simulator truth): deepest overlap of the carried
     // stone with another stone over the motion, and where
     let mut deepest = (0.0f64, 0usize);
-    for (k, t) in motion.tcp.iter().enumerate() {
+    for k in 0..motion.tcp.len() {
+        // the true base · FK(q) (the planned pose while the belief is the truth)
+        let t = &world.motion_tcp(motion, k).map_err(err)?;
         if let Some((id, t_tcp_stone)) = world.carried {
             let now = world.site.stone_pose(id)?;
             let next = t * t_tcp_stone;

@@ -85,11 +85,18 @@ pub struct World {
     pub carried: Option<(StoneId, Isometry3<f64>)>,
     /// Seeded generator for physical chance (slips).
     pub rng: ChaCha8Rng,
+    /// The true machine: HEAP's kinematics with the base at its true pose in the site
+    /// ([`World::t_world_base`]); the gripper body is posed at its forward kinematics of
+    /// the robot's joints whenever the robot's belief of its base differs from the truth.
+    machine: HeapRig,
 }
 
 /// The robot side: machine model, sensors, map. Never reads the site's truth.
 pub struct Robot {
-    /// HEAP kinematics and joints.
+    /// HEAP kinematics and joints. Its base pose ([`HeapRig::t_world_base`]) is the robot's
+    /// belief of where it stands in its map ([`Robot::t_map_base`]): every map-frame target
+    /// the robot hands its rig (IK, reach, paths) goes into the base frame through it, and
+    /// the LiDAR and TCP poses it reads are in the map.
     pub rig: HeapRig,
     /// Cabin LiDAR model.
     pub lidar: LidarModel,
@@ -118,12 +125,6 @@ pub struct Robot {
     /// map points within 4 cm of them are the stone's, the others its neighbours'. Empty =
     /// the map's points within 6 cm of the model are the stone's. [`Ctx::pick`] empties it.
     pub pick_own_points: Vec<Point3<f64>>,
-    /// The robot's belief of its base pose in its map (identity by default: the base at the
-    /// map origin). [`Robot::yaw_of`] turns map points into cabin yaws with it. The rig's
-    /// world-frame queries use the rig's true base pose ([`HeapRig::t_world_base`]), so the
-    /// map-frame targets the robot hands the rig are exact while the two are equal (no
-    /// walk yet: docs/s54-preset.md, design item 2).
-    pub t_map_base: Isometry3<f64>,
 }
 
 /// Rules of the pick loop ([`Ctx::pick`]) on top of the grasp planner's ranking.
@@ -775,7 +776,10 @@ impl Robot {
         let e = stage_err("scan");
         self.pose_gripper_body(world)?;
         let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
-        let poses = self.rig.lidar_poses().map_err(|x| e(x.to_string()))?;
+        // the rays leave the true LiDAR poses; the robot reads the returns in its sensors'
+        // frames and places them in its map through its belief of its base
+        let poses = world.lidar_poses(&mut self.rig)?;
+        let to_map = world.map_from_site(&self.rig);
         let mut per_lidar = Vec::new();
         for (k, pose) in poses.iter().take(2).enumerate() {
             let seed = self.next_seed();
@@ -788,7 +792,13 @@ impl Robot {
                 None => sweep(&world.site, &self.lidar, pose, &lim, seed),
             }
             .map_err(|x| e(x.to_string()))?;
-            per_lidar.push((scan.origin(), scan.points));
+            match to_map {
+                None => per_lidar.push((scan.origin(), scan.points)),
+                Some(t) => per_lidar.push((
+                    t * scan.origin(),
+                    scan.points.iter().map(|p| t * p).collect(),
+                )),
+            }
         }
         // machine points: heap-model's self-filter, and the gripper boxes we know
         let sf = self.rig.self_filter(0.1).map_err(|x| e(x.to_string()))?;
@@ -836,13 +846,14 @@ impl Robot {
         }
     }
 
-    /// Poses the gripper body in the site at the TCP of the rig's current joints.
+    /// Poses the gripper body in the site at the TCP of the rig's current joints (at the
+    /// true base pose, [`World::tcp_pose`]).
     ///
     /// # Errors
     /// Forward kinematics or a bad pose.
     pub fn pose_gripper_body(&mut self, world: &mut World) -> Result<(), SimError> {
         let e = stage_err("scan");
-        let tcp = self.rig.tcp_pose().map_err(|x| e(x.to_string()))?;
+        let tcp = world.tcp_pose(&mut self.rig)?;
         world
             .gripper_body
             .set_pose(&mut world.site, &tcp)
@@ -884,13 +895,26 @@ impl Robot {
     /// Cabin yaw that faces the map point `p`: its azimuth about the yaw axis in the base
     /// frame the robot believes it stands in ([`Robot::t_map_base`]).
     pub fn yaw_of(&self, p: &Point3<f64>) -> f64 {
-        let o = self.rig.arm.yaw_origin();
-        let p = if self.t_map_base == Isometry3::identity() {
-            *p
-        } else {
-            self.t_map_base.inverse() * p
-        };
-        (p.y - o.y).atan2(p.x - o.x)
+        self.rig.yaw_towards(p)
+    }
+
+    /// The robot's belief of its base pose in its map (the pose of its rig's base,
+    /// [`HeapRig::t_world_base`]; identity unless the robot walked or was set up elsewhere).
+    pub fn t_map_base(&self) -> Isometry3<f64> {
+        self.rig.t_world_base()
+    }
+
+    /// Sets the robot's belief of its base pose in its map (after a re-localisation): its
+    /// rig's base moves there, the joints stay. The machine in the site does not move.
+    pub fn set_t_map_base(&mut self, t_map_base: Isometry3<f64>) {
+        self.rig.set_base(t_map_base);
+    }
+
+    /// A map point's horizontal distance r from the base axis and its height z, both in the
+    /// base frame the robot believes it stands in (the terms of reach in the texts).
+    pub fn r_z_in_base(&self, p: &Point3<f64>) -> (f64, f64) {
+        let b = self.rig.point_to_base(p);
+        (b.coords.xy().norm(), b.z)
     }
 
     /// [`Robot::local_scan`] with the rays kept (each LiDAR sweep's origin and its points,
@@ -1191,11 +1215,103 @@ pub fn relocalize_multistart(
 }
 
 impl World {
+    /// The base's true pose in the site (simulator truth; the robot never reads it).
+    pub fn t_world_base(&self) -> Isometry3<f64> {
+        self.machine.t_world_base()
+    }
+
+    /// Moves the machine's true base to `t_world_base` (the simulator side of a walk; the
+    /// robot's belief is not changed).
+    pub fn set_t_world_base(&mut self, t_world_base: Isometry3<f64>) {
+        self.machine.set_base(t_world_base);
+    }
+
+    /// Whether the robot's rig stands where the machine truly stands (its belief is the
+    /// truth, bit for bit): then its poses are used as they are.
+    fn belief_is_truth(&self, rig: &HeapRig) -> bool {
+        rig.t_world_base() == self.machine.t_world_base()
+    }
+
+    /// The transform from the site into the robot's map that its belief implies: belief ·
+    /// truth⁻¹ (`None` when the belief is the truth).
+    pub fn map_from_site(&self, rig: &HeapRig) -> Option<Isometry3<f64>> {
+        (!self.belief_is_truth(rig))
+            .then(|| rig.t_world_base() * self.machine.t_world_base().inverse())
+    }
+
+    /// The TCP's true pose in the site at the joints of `rig` (the robot's rig): the true base
+    /// · FK(q) ([`HeapRig::tcp_pose`] of `rig` itself while its base is the truth).
+    ///
+    /// # Errors
+    /// Forward kinematics failed.
+    pub fn tcp_pose(&mut self, rig: &mut HeapRig) -> Result<Isometry3<f64>, SimError> {
+        if self.belief_is_truth(rig) {
+            return rig.tcp_pose();
+        }
+        self.machine.q.clone_from(&rig.q);
+        self.machine.tcp_pose()
+    }
+
+    /// The cabin and stick LiDARs' true poses in the site at the joints of `rig` (as
+    /// [`World::tcp_pose`]).
+    ///
+    /// # Errors
+    /// Forward kinematics failed.
+    pub fn lidar_poses(&mut self, rig: &mut HeapRig) -> Result<[Isometry3<f64>; 3], SimError> {
+        if self.belief_is_truth(rig) {
+            return rig.lidar_poses();
+        }
+        self.machine.q.clone_from(&rig.q);
+        self.machine.lidar_poses()
+    }
+
+    /// Where the TCP truly is when the robot's rig reached `planned` (its map frame) with the
+    /// joints `rig.q`: `planned` itself while the belief is the truth (the IK met it within
+    /// 1e-6), else the true base · FK(q).
+    ///
+    /// # Errors
+    /// Forward kinematics failed.
+    pub fn reached(
+        &mut self,
+        rig: &mut HeapRig,
+        planned: &Isometry3<f64>,
+    ) -> Result<Isometry3<f64>, SimError> {
+        if self.belief_is_truth(rig) {
+            return Ok(*planned);
+        }
+        self.tcp_pose(rig)
+    }
+
+    /// The TCP's true pose in the site at sample `k` of `motion`: the planned pose while the
+    /// motion's base ([`Motion::t_world_base`]) is the true one, else the true base ·
+    /// FK(`motion.q[k]`).
+    ///
+    /// # Errors
+    /// `k` out of range, or forward kinematics failed.
+    pub fn motion_tcp(&mut self, motion: &Motion, k: usize) -> Result<Isometry3<f64>, SimError> {
+        let e = stage_err("execute");
+        if motion.t_world_base == self.machine.t_world_base() {
+            return motion
+                .tcp
+                .get(k)
+                .copied()
+                .ok_or_else(|| e(format!("sample {k} of {}", motion.tcp.len())));
+        }
+        let q = motion
+            .q
+            .get(k)
+            .ok_or_else(|| e(format!("joints of sample {k} of {}", motion.q.len())))?;
+        self.machine.q.clone_from(q);
+        self.machine.tcp_pose()
+    }
+
     /// Executes a verified motion in the site: gripper (and a carried stone) follow the TCP
-    /// samples, physics stepped only while carrying.
+    /// samples ([`World::motion_tcp`]: the true base · FK(q)), physics stepped only while
+    /// carrying.
     pub fn execute(&mut self, motion: &Motion) -> Result<(), SimError> {
         let e = stage_err("execute");
-        for t in &motion.tcp {
+        for k in 0..motion.tcp.len() {
+            let t = &self.motion_tcp(motion, k)?;
             self.gripper_body
                 .set_pose(&mut self.site, t)
                 .map_err(|x| e(x.to_string()))?;
@@ -1329,7 +1445,8 @@ impl Ctx<'_> {
             self.robot.rig.plan(waypoints, &self.robot.motion)
         }
         .map_err(|f| {
-            let p = f.t_world_tcp.translation.vector;
+            // r and z about the base; the approach in the map (its vertical)
+            let p = f.p_base_tcp;
             let app = f.t_world_tcp.rotation * -Vector3::x();
             format!(
                 "motion: sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
@@ -1410,7 +1527,12 @@ impl Ctx<'_> {
         if let Some((id, t_tcp_stone)) = self.world.carried {
             self.world.site.refresh_queries();
             let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
-            for (k, t) in motion.tcp.iter().enumerate() {
+            for k in 0..n {
+                // where the carried stone truly goes (the true base · FK(q))
+                let t = &self
+                    .world
+                    .motion_tcp(&motion, k)
+                    .map_err(|e| e.to_string())?;
                 let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
                 let site = &self.world.site;
                 let d = if solid {
@@ -1555,12 +1677,17 @@ impl Ctx<'_> {
         let pre = t_grasp * Translation3::new(g.travel + 0.3, 0.0, 0.0);
         self.transfer(&pre)?;
         self.plan_and_move(&[pre, t_grasp], true)?;
+        // the jaws close where the TCP truly is (the planned pose while the belief is true)
+        let t_jaws = self
+            .world
+            .reached(&mut self.robot.rig, &t_grasp)
+            .map_err(|e| e.to_string())?;
         rec.grasp_attempts += 1;
         let jaws = self.robot.jaw_faces(g.opening_angle, &self.world.slip);
         // HEAP's linked jaws: one actuator, both jaws at one angle (§4.4)
         let (out, closing) = grasp_coupled(
             &mut self.world.site,
-            &t_grasp,
+            &t_jaws,
             &jaws,
             &self.world.slip,
             &mut self.world.rng,
@@ -1578,8 +1705,8 @@ impl Ctx<'_> {
         let push = closing.push.norm();
         let squeeze = closing.jaw_force_n / 1e3;
         let predicted = predicted_squeeze(&self.robot.gripper, g);
-        let real = closing_squeeze(&t_grasp, &closing);
-        let contact_error = contact_error(g, &t_grasp, &closing);
+        let real = closing_squeeze(&t_jaws, &closing);
+        let contact_error = contact_error(g, &t_jaws, &closing);
         if trace_enabled() {
             let deg = |s: Option<Squeeze>| s.map(|s| s.to_string()).unwrap_or_else(|| "-".into());
             let inv = g.t_map_tcp_place.inverse();
@@ -1596,7 +1723,7 @@ impl Ctx<'_> {
                 .iter()
                 .flatten()
                 .map(|c| {
-                    let q = t_grasp.inverse() * c.point;
+                    let q = t_jaws.inverse() * c.point;
                     [q.x, q.y, q.z]
                 })
                 .collect();
@@ -1655,7 +1782,7 @@ impl Ctx<'_> {
                     .site
                     .set_stone_carried(*stone, true)
                     .map_err(|e| e.to_string())?;
-                self.world.carried = Some((*stone, t_grasp.inverse() * t_world_stone));
+                self.world.carried = Some((*stone, t_jaws.inverse() * t_world_stone));
             }
             GraspOutcome::Missed { .. } => {}
         }
@@ -1957,9 +2084,9 @@ impl Ctx<'_> {
             eprintln!(
                 "[trace] pick reach: planned rotation from the pick {:.0} deg, tilts the vertical {forced:.0} deg; stone at r {:.2} m, goal r {:.2} z {:.2} m",
                 t_pick.rotation.angle_to(&t.rotation).to_degrees(),
-                t_pick.translation.vector.xy().norm(),
-                t.translation.vector.xy().norm(),
-                t.translation.vector.z
+                self.robot.r_z_in_base(&t_pick.translation.vector.into()).0,
+                self.robot.r_z_in_base(&t.translation.vector.into()).0,
+                self.robot.r_z_in_base(&t.translation.vector.into()).1
             );
         }
         for g in order {
@@ -2008,8 +2135,7 @@ impl Ctx<'_> {
                         .acos()
                         .to_degrees()
                 };
-                let at =
-                    |t: &Isometry3<f64>| (t.translation.vector.xy().norm(), t.translation.vector.z);
+                let at = |t: &Isometry3<f64>| self.robot.r_z_in_base(&t.translation.vector.into());
                 let (pr, pz) = at(&g.t_map_tcp_pick);
                 let (qr, qz) = at(&g.t_map_tcp_place);
                 eprintln!(
@@ -2141,7 +2267,7 @@ impl Ctx<'_> {
                         &why,
                         &format!(
                             "; stone at r {:.2} m",
-                            t_pick.translation.vector.xy().norm()
+                            self.robot.r_z_in_base(&t_pick.translation.vector.into()).0
                         ),
                     )),
                     None,
@@ -2862,21 +2988,49 @@ pub fn set_down_guarded(
 
 /// HEAP in a site: adds the kinematic gripper body (tag 1) with the arm parked gripper-down
 /// at `park` (site frame), and returns the simulator side and the robot side. `seed` drives
-/// the sensor noise, the slip draws and the grasp planner.
+/// the sensor noise, the slip draws and the grasp planner. The base stands at the site
+/// origin ([`setup_heap_at`] with the identity).
 ///
 /// # Errors
 /// The park pose is unreachable or the gripper body cannot be added.
 pub fn setup_heap(
-    mut site: Site,
+    site: Site,
     park: &Point3<f64>,
     grasp_samples: usize,
     max_attempts: usize,
     seed: u64,
 ) -> Result<(World, Robot), SimError> {
+    setup_heap_at(
+        site,
+        park,
+        grasp_samples,
+        max_attempts,
+        seed,
+        &Isometry3::identity(),
+    )
+}
+
+/// [`setup_heap`] with the base at `t_world_base` in the site: the machine's true base and
+/// the robot's belief ([`Robot::t_map_base`]) both start there (the robot's map frame is
+/// the site's frame). `park` is in the site frame.
+///
+/// # Errors
+/// The park pose is unreachable from that base or the gripper body cannot be added.
+pub fn setup_heap_at(
+    mut site: Site,
+    park: &Point3<f64>,
+    grasp_samples: usize,
+    max_attempts: usize,
+    seed: u64,
+    t_world_base: &Isometry3<f64>,
+) -> Result<(World, Robot), SimError> {
     let e = stage_err("setup");
     let gripper = Gripper::heap();
     let theta_open = gripper.params().max_opening_angle;
     let mut rig = HeapRig::heap()?;
+    if *t_world_base != Isometry3::identity() {
+        rig.set_base(*t_world_base);
+    }
     let park = Isometry3::from_parts(Translation3::from(park.coords), down_rotation(0.0));
     rig.q = rig
         .ik(&park, None)
@@ -2899,6 +3053,7 @@ pub fn setup_heap(
         },
         carried: None,
         rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5eed),
+        machine: rig.clone(),
     };
     let robot = Robot {
         rig,
@@ -2923,7 +3078,6 @@ pub fn setup_heap(
         scans: 0,
         pick_rules: PickRules::default(),
         pick_own_points: Vec::new(),
-        t_map_base: Isometry3::identity(),
     };
     Ok((world, robot))
 }

@@ -71,15 +71,18 @@ pub struct MotionFailure {
     pub sample: usize,
     /// The TCP pose that failed.
     pub t_world_tcp: Isometry3<f64>,
+    /// The TCP's position in the base frame of the rig that planned it (equal to
+    /// `t_world_tcp`'s for a rig at the origin): the reach terms r and z of the failure's text.
+    pub p_base_tcp: Vector3<f64>,
     /// What failed (IK error, keep-out, joint jump).
     pub reason: String,
 }
 
 impl std::fmt::Display for MotionFailure {
     /// "sample K at r R m, z Z m: reason", with r the TCP's horizontal distance from the
-    /// base axis.
+    /// base axis and z its height, both in the base frame.
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let p = self.t_world_tcp.translation.vector;
+        let p = self.p_base_tcp;
         write!(
             f,
             "sample {} at r {:.2} m, z {:.2} m: {}",
@@ -100,9 +103,19 @@ pub struct Motion {
     pub q: Vec<Vec<f64>>,
     /// Cartesian path length of the TCP, m.
     pub length: f64,
+    /// The base pose the joints were solved at (the planning rig's
+    /// [`HeapRig::t_world_base`]; for the robot's rig its belief in its map).
+    /// [`crate::field::World::execute`] moves the gripper along `tcp` while that is the true
+    /// base pose, and along the true base · FK(`q`) when it is not.
+    pub t_world_base: Isometry3<f64>,
 }
 
 /// The HEAP model with its IK and current joint state, standing at a base pose in the world.
+///
+/// The "world" of a rig is the frame its base pose is given in: for the robot's rig
+/// ([`crate::field::Robot::rig`]) the robot's map, the base pose being its belief
+/// ([`crate::field::Robot::t_map_base`]); for the simulator's machine (inside
+/// [`crate::field::World`]) the site, the base pose being the truth.
 ///
 /// heap-model's kinematics work in the base (root) frame. The rig's world-frame queries
 /// ([`HeapRig::tcp_pose`], [`HeapRig::lidar_poses`], [`HeapRig::self_filter`],
@@ -121,7 +134,7 @@ pub struct HeapRig {
     /// Current joint vector.
     pub q: Vec<f64>,
     data: Data,
-    /// The base's true pose in the world (the simulator's frame).
+    /// The base's pose in the rig's world (see the type's doc).
     t_world_base: Isometry3<f64>,
     /// Its inverse.
     t_base_world: Isometry3<f64>,
@@ -373,9 +386,11 @@ impl HeapRig {
         let mut qs = Vec::with_capacity(tcp.len());
         let mut out_tcp: Vec<Isometry3<f64>> = Vec::with_capacity(tcp.len());
         for (i, t) in tcp.iter().enumerate() {
+            let p_base_tcp = self.to_base(t).translation.vector;
             let fail = |reason| MotionFailure {
                 sample: i,
                 t_world_tcp: *t,
+                p_base_tcp,
                 reason,
             };
             let q = self.reach_sample(t, &q_prev, p).map_err(fail)?;
@@ -404,7 +419,12 @@ impl HeapRig {
             .windows(2)
             .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
             .sum();
-        Ok(Motion { tcp, q: qs, length })
+        Ok(Motion {
+            tcp,
+            q: qs,
+            length,
+            t_world_base: self.t_world_base,
+        })
     }
 
     /// One path sample: the cabin keep-out test of the TCP pose `t` (world; the cylinder

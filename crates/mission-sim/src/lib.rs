@@ -24,7 +24,8 @@
 //! - [`recover`]: the arm's joint-space move back to its park configuration after a failed
 //!   transfer;
 //! - [`walk`]: the walk check of the chassis footprint along a path against the map's cells
-//!   above the ground (docs/s54-preset.md item 2; not used by a mission yet).
+//!   above the ground, and the walk itself with odometry drift and the re-localisation by a
+//!   swing scan (docs/s54-preset.md item 2; not used by a mission yet).
 //!
 //! The wall mission itself is `examples/wall_mission` (`cargo run --release -p wall_mission`).
 //!

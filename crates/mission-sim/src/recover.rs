@@ -342,9 +342,15 @@ pub fn checked_joint_path(
 ) -> Result<Motion, MotionFailure> {
     let q0 = rig.q.clone();
     let start = rig.tcp_pose().unwrap_or_else(|_| Isometry3::identity());
+    let base = rig.t_world_base();
     let fail = |sample: usize, t: Isometry3<f64>, reason: String| MotionFailure {
         sample,
         t_world_tcp: t,
+        p_base_tcp: if base == Isometry3::identity() {
+            t.translation.vector
+        } else {
+            (base.inverse() * t).translation.vector
+        },
         reason,
     };
     if rec.q_park.len() != q0.len() {
@@ -524,7 +530,12 @@ pub fn checked_joint_path(
         .windows(2)
         .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
         .sum();
-    Ok(Motion { tcp, q: qs, length })
+    Ok(Motion {
+        tcp,
+        q: qs,
+        length,
+        t_world_base: base,
+    })
 }
 
 impl Ctx<'_> {
@@ -612,6 +623,8 @@ impl Ctx<'_> {
             return Err(format!("park move stopped: {why}"));
         }
         let to = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        // r and z about the base (the rig's base frame)
+        let (from, to) = (self.robot.rig.to_base(&from), self.robot.rig.to_base(&to));
         let msg = format!(
             "arm parked: TCP from r {:.2} m z {:.2} m to r {:.2} m z {:.2} m ({} joint-space samples)",
             from.translation.vector.xy().norm(),

@@ -24,6 +24,7 @@ fn scene() -> (World, Motion) {
         tcp: tcp_path,
         q: Vec::new(),
         length: 3.2,
+        t_world_base: Isometry3::identity(),
     };
     (world, motion)
 }
