@@ -101,7 +101,15 @@
 //! cheaper geometric survivors the call had), `--face-miss-open-top` (`face_miss_open_top`,
 //! off: the face-miss share leaves out the set-back open top edge), `--face-miss-scaled`
 //! (`face_miss_scaled`, off: stones above the median volume are judged at a tolerance
-//! scaled by (V ÷ V_median)^⅓).
+//! scaled by (V ÷ V_median)^⅓). Session 28: `--edge-drop` (`edge_drop`, off: when the
+//! drop fallback found nothing, one more pass over its drop points with the stones wider
+//! than the target there in on-edge orientations), `--edge-drop-top` (`edge_drop_top`,
+//! off: with `--edge-drop`, the stones wider than the target's top at every drop point),
+//! `--edge-trace` (in
+//! `diagnosis.edge_trace`: the candidates of the stones wider than the top (middle
+//! principal extent > `--top`) over every call's returned pass, by the angle of the
+//! stone's smallest principal axis to the across-wall direction (15° bins) and by stage,
+//! for the stones left unplaced and the ones placed, and the final call's alone).
 //! Prints one JSON object on stdout, progress on stderr.
 
 mod common;
@@ -198,6 +206,11 @@ fn main() {
     let probe_long: f64 = arg(&args, "--probe-long", 0.0);
     // session 27: per call, the heavy stones' best candidates against the chosen one
     let heavy_kg: f64 = arg(&args, "--heavy-trace", 0.0);
+    // session 28: the wide stones' candidates by orientation (reporting only)
+    let edge_trace = args.iter().any(|a| a == "--edge-trace");
+    let mut edge_tab: EdgeTable = std::collections::BTreeMap::new();
+    let mut edge_cache: std::collections::HashMap<String, (Vector3<f64>, [f64; 3])> =
+        std::collections::HashMap::new();
     let mut heavy_calls: Vec<serde_json::Value> = Vec::new();
     let mut diag_table: std::collections::BTreeMap<(String, String), usize> =
         std::collections::BTreeMap::new();
@@ -343,6 +356,13 @@ fn main() {
     cfg.roll_damping = arg(&args, "--roll-damping", cfg.roll_damping);
     // session 25: the drop fallback
     cfg.drop_fallback = arg(&args, "--drop", cfg.drop_fallback);
+    // session 28: stones on edge over the drop points
+    if args.iter().any(|a| a == "--edge-drop") {
+        cfg.edge_drop = true;
+    }
+    if args.iter().any(|a| a == "--edge-drop-top") {
+        cfg.edge_drop_top = true;
+    }
     cfg.drop_spacing = arg(&args, "--drop-spacing", cfg.drop_spacing);
     cfg.drop_checks = arg(&args, "--drop-checks", cfg.drop_checks);
     if args.iter().any(|a| a == "--check-first") {
@@ -556,6 +576,18 @@ fn main() {
                 (base, top, height),
                 as_built.placed.len() + 1,
             ));
+        }
+        if edge_trace {
+            let last = plan.status != WallPlanStatus::Planned;
+            edge_trace_call(
+                &plan,
+                &inventory,
+                top,
+                last,
+                &cfg,
+                &mut edge_cache,
+                &mut edge_tab,
+            );
         }
         if diag {
             for c in &plan.candidates {
@@ -1018,6 +1050,8 @@ fn main() {
         c.insert("drop_fallback".into(), json!(cfg.drop_fallback));
         c.insert("drop_spacing".into(), json!(cfg.drop_spacing));
         c.insert("drop_checks".into(), json!(cfg.drop_checks));
+        c.insert("edge_drop".into(), json!(cfg.edge_drop));
+        c.insert("edge_drop_top".into(), json!(cfg.edge_drop_top));
         c.insert("roll_damping".into(), json!(cfg.roll_damping));
         c.insert(
             "rough_check_recycling".into(),
@@ -1049,6 +1083,14 @@ fn main() {
     if let Some(d) = out.get_mut("diagnosis").and_then(|c| c.as_object_mut()) {
         if heavy_kg > 0.0 {
             d.insert("heavy_trace".into(), json!(heavy_calls));
+        }
+        if edge_trace {
+            let left: std::collections::HashSet<String> =
+                inventory.iter().map(|s| s.id.clone()).collect();
+            d.insert(
+                "edge_trace".into(),
+                edge_trace_json(&edge_tab, &edge_cache, &left, &as_built, top),
+            );
         }
         d.insert(
             "contact_start".into(),
@@ -1262,6 +1304,127 @@ fn heavy_call(
             json!({"stone_id": s.id, "mass_kg": s.mass().mass, "cand": heavy_cand(c, s, wall)})
         }),
         "heavy": stones,
+    })
+}
+
+/// The edge trace (session 28, `--edge-trace`): (stone id, angle bin, outcome class,
+/// final call) -> candidates.
+type EdgeTable = std::collections::BTreeMap<(String, u32, String, bool), usize>;
+
+/// The stone's smallest principal axis in its mesh frame and its principal extents
+/// (longest, middle, smallest).
+fn smallest_axis(s: &WallStone) -> (Vector3<f64>, [f64; 3]) {
+    let fr = drystone_planner::mesh::principal_frame(s.mass());
+    let e = drystone_planner::mesh::extents_in_frame(s.mesh(), &fr);
+    (fr.rotation * Vector3::z(), [e.x, e.y, e.z])
+}
+
+/// Angle (degrees, 0-90) of the smallest principal axis `a` (mesh frame) at `t` to the
+/// across-wall direction (world y), and its 15° bin (0 = within 15° of across: on edge).
+fn across_angle(t: &Isometry3<f64>, a: &Vector3<f64>) -> (f64, u32) {
+    let w = t.rotation * a;
+    let deg = w.y.abs().clamp(0.0, 1.0).acos().to_degrees();
+    (deg, ((deg / 15.0).floor() as u32).min(5))
+}
+
+/// Adds one call's candidates of the stones wider than `top` to the edge trace.
+fn edge_trace_call(
+    plan: &drystone_planner::wall::WallPlan,
+    inventory: &[WallStone],
+    top: f64,
+    last: bool,
+    cfg: &WallConfig,
+    cache: &mut std::collections::HashMap<String, (Vector3<f64>, [f64; 3])>,
+    tab: &mut EdgeTable,
+) {
+    for c in &plan.candidates {
+        let Some(s) = inventory.get(c.stone) else {
+            continue;
+        };
+        let (a, e) = *cache
+            .entry(s.id.clone())
+            .or_insert_with(|| smallest_axis(s));
+        if e[1] <= top {
+            continue;
+        }
+        let (_, bin) = across_angle(&c.t_world_stone, &a);
+        *tab.entry((s.id.clone(), bin, outcome_class(&c.outcome, cfg), last))
+            .or_insert(0) += 1;
+    }
+}
+
+/// The edge trace's JSON: by angle bin and stage for the wide stones left unplaced
+/// (`left`) and the ones placed, over all calls and over the final call alone, the
+/// unplaced wide stones, and every placed wide stone's angle at its placed pose.
+fn edge_trace_json(
+    tab: &EdgeTable,
+    cache: &std::collections::HashMap<String, (Vector3<f64>, [f64; 3])>,
+    left: &std::collections::HashSet<String>,
+    as_built: &AsBuilt,
+    top: f64,
+) -> serde_json::Value {
+    let simulated = |o: &str| {
+        o.starts_with("Unsettled")
+            || matches!(
+                o,
+                "Chosen" | "Feasible" | "NeighbourMoved" | "Unstable" | "WallMoved" | "NotRobust"
+            )
+    };
+    let geometric = |o: &str| simulated(o) || o == "NotSimulated";
+    let table = |want_left: bool, final_only: bool| {
+        let mut rows = Vec::new();
+        for bin in 0..6u32 {
+            let mut by: std::collections::BTreeMap<String, usize> = Default::default();
+            let mut st = [0usize; 4];
+            for ((id, b, o, fin), n) in tab {
+                if *b != bin || left.contains(id) != want_left || (final_only && !*fin) {
+                    continue;
+                }
+                *by.entry(o.clone()).or_insert(0) += n;
+                st[0] += n;
+                if geometric(o) {
+                    st[1] += n;
+                }
+                if simulated(o) {
+                    st[2] += n;
+                    if !o.starts_with("Unsettled") {
+                        st[3] += n;
+                    }
+                }
+            }
+            rows.push(
+                json!({"angle_deg": [15 * bin, 15 * bin + 15], "candidates": st[0],
+                "geometric_survivors": st[1], "simulated": st[2], "came_to_rest": st[3],
+                "by_outcome": by}),
+            );
+        }
+        rows
+    };
+    let mut unplaced: Vec<serde_json::Value> = cache
+        .iter()
+        .filter(|(id, (_, e))| left.contains(*id) && e[1] > top)
+        .map(|(id, (_, e))| json!({"stone_id": id, "principal_extents_m": e}))
+        .collect();
+    unplaced.sort_by_key(|v| v["stone_id"].as_str().unwrap_or("").to_string());
+    let placed: Vec<serde_json::Value> = as_built
+        .placed
+        .iter()
+        .enumerate()
+        .filter_map(|(k, p)| {
+            let (a, e) = smallest_axis(&p.stone);
+            (e[1] > top).then(|| {
+                json!({"placement": k + 1, "stone_id": p.stone.id, "principal_extents_m": e,
+                       "angle_deg": across_angle(&p.t_world_stone, &a).0})
+            })
+        })
+        .collect();
+    json!({
+        "top_m": top,
+        "unplaced_wide": unplaced,
+        "unplaced_wide_all_calls": table(true, false),
+        "unplaced_wide_final_call": table(true, true),
+        "placed_wide_all_calls": table(false, false),
+        "placed_wide": placed,
     })
 }
 

@@ -709,6 +709,21 @@ pub struct WallConfig {
     /// Whole-wall check budget of the drop fallback pass (feasible candidates through the
     /// short check; default 12).
     pub drop_checks: usize,
+    /// Stones on edge over the drop points (session 28; default off; acts only with
+    /// `drop_fallback` > 0): when the drop fallback pass found nothing too, one more pass
+    /// like it whose only candidates are the stones wider than the target at a drop point
+    /// (middle principal extent ≥ the target's depth at the drop point's height plus the
+    /// stone's smallest extent) in 8 on-edge orientations: the smallest principal axis
+    /// across the wall (both signs), the longest along the wall or upright (both signs);
+    /// dropped, rested on the ground map and judged as the drop fallback's candidates
+    /// (`CandidateReport::on_edge` marks them). A call that plans without it is unchanged.
+    pub edge_drop: bool,
+    /// Which stones the on-edge drop pass stands on edge (session 28; default false): false,
+    /// those wider than the target's depth at the drop point's height plus their
+    /// smallest extent (as `edge_drop` says); true, those wider than the target's depth
+    /// at the top of the goal faces, at every drop point (the drop points lie low, where
+    /// the first rule admits none: session 28, seed 1).
+    pub edge_drop_top: bool,
 }
 
 impl Default for WallConfig {
@@ -851,6 +866,8 @@ impl Default for WallConfig {
             drop_fallback: 12,
             drop_spacing: 0.3,
             drop_checks: 12,
+            edge_drop: false,
+            edge_drop_top: false,
         }
     }
 }
@@ -1610,9 +1627,11 @@ pub struct WallPlanStats {
     pub hearting_points: usize,
     /// Hearting candidates fitted in the last rim band planned (session 8).
     pub hearting: usize,
-    /// On-edge resting orientations in the last rim band planned (session 10).
+    /// On-edge resting orientations in the last rim band planned (session 10; in the
+    /// on-edge drop pass of `WallConfig::edge_drop`: its (stone, rotation, drop point) jobs).
     pub edge_jobs: usize,
-    /// Fits of on-edge orientations kept (upper courses) in the last rim band planned.
+    /// Fits of on-edge orientations kept (upper courses) in the last rim band planned (in
+    /// the on-edge drop pass: its candidates).
     pub edge: usize,
     /// Fits of on-edge orientations dropped as too low (not in the upper courses) in
     /// the last rim band planned (session 11).

@@ -1730,6 +1730,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             &mut tried_big,
             &base,
             0,
+            false,
         )?;
         p.stone = p.stone.and_then(|i| big.get(i).copied());
         for c in &mut p.candidates {
@@ -1757,7 +1758,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         all_reports.append(&mut p.candidates);
     }
     let mut plan = plan_band(
-        target, as_built, stones, cfg, ports, t0, &mut tried, &base, 0,
+        target, as_built, stones, cfg, ports, t0, &mut tried, &base, 0, false,
     )?;
     plan.stats.wall_moved_worst = merge_motion(big_worst, plan.stats.wall_moved_worst);
     if let Some(b) = &big_stats {
@@ -1772,7 +1773,8 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
                       pass_cfg: &WallConfig,
                       tried: &mut Vec<usize>,
                       why: String,
-                      drop: usize|
+                      drop: usize,
+                      on_edge: bool|
      -> Result<()> {
         let first = plan.reason.clone();
         let worst = plan.stats.wall_moved_worst;
@@ -1780,7 +1782,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         let prev = plan.stats;
         all_reports.append(&mut plan.candidates);
         *plan = plan_band(
-            target, as_built, stones, pass_cfg, ports, t0, tried, &base, drop,
+            target, as_built, stones, pass_cfg, ports, t0, tried, &base, drop, on_edge,
         )?;
         plan.stats.start_raised += prev.start_raised;
         plan.stats.start_lowered += prev.start_lowered;
@@ -1803,7 +1805,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             ..*cfg
         };
         let why = format!("rim band widened to {band:.2} m");
-        replan(&mut plan, &wider, &mut tried, why, 0)?;
+        replan(&mut plan, &wider, &mut tried, why, 0, false)?;
     }
     // hearting as the last resort (session 8): one more pass over every rim point at the
     // widest band, hearting candidates added
@@ -1816,7 +1818,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         };
         tried.clear();
         let why = format!("hearting fallback at the {band:.2} m band");
-        replan(&mut plan, &last, &mut tried, why, 0)?;
+        replan(&mut plan, &last, &mut tried, why, 0, false)?;
     }
     // the rescue pass (session 13): every rim point again at the widest band, with the
     // search budgets (not the physics thresholds) multiplied
@@ -1841,7 +1843,7 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
         };
         tried.clear();
         let why = format!("rescue pass (budget x{f}) at the {band:.2} m band");
-        replan(&mut plan, &rescue, &mut tried, why, 0)?;
+        replan(&mut plan, &rescue, &mut tried, why, 0, false)?;
     }
     // the drop fallback (session 25): the stones dropped over the lowest ground nodes
     // inside the target, as the only candidates of one more pass at the widest band
@@ -1865,7 +1867,18 @@ pub fn plan_next_stone<P: WallPorts + ?Sized>(
             "drop fallback over the {} lowest ground nodes",
             cfg.drop_fallback
         );
-        replan(&mut plan, &drop, &mut tried, why, cfg.drop_fallback)?;
+        replan(&mut plan, &drop, &mut tried, why, cfg.drop_fallback, false)?;
+        // stones on edge over the same drop points (session 28, `WallConfig::edge_drop`):
+        // the stones wider than the target there, their smallest principal axis across
+        // the wall, as the only candidates of one more pass
+        if cfg.edge_drop && plan.status != WallPlanStatus::Planned {
+            tried.clear();
+            let why = format!(
+                "on-edge drop over the {} lowest ground nodes",
+                cfg.drop_fallback
+            );
+            replan(&mut plan, &drop, &mut tried, why, cfg.drop_fallback, true)?;
+        }
     }
     all_reports.extend(plan.candidates.iter().cloned());
     plan.stone_stages = diagnose::stone_stages(stones.len(), &all_reports);
@@ -2338,7 +2351,9 @@ fn settled_as_built(as_built: &AsBuilt, cfg: &WallConfig) -> Result<(AsBuilt, Wa
 /// drop fallback's pass (`WallConfig::drop_fallback`): its candidates are the stones
 /// dropped over the `drop` lowest section nodes (no descriptor fits), and a candidate
 /// that fails the short whole-wall check on its own displacement only is checked again
-/// from where it came to rest.
+/// from where it came to rest. `edge_pass` (with `drop` > 0; session 28,
+/// `WallConfig::edge_drop`): the dropped stones are only the ones wider than the target
+/// at each drop point, in their on-edge orientations.
 #[allow(clippy::too_many_arguments)]
 fn plan_band<P: WallPorts + ?Sized>(
     target: &WallTarget,
@@ -2350,6 +2365,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     tried: &mut Vec<usize>,
     base: &Baseline,
     drop: usize,
+    edge_pass: bool,
 ) -> Result<WallPlan> {
     let ground = build_ground(target, as_built, cfg)?;
     let rim = rim_points(target, &ground, cfg);
@@ -2537,7 +2553,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         || cfg.valley_candidates
         || cfg.hearting_candidates
         || cfg.gap_candidates
-        || drop > 0
+        || (drop > 0 && !edge_pass)
     {
         rest_jobs(&ctx)
     } else {
@@ -2568,7 +2584,14 @@ fn plan_band<P: WallPorts + ?Sized>(
     if drop > 0 {
         let pts = section::drop_points(target, &ground, cfg.drop_spacing, drop);
         stats.hearting_points += pts.len();
-        let h = hearting_candidates(&ctx, &rim, &sel, &jobs, &pts);
+        let h = if edge_pass {
+            let (n_jobs, h) = edge::on_edge_drop_candidates(&ctx, &rim, &sel, &pts);
+            stats.edge_jobs = n_jobs;
+            stats.edge = h.len();
+            h
+        } else {
+            hearting_candidates(&ctx, &rim, &sel, &jobs, &pts)
+        };
         stats.hearting += h.len();
         fitted.extend(h);
     }
@@ -2592,7 +2615,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     // stones on edge (session 10): the resting, valley and gap routes fit these
     // orientations too; only the fits in the upper courses are kept
     let on_edge = edge::edge_jobs(&ctx, &jobs);
-    stats.edge_jobs = on_edge.len();
+    stats.edge_jobs += on_edge.len();
     if !on_edge.is_empty() {
         let mut e: Vec<Fitted> = Vec::new();
         if cfg.rest_candidates {

@@ -1,4 +1,5 @@
-//! Stones on edge and gap bedding (session 10, beyond the dissertation).
+//! Stones on edge and gap bedding (session 10, beyond the dissertation); the on-edge
+//! drop pass (session 28).
 //!
 //! *On edge* (`WallConfig::edge_candidates`): near the top a battered wall is narrower
 //! than many boulders are wide lying flat. A waller then sets a long stone on edge: its
@@ -15,8 +16,15 @@
 //! resting orientation long enough to bear on both sides by `gap_bearing` is set with
 //! its centre of mass over the middle of the gap, pushed to the goal face and dropped
 //! onto the ground map, so its base spans the two neighbours.
+//!
+//! *On-edge drop* (`WallConfig::edge_drop`, session 28): the on-edge orientations above
+//! are snapped to stable hull facets and fitted at the rim, where eq. 7.1 rejects a stone
+//! standing on edge at the face (d ≈ half its thickness, h ≈ half its height). When the
+//! drop fallback found nothing, this pass drops the stones wider than the target at each
+//! drop point in exact principal-axis orientations (smallest axis across the wall) and
+//! judges them as the drop fallback judges its candidates (no eq. 7.1).
 
-use nalgebra::{Point3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
 use super::{CandidateRoute, Ctx, Fitted, RimPoint, admit_job, rest_rotation};
@@ -150,6 +158,91 @@ pub(super) fn upper_only(ctx: &Ctx<'_>, fits: Vec<Fitted>) -> Vec<Fitted> {
                 .is_some_and(|w| e[1] >= cfg.edge_width_ratio * w)
         })
         .collect()
+}
+
+/// The on-edge drop orientations of stone `si` (session 28, `WallConfig::edge_drop`):
+/// its smallest principal axis across the wall (along ± the horizontal normal of goal
+/// face 0), and its longest principal axis either along the wall (± face 0's axis, the
+/// middle axis then upright) or upright (± z, the middle axis then along the wall):
+/// 8 rotations of the centred frame, exact (not snapped to a hull facet; the drop's
+/// resting on the ground map finds the stable pose nearby). Empty when face 0 is
+/// vertical-normal or missing.
+pub(super) fn on_edge_rotations(ctx: &Ctx<'_>, si: usize) -> Vec<UnitQuaternion<f64>> {
+    let Some(f) = ctx.target.faces.first() else {
+        return Vec::new();
+    };
+    let Some(across) = Vector3::new(f.normal.x, f.normal.y, 0.0).try_normalize(1e-9) else {
+        return Vec::new();
+    };
+    let up = Vector3::z();
+    let along = up.cross(&across);
+    let (_, axes) = principal_extents(ctx, si);
+    // the stone's principal axes (columns: longest, middle, smallest; right-handed)
+    let r = Matrix3::from_columns(&axes);
+    let mut out = Vec::with_capacity(8);
+    for long in [along, up] {
+        for s0 in [1.0, -1.0] {
+            for s2 in [1.0, -1.0] {
+                let w0 = long * s0;
+                let w2 = across * s2;
+                // a1 = a2 × a0 in a right-handed frame
+                let w1 = w2.cross(&w0);
+                let w = Matrix3::from_columns(&[w0, w1, w2]);
+                let rot = Rotation3::from_matrix_unchecked(w * r.transpose());
+                out.push(UnitQuaternion::from_rotation_matrix(&rot));
+            }
+        }
+    }
+    out
+}
+
+/// Is stone `si` (middle principal extent `e[1]`, smallest `e[2]`) wider than the target
+/// at a drop point of height `z`: its flat width at least the target's depth at the
+/// height of its top lying flat there (`z + e[2]`)? `false` where the depth cannot be read.
+/// With `WallConfig::edge_drop_top`: wider than the target's depth at the top of the
+/// goal faces, whatever `z`.
+pub(super) fn wider_than_target(ctx: &Ctx<'_>, e: &[f64; 3], z: f64) -> bool {
+    let at = if ctx.cfg.edge_drop_top {
+        let (z0, h) = super::face_span(ctx.target);
+        z0 + h - 1e-6
+    } else {
+        z + e[2]
+    };
+    super::target_depth_at(ctx.target, at).is_some_and(|d| e[1] >= d)
+}
+
+/// The on-edge drop candidates (session 28, `WallConfig::edge_drop`): over each drop
+/// point `pts`, every stone wider than the target there ([`wider_than_target`]) in each
+/// of its [`on_edge_rotations`], dropped, kept inside the goal faces and rested on the
+/// ground map as the drop fallback's candidates are (the hearting route), marked
+/// `on_edge`.
+pub(super) fn on_edge_drop_candidates(
+    ctx: &Ctx<'_>,
+    rim: &[RimPoint],
+    sel: &[usize],
+    pts: &[super::section::HeartPoint],
+) -> (usize, Vec<Fitted>) {
+    let ext: Vec<[f64; 3]> = (0..ctx.stones.len())
+        .map(|si| principal_extents(ctx, si).0)
+        .collect();
+    let rots: Vec<Vec<UnitQuaternion<f64>>> = (0..ctx.stones.len())
+        .map(|si| on_edge_rotations(ctx, si))
+        .collect();
+    let mut n_jobs = 0usize;
+    let mut out = Vec::new();
+    for hp in pts {
+        let jobs: Vec<Job> = (0..ctx.stones.len())
+            .filter(|&si| wider_than_target(ctx, &ext[si], hp.point.z))
+            .flat_map(|si| rots[si].iter().map(move |q| (si, 0, *q)))
+            .collect();
+        n_jobs += jobs.len();
+        let mut fits = super::hearting_candidates(ctx, rim, sel, &jobs, std::slice::from_ref(hp));
+        for c in &mut fits {
+            c.on_edge = true;
+        }
+        out.extend(fits);
+    }
+    (n_jobs, out)
 }
 
 /// A gap between two placed stones on the rim of one goal face.
