@@ -404,6 +404,11 @@ pub struct WallMissionConfig {
     /// reconstruction, joins the first before the reconstruction is made again
     /// ([`crate::regrip`], `--regrip-scan`). `false` = off (sessions 1–26).
     pub regrip_scan: bool,
+    /// (session 28) When the ICP refinement of a placed stone's pose fails
+    /// (`--failed-refine keep|multistart|drop`): keep the plan as its belief, refit the
+    /// rescan from many starts, or refit and else take it out of the as-built state
+    /// ([`crate::FailedRefine`]). Default `Keep` (sessions 1–27).
+    pub failed_refine: crate::FailedRefine,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -533,6 +538,7 @@ impl Default for WallMissionConfig {
             reach_tilt_filter_deg: None,
             plan_shape_check: None,
             regrip_scan: false,
+            failed_refine: crate::FailedRefine::Keep,
             quiet: false,
         }
     }

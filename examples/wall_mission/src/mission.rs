@@ -182,6 +182,15 @@ fn believed_in_wall(target: &WallTarget, p: &Point3<f64>) -> bool {
     covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1)
 }
 
+/// The believed stones' model samples at their believed poses (map frame), one list per
+/// stone: the footprints `remeasure_terrain_keeping` keeps.
+fn placed_models(placed: &[InventoryStone]) -> Vec<Vec<Point3<f64>>> {
+    placed
+        .iter()
+        .map(|s| s.samples.iter().map(|q| s.t_map_model * q).collect())
+        .collect()
+}
+
 /// (session 17) After a whole-wall check failure: the believed wall settled alone in the
 /// planner's physics (`final_check_time`); the placed stone the planner's failed checks all
 /// blamed (`blamed`, drystone-planner's `WallPlanStats::blocking_stone`) and each placed
@@ -1225,6 +1234,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 (cfg.place_icp_rest_starts && cfg.consistent_as_built).then_some((&terrain, &wcfg)),
                 confirm.as_ref(),
                 &cfg.inhand_params(),
+                cfg.failed_refine,
                 &mut evidence,
                 &mut rec,
                 &mut stimer,
@@ -1291,7 +1301,29 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
             ));
         }
         let tc = Point3::from(t_goal.translation.vector);
+        let unbelieved = matches!(res, Ok(PlaceEnd::Unbelieved));
         match res {
+            Ok(PlaceEnd::Unbelieved) => {
+                // (session 28, `--failed-refine drop`) placed (the final check measures
+                // where it lies) but not believed: out of the as-built state, the ground
+                // around the goal re-measured from the rescan with its points included
+                rec.status = "placed".into();
+                let models = placed_models(&placed);
+                let n = crate::remeasure_terrain_keeping(
+                    &mut terrain,
+                    &evidence.rescan,
+                    &models,
+                    &tc,
+                    1.6,
+                    0.06,
+                    cfg.remeasure_keep_footprints,
+                );
+                report.notes.push(format!(
+                    "{}: lost to the belief (no fit of the rescan): not in the as-built state; ground re-measured from the rescan, {n} terrain nodes changed by > 2 cm",
+                    rec.name
+                ));
+                wall_version += 1;
+            }
             Ok(PlaceEnd::Placed) => {
                 rec.status = "placed".into();
                 placed.push(inv);
@@ -1322,10 +1354,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                     });
                 }
                 if cfg.remeasure_ground {
-                    let models: Vec<Vec<Point3<f64>>> = placed
-                        .iter()
-                        .map(|s| s.samples.iter().map(|q| s.t_map_model * q).collect())
-                        .collect();
+                    let models = placed_models(&placed);
                     let n = crate::remeasure_terrain_keeping(
                         &mut terrain,
                         &evidence.rescan,
@@ -1389,7 +1418,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 covered && d <= 0.1 && target.top_at(p.x, p.y).is_some_and(|z| p.z <= z + 0.1),
             );
         }
-        if rec.status == "placed" {
+        if rec.status == "placed" && !unbelieved {
             as_built_feedback(
                 &world.site,
                 &report,

@@ -41,6 +41,11 @@ pub enum PlaceEnd {
         /// The wider rescan found the stone.
         refound: bool,
     },
+    /// (session 28, [`FailedRefine::Drop`]) Released and settled, but no fit of the rescan
+    /// (ICP from the plan and [`refit_placed`] failed): placed, yet lost to the belief. It
+    /// is not in the as-built state; the rescan ([`PlaceEvidence::rescan`]) re-measures the
+    /// ground around the goal.
+    Unbelieved,
 }
 
 /// (session 17) How a placement is confirmed by the rescan: the stone's model at its
@@ -55,6 +60,102 @@ pub struct ConfirmParams {
     /// Radius (m) of the wider rescan around the goal that looks for a stone the rescan
     /// does not show; 0 = no search (the stone is given up at once).
     pub refind_radius: f64,
+}
+
+/// (session 28) What the build phase does when the ICP refinement of a placed stone's pose
+/// fails (`--failed-refine`): the plan is then no measurement of where the stone lies
+/// (full dev seed 15 of session 27: a belief 0.471 m / 60.9° off spoiled the next plans).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FailedRefine {
+    /// The planned pose is kept as the stone's belief (sessions 1–27).
+    #[default]
+    Keep,
+    /// The rescan is fitted again from many starts ([`refit_placed`]); its fit becomes the
+    /// belief, else the planned pose is kept.
+    Multistart,
+    /// As [`FailedRefine::Multistart`]; when that fails too the stone is taken out of the
+    /// believed as-built state ([`PlaceEnd::Unbelieved`]: placed, not believed) and the
+    /// ground around the goal is re-measured from the rescan, the stone's points included.
+    Drop,
+}
+
+impl std::fmt::Display for FailedRefine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            FailedRefine::Keep => "keep",
+            FailedRefine::Multistart => "multistart",
+            FailedRefine::Drop => "drop",
+        })
+    }
+}
+
+/// (session 28) The belief a placed stone's rescan gives it ([`refine_outcome`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RefineOutcome {
+    /// The ICP refinement from the plan (and the rest starts) fitted: its pose.
+    Refined(Isometry3<f64>),
+    /// It failed and the multi-start refit ([`refit_placed`]) fitted: its pose.
+    Refitted(Isometry3<f64>),
+    /// It failed and the planned pose stands for the stone ([`FailedRefine::Keep`], or
+    /// [`FailedRefine::Multistart`] with no refit).
+    PlanKept,
+    /// It failed, the refit too: the stone is lost to the belief ([`FailedRefine::Drop`]).
+    NoBelief,
+}
+
+/// (session 28) What a placement's belief becomes under `mode`: the refinement's pose
+/// `fit` when there is one; else with [`FailedRefine::Keep`] the plan, otherwise the
+/// refit's pose (`refit` is run only then), and with no refit the plan
+/// ([`FailedRefine::Multistart`]) or no belief ([`FailedRefine::Drop`]).
+pub fn refine_outcome(
+    mode: FailedRefine,
+    fit: Option<Isometry3<f64>>,
+    refit: impl FnOnce() -> Option<Isometry3<f64>>,
+) -> RefineOutcome {
+    if let Some(t) = fit {
+        return RefineOutcome::Refined(t);
+    }
+    if mode == FailedRefine::Keep {
+        return RefineOutcome::PlanKept;
+    }
+    match refit() {
+        Some(t) => RefineOutcome::Refitted(t),
+        None if mode == FailedRefine::Drop => RefineOutcome::NoBelief,
+        None => RefineOutcome::PlanKept,
+    }
+}
+
+/// (session 28) The fit of a placed stone's rescan when ICP from the plan (and the rest
+/// starts) failed: ICP ([`mission_sim::field::relocalize_with`]) from `t_plan` turned about
+/// the model's centroid by each of [`mission_sim::field::principal_box_rotations`] (24
+/// starts), and the same 24 moved so that the model's centroid lies on the centroid of each
+/// of the two largest clusters of `own` (10 cm voxels, ≥ 40 points); the fit is chosen as
+/// [`select_fit_by`] chooses (sinks < 15 cm by `penetration`, least free-space violation
+/// within 0.05, lowest RMSE). `None` when no start gives a fit.
+pub fn refit_placed(
+    icp: &mission_sim::adapters::IcpAlign,
+    samples: &[Point3<f64>],
+    own: &[Point3<f64>],
+    rays: &[mission_sim::field::ScanRays],
+    t_plan: &Isometry3<f64>,
+    penetration: impl Fn(&[Point3<f64>]) -> f64,
+) -> Option<(Isometry3<f64>, f64)> {
+    let n = samples.len().max(1) as f64;
+    let c_model = samples.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let c = Translation3::from(c_model);
+    let turned: Vec<Isometry3<f64>> = mission_sim::field::principal_box_rotations(samples)
+        .iter()
+        .map(|r| t_plan * c * r * c.inverse())
+        .collect();
+    let mut starts = turned.clone();
+    let at_plan = t_plan * Point3::from(c_model);
+    for cl in crate::point_clusters(own, 0.1, 40).iter().take(2) {
+        let m = cl.len() as f64;
+        let cc = cl.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / m;
+        let shift = Translation3::from(cc - at_plan.coords);
+        starts.extend(turned.iter().map(|t| shift * t));
+    }
+    select_fit_by(icp, samples, own, rays, &starts, None, penetration)
 }
 
 /// (session 18) How the held stone's pose in the jaws is refined before the transfer.
@@ -126,6 +227,7 @@ pub(crate) fn place_stone(
     rest_starts: Option<(&ElevationMap, &WallConfig)>,
     confirm: Option<&ConfirmParams>,
     inhand: &InHandParams,
+    failed_refine: FailedRefine,
     evidence: &mut PlaceEvidence,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
@@ -668,11 +770,62 @@ pub(crate) fn place_stone(
         }
         (None, None) => ctx.robot.relocalize(&inv.samples, &own, t_target),
     };
-    if let Some((t, _)) = fit {
-        refined = t;
-        refined_ok = true;
-    } else {
-        rec.reason = Some("ICP refinement of the placed pose failed; planned pose kept".into());
+    // (session 28) a failed refinement: the rescan fitted again from many starts
+    // (`failed_refine`; with it off only for the trace, which prints what it would give)
+    let ground = own_points.or(rest_starts.map(|r| r.0));
+    let refit_now = || {
+        refit_placed(&ctx.robot.icp, &inv.samples, &own, &rays, t_target, |pts| {
+            ground.map_or(0.0, |g| terrain_penetration(pts, g))
+        })
+    };
+    let mut traced = None;
+    if trace && fit.is_none() {
+        let refit = refit_now();
+        let truth_now = true_id
+            .zip(inv.truth_stone_model)
+            .and_then(|(id, m)| ctx.world.site.stone_pose(id).ok().map(|a| a * m));
+        let f = |x: Option<(f64, f64)>| {
+            x.map_or("-".to_string(), |(a, b)| format!("{a:.3} m {b:.1} deg"))
+        };
+        let support = refit.map(|(t, _)| {
+            let pts: Vec<Point3<f64>> = inv.samples.iter().map(|p| t * p).collect();
+            crate::placement_evidence(&pts, &own, confirm.map_or(0.04, |c| c.inlier)).support
+        });
+        eprintln!(
+            "[trace] failed-refine inv{}: {} own points; planned vs truth {}; multi-start refit {} (rmse {}, support {}) vs truth {}; mode {failed_refine}",
+            inv.id,
+            own.len(),
+            f(truth_now.map(|tt| pose_err(t_target, &tt))),
+            if refit.is_some() { "fit" } else { "none" },
+            refit.map_or("-".into(), |r| format!("{:.4}", r.1)),
+            support.map_or("-".into(), |s| format!("{s:.3}")),
+            f(refit.zip(truth_now).map(|((t, _), tt)| pose_err(&t, &tt))),
+        );
+        traced = Some(refit);
+    }
+    let outcome = refine_outcome(failed_refine, fit.map(|f| f.0), || {
+        traced
+            .unwrap_or_else(|| timer.time("refit", refit_now))
+            .map(|r| r.0)
+    });
+    let mut no_belief = false;
+    match outcome {
+        RefineOutcome::Refined(t) => {
+            refined = t;
+            refined_ok = true;
+        }
+        RefineOutcome::Refitted(t) => {
+            refined = t;
+            refined_ok = true;
+            rec.reason = Some(
+                "ICP refinement of the placed pose failed; the multi-start refit of the rescan taken"
+                    .into(),
+            );
+        }
+        RefineOutcome::PlanKept | RefineOutcome::NoBelief => {
+            no_belief = outcome == RefineOutcome::NoBelief;
+            rec.reason = Some("ICP refinement of the placed pose failed; planned pose kept".into());
+        }
     }
     if trace {
         if let (Some(id), Some(m)) = (true_id, inv.truth_stone_model)
@@ -785,6 +938,16 @@ pub(crate) fn place_stone(
                 refound: found.is_some(),
             };
         }
+    }
+    // (session 28, `--failed-refine drop`) no fit at all: lost to the belief, its rescan
+    // re-measures the ground
+    if end == PlaceEnd::Placed && no_belief {
+        evidence.rescan.extend(scan.iter().copied());
+        rec.reason = Some(
+            "ICP refinement of the placed pose failed and the multi-start refit too: lost to the belief (placed, not in the as-built state; the ground around it re-measured from the rescan)"
+                .into(),
+        );
+        end = PlaceEnd::Unbelieved;
     }
     ctx.robot.map.retain(|p| (p - tc).norm() > 1.2);
     ctx.robot.map.extend(scan);

@@ -8,13 +8,13 @@ mod support;
 
 use drystone_planner::wall::ElevationMap;
 use mission_sim::adapters::IcpAlign;
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
 use wall_mission::{
     ConfirmParams, PlaceEvidence, placed_stone_points, placement_evidence, point_clusters,
     refind_stone, remeasure_terrain,
 };
 
-const H: [f64; 3] = [0.4, 0.25, 0.15];
+use support::{H, at, ground};
 
 fn block_surface(step: f64) -> Vec<Point3<f64>> {
     support::block_surface(H, step)
@@ -28,37 +28,6 @@ fn seen(t: &Isometry3<f64>, step: f64) -> Vec<Point3<f64>> {
         .filter(|p| p.z > H[2] - 1e-9 || p.x < -H[0] + 1e-9 || p.y < -H[1] + 1e-9)
         .map(|p| t * p)
         .collect()
-}
-
-/// Ground points (z = 0) over a square around `c`, every `step`, leaving out the
-/// footprints of the blocks at `blocks` (seen from above, the ground there is hidden).
-fn ground(c: &Point3<f64>, half: f64, step: f64, blocks: &[Isometry3<f64>]) -> Vec<Point3<f64>> {
-    let n = (2.0 * half / step) as i64;
-    let mut out = Vec::new();
-    for i in 0..=n {
-        for j in 0..=n {
-            let p = Point3::new(
-                c.x - half + i as f64 * step,
-                c.y - half + j as f64 * step,
-                0.0,
-            );
-            let under = blocks.iter().any(|t| {
-                let q = t.inverse() * p;
-                q.x.abs() < H[0] && q.y.abs() < H[1]
-            });
-            if !under {
-                out.push(p);
-            }
-        }
-    }
-    out
-}
-
-fn at(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-    )
 }
 
 #[test]

@@ -60,3 +60,41 @@ pub fn block_surface(h: [f64; 3], step: f64) -> Vec<Point3<f64>> {
     }
     out
 }
+
+/// A pose at (`x`, `y`, `z`) turned `yaw` (rad) about the vertical.
+pub fn at(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
+}
+
+/// Ground points (z = 0) every `step` over a square of half side `half` around `c`, the
+/// footprints of blocks [`H`] at `blocks` left out (seen from above, the ground there is
+/// hidden).
+pub fn ground(
+    c: &Point3<f64>,
+    half: f64,
+    step: f64,
+    blocks: &[Isometry3<f64>],
+) -> Vec<Point3<f64>> {
+    let n = (2.0 * half / step) as i64;
+    let mut out = Vec::new();
+    for i in 0..=n {
+        for j in 0..=n {
+            let p = Point3::new(
+                c.x - half + i as f64 * step,
+                c.y - half + j as f64 * step,
+                0.0,
+            );
+            let under = blocks.iter().any(|t| {
+                let q = t.inverse() * p;
+                q.x.abs() < H[0] && q.y.abs() < H[1]
+            });
+            if !under {
+                out.push(p);
+            }
+        }
+    }
+    out
+}
