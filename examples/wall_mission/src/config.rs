@@ -409,6 +409,11 @@ pub struct WallMissionConfig {
     /// rescan from many starts, or refit and else take it out of the as-built state
     /// ([`crate::FailedRefine`]). Default `Keep` (sessions 1–27).
     pub failed_refine: crate::FailedRefine,
+    /// (session 29) Least share of a placed stone's own rescan points within 4 cm of its
+    /// model at the refinement's fit (`--refine-explained F`, [`crate::explained_fraction`]);
+    /// a fit below it counts as a failed refinement (then [`WallMissionConfig::failed_refine`]
+    /// decides). `None` = every fit is taken (sessions 1–28).
+    pub refine_explained: Option<f64>,
     /// Suppress terminal output.
     pub quiet: bool,
 }
@@ -539,6 +544,7 @@ impl Default for WallMissionConfig {
             plan_shape_check: None,
             regrip_scan: false,
             failed_refine: crate::FailedRefine::Keep,
+            refine_explained: None,
             quiet: false,
         }
     }
@@ -619,6 +625,13 @@ impl WallMissionConfig {
             return Err(MissionError::Input(format!(
                 "anchor adopt limits {} m, {} rad must be finite numbers >= 0",
                 self.anchor_adopt_move, self.anchor_adopt_rotation
+            )));
+        }
+        if let Some(f) = self.refine_explained
+            && !(f > 0.0 && f <= 1.0)
+        {
+            return Err(MissionError::Input(format!(
+                "--refine-explained {f} must be a fraction in (0, 1]"
             )));
         }
         if !(self.stock_inner_radius.is_finite()

@@ -1235,6 +1235,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 confirm.as_ref(),
                 &cfg.inhand_params(),
                 cfg.failed_refine,
+                cfg.refine_explained,
                 &mut evidence,
                 &mut rec,
                 &mut stimer,

@@ -125,6 +125,24 @@ pub fn refine_outcome(
     }
 }
 
+/// (session 29) The share of a placed stone's own rescan points `own` (ground and
+/// neighbours cut, [`crate::placed_stone_points`]) that lie within `inlier` (m) of its
+/// model `samples` at `t`: ≈ 1 for a fit of the whole stone, 0.21–0.37 for the partial
+/// overlaps that ICP from a plan 0.5–0.7 m off takes for a fit (tests/failed_refine.rs),
+/// which the placement confirm's support (≥ 0.1) passes. 0 with no points.
+pub fn explained_fraction(
+    samples: &[Point3<f64>],
+    t: &Isometry3<f64>,
+    own: &[Point3<f64>],
+    inlier: f64,
+) -> f64 {
+    if own.is_empty() {
+        return 0.0;
+    }
+    let model: Vec<Point3<f64>> = samples.iter().map(|p| t * p).collect();
+    crate::placement_evidence(&model, own, inlier).inliers as f64 / own.len() as f64
+}
+
 /// (session 28) The fit of a placed stone's rescan when ICP from the plan (and the rest
 /// starts) failed: ICP ([`mission_sim::field::relocalize_with`]) from `t_plan` turned about
 /// the model's centroid by each of [`mission_sim::field::principal_box_rotations`] (24
@@ -228,6 +246,7 @@ pub(crate) fn place_stone(
     confirm: Option<&ConfirmParams>,
     inhand: &InHandParams,
     failed_refine: FailedRefine,
+    min_explained: Option<f64>,
     evidence: &mut PlaceEvidence,
     rec: &mut StoneRecord,
     timer: &mut StageTimer,
@@ -769,6 +788,23 @@ pub(crate) fn place_stone(
                 })
         }
         (None, None) => ctx.robot.relocalize(&inv.samples, &own, t_target),
+    };
+    // (session 29, `--refine-explained`) a fit that explains too little of the stone's own
+    // points is a partial overlap, not the stone: counted as a failed refinement
+    let fit = match (fit, min_explained) {
+        (Some(f), Some(min)) => {
+            let e = explained_fraction(&inv.samples, &f.0, &own, 0.04);
+            if trace {
+                eprintln!(
+                    "[trace] refine-explained inv{}: the fit explains {e:.3} of {} own points (min {min}){}",
+                    inv.id,
+                    own.len(),
+                    if e < min { ": refused" } else { "" }
+                );
+            }
+            (e >= min).then_some(f)
+        }
+        (f, _) => f,
     };
     // (session 28) a failed refinement: the rescan fitted again from many starts
     // (`failed_refine`; with it off only for the trace, which prints what it would give)

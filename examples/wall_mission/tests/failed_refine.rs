@@ -13,8 +13,8 @@ use mission_sim::adapters::IcpAlign;
 use mission_sim::field::relocalize_with;
 use nalgebra::{Isometry3, Point3};
 use wall_mission::{
-    FailedRefine, RefineOutcome, placed_stone_points, refine_outcome, refit_placed,
-    remeasure_terrain_keeping, terrain_penetration,
+    FailedRefine, RefineOutcome, WallMissionConfig, explained_fraction, placed_stone_points,
+    refine_outcome, refit_placed, remeasure_terrain_keeping, terrain_penetration,
 };
 
 use support::{H, at, ground};
@@ -160,4 +160,60 @@ fn with_nothing_to_fit_drop_leaves_no_belief_and_the_stone_becomes_ground() {
             < 1e-9,
         "under the believed neighbour"
     );
+}
+
+/// Session 29: 0.47 m / 61° off the plan (s20's belief in session 27) ICP from the plan
+/// does not fail but takes a partial overlap for a fit; the fit explains little of the
+/// stone's own points, a fit of the whole stone explains them all
+/// (`--refine-explained`).
+#[test]
+fn a_partial_overlap_taken_for_a_fit_explains_little_of_the_stone() {
+    let samples = support::bumped_block(0.04);
+    let icp = IcpAlign::default();
+    let terrain = ElevationMap::flat(-4.0, -4.0, 4.0, 4.0, 0.1, 0.0).expect("flat map");
+    let plan = at(0.0, 0.0, H[2], 0.0);
+    let view = |truth: &Isometry3<f64>| {
+        let goal = Point3::from(plan.translation.vector);
+        let mut scan = ground(&goal, 1.6, 0.05, &[*truth]);
+        scan.extend(seen(truth, 0.03));
+        placed_stone_points(&scan, &terrain, &[], 0.05, 0.04)
+    };
+    // far: the ICP from the plan takes a wrong fit, RMSE below the 5 cm acceptance
+    let truth = at(0.38, -0.28, H[2], 61f64.to_radians());
+    let own = view(&truth);
+    let (fit, rmse) = relocalize_with(&icp, &samples, &own, &plan).expect("a fit is accepted");
+    let (dt, dr) = err(&fit, &truth);
+    assert!(
+        dt > 0.2 && dr > 30.0,
+        "{dt:.3} m {dr:.1} deg off, rmse {rmse:.3}"
+    );
+    let wrong = explained_fraction(&samples, &fit, &own, 0.04);
+    let right = explained_fraction(&samples, &truth, &own, 0.04);
+    assert!(
+        wrong < 0.5 && right > 0.95,
+        "wrong {wrong:.3}, truth {right:.3}"
+    );
+    // the multi-start refit, which the rule hands it to, finds where it lies
+    let (t, _) = refit_placed(&icp, &samples, &own, &[], &plan, |pts| {
+        terrain_penetration(pts, &terrain)
+    })
+    .expect("the refit fits");
+    let (dt, dr) = err(&t, &truth);
+    assert!(dt < 0.03 && dr < 3.0, "refit {dt:.3} m {dr:.1} deg");
+    assert!(explained_fraction(&samples, &t, &own, 0.04) > 0.95);
+    // near: the ICP from the plan fits the whole stone and explains it
+    let truth = at(0.1, -0.05, H[2], 15f64.to_radians());
+    let own = view(&truth);
+    let (fit, _) = relocalize_with(&icp, &samples, &own, &plan).expect("fit");
+    assert!(err(&fit, &truth).0 < 0.01);
+    assert!(explained_fraction(&samples, &fit, &own, 0.04) > 0.95);
+    assert_eq!(explained_fraction(&samples, &fit, &[], 0.04), 0.0);
+    // the option takes a fraction in (0, 1]
+    for bad in [0.0, 1.5, f64::NAN] {
+        let cfg = WallMissionConfig {
+            refine_explained: Some(bad),
+            ..WallMissionConfig::default()
+        };
+        assert!(cfg.validate().is_err(), "{bad}");
+    }
 }
