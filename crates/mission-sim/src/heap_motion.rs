@@ -552,7 +552,8 @@ impl RigSelfFilter {
     }
 }
 
-fn wrap_angle(a: f64) -> f64 {
+/// `a` wrapped into [−π, π) (rad).
+pub(crate) fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI
 }

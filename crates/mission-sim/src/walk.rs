@@ -23,6 +23,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::field::{Robot, World};
+use crate::heap_motion::wrap_angle;
 
 /// A base pose on the ground: position of the base origin (under the slewing ring) and the
 /// chassis heading (its x axis), rad.
@@ -301,7 +302,7 @@ pub fn check_walk(
     let mut poses = vec![path[0]];
     for w in path.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let dyaw = wrap(b.yaw - a.yaw);
+        let dyaw = wrap_angle(b.yaw - a.yaw);
         let travel = (b.x - a.x).hypot(b.y - a.y) + dyaw.abs() * corner;
         let n = ((travel / params.step).ceil() as usize).max(1);
         poses.extend((1..=n).map(|k| {
@@ -489,12 +490,12 @@ fn turn_drive_turn(a: &Stand, b: &Stand) -> (Vec<Stand>, Vec<Leg>) {
     let mut yaw = a.yaw;
     if dist > 1e-3 {
         let ahead = dy.atan2(dx);
-        let (heading, sign) = if wrap(ahead - a.yaw).abs() <= std::f64::consts::FRAC_PI_2 {
+        let (heading, sign) = if wrap_angle(ahead - a.yaw).abs() <= std::f64::consts::FRAC_PI_2 {
             (ahead, 1.0)
         } else {
             (ahead + std::f64::consts::PI, -1.0)
         };
-        let turn = wrap(heading - yaw);
+        let turn = wrap_angle(heading - yaw);
         if turn.abs() > 1e-3 {
             legs.push(Leg::Turn(turn));
             yaw += turn;
@@ -503,7 +504,7 @@ fn turn_drive_turn(a: &Stand, b: &Stand) -> (Vec<Stand>, Vec<Leg>) {
         legs.push(Leg::Drive(sign * dist));
         poses.push(Stand::new(b.x, b.y, yaw));
     }
-    let turn = wrap(b.yaw - yaw);
+    let turn = wrap_angle(b.yaw - yaw);
     if turn.abs() > 1e-3 {
         legs.push(Leg::Turn(turn));
         poses.push(Stand::new(b.x, b.y, yaw + turn));
@@ -735,11 +736,6 @@ pub fn stock_field(
     let (map, _, _) = robot.swing_map(&mut world, 6f64.to_radians())?;
     robot.map = map;
     Ok((world, robot, ids))
-}
-
-fn wrap(a: f64) -> f64 {
-    let t = std::f64::consts::TAU;
-    (a + std::f64::consts::PI).rem_euclid(t) - std::f64::consts::PI
 }
 
 #[cfg(test)]
