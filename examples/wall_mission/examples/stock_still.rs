@@ -32,7 +32,9 @@ fn main() {
     if value("--decomposition").as_deref() == Some("hull") {
         cfg.decomposition = Decomposition::ConvexHull;
     }
-    let seconds: usize = value("--seconds").and_then(|s| s.parse().ok()).unwrap_or(20);
+    let seconds: usize = value("--seconds")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
     let mut params = cfg.site_params(cfg.seed);
     if args.iter().any(|a| a == "--no-clustering") {
         params.contact_clustering = false;
@@ -49,12 +51,21 @@ fn main() {
     let wall_centre = target.t_world_wall.translation.vector;
     let mut site = Site::new(params).expect("site");
     if let Some(n) = value("--solver-iterations").and_then(|s| s.parse().ok()) {
-        site.world_mut().integration_parameters.num_solver_iterations = n;
+        site.world_mut()
+            .integration_parameters
+            .num_solver_iterations = n;
     }
     let stones = stock_stones(&cfg).expect("stones");
-    let radii: Vec<f64> = stones.iter().map(|(s, _)| footprint_radius(&s.mesh)).collect();
-    let field = lay_out_stock_field(&radii, cfg.stock_gap, &mission_stock_area(&cfg, &wall_centre))
-        .expect("stock field");
+    let radii: Vec<f64> = stones
+        .iter()
+        .map(|(s, _)| footprint_radius(&s.mesh))
+        .collect();
+    let field = lay_out_stock_field(
+        &radii,
+        cfg.stock_gap,
+        &mission_stock_area(&cfg, &wall_centre),
+    )
+    .expect("stock field");
     for (k, ((stone, yaw), &(x, y))) in stones.iter().zip(&field.centres).enumerate() {
         site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
             .expect("lay stone");
@@ -107,7 +118,11 @@ fn main() {
             .take(3)
             .map(|(k, d, t)| format!("s{k:02} {:.1} cm {:.3} rad", d * 100.0, t))
             .collect();
-        println!("window {w:2}: {} not still; {}", moving.len(), top.join(", "));
+        println!(
+            "window {w:2}: {} not still; {}",
+            moving.len(),
+            top.join(", ")
+        );
         before = now;
     }
     let end = poses(&site);
