@@ -339,7 +339,11 @@ pub struct WallMissionConfig {
     /// (session 19) rapier's contact clustering in the site's physics (the truth; mission-sim
     /// `SiteParams::contact_clustering`). On (sessions 1–18), a released stone resting on the
     /// wall crept ~0.6 cm/s for the whole 20 s settle (12-stone dev s4: 0.12 / 0.15 m); off
-    /// it came to rest within 0.002–0.040 m (truth probes of the same releases).
+    /// it came to rest within 0.002–0.040 m (truth probes of the same releases). Session 30
+    /// (`--example stock_still`, README): with it on, 7–14 of seed 10's 40 stock stones are
+    /// not still in any 1 s window and every set-down settle runs its 1200-step budget; off,
+    /// 0–1. Four full runs off placed 60 against 56 in 990 s median against 5549 s, but one
+    /// was not stable (two placed stones launched by the carried stone): still on.
     pub site_contact_clustering: bool,
     /// (session 18) How placed stones the rescan confirmed are made to stand in the
     /// planner's physics (with [`WallMissionConfig::consistent_as_built`]): see
