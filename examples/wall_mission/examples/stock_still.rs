@@ -13,8 +13,7 @@
 
 use mission_sim::site::{Decomposition, Site, StillParams, StoneId};
 use wall_mission::{
-    WallMissionConfig, default_wall_frame, footprint_radius, lay_out_stock_field,
-    mission_stock_area, stock_stones, target_from_mesh, wall_prism,
+    WallMissionConfig, default_wall_frame, lay_stock_field, target_from_mesh, wall_prism,
 };
 
 fn main() {
@@ -55,21 +54,7 @@ fn main() {
             .integration_parameters
             .num_solver_iterations = n;
     }
-    let stones = stock_stones(&cfg).expect("stones");
-    let radii: Vec<f64> = stones
-        .iter()
-        .map(|(s, _)| footprint_radius(&s.mesh))
-        .collect();
-    let field = lay_out_stock_field(
-        &radii,
-        cfg.stock_gap,
-        &mission_stock_area(&cfg, &wall_centre),
-    )
-    .expect("stock field");
-    for (k, ((stone, yaw), &(x, y))) in stones.iter().zip(&field.centres).enumerate() {
-        site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
-            .expect("lay stone");
-    }
+    lay_stock_field(&cfg, &mut site, &wall_centre).expect("stock field");
     let t0 = std::time::Instant::now();
     let r = site.settle_still(&StillParams {
         max_steps: 900,

@@ -20,11 +20,10 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use crate::{
     ConfirmParams, InventoryStone, MissionError, PlaceEnd, PlaceEvidence, PlannerPorts,
     WallMissionConfig, as_built_feedback, as_built_of, default_wall_frame, dump_plan_request,
-    face_grids, find_stone, flip, footprint_radius, inventory_stone, lay_out_stock_field,
-    mission_stock_area, nearest_record, nearest_record_any, outcome_summary, place_stone,
-    placed_stone_points, placement_evidence, prepare_out, remeasure_terrain, stage_err,
-    start_penetrations, stock_slots, stock_stones, target_extent, target_from_mesh, terrain_map,
-    unmeasured_support, wall_prism,
+    face_grids, find_stone, flip, inventory_stone, lay_stock_field, nearest_record,
+    nearest_record_any, outcome_summary, place_stone, placed_stone_points, placement_evidence,
+    prepare_out, remeasure_terrain, stage_err, start_penetrations, target_extent, target_from_mesh,
+    terrain_map, unmeasured_support, wall_prism,
 };
 use mission_sim::field::{Robot, World, ground_z_at, pose7, vertical_tilt_deg};
 
@@ -411,25 +410,9 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
     // ---- the simulated site (truth)
     let e_site = stage_err("site");
     let mut site = Site::new(cfg.site_params(cfg.seed)).map_err(|x| e_site(x.to_string()))?;
-    let stock_stones = stock_stones(cfg).map_err(&e_site)?;
-    let slots = if cfg.stock_rings {
-        stock_slots()
-    } else {
-        let radii: Vec<f64> = stock_stones
-            .iter()
-            .map(|(s, _)| footprint_radius(&s.mesh))
-            .collect();
-        let field = lay_out_stock_field(
-            &radii,
-            cfg.stock_gap,
-            &mission_stock_area(cfg, &wall_centre),
-        )?;
-        report.notes.extend(field.notes);
-        field.centres
-    };
-    for (k, ((stone, yaw), &(x, y))) in stock_stones.iter().zip(&slots).enumerate() {
-        site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
-            .map_err(|x| e_site(x.to_string()))?;
+    let (laid, notes) = lay_stock_field(cfg, &mut site, &wall_centre)?;
+    report.notes.extend(notes);
+    for k in 0..laid {
         report.stones.push(StoneRecord {
             name: format!("s{k:02}"),
             status: "skipped".into(),

@@ -150,6 +150,42 @@ pub fn stock_stones(cfg: &WallMissionConfig) -> Result<Vec<(Stone, f64)>, String
     Ok(out)
 }
 
+/// The mission's stock field laid into `site` (the truth) as [`crate::run`] lays it: the
+/// stones of [`stock_stones`] named `s00`, `s01`, … at the fixed ring slots
+/// (`cfg.stock_rings`) or at the centres [`lay_out_stock_field`] finds in
+/// [`mission_stock_area`] around `wall_centre`. Not settled. Returns how many stones were
+/// laid and the layout's notes (for `report.json`).
+///
+/// # Errors
+/// The stone generator's, the layout's or the site's error ([`MissionError::Stage`]
+/// "site" for the generator and the site).
+pub fn lay_stock_field(
+    cfg: &WallMissionConfig,
+    site: &mut mission_sim::site::Site,
+    wall_centre: &Vector3<f64>,
+) -> Result<(usize, Vec<String>), MissionError> {
+    let e_site = crate::stage_err("site");
+    let stones = stock_stones(cfg).map_err(&e_site)?;
+    let (slots, notes) = if cfg.stock_rings {
+        (stock_slots(), Vec::new())
+    } else {
+        let radii: Vec<f64> = stones
+            .iter()
+            .map(|(s, _)| footprint_radius(&s.mesh))
+            .collect();
+        let field =
+            lay_out_stock_field(&radii, cfg.stock_gap, &mission_stock_area(cfg, wall_centre))?;
+        (field.centres, field.notes)
+    };
+    let mut laid = 0;
+    for (k, ((stone, yaw), &(x, y))) in stones.iter().zip(&slots).enumerate() {
+        site.lay_stone(&format!("s{k:02}"), stone, x, y, *yaw)
+            .map_err(|x| e_site(x.to_string()))?;
+        laid += 1;
+    }
+    Ok((laid, notes))
+}
+
 /// (session 23) A stock stone's footprint radius: the largest horizontal distance of a mesh
 /// vertex from the mesh frame's origin (the point [`stock_layout`] places), m.
 pub fn footprint_radius(mesh: &Mesh) -> f64 {
