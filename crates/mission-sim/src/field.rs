@@ -1432,7 +1432,16 @@ pub struct Ctx<'a> {
 
 impl Ctx<'_> {
     /// Plans a motion through `waypoints` (Hermite spline, or straight lines if `linear`),
-    /// checks it with IK and executes it; an IK or reach failure is an `Err` naming the sample.
+    /// checks it with IK and executes it; an IK or reach failure is an `Err` naming the
+    /// sample (it starts with `"motion:"`, and nothing moved).
+    ///
+    /// While a stone is carried the motion runs with the arm's force limit and the physics
+    /// guard ([`crate::carry::execute_guarded`] with the default [`crate::carry::CarryCheck`]):
+    /// when the carried stone would press into another stone the arm stops there, the
+    /// joints reached are kept and the `Err` starts with `"carry stopped"`. (Session 31:
+    /// before, only the transfers of [`crate::carry::transfer_clear`] were guarded; the
+    /// place's transfer came here and drove a carried stone into the wall's top, launching
+    /// two placed stones off the site.)
     pub fn plan_and_move(
         &mut self,
         waypoints: &[Isometry3<f64>],
@@ -1457,9 +1466,21 @@ impl Ctx<'_> {
                 f.reason
             )
         })?;
-        self.world.execute(&motion).map_err(|e| e.to_string())?;
-        self.robot.rig.commit(&motion);
-        Ok(())
+        if self.world.carried.is_none() {
+            self.world.execute(&motion).map_err(|e| e.to_string())?;
+            self.robot.rig.commit(&motion);
+            return Ok(());
+        }
+        let check = crate::carry::CarryCheck::default();
+        let run = crate::carry::execute_guarded(self.world, &motion, &check)
+            .map_err(|e| e.to_string())?;
+        if let Some(q) = run.executed.checked_sub(1).and_then(|k| motion.q.get(k)) {
+            self.robot.rig.q = q.clone();
+        }
+        match run.stalled {
+            Some(why) => Err(format!("carry stopped: {why}")),
+            None => Ok(()),
+        }
     }
 
     /// Like [`Ctx::plan_and_move`] along straight lines, but with the carried stone's load
@@ -1642,12 +1663,17 @@ impl Ctx<'_> {
     /// once more after parking the arm ([`Ctx::transfer_after_park`]).
     pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
         match self.transfer_from_here(goal) {
-            Err(e) if self.robot.motion.recovery.is_some() => self.transfer_after_park(goal, e),
+            Err(e) if e.starts_with("motion:") && self.robot.motion.recovery.is_some() => {
+                self.transfer_after_park(goal, e)
+            }
             r => r,
         }
     }
 
-    /// [`Ctx::transfer`] from the current joints only (no recovery).
+    /// [`Ctx::transfer`] from the current joints only (no recovery). A transport height
+    /// whose path HEAP cannot follow (a `"motion:"` error, nothing moved) gives way to the
+    /// next lower one; a motion that moved and then stopped (the carried stone met another,
+    /// `"carry stopped"`) or faulted ends the transfer there.
     pub fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
         let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
         let mut last = String::new();
@@ -1658,7 +1684,8 @@ impl Ctx<'_> {
             };
             match self.plan_and_move(&self.robot.rig.transfer_waypoints(&cur, goal, &mp), false) {
                 Ok(()) => return Ok(()),
-                Err(e) => last = e,
+                Err(e) if e.starts_with("motion:") => last = e,
+                Err(e) => return Err(e),
             }
         }
         Err(last)
@@ -2892,8 +2919,10 @@ pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), Str
 /// ([`Ctx::transfer_holding`]).
 ///
 /// # Errors
-/// As [`set_down`]: the release pose cannot be reached (the stone is dropped from where the
-/// arm is) or the release fails.
+/// As [`set_down`]: the release pose cannot be reached, or the transfer stopped because
+/// the carried stone met another one (`"carry stopped"`, [`Ctx::plan_and_move`]): the
+/// stone is dropped from where the arm is; or the release fails. [`set_down_guarded`]
+/// instead takes a stop on contact as the place and releases there.
 pub fn set_down_holding(
     ctx: &mut Ctx<'_>,
     t_release: &Isometry3<f64>,

@@ -666,7 +666,7 @@ impl Ctx<'_> {
         held_tcp: &[Point3<f64>],
     ) -> Result<(), String> {
         match self.transfer_from_here(goal) {
-            Err(e) if self.robot.motion.recovery.is_some() => {
+            Err(e) if e.starts_with("motion:") && self.robot.motion.recovery.is_some() => {
                 self.transfer_after_park_holding(goal, e, held_tcp)
             }
             r => r,

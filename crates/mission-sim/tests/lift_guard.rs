@@ -1,6 +1,7 @@
 //! `mission_sim::carry::move_guarded`, the straight move the pick's lift runs on
-//! (`Ctx::try_grasp`): a carried stone driven sideways into a resting stone stops at the
-//! contact (the arm's force limit) instead of shoving it; a clear lift runs to its end.
+//! (`Ctx::try_grasp`), and `Ctx::plan_and_move` / `Ctx::transfer` while carrying (the
+//! place's transfer, back-outs): a carried stone driven sideways into a resting stone stops
+//! at the contact (the arm's force limit) instead of shoving it; a clear lift runs to its end.
 
 mod support;
 
@@ -55,4 +56,58 @@ fn a_clear_lift_runs_to_its_end() {
     let z = world.site.stone_pose(StoneId(1)).unwrap().translation.z;
     let z_expected = (up * world.carried.unwrap().1).translation.z;
     assert!((z - z_expected).abs() < 1e-3, "{z} vs {z_expected}");
+}
+
+#[test]
+fn plan_and_move_while_carrying_stops_at_the_contact() {
+    // session 31: the place's transfer ran unguarded and drove a carried stone into the
+    // wall's top (two placed stones launched off the site)
+    let (mut world, mut robot, tcp) = support::carried_beside_resting();
+    let before = support::resting_position(&world);
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let goal = Translation3::new(0.0, 3.2, 0.0) * tcp;
+    let why = ctx
+        .plan_and_move(&[tcp, goal], true)
+        .expect_err("the arm must stop at the contact");
+    assert!(why.starts_with("carry stopped"), "{why}");
+    // the joints reached are kept: the TCP is part of the way, not at the start or the goal
+    let now = robot.rig.tcp_pose().unwrap();
+    let went = (now.translation.vector - tcp.translation.vector).norm();
+    assert!(went > 0.05 && went < 3.0, "the TCP went {went:.3} m");
+    // and the carried stone is where the kept joints put it (robot and simulator agree)
+    let (id, t_tcp_stone) = world.carried.unwrap();
+    let at = world.site.stone_pose(id).unwrap().translation.vector;
+    assert!(((now * t_tcp_stone).translation.vector - at).norm() < 1e-3);
+    let moved = (support::resting_position(&world) - before).norm();
+    assert!(moved < 0.05, "the resting stone moved {moved:.3} m");
+    assert!(carry::check_speeds(&world.site, Some(StoneId(1)), 1.0).is_ok());
+}
+
+#[test]
+fn a_transfer_that_stops_at_a_contact_tries_no_other_height() {
+    // a transfer is lift, swing, descend: the descent onto the resting stone's place
+    // presses the carried stone into it; the transfer ends there with "carry stopped"
+    // instead of trying the next transport height from where it started
+    let (mut world, mut robot, tcp) = support::carried_beside_resting();
+    let before = support::resting_position(&world);
+    let progress = Progress::new(1, true);
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let goal = Translation3::new(0.0, 1.6, 0.0) * tcp;
+    let why = ctx
+        .transfer(&goal)
+        .expect_err("the descent meets the resting stone");
+    assert!(why.starts_with("carry stopped"), "{why}");
+    let now = robot.rig.tcp_pose().unwrap();
+    assert!((now.translation.vector - goal.translation.vector).norm() > 0.05);
+    let moved = (support::resting_position(&world) - before).norm();
+    assert!(moved < 0.05, "the resting stone moved {moved:.3} m");
 }

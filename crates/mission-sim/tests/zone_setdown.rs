@@ -1,7 +1,8 @@
 //! `mission_sim::field::set_down_guarded`, the flipping zone's set-down (session 22): a held
 //! stone set down onto a spot where another stone lies stops on the contact (the arm's force
-//! limit) and leaves the lying stone in place; the unguarded `set_down_holding` pushes the
-//! kinematic carried stone through it (dev s6, session 21: a stone launched at 38 m/s).
+//! limit) and leaves the lying stone in place. Before session 31 `set_down_holding` pushed the
+//! kinematic carried stone through it (dev s6, session 21: a stone launched at 38 m/s); its
+//! transfer is guarded now too, and stops with an error.
 
 mod support;
 
@@ -63,8 +64,11 @@ fn moved_from(world: &mission_sim::field::World, lying: &Vector3<f64>) -> f64 {
 }
 
 #[test]
-fn an_unguarded_set_down_onto_a_lying_stone_shoves_it() {
-    // the defect the guarded set-down is for: documents that this scene can fail
+fn set_down_holding_stops_on_the_lying_stone_too() {
+    // session 31: `set_down_holding`'s transfer runs through `Ctx::plan_and_move`, which is
+    // guarded while carrying; before, this scene shoved the lying stone (the defect the
+    // guarded set-down was built for). The stall is an error here (the stone is dropped
+    // where the arm stopped), not a release pose reached
     let (mut world, mut robot, t_release, lying) = held_over_lying();
     let progress = Progress::new(1, true);
     let mut ctx = Ctx {
@@ -72,12 +76,12 @@ fn an_unguarded_set_down_onto_a_lying_stone_shoves_it() {
         robot: &mut robot,
         progress: &progress,
     };
-    let _ = set_down_holding(&mut ctx, &t_release, &[]);
+    let why = set_down_holding(&mut ctx, &t_release, &[]).expect_err("the descent must stop");
+    assert!(why.starts_with("carry stopped"), "{why}");
+    assert!(world.carried.is_none(), "dropped where held");
     let moved = moved_from(&world, &lying);
-    assert!(
-        moved > 0.2 || launched(&world) > 0,
-        "the lying stone moved only {moved:.3} m"
-    );
+    assert!(moved < 0.1, "the lying stone moved {moved:.3} m");
+    assert_eq!(launched(&world), 0, "{:?}", world.site.stone_events());
 }
 
 #[test]
