@@ -577,15 +577,30 @@ impl Ctx<'_> {
         // tipping on the light hull's vertices; the last drop also on its face centroids
         let pts = &s.lite_samples[..s.lite.vertices.len()];
         let m = &self.ground.map;
-        let clearance =
-            |q: &UnitQuaternion<f64>, p: &Point3<f64>, out: &mut Vec<(Point3<f64>, f64)>| {
-                out.clear();
+        // per vertex: world position, clearance above the map, the map's height under it
+        type Sample = (Point3<f64>, f64, f64);
+        let clearance = |q: &UnitQuaternion<f64>, p: &Point3<f64>, out: &mut Vec<Sample>| {
+            out.clear();
+            let mut lo = f64::INFINITY;
+            for v in pts {
+                let w = p + q * v;
+                let h = m.height_at(w.x, w.y);
+                let c = w.z - h;
+                lo = lo.min(c);
+                out.push((w, c, h));
+            }
+            lo
+        };
+        // the same after a vertical shift of `p` (same `q`, same x and y): the heights under
+        // the vertices are those of `out` and are not looked up again
+        let clearance_dropped =
+            |q: &UnitQuaternion<f64>, p: &Point3<f64>, out: &mut Vec<Sample>| {
                 let mut lo = f64::INFINITY;
-                for v in pts {
+                for (v, s) in pts.iter().zip(out.iter_mut()) {
                     let w = p + q * v;
-                    let c = w.z - m.height_at(w.x, w.y);
+                    let c = w.z - s.2;
                     lo = lo.min(c);
-                    out.push((w, c));
+                    *s = (w, c, s.2);
                 }
                 lo
             };
@@ -595,11 +610,12 @@ impl Ctx<'_> {
         let mut turned = 0.0;
         let mut step = 2f64.to_radians();
         for _ in 0..200 {
-            let lo = clearance(&q, &p, &mut buf);
+            // `buf` holds the samples of (q, p) before its last drop
+            let lo = clearance_dropped(&q, &p, &mut buf);
             let support: Vec<Point3<f64>> = buf
                 .iter()
-                .filter(|(_, c)| *c - lo <= 2.0 * REST_TOL)
-                .map(|(w, _)| *w)
+                .filter(|(_, c, _)| *c - lo <= 2.0 * REST_TOL)
+                .map(|(w, _, _)| *w)
                 .collect();
             let c2 = [p.x, p.y];
             let (pivot, axis) = match tip_axis(&support, c2) {
