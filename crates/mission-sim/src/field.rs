@@ -1881,6 +1881,13 @@ impl Ctx<'_> {
         if !ok {
             self.progress
                 .note(&format!("grasp failed: {}", attempt.describe()));
+            // the load says "not held": HEAP opens the jaws, and whatever they do hold drops
+            // (session 31: a low load on a stone lighter than expected left it carried, and
+            // the next attempt's moves pushed it through the stock field, or, guarded,
+            // stalled every later motion of the mission)
+            if self.world.release().map_err(|e| e.to_string())?.is_some() {
+                settle_traced(&mut self.world.site, "after grasp");
+            }
         }
         Ok(attempt)
     }

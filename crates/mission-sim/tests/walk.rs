@@ -125,3 +125,65 @@ fn a_walk_into_the_stone_row_is_refused_before_the_base_moves() {
         Err(WalkError::Param(_))
     ));
 }
+
+#[test]
+fn a_grasp_whose_load_is_too_low_opens_the_jaws() {
+    // session 31: `Ctx::try_grasp` judged "low load" (a stone lighter than the robot expected)
+    // and left the stone carried; every later move of the mission dragged it along, or,
+    // guarded, stalled. Expecting three times the true mass, every attempt reads a low load:
+    // the pick fails, and the stone is not held but lies where it was picked
+    // the stand of the test above (its grasp is executable there)
+    let (mut world, mut robot, ids) = stock_field(1).unwrap();
+    let p = WalkTo {
+        seed: 1,
+        ..WalkTo::default()
+    };
+    walk_to(&mut world, &mut robot, &Stand::new(3.0, 0.0, 0.0), &p).expect("3 m walk");
+    let p2 = WalkTo { seed: 2, ..p };
+    walk_to(&mut world, &mut robot, &Stand::new(-3.0, 0.0, 0.0), &p2).expect("6 m walk");
+    let id = ids[0];
+    let t0: Isometry3<f64> = world.site.stone_pose(id).unwrap();
+    let mut t_pick = t0;
+    let stone = &world.site.stones()[id.0];
+    let mesh = stone.mesh.clone();
+    let mass = stone.mass.mass;
+    let mut object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, 1)
+        .expect("object model");
+    let progress = Progress::new(1, true);
+    let mut rec = StoneRecord::default();
+    let mut timer = StageTimer::default();
+    let mut ctx = Ctx {
+        world: &mut world,
+        robot: &mut robot,
+        progress: &progress,
+    };
+    let (end, grasp) = ctx
+        .pick(
+            &mut object,
+            &mut t_pick,
+            &mesh.vertices,
+            None,
+            3.0 * mass,
+            &mut rec,
+            &mut timer,
+        )
+        .expect("pick");
+    let PickEnd::Failed(reason) = &end else {
+        panic!("a load a third of the expected one must fail the pick");
+    };
+    assert!(grasp.is_none());
+    // the jaws held the stone and the load check said no (a "slip" in the record; after
+    // the drop the re-planned grasps may fail otherwise, which is the final reason)
+    assert!(
+        rec.grasp_attempts >= 1 && rec.grasp_successes == 0,
+        "{reason}"
+    );
+    assert!(rec.slips >= 1, "{reason}");
+    assert!(world.carried.is_none(), "the jaws must be open ({reason})");
+    let t1 = world.site.stone_pose(id).unwrap();
+    let moved = (t1.translation.vector - t0.translation.vector).norm();
+    assert!(
+        moved < 0.5,
+        "the stone lies {moved:.3} m from where it was picked"
+    );
+}
