@@ -343,7 +343,10 @@ pub struct WallMissionConfig {
     /// (`--example stock_still`, README): with it on, 7–14 of seed 10's 40 stock stones are
     /// not still in any 1 s window and every set-down settle runs its 1200-step budget; off,
     /// 0–1. Four full runs off placed 60 against 56 in 990 s median against 5549 s, but one
-    /// was not stable (two placed stones launched by the carried stone): still on.
+    /// was not stable (two placed stones launched by the carried stone): still on. Session 31,
+    /// with every carried motion guarded: the four off placed 57, all stable, but the
+    /// defaults' seed 3 off placed 0 (a low-load grasp left its stone carried, mended since):
+    /// still on, to be decided again.
     pub site_contact_clustering: bool,
     /// (session 18) How placed stones the rescan confirmed are made to stand in the
     /// planner's physics (with [`WallMissionConfig::consistent_as_built`]): see
