@@ -5,9 +5,11 @@
 //! holds for it, through the belief (target → `t_map_base` → IK → the true base · FK(q)).
 
 use grasp2jaw::ObjectModel;
-use mission_sim::field::{Ctx, PickEnd};
+use grasp2jaw::RankedGrasp;
+use mission_sim::field::{Ctx, PickEnd, Robot, World};
 use mission_sim::progress::Progress;
 use mission_sim::report::{StageTimer, StoneRecord};
+use mission_sim::site::StoneId;
 use mission_sim::walk::{Stand, WalkError, WalkReport, WalkTo, stock_field, walk_to};
 
 use nalgebra::Isometry3;
@@ -30,6 +32,43 @@ fn assert_localised(r: &WalkReport) {
         "{r:?}"
     );
     assert!(r.odometry_error_m > r.localisation_error_m, "{r:?}");
+}
+
+/// Picks boulder `id` of the stock field at its true pose (what the map holds) with the
+/// load check expecting `mass_factor` × its true mass; returns how the pick ended, the grasp
+/// held and the stone's record.
+fn pick_boulder(
+    world: &mut World,
+    robot: &mut Robot,
+    id: StoneId,
+    mass_factor: f64,
+) -> (PickEnd, Option<RankedGrasp>, StoneRecord) {
+    let mut t_pick: Isometry3<f64> = world.site.stone_pose(id).unwrap();
+    let stone = &world.site.stones()[id.0];
+    let mesh = stone.mesh.clone();
+    let mass = stone.mass.mass;
+    let mut object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, 1)
+        .expect("object model");
+    let progress = Progress::new(1, true);
+    let mut rec = StoneRecord::default();
+    let mut timer = StageTimer::default();
+    let mut ctx = Ctx {
+        world,
+        robot,
+        progress: &progress,
+    };
+    let (end, grasp) = ctx
+        .pick(
+            &mut object,
+            &mut t_pick,
+            &mesh.vertices,
+            None,
+            mass_factor * mass,
+            &mut rec,
+            &mut timer,
+        )
+        .expect("pick");
+    (end, grasp, rec)
 }
 
 #[test]
@@ -55,31 +94,7 @@ fn walks_of_3_and_6_m_along_the_stock_field_are_relocalised_and_a_stone_is_picke
     // boulder 0 lies at (-5, 5): 5.4 m from the stand. The map frame is the site's (the
     // belief was the truth at the first stand), so its settled pose is what the map holds.
     let id = ids[0];
-    let mut t_pick: Isometry3<f64> = world.site.stone_pose(id).unwrap();
-    let stone = &world.site.stones()[id.0];
-    let mesh = stone.mesh.clone();
-    let mass = stone.mass.mass;
-    let mut object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, 1)
-        .expect("object model");
-    let progress = Progress::new(1, true);
-    let mut rec = StoneRecord::default();
-    let mut timer = StageTimer::default();
-    let mut ctx = Ctx {
-        world: &mut world,
-        robot: &mut robot,
-        progress: &progress,
-    };
-    let (end, grasp) = ctx
-        .pick(
-            &mut object,
-            &mut t_pick,
-            &mesh.vertices,
-            None,
-            mass,
-            &mut rec,
-            &mut timer,
-        )
-        .expect("pick");
+    let (end, grasp, rec) = pick_boulder(&mut world, &mut robot, id, 1.0);
     let reason = match &end {
         PickEnd::Failed(r) => r.clone(),
         _ => String::new(),
@@ -143,31 +158,7 @@ fn a_grasp_whose_load_is_too_low_opens_the_jaws() {
     walk_to(&mut world, &mut robot, &Stand::new(-3.0, 0.0, 0.0), &p2).expect("6 m walk");
     let id = ids[0];
     let t0: Isometry3<f64> = world.site.stone_pose(id).unwrap();
-    let mut t_pick = t0;
-    let stone = &world.site.stones()[id.0];
-    let mesh = stone.mesh.clone();
-    let mass = stone.mass.mass;
-    let mut object = ObjectModel::new(mesh.vertices.clone(), mesh.triangles.clone(), 0.04, 1)
-        .expect("object model");
-    let progress = Progress::new(1, true);
-    let mut rec = StoneRecord::default();
-    let mut timer = StageTimer::default();
-    let mut ctx = Ctx {
-        world: &mut world,
-        robot: &mut robot,
-        progress: &progress,
-    };
-    let (end, grasp) = ctx
-        .pick(
-            &mut object,
-            &mut t_pick,
-            &mesh.vertices,
-            None,
-            3.0 * mass,
-            &mut rec,
-            &mut timer,
-        )
-        .expect("pick");
+    let (end, grasp, rec) = pick_boulder(&mut world, &mut robot, id, 3.0);
     let PickEnd::Failed(reason) = &end else {
         panic!("a load a third of the expected one must fail the pick");
     };
