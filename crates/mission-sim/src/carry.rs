@@ -393,8 +393,22 @@ pub fn move_guarded(
         .rig
         .check(path, &ctx.robot.motion)
         .map_err(|f| format!("motion: {f}"))?;
-    let run = execute_guarded(ctx.world, &motion, check).map_err(|e| e.to_string())?;
-    commit_executed(ctx, &motion, run.executed);
+    run_guarded(ctx, &motion, check)
+}
+
+/// Executes a checked `motion` with [`execute_guarded`] and adopts the joints of the last
+/// sample executed; a stall is an `Err` starting with `"carry stopped"` (the joints reached
+/// are kept). Shared by [`move_guarded`] and [`Ctx::plan_and_move`] while carrying.
+///
+/// # Errors
+/// The physics guard's fault, a bad pose, or the stall.
+pub(crate) fn run_guarded(
+    ctx: &mut Ctx<'_>,
+    motion: &Motion,
+    check: &CarryCheck,
+) -> Result<GuardedRun, String> {
+    let run = execute_guarded(ctx.world, motion, check).map_err(|e| e.to_string())?;
+    commit_executed(ctx, motion, run.executed);
     match &run.stalled {
         Some(why) => Err(format!("carry stopped: {why}")),
         None => Ok(run),

@@ -1471,16 +1471,7 @@ impl Ctx<'_> {
             self.robot.rig.commit(&motion);
             return Ok(());
         }
-        let check = crate::carry::CarryCheck::default();
-        let run = crate::carry::execute_guarded(self.world, &motion, &check)
-            .map_err(|e| e.to_string())?;
-        if let Some(q) = run.executed.checked_sub(1).and_then(|k| motion.q.get(k)) {
-            self.robot.rig.q = q.clone();
-        }
-        match run.stalled {
-            Some(why) => Err(format!("carry stopped: {why}")),
-            None => Ok(()),
-        }
+        crate::carry::run_guarded(self, &motion, &crate::carry::CarryCheck::default()).map(|_| ())
     }
 
     /// Like [`Ctx::plan_and_move`] along straight lines, but with the carried stone's load
