@@ -20,7 +20,7 @@
 use icp_slam::PointTree;
 use nalgebra::{Isometry3, Point3};
 
-use crate::error::SimError;
+use crate::error::{MoveError, SimError};
 use crate::field::Ctx;
 use crate::field::World;
 use crate::heap_motion::{Motion, MotionParams, linear_polyline};
@@ -268,9 +268,9 @@ pub fn transfer_clear(
     stroke: &[Isometry3<f64>],
     scene: &CarryScene<'_>,
     check: &CarryCheck,
-) -> Result<Isometry3<f64>, String> {
+) -> Result<Isometry3<f64>, MoveError> {
     let held = subsample(scene.held_tcp, check.max_model_points);
-    let cur = ctx.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    let cur = ctx.robot.rig.tcp_pose().map_err(MoveError::other)?;
     // obstacle points already within the clearance of the held model where the carry
     // starts are not what the carry would run into (a neighbour the stone was lifted from
     // beside, or a stale map point): only the rest is checked
@@ -291,7 +291,7 @@ pub fn transfer_clear(
     } else {
         PointTree::new(&obstacles).ok()
     };
-    let mut last = String::from("no transport height tried");
+    let mut last = MoveError::Other("no transport height tried".into());
     let mut chosen: Option<Motion> = None;
     for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
         let mp = MotionParams {
@@ -304,10 +304,10 @@ pub fn transfer_clear(
         ) {
             Ok(m) => m,
             Err(f) => {
-                last = format!(
-                    "motion: sample {} at transport {h:.1} m: {}",
+                last = MoveError::Unreachable(format!(
+                    "sample {} at transport {h:.1} m: {}",
                     f.sample, f.reason
-                );
+                ));
                 continue;
             }
         };
@@ -315,13 +315,13 @@ pub fn transfer_clear(
             && let Some((k, d)) = sweep_hit(&motion.tcp, &held, tree, check.clearance)
         {
             let p = motion.tcp[k].translation.vector;
-            last = format!(
+            last = MoveError::Other(format!(
                 "carry: the held stone would pass {d:.2} m from a mapped stone at sample {k} of {} (TCP at {:.2} {:.2} {:.2}, transport {h:.1} m)",
                 motion.tcp.len(),
                 p.x,
                 p.y,
                 p.z
-            );
+            ));
             continue;
         }
         chosen = Some(motion);
@@ -341,7 +341,10 @@ pub fn transfer_clear(
             Ok(m) => Some(m),
             Err(f) => {
                 ctx.robot.rig.q = q_start;
-                return Err(format!("motion: stroke sample {}: {}", f.sample, f.reason));
+                return Err(MoveError::Unreachable(format!(
+                    "stroke sample {}: {}",
+                    f.sample, f.reason
+                )));
             }
         }
     };
@@ -349,22 +352,22 @@ pub fn transfer_clear(
         && let Some((k, d)) = sweep_hit(&m.tcp, &held, tree, check.stroke_clearance)
     {
         ctx.robot.rig.q = q_start;
-        return Err(format!(
+        return Err(MoveError::Other(format!(
             "carry: the place stroke would bring the held stone {d:.2} m from a mapped stone at sample {k} of {}",
             m.tcp.len()
-        ));
+        )));
     }
     ctx.robot.rig.q = q_start;
-    let run = execute_guarded(ctx.world, &motion, check).map_err(|e| e.to_string())?;
+    let run = execute_guarded(ctx.world, &motion, check)?;
     commit_executed(ctx, &motion, run.executed);
     if let Some(why) = run.stalled {
-        return Err(format!("carry stopped: {why}"));
+        return Err(MoveError::CarryStopped(why));
     }
     let mut reached = motion.tcp.last().copied().unwrap_or(cur);
     if let Some(m) = stroke_motion {
         // the stroke ends where the stone meets the ground or a neighbour: stopping early
         // there is the place, not a failure
-        let run = execute_guarded(ctx.world, &m, check).map_err(|e| e.to_string())?;
+        let run = execute_guarded(ctx.world, &m, check)?;
         commit_executed(ctx, &m, run.executed);
         if let Some(t) = run.executed.checked_sub(1).and_then(|k| m.tcp.get(k)) {
             reached = *t;
@@ -386,19 +389,19 @@ pub fn move_guarded(
     ctx: &mut Ctx<'_>,
     waypoints: &[Isometry3<f64>],
     check: &CarryCheck,
-) -> Result<GuardedRun, String> {
+) -> Result<GuardedRun, MoveError> {
     let path = linear_polyline(waypoints, ctx.robot.motion.samples_per_m);
     let motion = ctx
         .robot
         .rig
         .check(path, &ctx.robot.motion)
-        .map_err(|f| format!("motion: {f}"))?;
+        .map_err(|f| MoveError::Unreachable(f.to_string()))?;
     run_guarded(ctx, &motion, check)
 }
 
 /// Executes a checked `motion` with [`execute_guarded`] and adopts the joints of the last
-/// sample executed; a stall is an `Err` starting with `"carry stopped"` (the joints reached
-/// are kept). Shared by [`move_guarded`] and [`Ctx::plan_and_move`] while carrying.
+/// sample executed; a stall is a [`MoveError::CarryStopped`] (the joints reached are kept).
+/// Shared by [`move_guarded`] and [`Ctx::plan_and_move`] while carrying.
 ///
 /// # Errors
 /// The physics guard's fault, a bad pose, or the stall.
@@ -406,11 +409,11 @@ pub(crate) fn run_guarded(
     ctx: &mut Ctx<'_>,
     motion: &Motion,
     check: &CarryCheck,
-) -> Result<GuardedRun, String> {
-    let run = execute_guarded(ctx.world, motion, check).map_err(|e| e.to_string())?;
+) -> Result<GuardedRun, MoveError> {
+    let run = execute_guarded(ctx.world, motion, check)?;
     commit_executed(ctx, motion, run.executed);
     match &run.stalled {
-        Some(why) => Err(format!("carry stopped: {why}")),
+        Some(why) => Err(MoveError::CarryStopped(why.clone())),
         None => Ok(run),
     }
 }

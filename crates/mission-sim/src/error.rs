@@ -100,3 +100,80 @@ impl SimError {
         }
     }
 }
+
+/// Why an arm motion of [`crate::field::Ctx`] (a move, a stroke, a transfer) did not end
+/// where it was planned to. Callers route on the kind — a transfer tries its next transport
+/// height, or parks and tries again, only after [`MoveError::Unreachable`]; a guarded
+/// set-down takes [`MoveError::CarryStopped`] as its place — and report the text:
+/// `Display` reads "motion: …", "carry stopped: …" or the message alone.
+///
+/// ```
+/// use mission_sim::MoveError;
+/// let e = MoveError::Unreachable("sample 3: IK".into());
+/// assert!(e.is_unreachable());
+/// assert_eq!(e.to_string(), "motion: sample 3: IK");
+/// let e = e.map_message(|m| format!("{m} (from the park pose)"));
+/// assert_eq!(String::from(e), "motion: sample 3: IK (from the park pose)");
+/// ```
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum MoveError {
+    /// HEAP cannot follow the path (IK, joint limits, reach), found before anything moved.
+    Unreachable(String),
+    /// The carried stone met another body and the arm stopped; the joints reached are kept.
+    CarryStopped(String),
+    /// Anything else: the simulator faulted, a pose could not be read, the held stone would
+    /// pass a mapped stone, a park move failed.
+    Other(String),
+}
+
+impl MoveError {
+    /// [`MoveError::Other`] with `e`'s text.
+    pub fn other(e: impl std::fmt::Display) -> Self {
+        MoveError::Other(e.to_string())
+    }
+
+    /// HEAP cannot follow the path; nothing moved.
+    pub fn is_unreachable(&self) -> bool {
+        matches!(self, MoveError::Unreachable(_))
+    }
+
+    /// The carried stone met another body and the arm stopped there.
+    pub fn is_carry_stopped(&self) -> bool {
+        matches!(self, MoveError::CarryStopped(_))
+    }
+
+    /// The same kind with its message passed through `f` (a recovery naming what failed
+    /// first).
+    #[must_use]
+    pub fn map_message(self, f: impl FnOnce(String) -> String) -> Self {
+        match self {
+            MoveError::Unreachable(m) => MoveError::Unreachable(f(m)),
+            MoveError::CarryStopped(m) => MoveError::CarryStopped(f(m)),
+            MoveError::Other(m) => MoveError::Other(f(m)),
+        }
+    }
+}
+
+impl std::fmt::Display for MoveError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            MoveError::Unreachable(m) => write!(f, "motion: {m}"),
+            MoveError::CarryStopped(m) => write!(f, "carry stopped: {m}"),
+            MoveError::Other(m) => f.write_str(m),
+        }
+    }
+}
+
+impl std::error::Error for MoveError {}
+
+impl From<MoveError> for String {
+    fn from(e: MoveError) -> Self {
+        e.to_string()
+    }
+}
+
+impl From<SimError> for MoveError {
+    fn from(e: SimError) -> Self {
+        MoveError::Other(e.to_string())
+    }
+}

@@ -13,7 +13,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::adapters::IcpAlign;
-use crate::error::SimError;
+use crate::error::{MoveError, SimError};
 use crate::grasping::{
     CoupledClosing, GraspOutcome, JawFace, PointHash, SlipParams, Squeeze, closing_squeeze,
     grasp_coupled, measured_load, neighbour_points_extruded, neighbour_risk, predicted_squeeze,
@@ -1432,13 +1432,13 @@ pub struct Ctx<'a> {
 
 impl Ctx<'_> {
     /// Plans a motion through `waypoints` (Hermite spline, or straight lines if `linear`),
-    /// checks it with IK and executes it; an IK or reach failure is an `Err` naming the
-    /// sample (it starts with `"motion:"`, and nothing moved).
+    /// checks it with IK and executes it; an IK or reach failure is a
+    /// [`MoveError::Unreachable`] naming the sample (nothing moved).
     ///
     /// While a stone is carried the motion runs with the arm's force limit and the physics
     /// guard ([`crate::carry::execute_guarded`] with the default [`crate::carry::CarryCheck`]):
     /// when the carried stone would press into another stone the arm stops there, the
-    /// joints reached are kept and the `Err` starts with `"carry stopped"`. (Session 31:
+    /// joints reached are kept and the error is [`MoveError::CarryStopped`]. (Session 31:
     /// before, only the transfers of [`crate::carry::transfer_clear`] were guarded; the
     /// place's transfer came here and drove a carried stone into the wall's top, launching
     /// two placed stones off the site.)
@@ -1446,7 +1446,7 @@ impl Ctx<'_> {
         &mut self,
         waypoints: &[Isometry3<f64>],
         linear: bool,
-    ) -> Result<(), String> {
+    ) -> Result<(), MoveError> {
         let motion = if linear {
             let path = linear_polyline(waypoints, self.robot.motion.samples_per_m);
             self.robot.rig.check(path, &self.robot.motion)
@@ -1457,17 +1457,17 @@ impl Ctx<'_> {
             // r and z about the base; the approach in the map (its vertical)
             let p = f.p_base_tcp;
             let app = f.t_world_tcp.rotation * -Vector3::x();
-            format!(
-                "motion: sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
+            MoveError::Unreachable(format!(
+                "sample {} at r {:.2} m, z {:.2} m, approach z {:.2}: {}",
                 f.sample,
                 p.xy().norm(),
                 p.z,
                 app.z,
                 f.reason
-            )
+            ))
         })?;
         if self.world.carried.is_none() {
-            self.world.execute(&motion).map_err(|e| e.to_string())?;
+            self.world.execute(&motion).map_err(MoveError::other)?;
             self.robot.rig.commit(&motion);
             return Ok(());
         }
@@ -1490,7 +1490,7 @@ impl Ctx<'_> {
         &mut self,
         waypoints: &[Isometry3<f64>],
         contact_depth: f64,
-    ) -> Result<(usize, bool), String> {
+    ) -> Result<(usize, bool), MoveError> {
         let per_m = self.robot.motion.samples_per_m;
         self.stroke(waypoints, per_m, contact_depth, false)
     }
@@ -1510,9 +1510,9 @@ impl Ctx<'_> {
         waypoints: &[Isometry3<f64>],
         step: f64,
         contact_depth: f64,
-    ) -> Result<(usize, bool), String> {
+    ) -> Result<(usize, bool), MoveError> {
         if !(step.is_finite() && step > 0.0) {
-            return Err(format!("move_until_touch: step {step} m"));
+            return Err(MoveError::Other(format!("move_until_touch: step {step} m")));
         }
         self.stroke(waypoints, 1.0 / step, contact_depth, true)
     }
@@ -1527,24 +1527,24 @@ impl Ctx<'_> {
         per_m: f64,
         contact_depth: f64,
         solid: bool,
-    ) -> Result<(usize, bool), String> {
+    ) -> Result<(usize, bool), MoveError> {
         let path = linear_polyline(waypoints, per_m);
         let mut motion = self
             .robot
             .rig
             .check(path, &self.robot.motion)
-            .map_err(|f| format!("motion: {f}"))?;
+            .map_err(|f| MoveError::Unreachable(f.to_string()))?;
         let n = motion.tcp.len();
         let mut stop = n;
         if let Some((id, t_tcp_stone)) = self.world.carried {
             self.world.site.refresh_queries();
-            let now = self.world.site.stone_pose(id).map_err(|e| e.to_string())?;
+            let now = self.world.site.stone_pose(id).map_err(MoveError::other)?;
             for k in 0..n {
                 // where the carried stone truly goes (the true base · FK(q))
                 let t = &self
                     .world
                     .motion_tcp(&motion, k)
-                    .map_err(|e| e.to_string())?;
+                    .map_err(MoveError::other)?;
                 let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
                 let site = &self.world.site;
                 let d = if solid {
@@ -1552,7 +1552,7 @@ impl Ctx<'_> {
                 } else {
                     site.stone_penetration_shifted(id, &shift)
                 }
-                .map_err(|e| e.to_string())?;
+                .map_err(MoveError::other)?;
                 if d > contact_depth {
                     stop = k.max(1);
                     break;
@@ -1564,7 +1564,7 @@ impl Ctx<'_> {
         }
         motion.tcp.truncate(stop);
         motion.q.truncate(stop);
-        self.world.execute(&motion).map_err(|e| e.to_string())?;
+        self.world.execute(&motion).map_err(MoveError::other)?;
         self.robot.rig.commit(&motion);
         Ok((stop, stop < n))
     }
@@ -1637,14 +1637,14 @@ impl Ctx<'_> {
         max_depth: f64,
         step: f64,
         contact_depth: f64,
-    ) -> Result<f64, String> {
-        let here = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+    ) -> Result<f64, MoveError> {
+        let here = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
         let down = Isometry3::from_parts(
             Translation3::from(here.translation.vector - Vector3::z() * max_depth),
             here.rotation,
         );
         self.move_until_touch(&[here, down], step, contact_depth)?;
-        let now = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
+        let now = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
         Ok(here.translation.z - now.translation.z)
     }
 
@@ -1652,9 +1652,9 @@ impl Ctx<'_> {
     /// the transport height is lowered step by step until IK accepts the whole path. With
     /// [`MotionParams::recovery`] set, a transfer that fails from the current pose is tried
     /// once more after parking the arm ([`Ctx::transfer_after_park`]).
-    pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
+    pub fn transfer(&mut self, goal: &Isometry3<f64>) -> Result<(), MoveError> {
         match self.transfer_from_here(goal) {
-            Err(e) if e.starts_with("motion:") && self.robot.motion.recovery.is_some() => {
+            Err(e) if e.is_unreachable() && self.robot.motion.recovery.is_some() => {
                 self.transfer_after_park(goal, e)
             }
             r => r,
@@ -1662,12 +1662,12 @@ impl Ctx<'_> {
     }
 
     /// [`Ctx::transfer`] from the current joints only (no recovery). A transport height
-    /// whose path HEAP cannot follow (a `"motion:"` error, nothing moved) gives way to the
-    /// next lower one; a motion that moved and then stopped (the carried stone met another,
-    /// `"carry stopped"`) or faulted ends the transfer there.
-    pub fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), String> {
-        let cur = self.robot.rig.tcp_pose().map_err(|e| e.to_string())?;
-        let mut last = String::new();
+    /// whose path HEAP cannot follow ([`MoveError::Unreachable`], nothing moved) gives way to
+    /// the next lower one; a motion that moved and then stopped (the carried stone met
+    /// another, [`MoveError::CarryStopped`]) or faulted ends the transfer there.
+    pub fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), MoveError> {
+        let cur = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
+        let mut last = MoveError::Unreachable(String::new());
         for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
             let mp = MotionParams {
                 transport_height: h,
@@ -1675,7 +1675,7 @@ impl Ctx<'_> {
             };
             match self.plan_and_move(&self.robot.rig.transfer_waypoints(&cur, goal, &mp), false) {
                 Ok(()) => return Ok(()),
-                Err(e) if e.starts_with("motion:") => last = e,
+                Err(e) if e.is_unreachable() => last = e,
                 Err(e) => return Err(e),
             }
         }
@@ -1826,7 +1826,7 @@ impl Ctx<'_> {
             if self.world.release().map_err(|e| e.to_string())?.is_some() {
                 settle_traced(&mut self.world.site, "after grasp");
             }
-            return Err(e);
+            return Err(e.into());
         }
         let held = self.world.carried.map(|c| c.0);
         let load = measured_load(
@@ -2918,7 +2918,7 @@ pub fn set_down(ctx: &mut Ctx<'_>, t_release: &Isometry3<f64>) -> Result<(), Str
 ///
 /// # Errors
 /// As [`set_down`]: the release pose cannot be reached, or the transfer stopped because
-/// the carried stone met another one (`"carry stopped"`, [`Ctx::plan_and_move`]): the
+/// the carried stone met another one ([`MoveError::CarryStopped`], [`Ctx::plan_and_move`]): the
 /// stone is dropped from where the arm is; or the release fails. [`set_down_guarded`]
 /// instead takes a stop on contact as the place and releases there.
 pub fn set_down_holding(
@@ -2928,7 +2928,7 @@ pub fn set_down_holding(
 ) -> Result<(), String> {
     if let Err(e) = ctx.transfer_holding(t_release, held_tcp) {
         drop_where_held(ctx)?;
-        return Err(e);
+        return Err(e.into());
     }
     release_and_back_off(ctx, t_release)?;
     settle_traced(&mut ctx.world.site, "set down");
@@ -2983,7 +2983,7 @@ pub fn set_down_guarded(
     };
     let mut r = crate::carry::transfer_clear(ctx, t_release, &[], &scene, &check);
     if let Err(e) = &r
-        && e.starts_with("motion:")
+        && e.is_unreachable()
         && ctx.robot.motion.recovery.is_some()
     {
         let first = e.clone();
@@ -2993,10 +2993,10 @@ pub fn set_down_guarded(
     }
     let stopped = match r {
         Ok(_) => None,
-        Err(e) if e.starts_with("carry stopped") => Some(e),
+        Err(e) if e.is_carry_stopped() => Some(e.to_string()),
         Err(e) => {
             drop_where_held(ctx)?;
-            return Err(e);
+            return Err(e.into());
         }
     };
     if trace_enabled()

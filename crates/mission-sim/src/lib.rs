@@ -69,4 +69,4 @@ pub mod site;
 pub mod stones;
 pub mod walk;
 
-pub use error::{Result, SimError};
+pub use error::{MoveError, Result, SimError};

@@ -25,6 +25,7 @@ use icp_slam::PointTree;
 use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 
 use crate::carry::{CarryCheck, execute_guarded, move_guarded};
+use crate::error::MoveError;
 use crate::field::{Ctx, trace_enabled};
 use crate::heap_motion::{HeapRig, Motion, MotionFailure, MotionParams};
 use crate::sensors::corner_bounds;
@@ -584,7 +585,7 @@ impl Ctx<'_> {
                     lifted
                         .as_ref()
                         .map(|_| "done".to_string())
-                        .unwrap_or_else(|e| e.clone())
+                        .unwrap_or_else(|e| e.to_string())
                 );
             }
         }
@@ -649,8 +650,8 @@ impl Ctx<'_> {
     pub fn transfer_after_park(
         &mut self,
         goal: &Isometry3<f64>,
-        first: String,
-    ) -> Result<(), String> {
+        first: MoveError,
+    ) -> Result<(), MoveError> {
         self.transfer_after_park_holding(goal, first, &[])
     }
 
@@ -664,9 +665,9 @@ impl Ctx<'_> {
         &mut self,
         goal: &Isometry3<f64>,
         held_tcp: &[Point3<f64>],
-    ) -> Result<(), String> {
+    ) -> Result<(), MoveError> {
         match self.transfer_from_here(goal) {
-            Err(e) if e.starts_with("motion:") && self.robot.motion.recovery.is_some() => {
+            Err(e) if e.is_unreachable() && self.robot.motion.recovery.is_some() => {
                 self.transfer_after_park_holding(goal, e, held_tcp)
             }
             r => r,
@@ -680,9 +681,9 @@ impl Ctx<'_> {
     pub fn transfer_after_park_holding(
         &mut self,
         goal: &Isometry3<f64>,
-        first: String,
+        first: MoveError,
         held_tcp: &[Point3<f64>],
-    ) -> Result<(), String> {
+    ) -> Result<(), MoveError> {
         let Some(rec) = self.robot.motion.recovery.clone() else {
             return Err(first);
         };
@@ -697,15 +698,19 @@ impl Ctx<'_> {
     /// `first`.
     ///
     /// # Errors
-    /// The park move failed, or `again` failed from the park pose.
+    /// The park move failed (`first`'s kind, the park's reason added to its message), or
+    /// `again` failed from the park pose (its kind, `first` added to its message).
     pub fn after_park_holding<T>(
         &mut self,
-        first: String,
+        first: MoveError,
         held_tcp: &[Point3<f64>],
-        again: impl FnOnce(&mut Self) -> Result<T, String>,
-    ) -> Result<T, String> {
-        self.park_holding(held_tcp)
-            .map_err(|e| format!("{first}; {e}"))?;
-        again(self).map_err(|e| format!("{e} (from the park pose; before parking: {first})"))
+        again: impl FnOnce(&mut Self) -> Result<T, MoveError>,
+    ) -> Result<T, MoveError> {
+        if let Err(e) = self.park_holding(held_tcp) {
+            return Err(first.map_message(|m| format!("{m}; {e}")));
+        }
+        again(self).map_err(|e| {
+            e.map_message(|m| format!("{m} (from the park pose; before parking: {first})"))
+        })
     }
 }

@@ -38,7 +38,7 @@ fn a_guarded_move_into_a_resting_stone_stops_and_leaves_it() {
         carry::move_guarded(ctx, &[tcp, goal], &CarryCheck::default())
     });
     let why = r.expect_err("the arm must stop at the contact");
-    assert!(why.contains("carry stopped"), "{why}");
+    assert!(why.is_carry_stopped(), "{why}");
     // the arm stopped part of the way: its joints are those of a sample short of the goal
     let now = robot.rig.tcp_pose().unwrap();
     let went = (now.translation.vector - tcp.translation.vector).norm();
@@ -75,7 +75,8 @@ fn plan_and_move_while_carrying_stops_at_the_contact() {
         ctx.plan_and_move(&[tcp, goal], true)
     });
     let why = r.expect_err("the arm must stop at the contact");
-    assert!(why.starts_with("carry stopped"), "{why}");
+    assert!(why.is_carry_stopped(), "{why}");
+    assert!(why.to_string().starts_with("carry stopped: "), "{why}");
     // the joints reached are kept: the TCP is part of the way, not at the start or the goal
     let now = robot.rig.tcp_pose().unwrap();
     let went = (now.translation.vector - tcp.translation.vector).norm();
@@ -98,7 +99,7 @@ fn a_transfer_that_stops_at_a_contact_tries_no_other_height() {
         carried_scene(|ctx, tcp| ctx.transfer(&(Translation3::new(0.0, 1.6, 0.0) * tcp)));
     let goal = Translation3::new(0.0, 1.6, 0.0) * tcp;
     let why = r.expect_err("the descent meets the resting stone");
-    assert!(why.starts_with("carry stopped"), "{why}");
+    assert!(why.is_carry_stopped(), "{why}");
     let now = robot.rig.tcp_pose().unwrap();
     assert!((now.translation.vector - goal.translation.vector).norm() > 0.05);
     let moved = (support::resting_position(&world) - before).norm();

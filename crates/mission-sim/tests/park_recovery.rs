@@ -63,7 +63,8 @@ fn a_trapped_transfer_fails_without_recovery_and_arrives_after_parking() {
         };
         assert!(ctx.robot.motion.recovery.is_none());
         let err = ctx.transfer(&goal).expect_err("no recovery: trapped");
-        assert!(err.contains("beyond its limits"), "{err}");
+        assert!(err.is_unreachable(), "{err}");
+        assert!(err.to_string().contains("beyond its limits"), "{err}");
         assert_eq!(ctx.robot.rig.q, q_trap, "nothing moved");
     }
     robot.motion.recovery = Some(ParkRecovery::to(q_park.clone()));

@@ -562,7 +562,7 @@ fn set_down_guarded(
         let _ = ctx.plan_and_move(&[*at, back], true);
     }
     mission_sim::field::settle_traced(&mut ctx.world.site, "set down");
-    r.map(|_| ())
+    r.map(|_| ()).map_err(String::from)
 }
 
 /// Lowers the held stone straight down from `at` until it touches its support (terrain or

@@ -123,7 +123,7 @@ pub fn set_down_settle_near(
 ) -> Result<(), String> {
     if let Err(e) = ctx.transfer_holding(t_release, &[]) {
         mission_sim::field::drop_where_held(ctx)?;
-        return Err(e);
+        return Err(e.into());
     }
     mission_sim::field::release_and_back_off(ctx, t_release)?;
     settle_near(

@@ -497,7 +497,9 @@ pub(crate) fn place_stone(
     progress.show("build", 0, "transfer + place");
     let t_place = t_target * t_tcp_model.inverse();
     let (mut pre, mut release) = stroke_poses(&t_place);
-    let moved = timer.time("transfer", || ctx.transfer(&pre)).and_then(|_| {
+    let moved = timer
+        .time("transfer", || ctx.transfer(&pre).map_err(String::from))
+        .and_then(|_| {
         timer.time("place", || {
             // stop the stroke where the carried stone first presses into a placed
             // one (load change), instead of shoving the wall aside
@@ -580,6 +582,7 @@ pub(crate) fn place_stone(
                         }
                         diag.stroke_early = early;
                     })
+                    .map_err(String::from)
             }
         })
     });
