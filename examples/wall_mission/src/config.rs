@@ -346,7 +346,9 @@ pub struct WallMissionConfig {
     /// was not stable (two placed stones launched by the carried stone): still on. Session 31,
     /// with every carried motion guarded: the four off placed 57, all stable, but the
     /// defaults' seed 3 off placed 0 (a low-load grasp left its stone carried, mended since):
-    /// still on, to be decided again.
+    /// still on. Session 32, the defaults (870 s budget) on / off, seeds 2–5: placed
+    /// 3 / 20, 5 / 12, 1 / 17, 2 / 11 (11 / 60), every run stable, no placed stone left the
+    /// site: **off** by default since (`--site-clustering` turns it on).
     pub site_contact_clustering: bool,
     /// (session 18) How placed stones the rescan confirmed are made to stand in the
     /// planner's physics (with [`WallMissionConfig::consistent_as_built`]): see
@@ -532,7 +534,7 @@ impl Default for WallMissionConfig {
             stroke_spin: None,
             inhand_global: false,
             setdown_own_points: false,
-            site_contact_clustering: true,
+            site_contact_clustering: false,
             moving_to_ground: false,
             remeasure_keep_footprints: true,
             // session 19: full default dev seeds 6 / 7 / 8 (`--no-time-budget`, one binary per
