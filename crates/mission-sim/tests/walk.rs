@@ -71,22 +71,32 @@ fn pick_boulder(
     (end, grasp, rec)
 }
 
-#[test]
-fn walks_of_3_and_6_m_along_the_stock_field_are_relocalised_and_a_stone_is_picked_after() {
-    let (mut world, mut robot, ids) = stock_field(1).unwrap();
+/// 3 m ahead, then 6 m back (driving backwards) from where the robot believes it is; the
+/// robot's and the simulator's base poses after the first walk, and both reports.
+fn walk_3_then_6(
+    world: &mut World,
+    robot: &mut Robot,
+) -> ((Isometry3<f64>, Isometry3<f64>), WalkReport, WalkReport) {
     let p = WalkTo {
         seed: 1,
         ..WalkTo::default()
     };
-    // 3 m ahead, then 6 m back (driving backwards) from where the robot believes it is
-    let r3 = walk_to(&mut world, &mut robot, &Stand::new(3.0, 0.0, 0.0), &p).expect("3 m walk");
+    let r3 = walk_to(world, robot, &Stand::new(3.0, 0.0, 0.0), &p).expect("3 m walk");
+    let after_3 = (robot.t_map_base(), world.t_world_base());
+    let p2 = WalkTo { seed: 2, ..p };
+    let r6 = walk_to(world, robot, &Stand::new(-3.0, 0.0, 0.0), &p2).expect("6 m walk");
+    (after_3, r3, r6)
+}
+
+#[test]
+fn walks_of_3_and_6_m_along_the_stock_field_are_relocalised_and_a_stone_is_picked_after() {
+    let (mut world, mut robot, ids) = stock_field(1).unwrap();
+    let ((belief_3, truth_3), r3, r6) = walk_3_then_6(&mut world, &mut robot);
     show("3 m", &r3);
     assert!((r3.path.length - 3.0).abs() < 1e-6);
     assert_localised(&r3);
-    assert_eq!(robot.t_map_base(), r3.belief);
-    assert_eq!(world.t_world_base(), r3.truth);
-    let p2 = WalkTo { seed: 2, ..p };
-    let r6 = walk_to(&mut world, &mut robot, &Stand::new(-3.0, 0.0, 0.0), &p2).expect("6 m walk");
+    assert_eq!(belief_3, r3.belief);
+    assert_eq!(truth_3, r3.truth);
     show("6 m", &r6);
     assert!((r6.path.length - 6.0).abs() < 0.1, "{}", r6.path.length);
     assert_localised(&r6);
@@ -149,13 +159,7 @@ fn a_grasp_whose_load_is_too_low_opens_the_jaws() {
     // the pick fails, and the stone is not held but lies where it was picked
     // the stand of the test above (its grasp is executable there)
     let (mut world, mut robot, ids) = stock_field(1).unwrap();
-    let p = WalkTo {
-        seed: 1,
-        ..WalkTo::default()
-    };
-    walk_to(&mut world, &mut robot, &Stand::new(3.0, 0.0, 0.0), &p).expect("3 m walk");
-    let p2 = WalkTo { seed: 2, ..p };
-    walk_to(&mut world, &mut robot, &Stand::new(-3.0, 0.0, 0.0), &p2).expect("6 m walk");
+    walk_3_then_6(&mut world, &mut robot);
     let id = ids[0];
     let t0: Isometry3<f64> = world.site.stone_pose(id).unwrap();
     let (end, grasp, rec) = pick_boulder(&mut world, &mut robot, id, 3.0);
