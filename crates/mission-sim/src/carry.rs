@@ -270,7 +270,7 @@ pub fn transfer_clear(
     check: &CarryCheck,
 ) -> Result<Isometry3<f64>, MoveError> {
     let held = subsample(scene.held_tcp, check.max_model_points);
-    let cur = ctx.robot.rig.tcp_pose().map_err(MoveError::other)?;
+    let cur = ctx.robot.rig.tcp_pose()?;
     // obstacle points already within the clearance of the held model where the carry
     // starts are not what the carry would run into (a neighbour the stone was lifted from
     // beside, or a stale map point): only the rest is checked

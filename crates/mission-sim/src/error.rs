@@ -127,11 +127,6 @@ pub enum MoveError {
 }
 
 impl MoveError {
-    /// [`MoveError::Other`] with `e`'s text.
-    pub fn other(e: impl std::fmt::Display) -> Self {
-        MoveError::Other(e.to_string())
-    }
-
     /// HEAP cannot follow the path; nothing moved.
     pub fn is_unreachable(&self) -> bool {
         matches!(self, MoveError::Unreachable(_))

@@ -1467,7 +1467,7 @@ impl Ctx<'_> {
             ))
         })?;
         if self.world.carried.is_none() {
-            self.world.execute(&motion).map_err(MoveError::other)?;
+            self.world.execute(&motion)?;
             self.robot.rig.commit(&motion);
             return Ok(());
         }
@@ -1538,21 +1538,17 @@ impl Ctx<'_> {
         let mut stop = n;
         if let Some((id, t_tcp_stone)) = self.world.carried {
             self.world.site.refresh_queries();
-            let now = self.world.site.stone_pose(id).map_err(MoveError::other)?;
+            let now = self.world.site.stone_pose(id)?;
             for k in 0..n {
                 // where the carried stone truly goes (the true base · FK(q))
-                let t = &self
-                    .world
-                    .motion_tcp(&motion, k)
-                    .map_err(MoveError::other)?;
+                let t = &self.world.motion_tcp(&motion, k)?;
                 let shift = (t * t_tcp_stone).translation.vector - now.translation.vector;
                 let site = &self.world.site;
                 let d = if solid {
                     site.stone_contact_shifted(id, &shift)
                 } else {
                     site.stone_penetration_shifted(id, &shift)
-                }
-                .map_err(MoveError::other)?;
+                }?;
                 if d > contact_depth {
                     stop = k.max(1);
                     break;
@@ -1564,7 +1560,7 @@ impl Ctx<'_> {
         }
         motion.tcp.truncate(stop);
         motion.q.truncate(stop);
-        self.world.execute(&motion).map_err(MoveError::other)?;
+        self.world.execute(&motion)?;
         self.robot.rig.commit(&motion);
         Ok((stop, stop < n))
     }
@@ -1638,13 +1634,13 @@ impl Ctx<'_> {
         step: f64,
         contact_depth: f64,
     ) -> Result<f64, MoveError> {
-        let here = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
+        let here = self.robot.rig.tcp_pose()?;
         let down = Isometry3::from_parts(
             Translation3::from(here.translation.vector - Vector3::z() * max_depth),
             here.rotation,
         );
         self.move_until_touch(&[here, down], step, contact_depth)?;
-        let now = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
+        let now = self.robot.rig.tcp_pose()?;
         Ok(here.translation.z - now.translation.z)
     }
 
@@ -1666,7 +1662,7 @@ impl Ctx<'_> {
     /// the next lower one; a motion that moved and then stopped (the carried stone met
     /// another, [`MoveError::CarryStopped`]) or faulted ends the transfer there.
     pub fn transfer_from_here(&mut self, goal: &Isometry3<f64>) -> Result<(), MoveError> {
-        let cur = self.robot.rig.tcp_pose().map_err(MoveError::other)?;
+        let cur = self.robot.rig.tcp_pose()?;
         let mut last = MoveError::Unreachable(String::new());
         for h in [4.2, 3.7, 3.2, 2.7, 2.2] {
             let mp = MotionParams {

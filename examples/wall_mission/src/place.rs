@@ -497,9 +497,10 @@ pub(crate) fn place_stone(
     progress.show("build", 0, "transfer + place");
     let t_place = t_target * t_tcp_model.inverse();
     let (mut pre, mut release) = stroke_poses(&t_place);
-    let moved = timer
-        .time("transfer", || ctx.transfer(&pre).map_err(String::from))
-        .and_then(|_| {
+    let transferred = timer
+        .time("transfer", || ctx.transfer(&pre))
+        .map_err(String::from);
+    let moved = transferred.and_then(|_| {
         timer.time("place", || {
             // stop the stroke where the carried stone first presses into a placed
             // one (load change), instead of shoving the wall aside
