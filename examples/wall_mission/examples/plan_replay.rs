@@ -44,6 +44,9 @@ use mission_sim::adapters::IcpAlign;
 use wall_mission::replay::{PlanDump, ReplayInputs};
 use wall_mission::{PlannerPorts, outcome_summary, target_from_mesh};
 
+/// A built request: the as-built state, the inventory and the notes of [`PlanDump::request`].
+type Request = (AsBuilt, Vec<WallStone>, Vec<String>);
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let Some(file) = args.get(1).filter(|a| !a.starts_with("--")) else {
@@ -131,6 +134,7 @@ fn main() {
             dump.wall_check_budget
         );
     }
+    let mut built: Option<(ReplayInputs, Request)> = None;
     for v in &variants {
         let mut mc = dump.mission_config();
         if let Some(b) = check_budget {
@@ -150,14 +154,21 @@ fn main() {
             continue;
         }
         let (inputs, cfg, icp) = setup;
-        let (as_built, stones, notes) = match dump.request(inputs) {
-            Ok(r) => r,
-            Err(e) => {
-                println!("{v}: {e}");
-                continue;
-            }
+        // variants that change only the config share the built request (session 33: the
+        // stones' set-up is most of a replay's time)
+        if built.as_ref().is_none_or(|(i, _)| *i != inputs) {
+            built = match dump.request(inputs) {
+                Ok(r) => Some((inputs, r)),
+                Err(e) => {
+                    println!("{v}: {e}");
+                    None
+                }
+            };
+        }
+        let Some((_, (as_built, stones, notes))) = &built else {
+            continue;
         };
-        for n in &notes {
+        for n in notes {
             println!("{v}: {n}");
         }
         let mut icp_ports = PlannerPorts::new(IcpAlign::default());
@@ -167,10 +178,10 @@ fn main() {
             &mut DefaultPorts
         };
         if verbose && !as_built.placed.is_empty() {
-            print_wall_alone(v, &as_built, &cfg);
+            print_wall_alone(v, as_built, &cfg);
         }
         let t0 = Instant::now();
-        let r = plan_next_stone(&target, &as_built, &stones, &cfg, ports);
+        let r = plan_next_stone(&target, as_built, stones, &cfg, ports);
         let s = t0.elapsed().as_secs_f64();
         match r {
             Ok(p) => {
@@ -184,8 +195,22 @@ fn main() {
                     p.reason
                 );
                 println!("{v}: outcomes {}", outcome_summary(&p.candidates));
+                let t = p.t_world_stone.translation.vector;
+                let q = p.t_world_stone.rotation.coords;
+                println!(
+                    "{v}: chosen cost {:.9} at ({:.6}, {:.6}, {:.6}) q ({:.6}, {:.6}, {:.6}, {:.6}); ICP calls {}",
+                    p.terms.total,
+                    t.x,
+                    t.y,
+                    t.z,
+                    q.x,
+                    q.y,
+                    q.z,
+                    q.w,
+                    icp_ports.align_calls()
+                );
                 if verbose {
-                    print_checked(v, &p.candidates, &stones);
+                    print_checked(v, &p.candidates, stones);
                 }
                 if classes {
                     print_classes(v, &p, &cfg);
@@ -256,6 +281,8 @@ fn apply(
         s if s.starts_with("finalcreep") => cfg.max_final_creep = num("finalcreep")?,
         s if s.starts_with("restspeed") => cfg.rest_speed = num("restspeed")?,
         s if s.starts_with("final") => cfg.final_check_candidates = num("final")? as usize,
+        // session 33: ICP for the N cheapest geometric survivors (0 = all)
+        s if s.starts_with("align") => cfg.align_candidates = num("align")? as usize,
         other => return Err(format!("unknown variant ingredient {other}")),
     }
     Ok(())

@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::contacts::{PolyBody, assembly_contacts};
 use super::maps::{ElevationMap, raster_max, raster_triangle};
-use super::ports::WallPorts;
+use super::ports::{AlignJob, WallPorts};
 use super::target::WallTarget;
 use super::world::{terrain_collider, wall_world};
 use super::{
@@ -2666,27 +2666,59 @@ fn plan_band<P: WallPorts + ?Sized>(
         .iter()
         .filter(|c| matches!(c.outcome, Some(CandidateOutcome::Tilted(_))))
         .count();
-    // optional ICP refinement through the port
+    // optional ICP refinement through the port, every geometric survivor in one batch
     if ports.aligns() {
-        for c in fitted.iter_mut().filter(|c| c.outcome.is_none()) {
-            let s = &stones[c.stone];
-            let target_pts = neighbour_points(&ground, &c.t_world_com, radius_of(s) + 0.2);
-            let r = ports.align(&s.lite.vertices, &target_pts, &c.t_world_com)?;
-            if r.converged {
-                let q = r.pose.rotation;
-                let rim_pt = rim[c.rim].point;
+        let mut survivors: Vec<usize> = (0..fitted.len())
+            .filter(|&i| fitted[i].outcome.is_none())
+            .collect();
+        if cfg.align_candidates > 0 && survivors.len() > cfg.align_candidates {
+            survivors.sort_by(|&a, &b| {
+                fitted[a]
+                    .terms
+                    .total
+                    .total_cmp(&fitted[b].terms.total)
+                    .then(a.cmp(&b))
+            });
+            survivors.truncate(cfg.align_candidates);
+            survivors.sort_unstable();
+        }
+        let jobs: Vec<AlignJob<'_>> = survivors
+            .par_iter()
+            .map(|&i| {
+                let c = &fitted[i];
+                let s = &stones[c.stone];
+                AlignJob {
+                    source: &s.lite.vertices,
+                    target: neighbour_points(&ground, &c.t_world_com, radius_of(s) + 0.2),
+                    initial: c.t_world_com,
+                }
+            })
+            .collect();
+        let aligned = ports.align_batch(&jobs)?;
+        // the refined pose replaces the fit where it passes the checks at no higher cost
+        let refined: Vec<Option<(Isometry3<f64>, WallCostTerms)>> = survivors
+            .par_iter()
+            .zip(&aligned)
+            .map(|(&i, r)| {
+                let c = &fitted[i];
+                if !r.converged {
+                    return None;
+                }
                 let (terms, outcome) = ctx.evaluate(
                     c.stone,
                     c.face,
-                    &rim_pt,
+                    &rim[c.rim].point,
                     &c.edge_mid,
-                    &q,
+                    &r.pose.rotation,
                     &Point3::from(r.pose.translation.vector),
                 );
-                if outcome.is_none() && terms.total <= c.terms.total {
-                    c.t_world_com = r.pose;
-                    c.terms = terms;
-                }
+                (outcome.is_none() && terms.total <= c.terms.total).then_some((r.pose, terms))
+            })
+            .collect();
+        for (&i, r) in survivors.iter().zip(refined) {
+            if let Some((pose, terms)) = r {
+                fitted[i].t_world_com = pose;
+                fitted[i].terms = terms;
             }
         }
     }

@@ -16,6 +16,18 @@ pub struct AlignResult {
     pub converged: bool,
 }
 
+/// One refinement of [`WallPorts::align_batch`]: the arguments of one
+/// [`WallPorts::align`] call.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AlignJob<'a> {
+    /// Sample points of the stone, in the stone's frame.
+    pub source: &'a [Point3<f64>],
+    /// Neighbour surface points around the candidate (world frame).
+    pub target: Vec<Point3<f64>>,
+    /// The candidate pose to refine.
+    pub initial: Isometry3<f64>,
+}
+
 /// Capabilities the wall planner borrows from other crates (descriptors from pcseg, ICP
 /// from icp-slam). Every method has a built-in default; an adapter overrides what it can
 /// do better. [`DefaultPorts`] uses only the defaults.
@@ -62,6 +74,20 @@ pub trait WallPorts {
             rms: f64::NAN,
             converged: false,
         })
+    }
+
+    /// [`WallPorts::align`] of every job, results in the jobs' order. The planner refines
+    /// all geometric survivors of a call in one batch, so an adapter whose alignment is
+    /// thread-safe can run the jobs in parallel (the wall mission does).
+    ///
+    /// Default: `align` of each job in turn, stopping at the first error.
+    ///
+    /// # Errors
+    /// The first error of `align`.
+    fn align_batch(&mut self, jobs: &[AlignJob<'_>]) -> Result<Vec<AlignResult>> {
+        jobs.iter()
+            .map(|j| self.align(j.source, &j.target, &j.initial))
+            .collect()
     }
 
     /// Whether [`WallPorts::align`] does anything (the planner skips building point sets
