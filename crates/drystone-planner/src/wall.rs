@@ -261,10 +261,11 @@ pub struct WallConfig {
     /// Cheapest distinct candidates pre-screened by a short simulation (0 = off).
     pub prescreen_candidates: usize,
     /// ICP refinement through [`WallPorts::align_batch`] for at most this many geometric
-    /// survivors, the cheapest first (0 = every survivor). Session 33: on a seed-5 mission
-    /// request (1120 survivors) 32 refinements converged and 3 lowered a cost (at cost
-    /// ranks 506–982), while the refinements were most of the call's time; the physics
-    /// screens take the 64 cheapest. No effect with ports that do not align.
+    /// survivors, the cheapest first (0 = every survivor, the behaviour until session 33).
+    /// Session 33: on a seed-5 mission request (1120 survivors) 32 refinements converged
+    /// and 3 lowered a cost (at cost ranks 506–982), while the refinements were most of
+    /// the call's time; the physics screens take the 64 cheapest. No effect with ports
+    /// that do not align.
     pub align_candidates: usize,
     /// Simulated time of the pre-screen (s): candidates moving or rotating more than
     /// `max_settle_move` / `max_settle_rotation` within it are dropped.
@@ -787,7 +788,7 @@ impl Default for WallConfig {
             max_physics_candidates: 12,
             max_physics_rounds: 4,
             prescreen_candidates: 64,
-            align_candidates: 0,
+            align_candidates: 256,
             prescreen_time: 0.4,
             settle_time: 1.5,
             dt: 1.0 / 100.0,

@@ -299,6 +299,8 @@ pub fn placement_evidence(
 
 /// Euclidean clusters of `points`: voxels of `cell` (m) joined when they touch (26
 /// neighbours); clusters with fewer than `min_points` points dropped; largest first.
+/// Deterministic: the same points give the same clusters with their points in the same
+/// order.
 pub fn point_clusters(
     points: &[Point3<f64>],
     cell: f64,
@@ -323,7 +325,11 @@ pub fn point_clusters(
     }
     let mut label: HashMap<(i64, i64, i64), usize> = HashMap::new();
     let mut clusters: Vec<Vec<Point3<f64>>> = Vec::new();
-    let keys: Vec<(i64, i64, i64)> = voxels.keys().copied().collect();
+    // in key order: the map's own order is random per process, and with it the order of
+    // each cluster's points and of equal-sized clusters (session 33: a re-find's ICP on the
+    // same points in another order differed in the last digits from run to run)
+    let mut keys: Vec<(i64, i64, i64)> = voxels.keys().copied().collect();
+    keys.sort_unstable();
     for k0 in keys {
         if label.contains_key(&k0) {
             continue;

@@ -135,3 +135,21 @@ fn clusters_split_at_gaps_and_drop_small_ones() {
     let c = point_clusters(&pts, 0.1, 10);
     assert_eq!(c.iter().map(|c| c.len()).collect::<Vec<_>>(), [49, 30]);
 }
+
+#[test]
+fn clusters_are_the_same_every_call() {
+    // two clusters of the same size, each over several voxels: before session 33 their
+    // order and the order of their points followed the hash map's random iteration order
+    let blob = |c: Point3<f64>| -> Vec<Point3<f64>> {
+        (0..40)
+            .map(|k| c + Vector3::new((k % 8) as f64 * 0.04, (k / 8) as f64 * 0.04, 0.0))
+            .collect()
+    };
+    let mut pts = blob(Point3::new(0.0, 0.0, 0.5));
+    pts.extend(blob(Point3::new(2.0, 0.0, 0.5)));
+    let first = point_clusters(&pts, 0.1, 10);
+    assert_eq!(first.iter().map(|c| c.len()).collect::<Vec<_>>(), [40, 40]);
+    for _ in 0..10 {
+        assert_eq!(point_clusters(&pts, 0.1, 10), first);
+    }
+}
