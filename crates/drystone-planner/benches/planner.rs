@@ -1,4 +1,8 @@
+#[path = "../examples/common/mod.rs"]
+mod common;
+
 use criterion::{Criterion, criterion_group, criterion_main};
+use drystone_planner::faces::{FaceConfig, partition_faces};
 use drystone_planner::mesh::StoneMesh;
 use drystone_planner::wall::{
     AsBuilt, DefaultPorts, ElevationMap, PlacedWallStone, WallConfig, WallStone, WallTarget,
@@ -11,6 +15,13 @@ fn bench(c: &mut Criterion) {
     c.bench_function("mass_properties_box", |b| {
         b.iter(|| m.mass_properties(2700.0).unwrap())
     });
+    // the VSA face partition of a fixture boulder (a stone's set-up; session 33)
+    if let Ok(boulder) = common::read_ply(&common::fixture_dir("boulders").join("b000.ply")) {
+        let boulder = boulder.cleaned(1e-9).unwrap();
+        c.bench_function("partition_faces_boulder_b000", |b| {
+            b.iter(|| partition_faces(&boulder, &FaceConfig::default()).unwrap())
+        });
+    }
     // first stone of a 2 m x 1 m wall from 4 boxes (geometry + physics + equilibrium)
     let target = WallTarget::double_faced(2.0, 1.0, 0.8, 0.6, Isometry3::identity()).unwrap();
     let as_built = AsBuilt {

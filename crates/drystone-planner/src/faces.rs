@@ -78,28 +78,71 @@ pub struct FacePartition {
 /// A mesh edge as its two end points.
 type Segment = (Point3<f64>, Point3<f64>);
 
+/// Triangle adjacency in one block: the neighbours of `t` are `next[start[t]..start[t + 1]]`.
+struct Adjacency {
+    start: Vec<u32>,
+    next: Vec<u32>,
+}
+
+impl Adjacency {
+    fn of(nbr: &[Vec<usize>]) -> Self {
+        let mut start = Vec::with_capacity(nbr.len() + 1);
+        let mut next = Vec::with_capacity(nbr.iter().map(Vec::len).sum());
+        start.push(0);
+        for l in nbr {
+            next.extend(l.iter().map(|&u| u as u32));
+            start.push(next.len() as u32);
+        }
+        Self { start, next }
+    }
+
+    fn of_triangle(&self, t: usize) -> &[u32] {
+        &self.next[self.start[t] as usize..self.start[t + 1] as usize]
+    }
+}
+
+/// Grows the regions from `seeds` over the triangle adjacency `nbr`, cheapest
+/// (area-weighted normal deviation from the region's proxy) first; returns each
+/// triangle's region (`usize::MAX` where no seed reaches).
+///
+/// A triangle is queued for a region only when that beats every entry already queued
+/// for it: the heap pops a triangle at its smallest entry, so a larger one could only
+/// pop after the triangle is labelled and be skipped. The labels are those of the plain
+/// flood that queues every entry (session 33; the test `pruned_flood_labels_as_the_plain_one`).
 fn flood(
     normals: &[Vector3<f64>],
     areas: &[f64],
-    nbr: &[Vec<usize>],
+    nbr: &Adjacency,
     seeds: &[usize],
     proxies: &[Vector3<f64>],
 ) -> Vec<usize> {
     let n = normals.len();
     let mut label = vec![usize::MAX; n];
+    // smallest (cost, region) queued per triangle; the heap orders (cost, triangle,
+    // region), which for one triangle is the order of (cost, region)
+    let mut queued = vec![(u64::MAX, usize::MAX); n];
     let mut heap = BinaryHeap::new();
     let cost = |t: usize, p: usize| areas[t] * (normals[t] - proxies[p]).norm_squared();
     for (p, &s) in seeds.iter().enumerate() {
-        heap.push(Reverse((ordered(0.0), s, p)));
+        let k = (ordered(0.0), p);
+        if k < queued[s] {
+            queued[s] = k;
+            heap.push(Reverse((k.0, s, p)));
+        }
     }
     while let Some(Reverse((_, t, p))) = heap.pop() {
         if label[t] != usize::MAX {
             continue;
         }
         label[t] = p;
-        for &u in &nbr[t] {
+        for &u in nbr.of_triangle(t) {
+            let u = u as usize;
             if label[u] == usize::MAX {
-                heap.push(Reverse((ordered(cost(u, p)), u, p)));
+                let k = (ordered(cost(u, p)), p);
+                if k < queued[u] {
+                    queued[u] = k;
+                    heap.push(Reverse((k.0, u, p)));
+                }
             }
         }
     }
@@ -173,6 +216,7 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
         l.sort_unstable();
         l.dedup();
     }
+    let nbr = Adjacency::of(&nbr);
     let angle = |a: &Vector3<f64>, b: &Vector3<f64>| a.dot(b).clamp(-1.0, 1.0).acos();
     // start with the largest triangle
     let first = (0..nt)
@@ -215,7 +259,14 @@ pub fn partition_faces(mesh: &StoneMesh, cfg: &FaceConfig) -> Result<FacePartiti
                     seeds[p] = b.1;
                 }
             }
-            labels = flood(&normals, &areas, &nbr, &seeds, &proxies);
+            let next = flood(&normals, &areas, &nbr, &seeds, &proxies);
+            // a fixed point (session 33): the same labels give the same proxies and seeds
+            // again, so every further iteration would repeat this one
+            let fixed = next == labels;
+            labels = next;
+            if fixed {
+                break;
+            }
         }
         if labels.contains(&usize::MAX) {
             continue;
@@ -352,6 +403,92 @@ fn edge_from_segments(faces: (usize, usize), segments: Vec<(Point3<f64>, Point3<
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The flood as it was until session 33: every neighbour queued at every label.
+    fn plain_flood(
+        normals: &[Vector3<f64>],
+        areas: &[f64],
+        nbr: &[Vec<usize>],
+        seeds: &[usize],
+        proxies: &[Vector3<f64>],
+    ) -> Vec<usize> {
+        let mut label = vec![usize::MAX; normals.len()];
+        let mut heap = BinaryHeap::new();
+        let cost = |t: usize, p: usize| areas[t] * (normals[t] - proxies[p]).norm_squared();
+        for (p, &s) in seeds.iter().enumerate() {
+            heap.push(Reverse((ordered(0.0), s, p)));
+        }
+        while let Some(Reverse((_, t, p))) = heap.pop() {
+            if label[t] != usize::MAX {
+                continue;
+            }
+            label[t] = p;
+            for &u in &nbr[t] {
+                if label[u] == usize::MAX {
+                    heap.push(Reverse((ordered(cost(u, p)), u, p)));
+                }
+            }
+        }
+        label
+    }
+
+    #[test]
+    fn pruned_flood_labels_as_the_plain_one() {
+        // a bumpy sphere as a latitude-longitude grid: irregular normals, many ties of
+        // equal cost among the pole triangles, several seeds (one repeated)
+        let (nu, nv) = (24usize, 12usize);
+        let mut normals = Vec::new();
+        let mut areas = Vec::new();
+        let id = |i: usize, j: usize| (j * nu + i % nu) * 2;
+        let mut nbr = vec![Vec::new(); nu * nv * 2];
+        for j in 0..nv {
+            for i in 0..nu {
+                for h in 0..2 {
+                    let th = std::f64::consts::PI * (j as f64 + 0.3 + 0.4 * h as f64) / nv as f64;
+                    let ph = 2.0 * std::f64::consts::PI * (i as f64 + 0.5) / nu as f64;
+                    let bump = 1.0 + 0.2 * ((3 * i + 5 * j + h) % 7) as f64 / 7.0;
+                    normals.push(
+                        Vector3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos() * bump)
+                            .normalize(),
+                    );
+                    areas.push(if j == 0 { 0.01 } else { th.sin() * bump });
+                    let t = id(i, j) + h;
+                    nbr[t].push(id(i, j) + 1 - h);
+                    let across = if h == 0 {
+                        id(i + nu - 1, j) + 1
+                    } else {
+                        id(i + 1, j)
+                    };
+                    nbr[t].push(across);
+                    if h == 0 && j > 0 {
+                        nbr[t].push(id(i, j - 1) + 1);
+                    }
+                    if h == 1 && j + 1 < nv {
+                        nbr[t].push(id(i, j + 1));
+                    }
+                }
+            }
+        }
+        for t in 0..nbr.len() {
+            for k in 0..nbr[t].len() {
+                let u = nbr[t][k];
+                if !nbr[u].contains(&t) {
+                    nbr[u].push(t);
+                }
+            }
+        }
+        for seeds in [
+            vec![0],
+            vec![5, 300, 41, 5],
+            vec![100, 101, 560, 7, 250, 399],
+        ] {
+            let proxies: Vec<Vector3<f64>> = seeds.iter().map(|&s| normals[s]).collect();
+            let a = flood(&normals, &areas, &Adjacency::of(&nbr), &seeds, &proxies);
+            let b = plain_flood(&normals, &areas, &nbr, &seeds, &proxies);
+            assert!(a.iter().all(|&l| l != usize::MAX));
+            assert_eq!(a, b, "seeds {seeds:?}");
+        }
+    }
 
     #[test]
     fn box_has_six_faces_and_twelve_edges() {
