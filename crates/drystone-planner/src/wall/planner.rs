@@ -2672,13 +2672,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             .filter(|&i| fitted[i].outcome.is_none())
             .collect();
         if cfg.align_candidates > 0 && survivors.len() > cfg.align_candidates {
-            survivors.sort_by(|&a, &b| {
-                fitted[a]
-                    .terms
-                    .total
-                    .total_cmp(&fitted[b].terms.total)
-                    .then(a.cmp(&b))
-            });
+            sort_by_cost(&mut survivors, &fitted);
             survivors.truncate(cfg.align_candidates);
             survivors.sort_unstable();
         }
@@ -2726,13 +2720,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         .filter(|&i| fitted[i].outcome.is_none())
         .collect();
     stats.geometric_ok = order.len();
-    order.sort_by(|&a, &b| {
-        fitted[a]
-            .terms
-            .total
-            .total_cmp(&fitted[b].terms.total)
-            .then(a.cmp(&b))
-    });
+    sort_by_cost(&mut order, &fitted);
     // session 12 diagnosis: fits the support test rejected, judged by the later stages
     if cfg.support_probe > 0 {
         let rejected: Vec<usize> = (0..fitted.len())
@@ -2886,13 +2874,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 pool.push(i);
             }
         }
-        pool.sort_by(|&a, &b| {
-            fitted[a]
-                .terms
-                .total
-                .total_cmp(&fitted[b].terms.total)
-                .then(a.cmp(&b))
-        });
+        sort_by_cost(&mut pool, &fitted);
         let mut nx = 0usize;
         let pool = pick_batch(&fitted, &pool, &mut nx, &[], cfg.roll_candidates);
         let res = settle_for_damped(
@@ -2925,13 +2907,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             }
         }
         stats.rolled = rolled.len();
-        rolled.sort_by(|&a, &b| {
-            fitted[a]
-                .terms
-                .total
-                .total_cmp(&fitted[b].terms.total)
-                .then(a.cmp(&b))
-        });
+        sort_by_cost(&mut rolled, &fitted);
         let mut nx = 0usize;
         let batch = pick_batch(&fitted, &rolled, &mut nx, &[], cfg.max_physics_candidates);
         let res: Vec<Result<Settled>> = batch
@@ -3964,6 +3940,18 @@ fn settle_for_damped(
             )
         })
         .collect()
+}
+
+/// Sorts the candidate indices `idx` by the total cost of their fits in `fitted`,
+/// cheapest first, ties by index.
+fn sort_by_cost(idx: &mut [usize], fitted: &[Fitted]) {
+    idx.sort_by(|&a, &b| {
+        fitted[a]
+            .terms
+            .total
+            .total_cmp(&fitted[b].terms.total)
+            .then(a.cmp(&b))
+    });
 }
 
 /// Reorders the ranked list `order` so that in every prefix the share of the items
