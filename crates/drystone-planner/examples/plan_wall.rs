@@ -26,7 +26,8 @@
 //! route's unsupported fits), `--verify N` (whole-wall checks per call, 0 = off),
 //! `--valley-inset M` (0.1), `--valley-insets N` (1: inset levels behind the face),
 //! `--widenings N` (3: rim-band doublings), `--rim-per-face N` (8), `--no-planar` (plain convex hulls as physics shapes
-//! instead of planarised ones), `--planar-offset M` (0.003), `--no-face-quads` (parry's own face
+//! instead of planarised ones), `--planar-offset M` (0.003), `--physics-tolerance M` (0 = off; session 34: each
+//! physics shape simplified to the tolerance hull of its vertices, `WallStone::with_physics_tolerance`), `--no-face-quads` (parry's own face
 //! manifolds in every rapier world), `--no-polygon-contacts` (equilibrium on rapier's
 //! manifolds), `--no-seats` (no seat candidates), `--roll N` (12; rolled candidates per
 //! failed call, 0 = off), `--w-size W` (size term weight), session 7: `--course` / `--no-course` (course rule on / off; default off),
@@ -398,6 +399,8 @@ fn main() {
     } else {
         Some(arg(&args, "--planar-offset", WallStone::PLANAR_OFFSET))
     };
+    // session 34: `--physics-tolerance T` simplifies each stone's physics shape (m; 0 = off)
+    let phys_tol: f64 = arg(&args, "--physics-tolerance", 0.0);
     let set = match common::load_fixture_set("boulders") {
         Some(Ok(s)) => s,
         Some(Err(e)) => {
@@ -440,7 +443,14 @@ fn main() {
                     s.density,
                     FaceConfig::default().max_normal_deviation,
                     planar,
-                ),
+                )
+                .and_then(|w| {
+                    if phys_tol > 0.0 {
+                        w.with_physics_tolerance(phys_tol)
+                    } else {
+                        Ok(w)
+                    }
+                }),
             )
         })
         .collect();

@@ -1281,6 +1281,28 @@ impl WallStone {
     pub fn is_anchored(&self) -> bool {
         self.anchored
     }
+
+    /// The stone with a simpler physics shape (session 34): the hull of the fewest of the
+    /// shape's vertices that leaves none of them more than `tol` (m) outside a face plane
+    /// (a greedy tolerance hull; the shape only shrinks, by at most about `tol`). Rapier's
+    /// collision tests scan every vertex and face, so a reconstruction's hull of ~1000
+    /// vertices steps several times slower than one of ~100. Geometry (hull, light hull,
+    /// faces) is unchanged.
+    ///
+    /// # Errors
+    /// A negative or non-finite `tol`; a shape that spans no volume.
+    pub fn with_physics_tolerance(mut self, tol: f64) -> Result<Self> {
+        self.phys = self.phys.simplified(tol)?;
+        Ok(self)
+    }
+
+    /// Number of vertices of the physics shape (the convex polyhedron rapier steps).
+    pub fn physics_vertex_count(&self) -> usize {
+        self.phys
+            .shape
+            .as_convex_polyhedron()
+            .map_or(0, |p| p.points().len())
+    }
 }
 
 /// Hull facets (coplanar triangles merged within 5°) on which the convex hull, whose

@@ -22,7 +22,8 @@
 //! anchors every placed stone; dumps before session 22 do not record it, so they replay
 //! unanchored unless told); `settle-as-built`, `credit`, `contact-start`, `budgetN`,
 //! `physN`, `roundsN`, `rescueN`, `finalN` (long checks), `extendS`, `finalmoveM`,
-//! `finalcreepV`, `restspeedV`, `robustN` set the planner option of that name; `drop-movedD` leaves out the placed
+//! `finalcreepV`, `restspeedV`, `robustN` set the planner option of that name; `ptolM` (session
+//! 34) builds the stones with that physics-shape tolerance (m; 0 = the full hull); `drop-movedD` leaves out the placed
 //! stones whose believed pose is more than D m from the truth (diagnosis), `drop-indexK` the
 //! placed stone K of the dump (a control); `norecycle`
 //! runs the whole-wall checks without the rough-terrain contact recycling. `--check-budget N`
@@ -281,6 +282,8 @@ fn apply(
         s if s.starts_with("finalcreep") => cfg.max_final_creep = num("finalcreep")?,
         s if s.starts_with("restspeed") => cfg.rest_speed = num("restspeed")?,
         s if s.starts_with("final") => cfg.final_check_candidates = num("final")? as usize,
+        // session 34: the physics shapes' tolerance hull (m; 0 = the full hull)
+        s if s.starts_with("ptol") => inputs.physics_tolerance = Some(num("ptol")?),
         // session 33: ICP for the N cheapest geometric survivors (0 = all)
         s if s.starts_with("align") => cfg.align_candidates = num("align")? as usize,
         other => return Err(format!("unknown variant ingredient {other}")),

@@ -229,6 +229,10 @@ pub struct WallMissionConfig {
     /// gets it (0 = the raw marching-tetrahedra mesh, as in session 8). The grasp planner
     /// and the ICP samples keep the raw reconstruction.
     pub planner_mesh_smoothing: usize,
+    /// (session 34) Simplify each reconstruction's physics shape in the wall planner to
+    /// the greedy tolerance hull of its vertices (m; 0 = the full hull):
+    /// [`drystone_planner::wall::WallStone::with_physics_tolerance`].
+    pub planner_physics_tolerance: f64,
     /// (session 12) Set a stone down on its support: the place stroke is sampled every
     /// 5 mm and stops where the carried stone touches anything (terrain included) by more
     /// than 5 mm, then the stone is lowered straight down (at most 0.3 m) until it touches,
@@ -255,6 +259,11 @@ pub struct WallMissionConfig {
     /// the build stops at the first planner failure and every stone left is lost
     /// (sessions 1–15).
     pub no_early_stop: bool,
+    /// (session 34) A planner call that finds no solution is made once more with a wider
+    /// search (every geometric survivor refined, twice the physics rounds, ≥ 8 whole-wall
+    /// checks per band, ≥ 4 feasible candidates collected) when the time budget has room
+    /// for three median build steps.
+    pub planner_escalate: bool,
     /// (session 16) Later tries a stone gets after a failed pick or placement (it goes back
     /// to the inventory where it was last re-localised and is planned again once the wall
     /// has changed). 0 = a failed stone is lost (sessions 1–15). A stone whose position is
@@ -513,10 +522,12 @@ impl Default for WallMissionConfig {
             stock_inner_radius: crate::STOCK_INNER_RADIUS,
             flip_grasp_port: true,
             planner_mesh_smoothing: 0,
+            planner_physics_tolerance: 0.0,
             place_until_touch: true,
             place_icp_rest_starts: true,
             planner_settle_as_built: false,
             no_early_stop: true,
+            planner_escalate: false,
             build_retries: 2,
             reach_alternatives: 0,
             reach_alternative_tilt_deg: 60.0,

@@ -26,6 +26,7 @@ pub(crate) fn dump_plan_request(
     placed: &[InventoryStone],
     inventory: &[InventoryStone],
     wcfg: &WallConfig,
+    physics_tolerance: f64,
     reason: &str,
 ) -> String {
     use replay::{DumpMap, DumpMesh, DumpStone, PlanDump};
@@ -80,6 +81,7 @@ pub(crate) fn dump_plan_request(
         settle_as_built: Some(wcfg.settle_as_built),
         max_tilt: Some(wcfg.max_tilt),
         w_tilt: Some(wcfg.w_tilt),
+        physics_tolerance: Some(physics_tolerance),
         placed: placed.iter().map(stone).collect(),
         stones: inventory.iter().map(stone).collect(),
     };

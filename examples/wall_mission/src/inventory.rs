@@ -440,12 +440,17 @@ pub(crate) fn inventory_stone(
     // either rejects it (sessions 1-19 lost the stone: a surface too small for the grasp
     // sampling, edges the planner finds open, a zero-area triangle), the convex hull of the
     // scan (closed by construction) instead
-    let (mass, model_mesh, wall_stone, object) = match stone_models(&mesh, &mass, next_id, cfg) {
+    // (session 34) timed as its own stage: the VSA face partition of `WallStone::new` takes
+    // seconds on a dense reconstruction and was counted by no stage before
+    let models = timer.time("stone_models", || stone_models(&mesh, &mass, next_id, cfg));
+    let (mass, model_mesh, wall_stone, object) = match models {
         Ok((m, w, o)) => (mass, m, w, o),
         Err(e1) => {
-            let hull = scan_hull(&cloud).and_then(|(h, mp)| {
-                let (m, w, o) = stone_models(&h, &mp, next_id, cfg)?;
-                Ok((mp, m, w, o))
+            let hull = timer.time("stone_models", || {
+                scan_hull(&cloud).and_then(|(h, mp)| {
+                    let (m, w, o) = stone_models(&h, &mp, next_id, cfg)?;
+                    Ok((mp, m, w, o))
+                })
             });
             match hull {
                 Ok(x) => {
@@ -588,8 +593,13 @@ fn stone_models(
     };
     let stone_mesh = StoneMesh::new(planner_mesh.vertices, planner_mesh.triangles)
         .map_err(|e| format!("planner rejected the reconstruction: {e}"))?;
-    let wall_stone = WallStone::new(format!("inv{next_id}"), &stone_mesh, DENSITY)
+    let mut wall_stone = WallStone::new(format!("inv{next_id}"), &stone_mesh, DENSITY)
         .map_err(|e| format!("planner rejected the reconstruction: {e}"))?;
+    if cfg.planner_physics_tolerance > 0.0 {
+        wall_stone = wall_stone
+            .with_physics_tolerance(cfg.planner_physics_tolerance)
+            .map_err(|e| format!("planner's physics shape: {e}"))?;
+    }
     let object = ObjectModel::new(
         model_mesh.vertices.clone(),
         model_mesh.triangles.clone(),

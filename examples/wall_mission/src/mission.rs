@@ -821,6 +821,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
                 &placed,
                 &planned,
                 &wcfg,
+                cfg.planner_physics_tolerance,
                 &p.reason,
             );
             progress.note(&format!("planner request written to {path}"));
@@ -879,6 +880,39 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         let mut plan = plan;
         let mut plan_map: Vec<usize> = active.clone();
         let mut replan_s = 0.0;
+        // session 34 (`--planner-escalate`): a call that found no solution is made once more
+        // with a wider search when the time budget has room for three median build steps
+        if cfg.planner_escalate
+            && matches!(&plan, Ok(p) if p.status != WallPlanStatus::Planned)
+            && cfg.time_budget_s.is_none_or(|b| {
+                let next = if step_s.is_empty() {
+                    0.0
+                } else {
+                    mission_sim::report::median(&step_s)
+                };
+                t_start.elapsed().as_secs_f64() + 3.0 * next < b
+            })
+        {
+            let wide = escalated(&wcfg);
+            let t_re = Instant::now();
+            let next = plan_next_stone(&target, &as_built, &active_stones, &wide, &mut ports);
+            replan_s += t_re.elapsed().as_secs_f64();
+            let found = matches!(&next, Ok(p) if p.status == WallPlanStatus::Planned);
+            let note = format!(
+                "planner: no solution; the wider search {} ({:.1} s)",
+                if found {
+                    "found one"
+                } else {
+                    "found none either"
+                },
+                t_re.elapsed().as_secs_f64()
+            );
+            progress.note(&note);
+            report.notes.push(note);
+            if found {
+                plan = next;
+            }
+        }
         // session 26: the plan's shape check (`plan_shape_check`) sets aside the same way
         if cfg.max_unmeasured_support.is_some() || cfg.plan_shape_check.is_some() {
             let mut first = None;
@@ -1846,6 +1880,19 @@ fn inventory_segment(
     report.aggregate();
     let _ = report.write(&cfg.out);
     joined
+}
+
+/// The wider search of `--planner-escalate` (session 34): every geometric survivor refined
+/// by ICP, twice the physics rounds, at least 8 whole-wall checks per rim band and at
+/// least 4 feasible candidates collected before the rounds stop.
+fn escalated(wcfg: &WallConfig) -> WallConfig {
+    WallConfig {
+        align_candidates: 0,
+        max_physics_rounds: 2 * wcfg.max_physics_rounds,
+        wall_check_budget: wcfg.wall_check_budget.max(8),
+        min_feasible: wcfg.min_feasible.max(4),
+        ..*wcfg
+    }
 }
 
 #[cfg(test)]

@@ -150,6 +150,10 @@ pub struct PlanDump {
     /// The mission's `w_tilt` (`None` in dumps written before session 22).
     #[serde(default)]
     pub w_tilt: Option<f64>,
+    /// The mission's `planner_physics_tolerance` (m; `None` in dumps written before
+    /// session 34, which used the full hull).
+    #[serde(default)]
+    pub physics_tolerance: Option<f64>,
     /// The placed stones.
     pub placed: Vec<DumpStone>,
     /// The inventory passed to the planner.
@@ -186,6 +190,9 @@ pub struct ReplayInputs {
     /// Leave out the placed stone with this index in the dump (a control for
     /// `drop_moved`: any one stone less).
     pub drop_index: Option<usize>,
+    /// The physics shapes' tolerance (m; 0 = the full hull) instead of the dump's
+    /// (session 34; see `WallMissionConfig::planner_physics_tolerance`).
+    pub physics_tolerance: Option<f64>,
 }
 
 /// A pose from (x, y, z, qx, qy, qz, qw).
@@ -272,6 +279,15 @@ impl PlanDump {
             let mut w = WallStone::new(d.id.clone(), &m, crate::DENSITY)
                 .map_err(|e| format!("{}: {e}", d.id))?
                 .anchored(anchored);
+            let tol = inputs
+                .physics_tolerance
+                .or(self.physics_tolerance)
+                .unwrap_or(0.0);
+            if tol > 0.0 {
+                w = w
+                    .with_physics_tolerance(tol)
+                    .map_err(|e| format!("{}: {e}", d.id))?;
+            }
             let t = iso7(&pose);
             w.current_orientation = Some(t.rotation);
             Ok((w, t))
