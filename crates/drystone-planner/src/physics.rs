@@ -31,9 +31,7 @@ impl PhysStone {
         })?;
         Ok(Self { shape, mass })
     }
-}
 
-impl PhysStone {
     /// The same stone with its collision shape simplified (session 34): the convex hull of
     /// the fewest vertices [`tolerance_hull`] keeps, so that no vertex of the current shape
     /// lies more than `tol` (m) outside any face plane of the new one. The new shape lies
@@ -94,29 +92,15 @@ pub(crate) fn tolerance_hull(pts: &[Point3<f64>], tol: f64) -> Option<Vec<Point3
         }
     }
     loop {
-        let kept: Vec<usize> = (0..pts.len()).filter(|&i| keep[i]).collect();
+        let kept: Vec<Point3<f64>> = (0..pts.len())
+            .filter(|&i| keep[i])
+            .map(|i| pts[i])
+            .collect();
         if kept.len() == pts.len() {
             break;
         }
-        let glam: Vec<Vector> = kept.iter().map(|&i| pt_to_glam(&pts[i])).collect();
-        let (v, t) = rapier3d_f64::parry::transformation::convex_hull(&glam);
-        if t.len() < 4 {
-            return None;
-        }
-        let v: Vec<Point3<f64>> = v.iter().copied().map(pt_from_glam).collect();
-        let centre = v.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / v.len() as f64;
         let mut added = false;
-        for tri in &t {
-            let [a, b, c] = tri.map(|i| v[i as usize]);
-            let mut n = (b - a).cross(&(c - a));
-            let len = n.norm();
-            if len < 1e-15 {
-                continue;
-            }
-            n /= len;
-            if n.dot(&(a.coords - centre)) < 0.0 {
-                n = -n;
-            }
+        for (n, a) in hull_planes(&kept)? {
             let mut best = None;
             let mut best_d = tol;
             for (i, p) in pts.iter().enumerate() {
@@ -140,6 +124,38 @@ pub(crate) fn tolerance_hull(pts: &[Point3<f64>], tol: f64) -> Option<Vec<Point3
             .zip(&keep)
             .filter(|(_, k)| **k)
             .map(|(p, _)| *p)
+            .collect(),
+    )
+}
+
+/// The face planes of the convex hull of `pts`, each as its outward unit normal and a
+/// point on it (faces of zero area left out); `None` if the hull spans no volume.
+fn hull_planes(pts: &[Point3<f64>]) -> Option<Vec<(Vector3<f64>, Point3<f64>)>> {
+    let glam: Vec<Vector> = pts.iter().map(pt_to_glam).collect();
+    let (v, t) = rapier3d_f64::parry::transformation::convex_hull(&glam);
+    if t.len() < 4 {
+        return None;
+    }
+    let v: Vec<Point3<f64>> = v.iter().copied().map(pt_from_glam).collect();
+    let centre = v.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / v.len() as f64;
+    Some(
+        t.iter()
+            .filter_map(|tri| {
+                let [a, b, c] = tri.map(|i| v[i as usize]);
+                let n = (b - a).cross(&(c - a));
+                let len = n.norm();
+                (len >= 1e-15).then(|| {
+                    let n = n / len;
+                    (
+                        if n.dot(&(a.coords - centre)) < 0.0 {
+                            -n
+                        } else {
+                            n
+                        },
+                        a,
+                    )
+                })
+            })
             .collect(),
     )
 }
@@ -245,17 +261,8 @@ mod tests {
 
     /// Largest distance of any of `pts` outside a face plane of the hull of `kept`.
     fn worst_outside(pts: &[Point3<f64>], kept: &[Point3<f64>]) -> f64 {
-        let glam: Vec<Vector> = kept.iter().map(pt_to_glam).collect();
-        let (v, t) = rapier3d_f64::parry::transformation::convex_hull(&glam);
-        let v: Vec<Point3<f64>> = v.iter().copied().map(pt_from_glam).collect();
-        let c = v.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / v.len() as f64;
         let mut worst = f64::NEG_INFINITY;
-        for tri in &t {
-            let [a, b, q] = tri.map(|i| v[i as usize]);
-            let mut n = (b - a).cross(&(q - a)).normalize();
-            if n.dot(&(a.coords - c)) < 0.0 {
-                n = -n;
-            }
+        for (n, a) in hull_planes(kept).unwrap() {
             for p in pts {
                 worst = worst.max(n.dot(&(p - a)));
             }

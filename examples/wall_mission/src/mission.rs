@@ -730,11 +730,8 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         // the time budget: no planner call that would end after it
         if let Some(budget) = cfg.time_budget_s {
             let elapsed = t_start.elapsed().as_secs_f64();
-            let next = if step_s.is_empty() {
-                0.0
-            } else {
-                mission_sim::report::median(&step_s)
-            };
+            // (0 before the first step)
+            let next = mission_sim::report::median(&step_s);
             if elapsed + next > budget {
                 let why = format!(
                     "time budget: {elapsed:.0} s elapsed, a build step takes {next:.0} s (median), budget {budget:.0} s"
@@ -885,12 +882,7 @@ pub fn run(cfg: &WallMissionConfig) -> Result<Report, MissionError> {
         if cfg.planner_escalate
             && matches!(&plan, Ok(p) if p.status != WallPlanStatus::Planned)
             && cfg.time_budget_s.is_none_or(|b| {
-                let next = if step_s.is_empty() {
-                    0.0
-                } else {
-                    mission_sim::report::median(&step_s)
-                };
-                t_start.elapsed().as_secs_f64() + 3.0 * next < b
+                t_start.elapsed().as_secs_f64() + 3.0 * mission_sim::report::median(&step_s) < b
             })
         {
             let wide = escalated(&wcfg);

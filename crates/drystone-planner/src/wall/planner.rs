@@ -2672,7 +2672,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             .filter(|&i| fitted[i].outcome.is_none())
             .collect();
         if cfg.align_candidates > 0 && survivors.len() > cfg.align_candidates {
-            sort_by_cost(&mut survivors, &fitted);
+            sort_by_cost(&mut survivors, |i| fitted[i].terms.total);
             survivors.truncate(cfg.align_candidates);
             survivors.sort_unstable();
         }
@@ -2720,7 +2720,7 @@ fn plan_band<P: WallPorts + ?Sized>(
         .filter(|&i| fitted[i].outcome.is_none())
         .collect();
     stats.geometric_ok = order.len();
-    sort_by_cost(&mut order, &fitted);
+    sort_by_cost(&mut order, |i| fitted[i].terms.total);
     // session 12 diagnosis: fits the support test rejected, judged by the later stages
     if cfg.support_probe > 0 {
         let rejected: Vec<usize> = (0..fitted.len())
@@ -2874,7 +2874,7 @@ fn plan_band<P: WallPorts + ?Sized>(
                 pool.push(i);
             }
         }
-        sort_by_cost(&mut pool, &fitted);
+        sort_by_cost(&mut pool, |i| fitted[i].terms.total);
         let mut nx = 0usize;
         let pool = pick_batch(&fitted, &pool, &mut nx, &[], cfg.roll_candidates);
         let res = settle_for_damped(
@@ -2907,7 +2907,7 @@ fn plan_band<P: WallPorts + ?Sized>(
             }
         }
         stats.rolled = rolled.len();
-        sort_by_cost(&mut rolled, &fitted);
+        sort_by_cost(&mut rolled, |i| fitted[i].terms.total);
         let mut nx = 0usize;
         let batch = pick_batch(&fitted, &rolled, &mut nx, &[], cfg.max_physics_candidates);
         let res: Vec<Result<Settled>> = batch
@@ -3016,13 +3016,7 @@ fn plan_band<P: WallPorts + ?Sized>(
     let mut feas: Vec<usize> = (0..reports.len())
         .filter(|&i| reports[i].outcome == CandidateOutcome::Feasible)
         .collect();
-    feas.sort_by(|&a, &b| {
-        reports[a]
-            .terms
-            .total
-            .total_cmp(&reports[b].terms.total)
-            .then(a.cmp(&b))
-    });
+    sort_by_cost(&mut feas, |i| reports[i].terms.total);
     let mut pick = None;
     if cfg.verify_candidates == 0 || (as_built.placed.is_empty() && !cfg.wall_check_first) {
         pick = feas.first().copied();
@@ -3942,16 +3936,10 @@ fn settle_for_damped(
         .collect()
 }
 
-/// Sorts the candidate indices `idx` by the total cost of their fits in `fitted`,
-/// cheapest first, ties by index.
-fn sort_by_cost(idx: &mut [usize], fitted: &[Fitted]) {
-    idx.sort_by(|&a, &b| {
-        fitted[a]
-            .terms
-            .total
-            .total_cmp(&fitted[b].terms.total)
-            .then(a.cmp(&b))
-    });
+/// Sorts the candidate indices `idx` by their total cost (`total(i)`), cheapest first,
+/// ties by index.
+fn sort_by_cost(idx: &mut [usize], total: impl Fn(usize) -> f64) {
+    idx.sort_by(|&a, &b| total(a).total_cmp(&total(b)).then(a.cmp(&b)));
 }
 
 /// Reorders the ranked list `order` so that in every prefix the share of the items
